@@ -55,10 +55,10 @@ def as_finite_array(
         ) from exc
     if shape is not None:
         expected = tuple(shape)
-        trailing = array.shape[array.ndim - len(expected) :] if array.ndim >= len(expected) else None
         rank_ok = array.ndim >= len(expected) if batched else array.ndim == len(expected)
-        sizes_ok = trailing is not None and all(
-            e is None or e == t for e, t in zip(expected, trailing)
+        trailing = array.shape[array.ndim - len(expected) :] if rank_ok else ()
+        sizes_ok = rank_ok and all(
+            e is None or e == t for e, t in zip(expected, trailing, strict=True)
         )
         if not (rank_ok and sizes_ok):
             text = ", ".join("n" if e is None else str(e) for e in expected)
@@ -80,7 +80,7 @@ def as_vector(value: object, name: str, size: int | None = None) -> np.ndarray:
 
 def as_positive_float(value: object, name: str, *, allow_zero: bool = False) -> float:
     """Return ``value`` as a finite float that is positive (or non-negative with ``allow_zero``)."""
-    if isinstance(value, bool) or not np.isscalar(value) and np.ndim(value) != 0:
+    if isinstance(value, bool) or np.ndim(value) != 0:
         raise InvalidInputError(f"Expected `{name}` to be a number, got {value!r}.")
     try:
         number = float(value)  # type: ignore[arg-type]

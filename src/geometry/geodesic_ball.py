@@ -51,9 +51,7 @@ class GeodesicBall:
     def __post_init__(self) -> None:
         center = so3.as_rotation_matrix(self.center, "center")
         if center.shape != (3, 3):
-            raise InvalidInputError(
-                f"Expected `center` to have shape (3, 3), got {center.shape}."
-            )
+            raise InvalidInputError(f"Expected `center` to have shape (3, 3), got {center.shape}.")
         object.__setattr__(self, "center", center)
         object.__setattr__(self, "radius", check_ball_radius(self.radius, "radius"))
 
@@ -67,7 +65,8 @@ class GeodesicBall:
 
     def padded(self, pad: float) -> GeodesicBall:
         """The ball with the same centre and radius ``radius + pad``."""
-        return GeodesicBall(self.center, self.radius + as_positive_float(pad, "pad", allow_zero=True))
+        pad = as_positive_float(pad, "pad", allow_zero=True)
+        return GeodesicBall(self.center, self.radius + pad)
 
     def from_tangent(self, xi: object) -> np.ndarray:
         """Rotations ``center @ exp(hat(xi))`` for tangent vectors ``xi`` of shape ``(..., 3)``."""

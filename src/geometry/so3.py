@@ -171,7 +171,7 @@ def distance(R1: object, R2: object) -> np.ndarray:
 
 
 def _hat(w: np.ndarray) -> np.ndarray:
-    W = np.zeros(w.shape[:-1] + (3, 3))
+    W = np.zeros((*w.shape[:-1], 3, 3))
     W[..., 0, 1] = -w[..., 2]
     W[..., 0, 2] = w[..., 1]
     W[..., 1, 0] = w[..., 2]

@@ -1,1 +1,18 @@
-"""rgocp.dynamics."""
+"""System models: torque-free rigid-body attitude, linear systems with exact ZOH, user callables.
+
+Every controlled model is a :class:`Dynamics` with ``rollout`` and ``linearize_rollout``;
+:class:`LinearDynamics` and its subclasses compute both exactly and set ``is_linear``.
+"""
+
+from .linear import HCW, DoubleIntegrator, LinearDynamics
+from .nonlinear import FD_STEP, Dynamics
+from .rigid_body import RigidBody
+
+__all__ = [
+    "FD_STEP",
+    "HCW",
+    "DoubleIntegrator",
+    "Dynamics",
+    "LinearDynamics",
+    "RigidBody",
+]

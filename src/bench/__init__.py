@@ -1,0 +1,1 @@
+"""Benchmarks of rgocp: scripts that print tables with ratios against baselines run alongside."""

@@ -1,0 +1,509 @@
+"""Torque-free rigid-body attitude dynamics (paper eq. of the tumbling target, section VII).
+
+The body rotates freely: ``dR/dt = R hat(w_B)`` (R world-from-body) and Euler's equation
+``J dw_B/dt = -w_B x J w_B``. Kinetic energy ``w_B.J w_B / 2`` and the world angular momentum
+``R J w_B`` are conserved.
+
+Integration scheme
+------------------
+Everything is integrated in the principal frame of the inertia, where Euler's equation reads
+``w_i' = c_i w_j w_k`` for cyclic ``(i, j, k)``, with ``c_i = (J_j - J_k) / J_i`` in ``[-1, 1]``
+for a physical inertia. The orientation is carried as the unit quaternion of the rotation
+relative to the initial one, ``q' = q (0, w) / 2``. Both equations are quadratic in the state, so
+the Taylor coefficients of the solution follow from Cauchy products,
+
+.. math:: z_{n+1} = \\frac{1}{n + 1} \\Big( M \\sum_{m=0}^{n} w_{n-m} \\otimes z_m + L z_n \\Big),
+
+a few batched array operations per order for the whole batch of samples (sparse and free of
+BLAS calls, see :class:`_SparseRows`). Each step sums the series until two consecutive terms
+fall below :data:`_TERM_TOLERANCE` (relative), which makes the truncation error negligible
+against rounding; the quaternion is renormalised after every step and at every output, so the
+returned matrices are orthonormal to rounding. Steps have equal lengths of at most
+``_STEP_ANGLE / w_max``, with ``w_max`` a bound on ``|w_B(t)|`` from the conserved energy,
+independently of the output times, which are evaluated from the series of the step they fall
+in. On the paper's case (``|w| = 0.07 rad/s``, 30 s) that is 10 steps of order 12.
+
+The variational equations of the flow are quadratic too, and are integrated by the same kernel
+(:meth:`RigidBody.propagate_with_sensitivity`).
+"""
+
+from __future__ import annotations
+
+from typing import Literal, NamedTuple
+
+import numpy as np
+
+from ..checks import as_finite_array, as_positive_float, as_vector
+from ..errors import InvalidInputError, SolverError
+from ..geometry.so3 import _hat, as_rotation_matrix
+
+__all__ = ["RigidBody"]
+
+#: Step length times the bound on ``|w|``, radians. The Taylor series of the motion converges
+#: within a time of order ``1 / |w|``; a quarter of that keeps the order needed small.
+_STEP_ANGLE = 0.25
+
+#: A Taylor series is truncated after two consecutive terms, scaled by the state's size, below
+#: this. It is below the double-precision unit roundoff, so truncation does not limit accuracy.
+_TERM_TOLERANCE = 1e-17
+
+#: Highest Taylor order tried in a step; reaching it would mean the step was too long (a bug).
+_MAX_ORDER = 60
+
+#: Relative tolerance for the symmetry of a (3, 3) inertia and for its triangle inequalities.
+_INERTIA_TOLERANCE = 1e-12
+
+#: Relative tolerance for angular-velocity offsets lying in the uncertainty ball.
+_OFFSET_TOLERANCE = 1e-9
+
+# Layout of the integrated state of one sample, in the principal frame: body rate w (3),
+# relative quaternion q = (scalar, vector) (4), then for the sensitivity the attitude tangent
+# Jacobian d eta / d xi (3x3, row-major) and the rate Jacobian d w / d xi (3x3, row-major).
+_W = slice(0, 3)
+_Q = slice(3, 7)
+_ETA = 7
+_DW = 16
+_SIZE_PLAIN = 7
+_SIZE_SENSITIVITY = 25
+
+_CYCLIC = ((0, 1, 2), (1, 2, 0), (2, 0, 1))
+
+
+def _levi_civita() -> np.ndarray:
+    eps = np.zeros((3, 3, 3))
+    for i, j, k in _CYCLIC:
+        eps[i, j, k] = 1.0
+        eps[i, k, j] = -1.0
+    return eps
+
+
+class _SparseRows(NamedTuple):
+    """Right-hand side ``z' = C s`` as a gather and segment sums, for a source vector ``s``.
+
+    Each row has at least one entry (a zero weight where the row is empty), so that
+    ``numpy.add.reduceat`` over ``starts`` yields every row. Sparse and BLAS-free on purpose: a
+    dense ``C @ s`` is several times more arithmetic, and a multithreaded BLAS call of that size
+    slows down by orders of magnitude when the cores are busy.
+    """
+
+    columns: np.ndarray  # (nnz,) indices into the source
+    weights: np.ndarray  # (_MAX_ORDER, nnz, 1): the weights divided by the order n + 1
+    starts: np.ndarray  # (d,) first entry of each row
+    uses_state: bool  # whether the source holds z_n after vec(w outer z)
+
+
+def _sparse_rows(M: np.ndarray, L: np.ndarray) -> _SparseRows:
+    C = np.hstack([M, L])
+    columns, weights, starts = [], [], []
+    for row in C:
+        starts.append(len(columns))
+        nonzero = np.flatnonzero(row)
+        if nonzero.size == 0:
+            nonzero = np.array([0])
+        columns.extend(nonzero)
+        weights.extend(row[nonzero])
+    orders = np.arange(1, _MAX_ORDER + 1, dtype=float)
+    return _SparseRows(
+        np.array(columns),
+        (np.array(weights)[None, :] / orders[:, None])[:, :, None],
+        np.array(starts),
+        bool(np.any(L)),
+    )
+
+
+def _quadratic_system(c: np.ndarray, sensitivity: bool) -> _SparseRows:
+    """The system ``z' = M vec(w outer z) + L z``, ``M`` (d, 3 d) and ``L`` (d, d)."""
+    d = _SIZE_SENSITIVITY if sensitivity else _SIZE_PLAIN
+    M = np.zeros((d, 3, d))  # M[row, a, b] multiplies w_a * z_b
+    L = np.zeros((d, d))
+    eps = _levi_civita()
+    for i, j, k in _CYCLIC:
+        M[i, j, k] = c[i]  # Euler: w_i' = c_i w_j w_k
+    # q' = q (0, w) / 2: s' = -v.w / 2, v' = (s w + v x w) / 2.
+    for a in range(3):
+        M[3, a, 4 + a] = -0.5
+        M[4 + a, a, 3] = 0.5
+        for b in range(3):
+            for e in range(3):
+                M[4 + a, e, 4 + b] += 0.5 * eps[a, b, e]
+    if sensitivity:
+        for col in range(3):
+            for a in range(3):
+                # eta' = -w x eta + dw, column by column.
+                L[_ETA + 3 * a + col, _DW + 3 * a + col] = 1.0
+                for b in range(3):
+                    for e in range(3):
+                        M[_ETA + 3 * a + col, b, _ETA + 3 * e + col] -= eps[a, b, e]
+            for i, j, k in _CYCLIC:
+                # dw_i' = c_i (w_j dw_k + dw_j w_k).
+                M[_DW + 3 * i + col, j, _DW + 3 * k + col] += c[i]
+                M[_DW + 3 * i + col, k, _DW + 3 * j + col] += c[i]
+    return _sparse_rows(M.reshape(d, 3 * d), L)
+
+
+def _integrate(
+    z0: np.ndarray,
+    times: np.ndarray,
+    system: _SparseRows,
+    rate_bound: float,
+    scale: np.ndarray,
+) -> np.ndarray:
+    """Taylor-series integration of ``z' = M vec(w outer z) + L z`` to every output time.
+
+    Steps have equal lengths of at most ``_STEP_ANGLE / rate_bound``, independent of the output
+    times: each output time inside a step is evaluated from that step's series.
+
+    Parameters
+    ----------
+    z0 : ndarray, shape (K, d)
+        Initial states, ``z[:, :3]`` the body rates and ``z[:, 3:7]`` a unit quaternion.
+    times : ndarray, shape (T,)
+        Output times, ``times[0] == 0``, increasing, seconds.
+    rate_bound : float
+        Bound on ``|w(t)|`` over the motion, rad/s.
+    scale : ndarray, shape (d,)
+        Size of each state component, for the relative truncation test.
+
+    Returns
+    -------
+    ndarray, shape (K, T, d)
+    """
+    K, d = z0.shape
+    T = times.size
+    out = np.empty((T, d, K))
+    out[0] = z0.T
+    if T == 1:
+        return np.moveaxis(out, 2, 0)
+    t_end = float(times[-1])
+    steps = 1 if rate_bound == 0 else max(1, int(np.ceil(t_end * rate_bound / _STEP_ANGLE)))
+    h = t_end / steps
+    inv_scale = 1.0 / scale
+    # Coefficients last-but-one, samples last: every product below is a long vector operation.
+    Z = np.empty((_MAX_ORDER + 1, d, K))
+    Z[0] = z0.T
+    hint = 0
+    done = 1
+    for step in range(steps):
+        t0 = step * h
+        last = T if step == steps - 1 else int(np.searchsorted(times, t0 + h, side="right"))
+        order = 0
+        small = 0
+        power = 1.0
+        while small < 2:
+            if order == _MAX_ORDER:
+                raise SolverError("Taylor series did not converge; the step is too long.")
+            n = order
+            # Cauchy products sum_m w_{n-m} outer z_m, for the whole batch at once.
+            source = np.einsum("mak,mbk->abk", Z[n::-1, :3], Z[: n + 1]).reshape(3 * d, K)
+            if system.uses_state:
+                source = np.concatenate([source, Z[n]])
+            term = Z[n + 1]
+            np.add.reduceat(source[system.columns] * system.weights[n], system.starts, 0, out=term)
+            order = n + 1
+            power *= h
+            if order >= hint - 1:
+                size = float((np.abs(term).max(axis=1) * inv_scale).max()) * power
+                small = small + 1 if size < _TERM_TOLERANCE else 0
+        hint = order
+        taus = np.append(times[done:last] - t0, h)
+        powers = taus[:, None] ** np.arange(order + 1)
+        values = np.einsum("tp,pdk->tdk", powers, Z[: order + 1])
+        values[:, _Q] /= np.sqrt(np.einsum("tik,tik->tk", values[:, _Q], values[:, _Q]))[:, None]
+        out[done:last] = values[:-1]
+        done = last
+        Z[0] = values[-1]
+    return np.moveaxis(out, 2, 0)
+
+
+def _quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices of unit quaternions ``(scalar, vector)``, shape (..., 4) -> (..., 3, 3)."""
+    s, x, y, z = np.moveaxis(q, -1, 0)
+    R = np.empty((*q.shape[:-1], 3, 3))
+    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    R[..., 0, 1] = 2 * (x * y - s * z)
+    R[..., 1, 0] = 2 * (x * y + s * z)
+    R[..., 0, 2] = 2 * (x * z + s * y)
+    R[..., 2, 0] = 2 * (x * z - s * y)
+    R[..., 1, 2] = 2 * (y * z - s * x)
+    R[..., 2, 1] = 2 * (y * z + s * x)
+    return R
+
+
+def _principal_inertia(inertia: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Validate an inertia; return the matrix, principal moments and axes (a rotation)."""
+    J = as_finite_array(inertia, "inertia")
+    if J.shape == (3,):
+        moments, axes = J.copy(), np.eye(3)
+        matrix = np.diag(moments)
+    elif J.shape == (3, 3):
+        if np.abs(J - J.T).max() > _INERTIA_TOLERANCE * np.abs(J).max():
+            raise InvalidInputError(
+                "Expected `inertia` to be a symmetric matrix, got an asymmetric one."
+            )
+        matrix = 0.5 * (J + J.T)
+        if np.count_nonzero(matrix - np.diag(np.diag(matrix))) == 0:
+            moments, axes = np.diag(matrix).copy(), np.eye(3)
+        else:
+            moments, axes = np.linalg.eigh(matrix)
+            if np.linalg.det(axes) < 0:
+                axes[:, 2] *= -1.0
+    else:
+        raise InvalidInputError(f"Expected `inertia` to have shape (3,) or (3, 3), got {J.shape}.")
+    if np.any(moments <= 0):
+        raise InvalidInputError(
+            f"Expected `inertia` to be positive definite, got principal moments {moments}."
+        )
+    excess = moments - (moments.sum() - moments)  # J_i - (J_j + J_k)
+    if np.any(excess > _INERTIA_TOLERANCE * moments.sum()):
+        raise InvalidInputError(
+            "Expected `inertia` to satisfy the triangle inequalities J_i <= J_j + J_k of a "
+            f"physical body, got principal moments {moments}."
+        )
+    return matrix, moments, axes
+
+
+class RigidBody:
+    """A rigid body in torque-free rotation, with uncertain initial orientation and rate.
+
+    Parameters
+    ----------
+    inertia : array_like, shape (3,) or (3, 3)
+        Principal moments, or the symmetric positive-definite inertia matrix in the body frame,
+        kg m^2. Its principal moments must satisfy ``J_i <= J_j + J_k``.
+    omega : array_like, shape (3,)
+        Nominal angular velocity, rad/s, expressed in ``omega_frame``.
+    omega_frame : {"world", "body"}, optional
+        Frame of ``omega``. With ``"world"``, a sample of initial orientation ``R0`` spins at body
+        rate ``R0^T omega``, so the samples' body rates differ and the set of orientations
+        deforms (the paper's tumbling case); with ``"body"`` every sample shares the body rate
+        and the set moves rigidly.
+    omega_radius : float, optional
+        Radius of the angular-velocity uncertainty ball around ``omega``, rad/s, in the same
+        frame; 0 (the default) for a known rate.
+    """
+
+    def __init__(
+        self,
+        inertia: object,
+        omega: object,
+        omega_frame: Literal["world", "body"] = "world",
+        omega_radius: float = 0.0,
+    ) -> None:
+        self._inertia, self._moments, self._axes = _principal_inertia(inertia)
+        self._diagonal = bool(np.array_equal(self._axes, np.eye(3)))
+        self._omega = as_vector(omega, "omega", 3).copy()
+        if omega_frame not in ("world", "body"):
+            raise InvalidInputError(
+                f"Expected `omega_frame` to be 'world' or 'body', got {omega_frame!r}."
+            )
+        self._omega_frame = omega_frame
+        self._omega_radius = as_positive_float(omega_radius, "omega_radius", allow_zero=True)
+        J1, J2, J3 = self._moments
+        self._c = np.array([(J2 - J3) / J1, (J3 - J1) / J2, (J1 - J2) / J3])
+        self._systems = {flag: _quadratic_system(self._c, flag) for flag in (False, True)}
+        # |w|^2 <= 2 E / J_min and 2 E <= J_max |w0|^2.
+        self._rate_growth = float(np.sqrt(self._moments.max() / self._moments.min()))
+
+    @property
+    def inertia(self) -> np.ndarray:
+        """Inertia matrix in the body frame, kg m^2, shape (3, 3)."""
+        return self._inertia.copy()
+
+    @property
+    def principal_moments(self) -> np.ndarray:
+        """Principal moments of inertia, kg m^2, shape (3,)."""
+        return self._moments.copy()
+
+    @property
+    def principal_axes(self) -> np.ndarray:
+        """Rotation whose columns are the principal axes: ``inertia = A diag(moments) A^T``."""
+        return self._axes.copy()
+
+    @property
+    def omega(self) -> np.ndarray:
+        """Nominal angular velocity, rad/s, in :attr:`omega_frame`, shape (3,)."""
+        return self._omega.copy()
+
+    @property
+    def omega_frame(self) -> str:
+        """Frame of :attr:`omega`, ``"world"`` or ``"body"``."""
+        return self._omega_frame
+
+    @property
+    def omega_radius(self) -> float:
+        """Radius of the angular-velocity uncertainty ball, rad/s."""
+        return self._omega_radius
+
+    def initial_body_rates(self, R0: object, omega_offsets: object = None) -> np.ndarray:
+        """Body rates of initial-orientation samples.
+
+        Parameters
+        ----------
+        R0 : array_like, shape (K, 3, 3), or scipy.spatial.transform.Rotation
+            Initial orientations, world-from-body.
+        omega_offsets : array_like, shape (K, 3), optional
+            Offsets of the angular velocity from :attr:`omega`, rad/s, in :attr:`omega_frame`,
+            each of norm at most :attr:`omega_radius`. None for no offset.
+
+        Returns
+        -------
+        numpy.ndarray, shape (K, 3)
+            ``R0^T (omega + offset)`` for the world frame, ``omega + offset`` for the body frame.
+        """
+        R0 = self._check_orientations(R0)
+        rates = np.broadcast_to(self._omega, (R0.shape[0], 3)).copy()
+        if omega_offsets is not None:
+            offsets = as_finite_array(omega_offsets, "omega_offsets", (R0.shape[0], 3))
+            worst = float(np.linalg.norm(offsets, axis=1).max(initial=0.0))
+            limit = self._omega_radius * (1 + _OFFSET_TOLERANCE) + 1e-300
+            if worst > limit:
+                raise InvalidInputError(
+                    f"Expected `omega_offsets` to have norms <= omega_radius = "
+                    f"{self._omega_radius!r}, got a norm of {worst!r}."
+                )
+            rates += offsets
+        if self._omega_frame == "world":
+            rates = np.einsum("kji,kj->ki", R0, rates)
+        return rates
+
+    def kinetic_energy(self, w_body: object) -> np.ndarray:
+        """Kinetic energy ``w.J w / 2``, J, of body rates of shape (..., 3); shape (...)."""
+        w = as_finite_array(w_body, "w_body", (3,), batched=True)
+        return 0.5 * np.einsum("...i,ij,...j->...", w, self._inertia, w)
+
+    def angular_momentum(self, R: object, w_body: object) -> np.ndarray:
+        """World angular momentum ``R J w``, kg m^2/s, shape (..., 3)."""
+        R = as_finite_array(R, "R", (3, 3), batched=True)
+        w = as_finite_array(w_body, "w_body", (3,), batched=True)
+        return np.einsum("...ij,jk,...k->...i", R, self._inertia, w)
+
+    def propagate(
+        self, R0: object, w0_body: object, times: object
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Orientations and body rates of a batch of samples at the output times.
+
+        Accurate to about 1e-13 in angle and relative rate on the paper's case (see the module
+        docstring for the scheme). When all initial body rates are equal, one motion is
+        integrated and composed with every initial orientation, ``R_k(t) = R_k(0) Phi(t)``.
+
+        Parameters
+        ----------
+        R0 : array_like, shape (K, 3, 3), or scipy.spatial.transform.Rotation
+            Initial orientations, world-from-body.
+        w0_body : array_like, shape (K, 3)
+            Initial body rates, rad/s (see :meth:`initial_body_rates`).
+        times : array_like, shape (T,)
+            Output times, seconds, starting at 0 and strictly increasing.
+
+        Returns
+        -------
+        R : numpy.ndarray, shape (K, T, 3, 3)
+            Orientations, world-from-body.
+        w_body : numpy.ndarray, shape (K, T, 3)
+            Body rates, rad/s.
+        """
+        R0, w0, times = self._check_propagate(R0, w0_body, times)
+        shared = bool(np.all(w0 == w0[0]))
+        states = self._run(w0[:1] if shared else w0, times, sensitivity=False)
+        Phi, w = self._to_body(states)
+        R = self._to_principal(R0)[:, None] @ Phi
+        if shared:
+            w = np.broadcast_to(w, (R0.shape[0], *w.shape[1:])).copy()
+        return R, w
+
+    def propagate_with_sensitivity(
+        self, R0: object, w0_body: object, times: object
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Like :meth:`propagate`, plus the derivative of the flow w.r.t. the initial orientation.
+
+        A sample perturbed to ``R0 exp(hat(xi))`` starts with the body rate
+        ``exp(-hat(xi)) w0`` when :attr:`omega_frame` is ``"world"`` (the world rate is what is
+        known) and with ``w0`` when it is ``"body"``. To first order in ``xi`` it then moves as
+
+        .. math:: R(t; \\xi) = R(t) \\exp(\\widehat{S(t) \\xi}), \\qquad
+                  w(t; \\xi) = w(t) + D(t) \\xi,
+
+        with ``S`` and ``D`` from the variational equations ``S' = -hat(w) S + D``,
+        ``J D' = (hat(J w) - hat(w) J) D``, ``S(0) = I`` and ``D(0) = hat(w0)`` (world) or 0 (body).
+
+        Returns
+        -------
+        R : numpy.ndarray, shape (K, T, 3, 3)
+        w_body : numpy.ndarray, shape (K, T, 3)
+        attitude_jacobian : numpy.ndarray, shape (K, T, 3, 3)
+            ``S(t)``, body-frame tangent of the orientation per unit ``xi``, rad/rad.
+        rate_jacobian : numpy.ndarray, shape (K, T, 3, 3)
+            ``D(t)``, body rate per unit ``xi``, rad/s per rad.
+        """
+        R0, w0, times = self._check_propagate(R0, w0_body, times)
+        # Equal rates give equal variational states in either frame: integrate them once.
+        shared = bool(np.all(w0 == w0[0]))
+        states = self._run(w0[:1] if shared else w0, times, sensitivity=True)
+        if shared:
+            states = np.broadcast_to(states, (R0.shape[0], *states.shape[1:]))
+        Phi, w = self._to_body(states)
+        K, T = states.shape[:2]
+        A = self._axes
+        S = A @ states[:, :, _ETA:_DW].reshape(K, T, 3, 3) @ A.T
+        D = A @ states[:, :, _DW:].reshape(K, T, 3, 3) @ A.T
+        return self._to_principal(R0)[:, None] @ Phi, w, S, D
+
+    # Internals.
+
+    def _check_orientations(self, R0: object) -> np.ndarray:
+        R0 = as_rotation_matrix(R0, "R0")
+        if R0.ndim != 3:
+            raise InvalidInputError(f"Expected `R0` to have shape (K, 3, 3), got {R0.shape}.")
+        return R0
+
+    def _check_propagate(
+        self, R0: object, w0_body: object, times: object
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        R0 = self._check_orientations(R0)
+        w0 = as_finite_array(w0_body, "w0_body", (R0.shape[0], 3))
+        times = as_vector(times, "times")
+        if times.size == 0 or times[0] != 0.0 or np.any(np.diff(times) <= 0):
+            raise InvalidInputError(
+                f"Expected `times` to start at 0 and increase strictly, got {times}."
+            )
+        if R0.shape[0] == 0:
+            raise InvalidInputError("Expected `R0` to hold at least one rotation, got none.")
+        return R0, w0, times
+
+    def _run(self, w0: np.ndarray, times: np.ndarray, sensitivity: bool) -> np.ndarray:
+        """Integrate principal-frame states from body rates ``w0`` (K, 3)."""
+        A = self._axes
+        K = w0.shape[0]
+        d = _SIZE_SENSITIVITY if sensitivity else _SIZE_PLAIN
+        z0 = np.zeros((K, d))
+        wp = w0 @ A  # principal-frame rates A^T w
+        z0[:, _W] = wp
+        z0[:, 3] = 1.0
+        if sensitivity:
+            z0[:, _ETA:_DW] = np.eye(3).ravel()
+            if self._omega_frame == "world":
+                z0[:, _DW:] = _hat(wp).reshape(K, 9)
+        rate_bound = self._rate_growth * float(np.linalg.norm(w0, axis=1).max())
+        scale = np.ones(d)
+        scale[_W] = max(rate_bound, 1e-300)
+        if sensitivity:
+            scale[_ETA:] = np.maximum(1.0, np.abs(z0[:, _ETA:]).max(axis=0))
+        return _integrate(z0, times, self._systems[sensitivity], rate_bound, scale)
+
+    def _to_principal(self, R: np.ndarray) -> np.ndarray:
+        """``R A``: world-from-principal rotations of world-from-body ones (..., 3, 3)."""
+        if self._diagonal:
+            return R
+        return np.einsum("...ij,jk->...ik", R, self._axes)
+
+    def _to_body(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Relative rotations ``Phi_p A^T`` and body rates ``A w_p`` from principal-frame states."""
+        Phi = _quaternion_to_matrix(states[..., _Q])
+        w = states[..., _W]
+        if self._diagonal:
+            return Phi, np.ascontiguousarray(w)
+        A = self._axes
+        # einsum rather than one large BLAS product: see _SparseRows.
+        return np.einsum("...ij,kj->...ik", Phi, A), np.einsum("...j,kj->...k", w, A)

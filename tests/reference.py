@@ -1,0 +1,41 @@
+"""Independent reference computations for the tests: scipy's solve_ivp, nothing of rgocp."""
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+
+def propagate_attitude(inertia, R0, w0_body, times, rtol=1e-12, atol=1e-13):
+    """Torque-free motion of K bodies by one solve_ivp call (DOP853) on the stacked state.
+
+    Parameters: inertia (3,) principal moments, R0 (K, 3, 3), w0_body (K, 3), times (T,).
+    Returns R (K, T, 3, 3) and w (K, T, 3).
+    """
+    J = np.asarray(inertia, dtype=float)
+    K = len(R0)
+
+    def rhs(_, y):
+        R = y[: 9 * K].reshape(K, 3, 3)
+        w = y[9 * K :].reshape(K, 3)
+        W = np.zeros((K, 3, 3))
+        W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+        W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+        dR = R @ W
+        dw = -np.cross(w, w * J) / J
+        return np.concatenate([dR.ravel(), dw.ravel()])
+
+    y0 = np.concatenate([np.asarray(R0, float).ravel(), np.asarray(w0_body, float).ravel()])
+    sol = solve_ivp(rhs, (times[0], times[-1]), y0, method="DOP853", t_eval=times,
+                    rtol=rtol, atol=atol)
+    assert sol.success, sol.message
+    R = sol.y[: 9 * K].T.reshape(len(times), K, 3, 3).transpose(1, 0, 2, 3)
+    w = sol.y[9 * K :].T.reshape(len(times), K, 3).transpose(1, 0, 2)
+    return R, w
+
+
+def random_tangent_ball(n, radius, rng, boundary_fraction=0.5):
+    """Rotation vectors: uniform in the ball of ``radius``, a fraction of them on its boundary."""
+    v = rng.normal(size=(n, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    r = radius * rng.random(n) ** (1 / 3)
+    r[: int(boundary_fraction * n)] = radius
+    return v * r[:, None]

@@ -145,6 +145,15 @@ class LinearDynamics(Dynamics):
         D = np.broadcast_to(D.transpose(0, 2, 1, 3), (M, N + 1, n, N, m)).copy()
         return self._rollout(x0, u, dt), D
 
+    def _step(self, x: np.ndarray, u: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
+        Ad, Bd = self.discretize(dt)
+        count = x.shape[0]
+        return (
+            x @ Ad.T + u @ Bd.T,
+            np.broadcast_to(Ad, (count, *Ad.shape)).copy(),
+            np.broadcast_to(Bd, (count, *Bd.shape)).copy(),
+        )
+
     def _linear_field(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return x @ self._A.T + u @ self._B.T
 

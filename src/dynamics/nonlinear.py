@@ -158,6 +158,42 @@ class Dynamics:
         X, D = self._linearize(x0, u, dt)
         return (X, D) if batched else (X[0], D[0])
 
+    def step(self, x: object, u: object, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One interval of the discrete map and its Jacobians, for a batch.
+
+        Parameters
+        ----------
+        x : array_like, shape (B, n)
+            States at the start of the interval.
+        u : array_like, shape (B, m)
+            Controls held over it.
+        dt : float
+            Interval, s.
+
+        Returns
+        -------
+        x_next : numpy.ndarray, shape (B, n)
+        A : numpy.ndarray, shape (B, n, n)
+            ``d x_next / d x``.
+        B : numpy.ndarray, shape (B, n, m)
+            ``d x_next / d u``.
+        """
+        x = as_finite_array(x, "x", (None, self._n))
+        u = as_finite_array(u, "u", (x.shape[0], self._m))
+        dt = as_positive_float(dt, "dt")
+        return self._step(x, u, dt)
+
+    def _step(self, x: np.ndarray, u: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
+        n, m = self._n, self._m
+        h = dt / self._substeps
+        A = np.broadcast_to(np.eye(n), (x.shape[0], n, n)).copy()
+        B = np.zeros((x.shape[0], n, m))
+        for _ in range(self._substeps):
+            x, Sx, Su = self._rk4_step_with_derivative(x, u, h)
+            A = Sx @ A
+            B = Sx @ B + Su
+        return x, A, B
+
     # Checks and evaluation of the user's functions.
 
     def _check_rollout(

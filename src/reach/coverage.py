@@ -180,6 +180,8 @@ def temporal_coverage(
             f"{2 * gap[worst]:.6g} m apart, more than speed * dt = {2 * semi_major:.6g} m: the "
             "speed bound `speed` does not hold for these samples."
         )
+    # Gaps accepted within rounding must still be covered: never a semi-major below a half gap.
+    semi_major = max(semi_major, float(gap[worst]))
     return TemporalCoverage(
         centers=x[:, :-1] + half,
         half_chords=half,

@@ -10,11 +10,13 @@ Padding ``eps_k`` such that every state the set reaches at step ``k`` lies in
 - **Linear dynamics, exact.** ``x(t_k) = x_nom(t_k) + R G_k s``. Every facet of the hull of unit
   vectors with covering angle ``theta < pi/2`` is at distance at least ``cos(theta)`` from the
   origin (its circumscribed cap, centred at a Voronoi vertex, has angular radius at most
-  ``theta``), so ``B(0, 1) subset H(S) / cos(theta)``. Writing ``s = s' / cos(theta)`` with
-  ``s' in H(S)``, ``|s'| <= 1``:
+  ``theta``), so ``B(0, cos(theta)) subset H(S)``. For ``|s| <= 1`` the point ``s cos(theta)``
+  lies in ``H(S)`` at distance ``|s| (1 - cos(theta))`` from ``s``, and ``s -> R G_k s`` is
+  ``R ||G_k||_2``-Lipschitz:
 
-  .. math:: R G_k s = R G_k s' + R G_k s' (1/\cos\theta - 1), \qquad
-            \epsilon_k = R \|G_k\|_2 (1/\cos\theta - 1).
+  .. math:: \epsilon_k = R \|G_k\|_2 (1 - \cos\theta)
+
+  (:func:`hull_gap`; the DESIGN's ``1/cos(theta) - 1`` is larger by ``1/cos(theta)``).
 
 - **Nonlinear dynamics (Lew et al.), first order.** If the map from the offset to ``x(t_k)`` is
   ``L_k``-Lipschitz and the points ``{0} U {s_j}`` cover the unit ball within ``delta``, every
@@ -36,7 +38,7 @@ from ..dynamics import Dynamics, LinearDynamics
 from ..errors import InvalidInputError
 from ..geometry.covers import covering_angle as exact_covering_angle
 
-__all__ = ["Rollouts", "ball_covering_radius", "rollouts"]
+__all__ = ["Rollouts", "ball_covering_radius", "hull_gap", "rollouts"]
 
 
 @dataclass(frozen=True)
@@ -66,17 +68,27 @@ class Rollouts:
     certified: bool
 
 
+def hull_gap(covering_angle: float) -> float:
+    """Largest distance from a point of the unit ball to the hull of directions, ``1 - cos(theta)``.
+
+    The hull of unit vectors with covering angle ``theta < pi/2`` contains the ball of radius
+    ``cos(theta)`` (see the module docstring).
+    """
+    return float(1.0 - np.cos(covering_angle))
+
+
 def ball_covering_radius(covering_angle: float) -> float:
     """Covering radius of the unit ball by the origin and unit vectors of covering angle theta.
 
     A point at radius ``r`` is within ``r`` of the origin and within
     ``sqrt(r^2 + 1 - 2 r cos(theta))`` of a unit vector, so the squared radius is
     ``max_r min(r^2, r^2 + 1 - 2 r cos(theta))``: ``r^2`` up to ``r* = 1 / (2 cos theta)``, then a
-    convex function largest at ``r = 1``. Hence ``max(min(r*, 1)^2, 2 - 2 cos(theta))``.
+    convex function largest at ``r = 1``. Hence ``max(min(r*, 1)^2, 2 - 2 cos(theta))``, and never
+    more than 1, the distance from any point of the ball to the origin.
     """
     cos = np.cos(covering_angle)
     switch = min(1.0 / (2.0 * cos), 1.0)
-    return float(np.sqrt(max(switch**2, 2.0 - 2.0 * cos)))
+    return float(min(np.sqrt(max(switch**2, 2.0 - 2.0 * cos)), 1.0))
 
 
 def rollouts(
@@ -124,7 +136,7 @@ def rollouts(
     u = as_finite_array(u_nominal, "u_nominal", (None, m))
     radius = as_positive_float(radius, "radius", allow_zero=True)
     s = as_finite_array(directions, "directions", (None, m))
-    if not np.allclose(np.linalg.norm(s, axis=1), 1.0, atol=1e-9):
+    if not np.allclose(np.linalg.norm(s, axis=1), 1.0, rtol=0.0, atol=1e-9):
         raise InvalidInputError("Expected `directions` to be unit vectors.")
     dt = as_positive_float(dt, "dt")
     if covering_angle is None:
@@ -146,7 +158,7 @@ def rollouts(
     N = len(u)
     if isinstance(dynamics, LinearDynamics):
         G = dynamics.input_to_state(N, dt)
-        pad = radius * np.linalg.norm(G, ord=2, axis=(1, 2)) * (1.0 / np.cos(theta) - 1.0)
+        pad = radius * np.linalg.norm(G, ord=2, axis=(1, 2)) * hull_gap(theta)
         certified = True
     else:
         times = dt * np.arange(N + 1)

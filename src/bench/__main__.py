@@ -1,0 +1,68 @@
+"""Benchmarks from the command line: ``python -m rgocp.bench reach [--repeat K] [--samples ...]``.
+
+Each subcommand prints a markdown table. BLAS is limited to one thread so that timings do not
+depend on the machine's core count: through threadpoolctl when it is installed, otherwise by
+the ``*_NUM_THREADS`` variables, which BLAS reads only when numpy is first imported.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+#: Whether the thread variables were set before numpy (hence BLAS) loaded, so that they hold.
+_THREADS_PINNED = "numpy" not in sys.modules
+if _THREADS_PINNED:
+    for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[_name] = "1"
+
+import argparse  # noqa: E402  (stdlib; numpy must not load before the variables are set)
+from collections.abc import Sequence  # noqa: E402
+
+
+def _counts(text: str) -> list[int]:
+    try:
+        counts = [int(item) for item in text.split(",") if item.strip()]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers, got {text!r}"
+        ) from exc
+    if not counts or min(counts) < 4:
+        raise argparse.ArgumentTypeError(f"expected sample counts >= 4, got {text!r}")
+    return counts
+
+
+def _reach(args: argparse.Namespace) -> int:
+    from .reach import format_table, run
+
+    rows, note = run(repeat=args.repeat, samples=args.samples)
+    if note is None:
+        note = (
+            "BLAS limited to 1 thread by OPENBLAS_NUM_THREADS"
+            if _THREADS_PINNED
+            else "BLAS threads not limited: numpy was loaded first and threadpoolctl is missing"
+        )
+    print(f"Target tube of the paper's tumbling target ({note}).\n")
+    print(format_table(rows))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark named by the first argument; returns the exit status."""
+    parser = argparse.ArgumentParser(prog="python -m rgocp.bench", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+    reach = commands.add_parser("reach", help="target tube against a solve_ivp baseline")
+    reach.add_argument("--repeat", type=int, default=5, help="timed runs after one warm-up")
+    reach.add_argument(
+        "--samples",
+        type=_counts,
+        default=[30, 300, 3000],
+        help="comma-separated sample counts of the tube (default 30,300,3000)",
+    )
+    reach.set_defaults(handler=_reach)
+    args = parser.parse_args(argv)
+    return args.handler(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -54,6 +54,9 @@ class Rollouts:
     pad : ndarray, shape (N+1,)
         ``eps_k``: every reachable state at step k is within this distance of the hull of the
         samples (state units).
+    component_pad : ndarray, shape (N+1, n)
+        The same bound for each state component alone (never larger than ``pad``): limits on one
+        component need only its own.
     covering_angle : float
         Covering angle of the directions, rad.
     certified : bool
@@ -64,6 +67,7 @@ class Rollouts:
     states: np.ndarray
     nominal: np.ndarray
     pad: np.ndarray
+    component_pad: np.ndarray
     covering_angle: float
     certified: bool
 
@@ -159,6 +163,8 @@ def rollouts(
     if isinstance(dynamics, LinearDynamics):
         G = dynamics.input_to_state(N, dt)
         pad = radius * np.linalg.norm(G, ord=2, axis=(1, 2)) * hull_gap(theta)
+        # Component c moves by G_k[c] . s, Lipschitz with constant |G_k[c]|.
+        component_pad = radius * np.linalg.norm(G, axis=2) * hull_gap(theta)
         certified = True
     else:
         times = dt * np.arange(N + 1)
@@ -166,6 +172,7 @@ def rollouts(
             lx = as_positive_float(lipschitz[0], "lipschitz[0]", allow_zero=True)
             lu = as_positive_float(lipschitz[1], "lipschitz[1]")
             gain = lu * (times if lx == 0 else np.expm1(lx * times) / lx)
+            component_gain = np.broadcast_to(gain[:, None], (N + 1, dynamics.n_state))
             certified = True
         else:
             _, D = dynamics.linearize_rollout(
@@ -174,8 +181,16 @@ def rollouts(
             # Sensitivity of x_k to one offset held over the horizon: sum over the intervals.
             offset_gain = D.sum(axis=3)  # (M+1, N+1, n, m)
             gain = np.linalg.norm(offset_gain, ord=2, axis=(2, 3)).max(axis=0)
+            component_gain = np.linalg.norm(offset_gain, axis=3).max(axis=0)
             certified = False
-        pad = gain * radius * ball_covering_radius(theta)
+        delta = radius * ball_covering_radius(theta)
+        pad = gain * delta
+        component_pad = component_gain * delta
     return Rollouts(
-        states=states, nominal=nominal, pad=pad, covering_angle=theta, certified=certified
+        states=states,
+        nominal=nominal,
+        pad=pad,
+        component_pad=np.array(component_pad),
+        covering_angle=theta,
+        certified=certified,
     )

@@ -1,0 +1,235 @@
+"""The RG-OCP problem statement (paper definition FiniteRG-OCP).
+
+Find a nominal control ``u*`` and a radius ``R_delta`` such that every control of
+``U = {u* + R_delta s : |s| <= 1}`` is admissible, every trajectory of the set respects the state,
+velocity and obstacle limits (between samples too, through the RTC), the target polytope at
+``T_f = N dt`` lies in the set reached, and the nominal trajectory ends within ``delta_nom`` of
+the target's nominal endpoint, at least cost
+``sum_i (w_u u_i.u_i + w_R R_delta^2) / 2``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from ..checks import as_finite_array, as_positive_float, as_positive_int
+from ..dynamics import DoubleIntegrator, Dynamics
+from ..errors import InvalidInputError
+
+__all__ = ["CONTROL_SETS", "RGOCP", "Halfspace"]
+
+#: Shapes of the admissible control set: per-component box or Euclidean ball (thrust magnitude).
+CONTROL_SETS = ("box", "ball")
+
+
+@dataclass(frozen=True)
+class Halfspace:
+    """The free side ``p.x + h <= 0`` of an obstacle face, in position space (paper C_j).
+
+    Parameters
+    ----------
+    normal : array_like, shape (d,)
+        Normal ``p``; normalised to unit length here (``h`` scaled alike).
+    offset : float
+        ``h``, m.
+    """
+
+    normal: np.ndarray
+    offset: float
+
+    def __post_init__(self) -> None:
+        p = as_finite_array(self.normal, "normal", (None,))
+        norm = float(np.linalg.norm(p))
+        if norm == 0:
+            raise InvalidInputError("Expected `normal` of a Halfspace to be non-zero, got zeros.")
+        offset = float(as_finite_array(self.offset, "offset", ()))
+        object.__setattr__(self, "normal", p / norm)
+        object.__setattr__(self, "offset", offset / norm)
+
+
+@dataclass(frozen=True)
+class RGOCP:
+    """A reachability-guaranteed optimal control problem.
+
+    Parameters
+    ----------
+    dynamics : Dynamics
+        Controlled system; it must declare ``position_indices`` (and ``velocity_indices`` when
+        ``v_max`` is set).
+    x0 : array_like, shape (n,)
+        Initial state.
+    N : int
+        Number of control intervals.
+    dt : float
+        Control interval, s.
+    u_max : float
+        Control limit: ``|u*_i| + R_delta <= u_max`` per component (``control_set="box"``) or
+        ``|u*|_2 + R_delta <= u_max`` (``"ball"``), control units (N for a force).
+    target_vertices : array_like, shape (V, d)
+        Vertices of the target polytope at ``T_f``, positions, m.
+    nominal_endpoint : array_like, shape (d,)
+        The target's nominal position at ``T_f``, m.
+    delta_nom : float
+        ``|x_nom(T_f) - nominal_endpoint|_inf <= delta_nom``, m.
+    directions : int or array_like, shape (M, m)
+        Number of directions from ``sphere_cover`` (3-D controls), or the unit directions.
+    control_set : {"box", "ball"}
+        Shape of the admissible control set.
+    v_max : float, optional
+        ``|v|_inf <= v_max`` at every sample time for every control of the set, m/s.
+    a_max : float, optional
+        Bound of the acceleration 2-norm between samples, m/s^2, for the RTC speed bound; by
+        default derived from ``u_max`` for a :class:`~rgocp.dynamics.DoubleIntegrator`.
+    state_lower, state_upper : array_like, shape (n,), optional
+        State box for every trajectory of the set at every sample time (``-inf``/``inf`` allowed).
+    obstacles : sequence of Halfspace
+        Free-space halfspaces imposed on the padded RTC of every sampled trajectory.
+    control_weight, radius_weight : float
+        ``w_u`` and ``w_R`` of the cost.
+    lipschitz : (float, float), optional
+        ``(l_x, l_u)`` bounds of ``||df/dx||``, ``||df/du||`` for nonlinear dynamics (certifies the
+        sampling padding; see :func:`~rgocp.reach.rollouts.rollouts`).
+    """
+
+    dynamics: Dynamics
+    x0: np.ndarray
+    N: int
+    dt: float
+    u_max: float
+    target_vertices: np.ndarray
+    nominal_endpoint: np.ndarray
+    delta_nom: float
+    directions: np.ndarray | int = 32
+    control_set: Literal["box", "ball"] = "box"
+    v_max: float | None = None
+    a_max: float | None = None
+    state_lower: np.ndarray | None = None
+    state_upper: np.ndarray | None = None
+    obstacles: tuple[Halfspace, ...] = field(default_factory=tuple)
+    control_weight: float = 1.0
+    radius_weight: float = 1.0
+    lipschitz: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        from ..geometry.covers import sphere_cover
+
+        put = object.__setattr__
+        if not isinstance(self.dynamics, Dynamics):
+            raise InvalidInputError(
+                f"Expected `dynamics` to be a Dynamics, got {type(self.dynamics).__name__}."
+            )
+        n, m = self.dynamics.n_state, self.dynamics.n_control
+        positions = self.dynamics.position_indices
+        if positions is None:
+            raise InvalidInputError(
+                "Expected `dynamics` to declare `position_indices`: the target is a set of "
+                "positions."
+            )
+        put(self, "x0", as_finite_array(self.x0, "x0", (n,)))
+        put(self, "N", as_positive_int(self.N, "N"))
+        put(self, "dt", as_positive_float(self.dt, "dt"))
+        put(self, "u_max", as_positive_float(self.u_max, "u_max"))
+        d = len(positions)
+        vertices = as_finite_array(self.target_vertices, "target_vertices", (None, d))
+        if len(vertices) == 0:
+            raise InvalidInputError("Expected `target_vertices` to hold at least one vertex.")
+        put(self, "target_vertices", vertices)
+        put(
+            self,
+            "nominal_endpoint",
+            as_finite_array(self.nominal_endpoint, "nominal_endpoint", (d,)),
+        )
+        put(self, "delta_nom", as_positive_float(self.delta_nom, "delta_nom", allow_zero=True))
+        if isinstance(self.directions, (int, np.integer)) and not isinstance(self.directions, bool):
+            if m != 3:
+                raise InvalidInputError(
+                    f"Expected `directions` as an array of unit vectors for {m}-D controls; a "
+                    "count is turned into a sphere cover only for 3-D controls."
+                )
+            put(
+                self,
+                "directions",
+                sphere_cover(as_positive_int(self.directions, "directions", 4))[0],
+            )
+        else:
+            s = as_finite_array(self.directions, "directions", (None, m))
+            if len(s) < m + 1 or not np.allclose(np.linalg.norm(s, axis=1), 1.0, atol=1e-9):
+                raise InvalidInputError(
+                    f"Expected `directions` to hold at least {m + 1} unit vectors, got {len(s)} "
+                    "rows (or non-unit ones)."
+                )
+            put(self, "directions", s)
+        if self.control_set not in CONTROL_SETS:
+            raise InvalidInputError(
+                f"Expected `control_set` to be one of {CONTROL_SETS}, got {self.control_set!r}."
+            )
+        if self.v_max is not None:
+            put(self, "v_max", as_positive_float(self.v_max, "v_max"))
+            if self.dynamics.velocity_indices is None:
+                raise InvalidInputError(
+                    "Expected `dynamics` to declare `velocity_indices` for the limit `v_max`."
+                )
+        if self.a_max is not None:
+            put(self, "a_max", as_positive_float(self.a_max, "a_max"))
+        for name in ("state_lower", "state_upper"):
+            value = getattr(self, name)
+            if value is not None:
+                array = np.asarray(value, dtype=float)
+                if array.shape != (n,) or np.any(np.isnan(array)):
+                    raise InvalidInputError(
+                        f"Expected `{name}` to have shape ({n},) without NaN, got {array.shape}."
+                    )
+                put(self, name, array)
+        if self.state_lower is not None and self.state_upper is not None:
+            if np.any(self.state_lower >= self.state_upper):
+                raise InvalidInputError("Expected `state_lower` < `state_upper` componentwise.")
+        obstacles = tuple(self.obstacles)
+        for k, obstacle in enumerate(obstacles):
+            if not isinstance(obstacle, Halfspace) or obstacle.normal.shape != (d,):
+                raise InvalidInputError(
+                    f"Expected `obstacles[{k}]` to be a Halfspace in {d}-D position space, got "
+                    f"{obstacle!r}."
+                )
+        put(self, "obstacles", obstacles)
+        put(self, "control_weight", as_positive_float(self.control_weight, "control_weight"))
+        put(self, "radius_weight", as_positive_float(self.radius_weight, "radius_weight"))
+        if obstacles and self.speed_bound() is None:
+            raise InvalidInputError(
+                "Expected `v_max` and `a_max` (or a DoubleIntegrator, from which `a_max` follows) "
+                "with obstacles: the RTC needs a speed bound between samples."
+            )
+
+    @property
+    def times(self) -> np.ndarray:
+        """Sample times ``k dt``, s, shape (N+1,)."""
+        return self.dt * np.arange(self.N + 1)
+
+    @property
+    def position_indices(self) -> np.ndarray:
+        """Indices of the position states, shape (d,)."""
+        return self.dynamics.position_indices
+
+    def acceleration_bound(self) -> float | None:
+        """``a_max``, or for a double integrator the largest ``|u|_2 / mass`` the set allows."""
+        if self.a_max is not None:
+            return self.a_max
+        if not isinstance(self.dynamics, DoubleIntegrator):
+            return None
+        mass = self.dynamics.mass
+        m = self.dynamics.n_control
+        largest = self.u_max * (np.sqrt(m) if self.control_set == "box" else 1.0)
+        return float(largest / mass)
+
+    def speed_bound(self) -> float | None:
+        """The RTC bound ``L = v_sup + dt a_sup / 2`` (2-norms), m/s, or None without limits.
+
+        ``v_sup = sqrt(d) v_max`` bounds the speed at the samples given the per-component limit.
+        """
+        a_sup = self.acceleration_bound()
+        if self.v_max is None or a_sup is None:
+            return None
+        v_sup = np.sqrt(len(self.position_indices)) * self.v_max
+        return float(v_sup + 0.5 * self.dt * a_sup)

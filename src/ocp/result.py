@@ -1,0 +1,78 @@
+"""The result of an RG-OCP solve."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = ["STATUSES", "RGOCPResult"]
+
+#: Every status a solve can end with; only "solved" is a success.
+STATUSES = (
+    "solved",
+    "infeasible",
+    "inaccurate",
+    "converged_infeasible",
+    "iteration_limit",
+    "solver_failure",
+)
+
+
+@dataclass(frozen=True)
+class RGOCPResult:
+    """What a solve found, and how.
+
+    Attributes
+    ----------
+    status : str
+        One of :data:`STATUSES`.
+    reason : str
+        What happened, in words a user can act on.
+    u_nominal : ndarray, shape (N, m)
+        Nominal controls ``u*``; NaN when no solution was found.
+    x_nominal : ndarray, shape (N+1, n)
+        Nominal trajectory.
+    R_delta : float
+        Radius of the control ball.
+    Lambda : ndarray, shape (V, M)
+        Convex coefficients writing each target vertex as a combination of the rolled-out
+        endpoints (rows sum to 1).
+    directions : ndarray, shape (M, m)
+        The unit directions ``s_j`` of the control cover.
+    rollouts : ndarray, shape (M, N+1, n)
+        Trajectories of ``u* + R_delta s_j``.
+    cost : float
+        ``sum_i (w_u u_i.u_i + w_R R_delta^2) / 2``.
+    method : str
+        "convex" or "scp".
+    backend : str
+        The convex solver used.
+    iterations : int
+        Convex solves performed (1 for the convex method).
+    history : list
+        Per-iteration records of the SCP (empty for the convex method).
+    timings_ms : dict
+        ``build``, ``solve`` and ``total`` wall times, ms.
+    """
+
+    status: str
+    reason: str
+    u_nominal: np.ndarray
+    x_nominal: np.ndarray
+    R_delta: float
+    Lambda: np.ndarray
+    directions: np.ndarray
+    rollouts: np.ndarray
+    cost: float
+    method: str
+    backend: str
+    iterations: int
+    history: list[Any] = field(default_factory=list)
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        """True only for status "solved"."""
+        return self.status == "solved"

@@ -1,1 +1,19 @@
-"""rgocp.reach."""
+"""Sampled reachability: target tubes on SO(3)/SE(3), controlled rollouts, temporal coverage."""
+
+from .attitude_bounds import drift_gains
+from .coverage import TemporalCoverage, speed_bound, temporal_coverage
+from .rollouts import Rollouts, ball_covering_radius, hull_gap, rollouts
+from .target import TargetTube, target_tube
+
+__all__ = [
+    "Rollouts",
+    "TargetTube",
+    "TemporalCoverage",
+    "ball_covering_radius",
+    "drift_gains",
+    "hull_gap",
+    "rollouts",
+    "speed_bound",
+    "target_tube",
+    "temporal_coverage",
+]

@@ -1,0 +1,115 @@
+"""The ``rgocp`` command: ``demo``, ``solve``, ``scenario``.
+
+Every library error becomes one line on stderr and exit status 2; an infeasible or unconverged
+problem is a result (status in the summary and in ``result.json``) with exit status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from time import perf_counter
+
+from . import __version__
+from .errors import RGOCPError
+
+__all__ = ["main"]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args))
+    except RGOCPError as exc:
+        print(f"rgocp: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rgocp",
+        description="Reachability-Guaranteed Optimal Control: plan controls that provably reach "
+        "every configuration of an uncertain tumbling target.",
+    )
+    parser.add_argument("--version", action="version", version=f"rgocp {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    demo = commands.add_parser("demo", help="solve the built-in `paper` scenario")
+    demo.add_argument("--out", default="out", help="folder for result.json (default: out)")
+    demo.set_defaults(run=_demo)
+
+    solve = commands.add_parser("solve", help="solve a scenario (TOML file or built-in name)")
+    solve.add_argument("scenario", help="path of a TOML file, or a built-in name")
+    solve.add_argument("--method", choices=("auto", "convex", "scp"), help="override")
+    solve.add_argument("--solver", help="cvxpy solver name (override)")
+    solve.add_argument("--out", default="out", help="folder for result.json (default: out)")
+    solve.set_defaults(run=_solve)
+
+    scenario = commands.add_parser("scenario", help="print a built-in scenario as TOML")
+    scenario.add_argument("name", help="built-in name, e.g. paper")
+    scenario.set_defaults(run=_print_scenario)
+    return parser
+
+
+def _demo(args: argparse.Namespace) -> int:
+    args.scenario, args.method, args.solver = "paper", None, None
+    return _solve(args)
+
+
+def _solve(args: argparse.Namespace) -> int:
+    from .ocp import solve
+    from .results import result_document, write_result
+    from .scenario import build, load
+
+    scenario = load(args.scenario)
+    if args.method:
+        scenario["solver"]["method"] = args.method
+    if args.solver:
+        scenario["solver"]["backend"] = args.solver
+    start = perf_counter()
+    tube, problem = build(scenario)
+    reach_ms = 1e3 * (perf_counter() - start)
+    result = solve(problem, scenario["solver"]["method"], scenario["solver"]["backend"])
+    document = result_document(scenario, tube, problem, result, reach_ms)
+    path = write_result(Path(args.out) / "result.json", document)
+    _summary(scenario, tube, result, document, path)
+    return 0 if result.success else 1
+
+
+def _summary(scenario, tube, result, document, path) -> None:
+    times = document["timings_ms"]
+    print(f"scenario     {scenario['name']}")
+    print(
+        f"target       {tube.cover_size} samples, ball radius {tube.radius[-1]:.4f} rad "
+        f"(samples {tube.sample_radius[-1]:.4f} + certified pad {tube.pad[-1]:.4f}), "
+        f"{len(document['target']['vertices'])} vertices"
+    )
+    print(f"status       {result.status}: {result.reason}")
+    print(f"method       {result.method} ({result.backend}, {result.iterations} iteration(s))")
+    if result.success:
+        print(f"R_delta      {result.R_delta:.6f} N")
+        print(f"cost         {result.cost:.6f}")
+    print(
+        f"time         reach {times['reach']:.1f} ms, ocp {times['ocp']:.1f} ms, "
+        f"total {times['total']:.1f} ms"
+    )
+    print(f"wrote        {path}")
+
+
+def _print_scenario(args: argparse.Namespace) -> int:
+    from .scenario import BUILTIN, dump_toml, load
+
+    if args.name not in BUILTIN:
+        raise RGOCPError(
+            f"Unknown built-in scenario {args.name!r}; built-in ones: {', '.join(BUILTIN)}."
+        )
+    sys.stdout.write(dump_toml(load(args.name)))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""One entry point for the RG-OCP: pick the method, run it, return an :class:`RGOCPResult`."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from ..dynamics import LinearDynamics
+from ..errors import InvalidInputError
+from .convex import ConvexRGOCP
+from .problem import RGOCP
+from .result import RGOCPResult
+from .scp import SCPRGOCP
+
+__all__ = ["METHODS", "solve"]
+
+#: Methods of :func:`solve`.
+METHODS = ("auto", "convex", "scp")
+
+
+def solve(
+    problem: RGOCP,
+    method: Literal["auto", "convex", "scp"] = "auto",
+    solver: str = "clarabel",
+    **options: Any,
+) -> RGOCPResult:
+    """Solve an RG-OCP.
+
+    Parameters
+    ----------
+    problem : RGOCP
+    method : {"auto", "convex", "scp"}, optional
+        ``"convex"``: the exact convex program (linear dynamics; obstacles with the crude RTC
+        bound). ``"scp"``: sequential convex programming (any dynamics; the tighter RTC bound).
+        ``"auto"``: convex for linear dynamics without obstacles, SCP otherwise.
+    solver : str, optional
+        Any installed cvxpy solver; Clarabel by default.
+    **options
+        For ``"scp"``: :class:`~rgocp.sequential.SCPSettings` fields (e.g. ``max_iter``) or solver
+        settings; for ``"convex"``: solver settings.
+
+    Returns
+    -------
+    RGOCPResult
+        Never raises for an infeasible or unconverged problem: see ``status`` and ``reason``.
+    """
+    if not isinstance(problem, RGOCP):
+        raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {type(problem).__name__}.")
+    if method not in METHODS:
+        raise InvalidInputError(f"Expected `method` to be one of {METHODS}, got {method!r}.")
+    linear = isinstance(problem.dynamics, LinearDynamics)
+    if method == "auto":
+        method = "convex" if linear and not problem.obstacles else "scp"
+    if method == "convex":
+        return ConvexRGOCP(problem, solver, **options).solve()
+    return SCPRGOCP(problem, solver, **options).solve()

@@ -1,0 +1,290 @@
+"""Scenarios: an RG-OCP and its target, as TOML, validated, with the paper's built in.
+
+A scenario has three tables. ``[target]`` describes the tumbling body and its uncertainty,
+``[chaser]`` the controlled system, its limits and its obstacles, ``[solver]`` the method. Every
+key has a default (the paper's experiment), so a file need only say what differs; an unknown key
+is an error that suggests the closest valid name. :func:`resolve` returns the scenario with every
+value explicit, which is what ``result.json`` records.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .checks import as_finite_array, as_positive_float, as_positive_int
+from .dynamics import HCW, DoubleIntegrator, RigidBody
+from .errors import InvalidInputError
+from .geometry import GeodesicBall, so3
+from .ocp import RGOCP, Halfspace
+from .reach import TargetTube, target_tube
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["BUILTIN", "build", "dump_toml", "load", "resolve"]
+
+#: The paper's experiment (section VII) with the values the paper leaves open fixed by rgocp.
+PAPER: dict[str, Any] = {
+    "name": "paper",
+    "target": {
+        "inertia": [29.2, 30.0, 38.4],
+        "omega": [0.0, 0.0698, 0.0],
+        "omega_frame": "world",
+        "omega_radius": 0.0,
+        "orientation": [0.0, 0.0, 0.0],
+        "orientation_radius": 0.17,
+        # The paper used 30; certifying the continuous set with 30 pads the ball by 0.24 rad,
+        # which makes the problem infeasible. 2000 samples pad it by 0.03 rad.
+        "samples": 2000,
+        "grasp_point": [1.0, 0.0, 0.0],
+        "center": [5.5, 0.0, 0.0],
+        "center_radius": 0.0,
+        "enclosure": "prism",
+        "sides": 4,
+        "rings": 2,
+        "ball_center": "karcher",
+    },
+    "chaser": {
+        "model": "double_integrator",
+        "mass": 32.0,
+        "mean_motion": 0.0,
+        "x0": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        "N": 30,
+        "dt": 1.0,
+        "directions": 32,
+        "control_set": "box",
+        "u_max": 0.5,
+        "v_max": 0.25,  # inf for no velocity limit
+        "delta_nom": 0.05,
+        "control_weight": 1.0,
+        "radius_weight": 1.0,
+        "state_lower": [],
+        "state_upper": [],
+        "obstacles": [],
+    },
+    "solver": {"method": "auto", "backend": "clarabel"},
+}
+
+#: The paper's experiment with a floor below the target: the RTC obstacle rows are active.
+PAPER_OBSTACLE: dict[str, Any] = copy.deepcopy(PAPER)
+PAPER_OBSTACLE["name"] = "paper_obstacle"
+PAPER_OBSTACLE["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": -1.4}]
+
+#: Built-in scenarios by name.
+BUILTIN: dict[str, dict[str, Any]] = {"paper": PAPER, "paper_obstacle": PAPER_OBSTACLE}
+
+_CHOICES = {
+    ("target", "omega_frame"): ("world", "body"),
+    ("target", "enclosure"): ("prism", "polytope"),
+    ("target", "ball_center"): ("karcher", "minimax"),
+    ("chaser", "model"): ("double_integrator", "hcw"),
+    ("chaser", "control_set"): ("box", "ball"),
+    ("solver", "method"): ("auto", "convex", "scp"),
+}
+
+
+def load(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
+    """Read a scenario: a built-in name, a TOML file, or a mapping; return it resolved.
+
+    Raises
+    ------
+    InvalidInputError
+        For an unreadable file, invalid TOML, an unknown key (with the closest valid one) or a
+        value of the wrong kind.
+    """
+    if isinstance(source, Mapping):
+        data = dict(source)
+    elif isinstance(source, str) and source in BUILTIN:
+        data = copy.deepcopy(BUILTIN[source])
+    else:
+        path = Path(source)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            known = ", ".join(BUILTIN)
+            raise InvalidInputError(
+                f"Cannot read scenario {str(source)!r} ({exc.strerror}); built-in ones: {known}."
+            ) from exc
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise InvalidInputError(f"Invalid TOML in {str(path)!r}: {exc}.") from exc
+        data.setdefault("name", path.stem)
+    return resolve(data)
+
+
+def resolve(data: Mapping[str, Any]) -> dict[str, Any]:
+    """Fill every default from the paper's scenario and check every key and type."""
+    resolved = copy.deepcopy(PAPER)
+    _check_keys(data, resolved, "")
+    for key, value in data.items():
+        if isinstance(value, Mapping):
+            resolved[key].update(copy.deepcopy(dict(value)))
+        else:
+            resolved[key] = value
+    for (table, key), choices in _CHOICES.items():
+        if resolved[table][key] not in choices:
+            raise InvalidInputError(
+                f"Expected `{table}.{key}` to be one of {', '.join(choices)}, "
+                f"got {resolved[table][key]!r}."
+            )
+    obstacles = resolved["chaser"]["obstacles"]
+    if not isinstance(obstacles, list):
+        raise InvalidInputError("Expected `chaser.obstacles` to be an array of tables.")
+    for k, obstacle in enumerate(obstacles):
+        if not isinstance(obstacle, Mapping):
+            raise InvalidInputError(f"Expected `chaser.obstacles[{k}]` to be a table.")
+        _check_keys(obstacle, {"normal": None, "offset": None}, f"chaser.obstacles[{k}].")
+        if set(obstacle) != {"normal", "offset"}:
+            raise InvalidInputError(
+                f"Expected `chaser.obstacles[{k}]` to have `normal` and `offset`."
+            )
+    if not isinstance(resolved["name"], str):
+        raise InvalidInputError(f"Expected `name` to be a string, got {resolved['name']!r}.")
+    return resolved
+
+
+def _check_keys(data: Mapping[str, Any], valid: Mapping[str, Any], prefix: str) -> None:
+    for key, value in data.items():
+        if key not in valid:
+            close = difflib.get_close_matches(str(key), list(valid), n=1)
+            hint = f"; did you mean `{prefix}{close[0]}`?" if close else ""
+            raise InvalidInputError(f"Unknown scenario key `{prefix}{key}`{hint}")
+        if isinstance(valid[key], dict):
+            if not isinstance(value, Mapping):
+                raise InvalidInputError(f"Expected `{prefix}{key}` to be a table, got {value!r}.")
+            _check_keys(value, valid[key], f"{prefix}{key}.")
+
+
+def build(scenario: Mapping[str, Any]) -> tuple[TargetTube, RGOCP]:
+    """The target tube and the RG-OCP of a resolved scenario."""
+    t, c = scenario["target"], scenario["chaser"]
+    N = as_positive_int(c["N"], "chaser.N")
+    dt = as_positive_float(c["dt"], "chaser.dt")
+    body = RigidBody(
+        _field(t, "target", "inertia"),
+        _field(t, "target", "omega"),
+        omega_frame=t["omega_frame"],
+        omega_radius=as_positive_float(t["omega_radius"], "target.omega_radius", allow_zero=True),
+    )
+    orientation = _orientation(t["orientation"])
+    ball = GeodesicBall(orientation, t["orientation_radius"])
+    tube = target_tube(
+        body,
+        ball,
+        dt * np.arange(N + 1),
+        _field(t, "target", "grasp_point"),
+        center=_field(t, "target", "center"),
+        center_radius=t["center_radius"],
+        samples=t["samples"],
+        enclosure=t["enclosure"],
+        sides=t["sides"],
+        rings=t["rings"],
+        ball_center=t["ball_center"],
+    )
+    if c["model"] == "double_integrator":
+        dynamics = DoubleIntegrator(as_positive_float(c["mass"], "chaser.mass"))
+    else:
+        dynamics = HCW(
+            as_positive_float(c["mean_motion"], "chaser.mean_motion"),
+            as_positive_float(c["mass"], "chaser.mass"),
+        )
+    final = tube.polytopes[-1]
+    problem = RGOCP(
+        dynamics=dynamics,
+        x0=_field(c, "chaser", "x0"),
+        N=N,
+        dt=dt,
+        u_max=c["u_max"],
+        target_vertices=final.vertices,
+        nominal_endpoint=tube.nominal_grasp[-1],
+        delta_nom=c["delta_nom"],
+        directions=c["directions"],
+        control_set=c["control_set"],
+        v_max=None if c["v_max"] == float("inf") else c["v_max"],
+        state_lower=_optional_state(c, "state_lower", dynamics.n_state),
+        state_upper=_optional_state(c, "state_upper", dynamics.n_state),
+        obstacles=tuple(
+            Halfspace(
+                _field(o, f"chaser.obstacles[{k}]", "normal"),
+                as_finite_array(o["offset"], f"chaser.obstacles[{k}].offset", ()),
+            )
+            for k, o in enumerate(c["obstacles"])
+        ),
+        control_weight=c["control_weight"],
+        radius_weight=c["radius_weight"],
+    )
+    return tube, problem
+
+
+def _field(table: Mapping[str, Any], prefix: str, key: str) -> np.ndarray:
+    return as_finite_array(table[key], f"{prefix}.{key}")
+
+
+def _orientation(value: object) -> np.ndarray:
+    """A rotation vector (3,) in radians, or a rotation matrix (3, 3)."""
+    array = as_finite_array(value, "target.orientation")
+    if array.shape == (3,):
+        return so3.exp(array)
+    if array.shape == (3, 3):
+        return so3.as_rotation_matrix(array, "target.orientation")
+    raise InvalidInputError(
+        "Expected `target.orientation` to be a rotation vector (3,) or a matrix (3, 3), got "
+        f"shape {array.shape}."
+    )
+
+
+def _optional_state(chaser: Mapping[str, Any], key: str, n: int) -> np.ndarray | None:
+    value = chaser[key]
+    if value is None or (isinstance(value, list) and not value):
+        return None
+    array = np.asarray(value, dtype=float) if isinstance(value, list) else value
+    if np.shape(array) != (n,):
+        raise InvalidInputError(
+            f"Expected `chaser.{key}` to have {n} entries (or be empty), got {np.shape(array)}."
+        )
+    return array
+
+
+def dump_toml(scenario: Mapping[str, Any]) -> str:
+    """Write a resolved scenario as TOML (the subset scenarios use)."""
+    lines = [f"name = {_toml_value(scenario['name'])}"]
+    for table in ("target", "chaser", "solver"):
+        lines += ["", f"[{table}]"]
+        arrays = []
+        for key, value in scenario[table].items():
+            if isinstance(value, list) and value and isinstance(value[0], Mapping):
+                arrays.append((key, value))
+            else:
+                lines.append(f"{key} = {_toml_value(value)}")
+        for key, items in arrays:
+            for item in items:
+                lines += ["", f"[[{table}.{key}]]"]
+                lines += [f"{k} = {_toml_value(v)}" for k, v in item.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        number = float(value)
+        if np.isinf(number):
+            return "inf" if number > 0 else "-inf"
+        return repr(number)
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise InvalidInputError(f"Cannot write {value!r} as TOML.")

@@ -198,7 +198,7 @@ def build(scenario: Mapping[str, Any]) -> tuple[TargetTube, RGOCP]:
             as_positive_float(c["mean_motion"], "chaser.mean_motion"),
             as_positive_float(c["mass"], "chaser.mass"),
         )
-    final = tube.polytopes[-1]
+    final = tube.polytope(len(tube.times) - 1)
     problem = RGOCP(
         dynamics=dynamics,
         x0=_field(c, "chaser", "x0"),

@@ -24,8 +24,9 @@ def propagate_attitude(inertia, R0, w0_body, times, rtol=1e-12, atol=1e-13):
         return np.concatenate([dR.ravel(), dw.ravel()])
 
     y0 = np.concatenate([np.asarray(R0, float).ravel(), np.asarray(w0_body, float).ravel()])
-    sol = solve_ivp(rhs, (times[0], times[-1]), y0, method="DOP853", t_eval=times,
-                    rtol=rtol, atol=atol)
+    sol = solve_ivp(
+        rhs, (times[0], times[-1]), y0, method="DOP853", t_eval=times, rtol=rtol, atol=atol
+    )
     assert sol.success, sol.message
     R = sol.y[: 9 * K].T.reshape(len(times), K, 3, 3).transpose(1, 0, 2, 3)
     w = sol.y[9 * K :].T.reshape(len(times), K, 3).transpose(1, 0, 2)

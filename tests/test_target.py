@@ -113,13 +113,15 @@ def test_bad_input(kwargs, fragment):
     body = RigidBody(INERTIA, OMEGA)
     args = {"times": TIMES, "grasp_point": GRASP} | kwargs
     with pytest.raises(InvalidInputError) as info:
-        target_tube(body, GeodesicBall(np.eye(3), 0.17), args.pop("times"), args.pop("grasp_point"),
-                    **args)
+        target_tube(
+            body, GeodesicBall(np.eye(3), 0.17), args.pop("times"), args.pop("grasp_point"), **args
+        )
     assert fragment in str(info.value)
 
 
 def test_spread_beyond_the_convexity_radius_is_an_error():
     body = RigidBody(INERTIA, [0.0, 1.0, 0.0])  # fast tumbling over a long time
     with pytest.raises(InvalidInputError, match="convexity radius"):
-        target_tube(body, GeodesicBall(np.eye(3), 0.5), np.arange(0.0, 200.0, 10.0), GRASP,
-                    samples=30)
+        target_tube(
+            body, GeodesicBall(np.eye(3), 0.5), np.arange(0.0, 200.0, 10.0), GRASP, samples=30
+        )

@@ -17,6 +17,7 @@ estimate from nearest neighbours:
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -76,12 +77,19 @@ def sphere_cover(m: int) -> tuple[np.ndarray, float]:
     InvalidInputError
         When ``m`` is not an integer >= 4.
     """
-    m = as_positive_int(m, "m", minimum=4)
+    points, angle = _sphere_cover(as_positive_int(m, "m", minimum=4))
+    return points.copy(), angle
+
+
+@functools.lru_cache(maxsize=64)
+def _sphere_cover(m: int) -> tuple[np.ndarray, float]:
+    # Cached: the Voronoi diagram costs more than everything else a small target tube does.
     i = np.arange(m)
     z = 1.0 - 2.0 * (i + _FIBONACCI_OFFSET) / (m - 1.0 + 2.0 * _FIBONACCI_OFFSET)
     longitude = _GOLDEN_ANGLE * i
     s = np.sqrt(1.0 - z * z)
     points = np.stack([s * np.cos(longitude), s * np.sin(longitude), z], axis=1)
+    points.setflags(write=False)
     return points, _covering_angle(points)
 
 

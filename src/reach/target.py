@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -76,8 +77,8 @@ class TargetTube:
         Radius of the position uncertainty ball, m.
     grasp_point : ndarray, shape (3,)
         The lifted body point, body frame, m.
-    polytopes : tuple of Polytope, length T
-        Conservative convex enclosures of every grasp-point position, world frame, m.
+    enclosure : {"prism", "polytope"}
+        How the lifted cap is enclosed (see :func:`target_tube`), with ``sides`` and ``rings``.
     cover_size : int
         Number of orientation directions in the boundary cover.
     cover_radius : float
@@ -99,7 +100,9 @@ class TargetTube:
     translation: np.ndarray
     translation_radius: float
     grasp_point: np.ndarray
-    polytopes: tuple[Polytope, ...]
+    enclosure: str
+    sides: int
+    rings: int
     cover_size: int
     cover_radius: float
     omega_cover_size: int
@@ -114,6 +117,26 @@ class TargetTube:
     def ball(self, index: int) -> GeodesicBall:
         """The padded enclosing geodesic ball at time index ``index``."""
         return GeodesicBall(self.centers[index], float(self.radius[index]))
+
+    def polytope(self, index: int) -> Polytope:
+        """Conservative convex enclosure of every grasp-point position at time index ``index``.
+
+        World frame, m. Built on demand: the optimisation needs only the last one.
+        """
+        return _lift(
+            self.ball(index),
+            self.grasp_point,
+            self.translation[index],
+            self.translation_radius,
+            self.enclosure,
+            self.sides,
+            self.rings,
+        )
+
+    @cached_property
+    def polytopes(self) -> tuple[Polytope, ...]:
+        """:meth:`polytope` at every time of the grid."""
+        return tuple(self.polytope(i) for i in range(len(self.times)))
 
     @property
     def nominal_grasp(self) -> np.ndarray:
@@ -190,6 +213,8 @@ def target_tube(
     translation = _check_center(center, len(times))
     center_radius = as_positive_float(center_radius, "center_radius", allow_zero=True)
     samples = as_positive_int(samples, "samples", minimum=4)
+    sides = as_positive_int(sides, "sides", minimum=3)
+    rings = as_positive_int(rings, "rings", minimum=1)
     if enclosure not in ("prism", "polytope"):
         raise InvalidInputError(
             f"Expected `enclosure` to be 'prism' or 'polytope', got {enclosure!r}."
@@ -200,8 +225,6 @@ def target_tube(
         )
 
     cover = so3_sphere_cover(orientation, samples)
-    nominal_rate = body.initial_body_rates(orientation.center[None])
-    nominal = body.propagate(orientation.center[None], nominal_rate, times)[0][0]
 
     if body.omega_radius > 0:
         unit, unit_radius = ball_cover(*omega_cover)
@@ -209,11 +232,15 @@ def target_tube(
         omega_radius = body.omega_radius * unit_radius
     else:
         omega_offsets, omega_radius = np.zeros((1, 3)), 0.0
-    # Every pair (orientation sample, rate sample): orientation-major order.
-    R0 = np.repeat(cover.rotations, len(omega_offsets), axis=0)
-    offsets = np.tile(omega_offsets, (samples, 1))
+    # Every pair (orientation sample, rate sample), orientation-major, after the nominal motion
+    # (the ball's centre at the nominal rate): one batch, one integration.
+    R0 = np.concatenate(
+        [orientation.center[None], np.repeat(cover.rotations, len(omega_offsets), 0)]
+    )
+    offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (samples, 1))])
     rates = body.initial_body_rates(R0, offsets)
     R, _ = body.propagate(R0, rates, times)
+    nominal, R = R[0], R[1:]
 
     exact = body.omega_frame == "body" and body.omega_radius == 0
     if exact:
@@ -238,18 +265,6 @@ def target_tube(
             f"t = {times[worst]:g} s, beyond the convexity radius pi/2: shorten `times`, shrink "
             f"`orientation`, or raise `samples` (now {samples}) to reduce the padding."
         )
-    polytopes = tuple(
-        _lift(
-            GeodesicBall(centers[i], float(radius[i])),
-            grasp_point,
-            translation[i],
-            center_radius,
-            enclosure,
-            sides,
-            rings,
-        )
-        for i in range(len(times))
-    )
     return TargetTube(
         times=times,
         samples=R,
@@ -260,7 +275,9 @@ def target_tube(
         translation=translation,
         translation_radius=center_radius,
         grasp_point=grasp_point,
-        polytopes=polytopes,
+        enclosure=enclosure,
+        sides=sides,
+        rings=rings,
         cover_size=samples,
         cover_radius=cover.covering_radius,
         omega_cover_size=len(omega_offsets),
@@ -294,7 +311,8 @@ def _enclose(R: np.ndarray, ball_center: str, times: np.ndarray) -> tuple[np.nda
     per_time = np.swapaxes(R, 0, 1)
     try:
         if ball_center == "karcher":
-            centers = karcher_means(per_time)
+            # Any centre gives a valid ball (its radius is measured from it): 1e-9 rad is plenty.
+            centers = karcher_means(per_time, tol=1e-9)
         else:
             centers = np.stack([enclosing_ball(Rt, center="minimax").center for Rt in per_time])
     except InvalidInputError as exc:

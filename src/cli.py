@@ -49,6 +49,12 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("--out", default="out", help="folder for result.json (default: out)")
     solve.set_defaults(run=_solve)
 
+    verify = commands.add_parser("verify", help="check a result.json by independent simulation")
+    verify.add_argument("result", help="path of a result.json written by demo or solve")
+    verify.add_argument("--samples", type=int, default=10_000, help="target realisations")
+    verify.add_argument("--controls", type=int, default=1000, help="random controls of the set")
+    verify.set_defaults(run=_verify)
+
     scenario = commands.add_parser("scenario", help="print a built-in scenario as TOML")
     scenario.add_argument("name", help="built-in name, e.g. paper")
     scenario.set_defaults(run=_print_scenario)
@@ -77,7 +83,26 @@ def _solve(args: argparse.Namespace) -> int:
     document = result_document(scenario, tube, problem, result, reach_ms)
     path = write_result(Path(args.out) / "result.json", document)
     _summary(scenario, tube, result, document, path)
+    if result.success and args.command == "demo":
+        from .verify import verify_document
+
+        quick = verify_document(document, samples=1000, controls=200, lp_samples=30)
+        failed = [c.name for c in quick.checks if not c.ok]
+        verdict = "yes" if quick.verified else "NO: " + ", ".join(failed)
+        print(
+            f"verified     {verdict} (quick: 1000 target realisations, 200 controls; "
+            f"rgocp verify {path} for the full check)"
+        )
     return 0 if result.success else 1
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from .results import read_result
+    from .verify import verify_document
+
+    report = verify_document(read_result(args.result), samples=args.samples, controls=args.controls)
+    print(report.format())
+    return 0 if report.verified else 1
 
 
 def _summary(scenario, tube, result, document, path) -> None:

@@ -30,7 +30,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["BUILTIN", "build", "dump_toml", "load", "resolve"]
+__all__ = ["BUILTIN", "build", "dump_toml", "load", "resolve", "target_body"]
 
 #: The paper's experiment (section VII) with the values the paper leaves open fixed by rgocp.
 PAPER: dict[str, Any] = {
@@ -170,14 +170,7 @@ def build(scenario: Mapping[str, Any]) -> tuple[TargetTube, RGOCP]:
     t, c = scenario["target"], scenario["chaser"]
     N = as_positive_int(c["N"], "chaser.N")
     dt = as_positive_float(c["dt"], "chaser.dt")
-    body = RigidBody(
-        _field(t, "target", "inertia"),
-        _field(t, "target", "omega"),
-        omega_frame=t["omega_frame"],
-        omega_radius=as_positive_float(t["omega_radius"], "target.omega_radius", allow_zero=True),
-    )
-    orientation = _orientation(t["orientation"])
-    ball = GeodesicBall(orientation, t["orientation_radius"])
+    body, ball = target_body(scenario)
     tube = target_tube(
         body,
         ball,
@@ -224,6 +217,18 @@ def build(scenario: Mapping[str, Any]) -> tuple[TargetTube, RGOCP]:
         radius_weight=c["radius_weight"],
     )
     return tube, problem
+
+
+def target_body(scenario: Mapping[str, Any]) -> tuple[RigidBody, GeodesicBall]:
+    """The target's dynamics and its initial orientation ball."""
+    t = scenario["target"]
+    body = RigidBody(
+        _field(t, "target", "inertia"),
+        _field(t, "target", "omega"),
+        omega_frame=t["omega_frame"],
+        omega_radius=as_positive_float(t["omega_radius"], "target.omega_radius", allow_zero=True),
+    )
+    return body, GeodesicBall(_orientation(t["orientation"]), t["orientation_radius"])
 
 
 def _field(table: Mapping[str, Any], prefix: str, key: str) -> np.ndarray:

@@ -158,6 +158,12 @@ class Dynamics:
         X, D = self._linearize(x0, u, dt)
         return (X, D) if batched else (X[0], D[0])
 
+    def field(self, x: object, u: object) -> np.ndarray:
+        """The vector field ``f(x, u)`` on a batch: x (B, n), u (B, m) -> (B, n)."""
+        x = as_finite_array(x, "x", (None, self._n))
+        u = as_finite_array(u, "u", (x.shape[0], self._m))
+        return self._eval(x, u)
+
     def step(self, x: object, u: object, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One interval of the discrete map and its Jacobians, for a batch.
 

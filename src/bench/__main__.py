@@ -1,4 +1,7 @@
-"""Benchmarks from the command line: ``python -m rgocp.bench reach [--repeat K] [--samples ...]``.
+"""Benchmarks from the command line.
+
+``python -m rgocp.bench reach [--repeat K] [--samples ...]``: the target tube.
+``python -m rgocp.bench ocp [--repeat K]``: the RG-OCP solvers against the IPOPT NLP.
 
 Each subcommand prints a markdown table. BLAS is limited to one thread so that timings do not
 depend on the machine's core count: through threadpoolctl when it is installed, otherwise by
@@ -32,18 +35,43 @@ def _counts(text: str) -> list[int]:
     return counts
 
 
+def _thread_note(note: str | None) -> str:
+    if note is not None:
+        return note
+    if _THREADS_PINNED:
+        return "BLAS limited to 1 thread by OPENBLAS_NUM_THREADS"
+    return "BLAS threads not limited: numpy was loaded first and threadpoolctl is missing"
+
+
 def _reach(args: argparse.Namespace) -> int:
     from .reach import format_table, run
 
     rows, note = run(repeat=args.repeat, samples=args.samples)
-    if note is None:
-        note = (
-            "BLAS limited to 1 thread by OPENBLAS_NUM_THREADS"
-            if _THREADS_PINNED
-            else "BLAS threads not limited: numpy was loaded first and threadpoolctl is missing"
-        )
-    print(f"Target tube of the paper's tumbling target ({note}).\n")
+    print(f"Target tube of the paper's tumbling target ({_thread_note(note)}).\n")
     print(format_table(rows))
+    return 0
+
+
+def _ocp(args: argparse.Namespace) -> int:
+    from importlib.util import find_spec
+
+    from .ocp import format_table, notes, paper_problem, run
+
+    problem, build_ms = paper_problem()
+    rows = run(repeat=args.repeat, problem=problem)
+    pinned = "BLAS limited to 1 thread by threadpoolctl" if find_spec("threadpoolctl") else None
+    print(
+        f"RG-OCP of the paper's experiment ({_thread_note(pinned)}; median, min, max of "
+        f"{args.repeat} runs after a warm-up).\n"
+    )
+    print(
+        f"Problem built once from the scenario 'paper' in {build_ms:.1f} ms (target tube, "
+        "not in the table).\n"
+    )
+    print(format_table(rows))
+    print()
+    for note in notes(rows):
+        print(f"- {note}")
     return 0
 
 
@@ -60,6 +88,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="comma-separated sample counts of the tube (default 30,300,3000)",
     )
     reach.set_defaults(handler=_reach)
+    ocp = commands.add_parser("ocp", help="RG-OCP solvers against an IPOPT NLP baseline")
+    ocp.add_argument("--repeat", type=int, default=5, help="timed runs after one warm-up")
+    ocp.set_defaults(handler=_ocp)
     args = parser.parse_args(argv)
     return args.handler(args)
 

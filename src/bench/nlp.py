@@ -1,0 +1,219 @@
+r"""The paper's baseline: the finite-dimensional RG-OCP as one NLP, in CasADi, solved by IPOPT.
+
+The paper (definition FiniteRG-OCP) keeps every unknown of the sampled problem as a decision
+variable and hands the whole to a nonlinear solver. This module poses it the same way:
+
+- the nominal control ``U`` (N, m), the radius ``R_delta >= 0`` and the convex coefficients
+  ``Lambda`` (V, M), ``Lambda >= 0`` with rows summing to 1;
+- the states of the nominal trajectory (``s_0 = 0``) and of the M sampled rollouts of
+  ``u* + R_delta s_j`` at ``t_1 .. t_N`` (``x(t_0) = x0`` is fixed), tied by the exact discrete
+  dynamics ``x_{k+1} = A_d x_k + B_d (u_k + R_delta s_j)`` as equality constraints (simultaneous,
+  not condensed: every Jacobian stays sparse);
+- the paper's bilinear containment ``Y = Lambda X_delta(T_f)`` on the sampled end positions;
+- ``|u_{k,i}| + R_delta <= u_max``, ``|x_nom(T_f) - y_nom|_inf <= delta_nom`` on the positions;
+- the velocity limit ``|v_j(t_k)|_inf <= v_max`` on every sample (the paper's relaxation,
+  simple bounds on the sample states), or with ``whole_set=True`` rgocp's exact limit for every
+  control of the set, ``|v_nom(t_k)| + R_delta |G_k^T e| <= v_max`` (the dual norm of
+  :func:`~rgocp.ocp.convex.set_limits`).
+
+The cost is ``sum_k (w_u u_k.u_k + w_R R_delta^2) / 2``.
+
+The per-sample velocity limit only constrains the M samples, so it is looser than the whole-set
+limit and its optimum may be slightly cheaper than the convex program's; with ``whole_set=True``
+the NLP and :class:`~rgocp.ocp.convex.ConvexRGOCP` describe the same feasible set (substitute
+``mu = R_delta Lambda``), and IPOPT reaches the same optimum.
+
+CasADi is the optional extra ``nlp`` (``pip install rgocp[nlp]``); it is imported on call.
+"""
+
+from __future__ import annotations
+
+from time import perf_counter
+from typing import Any
+
+import numpy as np
+
+from ..dynamics import LinearDynamics
+from ..errors import InvalidInputError, SolverNotAvailableError
+from ..ocp.problem import RGOCP
+
+__all__ = ["solve_nlp"]
+
+#: IPOPT return statuses mapped onto rgocp's statuses (anything else is a solver failure).
+_STATUS = {
+    "Solve_Succeeded": "solved",
+    "Solved_To_Acceptable_Level": "inaccurate",
+    "Infeasible_Problem_Detected": "infeasible",
+    "Maximum_Iterations_Exceeded": "iteration_limit",
+    "Maximum_CpuTime_Exceeded": "iteration_limit",
+}
+
+#: IPOPT defaults of the baseline: quiet; everything else is IPOPT's own default (MUMPS).
+_IPOPT_DEFAULTS = {"print_level": 0, "sb": "yes"}
+
+
+def solve_nlp(
+    problem: RGOCP,
+    *,
+    whole_set: bool = False,
+    initial_radius: float | None = None,
+    **ipopt_options: Any,
+) -> dict[str, Any]:
+    """Solve the paper's finite-dimensional RG-OCP as one NLP with IPOPT.
+
+    Parameters
+    ----------
+    problem : RGOCP
+        Linear dynamics, ``control_set="box"``, no state box and no obstacles (the paper's
+        problem); ``v_max`` optional.
+    whole_set : bool, optional
+        False: velocity limits on every sample (the paper). True: rgocp's exact limits for every
+        control of the set, so the optimum equals the convex program's.
+    initial_radius : float, optional
+        ``R_delta`` of the initial guess (default ``u_max / 2``); the guess has zero nominal
+        controls, uniform ``Lambda`` and the states of those controls' rollouts. Avoid 0:
+        every sample then ends at the same point, the containment's Jacobian loses rank and
+        IPOPT ends "infeasible" on the paper's problem.
+    **ipopt_options
+        IPOPT options (e.g. ``tol=1e-10``), over the defaults ``print_level=0``.
+
+    Returns
+    -------
+    dict
+        ``status`` (an rgocp status: "solved", "inaccurate", "infeasible", "iteration_limit" or
+        "solver_failure"), ``return_status`` (IPOPT's words), ``cost``, ``R_delta``, ``u``
+        (N, m), ``Lambda`` (V, M), ``x_nominal`` (N+1, n), ``build_s`` (symbolic graph and
+        ``nlpsol``, s), ``solve_s`` (IPOPT, s), ``iterations`` (IPOPT iterations) and
+        ``n_variables``, ``n_constraints``.
+
+    Raises
+    ------
+    SolverNotAvailableError
+        When CasADi is not installed.
+    InvalidInputError
+        For a problem outside the baseline's scope.
+    """
+    try:
+        import casadi as ca
+    except ImportError as exc:
+        raise SolverNotAvailableError(
+            "The IPOPT baseline needs CasADi: install it with `pip install rgocp[nlp]`."
+        ) from exc
+    _check_scope(problem)
+    p = problem
+    start = perf_counter()
+    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+    pos, vel = p.position_indices, p.dynamics.velocity_indices
+    S = np.vstack([np.zeros(m), p.directions])  # (M+1, m): row 0 is the nominal
+    V, M = len(p.target_vertices), len(p.directions)
+    Ad, Bd = p.dynamics.discretize(p.dt)
+
+    U = ca.SX.sym("U", m, N)
+    R = ca.SX.sym("R")
+    Lam = ca.SX.sym("Lambda", V, M)
+    X = [ca.SX.sym(f"X{j}", n, N) for j in range(M + 1)]  # states at t_1 .. t_N
+    x0 = ca.DM(p.x0)
+    ones = ca.DM.ones(1, N)
+    defects = []
+    for j, Xj in enumerate(X):
+        previous = ca.horzcat(x0, Xj[:, : N - 1])
+        controls = U + R * ca.DM(S[j]) @ ones
+        defects.append(ca.vec(Xj - ca.DM(Ad) @ previous - ca.DM(Bd) @ controls))
+    ends = ca.horzcat(*[Xj[pos.tolist(), N - 1] for Xj in X[1:]])  # (d, M)
+    containment = ca.vec(ca.DM(p.target_vertices) - Lam @ ends.T)
+    rows_sum = ca.sum2(Lam) - 1
+    control_upper = ca.vec(U + R)  # |u| + R <= u_max as two one-sided rows
+    control_lower = ca.vec(R - U)
+    endpoint = X[0][pos.tolist(), N - 1] - ca.DM(p.nominal_endpoint)
+    g = [ca.vertcat(*defects), containment, rows_sum, control_upper, control_lower, endpoint]
+    lbg = [np.zeros(N * n * (M + 1) + V * len(pos) + V)]
+    ubg = [lbg[0].copy()]
+    lbg += [np.full(2 * N * m, -np.inf), np.full(len(pos), -p.delta_nom)]
+    ubg += [np.full(2 * N * m, p.u_max), np.full(len(pos), p.delta_nom)]
+
+    # Simple bounds: R >= 0, Lambda >= 0, states free unless the per-sample velocity limit.
+    lbx_X = np.full((M + 1, N, n), -np.inf)
+    ubx_X = np.full((M + 1, N, n), np.inf)
+    if p.v_max is not None and whole_set:
+        # t_0 is fixed at x0 (spread 0): the rows start at t_1.
+        spread = np.linalg.norm(p.dynamics.input_to_state(N, p.dt), axis=2)[1:, vel]  # (N, c)
+        v_nom = X[0][vel.tolist(), :]  # (c, N)
+        margin = R * ca.DM(spread.T)
+        g += [ca.vec(v_nom + margin), ca.vec(margin - v_nom)]
+        lbg += [np.full(2 * spread.size, -np.inf)]
+        ubg += [np.full(2 * spread.size, p.v_max)]
+    elif p.v_max is not None:
+        lbx_X[1:, :, vel] = -p.v_max
+        ubx_X[1:, :, vel] = p.v_max
+    w = ca.vertcat(ca.vec(U), R, ca.vec(Lam), *[ca.vec(Xj) for Xj in X])
+    cost = 0.5 * p.control_weight * ca.sumsqr(U) + 0.5 * p.radius_weight * N * R**2
+    lbx = np.concatenate([np.full(m * N, -np.inf), [0.0], np.zeros(V * M), _flat(lbx_X)])
+    ubx = np.concatenate([np.full(m * N, np.inf), [np.inf], np.full(V * M, np.inf), _flat(ubx_X)])
+    options = {**_IPOPT_DEFAULTS, **ipopt_options}
+    solver = ca.nlpsol(
+        "rgocp_nlp",
+        "ipopt",
+        {"x": w, "f": cost, "g": ca.vertcat(*g)},
+        {"ipopt": options, "print_time": False},
+    )
+    build = perf_counter() - start
+
+    radius = 0.5 * p.u_max if initial_radius is None else float(initial_radius)
+    guess_X = p.dynamics.rollout(
+        np.broadcast_to(p.x0, (M + 1, n)),
+        np.broadcast_to(radius * S[:, None, :], (M + 1, N, m)),
+        p.dt,
+    )[:, 1:]
+    guess = np.concatenate([np.zeros(m * N), [radius], np.full(V * M, 1.0 / M), _flat(guess_X)])
+    start = perf_counter()
+    solution = solver(
+        x0=guess,
+        lbx=lbx,
+        ubx=ubx,
+        lbg=np.concatenate(lbg),
+        ubg=np.concatenate(ubg),
+    )
+    elapsed = perf_counter() - start
+    stats = solver.stats()
+    values = np.asarray(solution["x"]).ravel()
+    u = values[: m * N].reshape(N, m)  # column-major vec of (m, N): u_k contiguous
+    Lambda = values[m * N + 1 : m * N + 1 + V * M].reshape(M, V).T
+    x_nom = values[m * N + 1 + V * M :][: n * N].reshape(N, n)
+    return_status = str(stats.get("return_status", "unknown"))
+    return {
+        "status": _STATUS.get(return_status, "solver_failure"),
+        "return_status": return_status,
+        "cost": float(solution["f"]),
+        "R_delta": float(values[m * N]),
+        "u": u,
+        "Lambda": Lambda,
+        "x_nominal": np.vstack([p.x0, x_nom]),
+        "build_s": build,
+        "solve_s": elapsed,
+        "iterations": int(stats.get("iter_count", -1)),
+        "n_variables": int(w.numel()),
+        "n_constraints": int(sum(part.size for part in lbg)),
+    }
+
+
+def _flat(states: np.ndarray) -> np.ndarray:
+    """(J, N, n) states in the order of the NLP vector: sample-major, then column-major (n, N)."""
+    return np.ascontiguousarray(states).reshape(-1)
+
+
+def _check_scope(problem: object) -> None:
+    if not isinstance(problem, RGOCP):
+        raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
+    unsupported = []
+    if not isinstance(problem.dynamics, LinearDynamics):
+        unsupported.append(f"{type(problem.dynamics).__name__} dynamics (linear only)")
+    if problem.control_set != "box":
+        unsupported.append(f"control_set={problem.control_set!r} (box only)")
+    if problem.obstacles:
+        unsupported.append("obstacles")
+    if problem.state_lower is not None or problem.state_upper is not None:
+        unsupported.append("state limits")
+    if unsupported:
+        raise InvalidInputError(
+            "Expected the paper's problem for the NLP baseline, got " + ", ".join(unsupported) + "."
+        )

@@ -109,14 +109,7 @@ class ConvexRGOCP:
         constraints = [x[0] == self.x0, *dynamics_constraints(x, u, A, B, c)]
         constraints += set_limits(p, x, u, R, G, self.endpoint)
         constraints += lifted_containment(p, x, R, mu, G, self.vertices)
-        if p.obstacles:
-            half_a = 0.5 * p.speed_bound() * p.dt
-            mid = 0.5 * (G[:-1] + G[1:])[:, pos, :]  # (N, d, m)
-            for obstacle in p.obstacles:
-                normal = obstacle.normal
-                centre = 0.5 * (x[:-1, pos] + x[1:, pos]) @ normal
-                worst = np.linalg.norm(np.einsum("kdm,d->km", mid, normal), axis=1)
-                constraints.append(centre + R * worst + half_a + obstacle.offset <= 0)
+        constraints += obstacle_rows(p, x, R, G)
         cost = 0.5 * p.control_weight * cp.sum_squares(u) + 0.5 * p.radius_weight * N * cp.square(R)
         self.cvxpy_problem = cp.Problem(cp.Minimize(cost), constraints)
         if not self.cvxpy_problem.is_dpp():
@@ -184,9 +177,9 @@ class ConvexRGOCP:
             R, Lambda = float("nan"), np.full((len(p.target_vertices), len(S)), np.nan)
             rollouts, cost = np.full((len(S), N + 1, n), np.nan), float("nan")
             reason = (
-                "no control set meets every limit and contains the target; see the diagnosis"
+                diagnose(p, self.solver)
                 if status == "infeasible"
-                else f"the solver failed: {message}"
+                else (f"the solver failed: {message}")
             )
         return RGOCPResult(
             status=status,
@@ -247,27 +240,56 @@ def set_limits(
     R: cp.Expression,
     G: np.ndarray,
     endpoint: cp.Expression,
+    slack: dict[str, cp.Expression] | None = None,
 ) -> list[cp.Constraint]:
     """Control, velocity, state and nominal-endpoint limits for every control of the set.
 
     The state component ``c`` of every trajectory of the set at step ``k`` lies within
     ``R |G_k^T e_c|_2`` of the nominal one (the dual norm), so one row per limit suffices.
+    ``slack`` (used by the infeasibility diagnosis) loosens the limits named by its keys,
+    ``"u_max"``, ``"v_max"``, ``"state"`` and ``"delta_nom"``, by the given amounts.
     """
+    slack = slack or {}
+
+    def loose(name: str) -> cp.Expression | float:
+        return slack.get(name, 0.0)
+
     if p.control_set == "box":
-        rows = [cp.abs(u) + R <= p.u_max]
+        rows = [cp.abs(u) + R <= p.u_max + loose("u_max")]
     else:
-        rows = [cp.norm(u, 2, axis=1) + R <= p.u_max]
+        rows = [cp.norm(u, 2, axis=1) + R <= p.u_max + loose("u_max")]
     spread = np.linalg.norm(G, axis=2)  # (N+1, n)
     if p.v_max is not None:
         vel = p.dynamics.velocity_indices
-        rows.append(cp.abs(x[:, vel]) + R * spread[:, vel] <= p.v_max)
+        rows.append(cp.abs(x[:, vel]) + R * spread[:, vel] <= p.v_max + loose("v_max"))
     for bound, sign in ((p.state_upper, 1.0), (p.state_lower, -1.0)):
         if bound is None:
             continue
         finite = np.flatnonzero(np.isfinite(bound))
         if finite.size:
-            rows.append(sign * x[:, finite] + R * spread[:, finite] <= sign * bound[finite])
-    rows.append(cp.abs(x[p.N, p.position_indices] - endpoint) <= p.delta_nom)
+            rows.append(
+                sign * x[:, finite] + R * spread[:, finite] <= sign * bound[finite] + loose("state")
+            )
+    final = x[p.N, p.position_indices]
+    rows.append(cp.abs(final - endpoint) <= p.delta_nom + loose("delta_nom"))
+    return rows
+
+
+def obstacle_rows(
+    p: RGOCP, x: cp.Expression, R: cp.Expression, G: np.ndarray, slack: cp.Expression | float = 0.0
+) -> list[cp.Constraint]:
+    """The crude RTC rows: ``p.c_nom,i + R |g_i^T p| + a + h <= slack`` per obstacle."""
+    if not p.obstacles:
+        return []
+    pos = p.position_indices
+    half_a = 0.5 * p.speed_bound() * p.dt
+    mid = 0.5 * (G[:-1] + G[1:])[:, pos, :]  # (N, d, m)
+    rows = []
+    for obstacle in p.obstacles:
+        normal = obstacle.normal
+        centre = 0.5 * (x[:-1, pos] + x[1:, pos]) @ normal
+        worst = np.linalg.norm(np.einsum("kdm,d->km", mid, normal), axis=1)
+        rows.append(centre + R * worst + half_a + obstacle.offset <= slack)
     return rows
 
 
@@ -304,3 +326,62 @@ def _check_model(
     if c is not None:
         c = as_finite_array(c, "model c", (N, n))
     return A, B, c
+
+
+def diagnose(problem: RGOCP, solver: str = "CLARABEL") -> str:
+    """Say which limits make an infeasible RG-OCP so, and by how much, from a slack solve.
+
+    Every limit group gets a non-negative slack, weighted by the inverse of its size, and the
+    containment stays exact; the smallest loosening that makes the target reachable is reported.
+    """
+    p = problem
+    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+    if isinstance(p.dynamics, LinearDynamics):
+        Ad, Bd = p.dynamics.discretize(p.dt)
+        A, B = np.broadcast_to(Ad, (N, n, n)), np.broadcast_to(Bd, (N, n, m))
+    else:
+        return "no control set meets every limit and contains the target"
+    G = offset_response(A, B)
+    u, x = cp.Variable((N, m)), cp.Variable((N + 1, n))
+    R = cp.Variable(nonneg=True)
+    mu = cp.Variable((len(p.target_vertices), len(p.directions)), nonneg=True)
+    scales = {"u_max": p.u_max, "delta_nom": max(p.delta_nom, 1e-3)}
+    if p.v_max is not None:
+        scales["v_max"] = p.v_max
+    if p.state_lower is not None or p.state_upper is not None:
+        scales["state"] = 1.0
+    if p.obstacles:
+        scales["obstacles"] = 1.0
+    slack = {name: cp.Variable(nonneg=True, name=name) for name in scales}
+    constraints = [x[0] == p.x0, *dynamics_constraints(x, u, A, B, None)]
+    constraints += set_limits(p, x, u, R, G, p.nominal_endpoint, slack)
+    constraints += lifted_containment(p, x, R, mu, G, cp.Constant(p.target_vertices))
+    constraints += obstacle_rows(p, x, R, G, slack.get("obstacles", 0.0))
+    penalty = sum(slack[name] / scale for name, scale in scales.items())
+    diagnosis = cp.Problem(cp.Minimize(penalty + 1e-6 * cp.sum_squares(u)), constraints)
+    try:
+        diagnosis.solve(solver=solver)
+    except cp.error.SolverError:
+        return "no control set meets every limit and contains the target"
+    if diagnosis.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        return "no control set meets every limit and contains the target"
+    units = {"u_max": "N", "v_max": "m/s", "delta_nom": "m", "state": "", "obstacles": "m"}
+    limits = {"u_max": p.u_max, "v_max": p.v_max, "delta_nom": p.delta_nom}
+    needed = []
+    for name, variable in slack.items():
+        amount = float(variable.value)
+        if amount > 1e-7 * max(scales[name], 1.0):
+            if name in limits:
+                needed.append(
+                    f"`{name}` rises by {amount:.4g} {units[name]} (to {limits[name] + amount:.4g})"
+                )
+            elif name == "state":
+                needed.append(f"the state box widens by {amount:.4g}")
+            else:
+                needed.append(f"the obstacles move back by {amount:.4g} m")
+    if not needed:
+        return "no control set meets every limit and contains the target (solver inaccuracy?)"
+    return (
+        "no control set meets every limit and contains the target; it becomes reachable if "
+        + " and ".join(needed)
+    )

@@ -39,6 +39,7 @@ from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from .convex import (
     ConvexRGOCP,
+    diagnose,
     dynamics_constraints,
     lifted_containment,
     offset_response,
@@ -173,6 +174,7 @@ class SCPRGOCP:
             update=None if self.linear else self._refresh,
         )
         self.engine = SCPSolver(self.scp_problem, settings)
+        self._start: RGOCPResult | None = None
         self._build_time = perf_counter() - start
 
     # -- linear dynamics ----------------------------------------------------------------------
@@ -440,6 +442,7 @@ class SCPRGOCP:
             first = ConvexRGOCP(p, solver).solve()
             if not first.success and p.obstacles:  # the crude bound may be too strict
                 first = ConvexRGOCP(dataclasses.replace(p, obstacles=()), solver).solve()
+            self._start = first
         else:
             # Successive linearisation about the nominal: the convex program of the affine model
             # is exact up to second order in the radius, so a few passes land near the optimum.
@@ -475,10 +478,21 @@ class SCPRGOCP:
         """Run the SCP from ``initial`` (default :meth:`initial_guess`)."""
         start = perf_counter()
         if initial is None:
+            self._start = None
             initial = self.initial_guess()
+            if self._start is not None and self._start.status == "infeasible":
+                # Without obstacles already infeasible: obstacles only remove controls.
+                return dataclasses.replace(self._start, method="scp")
         result = self.engine.solve(initial)
         elapsed = perf_counter() - start
         return self._result(result, elapsed)
+
+    def _reason(self, scp: SCPResult, status: str) -> str:
+        if status == "solved":
+            return "converged to a feasible stationary point"
+        if status == "converged_infeasible":
+            return scp.reason + _diagnosis_suffix(self.problem, self.engine.settings.solver)
+        return scp.reason
 
     def _result(self, scp: SCPResult, elapsed: float) -> RGOCPResult:
         p = self.problem
@@ -490,7 +504,7 @@ class SCPRGOCP:
         status = _STATUS[str(scp.status.value if hasattr(scp.status, "value") else scp.status)]
         return RGOCPResult(
             status=status,
-            reason=scp.reason if status != "solved" else "converged to a feasible stationary point",
+            reason=self._reason(scp, status),
             u_nominal=u,
             x_nominal=p.dynamics.rollout(p.x0, u, p.dt),
             R_delta=R,
@@ -508,6 +522,13 @@ class SCPRGOCP:
                 "total": 1e3 * (self._build_time + elapsed),
             },
         )
+
+
+def _diagnosis_suffix(problem: RGOCP, solver: str) -> str:
+    """The convex diagnosis of which limit blocks the target, for linear dynamics."""
+    if not isinstance(problem.dynamics, LinearDynamics):
+        return ""
+    return "; convex diagnosis: " + diagnose(problem, solver)
 
 
 def _control_limits(p: RGOCP, u: cp.Variable, R: cp.Variable) -> list[cp.Constraint]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import re
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -166,7 +167,30 @@ def _check_keys(data: Mapping[str, Any], valid: Mapping[str, Any], prefix: str) 
 
 
 def build(scenario: Mapping[str, Any]) -> tuple[TargetTube, RGOCP]:
-    """The target tube and the RG-OCP of a resolved scenario."""
+    """The target tube and the RG-OCP of a resolved scenario.
+
+    Errors name the scenario key (``chaser.x0``), not the library argument (``x0``).
+    """
+    try:
+        return _build(scenario)
+    except InvalidInputError as exc:
+        raise InvalidInputError(_scenario_names(str(exc), scenario)) from exc
+
+
+def _scenario_names(message: str, scenario: Mapping[str, Any]) -> str:
+    """Rewrite backquoted argument names that are scenario keys as ``table.key``."""
+
+    def rename(match: re.Match[str]) -> str:
+        name = match.group(1)
+        for table in ("chaser", "target", "solver"):
+            if name in scenario[table]:
+                return f"`{table}.{name}`"
+        return match.group(0)
+
+    return re.sub(r"`([A-Za-z_][A-Za-z_0-9]*)`", rename, message)
+
+
+def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube, RGOCP]:
     t, c = scenario["target"], scenario["chaser"]
     N = as_positive_int(c["N"], "chaser.N")
     dt = as_positive_float(c["dt"], "chaser.dt")

@@ -30,8 +30,7 @@ from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..sequential import check_solver
 from .problem import RGOCP
-from .result import RGOCPResult
-from .rows import normalise_rows as _normalise_rows
+from .result import RGOCPResult, normalise_rows
 
 __all__ = [
     "ConvexRGOCP",
@@ -163,7 +162,7 @@ class ConvexRGOCP:
             u = np.asarray(self.u.value)
             x = np.asarray(self.x.value)
             R = max(float(self.radius.value), 0.0)
-            Lambda = _normalise_rows(np.asarray(self.mu.value))
+            Lambda = normalise_rows(np.asarray(self.mu.value))
             rollouts = x[None] + R * np.einsum("kam,jm->jka", self._G, S)
             cost = float(self.cvxpy_problem.value)
             reason = (

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["STATUSES", "RGOCPResult"]
+__all__ = ["STATUSES", "RGOCPResult", "normalise_rows"]
 
 #: Every status a solve can end with; only "solved" is a success.
 STATUSES = (
@@ -76,3 +76,10 @@ class RGOCPResult:
     def success(self) -> bool:
         """True only for status "solved"."""
         return self.status == "solved"
+
+
+def normalise_rows(coefficients: np.ndarray) -> np.ndarray:
+    """Rows scaled to sum 1 (``Lambda`` from ``mu`` or from a solver's rounding); uniform if 0."""
+    c = np.clip(coefficients, 0.0, None)
+    sums = c.sum(axis=1, keepdims=True)
+    return np.where(sums > 0, c / np.where(sums > 0, sums, 1.0), 1.0 / c.shape[1])

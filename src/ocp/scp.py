@@ -46,8 +46,7 @@ from .convex import (
     set_limits,
 )
 from .problem import RGOCP
-from .result import RGOCPResult
-from .rows import normalise_rows as _normalise_rows
+from .result import RGOCPResult, normalise_rows
 
 __all__ = ["SCPRGOCP"]
 
@@ -508,7 +507,7 @@ class SCPRGOCP:
             u_nominal=u,
             x_nominal=p.dynamics.rollout(p.x0, u, p.dt),
             R_delta=R,
-            Lambda=_normalise_rows(lam),
+            Lambda=normalise_rows(lam),
             directions=S,
             rollouts=X,
             cost=scp.cost,

@@ -29,14 +29,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors as one ``rgocp: error:`` line, like the library's errors."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"rgocp: error: {message} (see rgocp --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="rgocp",
         description="Reachability-Guaranteed Optimal Control: plan controls that provably reach "
         "every configuration of an uncertain tumbling target.",
     )
     parser.add_argument("--version", action="version", version=f"rgocp {__version__}")
-    commands = parser.add_subparsers(dest="command", required=True)
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     demo = commands.add_parser("demo", help="solve the built-in `paper` scenario")
     demo.add_argument("--out", default="out", help="folder for result.json (default: out)")

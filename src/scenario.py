@@ -115,6 +115,10 @@ def load(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
             raise InvalidInputError(
                 f"Cannot read scenario {str(source)!r} ({exc.strerror}); built-in ones: {known}."
             ) from exc
+        except UnicodeDecodeError as exc:
+            raise InvalidInputError(
+                f"Expected scenario {str(source)!r} to be UTF-8 TOML text, got bytes that are not."
+            ) from exc
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -164,6 +168,8 @@ def _check_keys(data: Mapping[str, Any], valid: Mapping[str, Any], prefix: str) 
             if not isinstance(value, Mapping):
                 raise InvalidInputError(f"Expected `{prefix}{key}` to be a table, got {value!r}.")
             _check_keys(value, valid[key], f"{prefix}{key}.")
+        elif isinstance(value, Mapping):
+            raise InvalidInputError(f"Expected `{prefix}{key}` to be a value, got a table.")
 
 
 def build(scenario: Mapping[str, Any]) -> tuple[TargetTube, RGOCP]:
@@ -276,7 +282,10 @@ def _optional_state(chaser: Mapping[str, Any], key: str, n: int) -> np.ndarray |
     value = chaser[key]
     if value is None or (isinstance(value, list) and not value):
         return None
-    array = np.asarray(value, dtype=float) if isinstance(value, list) else value
+    try:
+        array = np.asarray(value, dtype=float)  # +-inf allowed: an open side of the box
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"Expected `chaser.{key}` to be numbers, got {value!r}.") from exc
     if np.shape(array) != (n,):
         raise InvalidInputError(
             f"Expected `chaser.{key}` to have {n} entries (or be empty), got {np.shape(array)}."

@@ -1,0 +1,326 @@
+"""The ``rgocp`` command: result.json format, scenario round trip, errors and exit statuses.
+
+Most runs go through :func:`rgocp.cli.main` in-process (fast); a few through a real subprocess
+(``python -m rgocp.cli``) to check the exit statuses the shell sees.
+"""
+
+import contextlib
+import io
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from ocp_reference import double_integrator_states
+
+import rgocp.scenario as scenarios
+from rgocp.cli import main
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+TOP_KEYS = {
+    "format",
+    "status",
+    "reason",
+    "scenario",
+    "times",
+    "u_nominal",
+    "x_nominal",
+    "R_delta",
+    "directions",
+    "lambda",
+    "target",
+    "cost",
+    "timings_ms",
+    "solver",
+}
+TARGET_KEYS = {
+    "vertices",
+    "nominal_endpoint",
+    "ball_center",
+    "ball_radius",
+    "sample_radius",
+    "pad",
+    "samples",
+    "cover_radius",
+}
+SHAPES = {
+    "times": (31,),
+    "u_nominal": (30, 3),
+    "x_nominal": (31, 6),
+    "directions": (32, 3),
+    "lambda": (8, 32),
+}
+
+
+def run(argv):
+    """``main(argv)`` with captured streams: (status, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = main(argv)
+    return status, out.getvalue(), err.getvalue()
+
+
+def read(folder):
+    return json.loads((folder / "result.json").read_text(encoding="utf-8"))
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("demo")
+    status, out, err = run(["demo", "--out", str(folder)])
+    return status, out, err, read(folder)
+
+
+# -- demo and result.json ------------------------------------------------------------------------
+
+
+def test_demo_exits_0_and_writes_the_documented_format(demo):
+    status, out, err, doc = demo
+    assert status == 0 and err == ""
+    assert "solved" in out
+    assert set(doc) == TOP_KEYS
+    assert set(doc["target"]) == TARGET_KEYS
+    assert set(doc["timings_ms"]) == {"reach", "ocp", "total"}
+    assert set(doc["solver"]) == {"method", "backend", "iterations"}
+    assert doc["format"] == "rgocp.result/1" and doc["status"] == "solved"
+    for key, shape in SHAPES.items():
+        assert np.shape(doc[key]) == shape, key
+    assert np.shape(doc["target"]["vertices"]) == (8, 3)
+    assert np.shape(doc["target"]["nominal_endpoint"]) == (3,)
+    assert np.shape(doc["target"]["ball_center"]) == (3, 3)
+    for key in ("R_delta", "cost"):
+        assert isinstance(doc[key], float) and np.isfinite(doc[key])
+    assert doc["target"]["samples"] == 2000
+    assert doc["scenario"] == scenarios.load("paper")
+    assert doc["solver"] == {"method": "convex", "backend": "clarabel", "iterations": 1}
+    assert np.allclose(doc["times"], np.arange(31.0))
+    total = doc["timings_ms"]
+    assert total["total"] == pytest.approx(total["reach"] + total["ocp"])
+
+
+def test_demo_result_is_a_valid_solution(demo):
+    # The document alone is enough to check the containment and the limits independently.
+    doc = demo[3]
+    u, R = np.array(doc["u_nominal"]), doc["R_delta"]
+    S, lam = np.array(doc["directions"]), np.array(doc["lambda"])
+    controls = u[None] + R * S[:, None, :]
+    states = double_integrator_states(np.zeros(6), controls, 1.0, 32.0)
+    vertices = np.array(doc["target"]["vertices"])
+    assert np.max(np.abs(lam @ states[:, -1, :3] - vertices)) <= 1e-6
+    assert np.max(np.abs(u) + R) <= 0.5 + 1e-9
+    assert np.max(np.abs(states[:, :, 3:])) <= 0.25 + 1e-7
+    nominal = double_integrator_states(np.zeros(6), u[None], 1.0, 32.0)[0]
+    assert np.max(np.abs(nominal - np.array(doc["x_nominal"]))) <= 1e-9
+    assert doc["cost"] == pytest.approx(0.5 * (np.sum(u**2) + 30 * R**2), rel=1e-7)
+
+
+# -- scenario round trip -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["paper", "paper_obstacle"])
+def test_scenario_prints_toml_that_parses_back(name):
+    status, out, err = run(["scenario", name])
+    assert status == 0 and err == ""
+    parsed = tomllib.loads(out)
+    assert parsed == scenarios.load(name)
+    assert scenarios.resolve(parsed) == scenarios.load(name)
+
+
+def test_solving_the_printed_file_gives_the_same_result(demo, tmp_path):
+    path = tmp_path / "paper.toml"
+    path.write_text(run(["scenario", "paper"])[1], encoding="utf-8")
+    status, _, err = run(["solve", str(path), "--out", str(tmp_path / "out")])
+    assert status == 0 and err == ""
+    doc, ref = read(tmp_path / "out"), demo[3]
+    assert doc["scenario"] == ref["scenario"]
+    assert doc["status"] == ref["status"] == "solved"
+    assert doc["cost"] == pytest.approx(ref["cost"], rel=1e-12)
+    assert np.allclose(doc["u_nominal"], ref["u_nominal"], rtol=0, atol=1e-12)
+    assert np.allclose(doc["target"]["vertices"], ref["target"]["vertices"], rtol=0, atol=1e-12)
+
+
+def test_method_override_is_recorded_and_agrees(demo, tmp_path):
+    status, _, _ = run(["solve", "paper", "--method", "scp", "--out", str(tmp_path)])
+    doc = read(tmp_path)
+    assert status == 0
+    assert doc["solver"]["method"] == "scp" and doc["scenario"]["solver"]["method"] == "scp"
+    assert doc["cost"] == pytest.approx(demo[3]["cost"], rel=1e-6)
+
+
+# -- bad input: exit 2, one line on stderr -------------------------------------------------------
+
+BAD_FILES = [
+    ("toml_syntax", "[chaser\nmass = 3.0", "Invalid TOML"),
+    ("unknown_key", "[chaser]\nmas = 3.0", "did you mean `chaser.mass`"),
+    ("unknown_table", "[chasr]\nmass = 3.0", "did you mean `chaser`"),
+    ("obstacle_key", "[[chaser.obstacles]]\nnormal = [0.0, 0.0, -1.0]\noffest = 1.0",
+     "did you mean `chaser.obstacles[0].offset`"),
+    ("mass_string", '[chaser]\nmass = "abc"', "chaser.mass"),
+    ("mass_negative", "[chaser]\nmass = -1.0", "chaser.mass"),
+    ("rho_half_pi", "[target]\norientation_radius = 1.6", "pi/2"),
+    ("rho_spreads", "[target]\norientation_radius = 1.2", "convexity radius"),
+    ("N_zero", "[chaser]\nN = 0", "chaser.N"),
+    ("N_float", "[chaser]\nN = 2.5", "chaser.N"),
+    ("N_date", "[chaser]\nN = 1979-05-27", "chaser.N"),
+    ("dt_negative", "[chaser]\ndt = -1.0", "chaser.dt"),
+    ("u_max_zero", "[chaser]\nu_max = 0.0", "u_max"),
+    ("u_max_nan", "[chaser]\nu_max = nan", "u_max"),
+    ("u_max_inf", "[chaser]\nu_max = inf", "u_max"),
+    ("v_max_string", '[chaser]\nv_max = "fast"', "v_max"),
+    ("method_choice", '[solver]\nmethod = "fast"', "solver.method"),
+    ("backend_unknown", '[solver]\nbackend = "nosuch"', "installed cvxpy solver"),
+    ("control_set", '[chaser]\ncontrol_set = "sphere"', "chaser.control_set"),
+    ("x0_shape", "[chaser]\nx0 = [0.0, 0.0, 0.0]", "x0"),
+    ("x0_string", '[chaser]\nx0 = "abc"', "chaser.x0"),
+    ("state_lower_shape", "[chaser]\nstate_lower = [1.0, 2.0]", "chaser.state_lower"),
+    ("obstacle_no_offset", "[[chaser.obstacles]]\nnormal = [0.0, 0.0, -1.0]", "`offset`"),
+    ("obstacle_zero_normal", "[[chaser.obstacles]]\nnormal = [0.0, 0.0, 0.0]\noffset = 1.0",
+     "non-zero"),
+    ("obstacle_offset_string", '[[chaser.obstacles]]\nnormal = [0.0, 0.0, -1.0]\noffset = "x"',
+     "chaser.obstacles[0].offset"),
+    ("obstacles_not_array", "[chaser]\nobstacles = 3", "array of tables"),
+    ("name_number", "name = 3", "`name`"),
+    ("target_not_table", "target = 3", "`target` to be a table"),
+    ("inertia_shape", "[target]\ninertia = [1.0, 2.0]", "inertia"),
+    ("inertia_negative", "[target]\ninertia = [-1.0, 2.0, 3.0]", "positive definite"),
+    ("grasp_origin", "[target]\ngrasp_point = [0.0, 0.0, 0.0]", "non-zero"),
+    ("samples_few", "[target]\nsamples = 3", "samples"),
+    ("directions_few", "[chaser]\ndirections = 2", "directions"),
+    ("orientation_not_rotation",
+     "[target]\norientation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 2.0]]",
+     "orthonormal"),
+    ("omega_frame", '[target]\nomega_frame = "inertial"', "target.omega_frame"),
+    ("hcw_without_mean_motion", '[chaser]\nmodel = "hcw"', "chaser.mean_motion"),
+]  # fmt: skip
+
+
+def assert_one_error_line(status, out, err, fragment):
+    assert status == 2
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("rgocp: error: ")
+    assert fragment in lines[0]
+    assert out == ""
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"), [c[1:] for c in BAD_FILES], ids=[c[0] for c in BAD_FILES]
+)
+def test_bad_scenario_file_exits_2_with_one_line(tmp_path, text, fragment):
+    path = tmp_path / "bad.toml"
+    path.write_text(text, encoding="utf-8")
+    status, out, err = run(["solve", str(path), "--out", str(tmp_path / "out")])
+    assert_one_error_line(status, out, err, fragment)
+    assert not (tmp_path / "out" / "result.json").exists()
+
+
+BAD_ARGUMENTS = [
+    ("missing_file", ["solve", "{tmp}/nope.toml"], "Cannot read scenario"),
+    ("unknown_name", ["solve", "nope"], "built-in ones: paper, paper_obstacle"),
+    ("unknown_builtin", ["scenario", "nope"], "Unknown built-in scenario 'nope'"),
+    ("solver_override", ["solve", "paper", "--solver", "nosuch"], "installed cvxpy solver"),
+    ("out_under_a_file", ["solve", "paper", "--out", "{tmp}/file/out"], "Cannot write"),
+]
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"), [c[1:] for c in BAD_ARGUMENTS], ids=[c[0] for c in BAD_ARGUMENTS]
+)
+def test_bad_arguments_exit_2_with_one_line(tmp_path, argv, fragment):
+    (tmp_path / "file").write_text("not a folder", encoding="utf-8")
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    if argv[0] == "solve" and "--out" not in argv:
+        argv += ["--out", str(tmp_path / "out")]
+    assert_one_error_line(*run(argv), fragment)
+
+
+# Inputs that once escaped as raw Python exceptions (tracebacks) instead of "rgocp: error:".
+LEAKS = [
+    ("name_as_table", "[name]\na = 1", "`name`"),
+    ("state_bound_strings", '[chaser]\nstate_lower = ["a", "b", "c", "d", "e", "f"]',
+     "chaser.state_lower"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("text", "fragment"), [c[1:] for c in LEAKS], ids=[c[0] for c in LEAKS])
+def test_bad_values_that_leak_python_errors(tmp_path, text, fragment):
+    path = tmp_path / "bad.toml"
+    path.write_text(text, encoding="utf-8")
+    status, out, err = run(["solve", str(path), "--out", str(tmp_path / "out")])
+    assert_one_error_line(status, out, err, fragment)
+
+
+def test_non_utf8_file_exits_2_with_one_line(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(b"name = 'caf\xe9'\n")
+    status, out, err = run(["solve", str(path), "--out", str(tmp_path / "out")])
+    assert_one_error_line(status, out, err, "latin1.toml")
+
+
+def test_unknown_method_flag_is_a_usage_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["solve", "paper", "--method", "fast", "--out", str(tmp_path)])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert "invalid choice: 'fast'" in err.strip().splitlines()[-1]
+
+
+def test_unknown_method_flag_prints_one_error_line(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["solve", "paper", "--method", "fast", "--out", str(tmp_path)])
+    captured = capsys.readouterr()
+    assert_one_error_line(exit_info.value.code, captured.out, captured.err, "invalid choice")
+
+
+# -- infeasible: exit 1 with a result ------------------------------------------------------------
+
+
+def test_infeasible_scenario_exits_1_with_its_status(tmp_path):
+    path = tmp_path / "strict.toml"
+    path.write_text("[chaser]\nv_max = 0.2\n", encoding="utf-8")
+    status, out, err = run(["solve", str(path), "--out", str(tmp_path / "out")])
+    assert status == 1 and err == ""
+    assert "infeasible" in out
+    doc = read(tmp_path / "out")
+    assert doc["status"] == "infeasible"
+    assert "v_max" in doc["reason"]
+    assert doc["scenario"]["chaser"]["v_max"] == 0.2
+    assert doc["R_delta"] is None and doc["cost"] is None
+    assert np.shape(doc["u_nominal"]) == (30, 3)
+    assert all(value is None for row in doc["u_nominal"] for value in row)
+
+
+# -- the real command ----------------------------------------------------------------------------
+
+
+def command(*argv, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "rgocp.cli", *argv],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=120,
+    )
+
+
+def test_exit_statuses_of_the_real_command(tmp_path):
+    done = command("demo", "--out", "demo", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert read(tmp_path / "demo")["status"] == "solved"
+
+    (tmp_path / "bad.toml").write_text("[chaser]\nN = 0\n", encoding="utf-8")
+    done = command("solve", "bad.toml", cwd=tmp_path)
+    assert done.returncode == 2
+    assert_one_error_line(2, done.stdout, done.stderr, "chaser.N")
+
+    (tmp_path / "strict.toml").write_text("[chaser]\nv_max = 0.2\n", encoding="utf-8")
+    done = command("solve", "strict.toml", "--out", "strict", cwd=tmp_path)
+    assert done.returncode == 1 and done.stderr == ""
+    assert read(tmp_path / "strict")["status"] == "infeasible"

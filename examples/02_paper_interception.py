@@ -1,0 +1,101 @@
+"""The paper's experiment: intercepting a tumbling target with a guarantee.
+
+What it teaches: the whole pipeline through the built-in scenario, and what the certificate is.
+The target (J = diag(29.2, 30, 38.4) kg m^2, spinning at 0.0698 rad/s about the world y axis
+near its intermediate axis, initial orientation uncertain within 0.17 rad) is propagated from a
+cover of its uncertainty set; the enclosing geodesic ball of the samples is padded by a certified
+bound so that it holds every orientation the target can have, then lifted to the grasp point as
+the paper's 8-vertex prism. The RG-OCP then finds a nominal control u* and a radius R_delta such
+that the set {u* + R_delta s : |s| <= 1} respects every limit and reaches every point of that
+prism at T_f = 30 s; for this linear chaser (32 kg double integrator) it is one convex program.
+
+The script prints our numbers beside the paper's (section VII; the paper's times are on an
+i5-4300U, and its 30 target samples certify nothing about the continuous set: here the sample
+count is what makes the pad small enough for the problem to stay feasible) and the certificate.
+``--plot DIR`` writes the figures of :func:`rgocp.plot.save_figures`.
+
+Run: ``python examples/02_paper_interception.py [--quick] [--plot DIR] [--show]``
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from time import perf_counter
+
+from rgocp import scenario
+from rgocp.ocp import solve
+
+#: Section VII of the paper.
+PAPER = {"reach_ms": 7.0, "ocp_ms": 2658.0, "M": 32, "M_target": 8, "N": 30, "samples": 30}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer target samples (for CI)")
+    parser.add_argument("--plot", metavar="DIR", help="save figures into DIR")
+    parser.add_argument("--show", action="store_true", help="show the figures")
+    args = parser.parse_args(argv)
+
+    config = scenario.load("paper")
+    if args.quick:
+        # The pad shrinks like 1/sqrt(samples): 300 still leaves the problem feasible.
+        config["target"]["samples"] = 300
+    start = perf_counter()
+    tube, problem = scenario.build(config)
+    reach_ms = 1e3 * (perf_counter() - start)
+    result = solve(problem)
+    ocp_ms = result.timings_ms["total"]
+
+    print("Paper's tumbling-target interception (section VII)")
+    print(f"{'':28}{'paper':>12}{'rgocp':>12}")
+    rows = [
+        ("reachability time [ms]", f"{PAPER['reach_ms']:g}", f"{reach_ms:.1f}"),
+        ("RG-OCP time [ms]", f"{PAPER['ocp_ms']:g}", f"{ocp_ms:.1f}"),
+        ("control directions M", PAPER["M"], len(result.directions)),
+        ("target vertices M_target", PAPER["M_target"], len(problem.target_vertices)),
+        ("intervals N", PAPER["N"], problem.N),
+        ("target samples", PAPER["samples"], tube.cover_size),
+    ]
+    for name, theirs, ours in rows:
+        print(f"{name:28}{theirs!s:>12}{ours!s:>12}")
+    print()
+    print("Certificate")
+    print(f"  status          {result.status}: {result.reason}")
+    print(f"  method          {result.method} ({result.backend}, {result.iterations} solve(s))")
+    print(f"  sample radius   {tube.sample_radius[-1]:.4f} rad (farthest sample from the centre)")
+    print(f"  certified pad   {tube.pad[-1]:.4f} rad (Gronwall drift bound x covering radius)")
+    print(f"  ball radius     {tube.radius[-1]:.4f} rad at T_f = {tube.times[-1]:g} s")
+    if result.success:
+        print(f"  R_delta         {result.R_delta:.6f} N (radius of the control ball)")
+        print(f"  cost            {result.cost:.6f}")
+        sums = result.Lambda.sum(axis=1)
+        print(
+            f"  Lambda          {result.Lambda.shape[0]} x {result.Lambda.shape[1]}, rows sum to "
+            f"1 within {abs(sums - 1).max():.1e}, min entry {result.Lambda.min():.1e}"
+        )
+    if args.plot or args.show:
+        _figures(tube, problem, result, args.plot, args.show)
+    return 0 if result.success else 1
+
+
+def _figures(tube, problem, result, directory: str | None, show: bool) -> None:
+    import matplotlib
+
+    if not show:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rgocp.plot import plot_interception, plot_so3_tube, save_figures
+
+    if directory:
+        for path in save_figures(directory, tube, problem, result):
+            print(f"wrote           {path}")
+    if show:
+        plot_so3_tube(tube)
+        plot_interception(tube, problem, result)
+        plt.show()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

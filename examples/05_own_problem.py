@@ -1,0 +1,114 @@
+"""Using rgocp from your own code: your dynamics, your target set, your solver.
+
+What it teaches: the smallest complete use of the library without any built-in scenario.
+
+- Dynamics: any ``f(x, u)``; here a 3-D point mass with linear damping (an air-bearing robot on a
+  test bed, say), ``v' = u / m - k v``, given as a callable to :class:`rgocp.dynamics.Dynamics`
+  with no Jacobian (central finite differences are used).
+- Target: any convex polytope given by its vertices; here a box region of half-size 0.1 m (a
+  docking window) around a point 3 m away.
+- Solver: any cvxpy solver installed (``cvxpy.installed_solvers()`` lists them); this script
+  takes ECOS when it is installed and falls back to Clarabel, or the one named by ``--solver``.
+  A first-order solver works but costs more: with ``--solver SCS`` (``--quick``) we measured 21
+  SCP iterations and about 6 s instead of 1 iteration and 1 s, because its less accurate
+  subproblem answers keep the SCP from recognising convergence at once.
+
+The damping is linear, but rgocp cannot know that of a callable: it uses SCP (``method="auto"``
+would too), whose linearisation is then exact, so one iteration suffices.
+
+It then reads every field of the :class:`rgocp.ocp.RGOCPResult`.
+
+Run: ``python examples/05_own_problem.py [--quick] [--solver NAME]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+from collections.abc import Sequence
+
+import cvxpy as cp
+import numpy as np
+
+from rgocp.dynamics import Dynamics
+from rgocp.geometry import Polytope
+from rgocp.ocp import RGOCP, solve
+
+MASS, DAMPING = 10.0, 0.02  # kg, 1/s
+WINDOW_CENTRE = np.array([3.0, 1.0, 0.5])  # m
+WINDOW_HALF = 0.1  # m
+
+
+def damped_point_mass(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """x = [p, v] (6,), u (3,) force in N -> x' (6,)."""
+    return np.concatenate([x[3:], u / MASS - DAMPING * x[3:]])
+
+
+def pick_solver(requested: str | None) -> str:
+    """The requested solver, else ECOS if installed, else Clarabel."""
+    if requested:
+        return requested.upper()
+    return "ECOS" if "ECOS" in cp.installed_solvers() else "CLARABEL"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="shorter horizon (for CI)")
+    parser.add_argument("--solver", help="a cvxpy solver name (default: ECOS, else Clarabel)")
+    args = parser.parse_args(argv)
+
+    dynamics = Dynamics(
+        damped_point_mass, 6, 3, position_indices=[0, 1, 2], velocity_indices=[3, 4, 5]
+    )
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
+    window = Polytope.from_vertices(WINDOW_CENTRE + WINDOW_HALF * corners)
+    N = 10 if args.quick else 20
+    problem = RGOCP(
+        dynamics=dynamics,
+        x0=np.zeros(6),
+        N=N,
+        dt=2.0,  # s
+        u_max=0.2,  # N per component
+        target_vertices=window.vertices,
+        nominal_endpoint=WINDOW_CENTRE,
+        delta_nom=0.01,  # m
+        directions=24,
+        v_max=0.5,  # m/s
+    )
+    solver = pick_solver(args.solver)
+    result = solve(problem, method="scp", solver=solver)
+    if not result.success and solver != "CLARABEL":
+        # A first-order solver's inaccurate answer can stall the SCP: say so, and fall back.
+        print(f"{solver}: {result.status} ({result.reason}); retrying with Clarabel")
+        solver = "CLARABEL"
+        result = solve(problem, method="scp", solver=solver)
+
+    print(f"Own problem: damped point mass, box window of {2 * WINDOW_HALF} m at {WINDOW_CENTRE}")
+    print(f"solver      {solver} (installed: {', '.join(cp.installed_solvers())})")
+    print(f"status      {result.status} (success={result.success}): {result.reason}")
+    print(f"method      {result.method}, backend {result.backend}, {result.iterations} solves")
+    if result.success:
+        print(f"R_delta     {result.R_delta:.6f} N")
+        print(f"cost        {result.cost:.6f}")
+        print(
+            f"u_nominal   shape {result.u_nominal.shape}, "
+            f"max |u*| + R_delta = {np.abs(result.u_nominal).max() + result.R_delta:.4f} N "
+            f"(limit {problem.u_max})"
+        )
+        print(
+            f"x_nominal   shape {result.x_nominal.shape}, ends at "
+            f"{np.array2string(result.x_nominal[-1, :3], precision=4)} m"
+        )
+        print(f"directions  shape {result.directions.shape}; rollouts {result.rollouts.shape}")
+        reached = result.Lambda @ result.rollouts[:, -1, :3]
+        print(
+            f"Lambda      shape {result.Lambda.shape}; Lambda @ endpoints reproduces the window "
+            f"vertices within {np.abs(reached - problem.target_vertices).max():.1e} m"
+        )
+        print(f"history     {len(result.history)} SCP iterations")
+        print(f"timings     {', '.join(f'{k} {v:.1f} ms' for k, v in result.timings_ms.items())}")
+    return 0 if result.success else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,855 @@
+"""Figures of a solve: the target's reachable orientations, the interception, the RTC, the SCP.
+
+matplotlib is an optional dependency (``pip install rgocp[plot]``) imported only when a function
+here is called. Every function takes an ``ax`` (or ``axes``) to draw into, creating a figure when
+none is given, and returns what it drew into. :func:`save_figures` writes the standard set of PNGs
+of a solve and closes its figures.
+
+Units are SI: positions in m, times in s, the unit sphere of directions is dimensionless.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .checks import as_finite_array, as_positive_float
+from .errors import InvalidInputError, SolverNotAvailableError
+from .geometry.sets import Polytope
+from .ocp import RGOCP, RGOCPResult
+from .reach import TargetTube, temporal_coverage
+
+__all__ = [
+    "plot_interception",
+    "plot_interception_planes",
+    "plot_rtc_2d",
+    "plot_scp_history",
+    "plot_so3_tube",
+    "save_figures",
+]
+
+_AXIS_COLORS = ("tab:red", "tab:green", "tab:blue")
+_AXIS_NAMES = ("x", "y", "z")
+_PLANES = ((0, 1), (0, 2), (1, 2))
+_TARGET_COLOR = "tab:red"
+_HULL_COLOR = "tab:blue"
+_NOMINAL_COLOR = "black"
+_ROLLOUT_COLOR = "tab:gray"
+_OBSTACLE_COLOR = "tab:brown"
+
+#: Virtual-control norms at most this are drawn as zero by :func:`plot_scp_history`.
+ZERO_NORM = 1e-12
+
+#: Label of the target-vertex markers drawn by :func:`plot_interception`, to find them again.
+TARGET_VERTICES_LABEL = "target polytope vertices at $T_f$"
+
+
+def _pyplot() -> Any:
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError as exc:
+        raise SolverNotAvailableError(
+            "Plotting needs matplotlib, which is not installed: pip install rgocp[plot]."
+        ) from exc
+    return plt
+
+
+def _axes_3d(ax: Any, figsize: tuple[float, float] = (7.5, 7.0)) -> Any:
+    if ax is None:
+        fig = _pyplot().figure(figsize=figsize)
+        ax = fig.add_subplot(projection="3d")
+    elif getattr(ax, "name", "") != "3d":
+        raise InvalidInputError(
+            f"Expected `ax` to be a 3-D Axes (projection='3d'), got {type(ax).__name__}."
+        )
+    return ax
+
+
+def _axes_2d(ax: Any, figsize: tuple[float, float] = (6.5, 5.5)) -> Any:
+    if ax is None:
+        _, ax = _pyplot().subplots(figsize=figsize)
+    return ax
+
+
+def _polytope_edges(polytope: Polytope, rtol: float = 1e-7) -> list[tuple[int, int]]:
+    """Index pairs of the vertices joined by an edge of a 3-D polytope.
+
+    Two vertices span an edge when they lie on two common facets: Qhull's triangulated simplices
+    would also draw the diagonals of every non-triangular face.
+    """
+    A, b = polytope.halfspaces
+    V = polytope.vertices
+    scale = max(1.0, float(np.abs(V).max()))
+    on = np.abs(V @ A.T - b) <= rtol * scale  # (vertices, facets)
+    shared = on.astype(int) @ on.T.astype(int)
+    i, j = np.nonzero(np.triu(shared >= 2, k=1))
+    return list(zip(i.tolist(), j.tolist(), strict=True))
+
+
+def _polygon(points: np.ndarray) -> np.ndarray:
+    """Closed boundary of the 2-D convex hull of points, shape (k + 1, 2)."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(points)
+    ring = points[hull.vertices]  # counter-clockwise in 2-D
+    return np.vstack([ring, ring[:1]])
+
+
+def _has_solution(result: RGOCPResult) -> bool:
+    return bool(np.all(np.isfinite(result.x_nominal)) and np.all(np.isfinite(result.rollouts)))
+
+
+def _equal_aspect_3d(ax: Any, points: np.ndarray, margin: float = 0.05) -> None:
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre, half = 0.5 * (lo + hi), 0.5 * float((hi - lo).max()) * (1 + margin)
+    half = max(half, 1e-9)
+    ax.set_xlim3d(centre[0] - half, centre[0] + half)
+    ax.set_ylim3d(centre[1] - half, centre[1] + half)
+    ax.set_zlim3d(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+
+
+def plot_so3_tube(
+    tube: TargetTube,
+    axes_to_show: Sequence[int] = (0, 1, 2),
+    ax: Any = None,
+    *,
+    cap_times: Sequence[int] | None = None,
+    max_samples: int = 200,
+    elev: float | None = None,
+    azim: float | None = None,
+) -> list[Any]:
+    """Reachable orientations of the target as body-axis directions on the unit sphere.
+
+    For each body axis ``e_a`` shown: the directions ``R_k(t) e_a`` of the propagated samples at
+    every grid time (small dots, darker later), the path of the balls' centres ``C(t) e_a``, and at
+    a few times the circle bounding the cap ``{R e_a : R in B(C(t), rho(t))}``, which is the cap
+    of angular radius ``rho(t)`` (the padded radius ``tube.radius``) around ``C(t) e_a``. Every
+    reachable direction of that axis at that time lies inside its cap.
+
+    Parameters
+    ----------
+    tube : TargetTube
+    axes_to_show : sequence of {0, 1, 2}
+        Body axes to draw (x, y, z).
+    ax : Axes3D or sequence of Axes3D, optional
+        One 3-D Axes for all the body axes, or one per body axis shown. By default a new figure
+        with one panel per body axis, each viewed along that axis's mean direction so that its
+        whole path is on the near hemisphere.
+    cap_times : sequence of int, optional
+        Time indices at which the cap circles are drawn; four evenly spaced ones by default.
+    max_samples : int
+        At most this many samples are drawn (evenly subsampled), for legibility.
+    elev, azim : float, optional
+        View angles, degrees; by default along the mean direction of the axes drawn in a panel.
+
+    Returns
+    -------
+    list of Axes3D
+        The Axes of each body axis shown, in order (the same one repeated for a shared ``ax``).
+    """
+    if not isinstance(tube, TargetTube):
+        raise InvalidInputError(f"Expected `tube` to be a TargetTube, got {type(tube).__name__}.")
+    shown = tuple(axes_to_show)
+    if not shown or any(a not in (0, 1, 2) for a in shown) or len(set(shown)) != len(shown):
+        raise InvalidInputError(
+            f"Expected `axes_to_show` to be distinct body axes among 0, 1, 2, got {axes_to_show!r}."
+        )
+    T = len(tube.times)
+    if cap_times is None:
+        cap_times = np.unique(np.linspace(0, T - 1, min(T, 4)).round().astype(int))
+    cap_times = [int(i) for i in cap_times]
+    if any(not 0 <= i < T for i in cap_times):
+        raise InvalidInputError(f"Expected `cap_times` to be indices in [0, {T}), got {cap_times}.")
+    if ax is None:
+        fig = _pyplot().figure(figsize=(5.0 * len(shown), 5.6))
+        panels = [fig.add_subplot(1, len(shown), k + 1, projection="3d") for k in range(len(shown))]
+        fig.suptitle(
+            "Reachable orientations of the target: body axes on the unit sphere\n"
+            f"padded ball radius {tube.radius[0]:.3f} rad at 0 s, {tube.radius[-1]:.3f} rad at "
+            f"{tube.times[-1]:g} s ({tube.cover_size} boundary samples)",
+            fontsize=11,
+        )
+    elif isinstance(ax, Sequence) or isinstance(ax, np.ndarray):
+        panels = [_axes_3d(a) for a in ax]
+        if len(panels) != len(shown):
+            raise InvalidInputError(
+                f"Expected `ax` to hold one Axes per body axis shown ({len(shown)}), "
+                f"got {len(panels)}."
+            )
+    else:
+        panels = [_axes_3d(ax)] * len(shown)
+    pick = np.unique(np.linspace(0, len(tube.samples) - 1, max_samples).round().astype(int))
+    groups: dict[int, list[int]] = {}
+    for a, panel in zip(shown, panels, strict=True):
+        groups.setdefault(id(panel), []).append(a)
+    for panel_axes in groups.values():
+        panel = panels[shown.index(panel_axes[0])]
+        _draw_sphere_panel(panel, tube, panel_axes, cap_times, pick, elev, azim)
+    return panels
+
+
+def _draw_sphere_panel(
+    ax: Any,
+    tube: TargetTube,
+    body_axes: list[int],
+    cap_times: list[int],
+    pick: np.ndarray,
+    elev: float | None,
+    azim: float | None,
+) -> None:
+    T = len(tube.times)
+    if elev is None or azim is None:
+        auto_elev, auto_azim = _default_view(tube, body_axes)
+        elev = auto_elev if elev is None else elev
+        azim = auto_azim if azim is None else azim
+    view = np.array(
+        [
+            np.cos(np.radians(elev)) * np.cos(np.radians(azim)),
+            np.cos(np.radians(elev)) * np.sin(np.radians(azim)),
+            np.sin(np.radians(elev)),
+        ]
+    )
+    # Layers by hand (mplot3d sorts whole artists, not points): the far hemisphere faint, then
+    # the sphere, then the near hemisphere, so grid lines never cross the visible samples.
+    ax.computed_zorder = False
+    lat, lon = np.meshgrid(np.linspace(0, np.pi, 13), np.linspace(0, 2 * np.pi, 25))
+    ax.plot_wireframe(
+        np.sin(lat) * np.cos(lon),
+        np.sin(lat) * np.sin(lon),
+        np.cos(lat),
+        color="0.85",
+        linewidth=0.4,
+        zorder=2,
+    )
+    shade = np.linspace(0.15, 0.6, T)
+    phi = np.linspace(0, 2 * np.pi, 90)
+
+    def curve(points: np.ndarray, **style: Any) -> Any:
+        """Near part of a curve on the sphere solid above the grid, far part faint below it."""
+        near = points @ view >= 0
+        front, back = points.copy(), points.copy()
+        front[~near], back[near] = np.nan, np.nan
+        ax.plot(*back.T, alpha=0.3, zorder=1, **style)
+        return ax.plot(*front.T, zorder=4, **style)[0]
+
+    handles = []
+    for a in body_axes:
+        color = _AXIS_COLORS[a]
+        directions = tube.samples[pick][..., :, a].reshape(-1, 3)  # (K T, 3), sample-major
+        rgba = np.zeros((len(pick), T, 4))
+        rgba[..., :3] = np.array(_to_rgb(color))
+        rgba[..., 3] = shade
+        rgba = rgba.reshape(-1, 4)
+        near = directions @ view >= 0
+        for mask, fade, order in ((~near, 0.3, 1), (near, 1.0, 3)):
+            colors = rgba[mask] * np.array([1.0, 1.0, 1.0, fade])
+            ax.scatter(*directions[mask].T, s=1.0, c=colors, depthshade=False, zorder=order)
+        centre = tube.centers[:, :, a]  # (T, 3)
+        line = curve(centre, color=color, linewidth=1.5)
+        line.set_label(f"body {_AXIS_NAMES[a]} axis: ball-centre path")
+        handles.append(line)
+        labelled: list[np.ndarray] = []
+        for n, i in enumerate(cap_times):
+            c, rho = centre[i], float(tube.radius[i])
+            e1 = np.cross(c, np.eye(3)[int(np.argmin(np.abs(c)))])
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(c, e1)
+            ring = np.cos(rho) * c + np.sin(rho) * (
+                np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
+            )
+            cap = curve(ring, color=color, linewidth=1.2, linestyle="--")
+            # Label a cap only where it stands apart from those labelled: nested caps (an axis
+            # that barely moves) would stack their labels illegibly; the legend lists the times.
+            if all(np.arccos(np.clip(c @ other, -1, 1)) > 0.25 for other in labelled):
+                labelled.append(c)
+                spot = ring[(n * (len(phi) - 1)) // len(cap_times)]
+                ax.text(*(1.06 * spot), f"{tube.times[i]:g} s", color=color, fontsize=8, zorder=5)
+    listed = ", ".join(f"{tube.times[i]:g}" for i in cap_times)
+    cap.set_label(f"padded cap boundary at t = {listed} s")
+    handles.append(cap)
+    # The box and its ticks say little about directions: world axes drawn as labelled spokes.
+    ax.set_axis_off()
+    for k, name in enumerate(_AXIS_NAMES):
+        if abs(view[k]) > 0.8:
+            continue  # pointing at the viewer, it would only cover the samples
+        tip = np.zeros(3)
+        tip[k] = 1.35
+        ax.plot(*np.stack([np.zeros(3), tip]).T, color="0.45", linewidth=0.8, zorder=2)
+        ax.text(*(1.45 * tip / 1.35), f"world {name}", color="0.3", fontsize=8, zorder=5)
+    _equal_aspect_3d(ax, np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]]), margin=0.0)
+    ax.view_init(elev=elev, azim=azim)
+    names = ", ".join(_AXIS_NAMES[a] for a in body_axes)
+    ax.set_title(f"body {names} axis (unit directions)", fontsize=10)
+    note = f"dots: {len(pick)} of {len(tube.samples)} samples, every time, darker later"
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.12),
+        fontsize=7,
+        title=note,
+        title_fontsize=7,
+    )
+
+
+def _default_view(tube: TargetTube, body_axes: list[int]) -> tuple[float, float]:
+    """Elevation and azimuth, degrees, that show the body axes' paths on the near hemisphere.
+
+    Straight along the paths' mean direction a great-circle path would collapse to a segment, so
+    the view is tilted by 25 degrees toward the normal of the paths' best-fit plane through the
+    origin (toward world z when the paths barely move).
+    """
+    paths = np.concatenate([tube.centers[:, :, a] for a in body_axes])
+    mean = paths.mean(axis=0)
+    mean /= max(float(np.linalg.norm(mean)), 1e-12)
+    spread = float(np.arccos(np.clip(paths @ mean, -1, 1)).max())
+    if spread > 0.2:
+        normal = np.linalg.svd(paths, full_matrices=False)[2][-1]
+    else:
+        normal = np.eye(3)[2] if abs(mean[2]) < 0.9 else np.eye(3)[0]
+    normal = normal - (normal @ mean) * mean
+    normal /= max(float(np.linalg.norm(normal)), 1e-12)
+    if normal[2] < 0:
+        normal = -normal
+    tilt = np.radians(25.0)
+    view = np.cos(tilt) * mean + np.sin(tilt) * normal
+    elev = float(np.degrees(np.arcsin(np.clip(view[2], -1.0, 1.0))))
+    azim = float(np.degrees(np.arctan2(view[1], view[0])))
+    return elev, azim
+
+
+def _to_rgb(color: str) -> tuple[float, float, float]:
+    from matplotlib.colors import to_rgb
+
+    return to_rgb(color)
+
+
+def _ellipse_boundary(coverage: Any, sample: int, count: int = 180) -> np.ndarray:
+    """Boundary of one padded RTC ellipse (interval 0), shape (count + 1, 2).
+
+    The boundary point of ``E + B(eps)`` with outward normal ``p`` is the support point of the
+    ellipse plus ``eps p``.
+    """
+    ellipse = coverage.ellipsoid(sample, 0)
+    base = getattr(ellipse, "base", ellipse)
+    angle = np.linspace(0, 2 * np.pi, count + 1)
+    p = np.column_stack([np.cos(angle), np.sin(angle)])
+    Qp = p @ base.shape
+    width = np.sqrt(np.clip(np.sum(Qp * p, axis=1), 0.0, None))
+    safe = np.where(width > 0, width, 1.0)[:, None]
+    # Where the ellipse is a segment and p is normal to it, any point of it supports: take c.
+    support = base.center + np.where(width[:, None] > 0, Qp / safe, 0.0)
+    return support + float(coverage.pad[0]) * p
+
+
+def plot_rtc_2d(
+    positions_i: object,
+    positions_ip1: object,
+    speed: float,
+    dt: float,
+    pad: float,
+    ax: Any = None,
+    *,
+    labels: tuple[str, str] = ("x [m]", "y [m]"),
+    directions: int = 180,
+) -> Any:
+    """The reachable temporal coverage between two sets of samples, in 2-D (paper section V).
+
+    Draws the samples at ``t_i`` and ``t_i + dt``, each trajectory's ellipse with those foci and
+    semi-major ``speed dt / 2`` grown by ``pad``, and the boundary of the outer polytope
+    :meth:`~rgocp.reach.TemporalCoverage.hull` of their union, which contains every trajectory of
+    the set between the two times.
+
+    Parameters
+    ----------
+    positions_i, positions_ip1 : array_like, shape (M, 2)
+        Sample positions at ``t_i`` and ``t_{i+1}``, m (row j of both is trajectory j).
+    speed : float
+        Speed bound ``L`` between the samples, m/s.
+    dt : float
+        Interval, s.
+    pad : float
+        Sampling padding ``eps``, m.
+    ax : matplotlib.axes.Axes, optional
+    labels : (str, str)
+        Axis labels, with units.
+    directions : int
+        Directions of the outer polytope.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    start = as_finite_array(positions_i, "positions_i", (None, 2))
+    end = as_finite_array(positions_ip1, "positions_ip1", start.shape)
+    pad = as_positive_float(pad, "pad", allow_zero=True)
+    coverage = temporal_coverage(np.stack([start, end], axis=1), dt, speed, pad)
+    ax = _axes_2d(ax)
+    for j in range(len(start)):
+        ax.plot(
+            *_ellipse_boundary(coverage, j).T,
+            color="tab:orange",
+            linewidth=0.7,
+            alpha=0.7,
+            label="padded ellipse of each trajectory" if j == 0 else None,
+        )
+        ax.plot(*np.stack([start[j], end[j]]).T, color="0.6", linewidth=0.6)
+    hull = coverage.hull(0, directions=directions)
+    ax.plot(
+        *_polygon(hull.vertices).T,
+        color=_HULL_COLOR,
+        linewidth=2.0,
+        label=f"RTC outer hull ({directions} supporting lines)",
+    )
+    ax.plot(*start.T, "o", color="black", markersize=3.5, label="samples at $t_i$")
+    ax.plot(*end.T, "s", color="tab:green", markersize=3.5, label="samples at $t_i + dt$")
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(
+        f"Reachable temporal coverage of {len(start)} trajectories over dt = {dt:g} s\n"
+        f"speed bound L = {coverage.speed:.3g} m/s, semi-major {coverage.semi_major:.3g} m, "
+        f"pad {pad:.2g} m",
+        fontsize=10,
+    )
+    ax.legend(fontsize=8, loc="best")
+    return ax
+
+
+def _interception_data(
+    tube: TargetTube, problem: RGOCP, result: RGOCPResult
+) -> dict[str, np.ndarray | None]:
+    if not isinstance(tube, TargetTube):
+        raise InvalidInputError(f"Expected `tube` to be a TargetTube, got {type(tube).__name__}.")
+    if not isinstance(problem, RGOCP):
+        raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {type(problem).__name__}.")
+    if not isinstance(result, RGOCPResult):
+        raise InvalidInputError(
+            f"Expected `result` to be an RGOCPResult, got {type(result).__name__}."
+        )
+    idx = problem.position_indices
+    if len(idx) != 3:
+        raise InvalidInputError(
+            f"Expected a problem in 3-D positions for the interception plots, got {len(idx)}-D."
+        )
+    data: dict[str, np.ndarray | None] = {
+        "vertices": problem.target_vertices,
+        "target_path": tube.nominal_grasp,
+        "nominal": None,
+        "rollouts": None,
+    }
+    if _has_solution(result):
+        data["nominal"] = result.x_nominal[:, idx]
+        data["rollouts"] = result.rollouts[:, :, idx]
+    return data
+
+
+def plot_interception(tube: TargetTube, problem: RGOCP, result: RGOCPResult, ax: Any = None) -> Any:
+    """The interception in 3-D: trajectories of the control set and the target at ``T_f``.
+
+    Draws the nominal trajectory, the rollouts of the sampled controls ``u* + R_delta s_j``, the
+    grasp point's nominal path, the target polytope at ``T_f`` (vertices and edges) and the hull of
+    the rolled-out endpoints, which encloses it when the solve succeeded. Without a solution only
+    the target is drawn.
+
+    Parameters
+    ----------
+    tube : TargetTube
+    problem : RGOCP
+        A problem in 3-D positions.
+    result : RGOCPResult
+    ax : mpl_toolkits.mplot3d.Axes3D, optional
+
+    Returns
+    -------
+    mpl_toolkits.mplot3d.Axes3D
+        The target vertices are the line labelled :data:`TARGET_VERTICES_LABEL`.
+    """
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    data = _interception_data(tube, problem, result)
+    ax = _axes_3d(ax)
+    vertices = data["vertices"]
+    points = [vertices, data["target_path"]]
+    rollouts = data["rollouts"]
+    if rollouts is not None:
+        for j, path in enumerate(rollouts):
+            ax.plot(
+                *path.T,
+                color=_ROLLOUT_COLOR,
+                linewidth=0.5,
+                alpha=0.6,
+                label=f"{len(rollouts)} sampled rollouts" if j == 0 else None,
+            )
+        ax.plot(*data["nominal"].T, color=_NOMINAL_COLOR, linewidth=2.0, label="nominal trajectory")
+        ax.plot(*data["nominal"][0], "k^", markersize=7, label="chaser start")
+        from scipy.spatial import ConvexHull
+
+        endpoints = Polytope.from_vertices(rollouts[:, -1])
+        faces = ConvexHull(rollouts[:, -1]).simplices
+        ax.add_collection3d(
+            Poly3DCollection(
+                rollouts[:, -1][faces], facecolor=_HULL_COLOR, edgecolor="none", alpha=0.12
+            )
+        )
+        for n, (i, j) in enumerate(_polytope_edges(endpoints)):
+            ax.plot(
+                *endpoints.vertices[[i, j]].T,
+                color=_HULL_COLOR,
+                linewidth=0.6,
+                label="hull of rolled-out endpoints" if n == 0 else None,
+            )
+        points += [rollouts.reshape(-1, 3), data["nominal"]]
+    ax.plot(
+        *data["target_path"].T,
+        color=_TARGET_COLOR,
+        linestyle=":",
+        linewidth=1.2,
+        label="target grasp point, nominal path",
+    )
+    target = Polytope.from_vertices(vertices)
+    for n, (i, j) in enumerate(_polytope_edges(target)):
+        ax.plot(
+            *target.vertices[[i, j]].T,
+            color=_TARGET_COLOR,
+            linewidth=1.5,
+            label="target polytope at $T_f$" if n == 0 else None,
+        )
+    ax.plot(
+        *vertices.T,
+        "o",
+        color=_TARGET_COLOR,
+        markersize=3,
+        linestyle="none",
+        label=TARGET_VERTICES_LABEL,
+    )
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    _equal_aspect_3d(ax, np.concatenate(points))
+    _obstacle_planes_3d(ax, problem)
+    ax.view_init(elev=18, azim=-65)
+    ax.set_title(_interception_title(problem, result), fontsize=10)
+    ax.legend(loc="upper left", fontsize=7)
+    return ax
+
+
+def _obstacle_planes_3d(ax: Any, problem: RGOCP) -> None:
+    """Each obstacle's boundary plane ``p.x + h = 0`` as a translucent patch inside the limits."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    for n, obstacle in enumerate(problem.obstacles):
+        p, h = obstacle.normal, obstacle.offset
+        k = int(np.argmax(np.abs(p)))
+        others = [i for i in range(3) if i != k]
+        corners = np.array([[0, 0], [1, 0], [1, 1], [0, 1]])
+        quad = np.zeros((4, 3))
+        for c, i in enumerate(others):
+            quad[:, i] = limits[i][corners[:, c]]
+        quad[:, k] = -(h + quad[:, others] @ p[others]) / p[k]
+        if np.any(quad[:, k] < limits[k, 0]) or np.any(quad[:, k] > limits[k, 1]):
+            continue  # the plane leaves the box: mplot3d would draw it outside the axes
+        ax.add_collection3d(
+            Poly3DCollection([quad], facecolor=_OBSTACLE_COLOR, alpha=0.15, edgecolor="none")
+        )
+        ax.plot(
+            *np.vstack([quad, quad[:1]]).T,
+            color=_OBSTACLE_COLOR,
+            linewidth=0.8,
+            label="obstacle plane (every trajectory stays on its free side)" if n == 0 else None,
+        )
+
+
+def _obstacle_lines(ax: Any, problem: RGOCP, a: int, b: int) -> None:
+    """Obstacle boundaries whose normal lies in the (a, b) plane, as lines across the panel."""
+    dropped = 3 - a - b
+    for n, obstacle in enumerate(problem.obstacles):
+        p, h = obstacle.normal, obstacle.offset
+        if abs(p[dropped]) > 1e-9:
+            continue  # oblique to the panel: its trace depends on the dropped coordinate
+        q = np.array([p[a], p[b]])
+        point = -h * q / float(q @ q)
+        ax.axline(
+            tuple(point),
+            tuple(point + np.array([-q[1], q[0]])),
+            color=_OBSTACLE_COLOR,
+            linestyle="-.",
+            linewidth=1.2,
+            label="obstacle boundary" if n == 0 else None,
+        )
+
+
+def _interception_title(problem: RGOCP, result: RGOCPResult) -> str:
+    T_f = problem.N * problem.dt
+    if _has_solution(result):
+        return (
+            f"Interception at $T_f$ = {T_f:g} s: {result.status}, "
+            f"$R_\\delta$ = {result.R_delta:.4f}, cost {result.cost:.4f}"
+        )
+    return f"Target at $T_f$ = {T_f:g} s: {result.status}, no trajectory"
+
+
+def plot_interception_planes(
+    tube: TargetTube,
+    problem: RGOCP,
+    result: RGOCPResult,
+    axes: Sequence[Any] | None = None,
+    *,
+    zoom: bool = False,
+    legend: bool = True,
+) -> np.ndarray:
+    """The interception projected on the xy, xz and yz planes.
+
+    Each panel shows the projected rollouts, the nominal trajectory, the projection of the
+    target polytope at ``T_f`` (the hull of its projected vertices) and of the hull of the
+    rolled-out endpoints; projection keeps inclusion, so the second encloses the first.
+
+    Parameters
+    ----------
+    tube, problem, result
+        As :func:`plot_interception`.
+    axes : sequence of 3 matplotlib Axes, optional
+        A new 1 x 3 figure when omitted.
+    zoom : bool
+        Limit each panel to the neighbourhood of ``T_f`` (the target and the endpoints).
+    legend : bool
+        Draw a legend in the first panel.
+
+    Returns
+    -------
+    numpy.ndarray of matplotlib.axes.Axes, shape (3,)
+    """
+    data = _interception_data(tube, problem, result)
+    if axes is None:
+        _, axes = _pyplot().subplots(1, 3, figsize=(15, 5))
+    axes = np.asarray(axes, dtype=object).reshape(-1)
+    if len(axes) != 3:
+        raise InvalidInputError(f"Expected `axes` to hold 3 Axes, got {len(axes)}.")
+    vertices, rollouts = data["vertices"], data["rollouts"]
+    for ax, (a, b) in zip(axes, _PLANES, strict=True):
+        focus = [vertices[:, [a, b]]]
+        if rollouts is not None:
+            for j, path in enumerate(rollouts):
+                ax.plot(
+                    path[:, a],
+                    path[:, b],
+                    color=_ROLLOUT_COLOR,
+                    linewidth=0.5,
+                    alpha=0.6,
+                    label=f"{len(rollouts)} sampled rollouts" if j == 0 else None,
+                )
+            nominal = data["nominal"]
+            ax.plot(
+                nominal[:, a], nominal[:, b], color=_NOMINAL_COLOR, linewidth=1.8, label="nominal"
+            )
+            ends = rollouts[:, -1][:, [a, b]]
+            ax.plot(
+                *_polygon(ends).T,
+                color=_HULL_COLOR,
+                linewidth=1.5,
+                label="hull of rolled-out endpoints",
+            )
+            ax.plot(*ends.T, ".", color=_HULL_COLOR, markersize=4)
+            focus.append(ends)
+        if not zoom:
+            path = data["target_path"]
+            ax.plot(
+                path[:, a],
+                path[:, b],
+                color=_TARGET_COLOR,
+                linestyle=":",
+                linewidth=1.2,
+                label="target grasp point, nominal path",
+            )
+        projected = vertices[:, [a, b]]
+        ax.fill(*_polygon(projected).T, color=_TARGET_COLOR, alpha=0.25, linewidth=0)
+        ax.plot(*_polygon(projected).T, color=_TARGET_COLOR, linewidth=1.5, label="target at $T_f$")
+        ax.plot(*projected.T, "o", color=_TARGET_COLOR, markersize=3)
+        ax.set_xlabel(f"{_AXIS_NAMES[a]} [m]")
+        ax.set_ylabel(f"{_AXIS_NAMES[b]} [m]")
+        ax.set_title(f"{_AXIS_NAMES[a]}{_AXIS_NAMES[b]} plane" + (", near $T_f$" if zoom else ""))
+        if zoom:
+            # Equal spans and a square box: equal aspect without matplotlib moving the limits.
+            region = np.concatenate(focus)
+            centre = 0.5 * (region.min(axis=0) + region.max(axis=0))
+            half = 0.5 * float(np.ptp(region, axis=0).max()) * 1.15 + 1e-6
+            ax.set_xlim(centre[0] - half, centre[0] + half)
+            ax.set_ylim(centre[1] - half, centre[1] + half)
+            ax.set_aspect("equal", adjustable="box")
+        else:
+            ax.set_aspect("equal", adjustable="datalim")
+        _obstacle_lines(ax, problem, a, b)
+        ax.grid(True, linewidth=0.3)
+    if legend:
+        # One legend for the three panels: an obstacle may show in the second or third only.
+        entries: dict[str, Any] = {}
+        for ax in axes:
+            for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+                entries.setdefault(label, handle)
+        axes[0].legend(entries.values(), entries.keys(), fontsize=7, loc="best")
+    return axes
+
+
+def plot_scp_history(history: Sequence[Any], axes: Sequence[Any] | None = None) -> np.ndarray:
+    """Convergence of an SCP run: cost, step, trust radius and virtual control per iteration.
+
+    Parameters
+    ----------
+    history : sequence of SCPIteration
+        ``SCPResult.history`` or ``RGOCPResult.history``; rejected iterations are marked.
+    axes : sequence of 4 matplotlib Axes, optional
+        A new 2 x 2 figure when omitted.
+
+    Returns
+    -------
+    numpy.ndarray of matplotlib.axes.Axes, shape (4,)
+
+    Notes
+    -----
+    The step, trust radius and virtual-control norm are on log scales; a virtual-control norm at
+    most :data:`ZERO_NORM` (zero, or rounding noise) is drawn as a triangle at that level.
+    """
+    records = list(history)
+    if not records:
+        raise InvalidInputError("Expected `history` to hold at least one SCP iteration, got none.")
+    fields = ("iteration", "cost", "penalized_cost", "step_norm", "trust_radius")
+    for record in records:
+        if not all(hasattr(record, name) for name in (*fields, "virtual_control_norm")):
+            raise InvalidInputError(
+                f"Expected `history` to hold SCPIteration records, got {type(record).__name__}."
+            )
+    if axes is None:
+        fig, axes = _pyplot().subplots(2, 2, figsize=(10, 7), sharex=True)
+        fig.suptitle(f"SCP convergence, {len(records)} iteration(s)")
+    axes = np.asarray(axes, dtype=object).reshape(-1)
+    if len(axes) != 4:
+        raise InvalidInputError(f"Expected `axes` to hold 4 Axes, got {len(axes)}.")
+    k = np.array([r.iteration for r in records])
+    accepted = np.array([bool(getattr(r, "accepted", True)) for r in records])
+
+    def column(name: str) -> np.ndarray:
+        return np.array([float(getattr(r, name)) for r in records])
+
+    def mark_rejected(ax: Any, values: np.ndarray) -> None:
+        if np.any(~accepted):
+            ax.plot(k[~accepted], values[~accepted], "x", color="tab:red", label="rejected step")
+
+    cost_ax, step_ax, trust_ax, vc_ax = axes
+    cost, penalized = column("cost"), column("penalized_cost")
+    cost_ax.plot(k, cost, "o-", label="true cost")
+    cost_ax.plot(k, penalized, "s--", markerfacecolor="none", label="penalised cost")
+    mark_rejected(cost_ax, penalized)
+    cost_ax.set_ylabel("cost (problem units)")
+    cost_ax.set_title("cost at the candidate")
+    cost_ax.legend(fontsize=8)
+
+    step = column("step_norm")
+    positive = step > 0
+    step_ax.semilogy(k[positive], step[positive], "o-", label="step $\\|\\Delta z\\|_\\infty$")
+    mark_rejected(step_ax, np.where(positive, step, np.nan))
+    step_ax.set_ylabel("step (variable units)")
+    step_ax.set_title("step size")
+    step_ax.legend(fontsize=8)
+
+    trust_ax.semilogy(k, column("trust_radius"), "o-", drawstyle="steps-post")
+    trust_ax.set_ylabel("trust radius (variable units)")
+    trust_ax.set_title("trust radius the subproblem was solved with")
+
+    vc = column("virtual_control_norm")
+    # Below ZERO_NORM a virtual control is rounding noise; a log axis would stretch it to look
+    # like a trend, so such values sit on one floor marker.
+    small = vc <= ZERO_NORM
+    if np.any(~small):
+        vc_ax.semilogy(k[~small], vc[~small], "o-", label="$\\|\\nu\\|_1$")
+    else:
+        vc_ax.set_yscale("log")
+        vc_ax.set_ylim(ZERO_NORM / 10, 1.0)
+    if np.any(small):
+        vc_ax.plot(
+            k[small],
+            np.full(int(np.sum(small)), ZERO_NORM),
+            "v",
+            color="tab:green",
+            label=f"$\\leq$ {ZERO_NORM:g} (zero to rounding)",
+        )
+    vc_ax.set_ylabel("virtual control $\\|\\nu\\|_1$")
+    vc_ax.set_title("virtual control (linearised-constraint slack)")
+    vc_ax.legend(fontsize=8)
+
+    for ax in axes:
+        ax.grid(True, which="both", linewidth=0.3)
+        ax.xaxis.get_major_locator().set_params(integer=True)
+    for ax in axes[2:]:
+        ax.set_xlabel("iteration")
+    return axes
+
+
+def save_figures(
+    directory: str | Path, tube: TargetTube, problem: RGOCP, result: RGOCPResult
+) -> list[Path]:
+    """Write the figures of a solve as PNGs into ``directory`` (created if needed).
+
+    ``so3_tube.png``, ``interception.png``, ``interception_planes.png`` (full view above, the
+    neighbourhood of ``T_f`` below), ``rtc.png`` (the RTC of the rollouts' xy positions over the
+    middle interval, when the problem has a speed bound and a solution) and ``scp_history.png``
+    (when the result has an SCP history).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written, in that order.
+    """
+    plt = _pyplot()
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+
+    def save(fig: Any, name: str) -> None:
+        fig.tight_layout()
+        path = out / name
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        written.append(path)
+
+    save(plot_so3_tube(tube)[0].figure, "so3_tube.png")
+    save(plot_interception(tube, problem, result).figure, "interception.png")
+    fig, grid = plt.subplots(2, 3, figsize=(15, 9.5))
+    plot_interception_planes(tube, problem, result, grid[0])
+    plot_interception_planes(tube, problem, result, grid[1], zoom=True, legend=False)
+    save(fig, "interception_planes.png")
+    speed = problem.speed_bound()
+    # The sampling pad is computed here only for 3-D controls (their covering angle is exact).
+    if speed is not None and _has_solution(result) and result.directions.shape[1] == 3:
+        from .reach import rollouts as sampled_rollouts
+
+        i = problem.N // 2
+        xy = problem.position_indices[:2]
+        pad = sampled_rollouts(
+            problem.dynamics,
+            problem.x0,
+            result.u_nominal,
+            result.R_delta,
+            result.directions,
+            problem.dt,
+            lipschitz=problem.lipschitz,
+        ).pad
+        ax = plot_rtc_2d(
+            result.rollouts[:, i, xy],
+            result.rollouts[:, i + 1, xy],
+            speed,
+            problem.dt,
+            float(max(pad[i], pad[i + 1])),
+        )
+        ax.set_title(
+            f"RTC of the rollouts, xy projection, t = {problem.times[i]:g} to "
+            f"{problem.times[i + 1]:g} s\n" + ax.get_title().split("\n")[1],
+            fontsize=10,
+        )
+        save(ax.figure, "rtc.png")
+    if result.history:
+        save(plot_scp_history(result.history)[0].figure, "scp_history.png")
+    return written

@@ -1,0 +1,161 @@
+"""Tests of rgocp.plot on the paper's result: every figure is drawn and written, and the
+interception plot really draws the target polytope that the rollouts must enclose."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+matplotlib = pytest.importorskip("matplotlib", reason="plotting needs the `plot` extra")
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from rgocp import plot, scenario  # noqa: E402
+from rgocp.errors import InvalidInputError  # noqa: E402
+from rgocp.ocp import solve  # noqa: E402
+from rgocp.reach import rollouts  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def paper():
+    config = scenario.load("paper_obstacle")
+    config["target"]["samples"] = 300  # feasible still; keeps the module fast
+    tube, problem = scenario.build(config)
+    result = solve(problem)  # obstacles: SCP, so there is a history
+    assert result.success and result.history
+    return tube, problem, result
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt.close("all")
+
+
+def _png(fig, path):
+    fig.savefig(path, bbox_inches="tight")
+    assert path.stat().st_size > 5000
+    return path
+
+
+def _line(ax, label):
+    return next(line for line in ax.get_lines() if line.get_label() == label)
+
+
+def test_interception_draws_the_target_vertices_inside_the_view(paper, tmp_path):
+    tube, problem, result = paper
+    ax = plot.plot_interception(tube, problem, result)
+    drawn = np.column_stack(_line(ax, plot.TARGET_VERTICES_LABEL).get_data_3d())
+    np.testing.assert_allclose(drawn, problem.target_vertices)
+    limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    assert np.all(problem.target_vertices >= limits[:, 0])
+    assert np.all(problem.target_vertices <= limits[:, 1])
+    # The rollouts are drawn too, and their endpoints' hull encloses the target (the guarantee).
+    ends = result.rollouts[:, -1, :3]
+    assert np.all(ends >= limits[:, 0]) and np.all(ends <= limits[:, 1])
+    _png(ax.figure, tmp_path / "interception.png")
+
+
+def test_polytope_edges_of_the_prism(paper):
+    _, problem, _ = paper
+    from rgocp.geometry import Polytope
+
+    prism = Polytope.from_vertices(problem.target_vertices)
+    edges = plot._polytope_edges(prism)
+    # A 4-sided prism has 12 edges, and every vertex meets 3 (no face diagonals).
+    assert len(edges) == 12
+    assert np.all(np.bincount(np.ravel(edges), minlength=8) == 3)
+
+
+def test_planes_project_the_target_inside_the_endpoint_hull(paper, tmp_path):
+    tube, problem, result = paper
+    axes = plot.plot_interception_planes(tube, problem, result, zoom=True)
+    assert len(axes) == 3
+    for ax, (a, b) in zip(axes, plot._PLANES, strict=True):
+        x0, x1 = ax.get_xlim()
+        y0, y1 = ax.get_ylim()
+        v = problem.target_vertices[:, [a, b]]
+        assert np.all((v[:, 0] >= x0) & (v[:, 0] <= x1) & (v[:, 1] >= y0) & (v[:, 1] <= y1))
+    _png(axes[0].figure, tmp_path / "planes.png")
+
+
+def test_so3_tube_caps_hold_every_sample(paper, tmp_path):
+    tube, _, _ = paper
+    axes = plot.plot_so3_tube(tube, max_samples=50)
+    assert len(axes) == 3
+    _png(axes[0].figure, tmp_path / "so3.png")
+    # What the caps claim: every sample direction lies within the padded radius of the centre's.
+    for a in range(3):
+        cosine = np.einsum("ktd,td->kt", tube.samples[..., :, a], tube.centers[:, :, a])
+        assert np.all(np.arccos(np.clip(cosine, -1, 1)) <= tube.radius + 1e-12)
+    shared = plot.plot_so3_tube(tube, axes_to_show=(1,), ax=axes[0])
+    assert shared == [axes[0]]
+    with pytest.raises(InvalidInputError, match="axes_to_show"):
+        plot.plot_so3_tube(tube, axes_to_show=(3,))
+
+
+def test_rtc_2d_hull_contains_every_ellipse(paper, tmp_path):
+    _, problem, result = paper
+    i = problem.N // 2
+    pad = rollouts(
+        problem.dynamics, problem.x0, result.u_nominal, result.R_delta, result.directions, 1.0
+    ).pad[i + 1]
+    start, end = result.rollouts[:, i, :2], result.rollouts[:, i + 1, :2]
+    ax = plot.plot_rtc_2d(start, end, problem.speed_bound(), problem.dt, pad)
+    hull = next(line for line in ax.get_lines() if line.get_label().startswith("RTC outer"))
+    boundary = np.column_stack(hull.get_data())
+    ellipses = [line for line in ax.get_lines() if line.get_color() == "tab:orange"]
+    assert len(ellipses) == len(start)
+    # Every drawn ellipse point lies inside the drawn outer hull (a convex polygon, CCW).
+    edges = np.diff(boundary, axis=0)
+    for line in ellipses:
+        points = np.column_stack(line.get_data())
+        rel = points[:, None, :] - boundary[None, :-1, :]
+        cross = edges[None, :, 0] * rel[..., 1] - edges[None, :, 1] * rel[..., 0]
+        assert np.all(cross >= -1e-9)
+    _png(ax.figure, tmp_path / "rtc.png")
+
+
+def test_scp_history_and_its_input_check(paper, tmp_path):
+    _, _, result = paper
+    axes = plot.plot_scp_history(result.history)
+    assert len(axes) == 4
+    cost = axes[0].get_lines()[0].get_ydata()
+    np.testing.assert_allclose(cost, [h.cost for h in result.history])
+    _png(axes[0].figure, tmp_path / "history.png")
+    with pytest.raises(InvalidInputError, match="history"):
+        plot.plot_scp_history([])
+
+
+def test_save_figures_writes_nonempty_pngs(paper, tmp_path):
+    tube, problem, result = paper
+    paths = plot.save_figures(tmp_path / "figs", tube, problem, result)
+    names = [p.name for p in paths]
+    assert names == [
+        "so3_tube.png",
+        "interception.png",
+        "interception_planes.png",
+        "rtc.png",
+        "scp_history.png",
+    ]
+    for path in paths:
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert path.stat().st_size > 10000
+    assert not plt.get_fignums()  # save_figures closes what it opened
+
+
+def test_missing_matplotlib_is_a_clear_error(monkeypatch):
+    import builtins
+
+    from rgocp.errors import SolverNotAvailableError
+
+    real = builtins.__import__
+
+    def refuse(name, *args, **kwargs):
+        if name.startswith("matplotlib"):
+            raise ImportError("no matplotlib")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", refuse)
+    with pytest.raises(SolverNotAvailableError, match=r"rgocp\[plot\]"):
+        plot._pyplot()

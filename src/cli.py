@@ -62,6 +62,11 @@ def _parser() -> argparse.ArgumentParser:
     verify.add_argument("--controls", type=int, default=1000, help="random controls of the set")
     verify.set_defaults(run=_verify)
 
+    plot = commands.add_parser("plot", help="draw the figures of a result.json as PNG files")
+    plot.add_argument("result", help="path of a result.json written by demo or solve")
+    plot.add_argument("--out", help="folder for the PNG files (default: beside result.json)")
+    plot.set_defaults(run=_plot)
+
     scenario = commands.add_parser("scenario", help="print a built-in scenario as TOML")
     scenario.add_argument("name", help="built-in name, e.g. paper")
     scenario.set_defaults(run=_print_scenario)
@@ -100,7 +105,33 @@ def _solve(args: argparse.Namespace) -> int:
             f"verified     {verdict} (quick: 1000 target realisations, 200 controls; "
             f"rgocp verify {path} for the full check)"
         )
+    if result.success:
+        _figures(path.parent, tube, problem, result)
     return 0 if result.success else 1
+
+
+def _figures(directory: Path, tube, problem, result) -> None:
+    from .errors import SolverNotAvailableError
+
+    try:
+        from .plot import save_figures
+
+        written = save_figures(directory, tube, problem, result)
+    except SolverNotAvailableError:
+        print("figures      skipped: matplotlib is not installed (pip install rgocp[plot])")
+        return
+    print(f"figures      {', '.join(p.name for p in written)}")
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from .plot import save_figures
+    from .results import load_solution, read_result
+
+    _, tube, problem, result = load_solution(read_result(args.result))
+    directory = Path(args.out) if args.out else Path(args.result).parent
+    for path in save_figures(directory, tube, problem, result):
+        print(f"wrote {path}")
+    return 0
 
 
 def _verify(args: argparse.Namespace) -> int:

@@ -26,7 +26,7 @@ from .errors import InvalidInputError
 from .ocp import RGOCP, RGOCPResult
 from .reach import TargetTube
 
-__all__ = ["FORMAT", "read_result", "result_document", "write_result"]
+__all__ = ["FORMAT", "load_solution", "read_result", "result_document", "write_result"]
 
 #: Identifier of the format written by :func:`write_result`.
 FORMAT = "rgocp.result/1"
@@ -95,6 +95,47 @@ def read_result(path: str | Path) -> dict[str, Any]:
     if not isinstance(document, dict) or document.get("format") != FORMAT:
         raise InvalidInputError(f"Expected {str(path)!r} to be an {FORMAT} document.")
     return document
+
+
+def load_solution(
+    document: Mapping[str, Any],
+) -> tuple[dict[str, Any], TargetTube, RGOCP, RGOCPResult]:
+    """Rebuild a solved document's scenario, tube, problem and result (rollouts recomputed).
+
+    The scenario is rebuilt from its resolved values, deterministically, so the tube and the
+    problem are the ones that were solved.
+    """
+    from .scenario import build, load
+
+    if document.get("status") != "solved":
+        raise InvalidInputError(f"Expected a solved result, got status {document.get('status')!r}.")
+    scenario = load(document["scenario"])
+    tube, problem = build(scenario)
+    try:
+        u = np.asarray(document["u_nominal"], dtype=float)
+        S = np.asarray(document["directions"], dtype=float)
+        R = float(document["R_delta"])
+        lam = np.asarray(document["lambda"], dtype=float)
+        x = np.asarray(document["x_nominal"], dtype=float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InvalidInputError(f"Expected the arrays of an {FORMAT} document: {exc}.") from exc
+    controls = u[None] + R * S[:, None, :]
+    x0 = np.broadcast_to(problem.x0, (len(S), len(problem.x0)))
+    result = RGOCPResult(
+        status="solved",
+        reason=str(document.get("reason", "")),
+        u_nominal=u,
+        x_nominal=x,
+        R_delta=R,
+        Lambda=lam,
+        directions=S,
+        rollouts=problem.dynamics.rollout(x0, controls, problem.dt),
+        cost=float(document["cost"]),
+        method=document["solver"]["method"],
+        backend=document["solver"]["backend"],
+        iterations=int(document["solver"]["iterations"]),
+    )
+    return scenario, tube, problem, result
 
 
 def _plain(value: Any) -> Any:

@@ -288,32 +288,9 @@ def _in_hull(point: np.ndarray, vertices: np.ndarray) -> bool:
 
 def verify_document(document: Mapping[str, Any], **options: Any) -> Verification:
     """Verify a ``result.json`` document: rebuild its scenario and check its solution."""
-    from .errors import InvalidInputError
-    from .scenario import build, load, target_body
+    from .results import load_solution
+    from .scenario import target_body
 
-    if document.get("status") != "solved":
-        raise InvalidInputError(
-            f"Expected a solved result to verify, got status {document.get('status')!r}."
-        )
-    scenario = load(document["scenario"])
-    tube, problem = build(scenario)
+    scenario, tube, problem, result = load_solution(document)
     body, orientation = target_body(scenario)
-    arrays = {
-        k: np.asarray(document[k], dtype=float)
-        for k in ("u_nominal", "x_nominal", "directions", "lambda")
-    }
-    result = RGOCPResult(
-        status="solved",
-        reason="",
-        u_nominal=arrays["u_nominal"],
-        x_nominal=arrays["x_nominal"],
-        R_delta=float(document["R_delta"]),
-        Lambda=arrays["lambda"],
-        directions=arrays["directions"],
-        rollouts=np.empty(0),
-        cost=float(document["cost"]),
-        method=document["solver"]["method"],
-        backend=document["solver"]["backend"],
-        iterations=int(document["solver"]["iterations"]),
-    )
     return verify(tube, body, orientation, problem, result, **options)

@@ -73,14 +73,36 @@ def read(folder):
 def demo(tmp_path_factory):
     folder = tmp_path_factory.mktemp("demo")
     status, out, err = run(["demo", "--out", str(folder)])
-    return status, out, err, read(folder)
+    return status, out, err, read(folder), folder
 
 
 # -- demo and result.json ------------------------------------------------------------------------
 
 
+def test_demo_verifies_and_draws_its_figures(demo, tmp_path):
+    status, out, _, _, folder = demo
+    assert status == 0
+    assert "verified     yes" in out
+    names = {"so3_tube.png", "interception.png", "interception_planes.png"}
+    assert names <= {p.name for p in folder.glob("*.png")}
+    # `rgocp plot` redraws them from result.json alone.
+    status, out, err = run(["plot", str(folder / "result.json"), "--out", str(tmp_path)])
+    assert status == 0 and err == ""
+    for name in names:
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_verify_command_passes_on_the_demo_result(demo):
+    folder = demo[4]
+    status, out, err = run(
+        ["verify", str(folder / "result.json"), "--samples", "500", "--controls", "100"]
+    )
+    assert status == 0 and err == ""
+    assert out.strip().endswith("verified: yes")
+
+
 def test_demo_exits_0_and_writes_the_documented_format(demo):
-    status, out, err, doc = demo
+    status, out, err, doc, _ = demo
     assert status == 0 and err == ""
     assert "solved" in out
     assert set(doc) == TOP_KEYS

@@ -1,26 +1,27 @@
 r"""The RG-OCP by sequential convex programming (the design card's method).
 
-The paper's finite-dimensional problem keeps the convex coefficients ``Lambda`` as unknowns, so the
-containment ``Y = Lambda X_delta(T_f)`` is bilinear, and the obstacle constraints on the RTC
-ellipsoids,
+Each SCvx iteration (:mod:`rgocp.sequential`) linearises what is nonconvex around the current
+iterate, solves the convex subproblem (built once, DPP) with a trust region on the nominal
+control, the radius and the coefficients, and accepts or rejects the step on the ratio of actual
+to predicted improvement.
 
-.. math:: p.c_{i,j} + \sqrt{a^2 - |d_{i,j,\perp}|^2} + \epsilon_i + h \le 0,
-
-are a linear plus a concave function of the rollouts. Each SCvx iteration
-(:mod:`rgocp.sequential`) linearises both around the current iterate: the concave square root's
-tangent lies above it, so the linearised obstacle rows are a conservative convex restriction
-(convex-concave procedure) and every accepted iterate is safe for the true RTC.
-
-- **Linear dynamics.** States are variables tied by the exact discrete dynamics; the limits are
-  the exact dual-norm rows of :func:`~rgocp.ocp.convex.set_limits`; only the containment and the
-  obstacles are linearised. The start is the convex program of :mod:`rgocp.ocp.convex` (with its
-  cruder obstacle bound, which is feasible for the tight one), so from zero controls the SCP
-  starts feasible and reaches the same optimum when there are no obstacles.
-- **Nonlinear dynamics.** The rollouts ``x_j = F(x0, u* + R s_j)`` and their sensitivities come
-  from :meth:`~rgocp.dynamics.Dynamics.linearize_rollout`; the containment, the endpoint, the
-  velocity and state limits (on the samples, tightened by the padding ``eps = R kappa`` of
-  :func:`~rgocp.reach.rollouts.rollouts`) and the obstacles are linearised. The start solves the
-  convex program on the dynamics linearised around the initial controls.
+- **Linear dynamics.** States are variables tied by the exact discrete dynamics, the limits are
+  the exact dual-norm rows of :func:`~rgocp.ocp.convex.set_limits`, and the containment is linear
+  in ``mu = R Lambda`` (``lifted=False`` keeps the paper's bilinear ``Y = Lambda X_delta(T_f)``
+  and linearises it). What remains nonconvex are the obstacle rows on the RTC: for every
+  obstacle and interval, a bound of the ellipsoids' support over the whole control set (see
+  :meth:`SCPRGOCP._linear_obstacles`), linear plus concave in the states. The concave part's
+  tangent lies above it, so the linearised rows are a conservative restriction (convex-concave
+  procedure) and every iterate is safe for the true RTC. The start is the convex program of
+  :mod:`rgocp.ocp.convex`, whose cruder obstacle rows imply these: from zero controls the SCP
+  starts feasible, and without obstacles it stops at once at the convex optimum.
+- **Nonlinear dynamics.** Multiple shooting: the states of the nominal and of every sample
+  ``u* + R s_j`` are variables, tied by the one-step maps linearised at each iteration
+  (:meth:`~rgocp.dynamics.Dynamics.step`); the paper's bilinear containment is linearised; the
+  velocity and state limits hold on every sample, tightened by the per-component padding
+  ``eps = R kappa`` of :func:`~rgocp.reach.rollouts.rollouts` (certified only with Lipschitz
+  bounds). The start solves the convex program of the dynamics linearised about the nominal,
+  re-linearised a few times.
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ _STATUS = {
     "stopped_by_callback": "iteration_limit",
 }
 
-#: Defaults of the SCvx loop for the RG-OCP: the trust region bounds the nominal control (N).
+#: Defaults of the SCvx loop for the RG-OCP (the trust radius is in N for the nominal control).
 DEFAULT_SETTINGS = SCPSettings(
     trust_region="inf",
     trust_radius=0.1,
@@ -135,6 +136,12 @@ class SCPRGOCP:
             if p.obstacles:
                 nonconvex.append(self._linear_obstacles())
         else:
+            if p.obstacles:
+                raise InvalidInputError(
+                    "Obstacles with nonlinear dynamics are not supported yet: the RTC needs a "
+                    "speed bound between samples that rgocp cannot derive for a general model; "
+                    "use linear dynamics or no obstacles."
+                )
             # Multiple shooting: every sample's states are variables, tied by the linearised
             # one-step maps, so every Jacobian is sparse and the limits are convex.
             # Column j n + a of row k is state a of sample j (0 the nominal) at step k.
@@ -158,12 +165,6 @@ class SCPRGOCP:
             variables = [self.u, self.x, self.radius, self.coefficients]
             defects, self._refresh = self._shooting_defects()
             nonconvex = [defects, self._sampled_containment()]
-            if p.obstacles:
-                raise InvalidInputError(
-                    "Obstacles with nonlinear dynamics are not supported yet: the RTC needs a "
-                    "speed bound between samples that rgocp cannot derive for a general model; "
-                    "use linear dynamics or no obstacles."
-                )
         self.scp_problem = SCPProblem(
             variables,
             cost,

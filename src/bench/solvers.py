@@ -1,0 +1,566 @@
+"""Solver comparison on the convex RG-OCP: every installed backend, checked, at several sizes.
+
+For each size ``N:M`` the paper scenario's problem is rebuilt with ``N`` intervals of
+``dt = T_f / N`` over its fixed horizon ``T_f`` (30 s) and ``M`` control directions from
+``sphere_cover(M)``. The target polytope at ``T_f`` does not depend on ``N``, so the scenario's
+tube is built once. Each backend of :mod:`rgocp.ocp.backends` is then timed end to end, one
+warm-up and K runs of: build the program, solve it, assemble the result. ``solver ms`` is the
+solver's own setup and solve inside that (qpsolvers' or cvxpy's report).
+
+No answer is trusted: :func:`~rgocp.ocp.backends.residuals` recomputes every constraint's
+violation from the returned ``(u, R, mu)``, and each answer is compared with the best one (the
+cheapest answer whose residual is within tolerance). ``verified`` is ``yes`` only for a solved
+status, a residual and a relative cost difference within ``1e-6`` and controls within
+``1e-4`` N of the best; a solver that reports success otherwise is marked ``WRONG``.
+
+Each (backend, size) cell runs in a forked child process with a time limit, so that a solver
+that hangs or crashes costs one cell, not the run; a backend that times out is skipped at the
+larger sizes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import io
+import json
+import math
+import multiprocessing
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from time import perf_counter
+from typing import Any
+
+import numpy as np
+
+from ..checks import as_positive_int
+from ..errors import InvalidInputError
+from ..ocp import RGOCP
+from ..ocp.backends import (
+    Answer,
+    available_backends,
+    compare,
+    get_backend,
+    make_solver,
+    missing_backends,
+    residuals,
+)
+
+__all__ = [
+    "COLUMNS",
+    "SIZES",
+    "TOL_COST",
+    "TOL_RESIDUAL",
+    "TOL_U",
+    "SolverRow",
+    "format_table",
+    "main",
+    "plot_scaling",
+    "problem_of_size",
+    "run",
+]
+
+#: Default sizes (N intervals, M directions).
+SIZES = ((30, 32), (100, 64), (300, 128))
+#: Shift of each target vertex coordinate in the re-solve runs, uniform in +-SHIFT, m.
+SHIFT = 0.005
+#: Largest constraint violation of a verified answer, in the constraint's units (N, m, m/s).
+TOL_RESIDUAL = 1e-6
+#: Largest relative cost difference from the best answer of a verified answer.
+TOL_COST = 1e-6
+#: Largest control difference from the best answer of a verified answer, N.
+TOL_U = 1e-4
+
+COLUMNS = (
+    "N:M",
+    "method",
+    "backend",
+    "build ms",
+    "solve ms",
+    "total ms",
+    "total min ms",
+    "total max ms",
+    "solver ms",
+    "x fastest",
+    "re-solve ms",
+    "iterations",
+    "status",
+    "cost",
+    "R_delta",
+    "cost diff",
+    "u diff",
+    "max residual",
+    "verified",
+    "runs",
+    "note",
+)
+
+
+@dataclass(frozen=True)
+class SolverRow:
+    """One backend at one size.
+
+    Attributes
+    ----------
+    N, M : int
+        Intervals and control directions.
+    backend : str
+        Registry name (``"qp:piqp"``, ``"cvxpy:clarabel"``, ...).
+    status : str
+        The result's status, or ``"timeout"`` / ``"error"`` / ``"skipped"``.
+    build_ms, solve_ms, total_ms, solver_ms : ndarray, shape (K,)
+        Per timed run, ms.
+    resolve_ms : ndarray, shape (K,)
+        End-to-end re-solves of the last built program with the target vertices moved by up
+        to :data:`SHIFT` (only vectors change), ms.
+    iterations : int or None
+        Solver iterations, when reported.
+    cost, R_delta : float
+        Cost recomputed from ``(u, R)``, and the radius.
+    cost_diff, u_diff : float
+        Relative cost difference and largest control difference against the best answer.
+    residual : float
+        Largest constraint violation; ``worst`` names its family.
+    worst : str
+    verified : str
+        ``"yes"``, ``"no"`` (not solved) or ``"WRONG"`` (solved, but the check fails).
+    note : str
+        Why a row is not verified, or what else to know.
+    fastest_solver_ms : float
+        The smallest median ``solver ms`` of any verified backend at this size.
+    """
+
+    N: int
+    M: int
+    backend: str
+    status: str
+    build_ms: np.ndarray
+    solve_ms: np.ndarray
+    total_ms: np.ndarray
+    solver_ms: np.ndarray
+    resolve_ms: np.ndarray = dataclasses.field(default_factory=lambda: np.array([]))
+    iterations: int | None = None
+    cost: float = float("nan")
+    R_delta: float = float("nan")
+    cost_diff: float = float("nan")
+    u_diff: float = float("nan")
+    residual: float = float("nan")
+    worst: str = ""
+    verified: str = "no"
+    note: str = ""
+    fastest_solver_ms: float = float("nan")
+    answer: Answer | None = dataclasses.field(default=None, repr=False, compare=False)
+
+    @property
+    def method(self) -> str:
+        """Always ``"convex"``: the exact program of linear dynamics."""
+        return "convex"
+
+    @property
+    def size(self) -> int:
+        """``N * M``."""
+        return self.N * self.M
+
+    @property
+    def median_ms(self) -> float:
+        """Median end-to-end time, ms (NaN without a run)."""
+        return float(np.median(self.total_ms)) if self.total_ms.size else float("nan")
+
+    def as_dict(self) -> dict[str, Any]:
+        """The table's columns as plain values."""
+
+        def median(values: np.ndarray) -> float:
+            return float(np.median(values)) if values.size else float("nan")
+
+        total = median(self.total_ms)
+        return {
+            "N:M": f"{self.N}:{self.M}",
+            "method": self.method,
+            "backend": self.backend,
+            "build ms": median(self.build_ms),
+            "solve ms": median(self.solve_ms),
+            "total ms": total,
+            "total min ms": float(np.min(self.total_ms)) if self.total_ms.size else math.nan,
+            "total max ms": float(np.max(self.total_ms)) if self.total_ms.size else math.nan,
+            "solver ms": median(self.solver_ms),
+            "x fastest": total / self.fastest_solver_ms,
+            "re-solve ms": median(self.resolve_ms),
+            "iterations": self.iterations,
+            "status": self.status,
+            "cost": self.cost,
+            "R_delta": self.R_delta,
+            "cost diff": self.cost_diff,
+            "u diff": self.u_diff,
+            "max residual": self.residual,
+            "verified": self.verified,
+            "runs": int(self.total_ms.size),
+            "note": self.note,
+        }
+
+
+def problem_of_size(base: RGOCP, N: int, M: int) -> RGOCP:
+    """``base`` over its horizon ``T_f = N_base dt_base`` with ``N`` intervals, ``M`` directions.
+
+    The target vertices and endpoint at ``T_f`` are kept: they do not depend on ``N``.
+    """
+    N = as_positive_int(N, "N")
+    M = as_positive_int(M, "M", 4)
+    horizon = base.N * base.dt
+    return dataclasses.replace(base, N=N, dt=horizon / N, directions=M)
+
+
+def _cell(problem: RGOCP, backend: str, repeat: int, budget_s: float) -> dict[str, Any]:
+    """Warm-up, then ``repeat`` timed runs (1 if the warm-up exceeded ``budget_s``)."""
+    start = perf_counter()
+    make_solver(problem, backend).solve()
+    runs = repeat if perf_counter() - start <= budget_s else 1
+    times: dict[str, list[float]] = {"build": [], "solve": [], "total": [], "solver": []}
+    for _ in range(runs):
+        solver = make_solver(problem, backend)
+        result = solver.solve()
+        for key in times:
+            times[key].append(result.timings_ms[key])
+    answer = solver.answer
+    resolve = []
+    rng = np.random.default_rng(0)
+    for _ in range(runs):
+        moved = problem.target_vertices + rng.uniform(-SHIFT, SHIFT, problem.target_vertices.shape)
+        resolve.append(solver.solve(target_vertices=moved).timings_ms["total"])
+    times["resolve"] = resolve
+    return {
+        "times": {k: np.array(v) for k, v in times.items()},
+        "status": result.status,
+        "reason": result.reason,
+        "iterations": solver.solver_iterations,
+        "answer": None if answer is None else tuple(answer),
+    }
+
+
+def _child(conn: Any, problem: RGOCP, backend: str, repeat: int, budget_s: float) -> None:
+    try:
+        conn.send(("ok", _cell(problem, backend, repeat, budget_s)))
+    except Exception as exc:  # reported as the cell's status, not raised
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+def _isolated(
+    problem: RGOCP, backend: str, repeat: int, budget_s: float, timeout_s: float | None
+) -> tuple[str, Any]:
+    """Run a cell in a forked child (or in process without a timeout or without fork)."""
+    if timeout_s is None or "fork" not in multiprocessing.get_all_start_methods():
+        try:
+            return "ok", _cell(problem, backend, repeat, budget_s)
+        except Exception as exc:
+            return "error", f"{type(exc).__name__}: {exc}"
+    context = multiprocessing.get_context("fork")
+    receive, send = context.Pipe(duplex=False)
+    child = context.Process(target=_child, args=(send, problem, backend, repeat, budget_s))
+    child.start()
+    send.close()
+    outcome: tuple[str, Any] = ("timeout", f"no answer within {timeout_s:g} s")
+    if receive.poll(timeout_s):
+        try:
+            outcome = receive.recv()
+        except EOFError:
+            outcome = ("error", "the solver process died (crash)")
+    child.join(1.0)
+    if child.is_alive():
+        child.kill()
+        child.join()
+    return outcome
+
+
+def run(
+    scenario: str = "paper",
+    sizes: Sequence[tuple[int, int]] = SIZES,
+    repeat: int = 5,
+    backends: Sequence[str] | None = None,
+    *,
+    timeout_s: float | None = 300.0,
+    budget_s: float = 10.0,
+    progress: Callable[[str], None] | None = None,
+) -> list[SolverRow]:
+    """Time and check every backend at every size.
+
+    Parameters
+    ----------
+    scenario : str
+        A scenario for :func:`rgocp.scenario.load` (a built-in name or a TOML file).
+    sizes : sequence of (N, M)
+    repeat : int
+        Timed runs per cell, after one warm-up.
+    backends : sequence of str, optional
+        Registry names; all installed ones by default. Those that cannot take the problem
+        (QP backends on a ball control set or with obstacles) are listed as skipped.
+    timeout_s : float or None
+        Time limit of one cell (warm-up and runs), s; None runs in process without a limit.
+    budget_s : float
+        A cell whose warm-up takes longer than this gets one timed run instead of ``repeat``.
+    progress : callable, optional
+        Called with a line of text after each cell.
+
+    Returns
+    -------
+    list of SolverRow
+    """
+    from .. import scenario as scenarios
+    from ..ocp.qp import check_qp_problem
+
+    repeat = as_positive_int(repeat, "repeat")
+    sizes = [_size(item) for item in sizes]
+    names = list(available_backends()) if backends is None else [str(b) for b in backends]
+    for name in names:
+        get_backend(name)
+    _, base = scenarios.build(scenarios.load(scenario))
+    rows: list[SolverRow] = []
+    dropped: dict[str, str] = {}
+    empty = np.array([])
+    for N, M in sizes:
+        problem = problem_of_size(base, N, M)
+        cells: list[SolverRow] = []
+        for name in names:
+            note = dropped.get(name)
+            if note is None and get_backend(name).family == "qp":
+                try:
+                    check_qp_problem(problem)
+                except InvalidInputError as exc:
+                    note = str(exc)
+            if note is not None:
+                cells.append(
+                    SolverRow(N, M, name, "skipped", empty, empty, empty, empty, note=note)
+                )
+                continue
+            kind, payload = _isolated(problem, name, repeat, budget_s, timeout_s)
+            if kind != "ok":
+                if kind == "timeout":
+                    dropped[name] = f"skipped: timed out at {N}:{M}"
+                cells.append(SolverRow(N, M, name, kind, empty, empty, empty, empty, note=payload))
+            else:
+                cells.append(_row(problem, N, M, name, payload))
+            if progress is not None:
+                last = cells[-1]
+                progress(f"{N}:{M} {name}: {last.status}, {last.median_ms:.1f} ms")
+        rows += _checked(problem, cells)
+    return rows
+
+
+def _size(item: object) -> tuple[int, int]:
+    try:
+        N, M = item  # type: ignore[misc]
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(
+            f"Expected each of `sizes` to be a pair (N, M), got {item!r}."
+        ) from exc
+    return as_positive_int(N, "N"), as_positive_int(M, "M", 4)
+
+
+def _row(problem: RGOCP, N: int, M: int, name: str, payload: dict[str, Any]) -> SolverRow:
+    t = payload["times"]
+    answer = None if payload["answer"] is None else Answer(*payload["answer"])
+    fields: dict[str, Any] = {}
+    if answer is not None:
+        check = residuals(problem, answer.u, answer.R, answer.mu, answer.x)
+        fields = {
+            "R_delta": answer.R,
+            "residual": check.max,
+            "worst": check.worst,
+            "cost": compare(problem, answer, None)[0],
+        }
+    note = "" if payload["status"] == "solved" else payload["reason"]
+    return SolverRow(
+        N,
+        M,
+        name,
+        payload["status"],
+        t["build"],
+        t["solve"],
+        t["total"],
+        t["solver"],
+        resolve_ms=t["resolve"],
+        iterations=payload["iterations"],
+        note=note,
+        answer=answer,
+        **fields,
+    )
+
+
+def _checked(problem: RGOCP, cells: list[SolverRow]) -> list[SolverRow]:
+    """Compare each answer with the best one and decide ``verified``."""
+    feasible = [
+        r
+        for r in cells
+        if r.answer is not None and r.status == "solved" and r.residual <= TOL_RESIDUAL
+    ]
+    best = min(feasible, key=lambda r: r.cost).answer if feasible else None
+    out = []
+    for r in cells:
+        if r.answer is None:
+            out.append(r)
+            continue
+        _, cost_diff, u_diff = compare(problem, r.answer, best)
+        failures = []
+        if r.residual > TOL_RESIDUAL:
+            failures.append(f"{r.worst} violated by {r.residual:.1e}")
+        if not abs(cost_diff) <= TOL_COST:
+            failures.append(f"cost off the best by {cost_diff:.1e}")
+        if not u_diff <= TOL_U:
+            failures.append(f"u off the best by {u_diff:.1e} N")
+        if r.status != "solved":
+            verified = "no"
+        else:
+            verified = "WRONG" if failures else "yes"
+        note = "; ".join(failures) if failures else r.note
+        if r.status != "solved" and r.note:
+            note = f"{r.note}; {note}" if failures else r.note
+        out.append(
+            dataclasses.replace(r, cost_diff=cost_diff, u_diff=u_diff, verified=verified, note=note)
+        )
+    solver_times = [float(np.median(r.solver_ms)) for r in out if r.verified == "yes"]
+    fastest = min((t for t in solver_times if np.isfinite(t)), default=float("nan"))
+    return [dataclasses.replace(r, fastest_solver_ms=fastest) for r in out]
+
+
+def _text(value: object, column: str) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "-"
+        if column.endswith("ms"):
+            return f"{value:.3g}" if value < 10 else f"{value:.0f}"
+        if column == "x fastest":
+            return f"{value:.2f}"
+        if column in ("cost", "R_delta"):
+            return f"{value:.7g}"
+        return f"{value:.1e}"
+    return str(value)
+
+
+def format_table(rows: Sequence[SolverRow], fmt: str = "md") -> str:
+    """The rows as a markdown table (``"md"``), CSV (``"csv"``) or JSON (``"json"``).
+
+    Times are medians over the runs, except ``total min ms`` and ``total max ms``; ``x fastest``
+    is the row's median total over the smallest median ``solver ms`` of a verified backend at
+    the same size (the end-to-end cost of rgocp's path against the fastest bare solver).
+    """
+    if fmt not in ("md", "csv", "json"):
+        raise InvalidInputError(f"Expected `fmt` to be one of md, csv, json, got {fmt!r}.")
+    records = [r.as_dict() for r in rows]
+    if fmt == "json":
+        clean = [
+            {
+                k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in rec.items()
+            }
+            for rec in records
+        ]
+        return json.dumps(clean, indent=2)
+    if fmt == "csv":
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        for rec in records:
+            writer.writerow({k: ("" if v is None else v) for k, v in rec.items()})
+        return buffer.getvalue()
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for rec in records:
+        cells = [_text(rec[c], c).replace("|", "/") for c in COLUMNS]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_scaling(rows: Sequence[SolverRow], path: str | Path) -> Path:
+    """Log-log plot of the median end-to-end time against ``N M``, one line per backend.
+
+    A dotted line of slope 1 through the fastest first point shows linear growth. Needs
+    matplotlib (``pip install rgocp[plot]``).
+    """
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:
+        from ..errors import SolverNotAvailableError
+
+        raise SolverNotAvailableError(
+            "plot_scaling needs matplotlib: pip install rgocp[plot]"
+        ) from exc
+    path = Path(path)
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    names = list(dict.fromkeys(r.backend for r in rows))
+    for name in names:
+        own = sorted(
+            (r for r in rows if r.backend == name and r.total_ms.size), key=lambda r: r.size
+        )
+        if not own:
+            continue
+        x = [r.size for r in own]
+        y = [r.median_ms for r in own]
+        wrong = [r.verified != "yes" for r in own]
+        (line,) = ax.loglog(x, y, marker="o", label=name)
+        bad = [(xi, yi) for xi, yi, w in zip(x, y, wrong, strict=False) if w]
+        if bad:
+            ax.loglog(*zip(*bad, strict=False), "x", color=line.get_color(), markersize=10)
+    timed = [r for r in rows if r.total_ms.size]
+    if timed:
+        first = min(timed, key=lambda r: (r.size, r.median_ms))
+        sizes = np.array(sorted({r.size for r in timed}), dtype=float)
+        ax.loglog(sizes, first.median_ms * sizes / sizes[0], "k:", label="slope 1 (linear)")
+    ax.set_xlabel("N M (intervals x directions)")
+    ax.set_ylabel("median end-to-end time, ms")
+    ax.set_title("Convex RG-OCP: time against size (x: not verified)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _sizes(text: str) -> list[tuple[int, int]]:
+    try:
+        pairs = [tuple(int(v) for v in item.split(":")) for item in text.split(",") if item.strip()]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected N:M,N:M,..., got {text!r}") from exc
+    if not pairs or any(len(p) != 2 or p[0] < 1 or p[1] < 4 for p in pairs):
+        raise argparse.ArgumentTypeError(f"expected N:M pairs with N >= 1, M >= 4, got {text!r}")
+    return [(p[0], p[1]) for p in pairs]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m rgocp.bench.solvers [--scenario S] [--sizes N:M,...] [--repeat K] ...``."""
+    parser = argparse.ArgumentParser(prog="python -m rgocp.bench.solvers", description=__doc__)
+    parser.add_argument("--scenario", default="paper", help="built-in name or TOML file")
+    parser.add_argument("--sizes", type=_sizes, default=list(SIZES), help="e.g. 30:32,100:64")
+    parser.add_argument("--repeat", type=int, default=5, help="timed runs per cell")
+    parser.add_argument("--format", choices=("md", "csv", "json"), default="md")
+    parser.add_argument("--plot", default=None, help="write the log-log scaling plot here")
+    parser.add_argument("--backends", default=None, help="comma-separated registry names")
+    parser.add_argument("--timeout", type=float, default=300.0, help="seconds per cell")
+    args = parser.parse_args(argv)
+    backends = None if args.backends is None else args.backends.split(",")
+    rows = run(
+        args.scenario,
+        args.sizes,
+        args.repeat,
+        backends,
+        timeout_s=args.timeout,
+        progress=lambda line: print(line, file=sys.stderr),
+    )
+    print(format_table(rows, args.format))
+    missing = missing_backends()
+    if missing and args.format == "md":
+        print("\nnot installed: " + ", ".join(f"{k} ({v})" for k, v in missing.items()))
+    if args.plot:
+        print(f"\nplot: {plot_scaling(rows, args.plot)}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

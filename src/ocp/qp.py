@@ -1,0 +1,505 @@
+r"""The convex RG-OCP as a sparse quadratic program, built once, for the QP solvers of qpsolvers.
+
+With box controls and no obstacles the lossless convex program of :mod:`rgocp.ocp.convex` has a
+quadratic cost and linear constraints only. In qpsolvers' convention
+
+.. math:: \min_z \tfrac12 z^T P z + q^T z \quad \text{s.t.} \quad
+          G z \le h,\ A z = b,\ lb \le z \le ub,
+
+with ``z = [vec(u), vec(x), R, vec(mu)]`` (the variables of :class:`~rgocp.ocp.ConvexRGOCP`,
+row-major: ``u[k, i]`` at ``k m + i``, ``x[k, i]`` after the controls, then ``R_delta``, then
+``mu[i, j]`` at ``i M + j``):
+
+- ``A z = b``: ``x_0 = x0``; ``x_{k+1} = A_d x_k + B_d u_k``; ``sum_j mu_ij - R = 0``;
+  ``P x_N + sum_j mu_ij (P G_N s_j) = y_i`` (the lifted containment).
+- ``G z <= h``: ``+-u_ki + R <= u_max``; ``+-x_k,c + R |G_k^T e_c|_2 <= limit`` for every
+  velocity and finite state limit. These are the dual-norm rows: the worst case over the whole
+  control set, one row per limit and sample time whatever ``M`` is.
+- bounds: ``R >= 0``, ``mu >= 0``, ``|x_N,pos - y_nom| <= delta_nom``.
+
+Only vectors carry the data that moves between solves: the target vertices sit in ``b``, the
+initial state in ``b``, the nominal endpoint in ``lb`` and ``ub``. The matrices ``P``, ``G``, ``A``
+depend on the structure alone (horizon, dynamics, directions, limits), so an update rewrites a few
+vector entries in place and never touches a sparsity pattern. The form is sparse: the states stay
+variables (banded dynamics rows) instead of being condensed into dense lower-triangular blocks.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from time import perf_counter
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..checks import as_finite_array
+from ..dynamics import LinearDynamics
+from ..errors import InvalidInputError, SolverNotAvailableError
+from .problem import RGOCP
+from .result import RGOCPResult, normalise_rows
+
+__all__ = ["QPRGOCP", "RGOCPQP", "check_qp_problem"]
+
+
+def check_qp_problem(problem: object) -> RGOCP:
+    """Return ``problem`` if its convex program is a QP, else raise naming what is not.
+
+    Raises
+    ------
+    InvalidInputError
+        Unless ``problem`` is an RGOCP with linear dynamics, ``control_set="box"`` and no
+        obstacles; the message points to the cvxpy path, which takes every convex case.
+    """
+    hint = "use a cvxpy backend (e.g. backend='cvxpy:clarabel'), which solves the conic program"
+    if not isinstance(problem, RGOCP):
+        raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {type(problem).__name__}.")
+    if not isinstance(problem.dynamics, LinearDynamics):
+        raise InvalidInputError(
+            "Expected `problem.dynamics` to be LinearDynamics for the QP path, got "
+            f"{type(problem.dynamics).__name__}; nonlinear dynamics need method='scp'."
+        )
+    if problem.control_set != "box":
+        raise InvalidInputError(
+            "Expected `problem.control_set` to be 'box' for the QP path, got "
+            f"{problem.control_set!r}: a ball control set is a second-order cone; {hint}."
+        )
+    if problem.obstacles:
+        raise InvalidInputError(
+            "Expected `problem.obstacles` to be empty for the QP path, got "
+            f"{len(problem.obstacles)} obstacle(s): their RTC rows hold norms; {hint}."
+        )
+    return problem
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where each variable sits in ``z``."""
+
+    u: slice
+    x: slice
+    R: int
+    mu: slice
+    size: int
+
+
+class RGOCPQP:
+    """The matrices of the convex RG-OCP (box controls, no obstacles) in qpsolvers' convention.
+
+    Built once per problem structure; :meth:`update` moves the target, the nominal endpoint or
+    the initial state by rewriting vector entries only.
+
+    Parameters
+    ----------
+    problem : RGOCP
+        Linear dynamics, ``control_set="box"``, no obstacles (see :func:`check_qp_problem`).
+
+    Attributes
+    ----------
+    P : scipy.sparse.csc_matrix, shape (n_z, n_z)
+        Diagonal: ``w_u`` on the controls, ``N w_R`` on ``R``.
+    q : ndarray, shape (n_z,)
+        Zero.
+    G, h : csc_matrix, shape (n_in, n_z) and ndarray, shape (n_in,)
+        Control and dual-norm state rows.
+    A, b : csc_matrix, shape (n_eq, n_z) and ndarray, shape (n_eq,)
+        Initial state, dynamics, ``sum mu = R`` and containment rows.
+    lb, ub : ndarray, shape (n_z,)
+        ``R >= 0``, ``mu >= 0``, the nominal endpoint box; infinite elsewhere.
+    """
+
+    def __init__(self, problem: RGOCP) -> None:
+        p = check_qp_problem(problem)
+        self.problem = p
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        pos = np.asarray(p.position_indices)
+        S = p.directions
+        V, M, d = len(p.target_vertices), len(S), len(pos)
+        Ad, Bd = p.dynamics.discretize(p.dt)
+        G_off = p.dynamics.input_to_state(N, p.dt)  # (N+1, n, m)
+        self.offset_response = G_off
+        nu, nx, nmu = N * m, (N + 1) * n, V * M
+        lay = _Layout(
+            u=slice(0, nu),
+            x=slice(nu, nu + nx),
+            R=nu + nx,
+            mu=slice(nu + nx + 1, nu + nx + 1 + nmu),
+            size=nu + nx + 1 + nmu,
+        )
+        self.layout = lay
+        ox, oR, omu = lay.x.start, lay.R, lay.mu.start
+        k = np.arange(N)[:, None, None]  # broadcast over the steps
+
+        # Equalities, in row blocks: x_0 = x0; dynamics; sum mu = R; containment.
+        eq = _Triplets()
+        eq.add(np.arange(n), ox + np.arange(n), 1.0)
+        rows = n + k * n + np.arange(n)[None, :, None]  # (N, n, 1): row of x_{k+1, i}
+        eq.add(rows, ox + (k + 1) * n + np.arange(n)[None, :, None], 1.0)
+        eq.add(rows, ox + k * n + np.arange(n)[None, None, :], -Ad[None])
+        eq.add(rows, k * m + np.arange(m)[None, None, :], -Bd[None])
+        r_sum = n + N * n
+        i, j = np.arange(V)[:, None], np.arange(M)[None, :]
+        eq.add(r_sum + i, omu + i * M + j, 1.0)
+        eq.add(r_sum + np.arange(V), oR, -1.0)
+        r_in = r_sum + V
+        reach = S @ G_off[N][pos].T  # (M, d): endpoint offset per unit direction
+        a = np.arange(d)
+        eq.add(r_in + i * d + a[None, :], ox + N * n + pos[None, :], 1.0)
+        eq.add(
+            r_in + i[:, :, None] * d + a[None, None, :],
+            omu + i[:, :, None] * M + j[:, :, None],
+            reach[None, :, :],
+        )
+        self.A = eq.csc(r_in + V * d, lay.size)
+        self._b_x0 = slice(0, n)
+        self._b_vertices = slice(r_in, r_in + V * d)
+        self.b = np.zeros(self.A.shape[0])
+
+        # Inequalities: +-u + R <= u_max, then the dual-norm rows of every state limit.
+        spread = np.linalg.norm(G_off, axis=2)  # (N+1, n): |G_k^T e_c|_2
+        ineq = _Triplets()
+        ineq.add(np.arange(nu), np.arange(nu), 1.0)
+        ineq.add(nu + np.arange(nu), np.arange(nu), -1.0)
+        ineq.add(np.arange(2 * nu), oR, 1.0)
+        h = [np.full(2 * nu, p.u_max)]
+        limits = []
+        if p.v_max is not None:
+            vel = np.asarray(p.dynamics.velocity_indices)
+            limits += [
+                (vel, 1.0, np.full(vel.size, p.v_max)),
+                (vel, -1.0, np.full(vel.size, p.v_max)),
+            ]
+        if p.state_upper is not None:
+            fin = np.flatnonzero(np.isfinite(p.state_upper))
+            limits.append((fin, 1.0, p.state_upper[fin]))
+        if p.state_lower is not None:
+            fin = np.flatnonzero(np.isfinite(p.state_lower))
+            limits.append((fin, -1.0, -p.state_lower[fin]))
+        row = 2 * nu
+        for comps, sign, bound in limits:
+            count = (N + 1) * comps.size
+            if count == 0:
+                continue
+            steps = np.arange(N + 1)[:, None]
+            ineq.add(row + np.arange(count), ox + (steps * n + comps[None, :]).ravel(), sign)
+            ineq.add(row + np.arange(count), oR, spread[:, comps].ravel())
+            h.append(np.tile(bound, N + 1))
+            row += count
+        self.G = ineq.csc(row, lay.size)
+        self.h = np.concatenate(h)
+
+        diag = np.zeros(lay.size)
+        diag[lay.u] = p.control_weight
+        diag[lay.R] = p.radius_weight * N
+        self.P = sp.csc_matrix(
+            (diag[diag != 0], np.flatnonzero(diag), np.concatenate([[0], np.cumsum(diag != 0)])),
+            shape=(lay.size, lay.size),
+        )
+        self.q = np.zeros(lay.size)
+        self.lb = np.full(lay.size, -np.inf)
+        self.ub = np.full(lay.size, np.inf)
+        self.lb[lay.R] = 0.0
+        self.lb[lay.mu] = 0.0
+        self._endpoint = lay.x.start + N * n + pos
+        self._rows_form: tuple[sp.csc_matrix, np.ndarray] | None = None
+        self.update(p.target_vertices, p.nominal_endpoint, p.x0)
+
+    def update(
+        self,
+        target_vertices: object = None,
+        nominal_endpoint: object = None,
+        x0: object = None,
+    ) -> None:
+        """Rewrite the vector entries that hold the target, the endpoint and the initial state.
+
+        Parameters
+        ----------
+        target_vertices : array_like, shape (V, d), optional
+            Target polytope's vertices at ``T_f``, m.
+        nominal_endpoint : array_like, shape (d,), optional
+            The target's nominal position at ``T_f``, m.
+        x0 : array_like, shape (n,), optional
+            Initial state.
+        """
+        p = self.problem
+        if target_vertices is not None:
+            y = as_finite_array(target_vertices, "target_vertices", p.target_vertices.shape)
+            self.b[self._b_vertices] = y.reshape(-1)
+        if nominal_endpoint is not None:
+            e = as_finite_array(nominal_endpoint, "nominal_endpoint", p.nominal_endpoint.shape)
+            self.lb[self._endpoint] = e - p.delta_nom
+            self.ub[self._endpoint] = e + p.delta_nom
+        if x0 is not None:
+            self.b[self._b_x0] = as_finite_array(x0, "x0", p.x0.shape)
+
+    def bounds_as_rows(self) -> tuple[sp.csc_matrix, np.ndarray]:
+        """``G`` and ``h`` with the finite bounds appended as rows, for solvers without bounds.
+
+        The stacked matrix is built on the first call and reused; ``h`` is rebuilt from the
+        current bounds on every call.
+        """
+        finite_lb = np.flatnonzero(np.isfinite(self.lb))
+        finite_ub = np.flatnonzero(np.isfinite(self.ub))
+        if self._rows_form is None:
+            size = self.layout.size
+            lower = sp.csr_matrix(
+                (-np.ones(finite_lb.size), (np.arange(finite_lb.size), finite_lb)),
+                (finite_lb.size, size),
+            )
+            upper = sp.csr_matrix(
+                (np.ones(finite_ub.size), (np.arange(finite_ub.size), finite_ub)),
+                (finite_ub.size, size),
+            )
+            G = _canonical(sp.vstack([self.G, lower, upper], format="csc"))
+            self._rows_form = (G, np.empty(G.shape[0]))
+        G, h = self._rows_form
+        h[: len(self.h)] = self.h
+        h[len(self.h) : len(self.h) + finite_lb.size] = -self.lb[finite_lb]
+        h[len(self.h) + finite_lb.size :] = self.ub[finite_ub]
+        return G, h
+
+    def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        """Split a solution vector into ``u (N, m)``, ``x (N+1, n)``, ``R`` and ``mu (V, M)``."""
+        p, lay = self.problem, self.layout
+        u = z[lay.u].reshape(p.N, p.dynamics.n_control)
+        x = z[lay.x].reshape(p.N + 1, p.dynamics.n_state)
+        mu = z[lay.mu].reshape(len(p.target_vertices), len(p.directions))
+        return u, x, float(z[lay.R]), mu
+
+    @property
+    def nnz(self) -> int:
+        """Structural nonzeros of ``P``, ``G`` and ``A`` together."""
+        return int(self.P.nnz + self.G.nnz + self.A.nnz)
+
+
+#: Solvers of qpsolvers that take box bounds natively; the others get them as rows of ``G``.
+_NATIVE_BOUNDS = frozenset({"osqp", "piqp", "proxqp", "highs", "daqp"})
+
+
+class QPRGOCP:
+    """Solve the convex RG-OCP (box controls, no obstacles) with a QP solver of qpsolvers.
+
+    Parameters
+    ----------
+    problem : RGOCP
+        See :func:`check_qp_problem`.
+    solver : str
+        A qpsolvers solver name ("piqp", "osqp", "proxqp", "highs", "daqp", "clarabel", ...).
+    **settings
+        Passed on to the solver (e.g. ``eps_abs=1e-7`` for OSQP).
+
+    Attributes
+    ----------
+    qp : RGOCPQP
+        The matrices, built once.
+    answer : tuple or None
+        ``(u, x, R, mu)`` exactly as the solver returned them, after a solve that found a point
+        (None otherwise); :func:`rgocp.ocp.backends.residuals` checks it.
+    solver_ms : float
+        The solver's own setup and solve time in the last solve, ms (NaN when unknown).
+    solver_iterations : int or None
+        The solver's iterations in the last solve, when it reports them.
+    """
+
+    def __init__(self, problem: RGOCP, solver: str = "piqp", **settings: Any) -> None:
+        import qpsolvers
+
+        if not isinstance(solver, str):
+            raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
+        if solver not in qpsolvers.available_solvers:
+            raise SolverNotAvailableError(
+                f"Expected `solver` to be an installed qpsolvers solver "
+                f"({', '.join(sorted(qpsolvers.available_solvers))}), got {solver!r}."
+            )
+        start = perf_counter()
+        self.qp = RGOCPQP(problem)
+        self.problem = self.qp.problem
+        self.solver = solver
+        self.settings = settings
+        self.answer: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
+        self.solver_ms = float("nan")
+        self.solver_iterations: int | None = None
+        self._build_time = perf_counter() - start
+        self._solves = 0
+
+    def solve(
+        self,
+        target_vertices: object = None,
+        nominal_endpoint: object = None,
+        x0: object = None,
+    ) -> RGOCPResult:
+        """Solve, optionally with a moved target or another initial state (vectors only).
+
+        Parameters
+        ----------
+        target_vertices : array_like, shape (V, d), optional
+        nominal_endpoint : array_like, shape (d,), optional
+        x0 : array_like, shape (n,), optional
+
+        Returns
+        -------
+        RGOCPResult
+            ``method="convex"``, ``backend="qp:<solver>"``; a solver failure is a status, not an
+            exception. ``timings_ms`` adds ``solver``: the solver's own setup and solve.
+        """
+        import qpsolvers
+
+        self.qp.update(target_vertices, nominal_endpoint, x0)
+        start = perf_counter()
+        qp = self.qp
+        if self.solver in _NATIVE_BOUNDS:
+            G, h, lb, ub = qp.G, qp.h, qp.lb, qp.ub
+        else:
+            (G, h), lb, ub = qp.bounds_as_rows(), None, None
+        problem = qpsolvers.Problem(qp.P, qp.q, G, h, qp.A, qp.b, lb, ub)
+        try:
+            with warnings.catch_warnings():
+                # qpsolvers warns on every unconverged exit; the status carries it instead.
+                warnings.simplefilter("ignore")
+                solution = qpsolvers.solve_problem(problem, solver=self.solver, **self.settings)
+            error = None
+        except Exception as exc:  # a backend's own exception becomes a status
+            solution, error = None, f"{type(exc).__name__}: {exc}"
+        self._solves += 1
+        build = self._build_time if self._solves == 1 else 0.0
+        status, message, z = _status(solution, error)
+        self.solver_iterations = _iterations(solution)
+        bare = _solver_seconds(solution)
+        self.solver_ms = 1e3 * bare
+        result = self._result(status, message, z)
+        elapsed = perf_counter() - start
+        timings = {
+            "build": 1e3 * build,
+            "solve": 1e3 * elapsed,
+            "total": 1e3 * (build + elapsed),
+            "solver": 1e3 * bare,
+        }
+        return _with_timings(result, timings)
+
+    def _result(self, status: str, message: str, z: np.ndarray | None) -> RGOCPResult:
+        p = self.problem
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        S = p.directions
+        if z is not None:
+            u, x, R, mu = self.qp.unpack(z)
+            self.answer = (u, x, R, mu)
+            R_out = max(R, 0.0)
+            rollouts = x[None] + R_out * np.einsum("kam,jm->jka", self.qp.offset_response, S)
+            cost = 0.5 * p.control_weight * float(np.sum(u * u)) + 0.5 * p.radius_weight * N * R**2
+            Lambda = normalise_rows(mu)
+        else:
+            self.answer = None
+            u, x = np.full((N, m), np.nan), np.full((N + 1, n), np.nan)
+            R_out, Lambda = float("nan"), np.full((len(p.target_vertices), len(S)), np.nan)
+            rollouts, cost = np.full((len(S), N + 1, n), np.nan), float("nan")
+        return RGOCPResult(
+            status=status,
+            reason=message,
+            u_nominal=u,
+            x_nominal=x,
+            R_delta=R_out,
+            Lambda=Lambda,
+            directions=S,
+            rollouts=rollouts,
+            cost=cost,
+            method="convex",
+            backend=f"qp:{self.solver}",
+            iterations=1,
+        )
+
+
+def _with_timings(result: RGOCPResult, timings: dict[str, float]) -> RGOCPResult:
+    result.timings_ms.update(timings)
+    return result
+
+
+def _status(solution: Any, error: str | None) -> tuple[str, str, np.ndarray | None]:
+    """Map a qpsolvers Solution to a status, a reason and the point (None without one)."""
+    if solution is None:
+        return "solver_failure", f"the solver raised {error}", None
+    z = solution.x
+    has_point = z is not None and np.size(z) > 0 and np.all(np.isfinite(z))
+    if solution.found and has_point:
+        return "solved", "optimal (by the solver's own tolerances)", np.asarray(z, dtype=float)
+    text = _exit_text(solution)
+    if any(word in text.lower() for word in ("infeas", "primal_inf")):
+        return "infeasible", f"the solver reports the problem infeasible ({text})", None
+    if has_point and any(word in text.lower() for word in ("max_iter", "iter", "inaccurate")):
+        return (
+            "inaccurate",
+            f"the solver stopped before its tolerances ({text})",
+            np.asarray(z, dtype=float),
+        )
+    return "solver_failure", f"the solver found no solution ({text})", None
+
+
+def _exit_text(solution: Any) -> str:
+    info = (solution.extras or {}).get("info")
+    for attribute in ("status", "status_val"):
+        value = getattr(info, attribute, None)
+        if value is not None:
+            return str(value)
+    status = (solution.extras or {}).get("status")
+    return str(status) if status is not None else "no status"
+
+
+def _iterations(solution: Any) -> int | None:
+    """Iterations the solver reports (None when it reports none)."""
+    if solution is None:
+        return None
+    extras = solution.extras or {}
+    info = extras.get("info")
+    for source in (info, extras):
+        for key in ("iter", "iterations", "simplex_iteration_count", "qp_iteration_count"):
+            value = source.get(key) if isinstance(source, dict) else getattr(source, key, None)
+            if isinstance(value, (int, np.integer)) and value > 0:
+                return int(value)
+    return None
+
+
+def _solver_seconds(solution: Any) -> float:
+    """The solver's own time (qpsolvers' setup and solve), s; NaN when unknown."""
+    if solution is None:
+        return float("nan")
+    parts = [getattr(solution, name, None) for name in ("build_time", "solve_time")]
+    known = [t for t in parts if isinstance(t, float)]
+    return float(sum(known)) if known else float("nan")
+
+
+class _Triplets:
+    """Coordinates and values of a sparse matrix, gathered block by block, broadcast."""
+
+    def __init__(self) -> None:
+        self.rows: list[np.ndarray] = []
+        self.cols: list[np.ndarray] = []
+        self.vals: list[np.ndarray] = []
+
+    def add(self, rows: object, cols: object, vals: object) -> None:
+        r, c, v = np.broadcast_arrays(rows, cols, vals)
+        self.rows.append(r.ravel())
+        self.cols.append(c.ravel())
+        self.vals.append(v.ravel().astype(float))
+
+    def csc(self, n_rows: int, n_cols: int) -> sp.csc_matrix:
+        """The matrix in canonical CSC form; entries that are exactly zero are left out."""
+        v = np.concatenate(self.vals)
+        keep = v != 0.0
+        r, c, v = np.concatenate(self.rows)[keep], np.concatenate(self.cols)[keep], v[keep]
+        order = np.lexsort((r, c))
+        r, c, v = r[order], c[order], v[order]
+        if np.any((np.diff(c) == 0) & (np.diff(r) == 0)):  # a repeated entry: let scipy sum it
+            return _canonical(sp.coo_matrix((v, (r, c)), shape=(n_rows, n_cols)))
+        indptr = np.searchsorted(c, np.arange(n_cols + 1))
+        matrix = sp.csc_matrix((v, r, indptr), shape=(n_rows, n_cols))
+        matrix.has_sorted_indices = True
+        return matrix
+
+
+def _canonical(matrix: sp.spmatrix) -> sp.csc_matrix:
+    """CSC with sorted indices, duplicates summed and explicit zeros dropped."""
+    out = sp.csc_matrix(matrix)
+    out.sum_duplicates()
+    out.eliminate_zeros()
+    out.sort_indices()
+    return out

@@ -1,0 +1,237 @@
+"""The QP form of the convex RG-OCP, the backend registry and the residual checker."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from rgocp import scenario
+from rgocp.dynamics import LinearDynamics
+from rgocp.errors import InvalidInputError, SolverNotAvailableError
+from rgocp.ocp import RGOCP, ConvexRGOCP, Halfspace
+from rgocp.ocp import backends as bk
+from rgocp.ocp.qp import QPRGOCP, RGOCPQP
+
+QP_BACKENDS = [name for name, b in bk.BACKENDS.items() if b.family == "qp"]
+
+
+def _param(name):
+    backend = bk.BACKENDS[name]
+    return pytest.param(
+        name,
+        marks=pytest.mark.skipif(
+            not backend.installed, reason=f"{name} not installed: {backend.install_hint}"
+        ),
+    )
+
+
+@pytest.fixture(scope="module")
+def paper():
+    _, problem = scenario.build(scenario.load("paper"))
+    return problem
+
+
+def _random_problem(seed=3):
+    """A 2-D double-integrator-like LTI system with damping, random target near a rollout."""
+    rng = np.random.default_rng(seed)
+    A = np.zeros((4, 4))
+    A[:2, 2:] = np.eye(2)
+    A[2:, 2:] = -0.05 * np.eye(2)
+    B = np.vstack([np.zeros((2, 2)), np.diag([0.5, 0.3])])
+    dyn = LinearDynamics(A, B, position_indices=[0, 1], velocity_indices=[2, 3])
+    N, dt = 12, 0.5
+    angles = np.sort(rng.uniform(0, 2 * np.pi, 9))
+    directions = np.column_stack([np.cos(angles), np.sin(angles)])
+    u_ref = rng.uniform(-0.3, 0.3, (N, 2))
+    x0 = np.array([0.0, 0.0, 0.1, -0.1])
+    x_ref = dyn.rollout(x0, u_ref[None], dt)[0]
+    end = x_ref[-1, :2]
+    vertices = end + rng.uniform(-0.02, 0.02, (5, 2))
+    return RGOCP(
+        dynamics=dyn,
+        x0=x0,
+        N=N,
+        dt=dt,
+        u_max=1.0,
+        target_vertices=vertices,
+        nominal_endpoint=end,
+        delta_nom=0.01,
+        directions=directions,
+        v_max=1.0,
+        state_upper=np.array([np.inf, 5.0, np.inf, np.inf]),
+        state_lower=np.array([-5.0, -np.inf, -np.inf, -np.inf]),
+        control_weight=1.3,
+        radius_weight=0.7,
+    )
+
+
+@pytest.fixture(scope="module")
+def small():
+    return _random_problem()
+
+
+@pytest.fixture(scope="module")
+def references(paper, small):
+    out = {}
+    for key, problem in (("paper", paper), ("small", small)):
+        solver = ConvexRGOCP(problem, "CLARABEL")
+        result = solver.solve()
+        assert result.status == "solved"
+        out[key] = (result, bk._cvxpy_answer(solver))
+    return out
+
+
+@pytest.mark.parametrize("name", [_param(n) for n in QP_BACKENDS])
+@pytest.mark.parametrize("which", ["paper", "small"])
+def test_qp_optimum_equals_cvxpy(name, which, paper, small, references, request):
+    if name == "qp:osqp" and which == "small":
+        # Measured: OSQP's tolerance is absolute; at the registry's 1e-7 it leaves a relative
+        # cost error of 5e-6 on this problem, whose cost is 0.01 (1e-8 would reach 5e-7).
+        request.applymarker(pytest.mark.xfail(strict=True, reason="OSQP eps_abs=1e-7 absolute"))
+    if name == "qp:highs" and which == "small":
+        # Measured: HiGHS (1.16, through qpsolvers) ends without an optimal model status on this
+        # feasible QP, which every other solver solves; the benchmark reports it as a failure.
+        request.applymarker(pytest.mark.xfail(strict=True, reason="HiGHS fails on this QP"))
+    problem = {"paper": paper, "small": small}[which]
+    ref, _ = references[which]
+    solver = bk.make_solver(problem, name)
+    result = solver.solve()
+    assert result.status == "solved", result.reason
+    assert result.backend == name and result.method == "convex"
+    assert abs(result.cost - ref.cost) <= 1e-6 * abs(ref.cost)
+    assert np.max(np.abs(result.u_nominal - ref.u_nominal)) <= 1e-4
+    assert abs(result.R_delta - ref.R_delta) <= 1e-6
+    check = bk.residuals(problem, solver.answer.u, solver.answer.R, solver.answer.mu)
+    assert check.max <= 1e-6, check.items
+
+
+def test_reference_answer_has_tiny_residuals(paper, small, references):
+    for key, problem in (("paper", paper), ("small", small)):
+        answer = references[key][1]
+        check = bk.residuals(problem, answer[0], answer[2], answer[3], answer[1])
+        assert check.max <= 1e-7, check.items
+        # the optimum is on its limits: the checker is not vacuous
+        assert check.items.keys() >= {"control", "velocity", "containment", "sum", "sign"}
+
+
+def test_whole_control_set_respects_limits_by_sampling(paper):
+    """Every control of the set, not only the cover, keeps |v| and |u| within their limits."""
+    solver = bk.make_solver(paper, "qp:piqp")
+    result = solver.solve()
+    rng = np.random.default_rng(0)
+    s = rng.normal(size=(4000, 3))
+    s /= np.linalg.norm(s, axis=1, keepdims=True)
+    s *= rng.random((4000, 1)) ** (1 / 3)
+    s[:2000] /= np.linalg.norm(s[:2000], axis=1, keepdims=True)  # half on the boundary
+    G = paper.dynamics.input_to_state(paper.N, paper.dt)
+    v = result.x_nominal[None, :, 3:] + result.R_delta * np.einsum("kam,jm->jka", G[:, 3:], s)
+    assert np.max(np.abs(v)) <= paper.v_max + 1e-7
+    assert np.max(np.abs(v)) >= paper.v_max - 1e-3  # active: the bound is tight
+    u = np.abs(result.u_nominal)[None] + result.R_delta * np.abs(s)[:, None, :]
+    assert np.max(u) <= paper.u_max + 1e-7
+
+
+def test_checker_flags_perturbed_answers(paper):
+    solver = bk.make_solver(paper, "qp:piqp")
+    solver.solve()
+    u, x, R, mu = solver.answer
+    assert bk.residuals(paper, u, R, mu, x).max <= 1e-6
+    bad_mu = mu.copy()
+    bad_mu[0, np.argmax(mu[0])] += 1e-3
+    check = bk.residuals(paper, u, R, bad_mu, x)
+    assert check.max >= 1e-4 and check.worst in ("containment", "sum")
+    bad_u = u.copy()
+    bad_u[5] *= 1.001
+    check = bk.residuals(paper, bad_u, R, mu, x)
+    assert check.items["containment"] > 1e-6  # the rollout moved the endpoint
+    assert check.items["trajectory"] > 1e-6  # and the returned states no longer match
+    check = bk.residuals(paper, u, R + 1e-4, mu, x)
+    assert check.items["control"] > 0 and check.items["sum"] > 0
+    good = bk.Answer(u, x, R, mu)
+    _, diff, du = bk.compare(paper, bk.Answer(1.01 * u, x, R, mu), good)
+    assert diff > 1e-3 and du > 1e-4
+    assert bk.compare(paper, good, good)[1:] == (0.0, 0.0)
+
+
+def test_update_reuses_the_pattern_and_matches_a_fresh_build(paper):
+    solver = QPRGOCP(paper, "piqp")
+    qp = solver.qp
+    first = solver.solve()
+    P, G, A = qp.P, qp.G, qp.A
+    indptr, indices, data = A.indptr, A.indices, A.data.copy()
+    rng = np.random.default_rng(1)
+    moved = paper.target_vertices + rng.uniform(-0.01, 0.01, paper.target_vertices.shape)
+    endpoint = paper.nominal_endpoint + np.array([0.01, -0.01, 0.0])
+    x0 = np.array([0.05, 0.0, -0.02, 0.0, 0.0, 0.0])
+    again = solver.solve(target_vertices=moved, nominal_endpoint=endpoint, x0=x0)
+    assert qp.P is P and qp.G is G and qp.A is A
+    assert A.indptr is indptr and A.indices is indices and np.array_equal(A.data, data)
+    assert again.timings_ms["build"] == 0.0 and first.timings_ms["build"] > 0.0
+    fresh_problem = dataclasses.replace(
+        paper, target_vertices=moved, nominal_endpoint=endpoint, x0=x0
+    )
+    fresh = QPRGOCP(fresh_problem, "piqp").solve()
+    assert fresh.status == again.status == "solved"
+    assert abs(again.cost - fresh.cost) <= 1e-9 * fresh.cost
+    assert np.max(np.abs(again.u_nominal - fresh.u_nominal)) <= 1e-6
+    assert abs(again.cost - first.cost) > 1e-4  # the update did change the problem
+    rebuilt = RGOCPQP(fresh_problem)
+    for name in ("b", "h", "lb", "ub", "q"):
+        assert np.array_equal(getattr(rebuilt, name), getattr(qp, name)), name
+    cvx = ConvexRGOCP(fresh_problem).solve()
+    assert abs(again.cost - cvx.cost) <= 1e-6 * cvx.cost
+
+
+def test_update_validates_input(paper):
+    solver = QPRGOCP(paper, "piqp")
+    with pytest.raises(InvalidInputError, match="target_vertices"):
+        solver.solve(target_vertices=np.zeros((3, 3)))
+    with pytest.raises(InvalidInputError, match="x0"):
+        solver.solve(x0=np.zeros(5))
+
+
+def test_not_a_qp_raises_naming_the_argument(paper):
+    obstacle = dataclasses.replace(paper, obstacles=(Halfspace(np.array([0, 0, -1.0]), -1.4),))
+    with pytest.raises(InvalidInputError, match=r"problem\.obstacles.*cvxpy"):
+        RGOCPQP(obstacle)
+    ball = dataclasses.replace(paper, control_set="ball")
+    with pytest.raises(InvalidInputError, match=r"problem\.control_set.*cvxpy"):
+        bk.make_solver(ball, "qp:piqp")
+    with pytest.raises(InvalidInputError, match="problem"):
+        RGOCPQP("not a problem")
+    # the cvxpy path takes the ball control set
+    result = bk.solve_with(ball, "cvxpy:clarabel")
+    assert result.backend == "cvxpy:clarabel" and result.status == "solved"
+
+
+def test_registry_names_and_missing_solvers(monkeypatch):
+    assert bk.DEFAULT_BACKEND in bk.available_backends()
+    assert set(bk.available_backends("qp")) <= set(QP_BACKENDS)
+    with pytest.raises(InvalidInputError, match="backend"):
+        bk.get_backend("qp:nonsense")
+    fake = bk.Backend("qp:fake", "qp", "fake", "rgocp_no_such_module", "fake-solver")
+    monkeypatch.setitem(bk.BACKENDS, "qp:fake", fake)
+    assert bk.missing_backends()["qp:fake"] == "pip install fake-solver"
+    assert "qp:fake" not in bk.available_backends()
+    with pytest.raises(SolverNotAvailableError, match="pip install fake-solver"):
+        bk.make_solver(None, "qp:fake")
+    with pytest.raises(SolverNotAvailableError, match="qpsolvers"):
+        QPRGOCP(_random_problem(), "no_such_qp_solver")
+
+
+def test_failures_become_statuses(paper):
+    # an endpoint far from every vertex: the containment cannot hold
+    far = dataclasses.replace(paper, nominal_endpoint=paper.nominal_endpoint + 3.0)
+    result = bk.solve_with(far, "qp:piqp")
+    assert result.status in ("infeasible", "solver_failure")
+    assert not result.success and np.isnan(result.cost) and result.reason
+
+
+def test_structure_is_collapsed(paper):
+    """One row per limit and sample time whatever M is: only mu's columns grow with M."""
+    small, large = RGOCPQP(paper), RGOCPQP(dataclasses.replace(paper, directions=128))
+    assert small.G.shape[0] == large.G.shape[0]
+    assert large.A.shape[0] == small.A.shape[0]
+    V = len(paper.target_vertices)
+    assert large.layout.size - small.layout.size == V * (128 - 32)
+    assert large.G.nnz == small.G.nnz

@@ -20,9 +20,13 @@ __all__ = ["main"]
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
-    parser = _parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        if argv[:1] == ["bench"]:  # its own options, parsed by the benchmark
+            from .bench.solvers import main as bench_main
+
+            return bench_main(argv[1:], prog="rgocp bench")
+        args = _parser().parse_args(argv)
         return int(args.run(args))
     except RGOCPError as exc:
         print(f"rgocp: error: {exc}", file=sys.stderr)
@@ -66,6 +70,12 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("result", help="path of a result.json written by demo or solve")
     plot.add_argument("--out", help="folder for the PNG files (default: beside result.json)")
     plot.set_defaults(run=_plot)
+
+    # Listed for --help; main() hands `rgocp bench ...` to the benchmark's own parser.
+    commands.add_parser(
+        "bench",
+        help="compare every installed solver on the RG-OCP at several sizes (rgocp bench -h)",
+    )
 
     scenario = commands.add_parser("scenario", help="print a built-in scenario as TOML")
     scenario.add_argument("name", help="built-in name, e.g. paper")

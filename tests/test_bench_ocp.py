@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from rgocp.bench.__main__ import main
-from rgocp.bench.nlp import solve_nlp
 from rgocp.bench.ocp import BASELINE, COLUMNS, paper_problem
 from rgocp.errors import InvalidInputError, SolverNotAvailableError
 from rgocp.ocp import ConvexRGOCP, Halfspace
+from rgocp.ocp.nlp import solve_nlp
 
 RGOCP_METHODS = ["convex", "convex re-solve", "scp"]
 IPOPT_METHODS = [BASELINE, "ipopt nlp (whole set)"]

@@ -9,7 +9,7 @@ own, outside the table). In one process, after one warm-up run each, K runs of:
   a small random shift (DPP: no rebuild, no recompilation);
 - ``scp``: :class:`~rgocp.ocp.scp.SCPRGOCP` built and solved (the solve includes its start,
   the convex program);
-- ``ipopt nlp``: the paper's NLP of :func:`~rgocp.bench.nlp.solve_nlp` (velocity limits on the
+- ``ipopt nlp``: the paper's NLP of :func:`~rgocp.ocp.nlp.solve_nlp` (velocity limits on the
   samples), and the same NLP with rgocp's exact whole-set velocity limits.
 
 The IPOPT rows need CasADi (``pip install rgocp[nlp]``); without it they are left out and the
@@ -29,7 +29,7 @@ import numpy as np
 from ..checks import as_positive_int
 from ..errors import SolverNotAvailableError
 from ..ocp import RGOCP, SCPRGOCP, ConvexRGOCP
-from .nlp import solve_nlp
+from ..ocp.nlp import solve_nlp
 from .reach import _blas_limit
 
 __all__ = [

@@ -27,6 +27,7 @@ import io
 import json
 import math
 import multiprocessing
+import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -85,6 +86,7 @@ COLUMNS = (
     "total max ms",
     "solver ms",
     "x fastest",
+    "x ipopt",
     "re-solve ms",
     "iterations",
     "status",
@@ -152,12 +154,13 @@ class SolverRow:
     verified: str = "no"
     note: str = ""
     fastest_solver_ms: float = float("nan")
+    ipopt_ms: float = float("nan")
     answer: Answer | None = dataclasses.field(default=None, repr=False, compare=False)
 
     @property
     def method(self) -> str:
-        """Always ``"convex"``: the exact program of linear dynamics."""
-        return "convex"
+        """``"nlp"`` for the IPOPT baseline, else ``"convex"`` (the exact program)."""
+        return "nlp" if self.backend.startswith("nlp:") else "convex"
 
     @property
     def size(self) -> int:
@@ -187,6 +190,7 @@ class SolverRow:
             "total max ms": float(np.max(self.total_ms)) if self.total_ms.size else math.nan,
             "solver ms": median(self.solver_ms),
             "x fastest": total / self.fastest_solver_ms,
+            "x ipopt": self.ipopt_ms / total,
             "re-solve ms": median(self.resolve_ms),
             "iterations": self.iterations,
             "status": self.status,
@@ -240,6 +244,9 @@ def _cell(problem: RGOCP, backend: str, repeat: int, budget_s: float) -> dict[st
 
 
 def _child(conn: Any, problem: RGOCP, backend: str, repeat: int, budget_s: float) -> None:
+    # Solvers' C code may print (HiGHS prints a banner): the table must not carry it. The
+    # results travel through the pipe, so the child's standard output can go.
+    os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
     try:
         conn.send(("ok", _cell(problem, backend, repeat, budget_s)))
     except Exception as exc:  # reported as the cell's status, not raised
@@ -309,6 +316,7 @@ def run(
     list of SolverRow
     """
     from .. import scenario as scenarios
+    from ..ocp.nlp import check_nlp_problem
     from ..ocp.qp import check_qp_problem
 
     repeat = as_positive_int(repeat, "repeat")
@@ -325,9 +333,10 @@ def run(
         cells: list[SolverRow] = []
         for name in names:
             note = dropped.get(name)
-            if note is None and get_backend(name).family == "qp":
+            check = {"qp": check_qp_problem, "nlp": check_nlp_problem}.get(get_backend(name).family)
+            if note is None and check is not None:
                 try:
-                    check_qp_problem(problem)
+                    check(problem)
                 except InvalidInputError as exc:
                     note = str(exc)
             if note is not None:
@@ -422,7 +431,9 @@ def _checked(problem: RGOCP, cells: list[SolverRow]) -> list[SolverRow]:
         )
     solver_times = [float(np.median(r.solver_ms)) for r in out if r.verified == "yes"]
     fastest = min((t for t in solver_times if np.isfinite(t)), default=float("nan"))
-    return [dataclasses.replace(r, fastest_solver_ms=fastest) for r in out]
+    ipopt = [r.median_ms for r in out if r.backend == "nlp:ipopt" and r.verified == "yes"]
+    baseline = ipopt[0] if ipopt else float("nan")
+    return [dataclasses.replace(r, fastest_solver_ms=fastest, ipopt_ms=baseline) for r in out]
 
 
 def _text(value: object, column: str) -> str:
@@ -433,7 +444,7 @@ def _text(value: object, column: str) -> str:
             return "-"
         if column.endswith("ms"):
             return f"{value:.3g}" if value < 10 else f"{value:.0f}"
-        if column == "x fastest":
+        if column in ("x fastest", "x ipopt"):
             return f"{value:.2f}"
         if column in ("cost", "R_delta"):
             return f"{value:.7g}"
@@ -446,7 +457,9 @@ def format_table(rows: Sequence[SolverRow], fmt: str = "md") -> str:
 
     Times are medians over the runs, except ``total min ms`` and ``total max ms``; ``x fastest``
     is the row's median total over the smallest median ``solver ms`` of a verified backend at
-    the same size (the end-to-end cost of rgocp's path against the fastest bare solver).
+    the same size (the end-to-end cost of rgocp's path against the fastest bare solver);
+    ``x ipopt`` is the IPOPT baseline's median total over the row's (the speed-up against the
+    paper's approach, measured in the same run).
     """
     if fmt not in ("md", "csv", "json"):
         raise InvalidInputError(f"Expected `fmt` to be one of md, csv, json, got {fmt!r}.")
@@ -533,9 +546,11 @@ def _sizes(text: str) -> list[tuple[int, int]]:
     return [(p[0], p[1]) for p in pairs]
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m rgocp.bench.solvers [--scenario S] [--sizes N:M,...] [--repeat K] ...``."""
-    parser = argparse.ArgumentParser(prog="python -m rgocp.bench.solvers", description=__doc__)
+def main(argv: Sequence[str] | None = None, prog: str = "python -m rgocp.bench.solvers") -> int:
+    """``rgocp bench [--scenario S] [--sizes N:M,...] [--repeat K] [--format F] [--plot FILE]``."""
+    parser = argparse.ArgumentParser(
+        prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--scenario", default="paper", help="built-in name or TOML file")
     parser.add_argument("--sizes", type=_sizes, default=list(SIZES), help="e.g. 30:32,100:64")
     parser.add_argument("--repeat", type=int, default=5, help="timed runs per cell")

@@ -1,11 +1,14 @@
 r"""Backends of the convex RG-OCP, and a check of their answers that trusts no solver.
 
-Two families, named ``"<family>:<solver>"`` as in the table of ``rgocp bench``:
+Three families, named ``"<family>:<solver>"`` as in the table of ``rgocp bench``:
 
 - ``cvxpy:*``, the conic program :class:`~rgocp.ocp.ConvexRGOCP` through cvxpy (Clarabel by
   default, ECOS, SCS): every convex RG-OCP (ball controls, obstacles).
 - ``qp:*``, the sparse QP :class:`~rgocp.ocp.qp.QPRGOCP` through qpsolvers (PIQP, OSQP, ProxQP,
   HiGHS, DAQP, Clarabel): box controls without obstacles only.
+- ``nlp:ipopt``, the baseline: the paper's problem as one NLP in CasADi, solved by IPOPT
+  (:func:`~rgocp.ocp.nlp.solve_nlp`), with rgocp's whole-set velocity limits so that its optimum
+  is the convex one and its answer can be checked like the others.
 
 A backend whose package is missing is listed by :func:`missing_backends` with the command that
 installs it; asking for it raises :class:`~rgocp.errors.SolverNotAvailableError` with that hint.
@@ -84,7 +87,7 @@ class Backend:
     @property
     def installed(self) -> bool:
         """Whether the solver's module can be imported (and qpsolvers, for the QP family)."""
-        needed = [self.module] + (["qpsolvers"] if self.family == "qp" else ["cvxpy"])
+        needed = [self.module, *{"qp": ["qpsolvers"], "cvxpy": ["cvxpy"]}.get(self.family, [])]
         return all(importlib.util.find_spec(name) is not None for name in needed)
 
     @property
@@ -124,6 +127,7 @@ def _entries() -> dict[str, Backend]:
         Backend("qp:highs", "qp", "highs", "highspy", "highspy", {"output_flag": False}),
         Backend("qp:daqp", "qp", "daqp", "daqp", "daqp"),
         Backend("qp:clarabel", "qp", "clarabel", "clarabel", "clarabel"),
+        Backend("nlp:ipopt", "nlp", "ipopt", "casadi", "casadi"),
     ]
     return {b.name: b for b in entries}
 
@@ -209,6 +213,8 @@ class BackendSolver:
             from .qp import QPRGOCP
 
             self._impl: Any = QPRGOCP(problem, self.backend.solver, **options)
+        elif self.backend.family == "nlp":
+            self._impl = _NLP(problem, **options)
         else:
             from .convex import ConvexRGOCP
 
@@ -238,7 +244,7 @@ class BackendSolver:
         elapsed = 1e3 * (perf_counter() - start)
         build = self.build_ms if self._solves == 0 else 0.0
         self._solves += 1
-        if self.backend.family == "qp":
+        if self.backend.family in ("qp", "nlp"):
             raw = self._impl.answer
             self.solver_ms = self._impl.solver_ms
             self.solver_iterations = self._impl.solver_iterations
@@ -256,6 +262,71 @@ class BackendSolver:
             "solver": self.solver_ms,
         }
         return dataclasses.replace(result, backend=self.backend.name, timings_ms=timings)
+
+
+class _NLP:
+    """The IPOPT baseline behind the interface of :class:`BackendSolver` (built at each solve).
+
+    CasADi builds its graph inside :func:`~rgocp.ocp.nlp.solve_nlp`, so the baseline's build
+    time is in its ``solve`` time, and ``solver_ms`` is IPOPT's own time.
+    """
+
+    def __init__(self, problem: RGOCP, **options: Any) -> None:
+        from .nlp import check_nlp_problem
+
+        check_nlp_problem(problem)
+        self.problem = problem
+        self.options = options
+        self.answer: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
+        self.solver_ms = float("nan")
+        self.solver_iterations: int | None = None
+
+    def solve(self, target_vertices: object, nominal_endpoint: object, x0: object) -> RGOCPResult:
+        from .nlp import solve_nlp
+
+        changes = {
+            "target_vertices": target_vertices,
+            "nominal_endpoint": nominal_endpoint,
+            "x0": x0,
+        }
+        problem = dataclasses.replace(
+            self.problem, **{k: v for k, v in changes.items() if v is not None}
+        )
+        out = solve_nlp(problem, whole_set=True, **self.options)
+        self.solver_ms = 1e3 * out["solve_s"]
+        self.solver_iterations = out["iterations"]
+        solved = out["status"] in ("solved", "inaccurate")
+        u = (
+            np.asarray(out["u"])
+            if solved
+            else np.full((problem.N, problem.dynamics.n_control), np.nan)
+        )
+        R = float(out["R_delta"]) if solved else float("nan")
+        Lambda = (
+            np.asarray(out["Lambda"])
+            if solved
+            else np.full((len(problem.target_vertices), len(problem.directions)), np.nan)
+        )
+        x = (
+            np.asarray(out["x_nominal"])
+            if solved
+            else np.full((problem.N + 1, problem.dynamics.n_state), np.nan)
+        )
+        self.answer = (u, x, R, R * Lambda) if solved else None
+        return RGOCPResult(
+            status=out["status"],
+            reason=str(out.get("return_status", "")),
+            u_nominal=u,
+            x_nominal=x,
+            R_delta=R,
+            Lambda=Lambda,
+            directions=problem.directions,
+            rollouts=np.empty(0),
+            cost=float(out["cost"]) if solved else float("nan"),
+            method="nlp",
+            backend="nlp:ipopt",
+            iterations=int(out["iterations"] or 0),
+        )
 
 
 def _cvxpy_answer(impl: Any) -> tuple[np.ndarray, np.ndarray, float, np.ndarray] | None:

@@ -35,9 +35,9 @@ import numpy as np
 
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError, SolverNotAvailableError
-from ..ocp.problem import RGOCP
+from .problem import RGOCP
 
-__all__ = ["solve_nlp"]
+__all__ = ["check_nlp_problem", "solve_nlp"]
 
 #: IPOPT return statuses mapped onto rgocp's statuses (anything else is a solver failure).
 _STATUS = {
@@ -99,7 +99,7 @@ def solve_nlp(
         raise SolverNotAvailableError(
             "The IPOPT baseline needs CasADi: install it with `pip install rgocp[nlp]`."
         ) from exc
-    _check_scope(problem)
+    check_nlp_problem(problem)
     p = problem
     start = perf_counter()
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
@@ -201,7 +201,9 @@ def _flat(states: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(states).reshape(-1)
 
 
-def _check_scope(problem: object) -> None:
+def check_nlp_problem(problem: object) -> None:
+    """Raise unless ``problem`` is the paper's kind: linear dynamics, box controls, no state box
+    or obstacles."""
     if not isinstance(problem, RGOCP):
         raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
     unsupported = []

@@ -3,16 +3,65 @@
 Plan a set of controls that provably reaches every configuration an uncertain moving target can be
 in at the interception time, with every trajectory of the set respecting the limits between samples
 too. The method is the RG-OCP of the paper in ``shared/paper``.
+
+The public names below load on first use, so that ``import rgocp`` stays light (the benchmarks set
+the BLAS thread count before numpy loads).
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 from .errors import InvalidInputError, RGOCPError, SolverError, SolverNotAvailableError
 
 __version__ = "0.1.0"
 
+_LAZY = {
+    "DoubleIntegrator": "rgocp.dynamics",
+    "Dynamics": "rgocp.dynamics",
+    "GeodesicBall": "rgocp.geometry",
+    "HCW": "rgocp.dynamics",
+    "Halfspace": "rgocp.ocp",
+    "LinearDynamics": "rgocp.dynamics",
+    "Polytope": "rgocp.geometry",
+    "RGOCP": "rgocp.ocp",
+    "RGOCPResult": "rgocp.ocp",
+    "RigidBody": "rgocp.dynamics",
+    "TargetTube": "rgocp.reach",
+    "solve": "rgocp.ocp",
+    "target_tube": "rgocp.reach",
+    "verify": "rgocp.verify",
+}
+
 __all__ = [
+    "HCW",
+    "RGOCP",
+    "DoubleIntegrator",
+    "Dynamics",
+    "GeodesicBall",
+    "Halfspace",
     "InvalidInputError",
+    "LinearDynamics",
+    "Polytope",
     "RGOCPError",
+    "RGOCPResult",
+    "RigidBody",
     "SolverError",
     "SolverNotAvailableError",
+    "TargetTube",
     "__version__",
+    "solve",
+    "target_tube",
+    "verify",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'rgocp' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -125,3 +125,36 @@ def test_spread_beyond_the_convexity_radius_is_an_error():
         target_tube(
             body, GeodesicBall(np.eye(3), 0.5), np.arange(0.0, 200.0, 10.0), GRASP, samples=30
         )
+
+
+def test_drift_bounds_hold_on_pairs_of_independent_motions():
+    from rgocp.reach.attitude_bounds import drift_gains, separation_gain
+
+    rng = np.random.default_rng(7)
+    ball = GeodesicBall(np.eye(3), 0.17)
+    xi = random_tangent_ball(400, ball.radius, rng, boundary_fraction=0.0)
+    R0 = Rotation.from_rotvec(xi).as_matrix()
+    w0 = np.einsum("kji,j->ki", R0, OMEGA)  # world-frame rate
+    R, _ = propagate_attitude(INERTIA, R0, w0, TIMES)
+    first, second = R[:200], R[200:]
+    start = so3.distance(first[:, 0], second[:, 0])
+    now = so3.distance(first, second)  # (200, T)
+    omega_max = float(np.linalg.norm(OMEGA))
+    upper, _ = drift_gains(INERTIA, omega_max, TIMES, "world")
+    lower = separation_gain(INERTIA, omega_max, TIMES, "world")
+    assert np.all(now <= upper[None] * start[:, None] + 1e-9)
+    assert np.all(now >= lower[None] * start[:, None] - 1e-9)
+    assert lower[-1] > 0  # the paper's horizon is certified injective
+
+
+def test_long_horizons_fall_back_to_a_cover_of_the_whole_ball():
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.05)
+    times = np.arange(0.0, 61.0, 5.0)  # beyond the horizon where injectivity is certified
+    tube = target_tube(body, ball, times, GRASP, samples=300)
+    assert not tube.boundary_cover and tube.cover_size > 300
+    rng = np.random.default_rng(8)
+    xi = random_tangent_ball(3000, ball.radius, rng)
+    R0 = Rotation.from_rotvec(xi).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, OMEGA), times)
+    assert np.all(so3.distance(tube.centers[None], R) <= tube.radius[None])

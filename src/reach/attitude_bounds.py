@@ -26,13 +26,21 @@ the angle of ``Q = R_2 R_1^T``, the geodesic distance ``d(R_1, R_2)``.
 
 So ``theta(t) <= L_theta(t) theta(0) + L_omega(t) |omega_2 - omega_1|`` with the two gains of
 :func:`drift_gains`, valid for every pair of initial conditions in the uncertainty set.
+
+5. The same steps bound the angle from below, ``d theta/dt >= -|Omega_2 - Omega_1|``: for two
+   motions with the same rate offset (``|omega_2 - omega_1| = 0``),
+   ``theta(t) >= theta(0) [e^{-b t} - c_theta (1 - e^{-b t}) / (b J_min)]``
+   (:func:`separation_gain`). While the bracket is positive, distinct initial orientations stay
+   distinct: the map from initial to current orientation is injective, hence open on the
+   interior of the ball (invariance of domain), which is what lets a cover of the ball's boundary
+   bound the farthest orientation.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["drift_gains"]
+__all__ = ["drift_gains", "separation_gain"]
 
 
 def drift_gains(
@@ -70,3 +78,27 @@ def drift_gains(
     integral = times * np.ones_like(times) if b == 0.0 else np.expm1(b * times) / b
     c_theta = (j_max - j_min) * omega_max if omega_frame == "world" else j_max * omega_max
     return growth + c_theta * integral / j_min, j_max * integral / j_min
+
+
+def separation_gain(
+    principal_moments: np.ndarray,
+    omega_max: float,
+    times: np.ndarray,
+    omega_frame: str,
+) -> np.ndarray:
+    """Lower gain ``l(t)`` with ``d(R_1(t), R_2(t)) >= l(t) d(R_1(0), R_2(0))`` (step 5).
+
+    For two motions with the same rate offset; parameters as in :func:`drift_gains`. A
+    non-positive value means the bound can no longer exclude that two orientations meet.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+    """
+    j_min, j_max = float(np.min(principal_moments)), float(np.max(principal_moments))
+    b = j_max * omega_max * (1.0 / j_min - 1.0 / j_max)
+    times = np.asarray(times, dtype=float)
+    c_theta = (j_max - j_min) * omega_max if omega_frame == "world" else j_max * omega_max
+    # (1 - e^{-bt}) / b, continuous at b = 0.
+    integral = times * np.ones_like(times) if b == 0.0 else -np.expm1(-b * times) / b
+    return np.exp(-b * times) - c_theta * integral / j_min

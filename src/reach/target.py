@@ -8,11 +8,15 @@ grasp point and enclosed in a convex polytope of R^3.
 
 Why padding, and which (see :mod:`rgocp.reach.attitude_bounds` for the drift bound):
 
-- For a fixed angular velocity the flow maps the orientation ball diffeomorphically onto its
-  image, and the distance to any centre ``C`` has no local maximum inside an open set of SO(3)
-  (its gradient has unit norm below distance pi). So the farthest orientation of the image from
-  ``C`` is the image of a point of the boundary sphere ``|xi| = rho``; rgocp covers that sphere
-  only, by ``sphere_cover`` directions with exact covering angle.
+- While the map from initial to current orientation is injective (for a fixed rate offset), it
+  is open on the interior of the ball, and the distance to any centre ``C`` has no local
+  maximum inside an open set of SO(3) (its gradient has unit norm below distance pi). So the
+  farthest orientation from ``C`` is the image of a point of the boundary sphere
+  ``|xi| = rho``, and rgocp covers that sphere only, by ``sphere_cover`` directions with exact
+  covering angle. Injectivity is certified by the lower Gronwall bound of
+  :func:`~rgocp.reach.attitude_bounds.separation_gain` (with world-frame rates the initial rate
+  depends on the orientation, so the map is not one flow map and could in principle fold);
+  where it cannot be certified, the whole ball is covered instead.
 - A boundary point ``xi`` lies within the chord ``delta_xi`` of a cover point ``xi_k``, hence
   (exp is 1-Lipschitz) its initial orientation within ``delta_xi`` of the sample's; an angular
   velocity lies within ``delta_omega`` of an angular-velocity cover point. Their motions stay
@@ -35,17 +39,18 @@ from functools import cached_property
 from typing import Literal
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..checks import as_finite_array, as_positive_float, as_positive_int
 from ..dynamics import RigidBody
-from ..errors import InvalidInputError
+from ..errors import InvalidInputError, SolverError
 from ..geometry import so3
 from ..geometry.caps import cap_polytope, cap_prism
-from ..geometry.covers import ball_cover, so3_sphere_cover
+from ..geometry.covers import ball_cover, so3_ball_cover, so3_sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.means import enclosing_ball, karcher_means
 from ..geometry.sets import Polytope
-from .attitude_bounds import drift_gains
+from .attitude_bounds import drift_gains, separation_gain
 
 __all__ = ["TargetTube", "target_tube"]
 
@@ -80,9 +85,13 @@ class TargetTube:
     enclosure : {"prism", "polytope"}
         How the lifted cap is enclosed (see :func:`target_tube`), with ``sides`` and ``rings``.
     cover_size : int
-        Number of orientation directions in the boundary cover.
+        Number of orientation samples.
     cover_radius : float
-        Covering radius of the orientation cover (chord on the tangent sphere), rad.
+        Covering radius of the orientation cover (a chord on the tangent sphere for a boundary
+        cover), rad.
+    boundary_cover : bool
+        Whether the samples cover only the ball's boundary (valid while the flow provably does
+        not fold the ball) or the whole ball.
     omega_cover_size : int
         Number of angular-velocity cover points (1 without rate uncertainty).
     omega_cover_radius : float
@@ -105,6 +114,7 @@ class TargetTube:
     rings: int
     cover_size: int
     cover_radius: float
+    boundary_cover: bool
     omega_cover_size: int
     omega_cover_radius: float
     exact: bool
@@ -181,8 +191,9 @@ def target_tube(
     center_radius : float, optional
         Radius of the position uncertainty ball, m; the polytopes are grown by it.
     samples : int, optional
-        Directions covering the boundary of the orientation ball (at least 4). The padding
-        shrinks like ``1/sqrt(samples)``; the cost of propagation grows linearly.
+        Directions covering the boundary of the orientation ball (at least 4), or the outer
+        shell of a three-shell cover of the whole ball when the boundary does not suffice. The
+        padding shrinks like ``1/sqrt(samples)``; the cost of propagation grows linearly.
     omega_cover : (int, int or sequence of int), optional
         ``(shells, points)`` of the :func:`~rgocp.geometry.covers.ball_cover` of the
         angular-velocity ball; unused when the body's ``omega_radius`` is 0.
@@ -224,7 +235,17 @@ def target_tube(
             f"Expected `ball_center` to be 'karcher' or 'minimax', got {ball_center!r}."
         )
 
-    cover = so3_sphere_cover(orientation, samples)
+    omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
+    exact = body.omega_frame == "body" and body.omega_radius == 0
+    # The boundary suffices while the flow provably cannot fold the ball (attitude_bounds, 5);
+    # otherwise cover the whole ball (about 1.5 times the points, a larger covering radius).
+    injective = exact or bool(
+        np.all(separation_gain(body.principal_moments, omega_max, times, body.omega_frame) > 0)
+    )
+    if injective:
+        cover = so3_sphere_cover(orientation, samples)
+    else:
+        cover = so3_ball_cover(orientation, 3, samples)
 
     if body.omega_radius > 0:
         unit, unit_radius = ball_cover(*omega_cover)
@@ -237,12 +258,11 @@ def target_tube(
     R0 = np.concatenate(
         [orientation.center[None], np.repeat(cover.rotations, len(omega_offsets), 0)]
     )
-    offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (samples, 1))])
+    offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(cover.rotations), 1))])
     rates = body.initial_body_rates(R0, offsets)
     R, _ = body.propagate(R0, rates, times)
     nominal, R = R[0], R[1:]
 
-    exact = body.omega_frame == "body" and body.omega_radius == 0
     if exact:
         # Shared body rate: B(Ro Phi(t), rho) exactly, Phi = Ro^T R_nominal(t).
         centers = nominal
@@ -250,7 +270,6 @@ def target_tube(
         pad = np.full(len(times), INTEGRATION_ALLOWANCE)
     else:
         centers, sample_radius = _enclose(R, ball_center, times)
-        omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
         gain_theta, gain_omega = drift_gains(
             body.principal_moments, omega_max, times, body.omega_frame
         )
@@ -278,8 +297,9 @@ def target_tube(
         enclosure=enclosure,
         sides=sides,
         rings=rings,
-        cover_size=samples,
+        cover_size=len(cover.rotations),
         cover_radius=cover.covering_radius,
+        boundary_cover=injective,
         omega_cover_size=len(omega_offsets),
         omega_cover_radius=omega_radius,
         exact=exact,
@@ -315,7 +335,10 @@ def _enclose(R: np.ndarray, ball_center: str, times: np.ndarray) -> tuple[np.nda
             centers = karcher_means(per_time, tol=1e-9)
         else:
             centers = np.stack([enclosing_ball(Rt, center="minimax").center for Rt in per_time])
-    except InvalidInputError as exc:
+    except SolverError:
+        # A slow mean is still a valid centre; the radius check below catches a real spread.
+        centers = np.stack([Rotation.from_matrix(Rt).mean().as_matrix() for Rt in per_time])
+    except InvalidInputError as exc:  # no unique mean: the set is too spread
         raise InvalidInputError(
             "The target's orientation set spreads beyond the convexity radius pi/2 within "
             f"t <= {times[-1]:g} s: shorten `times` or shrink `orientation`."

@@ -8,7 +8,8 @@ Format ``rgocp.result/1`` (every array a nested list, SI units, radians):
 - ``target``: ``vertices`` (M_target x 3), ``nominal_endpoint`` (3), ``ball_center`` (3 x 3),
   ``ball_radius``, and the certificate of the tube: ``sample_radius``, ``pad``, ``samples``,
   ``cover_radius``;
-- ``cost``, ``timings_ms`` {``reach``, ``ocp``, ``total``}, ``solver`` {``method``, ``backend``,
+- ``cost``, ``certified`` (false for nonlinear dynamics: see :class:`~rgocp.ocp.RGOCPResult`),
+  ``timings_ms`` {``reach``, ``ocp``, ``total``}, ``solver`` {``method``, ``backend``,
   ``iterations``}.
 """
 
@@ -64,6 +65,7 @@ def result_document(
             "cover_radius": tube.cover_radius,
         },
         "cost": result.cost,
+        "certified": result.certified,
         "timings_ms": {"reach": reach_ms, "ocp": ocp_ms, "total": reach_ms + ocp_ms},
         "solver": {
             "method": result.method,
@@ -111,29 +113,45 @@ def load_solution(
         raise InvalidInputError(f"Expected a solved result, got status {document.get('status')!r}.")
     scenario = load(document["scenario"])
     tube, problem = build(scenario)
+    V, M, m = len(problem.target_vertices), len(problem.directions), problem.dynamics.n_control
+    expected = {
+        "u_nominal": (problem.N, m),
+        "x_nominal": (problem.N + 1, problem.dynamics.n_state),
+        "directions": (M, m),
+        "lambda": (V, M),
+    }
     try:
-        u = np.asarray(document["u_nominal"], dtype=float)
-        S = np.asarray(document["directions"], dtype=float)
+        arrays = {key: np.asarray(document[key], dtype=float) for key in expected}
         R = float(document["R_delta"])
-        lam = np.asarray(document["lambda"], dtype=float)
-        x = np.asarray(document["x_nominal"], dtype=float)
+        cost = float(document["cost"])
+        method = str(document["solver"]["method"])
+        backend = str(document["solver"]["backend"])
+        iterations = int(document["solver"]["iterations"])
     except (KeyError, TypeError, ValueError) as exc:
-        raise InvalidInputError(f"Expected the arrays of an {FORMAT} document: {exc}.") from exc
+        raise InvalidInputError(f"Expected the fields of an {FORMAT} document: {exc!r}.") from exc
+    for key, shape in expected.items():
+        if arrays[key].shape != shape or not np.all(np.isfinite(arrays[key])):
+            raise InvalidInputError(
+                f"Expected `{key}` of the result to be finite with shape {shape}, got "
+                f"{arrays[key].shape}."
+            )
+    u, S = arrays["u_nominal"], arrays["directions"]
     controls = u[None] + R * S[:, None, :]
     x0 = np.broadcast_to(problem.x0, (len(S), len(problem.x0)))
     result = RGOCPResult(
         status="solved",
         reason=str(document.get("reason", "")),
         u_nominal=u,
-        x_nominal=x,
+        x_nominal=arrays["x_nominal"],
         R_delta=R,
-        Lambda=lam,
+        Lambda=arrays["lambda"],
         directions=S,
         rollouts=problem.dynamics.rollout(x0, controls, problem.dt),
-        cost=float(document["cost"]),
-        method=document["solver"]["method"],
-        backend=document["solver"]["backend"],
-        iterations=int(document["solver"]["iterations"]),
+        cost=cost,
+        method=method,
+        backend=backend,
+        iterations=iterations,
+        certified=bool(document.get("certified", True)),
     )
     return scenario, tube, problem, result
 

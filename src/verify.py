@@ -150,6 +150,8 @@ def verify(
     """
     samples = as_positive_int(samples, "samples")
     controls = as_positive_int(controls, "controls")
+    lp_samples = as_positive_int(lp_samples, "lp_samples")
+    points = as_positive_int(points, "points")
     rng = np.random.default_rng(seed)
     p = problem
     pos = p.position_indices
@@ -195,9 +197,11 @@ def verify(
             )
         )
     for bound, sign, name in ((p.state_upper, 1.0, "upper"), (p.state_lower, -1.0, "lower")):
-        if bound is not None:
-            excess = float(np.nanmax(sign * (X - bound)))
-            checks.append(Check(f"state {name} bound excess", excess, 0.0, excess <= tolerance))
+        if bound is not None:  # imposed at the sample times, like the velocity limit
+            excess = float(np.nanmax(sign * (at_samples - bound)))
+            checks.append(
+                Check(f"state {name} bound excess at samples", excess, 0.0, excess <= tolerance)
+            )
     for k, obstacle in enumerate(p.obstacles):
         clearance = float(-(X[:, :, pos] @ obstacle.normal + obstacle.offset).max())
         checks.append(
@@ -274,7 +278,14 @@ def _target_grasp_points(
     T = float(tube.times[-1])
     sol = solve_ivp(rhs, (0.0, T), y0, method="DOP853", t_eval=[T], rtol=1e-11, atol=1e-12)
     R_final = sol.y[: 9 * count, -1].reshape(count, 3, 3)
-    return tube.translation[-1] + R_final @ tube.grasp_point
+    # The position uncertainty: uniform in the ball of the tube's translation radius.
+    shift = rng.normal(size=(count, 3))
+    shift *= (
+        tube.translation_radius
+        * rng.random((count, 1)) ** (1 / 3)
+        / np.linalg.norm(shift, axis=1, keepdims=True)
+    )
+    return tube.translation[-1] + shift + R_final @ tube.grasp_point
 
 
 def _in_hull(point: np.ndarray, vertices: np.ndarray) -> bool:

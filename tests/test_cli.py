@@ -23,6 +23,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 TOP_KEYS = {
+    "certified",
     "format",
     "status",
     "reason",
@@ -346,3 +347,14 @@ def test_exit_statuses_of_the_real_command(tmp_path):
     done = command("solve", "strict.toml", "--out", "strict", cwd=tmp_path)
     assert done.returncode == 1 and done.stderr == ""
     assert read(tmp_path / "strict")["status"] == "infeasible"
+
+
+def test_a_malformed_result_is_one_error_line(demo, tmp_path):
+    document = json.loads((demo[4] / "result.json").read_text(encoding="utf-8"))
+    document["lambda"] = document["lambda"][:3]
+    path = tmp_path / "result.json"
+    path.write_text(json.dumps(document), encoding="utf-8")
+    status, out, err = run(["verify", str(path)])
+    assert status == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rgocp: error:") and "`lambda`" in lines[0]

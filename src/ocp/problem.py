@@ -86,12 +86,13 @@ class RGOCP:
     state_lower, state_upper : array_like, shape (n,), optional
         State box for every trajectory of the set at every sample time (``-inf``/``inf`` allowed).
     obstacles : sequence of Halfspace
-        Free-space halfspaces imposed on the padded RTC of every sampled trajectory.
+        Free-space halfspaces that every trajectory of the control set must respect between
+        samples too (imposed on the RTC over the whole set).
     control_weight, radius_weight : float
         ``w_u`` and ``w_R`` of the cost.
     lipschitz : (float, float), optional
         ``(l_x, l_u)`` bounds of ``||df/dx||``, ``||df/du||`` for nonlinear dynamics (certifies the
-        sampling padding; see :func:`~rgocp.reach.rollouts.rollouts`).
+        sampling padding of the limits; see :func:`~rgocp.reach.rollouts.rollouts`).
     """
 
     dynamics: Dynamics
@@ -174,13 +175,23 @@ class RGOCP:
                 )
         if self.a_max is not None:
             put(self, "a_max", as_positive_float(self.a_max, "a_max"))
-        for name in ("state_lower", "state_upper"):
+        for name, impossible in (("state_lower", np.inf), ("state_upper", -np.inf)):
             value = getattr(self, name)
             if value is not None:
-                array = np.asarray(value, dtype=float)
+                try:
+                    array = np.asarray(value, dtype=float)  # infinite: an open side of the box
+                except (TypeError, ValueError) as exc:
+                    raise InvalidInputError(
+                        f"Expected `{name}` to be numbers, got {value!r}."
+                    ) from exc
                 if array.shape != (n,) or np.any(np.isnan(array)):
                     raise InvalidInputError(
                         f"Expected `{name}` to have shape ({n},) without NaN, got {array.shape}."
+                    )
+                if np.any(array == impossible):
+                    raise InvalidInputError(
+                        f"Expected `{name}` to hold no {impossible} (no state could meet it), "
+                        f"got {array.tolist()}."
                     )
                 put(self, name, array)
         if self.state_lower is not None and self.state_upper is not None:
@@ -194,6 +205,21 @@ class RGOCP:
                     f"{obstacle!r}."
                 )
         put(self, "obstacles", obstacles)
+        if self.lipschitz is not None:
+            try:
+                lx, lu = self.lipschitz
+            except (TypeError, ValueError) as exc:
+                raise InvalidInputError(
+                    f"Expected `lipschitz` to be a pair (l_x, l_u), got {self.lipschitz!r}."
+                ) from exc
+            put(
+                self,
+                "lipschitz",
+                (
+                    as_positive_float(lx, "lipschitz[0]", allow_zero=True),
+                    as_positive_float(lu, "lipschitz[1]"),
+                ),
+            )
         put(self, "control_weight", as_positive_float(self.control_weight, "control_weight"))
         put(self, "radius_weight", as_positive_float(self.radius_weight, "radius_weight"))
         if obstacles and self.speed_bound() is None:

@@ -55,6 +55,12 @@ class RGOCPResult:
         Per-iteration records of the SCP (empty for the convex method).
     timings_ms : dict
         ``build``, ``solve`` and ``total`` wall times, ms.
+    certified : bool
+        Whether a success carries the guarantee: always for linear dynamics (exact containment,
+        exact whole-set limits); never for nonlinear ones, where the hull of the sampled
+        endpoints is only approximately reachable and the limits' sampling padding is
+        estimated unless Lipschitz bounds are given (:func:`rgocp.verify.verify` then checks
+        the answer by simulation).
     """
 
     status: str
@@ -71,6 +77,7 @@ class RGOCPResult:
     iterations: int
     history: list[Any] = field(default_factory=list)
     timings_ms: dict[str, float] = field(default_factory=dict)
+    certified: bool = True
 
     @property
     def success(self) -> bool:

@@ -116,7 +116,6 @@ class SCPRGOCP:
         cost = 0.5 * p.control_weight * cp.sum_squares(self.u) + 0.5 * p.radius_weight * N * (
             cp.square(self.radius)
         )
-        self._theta = _covering_angle(p)
         if self.linear:
             Ad, Bd = p.dynamics.discretize(p.dt)
             A, B = np.broadcast_to(Ad, (N, n, n)), np.broadcast_to(Bd, (N, n, m))
@@ -146,6 +145,8 @@ class SCPRGOCP:
             # one-step maps, so every Jacobian is sparse and the limits are convex.
             # Column j n + a of row k is state a of sample j (0 the nominal) at step k.
             self.x = cp.Variable((N + 1, (M + 1) * n), name="x_samples")
+            self._theta = _covering_angle(p)
+            # Padding per unit radius of the sampled limits, taken once at zero controls.
             self._kappa = sampled_rollouts(
                 p.dynamics,
                 p.x0,
@@ -488,6 +489,11 @@ class SCPRGOCP:
         return self._result(result, elapsed)
 
     def _reason(self, scp: SCPResult, status: str) -> str:
+        if status == "solved" and not self.linear:
+            return (
+                "converged to a feasible stationary point of the sampled problem; not "
+                "certified for nonlinear dynamics (check it with rgocp.verify)"
+            )
         if status == "solved":
             return "converged to a feasible stationary point"
         if status == "converged_infeasible":
@@ -513,6 +519,7 @@ class SCPRGOCP:
             rollouts=X,
             cost=scp.cost,
             method="scp",
+            certified=self.linear,
             backend=self.engine.settings.solver.lower(),
             iterations=scp.iterations,
             history=list(scp.history),

@@ -248,7 +248,13 @@ def target_tube(
         cover = so3_ball_cover(orientation, 3, samples)
 
     if body.omega_radius > 0:
-        unit, unit_radius = ball_cover(*omega_cover)
+        try:
+            shells, points = omega_cover
+        except (TypeError, ValueError) as exc:
+            raise InvalidInputError(
+                f"Expected `omega_cover` to be a pair (shells, points), got {omega_cover!r}."
+            ) from exc
+        unit, unit_radius = ball_cover(shells, points)
         omega_offsets = body.omega_radius * unit
         omega_radius = body.omega_radius * unit_radius
     else:

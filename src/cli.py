@@ -1,7 +1,8 @@
-"""The ``rgocp`` command: ``demo``, ``solve``, ``scenario``.
+"""The ``rgocp`` command: ``demo``, ``solve``, ``verify``, ``plot``, ``bench``, ``scenario``.
 
 Every library error becomes one line on stderr and exit status 2; an infeasible or unconverged
-problem is a result (status in the summary and in ``result.json``) with exit status 1.
+problem is a result (status in the summary and in ``result.json``) with exit status 1, and so is
+a demo whose quick verification fails.
 """
 
 from __future__ import annotations
@@ -105,19 +106,21 @@ def _solve(args: argparse.Namespace) -> int:
     document = result_document(scenario, tube, problem, result, reach_ms)
     path = write_result(Path(args.out) / "result.json", document)
     _summary(scenario, tube, result, document, path)
+    verified = True
     if result.success and args.command == "demo":
         from .verify import verify_document
 
         quick = verify_document(document, samples=1000, controls=200, lp_samples=30)
         failed = [c.name for c in quick.checks if not c.ok]
         verdict = "yes" if quick.verified else "NO: " + ", ".join(failed)
+        verified = quick.verified
         print(
             f"verified     {verdict} (quick: 1000 target realisations, 200 controls; "
             f"rgocp verify {path} for the full check)"
         )
     if result.success:
         _figures(path.parent, tube, problem, result)
-    return 0 if result.success else 1
+    return 0 if result.success and verified else 1
 
 
 def _figures(directory: Path, tube, problem, result) -> None:

@@ -4,7 +4,7 @@ Every controlled model is a :class:`Dynamics` with ``rollout`` and ``linearize_r
 :class:`LinearDynamics` and its subclasses compute both exactly and set ``is_linear``.
 """
 
-from .linear import HCW, DoubleIntegrator, LinearDynamics
+from .linear import HCW, DoubleIntegrator, LinearDynamics, offset_response
 from .nonlinear import FD_STEP, Dynamics
 from .rigid_body import RigidBody
 
@@ -15,4 +15,5 @@ __all__ = [
     "Dynamics",
     "LinearDynamics",
     "RigidBody",
+    "offset_response",
 ]

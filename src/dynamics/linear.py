@@ -21,7 +21,7 @@ from ..checks import as_finite_array, as_positive_float, as_positive_int
 from ..errors import InvalidInputError
 from .nonlinear import Dynamics
 
-__all__ = ["HCW", "DoubleIntegrator", "LinearDynamics"]
+__all__ = ["HCW", "DoubleIntegrator", "LinearDynamics", "offset_response"]
 
 
 class LinearDynamics(Dynamics):
@@ -116,10 +116,9 @@ class LinearDynamics(Dynamics):
         """
         N = as_positive_int(N, "N")
         Ad, Bd = self.discretize(dt)
-        G = np.zeros((N + 1, self.n_state, self.n_control))
-        for k in range(N):
-            G[k + 1] = Ad @ G[k] + Bd
-        return G
+        return offset_response(
+            np.broadcast_to(Ad, (N, *Ad.shape)), np.broadcast_to(Bd, (N, *Bd.shape))
+        )
 
     def _rollout(self, x0: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
         Ad, Bd = self.discretize(dt)
@@ -245,3 +244,22 @@ class HCW(LinearDynamics):
     def mass(self) -> float:
         """Mass, kg."""
         return self._mass
+
+
+def offset_response(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``G_{k+1} = A_k G_k + B_k``, ``G_0 = 0``: states moved by a control offset held throughout.
+
+    Parameters
+    ----------
+    A : ndarray, shape (N, n, n)
+    B : ndarray, shape (N, n, m)
+
+    Returns
+    -------
+    ndarray, shape (N+1, n, m)
+    """
+    N, n, m = B.shape
+    G = np.zeros((N + 1, n, m))
+    for k in range(N):
+        G[k + 1] = A[k] @ G[k] + B[k]
+    return G

@@ -321,12 +321,19 @@ class _NLP:
             R_delta=R,
             Lambda=Lambda,
             directions=problem.directions,
-            rollouts=np.empty(0),
+            rollouts=_rollouts(problem, u, R) if solved else np.empty(0),
             cost=float(out["cost"]) if solved else float("nan"),
             method="nlp",
             backend="nlp:ipopt",
             iterations=int(out["iterations"] or 0),
         )
+
+
+def _rollouts(problem: RGOCP, u: np.ndarray, R: float) -> np.ndarray:
+    """Trajectories of the sampled controls ``u + R s_j``, shape (M, N+1, n)."""
+    S = problem.directions
+    x0 = np.broadcast_to(problem.x0, (len(S), len(problem.x0)))
+    return problem.dynamics.rollout(x0, u[None] + R * S[:, None, :], problem.dt)
 
 
 def _cvxpy_answer(impl: Any) -> tuple[np.ndarray, np.ndarray, float, np.ndarray] | None:
@@ -454,12 +461,12 @@ def residuals(
     out["sign"] = max(over(-mu), max(-R, 0.0))
     obstacle = [0.0]
     if p.obstacles:
-        half_a = 0.5 * p.speed_bound() * p.dt
+        semi_major = 0.5 * p.speed_bound() * p.dt
         mid = 0.5 * (G[:-1] + G[1:])[:, pos, :]
         for o in p.obstacles:
             centre = 0.5 * (traj[:-1, pos] + traj[1:, pos]) @ o.normal
             worst = np.linalg.norm(np.einsum("kdm,d->km", mid, o.normal), axis=1)
-            obstacle.append(over(centre + Rp * worst + half_a + o.offset))
+            obstacle.append(over(centre + Rp * worst + semi_major + o.offset))
     out["obstacles"] = max(obstacle)
     if x is not None:
         xs = np.asarray(x, dtype=float)

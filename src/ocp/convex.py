@@ -26,7 +26,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from ..dynamics import LinearDynamics
+from ..dynamics import LinearDynamics, offset_response
 from ..errors import InvalidInputError
 from ..sequential import check_solver
 from .problem import RGOCP
@@ -36,7 +36,6 @@ __all__ = [
     "ConvexRGOCP",
     "dynamics_constraints",
     "lifted_containment",
-    "offset_response",
     "set_limits",
 ]
 
@@ -197,25 +196,6 @@ class ConvexRGOCP:
         )
 
 
-def offset_response(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``G_{k+1} = A_k G_k + B_k``, ``G_0 = 0``: states moved by a control offset held throughout.
-
-    Parameters
-    ----------
-    A : ndarray, shape (N, n, n)
-    B : ndarray, shape (N, n, m)
-
-    Returns
-    -------
-    ndarray, shape (N+1, n, m)
-    """
-    N, n, m = B.shape
-    G = np.zeros((N + 1, n, m))
-    for k in range(N):
-        G[k + 1] = A[k] @ G[k] + B[k]
-    return G
-
-
 def dynamics_constraints(
     x: cp.Variable, u: cp.Variable, A: np.ndarray, B: np.ndarray, c: np.ndarray | None
 ) -> list[cp.Constraint]:
@@ -281,14 +261,14 @@ def obstacle_rows(
     if not p.obstacles:
         return []
     pos = p.position_indices
-    half_a = 0.5 * p.speed_bound() * p.dt
+    semi_major = 0.5 * p.speed_bound() * p.dt
     mid = 0.5 * (G[:-1] + G[1:])[:, pos, :]  # (N, d, m)
     rows = []
     for obstacle in p.obstacles:
         normal = obstacle.normal
         centre = 0.5 * (x[:-1, pos] + x[1:, pos]) @ normal
         worst = np.linalg.norm(np.einsum("kdm,d->km", mid, normal), axis=1)
-        rows.append(centre + R * worst + half_a + obstacle.offset <= slack)
+        rows.append(centre + R * worst + semi_major + obstacle.offset <= slack)
     return rows
 
 

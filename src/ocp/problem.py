@@ -18,6 +18,7 @@ import numpy as np
 from ..checks import as_finite_array, as_positive_float, as_positive_int
 from ..dynamics import DoubleIntegrator, Dynamics
 from ..errors import InvalidInputError
+from ..reach.coverage import speed_bound
 
 __all__ = ["CONTROL_SETS", "RGOCP", "Halfspace"]
 
@@ -257,5 +258,4 @@ class RGOCP:
         a_sup = self.acceleration_bound()
         if self.v_max is None or a_sup is None:
             return None
-        v_sup = np.sqrt(len(self.position_indices)) * self.v_max
-        return float(v_sup + 0.5 * self.dt * a_sup)
+        return speed_bound(np.sqrt(len(self.position_indices)) * self.v_max, a_sup, self.dt)

@@ -34,7 +34,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from ..dynamics import LinearDynamics
+from ..dynamics import LinearDynamics, offset_response
 from ..errors import InvalidInputError
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
@@ -43,7 +43,6 @@ from .convex import (
     diagnose,
     dynamics_constraints,
     lifted_containment,
-    offset_response,
     set_limits,
 )
 from .problem import RGOCP
@@ -59,7 +58,8 @@ _STATUS = {
     "stopped_by_callback": "iteration_limit",
 }
 
-#: Defaults of the SCvx loop for the RG-OCP (the trust radius is in N for the nominal control).
+#: Defaults of the SCvx loop for the RG-OCP; one trust radius bounds the steps of the nominal
+#: control (N), of R_delta (N) and of the coefficients (no unit).
 DEFAULT_SETTINGS = SCPSettings(
     trust_region="inf",
     trust_radius=0.1,
@@ -507,7 +507,7 @@ class SCPRGOCP:
         S = p.directions
         controls = u[None] + R * S[:, None, :]
         X = p.dynamics.rollout(np.broadcast_to(p.x0, (len(S), len(p.x0))), controls, p.dt)
-        status = _STATUS[str(scp.status.value if hasattr(scp.status, "value") else scp.status)]
+        status = _STATUS[scp.status.value]
         return RGOCPResult(
             status=status,
             reason=self._reason(scp, status),

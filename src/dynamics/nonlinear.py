@@ -293,17 +293,10 @@ class Dynamics:
         X = np.empty((M, N + 1, n))
         X[:, 0] = x0
         D = np.zeros((M, N + 1, n, N, m))
-        h = dt / self._substeps
-        eye = np.eye(n)
         x = x0.copy()
         for i in range(N):
-            ui = u[:, i]
-            Ax = np.broadcast_to(eye, (M, n, n)).copy()  # d x_{i+1} / d x_i over the interval
-            Bu = np.zeros((M, n, m))  # d x_{i+1} / d u_i
-            for _ in range(self._substeps):
-                x, Sx, Su = self._rk4_step_with_derivative(x, ui, h)
-                Ax = Sx @ Ax
-                Bu = Sx @ Bu + Su
+            # d x_{i+1} / d x_i and d x_{i+1} / d u_i over the interval
+            x, Ax, Bu = self._step(x, u[:, i], dt)
             X[:, i + 1] = x
             D[:, i + 1] = (Ax @ D[:, i].reshape(M, n, N * m)).reshape(M, n, N, m)
             D[:, i + 1, :, i, :] = Bu

@@ -295,34 +295,30 @@ class _NLP:
         out = solve_nlp(problem, whole_set=True, **self.options)
         self.solver_ms = 1e3 * out["solve_s"]
         self.solver_iterations = out["iterations"]
-        solved = out["status"] in ("solved", "inaccurate")
-        u = (
-            np.asarray(out["u"])
-            if solved
-            else np.full((problem.N, problem.dynamics.n_control), np.nan)
-        )
-        R = float(out["R_delta"]) if solved else float("nan")
-        Lambda = (
-            np.asarray(out["Lambda"])
-            if solved
-            else np.full((len(problem.target_vertices), len(problem.directions)), np.nan)
-        )
-        x = (
-            np.asarray(out["x_nominal"])
-            if solved
-            else np.full((problem.N + 1, problem.dynamics.n_state), np.nan)
-        )
-        self.answer = (u, x, R, R * Lambda) if solved else None
+        reason = str(out.get("return_status", ""))
+        if out["status"] not in ("solved", "inaccurate"):
+            self.answer = None
+            return RGOCPResult.unsolved(
+                problem,
+                out["status"],
+                reason,
+                "nlp",
+                "nlp:ipopt",
+                iterations=int(out["iterations"] or 0),
+            )
+        u, R = np.asarray(out["u"]), float(out["R_delta"])
+        Lambda, x = np.asarray(out["Lambda"]), np.asarray(out["x_nominal"])
+        self.answer = (u, x, R, R * Lambda)
         return RGOCPResult(
             status=out["status"],
-            reason=str(out.get("return_status", "")),
+            reason=reason,
             u_nominal=u,
             x_nominal=x,
             R_delta=R,
             Lambda=Lambda,
             directions=problem.directions,
-            rollouts=_rollouts(problem, u, R) if solved else np.empty(0),
-            cost=float(out["cost"]) if solved else float("nan"),
+            rollouts=_rollouts(problem, u, R),
+            cost=float(out["cost"]),
             method="nlp",
             backend="nlp:ipopt",
             iterations=int(out["iterations"] or 0),

@@ -157,38 +157,32 @@ class ConvexRGOCP:
         p = self.problem
         S = p.directions
         timings = {"build": 1e3 * build, "solve": 1e3 * elapsed, "total": 1e3 * (build + elapsed)}
-        if status in ("solved", "inaccurate"):
-            u = np.asarray(self.u.value)
-            x = np.asarray(self.x.value)
-            R = max(float(self.radius.value), 0.0)
-            Lambda = normalise_rows(np.asarray(self.mu.value))
-            rollouts = x[None] + R * np.einsum("kam,jm->jka", self._G, S)
-            cost = float(self.cvxpy_problem.value)
-            reason = (
-                "optimal"
-                if status == "solved"
-                else f"the solver stopped at reduced accuracy ({message})"
-            )
-        else:
-            N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-            u, x = np.full((N, m), np.nan), np.full((N + 1, n), np.nan)
-            R, Lambda = float("nan"), np.full((len(p.target_vertices), len(S)), np.nan)
-            rollouts, cost = np.full((len(S), N + 1, n), np.nan), float("nan")
+        if status not in ("solved", "inaccurate"):
             reason = (
                 diagnose(p, self.solver)
                 if status == "infeasible"
-                else (f"the solver failed: {message}")
+                else f"the solver failed: {message}"
             )
+            return RGOCPResult.unsolved(
+                p, status, reason, "convex", self.solver.lower(), timings_ms=timings
+            )
+        x = np.asarray(self.x.value)
+        R = max(float(self.radius.value), 0.0)
+        reason = (
+            "optimal"
+            if status == "solved"
+            else f"the solver stopped at reduced accuracy ({message})"
+        )
         return RGOCPResult(
             status=status,
             reason=reason,
-            u_nominal=u,
+            u_nominal=np.asarray(self.u.value),
             x_nominal=x,
             R_delta=R,
-            Lambda=Lambda,
+            Lambda=normalise_rows(np.asarray(self.mu.value)),
             directions=S,
-            rollouts=rollouts,
-            cost=cost,
+            rollouts=x[None] + R * np.einsum("kam,jm->jka", self._G, S),
+            cost=float(self.cvxpy_problem.value),
             method="convex",
             backend=self.solver.lower(),
             iterations=1,

@@ -379,30 +379,23 @@ class QPRGOCP:
 
     def _result(self, status: str, message: str, z: np.ndarray | None) -> RGOCPResult:
         p = self.problem
-        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-        S = p.directions
-        if z is not None:
-            u, x, R, mu = self.qp.unpack(z)
-            self.answer = (u, x, R, mu)
-            R_out = max(R, 0.0)
-            rollouts = x[None] + R_out * np.einsum("kam,jm->jka", self.qp.offset_response, S)
-            cost = 0.5 * p.control_weight * float(np.sum(u * u)) + 0.5 * p.radius_weight * N * R**2
-            Lambda = normalise_rows(mu)
-        else:
+        N, S = p.N, p.directions
+        if z is None:
             self.answer = None
-            u, x = np.full((N, m), np.nan), np.full((N + 1, n), np.nan)
-            R_out, Lambda = float("nan"), np.full((len(p.target_vertices), len(S)), np.nan)
-            rollouts, cost = np.full((len(S), N + 1, n), np.nan), float("nan")
+            return RGOCPResult.unsolved(p, status, message, "convex", f"qp:{self.solver}")
+        u, x, R, mu = self.qp.unpack(z)
+        self.answer = (u, x, R, mu)
+        R_out = max(R, 0.0)
         return RGOCPResult(
             status=status,
             reason=message,
             u_nominal=u,
             x_nominal=x,
             R_delta=R_out,
-            Lambda=Lambda,
+            Lambda=normalise_rows(mu),
             directions=S,
-            rollouts=rollouts,
-            cost=cost,
+            rollouts=x[None] + R_out * np.einsum("kam,jm->jka", self.qp.offset_response, S),
+            cost=0.5 * p.control_weight * float(np.sum(u * u)) + 0.5 * p.radius_weight * N * R**2,
             method="convex",
             backend=f"qp:{self.solver}",
             iterations=1,

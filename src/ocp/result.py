@@ -79,6 +79,29 @@ class RGOCPResult:
     timings_ms: dict[str, float] = field(default_factory=dict)
     certified: bool = True
 
+    @classmethod
+    def unsolved(
+        cls, problem: Any, status: str, reason: str, method: str, backend: str, **fields: Any
+    ) -> RGOCPResult:
+        """A result without a solution: NaN arrays shaped for ``problem`` (an RGOCP)."""
+        N, n, m = problem.N, problem.dynamics.n_state, problem.dynamics.n_control
+        V, M = len(problem.target_vertices), len(problem.directions)
+        return cls(
+            status=status,
+            reason=reason,
+            u_nominal=np.full((N, m), np.nan),
+            x_nominal=np.full((N + 1, n), np.nan),
+            R_delta=float("nan"),
+            Lambda=np.full((V, M), np.nan),
+            directions=problem.directions,
+            rollouts=np.full((M, N + 1, n), np.nan),
+            cost=float("nan"),
+            method=method,
+            backend=backend,
+            iterations=fields.pop("iterations", 1),
+            **fields,
+        )
+
     @property
     def success(self) -> bool:
         """True only for status "solved"."""

@@ -485,13 +485,9 @@ def compare(problem: RGOCP, answer: Answer, best: Answer | None) -> tuple[float,
         a best answer.
     """
     p = problem
-    cost = 0.5 * p.control_weight * float(np.sum(answer.u**2)) + 0.5 * p.radius_weight * p.N * (
-        answer.R**2
-    )
+    cost = p.cost(answer.u, answer.R)
     if best is None:
         return cost, float("nan"), float("nan")
-    best_cost = 0.5 * p.control_weight * float(np.sum(best.u**2)) + (
-        0.5 * p.radius_weight * p.N * best.R**2
-    )
+    best_cost = p.cost(best.u, best.R)
     diff = (cost - best_cost) / max(abs(best_cost), 1e-12)
     return cost, float(diff), float(np.max(np.abs(answer.u - best.u)))

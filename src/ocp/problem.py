@@ -239,6 +239,14 @@ class RGOCP:
         """Indices of the position states, shape (d,)."""
         return self.dynamics.position_indices
 
+    def cost(self, u: np.ndarray, radius: float) -> float:
+        """``sum_i (w_u u_i.u_i + w_R R_delta^2) / 2`` for nominal controls ``u`` (N, m)."""
+        u = np.asarray(u, dtype=float)
+        return float(
+            0.5 * self.control_weight * np.sum(u * u)
+            + 0.5 * self.radius_weight * self.N * radius**2
+        )
+
     def acceleration_bound(self) -> float | None:
         """``a_max``, or for a double integrator the largest ``|u|_2 / mass`` the set allows."""
         if self.a_max is not None:

@@ -379,7 +379,7 @@ class QPRGOCP:
 
     def _result(self, status: str, message: str, z: np.ndarray | None) -> RGOCPResult:
         p = self.problem
-        N, S = p.N, p.directions
+        S = p.directions
         if z is None:
             self.answer = None
             return RGOCPResult.unsolved(p, status, message, "convex", f"qp:{self.solver}")
@@ -395,7 +395,7 @@ class QPRGOCP:
             Lambda=normalise_rows(mu),
             directions=S,
             rollouts=x[None] + R_out * np.einsum("kam,jm->jka", self.qp.offset_response, S),
-            cost=0.5 * p.control_weight * float(np.sum(u * u)) + 0.5 * p.radius_weight * N * R**2,
+            cost=p.cost(u, R),
             method="convex",
             backend=f"qp:{self.solver}",
             iterations=1,

@@ -358,3 +358,12 @@ def test_a_malformed_result_is_one_error_line(demo, tmp_path):
     assert status == 2 and out == ""
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("rgocp: error:") and "`lambda`" in lines[0]
+
+
+def test_the_same_scenario_gives_the_same_result_bit_for_bit(demo, tmp_path):
+    status, _, _ = run(["solve", "paper", "--out", str(tmp_path)])
+    assert status == 0
+    again, first = read(tmp_path), dict(demo[3])
+    for document in (again, first):
+        document.pop("timings_ms")
+    assert again == first

@@ -129,18 +129,15 @@ class ConvexRGOCP:
         nominal_endpoint : array_like, shape (d,), optional
         x0 : array_like, shape (n,), optional
         """
-        from ..checks import as_finite_array
-
-        if target_vertices is not None:
-            self.vertices.value = as_finite_array(
-                target_vertices, "target_vertices", self.vertices.shape
-            )
-        if nominal_endpoint is not None:
-            self.endpoint.value = as_finite_array(
-                nominal_endpoint, "nominal_endpoint", self.endpoint.shape
-            )
-        if x0 is not None:
-            self.x0.value = as_finite_array(x0, "x0", self.x0.shape)
+        vertices, endpoint, start_state = self.problem.checked_update(
+            target_vertices, nominal_endpoint, x0
+        )
+        if vertices is not None:
+            self.vertices.value = vertices
+        if endpoint is not None:
+            self.endpoint.value = endpoint
+        if start_state is not None:
+            self.x0.value = start_state
         start = perf_counter()
         build = self._build_time if self._solves == 0 else 0.0
         try:

@@ -239,6 +239,20 @@ class RGOCP:
         """Indices of the position states, shape (d,)."""
         return self.dynamics.position_indices
 
+    def checked_update(
+        self, target_vertices: object = None, nominal_endpoint: object = None, x0: object = None
+    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """Validate new values for a re-solve (shapes as this problem's); None stays None."""
+        return (
+            None
+            if target_vertices is None
+            else as_finite_array(target_vertices, "target_vertices", self.target_vertices.shape),
+            None
+            if nominal_endpoint is None
+            else as_finite_array(nominal_endpoint, "nominal_endpoint", self.nominal_endpoint.shape),
+            None if x0 is None else as_finite_array(x0, "x0", self.x0.shape),
+        )
+
     def cost(self, u: np.ndarray, radius: float) -> float:
         """``sum_i (w_u u_i.u_i + w_R R_delta^2) / 2`` for nominal controls ``u`` (N, m)."""
         u = np.asarray(u, dtype=float)

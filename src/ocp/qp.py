@@ -34,7 +34,6 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from ..checks import as_finite_array
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError, SolverNotAvailableError
 from .problem import RGOCP
@@ -223,15 +222,14 @@ class RGOCPQP:
             Initial state.
         """
         p = self.problem
-        if target_vertices is not None:
-            y = as_finite_array(target_vertices, "target_vertices", p.target_vertices.shape)
-            self.b[self._b_vertices] = y.reshape(-1)
-        if nominal_endpoint is not None:
-            e = as_finite_array(nominal_endpoint, "nominal_endpoint", p.nominal_endpoint.shape)
-            self.lb[self._endpoint] = e - p.delta_nom
-            self.ub[self._endpoint] = e + p.delta_nom
-        if x0 is not None:
-            self.b[self._b_x0] = as_finite_array(x0, "x0", p.x0.shape)
+        vertices, endpoint, start_state = p.checked_update(target_vertices, nominal_endpoint, x0)
+        if vertices is not None:
+            self.b[self._b_vertices] = vertices.reshape(-1)
+        if endpoint is not None:
+            self.lb[self._endpoint] = endpoint - p.delta_nom
+            self.ub[self._endpoint] = endpoint + p.delta_nom
+        if start_state is not None:
+            self.b[self._b_x0] = start_state
 
     def bounds_as_rows(self) -> tuple[sp.csc_matrix, np.ndarray]:
         """``G`` and ``h`` with the finite bounds appended as rows, for solvers without bounds.

@@ -23,6 +23,8 @@ import argparse
 from collections.abc import Sequence
 from time import perf_counter
 
+import numpy as np
+
 from rgocp import scenario
 from rgocp.ocp import solve
 
@@ -69,10 +71,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if result.success:
         print(f"  R_delta         {result.R_delta:.6f} N (radius of the control ball)")
         print(f"  cost            {result.cost:.6f}")
-        sums = result.Lambda.sum(axis=1)
+        norms = np.linalg.norm(result.witnesses, axis=1)
         print(
-            f"  Lambda          {result.Lambda.shape[0]} x {result.Lambda.shape[1]}, rows sum to "
-            f"1 within {abs(sums - 1).max():.1e}, min entry {result.Lambda.min():.1e}"
+            f"  witnesses       {len(norms)} offsets s (one per target point), |s| <= "
+            f"{norms.max():.6f}; certified: {result.certified} ({result.offsets} offsets)"
         )
     if args.plot or args.show:
         _figures(tube, problem, result, args.plot, args.show)

@@ -159,15 +159,14 @@ def _verify(args: argparse.Namespace) -> int:
 def _summary(scenario, tube, result, document, path) -> None:
     times = document["timings_ms"]
     print(f"scenario     {scenario['name']}")
-    print(
-        f"target       {tube.cover_size} samples, ball radius {tube.radius[-1]:.4f} rad "
-        f"(samples {tube.sample_radius[-1]:.4f} + certified pad {tube.pad[-1]:.4f}), "
-        f"{len(document['target']['vertices'])} vertices"
-    )
+    print(f"target       {tube.summary()}")
     print(f"status       {result.status}: {result.reason}")
     print(f"method       {result.method} ({result.backend}, {result.iterations} iteration(s))")
     if result.success:
-        print(f"R_delta      {result.R_delta:.6f} N")
+        print(
+            f"R_delta      {result.R_delta:.6f} N "
+            f"({result.offsets} offsets, {result.containment} containment)"
+        )
         print(f"cost         {result.cost:.6f}")
     print(
         f"time         reach {times['reach']:.1f} ms, ocp {times['ocp']:.1f} ms, "

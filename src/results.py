@@ -1,16 +1,24 @@
 """``result.json``: what a solve found, with the full scenario, in a stable documented format.
 
-Format ``rgocp.result/1`` (every array a nested list, SI units, radians):
+Format ``rgocp.result/2`` (every array a nested list, SI units, radians):
 
 - ``format``, ``status``, ``reason``, ``scenario`` (every value explicit);
 - ``times`` (N+1), ``u_nominal`` (N x m), ``x_nominal`` (N+1 x n, position then velocity),
-  ``R_delta``, ``directions`` (M x m), ``lambda`` (M_target x M);
-- ``target``: ``vertices`` (M_target x 3), ``nominal_endpoint`` (3), ``ball_center`` (3 x 3),
-  ``ball_radius``, and the certificate of the tube: ``sample_radius``, ``pad``, ``samples``,
-  ``cover_radius``;
-- ``cost``, ``certified`` (false for nonlinear dynamics: see :class:`~rgocp.ocp.RGOCPResult`),
-  ``timings_ms`` {``reach``, ``ocp``, ``total``}, ``solver`` {``method``, ``backend``,
-  ``iterations``}.
+  ``R_delta``, ``offsets`` (``"per_step"`` or ``"constant"``: the control set the guarantee
+  covers), ``containment`` (its form), ``directions`` (M x m), ``lambda`` (V x M, the sampled
+  form only, else null);
+- ``target``: the target set at ``T_f``, ``points`` (V x 3, the hull vertices of its points),
+  ``pad`` (m), ``vertices`` (an outer polytope's vertices), ``nominal_endpoint`` (3), and
+  ``enclosure``: what certifies it (its kind, sample count and bounds);
+- ``witnesses`` (V x m): for each target point of the containment rows, the offset ``s`` with
+  ``|s| <= 1`` whose control reaches it;
+- ``cost``, ``certified`` (see :class:`~rgocp.ocp.RGOCPResult`), ``certificate`` {``margin``
+  (relative tightening of the rows given to the solver), ``recheck_slack`` (the worst relative
+  slack of the exact re-check)}, ``timings_ms`` {``reach``, ``ocp``, ``total``}, ``solver``
+  {``method``, ``backend``, ``iterations``}.
+
+Files of format ``rgocp.result/1`` (rgocp before the target-set change) are refused with a
+message: their ``scenario`` table still loads, so re-solving it gives a current file.
 """
 
 from __future__ import annotations
@@ -25,12 +33,13 @@ import numpy as np
 
 from .errors import InvalidInputError
 from .ocp import RGOCP, RGOCPResult
+from .ocp.containment import CERTIFICATE_MARGIN
 from .reach import TargetTube
 
 __all__ = ["FORMAT", "load_solution", "read_result", "result_document", "write_result"]
 
 #: Identifier of the format written by :func:`write_result`.
-FORMAT = "rgocp.result/1"
+FORMAT = "rgocp.result/2"
 
 
 def result_document(
@@ -41,7 +50,6 @@ def result_document(
     reach_ms: float,
 ) -> dict[str, Any]:
     """The JSON-ready document of a solve."""
-    last = len(tube.times) - 1
     ocp_ms = result.timings_ms.get("total", float("nan"))
     return {
         "format": FORMAT,
@@ -52,20 +60,21 @@ def result_document(
         "u_nominal": result.u_nominal,
         "x_nominal": result.x_nominal,
         "R_delta": result.R_delta,
+        "offsets": result.offsets,
+        "containment": result.containment,
         "directions": result.directions,
         "lambda": result.Lambda,
         "target": {
+            "points": problem.target.vertices,
+            "pad": problem.target.pad,
             "vertices": problem.target_vertices,
             "nominal_endpoint": problem.nominal_endpoint,
-            "ball_center": tube.centers[last],
-            "ball_radius": float(tube.radius[last]),
-            "sample_radius": float(tube.sample_radius[last]),
-            "pad": float(tube.pad[last]),
-            "samples": tube.cover_size,
-            "cover_radius": tube.cover_radius,
+            "enclosure": tube.certificate(),
         },
+        "witnesses": result.witnesses,
         "cost": result.cost,
         "certified": result.certified,
+        "certificate": {"margin": CERTIFICATE_MARGIN, "recheck_slack": result.recheck_slack},
         "timings_ms": {"reach": reach_ms, "ocp": ocp_ms, "total": reach_ms + ocp_ms},
         "solver": {
             "method": result.method,
@@ -94,6 +103,12 @@ def read_result(path: str | Path) -> dict[str, Any]:
         raise InvalidInputError(f"Cannot read {str(path)!r}: {exc.strerror}.") from exc
     except json.JSONDecodeError as exc:
         raise InvalidInputError(f"{str(path)!r} is not JSON: {exc}.") from exc
+    if isinstance(document, dict) and document.get("format") == "rgocp.result/1":
+        raise InvalidInputError(
+            f"{str(path)!r} is an rgocp.result/1 document, written before target sets carried "
+            "their points and pad; re-solve its scenario (its `scenario` table loads as it is) "
+            f"to get an {FORMAT} file."
+        )
     if not isinstance(document, dict) or document.get("format") != FORMAT:
         raise InvalidInputError(f"Expected {str(path)!r} to be an {FORMAT} document.")
     return document
@@ -113,15 +128,22 @@ def load_solution(
         raise InvalidInputError(f"Expected a solved result, got status {document.get('status')!r}.")
     scenario = load(document["scenario"])
     tube, problem = build(scenario)
-    V, M, m = len(problem.target_vertices), len(problem.directions), problem.dynamics.n_control
+    M, m = len(problem.directions), problem.dynamics.n_control
     expected = {
         "u_nominal": (problem.N, m),
         "x_nominal": (problem.N + 1, problem.dynamics.n_state),
         "directions": (M, m),
-        "lambda": (V, M),
     }
+    if problem.containment == "sampled":
+        expected["lambda"] = (len(problem.target_vertices), M)
+    points = (
+        problem.target_vertices if problem.containment == "sampled" else problem.target.vertices
+    )
+    expected["witnesses"] = (len(points), m)
     try:
         arrays = {key: np.asarray(document[key], dtype=float) for key in expected}
+        if any(arrays[key].ndim == 0 for key in expected):  # a null where an array belongs
+            raise ValueError("null array")
         R = float(document["R_delta"])
         cost = float(document["cost"])
         method = str(document["solver"]["method"])
@@ -144,14 +166,18 @@ def load_solution(
         u_nominal=u,
         x_nominal=arrays["x_nominal"],
         R_delta=R,
-        Lambda=arrays["lambda"],
+        Lambda=arrays.get("lambda"),
         directions=S,
         rollouts=problem.dynamics.rollout(x0, controls, problem.dt),
         cost=cost,
         method=method,
         backend=backend,
         iterations=iterations,
-        certified=bool(document.get("certified", True)),
+        certified=bool(document.get("certified", False)),
+        witnesses=arrays.get("witnesses"),
+        containment=str(document.get("containment", problem.containment)),
+        offsets=str(document.get("offsets", problem.offsets)),
+        recheck_slack=float(document.get("certificate", {}).get("recheck_slack") or float("nan")),
     )
     return scenario, tube, problem, result
 

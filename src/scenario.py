@@ -62,6 +62,8 @@ PAPER: dict[str, Any] = {
         "N": 30,
         "dt": 1.0,
         "directions": 32,
+        "containment": "exact",
+        "offsets": "per_step",
         "control_set": "box",
         "u_max": 0.5,
         "v_max": 0.25,  # inf for no velocity limit
@@ -89,6 +91,8 @@ _CHOICES = {
     ("target", "ball_center"): ("karcher", "minimax"),
     ("chaser", "model"): ("double_integrator", "hcw"),
     ("chaser", "control_set"): ("box", "ball"),
+    ("chaser", "containment"): ("exact", "facets", "sampled"),
+    ("chaser", "offsets"): ("per_step", "constant"),
     ("solver", "method"): ("auto", "convex", "scp"),
 }
 
@@ -221,17 +225,18 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube, RGOCP]:
             as_positive_float(c["mean_motion"], "chaser.mean_motion"),
             as_positive_float(c["mass"], "chaser.mass"),
         )
-    final = tube.polytope(len(tube.times) - 1)
     problem = RGOCP(
         dynamics=dynamics,
         x0=_field(c, "chaser", "x0"),
         N=N,
         dt=dt,
         u_max=c["u_max"],
-        target_vertices=final.vertices,
+        target=tube.target_set(len(tube.times) - 1),
         nominal_endpoint=tube.nominal_grasp[-1],
         delta_nom=c["delta_nom"],
         directions=c["directions"],
+        containment=c["containment"],
+        offsets=c["offsets"],
         control_set=c["control_set"],
         v_max=None if c["v_max"] == float("inf") else c["v_max"],
         state_lower=_optional_state(c, "state_lower", dynamics.n_state),

@@ -4,15 +4,24 @@ Nothing here reuses the optimisation's formulas. The chaser is simulated with sc
 ``solve_ivp`` on its continuous-time vector field, ``points`` outputs per control interval, and the
 target's uncertainty is sampled and propagated with ``solve_ivp`` too:
 
-- **witnesses**: for every target vertex ``y_i`` the control ``u_i = sum_j Lambda_ij (u* + R s_j)``
-  (a convex combination of controls of the set, so itself in the set) must drive the chaser to
-  ``y_i``;
-- **the control set**: random offsets ``s`` in the unit ball (and on its sphere) give controls that
-  must respect the control limit, the velocity limit at every sample time, the state box, the RTC
-  speed bound between samples, and every obstacle at every fine time;
+- **witnesses**: for every target point of the containment (the hull vertices of the target set,
+  or its outer polytope's vertices for the sampled form) the control ``u* + R s_i`` of its
+  witness offset (``|s_i| <= 1``) must drive the chaser there; for linear dynamics, every point of
+  the padded set must have a least-norm offset of norm <= 1 on the *simulated* endpoint map;
+- **the control set**: random offsets (one per step for ``offsets="per_step"``, else one for the
+  horizon; half on the unit sphere) give controls that must respect the control limit, the
+  velocity limit at every sample time, the state box, the RTC speed bound between samples, and
+  every obstacle at every fine time. For linear dynamics the step responses are simulated one
+  unit offset at a time, every limit is evaluated at its exact worst case over the whole set
+  from them, and the worst-case controls themselves are simulated;
 - **the target**: random initial orientations (uniform in the ball and on its boundary) and rates
-  propagated to ``T_f`` must put the grasp point inside the target polytope, and a subset of them
-  must be convex combinations of freshly simulated endpoints of the sampled controls (an LP).
+  propagated to ``T_f`` must put the grasp point inside the target set and be reached: by a
+  least-norm offset ``|s| <= 1`` on the simulated endpoint map (linear dynamics), or as convex
+  combinations of freshly simulated endpoints of the sampled controls (an LP, otherwise).
+
+:func:`verify_document` also checks the document against what it claims: the stored target set
+against the one re-derived from its scenario, the nominal trajectory, the cost and ``certified``
+against what the controls give.
 """
 
 from __future__ import annotations
@@ -140,7 +149,8 @@ def verify(
     controls : int
         Random controls from the control set (half with offsets on the unit sphere).
     lp_samples : int
-        Target realisations written as convex combinations of simulated endpoints.
+        Target realisations written as convex combinations of simulated endpoints (nonlinear
+        dynamics only).
     points : int
         Simulation outputs per control interval.
     seed : int
@@ -157,25 +167,66 @@ def verify(
     pos = p.position_indices
     checks: list[Check] = []
     u, R, S = result.u_nominal, result.R_delta, result.directions
+    m = u.shape[1]
+    active = np.arange(p.N) >= p.offset_start  # steps whose control carries the offset
+    linear = bool(getattr(p.dynamics, "is_linear", False))
+    _, nominal = simulate(p.dynamics, p.x0, u[None], p.dt, 1)
+    nominal = nominal[0]
 
-    # Witness controls of the target vertices.
-    offsets = result.Lambda @ S  # (V, m): sum_j Lambda_ij s_j
-    witness = u[None] + R * offsets[:, None, :]
+    # Witness controls of the containment's target points.
+    targets = p.target_vertices if result.containment == "sampled" else p.target.vertices
+    offsets = result.witnesses if result.witnesses is not None else result.Lambda @ S
+    norm = float(np.linalg.norm(offsets, axis=1).max())
+    checks.append(Check("largest witness offset |s|", norm, 1.0, norm <= 1.0 + tolerance))
+    witness = u[None] + R * offsets[:, None, :] * active[None, :, None]
     _, X = simulate(p.dynamics, p.x0, witness, p.dt, points)
-    error = np.linalg.norm(X[:, -1][:, pos] - p.target_vertices, axis=1).max()
+    error = np.linalg.norm(X[:, -1][:, pos] - targets, axis=1).max()
     checks.append(Check("witness endpoint error (m)", error, tolerance, error <= tolerance))
 
-    # Random controls of the set, simulated finely.
-    s = rng.normal(size=(controls, S.shape[1]))
-    s /= np.linalg.norm(s, axis=1, keepdims=True)
-    s[controls // 2 :] *= rng.random(controls - controls // 2)[:, None] ** (1 / S.shape[1])
-    U = u[None] + R * s[:, None, :]
+    if linear:
+        steps = _step_responses(p, u, nominal)  # (N+1, N, n, m), simulated
+        G_end = steps[-1, active][:, pos].sum(axis=0)  # (d, m): constant-offset endpoint map
+        pinv = np.linalg.pinv(G_end)
+        final = nominal[-1, pos]
+        pad = p.target.pad
+        if pad > 0 and R > 0:
+            pick = rng.integers(len(p.target.vertices), size=controls)
+            d = rng.normal(size=(controls, len(pos)))
+            padded = p.target.vertices[pick] + pad * d / np.linalg.norm(d, axis=1, keepdims=True)
+            need = float(np.linalg.norm((padded - final) @ pinv.T, axis=1).max() / R)
+            checks.append(
+                Check(
+                    "largest offset reaching the padded target",
+                    need,
+                    1.0,
+                    need <= 1.0 + tolerance,
+                    f"{controls} points on the pad spheres",
+                )
+            )
+
+    # Random controls of the set, simulated finely (plus, for linear dynamics, the worst cases).
+    # Constant offsets reach the set's extremes (the sampled directions among them); per-step
+    # ones, for a per-step set, explore what a constant offset cannot.
+    s = rng.normal(size=(controls, p.N, m))
+    constant = np.arange(controls) < (controls if p.offsets == "constant" else controls // 2)
+    s[constant] = s[constant][:, :1]
+    s /= np.linalg.norm(s, axis=2, keepdims=True)
+    s[1::2] *= rng.random((len(s[1::2]), p.N, 1)) ** (1 / m)  # every other one inside the ball
+    s[1::2][constant[1::2]] = s[1::2][constant[1::2]][:, :1]
+    s = np.concatenate([s, np.broadcast_to(S[:, None, :], (len(S), p.N, m))])
+    U = [u[None] + R * s * active[None, :, None], witness]
+    if linear:
+        worst_controls, worst_values = _worst_cases(p, u, R, nominal, steps)
+        U.append(worst_controls)
+    U = np.concatenate(U)
     if p.control_set == "box":
-        largest = float(np.abs(U).max())
+        largest = float(np.abs(u).max() + R)
     else:
-        largest = float(np.linalg.norm(U, axis=2).max())
-    checks.append(Check("largest control (N)", largest, p.u_max, largest <= p.u_max + tolerance))
-    times, X = simulate(p.dynamics, p.x0, np.concatenate([U, witness]), p.dt, points)
+        largest = float(np.linalg.norm(u, axis=1).max() + R)
+    checks.append(
+        Check("largest control over the set (N)", largest, p.u_max, largest <= p.u_max + tolerance)
+    )
+    times, X = simulate(p.dynamics, p.x0, U, p.dt, points)
     at_samples = X[:, ::points]
     if p.v_max is not None:
         vel = p.dynamics.velocity_indices
@@ -183,6 +234,17 @@ def verify(
         checks.append(
             Check("largest velocity at samples (m/s)", v, p.v_max, v <= p.v_max + tolerance)
         )
+        if linear:
+            v = worst_values["v_max"]
+            checks.append(
+                Check(
+                    "worst velocity over the whole set (m/s)",
+                    v,
+                    p.v_max,
+                    v <= p.v_max + tolerance,
+                    "from simulated step responses",
+                )
+            )
     speed_limit = p.speed_bound()
     if speed_limit is not None:
         velocity = np.gradient(X[:, :, pos], times, axis=1)
@@ -212,7 +274,7 @@ def verify(
                 clearance >= -tolerance,
             )
         )
-    endpoint = float(np.abs(result.x_nominal[-1, pos] - p.nominal_endpoint).max())
+    endpoint = float(np.abs(nominal[-1, pos] - p.nominal_endpoint).max())
     checks.append(
         Check(
             "nominal endpoint gap (m)", endpoint, p.delta_nom, endpoint <= p.delta_nom + tolerance
@@ -221,31 +283,112 @@ def verify(
 
     # The target's uncertainty, propagated independently.
     grasp = _target_grasp_points(tube, body, orientation, samples, rng)
-    polytope = tube.polytope(len(tube.times) - 1)
-    inside = float(np.mean(polytope.contains(grasp)))
+    inside = float(np.mean(p.target.contains(grasp)))
     checks.append(
         Check(
-            "target realisations inside the polytope",
+            "target realisations inside the target set",
             inside,
             1.0,
             inside == 1.0,
             f"{samples} realisations",
         )
     )
-    _, ends = simulate(p.dynamics, p.x0, u[None] + R * S[:, None, :], p.dt, 1)
-    ends = ends[:, -1][:, pos]
-    count = min(lp_samples, samples)
-    reached = sum(_in_hull(point, ends) for point in grasp[:count])
-    checks.append(
-        Check(
-            "realisations in the hull of simulated endpoints",
-            reached / count,
-            1.0,
-            reached == count,
-            f"LP on {count} realisations",
+    if linear:
+        need = float(np.linalg.norm((grasp - final) @ pinv.T, axis=1).max() / max(R, 1e-300))
+        checks.append(
+            Check(
+                "largest offset reaching a realisation",
+                need,
+                1.0,
+                need <= 1.0 + tolerance,
+                f"least norm on the simulated endpoint map, {samples} realisations",
+            )
         )
-    )
+    else:
+        _, ends = simulate(p.dynamics, p.x0, u[None] + R * S[:, None, :], p.dt, 1)
+        ends = ends[:, -1][:, pos]
+        count = min(lp_samples, samples)
+        reached = sum(_in_hull(point, ends) for point in grasp[:count])
+        checks.append(
+            Check(
+                "realisations in the hull of simulated endpoints",
+                reached / count,
+                1.0,
+                reached == count,
+                f"LP on {count} realisations",
+            )
+        )
     return Verification(tuple(checks))
+
+
+def _step_responses(p: RGOCP, u: np.ndarray, nominal: np.ndarray) -> np.ndarray:
+    """``H[k, j]``: the states' response at step k to a unit offset at step j, by simulation.
+
+    Linear dynamics only (the response is the same for every amplitude), shape (N+1, N, n, m).
+    """
+    N, m = u.shape
+    impulses = np.repeat(u[None], N * m, axis=0).reshape(N, m, N, m)
+    for j in range(N):
+        impulses[j, :, j] += np.eye(m)
+    _, X = simulate(p.dynamics, p.x0, impulses.reshape(N * m, N, m), p.dt, 1)
+    return np.moveaxis((X - nominal[None]).reshape(N, m, N + 1, -1), (0, 1), (1, 3))
+
+
+def _worst_cases(
+    p: RGOCP, u: np.ndarray, R: float, nominal: np.ndarray, steps: np.ndarray
+) -> tuple[np.ndarray, dict[str, float]]:
+    """The limits' exact worst cases over the control set, and the controls attaining them.
+
+    For a row ``c`` at step ``k``, ``max c.(x_k - x_nom,k) = R sum_j |H[k, j]^T c|`` over
+    per-step offsets (``R |sum_j H[k, j]^T c|`` for a constant one), attained by
+    ``s_j = H[k, j]^T c / |H[k, j]^T c|`` (resp. the normalised sum). Rows: the velocity
+    components (the five largest worst cases are simulated) and each obstacle's normal on the
+    interval midpoints (the interval it is nearest).
+    """
+    active = np.arange(p.N) >= p.offset_start
+    H = steps * active[None, :, None, None]
+    values: dict[str, float] = {}
+    controls = []
+    if p.v_max is not None:
+        vel = np.asarray(p.dynamics.velocity_indices)
+        rows = np.moveaxis(H[:, :, vel], 2, 0)  # (c, N+1, N, m): H[k, j]^T e_c
+        if p.offsets == "per_step":
+            deviation = np.linalg.norm(rows, axis=3).sum(axis=2)
+        else:
+            deviation = np.linalg.norm(rows.sum(axis=2), axis=2)
+        worst = np.abs(nominal[:, vel]).T + R * deviation  # (c, N+1)
+        values["v_max"] = float(worst.max())
+        for c, k in zip(
+            *np.unravel_index(np.argsort(worst, axis=None)[-5:], worst.shape), strict=True
+        ):
+            sign = np.sign(nominal[k, vel[c]]) or 1.0
+            if p.offsets == "per_step":
+                g = rows[c, k]
+                s = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+            else:
+                g = rows[c, k].sum(axis=0)
+                s = np.broadcast_to(g / max(np.linalg.norm(g), 1e-300), u.shape)
+            controls.append(u + sign * R * s * active[:, None])
+    pos = np.asarray(p.position_indices)
+    for obstacle in p.obstacles:
+        # p.(x_k + x_{k+1}) / 2 at its worst: towards the obstacle, at the interval nearest it.
+        mid = 0.5 * (H[:-1] + H[1:])[:, :, pos]  # (N, N, d, m)
+        rows = np.einsum("kjdm,d->kjm", mid, obstacle.normal)
+        centre = 0.5 * (nominal[:-1, pos] + nominal[1:, pos]) @ obstacle.normal
+        if p.offsets == "per_step":
+            reach = centre + R * np.linalg.norm(rows, axis=2).sum(axis=1)
+        else:
+            reach = centre + R * np.linalg.norm(rows.sum(axis=1), axis=1)
+        k = int(np.argmax(reach))
+        if p.offsets == "per_step":
+            s = rows[k] / np.maximum(np.linalg.norm(rows[k], axis=1, keepdims=True), 1e-300)
+        else:
+            g = rows[k].sum(axis=0)
+            s = np.broadcast_to(g / max(np.linalg.norm(g), 1e-300), u.shape)
+        controls.append(u + R * s * active[:, None])
+    if not controls:
+        return np.empty((0, *u.shape)), values
+    return np.stack(controls), values
 
 
 def _target_grasp_points(
@@ -298,10 +441,64 @@ def _in_hull(point: np.ndarray, vertices: np.ndarray) -> bool:
 
 
 def verify_document(document: Mapping[str, Any], **options: Any) -> Verification:
-    """Verify a ``result.json`` document: rebuild its scenario and check its solution."""
+    """Verify a ``result.json`` document: rebuild its scenario, check the document, then verify.
+
+    The document's own claims are checked against what its scenario and controls give: the stored
+    target set (points, pad, vertices, nominal endpoint), the nominal trajectory, the cost and,
+    for linear dynamics, ``certified`` against the exact worst cases of the limits; any
+    disagreement is a failed check that names the field.
+    """
     from .results import load_solution
     from .scenario import target_body
 
     scenario, tube, problem, result = load_solution(document)
     body, orientation = target_body(scenario)
-    return verify(tube, body, orientation, problem, result, **options)
+    claims = _document_checks(document, problem, result)
+    checked = verify(tube, body, orientation, problem, result, **options)
+    if getattr(problem.dynamics, "is_linear", False):
+        holds = all(c.ok for c in checked.checks)
+        claimed = bool(document.get("certified"))
+        claims.append(
+            Check(
+                "field `certified` matches the checks",
+                float(claimed),
+                float(holds),
+                claimed == holds or not claimed,
+                "a certified claim needs every check to hold",
+            )
+        )
+    return Verification((*claims, *checked.checks))
+
+
+def _document_checks(
+    document: Mapping[str, Any], problem: RGOCP, result: RGOCPResult
+) -> list[Check]:
+    """The stored fields against the values re-derived from the scenario and the controls."""
+    checks = []
+    target = document.get("target", {})
+    stored = {
+        "target.points": (target.get("points"), problem.target.vertices),
+        "target.vertices": (target.get("vertices"), problem.target_vertices),
+        "target.nominal_endpoint": (target.get("nominal_endpoint"), problem.nominal_endpoint),
+        "target.pad": (target.get("pad"), problem.target.pad),
+    }
+    for field, (value, expected) in stored.items():
+        try:
+            value = np.asarray(value, dtype=float)
+            gap = (
+                float(np.abs(value - expected).max())
+                if value.shape == np.shape(expected)
+                else np.inf
+            )
+        except (TypeError, ValueError):
+            gap = np.inf
+        checks.append(Check(f"field `{field}` matches the scenario (m)", gap, 1e-9, gap <= 1e-9))
+    _, nominal = simulate(problem.dynamics, problem.x0, result.u_nominal[None], problem.dt, 1)
+    gap = float(np.abs(nominal[0] - result.x_nominal).max())
+    checks.append(Check("field `x_nominal` matches the controls", gap, 1e-6, gap <= 1e-6))
+    cost = problem.cost(result.u_nominal, result.R_delta)
+    gap = abs(cost - result.cost) / max(abs(cost), 1e-12)
+    checks.append(Check("field `cost` matches the controls (relative)", gap, 1e-9, gap <= 1e-9))
+    R = result.R_delta
+    checks.append(Check("field `R_delta` is a radius", R, 0.0, bool(np.isfinite(R) and R >= 0)))
+    return checks

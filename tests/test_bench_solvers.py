@@ -1,6 +1,7 @@
 """Smoke test of the solver benchmark on a tiny size (no timing assertions)."""
 
 import csv
+import dataclasses
 import io
 import json
 
@@ -49,6 +50,7 @@ def test_plot(rows, tmp_path):
 
 def test_wrong_answer_is_flagged(rows):
     _, base = scenario.build(scenario.load("paper"))
+    base = dataclasses.replace(base, containment="sampled")  # the form the benchmark solves
     problem = bench.problem_of_size(base, 15, 16)
     good = rows[0]
     u, x, R, mu = good.answer

@@ -24,6 +24,7 @@ else:  # pragma: no cover - Python 3.10
 
 TOP_KEYS = {
     "certified",
+    "certificate",
     "format",
     "status",
     "reason",
@@ -32,29 +33,22 @@ TOP_KEYS = {
     "u_nominal",
     "x_nominal",
     "R_delta",
+    "offsets",
+    "containment",
     "directions",
     "lambda",
     "target",
+    "witnesses",
     "cost",
     "timings_ms",
     "solver",
 }
-TARGET_KEYS = {
-    "vertices",
-    "nominal_endpoint",
-    "ball_center",
-    "ball_radius",
-    "sample_radius",
-    "pad",
-    "samples",
-    "cover_radius",
-}
+TARGET_KEYS = {"points", "pad", "vertices", "nominal_endpoint", "enclosure"}
 SHAPES = {
     "times": (31,),
     "u_nominal": (30, 3),
     "x_nominal": (31, 6),
     "directions": (32, 3),
-    "lambda": (8, 32),
 }
 
 
@@ -110,15 +104,19 @@ def test_demo_exits_0_and_writes_the_documented_format(demo):
     assert set(doc["target"]) == TARGET_KEYS
     assert set(doc["timings_ms"]) == {"reach", "ocp", "total"}
     assert set(doc["solver"]) == {"method", "backend", "iterations"}
-    assert doc["format"] == "rgocp.result/1" and doc["status"] == "solved"
+    assert doc["format"] == "rgocp.result/2" and doc["status"] == "solved"
     for key, shape in SHAPES.items():
         assert np.shape(doc[key]) == shape, key
-    assert np.shape(doc["target"]["vertices"]) == (8, 3)
+    points = np.shape(doc["target"]["points"])
+    assert points[1] == 3 and np.shape(doc["witnesses"]) == (points[0], 3)
     assert np.shape(doc["target"]["nominal_endpoint"]) == (3,)
-    assert np.shape(doc["target"]["ball_center"]) == (3, 3)
+    assert doc["lambda"] is None and doc["containment"] == "exact"
+    assert doc["offsets"] == "per_step" and doc["certified"] is True
     for key in ("R_delta", "cost"):
         assert isinstance(doc[key], float) and np.isfinite(doc[key])
-    assert doc["target"]["samples"] == 2000
+    scenario = scenarios.load("paper")
+    assert doc["target"]["enclosure"]["kind"] == scenario["target"]["enclosure"]
+    assert doc["target"]["enclosure"]["samples"] >= scenario["target"]["samples"]
     assert doc["scenario"] == scenarios.load("paper")
     assert doc["solver"] == {"method": "convex", "backend": "clarabel", "iterations": 1}
     assert np.allclose(doc["times"], np.arange(31.0))
@@ -130,13 +128,20 @@ def test_demo_result_is_a_valid_solution(demo):
     # The document alone is enough to check the containment and the limits independently.
     doc = demo[3]
     u, R = np.array(doc["u_nominal"]), doc["R_delta"]
-    S, lam = np.array(doc["directions"]), np.array(doc["lambda"])
-    controls = u[None] + R * S[:, None, :]
-    states = double_integrator_states(np.zeros(6), controls, 1.0, 32.0)
-    vertices = np.array(doc["target"]["vertices"])
-    assert np.max(np.abs(lam @ states[:, -1, :3] - vertices)) <= 1e-6
-    assert np.max(np.abs(u) + R) <= 0.5 + 1e-9
-    assert np.max(np.abs(states[:, :, 3:])) <= 0.25 + 1e-7
+    witnesses, points = np.array(doc["witnesses"]), np.array(doc["target"]["points"])
+    assert np.linalg.norm(witnesses, axis=1).max() <= 1.0
+    states = double_integrator_states(np.zeros(6), u[None] + R * witnesses[:, None, :], 1.0, 32.0)
+    assert np.max(np.abs(states[:, -1, :3] - points)) <= 1e-9
+    # The pad: the endpoint map is (T^2 / 2m) I, so a point within `pad` of a witnessed point is
+    # reached by an offset at most pad / (R T^2 / 2m) longer.
+    reach = R * 30.0**2 / (2 * 32.0)
+    assert np.linalg.norm(witnesses, axis=1).max() + doc["target"]["pad"] / reach <= 1.0
+    assert np.max(np.abs(u) + R) <= 0.5
+    # The velocity's worst case over every offset of the set, one per step: for the double
+    # integrator it is the constant offset along the velocity component, attained on the axes.
+    axes = np.vstack([np.eye(3), -np.eye(3)])
+    extremes = double_integrator_states(np.zeros(6), u[None] + R * axes[:, None, :], 1.0, 32.0)
+    assert np.max(np.abs(extremes[:, :, 3:])) <= 0.25
     nominal = double_integrator_states(np.zeros(6), u[None], 1.0, 32.0)[0]
     assert np.max(np.abs(nominal - np.array(doc["x_nominal"]))) <= 1e-9
     assert doc["cost"] == pytest.approx(0.5 * (np.sum(u**2) + 30 * R**2), rel=1e-7)
@@ -167,12 +172,20 @@ def test_solving_the_printed_file_gives_the_same_result(demo, tmp_path):
     assert np.allclose(doc["target"]["vertices"], ref["target"]["vertices"], rtol=0, atol=1e-12)
 
 
-def test_method_override_is_recorded_and_agrees(demo, tmp_path):
-    status, _, _ = run(["solve", "paper", "--method", "scp", "--out", str(tmp_path)])
-    doc = read(tmp_path)
-    assert status == 0
-    assert doc["solver"]["method"] == "scp" and doc["scenario"]["solver"]["method"] == "scp"
-    assert doc["cost"] == pytest.approx(demo[3]["cost"], rel=1e-6)
+def test_method_override_is_recorded_and_agrees(tmp_path):
+    # The SCP writes the paper's sampled containment: compare it with the convex program's.
+    file = tmp_path / "sampled.toml"
+    file.write_text('[chaser]\ncontainment = "sampled"\n', encoding="utf-8")
+    costs = {}
+    for method in ("scp", "convex"):
+        status, _, _ = run(
+            ["solve", str(file), "--method", method, "--out", str(tmp_path / method)]
+        )
+        doc = read(tmp_path / method)
+        assert status == 0
+        assert doc["solver"]["method"] == method and doc["scenario"]["solver"]["method"] == method
+        costs[method] = doc["cost"]
+    assert costs["scp"] == pytest.approx(costs["convex"], rel=1e-6)
 
 
 # -- bad input: exit 2, one line on stderr -------------------------------------------------------
@@ -351,13 +364,13 @@ def test_exit_statuses_of_the_real_command(tmp_path):
 
 def test_a_malformed_result_is_one_error_line(demo, tmp_path):
     document = json.loads((demo[4] / "result.json").read_text(encoding="utf-8"))
-    document["lambda"] = document["lambda"][:3]
+    document["witnesses"] = document["witnesses"][:3]
     path = tmp_path / "result.json"
     path.write_text(json.dumps(document), encoding="utf-8")
     status, out, err = run(["verify", str(path)])
     assert status == 2 and out == ""
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("rgocp: error:") and "`lambda`" in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("rgocp: error:") and "`witnesses`" in lines[0]
 
 
 def test_the_same_scenario_gives_the_same_result_bit_for_bit(demo, tmp_path):

@@ -40,7 +40,8 @@ RHO, GRASP, CENTER = 0.17, np.array([1.0, 0.0, 0.0]), np.array([5.5, 0.0, 0.0])
 def paper():
     scenario = scenarios.load("paper")
     tube, problem = scenarios.build(scenario)
-    return scenario, tube, problem
+    # The paper's sampled containment, which the SCP writes too (the other forms: test_containment)
+    return scenario, tube, dataclasses.replace(problem, containment="sampled")
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +72,10 @@ def test_scenario_matches_the_paper_values(paper):
     assert (problem.u_max, problem.v_max, problem.delta_nom) == (U_MAX, V_MAX, DELTA_NOM)
     assert np.array_equal(problem.x0, X0)
     assert problem.target_vertices.shape == (8, 3)
-    assert np.array_equal(problem.target_vertices, tube.polytopes[-1].vertices)
+    # The same vertices (the target set lists its hull vertices in its own order).
+    assert np.array_equal(
+        np.unique(problem.target_vertices, axis=0), np.unique(tube.polytopes[-1].vertices, axis=0)
+    )
 
 
 # -- convex and SCP agree ------------------------------------------------------------------------
@@ -260,7 +264,8 @@ def test_moved_target_is_resolved_without_rebuilding(paper, results):
 
 @pytest.fixture(scope="module")
 def obstacle_problem():
-    return scenarios.build(scenarios.load("paper_obstacle"))[1]
+    problem = scenarios.build(scenarios.load("paper_obstacle"))[1]
+    return dataclasses.replace(problem, containment="sampled")  # the form the SCP writes
 
 
 @pytest.fixture(scope="module")

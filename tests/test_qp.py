@@ -28,7 +28,8 @@ def _param(name):
 @pytest.fixture(scope="module")
 def paper():
     _, problem = scenario.build(scenario.load("paper"))
-    return problem
+    # The paper's sampled containment: the form every QP backend and the NLP solve alike.
+    return dataclasses.replace(problem, containment="sampled")
 
 
 def _random_problem(seed=3):
@@ -62,6 +63,7 @@ def _random_problem(seed=3):
         state_lower=np.array([-5.0, -np.inf, -np.inf, -np.inf]),
         control_weight=1.3,
         radius_weight=0.7,
+        containment="sampled",
     )
 
 
@@ -184,7 +186,7 @@ def test_update_reuses_the_pattern_and_matches_a_fresh_build(paper):
 
 def test_update_validates_input(paper):
     solver = QPRGOCP(paper, "piqp")
-    with pytest.raises(InvalidInputError, match="target_vertices"):
+    with pytest.raises(InvalidInputError, match="target"):
         solver.solve(target_vertices=np.zeros((3, 3)))
     with pytest.raises(InvalidInputError, match="x0"):
         solver.solve(x0=np.zeros(5))

@@ -4,6 +4,8 @@ Solutions are checked by independent simulation (solve_ivp at rtol 1e-10, closed
 integrator) from ``ocp_reference``.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from ocp_reference import double_integrator_states, nonlinear_states
@@ -25,7 +27,8 @@ def drag_field(x, u):
 
 @pytest.fixture(scope="module")
 def paper():
-    return scenarios.build(scenarios.load("paper"))[1]
+    problem = scenarios.build(scenarios.load("paper"))[1]
+    return dataclasses.replace(problem, containment="sampled")  # the form the SCP writes
 
 
 @pytest.fixture(scope="module")

@@ -2,9 +2,9 @@
 
 import dataclasses
 
-import numpy as np
 import pytest
 
+from rgocp.geometry import TargetSet
 from rgocp.ocp import solve
 from rgocp.scenario import build, load, target_body
 from rgocp.verify import verify
@@ -28,7 +28,7 @@ def test_a_correct_solve_is_verified(paper):
     report = verify(*paper, **QUICK)
     assert report.verified, report.format()
     names = {c.name for c in report.checks}
-    assert "target realisations inside the polytope" in names
+    assert "target realisations inside the target set" in names
     assert "largest velocity at samples (m/s)" in names
 
 
@@ -48,18 +48,18 @@ def test_a_larger_control_set_breaks_the_limits(paper):
     tube, body, ball, problem, result = paper
     larger = dataclasses.replace(result, R_delta=1.2 * result.R_delta)
     wrong = failed(verify(tube, body, ball, problem, larger, **QUICK))
-    assert {"largest control (N)", "largest velocity at samples (m/s)"} <= wrong
+    assert {"largest control over the set (N)", "largest velocity at samples (m/s)"} <= wrong
 
 
-def test_a_target_polytope_too_small_is_caught(paper):
+def test_a_target_set_too_small_is_caught(paper):
     tube, body, ball, problem, result = paper
-    # A ball far too small (the grasp point spreads less than the ball: rotations about the
-    # grasp axis do not move it, so only a gross shrink shows).
-    bare = dataclasses.replace(
-        tube, pad=np.zeros_like(tube.pad), sample_radius=0.4 * tube.sample_radius
-    )
-    assert "target realisations inside the polytope" in failed(
-        verify(bare, body, ball, problem, result, **QUICK)
+    # The prism shrunk to 40 % about its centre (it is loose: rotations about the grasp axis do
+    # not move the grasp point, so only a gross shrink leaves realisations outside).
+    points = problem.target.vertices
+    centre = points.mean(axis=0)
+    small = dataclasses.replace(problem, target=TargetSet(centre + 0.4 * (points - centre)))
+    assert "target realisations inside the target set" in failed(
+        verify(tube, body, ball, small, result, **QUICK)
     )
 
 

@@ -116,6 +116,8 @@ def paper_problem() -> tuple[RGOCP, float]:
 
     start = time.perf_counter()
     _, problem = scenario.build(scenario.load("paper"))
+    # The paper's sampled form, which the NLP poses too.
+    problem = dataclasses.replace(problem, containment="sampled")
     return problem, 1e3 * (time.perf_counter() - start)
 
 

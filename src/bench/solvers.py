@@ -325,6 +325,8 @@ def run(
     for name in names:
         get_backend(name)
     _, base = scenarios.build(scenarios.load(scenario))
+    # Every backend solves the paper's sampled form (the NLP's and the QPs' common ground).
+    base = dataclasses.replace(base, containment="sampled")
     rows: list[SolverRow] = []
     dropped: dict[str, str] = {}
     empty = np.array([])

@@ -4,7 +4,7 @@ Every controlled model is a :class:`Dynamics` with ``rollout`` and ``linearize_r
 :class:`LinearDynamics` and its subclasses compute both exactly and set ``is_linear``.
 """
 
-from .linear import HCW, DoubleIntegrator, LinearDynamics, offset_response
+from .linear import HCW, DoubleIntegrator, LinearDynamics, offset_response, step_responses
 from .nonlinear import FD_STEP, Dynamics
 from .rigid_body import RigidBody
 
@@ -16,4 +16,5 @@ __all__ = [
     "LinearDynamics",
     "RigidBody",
     "offset_response",
+    "step_responses",
 ]

@@ -21,7 +21,7 @@ from ..checks import as_finite_array, as_positive_float, as_positive_int
 from ..errors import InvalidInputError
 from .nonlinear import Dynamics
 
-__all__ = ["HCW", "DoubleIntegrator", "LinearDynamics", "offset_response"]
+__all__ = ["HCW", "DoubleIntegrator", "LinearDynamics", "offset_response", "step_responses"]
 
 
 class LinearDynamics(Dynamics):
@@ -263,3 +263,26 @@ def offset_response(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     for k in range(N):
         G[k + 1] = A[k] @ G[k] + B[k]
     return G
+
+
+def step_responses(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``H[k, j] = A_{k-1} ... A_{j+1} B_j`` for ``j < k`` (zero otherwise).
+
+    The state at step ``k`` moves by ``sum_j H[k, j] s_j`` when the control at step ``j`` is
+    offset by ``s_j``; :func:`offset_response` is ``H.sum(axis=1)`` (one offset for all steps).
+
+    Parameters
+    ----------
+    A : ndarray, shape (N, n, n)
+    B : ndarray, shape (N, n, m)
+
+    Returns
+    -------
+    ndarray, shape (N+1, N, n, m)
+    """
+    N, n, m = B.shape
+    H = np.zeros((N + 1, N, n, m))
+    for k in range(N):
+        H[k + 1, :k] = A[k] @ H[k, :k]
+        H[k + 1, k] = B[k]
+    return H

@@ -16,6 +16,7 @@ from .covers import (
 from .geodesic_ball import CONVEXITY_RADIUS, GeodesicBall
 from .means import enclosing_ball, enclosing_ball_gain, karcher_mean, karcher_means
 from .sets import Ball, ConvexSet, Ellipsoid, PaddedSet, Polytope
+from .target_set import TargetSet
 
 __all__ = [
     "CONVEXITY_RADIUS",
@@ -26,6 +27,7 @@ __all__ = [
     "PaddedSet",
     "Polytope",
     "SO3Cover",
+    "TargetSet",
     "ball_cover",
     "cap_hull_volume",
     "cap_polytope",

@@ -33,6 +33,8 @@ import numpy as np
 
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError, SolverNotAvailableError
+from .containment import make_containment
+from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
 from .result import RGOCPResult
 
@@ -332,12 +334,13 @@ def _rollouts(problem: RGOCP, u: np.ndarray, R: float) -> np.ndarray:
     return problem.dynamics.rollout(x0, u[None] + R * S[:, None, :], problem.dt)
 
 
-def _cvxpy_answer(impl: Any) -> tuple[np.ndarray, np.ndarray, float, np.ndarray] | None:
-    values = (impl.u.value, impl.x.value, impl.radius.value, impl.mu.value)
-    if any(v is None for v in values):
+def _cvxpy_answer(impl: Any) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None] | None:
+    mu = getattr(impl.containment, "mu", None)  # the sampled form's coefficients only
+    values = (impl.u.value, impl.x.value, impl.radius.value)
+    if any(v is None for v in values) or (mu is not None and mu.value is None):
         return None
-    u, x, R, mu = values
-    return np.asarray(u), np.asarray(x), float(R), np.asarray(mu)
+    u, x, R = values
+    return np.asarray(u), np.asarray(x), float(R), None if mu is None else np.asarray(mu.value)
 
 
 def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any) -> BackendSolver:
@@ -389,7 +392,9 @@ def residuals(
     Independent of any solver's status and of the formulation it solved: the nominal trajectory
     is rolled out from ``x0`` through ``x_{k+1} = A_d x_k + B_d u_k``, the worst case of each
     limit over the whole control set is the dual-norm bound ``c.x_k + R |G_k^T c|_2``, and the
-    containment is checked in its lifted form (``mu = R Lambda``).
+    containment is checked in its lifted form (``mu = R Lambda``) for the sampled form, and by
+    its exact re-check (:meth:`~rgocp.ocp.containment.Containment.check`, in units of ``R``)
+    for the others, whose answers carry no ``mu``.
 
     Parameters
     ----------
@@ -397,7 +402,8 @@ def residuals(
         With linear dynamics.
     u : array_like, shape (N, m)
     R : float
-    mu : array_like, shape (V, M)
+    mu : array_like, shape (V, M), or None
+        The sampled form's ``R Lambda``; None for the exact and facet forms.
     x : array_like, shape (N+1, n), optional
         The solver's states, compared with the rollout (``trajectory``).
 
@@ -411,7 +417,8 @@ def residuals(
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
     V, M = len(p.target_vertices), len(p.directions)
     u = np.asarray(u, dtype=float)
-    mu = np.asarray(mu, dtype=float)
+    sampled = p.containment == "sampled"
+    mu = np.asarray(mu, dtype=float) if sampled else np.zeros((V, M))
     if u.shape != (N, m) or mu.shape != (V, M):
         raise InvalidInputError(
             f"Expected `u` of shape {(N, m)} and `mu` of shape {(V, M)}, got {u.shape} and "
@@ -425,8 +432,9 @@ def residuals(
     traj[0] = p.x0
     for k in range(N):
         traj[k + 1] = Ad @ traj[k] + Bd @ u[k]
-    G = p.dynamics.input_to_state(N, p.dt)
-    spread = np.linalg.norm(G, axis=2)
+    response = OffsetResponse(*discrete_model(p)[:2], p.offsets, p.offset_start)
+    G = response.constant
+    spread = response.spread()
     Rp = max(R, 0.0)
 
     def over(values: np.ndarray) -> float:
@@ -449,19 +457,23 @@ def residuals(
     out["state"] = max(state)
     pos = np.asarray(p.position_indices)
     out["endpoint"] = over(np.abs(traj[N, pos] - p.nominal_endpoint) - p.delta_nom)
-    reach = p.directions @ G[N][pos].T
-    out["containment"] = float(
-        np.max(np.abs(p.target_vertices - traj[N, pos] - mu @ reach), initial=0.0)
-    )
-    out["sum"] = float(np.max(np.abs(mu.sum(axis=1) - R), initial=0.0))
+    if sampled:
+        reach = p.directions @ G[N][pos].T
+        out["containment"] = float(
+            np.max(np.abs(p.target_vertices - traj[N, pos] - mu @ reach), initial=0.0)
+        )
+        out["sum"] = float(np.max(np.abs(mu.sum(axis=1) - R), initial=0.0))
+    else:
+        containment = make_containment(p, response.endpoint(pos))
+        violation, _ = containment.check(p.target, traj[N, pos], Rp)
+        out["containment"] = max(violation, 0.0) * max(Rp, 1.0)
     out["sign"] = max(over(-mu), max(-R, 0.0))
     obstacle = [0.0]
     if p.obstacles:
         semi_major = 0.5 * p.speed_bound() * p.dt
-        mid = 0.5 * (G[:-1] + G[1:])[:, pos, :]
         for o in p.obstacles:
             centre = 0.5 * (traj[:-1, pos] + traj[1:, pos]) @ o.normal
-            worst = np.linalg.norm(np.einsum("kdm,d->km", mid, o.normal), axis=1)
+            worst = response.interval_spread(o.normal, pos)
             obstacle.append(over(centre + Rp * worst + semi_major + o.offset))
     out["obstacles"] = max(obstacle)
     if x is not None:

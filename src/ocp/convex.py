@@ -1,21 +1,24 @@
 r"""The lossless convex program of the RG-OCP for linear dynamics.
 
-For linear dynamics every rollout is ``x_j(t_k) = x_nom(t_k) + R G_k s_j`` (``G_k`` the response
-to an offset held over the horizon), so with ``mu_ij = R lambda_ij`` the paper's bilinear
-containment ``Y = Lambda X_delta(T_f)`` becomes linear:
+For linear dynamics every trajectory of the control set is the nominal plus a linear response to
+the offsets (:mod:`rgocp.ocp.control_set`), so
 
-.. math:: y_i = P x_{nom}(T_f) + P G_N \sum_j \mu_{ij} s_j, \qquad \mu \ge 0,
-          \ \sum_j \mu_{ij} = R.
+- every limit holds for the whole set through one row each: ``c.x_nom,k + R w_k(c) <= b`` with
+  ``w_k(c)`` the exact worst case (the sum of the step responses' dual norms for per-step offsets,
+  the dual norm of the constant-offset response otherwise);
+- the target's containment is one of the forms of :mod:`rgocp.ocp.containment`: the exact
+  ellipsoid (second-order cone rows, the default), the facets of the paper's sampled endpoints
+  (linear rows), or the paper's convex combinations with ``mu = R Lambda`` (linear as well);
+- obstacles use the crude RTC bound: a trajectory of the set between two samples stays within
+  ``a = L dt / 2`` of the midpoint of its samples (its ellipsoid lies in that ball), so
+  ``p.c_nom,i + R w_i(p) + a + h <= 0`` keeps every trajectory of the set on the free side over
+  the whole set; :mod:`rgocp.ocp.scp` uses the tighter ellipsoid support instead.
 
-Limits hold for the whole control set, not only the samples, through the dual norm:
-``max_{|s| <= 1} c.(x_nom + R G s) = c.x_nom + R |G^T c|_2`` (one row per limit). Obstacles use
-the crude RTC bound: a trajectory of the set between two samples stays within ``a = L dt / 2`` of
-the midpoint of its samples (its ellipsoid lies in that ball), so
-``p.c_nom,i + R |g_i^T p| + a + h <= 0`` keeps every trajectory of the set on the free side,
-exactly over the whole set; :mod:`rgocp.ocp.scp` uses the tighter ellipsoid support instead.
-
-The program is built once with Parameters for the initial state, the target vertices and the
-nominal endpoint, so a moved target is re-solved without rebuilding (DPP).
+Every certified row is tightened by :data:`~rgocp.ocp.containment.CERTIFICATE_MARGIN`, and the
+answer is re-checked exactly (:func:`~rgocp.ocp.certificate.recheck`) before it is certified.
+The program is built once with Parameters for the initial state, the target and the nominal
+endpoint, so a moved target is re-solved without rebuilding (DPP); a target with more hull
+vertices than the program has rows for rebuilds it once, larger.
 """
 
 from __future__ import annotations
@@ -26,16 +29,18 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from ..dynamics import LinearDynamics, offset_response
+from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..sequential import check_solver
+from .certificate import recheck
+from .containment import CERTIFICATE_MARGIN, SampledContainment, make_containment
+from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
 
 __all__ = [
     "ConvexRGOCP",
     "dynamics_constraints",
-    "lifted_containment",
     "set_limits",
 ]
 
@@ -87,59 +92,71 @@ class ConvexRGOCP:
         self.settings = settings
         p = problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-        pos = p.position_indices
-        if model is None:
-            Ad, Bd = p.dynamics.discretize(p.dt)
-            model = (np.broadcast_to(Ad, (N, n, n)), np.broadcast_to(Bd, (N, n, m)), None)
-        A, B, c = _check_model(model, N, n, m)
-        self._G = G = offset_response(A, B)  # (N+1, n, m)
-        S = p.directions
-        V, M, d = len(p.target_vertices), len(S), len(pos)
+        self.model = discrete_model(p) if model is None else _check_model(model, N, n, m)
+        self.response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
+        self._G = self.response.constant  # (N+1, n, m)
+        self.containment = make_containment(p, self.response.endpoint(p.position_indices))
+        self.target, self.endpoint_value, self.x0_value = p.target, p.nominal_endpoint, p.x0
+        self._build(self.containment.capacity_needed(p.target))
+        self._build_time = perf_counter() - start
+        self._solves = 0
 
+    def _build(self, capacity: int) -> None:
+        """Pose the program with room for ``capacity`` containment rows."""
+        p = self.problem
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         self.u = u = cp.Variable((N, m), name="u")
         self.x = x = cp.Variable((N + 1, n), name="x")
         self.radius = R = cp.Variable(nonneg=True, name="R_delta")
-        self.mu = mu = cp.Variable((V, M), nonneg=True, name="mu")
-        self.x0 = cp.Parameter(n, name="x0", value=p.x0)
-        self.vertices = cp.Parameter((V, d), name="target_vertices", value=p.target_vertices)
-        self.endpoint = cp.Parameter(d, name="nominal_endpoint", value=p.nominal_endpoint)
-
-        constraints = [x[0] == self.x0, *dynamics_constraints(x, u, A, B, c)]
-        constraints += set_limits(p, x, u, R, G, self.endpoint)
-        constraints += lifted_containment(p, x, R, mu, G, self.vertices)
-        constraints += obstacle_rows(p, x, R, G)
+        self.x0 = cp.Parameter(n, name="x0", value=self.x0_value)
+        self.endpoint = cp.Parameter(
+            len(p.position_indices), name="nominal_endpoint", value=self.endpoint_value
+        )
+        self._capacity = capacity
+        constraints = [x[0] == self.x0, *dynamics_constraints(x, u, *self.model)]
+        constraints += set_limits(p, x, u, R, self.response.spread(), self.endpoint)
+        constraints += self.containment.cvxpy_rows(x[N, p.position_indices], R, capacity)
+        constraints += obstacle_rows(p, x, R, self.response)
+        self.containment.update(self.target)
         cost = 0.5 * p.control_weight * cp.sum_squares(u) + 0.5 * p.radius_weight * N * cp.square(R)
         self.cvxpy_problem = cp.Problem(cp.Minimize(cost), constraints)
         if not self.cvxpy_problem.is_dpp():
             raise AssertionError("the convex RG-OCP must be DPP")  # a bug, not a user error
-        self._build_time = perf_counter() - start
-        self._solves = 0
 
     def solve(
         self,
-        target_vertices: object = None,
+        target: object = None,
         nominal_endpoint: object = None,
         x0: object = None,
+        *,
+        target_vertices: object = None,
     ) -> RGOCPResult:
         """Solve, optionally with a moved target or another initial state (no rebuild).
 
         Parameters
         ----------
-        target_vertices : array_like, shape (V, d), optional
+        target : TargetSet or array_like, shape (V, d), optional
+            The new target set (or polytope vertices), m; ``target_vertices=`` is an alias.
         nominal_endpoint : array_like, shape (d,), optional
         x0 : array_like, shape (n,), optional
         """
-        vertices, endpoint, start_state = self.problem.checked_update(
-            target_vertices, nominal_endpoint, x0
+        new_target, endpoint, start_state = self.problem.checked_update(
+            target if target is not None else target_vertices, nominal_endpoint, x0
         )
-        if vertices is not None:
-            self.vertices.value = vertices
-        if endpoint is not None:
-            self.endpoint.value = endpoint
-        if start_state is not None:
-            self.x0.value = start_state
-        start = perf_counter()
         build = self._build_time if self._solves == 0 else 0.0
+        rebuild_start = perf_counter()
+        if endpoint is not None:
+            self.endpoint_value = self.endpoint.value = endpoint
+        if start_state is not None:
+            self.x0_value = self.x0.value = start_state
+        if new_target is not None:
+            self.target = new_target
+            if self.containment.capacity_needed(new_target) > self._capacity:
+                self._build(self.containment.capacity_needed(new_target))
+                build += perf_counter() - rebuild_start
+            else:
+                self.containment.update(new_target)
+        start = perf_counter()
         try:
             self.cvxpy_problem.solve(solver=self.solver, **self.settings)
             status = _STATUS.get(self.cvxpy_problem.status, "solver_failure")
@@ -156,34 +173,54 @@ class ConvexRGOCP:
         timings = {"build": 1e3 * build, "solve": 1e3 * elapsed, "total": 1e3 * (build + elapsed)}
         if status not in ("solved", "inaccurate"):
             reason = (
-                diagnose(p, self.solver)
+                diagnose(p, self.solver, self.target)
                 if status == "infeasible"
                 else f"the solver failed: {message}"
             )
             return RGOCPResult.unsolved(
                 p, status, reason, "convex", self.solver.lower(), timings_ms=timings
             )
-        x = np.asarray(self.x.value)
+        u = np.asarray(self.u.value)
         R = max(float(self.radius.value), 0.0)
-        reason = (
-            "optimal"
-            if status == "solved"
-            else f"the solver stopped at reduced accuracy ({message})"
+        check = recheck(
+            p, self.model, self.response, self.containment, self.target,
+            self.endpoint_value, self.x0_value, u, R,
+        )  # fmt: skip
+        if not check.holds:
+            status = "inaccurate"
+            reason = (
+                f"the solver's answer fails the exact re-check by {check.worst:.3g} "
+                f"(relative) at {check.where}; not certified"
+            )
+        elif status == "solved":
+            reason = "optimal"
+        else:
+            reason = f"the solver stopped at reduced accuracy ({message})"
+        Lambda = (
+            normalise_rows(np.asarray(self.containment.mu.value))[: len(check.witnesses)]
+            if isinstance(self.containment, SampledContainment)
+            else None
         )
+        x = check.x
         return RGOCPResult(
             status=status,
             reason=reason,
-            u_nominal=np.asarray(self.u.value),
+            u_nominal=u,
             x_nominal=x,
             R_delta=R,
-            Lambda=normalise_rows(np.asarray(self.mu.value)),
+            Lambda=Lambda,
             directions=S,
             rollouts=x[None] + R * np.einsum("kam,jm->jka", self._G, S),
-            cost=float(self.cvxpy_problem.value),
+            cost=float(p.cost(u, R)),
             method="convex",
             backend=self.solver.lower(),
             iterations=1,
             timings_ms=timings,
+            certified=check.holds,
+            witnesses=check.witnesses,
+            containment=p.containment,
+            offsets=p.offsets,
+            recheck_slack=check.worst,
         )
 
 
@@ -208,58 +245,71 @@ def set_limits(
     x: cp.Expression,
     u: cp.Expression,
     R: cp.Expression,
-    G: np.ndarray,
+    spread: np.ndarray,
     endpoint: cp.Expression,
     slack: dict[str, cp.Expression] | None = None,
 ) -> list[cp.Constraint]:
     """Control, velocity, state and nominal-endpoint limits for every control of the set.
 
     The state component ``c`` of every trajectory of the set at step ``k`` lies within
-    ``R |G_k^T e_c|_2`` of the nominal one (the dual norm), so one row per limit suffices.
+    ``R spread[k, c]`` of the nominal one (:meth:`OffsetResponse.spread`, exact), so one row
+    per limit suffices. Each row is tightened by the relative :data:`CERTIFICATE_MARGIN`.
     ``slack`` (used by the infeasibility diagnosis) loosens the limits named by its keys,
     ``"u_max"``, ``"v_max"``, ``"state"`` and ``"delta_nom"``, by the given amounts.
+
+    Parameters
+    ----------
+    spread : ndarray, shape (N+1, n)
+        Worst deviation of each state component per unit ``R``. A constant-offset response
+        ``G`` (N+1, n, m) is accepted too, and then means ``|G_k^T e_c|`` (constant offsets).
     """
     slack = slack or {}
+    tight = 1.0 - CERTIFICATE_MARGIN
+    if spread.ndim == 3:
+        spread = np.linalg.norm(spread, axis=2)
 
     def loose(name: str) -> cp.Expression | float:
         return slack.get(name, 0.0)
 
     if p.control_set == "box":
-        rows = [cp.abs(u) + R <= p.u_max + loose("u_max")]
+        rows = [cp.abs(u) + R <= tight * p.u_max + loose("u_max")]
     else:
-        rows = [cp.norm(u, 2, axis=1) + R <= p.u_max + loose("u_max")]
-    spread = np.linalg.norm(G, axis=2)  # (N+1, n)
+        rows = [cp.norm(u, 2, axis=1) + R <= tight * p.u_max + loose("u_max")]
     if p.v_max is not None:
         vel = p.dynamics.velocity_indices
-        rows.append(cp.abs(x[:, vel]) + R * spread[:, vel] <= p.v_max + loose("v_max"))
+        rows.append(cp.abs(x[:, vel]) + R * spread[:, vel] <= tight * p.v_max + loose("v_max"))
     for bound, sign in ((p.state_upper, 1.0), (p.state_lower, -1.0)):
         if bound is None:
             continue
         finite = np.flatnonzero(np.isfinite(bound))
         if finite.size:
-            rows.append(
-                sign * x[:, finite] + R * spread[:, finite] <= sign * bound[finite] + loose("state")
+            limit = sign * bound[finite] - CERTIFICATE_MARGIN * np.maximum(
+                1.0, np.abs(bound[finite])
             )
+            rows.append(sign * x[:, finite] + R * spread[:, finite] <= limit + loose("state"))
     final = x[p.N, p.position_indices]
-    rows.append(cp.abs(final - endpoint) <= p.delta_nom + loose("delta_nom"))
+    rows.append(cp.abs(final - endpoint) <= tight * p.delta_nom + loose("delta_nom"))
     return rows
 
 
 def obstacle_rows(
-    p: RGOCP, x: cp.Expression, R: cp.Expression, G: np.ndarray, slack: cp.Expression | float = 0.0
+    p: RGOCP,
+    x: cp.Expression,
+    R: cp.Expression,
+    response: OffsetResponse,
+    slack: cp.Expression | float = 0.0,
 ) -> list[cp.Constraint]:
-    """The crude RTC rows: ``p.c_nom,i + R |g_i^T p| + a + h <= slack`` per obstacle."""
+    """The crude RTC rows: ``p.c_nom,i + R w_i(p) + a + h <= slack`` per obstacle (tightened)."""
     if not p.obstacles:
         return []
     pos = p.position_indices
     semi_major = 0.5 * p.speed_bound() * p.dt
-    mid = 0.5 * (G[:-1] + G[1:])[:, pos, :]  # (N, d, m)
+    margin = CERTIFICATE_MARGIN * max(1.0, semi_major)
     rows = []
     for obstacle in p.obstacles:
-        normal = obstacle.normal
-        centre = 0.5 * (x[:-1, pos] + x[1:, pos]) @ normal
-        worst = np.linalg.norm(np.einsum("kdm,d->km", mid, normal), axis=1)
-        rows.append(centre + R * worst + semi_major + obstacle.offset <= slack)
+        centre = 0.5 * (x[:-1, pos] + x[1:, pos]) @ obstacle.normal
+        worst = response.interval_spread(obstacle.normal, pos)
+        rows.append(centre + R * worst + semi_major + obstacle.offset + margin <= slack)
     return rows
 
 
@@ -271,7 +321,11 @@ def lifted_containment(
     G: np.ndarray,
     vertices: cp.Expression,
 ) -> list[cp.Constraint]:
-    """``y_i = P x_N + P G_N sum_j mu_ij s_j`` with ``sum_j mu_ij = R`` (``mu = R Lambda``)."""
+    """The paper's ``y_i = P x_N + P G_N sum_j mu_ij s_j``, ``sum_j mu_ij = R`` (``mu = R Lambda``).
+
+    For the SCP's linear path; :class:`~rgocp.ocp.containment.SampledContainment` is the same
+    rows with a margin and Parameters.
+    """
     pos = p.position_indices
     V, d = vertices.shape
     final = x[p.N, pos]
@@ -298,23 +352,23 @@ def _check_model(
     return A, B, c
 
 
-def diagnose(problem: RGOCP, solver: str = "CLARABEL") -> str:
+def diagnose(problem: RGOCP, solver: str = "CLARABEL", target: object = None) -> str:
     """Say which limits make an infeasible RG-OCP so, and by how much, from a slack solve.
 
     Every limit group gets a non-negative slack, weighted by the inverse of its size, and the
-    containment stays exact; the smallest loosening that makes the target reachable is reported.
+    containment (in the problem's form, for ``target`` or the problem's own) stays exact; the
+    smallest loosening that makes the target reachable is reported.
     """
     p = problem
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-    if isinstance(p.dynamics, LinearDynamics):
-        Ad, Bd = p.dynamics.discretize(p.dt)
-        A, B = np.broadcast_to(Ad, (N, n, n)), np.broadcast_to(Bd, (N, n, m))
-    else:
+    if not isinstance(p.dynamics, LinearDynamics):
         return "no control set meets every limit and contains the target"
-    G = offset_response(A, B)
+    model = discrete_model(p)
+    response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
+    containment = make_containment(p, response.endpoint(p.position_indices))
+    target = p.target if target is None else target
     u, x = cp.Variable((N, m)), cp.Variable((N + 1, n))
     R = cp.Variable(nonneg=True)
-    mu = cp.Variable((len(p.target_vertices), len(p.directions)), nonneg=True)
     scales = {"u_max": p.u_max, "delta_nom": max(p.delta_nom, 1e-3)}
     if p.v_max is not None:
         scales["v_max"] = p.v_max
@@ -323,10 +377,13 @@ def diagnose(problem: RGOCP, solver: str = "CLARABEL") -> str:
     if p.obstacles:
         scales["obstacles"] = 1.0
     slack = {name: cp.Variable(nonneg=True, name=name) for name in scales}
-    constraints = [x[0] == p.x0, *dynamics_constraints(x, u, A, B, None)]
-    constraints += set_limits(p, x, u, R, G, p.nominal_endpoint, slack)
-    constraints += lifted_containment(p, x, R, mu, G, cp.Constant(p.target_vertices))
-    constraints += obstacle_rows(p, x, R, G, slack.get("obstacles", 0.0))
+    constraints = [x[0] == p.x0, *dynamics_constraints(x, u, *model)]
+    constraints += set_limits(p, x, u, R, response.spread(), p.nominal_endpoint, slack)
+    constraints += containment.cvxpy_rows(
+        x[N, p.position_indices], R, containment.capacity_needed(target)
+    )
+    containment.update(target)
+    constraints += obstacle_rows(p, x, R, response, slack.get("obstacles", 0.0))
     penalty = sum(slack[name] / scale for name, scale in scales.items())
     diagnosis = cp.Problem(cp.Minimize(penalty + 1e-6 * cp.sum_squares(u)), constraints)
     try:

@@ -6,11 +6,16 @@ velocity and obstacle limits (between samples too, through the RTC), the target 
 ``T_f = N dt`` lies in the set reached, and the nominal trajectory ends within ``delta_nom`` of
 the target's nominal endpoint, at least cost
 ``sum_i (w_u u_i.u_i + w_R R_delta^2) / 2``.
+
+The target is a :class:`~rgocp.geometry.TargetSet` (hull of points plus a pad, with an exact
+support function); :mod:`rgocp.ocp.control_set` states the control set exactly and derives the
+containment and limit rows.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import weakref
+from dataclasses import InitVar, dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -18,12 +23,22 @@ import numpy as np
 from ..checks import as_finite_array, as_positive_float, as_positive_int
 from ..dynamics import DoubleIntegrator, Dynamics
 from ..errors import InvalidInputError
+from ..geometry import TargetSet
 from ..reach.coverage import speed_bound
+from .control_set import OFFSETS
 
-__all__ = ["CONTROL_SETS", "RGOCP", "Halfspace"]
+__all__ = ["CONTAINMENTS", "CONTROL_SETS", "RGOCP", "Halfspace"]
 
 #: Shapes of the admissible control set: per-component box or Euclidean ball (thrust magnitude).
 CONTROL_SETS = ("box", "ball")
+
+#: How the target's containment in the reached set is written (see :class:`RGOCP`).
+CONTAINMENTS = ("exact", "facets", "sampled")
+
+#: Default number of control directions per containment form (``directions=None``): the
+#: paper's 32 for the sampled form; 256 facet directions keep the facet form within 2 % of the
+#: exact ellipsoid on the paper's problem; the exact form uses them only for plotted rollouts.
+_DEFAULT_DIRECTIONS = {"exact": 32, "facets": 256, "sampled": 32}
 
 
 @dataclass(frozen=True)
@@ -69,14 +84,32 @@ class RGOCP:
     u_max : float
         Control limit: ``|u*_i| + R_delta <= u_max`` per component (``control_set="box"``) or
         ``|u*|_2 + R_delta <= u_max`` (``"ball"``), control units (N for a force).
-    target_vertices : array_like, shape (V, d)
-        Vertices of the target polytope at ``T_f``, positions, m.
+    target : TargetSet or array_like, shape (V, d)
+        Every position the target can have at ``T_f``, m: a :class:`~rgocp.geometry.TargetSet`,
+        or the vertices of a polytope. ``target_vertices=`` is accepted as an alias, and wins
+        when both are given (as in ``dataclasses.replace(problem, target_vertices=V)``).
     nominal_endpoint : array_like, shape (d,)
         The target's nominal position at ``T_f``, m.
     delta_nom : float
         ``|x_nom(T_f) - nominal_endpoint|_inf <= delta_nom``, m.
-    directions : int or array_like, shape (M, m)
-        Number of directions from ``sphere_cover`` (3-D controls), or the unit directions.
+    directions : int or array_like, shape (M, m), optional
+        Number of directions from ``sphere_cover`` (3-D controls), or the unit directions ``s_j``
+        of the sampled and facet forms (and of the rollouts a result shows); by default 32 (256
+        for ``containment="facets"``).
+    containment : {"exact", "facets", "sampled"}
+        How the target is written inside the reached set, for linear dynamics.
+        ``"exact"``: the endpoints of the constant offsets fill an ellipsoid, one second-order
+        cone row per hull vertex of the target (no sampling of the control ball).
+        ``"facets"``: the polytope ``hull{G s_j}`` of ``M`` sampled endpoints, one linear row per
+        facet (a QP, for the qpsolvers backends). ``"sampled"``: the paper's convex
+        combinations ``Y = Lambda X_delta(T_f)`` of the sampled endpoints, on the vertices of
+        :attr:`target_vertices`. Nonlinear dynamics (SCP) use the sampled form.
+    offsets : {"per_step", "constant"}
+        The guaranteed control set: ``u*_k + R s_k`` with one ``|s_k| <= 1`` per step (the
+        paper's ``U(t) = u*(t) + B(0, R)``), or one offset for the whole horizon. Limits hold
+        for every control of the chosen set (:mod:`rgocp.ocp.control_set`).
+    offset_start : int
+        First step whose control carries the offset (0: all); earlier steps apply ``u*``.
     control_set : {"box", "ball"}
         Shape of the admissible control set.
     v_max : float, optional
@@ -101,10 +134,10 @@ class RGOCP:
     N: int
     dt: float
     u_max: float
-    target_vertices: np.ndarray
-    nominal_endpoint: np.ndarray
-    delta_nom: float
-    directions: np.ndarray | int = 32
+    target: TargetSet | None = None
+    nominal_endpoint: np.ndarray | None = None
+    delta_nom: float | None = None
+    directions: np.ndarray | int | None = None
     control_set: Literal["box", "ball"] = "box"
     v_max: float | None = None
     a_max: float | None = None
@@ -114,8 +147,12 @@ class RGOCP:
     control_weight: float = 1.0
     radius_weight: float = 1.0
     lipschitz: tuple[float, float] | None = None
+    containment: Literal["exact", "facets", "sampled"] = "exact"
+    offsets: Literal["per_step", "constant"] = "per_step"
+    offset_start: int = 0
+    target_vertices: InitVar[object] = None
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, target_vertices: object) -> None:
         from ..geometry.covers import sphere_cover
 
         put = object.__setattr__
@@ -135,16 +172,37 @@ class RGOCP:
         put(self, "dt", as_positive_float(self.dt, "dt"))
         put(self, "u_max", as_positive_float(self.u_max, "u_max"))
         d = len(positions)
-        vertices = as_finite_array(self.target_vertices, "target_vertices", (None, d))
-        if len(vertices) == 0:
-            raise InvalidInputError("Expected `target_vertices` to hold at least one vertex.")
-        put(self, "target_vertices", vertices)
+        put(self, "target", _check_target(self.target, target_vertices, d))
+        for name in ("nominal_endpoint", "delta_nom"):
+            if getattr(self, name) is None:
+                raise InvalidInputError(f"Expected `{name}` to be given, got None.")
         put(
             self,
             "nominal_endpoint",
             as_finite_array(self.nominal_endpoint, "nominal_endpoint", (d,)),
         )
         put(self, "delta_nom", as_positive_float(self.delta_nom, "delta_nom", allow_zero=True))
+        if self.containment not in CONTAINMENTS:
+            raise InvalidInputError(
+                f"Expected `containment` to be one of {CONTAINMENTS}, got {self.containment!r}."
+            )
+        if self.offsets not in OFFSETS:
+            raise InvalidInputError(
+                f"Expected `offsets` to be one of {OFFSETS}, got {self.offsets!r}."
+            )
+        start = as_positive_int(self.offset_start, "offset_start", 0)
+        if start >= self.N:
+            raise InvalidInputError(
+                f"Expected `offset_start` < N = {self.N} (some step must carry the offset), "
+                f"got {start}."
+            )
+        put(self, "offset_start", start)
+        if self.directions is None:
+            put(self, "directions", _DEFAULT_DIRECTIONS[self.containment] if m == 3 else None)
+        if self.directions is None:
+            raise InvalidInputError(
+                f"Expected `directions` as an array of unit vectors for {m}-D controls."
+            )
         if isinstance(self.directions, (int, np.integer)) and not isinstance(self.directions, bool):
             if m != 3:
                 raise InvalidInputError(
@@ -240,13 +298,15 @@ class RGOCP:
         return self.dynamics.position_indices
 
     def checked_update(
-        self, target_vertices: object = None, nominal_endpoint: object = None, x0: object = None
-    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
-        """Validate new values for a re-solve (shapes as this problem's); None stays None."""
+        self, target: object = None, nominal_endpoint: object = None, x0: object = None
+    ) -> tuple[TargetSet | None, np.ndarray | None, np.ndarray | None]:
+        """Validate new values for a re-solve (dimensions as this problem's); None stays None.
+
+        ``target`` is a :class:`~rgocp.geometry.TargetSet` or the vertices of a polytope (any
+        number of them).
+        """
         return (
-            None
-            if target_vertices is None
-            else as_finite_array(target_vertices, "target_vertices", self.target_vertices.shape),
+            None if target is None else _check_target(target, None, len(self.position_indices)),
             None
             if nominal_endpoint is None
             else as_finite_array(nominal_endpoint, "nominal_endpoint", self.nominal_endpoint.shape),
@@ -281,3 +341,47 @@ class RGOCP:
         if self.v_max is None or a_sup is None:
             return None
         return speed_bound(np.sqrt(len(self.position_indices)) * self.v_max, a_sup, self.dt)
+
+
+def _target_vertices(problem: RGOCP) -> np.ndarray:
+    """Vertices of a polytope that contains ``problem.target``, shape (V, d), m.
+
+    :attr:`~rgocp.geometry.TargetSet.outer_vertices`: the hull's vertices themselves for an
+    unpadded target, else those of an outer polytope. For consumers that need vertices:
+    containing them contains the target.
+    """
+    vertices = problem.target.outer_vertices  # cached by the target: the same object each time
+    _DERIVED[id(vertices)] = vertices
+    return vertices
+
+
+#: The arrays :attr:`RGOCP.target_vertices` has returned, by identity: ``dataclasses.replace``
+#: passes that value back as the ``target_vertices=`` alias, which must not count as a new
+#: target (any array computed from it is a new object, and counts).
+_DERIVED: weakref.WeakValueDictionary[int, np.ndarray] = weakref.WeakValueDictionary()
+
+
+# A property, set after the dataclass is made: the class attribute of the same name is the
+# default of the `target_vertices=` alias (an InitVar) while the dataclass is being built.
+RGOCP.target_vertices = property(_target_vertices)  # type: ignore[assignment,method-assign]
+
+
+def _check_target(target: object, alias: object, d: int) -> TargetSet:
+    if target is not None and alias is not None and _DERIVED.get(id(alias)) is alias:
+        alias = None  # dataclasses.replace passes the derived property back as the alias
+    # Given, the alias wins: `dataclasses.replace(problem, target_vertices=V)` passes the old
+    # `target` along with the new vertices.
+    target = alias if alias is not None else target
+    name = "target_vertices" if alias is not None else "target"
+    if target is None:
+        raise InvalidInputError("Expected `target` (a TargetSet or polytope vertices), got None.")
+    if not isinstance(target, TargetSet):
+        vertices = as_finite_array(target, name, (None, d))
+        if len(vertices) == 0:
+            raise InvalidInputError(f"Expected `{name}` to hold at least one vertex.")
+        target = TargetSet(vertices)
+    if target.dim != d:
+        raise InvalidInputError(
+            f"Expected `{name}` in {d}-D position space, got a {target.dim}-D set."
+        )
+    return target

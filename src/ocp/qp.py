@@ -10,17 +10,22 @@ with ``z = [vec(u), vec(x), R, vec(mu)]`` (the variables of :class:`~rgocp.ocp.C
 row-major: ``u[k, i]`` at ``k m + i``, ``x[k, i]`` after the controls, then ``R_delta``, then
 ``mu[i, j]`` at ``i M + j``):
 
-- ``A z = b``: ``x_0 = x0``; ``x_{k+1} = A_d x_k + B_d u_k``; ``sum_j mu_ij - R = 0``;
-  ``P x_N + sum_j mu_ij (P G_N s_j) = y_i`` (the lifted containment).
-- ``G z <= h``: ``+-u_ki + R <= u_max``; ``+-x_k,c + R |G_k^T e_c|_2 <= limit`` for every
-  velocity and finite state limit. These are the dual-norm rows: the worst case over the whole
-  control set, one row per limit and sample time whatever ``M`` is.
-- bounds: ``R >= 0``, ``mu >= 0``, ``|x_N,pos - y_nom| <= delta_nom``.
+- ``A z = b``: ``x_0 = x0``; ``x_{k+1} = A_d x_k + B_d u_k``; for the sampled containment
+  ``sum_j mu_ij - (1 - tau) R = 0`` and ``P x_N + sum_j mu_ij (P G_N s_j) = y_i``.
+- ``G z <= h``: ``+-u_ki + R <= (1 - tau) u_max``; ``+-x_k,c + R w_k,c <= limit - tau`` for
+  every velocity and finite state limit, ``w_k,c`` the exact worst deviation over the control
+  set (:meth:`~rgocp.ocp.control_set.OffsetResponse.spread`): one row per limit and sample
+  time whatever ``M`` is; for the facet containment
+  ``-a_f.P x_N - (1 - tau) R b_f <= -h_Y(a_f)`` per facet.
+- bounds: ``R >= 0``, ``mu >= 0``, ``|x_N,pos - y_nom| <= (1 - tau) delta_nom``.
 
-Only vectors carry the data that moves between solves: the target vertices sit in ``b``, the
-initial state in ``b``, the nominal endpoint in ``lb`` and ``ub``. The matrices ``P``, ``G``, ``A``
-depend on the structure alone (horizon, dynamics, directions, limits), so an update rewrites a few
-vector entries in place and never touches a sparsity pattern. The form is sparse: the states stay
+``tau`` is :data:`~rgocp.ocp.containment.CERTIFICATE_MARGIN`; answers are re-checked exactly
+(:func:`~rgocp.ocp.certificate.recheck`). The exact (second-order cone) containment is not a QP.
+
+Only vectors carry the data that moves between solves: the target's vertices or support values
+sit in ``b`` or ``h``, the initial state in ``b``, the nominal endpoint in ``lb`` and ``ub``. The
+matrices ``P``, ``G``, ``A`` depend on the structure alone (horizon, dynamics, directions,
+limits), so an update rewrites a few vector entries in place and never touches a sparsity pattern. The form is sparse: the states stay
 variables (banded dynamics rows) instead of being condensed into dense lower-triangular blocks.
 """
 
@@ -36,6 +41,9 @@ import scipy.sparse as sp
 
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError, SolverNotAvailableError
+from .certificate import recheck
+from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
+from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
 
@@ -68,6 +76,12 @@ def check_qp_problem(problem: object) -> RGOCP:
         raise InvalidInputError(
             "Expected `problem.obstacles` to be empty for the QP path, got "
             f"{len(problem.obstacles)} obstacle(s): their RTC rows hold norms; {hint}."
+        )
+    if problem.containment == "exact":
+        raise InvalidInputError(
+            "Expected `problem.containment` to be 'facets' or 'sampled' for the QP path, got "
+            f"'exact': the exact containment is a second-order cone; {hint}, or use "
+            "containment='facets' (within 2 % of it with 256 directions)."
         )
     return problem
 
@@ -114,10 +128,17 @@ class RGOCPQP:
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         pos = np.asarray(p.position_indices)
         S = p.directions
-        V, M, d = len(p.target_vertices), len(S), len(pos)
-        Ad, Bd = p.dynamics.discretize(p.dt)
-        G_off = p.dynamics.input_to_state(N, p.dt)  # (N+1, n, m)
+        self.model = discrete_model(p)
+        Ad, Bd = self.model[0][0], self.model[1][0]
+        self.response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
+        G_off = self.response.constant  # (N+1, n, m)
         self.offset_response = G_off
+        self.containment = make_containment(p, self.response.endpoint(pos))
+        facets = isinstance(self.containment, FacetContainment)
+        V = 0 if facets else len(p.target_vertices)
+        M, d = len(S), len(pos)
+        self.vertex_count = V
+        tight = 1.0 - CERTIFICATE_MARGIN
         nu, nx, nmu = N * m, (N + 1) * n, V * M
         lay = _Layout(
             u=slice(0, nu),
@@ -130,7 +151,7 @@ class RGOCPQP:
         ox, oR, omu = lay.x.start, lay.R, lay.mu.start
         k = np.arange(N)[:, None, None]  # broadcast over the steps
 
-        # Equalities, in row blocks: x_0 = x0; dynamics; sum mu = R; containment.
+        # Equalities, in row blocks: x_0 = x0; dynamics; sum mu = R; containment (sampled).
         eq = _Triplets()
         eq.add(np.arange(n), ox + np.arange(n), 1.0)
         rows = n + k * n + np.arange(n)[None, :, None]  # (N, n, 1): row of x_{k+1, i}
@@ -140,7 +161,7 @@ class RGOCPQP:
         r_sum = n + N * n
         i, j = np.arange(V)[:, None], np.arange(M)[None, :]
         eq.add(r_sum + i, omu + i * M + j, 1.0)
-        eq.add(r_sum + np.arange(V), oR, -1.0)
+        eq.add(r_sum + np.arange(V), oR, -tight)
         r_in = r_sum + V
         reach = S @ G_off[N][pos].T  # (M, d): endpoint offset per unit direction
         a = np.arange(d)
@@ -155,26 +176,25 @@ class RGOCPQP:
         self._b_vertices = slice(r_in, r_in + V * d)
         self.b = np.zeros(self.A.shape[0])
 
-        # Inequalities: +-u + R <= u_max, then the dual-norm rows of every state limit.
-        spread = np.linalg.norm(G_off, axis=2)  # (N+1, n): |G_k^T e_c|_2
+        # Inequalities: +-u + R <= u_max, the worst-case rows of every state limit, facets.
+        spread = self.response.spread()  # (N+1, n)
         ineq = _Triplets()
         ineq.add(np.arange(nu), np.arange(nu), 1.0)
         ineq.add(nu + np.arange(nu), np.arange(nu), -1.0)
         ineq.add(np.arange(2 * nu), oR, 1.0)
-        h = [np.full(2 * nu, p.u_max)]
+        h = [np.full(2 * nu, tight * p.u_max)]
         limits = []
         if p.v_max is not None:
             vel = np.asarray(p.dynamics.velocity_indices)
             limits += [
-                (vel, 1.0, np.full(vel.size, p.v_max)),
-                (vel, -1.0, np.full(vel.size, p.v_max)),
+                (vel, 1.0, np.full(vel.size, tight * p.v_max)),
+                (vel, -1.0, np.full(vel.size, tight * p.v_max)),
             ]
-        if p.state_upper is not None:
-            fin = np.flatnonzero(np.isfinite(p.state_upper))
-            limits.append((fin, 1.0, p.state_upper[fin]))
-        if p.state_lower is not None:
-            fin = np.flatnonzero(np.isfinite(p.state_lower))
-            limits.append((fin, -1.0, -p.state_lower[fin]))
+        for bound, sign in ((p.state_upper, 1.0), (p.state_lower, -1.0)):
+            if bound is not None:
+                fin = np.flatnonzero(np.isfinite(bound))
+                margin = CERTIFICATE_MARGIN * np.maximum(1.0, np.abs(bound[fin]))
+                limits.append((fin, sign, sign * bound[fin] - margin))
         row = 2 * nu
         for comps, sign, bound in limits:
             count = (N + 1) * comps.size
@@ -185,6 +205,15 @@ class RGOCPQP:
             ineq.add(row + np.arange(count), oR, spread[:, comps].ravel())
             h.append(np.tile(bound, N + 1))
             row += count
+        if facets:
+            normals, offsets = self.containment.normals, self.containment.offsets
+            F = len(normals)
+            f = np.arange(F)[:, None]
+            ineq.add(row + f, ox + N * n + pos[None, :], -normals)
+            ineq.add(row + np.arange(F), oR, -tight * offsets)
+            self._h_support = slice(sum(len(part) for part in h), sum(len(part) for part in h) + F)
+            h.append(np.zeros(F))
+            row += F
         self.G = ineq.csc(row, lay.size)
         self.h = np.concatenate(h)
 
@@ -202,11 +231,12 @@ class RGOCPQP:
         self.lb[lay.mu] = 0.0
         self._endpoint = lay.x.start + N * n + pos
         self._rows_form: tuple[sp.csc_matrix, np.ndarray] | None = None
-        self.update(p.target_vertices, p.nominal_endpoint, p.x0)
+        self.target, self.endpoint, self.x0 = p.target, p.nominal_endpoint, p.x0
+        self.update(p.target, p.nominal_endpoint, p.x0)
 
     def update(
         self,
-        target_vertices: object = None,
+        target: object = None,
         nominal_endpoint: object = None,
         x0: object = None,
     ) -> None:
@@ -214,22 +244,37 @@ class RGOCPQP:
 
         Parameters
         ----------
-        target_vertices : array_like, shape (V, d), optional
-            Target polytope's vertices at ``T_f``, m.
+        target : TargetSet or array_like, shape (V, d), optional
+            The target set at ``T_f`` (or polytope vertices), m. For the sampled containment
+            its outer polytope must have as many vertices as the built program (else
+            :class:`~rgocp.errors.InvalidInputError`; build a new one).
         nominal_endpoint : array_like, shape (d,), optional
             The target's nominal position at ``T_f``, m.
         x0 : array_like, shape (n,), optional
             Initial state.
         """
         p = self.problem
-        vertices, endpoint, start_state = p.checked_update(target_vertices, nominal_endpoint, x0)
-        if vertices is not None:
-            self.b[self._b_vertices] = vertices.reshape(-1)
+        new_target, endpoint, start_state = p.checked_update(target, nominal_endpoint, x0)
+        if new_target is not None:
+            if isinstance(self.containment, FacetContainment):
+                self.h[self._h_support] = -new_target.support(self.containment.normals)
+            else:
+                vertices = new_target.outer_vertices
+                if len(vertices) != self.vertex_count:
+                    raise InvalidInputError(
+                        f"Expected `target` with {self.vertex_count} (outer) vertices for this "
+                        f"built QP, got {len(vertices)}: build a new one, or use "
+                        "containment='facets', whose size does not depend on the target."
+                    )
+                self.b[self._b_vertices] = vertices.reshape(-1)
+            self.target = new_target
         if endpoint is not None:
-            self.lb[self._endpoint] = endpoint - p.delta_nom
-            self.ub[self._endpoint] = endpoint + p.delta_nom
+            self.lb[self._endpoint] = endpoint - (1.0 - CERTIFICATE_MARGIN) * p.delta_nom
+            self.ub[self._endpoint] = endpoint + (1.0 - CERTIFICATE_MARGIN) * p.delta_nom
+            self.endpoint = endpoint
         if start_state is not None:
             self.b[self._b_x0] = start_state
+            self.x0 = start_state
 
     def bounds_as_rows(self) -> tuple[sp.csc_matrix, np.ndarray]:
         """``G`` and ``h`` with the finite bounds appended as rows, for solvers without bounds.
@@ -262,7 +307,7 @@ class RGOCPQP:
         p, lay = self.problem, self.layout
         u = z[lay.u].reshape(p.N, p.dynamics.n_control)
         x = z[lay.x].reshape(p.N + 1, p.dynamics.n_state)
-        mu = z[lay.mu].reshape(len(p.target_vertices), len(p.directions))
+        mu = z[lay.mu].reshape(self.vertex_count, len(p.directions))
         return u, x, float(z[lay.R]), mu
 
     @property
@@ -323,15 +368,18 @@ class QPRGOCP:
 
     def solve(
         self,
-        target_vertices: object = None,
+        target: object = None,
         nominal_endpoint: object = None,
         x0: object = None,
+        *,
+        target_vertices: object = None,
     ) -> RGOCPResult:
         """Solve, optionally with a moved target or another initial state (vectors only).
 
         Parameters
         ----------
-        target_vertices : array_like, shape (V, d), optional
+        target : TargetSet or array_like, shape (V, d), optional
+            ``target_vertices=`` is an alias.
         nominal_endpoint : array_like, shape (d,), optional
         x0 : array_like, shape (n,), optional
 
@@ -343,7 +391,7 @@ class QPRGOCP:
         """
         import qpsolvers
 
-        self.qp.update(target_vertices, nominal_endpoint, x0)
+        self.qp.update(target if target is not None else target_vertices, nominal_endpoint, x0)
         start = perf_counter()
         qp = self.qp
         if self.solver in _NATIVE_BOUNDS:
@@ -384,19 +432,35 @@ class QPRGOCP:
         u, x, R, mu = self.qp.unpack(z)
         self.answer = (u, x, R, mu)
         R_out = max(R, 0.0)
+        qp = self.qp
+        check = recheck(
+            p, qp.model, qp.response, qp.containment, qp.target, qp.endpoint, qp.x0, u, R_out
+        )
+        if not check.holds:
+            status = "inaccurate"
+            message = (
+                f"the solver's answer fails the exact re-check by {check.worst:.3g} (relative) "
+                f"at {check.where}; not certified"
+            )
+        x = check.x
         return RGOCPResult(
             status=status,
             reason=message,
             u_nominal=u,
             x_nominal=x,
             R_delta=R_out,
-            Lambda=normalise_rows(mu),
+            Lambda=normalise_rows(mu) if p.containment == "sampled" else None,
             directions=S,
             rollouts=x[None] + R_out * np.einsum("kam,jm->jka", self.qp.offset_response, S),
-            cost=p.cost(u, R),
+            cost=p.cost(u, R_out),
             method="convex",
             backend=f"qp:{self.solver}",
             iterations=1,
+            certified=check.holds,
+            witnesses=check.witnesses,
+            containment=p.containment,
+            offsets=p.offsets,
+            recheck_slack=check.worst,
         )
 
 

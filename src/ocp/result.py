@@ -36,9 +36,9 @@ class RGOCPResult:
         Nominal trajectory.
     R_delta : float
         Radius of the control ball.
-    Lambda : ndarray, shape (V, M)
+    Lambda : ndarray, shape (V, M), or None
         Convex coefficients writing each target vertex as a combination of the rolled-out
-        endpoints (rows sum to 1).
+        endpoints (rows sum to 1): the paper's sampled containment only, else None.
     directions : ndarray, shape (M, m)
         The unit directions ``s_j`` of the control cover.
     rollouts : ndarray, shape (M, N+1, n)
@@ -56,11 +56,23 @@ class RGOCPResult:
     timings_ms : dict
         ``build``, ``solve`` and ``total`` wall times, ms.
     certified : bool
-        Whether a success carries the guarantee: always for linear dynamics (exact containment,
-        exact whole-set limits); never for nonlinear ones, where the hull of the sampled
-        endpoints is only approximately reachable and the limits' sampling padding is
-        estimated unless Lipschitz bounds are given (:func:`rgocp.verify.verify` then checks
-        the answer by simulation).
+        Whether the answer carries the guarantee. For linear dynamics: when the exact re-check
+        of :func:`~rgocp.ocp.certificate.recheck` holds (every limit at its worst case over the
+        control set, every target point reached by a witness ``|s| <= 1``), evaluated from
+        ``(u*, R)`` alone without margin. Nonlinear answers are not certified unless their
+        path says how (:func:`rgocp.verify.verify` checks them by simulation).
+    witnesses : ndarray, shape (V, m), or None
+        For each target point of the containment rows (the hull vertices of the target set, or
+        the vertices of its outer polytope for the sampled form) a constant offset ``s_i``,
+        ``|s_i| <= 1``, whose control ``u* + R s_i`` ends there; None without a solution.
+    containment : str
+        The containment form (:data:`~rgocp.ocp.problem.CONTAINMENTS`).
+    offsets : str
+        The control set the guarantee covers: ``"per_step"`` (one offset per step) or
+        ``"constant"`` (one for the horizon).
+    recheck_slack : float
+        Worst relative violation found by the exact re-check (<= 0 when certified; NaN when
+        not re-checked).
     """
 
     status: str
@@ -68,7 +80,7 @@ class RGOCPResult:
     u_nominal: np.ndarray
     x_nominal: np.ndarray
     R_delta: float
-    Lambda: np.ndarray
+    Lambda: np.ndarray | None
     directions: np.ndarray
     rollouts: np.ndarray
     cost: float
@@ -78,6 +90,10 @@ class RGOCPResult:
     history: list[Any] = field(default_factory=list)
     timings_ms: dict[str, float] = field(default_factory=dict)
     certified: bool = True
+    witnesses: np.ndarray | None = None
+    containment: str = "sampled"
+    offsets: str = "constant"
+    recheck_slack: float = float("nan")
 
     @classmethod
     def unsolved(
@@ -92,13 +108,16 @@ class RGOCPResult:
             u_nominal=np.full((N, m), np.nan),
             x_nominal=np.full((N + 1, n), np.nan),
             R_delta=float("nan"),
-            Lambda=np.full((V, M), np.nan),
+            Lambda=np.full((V, M), np.nan) if problem.containment == "sampled" else None,
             directions=problem.directions,
             rollouts=np.full((M, N + 1, n), np.nan),
             cost=float("nan"),
             method=method,
             backend=backend,
             iterations=fields.pop("iterations", 1),
+            certified=fields.pop("certified", False),
+            containment=problem.containment,
+            offsets=problem.offsets,
             **fields,
         )
 

@@ -38,6 +38,7 @@ from ..dynamics import LinearDynamics, offset_response
 from ..errors import InvalidInputError
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
+from .control_set import OffsetResponse
 from .convex import (
     ConvexRGOCP,
     diagnose,
@@ -101,7 +102,13 @@ class SCPRGOCP:
         if not isinstance(problem, RGOCP):
             raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
         start = perf_counter()
-        self.problem = p = problem
+        if problem.offset_start:
+            raise InvalidInputError(
+                "Expected `offset_start` = 0 on the SCP path (its rollouts carry the offset from "
+                f"the first step), got {problem.offset_start}; use the convex method."
+            )
+        # The SCP writes the paper's convex combinations of sampled endpoints.
+        self.problem = p = dataclasses.replace(problem, containment="sampled")
         settings = (settings or DEFAULT_SETTINGS).replace(solver=solver, **options)
         self.linear = isinstance(p.dynamics, LinearDynamics)
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
@@ -122,7 +129,8 @@ class SCPRGOCP:
             self._G = offset_response(A, B)
             self.x = cp.Variable((N + 1, n), name="x")
             constraints = [self.x[0] == p.x0, *dynamics_constraints(self.x, self.u, A, B, None)]
-            constraints += set_limits(p, self.x, self.u, self.radius, self._G, p.nominal_endpoint)
+            spread = OffsetResponse(A, B, p.offsets, p.offset_start).spread()
+            constraints += set_limits(p, self.x, self.u, self.radius, spread, p.nominal_endpoint)
             variables = [self.u, self.x, self.radius, self.coefficients]
             if self.lifted:
                 constraints += lifted_containment(
@@ -519,7 +527,11 @@ class SCPRGOCP:
             rollouts=X,
             cost=scp.cost,
             method="scp",
-            certified=self.linear,
+            # The ellipsoid-support obstacle rows bound constant offsets only.
+            certified=self.linear and (p.offsets == "constant" or not p.obstacles),
+            witnesses=normalise_rows(lam) @ S,
+            containment="sampled",
+            offsets=p.offsets,
             backend=self.engine.settings.solver.lower(),
             iterations=scp.iterations,
             history=list(scp.history),

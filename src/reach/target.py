@@ -50,6 +50,7 @@ from ..geometry.covers import ball_cover, so3_ball_cover, so3_sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.means import enclosing_ball, karcher_means
 from ..geometry.sets import Polytope
+from ..geometry.target_set import TargetSet
 from .attitude_bounds import drift_gains, separation_gain
 
 __all__ = ["TargetTube", "target_tube"]
@@ -147,6 +148,30 @@ class TargetTube:
     def polytopes(self) -> tuple[Polytope, ...]:
         """:meth:`polytope` at every time of the grid."""
         return tuple(self.polytope(i) for i in range(len(self.times)))
+
+    def target_set(self, index: int) -> TargetSet:
+        """:meth:`polytope` at time index ``index`` as the RG-OCP's target set (no pad)."""
+        return TargetSet.from_vertices(self.polytope(index).vertices)
+
+    def summary(self) -> str:
+        """One line on the enclosure at the last time, for a report."""
+        return (
+            f"{self.cover_size} samples, ball radius {self.radius[-1]:.4f} rad (samples "
+            f"{self.sample_radius[-1]:.4f} + certified pad {self.pad[-1]:.4f}), "
+            f"{self.enclosure} with {len(self.polytope(len(self.times) - 1).vertices)} vertices"
+        )
+
+    def certificate(self) -> dict[str, object]:
+        """What certifies the enclosure at the last time, for ``result.json``."""
+        return {
+            "kind": self.enclosure,
+            "samples": self.cover_size,
+            "ball_center": self.centers[-1],
+            "ball_radius": float(self.radius[-1]),
+            "sample_radius": float(self.sample_radius[-1]),
+            "pad_rad": float(self.pad[-1]),
+            "cover_radius": self.cover_radius,
+        }
 
     @property
     def nominal_grasp(self) -> np.ndarray:

@@ -1,0 +1,162 @@
+r"""The target set handed from reachability to the RG-OCP: the hull of points, padded by a ball.
+
+A certified target set at the interception time is ``Y = hull{p_k} ⊕ B(0, eps)``: the grasp
+positions ``p_k`` of propagated samples and a pad ``eps`` that makes the set enclose every
+position the target can really have (:mod:`rgocp.reach.lifted` certifies it). Its support
+function is exact and cheap,
+
+.. math:: h_Y(a) = \max_k a.p_k + \varepsilon |a|,
+
+and a convex set ``X`` contains ``Y`` iff ``h_Y <= h_X`` in every direction, which is how the
+RG-OCP consumes it: one row per hull vertex against the reachable ellipsoid, or one row per
+facet normal of a polytope of reachable endpoints. Consumers that need vertices (the SCP's
+convex-combination containment, plots) take :meth:`TargetSet.outer_polytope`, a polytope with a
+bounded number of vertices that contains ``Y``.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+from scipy.optimize import nnls
+from scipy.spatial import ConvexHull, QhullError
+
+from ..checks import as_finite_array, as_positive_float, as_positive_int
+from ..errors import InvalidInputError
+from .covers import sphere_cover
+from .sets import ConvexSet, Polytope
+
+__all__ = ["OUTER_VERTICES", "TargetSet"]
+
+#: Vertices of the outer polytope that stands for a padded set where vertices are needed.
+OUTER_VERTICES = 64
+
+
+class TargetSet(ConvexSet):
+    """``hull(points) ⊕ B(0, pad)`` in R^d (d = 2 or 3), m.
+
+    Parameters
+    ----------
+    points : array_like, shape (K, d)
+        Points whose convex hull, padded, is the set (any number >= 1, degenerate hulls allowed).
+    pad : float, optional
+        Radius of the ball added, >= 0, m.
+
+    Attributes
+    ----------
+    points : ndarray, shape (K, d)
+    pad : float
+    vertices : ndarray, shape (V, d)
+        The extreme points of ``hull(points)`` (all points when the hull is degenerate); the
+        containment rows of the RG-OCP need only these.
+    """
+
+    def __init__(self, points: object, pad: float = 0.0) -> None:
+        points = as_finite_array(points, "points", (None, None))
+        if points.shape[0] == 0 or points.shape[1] not in (2, 3):
+            raise InvalidInputError(
+                f"Expected `points` to have shape (K, 2) or (K, 3) with K >= 1, got {points.shape}."
+            )
+        self.points = points
+        self.pad = as_positive_float(pad, "pad", allow_zero=True)
+        self.dim = points.shape[1]
+        self.vertices = _extreme_points(points)
+        self.points.setflags(write=False)
+        self.vertices.setflags(write=False)
+
+    @classmethod
+    def from_vertices(cls, vertices: object) -> TargetSet:
+        """A polytope given by its vertices, no pad (the paper's target polytope)."""
+        return cls(vertices, 0.0)
+
+    def support(self, directions: object) -> np.ndarray:
+        d = self._check_directions(directions)
+        return (d @ self.vertices.T).max(axis=-1) + self.pad * np.linalg.norm(d, axis=-1)
+
+    def distance(self, points: object) -> np.ndarray:
+        x = self._check_points(points)
+        flat = x.reshape(-1, self.dim)
+        if self._hull is not None:
+            base = self._hull.distance(flat)
+        else:
+            base = np.array([_hull_distance(self.vertices, point) for point in flat])
+        return np.maximum(base - self.pad, 0.0).reshape(x.shape[:-1])
+
+    @cached_property
+    def _hull(self) -> Polytope | None:
+        try:
+            return Polytope.from_vertices(self.vertices)
+        except InvalidInputError:  # a degenerate hull: distances by a small NNLS per point
+            return None
+
+    @property
+    def diameter(self) -> float:
+        """Largest distance between two points of the set, m."""
+        v = self.vertices
+        spread = np.linalg.norm(v[:, None] - v[None], axis=-1).max() if len(v) > 1 else 0.0
+        return float(spread + 2 * self.pad)
+
+    def outer_polytope(self, max_vertices: int = 64) -> Polytope:
+        """A polytope with at most ``max_vertices`` vertices that contains the set.
+
+        Without a pad and with few enough hull vertices it is the hull itself (exact). Otherwise
+        it is ``{x : a_j.x <= h(a_j)}`` over the unit directions ``a_j`` of a sphere (circle)
+        cover: every point of the set satisfies every row because ``h`` is the exact support
+        function, so the polytope contains the set; a simple polytope with F facets in R^3 has
+        at most ``2 F - 4`` vertices, which sets F.
+
+        Parameters
+        ----------
+        max_vertices : int, optional
+            At least 8 (3-D) or 4 (2-D).
+        """
+        minimum = 8 if self.dim == 3 else 4
+        max_vertices = as_positive_int(max_vertices, "max_vertices", minimum)
+        if self.pad == 0 and len(self.vertices) <= max_vertices and self._hull is not None:
+            return self._hull
+        if self.dim == 3:
+            directions = sphere_cover(max_vertices // 2 + 2)[0]
+        else:
+            angles = 2 * np.pi * np.arange(max_vertices) / max_vertices
+            directions = np.column_stack([np.cos(angles), np.sin(angles)])
+        offsets = self.support(directions)
+        return Polytope.from_halfspaces(directions, offsets)
+
+    @cached_property
+    def outer_vertices(self) -> np.ndarray:
+        """Vertices of :meth:`outer_polytope` with :data:`OUTER_VERTICES`, shape (V, d), m."""
+        if self.pad == 0:
+            return self.vertices
+        return self.outer_polytope(OUTER_VERTICES).vertices
+
+    def translated(self, offset: object) -> TargetSet:
+        """The set moved by ``offset`` (d,), m."""
+        offset = as_finite_array(offset, "offset", (self.dim,))
+        return TargetSet(self.vertices + offset, self.pad)
+
+    def __repr__(self) -> str:
+        return (
+            f"TargetSet({len(self.points)} points, {len(self.vertices)} hull vertices, "
+            f"pad={self.pad:.4g}, dim={self.dim})"
+        )
+
+
+def _extreme_points(points: np.ndarray) -> np.ndarray:
+    unique = np.unique(points, axis=0)
+    if len(unique) <= points.shape[1]:
+        return unique
+    try:
+        return unique[ConvexHull(unique).vertices]
+    except QhullError:  # flat: every point may be extreme, keep them all
+        return unique
+
+
+def _hull_distance(vertices: np.ndarray, point: np.ndarray) -> float:
+    """Distance from ``point`` to ``hull(vertices)``: min |V^T w - x| over the simplex (NNLS)."""
+    # The simplex constraint sum w = 1 enters as a heavily weighted row of the least squares.
+    weight = 1e6 * max(1.0, float(np.abs(vertices).max()))
+    E = np.vstack([vertices.T, weight * np.ones(len(vertices))])
+    f = np.concatenate([point, [weight]])
+    w, _ = nnls(E, f)
+    return float(np.linalg.norm(vertices.T @ w - point))

@@ -1,0 +1,142 @@
+r"""Re-check a linear RG-OCP answer exactly, from its controls alone, before calling it certified.
+
+A solver meets its rows only to its tolerance (Clarabel about 1e-9, SCS 1e-4 or worse), and the
+program's rows are tightened by :data:`~rgocp.ocp.containment.CERTIFICATE_MARGIN` so that a
+tolerance-sized miss stays on the safe side. This module closes the loop: from ``(u*, R)`` it
+rolls the nominal trajectory out again with the program's own discrete model (not the solver's
+states), evaluates every limit at its exact worst case over the control set
+(:class:`~rgocp.ocp.control_set.OffsetResponse`) and the containment with its least-norm witnesses
+(:meth:`~rgocp.ocp.containment.Containment.check`), all without margin. Only an answer that passes
+is certified; the worst slack is reported either way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .containment import Containment
+from .control_set import OffsetResponse
+
+__all__ = ["Recheck", "recheck", "roll_out"]
+
+#: Absolute allowance, m, for the nominal-endpoint box ``delta_nom`` (which may be 0, so it
+#: cannot be tightened by a relative margin); rounding of the rollout is far below it.
+ENDPOINT_ALLOWANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class Recheck:
+    """The exact re-check of an answer.
+
+    Attributes
+    ----------
+    holds : bool
+        Every limit and the containment hold exactly.
+    worst : float
+        Largest violation, relative to the limit it breaks (<= 0 when ``holds``).
+    where : str
+        Which row is the worst, in words.
+    x : ndarray, shape (N+1, n)
+        The nominal trajectory rolled out from ``u*``.
+    witnesses : ndarray, shape (V, m)
+        Least-norm constant offsets reaching the target points of the containment rows.
+    """
+
+    holds: bool
+    worst: float
+    where: str
+    x: np.ndarray
+    witnesses: np.ndarray
+
+
+def roll_out(
+    A: np.ndarray, B: np.ndarray, c: np.ndarray | None, x0: np.ndarray, u: np.ndarray
+) -> np.ndarray:
+    """``x_{k+1} = A_k x_k + B_k u_k + c_k`` from ``x0``, shape (N+1, n)."""
+    x = np.empty((len(A) + 1, len(x0)))
+    x[0] = x0
+    for k in range(len(A)):
+        x[k + 1] = A[k] @ x[k] + B[k] @ u[k] + (0.0 if c is None else c[k])
+    return x
+
+
+def recheck(
+    problem: object,
+    model: tuple[np.ndarray, np.ndarray, np.ndarray | None],
+    response: OffsetResponse,
+    containment: Containment,
+    target: object,
+    endpoint: np.ndarray,
+    x0: np.ndarray,
+    u: np.ndarray,
+    R: float,
+) -> Recheck:
+    """Re-check ``(u, R)`` against every certified row of ``problem``, exactly.
+
+    Parameters
+    ----------
+    problem : RGOCP
+    model : (A, B, c)
+        The discrete model the program was posed with.
+    response : OffsetResponse
+    containment : Containment
+    target : TargetSet
+        The target set in force (it may differ from ``problem.target`` after a re-solve).
+    endpoint : ndarray, shape (d,)
+        The nominal endpoint in force, m.
+    x0 : ndarray, shape (n,)
+        The initial state in force.
+    u : ndarray, shape (N, m)
+    R : float
+    """
+    p = problem
+    x = roll_out(*model, x0, u)
+    spread = response.spread()
+    checks: list[tuple[float, str]] = []
+    if p.control_set == "box":
+        worst_u = np.abs(u).max() + R
+    else:
+        worst_u = np.linalg.norm(u, axis=1).max() + R
+    checks.append(((worst_u - p.u_max) / p.u_max, f"u_max: worst control {worst_u:.9g}"))
+    if p.v_max is not None:
+        vel = p.dynamics.velocity_indices
+        speed = (np.abs(x[:, vel]) + R * spread[:, vel]).max()
+        checks.append(((speed - p.v_max) / p.v_max, f"v_max: worst velocity {speed:.9g} m/s"))
+    for bound, sign, name in (
+        (p.state_upper, 1.0, "state_upper"),
+        (p.state_lower, -1.0, "state_lower"),
+    ):
+        if bound is None:
+            continue
+        finite = np.flatnonzero(np.isfinite(bound))
+        if finite.size:
+            excess = sign * x[:, finite] + R * spread[:, finite] - sign * bound[finite]
+            scale = np.maximum(1.0, np.abs(bound[finite]))
+            checks.append(
+                (float((excess / scale).max()), f"{name}: worst excess {excess.max():.3g}")
+            )
+    pos = p.position_indices
+    final = x[p.N, pos]
+    off = np.abs(final - endpoint).max() - p.delta_nom - ENDPOINT_ALLOWANCE
+    checks.append((off / max(p.delta_nom, 1e-3), f"delta_nom: nominal endpoint off by {off:.3g} m"))
+    if p.obstacles:
+        semi_major = 0.5 * p.speed_bound() * p.dt
+        for j, obstacle in enumerate(p.obstacles):
+            centre = 0.5 * (x[:-1, pos] + x[1:, pos]) @ obstacle.normal
+            worst = centre + R * response.interval_spread(obstacle.normal, pos)
+            excess = float((worst + semi_major + obstacle.offset).max())
+            checks.append(
+                (excess / max(1.0, semi_major), f"obstacle {j}: RTC beyond it by {excess:.3g} m")
+            )
+    violation, where = containment.check(target, final, R)
+    checks.append((violation, f"containment: {where}"))
+    worst_value, worst_where = max(checks, key=lambda item: item[0])
+    return Recheck(
+        holds=bool(worst_value <= 0.0),
+        worst=float(worst_value),
+        where=worst_where,
+        x=x,
+        witnesses=containment.witnesses(target, final, R),
+    )

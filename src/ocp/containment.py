@@ -1,0 +1,190 @@
+r"""The target's containment in the set the controls reach: three forms, for linear dynamics.
+
+With ``G`` the position rows of the constant-offset response at ``T_f`` (d, m), the endpoints of
+the constant offsets are ``x_nom(T) + R G s``, ``|s| <= 1`` (:mod:`rgocp.ocp.control_set`), and
+the target set is ``Y = hull{p_i} ⊕ B(eps)`` (:class:`~rgocp.geometry.TargetSet`).
+
+- :class:`ExactContainment`: the endpoints fill the ellipsoid ``{|G^+ (y - x_nom(T))| <= R}``;
+  ``Y`` lies in it if ``|G^+ (p_i - x_nom(T))| + eps |G^+|_2 <= R`` for every hull vertex
+  ``p_i`` (a second-order cone row each; exact for ``G = g Q``, ``Q`` orthogonal, as for the
+  double integrator; conservative by at most the eccentricity of ``G`` in the pad term).
+- :class:`FacetContainment`: the sampled endpoints' polytope ``hull{G s_j}`` (inner to the
+  ellipsoid) with facets ``a_f.z <= b_f``; ``Y ⊂ x_nom(T) + R hull{G s_j}`` iff
+  ``h_Y(a_f) <= a_f.x_nom(T) + R b_f`` (support functions; a linear row per facet, so the
+  program stays a QP).
+- :class:`SampledContainment`: the paper's ``y_i = sum_j lambda_ij x_j(T)`` on the vertices of
+  the target's outer polytope, linear in ``mu = R Lambda`` (``mu >= 0``, ``sum_j mu_ij = R``).
+
+Every form is posed with a declared margin ``tau`` (relative, :data:`CERTIFICATE_MARGIN`): the
+rows the solver sees are stricter than the guarantee by ``tau``, so that an answer within the
+solver's tolerance still satisfies the exact rows. :meth:`Containment.check` re-evaluates the exact
+condition from the answer (with the trajectory rolled out again, not the solver's states) and
+gives the least-norm witness ``s_i = G^+ (p_i - x_nom(T)) / R`` of every vertex; a result is
+certified only when that re-check holds.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import cvxpy as cp
+import numpy as np
+
+from ..geometry import TargetSet
+from .control_set import endpoint_facets, least_norm_map
+
+__all__ = [
+    "CERTIFICATE_MARGIN",
+    "Containment",
+    "ExactContainment",
+    "FacetContainment",
+    "SampledContainment",
+    "make_containment",
+]
+
+#: Relative margin by which every certified row is tightened for the solver (limits scaled by
+#: their size, containment by ``R``). Interior-point solvers meet their rows to about 1e-9
+#: relative; the margin is a hundred times that, and costs about 1e-6 relative in the optimum.
+CERTIFICATE_MARGIN = 1e-6
+
+
+class Containment:
+    """One form of ``Y ⊂ {x_nom(T) + R G s : |s| <= 1}``.
+
+    Parameters
+    ----------
+    problem : RGOCP
+    G : ndarray, shape (d, m)
+        Endpoint map of the constant offsets.
+    """
+
+    #: Name of the form, as ``RGOCP.containment``.
+    name: ClassVar[str]
+
+    def __init__(self, problem: object, G: np.ndarray) -> None:
+        self.problem = problem
+        self.G = G
+        self.pinv, self.pinv_norm = least_norm_map(G)
+
+    def points(self, target: TargetSet) -> np.ndarray:
+        """The points of ``target`` that the rows name, shape (V, d)."""
+        return target.vertices
+
+    def capacity_needed(self, target: TargetSet) -> int:
+        """Rows needed for ``target`` (the program is rebuilt when it outgrows them)."""
+        return len(self.points(target))
+
+    def witnesses(self, target: TargetSet, final: np.ndarray, R: float) -> np.ndarray:
+        """Least-norm offsets ``s_i`` reaching each of :meth:`points`, shape (V, m)."""
+        if R <= 0:
+            return np.zeros((len(self.points(target)), self.G.shape[1]))
+        return (self.points(target) - final) @ self.pinv.T / R
+
+    def check(self, target: TargetSet, final: np.ndarray, R: float) -> tuple[float, str]:
+        """Worst violation of the exact containment (<= 0 holds), and what it is, in words."""
+        if R <= 0:
+            spread = np.abs(self.points(target) - final).max(initial=0.0) + target.pad
+            return float(spread), "R_delta is 0 but the target is not the nominal endpoint"
+        s = self.witnesses(target, final, R)
+        norms = np.linalg.norm(s, axis=1) + target.pad * self.pinv_norm / R
+        worst = int(np.argmax(norms))
+        return float(norms[worst] - 1.0), f"target point {worst} needs |s| = {norms[worst]:.9f}"
+
+
+class ExactContainment(Containment):
+    """``|G^+ (p_i - x_N)| + eps |G^+|_2 <= (1 - tau) R`` per hull vertex (SOC rows)."""
+
+    name = "exact"
+
+    def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
+        d = self.G.shape[0]
+        self.vertices = cp.Parameter((capacity, d), name="target_points")
+        self.pad = cp.Parameter(nonneg=True, name="target_pad")
+        offsets = self.vertices - np.ones((capacity, 1)) @ cp.reshape(final, (1, d), order="C")
+        return [
+            cp.norm(offsets @ self.pinv.T, 2, axis=1) + self.pinv_norm * self.pad
+            <= (1.0 - CERTIFICATE_MARGIN) * R
+        ]
+
+    def update(self, target: TargetSet) -> None:
+        self.vertices.value = _filled(target.vertices, self.vertices.shape[0])
+        self.pad.value = target.pad
+
+
+class FacetContainment(Containment):
+    """``h_Y(a_f) <= a_f.x_N + (1 - tau) R b_f`` per facet of ``hull{G s_j}``."""
+
+    name = "facets"
+
+    def __init__(self, problem: object, G: np.ndarray) -> None:
+        super().__init__(problem, G)
+        self.normals, self.offsets = endpoint_facets(G, problem.directions)
+
+    def capacity_needed(self, target: TargetSet) -> int:
+        return len(self.normals)
+
+    def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
+        self.support = cp.Parameter(len(self.normals), name="target_support")
+        return [
+            self.support <= self.normals @ final + (1.0 - CERTIFICATE_MARGIN) * self.offsets * R
+        ]
+
+    def update(self, target: TargetSet) -> None:
+        self.support.value = target.support(self.normals)
+
+    def check(self, target: TargetSet, final: np.ndarray, R: float) -> tuple[float, str]:
+        gap = target.support(self.normals) - self.normals @ final - R * self.offsets
+        worst = int(np.argmax(gap))
+        return float(
+            gap[worst]
+        ), f"facet {worst} of the sampled endpoints is short by {gap[worst]:.3g} m"
+
+
+class SampledContainment(Containment):
+    """``v_i = x_N + sum_j mu_ij G s_j``, ``sum_j mu_ij = (1 - tau) R``, on outer vertices."""
+
+    name = "sampled"
+
+    def points(self, target: TargetSet) -> np.ndarray:
+        return target.outer_vertices
+
+    def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
+        d = self.G.shape[0]
+        M = len(self.problem.directions)
+        self.vertices = cp.Parameter((capacity, d), name="target_vertices")
+        self.mu = cp.Variable((capacity, M), nonneg=True, name="mu")
+        reach = self.problem.directions @ self.G.T  # (M, d): endpoint offset per direction
+        return [
+            cp.sum(self.mu, axis=1) == (1.0 - CERTIFICATE_MARGIN) * R,
+            self.vertices
+            == np.ones((capacity, 1)) @ cp.reshape(final, (1, d), order="C") + self.mu @ reach,
+        ]
+
+    def update(self, target: TargetSet) -> None:
+        self.vertices.value = _filled(target.outer_vertices, self.vertices.shape[0])
+
+    def check(self, target: TargetSet, final: np.ndarray, R: float) -> tuple[float, str]:
+        # The sampled rows put each vertex in R hull{G s_j}, inside the ellipsoid: the
+        # least-norm witness of each vertex proves it (the pad is in the outer vertices).
+        if R <= 0:
+            return super().check(target, final, R)
+        s = self.witnesses(target, final, R)
+        norms = np.linalg.norm(s, axis=1)
+        worst = int(np.argmax(norms))
+        return float(norms[worst] - 1.0), f"target vertex {worst} needs |s| = {norms[worst]:.9f}"
+
+
+_FORMS = {form.name: form for form in (ExactContainment, FacetContainment, SampledContainment)}
+
+
+def make_containment(problem: object, G: np.ndarray) -> Containment:
+    """The containment form that ``problem.containment`` names, for the endpoint map ``G``."""
+    return _FORMS[problem.containment](problem, G)
+
+
+def _filled(points: np.ndarray, capacity: int) -> np.ndarray:
+    """``points`` (V, d) padded to ``capacity`` rows with copies of the first (same rows)."""
+    out = np.empty((capacity, points.shape[1]))
+    out[: len(points)] = points
+    out[len(points) :] = points[0]
+    return out

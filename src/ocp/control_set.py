@@ -1,0 +1,173 @@
+r"""The guaranteed control set of a linear RG-OCP and the exact reach of its trajectories.
+
+The control set is a nominal control plus a ball of radius ``R`` at every step, from step
+``start`` on (before it, the nominal alone is applied: an online plan commits its first steps):
+
+- ``offsets="per_step"`` (the paper's ``U(t) = u*(t) + B(0, R)``): ``u_k = u*_k + R s_k`` with
+  each ``|s_k| <= 1`` chosen freely, step by step;
+- ``offsets="constant"``: one ``s`` for every step, ``u_k = u*_k + R s``.
+
+For linear dynamics ``x_{k+1} = A_k x_k + B_k u_k`` every trajectory of the set is
+``x_k = x_nom,k + R sum_j H[k, j] s_j`` with the step responses
+``H[k, j] = A_{k-1} ... A_{j+1} B_j`` (:func:`~rgocp.dynamics.step_responses`). So for any row
+``c`` of a limit, exactly (each ``s_j`` is free in its ball; Cauchy-Schwarz, attained):
+
+.. math:: \max_{U} c.(x_k - x_{nom,k}) = R \sum_j |H[k, j]^T c|_2 \ \text{(per step)}, \qquad
+          R \,\big|\textstyle\sum_j H[k, j]^T c\big|_2 \ \text{(constant)}.
+
+The per-step worst case is never smaller (triangle inequality); the two coincide when the
+``H[k, j]^T c`` are non-negative multiples of one vector, as for the double integrator, whose
+responses are positive multiples of the identity. With HCW they differ, and a constant-offset
+bound would not hold for per-step controls.
+
+Containment uses constant offsets in both cases (a constant offset is one of the per-step
+choices): the endpoints ``x_nom(T) + R G s``, ``|s| <= 1``, ``G`` the position rows of
+``sum_j H[N, j]``, fill the ellipsoid ``{y : |G^+ (y - x_nom(T))| <= R}`` exactly when ``G`` has
+full row rank (``G G^+ = I``; ``G^+ z`` is the least-norm offset reaching ``z``). So a target
+point ``p`` padded by ``eps`` is reached iff (sufficient; exact when ``G`` is a multiple of an
+orthogonal matrix) ``|G^+ (p - x_nom(T))| + eps |G^+|_2 <= R``, with the witness offset
+``s = G^+ (y - x_nom(T)) / R`` for every point ``y`` of the padded set.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from ..dynamics import step_responses
+from ..errors import InvalidInputError
+
+__all__ = ["OFFSETS", "OffsetResponse", "discrete_model", "endpoint_facets", "least_norm_map"]
+
+#: How the control offset may vary over the horizon.
+OFFSETS = ("per_step", "constant")
+
+#: Relative singular-value threshold under which the endpoint map counts as rank deficient.
+_RANK_TOLERANCE = 1e-9
+
+
+class OffsetResponse:
+    """Reach of the control set's trajectories around the nominal, for unit ``R``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (N, n, n)
+    B : ndarray, shape (N, n, m)
+        The discrete model ``x_{k+1} = A_k x_k + B_k u_k + c_k``.
+    offsets : {"per_step", "constant"}
+    start : int
+        First step whose control carries the offset, ``0 <= start < N``.
+
+    Attributes
+    ----------
+    steps : ndarray, shape (N+1, N, n, m)
+        ``H[k, j]``, zero for ``j < start``.
+    constant : ndarray, shape (N+1, n, m)
+        ``G_k = sum_j H[k, j]``: the response to one offset held from ``start`` on.
+    """
+
+    def __init__(self, A: np.ndarray, B: np.ndarray, offsets: str, start: int) -> None:
+        self.steps = step_responses(A, B)
+        self.steps[:, :start] = 0.0
+        self.constant = self.steps.sum(axis=1)
+        self.offsets = offsets
+        self.start = start
+
+    def spread(self) -> np.ndarray:
+        """Largest deviation of each state component from the nominal, per unit ``R``.
+
+        Returns
+        -------
+        ndarray, shape (N+1, n)
+            ``sum_j |H[k, j]^T e_c|`` (per step) or ``|G_k^T e_c|`` (constant).
+        """
+        if self.offsets == "constant":
+            return np.linalg.norm(self.constant, axis=2)
+        return np.linalg.norm(self.steps, axis=3).sum(axis=1)
+
+    def interval_spread(self, normal: np.ndarray, positions: np.ndarray) -> np.ndarray:
+        """Largest deviation of ``normal . (x_k + x_{k+1}) / 2`` (positions), per unit ``R``.
+
+        Parameters
+        ----------
+        normal : ndarray, shape (d,)
+        positions : ndarray, shape (d,)
+            Indices of the position states.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+        """
+        if self.offsets == "constant":
+            mid = 0.5 * (self.constant[:-1] + self.constant[1:])[:, positions]  # (N, d, m)
+            return np.linalg.norm(np.einsum("kdm,d->km", mid, normal), axis=1)
+        mid = 0.5 * (self.steps[:-1] + self.steps[1:])[:, :, positions]  # (N, N, d, m)
+        return np.linalg.norm(np.einsum("kjdm,d->kjm", mid, normal), axis=2).sum(axis=1)
+
+    def endpoint(self, positions: np.ndarray) -> np.ndarray:
+        """``G``: the position rows of the constant-offset response at ``T``, shape (d, m)."""
+        return self.constant[-1][positions]
+
+
+def discrete_model(problem: object) -> tuple[np.ndarray, np.ndarray, None]:
+    """The exact discretisation of a linear RG-OCP's dynamics over its horizon.
+
+    Returns ``(A, B, None)`` with shapes (N, n, n) and (N, n, m) (views of one step's matrices).
+    """
+    p = problem
+    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+    Ad, Bd = p.dynamics.discretize(p.dt)
+    return np.broadcast_to(Ad, (N, n, n)), np.broadcast_to(Bd, (N, n, m)), None
+
+
+def least_norm_map(G: np.ndarray) -> tuple[np.ndarray, float]:
+    """``G^+`` and ``|G^+|_2`` for the endpoint map ``G`` (d, m) of full row rank.
+
+    Raises
+    ------
+    InvalidInputError
+        When ``G`` has rank < d: some direction of the endpoint cannot be moved by the control
+        offset, the reachable ellipsoid is flat, and no full-dimensional target fits in it.
+    """
+    singular = np.linalg.svd(G, compute_uv=False)
+    d = G.shape[0]
+    if len(singular) < d or singular[-1] <= _RANK_TOLERANCE * max(singular[0], 1e-300):
+        rank = int(np.sum(singular > _RANK_TOLERANCE * max(singular[0], 1e-300)))
+        raise InvalidInputError(
+            f"The control offset moves the final position in only {rank} of {d} directions "
+            f"(singular values {np.array2string(singular, precision=3)}): the set it reaches is "
+            "flat and cannot contain a full-dimensional target; start the offset earlier "
+            "(`offset_start`) or lengthen the horizon."
+        )
+    return np.linalg.pinv(G), float(1.0 / singular[-1])
+
+
+def endpoint_facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Facets ``a_f.z <= b_f`` (unit ``a_f``) of ``hull{G s_j}``, the paper's sampled endpoints.
+
+    ``Y ⊂ x_nom(T) + R hull{G s_j}`` iff ``h_Y(a_f) <= a_f.x_nom(T) + R b_f`` for every facet:
+    the linear twin of the paper's convex-combination containment (same optimum, one row per
+    facet whatever the size of ``Y``).
+
+    Parameters
+    ----------
+    G : ndarray, shape (d, m)
+    directions : ndarray, shape (M, m)
+        Unit offsets ``s_j``.
+
+    Returns
+    -------
+    normals : ndarray, shape (F, d)
+    offsets : ndarray, shape (F,)
+    """
+    points = directions @ G.T
+    try:
+        hull = ConvexHull(points)
+    except QhullError as exc:
+        raise InvalidInputError(
+            "Expected the sampled endpoint offsets `directions @ G.T` to span the position "
+            f"space (a full-dimensional hull); Qhull failed: {exc}"
+        ) from exc
+    equations = np.unique(np.round(hull.equations, 12), axis=0)
+    norms = np.linalg.norm(equations[:, :-1], axis=1)
+    return equations[:, :-1] / norms[:, None], -equations[:, -1] / norms

@@ -25,8 +25,9 @@ row-major: ``u[k, i]`` at ``k m + i``, ``x[k, i]`` after the controls, then ``R_
 Only vectors carry the data that moves between solves: the target's vertices or support values
 sit in ``b`` or ``h``, the initial state in ``b``, the nominal endpoint in ``lb`` and ``ub``. The
 matrices ``P``, ``G``, ``A`` depend on the structure alone (horizon, dynamics, directions,
-limits), so an update rewrites a few vector entries in place and never touches a sparsity pattern. The form is sparse: the states stay
-variables (banded dynamics rows) instead of being condensed into dense lower-triangular blocks.
+limits), so an update rewrites a few vector entries in place and never touches a sparsity
+pattern. The form is sparse: the states stay variables (banded dynamics rows) instead of being
+condensed into dense lower-triangular blocks.
 """
 
 from __future__ import annotations

@@ -14,6 +14,13 @@ keep-out constraint ``r^2 - |p_k - c|^2 <= 0`` is not, and is declared as a
 - bounds the control step by a trust region and accepts or rejects each step on the ratio of
   actual to predicted improvement of the penalised cost (SCvx).
 
+Two rules of the loop a user meets here: the first step from a guess that violates the convex
+constraints (this straight line is dynamically consistent, but a guess need not be) is taken
+without a ratio test (first-step restoration); and the run stops as soon as the predicted
+improvement falls within ``cost_tol``, so a start that is already optimal costs one subproblem.
+A Jacobian returned as a scipy sparse matrix makes the engine keep only its nonzeros as
+Parameters (the fast form, detected automatically; ``sparsity=`` fixes the pattern explicitly).
+
 The iteration history is printed as a table; ``--plot DIR`` saves the convergence plot and the
 trajectory.
 
@@ -28,6 +35,7 @@ from pathlib import Path
 
 import cvxpy as cp
 import numpy as np
+import scipy.sparse as sp
 
 from rgocp.sequential import NonconvexConstraint, SCPProblem, solve_scp
 
@@ -54,13 +62,15 @@ def build(N: int, dt: float) -> tuple[SCPProblem, dict[str, np.ndarray]]:
     def keep_out(values):
         return RADIUS**2 - np.sum((values["p"] - CENTER) ** 2, axis=1)
 
+    rows = np.repeat(np.arange(N + 1), 2)  # row k depends on p_k only: columns 2k, 2k + 1
+    columns = np.arange(2 * (N + 1))
+
     def keep_out_jacobian(values):
-        # Row k depends on p_k only: d/dp_k (r^2 - |p_k - c|^2) = -2 (p_k - c).
-        J = np.zeros((N + 1, 2 * (N + 1)))
-        k = np.arange(N + 1)
+        # d/dp_k (r^2 - |p_k - c|^2) = -2 (p_k - c). Returned as a scipy sparse matrix, so the
+        # engine keeps one Parameter per structural nonzero (the fast form) instead of a dense
+        # (N+1) x 2(N+1) Parameter block.
         gradient = -2.0 * (values["p"] - CENTER)
-        J[k, 2 * k], J[k, 2 * k + 1] = gradient[:, 0], gradient[:, 1]
-        return J
+        return sp.csr_matrix((gradient.ravel(), (rows, columns)), shape=(N + 1, 2 * (N + 1)))
 
     constraint = NonconvexConstraint(keep_out, [p], keep_out_jacobian, name="keep_out")
     problem = SCPProblem(

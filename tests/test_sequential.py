@@ -345,8 +345,10 @@ def test_subproblem_built_once_and_reused(monkeypatch):
     assert len(built) == 1 and solver.cvxpy_problem is built[0] and second.setup == 0.0
     assert second.success, second.reason
     np.testing.assert_allclose(second["p"][-1], [10.0, 0.5], atol=1e-6)
-    # Later solves only map Parameters into the solver's data: far cheaper than the first.
-    assert second.history[0].timings.compile < first.history[0].timings.compile
+    # cvxpy's one-off canonicalisation is counted in `setup`: every iteration, the first one
+    # included, only maps Parameters into the solver's data, far cheaper than the compilation.
+    assert first.history[0].timings.compile < 0.5 * first.setup
+    assert max(h.timings.compile for h in second.history) < 0.5 * first.setup
 
 
 def test_history_and_timings():

@@ -41,9 +41,20 @@ class Linearization:
         Its name, for messages and Parameter names.
     size : int
         Number ``m`` of scalar constraints, ``g(z).size``.
+    reference : mapping, optional
+        A point at which ``jac`` may be evaluated to detect its sparsity: when ``sparsity`` is
+        not given and ``jac`` returns a scipy sparse matrix (or sparse blocks) there, its stored
+        entries (explicit zeros included) are the pattern, so that the fast sparse form is the
+        default whenever the user's Jacobian is sparse. A dense ndarray keeps the dense form.
     """
 
-    def __init__(self, constraint: NonconvexConstraint, name: str, size: int) -> None:
+    def __init__(
+        self,
+        constraint: NonconvexConstraint,
+        name: str,
+        size: int,
+        reference: Mapping[str, np.ndarray] | None = None,
+    ) -> None:
         self.constraint = constraint
         self.name = name
         self.size = size
@@ -51,6 +62,9 @@ class Linearization:
         variables = constraint.variables
         self._offsets = np.cumsum([0] + [v.size for v in variables])
         self._pattern: sp.csr_matrix | None = None
+        sparsity = constraint.sparsity
+        if sparsity is None and constraint.jac is not None and reference is not None:
+            sparsity = _detected_pattern(constraint, reference)
         if constraint.model is not None:
             self.mode = "model"
             expression = cp.vec(constraint.model, order="C")
@@ -61,7 +75,7 @@ class Linearization:
                 )
         else:
             self._constant = cp.Parameter(size, name=f"{name}_const")
-            if constraint.sparsity is None:
+            if sparsity is None:
                 self.mode = "dense"
                 self._blocks = [
                     cp.Parameter((size, v.size), name=f"{name}_jac_{v.name()}") for v in variables
@@ -72,7 +86,7 @@ class Linearization:
                 )
             else:
                 self.mode = "sparse"
-                pattern = sp.csr_matrix(constraint.sparsity, dtype=float)
+                pattern = sp.csr_matrix(sparsity, dtype=float)
                 if pattern.shape[0] != size:
                     raise InvalidInputError(
                         f"Expected `sparsity` of nonconvex constraint {name!r} to have {size} "
@@ -200,3 +214,20 @@ class Linearization:
                     f"{outside.count_nonzero()} nonzero entries outside the pattern."
                 )
         return matrix
+
+
+def _detected_pattern(
+    constraint: NonconvexConstraint, reference: Mapping[str, np.ndarray]
+) -> sp.csr_matrix | None:
+    """The stored-entry pattern of a sparse ``jac`` at ``reference``, or None if it is dense."""
+    raw = constraint.jac(reference)  # type: ignore[misc]
+    blocks = list(raw) if isinstance(raw, (list, tuple)) else [raw]
+    if not blocks or not all(sp.issparse(b) for b in blocks):
+        return None
+    try:
+        matrix = sp.hstack([sp.csr_matrix(b) for b in blocks], format="csr")
+    except ValueError:
+        return None  # inconsistent shapes: the checks of the first linearisation report it
+    pattern = matrix.copy()
+    pattern.data = np.ones_like(pattern.data)  # explicit zeros count: they are structural
+    return pattern

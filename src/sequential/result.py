@@ -17,6 +17,9 @@ class SCPStatus(str, Enum):
     CONVERGED = "converged"
     #: The iteration stalled at a point that violates the true constraints: not a solution.
     CONVERGED_INFEASIBLE = "converged_infeasible"
+    #: The virtual controls stayed positive while the trust radius shrank: no point near the
+    #: iterates meets the true constraints (local evidence, see the reason).
+    INFEASIBLE = "infeasible"
     #: ``max_iter`` subproblems were solved without convergence.
     ITERATION_LIMIT = "iteration_limit"
     #: A convex subproblem could not be solved; the reason carries the solver's status.
@@ -135,7 +138,9 @@ class SCPResult:
     values : dict of str to numpy.ndarray
         Final point (the last accepted one), each variable's value by name, shaped like it.
     cost : float
-        True cost at ``values``.
+        True cost at ``values`` when the run converged, or stopped at a feasible point it
+        reached (iteration limit, callback); NaN otherwise, so a failed run never reports the
+        cost of its initial guess.
     penalized_cost : float
         Penalised cost ``J`` at ``values``.
     max_violation : float
@@ -149,7 +154,8 @@ class SCPResult:
     trust_radius : float
         Trust radius at the end.
     setup : float
-        Seconds spent building the subproblem in this call (0 when it was built before).
+        Seconds spent building the subproblem in this call, cvxpy's one-off compilation
+        (canonicalisation of the parametrised program) included; 0 when it was built before.
     """
 
     success: bool

@@ -9,9 +9,25 @@ of the penalised cost
 with the improvement ``J(z_ref) - L(z_new)`` predicted by its linearised counterpart ``L``. The
 ratio decides acceptance and the next trust radius (:func:`~rgocp.sequential.update_radius`).
 
-The run ends when an accepted step is shorter than ``step_tol``, when the predicted and actual
-improvements both fall within ``cost_tol``, or when a step is rejected at the minimum radius; the
-final point is then checked against the TRUE constraints, and only a feasible one is ``converged``.
+Rules, in the order the loop applies them (:meth:`SCPSolver._decide`):
+
+1. **First-step restoration.** If the initial point violates the *convex* constraints (a
+   guess that is not dynamically consistent, say), the first candidate, which meets them, is
+   accepted as it is, without a ratio test: from such a reference the ratio means nothing.
+2. **Convergence from the predicted decrease.** If the convexified problem predicts an
+   improvement of at most ``cost_tol * max(1, |J|)`` while the trust region does not limit the
+   step, the reference is stationary for it and the run ends there, before any ratio test, so
+   solver noise in the actual improvement cannot cause rejections. A start that is already
+   optimal therefore stops at iteration 1. (If the trust region does limit the step, the radius
+   grows instead.)
+3. **Ratio test.** Otherwise the ratio of actual to predicted improvement decides acceptance
+   and the next radius.
+
+The run also ends when an accepted step is shorter than ``step_tol``, when a step is rejected
+at the minimum radius, or early as ``infeasible`` when the virtual controls stay positive while
+the trust radius does not grow (``infeasible_patience``). The final point is checked against
+the TRUE constraints, and only a feasible one is ``converged``. ``SCPResult.setup`` includes
+cvxpy's one-off compilation; a failed run reports ``cost = nan``.
 """
 
 from __future__ import annotations
@@ -19,7 +35,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from time import perf_counter
 from typing import Any
 
@@ -121,6 +137,7 @@ class SCPSolver:
         self._linearizations: list[Linearization] = []
         self._trust: TrustRegion | None = None
         self._penalty: cp.Parameter | None = None
+        self._compiled = False
 
     @property
     def cvxpy_problem(self) -> cp.Problem | None:
@@ -205,7 +222,7 @@ class SCPSolver:
         problem = self.problem
         sizes = [np.asarray(g.fun(reference), dtype=float).size for g in problem.nonconvex]
         linearizations = [
-            Linearization(g, name, size)
+            Linearization(g, name, size, reference)
             for g, name, size in zip(problem.nonconvex, problem.nonconvex_names, sizes, strict=True)
         ]
         trust = TrustRegion(problem.trust_region_variables, settings.trust_region)
@@ -236,6 +253,16 @@ class SCPSolver:
             len(built.constraints),
             len(built.parameters()),
         )
+
+    def _compile(self, settings: SCPSettings) -> None:
+        """Canonicalise the subproblem once (cvxpy caches the parametrised program)."""
+        assert self._cvx is not None
+        try:
+            self._cvx.get_problem_data(
+                settings.solver, enforce_dpp=True, solver_opts=dict(settings.solver_settings)
+            )
+        except cp.error.SolverError:
+            pass  # the first solve reports it, with the iteration's context
 
     def _refuse_solver(self, settings: SCPSettings) -> None:
         raise InvalidInputError(
@@ -300,209 +327,310 @@ class SCPSolver:
             lin.set(reference.values, g)
 
     # -- the loop -----------------------------------------------------------------------------
+    #
+    # One iteration is four named steps: _solve_subproblem (linearise, set the trust region,
+    # call the solver), _decide (convergence from the predicted decrease first, then the
+    # ratio test), _record (history and log) and _terminate (stop or go on).
 
     def _run(
         self, s: SCPSettings, values: Values, callback: Callback | None, setup: float
     ) -> SCPResult:
-        cvx, trust = self._cvx, self._trust
-        assert cvx is not None and trust is not None and self._penalty is not None
-        level = logging.INFO if s.verbose else logging.DEBUG
-        w = s.penalty
-        self._penalty.value = w
-        radius = s.trust_radius
-        history: list[SCPIteration] = []
-        totals = SCPTimings()
-
-        clock = perf_counter()
+        assert self._cvx is not None and self._trust is not None and self._penalty is not None
+        state = _RunState(
+            settings=s,
+            level=logging.INFO if s.verbose else logging.DEBUG,
+            radius=s.trust_radius,
+            clock=perf_counter(),
+        )
+        self._penalty.value = s.penalty
         self._assign(values)
-        reference = self._evaluate(values, w)
-        stale, solved_reference = True, False
+        state.reference = self._evaluate(values, s.penalty)
+        if not self._compiled:
+            # cvxpy canonicalises the parametrised program on its first solve: do it here, so
+            # that this one-off cost is counted in `setup`, not in the first iteration.
+            start = perf_counter()
+            self._linearize(state.reference)
+            state.stale = False
+            self._trust.set(state.reference.values, state.radius, s.trust_weight)
+            self._compile(s)
+            self._compiled = True
+            setup += perf_counter() - start
+            state.clock = perf_counter()
         logger.log(
-            level,
+            state.level,
             "SCP start: J = %.6e, max violation %.3e, solver %s, trust region %s r = %.3g",
-            reference.penalized_cost,
-            reference.max_violation,
+            state.reference.penalized_cost,
+            state.reference.max_violation,
             s.solver,
             s.trust_region,
-            radius,
+            state.radius,
         )
-        status: SCPStatus | None = None
-        why = ""
-        iteration = 0
         for iteration in range(1, s.max_iter + 1):
-            start = perf_counter()
-            if stale:
-                self._linearize(reference)
-                stale = False
-            trust.set(reference.values, radius, s.trust_weight)
-            formulate = perf_counter() - start
-
-            wall = perf_counter()
-            try:
-                cvx.solve(solver=s.solver, enforce_dpp=True, **s.solver_settings)
-            except cp.error.SolverError as exc:
-                status = SCPStatus.SOLVER_FAILURE
-                why = (
-                    f"The convex subproblem of iteration {iteration} failed in {s.solver}: {exc}. "
-                    "Try another `solver` or loosen its settings."
-                )
+            state.iteration = iteration
+            candidate = self._solve_subproblem(state)
+            if candidate is None:
                 break
-            except (TypeError, ValueError, cp.error.ParameterError) as exc:
-                raise InvalidInputError(
-                    f"Expected the subproblem and `solver_settings` to be accepted by cvxpy and "
-                    f"{s.solver} (every user Parameter set, every setting known), got: {exc}"
-                ) from exc
-            except Exception as exc:  # a backend's own exception type
-                raise SolverError(
-                    f"The solver {s.solver} raised {type(exc).__name__} at iteration "
-                    f"{iteration}: {exc}"
-                ) from exc
-            wall = perf_counter() - wall
-            compile_time = min(max(cvx.compilation_time or 0.0, 0.0), wall)
-            reported = cvx.solver_stats.solve_time
-            solve_time = wall - compile_time if reported is None else float(reported)
-            solve_time = min(max(solve_time, 0.0), wall - compile_time)
-            if cvx.status not in _SOLVED:
-                status = SCPStatus.SOLVER_FAILURE
-                hint = _HINTS.get(cvx.status, "try another `solver` or loosen its settings")
-                why = (
-                    f"The convex subproblem of iteration {iteration} ended with status "
-                    f"{cvx.status!r} in {s.solver}: {hint}."
-                )
-                totals = totals + SCPTimings(formulate, compile_time, solve_time, 0.0)
+            step = self._decide(state, candidate)
+            record = self._record(state, candidate, step)
+            if self._terminate(state, step, record, callback):
                 break
-
-            candidate = {
-                v.name(): np.asarray(v.value, dtype=float).reshape(v.shape).copy()
-                for v in self.problem.variables
-            }
-            new = self._evaluate(candidate, w)
-            model_cost = self._model_cost(w)
-            predicted = reference.penalized_cost - model_cost
-            actual = reference.penalized_cost - new.penalized_cost
-            cost_tol = s.cost_tol * max(1.0, abs(reference.penalized_cost))
-            # Only the user's initial point can miss the convex constraints (every candidate meets
-            # them to the solver's accuracy); from it the ratio means nothing and the step, which
-            # restores them, is taken as it is.
-            restoration = not solved_reference and reference.convex_violation > s.feas_tol
-            stationary = False
-            ratio = math.nan
-            if restoration:
-                accepted, next_radius = True, radius
-            elif predicted > cost_tol:
-                ratio = actual / predicted
-                decision = update_radius(ratio, radius, s)
-                accepted, next_radius = decision.accepted, decision.radius
-            else:
-                accepted = actual >= 0.0
-                stationary = abs(actual) <= cost_tol
-                if stationary:
-                    next_radius = radius
-                elif accepted:
-                    next_radius = min(radius * s.grow, s.max_trust_radius)
-                else:
-                    next_radius = max(radius / s.shrink, s.min_trust_radius)
-            step = max(
-                (
-                    float(np.max(np.abs(candidate[k] - reference.values[k]), initial=0.0))
-                    for k in candidate
-                ),
-                default=0.0,
-            )
-            trust_step = trust.step_norm(candidate, reference.values)
-            virtual = sum(lin.virtual_norm() for lin in self._linearizations)
-            elapsed = perf_counter() - start
-            timings = SCPTimings(
-                formulate,
-                compile_time,
-                solve_time,
-                max(elapsed - formulate - compile_time - solve_time, 0.0),
-            )
-            if iteration == 1:
-                # Evaluating the initial point belongs to the first iteration's bookkeeping.
-                timings = SCPTimings(
-                    formulate, compile_time, solve_time, timings.other + (start - clock)
-                )
-            totals = totals + timings
-            record = SCPIteration(
-                iteration=iteration,
-                cost=new.cost,
-                penalized_cost=new.penalized_cost,
-                model_cost=model_cost,
-                predicted_improvement=predicted,
-                actual_improvement=actual,
-                ratio=ratio,
-                accepted=accepted,
-                step_norm=step,
-                trust_step=trust_step,
-                trust_radius=radius,
-                virtual_control_norm=virtual,
-                max_violation=new.max_violation,
-                solver_status=str(cvx.status),
-                timings=timings,
-            )
-            history.append(record)
-            logger.log(
-                level,
-                "SCP %3d: J %.6e  pred %+.3e  act %+.3e  ratio %6.3f  %s  step %.2e  r %.2e  "
-                "vc %.2e  viol %.2e",
-                iteration,
-                new.penalized_cost,
-                predicted,
-                actual,
-                ratio,
-                "acc" if accepted else "rej",
-                step,
-                radius,
-                virtual,
-                new.max_violation,
-            )
-            if accepted:
-                reference, solved_reference = new, True
-                stale = True
-
-            if stationary:
-                why = (
-                    f"the predicted and actual improvements fell within cost_tol at iteration "
-                    f"{iteration}"
-                )
-            elif accepted and not restoration and step <= s.step_tol:
-                why = f"the step fell below step_tol = {s.step_tol:.3g} at iteration {iteration}"
-            elif not accepted and radius <= s.min_trust_radius:
-                why = (
-                    f"a step was rejected at the minimum trust radius {s.min_trust_radius:.3g} "
-                    f"at iteration {iteration}"
-                )
-            radius = next_radius
-            if callback is not None and callback(record) is True:
-                status = SCPStatus.STOPPED_BY_CALLBACK
-                why = f"The callback asked to stop at iteration {iteration}."
-                break
-            if why:
-                status, why = self._verdict(reference, why, s)
-                break
-
-        if status is None:
-            status = SCPStatus.ITERATION_LIMIT
-            why = (
+        if state.status is None:
+            state.status = SCPStatus.ITERATION_LIMIT
+            state.why = (
                 f"Reached max_iter = {s.max_iter} subproblems without convergence (last trust "
-                f"radius {radius:.3g}, max violation {reference.max_violation:.3g}): raise "
-                "`max_iter`, or loosen `step_tol` / `cost_tol`."
+                f"radius {state.radius:.3g}, max violation {state.reference.max_violation:.3g}): "
+                "raise `max_iter`, or loosen `step_tol` / `cost_tol`."
             )
+        return self._finish(state, setup)
+
+    def _solve_subproblem(self, state: _RunState) -> _Point | None:
+        """Linearise at the reference if it moved, solve; the candidate, or None on failure."""
+        s, cvx, trust = state.settings, self._cvx, self._trust
+        assert cvx is not None and trust is not None
+        start = perf_counter()
+        if state.stale:
+            self._linearize(state.reference)
+            state.stale = False
+        trust.set(state.reference.values, state.radius, s.trust_weight)
+        formulate = perf_counter() - start
+        wall = perf_counter()
+        try:
+            cvx.solve(solver=s.solver, enforce_dpp=True, **s.solver_settings)
+        except cp.error.SolverError as exc:
+            state.status = SCPStatus.SOLVER_FAILURE
+            state.why = (
+                f"The convex subproblem of iteration {state.iteration} failed in {s.solver}: "
+                f"{exc}. Try another `solver` or loosen its settings."
+            )
+            return None
+        except (TypeError, ValueError, cp.error.ParameterError) as exc:
+            raise InvalidInputError(
+                f"Expected the subproblem and `solver_settings` to be accepted by cvxpy and "
+                f"{s.solver} (every user Parameter set, every setting known), got: {exc}"
+            ) from exc
+        except Exception as exc:  # a backend's own exception type
+            raise SolverError(
+                f"The solver {s.solver} raised {type(exc).__name__} at iteration "
+                f"{state.iteration}: {exc}"
+            ) from exc
+        wall = perf_counter() - wall
+        compile_time = min(max(cvx.compilation_time or 0.0, 0.0), wall)
+        reported = cvx.solver_stats.solve_time
+        solve_time = wall - compile_time if reported is None else float(reported)
+        solve_time = min(max(solve_time, 0.0), wall - compile_time)
+        state.timing = (start, formulate, compile_time, solve_time)
+        if cvx.status not in _SOLVED:
+            state.status = SCPStatus.SOLVER_FAILURE
+            hint = _HINTS.get(cvx.status, "try another `solver` or loosen its settings")
+            state.why = (
+                f"The convex subproblem of iteration {state.iteration} ended with status "
+                f"{cvx.status!r} in {s.solver}: {hint}."
+            )
+            state.totals = state.totals + SCPTimings(formulate, compile_time, solve_time, 0.0)
+            return None
+        values = {
+            v.name(): np.asarray(v.value, dtype=float).reshape(v.shape).copy()
+            for v in self.problem.variables
+        }
+        return self._evaluate(values, s.penalty)
+
+    def _decide(self, state: _RunState, candidate: _Point) -> _Step:
+        """Accept or reject ``candidate``, and say whether the run has converged.
+
+        The predicted decrease is read first: when the convexified problem predicts no
+        improvement beyond ``cost_tol`` while the trust region is not what limits the step, the
+        reference is stationary for it and the run ends there (the candidate is taken instead
+        when it is at least as good), whatever the ratio says: the actual decrease is then at
+        the level of the solver's accuracy, and its sign is noise. Only a predicted decrease
+        above the tolerance goes to the ratio test.
+        """
+        s, trust = state.settings, self._trust
+        assert trust is not None
+        reference = state.reference
+        model_cost = self._model_cost(s.penalty)
+        predicted = reference.penalized_cost - model_cost
+        actual = reference.penalized_cost - candidate.penalized_cost
+        tol = s.cost_tol * max(1.0, abs(reference.penalized_cost))
+        trust_step = trust.step_norm(candidate.values, reference.values)
+        # Only the user's initial point can miss the convex constraints (every candidate meets
+        # them to the solver's accuracy): from it the ratio means nothing and the step, which
+        # restores them, is taken as it is (the first-step restoration rule).
+        restoration = not state.solved_reference and reference.convex_violation > s.feas_tol
+        limited = s.trust_region != "soft" and trust_step >= (1.0 - 1e-3) * state.radius
+        ratio = math.nan
+        converged = False
+        if restoration:
+            accepted, radius = True, state.radius
+        elif predicted <= tol and not limited:
+            converged = True
+            accepted = actual >= 0.0 and candidate.max_violation <= max(
+                reference.max_violation, s.feas_tol
+            )
+            radius = state.radius
+        elif predicted <= tol:  # the trust region, not the model, stops the step: widen it
+            accepted = actual >= -tol
+            radius = min(state.radius * s.grow, s.max_trust_radius)
+        else:
+            ratio = actual / predicted
+            decision = update_radius(ratio, state.radius, s)
+            accepted, radius = decision.accepted, decision.radius
+        step = max(
+            (
+                float(np.max(np.abs(candidate.values[k] - reference.values[k]), initial=0.0))
+                for k in candidate.values
+            ),
+            default=0.0,
+        )
+        return _Step(
+            model_cost=model_cost,
+            predicted=predicted,
+            actual=actual,
+            ratio=ratio,
+            accepted=accepted,
+            converged=converged,
+            restoration=restoration,
+            step=step,
+            trust_step=trust_step,
+            next_radius=radius,
+        )
+
+    def _record(self, state: _RunState, candidate: _Point, step: _Step) -> SCPIteration:
+        """The iteration's history record, its timings and its log line."""
+        start, formulate, compile_time, solve_time = state.timing
+        elapsed = perf_counter() - start
+        other = max(elapsed - formulate - compile_time - solve_time, 0.0)
+        if state.iteration == 1:  # evaluating the initial point belongs to the first iteration
+            other += start - state.clock
+        timings = SCPTimings(formulate, compile_time, solve_time, other)
+        state.totals = state.totals + timings
+        assert self._cvx is not None
+        record = SCPIteration(
+            iteration=state.iteration,
+            cost=candidate.cost,
+            penalized_cost=candidate.penalized_cost,
+            model_cost=step.model_cost,
+            predicted_improvement=step.predicted,
+            actual_improvement=step.actual,
+            ratio=step.ratio,
+            accepted=step.accepted,
+            step_norm=step.step,
+            trust_step=step.trust_step,
+            trust_radius=state.radius,
+            virtual_control_norm=sum(lin.virtual_norm() for lin in self._linearizations),
+            max_violation=candidate.max_violation,
+            solver_status=str(self._cvx.status),
+            timings=timings,
+        )
+        state.history.append(record)
+        logger.log(
+            state.level,
+            "SCP %3d: J %.6e  pred %+.3e  act %+.3e  ratio %6.3f  %s  step %.2e  r %.2e  "
+            "vc %.2e  viol %.2e",
+            state.iteration,
+            candidate.penalized_cost,
+            step.predicted,
+            step.actual,
+            step.ratio,
+            "acc" if step.accepted else "rej",
+            step.step,
+            state.radius,
+            record.virtual_control_norm,
+            candidate.max_violation,
+        )
+        if step.accepted:
+            state.reference, state.solved_reference, state.stale = candidate, True, True
+            state.accepted += 1
+        return record
+
+    def _terminate(
+        self, state: _RunState, step: _Step, record: SCPIteration, callback: Callback | None
+    ) -> bool:
+        """Whether the run ends after this iteration; sets the status and reason if so."""
+        s = state.settings
+        why = ""
+        if step.converged:
+            why = (
+                f"the predicted improvement {step.predicted:.3g} fell within cost_tol at "
+                f"iteration {state.iteration}"
+            )
+        elif step.accepted and not step.restoration and step.step <= s.step_tol:
+            why = f"the step fell below step_tol = {s.step_tol:.3g} at iteration {state.iteration}"
+        elif not step.accepted and state.radius <= s.min_trust_radius:
+            why = (
+                f"a step was rejected at the minimum trust radius {s.min_trust_radius:.3g} "
+                f"at iteration {state.iteration}"
+            )
+        blocked = self._infeasibility(state, record)
+        state.radius = step.next_radius
+        if callback is not None and callback(record) is True:
+            state.status = SCPStatus.STOPPED_BY_CALLBACK
+            state.why = f"The callback asked to stop at iteration {state.iteration}."
+            return True
+        if why:
+            state.status, state.why = self._verdict(state.reference, why, s)
+            return True
+        if blocked:
+            state.status, state.why = SCPStatus.INFEASIBLE, blocked
+            return True
+        return False
+
+    def _infeasibility(self, state: _RunState, record: SCPIteration) -> str:
+        """Early evidence of infeasibility, or "": the virtual controls stay while r shrinks.
+
+        After ``infeasible_patience`` iterations from the first one in which the reference
+        violates the true constraints, if the virtual-control norm of the latest subproblem is
+        still at least half of what it was then while the trust radius has not grown, the
+        convexified problem cannot be made feasible near the iterates: no step of the
+        linearisation removes the violation, so the penalty, not the trust region, is what
+        stops it.
+        """
+        s = state.settings
+        window = s.infeasible_patience
+        if window == 0 or len(state.history) <= window:
+            return ""
+        if state.reference.max_violation <= s.feas_tol:
+            return ""
+        recent = state.history[-window - 1 :]
+        first, last = recent[0], recent[-1]
+        persistent = last.virtual_control_norm >= 0.5 * first.virtual_control_norm > 0
+        shrinking = last.trust_radius <= first.trust_radius
+        if not (persistent and shrinking and all(h.virtual_control_norm > s.feas_tol for h in recent)):
+            return ""
+        names = ["the convex constraints", *self.problem.nonconvex_names]
+        amounts = [state.reference.convex_violation, *state.reference.nonconvex_violation]
+        culprit = names[int(np.argmax(amounts))]
+        return (
+            f"Infeasible (locally): over {window} iterations up to {state.iteration} the virtual "
+            f"controls stayed at {last.virtual_control_norm:.3g} (from "
+            f"{first.virtual_control_norm:.3g}) while the trust radius did not grow; the true "
+            f"constraints stay violated by {state.reference.max_violation:.3g}, worst in "
+            f"{culprit}. No nearby point meets them: loosen that limit or move the target."
+        )
+
+    def _finish(self, state: _RunState, setup: float) -> SCPResult:
+        """The result; ``cost`` is NaN unless the final point was reached and is feasible."""
+        s, status, reference = state.settings, state.status, state.reference
+        assert status is not None
         self._assign(reference.values)
-        logger.log(level, "SCP end: %s. %s", status.value, why)
+        logger.log(state.level, "SCP end: %s. %s", status.value, state.why)
+        # A failed run whose point is the untouched guess, or infeasible, has no cost to report.
+        meaningful = status is SCPStatus.CONVERGED or (
+            status in (SCPStatus.ITERATION_LIMIT, SCPStatus.STOPPED_BY_CALLBACK)
+            and state.accepted > 0
+            and reference.max_violation <= s.feas_tol
+        )
         return SCPResult(
             success=status is SCPStatus.CONVERGED,
             status=status,
-            reason=why,
+            reason=state.why,
             values={k: v.copy() for k, v in reference.values.items()},
-            cost=reference.cost,
+            cost=reference.cost if meaningful else math.nan,
             penalized_cost=reference.penalized_cost,
             max_violation=reference.max_violation,
-            iterations=iteration,
-            history=history,
-            timings=totals,
-            trust_radius=radius,
+            iterations=state.iteration,
+            history=state.history,
+            timings=state.totals,
+            trust_radius=state.radius,
             setup=setup,
         )
 
@@ -523,6 +651,42 @@ class SCPSolver:
             f"infeasible, or the penalty weight {s.penalty:.3g} too small for the l1 penalty to "
             "be exact: raise `penalty`, or start from another initial guess."
         )
+
+
+@dataclass
+class _RunState:
+    """What one run carries from iteration to iteration."""
+
+    settings: SCPSettings
+    level: int
+    radius: float
+    clock: float
+    reference: _Point = None  # type: ignore[assignment]  # set before the first iteration
+    iteration: int = 0
+    stale: bool = True
+    solved_reference: bool = False
+    accepted: int = 0
+    status: SCPStatus | None = None
+    why: str = ""
+    history: list[SCPIteration] = field(default_factory=list)
+    totals: SCPTimings = field(default_factory=SCPTimings)
+    timing: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class _Step:
+    """The acceptance decision about one candidate."""
+
+    model_cost: float
+    predicted: float
+    actual: float
+    ratio: float
+    accepted: bool
+    converged: bool
+    restoration: bool
+    step: float
+    trust_step: float
+    next_radius: float
 
 
 def solve_scp(

@@ -88,6 +88,10 @@ class SCPSettings:
         ``cost_tol * max(1, |J|)`` the run ends.
     feas_tol : float
         Largest violation of the true constraints, convex and nonconvex, accepted as feasible.
+    infeasible_patience : int
+        Stop as ``infeasible`` when, over this many iterations, the virtual controls stay at
+        least half as large while the trust radius does not grow and the reference stays
+        infeasible (0 disables the test).
     solver : str
         Name of an installed cvxpy solver for the subproblems (``"CLARABEL"`` by default).
     solver_settings : mapping
@@ -111,6 +115,7 @@ class SCPSettings:
     step_tol: float = 1e-6
     cost_tol: float = 1e-6
     feas_tol: float = 1e-6
+    infeasible_patience: int = 5
     solver: str = "CLARABEL"
     solver_settings: Mapping[str, Any] = field(default_factory=dict)
     verbose: bool = False
@@ -151,6 +156,11 @@ class SCPSettings:
                 f"got {rhos[0]!r}, {rhos[1]!r}, {rhos[2]!r}."
             )
         put(self, "max_iter", as_positive_int(self.max_iter, "max_iter"))
+        put(
+            self,
+            "infeasible_patience",
+            as_positive_int(self.infeasible_patience, "infeasible_patience", 0),
+        )
         put(self, "solver", check_solver(self.solver, "solver"))
         if not isinstance(self.solver_settings, Mapping) or not all(
             isinstance(key, str) for key in self.solver_settings

@@ -4,6 +4,7 @@ Every controlled model is a :class:`Dynamics` with ``rollout`` and ``linearize_r
 :class:`LinearDynamics` and its subclasses compute both exactly and set ``is_linear``.
 """
 
+from .drag import QuadraticDrag
 from .linear import HCW, DoubleIntegrator, LinearDynamics, offset_response
 from .nonlinear import FD_STEP, Dynamics
 from .rigid_body import RigidBody
@@ -14,6 +15,7 @@ __all__ = [
     "DoubleIntegrator",
     "Dynamics",
     "LinearDynamics",
+    "QuadraticDrag",
     "RigidBody",
     "offset_response",
 ]

@@ -1,41 +1,56 @@
 r"""The RG-OCP by sequential convex programming (the design card's method).
 
 Each SCvx iteration (:mod:`rgocp.sequential`) linearises what is nonconvex around the current
-iterate, solves the convex subproblem (built once, DPP) with a trust region on the nominal
-control, the radius and the coefficients, and accepts or rejects the step on the ratio of actual
-to predicted improvement.
+iterate, solves the convex subproblem (built once, DPP) with a trust region, and accepts or
+rejects the step on the ratio of actual to predicted improvement. What the subproblem holds is
+a *formulation*, one class per kind behind one small interface (:class:`Formulation`:
+``variables``, ``constraints``, ``nonconvex``, ``trust`` variables, ``update`` hook, ``start``,
+``unpack``):
 
-- **Linear dynamics.** States are variables tied by the exact discrete dynamics, the limits are
-  the exact dual-norm rows of :func:`~rgocp.ocp.convex.set_limits`, and the containment is linear
-  in ``mu = R Lambda`` (``lifted=False`` keeps the paper's bilinear ``Y = Lambda X_delta(T_f)``
-  and linearises it). What remains nonconvex are the obstacle rows on the RTC: for every
-  obstacle and interval, a bound of the ellipsoids' support over the whole control set (see
-  :meth:`SCPRGOCP._linear_obstacles`), linear plus concave in the states. The concave part's
-  tangent lies above it, so the linearised rows are a conservative restriction (convex-concave
-  procedure) and every iterate is safe for the true RTC. The start is the convex program of
-  :mod:`rgocp.ocp.convex`, whose cruder obstacle rows imply these: from zero controls the SCP
-  starts feasible, and without obstacles it stops at once at the convex optimum.
-- **Nonlinear dynamics.** Multiple shooting: the states of the nominal and of every sample
-  ``u* + R s_j`` are variables, tied by the one-step maps linearised at each iteration
-  (:meth:`~rgocp.dynamics.Dynamics.step`); the paper's bilinear containment is linearised; the
-  velocity and state limits hold on every sample, tightened by the per-component padding
-  ``eps = R kappa`` of :func:`~rgocp.reach.rollouts.rollouts` (certified only with Lipschitz
-  bounds). The start solves the convex program of the dynamics linearised about the nominal,
-  re-linearised a few times.
+- :class:`LinearFormulation` (linear dynamics). States tied by the exact discrete dynamics,
+  exact dual-norm limits (:func:`~rgocp.ocp.convex.set_limits`), containment linear in
+  ``mu = R Lambda`` (``lifted=False`` keeps the paper's bilinear ``Y = Lambda X_delta(T_f)`` and
+  linearises it). Only the obstacle rows on the RTC are nonconvex (see
+  :meth:`LinearFormulation._linear_obstacles`): linear plus concave in the states, so the
+  linearised rows are a conservative restriction and every iterate is safe. The start is the
+  convex program of :mod:`rgocp.ocp.convex`; without obstacles the SCP stops at once there.
+- :class:`CertifiedFormulation` (nonlinear dynamics with known second-derivative bounds, e.g.
+  :class:`~rgocp.dynamics.QuadraticDrag`): the Brouwer certificate of DESIGN.md. Nominal states
+  tied by the one-step maps (linearised per iteration); with ``G`` the offset Jacobian of the
+  end positions at ``u*`` and ``K`` from :mod:`rgocp.reach.nonlinear_bounds`, every target
+  point ``y`` meets ``|G^+ (y - E(0))| + |G^+|_2 (K R^2 / 2 + pad) <= R``, and every limit
+  ``c.x_t <= b`` holds for the whole set through ``c.x_t(u*) + R |G_t^T c| + |c| K_t R^2 / 2
+  <= b``. Per iteration ``G`` is frozen at the reference (the rows are convex in
+  ``(x, R)`` then); the final answer is certified only after both are re-checked with the exact
+  ``E(0)``, ``G`` at the final ``u*``. The guarantee is for offsets ``s`` held constant over the
+  horizon.
+- :class:`SampledFormulation` (nonlinear dynamics without such bounds): the paper's sampled
+  problem by multiple shooting (the states of the nominal and of every sample ``u* + R s_j``
+  are variables tied by the linearised one-step maps), its bilinear containment, and the
+  per-sample limits tightened by the padding ``eps = R kappa`` of
+  :func:`~rgocp.reach.rollouts.rollouts` (an estimate without Lipschitz bounds): never
+  certified.
+
+The start of both nonlinear formulations solves the convex program of the dynamics linearised
+about the nominal, re-linearised a few times. If that affine model admits no control set at
+all, a phase-1 slack solve names the limit that blocks and the result is ``infeasible`` at once
+(for nonlinear dynamics a local verdict: the reason says so).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from time import perf_counter
-from typing import Any
+from typing import Any, Protocol
 
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
 from ..dynamics import LinearDynamics, offset_response
+from ..dynamics.drag import QuadraticDrag
 from ..errors import InvalidInputError
+from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from .convex import (
@@ -48,137 +63,248 @@ from .convex import (
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
 
-__all__ = ["SCPRGOCP"]
+__all__ = [
+    "FORMULATIONS",
+    "SCPRGOCP",
+    "CertifiedFormulation",
+    "Formulation",
+    "LinearFormulation",
+    "SampledFormulation",
+]
+
+#: Formulations of :class:`SCPRGOCP`; "auto" picks linear, certified when bounds are known,
+#: else sampled.
+FORMULATIONS = ("auto", "linear", "certified", "sampled")
 
 _STATUS = {
     "converged": "solved",
     "converged_infeasible": "converged_infeasible",
+    "infeasible": "infeasible",
     "iteration_limit": "iteration_limit",
     "solver_failure": "solver_failure",
     "stopped_by_callback": "iteration_limit",
 }
 
 #: Defaults of the SCvx loop for the RG-OCP; one trust radius bounds the steps of the nominal
-#: control (N), of R_delta (N) and of the coefficients (no unit).
+#: control (N), of R_delta (N) and of the coefficients (no unit). ``cost_tol`` is relative and
+#: well above Clarabel's accuracy, so the predicted-decrease test ends the run at a stationary
+#: point instead of rejecting steps on solver noise.
 DEFAULT_SETTINGS = SCPSettings(
     trust_region="inf",
     trust_radius=0.1,
     penalty=1e4,
     max_iter=100,
     step_tol=1e-7,
-    cost_tol=1e-8,
+    cost_tol=1e-7,
     feas_tol=1e-7,
+    infeasible_patience=4,
 )
 
+#: Safety margin of the certified rows (relative to u_max for the containment, to the bound
+#: for the limits), larger than ``feas_tol`` so that a converged answer meets them exactly.
+_MARGIN = 1e-6
 
-class SCPRGOCP:
-    """The RG-OCP posed for :class:`~rgocp.sequential.SCPSolver`, built once.
+
+def target_points(problem: RGOCP) -> tuple[np.ndarray, float]:
+    """The target's points (V, d) and pad, m: ``hull(points) (+) B(pad)``.
+
+    Until :class:`rgocp.geometry.TargetSet` lands, the vertices with pad 0; then this becomes
+    ``problem.target.vertices, problem.target.pad``.
+    """
+    return np.asarray(problem.target_vertices, dtype=float), 0.0
+
+
+class Formulation(Protocol):
+    """What :class:`SCPRGOCP` needs of a formulation (all built once, in cvxpy)."""
+
+    name: str
+    certified: bool
+    u: cp.Variable
+    radius: cp.Variable
+    variables: list[cp.Variable]
+    constraints: list[cp.Constraint]
+    nonconvex: list[NonconvexConstraint]
+    trust: list[cp.Variable]
+    update: Any
+
+    def set_values(self, problem: RGOCP) -> None:
+        """Move the target, nominal endpoint and initial state to ``problem``'s (Parameters)."""
+
+    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
+        """An initial point, and the convex solve it came from."""
+
+    def unpack(self, problem: RGOCP, scp: SCPResult) -> dict[str, Any]:
+        """``Lambda``, ``certified`` and a reason suffix for the result at ``scp.values``."""
+
+
+def _control_limits(p: RGOCP, u: cp.Variable, R: cp.Variable) -> list[cp.Constraint]:
+    if p.control_set == "box":
+        return [cp.abs(u) + R <= p.u_max]
+    return [cp.norm(u, 2, axis=1) + R <= p.u_max]
+
+
+def _control_norm(p: RGOCP) -> float:
+    """A bound of ``|u|_2`` over the control set, N."""
+    return p.u_max * (np.sqrt(p.dynamics.n_control) if p.control_set == "box" else 1.0)
+
+
+def _linearize_dynamics(p: RGOCP, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete affine model ``x_{k+1} ~ A_k x_k + B_k u_k + c_k`` about the rollout of ``u``."""
+    X = p.dynamics.rollout(p.x0, u, p.dt)
+    after, A, B = p.dynamics.step(X[:-1], u, p.dt)
+    c = after - np.einsum("kab,kb->ka", A, X[:-1]) - np.einsum("kab,kb->ka", B, u)
+    return A, B, c
+
+
+def _affine_start(p: RGOCP, solver: str) -> tuple[RGOCPResult, tuple | None]:
+    """Successive convex programs of the dynamics linearised about the nominal.
+
+    The affine model is exact up to second order in the radius, so a few passes land near the
+    optimum. Returns the last successful solve (or the failed first one) and its model.
+    """
+    u = np.zeros((p.N, p.dynamics.n_control))
+    first, model, attempt = None, None, None
+    for _ in range(8):
+        trial = _linearize_dynamics(p, u)
+        attempt = ConvexRGOCP(p, solver, model=trial).solve()
+        if not attempt.success:
+            if first is None:
+                model = trial
+            break
+        first, model = attempt, trial
+        step = float(np.max(np.abs(attempt.u_nominal - u)))
+        u = attempt.u_nominal
+        if step <= 1e-6 * p.u_max:
+            break
+    return (first if first is not None else attempt), model
+
+
+def phase_one(p: RGOCP, model: tuple, solver: str) -> str:
+    """Which limits block the affine model ``model`` (A, B, c), from a slack solve.
+
+    As :func:`~rgocp.ocp.convex.diagnose` for linear dynamics: every limit group gets a
+    non-negative slack weighted by the inverse of its size, the containment stays exact; the
+    smallest loosening that makes the target reachable is reported.
+    """
+    A, B, c = model
+    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+    G = offset_response(A, B)
+    u, x = cp.Variable((N, m)), cp.Variable((N + 1, n))
+    R = cp.Variable(nonneg=True)
+    mu = cp.Variable((len(p.target_vertices), len(p.directions)), nonneg=True)
+    scales = {"u_max": p.u_max, "delta_nom": max(p.delta_nom, 1e-3)}
+    if p.v_max is not None:
+        scales["v_max"] = p.v_max
+    if p.state_lower is not None or p.state_upper is not None:
+        scales["state"] = 1.0
+    slack = {name: cp.Variable(nonneg=True, name=name) for name in scales}
+    rows = [x[0] == p.x0, *dynamics_constraints(x, u, A, B, c)]
+    rows += set_limits(p, x, u, R, G, p.nominal_endpoint, slack)
+    rows += lifted_containment(p, x, R, mu, G, cp.Constant(p.target_vertices))
+    penalty = sum(slack[name] / scale for name, scale in scales.items())
+    program = cp.Problem(cp.Minimize(penalty + 1e-6 * cp.sum_squares(u)), rows)
+    try:
+        program.solve(solver=solver)
+    except cp.error.SolverError:
+        return "no control set of the linearised model meets every limit and the target"
+    if program.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        return "no control set of the linearised model meets every limit and the target"
+    limits = {"u_max": p.u_max, "v_max": p.v_max, "delta_nom": p.delta_nom}
+    units = {"u_max": "N", "v_max": "m/s", "delta_nom": "m"}
+    needed = []
+    for name, variable in slack.items():
+        amount = float(variable.value)
+        if amount > 1e-7 * max(scales[name], 1.0):
+            if name in limits:
+                needed.append(
+                    f"`{name}` rises by {amount:.4g} {units[name]} (to {limits[name] + amount:.4g})"
+                )
+            else:
+                needed.append(f"the state box widens by {amount:.4g}")
+    if not needed:
+        return "no control set of the linearised model meets every limit and the target"
+    return "the target becomes reachable if " + " and ".join(needed)
+
+
+class LinearFormulation:
+    """Linear dynamics: exact dynamics and limits; containment lifted or bilinear; RTC rows.
 
     Parameters
     ----------
     problem : RGOCP
-    solver : str, optional
-        cvxpy solver of the subproblems.
-    settings : SCPSettings, optional
-        Settings of the SCvx loop (:data:`DEFAULT_SETTINGS` by default).
-    lifted : bool, optional
-        For linear dynamics, write the containment with ``mu = R Lambda`` (linear and exact, so
-        only the obstacle rows are linearised); False keeps the paper's bilinear
-        ``Y = Lambda X_delta(T_f)`` and linearises it, which converges more slowly.
-    **options
-        Overrides of ``settings`` fields, or solver settings.
+    lifted : bool
+        Containment in ``mu = R Lambda`` (linear, exact) or the paper's bilinear form.
     """
 
-    def __init__(
-        self,
-        problem: RGOCP,
-        solver: str = "CLARABEL",
-        settings: SCPSettings | None = None,
-        *,
-        lifted: bool = True,
-        **options: Any,
-    ) -> None:
-        if not isinstance(problem, RGOCP):
-            raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
-        start = perf_counter()
+    name = "linear"
+    certified = True
+
+    def __init__(self, problem: RGOCP, lifted: bool = True) -> None:
         self.problem = p = problem
-        settings = (settings or DEFAULT_SETTINGS).replace(solver=solver, **options)
-        self.linear = isinstance(p.dynamics, LinearDynamics)
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         V, M = len(p.target_vertices), len(p.directions)
+        self.lifted = lifted
         self.u = cp.Variable((N, m), name="u")
         self.radius = cp.Variable(nonneg=True, name="R_delta")
-        # With lifted=True (linear dynamics) the coefficients are mu = R Lambda, else Lambda.
-        self.lifted = lifted and self.linear
-        name = "mu" if self.lifted else "lam"
-        self.coefficients = cp.Variable((V, M), nonneg=True, name=name)
+        self.coefficients = cp.Variable((V, M), nonneg=True, name="mu" if lifted else "lam")
         self.vertices = np.array(p.target_vertices)
-        cost = 0.5 * p.control_weight * cp.sum_squares(self.u) + 0.5 * p.radius_weight * N * (
-            cp.square(self.radius)
+        self._x0 = cp.Parameter(n, name="x0", value=p.x0)
+        self._endpoint = cp.Parameter(
+            len(p.position_indices), name="nominal_endpoint", value=p.nominal_endpoint
         )
-        if self.linear:
-            Ad, Bd = p.dynamics.discretize(p.dt)
-            A, B = np.broadcast_to(Ad, (N, n, n)), np.broadcast_to(Bd, (N, n, m))
-            self._G = offset_response(A, B)
-            self.x = cp.Variable((N + 1, n), name="x")
-            constraints = [self.x[0] == p.x0, *dynamics_constraints(self.x, self.u, A, B, None)]
-            constraints += set_limits(p, self.x, self.u, self.radius, self._G, p.nominal_endpoint)
-            variables = [self.u, self.x, self.radius, self.coefficients]
-            if self.lifted:
-                constraints += lifted_containment(
-                    p, self.x, self.radius, self.coefficients, self._G, cp.Constant(self.vertices)
-                )
-                nonconvex = []
-            else:
-                constraints.append(cp.sum(self.coefficients, axis=1) == 1)
-                nonconvex = [self._linear_containment()]
-            if p.obstacles:
-                nonconvex.append(self._linear_obstacles())
+        self._vertex_parameter = cp.Parameter(self.vertices.shape, name="target_vertices")
+        self._vertex_parameter.value = self.vertices
+        Ad, Bd = p.dynamics.discretize(p.dt)
+        A, B = np.broadcast_to(Ad, (N, n, n)), np.broadcast_to(Bd, (N, n, m))
+        self._G = offset_response(A, B)
+        self.x = cp.Variable((N + 1, n), name="x")
+        self.constraints = [
+            self.x[0] == self._x0,
+            *dynamics_constraints(self.x, self.u, A, B, None),
+        ]
+        self.constraints += set_limits(p, self.x, self.u, self.radius, self._G, self._endpoint)
+        self.variables = [self.u, self.x, self.radius, self.coefficients]
+        if lifted:
+            self.constraints += lifted_containment(
+                p, self.x, self.radius, self.coefficients, self._G, self._vertex_parameter
+            )
+            self.nonconvex: list[NonconvexConstraint] = []
         else:
-            if p.obstacles:
-                raise InvalidInputError(
-                    "Obstacles with nonlinear dynamics are not supported yet: the RTC needs a "
-                    "speed bound between samples that rgocp cannot derive for a general model; "
-                    "use linear dynamics or no obstacles."
-                )
-            # Multiple shooting: every sample's states are variables, tied by the linearised
-            # one-step maps, so every Jacobian is sparse and the limits are convex.
-            # Column j n + a of row k is state a of sample j (0 the nominal) at step k.
-            self.x = cp.Variable((N + 1, (M + 1) * n), name="x_samples")
-            self._theta = _covering_angle(p)
-            # Padding per unit radius of the sampled limits, taken once at zero controls.
-            self._kappa = sampled_rollouts(
-                p.dynamics,
-                p.x0,
-                np.zeros((N, m)),
-                1.0,
-                p.directions,
-                p.dt,
-                covering_angle=self._theta,
-                lipschitz=p.lipschitz,
-            ).component_pad  # (N+1, n) per unit radius; an estimate without Lipschitz bounds
-            constraints = [
-                cp.sum(self.coefficients, axis=1) == 1,
-                self.x[0] == np.tile(p.x0, M + 1),
-                *_control_limits(p, self.u, self.radius),
-                *self._sample_limits(),
-            ]
-            variables = [self.u, self.x, self.radius, self.coefficients]
-            defects, self._refresh = self._shooting_defects()
-            nonconvex = [defects, self._sampled_containment()]
-        self.scp_problem = SCPProblem(
-            variables,
-            cost,
-            constraints,
-            nonconvex,
-            trust_region_variables=[self.u, self.radius, self.coefficients],
-            update=None if self.linear else self._refresh,
-        )
-        self.engine = SCPSolver(self.scp_problem, settings)
-        self._start: RGOCPResult | None = None
-        self._build_time = perf_counter() - start
+            self.constraints.append(cp.sum(self.coefficients, axis=1) == 1)
+            self.nonconvex = [self._linear_containment()]
+        if p.obstacles:
+            self.nonconvex.append(self._linear_obstacles())
+        self.trust = [self.u, self.radius, self.coefficients]
+        self.update = None
 
-    # -- linear dynamics ----------------------------------------------------------------------
+    def set_values(self, problem: RGOCP) -> None:
+        self.problem = problem
+        self.vertices = np.array(problem.target_vertices)
+        self._vertex_parameter.value = self.vertices
+        self._endpoint.value = problem.nominal_endpoint
+        self._x0.value = problem.x0
+
+    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
+        """The convex program (its optimum is the SCP's without obstacles)."""
+        p = problem
+        first = ConvexRGOCP(p, solver).solve()
+        if not first.success and p.obstacles:  # the crude bound may be too strict
+            first = ConvexRGOCP(dataclasses.replace(p, obstacles=()), solver).solve()
+        u0 = np.zeros((p.N, p.dynamics.n_control))
+        if first.success:
+            coefficients = first.Lambda * (first.R_delta if self.lifted else 1.0)
+            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
+        else:
+            V, M = len(p.target_vertices), len(p.directions)
+            coefficients = np.full((V, M), 0.0 if self.lifted else 1.0 / M)
+            guess = {"u": u0, "R_delta": np.array(0.0)}
+        guess[self.coefficients.name()] = coefficients
+        guess["x"] = p.dynamics.rollout(p.x0, guess["u"], p.dt)
+        return guess, first
+
+    def unpack(self, problem: RGOCP, scp: SCPResult) -> dict[str, Any]:
+        lam = normalise_rows(scp.values[self.coefficients.name()])
+        return {"Lambda": lam, "certified": True, "reason": ""}
 
     def _linear_containment(self) -> NonconvexConstraint:
         p = self.problem
@@ -302,7 +428,101 @@ class SCPRGOCP:
             fun, [self.x, self.radius], jac, kind="ineq", name="obstacles", sparsity=pattern
         )
 
-    # -- nonlinear dynamics -------------------------------------------------------------------
+
+class SampledFormulation:
+    """Nonlinear dynamics without bounds: the paper's sampled problem by multiple shooting.
+
+    Parameters
+    ----------
+    problem : RGOCP
+    """
+
+    name = "sampled"
+    certified = False
+
+    def __init__(self, problem: RGOCP) -> None:
+        self.problem = p = problem
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        V, M = len(p.target_vertices), len(p.directions)
+        if p.obstacles:
+            raise InvalidInputError(
+                "Obstacles with nonlinear dynamics are not supported yet: the RTC needs a "
+                "speed bound between samples that rgocp cannot derive for a general model; "
+                "use linear dynamics or no obstacles."
+            )
+        self.u = cp.Variable((N, m), name="u")
+        self.radius = cp.Variable(nonneg=True, name="R_delta")
+        self.coefficients = cp.Variable((V, M), nonneg=True, name="lam")
+        self.vertices = np.array(p.target_vertices)
+        # Column j n + a of row k is state a of sample j (0 the nominal) at step k.
+        self.x = cp.Variable((N + 1, (M + 1) * n), name="x_samples")
+        self._x0 = cp.Parameter((M + 1) * n, name="x0", value=np.tile(p.x0, M + 1))
+        self._endpoint = cp.Parameter(
+            len(p.position_indices), name="nominal_endpoint", value=p.nominal_endpoint
+        )
+        self._theta = _covering_angle(p)
+        # Padding per unit radius of the sampled limits, taken once at zero controls.
+        self._kappa = sampled_rollouts(
+            p.dynamics,
+            p.x0,
+            np.zeros((N, m)),
+            1.0,
+            p.directions,
+            p.dt,
+            covering_angle=self._theta,
+            lipschitz=p.lipschitz,
+        ).component_pad  # (N+1, n) per unit radius; an estimate without Lipschitz bounds
+        self.constraints = [
+            cp.sum(self.coefficients, axis=1) == 1,
+            self.x[0] == self._x0,
+            *_control_limits(p, self.u, self.radius),
+            *self._sample_limits(),
+        ]
+        self.variables = [self.u, self.x, self.radius, self.coefficients]
+        defects, self.update = self._shooting_defects()
+        self.nonconvex = [defects, self._sampled_containment()]
+        self.trust = [self.u, self.radius, self.coefficients]
+
+    @property
+    def padding(self) -> np.ndarray:
+        """``kappa``: the per-component padding of the sampled limits per unit radius (N+1, n)."""
+        return self._kappa
+
+    def set_values(self, problem: RGOCP) -> None:
+        self.problem = problem
+        self.vertices = np.array(problem.target_vertices)
+        self._endpoint.value = problem.nominal_endpoint
+        self._x0.value = np.tile(problem.x0, len(problem.directions) + 1)
+
+    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
+        p = problem
+        first, model = _affine_start(p, solver)
+        if first.success:
+            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta), "lam": first.Lambda}
+        else:
+            V, M = len(p.target_vertices), len(p.directions)
+            guess = {
+                "u": np.zeros((p.N, p.dynamics.n_control)),
+                "R_delta": np.array(0.0),
+                "lam": np.full((V, M), 1.0 / M),
+            }
+        S = np.vstack([np.zeros(p.dynamics.n_control), p.directions])
+        controls = guess["u"][None] + float(guess["R_delta"]) * S[:, None, :]
+        X = p.dynamics.rollout(np.broadcast_to(p.x0, (len(S), len(p.x0))), controls, p.dt)
+        guess["x_samples"] = np.swapaxes(X, 0, 1).reshape(p.N + 1, -1)
+        self._model = model
+        return guess, first
+
+    def unpack(self, problem: RGOCP, scp: SCPResult) -> dict[str, Any]:
+        return {
+            "Lambda": normalise_rows(scp.values["lam"]),
+            "certified": False,
+            "reason": (
+                "; sampled formulation: the hull of the sampled endpoints is only approximately "
+                "reachable and the limits' padding is estimated, so not certified (no "
+                "second-derivative bound is known for these dynamics; check with rgocp.verify)"
+            ),
+        }
 
     def _sample_states(self, values: dict[str, np.ndarray]) -> np.ndarray:
         """States of the nominal and the samples, shape (M+1, N+1, n), from ``x_samples``."""
@@ -332,7 +552,7 @@ class SCPRGOCP:
             if np.isfinite(low):
                 rows.append(column - self.radius * eps >= low)
         final = self.x[p.N, p.position_indices]  # sample 0 is the nominal trajectory
-        rows.append(cp.abs(final - p.nominal_endpoint) <= p.delta_nom)
+        rows.append(cp.abs(final - self._endpoint) <= p.delta_nom)
         return rows
 
     def _shooting_defects(self) -> tuple[NonconvexConstraint, Any]:
@@ -427,121 +647,336 @@ class SCPRGOCP:
             sparsity=pattern,
         )
 
-    # -- solving ------------------------------------------------------------------------------
 
-    def initial_guess(self) -> dict[str, np.ndarray]:
-        """A start from zero controls, from the convex program of an affine model.
+def offset_jacobians(
+    dynamics: Any, x0: np.ndarray, controls: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """States and constant-offset Jacobians of a batch of rollouts, one vectorised pass.
 
-        For linear dynamics the convex program itself (its optimum is the SCP's, without
-        obstacles); for nonlinear ones, the convex program of the dynamics linearised about the
-        nominal trajectory, re-linearised about each new nominal a few times.
-        """
-        p = self.problem
-        u0 = np.zeros((p.N, p.dynamics.n_control))
-        solver = self.engine.settings.solver
-        if self.linear:
-            first = ConvexRGOCP(p, solver).solve()
-            if not first.success and p.obstacles:  # the crude bound may be too strict
-                first = ConvexRGOCP(dataclasses.replace(p, obstacles=()), solver).solve()
-            self._start = first
-        else:
-            # Successive linearisation about the nominal: the convex program of the affine model
-            # is exact up to second order in the radius, so a few passes land near the optimum.
-            u, first = u0, None
-            for _ in range(8):
-                attempt = ConvexRGOCP(p, solver, model=_linearize_dynamics(p, u)).solve()
-                if not attempt.success:
-                    break
-                first, step = attempt, float(np.max(np.abs(attempt.u_nominal - u)))
-                u = attempt.u_nominal
-                if step <= 1e-6 * p.u_max:
-                    break
-            if first is None:
-                first = attempt
-        if first.success:
-            coefficients = first.Lambda * (first.R_delta if self.lifted else 1.0)
-            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
-        else:
-            V, M = len(p.target_vertices), len(p.directions)
-            coefficients = np.full((V, M), 0.0 if self.lifted else 1.0 / M)
-            guess = {"u": u0, "R_delta": np.array(0.0)}
-        guess[self.coefficients.name()] = coefficients
-        S = np.vstack([np.zeros(p.dynamics.n_control), p.directions])
-        controls = guess["u"][None] + float(guess["R_delta"]) * S[:, None, :]
-        X = p.dynamics.rollout(np.broadcast_to(p.x0, (len(S), len(p.x0))), controls, p.dt)
-        if self.linear:
-            guess["x"] = X[0]
-        else:
-            guess["x_samples"] = np.swapaxes(X, 0, 1).reshape(p.N + 1, -1)
-        return guess
+    ``G_{k+1} = A_k G_k + B_k`` from the one-step Jacobians (exact for the discrete model when
+    the model's Jacobian is).
 
-    def solve(self, initial: dict[str, np.ndarray] | SCPResult | None = None) -> RGOCPResult:
-        """Run the SCP from ``initial`` (default :meth:`initial_guess`)."""
-        start = perf_counter()
-        if initial is None:
-            self._start = None
-            initial = self.initial_guess()
-            if self._start is not None and self._start.status == "infeasible":
-                # Without obstacles already infeasible: obstacles only remove controls.
-                return dataclasses.replace(self._start, method="scp")
-        result = self.engine.solve(initial)
-        elapsed = perf_counter() - start
-        return self._result(result, elapsed)
+    Parameters
+    ----------
+    dynamics : Dynamics
+    x0 : ndarray, shape (n,)
+    controls : ndarray, shape (B, N, m)
+    dt : float
 
-    def _reason(self, scp: SCPResult, status: str) -> str:
-        if status == "solved" and not self.linear:
-            return (
-                "converged to a feasible stationary point of the sampled problem; not "
-                "certified for nonlinear dynamics (check it with rgocp.verify)"
+    Returns
+    -------
+    X : ndarray, shape (B, N+1, n)
+    G : ndarray, shape (B, N+1, n, m)
+        ``d x_k / d w`` for an offset ``w`` added to every control.
+    """
+    batch, N, m = controls.shape
+    n = dynamics.n_state
+    X = np.empty((batch, N + 1, n))
+    G = np.zeros((batch, N + 1, n, m))
+    X[:, 0] = x0
+    for k in range(N):
+        X[:, k + 1], A, B = dynamics.step(X[:, k], controls[:, k], dt)
+        G[:, k + 1] = A @ G[:, k] + B
+    return X, G
+
+
+class CertifiedFormulation:
+    """Nonlinear dynamics with a second-order bound: the Brouwer certificate (module docstring).
+
+    Parameters
+    ----------
+    problem : RGOCP
+    bound : SecondOrderBound
+        ``K_k`` for the position and velocity rows (:mod:`rgocp.reach.nonlinear_bounds`).
+    """
+
+    name = "certified"
+    certified = True
+
+    def __init__(self, problem: RGOCP, bound: SecondOrderBound) -> None:
+        self.problem = p = problem
+        self.bound = bound
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        pos = p.position_indices
+        d = len(pos)
+        if len(bound.position) != N + 1 or len(bound.velocity) != N + 1:
+            raise InvalidInputError(
+                f"Expected `bound` to hold N+1 = {N + 1} constants per row kind, got "
+                f"{len(bound.position)}."
             )
-        if status == "solved":
-            return "converged to a feasible stationary point"
-        if status == "converged_infeasible":
-            return scp.reason + _diagnosis_suffix(self.problem, self.engine.settings.solver)
-        return scp.reason
+        if p.obstacles:
+            raise InvalidInputError(
+                "Obstacles with nonlinear dynamics are not supported yet: use linear dynamics "
+                "or no obstacles."
+            )
+        self.u = cp.Variable((N, m), name="u")
+        self.radius = R = cp.Variable(nonneg=True, name="R_delta")
+        self.x = x = cp.Variable((N + 1, n), name="x")
+        self._x0 = cp.Parameter(n, name="x0", value=p.x0)
+        self._endpoint = cp.Parameter(d, name="nominal_endpoint", value=p.nominal_endpoint)
+        self.points, self.pad = target_points(p)
+        V = len(self.points)
+        self._Pt = cp.Parameter((d, m), name="G_pinv_T")
+        self._Yc = cp.Parameter((V, m), name="target_in_offsets")
+        self._gain = cp.Parameter(nonneg=True, name="G_pinv_norm")
+        self._margin_c = _MARGIN * p.u_max
+        self._kc = 0.5 * float(bound.position[N])
+        self.constraints = [
+            x[0] == self._x0,
+            *_control_limits(p, self.u, R),
+            cp.abs(x[N, pos] - self._endpoint) <= p.delta_nom,
+        ]
+        self._limits = self._limit_rows()
+        comps, signs, bounds, khalf = self._limits
+        self._spread = cp.Parameter((N + 1, len(comps)), nonneg=True, name="spread")
+        final = cp.reshape(x[N, pos] @ self._Pt, (1, m), order="C")
+        containment = (
+            cp.norm(self._Yc - np.ones((V, 1)) @ final, 2, axis=1)
+            + self._gain * (self._kc * cp.square(R) + self.pad)
+            - R
+            + self._margin_c
+        )
+        self.nonconvex = [
+            self._dynamics_defects(),
+            NonconvexConstraint(
+                self._containment_values, model=containment, kind="ineq", name="containment"
+            ),
+        ]
+        if len(comps):
+            limits = (
+                x[:, comps] @ np.diag(signs)
+                + R * self._spread
+                + cp.square(R) * khalf
+                - (bounds - _MARGIN * np.maximum(np.abs(bounds), 1e-3))[None, :]
+            )
+            self.nonconvex.append(
+                NonconvexConstraint(self._limit_values, model=limits, kind="ineq", name="limits")
+            )
+        self.variables = [self.u, x, R]
+        self.trust = [self.u, R]
+        self._cache: dict[bytes, tuple] = {}
 
-    def _result(self, scp: SCPResult, elapsed: float) -> RGOCPResult:
+    # The true constraint values, with G at the point itself.
+
+    def _limit_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Limited state components, signs, bounds and ``K_k / 2`` per row (N+1, C)."""
+        p, b = self.problem, self.bound
+        n = p.dynamics.n_state
+        kind = np.full(n, -1)
+        kind[p.position_indices] = 0
+        if p.dynamics.velocity_indices is not None:
+            kind[p.dynamics.velocity_indices] = 1
+        rows = []
+        upper = np.full(n, np.inf) if p.state_upper is None else p.state_upper.copy()
+        lower = np.full(n, -np.inf) if p.state_lower is None else p.state_lower.copy()
+        if p.v_max is not None:
+            vel = p.dynamics.velocity_indices
+            upper[vel] = np.minimum(upper[vel], p.v_max)
+            lower[vel] = np.maximum(lower[vel], -p.v_max)
+        for a in range(n):
+            for value, sign in ((upper[a], 1.0), (lower[a], -1.0)):
+                if np.isfinite(value):
+                    if kind[a] < 0:
+                        raise InvalidInputError(
+                            f"Expected state limits only on positions and velocities for the "
+                            f"certified formulation, got one on state {a}."
+                        )
+                    rows.append((a, sign, sign * value, kind[a]))
+        if not rows:
+            return np.zeros(0, int), np.zeros(0), np.zeros(0), np.zeros((p.N + 1, 0))
+        comps = np.array([r[0] for r in rows])
+        signs = np.array([r[1] for r in rows])
+        bounds = np.array([r[2] for r in rows])
+        K = np.stack([b.position, b.velocity])  # (2, N+1)
+        khalf = 0.5 * K[[r[3] for r in rows]].T  # (N+1, C)
+        return comps, signs, bounds, khalf
+
+    def _linearised(self, values: dict[str, np.ndarray]) -> tuple:
+        """One-step maps, offset Jacobians and the containment data at ``values`` (cached)."""
+        u, x = values["u"], values["x"]
+        key = u.tobytes() + x.tobytes()
+        if key in self._cache:
+            return self._cache[key]
         p = self.problem
-        values = scp.values
-        u, R, lam = values["u"], float(values["R_delta"]), values[self.coefficients.name()]
-        S = p.directions
-        controls = u[None] + R * S[:, None, :]
-        X = p.dynamics.rollout(np.broadcast_to(p.x0, (len(S), len(p.x0))), controls, p.dt)
-        status = _STATUS[scp.status.value]
-        return RGOCPResult(
-            status=status,
-            reason=self._reason(scp, status),
-            u_nominal=u,
-            x_nominal=p.dynamics.rollout(p.x0, u, p.dt),
-            R_delta=R,
-            Lambda=normalise_rows(lam),
-            directions=S,
-            rollouts=X,
-            cost=scp.cost,
-            method="scp",
-            certified=self.linear,
-            backend=self.engine.settings.solver.lower(),
-            iterations=scp.iterations,
-            history=list(scp.history),
-            timings_ms={
-                "build": 1e3 * self._build_time,
-                "solve": 1e3 * elapsed,
-                "total": 1e3 * (self._build_time + elapsed),
-            },
+        after, A, B = p.dynamics.step(x[:-1], u, p.dt)
+        G = np.zeros((p.N + 1, p.dynamics.n_state, p.dynamics.n_control))
+        for k in range(p.N):
+            G[k + 1] = A[k] @ G[k] + B[k]
+        P = np.linalg.pinv(G[p.N][p.position_indices])  # (m, d)
+        comps = self._limits[0]
+        spread = np.linalg.norm(G[:, comps, :], axis=2)  # (N+1, C)
+        if len(self._cache) > 8:
+            self._cache.clear()
+        self._cache[key] = entry = (after, A, B, G, P, float(np.linalg.norm(P, 2)), spread)
+        return entry
+
+    def _containment_values(self, values: dict[str, np.ndarray]) -> np.ndarray:
+        _, _, _, _, P, gain, _ = self._linearised(values)
+        R = float(values["R_delta"])
+        offsets = (self.points - values["x"][self.problem.N, self.problem.position_indices]) @ P.T
+        return (
+            np.linalg.norm(offsets, axis=1)
+            + gain * (self._kc * R**2 + self.pad)
+            - R
+            + self._margin_c
         )
 
+    def _limit_values(self, values: dict[str, np.ndarray]) -> np.ndarray:
+        comps, signs, bounds, khalf = self._limits
+        spread = self._linearised(values)[6]
+        R = float(values["R_delta"])
+        margin = _MARGIN * np.maximum(np.abs(bounds), 1e-3)
+        return values["x"][:, comps] * signs + R * spread + R**2 * khalf - (bounds - margin)
 
-def _diagnosis_suffix(problem: RGOCP, solver: str) -> str:
-    """The convex diagnosis of which limit blocks the target, for linear dynamics."""
-    if not isinstance(problem.dynamics, LinearDynamics):
-        return ""
-    return "; convex diagnosis: " + diagnose(problem, solver)
+    def update(self, values: dict[str, np.ndarray]) -> None:
+        """Freeze ``G`` at the reference: ``G^+``, ``|G^+|_2`` and the spreads."""
+        _, _, _, _, P, gain, spread = self._linearised(values)
+        self._Pt.value = P.T
+        self._Yc.value = self.points @ P.T
+        self._gain.value = gain
+        self._spread.value = spread
+
+    def _dynamics_defects(self) -> NonconvexConstraint:
+        """``x_{k+1} - F(x_k, u_k) = 0`` with its sparse Jacobian over ``(x, u)``."""
+        p = self.problem
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        k, a = (g.ravel() for g in np.meshgrid(np.arange(N), np.arange(n), indexing="ij"))
+        row = k * n + a
+        rows_next = row
+        cols_next = (k + 1) * n + a
+        kb, ab, bb = (
+            g.ravel() for g in np.meshgrid(np.arange(N), np.arange(n), np.arange(n), indexing="ij")
+        )
+        rows_A, cols_A = kb * n + ab, kb * n + bb
+        ku, au, qu = (
+            g.ravel() for g in np.meshgrid(np.arange(N), np.arange(n), np.arange(m), indexing="ij")
+        )
+        rows_B, cols_B = ku * n + au, (N + 1) * n + ku * m + qu
+        rows_all = np.concatenate([rows_next, rows_A, rows_B])
+        cols_all = np.concatenate([cols_next, cols_A, cols_B])
+        shape = (N * n, (N + 1) * n + N * m)
+        # Duplicates (x_{k+1} in the identity and in A) do not arise: A acts on x_k only.
+        pattern = sp.csr_matrix((np.ones(len(rows_all)), (rows_all, cols_all)), shape)
+
+        def fun(values: dict[str, np.ndarray]) -> np.ndarray:
+            after = self._linearised(values)[0]
+            return (values["x"][1:] - after).ravel()
+
+        def jac(values: dict[str, np.ndarray]) -> sp.csr_matrix:
+            _, A, B, *_ = self._linearised(values)
+            entries = np.concatenate([np.ones(N * n), -A.ravel(), -B.ravel()])
+            return sp.csr_matrix((entries, (rows_all, cols_all)), shape)
+
+        return NonconvexConstraint(
+            fun, [self.x, self.u], jac, kind="eq", name="dynamics", sparsity=pattern
+        )
+
+    def set_values(self, problem: RGOCP) -> None:
+        self.problem = problem
+        self.points, self.pad = target_points(problem)
+        self._endpoint.value = problem.nominal_endpoint
+        self._x0.value = problem.x0
+
+    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
+        p = problem
+        first, model = _affine_start(p, solver)
+        self._model = model
+        if first.success:
+            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
+        else:
+            guess = {"u": np.zeros((p.N, p.dynamics.n_control)), "R_delta": np.array(0.0)}
+        guess["x"] = p.dynamics.rollout(p.x0, guess["u"], p.dt)
+        return guess, first
+
+    def certificate(self, problem: RGOCP, u: np.ndarray, R: float) -> dict[str, Any]:
+        """Re-check the certificate with the exact ``E(0)``, ``G`` of the rollout of ``u``.
+
+        Returns the worst containment and limit values (certified when both are <= 0 and
+        ``G`` has full row rank), ``G``'s smallest singular value, and the first-order and
+        Newton witnesses of every target point (offsets ``s`` with ``E(s) = y``).
+        """
+        p = problem
+        pos = p.position_indices
+        X, G = offset_jacobians(p.dynamics, p.x0, u[None], p.dt)
+        X, G = X[0], G[0]
+        GN = G[p.N][pos]
+        sigma = np.linalg.svd(GN, compute_uv=False)
+        P = np.linalg.pinv(GN)
+        gain = float(np.linalg.norm(P, 2))
+        offsets = (self.points - X[p.N, pos]) @ P.T
+        containment = np.linalg.norm(offsets, axis=1) + gain * (self._kc * R**2 + self.pad) - R
+        comps, signs, bounds, khalf = self._limits
+        spread = np.linalg.norm(G[:, comps, :], axis=2)
+        limits = X[:, comps] * signs + R * spread + R**2 * khalf - bounds
+        witnesses = newton_witnesses(p, u, R, self.points, offsets / max(R, 1e-300))
+        rank_ok = len(sigma) == len(pos) and sigma[-1] > 1e-9 * max(sigma[0], 1e-300)
+        return {
+            "containment": float(np.max(containment)),
+            "limits": float(np.max(limits, initial=-np.inf)),
+            "sigma_min": float(sigma[-1]),
+            "certified": bool(rank_ok and np.max(containment) <= 0 and np.all(limits <= 0)),
+            "witnesses": witnesses,
+        }
+
+    def unpack(self, problem: RGOCP, scp: SCPResult) -> dict[str, Any]:
+        u, R = scp.values["u"], float(scp.values["R_delta"])
+        check = self.certificate(problem, u, R)
+        s, residual = check["witnesses"]
+        lam = convex_weights(problem.directions, s)
+        K = float(self.bound.position[problem.N])
+        if check["certified"]:
+            reason = (
+                f"; certified (Brouwer, re-checked at the final u* with the exact E(0), G): "
+                f"K = {K:.4g} m/N^2 at T_f from {self.bound.description}; guarantee for "
+                f"offsets s held constant over the horizon; Newton witnesses |s| <= "
+                f"{np.max(np.linalg.norm(s, axis=1)):.4f}, endpoint residual {residual:.1e} m"
+            )
+        else:
+            reason = (
+                f"; NOT certified: the re-check at the final u* fails (containment "
+                f"{check['containment']:.3g}, limits {check['limits']:.3g}, sigma_min(G) "
+                f"{check['sigma_min']:.3g})"
+            )
+        return {"Lambda": lam, "certified": check["certified"], "reason": reason}
 
 
-def _control_limits(p: RGOCP, u: cp.Variable, R: cp.Variable) -> list[cp.Constraint]:
-    if p.control_set == "box":
-        return [cp.abs(u) + R <= p.u_max]
-    return [cp.norm(u, 2, axis=1) + R <= p.u_max]
+def newton_witnesses(
+    p: RGOCP, u: np.ndarray, R: float, points: np.ndarray, s0: np.ndarray, iterations: int = 8
+) -> tuple[np.ndarray, float]:
+    """Offsets ``s_i`` with ``E(s_i) = y_i`` on the model's endpoint map, by Newton from ``s0``.
+
+    Returns the offsets (V, m) and the largest endpoint residual, m.
+    """
+    pos = p.position_indices
+    s = np.array(s0, dtype=float)
+    residual = np.inf
+    for _ in range(iterations):
+        X, G = offset_jacobians(p.dynamics, p.x0, u[None] + R * s[:, None, :], p.dt)
+        miss = X[:, p.N, pos] - points  # (V, d)
+        residual = float(np.max(np.linalg.norm(miss, axis=1)))
+        if residual <= 1e-12 or R <= 0:
+            break
+        J = R * G[:, p.N][:, pos]  # (V, d, m)
+        s = s - np.einsum("vmd,vd->vm", np.linalg.pinv(J), miss)
+    return s, residual
+
+
+def convex_weights(directions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Weights ``Lambda >= 0`` with rows summing to 1 and ``Lambda @ directions ~ offsets``.
+
+    Exact when an offset lies in the hull of the directions (``|s| <= cos theta`` suffices);
+    otherwise the nearest point of the hull (non-negative least squares).
+    """
+    from scipy.optimize import nnls
+
+    M = len(directions)
+    weight = 1e3  # enforces the sum to one far more strongly than the fit
+    A = np.vstack([directions.T, weight * np.ones((1, M))])
+    rows = []
+    for s in offsets:
+        lam, _ = nnls(A, np.concatenate([s, [weight]]))
+        rows.append(lam)
+    return normalise_rows(np.array(rows))
 
 
 def _covering_angle(p: RGOCP) -> float:
@@ -552,9 +987,232 @@ def _covering_angle(p: RGOCP) -> float:
     return covering_angle(p.directions)
 
 
-def _linearize_dynamics(p: RGOCP, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Discrete affine model ``x_{k+1} ~ A_k x_k + B_k u_k + c_k`` about the rollout of ``u``."""
-    X = p.dynamics.rollout(p.x0, u, p.dt)
-    after, A, B = p.dynamics.step(X[:-1], u, p.dt)
-    c = after - np.einsum("kab,kb->ka", A, X[:-1]) - np.einsum("kab,kb->ka", B, u)
-    return A, B, c
+def known_bound(problem: RGOCP) -> SecondOrderBound | None:
+    """The closed-form second-order bound of the problem's model, or None if none is known.
+
+    Known for :class:`~rgocp.dynamics.QuadraticDrag` with a velocity limit (which bounds the
+    stage speeds, :func:`~rgocp.reach.nonlinear_bounds.stage_speed_bound`).
+    """
+    p = problem
+    if not isinstance(p.dynamics, QuadraticDrag) or p.v_max is None:
+        return None
+    d = len(p.position_indices)
+    speed = max(np.sqrt(d) * p.v_max, float(np.linalg.norm(p.x0[p.dynamics.velocity_indices])))
+    try:
+        return drag_second_order_bound(p.dynamics, p.N, p.dt, speed, _control_norm(p))
+    except InvalidInputError:
+        return None
+
+
+class SCPRGOCP:
+    """The RG-OCP posed for :class:`~rgocp.sequential.SCPSolver`, built once.
+
+    Parameters
+    ----------
+    problem : RGOCP
+    solver : str, optional
+        cvxpy solver of the subproblems.
+    settings : SCPSettings, optional
+        Settings of the SCvx loop (:data:`DEFAULT_SETTINGS` by default).
+    lifted : bool, optional
+        For linear dynamics, write the containment with ``mu = R Lambda`` (linear and exact, so
+        only the obstacle rows are linearised); False keeps the paper's bilinear
+        ``Y = Lambda X_delta(T_f)`` and linearises it, which converges more slowly.
+    formulation : {"auto", "linear", "certified", "sampled"}, optional
+        "auto": linear for linear dynamics; certified when a second-order bound is known (given
+        as ``bound`` or from the model, :func:`known_bound`); sampled otherwise.
+    bound : SecondOrderBound, optional
+        Second-order constants for the certified formulation, for models whose bound rgocp
+        does not know; the certificate is only as good as this bound.
+    **options
+        Overrides of ``settings`` fields, or solver settings.
+    """
+
+    def __init__(
+        self,
+        problem: RGOCP,
+        solver: str = "CLARABEL",
+        settings: SCPSettings | None = None,
+        *,
+        lifted: bool = True,
+        formulation: str = "auto",
+        bound: SecondOrderBound | None = None,
+        **options: Any,
+    ) -> None:
+        if not isinstance(problem, RGOCP):
+            raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
+        if formulation not in FORMULATIONS:
+            raise InvalidInputError(
+                f"Expected `formulation` to be one of {FORMULATIONS}, got {formulation!r}."
+            )
+        if bound is not None and not isinstance(bound, SecondOrderBound):
+            raise InvalidInputError(f"Expected `bound` to be a SecondOrderBound, got {bound!r}.")
+        start = perf_counter()
+        self.problem = p = problem
+        settings = (settings or DEFAULT_SETTINGS).replace(solver=solver, **options)
+        self.linear = isinstance(p.dynamics, LinearDynamics)
+        self.formulation = f = _pick(p, formulation, lifted, bound)
+        cost = 0.5 * p.control_weight * cp.sum_squares(f.u) + 0.5 * p.radius_weight * p.N * (
+            cp.square(f.radius)
+        )
+        self.scp_problem = SCPProblem(
+            f.variables,
+            cost,
+            f.constraints,
+            f.nonconvex,
+            trust_region_variables=f.trust,
+            update=f.update,
+        )
+        self.engine = SCPSolver(self.scp_problem, settings)
+        self._build_time = perf_counter() - start
+        self._solves = 0
+
+    @property
+    def lifted(self) -> bool:
+        """Whether the containment is linear in ``mu = R Lambda`` (linear formulation only)."""
+        return bool(getattr(self.formulation, "lifted", False))
+
+    @property
+    def coefficients(self) -> cp.Variable | None:
+        """The containment coefficients (``mu`` or ``lam``), None for the certified form."""
+        return getattr(self.formulation, "coefficients", None)
+
+    def initial_guess(self) -> dict[str, np.ndarray]:
+        """The formulation's start from zero controls (a convex program of an affine model)."""
+        return self.formulation.start(self.problem, self.engine.settings.solver)[0]
+
+    def solve(
+        self,
+        target_vertices: object = None,
+        nominal_endpoint: object = None,
+        x0: object = None,
+        *,
+        initial: dict[str, np.ndarray] | SCPResult | None = None,
+    ) -> RGOCPResult:
+        """Run the SCP, optionally with a moved target or another initial state (no rebuild).
+
+        Parameters
+        ----------
+        target_vertices : array_like, shape (V, d), optional
+        nominal_endpoint : array_like, shape (d,), optional
+        x0 : array_like, shape (n,), optional
+        initial : mapping or SCPResult, optional
+            Initial point of the SCvx loop (default: the formulation's start).
+        """
+        vertices, endpoint, state = self.problem.checked_update(
+            target_vertices, nominal_endpoint, x0
+        )
+        changes = {
+            k: v
+            for k, v in (
+                ("target_vertices", vertices),
+                ("nominal_endpoint", endpoint),
+                ("x0", state),
+            )
+            if v is not None
+        }
+        if changes:
+            self.problem = dataclasses.replace(self.problem, **changes)
+            self.formulation.set_values(self.problem)
+        p, solver = self.problem, self.engine.settings.solver
+        build = self._build_time if self._solves == 0 else 0.0
+        self._solves += 1
+        start = perf_counter()
+        if initial is None:
+            initial, first = self.formulation.start(p, solver)
+            if first.status == "infeasible":
+                elapsed = perf_counter() - start
+                timings = _timings(build, elapsed)
+                if self.linear:  # without obstacles already infeasible: they only remove controls
+                    return dataclasses.replace(first, method="scp", timings_ms=timings)
+                model = getattr(self.formulation, "_model", None)
+                why = phase_one(p, model, solver) if model is not None else ""
+                return RGOCPResult.unsolved(
+                    p,
+                    "infeasible",
+                    "the convex program of the dynamics linearised about the nominal admits no "
+                    f"control set: {why} (for nonlinear dynamics a local verdict, from the "
+                    "linearisation at zero controls)",
+                    "scp",
+                    solver.lower(),
+                    timings_ms=timings,
+                )
+        scp = self.engine.solve(initial)
+        elapsed = perf_counter() - start - scp.setup
+        return self._result(scp, build + scp.setup, elapsed)
+
+    def _reason(self, scp: SCPResult, status: str, suffix: str) -> str:
+        if status == "solved":
+            return "converged to a feasible stationary point" + suffix
+        if status == "converged_infeasible":
+            return scp.reason + _diagnosis_suffix(self.problem, self.engine.settings.solver)
+        return scp.reason
+
+    def _result(self, scp: SCPResult, build: float, elapsed: float) -> RGOCPResult:
+        p = self.problem
+        f = self.formulation
+        values = scp.values
+        u, R = values["u"], float(values["R_delta"])
+        status = _STATUS[scp.status.value]
+        parts = f.unpack(p, scp) if status == "solved" else {}
+        S = p.directions
+        controls = u[None] + R * S[:, None, :]
+        X = p.dynamics.rollout(np.broadcast_to(p.x0, (len(S), len(p.x0))), controls, p.dt)
+        lam = parts.get("Lambda")
+        if lam is None:
+            lam = np.full((len(p.target_vertices), len(S)), np.nan)
+        return RGOCPResult(
+            status=status,
+            reason=self._reason(scp, status, parts.get("reason", "")),
+            u_nominal=u,
+            x_nominal=p.dynamics.rollout(p.x0, u, p.dt),
+            R_delta=R,
+            Lambda=lam,
+            directions=S,
+            rollouts=X,
+            cost=scp.cost,
+            method="scp",
+            certified=bool(parts.get("certified", False)),
+            backend=self.engine.settings.solver.lower(),
+            iterations=scp.iterations,
+            history=list(scp.history),
+            timings_ms=_timings(build, elapsed),
+        )
+
+
+def _timings(build: float, elapsed: float) -> dict[str, float]:
+    return {"build": 1e3 * build, "solve": 1e3 * elapsed, "total": 1e3 * (build + elapsed)}
+
+
+def _pick(
+    p: RGOCP, formulation: str, lifted: bool, bound: SecondOrderBound | None
+) -> LinearFormulation | CertifiedFormulation | SampledFormulation:
+    linear = isinstance(p.dynamics, LinearDynamics)
+    if formulation == "auto":
+        formulation = "linear" if linear else "certified"
+        if not linear and bound is None and known_bound(p) is None:
+            formulation = "sampled"
+    if formulation == "linear":
+        if not linear:
+            raise InvalidInputError(
+                f"Expected linear dynamics for formulation='linear', got "
+                f"{type(p.dynamics).__name__}."
+            )
+        return LinearFormulation(p, lifted)
+    if formulation == "certified":
+        chosen = bound if bound is not None else known_bound(p)
+        if chosen is None:
+            raise InvalidInputError(
+                "Expected a second-order bound for formulation='certified': none is known for "
+                f"{type(p.dynamics).__name__} dynamics (QuadraticDrag with `v_max` has one); "
+                "pass `bound=` or use formulation='sampled'."
+            )
+        return CertifiedFormulation(p, chosen)
+    return SampledFormulation(p)
+
+
+def _diagnosis_suffix(problem: RGOCP, solver: str) -> str:
+    """The convex diagnosis of which limit blocks the target, for linear dynamics."""
+    if not isinstance(problem.dynamics, LinearDynamics):
+        return ""
+    return "; convex diagnosis: " + diagnose(problem, solver)

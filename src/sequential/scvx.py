@@ -594,7 +594,8 @@ class SCPSolver:
         first, last = recent[0], recent[-1]
         persistent = last.virtual_control_norm >= 0.5 * first.virtual_control_norm > 0
         shrinking = last.trust_radius <= first.trust_radius
-        if not (persistent and shrinking and all(h.virtual_control_norm > s.feas_tol for h in recent)):
+        active = all(h.virtual_control_norm > s.feas_tol for h in recent)
+        if not (persistent and shrinking and active):
             return ""
         names = ["the convex constraints", *self.problem.nonconvex_names]
         amounts = [state.reference.convex_violation, *state.reference.nonconvex_violation]

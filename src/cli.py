@@ -23,6 +23,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        if argv[:1] == ["bench"] and "--scenario" in argv:  # the nonlinear benchmark
+            from .bench.nonlinear import main as nonlinear_main
+
+            return nonlinear_main(argv[1:])
         if argv[:1] == ["bench"]:  # its own options, parsed by the benchmark
             from .bench.solvers import main as bench_main
 

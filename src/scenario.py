@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from .checks import as_finite_array, as_positive_float, as_positive_int
-from .dynamics import HCW, DoubleIntegrator, RigidBody
+from .dynamics import HCW, DoubleIntegrator, QuadraticDrag, RigidBody
 from .errors import InvalidInputError
 from .geometry import GeodesicBall, so3
 from .ocp import RGOCP, Halfspace
@@ -58,6 +58,7 @@ PAPER: dict[str, Any] = {
         "model": "double_integrator",
         "mass": 32.0,
         "mean_motion": 0.0,
+        "drag_coefficient": 0.05,  # 1/m, model = "drag" only: v' = u / m - c |v| v
         "x0": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         "N": 30,
         "dt": 1.0,
@@ -81,13 +82,24 @@ PAPER_OBSTACLE["name"] = "paper_obstacle"
 PAPER_OBSTACLE["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": -1.4}]
 
 #: Built-in scenarios by name.
-BUILTIN: dict[str, dict[str, Any]] = {"paper": PAPER, "paper_obstacle": PAPER_OBSTACLE}
+#: The paper's interception with a quadratic-drag chaser (c = 0.05 1/m), solved by the certified
+#: SCP; v_max = 0.4 m/s leaves room for the drag.
+DRAG: dict[str, Any] = copy.deepcopy(PAPER)
+DRAG["name"] = "drag"
+DRAG["chaser"]["model"] = "drag"
+DRAG["chaser"]["v_max"] = 0.4
+
+BUILTIN: dict[str, dict[str, Any]] = {
+    "paper": PAPER,
+    "paper_obstacle": PAPER_OBSTACLE,
+    "drag": DRAG,
+}
 
 _CHOICES = {
     ("target", "omega_frame"): ("world", "body"),
     ("target", "enclosure"): ("prism", "polytope"),
     ("target", "ball_center"): ("karcher", "minimax"),
-    ("chaser", "model"): ("double_integrator", "hcw"),
+    ("chaser", "model"): ("double_integrator", "hcw", "drag"),
     ("chaser", "control_set"): ("box", "ball"),
     ("solver", "method"): ("auto", "convex", "scp"),
 }
@@ -216,6 +228,11 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube, RGOCP]:
     )
     if c["model"] == "double_integrator":
         dynamics = DoubleIntegrator(as_positive_float(c["mass"], "chaser.mass"))
+    elif c["model"] == "drag":
+        dynamics = QuadraticDrag(
+            as_positive_float(c["mass"], "chaser.mass"),
+            as_positive_float(c["drag_coefficient"], "chaser.drag_coefficient", allow_zero=True),
+        )
     else:
         dynamics = HCW(
             as_positive_float(c["mean_motion"], "chaser.mean_motion"),

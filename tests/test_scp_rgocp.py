@@ -105,7 +105,7 @@ def test_bilinear_containment_reaches_the_convex_optimum(paper, start):
             "lam": np.full_like(guess["lam"], 1.0 / guess["lam"].shape[1]),
             "x": double_integrator_states(X0, u[None], DT, MASS)[0],
         }
-    result = program.solve(initial)
+    result = program.solve(initial=initial)
     assert result.status == "solved"
     assert result.cost == pytest.approx(convex.cost, rel=1e-6)
     assert np.max(np.abs(result.u_nominal - convex.u_nominal)) <= 1e-5

@@ -9,6 +9,11 @@ variable and hands the whole to a nonlinear solver. This module poses it the sam
   ``u* + R_delta s_j`` at ``t_1 .. t_N`` (``x(t_0) = x0`` is fixed), tied by the exact discrete
   dynamics ``x_{k+1} = A_d x_k + B_d (u_k + R_delta s_j)`` as equality constraints (simultaneous,
   not condensed: every Jacobian stays sparse);
+- for :class:`~rgocp.dynamics.QuadraticDrag` chasers, the model's own RK4 (same substeps) in
+  place of the exact discrete dynamics, and the velocity limit of the SCP's sampled formulation,
+  ``|v_j(t_k)| + R_delta kappa_k <= v_max`` on every sample (``kappa`` the sampling padding per
+  unit radius at zero controls), so that the NLP and ``SCPRGOCP(formulation="sampled")`` pose
+  the same problem;
 - the paper's bilinear containment ``Y = Lambda X_delta(T_f)`` on the sampled end positions;
 - ``|u_{k,i}| + R_delta <= u_max``, ``|x_nom(T_f) - y_nom|_inf <= delta_nom`` on the positions;
 - the velocity limit ``|v_j(t_k)|_inf <= v_max`` on every sample (the paper's relaxation,
@@ -33,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics import LinearDynamics
+from ..dynamics import LinearDynamics, QuadraticDrag
 from ..errors import InvalidInputError, SolverNotAvailableError
 from .problem import RGOCP
 
@@ -106,7 +111,15 @@ def solve_nlp(
     pos, vel = p.position_indices, p.dynamics.velocity_indices
     S = np.vstack([np.zeros(m), p.directions])  # (M+1, m): row 0 is the nominal
     V, M = len(p.target_vertices), len(p.directions)
-    Ad, Bd = p.dynamics.discretize(p.dt)
+    linear = isinstance(p.dynamics, LinearDynamics)
+    if linear:
+        Ad, Bd = p.dynamics.discretize(p.dt)
+
+        def step(x: Any, u: Any) -> Any:
+            return ca.DM(Ad) @ x + ca.DM(Bd) @ u
+
+    else:
+        step = _rk4_interval(ca, p)
 
     U = ca.SX.sym("U", m, N)
     R = ca.SX.sym("R")
@@ -118,7 +131,7 @@ def solve_nlp(
     for j, Xj in enumerate(X):
         previous = ca.horzcat(x0, Xj[:, : N - 1])
         controls = U + R * ca.DM(S[j]) @ ones
-        defects.append(ca.vec(Xj - ca.DM(Ad) @ previous - ca.DM(Bd) @ controls))
+        defects.append(ca.vec(Xj - step(previous, controls)))
     ends = ca.horzcat(*[Xj[pos.tolist(), N - 1] for Xj in X[1:]])  # (d, M)
     containment = ca.vec(ca.DM(p.target_vertices) - Lam @ ends.T)
     rows_sum = ca.sum2(Lam) - 1
@@ -134,7 +147,7 @@ def solve_nlp(
     # Simple bounds: R >= 0, Lambda >= 0, states free unless the per-sample velocity limit.
     lbx_X = np.full((M + 1, N, n), -np.inf)
     ubx_X = np.full((M + 1, N, n), np.inf)
-    if p.v_max is not None and whole_set:
+    if p.v_max is not None and whole_set and linear:
         # t_0 is fixed at x0 (spread 0): the rows start at t_1.
         spread = np.linalg.norm(p.dynamics.input_to_state(N, p.dt), axis=2)[1:, vel]  # (N, c)
         v_nom = X[0][vel.tolist(), :]  # (c, N)
@@ -142,9 +155,19 @@ def solve_nlp(
         g += [ca.vec(v_nom + margin), ca.vec(margin - v_nom)]
         lbg += [np.full(2 * spread.size, -np.inf)]
         ubg += [np.full(2 * spread.size, p.v_max)]
-    elif p.v_max is not None:
+    elif p.v_max is not None and linear:
         lbx_X[1:, :, vel] = -p.v_max
         ubx_X[1:, :, vel] = p.v_max
+    elif p.v_max is not None:
+        # As the SCP's sampled formulation: |v_j(t_k)| + R kappa_k <= v_max on every sample,
+        # kappa the padding per unit radius of the sampled set at zero controls.
+        kappa = _sampled_padding(p)[1:, vel]  # (N, c)
+        for Xj in X:
+            v = Xj[vel.tolist(), :]  # (c, N)
+            margin = R * ca.DM(kappa.T)
+            g += [ca.vec(v + margin), ca.vec(margin - v)]
+            lbg += [np.full(2 * kappa.size, -np.inf)]
+            ubg += [np.full(2 * kappa.size, p.v_max)]
     w = ca.vertcat(ca.vec(U), R, ca.vec(Lam), *[ca.vec(Xj) for Xj in X])
     cost = 0.5 * p.control_weight * ca.sumsqr(U) + 0.5 * p.radius_weight * N * R**2
     lbx = np.concatenate([np.full(m * N, -np.inf), [0.0], np.zeros(V * M), _flat(lbx_X)])
@@ -196,6 +219,52 @@ def solve_nlp(
     }
 
 
+def _rk4_interval(ca: Any, p: RGOCP) -> Any:
+    """One control interval of the model's RK4 (its substeps), as a CasADi function on columns.
+
+    Only :class:`~rgocp.dynamics.QuadraticDrag` has a symbolic field here; the rollouts of the
+    NLP then match :meth:`~rgocp.dynamics.Dynamics.rollout` to rounding.
+    """
+    dyn = p.dynamics
+    d, c, mass = dyn.dim, dyn.drag_coefficient, dyn.mass
+    x, u = ca.SX.sym("x", 2 * d), ca.SX.sym("u", d)
+
+    def field(state: Any) -> Any:
+        v = state[d:]
+        # sqrt(|v|^2 + 1e-30) differs from |v| by at most 1e-15 m/s, and its derivative at
+        # v = 0 is 0 instead of the NaN of the derivative of norm_2 there.
+        return ca.vertcat(v, u / mass - c * ca.sqrt(ca.sumsqr(v) + 1e-30) * v)
+
+    h = p.dt / dyn.substeps
+    state = x
+    for _ in range(dyn.substeps):
+        k1 = field(state)
+        k2 = field(state + 0.5 * h * k1)
+        k3 = field(state + 0.5 * h * k2)
+        k4 = field(state + h * k3)
+        state = state + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    interval = ca.Function("rk4_interval", [x, u], [state])
+    mapped = interval.map(p.N)
+    return lambda previous, controls: mapped(previous, controls)
+
+
+def _sampled_padding(p: RGOCP) -> np.ndarray:
+    """The per-component padding per unit radius of the SCP's sampled formulation, (N+1, n)."""
+    from ..geometry.covers import covering_angle
+    from ..reach.rollouts import rollouts
+
+    return rollouts(
+        p.dynamics,
+        p.x0,
+        np.zeros((p.N, p.dynamics.n_control)),
+        1.0,
+        p.directions,
+        p.dt,
+        covering_angle=covering_angle(p.directions),
+        lipschitz=p.lipschitz,
+    ).component_pad
+
+
 def _flat(states: np.ndarray) -> np.ndarray:
     """(J, N, n) states in the order of the NLP vector: sample-major, then column-major (n, N)."""
     return np.ascontiguousarray(states).reshape(-1)
@@ -207,8 +276,11 @@ def check_nlp_problem(problem: object) -> None:
     if not isinstance(problem, RGOCP):
         raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
     unsupported = []
-    if not isinstance(problem.dynamics, LinearDynamics):
-        unsupported.append(f"{type(problem.dynamics).__name__} dynamics (linear only)")
+    if not isinstance(problem.dynamics, (LinearDynamics, QuadraticDrag)):
+        unsupported.append(
+            f"{type(problem.dynamics).__name__} dynamics (linear or QuadraticDrag only: a bare "
+            "callable has no symbolic form)"
+        )
     if problem.control_set != "box":
         unsupported.append(f"control_set={problem.control_set!r} (box only)")
     if problem.obstacles:

@@ -1,0 +1,133 @@
+"""The certified (Brouwer) SCP for a quadratic-drag chaser, checked by independent simulation.
+
+Every check integrates ``p' = v, v' = u/m - c|v|v`` with solve_ivp (DOP853, rtol 1e-10) from
+``ocp_reference``: nothing of rgocp's integrator, Jacobians or bounds is reused. Witnesses are
+found independently by Newton's method on the simulated endpoint map, with finite-difference
+Jacobians of the simulation.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from ocp_reference import nonlinear_states, unit_ball, unit_sphere
+
+import rgocp.scenario as scenarios
+from rgocp.dynamics import QuadraticDrag
+from rgocp.ocp import SCPRGOCP
+from rgocp.reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound
+
+MASS, DRAG, V_MAX, U_MAX = 32.0, 0.05, 0.4, 0.5
+
+
+def field(x, u):
+    v = x[:, 3:]
+    return np.hstack([v, u / MASS - DRAG * np.linalg.norm(v, axis=1, keepdims=True) * v])
+
+
+@pytest.fixture(scope="module")
+def problem():
+    paper = scenarios.build(scenarios.load("paper"))[1]
+    return dataclasses.replace(paper, dynamics=QuadraticDrag(MASS, DRAG), v_max=V_MAX)
+
+
+@pytest.fixture(scope="module")
+def certified(problem):
+    return SCPRGOCP(problem).solve()  # auto: certified, the drag model's bound is known
+
+
+def endpoints(problem, u, R, offsets):
+    """Simulated end positions of the constant offsets ``offsets`` (K, 3): (K, 3)."""
+    controls = u[None] + R * offsets[:, None, :]
+    return nonlinear_states(field, problem.x0, controls, problem.dt)[:, -1, :3]
+
+
+def newton_witness(problem, u, R, y, iterations=8, h=1e-6):
+    """``s`` with simulated ``E(s) = y``, Newton from 0 with central-difference Jacobians."""
+    s = np.zeros(3)
+    for _ in range(iterations):
+        probes = np.vstack([s, s + h * np.eye(3), s - h * np.eye(3)])
+        ends = endpoints(problem, u, R, probes)
+        miss = ends[0] - y
+        if np.linalg.norm(miss) < 1e-9:
+            break
+        J = (ends[1:4] - ends[4:7]).T / (2 * h)
+        s = s - np.linalg.solve(J, miss)
+    return s, float(np.linalg.norm(endpoints(problem, u, R, s[None])[0] - y))
+
+
+def test_drag_is_certified(certified):
+    r = certified
+    assert r.status == "solved" and r.certified, r.reason
+    assert "Brouwer" in r.reason and "constant over the horizon" in r.reason
+    assert r.R_delta > 0.01 and np.isfinite(r.cost)
+
+
+def test_every_control_of_the_set_meets_the_limits(problem, certified):
+    r = certified
+    rng = np.random.default_rng(3)
+    offsets = np.vstack([unit_sphere(150, 3, rng), unit_ball(150, 3, rng), np.eye(3), -np.eye(3)])
+    controls = r.u_nominal[None] + r.R_delta * offsets[:, None, :]
+    assert np.max(np.abs(controls)) <= U_MAX + 1e-12
+    X = nonlinear_states(field, problem.x0, controls, problem.dt)
+    assert np.max(np.abs(X[:, :, 3:])) <= V_MAX + 1e-9
+    nominal = nonlinear_states(field, problem.x0, r.u_nominal[None], problem.dt)[0]
+    gap = np.max(np.abs(nominal[-1, :3] - problem.nominal_endpoint))
+    assert gap <= problem.delta_nom + 1e-8
+
+
+def test_newton_finds_a_witness_in_the_ball_for_every_target_point(problem, certified):
+    r = certified
+    for y in problem.target_vertices:
+        s, residual = newton_witness(problem, r.u_nominal, r.R_delta, y)
+        assert residual <= 1e-6, residual
+        assert np.linalg.norm(s) <= 1.0, np.linalg.norm(s)
+
+
+def test_second_order_bound_holds_on_simulated_endpoints(problem, certified):
+    """``|E(s) - E(0) - R G s| <= K R^2 |s|^2 / 2`` on random offsets, by simulation."""
+    r = certified
+    bound = drag_second_order_bound(
+        problem.dynamics, problem.N, problem.dt, np.sqrt(3) * V_MAX, np.sqrt(3) * U_MAX
+    )
+    K = bound.position[-1]
+    h = 1e-5
+    base = endpoints(problem, r.u_nominal, r.R_delta, np.vstack([np.zeros(3), h * np.eye(3)]))
+    G = (base[1:] - base[0]).T / (h * r.R_delta)  # per unit offset times R
+    rng = np.random.default_rng(5)
+    offsets = np.vstack([unit_sphere(40, 3, rng), unit_ball(20, 3, rng)])
+    ends = endpoints(problem, r.u_nominal, r.R_delta, offsets)
+    remainder = np.linalg.norm(ends - base[0] - r.R_delta * offsets @ G.T, axis=1)
+    allowed = K * r.R_delta**2 * np.sum(offsets**2, axis=1) / 2
+    assert np.all(remainder <= allowed + 1e-8)
+    assert np.max(remainder) > 0  # the drag matters: a linear model would leave no remainder
+
+
+def test_too_small_bound_is_caught_by_the_independent_witness_check(problem):
+    """K = 0 (first order only) claims more than the dynamics give: Newton needs |s| > 1."""
+    N = problem.N
+    zero = SecondOrderBound(
+        position=np.zeros(N + 1),
+        velocity=np.zeros(N + 1),
+        first_position=np.zeros(N + 1),
+        first_velocity=np.zeros(N + 1),
+        speed_bound=np.nan,
+        description="deliberately too small (K = 0)",
+    )
+    r = SCPRGOCP(problem, formulation="certified", bound=zero).solve()
+    assert r.status == "solved"
+    norms = [
+        np.linalg.norm(newton_witness(problem, r.u_nominal, r.R_delta, y)[0])
+        for y in problem.target_vertices
+    ]
+    assert max(norms) > 1.0, norms
+
+
+def test_resolve_with_moved_target(problem, certified):
+    program = SCPRGOCP(problem)
+    first = program.solve()
+    moved = program.solve(target_vertices=problem.target_vertices + [0.05, 0.0, 0.0])
+    assert moved.status == "solved" and moved.certified
+    assert not np.allclose(moved.u_nominal, first.u_nominal)
+    back = program.solve(target_vertices=problem.target_vertices)
+    assert back.cost == pytest.approx(certified.cost, rel=1e-5)

@@ -1,28 +1,23 @@
-"""A nonlinear chaser: the paper's interception with quadratic drag, solved by SCP, then checked.
+"""A nonlinear chaser: the paper's interception with quadratic drag, certified by the SCP.
 
-What it teaches: RG-OCP for dynamics given as a plain Python callable, and what is (and is not)
-guaranteed then. The chaser is a 32 kg point mass with quadratic drag,
+What it teaches: RG-OCP for nonlinear dynamics, and what is guaranteed then. The chaser is a
+32 kg point mass with quadratic drag,
 
     p' = v,    v' = u / m - c |v| v,    c = 0.05 1/m,
 
-wrapped in :class:`rgocp.dynamics.Dynamics` (RK4 under zero-order-hold controls, with the exact
-Jacobian given). ``rgocp.ocp.solve(problem, method="scp")`` linearises the sampled rollouts
-``x_j = F(x0, u* + R_delta s_j)`` around each iterate and solves a convex subproblem per
-iteration. The velocity limit is v_max = 0.4 m/s: with the paper's 0.25 m/s the first-order
-padding of the sampled set (below) makes the problem infeasible.
+the model :class:`rgocp.dynamics.QuadraticDrag` (RK4 under zero-order-hold controls, closed-form
+Jacobian and second-derivative bounds). ``rgocp.ocp.solve`` picks the *certified* SCP for it
+(the built-in scenario ``drag`` is the same problem): with ``G`` the offset Jacobian of the end
+positions at ``u*`` and ``K`` a certified bound of the endpoint map's second derivative (discrete
+Gronwall on RK4, :mod:`rgocp.reach.nonlinear_bounds`), every target vertex ``y`` meets
+``|G^+ (y - E(0))| + |G^+|_2 K R^2 / 2 <= R``, so by Brouwer's fixed-point theorem some constant
+offset ``|s| <= 1`` reaches it; the velocity limits hold for the whole set with the same ``K``.
+The velocity limit is v_max = 0.4 m/s.
 
-The certificate is then checked by simulation. For each target vertex y_i the solution gives
-convex weights Lambda_ij with y_i = sum_j Lambda_ij x_j(T_f); the witness control
-u_i = sum_j Lambda_ij (u* + R_delta s_j) lies in the control set, and for linear dynamics it
-would reach y_i exactly. Here it is simulated with scipy's solve_ivp and the endpoint error is
-reported.
-
-Honest limits. For nonlinear dynamics the hull of sampled endpoints is only approximately
-reachable: a convex combination of controls does not give the convex combination of endpoints,
-which is what the witness error measures. The padding that protects the limits between samples
-of the control set is *estimated* from the sensitivities at the samples (``certified = False``
-below) unless Lipschitz bounds of f are passed as ``RGOCP(lipschitz=(l_x, l_u))`` (see
-``src/reach/rollouts.py``).
+The certificate is then checked independently: the witness offset of every vertex is found by
+Newton's method on the endpoint map simulated by scipy's solve_ivp, and its norm (<= 1) and
+endpoint residual are printed. ``formulation="sampled"`` gives the paper's sampled problem
+instead (uncertified, the IPOPT baseline's formulation), for comparison.
 
 Run: ``python examples/04_nonlinear_drag.py [--quick] [--plot DIR] [--show]``
 """
@@ -30,16 +25,13 @@ Run: ``python examples/04_nonlinear_drag.py [--quick] [--plot DIR] [--show]``
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from rgocp import scenario
-from rgocp.dynamics import Dynamics
 from rgocp.ocp import solve
-from rgocp.reach import rollouts
 
 MASS = 32.0  # kg
 DRAG = 0.05  # 1/m: v' = u / m - DRAG |v| v
@@ -51,20 +43,6 @@ def drag_field(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     v = x[:, 3:]
     speed = np.linalg.norm(v, axis=1, keepdims=True)
     return np.concatenate([v, u / MASS - DRAG * speed * v], axis=1)
-
-
-def drag_jacobian(x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(df/dx (B, 6, 6), df/du (B, 6, 3)); d(|v| v)/dv = |v| I + v v^T / |v| (0 at v = 0)."""
-    batch = x.shape[0]
-    v = x[:, 3:]
-    speed = np.linalg.norm(v, axis=1)
-    outer = np.einsum("bi,bj->bij", v, v) / np.where(speed > 0, speed, 1.0)[:, None, None]
-    Fx = np.zeros((batch, 6, 6))
-    Fx[:, :3, 3:] = np.eye(3)
-    Fx[:, 3:, 3:] = -DRAG * (speed[:, None, None] * np.eye(3) + outer)
-    Fu = np.zeros((batch, 6, 3))
-    Fu[:, 3:, :] = np.eye(3) / MASS
-    return Fx, Fu
 
 
 def simulate(x0: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
@@ -89,67 +67,51 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--show", action="store_true", help="show the figures")
     args = parser.parse_args(argv)
 
-    config = scenario.load("paper")
+    config = scenario.load("drag")
     if args.quick:
         config["target"]["samples"] = 300
-    tube, paper_problem = scenario.build(config)
-    dynamics = Dynamics(
-        drag_field,
-        6,
-        3,
-        drag_jacobian,
-        vectorized=True,
-        position_indices=[0, 1, 2],
-        velocity_indices=[3, 4, 5],
-    )
-    problem = dataclasses.replace(paper_problem, dynamics=dynamics, v_max=V_MAX)
+    tube, problem = scenario.build(config)
     result = solve(problem, method="scp")
-
     print(f"Quadratic drag c = {DRAG} 1/m, chaser {MASS:g} kg, v_max = {V_MAX} m/s, SCP")
     print(f"status      {result.status}: {result.reason}")
     if not result.success:
         return 1
     print(
-        f"SCP         {result.iterations} iterations, {result.timings_ms['total']:.0f} ms; "
-        f"R_delta {result.R_delta:.6f} N, cost {result.cost:.6f}"
+        f"SCP         {result.iterations} iterations, {result.timings_ms['total']:.0f} ms "
+        f"(build {result.timings_ms['build']:.0f} ms); R_delta {result.R_delta:.6f} N, cost "
+        f"{result.cost:.6f}, certified: {result.certified}"
     )
-    sampled = rollouts(
-        dynamics, problem.x0, result.u_nominal, result.R_delta, result.directions, problem.dt
-    )
+    sampled = solve(problem, method="scp", formulation="sampled")
     print(
-        f"padding     {sampled.pad[-1]:.2e} m at T_f, certified: {sampled.certified} "
-        "(estimated from sensitivities; pass RGOCP(lipschitz=...) to certify)"
+        f"sampled     cost {sampled.cost:.6f} (uncertified paper formulation): the certificate "
+        f"costs {(result.cost - sampled.cost) / sampled.cost:+.2%}"
     )
-
-    # The witness controls, one per target vertex, simulated independently.
-    s = result.directions
-    offsets = result.Lambda @ s  # (V, 3): sum_j Lambda_ij s_j, inside the unit ball
-    errors = []
-    for vertex, offset in zip(problem.target_vertices, offsets, strict=True):
-        u = result.u_nominal + result.R_delta * offset
-        end = simulate(problem.x0, u, problem.dt)
-        errors.append(np.linalg.norm(end[:3] - vertex))
-    errors = np.array(errors)
-    rk4_error = np.linalg.norm(
-        simulate(problem.x0, result.u_nominal, problem.dt)[:3] - result.x_nominal[-1, :3]
-    )
-    spread = np.ptp(problem.target_vertices, axis=0).max()
+    # Independent witnesses: Newton on the solve_ivp endpoint map, for every target vertex.
+    norms, residuals = [], []
+    for y in problem.target_vertices:
+        s, residual = witness(problem, result.u_nominal, result.R_delta, y)
+        norms.append(np.linalg.norm(s))
+        residuals.append(residual)
     print(
-        f"witnesses   |offset| <= {np.linalg.norm(offsets, axis=1).max():.3f} (in the unit "
-        f"ball), endpoint error vs the {len(errors)} target vertices:"
-    )
-    print(
-        f"            max {errors.max():.2e} m, mean {errors.mean():.2e} m "
-        f"(target extent {spread:.2f} m; RK4 vs solve_ivp on the nominal {rk4_error:.1e} m)"
-    )
-    print(
-        f"note        nonzero because the dynamics are nonlinear (the hull of sampled endpoints "
-        f"is only approximately\n            reachable); within the estimated padding "
-        f"{sampled.pad[-1]:.2e} m: {bool(errors.max() <= sampled.pad[-1])}"
+        f"witnesses   Newton on solve_ivp: |s| <= {max(norms):.4f} (must be <= 1), endpoint "
+        f"residual <= {max(residuals):.1e} m over the {len(norms)} target vertices"
     )
     if args.plot or args.show:
         _figures(tube, problem, result, args.plot, args.show)
-    return 0
+    return 0 if max(norms) <= 1.0 else 1
+
+
+def witness(problem, u, R, y, h=1e-6):
+    """The constant offset s with simulated endpoint y, by Newton with central differences."""
+    s = np.zeros(3)
+    for _ in range(8):
+        probes = np.vstack([s, s + h * np.eye(3), s - h * np.eye(3)])
+        ends = np.array([simulate(problem.x0, u + R * q, problem.dt)[:3] for q in probes])
+        miss = ends[0] - y
+        if np.linalg.norm(miss) < 1e-9:
+            return s, float(np.linalg.norm(miss))
+        s = s - np.linalg.solve((ends[1:4] - ends[4:7]).T / (2 * h), miss)
+    return s, float(np.linalg.norm(simulate(problem.x0, u + R * s, problem.dt)[:3] - y))
 
 
 def _figures(tube, problem, result, directory: str | None, show: bool) -> None:

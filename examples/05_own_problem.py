@@ -9,12 +9,14 @@ What it teaches: the smallest complete use of the library without any built-in s
   docking window) around a point 3 m away.
 - Solver: any cvxpy solver installed (``cvxpy.installed_solvers()`` lists them); this script
   takes ECOS when it is installed and falls back to Clarabel, or the one named by ``--solver``.
-  A first-order solver works but costs more: with ``--solver SCS`` (``--quick``) we measured 21
-  SCP iterations and about 6 s instead of 1 iteration and 1 s, because its less accurate
-  subproblem answers keep the SCP from recognising convergence at once.
+  A first-order solver's less accurate subproblem answers can keep the SCP from recognising
+  convergence at once; with Clarabel the predicted-decrease test stops it at iteration 1.
 
 The damping is linear, but rgocp cannot know that of a callable: it uses SCP (``method="auto"``
-would too), whose linearisation is then exact, so one iteration suffices.
+would too), in its sampled formulation (no second-derivative bound is known for a bare
+callable, so the answer is not certified), whose linearisation is then exact: it stops after one
+iteration (measured: 1 iteration, about 1.5 s of solve after a 2 s build on a loaded 2-core
+machine; the build is cvxpy compiling the multiple-shooting subproblem once).
 
 It then reads every field of the :class:`rgocp.ocp.RGOCPResult`.
 

@@ -105,6 +105,10 @@ DEFAULT_SETTINGS = SCPSettings(
 _MARGIN = 1e-6
 
 
+#: Passes of the affine start: each builds a convex program; the SCP does the rest faster.
+_START_PASSES = 2
+
+
 def target_points(problem: RGOCP) -> tuple[np.ndarray, float]:
     """The target's points (V, d) and pad, m: ``hull(points) (+) B(pad)``.
 
@@ -164,7 +168,7 @@ def _affine_start(p: RGOCP, solver: str) -> tuple[RGOCPResult, tuple | None]:
     """
     u = np.zeros((p.N, p.dynamics.n_control))
     first, model, attempt = None, None, None
-    for _ in range(8):
+    for _ in range(_START_PASSES):
         trial = _linearize_dynamics(p, u)
         attempt = ConvexRGOCP(p, solver, model=trial).solve()
         if not attempt.success:
@@ -1138,8 +1142,10 @@ class SCPRGOCP:
                     timings_ms=timings,
                 )
         scp = self.engine.solve(initial)
+        result = self._result(scp)
+        # The result's own work (rollouts, the certificate's re-check) counts in the solve.
         elapsed = perf_counter() - start - scp.setup
-        return self._result(scp, build + scp.setup, elapsed)
+        return dataclasses.replace(result, timings_ms=_timings(build + scp.setup, elapsed))
 
     def _reason(self, scp: SCPResult, status: str, suffix: str) -> str:
         if status == "solved":
@@ -1148,7 +1154,7 @@ class SCPRGOCP:
             return scp.reason + _diagnosis_suffix(self.problem, self.engine.settings.solver)
         return scp.reason
 
-    def _result(self, scp: SCPResult, build: float, elapsed: float) -> RGOCPResult:
+    def _result(self, scp: SCPResult) -> RGOCPResult:
         p = self.problem
         f = self.formulation
         values = scp.values
@@ -1176,7 +1182,6 @@ class SCPRGOCP:
             backend=self.engine.settings.solver.lower(),
             iterations=scp.iterations,
             history=list(scp.history),
-            timings_ms=_timings(build, elapsed),
         )
 
 

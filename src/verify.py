@@ -208,7 +208,8 @@ def verify(
     # Constant offsets reach the set's extremes (the sampled directions among them); per-step
     # ones, for a per-step set, explore what a constant offset cannot.
     s = rng.normal(size=(controls, p.N, m))
-    constant = np.arange(controls) < (controls if p.offsets == "constant" else controls // 2)
+    # The control set the result guarantees (a nonlinear certificate covers constant offsets).
+    constant = np.arange(controls) < (controls if result.offsets == "constant" else controls // 2)
     s[constant] = s[constant][:, :1]
     s /= np.linalg.norm(s, axis=2, keepdims=True)
     s[1::2] *= rng.random((len(s[1::2]), p.N, 1)) ** (1 / m)  # every other one inside the ball
@@ -216,7 +217,7 @@ def verify(
     s = np.concatenate([s, np.broadcast_to(S[:, None, :], (len(S), p.N, m))])
     U = [u[None] + R * s * active[None, :, None], witness]
     if linear:
-        worst_controls, worst_values = _worst_cases(p, u, R, nominal, steps)
+        worst_controls, worst_values = _worst_cases(p, u, R, nominal, steps, result.offsets)
         U.append(worst_controls)
     U = np.concatenate(U)
     if p.control_set == "box":
@@ -304,7 +305,7 @@ def verify(
                 f"least norm on the simulated endpoint map, {samples} realisations",
             )
         )
-    else:
+    elif result.containment == "sampled":
         _, ends = simulate(p.dynamics, p.x0, u[None] + R * S[:, None, :], p.dt, 1)
         ends = ends[:, -1][:, pos]
         count = min(lp_samples, samples)
@@ -318,7 +319,58 @@ def verify(
                 f"LP on {count} realisations",
             )
         )
+    else:
+        count = min(lp_samples, samples)
+        s_found, residual = _newton_offsets(p, u, R, grasp[:count], active)
+        need = float(np.linalg.norm(s_found, axis=1).max())
+        checks.append(
+            Check(
+                "largest offset reaching a realisation",
+                need,
+                1.0,
+                need <= 1.0 + tolerance and residual <= tolerance,
+                f"Newton on the simulated endpoint map, {count} realisations, "
+                f"residual {residual:.1e} m",
+            )
+        )
     return Verification(tuple(checks))
+
+
+def _newton_offsets(
+    p: RGOCP,
+    u: np.ndarray,
+    R: float,
+    points: np.ndarray,
+    active: np.ndarray,
+    iterations: int = 8,
+    step: float = 1e-6,
+) -> tuple[np.ndarray, float]:
+    """Constant offsets ``s`` with ``E(s) = y`` for each point, by Newton on the simulated map.
+
+    ``E(s)`` is the simulated end position of ``u + R s`` (the offset on the active steps); its
+    Jacobian comes from forward differences of simulations. Returns the offsets (K, m) and the
+    largest endpoint residual, m.
+    """
+    pos = p.position_indices
+    K, m = len(points), u.shape[1]
+    s = np.zeros((K, m))
+    eye = np.vstack([np.zeros(m), step * np.eye(m)])  # (m+1, m)
+
+    def ends(offsets: np.ndarray) -> np.ndarray:
+        controls = u[None] + R * offsets[:, None, :] * active[None, :, None]
+        return simulate(p.dynamics, p.x0, controls, p.dt, 1)[1][:, -1][:, pos]
+
+    residual = np.inf
+    for _ in range(iterations):
+        probe = ends((s[:, None, :] + eye[None]).reshape(-1, m)).reshape(K, m + 1, -1)
+        error = probe[:, 0] - points
+        residual = float(np.linalg.norm(error, axis=1).max())
+        if residual <= 1e-10:
+            break
+        jacobian = np.swapaxes(probe[:, 1:] - probe[:, :1], 1, 2) / step  # (K, d, m)
+        s = s - np.einsum("kmd,kd->km", np.linalg.pinv(jacobian), error)
+    residual = float(np.linalg.norm(ends(s) - points, axis=1).max())
+    return s, residual
 
 
 def _step_responses(p: RGOCP, u: np.ndarray, nominal: np.ndarray) -> np.ndarray:
@@ -335,7 +387,7 @@ def _step_responses(p: RGOCP, u: np.ndarray, nominal: np.ndarray) -> np.ndarray:
 
 
 def _worst_cases(
-    p: RGOCP, u: np.ndarray, R: float, nominal: np.ndarray, steps: np.ndarray
+    p: RGOCP, u: np.ndarray, R: float, nominal: np.ndarray, steps: np.ndarray, offsets: str
 ) -> tuple[np.ndarray, dict[str, float]]:
     """The limits' exact worst cases over the control set, and the controls attaining them.
 
@@ -352,7 +404,7 @@ def _worst_cases(
     if p.v_max is not None:
         vel = np.asarray(p.dynamics.velocity_indices)
         rows = np.moveaxis(H[:, :, vel], 2, 0)  # (c, N+1, N, m): H[k, j]^T e_c
-        if p.offsets == "per_step":
+        if offsets == "per_step":
             deviation = np.linalg.norm(rows, axis=3).sum(axis=2)
         else:
             deviation = np.linalg.norm(rows.sum(axis=2), axis=2)
@@ -362,7 +414,7 @@ def _worst_cases(
             *np.unravel_index(np.argsort(worst, axis=None)[-5:], worst.shape), strict=True
         ):
             sign = np.sign(nominal[k, vel[c]]) or 1.0
-            if p.offsets == "per_step":
+            if offsets == "per_step":
                 g = rows[c, k]
                 s = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
             else:
@@ -375,12 +427,12 @@ def _worst_cases(
         mid = 0.5 * (H[:-1] + H[1:])[:, :, pos]  # (N, N, d, m)
         rows = np.einsum("kjdm,d->kjm", mid, obstacle.normal)
         centre = 0.5 * (nominal[:-1, pos] + nominal[1:, pos]) @ obstacle.normal
-        if p.offsets == "per_step":
+        if offsets == "per_step":
             reach = centre + R * np.linalg.norm(rows, axis=2).sum(axis=1)
         else:
             reach = centre + R * np.linalg.norm(rows.sum(axis=1), axis=1)
         k = int(np.argmax(reach))
-        if p.offsets == "per_step":
+        if offsets == "per_step":
             s = rows[k] / np.maximum(np.linalg.norm(rows[k], axis=1, keepdims=True), 1e-300)
         else:
             g = rows[k].sum(axis=0)

@@ -19,7 +19,6 @@ from __future__ import annotations
 from functools import cached_property
 
 import numpy as np
-from scipy.optimize import nnls
 from scipy.spatial import ConvexHull, QhullError
 
 from ..checks import as_finite_array, as_positive_float, as_positive_int
@@ -77,17 +76,18 @@ class TargetSet(ConvexSet):
     def distance(self, points: object) -> np.ndarray:
         x = self._check_points(points)
         flat = x.reshape(-1, self.dim)
-        if self._hull is not None:
-            base = self._hull.distance(flat)
-        else:
-            base = np.array([_hull_distance(self.vertices, point) for point in flat])
+        base = (
+            self._hull.distance(flat)
+            if self._hull is not None
+            else _flat_distance(self.vertices, flat)
+        )
         return np.maximum(base - self.pad, 0.0).reshape(x.shape[:-1])
 
     @cached_property
     def _hull(self) -> Polytope | None:
         try:
             return Polytope.from_vertices(self.vertices)
-        except InvalidInputError:  # a degenerate hull: distances by a small NNLS per point
+        except InvalidInputError:  # a flat hull: distances within its affine hull instead
             return None
 
     @property
@@ -152,11 +152,24 @@ def _extreme_points(points: np.ndarray) -> np.ndarray:
         return unique
 
 
-def _hull_distance(vertices: np.ndarray, point: np.ndarray) -> float:
-    """Distance from ``point`` to ``hull(vertices)``: min |V^T w - x| over the simplex (NNLS)."""
-    # The simplex constraint sum w = 1 enters as a heavily weighted row of the least squares.
-    weight = 1e6 * max(1.0, float(np.abs(vertices).max()))
-    E = np.vstack([vertices.T, weight * np.ones(len(vertices))])
-    f = np.concatenate([point, [weight]])
-    w, _ = nnls(E, f)
-    return float(np.linalg.norm(vertices.T @ w - point))
+def _flat_distance(vertices: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Distance from ``points`` (K, d) to the hull of ``vertices`` spanning fewer than d dims.
+
+    Exact: the distance splits into the part normal to the affine hull and the distance, within
+    it, to the hull (a polytope of its own dimension, a segment, or a point).
+    """
+    origin = vertices.mean(axis=0)
+    _, singular, axes = np.linalg.svd(vertices - origin)
+    scale = max(float(np.abs(vertices).max()), 1e-300)
+    basis = axes[: int(np.sum(singular > 1e-10 * scale))]  # (r, d)
+    local = (vertices - origin) @ basis.T
+    query = (points - origin) @ basis.T
+    normal = np.linalg.norm(points - origin - query @ basis, axis=1)
+    if len(basis) == 0:
+        within = np.zeros(len(points))
+    elif len(basis) == 1:
+        low, high = local.min(), local.max()
+        within = np.maximum(np.maximum(low - query[:, 0], query[:, 0] - high), 0.0)
+    else:
+        within = Polytope.from_vertices(local).distance(query)
+    return np.hypot(within, normal)

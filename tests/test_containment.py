@@ -1,0 +1,221 @@
+"""The containment forms and the control sets of the linear RG-OCP, checked independently.
+
+The reference motion is closed form (double integrator) or an expm discretisation written here
+(HCW); the worst cases over the control set are found by brute force over per-step offsets, never
+from the formulation's own rows.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from ocp_reference import double_integrator_states, unit_sphere
+from scipy.linalg import expm
+
+import rgocp.scenario as scenarios
+from rgocp.dynamics import LinearDynamics
+from rgocp.errors import InvalidInputError
+from rgocp.geometry import TargetSet
+from rgocp.ocp import QPRGOCP, RGOCP, ConvexRGOCP
+from rgocp.verify import _target_grasp_points
+
+MASS, DT, N, T = 32.0, 1.0, 30, 30.0
+
+
+@pytest.fixture(scope="module")
+def paper():
+    scenario = scenarios.load("paper")
+    tube, problem = scenarios.build(scenario)
+    body, ball = scenarios.target_body(scenario)
+    return tube, body, ball, problem
+
+
+@pytest.fixture(scope="module")
+def true_points(paper):
+    """Grasp points of 3000 target realisations propagated by solve_ivp (not the tube's)."""
+    tube, body, ball, _ = paper
+    return _target_grasp_points(tube, body, ball, 3000, np.random.default_rng(7))
+
+
+@pytest.fixture(scope="module")
+def on_truth(paper, true_points):
+    """The paper problem with the hull of the realisations as its target, in every form."""
+    problem = dataclasses.replace(paper[3], target=TargetSet(true_points))
+    out = {}
+    for form, directions in (("exact", 32), ("facets", 32), ("sampled", 32), ("facets", 256)):
+        p = dataclasses.replace(problem, containment=form, directions=directions)
+        out[form, directions] = ConvexRGOCP(p).solve()
+    return problem, out
+
+
+def test_facet_form_has_the_sampled_forms_optimum(on_truth):
+    _, out = on_truth
+    facets, sampled = out["facets", 32], out["sampled", 32]
+    assert facets.status == sampled.status == "solved"
+    assert facets.certified and sampled.certified
+    assert facets.R_delta == pytest.approx(sampled.R_delta, rel=1e-5)
+    assert facets.cost == pytest.approx(sampled.cost, rel=1e-6)
+
+
+def test_exact_form_is_the_limit_of_the_sampled_ones(on_truth):
+    _, out = on_truth
+    exact = out["exact", 32].R_delta
+    coarse, fine = out["facets", 32].R_delta, out["facets", 256].R_delta
+    # Sampled endpoints are inside the ellipsoid: more directions, closer from above.
+    assert exact < fine < coarse
+    assert fine <= 1.03 * exact
+    assert coarse >= 1.05 * exact  # the paper's 32 directions do cost something
+
+
+def test_every_realisation_is_reached_by_an_offset_of_the_exact_answer(on_truth, true_points):
+    _, out = on_truth
+    result = out["exact", 32]
+    u, R = result.u_nominal, result.R_delta
+    # Double integrator: the endpoint moves by (T^2 / 2m) s under a constant offset s.
+    end = double_integrator_states(np.zeros(6), u[None], DT, MASS)[0, -1, :3]
+    s = (true_points - end) / (R * T**2 / (2 * MASS))
+    assert np.linalg.norm(s, axis=1).max() <= 1.0
+    reached = double_integrator_states(np.zeros(6), u[None] + R * s[:40, None, :], DT, MASS)
+    assert np.abs(reached[:, -1, :3] - true_points[:40]).max() <= 1e-9
+    # The optimum is tight: some realisation needs the whole ball.
+    assert np.linalg.norm(s, axis=1).max() >= 1.0 - 1e-4
+
+
+def test_the_pad_is_contained_exactly(paper):
+    problem = paper[3]
+    padded = dataclasses.replace(
+        problem, target=TargetSet(problem.target.vertices, 0.02), containment="exact"
+    )
+    result = ConvexRGOCP(padded).solve()
+    assert result.certified
+    u, R = result.u_nominal, result.R_delta
+    end = double_integrator_states(np.zeros(6), u[None], DT, MASS)[0, -1, :3]
+    rng = np.random.default_rng(3)
+    sphere = unit_sphere(5000, 3, rng)
+    points = padded.target.vertices[rng.integers(len(padded.target.vertices), size=5000)]
+    s = (points + 0.02 * sphere - end) / (R * T**2 / (2 * MASS))
+    assert np.linalg.norm(s, axis=1).max() <= 1.0
+    # Padding costs radius: the same target without the pad needs less.
+    assert R > ConvexRGOCP(dataclasses.replace(padded, target=problem.target)).solve().R_delta
+
+
+def test_qp_facets_match_the_cvxpy_facets(on_truth):
+    problem, out = on_truth
+    p = dataclasses.replace(problem, containment="facets", directions=256)
+    qp = QPRGOCP(p, "piqp").solve()
+    assert qp.certified and qp.cost == pytest.approx(out["facets", 256].cost, rel=1e-6)
+
+
+def test_exact_is_not_a_qp(paper):
+    with pytest.raises(InvalidInputError, match=r"containment.*facets"):
+        QPRGOCP(paper[3], "piqp")
+
+
+def _hcw_steps(n, mass, dt, N):
+    """Per-step responses H[k, j] of HCW by an expm written here, shape (N+1, N, 6, 3)."""
+    A = np.zeros((6, 6))
+    A[:3, 3:] = np.eye(3)
+    A[3, 0], A[3, 4], A[4, 3], A[5, 2] = 3 * n**2, 2 * n, -2 * n, -(n**2)
+    B = np.vstack([np.zeros((3, 3)), np.eye(3) / mass])
+    block = expm(np.block([[A, B], [np.zeros((3, 9))]]) * dt)
+    Ad, Bd = block[:6, :6], block[:6, 6:]
+    H = np.zeros((N + 1, N, 6, 3))
+    for j in range(N):
+        H[j + 1, j] = Bd
+        for k in range(j + 1, N):
+            H[k + 1, j] = Ad @ H[k, j]
+    return Ad, Bd, H
+
+
+def _worst_velocity(u, R, x0, n, mass, dt):
+    """max over per-step offsets |s_k| <= 1 of |v| at the samples, by its attaining offsets."""
+    Ad, Bd, H = _hcw_steps(n, mass, dt, len(u))
+    x = [x0]
+    for uk in u:
+        x.append(Ad @ x[-1] + Bd @ uk)
+    x = np.array(x)
+    rows = H[:, :, 3:, :]  # (N+1, N, 3, 3): velocity rows
+    worst = np.abs(x[:, 3:]) + R * np.linalg.norm(rows, axis=3).sum(axis=1)
+    return float(worst.max())
+
+
+@pytest.mark.parametrize("offsets", ["constant", "per_step"])
+def test_hcw_per_step_offsets_need_the_per_step_limits(offsets):
+    n = 0.02
+    base = scenarios.load("paper")
+    base["chaser"].update(model="hcw", mean_motion=n)
+    _, problem = scenarios.build(base)
+    result = ConvexRGOCP(dataclasses.replace(problem, offsets=offsets)).solve()
+    assert result.status == "solved" and result.certified
+    worst = _worst_velocity(result.u_nominal, result.R_delta, problem.x0, n, MASS, DT)
+    if offsets == "per_step":
+        assert worst <= problem.v_max
+    else:
+        # Planned for one offset, the paper's per-step control set breaks the limit.
+        assert worst > problem.v_max + 1e-4
+
+
+def test_offset_start_commits_the_first_steps(paper):
+    problem = dataclasses.replace(paper[3], offset_start=5)
+    result = ConvexRGOCP(problem).solve()
+    assert result.certified
+    u, R = result.u_nominal, result.R_delta
+    # The offset acts from step 5 on: the endpoint moves by sum_{j >= 5} (T - (j + 1/2) dt) dt / m.
+    gain = sum((T - (j + 0.5) * DT) * DT / MASS for j in range(5, N))
+    end = double_integrator_states(np.zeros(6), u[None], DT, MASS)[0, -1, :3]
+    s = (problem.target.vertices - end) / (R * gain)
+    assert np.linalg.norm(s, axis=1).max() <= 1.0
+    assert R > ConvexRGOCP(paper[3]).solve().R_delta  # fewer steps to act: a larger radius
+
+
+def test_an_endpoint_the_offset_cannot_move_is_a_clear_error():
+    # The control does not act on z: the reachable set is flat.
+    A = np.zeros((6, 6))
+    A[:3, 3:] = np.eye(3)
+    B = np.zeros((6, 3))
+    B[3, 0] = B[4, 1] = 1.0
+    dynamics = LinearDynamics(A, B, position_indices=[0, 1, 2], velocity_indices=[3, 4, 5])
+    problem = RGOCP(
+        dynamics=dynamics,
+        x0=np.zeros(6),
+        N=10,
+        dt=1.0,
+        u_max=1.0,
+        target=TargetSet(np.eye(3)),
+        nominal_endpoint=np.zeros(3),
+        delta_nom=1.0,
+    )
+    with pytest.raises(InvalidInputError, match="2 of 3 directions"):
+        ConvexRGOCP(problem)
+
+
+def test_a_loose_solver_is_not_certified_unless_the_recheck_holds(paper):
+    # SCS stops at about 1e-4: its answer must pass the exact re-check to be certified, and a
+    # certified answer must hold on the independent closed-form motion.
+    result = ConvexRGOCP(paper[3], "SCS").solve()
+    assert result.status in ("solved", "inaccurate")
+    u, R, s = result.u_nominal, result.R_delta, result.witnesses
+    states = double_integrator_states(np.zeros(6), u[None] + R * s[:, None, :], DT, MASS)
+    reaches = np.abs(states[:, -1, :3] - paper[3].target.vertices).max() <= 1e-9
+    holds = (
+        np.linalg.norm(s, axis=1).max() <= 1.0 and np.abs(u).max() + R <= paper[3].u_max and reaches
+    )
+    assert not result.certified or holds
+
+
+def test_the_recheck_catches_an_answer_a_hair_outside(paper):
+    from rgocp.ocp.certificate import recheck
+
+    solver = ConvexRGOCP(paper[3])
+    result = solver.solve()
+    args = (solver.model, solver.response, solver.containment, solver.target)
+    state = (solver.endpoint_value, solver.x0_value)
+    u, R = result.u_nominal, result.R_delta
+    assert recheck(paper[3], *args, *state, u, R).holds
+    # Past the margin (1e-6 relative), 1e-9 N more radius breaks the active limits.
+    over = R + 1e-6 * paper[3].u_max + 1e-9
+    check = recheck(paper[3], *args, *state, u, over)
+    assert not check.holds and check.where.split(":")[0] in ("u_max", "v_max")
+    # A smaller radius misses the target.
+    check = recheck(paper[3], *args, *state, u, 0.99 * R)
+    assert not check.holds and "containment" in check.where

@@ -1,0 +1,80 @@
+"""TargetSet: support, membership and the outer polytope, against dense independent sampling."""
+
+import numpy as np
+import pytest
+from ocp_reference import unit_sphere
+from scipy.spatial import ConvexHull
+
+from rgocp.errors import InvalidInputError
+from rgocp.geometry import TargetSet
+
+
+@pytest.fixture(scope="module")
+def cloud():
+    rng = np.random.default_rng(11)
+    return rng.normal(size=(200, 3)) * [0.3, 0.2, 0.1] + [5.0, 0.0, -1.0]
+
+
+def test_support_is_attained_and_bounds_every_point(cloud):
+    target = TargetSet(cloud, 0.01)
+    rng = np.random.default_rng(1)
+    directions = unit_sphere(500, 3, rng)
+    # Points of the set: hull points plus the pad in every direction.
+    points = cloud[rng.integers(len(cloud), size=20000)] + 0.01 * unit_sphere(20000, 3, rng)
+    h = target.support(directions)
+    assert np.all(points @ directions.T <= h + 1e-12)
+    # Attained: the farthest vertex pushed by the pad along the direction.
+    best = (cloud @ directions.T).max(axis=0) + 0.01
+    assert np.allclose(h, best, atol=1e-12)
+    # Homogeneous of degree one.
+    assert np.allclose(target.support(3 * directions), 3 * h)
+
+
+def test_vertices_are_the_hull_vertices(cloud):
+    target = TargetSet(cloud)
+    expected = cloud[ConvexHull(cloud).vertices]
+    assert np.array_equal(np.unique(target.vertices, axis=0), np.unique(expected, axis=0))
+
+
+def test_membership_matches_the_definition(cloud):
+    target = TargetSet(cloud, 0.02)
+    rng = np.random.default_rng(2)
+    queries = cloud.mean(axis=0) + rng.normal(size=(3000, 3)) * 0.4
+    hull = ConvexHull(cloud)
+    # Distance to the bare hull by the facet planes is a lower bound; the exact test is to the
+    # padded set: a point inside the hull is inside; one beyond a facet plane by more than the
+    # pad is outside.
+    beyond = (queries @ hull.equations[:, :3].T + hull.equations[:, 3]).max(axis=1)
+    inside = target.contains(queries)
+    assert np.all(inside[beyond <= 0])
+    assert not np.any(inside[beyond > 0.02 + 1e-12])
+
+
+@pytest.mark.parametrize("max_vertices", [8, 32, 128])
+def test_outer_polytope_contains_the_set(cloud, max_vertices):
+    target = TargetSet(cloud, 0.01)
+    outer = target.outer_polytope(max_vertices)
+    assert len(outer.vertices) <= max_vertices
+    rng = np.random.default_rng(max_vertices)
+    boundary = target.vertices[rng.integers(len(target.vertices), size=20000)]
+    boundary = boundary + 0.01 * unit_sphere(20000, 3, rng)
+    assert np.all(outer.contains(boundary, atol=1e-12))
+    # Looser with fewer vertices, and never smaller than the set's own hull of samples.
+    assert outer.volume >= ConvexHull(boundary).volume - 1e-12
+
+
+def test_degenerate_sets_are_allowed():
+    point = TargetSet([[1.0, 2.0, 3.0]], 0.5)
+    assert point.contains([[1.0, 2.0, 3.4]])[0] and not point.contains([[1.0, 2.0, 3.6]])[0]
+    flat = TargetSet([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], 0.0)
+    assert flat.contains([[0.5, 0.5, 0.0]])[0] and not flat.contains([[0.5, 0.5, 1e-3]])[0]
+    assert len(flat.outer_polytope(8).vertices) <= 8
+
+
+def test_bad_input_names_the_argument():
+    with pytest.raises(InvalidInputError, match="points"):
+        TargetSet(np.zeros((0, 3)))
+    with pytest.raises(InvalidInputError, match="pad"):
+        TargetSet(np.zeros((4, 3)), -1.0)
+    with pytest.raises(InvalidInputError, match="max_vertices"):
+        TargetSet(np.eye(3)).outer_polytope(3)

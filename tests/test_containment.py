@@ -219,3 +219,26 @@ def test_the_recheck_catches_an_answer_a_hair_outside(paper):
     # A smaller radius misses the target.
     check = recheck(paper[3], *args, *state, u, 0.99 * R)
     assert not check.holds and "containment" in check.where
+
+
+def test_the_direct_conic_path_has_the_cvxpy_optimum_and_resolves(paper, true_points):
+    from rgocp.ocp import ConicRGOCP
+
+    problem = paper[3]
+    conic = ConicRGOCP(problem)
+    first = conic.solve()
+    reference = ConvexRGOCP(problem).solve()
+    assert first.certified and first.cost == pytest.approx(reference.cost, rel=1e-7)
+    assert np.abs(first.u_nominal - reference.u_nominal).max() <= 1e-5
+    # A re-solve with a larger target (more hull vertices than built cones) rebuilds once and
+    # agrees with a fresh build.
+    bigger = TargetSet(true_points, 0.005)
+    again = conic.solve(target=bigger, x0=np.full(6, 1e-3))
+    fresh = ConvexRGOCP(dataclasses.replace(problem, target=bigger, x0=np.full(6, 1e-3))).solve()
+    assert again.certified and again.cost == pytest.approx(fresh.cost, rel=1e-7)
+    assert again.timings_ms["build"] > 0.0
+    # And back to the small one without a rebuild (spare cones repeat a point).
+    back = conic.solve(target=problem.target, x0=problem.x0)
+    assert back.timings_ms["build"] == 0.0 and back.cost == pytest.approx(first.cost, rel=1e-7)
+    with pytest.raises(InvalidInputError, match="tol_feasx"):
+        ConicRGOCP(problem, tol_feasx=1e-9)

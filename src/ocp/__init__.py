@@ -1,8 +1,9 @@
 """The RG-OCP: problem statement, exact convex program, SCP formulation, backends, results."""
 
 from .backends import BACKENDS, available_backends, make_solver, missing_backends, residuals
+from .conic import ConicRGOCP
 from .convex import ConvexRGOCP
-from .problem import CONTROL_SETS, RGOCP, Halfspace
+from .problem import CONTAINMENTS, CONTROL_SETS, RGOCP, Halfspace
 from .qp import QPRGOCP
 from .result import STATUSES, RGOCPResult
 from .scp import SCPRGOCP
@@ -10,12 +11,14 @@ from .solve import METHODS, solve
 
 __all__ = [
     "BACKENDS",
+    "CONTAINMENTS",
     "CONTROL_SETS",
     "METHODS",
     "QPRGOCP",
     "RGOCP",
     "SCPRGOCP",
     "STATUSES",
+    "ConicRGOCP",
     "ConvexRGOCP",
     "Halfspace",
     "RGOCPResult",

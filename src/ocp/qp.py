@@ -51,7 +51,7 @@ from .result import RGOCPResult, normalise_rows
 __all__ = ["QPRGOCP", "RGOCPQP", "check_qp_problem"]
 
 
-def check_qp_problem(problem: object) -> RGOCP:
+def check_qp_problem(problem: object, conic: bool = False) -> RGOCP:
     """Return ``problem`` if its convex program is a QP, else raise naming what is not.
 
     Raises
@@ -78,7 +78,7 @@ def check_qp_problem(problem: object) -> RGOCP:
             "Expected `problem.obstacles` to be empty for the QP path, got "
             f"{len(problem.obstacles)} obstacle(s): their RTC rows hold norms; {hint}."
         )
-    if problem.containment == "exact":
+    if problem.containment == "exact" and not conic:
         raise InvalidInputError(
             "Expected `problem.containment` to be 'facets' or 'sampled' for the QP path, got "
             f"'exact': the exact containment is a second-order cone; {hint}, or use "
@@ -108,6 +108,9 @@ class RGOCPQP:
     ----------
     problem : RGOCP
         Linear dynamics, ``control_set="box"``, no obstacles (see :func:`check_qp_problem`).
+    conic : bool
+        Leave the exact containment's cone rows to :class:`~rgocp.ocp.conic.ConicRGOCP` (no
+        containment rows here for ``containment="exact"``).
 
     Attributes
     ----------
@@ -123,8 +126,8 @@ class RGOCPQP:
         ``R >= 0``, ``mu >= 0``, the nominal endpoint box; infinite elsewhere.
     """
 
-    def __init__(self, problem: RGOCP) -> None:
-        p = check_qp_problem(problem)
+    def __init__(self, problem: RGOCP, conic: bool = False) -> None:
+        p = check_qp_problem(problem, conic)
         self.problem = p
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         pos = np.asarray(p.position_indices)
@@ -136,7 +139,7 @@ class RGOCPQP:
         self.offset_response = G_off
         self.containment = make_containment(p, self.response.endpoint(pos))
         facets = isinstance(self.containment, FacetContainment)
-        V = 0 if facets else len(p.target_vertices)
+        V = len(p.target_vertices) if p.containment == "sampled" else 0
         M, d = len(S), len(pos)
         self.vertex_count = V
         tight = 1.0 - CERTIFICATE_MARGIN
@@ -259,7 +262,7 @@ class RGOCPQP:
         if new_target is not None:
             if isinstance(self.containment, FacetContainment):
                 self.h[self._h_support] = -new_target.support(self.containment.normals)
-            else:
+            elif self.vertex_count:
                 vertices = new_target.outer_vertices
                 if len(vertices) != self.vertex_count:
                     raise InvalidInputError(

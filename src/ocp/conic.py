@@ -1,0 +1,229 @@
+r"""The exact containment posed straight to Clarabel: the RG-OCP as a conic program, built once.
+
+cvxpy canonicalises the exact (second-order cone) containment in tens of milliseconds before
+Clarabel's few milliseconds of work, which is most of a first solve and all of the online loop's
+budget. This module writes the same program in Clarabel's standard form directly,
+
+.. math:: \min_z \tfrac12 z^T P z \quad \text{s.t.} \quad A z + s = b,\ s \in K,
+
+on the matrices of :class:`~rgocp.ocp.qp.RGOCPQP` (``z = [vec(u), vec(x), R]``): its equalities
+in the zero cone, its inequalities and finite bounds in the non-negative cone, and one
+second-order cone ``(t, w) : |w| <= t`` of dimension ``m + 1`` per target point ``p_i``,
+
+.. math:: t = (1 - \tau) R - \varepsilon |G^+|_2, \qquad w = G^+ (p_i - P x_N),
+
+which is :class:`~rgocp.ocp.containment.ExactContainment`'s row. Only ``b`` carries the data that
+moves between solves (target points, pad, initial state, nominal endpoint), updated in place in
+the persistent solver (presolve off, so Clarabel allows it). Every answer is re-checked exactly
+(:func:`~rgocp.ocp.certificate.recheck`) before it is certified, as on the other paths.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from time import perf_counter
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import InvalidInputError
+from .certificate import recheck
+from .containment import CERTIFICATE_MARGIN
+from .problem import RGOCP
+from .qp import RGOCPQP
+from .result import RGOCPResult
+
+__all__ = ["ConicRGOCP"]
+
+
+def _status_table() -> dict[Any, tuple[str, str]]:
+    import clarabel
+
+    S = clarabel.SolverStatus
+    return {
+        S.Solved: ("solved", "optimal"),
+        S.AlmostSolved: ("inaccurate", "the solver stopped at reduced accuracy"),
+        S.PrimalInfeasible: ("infeasible", "the solver proved the problem infeasible"),
+        S.AlmostPrimalInfeasible: ("infeasible", "the solver found the problem nearly infeasible"),
+        S.DualInfeasible: ("solver_failure", "the solver found the problem unbounded"),
+        S.AlmostDualInfeasible: ("solver_failure", "the solver found the problem nearly unbounded"),
+        S.MaxIterations: ("iteration_limit", "the solver reached its iteration limit"),
+        S.MaxTime: ("iteration_limit", "the solver reached its time limit"),
+        S.NumericalError: ("solver_failure", "the solver hit a numerical error"),
+        S.InsufficientProgress: ("solver_failure", "the solver made insufficient progress"),
+        S.CallbackTerminated: ("solver_failure", "a callback stopped the solver"),
+        S.Unsolved: ("solver_failure", "the solver did not run"),
+    }
+
+
+class ConicRGOCP:
+    """The RG-OCP with the exact containment (box controls, no obstacles), for Clarabel directly.
+
+    Parameters
+    ----------
+    problem : RGOCP
+        Linear dynamics, ``control_set="box"``, no obstacles, ``containment="exact"``.
+    **settings
+        Clarabel settings (``tol_feas=1e-9``, ``max_iter=100``, ...); unknown ones are an error.
+
+    Attributes
+    ----------
+    solver_ms : float
+        Clarabel's own solve time in the last solve, ms.
+    solver_iterations : int
+        Clarabel's iterations in the last solve.
+    """
+
+    def __init__(self, problem: RGOCP, **settings: Any) -> None:
+        import clarabel
+
+        if not isinstance(problem, RGOCP) or problem.containment != "exact":
+            raise InvalidInputError(
+                "Expected `problem` to be an RGOCP with containment='exact' for the conic path, "
+                f"got {getattr(problem, 'containment', type(problem).__name__)!r}."
+            )
+        start = perf_counter()
+        self.qp = RGOCPQP(problem, conic=True)
+        self.problem = problem
+        self._settings = clarabel.DefaultSettings()
+        self._settings.verbose = False
+        self._settings.presolve_enable = False  # data updates need the problem as given
+        for name, value in settings.items():
+            if not hasattr(self._settings, name):
+                valid = ", ".join(a for a in dir(self._settings) if not a.startswith("_"))
+                raise InvalidInputError(f"Unknown Clarabel setting `{name}`; valid ones: {valid}.")
+            setattr(self._settings, name, value)
+        self._statuses = _status_table()
+        self._assemble(len(problem.target.vertices))
+        self._build_time = perf_counter() - start
+        self._solves = 0
+        self.solver_ms = float("nan")
+        self.solver_iterations = 0
+
+    def _assemble(self, capacity: int) -> None:
+        """Stack the cones and create the persistent solver, with room for ``capacity`` points."""
+        import clarabel
+
+        qp, p = self.qp, self.problem
+        lay = qp.layout
+        size = lay.size
+        G_rows, _ = qp.bounds_as_rows()
+        m = p.dynamics.n_control
+        pinv = qp.containment.pinv  # (m, d)
+        final = lay.x.start + p.N * p.dynamics.n_state + np.asarray(p.position_indices)
+        # Per point: row 0 is t = (1 - tau) R - pad |G^+|, rows 1..m are w = G^+ (p - x_N).
+        rows, cols, vals = [], [], []
+        for i in range(capacity):
+            base = i * (m + 1)
+            rows.append(base)
+            cols.append(lay.R)
+            vals.append(-(1.0 - CERTIFICATE_MARGIN))
+            r, c = np.meshgrid(base + 1 + np.arange(m), final, indexing="ij")
+            rows.extend(r.ravel())
+            cols.extend(c.ravel())
+            vals.extend(pinv.ravel())
+        cone_rows = sp.csc_matrix((vals, (rows, cols)), shape=(capacity * (m + 1), size))
+        self._A = sp.vstack([qp.A, G_rows, cone_rows], format="csc")
+        self._n_eq, self._n_in = qp.A.shape[0], G_rows.shape[0]
+        self._capacity = capacity
+        self._cones = [
+            clarabel.ZeroConeT(self._n_eq),
+            clarabel.NonnegativeConeT(self._n_in),
+            *[clarabel.SecondOrderConeT(m + 1)] * capacity,
+        ]
+        P = sp.triu(qp.P, format="csc")
+        self._b = self._vector()
+        self._solver = clarabel.DefaultSolver(
+            P, qp.q, self._A, self._b, self._cones, self._settings
+        )
+
+    def _vector(self) -> np.ndarray:
+        """``b`` for the current target, pad, initial state and nominal endpoint."""
+        qp, m = self.qp, self.problem.dynamics.n_control
+        _, h = qp.bounds_as_rows()
+        cone = np.zeros((self._capacity, m + 1))
+        points = qp.target.vertices
+        cone[:, 0] = -qp.target.pad * qp.containment.pinv_norm
+        cone[: len(points), 1:] = points @ qp.containment.pinv.T
+        cone[len(points) :, 1:] = cone[0, 1:]  # spare cones repeat the first point
+        return np.concatenate([qp.b, h, cone.ravel()])
+
+    def solve(
+        self,
+        target: object = None,
+        nominal_endpoint: object = None,
+        x0: object = None,
+        *,
+        target_vertices: object = None,
+    ) -> RGOCPResult:
+        """Solve, optionally with a moved target or another initial state (``b`` only).
+
+        Parameters
+        ----------
+        target : TargetSet or array_like, shape (V, d), optional
+            ``target_vertices=`` is an alias. A target with more hull vertices than the built
+            cones rebuilds the solver once, larger.
+        nominal_endpoint : array_like, shape (d,), optional
+        x0 : array_like, shape (n,), optional
+        """
+        build = self._build_time if self._solves == 0 else 0.0
+        start = perf_counter()
+        self.qp.update(target if target is not None else target_vertices, nominal_endpoint, x0)
+        if len(self.qp.target.vertices) > self._capacity:
+            self._assemble(len(self.qp.target.vertices))
+            build += perf_counter() - start
+        else:
+            self._b = self._vector()
+            self._solver.update(b=self._b)
+        solve_start = perf_counter()
+        solution = self._solver.solve()
+        self._solves += 1
+        self.solver_ms = 1e3 * float(solution.solve_time)
+        self.solver_iterations = int(solution.iterations)
+        status, reason = self._statuses[solution.status]
+        result = self._result(status, reason, np.asarray(solution.x))
+        elapsed = perf_counter() - solve_start
+        timings = {
+            "build": 1e3 * build,
+            "solve": 1e3 * elapsed,
+            "total": 1e3 * (build + elapsed),
+            "solver": self.solver_ms,
+        }
+        return dataclasses.replace(result, timings_ms=timings)
+
+    def _result(self, status: str, reason: str, z: np.ndarray) -> RGOCPResult:
+        p, qp = self.problem, self.qp
+        if status not in ("solved", "inaccurate"):
+            return RGOCPResult.unsolved(p, status, reason, "convex", "conic:clarabel")
+        u, _, R, _ = qp.unpack(z)
+        R = max(R, 0.0)
+        check = recheck(
+            p, qp.model, qp.response, qp.containment, qp.target, qp.endpoint, qp.x0, u, R
+        )
+        if not check.holds:
+            status = "inaccurate"
+            reason = (
+                f"the solver's answer fails the exact re-check by {check.worst:.3g} (relative) "
+                f"at {check.where}; not certified"
+            )
+        S = p.directions
+        return RGOCPResult(
+            status=status,
+            reason=reason,
+            u_nominal=u,
+            x_nominal=check.x,
+            R_delta=R,
+            Lambda=None,
+            directions=S,
+            rollouts=check.x[None] + R * np.einsum("kam,jm->jka", qp.offset_response, S),
+            cost=p.cost(u, R),
+            method="convex",
+            backend="conic:clarabel",
+            iterations=1,
+            certified=check.holds,
+            witnesses=check.witnesses,
+            containment=p.containment,
+            offsets=p.offsets,
+            recheck_slack=check.worst,
+        )

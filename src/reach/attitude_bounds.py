@@ -34,13 +34,51 @@ So ``theta(t) <= L_theta(t) theta(0) + L_omega(t) |omega_2 - omega_1|`` with the
    distinct: the map from initial to current orientation is injective, hence open on the
    interior of the ball (invariance of domain), which is what lets a cover of the ball's boundary
    bound the farthest orientation.
+
+Derivatives of the orientation map (:func:`variation_bounds`). Fix a rate offset and let the
+initial orientation be ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``, with the initial rate known
+in the world frame (``h(xi) = G(xi) omega``, ``G = R0 J R0^T``, ``omega`` the world rate, of norm
+``<= omega_max``). Write the derivatives of ``xi -> R(t; xi)`` in the spatial (right-trivialised)
+form ``d_v R = hat(P v) R``: ``P(t; xi)`` is a 3x3 matrix, ``|P|`` bounds the speed of ``R`` in the
+angle metric per unit of ``xi``, and ``P = R S J_r(xi)`` with the body sensitivity ``S`` of
+:meth:`~rgocp.dynamics.RigidBody.propagate_with_sensitivity` and the right Jacobian ``J_r`` of exp.
+Let ``N = R J^{-1} R^T``, so that ``R' = hat(N h) R``; ``j`` is the mid-point of the spectrum of
+``N``, ``|N - j I| = delta_J / 2`` with ``delta_J = 1/J_min - 1/J_max``.
+
+6. At ``t = 0``: ``P = R0 J_r(xi)``, ``|P| <= 1`` (``J_r = int_0^1 exp(-s hat(xi)) ds``), and
+   ``|d_u (P v)| <= |u| |v| (1 + 1/2)`` (the rotation of ``R0`` plus
+   ``|d_u J_r| <= int_0^1 s ds = 1/2``: the derivative of ``exp(hat(y))`` along ``w`` has norm
+   ``|J_r(y) w| <= |w|``).
+7. ``k v := d_v h = [hat(P0 v), G] omega``, constant in time; ``|[hat(y), G]| <= (J_max - J_min) |y|``
+   (shift ``G`` by its spectral mid-point), so ``|k| <= k_1 = (J_max - J_min) omega_max``; and
+   ``|d_u (k v)| <= (3/2 + 2) k_1`` (step 6 for ``d_u (P0 v)``, plus
+   ``[hat(P0 v), [hat(P0 u), G]]``, a commutator with a symmetric matrix of norm ``<= k_1/omega``).
+   With the rate given in the body frame, every motion of one rate offset shares its body rate,
+   ``R(t; xi) = R0(xi) Phi(t)``, so ``P = R0 J_r(xi)`` for ever: ``|P| <= 1`` and
+   ``|d_u (P v)| <= 3/2`` exactly (no Gronwall).
+8. First variation: differentiating ``R' = hat(N h) R`` gives ``(P v)' = N hat(h) P v + N k v``.
+   Split ``N = (N - j I) + j I``: ``j hat(h)`` is skew and does not change ``|P v|``, so
+   ``|P v|' <= beta |P v| + k_1 |v| / J_min`` with ``beta = delta_J h_max / 2``,
+   ``h_max = J_max omega_max``:
+
+   .. math:: |P(t)| \le L_1(t) = e^{\beta t} + \frac{k_1}{J_{min}} \frac{e^{\beta t} - 1}{\beta}.
+
+9. Second variation: ``X = d_u (P v)`` solves
+   ``X' = N hat(h) X + [hat(P u), N] (h x P v + k v) + N (k u x P v) + N d_u(k v)``, and
+   ``|[hat(y), N]| <= delta_J |y|``, so ``|X|' <= beta |X| + g(t)`` with
+   ``g = delta_J L_1 (h_max L_1 + k_1) + (k_1 L_1 + 3.5 k_1) / J_min``, increasing in t:
+
+   .. math:: |X(t)| \le K_1(t) = \tfrac32 e^{\beta t} + \int_0^t e^{\beta (t - s)} g(s)\, ds,
+
+   evaluated by an upper sum (``g`` at the right end of each sub-interval, the exponential
+   integrated exactly), so the returned value is a bound, not an approximation.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["drift_gains", "separation_gain"]
+__all__ = ["drift_gains", "separation_gain", "variation_bounds"]
 
 
 def drift_gains(
@@ -102,3 +140,71 @@ def separation_gain(
     # (1 - e^{-bt}) / b, continuous at b = 0.
     integral = times * np.ones_like(times) if b == 0.0 else -np.expm1(-b * times) / b
     return np.exp(-b * times) - c_theta * integral / j_min
+
+
+#: Sub-intervals per output interval in the upper sum of :func:`variation_bounds`.
+_UPPER_SUM_STEPS = 16
+
+
+def variation_bounds(
+    principal_moments: np.ndarray,
+    omega_max: float,
+    times: np.ndarray,
+    omega_frame: str,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the first and second derivatives of the orientation map (steps 6 to 9).
+
+    For one rate offset and every ``xi`` of the tangent ball (any radius),
+    ``|P(t; xi)| <= L_1(t)`` and ``|d_u (P(t; xi) v)| <= K_1(t) |u| |v|``, ``P`` the spatial
+    Jacobian of ``xi -> R(t; xi)``.
+
+    Parameters
+    ----------
+    principal_moments : ndarray, shape (3,)
+        Eigenvalues of the inertia matrix, kg m^2.
+    omega_max : float
+        Upper bound of the initial angular speed over the uncertainty set, rad/s.
+    times : ndarray, shape (T,)
+        Increasing times from 0, s.
+    omega_frame : {"world", "body"}
+        Frame in which the initial angular velocity is known.
+
+    Returns
+    -------
+    L_1 : ndarray, shape (T,)
+        Bound of ``|P|``, rad per rad.
+    K_1 : ndarray, shape (T,)
+        Bound of the derivative of ``P``, rad per rad^2.
+    """
+    times = np.asarray(times, dtype=float)
+    if omega_frame == "body":
+        return np.ones_like(times), np.full_like(times, 1.5)
+    j_min, j_max = float(np.min(principal_moments)), float(np.max(principal_moments))
+    delta_j = 1.0 / j_min - 1.0 / j_max
+    h_max = j_max * omega_max
+    k_1 = (j_max - j_min) * omega_max
+    beta = 0.5 * delta_j * h_max
+
+    def first(t: np.ndarray) -> np.ndarray:
+        integral = t if beta == 0.0 else np.expm1(beta * t) / beta
+        return np.exp(beta * t) + k_1 * integral / j_min
+
+    def forcing(t: np.ndarray) -> np.ndarray:
+        L = first(t)
+        return delta_j * L * (h_max * L + k_1) + (k_1 * L + 3.5 * k_1) / j_min
+
+    # I(t) = int_0^t e^{beta (t - s)} g(s) ds by the upper sum I <- e^{beta h} I + g(s+h) E(h),
+    # E(h) = int_0^h e^{beta s} ds: exact for the exponential, g taken at its largest (g grows).
+    fractions = np.arange(1, _UPPER_SUM_STEPS + 1) / _UPPER_SUM_STEPS
+    lengths = np.diff(times) / _UPPER_SUM_STEPS
+    ends = (times[:-1, None] + np.diff(times)[:, None] * fractions).ravel()
+    g = forcing(ends).tolist()
+    growth = np.exp(beta * lengths).tolist()
+    weight = (lengths if beta == 0.0 else np.expm1(beta * lengths) / beta).tolist()
+    integral = np.zeros_like(times)
+    value = 0.0
+    for i in range(times.size - 1):
+        for n in range(i * _UPPER_SUM_STEPS, (i + 1) * _UPPER_SUM_STEPS):
+            value = growth[i] * value + g[n] * weight[i]
+        integral[i + 1] = value
+    return first(times), 1.5 * np.exp(beta * times) + integral

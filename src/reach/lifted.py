@@ -1,0 +1,420 @@
+r"""Certified target sets of an uncertain tumbling target, lifted to the grasp point first.
+
+At every time ``t`` the grasp positions the target can have are enclosed in
+
+.. math:: Y(t) = \mathrm{hull}\{p_k(t)\} \oplus B(\epsilon(t)), \qquad
+          p_k(t) = c(t) + R_k(t)\, r,
+
+``R_k`` the propagated orientation samples, ``r`` the grasp point (body frame), ``c`` the centre.
+A convex set contains the truth iff its support function bounds the truth's in every unit
+direction ``a``: ``h_Y(a) = max_k a.p_k + eps``. So ``eps`` must bound, uniformly in ``a``, how
+far the best sample falls short of ``sup a.p`` over the true set. This module builds the samples
+and that certified ``eps`` (:func:`lifted_tube`).
+
+Derivation (norms Euclidean, operator norms for matrices; ``xi`` the tangent vector of the
+initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
+
+1. **Cover the whole ball.** The map ``xi -> p(xi) = c + R(t; xi) r`` has rank at most 2 (``p``
+   lies on the sphere ``|p - c| = |r|``) and its fibres are curves, so the maximum of ``a.p`` over
+   the ball need not lie on the boundary (a cap's hull is not the hull of its rim). No
+   injectivity is used: the samples cover the whole tangent ball, a dense boundary shell
+   ``|xi_k| = rho`` (``samples`` points, covering chord ``c_b = 2 rho sin(theta/2)``, theta the
+   exact covering angle of :func:`~rgocp.geometry.covers.sphere_cover`) plus coarser interior
+   shells and the centre; ``delta_B`` is the certified covering radius of the whole ball
+   (:func:`~rgocp.geometry.covers.ball_cover`). Both are chords of ``xi``: every bound below is
+   a bound per unit of ``|xi - xi'|`` along the straight segment, which lies in the ball (convex).
+2. **Rates first.** With rate uncertainty the input is a product. A realisation ``(xi, d)`` has a
+   rate cover point ``d_j`` with ``|d - d_j| <= delta_omega``; at the same ``xi`` its grasp
+   position moves by at most ``|r| L_omega(t) delta_omega`` (chord <= angle; ``L_omega`` of
+   :func:`~rgocp.reach.attitude_bounds.drift_gains`, first order). Steps 3 to 7 are for one
+   fixed rate ``d_j``, the samples ``(xi_k, d_j)``, and ``f(xi) = p(xi, d_j)``.
+3. **Derivative bounds.** ``d_v R = hat(P v) R`` with the spatial Jacobian ``P = R S J_r(xi_k)``
+   (``S`` from :meth:`~rgocp.dynamics.RigidBody.propagate_with_sensitivity`, computed at each
+   sample). So ``Df v = (P v) x (R r)`` and
+   ``D^2 f [u, v] = d_u(P v) x R r + P v x (P u x R r)``. With ``K_1`` bounding ``|d_u (P v)|``
+   (:func:`~rgocp.reach.attitude_bounds.variation_bounds`; exact constants with body-frame
+   rates) and ``L_P`` bounding ``|P|`` on a segment within ``delta`` of a sample:
+   ``L_P = min(L_1, max_k |P_k| + K_1 delta)``, ``H = |r| (K_1 + L_P^2)`` bounds ``|D^2 f|`` and
+   ``L_f = min(|r| L_P, max_k |Df_k| + H delta)`` bounds ``|Df|`` there (``Df - Df_k`` is the
+   integral of ``D^2 f`` along the segment). The computed sensitivities follow the actual motions:
+   only ``K_1`` is a global (Gronwall) bound.
+4. **The maximiser.** For a unit ``a`` let ``xi*`` maximise ``phi(xi) = a.f(xi)`` over the closed
+   ball (compact). By the KKT conditions either ``grad phi(xi*) = 0`` (interior, or a boundary
+   point with zero gradient), or ``|xi*| = rho`` and ``grad phi(xi*) = lambda xi*/rho`` with
+   ``lambda >= 0``; in both cases ``lambda = |grad phi(xi*)| <= L_f``.
+5. **Boundary case.** Take the boundary sample with ``|xi_k - xi*| <= c_b`` and
+   ``v = xi_k - xi*``. Both lie on the sphere, so ``xi*.v = -|v|^2 / 2`` and Taylor's formula on
+   the segment gives
+   ``phi(xi_k) >= phi(xi*) + lambda xi*.v / rho - H |v|^2 / 2
+   >= phi(xi*) - (L_f / rho + H) c_b^2 / 2``
+   (Lew, Bonalli, Janson, Pavone, arXiv 2302.13970, with the chord in place of the arc).
+6. **Interior case** (``grad phi(xi*) = 0``), nearest sample within ``delta_B``: Taylor gives the
+   miss ``<= H delta_B^2 / 2``. Better, where ``P(xi*)`` is certified invertible
+   (``min_k sigma_min(P_k) > K_1 delta_B``, Weyl's inequality on the segment), ``Df(xi*)`` has
+   rank 2 and range the tangent plane at ``p* = f(xi*)``, so ``a^T Df(xi*) = 0`` makes ``a``
+   normal: ``a = +-(p* - c)/|r|``. With ``+``, ``a.p_k = a.p* - |p_k - p*|^2 / (2 |r|)``; with
+   ``-``, ``p*`` minimises ``a.p`` over the sphere while maximising it over the image, so the
+   image is the point ``p*`` and the miss is 0. And ``|p_k - p*| <= |r| L_P delta_B`` (chord <=
+   angle), so the miss is ``<= |r| (L_P delta_B)^2 / 2``.
+7. **Second-order pad:** ``max(boundary miss, interior miss)``, uniformly in ``a``.
+   **First-order pad:** every ``xi`` is within ``delta_B`` of a sample, so
+   ``|f(xi) - f(xi_k)| <= |r| L_P delta_B`` and ``eps_1 = |r| L_P delta_B`` (no maximiser
+   argument at all).
+8. **Total:** ``eps = min(eps_1, eps_2) + |r| (L_omega delta_omega + eps_num) + center_radius``,
+   ``eps_num`` = :data:`~rgocp.reach.target.INTEGRATION_ALLOWANCE` for the integrator's error in
+   the orientation of the samples (checked against ``solve_ivp`` in the tests); the computed
+   sensitivities are trusted to :data:`SENSITIVITY_ALLOWANCE`, added to ``|P_k|``, ``|Df_k|``
+   and subtracted from ``sigma_min``. The centre ball adds ``center_radius`` (support functions
+   add). Where ``eps_1 < eps_2`` the first-order pad is used and ``pad_order`` says ``"first"``,
+   with the reason in ``reasons``; ``order="first"`` uses it everywhere.
+
+With the rate known in the body frame every motion of one rate offset shares its body rate,
+``R(t; xi) = R0(xi) Phi(t)``, so ``f`` is the exact cap map ``xi -> c + Ro exp(hat(xi)) Phi r``
+and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 3/2``, ``sigma_min(P) >= sinc``); with
+no rate uncertainty either, ``pad_order`` is ``"exact"``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from ..checks import as_finite_array, as_positive_float, as_positive_int
+from ..dynamics import RigidBody
+from ..errors import InvalidInputError
+from ..geometry import so3
+from ..geometry.covers import ball_cover, sphere_cover
+from ..geometry.geodesic_ball import GeodesicBall
+from .attitude_bounds import drift_gains, variation_bounds
+from .target import INTEGRATION_ALLOWANCE, _check_center, _check_times
+
+__all__ = ["SENSITIVITY_ALLOWANCE", "LiftedTube", "lifted_tube"]
+
+#: Allowance, rad per rad, for the integrator's error in the computed sensitivities ``S``.
+SENSITIVITY_ALLOWANCE = 1e-6
+
+#: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
+#: this. The interior needs about half the boundary's spacing (step 6 against step 5).
+_INTERIOR_DENSITY = 0.25
+
+
+@dataclass(frozen=True)
+class LiftedTube:
+    """Certified convex enclosures ``hull(points[:, i]) (+) B(pad[i])`` of the grasp positions.
+
+    Attributes
+    ----------
+    times : ndarray, shape (T,)
+        Times, s.
+    points : ndarray, shape (K, T, 3)
+        Grasp positions of the samples (orientation-major, then rate cover points), world, m.
+    pad : ndarray, shape (T,)
+        Certified ``eps(t)``, m: the orientation pad, ``center_radius`` and the allowances.
+    pad_order : tuple of str
+        Per time, ``"second"``, ``"first"`` or ``"exact"`` (body-frame rate known exactly: the
+        derivative bounds are exact constants, the smaller of the two pads is used).
+    reasons : tuple of str
+        Per time, why the first-order pad was used, or ``""``.
+    nominal : ndarray, shape (T, 3)
+        Grasp position of the nominal motion (ball centre, nominal rate), m.
+    samples : int
+        Orientation samples (boundary and interior).
+    boundary_samples : int
+        Of them on the boundary sphere ``|xi| = rho``.
+    boundary_chord : float
+        Covering chord ``c_b`` of the boundary samples on the tangent sphere, rad.
+    covering_radius : float
+        Certified covering radius ``delta_B`` of the whole tangent ball, rad.
+    omega_cover_size : int
+        Rate cover points (1 without rate uncertainty).
+    omega_cover_radius : float
+        Covering radius of the rate cover, rad/s.
+    pad_first, pad_second : ndarray, shape (T,)
+        The first- and second-order orientation pads (before allowances and centre), m.
+    boundary_miss, interior_miss : ndarray, shape (T,)
+        The two cases of the second-order pad (steps 5 and 6), m.
+    rate_pad : ndarray, shape (T,)
+        ``|r| L_omega delta_omega``, m.
+    jacobian_bound : ndarray, shape (T,)
+        ``L_P`` used on segments of length ``delta_B``, rad per rad.
+    lipschitz : ndarray, shape (T,)
+        ``L_f`` on the boundary segments, m per rad.
+    hessian : ndarray, shape (T,)
+        ``H`` on the boundary segments, m per rad^2.
+    second_variation : ndarray, shape (T,)
+        ``K_1``, rad per rad^2.
+    rank_two : ndarray of bool, shape (T,)
+        Whether the interior case used the rank-2 bound (step 6) rather than ``H``.
+    grasp_point : ndarray, shape (3,)
+        Body frame, m.
+    center : ndarray, shape (T, 3)
+        Body origin, m.
+    center_radius : float
+        m.
+    """
+
+    times: np.ndarray
+    points: np.ndarray
+    pad: np.ndarray
+    pad_order: tuple[str, ...]
+    reasons: tuple[str, ...]
+    nominal: np.ndarray
+    samples: int
+    boundary_samples: int
+    boundary_chord: float
+    covering_radius: float
+    omega_cover_size: int
+    omega_cover_radius: float
+    pad_first: np.ndarray
+    pad_second: np.ndarray
+    boundary_miss: np.ndarray
+    interior_miss: np.ndarray
+    rate_pad: np.ndarray
+    jacobian_bound: np.ndarray
+    lipschitz: np.ndarray
+    hessian: np.ndarray
+    second_variation: np.ndarray
+    rank_two: np.ndarray
+    grasp_point: np.ndarray
+    center: np.ndarray
+    center_radius: float
+
+    def support(self, directions: object, index: int = -1) -> np.ndarray:
+        """Support function ``max_k a.p_k + pad`` at time index ``index``.
+
+        Parameters
+        ----------
+        directions : array_like, shape (..., 3)
+            Unit vectors.
+
+        Returns
+        -------
+        ndarray, shape (...)
+        """
+        a = as_finite_array(directions, "directions", (3,), batched=True)
+        return (a @ self.points[:, index].T).max(axis=-1) + self.pad[index]
+
+
+def lifted_tube(
+    body: RigidBody,
+    orientation: GeodesicBall,
+    times: object,
+    grasp_point: object,
+    *,
+    center: object = (0.0, 0.0, 0.0),
+    center_radius: float = 0.0,
+    samples: int = 300,
+    interior_shells: int | None = None,
+    omega_cover: tuple[int, int | Sequence[int]] = (2, 24),
+    order: Literal["first", "second"] = "second",
+) -> LiftedTube:
+    """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
+
+    Parameters
+    ----------
+    body : RigidBody
+        Torque-free dynamics with the nominal angular velocity, its frame and its uncertainty.
+    orientation : GeodesicBall
+        Uncertain initial orientation ``B(Ro, rho)``, ``rho > 0``.
+    times : array_like, shape (T,)
+        Increasing times, s, from 0.
+    grasp_point : array_like, shape (3,)
+        Body frame, m.
+    center : array_like, shape (3,) or (T, 3), optional
+        Body origin, m: fixed or a trajectory on the grid.
+    center_radius : float, optional
+        Radius of the centre's uncertainty ball, m (added to the pad).
+    samples : int, optional
+        Samples on the boundary sphere of the tangent ball, at least 4. The second-order pad
+        shrinks like ``1 / samples``, the first-order one like ``1 / sqrt(samples)``.
+    interior_shells : int, optional
+        Interior shells of the whole-ball cover (radii ``j rho / (n + 1)``, ``ceil(samples s_j^2
+        / 4)`` points each, plus the centre); default ``max(1, round(samples^(1/3) / 3))``.
+    omega_cover : (int, int or sequence of int), optional
+        ``(shells, points)`` of the rate ball cover; unused without rate uncertainty.
+    order : {"first", "second"}, optional
+        ``"second"`` uses the smaller of the two certified pads at each time.
+
+    Returns
+    -------
+    LiftedTube
+    """
+    if not isinstance(body, RigidBody):
+        raise InvalidInputError(f"Expected `body` to be a RigidBody, got {type(body).__name__}.")
+    if not isinstance(orientation, GeodesicBall):
+        raise InvalidInputError(
+            f"Expected `orientation` to be a GeodesicBall, got {type(orientation).__name__}."
+        )
+    if orientation.radius <= 0:
+        raise InvalidInputError(
+            f"Expected `orientation` to have a radius > 0, got {orientation.radius!r}."
+        )
+    times = _check_times(times)
+    r = as_finite_array(grasp_point, "grasp_point", (3,))
+    translation = _check_center(center, len(times))
+    center_radius = as_positive_float(center_radius, "center_radius", allow_zero=True)
+    samples = as_positive_int(samples, "samples", minimum=4)
+    if interior_shells is None:
+        interior_shells = max(1, round(samples ** (1 / 3) / 3))
+    interior_shells = as_positive_int(interior_shells, "interior_shells")
+    if order not in ("first", "second"):
+        raise InvalidInputError(f"Expected `order` to be 'first' or 'second', got {order!r}.")
+
+    rho = orientation.radius
+    radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
+    counts = [max(4, int(np.ceil(_INTERIOR_DENSITY * samples * s * s))) for s in radii[:-1]]
+    unit, unit_radius = ball_cover(interior_shells + 1, [*counts, samples], radii=radii)
+    tangents = rho * unit
+    boundary = np.zeros(len(unit), bool)
+    boundary[-samples:] = True
+    chord = float(2.0 * rho * np.sin(sphere_cover(samples)[1] / 2.0))
+    delta_b = rho * unit_radius
+
+    if body.omega_radius > 0:
+        try:
+            shells, points = omega_cover
+        except (TypeError, ValueError) as exc:
+            raise InvalidInputError(
+                f"Expected `omega_cover` to be a pair (shells, points), got {omega_cover!r}."
+            ) from exc
+        rate_unit, rate_radius = ball_cover(shells, points)
+        omega_offsets = body.omega_radius * rate_unit
+        delta_omega = body.omega_radius * rate_radius
+    else:
+        omega_offsets, delta_omega = np.zeros((1, 3)), 0.0
+    n_rates = len(omega_offsets)
+
+    # The nominal motion first, then every (orientation, rate) pair, orientation-major.
+    R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
+    pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
+    offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(tangents), 1))])
+    rates = body.initial_body_rates(pairs_R0, offsets)
+    R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
+    grasp = R @ r  # (K + 1, T, 3), relative to the centre
+    nominal, grasp, S = grasp[0], grasp[1:], S[1:]
+
+    # Body form of P (same singular values): Sigma_k = S_k J_r(xi_k); |Df_k| = |hat(r) Sigma_k|.
+    jr = np.repeat(_right_jacobian(tangents), n_rates, 0)
+    sigma = S @ jr[:, None]
+    s_big, s_small = _singular_extremes(sigma)  # (K, T) each
+    df, _ = _singular_extremes(so3._hat(r) @ sigma)
+    on_boundary = np.repeat(boundary, n_rates)
+    p_max = s_big.max(axis=0) + SENSITIVITY_ALLOWANCE
+    p_max_b = s_big[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE
+    df_max_b = df[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE * np.linalg.norm(r)
+    s_min = s_small.min(axis=0) - SENSITIVITY_ALLOWANCE
+
+    omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
+    l_1, k_1 = variation_bounds(body.principal_moments, omega_max, times, body.omega_frame)
+    _, gain_omega = drift_gains(body.principal_moments, omega_max, times, body.omega_frame)
+    size = float(np.linalg.norm(r))
+
+    # Step 3 on the boundary segments (length <= chord) and on the ball's (<= delta_B).
+    jac_b = np.minimum(l_1, p_max_b + k_1 * chord)
+    hess_b = size * (k_1 + jac_b**2)
+    lip_b = np.minimum(size * jac_b, df_max_b + hess_b * chord)
+    jac = np.minimum(l_1, p_max + k_1 * delta_b)
+    boundary_miss = (lip_b / rho + hess_b) * chord**2 / 2.0
+    rank_two = s_min - k_1 * delta_b > 0
+    interior_miss = np.where(
+        rank_two,
+        size * (jac * delta_b) ** 2 / 2.0,
+        size * (k_1 + jac**2) * delta_b**2 / 2.0,
+    )
+    pad_second = np.maximum(boundary_miss, interior_miss)
+    pad_first = size * jac * delta_b
+    rate_pad = size * gain_omega * delta_omega
+
+    exact = body.omega_frame == "body" and body.omega_radius == 0
+    use_second = (pad_second <= pad_first) if order == "second" else np.zeros(len(times), bool)
+    orientation_pad = np.where(use_second, pad_second, pad_first)
+    pad = orientation_pad + rate_pad + size * INTEGRATION_ALLOWANCE + center_radius
+    second_name = "exact" if exact else "second"
+    pad_order = tuple(second_name if s else "first" for s in use_second)
+    if order == "first":
+        reasons = tuple("order='first' requested" for _ in use_second)
+    else:
+        reasons = tuple(
+            ""
+            if s
+            else f"second-order pad {b:.3g} m >= first-order {a:.3g} m"
+            + ("" if ok else " (rank 2 not certified inside the ball)")
+            for s, a, b, ok in zip(use_second, pad_first, pad_second, rank_two, strict=True)
+        )
+    if size > 0 and np.any(orientation_pad + rate_pad >= size):
+        worst = int(np.argmax(orientation_pad + rate_pad))
+        raise InvalidInputError(
+            f"The certified pad of the lifted target reaches {orientation_pad[worst]:.3g} + "
+            f"{rate_pad[worst]:.3g} m at t = {times[worst]:g} s, beyond the grasp radius "
+            f"|r| = {size:.3g} m: the enclosure would say nothing. Raise `samples` (now "
+            f"{samples}), shorten `times` or shrink `orientation`."
+        )
+    return LiftedTube(
+        times=times,
+        points=grasp + translation,
+        pad=pad,
+        pad_order=pad_order,
+        reasons=reasons,
+        nominal=nominal + translation,
+        samples=len(tangents),
+        boundary_samples=samples,
+        boundary_chord=chord,
+        covering_radius=delta_b,
+        omega_cover_size=n_rates,
+        omega_cover_radius=delta_omega,
+        pad_first=pad_first,
+        pad_second=pad_second,
+        boundary_miss=boundary_miss,
+        interior_miss=interior_miss,
+        rate_pad=rate_pad,
+        jacobian_bound=jac,
+        lipschitz=lip_b,
+        hessian=hess_b,
+        second_variation=k_1,
+        rank_two=rank_two,
+        grasp_point=r,
+        center=translation,
+        center_radius=center_radius,
+    )
+
+
+def _right_jacobian(xi: np.ndarray) -> np.ndarray:
+    """Batched ``J_r(xi) = int_0^1 exp(-s hat(xi)) ds``, shape (..., 3) -> (..., 3, 3)."""
+    t = np.linalg.norm(xi, axis=-1)[..., None, None]
+    small = t < 1e-4
+    ts = np.where(small, 1.0, t)
+    # Series below 1e-4 rad, where the closed forms cancel catastrophically.
+    b = np.where(small, 0.5 - t**2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
+    c = np.where(small, 1.0 / 6.0 - t**2 / 120.0, (ts - np.sin(ts)) / ts**3)
+    W = so3._hat(xi)
+    return np.eye(3) - b * W + c * (W @ W)
+
+
+def _singular_extremes(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Largest and smallest singular values of 3x3 matrices, shape (..., 3, 3) -> (...) twice.
+
+    Closed-form eigenvalues of ``M^T M`` (the trigonometric solution of the characteristic
+    cubic), vectorised: ``numpy.linalg.svd`` loops over the batch in LAPACK and costs more than
+    the rest of the pad. The rounding error, about 1e-15 relative to ``|M|^2``, is far below
+    :data:`SENSITIVITY_ALLOWANCE`.
+    """
+    A = np.swapaxes(M, -1, -2) @ M
+    q = np.trace(A, axis1=-2, axis2=-1) / 3.0
+    off = A[..., 0, 1] ** 2 + A[..., 0, 2] ** 2 + A[..., 1, 2] ** 2
+    diag = (A[..., 0, 0] - q) ** 2 + (A[..., 1, 1] - q) ** 2 + (A[..., 2, 2] - q) ** 2
+    p = np.sqrt((diag + 2.0 * off) / 6.0)
+    safe = np.where(p > 0, p, 1.0)[..., None, None]
+    B = (A - q[..., None, None] * np.eye(3)) / safe
+    det = (
+        B[..., 0, 0] * (B[..., 1, 1] * B[..., 2, 2] - B[..., 1, 2] * B[..., 2, 1])
+        - B[..., 0, 1] * (B[..., 1, 0] * B[..., 2, 2] - B[..., 1, 2] * B[..., 2, 0])
+        + B[..., 0, 2] * (B[..., 1, 0] * B[..., 2, 1] - B[..., 1, 1] * B[..., 2, 0])
+    )
+    half_det = np.clip(det / 2.0, -1.0, 1.0)
+    phi = np.arccos(half_det) / 3.0
+    largest = q + 2.0 * p * np.cos(phi)
+    smallest = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    return np.sqrt(np.maximum(largest, 0.0)), np.sqrt(np.maximum(smallest, 0.0))

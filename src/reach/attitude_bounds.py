@@ -49,8 +49,9 @@ Let ``N = R J^{-1} R^T``, so that ``R' = hat(N h) R``; ``j`` is the mid-point of
    ``|d_u (P v)| <= |u| |v| (1 + 1/2)`` (the rotation of ``R0`` plus
    ``|d_u J_r| <= int_0^1 s ds = 1/2``: the derivative of ``exp(hat(y))`` along ``w`` has norm
    ``|J_r(y) w| <= |w|``).
-7. ``k v := d_v h = [hat(P0 v), G] omega``, constant in time; ``|[hat(y), G]| <= (J_max - J_min) |y|``
-   (shift ``G`` by its spectral mid-point), so ``|k| <= k_1 = (J_max - J_min) omega_max``; and
+7. ``k v := d_v h = [hat(P0 v), G] omega``, constant in time;
+   ``|[hat(y), G]| <= (J_max - J_min) |y|`` (shift ``G`` by its spectral mid-point), so
+   ``|k| <= k_1 = (J_max - J_min) omega_max``; and
    ``|d_u (k v)| <= (3/2 + 2) k_1`` (step 6 for ``d_u (P0 v)``, plus
    ``[hat(P0 v), [hat(P0 u), G]]``, a commutator with a symmetric matrix of norm ``<= k_1/omega``).
    With the rate given in the body frame, every motion of one rate offset shares its body rate,

@@ -1,0 +1,152 @@
+"""Lifted target sets hull{c + R_k r} (+) B(eps) contain every true grasp position.
+
+Reference motions come from scipy's solve_ivp (tests/reference.py), independent of rgocp's
+integrator. Containment is checked through the support function: a realisation q lies in the
+convex set Y iff a.q <= h_Y(a) for every unit a; the directions are a dense sphere cover plus the
+facet normals of the sample hull (where the bare hull is flattest), at every time.
+"""
+
+import numpy as np
+import pytest
+from reference import propagate_attitude, random_tangent_ball
+from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
+
+from rgocp import InvalidInputError
+from rgocp.dynamics import RigidBody
+from rgocp.geometry.covers import sphere_cover
+from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach.lifted import SENSITIVITY_ALLOWANCE, lifted_tube
+
+INERTIA = np.array([29.2, 30.0, 38.4])
+OMEGA = np.array([0.0, 0.0698, 0.0])
+TIMES = np.arange(31.0)
+GRASP = np.array([1.0, 0.0, 0.0])
+CENTER = np.array([5.5, 0.0, 0.0])
+
+
+def realisations(inertia, omega, frame, ball, n, seed, times, omega_radius=0.0):
+    """Grasp positions (n, T, 3) of random realisations, half on the ball's boundary."""
+    rng = np.random.default_rng(seed)
+    xi = random_tangent_ball(n, ball.radius, rng)
+    R0 = ball.center @ Rotation.from_rotvec(xi).as_matrix()
+    rates = np.broadcast_to(omega, (n, 3)).copy()
+    if omega_radius > 0:
+        d = random_tangent_ball(n, omega_radius, rng)
+        rates += d
+    w0 = np.einsum("kji,kj->ki", R0, rates) if frame == "world" else rates
+    R, _ = propagate_attitude(inertia, R0, w0, times)
+    return R
+
+
+def support_miss(tube, truth):
+    """Per time, max over directions of h_truth(a) - max_k a.p_k (the bare hull's miss), m."""
+    cover, _ = sphere_cover(1500)
+    miss = np.empty(len(tube.times))
+    for i in range(len(tube.times)):
+        pts = tube.points[:, i]
+        try:
+            normals = ConvexHull(pts).equations[:, :3]
+        except Exception:  # flat point sets (t = 0 with few samples) need no extra normals
+            normals = np.zeros((0, 3))
+        a = np.concatenate([cover, normals])
+        miss[i] = np.max((truth[:, i] @ a.T).max(axis=0) - (pts @ a.T).max(axis=0))
+    return miss
+
+
+@pytest.mark.parametrize(
+    ("frame", "omega_radius", "samples"),
+    [("world", 0.0, 100), ("body", 0.0, 60), ("world", 0.003, 60), ("body", 0.003, 40)],
+)
+def test_every_realisation_inside(frame, omega_radius, samples):
+    body = RigidBody(INERTIA, OMEGA, omega_frame=frame, omega_radius=omega_radius)
+    ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
+    tube = lifted_tube(body, ball, TIMES, GRASP, center=CENTER, samples=samples, omega_cover=(1, 8))
+    R = realisations(INERTIA, OMEGA, frame, ball, 10_000, 1, TIMES, omega_radius)
+    truth = CENTER + R @ GRASP
+    miss = support_miss(tube, truth)
+    assert np.all(miss <= tube.pad), np.max(miss - tube.pad)
+    # Not vacuous: the bare hull of the samples misses true positions, so the pad is needed.
+    assert miss[-1] > 1e-4
+    expected = "exact" if frame == "body" and omega_radius == 0 else "second"
+    assert tube.pad_order[-1] == expected
+    print(f"{frame} d_omega={omega_radius}: pad/miss at T = {tube.pad[-1] / miss[-1]:.2f}")
+
+
+def test_second_order_pad_shrinks_like_delta_squared():
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    chords, pads = [], []
+    for m in (100, 300, 1000):
+        tube = lifted_tube(body, ball, TIMES[::10], GRASP, samples=m)
+        chords.append(tube.boundary_chord)
+        pads.append(tube.pad_second[-1])
+        # The first-order pad is certified too, and larger where the second order pays off.
+        assert tube.pad_first[-1] > tube.pad_second[-1]
+    slope = np.polyfit(np.log(chords), np.log(pads), 1)[0]
+    assert 1.7 < slope < 2.3, slope
+
+
+def test_first_order_pad_contains_too():
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times = TIMES[::3]
+    tube = lifted_tube(body, ball, times, GRASP, samples=30, order="first")
+    assert set(tube.pad_order) == {"first"}
+    truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 2, times) @ GRASP
+    assert np.all(support_miss(tube, truth) <= tube.pad)
+
+
+def test_centre_radius_adds_to_the_pad():
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    a = lifted_tube(body, ball, TIMES[::10], GRASP, samples=50)
+    b = lifted_tube(body, ball, TIMES[::10], GRASP, samples=50, center_radius=0.02)
+    np.testing.assert_allclose(b.pad - a.pad, 0.02)
+    np.testing.assert_allclose(
+        a.support(np.array([1.0, 0, 0]), -1), a.points[:, -1, 0].max() + a.pad[-1]
+    )
+
+
+def test_sensitivities_match_independent_finite_differences():
+    # The pad trusts the computed sensitivities to SENSITIVITY_ALLOWANCE: check it.
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    rng = np.random.default_rng(5)
+    R0 = Rotation.from_rotvec(random_tangent_ball(4, 0.17, rng)).as_matrix()
+    w0 = body.initial_body_rates(R0)
+    _, _, S, _ = body.propagate_with_sensitivity(R0, w0, TIMES)
+    h = 1e-5
+    for a in range(3):
+        e = np.zeros(3)
+        e[a] = h
+        Rp, Rm = (R0 @ Rotation.from_rotvec(s * e).as_matrix() for s in (1, -1))
+        wp, wm = (np.einsum("kji,j->ki", X, OMEGA) for X in (Rp, Rm))
+        Xp, _ = propagate_attitude(INERTIA, Rp, wp, TIMES, rtol=1e-13, atol=1e-15)
+        Xm, _ = propagate_attitude(INERTIA, Rm, wm, TIMES, rtol=1e-13, atol=1e-15)
+        rel = Rotation.from_matrix((np.swapaxes(Xm, -1, -2) @ Xp).reshape(-1, 3, 3))
+        fd = rel.as_rotvec().reshape(4, len(TIMES), 3) / (2 * h)
+        assert np.abs(fd - S[..., a]).max() < SENSITIVITY_ALLOWANCE
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "word"),
+    [
+        ({"samples": 3}, "samples"),
+        ({"order": "third"}, "order"),
+        ({"interior_shells": 0}, "interior_shells"),
+        ({"center": np.zeros((2, 3))}, "center"),
+        ({"center_radius": -1.0}, "center_radius"),
+    ],
+)
+def test_bad_input(kwargs, word):
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    with pytest.raises(InvalidInputError, match=word):
+        lifted_tube(body, ball, TIMES, GRASP, **kwargs)
+
+
+def test_a_vacuous_pad_is_an_error():
+    body = RigidBody(INERTIA, 10 * OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.5)
+    with pytest.raises(InvalidInputError, match="grasp radius"):
+        lifted_tube(body, ball, TIMES, GRASP, samples=10)

@@ -16,6 +16,7 @@ from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.covers import sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach.attitude_bounds import variation_bounds
 from rgocp.reach.lifted import SENSITIVITY_ALLOWANCE, lifted_tube
 
 INERTIA = np.array([29.2, 30.0, 38.4])
@@ -150,3 +151,54 @@ def test_a_vacuous_pad_is_an_error():
     ball = GeodesicBall(np.eye(3), 0.5)
     with pytest.raises(InvalidInputError, match="grasp radius"):
         lifted_tube(body, ball, TIMES, GRASP, samples=10)
+
+
+def test_global_bounds_alone_contain_too():
+    # sensitivities=False: only L_1, K_1 and the separation gain; cheaper, still certified.
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times = TIMES[::3]
+    fast = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=False)
+    full = lifted_tube(body, ball, times, GRASP, samples=60)
+    assert np.all(fast.pad >= full.pad) and not fast.sensitivities
+    truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, times) @ GRASP
+    miss = support_miss(fast, truth)
+    assert np.all(miss <= fast.pad) and miss[-1] > 1e-4
+
+
+def test_variation_bounds_hold_on_independent_finite_differences():
+    # |P| <= L_1 and |d_u (P v)| <= K_1, P the spatial Jacobian of xi -> R(t; xi), from nested
+    # central differences of solve_ivp motions at random points of the ball.
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    times = TIMES[::5]
+    L1, K1 = variation_bounds(INERTIA, np.linalg.norm(OMEGA), times, "world")
+    rng = np.random.default_rng(7)
+    h = 1e-3
+    worst_p, worst_x = np.zeros(len(times)), np.zeros(len(times))
+    for xi in random_tangent_ball(6, 0.17, rng):
+        u, v = (w / np.linalg.norm(w) for w in rng.normal(size=(2, 3)))
+        # P v at xi + s h u for s = -1, 1, from a central difference in v of the world rotation.
+        points = [xi + s * h * u + t * h * v for s in (-1, 1) for t in (-1, 1)]
+        R0 = Rotation.from_rotvec(points).as_matrix()
+        R, _ = propagate_attitude(INERTIA, R0, body.initial_body_rates(R0), times, 1e-13, 1e-15)
+        pv = [
+            Rotation.from_matrix(R[i + 1] @ np.swapaxes(R[i], -1, -2)).as_rotvec() / (2 * h)
+            for i in (0, 2)
+        ]
+        worst_p = np.maximum(worst_p, np.linalg.norm(pv[0], axis=-1))
+        worst_x = np.maximum(worst_x, np.linalg.norm(pv[1] - pv[0], axis=-1) / (2 * h))
+    assert np.all(worst_p <= L1) and np.all(worst_x <= K1)
+    print("true/bound |P|:", np.round(worst_p / L1, 2), "|dP|:", np.round(worst_x / K1, 2))
+
+
+def test_axisymmetric_body_is_accepted_and_contained():
+    # J = diag(30, 30, 50), |omega| = 0.25 rad/s in the world frame off the symmetry axis.
+    inertia, omega = np.array([30.0, 30.0, 50.0]), np.array([0.15, 0.2, 0.0])
+    grasp = np.array([1.0, 1.0, 0.0])
+    body = RigidBody(inertia, omega, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times = np.arange(9.0)
+    tube = lifted_tube(body, ball, times, grasp, samples=300)
+    assert tube.pad[-1] < 0.1 * np.linalg.norm(grasp)
+    truth = realisations(inertia, omega, "world", ball, 10_000, 4, times) @ grasp
+    assert np.all(support_miss(tube, truth) <= tube.pad)

@@ -45,18 +45,19 @@ angle metric per unit of ``xi``, and ``P = R S J_r(xi)`` with the body sensitivi
 Let ``N = R J^{-1} R^T``, so that ``R' = hat(N h) R``; ``j`` is the mid-point of the spectrum of
 ``N``, ``|N - j I| = delta_J / 2`` with ``delta_J = 1/J_min - 1/J_max``.
 
-6. At ``t = 0``: ``P = R0 J_r(xi)``, ``|P| <= 1`` (``J_r = int_0^1 exp(-s hat(xi)) ds``), and
-   ``|d_u (P v)| <= |u| |v| (1 + 1/2)`` (the rotation of ``R0`` plus
-   ``|d_u J_r| <= int_0^1 s ds = 1/2``: the derivative of ``exp(hat(y))`` along ``w`` has norm
-   ``|J_r(y) w| <= |w|``).
+6. At ``t = 0``: ``P = R0 J_r(xi) = Ro J_l(xi)`` with the left Jacobian
+   ``J_l(xi) = exp(hat(xi)) J_r(xi) = int_0^1 exp(s hat(xi)) ds``, so ``|P| <= 1`` and
+   ``|d_u (P v)| = |(d_u J_l) v| <= |u| |v| / 2``: the derivative of ``exp(s hat(xi))`` along
+   ``u`` is ``exp(s hat(xi)) hat(J_r(s xi) s u)``, of norm ``<= s |u|``, and
+   ``int_0^1 s ds = 1/2``.
 7. ``k v := d_v h = [hat(P0 v), G] omega``, constant in time;
    ``|[hat(y), G]| <= (J_max - J_min) |y|`` (shift ``G`` by its spectral mid-point), so
-   ``|k| <= k_1 = (J_max - J_min) omega_max``; and
-   ``|d_u (k v)| <= (3/2 + 2) k_1`` (step 6 for ``d_u (P0 v)``, plus
-   ``[hat(P0 v), [hat(P0 u), G]]``, a commutator with a symmetric matrix of norm ``<= k_1/omega``).
+   ``|k| <= k_1 = (J_max - J_min) omega_max``; and ``|d_u (k v)| <= (1/2 + 2) k_1`` (step 6 for
+   ``d_u (P0 v)``, plus ``[hat(P0 v), [hat(P0 u), G]] omega``: ``[hat(q), G]`` is symmetric of
+   norm ``<= (J_max - J_min) |q|``, and a commutator with it at most twice that).
    With the rate given in the body frame, every motion of one rate offset shares its body rate,
-   ``R(t; xi) = R0(xi) Phi(t)``, so ``P = R0 J_r(xi)`` for ever: ``|P| <= 1`` and
-   ``|d_u (P v)| <= 3/2`` exactly (no Gronwall).
+   ``R(t; xi) = R0(xi) Phi(t)``, so ``P = Ro J_l(xi)`` for ever: ``|P| <= 1`` and
+   ``|d_u (P v)| <= 1/2`` exactly (no Gronwall).
 8. First variation: differentiating ``R' = hat(N h) R`` gives ``(P v)' = N hat(h) P v + N k v``.
    Split ``N = (N - j I) + j I``: ``j hat(h)`` is skew and does not change ``|P v|``, so
    ``|P v|' <= beta |P v| + k_1 |v| / J_min`` with ``beta = delta_J h_max / 2``,
@@ -67,9 +68,9 @@ Let ``N = R J^{-1} R^T``, so that ``R' = hat(N h) R``; ``j`` is the mid-point of
 9. Second variation: ``X = d_u (P v)`` solves
    ``X' = N hat(h) X + [hat(P u), N] (h x P v + k v) + N (k u x P v) + N d_u(k v)``, and
    ``|[hat(y), N]| <= delta_J |y|``, so ``|X|' <= beta |X| + g(t)`` with
-   ``g = delta_J L_1 (h_max L_1 + k_1) + (k_1 L_1 + 3.5 k_1) / J_min``, increasing in t:
+   ``g = delta_J L_1 (h_max L_1 + k_1) + (k_1 L_1 + 2.5 k_1) / J_min``, increasing in t:
 
-   .. math:: |X(t)| \le K_1(t) = \tfrac32 e^{\beta t} + \int_0^t e^{\beta (t - s)} g(s)\, ds,
+   .. math:: |X(t)| \le K_1(t) = \tfrac12 e^{\beta t} + \int_0^t e^{\beta (t - s)} g(s)\, ds,
 
    evaluated by an upper sum (``g`` at the right end of each sub-interval, the exponential
    integrated exactly), so the returned value is a bound, not an approximation.
@@ -152,6 +153,7 @@ def variation_bounds(
     omega_max: float,
     times: np.ndarray,
     omega_frame: str,
+    momentum_max: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of the first and second derivatives of the orientation map (steps 6 to 9).
 
@@ -169,6 +171,10 @@ def variation_bounds(
         Increasing times from 0, s.
     omega_frame : {"world", "body"}
         Frame in which the initial angular velocity is known.
+    momentum_max : float, optional
+        A bound of ``|h|`` over the uncertainty set tighter than ``h_max = J_max omega_max``
+        (e.g. from samples plus their Lipschitz bound ``k_1``), kg m^2/s; used in place of
+        ``h_max`` when smaller.
 
     Returns
     -------
@@ -179,10 +185,12 @@ def variation_bounds(
     """
     times = np.asarray(times, dtype=float)
     if omega_frame == "body":
-        return np.ones_like(times), np.full_like(times, 1.5)
+        return np.ones_like(times), np.full_like(times, 0.5)
     j_min, j_max = float(np.min(principal_moments)), float(np.max(principal_moments))
     delta_j = 1.0 / j_min - 1.0 / j_max
     h_max = j_max * omega_max
+    if momentum_max is not None:
+        h_max = min(h_max, float(momentum_max))
     k_1 = (j_max - j_min) * omega_max
     beta = 0.5 * delta_j * h_max
 
@@ -192,7 +200,7 @@ def variation_bounds(
 
     def forcing(t: np.ndarray) -> np.ndarray:
         L = first(t)
-        return delta_j * L * (h_max * L + k_1) + (k_1 * L + 3.5 * k_1) / j_min
+        return delta_j * L * (h_max * L + k_1) + (k_1 * L + 2.5 * k_1) / j_min
 
     # I(t) = int_0^t e^{beta (t - s)} g(s) ds by the upper sum I <- e^{beta h} I + g(s+h) E(h),
     # E(h) = int_0^h e^{beta s} ds: exact for the exponential, g taken at its largest (g grows).
@@ -208,4 +216,4 @@ def variation_bounds(
         for n in range(i * _UPPER_SUM_STEPS, (i + 1) * _UPPER_SUM_STEPS):
             value = growth[i] * value + g[n] * weight[i]
         integral[i + 1] = value
-    return first(times), 1.5 * np.exp(beta * times) + integral
+    return first(times), 0.5 * np.exp(beta * times) + integral

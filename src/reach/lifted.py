@@ -70,8 +70,8 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
 
 With the rate known in the body frame every motion of one rate offset shares its body rate,
 ``R(t; xi) = R0(xi) Phi(t)``, so ``f`` is the exact cap map ``xi -> c + Ro exp(hat(xi)) Phi r``
-and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 3/2``, ``sigma_min(P) >= sinc``); with
-no rate uncertainty either, ``pad_order`` is ``"exact"``.
+and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 1/2``, ``P = Ro J_l(xi)``
+invertible); with no rate uncertainty either, ``pad_order`` is ``"exact"``.
 """
 
 from __future__ import annotations
@@ -88,7 +88,7 @@ from ..errors import InvalidInputError
 from ..geometry import so3
 from ..geometry.covers import ball_cover, sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
-from .attitude_bounds import drift_gains, variation_bounds
+from .attitude_bounds import drift_gains, separation_gain, variation_bounds
 from .target import INTEGRATION_ALLOWANCE, _check_center, _check_times
 
 __all__ = ["SENSITIVITY_ALLOWANCE", "LiftedTube", "lifted_tube"]
@@ -154,6 +154,8 @@ class LiftedTube:
         Body origin, m.
     center_radius : float
         m.
+    sensitivities : bool
+        Whether the computed Jacobians at the samples entered the bounds (else ``L_1`` only).
     """
 
     times: np.ndarray
@@ -181,6 +183,7 @@ class LiftedTube:
     grasp_point: np.ndarray
     center: np.ndarray
     center_radius: float
+    sensitivities: bool
 
     def support(self, directions: object, index: int = -1) -> np.ndarray:
         """Support function ``max_k a.p_k + pad`` at time index ``index``.
@@ -210,6 +213,7 @@ def lifted_tube(
     interior_shells: int | None = None,
     omega_cover: tuple[int, int | Sequence[int]] = (2, 24),
     order: Literal["first", "second"] = "second",
+    sensitivities: bool = True,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
 
@@ -237,6 +241,10 @@ def lifted_tube(
         ``(shells, points)`` of the rate ball cover; unused without rate uncertainty.
     order : {"first", "second"}, optional
         ``"second"`` uses the smaller of the two certified pads at each time.
+    sensitivities : bool, optional
+        Integrate the variational equations along the samples and use their computed
+        Jacobians (step 3; a pad about 20 % smaller on the paper's target), or use the global
+        bounds ``L_1`` only (about three times faster).
 
     Returns
     -------
@@ -262,6 +270,10 @@ def lifted_tube(
     interior_shells = as_positive_int(interior_shells, "interior_shells")
     if order not in ("first", "second"):
         raise InvalidInputError(f"Expected `order` to be 'first' or 'second', got {order!r}.")
+    if not isinstance(sensitivities, (bool, np.bool_)):
+        raise InvalidInputError(
+            f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
+        )
 
     rho = orientation.radius
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
@@ -292,24 +304,40 @@ def lifted_tube(
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
     offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(tangents), 1))])
     rates = body.initial_body_rates(pairs_R0, offsets)
-    R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
+    if sensitivities:
+        R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
+    else:
+        R, _ = body.propagate(pairs_R0, rates, times)
     grasp = R @ r  # (K + 1, T, 3), relative to the centre
-    nominal, grasp, S = grasp[0], grasp[1:], S[1:]
+    nominal, grasp = grasp[0], grasp[1:]
 
-    # Body form of P (same singular values): Sigma_k = S_k J_r(xi_k); |Df_k| = |hat(r) Sigma_k|.
-    jr = np.repeat(_right_jacobian(tangents), n_rates, 0)
-    sigma = S @ jr[:, None]
-    s_big, s_small = _singular_extremes(sigma)  # (K, T) each
-    df, _ = _singular_extremes(so3._hat(r) @ sigma)
-    on_boundary = np.repeat(boundary, n_rates)
-    p_max = s_big.max(axis=0) + SENSITIVITY_ALLOWANCE
-    p_max_b = s_big[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE
-    df_max_b = df[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE * np.linalg.norm(r)
-    s_min = s_small.min(axis=0) - SENSITIVITY_ALLOWANCE
+    if sensitivities:
+        # Body form of P (same singular values): Sigma_k = S_k J_r(xi_k), |Df_k| = |hat(r) Sigma_k|.
+        jr = np.repeat(_right_jacobian(tangents), n_rates, 0)
+        sigma = S[1:] @ jr[:, None]
+        s_big, s_small = _singular_extremes(sigma)  # (K, T) each
+        df, _ = _singular_extremes(so3._hat(r) @ sigma)
+        on_boundary = np.repeat(boundary, n_rates)
+        p_max = s_big.max(axis=0) + SENSITIVITY_ALLOWANCE
+        p_max_b = s_big[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE
+        df_max_b = df[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE * np.linalg.norm(r)
+        s_min = s_small.min(axis=0) - SENSITIVITY_ALLOWANCE
+    else:
+        # Only the global bounds: |P| <= L_1 below; invertibility from the separation gain.
+        p_max = p_max_b = df_max_b = np.full(len(times), np.inf)
+        s_min = np.full(len(times), -np.inf)
 
     omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
-    l_1, k_1 = variation_bounds(body.principal_moments, omega_max, times, body.omega_frame)
-    _, gain_omega = drift_gains(body.principal_moments, omega_max, times, body.omega_frame)
+    moments = body.principal_moments
+    # |h| over the input set: the samples' momenta plus h's Lipschitz bounds in xi (step 7 of
+    # attitude_bounds, k_1) and in the rate (J_max), over the covering radii.
+    j_max, j_min = float(moments.max()), float(moments.min())
+    momenta = np.linalg.norm(np.einsum("kij,jl,kl->ki", pairs_R0, body.inertia, rates), axis=1)
+    momentum_max = (
+        float(momenta.max()) + (j_max - j_min) * omega_max * delta_b + j_max * delta_omega
+    )
+    l_1, k_1 = variation_bounds(moments, omega_max, times, body.omega_frame, momentum_max)
+    _, gain_omega = drift_gains(moments, omega_max, times, body.omega_frame)
     size = float(np.linalg.norm(r))
 
     # Step 3 on the boundary segments (length <= chord) and on the ball's (<= delta_B).
@@ -318,7 +346,10 @@ def lifted_tube(
     lip_b = np.minimum(size * jac_b, df_max_b + hess_b * chord)
     jac = np.minimum(l_1, p_max + k_1 * delta_b)
     boundary_miss = (lip_b / rho + hess_b) * chord**2 / 2.0
-    rank_two = s_min - k_1 * delta_b > 0
+    # P(xi*) is invertible if a sample's is and the segment cannot close the gap (Weyl), or
+    # wherever the global lower gain of attitude_bounds (step 5) certifies it for the whole ball.
+    separation = separation_gain(moments, omega_max, times, body.omega_frame)
+    rank_two = (s_min - k_1 * delta_b > 0) | (separation > 0) | (body.omega_frame == "body")
     interior_miss = np.where(
         rank_two,
         size * (jac * delta_b) ** 2 / 2.0,
@@ -378,6 +409,7 @@ def lifted_tube(
         grasp_point=r,
         center=translation,
         center_radius=center_radius,
+        sensitivities=bool(sensitivities),
     )
 
 

@@ -31,13 +31,16 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
 3. **Derivative bounds.** ``d_v R = hat(P v) R`` with the spatial Jacobian ``P = R S J_r(xi_k)``
    (``S`` from :meth:`~rgocp.dynamics.RigidBody.propagate_with_sensitivity`, computed at each
    sample). So ``Df v = (P v) x (R r)`` and
-   ``D^2 f [u, v] = d_u(P v) x R r + P v x (P u x R r)``. With ``K_1`` bounding ``|d_u (P v)|``
+   ``D^2 f [u, v] = d_u(P v) x R r + P v x (P u x R r)``, whose second term is at most
+   ``|P v| |Df u|``. With ``K_1`` bounding ``|d_u (P v)|``
    (:func:`~rgocp.reach.attitude_bounds.variation_bounds`; exact constants with body-frame
-   rates) and ``L_P`` bounding ``|P|`` on a segment within ``delta`` of a sample:
-   ``L_P = min(L_1, max_k |P_k| + K_1 delta)``, ``H = |r| (K_1 + L_P^2)`` bounds ``|D^2 f|`` and
-   ``L_f = min(|r| L_P, max_k |Df_k| + H delta)`` bounds ``|Df|`` there (``Df - Df_k`` is the
-   integral of ``D^2 f`` along the segment). The computed sensitivities follow the actual motions:
-   only ``K_1`` is a global (Gronwall) bound.
+   rates), ``L_P = min(L_1, max_k |P_k| + K_1 delta)`` bounds ``|P|`` on a segment within
+   ``delta`` of a sample, ``L_f`` bounds ``|Df|`` there and ``H = |r| K_1 + L_P L_f`` bounds
+   ``|D^2 f|``. Since ``Df - Df_k`` is the integral of ``D^2 f`` along the segment,
+   ``L_f <= max_k |Df_k| + delta H``, a linear inequality in ``L_f`` solved where
+   ``L_P delta < 1``: ``L_f = min(|r| L_P, (max_k |Df_k| + |r| K_1 delta) / (1 - L_P delta))``.
+   The computed sensitivities follow the actual motions: only ``K_1`` is a global (Gronwall)
+   bound.
 4. **The maximiser.** For a unit ``a`` let ``xi*`` maximise ``phi(xi) = a.f(xi)`` over the closed
    ball (compact). By the KKT conditions either ``grad phi(xi*) = 0`` (interior, or a boundary
    point with zero gradient), or ``|xi*| = rho`` and ``grad phi(xi*) = lambda xi*/rho`` with
@@ -97,8 +100,9 @@ __all__ = ["SENSITIVITY_ALLOWANCE", "LiftedTube", "lifted_tube"]
 SENSITIVITY_ALLOWANCE = 1e-6
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
-#: this. The interior needs about half the boundary's spacing (step 6 against step 5).
-_INTERIOR_DENSITY = 0.25
+#: this. With it and the default shell count the interior case (step 6) stays at or below the
+#: boundary case (step 5) on the paper's target for 100 to 2000 boundary samples (measured).
+_INTERIOR_DENSITY = 0.5
 
 
 @dataclass(frozen=True)
@@ -235,8 +239,9 @@ def lifted_tube(
         Samples on the boundary sphere of the tangent ball, at least 4. The second-order pad
         shrinks like ``1 / samples``, the first-order one like ``1 / sqrt(samples)``.
     interior_shells : int, optional
-        Interior shells of the whole-ball cover (radii ``j rho / (n + 1)``, ``ceil(samples s_j^2
-        / 4)`` points each, plus the centre); default ``max(1, round(samples^(1/3) / 3))``.
+        Interior shells of the whole-ball cover (radii ``s_j = j / (n + 1)`` times rho,
+        ``ceil(samples s_j^2 / 2)`` points each, plus the centre); default
+        ``max(1, round(samples^(1/3) / 3.3))``.
     omega_cover : (int, int or sequence of int), optional
         ``(shells, points)`` of the rate ball cover; unused without rate uncertainty.
     order : {"first", "second"}, optional
@@ -266,7 +271,7 @@ def lifted_tube(
     center_radius = as_positive_float(center_radius, "center_radius", allow_zero=True)
     samples = as_positive_int(samples, "samples", minimum=4)
     if interior_shells is None:
-        interior_shells = max(1, round(samples ** (1 / 3) / 3))
+        interior_shells = max(1, round(samples ** (1 / 3) / 3.3))
     interior_shells = as_positive_int(interior_shells, "interior_shells")
     if order not in ("first", "second"):
         raise InvalidInputError(f"Expected `order` to be 'first' or 'second', got {order!r}.")
@@ -342,8 +347,11 @@ def lifted_tube(
 
     # Step 3 on the boundary segments (length <= chord) and on the ball's (<= delta_B).
     jac_b = np.minimum(l_1, p_max_b + k_1 * chord)
-    hess_b = size * (k_1 + jac_b**2)
-    lip_b = np.minimum(size * jac_b, df_max_b + hess_b * chord)
+    # L_f <= |Df_k| + c (|r| K_1 + L_P L_f), solved for L_f where L_P c < 1.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        solved = (df_max_b + size * k_1 * chord) / (1.0 - jac_b * chord)
+    lip_b = np.where(jac_b * chord < 1.0, np.minimum(size * jac_b, solved), size * jac_b)
+    hess_b = size * k_1 + jac_b * lip_b
     jac = np.minimum(l_1, p_max + k_1 * delta_b)
     boundary_miss = (lip_b / rho + hess_b) * chord**2 / 2.0
     # P(xi*) is invertible if a sample's is and the segment cannot close the gap (Weyl), or
@@ -353,7 +361,7 @@ def lifted_tube(
     interior_miss = np.where(
         rank_two,
         size * (jac * delta_b) ** 2 / 2.0,
-        size * (k_1 + jac**2) * delta_b**2 / 2.0,
+        size * (k_1 + jac**2) * delta_b**2 / 2.0,  # H with L_f <= |r| L_P
     )
     pad_second = np.maximum(boundary_miss, interior_miss)
     pad_first = size * jac * delta_b

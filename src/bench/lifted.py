@@ -7,8 +7,9 @@ the measured miss of the bare sample hull against ``N`` realisations propagated 
 ``solve_ivp`` (DOP853 on the rotation matrix and the body rate, independent of rgocp; half of the
 initial orientations on the ball's boundary), the ratio pad / miss (>= 1 is the certificate;
 its size is the price of certifying), and the median time of
-:func:`~rgocp.reach.lifted.lifted_tube`. The miss is ``max_a h_truth(a) - max_k a.p_k`` over a
-dense sphere cover of directions plus the facet normals of the sample hull.
+:func:`~rgocp.reach.lifted.lifted_tube`; then the pad and time with ``sensitivities=False``
+(global bounds only, no variational equations). The miss is ``max_a h_truth(a) - max_k a.p_k``
+over a dense sphere cover of directions plus the facet normals of the sample hull.
 """
 
 from __future__ import annotations
@@ -20,20 +21,20 @@ if "numpy" not in sys.modules:  # BLAS reads these once, when numpy loads
     for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(_name, "1")
 
-import argparse  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Sequence  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
+import argparse
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 
-import numpy as np  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
-from scipy.spatial import ConvexHull  # noqa: E402
-from scipy.spatial.transform import Rotation  # noqa: E402
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
 
-from ..checks import as_positive_int  # noqa: E402
-from ..geometry.covers import sphere_cover  # noqa: E402
-from ..reach.lifted import lifted_tube  # noqa: E402
-from .reach import CENTER, GRASP, INERTIA, OMEGA_WORLD, RADIUS, TIMES, _paper_case  # noqa: E402
+from ..checks import as_positive_int
+from ..geometry.covers import sphere_cover
+from ..reach.lifted import lifted_tube
+from .reach import CENTER, GRASP, INERTIA, OMEGA_WORLD, RADIUS, TIMES, _paper_case
 
 __all__ = ["LiftedRow", "format_table", "reference_grasp", "run"]
 
@@ -47,6 +48,8 @@ COLUMNS = (
     "bare-hull miss (mm)",
     "pad / miss",
     "median ms",
+    "pad, global bounds only (mm)",
+    "median ms, global bounds only",
 )
 
 
@@ -62,6 +65,8 @@ class LiftedRow:
     order: str
     miss: float
     times_ms: np.ndarray
+    pad_global: float
+    times_global_ms: np.ndarray
 
 
 def reference_grasp(n: int, seed: int = 0) -> np.ndarray:
@@ -109,15 +114,21 @@ def run(
     for m in samples:
         m = as_positive_int(m, "samples", minimum=4)
 
-        def build(m: int = m, order: str = "second") -> object:
-            return lifted_tube(body, ball, TIMES, GRASP, center=CENTER, samples=m, order=order)
+        def build(m: int = m, sensitivities: bool = True) -> object:
+            return lifted_tube(
+                body, ball, TIMES, GRASP, center=CENTER, samples=m, sensitivities=sensitivities
+            )
 
-        build()  # warm-up (cover caches)
-        times = []
-        for _ in range(repeat):
-            start = time.perf_counter()
-            tube = build()
-            times.append(1e3 * (time.perf_counter() - start))
+        tubes, timings = {}, {}
+        for sensitivities in (True, False):
+            build(m, sensitivities)  # warm-up (cover caches)
+            times = []
+            for _ in range(repeat):
+                start = time.perf_counter()
+                tubes[sensitivities] = build(m, sensitivities)
+                times.append(1e3 * (time.perf_counter() - start))
+            timings[sensitivities] = np.array(times)
+        tube = tubes[True]
         rows.append(
             LiftedRow(
                 samples=m,
@@ -127,7 +138,9 @@ def run(
                 pad=float(tube.pad[-1]),
                 order=tube.pad_order[-1],
                 miss=_miss(tube.points[:, -1], truth),
-                times_ms=np.array(times),
+                times_ms=timings[True],
+                pad_global=float(tubes[False].pad[-1]),
+                times_global_ms=timings[False],
             )
         )
     return rows
@@ -150,6 +163,8 @@ def format_table(rows: Sequence[LiftedRow]) -> str:
             f"{1e3 * row.miss:.3f}",
             f"{row.pad / row.miss:.1f}" if row.miss > 0 else "inf",
             f"{np.median(row.times_ms):.1f}",
+            f"{1e3 * row.pad_global:.2f}",
+            f"{np.median(row.times_global_ms):.1f}",
         )
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

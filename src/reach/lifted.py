@@ -309,6 +309,8 @@ def lifted_tube(
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
     offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(tangents), 1))])
     rates = body.initial_body_rates(pairs_R0, offsets)
+    # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing.
+    sensitivities = bool(sensitivities) and body.omega_frame == "world"
     if sensitivities:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
     else:
@@ -417,7 +419,7 @@ def lifted_tube(
         grasp_point=r,
         center=translation,
         center_radius=center_radius,
-        sensitivities=bool(sensitivities),
+        sensitivities=sensitivities,
     )
 
 

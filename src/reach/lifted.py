@@ -40,7 +40,9 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    ``L_f <= max_k |Df_k| + delta H``, a linear inequality in ``L_f`` solved where
    ``L_P delta < 1``: ``L_f = min(|r| L_P, (max_k |Df_k| + |r| K_1 delta) / (1 - L_P delta))``.
    The computed sensitivities follow the actual motions: only ``K_1`` is a global (Gronwall)
-   bound.
+   bound, computed with ``|h|`` bounded by the samples' momenta plus ``k_1 delta_B`` (and
+   ``J_max delta_omega``). With ``sensitivities=False`` the computed Jacobians are not used:
+   ``L_P = L_1``, ``L_f = |r| L_1``.
 4. **The maximiser.** For a unit ``a`` let ``xi*`` maximise ``phi(xi) = a.f(xi)`` over the closed
    ball (compact). By the KKT conditions either ``grad phi(xi*) = 0`` (interior, or a boundary
    point with zero gradient), or ``|xi*| = rho`` and ``grad phi(xi*) = lambda xi*/rho`` with
@@ -53,7 +55,9 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    (Lew, Bonalli, Janson, Pavone, arXiv 2302.13970, with the chord in place of the arc).
 6. **Interior case** (``grad phi(xi*) = 0``), nearest sample within ``delta_B``: Taylor gives the
    miss ``<= H delta_B^2 / 2``. Better, where ``P(xi*)`` is certified invertible
-   (``min_k sigma_min(P_k) > K_1 delta_B``, Weyl's inequality on the segment), ``Df(xi*)`` has
+   (``min_k sigma_min(P_k) > K_1 delta_B``, Weyl's inequality on the segment; or a positive
+   :func:`~rgocp.reach.attitude_bounds.separation_gain`, which bounds ``|P v|`` from below on the
+   whole ball; or body-frame rates, ``P = Ro J_l``), ``Df(xi*) = -hat(R r) P`` has
    rank 2 and range the tangent plane at ``p* = f(xi*)``, so ``a^T Df(xi*) = 0`` makes ``a``
    normal: ``a = +-(p* - c)/|r|``. With ``+``, ``a.p_k = a.p* - |p_k - p*|^2 / (2 |r|)``; with
    ``-``, ``p*`` minimises ``a.p`` over the sphere while maximising it over the image, so the

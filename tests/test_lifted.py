@@ -192,13 +192,18 @@ def test_variation_bounds_hold_on_independent_finite_differences():
 
 
 def test_axisymmetric_body_is_accepted_and_contained():
-    # J = diag(30, 30, 50), |omega| = 0.25 rad/s in the world frame off the symmetry axis.
+    # J = diag(30, 30, 50), |omega| = 0.25 rad/s in the world frame off the symmetry axis, 30 s:
+    # the pad of target.py's chain reaches 9.7 rad; the lifted pad stays a fraction of |r|.
     inertia, omega = np.array([30.0, 30.0, 50.0]), np.array([0.15, 0.2, 0.0])
     grasp = np.array([1.0, 1.0, 0.0])
     body = RigidBody(inertia, omega, omega_frame="world")
     ball = GeodesicBall(np.eye(3), 0.17)
-    times = np.arange(9.0)
-    tube = lifted_tube(body, ball, times, grasp, samples=300)
-    assert tube.pad[-1] < 0.1 * np.linalg.norm(grasp)
+    times = np.arange(0.0, 31.0, 3.0)
+    tube = lifted_tube(
+        body, ball, times, grasp, samples=1000, interior_shells=5, sensitivities=False
+    )
+    assert tube.pad[-1] < 0.25 * np.linalg.norm(grasp)
     truth = realisations(inertia, omega, "world", ball, 10_000, 4, times) @ grasp
-    assert np.all(support_miss(tube, truth) <= tube.pad)
+    miss = support_miss(tube, truth)
+    assert np.all(miss <= tube.pad) and miss[-1] > 1e-3
+    print(f"axisymmetric, 30 s: pad {tube.pad[-1]:.3f} m, bare-hull miss {miss[-1]:.4f} m")

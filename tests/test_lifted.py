@@ -207,3 +207,22 @@ def test_axisymmetric_body_is_accepted_and_contained():
     miss = support_miss(tube, truth)
     assert np.all(miss <= tube.pad) and miss[-1] > 1e-3
     print(f"axisymmetric, 30 s: pad {tube.pad[-1]:.3f} m, bare-hull miss {miss[-1]:.4f} m")
+
+
+def test_non_principal_inertia_with_rate_uncertainty():
+    # A body frame that is not principal: the reference integrates in the principal frame
+    # (R A, A^T w, A^T r), so the frames are checked too.
+    inertia = np.array([[30.0, 1.0, 0.5], [1.0, 29.0, 0.0], [0.5, 0.0, 38.0]])
+    omega, grasp = np.array([0.0, 0.07, 0.01]), np.array([1.0, 0.5, 0.0])
+    body = RigidBody(inertia, omega, omega_frame="world", omega_radius=0.002)
+    ball = GeodesicBall(Rotation.from_rotvec([0.0, 0.1, 0.0]).as_matrix(), 0.15)
+    times = np.arange(0.0, 21.0, 2.0)
+    tube = lifted_tube(body, ball, times, grasp, samples=60, omega_cover=(1, 6))
+    moments, axes = body.principal_moments, body.principal_axes
+    rng = np.random.default_rng(6)
+    n = 5000
+    R0 = ball.center @ Rotation.from_rotvec(random_tangent_ball(n, 0.15, rng)).as_matrix()
+    w0 = np.einsum("kji,kj->ki", R0, omega + random_tangent_ball(n, 0.002, rng))
+    R, _ = propagate_attitude(moments, R0 @ axes, w0 @ axes, times)
+    miss = support_miss(tube, R @ (axes.T @ grasp))
+    assert np.all(miss <= tube.pad) and miss[-1] > 1e-4

@@ -62,7 +62,16 @@ def support_miss(tube, truth):
 def test_every_realisation_inside(frame, omega_radius, samples):
     body = RigidBody(INERTIA, OMEGA, omega_frame=frame, omega_radius=omega_radius)
     ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
-    tube = lifted_tube(body, ball, TIMES, GRASP, center=CENTER, samples=samples, omega_cover=(1, 8))
+    tube = lifted_tube(
+        body,
+        ball,
+        TIMES,
+        GRASP,
+        center=CENTER,
+        samples=samples,
+        omega_cover=(1, 8),
+        sensitivities=True,
+    )
     R = realisations(INERTIA, OMEGA, frame, ball, 10_000, 1, TIMES, omega_radius)
     truth = CENTER + R @ GRASP
     miss = support_miss(tube, truth)
@@ -159,8 +168,8 @@ def test_global_bounds_alone_contain_too():
     ball = GeodesicBall(np.eye(3), 0.17)
     times = TIMES[::3]
     fast = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=False)
-    full = lifted_tube(body, ball, times, GRASP, samples=60)
-    assert np.all(fast.pad >= full.pad) and not fast.sensitivities
+    full = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=True)
+    assert np.all(fast.pad >= full.pad) and full.sensitivities and not fast.sensitivities
     truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, times) @ GRASP
     miss = support_miss(fast, truth)
     assert np.all(miss <= fast.pad) and miss[-1] > 1e-4

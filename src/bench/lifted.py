@@ -114,7 +114,7 @@ def run(
     for m in samples:
         m = as_positive_int(m, "samples", minimum=4)
 
-        def build(m: int = m, sensitivities: bool = True) -> object:
+        def build(m: int, sensitivities: bool) -> object:
             return lifted_tube(
                 body, ball, TIMES, GRASP, center=CENTER, samples=m, sensitivities=sensitivities
             )
@@ -179,7 +179,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     counts = [int(s) for s in args.samples.split(",") if s.strip()]
     rows = run(repeat=args.repeat, samples=counts, realisations=args.realisations)
-    print("Certified lifted target set, paper target, t = 30 s (pads and miss in mm).\n")
+    print(
+        "Certified lifted target set, paper target, t = 30 s (pads and miss in mm). Pads and"
+        " time with the computed Jacobians (sensitivities=True), then with the global bounds"
+        " only (sensitivities=False, the default).\n"
+    )
     print(format_table(rows))
     return 0
 

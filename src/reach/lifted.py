@@ -221,7 +221,7 @@ def lifted_tube(
     interior_shells: int | None = None,
     omega_cover: tuple[int, int | Sequence[int]] = (2, 24),
     order: Literal["first", "second"] = "second",
-    sensitivities: bool = True,
+    sensitivities: bool = False,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
 
@@ -252,8 +252,12 @@ def lifted_tube(
         ``"second"`` uses the smaller of the two certified pads at each time.
     sensitivities : bool, optional
         Integrate the variational equations along the samples and use their computed
-        Jacobians (step 3; a pad about 20 % smaller on the paper's target), or use the global
-        bounds ``L_1`` only (about three times faster).
+        Jacobians (step 3), or the global bound ``L_1`` only (the default). On the paper's
+        target the Jacobians make the pad about 25 % smaller at the same samples but cost
+        about 3.5 times the propagation, so for a given pad the global bounds with about 40 %
+        more samples are faster (measured: 10.0 mm with 210 boundary samples in 22 ms against
+        10.1 mm with 150 in 58 ms, ``python -m rgocp.bench.lifted``). With body-frame rates the
+        Jacobians are exact constants and never integrated.
 
     Returns
     -------

@@ -175,12 +175,20 @@ def test_global_bounds_alone_contain_too():
     assert np.all(miss <= fast.pad) and miss[-1] > 1e-4
 
 
-def test_variation_bounds_hold_on_independent_finite_differences():
+@pytest.mark.parametrize(
+    ("inertia", "omega", "frame"),
+    [
+        (INERTIA, OMEGA, "world"),
+        (np.array([30.0, 30.0, 50.0]), np.array([0.15, 0.2, 0.0]), "world"),
+        (INERTIA, np.array([0.05, 0.0698, -0.02]), "body"),
+    ],
+)
+def test_variation_bounds_hold_on_independent_finite_differences(inertia, omega, frame):
     # |P| <= L_1 and |d_u (P v)| <= K_1, P the spatial Jacobian of xi -> R(t; xi), from nested
     # central differences of solve_ivp motions at random points of the ball.
-    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    body = RigidBody(inertia, omega, omega_frame=frame)
     times = TIMES[::5]
-    L1, K1 = variation_bounds(INERTIA, np.linalg.norm(OMEGA), times, "world")
+    L1, K1 = variation_bounds(inertia, np.linalg.norm(omega), times, frame)
     rng = np.random.default_rng(7)
     h = 1e-3
     worst_p, worst_x = np.zeros(len(times)), np.zeros(len(times))
@@ -189,14 +197,15 @@ def test_variation_bounds_hold_on_independent_finite_differences():
         # P v at xi + s h u for s = -1, 1, from a central difference in v of the world rotation.
         points = [xi + s * h * u + t * h * v for s in (-1, 1) for t in (-1, 1)]
         R0 = Rotation.from_rotvec(points).as_matrix()
-        R, _ = propagate_attitude(INERTIA, R0, body.initial_body_rates(R0), times, 1e-13, 1e-15)
+        R, _ = propagate_attitude(inertia, R0, body.initial_body_rates(R0), times, 1e-13, 1e-15)
         pv = [
             Rotation.from_matrix(R[i + 1] @ np.swapaxes(R[i], -1, -2)).as_rotvec() / (2 * h)
             for i in (0, 2)
         ]
         worst_p = np.maximum(worst_p, np.linalg.norm(pv[0], axis=-1))
         worst_x = np.maximum(worst_x, np.linalg.norm(pv[1] - pv[0], axis=-1) / (2 * h))
-    assert np.all(worst_p <= L1) and np.all(worst_x <= K1)
+    # 1e-5: the differences' own error (h^2 times the next derivative, rounding / h^2).
+    assert np.all(worst_p <= L1 + 1e-5) and np.all(worst_x <= K1 + 1e-5)
     print("true/bound |P|:", np.round(worst_p / L1, 2), "|dP|:", np.round(worst_x / K1, 2))
 
 

@@ -76,6 +76,8 @@ def test_every_realisation_inside(frame, omega_radius, samples):
     truth = CENTER + R @ GRASP
     miss = support_miss(tube, truth)
     assert np.all(miss <= tube.pad), np.max(miss - tube.pad)
+    # The same containment through the TargetSet handed to the OCP (exact distance test).
+    assert np.all(tube.target_set(-1).contains(truth[:, -1], 1e-12))
     # Not vacuous: the bare hull of the samples misses true positions, so the pad is needed.
     assert miss[-1] > 1e-4
     expected = "exact" if frame == "body" and omega_radius == 0 else "second"

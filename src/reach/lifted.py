@@ -95,6 +95,7 @@ from ..errors import InvalidInputError
 from ..geometry import so3
 from ..geometry.covers import ball_cover, sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
+from ..geometry.target_set import TargetSet
 from .attitude_bounds import drift_gains, separation_gain, variation_bounds
 from .target import INTEGRATION_ALLOWANCE, _check_center, _check_times
 
@@ -192,6 +193,10 @@ class LiftedTube:
     center: np.ndarray
     center_radius: float
     sensitivities: bool
+
+    def target_set(self, index: int = -1) -> TargetSet:
+        """The certified set ``hull(points[:, index]) (+) B(pad[index])`` as a TargetSet."""
+        return TargetSet(self.points[:, index], float(self.pad[index]))
 
     def support(self, directions: object, index: int = -1) -> np.ndarray:
         """Support function ``max_k a.p_k + pad`` at time index ``index``.

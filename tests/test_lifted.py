@@ -1,0 +1,248 @@
+"""Lifted target sets hull{c + R_k r} (+) B(eps) contain every true grasp position.
+
+Reference motions come from scipy's solve_ivp (tests/reference.py), independent of rgocp's
+integrator. Containment is checked through the support function: a realisation q lies in the
+convex set Y iff a.q <= h_Y(a) for every unit a; the directions are a dense sphere cover plus the
+facet normals of the sample hull (where the bare hull is flattest), at every time.
+"""
+
+import numpy as np
+import pytest
+from reference import propagate_attitude, random_tangent_ball
+from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
+
+from rgocp import InvalidInputError
+from rgocp.dynamics import RigidBody
+from rgocp.geometry.covers import sphere_cover
+from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach.attitude_bounds import variation_bounds
+from rgocp.reach.lifted import SENSITIVITY_ALLOWANCE, lifted_tube
+
+INERTIA = np.array([29.2, 30.0, 38.4])
+OMEGA = np.array([0.0, 0.0698, 0.0])
+TIMES = np.arange(31.0)
+GRASP = np.array([1.0, 0.0, 0.0])
+CENTER = np.array([5.5, 0.0, 0.0])
+
+
+def realisations(inertia, omega, frame, ball, n, seed, times, omega_radius=0.0):
+    """Grasp positions (n, T, 3) of random realisations, half on the ball's boundary."""
+    rng = np.random.default_rng(seed)
+    xi = random_tangent_ball(n, ball.radius, rng)
+    R0 = ball.center @ Rotation.from_rotvec(xi).as_matrix()
+    rates = np.broadcast_to(omega, (n, 3)).copy()
+    if omega_radius > 0:
+        d = random_tangent_ball(n, omega_radius, rng)
+        rates += d
+    w0 = np.einsum("kji,kj->ki", R0, rates) if frame == "world" else rates
+    R, _ = propagate_attitude(inertia, R0, w0, times)
+    return R
+
+
+def support_miss(tube, truth):
+    """Per time, max over directions of h_truth(a) - max_k a.p_k (the bare hull's miss), m."""
+    cover, _ = sphere_cover(1500)
+    miss = np.empty(len(tube.times))
+    for i in range(len(tube.times)):
+        pts = tube.points[:, i]
+        try:
+            normals = ConvexHull(pts).equations[:, :3]
+        except Exception:  # flat point sets (t = 0 with few samples) need no extra normals
+            normals = np.zeros((0, 3))
+        a = np.concatenate([cover, normals])
+        miss[i] = np.max((truth[:, i] @ a.T).max(axis=0) - (pts @ a.T).max(axis=0))
+    return miss
+
+
+@pytest.mark.parametrize(
+    ("frame", "omega_radius", "samples"),
+    [("world", 0.0, 100), ("body", 0.0, 60), ("world", 0.003, 60), ("body", 0.003, 40)],
+)
+def test_every_realisation_inside(frame, omega_radius, samples):
+    body = RigidBody(INERTIA, OMEGA, omega_frame=frame, omega_radius=omega_radius)
+    ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
+    tube = lifted_tube(
+        body,
+        ball,
+        TIMES,
+        GRASP,
+        center=CENTER,
+        samples=samples,
+        omega_cover=(1, 8),
+        sensitivities=True,
+    )
+    R = realisations(INERTIA, OMEGA, frame, ball, 10_000, 1, TIMES, omega_radius)
+    truth = CENTER + R @ GRASP
+    miss = support_miss(tube, truth)
+    assert np.all(miss <= tube.pad), np.max(miss - tube.pad)
+    # The same containment through the TargetSet handed to the OCP (exact distance test).
+    assert np.all(tube.target_set(-1).contains(truth[:, -1], 1e-12))
+    # Not vacuous: the bare hull of the samples misses true positions, so the pad is needed.
+    assert miss[-1] > 1e-4
+    expected = "exact" if frame == "body" and omega_radius == 0 else "second"
+    assert tube.pad_order[-1] == expected
+    print(f"{frame} d_omega={omega_radius}: pad/miss at T = {tube.pad[-1] / miss[-1]:.2f}")
+
+
+def test_second_order_pad_shrinks_like_delta_squared():
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    chords, pads = [], []
+    for m in (100, 300, 1000):
+        tube = lifted_tube(body, ball, TIMES[::10], GRASP, samples=m)
+        chords.append(tube.boundary_chord)
+        pads.append(tube.pad_second[-1])
+        # The first-order pad is certified too, and larger where the second order pays off.
+        assert tube.pad_first[-1] > tube.pad_second[-1]
+    slope = np.polyfit(np.log(chords), np.log(pads), 1)[0]
+    assert 1.7 < slope < 2.3, slope
+
+
+def test_first_order_pad_contains_too():
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times = TIMES[::3]
+    tube = lifted_tube(body, ball, times, GRASP, samples=30, order="first")
+    assert set(tube.pad_order) == {"first"}
+    truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 2, times) @ GRASP
+    assert np.all(support_miss(tube, truth) <= tube.pad)
+
+
+def test_centre_radius_adds_to_the_pad():
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    a = lifted_tube(body, ball, TIMES[::10], GRASP, samples=50)
+    b = lifted_tube(body, ball, TIMES[::10], GRASP, samples=50, center_radius=0.02)
+    np.testing.assert_allclose(b.pad - a.pad, 0.02)
+    np.testing.assert_allclose(
+        a.support(np.array([1.0, 0, 0]), -1), a.points[:, -1, 0].max() + a.pad[-1]
+    )
+
+
+def test_sensitivities_match_independent_finite_differences():
+    # The pad trusts the computed sensitivities to SENSITIVITY_ALLOWANCE: check it.
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    rng = np.random.default_rng(5)
+    R0 = Rotation.from_rotvec(random_tangent_ball(4, 0.17, rng)).as_matrix()
+    w0 = body.initial_body_rates(R0)
+    _, _, S, _ = body.propagate_with_sensitivity(R0, w0, TIMES)
+    h = 1e-5
+    for a in range(3):
+        e = np.zeros(3)
+        e[a] = h
+        Rp, Rm = (R0 @ Rotation.from_rotvec(s * e).as_matrix() for s in (1, -1))
+        wp, wm = (np.einsum("kji,j->ki", X, OMEGA) for X in (Rp, Rm))
+        Xp, _ = propagate_attitude(INERTIA, Rp, wp, TIMES, rtol=1e-13, atol=1e-15)
+        Xm, _ = propagate_attitude(INERTIA, Rm, wm, TIMES, rtol=1e-13, atol=1e-15)
+        rel = Rotation.from_matrix((np.swapaxes(Xm, -1, -2) @ Xp).reshape(-1, 3, 3))
+        fd = rel.as_rotvec().reshape(4, len(TIMES), 3) / (2 * h)
+        assert np.abs(fd - S[..., a]).max() < SENSITIVITY_ALLOWANCE
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "word"),
+    [
+        ({"samples": 3}, "samples"),
+        ({"order": "third"}, "order"),
+        ({"interior_shells": 0}, "interior_shells"),
+        ({"center": np.zeros((2, 3))}, "center"),
+        ({"center_radius": -1.0}, "center_radius"),
+    ],
+)
+def test_bad_input(kwargs, word):
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    with pytest.raises(InvalidInputError, match=word):
+        lifted_tube(body, ball, TIMES, GRASP, **kwargs)
+
+
+def test_a_vacuous_pad_is_an_error():
+    body = RigidBody(INERTIA, 10 * OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.5)
+    with pytest.raises(InvalidInputError, match="grasp radius"):
+        lifted_tube(body, ball, TIMES, GRASP, samples=10)
+
+
+def test_global_bounds_alone_contain_too():
+    # sensitivities=False: only L_1, K_1 and the separation gain; cheaper, still certified.
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times = TIMES[::3]
+    fast = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=False)
+    full = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=True)
+    assert np.all(fast.pad >= full.pad) and full.sensitivities and not fast.sensitivities
+    truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, times) @ GRASP
+    miss = support_miss(fast, truth)
+    assert np.all(miss <= fast.pad) and miss[-1] > 1e-4
+
+
+@pytest.mark.parametrize(
+    ("inertia", "omega", "frame"),
+    [
+        (INERTIA, OMEGA, "world"),
+        (np.array([30.0, 30.0, 50.0]), np.array([0.15, 0.2, 0.0]), "world"),
+        (INERTIA, np.array([0.05, 0.0698, -0.02]), "body"),
+    ],
+)
+def test_variation_bounds_hold_on_independent_finite_differences(inertia, omega, frame):
+    # |P| <= L_1 and |d_u (P v)| <= K_1, P the spatial Jacobian of xi -> R(t; xi), from nested
+    # central differences of solve_ivp motions at random points of the ball.
+    body = RigidBody(inertia, omega, omega_frame=frame)
+    times = TIMES[::5]
+    L1, K1 = variation_bounds(inertia, np.linalg.norm(omega), times, frame)
+    rng = np.random.default_rng(7)
+    h = 1e-3
+    worst_p, worst_x = np.zeros(len(times)), np.zeros(len(times))
+    for xi in random_tangent_ball(6, 0.17, rng):
+        u, v = (w / np.linalg.norm(w) for w in rng.normal(size=(2, 3)))
+        # P v at xi + s h u for s = -1, 1, from a central difference in v of the world rotation.
+        points = [xi + s * h * u + t * h * v for s in (-1, 1) for t in (-1, 1)]
+        R0 = Rotation.from_rotvec(points).as_matrix()
+        R, _ = propagate_attitude(inertia, R0, body.initial_body_rates(R0), times, 1e-13, 1e-15)
+        pv = [
+            Rotation.from_matrix(R[i + 1] @ np.swapaxes(R[i], -1, -2)).as_rotvec() / (2 * h)
+            for i in (0, 2)
+        ]
+        worst_p = np.maximum(worst_p, np.linalg.norm(pv[0], axis=-1))
+        worst_x = np.maximum(worst_x, np.linalg.norm(pv[1] - pv[0], axis=-1) / (2 * h))
+    # 1e-5: the differences' own error (h^2 times the next derivative, rounding / h^2).
+    assert np.all(worst_p <= L1 + 1e-5) and np.all(worst_x <= K1 + 1e-5)
+    print("true/bound |P|:", np.round(worst_p / L1, 2), "|dP|:", np.round(worst_x / K1, 2))
+
+
+def test_axisymmetric_body_is_accepted_and_contained():
+    # J = diag(30, 30, 50), |omega| = 0.25 rad/s in the world frame off the symmetry axis, 30 s:
+    # the pad of target.py's chain reaches 9.7 rad; the lifted pad stays a fraction of |r|.
+    inertia, omega = np.array([30.0, 30.0, 50.0]), np.array([0.15, 0.2, 0.0])
+    grasp = np.array([1.0, 1.0, 0.0])
+    body = RigidBody(inertia, omega, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times = np.arange(0.0, 31.0, 3.0)
+    tube = lifted_tube(
+        body, ball, times, grasp, samples=1000, interior_shells=5, sensitivities=False
+    )
+    assert tube.pad[-1] < 0.25 * np.linalg.norm(grasp)
+    truth = realisations(inertia, omega, "world", ball, 10_000, 4, times) @ grasp
+    miss = support_miss(tube, truth)
+    assert np.all(miss <= tube.pad) and miss[-1] > 1e-3
+    print(f"axisymmetric, 30 s: pad {tube.pad[-1]:.3f} m, bare-hull miss {miss[-1]:.4f} m")
+
+
+def test_non_principal_inertia_with_rate_uncertainty():
+    # A body frame that is not principal: the reference integrates in the principal frame
+    # (R A, A^T w, A^T r), so the frames are checked too.
+    inertia = np.array([[30.0, 1.0, 0.5], [1.0, 29.0, 0.0], [0.5, 0.0, 38.0]])
+    omega, grasp = np.array([0.0, 0.07, 0.01]), np.array([1.0, 0.5, 0.0])
+    body = RigidBody(inertia, omega, omega_frame="world", omega_radius=0.002)
+    ball = GeodesicBall(Rotation.from_rotvec([0.0, 0.1, 0.0]).as_matrix(), 0.15)
+    times = np.arange(0.0, 21.0, 2.0)
+    tube = lifted_tube(body, ball, times, grasp, samples=60, omega_cover=(1, 6))
+    moments, axes = body.principal_moments, body.principal_axes
+    rng = np.random.default_rng(6)
+    n = 5000
+    R0 = ball.center @ Rotation.from_rotvec(random_tangent_ball(n, 0.15, rng)).as_matrix()
+    w0 = np.einsum("kji,kj->ki", R0, omega + random_tangent_ball(n, 0.002, rng))
+    R, _ = propagate_attitude(moments, R0 @ axes, w0 @ axes, times)
+    miss = support_miss(tube, R @ (axes.T @ grasp))
+    assert np.all(miss <= tube.pad) and miss[-1] > 1e-4

@@ -3,15 +3,17 @@
 What it teaches: the whole pipeline through the built-in scenario, and what the certificate is.
 The target (J = diag(29.2, 30, 38.4) kg m^2, spinning at 0.0698 rad/s about the world y axis
 near its intermediate axis, initial orientation uncertain within 0.17 rad) is propagated from a
-cover of its uncertainty set; the enclosing geodesic ball of the samples is padded by a certified
-bound so that it holds every orientation the target can have, then lifted to the grasp point as
-the paper's 8-vertex prism. The RG-OCP then finds a nominal control u* and a radius R_delta such
-that the set {u* + R_delta s : |s| <= 1} respects every limit and reaches every point of that
-prism at T_f = 30 s; for this linear chaser (32 kg double integrator) it is one convex program.
+cover of its uncertainty set and lifted to the grasp point at once: the target set at T_f is the
+hull of the samples' grasp positions padded by a certified second-order bound, so that it holds
+every position the target can really have. The RG-OCP then finds a nominal control u* and a
+radius R_delta such that every control u*(t) + R_delta s(t), |s(t)| <= 1, respects every limit,
+and every point of the target set is reached by one of them (its witness offset); for this
+linear chaser (32 kg double integrator) it is one exact convex program.
 
 The script prints our numbers beside the paper's (section VII; the paper's times are on an
-i5-4300U, and its 30 target samples certify nothing about the continuous set: here the sample
-count is what makes the pad small enough for the problem to stay feasible) and the certificate.
+i5-4300U, and its 30 target samples certify nothing about the continuous set) and the same
+problem with the paper's chain (padded geodesic ball -> 8-vertex prism, 32 sampled directions),
+whose guarantee costs nearly twice the control radius.
 ``--plot DIR`` writes the figures of :func:`rgocp.plot.save_figures`.
 
 Run: ``python examples/02_paper_interception.py [--quick] [--plot DIR] [--show]``
@@ -41,23 +43,27 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     config = scenario.load("paper")
     if args.quick:
-        # The pad shrinks like 1/sqrt(samples): 300 still leaves the problem feasible.
-        config["target"]["samples"] = 300
+        config["target"]["samples"] = 60  # a larger pad, a faster run
     start = perf_counter()
     tube, problem = scenario.build(config)
     reach_ms = 1e3 * (perf_counter() - start)
     result = solve(problem)
     ocp_ms = result.timings_ms["total"]
+    paper_chain = scenario.load("paper")
+    paper_chain["target"].update(enclosure="prism", samples=300 if args.quick else 2000)
+    paper_chain["chaser"]["containment"] = "sampled"
+    _, prism_problem = scenario.build(paper_chain)
+    prism = solve(prism_problem)
 
     print("Paper's tumbling-target interception (section VII)")
     print(f"{'':28}{'paper':>12}{'rgocp':>12}")
     rows = [
         ("reachability time [ms]", f"{PAPER['reach_ms']:g}", f"{reach_ms:.1f}"),
         ("RG-OCP time [ms]", f"{PAPER['ocp_ms']:g}", f"{ocp_ms:.1f}"),
-        ("control directions M", PAPER["M"], len(result.directions)),
-        ("target vertices M_target", PAPER["M_target"], len(problem.target_vertices)),
+        ("control directions M", PAPER["M"], "exact"),
+        ("target points M_target", PAPER["M_target"], len(problem.target.vertices)),
         ("intervals N", PAPER["N"], problem.N),
-        ("target samples", PAPER["samples"], tube.cover_size),
+        ("target samples", PAPER["samples"], tube.samples),
     ]
     for name, theirs, ours in rows:
         print(f"{name:28}{theirs!s:>12}{ours!s:>12}")
@@ -65,11 +71,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("Certificate")
     print(f"  status          {result.status}: {result.reason}")
     print(f"  method          {result.method} ({result.backend}, {result.iterations} solve(s))")
-    print(f"  sample radius   {tube.sample_radius[-1]:.4f} rad (farthest sample from the centre)")
-    print(f"  certified pad   {tube.pad[-1]:.4f} rad (Gronwall drift bound x covering radius)")
-    print(f"  ball radius     {tube.radius[-1]:.4f} rad at T_f = {tube.times[-1]:g} s")
+    print(
+        f"  target set      hull of {len(problem.target.vertices)} lifted points + certified pad "
+        f"{1e3 * tube.pad[-1]:.2f} mm ({tube.pad_order[-1]} order) at T_f = {tube.times[-1]:g} s"
+    )
     if result.success:
         print(f"  R_delta         {result.R_delta:.6f} N (radius of the control ball)")
+        print(
+            f"  paper's chain   R_delta {prism.R_delta:.6f} N with the padded ball's prism "
+            f"({prism.R_delta / result.R_delta:.2f}x)"
+        )
         print(f"  cost            {result.cost:.6f}")
         norms = np.linalg.norm(result.witnesses, axis=1)
         print(

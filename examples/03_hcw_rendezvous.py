@@ -3,19 +3,21 @@
 What it teaches: the library's API without the scenario helper. Every piece is built by hand:
 
 1. the target: a torque-free :class:`~rgocp.dynamics.RigidBody` (the paper's inertia and spin),
-   its uncertain initial orientation as a :class:`~rgocp.geometry.GeodesicBall`, and its
-   certified reachable set over the horizon from :func:`~rgocp.reach.target_tube`;
+   its uncertain initial orientation as a :class:`~rgocp.geometry.GeodesicBall`, and the
+   certified set of its grasp positions over the horizon from :func:`~rgocp.reach.lifted_tube`
+   (the hull of lifted samples, padded by a certified second-order bound);
 2. the chaser: a 32 kg spacecraft in :class:`~rgocp.dynamics.HCW` dynamics about a circular low
    Earth orbit (mean motion 0.0011 rad/s, a period of about 95 min), starting at rest 5 m behind
    the target on the along-track axis (V-bar), a natural equilibrium of HCW;
-3. the :class:`~rgocp.ocp.RGOCP` with the target polytope at T_f, solved by
-   :func:`~rgocp.ocp.solve` (HCW is linear: one exact convex program).
+3. the :class:`~rgocp.ocp.RGOCP` with that :class:`~rgocp.geometry.TargetSet` at T_f, solved by
+   :func:`~rgocp.ocp.solve` (HCW is linear: one exact convex program, which guarantees the
+   paper's per-step control set ``u*(t) + B(0, R_delta)``).
 
 Frames. HCW lives in the rotating Hill frame (x radial, y along-track, z orbit normal), which
 turns at n about z with respect to inertial space. The target's attitude is torque-free in
 inertial space, so it is propagated there (the frames coincide at t = 0) and rotated into the
-Hill frame at T_f by Rz(-n T_f). Left-multiplying by a rotation is an isometry of SO(3), so the
-padded ball keeps its radius and only its centre turns; the prism is lifted from that ball.
+Hill frame at T_f by Rz(-n T_f). A rotation is an isometry of R^3: the lifted points turn and
+the pad (a ball about each) keeps its radius.
 
 The run is compared with the same problem for a double integrator: over 30 s, n T_f = 0.033 rad
 and the orbital terms change the answer only slightly.
@@ -33,9 +35,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from rgocp.dynamics import HCW, DoubleIntegrator, RigidBody
-from rgocp.geometry import GeodesicBall, cap_prism
+from rgocp.geometry import GeodesicBall, TargetSet
 from rgocp.ocp import RGOCP, solve
-from rgocp.reach import target_tube
+from rgocp.reach import lifted_tube
 
 MEAN_MOTION = 0.0011  # rad/s, low Earth orbit
 MASS = 32.0  # kg, the chaser
@@ -55,14 +57,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     body = RigidBody([29.2, 30.0, 38.4], [0.0, 0.0698, 0.0], omega_frame="world")
     orientation = GeodesicBall(np.eye(3), 0.17)
     times = DT * np.arange(N + 1)
-    tube = target_tube(body, orientation, times, GRASP, samples=300 if args.quick else 2000)
+    tube = lifted_tube(body, orientation, times, GRASP, samples=100 if args.quick else 210)
 
-    # Into the rotating Hill frame at T_f: same radius, centre turned by Rz(-n T_f).
+    # Into the rotating Hill frame at T_f: the points turn by Rz(-n T_f), the pad stays.
     T_f = times[-1]
     to_hill = Rotation.from_rotvec([0.0, 0.0, -MEAN_MOTION * T_f]).as_matrix()
-    ball = GeodesicBall(to_hill @ tube.centers[-1], float(tube.radius[-1]))
-    target = cap_prism(ball, GRASP, sides=4)
-    nominal_endpoint = to_hill @ tube.nominal[-1] @ GRASP
+    target = TargetSet(tube.points[:, -1] @ to_hill.T, float(tube.pad[-1]))
+    nominal_endpoint = to_hill @ tube.nominal[-1]
 
     # 2-3. The chaser and its RG-OCP, then the same with a double integrator.
     results = {}
@@ -73,7 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             N=N,
             dt=DT,
             u_max=0.5,  # N per component, for every control of the set
-            target_vertices=target.vertices,
+            target=target,
             nominal_endpoint=nominal_endpoint,
             delta_nom=0.05,  # m
             directions=32,
@@ -83,8 +84,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     print(f"HCW rendezvous, n = {MEAN_MOTION} rad/s, chaser {MASS:g} kg from V-bar y = {X0[1]} m")
     print(
-        f"target: {tube.cover_size} samples, padded ball {ball.radius:.4f} rad at T_f = {T_f:g} s, "
-        f"Hill-frame turn {MEAN_MOTION * T_f:.4f} rad, {len(target.vertices)} vertices"
+        f"target: {tube.samples} samples, certified pad {1e3 * target.pad:.1f} mm at T_f = "
+        f"{T_f:g} s, Hill-frame turn {MEAN_MOTION * T_f:.4f} rad, {len(target.vertices)} points"
     )
     print(f"{'model':20}{'status':>10}{'R_delta [N]':>14}{'cost':>12}{'time [ms]':>11}")
     for name, (_, result) in results.items():

@@ -20,11 +20,12 @@ from .checks import as_finite_array, as_positive_float
 from .errors import InvalidInputError, SolverNotAvailableError
 from .geometry.sets import Polytope
 from .ocp import RGOCP, RGOCPResult
-from .reach import TargetTube, temporal_coverage
+from .reach import LiftedTube, TargetTube, temporal_coverage
 
 __all__ = [
     "plot_interception",
     "plot_interception_planes",
+    "plot_lifted_sets",
     "plot_rtc_2d",
     "plot_scp_history",
     "plot_so3_tube",
@@ -295,6 +296,56 @@ def _draw_sphere_panel(
     )
 
 
+def plot_lifted_sets(tube: Any, times: Sequence[int] | None = None, axes: Any = None) -> Any:
+    """The certified lifted target sets on the three world planes, at a few times.
+
+    For each time: the grasp positions of the propagated samples (dots) and the outline of the
+    projection of ``hull(points) (+) B(pad)`` (the planar hull of the projected points grown by
+    the pad's disk).
+
+    Parameters
+    ----------
+    tube : LiftedTube
+    times : sequence of int, optional
+        Time indices; four evenly spaced ones by default.
+    axes : sequence of three Axes, optional
+
+    Returns
+    -------
+    ndarray of Axes
+    """
+    plt = _pyplot()
+    T = len(tube.times)
+    times = (
+        list(np.unique(np.linspace(0, T - 1, 4).round().astype(int))) if times is None else times
+    )
+    if axes is None:
+        _, axes = plt.subplots(1, 3, figsize=(15, 4.8))
+    cmap = plt.get_cmap("viridis")
+    angles = np.linspace(0.0, 2 * np.pi, 73)
+    for a, b, ax in zip((0, 0, 1), (1, 2, 2), axes, strict=True):
+        for n, i in enumerate(times):
+            color = cmap(n / max(len(times) - 1, 1))
+            target = tube.target_set(i)
+            points = tube.points[:, i]
+            ax.plot(points[:, a], points[:, b], ".", ms=2, color=color, alpha=0.5)
+            # The projection of hull(points) (+) B(pad) is the planar hull of the projected
+            # points (+) the disk of radius pad.
+            corners = _polygon(points[:, [a, b]])[:-1]
+            disk = target.pad * np.column_stack([np.cos(angles), np.sin(angles)])
+            x, y = _polygon((corners[:, None, :] + disk[None]).reshape(-1, 2)).T
+            ax.plot(x, y, "-", color=color, lw=1.2, label=f"t = {tube.times[i]:g} s")
+        ax.set_xlabel("xyz"[a] + " (m)")
+        ax.set_ylabel("xyz"[b] + " (m)")
+        ax.set_aspect("equal", adjustable="datalim")
+    axes[0].legend(fontsize=8)
+    axes[1].set_title(
+        f"certified lifted target sets: {tube.samples} samples, pad {1e3 * tube.pad[-1]:.1f} mm "
+        f"at T_f"
+    )
+    return np.asarray(axes)
+
+
 def _default_view(tube: TargetTube, body_axes: list[int]) -> tuple[float, float]:
     """Elevation and azimuth, degrees, that show the body axes' paths on the near hemisphere.
 
@@ -420,10 +471,12 @@ def plot_rtc_2d(
 
 
 def _interception_data(
-    tube: TargetTube, problem: RGOCP, result: RGOCPResult
+    tube: TargetTube | LiftedTube, problem: RGOCP, result: RGOCPResult
 ) -> dict[str, np.ndarray | None]:
-    if not isinstance(tube, TargetTube):
-        raise InvalidInputError(f"Expected `tube` to be a TargetTube, got {type(tube).__name__}.")
+    if not isinstance(tube, (TargetTube, LiftedTube)):
+        raise InvalidInputError(
+            f"Expected `tube` to be a TargetTube or a LiftedTube, got {type(tube).__name__}."
+        )
     if not isinstance(problem, RGOCP):
         raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {type(problem).__name__}.")
     if not isinstance(result, RGOCPResult):
@@ -793,9 +846,10 @@ def save_figures(
 ) -> list[Path]:
     """Write the figures of a solve as PNGs into ``directory`` (created if needed).
 
-    ``so3_tube.png``, ``interception.png``, ``interception_planes.png`` (full view above, the
-    neighbourhood of ``T_f`` below), ``rtc.png`` (the RTC of the rollouts' xy positions over the
-    middle interval, when the problem has a speed bound and a solution) and ``scp_history.png``
+    ``so3_tube.png`` (a :class:`~rgocp.reach.TargetTube`; ``target_sets.png`` for a
+    :class:`~rgocp.reach.LiftedTube`), ``interception.png``, ``interception_planes.png`` (full
+    view above, the neighbourhood of ``T_f`` below), ``rtc.png`` (the RTC of the rollouts' xy
+    positions over the middle interval, when the problem has a speed bound and a solution) and ``scp_history.png``
     (when the result has an SCP history).
 
     Returns
@@ -815,7 +869,10 @@ def save_figures(
         plt.close(fig)
         written.append(path)
 
-    save(plot_so3_tube(tube)[0].figure, "so3_tube.png")
+    if isinstance(tube, TargetTube):
+        save(plot_so3_tube(tube)[0].figure, "so3_tube.png")
+    else:
+        save(plot_lifted_sets(tube)[0].figure, "target_sets.png")
     save(plot_interception(tube, problem, result).figure, "interception.png")
     fig, grid = plt.subplots(2, 3, figsize=(15, 9.5))
     plot_interception_planes(tube, problem, result, grid[0])

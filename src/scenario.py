@@ -24,7 +24,7 @@ from .dynamics import HCW, DoubleIntegrator, QuadraticDrag, RigidBody
 from .errors import InvalidInputError
 from .geometry import GeodesicBall, so3
 from .ocp import RGOCP, Halfspace
-from .reach import TargetTube, target_tube
+from .reach import LiftedTube, TargetTube, lifted_tube, target_tube
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -43,13 +43,16 @@ PAPER: dict[str, Any] = {
         "omega_radius": 0.0,
         "orientation": [0.0, 0.0, 0.0],
         "orientation_radius": 0.17,
-        # The paper used 30; certifying the continuous set with 30 pads the ball by 0.24 rad,
-        # which makes the problem infeasible. 2000 samples pad it by 0.03 rad.
-        "samples": 2000,
+        # Orientation samples on the boundary of the ball (plus interior shells for "lifted").
+        # The paper used 30: its prism with a certified pad needs 2000 to stay feasible; the
+        # lifted set reaches a 10 mm pad with about 200.
+        "samples": 210,
         "grasp_point": [1.0, 0.0, 0.0],
         "center": [5.5, 0.0, 0.0],
         "center_radius": 0.0,
-        "enclosure": "prism",
+        "enclosure": "lifted",
+        "pad_order": "second",
+        "sensitivities": False,
         "sides": 4,
         "rings": 2,
         "ball_center": "karcher",
@@ -78,10 +81,12 @@ PAPER: dict[str, Any] = {
     "solver": {"method": "auto", "backend": "clarabel"},
 }
 
-#: The paper's experiment with a floor below the target: the RTC obstacle rows are active.
+#: The paper's experiment with a floor below the target (z >= -1.2 m): the RTC obstacle rows
+#: are active (the unobstructed optimum's trajectories dip to z = -1.10 m, and the RTC ellipsoids
+#: below them by up to 0.22 m).
 PAPER_OBSTACLE: dict[str, Any] = copy.deepcopy(PAPER)
 PAPER_OBSTACLE["name"] = "paper_obstacle"
-PAPER_OBSTACLE["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": -1.4}]
+PAPER_OBSTACLE["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": -1.2}]
 
 #: Built-in scenarios by name.
 #: The paper's interception with a quadratic-drag chaser (c = 0.05 1/m), solved by the certified
@@ -99,7 +104,9 @@ BUILTIN: dict[str, dict[str, Any]] = {
 
 _CHOICES = {
     ("target", "omega_frame"): ("world", "body"),
-    ("target", "enclosure"): ("prism", "polytope"),
+    ("target", "enclosure"): ("lifted", "prism", "polytope"),
+    ("target", "pad_order"): ("second", "first"),
+    ("target", "sensitivities"): (False, True),
     ("target", "ball_center"): ("karcher", "minimax"),
     ("chaser", "model"): ("double_integrator", "hcw", "drag"),
     ("chaser", "control_set"): ("box", "ball"),
@@ -188,7 +195,7 @@ def _check_keys(data: Mapping[str, Any], valid: Mapping[str, Any], prefix: str) 
             raise InvalidInputError(f"Expected `{prefix}{key}` to be a value, got a table.")
 
 
-def build(scenario: Mapping[str, Any]) -> tuple[TargetTube, RGOCP]:
+def build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]:
     """The target tube and the RG-OCP of a resolved scenario.
 
     Errors name the scenario key (``chaser.x0``), not the library argument (``x0``).
@@ -212,24 +219,39 @@ def _scenario_names(message: str, scenario: Mapping[str, Any]) -> str:
     return re.sub(r"`([A-Za-z_][A-Za-z_0-9]*)`", rename, message)
 
 
-def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube, RGOCP]:
+def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]:
     t, c = scenario["target"], scenario["chaser"]
     N = as_positive_int(c["N"], "chaser.N")
     dt = as_positive_float(c["dt"], "chaser.dt")
     body, ball = target_body(scenario)
-    tube = target_tube(
-        body,
-        ball,
-        dt * np.arange(N + 1),
-        _field(t, "target", "grasp_point"),
-        center=_field(t, "target", "center"),
-        center_radius=t["center_radius"],
-        samples=t["samples"],
-        enclosure=t["enclosure"],
-        sides=t["sides"],
-        rings=t["rings"],
-        ball_center=t["ball_center"],
-    )
+    common = {
+        "center": _field(t, "target", "center"),
+        "center_radius": t["center_radius"],
+        "samples": t["samples"],
+    }
+    times, grasp = dt * np.arange(N + 1), _field(t, "target", "grasp_point")
+    if t["enclosure"] == "lifted":
+        tube = lifted_tube(
+            body,
+            ball,
+            times,
+            grasp,
+            order=t["pad_order"],
+            sensitivities=t["sensitivities"],
+            **common,
+        )
+    else:
+        tube = target_tube(
+            body,
+            ball,
+            times,
+            grasp,
+            enclosure=t["enclosure"],
+            sides=t["sides"],
+            rings=t["rings"],
+            ball_center=t["ball_center"],
+            **common,
+        )
     if c["model"] == "double_integrator":
         dynamics = DoubleIntegrator(as_positive_float(c["mass"], "chaser.mass"))
     elif c["model"] == "drag":

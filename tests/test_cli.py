@@ -78,7 +78,7 @@ def test_demo_verifies_and_draws_its_figures(demo, tmp_path):
     status, out, _, _, folder = demo
     assert status == 0
     assert "verified     yes" in out
-    names = {"so3_tube.png", "interception.png", "interception_planes.png"}
+    names = {"target_sets.png", "interception.png", "interception_planes.png"}
     assert names <= {p.name for p in folder.glob("*.png")}
     # `rgocp plot` redraws them from result.json alone.
     status, out, err = run(["plot", str(folder / "result.json"), "--out", str(tmp_path)])
@@ -118,7 +118,7 @@ def test_demo_exits_0_and_writes_the_documented_format(demo):
     assert doc["target"]["enclosure"]["kind"] == scenario["target"]["enclosure"]
     assert doc["target"]["enclosure"]["samples"] >= scenario["target"]["samples"]
     assert doc["scenario"] == scenarios.load("paper")
-    assert doc["solver"] == {"method": "convex", "backend": "clarabel", "iterations": 1}
+    assert doc["solver"] == {"method": "convex", "backend": "conic:clarabel", "iterations": 1}
     assert np.allclose(doc["times"], np.arange(31.0))
     total = doc["timings_ms"]
     assert total["total"] == pytest.approx(total["reach"] + total["ocp"])
@@ -199,7 +199,7 @@ BAD_FILES = [
     ("mass_string", '[chaser]\nmass = "abc"', "chaser.mass"),
     ("mass_negative", "[chaser]\nmass = -1.0", "chaser.mass"),
     ("rho_half_pi", "[target]\norientation_radius = 1.6", "pi/2"),
-    ("rho_spreads", "[target]\norientation_radius = 1.2", "convexity radius"),
+    ("rho_spreads", '[target]\nenclosure = "prism"\norientation_radius = 1.2', "convexity radius"),
     ("N_zero", "[chaser]\nN = 0", "chaser.N"),
     ("N_float", "[chaser]\nN = 2.5", "chaser.N"),
     ("N_date", "[chaser]\nN = 1979-05-27", "chaser.N"),

@@ -39,6 +39,10 @@ RHO, GRASP, CENTER = 0.17, np.array([1.0, 0.0, 0.0]), np.array([5.5, 0.0, 0.0])
 @pytest.fixture(scope="module")
 def paper():
     scenario = scenarios.load("paper")
+    # The paper's chain: a padded geodesic ball lifted to its 8-vertex prism (2000 samples keep
+    # it feasible), and its sampled containment, which the SCP writes too (the other forms and
+    # the lifted set: test_containment, test_lifted).
+    scenario["target"].update(enclosure="prism", samples=2000)
     tube, problem = scenarios.build(scenario)
     # The paper's sampled containment, which the SCP writes too (the other forms: test_containment)
     return scenario, tube, dataclasses.replace(problem, containment="sampled")
@@ -264,7 +268,11 @@ def test_moved_target_is_resolved_without_rebuilding(paper, results):
 
 @pytest.fixture(scope="module")
 def obstacle_problem():
-    problem = scenarios.build(scenarios.load("paper_obstacle"))[1]
+    scenario = scenarios.load("paper_obstacle")
+    scenario["target"].update(enclosure="prism", samples=2000)
+    # The prism's optimum dips lower than the lifted set's: the floor of the earlier scenario.
+    scenario["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": -1.4}]
+    problem = scenarios.build(scenario)[1]
     return dataclasses.replace(problem, containment="sampled")  # the form the SCP writes
 
 

@@ -19,7 +19,10 @@ from rgocp.reach import rollouts  # noqa: E402
 @pytest.fixture(scope="module")
 def paper():
     config = scenario.load("paper_obstacle")
-    config["target"]["samples"] = 300  # feasible still; keeps the module fast
+    # The paper's ball-and-prism tube (the SO(3) figure draws its caps); 300 samples keep it
+    # feasible and the module fast.
+    config["target"].update(enclosure="prism", samples=300)
+    config["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": -1.4}]  # prism's floor
     tube, problem = scenario.build(config)
     result = solve(problem)  # obstacles: SCP, so there is a history
     assert result.success and result.history
@@ -159,3 +162,25 @@ def test_missing_matplotlib_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", refuse)
     with pytest.raises(SolverNotAvailableError, match=r"rgocp\[plot\]"):
         plot._pyplot()
+
+
+def test_lifted_sets_outline_every_sample_and_the_pad(tmp_path):
+    config = scenario.load("paper")
+    config["target"]["samples"] = 60
+    tube, problem = scenario.build(config)
+    axes = plot.plot_lifted_sets(tube, times=[len(tube.times) - 1])
+    points = tube.points[:, -1]
+    for ax, (a, b) in zip(axes, ((0, 1), (0, 2), (1, 2)), strict=True):
+        outline = next(line for line in ax.get_lines() if line.get_label().startswith("t ="))
+        x, y = outline.get_data()
+        # Every projected sample lies inside the drawn outline, at least the pad from its edge
+        # (a convex polygon: inside every edge's half-plane).
+        ring = np.column_stack([x, y])
+        edges = np.diff(ring, axis=0)
+        normals = np.column_stack([edges[:, 1], -edges[:, 0]])
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        offsets = np.einsum("ij,ij->i", normals, ring[:-1])
+        depth = offsets - points[:, [a, b]] @ normals.T  # >= 0 inside, per edge
+        assert depth.min() >= tube.pad[-1] * np.cos(np.pi / 72) - 1e-12
+    paths = plot.save_figures(tmp_path, tube, problem, solve(problem))
+    assert paths[0].name == "target_sets.png"

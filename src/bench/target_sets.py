@@ -27,7 +27,7 @@ import numpy as np
 
 from .. import scenario as scenarios
 from ..geometry import TargetSet
-from ..ocp import QPRGOCP, ConvexRGOCP
+from ..ocp import QPRGOCP, ConicRGOCP, ConvexRGOCP
 from ..verify import _target_grasp_points
 
 __all__ = ["main", "run"]
@@ -60,7 +60,7 @@ def _median_ms(function: Callable[[], object], repeat: int) -> tuple[float, obje
 
 def _enclosures(samples: Sequence[int]) -> list[tuple[str, int, dict]]:
     """(label, samples, scenario target overrides)."""
-    rows = [("paper prism", 2000, {"enclosure": "prism", "samples": 2000})]
+    rows = [("paper prism (ball pad)", 2000, {"enclosure": "prism", "samples": 2000})]
     for count in samples:
         rows.append(
             (
@@ -80,7 +80,7 @@ def _enclosures(samples: Sequence[int]) -> list[tuple[str, int, dict]]:
 
 
 def run(
-    repeat: int = 5, samples: Sequence[int] = (100, 300, 1000), realisations: int = 20_000
+    repeat: int = 5, samples: Sequence[int] = (100, 210, 300), realisations: int = 20_000
 ) -> tuple[list[dict], float, float]:
     """Measure every (enclosure, containment) pair; return rows, the limit and IPOPT's ms."""
     base = scenarios.load("paper")
@@ -119,6 +119,8 @@ def run(
             def solve(p=p, backend=backend):
                 if backend.startswith("qp:"):
                     return QPRGOCP(p, backend[3:]).solve()
+                if backend.startswith("conic:"):
+                    return ConicRGOCP(p).solve()
                 return ConvexRGOCP(p).solve()
 
             ocp_ms, result = _median_ms(solve, repeat)
@@ -161,7 +163,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m rgocp.bench targets``: print the table."""
     parser = argparse.ArgumentParser(prog="python -m rgocp.bench targets", description=__doc__)
     parser.add_argument("--repeat", type=int, default=5)
-    parser.add_argument("--samples", default="100,300,1000")
+    parser.add_argument("--samples", default="100,210,300")
     parser.add_argument("--realisations", type=int, default=20_000)
     args = parser.parse_args(argv)
     counts = [int(item) for item in args.samples.split(",")]

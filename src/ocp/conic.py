@@ -30,6 +30,7 @@ import scipy.sparse as sp
 from ..errors import InvalidInputError
 from .certificate import recheck
 from .containment import CERTIFICATE_MARGIN
+from .convex import diagnose
 from .problem import RGOCP
 from .qp import RGOCPQP
 from .result import RGOCPResult
@@ -113,16 +114,20 @@ class ConicRGOCP:
         pinv = qp.containment.pinv  # (m, d)
         final = lay.x.start + p.N * p.dynamics.n_state + np.asarray(p.position_indices)
         # Per point: row 0 is t = (1 - tau) R - pad |G^+|, rows 1..m are w = G^+ (p - x_N).
-        rows, cols, vals = [], [], []
-        for i in range(capacity):
-            base = i * (m + 1)
-            rows.append(base)
-            cols.append(lay.R)
-            vals.append(-(1.0 - CERTIFICATE_MARGIN))
-            r, c = np.meshgrid(base + 1 + np.arange(m), final, indexing="ij")
-            rows.extend(r.ravel())
-            cols.extend(c.ravel())
-            vals.extend(pinv.ravel())
+        base = (m + 1) * np.arange(capacity)[:, None, None]  # (V, 1, 1)
+        d = len(final)
+        rows = np.concatenate(
+            [
+                base.ravel(),
+                np.broadcast_to(base + 1 + np.arange(m)[:, None], (capacity, m, d)).ravel(),
+            ]
+        )
+        cols = np.concatenate(
+            [np.full(capacity, lay.R), np.broadcast_to(final, (capacity, m, d)).ravel()]
+        )
+        vals = np.concatenate(
+            [np.full(capacity, -(1.0 - CERTIFICATE_MARGIN)), np.tile(pinv.ravel(), capacity)]
+        )
         cone_rows = sp.csc_matrix((vals, (rows, cols)), shape=(capacity * (m + 1), size))
         self._A = sp.vstack([qp.A, G_rows, cone_rows], format="csc")
         self._n_eq, self._n_in = qp.A.shape[0], G_rows.shape[0]
@@ -195,6 +200,8 @@ class ConicRGOCP:
     def _result(self, status: str, reason: str, z: np.ndarray) -> RGOCPResult:
         p, qp = self.problem, self.qp
         if status not in ("solved", "inaccurate"):
+            if status == "infeasible":
+                reason = diagnose(p, "CLARABEL", qp.target)
             return RGOCPResult.unsolved(p, status, reason, "convex", "conic:clarabel")
         u, _, R, _ = qp.unpack(z)
         R = max(R, 0.0)

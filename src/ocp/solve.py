@@ -6,6 +6,7 @@ from typing import Any, Literal
 
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
+from .conic import ConicRGOCP
 from .convex import ConvexRGOCP
 from .problem import RGOCP
 from .result import RGOCPResult
@@ -30,7 +31,10 @@ def solve(
     problem : RGOCP
     method : {"auto", "convex", "scp"}, optional
         ``"convex"``: the exact convex program (linear dynamics; obstacles with the crude RTC
-        bound). ``"scp"``: sequential convex programming (any dynamics; the tighter RTC bound).
+        bound); with Clarabel, the exact containment, box controls and no obstacles it is posed
+        to Clarabel directly (:class:`~rgocp.ocp.ConicRGOCP`, the same program without cvxpy's
+        canonicalisation), otherwise through cvxpy. ``"scp"``: sequential convex programming
+        (any dynamics; the tighter RTC bound).
         ``"auto"``: convex for linear dynamics without obstacles, SCP otherwise.
     solver : str, optional
         Any installed cvxpy solver; Clarabel by default.
@@ -51,5 +55,17 @@ def solve(
     if method == "auto":
         method = "convex" if linear and not problem.obstacles else "scp"
     if method == "convex":
+        if solver.lower() == "clarabel" and _conic_fits(problem):
+            return ConicRGOCP(problem, **options).solve()
         return ConvexRGOCP(problem, solver, **options).solve()
     return SCPRGOCP(problem, solver, **options).solve()
+
+
+def _conic_fits(problem: RGOCP) -> bool:
+    """Whether :class:`ConicRGOCP` poses ``problem`` (the same program, without cvxpy)."""
+    return (
+        isinstance(problem.dynamics, LinearDynamics)
+        and problem.containment == "exact"
+        and problem.control_set == "box"
+        and not problem.obstacles
+    )

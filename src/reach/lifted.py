@@ -194,6 +194,48 @@ class LiftedTube:
     center_radius: float
     sensitivities: bool
 
+    #: The enclosure's name, as ``target.enclosure`` in a scenario.
+    enclosure = "lifted"
+
+    @property
+    def nominal_grasp(self) -> np.ndarray:
+        """Grasp position of the nominal motion, m, shape (T, 3) (:attr:`nominal`)."""
+        return self.nominal
+
+    @property
+    def translation(self) -> np.ndarray:
+        """Position of the body origin, m, shape (T, 3) (:attr:`center`)."""
+        return self.center
+
+    @property
+    def translation_radius(self) -> float:
+        """Radius of the position uncertainty ball, m (:attr:`center_radius`)."""
+        return self.center_radius
+
+    def summary(self) -> str:
+        """One line on the enclosure at the last time, for a report."""
+        return (
+            f"lifted: {self.samples} orientation samples ({self.boundary_samples} on the "
+            f"boundary), {len(self.target_set(-1).vertices)} hull vertices, certified pad "
+            f"{1e3 * self.pad[-1]:.2f} mm ({self.pad_order[-1]} order)"
+        )
+
+    def certificate(self) -> dict[str, object]:
+        """What certifies the enclosure at the last time, for ``result.json``."""
+        return {
+            "kind": self.enclosure,
+            "samples": self.samples,
+            "boundary_samples": self.boundary_samples,
+            "pad_m": float(self.pad[-1]),
+            "pad_order": self.pad_order[-1],
+            "reason": self.reasons[-1],
+            "boundary_chord": self.boundary_chord,
+            "covering_radius": self.covering_radius,
+            "lipschitz": float(self.lipschitz[-1]),
+            "hessian": float(self.hessian[-1]),
+            "sensitivities": self.sensitivities,
+        }
+
     def target_set(self, index: int = -1) -> TargetSet:
         """The certified set ``hull(points[:, index]) (+) B(pad[index])`` as a TargetSet."""
         return TargetSet(self.points[:, index], float(self.pad[index]))
@@ -280,6 +322,13 @@ def lifted_tube(
         )
     times = _check_times(times)
     r = as_finite_array(grasp_point, "grasp_point", (3,))
+    if not np.any(r):
+        # Rotations do not move the origin: there is nothing to lift (the target set is the
+        # centre ball); name it rather than build a degenerate set.
+        raise InvalidInputError(
+            "Expected `grasp_point` to be non-zero, got the origin: the target's position "
+            "uncertainty is then its centre ball alone."
+        )
     translation = _check_center(center, len(times))
     center_radius = as_positive_float(center_radius, "center_radius", allow_zero=True)
     samples = as_positive_int(samples, "samples", minimum=4)

@@ -849,8 +849,8 @@ def save_figures(
     ``so3_tube.png`` (a :class:`~rgocp.reach.TargetTube`; ``target_sets.png`` for a
     :class:`~rgocp.reach.LiftedTube`), ``interception.png``, ``interception_planes.png`` (full
     view above, the neighbourhood of ``T_f`` below), ``rtc.png`` (the RTC of the rollouts' xy
-    positions over the middle interval, when the problem has a speed bound and a solution) and ``scp_history.png``
-    (when the result has an SCP history).
+    positions over the middle interval, when the problem has a speed bound and a solution) and
+    ``scp_history.png`` (when the result has an SCP history).
 
     Returns
     -------

@@ -88,7 +88,6 @@ PAPER_OBSTACLE: dict[str, Any] = copy.deepcopy(PAPER)
 PAPER_OBSTACLE["name"] = "paper_obstacle"
 PAPER_OBSTACLE["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": -1.2}]
 
-#: Built-in scenarios by name.
 #: The paper's interception with a quadratic-drag chaser (c = 0.05 1/m), solved by the certified
 #: SCP; v_max = 0.4 m/s leaves room for the drag.
 DRAG: dict[str, Any] = copy.deepcopy(PAPER)
@@ -96,9 +95,18 @@ DRAG["name"] = "drag"
 DRAG["chaser"]["model"] = "drag"
 DRAG["chaser"]["v_max"] = 0.4
 
+#: The paper's own chain, to reproduce it: the Karcher ball of 2000 boundary samples padded by
+#: the Gronwall bound, lifted to the 8-vertex prism, and the paper's 32 sampled directions.
+PAPER_PRISM: dict[str, Any] = copy.deepcopy(PAPER)
+PAPER_PRISM["name"] = "paper_prism"
+PAPER_PRISM["target"].update(enclosure="prism", samples=2000)
+PAPER_PRISM["chaser"]["containment"] = "sampled"
+
+#: Built-in scenarios by name.
 BUILTIN: dict[str, dict[str, Any]] = {
     "paper": PAPER,
     "paper_obstacle": PAPER_OBSTACLE,
+    "paper_prism": PAPER_PRISM,
     "drag": DRAG,
 }
 

@@ -1,7 +1,6 @@
 """Smoke test of the solver benchmark on a tiny size (no timing assertions)."""
 
 import csv
-import dataclasses
 import io
 import json
 
@@ -49,8 +48,7 @@ def test_plot(rows, tmp_path):
 
 
 def test_wrong_answer_is_flagged(rows):
-    _, base = scenario.build(scenario.load("paper"))
-    base = dataclasses.replace(base, containment="sampled")  # the form the benchmark solves
+    _, base = scenario.build(scenario.load("paper_prism"))  # the benchmark's problem
     problem = bench.problem_of_size(base, 15, 16)
     good = rows[0]
     u, x, R, mu = good.answer
@@ -75,7 +73,7 @@ def test_wrong_answer_is_flagged(rows):
 
 
 def test_problem_of_size_keeps_the_horizon():
-    _, base = scenario.build(scenario.load("paper"))
+    _, base = scenario.build(scenario.load("paper_prism"))
     p = bench.problem_of_size(base, 60, 16)
     assert p.N == 60 and len(p.directions) == 16
     assert p.N * p.dt == pytest.approx(base.N * base.dt)

@@ -126,8 +126,8 @@ def test_too_small_bound_is_caught_by_the_independent_witness_check(problem):
 def test_resolve_with_moved_target(problem, certified):
     program = SCPRGOCP(problem)
     first = program.solve()
-    moved = program.solve(target_vertices=problem.target_vertices + np.array([0.05, 0.0, 0.0]))
+    moved = program.solve(target=problem.target.translated([0.05, 0.0, 0.0]))
     assert moved.status == "solved" and moved.certified
     assert not np.allclose(moved.u_nominal, first.u_nominal)
-    back = program.solve(target_vertices=problem.target_vertices)
+    back = program.solve(target=problem.target)
     assert back.cost == pytest.approx(certified.cost, rel=1e-5)

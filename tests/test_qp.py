@@ -27,9 +27,8 @@ def _param(name):
 
 @pytest.fixture(scope="module")
 def paper():
-    _, problem = scenario.build(scenario.load("paper"))
-    # The paper's sampled containment: the form every QP backend and the NLP solve alike.
-    return dataclasses.replace(problem, containment="sampled")
+    # The paper's chain (8-vertex prism, sampled containment): every QP backend solves it.
+    return scenario.build(scenario.load("paper_prism"))[1]
 
 
 def _random_problem(seed=3):

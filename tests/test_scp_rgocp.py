@@ -4,8 +4,6 @@ Solutions are checked by independent simulation (solve_ivp at rtol 1e-10, closed
 integrator) from ``ocp_reference``.
 """
 
-import dataclasses
-
 import numpy as np
 import pytest
 from ocp_reference import double_integrator_states, nonlinear_states
@@ -27,8 +25,7 @@ def drag_field(x, u):
 
 @pytest.fixture(scope="module")
 def paper():
-    problem = scenarios.build(scenarios.load("paper"))[1]
-    return dataclasses.replace(problem, containment="sampled")  # the form the SCP writes
+    return scenarios.build(scenarios.load("paper_prism"))[1]  # the sampled form the SCP writes
 
 
 @pytest.fixture(scope="module")

@@ -115,9 +115,7 @@ def paper_problem() -> tuple[RGOCP, float]:
     from .. import scenario
 
     start = time.perf_counter()
-    _, problem = scenario.build(scenario.load("paper"))
-    # The paper's sampled form, which the NLP poses too.
-    problem = dataclasses.replace(problem, containment="sampled")
+    _, problem = scenario.build(scenario.load("paper_prism"))  # the paper's own chain
     return problem, 1e3 * (time.perf_counter() - start)
 
 

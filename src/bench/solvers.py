@@ -283,7 +283,7 @@ def _isolated(
 
 
 def run(
-    scenario: str = "paper",
+    scenario: str = "paper_prism",
     sizes: Sequence[tuple[int, int]] = SIZES,
     repeat: int = 5,
     backends: Sequence[str] | None = None,
@@ -325,8 +325,6 @@ def run(
     for name in names:
         get_backend(name)
     _, base = scenarios.build(scenarios.load(scenario))
-    # Every backend solves the paper's sampled form (the NLP's and the QPs' common ground).
-    base = dataclasses.replace(base, containment="sampled")
     rows: list[SolverRow] = []
     dropped: dict[str, str] = {}
     empty = np.array([])
@@ -553,7 +551,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m rgocp.bench.s
     parser = argparse.ArgumentParser(
         prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--scenario", default="paper", help="built-in name or TOML file")
+    parser.add_argument("--scenario", default="paper_prism", help="built-in name or TOML file")
     parser.add_argument("--sizes", type=_sizes, default=list(SIZES), help="e.g. 30:32,100:64")
     parser.add_argument("--repeat", type=int, default=5, help="timed runs per cell")
     parser.add_argument("--format", choices=("md", "csv", "json"), default="md")

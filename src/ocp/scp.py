@@ -53,6 +53,7 @@ from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
+from .containment import _filled
 from .control_set import OffsetResponse
 from .convex import (
     ConvexRGOCP,
@@ -280,6 +281,7 @@ class LinearFormulation:
         self.update = None
 
     def set_values(self, problem: RGOCP) -> None:
+        _check_vertex_count(problem, len(self.vertices))
         self.problem = problem
         self.vertices = np.array(problem.target_vertices)
         self._vertex_parameter.value = self.vertices
@@ -491,6 +493,7 @@ class SampledFormulation:
         return self._kappa
 
     def set_values(self, problem: RGOCP) -> None:
+        _check_vertex_count(problem, len(self.vertices))
         self.problem = problem
         self.vertices = np.array(problem.target_vertices)
         self._endpoint.value = problem.nominal_endpoint
@@ -717,7 +720,7 @@ class CertifiedFormulation:
         self._x0 = cp.Parameter(n, name="x0", value=p.x0)
         self._endpoint = cp.Parameter(d, name="nominal_endpoint", value=p.nominal_endpoint)
         self.points, self.pad = target_points(p)
-        V = len(self.points)
+        V = self._capacity = len(self.points)
         self._Pt = cp.Parameter((d, m), name="G_pinv_T")
         self._Yc = cp.Parameter((V, m), name="target_in_offsets")
         self._gain = cp.Parameter(nonneg=True, name="G_pinv_norm")
@@ -834,7 +837,7 @@ class CertifiedFormulation:
         """Freeze ``G`` at the reference: ``G^+``, ``|G^+|_2`` and the spreads."""
         _, _, _, _, P, gain, spread = self._linearised(values)
         self._Pt.value = P.T
-        self._Yc.value = self.points @ P.T
+        self._Yc.value = _filled(self.points, self._capacity) @ P.T
         self._gain.value = gain
         self._spread.value = spread
 
@@ -874,8 +877,14 @@ class CertifiedFormulation:
         )
 
     def set_values(self, problem: RGOCP) -> None:
+        points, pad = target_points(problem)
+        if len(points) > self._capacity:
+            raise InvalidInputError(
+                f"Expected `target` with at most {self._capacity} hull vertices for this built "
+                f"certified SCP, got {len(points)}: build a new SCPRGOCP for it."
+            )
         self.problem = problem
-        self.points, self.pad = target_points(problem)
+        self.points, self.pad = points, pad
         self._endpoint.value = problem.nominal_endpoint
         self._x0.value = problem.x0
 
@@ -1092,29 +1101,31 @@ class SCPRGOCP:
 
     def solve(
         self,
-        target_vertices: object = None,
+        target: object = None,
         nominal_endpoint: object = None,
         x0: object = None,
         *,
         initial: dict[str, np.ndarray] | SCPResult | None = None,
+        target_vertices: object = None,
     ) -> RGOCPResult:
         """Run the SCP, optionally with a moved target or another initial state (no rebuild).
 
         Parameters
         ----------
-        target_vertices : array_like, shape (V, d), optional
+        target : TargetSet or array_like, shape (V, d), optional
+            ``target_vertices=`` is an alias.
         nominal_endpoint : array_like, shape (d,), optional
         x0 : array_like, shape (n,), optional
         initial : mapping or SCPResult, optional
             Initial point of the SCvx loop (default: the formulation's start).
         """
-        vertices, endpoint, state = self.problem.checked_update(
-            target_vertices, nominal_endpoint, x0
+        new_target, endpoint, state = self.problem.checked_update(
+            target if target is not None else target_vertices, nominal_endpoint, x0
         )
         changes = {
             k: v
             for k, v in (
-                ("target_vertices", vertices),
+                ("target", new_target),
                 ("nominal_endpoint", endpoint),
                 ("x0", state),
             )
@@ -1194,6 +1205,15 @@ class SCPRGOCP:
             backend=self.engine.settings.solver.lower(),
             iterations=scp.iterations,
             history=list(scp.history),
+        )
+
+
+def _check_vertex_count(problem: RGOCP, built: int) -> None:
+    """The convex-combination coefficients are sized by the target's vertices when built."""
+    if len(problem.target_vertices) != built:
+        raise InvalidInputError(
+            f"Expected `target` with {built} (outer) vertices for this built SCP, got "
+            f"{len(problem.target_vertices)}: build a new SCPRGOCP for it."
         )
 
 

@@ -2,6 +2,8 @@
 
 ``python -m rgocp.bench reach [--repeat K] [--samples ...]``: the target tube.
 ``python -m rgocp.bench ocp [--repeat K]``: the RG-OCP solvers against the IPOPT NLP.
+``python -m rgocp.bench targets [--repeat K] [--samples ...]``: target enclosures x containment
+forms against the limit of the true set (:mod:`rgocp.bench.target_sets`).
 
 Each subcommand prints a markdown table. BLAS is limited to one thread so that timings do not
 depend on the machine's core count: through threadpoolctl when it is installed, otherwise by
@@ -75,6 +77,19 @@ def _ocp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _targets(args: argparse.Namespace) -> int:
+    from .target_sets import format_table, run
+
+    rows, limit, ipopt_ms = run(args.repeat, args.samples, args.realisations)
+    print(
+        f"Target sets of the paper scenario ({_thread_note(None)}; median of {args.repeat} runs "
+        f"after a warm-up). Limit R_delta {limit:.5f} N ({args.realisations} independent "
+        f"realisations, exact containment); the paper's NLP in IPOPT: {ipopt_ms:.0f} ms.\n"
+    )
+    print(format_table(rows))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark named by the first argument; returns the exit status."""
     parser = argparse.ArgumentParser(prog="python -m rgocp.bench", description=__doc__)
@@ -91,6 +106,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     ocp = commands.add_parser("ocp", help="RG-OCP solvers against an IPOPT NLP baseline")
     ocp.add_argument("--repeat", type=int, default=5, help="timed runs after one warm-up")
     ocp.set_defaults(handler=_ocp)
+    targets = commands.add_parser(
+        "targets", help="target enclosures x containment forms against the true set's limit"
+    )
+    targets.add_argument("--repeat", type=int, default=5, help="timed runs after one warm-up")
+    targets.add_argument(
+        "--samples",
+        type=_counts,
+        default=[100, 210, 300],
+        help="comma-separated boundary sample counts of the lifted set (default 100,210,300)",
+    )
+    targets.add_argument(
+        "--realisations", type=int, default=20_000, help="independent realisations of the truth"
+    )
+    targets.set_defaults(handler=_targets)
     args = parser.parse_args(argv)
     return args.handler(args)
 

@@ -17,7 +17,6 @@ the baseline of the end-to-end time: ``x ipopt`` is its time over a row's reach 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 import time
@@ -30,7 +29,7 @@ from ..geometry import TargetSet
 from ..ocp import QPRGOCP, ConicRGOCP, ConvexRGOCP
 from ..verify import _target_grasp_points
 
-__all__ = ["main", "run"]
+__all__ = ["format_table", "run"]
 
 COLUMNS = (
     "enclosure",
@@ -159,22 +158,7 @@ def format_table(rows: Sequence[dict]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m rgocp.bench targets``: print the table."""
-    parser = argparse.ArgumentParser(prog="python -m rgocp.bench targets", description=__doc__)
-    parser.add_argument("--repeat", type=int, default=5)
-    parser.add_argument("--samples", default="100,210,300")
-    parser.add_argument("--realisations", type=int, default=20_000)
-    args = parser.parse_args(argv)
-    counts = [int(item) for item in args.samples.split(",")]
-    rows, limit, ipopt_ms = run(args.repeat, counts, args.realisations)
-    print(
-        f"limit R_delta {limit:.5f} N ({args.realisations} realisations, exact containment); "
-        f"IPOPT NLP of the paper {ipopt_ms:.0f} ms (median)\n"
-    )
-    print(format_table(rows))
-    return 0
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    from .__main__ import main
+
+    sys.exit(main(["targets", *sys.argv[1:]]))

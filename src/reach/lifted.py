@@ -89,7 +89,7 @@ from typing import Literal
 
 import numpy as np
 
-from ..checks import as_finite_array, as_positive_float, as_positive_int
+from ..checks import as_finite_array, as_positive_int
 from ..dynamics import RigidBody
 from ..errors import InvalidInputError
 from ..geometry import so3
@@ -97,7 +97,7 @@ from ..geometry.covers import ball_cover, sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.target_set import TargetSet
 from .attitude_bounds import drift_gains, separation_gain, variation_bounds
-from .target import INTEGRATION_ALLOWANCE, _check_center, _check_times
+from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 
 __all__ = ["SENSITIVITY_ALLOWANCE", "LiftedTube", "lifted_tube"]
 
@@ -310,18 +310,9 @@ def lifted_tube(
     -------
     LiftedTube
     """
-    if not isinstance(body, RigidBody):
-        raise InvalidInputError(f"Expected `body` to be a RigidBody, got {type(body).__name__}.")
-    if not isinstance(orientation, GeodesicBall):
-        raise InvalidInputError(
-            f"Expected `orientation` to be a GeodesicBall, got {type(orientation).__name__}."
-        )
-    if orientation.radius <= 0:
-        raise InvalidInputError(
-            f"Expected `orientation` to have a radius > 0, got {orientation.radius!r}."
-        )
-    times = _check_times(times)
-    r = as_finite_array(grasp_point, "grasp_point", (3,))
+    times, r, translation, center_radius, samples = check_target_inputs(
+        body, orientation, times, grasp_point, center, center_radius, samples
+    )
     if not np.any(r):
         # Rotations do not move the origin: there is nothing to lift (the target set is the
         # centre ball); name it rather than build a degenerate set.
@@ -329,9 +320,6 @@ def lifted_tube(
             "Expected `grasp_point` to be non-zero, got the origin: the target's position "
             "uncertainty is then its centre ball alone."
         )
-    translation = _check_center(center, len(times))
-    center_radius = as_positive_float(center_radius, "center_radius", allow_zero=True)
-    samples = as_positive_int(samples, "samples", minimum=4)
     if interior_shells is None:
         interior_shells = max(1, round(samples ** (1 / 3) / 3.3))
     interior_shells = as_positive_int(interior_shells, "interior_shells")

@@ -234,21 +234,9 @@ def target_tube(
     -------
     TargetTube
     """
-    if not isinstance(body, RigidBody):
-        raise InvalidInputError(f"Expected `body` to be a RigidBody, got {type(body).__name__}.")
-    if not isinstance(orientation, GeodesicBall):
-        raise InvalidInputError(
-            f"Expected `orientation` to be a GeodesicBall, got {type(orientation).__name__}."
-        )
-    if orientation.radius <= 0:
-        raise InvalidInputError(
-            f"Expected `orientation` to have a radius > 0, got {orientation.radius!r}."
-        )
-    times = _check_times(times)
-    grasp_point = as_finite_array(grasp_point, "grasp_point", (3,))
-    translation = _check_center(center, len(times))
-    center_radius = as_positive_float(center_radius, "center_radius", allow_zero=True)
-    samples = as_positive_int(samples, "samples", minimum=4)
+    times, grasp_point, translation, center_radius, samples = check_target_inputs(
+        body, orientation, times, grasp_point, center, center_radius, samples
+    )
     sides = as_positive_int(sides, "sides", minimum=3)
     rings = as_positive_int(rings, "rings", minimum=1)
     if enclosure not in ("prism", "polytope"):
@@ -376,6 +364,37 @@ def _enclose(R: np.ndarray, ball_center: str, times: np.ndarray) -> tuple[np.nda
         ) from exc
     radius = so3._angle(np.swapaxes(centers, -1, -2)[:, None] @ per_time).max(axis=1)
     return centers, radius
+
+
+def check_target_inputs(
+    body: object,
+    orientation: object,
+    times: object,
+    grasp_point: object,
+    center: object,
+    center_radius: object,
+    samples: object,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, int]:
+    """Validate what every target enclosure takes; returns times, grasp point, centres (T, 3),
+    centre radius and sample count, as arrays and numbers."""
+    if not isinstance(body, RigidBody):
+        raise InvalidInputError(f"Expected `body` to be a RigidBody, got {type(body).__name__}.")
+    if not isinstance(orientation, GeodesicBall):
+        raise InvalidInputError(
+            f"Expected `orientation` to be a GeodesicBall, got {type(orientation).__name__}."
+        )
+    if orientation.radius <= 0:
+        raise InvalidInputError(
+            f"Expected `orientation` to have a radius > 0, got {orientation.radius!r}."
+        )
+    times = _check_times(times)
+    return (
+        times,
+        as_finite_array(grasp_point, "grasp_point", (3,)),
+        _check_center(center, len(times)),
+        as_positive_float(center_radius, "center_radius", allow_zero=True),
+        as_positive_int(samples, "samples", minimum=4),
+    )
 
 
 def _check_times(times: object) -> np.ndarray:

@@ -102,6 +102,7 @@ def run(
         ("sampled", "qp:piqp", 32),
         ("facets", "qp:piqp", 256),
         ("exact", "cvxpy:clarabel", 32),
+        ("exact", "conic:clarabel", 32),
     )
     for label, count, overrides in _enclosures(samples):
         data = scenarios.resolve({"target": overrides})

@@ -1,4 +1,5 @@
-"""The ``rgocp`` command: ``demo``, ``solve``, ``verify``, ``plot``, ``bench``, ``scenario``.
+"""The ``rgocp`` command: ``demo``, ``solve``, ``verify``, ``plot``, ``bench``, ``online``,
+``scenario``.
 
 Every library error becomes one line on stderr and exit status 2; an infeasible or unconverged
 problem is a result (status in the summary and in ``result.json``) with exit status 1, and so is
@@ -81,6 +82,10 @@ def _parser() -> argparse.ArgumentParser:
         "bench",
         help="compare every installed solver on the RG-OCP at several sizes (rgocp bench -h)",
     )
+
+    from .online.cli import register as register_online
+
+    register_online(commands)
 
     scenario = commands.add_parser("scenario", help="print a built-in scenario as TOML")
     scenario.add_argument("name", help="built-in name, e.g. paper")

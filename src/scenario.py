@@ -79,6 +79,16 @@ PAPER: dict[str, Any] = {
         "obstacles": [],
     },
     "solver": {"method": "auto", "backend": "clarabel"},
+    # `rgocp online`: measurements every `period` s within eps_R rad and eps_omega rad/s, the
+    # measured tubes with `samples` orientations, re-plans by `solver` (rgocp.online).
+    "online": {
+        "period": 1.0,
+        "eps_R": 0.02,
+        "eps_omega": 0.0,
+        "runs": 200,
+        "samples": 20,
+        "solver": "piqp",
+    },
 }
 
 #: The paper's experiment with a floor below the target (z >= -1.2 m): the RTC obstacle rows
@@ -121,6 +131,7 @@ _CHOICES = {
     ("chaser", "containment"): ("exact", "facets", "sampled"),
     ("chaser", "offsets"): ("per_step", "constant"),
     ("solver", "method"): ("auto", "convex", "scp"),
+    ("online", "solver"): ("piqp", "clarabel"),
 }
 
 
@@ -348,7 +359,7 @@ def _optional_state(chaser: Mapping[str, Any], key: str, n: int) -> np.ndarray |
 def dump_toml(scenario: Mapping[str, Any]) -> str:
     """Write a resolved scenario as TOML (the subset scenarios use)."""
     lines = [f"name = {_toml_value(scenario['name'])}"]
-    for table in ("target", "chaser", "solver"):
+    for table in ("target", "chaser", "solver", "online"):
         lines += ["", f"[{table}]"]
         arrays = []
         for key, value in scenario[table].items():

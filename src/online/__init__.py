@@ -1,0 +1,52 @@
+"""Online guaranteed interception: bounded-error measurements, set-membership, re-planning.
+
+Built on :mod:`rgocp.reach` and :mod:`rgocp.ocp` (nothing below imports it):
+:mod:`~rgocp.online.measurement` (the measurement model and the set-membership update),
+:mod:`~rgocp.online.loop` (the receding-horizon loop and what it guarantees),
+:mod:`~rgocp.online.simulate` (the Monte Carlo harness and its independent checks).
+"""
+
+from .loop import OnlineInterception, OnlineRun, OnlineStep, Plan, final_tolerance, reach_point
+from .measurement import (
+    Consistency,
+    Measurement,
+    MeasurementModel,
+    MomentumBall,
+    check_consistency,
+    measured_tube,
+    momentum_ball,
+)
+from .simulate import (
+    LinearPlant,
+    RunReport,
+    Sensor,
+    TrueTarget,
+    check_step,
+    monte_carlo,
+    online_from_scenario,
+    sample_truth,
+)
+
+__all__ = [
+    "Consistency",
+    "LinearPlant",
+    "Measurement",
+    "MeasurementModel",
+    "MomentumBall",
+    "OnlineInterception",
+    "OnlineRun",
+    "OnlineStep",
+    "Plan",
+    "RunReport",
+    "Sensor",
+    "TrueTarget",
+    "check_consistency",
+    "check_step",
+    "final_tolerance",
+    "measured_tube",
+    "momentum_ball",
+    "monte_carlo",
+    "online_from_scenario",
+    "reach_point",
+    "sample_truth",
+]

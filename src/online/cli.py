@@ -1,0 +1,121 @@
+"""``rgocp online SCENARIO [--runs K] [--period S] [--seed N] [--out DIR]``: Monte Carlo runs.
+
+Writes ``online.json`` (the resolved scenario, a summary and one entry per run: the true target,
+``miss_m``, ``tolerance_m`` and the steps with ``t``, ``radius``, ``R_delta``, ``status``,
+``cycle_ms`` and ``guaranteed``) and, with matplotlib, the figures of
+:mod:`rgocp.online.figures`. Exit status 0 when every step of every run keeps the guarantee and
+every miss is within its tolerance, 1 otherwise, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["register", "summary"]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``online`` command to the ``rgocp`` parser's subparsers."""
+    online = subparsers.add_parser(
+        "online", help="receding-horizon interception with bounded-error measurements"
+    )
+    online.add_argument("scenario", help="path of a TOML file, or a built-in name")
+    online.add_argument("--runs", type=int, help="Monte Carlo runs (default: online.runs)")
+    online.add_argument("--period", type=float, help="seconds between measurements (override)")
+    online.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    online.add_argument("--out", default="out", help="folder for online.json (default: out)")
+    online.set_defaults(run=run)
+
+
+def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
+    """Aggregates of the runs: guarantee, misses, cycle times, effort against the open loop."""
+    cycles = np.array([s.cycle_ms for r in reports for s in r.run.steps])
+    misses = np.array([r.miss_m for r in reports])
+    tolerances = np.array([r.run.tolerance_m for r in reports])
+    effort = np.array([r.run.effort for r in reports])
+    open_effort = float(np.sum(open_loop.u_nominal**2)) if open_loop.certified else float("nan")
+    return {
+        "runs": len(reports),
+        "steps": int(cycles.size),
+        "guarantee_lost_steps": int(sum(not ok for r in reports for ok in r.guaranteed)),
+        "truth_outside_set_steps": int(sum(not ok for r in reports for ok in r.in_set)),
+        "model_violations": int(sum(r.run.model_violation is not None for r in reports)),
+        "miss_max_m": float(misses.max()),
+        "miss_median_m": float(np.median(misses)),
+        "tolerance_max_m": float(tolerances.max()),
+        "within_tolerance": int(np.sum(misses <= tolerances)),
+        "within_delta_nom": int(np.sum(misses <= delta_nom)),
+        "cycle_median_ms": float(np.median(cycles)) if cycles.size else float("nan"),
+        "cycle_p99_ms": float(np.percentile(cycles, 99)) if cycles.size else float("nan"),
+        "effort_closed_median": float(np.median(effort)),
+        "effort_open_loop": open_effort,
+        "open_loop_R_delta": float(open_loop.R_delta),
+        "modes": {
+            mode: int(sum(s.mode == mode for r in reports for s in r.run.steps))
+            for mode in ("replan", "final", "kept", "kept_final", "model_violation")
+        },
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..checks import as_positive_int
+    from ..errors import SolverNotAvailableError
+    from ..results import write_result
+    from ..scenario import load, target_body
+    from .simulate import monte_carlo, online_from_scenario
+
+    scenario = load(args.scenario)
+    if args.period is not None:
+        scenario["online"]["period"] = args.period
+    if args.runs is not None:
+        scenario["online"]["runs"] = args.runs
+    runs = as_positive_int(scenario["online"]["runs"], "online.runs")
+    online = online_from_scenario(scenario)
+    body, ball = target_body(scenario)
+    reports = monte_carlo(online, body, ball, runs, seed=args.seed)
+    totals = summary(reports, online.open_loop(), online.problem.delta_nom)
+    document = {
+        "format": "rgocp-online/1",
+        "scenario": scenario,
+        "summary": totals,
+        "runs": [r.document() for r in reports],
+    }
+    path = write_result(Path(args.out) / "online.json", document)
+    print(
+        f"scenario     {scenario['name']} (period {scenario['online']['period']:g} s, "
+        f"eps_R {scenario['online']['eps_R']:g} rad, eps_omega "
+        f"{scenario['online']['eps_omega']:g} rad/s)"
+    )
+    print(f"runs         {runs}, {totals['steps']} measurement cycles, modes {totals['modes']}")
+    print(
+        f"guarantee    lost at {totals['guarantee_lost_steps']} steps; model violations "
+        f"{totals['model_violations']}"
+    )
+    print(
+        f"miss         max {1e3 * totals['miss_max_m']:.2f} mm, median "
+        f"{1e3 * totals['miss_median_m']:.2f} mm; within tolerance "
+        f"{totals['within_tolerance']}/{runs} (max {1e3 * totals['tolerance_max_m']:.2f} mm), "
+        f"within delta_nom {totals['within_delta_nom']}/{runs}"
+    )
+    print(
+        f"cycle        median {totals['cycle_median_ms']:.1f} ms, p99 "
+        f"{totals['cycle_p99_ms']:.1f} ms (tube update + re-plan)"
+    )
+    print(
+        f"effort       closed loop median {totals['effort_closed_median']:.4f} N^2, open-loop "
+        f"plan {totals['effort_open_loop']:.4f} N^2"
+    )
+    print(f"wrote        {path}")
+    try:
+        from .figures import save_online_figures
+
+        written = save_online_figures(path.parent, reports)
+        print(f"figures      {', '.join(p.name for p in written)}")
+    except SolverNotAvailableError:
+        print("figures      skipped: matplotlib is not installed (pip install rgocp[plot])")
+    ok = totals["guarantee_lost_steps"] == 0 and totals["within_tolerance"] == runs
+    return 0 if ok and totals["model_violations"] == 0 else 1

@@ -1,0 +1,283 @@
+r"""Bounded-error measurements of the tumbling target and the set-membership update.
+
+A measurement at time ``t_k`` gives an orientation ``R_m`` and an angular velocity ``w_m`` (in the
+body's ``omega_frame``) with known bounds,
+
+.. math:: d(R_m, R(t_k)) \le \varepsilon_R, \qquad |w_m - w(t_k)| \le \varepsilon_\omega,
+
+the assumption that keeps a guarantee possible. So the truth lies in the prior set *and* in
+``B(R_m, eps_R) x B(w_m, eps_omega)``; the latter is exactly the input of
+:func:`~rgocp.reach.target_tube` (a :class:`~rgocp.geometry.GeodesicBall` and a
+:class:`~rgocp.dynamics.RigidBody` with ``omega_radius = eps_omega``), so the target set at
+``T_f`` after the measurement is the certified tube from ``t_k`` of that ball
+(:func:`measured_tube`), which encloses the truth for the same reasons the prior tube does.
+
+Consistency with the prior (never absorbed). If the truth lies in both sets, they intersect.
+Two tests of that are cheap and sound (a failed test proves the model wrong: the measurement
+bound, the prior or the dynamics):
+
+1. Orientation: the prior tube's certified ball at ``t_k`` is ``B(C_k, r_k)``; the truth is in it
+   and within ``eps_R`` of ``R_m``, so ``d(R_m, C_k) <= r_k + eps_R`` (triangle inequality).
+2. Angular momentum, conserved in the world frame by torque-free motion, ``L = R J R^T w`` (world
+   rate ``w``) or ``L = R J w`` (body rate). For ``R = exp(theta a) R_c`` (a geodesic from
+   ``R_c``, ``|theta| <= rho``) and ``|w - w_c| <= r``:
+
+   a. ``d/dtheta (R J R^T) w = a x (J' w) - J' (a x w)`` with ``J' = R J R^T``; replacing ``J'``
+      by ``J' - c I``, ``c = (j_max + j_min) / 2``, changes nothing (the ``c`` terms cancel), and
+      ``|J' - c I| = (j_max - j_min) / 2``, so the derivative has norm at most
+      ``(j_max - j_min) |w|``; integrating over ``theta``, ``|R J R^T w - R_c J R_c^T w| <=
+      rho (j_max - j_min) |w|``.
+   b. ``|R_c J R_c^T (w - w_c)| <= j_max r``.
+   c. So ``L`` lies in the ball of centre ``R_c J R_c^T w_c`` and radius
+      ``rho (j_max - j_min) (|w_c| + r) + j_max r`` (world rates). For body rates,
+      ``|(R - R_c) J w| <= 2 sin(rho / 2) j_max |w| <= rho j_max |w|`` replaces (a).
+
+   The prior's momentum ball (from the initial set) and every measurement's ball contain the
+   true ``L``; a measurement whose ball misses one of them is a model violation.
+
+Neither test can accept a measurement inconsistent with the sets as they are *enclosed*; they
+can miss an inconsistency hidden in the enclosures' slack (a measurement that is wrong by less
+than the slack), which then keeps the guarantee anyway if the measured ball holds the truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..checks import as_finite_array, as_positive_float
+from ..dynamics import RigidBody
+from ..errors import InvalidInputError
+from ..geometry import GeodesicBall, so3
+from ..reach import TargetTube, target_tube
+
+__all__ = [
+    "Consistency",
+    "Measurement",
+    "MeasurementModel",
+    "MomentumBall",
+    "check_consistency",
+    "measured_tube",
+    "momentum_ball",
+]
+
+
+@dataclass(frozen=True)
+class MeasurementModel:
+    """The error bounds of the sensor.
+
+    Parameters
+    ----------
+    eps_R : float
+        Bound of the geodesic distance between measured and true orientation, rad, > 0.
+    eps_omega : float
+        Bound of the 2-norm of the angular-velocity error, rad/s, >= 0 (in the body's
+        ``omega_frame``).
+    """
+
+    eps_R: float
+    eps_omega: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "eps_R", as_positive_float(self.eps_R, "eps_R"))
+        object.__setattr__(
+            self, "eps_omega", as_positive_float(self.eps_omega, "eps_omega", allow_zero=True)
+        )
+        if self.eps_R >= np.pi / 2:
+            raise InvalidInputError(
+                f"Expected `eps_R` < pi/2 (the convexity radius of SO(3)), got {self.eps_R!r}."
+            )
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One measurement of the target.
+
+    Parameters
+    ----------
+    t : float
+        Time, s, since the start of the plan.
+    orientation : array_like, shape (3, 3)
+        Measured orientation, world-from-body.
+    omega : array_like, shape (3,)
+        Measured angular velocity, rad/s, in the body's ``omega_frame``.
+    """
+
+    t: float
+    orientation: np.ndarray
+    omega: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "t", float(as_finite_array(self.t, "t", ())))
+        object.__setattr__(
+            self, "orientation", so3.as_rotation_matrix(self.orientation, "orientation")
+        )
+        object.__setattr__(self, "omega", as_finite_array(self.omega, "omega", (3,)))
+
+
+@dataclass(frozen=True)
+class MomentumBall:
+    """A ball of world angular momenta, kg m^2/s: ``center`` (3,) and ``radius``."""
+
+    center: np.ndarray
+    radius: float
+
+    def meets(self, other: MomentumBall) -> bool:
+        """Whether the two balls intersect."""
+        gap = float(np.linalg.norm(self.center - other.center))
+        return gap <= self.radius + other.radius
+
+
+def momentum_ball(
+    body: RigidBody, orientation: GeodesicBall, omega: object, omega_radius: float
+) -> MomentumBall:
+    """The ball holding every world angular momentum of the set (module docstring, step 2).
+
+    Parameters
+    ----------
+    body : RigidBody
+        Its inertia and ``omega_frame`` (the frame of ``omega``).
+    orientation : GeodesicBall
+        Orientations, world-from-body.
+    omega : array_like, shape (3,)
+        Centre of the angular velocities, rad/s, in ``body.omega_frame``.
+    omega_radius : float
+        Their radius, rad/s.
+    """
+    w = as_finite_array(omega, "omega", (3,))
+    r = as_positive_float(omega_radius, "omega_radius", allow_zero=True)
+    j_min, j_max = float(body.principal_moments.min()), float(body.principal_moments.max())
+    Rc, rho = orientation.center, orientation.radius
+    speed = float(np.linalg.norm(w)) + r
+    if body.omega_frame == "world":
+        center = Rc @ body.inertia @ Rc.T @ w
+        radius = rho * (j_max - j_min) * speed + j_max * r
+    else:
+        center = Rc @ body.inertia @ w
+        radius = rho * j_max * speed + j_max * r
+    return MomentumBall(center, float(radius))
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """Whether a measurement can be true given the prior; ``reason`` says why not."""
+
+    consistent: bool
+    reason: str
+    orientation_gap: float
+
+
+def check_consistency(
+    measurement: Measurement,
+    model: MeasurementModel,
+    prior: GeodesicBall,
+    momenta: list[MomentumBall],
+    body: RigidBody,
+) -> tuple[Consistency, MomentumBall]:
+    """Test a measurement against the prior (module docstring); never absorbs an inconsistency.
+
+    Parameters
+    ----------
+    measurement : Measurement
+    model : MeasurementModel
+    prior : GeodesicBall
+        The prior's certified orientation ball at the measurement's time.
+    momenta : list of MomentumBall
+        Balls known to hold the true angular momentum (the prior's and earlier measurements').
+    body : RigidBody
+
+    Returns
+    -------
+    Consistency
+    MomentumBall
+        The measurement's own momentum ball (add it to ``momenta`` once accepted).
+    """
+    gap = float(so3.distance(prior.center, measurement.orientation))
+    excess = gap - prior.radius - model.eps_R
+    own = momentum_ball(
+        body,
+        GeodesicBall(measurement.orientation, model.eps_R),
+        measurement.omega,
+        model.eps_omega,
+    )
+    if excess > 0:
+        return (
+            Consistency(
+                False,
+                f"model violation at t = {measurement.t:g} s: the measured orientation is "
+                f"{gap:.4f} rad from the prior ball's centre, beyond its radius "
+                f"{prior.radius:.4f} + eps_R {model.eps_R:.4f} rad",
+                gap,
+            ),
+            own,
+        )
+    for k, ball in enumerate(momenta):
+        if not own.meets(ball):
+            distance = float(np.linalg.norm(own.center - ball.center))
+            return (
+                Consistency(
+                    False,
+                    f"model violation at t = {measurement.t:g} s: the angular momentum of the "
+                    f"measurement is {distance:.4g} kg m^2/s from known ball {k}, beyond the "
+                    f"radii {own.radius:.4g} + {ball.radius:.4g} (the rate is inconsistent)",
+                    gap,
+                ),
+                own,
+            )
+    return Consistency(True, "consistent", gap), own
+
+
+def measured_tube(
+    body: RigidBody,
+    measurement: Measurement,
+    model: MeasurementModel,
+    times: object,
+    grasp_point: object,
+    *,
+    center: object = (0.0, 0.0, 0.0),
+    center_radius: float = 0.0,
+    samples: int = 20,
+    **options: object,
+) -> TargetTube:
+    """The certified tube of the target from the measurement's time: the set-membership update.
+
+    The truth at ``t_k`` lies in ``B(R_m, eps_R) x B(w_m, eps_omega)`` (module docstring), which
+    is the input of :func:`~rgocp.reach.target_tube`; the tube from it encloses every motion the
+    truth can have from ``t_k`` on.
+
+    Parameters
+    ----------
+    body : RigidBody
+        The target's inertia and ``omega_frame`` (its nominal rate and radius are replaced by
+        the measurement's).
+    measurement : Measurement
+    model : MeasurementModel
+    times : array_like, shape (T,)
+        Times since ``t_k``, s, from 0 (e.g. ``[0, next measurement, T_f]`` minus ``t_k``).
+    grasp_point : array_like, shape (3,)
+    center : array_like, shape (3,) or (T, 3)
+        Body-origin position on ``times``, m.
+    center_radius : float
+        Position uncertainty, m (not measured).
+    samples : int
+        Orientation cover size of the tube.
+    **options
+        Passed on to :func:`~rgocp.reach.target_tube` (``enclosure``, ``omega_cover``, ...).
+    """
+    measured_body = RigidBody(
+        body.inertia,
+        measurement.omega,
+        omega_frame=body.omega_frame,
+        omega_radius=model.eps_omega,
+    )
+    return target_tube(
+        measured_body,
+        GeodesicBall(measurement.orientation, model.eps_R),
+        times,
+        grasp_point,
+        center=center,
+        center_radius=center_radius,
+        samples=samples,
+        **options,
+    )

@@ -1,0 +1,69 @@
+"""``rgocp online``: online.json's fields, the [online] scenario table, errors as one line."""
+
+import contextlib
+import io
+import json
+
+import pytest
+
+import rgocp.scenario as scenarios
+from rgocp.cli import main
+
+STEP_KEYS = {"t", "radius", "R_delta", "status", "cycle_ms", "guaranteed"}
+
+
+def _run(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_online_writes_every_run_and_step(tmp_path):
+    code, out, _ = _run(["online", "paper", "--runs", "2", "--period", "5", "--out", str(tmp_path)])
+    assert code == 0, out
+    document = json.loads((tmp_path / "online.json").read_text())
+    assert document["scenario"]["online"]["period"] == 5.0
+    assert len(document["runs"]) == 2
+    for run in document["runs"]:
+        assert set(run["truth"]) == {"orientation", "omega_body"}
+        assert run["miss_m"] <= run["tolerance_m"]
+        assert len(run["steps"]) == 5  # t = 5, 10, ..., 25
+        for step in run["steps"]:
+            assert STEP_KEYS <= set(step)
+            assert step["guaranteed"] is True and step["cycle_ms"] > 0
+    summary = document["summary"]
+    assert summary["guarantee_lost_steps"] == 0 and summary["within_tolerance"] == 2
+    assert "guarantee    lost at 0 steps" in out
+    pytest.importorskip("matplotlib")
+    assert (tmp_path / "online_sets.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--period", "4"], "`online.period` to divide the horizon"),
+        (["--period", "0.5"], "`online.period` to be a multiple of dt"),
+        (["--runs", "0"], "`online.runs`"),
+    ],
+)
+def test_bad_online_input_is_one_line_and_exit_2(tmp_path, argv, message):
+    code, _, err = _run(["online", "paper", "--out", str(tmp_path), *argv])
+    assert code == 2
+    assert err.count("\n") == 1 and message in err
+
+
+def test_eps_R_beyond_the_prior_is_an_error(tmp_path):
+    path = tmp_path / "wide.toml"
+    path.write_text("[online]\neps_R = 0.3\n")
+    code, _, err = _run(["online", str(path), "--runs", "1", "--out", str(tmp_path)])
+    assert code == 2 and "initial orientation uncertainty" in err
+
+
+def test_the_online_table_round_trips_through_toml(tmp_path):
+    paper = scenarios.load("paper")
+    text = scenarios.dump_toml(paper)
+    assert "[online]" in text and "eps_R = 0.02" in text
+    path = tmp_path / "paper.toml"
+    path.write_text(text)
+    assert scenarios.load(path) == paper

@@ -18,6 +18,7 @@ HEADLINES = {
     "03_hcw_rendezvous.py": r"HCW\s+solved",
     "04_nonlinear_drag.py": r"status\s+solved",
     "05_own_problem.py": r"status\s+solved \(success=True\)",
+    "06_online_interception.py": r"guarantee\s+kept at every step",
 }
 
 

@@ -375,6 +375,7 @@ class OnlineInterception:
 
     def _solve(self, n: int, p: int, x, target, endpoint):
         """Solve the remaining-horizon problem; returns (result, solve ms, build ms)."""
+        cached = (n, p) in self.programs
         start = perf_counter()
         try:
             program = self._program(n, p, x, target, endpoint)
@@ -384,7 +385,7 @@ class OnlineInterception:
             reason = f"not posed: {exc}"
             result = RGOCPResult.unsolved(self.problem, "infeasible", reason, "convex", "-")
             return result, 0.0, 1e3 * (perf_counter() - start)
-        built = 1e3 * (perf_counter() - start)
+        built = 0.0 if cached else 1e3 * (perf_counter() - start)
         result = program.solve(target=target, nominal_endpoint=endpoint, x0=x)
         return result, 1e3 * (perf_counter() - start) - built, built
 

@@ -1,0 +1,144 @@
+"""Benchmark: the online interception of the built-in ``paper`` scenario (the aims of issue 13).
+
+``python -m rgocp.bench.online [--runs K] [--seed N]`` runs ``K`` Monte Carlo interceptions
+(:func:`rgocp.online.monte_carlo`: true targets inside the initial uncertainty, half of the runs
+with measurement noise at the corners of its bounds) per configuration, 1 Hz measurements,
+``eps_R = 0.02`` rad, and prints one row per configuration:
+
+- the final miss (median, max) against its tolerance (:func:`rgocp.online.final_tolerance`,
+  each run's own, the max shown) and ``delta_nom``; the runs within each;
+- the steps at which the independent check finds the guarantee lost (must be 0);
+- the cycle time (tube update + re-plan, wall clock): median and 99th percentile, over every
+  measurement of every run, and the 99th percentile without the cycles that built a program
+  (each remaining-horizon length is built once, in the first run);
+- the control effort ``sum_k |u_k|^2`` of the closed loop (median over runs) against the
+  open-loop plan (the scenario's RG-OCP solved once over the whole horizon).
+
+The baseline of the cycle time is the same loop with Clarabel and the exact (SOC) containment:
+``x clarabel`` is a row's median cycle over the baseline's. BLAS runs on one thread. The machine
+may be shared: the numbers are medians of many cycles, but a loaded machine shifts them.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+if "numpy" not in sys.modules:  # one BLAS thread, for timings independent of the cores
+    for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_name, "1")
+
+import argparse
+import copy
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["format_table", "main", "run"]
+
+COLUMNS = (
+    "solver",
+    "eps_omega",
+    "runs",
+    "miss med (mm)",
+    "miss max (mm)",
+    "tol max (mm)",
+    "<= tol",
+    "<= delta_nom",
+    "lost",
+    "cycle med (ms)",
+    "cycle p99 (ms)",
+    "p99 no build",
+    "x clarabel",
+    "effort closed",
+    "effort open",
+    "fallbacks",
+)
+
+
+def _configurations(runs: int) -> list[tuple[str, float, int]]:
+    """(solver, eps_omega, runs): the aim, the baseline, a row with rate noise."""
+    few = max(4, runs // 4)
+    return [("clarabel", 0.0, few), ("piqp", 0.0, runs), ("piqp", 1e-3, few)]
+
+
+def run(runs: int = 200, seed: int = 0) -> list[dict]:
+    """One row per configuration of :func:`_configurations`."""
+    from ..online import monte_carlo, online_from_scenario
+    from ..scenario import load, target_body
+
+    base = load("paper")
+    rows = []
+    for solver, eps_omega, count in _configurations(runs):
+        scenario = copy.deepcopy(base)
+        scenario["online"].update(solver=solver, eps_omega=eps_omega, period=1.0, eps_R=0.02)
+        online = online_from_scenario(scenario)
+        body, ball = target_body(scenario)
+        reports = monte_carlo(online, body, ball, count, seed=seed)
+        steps = [s for r in reports for s in r.run.steps]
+        cycles = np.array([s.cycle_ms for s in steps])
+        unbuilt = np.array([s.cycle_ms for s in steps if s.build_ms == 0.0])
+        misses = np.array([r.miss_m for r in reports])
+        tolerances = np.array([r.run.tolerance_m for r in reports])
+        open_loop = online.open_loop()
+        rows.append(
+            {
+                "solver": solver,
+                "eps_omega": eps_omega,
+                "runs": count,
+                "miss med (mm)": 1e3 * float(np.median(misses)),
+                "miss max (mm)": 1e3 * float(misses.max()),
+                "tol max (mm)": 1e3 * float(tolerances.max()),
+                "<= tol": int(np.sum(misses <= tolerances)),
+                "<= delta_nom": int(np.sum(misses <= online.problem.delta_nom)),
+                "lost": int(sum(not ok for r in reports for ok in r.guaranteed)),
+                "cycle med (ms)": float(np.median(cycles)),
+                "cycle p99 (ms)": float(np.percentile(cycles, 99)),
+                "p99 no build": float(np.percentile(unbuilt, 99)),
+                "effort closed": float(np.median([r.run.effort for r in reports])),
+                "effort open": float(np.sum(open_loop.u_nominal**2)),
+                "fallbacks": int(sum(s.mode in ("kept", "kept_final") for s in steps)),
+                "violations": int(sum(r.run.model_violation is not None for r in reports)),
+            }
+        )
+    baseline = next(row["cycle med (ms)"] for row in rows if row["solver"] == "clarabel")
+    for row in rows:
+        row["x clarabel"] = row["cycle med (ms)"] / baseline
+    return rows
+
+
+def format_table(rows: Sequence[dict]) -> str:
+    """A markdown table of :func:`run`'s rows."""
+
+    def cell(value: object) -> str:
+        if isinstance(value, float):
+            return f"{value:.3g}" if abs(value) < 1000 else f"{value:.0f}"
+        return str(value)
+
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for row in rows:
+        lines.append("| " + " | ".join(cell(row[c]) for c in COLUMNS) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the table; exit 1 if any step lost the guarantee or any miss exceeds its tolerance."""
+    parser = argparse.ArgumentParser(prog="python -m rgocp.bench.online", description=__doc__)
+    parser.add_argument("--runs", type=int, default=200, help="runs of the aim row (default 200)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    if args.runs < 1:
+        parser.error(f"expected --runs >= 1, got {args.runs}")
+    rows = run(args.runs, args.seed)
+    print(
+        "Online interception of the paper's scenario: 1 Hz measurements, eps_R = 0.02 rad "
+        "(BLAS on 1 thread; cycle = tube update + re-plan, wall clock, every measurement of "
+        "every run; the machine may be shared).\n"
+    )
+    print(format_table(rows))
+    bad = any(r["lost"] or r["<= tol"] < r["runs"] or r["violations"] for r in rows)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -56,7 +56,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     rng = np.random.default_rng(args.seed)
     truth = sample_truth(body, ball, p.times, config["target"]["grasp_point"],
-                         online.tube.translation, 0.0, rng)  # fmt: skip
+                         online.center, online.center_radius, rng)  # fmt: skip
     sensor = Sensor(truth, online.model, body, p.dt, rng, mode="corner")  # worst-case noise
     plant = LinearPlant(p.dynamics, p.dt, p.x0)
     run = online.run(sensor, plant)

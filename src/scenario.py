@@ -80,13 +80,14 @@ PAPER: dict[str, Any] = {
     },
     "solver": {"method": "auto", "backend": "clarabel"},
     # `rgocp online`: measurements every `period` s within eps_R rad and eps_omega rad/s, the
-    # measured tubes with `samples` orientations, re-plans by `solver` (rgocp.online).
+    # measured tubes with `samples` orientations and `enclosure`, re-plans by `solver`.
     "online": {
         "period": 1.0,
         "eps_R": 0.02,
         "eps_omega": 0.0,
         "runs": 200,
-        "samples": 20,
+        "samples": 50,
+        "enclosure": "lifted",
         "solver": "piqp",
     },
 }
@@ -131,7 +132,8 @@ _CHOICES = {
     ("chaser", "containment"): ("exact", "facets", "sampled"),
     ("chaser", "offsets"): ("per_step", "constant"),
     ("solver", "method"): ("auto", "convex", "scp"),
-    ("online", "solver"): ("piqp", "clarabel"),
+    ("online", "solver"): ("piqp", "conic", "clarabel"),
+    ("online", "enclosure"): ("lifted", "prism", "polytope"),
 }
 
 

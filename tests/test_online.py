@@ -14,7 +14,7 @@ from scipy.optimize import minimize
 
 from rgocp.dynamics import RigidBody
 from rgocp.errors import InvalidInputError
-from rgocp.geometry import GeodesicBall, so3
+from rgocp.geometry import GeodesicBall, TargetSet, so3
 from rgocp.online import (
     LinearPlant,
     Measurement,
@@ -23,10 +23,13 @@ from rgocp.online import (
     Sensor,
     check_consistency,
     check_step,
+    drift_ball,
+    drift_radius,
     final_tolerance,
     measured_tube,
     momentum_ball,
     monte_carlo,
+    nominal_motion,
     online_from_scenario,
     reach_point,
     sample_truth,
@@ -94,7 +97,8 @@ def test_momentum_ball_holds_every_momentum_of_the_set(frame):
     assert distance.max() > bound.radius / 3
 
 
-def test_measured_tube_encloses_every_truth_consistent_with_the_measurement():
+@pytest.mark.parametrize("enclosure", ["lifted", "prism"])
+def test_measured_tube_encloses_every_truth_consistent_with_the_measurement(enclosure):
     rng = np.random.default_rng(5)
     body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
     truth_R = so3.exp([0.05, 0.4, -0.03])
@@ -102,16 +106,34 @@ def test_measured_tube_encloses_every_truth_consistent_with_the_measurement():
     model = MeasurementModel(0.02, 0.0005)
     measurement = Measurement(3.0, truth_R @ so3.exp([0.0, 0.0, 0.0199]), truth_w + 4e-4)
     T = 8.0
-    tube = measured_tube(body, measurement, model, [0.0, 1.0, T], GRASP, center=[5.5, 0, 0])
-    target = tube.target_set(2)
+    tube = measured_tube(
+        body, measurement, model, [0.0, T], GRASP, center=[5.5, 0, 0], enclosure=enclosure
+    )
+    target = tube.target_set(-1)
     R0 = _ball_samples(rng, measurement.orientation, model.eps_R, 600)
     w0 = _rate_samples(rng, measurement.omega, model.eps_omega, 600)
     w0_body = np.einsum("kji,kj->ki", R0, w0)
     points = np.array([5.5, 0, 0]) + _propagate(R0, w0_body, T) @ GRASP
     assert np.all(target.contains(points, 1e-12))
-    # The certified ball at the next measurement time holds the propagated orientations too.
-    R1 = _propagate(R0, w0_body, 1.0)
-    assert np.all(so3.distance(tube.centers[1], R1) <= tube.radius[1])
+
+
+def test_the_drift_ball_holds_every_motion_of_the_measured_set():
+    rng = np.random.default_rng(6)
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
+    model = MeasurementModel(0.02, 0.0005)
+    measurement = Measurement(3.0, so3.exp([0.05, 0.4, -0.03]), [0.002, 0.071, -0.001])
+    times = [0.0, 1.0, 6.0]
+    nominal = nominal_motion(body, measurement.orientation, measurement.omega, times)
+    speed = float(np.linalg.norm(measurement.omega))
+    radii = drift_radius(body, model.eps_R, speed, model.eps_omega, times)
+    R0 = _ball_samples(rng, measurement.orientation, model.eps_R, 600)
+    w0 = _rate_samples(rng, measurement.omega, model.eps_omega, 600)
+    w0_body = np.einsum("kji,kj->ki", R0, w0)
+    for t, centre, radius in zip(times[1:], nominal[1:], radii[1:], strict=True):
+        assert np.all(so3.distance(centre, _propagate(R0, w0_body, t)) <= radius)
+    # The prior's first-measurement ball of the loop is one such ball (no rate radius).
+    assert drift_ball(nominal[1], radii[1]).radius == radii[1]
+    assert drift_ball(nominal[1], 2.0) is None
 
 
 def test_consistency_accepts_the_truth_and_reports_violations():
@@ -234,7 +256,7 @@ def test_a_measurement_beyond_its_bound_is_reported_not_absorbed(paper):
     _, online, body, ball = paper
     p = online.problem
     rng = np.random.default_rng(9)
-    truth = sample_truth(body, ball, p.times, GRASP, online.tube.translation, 0.0, rng)
+    truth = sample_truth(body, ball, p.times, GRASP, online.center, 0.0, rng)
     sensor = _Liar(Sensor(truth, online.model, body, p.dt, rng, "uniform"), online.model.eps_R)
     run = online.run(sensor, LinearPlant(p.dynamics, p.dt, p.x0))
     assert run.model_violation is not None and "model violation" in run.model_violation
@@ -245,13 +267,16 @@ def test_a_measurement_beyond_its_bound_is_reported_not_absorbed(paper):
 
 def test_bad_input_is_named(paper):
     scenario, online, body, ball = paper
-    args = (online.problem, online.tube, body)
+    args = (online.problem, body, ball)
+    where = {"grasp_point": GRASP, "center": [5.5, 0.0, 0.0]}
     with pytest.raises(InvalidInputError, match="multiple of dt"):
-        OnlineInterception(*args, 1.5, online.model, ball)
+        OnlineInterception(*args, 1.5, online.model, **where)
     with pytest.raises(InvalidInputError, match="divide the horizon"):
-        OnlineInterception(*args, 4.0, online.model, ball)
+        OnlineInterception(*args, 4.0, online.model, **where)
     with pytest.raises(InvalidInputError, match="initial orientation uncertainty"):
-        OnlineInterception(*args, 1.0, MeasurementModel(0.2), ball)
+        OnlineInterception(*args, 1.0, MeasurementModel(0.2), **where)
+    with pytest.raises(InvalidInputError, match="enclosure"):
+        OnlineInterception(*args, 1.0, online.model, enclosure="box", **where)
     with pytest.raises(InvalidInputError, match="eps_R"):
         MeasurementModel(-0.1)
     bad = dict(scenario, online=dict(scenario["online"], period=7.0))
@@ -261,6 +286,33 @@ def test_bad_input_is_named(paper):
         load({"online": {"solver": "gurobi"}})
     with pytest.raises(InvalidInputError, match=r"did you mean `online\.period`"):
         load({"online": {"periode": 1.0}})
-    short = dataclasses.replace(online.problem, N=10)
-    with pytest.raises(InvalidInputError, match="grid"):
-        OnlineInterception(short, online.tube, body, 1.0, online.model, ball)
+    with pytest.raises(InvalidInputError, match="center"):
+        OnlineInterception(*args, 1.0, online.model, grasp_point=GRASP, center=np.zeros((5, 3)))
+
+
+def test_keeping_a_plan_with_a_deferred_offset_is_checked_exactly(paper):
+    _, online, body, ball = paper
+    (report,) = monte_carlo(online, body, ball, 1, seed=2)
+    step = report.run.steps[5]  # a re-plan at t = 6 s with the offset from t = 7 s
+    assert step.mode == "replan"
+    plan, k = step.plan, step.k + online.P  # the next measurement
+    final, _, _ = online.endpoint_map(plan, k)
+    small = TargetSet(final + 0.002 * np.eye(3), 0.001)
+    far = TargetSet(final + np.array([[0.3, 0.0, 0.0]]), 0.0)
+    assert online._deferred_holds(plan, k, small)
+    assert not online._deferred_holds(plan, k, far)
+    # Independently: the kept plan (offset deferred by a period) reaches every vertex of
+    # `small`, simulated from the state the committed nominal steps lead to.
+    kept = dataclasses.replace(plan, offset_start=k - plan.start + online.P)
+    checker = LinearPlant(online.problem.dynamics, online.problem.dt, online.problem.x0)
+    x = report.run.states[step.k]
+    for uk in plan.u[: k - plan.start]:
+        x = checker.step(x, uk)
+    states = report.run.states.copy()
+    states[k] = x
+    record = dataclasses.replace(report.run, states=states)
+    probe = dataclasses.replace(step, k=k, plan=kept)
+    for vertex in small.vertices:
+        direction = (vertex - final) / np.linalg.norm(vertex - final)
+        ok, _ = check_step(online, record, probe, checker, vertex + small.pad * direction)
+        assert ok

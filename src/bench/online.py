@@ -14,8 +14,11 @@ with measurement noise at the corners of its bounds) per configuration, 1 Hz mea
 - the control effort ``sum_k |u_k|^2`` of the closed loop (median over runs) against the
   open-loop plan (the scenario's RG-OCP solved once over the whole horizon).
 
-The baseline of the cycle time is the same loop with Clarabel and the exact (SOC) containment:
-``x clarabel`` is a row's median cycle over the baseline's. BLAS runs on one thread. The machine
+Rows: the baseline (cvxpy + Clarabel, exact SOC containment), the aim (PIQP, facet containment,
+``runs`` runs), Clarabel called directly with the exact containment (``conic``), and PIQP with a
+rate error ``eps_omega = 1e-3`` rad/s. ``x clarabel`` is a row's median cycle over the
+baseline's. Each row warms up with one run first (imports; each remaining-horizon program built
+once per configuration), which the table does not count. BLAS runs on one thread. The machine
 may be shared: the numbers are medians of many cycles, but a loaded machine shifts them.
 """
 
@@ -59,7 +62,7 @@ COLUMNS = (
 def _configurations(runs: int) -> list[tuple[str, float, int]]:
     """(solver, eps_omega, runs): the aim, the baseline, a row with rate noise."""
     few = max(4, runs // 4)
-    return [("clarabel", 0.0, few), ("piqp", 0.0, runs), ("piqp", 1e-3, few)]
+    return [("clarabel", 0.0, few), ("piqp", 0.0, runs), ("conic", 0.0, few), ("piqp", 1e-3, few)]
 
 
 def run(runs: int = 200, seed: int = 0) -> list[dict]:
@@ -74,6 +77,7 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
         scenario["online"].update(solver=solver, eps_omega=eps_omega, period=1.0, eps_R=0.02)
         online = online_from_scenario(scenario)
         body, ball = target_body(scenario)
+        monte_carlo(online, body, ball, 1, seed=seed + 1)  # warm-up, not counted
         reports = monte_carlo(online, body, ball, count, seed=seed)
         steps = [s for r in reports for s in r.run.steps]
         cycles = np.array([s.cycle_ms for s in steps])

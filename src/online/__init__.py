@@ -8,13 +8,17 @@ Built on :mod:`rgocp.reach` and :mod:`rgocp.ocp` (nothing below imports it):
 
 from .loop import OnlineInterception, OnlineRun, OnlineStep, Plan, final_tolerance, reach_point
 from .measurement import (
+    ENCLOSURES,
     Consistency,
     Measurement,
     MeasurementModel,
     MomentumBall,
     check_consistency,
+    drift_ball,
+    drift_radius,
     measured_tube,
     momentum_ball,
+    nominal_motion,
 )
 from .simulate import (
     LinearPlant,
@@ -28,6 +32,7 @@ from .simulate import (
 )
 
 __all__ = [
+    "ENCLOSURES",
     "Consistency",
     "LinearPlant",
     "Measurement",
@@ -42,10 +47,13 @@ __all__ = [
     "TrueTarget",
     "check_consistency",
     "check_step",
+    "drift_ball",
+    "drift_radius",
     "final_tolerance",
     "measured_tube",
     "momentum_ball",
     "monte_carlo",
+    "nominal_motion",
     "online_from_scenario",
     "reach_point",
     "sample_truth",

@@ -1,8 +1,11 @@
 r"""Receding-horizon guaranteed interception with a fixed interception time ``T_f``.
 
 Every ``period`` (a multiple of ``dt`` dividing the horizon) the target is measured
-(:mod:`rgocp.online.measurement`), its target set at ``T_f`` is rebuilt from the measured ball,
-and the RG-OCP is re-solved from the chaser's current state over the remaining horizon.
+(:mod:`rgocp.online.measurement`), its target set at ``T_f`` is rebuilt from the measured ball
+(the certified lifted set by default, or the cap enclosures of the padded ball; the loop uses
+only ``tube.target_set(-1)``), and the RG-OCP is re-solved from the chaser's current state over
+the remaining horizon. One program is built per (remaining steps, committed steps) and re-solved
+with the new target set, nominal endpoint and initial state.
 
 What the plans are (the commit-then-offset argument of DESIGN.md, "Online re-planning"):
 
@@ -50,19 +53,23 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..checks import as_positive_float, as_positive_int
+from ..checks import as_finite_array, as_positive_float, as_positive_int
 from ..dynamics import LinearDynamics, RigidBody
 from ..errors import InvalidInputError
 from ..geometry import GeodesicBall, TargetSet
-from ..ocp import QPRGOCP, RGOCP, ConvexRGOCP
+from ..ocp import QPRGOCP, RGOCP, ConicRGOCP, ConvexRGOCP, RGOCPResult
 from ..ocp.control_set import least_norm_map
-from ..reach import TargetTube, drift_gains
+from ..reach import drift_gains
 from .measurement import (
+    ENCLOSURES,
     Measurement,
     MeasurementModel,
     check_consistency,
+    drift_ball,
+    drift_radius,
     measured_tube,
     momentum_ball,
+    nominal_motion,
 )
 
 __all__ = [
@@ -134,7 +141,8 @@ class OnlineStep:
     status, reason : str
         Of the re-plan (of the last one tried).
     radius : float
-        Radius of the certified orientation ball at ``T_f`` of the new target set, rad.
+        Bound of the orientation uncertainty at ``T_f`` after the measurement, rad (the drift
+        bound of ``eps_R``, ``eps_omega``; :func:`~rgocp.online.measurement.drift_radius`).
     diameter : float
         Diameter of the new target set, m.
     R_delta : float
@@ -167,7 +175,7 @@ class OnlineStep:
     target: TargetSet
     estimate: np.ndarray
     omega_norm: float
-    tube: TargetTube | None = None
+    tube: Any = None
 
 
 @dataclass
@@ -271,38 +279,49 @@ class OnlineInterception:
     Parameters
     ----------
     problem : RGOCP
-        The open-loop problem (linear dynamics; its target is the prior set at ``T_f``).
-    tube : TargetTube
-        The prior tube on the grid ``dt * arange(N + 1)``.
+        The open-loop problem (linear dynamics); its ``target`` is the prior set at ``T_f`` and
+        its ``nominal_endpoint`` the prior estimate.
     body : RigidBody
-        The target's dynamics (inertia, ``omega_frame``), as the prior tube was built.
+        The target's dynamics with its nominal rate and rate radius (as the prior was built).
+    initial : GeodesicBall
+        The initial orientation ball.
     period : float
         Time between measurements, s: a multiple of ``dt`` that divides ``T_f``.
     model : MeasurementModel
         Must be tighter than the initial orientation uncertainty.
-    initial : GeodesicBall
-        The initial orientation ball (for the ``eps_R`` check).
+    grasp_point : array_like, shape (3,)
+        Body frame, m.
+    center : array_like, shape (3,) or (N+1, 3)
+        Body-origin position on the grid ``dt * arange(N + 1)``, m.
+    center_radius : float
+        Position uncertainty of the body origin, m (not measured).
     samples : int
-        Orientation cover of the measured tubes.
-    solver : str
-        ``"clarabel"`` (or another cvxpy solver): :class:`~rgocp.ocp.ConvexRGOCP` with the
-        problem's containment; a QP solver of :data:`QP_SOLVERS`: :class:`~rgocp.ocp.QPRGOCP`
-        with the facet containment.
+        Orientation samples of the measured tubes.
+    solver : {"piqp", "conic", "clarabel"}
+        ``piqp`` (or another QP solver of :data:`QP_SOLVERS`): :class:`~rgocp.ocp.QPRGOCP`
+        with the facet containment; ``conic``: :class:`~rgocp.ocp.ConicRGOCP`, the exact
+        containment straight to Clarabel; any other name: :class:`~rgocp.ocp.ConvexRGOCP`
+        (cvxpy) with that solver and the problem's containment.
+    enclosure : {"lifted", "prism", "polytope"}
+        Of the measured tubes (:func:`~rgocp.online.measurement.measured_tube`).
     tube_options : dict
-        Passed on to :func:`~rgocp.reach.target_tube` for the measured tubes (enclosure, ...).
+        Passed on to the tube function of the measured tubes.
     """
 
     def __init__(
         self,
         problem: RGOCP,
-        tube: TargetTube,
         body: RigidBody,
+        initial: GeodesicBall,
         period: float,
         model: MeasurementModel,
-        initial: GeodesicBall,
         *,
-        samples: int = 20,
+        grasp_point: object,
+        center: object = (0.0, 0.0, 0.0),
+        center_radius: float = 0.0,
+        samples: int = 50,
         solver: str = "piqp",
+        enclosure: str = "lifted",
         tube_options: dict[str, Any] | None = None,
     ) -> None:
         if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
@@ -311,11 +330,10 @@ class OnlineInterception:
             )
         if not isinstance(model, MeasurementModel):
             raise InvalidInputError(f"Expected `model` to be a MeasurementModel, got {model!r}.")
-        if len(tube.times) != problem.N + 1 or not np.allclose(tube.times, problem.times):
-            raise InvalidInputError(
-                "Expected `tube` on the problem's grid dt * arange(N + 1), got "
-                f"{len(tube.times)} times."
-            )
+        if not isinstance(initial, GeodesicBall):
+            raise InvalidInputError(f"Expected `initial` to be a GeodesicBall, got {initial!r}.")
+        if enclosure not in ENCLOSURES:
+            raise InvalidInputError(f"Expected `enclosure` in {ENCLOSURES}, got {enclosure!r}.")
         period = as_positive_float(period, "period")
         steps = period / problem.dt
         if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
@@ -334,15 +352,33 @@ class OnlineInterception:
                 f"{initial.radius:g} rad (a measurement must tell more than the prior), got "
                 f"{model.eps_R:g} rad."
             )
-        self.problem, self.tube, self.body, self.model = problem, tube, body, model
+        center = as_finite_array(center, "center")
+        if center.shape == (3,):
+            center = np.broadcast_to(center, (problem.N + 1, 3)).copy()
+        if center.shape != (problem.N + 1, 3):
+            raise InvalidInputError(
+                f"Expected `center` to have shape (3,) or ({problem.N + 1}, 3), got {center.shape}."
+            )
+        self.problem, self.body, self.model, self.initial = problem, body, model, initial
+        self.grasp_point = as_finite_array(grasp_point, "grasp_point", (3,))
+        self.center = center
+        self.center_radius = as_positive_float(center_radius, "center_radius", allow_zero=True)
         self.period, self.samples = period, as_positive_int(samples, "samples", 4)
-        self.solver = solver
+        self.solver, self.enclosure = solver, enclosure
         self.tube_options = dict(tube_options or {})
         self.programs: dict[tuple[int, int], Any] = {}
         self.Ad, self.Bd = problem.dynamics.discretize(problem.dt)
         self.pos = problem.position_indices
         self.momentum = momentum_ball(body, initial, body.omega, body.omega_radius)
         self.measurement_steps = list(range(self.P, problem.N, self.P))
+        # The prior's certified orientation ball at the first measurement (drift bound).
+        first = self.measurement_steps[0] if self.measurement_steps else problem.N
+        t1 = first * problem.dt
+        R = nominal_motion(body, initial.center, body.omega, [0.0, t1])
+        radius = drift_radius(
+            body, initial.radius, float(np.linalg.norm(body.omega)), body.omega_radius, [t1]
+        )[0]
+        self.prior_ball = drift_ball(R[-1], radius)
         start = self.P if self.measurement_steps else 0
         self.initial_result = self._solve(
             problem.N, start, problem.x0, problem.target, problem.nominal_endpoint
@@ -366,9 +402,12 @@ class OnlineInterception:
             base = dataclasses.replace(
                 self.problem, N=n, x0=x, target=target, nominal_endpoint=endpoint, offset_start=p
             )
-            if self.solver.lower() in QP_SOLVERS:
+            solver = self.solver.lower()
+            if solver in QP_SOLVERS:
                 base = dataclasses.replace(base, containment="facets", directions=QP_DIRECTIONS)
-                self.programs[key] = QPRGOCP(base, solver=self.solver.lower())
+                self.programs[key] = QPRGOCP(base, solver=solver)
+            elif solver == "conic":
+                self.programs[key] = ConicRGOCP(dataclasses.replace(base, containment="exact"))
             else:
                 self.programs[key] = ConvexRGOCP(base, solver=self.solver)
         return self.programs[key]
@@ -380,8 +419,6 @@ class OnlineInterception:
         try:
             program = self._program(n, p, x, target, endpoint)
         except InvalidInputError as exc:  # e.g. an offset window too short to move the end
-            from ..ocp import RGOCPResult
-
             reason = f"not posed: {exc}"
             result = RGOCPResult.unsolved(self.problem, "infeasible", reason, "convex", "-")
             return result, 0.0, 1e3 * (perf_counter() - start)
@@ -431,8 +468,10 @@ class OnlineInterception:
     def run(self, sensor: Any, plant: Plant) -> OnlineRun:
         """Intercept: measure with ``sensor(t) -> Measurement``, act on ``plant``.
 
-        Returns an :class:`OnlineRun`; without a certified initial plan it has no steps and
-        ``model_violation`` is None (see :attr:`initial_result` for why).
+        Raises
+        ------
+        InvalidInputError
+            When the initial plan is not certified (:attr:`initial_result` says why).
         """
         p0 = self.problem
         N = p0.N
@@ -442,20 +481,20 @@ class OnlineInterception:
                 f"{self.initial_result.reason}); nothing to run."
             )
         run = OnlineRun(initial=self.initial_plan)
-        plan, tube, tube_start = self.initial_plan, self.tube, 0
+        plan, prior = self.initial_plan, self.prior_ball
         momenta = [self.momentum]
-        estimate = np.asarray(self.tube.nominal_grasp[-1])
+        estimate = np.asarray(p0.nominal_endpoint, dtype=float)
         offset: np.ndarray | None = None
         states, controls = [np.array(plant.state, dtype=float)], []
         if not self.measurement_steps:  # one plan for the whole horizon: final at once
             offset = self._final_offset(plan, 0, estimate)
         for k in range(N):
             if offset is None and k in self.measurement_steps:
-                step = self._cycle(k, sensor, plant, plan, tube, tube_start, momenta, estimate)
+                step, next_prior = self._cycle(k, sensor, plant, plan, prior, momenta, estimate)
                 run.steps.append(step)
                 plan = step.plan
                 if step.mode != "model_violation":
-                    tube, tube_start, estimate = step.tube, k, step.estimate
+                    prior, estimate = next_prior, step.estimate
                 else:
                     run.model_violation = step.reason
                 if step.mode in ("final", "kept_final", "model_violation"):
@@ -467,8 +506,8 @@ class OnlineInterception:
                             self.model,
                             (N - k) * p0.dt,
                             step.omega_norm,
-                            self.tube.grasp_point,
-                            self.tube.translation_radius,
+                            self.grasp_point,
+                            self.center_radius,
                         )
             j = k - plan.start
             u = plan.u[j].copy()
@@ -489,39 +528,41 @@ class OnlineInterception:
         final, G, _ = self.endpoint_map(plan, k)
         return reach_point(G, plan.R, estimate - final)
 
-    def _cycle(self, k, sensor, plant, plan, tube, tube_start, momenta, estimate) -> OnlineStep:
+    def _cycle(self, k, sensor, plant, plan, prior, momenta, estimate):
+        """One measurement: update the set, re-plan; returns the step and the next prior ball."""
         p0, P, N = self.problem, self.P, self.problem.N
         measurement: Measurement = sensor(k * p0.dt)
         start = perf_counter()
-        prior = tube.ball(int(np.flatnonzero(np.isclose(tube.times, (k - tube_start) * p0.dt))[0]))
         consistency, own = check_consistency(measurement, self.model, prior, momenta, self.body)
         omega_norm = float(np.linalg.norm(measurement.omega))
+        n = N - k
+        p = P if k + P < N else 0
         if not consistency.consistent:
             cycle = 1e3 * (perf_counter() - start)
             step = OnlineStep(
                 measurement.t, k, "model_violation", "model_violation", consistency.reason,
                 float("nan"), float("nan"), plan.R, cycle, cycle, 0.0, 0.0, plan, plan.target,
-                estimate, omega_norm, tube,
+                estimate, omega_norm,
             )  # fmt: skip
-            return step
-        n = N - k
-        p = P if k + P < N else 0
-        times = [0.0, p * p0.dt, n * p0.dt] if p else [0.0, n * p0.dt]
-        grid = [k, k + p, N] if p else [k, N]
-        center = self.tube.translation[grid]
-        new_tube = measured_tube(
-            self.body, measurement, self.model, times, self.tube.grasp_point,
-            center=center, center_radius=self.tube.translation_radius, samples=self.samples,
-            **self.tube_options,
+            return step, prior
+        tube = measured_tube(
+            self.body, measurement, self.model, [0.0, n * p0.dt], self.grasp_point,
+            center=self.center[[k, N]], center_radius=self.center_radius, samples=self.samples,
+            enclosure=self.enclosure, **self.tube_options,
         )  # fmt: skip
-        target = new_tube.target_set(len(times) - 1)
-        new_estimate = np.asarray(new_tube.nominal_grasp[-1])
+        target = tube.target_set(-1)
+        # The measured nominal motion: the estimate at T_f and the certified ball at the next
+        # measurement (the prior of the next consistency test).
+        times = [0.0, p * p0.dt, n * p0.dt] if p else [0.0, n * p0.dt]
+        nominal = nominal_motion(self.body, measurement.orientation, measurement.omega, times)
+        radii = drift_radius(self.body, self.model.eps_R, omega_norm, self.model.eps_omega, times)
+        new_estimate = self.center[N] + nominal[-1] @ self.grasp_point
+        next_prior = drift_ball(nominal[1], radii[1]) if p else None
         tube_ms = 1e3 * (perf_counter() - start)
         x = np.array(plant.state, dtype=float)
         solve_ms = build_ms = 0.0
-        tried = [p, 0] if p else [0]
         mode, result = None, None
-        for q in tried:
+        for q in [p, 0] if p else [0]:
             result, solved_ms, built_ms = self._solve(n, q, x, target, new_estimate)
             solve_ms += solved_ms
             build_ms += built_ms
@@ -538,9 +579,9 @@ class OnlineInterception:
                 new_plan = plan
         cycle = 1e3 * (perf_counter() - start)
         step = OnlineStep(
-            measurement.t, k, mode, result.status, result.reason, float(new_tube.radius[-1]),
+            measurement.t, k, mode, result.status, result.reason, float(radii[-1]),
             target.diameter, new_plan.R, cycle, tube_ms, solve_ms, build_ms, new_plan, target,
-            new_estimate, omega_norm, new_tube,
+            new_estimate, omega_norm, tube,
         )  # fmt: skip
         momenta.append(own)
-        return step
+        return step, next_prior

@@ -16,8 +16,10 @@ Consistency with the prior (never absorbed). If the truth lies in both sets, the
 Two tests of that are cheap and sound (a failed test proves the model wrong: the measurement
 bound, the prior or the dynamics):
 
-1. Orientation: the prior tube's certified ball at ``t_k`` is ``B(C_k, r_k)``; the truth is in it
-   and within ``eps_R`` of ``R_m``, so ``d(R_m, C_k) <= r_k + eps_R`` (triangle inequality).
+1. Orientation: the prior gives a certified ball ``B(C_k, r_k)`` at ``t_k`` holding the truth
+   (:func:`drift_ball`: the nominal motion of the previous measurement, or of the initial
+   ball, and the drift bound); the truth is also within ``eps_R`` of ``R_m``, so
+   ``d(R_m, C_k) <= r_k + eps_R`` (triangle inequality).
 2. Angular momentum, conserved in the world frame by torque-free motion, ``L = R J R^T w`` (world
    rate ``w``) or ``L = R J w`` (body rate). For ``R = exp(theta a) R_c`` (a geodesic from
    ``R_c``, ``|theta| <= rho``) and ``|w - w_c| <= r``:
@@ -50,17 +52,28 @@ from ..checks import as_finite_array, as_positive_float
 from ..dynamics import RigidBody
 from ..errors import InvalidInputError
 from ..geometry import GeodesicBall, so3
-from ..reach import TargetTube, target_tube
+from ..reach import drift_gains, target_tube
+from ..reach.lifted import lifted_tube
+from ..reach.target import INTEGRATION_ALLOWANCE
 
 __all__ = [
+    "ENCLOSURES",
     "Consistency",
     "Measurement",
     "MeasurementModel",
     "MomentumBall",
     "check_consistency",
+    "drift_ball",
+    "drift_radius",
     "measured_tube",
     "momentum_ball",
+    "nominal_motion",
 ]
+
+
+#: Enclosures of the measured target set: the lifted sample hull with its certified pad
+#: (:func:`~rgocp.reach.lifted.lifted_tube`) or the padded geodesic ball's cap enclosures.
+ENCLOSURES = ("lifted", "prism", "polytope")
 
 
 @dataclass(frozen=True)
@@ -171,7 +184,7 @@ class Consistency:
 def check_consistency(
     measurement: Measurement,
     model: MeasurementModel,
-    prior: GeodesicBall,
+    prior: GeodesicBall | None,
     momenta: list[MomentumBall],
     body: RigidBody,
 ) -> tuple[Consistency, MomentumBall]:
@@ -181,8 +194,9 @@ def check_consistency(
     ----------
     measurement : Measurement
     model : MeasurementModel
-    prior : GeodesicBall
-        The prior's certified orientation ball at the measurement's time.
+    prior : GeodesicBall or None
+        The prior's certified orientation ball at the measurement's time (None: no
+        orientation test, the ball being wider than pi/2).
     momenta : list of MomentumBall
         Balls known to hold the true angular momentum (the prior's and earlier measurements').
     body : RigidBody
@@ -193,8 +207,11 @@ def check_consistency(
     MomentumBall
         The measurement's own momentum ball (add it to ``momenta`` once accepted).
     """
-    gap = float(so3.distance(prior.center, measurement.orientation))
-    excess = gap - prior.radius - model.eps_R
+    if prior is None:  # the prior's orientation ball is too wide to test anything
+        gap, excess = float("nan"), -1.0
+    else:
+        gap = float(so3.distance(prior.center, measurement.orientation))
+        excess = gap - prior.radius - model.eps_R
     own = momentum_ball(
         body,
         GeodesicBall(measurement.orientation, model.eps_R),
@@ -228,6 +245,44 @@ def check_consistency(
     return Consistency(True, "consistent", gap), own
 
 
+def nominal_motion(body: RigidBody, orientation: np.ndarray, omega: object, times: object):
+    """Orientations (T, 3, 3) of the motion from ``orientation`` at rate ``omega`` (its frame).
+
+    The library's integrator (accurate to about 1e-13 rad, within the tube's allowance).
+    """
+    R0 = np.asarray(orientation, dtype=float)[None]
+    measured = RigidBody(body.inertia, omega, omega_frame=body.omega_frame)
+    R, _ = measured.propagate(R0, measured.initial_body_rates(R0), times)
+    return R[0]
+
+
+def drift_radius(
+    body: RigidBody, radius: float, omega_norm: float, omega_radius: float, times: object
+) -> np.ndarray:
+    """Bound (T,) of the distance between the nominal motion and any motion of the set, rad.
+
+    Every motion starting within ``radius`` of the centre, with a rate within ``omega_radius``
+    of the centre's, stays within ``L_theta(t) radius + L_omega(t) omega_radius`` of the nominal
+    motion (the drift bound of :func:`~rgocp.reach.drift_gains`, the tube's own padding
+    argument, with the initial speed bound ``omega_norm + omega_radius``), plus the integration
+    allowance of the nominal.
+    """
+    L_theta, L_omega = drift_gains(
+        body.principal_moments,
+        float(omega_norm) + float(omega_radius),
+        np.asarray(times, dtype=float),
+        body.omega_frame,
+    )
+    return L_theta * radius + L_omega * omega_radius + INTEGRATION_ALLOWANCE
+
+
+def drift_ball(center: np.ndarray, radius: float) -> GeodesicBall | None:
+    """The ball ``B(center, radius)``, or None when the radius reaches pi/2 (no test then)."""
+    if radius >= np.pi / 2 - 1e-9:
+        return None
+    return GeodesicBall(center, float(radius))
+
+
 def measured_tube(
     body: RigidBody,
     measurement: Measurement,
@@ -237,14 +292,15 @@ def measured_tube(
     *,
     center: object = (0.0, 0.0, 0.0),
     center_radius: float = 0.0,
-    samples: int = 20,
+    samples: int = 50,
+    enclosure: str = "lifted",
     **options: object,
-) -> TargetTube:
-    """The certified tube of the target from the measurement's time: the set-membership update.
+):
+    """The certified enclosure of the target from the measurement's time: the set-membership update.
 
     The truth at ``t_k`` lies in ``B(R_m, eps_R) x B(w_m, eps_omega)`` (module docstring), which
-    is the input of :func:`~rgocp.reach.target_tube`; the tube from it encloses every motion the
-    truth can have from ``t_k`` on.
+    is the input of the tubes; the tube from it encloses every motion the truth can have from
+    ``t_k`` on, and its ``target_set(index)`` is the certified set of grasp positions.
 
     Parameters
     ----------
@@ -254,30 +310,36 @@ def measured_tube(
     measurement : Measurement
     model : MeasurementModel
     times : array_like, shape (T,)
-        Times since ``t_k``, s, from 0 (e.g. ``[0, next measurement, T_f]`` minus ``t_k``).
+        Times since ``t_k``, s, from 0.
     grasp_point : array_like, shape (3,)
     center : array_like, shape (3,) or (T, 3)
         Body-origin position on ``times``, m.
     center_radius : float
         Position uncertainty, m (not measured).
     samples : int
-        Orientation cover size of the tube.
+        Orientation samples of the tube.
+    enclosure : {"lifted", "prism", "polytope"}
+        :func:`~rgocp.reach.lifted.lifted_tube` (hull of lifted samples + certified pad), or
+        :func:`~rgocp.reach.target_tube` with that cap enclosure.
     **options
-        Passed on to :func:`~rgocp.reach.target_tube` (``enclosure``, ``omega_cover``, ...).
+        Passed on to the tube function (``omega_cover``, ``sides``, ``order``...).
+
+    Returns
+    -------
+    LiftedTube or TargetTube
     """
+    if enclosure not in ENCLOSURES:
+        raise InvalidInputError(f"Expected `enclosure` in {ENCLOSURES}, got {enclosure!r}.")
     measured_body = RigidBody(
         body.inertia,
         measurement.omega,
         omega_frame=body.omega_frame,
         omega_radius=model.eps_omega,
     )
+    ball = GeodesicBall(measurement.orientation, model.eps_R)
+    common = {"center": center, "center_radius": center_radius, "samples": samples}
+    if enclosure == "lifted":
+        return lifted_tube(measured_body, ball, times, grasp_point, **common, **options)
     return target_tube(
-        measured_body,
-        GeodesicBall(measurement.orientation, model.eps_R),
-        times,
-        grasp_point,
-        center=center,
-        center_radius=center_radius,
-        samples=samples,
-        **options,
+        measured_body, ball, times, grasp_point, enclosure=enclosure, **common, **options
     )

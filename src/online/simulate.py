@@ -297,28 +297,33 @@ def online_from_scenario(
     """The loop of a resolved scenario (its ``[online]`` table; ``period`` overrides)."""
     from ..scenario import build, target_body
 
-    o = scenario["online"]
-    tube, problem = build(scenario)
+    o, t = scenario["online"], scenario["target"]
+    _, problem = build(scenario)
     body, ball = target_body(scenario)
-    model = MeasurementModel(o["eps_R"], o["eps_omega"])
-    options = {"enclosure": scenario["target"]["enclosure"]}
-    for key in ("sides", "rings", "ball_center"):
-        options[key] = scenario["target"][key]
     try:
+        model = MeasurementModel(o["eps_R"], o["eps_omega"])
+        options: dict[str, Any] = {}
+        if o["enclosure"] != "lifted":
+            options = {key: t[key] for key in ("sides", "rings", "ball_center")}
+        if model.eps_omega > 0:
+            options["omega_cover"] = (1, 8)  # 9 rate points: the cycle budget
         return OnlineInterception(
             problem,
-            tube,
             body,
+            ball,
             o["period"] if period is None else period,
             model,
-            ball,
+            grasp_point=t["grasp_point"],
+            center=t["center"],
+            center_radius=t["center_radius"],
             samples=o["samples"],
             solver=o["solver"],
+            enclosure=o["enclosure"],
             tube_options=options,
         )
     except InvalidInputError as exc:
         message = str(exc)
-        for key in ("period", "eps_R", "eps_omega", "samples"):
+        for key in ("period", "eps_R", "eps_omega", "samples", "enclosure"):
             message = message.replace(f"`{key}`", f"`online.{key}`")
         raise InvalidInputError(message) from exc
 
@@ -350,11 +355,10 @@ def monte_carlo(
     runs = as_positive_int(runs, "runs")
     rng = np.random.default_rng(seed)
     p = online.problem
-    tube = online.tube
     reports = []
     for r in range(runs):
         truth = sample_truth(
-            body, ball, p.times, tube.grasp_point, tube.translation, tube.translation_radius,
+            body, ball, p.times, online.grasp_point, online.center, online.center_radius,
             rng, boundary=r % 4 == 0,
         )  # fmt: skip
         noise = "corner" if r < round(corner_fraction * runs) else "uniform"

@@ -11,6 +11,8 @@ with measurement noise at the corners of its bounds) per configuration, 1 Hz mea
 - the cycle time (tube update + re-plan, wall clock): median and 99th percentile, over every
   measurement of every run, and the 99th percentile without the cycles that built a program
   (each remaining-horizon length is built once, in the first run);
+- the same for the process's CPU time over each cycle (``cpu``): on a shared machine the wall
+  clock includes waiting for a core, the CPU time does not;
 - the control effort ``sum_k |u_k|^2`` of the closed loop (median over runs) against the
   open-loop plan (the scenario's RG-OCP solved once over the whole horizon).
 
@@ -53,6 +55,8 @@ COLUMNS = (
     "cycle p99 (ms)",
     "p99 no build",
     "x clarabel",
+    "cpu med (ms)",
+    "cpu p99 (ms)",
     "effort closed",
     "effort open",
     "fallbacks",
@@ -99,6 +103,8 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
                 "cycle med (ms)": float(np.median(cycles)),
                 "cycle p99 (ms)": float(np.percentile(cycles, 99)),
                 "p99 no build": float(np.percentile(unbuilt, 99)),
+                "cpu med (ms)": float(np.median([s.cycle_cpu_ms for s in steps])),
+                "cpu p99 (ms)": float(np.percentile([s.cycle_cpu_ms for s in steps], 99)),
                 "effort closed": float(np.median([r.run.effort for r in reports])),
                 "effort open": float(np.sum(open_loop.u_nominal**2)),
                 "fallbacks": int(sum(s.mode in ("kept", "kept_final") for s in steps)),

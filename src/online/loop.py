@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from time import perf_counter
+from time import perf_counter, process_time
 from typing import Any, Protocol
 
 import numpy as np
@@ -149,6 +149,8 @@ class OnlineStep:
         Offset radius of the plan in force, N.
     cycle_ms, tube_ms, solve_ms, build_ms : float
         Wall times: the whole cycle, the tube update, the re-plan solves, program builds.
+    cycle_cpu_ms : float
+        CPU time of the process over the cycle (what the cycle costs on an unshared core).
     plan : Plan
         The plan in force after the cycle (offsets free from its ``offset_start``).
     target : TargetSet
@@ -176,6 +178,7 @@ class OnlineStep:
     estimate: np.ndarray
     omega_norm: float
     tube: Any = None
+    cycle_cpu_ms: float = float("nan")
 
 
 @dataclass
@@ -532,7 +535,7 @@ class OnlineInterception:
         """One measurement: update the set, re-plan; returns the step and the next prior ball."""
         p0, P, N = self.problem, self.P, self.problem.N
         measurement: Measurement = sensor(k * p0.dt)
-        start = perf_counter()
+        start, start_cpu = perf_counter(), process_time()
         consistency, own = check_consistency(measurement, self.model, prior, momenta, self.body)
         omega_norm = float(np.linalg.norm(measurement.omega))
         n = N - k
@@ -544,6 +547,7 @@ class OnlineInterception:
                 float("nan"), float("nan"), plan.R, cycle, cycle, 0.0, 0.0, plan, plan.target,
                 estimate, omega_norm,
             )  # fmt: skip
+            step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
             return step, prior
         tube = measured_tube(
             self.body, measurement, self.model, [0.0, n * p0.dt], self.grasp_point,
@@ -583,5 +587,6 @@ class OnlineInterception:
             target.diameter, new_plan.R, cycle, tube_ms, solve_ms, build_ms, new_plan, target,
             new_estimate, omega_norm, tube,
         )  # fmt: skip
+        step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
         momenta.append(own)
         return step, next_prior

@@ -266,6 +266,7 @@ class RunReport:
                     "diameter_m": step.diameter,
                     "R_delta": step.R_delta,
                     "cycle_ms": step.cycle_ms,
+                    "cycle_cpu_ms": step.cycle_cpu_ms,
                     "tube_ms": step.tube_ms,
                     "solve_ms": step.solve_ms,
                     "build_ms": step.build_ms,

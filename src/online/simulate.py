@@ -304,7 +304,9 @@ def online_from_scenario(
     try:
         model = MeasurementModel(o["eps_R"], o["eps_omega"])
         options: dict[str, Any] = {}
-        if o["enclosure"] != "lifted":
+        if o["enclosure"] == "lifted" and "pad_order" in t:
+            options = {"order": t["pad_order"]}
+        elif o["enclosure"] != "lifted":
             options = {key: t[key] for key in ("sides", "rings", "ball_center")}
         if model.eps_omega > 0:
             options["omega_cover"] = (1, 8)  # 9 rate points: the cycle budget

@@ -14,7 +14,10 @@ with measurement noise at the corners of its bounds) per configuration, 1 Hz mea
 - the same for the process's CPU time over each cycle (``cpu``): on a shared machine the wall
   clock includes waiting for a core, the CPU time does not;
 - the control effort ``sum_k |u_k|^2`` of the closed loop (median over runs) against the
-  open-loop plan (the scenario's RG-OCP solved once over the whole horizon).
+  open-loop plan (the scenario's RG-OCP solved once over the whole horizon): its nominal alone
+  (``effort open``, which does not intercept the truth) and its control that reaches each truth
+  (``open to truth``: the nominal plus the constant witness offset of the true grasp point,
+  which only an oracle could apply; median over runs).
 
 Rows: the baseline (cvxpy + Clarabel, exact SOC containment), the aim (PIQP, facet containment,
 ``runs`` runs), Clarabel called directly with the exact containment (``conic``), and PIQP with a
@@ -59,6 +62,7 @@ COLUMNS = (
     "cpu p99 (ms)",
     "effort closed",
     "effort open",
+    "open to truth",
     "fallbacks",
 )
 
@@ -71,7 +75,7 @@ def _configurations(runs: int) -> list[tuple[str, float, int]]:
 
 def run(runs: int = 200, seed: int = 0) -> list[dict]:
     """One row per configuration of :func:`_configurations`."""
-    from ..online import monte_carlo, online_from_scenario
+    from ..online import monte_carlo, online_from_scenario, reach_point
     from ..scenario import load, target_body
 
     base = load("paper")
@@ -89,6 +93,14 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
         misses = np.array([r.miss_m for r in reports])
         tolerances = np.array([r.run.tolerance_m for r in reports])
         open_loop = online.open_loop()
+        # The open-loop set's control that reaches each truth: one constant offset, the
+        # nearest point of its reach to the true grasp point (reached: the witness itself).
+        G = online._G(online.problem.N, 0)
+        final = open_loop.x_nominal[-1][online.pos]
+        to_truth = []
+        for r in reports:
+            s = reach_point(G, open_loop.R_delta, r.truth.grasp(online.problem.N) - final)
+            to_truth.append(float(np.sum((open_loop.u_nominal + open_loop.R_delta * s) ** 2)))
         rows.append(
             {
                 "solver": solver,
@@ -107,6 +119,7 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
                 "cpu p99 (ms)": float(np.percentile([s.cycle_cpu_ms for s in steps], 99)),
                 "effort closed": float(np.median([r.run.effort for r in reports])),
                 "effort open": float(np.sum(open_loop.u_nominal**2)),
+                "open to truth": float(np.median(to_truth)),
                 "fallbacks": int(sum(s.mode in ("kept", "kept_final") for s in steps)),
                 "violations": int(sum(r.run.model_violation is not None for r in reports)),
             }

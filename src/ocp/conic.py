@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from ..checks import as_positive_int
 from ..errors import InvalidInputError
 from .certificate import recheck
 from .containment import CERTIFICATE_MARGIN
@@ -65,6 +66,9 @@ class ConicRGOCP:
     ----------
     problem : RGOCP
         Linear dynamics, ``control_set="box"``, no obstacles, ``containment="exact"``.
+    spare : int, optional
+        Cones built beyond the target's hull vertices (they repeat a point, and cost solver time),
+        so that re-solves with a few more points do not rebuild: for loops whose targets vary.
     **settings
         Clarabel settings (``tol_feas=1e-9``, ``max_iter=100``, ...); unknown ones are an error.
 
@@ -76,7 +80,7 @@ class ConicRGOCP:
         Clarabel's iterations in the last solve.
     """
 
-    def __init__(self, problem: RGOCP, **settings: Any) -> None:
+    def __init__(self, problem: RGOCP, *, spare: int = 0, **settings: Any) -> None:
         import clarabel
 
         if not isinstance(problem, RGOCP) or problem.containment != "exact":
@@ -96,7 +100,8 @@ class ConicRGOCP:
                 raise InvalidInputError(f"Unknown Clarabel setting `{name}`; valid ones: {valid}.")
             setattr(self._settings, name, value)
         self._statuses = _status_table()
-        self._assemble(len(problem.target.vertices))
+        self._spare = as_positive_int(spare, "spare", 0)
+        self._assemble(len(problem.target.vertices) + self._spare)
         self._build_time = perf_counter() - start
         self._solves = 0
         self.solver_ms = float("nan")
@@ -168,7 +173,7 @@ class ConicRGOCP:
         ----------
         target : TargetSet or array_like, shape (V, d), optional
             ``target_vertices=`` is an alias. A target with more hull vertices than the built
-            cones rebuilds the solver once, larger.
+            cones rebuilds the solver (with ``spare`` more).
         nominal_endpoint : array_like, shape (d,), optional
         x0 : array_like, shape (n,), optional
         """
@@ -176,7 +181,7 @@ class ConicRGOCP:
         start = perf_counter()
         self.qp.update(target if target is not None else target_vertices, nominal_endpoint, x0)
         if len(self.qp.target.vertices) > self._capacity:
-            self._assemble(len(self.qp.target.vertices))
+            self._assemble(len(self.qp.target.vertices) + max(self._spare, 4))
             build += perf_counter() - start
         else:
             self._b = self._vector()

@@ -410,7 +410,10 @@ class OnlineInterception:
                 base = dataclasses.replace(base, containment="facets", directions=QP_DIRECTIONS)
                 self.programs[key] = QPRGOCP(base, solver=solver)
             elif solver == "conic":
-                self.programs[key] = ConicRGOCP(dataclasses.replace(base, containment="exact"))
+                # Measured sets vary a little in their hull vertices: room for a few more.
+                self.programs[key] = ConicRGOCP(
+                    dataclasses.replace(base, containment="exact"), spare=16
+                )
             else:
                 self.programs[key] = ConvexRGOCP(base, solver=self.solver)
         return self.programs[key]

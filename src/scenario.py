@@ -65,8 +65,9 @@ PAPER: dict[str, Any] = {
         "x0": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         "N": 30,
         "dt": 1.0,
-        "directions": 32,
-        "containment": "exact",
+        # Control directions of the sampled and facet forms (the paper's 32 for "sampled").
+        "directions": 256,
+        "containment": "facets",
         "offsets": "per_step",
         "control_set": "box",
         "u_max": 0.5,
@@ -111,7 +112,7 @@ DRAG["chaser"]["v_max"] = 0.4
 PAPER_PRISM: dict[str, Any] = copy.deepcopy(PAPER)
 PAPER_PRISM["name"] = "paper_prism"
 PAPER_PRISM["target"].update(enclosure="prism", samples=2000)
-PAPER_PRISM["chaser"]["containment"] = "sampled"
+PAPER_PRISM["chaser"].update(containment="sampled", directions=32)
 
 #: Built-in scenarios by name.
 BUILTIN: dict[str, dict[str, Any]] = {

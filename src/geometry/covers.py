@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError, SphericalVoronoi
+from scipy.spatial import ConvexHull, QhullError
 
 from ..checks import as_finite_array, as_positive_int
 from ..errors import InvalidInputError
@@ -107,8 +107,11 @@ def covering_angle(points: object) -> float:
         \\ge \\min_j p \\cdot v_j
 
     because ``|sum a_j v_j| <= sum a_j`` and the numerator is positive. Hence the covering angle is
-    the largest angle between a Voronoi vertex (from ``scipy.spatial.SphericalVoronoi``) and a
-    generator of its cell, exact up to rounding (about 1e-15 rad).
+    the largest angle between a Voronoi vertex and a generator of its cell, exact up to rounding
+    (about 1e-15 rad). The Voronoi vertices are the outward normals of the facets of the points'
+    convex hull (the spherical Delaunay triangulation), equidistant from the facet's vertices:
+    one ``ConvexHull`` gives them all (``scipy.spatial.SphericalVoronoi`` gives the same vertices,
+    at several times the cost).
 
     Parameters
     ----------
@@ -158,16 +161,18 @@ def _covering_angle(p: np.ndarray) -> float:
             "hemisphere without a point), got a hull face at distance "
             f"{-worst_offset:.3g} from the origin; the covering angle is then >= pi/2."
         )
-    try:
-        voronoi = SphericalVoronoi(p, radius=1.0, center=np.zeros(3))
-    except ValueError as exc:
-        raise InvalidInputError(f"Expected `points` to be distinct, but {exc}") from exc
-    sizes = np.fromiter((len(region) for region in voronoi.regions), dtype=int, count=len(p))
-    generators = p[np.repeat(np.arange(len(p)), sizes)]
-    vertices = voronoi.vertices[np.concatenate(voronoi.regions)]
+    # The spherical Voronoi vertices of points on the unit sphere are the outward unit normals of
+    # their convex hull's facets (the hull's facets are the spherical Delaunay triangles, whose
+    # circumcentres on the sphere are the normals), each equidistant from its facet's vertices,
+    # which are the nearest generators (empty circumcircles). So the covering angle is the
+    # largest angle between a facet's normal and one of its vertices: no Voronoi diagram needed.
+    if len(np.unique(np.round(p, 15), axis=0)) < len(p):
+        raise InvalidInputError("Expected `points` to be distinct, but some repeat.")
+    normals = hull.equations[:, :3]
+    corners = p[hull.simplices[:, 0]]
     # atan2 of |cross| and dot keeps full relative accuracy at small angles, where arccos loses it.
-    sines = np.linalg.norm(np.cross(generators, vertices), axis=1)
-    cosines = np.einsum("ij,ij->i", generators, vertices)
+    sines = np.linalg.norm(np.cross(normals, corners), axis=1)
+    cosines = np.einsum("ij,ij->i", normals, corners)
     return float(np.max(np.arctan2(sines, cosines)))
 
 

@@ -96,12 +96,14 @@ class RGOCP:
         Number of directions from ``sphere_cover`` (3-D controls), or the unit directions ``s_j``
         of the sampled and facet forms (and of the rollouts a result shows); by default 32 (256
         for ``containment="facets"``).
-    containment : {"exact", "facets", "sampled"}
+    containment : {"facets", "exact", "sampled"}
         How the target is written inside the reached set, for linear dynamics.
+        ``"facets"`` (the default): the polytope ``hull{G s_j}`` of ``M = 256`` sampled
+        endpoints, one linear row per facet whatever the target's size (a QP: PIQP solves the
+        paper's problem in about 5 ms, within 0.3 % of the exact radius).
         ``"exact"``: the endpoints of the constant offsets fill an ellipsoid, one second-order
-        cone row per hull vertex of the target (no sampling of the control ball).
-        ``"facets"``: the polytope ``hull{G s_j}`` of ``M`` sampled endpoints, one linear row per
-        facet (a QP, for the qpsolvers backends). ``"sampled"``: the paper's convex
+        cone row per hull vertex of the target (no sampling of the control ball; the tightest,
+        and slower with many target points). ``"sampled"``: the paper's convex
         combinations ``Y = Lambda X_delta(T_f)`` of the sampled endpoints, on the vertices of
         :attr:`target_vertices`. Nonlinear dynamics (SCP) use the sampled form.
     offsets : {"per_step", "constant"}
@@ -147,7 +149,7 @@ class RGOCP:
     control_weight: float = 1.0
     radius_weight: float = 1.0
     lipschitz: tuple[float, float] | None = None
-    containment: Literal["exact", "facets", "sampled"] = "exact"
+    containment: Literal["exact", "facets", "sampled"] = "facets"
     offsets: Literal["per_step", "constant"] = "per_step"
     offset_start: int = 0
     target_vertices: InitVar[object] = None

@@ -9,6 +9,7 @@ from ..errors import InvalidInputError
 from .conic import ConicRGOCP
 from .convex import ConvexRGOCP
 from .problem import RGOCP
+from .qp import QPRGOCP
 from .result import RGOCPResult
 from .scp import SCPRGOCP
 
@@ -31,9 +32,10 @@ def solve(
     problem : RGOCP
     method : {"auto", "convex", "scp"}, optional
         ``"convex"``: the exact convex program (linear dynamics; obstacles with the crude RTC
-        bound); with Clarabel, the exact containment, box controls and no obstacles it is posed
-        to Clarabel directly (:class:`~rgocp.ocp.ConicRGOCP`, the same program without cvxpy's
-        canonicalisation), otherwise through cvxpy. ``"scp"``: sequential convex programming
+        bound); with the default solver, box controls and no obstacles it is posed without
+        cvxpy: the facet containment as a sparse QP (:class:`~rgocp.ocp.QPRGOCP`, PIQP when
+        installed), the exact one to Clarabel directly (:class:`~rgocp.ocp.ConicRGOCP`);
+        otherwise through cvxpy. ``"scp"``: sequential convex programming
         (any dynamics; the tighter RTC bound).
         ``"auto"``: convex for linear dynamics without obstacles, SCP otherwise.
     solver : str, optional
@@ -55,17 +57,27 @@ def solve(
     if method == "auto":
         method = "convex" if linear and not problem.obstacles else "scp"
     if method == "convex":
-        if solver.lower() == "clarabel" and _conic_fits(problem):
-            return ConicRGOCP(problem, **options).solve()
+        if solver.lower() == "clarabel" and _qp_fits(problem):
+            if problem.containment == "exact":
+                return ConicRGOCP(problem, **options).solve()
+            if problem.containment == "facets":
+                return QPRGOCP(problem, _fastest_qp_solver(), **options).solve()
         return ConvexRGOCP(problem, solver, **options).solve()
     return SCPRGOCP(problem, solver, **options).solve()
 
 
-def _conic_fits(problem: RGOCP) -> bool:
-    """Whether :class:`ConicRGOCP` poses ``problem`` (the same program, without cvxpy)."""
+def _qp_fits(problem: RGOCP) -> bool:
+    """Whether ``problem`` is posed without cvxpy: a QP (facets) or Clarabel's cones (exact)."""
     return (
         isinstance(problem.dynamics, LinearDynamics)
-        and problem.containment == "exact"
         and problem.control_set == "box"
         and not problem.obstacles
     )
+
+
+def _fastest_qp_solver() -> str:
+    """PIQP when installed (``pip install rgocp[solvers]``: about 5 ms on the paper's facet QP),
+    else Clarabel through qpsolvers (a core dependency: about 8 ms)."""
+    import qpsolvers
+
+    return "piqp" if "piqp" in qpsolvers.available_solvers else "clarabel"

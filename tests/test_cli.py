@@ -48,7 +48,7 @@ SHAPES = {
     "times": (31,),
     "u_nominal": (30, 3),
     "x_nominal": (31, 6),
-    "directions": (32, 3),
+    "directions": (256, 3),
 }
 
 
@@ -110,7 +110,7 @@ def test_demo_exits_0_and_writes_the_documented_format(demo):
     points = np.shape(doc["target"]["points"])
     assert points[1] == 3 and np.shape(doc["witnesses"]) == (points[0], 3)
     assert np.shape(doc["target"]["nominal_endpoint"]) == (3,)
-    assert doc["lambda"] is None and doc["containment"] == "exact"
+    assert doc["lambda"] is None and doc["containment"] == "facets"
     assert doc["offsets"] == "per_step" and doc["certified"] is True
     for key in ("R_delta", "cost"):
         assert isinstance(doc[key], float) and np.isfinite(doc[key])
@@ -118,7 +118,7 @@ def test_demo_exits_0_and_writes_the_documented_format(demo):
     assert doc["target"]["enclosure"]["kind"] == scenario["target"]["enclosure"]
     assert doc["target"]["enclosure"]["samples"] >= scenario["target"]["samples"]
     assert doc["scenario"] == scenarios.load("paper")
-    assert doc["solver"] == {"method": "convex", "backend": "conic:clarabel", "iterations": 1}
+    assert doc["solver"] == {"method": "convex", "backend": "qp:piqp", "iterations": 1}
     assert np.allclose(doc["times"], np.arange(31.0))
     total = doc["timings_ms"]
     assert total["total"] == pytest.approx(total["reach"] + total["ocp"])

@@ -108,7 +108,7 @@ def test_qp_facets_match_the_cvxpy_facets(on_truth):
 
 def test_exact_is_not_a_qp(paper):
     with pytest.raises(InvalidInputError, match=r"containment.*facets"):
-        QPRGOCP(paper[3], "piqp")
+        QPRGOCP(dataclasses.replace(paper[3], containment="exact"), "piqp")
 
 
 def _hcw_steps(n, mass, dt, N):
@@ -224,7 +224,7 @@ def test_the_recheck_catches_an_answer_a_hair_outside(paper):
 def test_the_direct_conic_path_has_the_cvxpy_optimum_and_resolves(paper, true_points):
     from rgocp.ocp import ConicRGOCP
 
-    problem = paper[3]
+    problem = dataclasses.replace(paper[3], containment="exact")
     conic = ConicRGOCP(problem)
     first = conic.solve()
     reference = ConvexRGOCP(problem).solve()

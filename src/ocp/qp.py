@@ -432,6 +432,10 @@ class QPRGOCP:
         S = p.directions
         if z is None:
             self.answer = None
+            if status == "infeasible":
+                from .convex import diagnose  # cvxpy, only for the slack diagnosis
+
+                message = f"{message}; {diagnose(p, 'CLARABEL', self.qp.target)}"
             return RGOCPResult.unsolved(p, status, message, "convex", f"qp:{self.solver}")
         u, x, R, mu = self.qp.unpack(z)
         self.answer = (u, x, R, mu)

@@ -1,5 +1,5 @@
 """The ``rgocp`` command: ``demo``, ``solve``, ``verify``, ``plot``, ``bench``, ``online``,
-``scenario``.
+``scenario``, ``earliest`` and ``sweep`` (:mod:`rgocp.campaign.cli`).
 
 Every library error becomes one line on stderr and exit status 2; an infeasible or unconverged
 problem is a result (status in the summary and in ``result.json``) with exit status 1, and so is
@@ -15,6 +15,7 @@ from pathlib import Path
 from time import perf_counter
 
 from . import __version__
+from .campaign.cli import register as register_campaign
 from .errors import RGOCPError
 
 __all__ = ["main"]
@@ -86,6 +87,7 @@ def _parser() -> argparse.ArgumentParser:
     from .online.cli import register as register_online
 
     register_online(commands)
+    register_campaign(commands)  # earliest, sweep
 
     scenario = commands.add_parser("scenario", help="print a built-in scenario as TOML")
     scenario.add_argument("name", help="built-in name, e.g. paper")

@@ -70,9 +70,7 @@ def result_columns(options: CaseOptions) -> dict[str, str]:
     return columns | {"reach_ms": "float", "ocp_ms": "float", "total_ms": "float"}
 
 
-def run_case(
-    base: Mapping[str, Any], case: Case, options: CaseOptions
-) -> dict[str, Any]:
+def run_case(base: Mapping[str, Any], case: Case, options: CaseOptions) -> dict[str, Any]:
     """Run one case and return its row (never raises for the case's own failures)."""
     from .grid import apply_overrides
 
@@ -120,9 +118,9 @@ def _single(scenario: Mapping[str, Any], row: dict[str, Any]) -> None:
 
 
 def _earliest(scenario: Mapping[str, Any], options: CaseOptions, row: dict[str, Any]) -> None:
-    from .earliest import earliest
+    from .earliest import find_earliest
 
-    found = earliest(scenario, t_max=options.t_max, stride=options.stride)
+    found = find_earliest(scenario, t_max=options.t_max, stride=options.stride)
     at = next(e for e in found.evaluations if e.N == found.N)
     row["T_f"] = found.T_f
     _fill(row, at.status, at.reason, found.result)

@@ -33,7 +33,7 @@ from typing import Any
 from ..checks import as_positive_float, as_positive_int
 from ..errors import InvalidInputError
 
-__all__ = ["COARSE", "EarliestResult", "Evaluation", "earliest", "solve_horizon"]
+__all__ = ["COARSE", "EarliestResult", "Evaluation", "find_earliest", "solve_horizon"]
 
 #: Coarse scan points by default (the stride is ``ceil(N_max / COARSE)``).
 COARSE = 10
@@ -57,7 +57,7 @@ class Evaluation:
 
 @dataclass(frozen=True)
 class EarliestResult:
-    """The answer of :func:`earliest`.
+    """The answer of :func:`find_earliest`.
 
     Attributes
     ----------
@@ -129,7 +129,7 @@ def solve_horizon(scenario: Mapping[str, Any], N: int) -> tuple[Evaluation, Any,
     return evaluation, tube, problem, result
 
 
-def earliest(
+def find_earliest(
     scenario: Mapping[str, Any],
     *,
     t_max: float | None = None,

@@ -105,7 +105,9 @@ class PoolExecutor(Executor):
         if workers is None:
             workers = os.cpu_count() or 1
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise InvalidInputError(f"Expected `--workers` to be a positive integer, got {workers!r}.")
+            raise InvalidInputError(
+                f"Expected `--workers` to be a positive integer, got {workers!r}."
+            )
         self.workers = workers
         self.name = f"pool:{workers}"
         self._pool: cf.ProcessPoolExecutor | None = None
@@ -244,7 +246,9 @@ def parse_scheduler(text: str) -> tuple[str, Any]:
 
 
 def make_executor(
-    scheduler: str | None = None, workers: int | None = None, connect_timeout: float = CONNECT_TIMEOUT
+    scheduler: str | None = None,
+    workers: int | None = None,
+    connect_timeout: float = CONNECT_TIMEOUT,
 ) -> Executor:
     """The executor of ``--scheduler`` / ``--workers``; connects (or fails) before any case."""
     if scheduler is not None:

@@ -147,9 +147,7 @@ def _parse_value(text: str, key: str) -> Any:
 def _parse_range(text: str, key: str) -> tuple[Any, ...]:
     parts = text.split(":")
     if len(parts) != 3:
-        raise InvalidInputError(
-            f"Expected a range `lo:hi:n` for `{key}`, got {text!r}."
-        )
+        raise InvalidInputError(f"Expected a range `lo:hi:n` for `{key}`, got {text!r}.")
     lo, hi = (_parse_value(p, key) for p in parts[:2])
     count = _parse_value(parts[2], key)
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (lo, hi)):
@@ -219,7 +217,9 @@ def read_case_file(path: str | Path) -> list[dict[str, Any]]:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise InvalidInputError(f"Cannot read the case list {str(path)!r}: {exc.strerror}.") from exc
+        raise InvalidInputError(
+            f"Cannot read the case list {str(path)!r}: {exc.strerror}."
+        ) from exc
     except UnicodeDecodeError as exc:
         raise InvalidInputError(f"Expected the case list {str(path)!r} to be UTF-8.") from exc
     if path.suffix.lower() == ".json":
@@ -231,9 +231,7 @@ def read_case_file(path: str | Path) -> list[dict[str, Any]]:
             raise InvalidInputError(f"Expected {str(path)!r} to be a JSON array of objects.")
     else:
         reader = csv.DictReader(text.splitlines())
-        rows = [
-            {k.strip(): _parse_value(v, k.strip()) for k, v in row.items()} for row in reader
-        ]
+        rows = [{k.strip(): _parse_value(v, k.strip()) for k, v in row.items()} for row in reader]
         if reader.fieldnames is None:
             raise InvalidInputError(f"Expected a header row of keys in {str(path)!r}.")
     if not rows:
@@ -305,9 +303,7 @@ def cases(
             )
     if outer == [()] and inner == [()]:
         raise InvalidInputError("Expected `--grid`, `--cases` or `--samples`: no case to run.")
-    return [
-        Case(index, o + i) for index, (o, i) in enumerate(itertools.product(outer, inner))
-    ]
+    return [Case(index, o + i) for index, (o, i) in enumerate(itertools.product(outer, inner))]
 
 
 def apply_overrides(base: Mapping[str, Any], overrides: Iterable[tuple[str, Any]]) -> dict:
@@ -325,10 +321,8 @@ def apply_overrides(base: Mapping[str, Any], overrides: Iterable[tuple[str, Any]
             current[int(index)] = value
         else:
             if isinstance(current, bool) != isinstance(value, bool):
-                raise InvalidInputError(
-                    f"Expected `{key}` to be {'a boolean' if isinstance(current, bool) else 'no boolean'}, "
-                    f"got {value!r}."
-                )
+                kind = "a boolean" if isinstance(current, bool) else "a value other than a boolean"
+                raise InvalidInputError(f"Expected `{key}` to be {kind}, got {value!r}.")
             if isinstance(current, float) and isinstance(value, int):
                 value = float(value)  # u_max=1 means 1.0: one column type
             if isinstance(current, int) and not isinstance(current, bool):
@@ -356,7 +350,9 @@ def validate(base: Mapping[str, Any], campaign: Sequence[Case], sampled: bool = 
             ("target.orientation_radius", lo),
             ("target.orientation_radius", hi),
         ]
-        checks += [(k, v) for k, v in campaign[0].overrides if k in MONTE_CARLO and k not in dict(checks)]
+        checks += [
+            (k, v) for k, v in campaign[0].overrides if k in MONTE_CARLO and k not in dict(checks)
+        ]
         for key, value in checks:
             _check_value(base, key, value)
     seen: dict[str, set[str]] = {}

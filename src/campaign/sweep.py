@@ -1,6 +1,6 @@
 """A campaign from start to end: check, resume, run every remaining case, write the table.
 
-:func:`sweep` is what ``rgocp sweep`` runs, usable from Python too. Everything that can be wrong
+:func:`run_sweep` is what ``rgocp sweep`` runs, usable from Python too. Everything that can be wrong
 with the input is checked before any case runs (:func:`rgocp.campaign.grid.validate`, the table
 folder, the executor's connection). Cases already in the table are skipped, so the same call
 after an interruption finishes the campaign.
@@ -23,7 +23,7 @@ from .executors import Executor
 from .grid import Case
 from .table import TableWriter, column_types, default_format
 
-__all__ = ["SweepSummary", "blocking_limits", "describe", "summarise", "sweep"]
+__all__ = ["SweepSummary", "blocking_limits", "describe", "run_sweep", "summarise"]
 
 
 @dataclass(frozen=True)
@@ -98,7 +98,7 @@ def summarise(rows: Sequence[Mapping[str, Any]]) -> tuple[dict[str, int], dict[s
     return dict(statuses), dict(blocking)
 
 
-def sweep(
+def run_sweep(
     base: Mapping[str, Any],
     cases: Sequence[Case],
     options: CaseOptions,

@@ -308,7 +308,9 @@ def _read(path: Path, types: Mapping[str, str]) -> list[dict[str, Any]]:
     if header is None:
         return []
     if header != list(types):
-        raise InvalidInputError(f"Expected the columns {list(types)} in {str(path)!r}, got {header}.")
+        raise InvalidInputError(
+            f"Expected the columns {list(types)} in {str(path)!r}, got {header}."
+        )
     return [
         {c: _from_cell(cell, types[c]) for c, cell in zip(header, line, strict=True)}
         for line in reader

@@ -60,6 +60,12 @@ def register(commands: Any) -> None:
         "--scheduler", help="Dask: local:W or tcp://HOST:PORT (pip install rgocp[dask])"
     )
     sweep.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=5.0,
+        help="seconds to wait for a tcp:// Dask scheduler (default 5)",
+    )
+    sweep.add_argument(
         "--workers", type=int, help="processes of the local pool (default: one per core)"
     )
     sweep.add_argument(
@@ -187,8 +193,12 @@ def _sweep(args: argparse.Namespace) -> int:
         "samples": args.samples,
         "seed": args.seed if args.samples is not None else None,
     }
-    print(f"campaign     {len(campaign)} cases of {base['name']} -> {args.out} ({fmt})", flush=True)
-    with make_executor(args.scheduler, args.workers) as executor:
+    with make_executor(args.scheduler, args.workers, args.connect_timeout) as executor:
+        print(
+            f"campaign     {len(campaign)} cases of {base['name']} on {executor.name} -> "
+            f"{args.out} ({fmt})",
+            flush=True,
+        )
         try:
             summary = run_sweep(
                 base,

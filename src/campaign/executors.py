@@ -25,8 +25,10 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
+import multiprocessing.connection
 import os
 import re
+import threading
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
@@ -92,6 +94,15 @@ def _initialise(base: Mapping[str, Any], options: CaseOptions) -> None:
     for name in _THREAD_VARIABLES:  # effective when numpy is not loaded yet (spawn)
         os.environ.setdefault(name, "1")
     _WORKER["base"], _WORKER["options"] = base, options
+    parent = multiprocessing.parent_process()
+    if parent is not None:
+        threading.Thread(target=_exit_with, args=(parent.sentinel,), daemon=True).start()
+
+
+def _exit_with(sentinel: int) -> None:
+    """End this worker when the campaign's process dies (killed): no orphan keeps solving."""
+    multiprocessing.connection.wait([sentinel])
+    os._exit(1)
 
 
 def _pool_case(case: Case) -> dict[str, Any]:
@@ -251,6 +262,9 @@ def make_executor(
     connect_timeout: float = CONNECT_TIMEOUT,
 ) -> Executor:
     """The executor of ``--scheduler`` / ``--workers``; connects (or fails) before any case."""
+    from ..checks import as_positive_float
+
+    connect_timeout = as_positive_float(connect_timeout, "--connect-timeout")
     if scheduler is not None:
         if workers is not None:
             raise InvalidInputError(

@@ -129,7 +129,7 @@ class TableWriter:
         self.fmt = fmt
         self._buffer: list[dict[str, Any]] = []
         self._opened = time.monotonic()
-        document = {"format": "rgocp.campaign/1", "table": fmt, "columns": self.types}
+        document = {"format": "rgocp.campaign/1", "table": fmt, "columns": list(self.types.items())}
         document.update(description)
         meta = self.directory / "campaign.json"
         text = json.dumps(document, indent=1, sort_keys=True) + "\n"
@@ -254,7 +254,7 @@ def read_table(directory: str | Path) -> list[dict[str, Any]]:
     directory = Path(directory)
     try:
         meta = json.loads((directory / "campaign.json").read_text(encoding="utf-8"))
-        types, fmt = meta["columns"], meta["table"]
+        types, fmt = dict(meta["columns"]), meta["table"]  # pairs: the column order
     except (OSError, ValueError, KeyError) as exc:
         raise InvalidInputError(
             f"Expected a campaign folder with campaign.json, got {str(directory)!r}."

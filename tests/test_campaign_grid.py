@@ -134,6 +134,10 @@ def test_case_lists_csv_and_json(base, tmp_path):
         read_case_file(tmp_path / "missing.csv")
 
 
+UNREACHABLE = ["--grid", "chaser.u_max=0.5", "--connect-timeout", "1", "--scheduler"]
+UNREACHABLE.append("tcp://127.0.0.1:9")
+
+
 def _rgocp(*args, cwd):
     return subprocess.run(
         [sys.executable, "-m", "rgocp.cli", *args],
@@ -152,11 +156,7 @@ def _rgocp(*args, cwd):
         (["--grid", "chaser.v_max=0,0.25"], "`chaser.v_max=0`"),
         (["--grid", "chaser.u_max=0.5", "--scheduler", "udp://x"], "tcp://HOST:PORT"),
         # Nothing listens on port 9 of the loopback: connection refused, reported in one line.
-        (
-            ["--grid", "chaser.u_max=0.5", "--scheduler", "tcp://127.0.0.1:9"]
-            + ["--connect-timeout", "1"],
-            "Cannot reach",
-        ),
+        (UNREACHABLE, "Cannot reach"),
     ],
 )
 def test_command_line_bad_input_is_one_line_and_exit_2(tmp_path, args, message):

@@ -155,9 +155,7 @@ def test_campaign_killed_half_way_resumes_to_the_same_table(tmp_path):
     assert not (tmp_path / "c" / "table.parquet").exists()  # it really stopped half way
     rerun = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
-    assert (
-        f"{8 - done_before} run now" in rerun.stdout and f"{done_before} already" in rerun.stdout
-    )
+    assert f"{8 - done_before} run now" in rerun.stdout and f"{done_before} already" in rerun.stdout
     resumed = read_table(tmp_path / "c")
     base = load("paper")
     reference = run_sweep(

@@ -29,7 +29,7 @@ from typing import Any
 from ..errors import InvalidInputError
 from .grid import Case
 
-__all__ = ["QUICK", "CaseOptions", "result_columns", "run_case"]
+__all__ = ["QUICK", "CaseOptions", "result_columns", "run_case", "warm_up"]
 
 #: Draws of the quick verification (``verify``): cheap, about 0.2 s on the paper's case.
 QUICK = {"samples": 200, "controls": 50, "lp_samples": 10, "points": 20}
@@ -147,3 +147,17 @@ def _quick_verify(objects: tuple[Any, Any, Any], scenario: Mapping[str, Any]) ->
     tube, problem, result = objects
     body, ball = target_body(scenario)
     return bool(verify(tube, body, ball, problem, result, **QUICK).verified)
+
+
+def warm_up(base: Mapping[str, Any]) -> None:
+    """Load everything a case needs and solve a two-step version of ``base`` once.
+
+    A fresh worker otherwise spends its first case importing cvxpy and the solvers and filling
+    their caches; executors call this once per worker when they start.
+    """
+    from .earliest import solve_horizon
+
+    try:
+        solve_horizon(base, 2)
+    except Exception:  # the warm-up's only purpose is loading code: the cases report errors
+        pass

@@ -33,7 +33,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 from ..errors import InvalidInputError, SolverError, SolverNotAvailableError
-from .case import CaseOptions, run_case
+from .case import CaseOptions, run_case, warm_up
 from .grid import Case
 
 __all__ = [
@@ -59,6 +59,9 @@ class Executor:
     name = "executor"
     workers = 1
 
+    def start(self, base: Mapping[str, Any], options: CaseOptions) -> None:
+        """Start the workers and warm them up (:func:`~rgocp.campaign.case.warm_up`) once."""
+
     def run(
         self, base: Mapping[str, Any], cases: Sequence[Case], options: CaseOptions
     ) -> Iterator[dict[str, Any]]:
@@ -79,6 +82,14 @@ class SerialExecutor(Executor):
 
     name = "serial"
 
+    def __init__(self) -> None:
+        self._warm = False
+
+    def start(self, base: Mapping[str, Any], options: CaseOptions) -> None:
+        if not self._warm:
+            warm_up(base)
+            self._warm = True
+
     def run(
         self, base: Mapping[str, Any], cases: Sequence[Case], options: CaseOptions
     ) -> Iterator[dict[str, Any]]:
@@ -97,6 +108,11 @@ def _initialise(base: Mapping[str, Any], options: CaseOptions) -> None:
     parent = multiprocessing.parent_process()
     if parent is not None:
         threading.Thread(target=_exit_with, args=(parent.sentinel,), daemon=True).start()
+    warm_up(base)
+
+
+def _ready() -> int:
+    return os.getpid()
 
 
 def _exit_with(sentinel: int) -> None:
@@ -122,6 +138,7 @@ class PoolExecutor(Executor):
         self.workers = workers
         self.name = f"pool:{workers}"
         self._pool: cf.ProcessPoolExecutor | None = None
+        self._campaign: tuple[Mapping[str, Any], CaseOptions] | None = None
 
     def _context(self) -> Any:
         for name in _THREAD_VARIABLES:
@@ -132,13 +149,25 @@ class PoolExecutor(Executor):
             return context
         return multiprocessing.get_context("spawn")
 
+    def start(self, base: Mapping[str, Any], options: CaseOptions) -> None:
+        """Start every worker (each imports, warms up and holds the base scenario)."""
+        if self._pool is not None:
+            if self._campaign != (base, options):
+                raise InvalidInputError("Expected one pool per campaign: close it first.")
+            return
+        self._pool = cf.ProcessPoolExecutor(
+            self.workers, self._context(), initializer=_initialise, initargs=(base, options)
+        )
+        self._campaign = (base, options)
+        # As many trivial tasks as workers: none is idle yet, so each starts one process.
+        for future in [self._pool.submit(_ready) for _ in range(self.workers)]:
+            future.result()
+
     def run(
         self, base: Mapping[str, Any], cases: Sequence[Case], options: CaseOptions
     ) -> Iterator[dict[str, Any]]:
-        if self._pool is None:
-            self._pool = cf.ProcessPoolExecutor(
-                self.workers, self._context(), initializer=_initialise, initargs=(base, options)
-            )
+        self.start(base, options)
+        assert self._pool is not None
         pending: set[cf.Future[dict[str, Any]]] = set()
         queue = iter(cases)
         try:
@@ -179,6 +208,7 @@ class DaskExecutor(Executor):
             ) from exc
         self._dd = dd
         self._cluster = None
+        self._warm = False
         if kind == "local":
             import logging
 
@@ -203,11 +233,20 @@ class DaskExecutor(Executor):
                 ) from exc
             self.workers = max(1, sum(self._client.nthreads().values()))
 
+    def start(self, base: Mapping[str, Any], options: CaseOptions) -> None:
+        """Warm every worker up once (the cluster itself started in the constructor)."""
+        if not self._warm:
+            self._client.run(warm_up, dict(base))
+            self._warm = True
+
     def run(
         self, base: Mapping[str, Any], cases: Sequence[Case], options: CaseOptions
     ) -> Iterator[dict[str, Any]]:
+        self.start(base, options)
         dd, client = self._dd, self._client
-        shared = client.scatter(dict(base), broadcast=True)
+        # One future for the whole scenario (a scattered dict would become one future per key,
+        # named by the key), under a fresh name so that runs never share it.
+        (shared,) = client.scatter([dict(base)], broadcast=True, hash=False)
         queue = iter(cases)
         window = dd.as_completed()
         in_flight = 0
@@ -222,13 +261,19 @@ class DaskExecutor(Executor):
             return added
 
         in_flight += submit(2 * self.workers)
-        while in_flight:
-            future = next(window)
-            in_flight -= 1
-            row = future.result()
-            future.release()
-            yield row
-            in_flight += submit(1)
+        try:
+            while in_flight:
+                future = next(window)
+                in_flight -= 1
+                row = future.result()
+                future.release()
+                yield row
+                in_flight += submit(1)
+        finally:  # an interrupted run leaves nothing queued on the cluster
+            left = list(window.futures)
+            if left:
+                client.cancel(left)
+            shared.release()
 
     def close(self) -> None:
         self._client.close()

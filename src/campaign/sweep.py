@@ -140,6 +140,8 @@ def run_sweep(
     writer = TableWriter(out, describe(base, cases, options, source or {}), types, fmt)
     finished = writer.finished()
     remaining = [c for c in cases if c.index not in finished]
+    if remaining:
+        executor.start(base, options)
     bar = progress(len(cases), len(cases) - len(remaining)) if progress else None
     try:
         for row in executor.run(base, remaining, options):

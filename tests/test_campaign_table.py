@@ -131,19 +131,20 @@ def _processes_in(folder):
 
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs Linux /proc to see the workers")
 def test_campaign_killed_half_way_resumes_to_the_same_table(tmp_path):
-    pytest.importorskip("pyarrow", reason="the default table format needs pyarrow")
-    grid = "chaser.u_max=0.4:0.8:4,target.orientation_radius=0.1,0.2"
+    # CSV streams each row at once, so the kill lands after a known few rows whatever the speed.
+    grid = "chaser.u_max=0.4:0.8:6,target.orientation_radius=0.1,0.2"
+    total = 12
     command = [sys.executable, "-m", "rgocp.cli", "sweep", "paper", "--grid", grid]
-    command += ["--out", "c", "--workers", "2", "--no-figures", "--no-progress"]
+    command += ["--out", "c", "--workers", "2", "--format", "csv", "--no-figures"]
     process = subprocess.Popen(
         command, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
-    parts = tmp_path / "c" / "rows"
+    stream = tmp_path / "c" / "rows.csv"
     deadline = time.monotonic() + 120
-    while not (parts.exists() and any(parts.glob("part-*.parquet"))):
+    while not (stream.exists() and stream.read_bytes().count(b"\n") >= 3):  # header + 2 rows
         assert process.poll() is None, "the campaign ended before it was killed"
         assert time.monotonic() < deadline, "no rows written within 120 s"
-        time.sleep(0.05)
+        time.sleep(0.01)
     os.kill(process.pid, signal.SIGKILL)
     process.wait(timeout=30)
     deadline = time.monotonic() + 15
@@ -151,11 +152,12 @@ def test_campaign_killed_half_way_resumes_to_the_same_table(tmp_path):
         assert time.monotonic() < deadline, f"orphan workers: {_processes_in(tmp_path)}"
         time.sleep(0.1)
     done_before = len(read_table(tmp_path / "c"))
-    assert 0 < done_before < 8, done_before
-    assert not (tmp_path / "c" / "table.parquet").exists()  # it really stopped half way
+    assert 2 <= done_before < total, done_before
+    assert not (tmp_path / "c" / "table.csv").exists()  # it really stopped half way
     rerun = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
-    assert f"{8 - done_before} run now" in rerun.stdout and f"{done_before} already" in rerun.stdout
+    assert f"{total - done_before} run now" in rerun.stdout
+    assert f"{done_before} already in the table" in rerun.stdout
     resumed = read_table(tmp_path / "c")
     base = load("paper")
     reference = run_sweep(
@@ -164,7 +166,7 @@ def test_campaign_killed_half_way_resumes_to_the_same_table(tmp_path):
         CaseOptions(),
         tmp_path / "ref",
         SerialExecutor(),
-        fmt="parquet",
+        fmt="csv",
     )
-    assert [r["case"] for r in resumed] == list(range(8))
+    assert [r["case"] for r in resumed] == list(range(total))
     assert _without_times(resumed) == _without_times(reference.rows)

@@ -1,7 +1,7 @@
 """Benchmark of the campaign machinery: throughput of each executor and the machinery's overhead.
 
 On the built-in scenario ``paper``, one campaign of ``--cases`` cases (a grid of orientation
-radius and control limit, mostly solvable), each run ``--repeat`` times after one warm-up case:
+radius and two control limits, mostly solvable), each run ``--repeat`` times after one warm-up case:
 
 - ``hand loop``: ``scenario.build`` + ``rgocp.ocp.solve`` per case in a plain loop, no table,
   no campaign code: the baseline of the overhead;
@@ -60,8 +60,8 @@ class CampaignRow:
 
 
 def _grid(count: int) -> str:
-    radii = max(1, count // 4)
-    return f"target.orientation_radius=0.05:0.3:{radii},chaser.u_max=0.5,0.6,0.7,0.8"
+    radii = max(2, count // 2)
+    return f"target.orientation_radius=0.05:0.3:{radii},chaser.u_max=0.5,0.8"
 
 
 def _hand_loop(base: dict, campaign: Sequence) -> tuple[float, str]:
@@ -192,7 +192,7 @@ def notes(rows: Sequence[CampaignRow]) -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m rgocp.bench.campaign", description=__doc__)
-    parser.add_argument("--cases", type=int, default=24, help="campaign size (multiple of 4)")
+    parser.add_argument("--cases", type=int, default=24, help="campaign size (even, >= 4)")
     parser.add_argument("--repeat", type=int, default=3, help="timed runs of each executor")
     parser.add_argument("--workers", type=int, default=2, help="workers of the pool and Dask")
     parser.add_argument("--no-dask", action="store_true", help="leave the Dask row out")

@@ -60,7 +60,9 @@ def feasibility_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, path: str
         status[i, j] = r["status"]
         if r["status"] == "solved":
             grid[i, j] = r["R_delta"]
-    fig, ax = plt.subplots(figsize=(1.0 + 0.55 * len(xs), 1.2 + 0.45 * len(ys)), dpi=120)
+    fig, ax = plt.subplots(
+        figsize=(max(4.8, 1.6 + 0.55 * len(xs)), max(3.0, 1.2 + 0.45 * len(ys))), dpi=120
+    )
     ax.imshow(np.ones_like(grid), cmap="Greys", vmin=0, vmax=4, origin="lower", aspect="auto")
     image = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto", cmap="viridis")
     for i in range(len(ys)):
@@ -86,7 +88,8 @@ def feasibility_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, path: str
     )
     ax.set_xlabel(x)
     ax.set_ylabel(y)
-    ax.set_title("certified R_delta (N); x: infeasible, !: other status", fontsize=9)
+    when = " at the earliest T_f" if rows and "earliest_T_f" in rows[0] else ""
+    ax.set_title(f"certified R_delta (N){when}; x: infeasible, !: other status", fontsize=9)
     if np.isfinite(grid).any():
         fig.colorbar(image, ax=ax, label="R_delta (N)")
     fig.tight_layout()
@@ -131,7 +134,9 @@ def earliest_curve(
             ax.plot(rad[missing], np.full(missing.sum(), top), "x", color=line.get_color())
     ax.set_xlabel(f"{radius} (rad)")
     ax.set_ylabel("earliest guaranteed T_f (s)")
-    ax.set_title(f"x: none feasible up to {top:g} s", fontsize=9)
+    missing = sum(not np.isfinite(r["earliest_T_f"]) for r in rows)
+    note = f"; x: {missing} with none feasible up to {top:g} s" if missing else ""
+    ax.set_title(f"earliest guaranteed interception{note}", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()

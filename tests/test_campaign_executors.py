@@ -104,3 +104,15 @@ def test_executor_choice_errors():
     with pytest.raises(InvalidInputError, match="positive integer"):
         make_executor(None, workers=0)
     assert isinstance(make_executor(None, workers=1), SerialExecutor)
+
+
+def test_quick_verification_column():
+    from rgocp.campaign.case import run_case
+    from rgocp.campaign.grid import Case
+
+    base = load("paper")
+    options = CaseOptions(verify=True)
+    solved = run_case(base, Case(0, (("chaser.u_max", 0.8),)), options)
+    infeasible = run_case(base, Case(1, (("chaser.u_max", 0.3),)), options)
+    assert (solved["status"], solved["verified"]) == ("solved", True)
+    assert (infeasible["status"], infeasible["verified"]) == ("infeasible", False)

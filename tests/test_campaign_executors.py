@@ -10,9 +10,9 @@ import math
 
 import pytest
 
-from rgocp.campaign.case import CaseOptions
+from rgocp.campaign.case import CaseOptions, run_case
 from rgocp.campaign.executors import PoolExecutor, SerialExecutor, make_executor
-from rgocp.campaign.grid import cases, parse_grid, validate
+from rgocp.campaign.grid import Case, cases, parse_grid, validate
 from rgocp.campaign.sweep import run_sweep
 from rgocp.errors import InvalidInputError
 from rgocp.ocp import solve
@@ -107,9 +107,6 @@ def test_executor_choice_errors():
 
 
 def test_quick_verification_column():
-    from rgocp.campaign.case import run_case
-    from rgocp.campaign.grid import Case
-
     base = load("paper")
     options = CaseOptions(verify=True)
     solved = run_case(base, Case(0, (("chaser.u_max", 0.8),)), options)

@@ -13,9 +13,11 @@ Each executor is started and its workers warmed up (one two-step solve each) bef
 that start is timed apart (``start s``) and is included in ``cases/s incl. start``.
 
 Columns: ``start s`` (executor start), ``run s`` (cases, table included), ``cases/s`` on the run,
-``cases/s incl. start``, the ratio of cases/s to ``one process``, and the overhead of the
-campaign (``one process`` against ``hand loop``: table, overrides, scheduling). Medians of the
-runs. The load average is printed: the machine may be shared, and a pool on 2 cores can only
+``cases/s incl. start``, the ratio of cases/s to ``one process``, and ``case ms``, the median
+time of one case inside its worker: when it is longer in the pool than in one process, the
+workers did not have a core each (other work shares the machine). Below the table, the overhead
+of the campaign (``one process`` against ``hand loop``: table, overrides, scheduling). Medians
+of the runs. The load average is printed: the machine may be shared, and a pool on 2 cores can only
 reach 2x when nothing else runs.
 """
 
@@ -49,6 +51,7 @@ class CampaignRow:
     run_s: float
     cases: int
     statuses: str
+    case_ms: float
 
     @property
     def rate(self) -> float:
@@ -64,23 +67,26 @@ def _grid(count: int) -> str:
     return f"target.orientation_radius=0.05:0.3:{radii},chaser.u_max=0.5,0.8"
 
 
-def _hand_loop(base: dict, campaign: Sequence) -> tuple[float, str]:
+def _hand_loop(base: dict, campaign: Sequence) -> tuple[float, str, float]:
     from ..ocp import solve
     from ..scenario import build, resolve
 
     start = perf_counter()
     solved = 0
+    times = []
     for case in campaign:
+        begin = perf_counter()
         scenario = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
         for key, value in case.overrides:
             table, name = key.split(".")
             scenario[table][name] = value
         _, problem = build(resolve(scenario))
         solved += solve(problem).success
-    return perf_counter() - start, f"solved {solved}"
+        times.append(1e3 * (perf_counter() - begin))
+    return perf_counter() - start, f"solved {solved}", statistics.median(times)
 
 
-def _timed_sweep(base: dict, campaign: Sequence, make: Callable) -> tuple[float, float, str]:
+def _timed_sweep(base: dict, campaign: Sequence, make: Callable) -> tuple[float, float, str, float]:
     from ..campaign import CaseOptions, run_sweep
 
     start = perf_counter()
@@ -94,7 +100,8 @@ def _timed_sweep(base: dict, campaign: Sequence, make: Callable) -> tuple[float,
         executor.close()
     ran = perf_counter()
     statuses = ", ".join(f"{k} {v}" for k, v in sorted(summary.statuses.items()))
-    return started - start, ran - started, statuses
+    case_ms = statistics.median(r["total_ms"] for r in summary.rows)
+    return started - start, ran - started, statuses, case_ms
 
 
 def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -> list[CampaignRow]:
@@ -121,17 +128,18 @@ def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -
         except ImportError:
             print("dask row left out: dask.distributed is not installed (pip install rgocp[dask])")
     for name, make in methods:
-        starts, runs = [], []
+        starts, runs, case_times = [], [], []
         statuses = ""
         for _ in range(repeat):
             if make is None:
-                elapsed, statuses = _hand_loop(base, campaign)
+                elapsed, statuses, case_ms = _hand_loop(base, campaign)
                 starts.append(0.0)
                 runs.append(elapsed)
             else:
-                start_s, run_s, statuses = _timed_sweep(base, campaign, make)
+                start_s, run_s, statuses, case_ms = _timed_sweep(base, campaign, make)
                 starts.append(start_s)
                 runs.append(run_s)
+            case_times.append(case_ms)
         rows.append(
             CampaignRow(
                 name,
@@ -140,6 +148,7 @@ def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -
                 statistics.median(runs),
                 len(campaign),
                 statuses,
+                statistics.median(case_times),
             )
         )
     return rows
@@ -151,14 +160,14 @@ def format_table(rows: Sequence[CampaignRow]) -> str:
     serial = by.get("one process")
     lines = [
         "| executor | runs | start s | run s | cases/s | cases/s incl. start | ratio vs one "
-        "process | statuses |",
-        "|---|---|---|---|---|---|---|---|",
+        "process | case ms | statuses |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ratio = r.rate / serial.rate if serial else float("nan")
         lines.append(
             f"| {r.executor} | {r.runs} | {r.start_s:.2f} | {r.run_s:.2f} | {r.rate:.2f} | "
-            f"{r.rate_with_start:.2f} | {ratio:.2f} | {r.statuses} |"
+            f"{r.rate_with_start:.2f} | {ratio:.2f} | {r.case_ms:.0f} | {r.statuses} |"
         )
     return "\n".join(lines)
 

@@ -1,7 +1,8 @@
 """Benchmark of the campaign machinery: throughput of each executor and the machinery's overhead.
 
 On the built-in scenario ``paper``, one campaign of ``--cases`` cases (a grid of orientation
-radius and two control limits, mostly solvable), each run ``--repeat`` times after one warm-up case:
+radius and two control limits, mostly solvable), in ``--repeat`` rounds (each executor once
+a round) after one warm-up case:
 
 - ``hand loop``: ``scenario.build`` + ``rgocp.ocp.solve`` per case in a plain loop, no table,
   no campaign code: the baseline of the overhead;
@@ -127,19 +128,20 @@ def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -
             methods.append((f"dask local:{workers}", lambda: make_executor(f"local:{workers}")))
         except ImportError:
             print("dask row left out: dask.distributed is not installed (pip install rgocp[dask])")
-    for name, make in methods:
-        starts, runs, case_times = [], [], []
-        statuses = ""
-        for _ in range(repeat):
+    # Rounds: every executor once per round, so that a change of the machine's load in the
+    # course of the benchmark falls on every row alike.
+    times: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _ in methods}
+    statuses: dict[str, str] = {}
+    for _ in range(repeat):
+        for name, make in methods:
             if make is None:
-                elapsed, statuses, case_ms = _hand_loop(base, campaign)
-                starts.append(0.0)
-                runs.append(elapsed)
+                elapsed, statuses[name], case_ms = _hand_loop(base, campaign)
+                times[name].append((0.0, elapsed, case_ms))
             else:
-                start_s, run_s, statuses, case_ms = _timed_sweep(base, campaign, make)
-                starts.append(start_s)
-                runs.append(run_s)
-            case_times.append(case_ms)
+                start_s, run_s, statuses[name], case_ms = _timed_sweep(base, campaign, make)
+                times[name].append((start_s, run_s, case_ms))
+    for name, _ in methods:
+        starts, runs, case_times = zip(*times[name], strict=True)
         rows.append(
             CampaignRow(
                 name,
@@ -147,7 +149,7 @@ def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -
                 statistics.median(starts),
                 statistics.median(runs),
                 len(campaign),
-                statuses,
+                statuses[name],
                 statistics.median(case_times),
             )
         )

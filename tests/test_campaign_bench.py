@@ -25,7 +25,8 @@ def test_small_run_has_every_row_and_the_same_statuses():
     ratio = float(table["pool:2"]["ratio vs one process"])
     assert ratio == pytest.approx(rows[2].rate / rows[1].rate, abs=0.006)
     text = notes(rows)
-    assert any(line.startswith("campaign overhead") for line in text)
+    assert any(line.startswith("campaign overhead in one process") for line in text)
+    assert 0 <= rows[1].overhead < 1  # a fraction of the solve time, measured
     assert any(line.startswith("pool:2 vs one process") for line in text)
 
 

@@ -44,7 +44,13 @@ __all__ = ["CampaignRow", "format_table", "main", "run"]
 
 @dataclass(frozen=True)
 class CampaignRow:
-    """Medians over the runs of one executor; times in s."""
+    """Medians over the runs of one executor; times in s.
+
+    ``overhead``: what the campaign adds to the solves, as a fraction of them: in each worker
+    ``total_ms - reach_ms - ocp_ms`` (overrides, resolution, checks), plus the time spent on the
+    table in the campaign's process, over the sum of ``reach_ms + ocp_ms``. Times measured in
+    the same process over the same cases, so a loaded machine scales both sides alike.
+    """
 
     executor: str
     runs: int
@@ -53,6 +59,7 @@ class CampaignRow:
     cases: int
     statuses: str
     case_ms: float
+    overhead: float = float("nan")
 
     @property
     def rate(self) -> float:
@@ -102,7 +109,10 @@ def _timed_sweep(base: dict, campaign: Sequence, make: Callable) -> tuple[float,
     ran = perf_counter()
     statuses = ", ".join(f"{k} {v}" for k, v in sorted(summary.statuses.items()))
     case_ms = statistics.median(r["total_ms"] for r in summary.rows)
-    return started - start, ran - started, statuses, case_ms
+    solves = sum(r["reach_ms"] + r["ocp_ms"] for r in summary.rows)
+    added = sum(r["total_ms"] - r["reach_ms"] - r["ocp_ms"] for r in summary.rows)
+    overhead = (added + 1e3 * summary.table_s) / solves
+    return started - start, ran - started, statuses, case_ms, overhead
 
 
 def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -> list[CampaignRow]:
@@ -130,18 +140,18 @@ def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -
             print("dask row left out: dask.distributed is not installed (pip install rgocp[dask])")
     # Rounds: every executor once per round, so that a change of the machine's load in the
     # course of the benchmark falls on every row alike.
-    times: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _ in methods}
+    times: dict[str, list[tuple[float, ...]]] = {name: [] for name, _ in methods}
     statuses: dict[str, str] = {}
     for _ in range(repeat):
         for name, make in methods:
             if make is None:
                 elapsed, statuses[name], case_ms = _hand_loop(base, campaign)
-                times[name].append((0.0, elapsed, case_ms))
+                times[name].append((0.0, elapsed, case_ms, float("nan")))
             else:
-                start_s, run_s, statuses[name], case_ms = _timed_sweep(base, campaign, make)
-                times[name].append((start_s, run_s, case_ms))
+                start_s, run_s, statuses[name], case_ms, extra = _timed_sweep(base, campaign, make)
+                times[name].append((start_s, run_s, case_ms, extra))
     for name, _ in methods:
-        starts, runs, case_times = zip(*times[name], strict=True)
+        starts, runs, case_times, overheads = zip(*times[name], strict=True)
         rows.append(
             CampaignRow(
                 name,
@@ -151,6 +161,7 @@ def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -
                 len(campaign),
                 statuses[name],
                 statistics.median(case_times),
+                statistics.median(overheads),
             )
         )
     return rows
@@ -179,12 +190,17 @@ def notes(rows: Sequence[CampaignRow]) -> list[str]:
     by = {r.executor: r for r in rows}
     out = []
     hand, serial = by.get("hand loop"), by.get("one process")
+    for row in rows:
+        if row.overhead == row.overhead:  # not NaN
+            out.append(
+                f"campaign overhead in {row.executor}: {100 * row.overhead:.1f}% of the solve "
+                "time (overrides, resolution, table; aim < 10%)"
+            )
     if hand and serial:
-        overhead = (serial.run_s - hand.run_s) / hand.run_s
-        per_case = 1e3 * (serial.run_s - hand.run_s) / serial.cases
+        change = (serial.run_s - hand.run_s) / hand.run_s
         out.append(
-            f"campaign overhead (one process vs hand loop): {100 * overhead:+.1f}% "
-            f"({per_case:+.1f} ms per case; aim < 10%)"
+            f"one process vs hand loop, wall: {100 * change:+.1f}% (the same, end to end; "
+            "sensitive to the machine's load between the two)"
         )
     pool = next((r for r in rows if r.executor.startswith("pool:")), None)
     dask = next((r for r in rows if r.executor.startswith("dask")), None)

@@ -14,8 +14,10 @@ Row columns (after ``case`` and the parameters):
   earlier fails), ``monotone`` (:mod:`rgocp.campaign.earliest`) follow;
 - with ``verify``: ``verified``, a quick independent check of a solved case
   (:func:`rgocp.verify.verify` with :data:`QUICK` draws; false for an unsolved one);
-- ``reach_ms``, ``ocp_ms``: building the tube and problem, and the solve (summed over the
-  horizons solved with ``earliest``); ``total_ms``: the case's whole time in the worker.
+- ``reach_ms``, ``ocp_ms``: building the tube and problem, and the wall time of
+  :func:`rgocp.ocp.solve` (an infeasible case's diagnosis included), summed over the horizons
+  solved with ``earliest``; ``total_ms``: the case's whole time in the worker, so that
+  ``total_ms - reach_ms - ocp_ms`` is what the campaign adds to the case (overrides, checks).
 """
 
 from __future__ import annotations

@@ -41,7 +41,8 @@ COARSE = 10
 
 @dataclass(frozen=True)
 class Evaluation:
-    """One solved horizon: ``N`` steps, final time ``T_f`` s, its status, reason and times (ms)."""
+    """One solved horizon: ``N`` steps, final time ``T_f`` s, its status, reason and times (ms):
+    ``reach_ms`` to build the tube and the problem, ``ocp_ms`` the wall time of the solve."""
 
     N: int
     T_f: float
@@ -123,8 +124,9 @@ def solve_horizon(scenario: Mapping[str, Any], N: int) -> tuple[Evaluation, Any,
     except InvalidInputError as exc:
         return Evaluation(N, T_f, "invalid_input", str(exc), 0.0, 0.0), None, None, None
     reach_ms = 1e3 * (perf_counter() - start)
+    start = perf_counter()
     result = solve(problem, s["solver"]["method"], s["solver"]["backend"])
-    ocp_ms = result.timings_ms.get("total", float("nan"))
+    ocp_ms = 1e3 * (perf_counter() - start)  # the whole call: an infeasible one's diagnosis too
     evaluation = Evaluation(N, T_f, result.status, result.reason, reach_ms, ocp_ms)
     return evaluation, tube, problem, result
 

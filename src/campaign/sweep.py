@@ -28,7 +28,10 @@ __all__ = ["SweepSummary", "blocking_limits", "describe", "run_sweep", "summaris
 
 @dataclass(frozen=True)
 class SweepSummary:
-    """What a campaign did: its table, case counts by status and, for the infeasible, by limit."""
+    """What a campaign did: its table, case counts by status and, for the infeasible, by limit.
+
+    ``wall_s`` is the whole call; ``table_s`` the part of it spent reading and writing the table.
+    """
 
     table: Path
     cases: int
@@ -38,6 +41,7 @@ class SweepSummary:
     blocking: dict[str, int]
     wall_s: float
     executor: str
+    table_s: float = 0.0
     rows: list[dict[str, Any]] = field(repr=False, default_factory=list)
 
     def format(self) -> str:
@@ -137,15 +141,19 @@ def run_sweep(
     parameters = [dict(c.parameters()) for c in cases]
     names = list(parameters[0]) if parameters else []
     types = {"case": "int"} | column_types(parameters, names) | result_columns(options)
+    table_start = perf_counter()
     writer = TableWriter(out, describe(base, cases, options, source or {}), types, fmt)
     finished = writer.finished()
+    table_s = perf_counter() - table_start
     remaining = [c for c in cases if c.index not in finished]
     if remaining:
         executor.start(base, options)
     bar = progress(len(cases), len(cases) - len(remaining)) if progress else None
     try:
         for row in executor.run(base, remaining, options):
+            tick = perf_counter()
             writer.append(row)
+            table_s += perf_counter() - tick
             if on_row is not None:
                 on_row(row)
             if bar is not None:
@@ -154,8 +162,10 @@ def run_sweep(
         writer.flush()
         if bar is not None:
             bar.close()
+    tick = perf_counter()
     table = writer.close()
     rows = writer.rows()
+    table_s += perf_counter() - tick
     statuses, blocking = summarise(rows)
     return SweepSummary(
         table=table,
@@ -166,5 +176,6 @@ def run_sweep(
         blocking=blocking,
         wall_s=perf_counter() - start,
         executor=executor.name,
+        table_s=table_s,
         rows=rows,
     )

@@ -75,20 +75,22 @@ def test_paper_on_a_half_second_grid_matches_a_scan_every_half_second():
 
 
 def test_non_monotone_feasibility_is_detected_and_reported():
-    # A faster tumble: feasible from some horizon on, until the certified orientation ball
-    # grows past the strongly convex radius and no guarantee can be built any more.
+    # A fast tumble: feasible from some horizon on, until the certified target set's pad grows
+    # past the grasp radius and no guarantee can be built any more (status invalid_input).
     scenario = load("paper")
-    scenario["target"]["omega"] = [0.0, 0.2, 0.0]
+    scenario["target"]["omega"] = [0.0, 0.35, 0.0]
     found = find_earliest(scenario, t_max=50.0, stride=5)
-    assert found.found and not found.monotone
-    statuses = {e.N: e.status for e in found.evaluations}
-    assert statuses[50] == "invalid_input"
-    # Independent checks at the answer and just below it.
-    coarse = list(range(5, found.N, 5))
-    independent = _solve_at(scenario, [*coarse, found.N - 1, found.N, 50])
-    assert independent[found.N][0] == "solved"
-    assert independent[found.N - 1][0] != "solved"
-    assert all(independent[N][0] != "solved" for N in coarse)
+    # Every horizon the search solved, solved again independently.
+    horizons = [e.N for e in found.evaluations]
+    independent = _solve_at(scenario, horizons)
+    assert {e.N: (e.status, e.reason) for e in found.evaluations} == independent
+    ordered = [independent[N][0] == "solved" for N in sorted(independent)]
+    first = ordered.index(True)
+    assert found.monotone == all(ordered[first:])
+    assert found.found and not found.monotone  # this scenario is not monotone
+    assert independent[found.N][0] == "solved" and independent[found.N - 1][0] != "solved"
+    assert found.reason_below == independent[found.N - 1][1]
+    assert all(independent[N][0] != "solved" for N in range(5, found.N, 5))
     assert independent[50][0] == "invalid_input"
 
 

@@ -2,7 +2,7 @@
 
 On the built-in scenario ``paper``, one campaign of ``--cases`` cases (a grid of orientation
 radius and two control limits, mostly solvable), in ``--repeat`` rounds (each executor once
-a round) after one warm-up case:
+a round) after one warm-up case (a plain solve and a one-case campaign):
 
 - ``hand loop``: ``scenario.build`` + ``rgocp.ocp.solve`` per case in a plain loop, no table,
   no campaign code: the baseline of the overhead;
@@ -16,7 +16,9 @@ that start is timed apart (``start s``) and is included in ``cases/s incl. start
 Columns: ``start s`` (executor start), ``run s`` (cases, table included), ``cases/s`` on the run,
 ``cases/s incl. start``, the ratio of cases/s to ``one process``, and ``case ms``, the median
 time of one case inside its worker: when it is longer in the pool than in one process, the
-workers did not have a core each (other work shares the machine). Below the table, the overhead
+workers did not have a core each (other work shares the machine); ``occupancy``, the time the
+workers spent inside cases over ``workers x run s``: near 1 when the machinery keeps every
+worker busy, whatever the load. Below the table, the overhead
 of the campaign (``one process`` against ``hand loop``: table, overrides, scheduling). Medians
 of the runs. The load average is printed: the machine may be shared, and a pool on 2 cores can only
 reach 2x when nothing else runs.
@@ -60,6 +62,13 @@ class CampaignRow:
     statuses: str
     case_ms: float
     overhead: float = float("nan")
+    busy_s: float = float("nan")
+    workers: int = 1
+
+    @property
+    def occupancy(self) -> float:
+        """Fraction of ``workers x run s`` the workers spent inside cases."""
+        return self.busy_s / (self.workers * self.run_s)
 
     @property
     def rate(self) -> float:
@@ -112,7 +121,8 @@ def _timed_sweep(base: dict, campaign: Sequence, make: Callable) -> tuple[float,
     solves = sum(r["reach_ms"] + r["ocp_ms"] for r in summary.rows)
     added = sum(r["total_ms"] - r["reach_ms"] - r["ocp_ms"] for r in summary.rows)
     overhead = (added + 1e3 * summary.table_s) / solves
-    return started - start, ran - started, statuses, case_ms, overhead
+    busy = 1e-3 * sum(r["total_ms"] for r in summary.rows)
+    return started - start, ran - started, statuses, case_ms, overhead, busy
 
 
 def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -> list[CampaignRow]:
@@ -125,6 +135,7 @@ def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -
     base = load("paper")
     campaign = make_cases(base, parse_grid(_grid(cases)))
     _hand_loop(base, campaign[:1])  # warm-up: imports, first compilation
+    _timed_sweep(base, campaign[:1], SerialExecutor)  # and the table's (pyarrow's) imports
     rows = []
     methods: list[tuple[str, Callable | None]] = [
         ("hand loop", None),
@@ -146,12 +157,14 @@ def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -
         for name, make in methods:
             if make is None:
                 elapsed, statuses[name], case_ms = _hand_loop(base, campaign)
-                times[name].append((0.0, elapsed, case_ms, float("nan")))
+                times[name].append((0.0, elapsed, case_ms, float("nan"), elapsed))
             else:
-                start_s, run_s, statuses[name], case_ms, extra = _timed_sweep(base, campaign, make)
-                times[name].append((start_s, run_s, case_ms, extra))
+                start_s, run_s, statuses[name], case_ms, extra, busy_s = _timed_sweep(
+                    base, campaign, make
+                )
+                times[name].append((start_s, run_s, case_ms, extra, busy_s))
     for name, _ in methods:
-        starts, runs, case_times, overheads = zip(*times[name], strict=True)
+        starts, runs, case_times, overheads, busy = zip(*times[name], strict=True)
         rows.append(
             CampaignRow(
                 name,
@@ -162,6 +175,8 @@ def run(cases: int = 24, repeat: int = 3, workers: int = 2, dask: bool = True) -
                 statuses[name],
                 statistics.median(case_times),
                 statistics.median(overheads),
+                statistics.median(busy),
+                workers if ":" in name else 1,
             )
         )
     return rows
@@ -173,14 +188,15 @@ def format_table(rows: Sequence[CampaignRow]) -> str:
     serial = by.get("one process")
     lines = [
         "| executor | runs | start s | run s | cases/s | cases/s incl. start | ratio vs one "
-        "process | case ms | statuses |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "process | case ms | occupancy | statuses |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ratio = r.rate / serial.rate if serial else float("nan")
         lines.append(
             f"| {r.executor} | {r.runs} | {r.start_s:.2f} | {r.run_s:.2f} | {r.rate:.2f} | "
-            f"{r.rate_with_start:.2f} | {ratio:.2f} | {r.case_ms:.0f} | {r.statuses} |"
+            f"{r.rate_with_start:.2f} | {ratio:.2f} | {r.case_ms:.0f} | {r.occupancy:.2f} | "
+            f"{r.statuses} |"
         )
     return "\n".join(lines)
 

@@ -38,14 +38,12 @@ RHO, GRASP, CENTER = 0.17, np.array([1.0, 0.0, 0.0]), np.array([5.5, 0.0, 0.0])
 
 @pytest.fixture(scope="module")
 def paper():
-    scenario = scenarios.load("paper")
     # The paper's chain: a padded geodesic ball lifted to its 8-vertex prism (2000 samples keep
-    # it feasible), and its sampled containment, which the SCP writes too (the other forms and
-    # the lifted set: test_containment, test_lifted).
-    scenario["target"].update(enclosure="prism", samples=2000)
+    # it feasible), and its sampled containment with 32 directions, which the SCP writes too (the
+    # other forms and the lifted set: test_containment, test_lifted).
+    scenario = scenarios.load("paper_prism")
     tube, problem = scenarios.build(scenario)
-    # The paper's sampled containment, which the SCP writes too (the other forms: test_containment)
-    return scenario, tube, dataclasses.replace(problem, containment="sampled")
+    return scenario, tube, problem
 
 
 @pytest.fixture(scope="module")
@@ -270,6 +268,7 @@ def test_moved_target_is_resolved_without_rebuilding(paper, results):
 def obstacle_problem():
     scenario = scenarios.load("paper_obstacle")
     scenario["target"].update(enclosure="prism", samples=2000)
+    scenario["chaser"]["directions"] = 32
     # The prism's optimum dips lower than the lifted set's: the floor of the earlier scenario.
     scenario["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": -1.4}]
     problem = scenarios.build(scenario)[1]

@@ -47,41 +47,86 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"rgocp: error: {message} (see rgocp --help)\n")
 
 
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Defaults in the help, except None (the help says where the value then comes from)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def _parser() -> argparse.ArgumentParser:
+    formatter = _Formatter
     parser = _Parser(
         prog="rgocp",
         description="Reachability-Guaranteed Optimal Control: plan controls that provably reach "
         "every configuration of an uncertain tumbling target.",
+        formatter_class=formatter,
     )
     parser.add_argument("--version", action="version", version=f"rgocp {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    demo = commands.add_parser("demo", help="solve the built-in `paper` scenario")
-    demo.add_argument("--out", default="out", help="folder for result.json (default: out)")
+    def command(name: str, text: str) -> argparse.ArgumentParser:
+        return commands.add_parser(name, help=text, description=text, formatter_class=formatter)
+
+    demo = command("demo", "solve the built-in `paper` scenario, verify it quickly, draw it")
+    demo.add_argument("--out", default="out", help="folder for result.json and the figures")
     demo.set_defaults(run=_demo)
 
-    solve = commands.add_parser("solve", help="solve a scenario (TOML file or built-in name)")
-    solve.add_argument("scenario", help="path of a TOML file, or a built-in name")
-    solve.add_argument("--method", choices=("auto", "convex", "scp"), help="override")
-    solve.add_argument("--solver", help="cvxpy solver name (override)")
-    solve.add_argument("--out", default="out", help="folder for result.json (default: out)")
+    solve = command("solve", "solve a scenario (TOML file or built-in name)")
+    solve.add_argument(
+        "scenario",
+        help="path of a TOML file (see `rgocp scenario paper`), or a "
+        "built-in name: " + ", ".join(_builtin()),
+    )
+    solve.add_argument(
+        "--method",
+        choices=("auto", "convex", "scp"),
+        default=None,
+        help="convex: the exact convex program (linear dynamics); scp: sequential convex "
+        "programming (any dynamics, tighter obstacle bound); auto: convex for linear dynamics "
+        "without obstacles, else scp. Default: the scenario's solver.method",
+    )
+    solve.add_argument(
+        "--solver",
+        default=None,
+        help="backend, as the scenario key solver.solver: auto (the fastest installed exact "
+        "one), or a name of `rgocp bench` (qp:piqp, cvxpy:clarabel, nlp:ipopt, ...; a bare "
+        "cvxpy name such as clarabel works too). Default: the scenario's solver.solver",
+    )
+    solve.add_argument("--out", default="out", help="folder for result.json and the figures")
     solve.set_defaults(run=_solve)
 
-    verify = commands.add_parser("verify", help="check a result.json by independent simulation")
+    verify = command("verify", "check a result.json by independent simulation")
     verify.add_argument("result", help="path of a result.json written by demo or solve")
-    verify.add_argument("--samples", type=int, default=10_000, help="target realisations")
-    verify.add_argument("--controls", type=int, default=1000, help="random controls of the set")
+    verify.add_argument(
+        "--samples",
+        type=int,
+        default=10_000,
+        help="target realisations simulated (attitude, rate and centre drawn from the "
+        "scenario's uncertainty) whose grasp point must lie in the reachable set",
+    )
+    verify.add_argument(
+        "--controls",
+        type=int,
+        default=1000,
+        help="random controls of the guaranteed set simulated against every limit",
+    )
     verify.set_defaults(run=_verify)
 
-    plot = commands.add_parser("plot", help="draw the figures of a result.json as PNG files")
+    plot = command("plot", "draw the figures of a result.json as PNG files")
     plot.add_argument("result", help="path of a result.json written by demo or solve")
-    plot.add_argument("--out", help="folder for the PNG files (default: beside result.json)")
+    plot.add_argument(
+        "--out", default=None, help="folder for the PNG files (default: beside result.json)"
+    )
     plot.set_defaults(run=_plot)
 
     # Listed for --help; main() hands `rgocp bench ...` to the benchmark's own parser.
-    commands.add_parser(
+    command(
         "bench",
-        help="compare every installed solver on the RG-OCP at several sizes (rgocp bench -h)",
+        "compare every installed solver on the RG-OCP at several sizes "
+        "(rgocp bench -h for its options)",
     )
 
     from .online.cli import register as register_online
@@ -89,10 +134,16 @@ def _parser() -> argparse.ArgumentParser:
     register_online(commands)
     register_campaign(commands)  # earliest, sweep
 
-    scenario = commands.add_parser("scenario", help="print a built-in scenario as TOML")
-    scenario.add_argument("name", help="built-in name, e.g. paper")
+    scenario = command("scenario", "print a built-in scenario as TOML, with units")
+    scenario.add_argument("name", help="built-in name: " + ", ".join(_builtin()))
     scenario.set_defaults(run=_print_scenario)
     return parser
+
+
+def _builtin() -> list[str]:
+    from .scenario import BUILTIN
+
+    return list(BUILTIN)
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -103,17 +154,19 @@ def _demo(args: argparse.Namespace) -> int:
 def _solve(args: argparse.Namespace) -> int:
     from .ocp import solve
     from .results import result_document, write_result
-    from .scenario import build, load
+    from .scenario import build, load, resolve
 
     scenario = load(args.scenario)
     if args.method:
         scenario["solver"]["method"] = args.method
     if args.solver:
-        scenario["solver"]["backend"] = args.solver
+        scenario["solver"]["solver"] = args.solver
+        scenario = resolve(scenario)  # checks the name as the scenario key would be
     start = perf_counter()
     tube, problem = build(scenario)
     reach_ms = 1e3 * (perf_counter() - start)
-    result = solve(problem, scenario["solver"]["method"], scenario["solver"]["backend"])
+    name = scenario["solver"]["solver"]
+    result = solve(problem, scenario["solver"]["method"], None if name == "auto" else name)
     document = result_document(scenario, tube, problem, result, reach_ms)
     path = write_result(Path(args.out) / "result.json", document)
     _summary(scenario, tube, result, document, path)

@@ -79,7 +79,9 @@ PAPER: dict[str, Any] = {
         "state_upper": [],
         "obstacles": [],
     },
-    "solver": {"method": "auto", "backend": "clarabel"},
+    # `solver`: a backend of rgocp.ocp.BACKENDS ("qp:piqp", "cvxpy:clarabel", ...) or "auto";
+    # `backend` is read as its old name.
+    "solver": {"method": "auto", "solver": "auto"},
     # `rgocp online`: measurements every `period` s within eps_R rad and eps_omega rad/s, the
     # measured tubes with `samples` orientations and `enclosure`, re-plans by `solver`.
     "online": {
@@ -174,6 +176,7 @@ def load(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
 def resolve(data: Mapping[str, Any]) -> dict[str, Any]:
     """Fill every default from the paper's scenario and check every key and type."""
     resolved = copy.deepcopy(PAPER)
+    data = _renamed(data)
     _check_keys(data, resolved, "")
     for key, value in data.items():
         if isinstance(value, Mapping):
@@ -186,6 +189,7 @@ def resolve(data: Mapping[str, Any]) -> dict[str, Any]:
                 f"Expected `{table}.{key}` to be one of {', '.join(choices)}, "
                 f"got {resolved[table][key]!r}."
             )
+    _check_solver(resolved["solver"]["solver"])
     obstacles = resolved["chaser"]["obstacles"]
     if not isinstance(obstacles, list):
         raise InvalidInputError("Expected `chaser.obstacles` to be an array of tables.")
@@ -200,6 +204,26 @@ def resolve(data: Mapping[str, Any]) -> dict[str, Any]:
     if not isinstance(resolved["name"], str):
         raise InvalidInputError(f"Expected `name` to be a string, got {resolved['name']!r}.")
     return resolved
+
+
+def _renamed(data: Mapping[str, Any]) -> Mapping[str, Any]:
+    """``solver.backend``, the old name of ``solver.solver``, read as the new one."""
+    table = data.get("solver")
+    if not isinstance(table, Mapping) or "backend" not in table:
+        return data
+    if "solver" in table:
+        raise InvalidInputError(
+            "Expected one of `solver.solver` and `solver.backend` (its old name), got both."
+        )
+    renamed = {("solver" if k == "backend" else k): v for k, v in table.items()}
+    return {**data, "solver": renamed}
+
+
+def _check_solver(name: object) -> None:
+    from .ocp.backends import get_backend
+
+    if name != "auto":
+        get_backend(name, argument="solver.solver")
 
 
 def _check_keys(data: Mapping[str, Any], valid: Mapping[str, Any], prefix: str) -> None:
@@ -358,6 +382,32 @@ def _optional_state(chaser: Mapping[str, Any], key: str, n: int) -> np.ndarray |
     return array
 
 
+#: Units and conventions, written beside each value by :func:`dump_toml`.
+_NOTES = {
+    "target.inertia": "principal moments of inertia, kg m^2 (only their ratios matter)",
+    "target.omega": "initial angular velocity, rad/s",
+    "target.omega_frame": "frame of `omega`: world or body",
+    "target.omega_radius": "uncertainty ball of omega, rad/s",
+    "target.orientation": "initial attitude as a rotation vector (axis * angle), rad",
+    "target.orientation_radius": "geodesic radius of the attitude uncertainty ball, rad",
+    "target.samples": "attitudes sampled to certify the ball",
+    "target.grasp_point": "grasp point in the body frame, m",
+    "target.center": "target centre in the world frame, m",
+    "target.center_radius": "uncertainty ball of the centre, m",
+    "chaser.mass": "kg",
+    "chaser.mean_motion": "orbit rate for model = hcw, rad/s",
+    "chaser.x0": "initial state: position (m) then velocity (m/s)",
+    "chaser.N": "control intervals",
+    "chaser.dt": "control interval, s",
+    "chaser.directions": "control directions sampled on the unit sphere",
+    "chaser.u_max": "control limit per component (box) or in 2-norm (ball), N",
+    "chaser.v_max": "velocity limit per component, m/s (inf: none)",
+    "chaser.delta_nom": "nominal endpoint tolerance per component, m",
+    "solver.method": "auto, convex or scp",
+    "solver.solver": "auto, or a backend: qp:piqp, cvxpy:clarabel, nlp:ipopt, ...",
+}
+
+
 def dump_toml(scenario: Mapping[str, Any]) -> str:
     """Write a resolved scenario as TOML (the subset scenarios use)."""
     lines = [f"name = {_toml_value(scenario['name'])}"]
@@ -368,7 +418,8 @@ def dump_toml(scenario: Mapping[str, Any]) -> str:
             if isinstance(value, list) and value and isinstance(value[0], Mapping):
                 arrays.append((key, value))
             else:
-                lines.append(f"{key} = {_toml_value(value)}")
+                note = _NOTES.get(f"{table}.{key}")
+                lines.append(f"{key} = {_toml_value(value)}" + (f"  # {note}" if note else ""))
         for key, items in arrays:
             for item in items:
                 lines += ["", f"[[{table}.{key}]]"]

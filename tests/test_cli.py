@@ -16,6 +16,7 @@ from ocp_reference import double_integrator_states
 
 import rgocp.scenario as scenarios
 from rgocp.cli import main
+from rgocp.ocp.solve import pick_backend
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -96,7 +97,7 @@ def test_verify_command_passes_on_the_demo_result(demo):
     assert out.strip().endswith("verified: yes")
 
 
-def test_demo_exits_0_and_writes_the_documented_format(demo):
+def test_demo_exits_0_and_writes_the_documented_format(demo, paper_problem):
     status, out, err, doc, _ = demo
     assert status == 0 and err == ""
     assert "solved" in out
@@ -118,7 +119,8 @@ def test_demo_exits_0_and_writes_the_documented_format(demo):
     assert doc["target"]["enclosure"]["kind"] == scenario["target"]["enclosure"]
     assert doc["target"]["enclosure"]["samples"] >= scenario["target"]["samples"]
     assert doc["scenario"] == scenarios.load("paper")
-    assert doc["solver"] == {"method": "convex", "backend": "qp:piqp", "iterations": 1}
+    auto = pick_backend(paper_problem).name  # the fastest installed exact backend
+    assert doc["solver"] == {"method": "convex", "backend": auto, "iterations": 1}
     assert np.allclose(doc["times"], np.arange(31.0))
     total = doc["timings_ms"]
     assert total["total"] == pytest.approx(total["reach"] + total["ocp"])
@@ -209,7 +211,7 @@ BAD_FILES = [
     ("u_max_inf", "[chaser]\nu_max = inf", "u_max"),
     ("v_max_string", '[chaser]\nv_max = "fast"', "v_max"),
     ("method_choice", '[solver]\nmethod = "fast"', "solver.method"),
-    ("backend_unknown", '[solver]\nbackend = "nosuch"', "installed cvxpy solver"),
+    ("backend_unknown", '[solver]\nbackend = "nosuch"', "`solver.solver` to be one of"),
     ("control_set", '[chaser]\ncontrol_set = "sphere"', "chaser.control_set"),
     ("x0_shape", "[chaser]\nx0 = [0.0, 0.0, 0.0]", "x0"),
     ("x0_string", '[chaser]\nx0 = "abc"', "chaser.x0"),
@@ -260,7 +262,7 @@ BAD_ARGUMENTS = [
     ("missing_file", ["solve", "{tmp}/nope.toml"], "Cannot read scenario"),
     ("unknown_name", ["solve", "nope"], "built-in ones: paper, paper_obstacle"),
     ("unknown_builtin", ["scenario", "nope"], "Unknown built-in scenario 'nope'"),
-    ("solver_override", ["solve", "paper", "--solver", "nosuch"], "installed cvxpy solver"),
+    ("solver_override", ["solve", "paper", "--solver", "nosuch"], "`solver.solver` to be one of"),
     ("out_under_a_file", ["solve", "paper", "--out", "{tmp}/file/out"], "Cannot write"),
 ]
 

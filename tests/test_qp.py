@@ -11,6 +11,7 @@ from rgocp.errors import InvalidInputError, SolverNotAvailableError
 from rgocp.ocp import RGOCP, ConvexRGOCP, Halfspace
 from rgocp.ocp import backends as bk
 from rgocp.ocp.qp import QPRGOCP, RGOCPQP
+from rgocp.status import Status
 
 QP_BACKENDS = [name for name, b in bk.BACKENDS.items() if b.family == "qp"]
 
@@ -78,7 +79,7 @@ def references(paper, small):
         solver = ConvexRGOCP(problem, "CLARABEL")
         result = solver.solve()
         assert result.status == "solved"
-        out[key] = (result, bk._cvxpy_answer(solver))
+        out[key] = (result, solver.answer)
     return out
 
 
@@ -208,7 +209,7 @@ def test_not_a_qp_raises_naming_the_argument(paper):
 def test_registry_names_and_missing_solvers(monkeypatch):
     assert bk.DEFAULT_BACKEND in bk.available_backends()
     assert set(bk.available_backends("qp")) <= set(QP_BACKENDS)
-    with pytest.raises(InvalidInputError, match="backend"):
+    with pytest.raises(InvalidInputError, match="Did you mean 'qp:osqp'"):
         bk.get_backend("qp:nonsense")
     fake = bk.Backend("qp:fake", "qp", "fake", "rgocp_no_such_module", "fake-solver")
     monkeypatch.setitem(bk.BACKENDS, "qp:fake", fake)
@@ -216,7 +217,7 @@ def test_registry_names_and_missing_solvers(monkeypatch):
     assert "qp:fake" not in bk.available_backends()
     with pytest.raises(SolverNotAvailableError, match="pip install fake-solver"):
         bk.make_solver(None, "qp:fake")
-    with pytest.raises(SolverNotAvailableError, match="qpsolvers"):
+    with pytest.raises(InvalidInputError, match="no_such_qp_solver"):
         QPRGOCP(_random_problem(), "no_such_qp_solver")
 
 
@@ -224,7 +225,7 @@ def test_failures_become_statuses(paper):
     # an endpoint far from every vertex: the containment cannot hold
     far = dataclasses.replace(paper, nominal_endpoint=paper.nominal_endpoint + 3.0)
     result = bk.solve_with(far, "qp:piqp")
-    assert result.status in ("infeasible", "solver_failure")
+    assert result.status in (Status.INFEASIBLE, Status.SOLVER_ERROR)
     assert not result.success and np.isnan(result.cost) and result.reason
 
 

@@ -49,6 +49,7 @@ from ..ocp.backends import (
     missing_backends,
     residuals,
 )
+from ..progress import bar_shown, progress_bar
 
 __all__ = [
     "COLUMNS",
@@ -291,6 +292,7 @@ def run(
     timeout_s: float | None = 300.0,
     budget_s: float = 10.0,
     progress: Callable[[str], None] | None = None,
+    show_bar: bool = False,
 ) -> list[SolverRow]:
     """Time and check every backend at every size.
 
@@ -310,51 +312,49 @@ def run(
         A cell whose warm-up takes longer than this gets one timed run instead of ``repeat``.
     progress : callable, optional
         Called with a line of text after each cell.
+    show_bar : bool
+        A progress bar over the cells on stderr (tqdm, the extra ``progress``; nothing
+        without it).
 
     Returns
     -------
     list of SolverRow
     """
     from .. import scenario as scenarios
-    from ..ocp.nlp import check_nlp_problem
-    from ..ocp.qp import check_qp_problem
 
     repeat = as_positive_int(repeat, "repeat")
     sizes = [_size(item) for item in sizes]
-    names = list(available_backends()) if backends is None else [str(b) for b in backends]
-    for name in names:
-        get_backend(name)
+    names = available_backends() if backends is None else [get_backend(b).name for b in backends]
     _, base = scenarios.build(scenarios.load(scenario))
     rows: list[SolverRow] = []
     dropped: dict[str, str] = {}
     empty = np.array([])
-    for N, M in sizes:
-        problem = problem_of_size(base, N, M)
-        cells: list[SolverRow] = []
-        for name in names:
-            note = dropped.get(name)
-            check = {"qp": check_qp_problem, "nlp": check_nlp_problem}.get(get_backend(name).family)
-            if note is None and check is not None:
-                try:
-                    check(problem)
-                except InvalidInputError as exc:
-                    note = str(exc)
-            if note is not None:
-                cells.append(
-                    SolverRow(N, M, name, "skipped", empty, empty, empty, empty, note=note)
-                )
-                continue
-            kind, payload = _isolated(problem, name, repeat, budget_s, timeout_s)
-            if kind != "ok":
-                if kind == "timeout":
-                    dropped[name] = f"skipped: timed out at {N}:{M}"
-                cells.append(SolverRow(N, M, name, kind, empty, empty, empty, empty, note=payload))
-            else:
-                cells.append(_row(problem, N, M, name, payload))
-            if progress is not None:
-                last = cells[-1]
-                progress(f"{N}:{M} {name}: {last.status}, {last.median_ms:.1f} ms")
-        rows += _checked(problem, cells)
+    with progress_bar(len(sizes) * len(names), "rgocp bench", enabled=show_bar) as bar:
+        for N, M in sizes:
+            problem = problem_of_size(base, N, M)
+            cells: list[SolverRow] = []
+            for name in names:
+                bar.set_postfix_str(f"{N}:{M} {name}")
+                note = dropped.get(name) or get_backend(name).formulation.supports(problem)
+                if note is not None:
+                    cells.append(
+                        SolverRow(N, M, name, "skipped", empty, empty, empty, empty, note=note)
+                    )
+                else:
+                    kind, payload = _isolated(problem, name, repeat, budget_s, timeout_s)
+                    if kind == "timeout":
+                        dropped[name] = f"skipped: timed out at {N}:{M}"
+                    if kind != "ok":
+                        cells.append(
+                            SolverRow(N, M, name, kind, empty, empty, empty, empty, note=payload)
+                        )
+                    else:
+                        cells.append(_row(problem, N, M, name, payload))
+                    if progress is not None:
+                        last = cells[-1]
+                        progress(f"{N}:{M} {name}: {last.status}, {last.median_ms:.1f} ms")
+                bar.update()
+            rows += _checked(problem, cells)
     return rows
 
 
@@ -546,27 +546,49 @@ def _sizes(text: str) -> list[tuple[int, int]]:
     return [(p[0], p[1]) for p in pairs]
 
 
+class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The module docstring as written, and each option's default (but None)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def main(argv: Sequence[str] | None = None, prog: str = "python -m rgocp.bench.solvers") -> int:
     """``rgocp bench [--scenario S] [--sizes N:M,...] [--repeat K] [--format F] [--plot FILE]``."""
-    parser = argparse.ArgumentParser(
-        prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__, formatter_class=_Formatter)
     parser.add_argument("--scenario", default="paper_prism", help="built-in name or TOML file")
-    parser.add_argument("--sizes", type=_sizes, default=list(SIZES), help="e.g. 30:32,100:64")
+    parser.add_argument(
+        "--sizes",
+        type=_sizes,
+        default=",".join(f"{N}:{M}" for N, M in SIZES),
+        help="N:M pairs: N intervals over the scenario's horizon, M control directions",
+    )
     parser.add_argument("--repeat", type=int, default=5, help="timed runs per cell")
-    parser.add_argument("--format", choices=("md", "csv", "json"), default="md")
-    parser.add_argument("--plot", default=None, help="write the log-log scaling plot here")
-    parser.add_argument("--backends", default=None, help="comma-separated registry names")
+    parser.add_argument(
+        "--format", choices=("md", "csv", "json"), default="md", help="table format on stdout"
+    )
+    parser.add_argument("--plot", default=None, help="write the log-log scaling plot (PNG) here")
+    parser.add_argument(
+        "--backends",
+        default=None,
+        help="comma-separated backend names, as `rgocp solve --solver` takes them (qp:piqp, "
+        "cvxpy:clarabel, nlp:ipopt, ...; default: every installed one)",
+    )
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds per cell")
     args = parser.parse_args(argv)
     backends = None if args.backends is None else args.backends.split(",")
+    # A bar on a terminal (tqdm installed), otherwise one line per cell, so a log shows progress.
+    bar = bar_shown()
     rows = run(
         args.scenario,
         args.sizes,
         args.repeat,
         backends,
         timeout_s=args.timeout,
-        progress=lambda line: print(line, file=sys.stderr),
+        progress=None if bar else (lambda line: print(line, file=sys.stderr)),
+        show_bar=bar,
     )
     print(format_table(rows, args.format))
     missing = missing_backends()

@@ -1,4 +1,4 @@
-r"""Backends of the convex RG-OCP, and a check of their answers that trusts no solver.
+r"""Backends of the convex RG-OCP: one naming scheme, their capabilities and options, as data.
 
 Three families, named ``"<family>:<solver>"`` as in the table of ``rgocp bench``:
 
@@ -10,52 +10,218 @@ Three families, named ``"<family>:<solver>"`` as in the table of ``rgocp bench``
   (:func:`~rgocp.ocp.nlp.solve_nlp`), with rgocp's whole-set velocity limits so that its optimum
   is the convex one and its answer can be checked like the others.
 
-A backend whose package is missing is listed by :func:`missing_backends` with the command that
-installs it; asking for it raises :class:`~rgocp.errors.SolverNotAvailableError` with that hint.
-Nothing here imports a solver at import time.
+These names are the ones :func:`rgocp.ocp.solve`, the solver objects, ``rgocp solve --solver``,
+a scenario's ``solver.solver`` key and ``rgocp bench --backends`` take. A bare cvxpy name
+(``"clarabel"``, ``"SCS"``) is an alias of its ``cvxpy:`` entry; :func:`get_backend` answers an
+unknown name with the closest known ones. A backend whose package is missing is listed by
+:func:`missing_backends` with the command that installs it; asking for it raises
+:class:`~rgocp.errors.SolverNotAvailableError` with that hint. Nothing here imports a solver at
+import time.
 
-:func:`residuals` recomputes the problem's own constraint violations from the returned
-``(u, R, mu)`` alone (the trajectory is rolled out again from ``x0`` by the exact
-discretisation), whatever status the solver reported; :func:`compare` measures an answer
-against the best one. A solver that reports success with a wrong answer is caught there.
+What a family can solve and how it is built lives in its :class:`Family` entry (capabilities as
+data, read by :class:`BackendSolver` and :func:`rgocp.ocp.solve`, never an ``if family == ...``
+chain); the names a solver accepts as options come from the solver's own settings object where
+it has one (Clarabel's ``DefaultSettings``, PIQP's and ProxQP's ``Settings``, OSQP's
+``OSQPSettings``, HiGHS' ``HighsOptions``, DAQP's signature) and from its documentation
+otherwise (ECOS, SCS); IPOPT checks its own names when CasADi builds the solver.
+
+:func:`~rgocp.ocp.residuals.residuals` recomputes an answer's constraint violations;
+:func:`compare` measures an answer against the best one.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import difflib
 import importlib.util
-from collections.abc import Mapping
+import inspect
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from time import perf_counter
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError, SolverNotAvailableError
-from .containment import make_containment
-from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
+from .residuals import Residuals, residuals
 from .result import RGOCPResult
 
 __all__ = [
     "BACKENDS",
     "DEFAULT_BACKEND",
+    "FAMILIES",
     "Answer",
     "Backend",
     "BackendSolver",
+    "Family",
     "Residuals",
     "available_backends",
+    "check_options",
     "compare",
     "get_backend",
     "make_solver",
     "missing_backends",
     "residuals",
     "solve_with",
+    "with_values",
 ]
 
 #: The backend used when none is named.
 DEFAULT_BACKEND = "cvxpy:clarabel"
+
+
+def _check_cvxpy(problem: RGOCP) -> None:
+    from ..dynamics import LinearDynamics
+
+    if not isinstance(problem.dynamics, LinearDynamics):
+        raise InvalidInputError(
+            "Expected linear dynamics for the convex method, got "
+            f"{type(problem.dynamics).__name__}: use method='scp'."
+        )
+
+
+def _build_cvxpy(problem: RGOCP, backend: Backend, options: Mapping[str, Any]) -> Any:
+    from .convex import ConvexRGOCP
+
+    return ConvexRGOCP(problem, backend.name, **options)
+
+
+def _check_qp(problem: RGOCP) -> None:
+    from .qp import check_qp_problem
+
+    check_qp_problem(problem)
+
+
+def _build_qp(problem: RGOCP, backend: Backend, options: Mapping[str, Any]) -> Any:
+    from .qp import QPRGOCP
+
+    return QPRGOCP(problem, backend.name, **options)
+
+
+def _check_nlp(problem: RGOCP) -> None:
+    from .nlp import check_nlp_problem
+
+    check_nlp_problem(problem)
+
+
+def _build_nlp(problem: RGOCP, backend: Backend, options: Mapping[str, Any]) -> Any:
+    return _NLP(problem, **options)
+
+
+@dataclass(frozen=True)
+class Family:
+    """One formulation of the convex RG-OCP, and what it can solve.
+
+    Attributes
+    ----------
+    name : str
+        The prefix of its backends' names.
+    modules : tuple of str
+        Modules it needs besides the solver's own.
+    exact : bool
+        Whether its optimum is the convex RG-OCP's (every family here: the NLP baseline is
+        posed with rgocp's whole-set limits).
+    check : callable
+        ``check(problem)`` raises :class:`~rgocp.errors.InvalidInputError` naming what the
+        formulation cannot take (ball controls and obstacles for the QP, ...).
+    build : callable
+        ``build(problem, backend, options)``: the solver object, with ``solve(target_vertices,
+        nominal_endpoint, x0) -> RGOCPResult`` and, after a solve, ``answer`` (the raw
+        ``(u, x, R, mu)`` or None), ``solver_ms`` and ``solver_iterations``.
+    """
+
+    name: str
+    modules: tuple[str, ...]
+    exact: bool
+    check: Callable[[RGOCP], None]
+    build: Callable[[RGOCP, Backend, Mapping[str, Any]], Any]
+
+    def supports(self, problem: RGOCP) -> str | None:
+        """None if the formulation takes ``problem``, else why not."""
+        try:
+            self.check(problem)
+        except InvalidInputError as exc:
+            return str(exc)
+        return None
+
+
+#: The formulations, by name.
+FAMILIES: dict[str, Family] = {
+    "cvxpy": Family("cvxpy", ("cvxpy",), True, _check_cvxpy, _build_cvxpy),
+    "qp": Family("qp", ("qpsolvers",), True, _check_qp, _build_qp),
+    "nlp": Family("nlp", (), True, _check_nlp, _build_nlp),
+}
+
+
+def _public(settings: object) -> frozenset[str]:
+    return frozenset(a for a in dir(settings) if not a.startswith("_") and a != "default")
+
+
+def _clarabel_options() -> frozenset[str]:
+    import clarabel
+
+    return _public(clarabel.DefaultSettings())
+
+
+def _piqp_options() -> frozenset[str]:
+    import piqp
+
+    return _public(piqp.SparseSolver().settings)
+
+
+def _osqp_options() -> frozenset[str]:
+    import osqp
+
+    try:
+        names = _public(osqp.ext_builtin.OSQPSettings())
+    except AttributeError:  # osqp < 1.0
+        names = frozenset(
+            "rho sigma max_iter eps_abs eps_rel eps_prim_inf eps_dual_inf alpha "
+            "linsys_solver delta polish polish_refine_iter verbose scaled_termination "
+            "check_termination warm_start scaling adaptive_rho adaptive_rho_interval "
+            "adaptive_rho_tolerance adaptive_rho_fraction time_limit".split()
+        )
+    # Names osqp's setup also takes: its renamed ones and its own switches.
+    return names | {"polish", "warm_start", "solver_type", "cg_preconditioner"}
+
+
+def _proxqp_options() -> frozenset[str]:
+    # The keywords of proxsuite.proxqp.sparse.solve, which qpsolvers forwards (its signature is
+    # not introspectable), and qpsolvers' `backend` switch.
+    return frozenset(
+        "eps_abs eps_rel rho mu_eq mu_in verbose compute_preconditioner compute_timings "
+        "max_iter initial_guess sparse_backend check_duality_gap eps_duality_gap_abs "
+        "eps_duality_gap_rel primal_infeasibility_solving default_H_eigenvalue_estimate "
+        "backend".split()
+    )
+
+
+def _highs_options() -> frozenset[str]:
+    import highspy
+
+    return _public(highspy.HighsOptions())
+
+
+def _daqp_options() -> frozenset[str]:
+    import daqp
+
+    data = {"H", "f", "A", "bupper", "blower", "sense", "break_points", "is_avi"}
+    data |= {"primal_start", "dual_start"}
+    return frozenset(inspect.signature(daqp.solve).parameters) - data
+
+
+def _ecos_options() -> frozenset[str]:
+    return frozenset(
+        "max_iters abstol reltol feastol abstol_inacc reltol_inacc feastol_inacc".split()
+    )
+
+
+def _scs_options() -> frozenset[str]:
+    return frozenset(
+        "max_iters eps_abs eps_rel eps_infeas alpha rho_x scale adaptive_scale normalize "
+        "acceleration_lookback acceleration_interval time_limit_secs warm_start "
+        "write_data_filename log_csv_filename".split()
+    )
 
 
 @dataclass(frozen=True)
@@ -65,18 +231,21 @@ class Backend:
     Attributes
     ----------
     name : str
-        ``"cvxpy:<solver>"`` or ``"qp:<solver>"``.
-    family : {"cvxpy", "qp"}
-        The conic program through cvxpy, or the QP through qpsolvers.
+        ``"cvxpy:<solver>"``, ``"qp:<solver>"`` or ``"nlp:ipopt"``.
+    family : {"cvxpy", "qp", "nlp"}
+        A key of :data:`FAMILIES`.
     solver : str
-        The solver's name in cvxpy (upper case) or in qpsolvers.
+        The solver's name in cvxpy (upper case), in qpsolvers, or "ipopt".
     module : str
         The Python module that must be importable.
     package : str
         The pip package that provides it.
     settings : mapping
-        Defaults passed to the solver, overridden by the caller's settings. They are what
+        Defaults passed to the solver, overridden by the caller's options. They are what
         the benchmark measures; see each entry for why.
+    option_names : callable or None
+        Returns the option names the solver takes; None when the solver checks them itself
+        up front (IPOPT, through CasADi).
     """
 
     name: str
@@ -85,11 +254,17 @@ class Backend:
     module: str
     package: str
     settings: Mapping[str, Any] = field(default_factory=dict)
+    option_names: Callable[[], Collection[str]] | None = None
+
+    @property
+    def formulation(self) -> Family:
+        """Its :class:`Family`."""
+        return FAMILIES[self.family]
 
     @property
     def installed(self) -> bool:
-        """Whether the solver's module can be imported (and qpsolvers, for the QP family)."""
-        needed = [self.module, *{"qp": ["qpsolvers"], "cvxpy": ["cvxpy"]}.get(self.family, [])]
+        """Whether the solver's module can be imported (and its family's modules)."""
+        needed = [self.module, *self.formulation.modules]
         return all(importlib.util.find_spec(name) is not None for name in needed)
 
     @property
@@ -100,8 +275,15 @@ class Backend:
 
 def _entries() -> dict[str, Backend]:
     entries = [
-        Backend("cvxpy:clarabel", "cvxpy", "CLARABEL", "clarabel", "clarabel"),
-        Backend("cvxpy:ecos", "cvxpy", "ECOS", "ecos", "ecos"),
+        Backend(
+            "cvxpy:clarabel",
+            "cvxpy",
+            "CLARABEL",
+            "clarabel",
+            "clarabel",
+            option_names=_clarabel_options,
+        ),
+        Backend("cvxpy:ecos", "cvxpy", "ECOS", "ecos", "ecos", option_names=_ecos_options),
         # SCS's defaults (1e-4) leave a relative cost error of 4e-5 on the paper problem;
         # 1e-8 agrees with the interior-point solvers to 2e-9.
         Backend(
@@ -111,8 +293,9 @@ def _entries() -> dict[str, Backend]:
             "scs",
             "scs",
             {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iters": 200_000},
+            _scs_options,
         ),
-        Backend("qp:piqp", "qp", "piqp", "piqp", "piqp"),
+        Backend("qp:piqp", "qp", "piqp", "piqp", "piqp", option_names=_piqp_options),
         # Defaults stop OSQP at 4000 iterations, inaccurate; its polish step fails on this
         # degenerate problem (many mu at their bound), so accuracy must come from ADMM itself:
         # 1e-7 takes about 38k iterations on the paper problem.
@@ -123,12 +306,25 @@ def _entries() -> dict[str, Backend]:
             "osqp",
             "osqp",
             {"eps_abs": 1e-7, "eps_rel": 1e-7, "polish": True, "max_iter": 200_000},
+            _osqp_options,
         ),
         # qpsolvers' ProxQP default leaves a relative cost error of 3e-4 while reporting success.
-        Backend("qp:proxqp", "qp", "proxqp", "proxsuite", "proxsuite", {"eps_abs": 1e-9}),
-        Backend("qp:highs", "qp", "highs", "highspy", "highspy", {"output_flag": False}),
-        Backend("qp:daqp", "qp", "daqp", "daqp", "daqp"),
-        Backend("qp:clarabel", "qp", "clarabel", "clarabel", "clarabel"),
+        Backend(
+            "qp:proxqp",
+            "qp",
+            "proxqp",
+            "proxsuite",
+            "proxsuite",
+            {"eps_abs": 1e-9},
+            _proxqp_options,
+        ),
+        Backend(
+            "qp:highs", "qp", "highs", "highspy", "highspy", {"output_flag": False}, _highs_options
+        ),
+        Backend("qp:daqp", "qp", "daqp", "daqp", "daqp", option_names=_daqp_options),
+        Backend(
+            "qp:clarabel", "qp", "clarabel", "clarabel", "clarabel", option_names=_clarabel_options
+        ),
         Backend("nlp:ipopt", "nlp", "ipopt", "casadi", "casadi"),
     ]
     return {b.name: b for b in entries}
@@ -136,6 +332,9 @@ def _entries() -> dict[str, Backend]:
 
 #: Every backend rgocp knows, installed or not.
 BACKENDS: dict[str, Backend] = _entries()
+
+#: Bare cvxpy solver names, aliases of their ``cvxpy:`` entry.
+_ALIASES = {b.solver.lower(): b.name for b in BACKENDS.values() if b.family == "cvxpy"}
 
 
 def available_backends(family: str | None = None) -> list[str]:
@@ -152,21 +351,37 @@ def missing_backends() -> dict[str, str]:
     return {name: b.install_hint for name, b in BACKENDS.items() if not b.installed}
 
 
-def get_backend(name: object) -> Backend:
-    """The installed backend called ``name``.
+def get_backend(name: object, argument: str = "solver") -> Backend:
+    """The installed backend called ``name`` (a registry name, or a bare cvxpy name).
+
+    Parameters
+    ----------
+    name : str
+        ``"qp:piqp"``, ``"cvxpy:clarabel"``, ``"nlp:ipopt"``, ... (any case), or a bare cvxpy
+        solver name of the registry (``"clarabel"``, ``"SCS"``), an alias of ``"cvxpy:<name>"``.
+    argument : str
+        The argument's name in error messages.
 
     Raises
     ------
     InvalidInputError
-        For a name rgocp does not know.
+        For a name rgocp does not know; the message names the closest known ones.
     SolverNotAvailableError
         For a known backend that is not installed (the message says how to install it).
     """
-    if not isinstance(name, str) or name.lower() not in BACKENDS:
+    key = name.strip().lower() if isinstance(name, str) else None
+    key = _ALIASES.get(key, key) if key is not None else None
+    if key not in BACKENDS:
+        known = [*BACKENDS, *_ALIASES]
+        close = difflib.get_close_matches(key or "", known, n=3, cutoff=0.5)
+        # A bare name of another family's solver ("piqp") is closest to its registry name.
+        close += [n for n in BACKENDS if key and n.split(":")[1] == key and n not in close]
+        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
         raise InvalidInputError(
-            f"Expected `backend` to be one of {', '.join(BACKENDS)}, got {name!r}."
+            f"Expected `{argument}` to be one of {', '.join(BACKENDS)} (or a bare cvxpy name: "
+            f"{', '.join(_ALIASES)}), got {name!r}.{hint}"
         )
-    backend = BACKENDS[name.lower()]
+    backend = BACKENDS[key]
     if not backend.installed:
         raise SolverNotAvailableError(
             f"Backend {backend.name!r} needs the {backend.module!r} module: {backend.install_hint}."
@@ -174,13 +389,85 @@ def get_backend(name: object) -> Backend:
     return backend
 
 
+def check_options(backend: Backend, options: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The backend's default settings overridden by ``options``, every name checked.
+
+    Raises
+    ------
+    InvalidInputError
+        For an option the solver does not take, naming it, the closest valid names and all
+        of them; for IPOPT, the name CasADi reports.
+    """
+    options = {} if options is None else options
+    if not isinstance(options, Mapping) or not all(isinstance(k, str) for k in options):
+        raise InvalidInputError(
+            f"Expected the options of {backend.name} to be a mapping of names to values, got "
+            f"{options!r}."
+        )
+    if "callback" in options:
+        raise InvalidInputError(
+            f"`callback` is not an option of {backend.name}: a convex solve is one step; "
+            "a callback is called per iteration by method='scp' only."
+        )
+    if backend.option_names is None:
+        if backend.name == "nlp:ipopt":
+            _check_ipopt_options(options)
+        return {**backend.settings, **options}
+    valid = sorted(backend.option_names())
+    unknown = [key for key in options if key not in valid]
+    if unknown:
+        close = difflib.get_close_matches(unknown[0], valid, n=3)
+        hint = f" Did you mean {', '.join(f'`{c}`' for c in close)}?" if close else ""
+        raise InvalidInputError(
+            f"Unknown option `{unknown[0]}` for {backend.name}.{hint} Valid options: "
+            f"{', '.join(valid)}."
+        )
+    return {**backend.settings, **options}
+
+
+#: Options of the IPOPT baseline that are not IPOPT's.
+_NLP_OWN = ("initial_radius",)
+
+
+def _check_ipopt_options(options: Mapping[str, Any]) -> None:
+    """Build a one-variable IPOPT solver with ``options``: CasADi rejects an unknown name."""
+    import casadi as ca
+
+    ipopt = {k: v for k, v in options.items() if k not in _NLP_OWN}
+    if not ipopt:
+        return
+    x = ca.SX.sym("x")
+    try:
+        ca.nlpsol("check", "ipopt", {"x": x, "f": x**2}, {"ipopt": ipopt, "print_time": False})
+    except RuntimeError as exc:
+        message = str(exc).strip().splitlines()[-1].split(": ", 1)[-1]
+        raise InvalidInputError(
+            f"Invalid option for nlp:ipopt: {message} (IPOPT's options: "
+            "https://coin-or.github.io/Ipopt/OPTIONS.html; rgocp's own: initial_radius)."
+        ) from exc
+
+
+def with_values(problem: RGOCP, target: Any, nominal_endpoint: Any, x0: Any) -> RGOCP:
+    """``problem`` with the checked values of a re-solve (None keeps the problem's own).
+
+    A solver object built once keeps its problem; the result of a re-solve is built and
+    re-checked against this one, the problem that was actually solved.
+    """
+    changes = {"target": target, "nominal_endpoint": nominal_endpoint, "x0": x0}
+    changes = {k: v for k, v in changes.items() if v is not None}
+    return problem.replace(**changes) if changes else problem
+
+
 class Answer(NamedTuple):
-    """The raw point a backend returned (before any clipping or normalisation)."""
+    """The raw point a backend returned (before any clipping or normalisation).
+
+    ``mu`` is the sampled containment's ``R Lambda``; None for the exact and facet forms.
+    """
 
     u: np.ndarray
     x: np.ndarray
     R: float
-    mu: np.ndarray
+    mu: np.ndarray | None
 
 
 class BackendSolver:
@@ -190,14 +477,15 @@ class BackendSolver:
     ----------
     problem : RGOCP
     backend : str
-        A name of :data:`BACKENDS`.
+        A name of :data:`BACKENDS` (or a bare cvxpy alias).
     **settings
-        Override the backend's default settings.
+        Solver options over the backend's defaults, checked by :func:`check_options`.
 
     Attributes
     ----------
     answer : Answer or None
-        The raw point of the last solve, for :func:`residuals`.
+        The raw point of the last solve, for :func:`residuals`; None after a solve that found
+        none.
     solver_ms : float
         The solver's own time in the last solve (setup and solve), ms; NaN when unknown.
     solver_iterations : int or None
@@ -209,23 +497,15 @@ class BackendSolver:
     def __init__(self, problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any) -> None:
         self.backend = get_backend(backend)
         self.problem = problem
-        options = {**self.backend.settings, **settings}
+        family = self.backend.formulation
+        family.check(problem)
+        options = check_options(self.backend, settings)
         start = perf_counter()
-        if self.backend.family == "qp":
-            from .qp import QPRGOCP
-
-            self._impl: Any = QPRGOCP(problem, self.backend.solver, **options)
-        elif self.backend.family == "nlp":
-            self._impl = _NLP(problem, **options)
-        else:
-            from .convex import ConvexRGOCP
-
-            self._impl = ConvexRGOCP(problem, self.backend.solver, **options)
+        self._impl = family.build(problem, self.backend, options)
         self.build_ms = 1e3 * (perf_counter() - start)
         self.answer: Answer | None = None
         self.solver_ms = float("nan")
         self.solver_iterations: int | None = None
-        self._solves = 0
 
     def solve(
         self,
@@ -238,32 +518,16 @@ class BackendSolver:
         Returns
         -------
         RGOCPResult
-            ``backend`` is the registry name; ``timings_ms`` holds ``build`` (first solve only),
-            ``solve``, ``total`` and ``solver``.
+            ``backend`` is the registry name; ``timings_ms`` holds ``build`` (first solve
+            only), ``solve``, ``total`` and ``solver``, as the solver object measured them.
         """
-        start = perf_counter()
         result = self._impl.solve(target_vertices, nominal_endpoint, x0)
-        elapsed = 1e3 * (perf_counter() - start)
-        build = self.build_ms if self._solves == 0 else 0.0
-        self._solves += 1
-        if self.backend.family in ("qp", "nlp"):
-            raw = self._impl.answer
-            self.solver_ms = self._impl.solver_ms
-            self.solver_iterations = self._impl.solver_iterations
-        else:
-            raw = _cvxpy_answer(self._impl) if result.status in ("solved", "inaccurate") else None
-            stats = self._impl.cvxpy_problem.solver_stats
-            seconds = [t for t in (stats.setup_time, stats.solve_time) if t is not None]
-            self.solver_ms = 1e3 * sum(seconds) if stats and seconds else float("nan")
-            self.solver_iterations = stats.num_iters if stats else None
+        # Read after every solve, whatever its outcome, so nothing of an earlier solve survives.
+        raw = self._impl.answer
         self.answer = None if raw is None else Answer(*raw)
-        timings = {
-            "build": build,
-            "solve": elapsed,
-            "total": build + elapsed,
-            "solver": self.solver_ms,
-        }
-        return dataclasses.replace(result, backend=self.backend.name, timings_ms=timings)
+        self.solver_ms = self._impl.solver_ms
+        self.solver_iterations = self._impl.solver_iterations
+        return result
 
 
 class _NLP:
@@ -274,9 +538,6 @@ class _NLP:
     """
 
     def __init__(self, problem: RGOCP, **options: Any) -> None:
-        from .nlp import check_nlp_problem
-
-        check_nlp_problem(problem)
         self.problem = problem
         self.options = options
         self.answer: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
@@ -285,62 +546,36 @@ class _NLP:
 
     def solve(self, target_vertices: object, nominal_endpoint: object, x0: object) -> RGOCPResult:
         from .nlp import solve_nlp
+        from .result import build_result, timings
 
-        changes = {
-            "target_vertices": target_vertices,
-            "nominal_endpoint": nominal_endpoint,
-            "x0": x0,
-        }
-        problem = dataclasses.replace(
-            self.problem, **{k: v for k, v in changes.items() if v is not None}
+        problem = with_values(
+            self.problem, *self.problem.checked_update(target_vertices, nominal_endpoint, x0)
         )
+        start = perf_counter()
         out = solve_nlp(problem, whole_set=True, **self.options)
+        elapsed = perf_counter() - start
         self.solver_ms = 1e3 * out["solve_s"]
         self.solver_iterations = out["iterations"]
-        reason = str(out.get("return_status", ""))
-        if out["status"] not in ("solved", "inaccurate"):
-            self.answer = None
-            return RGOCPResult.unsolved(
-                problem,
-                out["status"],
-                reason,
-                "nlp",
-                "nlp:ipopt",
-                iterations=int(out["iterations"] or 0),
-            )
-        u, R = np.asarray(out["u"]), float(out["R_delta"])
-        Lambda, x = np.asarray(out["Lambda"]), np.asarray(out["x_nominal"])
-        self.answer = (u, x, R, R * Lambda)
-        return RGOCPResult(
-            status=out["status"],
-            reason=reason,
-            u_nominal=u,
-            x_nominal=x,
-            R_delta=R,
-            Lambda=Lambda,
-            directions=problem.directions,
-            rollouts=_rollouts(problem, u, R),
-            cost=float(out["cost"]),
+        answer = None
+        if out["u"] is not None:
+            R = float(out["R_delta"])
+            answer = (np.asarray(out["u"]), np.asarray(out["x_nominal"]), R, R * out["Lambda"])
+        self.answer = answer if out["status"].value in ("solved", "inaccurate") else None
+        reason = f"IPOPT: {out['return_status']}"
+        if out["status"].value == "infeasible":
+            from .convex import diagnose
+
+            reason = f"{diagnose(problem)} ({reason})"
+        return build_result(
+            problem,
+            out["status"],
+            reason,
+            self.answer,
             method="nlp",
             backend="nlp:ipopt",
-            iterations=int(out["iterations"] or 0),
+            timings_ms=timings(0.0, elapsed, out["solve_s"]),
+            iterations=max(int(out["iterations"]), 0),
         )
-
-
-def _rollouts(problem: RGOCP, u: np.ndarray, R: float) -> np.ndarray:
-    """Trajectories of the sampled controls ``u + R s_j``, shape (M, N+1, n)."""
-    S = problem.directions
-    x0 = np.broadcast_to(problem.x0, (len(S), len(problem.x0)))
-    return problem.dynamics.rollout(x0, u[None] + R * S[:, None, :], problem.dt)
-
-
-def _cvxpy_answer(impl: Any) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None] | None:
-    mu = getattr(impl.containment, "mu", None)  # the sampled form's coefficients only
-    values = (impl.u.value, impl.x.value, impl.radius.value)
-    if any(v is None for v in values) or (mu is not None and mu.value is None):
-        return None
-    u, x, R = values
-    return np.asarray(u), np.asarray(x), float(R), None if mu is None else np.asarray(mu.value)
 
 
 def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any) -> BackendSolver:
@@ -351,137 +586,6 @@ def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any)
 def solve_with(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any) -> RGOCPResult:
     """Build and solve the convex RG-OCP with ``backend``; an :class:`RGOCPResult`."""
     return BackendSolver(problem, backend, **settings).solve()
-
-
-@dataclass(frozen=True)
-class Residuals:
-    """Constraint violations of an answer, recomputed from ``(u, R, mu)``.
-
-    Attributes
-    ----------
-    items : dict of str to float
-        Largest violation (>= 0) per constraint family, in the constraint's units (N for
-        controls, m/s for velocities, m for positions): ``control``, ``velocity``, ``state``,
-        ``endpoint``, ``containment`` (``|y_i - P x_N - sum_j mu_ij P G_N s_j|``), ``sum``
-        (``|sum_j mu_ij - R|``), ``sign`` (negative ``mu`` or ``R``), ``obstacles``, and
-        ``trajectory`` (the returned states against the rollout of ``u``) when states are given.
-    """
-
-    items: dict[str, float]
-
-    @property
-    def max(self) -> float:
-        """The largest violation."""
-        return max(self.items.values())
-
-    @property
-    def worst(self) -> str:
-        """The family of the largest violation."""
-        return max(self.items, key=self.items.__getitem__)
-
-
-def residuals(
-    problem: RGOCP,
-    u: object,
-    R: float,
-    mu: object,
-    x: object = None,
-) -> Residuals:
-    """Violations of every constraint of the convex RG-OCP at ``(u, R, mu)``.
-
-    Independent of any solver's status and of the formulation it solved: the nominal trajectory
-    is rolled out from ``x0`` through ``x_{k+1} = A_d x_k + B_d u_k``, the worst case of each
-    limit over the whole control set is the dual-norm bound ``c.x_k + R |G_k^T c|_2``, and the
-    containment is checked in its lifted form (``mu = R Lambda``) for the sampled form, and by
-    its exact re-check (:meth:`~rgocp.ocp.containment.Containment.check`, in units of ``R``)
-    for the others, whose answers carry no ``mu``.
-
-    Parameters
-    ----------
-    problem : RGOCP
-        With linear dynamics.
-    u : array_like, shape (N, m)
-    R : float
-    mu : array_like, shape (V, M), or None
-        The sampled form's ``R Lambda``; None for the exact and facet forms.
-    x : array_like, shape (N+1, n), optional
-        The solver's states, compared with the rollout (``trajectory``).
-
-    Returns
-    -------
-    Residuals
-    """
-    if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
-        raise InvalidInputError("Expected `problem` to be an RGOCP with LinearDynamics.")
-    p = problem
-    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-    V, M = len(p.target_vertices), len(p.directions)
-    u = np.asarray(u, dtype=float)
-    sampled = p.containment == "sampled"
-    mu = np.asarray(mu, dtype=float) if sampled else np.zeros((V, M))
-    if u.shape != (N, m) or mu.shape != (V, M):
-        raise InvalidInputError(
-            f"Expected `u` of shape {(N, m)} and `mu` of shape {(V, M)}, got {u.shape} and "
-            f"{mu.shape}."
-        )
-    R = float(R)
-    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(mu)) and np.isfinite(R)):
-        return Residuals({"finite": float("inf")})
-    Ad, Bd = p.dynamics.discretize(p.dt)
-    traj = np.empty((N + 1, n))
-    traj[0] = p.x0
-    for k in range(N):
-        traj[k + 1] = Ad @ traj[k] + Bd @ u[k]
-    response = OffsetResponse(*discrete_model(p)[:2], p.offsets, p.offset_start)
-    G = response.constant
-    spread = response.spread()
-    Rp = max(R, 0.0)
-
-    def over(values: np.ndarray) -> float:
-        return float(np.max(values, initial=0.0)) if values.size else 0.0
-
-    out: dict[str, float] = {}
-    if p.control_set == "box":
-        out["control"] = over(np.abs(u) + Rp - p.u_max)
-    else:
-        out["control"] = over(np.linalg.norm(u, axis=1) + Rp - p.u_max)
-    out["velocity"] = 0.0
-    if p.v_max is not None:
-        vel = np.asarray(p.dynamics.velocity_indices)
-        out["velocity"] = over(np.abs(traj[:, vel]) + Rp * spread[:, vel] - p.v_max)
-    state = [0.0]
-    if p.state_upper is not None:
-        state.append(over(traj + Rp * spread - p.state_upper))
-    if p.state_lower is not None:
-        state.append(over(p.state_lower - traj + Rp * spread))
-    out["state"] = max(state)
-    pos = np.asarray(p.position_indices)
-    out["endpoint"] = over(np.abs(traj[N, pos] - p.nominal_endpoint) - p.delta_nom)
-    if sampled:
-        reach = p.directions @ G[N][pos].T
-        out["containment"] = float(
-            np.max(np.abs(p.target_vertices - traj[N, pos] - mu @ reach), initial=0.0)
-        )
-        out["sum"] = float(np.max(np.abs(mu.sum(axis=1) - R), initial=0.0))
-    else:
-        containment = make_containment(p, response.endpoint(pos))
-        violation, _ = containment.check(p.target, traj[N, pos], Rp)
-        out["containment"] = max(violation, 0.0) * max(Rp, 1.0)
-    out["sign"] = max(over(-mu), max(-R, 0.0))
-    obstacle = [0.0]
-    if p.obstacles:
-        semi_major = 0.5 * p.speed_bound() * p.dt
-        for o in p.obstacles:
-            centre = 0.5 * (traj[:-1, pos] + traj[1:, pos]) @ o.normal
-            worst = response.interval_spread(o.normal, pos)
-            obstacle.append(over(centre + Rp * worst + semi_major + o.offset))
-    out["obstacles"] = max(obstacle)
-    if x is not None:
-        xs = np.asarray(x, dtype=float)
-        out["trajectory"] = (
-            float(np.max(np.abs(xs - traj))) if xs.shape == traj.shape else float("inf")
-        )
-    return Residuals(out)
 
 
 def compare(problem: RGOCP, answer: Answer, best: Answer | None) -> tuple[float, float, float]:

@@ -31,12 +31,13 @@ import scipy.sparse as sp
 
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
-from ..sequential import check_solver
+from ..status import Status, map_status
+from .backends import check_options, get_backend
 from .certificate import recheck
 from .containment import CERTIFICATE_MARGIN, SampledContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
-from .result import RGOCPResult, normalise_rows
+from .result import RGOCPResult, normalise_rows, timings
 
 __all__ = [
     "ConvexRGOCP",
@@ -44,12 +45,22 @@ __all__ = [
     "set_limits",
 ]
 
+#: cvxpy's statuses (one set for every cvxpy solver) mapped onto rgocp's. The RG-OCP's cost is
+#: bounded below (zero), so a report of unboundedness is a solver failure.
 _STATUS = {
-    cp.OPTIMAL: "solved",
-    cp.OPTIMAL_INACCURATE: "inaccurate",
-    cp.INFEASIBLE: "infeasible",
-    cp.INFEASIBLE_INACCURATE: "infeasible",
+    cp.OPTIMAL: Status.OPTIMAL,
+    cp.OPTIMAL_INACCURATE: Status.OPTIMAL_INACCURATE,
+    cp.INFEASIBLE: Status.INFEASIBLE,
+    cp.INFEASIBLE_INACCURATE: Status.INFEASIBLE,
+    cp.USER_LIMIT: Status.USER_LIMIT,
+    cp.UNBOUNDED: Status.SOLVER_ERROR,
+    cp.UNBOUNDED_INACCURATE: Status.SOLVER_ERROR,
+    cp.settings.INFEASIBLE_OR_UNBOUNDED: Status.INFEASIBLE,
+    cp.SOLVER_ERROR: Status.SOLVER_ERROR,
 }
+
+#: Statuses that come with a point.
+_WITH_POINT = (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
 
 
 class ConvexRGOCP:
@@ -60,7 +71,8 @@ class ConvexRGOCP:
     problem : RGOCP
         With :class:`~rgocp.dynamics.LinearDynamics`, unless ``model`` is given.
     solver : str, optional
-        An installed cvxpy solver (Clarabel by default).
+        A ``cvxpy:`` backend of :data:`~rgocp.ocp.backends.BACKENDS` (or its bare cvxpy name);
+        Clarabel by default.
     model : (A, B, c), optional
         A discrete affine model ``x_{k+1} = A_k x_k + B_k u_k + c_k`` with shapes (N, n, n),
         (N, n, m), (N, n) (``c`` may be None) used instead of the exact discretisation: the
@@ -68,13 +80,25 @@ class ConvexRGOCP:
         starting point.
 
     **settings
-        Passed on to the solver.
+        Solver options over the backend's defaults; an unknown name raises
+        :class:`~rgocp.errors.InvalidInputError` naming the valid ones.
+
+    Attributes
+    ----------
+    answer : tuple or None
+        ``(u, x, R, mu)`` as the solver returned them in the last solve (``mu`` None but for
+        the sampled containment); None after a solve that found no point (never a point of
+        an earlier solve).
+    solver_ms : float
+        The solver's own setup and solve time in the last solve, ms; NaN when unknown.
+    solver_iterations : int or None
+        The solver's iterations in the last solve, when it reports them.
     """
 
     def __init__(
         self,
         problem: RGOCP,
-        solver: str = "CLARABEL",
+        solver: str = "cvxpy:clarabel",
         *,
         model: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None,
         **settings: object,
@@ -88,8 +112,17 @@ class ConvexRGOCP:
             )
         start = perf_counter()
         self.problem = problem
-        self.solver = check_solver(solver)
-        self.settings = settings
+        self.backend = get_backend(solver)
+        if self.backend.family != "cvxpy":
+            raise InvalidInputError(
+                f"Expected `solver` to be a cvxpy backend for ConvexRGOCP, got {solver!r}: use "
+                "rgocp.ocp.make_solver (or solve) for the other families."
+            )
+        self.solver = self.backend.solver
+        self.settings = check_options(self.backend, settings)
+        self.answer: tuple[np.ndarray, np.ndarray, float, np.ndarray | None] | None = None
+        self.solver_ms = float("nan")
+        self.solver_iterations: int | None = None
         p = problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         self.model = discrete_model(p) if model is None else _check_model(model, N, n, m)
@@ -157,28 +190,47 @@ class ConvexRGOCP:
             else:
                 self.containment.update(new_target)
         start = perf_counter()
+        problem = self.cvxpy_problem
         try:
-            self.cvxpy_problem.solve(solver=self.solver, **self.settings)
-            status = _STATUS.get(self.cvxpy_problem.status, "solver_failure")
-            message = self.cvxpy_problem.status
+            problem.solve(solver=self.solver, **self.settings)
         except cp.error.SolverError as exc:
-            status, message = "solver_failure", str(exc)
+            # cvxpy raises for a solver's failure, before or without updating solver_stats:
+            # nothing of this solve is known, and nothing of an earlier one may be reported.
+            status, message, stats = Status.SOLVER_ERROR, str(exc), None
+        else:
+            status = map_status(_STATUS, problem.status, f"cvxpy ({self.solver})")
+            message, stats = problem.status, problem.solver_stats
         self._solves += 1
         elapsed = perf_counter() - start
-        return self._result(status, message, build, elapsed)
+        known = [] if stats is None else [stats.setup_time, stats.solve_time]
+        known = [t for t in known if t is not None]
+        self.solver_ms = 1e3 * sum(known) if known else float("nan")
+        self.solver_iterations = None if stats is None else stats.num_iters
+        self.answer = self._answer() if status in _WITH_POINT else None
+        if self.answer is None and status in _WITH_POINT:
+            status, message = Status.SOLVER_ERROR, f"{message}, but the solver returned no point"
+        return self._result(status, message, timings(build, elapsed, 1e-3 * self.solver_ms))
 
-    def _result(self, status: str, message: str, build: float, elapsed: float) -> RGOCPResult:
+    def _answer(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None] | None:
+        mu = getattr(self.containment, "mu", None)  # the sampled form's coefficients only
+        values = (self.u.value, self.x.value, self.radius.value)
+        if any(v is None for v in values) or (mu is not None and mu.value is None):
+            return None
+        u, x, R = values
+        return np.asarray(u), np.asarray(x), float(R), None if mu is None else np.asarray(mu.value)
+
+    def _result(self, status: Status, message: str, times: object) -> RGOCPResult:
         p = self.problem
         S = p.directions
-        timings = {"build": 1e3 * build, "solve": 1e3 * elapsed, "total": 1e3 * (build + elapsed)}
-        if status not in ("solved", "inaccurate"):
-            reason = (
-                diagnose(p, self.solver, self.target)
-                if status == "infeasible"
-                else f"the solver failed: {message}"
-            )
+        if status not in _WITH_POINT:
+            if status is Status.INFEASIBLE:
+                reason = diagnose(p, self.solver, self.target)
+            elif status is Status.USER_LIMIT:
+                reason = f"the solver stopped at its iteration or time limit ({message})"
+            else:
+                reason = f"the solver failed: {message}"
             return RGOCPResult.unsolved(
-                p, status, reason, "convex", self.solver.lower(), timings_ms=timings
+                p, status, reason, "convex", self.backend.name, timings_ms=times
             )
         u = np.asarray(self.u.value)
         R = max(float(self.radius.value), 0.0)
@@ -187,12 +239,12 @@ class ConvexRGOCP:
             self.endpoint_value, self.x0_value, u, R,
         )  # fmt: skip
         if not check.holds:
-            status = "inaccurate"
+            status = Status.OPTIMAL_INACCURATE
             reason = (
                 f"the solver's answer fails the exact re-check by {check.worst:.3g} "
                 f"(relative) at {check.where}; not certified"
             )
-        elif status == "solved":
+        elif status is Status.OPTIMAL:
             reason = "optimal"
         else:
             reason = f"the solver stopped at reduced accuracy ({message})"
@@ -213,9 +265,9 @@ class ConvexRGOCP:
             rollouts=x[None] + R * np.einsum("kam,jm->jka", self._G, S),
             cost=float(p.cost(u, R)),
             method="convex",
-            backend=self.solver.lower(),
+            backend=self.backend.name,
             iterations=1,
-            timings_ms=timings,
+            timings_ms=times,
             certified=check.holds,
             witnesses=check.witnesses,
             containment=p.containment,

@@ -40,17 +40,34 @@ import numpy as np
 
 from ..dynamics import LinearDynamics, QuadraticDrag
 from ..errors import InvalidInputError, SolverNotAvailableError
+from ..status import Status, map_status
 from .problem import RGOCP
 
 __all__ = ["check_nlp_problem", "solve_nlp"]
 
-#: IPOPT return statuses mapped onto rgocp's statuses (anything else is a solver failure).
+#: IPOPT's return statuses (every one of IPOPT 3.14's ``ApplicationReturnStatus``, as CasADi
+#: names them) mapped onto rgocp's.
 _STATUS = {
-    "Solve_Succeeded": "solved",
-    "Solved_To_Acceptable_Level": "inaccurate",
-    "Infeasible_Problem_Detected": "infeasible",
-    "Maximum_Iterations_Exceeded": "iteration_limit",
-    "Maximum_CpuTime_Exceeded": "iteration_limit",
+    "Solve_Succeeded": Status.OPTIMAL,
+    "Solved_To_Acceptable_Level": Status.OPTIMAL_INACCURATE,
+    "Feasible_Point_Found": Status.OPTIMAL_INACCURATE,
+    "Infeasible_Problem_Detected": Status.INFEASIBLE,
+    "Maximum_Iterations_Exceeded": Status.USER_LIMIT,
+    "Maximum_CpuTime_Exceeded": Status.USER_LIMIT,
+    "Maximum_WallTime_Exceeded": Status.USER_LIMIT,
+    "User_Requested_Stop": Status.USER_LIMIT,
+    "Search_Direction_Becomes_Too_Small": Status.SOLVER_ERROR,
+    "Diverging_Iterates": Status.SOLVER_ERROR,
+    "Restoration_Failed": Status.SOLVER_ERROR,
+    "Error_In_Step_Computation": Status.SOLVER_ERROR,
+    "Not_Enough_Degrees_Of_Freedom": Status.SOLVER_ERROR,
+    "Invalid_Problem_Definition": Status.SOLVER_ERROR,
+    "Invalid_Option": Status.SOLVER_ERROR,
+    "Invalid_Number_Detected": Status.SOLVER_ERROR,
+    "Unrecoverable_Exception": Status.SOLVER_ERROR,
+    "NonIpopt_Exception_Thrown": Status.SOLVER_ERROR,
+    "Insufficient_Memory": Status.SOLVER_ERROR,
+    "Internal_Error": Status.SOLVER_ERROR,
 }
 
 #: IPOPT defaults of the baseline: quiet; everything else is IPOPT's own default (MUMPS).
@@ -85,8 +102,8 @@ def solve_nlp(
     Returns
     -------
     dict
-        ``status`` (an rgocp status: "solved", "inaccurate", "infeasible", "iteration_limit" or
-        "solver_failure"), ``return_status`` (IPOPT's words), ``cost``, ``R_delta``, ``u``
+        ``status`` (a :class:`~rgocp.status.Status`, from IPOPT's return status),
+        ``return_status`` (IPOPT's words), ``cost``, ``R_delta``, ``u``
         (N, m), ``Lambda`` (V, M), ``x_nominal`` (N+1, n), ``build_s`` (symbolic graph and
         ``nlpsol``, s), ``solve_s`` (IPOPT, s), ``iterations`` (IPOPT iterations) and
         ``n_variables``, ``n_constraints``.
@@ -204,7 +221,7 @@ def solve_nlp(
     x_nom = values[m * N + 1 + V * M :][: n * N].reshape(N, n)
     return_status = str(stats.get("return_status", "unknown"))
     return {
-        "status": _STATUS.get(return_status, "solver_failure"),
+        "status": map_status(_STATUS, return_status, "IPOPT"),
         "return_status": return_status,
         "cost": float(solution["f"]),
         "R_delta": float(values[m * N]),

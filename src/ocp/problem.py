@@ -344,6 +344,25 @@ class RGOCP:
             return None
         return speed_bound(np.sqrt(len(self.position_indices)) * self.v_max, a_sup, self.dt)
 
+    def replace(self, **changes: object) -> RGOCP:
+        """A copy with ``changes`` applied, validated like a new problem (the problem is frozen).
+
+        Example: ``problem.replace(x0=new_x0, v_max=0.2)``. An unknown name raises
+        :class:`~rgocp.errors.InvalidInputError` naming the closest field.
+        """
+        import dataclasses
+        import difflib
+
+        names = [f.name for f in dataclasses.fields(self)] + ["target_vertices"]
+        for key in changes:
+            if key not in names:
+                close = difflib.get_close_matches(key, names, n=1)
+                hint = f"; did you mean `{close[0]}`?" if close else ""
+                raise InvalidInputError(
+                    f"Unknown RGOCP field `{key}`{hint} Fields: {', '.join(names)}."
+                )
+        return dataclasses.replace(self, **changes)
+
 
 def _target_vertices(problem: RGOCP) -> np.ndarray:
     """Vertices of a polytope that contains ``problem.target``, shape (V, d), m.
@@ -387,3 +406,17 @@ def _check_target(target: object, alias: object, d: int) -> TargetSet:
             f"Expected `{name}` in {d}-D position space, got a {target.dim}-D set."
         )
     return target
+
+
+def _frozen_setattr(self: RGOCP, name: str, value: object) -> None:
+    from dataclasses import FrozenInstanceError
+
+    raise FrozenInstanceError(
+        f"cannot assign to field {name!r}: an RGOCP is frozen (its solvers are built from it); "
+        f"use problem.replace({name}=...) for a changed copy"
+    )
+
+
+# The dataclass's own frozen __setattr__ says only "cannot assign to field"; this one says what
+# to do instead. (A frozen dataclass may not define __setattr__ in its body.)
+RGOCP.__setattr__ = _frozen_setattr  # type: ignore[method-assign]

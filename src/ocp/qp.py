@@ -41,12 +41,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..dynamics import LinearDynamics
-from ..errors import InvalidInputError, SolverNotAvailableError
+from ..errors import InvalidInputError
+from ..status import Status, map_status
 from .certificate import recheck
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
-from .result import RGOCPResult, normalise_rows
+from .result import RGOCPResult, normalise_rows, timings
 
 __all__ = ["QPRGOCP", "RGOCPQP", "check_qp_problem"]
 
@@ -332,9 +333,11 @@ class QPRGOCP:
     problem : RGOCP
         See :func:`check_qp_problem`.
     solver : str
-        A qpsolvers solver name ("piqp", "osqp", "proxqp", "highs", "daqp", "clarabel", ...).
+        A ``qp:`` backend of :data:`~rgocp.ocp.backends.BACKENDS` (``"qp:piqp"``, ``"qp:osqp"``,
+        ...), or the bare qpsolvers name (``"piqp"``).
     **settings
-        Passed on to the solver (e.g. ``eps_abs=1e-7`` for OSQP).
+        Solver options over the backend's defaults (e.g. ``eps_abs=1e-7`` for OSQP); an
+        unknown name raises :class:`~rgocp.errors.InvalidInputError` naming the valid ones.
 
     Attributes
     ----------
@@ -342,28 +345,30 @@ class QPRGOCP:
         The matrices, built once.
     answer : tuple or None
         ``(u, x, R, mu)`` exactly as the solver returned them, after a solve that found a point
-        (None otherwise); :func:`rgocp.ocp.backends.residuals` checks it.
+        (None otherwise); :func:`rgocp.ocp.residuals.residuals` checks it.
     solver_ms : float
         The solver's own setup and solve time in the last solve, ms (NaN when unknown).
     solver_iterations : int or None
         The solver's iterations in the last solve, when it reports them.
     """
 
-    def __init__(self, problem: RGOCP, solver: str = "piqp", **settings: Any) -> None:
-        import qpsolvers
+    def __init__(self, problem: RGOCP, solver: str = "qp:piqp", **settings: Any) -> None:
+        from .backends import check_options, get_backend
 
         if not isinstance(solver, str):
             raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
-        if solver not in qpsolvers.available_solvers:
-            raise SolverNotAvailableError(
-                f"Expected `solver` to be an installed qpsolvers solver "
-                f"({', '.join(sorted(qpsolvers.available_solvers))}), got {solver!r}."
+        name = solver if ":" in solver else f"qp:{solver.lower()}"
+        self.backend = get_backend(name)
+        if self.backend.family != "qp":
+            raise InvalidInputError(
+                f"Expected `solver` to be a qp backend for QPRGOCP, got {solver!r}: use "
+                "rgocp.ocp.make_solver (or solve) for the other families."
             )
         start = perf_counter()
         self.qp = RGOCPQP(problem)
         self.problem = self.qp.problem
-        self.solver = solver
-        self.settings = settings
+        self.solver = self.backend.solver
+        self.settings = check_options(self.backend, settings)
         self.answer: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
         self.solver_ms = float("nan")
         self.solver_iterations: int | None = None
@@ -413,39 +418,33 @@ class QPRGOCP:
             solution, error = None, f"{type(exc).__name__}: {exc}"
         self._solves += 1
         build = self._build_time if self._solves == 1 else 0.0
-        status, message, z = _status(solution, error)
+        status, message, z = _status(self.solver, solution, error)
         self.solver_iterations = _iterations(solution)
         bare = _solver_seconds(solution)
         self.solver_ms = 1e3 * bare
-        result = self._result(status, message, z)
-        elapsed = perf_counter() - start
-        timings = {
-            "build": 1e3 * build,
-            "solve": 1e3 * elapsed,
-            "total": 1e3 * (build + elapsed),
-            "solver": 1e3 * bare,
-        }
-        return _with_timings(result, timings)
+        self.answer = None if z is None else self.qp.unpack(z)
+        if status is Status.INFEASIBLE:
+            from .convex import diagnose
 
-    def _result(self, status: str, message: str, z: np.ndarray | None) -> RGOCPResult:
+            message = f"{diagnose(self.problem, target=self.qp.target)} ({message})"
+        elapsed = perf_counter() - start
+        return self._result(status, message, timings(build, elapsed, bare))
+
+    def _result(self, status: Status, message: str, times: Any) -> RGOCPResult:
         p = self.problem
         S = p.directions
-        if z is None:
-            self.answer = None
-            if status == "infeasible":
-                from .convex import diagnose  # cvxpy, only for the slack diagnosis
-
-                message = f"{message}; {diagnose(p, 'CLARABEL', self.qp.target)}"
-            return RGOCPResult.unsolved(p, status, message, "convex", f"qp:{self.solver}")
-        u, x, R, mu = self.qp.unpack(z)
-        self.answer = (u, x, R, mu)
+        if self.answer is None:
+            return RGOCPResult.unsolved(
+                p, status, message, "convex", self.backend.name, timings_ms=times
+            )
+        u, x, R, mu = self.answer
         R_out = max(R, 0.0)
         qp = self.qp
         check = recheck(
             p, qp.model, qp.response, qp.containment, qp.target, qp.endpoint, qp.x0, u, R_out
         )
         if not check.holds:
-            status = "inaccurate"
+            status = Status.OPTIMAL_INACCURATE
             message = (
                 f"the solver's answer fails the exact re-check by {check.worst:.3g} (relative) "
                 f"at {check.where}; not certified"
@@ -462,8 +461,9 @@ class QPRGOCP:
             rollouts=x[None] + R_out * np.einsum("kam,jm->jka", self.qp.offset_response, S),
             cost=p.cost(u, R_out),
             method="convex",
-            backend=f"qp:{self.solver}",
+            backend=self.backend.name,
             iterations=1,
+            timings_ms=times,
             certified=check.holds,
             witnesses=check.witnesses,
             containment=p.containment,
@@ -472,39 +472,107 @@ class QPRGOCP:
         )
 
 
-def _with_timings(result: RGOCPResult, timings: dict[str, float]) -> RGOCPResult:
-    result.timings_ms.update(timings)
-    return result
+def _name(code: Any) -> str:
+    return getattr(code, "name", str(code))
 
 
-def _status(solution: Any, error: str | None) -> tuple[str, str, np.ndarray | None]:
-    """Map a qpsolvers Solution to a status, a reason and the point (None without one)."""
+#: Per solver: how to read its own code from a qpsolvers Solution, and that code's status.
+#: qpsolvers passes DAQP's and HiGHS' exit codes on to nothing but ``found``, so their table has
+#: two rows and an iteration cap there is a SOLVER_ERROR (the reason says qpsolvers hides it).
+_STATUS: dict[str, tuple[Any, dict[Any, Status]]] = {
+    "piqp": (
+        lambda sol: _name(sol.extras["info"].status),
+        {
+            "PIQP_SOLVED": Status.OPTIMAL,
+            "PIQP_MAX_ITER_REACHED": Status.USER_LIMIT,
+            "PIQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
+            "PIQP_DUAL_INFEASIBLE": Status.SOLVER_ERROR,
+            "PIQP_NUMERICS": Status.SOLVER_ERROR,
+            "PIQP_UNSOLVED": Status.SOLVER_ERROR,
+            "PIQP_INVALID_SETTINGS": Status.SOLVER_ERROR,
+        },
+    ),
+    "osqp": (
+        lambda sol: str(sol.extras["info"].status),
+        {
+            "solved": Status.OPTIMAL,
+            "solved inaccurate": Status.OPTIMAL_INACCURATE,
+            "maximum iterations reached": Status.USER_LIMIT,
+            "run time limit reached": Status.USER_LIMIT,
+            "primal infeasible": Status.INFEASIBLE,
+            "primal infeasible inaccurate": Status.INFEASIBLE,
+            "dual infeasible": Status.SOLVER_ERROR,
+            "dual infeasible inaccurate": Status.SOLVER_ERROR,
+            "problem non convex": Status.SOLVER_ERROR,
+            "interrupted": Status.SOLVER_ERROR,
+            "unsolved": Status.SOLVER_ERROR,
+        },
+    ),
+    "proxqp": (
+        lambda sol: _name(sol.extras["info"].status),
+        {
+            "PROXQP_SOLVED": Status.OPTIMAL,
+            "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE": Status.OPTIMAL_INACCURATE,
+            "PROXQP_MAX_ITER_REACHED": Status.USER_LIMIT,
+            "PROXQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
+            "PROXQP_DUAL_INFEASIBLE": Status.SOLVER_ERROR,
+            "PROXQP_NOT_RUN": Status.SOLVER_ERROR,
+        },
+    ),
+    "clarabel": (
+        lambda sol: str(sol.extras["status"]),
+        {
+            "Solved": Status.OPTIMAL,
+            "AlmostSolved": Status.OPTIMAL_INACCURATE,
+            "PrimalInfeasible": Status.INFEASIBLE,
+            "AlmostPrimalInfeasible": Status.INFEASIBLE,
+            "MaxIterations": Status.USER_LIMIT,
+            "MaxTime": Status.USER_LIMIT,
+            "CallbackTerminated": Status.USER_LIMIT,
+            "DualInfeasible": Status.SOLVER_ERROR,
+            "AlmostDualInfeasible": Status.SOLVER_ERROR,
+            "NumericalError": Status.SOLVER_ERROR,
+            "InsufficientProgress": Status.SOLVER_ERROR,
+            "Unsolved": Status.SOLVER_ERROR,
+        },
+    ),
+    "highs": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
+    "daqp": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
+}
+
+
+def _status(solver: str, solution: Any, error: str | None) -> tuple[Status, str, np.ndarray | None]:
+    """The status of a qpsolvers Solution through ``solver``'s table, a reason, and the point.
+
+    The point is returned with OPTIMAL and OPTIMAL_INACCURATE only (None otherwise, or when
+    the solver returned no finite point).
+    """
     if solution is None:
-        return "solver_failure", f"the solver raised {error}", None
+        return Status.SOLVER_ERROR, f"the solver raised {error}", None
+    read, table = _STATUS[solver]
+    code = read(solution)
+    status = map_status(table, code, f"qpsolvers' {solver}")
     z = solution.x
-    has_point = z is not None and np.size(z) > 0 and np.all(np.isfinite(z))
-    if solution.found and has_point:
-        return "solved", "optimal (by the solver's own tolerances)", np.asarray(z, dtype=float)
-    text = _exit_text(solution)
-    if any(word in text.lower() for word in ("infeas", "primal_inf")):
-        return "infeasible", f"the solver reports the problem infeasible ({text})", None
-    if has_point and any(word in text.lower() for word in ("max_iter", "iter", "inaccurate")):
-        return (
-            "inaccurate",
-            f"the solver stopped before its tolerances ({text})",
-            np.asarray(z, dtype=float),
+    has_point = z is not None and np.size(z) > 0 and bool(np.all(np.isfinite(z)))
+    words = (
+        f"{solver}: {code}"
+        if not isinstance(code, bool)
+        else (
+            f"qpsolvers reports only whether {solver} found a solution: "
+            + ("found" if code else "not found")
         )
-    return "solver_failure", f"the solver found no solution ({text})", None
-
-
-def _exit_text(solution: Any) -> str:
-    info = (solution.extras or {}).get("info")
-    for attribute in ("status", "status_val"):
-        value = getattr(info, attribute, None)
-        if value is not None:
-            return str(value)
-    status = (solution.extras or {}).get("status")
-    return str(status) if status is not None else "no status"
+    )
+    if status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE) and not has_point:
+        return Status.SOLVER_ERROR, f"{words}, but no finite point came back", None
+    if status is Status.OPTIMAL:
+        return status, f"optimal ({words})", np.asarray(z, dtype=float)
+    if status is Status.OPTIMAL_INACCURATE:
+        return status, f"the solver stopped at reduced accuracy ({words})", np.asarray(z, float)
+    if status is Status.INFEASIBLE:
+        return status, f"the solver reports the problem infeasible ({words})", None
+    if status is Status.USER_LIMIT:
+        return status, f"the solver stopped at its iteration or time limit ({words})", None
+    return status, f"the solver found no solution ({words})", None
 
 
 def _iterations(solution: Any) -> int | None:

@@ -1,23 +1,52 @@
-"""The result of an RG-OCP solve."""
+"""The result of an RG-OCP solve, and the one function every solve path builds it with.
+
+:func:`build_result` is the only constructor the solve paths use (cvxpy, QP, NLP, SCP): it
+takes the raw answer ``(u, x, R, mu)`` as the solver returned it, re-checks it against the
+problem's own constraints (:func:`~rgocp.ocp.residuals.residuals`, linear dynamics) before it
+lets an ``OPTIMAL`` status stand, derives ``Lambda`` and the rollouts, and freezes the timings
+(:func:`timings`, all in ms). A result is complete when constructed and never changed after;
+:func:`dataclasses.replace` makes a new one.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
-__all__ = ["STATUSES", "RGOCPResult", "normalise_rows"]
+from ..dynamics import LinearDynamics
+from ..status import Status
 
-#: Every status a solve can end with; only "solved" is a success.
-STATUSES = (
-    "solved",
-    "infeasible",
-    "inaccurate",
-    "converged_infeasible",
-    "iteration_limit",
-    "solver_failure",
-)
+__all__ = [
+    "STATUSES",
+    "RGOCPResult",
+    "build_result",
+    "normalise_rows",
+    "recheck_residuals",
+    "timings",
+]
+
+#: Every status a solve can end with (:class:`~rgocp.status.Status`); only OPTIMAL is a success.
+STATUSES = tuple(Status)
+
+
+def timings(build_s: float, solve_s: float, solver_s: float | None = None) -> Mapping[str, float]:
+    """The read-only timings of a result, ms: ``build``, ``solve``, ``total`` (and ``solver``).
+
+    Parameters
+    ----------
+    build_s, solve_s : float
+        Wall time of building the program (0 for a re-solve) and of the solve, s.
+    solver_s : float, optional
+        The solver's own setup and solve time inside ``solve_s``, s (NaN when it reports none).
+    """
+    out = {"build": 1e3 * build_s, "solve": 1e3 * solve_s, "total": 1e3 * (build_s + solve_s)}
+    if solver_s is not None:
+        out["solver"] = 1e3 * solver_s
+    return MappingProxyType(out)
 
 
 @dataclass(frozen=True)
@@ -26,16 +55,16 @@ class RGOCPResult:
 
     Attributes
     ----------
-    status : str
-        One of :data:`STATUSES`.
+    status : Status
+        How the solve ended (a ``str`` enum: ``str(status)`` is "solved", "inaccurate", ...).
     reason : str
         What happened, in words a user can act on.
     u_nominal : ndarray, shape (N, m)
-        Nominal controls ``u*``; NaN when no solution was found.
+        Nominal controls ``u*``, N; NaN when no solution was found.
     x_nominal : ndarray, shape (N+1, n)
         Nominal trajectory.
     R_delta : float
-        Radius of the control ball.
+        Radius of the control ball, N.
     Lambda : ndarray, shape (V, M), or None
         Convex coefficients writing each target vertex as a combination of the rolled-out
         endpoints (rows sum to 1): the paper's sampled containment only, else None.
@@ -46,15 +75,17 @@ class RGOCPResult:
     cost : float
         ``sum_i (w_u u_i.u_i + w_R R_delta^2) / 2``.
     method : str
-        "convex" or "scp".
+        "convex", "nlp" or "scp".
     backend : str
-        The convex solver used.
+        The registry name of the solver (``"cvxpy:clarabel"``, ``"qp:piqp"``, ``"nlp:ipopt"``).
     iterations : int
-        Convex solves performed (1 for the convex method).
-    history : list
-        Per-iteration records of the SCP (empty for the convex method).
-    timings_ms : dict
-        ``build``, ``solve`` and ``total`` wall times, ms.
+        Iterations of the method: 1 for a convex solve, IPOPT's iterations for the NLP, the
+        SCP's convex subproblems.
+    history : tuple
+        Per-iteration records of the SCP (empty for the other methods).
+    timings_ms : mapping
+        ``build``, ``solve`` and ``total`` wall times, ms, and ``solver`` (the solver's own time)
+        when known; read-only.
     certified : bool
         Whether the answer carries the guarantee. For linear dynamics: when the exact re-check
         of :func:`~rgocp.ocp.certificate.recheck` holds (every limit at its worst case over the
@@ -75,7 +106,7 @@ class RGOCPResult:
         not re-checked).
     """
 
-    status: str
+    status: Status
     reason: str
     u_nominal: np.ndarray
     x_nominal: np.ndarray
@@ -87,17 +118,30 @@ class RGOCPResult:
     method: str
     backend: str
     iterations: int
-    history: list[Any] = field(default_factory=list)
-    timings_ms: dict[str, float] = field(default_factory=dict)
+    history: Sequence[Any] = field(default_factory=tuple)
+    timings_ms: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
     certified: bool = True
     witnesses: np.ndarray | None = None
     containment: str = "sampled"
     offsets: str = "constant"
     recheck_slack: float = float("nan")
 
+    def __post_init__(self) -> None:
+        # Normalised at construction (not after): a word of an older document becomes the enum,
+        # and the containers become read-only so the result stays as it was built.
+        object.__setattr__(self, "status", Status.parse(self.status))
+        object.__setattr__(self, "history", tuple(self.history))
+        object.__setattr__(self, "timings_ms", MappingProxyType(dict(self.timings_ms)))
+
     @classmethod
     def unsolved(
-        cls, problem: Any, status: str, reason: str, method: str, backend: str, **fields: Any
+        cls,
+        problem: Any,
+        status: Status | str,
+        reason: str,
+        method: str,
+        backend: str,
+        **fields: Any,
     ) -> RGOCPResult:
         """A result without a solution: NaN arrays shaped for ``problem`` (an RGOCP)."""
         N, n, m = problem.N, problem.dynamics.n_state, problem.dynamics.n_control
@@ -123,8 +167,209 @@ class RGOCPResult:
 
     @property
     def success(self) -> bool:
-        """True only for status "solved"."""
-        return self.status == "solved"
+        """True only for status OPTIMAL ("solved")."""
+        return self.status is Status.OPTIMAL
+
+    def __str__(self) -> str:
+        """A few lines like scipy's ``OptimizeResult``: no arrays but the scalars that matter."""
+        times = ", ".join(f"{k} {v:.3g}" for k, v in self.timings_ms.items())
+        rows = [
+            ("success", str(self.success)),
+            ("status", f"{self.status.name} ({self.status})"),
+            ("reason", self.reason),
+            ("cost", f"{self.cost:.6g}"),
+            ("R_delta", f"{self.R_delta:.6g} N"),
+            ("method", f"{self.method} ({self.backend})"),
+            ("iterations", str(self.iterations)),
+            ("certified", str(self.certified)),
+            ("timings_ms", times or "-"),
+        ]
+        width = max(len(key) for key, _ in rows)
+        return "\n".join(f"{key.rjust(width)}: {value}" for key, value in rows)
+
+    def __repr__(self) -> str:
+        total = self.timings_ms.get("total", float("nan"))
+        return (
+            f"RGOCPResult(status={self.status.name}, cost={self.cost:.6g}, "
+            f"R_delta={self.R_delta:.6g}, method={self.method!r}, backend={self.backend!r}, "
+            f"iterations={self.iterations}, total_ms={total:.3g})"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every field as plain Python (lists, floats, str), ready for ``json.dumps``.
+
+        NaN stays NaN (``json.dumps`` writes it as ``NaN``; :func:`rgocp.results.write_result`
+        writes null). The SCP history is a list of dicts of its records' fields.
+        """
+        import dataclasses
+
+        def plain(value: Any) -> Any:
+            if isinstance(value, Status):
+                return value.value
+            if isinstance(value, np.ndarray):
+                return value.tolist()
+            if isinstance(value, Mapping):
+                return {str(k): plain(v) for k, v in value.items()}
+            if dataclasses.is_dataclass(value) and not isinstance(value, type):
+                return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+            if isinstance(value, (list, tuple)):
+                return [plain(v) for v in value]
+            if isinstance(value, np.generic):
+                return value.item()
+            return value
+
+        out = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        out["success"] = self.success
+        return out
+
+
+def build_result(
+    problem: Any,
+    status: Status,
+    reason: str,
+    answer: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None,
+    *,
+    method: str,
+    backend: str,
+    timings_ms: Mapping[str, float],
+    iterations: int = 1,
+    history: Sequence[Any] = (),
+    certified: bool | None = None,
+    offset_response: np.ndarray | None = None,
+    coefficients: str = "mu",
+    check: bool = True,
+    cost: float | None = None,
+) -> RGOCPResult:
+    """The result of one solve, from the solver's raw answer; the only builder the paths use.
+
+    Parameters
+    ----------
+    problem : RGOCP
+    status : Status
+        The solver's status, mapped through its table.
+    reason : str
+        The solver's words (or rgocp's, for a failure it diagnosed).
+    answer : (u (N, m), x (N+1, n), R, coefficients (V, M)) or None
+        The raw point, exactly as the solver returned it; None when it returned none (the
+        arrays are then NaN whatever ``status`` says).
+    method, backend : str
+        See :class:`RGOCPResult`.
+    timings_ms : mapping
+        From :func:`timings`.
+    iterations : int, optional
+    history : sequence, optional
+    certified : bool, optional
+        Default: linear dynamics.
+    offset_response : ndarray, shape (N+1, n, m), optional
+        ``G_k``, to roll the samples out as ``x + R G s`` (exact for an affine model); without
+        it they are rolled out through the dynamics.
+    coefficients : {"mu", "lambda"}
+        Whether the fourth entry of ``answer`` is ``mu = R Lambda`` or ``Lambda``.
+    check : bool
+        Re-check an OPTIMAL answer with :func:`recheck_residuals` (linear dynamics only: the residuals
+        are those of the exact discretisation; pass False for an answer of another model).
+    cost : float, optional
+        The solver's cost; recomputed from ``(u, R)`` by default.
+
+    Returns
+    -------
+    RGOCPResult
+        OPTIMAL only if the re-check passes; otherwise OPTIMAL_INACCURATE with the largest
+        residual in the reason.
+    """
+    status = Status.parse(status)
+    if certified is None:
+        certified = isinstance(problem.dynamics, LinearDynamics)
+    common = {
+        "method": method,
+        "backend": backend,
+        "iterations": int(iterations),
+        "history": tuple(history),
+        "timings_ms": timings_ms,
+        "certified": certified,
+    }
+    if answer is None:
+        return RGOCPResult.unsolved(problem, status, reason, **common)
+    u, x, R_raw, raw = (
+        np.asarray(answer[0], float),
+        np.asarray(answer[1], float),
+        float(answer[2]),
+        np.asarray(answer[3], float),
+    )
+    R = max(R_raw, 0.0)
+    mu = raw if coefficients == "mu" else R * raw
+    S = problem.directions
+    if offset_response is not None:
+        rollouts = x[None] + R * np.einsum("kam,jm->jka", offset_response, S)
+    else:
+        x0 = np.broadcast_to(problem.x0, (len(S), len(problem.x0)))
+        rollouts = problem.dynamics.rollout(x0, u[None] + R * S[:, None, :], problem.dt)
+    result = RGOCPResult(
+        status=status,
+        reason=reason,
+        u_nominal=u,
+        x_nominal=x,
+        R_delta=R,
+        Lambda=normalise_rows(raw),
+        directions=S,
+        rollouts=rollouts,
+        cost=problem.cost(u, R_raw) if cost is None else float(cost),
+        **common,
+    )
+    if check and status is Status.OPTIMAL:
+        return recheck_residuals(problem, result, (u, x, R_raw, mu))
+    return result
+
+
+def recheck_residuals(
+    problem: Any,
+    result: RGOCPResult,
+    answer: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None,
+    *,
+    ignore: Sequence[str] = (),
+) -> RGOCPResult:
+    """``result``, or a copy marked OPTIMAL_INACCURATE if its answer violates a constraint.
+
+    The check is :func:`~rgocp.ocp.residuals.residuals` with tolerance
+    :data:`~rgocp.ocp.residuals.RESIDUAL_TOL` in each constraint's units; it needs linear
+    dynamics (for nonlinear ones the result is returned unchanged: only simulation,
+    :mod:`rgocp.verify`, can check it).
+
+    Parameters
+    ----------
+    problem : RGOCP
+    result : RGOCPResult
+    answer : (u, x, R, mu), optional
+        The raw point; by default the result's own ``(u_nominal, x_nominal, R_delta,
+        R_delta Lambda)``.
+    ignore : sequence of str
+        Residual families not to check, for a path whose rows differ from the convex
+        program's (the SCP's tighter obstacle rows: ``("obstacles",)``).
+    """
+    from dataclasses import replace
+
+    from .residuals import RESIDUAL_TOL, residuals
+
+    if not result.success or not isinstance(problem.dynamics, LinearDynamics):
+        return result
+    if answer is None:
+        R = result.R_delta
+        answer = (result.u_nominal, result.x_nominal, R, R * result.Lambda)
+    u, x, R, mu = answer
+    found = residuals(problem, u, R, mu, x).items
+    checked = {name: value for name, value in found.items() if name not in ignore}
+    worst = max(checked, key=checked.__getitem__)
+    if checked[worst] <= RESIDUAL_TOL:
+        return result
+    return replace(
+        result,
+        status=Status.OPTIMAL_INACCURATE,
+        reason=(
+            f"the solver reported optimal ({result.reason}), but rgocp's re-check finds the "
+            f"`{worst}` constraint violated by {checked[worst]:.3g} (tolerance {RESIDUAL_TOL:g}"
+            "; see rgocp.ocp.residuals): tighten the solver's tolerances or use another backend"
+        ),
+    )
 
 
 def normalise_rows(coefficients: np.ndarray) -> np.ndarray:

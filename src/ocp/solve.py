@@ -1,29 +1,56 @@
-"""One entry point for the RG-OCP: pick the method, run it, return an :class:`RGOCPResult`."""
+"""One entry point for the RG-OCP: pick the method and the backend, run, return an RGOCPResult."""
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
+import logging
+from collections.abc import Callable, Mapping
 from typing import Any, Literal
 
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
-from .conic import ConicRGOCP
-from .convex import ConvexRGOCP
+from ..progress import log_level, verbose_logging
+from ..sequential import SCPSettings
+from .backends import BACKENDS, Backend, check_options, get_backend
 from .problem import RGOCP
-from .qp import QPRGOCP
-from .result import RGOCPResult
-from .scp import SCPRGOCP
+from .result import RGOCPResult, recheck_residuals
 
-__all__ = ["METHODS", "solve"]
+__all__ = ["AUTO_ORDER", "METHODS", "pick_backend", "solve"]
+
+logger = logging.getLogger("rgocp.ocp")
 
 #: Methods of :func:`solve`.
 METHODS = ("auto", "convex", "scp")
+
+#: The backends ``method="auto"`` tries, fastest first; the first installed one whose
+#: formulation takes the problem wins (every one listed solves the convex RG-OCP exactly; the QP
+#: family needs box controls and no obstacles, cvxpy takes every case). Measured with
+#: ``rgocp bench --sizes 30:32,100:64 --repeat 5`` on the paper scenario (medians of 5 runs, end
+#: to end: build, solve, result; 2 shared cores): qp:piqp 3.1 and 15 ms, qp:clarabel 16 and
+#: 43 ms, qp:highs 24 and 103 ms, cvxpy:clarabel 53 and 90 ms, cvxpy:scs 98 ms and 52 s,
+#: qp:proxqp 187 and 1321 ms, qp:daqp 236 and 4112 ms.
+AUTO_ORDER = ("qp:piqp", "qp:clarabel", "qp:highs", "cvxpy:clarabel", "cvxpy:ecos", "cvxpy:scs")
+
+
+def pick_backend(problem: RGOCP) -> Backend:
+    """The backend ``method="auto"`` uses for a convex ``problem``: see :data:`AUTO_ORDER`."""
+    for name in AUTO_ORDER:
+        backend = BACKENDS[name]
+        if backend.installed and backend.formulation.supports(problem) is None:
+            return backend
+    return get_backend("cvxpy:clarabel")  # raises with the install hint
 
 
 def solve(
     problem: RGOCP,
     method: Literal["auto", "convex", "scp"] = "auto",
-    solver: str = "clarabel",
-    **options: Any,
+    solver: str | None = None,
+    *,
+    options: Mapping[str, Any] | None = None,
+    scp: SCPSettings | Mapping[str, Any] | None = None,
+    verbose: bool = False,
+    callback: Callable[..., Any] | None = None,
 ) -> RGOCPResult:
     """Solve an RG-OCP.
 
@@ -32,52 +59,147 @@ def solve(
     problem : RGOCP
     method : {"auto", "convex", "scp"}, optional
         ``"convex"``: the exact convex program (linear dynamics; obstacles with the crude RTC
-        bound); with the default solver, box controls and no obstacles it is posed without
-        cvxpy: the facet containment as a sparse QP (:class:`~rgocp.ocp.QPRGOCP`, PIQP when
-        installed), the exact one to Clarabel directly (:class:`~rgocp.ocp.ConicRGOCP`);
-        otherwise through cvxpy. ``"scp"``: sequential convex programming
-        (any dynamics; the tighter RTC bound).
+        bound). ``"scp"``: sequential convex programming (any dynamics; the tighter RTC bound).
         ``"auto"``: convex for linear dynamics without obstacles, SCP otherwise.
     solver : str, optional
-        Any installed cvxpy solver; Clarabel by default.
-    **options
-        For ``"scp"``: :class:`~rgocp.sequential.SCPSettings` fields (e.g. ``max_iter``) or solver
-        settings; for ``"convex"``: solver settings.
+        A backend of :data:`~rgocp.ocp.backends.BACKENDS` (``"qp:piqp"``, ``"cvxpy:clarabel"``,
+        ``"nlp:ipopt"``, ...), or a bare cvxpy name (``"clarabel"``, ``"SCS"``) for its
+        ``cvxpy:`` entry. By default the convex method takes the fastest installed backend
+        that solves the problem exactly (:data:`AUTO_ORDER`: PIQP for box controls without
+        obstacles, Clarabel through cvxpy otherwise); the SCP solves its subproblems with a
+        ``cvxpy:`` backend, Clarabel by default.
+    options : mapping, optional
+        Solver options, over the backend's defaults; every name is checked against what the
+        solver takes (an unknown one raises :class:`~rgocp.errors.InvalidInputError` naming the
+        valid ones). For the SCP they apply to every subproblem.
+    scp : SCPSettings or mapping, optional
+        Settings of the SCP loop (``max_iter``, ``trust_radius``, ...): an
+        :class:`~rgocp.sequential.SCPSettings`, or a mapping of its fields over the RG-OCP's
+        defaults (:data:`rgocp.ocp.scp.DEFAULT_SETTINGS`). ``method="scp"`` only.
+    verbose : bool, optional
+        One log line per iteration on the ``rgocp`` loggers at INFO (DEBUG otherwise), shown on
+        stderr unless the application configured :mod:`logging`. The solver's own log is not
+        printed (pass its option, e.g. ``options={"verbose": True}`` for Clarabel).
+    callback : callable, optional
+        Refused: rgocp's SCP does not yet call one per iteration (the message says what to use).
 
     Returns
     -------
     RGOCPResult
         Never raises for an infeasible or unconverged problem: see ``status`` and ``reason``.
+        Every answer of linear dynamics is re-checked with
+        :func:`~rgocp.ocp.residuals.residuals` before it is reported OPTIMAL.
+
+    Raises
+    ------
+    InvalidInputError
+        For a bad argument: an unknown method, solver or option, a backend that cannot take the
+        problem (the message says which can), SCP settings without ``method="scp"``.
+    SolverNotAvailableError
+        For a known backend that is not installed (with the command that installs it).
     """
     if not isinstance(problem, RGOCP):
         raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {type(problem).__name__}.")
     if method not in METHODS:
-        raise InvalidInputError(f"Expected `method` to be one of {METHODS}, got {method!r}.")
+        close = difflib.get_close_matches(str(method), METHODS, n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise InvalidInputError(f"Expected `method` to be one of {METHODS}, got {method!r}.{hint}")
+    if callback is not None:
+        raise InvalidInputError(
+            "`callback` is not supported by rgocp.ocp.solve yet: a convex solve has no "
+            "iterations to report, and the SCP path does not pass one on. Use verbose=True for "
+            "one log line per SCP iteration, or rgocp.sequential.SCPSolver.solve(callback=...)."
+        )
+    if not isinstance(verbose, bool):
+        raise InvalidInputError(f"Expected `verbose` to be a bool, got {verbose!r}.")
+    backend = None if solver is None else get_backend(solver)
     linear = isinstance(problem.dynamics, LinearDynamics)
     if method == "auto":
         method = "convex" if linear and not problem.obstacles else "scp"
-    if method == "convex":
-        if solver.lower() == "clarabel" and _qp_fits(problem):
-            if problem.containment == "exact":
-                return ConicRGOCP(problem, **options).solve()
-            if problem.containment == "facets":
-                return QPRGOCP(problem, _fastest_qp_solver(), **options).solve()
-        return ConvexRGOCP(problem, solver, **options).solve()
-    return SCPRGOCP(problem, solver, **options).solve()
+    if method != "scp" and scp is not None:
+        raise InvalidInputError(f"Expected `scp` settings with method='scp' only, got {method!r}.")
+    with verbose_logging(verbose):
+        if method == "convex":
+            return _convex(problem, backend, options, verbose)
+        return _scp(problem, backend, options, scp, verbose)
 
 
-def _qp_fits(problem: RGOCP) -> bool:
-    """Whether ``problem`` is posed without cvxpy: a QP (facets) or Clarabel's cones (exact)."""
-    return (
-        isinstance(problem.dynamics, LinearDynamics)
-        and problem.control_set == "box"
-        and not problem.obstacles
+def _convex(
+    problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None, verbose: bool
+) -> RGOCPResult:
+    from .backends import BackendSolver
+
+    backend = pick_backend(problem) if backend is None else backend
+    why = backend.formulation.supports(problem)
+    if why is not None:
+        raise InvalidInputError(f"Backend {backend.name} cannot take this problem: {why}")
+    result = BackendSolver(problem, backend.name, **check_options(backend, options)).solve()
+    _log(result, verbose)
+    return result
+
+
+def _scp(
+    problem: RGOCP,
+    backend: Backend | None,
+    options: Mapping[str, Any] | None,
+    scp: SCPSettings | Mapping[str, Any] | None,
+    verbose: bool,
+) -> RGOCPResult:
+    from . import scp as scp_module
+
+    backend = get_backend("cvxpy:clarabel") if backend is None else backend
+    if backend.family != "cvxpy":
+        raise InvalidInputError(
+            f"Expected a cvxpy backend for method='scp' (its subproblems are cvxpy programs), got "
+            f"{backend.name!r}; e.g. solver='cvxpy:clarabel'."
+        )
+    settings = _scp_settings(scp, scp_module.DEFAULT_SETTINGS)
+    solver_settings = {k: v for k, v in check_options(backend, options).items()}
+    settings = dataclasses.replace(
+        settings,
+        solver=backend.solver,
+        solver_settings={**settings.solver_settings, **solver_settings},
+        verbose=verbose or settings.verbose,
     )
+    result = scp_module.SCPRGOCP(problem, backend.solver, settings).solve()
+    result = dataclasses.replace(result, backend=backend.name)
+    # The SCP's obstacle rows are tighter (and sound) than the convex program's crude ones
+    # that residuals() checks, so those are left to the SCP's own feasibility test.
+    result = recheck_residuals(problem, result, ignore=("obstacles",))
+    _log(result, verbose)
+    return result
 
 
-def _fastest_qp_solver() -> str:
-    """PIQP when installed (``pip install rgocp[solvers]``: about 5 ms on the paper's facet QP),
-    else Clarabel through qpsolvers (a core dependency: about 8 ms)."""
-    import qpsolvers
+def _scp_settings(
+    scp: SCPSettings | Mapping[str, Any] | None, defaults: SCPSettings
+) -> SCPSettings:
+    if scp is None or isinstance(scp, SCPSettings):
+        return defaults if scp is None else scp
+    if not isinstance(scp, Mapping):
+        raise InvalidInputError(
+            f"Expected `scp` to be an SCPSettings or a mapping of its fields, got {scp!r}."
+        )
+    fields = [f.name for f in dataclasses.fields(SCPSettings)]
+    for key in scp:
+        if key not in fields:
+            close = difflib.get_close_matches(str(key), fields, n=1)
+            hint = f" Did you mean `{close[0]}`?" if close else ""
+            raise InvalidInputError(
+                f"Unknown SCP setting `{key}`.{hint} Valid settings: {', '.join(fields)} "
+                "(solver options go in `options`)."
+            )
+    return dataclasses.replace(defaults, **scp)
 
-    return "piqp" if "piqp" in qpsolvers.available_solvers else "clarabel"
+
+def _log(result: RGOCPResult, verbose: bool) -> None:
+    logger.log(
+        log_level(verbose),
+        "%s %s: %s (%s), cost %.6g, R_delta %.6g, %.1f ms",
+        result.method,
+        result.backend,
+        result.status.name,
+        result.reason,
+        result.cost,
+        result.R_delta,
+        result.timings_ms.get("total", float("nan")),
+    )

@@ -1,0 +1,158 @@
+r"""Constraint violations of an answer of the convex RG-OCP, recomputed from ``(u, R, mu)`` alone.
+
+Every solve path calls :func:`residuals` on the raw point its solver returned before it reports
+:attr:`~rgocp.status.Status.OPTIMAL`, and the benchmark uses it to grade every backend. It trusts
+no solver: the nominal trajectory is rolled out again from ``x0`` by the exact discretisation,
+and each limit's worst case over the whole control set is the dual-norm bound, so a solver that
+reports success with a wrong answer is caught here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dynamics import LinearDynamics
+from ..errors import InvalidInputError
+from .containment import make_containment
+from .control_set import OffsetResponse, discrete_model
+from .problem import RGOCP
+
+__all__ = ["RESIDUAL_TOL", "Residuals", "residuals"]
+
+#: Largest violation, in each constraint's units (N, m/s, m), of an answer reported as solved.
+#: The interior-point backends and OSQP at the registry's settings stay below 1e-7 on the paper
+#: problem; SCS at its own defaults (1e-4) misses a target vertex by about 1e-3 m.
+RESIDUAL_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Residuals:
+    """Constraint violations of an answer, recomputed from ``(u, R, mu)``.
+
+    Attributes
+    ----------
+    items : dict of str to float
+        Largest violation (>= 0) per constraint family, in the constraint's units (N for
+        controls, m/s for velocities, m for positions): ``control``, ``velocity``, ``state``,
+        ``endpoint``, ``containment`` (``|y_i - P x_N - sum_j mu_ij P G_N s_j|``), ``sum``
+        (``|sum_j mu_ij - R|``), ``sign`` (negative ``mu`` or ``R``), ``obstacles``, and
+        ``trajectory`` (the returned states against the rollout of ``u``) when states are given.
+    """
+
+    items: dict[str, float]
+
+    @property
+    def max(self) -> float:
+        """The largest violation."""
+        return max(self.items.values())
+
+    @property
+    def worst(self) -> str:
+        """The family of the largest violation."""
+        return max(self.items, key=self.items.__getitem__)
+
+
+def residuals(
+    problem: RGOCP,
+    u: object,
+    R: float,
+    mu: object,
+    x: object = None,
+) -> Residuals:
+    """Violations of every constraint of the convex RG-OCP at ``(u, R, mu)``.
+
+    Independent of any solver's status and of the formulation it solved: the nominal trajectory
+    is rolled out from ``x0`` through ``x_{k+1} = A_d x_k + B_d u_k``, the worst case of each
+    limit over the whole control set is the dual-norm bound ``c.x_k + R |G_k^T c|_2``, and the
+    containment is checked in its lifted form (``mu = R Lambda``) for the sampled form, and by
+    its exact re-check (:meth:`~rgocp.ocp.containment.Containment.check`, in units of ``R``)
+    for the others, whose answers carry no ``mu``.
+
+    Parameters
+    ----------
+    problem : RGOCP
+        With linear dynamics.
+    u : array_like, shape (N, m)
+    R : float
+    mu : array_like, shape (V, M), or None
+        The sampled form's ``R Lambda``; None for the exact and facet forms.
+    x : array_like, shape (N+1, n), optional
+        The solver's states, compared with the rollout (``trajectory``).
+
+    Returns
+    -------
+    Residuals
+    """
+    if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
+        raise InvalidInputError("Expected `problem` to be an RGOCP with LinearDynamics.")
+    p = problem
+    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+    V, M = len(p.target_vertices), len(p.directions)
+    u = np.asarray(u, dtype=float)
+    sampled = p.containment == "sampled"
+    mu = np.asarray(mu, dtype=float) if sampled else np.zeros((V, M))
+    if u.shape != (N, m) or mu.shape != (V, M):
+        raise InvalidInputError(
+            f"Expected `u` of shape {(N, m)} and `mu` of shape {(V, M)}, got {u.shape} and "
+            f"{mu.shape}."
+        )
+    R = float(R)
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(mu)) and np.isfinite(R)):
+        return Residuals({"finite": float("inf")})
+    Ad, Bd = p.dynamics.discretize(p.dt)
+    traj = np.empty((N + 1, n))
+    traj[0] = p.x0
+    for k in range(N):
+        traj[k + 1] = Ad @ traj[k] + Bd @ u[k]
+    response = OffsetResponse(*discrete_model(p)[:2], p.offsets, p.offset_start)
+    G = response.constant
+    spread = response.spread()
+    Rp = max(R, 0.0)
+
+    def over(values: np.ndarray) -> float:
+        return float(np.max(values, initial=0.0)) if values.size else 0.0
+
+    out: dict[str, float] = {}
+    if p.control_set == "box":
+        out["control"] = over(np.abs(u) + Rp - p.u_max)
+    else:
+        out["control"] = over(np.linalg.norm(u, axis=1) + Rp - p.u_max)
+    out["velocity"] = 0.0
+    if p.v_max is not None:
+        vel = np.asarray(p.dynamics.velocity_indices)
+        out["velocity"] = over(np.abs(traj[:, vel]) + Rp * spread[:, vel] - p.v_max)
+    state = [0.0]
+    if p.state_upper is not None:
+        state.append(over(traj + Rp * spread - p.state_upper))
+    if p.state_lower is not None:
+        state.append(over(p.state_lower - traj + Rp * spread))
+    out["state"] = max(state)
+    pos = np.asarray(p.position_indices)
+    out["endpoint"] = over(np.abs(traj[N, pos] - p.nominal_endpoint) - p.delta_nom)
+    if sampled:
+        reach = p.directions @ G[N][pos].T
+        out["containment"] = float(
+            np.max(np.abs(p.target_vertices - traj[N, pos] - mu @ reach), initial=0.0)
+        )
+        out["sum"] = float(np.max(np.abs(mu.sum(axis=1) - R), initial=0.0))
+    else:
+        containment = make_containment(p, response.endpoint(pos))
+        violation, _ = containment.check(p.target, traj[N, pos], Rp)
+        out["containment"] = max(violation, 0.0) * max(Rp, 1.0)
+    out["sign"] = max(over(-mu), max(-R, 0.0))
+    obstacle = [0.0]
+    if p.obstacles:
+        semi_major = 0.5 * p.speed_bound() * p.dt
+        for o in p.obstacles:
+            centre = 0.5 * (traj[:-1, pos] + traj[1:, pos]) @ o.normal
+            worst = response.interval_spread(o.normal, pos)
+            obstacle.append(over(centre + Rp * worst + semi_major + o.offset))
+    out["obstacles"] = max(obstacle)
+    if x is not None:
+        xs = np.asarray(x, dtype=float)
+        out["trajectory"] = (
+            float(np.max(np.abs(xs - traj))) if xs.shape == traj.shape else float("inf")
+        )
+    return Residuals(out)

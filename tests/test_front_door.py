@@ -1,0 +1,311 @@
+"""The front door: solver names, options, statuses, the re-check, results, verbose, the CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+import sys
+
+import numpy as np
+import pytest
+
+from rgocp import scenario as scenarios
+from rgocp.cli import main
+from rgocp.errors import InvalidInputError, SolverError, SolverNotAvailableError
+from rgocp.ocp import (
+    QPRGOCP,
+    ConvexRGOCP,
+    RGOCPResult,
+    available_backends,
+    make_solver,
+    residuals,
+    solve,
+)
+from rgocp.ocp import backends as bk
+from rgocp.ocp.residuals import RESIDUAL_TOL
+from rgocp.ocp.solve import AUTO_ORDER, pick_backend
+from rgocp.status import Status, map_status
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+@pytest.fixture(scope="module")
+def obstacle_problem():
+    config = scenarios.load("paper_obstacle")
+    config["target"]["samples"] = 300  # feasible still; keeps the module fast
+    return scenarios.build(config)[1]
+
+
+# -- names --------------------------------------------------------------------------------------
+
+
+def test_every_entry_point_takes_the_registry_names(paper_problem):
+    assert solve(paper_problem, solver="qp:piqp").backend == "qp:piqp"
+    assert solve(paper_problem, solver="clarabel").backend == "cvxpy:clarabel"  # bare alias
+    assert solve(paper_problem, solver="CVXPY:Clarabel").backend == "cvxpy:clarabel"
+    assert ConvexRGOCP(paper_problem, "cvxpy:clarabel").solve().backend == "cvxpy:clarabel"
+    assert ConvexRGOCP(paper_problem, "CLARABEL").solve().backend == "cvxpy:clarabel"
+    assert QPRGOCP(paper_problem, "qp:piqp").solve().backend == "qp:piqp"
+    assert QPRGOCP(paper_problem, "piqp").solve().backend == "qp:piqp"
+    assert make_solver(paper_problem, "qp:piqp").solve().backend == "qp:piqp"
+
+
+@pytest.mark.parametrize(
+    ("name", "suggestion"),
+    [("clarabl", "'cvxpy:clarabel'"), ("qp:piqq", "'qp:piqp'"), ("piqp", "'qp:piqp'")],
+)
+def test_unknown_names_get_the_closest_ones(paper_problem, name, suggestion):
+    with pytest.raises(InvalidInputError, match=rf"Did you mean .*{suggestion}"):
+        solve(paper_problem, solver=name)
+
+
+def test_a_cvxpy_solver_outside_the_registry_is_refused(paper_problem):
+    with pytest.raises(InvalidInputError, match="'SCIPY'"):
+        solve(paper_problem, solver="SCIPY")
+    with pytest.raises(InvalidInputError, match="solver"):
+        ConvexRGOCP(paper_problem, "SCIPY")
+
+
+def test_a_missing_backend_says_how_to_install_it(monkeypatch, paper_problem):
+    fake = bk.Backend("qp:fake", "qp", "fake", "rgocp_no_such_module", "fake-solver")
+    monkeypatch.setitem(bk.BACKENDS, "qp:fake", fake)
+    with pytest.raises(SolverNotAvailableError, match="pip install fake-solver"):
+        solve(paper_problem, solver="qp:fake")
+
+
+def test_a_backend_that_cannot_take_the_problem_says_why(paper_problem):
+    ball = paper_problem.replace(control_set="ball")
+    with pytest.raises(InvalidInputError, match="second-order cone"):
+        solve(ball, solver="qp:piqp")
+    with pytest.raises(InvalidInputError, match="cvxpy backend for method='scp'"):
+        solve(paper_problem, "scp", solver="qp:piqp")
+
+
+def test_auto_takes_the_first_installed_backend_that_fits(paper_problem):
+    box = pick_backend(paper_problem)
+    fits = [n for n in AUTO_ORDER if n in available_backends()]
+    assert box.name == fits[0]
+    ball = paper_problem.replace(control_set="ball")
+    assert pick_backend(ball).family == "cvxpy"
+    assert solve(ball).backend == pick_backend(ball).name
+    assert solve(paper_problem).backend == box.name
+
+
+# -- options ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", available_backends())
+def test_an_unknown_option_is_named_back(paper_problem, name):
+    with pytest.raises(InvalidInputError, match=r"max_iterz|No such IPOPT option"):
+        solve(paper_problem, solver=name, options={"max_iterz": 3})
+
+
+def test_the_valid_options_are_listed(paper_problem):
+    with pytest.raises(
+        InvalidInputError, match=r"Did you mean `eps_abs`.*Valid options: .*eps_rel"
+    ):
+        solve(paper_problem, solver="qp:osqp", options={"eps_abz": 1e-3})
+
+
+def test_callback_and_stray_settings_are_refused_up_front(paper_problem):
+    with pytest.raises(InvalidInputError, match="callback"):
+        solve(paper_problem, callback=print)
+    with pytest.raises(InvalidInputError, match="callback"):
+        solve(paper_problem, options={"callback": print})
+    with pytest.raises(InvalidInputError, match=r"Unknown SCP setting `max_iterations`.*max_iter"):
+        solve(paper_problem, "scp", scp={"max_iterations": 3})
+    with pytest.raises(InvalidInputError, match="method='scp' only"):
+        solve(paper_problem, "convex", scp={"max_iter": 3})
+
+
+# -- statuses -----------------------------------------------------------------------------------
+
+#: An iteration cap each backend stops at before convergence on the paper problem. (SCS itself
+#: reports its cap as "solved (inaccurate - reached max_iters)", which cvxpy passes on as
+#: optimal_inaccurate: through cvxpy that is OPTIMAL_INACCURATE, not USER_LIMIT.)
+CAPS = {
+    "cvxpy:clarabel": {"max_iter": 2},
+    "qp:piqp": {"max_iter": 2},
+    "qp:osqp": {"max_iter": 10},
+    "qp:proxqp": {"max_iter": 2},
+    "qp:clarabel": {"max_iter": 2},
+    "nlp:ipopt": {"max_iter": 2},
+}
+
+
+@pytest.mark.parametrize("name", [n for n in CAPS if n in available_backends()])
+def test_an_iteration_cap_is_user_limit_everywhere(paper_problem, name):
+    result = solve(paper_problem, solver=name, options=CAPS[name])
+    assert result.status is Status.USER_LIMIT, result.reason
+    assert not result.success and str(result.status) == "user_limit"
+
+
+def test_an_scp_iteration_cap_is_user_limit(obstacle_problem):
+    result = solve(obstacle_problem, "scp", scp={"max_iter": 1})
+    assert result.status is Status.USER_LIMIT, result.reason
+
+
+def test_an_unmapped_code_is_an_error_of_the_table():
+    with pytest.raises(SolverError, match="'Brand_New_Code'"):
+        map_status({"Solved": Status.OPTIMAL}, "Brand_New_Code", "a solver")
+
+
+def test_status_words_are_stable_and_read_back():
+    assert [s.value for s in Status] == [
+        "solved",
+        "inaccurate",
+        "infeasible",
+        "converged_infeasible",
+        "user_limit",
+        "solver_error",
+    ]
+    assert Status.parse("iteration_limit") is Status.USER_LIMIT
+    assert Status.parse("solver_failure") is Status.SOLVER_ERROR
+    assert Status.parse("OPTIMAL") is Status.OPTIMAL and Status.parse("solved") is Status.OPTIMAL
+    assert Status.OPTIMAL == "solved" and json.dumps(Status.OPTIMAL) == '"solved"'
+    with pytest.raises(InvalidInputError, match="status"):
+        Status.parse("fine")
+
+
+# -- BackendSolver's failure path ---------------------------------------------------------------
+
+#: Clarabel cannot make progress with steps this short: cvxpy raises SolverError.
+STUCK = {"max_step_fraction": 1e-12}
+
+
+def test_a_first_solve_that_raises_is_a_failed_result(paper_problem):
+    solver = make_solver(paper_problem, "cvxpy:clarabel", **STUCK)
+    result = solver.solve()
+    assert result.status is Status.SOLVER_ERROR and "CLARABEL" in result.reason
+    assert solver.answer is None and math.isnan(solver.solver_ms)
+    assert solver.solver_iterations is None and np.all(np.isnan(result.u_nominal))
+
+
+def test_a_later_failure_reports_nothing_of_the_earlier_solve(paper_problem):
+    program = ConvexRGOCP(paper_problem)
+    first = program.solve()
+    assert first.success and program.answer is not None and program.solver_iterations
+    program.settings = STUCK  # the same program, now failing for real
+    failed = program.solve()
+    assert failed.status is Status.SOLVER_ERROR
+    assert program.answer is None and program.solver_iterations is None
+    assert math.isnan(program.solver_ms) and math.isnan(failed.timings_ms["solver"])
+
+
+# -- the re-check -------------------------------------------------------------------------------
+
+
+@pytest.mark.skipif("cvxpy:scs" not in available_backends(), reason="SCS is not installed")
+def test_an_answer_that_misses_the_target_is_inaccurate(paper_problem):
+    # SCS at its own default tolerances reports "optimal" with a containment error near 1 mm.
+    solver = make_solver(paper_problem, "cvxpy:scs", eps_abs=1e-4, eps_rel=1e-4)
+    result = solver.solve()
+    u, x, R, mu = solver.answer
+    missed = residuals(paper_problem, u, R, mu, x).items["containment"]
+    assert missed > 1e2 * RESIDUAL_TOL  # independent of the result: the solver's raw point
+    assert result.status is Status.OPTIMAL_INACCURATE and not result.success
+    assert "reported optimal" in result.reason and "`containment`" in result.reason
+    assert f"{missed:.3g}" in result.reason
+
+
+@pytest.mark.parametrize("name", available_backends())
+def test_every_backend_passes_the_recheck_on_the_paper_problem(paper_problem, name):
+    result = solve(paper_problem, solver=name)
+    assert result.success, result.reason
+
+
+def test_a_resolve_is_checked_against_the_problem_it_solved(paper_problem):
+    solver = make_solver(paper_problem, "qp:piqp")
+    x0 = paper_problem.x0 + np.array([0.05, 0.0, -0.02, 0.0, 0.0, 0.0])
+    moved = solver.solve(x0=x0)
+    assert moved.success, moved.reason
+    assert np.allclose(moved.x_nominal[0], x0)
+    fresh = solve(paper_problem.replace(x0=x0), solver="qp:piqp")
+    assert moved.cost == pytest.approx(fresh.cost, rel=1e-7)
+
+
+# -- results ------------------------------------------------------------------------------------
+
+
+def test_a_result_prints_short_and_converts_to_plain_data(paper_problem):
+    result = solve(paper_problem, solver="qp:piqp")
+    text = str(result)
+    assert len(text) < 600 and "OPTIMAL" in text and "R_delta" in text and "[" not in text
+    assert repr(result).startswith("RGOCPResult(status=OPTIMAL")
+    plain = json.loads(json.dumps(result.to_dict()))
+    assert plain["status"] == "solved" and plain["success"] is True
+    assert np.allclose(plain["u_nominal"], result.u_nominal)
+    assert set(plain["timings_ms"]) == {"build", "solve", "total", "solver"}
+
+
+def test_a_result_cannot_be_changed_after_construction(paper_problem):
+    result = solve(paper_problem, solver="qp:piqp")
+    with pytest.raises(TypeError):
+        result.timings_ms["total"] = 0.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        result.status = Status.INFEASIBLE
+    assert isinstance(result, RGOCPResult) and isinstance(result.history, tuple)
+
+
+def test_a_frozen_problem_says_how_to_change_it(paper_problem):
+    with pytest.raises(dataclasses.FrozenInstanceError, match=r"problem.replace\(x0=...\)"):
+        paper_problem.x0 = np.zeros(6)
+    changed = paper_problem.replace(v_max=0.2)
+    assert changed.v_max == 0.2 and paper_problem.v_max == 0.25
+    with pytest.raises(InvalidInputError, match="did you mean `v_max`"):
+        paper_problem.replace(vmax=0.2)
+
+
+# -- verbose ------------------------------------------------------------------------------------
+
+
+def test_verbose_is_one_log_line_per_iteration(paper_problem, obstacle_problem, caplog):
+    with caplog.at_level(logging.INFO, logger="rgocp"):
+        solve(paper_problem, verbose=True)
+    assert len([r for r in caplog.records if r.name == "rgocp.ocp"]) == 1
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="rgocp"):
+        solve(paper_problem)
+    assert not caplog.records  # not verbose: DEBUG only
+    with caplog.at_level(logging.INFO, logger="rgocp"):
+        result = solve(obstacle_problem, verbose=True)
+    per_iteration = [r for r in caplog.records if r.name == "rgocp.sequential"]
+    assert len(per_iteration) >= result.iterations >= 1
+
+
+# -- scenario key and CLI -----------------------------------------------------------------------
+
+
+def test_the_scenario_key_is_solver_and_backend_its_alias():
+    assert scenarios.load({"solver": {"backend": "qp:piqp"}})["solver"]["solver"] == "qp:piqp"
+    assert scenarios.load("paper")["solver"] == {"method": "auto", "solver": "auto"}
+    with pytest.raises(InvalidInputError, match="both"):
+        scenarios.load({"solver": {"backend": "qp:piqp", "solver": "qp:piqp"}})
+    with pytest.raises(InvalidInputError, match=r"`solver.solver`.*Did you mean"):
+        scenarios.load({"solver": {"solver": "clarabl"}})
+
+
+def test_help_shows_defaults_and_the_toml_says_its_units(capsys):
+    with pytest.raises(SystemExit):
+        main(["solve", "--help"])
+    text = capsys.readouterr().out
+    assert "(default: out)" in text and "sequential convex programming" in text
+    assert "qp:piqp" in text
+    assert main(["scenario", "paper"]) == 0
+    toml = capsys.readouterr().out
+    assert "rotation vector" in toml and "rad/s" in toml
+    assert scenarios.load(tomllib.loads(toml)) == scenarios.load("paper")
+
+
+def test_cli_solver_flag_takes_registry_names(tmp_path, capsys):
+    assert main(["solve", "paper", "--solver", "qp:clarabel", "--out", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "result.json").read_text())
+    assert doc["solver"]["backend"] == "qp:clarabel" and doc["status"] == "solved"
+    capsys.readouterr()
+    assert main(["solve", "paper", "--solver", "clarabl", "--out", str(tmp_path)]) == 2
+    assert "cvxpy:clarabel" in capsys.readouterr().err

@@ -483,9 +483,8 @@ def test_generic_dynamics_rejects_bad_inputs():
         Dynamics(pendulum_cart, 3, 2, substeps=0)
     with pytest.raises(InvalidInputError, match="velocity_indices"):
         Dynamics(pendulum_cart, 3, 2, velocity_indices=[1, 3])
-    wrong = Dynamics(lambda x, v: x[..., :2], 3, 2, vectorized=True)
-    with pytest.raises(InvalidInputError, match=r"f\(x, u\)"):
-        wrong.rollout(np.zeros(3), np.zeros((2, 2)), 0.1)
+    with pytest.raises(InvalidInputError, match=r"f\(x, u\).*shape \(1, 3\), got \(1, 2\)"):
+        Dynamics(lambda x, v: x[..., :2], 3, 2, vectorized=True)  # found by the probe call
     diverging = Dynamics(lambda x, v: np.full_like(x, np.nan), 3, 2, vectorized=True)
     with pytest.raises(InvalidInputError, match=r"f\(x, u\)"):
         diverging.rollout(np.zeros(3), np.zeros((2, 2)), 0.1)
@@ -494,3 +493,36 @@ def test_generic_dynamics_rejects_bad_inputs():
     assert model.velocity_indices is None
     with pytest.raises(InvalidInputError, match="dt"):
         model.linearize_rollout(np.zeros(3), np.zeros((2, 2)), 0.0)
+
+
+def _drag(x, u):
+    return np.concatenate([x[3:], u / 32.0 - 0.01 * x[3:] * np.abs(x[3:])])
+
+
+def test_dynamics_written_the_scipy_way_is_the_same_model():
+    plain = Dynamics(_drag, 6, 3)
+    scipy_order = Dynamics(lambda t, x, u: _drag(x, u), 6, 3)  # three parameters: (t, x, u)
+    u = np.random.default_rng(3).normal(size=(4, 3))
+    x0 = np.array([0.0, 0.1, 0.0, 0.2, 0.0, -0.1])
+    np.testing.assert_array_equal(scipy_order.rollout(x0, u, 1.0), plain.rollout(x0, u, 1.0))
+    with pytest.raises(InvalidInputError, match="depend on t"):
+        Dynamics(lambda t, x, u: _drag(x, u) * (1.0 + t), 6, 3)
+    with pytest.raises(InvalidInputError, match=r"\(x, u\), or \(t, x, u\)"):
+        Dynamics(lambda x: x, 6, 3)
+
+
+def test_dynamics_infers_the_state_size_and_names_wrong_shapes():
+    inferred = Dynamics(_drag, n_control=3, position_indices=[0, 1, 2], velocity_indices=[3, 4, 5])
+    assert inferred.n_state == 6
+    with pytest.raises(InvalidInputError, match="n_state"):
+        Dynamics(_drag, n_control=3, position_indices=[0, 1, 2])
+    with pytest.raises(
+        InvalidInputError, match=r"return the state derivative, shape \(6,\), got a scalar"
+    ):
+        Dynamics(lambda x, u: float(x[0]), 6, 3)
+    with pytest.raises(
+        InvalidInputError, match=r"x of shape \(6,\), u of shape \(2,\).*IndexError"
+    ):
+        Dynamics(lambda x, u: np.concatenate([x[3:], [u[0], u[1], u[2]]]), 6, 2)
+    with pytest.raises(InvalidInputError, match="n_control"):
+        Dynamics(_drag, 6)

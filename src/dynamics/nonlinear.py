@@ -14,6 +14,7 @@ with exact zero-order-hold formulas, so the layers above treat every model alike
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 
 import numpy as np
@@ -44,20 +45,76 @@ def _check_indices(indices: object, name: str, n_state: int) -> np.ndarray | Non
     return array.astype(int)
 
 
+def _time_first(f: Callable[..., object], name: str) -> bool:
+    """Whether ``f`` is written ``f(t, x, u)`` (scipy's order) rather than ``f(x, u)``.
+
+    Told from its signature: three required positional parameters mean ``(t, x, u)``, two mean
+    ``(x, u)``. A callable without an inspectable signature (a builtin, some C extensions) is
+    taken as ``(x, u)``.
+    """
+    try:
+        parameters = inspect.signature(f).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    positional = [
+        p
+        for p in parameters
+        if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty
+    ]
+    if len(positional) == 3:
+        return True
+    if len(positional) == 2 or any(p.kind is p.VAR_POSITIONAL for p in parameters):
+        return False
+    names = ", ".join(p.name for p in positional)
+    raise InvalidInputError(
+        f"Expected `{name}` to take (x, u), or (t, x, u) as scipy's solve_ivp does, got a "
+        f"callable of ({names})."
+    )
+
+
+def _autonomous(f: Callable[..., object]) -> Callable[[np.ndarray, np.ndarray], object]:
+    """``f(t, x, u)`` as ``(x, u) -> f(0, x, u)``: rgocp's models do not depend on time."""
+
+    def at_zero(x: np.ndarray, u: np.ndarray) -> object:
+        return f(0.0, x, u)
+
+    return at_zero
+
+
+def _infer_n_state(n_state: object, positions: object, velocities: object) -> object:
+    """``n_state``, or the size of a state made of the declared positions and velocities."""
+    if n_state is not None:
+        return n_state
+    if positions is not None and velocities is not None:
+        indices = np.concatenate([np.ravel(positions), np.ravel(velocities)])
+        if np.array_equal(np.sort(indices), np.arange(indices.size)):
+            return int(indices.size)
+    raise InvalidInputError(
+        "Expected `n_state`, or `position_indices` and `velocity_indices` that together "
+        "number the whole state (0 .. n-1) so that n_state can be inferred; got neither."
+    )
+
+
 class Dynamics:
     """A controlled system ``x' = f(x, u)``, discretised by RK4 under zero-order-hold controls.
 
     Parameters
     ----------
     f : callable
-        ``f(x, u) -> x'``. With ``vectorized=True`` it takes ``x`` of shape (B, n) and ``u`` of
-        shape (B, m) and returns (B, n); otherwise it takes (n,) and (m,) and returns (n,).
-    n_state, n_control : int
-        Dimensions ``n`` and ``m``.
+        ``f(x, u) -> x'``, or ``f(t, x, u) -> x'`` written in scipy's order (told from its
+        signature: three required positional parameters; ``t`` is passed as 0, the models here
+        are autonomous, and a probe that finds ``f`` changing with ``t`` raises). With
+        ``vectorized=True`` it takes ``x`` of shape (B, n) and ``u`` of shape (B, m) and returns
+        (B, n); otherwise it takes (n,) and (m,) and returns (n,).
+    n_state : int, optional
+        Dimension ``n``. Inferred when ``position_indices`` and ``velocity_indices`` together
+        number the whole state (positions and velocities only, the usual mechanical model).
+    n_control : int
+        Dimension ``m``.
     jacobian : callable, optional
-        ``jacobian(x, u) -> (df/dx, df/du)`` of shapes (n, n) and (n, m), or (B, n, n) and
-        (B, n, m) when vectorised. When omitted, central finite differences with relative step
-        :data:`FD_STEP` are used.
+        ``jacobian(x, u) -> (df/dx, df/du)`` (or ``jacobian(t, x, u)``) of shapes (n, n) and
+        (n, m), or (B, n, n) and (B, n, m) when vectorised. When omitted, central finite
+        differences with relative step :data:`FD_STEP` are used.
     substeps : int, optional
         RK4 steps per control interval.
     vectorized : bool, optional
@@ -65,16 +122,23 @@ class Dynamics:
     position_indices, velocity_indices : sequence of int, optional
         Which states are positions and which are velocities, for the layers that impose limits
         on them.
+
+    Raises
+    ------
+    InvalidInputError
+        At construction, from one probe call of ``f`` at a fixed state and control: when ``f``
+        raises there (the message shows the shapes it was given), returns another shape than
+        ``(n,)`` (or ``(B, n)``), or depends on ``t``.
     """
 
     is_linear = False
 
     def __init__(
         self,
-        f: Callable[[np.ndarray, np.ndarray], np.ndarray],
-        n_state: int,
-        n_control: int,
-        jacobian: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None,
+        f: Callable[..., np.ndarray],
+        n_state: int | None = None,
+        n_control: int | None = None,
+        jacobian: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None,
         *,
         substeps: int = 4,
         vectorized: bool = False,
@@ -87,14 +151,50 @@ class Dynamics:
             raise InvalidInputError(
                 f"Expected `jacobian` to be callable or None, got {type(jacobian).__name__}."
             )
-        self._f = f
+        if n_control is None:
+            raise InvalidInputError(
+                "Expected `n_control`, the number of controls m (u has shape (m,)), got None."
+            )
+        timed = _time_first(f, "f")
+        self._f = _autonomous(f) if timed else f
+        if jacobian is not None and _time_first(jacobian, "jacobian"):
+            jacobian = _autonomous(jacobian)
         self._jacobian = jacobian
+        n_state = _infer_n_state(n_state, position_indices, velocity_indices)
         self._n = as_positive_int(n_state, "n_state")
         self._m = as_positive_int(n_control, "n_control")
         self._substeps = as_positive_int(substeps, "substeps")
         self._vectorized = bool(vectorized)
         self._positions = _check_indices(position_indices, "position_indices", self._n)
         self._velocities = _check_indices(velocity_indices, "velocity_indices", self._n)
+        self._probe(f if timed else None)
+
+    def _probe(self, timed: Callable[..., object] | None) -> None:
+        """Call ``f`` once where the user can read the error, not deep inside a solve."""
+        rng = np.random.default_rng(0)
+        x, u = rng.uniform(0.1, 1.0, (1, self._n)), rng.uniform(0.1, 1.0, (1, self._m))
+        try:
+            value = self._eval(x, u, finite=False)
+        except InvalidInputError:
+            raise
+        except Exception as exc:
+            shapes = (
+                f"x of shape {x.shape}, u of shape {u.shape}"
+                if self._vectorized
+                else (f"x of shape ({self._n},), u of shape ({self._m},)")
+            )
+            raise InvalidInputError(
+                f"Calling `f` with {shapes} (n_state={self._n}, n_control={self._m}) raised "
+                f"{type(exc).__name__}: {exc}. Expected f(x, u) -> dx/dt of shape "
+                f"({self._n},), or f(t, x, u) in scipy's order."
+            ) from exc
+        if timed is not None:
+            later = timed(1.0, x if self._vectorized else x[0], u if self._vectorized else u[0])
+            if not np.allclose(np.asarray(later, dtype=float).reshape(value.shape), value):
+                raise InvalidInputError(
+                    "Expected `f(t, x, u)` not to depend on t (rgocp's models are autonomous: "
+                    "x' = f(x, u)), got different values at t = 0 and t = 1."
+                )
 
     @property
     def n_state(self) -> int:
@@ -228,14 +328,29 @@ class Dynamics:
         u = np.broadcast_to(u, (M, *u.shape[-2:]))
         return x0, u, dt, batched
 
-    def _eval(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def _eval(self, x: np.ndarray, u: np.ndarray, finite: bool = True) -> np.ndarray:
         """``f`` on a batch: x (B, n), u (B, m) -> (B, n)."""
         if self._vectorized:
-            value = self._f(x, u)
+            value = np.asarray(self._f(x, u), dtype=float)
+            if value.shape != (x.shape[0], self._n):
+                raise InvalidInputError(
+                    f"Expected `f(x, u)` (vectorized: x of shape {x.shape}, u of shape "
+                    f"{u.shape}) to return shape {(x.shape[0], self._n)}, got {value.shape}."
+                )
         else:
-            value = np.array(
-                [np.asarray(self._f(xi, ui), dtype=float) for xi, ui in zip(x, u, strict=True)]
-            )
+            rows = []
+            for xi, ui in zip(x, u, strict=True):
+                row = np.asarray(self._f(xi, ui), dtype=float)
+                if row.shape != (self._n,):
+                    got = "a scalar" if row.ndim == 0 else f"shape {row.shape}"
+                    raise InvalidInputError(
+                        f"Expected `f(x, u)` (x of shape ({self._n},), u of shape ({self._m},)) "
+                        f"to return the state derivative, shape ({self._n},), got {got}."
+                    )
+                rows.append(row)
+            value = np.array(rows)
+        if not finite:
+            return value
         return as_finite_array(value, "f(x, u)", (x.shape[0], self._n))
 
     def _eval_jacobian(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

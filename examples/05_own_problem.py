@@ -20,7 +20,7 @@ machine; the build is cvxpy compiling the multiple-shooting subproblem once).
 
 It then reads every field of the :class:`rgocp.ocp.RGOCPResult`.
 
-Run: ``python examples/05_own_problem.py [--quick] [--solver NAME]``
+Run: ``python examples/05_own_problem.py [--quick] [--solver NAME] [--plot DIR]``
 """
 
 from __future__ import annotations
@@ -57,6 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shorter horizon (for CI)")
     parser.add_argument("--solver", help="a cvxpy solver name (default: ECOS, else Clarabel)")
+    parser.add_argument("--plot", metavar="DIR", help="save figures into DIR (no target tube here)")
     args = parser.parse_args(argv)
 
     dynamics = Dynamics(
@@ -109,6 +110,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         print(f"history     {len(result.history)} SCP iterations")
         print(f"timings     {', '.join(f'{k} {v:.1f} ms' for k, v in result.timings_ms.items())}")
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from rgocp.plot import save_figures
+
+        for path in save_figures(args.plot, None, problem, result):
+            print(f"wrote       {path}")
     return 0 if result.success else 1
 
 

@@ -205,10 +205,36 @@ def _plot(args: argparse.Namespace) -> int:
     from .results import load_solution, read_result
 
     _, tube, problem, result = load_solution(read_result(args.result))
+    if result.method == "scp" and not result.history:
+        result = _with_history(problem, result)
     directory = Path(args.out) if args.out else Path(args.result).parent
     for path in save_figures(directory, tube, problem, result):
         print(f"wrote {path}")
     return 0
+
+
+def _with_history(problem, result):
+    """``result`` with the SCP history of a re-run that reproduces its controls.
+
+    result.json does not store the per-iteration history; the SCP is deterministic for a
+    given scenario and backend, so a re-run recovers it. A re-run whose controls differ from
+    the stored ones by more than 1e-6 of ``u_max`` is not used (the figure is then skipped).
+    """
+    import dataclasses
+
+    import numpy as np
+
+    from .ocp import solve
+
+    rerun = solve(problem, "scp", result.backend)
+    same = rerun.success and np.allclose(
+        rerun.u_nominal, result.u_nominal, rtol=0.0, atol=1e-6 * problem.u_max
+    )
+    if not same:
+        print("scp history  not redrawn: a re-run of the SCP did not reproduce the stored controls")
+        return result
+    print(f"scp history  re-ran the SCP ({rerun.iterations} iterations; result.json keeps none)")
+    return dataclasses.replace(result, history=rerun.history)
 
 
 def _verify(args: argparse.Namespace) -> int:

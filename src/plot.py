@@ -24,6 +24,7 @@ from .reach import LiftedTube, TargetTube, temporal_coverage
 
 __all__ = [
     "plot_interception",
+    "plot_interception_overview",
     "plot_interception_planes",
     "plot_lifted_sets",
     "plot_rtc_2d",
@@ -471,11 +472,11 @@ def plot_rtc_2d(
 
 
 def _interception_data(
-    tube: TargetTube | LiftedTube, problem: RGOCP, result: RGOCPResult
+    tube: TargetTube | LiftedTube | None, problem: RGOCP, result: RGOCPResult
 ) -> dict[str, np.ndarray | None]:
-    if not isinstance(tube, (TargetTube, LiftedTube)):
+    if tube is not None and not isinstance(tube, (TargetTube, LiftedTube)):
         raise InvalidInputError(
-            f"Expected `tube` to be a TargetTube or a LiftedTube, got {type(tube).__name__}."
+            f"Expected `tube` to be a TargetTube, a LiftedTube or None, got {type(tube).__name__}."
         )
     if not isinstance(problem, RGOCP):
         raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {type(problem).__name__}.")
@@ -490,7 +491,7 @@ def _interception_data(
         )
     data: dict[str, np.ndarray | None] = {
         "vertices": problem.target_vertices,
-        "target_path": tube.nominal_grasp,
+        "target_path": None if tube is None else tube.nominal_grasp,
         "nominal": None,
         "rollouts": None,
     }
@@ -500,7 +501,9 @@ def _interception_data(
     return data
 
 
-def plot_interception(tube: TargetTube, problem: RGOCP, result: RGOCPResult, ax: Any = None) -> Any:
+def plot_interception(
+    tube: TargetTube | LiftedTube | None, problem: RGOCP, result: RGOCPResult, ax: Any = None
+) -> Any:
     """The interception in 3-D: trajectories of the control set and the target at ``T_f``.
 
     Draws the nominal trajectory, the rollouts of the sampled controls ``u* + R_delta s_j``, the
@@ -510,7 +513,9 @@ def plot_interception(tube: TargetTube, problem: RGOCP, result: RGOCPResult, ax:
 
     Parameters
     ----------
-    tube : TargetTube
+    tube : TargetTube or None
+        The target's tube, for the grasp point's nominal path (not drawn without one: a
+        problem with a target set of its own).
     problem : RGOCP
         A problem in 3-D positions.
     result : RGOCPResult
@@ -526,7 +531,7 @@ def plot_interception(tube: TargetTube, problem: RGOCP, result: RGOCPResult, ax:
     data = _interception_data(tube, problem, result)
     ax = _axes_3d(ax)
     vertices = data["vertices"]
-    points = [vertices, data["target_path"]]
+    points = [vertices] if data["target_path"] is None else [vertices, data["target_path"]]
     rollouts = data["rollouts"]
     if rollouts is not None:
         for j, path in enumerate(rollouts):
@@ -556,13 +561,14 @@ def plot_interception(tube: TargetTube, problem: RGOCP, result: RGOCPResult, ax:
                 label="hull of rolled-out endpoints" if n == 0 else None,
             )
         points += [rollouts.reshape(-1, 3), data["nominal"]]
-    ax.plot(
-        *data["target_path"].T,
-        color=_TARGET_COLOR,
-        linestyle=":",
-        linewidth=1.2,
-        label="target grasp point, nominal path",
-    )
+    if data["target_path"] is not None:
+        ax.plot(
+            *data["target_path"].T,
+            color=_TARGET_COLOR,
+            linestyle=":",
+            linewidth=1.2,
+            label="target grasp point, nominal path",
+        )
     target = Polytope.from_vertices(vertices)
     for n, (i, j) in enumerate(_polytope_edges(target)):
         ax.plot(
@@ -647,7 +653,7 @@ def _interception_title(problem: RGOCP, result: RGOCPResult) -> str:
 
 
 def plot_interception_planes(
-    tube: TargetTube,
+    tube: TargetTube | LiftedTube | None,
     problem: RGOCP,
     result: RGOCPResult,
     axes: Sequence[Any] | None = None,
@@ -706,10 +712,13 @@ def plot_interception_planes(
                 linewidth=1.5,
                 label="hull of rolled-out endpoints",
             )
-            ax.plot(*ends.T, ".", color=_HULL_COLOR, markersize=4)
+            ax.plot(*ends.T, ".", color=_HULL_COLOR, markersize=4, label="rolled-out endpoints")
             focus.append(ends)
-        if not zoom:
+            if not zoom:
+                focus.append(rollouts[:, :, [a, b]].reshape(-1, 2))
+        if not zoom and data["target_path"] is not None:
             path = data["target_path"]
+            focus.append(path[:, [a, b]])
             ax.plot(
                 path[:, a],
                 path[:, b],
@@ -721,20 +730,25 @@ def plot_interception_planes(
         projected = vertices[:, [a, b]]
         ax.fill(*_polygon(projected).T, color=_TARGET_COLOR, alpha=0.25, linewidth=0)
         ax.plot(*_polygon(projected).T, color=_TARGET_COLOR, linewidth=1.5, label="target at $T_f$")
-        ax.plot(*projected.T, "o", color=_TARGET_COLOR, markersize=3)
+        ax.plot(*projected.T, "o", color=_TARGET_COLOR, markersize=3, label=TARGET_VERTICES_LABEL)
         ax.set_xlabel(f"{_AXIS_NAMES[a]} [m]")
         ax.set_ylabel(f"{_AXIS_NAMES[b]} [m]")
         ax.set_title(f"{_AXIS_NAMES[a]}{_AXIS_NAMES[b]} plane" + (", near $T_f$" if zoom else ""))
+        region = np.concatenate(focus)
+        low, high = region.min(axis=0), region.max(axis=0)
         if zoom:
             # Equal spans and a square box: equal aspect without matplotlib moving the limits.
-            region = np.concatenate(focus)
-            centre = 0.5 * (region.min(axis=0) + region.max(axis=0))
+            centre = 0.5 * (low + high)
             half = 0.5 * float(np.ptp(region, axis=0).max()) * 1.15 + 1e-6
             ax.set_xlim(centre[0] - half, centre[0] + half)
             ax.set_ylim(centre[1] - half, centre[1] + half)
-            ax.set_aspect("equal", adjustable="box")
         else:
-            ax.set_aspect("equal", adjustable="datalim")
+            # Tight to the data in each plane, at equal scale: the box takes the data's shape
+            # (a long flat approach gives a flat panel) instead of padding the limits.
+            pad = 0.05 * max(float(np.max(high - low)), 1e-6)
+            ax.set_xlim(low[0] - pad, high[0] + pad)
+            ax.set_ylim(low[1] - pad, high[1] + pad)
+        ax.set_aspect("equal", adjustable="box")
         _obstacle_lines(ax, problem, a, b)
         ax.grid(True, linewidth=0.3)
     if legend:
@@ -841,16 +855,62 @@ def plot_scp_history(history: Sequence[Any], axes: Sequence[Any] | None = None) 
     return axes
 
 
+def plot_interception_overview(
+    tube: TargetTube | LiftedTube | None, problem: RGOCP, result: RGOCPResult
+) -> Any:
+    """The three planes twice: the whole approach above, the neighbourhood of ``T_f`` below.
+
+    The top row keeps one scale for its three panels and makes each as wide as its data, so a
+    long, flat approach is a long, flat panel rather than a square of empty space; the figure's
+    title gives the status, ``R_delta`` and the cost.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = _pyplot()
+    # The full view at one scale for its three planes, each panel as wide as its data: no
+    # panel pads a long, flat approach into a square of empty space.
+    widths, height = _plane_spans(tube, problem, result)
+    scale = 13.0 / float(np.sum(widths))  # inches per metre
+    top = float(np.clip(scale * height, 1.2, 6.0)) + 1.3  # + title and axis labels
+    fig = plt.figure(figsize=(15, top + 5.0))
+    rows = fig.add_gridspec(2, 1, height_ratios=[top, 5.0])
+    full = [fig.add_subplot(cell) for cell in rows[0].subgridspec(1, 3, width_ratios=widths)]
+    near = [fig.add_subplot(cell) for cell in rows[1].subgridspec(1, 3)]
+    plot_interception_planes(tube, problem, result, full)
+    for ax, width in zip(full, widths, strict=True):
+        # A narrow panel gets fewer ticks so that its labels do not run into each other.
+        ax.locator_params(axis="x", nbins=max(1, round(12 * width / float(np.sum(widths)))))
+    plot_interception_planes(tube, problem, result, near, zoom=True, legend=False)
+    fig.suptitle(_interception_title(problem, result))
+    return fig
+
+
+def _plane_spans(
+    tube: TargetTube | LiftedTube | None, problem: RGOCP, result: RGOCPResult
+) -> tuple[np.ndarray, float]:
+    """Widths (3,) of the drawn data in the xy, xz, yz planes and the largest height, m."""
+    data = _interception_data(tube, problem, result)
+    parts = [data["vertices"]]
+    parts += [p.reshape(-1, 3) for p in (data["rollouts"], data["target_path"]) if p is not None]
+    span = 1.1 * np.ptp(np.concatenate(parts), axis=0) + 1e-3
+    widths = np.array([span[a] for a, _ in _PLANES])
+    return widths, float(max(span[b] for _, b in _PLANES))
+
+
 def save_figures(
-    directory: str | Path, tube: TargetTube, problem: RGOCP, result: RGOCPResult
+    directory: str | Path, tube: TargetTube | LiftedTube | None, problem: RGOCP, result: RGOCPResult
 ) -> list[Path]:
     """Write the figures of a solve as PNGs into ``directory`` (created if needed).
 
     ``so3_tube.png`` (a :class:`~rgocp.reach.TargetTube`; ``target_sets.png`` for a
-    :class:`~rgocp.reach.LiftedTube`), ``interception.png``, ``interception_planes.png`` (full
-    view above, the neighbourhood of ``T_f`` below), ``rtc.png`` (the RTC of the rollouts' xy
-    positions over the middle interval, when the problem has a speed bound and a solution) and
-    ``scp_history.png`` (when the result has an SCP history).
+    :class:`~rgocp.reach.LiftedTube`; neither for ``tube=None``, a problem with a target set
+    of its own), ``interception.png``, ``interception_planes.png`` (full view above, tight to
+    the data at equal scale in each plane, the neighbourhood of ``T_f`` below, titled with the
+    status and ``R_delta``), ``rtc.png`` (the RTC of the rollouts' xy positions over the
+    middle interval, when the problem has a speed bound and a solution) and ``scp_history.png``
+    (when the result has an SCP history).
 
     Returns
     -------
@@ -871,13 +931,10 @@ def save_figures(
 
     if isinstance(tube, TargetTube):
         save(plot_so3_tube(tube)[0].figure, "so3_tube.png")
-    else:
+    elif tube is not None:
         save(plot_lifted_sets(tube)[0].figure, "target_sets.png")
     save(plot_interception(tube, problem, result).figure, "interception.png")
-    fig, grid = plt.subplots(2, 3, figsize=(15, 9.5))
-    plot_interception_planes(tube, problem, result, grid[0])
-    plot_interception_planes(tube, problem, result, grid[1], zoom=True, legend=False)
-    save(fig, "interception_planes.png")
+    save(plot_interception_overview(tube, problem, result), "interception_planes.png")
     speed = problem.speed_bound()
     # The sampling pad is computed here only for 3-D controls (their covering angle is exact).
     if speed is not None and _has_solution(result) and result.directions.shape[1] == 3:

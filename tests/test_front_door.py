@@ -309,3 +309,15 @@ def test_cli_solver_flag_takes_registry_names(tmp_path, capsys):
     capsys.readouterr()
     assert main(["solve", "paper", "--solver", "clarabl", "--out", str(tmp_path)]) == 2
     assert "cvxpy:clarabel" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_cli_plot_redraws_the_scp_history(tmp_path, capsys):
+    pytest.importorskip("matplotlib", reason="plotting needs the `plot` extra")
+    assert main(["solve", "paper_obstacle", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "scp_history.png").exists()
+    (tmp_path / "scp_history.png").unlink()
+    capsys.readouterr()
+    assert main(["plot", str(tmp_path / "result.json")]) == 0
+    out = capsys.readouterr().out
+    assert "re-ran the SCP" in out and (tmp_path / "scp_history.png").stat().st_size > 5000

@@ -184,3 +184,29 @@ def test_lifted_sets_outline_every_sample_and_the_pad(tmp_path):
         assert depth.min() >= tube.pad[-1] * np.cos(np.pi / 72) - 1e-12
     paths = plot.save_figures(tmp_path, tube, problem, solve(problem))
     assert paths[0].name == "target_sets.png"
+
+
+def test_the_full_view_of_the_planes_is_tight_and_titled(paper, tmp_path):
+    tube, problem, result = paper
+    fig = plot.plot_interception_overview(tube, problem, result)
+    title = fig.get_suptitle()
+    assert str(result.status) in title and f"{result.R_delta:.4f}" in title
+    axes = fig.axes[:3]  # the full view
+    points = np.concatenate(
+        [result.rollouts[:, :, :3].reshape(-1, 3), tube.nominal_grasp, problem.target_vertices]
+    )
+    for ax, (a, b) in zip(axes, ((0, 1), (0, 2), (1, 2)), strict=True):
+        for limits, k in ((ax.get_xlim(), a), (ax.get_ylim(), b)):
+            span = np.ptp(points[:, k])
+            # Every point shown, with at most 5% of the largest span as margin on each side.
+            assert limits[0] <= points[:, k].min() and limits[1] >= points[:, k].max()
+            assert limits[1] - limits[0] <= span + 0.11 * np.ptp(points[:, [a, b]], axis=0).max()
+    labels = axes[0].get_legend().get_texts()
+    names = {t.get_text() for t in labels}
+    assert {"rolled-out endpoints", plot.TARGET_VERTICES_LABEL} <= names
+
+
+def test_save_figures_without_a_tube(paper, tmp_path):
+    _, problem, result = paper
+    names = [p.name for p in plot.save_figures(tmp_path, None, problem, result)]
+    assert "so3_tube.png" not in names and "interception_planes.png" in names

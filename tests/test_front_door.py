@@ -229,6 +229,21 @@ def test_a_resolve_is_checked_against_the_problem_it_solved(paper_problem):
     assert moved.cost == pytest.approx(fresh.cost, rel=1e-7)
 
 
+@pytest.mark.parametrize("name", ["qp:piqp", "cvxpy:clarabel", "nlp:ipopt"])
+def test_resolve_values_persist_to_the_next_solve(paper_problem, name):
+    if name not in available_backends():
+        pytest.skip(f"{name} is not installed")
+    solver = make_solver(paper_problem, name)
+    x0 = paper_problem.x0 + np.array([0.05, 0.0, -0.02, 0.0, 0.0, 0.0])
+    vertices = paper_problem.target_vertices + 0.01
+    solver.solve(x0=x0)
+    both = solver.solve(target_vertices=vertices)  # x0 of the previous solve still holds
+    assert both.success, both.reason
+    assert np.allclose(both.x_nominal[0], x0)
+    fresh = solve(paper_problem.replace(x0=x0, target_vertices=vertices), solver=name)
+    assert both.cost == pytest.approx(fresh.cost, rel=1e-6)
+
+
 # -- results ------------------------------------------------------------------------------------
 
 
@@ -321,3 +336,20 @@ def test_cli_plot_redraws_the_scp_history(tmp_path, capsys):
     assert main(["plot", str(tmp_path / "result.json")]) == 0
     out = capsys.readouterr().out
     assert "re-ran the SCP" in out and (tmp_path / "scp_history.png").stat().st_size > 5000
+
+
+@pytest.mark.slow
+def test_the_readme_tour_runs_top_to_bottom(capsys):
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
+    tour = text.split("## A tour of the API", 1)[1].split("\n## ", 1)[0]
+    blocks = [b.split("```", 1)[0] for b in tour.split("```python\n")[1:]]
+    assert len(blocks) >= 3
+    namespace: dict = {}
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), namespace)
+    assert namespace["result"].success and namespace["again"].success
+    assert namespace["moved"].success and namespace["own"].success
+    assert namespace["changed"].v_max == 0.2
+    assert "OPTIMAL" in capsys.readouterr().out

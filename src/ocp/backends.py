@@ -548,7 +548,8 @@ class _NLP:
         from .nlp import solve_nlp
         from .result import build_result, timings
 
-        problem = with_values(
+        # Values persist to the next solve, as in the programs built once.
+        self.problem = problem = with_values(
             self.problem, *self.problem.checked_update(target_vertices, nominal_endpoint, x0)
         )
         start = perf_counter()

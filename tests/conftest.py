@@ -1,13 +1,11 @@
 """Fixtures shared by the test modules: the paper's scenario, its target tube and its problem.
 
 Built once per test session (the tube certifies 2000 attitude samples, about a quarter of a
-second); the problem and the tube are immutable, and the scenario is handed out as a fresh copy
-so that a test may edit it.
+second). The problem and the tube are immutable; the scenario is a shared dict, so a test that
+edits one takes ``rgocp.scenario.load("paper")`` (a fresh copy) instead.
 """
 
 from __future__ import annotations
-
-import copy
 
 import pytest
 
@@ -21,10 +19,10 @@ def _paper_built():
     return config, tube, problem
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def paper_scenario(_paper_built):
-    """The resolved ``paper`` scenario (a copy: edit it freely)."""
-    return copy.deepcopy(_paper_built[0])
+    """The resolved ``paper`` scenario (shared: do not edit it)."""
+    return _paper_built[0]
 
 
 @pytest.fixture(scope="session")

@@ -62,6 +62,7 @@ def test_ocp_benchmark_without_casadi_keeps_the_other_rows(capsys, monkeypatch):
     assert "pip install rgocp[nlp]" in out
 
 
+@pytest.mark.slow  # over 5 s on 2 cores
 def test_ocp_benchmark_prints_its_table(capsys):
     pytest.importorskip("casadi")
     assert main(["ocp", "--repeat", "1"]) == 0

@@ -348,6 +348,7 @@ def command(*argv, cwd):
     )
 
 
+@pytest.mark.slow  # over 5 s on 2 cores
 def test_exit_statuses_of_the_real_command(tmp_path):
     done = command("demo", "--out", "demo", cwd=tmp_path)
     assert done.returncode == 0, done.stderr

@@ -36,7 +36,15 @@ def test_every_example_is_known_and_indexed():
         assert path.name in index, f"{path.name} is not listed in examples/README.md"
 
 
-@pytest.mark.parametrize("path", SCRIPTS, ids=[p.stem for p in SCRIPTS])
+#: Examples whose --quick run takes over about 4 s on 2 cores.
+SLOW = {"04_nonlinear_drag.py"}
+
+
+@pytest.mark.parametrize(
+    "path",
+    [pytest.param(p, marks=pytest.mark.slow) if p.name in SLOW else p for p in SCRIPTS],
+    ids=[p.stem for p in SCRIPTS],
+)
 def test_example_runs_quick(path, capsys):
     module = _load(path)
     assert module.__doc__ and "teaches" in module.__doc__

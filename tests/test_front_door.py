@@ -353,3 +353,20 @@ def test_the_readme_tour_runs_top_to_bottom(capsys):
     assert namespace["moved"].success and namespace["own"].success
     assert namespace["changed"].v_max == 0.2
     assert "OPTIMAL" in capsys.readouterr().out
+
+
+def test_the_progress_bar_is_optional(monkeypatch):
+    from rgocp.progress import progress_bar
+
+    tqdm = pytest.importorskip("tqdm", reason="the `progress` extra")
+    with progress_bar(2, "cells") as bar:
+        assert isinstance(bar, tqdm.tqdm)
+        bar.update()
+        assert bar.n == 1
+    with progress_bar(2, "cells", enabled=False) as bar:
+        assert not isinstance(bar, tqdm.tqdm)
+    monkeypatch.setitem(sys.modules, "tqdm.auto", None)  # as if tqdm were not installed
+    with progress_bar(2, "cells") as bar:
+        bar.update()
+        bar.set_postfix_str("still fine")
+        assert not isinstance(bar, tqdm.tqdm)

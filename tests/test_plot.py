@@ -130,6 +130,7 @@ def test_scp_history_and_its_input_check(paper, tmp_path):
         plot.plot_scp_history([])
 
 
+@pytest.mark.slow  # over 5 s on 2 cores
 def test_save_figures_writes_nonempty_pngs(paper, tmp_path):
     tube, problem, result = paper
     paths = plot.save_figures(tmp_path / "figs", tube, problem, result)

@@ -19,6 +19,7 @@ from rgocp.ocp import (
     ConvexRGOCP,
     RGOCPResult,
     available_backends,
+    get_backend,
     make_solver,
     residuals,
     solve,
@@ -35,6 +36,18 @@ else:  # pragma: no cover
 
 
 @pytest.fixture(scope="module")
+def sampled(paper_problem):
+    """The paper problem with the paper's sampled containment: a QP, for every family."""
+    return paper_problem.replace(containment="sampled")
+
+
+def fitting(name, paper_problem, sampled):
+    """The paper problem in the containment form backend ``name`` takes."""
+    family = get_backend(name).family
+    return sampled if family in ("qp", "nlp") else paper_problem
+
+
+@pytest.fixture(scope="module")
 def obstacle_problem():
     config = scenarios.load("paper_obstacle")
     config["target"]["samples"] = 300  # feasible still; keeps the module fast
@@ -44,15 +57,16 @@ def obstacle_problem():
 # -- names --------------------------------------------------------------------------------------
 
 
-def test_every_entry_point_takes_the_registry_names(paper_problem):
-    assert solve(paper_problem, solver="qp:piqp").backend == "qp:piqp"
+def test_every_entry_point_takes_the_registry_names(paper_problem, sampled):
+    assert solve(sampled, solver="qp:piqp").backend == "qp:piqp"
+    assert solve(paper_problem, solver="conic:clarabel").backend == "conic:clarabel"
     assert solve(paper_problem, solver="clarabel").backend == "cvxpy:clarabel"  # bare alias
     assert solve(paper_problem, solver="CVXPY:Clarabel").backend == "cvxpy:clarabel"
     assert ConvexRGOCP(paper_problem, "cvxpy:clarabel").solve().backend == "cvxpy:clarabel"
     assert ConvexRGOCP(paper_problem, "CLARABEL").solve().backend == "cvxpy:clarabel"
-    assert QPRGOCP(paper_problem, "qp:piqp").solve().backend == "qp:piqp"
-    assert QPRGOCP(paper_problem, "piqp").solve().backend == "qp:piqp"
-    assert make_solver(paper_problem, "qp:piqp").solve().backend == "qp:piqp"
+    assert QPRGOCP(sampled, "qp:piqp").solve().backend == "qp:piqp"
+    assert QPRGOCP(sampled, "piqp").solve().backend == "qp:piqp"
+    assert make_solver(sampled, "qp:piqp").solve().backend == "qp:piqp"
 
 
 @pytest.mark.parametrize(
@@ -78,38 +92,44 @@ def test_a_missing_backend_says_how_to_install_it(monkeypatch, paper_problem):
         solve(paper_problem, solver="qp:fake")
 
 
-def test_a_backend_that_cannot_take_the_problem_says_why(paper_problem):
-    ball = paper_problem.replace(control_set="ball")
+def test_a_backend_that_cannot_take_the_problem_says_why(paper_problem, sampled):
+    with pytest.raises(InvalidInputError, match=r"qp:piqp cannot take .*second-order cone"):
+        solve(paper_problem, solver="qp:piqp")  # the exact containment
     with pytest.raises(InvalidInputError, match="second-order cone"):
-        solve(ball, solver="qp:piqp")
+        solve(sampled.replace(control_set="ball"), solver="qp:piqp")
+    with pytest.raises(InvalidInputError, match="conic:clarabel cannot take"):
+        solve(sampled, solver="conic:clarabel")
     with pytest.raises(InvalidInputError, match="cvxpy backend for method='scp'"):
         solve(paper_problem, "scp", solver="qp:piqp")
 
 
-def test_auto_takes_the_first_installed_backend_that_fits(paper_problem):
-    box = pick_backend(paper_problem)
-    fits = [n for n in AUTO_ORDER if n in available_backends()]
-    assert box.name == fits[0]
-    ball = paper_problem.replace(control_set="ball")
-    assert pick_backend(ball).family == "cvxpy"
-    assert solve(ball).backend == pick_backend(ball).name
-    assert solve(paper_problem).backend == box.name
+def test_auto_takes_the_first_installed_backend_that_fits(paper_problem, sampled):
+    for problem in (paper_problem, sampled, paper_problem.replace(control_set="ball")):
+        fits = [
+            n
+            for n in AUTO_ORDER
+            if n in available_backends() and bk.BACKENDS[n].formulation.supports(problem) is None
+        ]
+        assert pick_backend(problem).name == fits[0]
+        assert solve(problem).backend == fits[0]
+    assert pick_backend(paper_problem.replace(control_set="ball")).family == "cvxpy"
 
 
 # -- options ------------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("name", available_backends())
-def test_an_unknown_option_is_named_back(paper_problem, name):
+def test_an_unknown_option_is_named_back(paper_problem, sampled, name):
+    problem = fitting(name, paper_problem, sampled)
     with pytest.raises(InvalidInputError, match=r"max_iterz|No such IPOPT option"):
-        solve(paper_problem, solver=name, options={"max_iterz": 3})
+        solve(problem, solver=name, options={"max_iterz": 3})
 
 
-def test_the_valid_options_are_listed(paper_problem):
+def test_the_valid_options_are_listed(sampled):
     with pytest.raises(
         InvalidInputError, match=r"Did you mean `eps_abs`.*Valid options: .*eps_rel"
     ):
-        solve(paper_problem, solver="qp:osqp", options={"eps_abz": 1e-3})
+        solve(sampled, solver="qp:osqp", options={"eps_abz": 1e-3})
 
 
 def test_callback_and_stray_settings_are_refused_up_front(paper_problem):
@@ -121,6 +141,8 @@ def test_callback_and_stray_settings_are_refused_up_front(paper_problem):
         solve(paper_problem, "scp", scp={"max_iterations": 3})
     with pytest.raises(InvalidInputError, match="method='scp' only"):
         solve(paper_problem, "convex", scp={"max_iter": 3})
+    with pytest.raises(InvalidInputError, match="method=.scp. only"):
+        solve(paper_problem, "convex", formulation="sampled")
 
 
 # -- statuses -----------------------------------------------------------------------------------
@@ -130,6 +152,7 @@ def test_callback_and_stray_settings_are_refused_up_front(paper_problem):
 #: optimal_inaccurate: through cvxpy that is OPTIMAL_INACCURATE, not USER_LIMIT.)
 CAPS = {
     "cvxpy:clarabel": {"max_iter": 2},
+    "conic:clarabel": {"max_iter": 2},
     "qp:piqp": {"max_iter": 2},
     "qp:osqp": {"max_iter": 10},
     "qp:proxqp": {"max_iter": 2},
@@ -139,8 +162,8 @@ CAPS = {
 
 
 @pytest.mark.parametrize("name", [n for n in CAPS if n in available_backends()])
-def test_an_iteration_cap_is_user_limit_everywhere(paper_problem, name):
-    result = solve(paper_problem, solver=name, options=CAPS[name])
+def test_an_iteration_cap_is_user_limit_everywhere(paper_problem, sampled, name):
+    result = solve(fitting(name, paper_problem, sampled), solver=name, options=CAPS[name])
     assert result.status is Status.USER_LIMIT, result.reason
     assert not result.success and str(result.status) == "user_limit"
 
@@ -201,25 +224,27 @@ def test_a_later_failure_reports_nothing_of_the_earlier_solve(paper_problem):
 
 
 @pytest.mark.skipif("cvxpy:scs" not in available_backends(), reason="SCS is not installed")
-def test_an_answer_that_misses_the_target_is_inaccurate(paper_problem):
-    # SCS at its own default tolerances reports "optimal" with a containment error near 1 mm.
-    solver = make_solver(paper_problem, "cvxpy:scs", eps_abs=1e-4, eps_rel=1e-4)
+def test_an_answer_that_misses_the_target_is_inaccurate(sampled):
+    # SCS at its own default tolerances reports "optimal" with a containment error near 1 mm
+    # on the paper's (sampled) problem.
+    solver = make_solver(sampled, "cvxpy:scs", eps_abs=1e-4, eps_rel=1e-4)
     result = solver.solve()
     u, x, R, mu = solver.answer
-    missed = residuals(paper_problem, u, R, mu, x).items["containment"]
+    missed = residuals(sampled, u, R, mu, x).items["containment"]
     assert missed > 1e2 * RESIDUAL_TOL  # independent of the result: the solver's raw point
     assert result.status is Status.OPTIMAL_INACCURATE and not result.success
-    assert "reported optimal" in result.reason and "`containment`" in result.reason
-    assert f"{missed:.3g}" in result.reason
+    assert not result.certified
+    assert "re-check" in result.reason  # naming the worst row, with its violation
 
 
 @pytest.mark.parametrize("name", available_backends())
-def test_every_backend_passes_the_recheck_on_the_paper_problem(paper_problem, name):
-    result = solve(paper_problem, solver=name)
+def test_every_backend_passes_the_recheck_on_the_paper_problem(paper_problem, sampled, name):
+    result = solve(fitting(name, paper_problem, sampled), solver=name)
     assert result.success, result.reason
 
 
-def test_a_resolve_is_checked_against_the_problem_it_solved(paper_problem):
+def test_a_resolve_is_checked_against_the_problem_it_solved(sampled):
+    paper_problem = sampled
     solver = make_solver(paper_problem, "qp:piqp")
     x0 = paper_problem.x0 + np.array([0.05, 0.0, -0.02, 0.0, 0.0, 0.0])
     moved = solver.solve(x0=x0)
@@ -229,10 +254,11 @@ def test_a_resolve_is_checked_against_the_problem_it_solved(paper_problem):
     assert moved.cost == pytest.approx(fresh.cost, rel=1e-7)
 
 
-@pytest.mark.parametrize("name", ["qp:piqp", "cvxpy:clarabel", "nlp:ipopt"])
-def test_resolve_values_persist_to_the_next_solve(paper_problem, name):
+@pytest.mark.parametrize("name", ["qp:piqp", "cvxpy:clarabel", "conic:clarabel", "nlp:ipopt"])
+def test_resolve_values_persist_to_the_next_solve(paper_problem, sampled, name):
     if name not in available_backends():
         pytest.skip(f"{name} is not installed")
+    paper_problem = fitting(name, paper_problem, sampled)
     solver = make_solver(paper_problem, name)
     x0 = paper_problem.x0 + np.array([0.05, 0.0, -0.02, 0.0, 0.0, 0.0])
     vertices = paper_problem.target_vertices + 0.01
@@ -248,7 +274,7 @@ def test_resolve_values_persist_to_the_next_solve(paper_problem, name):
 
 
 def test_a_result_prints_short_and_converts_to_plain_data(paper_problem):
-    result = solve(paper_problem, solver="qp:piqp")
+    result = solve(paper_problem)
     text = str(result)
     assert len(text) < 600 and "OPTIMAL" in text and "R_delta" in text and "[" not in text
     assert repr(result).startswith("RGOCPResult(status=OPTIMAL")
@@ -259,7 +285,7 @@ def test_a_result_prints_short_and_converts_to_plain_data(paper_problem):
 
 
 def test_a_result_cannot_be_changed_after_construction(paper_problem):
-    result = solve(paper_problem, solver="qp:piqp")
+    result = solve(paper_problem)
     with pytest.raises(TypeError):
         result.timings_ms["total"] = 0.0
     with pytest.raises(dataclasses.FrozenInstanceError):
@@ -318,9 +344,9 @@ def test_help_shows_defaults_and_the_toml_says_its_units(capsys):
 
 
 def test_cli_solver_flag_takes_registry_names(tmp_path, capsys):
-    assert main(["solve", "paper", "--solver", "qp:clarabel", "--out", str(tmp_path)]) == 0
+    assert main(["solve", "paper", "--solver", "cvxpy:clarabel", "--out", str(tmp_path)]) == 0
     doc = json.loads((tmp_path / "result.json").read_text())
-    assert doc["solver"]["backend"] == "qp:clarabel" and doc["status"] == "solved"
+    assert doc["solver"]["backend"] == "cvxpy:clarabel" and doc["status"] == "solved"
     capsys.readouterr()
     assert main(["solve", "paper", "--solver", "clarabl", "--out", str(tmp_path)]) == 2
     assert "cvxpy:clarabel" in capsys.readouterr().err
@@ -350,6 +376,7 @@ def test_the_readme_tour_runs_top_to_bottom(capsys):
     for block in blocks:
         exec(compile(block, "README.md", "exec"), namespace)
     assert namespace["result"].success and namespace["again"].success
+    assert namespace["quick"].success and namespace["quick"].backend == "qp:piqp"
     assert namespace["moved"].success and namespace["own"].success
     assert namespace["changed"].v_max == 0.2
     assert "OPTIMAL" in capsys.readouterr().out

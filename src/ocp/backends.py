@@ -6,6 +6,8 @@ Three families, named ``"<family>:<solver>"`` as in the table of ``rgocp bench``
   default, ECOS, SCS): every convex RG-OCP (ball controls, obstacles).
 - ``qp:*``, the sparse QP :class:`~rgocp.ocp.qp.QPRGOCP` through qpsolvers (PIQP, OSQP, ProxQP,
   HiGHS, DAQP, Clarabel): box controls without obstacles only.
+- ``conic:clarabel``, the exact (second-order cone) containment written straight in
+  Clarabel's form (:class:`~rgocp.ocp.conic.ConicRGOCP`): box controls without obstacles.
 - ``nlp:ipopt``, the baseline: the paper's problem as one NLP in CasADi, solved by IPOPT
   (:func:`~rgocp.ocp.nlp.solve_nlp`), with rgocp's whole-set velocity limits so that its optimum
   is the convex one and its answer can be checked like the others.
@@ -31,6 +33,7 @@ otherwise (ECOS, SCS); IPOPT checks its own names when CasADi builds the solver.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import importlib.util
 import inspect
@@ -42,6 +45,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import InvalidInputError, SolverNotAvailableError
+from ..status import Status
 from .problem import RGOCP
 from .residuals import Residuals, residuals
 from .result import RGOCPResult
@@ -98,6 +102,23 @@ def _build_qp(problem: RGOCP, backend: Backend, options: Mapping[str, Any]) -> A
     return QPRGOCP(problem, backend.name, **options)
 
 
+def _check_conic(problem: RGOCP) -> None:
+    from .qp import check_qp_problem
+
+    check_qp_problem(problem, conic=True)
+    if problem.containment != "exact":
+        raise InvalidInputError(
+            "Expected `problem.containment` to be 'exact' for the conic path, got "
+            f"{problem.containment!r}: use a qp backend (e.g. solver='qp:piqp') for it."
+        )
+
+
+def _build_conic(problem: RGOCP, backend: Backend, options: Mapping[str, Any]) -> Any:
+    from .conic import ConicRGOCP
+
+    return ConicRGOCP(problem, **options)
+
+
 def _check_nlp(problem: RGOCP) -> None:
     from .nlp import check_nlp_problem
 
@@ -125,9 +146,12 @@ class Family:
         ``check(problem)`` raises :class:`~rgocp.errors.InvalidInputError` naming what the
         formulation cannot take (ball controls and obstacles for the QP, ...).
     build : callable
-        ``build(problem, backend, options)``: the solver object, with ``solve(target_vertices,
-        nominal_endpoint, x0) -> RGOCPResult`` and, after a solve, ``answer`` (the raw
-        ``(u, x, R, mu)`` or None), ``solver_ms`` and ``solver_iterations``.
+        ``build(problem, backend, options)``: the solver object, with ``solve(target,
+        nominal_endpoint, x0) -> RGOCPResult`` and, after a solve, ``solver_ms``,
+        ``solver_iterations`` and (when it keeps one) ``answer``, the raw ``(u, x, R, mu)``.
+    diagnoses : bool
+        Whether its solver object says itself which limit makes an infeasible problem so;
+        :class:`BackendSolver` adds :func:`~rgocp.ocp.convex.diagnose` for those that do not.
     """
 
     name: str
@@ -135,6 +159,7 @@ class Family:
     exact: bool
     check: Callable[[RGOCP], None]
     build: Callable[[RGOCP, Backend, Mapping[str, Any]], Any]
+    diagnoses: bool = True
 
     def supports(self, problem: RGOCP) -> str | None:
         """None if the formulation takes ``problem``, else why not."""
@@ -149,6 +174,7 @@ class Family:
 FAMILIES: dict[str, Family] = {
     "cvxpy": Family("cvxpy", ("cvxpy",), True, _check_cvxpy, _build_cvxpy),
     "qp": Family("qp", ("qpsolvers",), True, _check_qp, _build_qp),
+    "conic": Family("conic", (), True, _check_conic, _build_conic, diagnoses=False),
     "nlp": Family("nlp", (), True, _check_nlp, _build_nlp),
 }
 
@@ -232,7 +258,7 @@ class Backend:
     ----------
     name : str
         ``"cvxpy:<solver>"``, ``"qp:<solver>"`` or ``"nlp:ipopt"``.
-    family : {"cvxpy", "qp", "nlp"}
+    family : {"cvxpy", "qp", "conic", "nlp"}
         A key of :data:`FAMILIES`.
     solver : str
         The solver's name in cvxpy (upper case), in qpsolvers, or "ipopt".
@@ -324,6 +350,15 @@ def _entries() -> dict[str, Backend]:
         Backend("qp:daqp", "qp", "daqp", "daqp", "daqp", option_names=_daqp_options),
         Backend(
             "qp:clarabel", "qp", "clarabel", "clarabel", "clarabel", option_names=_clarabel_options
+        ),
+        # The exact containment's cones straight to Clarabel (rgocp.ocp.conic), no cvxpy.
+        Backend(
+            "conic:clarabel",
+            "conic",
+            "clarabel",
+            "clarabel",
+            "clarabel",
+            option_names=_clarabel_options,
         ),
         Backend("nlp:ipopt", "nlp", "ipopt", "casadi", "casadi"),
     ]
@@ -509,11 +544,16 @@ class BackendSolver:
 
     def solve(
         self,
-        target_vertices: object = None,
+        target: object = None,
         nominal_endpoint: object = None,
         x0: object = None,
+        *,
+        target_vertices: object = None,
     ) -> RGOCPResult:
         """Solve (optionally with a moved target or initial state); never raises on failure.
+
+        ``target`` is a :class:`~rgocp.geometry.TargetSet` or polytope vertices
+        (``target_vertices=`` is an alias); values given persist to the next solve.
 
         Returns
         -------
@@ -521,12 +561,20 @@ class BackendSolver:
             ``backend`` is the registry name; ``timings_ms`` holds ``build`` (first solve
             only), ``solve``, ``total`` and ``solver``, as the solver object measured them.
         """
-        result = self._impl.solve(target_vertices, nominal_endpoint, x0)
+        new_target = target if target is not None else target_vertices
+        result = self._impl.solve(new_target, nominal_endpoint, x0)
         # Read after every solve, whatever its outcome, so nothing of an earlier solve survives.
-        raw = self._impl.answer
+        # (The conic path keeps no raw point: its answer is re-checked exactly inside.)
+        raw = getattr(self._impl, "answer", None)
         self.answer = None if raw is None else Answer(*raw)
         self.solver_ms = self._impl.solver_ms
         self.solver_iterations = self._impl.solver_iterations
+        if result.status is Status.INFEASIBLE and not self.backend.formulation.diagnoses:
+            from .convex import diagnose
+
+            target = getattr(getattr(self._impl, "qp", None), "target", None)
+            why = diagnose(self.problem, target=target)
+            result = dataclasses.replace(result, reason=f"{why} ({result.reason})")
         return result
 
 

@@ -266,8 +266,8 @@ def build_result(
     coefficients : {"mu", "lambda"}
         Whether the fourth entry of ``answer`` is ``mu = R Lambda`` or ``Lambda``.
     check : bool
-        Re-check an OPTIMAL answer with :func:`recheck_residuals` (linear dynamics only: the residuals
-        are those of the exact discretisation; pass False for an answer of another model).
+        Re-check an OPTIMAL answer with :func:`recheck_residuals` (linear dynamics only: the
+        residuals are those of the exact discretisation; False for an answer of another model).
     cost : float, optional
         The solver's cost; recomputed from ``(u, R)`` by default.
 

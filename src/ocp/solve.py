@@ -24,13 +24,19 @@ logger = logging.getLogger("rgocp.ocp")
 METHODS = ("auto", "convex", "scp")
 
 #: The backends ``method="auto"`` tries, fastest first; the first installed one whose
-#: formulation takes the problem wins (every one listed solves the convex RG-OCP exactly; the QP
-#: family needs box controls and no obstacles, cvxpy takes every case). Measured with
-#: ``rgocp bench --sizes 30:32,100:64 --repeat 5`` on the paper scenario (medians of 5 runs, end
-#: to end: build, solve, result; 2 shared cores): qp:piqp 3.1 and 15 ms, qp:clarabel 16 and
-#: 43 ms, qp:highs 24 and 103 ms, cvxpy:clarabel 53 and 90 ms, cvxpy:scs 98 ms and 52 s,
-#: qp:proxqp 187 and 1321 ms, qp:daqp 236 and 4112 ms.
-AUTO_ORDER = ("qp:piqp", "qp:clarabel", "qp:highs", "cvxpy:clarabel", "cvxpy:ecos", "cvxpy:scs")
+#: formulation takes the problem wins (every one listed solves its convex RG-OCP exactly: the
+#: conic path takes the exact containment, the QP family the facet and sampled forms, both with
+#: box controls and no obstacles; cvxpy takes every case). The measurements behind the order
+#: are in the docstring of :func:`solve`.
+AUTO_ORDER = (
+    "conic:clarabel",
+    "qp:piqp",
+    "qp:clarabel",
+    "qp:highs",
+    "cvxpy:clarabel",
+    "cvxpy:ecos",
+    "cvxpy:scs",
+)
 
 
 def pick_backend(problem: RGOCP) -> Backend:
@@ -49,6 +55,7 @@ def solve(
     *,
     options: Mapping[str, Any] | None = None,
     scp: SCPSettings | Mapping[str, Any] | None = None,
+    formulation: str = "auto",
     verbose: bool = False,
     callback: Callable[..., Any] | None = None,
 ) -> RGOCPResult:
@@ -65,8 +72,13 @@ def solve(
         A backend of :data:`~rgocp.ocp.backends.BACKENDS` (``"qp:piqp"``, ``"cvxpy:clarabel"``,
         ``"nlp:ipopt"``, ...), or a bare cvxpy name (``"clarabel"``, ``"SCS"``) for its
         ``cvxpy:`` entry. By default the convex method takes the fastest installed backend
-        that solves the problem exactly (:data:`AUTO_ORDER`: PIQP for box controls without
-        obstacles, Clarabel through cvxpy otherwise); the SCP solves its subproblems with a
+        that solves the problem exactly (:data:`AUTO_ORDER`). With box controls and no
+        obstacles that is ``conic:clarabel`` for the exact containment and ``qp:piqp`` for the
+        facet and sampled forms; ``cvxpy:clarabel`` otherwise. Measured on the paper problem
+        (medians, end to end, 2 shared cores): exact form, conic:clarabel 9.1 ms against
+        cvxpy:clarabel 24.9 ms (21 solves each); sampled form, ``rgocp bench --sizes
+        30:32,100:64 --repeat 5``: qp:piqp 3.1 and 15 ms, qp:clarabel 16 and 43 ms, qp:highs
+        24 and 103 ms, cvxpy:clarabel 53 and 90 ms. The SCP solves its subproblems with a
         ``cvxpy:`` backend, Clarabel by default.
     options : mapping, optional
         Solver options, over the backend's defaults; every name is checked against what the
@@ -76,6 +88,8 @@ def solve(
         Settings of the SCP loop (``max_iter``, ``trust_radius``, ...): an
         :class:`~rgocp.sequential.SCPSettings`, or a mapping of its fields over the RG-OCP's
         defaults (:data:`rgocp.ocp.scp.DEFAULT_SETTINGS`). ``method="scp"`` only.
+    formulation : {"auto", "linear", "certified", "sampled"}, optional
+        The SCP's formulation (:class:`~rgocp.ocp.scp.SCPRGOCP`); ``method="scp"`` only.
     verbose : bool, optional
         One log line per iteration on the ``rgocp`` loggers at INFO (DEBUG otherwise), shown on
         stderr unless the application configured :mod:`logging`. The solver's own log is not
@@ -116,12 +130,14 @@ def solve(
     linear = isinstance(problem.dynamics, LinearDynamics)
     if method == "auto":
         method = "convex" if linear and not problem.obstacles else "scp"
-    if method != "scp" and scp is not None:
-        raise InvalidInputError(f"Expected `scp` settings with method='scp' only, got {method!r}.")
+    if method != "scp" and (scp is not None or formulation != "auto"):
+        raise InvalidInputError(
+            f"Expected `scp` settings and `formulation` with method='scp' only, got {method!r}."
+        )
     with verbose_logging(verbose):
         if method == "convex":
             return _convex(problem, backend, options, verbose)
-        return _scp(problem, backend, options, scp, verbose)
+        return _scp(problem, backend, options, scp, formulation, verbose)
 
 
 def _convex(
@@ -143,6 +159,7 @@ def _scp(
     backend: Backend | None,
     options: Mapping[str, Any] | None,
     scp: SCPSettings | Mapping[str, Any] | None,
+    formulation: str,
     verbose: bool,
 ) -> RGOCPResult:
     from . import scp as scp_module
@@ -161,7 +178,8 @@ def _scp(
         solver_settings={**settings.solver_settings, **solver_settings},
         verbose=verbose or settings.verbose,
     )
-    result = scp_module.SCPRGOCP(problem, backend.solver, settings).solve()
+    program = scp_module.SCPRGOCP(problem, backend.solver, settings, formulation=formulation)
+    result = program.solve()
     result = dataclasses.replace(result, backend=backend.name)
     # The SCP's obstacle rows are tighter (and sound) than the convex program's crude ones
     # that residuals() checks, so those are left to the SCP's own feasibility test.

@@ -141,7 +141,7 @@ def test_callback_and_stray_settings_are_refused_up_front(paper_problem):
         solve(paper_problem, "scp", scp={"max_iterations": 3})
     with pytest.raises(InvalidInputError, match="method='scp' only"):
         solve(paper_problem, "convex", scp={"max_iter": 3})
-    with pytest.raises(InvalidInputError, match="method=.scp. only"):
+    with pytest.raises(InvalidInputError, match="method='scp' only"):
         solve(paper_problem, "convex", formulation="sampled")
 
 

@@ -33,7 +33,6 @@ otherwise (ECOS, SCS); IPOPT checks its own names when CasADi builds the solver.
 
 from __future__ import annotations
 
-import dataclasses
 import difflib
 import importlib.util
 import inspect
@@ -45,7 +44,6 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import InvalidInputError, SolverNotAvailableError
-from ..status import Status
 from .problem import RGOCP
 from .residuals import Residuals, residuals
 from .result import RGOCPResult
@@ -149,9 +147,6 @@ class Family:
         ``build(problem, backend, options)``: the solver object, with ``solve(target,
         nominal_endpoint, x0) -> RGOCPResult`` and, after a solve, ``solver_ms``,
         ``solver_iterations`` and (when it keeps one) ``answer``, the raw ``(u, x, R, mu)``.
-    diagnoses : bool
-        Whether its solver object says itself which limit makes an infeasible problem so;
-        :class:`BackendSolver` adds :func:`~rgocp.ocp.convex.diagnose` for those that do not.
     """
 
     name: str
@@ -159,7 +154,6 @@ class Family:
     exact: bool
     check: Callable[[RGOCP], None]
     build: Callable[[RGOCP, Backend, Mapping[str, Any]], Any]
-    diagnoses: bool = True
 
     def supports(self, problem: RGOCP) -> str | None:
         """None if the formulation takes ``problem``, else why not."""
@@ -174,7 +168,7 @@ class Family:
 FAMILIES: dict[str, Family] = {
     "cvxpy": Family("cvxpy", ("cvxpy",), True, _check_cvxpy, _build_cvxpy),
     "qp": Family("qp", ("qpsolvers",), True, _check_qp, _build_qp),
-    "conic": Family("conic", (), True, _check_conic, _build_conic, diagnoses=False),
+    "conic": Family("conic", (), True, _check_conic, _build_conic),
     "nlp": Family("nlp", (), True, _check_nlp, _build_nlp),
 }
 
@@ -569,12 +563,6 @@ class BackendSolver:
         self.answer = None if raw is None else Answer(*raw)
         self.solver_ms = self._impl.solver_ms
         self.solver_iterations = self._impl.solver_iterations
-        if result.status is Status.INFEASIBLE and not self.backend.formulation.diagnoses:
-            from .convex import diagnose
-
-            target = getattr(getattr(self._impl, "qp", None), "target", None)
-            why = diagnose(self.problem, target=target)
-            result = dataclasses.replace(result, reason=f"{why} ({result.reason})")
         return result
 
 

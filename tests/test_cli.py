@@ -174,6 +174,7 @@ def test_solving_the_printed_file_gives_the_same_result(demo, tmp_path):
     assert np.allclose(doc["target"]["vertices"], ref["target"]["vertices"], rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow  # over 5 s on 2 cores (an SCP solve of the lifted target)
 def test_method_override_is_recorded_and_agrees(tmp_path):
     # The SCP writes the paper's sampled containment: compare it with the convex program's.
     file = tmp_path / "sampled.toml"

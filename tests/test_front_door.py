@@ -246,15 +246,18 @@ MISSES = {
 }
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(reason=MISSES[n], strict=True))
-        if n in MISSES
-        else n
-        for n in available_backends()
-    ],
-)
+#: Backends that take over 5 s on it (2 cores): first-order and active-set methods.
+SLOW = {"qp:proxqp", "qp:daqp", "nlp:ipopt"}
+
+
+def _marked(name):
+    marks = [pytest.mark.slow] if name in SLOW else []
+    if name in MISSES:
+        marks.append(pytest.mark.xfail(reason=MISSES[name], strict=True))
+    return pytest.param(name, marks=marks)
+
+
+@pytest.mark.parametrize("name", [_marked(n) for n in available_backends()])
 def test_every_backend_passes_the_recheck_on_the_paper_problem(paper_problem, sampled, name):
     result = solve(fitting(name, paper_problem, sampled), solver=name)
     assert result.success, result.reason
@@ -271,7 +274,15 @@ def test_a_resolve_is_checked_against_the_problem_it_solved(sampled):
     assert moved.cost == pytest.approx(fresh.cost, rel=1e-7)
 
 
-@pytest.mark.parametrize("name", ["qp:piqp", "cvxpy:clarabel", "conic:clarabel", "nlp:ipopt"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "qp:piqp",
+        "cvxpy:clarabel",
+        "conic:clarabel",
+        pytest.param("nlp:ipopt", marks=pytest.mark.slow),
+    ],
+)
 def test_resolve_values_persist_to_the_next_solve(paper_problem, sampled, name):
     if name not in available_backends():
         pytest.skip(f"{name} is not installed")

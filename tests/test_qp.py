@@ -16,14 +16,20 @@ from rgocp.status import Status
 QP_BACKENDS = [name for name, b in bk.BACKENDS.items() if b.family == "qp"]
 
 
+#: Backends whose solve of the paper QP (lifted target) takes over 5 s on 2 cores.
+SLOW_QP = {"qp:proxqp"}
+
+
 def _param(name):
     backend = bk.BACKENDS[name]
-    return pytest.param(
-        name,
-        marks=pytest.mark.skipif(
+    marks = [
+        pytest.mark.skipif(
             not backend.installed, reason=f"{name} not installed: {backend.install_hint}"
-        ),
-    )
+        )
+    ]
+    if name in SLOW_QP:
+        marks.append(pytest.mark.slow)
+    return pytest.param(name, marks=marks)
 
 
 @pytest.fixture(scope="module")

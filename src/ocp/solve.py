@@ -75,10 +75,11 @@ def solve(
         that solves the problem exactly (:data:`AUTO_ORDER`). With box controls and no
         obstacles that is ``conic:clarabel`` for the exact containment and ``qp:piqp`` for the
         facet and sampled forms; ``cvxpy:clarabel`` otherwise. Measured on the paper problem
-        (medians, end to end, 2 shared cores): exact form, conic:clarabel 9.1 ms against
-        cvxpy:clarabel 24.9 ms (21 solves each); sampled form, ``rgocp bench --sizes
-        30:32,100:64 --repeat 5``: qp:piqp 3.1 and 15 ms, qp:clarabel 16 and 43 ms, qp:highs
-        24 and 103 ms, cvxpy:clarabel 53 and 90 ms. The SCP solves its subproblems with a
+        (medians, build and solve, 2 shared cores): exact form with the lifted target (270
+        points), conic:clarabel 20 ms against cvxpy:clarabel 55 ms (21 solves each); the
+        paper's prism in the sampled form, ``rgocp bench --sizes 30:32,100:64 --repeat 5``:
+        qp:piqp 3.1 and 15 ms, qp:clarabel 16 and 43 ms, qp:highs 24 and 103 ms,
+        cvxpy:clarabel 53 and 90 ms. The SCP solves its subproblems with a
         ``cvxpy:`` backend, Clarabel by default.
     options : mapping, optional
         Solver options, over the backend's defaults; every name is checked against what the

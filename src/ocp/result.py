@@ -1,11 +1,11 @@
-"""The result of an RG-OCP solve, and the one function every solve path builds it with.
+"""The result of an RG-OCP solve, and the helpers that build it.
 
-:func:`build_result` is the only constructor the solve paths use (cvxpy, QP, NLP, SCP): it
-takes the raw answer ``(u, x, R, mu)`` as the solver returned it, re-checks it against the
-problem's own constraints (:func:`~rgocp.ocp.residuals.residuals`, linear dynamics) before it
-lets an ``OPTIMAL`` status stand, derives ``Lambda`` and the rollouts, and freezes the timings
-(:func:`timings`, all in ms). A result is complete when constructed and never changed after;
-:func:`dataclasses.replace` makes a new one.
+:class:`RGOCPResult` is complete when constructed and never changed after (its status is a
+:class:`~rgocp.status.Status`, its timings a read-only mapping in ms from :func:`timings`);
+:func:`dataclasses.replace` makes a new one. The convex, QP and conic paths build theirs after
+the exact re-check of :func:`rgocp.ocp.certificate.recheck`; :func:`build_result` builds the
+NLP baseline's from its raw answer, re-checked with :func:`recheck_residuals`, which also
+re-checks the SCP's answers of linear dynamics in :func:`rgocp.ocp.solve`.
 """
 
 from __future__ import annotations
@@ -240,7 +240,7 @@ def build_result(
     check: bool = True,
     cost: float | None = None,
 ) -> RGOCPResult:
-    """The result of one solve, from the solver's raw answer; the only builder the paths use.
+    """The result of one solve from the solver's raw answer, re-checked (the NLP baseline's).
 
     Parameters
     ----------

@@ -36,14 +36,22 @@ else:  # pragma: no cover
 
 
 @pytest.fixture(scope="module")
-def sampled(paper_problem):
-    """The paper problem with the paper's sampled containment: a QP, for every family."""
-    return paper_problem.replace(containment="sampled")
+def sampled():
+    """The paper's own chain (prism, 32 directions, sampled containment): every family's form."""
+    return scenarios.build(scenarios.load("paper_prism"))[1]
+
+
+@pytest.fixture(scope="module")
+def exact(paper_problem):
+    """The paper problem with the exact (second-order cone) containment."""
+    return paper_problem.replace(containment="exact")
 
 
 def fitting(name, paper_problem, sampled):
-    """The paper problem in the containment form backend ``name`` takes."""
+    """The paper problem in a containment form backend ``name`` takes."""
     family = get_backend(name).family
+    if family == "conic":
+        return paper_problem.replace(containment="exact")
     return sampled if family in ("qp", "nlp") else paper_problem
 
 
@@ -57,9 +65,9 @@ def obstacle_problem():
 # -- names --------------------------------------------------------------------------------------
 
 
-def test_every_entry_point_takes_the_registry_names(paper_problem, sampled):
+def test_every_entry_point_takes_the_registry_names(paper_problem, sampled, exact):
     assert solve(sampled, solver="qp:piqp").backend == "qp:piqp"
-    assert solve(paper_problem, solver="conic:clarabel").backend == "conic:clarabel"
+    assert solve(exact, solver="conic:clarabel").backend == "conic:clarabel"
     assert solve(paper_problem, solver="clarabel").backend == "cvxpy:clarabel"  # bare alias
     assert solve(paper_problem, solver="CVXPY:Clarabel").backend == "cvxpy:clarabel"
     assert ConvexRGOCP(paper_problem, "cvxpy:clarabel").solve().backend == "cvxpy:clarabel"
@@ -92,19 +100,19 @@ def test_a_missing_backend_says_how_to_install_it(monkeypatch, paper_problem):
         solve(paper_problem, solver="qp:fake")
 
 
-def test_a_backend_that_cannot_take_the_problem_says_why(paper_problem, sampled):
+def test_a_backend_that_cannot_take_the_problem_says_why(exact, sampled):
     with pytest.raises(InvalidInputError, match=r"qp:piqp cannot take .*second-order cone"):
-        solve(paper_problem, solver="qp:piqp")  # the exact containment
+        solve(exact, solver="qp:piqp")  # the exact containment
     with pytest.raises(InvalidInputError, match="second-order cone"):
         solve(sampled.replace(control_set="ball"), solver="qp:piqp")
     with pytest.raises(InvalidInputError, match="conic:clarabel cannot take"):
         solve(sampled, solver="conic:clarabel")
     with pytest.raises(InvalidInputError, match="cvxpy backend for method='scp'"):
-        solve(paper_problem, "scp", solver="qp:piqp")
+        solve(exact, "scp", solver="qp:piqp")
 
 
-def test_auto_takes_the_first_installed_backend_that_fits(paper_problem, sampled):
-    for problem in (paper_problem, sampled, paper_problem.replace(control_set="ball")):
+def test_auto_takes_the_first_installed_backend_that_fits(paper_problem, exact, sampled):
+    for problem in (paper_problem, exact, sampled, paper_problem.replace(control_set="ball")):
         fits = [
             n
             for n in AUTO_ORDER
@@ -237,13 +245,9 @@ def test_an_answer_that_misses_the_target_is_inaccurate(sampled):
     assert "re-check" in result.reason  # naming the worst row, with its violation
 
 
-#: Backends whose answer on the paper problem (lifted target, 270 points) misses, measured:
-#: SCS at 1e-8 fails the exact re-check by 2e-6 (relative) at a target point; HiGHS (through
-#: qpsolvers) finds no solution of the sampled QP. Strict: a fix shows up as a failure here.
-MISSES = {
-    "cvxpy:scs": "SCS fails the exact re-check by about 2e-6 on the lifted target",
-    "qp:highs": "HiGHS finds no solution of the sampled QP of the lifted target",
-}
+#: Backends whose answer on these problems misses, measured: none at present (SCS and HiGHS
+#: missed on the lifted target in the sampled form, which these tests no longer pose). Strict.
+MISSES: dict[str, str] = {}
 
 
 #: Backends that take over 5 s on it (2 cores): first-order and active-set methods.

@@ -16,6 +16,7 @@ from ocp_reference import double_integrator_states
 
 import rgocp.scenario as scenarios
 from rgocp.cli import main
+from rgocp.ocp.solve import pick_backend
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -96,7 +97,7 @@ def test_verify_command_passes_on_the_demo_result(demo):
     assert out.strip().endswith("verified: yes")
 
 
-def test_demo_exits_0_and_writes_the_documented_format(demo):
+def test_demo_exits_0_and_writes_the_documented_format(demo, paper_problem):
     status, out, err, doc, _ = demo
     assert status == 0 and err == ""
     assert "solved" in out
@@ -118,7 +119,8 @@ def test_demo_exits_0_and_writes_the_documented_format(demo):
     assert doc["target"]["enclosure"]["kind"] == scenario["target"]["enclosure"]
     assert doc["target"]["enclosure"]["samples"] >= scenario["target"]["samples"]
     assert doc["scenario"] == scenarios.load("paper")
-    assert doc["solver"] == {"method": "convex", "backend": "qp:piqp", "iterations": 1}
+    auto = pick_backend(paper_problem).name  # the fastest installed exact backend
+    assert doc["solver"] == {"method": "convex", "backend": auto, "iterations": 1}
     assert np.allclose(doc["times"], np.arange(31.0))
     total = doc["timings_ms"]
     assert total["total"] == pytest.approx(total["reach"] + total["ocp"])
@@ -172,6 +174,7 @@ def test_solving_the_printed_file_gives_the_same_result(demo, tmp_path):
     assert np.allclose(doc["target"]["vertices"], ref["target"]["vertices"], rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow  # over 5 s on 2 cores (an SCP solve of the lifted target)
 def test_method_override_is_recorded_and_agrees(tmp_path):
     # The SCP writes the paper's sampled containment: compare it with the convex program's.
     file = tmp_path / "sampled.toml"
@@ -209,7 +212,7 @@ BAD_FILES = [
     ("u_max_inf", "[chaser]\nu_max = inf", "u_max"),
     ("v_max_string", '[chaser]\nv_max = "fast"', "v_max"),
     ("method_choice", '[solver]\nmethod = "fast"', "solver.method"),
-    ("backend_unknown", '[solver]\nbackend = "nosuch"', "installed cvxpy solver"),
+    ("backend_unknown", '[solver]\nbackend = "nosuch"', "`solver.solver` to be one of"),
     ("control_set", '[chaser]\ncontrol_set = "sphere"', "chaser.control_set"),
     ("x0_shape", "[chaser]\nx0 = [0.0, 0.0, 0.0]", "x0"),
     ("x0_string", '[chaser]\nx0 = "abc"', "chaser.x0"),
@@ -260,7 +263,7 @@ BAD_ARGUMENTS = [
     ("missing_file", ["solve", "{tmp}/nope.toml"], "Cannot read scenario"),
     ("unknown_name", ["solve", "nope"], "built-in ones: paper, paper_obstacle"),
     ("unknown_builtin", ["scenario", "nope"], "Unknown built-in scenario 'nope'"),
-    ("solver_override", ["solve", "paper", "--solver", "nosuch"], "installed cvxpy solver"),
+    ("solver_override", ["solve", "paper", "--solver", "nosuch"], "`solver.solver` to be one of"),
     ("out_under_a_file", ["solve", "paper", "--out", "{tmp}/file/out"], "Cannot write"),
 ]
 
@@ -346,6 +349,7 @@ def command(*argv, cwd):
     )
 
 
+@pytest.mark.slow  # over 5 s on 2 cores
 def test_exit_statuses_of_the_real_command(tmp_path):
     done = command("demo", "--out", "demo", cwd=tmp_path)
     assert done.returncode == 0, done.stderr

@@ -1,0 +1,37 @@
+"""Fixtures shared by the test modules: the paper's scenario, its target tube and its problem.
+
+Built once per test session (the tube certifies 2000 attitude samples, about a quarter of a
+second). The problem and the tube are immutable; the scenario is a shared dict, so a test that
+edits one takes ``rgocp.scenario.load("paper")`` (a fresh copy) instead.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from rgocp import scenario as scenarios
+
+
+@pytest.fixture(scope="session")
+def _paper_built():
+    config = scenarios.load("paper")
+    tube, problem = scenarios.build(config)
+    return config, tube, problem
+
+
+@pytest.fixture(scope="session")
+def paper_scenario(_paper_built):
+    """The resolved ``paper`` scenario (shared: do not edit it)."""
+    return _paper_built[0]
+
+
+@pytest.fixture(scope="session")
+def paper_tube(_paper_built):
+    """The paper scenario's :class:`~rgocp.reach.TargetTube`."""
+    return _paper_built[1]
+
+
+@pytest.fixture(scope="session")
+def paper_problem(_paper_built):
+    """The paper scenario's :class:`~rgocp.ocp.RGOCP` (frozen)."""
+    return _paper_built[2]

@@ -134,11 +134,11 @@ def load_solution(
         "x_nominal": (problem.N + 1, problem.dynamics.n_state),
         "directions": (M, m),
     }
-    if problem.containment == "sampled":
+    # The form the result records (an SCP answer writes the sampled form whatever the problem's).
+    containment = str(document.get("containment", problem.containment))
+    if containment == "sampled":
         expected["lambda"] = (len(problem.target_vertices), M)
-    points = (
-        problem.target_vertices if problem.containment == "sampled" else problem.target.vertices
-    )
+    points = problem.target_vertices if containment == "sampled" else problem.target.vertices
     expected["witnesses"] = (len(points), m)
     try:
         arrays = {key: np.asarray(document[key], dtype=float) for key in expected}
@@ -175,7 +175,7 @@ def load_solution(
         iterations=iterations,
         certified=bool(document.get("certified", False)),
         witnesses=arrays.get("witnesses"),
-        containment=str(document.get("containment", problem.containment)),
+        containment=containment,
         offsets=str(document.get("offsets", problem.offsets)),
         recheck_slack=float(document.get("certificate", {}).get("recheck_slack") or float("nan")),
     )

@@ -385,12 +385,6 @@ def test_cli_solver_flag_takes_registry_names(tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="rgocp.results.load_solution expects witnesses of the problem's containment form "
-    "(270 exact points); an SCP result carries the sampled form's 64: rgocp plot fails on any "
-    "SCP result until results.py reads the form the result records",
-    strict=True,
-)
 def test_cli_plot_redraws_the_scp_history(tmp_path, capsys):
     pytest.importorskip("matplotlib", reason="plotting needs the `plot` extra")
     assert main(["solve", "paper_obstacle", "--out", str(tmp_path)]) == 0

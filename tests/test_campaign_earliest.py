@@ -32,7 +32,8 @@ def _solve_at(scenario, horizons):
         except InvalidInputError as exc:
             found[N] = ("invalid_input", str(exc))
             continue
-        result = solve(problem, s["solver"]["method"], s["solver"]["backend"])
+        name = s["solver"]["solver"]
+        result = solve(problem, s["solver"]["method"], None if name == "auto" else name)
         found[N] = (result.status, result.reason)
     return found
 

@@ -85,15 +85,16 @@ def test_dask_local_gives_the_serial_table(campaign, serial, tmp_path):
     assert _comparable(rows) == _comparable(serial.rows)
 
 
-def test_a_failing_solve_is_a_row_with_its_status(tmp_path):
-    # A backend name is only checked when a case solves: each case fails, the campaign ends.
+def test_a_case_that_cannot_be_solved_is_a_row_with_its_status(tmp_path):
+    # Names are checked up front now (an unknown solver stops the campaign before any case), so
+    # the failing cases are infeasible ones: each is a row with its status and reason.
     base = load("paper")
-    listed = cases(base, parse_grid("solver.backend=nope,chaser.u_max=0.5,0.8"))
+    listed = cases(base, parse_grid("chaser.v_max=0.05,0.06"))
     validate(base, listed)
     summary = run_sweep(base, listed, CaseOptions(), tmp_path, SerialExecutor(), fmt="csv")
-    assert summary.statuses == {"error": 2}
+    assert summary.statuses == {"infeasible": 2}
     for row in summary.rows:
-        assert row["reason"].startswith("SolverNotAvailableError: Expected `solver`")
+        assert "v_max" in row["reason"]
         assert row["certified"] is False and math.isnan(row["R_delta"])
 
 

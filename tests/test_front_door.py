@@ -346,7 +346,7 @@ def test_verbose_is_one_log_line_per_iteration(paper_problem, obstacle_problem, 
         solve(paper_problem)
     assert not caplog.records  # not verbose: DEBUG only
     with caplog.at_level(logging.INFO, logger="rgocp"):
-        result = solve(obstacle_problem, verbose=True)
+        result = solve(obstacle_problem, method="scp", verbose=True)
     per_iteration = [r for r in caplog.records if r.name == "rgocp.sequential"]
     assert len(per_iteration) >= result.iterations >= 1
 
@@ -387,7 +387,7 @@ def test_cli_solver_flag_takes_registry_names(tmp_path, capsys):
 @pytest.mark.slow
 def test_cli_plot_redraws_the_scp_history(tmp_path, capsys):
     pytest.importorskip("matplotlib", reason="plotting needs the `plot` extra")
-    assert main(["solve", "paper_obstacle", "--out", str(tmp_path)]) == 0
+    assert main(["solve", "paper_obstacle", "--method", "scp", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "scp_history.png").exists()
     (tmp_path / "scp_history.png").unlink()
     capsys.readouterr()

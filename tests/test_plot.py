@@ -24,7 +24,7 @@ def paper():
     config["target"].update(enclosure="prism", samples=300)
     config["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": -1.4}]  # prism's floor
     tube, problem = scenario.build(config)
-    result = solve(problem)  # obstacles: SCP, so there is a history
+    result = solve(problem, "scp")  # the SCP, so that there is a history
     assert result.success and result.history
     return tube, problem, result
 

@@ -125,7 +125,8 @@ def solve_horizon(scenario: Mapping[str, Any], N: int) -> tuple[Evaluation, Any,
         return Evaluation(N, T_f, "invalid_input", str(exc), 0.0, 0.0), None, None, None
     reach_ms = 1e3 * (perf_counter() - start)
     start = perf_counter()
-    result = solve(problem, s["solver"]["method"], s["solver"]["backend"])
+    name = s["solver"]["solver"]
+    result = solve(problem, s["solver"]["method"], None if name == "auto" else name)
     ocp_ms = 1e3 * (perf_counter() - start)  # the whole call: an infeasible one's diagnosis too
     evaluation = Evaluation(N, T_f, result.status, result.reason, reach_ms, ocp_ms)
     return evaluation, tube, problem, result

@@ -46,6 +46,7 @@ import numpy as np
 from ..errors import InvalidInputError, SolverNotAvailableError
 from .problem import RGOCP
 from .residuals import Residuals, residuals
+from .resolve import Resolvable
 from .result import RGOCPResult
 
 __all__ = [
@@ -499,7 +500,7 @@ class Answer(NamedTuple):
     mu: np.ndarray | None
 
 
-class BackendSolver:
+class BackendSolver(Resolvable):
     """A convex RG-OCP built once for one backend; :meth:`solve` may move the target.
 
     Parameters
@@ -536,27 +537,13 @@ class BackendSolver:
         self.solver_ms = float("nan")
         self.solver_iterations: int | None = None
 
-    def solve(
-        self,
-        target: object = None,
-        nominal_endpoint: object = None,
-        x0: object = None,
-        *,
-        target_vertices: object = None,
+    def _solve(
+        self, target: object, nominal_endpoint: np.ndarray | None, x0: np.ndarray | None
     ) -> RGOCPResult:
-        """Solve (optionally with a moved target or initial state); never raises on failure.
-
-        ``target`` is a :class:`~rgocp.geometry.TargetSet` or polytope vertices
-        (``target_vertices=`` is an alias); values given persist to the next solve.
-
-        Returns
-        -------
-        RGOCPResult
-            ``backend`` is the registry name; ``timings_ms`` holds ``build`` (first solve
-            only), ``solve``, ``total`` and ``solver``, as the solver object measured them.
-        """
-        new_target = target if target is not None else target_vertices
-        result = self._impl.solve(new_target, nominal_endpoint, x0)
+        """See :meth:`Resolvable.solve`. ``backend`` is the registry name; ``timings_ms``
+        holds ``build`` (first solve only), ``solve``, ``total`` and ``solver``, as the solver
+        object measured them."""
+        result = self._impl.solve(target, nominal_endpoint, x0)
         # Read after every solve, whatever its outcome, so nothing of an earlier solve survives.
         # (The conic path keeps no raw point: its answer is re-checked exactly inside.)
         raw = getattr(self._impl, "answer", None)

@@ -34,6 +34,7 @@ from .containment import CERTIFICATE_MARGIN
 from .convex import diagnose
 from .problem import RGOCP
 from .qp import RGOCPQP
+from .resolve import Resolvable
 from .result import RGOCPResult
 
 __all__ = ["ConicRGOCP"]
@@ -59,7 +60,7 @@ def _status_table() -> dict[Any, tuple[str, str]]:
     }
 
 
-class ConicRGOCP:
+class ConicRGOCP(Resolvable):
     """The RG-OCP with the exact containment (box controls, no obstacles), for Clarabel directly.
 
     Parameters
@@ -159,27 +160,14 @@ class ConicRGOCP:
         cone[len(points) :, 1:] = cone[0, 1:]  # spare cones repeat the first point
         return np.concatenate([qp.b, h, cone.ravel()])
 
-    def solve(
-        self,
-        target: object = None,
-        nominal_endpoint: object = None,
-        x0: object = None,
-        *,
-        target_vertices: object = None,
+    def _solve(
+        self, target: object, nominal_endpoint: np.ndarray | None, x0: np.ndarray | None
     ) -> RGOCPResult:
-        """Solve, optionally with a moved target or another initial state (``b`` only).
-
-        Parameters
-        ----------
-        target : TargetSet or array_like, shape (V, d), optional
-            ``target_vertices=`` is an alias. A target with more hull vertices than the built
-            cones rebuilds the solver (with ``spare`` more).
-        nominal_endpoint : array_like, shape (d,), optional
-        x0 : array_like, shape (n,), optional
-        """
+        """See :meth:`Resolvable.solve`: only ``b`` changes; a target with more hull vertices
+        than the built cones rebuilds the solver (with ``spare`` more)."""
         build = self._build_time if self._solves == 0 else 0.0
         start = perf_counter()
-        self.qp.update(target if target is not None else target_vertices, nominal_endpoint, x0)
+        self.qp.update(target, nominal_endpoint, x0)
         if len(self.qp.target.vertices) > self._capacity:
             self._assemble(len(self.qp.target.vertices) + max(self._spare, 4))
             build += perf_counter() - start

@@ -37,6 +37,7 @@ from .certificate import recheck
 from .containment import CERTIFICATE_MARGIN, SampledContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
+from .resolve import Resolvable
 from .result import RGOCPResult, normalise_rows, timings
 
 __all__ = [
@@ -63,7 +64,7 @@ _STATUS = {
 _WITH_POINT = (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
 
 
-class ConvexRGOCP:
+class ConvexRGOCP(Resolvable):
     """The RG-OCP of a linear system as one convex program, built once.
 
     Parameters
@@ -156,26 +157,9 @@ class ConvexRGOCP:
         if not self.cvxpy_problem.is_dpp():
             raise AssertionError("the convex RG-OCP must be DPP")  # a bug, not a user error
 
-    def solve(
-        self,
-        target: object = None,
-        nominal_endpoint: object = None,
-        x0: object = None,
-        *,
-        target_vertices: object = None,
+    def _solve(
+        self, new_target: object, endpoint: np.ndarray | None, start_state: np.ndarray | None
     ) -> RGOCPResult:
-        """Solve, optionally with a moved target or another initial state (no rebuild).
-
-        Parameters
-        ----------
-        target : TargetSet or array_like, shape (V, d), optional
-            The new target set (or polytope vertices), m; ``target_vertices=`` is an alias.
-        nominal_endpoint : array_like, shape (d,), optional
-        x0 : array_like, shape (n,), optional
-        """
-        new_target, endpoint, start_state = self.problem.checked_update(
-            target if target is not None else target_vertices, nominal_endpoint, x0
-        )
         build = self._build_time if self._solves == 0 else 0.0
         rebuild_start = perf_counter()
         if endpoint is not None:

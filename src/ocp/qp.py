@@ -47,6 +47,7 @@ from .certificate import recheck
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
+from .resolve import Resolvable
 from .result import RGOCPResult, normalise_rows, timings
 
 __all__ = ["QPRGOCP", "RGOCPQP", "check_qp_problem"]
@@ -325,7 +326,7 @@ class RGOCPQP:
 _NATIVE_BOUNDS = frozenset({"osqp", "piqp", "proxqp", "highs", "daqp"})
 
 
-class QPRGOCP:
+class QPRGOCP(Resolvable):
     """Solve the convex RG-OCP (box controls, no obstacles) with a QP solver of qpsolvers.
 
     Parameters
@@ -375,32 +376,14 @@ class QPRGOCP:
         self._build_time = perf_counter() - start
         self._solves = 0
 
-    def solve(
-        self,
-        target: object = None,
-        nominal_endpoint: object = None,
-        x0: object = None,
-        *,
-        target_vertices: object = None,
+    def _solve(
+        self, target: object, nominal_endpoint: np.ndarray | None, x0: np.ndarray | None
     ) -> RGOCPResult:
-        """Solve, optionally with a moved target or another initial state (vectors only).
-
-        Parameters
-        ----------
-        target : TargetSet or array_like, shape (V, d), optional
-            ``target_vertices=`` is an alias.
-        nominal_endpoint : array_like, shape (d,), optional
-        x0 : array_like, shape (n,), optional
-
-        Returns
-        -------
-        RGOCPResult
-            ``method="convex"``, ``backend="qp:<solver>"``; a solver failure is a status, not an
-            exception. ``timings_ms`` adds ``solver``: the solver's own setup and solve.
-        """
+        """See :meth:`Resolvable.solve`: only vectors change. The result has
+        ``backend="qp:<solver>"``; ``timings_ms`` adds ``solver``: its own setup and solve."""
         import qpsolvers
 
-        self.qp.update(target if target is not None else target_vertices, nominal_endpoint, x0)
+        self.qp.update(target, nominal_endpoint, x0)
         start = perf_counter()
         qp = self.qp
         if self.solver in _NATIVE_BOUNDS:

@@ -76,6 +76,7 @@ def test_pool_gives_the_serial_table(campaign, serial, tmp_path):
     assert _comparable(rows) == _comparable(serial.rows)
 
 
+@pytest.mark.slow
 def test_dask_local_gives_the_serial_table(campaign, serial, tmp_path):
     pytest.importorskip("dask.distributed", reason="Dask is an optional extra")
     base, listed = campaign

@@ -129,6 +129,7 @@ def _processes_in(folder):
     return found
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs Linux /proc to see the workers")
 def test_campaign_killed_half_way_resumes_to_the_same_table(tmp_path):
     # CSV streams each row at once, so the kill lands after a known few rows whatever the speed.

@@ -76,6 +76,7 @@ def test_every_control_of_the_set_meets_the_limits(problem, certified):
     assert gap <= problem.delta_nom + 1e-8
 
 
+@pytest.mark.slow
 def test_newton_finds_a_witness_in_the_ball_for_every_target_point(problem, certified):
     r = certified
     for y in problem.target_vertices:
@@ -103,6 +104,7 @@ def test_second_order_bound_holds_on_simulated_endpoints(problem, certified):
     assert np.max(remainder) > 0  # the drag matters: a linear model would leave no remainder
 
 
+@pytest.mark.slow
 def test_too_small_bound_is_caught_by_the_independent_witness_check(problem):
     """K = 0 (first order only) claims more than the dynamics give: Newton needs |s| > 1."""
     N = problem.N
@@ -123,6 +125,7 @@ def test_too_small_bound_is_caught_by_the_independent_witness_check(problem):
     assert max(norms) > 1.0, norms
 
 
+@pytest.mark.slow
 def test_resolve_with_moved_target(problem, certified):
     program = SCPRGOCP(problem)
     first = program.solve()

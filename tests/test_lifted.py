@@ -211,6 +211,7 @@ def test_variation_bounds_hold_on_independent_finite_differences(inertia, omega,
     print("true/bound |P|:", np.round(worst_p / L1, 2), "|dP|:", np.round(worst_x / K1, 2))
 
 
+@pytest.mark.slow
 def test_axisymmetric_body_is_accepted_and_contained():
     # J = diag(30, 30, 50), |omega| = 0.25 rad/s in the world frame off the symmetry axis, 30 s:
     # the pad of target.py's chain reaches 9.7 rad; the lifted pad stays a fraction of |r|.

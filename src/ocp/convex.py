@@ -388,18 +388,25 @@ def _check_model(
     return A, B, c
 
 
-def diagnose(problem: RGOCP, solver: str = "CLARABEL", target: object = None) -> str:
+def diagnose(
+    problem: RGOCP,
+    solver: str = "CLARABEL",
+    target: object = None,
+    model: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None,
+) -> str:
     """Say which limits make an infeasible RG-OCP so, and by how much, from a slack solve.
 
     Every limit group gets a non-negative slack, weighted by the inverse of its size, and the
     containment (in the problem's form, for ``target`` or the problem's own) stays exact; the
-    smallest loosening that makes the target reachable is reported.
+    smallest loosening that makes the target reachable is reported. ``model`` (A, B, c) poses it
+    on an affine model instead of the exact discretisation: the SCP's phase 1, on the dynamics
+    linearised about a reference.
     """
     p = problem
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-    if not isinstance(p.dynamics, LinearDynamics):
+    if model is None and not isinstance(p.dynamics, LinearDynamics):
         return "no control set meets every limit and contains the target"
-    model = discrete_model(p)
+    model = discrete_model(p) if model is None else _check_model(model, N, n, m)
     response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
     containment = make_containment(p, response.endpoint(p.position_indices))
     target = p.target if target is None else target

@@ -181,53 +181,6 @@ def _affine_start(p: RGOCP, solver: str) -> tuple[RGOCPResult, tuple | None]:
     return (first if first is not None else attempt), model
 
 
-def phase_one(p: RGOCP, model: tuple, solver: str) -> str:
-    """Which limits block the affine model ``model`` (A, B, c), from a slack solve.
-
-    As :func:`~rgocp.ocp.convex.diagnose` for linear dynamics: every limit group gets a
-    non-negative slack weighted by the inverse of its size, the containment stays exact; the
-    smallest loosening that makes the target reachable is reported.
-    """
-    A, B, c = model
-    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-    G = offset_response(A, B)
-    u, x = cp.Variable((N, m)), cp.Variable((N + 1, n))
-    R = cp.Variable(nonneg=True)
-    mu = cp.Variable((len(p.target_vertices), len(p.directions)), nonneg=True)
-    scales = {"u_max": p.u_max, "delta_nom": max(p.delta_nom, 1e-3)}
-    if p.v_max is not None:
-        scales["v_max"] = p.v_max
-    if p.state_lower is not None or p.state_upper is not None:
-        scales["state"] = 1.0
-    slack = {name: cp.Variable(nonneg=True, name=name) for name in scales}
-    rows = [x[0] == p.x0, *dynamics_constraints(x, u, A, B, c)]
-    rows += set_limits(p, x, u, R, G, p.nominal_endpoint, slack)
-    rows += lifted_containment(p, x, R, mu, G, cp.Constant(p.target_vertices))
-    penalty = sum(slack[name] / scale for name, scale in scales.items())
-    program = cp.Problem(cp.Minimize(penalty + 1e-6 * cp.sum_squares(u)), rows)
-    try:
-        program.solve(solver=solver)
-    except cp.error.SolverError:
-        return "no control set of the linearised model meets every limit and the target"
-    if program.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-        return "no control set of the linearised model meets every limit and the target"
-    limits = {"u_max": p.u_max, "v_max": p.v_max, "delta_nom": p.delta_nom}
-    units = {"u_max": "N", "v_max": "m/s", "delta_nom": "m"}
-    needed = []
-    for name, variable in slack.items():
-        amount = float(variable.value)
-        if amount > 1e-7 * max(scales[name], 1.0):
-            if name in limits:
-                needed.append(
-                    f"`{name}` rises by {amount:.4g} {units[name]} (to {limits[name] + amount:.4g})"
-                )
-            else:
-                needed.append(f"the state box widens by {amount:.4g}")
-    if not needed:
-        return "no control set of the linearised model meets every limit and the target"
-    return "the target becomes reachable if " + " and ".join(needed)
-
-
 class LinearFormulation:
     """Linear dynamics: exact dynamics and limits; containment lifted or bilinear; RTC rows.
 
@@ -1146,13 +1099,16 @@ class SCPRGOCP:
                 if self.linear:  # without obstacles already infeasible: they only remove controls
                     return dataclasses.replace(first, method="scp", timings_ms=timings)
                 model = getattr(self.formulation, "_model", None)
-                why = phase_one(p, model, solver) if model is not None else ""
+                why = (
+                    diagnose(p, solver, model=model)
+                    if model is not None
+                    else "no control set meets every limit and contains the target"
+                )
                 return RGOCPResult.unsolved(
                     p,
                     "infeasible",
-                    "the convex program of the dynamics linearised about the nominal admits no "
-                    f"control set: {why} (for nonlinear dynamics a local verdict, from the "
-                    "linearisation at zero controls)",
+                    f"for the dynamics linearised about the nominal, {why} (for nonlinear "
+                    "dynamics a local verdict, from the linearisation at zero controls)",
                     "scp",
                     solver.lower(),
                     timings_ms=timings,

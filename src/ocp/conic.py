@@ -40,7 +40,8 @@ from .result import RGOCPResult
 __all__ = ["ConicRGOCP"]
 
 
-def _status_table() -> dict[Any, tuple[str, str]]:
+def clarabel_statuses() -> dict[Any, tuple[str, str]]:
+    """Clarabel's ``SolverStatus`` -> (rgocp status word, reason), for the direct paths."""
     import clarabel
 
     S = clarabel.SolverStatus
@@ -100,7 +101,7 @@ class ConicRGOCP(Resolvable):
                 valid = ", ".join(a for a in dir(self._settings) if not a.startswith("_"))
                 raise InvalidInputError(f"Unknown Clarabel setting `{name}`; valid ones: {valid}.")
             setattr(self._settings, name, value)
-        self._statuses = _status_table()
+        self._statuses = clarabel_statuses()
         self._spare = as_positive_int(spare, "spare", 0)
         self._assemble(len(problem.target.vertices) + self._spare)
         self._build_time = perf_counter() - start

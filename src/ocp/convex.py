@@ -42,6 +42,7 @@ from .result import RGOCPResult, normalise_rows, timings
 
 __all__ = [
     "ConvexRGOCP",
+    "affine_start",
     "dynamics_constraints",
     "set_limits",
 ]
@@ -455,3 +456,40 @@ def diagnose(
         "no control set meets every limit and contains the target; it becomes reachable if "
         + " and ".join(needed)
     )
+
+
+#: Passes of the affine start: each builds a convex program; the SCP does the rest faster.
+_START_PASSES = 2
+
+
+def linearize_dynamics(p: RGOCP, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete affine model ``x_{k+1} ~ A_k x_k + B_k u_k + c_k`` about the rollout of ``u``."""
+    X = p.dynamics.rollout(p.x0, u, p.dt)
+    after, A, B = p.dynamics.step(X[:-1], u, p.dt)
+    c = after - np.einsum("kab,kb->ka", A, X[:-1]) - np.einsum("kab,kb->ka", B, u)
+    return A, B, c
+
+
+def affine_start(p: RGOCP, solver: str) -> tuple[RGOCPResult, tuple | None]:
+    """Successive convex programs of nonlinear dynamics linearised about the nominal.
+
+    The start of the SCP's nonlinear formulations: each pass solves :class:`ConvexRGOCP` with
+    the affine model about the rollout of the previous pass's nominal control (zero controls
+    first). The model is exact up to second order in the radius, so a few passes land near the
+    optimum. Returns the last successful solve (or the failed first one) and its model.
+    """
+    u = np.zeros((p.N, p.dynamics.n_control))
+    first, model, attempt = None, None, None
+    for _ in range(_START_PASSES):
+        trial = linearize_dynamics(p, u)
+        attempt = ConvexRGOCP(p, solver, model=trial).solve()
+        if not attempt.success:
+            if first is None:
+                model = trial
+            break
+        first, model = attempt, trial
+        step = float(np.max(np.abs(attempt.u_nominal - u)))
+        u = attempt.u_nominal
+        if step <= 1e-6 * p.u_max:
+            break
+    return (first if first is not None else attempt), model

@@ -24,12 +24,13 @@ a *formulation*, one class per kind behind one small interface (:class:`Formulat
   ``(x, R)`` then); the final answer is certified only after both are re-checked with the exact
   ``E(0)``, ``G`` at the final ``u*``. The guarantee is for offsets ``s`` held constant over the
   horizon.
-- :class:`SampledFormulation` (nonlinear dynamics without such bounds): the paper's sampled
-  problem by multiple shooting (the states of the nominal and of every sample ``u* + R s_j``
-  are variables tied by the linearised one-step maps), its bilinear containment, and the
-  per-sample limits tightened by the padding ``eps = R kappa`` of
-  :func:`~rgocp.reach.rollouts.rollouts` (an estimate without Lipschitz bounds): never
-  certified.
+- :class:`~rgocp.ocp.scp_sampled.SampledFormulation` (nonlinear dynamics without such bounds):
+  the paper's sampled problem, every rollout's limits tightened by the estimated padding
+  ``eps = R kappa`` of :func:`~rgocp.reach.rollouts.rollouts`, never certified. Its subproblem is
+  not built in cvxpy but assembled directly for Clarabel
+  (:class:`~rgocp.ocp.scp_sampled.SampledSubproblem`, run by
+  :class:`~rgocp.sequential.DirectSCPSolver`): on ``drag`` the cvxpy multiple-shooting form took
+  5 s to compile and its Clarabel solve then failed; the direct one builds in 0.05 s.
 
 The start of both nonlinear formulations solves the convex program of the dynamics linearised
 about the nominal, re-linearised a few times. If that affine model admits no control set at
@@ -51,12 +52,13 @@ from ..dynamics import LinearDynamics, offset_response
 from ..dynamics.drag import QuadraticDrag
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound
-from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
+from ..sequential.direct import DirectSCPSolver
 from .containment import _filled
 from .control_set import OffsetResponse
 from .convex import (
     ConvexRGOCP,
+    affine_start,
     diagnose,
     dynamics_constraints,
     lifted_containment,
@@ -64,6 +66,7 @@ from .convex import (
 )
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
+from .scp_sampled import SampledFormulation
 
 __all__ = [
     "FORMULATIONS",
@@ -107,10 +110,6 @@ DEFAULT_SETTINGS = SCPSettings(
 _MARGIN = 1e-6
 
 
-#: Passes of the affine start: each builds a convex program; the SCP does the rest faster.
-_START_PASSES = 2
-
-
 def target_points(problem: RGOCP) -> tuple[np.ndarray, float]:
     """The target's points (V, d) and pad, m: ``hull(points) (+) B(pad)``."""
     return np.asarray(problem.target.vertices, dtype=float), problem.target.pad
@@ -148,37 +147,6 @@ def _control_limits(p: RGOCP, u: cp.Variable, R: cp.Variable) -> list[cp.Constra
 def _control_norm(p: RGOCP) -> float:
     """A bound of ``|u|_2`` over the control set, N."""
     return p.u_max * (np.sqrt(p.dynamics.n_control) if p.control_set == "box" else 1.0)
-
-
-def _linearize_dynamics(p: RGOCP, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Discrete affine model ``x_{k+1} ~ A_k x_k + B_k u_k + c_k`` about the rollout of ``u``."""
-    X = p.dynamics.rollout(p.x0, u, p.dt)
-    after, A, B = p.dynamics.step(X[:-1], u, p.dt)
-    c = after - np.einsum("kab,kb->ka", A, X[:-1]) - np.einsum("kab,kb->ka", B, u)
-    return A, B, c
-
-
-def _affine_start(p: RGOCP, solver: str) -> tuple[RGOCPResult, tuple | None]:
-    """Successive convex programs of the dynamics linearised about the nominal.
-
-    The affine model is exact up to second order in the radius, so a few passes land near the
-    optimum. Returns the last successful solve (or the failed first one) and its model.
-    """
-    u = np.zeros((p.N, p.dynamics.n_control))
-    first, model, attempt = None, None, None
-    for _ in range(_START_PASSES):
-        trial = _linearize_dynamics(p, u)
-        attempt = ConvexRGOCP(p, solver, model=trial).solve()
-        if not attempt.success:
-            if first is None:
-                model = trial
-            break
-        first, model = attempt, trial
-        step = float(np.max(np.abs(attempt.u_nominal - u)))
-        u = attempt.u_nominal
-        if step <= 1e-6 * p.u_max:
-            break
-    return (first if first is not None else attempt), model
 
 
 class LinearFormulation:
@@ -383,226 +351,6 @@ class LinearFormulation:
         pattern = sp.csr_matrix((np.ones(len(pattern_rows)), (pattern_rows, pattern_cols)), shape)
         return NonconvexConstraint(
             fun, [self.x, self.radius], jac, kind="ineq", name="obstacles", sparsity=pattern
-        )
-
-
-class SampledFormulation:
-    """Nonlinear dynamics without bounds: the paper's sampled problem by multiple shooting.
-
-    Parameters
-    ----------
-    problem : RGOCP
-    """
-
-    name = "sampled"
-    certified = False
-
-    def __init__(self, problem: RGOCP) -> None:
-        self.problem = p = problem
-        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-        V, M = len(p.target_vertices), len(p.directions)
-        if p.obstacles:
-            raise InvalidInputError(
-                "Obstacles with nonlinear dynamics are not supported yet: the RTC needs a "
-                "speed bound between samples that rgocp cannot derive for a general model; "
-                "use linear dynamics or no obstacles."
-            )
-        self.u = cp.Variable((N, m), name="u")
-        self.radius = cp.Variable(nonneg=True, name="R_delta")
-        self.coefficients = cp.Variable((V, M), nonneg=True, name="lam")
-        self.vertices = np.array(p.target_vertices)
-        # Column j n + a of row k is state a of sample j (0 the nominal) at step k.
-        self.x = cp.Variable((N + 1, (M + 1) * n), name="x_samples")
-        self._x0 = cp.Parameter((M + 1) * n, name="x0", value=np.tile(p.x0, M + 1))
-        self._endpoint = cp.Parameter(
-            len(p.position_indices), name="nominal_endpoint", value=p.nominal_endpoint
-        )
-        self._theta = _covering_angle(p)
-        # Padding per unit radius of the sampled limits, taken once at zero controls.
-        self._kappa = sampled_rollouts(
-            p.dynamics,
-            p.x0,
-            np.zeros((N, m)),
-            1.0,
-            p.directions,
-            p.dt,
-            covering_angle=self._theta,
-            lipschitz=p.lipschitz,
-        ).component_pad  # (N+1, n) per unit radius; an estimate without Lipschitz bounds
-        self.constraints = [
-            cp.sum(self.coefficients, axis=1) == 1,
-            self.x[0] == self._x0,
-            *_control_limits(p, self.u, self.radius),
-            *self._sample_limits(),
-        ]
-        self.variables = [self.u, self.x, self.radius, self.coefficients]
-        defects, self.update = self._shooting_defects()
-        self.nonconvex = [defects, self._sampled_containment()]
-        self.trust = [self.u, self.radius, self.coefficients]
-
-    @property
-    def padding(self) -> np.ndarray:
-        """``kappa``: the per-component padding of the sampled limits per unit radius (N+1, n)."""
-        return self._kappa
-
-    def set_values(self, problem: RGOCP) -> None:
-        _check_vertex_count(problem, len(self.vertices))
-        self.problem = problem
-        self.vertices = np.array(problem.target_vertices)
-        self._endpoint.value = problem.nominal_endpoint
-        self._x0.value = np.tile(problem.x0, len(problem.directions) + 1)
-
-    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
-        p = problem
-        first, model = _affine_start(p, solver)
-        if first.success:
-            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta), "lam": first.Lambda}
-        else:
-            V, M = len(p.target_vertices), len(p.directions)
-            guess = {
-                "u": np.zeros((p.N, p.dynamics.n_control)),
-                "R_delta": np.array(0.0),
-                "lam": np.full((V, M), 1.0 / M),
-            }
-        S = np.vstack([np.zeros(p.dynamics.n_control), p.directions])
-        controls = guess["u"][None] + float(guess["R_delta"]) * S[:, None, :]
-        X = p.dynamics.rollout(np.broadcast_to(p.x0, (len(S), len(p.x0))), controls, p.dt)
-        guess["x_samples"] = np.swapaxes(X, 0, 1).reshape(p.N + 1, -1)
-        self._model = model
-        return guess, first
-
-    def unpack(self, problem: RGOCP, scp: SCPResult) -> dict[str, Any]:
-        return {
-            "Lambda": normalise_rows(scp.values["lam"]),
-            "certified": False,
-            "reason": (
-                "; sampled formulation: the hull of the sampled endpoints is only approximately "
-                "reachable and the limits' padding is estimated, so not certified (no "
-                "second-derivative bound is known for these dynamics; check with rgocp.verify)"
-            ),
-        }
-
-    def _sample_states(self, values: dict[str, np.ndarray]) -> np.ndarray:
-        """States of the nominal and the samples, shape (M+1, N+1, n), from ``x_samples``."""
-        p = self.problem
-        X = values["x_samples"].reshape(p.N + 1, len(p.directions) + 1, -1)
-        return np.swapaxes(X, 0, 1)
-
-    def _sample_limits(self) -> list[cp.Constraint]:
-        """Velocity, state and endpoint limits on every sample, tightened by ``eps = R kappa``."""
-        p = self.problem
-        n = p.dynamics.n_state
-        rows = []
-        bounds = []
-        if p.v_max is not None:
-            for a in p.dynamics.velocity_indices:
-                bounds.append((a, p.v_max, -p.v_max))
-        upper = p.state_upper if p.state_upper is not None else np.full(n, np.inf)
-        lower = p.state_lower if p.state_lower is not None else np.full(n, -np.inf)
-        for a in range(n):
-            if np.isfinite(upper[a]) or np.isfinite(lower[a]):
-                bounds.append((a, upper[a], lower[a]))
-        for a, high, low in bounds:
-            column = self.x[:, a::n]  # state a of every sample, (N+1, M+1)
-            eps = self._kappa[:, a : a + 1]  # per unit R, (N+1, 1)
-            if np.isfinite(high):
-                rows.append(column + self.radius * eps <= high)
-            if np.isfinite(low):
-                rows.append(column - self.radius * eps >= low)
-        final = self.x[p.N, p.position_indices]  # sample 0 is the nominal trajectory
-        rows.append(cp.abs(final - self._endpoint) <= p.delta_nom)
-        return rows
-
-    def _shooting_defects(self) -> tuple[NonconvexConstraint, Any]:
-        """``x_{j,k+1} - F(x_{j,k}, u_k + R s_j) = 0`` for the nominal (``s_0 = 0``) and samples.
-
-        Modelled by ``x_{j,k+1} - A x_{j,k} - B w_{j,k} - c`` with the one-step Jacobians ``A``,
-        ``B`` at the reference held elementwise in (N, M+1) Parameters: a dense Jacobian
-        Parameter would make cvxpy's compilation quadratic in its size.
-        """
-        p = self.problem
-        N, n, m, M = p.N, p.dynamics.n_state, p.dynamics.n_control, len(p.directions)
-        J = M + 1
-        S = np.vstack([np.zeros(m), p.directions])  # (J, m)
-        A = [[cp.Parameter((N, J), name=f"A_{a}{b}") for b in range(n)] for a in range(n)]
-        B = [[cp.Parameter((N, J), name=f"B_{a}{c}") for c in range(m)] for a in range(n)]
-        c = [cp.Parameter((N, J), name=f"c_{a}") for a in range(n)]
-        ones = np.ones((1, J))
-        controls = [
-            self.u[:, q : q + 1] @ ones + self.radius * np.ones((N, 1)) @ S[None, :, q]
-            for q in range(m)
-        ]
-        model = cp.vstack(
-            [
-                self.x[1:, a::n]
-                - c[a]
-                - sum(cp.multiply(A[a][b], self.x[:-1, b::n]) for b in range(n))
-                - sum(cp.multiply(B[a][q], controls[q]) for q in range(m))
-                for a in range(n)
-            ]
-        )
-
-        def linearise(values: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
-            X = self._sample_states(values)  # (J, N+1, n)
-            here = X[:, :-1].reshape(-1, n)
-            w = (values["u"][None] + float(values["R_delta"]) * S[:, None, :]).reshape(-1, m)
-            after, Ak, Bk = p.dynamics.step(here, w, p.dt)
-            return X, here, w, after, Ak, Bk
-
-        def fun(values: dict[str, np.ndarray]) -> np.ndarray:
-            X, _, _, after, _, _ = linearise(values)
-            defect = X[:, 1:] - after.reshape(J, N, n)  # (J, N, n)
-            return np.transpose(defect, (2, 1, 0)).ravel()  # rows (a, k), columns j
-
-        def refresh(values: dict[str, np.ndarray]) -> None:
-            _, here, w, after, Ak, Bk = linearise(values)
-            offset = after - np.einsum("rab,rb->ra", Ak, here) - np.einsum("rab,rb->ra", Bk, w)
-            grid = (J, N)
-            for a in range(n):
-                c[a].value = offset[:, a].reshape(grid).T
-                for b in range(n):
-                    A[a][b].value = Ak[:, a, b].reshape(grid).T
-                for q in range(m):
-                    B[a][q].value = Bk[:, a, q].reshape(grid).T
-
-        constraint = NonconvexConstraint(fun, model=model, kind="eq", name="dynamics")
-        return constraint, refresh
-
-    def _sampled_containment(self) -> NonconvexConstraint:
-        """The paper's bilinear ``Y = Lambda X_delta(T_f)`` on the sampled endpoints."""
-        p = self.problem
-        N, n, M = p.N, p.dynamics.n_state, len(p.directions)
-        pos = p.position_indices
-        V, d = len(p.target_vertices), len(pos)
-        size_x = (N + 1) * (M + 1) * n
-        i, a, jj = (
-            g.ravel() for g in np.meshgrid(np.arange(V), np.arange(d), np.arange(M), indexing="ij")
-        )
-        row = i * d + a
-        col_x = N * (M + 1) * n + (jj + 1) * n + pos[a]  # x_{j,N} of sample j (0 is nominal)
-        col_lam = size_x + i * M + jj
-        pattern_rows = np.concatenate([row, row])
-        pattern_cols = np.concatenate([col_x, col_lam])
-        shape = (V * d, size_x + V * M)
-
-        def fun(values: dict[str, np.ndarray]) -> np.ndarray:
-            ends = self._sample_states(values)[1:, N][:, pos]  # (M, d)
-            return (self.vertices - values[self.coefficients.name()] @ ends).ravel()
-
-        def jac(values: dict[str, np.ndarray]) -> sp.csr_matrix:
-            ends = self._sample_states(values)[1:, N][:, pos]
-            lam = values[self.coefficients.name()]
-            entries = np.concatenate([-lam[i, jj], -ends[jj, a]])
-            return sp.csr_matrix((entries, (pattern_rows, pattern_cols)), shape=shape)
-
-        pattern = sp.csr_matrix((np.ones(len(pattern_rows)), (pattern_rows, pattern_cols)), shape)
-        return NonconvexConstraint(
-            fun,
-            [self.x, self.coefficients],
-            jac,
-            kind="eq",
-            name="containment",
-            sparsity=pattern,
         )
 
 
@@ -843,7 +591,7 @@ class CertifiedFormulation:
 
     def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
         p = problem
-        first, model = _affine_start(p, solver)
+        first, model = affine_start(p, solver)
         self._model = model
         if first.success:
             guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
@@ -943,14 +691,6 @@ def convex_weights(directions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     return normalise_rows(np.array(rows))
 
 
-def _covering_angle(p: RGOCP) -> float:
-    from ..geometry.covers import covering_angle
-
-    if p.dynamics.n_control != 3:
-        raise InvalidInputError("The SCP's padding needs 3-D controls to certify its directions.")
-    return covering_angle(p.directions)
-
-
 def known_bound(problem: RGOCP) -> SecondOrderBound | None:
     """The closed-form second-order bound of the problem's model, or None if none is known.
 
@@ -1022,19 +762,22 @@ class SCPRGOCP:
         self.problem = p = dataclasses.replace(problem, containment="sampled")
         settings = (settings or DEFAULT_SETTINGS).replace(solver=solver, **options)
         self.linear = isinstance(p.dynamics, LinearDynamics)
-        self.formulation = f = _pick(p, formulation, lifted, bound)
-        cost = 0.5 * p.control_weight * cp.sum_squares(f.u) + 0.5 * p.radius_weight * p.N * (
-            cp.square(f.radius)
-        )
-        self.scp_problem = SCPProblem(
-            f.variables,
-            cost,
-            f.constraints,
-            f.nonconvex,
-            trust_region_variables=f.trust,
-            update=f.update,
-        )
-        self.engine = SCPSolver(self.scp_problem, settings)
+        self.formulation = f = _pick(p, formulation, lifted, bound, settings)
+        if isinstance(f, SampledFormulation):  # assembled for Clarabel directly
+            self.scp_problem = None
+            self.engine: SCPSolver | DirectSCPSolver = DirectSCPSolver(f.subproblem, settings)
+        else:
+            cost = 0.5 * p.control_weight * cp.sum_squares(f.u)
+            cost += 0.5 * p.radius_weight * p.N * cp.square(f.radius)
+            self.scp_problem = SCPProblem(
+                f.variables,
+                cost,
+                f.constraints,
+                f.nonconvex,
+                trust_region_variables=f.trust,
+                update=f.update,
+            )
+            self.engine = SCPSolver(self.scp_problem, settings)
         self._build_time = perf_counter() - start
         self._solves = 0
 
@@ -1178,7 +921,11 @@ def _timings(build: float, elapsed: float) -> dict[str, float]:
 
 
 def _pick(
-    p: RGOCP, formulation: str, lifted: bool, bound: SecondOrderBound | None
+    p: RGOCP,
+    formulation: str,
+    lifted: bool,
+    bound: SecondOrderBound | None,
+    settings: SCPSettings,
 ) -> LinearFormulation | CertifiedFormulation | SampledFormulation:
     linear = isinstance(p.dynamics, LinearDynamics)
     if formulation == "auto":
@@ -1201,7 +948,12 @@ def _pick(
                 "pass `bound=` or use formulation='sampled'."
             )
         return CertifiedFormulation(p, chosen)
-    return SampledFormulation(p)
+    if settings.solver != "CLARABEL":
+        raise InvalidInputError(
+            "Expected solver 'CLARABEL' for formulation='sampled' (its subproblem is assembled "
+            f"for Clarabel directly), got {settings.solver!r}."
+        )
+    return SampledFormulation(p, **settings.solver_settings)
 
 
 def _diagnosis_suffix(problem: RGOCP, solver: str) -> str:

@@ -1,0 +1,552 @@
+r"""The paper's sampled RG-OCP for nonlinear dynamics, its SCvx subproblem assembled for Clarabel.
+
+The problem (the paper's FiniteRG-OCP, as :func:`~rgocp.ocp.nlp.solve_nlp` poses it for IPOPT):
+the nominal control ``u`` (N, m), the radius ``R >= 0`` and the coefficients ``Lambda`` (V, M),
+``Lambda >= 0`` with rows summing to one; the rollouts ``x_j = F(x0, u + R s_j)`` of the
+nominal (``s_0 = 0``) and of the M sampled offsets ``s_j`` (J = M + 1 trajectories); every limit
+on every rollout tightened by the sampling padding, ``sign x_{j,k,a} + R kappa_{k,a} <= sign
+b_a`` (``kappa`` per unit radius, from :func:`~rgocp.reach.rollouts.rollouts` at zero controls:
+an estimate, not a bound, without Lipschitz constants); the nominal endpoint within
+``delta_nom`` of its aim; the bilinear containment ``Y = Lambda X_N`` on the samples' end
+positions; the control limits ``|u_k| + R <= u_max`` (box or ball); the cost
+``sum_k (w_u |u_k|^2 + w_R R^2) / 2``.
+
+One SCvx iteration about the reference ``(u, R, Lambda)`` with rollouts ``X``:
+
+- **rollouts, exact to first order.** The states of all J rollouts at steps 1..N are variables
+  tied by the linearised one-step maps ``x_{j,k+1} = A_{jk} x_{j,k} + B_{jk} (u_k + R s_j) +
+  c_{jk}``, with ``A, B`` the Jacobians of the model's step at the reference and ``c`` making the
+  map exact there. This is single shooting (the true rollouts are what the ratio test measures,
+  so the dynamics carry no virtual control) posed sparsely: eliminating the states would give
+  the condensed rows ``x_{jk} = X_{jk} + sum_l Phi_{j,k,l} du_l + psi_{jk} dR``, dense in the
+  controls (about three times the non-zeros here at N = 30) and quadratic in N to form;
+- **limits** on those states: linear with fixed coefficients, each with a virtual control
+  ``nu >= 0`` in the l1 penalty;
+- **containment**, ``Y - Lambda X_N`` linearised in both factors, with a free virtual control
+  written ``nu+ - nu-``;
+- the control limits, ``Lambda``'s simplex rows and an infinity-norm trust region on
+  ``(u, R, Lambda)`` as they are.
+
+That is a QP (box controls) or an SOCP (ball controls) in Clarabel's standard form
+``min z'Pz/2 + q'z, Az + s = b, s in K``, assembled once with a fixed sparsity pattern; each
+iteration writes the new Jacobian entries into ``A``'s data and the right-hand side into ``b``
+(presolve off, so Clarabel keeps its symbolic factorisation). One batched pass of the model's
+step gives the rollouts and all their Jacobians.
+
+The answer is never certified: the hull of the sampled endpoints is only approximately
+reachable and the padding is estimated (``rgocp.verify`` checks it by simulation).
+"""
+
+from __future__ import annotations
+
+from time import perf_counter
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import InvalidInputError
+from ..reach.rollouts import rollouts as sampled_rollouts
+from ..sequential.direct import Evaluation, Solution
+from .conic import clarabel_statuses
+from .convex import affine_start
+from .problem import RGOCP
+from .result import normalise_rows
+
+__all__ = ["SampledFormulation", "SampledSubproblem"]
+
+#: Clarabel's outcomes that give a candidate: solved, or solved at reduced accuracy.
+_ACCEPTED = ("solved", "inaccurate")
+
+
+class _Rows:
+    """COO triplets of a block of constraint rows, appended in order."""
+
+    def __init__(self) -> None:
+        self.rows: list[np.ndarray] = []
+        self.cols: list[np.ndarray] = []
+        self.count = 0
+
+    def add(self, rows: np.ndarray, cols: np.ndarray) -> slice:
+        """Append entries at ``(rows, cols)``; returns their positions in the entry list."""
+        rows, cols = np.broadcast_arrays(np.asarray(rows).ravel(), np.asarray(cols).ravel())
+        start = sum(len(r) for r in self.rows)
+        self.rows.append(rows.copy())
+        self.cols.append(cols.copy())
+        return slice(start, start + len(rows))
+
+
+class SampledSubproblem:
+    """The sampled RG-OCP of a nonlinear chaser, for :class:`~rgocp.sequential.DirectSCPSolver`.
+
+    Variables ``u`` (N, m), ``R_delta`` () and ``lam`` (V, M); nonconvex groups ``limits``
+    (inequalities: every limit on every rollout, then the nominal endpoint) and ``containment``
+    (equalities ``Y - Lambda X_N``).
+
+    Parameters
+    ----------
+    problem : RGOCP
+        Any dynamics with a batched ``step``; no obstacles (the RTC needs a speed bound between
+        samples that a general model does not give).
+    **settings
+        Clarabel settings (``tol_gap_rel``, ``max_iter``, ...); unknown ones are an error.
+    """
+
+    names = ("limits", "containment")
+    kinds = ("ineq", "eq")
+    weights = (1.0, 1.0)
+    trust_variables = ("u", "R_delta", "lam")
+
+    def __init__(self, problem: RGOCP, **settings: Any) -> None:
+        import clarabel
+
+        p = self.problem = problem
+        if p.obstacles:
+            raise InvalidInputError(
+                "Obstacles with nonlinear dynamics are not supported yet: the RTC needs a "
+                "speed bound between samples that rgocp cannot derive for a general model; "
+                "use linear dynamics or no obstacles."
+            )
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        S = np.asarray(p.directions, dtype=float)
+        M, V = len(S), len(p.target_vertices)
+        self.offsets = np.vstack([np.zeros(m), S])  # (J, m), row 0 the nominal
+        J = self.J = M + 1
+        self.shapes = {"u": (N, m), "R_delta": (), "lam": (V, M)}
+        self.pos = np.asarray(p.position_indices)
+        d = len(self.pos)
+        self.kappa = sampled_rollouts(
+            p.dynamics,
+            p.x0,
+            np.zeros((N, m)),
+            1.0,
+            S,
+            p.dt,
+            covering_angle=_covering_angle(p),
+            lipschitz=p.lipschitz,
+        ).component_pad  # (N+1, n) per unit radius
+        self.limits = _limit_rows(p)  # (a, sign, signed bound) per limit
+        L = len(self.limits) * J * (N + 1) + 2 * d  # limit rows, then the endpoint rows
+
+        # Variables: u | R | lam | x (J, N, n) at steps 1..N | nu limits | nu+ | nu-.
+        sizes = {"u": N * m, "R": 1, "lam": V * M, "x": J * N * n}
+        sizes.update(nu=L, up=V * d, dn=V * d)
+        starts = np.cumsum([0, *sizes.values()])
+        self._at = {k: int(s) for k, s in zip(sizes, starts[:-1], strict=True)}
+        self.size = int(starts[-1])
+        u_col = self._at["u"] + np.arange(N * m).reshape(N, m)
+        R_col = self._at["R"]
+        lam_col = self._at["lam"] + np.arange(V * M).reshape(V, M)
+        x_col = self._at["x"] + np.arange(J * N * n).reshape(J, N, n)
+        nu_col = self._at["nu"] + np.arange(L)
+        up_col = self._at["up"] + np.arange(V * d).reshape(V, d)
+        dn_col = self._at["dn"] + np.arange(V * d).reshape(V, d)
+
+        # Zero cone: rollouts (j, k, a), simplex rows, containment (i, a).
+        eq = _Rows()
+        r_roll = np.arange(J * N * n).reshape(J, N, n)
+        eq.add(r_roll, x_col)  # +x_{j,k+1}: x_col[j, k] holds step k + 1
+        rb = np.broadcast_to(r_roll[:, 1:, :, None], (J, N - 1, n, n))
+        self._e_A = eq.add(rb, np.broadcast_to(x_col[:, :-1, None, :], rb.shape))  # -A x_{j,k}
+        rq = np.broadcast_to(r_roll[..., None], (J, N, n, m))
+        self._e_B = eq.add(rq, np.broadcast_to(u_col[None, :, None, :], rq.shape))  # -B u_k
+        self._e_BR = eq.add(r_roll, np.full(r_roll.shape, R_col))  # -B s_j R
+        r_simplex = J * N * n + np.arange(V)
+        eq.add(np.repeat(r_simplex, M), lam_col.ravel())
+        r_cont = (J * N * n + V + np.arange(V * d)).reshape(V, d)
+        ends = x_col[1:, N - 1][:, self.pos]  # (M, d): x_{j,N} of the samples
+        ri = np.broadcast_to(r_cont[:, :, None], (V, d, M))
+        self._e_cx = eq.add(ri, np.broadcast_to(ends.T[None], ri.shape))  # -lam_ref x_{j,N}
+        self._e_cl = eq.add(ri, np.broadcast_to(lam_col[:, None, :], ri.shape))  # -X_N lam
+        eq.add(r_cont, up_col)
+        eq.add(r_cont, dn_col)
+        n_eq = J * N * n + V + V * d
+
+        # Non-negative cone: limits, endpoint, nu >= 0, lam >= 0, R >= 0, box controls, trust.
+        ineq = _Rows()
+        row = 0
+        limit_x, limit_R = [], []
+        for a, _, _ in self.limits:
+            r = row + np.arange(J * (N + 1)).reshape(J, N + 1)
+            limit_x.append(ineq.add(r[:, 1:], x_col[:, :, a]))
+            limit_R.append(ineq.add(r, np.full(r.shape, R_col)))
+            row += J * (N + 1)
+        r_end = row + np.arange(2 * d)
+        self._i_end = ineq.add(r_end, np.tile(x_col[0, N - 1, self.pos], 2))
+        row += 2 * d
+        ineq.add(np.arange(L), nu_col)  # -nu on its own limit row
+        nonneg = np.concatenate([nu_col, up_col.ravel(), dn_col.ravel(), lam_col.ravel(), [R_col]])
+        ineq.add(row + np.arange(len(nonneg)), nonneg)
+        row += len(nonneg)
+        self._n_nonneg = len(nonneg)
+        box = p.control_set == "box"
+        if box:
+            r_box = row + np.arange(2 * N * m)
+            ineq.add(r_box, np.tile(u_col.ravel(), 2))
+            ineq.add(r_box, np.full(2 * N * m, R_col))
+            row += 2 * N * m
+        trust = np.concatenate([u_col.ravel(), [R_col], lam_col.ravel()])
+        self._trust_rows = slice(row, row + 2 * len(trust))
+        ineq.add(row + np.arange(2 * len(trust)), np.tile(trust, 2))
+        row += 2 * len(trust)
+        n_in = row
+        cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(n_in)]
+        soc = _Rows()
+        if not box:  # (u_max - R, u_k) in the second-order cone, per step
+            base = (m + 1) * np.arange(N)
+            soc.add(base, np.full(N, R_col))
+            soc.add(base[:, None] + 1 + np.arange(m), u_col)
+            cones += [clarabel.SecondOrderConeT(m + 1)] * N
+
+        # Constant entries; the Jacobian blocks are written by linearize().
+        values_eq = np.zeros(sum(len(r) for r in eq.rows))
+        values_eq[: J * N * n] = 1.0
+        values_eq[self._e_BR.stop : self._e_BR.stop + V * M] = 1.0  # simplex
+        values_eq[self._e_cl.stop :] = np.concatenate([-np.ones(V * d), np.ones(V * d)])
+        values_in = np.zeros(sum(len(r) for r in ineq.rows))
+        for (a, sign, _), sx, sR in zip(self.limits, limit_x, limit_R, strict=True):
+            values_in[sx] = sign
+            values_in[sR] = np.broadcast_to(self.kappa[:, a], (J, N + 1)).ravel()
+        values_in[self._i_end] = np.repeat([1.0, -1.0], d)
+        cursor = self._i_end.stop
+        values_in[cursor : cursor + L] = -1.0
+        cursor += L
+        values_in[cursor : cursor + len(nonneg)] = -1.0
+        cursor += len(nonneg)
+        if box:
+            values_in[cursor : cursor + 2 * N * m] = np.repeat([1.0, -1.0], N * m)
+            values_in[cursor + 2 * N * m : cursor + 4 * N * m] = 1.0
+            cursor += 4 * N * m
+        values_in[cursor:] = np.repeat([1.0, -1.0], len(trust))
+        blocks = [(eq, 0, values_eq), (ineq, n_eq, values_in)]
+        if not box:
+            values_soc = np.concatenate([np.ones(N), -np.ones(N * m)])
+            blocks.append((soc, n_eq + n_in, values_soc))
+        rows = np.concatenate([np.concatenate(b.rows) + shift for b, shift, _ in blocks])
+        cols = np.concatenate([np.concatenate(b.cols) for b, _, _ in blocks])
+        self._values = np.concatenate([v for _, _, v in blocks])
+        self._eq_entries = len(values_eq)
+        shape = (n_eq + n_in + (N * (m + 1) if not box else 0), self.size)
+        # The CSC data order of every COO entry, so that updates are one gather.
+        order = sp.csc_matrix((np.arange(1.0, len(rows) + 1), (rows, cols)), shape=shape)
+        if order.nnz != len(rows):
+            raise AssertionError("duplicate entries in the subproblem's pattern")
+        self._order = order.data.astype(int) - 1
+        self._A = order
+        self._A.data = self._values[self._order]
+        self._n_eq, self._n_in = n_eq, n_in
+        self._b = np.zeros(shape[0])
+        self._cones = cones
+        self._box = box
+        self._L = L
+        diagonal = np.zeros(self.size)
+        diagonal[u_col.ravel()] = p.control_weight
+        diagonal[R_col] = p.radius_weight * N
+        self._P = sp.diags(diagonal, format="csc")
+        self._q = np.zeros(self.size)
+        self._settings = clarabel.DefaultSettings()
+        self._settings.verbose = False
+        self._settings.presolve_enable = False  # data updates need the problem as given
+        # Iterative refinement of the KKT solves was 40 % of the solve time on `drag` and did not
+        # change the iterates; a solve that fails without it is repeated with it (solve()).
+        self._settings.iterative_refinement_enable = False
+        for name, value in settings.items():
+            if not hasattr(self._settings, name):
+                valid = ", ".join(a for a in dir(self._settings) if not a.startswith("_"))
+                raise InvalidInputError(f"Unknown Clarabel setting `{name}`; valid ones: {valid}.")
+            setattr(self._settings, name, value)
+        self._statuses = clarabel_statuses()
+        self._solver: Any = None
+        self._careful: Any = None
+        self._cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._reference: tuple[np.ndarray, ...] | None = None
+        self.solver_ms = 0.0
+
+    def set_problem(self, problem: RGOCP) -> None:
+        """Take ``problem``'s target, nominal endpoint and initial state; sizes stay as built.
+
+        The padding ``kappa`` stays the one estimated at construction.
+        """
+        if np.shape(problem.target_vertices) != (self.shapes["lam"][0], len(self.pos)):
+            raise InvalidInputError(
+                f"Expected `target` with {self.shapes['lam'][0]} (outer) vertices for this built "
+                f"SCP, got {len(problem.target_vertices)}: build a new SCPRGOCP for it."
+            )
+        self.problem = problem
+        self._cache.clear()
+
+    # -- the true problem ---------------------------------------------------------------------
+
+    def rollouts(self, values: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
+        """States (J, N+1, n) and step Jacobians (J, N, n, n), (J, N, n, m) of all rollouts."""
+        u, R = values["u"], float(values["R_delta"])
+        key = u.tobytes() + np.float64(R).tobytes()
+        if key in self._cache:
+            return self._cache[key]
+        p = self.problem
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        W = u[None] + R * self.offsets[:, None, :]
+        X = np.empty((self.J, N + 1, n))
+        A = np.empty((self.J, N, n, n))
+        B = np.empty((self.J, N, n, m))
+        X[:, 0] = p.x0
+        for k in range(N):
+            X[:, k + 1], A[:, k], B[:, k] = p.dynamics.step(X[:, k], W[:, k], p.dt)
+        if len(self._cache) > 4:
+            self._cache.clear()
+        self._cache[key] = entry = (X, A, B)
+        return entry
+
+    def evaluate(self, values: dict[str, np.ndarray]) -> Evaluation:
+        """True cost, limit values (every rollout, then the endpoint) and containment values."""
+        p = self.problem
+        u, R, lam = values["u"], float(values["R_delta"]), values["lam"]
+        X = self.rollouts(values)[0]
+        limits = [sign * X[:, :, a] + R * self.kappa[:, a] - b for a, sign, b in self.limits]
+        final = X[0, p.N, self.pos] - p.nominal_endpoint
+        delta = np.broadcast_to(p.delta_nom, final.shape)
+        limits.append(np.concatenate([final - delta, -final - delta]))
+        containment = np.asarray(p.target_vertices) - lam @ X[1:, p.N][:, self.pos]
+        if self._box:
+            control = np.abs(u) + R - p.u_max
+        else:
+            control = np.linalg.norm(u, axis=1) + R - p.u_max
+        simplex = np.abs(np.sum(lam, axis=1) - 1.0)
+        convex = max(
+            float(np.max(control, initial=0.0)),
+            -R,
+            float(-np.min(lam, initial=0.0)),
+            float(np.max(simplex, initial=0.0)),
+            0.0,
+        )
+        return Evaluation(
+            cost=p.cost(u, R),
+            g=[np.concatenate([r.ravel() for r in limits]), containment.ravel()],
+            convex_violation=convex,
+        )
+
+    # -- the subproblem -------------------------------------------------------------------------
+
+    def linearize(self, values: dict[str, np.ndarray]) -> None:
+        """Write the reference's step Jacobians and containment factors into ``A`` and ``b``."""
+        p = self.problem
+        N, n = p.N, p.dynamics.n_state
+        X, A, B = self.rollouts(values)
+        lam = values["lam"]
+        v = self._values
+        v[self._e_A] = -A[:, 1:].ravel()
+        v[self._e_B] = -B.ravel()
+        v[self._e_BR] = -np.einsum("jkam,jm->jka", B, self.offsets).ravel()
+        ends = X[1:, N][:, self.pos]  # (M, d)
+        V, d = lam.shape[0], len(self.pos)
+        v[self._e_cx] = -np.broadcast_to(lam[:, None, :], (V, d, lam.shape[1])).ravel()
+        v[self._e_cl] = -np.broadcast_to(ends.T[None], (V, d, len(ends))).ravel()
+        # b of the rollout rows: x_{j,k+1} - A x_{j,k} - B w = X_{k+1} - A X_k - B W, with the
+        # fixed x_{j,0} = x0 moved to the right (its A-term cancels).
+        W = values["u"][None] + float(values["R_delta"]) * self.offsets[:, None, :]
+        rhs = X[:, 1:] - np.einsum("jkab,jkb->jka", B, W)
+        rhs[:, 1:] -= np.einsum("jkab,jkb->jka", A[:, 1:], X[:, 1:-1])
+        self._b[: self.J * N * n] = rhs.ravel()
+        self._b[self.J * N * n : self.J * N * n + V] = 1.0
+        self._b[self.J * N * n + V : self._n_eq] = (
+            -np.asarray(p.target_vertices) - lam @ ends
+        ).ravel()
+        self._A.data = v[self._order]
+        self._reference = (X,)
+
+    def linear_model(self, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The assembled subproblem's model at ``values`` (after :meth:`linearize`).
+
+        Solves the linearised rollout rows for the states given ``u`` and ``R_delta``, and
+        evaluates the linearised limit and containment rows there (virtual controls zero): what
+        the subproblem takes the true :meth:`evaluate` to be near the reference, for tests and
+        for teaching.
+
+        Returns
+        -------
+        dict
+            ``states`` (J, N+1, n), ``limits`` and ``containment`` (the model of ``g``, ordered
+            as :meth:`evaluate` orders them).
+        """
+        from scipy.sparse.linalg import spsolve
+
+        p, at = self.problem, self._at
+        N, n = p.N, p.dynamics.n_state
+        z = np.zeros(self.size)
+        z[at["u"] : at["R"]] = np.ravel(values["u"])
+        z[at["R"]] = float(values["R_delta"])
+        z[at["lam"] : at["x"]] = np.ravel(values["lam"])
+        A = self._A.tocsr()
+        rollout = slice(0, self.J * N * n)
+        columns = slice(at["x"], at["nu"])
+        rhs = self._b[rollout] - A[rollout] @ z
+        z[columns] = spsolve(A[rollout, columns].tocsc(), rhs)
+        states = np.empty((self.J, N + 1, n))
+        states[:, 0] = p.x0
+        states[:, 1:] = z[columns].reshape(self.J, N, n)
+        rows = A @ z
+        bounds = self._inequality_rhs(values, 0.0)[: self._L]
+        limits = rows[self._n_eq : self._n_eq + self._L] - bounds
+        cont = slice(self.J * N * n + len(values["lam"]), self._n_eq)
+        return {"states": states, "limits": limits, "containment": rows[cont] - self._b[cont]}
+
+    def _inequality_rhs(self, reference: dict[str, np.ndarray], radius: float) -> np.ndarray:
+        p = self.problem
+        N, J = p.N, self.J
+        parts = []
+        for a, sign, bound in self.limits:
+            r = np.full((J, N + 1), bound)
+            r[:, 0] -= sign * p.x0[a]  # the fixed initial state
+            parts.append(r.ravel())
+        delta = np.broadcast_to(p.delta_nom, len(self.pos))
+        parts.append(np.concatenate([delta + p.nominal_endpoint, delta - p.nominal_endpoint]))
+        parts.append(np.zeros(self._n_nonneg))
+        if self._box:
+            parts.append(np.full(2 * reference["u"].size, p.u_max))
+        centre = np.concatenate(
+            [reference["u"].ravel(), [float(reference["R_delta"])], reference["lam"].ravel()]
+        )
+        parts.append(np.concatenate([centre + radius, radius - centre]))
+        return np.concatenate(parts)
+
+    def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
+        """One Clarabel solve of the subproblem linearised at the last :meth:`linearize`."""
+        import clarabel
+
+        start = perf_counter()
+        p, N, m = self.problem, self.problem.N, self.problem.dynamics.n_control
+        self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
+        if not self._box:
+            soc = np.zeros((N, m + 1))
+            soc[:, 0] = p.u_max
+            self._b[self._n_eq + self._n_in :] = soc.ravel()
+        self._q[self._at["nu"] :] = penalty
+        if self._solver is None:
+            self._solver = clarabel.DefaultSolver(
+                self._P, self._q, self._A, self._b, self._cones, self._settings
+            )
+        else:
+            self._solver.update(q=self._q, A=self._A, b=self._b)
+        formulate = perf_counter() - start
+        solution = self._solver.solve()
+        status, reason = self._statuses[solution.status]
+        if status not in _ACCEPTED and not self._settings.iterative_refinement_enable:
+            solution = self._refined()
+            status, reason = self._statuses[solution.status]
+        self.solver_ms = 1e3 * float(solution.solve_time)
+        solve = perf_counter() - start - formulate
+        words = {"solved": "optimal", "inaccurate": "optimal_inaccurate"}.get(status, status)
+        if status not in _ACCEPTED:
+            return Solution(None, np.nan, np.nan, words, f"Clarabel: {reason}", formulate, solve)
+        z = np.asarray(solution.x)
+        at, V, M = self._at, *self.shapes["lam"]
+        values = {
+            "u": z[at["u"] : at["R"]].reshape(N, m).copy(),
+            "R_delta": np.array(max(z[at["R"]], 0.0)),
+            "lam": np.maximum(z[at["lam"] : at["x"]].reshape(V, M), 0.0),
+        }
+        virtual = np.abs(z[at["nu"] :])
+        total = float(np.sum(virtual))
+        return Solution(values, total, total, words, "", formulate, solve)
+
+    def _refined(self) -> Any:
+        """The same solve with iterative refinement, in a solver of its own (kept for later)."""
+        import clarabel
+
+        if self._careful is None:
+            careful = clarabel.DefaultSettings()
+            for name in dir(self._settings):
+                if not name.startswith("_"):
+                    setattr(careful, name, getattr(self._settings, name))
+            careful.iterative_refinement_enable = True
+            self._careful = clarabel.DefaultSolver(
+                self._P, self._q, self._A, self._b, self._cones, careful
+            )
+        else:
+            self._careful.update(q=self._q, A=self._A, b=self._b)
+        return self._careful.solve()
+
+
+def _limit_rows(p: RGOCP) -> list[tuple[int, float, float]]:
+    """``(state index, sign, sign * bound)`` of every finite limit: ``sign x_a <= sign b``."""
+    n = p.dynamics.n_state
+    upper = np.full(n, np.inf) if p.state_upper is None else np.array(p.state_upper, float)
+    lower = np.full(n, -np.inf) if p.state_lower is None else np.array(p.state_lower, float)
+    if p.v_max is not None:
+        vel = p.dynamics.velocity_indices
+        upper[vel] = np.minimum(upper[vel], p.v_max)
+        lower[vel] = np.maximum(lower[vel], -p.v_max)
+    rows = []
+    for a in range(n):
+        if np.isfinite(upper[a]):
+            rows.append((a, 1.0, float(upper[a])))
+        if np.isfinite(lower[a]):
+            rows.append((a, -1.0, -float(lower[a])))
+    return rows
+
+
+def _covering_angle(p: RGOCP) -> float:
+    from ..geometry.covers import covering_angle
+
+    if p.dynamics.n_control != 3:
+        raise InvalidInputError("The SCP's padding needs 3-D controls to certify its directions.")
+    return covering_angle(p.directions)
+
+
+class SampledFormulation:
+    """The sampled problem in :class:`~rgocp.ocp.scp.SCPRGOCP`: its start, subproblem, result.
+
+    Parameters
+    ----------
+    problem : RGOCP
+    **settings
+        Clarabel settings of the subproblem.
+    """
+
+    name = "sampled"
+    certified = False
+
+    def __init__(self, problem: RGOCP, **settings: Any) -> None:
+        self.problem = problem
+        self.subproblem = SampledSubproblem(problem, **settings)
+        self._model: tuple | None = None
+
+    @property
+    def padding(self) -> np.ndarray:
+        """``kappa``: the per-component padding of the sampled limits per unit radius (N+1, n)."""
+        return self.subproblem.kappa
+
+    def set_values(self, problem: RGOCP) -> None:
+        """Take ``problem``'s target, nominal endpoint and initial state (same sizes)."""
+        self.subproblem.set_problem(problem)
+        self.problem = problem
+
+    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], Any]:
+        """The affine start (:func:`~rgocp.ocp.convex.affine_start`) and its coefficients.
+
+        (Refitting the coefficients to the true endpoints by non-negative least squares was
+        tried: on ``drag`` it cost one SCvx iteration more, not less.)
+        """
+        p = problem
+        first, self._model = affine_start(p, solver)
+        V, M = self.subproblem.shapes["lam"]
+        if first.success:
+            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta), "lam": first.Lambda}
+        else:
+            guess = {
+                "u": np.zeros((p.N, p.dynamics.n_control)),
+                "R_delta": np.array(0.0),
+                "lam": np.full((V, M), 1.0 / M),
+            }
+        return guess, first
+
+    def unpack(self, problem: RGOCP, scp: Any) -> dict[str, Any]:
+        return {
+            "Lambda": normalise_rows(scp.values["lam"]),
+            "certified": False,
+            "reason": (
+                "; sampled formulation: the hull of the sampled endpoints is only approximately "
+                "reachable and the limits' padding is estimated, so not certified (no "
+                "second-derivative bound is known for these dynamics; check with rgocp.verify)"
+            ),
+        }

@@ -82,9 +82,9 @@ def test_sampled_scp_respects_the_limits_in_simulation(short_drag):
     assert result.status == "solved" and not result.certified, result.reason
     assert "sampled formulation" in result.reason
     dyn = p.dynamics
-    controls = result.u_nominal[None] + result.R_delta * np.vstack([np.zeros(3), p.directions])[
-        :, None
-    ]
+    controls = (
+        result.u_nominal[None] + result.R_delta * np.vstack([np.zeros(3), p.directions])[:, None]
+    )
     X = nonlinear_states(
         lambda x, u: drag_field(x, u, dyn.mass, dyn.drag_coefficient), p.x0, controls, p.dt
     )

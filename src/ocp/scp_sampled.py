@@ -258,7 +258,7 @@ class SampledSubproblem:
         self._statuses = clarabel_statuses()
         self._solver: Any = None
         self._careful: Any = None
-        self._cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._cache: dict[bytes, tuple] = {}
         self._reference: tuple[np.ndarray, ...] | None = None
         self.solver_ms = 0.0
 
@@ -277,31 +277,37 @@ class SampledSubproblem:
 
     # -- the true problem ---------------------------------------------------------------------
 
-    def rollouts(self, values: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
-        """States (J, N+1, n) and step Jacobians (J, N, n, n), (J, N, n, m) of all rollouts."""
+    def rollouts(self, values: dict[str, np.ndarray], jacobians: bool = True) -> tuple:
+        """States (J, N+1, n) of all rollouts, and with ``jacobians`` their step Jacobians
+        (J, N, n, n) and (J, N, n, m), in one batched pass (cached for the last few points)."""
         u, R = values["u"], float(values["R_delta"])
         key = u.tobytes() + np.float64(R).tobytes()
-        if key in self._cache:
-            return self._cache[key]
+        cached = self._cache.get(key)
+        if cached is not None and (len(cached) == 3 or not jacobians):
+            return cached
         p = self.problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         W = u[None] + R * self.offsets[:, None, :]
-        X = np.empty((self.J, N + 1, n))
-        A = np.empty((self.J, N, n, n))
-        B = np.empty((self.J, N, n, m))
-        X[:, 0] = p.x0
-        for k in range(N):
-            X[:, k + 1], A[:, k], B[:, k] = p.dynamics.step(X[:, k], W[:, k], p.dt)
+        if not jacobians:  # a candidate's true values: no Jacobians (they cost most of a step)
+            entry: tuple = (p.dynamics.rollout(np.broadcast_to(p.x0, (self.J, n)), W, p.dt),)
+        else:
+            X = np.empty((self.J, N + 1, n))
+            A = np.empty((self.J, N, n, n))
+            B = np.empty((self.J, N, n, m))
+            X[:, 0] = p.x0
+            for k in range(N):
+                X[:, k + 1], A[:, k], B[:, k] = p.dynamics.step(X[:, k], W[:, k], p.dt)
+            entry = (X, A, B)
         if len(self._cache) > 4:
             self._cache.clear()
-        self._cache[key] = entry = (X, A, B)
+        self._cache[key] = entry
         return entry
 
     def evaluate(self, values: dict[str, np.ndarray]) -> Evaluation:
         """True cost, limit values (every rollout, then the endpoint) and containment values."""
         p = self.problem
         u, R, lam = values["u"], float(values["R_delta"]), values["lam"]
-        X = self.rollouts(values)[0]
+        X = self.rollouts(values, jacobians=False)[0]
         limits = [sign * X[:, :, a] + R * self.kappa[:, a] - b for a, sign, b in self.limits]
         final = X[0, p.N, self.pos] - p.nominal_endpoint
         delta = np.broadcast_to(p.delta_nom, final.shape)

@@ -15,8 +15,10 @@ Rules, in the order the loop applies them (:meth:`SCPSolver._decide`):
    guess that is not dynamically consistent, say), the first candidate, which meets them, is
    accepted as it is, without a ratio test: from such a reference the ratio means nothing.
 2. **Convergence from the predicted decrease.** If the convexified problem predicts an
-   improvement of at most ``cost_tol * max(1, |J|)`` while the trust region does not limit the
-   step, the reference is stationary for it and the run ends there, before any ratio test, so
+   improvement of at most ``cost_tol * max(1, |J|)`` (plus, when the reference and the
+   candidate both meet the true constraints within ``feas_tol``, the reference's penalty term:
+   residue at the solver's accuracy) while the trust region does not limit the step,
+   the reference is stationary for it and the run ends there, before any ratio test, so
    solver noise in the actual improvement cannot cause rejections. A start that is already
    optimal therefore stops at iteration 1. (If the trust region does limit the step, the radius
    grows instead.)
@@ -71,6 +73,20 @@ class Point:
     @property
     def max_violation(self) -> float:
         return max([self.convex_violation, *self.nonconvex_violation])
+
+
+def _noise(reference: Point, candidate: Point, s: SCPSettings) -> float:
+    """The reference's penalty term when both points are feasible: residue, not improvement.
+
+    When the reference and the candidate meet the true constraints within ``feas_tol``, the
+    reference's penalty term (``w`` times its violations at the solver's accuracy, summed over
+    every row) is part of the predicted decrease that no real improvement stands behind; with
+    thousands of rows and a large ``w`` it exceeds ``cost_tol``. Discounting it leaves the
+    decrease of the cost itself, and the removal of violations beyond that residue, to decide.
+    """
+    if max(reference.max_violation, candidate.max_violation) > s.feas_tol:
+        return 0.0
+    return max(reference.penalized_cost - reference.cost, 0.0)
 
 
 @dataclass
@@ -202,7 +218,7 @@ class SCvxLoop:
         model_cost = state.model_cost
         predicted = reference.penalized_cost - model_cost
         actual = reference.penalized_cost - candidate.penalized_cost
-        tol = s.cost_tol * max(1.0, abs(reference.penalized_cost))
+        tol = s.cost_tol * max(1.0, abs(reference.penalized_cost)) + _noise(reference, candidate, s)
         trust_step = self._trust_step(candidate.values, reference.values)
         # Only the user's initial point can miss the convex constraints (every candidate meets
         # them to the solver's accuracy): from it the ratio means nothing and the step, which

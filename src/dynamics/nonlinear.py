@@ -45,6 +45,26 @@ def _check_indices(indices: object, name: str, n_state: int) -> np.ndarray | Non
     return array.astype(int)
 
 
+def _check_derivative_bounds(bounds: object, n_state: int) -> object:
+    """``bounds`` if it is a DerivativeBounds on an ``n_state`` box (or None)."""
+    if bounds is None:
+        return None
+    # Imported here: the class lives with the bounds it feeds (rgocp.reach), one layer up.
+    from ..reach.nonlinear_bounds import DerivativeBounds
+
+    if not isinstance(bounds, DerivativeBounds):
+        raise InvalidInputError(
+            f"Expected `derivative_bounds` to be a DerivativeBounds or None, got "
+            f"{type(bounds).__name__}."
+        )
+    if bounds.n_state != n_state:
+        raise InvalidInputError(
+            f"Expected `derivative_bounds` on a box of n_state = {n_state} states, got a box of "
+            f"{bounds.n_state}."
+        )
+    return bounds
+
+
 def _time_first(f: Callable[..., object], name: str) -> bool:
     """Whether ``f`` is written ``f(t, x, u)`` (scipy's order) rather than ``f(x, u)``.
 
@@ -122,6 +142,12 @@ class Dynamics:
     position_indices, velocity_indices : sequence of int, optional
         Which states are positions and which are velocities, for the layers that impose limits
         on them.
+    derivative_bounds : DerivativeBounds, optional
+        Bounds of ``f`` and its first and second derivatives on a state box
+        (:class:`~rgocp.reach.nonlinear_bounds.DerivativeBounds`, valid over the problem's
+        admissible controls): with them the SCP certifies its answers
+        (:func:`~rgocp.reach.nonlinear_bounds.general_bound`). They are the user's claim; the
+        certificate is only as good as they are.
 
     Raises
     ------
@@ -144,6 +170,7 @@ class Dynamics:
         vectorized: bool = False,
         position_indices: object = None,
         velocity_indices: object = None,
+        derivative_bounds: object = None,
     ) -> None:
         if not callable(f):
             raise InvalidInputError(f"Expected `f` to be callable, got {type(f).__name__}.")
@@ -167,6 +194,7 @@ class Dynamics:
         self._vectorized = bool(vectorized)
         self._positions = _check_indices(position_indices, "position_indices", self._n)
         self._velocities = _check_indices(velocity_indices, "velocity_indices", self._n)
+        self._derivative_bounds = _check_derivative_bounds(derivative_bounds, self._n)
         self._probe(f if timed else None)
 
     def _probe(self, timed: Callable[..., object] | None) -> None:
@@ -210,6 +238,11 @@ class Dynamics:
     def substeps(self) -> int:
         """RK4 steps per control interval."""
         return self._substeps
+
+    @property
+    def derivative_bounds(self) -> object:
+        """The user's :class:`~rgocp.reach.nonlinear_bounds.DerivativeBounds`, or None."""
+        return self._derivative_bounds
 
     @property
     def position_indices(self) -> np.ndarray | None:

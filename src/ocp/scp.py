@@ -51,7 +51,7 @@ import scipy.sparse as sp
 from ..dynamics import LinearDynamics, offset_response
 from ..dynamics.drag import QuadraticDrag
 from ..errors import InvalidInputError
-from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound
+from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, general_bound
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.direct import DirectSCPSolver
 from .containment import _filled
@@ -393,7 +393,15 @@ class CertifiedFormulation:
     ----------
     problem : RGOCP
     bound : SecondOrderBound
-        ``K_k`` for the position and velocity rows (:mod:`rgocp.reach.nonlinear_bounds`).
+        ``K_k`` for the position and velocity rows (:mod:`rgocp.reach.nonlinear_bounds`),
+        and for every state when it is a full-state bound; its validity region, if any, is
+        imposed for the whole set like a state limit (and re-checked by :meth:`certificate`).
+
+    Raises
+    ------
+    InvalidInputError
+        When ``x0`` lies outside the bound's validity region, or a state limit sits on a
+        state that the bound does not cover.
     """
 
     name = "certified"
@@ -415,6 +423,7 @@ class CertifiedFormulation:
                 "Obstacles with nonlinear dynamics are not supported yet: use linear dynamics "
                 "or no obstacles."
             )
+        self._check_region(bound, p.x0)
         self.u = cp.Variable((N, m), name="u")
         self.radius = R = cp.Variable(nonneg=True, name="R_delta")
         self.x = x = cp.Variable((N + 1, n), name="x")
@@ -462,13 +471,40 @@ class CertifiedFormulation:
         self.trust = [self.u, R]
         self._cache: dict[bytes, tuple] = {}
 
+    @staticmethod
+    def _check_region(bound: SecondOrderBound, x0: np.ndarray) -> None:
+        """The initial state must lie in the bound's validity region (the induction's base)."""
+        if bound.region is None:
+            return
+        lower, upper = (np.asarray(side, dtype=float) for side in bound.region)
+        if lower.shape != x0.shape or upper.shape != x0.shape:
+            raise InvalidInputError(
+                f"Expected `bound.region` to be two arrays of shape {x0.shape} (the state's), got "
+                f"{lower.shape} and {upper.shape}."
+            )
+        outside = np.flatnonzero((x0 < lower) | (x0 > upper))
+        if outside.size:
+            a = int(outside[0])
+            raise InvalidInputError(
+                f"Expected `x0` inside the validity region of the second-order bound (its box "
+                f"shrunk by dt F, where the RK4 stage points stay in the box), got x0[{a}] = "
+                f"{x0[a]:.6g} outside [{lower[a]:.6g}, {upper[a]:.6g}]: enlarge the box of the "
+                "derivative bounds or shorten `dt`."
+            )
+
     # The true constraint values, with G at the point itself.
 
     def _limit_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Limited state components, signs, bounds and ``K_k / 2`` per row (N+1, C)."""
+        """Limited state components, signs, bounds and ``K_k / 2`` per row (N+1, C).
+
+        The rows are the problem's state limits and the bound's validity region (the box that
+        the sample-time states of the whole set must stay in for ``K`` to hold), the tighter
+        of the two per side. Positions and velocities take the bound's position and velocity
+        ``K``; other states need a full-state ``K`` (:attr:`SecondOrderBound.full_state`).
+        """
         p, b = self.problem, self.bound
         n = p.dynamics.n_state
-        kind = np.full(n, -1)
+        kind = np.full(n, 2)  # index into K below: position, velocity, full state
         kind[p.position_indices] = 0
         if p.dynamics.velocity_indices is not None:
             kind[p.dynamics.velocity_indices] = 1
@@ -479,13 +515,18 @@ class CertifiedFormulation:
             vel = p.dynamics.velocity_indices
             upper[vel] = np.minimum(upper[vel], p.v_max)
             lower[vel] = np.maximum(lower[vel], -p.v_max)
+        if b.region is not None:
+            lower = np.maximum(lower, b.region[0])
+            upper = np.minimum(upper, b.region[1])
         for a in range(n):
             for value, sign in ((upper[a], 1.0), (lower[a], -1.0)):
                 if np.isfinite(value):
-                    if kind[a] < 0:
+                    if kind[a] == 2 and b.full_state is None:
                         raise InvalidInputError(
                             f"Expected state limits only on positions and velocities for the "
-                            f"certified formulation, got one on state {a}."
+                            f"certified formulation with a bound for those rows only "
+                            f"({b.description}), got one on state {a}: give a full-state "
+                            f"bound (general_bound)."
                         )
                     rows.append((a, sign, sign * value, kind[a]))
         if not rows:
@@ -493,7 +534,8 @@ class CertifiedFormulation:
         comps = np.array([r[0] for r in rows])
         signs = np.array([r[1] for r in rows])
         bounds = np.array([r[2] for r in rows])
-        K = np.stack([b.position, b.velocity])  # (2, N+1)
+        full = b.full_state if b.full_state is not None else np.full(p.N + 1, np.nan)
+        K = np.stack([b.position, b.velocity, full])  # (3, N+1)
         khalf = 0.5 * K[[r[3] for r in rows]].T  # (N+1, C)
         return comps, signs, bounds, khalf
 
@@ -604,8 +646,10 @@ class CertifiedFormulation:
         """Re-check the certificate with the exact ``E(0)``, ``G`` of the rollout of ``u``.
 
         Returns the worst containment and limit values (certified when both are <= 0 and
-        ``G`` has full row rank), ``G``'s smallest singular value, and the first-order and
-        Newton witnesses of every target point (offsets ``s`` with ``E(s) = y``).
+        ``G`` has full row rank; the limit rows include the bound's validity region, so
+        certified means the whole set stays in it), ``G``'s smallest singular value, and the
+        first-order and Newton witnesses of every target point (offsets ``s`` with
+        ``E(s) = y``).
         """
         p = problem
         pos = p.position_indices
@@ -692,13 +736,21 @@ def convex_weights(directions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
 
 
 def known_bound(problem: RGOCP) -> SecondOrderBound | None:
-    """The closed-form second-order bound of the problem's model, or None if none is known.
+    """The second-order bound of the problem's model, or None if none is known.
 
     Known for :class:`~rgocp.dynamics.QuadraticDrag` with a velocity limit (which bounds the
-    stage speeds, :func:`~rgocp.reach.nonlinear_bounds.stage_speed_bound`).
+    stage speeds, :func:`~rgocp.reach.nonlinear_bounds.stage_speed_bound`), and for any model
+    whose :attr:`~rgocp.dynamics.Dynamics.derivative_bounds` are given
+    (:func:`~rgocp.reach.nonlinear_bounds.general_bound`; an empty validity region raises
+    then, since the user asked for these bounds).
     """
     p = problem
-    if not isinstance(p.dynamics, QuadraticDrag) or p.v_max is None:
+    if not isinstance(p.dynamics, QuadraticDrag):
+        given = getattr(p.dynamics, "derivative_bounds", None)
+        if given is None:
+            return None
+        return general_bound(given, p.dt, p.N, p.dynamics.substeps)
+    if p.v_max is None:
         return None
     d = len(p.position_indices)
     speed = max(np.sqrt(d) * p.v_max, float(np.linalg.norm(p.x0[p.dynamics.velocity_indices])))

@@ -7,14 +7,23 @@ let ``x_k(w)`` be the state of the *discrete* model (RK4 under zero-order hold, 
 
 .. math:: |x_k(w) - x_k(0) - D x_k(0) w| \le K_k |w|^2 / 2 \quad \text{for all } |w| \le R,
 
-separately for the position and the velocity rows. By Taylor's formula along the segment
-``tau -> tau w`` it suffices that ``|d^2/dtau^2 x_k(tau h)| <= K_k`` for every unit ``h`` and
-``|tau| <= R`` (where the second derivative exists; with a Lipschitz first derivative it exists
-almost everywhere and the integral form of the remainder still holds).
+separately for the position and the velocity rows (or one ``K_k`` for the whole state). By
+Taylor's formula along the segment ``tau -> tau w`` it suffices that
+``|d^2/dtau^2 x_k(tau h)| <= K_k`` for every unit ``h`` and ``|tau| <= R`` (where the second
+derivative exists; with a Lipschitz first derivative it exists almost everywhere and the
+integral form of the remainder still holds).
 
-This module derives ``K_k`` for *mechanical* models ``p' = v``, ``v' = a(v) + B u`` (the velocity
-equation autonomous in ``p`` and affine in ``u``), which is the structure of the quadratic-drag
-chaser (:class:`~rgocp.dynamics.QuadraticDrag`), from three constants:
+Two families of bounds are derived here:
+
+- :func:`general_bound`, for any model ``x' = f(x, u)`` from user-given bounds of ``f`` and of
+  its first and second derivatives on a state box (:class:`DerivativeBounds`); its ``K_k``
+  bounds the 2-norm of the *full* state's second variation, and it comes with the shrunk box
+  that the sample-time states of the whole set must stay in for the constants to apply
+  (:attr:`SecondOrderBound.region`). Its derivation is in its docstring.
+- :func:`mechanical_bound` (below), tighter for *mechanical* models ``p' = v``,
+  ``v' = a(v) + B u`` (the velocity equation autonomous in ``p`` and affine in ``u``), which is
+  the structure of the quadratic-drag chaser (:class:`~rgocp.dynamics.QuadraticDrag`), from
+  three constants:
 
 - ``g >= ||B||_2`` (the control gain),
 - ``L >= ||da/dv||_2`` at every RK4 stage velocity of every trajectory of the set,
@@ -58,7 +67,14 @@ import numpy as np
 from ..checks import as_positive_float, as_positive_int
 from ..errors import InvalidInputError
 
-__all__ = ["SecondOrderBound", "drag_second_order_bound", "mechanical_bound", "stage_speed_bound"]
+__all__ = [
+    "DerivativeBounds",
+    "SecondOrderBound",
+    "drag_second_order_bound",
+    "general_bound",
+    "mechanical_bound",
+    "stage_speed_bound",
+]
 
 _C = (0.0, 0.5, 0.5, 1.0)  # RK4 stage nodes
 _B = (1.0, 2.0, 2.0, 1.0)  # RK4 weights times 6
@@ -76,9 +92,19 @@ class SecondOrderBound:
     first_position, first_velocity : ndarray, shape (N+1,)
         Bounds of ``|D x_k h|`` (m/N, m/s/N).
     speed_bound : float
-        The stage speed bound ``V`` the constants hold under, m/s.
+        The stage speed bound ``V`` the constants hold under, m/s (NaN where none is used).
     description : str
         Which bound this is, for result reasons.
+    full_state : ndarray, shape (N+1,), optional
+        ``K_k`` bounding the 2-norm of the whole state's second variation, hence every state
+        component (:func:`general_bound`); None when the bound covers only the position and
+        velocity rows (:func:`mechanical_bound`).
+    region : (ndarray, ndarray), optional
+        ``(lower, upper)``, shape (n,) each (state units, infinite entries allowed): the box
+        that every sample-time state of every trajectory of the control set must lie in for
+        the constants to hold (:func:`general_bound`, step 7). The certified formulation
+        imposes it for the whole set like a state limit, and refuses an initial state outside
+        it. None: no such condition (the mechanical bounds carry theirs in ``speed_bound``).
     """
 
     position: np.ndarray
@@ -87,6 +113,8 @@ class SecondOrderBound:
     first_velocity: np.ndarray
     speed_bound: float
     description: str
+    full_state: np.ndarray | None = None
+    region: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def mechanical_bound(
@@ -225,4 +253,279 @@ def drag_second_order_bound(
             f"speed V = {V:.4g} m/s, Lipschitz 2 c, discrete Gronwall on RK4 "
             f"({dynamics.substeps} substeps)"
         ),
+    )
+
+
+def _box_side(value: object, name: str, impossible: float) -> np.ndarray:
+    """A side of the state box: a 1-D float array without NaN or the value no state can meet."""
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(
+            f"Expected `{name}` to be a 1-D array of numbers (state units), got {value!r}."
+        ) from exc
+    if array.ndim != 1 or array.size == 0 or np.any(np.isnan(array)):
+        raise InvalidInputError(
+            f"Expected `{name}` to be a non-empty 1-D array without NaN (shape (n,)), got "
+            f"shape {array.shape}{' with NaN' if np.any(np.isnan(array)) else ''}."
+        )
+    if np.any(array == impossible):
+        raise InvalidInputError(
+            f"Expected `{name}` to hold no {impossible} (no state could meet it), got "
+            f"{array.tolist()}."
+        )
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, kw_only=True)
+class DerivativeBounds:
+    r"""User-given bounds of ``f`` and its derivatives on a state box, for :func:`general_bound`.
+
+    Every constant must hold at every state ``lower <= x <= upper`` and every control ``u`` of
+    the problem's admissible set (``|u_i| <= u_max`` for a box control set, ``|u|_2 <= u_max``
+    for a ball); norms are 2-norms and the induced operator norms. The certificate built on
+    them is only as good as they are: too small a constant gives a wrong certificate.
+
+    Parameters
+    ----------
+    lower, upper : array_like, shape (n,)
+        The state box, state units; ``-inf`` / ``inf`` entries leave a side open.
+    field : float
+        ``F >= |f(x, u)|_2`` (state units per second). It may be infinite only when the box is
+        the whole space (every side open): it sizes the margin that keeps the RK4 stage points
+        inside a bounded box (:func:`general_bound`, step 6).
+    state_jacobian : float
+        ``L_x >= ||df/dx (x, u)||_2``, 1/s.
+    control_jacobian : float
+        ``L_u >= ||df/du (x, u)||_2`` (state units per second per control unit).
+    state_hessian, mixed_hessian, control_hessian : float
+        ``H_xx``, ``H_xu``, ``H_uu``: bounds of the second derivatives as bilinear forms,
+
+        .. math:: |f_{xx}[a, b]| \le H_{xx} |a| |b|, \quad |f_{xu}[a, e]| \le H_{xu} |a| |e|,
+                  \quad |f_{uu}[e, e']| \le H_{uu} |e| |e'|.
+
+        Where ``f`` is only C^{1,1}, Lipschitz constants of the first derivatives instead:
+        ``||f_x(x, u) - f_x(x', u')|| <= H_xx |x - x'| + H_xu |u - u'|`` and
+        ``||f_u(x, u) - f_u(x', u')|| <= H_xu |x - x'| + H_uu |u - u'|``.
+
+    Raises
+    ------
+    InvalidInputError
+        When a side of the box is not a 1-D array of matching length without NaN, holds the
+        value no state meets (``lower = +inf``, ``upper = -inf``), or ``lower >= upper``
+        somewhere; when a constant is negative, NaN or infinite (``field`` excepted as above).
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    field: float
+    state_jacobian: float
+    control_jacobian: float
+    state_hessian: float
+    mixed_hessian: float
+    control_hessian: float
+
+    def __post_init__(self) -> None:
+        put = object.__setattr__
+        lower = _box_side(self.lower, "lower", np.inf)
+        upper = _box_side(self.upper, "upper", -np.inf)
+        if lower.shape != upper.shape:
+            raise InvalidInputError(
+                f"Expected `lower` and `upper` of the same shape (n,), got {lower.shape} and "
+                f"{upper.shape}."
+            )
+        if np.any(lower >= upper):
+            bad = int(np.flatnonzero(lower >= upper)[0])
+            raise InvalidInputError(
+                f"Expected `lower` < `upper` componentwise, got {lower[bad]} >= {upper[bad]} "
+                f"at state {bad}."
+            )
+        put(self, "lower", lower)
+        put(self, "upper", upper)
+        bounded = bool(np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
+        put(self, "field", _field_bound(self.field, bounded))
+        for name in (
+            "state_jacobian",
+            "control_jacobian",
+            "state_hessian",
+            "mixed_hessian",
+            "control_hessian",
+        ):
+            put(self, name, as_positive_float(getattr(self, name), name, allow_zero=True))
+
+    @property
+    def n_state(self) -> int:
+        """Size ``n`` of the state box."""
+        return int(self.lower.size)
+
+
+def _field_bound(value: object, bounded: bool) -> float:
+    """``F``: a number >= 0, infinite only when no side of the box is finite."""
+    if not bounded and not isinstance(value, bool) and np.ndim(value) == 0:
+        try:
+            if float(value) == np.inf:  # type: ignore[arg-type]
+                return np.inf
+        except (TypeError, ValueError):
+            pass
+    try:
+        return as_positive_float(value, "field", allow_zero=True)
+    except InvalidInputError as exc:
+        raise InvalidInputError(
+            f"Expected `field` to be a finite number >= 0 (a bound of |f|_2 on the box, "
+            f"infinite only when every side of the box is open), got {value!r}."
+        ) from exc
+
+
+def general_bound(
+    bounds: DerivativeBounds,
+    dt: float,
+    N: int,
+    substeps: int,
+    *,
+    description: str = "",
+) -> SecondOrderBound:
+    r"""``K_k`` for any model ``x' = f(x, u)`` under RK4, from :class:`DerivativeBounds`.
+
+    A discrete Gronwall bound on the second variational equation of the *discrete* model (RK4
+    under zero-order hold, ``substeps`` steps of ``h = dt / substeps`` per interval, as
+    :class:`~rgocp.dynamics.Dynamics` rolls it out), along a constant offset ``tau e``
+    (``|e|_2 = 1``) added to the control of every step. Norms are 2-norms.
+
+    1. One RK4 step from ``x`` under the control ``u``: stages ``xi_i = x + c_i h k_{i-1}``
+       (``c = 0, 1/2, 1/2, 1``, ``k_0 = 0``), slopes ``k_i = f(xi_i, u)``, and
+       ``x+ = x + h/6 sum_i b_i k_i`` (``b = 1, 2, 2, 1``, ``sum b_i / 6 = 1``).
+    2. First variation (``d/dtau``; ``y, eta_i, kappa_i`` of ``x, xi_i, k_i``):
+       ``eta_i = y + c_i h kappa_{i-1}``, ``kappa_i = f_x eta_i + f_u e`` at ``(xi_i, u)``, and
+       ``y+ = y + h/6 sum_i b_i kappa_i``. With ``Y >= |y|`` the triangle inequality gives
+       ``|eta_i| <= E_i = Y + c_i h Kappa_{i-1}``, ``|kappa_i| <= Kappa_i = L_x E_i + L_u``
+       and ``|y+| <= Y + h/6 sum_i b_i Kappa_i`` (all terms >= 0, so bounds propagate).
+    3. Second variation (``z, zeta_i, lambda_i``): ``zeta_i = z + c_i h lambda_{i-1}``,
+       ``lambda_i = f_x zeta_i + f_xx[eta_i, eta_i] + 2 f_xu[eta_i, e] + f_uu[e, e]`` (the
+       derivative of ``kappa_i`` along ``tau``; ``e`` is constant), ``z+ = z + h/6 sum b_i
+       lambda_i``. So ``|zeta_i| <= Z_i = Z + c_i h Lambda_{i-1}``,
+       ``|lambda_i| <= Lambda_i = L_x Z_i + H_xx E_i^2 + 2 H_xu E_i + H_uu`` and
+       ``|z+| <= Z + h/6 sum_i b_i Lambda_i``. Where ``f`` is only C^{1,1}, ``tau -> kappa_i``
+       is Lipschitz, its derivative exists almost everywhere and the Lipschitz constants of
+       :class:`DerivativeBounds` give the same ``Lambda_i`` (``|d/dtau f_x| <= H_xx |eta_i| +
+       H_xu``, ``|d/dtau f_u| <= H_xu |eta_i| + H_uu``).
+    4. The initial state is fixed: ``Y = Z = 0`` at step 0. Iterating steps 2-3 over the
+       substeps of each interval gives ``K_k = Z`` and the first-variation bound ``Y`` after
+       ``k`` intervals.
+    5. Taylor's formula along ``tau -> tau w / |w|`` (in integral form, valid a.e. in the
+       C^{1,1} case) then gives ``|x_k(w) - x_k(0) - G_k w| <= K_k |w|^2 / 2`` for every
+       ``|w| <= R`` whose segment ``[0, w]`` lies in the control set (it does: the set is a
+       ball about ``u*``). The norm is the 2-norm of the *whole* state's variation, so ``K_k``
+       also bounds every component and the position block: the position, velocity and
+       full-state constants of the result are all this ``K_k`` (loose for components whose
+       second variation is small; the 2-norm is not invariant under rescaling the states, so
+       a model written in units where ``||f_x||`` is small gives a smaller ``K``).
+    6. Validity: the constants hold only at stage points in the box. Within an interval that
+       starts at ``x_k``, every substep state and stage point lies within ``dt F`` of ``x_k``,
+       by induction over the points in the order RK4 computes them: if every earlier stage
+       point lies in the box, their slopes have ``|k| <= F``; the ``j``-th substep state is
+       ``x_k + h/6 sum b_i k_i`` summed over ``j`` substeps, within ``j h F``, and its stage
+       ``i`` sits ``c_i h |k_{i-1}| <= h F`` further, within ``(j + 1) h F <= dt F`` of
+       ``x_k``. Each component moves by at most the 2-norm, so if ``x_k`` lies in the box
+       shrunk by ``dt F`` on every side, the new point lies in the box, and the induction
+       goes on.
+    7. Hence the constants hold for the whole set when every sample-time state of every
+       trajectory of the set lies in ``region = [lower + dt F, upper - dt F]``. The certified
+       formulation imposes that box for the whole set like a state limit,
+       ``c.x_t(u*) + R |G_t^T c| + K_t R^2 / 2 <= b``, at every ``t``; ``K_t`` depends only on
+       the intervals before ``t``, whose stage points the rows at earlier steps already keep in
+       the box: an induction over ``t`` from ``x_0`` in the region (checked when the
+       formulation is built). It imposes the region at ``t = N`` too, which the argument does
+       not need (slightly conservative).
+
+    Assumptions and what happens where they fail: the constants must be true bounds on the
+    box and over the problem's admissible controls (too small a constant gives a wrong
+    certificate, which dense independent sampling exposes: see tests/test_general_bound.py);
+    ``f`` must be C^2, or C^{1,1} with the Lipschitz reading. An empty region (``2 dt F`` wider
+    than the box on some state) raises: shorten ``dt`` or enlarge the box; an initial state
+    outside the region makes the certified formulation raise. The bound is for the discrete
+    RK4 model; its distance to the continuous flow is not included (rgocp's verification
+    measures it).
+
+    Parameters
+    ----------
+    bounds : DerivativeBounds
+    dt : float
+        Control interval, s.
+    N : int
+        Number of intervals.
+    substeps : int
+        RK4 substeps per interval (the model's :attr:`~rgocp.dynamics.Dynamics.substeps`).
+    description : str, optional
+        Which model the bounds are of, for result reasons (a default names the constants).
+
+    Returns
+    -------
+    SecondOrderBound
+        ``position = velocity = full_state = K`` (shape (N+1,)), ``first_position =
+        first_velocity = Y``, ``speed_bound`` NaN, and ``region`` the shrunk box (None when
+        every side of the box is open).
+
+    Raises
+    ------
+    InvalidInputError
+        When ``bounds`` is not a :class:`DerivativeBounds`, ``dt``, ``N`` or ``substeps`` is
+        invalid, or the region is empty.
+    """
+    if not isinstance(bounds, DerivativeBounds):
+        raise InvalidInputError(
+            f"Expected `bounds` to be a DerivativeBounds, got {type(bounds).__name__}."
+        )
+    dt = as_positive_float(dt, "dt")
+    N = as_positive_int(N, "N")
+    substeps = as_positive_int(substeps, "substeps")
+    b = bounds
+    Lx, Lu = b.state_jacobian, b.control_jacobian
+    Hxx, Hxu, Huu = b.state_hessian, b.mixed_hessian, b.control_hessian
+    h = dt / substeps
+    Y = Z = 0.0  # step 4
+    first = np.zeros(N + 1)
+    second = np.zeros(N + 1)
+    for k in range(N):
+        for _ in range(substeps):
+            E, Kap, Zs, Lam = [], [], [], []
+            for i, c in enumerate(_C):
+                E.append(Y + c * h * (Kap[i - 1] if i else 0.0))  # step 2
+                Kap.append(Lx * E[i] + Lu)
+                Zs.append(Z + c * h * (Lam[i - 1] if i else 0.0))  # step 3
+                Lam.append(Lx * Zs[i] + Hxx * E[i] ** 2 + 2.0 * Hxu * E[i] + Huu)
+            Y += h / 6.0 * sum(w * q for w, q in zip(_B, Kap, strict=True))
+            Z += h / 6.0 * sum(w * q for w, q in zip(_B, Lam, strict=True))
+        first[k + 1], second[k + 1] = Y, Z
+    region = None
+    if np.any(np.isfinite(b.lower)) or np.any(np.isfinite(b.upper)):
+        shrink = dt * b.field  # step 6; finite here (DerivativeBounds checks it)
+        lower, upper = b.lower + shrink, b.upper - shrink
+        if np.any(lower > upper):
+            bad = int(np.flatnonzero(lower > upper)[0])
+            raise InvalidInputError(
+                f"Expected the state box shrunk by dt F = {shrink:.4g} on every side to be "
+                f"non-empty, got [{lower[bad]:.4g}, {upper[bad]:.4g}] for state {bad}: shorten "
+                "`dt` or enlarge the box of `bounds`."
+            )
+        region = (lower, upper)
+        for side in region:
+            side.setflags(write=False)
+    if not description:
+        description = (
+            f"user derivative bounds (F = {b.field:.4g}, L_x = {Lx:.4g}, L_u = {Lu:.4g}, "
+            f"H_xx = {Hxx:.4g}, H_xu = {Hxu:.4g}, H_uu = {Huu:.4g})"
+        )
+    description += f", discrete Gronwall on RK4 ({substeps} substeps), full-state 2-norm K"
+    if region is not None:
+        description += ", valid while the set stays in the box shrunk by dt F"
+    return SecondOrderBound(
+        position=second,
+        velocity=second.copy(),
+        first_position=first,
+        first_velocity=first.copy(),
+        speed_bound=float("nan"),
+        description=description,
+        full_state=second.copy(),
+        region=region,
     )

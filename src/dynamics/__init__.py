@@ -4,6 +4,7 @@ Every controlled model is a :class:`Dynamics` with ``rollout`` and ``linearize_r
 :class:`LinearDynamics` and its subclasses compute both exactly and set ``is_linear``.
 """
 
+from .derivative_bounds import DerivativeBounds
 from .drag import QuadraticDrag
 from .linear import HCW, DoubleIntegrator, LinearDynamics, offset_response, step_responses
 from .nonlinear import FD_STEP, Dynamics
@@ -12,6 +13,7 @@ from .rigid_body import RigidBody
 __all__ = [
     "FD_STEP",
     "HCW",
+    "DerivativeBounds",
     "DoubleIntegrator",
     "Dynamics",
     "LinearDynamics",

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..checks import as_finite_array, as_positive_float, as_positive_int
 from ..errors import InvalidInputError
+from .derivative_bounds import DerivativeBounds
 
 __all__ = ["FD_STEP", "Dynamics"]
 
@@ -49,9 +50,6 @@ def _check_derivative_bounds(bounds: object, n_state: int) -> object:
     """``bounds`` if it is a DerivativeBounds on an ``n_state`` box (or None)."""
     if bounds is None:
         return None
-    # Imported here: the class lives with the bounds it feeds (rgocp.reach), one layer up.
-    from ..reach.nonlinear_bounds import DerivativeBounds
-
     if not isinstance(bounds, DerivativeBounds):
         raise InvalidInputError(
             f"Expected `derivative_bounds` to be a DerivativeBounds or None, got "
@@ -144,7 +142,7 @@ class Dynamics:
         on them.
     derivative_bounds : DerivativeBounds, optional
         Bounds of ``f`` and its first and second derivatives on a state box
-        (:class:`~rgocp.reach.nonlinear_bounds.DerivativeBounds`, valid over the problem's
+        (:class:`~rgocp.dynamics.DerivativeBounds`, valid over the problem's
         admissible controls): with them the SCP certifies its answers
         (:func:`~rgocp.reach.nonlinear_bounds.general_bound`). They are the user's claim; the
         certificate is only as good as they are.
@@ -241,7 +239,7 @@ class Dynamics:
 
     @property
     def derivative_bounds(self) -> object:
-        """The user's :class:`~rgocp.reach.nonlinear_bounds.DerivativeBounds`, or None."""
+        """The user's :class:`~rgocp.dynamics.DerivativeBounds`, or None."""
         return self._derivative_bounds
 
     @property

@@ -626,6 +626,7 @@ class CertifiedFormulation:
                 f"Expected `target` with at most {self._capacity} hull vertices for this built "
                 f"certified SCP, got {len(points)}: build a new SCPRGOCP for it."
             )
+        self._check_region(self.bound, problem.x0)
         self.problem = problem
         self.points, self.pad = points, pad
         self._endpoint.value = problem.nominal_endpoint
@@ -996,8 +997,9 @@ def _pick(
         if chosen is None:
             raise InvalidInputError(
                 "Expected a second-order bound for formulation='certified': none is known for "
-                f"{type(p.dynamics).__name__} dynamics (QuadraticDrag with `v_max` has one); "
-                "pass `bound=` or use formulation='sampled'."
+                f"{type(p.dynamics).__name__} dynamics (QuadraticDrag with `v_max` has one, and "
+                "any Dynamics given `derivative_bounds=`); pass `bound=` or use "
+                "formulation='sampled'."
             )
         return CertifiedFormulation(p, chosen)
     if settings.solver != "CLARABEL":

@@ -700,21 +700,35 @@ class CertifiedFormulation:
 def newton_witnesses(
     p: RGOCP, u: np.ndarray, R: float, points: np.ndarray, s0: np.ndarray, iterations: int = 8
 ) -> tuple[np.ndarray, float]:
-    """Offsets ``s_i`` with ``E(s_i) = y_i`` on the model's endpoint map, by Newton from ``s0``.
+    """Offsets ``s_i`` with ``E(s_i) = y_i`` on the model's endpoint map, from ``s0``.
 
-    Returns the offsets (V, m) and the largest endpoint residual, m.
+    Chord steps (the Jacobian of ``E`` at the current linearisation point, rollouts only for
+    the residual), with the Jacobian taken again whenever a step fails to cut the residual
+    tenfold: the Jacobians cost most of a step, and near the solution the remainder ``K R^2``
+    makes the chord contract fast. Stops at a residual of 1e-12 m or after ``iterations``
+    steps. Returns the offsets (V, m) and the largest endpoint residual, m.
     """
     pos = p.position_indices
     s = np.array(s0, dtype=float)
-    residual = np.inf
+    x0 = np.broadcast_to(p.x0, (len(s), len(p.x0)))
+
+    def miss_at(offsets: np.ndarray) -> np.ndarray:
+        return p.dynamics.rollout(x0, u[None] + R * offsets[:, None, :], p.dt)[:, p.N, pos] - points
+
+    miss = miss_at(s)
+    residual = float(np.max(np.linalg.norm(miss, axis=1)))
+    inverse = None
     for _ in range(iterations):
-        X, G = offset_jacobians(p.dynamics, p.x0, u[None] + R * s[:, None, :], p.dt)
-        miss = X[:, p.N, pos] - points  # (V, d)
-        residual = float(np.max(np.linalg.norm(miss, axis=1)))
         if residual <= 1e-12 or R <= 0:
             break
-        J = R * G[:, p.N][:, pos]  # (V, d, m)
-        s = s - np.einsum("vmd,vd->vm", np.linalg.pinv(J), miss)
+        if inverse is None:
+            _, G = offset_jacobians(p.dynamics, p.x0, u[None] + R * s[:, None, :], p.dt)
+            inverse = np.linalg.pinv(R * G[:, p.N][:, pos])  # (V, m, d)
+        s = s - np.einsum("vmd,vd->vm", inverse, miss)
+        miss = miss_at(s)
+        previous, residual = residual, float(np.max(np.linalg.norm(miss, axis=1)))
+        if residual > 0.1 * previous:
+            inverse = None  # slow contraction: a Newton step next
     return s, residual
 
 

@@ -458,10 +458,6 @@ def diagnose(
     )
 
 
-#: Passes of the affine start: each builds a convex program; the SCP does the rest faster.
-_START_PASSES = 2
-
-
 def linearize_dynamics(p: RGOCP, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Discrete affine model ``x_{k+1} ~ A_k x_k + B_k u_k + c_k`` about the rollout of ``u``."""
     X = p.dynamics.rollout(p.x0, u, p.dt)
@@ -470,17 +466,19 @@ def linearize_dynamics(p: RGOCP, u: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return A, B, c
 
 
-def affine_start(p: RGOCP, solver: str) -> tuple[RGOCPResult, tuple | None]:
+def affine_start(p: RGOCP, solver: str, passes: int = 2) -> tuple[RGOCPResult, tuple | None]:
     """Successive convex programs of nonlinear dynamics linearised about the nominal.
 
     The start of the SCP's nonlinear formulations: each pass solves :class:`ConvexRGOCP` with
     the affine model about the rollout of the previous pass's nominal control (zero controls
     first). The model is exact up to second order in the radius, so a few passes land near the
-    optimum. Returns the last successful solve (or the failed first one) and its model.
+    optimum. Each pass builds a cvxpy program (tens of ms); how many pay off depends on how
+    fast the formulation's own iterations are. Returns the last successful solve (or the failed
+    first one) and its model.
     """
     u = np.zeros((p.N, p.dynamics.n_control))
     first, model, attempt = None, None, None
-    for _ in range(_START_PASSES):
+    for _ in range(passes):
         trial = linearize_dynamics(p, u)
         attempt = ConvexRGOCP(p, solver, model=trial).solve()
         if not attempt.success:

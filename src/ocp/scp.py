@@ -1,11 +1,12 @@
 r"""The RG-OCP by sequential convex programming (the design card's method).
 
 Each SCvx iteration (:mod:`rgocp.sequential`) linearises what is nonconvex around the current
-iterate, solves the convex subproblem (built once, DPP) with a trust region, and accepts or
-rejects the step on the ratio of actual to predicted improvement. What the subproblem holds is
-a *formulation*, one class per kind behind one small interface (:class:`Formulation`:
-``variables``, ``constraints``, ``nonconvex``, ``trust`` variables, ``update`` hook, ``start``,
-``unpack``):
+iterate, solves the convex subproblem with a trust region, and accepts or rejects the step on
+the ratio of actual to predicted improvement. What the subproblem holds is a *formulation*,
+one class per kind, each with ``set_values``, ``start`` and ``unpack`` (:class:`Formulation`);
+the linear one is built once in cvxpy (DPP), the nonlinear ones are assembled directly for
+Clarabel and run by :class:`~rgocp.sequential.DirectSCPSolver` (their subproblems change in
+every coefficient per iteration, which is where cvxpy's compilation costs most):
 
 - :class:`LinearFormulation` (linear dynamics). States tied by the exact discrete dynamics,
   exact dual-norm limits (:func:`~rgocp.ocp.convex.set_limits`), containment linear in
@@ -14,23 +15,15 @@ a *formulation*, one class per kind behind one small interface (:class:`Formulat
   :meth:`LinearFormulation._linear_obstacles`): linear plus concave in the states, so the
   linearised rows are a conservative restriction and every iterate is safe. The start is the
   convex program of :mod:`rgocp.ocp.convex`; without obstacles the SCP stops at once there.
-- :class:`CertifiedFormulation` (nonlinear dynamics with known second-derivative bounds, e.g.
-  :class:`~rgocp.dynamics.QuadraticDrag`): the Brouwer certificate of DESIGN.md. Nominal states
-  tied by the one-step maps (linearised per iteration); with ``G`` the offset Jacobian of the
-  end positions at ``u*`` and ``K`` from :mod:`rgocp.reach.nonlinear_bounds`, every target
-  point ``y`` meets ``|G^+ (y - E(0))| + |G^+|_2 (K R^2 / 2 + pad) <= R``, and every limit
-  ``c.x_t <= b`` holds for the whole set through ``c.x_t(u*) + R |G_t^T c| + |c| K_t R^2 / 2
-  <= b``. Per iteration ``G`` is frozen at the reference (the rows are convex in
-  ``(x, R)`` then); the final answer is certified only after both are re-checked with the exact
-  ``E(0)``, ``G`` at the final ``u*``. The guarantee is for offsets ``s`` held constant over the
-  horizon.
+- :class:`~rgocp.ocp.scp_certified.CertifiedFormulation` (nonlinear dynamics with known
+  second-derivative bounds: :class:`~rgocp.dynamics.QuadraticDrag`, or ``derivative_bounds``):
+  DESIGN.md's Brouwer certificate, for offsets held constant over the horizon, re-checked with
+  the exact ``E(0)``, ``G`` at the final ``u*`` before the answer is certified.
 - :class:`~rgocp.ocp.scp_sampled.SampledFormulation` (nonlinear dynamics without such bounds):
   the paper's sampled problem, every rollout's limits tightened by the estimated padding
-  ``eps = R kappa`` of :func:`~rgocp.reach.rollouts.rollouts`, never certified. Its subproblem is
-  not built in cvxpy but assembled directly for Clarabel
-  (:class:`~rgocp.ocp.scp_sampled.SampledSubproblem`, run by
-  :class:`~rgocp.sequential.DirectSCPSolver`): on ``drag`` the cvxpy multiple-shooting form took
-  5 s to compile and its Clarabel solve then failed; the direct one builds in 0.05 s.
+  ``eps = R kappa`` of :func:`~rgocp.reach.rollouts.rollouts`, never certified. (On ``drag`` the
+  cvxpy multiple-shooting form it replaced took 5 s to compile and its Clarabel solve then
+  failed; the direct one builds in 0.05 s.)
 
 The start of both nonlinear formulations solves the convex program of the dynamics linearised
 about the nominal, re-linearised a few times. If that affine model admits no control set at
@@ -54,11 +47,9 @@ from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, general_bound
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.direct import DirectSCPSolver
-from .containment import _filled
 from .control_set import OffsetResponse
 from .convex import (
     ConvexRGOCP,
-    affine_start,
     diagnose,
     dynamics_constraints,
     lifted_containment,
@@ -66,6 +57,7 @@ from .convex import (
 )
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
+from .scp_certified import CertifiedFormulation
 from .scp_sampled import SampledFormulation
 
 __all__ = [
@@ -105,28 +97,18 @@ DEFAULT_SETTINGS = SCPSettings(
     infeasible_patience=4,
 )
 
-#: Safety margin of the certified rows (relative to u_max for the containment, to the bound
-#: for the limits), larger than ``feas_tol`` so that a converged answer meets them exactly.
-_MARGIN = 1e-6
-
-
-def target_points(problem: RGOCP) -> tuple[np.ndarray, float]:
-    """The target's points (V, d) and pad, m: ``hull(points) (+) B(pad)``."""
-    return np.asarray(problem.target.vertices, dtype=float), problem.target.pad
-
 
 class Formulation(Protocol):
-    """What :class:`SCPRGOCP` needs of a formulation (all built once, in cvxpy)."""
+    """What :class:`SCPRGOCP` needs of every formulation.
+
+    A cvxpy formulation (:class:`LinearFormulation`) also gives ``u``, ``radius``,
+    ``variables``, ``constraints``, ``nonconvex``, ``trust`` and ``update`` for an
+    :class:`~rgocp.sequential.SCPProblem`; a direct one gives ``subproblem``, a
+    :class:`~rgocp.sequential.direct.Subproblem`.
+    """
 
     name: str
     certified: bool
-    u: cp.Variable
-    radius: cp.Variable
-    variables: list[cp.Variable]
-    constraints: list[cp.Constraint]
-    nonconvex: list[NonconvexConstraint]
-    trust: list[cp.Variable]
-    update: Any
 
     def set_values(self, problem: RGOCP) -> None:
         """Move the target, nominal endpoint and initial state to ``problem``'s (Parameters)."""
@@ -354,402 +336,6 @@ class LinearFormulation:
         )
 
 
-def offset_jacobians(
-    dynamics: Any, x0: np.ndarray, controls: np.ndarray, dt: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """States and constant-offset Jacobians of a batch of rollouts, one vectorised pass.
-
-    ``G_{k+1} = A_k G_k + B_k`` from the one-step Jacobians (exact for the discrete model when
-    the model's Jacobian is).
-
-    Parameters
-    ----------
-    dynamics : Dynamics
-    x0 : ndarray, shape (n,)
-    controls : ndarray, shape (B, N, m)
-    dt : float
-
-    Returns
-    -------
-    X : ndarray, shape (B, N+1, n)
-    G : ndarray, shape (B, N+1, n, m)
-        ``d x_k / d w`` for an offset ``w`` added to every control.
-    """
-    batch, N, m = controls.shape
-    n = dynamics.n_state
-    X = np.empty((batch, N + 1, n))
-    G = np.zeros((batch, N + 1, n, m))
-    X[:, 0] = x0
-    for k in range(N):
-        X[:, k + 1], A, B = dynamics.step(X[:, k], controls[:, k], dt)
-        G[:, k + 1] = A @ G[:, k] + B
-    return X, G
-
-
-class CertifiedFormulation:
-    """Nonlinear dynamics with a second-order bound: the Brouwer certificate (module docstring).
-
-    Parameters
-    ----------
-    problem : RGOCP
-    bound : SecondOrderBound
-        ``K_k`` for the position and velocity rows (:mod:`rgocp.reach.nonlinear_bounds`),
-        and for every state when it is a full-state bound; its validity region, if any, is
-        imposed for the whole set like a state limit (and re-checked by :meth:`certificate`).
-
-    Raises
-    ------
-    InvalidInputError
-        When ``x0`` lies outside the bound's validity region, or a state limit sits on a
-        state that the bound does not cover.
-    """
-
-    name = "certified"
-    certified = True
-
-    def __init__(self, problem: RGOCP, bound: SecondOrderBound) -> None:
-        self.problem = p = problem
-        self.bound = bound
-        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-        pos = p.position_indices
-        d = len(pos)
-        if len(bound.position) != N + 1 or len(bound.velocity) != N + 1:
-            raise InvalidInputError(
-                f"Expected `bound` to hold N+1 = {N + 1} constants per row kind, got "
-                f"{len(bound.position)}."
-            )
-        if p.obstacles:
-            raise InvalidInputError(
-                "Obstacles with nonlinear dynamics are not supported yet: use linear dynamics "
-                "or no obstacles."
-            )
-        self._check_region(bound, p.x0)
-        self.u = cp.Variable((N, m), name="u")
-        self.radius = R = cp.Variable(nonneg=True, name="R_delta")
-        self.x = x = cp.Variable((N + 1, n), name="x")
-        self._x0 = cp.Parameter(n, name="x0", value=p.x0)
-        self._endpoint = cp.Parameter(d, name="nominal_endpoint", value=p.nominal_endpoint)
-        self.points, self.pad = target_points(p)
-        V = self._capacity = len(self.points)
-        self._Pt = cp.Parameter((d, m), name="G_pinv_T")
-        self._Yc = cp.Parameter((V, m), name="target_in_offsets")
-        self._gain = cp.Parameter(nonneg=True, name="G_pinv_norm")
-        self._margin_c = _MARGIN * p.u_max
-        self._kc = 0.5 * float(bound.position[N])
-        self.constraints = [
-            x[0] == self._x0,
-            *_control_limits(p, self.u, R),
-            cp.abs(x[N, pos] - self._endpoint) <= p.delta_nom,
-        ]
-        self._limits = self._limit_rows()
-        comps, signs, bounds, khalf = self._limits
-        self._spread = cp.Parameter((N + 1, len(comps)), nonneg=True, name="spread")
-        final = cp.reshape(x[N, pos] @ self._Pt, (1, m), order="C")
-        containment = (
-            cp.norm(self._Yc - np.ones((V, 1)) @ final, 2, axis=1)
-            + self._gain * (self._kc * cp.square(R) + self.pad)
-            - R
-            + self._margin_c
-        )
-        self.nonconvex = [
-            self._dynamics_defects(),
-            NonconvexConstraint(
-                self._containment_values, model=containment, kind="ineq", name="containment"
-            ),
-        ]
-        if len(comps):
-            limits = (
-                x[:, comps] @ np.diag(signs)
-                + R * self._spread
-                + cp.square(R) * khalf
-                - (bounds - _MARGIN * np.maximum(np.abs(bounds), 1e-3))[None, :]
-            )
-            self.nonconvex.append(
-                NonconvexConstraint(self._limit_values, model=limits, kind="ineq", name="limits")
-            )
-        self.variables = [self.u, x, R]
-        self.trust = [self.u, R]
-        self._cache: dict[bytes, tuple] = {}
-
-    @staticmethod
-    def _check_region(bound: SecondOrderBound, x0: np.ndarray) -> None:
-        """The initial state must lie in the bound's validity region (the induction's base)."""
-        if bound.region is None:
-            return
-        lower, upper = (np.asarray(side, dtype=float) for side in bound.region)
-        if lower.shape != x0.shape or upper.shape != x0.shape:
-            raise InvalidInputError(
-                f"Expected `bound.region` to be two arrays of shape {x0.shape} (the state's), got "
-                f"{lower.shape} and {upper.shape}."
-            )
-        outside = np.flatnonzero((x0 < lower) | (x0 > upper))
-        if outside.size:
-            a = int(outside[0])
-            raise InvalidInputError(
-                f"Expected `x0` inside the validity region of the second-order bound (its box "
-                f"shrunk by dt F, where the RK4 stage points stay in the box), got x0[{a}] = "
-                f"{x0[a]:.6g} outside [{lower[a]:.6g}, {upper[a]:.6g}]: enlarge the box of the "
-                "derivative bounds or shorten `dt`."
-            )
-
-    # The true constraint values, with G at the point itself.
-
-    def _limit_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Limited state components, signs, bounds and ``K_k / 2`` per row (N+1, C).
-
-        The rows are the problem's state limits and the bound's validity region (the box that
-        the sample-time states of the whole set must stay in for ``K`` to hold), the tighter
-        of the two per side. Positions and velocities take the bound's position and velocity
-        ``K``; other states need a full-state ``K`` (:attr:`SecondOrderBound.full_state`).
-        """
-        p, b = self.problem, self.bound
-        n = p.dynamics.n_state
-        kind = np.full(n, 2)  # index into K below: position, velocity, full state
-        kind[p.position_indices] = 0
-        if p.dynamics.velocity_indices is not None:
-            kind[p.dynamics.velocity_indices] = 1
-        rows = []
-        upper = np.full(n, np.inf) if p.state_upper is None else p.state_upper.copy()
-        lower = np.full(n, -np.inf) if p.state_lower is None else p.state_lower.copy()
-        if p.v_max is not None:
-            vel = p.dynamics.velocity_indices
-            upper[vel] = np.minimum(upper[vel], p.v_max)
-            lower[vel] = np.maximum(lower[vel], -p.v_max)
-        if b.region is not None:
-            lower = np.maximum(lower, b.region[0])
-            upper = np.minimum(upper, b.region[1])
-        for a in range(n):
-            for value, sign in ((upper[a], 1.0), (lower[a], -1.0)):
-                if np.isfinite(value):
-                    if kind[a] == 2 and b.full_state is None:
-                        raise InvalidInputError(
-                            f"Expected state limits only on positions and velocities for the "
-                            f"certified formulation with a bound for those rows only "
-                            f"({b.description}), got one on state {a}: give a full-state "
-                            f"bound (general_bound)."
-                        )
-                    rows.append((a, sign, sign * value, kind[a]))
-        if not rows:
-            return np.zeros(0, int), np.zeros(0), np.zeros(0), np.zeros((p.N + 1, 0))
-        comps = np.array([r[0] for r in rows])
-        signs = np.array([r[1] for r in rows])
-        bounds = np.array([r[2] for r in rows])
-        full = b.full_state if b.full_state is not None else np.full(p.N + 1, np.nan)
-        K = np.stack([b.position, b.velocity, full])  # (3, N+1)
-        khalf = 0.5 * K[[r[3] for r in rows]].T  # (N+1, C)
-        return comps, signs, bounds, khalf
-
-    def _linearised(self, values: dict[str, np.ndarray]) -> tuple:
-        """One-step maps, offset Jacobians and the containment data at ``values`` (cached)."""
-        u, x = values["u"], values["x"]
-        key = u.tobytes() + x.tobytes()
-        if key in self._cache:
-            return self._cache[key]
-        p = self.problem
-        after, A, B = p.dynamics.step(x[:-1], u, p.dt)
-        G = np.zeros((p.N + 1, p.dynamics.n_state, p.dynamics.n_control))
-        for k in range(p.N):
-            G[k + 1] = A[k] @ G[k] + B[k]
-        P = np.linalg.pinv(G[p.N][p.position_indices])  # (m, d)
-        comps = self._limits[0]
-        spread = np.linalg.norm(G[:, comps, :], axis=2)  # (N+1, C)
-        if len(self._cache) > 8:
-            self._cache.clear()
-        self._cache[key] = entry = (after, A, B, G, P, float(np.linalg.norm(P, 2)), spread)
-        return entry
-
-    def _containment_values(self, values: dict[str, np.ndarray]) -> np.ndarray:
-        _, _, _, _, P, gain, _ = self._linearised(values)
-        R = float(values["R_delta"])
-        offsets = (self.points - values["x"][self.problem.N, self.problem.position_indices]) @ P.T
-        return (
-            np.linalg.norm(offsets, axis=1)
-            + gain * (self._kc * R**2 + self.pad)
-            - R
-            + self._margin_c
-        )
-
-    def _limit_values(self, values: dict[str, np.ndarray]) -> np.ndarray:
-        comps, signs, bounds, khalf = self._limits
-        spread = self._linearised(values)[6]
-        R = float(values["R_delta"])
-        margin = _MARGIN * np.maximum(np.abs(bounds), 1e-3)
-        return values["x"][:, comps] * signs + R * spread + R**2 * khalf - (bounds - margin)
-
-    def update(self, values: dict[str, np.ndarray]) -> None:
-        """Freeze ``G`` at the reference: ``G^+``, ``|G^+|_2`` and the spreads."""
-        _, _, _, _, P, gain, spread = self._linearised(values)
-        self._Pt.value = P.T
-        self._Yc.value = _filled(self.points, self._capacity) @ P.T
-        self._gain.value = gain
-        self._spread.value = spread
-
-    def _dynamics_defects(self) -> NonconvexConstraint:
-        """``x_{k+1} - F(x_k, u_k) = 0`` with its sparse Jacobian over ``(x, u)``."""
-        p = self.problem
-        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-        k, a = (g.ravel() for g in np.meshgrid(np.arange(N), np.arange(n), indexing="ij"))
-        row = k * n + a
-        rows_next = row
-        cols_next = (k + 1) * n + a
-        kb, ab, bb = (
-            g.ravel() for g in np.meshgrid(np.arange(N), np.arange(n), np.arange(n), indexing="ij")
-        )
-        rows_A, cols_A = kb * n + ab, kb * n + bb
-        ku, au, qu = (
-            g.ravel() for g in np.meshgrid(np.arange(N), np.arange(n), np.arange(m), indexing="ij")
-        )
-        rows_B, cols_B = ku * n + au, (N + 1) * n + ku * m + qu
-        rows_all = np.concatenate([rows_next, rows_A, rows_B])
-        cols_all = np.concatenate([cols_next, cols_A, cols_B])
-        shape = (N * n, (N + 1) * n + N * m)
-        # Duplicates (x_{k+1} in the identity and in A) do not arise: A acts on x_k only.
-        pattern = sp.csr_matrix((np.ones(len(rows_all)), (rows_all, cols_all)), shape)
-
-        def fun(values: dict[str, np.ndarray]) -> np.ndarray:
-            after = self._linearised(values)[0]
-            return (values["x"][1:] - after).ravel()
-
-        def jac(values: dict[str, np.ndarray]) -> sp.csr_matrix:
-            _, A, B, *_ = self._linearised(values)
-            entries = np.concatenate([np.ones(N * n), -A.ravel(), -B.ravel()])
-            return sp.csr_matrix((entries, (rows_all, cols_all)), shape)
-
-        return NonconvexConstraint(
-            fun, [self.x, self.u], jac, kind="eq", name="dynamics", sparsity=pattern
-        )
-
-    def set_values(self, problem: RGOCP) -> None:
-        points, pad = target_points(problem)
-        if len(points) > self._capacity:
-            raise InvalidInputError(
-                f"Expected `target` with at most {self._capacity} hull vertices for this built "
-                f"certified SCP, got {len(points)}: build a new SCPRGOCP for it."
-            )
-        self._check_region(self.bound, problem.x0)
-        self.problem = problem
-        self.points, self.pad = points, pad
-        self._endpoint.value = problem.nominal_endpoint
-        self._x0.value = problem.x0
-
-    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
-        p = problem
-        first, model = affine_start(p, solver)
-        self._model = model
-        if first.success:
-            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
-        else:
-            guess = {"u": np.zeros((p.N, p.dynamics.n_control)), "R_delta": np.array(0.0)}
-        guess["x"] = p.dynamics.rollout(p.x0, guess["u"], p.dt)
-        return guess, first
-
-    def certificate(self, problem: RGOCP, u: np.ndarray, R: float) -> dict[str, Any]:
-        """Re-check the certificate with the exact ``E(0)``, ``G`` of the rollout of ``u``.
-
-        Returns the worst containment and limit values (certified when both are <= 0 and
-        ``G`` has full row rank; the limit rows include the bound's validity region, so
-        certified means the whole set stays in it), ``G``'s smallest singular value, and the
-        first-order and Newton witnesses of every target point (offsets ``s`` with
-        ``E(s) = y``).
-        """
-        p = problem
-        pos = p.position_indices
-        X, G = offset_jacobians(p.dynamics, p.x0, u[None], p.dt)
-        X, G = X[0], G[0]
-        GN = G[p.N][pos]
-        sigma = np.linalg.svd(GN, compute_uv=False)
-        P = np.linalg.pinv(GN)
-        gain = float(np.linalg.norm(P, 2))
-        offsets = (self.points - X[p.N, pos]) @ P.T
-        containment = np.linalg.norm(offsets, axis=1) + gain * (self._kc * R**2 + self.pad) - R
-        comps, signs, bounds, khalf = self._limits
-        spread = np.linalg.norm(G[:, comps, :], axis=2)
-        limits = X[:, comps] * signs + R * spread + R**2 * khalf - bounds
-        witnesses = newton_witnesses(p, u, R, self.points, offsets / max(R, 1e-300))
-        rank_ok = len(sigma) == len(pos) and sigma[-1] > 1e-9 * max(sigma[0], 1e-300)
-        return {
-            "containment": float(np.max(containment)),
-            "limits": float(np.max(limits, initial=-np.inf)),
-            "sigma_min": float(sigma[-1]),
-            "certified": bool(rank_ok and np.max(containment) <= 0 and np.all(limits <= 0)),
-            "witnesses": witnesses,
-        }
-
-    def unpack(self, problem: RGOCP, scp: SCPResult) -> dict[str, Any]:
-        u, R = scp.values["u"], float(scp.values["R_delta"])
-        check = self.certificate(problem, u, R)
-        s, residual = check["witnesses"]
-        lam = convex_weights(problem.directions, s)
-        K = float(self.bound.position[problem.N])
-        if check["certified"]:
-            reason = (
-                f"; certified (Brouwer, re-checked at the final u* with the exact E(0), G): "
-                f"K = {K:.4g} m/N^2 at T_f from {self.bound.description}; guarantee for "
-                f"offsets s held constant over the horizon; Newton witnesses |s| <= "
-                f"{np.max(np.linalg.norm(s, axis=1)):.4f}, endpoint residual {residual:.1e} m"
-            )
-        else:
-            reason = (
-                f"; NOT certified: the re-check at the final u* fails (containment "
-                f"{check['containment']:.3g}, limits {check['limits']:.3g}, sigma_min(G) "
-                f"{check['sigma_min']:.3g})"
-            )
-        return {"Lambda": lam, "certified": check["certified"], "reason": reason, "witnesses": s}
-
-
-def newton_witnesses(
-    p: RGOCP, u: np.ndarray, R: float, points: np.ndarray, s0: np.ndarray, iterations: int = 8
-) -> tuple[np.ndarray, float]:
-    """Offsets ``s_i`` with ``E(s_i) = y_i`` on the model's endpoint map, from ``s0``.
-
-    Chord steps (the Jacobian of ``E`` at the current linearisation point, rollouts only for
-    the residual), with the Jacobian taken again whenever a step fails to cut the residual
-    tenfold: the Jacobians cost most of a step, and near the solution the remainder ``K R^2``
-    makes the chord contract fast. Stops at a residual of 1e-12 m or after ``iterations``
-    steps. Returns the offsets (V, m) and the largest endpoint residual, m.
-    """
-    pos = p.position_indices
-    s = np.array(s0, dtype=float)
-    x0 = np.broadcast_to(p.x0, (len(s), len(p.x0)))
-
-    def miss_at(offsets: np.ndarray) -> np.ndarray:
-        return p.dynamics.rollout(x0, u[None] + R * offsets[:, None, :], p.dt)[:, p.N, pos] - points
-
-    miss = miss_at(s)
-    residual = float(np.max(np.linalg.norm(miss, axis=1)))
-    inverse = None
-    for _ in range(iterations):
-        if residual <= 1e-12 or R <= 0:
-            break
-        if inverse is None:
-            _, G = offset_jacobians(p.dynamics, p.x0, u[None] + R * s[:, None, :], p.dt)
-            inverse = np.linalg.pinv(R * G[:, p.N][:, pos])  # (V, m, d)
-        s = s - np.einsum("vmd,vd->vm", inverse, miss)
-        miss = miss_at(s)
-        previous, residual = residual, float(np.max(np.linalg.norm(miss, axis=1)))
-        if residual > 0.1 * previous:
-            inverse = None  # slow contraction: a Newton step next
-    return s, residual
-
-
-def convex_weights(directions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """Weights ``Lambda >= 0`` with rows summing to 1 and ``Lambda @ directions ~ offsets``.
-
-    Exact when an offset lies in the hull of the directions (``|s| <= cos theta`` suffices);
-    otherwise the nearest point of the hull (non-negative least squares).
-    """
-    from scipy.optimize import nnls
-
-    M = len(directions)
-    weight = 1e3  # enforces the sum to one far more strongly than the fit
-    A = np.vstack([directions.T, weight * np.ones((1, M))])
-    rows = []
-    for s in offsets:
-        lam, _ = nnls(A, np.concatenate([s, [weight]]))
-        rows.append(lam)
-    return normalise_rows(np.array(rows))
-
-
 def known_bound(problem: RGOCP) -> SecondOrderBound | None:
     """The second-order bound of the problem's model, or None if none is known.
 
@@ -830,7 +416,7 @@ class SCPRGOCP:
         settings = (settings or DEFAULT_SETTINGS).replace(solver=solver, **options)
         self.linear = isinstance(p.dynamics, LinearDynamics)
         self.formulation = f = _pick(p, formulation, lifted, bound, settings)
-        if isinstance(f, SampledFormulation):  # assembled for Clarabel directly
+        if isinstance(f, (SampledFormulation, CertifiedFormulation)):  # assembled for Clarabel
             self.scp_problem = None
             self.engine: SCPSolver | DirectSCPSolver = DirectSCPSolver(f.subproblem, settings)
         else:
@@ -1006,6 +592,11 @@ def _pick(
                 f"{type(p.dynamics).__name__}."
             )
         return LinearFormulation(p, lifted)
+    if formulation in ("certified", "sampled") and settings.solver != "CLARABEL":
+        raise InvalidInputError(
+            f"Expected solver 'CLARABEL' for formulation={formulation!r} (its subproblem is "
+            f"assembled for Clarabel directly), got {settings.solver!r}."
+        )
     if formulation == "certified":
         chosen = bound if bound is not None else known_bound(p)
         if chosen is None:
@@ -1015,12 +606,7 @@ def _pick(
                 "any Dynamics given `derivative_bounds=`); pass `bound=` or use "
                 "formulation='sampled'."
             )
-        return CertifiedFormulation(p, chosen)
-    if settings.solver != "CLARABEL":
-        raise InvalidInputError(
-            "Expected solver 'CLARABEL' for formulation='sampled' (its subproblem is assembled "
-            f"for Clarabel directly), got {settings.solver!r}."
-        )
+        return CertifiedFormulation(p, chosen, **settings.solver_settings)
     return SampledFormulation(p, **settings.solver_settings)
 
 

@@ -1,0 +1,610 @@
+r"""The certified (Brouwer) SCP for nonlinear chasers with a second-order bound, for Clarabel.
+
+For nonlinear dynamics with known second-derivative bounds (:class:`~rgocp.dynamics.QuadraticDrag`,
+or any :class:`~rgocp.dynamics.Dynamics` given ``derivative_bounds``) DESIGN.md's Brouwer
+certificate: with ``G`` the offset Jacobian of the end positions at ``u*`` and ``K`` from
+:mod:`rgocp.reach.nonlinear_bounds`, every target point ``y`` meets
+
+.. math:: |G^+ (y - E(0))| + |G^+|_2 (K R^2 / 2 + pad) \le R,
+
+and every limit ``c.x_t <= b`` holds for the whole set through ``c.x_t(u*) + R |G_t^T c| +
+|c| K_t R^2 / 2 <= b``. The guarantee is for offsets ``s`` held constant over the horizon.
+
+One SCvx iteration freezes ``G`` (its pseudo-inverse, norm and spreads) at the reference, where
+the rows are convex in ``(x, R)``, and ties the nominal states by the linearised one-step maps
+with a free virtual control; the containment and limit rows carry virtual controls ``nu >= 0``.
+With ``rho >= R^2`` (one second-order cone) the subproblem is an SOCP: one cone of dimension
+``m + 1`` per target point, the limits linear. It is assembled once in Clarabel's standard form
+and only its numbers change per iteration (cvxpy's compilation of the same subproblem took
+about 0.16 s, five times the solves of a whole run on ``drag``). The final answer is certified
+only after both are re-checked with the exact ``E(0)``, ``G`` at the final ``u*``
+(:meth:`CertifiedFormulation.certificate`) and Newton witnesses are found for every target point.
+"""
+
+from __future__ import annotations
+
+from time import perf_counter
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import InvalidInputError
+from ..reach.nonlinear_bounds import SecondOrderBound
+from ..sequential.direct import Evaluation, Solution
+from .conic import clarabel_statuses
+from .containment import _filled
+from .convex import affine_start
+from .problem import RGOCP
+from .result import RGOCPResult, normalise_rows
+
+__all__ = ["CertifiedFormulation", "convex_weights", "newton_witnesses", "offset_jacobians"]
+
+#: Safety margin of the certified rows (relative to u_max for the containment, to the bound
+#: for the limits), larger than ``feas_tol`` so that a converged answer meets them exactly.
+_MARGIN = 1e-6
+
+
+def target_points(problem: RGOCP) -> tuple[np.ndarray, float]:
+    """The target's points (V, d) and pad, m: ``hull(points) (+) B(pad)``."""
+    return np.asarray(problem.target.vertices, dtype=float), problem.target.pad
+
+
+def offset_jacobians(
+    dynamics: Any, x0: np.ndarray, controls: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """States and constant-offset Jacobians of a batch of rollouts, one vectorised pass.
+
+    ``G_{k+1} = A_k G_k + B_k`` from the one-step Jacobians (exact for the discrete model when
+    the model's Jacobian is).
+
+    Parameters
+    ----------
+    dynamics : Dynamics
+    x0 : ndarray, shape (n,)
+    controls : ndarray, shape (B, N, m)
+    dt : float
+
+    Returns
+    -------
+    X : ndarray, shape (B, N+1, n)
+    G : ndarray, shape (B, N+1, n, m)
+        ``d x_k / d w`` for an offset ``w`` added to every control.
+    """
+    batch, N, m = controls.shape
+    n = dynamics.n_state
+    X = np.empty((batch, N + 1, n))
+    G = np.zeros((batch, N + 1, n, m))
+    X[:, 0] = x0
+    for k in range(N):
+        X[:, k + 1], A, B = dynamics.step(X[:, k], controls[:, k], dt)
+        G[:, k + 1] = A @ G[:, k] + B
+    return X, G
+
+
+class CertifiedFormulation:
+    """Nonlinear dynamics with a second-order bound: the Brouwer certificate, for Clarabel.
+
+    Variables ``u`` (N, m), ``x`` (N+1, n) and ``R_delta`` (); nonconvex groups ``dynamics``
+    (equalities ``x_{k+1} - F(x_k, u_k)``), ``containment`` and ``limits`` (inequalities, with
+    ``G`` at the point itself). Follows :class:`~rgocp.sequential.direct.Subproblem`.
+
+    Parameters
+    ----------
+    problem : RGOCP
+    bound : SecondOrderBound
+        ``K_k`` for the position and velocity rows (:mod:`rgocp.reach.nonlinear_bounds`),
+        and for every state when it is a full-state bound; its validity region, if any, is
+        imposed for the whole set like a state limit (and re-checked by :meth:`certificate`).
+    **settings
+        Clarabel settings; unknown ones are an error.
+
+    Raises
+    ------
+    InvalidInputError
+        When ``x0`` lies outside the bound's validity region, or a state limit sits on a
+        state that the bound does not cover.
+    """
+
+    name = "certified"
+    certified = True
+    names = ("dynamics", "containment", "limits")
+    kinds = ("eq", "ineq", "ineq")
+    weights = (1.0, 1.0, 1.0)
+    trust_variables = ("u", "R_delta")
+
+    def __init__(self, problem: RGOCP, bound: SecondOrderBound, **settings: Any) -> None:
+        self.problem = p = problem
+        self.bound = bound
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        pos = np.asarray(p.position_indices)
+        d = len(pos)
+        if len(bound.position) != N + 1 or len(bound.velocity) != N + 1:
+            raise InvalidInputError(
+                f"Expected `bound` to hold N+1 = {N + 1} constants per row kind, got "
+                f"{len(bound.position)}."
+            )
+        if p.obstacles:
+            raise InvalidInputError(
+                "Obstacles with nonlinear dynamics are not supported yet: use linear dynamics "
+                "or no obstacles."
+            )
+        self._check_region(bound, p.x0)
+        self.shapes = {"u": (N, m), "x": (N + 1, n), "R_delta": ()}
+        self.points, self.pad = target_points(p)
+        V = self._capacity = len(self.points)
+        self._margin_c = _MARGIN * p.u_max
+        self._kc = 0.5 * float(bound.position[N])
+        self._limits = self._limit_rows()
+        comps, signs, _, khalf = self._limits
+        C = len(comps)
+        self._cache: dict[bytes, tuple] = {}
+        self._model: tuple | None = None
+
+        # Variables: u | x | R | rho >= R^2 | nu+ | nu- (dynamics) | nu containment | nu limits.
+        sizes = {"u": N * m, "x": (N + 1) * n, "R": 1, "rho": 1}
+        sizes.update(up=N * n, dn=N * n, nc=V, nl=(N + 1) * C)
+        starts = np.cumsum([0, *sizes.values()])
+        self._at = at = {k: int(s) for k, s in zip(sizes, starts[:-1], strict=True)}
+        self.size = int(starts[-1])
+        u_col = at["u"] + np.arange(N * m).reshape(N, m)
+        x_col = at["x"] + np.arange((N + 1) * n).reshape(N + 1, n)
+        R_col, rho_col = at["R"], at["rho"]
+        up_col = at["up"] + np.arange(N * n).reshape(N, n)
+        dn_col = at["dn"] + np.arange(N * n).reshape(N, n)
+        nc_col = at["nc"] + np.arange(V)
+        nl_col = at["nl"] + np.arange((N + 1) * C).reshape(N + 1, C)
+
+        rows, cols, vals = [], [], []
+
+        def add(r: Any, c: Any, v: Any = 0.0) -> slice:
+            r, c, v = np.broadcast_arrays(np.asarray(r), np.asarray(c), np.asarray(v, float))
+            start = sum(len(q) for q in rows)
+            rows.append(r.ravel().copy())
+            cols.append(c.ravel().copy())
+            vals.append(v.ravel().copy())
+            return slice(start, start + r.size)
+
+        # Zero cone: x_0 = x0; x_{k+1} - A_k x_k - B_k u_k - nu+ + nu- = c_k.
+        add(np.arange(n), x_col[0], 1.0)
+        r_dyn = n + np.arange(N * n).reshape(N, n)
+        add(r_dyn, x_col[1:], 1.0)
+        self._e_A = add(r_dyn[:, :, None], x_col[:-1, None, :])
+        self._e_B = add(r_dyn[:, :, None], u_col[:, None, :])
+        add(r_dyn, up_col, -1.0)
+        add(r_dyn, dn_col, 1.0)
+        n_eq = n + N * n
+        # Non-negative cone: limits, endpoint, box controls, nu >= 0, R, rho >= 0, trust.
+        row = n_eq
+        r_lim = row + np.arange((N + 1) * C).reshape(N + 1, C)
+        add(r_lim, x_col[:, comps], np.broadcast_to(signs, (N + 1, C)))
+        self._e_spread = add(r_lim, np.full(r_lim.shape, R_col))
+        add(r_lim, np.full(r_lim.shape, rho_col), khalf)
+        add(r_lim, nl_col, -1.0)
+        row += (N + 1) * C
+        add(row + np.arange(2 * d), np.tile(x_col[N, pos], 2), np.repeat([1.0, -1.0], d))
+        row += 2 * d
+        self._box = p.control_set == "box"
+        if self._box:
+            r_box = row + np.arange(2 * N * m)
+            add(r_box, np.tile(u_col.ravel(), 2), np.repeat([1.0, -1.0], N * m))
+            add(r_box, np.full(2 * N * m, R_col), 1.0)
+            row += 2 * N * m
+        nonneg = np.concatenate([np.arange(at["up"], self.size), [R_col, rho_col]])
+        add(row + np.arange(len(nonneg)), nonneg, -1.0)
+        row += len(nonneg)
+        add(row + np.arange(2 * N * m), np.tile(u_col.ravel(), 2), np.repeat([1.0, -1.0], N * m))
+        add(row + 2 * N * m + np.arange(2), [R_col, R_col], [1.0, -1.0])
+        row += 2 * N * m + 2
+        n_in = row - n_eq
+        # Second-order cones: rho >= R^2, one per target point, one per step for ball controls.
+        add(row + np.arange(3), [rho_col, rho_col, R_col], [-1.0, -1.0, -2.0])
+        row += 3
+        base = row + (m + 1) * np.arange(V)
+        add(base, np.full(V, R_col), -1.0)
+        self._e_gain = add(base, np.full(V, rho_col))
+        add(base, nc_col, -1.0)
+        w_rows = base[:, None, None] + 1 + np.arange(m)[None, :, None]
+        self._e_P = add(w_rows, x_col[N, pos][None, None, :])  # +G^+ x_N in w = Yc - G^+ x_N
+        row += (m + 1) * V
+        import clarabel
+
+        cones = [
+            clarabel.ZeroConeT(n_eq),
+            clarabel.NonnegativeConeT(n_in),
+            clarabel.SecondOrderConeT(3),
+            *[clarabel.SecondOrderConeT(m + 1)] * V,
+        ]
+        if not self._box:  # (u_max - R, u_k) per step
+            base_u = row + (m + 1) * np.arange(N)
+            add(base_u, np.full(N, R_col), 1.0)
+            add(base_u[:, None] + 1 + np.arange(m), u_col, -1.0)
+            row += (m + 1) * N
+            cones += [clarabel.SecondOrderConeT(m + 1)] * N
+        rows_a, cols_a = np.concatenate(rows), np.concatenate(cols)
+        self._values = np.concatenate(vals)
+        order = sp.csc_matrix((np.arange(1.0, len(rows_a) + 1), (rows_a, cols_a)), (row, self.size))
+        if order.nnz != len(rows_a):
+            raise AssertionError("duplicate entries in the certified subproblem's pattern")
+        self._order = order.data.astype(int) - 1
+        self._A = order
+        self._A.data = self._values[self._order]
+        self._n_eq, self._n_in, self._cones = n_eq, n_in, cones
+        self._rows = {"dyn": slice(n, n_eq), "point": row - (m + 1) * (V + (0 if self._box else N))}
+        diagonal = np.zeros(self.size)
+        diagonal[u_col.ravel()] = p.control_weight
+        diagonal[R_col] = p.radius_weight * N
+        self._P = sp.diags(diagonal, format="csc")
+        self._q = np.zeros(self.size)
+        self._b = np.zeros(row)
+        self._settings = clarabel.DefaultSettings()
+        self._settings.verbose = False
+        self._settings.presolve_enable = False  # data updates need the problem as given
+        for name, value in settings.items():
+            if not hasattr(self._settings, name):
+                valid = ", ".join(a for a in dir(self._settings) if not a.startswith("_"))
+                raise InvalidInputError(f"Unknown Clarabel setting `{name}`; valid ones: {valid}.")
+            setattr(self._settings, name, value)
+        self._statuses = clarabel_statuses()
+        self._solver: Any = None
+
+    @property
+    def subproblem(self) -> CertifiedFormulation:
+        """The formulation is its own directly assembled subproblem."""
+        return self
+
+    # -- the true problem (G at the point itself) --------------------------------------------
+
+    def evaluate(self, values: dict[str, np.ndarray]) -> Evaluation:
+        """True cost, dynamics defects, containment and limit values at ``values``."""
+        p = self.problem
+        u, x, R = values["u"], values["x"], float(values["R_delta"])
+        after = self._linearised(values)[0]
+        if self._box:
+            control = np.abs(u) + R - p.u_max
+        else:
+            control = np.linalg.norm(u, axis=1) + R - p.u_max
+        endpoint = np.abs(x[p.N, p.position_indices] - p.nominal_endpoint) - p.delta_nom
+        convex = max(
+            float(np.max(np.abs(x[0] - p.x0))),
+            float(np.max(control, initial=0.0)),
+            float(np.max(endpoint, initial=0.0)),
+            -R,
+            0.0,
+        )
+        return Evaluation(
+            cost=p.cost(u, R),
+            g=[
+                (x[1:] - after).ravel(),
+                self._containment_values(values),
+                self._limit_values(values).ravel(),
+            ],
+            convex_violation=convex,
+        )
+
+    # -- the subproblem: G frozen at the reference -------------------------------------------
+
+    def linearize(self, values: dict[str, np.ndarray]) -> None:
+        """One-step maps, ``G^+``, ``|G^+|`` and the spreads of the reference into ``A``, ``b``."""
+        p = self.problem
+        N, m = p.N, p.dynamics.n_control
+        after, A, B, _, P, gain, spread = self._linearised(values)
+        v = self._values
+        v[self._e_A] = -A.ravel()
+        v[self._e_B] = -B.ravel()
+        v[self._e_spread] = spread.ravel()
+        V = self._capacity
+        v[self._e_gain] = gain * self._kc
+        v[self._e_P] = np.broadcast_to(P[None], (V, m, len(p.position_indices))).ravel()
+        self._A.data = v[self._order]
+        x, u = values["x"], values["u"]
+        c = after - np.einsum("kab,kb->ka", A, x[:-1]) - np.einsum("kab,kb->ka", B, u)
+        b = self._b
+        b[: p.dynamics.n_state] = p.x0
+        b[self._rows["dyn"]] = c.ravel()
+        cone = np.zeros((V, m + 1))
+        cone[:, 0] = -(gain * self.pad + self._margin_c)
+        cone[:, 1:] = _filled(self.points, V) @ P.T
+        start = self._rows["point"]
+        b[start : start + V * (m + 1)] = cone.ravel()
+        b[self._n_eq + self._n_in : self._n_eq + self._n_in + 2] = [1.0, -1.0]  # rho >= R^2
+        if not self._box:
+            soc = np.zeros((N, m + 1))
+            soc[:, 0] = p.u_max
+            b[start + V * (m + 1) :] = soc.ravel()
+
+    def _inequality_rhs(self, reference: dict[str, np.ndarray], radius: float) -> np.ndarray:
+        p = self.problem
+        comps, _, bounds, _ = self._limits
+        margin = _MARGIN * np.maximum(np.abs(bounds), 1e-3)
+        delta = np.broadcast_to(p.delta_nom, len(p.position_indices))
+        u, R = np.ravel(reference["u"]), float(reference["R_delta"])
+        parts = [
+            np.broadcast_to(bounds - margin, (p.N + 1, len(comps))).ravel(),
+            delta + p.nominal_endpoint,
+            delta - p.nominal_endpoint,
+        ]
+        if self._box:
+            parts.append(np.full(2 * u.size, p.u_max))
+        parts.append(np.zeros(self.size - self._at["up"] + 2))
+        parts += [u + radius, radius - u, [R + radius, radius - R]]
+        return np.concatenate(parts)
+
+    def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
+        """One Clarabel solve of the subproblem linearised at the last :meth:`linearize`."""
+        import clarabel
+
+        start = perf_counter()
+        N, n, m = self.problem.N, self.problem.dynamics.n_state, self.problem.dynamics.n_control
+        self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
+        self._q[self._at["up"] :] = penalty
+        if self._solver is None:
+            self._solver = clarabel.DefaultSolver(
+                self._P, self._q, self._A, self._b, self._cones, self._settings
+            )
+        else:
+            self._solver.update(q=self._q, A=self._A, b=self._b)
+        formulate = perf_counter() - start
+        solution = self._solver.solve()
+        solve = perf_counter() - start - formulate
+        status, reason = self._statuses[solution.status]
+        words = {"solved": "optimal", "inaccurate": "optimal_inaccurate"}.get(status, status)
+        if status not in ("solved", "inaccurate"):
+            return Solution(None, np.nan, np.nan, words, f"Clarabel: {reason}", formulate, solve)
+        z, at = np.asarray(solution.x), self._at
+        values = {
+            "u": z[at["u"] : at["x"]].reshape(N, m).copy(),
+            "x": z[at["x"] : at["R"]].reshape(N + 1, n).copy(),
+            "R_delta": np.array(max(z[at["R"]], 0.0)),
+        }
+        total = float(np.sum(np.abs(z[at["up"] :])))
+        return Solution(values, total, total, words, "", formulate, solve)
+
+    @staticmethod
+    def _check_region(bound: SecondOrderBound, x0: np.ndarray) -> None:
+        """The initial state must lie in the bound's validity region (the induction's base)."""
+        if bound.region is None:
+            return
+        lower, upper = (np.asarray(side, dtype=float) for side in bound.region)
+        if lower.shape != x0.shape or upper.shape != x0.shape:
+            raise InvalidInputError(
+                f"Expected `bound.region` to be two arrays of shape {x0.shape} (the state's), got "
+                f"{lower.shape} and {upper.shape}."
+            )
+        outside = np.flatnonzero((x0 < lower) | (x0 > upper))
+        if outside.size:
+            a = int(outside[0])
+            raise InvalidInputError(
+                f"Expected `x0` inside the validity region of the second-order bound (its box "
+                f"shrunk by dt F, where the RK4 stage points stay in the box), got x0[{a}] = "
+                f"{x0[a]:.6g} outside [{lower[a]:.6g}, {upper[a]:.6g}]: enlarge the box of the "
+                "derivative bounds or shorten `dt`."
+            )
+
+    # The true constraint values, with G at the point itself.
+
+    def _limit_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Limited state components, signs, bounds and ``K_k / 2`` per row (N+1, C).
+
+        The rows are the problem's state limits and the bound's validity region (the box that
+        the sample-time states of the whole set must stay in for ``K`` to hold), the tighter
+        of the two per side. Positions and velocities take the bound's position and velocity
+        ``K``; other states need a full-state ``K`` (:attr:`SecondOrderBound.full_state`).
+        """
+        p, b = self.problem, self.bound
+        n = p.dynamics.n_state
+        kind = np.full(n, 2)  # index into K below: position, velocity, full state
+        kind[p.position_indices] = 0
+        if p.dynamics.velocity_indices is not None:
+            kind[p.dynamics.velocity_indices] = 1
+        rows = []
+        upper = np.full(n, np.inf) if p.state_upper is None else p.state_upper.copy()
+        lower = np.full(n, -np.inf) if p.state_lower is None else p.state_lower.copy()
+        if p.v_max is not None:
+            vel = p.dynamics.velocity_indices
+            upper[vel] = np.minimum(upper[vel], p.v_max)
+            lower[vel] = np.maximum(lower[vel], -p.v_max)
+        if b.region is not None:
+            lower = np.maximum(lower, b.region[0])
+            upper = np.minimum(upper, b.region[1])
+        for a in range(n):
+            for value, sign in ((upper[a], 1.0), (lower[a], -1.0)):
+                if np.isfinite(value):
+                    if kind[a] == 2 and b.full_state is None:
+                        raise InvalidInputError(
+                            f"Expected state limits only on positions and velocities for the "
+                            f"certified formulation with a bound for those rows only "
+                            f"({b.description}), got one on state {a}: give a full-state "
+                            f"bound (general_bound)."
+                        )
+                    rows.append((a, sign, sign * value, kind[a]))
+        if not rows:
+            return np.zeros(0, int), np.zeros(0), np.zeros(0), np.zeros((p.N + 1, 0))
+        comps = np.array([r[0] for r in rows])
+        signs = np.array([r[1] for r in rows])
+        bounds = np.array([r[2] for r in rows])
+        full = b.full_state if b.full_state is not None else np.full(p.N + 1, np.nan)
+        K = np.stack([b.position, b.velocity, full])  # (3, N+1)
+        khalf = 0.5 * K[[r[3] for r in rows]].T  # (N+1, C)
+        return comps, signs, bounds, khalf
+
+    def _linearised(self, values: dict[str, np.ndarray]) -> tuple:
+        """One-step maps, offset Jacobians and the containment data at ``values`` (cached)."""
+        u, x = values["u"], values["x"]
+        key = u.tobytes() + x.tobytes()
+        if key in self._cache:
+            return self._cache[key]
+        p = self.problem
+        after, A, B = p.dynamics.step(x[:-1], u, p.dt)
+        G = np.zeros((p.N + 1, p.dynamics.n_state, p.dynamics.n_control))
+        for k in range(p.N):
+            G[k + 1] = A[k] @ G[k] + B[k]
+        P = np.linalg.pinv(G[p.N][p.position_indices])  # (m, d)
+        comps = self._limits[0]
+        spread = np.linalg.norm(G[:, comps, :], axis=2)  # (N+1, C)
+        if len(self._cache) > 8:
+            self._cache.clear()
+        self._cache[key] = entry = (after, A, B, G, P, float(np.linalg.norm(P, 2)), spread)
+        return entry
+
+    def _containment_values(self, values: dict[str, np.ndarray]) -> np.ndarray:
+        """The containment rows with ``G`` at the point itself, one per (filled) target point."""
+        _, _, _, _, P, gain, _ = self._linearised(values)
+        R = float(values["R_delta"])
+        points = _filled(self.points, self._capacity)
+        offsets = (points - values["x"][self.problem.N, self.problem.position_indices]) @ P.T
+        return (
+            np.linalg.norm(offsets, axis=1)
+            + gain * (self._kc * R**2 + self.pad)
+            - R
+            + self._margin_c
+        )
+
+    def _limit_values(self, values: dict[str, np.ndarray]) -> np.ndarray:
+        comps, signs, bounds, khalf = self._limits
+        spread = self._linearised(values)[6]
+        R = float(values["R_delta"])
+        margin = _MARGIN * np.maximum(np.abs(bounds), 1e-3)
+        return values["x"][:, comps] * signs + R * spread + R**2 * khalf - (bounds - margin)
+
+    def set_values(self, problem: RGOCP) -> None:
+        points, pad = target_points(problem)
+        if len(points) > self._capacity:
+            raise InvalidInputError(
+                f"Expected `target` with at most {self._capacity} hull vertices for this built "
+                f"certified SCP, got {len(points)}: build a new SCPRGOCP for it."
+            )
+        self._check_region(self.bound, problem.x0)
+        self.problem = problem
+        self.points, self.pad = points, pad
+        self._cache.clear()
+
+    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
+        p = problem
+        # One pass: a second one cost more than the SCvx iteration it saved (drag, measured).
+        first, model = affine_start(p, solver, passes=1)
+        self._model = model
+        if first.success:
+            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
+        else:
+            guess = {"u": np.zeros((p.N, p.dynamics.n_control)), "R_delta": np.array(0.0)}
+        guess["x"] = p.dynamics.rollout(p.x0, guess["u"], p.dt)
+        return guess, first
+
+    def certificate(self, problem: RGOCP, u: np.ndarray, R: float) -> dict[str, Any]:
+        """Re-check the certificate with the exact ``E(0)``, ``G`` of the rollout of ``u``.
+
+        Returns the worst containment and limit values (certified when both are <= 0 and
+        ``G`` has full row rank; the limit rows include the bound's validity region, so
+        certified means the whole set stays in it), ``G``'s smallest singular value, and the
+        first-order and Newton witnesses of every target point (offsets ``s`` with
+        ``E(s) = y``).
+        """
+        p = problem
+        pos = p.position_indices
+        X, G = offset_jacobians(p.dynamics, p.x0, u[None], p.dt)
+        X, G = X[0], G[0]
+        GN = G[p.N][pos]
+        sigma = np.linalg.svd(GN, compute_uv=False)
+        P = np.linalg.pinv(GN)
+        gain = float(np.linalg.norm(P, 2))
+        offsets = (self.points - X[p.N, pos]) @ P.T
+        containment = np.linalg.norm(offsets, axis=1) + gain * (self._kc * R**2 + self.pad) - R
+        comps, signs, bounds, khalf = self._limits
+        spread = np.linalg.norm(G[:, comps, :], axis=2)
+        limits = X[:, comps] * signs + R * spread + R**2 * khalf - bounds
+        witnesses = newton_witnesses(p, u, R, self.points, offsets / max(R, 1e-300), jacobian=GN)
+        rank_ok = len(sigma) == len(pos) and sigma[-1] > 1e-9 * max(sigma[0], 1e-300)
+        return {
+            "containment": float(np.max(containment)),
+            "limits": float(np.max(limits, initial=-np.inf)),
+            "sigma_min": float(sigma[-1]),
+            "certified": bool(rank_ok and np.max(containment) <= 0 and np.all(limits <= 0)),
+            "witnesses": witnesses,
+        }
+
+    def unpack(self, problem: RGOCP, scp: Any) -> dict[str, Any]:
+        u, R = scp.values["u"], float(scp.values["R_delta"])
+        check = self.certificate(problem, u, R)
+        s, residual = check["witnesses"]
+        lam = convex_weights(problem.directions, s)
+        K = float(self.bound.position[problem.N])
+        if check["certified"]:
+            reason = (
+                f"; certified (Brouwer, re-checked at the final u* with the exact E(0), G): "
+                f"K = {K:.4g} m/N^2 at T_f from {self.bound.description}; guarantee for "
+                f"offsets s held constant over the horizon; Newton witnesses |s| <= "
+                f"{np.max(np.linalg.norm(s, axis=1)):.4f}, endpoint residual {residual:.1e} m"
+            )
+        else:
+            reason = (
+                f"; NOT certified: the re-check at the final u* fails (containment "
+                f"{check['containment']:.3g}, limits {check['limits']:.3g}, sigma_min(G) "
+                f"{check['sigma_min']:.3g})"
+            )
+        return {"Lambda": lam, "certified": check["certified"], "reason": reason, "witnesses": s}
+
+
+def newton_witnesses(
+    p: RGOCP,
+    u: np.ndarray,
+    R: float,
+    points: np.ndarray,
+    s0: np.ndarray,
+    iterations: int = 8,
+    jacobian: np.ndarray | None = None,
+) -> tuple[np.ndarray, float]:
+    """Offsets ``s_i`` with ``E(s_i) = y_i`` on the model's endpoint map, from ``s0``.
+
+    Chord steps (a fixed Jacobian of ``E``, rollouts only for the residual), with the
+    Jacobian taken again at the current offsets whenever a step fails to cut the residual
+    tenfold: the Jacobians cost most of a step, and near the solution the remainder ``K R^2``
+    makes the chord contract fast. ``jacobian`` (d, m), e.g. the end positions' offset
+    Jacobian ``G_N`` at ``u*``, is the first chord for every point; by default each point's
+    own. Stops at a residual of 1e-10 m (far below any use of a witness) or after
+    ``iterations`` steps. Returns the offsets (V, m) and the largest endpoint residual, m.
+    """
+    pos = p.position_indices
+    s = np.array(s0, dtype=float)
+    x0 = np.broadcast_to(p.x0, (len(s), len(p.x0)))
+
+    def miss_at(offsets: np.ndarray) -> np.ndarray:
+        return p.dynamics.rollout(x0, u[None] + R * offsets[:, None, :], p.dt)[:, p.N, pos] - points
+
+    miss = miss_at(s)
+    residual = float(np.max(np.linalg.norm(miss, axis=1)))
+    inverse = None
+    if jacobian is not None and R > 0:
+        inverse = np.broadcast_to(
+            np.linalg.pinv(R * np.asarray(jacobian)), (len(s), *s.shape[1:], len(pos))
+        )
+    for _ in range(iterations):
+        if residual <= 1e-10 or R <= 0:
+            break
+        if inverse is None:
+            _, G = offset_jacobians(p.dynamics, p.x0, u[None] + R * s[:, None, :], p.dt)
+            inverse = np.linalg.pinv(R * G[:, p.N][:, pos])  # (V, m, d)
+        s = s - np.einsum("vmd,vd->vm", inverse, miss)
+        miss = miss_at(s)
+        previous, residual = residual, float(np.max(np.linalg.norm(miss, axis=1)))
+        if residual > 0.1 * previous:
+            inverse = None  # slow contraction: a Newton step next
+    return s, residual
+
+
+def convex_weights(directions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Weights ``Lambda >= 0`` with rows summing to 1 and ``Lambda @ directions ~ offsets``.
+
+    Exact when an offset lies in the hull of the directions (``|s| <= cos theta`` suffices);
+    otherwise the nearest point of the hull (non-negative least squares).
+    """
+    from scipy.optimize import nnls
+
+    M = len(directions)
+    weight = 1e3  # enforces the sum to one far more strongly than the fit
+    A = np.vstack([directions.T, weight * np.ones((1, M))])
+    rows = []
+    for s in offsets:
+        lam, _ = nnls(A, np.concatenate([s, [weight]]))
+        rows.append(lam)
+    return normalise_rows(np.array(rows))

@@ -1,4 +1,4 @@
-"""Using rgocp from your own code: your dynamics, your target set, your solver.
+"""Using rgocp from your own code: your dynamics, your target set, your settings.
 
 What it teaches: the smallest complete use of the library without any built-in scenario.
 
@@ -7,20 +7,21 @@ What it teaches: the smallest complete use of the library without any built-in s
   with no Jacobian (central finite differences are used).
 - Target: any convex polytope given by its vertices; here a box region of half-size 0.1 m (a
   docking window) around a point 3 m away.
-- Solver: any cvxpy solver installed (``cvxpy.installed_solvers()`` lists them); this script
-  takes ECOS when it is installed and falls back to Clarabel, or the one named by ``--solver``.
-  A first-order solver's less accurate subproblem answers can keep the SCP from recognising
-  convergence at once; with Clarabel the predicted-decrease test stops it at iteration 1.
+- Settings: the SCP's own (``scp={...}``, the fields of :class:`rgocp.sequential.SCPSettings`)
+  and the solver's (``options={...}``); here a larger initial trust radius when
+  ``--trust-radius`` is given. The subproblems of a nonlinear chaser are assembled for Clarabel
+  directly (no cvxpy compilation), so Clarabel is the solver.
 
 The damping is linear, but rgocp cannot know that of a callable: it uses SCP (``method="auto"``
 would too), in its sampled formulation (no second-derivative bound is known for a bare
-callable, so the answer is not certified), whose linearisation is then exact: it stops after one
-iteration (measured: 1 iteration, about 1.5 s of solve after a 2 s build on a loaded 2-core
-machine; the build is cvxpy compiling the multiple-shooting subproblem once).
+callable, so the answer is not certified), whose linearisation is then exact. The first
+iteration only cleans up the convex start's residue at the solver's accuracy, the second finds
+nothing left to improve (measured: 2 iterations, 1.7 s in all on a loaded 2-core machine, most
+of it finite-difference Jacobians of the callable).
 
 It then reads every field of the :class:`rgocp.ocp.RGOCPResult`.
 
-Run: ``python examples/05_own_problem.py [--quick] [--solver NAME] [--plot DIR]``
+Run: ``python examples/05_own_problem.py [--quick] [--trust-radius R] [--plot DIR]``
 """
 
 from __future__ import annotations
@@ -29,7 +30,6 @@ import argparse
 import itertools
 from collections.abc import Sequence
 
-import cvxpy as cp
 import numpy as np
 
 from rgocp.dynamics import Dynamics
@@ -46,17 +46,10 @@ def damped_point_mass(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.concatenate([x[3:], u / MASS - DAMPING * x[3:]])
 
 
-def pick_solver(requested: str | None) -> str:
-    """The requested solver, else ECOS if installed, else Clarabel."""
-    if requested:
-        return requested.upper()
-    return "ECOS" if "ECOS" in cp.installed_solvers() else "CLARABEL"
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shorter horizon (for CI)")
-    parser.add_argument("--solver", help="a cvxpy solver name (default: ECOS, else Clarabel)")
+    parser.add_argument("--trust-radius", type=float, help="initial SCP trust radius, N")
     parser.add_argument("--plot", metavar="DIR", help="save figures into DIR (no target tube here)")
     args = parser.parse_args(argv)
 
@@ -78,16 +71,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         directions=24,
         v_max=0.5,  # m/s
     )
-    solver = pick_solver(args.solver)
-    result = solve(problem, method="scp", solver=solver)
-    if not result.success and solver != "CLARABEL":
-        # A first-order solver's inaccurate answer can stall the SCP: say so, and fall back.
-        print(f"{solver}: {result.status} ({result.reason}); retrying with Clarabel")
-        solver = "CLARABEL"
-        result = solve(problem, method="scp", solver=solver)
+    scp = {} if args.trust_radius is None else {"trust_radius": args.trust_radius}
+    result = solve(problem, method="scp", scp=scp, options={"tol_gap_rel": 1e-9})
 
     print(f"Own problem: damped point mass, box window of {2 * WINDOW_HALF} m at {WINDOW_CENTRE}")
-    print(f"solver      {solver} (installed: {', '.join(cp.installed_solvers())})")
     print(f"status      {result.status} (success={result.success}): {result.reason}")
     print(f"method      {result.method}, backend {result.backend}, {result.iterations} solves")
     if result.success:

@@ -107,7 +107,7 @@ def test_a_backend_that_cannot_take_the_problem_says_why(exact, sampled):
         solve(sampled.replace(control_set="ball"), solver="qp:piqp")
     with pytest.raises(InvalidInputError, match="conic:clarabel cannot take"):
         solve(sampled, solver="conic:clarabel")
-    with pytest.raises(InvalidInputError, match="cvxpy backend for method='scp'"):
+    with pytest.raises(InvalidInputError, match="cvxpy backend, or 'conic:clarabel', for method='scp'"):
         solve(exact, "scp", solver="qp:piqp")
 
 

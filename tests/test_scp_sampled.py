@@ -134,3 +134,21 @@ def test_only_clarabel_solves_the_assembled_subproblem(short_drag):
         SCPRGOCP(short_drag, solver="OSQP", formulation="sampled")
     with pytest.raises(InvalidInputError, match="Unknown Clarabel setting"):
         SCPRGOCP(short_drag, formulation="sampled", no_such_setting=1)
+
+
+def test_the_direct_engine_checks_its_settings_and_start(short_drag):
+    from rgocp.sequential import DirectSCPSolver
+
+    sub = SampledSubproblem(short_drag)
+    with pytest.raises(InvalidInputError, match="trust_region='inf'"):
+        DirectSCPSolver(sub, trust_region="2")
+    engine = DirectSCPSolver(sub)
+    with pytest.raises(InvalidInputError, match="missing"):
+        engine.solve({"u": np.zeros((short_drag.N, 3))})
+    with pytest.raises(InvalidInputError, match="initial"):
+        engine.solve({"u": np.zeros((2, 3)), "R_delta": 0.0, "lam": sub_lam(short_drag)})
+
+
+def sub_lam(p):
+    V, M = len(p.target_vertices), len(p.directions)
+    return np.full((V, M), 1.0 / M)

@@ -169,22 +169,25 @@ def _scp(
     from . import scp as scp_module
 
     backend = get_backend("cvxpy:clarabel") if backend is None else backend
-    if backend.family != "cvxpy":
+    if backend.family != "cvxpy" and backend.name != "conic:clarabel":
         raise InvalidInputError(
-            f"Expected a cvxpy backend for method='scp' (its subproblems are cvxpy programs), got "
-            f"{backend.name!r}; e.g. solver='cvxpy:clarabel'."
+            f"Expected a cvxpy backend, or 'conic:clarabel', for method='scp' (the linear "
+            "formulation's subproblems are cvxpy programs, the nonlinear ones are assembled for "
+            f"Clarabel directly), got {backend.name!r}; e.g. solver='cvxpy:clarabel'."
         )
     settings = _scp_settings(scp, scp_module.DEFAULT_SETTINGS)
     solver_settings = {k: v for k, v in check_options(backend, options).items()}
     settings = dataclasses.replace(
         settings,
-        solver=backend.solver,
+        solver=backend.solver.upper(),
         solver_settings={**settings.solver_settings, **solver_settings},
         verbose=verbose or settings.verbose,
     )
-    program = scp_module.SCPRGOCP(problem, backend.solver, settings, formulation=formulation)
+    program = scp_module.SCPRGOCP(problem, settings.solver, settings, formulation=formulation)
     result = program.solve()
-    result = dataclasses.replace(result, backend=backend.name)
+    # The nonlinear formulations hand their subproblems to Clarabel directly, not via cvxpy.
+    direct = program.scp_problem is None
+    result = dataclasses.replace(result, backend="conic:clarabel" if direct else backend.name)
     # The SCP's obstacle rows are tighter (and sound) than the convex program's crude ones
     # that residuals() checks, so those are left to the SCP's own feasibility test.
     result = recheck_residuals(problem, result, ignore=("obstacles",))

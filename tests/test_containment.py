@@ -17,6 +17,7 @@ from rgocp.dynamics import LinearDynamics
 from rgocp.errors import InvalidInputError
 from rgocp.geometry import TargetSet
 from rgocp.ocp import QPRGOCP, RGOCP, ConvexRGOCP
+from rgocp.ocp.problem import Halfspace
 from rgocp.verify import _target_grasp_points
 
 MASS, DT, N, T = 32.0, 1.0, 30, 30.0
@@ -242,3 +243,66 @@ def test_the_direct_conic_path_has_the_cvxpy_optimum_and_resolves(paper, true_po
     assert back.timings_ms["build"] == 0.0 and back.cost == pytest.approx(first.cost, rel=1e-7)
     with pytest.raises(InvalidInputError, match="tol_feasx"):
         ConicRGOCP(problem, tol_feasx=1e-9)
+
+
+def _worst_clearance(u, R, x0, n, mass, dt, normal, offset, points=20):
+    """max over per-step offsets |s_k| <= 1 and over time of ``normal . p(t) + offset``.
+
+    Exact for the plane: at time ``t`` in interval ``k`` the position is affine in the
+    offsets, ``p(t) = p_nom(t) + R sum_j Q_j(t) s_j``, so the worst is attained by
+    ``s_j = Q_j^T normal / |Q_j^T normal|``; ``Q_j`` by an expm written here (``points``
+    times per interval).
+    """
+    A = np.zeros((6, 6))
+    A[:3, 3:] = np.eye(3)
+    A[3, 0], A[3, 4], A[4, 3], A[5, 2] = 3 * n**2, 2 * n, -2 * n, -(n**2)
+    B = np.vstack([np.zeros((3, 3)), np.eye(3) / mass])
+    Ad, _, H = _hcw_steps(n, mass, dt, len(u))
+    x = [x0]
+    for uk in u:
+        x.append(Ad @ x[-1] + expm(np.block([[A, B], [np.zeros((3, 9))]]) * dt)[:6, 6:] @ uk)
+    worst = -np.inf
+    for tau in np.linspace(0.0, dt, points + 1)[1:]:
+        block = expm(np.block([[A, B], [np.zeros((3, 9))]]) * tau)
+        Phi, Gam = block[:6, :6], block[:6, 6:]  # flow and partial-step input over tau
+        for k in range(len(u)):
+            state = Phi @ x[k] + Gam @ u[k]
+            Q = [Phi @ H[k, j] for j in range(k)] + [Gam]  # responses of p(t_k + tau)
+            reach = sum(np.linalg.norm(q[:3].T @ normal) for q in Q)
+            worst = max(worst, float(normal @ state[:3] + R * reach + offset))
+    return worst
+
+
+def test_hcw_scp_obstacle_rows_hold_for_per_step_offsets():
+    """The SCP's ellipsoid-support rows bound every per-step trajectory between samples."""
+    n = 0.02
+    base = scenarios.load("paper")
+    base["chaser"].update(model="hcw", mean_motion=n)
+    # z >= -1.08 m: above the lowest point of the unobstructed HCW plan's set (-1.09 m)
+    floor = (Halfspace(normal=np.array([0.0, 0.0, -1.0]), offset=-1.08),)
+    # a_max bounds |u|/m + 3 n^2 |x| + 2 n |v| on this approach (0.027 + 0.004 + 0.010 m/s^2);
+    # were it too small, the exact worst case below would show the crossing.
+    problem = dataclasses.replace(scenarios.build(base)[1], a_max=0.05, obstacles=floor)
+    (obstacle,) = problem.obstacles
+    result = ConvexRGOCP(dataclasses.replace(problem, obstacles=())).solve()
+    free = _worst_clearance(
+        result.u_nominal, result.R_delta, problem.x0, n, MASS, DT, obstacle.normal, obstacle.offset
+    )
+    assert free > 0.0  # without the rows the set crosses the floor: the rows are needed
+    from rgocp.ocp import solve
+
+    planned = solve(problem, "scp")
+    assert planned.status == "solved" and planned.certified, planned.reason
+    worst = _worst_clearance(
+        planned.u_nominal,
+        planned.R_delta,
+        problem.x0,
+        n,
+        MASS,
+        DT,
+        obstacle.normal,
+        obstacle.offset,
+    )
+    # (measured: the closest per-step trajectory stays 6.5 cm above the floor, the price of
+    # the ellipsoids' speed bound between samples)
+    assert worst <= 0.0, f"a per-step trajectory crosses the floor by {worst:.3g} m"

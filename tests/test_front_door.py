@@ -107,7 +107,7 @@ def test_a_backend_that_cannot_take_the_problem_says_why(exact, sampled):
         solve(sampled.replace(control_set="ball"), solver="qp:piqp")
     with pytest.raises(InvalidInputError, match="conic:clarabel cannot take"):
         solve(sampled, solver="conic:clarabel")
-    with pytest.raises(InvalidInputError, match="cvxpy backend, or 'conic:clarabel', for method='scp'"):
+    with pytest.raises(InvalidInputError, match="a cvxpy backend, or 'conic:clarabel', for"):
         solve(exact, "scp", solver="qp:piqp")
 
 

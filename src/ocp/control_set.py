@@ -104,6 +104,30 @@ class OffsetResponse:
         mid = 0.5 * (self.steps[:-1] + self.steps[1:])[:, :, positions]  # (N, N, d, m)
         return np.linalg.norm(np.einsum("kjdm,d->kjm", mid, normal), axis=2).sum(axis=1)
 
+    def interval_chord_spread(self, normal: np.ndarray, positions: np.ndarray) -> np.ndarray:
+        """Largest change of the half chord ``(x_{k+1} - x_k) / 2`` across ``normal``, per unit R.
+
+        The part of the half chord orthogonal to the unit ``normal`` moves, for offsets of norm
+        at most one, by at most ``sum_j ||(I - n n^T) (H[k+1, j] - H[k, j]) / 2||_2`` (per step,
+        one offset per step) or ``||(I - n n^T) (G_{k+1} - G_k) / 2||_2`` (constant).
+
+        Parameters
+        ----------
+        normal : ndarray, shape (d,)
+        positions : ndarray, shape (d,)
+
+        Returns
+        -------
+        ndarray, shape (N,)
+        """
+        across = np.eye(len(normal)) - np.outer(normal, normal)
+        if self.offsets == "constant":
+            half = 0.5 * (self.constant[1:] - self.constant[:-1])[:, positions]  # (N, d, m)
+            return np.linalg.norm(np.einsum("ed,kdm->kem", across, half), ord=2, axis=(1, 2))
+        half = 0.5 * (self.steps[1:] - self.steps[:-1])[:, :, positions]  # (N, N, d, m)
+        moved = np.einsum("ed,kjdm->kjem", across, half)
+        return np.linalg.norm(moved, ord=2, axis=(2, 3)).sum(axis=1)
+
     def endpoint(self, positions: np.ndarray) -> np.ndarray:
         """``G``: the position rows of the constant-offset response at ``T``, shape (d, m)."""
         return self.constant[-1][positions]

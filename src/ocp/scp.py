@@ -47,6 +47,7 @@ from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, general_bound
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.direct import DirectSCPSolver
+from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse
 from .convex import (
     ConvexRGOCP,
@@ -167,7 +168,8 @@ class LinearFormulation:
             self.x[0] == self._x0,
             *dynamics_constraints(self.x, self.u, A, B, None),
         ]
-        spread = OffsetResponse(A, B, p.offsets, p.offset_start).spread()
+        self._response = OffsetResponse(A, B, p.offsets, p.offset_start)
+        spread = self._response.spread()
         self.constraints += set_limits(p, self.x, self.u, self.radius, spread, self._endpoint)
         self.variables = [self.u, self.x, self.radius, self.coefficients]
         if lifted:
@@ -262,34 +264,39 @@ class LinearFormulation:
     def _linear_obstacles(self) -> NonconvexConstraint:
         r"""RTC obstacle rows over the whole control set, one per obstacle and interval.
 
-        For the offset ``s`` the ellipsoid of interval ``i`` has centre ``c(s) = c_nom + R Gc s``
-        and half chord ``d(s) = d_nom + R Gd s`` (``Gc``, ``Gd`` the mean and half difference of
-        ``P G`` at the interval's ends). Its support in the unit direction ``p`` is
-        ``p.c(s) + sqrt(a^2 - |d(s)_perp|^2)`` and ``|d(s)_perp| >= |d_nom,perp| - R sigma`` with
-        ``sigma = ||(I - p p^T) Gd||_2``, so for every ``|s| <= 1``
+        For offsets ``s_j`` (one per step, or one held constant) the ellipsoid of interval
+        ``i`` has centre ``c(s) = c_nom + R sum_j C_{ij} s_j`` and half chord
+        ``d(s) = d_nom + R sum_j D_{ij} s_j`` (``C``, ``D`` the mean and half difference of the
+        position rows of the step responses at the interval's ends; for constant offsets one
+        ``j``, the constant-offset response). Its support in the unit direction ``p`` is
+        ``p.c(s) + sqrt(a^2 - |d(s)_perp|^2)``. Over ``|s_j| <= 1``, ``p.c(s) <= p.c_nom + R
+        rho_i`` with ``rho_i = sum_j |C_{ij}^T p|`` and ``|d(s)_perp| >= |d_nom,perp| - R
+        sigma_i`` with ``sigma_i = sum_j ||(I - p p^T) D_{ij}||_2``
+        (:meth:`~rgocp.ocp.control_set.OffsetResponse.interval_spread`,
+        :meth:`~rgocp.ocp.control_set.OffsetResponse.interval_chord_spread`), so
 
-        .. math:: p.c_{nom} + R |G_c^T p| + \sqrt{a^2 - t^2} + h \le 0, \quad
-                  t = \max(0, |d_{nom,\perp}| - R \sigma)
+        .. math:: p.c_{nom} + R \rho_i + \sqrt{a^2 - t^2} + h + \epsilon \le 0, \quad
+                  t = \max(0, |d_{nom,\perp}| - R \sigma_i)
 
         keeps every trajectory of the set on the free side between samples, with no sampling
-        padding. The square root is a concave non-increasing function of the convex ``t``, hence
-        concave: its tangent is an upper bound, and the linearised row a safe restriction. It is
-        never looser than the crude bound of :mod:`rgocp.ocp.convex` (``sqrt <= a``), so the
-        convex solution is a feasible start.
+        padding (``epsilon`` the certificate margin of the convex program's rows, so that a
+        converged answer, violations within ``feas_tol``, meets the row without it). The
+        square root is a concave non-increasing function of the convex ``t``, hence concave:
+        its tangent is an upper bound, and the linearised row a safe restriction. It is never
+        looser than the crude bound of :mod:`rgocp.ocp.convex` (``sqrt <= a``), so the convex
+        solution is a feasible start.
         """
         p = self.problem
         N, n = p.N, p.dynamics.n_state
         pos = p.position_indices
         d = len(pos)
-        GP = self._G[:, pos, :]  # (N+1, d, m)
-        mean_G = 0.5 * (GP[:-1] + GP[1:])  # (N, d, m)
-        half_G = 0.5 * (GP[1:] - GP[:-1])
         a = 0.5 * p.speed_bound() * p.dt
         normals = np.array([o.normal for o in p.obstacles])  # (O, d)
         offsets = np.array([o.offset for o in p.obstacles])
         normal_part = np.eye(d)[None] - normals[:, :, None] * normals[:, None, :]  # (O, d, d)
-        reach = np.linalg.norm(np.einsum("kdm,od->okm", mean_G, normals), axis=-1)  # (O, N)
-        sigma = np.linalg.norm(np.einsum("oed,kdm->okem", normal_part, half_G), ord=2, axis=(2, 3))
+        reach = np.stack([self._response.interval_spread(q, pos) for q in normals])  # (O, N)
+        sigma = np.stack([self._response.interval_chord_spread(q, pos) for q in normals])
+        margin = CERTIFICATE_MARGIN * max(1.0, a)
         n_obstacles = len(normals)
         o_idx, i_idx = (
             g.ravel() for g in np.meshgrid(np.arange(n_obstacles), np.arange(N), indexing="ij")
@@ -315,7 +322,7 @@ class LinearFormulation:
         def fun(values: dict[str, np.ndarray]) -> np.ndarray:
             centre, _, _, _, root, R = parts(values)
             support = centre @ normals.T  # (N, O)
-            return (support.T + R * reach + root + offsets[:, None]).ravel()
+            return (support.T + R * reach + root + offsets[:, None] + margin).ravel()
 
         def jac(values: dict[str, np.ndarray]) -> sp.csr_matrix:
             _, perp, length, t, root, _ = parts(values)
@@ -537,8 +544,6 @@ class SCPRGOCP:
             lam = np.full((len(p.target_vertices), len(S)), np.nan)
         brouwer = f.name == "certified"
         certified = bool(parts.get("certified", False))
-        if self.linear and p.obstacles and p.offsets == "per_step":
-            certified = False  # the ellipsoid-support obstacle rows bound constant offsets only
         return RGOCPResult(
             status=status,
             reason=self._reason(scp, status, parts.get("reason", "")),

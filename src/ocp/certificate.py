@@ -19,7 +19,7 @@ import numpy as np
 from .containment import Containment
 from .control_set import OffsetResponse
 
-__all__ = ["Recheck", "recheck", "roll_out"]
+__all__ = ["Excess", "Recheck", "limit_excess", "recheck", "roll_out"]
 
 #: Absolute allowance, m, for the nominal-endpoint box ``delta_nom`` (which may be 0, so it
 #: cannot be tightened by a relative margin); rounding of the rollout is far below it.
@@ -62,6 +62,103 @@ def roll_out(
     return x
 
 
+@dataclass(frozen=True)
+class Excess:
+    """How far the worst case of one limit family exceeds its limit (<= 0 when it holds).
+
+    Attributes
+    ----------
+    family : str
+        ``control``, ``velocity``, ``state``, ``endpoint`` or ``obstacles``.
+    absolute : float
+        Largest excess over the family's rows, in the limit's units (N, m/s, m).
+    relative : float
+        Largest excess relative to the limit it breaks (the certificate's measure).
+    where : str
+        The worst row, in words.
+    """
+
+    family: str
+    absolute: float
+    relative: float
+    where: str
+
+
+def limit_excess(
+    problem: object,
+    u: np.ndarray,
+    x: np.ndarray,
+    R: float,
+    response: OffsetResponse,
+    endpoint: np.ndarray,
+) -> list[Excess]:
+    """Every limit of ``problem`` at its exact worst case over the control set, without margin.
+
+    The nominal trajectory ``x`` (N+1, n) of the controls ``u`` (N, m) plus ``R`` times the
+    response's spread (the sum over steps of the step responses' dual norms, or the constant
+    offset's) bounds each state component; the obstacles take the convex program's RTC bound
+    (semi-major axis ``a = speed_bound dt / 2``). One evaluator for the certificate
+    (:func:`recheck`) and the residuals (:func:`~rgocp.ocp.residuals.residuals`).
+    """
+    p = problem
+    spread = response.spread()
+    out: list[Excess] = []
+    if p.control_set == "box":
+        worst_u = float(np.max(np.abs(u)) + R)
+    else:
+        worst_u = float(np.max(np.linalg.norm(u, axis=1)) + R)
+    excess = worst_u - p.u_max
+    out.append(Excess("control", excess, excess / p.u_max, f"u_max: worst control {worst_u:.9g}"))
+    if p.v_max is not None:
+        vel = p.dynamics.velocity_indices
+        speed = float((np.abs(x[:, vel]) + R * spread[:, vel]).max())
+        excess = speed - p.v_max
+        out.append(
+            Excess("velocity", excess, excess / p.v_max, f"v_max: worst velocity {speed:.9g} m/s")
+        )
+    for bound, sign, name in (
+        (p.state_upper, 1.0, "state_upper"),
+        (p.state_lower, -1.0, "state_lower"),
+    ):
+        finite = np.array([], int) if bound is None else np.flatnonzero(np.isfinite(bound))
+        if finite.size:
+            excess = sign * x[:, finite] + R * spread[:, finite] - sign * bound[finite]
+            scale = np.maximum(1.0, np.abs(bound[finite]))
+            out.append(
+                Excess(
+                    "state",
+                    float(excess.max()),
+                    float((excess / scale).max()),
+                    f"{name}: worst excess {excess.max():.3g}",
+                )
+            )
+    pos = p.position_indices
+    off = float(np.abs(x[p.N, pos] - endpoint).max() - p.delta_nom)
+    out.append(
+        Excess(
+            "endpoint",
+            off,
+            (off - ENDPOINT_ALLOWANCE) / max(p.delta_nom, 1e-3),
+            f"delta_nom: nominal endpoint off by {off:.3g} m",
+        )
+    )
+    if p.obstacles:
+        semi_major = 0.5 * p.speed_bound() * p.dt
+        for j, obstacle in enumerate(p.obstacles):
+            centre = 0.5 * (x[:-1, pos] + x[1:, pos]) @ obstacle.normal
+            worst = centre + R * response.interval_spread(obstacle.normal, pos)
+            excess = float((worst + semi_major + obstacle.offset).max())
+            out.append(
+                Excess(
+                    "obstacles",
+                    excess,
+                    excess / max(1.0, semi_major),
+                    f"obstacle {j}: RTC beyond it by {excess:.3g} m",
+                )
+            )
+    return out
+
+
 def recheck(
     problem: object,
     model: tuple[np.ndarray, np.ndarray, np.ndarray | None],
@@ -93,43 +190,8 @@ def recheck(
     """
     p = problem
     x = roll_out(*model, x0, u)
-    spread = response.spread()
-    checks: list[tuple[float, str]] = []
-    if p.control_set == "box":
-        worst_u = np.abs(u).max() + R
-    else:
-        worst_u = np.linalg.norm(u, axis=1).max() + R
-    checks.append(((worst_u - p.u_max) / p.u_max, f"u_max: worst control {worst_u:.9g}"))
-    if p.v_max is not None:
-        vel = p.dynamics.velocity_indices
-        speed = (np.abs(x[:, vel]) + R * spread[:, vel]).max()
-        checks.append(((speed - p.v_max) / p.v_max, f"v_max: worst velocity {speed:.9g} m/s"))
-    for bound, sign, name in (
-        (p.state_upper, 1.0, "state_upper"),
-        (p.state_lower, -1.0, "state_lower"),
-    ):
-        if bound is None:
-            continue
-        finite = np.flatnonzero(np.isfinite(bound))
-        if finite.size:
-            excess = sign * x[:, finite] + R * spread[:, finite] - sign * bound[finite]
-            scale = np.maximum(1.0, np.abs(bound[finite]))
-            checks.append(
-                (float((excess / scale).max()), f"{name}: worst excess {excess.max():.3g}")
-            )
-    pos = p.position_indices
-    final = x[p.N, pos]
-    off = np.abs(final - endpoint).max() - p.delta_nom - ENDPOINT_ALLOWANCE
-    checks.append((off / max(p.delta_nom, 1e-3), f"delta_nom: nominal endpoint off by {off:.3g} m"))
-    if p.obstacles:
-        semi_major = 0.5 * p.speed_bound() * p.dt
-        for j, obstacle in enumerate(p.obstacles):
-            centre = 0.5 * (x[:-1, pos] + x[1:, pos]) @ obstacle.normal
-            worst = centre + R * response.interval_spread(obstacle.normal, pos)
-            excess = float((worst + semi_major + obstacle.offset).max())
-            checks.append(
-                (excess / max(1.0, semi_major), f"obstacle {j}: RTC beyond it by {excess:.3g} m")
-            )
+    checks = [(e.relative, e.where) for e in limit_excess(p, u, x, R, response, endpoint)]
+    final = x[p.N, p.position_indices]
     violation, where = containment.check(target, final, R)
     checks.append((violation, f"containment: {where}"))
     worst_value, worst_where = max(checks, key=lambda item: item[0])

@@ -3,8 +3,9 @@ r"""Constraint violations of an answer of the convex RG-OCP, recomputed from ``(
 Every solve path calls :func:`residuals` on the raw point its solver returned before it reports
 :attr:`~rgocp.status.Status.OPTIMAL`, and the benchmark uses it to grade every backend. It trusts
 no solver: the nominal trajectory is rolled out again from ``x0`` by the exact discretisation,
-and each limit's worst case over the whole control set is the dual-norm bound, so a solver that
-reports success with a wrong answer is caught here.
+and each limit's worst case over the whole control set is the dual-norm bound (the same
+evaluator as the certificate's, :func:`~rgocp.ocp.certificate.limit_excess`, reported here in
+each limit's units), so a solver that reports success with a wrong answer is caught here.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
+from .certificate import limit_excess, roll_out
 from .containment import make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
@@ -88,7 +90,7 @@ def residuals(
     if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
         raise InvalidInputError("Expected `problem` to be an RGOCP with LinearDynamics.")
     p = problem
-    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+    N, m = p.N, p.dynamics.n_control
     V, M = len(p.target_vertices), len(p.directions)
     u = np.asarray(u, dtype=float)
     sampled = p.containment == "sampled"
@@ -101,38 +103,17 @@ def residuals(
     R = float(R)
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(mu)) and np.isfinite(R)):
         return Residuals({"finite": float("inf")})
-    Ad, Bd = p.dynamics.discretize(p.dt)
-    traj = np.empty((N + 1, n))
-    traj[0] = p.x0
-    for k in range(N):
-        traj[k + 1] = Ad @ traj[k] + Bd @ u[k]
-    response = OffsetResponse(*discrete_model(p)[:2], p.offsets, p.offset_start)
-    G = response.constant
-    spread = response.spread()
+    model = discrete_model(p)
+    traj = roll_out(*model, p.x0, u)
+    response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
     Rp = max(R, 0.0)
-
-    def over(values: np.ndarray) -> float:
-        return float(np.max(values, initial=0.0)) if values.size else 0.0
-
-    out: dict[str, float] = {}
-    if p.control_set == "box":
-        out["control"] = over(np.abs(u) + Rp - p.u_max)
-    else:
-        out["control"] = over(np.linalg.norm(u, axis=1) + Rp - p.u_max)
-    out["velocity"] = 0.0
-    if p.v_max is not None:
-        vel = np.asarray(p.dynamics.velocity_indices)
-        out["velocity"] = over(np.abs(traj[:, vel]) + Rp * spread[:, vel] - p.v_max)
-    state = [0.0]
-    if p.state_upper is not None:
-        state.append(over(traj + Rp * spread - p.state_upper))
-    if p.state_lower is not None:
-        state.append(over(p.state_lower - traj + Rp * spread))
-    out["state"] = max(state)
+    out = dict.fromkeys(("control", "velocity", "state", "endpoint"), 0.0)
+    out["obstacles"] = 0.0
+    for excess in limit_excess(p, u, traj, Rp, response, p.nominal_endpoint):
+        out[excess.family] = max(out[excess.family], excess.absolute, 0.0)
     pos = np.asarray(p.position_indices)
-    out["endpoint"] = over(np.abs(traj[N, pos] - p.nominal_endpoint) - p.delta_nom)
     if sampled:
-        reach = p.directions @ G[N][pos].T
+        reach = p.directions @ response.constant[N][pos].T
         out["containment"] = float(
             np.max(np.abs(p.target_vertices - traj[N, pos] - mu @ reach), initial=0.0)
         )
@@ -141,15 +122,7 @@ def residuals(
         containment = make_containment(p, response.endpoint(pos))
         violation, _ = containment.check(p.target, traj[N, pos], Rp)
         out["containment"] = max(violation, 0.0) * max(Rp, 1.0)
-    out["sign"] = max(over(-mu), max(-R, 0.0))
-    obstacle = [0.0]
-    if p.obstacles:
-        semi_major = 0.5 * p.speed_bound() * p.dt
-        for o in p.obstacles:
-            centre = 0.5 * (traj[:-1, pos] + traj[1:, pos]) @ o.normal
-            worst = response.interval_spread(o.normal, pos)
-            obstacle.append(over(centre + Rp * worst + semi_major + o.offset))
-    out["obstacles"] = max(obstacle)
+    out["sign"] = max(float(np.max(-mu, initial=0.0)), max(-R, 0.0))
     if x is not None:
         xs = np.asarray(x, dtype=float)
         out["trajectory"] = (

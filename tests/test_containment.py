@@ -273,6 +273,7 @@ def _worst_clearance(u, R, x0, n, mass, dt, normal, offset, points=20):
     return worst
 
 
+@pytest.mark.slow
 def test_hcw_scp_obstacle_rows_hold_for_per_step_offsets():
     """The SCP's ellipsoid-support rows bound every per-step trajectory between samples."""
     n = 0.02

@@ -152,3 +152,34 @@ def test_the_direct_engine_checks_its_settings_and_start(short_drag):
 def sub_lam(p):
     V, M = len(p.target_vertices), len(p.directions)
     return np.full((V, M), 1.0 / M)
+
+
+def test_an_exact_linearisation_stops_within_three_iterations():
+    """A callable the SCP cannot see is linear (example 05's damped mass): the start is optimal
+    up to the solver's residue, which must not make the ratio test reject on noise."""
+    import itertools
+
+    from rgocp.dynamics import Dynamics
+    from rgocp.ocp import RGOCP, solve
+
+    def damped(x, u):
+        return np.hstack([x[:, 3:], u / 10.0 - 0.02 * x[:, 3:]])
+
+    dynamics = Dynamics(damped, 6, 3, vectorized=True, position_indices=[0, 1, 2])
+    centre = np.array([3.0, 1.0, 0.5])
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
+    problem = RGOCP(
+        dynamics=dynamics,
+        x0=np.zeros(6),
+        N=20,
+        dt=2.0,
+        u_max=0.2,
+        target_vertices=centre + 0.1 * corners,
+        nominal_endpoint=centre,
+        delta_nom=0.01,
+        directions=24,
+        v_max=0.5,
+    )
+    result = solve(problem, method="scp")
+    assert result.status == "solved", result.reason
+    assert result.iterations <= 3, [h.ratio for h in result.history]

@@ -165,7 +165,9 @@ def test_an_exact_linearisation_stops_within_three_iterations():
     def damped(x, u):
         return np.hstack([x[:, 3:], u / 10.0 - 0.02 * x[:, 3:]])
 
-    dynamics = Dynamics(damped, 6, 3, vectorized=True, position_indices=[0, 1, 2])
+    dynamics = Dynamics(
+        damped, 6, 3, vectorized=True, position_indices=[0, 1, 2], velocity_indices=[3, 4, 5]
+    )
     centre = np.array([3.0, 1.0, 0.5])
     corners = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
     problem = RGOCP(

@@ -30,6 +30,7 @@ import scipy.sparse as sp
 from ..checks import as_positive_int
 from ..errors import InvalidInputError
 from .certificate import recheck
+from .clarabel_form import clarabel_settings, clarabel_statuses
 from .containment import CERTIFICATE_MARGIN
 from .convex import diagnose
 from .problem import RGOCP
@@ -38,27 +39,6 @@ from .resolve import Resolvable
 from .result import RGOCPResult
 
 __all__ = ["ConicRGOCP"]
-
-
-def clarabel_statuses() -> dict[Any, tuple[str, str]]:
-    """Clarabel's ``SolverStatus`` -> (rgocp status word, reason), for the direct paths."""
-    import clarabel
-
-    S = clarabel.SolverStatus
-    return {
-        S.Solved: ("solved", "optimal"),
-        S.AlmostSolved: ("inaccurate", "the solver stopped at reduced accuracy"),
-        S.PrimalInfeasible: ("infeasible", "the solver proved the problem infeasible"),
-        S.AlmostPrimalInfeasible: ("infeasible", "the solver found the problem nearly infeasible"),
-        S.DualInfeasible: ("solver_failure", "the solver found the problem unbounded"),
-        S.AlmostDualInfeasible: ("solver_failure", "the solver found the problem nearly unbounded"),
-        S.MaxIterations: ("iteration_limit", "the solver reached its iteration limit"),
-        S.MaxTime: ("iteration_limit", "the solver reached its time limit"),
-        S.NumericalError: ("solver_failure", "the solver hit a numerical error"),
-        S.InsufficientProgress: ("solver_failure", "the solver made insufficient progress"),
-        S.CallbackTerminated: ("solver_failure", "a callback stopped the solver"),
-        S.Unsolved: ("solver_failure", "the solver did not run"),
-    }
 
 
 class ConicRGOCP(Resolvable):
@@ -83,8 +63,6 @@ class ConicRGOCP(Resolvable):
     """
 
     def __init__(self, problem: RGOCP, *, spare: int = 0, **settings: Any) -> None:
-        import clarabel
-
         if not isinstance(problem, RGOCP) or problem.containment != "exact":
             raise InvalidInputError(
                 "Expected `problem` to be an RGOCP with containment='exact' for the conic path, "
@@ -93,14 +71,7 @@ class ConicRGOCP(Resolvable):
         start = perf_counter()
         self.qp = RGOCPQP(problem, conic=True)
         self.problem = problem
-        self._settings = clarabel.DefaultSettings()
-        self._settings.verbose = False
-        self._settings.presolve_enable = False  # data updates need the problem as given
-        for name, value in settings.items():
-            if not hasattr(self._settings, name):
-                valid = ", ".join(a for a in dir(self._settings) if not a.startswith("_"))
-                raise InvalidInputError(f"Unknown Clarabel setting `{name}`; valid ones: {valid}.")
-            setattr(self._settings, name, value)
+        self._settings = clarabel_settings(**settings)
         self._statuses = clarabel_statuses()
         self._spare = as_positive_int(spare, "spare", 0)
         self._assemble(len(problem.target.vertices) + self._spare)

@@ -32,7 +32,7 @@ import scipy.sparse as sp
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound
 from ..sequential.direct import Evaluation, Solution
-from .conic import clarabel_statuses
+from .clarabel_form import Pattern, PersistentClarabel
 from .containment import _filled
 from .convex import affine_start
 from .problem import RGOCP
@@ -155,16 +155,8 @@ class CertifiedFormulation:
         nc_col = at["nc"] + np.arange(V)
         nl_col = at["nl"] + np.arange((N + 1) * C).reshape(N + 1, C)
 
-        rows, cols, vals = [], [], []
-
-        def add(r: Any, c: Any, v: Any = 0.0) -> slice:
-            r, c, v = np.broadcast_arrays(np.asarray(r), np.asarray(c), np.asarray(v, float))
-            start = sum(len(q) for q in rows)
-            rows.append(r.ravel().copy())
-            cols.append(c.ravel().copy())
-            vals.append(v.ravel().copy())
-            return slice(start, start + r.size)
-
+        pattern = self._pattern = Pattern()
+        add = pattern.add
         # Zero cone: x_0 = x0; x_{k+1} - A_k x_k - B_k u_k - nu+ + nu- = c_k.
         add(np.arange(n), x_col[0], 1.0)
         r_dyn = n + np.arange(N * n).reshape(N, n)
@@ -221,32 +213,15 @@ class CertifiedFormulation:
             add(base_u[:, None] + 1 + np.arange(m), u_col, -1.0)
             row += (m + 1) * N
             cones += [clarabel.SecondOrderConeT(m + 1)] * N
-        rows_a, cols_a = np.concatenate(rows), np.concatenate(cols)
-        self._values = np.concatenate(vals)
-        order = sp.csc_matrix((np.arange(1.0, len(rows_a) + 1), (rows_a, cols_a)), (row, self.size))
-        if order.nnz != len(rows_a):
-            raise AssertionError("duplicate entries in the certified subproblem's pattern")
-        self._order = order.data.astype(int) - 1
-        self._A = order
-        self._A.data = self._values[self._order]
-        self._n_eq, self._n_in, self._cones = n_eq, n_in, cones
+        self._A = pattern.build((row, self.size))
+        self._n_eq, self._n_in = n_eq, n_in
         self._rows = {"dyn": slice(n, n_eq), "point": row - (m + 1) * (V + (0 if self._box else N))}
         diagonal = np.zeros(self.size)
         diagonal[u_col.ravel()] = p.control_weight
         diagonal[R_col] = p.radius_weight * N
-        self._P = sp.diags(diagonal, format="csc")
         self._q = np.zeros(self.size)
         self._b = np.zeros(row)
-        self._settings = clarabel.DefaultSettings()
-        self._settings.verbose = False
-        self._settings.presolve_enable = False  # data updates need the problem as given
-        for name, value in settings.items():
-            if not hasattr(self._settings, name):
-                valid = ", ".join(a for a in dir(self._settings) if not a.startswith("_"))
-                raise InvalidInputError(f"Unknown Clarabel setting `{name}`; valid ones: {valid}.")
-            setattr(self._settings, name, value)
-        self._statuses = clarabel_statuses()
-        self._solver: Any = None
+        self._solver = PersistentClarabel(sp.diags(diagonal, format="csc"), cones, **settings)
 
     @property
     def subproblem(self) -> CertifiedFormulation:
@@ -289,14 +264,14 @@ class CertifiedFormulation:
         p = self.problem
         N, m = p.N, p.dynamics.n_control
         after, A, B, _, P, gain, spread = self._linearised(values)
-        v = self._values
+        v = self._pattern.values
         v[self._e_A] = -A.ravel()
         v[self._e_B] = -B.ravel()
         v[self._e_spread] = spread.ravel()
         V = self._capacity
         v[self._e_gain] = gain * self._kc
         v[self._e_P] = np.broadcast_to(P[None], (V, m, len(p.position_indices))).ravel()
-        self._A.data = v[self._order]
+        self._pattern.refresh()
         x, u = values["x"], values["u"]
         c = after - np.einsum("kab,kb->ka", A, x[:-1]) - np.einsum("kab,kb->ka", B, u)
         b = self._b
@@ -332,33 +307,24 @@ class CertifiedFormulation:
 
     def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
         """One Clarabel solve of the subproblem linearised at the last :meth:`linearize`."""
-        import clarabel
-
         start = perf_counter()
         N, n, m = self.problem.N, self.problem.dynamics.n_state, self.problem.dynamics.n_control
         self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
         self._q[self._at["up"] :] = penalty
-        if self._solver is None:
-            self._solver = clarabel.DefaultSolver(
-                self._P, self._q, self._A, self._b, self._cones, self._settings
-            )
-        else:
-            self._solver.update(q=self._q, A=self._A, b=self._b)
         formulate = perf_counter() - start
-        solution = self._solver.solve()
+        solution = self._solver.solve(self._q, self._A, self._b)
         solve = perf_counter() - start - formulate
-        status, reason = self._statuses[solution.status]
-        words = {"solved": "optimal", "inaccurate": "optimal_inaccurate"}.get(status, status)
-        if status not in ("solved", "inaccurate"):
-            return Solution(None, np.nan, np.nan, words, f"Clarabel: {reason}", formulate, solve)
-        z, at = np.asarray(solution.x), self._at
+        if not solution.accepted:
+            message = f"Clarabel: {solution.reason}"
+            return Solution(None, np.nan, np.nan, solution.words, message, formulate, solve)
+        z, at = solution.x, self._at
         values = {
             "u": z[at["u"] : at["x"]].reshape(N, m).copy(),
             "x": z[at["x"] : at["R"]].reshape(N + 1, n).copy(),
             "R_delta": np.array(max(z[at["R"]], 0.0)),
         }
         total = float(np.sum(np.abs(z[at["up"] :])))
-        return Solution(values, total, total, words, "", formulate, solve)
+        return Solution(values, total, total, solution.words, "", formulate, solve)
 
     @staticmethod
     def _check_region(bound: SecondOrderBound, x0: np.ndarray) -> None:

@@ -48,32 +48,12 @@ import scipy.sparse as sp
 from ..errors import InvalidInputError
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential.direct import Evaluation, Solution
-from .conic import clarabel_statuses
+from .clarabel_form import Pattern, PersistentClarabel
 from .convex import affine_start
 from .problem import RGOCP
 from .result import normalise_rows
 
 __all__ = ["SampledFormulation", "SampledSubproblem"]
-
-#: Clarabel's outcomes that give a candidate: solved, or solved at reduced accuracy.
-_ACCEPTED = ("solved", "inaccurate")
-
-
-class _Rows:
-    """COO triplets of a block of constraint rows, appended in order."""
-
-    def __init__(self) -> None:
-        self.rows: list[np.ndarray] = []
-        self.cols: list[np.ndarray] = []
-        self.count = 0
-
-    def add(self, rows: np.ndarray, cols: np.ndarray) -> slice:
-        """Append entries at ``(rows, cols)``; returns their positions in the entry list."""
-        rows, cols = np.broadcast_arrays(np.asarray(rows).ravel(), np.asarray(cols).ravel())
-        start = sum(len(r) for r in self.rows)
-        self.rows.append(rows.copy())
-        self.cols.append(cols.copy())
-        return slice(start, start + len(rows))
 
 
 class SampledSubproblem:
@@ -143,123 +123,75 @@ class SampledSubproblem:
         dn_col = self._at["dn"] + np.arange(V * d).reshape(V, d)
 
         # Zero cone: rollouts (j, k, a), simplex rows, containment (i, a).
-        eq = _Rows()
+        rows = self._pattern = Pattern()
         r_roll = np.arange(J * N * n).reshape(J, N, n)
-        eq.add(r_roll, x_col)  # +x_{j,k+1}: x_col[j, k] holds step k + 1
-        rb = np.broadcast_to(r_roll[:, 1:, :, None], (J, N - 1, n, n))
-        self._e_A = eq.add(rb, np.broadcast_to(x_col[:, :-1, None, :], rb.shape))  # -A x_{j,k}
-        rq = np.broadcast_to(r_roll[..., None], (J, N, n, m))
-        self._e_B = eq.add(rq, np.broadcast_to(u_col[None, :, None, :], rq.shape))  # -B u_k
-        self._e_BR = eq.add(r_roll, np.full(r_roll.shape, R_col))  # -B s_j R
+        rows.add(r_roll, x_col, 1.0)  # +x_{j,k+1}: x_col[j, k] holds step k + 1
+        self._e_A = rows.add(r_roll[:, 1:, :, None], x_col[:, :-1, None, :])  # -A x_{j,k}
+        self._e_B = rows.add(r_roll[..., None], u_col[None, :, None, :])  # -B u_k
+        self._e_BR = rows.add(r_roll, R_col)  # -B s_j R
         r_simplex = J * N * n + np.arange(V)
-        eq.add(np.repeat(r_simplex, M), lam_col.ravel())
+        rows.add(r_simplex[:, None], lam_col, 1.0)
         r_cont = (J * N * n + V + np.arange(V * d)).reshape(V, d)
         ends = x_col[1:, N - 1][:, self.pos]  # (M, d): x_{j,N} of the samples
-        ri = np.broadcast_to(r_cont[:, :, None], (V, d, M))
-        self._e_cx = eq.add(ri, np.broadcast_to(ends.T[None], ri.shape))  # -lam_ref x_{j,N}
-        self._e_cl = eq.add(ri, np.broadcast_to(lam_col[:, None, :], ri.shape))  # -X_N lam
-        eq.add(r_cont, up_col)
-        eq.add(r_cont, dn_col)
+        self._e_cx = rows.add(r_cont[:, :, None], ends.T[None])  # -lam_ref x_{j,N}
+        self._e_cl = rows.add(r_cont[:, :, None], lam_col[:, None, :])  # -X_N lam
+        rows.add(r_cont, up_col, -1.0)
+        rows.add(r_cont, dn_col, 1.0)
         n_eq = J * N * n + V + V * d
 
         # Non-negative cone: limits, endpoint, nu >= 0, lam >= 0, R >= 0, box controls, trust.
-        ineq = _Rows()
-        row = 0
-        limit_x, limit_R = [], []
-        for a, _, _ in self.limits:
+        row = n_eq
+        for a, sign, _ in self.limits:
             r = row + np.arange(J * (N + 1)).reshape(J, N + 1)
-            limit_x.append(ineq.add(r[:, 1:], x_col[:, :, a]))
-            limit_R.append(ineq.add(r, np.full(r.shape, R_col)))
+            rows.add(r[:, 1:], x_col[:, :, a], sign)
+            rows.add(r, R_col, self.kappa[:, a])
             row += J * (N + 1)
-        r_end = row + np.arange(2 * d)
-        self._i_end = ineq.add(r_end, np.tile(x_col[0, N - 1, self.pos], 2))
+        rows.add(
+            row + np.arange(2 * d), np.tile(x_col[0, N - 1, self.pos], 2), np.repeat([1.0, -1.0], d)
+        )
         row += 2 * d
-        ineq.add(np.arange(L), nu_col)  # -nu on its own limit row
+        rows.add(n_eq + np.arange(L), nu_col, -1.0)  # -nu on its own limit row
         nonneg = np.concatenate([nu_col, up_col.ravel(), dn_col.ravel(), lam_col.ravel(), [R_col]])
-        ineq.add(row + np.arange(len(nonneg)), nonneg)
+        rows.add(row + np.arange(len(nonneg)), nonneg, -1.0)
         row += len(nonneg)
         self._n_nonneg = len(nonneg)
         box = p.control_set == "box"
         if box:
             r_box = row + np.arange(2 * N * m)
-            ineq.add(r_box, np.tile(u_col.ravel(), 2))
-            ineq.add(r_box, np.full(2 * N * m, R_col))
+            rows.add(r_box, np.tile(u_col.ravel(), 2), np.repeat([1.0, -1.0], N * m))
+            rows.add(r_box, R_col, 1.0)
             row += 2 * N * m
         trust = np.concatenate([u_col.ravel(), [R_col], lam_col.ravel()])
-        self._trust_rows = slice(row, row + 2 * len(trust))
-        ineq.add(row + np.arange(2 * len(trust)), np.tile(trust, 2))
+        rows.add(
+            row + np.arange(2 * len(trust)), np.tile(trust, 2), np.repeat([1.0, -1.0], len(trust))
+        )
         row += 2 * len(trust)
-        n_in = row
+        n_in = row - n_eq
         cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(n_in)]
-        soc = _Rows()
         if not box:  # (u_max - R, u_k) in the second-order cone, per step
-            base = (m + 1) * np.arange(N)
-            soc.add(base, np.full(N, R_col))
-            soc.add(base[:, None] + 1 + np.arange(m), u_col)
+            base = row + (m + 1) * np.arange(N)
+            rows.add(base, R_col, 1.0)
+            rows.add(base[:, None] + 1 + np.arange(m), u_col, -1.0)
+            row += (m + 1) * N
             cones += [clarabel.SecondOrderConeT(m + 1)] * N
-
-        # Constant entries; the Jacobian blocks are written by linearize().
-        values_eq = np.zeros(sum(len(r) for r in eq.rows))
-        values_eq[: J * N * n] = 1.0
-        values_eq[self._e_BR.stop : self._e_BR.stop + V * M] = 1.0  # simplex
-        values_eq[self._e_cl.stop :] = np.concatenate([-np.ones(V * d), np.ones(V * d)])
-        values_in = np.zeros(sum(len(r) for r in ineq.rows))
-        for (a, sign, _), sx, sR in zip(self.limits, limit_x, limit_R, strict=True):
-            values_in[sx] = sign
-            values_in[sR] = np.broadcast_to(self.kappa[:, a], (J, N + 1)).ravel()
-        values_in[self._i_end] = np.repeat([1.0, -1.0], d)
-        cursor = self._i_end.stop
-        values_in[cursor : cursor + L] = -1.0
-        cursor += L
-        values_in[cursor : cursor + len(nonneg)] = -1.0
-        cursor += len(nonneg)
-        if box:
-            values_in[cursor : cursor + 2 * N * m] = np.repeat([1.0, -1.0], N * m)
-            values_in[cursor + 2 * N * m : cursor + 4 * N * m] = 1.0
-            cursor += 4 * N * m
-        values_in[cursor:] = np.repeat([1.0, -1.0], len(trust))
-        blocks = [(eq, 0, values_eq), (ineq, n_eq, values_in)]
-        if not box:
-            values_soc = np.concatenate([np.ones(N), -np.ones(N * m)])
-            blocks.append((soc, n_eq + n_in, values_soc))
-        rows = np.concatenate([np.concatenate(b.rows) + shift for b, shift, _ in blocks])
-        cols = np.concatenate([np.concatenate(b.cols) for b, _, _ in blocks])
-        self._values = np.concatenate([v for _, _, v in blocks])
-        self._eq_entries = len(values_eq)
-        shape = (n_eq + n_in + (N * (m + 1) if not box else 0), self.size)
-        # The CSC data order of every COO entry, so that updates are one gather.
-        order = sp.csc_matrix((np.arange(1.0, len(rows) + 1), (rows, cols)), shape=shape)
-        if order.nnz != len(rows):
-            raise AssertionError("duplicate entries in the subproblem's pattern")
-        self._order = order.data.astype(int) - 1
-        self._A = order
-        self._A.data = self._values[self._order]
+        self._A = rows.build((row, self.size))
         self._n_eq, self._n_in = n_eq, n_in
-        self._b = np.zeros(shape[0])
-        self._cones = cones
+        self._b = np.zeros(row)
         self._box = box
         self._L = L
         diagonal = np.zeros(self.size)
         diagonal[u_col.ravel()] = p.control_weight
         diagonal[R_col] = p.radius_weight * N
-        self._P = sp.diags(diagonal, format="csc")
         self._q = np.zeros(self.size)
-        self._settings = clarabel.DefaultSettings()
-        self._settings.verbose = False
-        self._settings.presolve_enable = False  # data updates need the problem as given
         # Iterative refinement of the KKT solves was 40 % of the solve time on `drag` and did not
-        # change the iterates; a solve that fails without it is repeated with it (solve()).
-        self._settings.iterative_refinement_enable = False
-        for name, value in settings.items():
-            if not hasattr(self._settings, name):
-                valid = ", ".join(a for a in dir(self._settings) if not a.startswith("_"))
-                raise InvalidInputError(f"Unknown Clarabel setting `{name}`; valid ones: {valid}.")
-            setattr(self._settings, name, value)
-        self._statuses = clarabel_statuses()
-        self._solver: Any = None
-        self._careful: Any = None
+        # change the iterates; a solve that is not accepted without it is repeated with it.
+        self._solver = PersistentClarabel(
+            sp.diags(diagonal, format="csc"),
+            cones,
+            retry_with_refinement=True,
+            **{"iterative_refinement_enable": False, **settings},
+        )
         self._cache: dict[bytes, tuple] = {}
-        self._reference: tuple[np.ndarray, ...] | None = None
         self.solver_ms = 0.0
 
     def set_problem(self, problem: RGOCP) -> None:
@@ -339,7 +271,7 @@ class SampledSubproblem:
         N, n = p.N, p.dynamics.n_state
         X, A, B = self.rollouts(values)
         lam = values["lam"]
-        v = self._values
+        v = self._pattern.values
         v[self._e_A] = -A[:, 1:].ravel()
         v[self._e_B] = -B.ravel()
         v[self._e_BR] = -np.einsum("jkam,jm->jka", B, self.offsets).ravel()
@@ -357,8 +289,7 @@ class SampledSubproblem:
         self._b[self.J * N * n + V : self._n_eq] = (
             -np.asarray(p.target_vertices) - lam @ ends
         ).ravel()
-        self._A.data = v[self._order]
-        self._reference = (X,)
+        self._pattern.refresh()
 
     def linear_model(self, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The assembled subproblem's model at ``values`` (after :meth:`linearize`).
@@ -417,8 +348,6 @@ class SampledSubproblem:
 
     def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
         """One Clarabel solve of the subproblem linearised at the last :meth:`linearize`."""
-        import clarabel
-
         start = perf_counter()
         p, N, m = self.problem, self.problem.N, self.problem.dynamics.n_control
         self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
@@ -427,24 +356,14 @@ class SampledSubproblem:
             soc[:, 0] = p.u_max
             self._b[self._n_eq + self._n_in :] = soc.ravel()
         self._q[self._at["nu"] :] = penalty
-        if self._solver is None:
-            self._solver = clarabel.DefaultSolver(
-                self._P, self._q, self._A, self._b, self._cones, self._settings
-            )
-        else:
-            self._solver.update(q=self._q, A=self._A, b=self._b)
         formulate = perf_counter() - start
-        solution = self._solver.solve()
-        status, reason = self._statuses[solution.status]
-        if status not in _ACCEPTED and not self._settings.iterative_refinement_enable:
-            solution = self._refined()
-            status, reason = self._statuses[solution.status]
-        self.solver_ms = 1e3 * float(solution.solve_time)
+        solution = self._solver.solve(self._q, self._A, self._b)
+        self.solver_ms = 1e3 * solution.seconds
         solve = perf_counter() - start - formulate
-        words = {"solved": "optimal", "inaccurate": "optimal_inaccurate"}.get(status, status)
-        if status not in _ACCEPTED:
-            return Solution(None, np.nan, np.nan, words, f"Clarabel: {reason}", formulate, solve)
-        z = np.asarray(solution.x)
+        if not solution.accepted:
+            message = f"Clarabel: {solution.reason}"
+            return Solution(None, np.nan, np.nan, solution.words, message, formulate, solve)
+        z = solution.x
         at, V, M = self._at, *self.shapes["lam"]
         values = {
             "u": z[at["u"] : at["R"]].reshape(N, m).copy(),
@@ -453,24 +372,7 @@ class SampledSubproblem:
         }
         virtual = np.abs(z[at["nu"] :])
         total = float(np.sum(virtual))
-        return Solution(values, total, total, words, "", formulate, solve)
-
-    def _refined(self) -> Any:
-        """The same solve with iterative refinement, in a solver of its own (kept for later)."""
-        import clarabel
-
-        if self._careful is None:
-            careful = clarabel.DefaultSettings()
-            for name in dir(self._settings):
-                if not name.startswith("_"):
-                    setattr(careful, name, getattr(self._settings, name))
-            careful.iterative_refinement_enable = True
-            self._careful = clarabel.DefaultSolver(
-                self._P, self._q, self._A, self._b, self._cones, careful
-            )
-        else:
-            self._careful.update(q=self._q, A=self._A, b=self._b)
-        return self._careful.solve()
+        return Solution(values, total, total, solution.words, "", formulate, solve)
 
 
 def _limit_rows(p: RGOCP) -> list[tuple[int, float, float]]:

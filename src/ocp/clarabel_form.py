@@ -1,0 +1,184 @@
+r"""Programs written straight in Clarabel's standard form, built once and updated in place.
+
+Clarabel solves ``min z'Pz/2 + q'z`` subject to ``Az + s = b``, ``s`` in a product of cones.
+The paths that skip cvxpy (:mod:`rgocp.ocp.conic`, the nonlinear SCP subproblems of
+:mod:`rgocp.ocp.scp_sampled` and :mod:`rgocp.ocp.scp_certified`) assemble ``A`` once from
+blocks of COO entries with a fixed sparsity pattern (:class:`Pattern`), then change only its
+numbers and ``q``, ``b`` between solves; :class:`PersistentClarabel` keeps one solver with its
+symbolic factorisation for all of them (Clarabel allows data updates with presolve off).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import InvalidInputError
+
+__all__ = [
+    "ClarabelOutcome",
+    "Pattern",
+    "PersistentClarabel",
+    "clarabel_settings",
+    "clarabel_statuses",
+]
+
+
+def clarabel_statuses() -> dict[Any, tuple[str, str]]:
+    """Clarabel's ``SolverStatus`` -> (rgocp status word, reason), for the direct paths."""
+    import clarabel
+
+    S = clarabel.SolverStatus
+    return {
+        S.Solved: ("solved", "optimal"),
+        S.AlmostSolved: ("inaccurate", "the solver stopped at reduced accuracy"),
+        S.PrimalInfeasible: ("infeasible", "the solver proved the problem infeasible"),
+        S.AlmostPrimalInfeasible: ("infeasible", "the solver found the problem nearly infeasible"),
+        S.DualInfeasible: ("solver_failure", "the solver found the problem unbounded"),
+        S.AlmostDualInfeasible: ("solver_failure", "the solver found the problem nearly unbounded"),
+        S.MaxIterations: ("iteration_limit", "the solver reached its iteration limit"),
+        S.MaxTime: ("iteration_limit", "the solver reached its time limit"),
+        S.NumericalError: ("solver_failure", "the solver hit a numerical error"),
+        S.InsufficientProgress: ("solver_failure", "the solver made insufficient progress"),
+        S.CallbackTerminated: ("solver_failure", "a callback stopped the solver"),
+        S.Unsolved: ("solver_failure", "the solver did not run"),
+    }
+
+
+def clarabel_settings(**settings: Any) -> Any:
+    """Clarabel's settings, quiet, with presolve off and zeros kept (so data can be updated).
+
+    Raises
+    ------
+    InvalidInputError
+        For a name Clarabel does not know, listing the valid ones.
+    """
+    import clarabel
+
+    out = clarabel.DefaultSettings()
+    out.verbose = False
+    out.presolve_enable = False
+    out.input_sparse_dropzeros = False  # explicit zeros hold the pattern that updates rely on
+    for name, value in settings.items():
+        if not hasattr(out, name):
+            valid = ", ".join(a for a in dir(out) if not a.startswith("_"))
+            raise InvalidInputError(f"Unknown Clarabel setting `{name}`; valid ones: {valid}.")
+        setattr(out, name, value)
+    return out
+
+
+class Pattern:
+    """The entries of a sparse matrix, appended block by block, and the CSC matrix they make.
+
+    :meth:`add` returns the positions of a block's entries in :attr:`values`; after
+    :meth:`build`, writing new numbers there and calling :meth:`refresh` updates the matrix
+    with one gather (its sparsity pattern, explicit zeros included, never changes).
+    """
+
+    def __init__(self) -> None:
+        self._rows: list[np.ndarray] = []
+        self._cols: list[np.ndarray] = []
+        self._values: list[np.ndarray] = []
+        self._count = 0
+        self.values = np.zeros(0)
+        self.matrix: sp.csc_matrix | None = None
+
+    def add(self, rows: Any, cols: Any, values: Any = 0.0) -> slice:
+        """Entries at ``(rows, cols)`` (broadcast together, with ``values``)."""
+        r, c, v = np.broadcast_arrays(np.asarray(rows), np.asarray(cols), np.asarray(values, float))
+        self._rows.append(r.ravel().copy())
+        self._cols.append(c.ravel().copy())
+        self._values.append(v.ravel().copy())
+        start, self._count = self._count, self._count + r.size
+        return slice(start, self._count)
+
+    def build(self, shape: tuple[int, int]) -> sp.csc_matrix:
+        """The CSC matrix of the entries so far; every (row, column) must be distinct."""
+        rows, cols = np.concatenate(self._rows), np.concatenate(self._cols)
+        self.values = np.concatenate(self._values)
+        order = sp.csc_matrix((np.arange(1.0, len(rows) + 1), (rows, cols)), shape=shape)
+        if order.nnz != len(rows):
+            raise AssertionError("duplicate entries in a Clarabel pattern")
+        self._order = order.data.astype(int) - 1
+        self.matrix = order
+        self.refresh()
+        return order
+
+    def refresh(self) -> None:
+        """Write :attr:`values` into the matrix."""
+        assert self.matrix is not None
+        self.matrix.data = self.values[self._order]
+
+
+@dataclass(frozen=True)
+class ClarabelOutcome:
+    """One solve: rgocp's status word and reason, cvxpy's status word, the point, the time."""
+
+    status: str
+    reason: str
+    words: str
+    x: np.ndarray
+    seconds: float
+
+    @property
+    def accepted(self) -> bool:
+        """Solved, or solved at reduced accuracy."""
+        return self.status in ("solved", "inaccurate")
+
+
+class PersistentClarabel:
+    """One Clarabel solver kept across solves whose ``q``, ``A`` numbers and ``b`` change.
+
+    Parameters
+    ----------
+    P : scipy.sparse matrix
+        The quadratic cost (its upper triangle is used).
+    cones : list
+        Clarabel cone objects, in row order.
+    retry_with_refinement : bool, optional
+        With ``iterative_refinement_enable=False`` in ``settings``: a solve that is not accepted
+        is repeated with refinement, in a second solver kept for that.
+    **settings
+        Clarabel settings (:func:`clarabel_settings`).
+    """
+
+    def __init__(
+        self, P: Any, cones: list, *, retry_with_refinement: bool = False, **settings: Any
+    ) -> None:
+        self.P = sp.triu(P, format="csc")
+        self.cones = cones
+        self.settings = clarabel_settings(**settings)
+        self._given = settings
+        self._retry = retry_with_refinement and not self.settings.iterative_refinement_enable
+        self._statuses = clarabel_statuses()
+        self._solvers: dict[bool, Any] = {}
+
+    def solve(self, q: np.ndarray, A: sp.csc_matrix, b: np.ndarray) -> ClarabelOutcome:
+        """Solve with these data (the first call builds the solver, later ones update it)."""
+        outcome = self._solve(False, q, A, b)
+        if not outcome.accepted and self._retry:
+            outcome = self._solve(True, q, A, b)
+        return outcome
+
+    def _solve(self, refine: bool, q: np.ndarray, A: sp.csc_matrix, b: np.ndarray) -> Any:
+        import clarabel
+
+        solver = self._solvers.get(refine)
+        if solver is None:
+            settings = self.settings
+            if refine:
+                settings = clarabel_settings(**{**self._given, "iterative_refinement_enable": True})
+            solver = self._solvers[refine] = clarabel.DefaultSolver(
+                self.P, q, A, b, self.cones, settings
+            )
+        else:
+            solver.update(q=q, A=A, b=b)
+        solution = solver.solve()
+        status, reason = self._statuses[solution.status]
+        words = {"solved": "optimal", "inaccurate": "optimal_inaccurate"}.get(status, status)
+        return ClarabelOutcome(
+            status, reason, words, np.asarray(solution.x), float(solution.solve_time)
+        )

@@ -60,6 +60,7 @@ for the discrete RK4 model; the RK4 model's distance to the continuous flow is n
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,6 +80,32 @@ __all__ = [
 
 _C = (0.0, 0.5, 0.5, 1.0)  # RK4 stage nodes
 _B = (1.0, 2.0, 2.0, 1.0)  # RK4 weights times 6
+
+
+def _rk4_stages(
+    Y: float, Z: float, h: float, first: Callable, second: Callable
+) -> tuple[list[float], list[float], list[float], list[float]]:
+    """Bounds of the first and second variations at the four RK4 stages of one substep.
+
+    ``eta_i = Y + c_i h kappa_{i-1}`` and ``zeta_i = Z + c_i h lambda_{i-1}`` bound the stage
+    points' variations; ``kappa_i = first(eta_i)`` and ``lambda_i = second(zeta_i, eta_i)`` the
+    field's, by the model's derivative bounds.
+    """
+    eta: list[float] = []
+    kappa: list[float] = []
+    zeta: list[float] = []
+    lam: list[float] = []
+    for i, c in enumerate(_C):
+        eta.append(Y + c * h * (kappa[i - 1] if i else 0.0))
+        kappa.append(first(eta[i]))
+        zeta.append(Z + c * h * (lam[i - 1] if i else 0.0))
+        lam.append(second(zeta[i], eta[i]))
+    return eta, kappa, zeta, lam
+
+
+def _rk4_sum(h: float, stages: list[float]) -> float:
+    """``h/6 sum_i b_i q_i``: how much one substep adds to a bound from its stage bounds."""
+    return h / 6.0 * sum(b * q for b, q in zip(_B, stages, strict=True))
 
 
 @dataclass(frozen=True)
@@ -157,16 +184,13 @@ def mechanical_bound(
     out = np.zeros((4, N + 1))
     for k in range(N):
         for _ in range(substeps):
-            eta, kappa, zeta, lam = [], [], [], []
-            for i, c in enumerate(_C):
-                eta.append(Y + c * h * (kappa[i - 1] if i else 0.0))  # step 2
-                kappa.append(L * eta[i] + g)
-                zeta.append(Z + c * h * (lam[i - 1] if i else 0.0))  # step 3
-                lam.append(L * zeta[i] + H * eta[i] ** 2)
-            Y += h / 6.0 * sum(b * q for b, q in zip(_B, kappa, strict=True))  # step 4
-            Z += h / 6.0 * sum(b * q for b, q in zip(_B, lam, strict=True))
-            P1 += h / 6.0 * sum(b * q for b, q in zip(_B, eta, strict=True))
-            P2 += h / 6.0 * sum(b * q for b, q in zip(_B, zeta, strict=True))
+            eta, kappa, zeta, lam = _rk4_stages(  # steps 2 and 3
+                Y, Z, h, lambda e: L * e + g, lambda z, e: L * z + H * e**2
+            )
+            Y += _rk4_sum(h, kappa)  # step 4
+            Z += _rk4_sum(h, lam)
+            P1 += _rk4_sum(h, eta)
+            P2 += _rk4_sum(h, zeta)
         out[:, k + 1] = (P2, Z, P1, Y)
     return SecondOrderBound(
         position=out[0],
@@ -368,14 +392,15 @@ def general_bound(
     second = np.zeros(N + 1)
     for k in range(N):
         for _ in range(substeps):
-            E, Kap, Zs, Lam = [], [], [], []
-            for i, c in enumerate(_C):
-                E.append(Y + c * h * (Kap[i - 1] if i else 0.0))  # step 2
-                Kap.append(Lx * E[i] + Lu)
-                Zs.append(Z + c * h * (Lam[i - 1] if i else 0.0))  # step 3
-                Lam.append(Lx * Zs[i] + Hxx * E[i] ** 2 + 2.0 * Hxu * E[i] + Huu)
-            Y += h / 6.0 * sum(w * q for w, q in zip(_B, Kap, strict=True))
-            Z += h / 6.0 * sum(w * q for w, q in zip(_B, Lam, strict=True))
+            _, kappa, _, lam = _rk4_stages(  # steps 2 and 3
+                Y,
+                Z,
+                h,
+                lambda e: Lx * e + Lu,
+                lambda z, e: Lx * z + Hxx * e**2 + 2.0 * Hxu * e + Huu,
+            )
+            Y += _rk4_sum(h, kappa)
+            Z += _rk4_sum(h, lam)
         first[k + 1], second[k + 1] = Y, Z
     region = None
     if np.any(np.isfinite(b.lower)) or np.any(np.isfinite(b.upper)):

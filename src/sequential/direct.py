@@ -22,7 +22,7 @@ import numpy as np
 
 from ..checks import as_finite_array
 from ..errors import InvalidInputError
-from .loop import Callback, Point, RunState, SCvxLoop, Values
+from .loop import Callback, Point, RunState, SCvxLoop, Values, initial_mapping
 from .result import SCPResult, SCPStatus, SCPTimings
 from .settings import SCPSettings
 
@@ -149,13 +149,7 @@ class DirectSCPSolver(SCvxLoop):
         self._check_trust_region(settings)
         if callback is not None and not callable(callback):
             raise InvalidInputError(f"Expected `callback` to be callable, got {callback!r}.")
-        if isinstance(initial, SCPResult):
-            initial = initial.values
-        if not isinstance(initial, Mapping):
-            raise InvalidInputError(
-                "Expected `initial` to be a mapping from variable names to values, or an "
-                f"SCPResult, got {type(initial).__name__}."
-            )
+        initial = initial_mapping(initial)
         shapes = self.subproblem.shapes
         unknown = [key for key in initial if key not in shapes]
         missing = [key for key in shapes if key not in initial]

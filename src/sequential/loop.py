@@ -40,23 +40,36 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from time import perf_counter
 from typing import Any
 
 import numpy as np
 
+from ..errors import InvalidInputError
 from .result import SCPIteration, SCPResult, SCPStatus, SCPTimings
 from .settings import SCPSettings
 from .trust_region import update_radius
 
-__all__ = ["Point", "RunState", "SCvxLoop", "Step"]
+__all__ = ["Point", "RunState", "SCvxLoop", "Step", "initial_mapping"]
 
 logger = logging.getLogger("rgocp.sequential")
 
 Values = dict[str, np.ndarray]
 Callback = Callable[[SCPIteration], Any]
+
+
+def initial_mapping(initial: object) -> Mapping[Any, Any]:
+    """``initial`` as a mapping of variable values: itself, or an earlier result's values."""
+    if isinstance(initial, SCPResult):
+        initial = initial.values
+    if not isinstance(initial, Mapping):
+        raise InvalidInputError(
+            "Expected `initial` to be a mapping from variable names to values, or an "
+            f"SCPResult, got {type(initial).__name__}."
+        )
+    return initial
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ import numpy as np
 from ..checks import as_finite_array
 from ..errors import InvalidInputError, SolverError
 from .linearization import Linearization
-from .loop import Callback, Point, RunState, SCvxLoop, Values
+from .loop import Callback, Point, RunState, SCvxLoop, Values, initial_mapping
 from .problem import SCPProblem
 from .result import SCPResult, SCPStatus, SCPTimings
 from .settings import SCPSettings
@@ -150,13 +150,7 @@ class SCPSolver(SCvxLoop):
     # -- construction -----------------------------------------------------------------------
 
     def _initial_values(self, initial: object) -> Values:
-        if isinstance(initial, SCPResult):
-            initial = initial.values
-        if not isinstance(initial, Mapping):
-            raise InvalidInputError(
-                "Expected `initial` to be a mapping from variable names to values, or an "
-                f"SCPResult, got {type(initial).__name__}."
-            )
+        initial = initial_mapping(initial)
         by_name = {v.name(): v for v in self.problem.variables}
         given: dict[str, object] = {}
         for key, value in initial.items():

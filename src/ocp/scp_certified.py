@@ -73,12 +73,13 @@ def offset_jacobians(
     """
     batch, N, m = controls.shape
     n = dynamics.n_state
-    X = np.empty((batch, N + 1, n))
+    X = dynamics.rollout(np.broadcast_to(x0, (batch, n)), controls, dt)
+    # The Jacobians of every step from the states, in one batched call (not step by step).
+    _, A, B = dynamics.step(X[:, :-1].reshape(-1, n), controls.reshape(-1, m), dt)
+    A, B = A.reshape(batch, N, n, n), B.reshape(batch, N, n, m)
     G = np.zeros((batch, N + 1, n, m))
-    X[:, 0] = x0
     for k in range(N):
-        X[:, k + 1], A, B = dynamics.step(X[:, k], controls[:, k], dt)
-        G[:, k + 1] = A @ G[:, k] + B
+        G[:, k + 1] = A[:, k] @ G[:, k] + B[:, k]
     return X, G
 
 

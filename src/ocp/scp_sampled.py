@@ -211,7 +211,8 @@ class SampledSubproblem:
 
     def rollouts(self, values: dict[str, np.ndarray], jacobians: bool = True) -> tuple:
         """States (J, N+1, n) of all rollouts, and with ``jacobians`` their step Jacobians
-        (J, N, n, n) and (J, N, n, m), in one batched pass (cached for the last few points)."""
+        (J, N, n, n) and (J, N, n, m): the rollout steps through time, the Jacobians of all
+        ``J N`` steps are then one batched call (cached for the last few points)."""
         u, R = values["u"], float(values["R_delta"])
         key = u.tobytes() + np.float64(R).tobytes()
         cached = self._cache.get(key)
@@ -220,16 +221,11 @@ class SampledSubproblem:
         p = self.problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         W = u[None] + R * self.offsets[:, None, :]
-        if not jacobians:  # a candidate's true values: no Jacobians (they cost most of a step)
-            entry: tuple = (p.dynamics.rollout(np.broadcast_to(p.x0, (self.J, n)), W, p.dt),)
-        else:
-            X = np.empty((self.J, N + 1, n))
-            A = np.empty((self.J, N, n, n))
-            B = np.empty((self.J, N, n, m))
-            X[:, 0] = p.x0
-            for k in range(N):
-                X[:, k + 1], A[:, k], B[:, k] = p.dynamics.step(X[:, k], W[:, k], p.dt)
-            entry = (X, A, B)
+        X = p.dynamics.rollout(np.broadcast_to(p.x0, (self.J, n)), W, p.dt)
+        entry: tuple = (X,)
+        if jacobians:  # every step's Jacobians in one batched call, from the states
+            _, A, B = p.dynamics.step(X[:, :-1].reshape(-1, n), W.reshape(-1, m), p.dt)
+            entry = (X, A.reshape(self.J, N, n, n), B.reshape(self.J, N, n, m))
         if len(self._cache) > 4:
             self._cache.clear()
         self._cache[key] = entry

@@ -19,7 +19,8 @@ One SCvx iteration about the reference ``(u, R, Lambda)`` with rollouts ``X``:
   map exact there. This is single shooting (the true rollouts are what the ratio test measures,
   so the dynamics carry no virtual control) posed sparsely: eliminating the states would give
   the condensed rows ``x_{jk} = X_{jk} + sum_l Phi_{j,k,l} du_l + psi_{jk} dR``, dense in the
-  controls (about three times the non-zeros here at N = 30) and quadratic in N to form;
+  controls: on ``drag`` (N = 30) three times the non-zeros and three times Clarabel's time
+  (780 ms against 264 ms per solve, measured side by side);
 - **limits** on those states: linear with fixed coefficients, each with a virtual control
   ``nu >= 0`` in the l1 penalty;
 - **containment**, ``Y - Lambda X_N`` linearised in both factors, with a free virtual control
@@ -30,8 +31,8 @@ One SCvx iteration about the reference ``(u, R, Lambda)`` with rollouts ``X``:
 That is a QP (box controls) or an SOCP (ball controls) in Clarabel's standard form
 ``min z'Pz/2 + q'z, Az + s = b, s in K``, assembled once with a fixed sparsity pattern; each
 iteration writes the new Jacobian entries into ``A``'s data and the right-hand side into ``b``
-(presolve off, so Clarabel keeps its symbolic factorisation). One batched pass of the model's
-step gives the rollouts and all their Jacobians.
+(presolve off, so Clarabel keeps its symbolic factorisation). The rollouts step through time
+in one batch; the Jacobians of all their steps are then one batched call.
 
 The answer is never certified: the hull of the sampled endpoints is only approximately
 reachable and the padding is estimated (``rgocp.verify`` checks it by simulation).

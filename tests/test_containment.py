@@ -307,3 +307,20 @@ def test_hcw_scp_obstacle_rows_hold_for_per_step_offsets():
     # (measured: the closest per-step trajectory stays 6.5 cm above the floor, the price of
     # the ellipsoids' speed bound between samples)
     assert worst <= 0.0, f"a per-step trajectory crosses the floor by {worst:.3g} m"
+
+
+@pytest.mark.slow
+def test_a_refuted_a_max_withholds_the_certificate():
+    """The RTC rows assume every trajectory accelerates at most a_max: a plan whose own
+    controls refute the claim is not certified (the red team's case: a_max = 1e-4 m/s^2 for a
+    32 kg chaser commanded up to 0.5 N)."""
+    from rgocp.ocp import solve
+
+    honest = scenarios.build(scenarios.load("paper_obstacle"))[1]
+    claimed = dataclasses.replace(honest, a_max=1e-4)
+    for method in ("convex", "scp"):
+        kept = solve(honest, method)
+        assert kept.status == "solved" and kept.certified, (method, kept.reason)
+        refuted = solve(claimed, method)
+        assert not refuted.certified, (method, refuted.reason)
+        assert "a_max" in refuted.reason

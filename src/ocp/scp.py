@@ -47,6 +47,7 @@ from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, general_bound
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.direct import DirectSCPSolver
+from .certificate import acceleration_claim
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse
 from .convex import (
@@ -544,9 +545,15 @@ class SCPRGOCP:
             lam = np.full((len(p.target_vertices), len(S)), np.nan)
         brouwer = f.name == "certified"
         certified = bool(parts.get("certified", False))
+        reason = self._reason(scp, status, parts.get("reason", ""))
+        if certified and self.linear and p.obstacles:
+            claim = acceleration_claim(p, u, p.dynamics.rollout(p.x0, u, p.dt), R, f._response)
+            if claim.absolute > 0:  # the RTC's speed bound rests on a refuted a_max
+                certified = False
+                reason += f"; NOT certified: {claim.where}"
         return RGOCPResult(
             status=status,
-            reason=self._reason(scp, status, parts.get("reason", "")),
+            reason=reason,
             u_nominal=u,
             x_nominal=p.dynamics.rollout(p.x0, u, p.dt),
             R_delta=R,

@@ -193,7 +193,6 @@ class SampledSubproblem:
             **{"iterative_refinement_enable": False, **settings},
         )
         self._cache: dict[bytes, tuple] = {}
-        self.solver_ms = 0.0
 
     def set_problem(self, problem: RGOCP) -> None:
         """Take ``problem``'s target, nominal endpoint and initial state; sizes stay as built.
@@ -355,7 +354,6 @@ class SampledSubproblem:
         self._q[self._at["nu"] :] = penalty
         formulate = perf_counter() - start
         solution = self._solver.solve(self._q, self._A, self._b)
-        self.solver_ms = 1e3 * solution.seconds
         solve = perf_counter() - start - formulate
         if not solution.accepted:
             message = f"Clarabel: {solution.reason}"

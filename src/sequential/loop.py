@@ -88,7 +88,7 @@ class Point:
         return max([self.convex_violation, *self.nonconvex_violation])
 
 
-def _noise(reference: Point, candidate: Point, s: SCPSettings) -> float:
+def _penalty_residue(reference: Point, candidate: Point, s: SCPSettings) -> float:
     """The reference's penalty term when both points are feasible: residue, not improvement.
 
     When the reference and the candidate meet the true constraints within ``feas_tol``, the
@@ -231,7 +231,8 @@ class SCvxLoop:
         model_cost = state.model_cost
         predicted = reference.penalized_cost - model_cost
         actual = reference.penalized_cost - candidate.penalized_cost
-        tol = s.cost_tol * max(1.0, abs(reference.penalized_cost)) + _noise(reference, candidate, s)
+        tol = s.cost_tol * max(1.0, abs(reference.penalized_cost))
+        tol += _penalty_residue(reference, candidate, s)
         trust_step = self._trust_step(candidate.values, reference.values)
         # Only the user's initial point can miss the convex constraints (every candidate meets
         # them to the solver's accuracy): from it the ratio means nothing and the step, which

@@ -185,3 +185,14 @@ def test_an_exact_linearisation_stops_within_three_iterations():
     result = solve(problem, method="scp")
     assert result.status == "solved", result.reason
     assert result.iterations <= 3, [h.ratio for h in result.history]
+
+
+@pytest.mark.parametrize("formulation", ["sampled", "certified"])
+def test_ball_controls_take_the_cone_rows(short_drag, formulation):
+    p = dataclasses.replace(short_drag, control_set="ball")
+    result = SCPRGOCP(p, formulation=formulation).solve()
+    assert result.status == "solved", result.reason
+    assert result.certified == (formulation == "certified")
+    worst = np.max(np.linalg.norm(result.u_nominal, axis=1)) + result.R_delta
+    assert worst <= p.u_max * (1 + 1e-7)
+    assert np.max(np.abs(result.u_nominal)) + result.R_delta > p.u_max / np.sqrt(3)  # not slack

@@ -10,13 +10,16 @@ symbolic factorisation for all of them (Clarabel allows data updates with presol
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from time import perf_counter
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InvalidInputError
+from ..sequential.direct import Solution
 
 __all__ = [
     "ClarabelOutcome",
@@ -24,6 +27,7 @@ __all__ = [
     "PersistentClarabel",
     "clarabel_settings",
     "clarabel_statuses",
+    "subproblem_solution",
 ]
 
 
@@ -182,3 +186,28 @@ class PersistentClarabel:
         return ClarabelOutcome(
             status, reason, words, np.asarray(solution.x), float(solution.solve_time)
         )
+
+
+def subproblem_solution(
+    solver: PersistentClarabel,
+    q: np.ndarray,
+    A: sp.csc_matrix,
+    b: np.ndarray,
+    started: float,
+    unpack: Callable[[np.ndarray], dict[str, np.ndarray]],
+    virtual: int,
+) -> Solution:
+    """Solve an SCvx subproblem whose data are set, as :class:`~rgocp.sequential.direct.Solution`.
+
+    ``started`` is when setting the data began (``perf_counter``); ``unpack`` maps Clarabel's
+    point to the variables by name; the virtual controls are the point's entries from
+    ``virtual`` on (all weighted 1 in the penalty).
+    """
+    formulate = perf_counter() - started
+    outcome = solver.solve(q, A, b)
+    solve = perf_counter() - started - formulate
+    if not outcome.accepted:
+        message = f"Clarabel: {outcome.reason}"
+        return Solution(None, np.nan, np.nan, outcome.words, message, formulate, solve)
+    total = float(np.sum(np.abs(outcome.x[virtual:])))
+    return Solution(unpack(outcome.x), total, total, outcome.words, "", formulate, solve)

@@ -32,7 +32,7 @@ import scipy.sparse as sp
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound
 from ..sequential.direct import Evaluation, Solution
-from .clarabel_form import Pattern, PersistentClarabel
+from .clarabel_form import Pattern, PersistentClarabel, subproblem_solution
 from .containment import _filled
 from .convex import affine_start
 from .problem import RGOCP
@@ -312,20 +312,16 @@ class CertifiedFormulation:
         N, n, m = self.problem.N, self.problem.dynamics.n_state, self.problem.dynamics.n_control
         self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
         self._q[self._at["up"] :] = penalty
-        formulate = perf_counter() - start
-        solution = self._solver.solve(self._q, self._A, self._b)
-        solve = perf_counter() - start - formulate
-        if not solution.accepted:
-            message = f"Clarabel: {solution.reason}"
-            return Solution(None, np.nan, np.nan, solution.words, message, formulate, solve)
-        z, at = solution.x, self._at
-        values = {
-            "u": z[at["u"] : at["x"]].reshape(N, m).copy(),
-            "x": z[at["x"] : at["R"]].reshape(N + 1, n).copy(),
-            "R_delta": np.array(max(z[at["R"]], 0.0)),
-        }
-        total = float(np.sum(np.abs(z[at["up"] :])))
-        return Solution(values, total, total, solution.words, "", formulate, solve)
+        at = self._at
+
+        def unpack(z: np.ndarray) -> dict[str, np.ndarray]:
+            return {
+                "u": z[at["u"] : at["x"]].reshape(N, m).copy(),
+                "x": z[at["x"] : at["R"]].reshape(N + 1, n).copy(),
+                "R_delta": np.array(max(z[at["R"]], 0.0)),
+            }
+
+        return subproblem_solution(self._solver, self._q, self._A, self._b, start, unpack, at["up"])
 
     @staticmethod
     def _check_region(bound: SecondOrderBound, x0: np.ndarray) -> None:

@@ -49,7 +49,7 @@ import scipy.sparse as sp
 from ..errors import InvalidInputError
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential.direct import Evaluation, Solution
-from .clarabel_form import Pattern, PersistentClarabel
+from .clarabel_form import Pattern, PersistentClarabel, subproblem_solution
 from .convex import affine_start
 from .problem import RGOCP
 from .result import normalise_rows
@@ -178,6 +178,8 @@ class SampledSubproblem:
         self._A = rows.build((row, self.size))
         self._n_eq, self._n_in = n_eq, n_in
         self._b = np.zeros(row)
+        if not box:  # the cones' constant part: u_max - R >= |u_k|
+            self._b[n_eq + n_in :: m + 1] = p.u_max
         self._box = box
         self._L = L
         diagonal = np.zeros(self.size)
@@ -345,29 +347,19 @@ class SampledSubproblem:
     def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
         """One Clarabel solve of the subproblem linearised at the last :meth:`linearize`."""
         start = perf_counter()
-        p, N, m = self.problem, self.problem.N, self.problem.dynamics.n_control
+        N, m = self.problem.N, self.problem.dynamics.n_control
         self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
-        if not self._box:
-            soc = np.zeros((N, m + 1))
-            soc[:, 0] = p.u_max
-            self._b[self._n_eq + self._n_in :] = soc.ravel()
         self._q[self._at["nu"] :] = penalty
-        formulate = perf_counter() - start
-        solution = self._solver.solve(self._q, self._A, self._b)
-        solve = perf_counter() - start - formulate
-        if not solution.accepted:
-            message = f"Clarabel: {solution.reason}"
-            return Solution(None, np.nan, np.nan, solution.words, message, formulate, solve)
-        z = solution.x
-        at, V, M = self._at, *self.shapes["lam"]
-        values = {
-            "u": z[at["u"] : at["R"]].reshape(N, m).copy(),
-            "R_delta": np.array(max(z[at["R"]], 0.0)),
-            "lam": np.maximum(z[at["lam"] : at["x"]].reshape(V, M), 0.0),
-        }
-        virtual = np.abs(z[at["nu"] :])
-        total = float(np.sum(virtual))
-        return Solution(values, total, total, solution.words, "", formulate, solve)
+        at, (V, M) = self._at, self.shapes["lam"]
+
+        def unpack(z: np.ndarray) -> dict[str, np.ndarray]:
+            return {
+                "u": z[at["u"] : at["R"]].reshape(N, m).copy(),
+                "R_delta": np.array(max(z[at["R"]], 0.0)),
+                "lam": np.maximum(z[at["lam"] : at["x"]].reshape(V, M), 0.0),
+            }
+
+        return subproblem_solution(self._solver, self._q, self._A, self._b, start, unpack, at["nu"])
 
 
 def _limit_rows(p: RGOCP) -> list[tuple[int, float, float]]:

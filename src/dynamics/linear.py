@@ -251,17 +251,18 @@ def offset_response(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    A : ndarray, shape (N, n, n)
-    B : ndarray, shape (N, n, m)
+    A : ndarray, shape (..., N, n, n)
+    B : ndarray, shape (..., N, n, m)
+        One model, or a batch of them (leading axes).
 
     Returns
     -------
-    ndarray, shape (N+1, n, m)
+    ndarray, shape (..., N+1, n, m)
     """
-    N, n, m = B.shape
-    G = np.zeros((N + 1, n, m))
+    *batch, N, n, m = B.shape
+    G = np.zeros((*batch, N + 1, n, m))
     for k in range(N):
-        G[k + 1] = A[k] @ G[k] + B[k]
+        G[..., k + 1, :, :] = A[..., k, :, :] @ G[..., k, :, :] + B[..., k, :, :]
     return G
 
 

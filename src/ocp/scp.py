@@ -546,8 +546,9 @@ class SCPRGOCP:
         brouwer = f.name == "certified"
         certified = bool(parts.get("certified", False))
         reason = self._reason(scp, status, parts.get("reason", ""))
+        x_nominal = p.dynamics.rollout(p.x0, u, p.dt)
         if certified and self.linear and p.obstacles:
-            claim = acceleration_claim(p, u, p.dynamics.rollout(p.x0, u, p.dt), R, f._response)
+            claim = acceleration_claim(p, u, x_nominal, R, f._response)
             if claim.absolute > 0:  # the RTC's speed bound rests on a refuted a_max
                 certified = False
                 reason += f"; NOT certified: {claim.where}"
@@ -555,7 +556,7 @@ class SCPRGOCP:
             status=status,
             reason=reason,
             u_nominal=u,
-            x_nominal=p.dynamics.rollout(p.x0, u, p.dt),
+            x_nominal=x_nominal,
             R_delta=R,
             Lambda=lam,
             directions=S,

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound
 from ..sequential.direct import Evaluation, Solution
@@ -76,10 +77,7 @@ def offset_jacobians(
     X = dynamics.rollout(np.broadcast_to(x0, (batch, n)), controls, dt)
     # The Jacobians of every step from the states, in one batched call (not step by step).
     _, A, B = dynamics.step(X[:, :-1].reshape(-1, n), controls.reshape(-1, m), dt)
-    A, B = A.reshape(batch, N, n, n), B.reshape(batch, N, n, m)
-    G = np.zeros((batch, N + 1, n, m))
-    for k in range(N):
-        G[:, k + 1] = A[:, k] @ G[:, k] + B[:, k]
+    G = offset_response(A.reshape(batch, N, n, n), B.reshape(batch, N, n, m))
     return X, G
 
 
@@ -399,9 +397,7 @@ class CertifiedFormulation:
             return self._cache[key]
         p = self.problem
         after, A, B = p.dynamics.step(x[:-1], u, p.dt)
-        G = np.zeros((p.N + 1, p.dynamics.n_state, p.dynamics.n_control))
-        for k in range(p.N):
-            G[k + 1] = A[k] @ G[k] + B[k]
+        G = offset_response(A, B)
         P = np.linalg.pinv(G[p.N][p.position_indices])  # (m, d)
         comps = self._limits[0]
         spread = np.linalg.norm(G[:, comps, :], axis=2)  # (N+1, C)

@@ -223,7 +223,10 @@ class SampledSubproblem:
         p = self.problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         W = u[None] + R * self.offsets[:, None, :]
-        X = p.dynamics.rollout(np.broadcast_to(p.x0, (self.J, n)), W, p.dt)
+        if cached is not None:  # the candidate's states, evaluated before it was accepted
+            X = cached[0]
+        else:
+            X = p.dynamics.rollout(np.broadcast_to(p.x0, (self.J, n)), W, p.dt)
         entry: tuple = (X,)
         if jacobians:  # every step's Jacobians in one batched call, from the states
             _, A, B = p.dynamics.step(X[:, :-1].reshape(-1, n), W.reshape(-1, m), p.dt)

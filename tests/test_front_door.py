@@ -245,20 +245,12 @@ def test_an_answer_that_misses_the_target_is_inaccurate(sampled):
     assert "re-check" in result.reason  # naming the worst row, with its violation
 
 
-#: Backends whose answer on these problems misses, measured: none at present (SCS and HiGHS
-#: missed on the lifted target in the sampled form, which these tests no longer pose). Strict.
-MISSES: dict[str, str] = {}
-
-
 #: Backends that take over 5 s on it (2 cores): first-order and active-set methods.
 SLOW = {"qp:proxqp", "qp:daqp", "nlp:ipopt"}
 
 
 def _marked(name):
-    marks = [pytest.mark.slow] if name in SLOW else []
-    if name in MISSES:
-        marks.append(pytest.mark.xfail(reason=MISSES[name], strict=True))
-    return pytest.param(name, marks=marks)
+    return pytest.param(name, marks=[pytest.mark.slow] if name in SLOW else [])
 
 
 @pytest.mark.parametrize("name", [_marked(n) for n in available_backends()])

@@ -42,6 +42,10 @@ from .reach import TargetTube
 
 __all__ = ["Check", "Verification", "simulate", "verify"]
 
+#: Simulated outputs per interval of the step responses, for the exact worst cases over the
+#: control set between samples (HCW's velocity peaks inside an interval).
+BETWEEN = 16
+
 
 @dataclass(frozen=True)
 class Check:
@@ -184,7 +188,8 @@ def verify(
     checks.append(Check("witness endpoint error (m)", error, tolerance, error <= tolerance))
 
     if linear:
-        steps = _step_responses(p, u, nominal)  # (N+1, N, n, m), simulated
+        fine_nominal, fine_steps = _step_responses(p, u, BETWEEN)  # simulated, BETWEEN a step
+        steps = fine_steps[::BETWEEN]  # (N+1, N, n, m): at the samples
         G_end = steps[-1, active][:, pos].sum(axis=0)  # (d, m): constant-offset endpoint map
         pinv = np.linalg.pinv(G_end)
         final = nominal[-1, pos]
@@ -217,7 +222,9 @@ def verify(
     s = np.concatenate([s, np.broadcast_to(S[:, None, :], (len(S), p.N, m))])
     U = [u[None] + R * s * active[None, :, None], witness]
     if linear:
-        worst_controls, worst_values = _worst_cases(p, u, R, nominal, steps, result.offsets)
+        worst_controls, worst_values = _worst_cases(
+            p, u, R, nominal, steps, result.offsets, fine_nominal, fine_steps
+        )
         U.append(worst_controls)
     U = np.concatenate(U)
     if p.control_set == "box":
@@ -228,12 +235,17 @@ def verify(
         Check("largest control over the set (N)", largest, p.u_max, largest <= p.u_max + tolerance)
     )
     times, X = simulate(p.dynamics, p.x0, U, p.dt, points)
-    at_samples = X[:, ::points]
     if p.v_max is not None:
         vel = p.dynamics.velocity_indices
-        v = float(np.abs(at_samples[:, :, vel]).max())
+        v = float(np.abs(X[:, :, vel]).max())
         checks.append(
-            Check("largest velocity at samples (m/s)", v, p.v_max, v <= p.v_max + tolerance)
+            Check(
+                "largest velocity of the simulated controls (m/s)",
+                v,
+                p.v_max,
+                v <= p.v_max + tolerance,
+                f"{points} points per interval, the worst-case controls among them",
+            )
         )
         if linear:
             v = worst_values["v_max"]
@@ -243,7 +255,7 @@ def verify(
                     v,
                     p.v_max,
                     v <= p.v_max + tolerance,
-                    "from simulated step responses",
+                    f"from simulated step responses, {BETWEEN} points per interval",
                 )
             )
     speed_limit = p.speed_bound()
@@ -259,11 +271,14 @@ def verify(
                 "the RTC's bound L",
             )
         )
+    # Linear answers hold their state bounds at every time; the nonlinear formulations impose
+    # them at the samples only.
+    states, when = (X, "at every fine time") if linear else (X[:, ::points], "at samples")
     for bound, sign, name in ((p.state_upper, 1.0, "upper"), (p.state_lower, -1.0, "lower")):
-        if bound is not None:  # imposed at the sample times, like the velocity limit
-            excess = float(np.nanmax(sign * (at_samples - bound)))
+        if bound is not None:
+            excess = float(np.nanmax(sign * (states - bound)))
             checks.append(
-                Check(f"state {name} bound excess at samples", excess, 0.0, excess <= tolerance)
+                Check(f"state {name} bound excess {when}", excess, 0.0, excess <= tolerance)
             )
     for k, obstacle in enumerate(p.obstacles):
         clearance = float(-(X[:, :, pos] @ obstacle.normal + obstacle.offset).max())
@@ -373,29 +388,42 @@ def _newton_offsets(
     return s, residual
 
 
-def _step_responses(p: RGOCP, u: np.ndarray, nominal: np.ndarray) -> np.ndarray:
-    """``H[k, j]``: the states' response at step k to a unit offset at step j, by simulation.
+def _step_responses(p: RGOCP, u: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """The nominal and the response to a unit offset at each step, by simulation.
 
-    Linear dynamics only (the response is the same for every amplitude), shape (N+1, N, n, m).
+    Linear dynamics only (the response is the same for every amplitude), at ``points`` times
+    per interval: the nominal (N points + 1, n) and ``H[t, j]``, the states' response at fine
+    time ``t`` to a unit offset at step ``j`` (zero before ``t_j``), shape
+    (N points + 1, N, n, m).
     """
     N, m = u.shape
-    impulses = np.repeat(u[None], N * m, axis=0).reshape(N, m, N, m)
+    impulses = np.repeat(u[None], N * m + 1, axis=0)
     for j in range(N):
-        impulses[j, :, j] += np.eye(m)
-    _, X = simulate(p.dynamics, p.x0, impulses.reshape(N * m, N, m), p.dt, 1)
-    return np.moveaxis((X - nominal[None]).reshape(N, m, N + 1, -1), (0, 1), (1, 3))
+        impulses[j * m : (j + 1) * m, j] += np.eye(m)
+    _, X = simulate(p.dynamics, p.x0, impulses, p.dt, points)
+    nominal = X[-1]
+    H = np.moveaxis((X[:-1] - nominal[None]).reshape(N, m, N * points + 1, -1), (0, 1), (1, 3))
+    return nominal, H
 
 
 def _worst_cases(
-    p: RGOCP, u: np.ndarray, R: float, nominal: np.ndarray, steps: np.ndarray, offsets: str
+    p: RGOCP,
+    u: np.ndarray,
+    R: float,
+    nominal: np.ndarray,
+    steps: np.ndarray,
+    offsets: str,
+    fine_nominal: np.ndarray,
+    fine_steps: np.ndarray,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """The limits' exact worst cases over the control set, and the controls attaining them.
 
-    For a row ``c`` at step ``k``, ``max c.(x_k - x_nom,k) = R sum_j |H[k, j]^T c|`` over
-    per-step offsets (``R |sum_j H[k, j]^T c|`` for a constant one), attained by
-    ``s_j = H[k, j]^T c / |H[k, j]^T c|`` (resp. the normalised sum). Rows: the velocity
-    components (the five largest worst cases are simulated) and each obstacle's normal on the
-    interval midpoints (the interval it is nearest).
+    For a row ``c`` at time ``t``, ``max c.(x(t) - x_nom(t)) = R sum_j |H[t, j]^T c|`` over
+    per-step offsets (``R |sum_j H[t, j]^T c|`` for a constant one), attained by
+    ``s_j = H[t, j]^T c / |H[t, j]^T c|`` (resp. the normalised sum). Rows: the velocity
+    components at the fine times of ``fine_steps`` (between samples too; the five largest
+    worst cases are simulated) and each obstacle's normal on the interval midpoints of the
+    sample responses ``steps`` (the interval it is nearest).
     """
     active = np.arange(p.N) >= p.offset_start
     H = steps * active[None, :, None, None]
@@ -403,17 +431,18 @@ def _worst_cases(
     controls = []
     if p.v_max is not None:
         vel = np.asarray(p.dynamics.velocity_indices)
-        rows = np.moveaxis(H[:, :, vel], 2, 0)  # (c, N+1, N, m): H[k, j]^T e_c
+        fine = fine_steps * active[None, :, None, None]
+        rows = np.moveaxis(fine[:, :, vel], 2, 0)  # (c, T, N, m): H[t, j]^T e_c
         if offsets == "per_step":
             deviation = np.linalg.norm(rows, axis=3).sum(axis=2)
         else:
             deviation = np.linalg.norm(rows.sum(axis=2), axis=2)
-        worst = np.abs(nominal[:, vel]).T + R * deviation  # (c, N+1)
+        worst = np.abs(fine_nominal[:, vel]).T + R * deviation  # (c, T)
         values["v_max"] = float(worst.max())
         for c, k in zip(
             *np.unravel_index(np.argsort(worst, axis=None)[-5:], worst.shape), strict=True
         ):
-            sign = np.sign(nominal[k, vel[c]]) or 1.0
+            sign = np.sign(fine_nominal[k, vel[c]]) or 1.0
             if offsets == "per_step":
                 g = rows[c, k]
                 s = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)

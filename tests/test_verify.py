@@ -29,7 +29,7 @@ def test_a_correct_solve_is_verified(paper):
     assert report.verified, report.format()
     names = {c.name for c in report.checks}
     assert "target realisations inside the target set" in names
-    assert "largest velocity at samples (m/s)" in names
+    assert "largest velocity of the simulated controls (m/s)" in names
 
 
 def test_same_input_same_report(paper):
@@ -48,7 +48,7 @@ def test_a_larger_control_set_breaks_the_limits(paper):
     tube, body, ball, problem, result = paper
     larger = dataclasses.replace(result, R_delta=1.2 * result.R_delta)
     wrong = failed(verify(tube, body, ball, problem, larger, **QUICK))
-    assert {"largest control over the set (N)", "largest velocity at samples (m/s)"} <= wrong
+    assert {"largest control over the set (N)", "largest velocity of the simulated controls (m/s)"} <= wrong
 
 
 def test_a_target_set_too_small_is_caught(paper):

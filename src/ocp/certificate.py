@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .between_samples import interval_grid
 from .containment import Containment
 from .control_set import OffsetResponse
 
@@ -97,7 +98,9 @@ def limit_excess(
 
     The nominal trajectory ``x`` (N+1, n) of the controls ``u`` (N, m) plus ``R`` times the
     response's spread (the sum over steps of the step responses' dual norms, or the constant
-    offset's) bounds each state component; the obstacles take the convex program's RTC bound
+    offset's) bounds each state component at the samples, exactly; between samples the
+    certified sub-grid bound of :mod:`~rgocp.ocp.between_samples` bounds the components that
+    bend within an interval (HCW's velocities); the obstacles take the convex program's RTC bound
     (semi-major axis ``a = speed_bound dt / 2``). One evaluator for the certificate
     (:func:`recheck`) and the residuals (:func:`~rgocp.ocp.residuals.residuals`).
     """
@@ -110,27 +113,38 @@ def limit_excess(
         worst_u = float(np.max(np.linalg.norm(u, axis=1)) + R)
     excess = worst_u - p.u_max
     out.append(Excess("control", excess, excess / p.u_max, f"u_max: worst control {worst_u:.9g}"))
+    upper, lower, when = _state_worst(p, u, x, R, response, spread)
     if p.v_max is not None:
-        vel = p.dynamics.velocity_indices
-        speed = float((np.abs(x[:, vel]) + R * spread[:, vel]).max())
+        vel = np.asarray(p.dynamics.velocity_indices)
+        both = np.maximum(upper[vel], lower[vel])
+        c = int(np.argmax(both))
+        speed = float(both[c])
         excess = speed - p.v_max
         out.append(
-            Excess("velocity", excess, excess / p.v_max, f"v_max: worst velocity {speed:.9g} m/s")
+            Excess(
+                "velocity",
+                excess,
+                excess / p.v_max,
+                f"v_max: worst velocity {speed:.9g} m/s (component {vel[c]}, {when[vel[c]]})",
+            )
         )
-    for bound, sign, name in (
-        (p.state_upper, 1.0, "state_upper"),
-        (p.state_lower, -1.0, "state_lower"),
+    for bound, worst, name in (
+        (p.state_upper, upper, "state_upper"),
+        (p.state_lower, lower, "state_lower"),
     ):
         finite = np.array([], int) if bound is None else np.flatnonzero(np.isfinite(bound))
         if finite.size:
-            excess = sign * x[:, finite] + R * spread[:, finite] - sign * bound[finite]
+            sign = 1.0 if name == "state_upper" else -1.0
+            excess = worst[finite] - sign * bound[finite]
             scale = np.maximum(1.0, np.abs(bound[finite]))
+            c = int(np.argmax(excess / scale))
             out.append(
                 Excess(
                     "state",
                     float(excess.max()),
                     float((excess / scale).max()),
-                    f"{name}: worst excess {excess.max():.3g}",
+                    f"{name}: worst excess {excess.max():.3g} "
+                    f"(component {finite[c]}, {when[finite[c]]})",
                 )
             )
     pos = p.position_indices
@@ -159,6 +173,33 @@ def limit_excess(
                 )
             )
     return out
+
+
+def _state_worst(
+    p: object, u: np.ndarray, x: np.ndarray, R: float, response: OffsetResponse, spread: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """The worst of ``x_c`` and of ``-x_c`` over the set and the horizon, per component (n,).
+
+    At the samples the dual-norm worst case is exact; between samples, for the components that
+    bend within an interval, the certified bound of :mod:`~rgocp.ocp.between_samples`. Also
+    says where each component's worst case lies (a sample or between samples).
+    """
+    sample_up = x + R * spread  # (N+1, n)
+    sample_down = -x + R * spread
+    upper, lower = sample_up.max(axis=0), sample_down.max(axis=0)
+    when = [f"at t = {p.dt * k:g} s" for k in np.argmax(np.maximum(sample_up, sample_down), 0)]
+    grid = interval_grid(p, response)
+    if grid is not None:
+        c = grid.components
+        up = grid.worst(x, u, R, 1.0, sample_up[:, c])  # (N, C)
+        down = grid.worst(x, u, R, -1.0, sample_down[:, c])
+        for i, comp in enumerate(c):
+            k = int(np.argmax(np.maximum(up[:, i], down[:, i])))
+            if max(up[k, i], down[k, i]) > max(upper[comp], lower[comp]):
+                when[comp] = f"between samples in [{p.dt * k:g}, {p.dt * (k + 1):g}] s"
+        upper[c] = np.maximum(upper[c], up.max(axis=0))
+        lower[c] = np.maximum(lower[c], down.max(axis=0))
+    return upper, lower, when
 
 
 def acceleration_claim(

@@ -23,6 +23,7 @@ vertices than the program has rows for rebuilds it once, larger.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from time import perf_counter
 
 import cvxpy as cp
@@ -33,6 +34,7 @@ from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..status import Status, map_status
 from .backends import check_options, get_backend
+from .between_samples import IntervalGrid, interior_rows, interval_grid
 from .certificate import recheck
 from .containment import CERTIFICATE_MARGIN, SampledContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
@@ -149,7 +151,10 @@ class ConvexRGOCP(Resolvable):
         )
         self._capacity = capacity
         constraints = [x[0] == self.x0, *dynamics_constraints(x, u, *self.model)]
-        constraints += set_limits(p, x, u, R, self.response.spread(), self.endpoint)
+        constraints += set_limits(
+            p, x, u, R, self.response.spread(), self.endpoint,
+            grid=interval_grid(p, self.response),
+        )  # fmt: skip
         constraints += self.containment.cvxpy_rows(x[N, p.position_indices], R, capacity)
         constraints += obstacle_rows(p, x, R, self.response)
         self.containment.update(self.target)
@@ -285,6 +290,7 @@ def set_limits(
     spread: np.ndarray,
     endpoint: cp.Expression,
     slack: dict[str, cp.Expression] | None = None,
+    grid: IntervalGrid | None = None,
 ) -> list[cp.Constraint]:
     """Control, velocity, state and nominal-endpoint limits for every control of the set.
 
@@ -299,6 +305,9 @@ def set_limits(
     spread : ndarray, shape (N+1, n)
         Worst deviation of each state component per unit ``R``. A constant-offset response
         ``G`` (N+1, n, m) is accepted too, and then means ``|G_k^T e_c|`` (constant offsets).
+    grid : IntervalGrid, optional
+        The components that bend between samples (:func:`~rgocp.ocp.between_samples.
+        interval_grid`): their limits are imposed at its interior points too.
     """
     slack = slack or {}
     tight = 1.0 - CERTIFICATE_MARGIN
@@ -324,8 +333,40 @@ def set_limits(
                 1.0, np.abs(bound[finite])
             )
             rows.append(sign * x[:, finite] + R * spread[:, finite] <= limit + loose("state"))
+    if grid is not None:
+        rows += interior_limits(p, x, u, R, grid, loose)
     final = x[p.N, p.position_indices]
     rows.append(cp.abs(final - endpoint) <= tight * p.delta_nom + loose("delta_nom"))
+    return rows
+
+
+def interior_limits(
+    p: RGOCP,
+    x: cp.Expression,
+    u: cp.Expression,
+    R: cp.Expression,
+    grid: IntervalGrid,
+    loose: Callable[[str], cp.Expression | float],
+) -> list[cp.Constraint]:
+    """The rows between samples of :func:`~rgocp.ocp.between_samples.interior_rows`."""
+    rows = []
+    comps = grid.components
+    families = interior_rows(p, grid)
+    for q in range(len(grid.phi)):
+        first = 1 if q == 0 else 0  # t_0: the given initial state
+        value = x[first:-1] @ grid.phi[q][comps].T + u[first:] @ grid.gamma[q][comps].T
+        for family in families:
+            c = family.columns
+            rows.append(
+                family.sign * value[:, c] + R * grid.spread[first:, q, c]
+                <= family.limit[None, :] + loose(family.family)
+            )
+    for family in families:
+        c = family.columns
+        rows.append(
+            family.sign * x[p.N, comps[c]] + R * grid.end_spread[c]
+            <= family.limit + loose(family.family)
+        )
     return rows
 
 
@@ -422,7 +463,9 @@ def diagnose(
         scales["obstacles"] = 1.0
     slack = {name: cp.Variable(nonneg=True, name=name) for name in scales}
     constraints = [x[0] == p.x0, *dynamics_constraints(x, u, *model)]
-    constraints += set_limits(p, x, u, R, response.spread(), p.nominal_endpoint, slack)
+    constraints += set_limits(
+        p, x, u, R, response.spread(), p.nominal_endpoint, slack, interval_grid(p, response)
+    )
     constraints += containment.cvxpy_rows(
         x[N, p.position_indices], R, containment.capacity_needed(target)
     )

@@ -43,6 +43,7 @@ import scipy.sparse as sp
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..status import Status, map_status
+from .between_samples import interior_rows, interval_grid
 from .certificate import recheck
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
@@ -211,6 +212,32 @@ class RGOCPQP:
             ineq.add(row + np.arange(count), oR, spread[:, comps].ravel())
             h.append(np.tile(bound, N + 1))
             row += count
+        grid = interval_grid(p, self.response)
+        for family in [] if grid is None else interior_rows(p, grid):
+            # Rows at the grid points of every interval, (k, q) = (0, 0) excepted, and at t_N.
+            comps = grid.components[family.columns]
+            kk, qq = np.meshgrid(np.arange(N), np.arange(len(grid.phi)), indexing="ij")
+            keep = (kk + qq).ravel() > 0
+            kk, qq = kk.ravel()[keep], qq.ravel()[keep]
+            C = comps.size
+            r = row + np.arange(kk.size * C).reshape(kk.size, C)  # (P, C)
+            sign = family.sign
+            ineq.add(
+                r[:, :, None],
+                ox + kk[:, None, None] * n + np.arange(n),
+                sign * grid.phi[qq][:, comps],
+            )
+            ineq.add(
+                r[:, :, None], kk[:, None, None] * m + np.arange(m), sign * grid.gamma[qq][:, comps]
+            )
+            ineq.add(r, oR, grid.spread[kk, qq][:, family.columns])
+            h.append(np.tile(family.limit, kk.size))
+            row += r.size
+            end = row + np.arange(C)
+            ineq.add(end, ox + N * n + comps, sign)
+            ineq.add(end, oR, grid.end_spread[family.columns])
+            h.append(family.limit)
+            row += C
         if facets:
             normals, offsets = self.containment.normals, self.containment.offsets
             F = len(normals)

@@ -1,0 +1,212 @@
+"""Limits between samples for linear chasers, against an independent dense evaluation.
+
+The oracle is written here: HCW by its own ``expm``, and at ``POINTS`` times per interval the
+exact worst velocity over the control set (per-step offsets: each step's offset along that
+step's response at that time; one offset: along the sum), which is attained. It is a lower
+bound of the supremum over the interval, so a certified answer must stay below its limit there,
+and the library's certified bound must stay above it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from rgocp import scenario as scenarios
+from rgocp.ocp import between_samples as between
+from rgocp.ocp import solve
+from rgocp.ocp.certificate import limit_excess, roll_out
+from rgocp.ocp.control_set import OffsetResponse, discrete_model
+
+POINTS = 60
+MASS = 32.0
+
+
+def _hcw(n, mass=MASS):
+    A = np.zeros((6, 6))
+    A[:3, 3:] = np.eye(3)
+    A[3, 0], A[3, 4], A[4, 3], A[5, 2] = 3 * n**2, 2 * n, -2 * n, -(n**2)
+    B = np.vstack([np.zeros((3, 3)), np.eye(3) / mass])
+    return A, B
+
+
+def _flow(A, B, tau):
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A, B
+    E = expm(block * tau)
+    return E[:n, :n], E[:n, n:]
+
+
+def worst_velocity(A, B, x0, u, R, dt, offsets, start=0, points=POINTS):
+    """Largest |v_c(t)| over the set at ``points`` times per interval, and where."""
+    N, m = u.shape
+    Ad, Bd = _flow(A, B, dt)
+    x = [x0]
+    for uk in u:
+        x.append(Ad @ x[-1] + Bd @ uk)
+    H = np.zeros((N + 1, N, 6, m))  # H[k, j]: response of x_k to the offset of step j
+    for j in range(start, N):
+        H[j + 1, j] = Bd
+        for k in range(j + 1, N):
+            H[k + 1, j] = Ad @ H[k, j]
+    best, where = -np.inf, None
+    for tau in np.linspace(0.0, dt, points + 1)[1:-1]:
+        Phi, Gam = _flow(A, B, tau)
+        for k in range(N):
+            state = Phi @ x[k] + Gam @ u[k]
+            rows = [Phi @ H[k, j] for j in range(k)] + [Gam * (k >= start)]
+            for c in (3, 4, 5):
+                if offsets == "per_step":
+                    spread = sum(np.linalg.norm(r[c]) for r in rows)
+                else:
+                    spread = np.linalg.norm(sum(r[c] for r in rows))
+                value = abs(state[c]) + R * spread
+                if value > best:
+                    best, where = value, (k, tau, c)
+    return best, where
+
+
+def _problem(n, dt, N, offsets="per_step", control_set="box", v_max=0.3):
+    base = scenarios.load("paper")
+    base["chaser"].update(model="hcw", mean_motion=n, N=N, dt=dt, v_max=v_max)
+    base["chaser"].update(offsets=offsets, control_set=control_set)
+    if control_set == "ball":
+        base["chaser"]["containment"] = "exact"
+    return scenarios.build(base)[1]
+
+
+CASES = [
+    # n (rad/s), dt (s), N, offsets, control set, v_max (m/s), backend
+    (0.05, 3.0, 10, "per_step", "box", 0.3, "qp:piqp"),  # the escape found by the red team
+    (0.05, 3.0, 10, "constant", "box", 0.3, "cvxpy:clarabel"),
+    (0.02, 1.0, 30, "per_step", "ball", 0.3, "cvxpy:clarabel"),
+    (0.01, 3.0, 10, "per_step", "box", 0.3, "conic:clarabel"),
+    (0.06, 5.0, 6, "per_step", "box", 0.35, "qp:clarabel"),  # 0.3 is infeasible there
+    (0.001, 2.0, 15, "per_step", "box", 0.3, "qp:piqp"),
+]
+
+
+@pytest.mark.parametrize(("n", "dt", "N", "offsets", "control_set", "v_max", "backend"), CASES)
+def test_certified_velocity_holds_between_samples(n, dt, N, offsets, control_set, v_max, backend):
+    problem = _problem(n, dt, N, offsets, control_set, v_max)
+    if backend == "conic:clarabel":
+        problem = problem.replace(containment="exact")
+    result = solve(problem, solver=backend)
+    assert result.status == "solved" and result.certified, result.reason
+    A, B = _hcw(n)
+    worst, where = worst_velocity(A, B, problem.x0, result.u_nominal, result.R_delta, dt, offsets)
+    assert worst <= problem.v_max + 1e-9, f"{worst - problem.v_max:.3g} m/s over at {where}"
+
+
+def _bound_and_truth(problem, result):
+    model = discrete_model(problem)
+    response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
+    u, R = result.u_nominal, result.R_delta
+    x = roll_out(*model, problem.x0, u)
+    (velocity,) = [
+        e for e in limit_excess(problem, u, x, R, response, problem.nominal_endpoint)
+        if e.family == "velocity"
+    ]  # fmt: skip
+    A, B = _hcw(problem.dynamics.mean_motion)
+    truth, _ = worst_velocity(A, B, problem.x0, u, R, problem.dt, problem.offsets)
+    return velocity.absolute + problem.v_max, truth
+
+
+def test_a_plan_exact_at_the_samples_only_is_refused(monkeypatch):
+    """The program without its interior rows breaks v_max between samples (the oracle shows
+    it); the exact re-check sees it and withholds the certificate."""
+    from rgocp.ocp import qp
+
+    problem = _problem(0.05, 3.0, 10)
+    monkeypatch.setattr(qp, "interval_grid", lambda *args: None)  # the program's rows only
+    result = solve(problem, solver="qp:piqp")
+    bound, truth = _bound_and_truth(problem, result)
+    assert truth > problem.v_max + 1e-4  # a real escape: 7e-4 m/s measured
+    assert bound >= truth
+    assert not result.certified and "between samples" in result.reason
+
+
+@pytest.mark.parametrize("offsets", ["per_step", "constant"])
+def test_the_certified_bound_is_above_the_truth_and_close(offsets):
+    problem = _problem(0.05, 3.0, 10, offsets)
+    result = solve(problem, solver="cvxpy:clarabel")
+    bound, truth = _bound_and_truth(problem, result)
+    assert bound >= truth
+    # Its conservatism is the curvature term M h^2 / 8 (measured 2e-5 m/s here).
+    assert bound - truth <= 1e-4 * problem.v_max
+
+
+def test_the_curvature_bound_holds_for_random_controls_of_the_set():
+    """Step 3 of the derivation: ``M`` bounds ``|v''|`` of every control of the set, here
+    measured by second differences of the oracle's exact trajectories."""
+    problem = _problem(0.05, 3.0, 10)
+    result = solve(problem, solver="qp:piqp")
+    model = discrete_model(problem)
+    response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
+    u, R = result.u_nominal, result.R_delta
+    x = roll_out(*model, problem.x0, u)
+    grid = between.interval_grid(problem, response)
+    M = grid.curvature(x, u, R)  # (N, C)
+    A, B = _hcw(0.05)
+    rng = np.random.default_rng(1)
+    h = 1e-2
+    worst_ratio = 0.0
+    for _ in range(40):
+        s = rng.normal(size=u.shape)
+        s /= np.linalg.norm(s, axis=1, keepdims=True)  # per-step offsets on the sphere
+        w = u + R * s
+        state = problem.x0
+        for k in range(problem.N):
+            for tau in np.linspace(h, problem.dt - h, 12):
+                trio = [_flow(A, B, t) for t in (tau - h, tau, tau + h)]
+                v = np.array([Phi @ state + Gam @ w[k] for Phi, Gam in trio])[:, 3:6]
+                second = np.abs(v[0] - 2 * v[1] + v[2]) / h**2
+                worst_ratio = max(worst_ratio, float(np.max(second / M[k])))
+            Phi, Gam = _flow(A, B, problem.dt)
+            state = Phi @ state + Gam @ w[k]
+    assert worst_ratio <= 1.0 + 1e-3  # (second differences carry O(h^2) error)
+    assert worst_ratio > 0.05  # and the bound is not vacuous
+
+
+def test_the_double_integrator_keeps_its_exact_sample_rows():
+    """Its velocities are affine within an interval: no grid, and the paper's answer as before."""
+    problem = scenarios.build(scenarios.load("paper"))[1]
+    model = discrete_model(problem)
+    response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
+    assert between.interval_grid(problem, response) is None
+    with_bounds = dataclasses.replace(
+        problem,
+        state_upper=np.array([np.inf, np.inf, 0.3, np.inf, np.inf, np.inf]),
+        state_lower=np.full(6, -np.inf),
+    )
+    grid = between.interval_grid(with_bounds, OffsetResponse(*model[:2], "per_step", 0))
+    assert grid is not None and list(grid.components) == [2]  # a position bends: a t^2 term
+
+
+def test_verify_rejects_a_document_whose_v_max_is_below_its_worst_between_samples(tmp_path):
+    import json
+
+    from rgocp.cli import main
+
+    scenario = tmp_path / "hcw.toml"
+    scenario.write_text(
+        '[chaser]\nmodel = "hcw"\nmean_motion = 0.05\nN = 10\ndt = 3.0\nv_max = 0.3\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    assert main(["solve", str(scenario), "--out", str(out), "--solver", "qp:piqp"]) == 0
+    path = out / "result.json"
+    quick = ["--samples", "200", "--controls", "50"]
+    assert main(["verify", str(path), *quick]) == 0
+    document = json.loads(path.read_text(encoding="utf-8"))
+    u, R = np.array(document["u_nominal"]), document["R_delta"]
+    A, B = _hcw(0.05)
+    truth, (_, tau, _) = worst_velocity(A, B, np.zeros(6), u, R, 3.0, "per_step")
+    assert 0.0 < tau < 3.0  # the worst lies between samples
+    document["scenario"]["chaser"]["v_max"] = truth - 1e-5
+    path.write_text(json.dumps(document), encoding="utf-8")
+    assert main(["verify", str(path), *quick]) != 0

@@ -171,14 +171,30 @@ CAPS = {
 
 @pytest.mark.parametrize("name", [n for n in CAPS if n in available_backends()])
 def test_an_iteration_cap_is_user_limit_everywhere(paper_problem, sampled, name):
-    result = solve(fitting(name, paper_problem, sampled), solver=name, options=CAPS[name])
+    problem = fitting(name, paper_problem, sampled)
+    result = solve(problem, solver=name, options=CAPS[name])
     assert result.status is Status.USER_LIMIT, result.reason
     assert not result.success and str(result.status) == "user_limit"
+    # Fail closed: a stopped solve is never certified, on the front door or a built solver.
+    assert not result.certified
+    assert not make_solver(problem, name, **CAPS[name]).solve().certified
 
 
 def test_an_scp_iteration_cap_is_user_limit(obstacle_problem):
     result = solve(obstacle_problem, "scp", scp={"max_iter": 1})
     assert result.status is Status.USER_LIMIT, result.reason
+    assert not result.certified
+
+
+def test_a_result_is_certified_only_when_a_check_said_so(sampled):
+    from rgocp.ocp import RGOCPResult
+
+    unsolved = RGOCPResult.unsolved(sampled, Status.OPTIMAL, "made up", "convex", "qp:piqp")
+    assert not unsolved.certified  # the default claims nothing
+    claimed = RGOCPResult.unsolved(
+        sampled, Status.USER_LIMIT, "capped", "convex", "qp:piqp", certified=True
+    )
+    assert not claimed.certified  # and no path can certify an answer that is not OPTIMAL
 
 
 def test_an_unmapped_code_is_an_error_of_the_table():

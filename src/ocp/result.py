@@ -87,11 +87,13 @@ class RGOCPResult:
         ``build``, ``solve`` and ``total`` wall times, ms, and ``solver`` (the solver's own time)
         when known; read-only.
     certified : bool
-        Whether the answer carries the guarantee. For linear dynamics: when the exact re-check
-        of :func:`~rgocp.ocp.certificate.recheck` holds (every limit at its worst case over the
-        control set, every target point reached by a witness ``|s| <= 1``), evaluated from
-        ``(u*, R)`` alone without margin. Nonlinear answers are not certified unless their
-        path says how (:func:`rgocp.verify.verify` checks them by simulation).
+        Whether the answer carries the guarantee; False unless a check that can fail said so.
+        For linear dynamics: when the exact re-check of
+        :func:`~rgocp.ocp.certificate.recheck` holds (every limit at its worst case over the
+        control set, between samples too, every target point reached by a witness
+        ``|s| <= 1``), evaluated from ``(u*, R)`` alone without margin. Nonlinear answers are
+        not certified unless their path says how (:func:`rgocp.verify.verify` checks them by
+        simulation). Never True for a status other than OPTIMAL.
     witnesses : ndarray, shape (V, m), or None
         For each target point of the containment rows (the hull vertices of the target set, or
         the vertices of its outer polytope for the sampled form) a constant offset ``s_i``,
@@ -120,7 +122,7 @@ class RGOCPResult:
     iterations: int
     history: Sequence[Any] = field(default_factory=tuple)
     timings_ms: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
-    certified: bool = True
+    certified: bool = False
     witnesses: np.ndarray | None = None
     containment: str = "sampled"
     offsets: str = "constant"
@@ -132,6 +134,9 @@ class RGOCPResult:
         object.__setattr__(self, "status", Status.parse(self.status))
         object.__setattr__(self, "history", tuple(self.history))
         object.__setattr__(self, "timings_ms", MappingProxyType(dict(self.timings_ms)))
+        # Fail closed: whatever a path claimed, an answer that is not OPTIMAL carries no
+        # guarantee (a failed or unverified solve is never certified).
+        object.__setattr__(self, "certified", bool(self.certified) and self.success)
 
     @classmethod
     def unsolved(
@@ -259,7 +264,8 @@ def build_result(
     iterations : int, optional
     history : sequence, optional
     certified : bool, optional
-        Default: linear dynamics.
+        Default: the re-check's verdict (linear dynamics, an OPTIMAL status and ``check``);
+        False otherwise. True is taken only for an OPTIMAL answer that passes the re-check.
     offset_response : ndarray, shape (N+1, n, m), optional
         ``G_k``, to roll the samples out as ``x + R G s`` (exact for an affine model); without
         it they are rolled out through the dynamics.
@@ -278,8 +284,9 @@ def build_result(
         residual in the reason.
     """
     status = Status.parse(status)
-    if certified is None:
-        certified = isinstance(problem.dynamics, LinearDynamics)
+    rechecked = check and isinstance(problem.dynamics, LinearDynamics)
+    # A claim defaults to False: only the re-check below (or the caller's own) can set it.
+    certified = bool(status is Status.OPTIMAL and (rechecked if certified is None else certified))
     common = {
         "method": method,
         "backend": backend,
@@ -375,6 +382,7 @@ def recheck_residuals(
     return replace(
         result,
         status=Status.OPTIMAL_INACCURATE,
+        certified=False,
         reason=(
             f"the solver reported optimal ({result.reason}), but rgocp's re-check finds the "
             f"`{worst}` constraint violated by {checked[worst]:.3g} (tolerance {RESIDUAL_TOL:g}"

@@ -47,6 +47,7 @@ from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, general_bound
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.direct import DirectSCPSolver
+from .between_samples import interval_grid
 from .certificate import acceleration_claim
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse
@@ -58,7 +59,7 @@ from .convex import (
     set_limits,
 )
 from .problem import RGOCP
-from .result import RGOCPResult, normalise_rows
+from .result import RGOCPResult, normalise_rows, recheck_residuals
 from .scp_certified import CertifiedFormulation
 from .scp_sampled import SampledFormulation
 
@@ -171,7 +172,10 @@ class LinearFormulation:
         ]
         self._response = OffsetResponse(A, B, p.offsets, p.offset_start)
         spread = self._response.spread()
-        self.constraints += set_limits(p, self.x, self.u, self.radius, spread, self._endpoint)
+        self.constraints += set_limits(
+            p, self.x, self.u, self.radius, spread, self._endpoint,
+            grid=interval_grid(p, self._response),
+        )  # fmt: skip
         self.variables = [self.u, self.x, self.radius, self.coefficients]
         if lifted:
             self.constraints += lifted_containment(
@@ -552,7 +556,7 @@ class SCPRGOCP:
             if claim.absolute > 0:  # the RTC's speed bound rests on a refuted a_max
                 certified = False
                 reason += f"; NOT certified: {claim.where}"
-        return RGOCPResult(
+        result = RGOCPResult(
             status=status,
             reason=reason,
             u_nominal=u,
@@ -571,6 +575,12 @@ class SCPRGOCP:
             iterations=scp.iterations,
             history=list(scp.history),
         )
+        if not self.linear:
+            return result
+        # Re-checked here, whoever calls: the SCP's obstacle rows are tighter (and sound) than
+        # the convex program's crude ones that residuals() checks, so those are left to the
+        # SCP's own feasibility test.
+        return recheck_residuals(p, result, ignore=("obstacles",))
 
 
 def _check_vertex_count(problem: RGOCP, built: int) -> None:

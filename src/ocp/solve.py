@@ -14,7 +14,7 @@ from ..progress import log_level, verbose_logging
 from ..sequential import SCPSettings
 from .backends import BACKENDS, Backend, check_options, get_backend
 from .problem import RGOCP
-from .result import RGOCPResult, recheck_residuals
+from .result import RGOCPResult
 
 __all__ = ["AUTO_ORDER", "METHODS", "pick_backend", "solve"]
 
@@ -187,9 +187,6 @@ def _scp(
     # The nonlinear formulations hand their subproblems to Clarabel directly, not via cvxpy.
     direct = program.scp_problem is None
     result = dataclasses.replace(result, backend="conic:clarabel" if direct else backend.name)
-    # The SCP's obstacle rows are tighter (and sound) than the convex program's crude ones
-    # that residuals() checks, so those are left to the SCP's own feasibility test.
-    result = recheck_residuals(problem, result, ignore=("obstacles",))
     _log(result, verbose)
     return result
 

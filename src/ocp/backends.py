@@ -568,8 +568,9 @@ class _NLP:
         self.solver_iterations: int | None = None
 
     def solve(self, target_vertices: object, nominal_endpoint: object, x0: object) -> RGOCPResult:
+        from .assemble import Certifier, RawAnswer, assemble
         from .nlp import solve_nlp
-        from .result import build_result, timings
+        from .result import normalise_rows, timings
 
         # Values persist to the next solve, as in the programs built once.
         self.problem = problem = with_values(
@@ -590,16 +591,18 @@ class _NLP:
             from .convex import diagnose
 
             reason = f"{diagnose(problem)} ({reason})"
-        return build_result(
-            problem,
-            out["status"],
-            reason,
-            self.answer,
+        raw = RawAnswer(
+            status=out["status"],
+            message=reason,
+            u=None if answer is None else answer[0],
+            R=float("nan") if answer is None else answer[2],
+            Lambda=None if answer is None else normalise_rows(out["Lambda"]),
             method="nlp",
             backend="nlp:ipopt",
-            timings_ms=timings(0.0, elapsed, out["solve_s"]),
             iterations=max(int(out["iterations"]), 0),
+            timings_ms=timings(0.0, elapsed, out["solve_s"]),
         )
+        return assemble(raw, Certifier(problem))
 
 
 def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any) -> BackendSolver:

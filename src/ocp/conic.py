@@ -29,7 +29,7 @@ import scipy.sparse as sp
 
 from ..checks import as_positive_int
 from ..errors import InvalidInputError
-from .certificate import recheck
+from .assemble import RawAnswer, assemble
 from .clarabel_form import clarabel_settings, clarabel_statuses
 from .containment import CERTIFICATE_MARGIN
 from .convex import diagnose
@@ -164,38 +164,10 @@ class ConicRGOCP(Resolvable):
 
     def _result(self, status: str, reason: str, z: np.ndarray) -> RGOCPResult:
         p, qp = self.problem, self.qp
-        if status not in ("solved", "inaccurate"):
-            if status == "infeasible":
-                reason = diagnose(p, "CLARABEL", qp.target)
-            return RGOCPResult.unsolved(p, status, reason, "convex", "conic:clarabel")
-        u, _, R, _ = qp.unpack(z)
-        R = max(R, 0.0)
-        check = recheck(
-            p, qp.model, qp.response, qp.containment, qp.target, qp.endpoint, qp.x0, u, R
-        )
-        if not check.holds:
-            status = "inaccurate"
-            reason = (
-                f"the solver's answer fails the exact re-check by {check.worst:.3g} (relative) "
-                f"at {check.where}; not certified"
-            )
-        S = p.directions
-        return RGOCPResult(
-            status=status,
-            reason=reason,
-            u_nominal=u,
-            x_nominal=check.x,
-            R_delta=R,
-            Lambda=None,
-            directions=S,
-            rollouts=check.x[None] + R * np.einsum("kam,jm->jka", qp.offset_response, S),
-            cost=p.cost(u, R),
-            method="convex",
-            backend="conic:clarabel",
-            iterations=1,
-            certified=check.holds,
-            witnesses=check.witnesses,
-            containment=p.containment,
-            offsets=p.offsets,
-            recheck_slack=check.worst,
-        )
+        raw = RawAnswer(status, reason, None, backend="conic:clarabel")
+        if status in ("solved", "inaccurate"):
+            u, _, R, _ = qp.unpack(z)
+            raw = dataclasses.replace(raw, u=u, R=R)
+        elif status == "infeasible":
+            raw = dataclasses.replace(raw, message=diagnose(p, "CLARABEL", qp.target))
+        return assemble(raw, qp.certifier, target=qp.target, endpoint=qp.endpoint, x0=qp.x0)

@@ -33,9 +33,9 @@ import scipy.sparse as sp
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..status import Status, map_status
+from .assemble import Certifier, RawAnswer, assemble
 from .backends import check_options, get_backend
 from .between_samples import IntervalGrid, interior_rows, interval_grid
-from .certificate import recheck
 from .containment import CERTIFICATE_MARGIN, SampledContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
@@ -131,8 +131,8 @@ class ConvexRGOCP(Resolvable):
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         self.model = discrete_model(p) if model is None else _check_model(model, N, n, m)
         self.response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
-        self._G = self.response.constant  # (N+1, n, m)
         self.containment = make_containment(p, self.response.endpoint(p.position_indices))
+        self.certifier = Certifier(p, self.model, self.response, self.containment)
         self.target, self.endpoint_value, self.x0_value = p.target, p.nominal_endpoint, p.x0
         self._build(self.containment.capacity_needed(p.target))
         self._build_time = perf_counter() - start
@@ -211,59 +211,34 @@ class ConvexRGOCP(Resolvable):
 
     def _result(self, status: Status, message: str, times: object) -> RGOCPResult:
         p = self.problem
-        S = p.directions
-        if status not in _WITH_POINT:
-            if status is Status.INFEASIBLE:
-                reason = diagnose(p, self.solver, self.target)
-            elif status is Status.USER_LIMIT:
-                reason = f"the solver stopped at its iteration or time limit ({message})"
-            else:
-                reason = f"the solver failed: {message}"
-            return RGOCPResult.unsolved(
-                p, status, reason, "convex", self.backend.name, timings_ms=times
-            )
-        u = np.asarray(self.u.value)
-        R = max(float(self.radius.value), 0.0)
-        check = recheck(
-            p, self.model, self.response, self.containment, self.target,
-            self.endpoint_value, self.x0_value, u, R,
-        )  # fmt: skip
-        if not check.holds:
-            status = Status.OPTIMAL_INACCURATE
-            reason = (
-                f"the solver's answer fails the exact re-check by {check.worst:.3g} "
-                f"(relative) at {check.where}; not certified"
-            )
+        if status is Status.INFEASIBLE:
+            message = diagnose(p, self.solver, self.target)
+        elif status is Status.USER_LIMIT:
+            message = f"the solver stopped at its iteration or time limit ({message})"
         elif status is Status.OPTIMAL:
-            reason = "optimal"
+            message = "optimal"
+        elif status is Status.OPTIMAL_INACCURATE:
+            message = f"the solver stopped at reduced accuracy ({message})"
         else:
-            reason = f"the solver stopped at reduced accuracy ({message})"
-        Lambda = (
-            normalise_rows(np.asarray(self.containment.mu.value))[: len(check.witnesses)]
-            if isinstance(self.containment, SampledContainment)
-            else None
-        )
-        x = check.x
-        return RGOCPResult(
+            message = f"the solver failed: {message}"
+        point = status in _WITH_POINT
+        Lambda = None
+        if point and isinstance(self.containment, SampledContainment):
+            points = len(self.containment.points(self.target))
+            Lambda = normalise_rows(np.asarray(self.containment.mu.value))[:points]
+        raw = RawAnswer(
             status=status,
-            reason=reason,
-            u_nominal=u,
-            x_nominal=x,
-            R_delta=R,
+            message=message,
+            u=np.asarray(self.u.value) if point else None,
+            R=float(self.radius.value) if point else float("nan"),
             Lambda=Lambda,
-            directions=S,
-            rollouts=x[None] + R * np.einsum("kam,jm->jka", self._G, S),
-            cost=float(p.cost(u, R)),
-            method="convex",
             backend=self.backend.name,
-            iterations=1,
             timings_ms=times,
-            certified=check.holds,
-            witnesses=check.witnesses,
-            containment=p.containment,
-            offsets=p.offsets,
-            recheck_slack=check.worst,
         )
+        return assemble(
+            raw, self.certifier, target=self.target, endpoint=self.endpoint_value,
+            x0=self.x0_value,
+        )  # fmt: skip
 
 
 def dynamics_constraints(

@@ -41,6 +41,7 @@ import numpy as np
 from ..dynamics import LinearDynamics, QuadraticDrag
 from ..errors import InvalidInputError, SolverNotAvailableError
 from ..status import Status, map_status
+from .containment import CERTIFICATE_MARGIN
 from .problem import RGOCP
 
 __all__ = ["check_nlp_problem", "solve_nlp"]
@@ -145,9 +146,13 @@ def solve_nlp(
     x0 = ca.DM(p.x0)
     ones = ca.DM.ones(1, N)
     defects = []
+    # Every certified row is tightened by the relative margin of the convex programs, so that
+    # IPOPT's tolerance-sized misses stay on the safe side of the exact re-check (the
+    # containment through the samples' radius (1 - tau) R, as the lifted sum rows).
+    tight = 1.0 - CERTIFICATE_MARGIN
     for j, Xj in enumerate(X):
         previous = ca.horzcat(x0, Xj[:, : N - 1])
-        controls = U + R * ca.DM(S[j]) @ ones
+        controls = U + tight * R * ca.DM(S[j]) @ ones
         defects.append(ca.vec(Xj - step(previous, controls)))
     ends = ca.horzcat(*[Xj[pos.tolist(), N - 1] for Xj in X[1:]])  # (d, M)
     containment = ca.vec(ca.DM(p.target_vertices) - Lam @ ends.T)
@@ -158,8 +163,8 @@ def solve_nlp(
     g = [ca.vertcat(*defects), containment, rows_sum, control_upper, control_lower, endpoint]
     lbg = [np.zeros(N * n * (M + 1) + V * len(pos) + V)]
     ubg = [lbg[0].copy()]
-    lbg += [np.full(2 * N * m, -np.inf), np.full(len(pos), -p.delta_nom)]
-    ubg += [np.full(2 * N * m, p.u_max), np.full(len(pos), p.delta_nom)]
+    lbg += [np.full(2 * N * m, -np.inf), np.full(len(pos), -tight * p.delta_nom)]
+    ubg += [np.full(2 * N * m, tight * p.u_max), np.full(len(pos), tight * p.delta_nom)]
 
     # Simple bounds: R >= 0, Lambda >= 0, states free unless the per-sample velocity limit.
     lbx_X = np.full((M + 1, N, n), -np.inf)
@@ -171,7 +176,7 @@ def solve_nlp(
         margin = R * ca.DM(spread.T)
         g += [ca.vec(v_nom + margin), ca.vec(margin - v_nom)]
         lbg += [np.full(2 * spread.size, -np.inf)]
-        ubg += [np.full(2 * spread.size, p.v_max)]
+        ubg += [np.full(2 * spread.size, tight * p.v_max)]
     elif p.v_max is not None and linear:
         lbx_X[1:, :, vel] = -p.v_max
         ubx_X[1:, :, vel] = p.v_max

@@ -32,6 +32,7 @@ condensed into dense lower-triangular blocks.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 from time import perf_counter
@@ -43,8 +44,8 @@ import scipy.sparse as sp
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..status import Status, map_status
+from .assemble import Certifier, RawAnswer, assemble
 from .between_samples import interior_rows, interval_grid
-from .certificate import recheck
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
@@ -141,6 +142,7 @@ class RGOCPQP:
         G_off = self.response.constant  # (N+1, n, m)
         self.offset_response = G_off
         self.containment = make_containment(p, self.response.endpoint(pos))
+        self.certifier = Certifier(p, self.model, self.response, self.containment)
         facets = isinstance(self.containment, FacetContainment)
         V = len(p.target_vertices) if p.containment == "sampled" else 0
         M, d = len(S), len(pos)
@@ -441,45 +443,13 @@ class QPRGOCP(Resolvable):
         return self._result(status, message, timings(build, elapsed, bare))
 
     def _result(self, status: Status, message: str, times: Any) -> RGOCPResult:
-        p = self.problem
-        S = p.directions
-        if self.answer is None:
-            return RGOCPResult.unsolved(
-                p, status, message, "convex", self.backend.name, timings_ms=times
-            )
-        u, x, R, mu = self.answer
-        R_out = max(R, 0.0)
         qp = self.qp
-        check = recheck(
-            p, qp.model, qp.response, qp.containment, qp.target, qp.endpoint, qp.x0, u, R_out
-        )
-        if not check.holds:
-            status = Status.OPTIMAL_INACCURATE
-            message = (
-                f"the solver's answer fails the exact re-check by {check.worst:.3g} (relative) "
-                f"at {check.where}; not certified"
-            )
-        x = check.x
-        return RGOCPResult(
-            status=status,
-            reason=message,
-            u_nominal=u,
-            x_nominal=x,
-            R_delta=R_out,
-            Lambda=normalise_rows(mu) if p.containment == "sampled" else None,
-            directions=S,
-            rollouts=x[None] + R_out * np.einsum("kam,jm->jka", self.qp.offset_response, S),
-            cost=p.cost(u, R_out),
-            method="convex",
-            backend=self.backend.name,
-            iterations=1,
-            timings_ms=times,
-            certified=check.holds,
-            witnesses=check.witnesses,
-            containment=p.containment,
-            offsets=p.offsets,
-            recheck_slack=check.worst,
-        )
+        raw = RawAnswer(status, message, None, backend=self.backend.name, timings_ms=times)
+        if self.answer is not None:
+            u, _, R, mu = self.answer
+            sampled = self.problem.containment == "sampled"
+            raw = dataclasses.replace(raw, u=u, R=R, Lambda=normalise_rows(mu) if sampled else None)
+        return assemble(raw, qp.certifier, target=qp.target, endpoint=qp.endpoint, x0=qp.x0)
 
 
 def _name(code: Any) -> str:

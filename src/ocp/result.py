@@ -1,11 +1,10 @@
-"""The result of an RG-OCP solve, and the helpers that build it.
+"""The result of an RG-OCP solve.
 
 :class:`RGOCPResult` is complete when constructed and never changed after (its status is a
 :class:`~rgocp.status.Status`, its timings a read-only mapping in ms from :func:`timings`);
-:func:`dataclasses.replace` makes a new one. The convex, QP and conic paths build theirs after
-the exact re-check of :func:`rgocp.ocp.certificate.recheck`; :func:`build_result` builds the
-NLP baseline's from its raw answer, re-checked with :func:`recheck_residuals`, which also
-re-checks the SCP's answers of linear dynamics in :func:`rgocp.ocp.solve`.
+:func:`dataclasses.replace` makes a new one. The convex paths' results are built by the
+certification gate, :func:`rgocp.ocp.assemble.assemble`, from their solvers' raw answers;
+:func:`recheck_residuals` re-checks the linear SCP's answers.
 """
 
 from __future__ import annotations
@@ -23,7 +22,6 @@ from ..status import Status
 __all__ = [
     "STATUSES",
     "RGOCPResult",
-    "build_result",
     "normalise_rows",
     "recheck_residuals",
     "timings",
@@ -226,106 +224,6 @@ class RGOCPResult:
         out = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
         out["success"] = self.success
         return out
-
-
-def build_result(
-    problem: Any,
-    status: Status,
-    reason: str,
-    answer: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None,
-    *,
-    method: str,
-    backend: str,
-    timings_ms: Mapping[str, float],
-    iterations: int = 1,
-    history: Sequence[Any] = (),
-    certified: bool | None = None,
-    offset_response: np.ndarray | None = None,
-    coefficients: str = "mu",
-    check: bool = True,
-    cost: float | None = None,
-) -> RGOCPResult:
-    """The result of one solve from the solver's raw answer, re-checked (the NLP baseline's).
-
-    Parameters
-    ----------
-    problem : RGOCP
-    status : Status
-        The solver's status, mapped through its table.
-    reason : str
-        The solver's words (or rgocp's, for a failure it diagnosed).
-    answer : (u (N, m), x (N+1, n), R, coefficients (V, M)) or None
-        The raw point, exactly as the solver returned it; None when it returned none (the
-        arrays are then NaN whatever ``status`` says).
-    method, backend : str
-        See :class:`RGOCPResult`.
-    timings_ms : mapping
-        From :func:`timings`.
-    iterations : int, optional
-    history : sequence, optional
-    certified : bool, optional
-        Default: the re-check's verdict (linear dynamics, an OPTIMAL status and ``check``);
-        False otherwise. True is taken only for an OPTIMAL answer that passes the re-check.
-    offset_response : ndarray, shape (N+1, n, m), optional
-        ``G_k``, to roll the samples out as ``x + R G s`` (exact for an affine model); without
-        it they are rolled out through the dynamics.
-    coefficients : {"mu", "lambda"}
-        Whether the fourth entry of ``answer`` is ``mu = R Lambda`` or ``Lambda``.
-    check : bool
-        Re-check an OPTIMAL answer with :func:`recheck_residuals` (linear dynamics only: the
-        residuals are those of the exact discretisation; False for an answer of another model).
-    cost : float, optional
-        The solver's cost; recomputed from ``(u, R)`` by default.
-
-    Returns
-    -------
-    RGOCPResult
-        OPTIMAL only if the re-check passes; otherwise OPTIMAL_INACCURATE with the largest
-        residual in the reason.
-    """
-    status = Status.parse(status)
-    rechecked = check and isinstance(problem.dynamics, LinearDynamics)
-    # A claim defaults to False: only the re-check below (or the caller's own) can set it.
-    certified = bool(status is Status.OPTIMAL and (rechecked if certified is None else certified))
-    common = {
-        "method": method,
-        "backend": backend,
-        "iterations": int(iterations),
-        "history": tuple(history),
-        "timings_ms": timings_ms,
-        "certified": certified,
-    }
-    if answer is None:
-        return RGOCPResult.unsolved(problem, status, reason, **common)
-    u, x, R_raw, raw = (
-        np.asarray(answer[0], float),
-        np.asarray(answer[1], float),
-        float(answer[2]),
-        np.asarray(answer[3], float),
-    )
-    R = max(R_raw, 0.0)
-    mu = raw if coefficients == "mu" else R * raw
-    S = problem.directions
-    if offset_response is not None:
-        rollouts = x[None] + R * np.einsum("kam,jm->jka", offset_response, S)
-    else:
-        x0 = np.broadcast_to(problem.x0, (len(S), len(problem.x0)))
-        rollouts = problem.dynamics.rollout(x0, u[None] + R * S[:, None, :], problem.dt)
-    result = RGOCPResult(
-        status=status,
-        reason=reason,
-        u_nominal=u,
-        x_nominal=x,
-        R_delta=R,
-        Lambda=normalise_rows(raw),
-        directions=S,
-        rollouts=rollouts,
-        cost=problem.cost(u, R_raw) if cost is None else float(cost),
-        **common,
-    )
-    if check and status is Status.OPTIMAL:
-        return recheck_residuals(problem, result, (u, x, R_raw, mu))
-    return result
 
 
 def recheck_residuals(

@@ -220,7 +220,7 @@ def _renamed(data: Mapping[str, Any]) -> Mapping[str, Any]:
 
 
 def _check_solver(name: object) -> None:
-    from .ocp.backends import get_backend
+    from .ocp.registry import get_backend
 
     if name != "auto":
         get_backend(name, argument="solver.solver")

@@ -34,11 +34,11 @@ from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..status import Status, map_status
 from .assemble import Certifier, RawAnswer, assemble
-from .backends import check_options, get_backend
 from .between_samples import IntervalGrid, interior_rows, interval_grid
 from .containment import CERTIFICATE_MARGIN, SampledContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
+from .registry import check_options, get_backend
 from .resolve import Resolvable
 from .result import RGOCPResult, normalise_rows, timings
 

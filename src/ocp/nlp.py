@@ -38,11 +38,12 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics import LinearDynamics, QuadraticDrag
+from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError, SolverNotAvailableError
 from ..status import Status, map_status
 from .containment import CERTIFICATE_MARGIN
 from .problem import RGOCP
+from .registry import FAMILIES
 
 __all__ = ["check_nlp_problem", "solve_nlp"]
 
@@ -297,19 +298,6 @@ def check_nlp_problem(problem: object) -> None:
     or obstacles."""
     if not isinstance(problem, RGOCP):
         raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
-    unsupported = []
-    if not isinstance(problem.dynamics, (LinearDynamics, QuadraticDrag)):
-        unsupported.append(
-            f"{type(problem.dynamics).__name__} dynamics (linear or QuadraticDrag only: a bare "
-            "callable has no symbolic form)"
-        )
-    if problem.control_set != "box":
-        unsupported.append(f"control_set={problem.control_set!r} (box only)")
-    if problem.obstacles:
-        unsupported.append("obstacles")
-    if problem.state_lower is not None or problem.state_upper is not None:
-        unsupported.append("state limits")
-    if unsupported:
-        raise InvalidInputError(
-            "Expected the paper's problem for the NLP baseline, got " + ", ".join(unsupported) + "."
-        )
+    why = FAMILIES["nlp"].supports(problem)
+    if why is not None:
+        raise InvalidInputError(why)

@@ -41,7 +41,6 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..status import Status, map_status
 from .assemble import Certifier, RawAnswer, assemble
@@ -49,6 +48,7 @@ from .between_samples import interior_rows, interval_grid
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
+from .registry import FAMILIES, check_options, get_backend
 from .resolve import Resolvable
 from .result import RGOCPResult, normalise_rows, timings
 
@@ -64,30 +64,11 @@ def check_qp_problem(problem: object, conic: bool = False) -> RGOCP:
         Unless ``problem`` is an RGOCP with linear dynamics, ``control_set="box"`` and no
         obstacles; the message points to the cvxpy path, which takes every convex case.
     """
-    hint = "use a cvxpy backend (e.g. backend='cvxpy:clarabel'), which solves the conic program"
     if not isinstance(problem, RGOCP):
         raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {type(problem).__name__}.")
-    if not isinstance(problem.dynamics, LinearDynamics):
-        raise InvalidInputError(
-            "Expected `problem.dynamics` to be LinearDynamics for the QP path, got "
-            f"{type(problem.dynamics).__name__}; nonlinear dynamics need method='scp'."
-        )
-    if problem.control_set != "box":
-        raise InvalidInputError(
-            "Expected `problem.control_set` to be 'box' for the QP path, got "
-            f"{problem.control_set!r}: a ball control set is a second-order cone; {hint}."
-        )
-    if problem.obstacles:
-        raise InvalidInputError(
-            "Expected `problem.obstacles` to be empty for the QP path, got "
-            f"{len(problem.obstacles)} obstacle(s): their RTC rows hold norms; {hint}."
-        )
-    if problem.containment == "exact" and not conic:
-        raise InvalidInputError(
-            "Expected `problem.containment` to be 'facets' or 'sampled' for the QP path, got "
-            f"'exact': the exact containment is a second-order cone; {hint}, or use "
-            "containment='facets' (within 2 % of it with 256 directions)."
-        )
+    why = FAMILIES["conic" if conic else "qp"].supports(problem)
+    if why is not None:
+        raise InvalidInputError(why)
     return problem
 
 
@@ -383,8 +364,6 @@ class QPRGOCP(Resolvable):
     """
 
     def __init__(self, problem: RGOCP, solver: str = "qp:piqp", **settings: Any) -> None:
-        from .backends import check_options, get_backend
-
         if not isinstance(solver, str):
             raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
         name = solver if ":" in solver else f"qp:{solver.lower()}"

@@ -12,8 +12,8 @@ from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..progress import log_level, verbose_logging
 from ..sequential import SCPSettings
-from .backends import BACKENDS, Backend, check_options, get_backend
 from .problem import RGOCP
+from .registry import BACKENDS, Backend, check_options, get_backend
 from .result import RGOCPResult
 
 __all__ = ["AUTO_ORDER", "METHODS", "pick_backend", "solve"]

@@ -48,7 +48,10 @@ def test_a_larger_control_set_breaks_the_limits(paper):
     tube, body, ball, problem, result = paper
     larger = dataclasses.replace(result, R_delta=1.2 * result.R_delta)
     wrong = failed(verify(tube, body, ball, problem, larger, **QUICK))
-    assert {"largest control over the set (N)", "largest velocity of the simulated controls (m/s)"} <= wrong
+    assert {
+        "largest control over the set (N)",
+        "largest velocity of the simulated controls (m/s)",
+    } <= wrong
 
 
 def test_a_target_set_too_small_is_caught(paper):

@@ -18,7 +18,6 @@ the baseline of the end-to-end time: ``x ipopt`` is its time over a row's reach 
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time
 from collections.abc import Callable, Sequence
 
@@ -157,9 +156,3 @@ def format_table(rows: Sequence[dict]) -> str:
             cells[-1] = row["note"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    from .__main__ import main
-
-    sys.exit(main(["targets", *sys.argv[1:]]))

@@ -91,7 +91,7 @@ PAPER: dict[str, Any] = {
         "runs": 200,
         "samples": 50,
         "enclosure": "lifted",
-        "solver": "piqp",
+        "solver": "qp:piqp",
     },
 }
 
@@ -134,7 +134,6 @@ _CHOICES = {
     ("chaser", "containment"): ("exact", "facets", "sampled"),
     ("chaser", "offsets"): ("per_step", "constant"),
     ("solver", "method"): ("auto", "convex", "scp"),
-    ("online", "solver"): ("piqp", "conic", "clarabel"),
     ("online", "enclosure"): ("lifted", "prism", "polytope"),
 }
 
@@ -190,6 +189,7 @@ def resolve(data: Mapping[str, Any]) -> dict[str, Any]:
                 f"got {resolved[table][key]!r}."
             )
     _check_solver(resolved["solver"]["solver"])
+    _check_online_solver(resolved["online"]["solver"])
     obstacles = resolved["chaser"]["obstacles"]
     if not isinstance(obstacles, list):
         raise InvalidInputError("Expected `chaser.obstacles` to be an array of tables.")
@@ -224,6 +224,17 @@ def _check_solver(name: object) -> None:
 
     if name != "auto":
         get_backend(name, argument="solver.solver")
+
+
+def _check_online_solver(name: object) -> None:
+    from .ocp.registry import lookup_backend
+
+    backend = lookup_backend(name, argument="online.solver")  # installed or not: a name check
+    if backend.family == "nlp":
+        raise InvalidInputError(
+            "Expected `online.solver` to be a backend whose program is built once (qp:, conic: "
+            f"or cvxpy:), got {backend.name!r}."
+        )
 
 
 def _check_keys(data: Mapping[str, Any], valid: Mapping[str, Any], prefix: str) -> None:

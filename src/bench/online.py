@@ -70,7 +70,12 @@ COLUMNS = (
 def _configurations(runs: int) -> list[tuple[str, float, int]]:
     """(solver, eps_omega, runs): the aim, the baseline, a row with rate noise."""
     few = max(4, runs // 4)
-    return [("clarabel", 0.0, few), ("piqp", 0.0, runs), ("conic", 0.0, few), ("piqp", 1e-3, few)]
+    return [
+        ("cvxpy:clarabel", 0.0, few),
+        ("qp:piqp", 0.0, runs),
+        ("conic:clarabel", 0.0, few),
+        ("qp:piqp", 1e-3, few),
+    ]
 
 
 def run(runs: int = 200, seed: int = 0) -> list[dict]:
@@ -124,7 +129,7 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
                 "violations": int(sum(r.run.model_violation is not None for r in reports)),
             }
         )
-    baseline = next(row["cycle med (ms)"] for row in rows if row["solver"] == "clarabel")
+    baseline = next(row["cycle med (ms)"] for row in rows if row["solver"] == "cvxpy:clarabel")
     for row in rows:
         row["x clarabel"] = row["cycle med (ms)"] / baseline
     return rows

@@ -35,6 +35,7 @@ __all__ = [
     "available_backends",
     "check_options",
     "get_backend",
+    "lookup_backend",
     "missing_backends",
 ]
 
@@ -400,6 +401,22 @@ def get_backend(name: object, argument: str = "solver") -> Backend:
     SolverNotAvailableError
         For a known backend that is not installed (the message says how to install it).
     """
+    backend = lookup_backend(name, argument)
+    if not backend.installed:
+        raise SolverNotAvailableError(
+            f"Backend {backend.name!r} needs the {backend.module!r} module: {backend.install_hint}."
+        )
+    return backend
+
+
+def lookup_backend(name: object, argument: str = "solver") -> Backend:
+    """The backend called ``name``, installed or not (see :func:`get_backend`).
+
+    Raises
+    ------
+    InvalidInputError
+        For a name rgocp does not know; the message names the closest known ones.
+    """
     key = name.strip().lower() if isinstance(name, str) else None
     key = _ALIASES.get(key, key) if key is not None else None
     if key not in BACKENDS:
@@ -412,12 +429,7 @@ def get_backend(name: object, argument: str = "solver") -> Backend:
             f"Expected `{argument}` to be one of {', '.join(BACKENDS)} (or a bare cvxpy name: "
             f"{', '.join(_ALIASES)}), got {name!r}.{hint}"
         )
-    backend = BACKENDS[key]
-    if not backend.installed:
-        raise SolverNotAvailableError(
-            f"Backend {backend.name!r} needs the {backend.module!r} module: {backend.install_hint}."
-        )
-    return backend
+    return BACKENDS[key]
 
 
 def check_options(backend: Backend, options: Mapping[str, Any] | None) -> dict[str, Any]:

@@ -571,7 +571,13 @@ class SCPRGOCP:
             witnesses=parts.get("witnesses", lam @ S),
             containment="exact" if brouwer else "sampled",
             offsets=p.offsets if self.linear else "constant",
-            backend=self.engine.settings.solver.lower(),
+            # The registry's name: the nonlinear formulations hand their subproblems to Clarabel
+            # directly, the linear one through cvxpy.
+            backend=(
+                "conic:clarabel"
+                if self.scp_problem is None
+                else f"cvxpy:{self.engine.settings.solver.lower()}"
+            ),
             iterations=scp.iterations,
             history=list(scp.history),
         )

@@ -184,9 +184,6 @@ def _scp(
     )
     program = scp_module.SCPRGOCP(problem, settings.solver, settings, formulation=formulation)
     result = program.solve()
-    # The nonlinear formulations hand their subproblems to Clarabel directly, not via cvxpy.
-    direct = program.scp_problem is None
-    result = dataclasses.replace(result, backend="conic:clarabel" if direct else backend.name)
     _log(result, verbose)
     return result
 

@@ -59,6 +59,7 @@ from ..errors import InvalidInputError
 from ..geometry import GeodesicBall, TargetSet
 from ..ocp import QPRGOCP, RGOCP, ConicRGOCP, ConvexRGOCP, RGOCPResult
 from ..ocp.control_set import least_norm_map
+from ..ocp.registry import get_backend
 from ..reach import drift_gains
 from .measurement import (
     ENCLOSURES,
@@ -80,9 +81,6 @@ __all__ = [
     "final_tolerance",
     "reach_point",
 ]
-
-#: Solvers that take the QP path (facet containment with 256 sampled endpoints).
-QP_SOLVERS = ("piqp", "proxqp", "daqp", "highs", "osqp", "clarabel_qp")
 
 #: Facet directions of the QP path (within 2 % of the exact ellipsoid on the paper's problem).
 QP_DIRECTIONS = 256
@@ -300,11 +298,12 @@ class OnlineInterception:
         Position uncertainty of the body origin, m (not measured).
     samples : int
         Orientation samples of the measured tubes.
-    solver : {"piqp", "conic", "clarabel"}
-        ``piqp`` (or another QP solver of :data:`QP_SOLVERS`): :class:`~rgocp.ocp.QPRGOCP`
-        with the facet containment; ``conic``: :class:`~rgocp.ocp.ConicRGOCP`, the exact
-        containment straight to Clarabel; any other name: :class:`~rgocp.ocp.ConvexRGOCP`
-        (cvxpy) with that solver and the problem's containment.
+    solver : str
+        A registry name (:func:`rgocp.ocp.available_backends`): ``qp:*`` builds
+        :class:`~rgocp.ocp.QPRGOCP` with the facet containment (:data:`QP_DIRECTIONS`
+        directions); ``conic:clarabel`` builds :class:`~rgocp.ocp.ConicRGOCP`, the exact
+        containment straight to Clarabel; ``cvxpy:*`` builds :class:`~rgocp.ocp.ConvexRGOCP`
+        with the problem's containment. The IPOPT baseline builds nothing once and is refused.
     enclosure : {"lifted", "prism", "polytope"}
         Of the measured tubes (:func:`~rgocp.online.measurement.measured_tube`).
     tube_options : dict
@@ -323,7 +322,7 @@ class OnlineInterception:
         center: object = (0.0, 0.0, 0.0),
         center_radius: float = 0.0,
         samples: int = 50,
-        solver: str = "piqp",
+        solver: str = "qp:piqp",
         enclosure: str = "lifted",
         tube_options: dict[str, Any] | None = None,
     ) -> None:
@@ -367,7 +366,13 @@ class OnlineInterception:
         self.center = center
         self.center_radius = as_positive_float(center_radius, "center_radius", allow_zero=True)
         self.period, self.samples = period, as_positive_int(samples, "samples", 4)
-        self.solver, self.enclosure = solver, enclosure
+        self.backend = get_backend(solver, argument="solver")
+        if self.backend.family == "nlp":
+            raise InvalidInputError(
+                f"Expected `solver` to be a backend whose program is built once (qp:, conic: or "
+                f"cvxpy:), got {self.backend.name!r}: the IPOPT baseline rebuilds at every solve."
+            )
+        self.solver, self.enclosure = self.backend.name, enclosure
         self.tube_options = dict(tube_options or {})
         self.programs: dict[tuple[int, int], Any] = {}
         self.Ad, self.Bd = problem.dynamics.discretize(problem.dt)
@@ -405,11 +410,11 @@ class OnlineInterception:
             base = dataclasses.replace(
                 self.problem, N=n, x0=x, target=target, nominal_endpoint=endpoint, offset_start=p
             )
-            solver = self.solver.lower()
-            if solver in QP_SOLVERS:
+            family = self.backend.family
+            if family == "qp":
                 base = dataclasses.replace(base, containment="facets", directions=QP_DIRECTIONS)
-                self.programs[key] = QPRGOCP(base, solver=solver)
-            elif solver == "conic":
+                self.programs[key] = QPRGOCP(base, solver=self.solver)
+            elif family == "conic":
                 # Measured sets vary a little in their hull vertices: room for a few more.
                 self.programs[key] = ConicRGOCP(
                     dataclasses.replace(base, containment="exact"), spare=16

@@ -1,0 +1,135 @@
+"""The certification gate is shown bad answers, one per row family and chaser model.
+
+Each case takes a certified answer and moves one limit of its problem to just inside the answer's
+own worst case, computed here by an oracle that shares no code with rgocp (closed-form double
+integrator motion, HCW by its own ``expm``), or breaks the answer itself (a radius a hair too
+small for the target, a pad the plan never saw). The gate (:func:`rgocp.ocp.assemble.assemble`)
+must then refuse the certificate and name the row family.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from ocp_reference import double_integrator_states, offset_gain_velocity
+from test_between_samples import _hcw, _problem, worst_velocity
+
+from rgocp import scenario as scenarios
+from rgocp.geometry import TargetSet
+from rgocp.ocp import solve
+from rgocp.ocp.assemble import Certifier, RawAnswer, assemble
+from rgocp.status import Status
+
+MASS, DT = 32.0, 1.0
+#: How far inside its worst case a limit is moved: far above rounding, far below any margin.
+HAIR = 1e-7
+
+
+@pytest.fixture(scope="module")
+def paper():
+    problem = scenarios.build(scenarios.load("paper"))[1]
+    result = solve(problem, solver="qp:piqp")
+    assert result.certified, result.reason
+    return problem, result
+
+
+def _gate(problem, result, **changes):
+    """The gate's verdict on ``result``'s raw answer for ``problem`` with ``changes``."""
+    changed = problem.replace(**changes) if changes else problem
+    raw = RawAnswer(Status.OPTIMAL, "optimal", result.u_nominal, result.R_delta, backend="test")
+    return assemble(raw, Certifier(changed))
+
+
+def test_the_unchanged_answer_passes(paper):
+    problem, result = paper
+    assert _gate(problem, result).certified
+
+
+def test_a_control_limit_a_hair_inside_is_refused(paper):
+    problem, result = paper
+    worst = np.abs(result.u_nominal).max() + result.R_delta  # box: |u_i| + R
+    verdict = _gate(problem, result, u_max=worst - HAIR)
+    assert not verdict.certified and "u_max" in verdict.reason
+
+
+def test_a_velocity_limit_a_hair_inside_is_refused(paper):
+    problem, result = paper
+    u, R = result.u_nominal, result.R_delta
+    v = double_integrator_states(problem.x0, u[None], DT, MASS)[0, :, 3:]
+    # Per-step offsets: every step's offset adds dt/m along the component (affine in time).
+    worst = float((np.abs(v) + R * offset_gain_velocity(problem.N, DT, MASS)[:, None]).max())
+    assert worst <= problem.v_max  # the answer holds its own limit
+    verdict = _gate(problem, result, v_max=worst - HAIR)
+    assert not verdict.certified and "v_max" in verdict.reason
+
+
+def test_a_state_bound_a_hair_inside_is_refused(paper):
+    problem, result = paper
+    u, R = result.u_nominal, result.R_delta
+    x = double_integrator_states(problem.x0, u[None], DT, MASS)[0]
+    # Position x between samples: p_k + v_k tau + a_k tau^2 / 2; every offset |s| <= 1 at
+    # every step moves it by at most R sum_j (response of step j); for x (component 0) and
+    # a per-step offset the response to step j at t_k + tau is dt (t_k + tau - t_{j+1/2}) / m
+    # for j < k and tau^2 / (2 m) for j = k.
+    worst = -np.inf
+    for k in range(problem.N):
+        for tau in np.linspace(0.0, DT, 41):
+            nominal = x[k, 0] + x[k, 3] * tau + 0.5 * u[k, 0] / MASS * tau**2
+            spread = sum(DT * (k * DT + tau - (j + 0.5) * DT) / MASS for j in range(k))
+            spread += tau**2 / (2 * MASS)
+            worst = max(worst, nominal + R * spread)
+    upper = np.full(6, np.inf)
+    upper[0] = worst - HAIR
+    verdict = _gate(problem, result, state_upper=upper)
+    assert not verdict.certified and "state_upper" in verdict.reason
+
+
+def test_an_endpoint_box_a_hair_inside_is_refused(paper):
+    problem, result = paper
+    end = double_integrator_states(problem.x0, result.u_nominal[None], DT, MASS)[0, -1, :3]
+    off = float(np.abs(end - problem.nominal_endpoint).max())
+    verdict = _gate(problem, result, delta_nom=off - 1e-6)
+    assert not verdict.certified and "delta_nom" in verdict.reason
+
+
+def test_a_radius_a_hair_too_small_is_refused(paper):
+    problem, result = paper
+    raw = RawAnswer(
+        Status.OPTIMAL, "optimal", result.u_nominal, result.R_delta * (1 - 1e-4), backend="test"
+    )
+    verdict = assemble(raw, Certifier(problem))
+    assert not verdict.certified and "containment" in verdict.reason
+
+
+def test_a_pad_the_plan_never_saw_is_refused(paper):
+    problem, result = paper
+    bare = TargetSet(problem.target.points, 0.0)
+    planned = solve(problem.replace(target=bare), solver="qp:piqp")
+    assert planned.certified  # for the bare hull
+    verdict = _gate(problem, planned)  # the certified pad is back
+    assert not verdict.certified and "containment" in verdict.reason
+
+
+def test_an_hcw_velocity_a_hair_below_its_worst_between_samples_is_refused():
+    problem = _problem(0.05, 3.0, 10)
+    result = solve(problem, solver="qp:piqp")
+    assert result.certified, result.reason
+    A, B = _hcw(0.05)
+    worst, (_, tau, _) = worst_velocity(
+        A, B, problem.x0, result.u_nominal, result.R_delta, 3.0, "per_step"
+    )
+    assert 0.0 < tau < 3.0
+    verdict = _gate(problem, result, v_max=worst - HAIR)
+    assert not verdict.certified and "v_max" in verdict.reason
+
+
+def test_a_failed_solve_is_never_certified(paper):
+    problem, result = paper
+    for status in (Status.USER_LIMIT, Status.SOLVER_ERROR, Status.INFEASIBLE):
+        raw = RawAnswer(status, "stopped", result.u_nominal, result.R_delta, backend="test")
+        verdict = assemble(raw, Certifier(problem))
+        assert verdict.status is status and not verdict.certified
+    inaccurate = RawAnswer(
+        Status.OPTIMAL_INACCURATE, "loose", result.u_nominal, result.R_delta, backend="test"
+    )
+    assert not assemble(inaccurate, Certifier(problem)).certified

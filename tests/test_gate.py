@@ -102,7 +102,7 @@ def test_a_radius_a_hair_too_small_is_refused(paper):
 
 
 def test_a_pad_the_plan_never_saw_is_refused(paper):
-    problem, result = paper
+    problem, _ = paper
     bare = TargetSet(problem.target.points, 0.0)
     planned = solve(problem.replace(target=bare), solver="qp:piqp")
     assert planned.certified  # for the bare hull

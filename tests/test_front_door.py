@@ -437,3 +437,39 @@ def test_the_progress_bar_is_optional(monkeypatch):
         bar.update()
         bar.set_postfix_str("still fine")
         assert not isinstance(bar, tqdm.tqdm)
+
+
+def test_every_status_table_covers_its_solvers_codes():
+    """One table per solver family, each covering every code its solver can return (an unmapped
+    code would be a SolverError at run time); the Clarabel paths share one table."""
+    import clarabel
+    import cvxpy as cp
+
+    from rgocp.ocp import convex, qp
+    from rgocp.ocp.clarabel_form import CLARABEL_STATUS, clarabel_status
+
+    codes = [m for m in dir(clarabel.SolverStatus) if m[0].isupper()]
+    assert set(codes) == set(CLARABEL_STATUS)
+    assert clarabel_status(clarabel.SolverStatus.CallbackTerminated)[0] is Status.USER_LIMIT
+    assert qp._STATUS["clarabel"][1] == {k: v for k, (v, _) in CLARABEL_STATUS.items()}
+    s = cp.settings
+    cvxpy_codes = {*s.SOLUTION_PRESENT, *s.INF_OR_UNB, *s.ERROR, *s.INACCURATE}
+    cvxpy_codes |= {s.INFEASIBLE, s.UNBOUNDED}
+    assert cvxpy_codes <= set(convex._STATUS)
+    if "qp:piqp" in available_backends():
+        import piqp
+
+        piqp_codes = {m for m in dir(piqp.Status) if m.startswith("PIQP_")}
+        assert piqp_codes == set(qp._STATUS["piqp"][1])
+    if "qp:proxqp" in available_backends():
+        import proxsuite
+
+        proxqp_codes = {m for m in dir(proxsuite.proxqp.QPSolverOutput) if m.startswith("PROXQP")}
+        assert proxqp_codes == set(qp._STATUS["proxqp"][1])
+    if "qp:osqp" in available_backends():
+        import osqp
+
+        osqp_codes = [m for m in dir(osqp.SolverStatus) if m.startswith("OSQP_")]
+        assert len(osqp_codes) == len(qp._STATUS["osqp"][1])  # its words are C strings
+    with pytest.raises(SolverError, match="Clarabel"):
+        clarabel_status("BrandNewStatus")

@@ -20,36 +20,41 @@ import scipy.sparse as sp
 
 from ..errors import InvalidInputError
 from ..sequential.direct import Solution
+from ..status import Status, map_status
 
 __all__ = [
+    "CLARABEL_STATUS",
     "ClarabelOutcome",
     "Pattern",
     "PersistentClarabel",
     "clarabel_settings",
-    "clarabel_statuses",
+    "clarabel_status",
     "subproblem_solution",
 ]
 
 
-def clarabel_statuses() -> dict[Any, tuple[str, str]]:
-    """Clarabel's ``SolverStatus`` -> (rgocp status word, reason), for the direct paths."""
-    import clarabel
+#: Clarabel's ``SolverStatus`` names -> (status, reason): the one table of every Clarabel path
+#: (``conic:clarabel``, the nonlinear SCP subproblems, ``qp:clarabel`` through qpsolvers).
+CLARABEL_STATUS: dict[str, tuple[Status, str]] = {
+    "Solved": (Status.OPTIMAL, "optimal"),
+    "AlmostSolved": (Status.OPTIMAL_INACCURATE, "the solver stopped at reduced accuracy"),
+    "PrimalInfeasible": (Status.INFEASIBLE, "the solver proved the problem infeasible"),
+    "AlmostPrimalInfeasible": (Status.INFEASIBLE, "the solver found the problem nearly infeasible"),
+    "DualInfeasible": (Status.SOLVER_ERROR, "the solver found the problem unbounded"),
+    "AlmostDualInfeasible": (Status.SOLVER_ERROR, "the solver found the problem nearly unbounded"),
+    "MaxIterations": (Status.USER_LIMIT, "the solver reached its iteration limit"),
+    "MaxTime": (Status.USER_LIMIT, "the solver reached its time limit"),
+    "CallbackTerminated": (Status.USER_LIMIT, "a callback stopped the solver"),
+    "NumericalError": (Status.SOLVER_ERROR, "the solver hit a numerical error"),
+    "InsufficientProgress": (Status.SOLVER_ERROR, "the solver made insufficient progress"),
+    "Unsolved": (Status.SOLVER_ERROR, "the solver did not run"),
+}
 
-    S = clarabel.SolverStatus
-    return {
-        S.Solved: ("solved", "optimal"),
-        S.AlmostSolved: ("inaccurate", "the solver stopped at reduced accuracy"),
-        S.PrimalInfeasible: ("infeasible", "the solver proved the problem infeasible"),
-        S.AlmostPrimalInfeasible: ("infeasible", "the solver found the problem nearly infeasible"),
-        S.DualInfeasible: ("solver_failure", "the solver found the problem unbounded"),
-        S.AlmostDualInfeasible: ("solver_failure", "the solver found the problem nearly unbounded"),
-        S.MaxIterations: ("iteration_limit", "the solver reached its iteration limit"),
-        S.MaxTime: ("iteration_limit", "the solver reached its time limit"),
-        S.NumericalError: ("solver_failure", "the solver hit a numerical error"),
-        S.InsufficientProgress: ("solver_failure", "the solver made insufficient progress"),
-        S.CallbackTerminated: ("solver_failure", "a callback stopped the solver"),
-        S.Unsolved: ("solver_failure", "the solver did not run"),
-    }
+
+def clarabel_status(code: Any) -> tuple[Status, str]:
+    """(status, reason) of a Clarabel ``SolverStatus``; an unmapped code is a SolverError."""
+    status = map_status({k: v[0] for k, v in CLARABEL_STATUS.items()}, str(code), "Clarabel")
+    return status, CLARABEL_STATUS[str(code)][1]
 
 
 def clarabel_settings(**settings: Any) -> Any:
@@ -119,9 +124,9 @@ class Pattern:
 
 @dataclass(frozen=True)
 class ClarabelOutcome:
-    """One solve: rgocp's status word and reason, cvxpy's status word, the point, the time."""
+    """One solve: rgocp's status and reason, cvxpy's status word, the point, the time."""
 
-    status: str
+    status: Status
     reason: str
     words: str
     x: np.ndarray
@@ -130,7 +135,7 @@ class ClarabelOutcome:
     @property
     def accepted(self) -> bool:
         """Solved, or solved at reduced accuracy."""
-        return self.status in ("solved", "inaccurate")
+        return self.status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
 
 
 class PersistentClarabel:
@@ -157,7 +162,6 @@ class PersistentClarabel:
         self.settings = clarabel_settings(**settings)
         self._given = settings
         self._retry = retry_with_refinement and not self.settings.iterative_refinement_enable
-        self._statuses = clarabel_statuses()
         self._solvers: dict[bool, Any] = {}
 
     def solve(self, q: np.ndarray, A: sp.csc_matrix, b: np.ndarray) -> ClarabelOutcome:
@@ -181,8 +185,9 @@ class PersistentClarabel:
         else:
             solver.update(q=q, A=A, b=b)
         solution = solver.solve()
-        status, reason = self._statuses[solution.status]
-        words = {"solved": "optimal", "inaccurate": "optimal_inaccurate"}.get(status, status)
+        status, reason = clarabel_status(solution.status)
+        words = {Status.OPTIMAL: "optimal", Status.OPTIMAL_INACCURATE: "optimal_inaccurate"}
+        words = words.get(status, status.value)
         return ClarabelOutcome(
             status, reason, words, np.asarray(solution.x), float(solution.solve_time)
         )

@@ -29,8 +29,9 @@ import scipy.sparse as sp
 
 from ..checks import as_positive_int
 from ..errors import InvalidInputError
+from ..status import Status
 from .assemble import RawAnswer, assemble
-from .clarabel_form import clarabel_settings, clarabel_statuses
+from .clarabel_form import clarabel_settings, clarabel_status
 from .containment import CERTIFICATE_MARGIN
 from .convex import diagnose
 from .problem import RGOCP
@@ -72,7 +73,6 @@ class ConicRGOCP(Resolvable):
         self.qp = RGOCPQP(problem, conic=True)
         self.problem = problem
         self._settings = clarabel_settings(**settings)
-        self._statuses = clarabel_statuses()
         self._spare = as_positive_int(spare, "spare", 0)
         self._assemble(len(problem.target.vertices) + self._spare)
         self._build_time = perf_counter() - start
@@ -151,7 +151,7 @@ class ConicRGOCP(Resolvable):
         self._solves += 1
         self.solver_ms = 1e3 * float(solution.solve_time)
         self.solver_iterations = int(solution.iterations)
-        status, reason = self._statuses[solution.status]
+        status, reason = clarabel_status(solution.status)
         result = self._result(status, reason, np.asarray(solution.x))
         elapsed = perf_counter() - solve_start
         timings = {
@@ -165,9 +165,9 @@ class ConicRGOCP(Resolvable):
     def _result(self, status: str, reason: str, z: np.ndarray) -> RGOCPResult:
         p, qp = self.problem, self.qp
         raw = RawAnswer(status, reason, None, backend="conic:clarabel")
-        if status in ("solved", "inaccurate"):
+        if status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
             u, _, R, _ = qp.unpack(z)
             raw = dataclasses.replace(raw, u=u, R=R)
-        elif status == "infeasible":
+        elif status is Status.INFEASIBLE:
             raw = dataclasses.replace(raw, message=diagnose(p, "CLARABEL", qp.target))
         return assemble(raw, qp.certifier, target=qp.target, endpoint=qp.endpoint, x0=qp.x0)

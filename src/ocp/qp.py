@@ -45,6 +45,7 @@ from ..errors import InvalidInputError
 from ..status import Status, map_status
 from .assemble import Certifier, RawAnswer, assemble
 from .between_samples import interior_rows, interval_grid
+from .clarabel_form import CLARABEL_STATUS
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
@@ -480,20 +481,7 @@ _STATUS: dict[str, tuple[Any, dict[Any, Status]]] = {
     ),
     "clarabel": (
         lambda sol: str(sol.extras["status"]),
-        {
-            "Solved": Status.OPTIMAL,
-            "AlmostSolved": Status.OPTIMAL_INACCURATE,
-            "PrimalInfeasible": Status.INFEASIBLE,
-            "AlmostPrimalInfeasible": Status.INFEASIBLE,
-            "MaxIterations": Status.USER_LIMIT,
-            "MaxTime": Status.USER_LIMIT,
-            "CallbackTerminated": Status.USER_LIMIT,
-            "DualInfeasible": Status.SOLVER_ERROR,
-            "AlmostDualInfeasible": Status.SOLVER_ERROR,
-            "NumericalError": Status.SOLVER_ERROR,
-            "InsufficientProgress": Status.SOLVER_ERROR,
-            "Unsolved": Status.SOLVER_ERROR,
-        },
+        {name: status for name, (status, _) in CLARABEL_STATUS.items()},
     ),
     "highs": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
     "daqp": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),

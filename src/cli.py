@@ -252,6 +252,8 @@ def _summary(scenario, tube, result, document, path) -> None:
     print(f"target       {tube.summary()}")
     print(f"status       {result.status}: {result.reason}")
     print(f"method       {result.method} ({result.backend}, {result.iterations} iteration(s))")
+    for note in document["notes"]:
+        print(f"note         {note}")
     if result.success:
         print(
             f"R_delta      {result.R_delta:.6f} N "

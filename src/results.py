@@ -49,12 +49,20 @@ def result_document(
     result: RGOCPResult,
     reach_ms: float,
 ) -> dict[str, Any]:
-    """The JSON-ready document of a solve."""
+    """The JSON-ready document of a solve.
+
+    Its ``scenario`` records the forms the guarantee covers: where the method solved another
+    offset set or containment than the scenario asked (the nonlinear SCP certifies constant
+    offsets), the scenario's keys say what was solved and ``notes`` says what changed, so that
+    the document re-builds the problem its answer solved (``rgocp verify``).
+    """
     ocp_ms = result.timings_ms.get("total", float("nan"))
+    scenario, notes = solved_forms(scenario, result)
     return {
         "format": FORMAT,
         "status": result.status,
         "reason": result.reason,
+        "notes": notes,
         "scenario": scenario,
         "times": problem.times,
         "u_nominal": result.u_nominal,
@@ -82,6 +90,24 @@ def result_document(
             "iterations": result.iterations,
         },
     }
+
+
+def solved_forms(
+    scenario: Mapping[str, Any], result: RGOCPResult
+) -> tuple[Mapping[str, Any], list[str]]:
+    """``scenario`` with the offsets and containment ``result`` solved, and a note per change."""
+    chaser = scenario["chaser"]
+    notes = [
+        f"chaser.{key} = {solved!r} (the scenario asks {chaser[key]!r}): {result.method} "
+        f"({result.backend}) solves and certifies {solved!r}"
+        for key, solved in (("offsets", result.offsets), ("containment", result.containment))
+        if chaser[key] != solved
+    ]
+    if not notes:
+        return scenario, notes
+    changed = {**scenario, "chaser": {**chaser, "offsets": result.offsets}}
+    changed["chaser"]["containment"] = result.containment
+    return changed, notes
 
 
 def write_result(path: str | Path, document: Mapping[str, Any]) -> Path:

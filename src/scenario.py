@@ -106,7 +106,11 @@ PAPER_OBSTACLE["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": 
 #: SCP; v_max = 0.4 m/s leaves room for the drag.
 DRAG: dict[str, Any] = copy.deepcopy(PAPER)
 DRAG["name"] = "drag"
-DRAG["chaser"].update(model="drag", v_max=0.4, directions=32)  # 32 rollouts for the SCP
+# 32 rollouts for the SCP; its Brouwer certificate covers one offset for the horizon, reached
+# by the exact (least-norm) witnesses.
+DRAG["chaser"].update(
+    model="drag", v_max=0.4, directions=32, offsets="constant", containment="exact"
+)
 
 #: The paper's own chain, to reproduce it: the Karcher ball of 2000 boundary samples padded by
 #: the Gronwall bound, lifted to the 8-vertex prism, and the paper's 32 sampled directions.

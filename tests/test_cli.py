@@ -29,6 +29,7 @@ TOP_KEYS = {
     "format",
     "status",
     "reason",
+    "notes",
     "scenario",
     "times",
     "u_nominal",
@@ -384,3 +385,28 @@ def test_the_same_scenario_gives_the_same_result_bit_for_bit(demo, tmp_path):
     for document in (again, first):
         document.pop("timings_ms")
     assert again == first
+
+
+def test_a_switched_form_is_said_and_recorded_once(tmp_path):
+    """The nonlinear SCP certifies constant offsets: asked for per-step ones, it says so, and
+    result.json's scenario records what was solved, so that verify re-builds that problem."""
+    (tmp_path / "drag.toml").write_text(
+        '[chaser]\nmodel = "drag"\nv_max = 0.4\ndirections = 32\n', encoding="utf-8"
+    )
+    done = command("solve", "drag.toml", "--out", "d", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "note         chaser.offsets = 'constant' (the scenario asks 'per_step')" in done.stdout
+    doc = read(tmp_path / "d")
+    assert doc["scenario"]["chaser"]["offsets"] == doc["offsets"] == "constant"
+    assert doc["scenario"]["chaser"]["containment"] == doc["containment"]
+    assert len(doc["notes"]) == 2
+    checked = command(
+        "verify", "d/result.json", "--samples", "200", "--controls", "50", cwd=tmp_path
+    )
+    assert checked.returncode == 0, checked.stdout
+
+
+def test_a_form_the_solver_cannot_take_is_refused_with_the_key(tmp_path):
+    done = command("solve", "paper", "--solver", "nlp:ipopt", "--out", "never", cwd=tmp_path)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert "chaser.containment" in done.stderr

@@ -164,6 +164,7 @@ FAMILIES: dict[str, Family] = {
         True,
         dynamics=("linear", "drag"),
         control_sets=("box",),
+        containments=("sampled",),
         obstacles=False,
         state_limits=False,
         why={
@@ -171,6 +172,10 @@ FAMILIES: dict[str, Family] = {
             "control_set": "the paper's problem has box controls",
             "obstacles": "the paper's problem has none",
             "state_upper": "the paper's problem has none",
+            "containment": (
+                "the NLP poses the paper's convex combinations of sampled endpoints; set "
+                "containment='sampled' (scenario key chaser.containment)"
+            ),
         },
     ),
 }

@@ -281,9 +281,9 @@ def test_hcw_scp_obstacle_rows_hold_for_per_step_offsets():
     base["chaser"].update(model="hcw", mean_motion=n)
     # z >= -1.08 m: above the lowest point of the unobstructed HCW plan's set (-1.09 m)
     floor = (Halfspace(normal=np.array([0.0, 0.0, -1.0]), offset=-1.08),)
-    # a_max bounds |u|/m + 3 n^2 |x| + 2 n |v| on this approach (0.027 + 0.004 + 0.010 m/s^2);
-    # were it too small, the exact worst case below would show the crossing.
-    problem = dataclasses.replace(scenarios.build(base)[1], a_max=0.05, obstacles=floor)
+    # No a_max: a linear chaser's velocity is within v_max at every time, which bounds its
+    # speed between samples; were that wrong, the exact worst case below would show a crossing.
+    problem = dataclasses.replace(scenarios.build(base)[1], obstacles=floor)
     (obstacle,) = problem.obstacles
     result = ConvexRGOCP(dataclasses.replace(problem, obstacles=())).solve()
     free = _worst_clearance(
@@ -309,18 +309,15 @@ def test_hcw_scp_obstacle_rows_hold_for_per_step_offsets():
     assert worst <= 0.0, f"a per-step trajectory crosses the floor by {worst:.3g} m"
 
 
-@pytest.mark.slow
-def test_a_refuted_a_max_withholds_the_certificate():
-    """The RTC rows assume every trajectory accelerates at most a_max: a plan whose own
-    controls refute the claim is not certified (the red team's case: a_max = 1e-4 m/s^2 for a
-    32 kg chaser commanded up to 0.5 N)."""
-    from rgocp.ocp import solve
-
+def test_a_linear_chaser_needs_no_acceleration_bound_for_obstacles():
+    """The RTC's speed bound of a linear chaser is sqrt(3) v_max: its velocity components are
+    certified within v_max between samples too, so a user's a_max, true or not, changes
+    nothing (the red team's a_max = 1e-4 m/s^2 was certified once and rested on it)."""
     honest = scenarios.build(scenarios.load("paper_obstacle"))[1]
     claimed = dataclasses.replace(honest, a_max=1e-4)
-    for method in ("convex", "scp"):
-        kept = solve(honest, method)
-        assert kept.status == "solved" and kept.certified, (method, kept.reason)
-        refuted = solve(claimed, method)
-        assert not refuted.certified, (method, refuted.reason)
-        assert "a_max" in refuted.reason
+    assert honest.speed_bound() == claimed.speed_bound() == pytest.approx(np.sqrt(3) * 0.25)
+    hcw = scenarios.load("paper")
+    hcw["chaser"].update(model="hcw", mean_motion=0.02)
+    floor = (Halfspace(normal=np.array([0.0, 0.0, -1.0]), offset=-1.08),)
+    problem = dataclasses.replace(scenarios.build(hcw)[1], obstacles=floor)  # accepted
+    assert problem.speed_bound() == pytest.approx(np.sqrt(3) * problem.v_max)

@@ -20,7 +20,7 @@ from .between_samples import interval_grid
 from .containment import Containment
 from .control_set import OffsetResponse
 
-__all__ = ["Excess", "Recheck", "acceleration_claim", "limit_excess", "recheck", "roll_out"]
+__all__ = ["Excess", "Recheck", "limit_excess", "recheck", "roll_out"]
 
 #: Absolute allowance, m, for the nominal-endpoint box ``delta_nom`` (which may be 0, so it
 #: cannot be tightened by a relative margin); rounding of the rollout is far below it.
@@ -70,8 +70,7 @@ class Excess:
     Attributes
     ----------
     family : str
-        ``control``, ``velocity``, ``state``, ``endpoint``, ``obstacles`` or
-        ``acceleration`` (the speed bound's acceleration claim, with obstacles).
+        ``control``, ``velocity``, ``state``, ``endpoint`` or ``obstacles``.
     absolute : float
         Largest excess over the family's rows, in the limit's units (N, m/s, m).
     relative : float
@@ -158,7 +157,6 @@ def limit_excess(
         )
     )
     if p.obstacles:
-        out.append(acceleration_claim(p, u, x, R, response))
         semi_major = 0.5 * p.speed_bound() * p.dt
         for j, obstacle in enumerate(p.obstacles):
             centre = 0.5 * (x[:-1, pos] + x[1:, pos]) @ obstacle.normal
@@ -200,48 +198,6 @@ def _state_worst(
         upper[c] = np.maximum(upper[c], up.max(axis=0))
         lower[c] = np.maximum(lower[c], down.max(axis=0))
     return upper, lower, when
-
-
-def acceleration_claim(
-    p: object, u: np.ndarray, x: np.ndarray, R: float, response: OffsetResponse
-) -> Excess:
-    """Whether some trajectory of the set accelerates beyond ``a_sup``, the RTC's assumption.
-
-    The obstacle rows rest on the speed bound ``sqrt(d) v_max + dt a_sup / 2``, with ``a_sup``
-    the user's ``a_max`` (or the double integrator's own bound). It is a claim about every
-    trajectory of the set; this checks it where it can be refuted exactly: just after each
-    sample ``t_k``, the acceleration ``a = (A x + B w)_vel`` of the control ``w = u_k + R s_k``
-    is affine in the offsets, so along the unit direction ``e`` of the nominal's acceleration
-    its largest value over the set is ``e.a_nom + R sum_j |(A H_{k,j})_vel^T e| + R
-    |B_vel^T e|`` (per step; one offset: the norm of the sum). That is a lower bound of the
-    set's largest ``|a|``: an excess proves ``a_max`` too small (the certificate is then
-    withheld); no excess proves nothing between samples, where ``a_max`` stays the user's word.
-    """
-    A, B = p.dynamics.A, p.dynamics.B
-    vel = np.asarray(p.dynamics.velocity_indices)
-    a_sup = p.acceleration_bound()
-    nominal = (x[:-1] @ A.T + u @ B.T)[:, vel]  # (N, d) just after each sample
-    norms = np.linalg.norm(nominal, axis=1, keepdims=True)
-    e = np.where(norms > 0, nominal / np.where(norms > 0, norms, 1.0), np.eye(len(vel))[0])
-    through_state = np.einsum("ab,kjbm->kjam", A, response.steps[:-1])[:, :, vel]  # (N, N, d, m)
-    # The step's own offset acts from `offset_start` on (before it, the nominal alone).
-    direct = B[vel][None] * (np.arange(len(u)) >= response.start)[:, None, None]  # (N, d, m)
-    if response.offsets == "constant":
-        total = through_state.sum(axis=1) + direct  # (N, d, m)
-        reach = np.linalg.norm(np.einsum("kd,kdm->km", e, total), axis=1)
-    else:
-        past = np.linalg.norm(np.einsum("kd,kjdm->kjm", e, through_state), axis=2).sum(axis=1)
-        reach = past + np.linalg.norm(np.einsum("kd,kdm->km", e, direct), axis=1)
-    worst = np.einsum("kd,kd->k", e, nominal) + R * reach
-    k = int(np.argmax(worst))
-    excess = float(worst[k] - a_sup)
-    return Excess(
-        "acceleration",
-        excess,
-        excess / a_sup,
-        f"a_max: a trajectory of the set accelerates at {worst[k]:.4g} m/s^2 after step {k}, "
-        f"so a_max = {a_sup:.4g} m/s^2, on which the obstacle rows rest, is no bound of it",
-    )
 
 
 def recheck(

@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 
 from ..checks import as_finite_array, as_positive_float, as_positive_int
-from ..dynamics import DoubleIntegrator, Dynamics
+from ..dynamics import Dynamics, LinearDynamics
 from ..errors import InvalidInputError
 from ..geometry import TargetSet
 from ..reach.coverage import speed_bound
@@ -115,12 +115,14 @@ class RGOCP:
     control_set : {"box", "ball"}
         Shape of the admissible control set.
     v_max : float, optional
-        ``|v|_inf <= v_max`` at every sample time for every control of the set, m/s.
+        ``|v|_inf <= v_max`` for every control of the set, m/s: at every time for linear
+        dynamics (:mod:`~rgocp.ocp.between_samples`), at the sample times for nonlinear ones.
     a_max : float, optional
-        Bound of the acceleration 2-norm between samples, m/s^2, for the RTC speed bound; by
-        default derived from ``u_max`` for a :class:`~rgocp.dynamics.DoubleIntegrator`.
+        Bound of the acceleration 2-norm between samples, m/s^2, for the RTC speed bound of
+        nonlinear dynamics; linear dynamics need none (see :meth:`speed_bound`).
     state_lower, state_upper : array_like, shape (n,), optional
-        State box for every trajectory of the set at every sample time (``-inf``/``inf`` allowed).
+        State box for every trajectory of the set (``-inf``/``inf`` allowed): at every time for
+        linear dynamics, at the sample times for nonlinear ones.
     obstacles : sequence of Halfspace
         Free-space halfspaces that every trajectory of the control set must respect between
         samples too (imposed on the RTC over the whole set).
@@ -285,8 +287,8 @@ class RGOCP:
         put(self, "radius_weight", as_positive_float(self.radius_weight, "radius_weight"))
         if obstacles and self.speed_bound() is None:
             raise InvalidInputError(
-                "Expected `v_max` and `a_max` (or a DoubleIntegrator, from which `a_max` follows) "
-                "with obstacles: the RTC needs a speed bound between samples."
+                "Expected `v_max` with obstacles (and `a_max` for nonlinear dynamics): the RTC "
+                "needs a speed bound between samples."
             )
 
     @property
@@ -323,26 +325,25 @@ class RGOCP:
             + 0.5 * self.radius_weight * self.N * radius**2
         )
 
-    def acceleration_bound(self) -> float | None:
-        """``a_max``, or for a double integrator the largest ``|u|_2 / mass`` the set allows."""
-        if self.a_max is not None:
-            return self.a_max
-        if not isinstance(self.dynamics, DoubleIntegrator):
-            return None
-        mass = self.dynamics.mass
-        m = self.dynamics.n_control
-        largest = self.u_max * (np.sqrt(m) if self.control_set == "box" else 1.0)
-        return float(largest / mass)
-
     def speed_bound(self) -> float | None:
-        """The RTC bound ``L = v_sup + dt a_sup / 2`` (2-norms), m/s, or None without limits.
+        """The RTC's speed bound ``L`` (2-norm) between samples, m/s, or None without one.
 
-        ``v_sup = sqrt(d) v_max`` bounds the speed at the samples given the per-component limit.
+        Linear dynamics: every velocity component of every trajectory of the set stays within
+        ``v_max`` at every time (the double integrator's velocity is affine within an interval,
+        so its sample rows bound it; other models' bending components carry the certified rows
+        of :mod:`~rgocp.ocp.between_samples`), so ``|v|_2 <= L = sqrt(d) v_max`` throughout,
+        and no acceleration bound is needed. Nonlinear dynamics, whose velocity rows hold at the
+        samples only: ``L = sqrt(d) v_max + dt a_max / 2``
+        (:func:`~rgocp.reach.coverage.speed_bound`), with the user's ``a_max``.
         """
-        a_sup = self.acceleration_bound()
-        if self.v_max is None or a_sup is None:
+        if self.v_max is None:
             return None
-        return speed_bound(np.sqrt(len(self.position_indices)) * self.v_max, a_sup, self.dt)
+        v_sup = float(np.sqrt(len(self.position_indices)) * self.v_max)
+        if isinstance(self.dynamics, LinearDynamics):
+            return v_sup
+        if self.a_max is None:
+            return None
+        return speed_bound(v_sup, self.a_max, self.dt)
 
     def replace(self, **changes: object) -> RGOCP:
         """A copy with ``changes`` applied, validated like a new problem (the problem is frozen).

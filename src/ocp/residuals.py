@@ -109,8 +109,6 @@ def residuals(
     Rp = max(R, 0.0)
     out = dict.fromkeys(("control", "velocity", "state", "endpoint"), 0.0)
     out["obstacles"] = 0.0
-    if p.obstacles:
-        out["acceleration"] = 0.0
     for excess in limit_excess(p, u, traj, Rp, response, p.nominal_endpoint):
         out[excess.family] = max(out[excess.family], excess.absolute, 0.0)
     pos = np.asarray(p.position_indices)

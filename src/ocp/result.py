@@ -266,17 +266,6 @@ def recheck_residuals(
     worst = max(checked, key=checked.__getitem__)
     if checked[worst] <= RESIDUAL_TOL:
         return result
-    if worst == "acceleration":  # the user's claim, not the solver's accuracy, is at fault
-        return replace(
-            result,
-            status=Status.OPTIMAL_INACCURATE,
-            certified=False,
-            reason=(
-                f"{result.reason}; but `a_max` = {problem.a_max:g} m/s^2 is refuted by the plan "
-                f"(a trajectory of the set accelerates {checked[worst]:.3g} m/s^2 beyond it), "
-                "and the obstacle rows rest on it: give a true bound of the set's acceleration"
-            ),
-        )
     return replace(
         result,
         status=Status.OPTIMAL_INACCURATE,

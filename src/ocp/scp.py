@@ -48,7 +48,6 @@ from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, 
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.direct import DirectSCPSolver
 from .between_samples import interval_grid
-from .certificate import acceleration_claim
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse
 from .convex import (
@@ -551,11 +550,6 @@ class SCPRGOCP:
         certified = bool(parts.get("certified", False))
         reason = self._reason(scp, status, parts.get("reason", ""))
         x_nominal = p.dynamics.rollout(p.x0, u, p.dt)
-        if certified and self.linear and p.obstacles:
-            claim = acceleration_claim(p, u, x_nominal, R, f._response)
-            if claim.absolute > 0:  # the RTC's speed bound rests on a refuted a_max
-                certified = False
-                reason += f"; NOT certified: {claim.where}"
         result = RGOCPResult(
             status=status,
             reason=reason,

@@ -1,7 +1,8 @@
 """The certification gate of the convex RG-OCP: raw solver answers in, results out.
 
-Every convex backend (cvxpy, qpsolvers, Clarabel direct, the IPOPT baseline) returns a
-:class:`RawAnswer`, what its solver said and nothing more, and :func:`assemble` alone turns it
+Every backend of linear dynamics (cvxpy, qpsolvers, Clarabel direct, the IPOPT baseline, the
+linear SCP) returns a :class:`RawAnswer`, what its solver said and nothing more, and
+:func:`assemble` alone turns it
 into an :class:`~rgocp.ocp.RGOCPResult`: it rolls the nominal out again from ``u*`` with the
 program's own discrete model, runs the exact re-check of :func:`~rgocp.ocp.certificate.recheck`
 from ``(u*, R)`` alone (every limit at its worst case over the control set, between samples
@@ -52,6 +53,8 @@ class RawAnswer:
         ``"convex"`` or ``"nlp"``, and the registry name.
     iterations : int
     timings_ms : mapping
+    history : tuple
+        The SCP's per-iteration records (empty for one convex solve).
     """
 
     status: Status
@@ -63,6 +66,7 @@ class RawAnswer:
     backend: str = ""
     iterations: int = 1
     timings_ms: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    history: tuple = ()
 
 
 class Certifier:
@@ -139,6 +143,7 @@ def assemble(
         "backend": raw.backend,
         "iterations": int(raw.iterations),
         "timings_ms": raw.timings_ms,
+        "history": tuple(raw.history),
     }
     status = Status.parse(raw.status)
     if raw.u is None or status not in _WITH_POINT:

@@ -157,11 +157,25 @@ def limit_excess(
         )
     )
     if p.obstacles:
+        # The RTC ellipsoid of interval k (foci x_k, x_{k+1}, semi-major a = L dt / 2) has
+        # support c.n + sqrt(a^2 - |d_perp|^2) in the unit normal n, c the centre and d the
+        # half chord. Over the set, c.n <= c_nom.n + R rho_k (dual norms) and |d_perp| >=
+        # |d_nom,perp| - R sigma_k (triangle inequality), and the root falls as |d_perp|
+        # grows: the worst support is at most the sum of the two worst parts. The convex
+        # program's rows (root <= a) and the SCP's (this form, linearised from above) both
+        # imply it.
         semi_major = 0.5 * p.speed_bound() * p.dt
+        X = x[:, pos]
+        centre = 0.5 * (X[:-1] + X[1:])
+        half = 0.5 * (X[1:] - X[:-1])
         for j, obstacle in enumerate(p.obstacles):
-            centre = 0.5 * (x[:-1, pos] + x[1:, pos]) @ obstacle.normal
-            worst = centre + R * response.interval_spread(obstacle.normal, pos)
-            excess = float((worst + semi_major + obstacle.offset).max())
+            normal = obstacle.normal
+            perp = np.linalg.norm(half - np.outer(half @ normal, normal), axis=1)
+            sigma = response.interval_chord_spread(normal, pos)
+            t = np.clip(perp - R * sigma, 0.0, semi_major)
+            worst = centre @ normal + R * response.interval_spread(normal, pos)
+            worst = worst + np.sqrt(semi_major**2 - t**2)
+            excess = float((worst + obstacle.offset).max())
             out.append(
                 Excess(
                     "obstacles",

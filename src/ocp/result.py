@@ -2,9 +2,9 @@
 
 :class:`RGOCPResult` is complete when constructed and never changed after (its status is a
 :class:`~rgocp.status.Status`, its timings a read-only mapping in ms from :func:`timings`);
-:func:`dataclasses.replace` makes a new one. The convex paths' results are built by the
-certification gate, :func:`rgocp.ocp.assemble.assemble`, from their solvers' raw answers;
-:func:`recheck_residuals` re-checks the linear SCP's answers.
+:func:`dataclasses.replace` makes a new one. Every result of linear dynamics is built by the
+certification gate, :func:`rgocp.ocp.assemble.assemble`, from its solver's raw answer; the
+nonlinear SCP's carry their formulation's own exact re-check (Brouwer) or none.
 """
 
 from __future__ import annotations
@@ -16,14 +16,12 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics import LinearDynamics
 from ..status import Status
 
 __all__ = [
     "STATUSES",
     "RGOCPResult",
     "normalise_rows",
-    "recheck_residuals",
     "timings",
 ]
 
@@ -224,58 +222,6 @@ class RGOCPResult:
         out = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
         out["success"] = self.success
         return out
-
-
-def recheck_residuals(
-    problem: Any,
-    result: RGOCPResult,
-    answer: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None,
-    *,
-    ignore: Sequence[str] = (),
-) -> RGOCPResult:
-    """``result``, or a copy marked OPTIMAL_INACCURATE if its answer violates a constraint.
-
-    The check is :func:`~rgocp.ocp.residuals.residuals` with tolerance
-    :data:`~rgocp.ocp.residuals.RESIDUAL_TOL` in each constraint's units; it needs linear
-    dynamics (for nonlinear ones the result is returned unchanged: only simulation,
-    :mod:`rgocp.verify`, can check it).
-
-    Parameters
-    ----------
-    problem : RGOCP
-    result : RGOCPResult
-    answer : (u, x, R, mu), optional
-        The raw point; by default the result's own ``(u_nominal, x_nominal, R_delta,
-        R_delta Lambda)``.
-    ignore : sequence of str
-        Residual families not to check, for a path whose rows differ from the convex
-        program's (the SCP's tighter obstacle rows: ``("obstacles",)``).
-    """
-    from dataclasses import replace
-
-    from .residuals import RESIDUAL_TOL, residuals
-
-    if not result.success or not isinstance(problem.dynamics, LinearDynamics):
-        return result
-    if answer is None:
-        R = result.R_delta
-        answer = (result.u_nominal, result.x_nominal, R, R * result.Lambda)
-    u, x, R, mu = answer
-    found = residuals(problem, u, R, mu, x).items
-    checked = {name: value for name, value in found.items() if name not in ignore}
-    worst = max(checked, key=checked.__getitem__)
-    if checked[worst] <= RESIDUAL_TOL:
-        return result
-    return replace(
-        result,
-        status=Status.OPTIMAL_INACCURATE,
-        certified=False,
-        reason=(
-            f"the solver reported optimal ({result.reason}), but rgocp's re-check finds the "
-            f"`{worst}` constraint violated by {checked[worst]:.3g} (tolerance {RESIDUAL_TOL:g}"
-            "; see rgocp.ocp.residuals): tighten the solver's tolerances or use another backend"
-        ),
-    )
 
 
 def normalise_rows(coefficients: np.ndarray) -> np.ndarray:

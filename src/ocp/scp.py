@@ -47,6 +47,7 @@ from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, general_bound
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.direct import DirectSCPSolver
+from .assemble import Certifier, RawAnswer, assemble
 from .between_samples import interval_grid
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse
@@ -58,7 +59,7 @@ from .convex import (
     set_limits,
 )
 from .problem import RGOCP
-from .result import RGOCPResult, normalise_rows, recheck_residuals
+from .result import RGOCPResult, normalise_rows
 from .scp_certified import CertifiedFormulation
 from .scp_sampled import SampledFormulation
 
@@ -217,7 +218,7 @@ class LinearFormulation:
 
     def unpack(self, problem: RGOCP, scp: SCPResult) -> dict[str, Any]:
         lam = normalise_rows(scp.values[self.coefficients.name()])
-        return {"Lambda": lam, "certified": True, "reason": ""}
+        return {"Lambda": lam, "reason": ""}  # certified by the gate (assemble)
 
     def _linear_containment(self) -> NonconvexConstraint:
         p = self.problem
@@ -442,6 +443,8 @@ class SCPRGOCP:
                 update=f.update,
             )
             self.engine = SCPSolver(self.scp_problem, settings)
+        # Linear answers pass the certification gate like every convex backend's.
+        self._certifier = Certifier(p) if self.linear else None
         self._build_time = perf_counter() - start
         self._solves = 0
 
@@ -517,7 +520,7 @@ class SCPRGOCP:
                     f"for the dynamics linearised about the nominal, {why} (for nonlinear "
                     "dynamics a local verdict, from the linearisation at zero controls)",
                     "scp",
-                    solver.lower(),
+                    self._backend(),
                     timings_ms=timings,
                 )
         scp = self.engine.solve(initial)
@@ -525,6 +528,13 @@ class SCPRGOCP:
         # The result's own work (rollouts, the certificate's re-check) counts in the solve.
         elapsed = perf_counter() - start - scp.setup
         return dataclasses.replace(result, timings_ms=_timings(build + scp.setup, elapsed))
+
+    def _backend(self) -> str:
+        """The registry's name: the nonlinear formulations hand their subproblems to Clarabel
+        directly, the linear one through cvxpy."""
+        if self.scp_problem is None:
+            return "conic:clarabel"
+        return f"cvxpy:{self.engine.settings.solver.lower()}"
 
     def _reason(self, scp: SCPResult, status: str, suffix: str) -> str:
         if status == "solved":
@@ -540,6 +550,20 @@ class SCPRGOCP:
         u, R = values["u"], float(values["R_delta"])
         status = _STATUS[scp.status.value]
         parts = f.unpack(p, scp) if status == "solved" else {}
+        reason = self._reason(scp, status, parts.get("reason", ""))
+        if self.linear:
+            raw = RawAnswer(
+                status=status,
+                message=reason,
+                u=u,
+                R=R,
+                Lambda=parts.get("Lambda"),
+                method="scp",
+                backend=self._backend(),
+                iterations=scp.iterations,
+                history=tuple(scp.history),
+            )
+            return assemble(raw, self._certifier, problem=p)
         S = p.directions
         controls = u[None] + R * S[:, None, :]
         X = p.dynamics.rollout(np.broadcast_to(p.x0, (len(S), len(p.x0))), controls, p.dt)
@@ -547,40 +571,26 @@ class SCPRGOCP:
         if lam is None:
             lam = np.full((len(p.target_vertices), len(S)), np.nan)
         brouwer = f.name == "certified"
-        certified = bool(parts.get("certified", False))
-        reason = self._reason(scp, status, parts.get("reason", ""))
-        x_nominal = p.dynamics.rollout(p.x0, u, p.dt)
-        result = RGOCPResult(
+        return RGOCPResult(
             status=status,
             reason=reason,
             u_nominal=u,
-            x_nominal=x_nominal,
+            x_nominal=p.dynamics.rollout(p.x0, u, p.dt),
             R_delta=R,
             Lambda=lam,
             directions=S,
             rollouts=X,
             cost=scp.cost,
             method="scp",
-            certified=certified,
+            # Claimed by the formulation's own exact re-check at the final u* (Brouwer).
+            certified=bool(parts.get("certified", False)),
             witnesses=parts.get("witnesses", lam @ S),
             containment="exact" if brouwer else "sampled",
-            offsets=p.offsets if self.linear else "constant",
-            # The registry's name: the nonlinear formulations hand their subproblems to Clarabel
-            # directly, the linear one through cvxpy.
-            backend=(
-                "conic:clarabel"
-                if self.scp_problem is None
-                else f"cvxpy:{self.engine.settings.solver.lower()}"
-            ),
+            offsets="constant",
+            backend=self._backend(),
             iterations=scp.iterations,
             history=list(scp.history),
         )
-        if not self.linear:
-            return result
-        # Re-checked here, whoever calls: the SCP's obstacle rows are tighter (and sound) than
-        # the convex program's crude ones that residuals() checks, so those are left to the
-        # SCP's own feasibility test.
-        return recheck_residuals(p, result, ignore=("obstacles",))
 
 
 def _check_vertex_count(problem: RGOCP, built: int) -> None:

@@ -134,3 +134,35 @@ def test_resolve_with_moved_target(problem, certified):
     assert not np.allclose(moved.u_nominal, first.u_nominal)
     back = program.solve(target=problem.target)
     assert back.cost == pytest.approx(certified.cost, rel=1e-5)
+
+
+def test_the_brouwer_certificate_refuses_what_it_cannot_prove(problem, certified):
+    """Shown bad answers, the exact re-check at the final u* says no: a radius a hair too
+    small for the target, and a v_max between the answer's first-order worst case and that
+    plus the second-order term (only a check that keeps ``K`` in its limit rows refuses it;
+    the first-order part is evaluated here from the simulated endpoint Jacobian)."""
+    from rgocp.ocp.scp import known_bound
+    from rgocp.ocp.scp_certified import CertifiedFormulation
+
+    assert certified.certified, certified.reason
+    u, R = certified.u_nominal, certified.R_delta
+    formulation = CertifiedFormulation(problem, known_bound(problem))
+    assert formulation.certificate(problem, u, R)["certified"]
+    assert not formulation.certificate(problem, u, R * (1 - 1e-3))["certified"]
+    # First-order worst velocity over constant offsets, |v_nom| + R |dv/ds|, by finite
+    # differences of the independent simulation.
+    h = 1e-6
+    base = nonlinear_states(field, problem.x0, u[None], problem.dt)[0]
+    rows = []
+    for c in range(3):
+        e = np.zeros(3)
+        e[c] = h
+        moved = nonlinear_states(field, problem.x0, (u + e)[None], problem.dt)[0]
+        rows.append((moved - base)[:, 3:] / h)
+    jac = np.stack(rows, axis=-1)  # (N+1, 3 velocities, 3 offsets)
+    first = float((np.abs(base[:, 3:]) + R * np.linalg.norm(jac, axis=2)).max())
+    assert first < V_MAX  # the answer keeps its limit with room for the second-order term
+    squeezed = dataclasses.replace(problem, v_max=first + 1e-6)
+    # The same K as the answer's (the squeezed limit would also shrink the stage speeds).
+    refused = CertifiedFormulation(squeezed, known_bound(problem))
+    assert not refused.certificate(squeezed, u, R)["certified"]

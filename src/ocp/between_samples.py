@@ -58,7 +58,10 @@ tightened by ``M_prior h^2 / 8`` with an a-priori curvature bound from the probl
 so a sample row without that allowance would let an answer fail it. The exact re-check
 (:func:`~rgocp.ocp.certificate.limit_excess`) evaluates steps 1 to 4 on the answer: an answer
 whose set leaves a limit between samples is not certified, whatever the program imposed. The
-price: ``M h^2 / 8`` with ``Q = 8``, measured 1e-5 to 1e-4 of ``v_max`` on HCW.
+price: the program's rows are tightened by ``M_prior h^2 / 8``, at most :data:`ALLOWANCE` of
+each limit (``Q`` is the fewest pieces that keep it so, :func:`substeps_for`: 2 for HCW with
+``n = 0.02``, ``dt = 1 s``; 7 for ``n = 0.05``, ``dt = 3 s``), and the certified bound exceeds
+the exact worst case by ``M h^2 / 8`` (measured: 2e-5 m/s on the latter).
 """
 
 from __future__ import annotations
@@ -68,6 +71,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "ALLOWANCE",
     "SUBSTEPS",
     "InteriorRows",
     "IntervalGrid",
@@ -76,10 +80,16 @@ __all__ = [
     "interval_grid",
     "limited_components",
     "prior_bounds",
+    "prior_curvature",
+    "substeps_for",
 ]
 
-#: Pieces of each control interval on which the sub-grid rows are imposed and checked.
-SUBSTEPS = 8
+#: Most pieces of each control interval on which the sub-grid rows are imposed and checked.
+SUBSTEPS = 32
+
+#: Relative tightening of a limit that the grid's prior allowance may cost
+#: (:func:`substeps_for`): 0.1 % of ``v_max`` against rows that grow with ``Q``.
+ALLOWANCE = 1e-3
 
 
 def bending_components(A: np.ndarray, B: np.ndarray, components: np.ndarray) -> np.ndarray:
@@ -147,12 +157,18 @@ class IntervalGrid:
         self.offsets, self.start = offsets, start
         block = np.zeros((n + m, n + m))
         block[:n, :n], block[:n, n:] = self.A, self.B
-        flows = np.array([expm(block * (q * self.h)) for q in range(substeps)])  # q = 0..Q-1
+        # exp(block q h) = exp(block h)^q: one expm for the whole grid, q = 0..Q-1.
+        step = expm(block * self.h)
+        flows = [np.eye(n + m)]
+        for _ in range(substeps - 1):
+            flows.append(flows[-1] @ step)
+        flows = np.array(flows)
         self.phi, self.gamma = flows[:, :n, :n], flows[:, :n, n:]
         E = np.eye(n)[self.components]  # (C, n)
         own = (np.arange(N) >= start).astype(float)  # does step k carry its own offset
         # Rows of Z_{q,j}^T e_c: through the state for j < k, through Gamma for j = k.
-        through = np.einsum("cn,qnl,kjlm->kqjcm", E, self.phi, steps[:-1])  # (N, Q, N, C, m)
+        rows = E @ self.phi  # (Q, C, n): e_c^T Phi(sigma_q)
+        through = np.einsum("qcl,kjlm->kqjcm", rows, steps[:-1], optimize=True)  # (N,Q,N,C,m)
         direct = np.einsum("cn,qnm->qcm", E, self.gamma)[None] * own[:, None, None, None]
         if offsets == "constant":
             total = through.sum(axis=2) + direct  # (N, Q, C, m)
@@ -172,8 +188,22 @@ class IntervalGrid:
         self._drift = (
             self.h * np.exp(np.linalg.norm(self.A, 2) * self.h) * np.linalg.norm(rho, axis=2)
         )
-        self._D = np.einsum("ab,kjbm->kjam", self.A, steps[:-1])  # (N, N, n, m), j < k
-        self._own = own
+        D = np.einsum("ab,kjbm->kjam", self.A, steps[:-1], optimize=True)  # (N, N, n, m), j<k
+        # The parts of step 3 that do not depend on the answer: per unit R, the reach of the
+        # offsets in F(r_q) and the Lipschitz constant of F.
+        through = np.einsum("qcn,kjnm->kqjcm", self._r, D, optimize=True)  # (N, Q, N, C, m)
+        direct = np.einsum("qcn,nm->qcm", self._r, self.B)[None] * own[:, None, None, None]
+        if offsets == "constant":
+            self._reach = np.linalg.norm(through.sum(axis=2) + direct, axis=3)  # (N, Q, C)
+            total = D.sum(axis=1) + self.B[None] * own[:, None, None]
+            self._offset_gain = np.linalg.norm(total, ord=2, axis=(1, 2))  # (N,)
+        else:
+            self._reach = np.linalg.norm(through, axis=4).sum(axis=2) + np.linalg.norm(
+                direct, axis=3
+            )
+            self._offset_gain = (
+                np.linalg.norm(D, ord=2, axis=(2, 3)).sum(axis=1) + np.linalg.norm(self.B, 2) * own
+            )
 
     def nominal(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The nominal components at the grid points, shape (N, Q, C)."""
@@ -190,50 +220,69 @@ class IntervalGrid:
         """
         xdot = x[:-1] @ self.A.T + u @ self.B.T  # (N, n) just after each sample
         along_nominal = np.abs(np.einsum("qcn,kn->kqc", self._r, xdot))  # (N, Q, C)
-        through = np.einsum("qcn,kjnm->kqjcm", self._r, self._D)  # (N, Q, N, C, m)
-        direct = np.einsum("qcn,nm->qcm", self._r, self.B)[None] * self._own[:, None, None, None]
-        if self.offsets == "constant":
-            reach = np.linalg.norm(through.sum(axis=2) + direct, axis=3)
-            lipschitz = np.linalg.norm(xdot, axis=1) + R * np.linalg.norm(
-                self._D.sum(axis=1) + self.B[None] * self._own[:, None, None], ord=2, axis=(1, 2)
-            )
-        else:
-            reach = np.linalg.norm(through, axis=4).sum(axis=2) + np.linalg.norm(direct, axis=3)
-            lipschitz = (
-                np.linalg.norm(xdot, axis=1)
-                + R * np.linalg.norm(self._D, ord=2, axis=(2, 3)).sum(axis=1)
-                + R * np.linalg.norm(self.B, 2) * self._own
-            )
-        F = along_nominal + R * reach  # (N, Q, C)
+        lipschitz = np.linalg.norm(xdot, axis=1) + R * self._offset_gain  # (N,)
+        F = along_nominal + R * self._reach  # (N, Q, C)
         return (F + lipschitz[:, None, None] * self._drift[None]).max(axis=1)
 
     def worst(
-        self, x: np.ndarray, u: np.ndarray, R: float, sign: float, sample_worst: np.ndarray
-    ) -> np.ndarray:
-        """Certified worst of ``sign * l`` over each interval and the set, shape (N, C).
+        self, x: np.ndarray, u: np.ndarray, R: float, sample_up: np.ndarray, sample_down: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Certified worst of ``l`` and of ``-l`` over each interval and the set, (N, C) each.
 
-        ``sample_worst`` (N+1, C) is the exact worst of ``sign * l`` at the samples; step 4 of
-        the module's derivation.
+        ``sample_up`` and ``sample_down`` (N+1, C) are the exact worst cases of ``l`` and
+        ``-l`` at the samples; step 4 of the module's derivation.
         """
-        grid = (sign * self.nominal(x, u) + R * self.spread).max(axis=1)  # (N, C), from t_k
-        grid = np.maximum(grid, sample_worst[1:])  # ... to t_{k+1}
-        return grid + self.curvature(x, u, R) * self.h**2 / 8.0
+        nominal = self.nominal(x, u)
+        allowance = self.curvature(x, u, R) * self.h**2 / 8.0
+        out = []
+        for sign, samples in ((1.0, sample_up), (-1.0, sample_down)):
+            grid = (sign * nominal + R * self.spread).max(axis=1)  # (N, C), from t_k
+            out.append(np.maximum(grid, samples[1:]) + allowance)  # ... to t_{k+1}
+        return out[0], out[1]
 
     def prior_allowance(self, state_bound: np.ndarray, control_bound: np.ndarray) -> np.ndarray:
         """``M_prior h^2 / 8`` per component, for the program's rows, shape (C,).
 
-        ``|l''| = |e_c^T A^2 x + e_c^T A B w| <= sum_l |(A^2)_{c,l}| X_l + sum_l |(AB)_{c,l}|
-        W_l`` for states and controls within the given per-component bounds ``X`` (n,) and
-        ``W`` (m,) (infinite where unknown: the allowance is then 0 and the re-check alone
-        decides). This only sizes the program's tightening; the certificate is the re-check.
+        See :func:`prior_curvature`; this only sizes the program's tightening, the certificate
+        is the re-check.
         """
-        A2 = np.abs((self.A @ self.A)[self.components])
-        AB = np.abs((self.A @ self.B)[self.components])
-        with np.errstate(invalid="ignore"):
-            M = np.nan_to_num(A2 * state_bound, nan=0.0).sum(axis=1) + np.nan_to_num(
-                AB * control_bound, nan=0.0
-            ).sum(axis=1)
+        M = prior_curvature(self.A, self.B, self.components, state_bound, control_bound)
         return np.where(np.isfinite(M), M, 0.0) * self.h**2 / 8.0
+
+
+def prior_curvature(
+    A: np.ndarray,
+    B: np.ndarray,
+    components: np.ndarray,
+    state_bound: np.ndarray,
+    control_bound: np.ndarray,
+) -> np.ndarray:
+    """An a-priori bound of ``|l''|`` per component, shape (C,) (infinite where unknown).
+
+    ``|l''| = |e_c^T A^2 x + e_c^T A B w| <= sum_l |(A^2)_{c,l}| X_l + sum_l |(AB)_{c,l}| W_l``
+    for states and controls within the per-component bounds ``X`` (n,) and ``W`` (m,) of
+    :func:`prior_bounds`.
+    """
+    A2 = np.abs((A @ A)[components])
+    AB = np.abs((A @ B)[components])
+    with np.errstate(invalid="ignore"):
+        return np.nan_to_num(A2 * state_bound, nan=0.0).sum(axis=1) + np.nan_to_num(
+            AB * control_bound, nan=0.0
+        ).sum(axis=1)
+
+
+def substeps_for(problem: object, A: np.ndarray, B: np.ndarray, components: np.ndarray) -> int:
+    """The fewest grid pieces ``Q`` (2 to 32) whose prior allowance ``M_prior (dt/Q)^2 / 8``
+    stays within :data:`ALLOWANCE` of each component's limit (``v_max``, or the state bound's
+    scale ``max(1, |bound|)``): a slow model needs few rows, a fast one more."""
+    p = problem
+    M = prior_curvature(A, B, components, *prior_bounds(p))
+    scale = np.ones(len(components))
+    if p.v_max is not None:
+        scale = np.where(np.isin(components, p.dynamics.velocity_indices), p.v_max, scale)
+    M = np.where(np.isfinite(M), M, 0.0) / scale
+    needed = p.dt * np.sqrt(np.max(M, initial=0.0) / (8.0 * ALLOWANCE))
+    return int(np.clip(np.ceil(needed), 2, SUBSTEPS))
 
 
 def limited_components(problem: object) -> np.ndarray:
@@ -266,7 +315,10 @@ def interval_grid(problem: object, response: object) -> IntervalGrid | None:
     bending = bending_components(A, B, limited_components(p))
     grid = None
     if bending.size:
-        grid = IntervalGrid(A, B, p.dt, response.steps, response.offsets, response.start, bending)
+        Q = substeps_for(p, A, B, bending)
+        grid = IntervalGrid(
+            A, B, p.dt, response.steps, response.offsets, response.start, bending, Q
+        )
     response._interval_grid = grid
     return grid
 

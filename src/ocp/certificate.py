@@ -203,8 +203,7 @@ def _state_worst(
     grid = interval_grid(p, response)
     if grid is not None:
         c = grid.components
-        up = grid.worst(x, u, R, 1.0, sample_up[:, c])  # (N, C)
-        down = grid.worst(x, u, R, -1.0, sample_down[:, c])
+        up, down = grid.worst(x, u, R, sample_up[:, c], sample_down[:, c])  # (N, C) each
         for i, comp in enumerate(c):
             k = int(np.argmax(np.maximum(up[:, i], down[:, i])))
             if max(up[k, i], down[k, i]) > max(upper[comp], lower[comp]):

@@ -91,3 +91,23 @@ def test_the_walker_sees_a_cycle_when_there_is_one():
 def test_no_import_cycle_in_src():
     cycles = _cycles(_graph())
     assert not cycles, "import cycles: " + "; ".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_default_solve_never_imports_cvxpy():
+    """The facet QP (PIQP) and the conic path need no cvxpy: a fresh process that solves the
+    paper problem through them must not load it (a 0.5 s import on every command)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from rgocp import scenario\n"
+        "from rgocp.ocp import solve\n"
+        "_, p = scenario.build(scenario.load('paper'))\n"
+        "assert solve(p, solver='qp:piqp').certified\n"
+        "assert solve(p.replace(containment='exact'), solver='conic:clarabel').certified\n"
+        "print('cvxpy' in sys.modules)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"

@@ -1,20 +1,35 @@
-"""The RG-OCP: problem statement, exact convex program, SCP formulation, backends, results."""
+"""The RG-OCP: problem statement, exact convex program, SCP formulation, backends, results.
 
-from .backends import (
-    BACKENDS,
-    available_backends,
-    get_backend,
-    make_solver,
-    missing_backends,
-)
-from .conic import ConicRGOCP
-from .convex import ConvexRGOCP
-from .problem import CONTAINMENTS, CONTROL_SETS, RGOCP, Halfspace
-from .qp import QPRGOCP
+The public names load on first use: the QP and conic paths never import cvxpy, which only the
+cvxpy backends and the SCP need. (``solve`` and ``residuals`` share their modules' names, so they
+are bound here at once: a lazy name would be shadowed by its module once that is imported.)
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
 from .residuals import Residuals, residuals
-from .result import STATUSES, RGOCPResult
-from .scp import SCPRGOCP
 from .solve import METHODS, solve
+
+_LAZY = {
+    "BACKENDS": "registry",
+    "CONTAINMENTS": "problem",
+    "CONTROL_SETS": "problem",
+    "QPRGOCP": "qp",
+    "RGOCP": "problem",
+    "SCPRGOCP": "scp",
+    "STATUSES": "result",
+    "ConicRGOCP": "conic",
+    "ConvexRGOCP": "convex",
+    "Halfspace": "problem",
+    "RGOCPResult": "result",
+    "available_backends": "registry",
+    "get_backend": "registry",
+    "make_solver": "backends",
+    "missing_backends": "registry",
+}
 
 __all__ = [
     "BACKENDS",
@@ -37,3 +52,13 @@ __all__ = [
     "residuals",
     "solve",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return __all__

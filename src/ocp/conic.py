@@ -33,7 +33,6 @@ from ..status import Status
 from .assemble import RawAnswer, assemble
 from .clarabel_form import clarabel_settings, clarabel_status
 from .containment import CERTIFICATE_MARGIN
-from .convex import diagnose
 from .problem import RGOCP
 from .qp import RGOCPQP
 from .resolve import Resolvable
@@ -169,5 +168,7 @@ class ConicRGOCP(Resolvable):
             u, _, R, _ = qp.unpack(z)
             raw = dataclasses.replace(raw, u=u, R=R)
         elif status is Status.INFEASIBLE:
+            from .convex import diagnose  # cvxpy, for the infeasible case only
+
             raw = dataclasses.replace(raw, message=diagnose(p, "CLARABEL", qp.target))
         return assemble(raw, qp.certifier, target=qp.target, endpoint=qp.endpoint, x0=qp.x0)

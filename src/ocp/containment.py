@@ -25,13 +25,15 @@ certified only when that re-check holds.
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
-import cvxpy as cp
 import numpy as np
 
 from ..geometry import TargetSet
 from .control_set import endpoint_facets, least_norm_map
+
+if TYPE_CHECKING:  # cvxpy loads on use: the QP and conic paths never need it
+    import cvxpy as cp
 
 __all__ = [
     "CERTIFICATE_MARGIN",
@@ -97,6 +99,8 @@ class ExactContainment(Containment):
     name = "exact"
 
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
+        import cvxpy as cp
+
         d = self.G.shape[0]
         self.vertices = cp.Parameter((capacity, d), name="target_points")
         self.pad = cp.Parameter(nonneg=True, name="target_pad")
@@ -124,6 +128,8 @@ class FacetContainment(Containment):
         return len(self.normals)
 
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
+        import cvxpy as cp
+
         self.support = cp.Parameter(len(self.normals), name="target_support")
         return [
             self.support <= self.normals @ final + (1.0 - CERTIFICATE_MARGIN) * self.offsets * R
@@ -149,6 +155,8 @@ class SampledContainment(Containment):
         return target.outer_vertices
 
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
+        import cvxpy as cp
+
         d = self.G.shape[0]
         M = len(self.problem.directions)
         self.vertices = cp.Parameter((capacity, d), name="target_vertices")

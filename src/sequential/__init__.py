@@ -11,33 +11,40 @@ the same loop. Nothing here knows of the RG-OCP: it plugs in through these same 
 
 from __future__ import annotations
 
-from .direct import DirectSCPSolver, Evaluation, Solution, Subproblem
-from .linearization import Linearization
-from .problem import NONCONVEX_KINDS, NonconvexConstraint, SCPProblem
-from .result import SCPIteration, SCPResult, SCPStatus, SCPTimings
-from .scvx import SCPSolver, solve_scp
-from .settings import TRUST_REGION_KINDS, SCPSettings, check_solver
-from .trust_region import RadiusUpdate, TrustRegion, update_radius
+import importlib
+from typing import Any
 
-__all__ = [
-    "NONCONVEX_KINDS",
-    "TRUST_REGION_KINDS",
-    "DirectSCPSolver",
-    "Evaluation",
-    "Linearization",
-    "NonconvexConstraint",
-    "RadiusUpdate",
-    "SCPIteration",
-    "SCPProblem",
-    "SCPResult",
-    "SCPSettings",
-    "SCPSolver",
-    "SCPStatus",
-    "SCPTimings",
-    "Solution",
-    "Subproblem",
-    "TrustRegion",
-    "check_solver",
-    "solve_scp",
-    "update_radius",
-]
+_LAZY = {
+    "DirectSCPSolver": "direct",
+    "Evaluation": "direct",
+    "Linearization": "linearization",
+    "NONCONVEX_KINDS": "problem",
+    "NonconvexConstraint": "problem",
+    "RadiusUpdate": "trust_region",
+    "SCPIteration": "result",
+    "SCPProblem": "problem",
+    "SCPResult": "result",
+    "SCPSettings": "settings",
+    "SCPSolver": "scvx",
+    "SCPStatus": "result",
+    "SCPTimings": "result",
+    "Solution": "direct",
+    "Subproblem": "direct",
+    "TRUST_REGION_KINDS": "settings",
+    "TrustRegion": "trust_region",
+    "check_solver": "settings",
+    "solve_scp": "scvx",
+    "update_radius": "trust_region",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return __all__

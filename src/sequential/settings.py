@@ -12,8 +12,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-import cvxpy as cp
-
 from ..checks import as_positive_float, as_positive_int
 from ..errors import InvalidInputError, SolverNotAvailableError
 
@@ -36,6 +34,8 @@ def check_solver(solver: object, name: str = "solver") -> str:
     if not isinstance(solver, str):
         raise InvalidInputError(f"Expected `{name}` to be a solver name (str), got {solver!r}.")
     upper = solver.upper()
+    import cvxpy as cp
+
     installed = cp.installed_solvers()
     if upper not in installed:
         raise SolverNotAvailableError(

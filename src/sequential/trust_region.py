@@ -15,11 +15,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
 
 from .settings import SCPSettings
+
+if TYPE_CHECKING:  # cvxpy loads with the first cvxpy trust region, not with update_radius
+    import cvxpy as cp
 
 __all__ = ["RadiusUpdate", "TrustRegion", "update_radius"]
 
@@ -36,6 +39,8 @@ class TrustRegion:
     """
 
     def __init__(self, variables: Sequence[cp.Variable], kind: str) -> None:
+        import cvxpy as cp
+
         self.variables = tuple(variables)
         self.kind = kind
         self.radius = cp.Parameter(nonneg=True, name="trust_radius")

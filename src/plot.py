@@ -2,8 +2,8 @@
 
 matplotlib is an optional dependency (``pip install rgocp[plot]``) imported only when a function
 here is called. Every function takes an ``ax`` (or ``axes``) to draw into, creating a figure when
-none is given, and returns what it drew into. :func:`save_figures` writes the standard set of PNGs
-of a solve and closes its figures.
+none is given (a :class:`matplotlib.figure.Figure`, outside pyplot), and returns what it drew
+into. :func:`save_figures` writes the standard set of PNGs of a solve.
 
 Units are SI: positions in m, times in s, the unit sphere of directions is dimensionless.
 """
@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from .checks import as_finite_array, as_positive_float
-from .errors import InvalidInputError, SolverNotAvailableError
+from .errors import InvalidInputError
+from .figure import new_figure, save_figure
 from .geometry.sets import Polytope
 from .ocp import RGOCP, RGOCPResult
 from .reach import LiftedTube, TargetTube, temporal_coverage
@@ -26,6 +27,7 @@ __all__ = [
     "plot_interception",
     "plot_interception_overview",
     "plot_interception_planes",
+    "plot_interception_views",
     "plot_lifted_sets",
     "plot_rtc_2d",
     "plot_scp_history",
@@ -49,31 +51,46 @@ ZERO_NORM = 1e-12
 TARGET_VERTICES_LABEL = "target polytope vertices at $T_f$"
 
 
-def _pyplot() -> Any:
-    try:
-        import matplotlib.pyplot as plt
-    except ImportError as exc:
-        raise SolverNotAvailableError(
-            "Plotting needs matplotlib, which is not installed: pip install rgocp[plot]."
-        ) from exc
-    return plt
-
-
-def _axes_3d(ax: Any, figsize: tuple[float, float] = (7.5, 7.0)) -> Any:
+def _axes_3d(ax: Any, figsize: tuple[float, float] = (7.0, 6.0)) -> Any:
     if ax is None:
-        fig = _pyplot().figure(figsize=figsize)
-        ax = fig.add_subplot(projection="3d")
-    elif getattr(ax, "name", "") != "3d":
+        return new_figure(figsize).add_subplot(projection="3d")
+    if getattr(ax, "name", "") != "3d":
         raise InvalidInputError(
             f"Expected `ax` to be a 3-D Axes (projection='3d'), got {type(ax).__name__}."
         )
     return ax
 
 
-def _axes_2d(ax: Any, figsize: tuple[float, float] = (6.5, 5.5)) -> Any:
-    if ax is None:
-        _, ax = _pyplot().subplots(figsize=figsize)
-    return ax
+def _axes_2d(ax: Any, figsize: tuple[float, float] = (6.0, 6.0)) -> Any:
+    return new_figure(figsize).add_subplot() if ax is None else ax
+
+
+def _lines(segments: Sequence[np.ndarray] | np.ndarray, **style: Any) -> Any:
+    """Many polylines as one artist (a LineCollection, 2-D or 3-D by the points' width)."""
+    segments = np.asarray(segments, dtype=float)
+    if segments.shape[-1] == 3:
+        from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+        return Line3DCollection(segments, **style)
+    from matplotlib.collections import LineCollection
+
+    return LineCollection(segments, **style)
+
+
+def _figure_legend(fig: Any, axes: Sequence[Any], ncols: int = 4, **kwargs: Any) -> Any:
+    """One legend for the figure, below its panels (outside the data), each label once."""
+    entries: dict[str, Any] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            entries.setdefault(label, handle)
+    kwargs.setdefault("fontsize", 8)
+    return fig.legend(
+        list(entries.values()),
+        list(entries.keys()),
+        loc="outside lower center",
+        ncols=min(ncols, max(len(entries), 1)),
+        **kwargs,
+    )
 
 
 def _polytope_edges(polytope: Polytope, rtol: float = 1e-7) -> list[tuple[int, int]]:
@@ -167,13 +184,13 @@ def plot_so3_tube(
     if any(not 0 <= i < T for i in cap_times):
         raise InvalidInputError(f"Expected `cap_times` to be indices in [0, {T}), got {cap_times}.")
     if ax is None:
-        fig = _pyplot().figure(figsize=(5.0 * len(shown), 5.6))
+        fig = new_figure((3.3 * len(shown), 4.3))
         panels = [fig.add_subplot(1, len(shown), k + 1, projection="3d") for k in range(len(shown))]
         fig.suptitle(
-            "Reachable orientations of the target: body axes on the unit sphere\n"
-            f"padded ball radius {tube.radius[0]:.3f} rad at 0 s, {tube.radius[-1]:.3f} rad at "
+            "Reachable orientations of the target, body axes on the unit sphere: padded ball "
+            f"radius {tube.radius[0]:.3f} rad at 0 s,\n{tube.radius[-1]:.3f} rad at "
             f"{tube.times[-1]:g} s ({tube.cover_size} boundary samples)",
-            fontsize=11,
+            fontsize=10,
         )
     elif isinstance(ax, Sequence) or isinstance(ax, np.ndarray):
         panels = [_axes_3d(a) for a in ax]
@@ -188,9 +205,27 @@ def plot_so3_tube(
     groups: dict[int, list[int]] = {}
     for a, panel in zip(shown, panels, strict=True):
         groups.setdefault(id(panel), []).append(a)
+    handles: dict[str, Any] = {}
     for panel_axes in groups.values():
         panel = panels[shown.index(panel_axes[0])]
-        _draw_sphere_panel(panel, tube, panel_axes, cap_times, pick, elev, azim)
+        drawn = _draw_sphere_panel(panel, tube, panel_axes, cap_times, pick, elev, azim)
+        handles.update((h.get_label(), h) for h in drawn)
+    # One legend under the panels: every panel would repeat the same caps and dots.
+    listed = ", ".join(f"{tube.times[i]:g}" for i in cap_times)
+    from matplotlib.lines import Line2D
+
+    handles[f"padded cap boundary at t = {listed} s (labelled on the sphere)"] = Line2D(
+        [], [], color="0.3", linestyle="--", linewidth=1.2
+    )
+    panels[0].figure.legend(
+        list(handles.values()),
+        list(handles.keys()),
+        loc="outside lower center",
+        ncols=2,
+        fontsize=8,
+        title=f"dots: {len(pick)} of {len(tube.samples)} samples at every grid time, darker later",
+        title_fontsize=8,
+    )
     return panels
 
 
@@ -202,7 +237,8 @@ def _draw_sphere_panel(
     pick: np.ndarray,
     elev: float | None,
     azim: float | None,
-) -> None:
+) -> list[Any]:
+    """Draw the body axes' samples, centre paths and caps; return the centre paths' lines."""
     T = len(tube.times)
     if elev is None or azim is None:
         auto_elev, auto_azim = _default_view(tube, body_axes)
@@ -263,16 +299,13 @@ def _draw_sphere_panel(
             ring = np.cos(rho) * c + np.sin(rho) * (
                 np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
             )
-            cap = curve(ring, color=color, linewidth=1.2, linestyle="--")
+            curve(ring, color=color, linewidth=1.2, linestyle="--")
             # Label a cap only where it stands apart from those labelled: nested caps (an axis
             # that barely moves) would stack their labels illegibly; the legend lists the times.
             if all(np.arccos(np.clip(c @ other, -1, 1)) > 0.25 for other in labelled):
                 labelled.append(c)
                 spot = ring[(n * (len(phi) - 1)) // len(cap_times)]
                 ax.text(*(1.06 * spot), f"{tube.times[i]:g} s", color=color, fontsize=8, zorder=5)
-    listed = ", ".join(f"{tube.times[i]:g}" for i in cap_times)
-    cap.set_label(f"padded cap boundary at t = {listed} s")
-    handles.append(cap)
     # The box and its ticks say little about directions: world axes drawn as labelled spokes.
     ax.set_axis_off()
     for k, name in enumerate(_AXIS_NAMES):
@@ -283,18 +316,11 @@ def _draw_sphere_panel(
         ax.plot(*np.stack([np.zeros(3), tip]).T, color="0.45", linewidth=0.8, zorder=2)
         ax.text(*(1.45 * tip / 1.35), f"world {name}", color="0.3", fontsize=8, zorder=5)
     _equal_aspect_3d(ax, np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]]), margin=0.0)
+    ax.set_box_aspect((1, 1, 1), zoom=1.1)  # no box drawn: the sphere may fill the panel
     ax.view_init(elev=elev, azim=azim)
     names = ", ".join(_AXIS_NAMES[a] for a in body_axes)
-    ax.set_title(f"body {names} axis (unit directions)", fontsize=10)
-    note = f"dots: {len(pick)} of {len(tube.samples)} samples, every time, darker later"
-    ax.legend(
-        handles=handles,
-        loc="upper center",
-        bbox_to_anchor=(0.5, 0.12),
-        fontsize=7,
-        title=note,
-        title_fontsize=7,
-    )
+    ax.set_title(f"body {names} axis (unit directions)", fontsize=9)
+    return handles
 
 
 def plot_lifted_sets(tube: Any, times: Sequence[int] | None = None, axes: Any = None) -> Any:
@@ -315,34 +341,45 @@ def plot_lifted_sets(tube: Any, times: Sequence[int] | None = None, axes: Any = 
     -------
     ndarray of Axes
     """
-    plt = _pyplot()
+    from matplotlib import colormaps
+
     T = len(tube.times)
     times = (
         list(np.unique(np.linspace(0, T - 1, 4).round().astype(int))) if times is None else times
     )
     if axes is None:
-        _, axes = plt.subplots(1, 3, figsize=(15, 4.8))
-    cmap = plt.get_cmap("viridis")
+        fig = new_figure((10.0, 3.9))
+        axes = fig.subplots(1, 3)
+        fig.suptitle(
+            f"Certified lifted target sets (grasp positions): {tube.samples} samples, pad "
+            f"{1e3 * tube.pad[-1]:.1f} mm at $T_f$ = {tube.times[-1]:g} s",
+            fontsize=10,
+        )
+    cmap = colormaps["viridis"]
     angles = np.linspace(0.0, 2 * np.pi, 73)
     for a, b, ax in zip((0, 0, 1), (1, 2, 2), axes, strict=True):
         for n, i in enumerate(times):
             color = cmap(n / max(len(times) - 1, 1))
             target = tube.target_set(i)
             points = tube.points[:, i]
-            ax.plot(points[:, a], points[:, b], ".", ms=2, color=color, alpha=0.5)
+            ax.scatter(points[:, a], points[:, b], s=2, color=color, alpha=0.5, linewidths=0)
             # The projection of hull(points) (+) B(pad) is the planar hull of the projected
             # points (+) the disk of radius pad.
             corners = _polygon(points[:, [a, b]])[:-1]
             disk = target.pad * np.column_stack([np.cos(angles), np.sin(angles)])
             x, y = _polygon((corners[:, None, :] + disk[None]).reshape(-1, 2)).T
             ax.plot(x, y, "-", color=color, lw=1.2, label=f"t = {tube.times[i]:g} s")
-        ax.set_xlabel("xyz"[a] + " (m)")
-        ax.set_ylabel("xyz"[b] + " (m)")
+        ax.set_xlabel("xyz"[a] + " [m]")
+        ax.set_ylabel("xyz"[b] + " [m]")
+        ax.set_title(f"{'xyz'[a]}{'xyz'[b]} plane", fontsize=9)
         ax.set_aspect("equal", adjustable="datalim")
-    axes[0].legend(fontsize=8)
-    axes[1].set_title(
-        f"certified lifted target sets: {tube.samples} samples, pad {1e3 * tube.pad[-1]:.1f} mm "
-        f"at T_f"
+        ax.grid(True, linewidth=0.3)
+    axes[0].figure.legend(
+        *axes[0].get_legend_handles_labels(),
+        loc="outside right upper",
+        fontsize=8,
+        title="set outline (dots:\nits samples)",
+        title_fontsize=8,
     )
     return np.asarray(axes)
 
@@ -407,6 +444,7 @@ def plot_rtc_2d(
     *,
     labels: tuple[str, str] = ("x [m]", "y [m]"),
     directions: int = 180,
+    legend: bool = True,
 ) -> Any:
     """The reachable temporal coverage between two sets of samples, in 2-D (paper section V).
 
@@ -430,6 +468,8 @@ def plot_rtc_2d(
         Axis labels, with units.
     directions : int
         Directions of the outer polytope.
+    legend : bool
+        Put a legend below the panel (outside the data).
 
     Returns
     -------
@@ -440,15 +480,17 @@ def plot_rtc_2d(
     pad = as_positive_float(pad, "pad", allow_zero=True)
     coverage = temporal_coverage(np.stack([start, end], axis=1), dt, speed, pad)
     ax = _axes_2d(ax)
-    for j in range(len(start)):
-        ax.plot(
-            *_ellipse_boundary(coverage, j).T,
+    ellipses = np.stack([_ellipse_boundary(coverage, j) for j in range(len(start))])
+    ax.add_collection(
+        _lines(
+            ellipses,
             color="tab:orange",
-            linewidth=0.7,
-            alpha=0.7,
-            label="padded ellipse of each trajectory" if j == 0 else None,
+            linewidth=0.5,
+            alpha=0.5,
+            label=f"padded ellipse of each of the {len(start)} trajectories",
         )
-        ax.plot(*np.stack([start[j], end[j]]).T, color="0.6", linewidth=0.6)
+    )
+    ax.add_collection(_lines(np.stack([start, end], axis=1), color="0.6", linewidth=0.5))
     hull = coverage.hull(0, directions=directions)
     ax.plot(
         *_polygon(hull.vertices).T,
@@ -456,18 +498,23 @@ def plot_rtc_2d(
         linewidth=2.0,
         label=f"RTC outer hull ({directions} supporting lines)",
     )
-    ax.plot(*start.T, "o", color="black", markersize=3.5, label="samples at $t_i$")
-    ax.plot(*end.T, "s", color="tab:green", markersize=3.5, label="samples at $t_i + dt$")
+    ax.plot(*start.T, "o", color="black", markersize=2.5, label="samples at $t_i$")
+    ax.plot(*end.T, "s", color="tab:green", markersize=2.5, label="samples at $t_i + dt$")
     ax.set_xlabel(labels[0])
     ax.set_ylabel(labels[1])
     ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.grid(True, linewidth=0.3)
     ax.set_title(
         f"Reachable temporal coverage of {len(start)} trajectories over dt = {dt:g} s\n"
         f"speed bound L = {coverage.speed:.3g} m/s, semi-major {coverage.semi_major:.3g} m, "
         f"pad {pad:.2g} m",
-        fontsize=10,
+        fontsize=9,
     )
-    ax.legend(fontsize=8, loc="best")
+    if legend:
+        ax.figure.legend(
+            *ax.get_legend_handles_labels(), loc="outside lower center", ncols=2, fontsize=8
+        )
     return ax
 
 
@@ -502,14 +549,20 @@ def _interception_data(
 
 
 def plot_interception(
-    tube: TargetTube | LiftedTube | None, problem: RGOCP, result: RGOCPResult, ax: Any = None
+    tube: TargetTube | LiftedTube | None,
+    problem: RGOCP,
+    result: RGOCPResult,
+    ax: Any = None,
+    *,
+    zoom: bool = False,
+    legend: bool = True,
 ) -> Any:
     """The interception in 3-D: trajectories of the control set and the target at ``T_f``.
 
-    Draws the nominal trajectory, the rollouts of the sampled controls ``u* + R_delta s_j``, the
-    grasp point's nominal path, the target polytope at ``T_f`` (vertices and edges) and the hull of
-    the rolled-out endpoints, which encloses it when the solve succeeded. Without a solution only
-    the target is drawn.
+    Draws the nominal trajectory, the rollouts of the sampled controls ``u* + R_delta s_j`` (one
+    :class:`~mpl_toolkits.mplot3d.art3d.Line3DCollection`), the grasp point's nominal path, the
+    target polytope at ``T_f`` (vertices and edges) and the hull of the rolled-out endpoints,
+    which encloses it when the solve succeeded. Without a solution only the target is drawn.
 
     Parameters
     ----------
@@ -520,6 +573,13 @@ def plot_interception(
         A problem in 3-D positions.
     result : RGOCPResult
     ax : mpl_toolkits.mplot3d.Axes3D, optional
+    zoom : bool
+        Limit the view to a cube around the target and the rolled-out endpoints, at equal
+        scale (where the containment is seen); the curves are cut at its faces. Otherwise the
+        whole approach, each axis tight to the data (scales differ between axes, so that a long
+        flat approach does not leave the sets a dot in an empty cube).
+    legend : bool
+        Put a legend of what is drawn below the figure's panels.
 
     Returns
     -------
@@ -531,68 +591,99 @@ def plot_interception(
     data = _interception_data(tube, problem, result)
     ax = _axes_3d(ax)
     vertices = data["vertices"]
-    points = [vertices] if data["target_path"] is None else [vertices, data["target_path"]]
     rollouts = data["rollouts"]
-    if rollouts is not None:
-        for j, path in enumerate(rollouts):
-            ax.plot(
-                *path.T,
-                color=_ROLLOUT_COLOR,
-                linewidth=0.5,
-                alpha=0.6,
-                label=f"{len(rollouts)} sampled rollouts" if j == 0 else None,
-            )
-        ax.plot(*data["nominal"].T, color=_NOMINAL_COLOR, linewidth=2.0, label="nominal trajectory")
-        ax.plot(*data["nominal"][0], "k^", markersize=7, label="chaser start")
-        from scipy.spatial import ConvexHull
+    if zoom:
+        near = [vertices] if rollouts is None else [vertices, rollouts[:, -1]]
+        region = np.concatenate(near)
+        centre = 0.5 * (region.min(axis=0) + region.max(axis=0))
+        half = 0.55 * float(np.ptp(region, axis=0).max()) + 1e-6
+        low, high = centre - half, centre + half
+    else:
+        parts = [vertices] + [
+            p.reshape(-1, 3) for p in (data["target_path"], rollouts) if p is not None
+        ]
+        region = np.concatenate(parts)
+        margin = 0.04 * float(np.ptp(region, axis=0).max()) + 1e-6
+        low, high = region.min(axis=0) - margin, region.max(axis=0) + margin
 
-        endpoints = Polytope.from_vertices(rollouts[:, -1])
-        faces = ConvexHull(rollouts[:, -1]).simplices
+    def inside(points: np.ndarray) -> np.ndarray:
+        """The points outside the view replaced by NaN (mplot3d does not clip to its box)."""
+        out = np.any((points < low) | (points > high), axis=-1)
+        return np.where(out[..., None], np.nan, points)
+
+    if rollouts is not None:
         ax.add_collection3d(
-            Poly3DCollection(
-                rollouts[:, -1][faces], facecolor=_HULL_COLOR, edgecolor="none", alpha=0.12
+            _lines(
+                inside(rollouts),
+                color=_ROLLOUT_COLOR,
+                linewidth=0.4,
+                alpha=0.5,
+                label=f"{len(rollouts)} sampled rollouts",
             )
         )
-        for n, (i, j) in enumerate(_polytope_edges(endpoints)):
-            ax.plot(
-                *endpoints.vertices[[i, j]].T,
-                color=_HULL_COLOR,
-                linewidth=0.6,
-                label="hull of rolled-out endpoints" if n == 0 else None,
+        ax.plot(*inside(data["nominal"]).T, color=_NOMINAL_COLOR, linewidth=1.8, label="nominal")
+        if not zoom:
+            ax.plot(*data["nominal"][0], "k^", markersize=6, label="chaser start")
+        from scipy.spatial import ConvexHull
+
+        ends = rollouts[:, -1]
+        endpoints = Polytope.from_vertices(ends)
+        ax.add_collection3d(
+            Poly3DCollection(
+                ends[ConvexHull(ends).simplices], facecolor=_HULL_COLOR, edgecolor="none", alpha=0.1
             )
-        points += [rollouts.reshape(-1, 3), data["nominal"]]
+        )
+        edges = np.array(_polytope_edges(endpoints))
+        ax.add_collection3d(
+            _lines(
+                endpoints.vertices[edges],
+                color=_HULL_COLOR,
+                linewidth=0.5,
+                alpha=0.5,
+                label="hull of rolled-out endpoints",
+            )
+        )
     if data["target_path"] is not None:
         ax.plot(
-            *data["target_path"].T,
+            *inside(data["target_path"]).T,
             color=_TARGET_COLOR,
             linestyle=":",
             linewidth=1.2,
             label="target grasp point, nominal path",
         )
     target = Polytope.from_vertices(vertices)
-    for n, (i, j) in enumerate(_polytope_edges(target)):
-        ax.plot(
-            *target.vertices[[i, j]].T,
+    ax.add_collection3d(
+        _lines(
+            target.vertices[np.array(_polytope_edges(target))],
             color=_TARGET_COLOR,
-            linewidth=1.5,
-            label="target polytope at $T_f$" if n == 0 else None,
+            linewidth=1.3,
+            label="target polytope at $T_f$",
         )
+    )
     ax.plot(
         *vertices.T,
         "o",
         color=_TARGET_COLOR,
-        markersize=3,
+        markersize=2.5,
         linestyle="none",
         label=TARGET_VERTICES_LABEL,
     )
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    _equal_aspect_3d(ax, np.concatenate(points))
+    ax.set_xlim3d(low[0], high[0])
+    ax.set_ylim3d(low[1], high[1])
+    ax.set_zlim3d(low[2], high[2])
+    span = high - low
+    ax.set_box_aspect(tuple(np.maximum(span, 0.4 * span.max())))
+    # Short, foreshortened axes get fewer ticks, whose labels would otherwise run together.
+    for axis, width in zip((ax.xaxis, ax.yaxis, ax.zaxis), span, strict=True):
+        axis.get_major_locator().set_params(nbins=5 if width > 0.5 * span.max() else 3)
     _obstacle_planes_3d(ax, problem)
     ax.view_init(elev=18, azim=-65)
-    ax.set_title(_interception_title(problem, result), fontsize=10)
-    ax.legend(loc="upper left", fontsize=7)
+    ax.set_title("near $T_f$, equal scale" if zoom else "whole approach", fontsize=9)
+    if legend:
+        _figure_legend(ax.figure, [ax])
     return ax
 
 
@@ -642,6 +733,34 @@ def _obstacle_lines(ax: Any, problem: RGOCP, a: int, b: int) -> None:
         )
 
 
+def _near_faces(problem: RGOCP, a: int, b: int, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Points (k, 2) a view of the (a, b) plane spanning ``low``-``high`` grows to include, so
+    that an obstacle face passing within one view-width shows, with a tenth of the view's span
+    across the face beyond it."""
+    centre, reach = 0.5 * (low + high), float(np.max(high - low))
+    points = [low, high]
+    for obstacle in problem.obstacles:
+        q = np.array([obstacle.normal[a], obstacle.normal[b]])
+        if abs(obstacle.normal[3 - a - b]) > 1e-9 or not np.any(q):
+            continue  # oblique to the panel: no line to show
+        q = q / np.linalg.norm(q)
+        gap = float(centre @ q + obstacle.offset)
+        if abs(gap) < reach:
+            foot, beyond = centre - gap * q, 0.1 * float(np.abs(high - low) @ np.abs(q)) + 1e-6
+            points += [foot - beyond * q, foot + beyond * q]
+    return np.array(points)
+
+
+def _show_obstacles(ax: Any, problem: RGOCP, a: int, b: int) -> None:
+    """Obstacle faces on an autoscaled panel, which grows to show a face that passes nearby."""
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    _obstacle_lines(ax, problem, a, b)
+    # The face lines would stretch the data limits to their anchor points: reset them.
+    ax.ignore_existing_data_limits = True
+    ax.update_datalim(_near_faces(problem, a, b, np.array([x0, y0]), np.array([x1, y1])))
+    ax.autoscale_view()
+
+
 def _interception_title(problem: RGOCP, result: RGOCPResult) -> str:
     T_f = problem.N * problem.dt
     if _has_solution(result):
@@ -684,7 +803,7 @@ def plot_interception_planes(
     """
     data = _interception_data(tube, problem, result)
     if axes is None:
-        _, axes = _pyplot().subplots(1, 3, figsize=(15, 5))
+        axes = new_figure((10.0, 4.2)).subplots(1, 3)
     axes = np.asarray(axes, dtype=object).reshape(-1)
     if len(axes) != 3:
         raise InvalidInputError(f"Expected `axes` to hold 3 Axes, got {len(axes)}.")
@@ -692,27 +811,27 @@ def plot_interception_planes(
     for ax, (a, b) in zip(axes, _PLANES, strict=True):
         focus = [vertices[:, [a, b]]]
         if rollouts is not None:
-            for j, path in enumerate(rollouts):
-                ax.plot(
-                    path[:, a],
-                    path[:, b],
+            ax.add_collection(
+                _lines(
+                    rollouts[:, :, [a, b]],
                     color=_ROLLOUT_COLOR,
-                    linewidth=0.5,
-                    alpha=0.6,
-                    label=f"{len(rollouts)} sampled rollouts" if j == 0 else None,
+                    linewidth=0.4,
+                    alpha=0.5,
+                    label=f"{len(rollouts)} sampled rollouts",
                 )
+            )
             nominal = data["nominal"]
             ax.plot(
-                nominal[:, a], nominal[:, b], color=_NOMINAL_COLOR, linewidth=1.8, label="nominal"
+                nominal[:, a], nominal[:, b], color=_NOMINAL_COLOR, linewidth=1.6, label="nominal"
             )
             ends = rollouts[:, -1][:, [a, b]]
             ax.plot(
                 *_polygon(ends).T,
                 color=_HULL_COLOR,
-                linewidth=1.5,
+                linewidth=1.4,
                 label="hull of rolled-out endpoints",
             )
-            ax.plot(*ends.T, ".", color=_HULL_COLOR, markersize=4, label="rolled-out endpoints")
+            ax.plot(*ends.T, ".", color=_HULL_COLOR, markersize=3, label="rolled-out endpoints")
             focus.append(ends)
             if not zoom:
                 focus.append(rollouts[:, :, [a, b]].reshape(-1, 2))
@@ -729,12 +848,18 @@ def plot_interception_planes(
             )
         projected = vertices[:, [a, b]]
         ax.fill(*_polygon(projected).T, color=_TARGET_COLOR, alpha=0.25, linewidth=0)
-        ax.plot(*_polygon(projected).T, color=_TARGET_COLOR, linewidth=1.5, label="target at $T_f$")
-        ax.plot(*projected.T, "o", color=_TARGET_COLOR, markersize=3, label=TARGET_VERTICES_LABEL)
+        ax.plot(*_polygon(projected).T, color=_TARGET_COLOR, linewidth=1.4, label="target at $T_f$")
+        ax.plot(*projected.T, "o", color=_TARGET_COLOR, markersize=2.5, label=TARGET_VERTICES_LABEL)
         ax.set_xlabel(f"{_AXIS_NAMES[a]} [m]")
         ax.set_ylabel(f"{_AXIS_NAMES[b]} [m]")
-        ax.set_title(f"{_AXIS_NAMES[a]}{_AXIS_NAMES[b]} plane" + (", near $T_f$" if zoom else ""))
+        ax.set_title(
+            f"{_AXIS_NAMES[a]}{_AXIS_NAMES[b]} plane"
+            + (", near $T_f$ (equal scale)" if zoom else ", whole approach"),
+            fontsize=9,
+        )
         region = np.concatenate(focus)
+        if not zoom:
+            region = _near_faces(problem, a, b, region.min(axis=0), region.max(axis=0))
         low, high = region.min(axis=0), region.max(axis=0)
         if zoom:
             # Equal spans and a square box: equal aspect without matplotlib moving the limits.
@@ -742,22 +867,18 @@ def plot_interception_planes(
             half = 0.5 * float(np.ptp(region, axis=0).max()) * 1.15 + 1e-6
             ax.set_xlim(centre[0] - half, centre[0] + half)
             ax.set_ylim(centre[1] - half, centre[1] + half)
+            ax.set_aspect("equal", adjustable="box")
         else:
-            # Tight to the data in each plane, at equal scale: the box takes the data's shape
-            # (a long flat approach gives a flat panel) instead of padding the limits.
-            pad = 0.05 * max(float(np.max(high - low)), 1e-6)
-            ax.set_xlim(low[0] - pad, high[0] + pad)
-            ax.set_ylim(low[1] - pad, high[1] + pad)
-        ax.set_aspect("equal", adjustable="box")
+            # Tight to the data on each axis, scales free: a long flat approach at equal scale
+            # would be a sliver of a panel with its ticks run together.
+            pad = 0.05 * np.maximum(high - low, 0.05 * float(np.max(high - low)) + 1e-6)
+            ax.set_xlim(low[0] - pad[0], high[0] + pad[0])
+            ax.set_ylim(low[1] - pad[1], high[1] + pad[1])
         _obstacle_lines(ax, problem, a, b)
         ax.grid(True, linewidth=0.3)
     if legend:
-        # One legend for the three panels: an obstacle may show in the second or third only.
-        entries: dict[str, Any] = {}
-        for ax in axes:
-            for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
-                entries.setdefault(label, handle)
-        axes[0].legend(entries.values(), entries.keys(), fontsize=7, loc="best")
+        # One legend for the three panels, below them: an obstacle may show in some only.
+        _figure_legend(axes[0].figure, axes)
     return axes
 
 
@@ -790,8 +911,9 @@ def plot_scp_history(history: Sequence[Any], axes: Sequence[Any] | None = None) 
                 f"Expected `history` to hold SCPIteration records, got {type(record).__name__}."
             )
     if axes is None:
-        fig, axes = _pyplot().subplots(2, 2, figsize=(10, 7), sharex=True)
-        fig.suptitle(f"SCP convergence, {len(records)} iteration(s)")
+        fig = new_figure((8.0, 5.6))
+        axes = fig.subplots(2, 2, sharex=True)
+        fig.suptitle(f"SCP convergence, {len(records)} iteration(s)", fontsize=10)
     axes = np.asarray(axes, dtype=object).reshape(-1)
     if len(axes) != 4:
         raise InvalidInputError(f"Expected `axes` to hold 4 Axes, got {len(axes)}.")
@@ -810,48 +932,59 @@ def plot_scp_history(history: Sequence[Any], axes: Sequence[Any] | None = None) 
     cost_ax.plot(k, cost, "o-", label="true cost")
     cost_ax.plot(k, penalized, "s--", markerfacecolor="none", label="penalised cost")
     mark_rejected(cost_ax, penalized)
+    # Whole values on the ticks: an offset label ("1e-6+1.4849") makes a reader do sums.
+    cost_ax.ticklabel_format(axis="y", useOffset=False, style="plain")
     cost_ax.set_ylabel("cost (problem units)")
-    cost_ax.set_title("cost at the candidate")
-    cost_ax.legend(fontsize=8)
+    cost_ax.set_title("cost at the candidate", fontsize=9)
 
     step = column("step_norm")
     positive = step > 0
-    step_ax.semilogy(k[positive], step[positive], "o-", label="step $\\|\\Delta z\\|_\\infty$")
+    step_ax.semilogy(k[positive], step[positive], "o-")
     mark_rejected(step_ax, np.where(positive, step, np.nan))
-    step_ax.set_ylabel("step (variable units)")
-    step_ax.set_title("step size")
-    step_ax.legend(fontsize=8)
+    step_ax.set_ylabel("step $\\|\\Delta z\\|_\\infty$ (variable units)")
+    step_ax.set_title("step size", fontsize=9)
 
-    trust_ax.semilogy(k, column("trust_radius"), "o-", drawstyle="steps-post")
+    trust = column("trust_radius")
+    trust_ax.plot(k, trust, "o-", drawstyle="steps-post", color="tab:purple")
+    if trust.min() > 0 and trust.max() / trust.min() > 10:  # a log axis only across decades
+        trust_ax.set_yscale("log")
+    trust_ax.set_ylim(bottom=0.0 if trust_ax.get_yscale() == "linear" else None)
     trust_ax.set_ylabel("trust radius (variable units)")
-    trust_ax.set_title("trust radius the subproblem was solved with")
+    trust_ax.set_title("trust radius the subproblem was solved with", fontsize=9)
 
     vc = column("virtual_control_norm")
-    # Below ZERO_NORM a virtual control is rounding noise; a log axis would stretch it to look
-    # like a trend, so such values sit on one floor marker.
-    small = vc <= ZERO_NORM
-    if np.any(~small):
-        vc_ax.semilogy(k[~small], vc[~small], "o-", label="$\\|\\nu\\|_1$")
+    # Below ZERO_NORM a virtual control is rounding noise: on a log axis it would look like a
+    # trend, so it is drawn as zero, on a linear axis when nothing rises above it.
+    noise = vc <= ZERO_NORM
+    if np.any(~noise):
+        vc_ax.semilogy(k[~noise], vc[~noise], "o-", color="tab:green", label="$\\|\\nu\\|_1$")
+        floor = float(vc[~noise].min()) / 10
+        vc_ax.set_ylim(bottom=floor / 3)
     else:
-        vc_ax.set_yscale("log")
-        vc_ax.set_ylim(ZERO_NORM / 10, 1.0)
-    if np.any(small):
+        floor = 0.0
+        vc_ax.set_ylim(-0.05, 1.0)
+    if np.any(noise):
         vc_ax.plot(
-            k[small],
-            np.full(int(np.sum(small)), ZERO_NORM),
+            k[noise],
+            np.full(int(np.sum(noise)), floor),
             "v",
             color="tab:green",
-            label=f"$\\leq$ {ZERO_NORM:g} (zero to rounding)",
+            label=f"$\\|\\nu\\|_1 \\leq$ {ZERO_NORM:g}: zero to rounding",
         )
-    vc_ax.set_ylabel("virtual control $\\|\\nu\\|_1$")
-    vc_ax.set_title("virtual control (linearised-constraint slack)")
-    vc_ax.legend(fontsize=8)
+    vc_ax.set_ylabel("$\\|\\nu\\|_1$ (constraint units)")
+    vc_ax.set_title(
+        "virtual control (slack): zero at every iteration"
+        if np.all(noise)
+        else "virtual control (linearised-constraint slack)",
+        fontsize=9,
+    )
 
     for ax in axes:
-        ax.grid(True, which="both", linewidth=0.3)
+        ax.grid(True, which="major", linewidth=0.3)
         ax.xaxis.get_major_locator().set_params(integer=True)
     for ax in axes[2:]:
         ax.set_xlabel("iteration")
+    _figure_legend(axes[0].figure, axes, ncols=5)
     return axes
 
 
@@ -860,43 +993,63 @@ def plot_interception_overview(
 ) -> Any:
     """The three planes twice: the whole approach above, the neighbourhood of ``T_f`` below.
 
-    The top row keeps one scale for its three panels and makes each as wide as its data, so a
-    long, flat approach is a long, flat panel rather than a square of empty space; the figure's
-    title gives the status, ``R_delta`` and the cost.
+    The top row is tight to the data on each axis (scales free, so that a long flat approach
+    fills its panel); the bottom row is at equal scale, where the containment of the target in
+    the endpoints' hull is seen. One legend below; the figure's title gives the status,
+    ``R_delta`` and the cost.
 
     Returns
     -------
     matplotlib.figure.Figure
     """
-    plt = _pyplot()
-    # The full view at one scale for its three planes, each panel as wide as its data: no
-    # panel pads a long, flat approach into a square of empty space.
-    widths, height = _plane_spans(tube, problem, result)
-    scale = 13.0 / float(np.sum(widths))  # inches per metre
-    top = float(np.clip(scale * height, 1.2, 6.0)) + 1.3  # + title and axis labels
-    fig = plt.figure(figsize=(15, top + 5.0))
-    rows = fig.add_gridspec(2, 1, height_ratios=[top, 5.0])
-    full = [fig.add_subplot(cell) for cell in rows[0].subgridspec(1, 3, width_ratios=widths)]
-    near = [fig.add_subplot(cell) for cell in rows[1].subgridspec(1, 3)]
-    plot_interception_planes(tube, problem, result, full)
-    for ax, width in zip(full, widths, strict=True):
-        # A narrow panel gets fewer ticks so that its labels do not run into each other.
-        ax.locator_params(axis="x", nbins=max(1, round(12 * width / float(np.sum(widths)))))
+    fig = new_figure((10.0, 7.4))
+    full, near = fig.subplots(2, 3)
+    plot_interception_planes(tube, problem, result, full, legend=False)
     plot_interception_planes(tube, problem, result, near, zoom=True, legend=False)
-    fig.suptitle(_interception_title(problem, result))
+    _figure_legend(fig, [*full, *near])
+    fig.suptitle(_interception_title(problem, result), fontsize=10)
     return fig
 
 
-def _plane_spans(
+def plot_interception_views(
     tube: TargetTube | LiftedTube | None, problem: RGOCP, result: RGOCPResult
-) -> tuple[np.ndarray, float]:
-    """Widths (3,) of the drawn data in the xy, xz, yz planes and the largest height, m."""
-    data = _interception_data(tube, problem, result)
-    parts = [data["vertices"]]
-    parts += [p.reshape(-1, 3) for p in (data["rollouts"], data["target_path"]) if p is not None]
-    span = 1.1 * np.ptp(np.concatenate(parts), axis=0) + 1e-3
-    widths = np.array([span[a] for a, _ in _PLANES])
-    return widths, float(max(span[b] for _, b in _PLANES))
+) -> Any:
+    """The interception in 3-D twice: the whole approach, and the neighbourhood of ``T_f``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = new_figure((10.0, 5.2))
+    cells = fig.add_gridspec(1, 2, width_ratios=[1.25, 1.0])
+    full = fig.add_subplot(cells[0], projection="3d")
+    near = fig.add_subplot(cells[1], projection="3d")
+    plot_interception(tube, problem, result, full, legend=False)
+    plot_interception(tube, problem, result, near, zoom=True, legend=False)
+    _figure_legend(fig, [full, near])
+    fig.suptitle(_interception_title(problem, result), fontsize=10)
+    return fig
+
+
+def _rtc_view(problem: RGOCP, result: RGOCPResult) -> tuple[int, tuple[int, int]]:
+    """Interval and plane of the RTC figure: where the rollouts come closest to an obstacle.
+
+    Without obstacles the middle interval on the xy plane; with them the interval whose samples
+    come closest to an obstacle face, on the plane of the motion's longest axis and the face
+    normal's largest component, so that the face is a line in the panel.
+    """
+    if not problem.obstacles:
+        return problem.N // 2, (0, 1)
+    positions = result.rollouts[:, :, problem.position_indices]
+    clearance = np.stack([-(positions @ o.normal + o.offset) for o in problem.obstacles])
+    closest = clearance.min(axis=1)  # (obstacles, N + 1)
+    face, step = np.unravel_index(int(np.argmin(closest)), closest.shape)
+    i = int(min(step, problem.N - 1))
+    normal_axis = int(np.argmax(np.abs(problem.obstacles[face].normal)))
+    spans = np.ptp(positions.reshape(-1, 3), axis=0)
+    spans[normal_axis] = -1.0
+    a, b = sorted((int(np.argmax(spans)), normal_axis))
+    return i, (a, b)
 
 
 def save_figures(
@@ -906,42 +1059,41 @@ def save_figures(
 
     ``so3_tube.png`` (a :class:`~rgocp.reach.TargetTube`; ``target_sets.png`` for a
     :class:`~rgocp.reach.LiftedTube`; neither for ``tube=None``, a problem with a target set
-    of its own), ``interception.png``, ``interception_planes.png`` (full view above, tight to
-    the data at equal scale in each plane, the neighbourhood of ``T_f`` below, titled with the
-    status and ``R_delta``), ``rtc.png`` (the RTC of the rollouts' xy positions over the
-    middle interval, when the problem has a speed bound and a solution) and ``scp_history.png``
-    (when the result has an SCP history).
+    of its own), ``interception.png`` (3-D, the whole approach and near ``T_f``),
+    ``interception_planes.png`` (the three planes: the whole approach above, the neighbourhood of
+    ``T_f`` at equal scale below, titled with the status and ``R_delta``), ``rtc.png`` (the RTC
+    of the rollouts over one interval: the middle one on the xy plane, or with obstacles the one
+    closest to an obstacle, on a plane where its face is a line; when the problem has a speed
+    bound and a solution) and ``scp_history.png`` (when the result has an SCP history).
+
+    Every figure is a :class:`matplotlib.figure.Figure` of its own (pyplot's state and backend
+    are untouched), written at :data:`rgocp.figure.DPI`.
 
     Returns
     -------
     list of pathlib.Path
         The files written, in that order.
     """
-    plt = _pyplot()
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
 
     def save(fig: Any, name: str) -> None:
-        fig.tight_layout()
-        path = out / name
-        fig.savefig(path, dpi=110, bbox_inches="tight")
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, out / name))
 
     if isinstance(tube, TargetTube):
         save(plot_so3_tube(tube)[0].figure, "so3_tube.png")
     elif tube is not None:
         save(plot_lifted_sets(tube)[0].figure, "target_sets.png")
-    save(plot_interception(tube, problem, result).figure, "interception.png")
+    save(plot_interception_views(tube, problem, result), "interception.png")
     save(plot_interception_overview(tube, problem, result), "interception_planes.png")
     speed = problem.speed_bound()
     # The sampling pad is computed here only for 3-D controls (their covering angle is exact).
     if speed is not None and _has_solution(result) and result.directions.shape[1] == 3:
         from .reach import rollouts as sampled_rollouts
 
-        i = problem.N // 2
-        xy = problem.position_indices[:2]
+        i, (a, b) = _rtc_view(problem, result)
+        plane = [problem.position_indices[a], problem.position_indices[b]]
         pad = sampled_rollouts(
             problem.dynamics,
             problem.x0,
@@ -952,16 +1104,25 @@ def save_figures(
             lipschitz=problem.lipschitz,
         ).pad
         ax = plot_rtc_2d(
-            result.rollouts[:, i, xy],
-            result.rollouts[:, i + 1, xy],
+            result.rollouts[:, i, plane],
+            result.rollouts[:, i + 1, plane],
             speed,
             problem.dt,
             float(max(pad[i], pad[i + 1])),
+            labels=(f"{_AXIS_NAMES[a]} [m]", f"{_AXIS_NAMES[b]} [m]"),
+            legend=False,
+        )
+        _show_obstacles(ax, problem, a, b)
+        ax.figure.legend(
+            *ax.get_legend_handles_labels(), loc="outside lower center", ncols=2, fontsize=8
         )
         ax.set_title(
-            f"RTC of the rollouts, xy projection, t = {problem.times[i]:g} to "
-            f"{problem.times[i + 1]:g} s\n" + ax.get_title().split("\n")[1],
-            fontsize=10,
+            f"RTC of the rollouts, {_AXIS_NAMES[a]}{_AXIS_NAMES[b]} projection, "
+            f"t = {problem.times[i]:g} to {problem.times[i + 1]:g} s"
+            + (" (closest to an obstacle)" if problem.obstacles else "")
+            + "\n"
+            + ax.get_title().split("\n")[1],
+            fontsize=9,
         )
         save(ax.figure, "rtc.png")
     if result.history:

@@ -10,7 +10,7 @@ matplotlib = pytest.importorskip("matplotlib", reason="plotting needs the `plot`
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from rgocp import plot, scenario  # noqa: E402
+from rgocp import figure, plot, scenario  # noqa: E402
 from rgocp.errors import InvalidInputError  # noqa: E402
 from rgocp.ocp import solve  # noqa: E402
 from rgocp.reach import rollouts  # noqa: E402
@@ -82,10 +82,30 @@ def test_planes_project_the_target_inside_the_endpoint_hull(paper, tmp_path):
     _png(axes[0].figure, tmp_path / "planes.png")
 
 
+def test_figures_are_one_artist_per_kind_and_outside_pyplot(paper, tmp_path):
+    tube, problem, result = paper
+    axes = plot.plot_interception_planes(tube, problem, result)
+    for ax in axes:
+        # The rollouts are one LineCollection per panel, not one line per rollout.
+        (rollout_lines,) = [c for c in ax.collections if c.get_label().endswith("rollouts")]
+        assert len(rollout_lines.get_segments()) == len(result.rollouts)
+        assert len(ax.get_lines()) < 10
+    ax3 = plot.plot_interception(tube, problem, result)
+    assert len(ax3.get_lines()) < 10  # rollouts and polytope edges are Line3DCollections
+    fig = plot.plot_interception_views(tube, problem, result)
+    assert len(fig.legends) == 1 and all(ax.get_legend() is None for ax in fig.axes)
+    # Figures are Figure objects of their own: pyplot's list and backend are untouched.
+    assert not plt.get_fignums()
+    assert fig.get_layout_engine() is not None  # the constrained layout
+    _png(fig, tmp_path / "views.png")
+
+
 def test_so3_tube_caps_hold_every_sample(paper, tmp_path):
     tube, _, _ = paper
     axes = plot.plot_so3_tube(tube, max_samples=50)
     assert len(axes) == 3
+    # One legend for the three panels (below them), not one per panel.
+    assert len(axes[0].figure.legends) == 1 and all(ax.get_legend() is None for ax in axes)
     _png(axes[0].figure, tmp_path / "so3.png")
     # What the caps claim: every sample direction lies within the padded radius of the centre's.
     for a in range(3):
@@ -107,12 +127,12 @@ def test_rtc_2d_hull_contains_every_ellipse(paper, tmp_path):
     ax = plot.plot_rtc_2d(start, end, problem.speed_bound(), problem.dt, pad)
     hull = next(line for line in ax.get_lines() if line.get_label().startswith("RTC outer"))
     boundary = np.column_stack(hull.get_data())
-    ellipses = [line for line in ax.get_lines() if line.get_color() == "tab:orange"]
-    assert len(ellipses) == len(start)
+    # The ellipses are one artist (a LineCollection), with one closed curve per trajectory.
+    (ellipses,) = [c for c in ax.collections if c.get_label().startswith("padded ellipse")]
+    assert len(ellipses.get_segments()) == len(start)
     # Every drawn ellipse point lies inside the drawn outer hull (a convex polygon, CCW).
     edges = np.diff(boundary, axis=0)
-    for line in ellipses:
-        points = np.column_stack(line.get_data())
+    for points in ellipses.get_segments():
         rel = points[:, None, :] - boundary[None, :-1, :]
         cross = edges[None, :, 0] * rel[..., 1] - edges[None, :, 1] * rel[..., 0]
         assert np.all(cross >= -1e-9)
@@ -126,6 +146,13 @@ def test_scp_history_and_its_input_check(paper, tmp_path):
     cost = axes[0].get_lines()[0].get_ydata()
     np.testing.assert_allclose(cost, [h.cost for h in result.history])
     _png(axes[0].figure, tmp_path / "history.png")
+    # The cost ticks are whole values: no "1e-6+1.4849" offset for the reader to add up.
+    assert axes[0].yaxis.get_offset_text().get_text() == ""
+    vc = np.array([h.virtual_control_norm for h in result.history])
+    if np.all(vc <= plot.ZERO_NORM):  # noise only: a linear axis, not a log one magnifying it
+        assert axes[3].get_yscale() == "linear"
+    else:
+        assert axes[3].get_yscale() == "log"
     with pytest.raises(InvalidInputError, match="history"):
         plot.plot_scp_history([])
 
@@ -162,7 +189,7 @@ def test_missing_matplotlib_is_a_clear_error(monkeypatch):
 
     monkeypatch.setattr(builtins, "__import__", refuse)
     with pytest.raises(SolverNotAvailableError, match=r"rgocp\[plot\]"):
-        plot._pyplot()
+        figure.new_figure((4.0, 3.0))
 
 
 def test_lifted_sets_outline_every_sample_and_the_pad(tmp_path):
@@ -196,15 +223,21 @@ def test_the_full_view_of_the_planes_is_tight_and_titled(paper, tmp_path):
     points = np.concatenate(
         [result.rollouts[:, :, :3].reshape(-1, 3), tube.nominal_grasp, problem.target_vertices]
     )
+    floor = -problem.obstacles[0].offset / problem.obstacles[0].normal[2]  # the face z = floor
     for ax, (a, b) in zip(axes, ((0, 1), (0, 2), (1, 2)), strict=True):
-        for limits, k in ((ax.get_xlim(), a), (ax.get_ylim(), b)):
-            span = np.ptp(points[:, k])
-            # Every point shown, with at most 5% of the largest span as margin on each side.
-            assert limits[0] <= points[:, k].min() and limits[1] >= points[:, k].max()
-            assert limits[1] - limits[0] <= span + 0.11 * np.ptp(points[:, [a, b]], axis=0).max()
-    labels = axes[0].get_legend().get_texts()
-    names = {t.get_text() for t in labels}
-    assert {"rolled-out endpoints", plot.TARGET_VERTICES_LABEL} <= names
+        shown = points[:, [a, b]]
+        if b == 2:  # the floor is a line in the xz and yz panels, and near: it is shown too
+            shown = np.vstack([shown, [shown[0, 0], floor]])
+        for limits, k in ((ax.get_xlim(), 0), (ax.get_ylim(), 1)):
+            span = np.ptp(shown[:, k])
+            # Every point shown, with at most 10% of the span as margin on each side.
+            assert limits[0] <= shown[:, k].min() and limits[1] >= shown[:, k].max()
+            assert limits[1] - limits[0] <= 1.21 * span
+    # One legend, below the panels (outside the data), naming what is drawn.
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    (legend,) = fig.legends
+    names = {t.get_text() for t in legend.get_texts()}
+    assert {"rolled-out endpoints", plot.TARGET_VERTICES_LABEL, "obstacle boundary"} <= names
 
 
 def test_save_figures_without_a_tube(paper, tmp_path):

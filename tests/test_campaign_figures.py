@@ -45,3 +45,14 @@ def test_figures_refuse_tables_they_cannot_draw(tmp_path):
         earliest_curve(rows, tmp_path / "y.png")
     with pytest.raises(InvalidInputError, match=r"column `chaser\.v_max`"):
         feasibility_map(rows, "chaser.v_max", "chaser.u_max", tmp_path / "z.png")
+
+
+def test_axis_labels_carry_units():
+    from rgocp.campaign.figures import LABELS, label
+
+    assert label("chaser.u_max").endswith("[N]")
+    assert label("target.orientation_radius").endswith("[rad]")
+    assert all(text.endswith("]") for text in LABELS.values())
+    # A key without its own label takes the unit `rgocp scenario` writes beside it.
+    assert label("target.grasp_point") == "target.grasp_point [m]"
+    assert label("made.up") == "made.up"

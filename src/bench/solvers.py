@@ -493,19 +493,10 @@ def plot_scaling(rows: Sequence[SolverRow], path: str | Path) -> Path:
     A dotted line of slope 1 through the fastest first point shows linear growth. Needs
     matplotlib (``pip install rgocp[plot]``).
     """
-    try:
-        import matplotlib
+    from ..figure import new_figure, save_figure
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as exc:
-        from ..errors import SolverNotAvailableError
-
-        raise SolverNotAvailableError(
-            "plot_scaling needs matplotlib: pip install rgocp[plot]"
-        ) from exc
-    path = Path(path)
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    fig = new_figure((7.5, 4.5))
+    ax = fig.add_subplot()
     names = list(dict.fromkeys(r.backend for r in rows))
     for name in names:
         own = sorted(
@@ -525,15 +516,12 @@ def plot_scaling(rows: Sequence[SolverRow], path: str | Path) -> Path:
         first = min(timed, key=lambda r: (r.size, r.median_ms))
         sizes = np.array(sorted({r.size for r in timed}), dtype=float)
         ax.loglog(sizes, first.median_ms * sizes / sizes[0], "k:", label="slope 1 (linear)")
-    ax.set_xlabel("N M (intervals x directions)")
-    ax.set_ylabel("median end-to-end time, ms")
-    ax.set_title("Convex RG-OCP: time against size (x: not verified)")
+    ax.set_xlabel("problem size N M (intervals x directions) [count]")
+    ax.set_ylabel("median end-to-end time [ms]")
+    ax.set_title("Convex RG-OCP: time against size (x: not verified)", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    fig.legend(loc="outside right upper", fontsize=8, title="backend", title_fontsize=8)
+    return save_figure(fig, path)
 
 
 def _sizes(text: str) -> list[tuple[int, int]]:

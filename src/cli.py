@@ -72,6 +72,7 @@ def _parser() -> argparse.ArgumentParser:
 
     demo = command("demo", "solve the built-in `paper` scenario, verify it quickly, draw it")
     demo.add_argument("--out", default="out", help="folder for result.json and the figures")
+    _no_figures(demo)
     demo.set_defaults(run=_demo)
 
     solve = command("solve", "solve a scenario (TOML file or built-in name)")
@@ -96,6 +97,7 @@ def _parser() -> argparse.ArgumentParser:
         "cvxpy name such as clarabel works too). Default: the scenario's solver.solver",
     )
     solve.add_argument("--out", default="out", help="folder for result.json and the figures")
+    _no_figures(solve)
     solve.set_defaults(run=_solve)
 
     verify = command("verify", "check a result.json by independent simulation")
@@ -140,6 +142,15 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _no_figures(command: argparse.ArgumentParser) -> None:
+    command.add_argument(
+        "--no-figures",
+        dest="figures",
+        action="store_false",
+        help="write result.json and the summary only (no matplotlib import, no PNG files)",
+    )
+
+
 def _builtin() -> list[str]:
     from .scenario import BUILTIN
 
@@ -182,7 +193,9 @@ def _solve(args: argparse.Namespace) -> int:
             f"verified     {verdict} (quick: 1000 target realisations, 200 controls; "
             f"rgocp verify {path} for the full check)"
         )
-    if result.success:
+    if result.success and args.figures:
+        # The summary is complete before the figures start: shown now even when piped.
+        sys.stdout.flush()
         _figures(path.parent, tube, problem, result)
     return 0 if result.success and verified else 1
 

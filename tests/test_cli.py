@@ -7,6 +7,7 @@ Most runs go through :func:`rgocp.cli.main` in-process (fast); a few through a r
 import contextlib
 import io
 import json
+import re
 import subprocess
 import sys
 
@@ -86,6 +87,51 @@ def test_demo_verifies_and_draws_its_figures(demo, tmp_path):
     assert status == 0 and err == ""
     for name in names:
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _readme_demo_lines():
+    """The lines of the README's shown ``rgocp demo`` output (the block after its intro)."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    after = text[text.index("`rgocp demo` builds") :]
+    block = after.split("```", 2)[1]
+    return [line for line in block.strip("\n").splitlines() if line.strip()]
+
+
+def test_readme_shows_what_the_demo_prints(demo):
+    """The README's demo output is what `rgocp demo` prints on the Quickstart install: the same
+    keys in the same order, the same target, status and method lines (the backend `auto` picks
+    there), the same R_delta and cost to their printed digits; only the times differ."""
+    status, out, _, _, folder = demo
+    assert status == 0
+    shown = _readme_demo_lines()
+    printed = out.replace(str(folder), "out").strip("\n").splitlines()
+    assert [line.split()[0] for line in printed] == [line.split()[0] for line in shown]
+    for mine, theirs in zip(printed, shown, strict=True):
+        key = mine.split()[0]
+        if key == "time":  # machine-dependent: the same fields, other numbers
+            pattern = r"time +reach [0-9.]+ ms, ocp [0-9.]+ ms, total [0-9.]+ ms"
+            assert re.fullmatch(pattern, mine) and re.fullmatch(pattern, theirs)
+        elif key in ("R_delta", "cost"):
+            numbers = [float(line.split()[1]) for line in (mine, theirs)]
+            assert numbers[0] == pytest.approx(numbers[1], abs=2e-6)
+            assert mine.split()[2:] == theirs.split()[2:]
+        else:
+            assert mine == theirs
+
+
+def test_no_figures_writes_the_result_without_importing_matplotlib(tmp_path):
+    code = (
+        "import sys; from rgocp.cli import main; "
+        f"status = main(['solve', 'paper', '--no-figures', '--out', {str(tmp_path)!r}]); "
+        "print('matplotlib' in sys.modules, status)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == "False 0"
+    assert "\nfigures " not in done.stdout and "status       solved" in done.stdout
+    assert read(tmp_path)["status"] == "solved" and not list(tmp_path.glob("*.png"))
 
 
 def test_verify_command_passes_on_the_demo_result(demo):

@@ -15,6 +15,7 @@ from .errors import InvalidInputError
 
 __all__ = [
     "as_finite_array",
+    "as_index",
     "as_positive_float",
     "as_positive_int",
     "as_vector",
@@ -99,4 +100,19 @@ def as_positive_int(value: object, name: str, minimum: int = 1) -> int:
         raise InvalidInputError(f"Expected `{name}` to be an integer >= {minimum}, got {value!r}.")
     if value < minimum:
         raise InvalidInputError(f"Expected `{name}` to be an integer >= {minimum}, got {value!r}.")
+    return int(value)
+
+
+def as_index(value: object, name: str, length: int) -> int:
+    """Return ``value`` as an index into a sequence of ``length`` items (negative from the end).
+
+    Raises :class:`~rgocp.errors.InvalidInputError` naming ``name`` for a non-integer or an index
+    outside ``[-length, length)``, instead of numpy's bare ``IndexError``.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InvalidInputError(f"Expected `{name}` to be an integer index, got {value!r}.")
+    if not -length <= value < length:
+        raise InvalidInputError(
+            f"Expected `{name}` to be an index in [{-length}, {length}), got {value}."
+        )
     return int(value)

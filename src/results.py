@@ -115,15 +115,34 @@ def read_result(path: str | Path) -> dict[str, Any]:
 
 
 def load_solution(
-    document: Mapping[str, Any],
+    document: Mapping[str, Any] | str | Path,
 ) -> tuple[dict[str, Any], TargetTube, RGOCP, RGOCPResult]:
     """Rebuild a solved document's scenario, tube, problem and result (rollouts recomputed).
 
     The scenario is rebuilt from its resolved values, deterministically, so the tube and the
     problem are the ones that were solved.
+
+    Parameters
+    ----------
+    document : mapping, str or pathlib.Path
+        A result document as :func:`read_result` returns it, or the path of a ``result.json``.
+
+    Returns
+    -------
+    scenario : dict
+    tube : TargetTube or LiftedTube
+    problem : RGOCP
+    result : RGOCPResult
     """
     from .scenario import build, load
 
+    if isinstance(document, (str, Path)):
+        document = read_result(document)
+    if not isinstance(document, Mapping):
+        raise InvalidInputError(
+            "Expected `document` to be a result document (a mapping) or the path of a "
+            f"result.json, got {type(document).__name__}."
+        )
     if document.get("status") != "solved":
         raise InvalidInputError(f"Expected a solved result, got status {document.get('status')!r}.")
     scenario = load(document["scenario"])

@@ -89,7 +89,7 @@ from typing import Literal
 
 import numpy as np
 
-from ..checks import as_finite_array, as_positive_int
+from ..checks import as_finite_array, as_index, as_positive_int
 from ..dynamics import RigidBody
 from ..errors import InvalidInputError
 from ..geometry import so3
@@ -238,7 +238,15 @@ class LiftedTube:
 
     def target_set(self, index: int = -1) -> TargetSet:
         """The certified set ``hull(points[:, index]) (+) B(pad[index])`` as a TargetSet."""
+        index = as_index(index, "index", len(self.times))
         return TargetSet(self.points[:, index], float(self.pad[index]))
+
+    def __repr__(self) -> str:
+        return (
+            f"LiftedTube({self.samples} samples, {len(self.times)} times to "
+            f"{self.times[-1]:g} s, pad {1e3 * self.pad[-1]:.2f} mm at the end, "
+            f"{self.pad_order[-1]} order)"
+        )
 
     def support(self, directions: object, index: int = -1) -> np.ndarray:
         """Support function ``max_k a.p_k + pad`` at time index ``index``.

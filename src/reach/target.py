@@ -41,7 +41,7 @@ from typing import Literal
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..checks import as_finite_array, as_positive_float, as_positive_int
+from ..checks import as_finite_array, as_index, as_positive_float, as_positive_int
 from ..dynamics import RigidBody
 from ..errors import InvalidInputError, SolverError
 from ..geometry import so3
@@ -151,7 +151,15 @@ class TargetTube:
 
     def target_set(self, index: int) -> TargetSet:
         """:meth:`polytope` at time index ``index`` as the RG-OCP's target set (no pad)."""
+        index = as_index(index, "index", len(self.times))
         return TargetSet.from_vertices(self.polytope(index).vertices)
+
+    def __repr__(self) -> str:
+        return (
+            f"TargetTube({self.cover_size} samples, {len(self.times)} times to "
+            f"{self.times[-1]:g} s, ball radius {self.radius[-1]:.4f} rad at the end, "
+            f"{self.enclosure})"
+        )
 
     def summary(self) -> str:
         """One line on the enclosure at the last time, for a report."""

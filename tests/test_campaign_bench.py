@@ -1,5 +1,7 @@
 """``python -m rgocp.bench.campaign``: every executor row present and consistent; no timings."""
 
+import math
+
 import pytest
 
 from rgocp.bench.campaign import format_table, main, notes, run
@@ -25,8 +27,13 @@ def test_small_run_has_every_row_and_the_same_statuses():
     ratio = float(table["pool:2"]["ratio vs one process"])
     assert ratio == pytest.approx(rows[2].rate / rows[1].rate, abs=0.006)
     text = notes(rows)
-    assert any(line.startswith("campaign overhead in one process") for line in text)
-    assert 0 <= rows[1].overhead < 1  # a fraction of the solve time, measured
+    # The overhead is reported, not bounded here (its size is the benchmark's finding): it is
+    # finite and >= 0, since each case's total time contains its reach and OCP times, and the
+    # note states the measured value.
+    for row in rows[1:]:
+        assert math.isfinite(row.overhead) and row.overhead >= 0
+        line = f"campaign overhead in {row.executor}: {100 * row.overhead:.1f}% of the solve time"
+        assert any(note.startswith(line) for note in text)
     assert any(line.startswith("pool:2 vs one process") for line in text)
 
 

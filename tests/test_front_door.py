@@ -155,23 +155,33 @@ def test_callback_and_stray_settings_are_refused_up_front(paper_problem):
 
 # -- statuses -----------------------------------------------------------------------------------
 
-#: An iteration cap each backend stops at before convergence on the paper problem. (SCS itself
-#: reports its cap as "solved (inaccurate - reached max_iters)", which cvxpy passes on as
-#: optimal_inaccurate: through cvxpy that is OPTIMAL_INACCURATE, not USER_LIMIT.)
-CAPS = {
-    "cvxpy:clarabel": {"max_iter": 2},
-    "conic:clarabel": {"max_iter": 2},
-    "qp:piqp": {"max_iter": 2},
-    "qp:osqp": {"max_iter": 10},
-    "qp:proxqp": {"max_iter": 2},
-    "qp:clarabel": {"max_iter": 2},
-    "nlp:ipopt": {"max_iter": 2},
+#: Each backend's own name of its iteration cap. A test caps at one iteration only a backend
+#: that needs more uncapped, so that no test assumes how fast a release converges.
+#: (SCS reports its cap as "solved (inaccurate - reached max_iters)", which cvxpy passes on as
+#: optimal_inaccurate: through cvxpy that is OPTIMAL_INACCURATE, not USER_LIMIT; not listed.)
+CAP_OPTION = {
+    "cvxpy:clarabel": "max_iter",
+    "conic:clarabel": "max_iter",
+    "qp:piqp": "max_iter",
+    "qp:osqp": "max_iter",
+    "qp:proxqp": "max_iter",
+    "qp:clarabel": "max_iter",
+    "nlp:ipopt": "max_iter",
 }
 
 
-@pytest.mark.parametrize("name", [n for n in CAPS if n in available_backends()])
+@pytest.mark.parametrize("name", [n for n in CAP_OPTION if n in available_backends()])
 def test_an_iteration_cap_is_user_limit_everywhere(paper_problem, sampled, name):
-    result = solve(fitting(name, paper_problem, sampled), solver=name, options=CAPS[name])
+    problem = fitting(name, paper_problem, sampled)
+    uncapped = make_solver(problem, name)
+    assert uncapped.solve().success
+    needed = uncapped.solver_iterations
+    if needed is not None and needed < 2:  # (None: the backend does not report its count)
+        pytest.skip(f"{name} converged in {needed} iteration: no cap below that to test")
+    # One iteration, where this release needs more (each solver counts its iterations its own
+    # way, so half of `needed` may not be below what the cap counts).
+    cap = {CAP_OPTION[name]: 1}
+    result = solve(problem, solver=name, options=cap)
     assert result.status is Status.USER_LIMIT, result.reason
     assert not result.success and str(result.status) == "user_limit"
 

@@ -1,10 +1,10 @@
 """Tests of the generic SCvx engine on a teaching problem and on problems with known answers.
 
 The teaching problem: a 2-D double integrator (dt fixed) from (0, 0) to (10, 0) at rest around a
-circular keep-out zone centred (5, 0.2) of radius 2, minimising sum |u|^2. Its local optimum
-(passing below the zone) has cost KNOWN_COST, established by these runs (all three trust-region
-kinds, dense, sparse and user-model linearisations agree to 1e-9) and checked to be a local optimum
-by scipy's SLSQP started near it.
+circular keep-out zone centred (5, 0.2) of radius 2, minimising sum |u|^2. The cost of its local
+optimum passing below the zone is computed here without rgocp (:func:`reference_optimum`): cvxpy
+solves the convex QP in which the zone is replaced by tangent half-planes (a feasible path below
+it), and scipy's SLSQP solves the nonconvex NLP from there.
 """
 
 from __future__ import annotations
@@ -33,8 +33,6 @@ from rgocp.sequential import (
 N, DT = 25, 0.2
 CENTER, RADIUS = np.array([5.0, 0.2]), 2.0
 GOAL = np.array([10.0, 0.0])
-#: Cost of the local optimum of the teaching problem (sum |u|^2, m^2/s^4), from these runs.
-KNOWN_COST = 72.7115520
 
 
 def double_integrator(goal=GOAL):
@@ -110,6 +108,57 @@ def rollout(u):
     return p, v
 
 
+def _linear_maps():
+    """P, V with p = P u and v = V u per axis (positions and velocities linear in the controls)."""
+    P = np.array([rollout(np.outer(np.eye(N)[j], [1.0, 0.0]))[0][:, 0] for j in range(N)]).T
+    V = np.array([rollout(np.outer(np.eye(N)[j], [1.0, 0.0]))[1][:, 0] for j in range(N)]).T
+    return P, V
+
+
+def _solve_nlp(start):
+    """The teaching problem as an NLP in the controls, by SLSQP from ``start`` (N, 2)."""
+    P, V = _linear_maps()
+
+    def positions(x):
+        return P @ x.reshape(N, 2)
+
+    constraints = [
+        {"type": "eq", "fun": lambda x: np.r_[positions(x)[-1] - GOAL, V[-1] @ x.reshape(N, 2)]},
+        {"type": "ineq", "fun": lambda x: np.sum((positions(x) - CENTER) ** 2, 1) - RADIUS**2},
+    ]
+    return minimize(
+        lambda x: x @ x,
+        np.ravel(start),
+        jac=lambda x: 2 * x,
+        constraints=constraints,
+        method="SLSQP",
+        options={"ftol": 1e-12, "maxiter": 500},
+    )
+
+
+@pytest.fixture(scope="module")
+def reference_optimum():
+    """Cost and controls of the local optimum below the zone, computed without rgocp.
+
+    A feasible start: cvxpy's optimum of the convex QP in which each sample keeps to the tangent
+    half-plane of the zone facing the straight line's point below the centre (every such
+    half-plane lies outside the disk). SLSQP on the nonconvex NLP from it gives the reference.
+    """
+    p, _, u, constraints = double_integrator()
+    line = straight_line()["p"]
+    outward = line - CENTER
+    outward[:, 1] = np.minimum(outward[:, 1], -RADIUS)  # points below the zone, never above
+    outward /= np.linalg.norm(outward, axis=1, keepdims=True)
+    tangent = [outward[k] @ (p[k] - CENTER) >= RADIUS for k in range(N + 1)]
+    cp.Problem(cp.Minimize(cp.sum_squares(u)), constraints + tangent).solve(solver=cp.CLARABEL)
+    assert u.value is not None
+    nlp = _solve_nlp(u.value)
+    assert nlp.success, nlp.message
+    positions = _linear_maps()[0] @ nlp.x.reshape(N, 2)
+    assert np.all(positions[:, 1] <= CENTER[1])  # the optimum below the zone, as intended
+    return float(nlp.fun), nlp.x.reshape(N, 2)
+
+
 def assert_monotone(result: SCPResult):
     """Accepted steps after the first never increase the penalised cost."""
     accepted = [h for h in result.history if h.accepted]
@@ -122,7 +171,7 @@ def assert_monotone(result: SCPResult):
 
 
 @pytest.mark.parametrize(("trust_region", "radius"), [("inf", 3.0), ("2", 15.0), ("soft", 3.0)])
-def test_teaching_problem_converges(trust_region, radius):
+def test_teaching_problem_converges(trust_region, radius, reference_optimum):
     result = solve_scp(
         teaching_problem(), straight_line(), trust_region=trust_region, trust_radius=radius
     )
@@ -135,7 +184,7 @@ def test_teaching_problem_converges(trust_region, radius):
     np.testing.assert_allclose(p[-1], GOAL, atol=1e-6)
     np.testing.assert_allclose(v_sim[-1], 0.0, atol=1e-6)
     assert result.cost == pytest.approx(np.sum(u**2), rel=1e-12)
-    assert result.cost <= KNOWN_COST * (1 + 1e-6)
+    assert result.cost == pytest.approx(reference_optimum[0], rel=1e-6)
     assert result.max_violation <= 1e-6
     assert_monotone(result)
     if trust_region != "soft":
@@ -144,36 +193,18 @@ def test_teaching_problem_converges(trust_region, radius):
 
 
 @pytest.mark.parametrize("mode", ["sparse", "model"])
-def test_linearisation_forms_agree(mode):
+def test_linearisation_forms_agree(mode, reference_optimum):
     result = solve_scp(teaching_problem(mode), straight_line(), trust_radius=3.0)
     assert result.success, result.reason
-    assert result.cost == pytest.approx(KNOWN_COST, rel=1e-6)
+    assert result.cost == pytest.approx(reference_optimum[0], rel=1e-6)
+    np.testing.assert_allclose(result["u"], reference_optimum[1], atol=1e-3)
     assert np.all(np.sum((result["p"] - CENTER) ** 2, axis=1) - RADIUS**2 >= -1e-6)
 
 
 def test_teaching_optimum_is_a_local_optimum_of_the_nlp():
     result = solve_scp(teaching_problem(), straight_line(), trust_radius=3.0)
-    # Position and velocity are linear in the controls: p = P u, v = V u (per axis).
-    P = np.array([rollout(np.outer(np.eye(N)[j], [1.0, 0.0]))[0][:, 0] for j in range(N)]).T
-    V = np.array([rollout(np.outer(np.eye(N)[j], [1.0, 0.0]))[1][:, 0] for j in range(N)]).T
-
-    def positions(x):
-        return P @ x.reshape(N, 2)
-
-    constraints = [
-        {"type": "eq", "fun": lambda x: np.r_[positions(x)[-1] - GOAL, V[-1] @ x.reshape(N, 2)]},
-        {"type": "ineq", "fun": lambda x: np.sum((positions(x) - CENTER) ** 2, 1) - RADIUS**2},
-    ]
     rng = np.random.default_rng(0)
-    start = result["u"].ravel() + 0.05 * rng.standard_normal(2 * N)
-    nlp = minimize(
-        lambda x: x @ x,
-        start,
-        jac=lambda x: 2 * x,
-        constraints=constraints,
-        method="SLSQP",
-        options={"ftol": 1e-12, "maxiter": 500},
-    )
+    nlp = _solve_nlp(result["u"].ravel() + 0.05 * rng.standard_normal(2 * N))
     assert nlp.success
     assert result.cost <= nlp.fun * (1 + 1e-6)
     np.testing.assert_allclose(result["u"].ravel(), nlp.x, atol=1e-3)
@@ -328,6 +359,11 @@ def test_subproblem_built_once_and_reused(monkeypatch):
             built.append(self)
             super().__init__(*args, **kwargs)
 
+        def _construct_chain(self, *args, **kwargs):
+            chains.append(self)  # cvxpy compiles (canonicalises) when it builds a chain
+            return super()._construct_chain(*args, **kwargs)
+
+    chains = []
     monkeypatch.setattr(cp, "Problem", CountingProblem)
     goal = cp.Parameter(2, name="goal", value=GOAL)
     p, v, u, constraints = double_integrator(goal)
@@ -339,16 +375,18 @@ def test_subproblem_built_once_and_reused(monkeypatch):
     assert len(built) == 1 and solver.cvxpy_problem is built[0]
     assert solver.cvxpy_problem.is_dpp()
     assert first.setup > 0
+    program = solver.cvxpy_problem._cache.param_prog
+    assert program is not None
 
     goal.value = np.array([10.0, 0.5])
     second = solver.solve(first)
     assert len(built) == 1 and solver.cvxpy_problem is built[0] and second.setup == 0.0
     assert second.success, second.reason
     np.testing.assert_allclose(second["p"][-1], [10.0, 0.5], atol=1e-6)
-    # cvxpy's one-off canonicalisation is counted in `setup`: every iteration, the first one
-    # included, only maps Parameters into the solver's data, far cheaper than the compilation.
-    assert first.history[0].timings.compile < 0.5 * first.setup
-    assert max(h.timings.compile for h in second.history) < 0.5 * first.setup
+    # cvxpy compiled once, in `setup`: every iteration of both solves, the first included, only
+    # mapped Parameters into the one parametric program (no second chain, no second program).
+    assert chains == [solver.cvxpy_problem]
+    assert solver.cvxpy_problem._cache.param_prog is program
 
 
 def test_history_and_timings():

@@ -6,6 +6,7 @@ import importlib.util
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -60,3 +61,31 @@ def test_example_writes_figures_with_plot(tmp_path, capsys):
     for name in ("scp_convergence.png", "trajectory.png"):
         assert (tmp_path / name).stat().st_size > 5000
     assert "wrote" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("N", [15, 40])
+def test_example_01_keeps_the_whole_flight_out_of_the_zone(N):
+    """Dense simulation of the exact flight (200 points per interval, piecewise-constant control)
+    stays outside the disk with the sub-sampled keep-out; the samples-only form cuts it between
+    samples at the quick size (what the fix is for)."""
+    from rgocp.sequential import solve_scp
+
+    module = _load(EXAMPLES / "01_scp_from_scratch.py")
+    dt = 5.0 / N
+
+    def flight(naive):
+        problem, guess = module.build(N, dt, naive=naive)
+        result = solve_scp(problem, guess, trust_radius=5.0, penalty=1e3)
+        assert result.success, result.reason
+        # An independent simulation: positions from the controls alone, from rest at the origin.
+        u = result["u"]
+        v = np.vstack([np.zeros((1, 2)), dt * np.cumsum(u, axis=0)])
+        p = np.vstack([np.zeros((1, 2)), np.cumsum(dt * v[:-1] + 0.5 * dt**2 * u, axis=0)])
+        np.testing.assert_allclose(p, result["p"], atol=1e-6)
+        tau = np.linspace(0.0, dt, 201)[:, None, None]
+        dense = p[None, :-1] + tau * v[None, :-1] + 0.5 * tau**2 * u[None]
+        return np.linalg.norm(dense - module.CENTER, axis=-1).min() - module.RADIUS
+
+    assert flight(naive=False) >= -1e-9
+    if N == 15:
+        assert flight(naive=True) < -0.01  # the samples-only optimum cuts the disk by ~4 cm

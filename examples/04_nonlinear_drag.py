@@ -16,8 +16,9 @@ The velocity limit is v_max = 0.4 m/s.
 
 The certificate is then checked independently: the witness offset of every vertex is found by
 Newton's method on the endpoint map simulated by scipy's solve_ivp, and its norm (<= 1) and
-endpoint residual are printed. ``formulation="sampled"`` gives the paper's sampled problem
-instead (uncertified, the IPOPT baseline's formulation), for comparison.
+endpoint residual are printed (every vertex in one batch of simulations: one ODE system of all
+the probes, so the check takes a fraction of a second). ``formulation="sampled"`` gives the
+paper's sampled problem instead (uncertified, the IPOPT baseline's formulation), for comparison.
 
 Run: ``python examples/04_nonlinear_drag.py [--quick] [--plot DIR] [--show]``
 """
@@ -46,17 +47,23 @@ def drag_field(x: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def simulate(x0: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-    """Independent check: solve_ivp interval by interval (controls held), final state (6,)."""
-    x = np.array(x0, dtype=float)
-    for u_k in u:
+    """Independent check: final states (B, 6) of B chasers from ``x0`` under controls u (B, N, 3).
+
+    solve_ivp interval by interval (controls held), all B trajectories as one ODE system, so
+    that a Newton step for every target vertex at once is a single batch of simulations.
+    """
+    u = np.asarray(u, dtype=float)
+    x = np.tile(np.asarray(x0, dtype=float), (len(u), 1))
+    for k in range(u.shape[1]):
+        a = u[:, k]
         sol = solve_ivp(
-            lambda _t, s, a=u_k: drag_field(s[None], a[None])[0],
+            lambda _t, s, a=a: drag_field(s.reshape(-1, 6), a).ravel(),
             (0.0, dt),
-            x,
+            x.ravel(),
             rtol=1e-10,
             atol=1e-12,
         )
-        x = sol.y[:, -1]
+        x = sol.y[:, -1].reshape(-1, 6)
     return x
 
 
@@ -86,12 +93,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"sampled     cost {sampled.cost:.6f} (uncertified paper formulation): the certificate "
         f"costs {(result.cost - sampled.cost) / sampled.cost:+.2%}"
     )
-    # Independent witnesses: Newton on the solve_ivp endpoint map, for every target vertex.
-    norms, residuals = [], []
-    for y in problem.target_vertices:
-        s, residual = witness(problem, result.u_nominal, result.R_delta, y)
-        norms.append(np.linalg.norm(s))
-        residuals.append(residual)
+    # Independent witnesses: Newton on the solve_ivp endpoint map, every target vertex at once.
+    offsets, residuals = witnesses(problem, result.u_nominal, result.R_delta)
+    norms = np.linalg.norm(offsets, axis=1)
     print(
         f"witnesses   Newton on solve_ivp: |s| <= {max(norms):.4f} (must be <= 1), endpoint "
         f"residual <= {max(residuals):.1e} m over the {len(norms)} target vertices"
@@ -101,17 +105,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0 if max(norms) <= 1.0 else 1
 
 
-def witness(problem, u, R, y, h=1e-6):
-    """The constant offset s with simulated endpoint y, by Newton with central differences."""
-    s = np.zeros(3)
+def witnesses(problem, u, R, h=1e-6, tol=1e-9):
+    """For every target vertex y, the constant offset s with simulated endpoint y (Newton with
+    central differences, all vertices in one batch); returns s (V, 3) and the misses (V,), m."""
+    targets = np.asarray(problem.target_vertices, dtype=float)
+    s = np.zeros((len(targets), 3))
+    steps = np.vstack([np.zeros(3), h * np.eye(3), -h * np.eye(3)])  # (7, 3) probes around s
     for _ in range(8):
-        probes = np.vstack([s, s + h * np.eye(3), s - h * np.eye(3)])
-        ends = np.array([simulate(problem.x0, u + R * q, problem.dt)[:3] for q in probes])
-        miss = ends[0] - y
-        if np.linalg.norm(miss) < 1e-9:
-            return s, float(np.linalg.norm(miss))
-        s = s - np.linalg.solve((ends[1:4] - ends[4:7]).T / (2 * h), miss)
-    return s, float(np.linalg.norm(simulate(problem.x0, u + R * s, problem.dt)[:3] - y))
+        probes = s[:, None, :] + steps[None]  # (V, 7, 3)
+        controls = u[None, None] + R * probes[..., None, :]  # (V, 7, N, 3)
+        ends = simulate(problem.x0, controls.reshape(-1, *u.shape), problem.dt)[:, :3]
+        ends = ends.reshape(len(targets), 7, 3)
+        miss = ends[:, 0] - targets
+        if np.linalg.norm(miss, axis=1).max() < tol:
+            break
+        jacobian = np.transpose(ends[:, 1:4] - ends[:, 4:7], (0, 2, 1)) / (2 * h)  # (V, 3, 3)
+        s = s - np.linalg.solve(jacobian, miss[..., None])[..., 0]
+    else:
+        controls = u[None] + R * s[:, None, :]
+        miss = simulate(problem.x0, controls, problem.dt)[:, :3] - targets
+    return s, np.linalg.norm(miss, axis=1)
 
 
 def _figures(tube, problem, result, directory: str | None, show: bool) -> None:

@@ -99,14 +99,25 @@ def _figures(tube, problem, result, directory: str | None, show: bool) -> None:
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rgocp.plot import plot_interception, plot_so3_tube, save_figures
+    from rgocp.plot import plot_interception, plot_lifted_sets, plot_so3_tube, save_figures
+    from rgocp.reach import TargetTube
 
     if directory:
         for path in save_figures(directory, tube, problem, result):
             print(f"wrote           {path}")
     if show:
-        plot_so3_tube(tube)
-        plot_interception(tube, problem, result)
+        # pyplot figures, so that they open; rgocp draws into the axes it is given.
+        if isinstance(tube, TargetTube):
+            fig = plt.figure(figsize=(10, 4.3), layout="constrained")
+            plot_so3_tube(
+                tube, ax=[fig.add_subplot(1, 3, k + 1, projection="3d") for k in range(3)]
+            )
+        else:
+            plot_lifted_sets(
+                tube, axes=plt.subplots(1, 3, figsize=(10, 3.9), layout="constrained")[1]
+            )
+        fig = plt.figure(figsize=(7, 6), layout="constrained")
+        plot_interception(tube, problem, result, fig.add_subplot(projection="3d"))
         plt.show()
 
 

@@ -109,19 +109,20 @@ def _figures(tube, problem, result, directory: str | None, show: bool) -> None:
     import matplotlib
 
     if not show:
-        matplotlib.use("Agg")
+        matplotlib.use("Agg")  # a script's choice; the library itself never switches backends
     import matplotlib.pyplot as plt
 
     from rgocp.plot import plot_interception_planes
 
+    # A pyplot figure, so that --show can open it; rgocp draws into the axes it is given.
+    fig, axes = plt.subplots(1, 3, figsize=(10, 4.4), layout="constrained")
     # The tube's grasp path is in inertial axes; at 30 s it is within n t of the Hill frame's.
-    axes = plot_interception_planes(tube, problem, result, zoom=False)
-    axes[0].figure.suptitle("HCW rendezvous (Hill frame: x radial, y along-track, z normal)")
+    plot_interception_planes(tube, problem, result, axes, zoom=False)
+    fig.suptitle("HCW rendezvous (Hill frame: x radial, y along-track, z normal)", fontsize=10)
     if directory:
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
-        axes[0].figure.tight_layout()
-        axes[0].figure.savefig(out / "hcw_planes.png", dpi=110, bbox_inches="tight")
+        fig.savefig(out / "hcw_planes.png", dpi=150)
         print(f"wrote {out / 'hcw_planes.png'}")
     if show:
         plt.show()

@@ -131,15 +131,17 @@ def _figures(tube, problem, result, directory: str | None, show: bool) -> None:
     import matplotlib
 
     if not show:
-        matplotlib.use("Agg")
+        matplotlib.use("Agg")  # a script's choice; the library itself never switches backends
     import matplotlib.pyplot as plt
 
-    from rgocp.plot import save_figures
+    from rgocp.plot import plot_interception, save_figures
 
     if directory:
         for path in save_figures(directory, tube, problem, result):
             print(f"wrote       {path}")
-    if show:
+    if show:  # a pyplot figure, so that it opens; rgocp draws into the axes it is given
+        fig = plt.figure(figsize=(7, 6), layout="constrained")
+        plot_interception(tube, problem, result, fig.add_subplot(projection="3d"))
         plt.show()
 
 

@@ -90,11 +90,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         in_set = [bool(s.target.contains(y[None])[0]) for s in run.steps]
         report = RunReport(truth, "corner", run, miss, [c[0] for c in checks],
                            [c[1] for c in checks], in_set)  # fmt: skip
-        for path in save_online_figures(args.plot or ".", [report]):
-            print(f"wrote        {path}")
-        if args.show:
+        if args.plot:
+            for path in save_online_figures(args.plot, [report]):
+                print(f"wrote        {path}")
+        if args.show:  # pyplot figures, so that they open; rgocp draws into the given axes
             import matplotlib.pyplot as plt
 
+            from rgocp.online.figures import plot_shrinking_sets, plot_uncertainty
+
+            plot_shrinking_sets(
+                report, plt.subplots(1, 3, figsize=(10, 3.9), layout="constrained")[1]
+            )
+            plot_uncertainty(
+                [report], plt.subplots(1, 2, figsize=(9, 3.8), layout="constrained")[1]
+            )
             plt.show()
     return 0 if kept and miss <= run.tolerance_m else 1
 

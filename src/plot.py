@@ -44,8 +44,10 @@ _NOMINAL_COLOR = "black"
 _ROLLOUT_COLOR = "tab:gray"
 _OBSTACLE_COLOR = "tab:brown"
 
-#: Virtual-control norms at most this are drawn as zero by :func:`plot_scp_history`.
-ZERO_NORM = 1e-12
+#: Virtual-control norms at most this are drawn as zero by :func:`plot_scp_history`: the
+#: subproblems' interior-point solvers stop at about 1e-8 relative accuracy, so a smaller slack
+#: is their rounding, not a constraint the SCP had to relax.
+ZERO_NORM = 1e-8
 
 #: Label of the target-vertex markers drawn by :func:`plot_interception`, to find them again.
 TARGET_VERTICES_LABEL = "target polytope vertices at $T_f$"
@@ -969,7 +971,7 @@ def plot_scp_history(history: Sequence[Any], axes: Sequence[Any] | None = None) 
             np.full(int(np.sum(noise)), floor),
             "v",
             color="tab:green",
-            label=f"$\\|\\nu\\|_1 \\leq$ {ZERO_NORM:g}: zero to rounding",
+            label=f"$\\|\\nu\\|_1 \\leq$ {ZERO_NORM:g}: zero to solver accuracy",
         )
     vc_ax.set_ylabel("$\\|\\nu\\|_1$ (constraint units)")
     vc_ax.set_title(

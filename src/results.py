@@ -33,7 +33,6 @@ import numpy as np
 
 from .errors import InvalidInputError
 from .ocp import RGOCP, RGOCPResult
-from .ocp.containment import CERTIFICATE_MARGIN
 from .reach import TargetTube
 
 __all__ = ["FORMAT", "load_solution", "read_result", "result_document", "write_result"]
@@ -50,6 +49,8 @@ def result_document(
     reach_ms: float,
 ) -> dict[str, Any]:
     """The JSON-ready document of a solve."""
+    from .ocp.containment import CERTIFICATE_MARGIN  # on use (the module imports cvxpy)
+
     ocp_ms = result.timings_ms.get("total", float("nan"))
     return {
         "format": FORMAT,

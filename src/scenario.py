@@ -15,7 +15,7 @@ import re
 import sys
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,8 +23,10 @@ from .checks import as_finite_array, as_positive_float, as_positive_int
 from .dynamics import HCW, DoubleIntegrator, QuadraticDrag, RigidBody
 from .errors import InvalidInputError
 from .geometry import GeodesicBall, so3
-from .ocp import RGOCP, Halfspace
 from .reach import LiftedTube, TargetTube, lifted_tube, target_tube
+
+if TYPE_CHECKING:  # imported on use: reading or printing a scenario needs no solver stack
+    from .ocp import RGOCP
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -265,6 +267,8 @@ def _scenario_names(message: str, scenario: Mapping[str, Any]) -> str:
 
 
 def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]:
+    from .ocp import RGOCP, Halfspace  # the package imports cvxpy: on use, not on `import`
+
     t, c = scenario["target"], scenario["chaser"]
     N = as_positive_int(c["N"], "chaser.N")
     dt = as_positive_float(c["dt"], "chaser.dt")

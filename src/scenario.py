@@ -93,7 +93,7 @@ PAPER: dict[str, Any] = {
         "runs": 200,
         "samples": 50,
         "enclosure": "lifted",
-        "solver": "piqp",
+        "solver": "qp:piqp",
     },
 }
 
@@ -108,7 +108,11 @@ PAPER_OBSTACLE["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": 
 #: SCP; v_max = 0.4 m/s leaves room for the drag.
 DRAG: dict[str, Any] = copy.deepcopy(PAPER)
 DRAG["name"] = "drag"
-DRAG["chaser"].update(model="drag", v_max=0.4, directions=32)  # 32 rollouts for the SCP
+# 32 rollouts for the SCP; its Brouwer certificate covers one offset for the horizon, reached
+# by the exact (least-norm) witnesses.
+DRAG["chaser"].update(
+    model="drag", v_max=0.4, directions=32, offsets="constant", containment="exact"
+)
 
 #: The paper's own chain, to reproduce it: the Karcher ball of 2000 boundary samples padded by
 #: the Gronwall bound, lifted to the 8-vertex prism, and the paper's 32 sampled directions.
@@ -136,7 +140,6 @@ _CHOICES = {
     ("chaser", "containment"): ("exact", "facets", "sampled"),
     ("chaser", "offsets"): ("per_step", "constant"),
     ("solver", "method"): ("auto", "convex", "scp"),
-    ("online", "solver"): ("piqp", "conic", "clarabel"),
     ("online", "enclosure"): ("lifted", "prism", "polytope"),
 }
 
@@ -192,6 +195,7 @@ def resolve(data: Mapping[str, Any]) -> dict[str, Any]:
                 f"got {resolved[table][key]!r}."
             )
     _check_solver(resolved["solver"]["solver"])
+    _check_online_solver(resolved["online"]["solver"])
     obstacles = resolved["chaser"]["obstacles"]
     if not isinstance(obstacles, list):
         raise InvalidInputError("Expected `chaser.obstacles` to be an array of tables.")
@@ -222,10 +226,21 @@ def _renamed(data: Mapping[str, Any]) -> Mapping[str, Any]:
 
 
 def _check_solver(name: object) -> None:
-    from .ocp.backends import get_backend
+    from .ocp.registry import get_backend
 
     if name != "auto":
         get_backend(name, argument="solver.solver")
+
+
+def _check_online_solver(name: object) -> None:
+    from .ocp.registry import lookup_backend
+
+    backend = lookup_backend(name, argument="online.solver")  # installed or not: a name check
+    if backend.family == "nlp":
+        raise InvalidInputError(
+            "Expected `online.solver` to be a backend whose program is built once (qp:, conic: "
+            f"or cvxpy:), got {backend.name!r}."
+        )
 
 
 def _check_keys(data: Mapping[str, Any], valid: Mapping[str, Any], prefix: str) -> None:

@@ -16,10 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .between_samples import interval_grid
 from .containment import Containment
 from .control_set import OffsetResponse
 
-__all__ = ["Excess", "Recheck", "acceleration_claim", "limit_excess", "recheck", "roll_out"]
+__all__ = ["Excess", "Recheck", "limit_excess", "recheck", "roll_out"]
 
 #: Absolute allowance, m, for the nominal-endpoint box ``delta_nom`` (which may be 0, so it
 #: cannot be tightened by a relative margin); rounding of the rollout is far below it.
@@ -69,8 +70,7 @@ class Excess:
     Attributes
     ----------
     family : str
-        ``control``, ``velocity``, ``state``, ``endpoint``, ``obstacles`` or
-        ``acceleration`` (the speed bound's acceleration claim, with obstacles).
+        ``control``, ``velocity``, ``state``, ``endpoint`` or ``obstacles``.
     absolute : float
         Largest excess over the family's rows, in the limit's units (N, m/s, m).
     relative : float
@@ -97,7 +97,9 @@ def limit_excess(
 
     The nominal trajectory ``x`` (N+1, n) of the controls ``u`` (N, m) plus ``R`` times the
     response's spread (the sum over steps of the step responses' dual norms, or the constant
-    offset's) bounds each state component; the obstacles take the convex program's RTC bound
+    offset's) bounds each state component at the samples, exactly; between samples the
+    certified sub-grid bound of :mod:`~rgocp.ocp.between_samples` bounds the components that
+    bend within an interval (HCW's velocities); the obstacles take the convex program's RTC bound
     (semi-major axis ``a = speed_bound dt / 2``). One evaluator for the certificate
     (:func:`recheck`) and the residuals (:func:`~rgocp.ocp.residuals.residuals`).
     """
@@ -110,27 +112,38 @@ def limit_excess(
         worst_u = float(np.max(np.linalg.norm(u, axis=1)) + R)
     excess = worst_u - p.u_max
     out.append(Excess("control", excess, excess / p.u_max, f"u_max: worst control {worst_u:.9g}"))
+    upper, lower, when = _state_worst(p, u, x, R, response, spread)
     if p.v_max is not None:
-        vel = p.dynamics.velocity_indices
-        speed = float((np.abs(x[:, vel]) + R * spread[:, vel]).max())
+        vel = np.asarray(p.dynamics.velocity_indices)
+        both = np.maximum(upper[vel], lower[vel])
+        c = int(np.argmax(both))
+        speed = float(both[c])
         excess = speed - p.v_max
         out.append(
-            Excess("velocity", excess, excess / p.v_max, f"v_max: worst velocity {speed:.9g} m/s")
+            Excess(
+                "velocity",
+                excess,
+                excess / p.v_max,
+                f"v_max: worst velocity {speed:.9g} m/s (component {vel[c]}, {when[vel[c]]})",
+            )
         )
-    for bound, sign, name in (
-        (p.state_upper, 1.0, "state_upper"),
-        (p.state_lower, -1.0, "state_lower"),
+    for bound, worst, name in (
+        (p.state_upper, upper, "state_upper"),
+        (p.state_lower, lower, "state_lower"),
     ):
         finite = np.array([], int) if bound is None else np.flatnonzero(np.isfinite(bound))
         if finite.size:
-            excess = sign * x[:, finite] + R * spread[:, finite] - sign * bound[finite]
+            sign = 1.0 if name == "state_upper" else -1.0
+            excess = worst[finite] - sign * bound[finite]
             scale = np.maximum(1.0, np.abs(bound[finite]))
+            c = int(np.argmax(excess / scale))
             out.append(
                 Excess(
                     "state",
                     float(excess.max()),
                     float((excess / scale).max()),
-                    f"{name}: worst excess {excess.max():.3g}",
+                    f"{name}: worst excess {excess.max():.3g} "
+                    f"(component {finite[c]}, {when[finite[c]]})",
                 )
             )
     pos = p.position_indices
@@ -144,7 +157,6 @@ def limit_excess(
         )
     )
     if p.obstacles:
-        out.append(acceleration_claim(p, u, x, R, response))
         semi_major = 0.5 * p.speed_bound() * p.dt
         for j, obstacle in enumerate(p.obstacles):
             centre = 0.5 * (x[:-1, pos] + x[1:, pos]) @ obstacle.normal
@@ -161,46 +173,31 @@ def limit_excess(
     return out
 
 
-def acceleration_claim(
-    p: object, u: np.ndarray, x: np.ndarray, R: float, response: OffsetResponse
-) -> Excess:
-    """Whether some trajectory of the set accelerates beyond ``a_sup``, the RTC's assumption.
+def _state_worst(
+    p: object, u: np.ndarray, x: np.ndarray, R: float, response: OffsetResponse, spread: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """The worst of ``x_c`` and of ``-x_c`` over the set and the horizon, per component (n,).
 
-    The obstacle rows rest on the speed bound ``sqrt(d) v_max + dt a_sup / 2``, with ``a_sup``
-    the user's ``a_max`` (or the double integrator's own bound). It is a claim about every
-    trajectory of the set; this checks it where it can be refuted exactly: just after each
-    sample ``t_k``, the acceleration ``a = (A x + B w)_vel`` of the control ``w = u_k + R s_k``
-    is affine in the offsets, so along the unit direction ``e`` of the nominal's acceleration
-    its largest value over the set is ``e.a_nom + R sum_j |(A H_{k,j})_vel^T e| + R
-    |B_vel^T e|`` (per step; one offset: the norm of the sum). That is a lower bound of the
-    set's largest ``|a|``: an excess proves ``a_max`` too small (the certificate is then
-    withheld); no excess proves nothing between samples, where ``a_max`` stays the user's word.
+    At the samples the dual-norm worst case is exact; between samples, for the components that
+    bend within an interval, the certified bound of :mod:`~rgocp.ocp.between_samples`. Also
+    says where each component's worst case lies (a sample or between samples).
     """
-    A, B = p.dynamics.A, p.dynamics.B
-    vel = np.asarray(p.dynamics.velocity_indices)
-    a_sup = p.acceleration_bound()
-    nominal = (x[:-1] @ A.T + u @ B.T)[:, vel]  # (N, d) just after each sample
-    norms = np.linalg.norm(nominal, axis=1, keepdims=True)
-    e = np.where(norms > 0, nominal / np.where(norms > 0, norms, 1.0), np.eye(len(vel))[0])
-    through_state = np.einsum("ab,kjbm->kjam", A, response.steps[:-1])[:, :, vel]  # (N, N, d, m)
-    # The step's own offset acts from `offset_start` on (before it, the nominal alone).
-    direct = B[vel][None] * (np.arange(len(u)) >= response.start)[:, None, None]  # (N, d, m)
-    if response.offsets == "constant":
-        total = through_state.sum(axis=1) + direct  # (N, d, m)
-        reach = np.linalg.norm(np.einsum("kd,kdm->km", e, total), axis=1)
-    else:
-        past = np.linalg.norm(np.einsum("kd,kjdm->kjm", e, through_state), axis=2).sum(axis=1)
-        reach = past + np.linalg.norm(np.einsum("kd,kdm->km", e, direct), axis=1)
-    worst = np.einsum("kd,kd->k", e, nominal) + R * reach
-    k = int(np.argmax(worst))
-    excess = float(worst[k] - a_sup)
-    return Excess(
-        "acceleration",
-        excess,
-        excess / a_sup,
-        f"a_max: a trajectory of the set accelerates at {worst[k]:.4g} m/s^2 after step {k}, "
-        f"so a_max = {a_sup:.4g} m/s^2, on which the obstacle rows rest, is no bound of it",
-    )
+    sample_up = x + R * spread  # (N+1, n)
+    sample_down = -x + R * spread
+    upper, lower = sample_up.max(axis=0), sample_down.max(axis=0)
+    when = [f"at t = {p.dt * k:g} s" for k in np.argmax(np.maximum(sample_up, sample_down), 0)]
+    grid = interval_grid(p, response)
+    if grid is not None:
+        c = grid.components
+        up = grid.worst(x, u, R, 1.0, sample_up[:, c])  # (N, C)
+        down = grid.worst(x, u, R, -1.0, sample_down[:, c])
+        for i, comp in enumerate(c):
+            k = int(np.argmax(np.maximum(up[:, i], down[:, i])))
+            if max(up[k, i], down[k, i]) > max(upper[comp], lower[comp]):
+                when[comp] = f"between samples in [{p.dt * k:g}, {p.dt * (k + 1):g}] s"
+        upper[c] = np.maximum(upper[c], up.max(axis=0))
+        lower[c] = np.maximum(lower[c], down.max(axis=0))
+    return upper, lower, when
 
 
 def recheck(

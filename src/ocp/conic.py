@@ -29,8 +29,9 @@ import scipy.sparse as sp
 
 from ..checks import as_positive_int
 from ..errors import InvalidInputError
-from .certificate import recheck
-from .clarabel_form import clarabel_settings, clarabel_statuses
+from ..status import Status
+from .assemble import RawAnswer, assemble
+from .clarabel_form import clarabel_settings, clarabel_status
 from .containment import CERTIFICATE_MARGIN
 from .convex import diagnose
 from .problem import RGOCP
@@ -72,7 +73,6 @@ class ConicRGOCP(Resolvable):
         self.qp = RGOCPQP(problem, conic=True)
         self.problem = problem
         self._settings = clarabel_settings(**settings)
-        self._statuses = clarabel_statuses()
         self._spare = as_positive_int(spare, "spare", 0)
         self._assemble(len(problem.target.vertices) + self._spare)
         self._build_time = perf_counter() - start
@@ -151,7 +151,7 @@ class ConicRGOCP(Resolvable):
         self._solves += 1
         self.solver_ms = 1e3 * float(solution.solve_time)
         self.solver_iterations = int(solution.iterations)
-        status, reason = self._statuses[solution.status]
+        status, reason = clarabel_status(solution.status)
         result = self._result(status, reason, np.asarray(solution.x))
         elapsed = perf_counter() - solve_start
         timings = {
@@ -164,38 +164,10 @@ class ConicRGOCP(Resolvable):
 
     def _result(self, status: str, reason: str, z: np.ndarray) -> RGOCPResult:
         p, qp = self.problem, self.qp
-        if status not in ("solved", "inaccurate"):
-            if status == "infeasible":
-                reason = diagnose(p, "CLARABEL", qp.target)
-            return RGOCPResult.unsolved(p, status, reason, "convex", "conic:clarabel")
-        u, _, R, _ = qp.unpack(z)
-        R = max(R, 0.0)
-        check = recheck(
-            p, qp.model, qp.response, qp.containment, qp.target, qp.endpoint, qp.x0, u, R
-        )
-        if not check.holds:
-            status = "inaccurate"
-            reason = (
-                f"the solver's answer fails the exact re-check by {check.worst:.3g} (relative) "
-                f"at {check.where}; not certified"
-            )
-        S = p.directions
-        return RGOCPResult(
-            status=status,
-            reason=reason,
-            u_nominal=u,
-            x_nominal=check.x,
-            R_delta=R,
-            Lambda=None,
-            directions=S,
-            rollouts=check.x[None] + R * np.einsum("kam,jm->jka", qp.offset_response, S),
-            cost=p.cost(u, R),
-            method="convex",
-            backend="conic:clarabel",
-            iterations=1,
-            certified=check.holds,
-            witnesses=check.witnesses,
-            containment=p.containment,
-            offsets=p.offsets,
-            recheck_slack=check.worst,
-        )
+        raw = RawAnswer(status, reason, None, backend="conic:clarabel")
+        if status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
+            u, _, R, _ = qp.unpack(z)
+            raw = dataclasses.replace(raw, u=u, R=R)
+        elif status is Status.INFEASIBLE:
+            raw = dataclasses.replace(raw, message=diagnose(p, "CLARABEL", qp.target))
+        return assemble(raw, qp.certifier, target=qp.target, endpoint=qp.endpoint, x0=qp.x0)

@@ -23,6 +23,7 @@ vertices than the program has rows for rebuilds it once, larger.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from time import perf_counter
 
 import cvxpy as cp
@@ -32,11 +33,12 @@ import scipy.sparse as sp
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..status import Status, map_status
-from .backends import check_options, get_backend
-from .certificate import recheck
+from .assemble import Certifier, RawAnswer, assemble
+from .between_samples import IntervalGrid, interior_rows, interval_grid
 from .containment import CERTIFICATE_MARGIN, SampledContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
+from .registry import check_options, get_backend
 from .resolve import Resolvable
 from .result import RGOCPResult, normalise_rows, timings
 
@@ -129,8 +131,8 @@ class ConvexRGOCP(Resolvable):
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         self.model = discrete_model(p) if model is None else _check_model(model, N, n, m)
         self.response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
-        self._G = self.response.constant  # (N+1, n, m)
         self.containment = make_containment(p, self.response.endpoint(p.position_indices))
+        self.certifier = Certifier(p, self.model, self.response, self.containment)
         self.target, self.endpoint_value, self.x0_value = p.target, p.nominal_endpoint, p.x0
         self._build(self.containment.capacity_needed(p.target))
         self._build_time = perf_counter() - start
@@ -149,7 +151,10 @@ class ConvexRGOCP(Resolvable):
         )
         self._capacity = capacity
         constraints = [x[0] == self.x0, *dynamics_constraints(x, u, *self.model)]
-        constraints += set_limits(p, x, u, R, self.response.spread(), self.endpoint)
+        constraints += set_limits(
+            p, x, u, R, self.response.spread(), self.endpoint,
+            grid=interval_grid(p, self.response),
+        )  # fmt: skip
         constraints += self.containment.cvxpy_rows(x[N, p.position_indices], R, capacity)
         constraints += obstacle_rows(p, x, R, self.response)
         self.containment.update(self.target)
@@ -206,59 +211,34 @@ class ConvexRGOCP(Resolvable):
 
     def _result(self, status: Status, message: str, times: object) -> RGOCPResult:
         p = self.problem
-        S = p.directions
-        if status not in _WITH_POINT:
-            if status is Status.INFEASIBLE:
-                reason = diagnose(p, self.solver, self.target)
-            elif status is Status.USER_LIMIT:
-                reason = f"the solver stopped at its iteration or time limit ({message})"
-            else:
-                reason = f"the solver failed: {message}"
-            return RGOCPResult.unsolved(
-                p, status, reason, "convex", self.backend.name, timings_ms=times
-            )
-        u = np.asarray(self.u.value)
-        R = max(float(self.radius.value), 0.0)
-        check = recheck(
-            p, self.model, self.response, self.containment, self.target,
-            self.endpoint_value, self.x0_value, u, R,
-        )  # fmt: skip
-        if not check.holds:
-            status = Status.OPTIMAL_INACCURATE
-            reason = (
-                f"the solver's answer fails the exact re-check by {check.worst:.3g} "
-                f"(relative) at {check.where}; not certified"
-            )
+        if status is Status.INFEASIBLE:
+            message = diagnose(p, self.solver, self.target)
+        elif status is Status.USER_LIMIT:
+            message = f"the solver stopped at its iteration or time limit ({message})"
         elif status is Status.OPTIMAL:
-            reason = "optimal"
+            message = "optimal"
+        elif status is Status.OPTIMAL_INACCURATE:
+            message = f"the solver stopped at reduced accuracy ({message})"
         else:
-            reason = f"the solver stopped at reduced accuracy ({message})"
-        Lambda = (
-            normalise_rows(np.asarray(self.containment.mu.value))[: len(check.witnesses)]
-            if isinstance(self.containment, SampledContainment)
-            else None
-        )
-        x = check.x
-        return RGOCPResult(
+            message = f"the solver failed: {message}"
+        point = status in _WITH_POINT
+        Lambda = None
+        if point and isinstance(self.containment, SampledContainment):
+            points = len(self.containment.points(self.target))
+            Lambda = normalise_rows(np.asarray(self.containment.mu.value))[:points]
+        raw = RawAnswer(
             status=status,
-            reason=reason,
-            u_nominal=u,
-            x_nominal=x,
-            R_delta=R,
+            message=message,
+            u=np.asarray(self.u.value) if point else None,
+            R=float(self.radius.value) if point else float("nan"),
             Lambda=Lambda,
-            directions=S,
-            rollouts=x[None] + R * np.einsum("kam,jm->jka", self._G, S),
-            cost=float(p.cost(u, R)),
-            method="convex",
             backend=self.backend.name,
-            iterations=1,
             timings_ms=times,
-            certified=check.holds,
-            witnesses=check.witnesses,
-            containment=p.containment,
-            offsets=p.offsets,
-            recheck_slack=check.worst,
         )
+        return assemble(
+            raw, self.certifier, target=self.target, endpoint=self.endpoint_value,
+            x0=self.x0_value,
+        )  # fmt: skip
 
 
 def dynamics_constraints(
@@ -285,6 +265,7 @@ def set_limits(
     spread: np.ndarray,
     endpoint: cp.Expression,
     slack: dict[str, cp.Expression] | None = None,
+    grid: IntervalGrid | None = None,
 ) -> list[cp.Constraint]:
     """Control, velocity, state and nominal-endpoint limits for every control of the set.
 
@@ -299,6 +280,9 @@ def set_limits(
     spread : ndarray, shape (N+1, n)
         Worst deviation of each state component per unit ``R``. A constant-offset response
         ``G`` (N+1, n, m) is accepted too, and then means ``|G_k^T e_c|`` (constant offsets).
+    grid : IntervalGrid, optional
+        The components that bend between samples (:func:`~rgocp.ocp.between_samples.
+        interval_grid`): their limits are imposed at its interior points too.
     """
     slack = slack or {}
     tight = 1.0 - CERTIFICATE_MARGIN
@@ -324,8 +308,40 @@ def set_limits(
                 1.0, np.abs(bound[finite])
             )
             rows.append(sign * x[:, finite] + R * spread[:, finite] <= limit + loose("state"))
+    if grid is not None:
+        rows += interior_limits(p, x, u, R, grid, loose)
     final = x[p.N, p.position_indices]
     rows.append(cp.abs(final - endpoint) <= tight * p.delta_nom + loose("delta_nom"))
+    return rows
+
+
+def interior_limits(
+    p: RGOCP,
+    x: cp.Expression,
+    u: cp.Expression,
+    R: cp.Expression,
+    grid: IntervalGrid,
+    loose: Callable[[str], cp.Expression | float],
+) -> list[cp.Constraint]:
+    """The rows between samples of :func:`~rgocp.ocp.between_samples.interior_rows`."""
+    rows = []
+    comps = grid.components
+    families = interior_rows(p, grid)
+    for q in range(len(grid.phi)):
+        first = 1 if q == 0 else 0  # t_0: the given initial state
+        value = x[first:-1] @ grid.phi[q][comps].T + u[first:] @ grid.gamma[q][comps].T
+        for family in families:
+            c = family.columns
+            rows.append(
+                family.sign * value[:, c] + R * grid.spread[first:, q, c]
+                <= family.limit[None, :] + loose(family.family)
+            )
+    for family in families:
+        c = family.columns
+        rows.append(
+            family.sign * x[p.N, comps[c]] + R * grid.end_spread[c]
+            <= family.limit + loose(family.family)
+        )
     return rows
 
 
@@ -422,7 +438,9 @@ def diagnose(
         scales["obstacles"] = 1.0
     slack = {name: cp.Variable(nonneg=True, name=name) for name in scales}
     constraints = [x[0] == p.x0, *dynamics_constraints(x, u, *model)]
-    constraints += set_limits(p, x, u, R, response.spread(), p.nominal_endpoint, slack)
+    constraints += set_limits(
+        p, x, u, R, response.spread(), p.nominal_endpoint, slack, interval_grid(p, response)
+    )
     constraints += containment.cvxpy_rows(
         x[N, p.position_indices], R, containment.capacity_needed(target)
     )

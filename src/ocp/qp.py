@@ -32,6 +32,7 @@ condensed into dense lower-triangular blocks.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass
 from time import perf_counter
@@ -40,13 +41,15 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..status import Status, map_status
-from .certificate import recheck
+from .assemble import Certifier, RawAnswer, assemble
+from .between_samples import interior_rows, interval_grid
+from .clarabel_form import CLARABEL_STATUS
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
+from .registry import FAMILIES, check_options, get_backend
 from .resolve import Resolvable
 from .result import RGOCPResult, normalise_rows, timings
 
@@ -62,30 +65,11 @@ def check_qp_problem(problem: object, conic: bool = False) -> RGOCP:
         Unless ``problem`` is an RGOCP with linear dynamics, ``control_set="box"`` and no
         obstacles; the message points to the cvxpy path, which takes every convex case.
     """
-    hint = "use a cvxpy backend (e.g. backend='cvxpy:clarabel'), which solves the conic program"
     if not isinstance(problem, RGOCP):
         raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {type(problem).__name__}.")
-    if not isinstance(problem.dynamics, LinearDynamics):
-        raise InvalidInputError(
-            "Expected `problem.dynamics` to be LinearDynamics for the QP path, got "
-            f"{type(problem.dynamics).__name__}; nonlinear dynamics need method='scp'."
-        )
-    if problem.control_set != "box":
-        raise InvalidInputError(
-            "Expected `problem.control_set` to be 'box' for the QP path, got "
-            f"{problem.control_set!r}: a ball control set is a second-order cone; {hint}."
-        )
-    if problem.obstacles:
-        raise InvalidInputError(
-            "Expected `problem.obstacles` to be empty for the QP path, got "
-            f"{len(problem.obstacles)} obstacle(s): their RTC rows hold norms; {hint}."
-        )
-    if problem.containment == "exact" and not conic:
-        raise InvalidInputError(
-            "Expected `problem.containment` to be 'facets' or 'sampled' for the QP path, got "
-            f"'exact': the exact containment is a second-order cone; {hint}, or use "
-            "containment='facets' (within 2 % of it with 256 directions)."
-        )
+    why = FAMILIES["conic" if conic else "qp"].supports(problem)
+    if why is not None:
+        raise InvalidInputError(why)
     return problem
 
 
@@ -140,6 +124,7 @@ class RGOCPQP:
         G_off = self.response.constant  # (N+1, n, m)
         self.offset_response = G_off
         self.containment = make_containment(p, self.response.endpoint(pos))
+        self.certifier = Certifier(p, self.model, self.response, self.containment)
         facets = isinstance(self.containment, FacetContainment)
         V = len(p.target_vertices) if p.containment == "sampled" else 0
         M, d = len(S), len(pos)
@@ -211,6 +196,32 @@ class RGOCPQP:
             ineq.add(row + np.arange(count), oR, spread[:, comps].ravel())
             h.append(np.tile(bound, N + 1))
             row += count
+        grid = interval_grid(p, self.response)
+        for family in [] if grid is None else interior_rows(p, grid):
+            # Rows at the grid points of every interval, (k, q) = (0, 0) excepted, and at t_N.
+            comps = grid.components[family.columns]
+            kk, qq = np.meshgrid(np.arange(N), np.arange(len(grid.phi)), indexing="ij")
+            keep = (kk + qq).ravel() > 0
+            kk, qq = kk.ravel()[keep], qq.ravel()[keep]
+            C = comps.size
+            r = row + np.arange(kk.size * C).reshape(kk.size, C)  # (P, C)
+            sign = family.sign
+            ineq.add(
+                r[:, :, None],
+                ox + kk[:, None, None] * n + np.arange(n),
+                sign * grid.phi[qq][:, comps],
+            )
+            ineq.add(
+                r[:, :, None], kk[:, None, None] * m + np.arange(m), sign * grid.gamma[qq][:, comps]
+            )
+            ineq.add(r, oR, grid.spread[kk, qq][:, family.columns])
+            h.append(np.tile(family.limit, kk.size))
+            row += r.size
+            end = row + np.arange(C)
+            ineq.add(end, ox + N * n + comps, sign)
+            ineq.add(end, oR, grid.end_spread[family.columns])
+            h.append(family.limit)
+            row += C
         if facets:
             normals, offsets = self.containment.normals, self.containment.offsets
             F = len(normals)
@@ -354,8 +365,6 @@ class QPRGOCP(Resolvable):
     """
 
     def __init__(self, problem: RGOCP, solver: str = "qp:piqp", **settings: Any) -> None:
-        from .backends import check_options, get_backend
-
         if not isinstance(solver, str):
             raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
         name = solver if ":" in solver else f"qp:{solver.lower()}"
@@ -414,45 +423,13 @@ class QPRGOCP(Resolvable):
         return self._result(status, message, timings(build, elapsed, bare))
 
     def _result(self, status: Status, message: str, times: Any) -> RGOCPResult:
-        p = self.problem
-        S = p.directions
-        if self.answer is None:
-            return RGOCPResult.unsolved(
-                p, status, message, "convex", self.backend.name, timings_ms=times
-            )
-        u, x, R, mu = self.answer
-        R_out = max(R, 0.0)
         qp = self.qp
-        check = recheck(
-            p, qp.model, qp.response, qp.containment, qp.target, qp.endpoint, qp.x0, u, R_out
-        )
-        if not check.holds:
-            status = Status.OPTIMAL_INACCURATE
-            message = (
-                f"the solver's answer fails the exact re-check by {check.worst:.3g} (relative) "
-                f"at {check.where}; not certified"
-            )
-        x = check.x
-        return RGOCPResult(
-            status=status,
-            reason=message,
-            u_nominal=u,
-            x_nominal=x,
-            R_delta=R_out,
-            Lambda=normalise_rows(mu) if p.containment == "sampled" else None,
-            directions=S,
-            rollouts=x[None] + R_out * np.einsum("kam,jm->jka", self.qp.offset_response, S),
-            cost=p.cost(u, R_out),
-            method="convex",
-            backend=self.backend.name,
-            iterations=1,
-            timings_ms=times,
-            certified=check.holds,
-            witnesses=check.witnesses,
-            containment=p.containment,
-            offsets=p.offsets,
-            recheck_slack=check.worst,
-        )
+        raw = RawAnswer(status, message, None, backend=self.backend.name, timings_ms=times)
+        if self.answer is not None:
+            u, _, R, mu = self.answer
+            sampled = self.problem.containment == "sampled"
+            raw = dataclasses.replace(raw, u=u, R=R, Lambda=normalise_rows(mu) if sampled else None)
+        return assemble(raw, qp.certifier, target=qp.target, endpoint=qp.endpoint, x0=qp.x0)
 
 
 def _name(code: Any) -> str:
@@ -504,20 +481,7 @@ _STATUS: dict[str, tuple[Any, dict[Any, Status]]] = {
     ),
     "clarabel": (
         lambda sol: str(sol.extras["status"]),
-        {
-            "Solved": Status.OPTIMAL,
-            "AlmostSolved": Status.OPTIMAL_INACCURATE,
-            "PrimalInfeasible": Status.INFEASIBLE,
-            "AlmostPrimalInfeasible": Status.INFEASIBLE,
-            "MaxIterations": Status.USER_LIMIT,
-            "MaxTime": Status.USER_LIMIT,
-            "CallbackTerminated": Status.USER_LIMIT,
-            "DualInfeasible": Status.SOLVER_ERROR,
-            "AlmostDualInfeasible": Status.SOLVER_ERROR,
-            "NumericalError": Status.SOLVER_ERROR,
-            "InsufficientProgress": Status.SOLVER_ERROR,
-            "Unsolved": Status.SOLVER_ERROR,
-        },
+        {name: status for name, (status, _) in CLARABEL_STATUS.items()},
     ),
     "highs": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
     "daqp": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),

@@ -47,7 +47,7 @@ from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, general_bound
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.direct import DirectSCPSolver
-from .certificate import acceleration_claim
+from .between_samples import interval_grid
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse
 from .convex import (
@@ -58,7 +58,7 @@ from .convex import (
     set_limits,
 )
 from .problem import RGOCP
-from .result import RGOCPResult, normalise_rows
+from .result import RGOCPResult, normalise_rows, recheck_residuals
 from .scp_certified import CertifiedFormulation
 from .scp_sampled import SampledFormulation
 
@@ -171,7 +171,10 @@ class LinearFormulation:
         ]
         self._response = OffsetResponse(A, B, p.offsets, p.offset_start)
         spread = self._response.spread()
-        self.constraints += set_limits(p, self.x, self.u, self.radius, spread, self._endpoint)
+        self.constraints += set_limits(
+            p, self.x, self.u, self.radius, spread, self._endpoint,
+            grid=interval_grid(p, self._response),
+        )  # fmt: skip
         self.variables = [self.u, self.x, self.radius, self.coefficients]
         if lifted:
             self.constraints += lifted_containment(
@@ -547,12 +550,7 @@ class SCPRGOCP:
         certified = bool(parts.get("certified", False))
         reason = self._reason(scp, status, parts.get("reason", ""))
         x_nominal = p.dynamics.rollout(p.x0, u, p.dt)
-        if certified and self.linear and p.obstacles:
-            claim = acceleration_claim(p, u, x_nominal, R, f._response)
-            if claim.absolute > 0:  # the RTC's speed bound rests on a refuted a_max
-                certified = False
-                reason += f"; NOT certified: {claim.where}"
-        return RGOCPResult(
+        result = RGOCPResult(
             status=status,
             reason=reason,
             u_nominal=u,
@@ -567,10 +565,22 @@ class SCPRGOCP:
             witnesses=parts.get("witnesses", lam @ S),
             containment="exact" if brouwer else "sampled",
             offsets=p.offsets if self.linear else "constant",
-            backend=self.engine.settings.solver.lower(),
+            # The registry's name: the nonlinear formulations hand their subproblems to Clarabel
+            # directly, the linear one through cvxpy.
+            backend=(
+                "conic:clarabel"
+                if self.scp_problem is None
+                else f"cvxpy:{self.engine.settings.solver.lower()}"
+            ),
             iterations=scp.iterations,
             history=list(scp.history),
         )
+        if not self.linear:
+            return result
+        # Re-checked here, whoever calls: the SCP's obstacle rows are tighter (and sound) than
+        # the convex program's crude ones that residuals() checks, so those are left to the
+        # SCP's own feasibility test.
+        return recheck_residuals(p, result, ignore=("obstacles",))
 
 
 def _check_vertex_count(problem: RGOCP, built: int) -> None:

@@ -33,7 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             from .bench.solvers import main as bench_main
 
             return bench_main(argv[1:], prog="rgocp bench")
-        args = _parser().parse_args(argv)
+        args = _parser(online=argv[:1] == ["online"]).parse_args(argv)
         return int(args.run(args))
     except RGOCPError as exc:
         print(f"rgocp: error: {exc}", file=sys.stderr)
@@ -56,7 +56,12 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(online: bool = True) -> argparse.ArgumentParser:
+    """The parser; ``online=False`` lists ``online`` without importing :mod:`rgocp.online`.
+
+    Importing :mod:`rgocp.online` imports the solver stack (cvxpy among it) through
+    :mod:`rgocp.online.loop`: a command other than ``online`` should not pay for it.
+    """
     formatter = _Formatter
     parser = _Parser(
         prog="rgocp",
@@ -131,9 +136,16 @@ def _parser() -> argparse.ArgumentParser:
         "(rgocp bench -h for its options)",
     )
 
-    from .online.cli import register as register_online
+    if online:
+        from .online.cli import register as register_online
 
-    register_online(commands)
+        register_online(commands)
+    else:  # listed for --help; main() builds the real one for `rgocp online ...`
+        command(
+            "online",
+            "receding-horizon interception with bounded-error measurements "
+            "(rgocp online -h for its options)",
+        )
     register_campaign(commands)  # earliest, sweep
 
     scenario = command("scenario", "print a built-in scenario as TOML, with units")

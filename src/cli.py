@@ -33,7 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             from .bench.solvers import main as bench_main
 
             return bench_main(argv[1:], prog="rgocp bench")
-        args = _parser().parse_args(argv)
+        args = _parser(online=argv[:1] == ["online"]).parse_args(argv)
         return int(args.run(args))
     except RGOCPError as exc:
         print(f"rgocp: error: {exc}", file=sys.stderr)
@@ -56,7 +56,12 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(online: bool = True) -> argparse.ArgumentParser:
+    """The parser; ``online=False`` lists ``online`` without importing :mod:`rgocp.online`.
+
+    Importing :mod:`rgocp.online` imports the solver stack (cvxpy among it) through
+    :mod:`rgocp.online.loop`: a command other than ``online`` should not pay for it.
+    """
     formatter = _Formatter
     parser = _Parser(
         prog="rgocp",
@@ -72,6 +77,7 @@ def _parser() -> argparse.ArgumentParser:
 
     demo = command("demo", "solve the built-in `paper` scenario, verify it quickly, draw it")
     demo.add_argument("--out", default="out", help="folder for result.json and the figures")
+    _no_figures(demo)
     demo.set_defaults(run=_demo)
 
     solve = command("solve", "solve a scenario (TOML file or built-in name)")
@@ -96,6 +102,7 @@ def _parser() -> argparse.ArgumentParser:
         "cvxpy name such as clarabel works too). Default: the scenario's solver.solver",
     )
     solve.add_argument("--out", default="out", help="folder for result.json and the figures")
+    _no_figures(solve)
     solve.set_defaults(run=_solve)
 
     verify = command("verify", "check a result.json by independent simulation")
@@ -129,15 +136,31 @@ def _parser() -> argparse.ArgumentParser:
         "(rgocp bench -h for its options)",
     )
 
-    from .online.cli import register as register_online
+    if online:
+        from .online.cli import register as register_online
 
-    register_online(commands)
+        register_online(commands)
+    else:  # listed for --help; main() builds the real one for `rgocp online ...`
+        command(
+            "online",
+            "receding-horizon interception with bounded-error measurements "
+            "(rgocp online -h for its options)",
+        )
     register_campaign(commands)  # earliest, sweep
 
     scenario = command("scenario", "print a built-in scenario as TOML, with units")
     scenario.add_argument("name", help="built-in name: " + ", ".join(_builtin()))
     scenario.set_defaults(run=_print_scenario)
     return parser
+
+
+def _no_figures(command: argparse.ArgumentParser) -> None:
+    command.add_argument(
+        "--no-figures",
+        dest="figures",
+        action="store_false",
+        help="write result.json and the summary only (no matplotlib import, no PNG files)",
+    )
 
 
 def _builtin() -> list[str]:
@@ -182,7 +205,9 @@ def _solve(args: argparse.Namespace) -> int:
             f"verified     {verdict} (quick: 1000 target realisations, 200 controls; "
             f"rgocp verify {path} for the full check)"
         )
-    if result.success:
+    if result.success and args.figures:
+        # The summary is complete before the figures start: shown now even when piped.
+        sys.stdout.flush()
         _figures(path.parent, tube, problem, result)
     return 0 if result.success and verified else 1
 

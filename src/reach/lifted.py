@@ -97,6 +97,8 @@ from ..geometry.covers import ball_cover, sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.target_set import TargetSet
 from .attitude_bounds import drift_gains, separation_gain, variation_bounds
+from .axisymmetric import closed_form_pad, symmetry
+from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 
 __all__ = ["SENSITIVITY_ALLOWANCE", "LiftedTube", "lifted_tube"]
@@ -165,6 +167,11 @@ class LiftedTube:
         m.
     sensitivities : bool
         Whether the computed Jacobians at the samples entered the bounds (else ``L_1`` only).
+    bound : str
+        ``"gronwall"`` (steps 1 to 8) or ``"closed_form"`` (:mod:`rgocp.reach.axisymmetric`;
+        then ``boundary_miss`` is the worst second-order case, ``rate_pad`` is 0 because the
+        rate ball is covered jointly, and ``interior_miss``, ``jacobian_bound`` and
+        ``second_variation`` are NaN: they have no counterpart).
     """
 
     times: np.ndarray
@@ -193,6 +200,7 @@ class LiftedTube:
     center: np.ndarray
     center_radius: float
     sensitivities: bool
+    bound: str = "gronwall"
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -217,7 +225,7 @@ class LiftedTube:
         return (
             f"lifted: {self.samples} orientation samples ({self.boundary_samples} on the "
             f"boundary), {len(self.target_set(-1).vertices)} hull vertices, certified pad "
-            f"{1e3 * self.pad[-1]:.2f} mm ({self.pad_order[-1]} order)"
+            f"{1e3 * self.pad[-1]:.2f} mm ({self.pad_order[-1]} order, {self.bound} bounds)"
         )
 
     def certificate(self) -> dict[str, object]:
@@ -234,6 +242,7 @@ class LiftedTube:
             "lipschitz": float(self.lipschitz[-1]),
             "hessian": float(self.hessian[-1]),
             "sensitivities": self.sensitivities,
+            "bound": self.bound,
         }
 
     def target_set(self, index: int = -1) -> TargetSet:
@@ -269,6 +278,7 @@ def lifted_tube(
     omega_cover: tuple[int, int | Sequence[int]] = (2, 24),
     order: Literal["first", "second"] = "second",
     sensitivities: bool = False,
+    bound: Literal["auto", "gronwall", "closed_form"] = "auto",
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
 
@@ -304,7 +314,20 @@ def lifted_tube(
         about 3.5 times the propagation, so for a given pad the global bounds with about 40 %
         more samples are faster (measured: 10.0 mm with 210 boundary samples in 22 ms against
         10.1 mm with 150 in 58 ms, ``python -m rgocp.bench.lifted``). With body-frame rates the
-        Jacobians are exact constants and never integrated.
+        Jacobians are exact constants and never integrated. Unused by the closed form.
+    bound : {"auto", "gronwall", "closed_form"}, optional
+        Which derivative bounds certify the pad. ``"gronwall"``: steps 1 to 8 above (global
+        Gronwall gains ``K_1``, ``L_omega``). ``"closed_form"``: an axisymmetric body's motion
+        in closed form, its derivatives at every sample and polynomial-in-time second-order
+        bounds, with the rate ball covered jointly with the orientation ball (no first-order
+        rate term; :mod:`rgocp.reach.axisymmetric`); the interior shells then get the boundary's
+        density, ``interior_shells`` defaulting to ``ceil(rho / c_b) - 1``. ``"auto"`` (the
+        default) takes the closed form for every axisymmetric body (two principal moments
+        equal in floating point) except the exact case (body-frame rate known exactly), the
+        Gronwall bounds otherwise. Measured on an axisymmetric body ``J = (30, 30, 50)`` at a
+        world rate of 0.25 rad/s over 30 s, grasp ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary
+        samples: Gronwall refuses (pad 2.08 m), the closed form certifies 50 mm against a bare
+        hull's miss of 4.4 mm (``python -m rgocp.bench hard``).
 
     Returns
     -------
@@ -320,24 +343,40 @@ def lifted_tube(
             "Expected `grasp_point` to be non-zero, got the origin: the target's position "
             "uncertainty is then its centre ball alone."
         )
-    if interior_shells is None:
-        interior_shells = max(1, round(samples ** (1 / 3) / 3.3))
-    interior_shells = as_positive_int(interior_shells, "interior_shells")
     if order not in ("first", "second"):
         raise InvalidInputError(f"Expected `order` to be 'first' or 'second', got {order!r}.")
     if not isinstance(sensitivities, (bool, np.bool_)):
         raise InvalidInputError(
             f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
         )
+    if bound not in ("auto", "gronwall", "closed_form"):
+        raise InvalidInputError(
+            f"Expected `bound` to be 'auto', 'gronwall' or 'closed_form', got {bound!r}."
+        )
+    axisymmetric = symmetry(body) is not None
+    if bound == "closed_form" and not axisymmetric:
+        raise InvalidInputError(
+            "Expected `bound='closed_form'` only for an axisymmetric body (two principal "
+            f"moments equal), got principal moments {body.principal_moments}."
+        )
+    exact_case = body.omega_frame == "body" and body.omega_radius == 0
+    closed = bound == "closed_form" or (bound == "auto" and axisymmetric and not exact_case)
 
     rho = orientation.radius
+    chord = float(2.0 * rho * np.sin(sphere_cover(samples)[1] / 2.0))
+    if interior_shells is None:
+        if closed:
+            interior_shells = max(1, int(np.ceil(rho / chord)) - 1)
+        else:
+            interior_shells = max(1, round(samples ** (1 / 3) / 3.3))
+    interior_shells = as_positive_int(interior_shells, "interior_shells")
+    density = 1.0 if closed else _INTERIOR_DENSITY
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
-    counts = [max(4, int(np.ceil(_INTERIOR_DENSITY * samples * s * s))) for s in radii[:-1]]
+    counts = [max(4, int(np.ceil(density * samples * s * s))) for s in radii[:-1]]
     unit, unit_radius = ball_cover(interior_shells + 1, [*counts, samples], radii=radii)
     tangents = rho * unit
     boundary = np.zeros(len(unit), bool)
     boundary[-samples:] = True
-    chord = float(2.0 * rho * np.sin(sphere_cover(samples)[1] / 2.0))
     delta_b = rho * unit_radius
 
     if body.omega_radius > 0:
@@ -350,9 +389,30 @@ def lifted_tube(
         rate_unit, rate_radius = ball_cover(shells, points)
         omega_offsets = body.omega_radius * rate_unit
         delta_omega = body.omega_radius * rate_radius
+        outer = points if isinstance(points, (int, np.integer)) else list(points)[-1]
+        rate_chord = float(2.0 * body.omega_radius * np.sin(sphere_cover(outer)[1] / 2.0))
+        rate_boundary = np.isclose(np.linalg.norm(rate_unit, axis=1), 1.0, rtol=0, atol=1e-12)
     else:
-        omega_offsets, delta_omega = np.zeros((1, 3)), 0.0
+        omega_offsets, delta_omega, rate_chord = np.zeros((1, 3)), 0.0, 0.0
+        rate_boundary = np.zeros(1, bool)
     n_rates = len(omega_offsets)
+    if closed:
+        return _closed_form_tube(
+            body,
+            orientation,
+            times,
+            r,
+            translation,
+            center_radius,
+            tangents,
+            boundary,
+            omega_offsets,
+            rate_boundary,
+            (chord, rate_chord),
+            (delta_b, delta_omega),
+            samples,
+            order,
+        )
 
     # The nominal motion first, then every (orientation, rate) pair, orientation-major.
     R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
@@ -438,10 +498,17 @@ def lifted_tube(
     if size > 0 and np.any(orientation_pad + rate_pad >= size):
         worst = int(np.argmax(orientation_pad + rate_pad))
         raise InvalidInputError(
-            f"The certified pad of the lifted target reaches {orientation_pad[worst]:.3g} + "
-            f"{rate_pad[worst]:.3g} m at t = {times[worst]:g} s, beyond the grasp radius "
-            f"|r| = {size:.3g} m: the enclosure would say nothing. Raise `samples` (now "
-            f"{samples}), shorten `times` or shrink `orientation`."
+            _refusal(
+                times[worst],
+                size,
+                orientation_pad[worst],
+                rate_pad[worst],
+                f"{pad_order[worst]}-order orientation pad (global Gronwall gain "
+                f"K_1 = {k_1[worst]:.3g} rad/rad^2, L_P = {jac[worst]:.3g})",
+                f"first-order rate term |r| L_omega delta_omega (Gronwall gain L_omega = "
+                f"{gain_omega[worst]:.3g} rad per rad/s, delta_omega = {delta_omega:.3g} rad/s)",
+                samples,
+            )
         )
     return LiftedTube(
         times=times,
@@ -473,6 +540,129 @@ def lifted_tube(
     )
 
 
+def _refusal(
+    t: float,
+    size: float,
+    orientation_pad: float,
+    rate_pad: float,
+    orientation_bound: str,
+    rate_bound: str,
+    samples: int,
+) -> str:
+    """A refusal that says which bound fails and what to change (scenario keys in backquotes)."""
+    if rate_pad > orientation_pad:
+        culprit = (
+            f"the {rate_bound} is {rate_pad:.3g} m: shrink `omega_radius`, refine the rate "
+            "cover (`omega_cover`) or shorten the horizon"
+        )
+    else:
+        culprit = (
+            f"the {orientation_bound} is {orientation_pad:.3g} m: raise `samples` (now "
+            f"{samples}; the second-order pad falls like 1/samples), shrink `orientation_radius` "
+            "(the radius of the `orientation` ball) or shorten the horizon"
+        )
+    return (
+        f"The certified pad of the lifted target reaches {orientation_pad + rate_pad:.3g} m at "
+        f"t = {t:g} s, beyond the grasp radius |r| = {size:.3g} m: the enclosure would say "
+        f"nothing. The largest term: {culprit}."
+    )
+
+
+def _closed_form_tube(
+    body: RigidBody,
+    orientation: GeodesicBall,
+    times: np.ndarray,
+    r: np.ndarray,
+    translation: np.ndarray,
+    center_radius: float,
+    tangents: np.ndarray,
+    boundary: np.ndarray,
+    omega_offsets: np.ndarray,
+    rate_boundary: np.ndarray,
+    chords: tuple[float, float],
+    covering: tuple[float, float],
+    samples: int,
+    order: str,
+) -> LiftedTube:
+    """The lifted tube of an axisymmetric body certified by :func:`closed_form_pad`.
+
+    The samples are the closed-form motions of every (orientation, rate) pair of the product
+    cover; the pad is the smaller of the certified second- and first-order pads (or the
+    first-order one with ``order="first"``), plus ``|r|`` times the integration allowance (here
+    the closed form's rounding) and the centre radius.
+    """
+    out = closed_form_pad(
+        body,
+        orientation.center,
+        tangents,
+        omega_offsets,
+        times,
+        r,
+        radii=(orientation.radius, body.omega_radius),
+        chords=chords,
+        covering=covering,
+        boundary=(boundary, rate_boundary),
+    )
+    size = float(np.linalg.norm(r))
+    if order == "second":
+        use_second = out.pad_second <= out.pad_first
+    else:
+        use_second = np.zeros(len(times), bool)
+    orientation_pad = np.where(use_second, out.pad_second, out.pad_first)
+    if np.any(orientation_pad >= size):
+        worst = int(np.argmax(orientation_pad))
+        raise InvalidInputError(
+            _refusal(
+                times[worst],
+                size,
+                orientation_pad[worst],
+                0.0,
+                "closed-form pad over the product of the orientation and rate balls "
+                f"(boundary term {out.gradient_term[worst]:.3g} m, curvature term "
+                f"{out.curvature_term[worst]:.3g} m)",
+                "",
+                samples,
+            )
+        )
+    pad = orientation_pad + size * INTEGRATION_ALLOWANCE + center_radius
+    reasons = tuple(
+        "order='first' requested"
+        if order == "first"
+        else ("" if s else f"second-order pad {b:.3g} m >= first-order {a:.3g} m")
+        for s, a, b in zip(use_second, out.pad_first, out.pad_second, strict=True)
+    )
+    nan = np.full(len(times), np.nan)
+    return LiftedTube(
+        times=times,
+        points=out.points + translation,
+        pad=pad,
+        pad_order=tuple("second" if s else "first" for s in use_second),
+        reasons=reasons,
+        nominal=out.nominal + translation,
+        samples=len(tangents),
+        boundary_samples=samples,
+        boundary_chord=chords[0],
+        covering_radius=covering[0],
+        omega_cover_size=len(omega_offsets),
+        omega_cover_radius=covering[1],
+        pad_first=out.pad_first,
+        pad_second=out.pad_second,
+        boundary_miss=out.gradient_term + out.curvature_term,
+        interior_miss=nan,
+        rate_pad=np.zeros(len(times)),
+        jacobian_bound=nan,
+        lipschitz=out.lipschitz,
+        hessian=out.hessian,
+        second_variation=nan,
+        rank_two=out.rank_two,
+        grasp_point=r,
+        center=translation,
+        center_radius=center_radius,
+        sensitivities=False,
+        bound="closed_form",
+    )
+
+
 def _right_jacobian(xi: np.ndarray) -> np.ndarray:
     """Batched ``J_r(xi) = int_0^1 exp(-s hat(xi)) ds``, shape (..., 3) -> (..., 3, 3)."""
     t = np.linalg.norm(xi, axis=-1)[..., None, None]
@@ -483,30 +673,3 @@ def _right_jacobian(xi: np.ndarray) -> np.ndarray:
     c = np.where(small, 1.0 / 6.0 - t**2 / 120.0, (ts - np.sin(ts)) / ts**3)
     W = so3._hat(xi)
     return np.eye(3) - b * W + c * (W @ W)
-
-
-def _singular_extremes(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Largest and smallest singular values of 3x3 matrices, shape (..., 3, 3) -> (...) twice.
-
-    Closed-form eigenvalues of ``M^T M`` (the trigonometric solution of the characteristic
-    cubic), vectorised: ``numpy.linalg.svd`` loops over the batch in LAPACK and costs more than
-    the rest of the pad. The rounding error, about 1e-15 relative to ``|M|^2``, is far below
-    :data:`SENSITIVITY_ALLOWANCE`.
-    """
-    A = np.swapaxes(M, -1, -2) @ M
-    q = np.trace(A, axis1=-2, axis2=-1) / 3.0
-    off = A[..., 0, 1] ** 2 + A[..., 0, 2] ** 2 + A[..., 1, 2] ** 2
-    diag = (A[..., 0, 0] - q) ** 2 + (A[..., 1, 1] - q) ** 2 + (A[..., 2, 2] - q) ** 2
-    p = np.sqrt((diag + 2.0 * off) / 6.0)
-    safe = np.where(p > 0, p, 1.0)[..., None, None]
-    B = (A - q[..., None, None] * np.eye(3)) / safe
-    det = (
-        B[..., 0, 0] * (B[..., 1, 1] * B[..., 2, 2] - B[..., 1, 2] * B[..., 2, 1])
-        - B[..., 0, 1] * (B[..., 1, 0] * B[..., 2, 2] - B[..., 1, 2] * B[..., 2, 0])
-        + B[..., 0, 2] * (B[..., 1, 0] * B[..., 2, 1] - B[..., 1, 1] * B[..., 2, 0])
-    )
-    half_det = np.clip(det / 2.0, -1.0, 1.0)
-    phi = np.arccos(half_det) / 3.0
-    largest = q + 2.0 * p * np.cos(phi)
-    smallest = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
-    return np.sqrt(np.maximum(largest, 0.0)), np.sqrt(np.maximum(smallest, 0.0))

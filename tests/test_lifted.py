@@ -247,3 +247,24 @@ def test_non_principal_inertia_with_rate_uncertainty():
     R, _ = propagate_attitude(moments, R0 @ axes, w0 @ axes, times)
     miss = support_miss(tube, R @ (axes.T @ grasp))
     assert np.all(miss <= tube.pad) and miss[-1] > 1e-4
+
+
+def test_refusals_name_the_failing_bound_and_the_scenario_keys():
+    from rgocp import scenario
+
+    # The orientation pad fails: the keys to change are the sample count and the radius.
+    data = scenario.resolve(
+        {"target": {"omega": [0.0, 0.3, 0.0], "samples": 30}, "chaser": {"N": 60}}
+    )
+    with pytest.raises(InvalidInputError) as info:
+        scenario.build(data)
+    message = str(info.value)
+    assert "orientation pad" in message and "K_1" in message
+    assert "`target.samples`" in message and "`target.orientation_radius`" in message
+    # The first-order rate term fails: the key is the rate radius.
+    data = scenario.resolve(
+        {"target": {"omega_frame": "body", "omega_radius": 0.05, "samples": 300}}
+    )
+    with pytest.raises(InvalidInputError, match="rate term") as info:
+        scenario.build(data)
+    assert "`target.omega_radius`" in str(info.value)

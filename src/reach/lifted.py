@@ -553,13 +553,14 @@ def _refusal(
     if rate_pad > orientation_pad:
         culprit = (
             f"the {rate_bound} is {rate_pad:.3g} m: shrink `omega_radius`, refine the rate "
-            "cover (`omega_cover`) or shorten the horizon"
+            "cover (`omega_cover`) or shorten the horizon (`times`; `N` x `dt` in a scenario)"
         )
     else:
         culprit = (
             f"the {orientation_bound} is {orientation_pad:.3g} m: raise `samples` (now "
             f"{samples}; the second-order pad falls like 1/samples), shrink `orientation_radius` "
-            "(the radius of the `orientation` ball) or shorten the horizon"
+            "(the radius of the `orientation` ball) or shorten the horizon (`times`; `N` x "
+            "`dt` in a scenario)"
         )
     return (
         f"The certified pad of the lifted target reaches {orientation_pad + rate_pad:.3g} m at "

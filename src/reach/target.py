@@ -300,8 +300,11 @@ def target_tube(
         worst = int(np.argmax(radius))
         raise InvalidInputError(
             f"The target's orientation set spreads to a radius of {radius[worst]:.3f} rad at "
-            f"t = {times[worst]:g} s, beyond the convexity radius pi/2: shorten `times`, shrink "
-            f"`orientation`, or raise `samples` (now {samples}) to reduce the padding."
+            f"t = {times[worst]:g} s (samples {sample_radius[worst]:.3f} rad + Gronwall pad "
+            f"{pad[worst]:.3f} rad), beyond the convexity radius pi/2: shorten the horizon, "
+            "shrink `orientation_radius` (the radius of the `orientation` ball) or "
+            f"`omega_radius`, or raise `samples` (now {samples}) to reduce the pad; the lifted "
+            "enclosure (`enclosure` 'lifted') does not need the convexity radius."
         )
     return TargetTube(
         times=times,
@@ -360,7 +363,9 @@ def _enclose(R: np.ndarray, ball_center: str, times: np.ndarray) -> tuple[np.nda
     except InvalidInputError as exc:  # no unique mean: the set is too spread
         raise InvalidInputError(
             "The target's orientation set spreads beyond the convexity radius pi/2 within "
-            f"t <= {times[-1]:g} s: shorten `times` or shrink `orientation`."
+            f"t <= {times[-1]:g} s: shorten the horizon or shrink `orientation_radius` (the "
+            "radius of the `orientation` ball); the lifted enclosure (`enclosure` 'lifted') "
+            "does not need the convexity radius."
         ) from exc
     radius = so3._angle(np.swapaxes(centers, -1, -2)[:, None] @ per_time).max(axis=1)
     return centers, radius

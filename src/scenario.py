@@ -50,6 +50,10 @@ PAPER: dict[str, Any] = {
         "grasp_point": [1.0, 0.0, 0.0],
         "center": [5.5, 0.0, 0.0],
         "center_radius": 0.0,
+        # Relative half-width of the box of each principal moment (0.05 for +-5 %), and the
+        # grid of inertias that certifies it (lifted enclosure only).
+        "inertia_tolerance": 0.0,
+        "inertia_grid": 3,
         "enclosure": "lifted",
         "pad_order": "second",
         "sensitivities": False,
@@ -283,9 +287,16 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]
             grasp,
             order=t["pad_order"],
             sensitivities=t["sensitivities"],
+            inertia_tolerance=t["inertia_tolerance"],
+            inertia_grid=t["inertia_grid"],
             **common,
         )
     else:
+        if np.any(np.asarray(t["inertia_tolerance"], dtype=float) != 0):
+            raise InvalidInputError(
+                "Expected `target.inertia_tolerance` = 0 with `target.enclosure` "
+                f"{t['enclosure']!r}: inertia uncertainty is certified by the lifted enclosure."
+            )
         tube = target_tube(
             body,
             ball,
@@ -394,6 +405,8 @@ _NOTES = {
     "target.grasp_point": "grasp point in the body frame, m",
     "target.center": "target centre in the world frame, m",
     "target.center_radius": "uncertainty ball of the centre, m",
+    "target.inertia_tolerance": "relative half-width of each principal moment's box",
+    "target.inertia_grid": "grid inertias per principal moment certifying the box",
     "chaser.mass": "kg",
     "chaser.mean_motion": "orbit rate for model = hcw, rad/s",
     "chaser.x0": "initial state: position (m) then velocity (m/s)",

@@ -268,3 +268,51 @@ def test_refusals_name_the_failing_bound_and_the_scenario_keys():
     with pytest.raises(InvalidInputError, match="rate term") as info:
         scenario.build(data)
     assert "`target.omega_radius`" in str(info.value)
+
+
+@pytest.mark.slow
+def test_inertia_box_contains_every_realisation():
+    # Principal moments +-5 %: half of the realisations at random corners of the box (where the
+    # drift is largest), the rest uniform; half of the orientations on the ball's boundary.
+    tolerance = 0.05
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times = TIMES[::5]
+    tube = lifted_tube(
+        body, ball, times, GRASP, samples=60, inertia_tolerance=tolerance, inertia_grid=2
+    )
+    assert tube.inertia_grid == 8 and np.all(tube.inertia_pad <= tube.pad)
+    rng = np.random.default_rng(7)
+    n = 10_000
+    scale = rng.uniform(-1.0, 1.0, (n, 3))
+    scale[: n // 2] = np.sign(scale[: n // 2])
+    inertias = INERTIA * (1 + tolerance * scale)
+    R0 = Rotation.from_rotvec(random_tangent_ball(n, 0.17, rng)).as_matrix()
+    R, _ = propagate_attitude(inertias, R0, np.einsum("kji,j->ki", R0, OMEGA), times)
+    truth = R @ GRASP
+    miss = support_miss(tube, truth)
+    assert np.all(miss <= tube.pad), np.max(miss - tube.pad)
+    assert miss[-1] > 0.01  # inertia spreads the set well beyond the nominal samples
+    print(f"inertia +-5 %: pad {tube.pad[-1]:.3f} m, bare-hull miss {miss[-1]:.4f} m")
+
+
+def test_non_physical_inertia_box_is_an_error():
+    body = RigidBody([10.0, 10.0, 19.0], OMEGA)
+    ball = GeodesicBall(np.eye(3), 0.17)
+    with pytest.raises(InvalidInputError, match=r"`inertia_tolerance`.*physical"):
+        lifted_tube(body, ball, [0.0, 1.0], GRASP, inertia_tolerance=0.05)
+    with pytest.raises(InvalidInputError, match="`inertia_tolerance`"):
+        lifted_tube(body, ball, [0.0, 1.0], GRASP, inertia_tolerance=1.5)
+
+
+def test_inertia_tolerance_scenario_key():
+    from rgocp import scenario
+
+    tube, _ = scenario.build(scenario.resolve({"target": {"inertia_tolerance": 0.02}}))
+    assert tube.inertia_grid == 27 and tube.inertia_pad[-1] > 0
+    with pytest.raises(InvalidInputError, match=r"`target\.inertia_tolerance`.*physical"):
+        scenario.build(scenario.resolve({"target": {"inertia_tolerance": 0.4}}))
+    with pytest.raises(InvalidInputError, match="lifted"):
+        scenario.build(
+            scenario.resolve({"target": {"inertia_tolerance": 0.02, "enclosure": "prism"}})
+        )

@@ -80,7 +80,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["drift_gains", "separation_gain", "variation_bounds"]
+__all__ = ["drift_gains", "inertia_drift", "separation_gain", "variation_bounds"]
 
 
 def drift_gains(
@@ -217,3 +217,53 @@ def variation_bounds(
             value = growth[i] * value + g[n] * weight[i]
         integral[i + 1] = value
     return first(times), 0.5 * np.exp(beta * times) + integral
+
+
+def inertia_drift(
+    lower: np.ndarray,
+    upper: np.ndarray,
+    half_spacing: np.ndarray,
+    omega_max: float,
+    times: np.ndarray,
+) -> np.ndarray:
+    r"""Angle between two motions from the same initial state whose inertias differ (step 10).
+
+    10. Two bodies with the same principal axes, principal moments ``J_1``, ``J_2`` in the box
+        ``[lower, upper]`` with ``|J_2,i - J_1,i| <= s_i`` (``s`` = ``half_spacing``), start
+        from the same orientation and the same initial rate (either frame: the body rates are
+        then equal too). Their momenta differ by ``|h_2 - h_1| = |R0 (J_2 - J_1) w0| <=
+        s_max W`` (``W = omega_max``). With ``N_i = R_i J_i^{-1} R_i^T``, the world rates
+        ``Omega_i = N_i h_i`` differ by
+        ``R_2 (J_2^{-1} - J_1^{-1}) R_2^T h_2 + (R_2 J_1^{-1} R_2^T - N_1) h_2 + N_1 (h_2 - h_1)``,
+        of norm at most ``e + b theta`` with (step 2 for the middle term)
+        ``e = h_max max_i s_i / lower_i^2 + s_max W / J_min`` (mean value theorem for
+        ``1/J``), ``b = h_max (1/J_min - 1/J_max)``, ``h_max = J_max W``, ``J_min``, ``J_max``
+        over the box. By step 1 and Gronwall from ``theta(0) = 0``:
+
+        .. math:: \theta(t) \le e\, \frac{e^{b t} - 1}{b}.
+
+    Parameters
+    ----------
+    lower, upper : ndarray, shape (3,)
+        The box of principal moments, kg m^2.
+    half_spacing : ndarray, shape (3,)
+        Largest difference per moment between a realisation and its nearest grid inertia.
+    omega_max : float
+        Bound of ``|omega + d|`` over the rate set, rad/s.
+    times : ndarray, shape (T,)
+        s.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        Bound of the angle, rad.
+    """
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    s = np.asarray(half_spacing, float)
+    j_min, j_max = float(lower.min()), float(upper.max())
+    h_max = j_max * omega_max
+    b = h_max * (1.0 / j_min - 1.0 / j_max)
+    e = h_max * float(np.max(s / lower**2)) + float(s.max()) * omega_max / j_min
+    times = np.asarray(times, dtype=float)
+    integral = times.copy() if b == 0.0 else np.expm1(b * times) / b
+    return e * integral

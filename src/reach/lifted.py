@@ -84,7 +84,7 @@ invertible); with no rate uncertainty either, ``pad_order`` is ``"exact"``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -96,7 +96,7 @@ from ..geometry import so3
 from ..geometry.covers import ball_cover, sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.target_set import TargetSet
-from .attitude_bounds import drift_gains, separation_gain, variation_bounds
+from .attitude_bounds import drift_gains, inertia_drift, separation_gain, variation_bounds
 from .axisymmetric import closed_form_pad, symmetry
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
@@ -172,6 +172,11 @@ class LiftedTube:
         then ``boundary_miss`` is the worst second-order case, ``rate_pad`` is 0 because the
         rate ball is covered jointly, and ``interior_miss``, ``jacobian_bound`` and
         ``second_variation`` are NaN: they have no counterpart).
+    inertia_pad : ndarray, shape (T,), or None
+        ``|r| theta_J`` with inertia uncertainty (included in :attr:`pad`), m; the other
+        per-time fields are then those of the grid inertia with the largest pad.
+    inertia_grid : int
+        Grid inertias whose samples :attr:`points` holds (1 without inertia uncertainty).
     """
 
     times: np.ndarray
@@ -201,6 +206,8 @@ class LiftedTube:
     center_radius: float
     sensitivities: bool
     bound: str = "gronwall"
+    inertia_pad: np.ndarray | None = None
+    inertia_grid: int = 1
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -279,8 +286,18 @@ def lifted_tube(
     order: Literal["first", "second"] = "second",
     sensitivities: bool = False,
     bound: Literal["auto", "gronwall", "closed_form"] = "auto",
+    inertia_tolerance: float | Sequence[float] = 0.0,
+    inertia_grid: int = 3,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
+
+    With inertia uncertainty the principal moments ``J_i`` lie in the box
+    ``[(1 - tol_i) J_i, (1 + tol_i) J_i]`` (same principal axes), covered by a cell-centred grid
+    of ``inertia_grid`` points per axis. Each grid inertia gets its own certified tube (same
+    covers); a realisation lies within that tube's pad of the motion with the same initial
+    state and the nearest grid inertia, and within ``|r| theta_J(t)`` of that motion
+    (:func:`~rgocp.reach.attitude_bounds.inertia_drift`, chord <= angle). So the union of the
+    grid's sample hulls padded by ``max_g pad_g + |r| theta_J`` contains every realisation.
 
     Parameters
     ----------
@@ -328,6 +345,14 @@ def lifted_tube(
         world rate of 0.25 rad/s over 30 s, grasp ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary
         samples: Gronwall refuses (pad 2.08 m), the closed form certifies 50 mm against a bare
         hull's miss of 4.4 mm (``python -m rgocp.bench hard``).
+    inertia_tolerance : float or array_like, shape (3,), optional
+        Relative half-width of the box of each principal moment (0.05 for +-5 %), in
+        ``[0, 1)``. Every inertia of the box must be physical: ``(1 + tol_i) J_i <=
+        (1 - tol_j) J_j + (1 - tol_k) J_k`` for every ``i`` (the triangle inequalities at the
+        worst corner), else :class:`~rgocp.InvalidInputError`.
+    inertia_grid : int, optional
+        Grid points per principal moment (with a non-zero tolerance); the inertia term
+        ``theta_J`` falls like ``1 / inertia_grid``, the cost grows like its cube.
 
     Returns
     -------
@@ -336,6 +361,28 @@ def lifted_tube(
     times, r, translation, center_radius, samples = check_target_inputs(
         body, orientation, times, grasp_point, center, center_radius, samples
     )
+    tolerance = np.broadcast_to(as_finite_array(inertia_tolerance, "inertia_tolerance"), (3,))
+    if np.any(tolerance < 0) or np.any(tolerance >= 1):
+        raise InvalidInputError(
+            f"Expected `inertia_tolerance` in [0, 1), got {np.asarray(inertia_tolerance)!r}."
+        )
+    if np.any(tolerance > 0):
+        return _uncertain_inertia_tube(
+            body,
+            orientation,
+            times,
+            r,
+            tolerance,
+            as_positive_int(inertia_grid, "inertia_grid"),
+            center=translation,
+            center_radius=center_radius,
+            samples=samples,
+            interior_shells=interior_shells,
+            omega_cover=omega_cover,
+            order=order,
+            sensitivities=sensitivities,
+            bound=bound,
+        )
     if not np.any(r):
         # Rotations do not move the origin: there is nothing to lift (the target set is the
         # centre ball); name it rather than build a degenerate set.
@@ -537,6 +584,61 @@ def lifted_tube(
         center=translation,
         center_radius=center_radius,
         sensitivities=sensitivities,
+    )
+
+
+def _uncertain_inertia_tube(
+    body: RigidBody,
+    orientation: GeodesicBall,
+    times: np.ndarray,
+    r: np.ndarray,
+    tolerance: np.ndarray,
+    grid: int,
+    **options: object,
+) -> LiftedTube:
+    """The tube over a box of principal moments (see :func:`lifted_tube`)."""
+    moments, axes = body.principal_moments, body.principal_axes
+    lower, upper = moments * (1 - tolerance), moments * (1 + tolerance)
+    excess = upper - (lower.sum() - lower)  # worst corner: J_i high, J_j and J_k low
+    if np.any(excess > 0):
+        raise InvalidInputError(
+            "Expected `inertia_tolerance` to keep every inertia of the box physical "
+            "(J_i <= J_j + J_k), got a box from "
+            f"{np.round(lower, 6).tolist()} to {np.round(upper, 6).tolist()} kg m^2 whose "
+            f"corner violates it by {float(excess.max()):.3g} kg m^2."
+        )
+    fractions = (np.arange(grid) + 0.5) / grid
+    per_axis = [lo + (hi - lo) * fractions for lo, hi in zip(lower, upper, strict=True)]
+    half_spacing = (upper - lower) / (2 * grid)
+    tubes = []
+    for J in np.stack(np.meshgrid(*per_axis, indexing="ij"), -1).reshape(-1, 3):
+        member = RigidBody(
+            axes @ np.diag(J) @ axes.T,
+            body.omega,
+            omega_frame=body.omega_frame,
+            omega_radius=body.omega_radius,
+        )
+        tubes.append(lifted_tube(member, orientation, times, r, **options))
+    omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
+    size = float(np.linalg.norm(r))
+    inertia_pad = size * inertia_drift(lower, upper, half_spacing, omega_max, times)
+    pads = np.stack([tube.pad for tube in tubes])
+    worst = tubes[int(np.argmax(pads[:, -1]))]
+    if np.any(pads.max(axis=0) - float(options["center_radius"]) + inertia_pad >= size):
+        i = int(np.argmax(inertia_pad))
+        raise InvalidInputError(
+            f"The certified pad of the lifted target reaches {pads.max(axis=0)[i]:.3g} + "
+            f"{inertia_pad[i]:.3g} m (inertia term) at t = {times[i]:g} s, beyond the grasp "
+            f"radius |r| = {size:.3g} m: the enclosure would say nothing. Raise "
+            f"`inertia_grid` (now {grid}), shrink `inertia_tolerance` or shorten the horizon."
+        )
+    return replace(
+        worst,
+        points=np.concatenate([tube.points for tube in tubes]),
+        pad=pads.max(axis=0) + inertia_pad,
+        samples=sum(tube.samples for tube in tubes),
+        inertia_pad=inertia_pad,
+        inertia_grid=len(tubes),
     )
 
 

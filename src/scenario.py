@@ -54,6 +54,8 @@ PAPER: dict[str, Any] = {
         # grid of inertias that certifies it (lifted enclosure only).
         "inertia_tolerance": 0.0,
         "inertia_grid": 3,
+        # Rate-ball cover (lifted enclosure, with omega_radius > 0): [shells, boundary points].
+        "omega_cover": [2, 24],
         "enclosure": "lifted",
         "pad_order": "second",
         "sensitivities": False,
@@ -289,6 +291,7 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]
             sensitivities=t["sensitivities"],
             inertia_tolerance=t["inertia_tolerance"],
             inertia_grid=t["inertia_grid"],
+            omega_cover=_omega_cover(t["omega_cover"]),
             **common,
         )
     else:
@@ -349,6 +352,20 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]
     return tube, problem
 
 
+def _omega_cover(value: object) -> tuple[int, int]:
+    if (
+        not isinstance(value, (list, tuple))
+        or len(value) != 2
+        or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+    ):
+        raise InvalidInputError(
+            f"Expected `target.omega_cover` to be [shells, points] (two integers), got {value!r}."
+        )
+    return as_positive_int(value[0], "target.omega_cover[0]"), as_positive_int(
+        value[1], "target.omega_cover[1]", minimum=4
+    )
+
+
 def target_body(scenario: Mapping[str, Any]) -> tuple[RigidBody, GeodesicBall]:
     """The target's dynamics and its initial orientation ball."""
     t = scenario["target"]
@@ -407,6 +424,7 @@ _NOTES = {
     "target.center_radius": "uncertainty ball of the centre, m",
     "target.inertia_tolerance": "relative half-width of each principal moment's box",
     "target.inertia_grid": "grid inertias per principal moment certifying the box",
+    "target.omega_cover": "rate-ball cover: [shells, points on the outer shell]",
     "chaser.mass": "kg",
     "chaser.mean_motion": "orbit rate for model = hcw, rad/s",
     "chaser.x0": "initial state: position (m) then velocity (m/s)",

@@ -294,6 +294,7 @@ def verify(
             f"{samples} realisations",
         )
     )
+    checks.extend(_pad_check(p.target, grasp))
     if linear:
         need = float(np.linalg.norm((grasp - final) @ pinv.T, axis=1).max() / max(R, 1e-300))
         checks.append(
@@ -481,6 +482,39 @@ def _target_grasp_points(
         / np.linalg.norm(shift, axis=1, keepdims=True)
     )
     return tube.translation[-1] + shift + R_final @ tube.grasp_point
+
+
+def _pad_check(target: object, grasp: np.ndarray) -> list[Check]:
+    """The certified pad against the bare sample hull's measured miss (the pad's price).
+
+    The miss is ``max_a (max_truth a.y - max_k a.p_k)`` over 2000 directions of a sphere cover
+    and the hull's facet normals: a lower estimate of the true miss from the spot check, so
+    ``pad / miss`` is an upper estimate of the conservatism.
+    """
+    pad = float(getattr(target, "pad", 0.0))
+    if pad <= 0 or len(target.vertices) < 4:
+        return []
+    from scipy.spatial import ConvexHull, QhullError
+
+    from .geometry.covers import sphere_cover
+
+    vertices = target.vertices
+    try:
+        normals = ConvexHull(vertices).equations[:, :3]
+    except QhullError:
+        normals = np.zeros((0, 3))
+    a = np.concatenate([sphere_cover(2000)[0], normals])
+    miss = float(np.max((grasp @ a.T).max(axis=0) - (vertices @ a.T).max(axis=0)))
+    ratio = f"{pad / miss:.1f}x the miss" if miss > 0 else "the samples' hull misses nothing"
+    return [
+        Check(
+            "bare sample hull's miss within the certified pad (m)",
+            miss,
+            pad,
+            miss <= pad,
+            f"pad {1e3 * pad:.2f} mm, {ratio}",
+        )
+    ]
 
 
 def _in_hull(point: np.ndarray, vertices: np.ndarray) -> bool:

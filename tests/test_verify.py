@@ -80,3 +80,13 @@ def test_obstacle_clearance_is_checked_between_samples():
     assert any(
         "obstacle" in name for name in failed(verify(tube, body, ball, moved, result, **QUICK))
     )
+
+
+def test_the_pad_is_reported_against_the_bare_hull_miss(paper):
+    tube, body, ball, problem, result = paper
+    check = next(c for c in verify(*paper, **QUICK).checks if c.name.startswith("bare sample hull"))
+    assert check.ok and 0 < check.value <= check.limit == problem.target.pad
+    # A pad below the measured miss fails the check (the same vertices, a tenth of the pad).
+    thin = TargetSet(problem.target.vertices, 0.1 * check.value)
+    report = verify(tube, body, ball, dataclasses.replace(problem, target=thin), result, **QUICK)
+    assert "bare sample hull's miss within the certified pad (m)" in failed(report)

@@ -4,6 +4,8 @@
 ``python -m rgocp.bench ocp [--repeat K]``: the RG-OCP solvers against the IPOPT NLP.
 ``python -m rgocp.bench targets [--repeat K] [--samples ...]``: target enclosures x containment
 forms against the limit of the true set (:mod:`rgocp.bench.target_sets`).
+``python -m rgocp.bench hard [--realisations N] [--cases ...]``: hard tumbles against their limits
+(:mod:`rgocp.bench.hard_tumbles`).
 
 Each subcommand prints a markdown table. BLAS is limited to one thread so that timings do not
 depend on the machine's core count: through threadpoolctl when it is installed, otherwise by
@@ -90,6 +92,20 @@ def _targets(args: argparse.Namespace) -> int:
     return 0
 
 
+def _hard(args: argparse.Namespace) -> int:
+    from .hard_tumbles import format_table, run
+
+    cases = None if args.cases is None else [c for c in args.cases.split(";") if c.strip()]
+    rows = run(args.realisations, cases, lambda row: print(format_table([row]), file=sys.stderr))
+    print(
+        f"Hard tumbles ({_thread_note(None)}): certified lifted sets against the limit of "
+        f"{args.realisations} independent realisations (exact containment, same limits and "
+        "cost).\n"
+    )
+    print(format_table(rows))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark named by the first argument; returns the exit status."""
     parser = argparse.ArgumentParser(prog="python -m rgocp.bench", description=__doc__)
@@ -120,6 +136,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--realisations", type=int, default=20_000, help="independent realisations of the truth"
     )
     targets.set_defaults(handler=_targets)
+    hard = commands.add_parser("hard", help="hard tumbles: certified sets against their limits")
+    hard.add_argument(
+        "--realisations", type=int, default=20_000, help="independent realisations of the truth"
+    )
+    hard.add_argument("--cases", default=None, help="';'-separated case names (default all)")
+    hard.set_defaults(handler=_hard)
     args = parser.parse_args(argv)
     return args.handler(args)
 

@@ -79,6 +79,13 @@ With the rate known in the body frame every motion of one rate offset shares its
 ``R(t; xi) = R0(xi) Phi(t)``, so ``f`` is the exact cap map ``xi -> c + Ro exp(hat(xi)) Phi r``
 and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 1/2``, ``P = Ro J_l(xi)``
 invertible); with no rate uncertainty either, ``pad_order`` is ``"exact"``.
+
+For an axisymmetric body (``bound="auto"`` or ``"closed_form"``) steps 2 to 7 are replaced by
+:mod:`rgocp.reach.axisymmetric`: the motion is in closed form, the derivatives of ``f`` are
+computed at every sample and bounded near it by constants polynomial in time (``K_1`` grows
+exponentially), and the rate ball is covered jointly with the orientation ball (no
+``L_omega`` term). Inertia uncertainty (``inertia_tolerance``) adds a grid of inertias and the
+drift bound of :func:`~rgocp.reach.attitude_bounds.inertia_drift` (see :func:`lifted_tube`).
 """
 
 from __future__ import annotations
@@ -470,6 +477,17 @@ def lifted_tube(
     sensitivities = bool(sensitivities) and body.omega_frame == "world"
     if sensitivities:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
+    elif body.omega_frame == "body" and n_rates > 1:
+        # Body-frame rates: R = R0 Phi(t; w) with Phi shared by every orientation of one rate,
+        # so integrate the nominal and each rate cover point once and compose.
+        unique = body.omega + np.concatenate([np.zeros((1, 3)), omega_offsets])
+        Phi, _ = body.propagate(np.broadcast_to(np.eye(3), (len(unique), 3, 3)), unique, times)
+        R = np.concatenate(
+            [
+                pairs_R0[:1, None] @ Phi[:1],
+                (R0[1:, None, None] @ Phi[None, 1:]).reshape(-1, len(times), 3, 3),
+            ]
+        )
     else:
         R, _ = body.propagate(pairs_R0, rates, times)
     grasp = R @ r  # (K + 1, T, 3), relative to the centre

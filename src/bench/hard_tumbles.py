@@ -1,0 +1,224 @@
+"""Benchmark: certified target sets of hard tumbles against the limit of their true sets.
+
+``python -m rgocp.bench hard [--realisations N] [--cases name,...]``
+
+Each case is the ``paper`` scenario with the target changed (rate frame and size, orientation,
+rate and centre radii, inertia box, horizon, sample count). Per case: the certified pad at
+``T_f`` and which bounds certify it, the certified ``R_delta`` (exact containment, the
+lifted set), the *limit* (the same program, the hull of ``N`` independent realisations as the
+target and no pad), their ratio, the bare sample hull's miss against the realisations
+(``max_a h_truth(a) - max_k a.p_k`` over a dense sphere of directions plus the hull's facet
+normals; pad / miss >= 1 is the certificate, its size the price), and the reach time (one
+:func:`rgocp.scenario.build`, target tube included, after a warm-up). A case whose tube is
+refused is a row with the refusal.
+
+The realisations are propagated by scipy's ``solve_ivp`` (DOP853 on the rotation matrix and
+the body rate, ``rtol = 1e-11``), nothing of rgocp's integrator or covers: half of the
+orientations on the ball's boundary sphere, half of the rate offsets on theirs, half of the
+centre offsets on theirs, half of the inertias at random corners of their box, the other
+halves uniform.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
+
+from .. import scenario as scenarios
+from ..geometry import TargetSet
+from ..geometry.covers import sphere_cover
+
+__all__ = ["CASES", "format_table", "realisations", "run"]
+
+_AXIS = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
+
+#: Chaser limits for the cases whose true set the paper's chaser (0.5 N, 0.25 m/s) cannot reach
+#: at all (their limit program is infeasible, so the row would say nothing); "(1 N)" in a name.
+_WIDE = {"u_max": 1.0, "v_max": 0.5}
+_AXISYMMETRIC = {"inertia": [30.0, 30.0, 50.0], "grasp_point": [1.0, 1.0, 0.0]}
+
+#: name -> (target overrides, chaser overrides) of the ``paper`` scenario.
+CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
+    "paper (210 samples)": ({}, {}),
+    "paper, 20 samples": ({"samples": 20}, {}),
+    "paper, 1000 samples": ({"samples": 1000}, {}),
+    "world, rho 0.35": ({"orientation_radius": 0.35}, {}),
+    "world, rho 0.5 (1 N)": ({"orientation_radius": 0.5}, _WIDE),
+    "body, rate radius 0.005": ({"omega_frame": "body", "omega_radius": 0.005}, {}),
+    "body, rate radius 0.02 (1 N)": ({"omega_frame": "body", "omega_radius": 0.02}, _WIDE),
+    "world, rho 0.35 + rate 0.01 + centre 0.03 (1 N)": (
+        {"orientation_radius": 0.35, "omega_radius": 0.01, "center_radius": 0.03},
+        _WIDE,
+    ),
+    "axisymmetric, world rate 0.25 (1 N)": (
+        {**_AXISYMMETRIC, "omega": (0.25 * _AXIS).tolist(), "samples": 300},
+        _WIDE,
+    ),
+    "axisymmetric, world rate 0.25, 1000 samples (1 N)": (
+        {**_AXISYMMETRIC, "omega": (0.25 * _AXIS).tolist(), "samples": 1000},
+        _WIDE,
+    ),
+    "axisymmetric, body rate radius 0.005 (1 N)": (
+        {**_AXISYMMETRIC, "omega": [0.05, 0.1, 0.2], "omega_frame": "body", "omega_radius": 0.005},
+        _WIDE,
+    ),
+    "fast body rate 1 rad/s, 100 s": (
+        {"omega": [0.2, 1.0, 0.1], "omega_frame": "body"},
+        {"N": 100},
+    ),
+    "world rate 0.3 rad/s, 60 s (1 N)": ({"omega": [0.0, 0.3, 0.0]}, {"N": 60, **_WIDE}),
+    "inertia +-5 %": ({"inertia_tolerance": 0.05}, {}),
+}
+
+
+def realisations(scenario: dict[str, Any], n: int, seed: int = 0) -> np.ndarray:
+    """Grasp positions at ``T_f`` of ``n`` independent realisations, m, shape (n, 3)."""
+    t, c = scenario["target"], scenario["chaser"]
+    rng = np.random.default_rng(seed)
+
+    def ball(radius: float) -> np.ndarray:
+        v = rng.normal(size=(n, 3))
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        r = radius * rng.random(n) ** (1 / 3)
+        r[rng.permutation(n)[: n // 2]] = radius
+        return v * r[:, None]
+
+    inertia = np.asarray(t["inertia"], float)
+    scale = rng.uniform(-1.0, 1.0, (n, 3))
+    scale[: n // 2] = np.sign(scale[: n // 2])
+    J = inertia * (1 + np.asarray(t["inertia_tolerance"], float) * scale)
+    R0 = (
+        Rotation.from_rotvec(t["orientation"]).as_matrix()
+        @ Rotation.from_rotvec(ball(t["orientation_radius"])).as_matrix()
+    )
+    rates = np.asarray(t["omega"], float) + ball(t["omega_radius"])
+    w0 = np.einsum("kji,kj->ki", R0, rates) if t["omega_frame"] == "world" else rates
+
+    def rhs(_: float, y: np.ndarray) -> np.ndarray:
+        R = y[: 9 * n].reshape(n, 3, 3)
+        w = y[9 * n :].reshape(n, 3)
+        W = np.zeros((n, 3, 3))
+        W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+        W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+        return np.concatenate([(R @ W).ravel(), (-np.cross(w, w * J) / J).ravel()])
+
+    T = c["N"] * c["dt"]
+    sol = solve_ivp(
+        rhs,
+        (0.0, T),
+        np.concatenate([R0.ravel(), w0.ravel()]),
+        method="DOP853",
+        t_eval=[T],
+        rtol=1e-11,
+        atol=1e-12,
+    )
+    if not sol.success:
+        raise RuntimeError(f"solve_ivp failed: {sol.message}")
+    R = sol.y[: 9 * n, -1].reshape(n, 3, 3)
+    return (
+        np.asarray(t["center"], float)
+        + R @ np.asarray(t["grasp_point"], float)
+        + ball(t["center_radius"])
+    )
+
+
+def _miss(points: np.ndarray, truth: np.ndarray) -> float:
+    directions = np.concatenate([sphere_cover(3000)[0], ConvexHull(points).equations[:, :3]])
+    return float(np.max((truth @ directions.T).max(0) - (points @ directions.T).max(0)))
+
+
+def _row(name: str, overrides: tuple[dict, dict], realisation_count: int) -> dict[str, Any]:
+    # The direct Clarabel form: every sample on the grasp sphere is a hull vertex, and the
+    # cvxpy form of tens of thousands of cone rows needs gigabytes.
+    from ..ocp import ConicRGOCP
+
+    data = scenarios.resolve({"target": overrides[0], "chaser": overrides[1]})
+    row: dict[str, Any] = {"case": name}
+    truth = realisations(data, realisation_count)
+    try:
+        scenarios.build(data)  # warm-up (covers, caches)
+        start = time.perf_counter()
+        tube, problem = scenarios.build(data)
+        row["reach ms"] = 1e3 * (time.perf_counter() - start)
+    except Exception as exc:  # a refused case is a row too
+        row["note"] = f"refused: {exc}"
+        return row
+    exact = dataclasses.replace(problem, containment="exact")
+    certified = ConicRGOCP(exact).solve()
+    limit = ConicRGOCP(dataclasses.replace(exact, target=TargetSet(truth))).solve()
+    miss = _miss(tube.points[:, -1], truth)
+    row.update(
+        {
+            "bounds": tube.bound,
+            "samples": tube.samples,
+            "pad (mm)": 1e3 * float(tube.pad[-1]),
+            "bare-hull miss (mm)": 1e3 * miss,
+            "pad / miss": float(tube.pad[-1]) / miss if miss > 0 else float("inf"),
+            "R_delta (N)": certified.R_delta if certified.success else float("nan"),
+            "limit (N)": limit.R_delta if limit.success else float("nan"),
+        }
+    )
+    row["x limit"] = row["R_delta (N)"] / row["limit (N)"]
+    failures = [
+        f"{label} program {answer.status}"
+        for label, answer in (("certified", certified), ("limit", limit))
+        if not answer.success
+    ]
+    if failures:
+        row["note"] = ", ".join(failures)
+    return row
+
+
+COLUMNS = (
+    "case",
+    "bounds",
+    "samples",
+    "pad (mm)",
+    "bare-hull miss (mm)",
+    "pad / miss",
+    "R_delta (N)",
+    "limit (N)",
+    "x limit",
+    "reach ms",
+)
+
+
+def run(
+    realisation_count: int = 20_000,
+    cases: Sequence[str] | None = None,
+    progress: Callable[[dict], None] | None = None,
+) -> list[dict]:
+    """One row per case of :data:`CASES` (all by default); ``progress`` sees each row."""
+    names = list(CASES) if cases is None else list(cases)
+    unknown = [name for name in names if name not in CASES]
+    if unknown:
+        raise ValueError(f"Unknown cases {unknown}; known: {list(CASES)}")
+    rows = []
+    for name in names:
+        rows.append(_row(name, CASES[name], realisation_count))
+        if progress is not None:
+            progress(rows[-1])
+    return rows
+
+
+def format_table(rows: Sequence[dict]) -> str:
+    """A markdown table of :func:`run`'s rows."""
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for row in rows:
+        cells = []
+        for column in COLUMNS:
+            value = row.get(column, "-")
+            if isinstance(value, float):
+                value = f"{value:.5f}" if "(N)" in column else f"{value:.3g}"
+            cells.append(str(value))
+        if "note" in row:
+            cells[-1] = f"{cells[-1]}; {row['note']}"
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

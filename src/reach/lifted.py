@@ -257,6 +257,9 @@ class LiftedTube:
             "hessian": float(self.hessian[-1]),
             "sensitivities": self.sensitivities,
             "bound": self.bound,
+            "rate_pad_m": float(self.rate_pad[-1]),
+            "inertia_pad_m": 0.0 if self.inertia_pad is None else float(self.inertia_pad[-1]),
+            "inertia_grid": self.inertia_grid,
         }
 
     def target_set(self, index: int = -1) -> TargetSet:

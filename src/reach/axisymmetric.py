@@ -64,19 +64,25 @@ Derivation of the pad (:func:`closed_form_pad`)
    ``|D_xi theta| <= tau W``, ``|D_d theta| <= tau``, ``|D_xi^2 theta| <= 1.5 tau W``,
    ``|D_xi D_d theta| <= tau``, ``D_d^2 theta = 0``. Body frame: ``v`` and ``theta`` depend on
    ``d`` only, linearly: ``|D_d v| <= kappa J_max``, ``|D_d theta| <= tau``, second derivatives
-   0. All are polynomial in ``t``: no Gronwall.
+   0 (and ``A = R0`` carries the ``xi`` block: ``L = |u_xi|``, ``K = 1/2``). All are
+   polynomial in ``t``: no Gronwall. At the samples the first derivatives ``|D_alpha v|``,
+   ``|D_alpha theta|`` are computed exactly and the global second ones bound their change
+   along a segment (step 4), so the ``L`` of step 2 are local; only ``D^2 v``, ``D^2 theta``
+   and the ``J_l`` terms are global.
 4. **Near a sample.** On a segment from the sample ``x_k`` of block lengths at most
    ``(l_xi, l_d)`` (it stays in the convex input set), ``|Q_alpha - Q_alpha(x_k)| <=
    sum_beta K_{beta alpha} l_beta`` (the mean value inequality with step 2), so
    ``q_alpha = |Q_alpha(x_k)| + sum_beta K_{beta alpha} l_beta`` bounds ``|Q_alpha|`` there, and
-   ``Lambda_alpha = |D_alpha f(x_k)| + |r| sum_beta (K_{beta alpha} + q_beta q_alpha) l_beta``
-   bounds ``|D_alpha f|`` there (step 1 with ``u`` and ``w`` in two blocks).
+   ``Lambda_alpha = min(|D_alpha f(x_k)| + |r| sum_beta (K_{beta alpha} + q_beta q_alpha)
+   l_beta, |r| q_alpha)`` bounds ``|D_alpha f|`` there (step 1 with ``u`` and ``w`` in two
+   blocks; and ``|D_alpha f| = |hat(F r) Q_alpha| <= |r| q_alpha``).
 5. **The maximiser.** For a unit ``a`` let ``x* = (xi*, d*)`` maximise ``phi = a.f`` over the
    product of the two closed balls (compact). The constraints ``|xi|^2 <= rho^2`` and
    ``|d|^2 <= omega_radius^2`` act on separate blocks, so the KKT conditions hold per block:
    ``grad_alpha phi(x*) = lambda_alpha x*_alpha / r_alpha`` with ``lambda_alpha >= 0``, zero
-   unless ``|x*_alpha| = r_alpha`` (``r_xi = rho``, ``r_d = omega_radius``); and
-   ``lambda_alpha = |grad_alpha phi| <= Lambda_alpha``.
+   unless ``|x*_alpha| = r_alpha`` (``r_xi = rho``, ``r_d = omega_radius``; the constraint
+   gradients ``2 x_alpha`` are non-zero where active and lie in separate blocks, so the
+   constraints are qualified); and ``lambda_alpha = |grad_alpha phi| <= Lambda_alpha``.
 6. **One sample per case.** In block ``alpha``, if ``lambda_alpha > 0`` take the boundary sample
    of that block within the covering chord ``c_alpha`` of ``x*_alpha`` (both on the sphere, so
    ``x*_alpha . v_alpha = -|v_alpha|^2 / 2`` with ``v = x_k - x*``, and
@@ -94,15 +100,32 @@ Derivation of the pad (:func:`closed_form_pad`)
    the largest value over the samples that can serve (boundary samples of the block for
    ``c_alpha``, all for ``delta_alpha``), and the pad is the largest of the (two or four)
    cases: ``max_k a.p_k >= h_truth(a) - pad`` uniformly in ``a``.
+   **Rank two** (replaces the cases with ``lambda_xi = 0`` where it applies): if
+   ``sigma_min(Q_xi(x_k)) > sum_beta K_{beta xi} delta_beta`` at every sample (Weyl's
+   inequality with step 4), ``Q_xi`` is invertible wherever ``lambda_xi = 0`` can occur, so
+   ``0 = a^T D_xi f(x*) = -a^T hat(F r) Q_xi`` gives ``a^T hat(F r) = 0``: ``a = +-(p* - c) /
+   |r|``. With ``+``, every sample on the grasp sphere has ``a.p_k = a.p* - |p_k - p*|^2 /
+   (2 |r|)`` and the nearest one is within ``|p_k - p*| <= sum_alpha Lambda_alpha delta_alpha``;
+   with ``-``, ``p*`` maximises ``a.p`` over the image and minimises it over the sphere, so the
+   image is ``{p*}`` and the miss is 0. That case's miss is ``(sum_alpha Lambda_alpha
+   delta_alpha)^2 / (2 |r|)``, with no curvature constant at all.
 7. **First order** (also certified): every ``x`` is within ``(delta_xi, delta_d)`` of a sample,
    so ``|f(x) - f(x_k)| <= sum_alpha Lambda_alpha delta_alpha`` (step 4 with ``l = delta``).
    The smaller of the two is used.
 
 Assumptions and failure: the moments ``a`` (twice) and ``c`` are exact and the closed form is
 exact (two principal moments equal in floating point; otherwise :func:`symmetry` returns None
-and the caller keeps the Gronwall bounds). The samples are evaluated by the same closed form, so
-their error is rounding (covered by the caller's integration allowance). Where the pad reaches
-the grasp radius the caller refuses with these numbers.
+and the caller keeps the Gronwall bounds: a rotated axisymmetric matrix whose computed moments
+differ in the last bit is not claimed). The samples are evaluated by the same closed form, so
+their error is rounding (covered by the caller's integration allowance); the computed spectral
+norms carry a relative allowance of 1e-12 and the smallest singular values an absolute
+``1e-7 |Q_xi|`` (the closed-form eigenvalue solver's accuracy there). The interior shells should
+have the boundary's density (the caller's default), else the ``lambda_xi = 0`` cases dominate.
+Where the pad reaches the grasp radius the caller refuses with these numbers. Measured on the
+world-rate case of :func:`~rgocp.reach.lifted.lifted_tube`: the certified curvature constant is
+about 17 times the measured second-order remainder (tests/test_axisymmetric.py), most of it the
+product-rule split of the precession and the spin (they partly cancel in the true motion); an
+exact second-order term at the samples with a third-order remainder is the way to tighten it.
 """
 
 from __future__ import annotations

@@ -52,6 +52,12 @@ PAPER: dict[str, Any] = {
         "grasp_point": [1.0, 0.0, 0.0],
         "center": [5.5, 0.0, 0.0],
         "center_radius": 0.0,
+        # Relative half-width of the box of each principal moment (0.05 for +-5 %), and the
+        # grid of inertias that certifies it (lifted enclosure only).
+        "inertia_tolerance": 0.0,
+        "inertia_grid": 3,
+        # Rate-ball cover (lifted enclosure, with omega_radius > 0): [shells, boundary points].
+        "omega_cover": [2, 24],
         "enclosure": "lifted",
         "pad_order": "second",
         "sensitivities": False,
@@ -302,9 +308,17 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]
             grasp,
             order=t["pad_order"],
             sensitivities=t["sensitivities"],
+            inertia_tolerance=t["inertia_tolerance"],
+            inertia_grid=t["inertia_grid"],
+            omega_cover=_omega_cover(t["omega_cover"]),
             **common,
         )
     else:
+        if np.any(np.asarray(t["inertia_tolerance"], dtype=float) != 0):
+            raise InvalidInputError(
+                "Expected `target.inertia_tolerance` = 0 with `target.enclosure` "
+                f"{t['enclosure']!r}: inertia uncertainty is certified by the lifted enclosure."
+            )
         tube = target_tube(
             body,
             ball,
@@ -355,6 +369,20 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]
         radius_weight=c["radius_weight"],
     )
     return tube, problem
+
+
+def _omega_cover(value: object) -> tuple[int, int]:
+    if (
+        not isinstance(value, (list, tuple))
+        or len(value) != 2
+        or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+    ):
+        raise InvalidInputError(
+            f"Expected `target.omega_cover` to be [shells, points] (two integers), got {value!r}."
+        )
+    return as_positive_int(value[0], "target.omega_cover[0]"), as_positive_int(
+        value[1], "target.omega_cover[1]", minimum=4
+    )
 
 
 def target_body(scenario: Mapping[str, Any]) -> tuple[RigidBody, GeodesicBall]:
@@ -413,6 +441,9 @@ _NOTES = {
     "target.grasp_point": "grasp point in the body frame, m",
     "target.center": "target centre in the world frame, m",
     "target.center_radius": "uncertainty ball of the centre, m",
+    "target.inertia_tolerance": "relative half-width of each principal moment's box",
+    "target.inertia_grid": "grid inertias per principal moment certifying the box",
+    "target.omega_cover": "rate-ball cover: [shells, points on the outer shell]",
     "chaser.mass": "kg",
     "chaser.mean_motion": "orbit rate for model = hcw, rad/s",
     "chaser.x0": "initial state: position (m) then velocity (m/s)",

@@ -79,12 +79,19 @@ With the rate known in the body frame every motion of one rate offset shares its
 ``R(t; xi) = R0(xi) Phi(t)``, so ``f`` is the exact cap map ``xi -> c + Ro exp(hat(xi)) Phi r``
 and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 1/2``, ``P = Ro J_l(xi)``
 invertible); with no rate uncertainty either, ``pad_order`` is ``"exact"``.
+
+For an axisymmetric body (``bound="auto"`` or ``"closed_form"``) steps 2 to 7 are replaced by
+:mod:`rgocp.reach.axisymmetric`: the motion is in closed form, the derivatives of ``f`` are
+computed at every sample and bounded near it by constants polynomial in time (``K_1`` grows
+exponentially), and the rate ball is covered jointly with the orientation ball (no
+``L_omega`` term). Inertia uncertainty (``inertia_tolerance``) adds a grid of inertias and the
+drift bound of :func:`~rgocp.reach.attitude_bounds.inertia_drift` (see :func:`lifted_tube`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -96,7 +103,9 @@ from ..geometry import so3
 from ..geometry.covers import ball_cover, sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.target_set import TargetSet
-from .attitude_bounds import drift_gains, separation_gain, variation_bounds
+from .attitude_bounds import drift_gains, inertia_drift, separation_gain, variation_bounds
+from .axisymmetric import closed_form_pad, symmetry
+from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 
 __all__ = ["SENSITIVITY_ALLOWANCE", "LiftedTube", "lifted_tube"]
@@ -165,6 +174,16 @@ class LiftedTube:
         m.
     sensitivities : bool
         Whether the computed Jacobians at the samples entered the bounds (else ``L_1`` only).
+    bound : str
+        ``"gronwall"`` (steps 1 to 8) or ``"closed_form"`` (:mod:`rgocp.reach.axisymmetric`;
+        then ``boundary_miss`` is the worst second-order case, ``rate_pad`` is 0 because the
+        rate ball is covered jointly, and ``interior_miss``, ``jacobian_bound`` and
+        ``second_variation`` are NaN: they have no counterpart).
+    inertia_pad : ndarray, shape (T,), or None
+        ``|r| theta_J`` with inertia uncertainty (included in :attr:`pad`), m; the other
+        per-time fields are then those of the grid inertia with the largest pad.
+    inertia_grid : int
+        Grid inertias whose samples :attr:`points` holds (1 without inertia uncertainty).
     """
 
     times: np.ndarray
@@ -193,6 +212,9 @@ class LiftedTube:
     center: np.ndarray
     center_radius: float
     sensitivities: bool
+    bound: str = "gronwall"
+    inertia_pad: np.ndarray | None = None
+    inertia_grid: int = 1
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -217,7 +239,7 @@ class LiftedTube:
         return (
             f"lifted: {self.samples} orientation samples ({self.boundary_samples} on the "
             f"boundary), {len(self.target_set(-1).vertices)} hull vertices, certified pad "
-            f"{1e3 * self.pad[-1]:.2f} mm ({self.pad_order[-1]} order)"
+            f"{1e3 * self.pad[-1]:.2f} mm ({self.pad_order[-1]} order, {self.bound} bounds)"
         )
 
     def certificate(self) -> dict[str, object]:
@@ -234,6 +256,10 @@ class LiftedTube:
             "lipschitz": float(self.lipschitz[-1]),
             "hessian": float(self.hessian[-1]),
             "sensitivities": self.sensitivities,
+            "bound": self.bound,
+            "rate_pad_m": float(self.rate_pad[-1]),
+            "inertia_pad_m": 0.0 if self.inertia_pad is None else float(self.inertia_pad[-1]),
+            "inertia_grid": self.inertia_grid,
         }
 
     def target_set(self, index: int = -1) -> TargetSet:
@@ -277,8 +303,19 @@ def lifted_tube(
     omega_cover: tuple[int, int | Sequence[int]] = (2, 24),
     order: Literal["first", "second"] = "second",
     sensitivities: bool = False,
+    bound: Literal["auto", "gronwall", "closed_form"] = "auto",
+    inertia_tolerance: float | Sequence[float] = 0.0,
+    inertia_grid: int = 3,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
+
+    With inertia uncertainty the principal moments ``J_i`` lie in the box
+    ``[(1 - tol_i) J_i, (1 + tol_i) J_i]`` (same principal axes), covered by a cell-centred grid
+    of ``inertia_grid`` points per axis. Each grid inertia gets its own certified tube (same
+    covers); a realisation lies within that tube's pad of the motion with the same initial
+    state and the nearest grid inertia, and within ``|r| theta_J(t)`` of that motion
+    (:func:`~rgocp.reach.attitude_bounds.inertia_drift`, chord <= angle). So the union of the
+    grid's sample hulls padded by ``max_g pad_g + |r| theta_J`` contains every realisation.
 
     Parameters
     ----------
@@ -312,7 +349,28 @@ def lifted_tube(
         about 3.5 times the propagation, so for a given pad the global bounds with about 40 %
         more samples are faster (measured: 10.0 mm with 210 boundary samples in 22 ms against
         10.1 mm with 150 in 58 ms, ``python -m rgocp.bench.lifted``). With body-frame rates the
-        Jacobians are exact constants and never integrated.
+        Jacobians are exact constants and never integrated. Unused by the closed form.
+    bound : {"auto", "gronwall", "closed_form"}, optional
+        Which derivative bounds certify the pad. ``"gronwall"``: steps 1 to 8 above (global
+        Gronwall gains ``K_1``, ``L_omega``). ``"closed_form"``: an axisymmetric body's motion
+        in closed form, its derivatives at every sample and polynomial-in-time second-order
+        bounds, with the rate ball covered jointly with the orientation ball (no first-order
+        rate term; :mod:`rgocp.reach.axisymmetric`); the interior shells then get the boundary's
+        density, ``interior_shells`` defaulting to ``ceil(rho / c_b) - 1``. ``"auto"`` (the
+        default) takes the closed form for every axisymmetric body (two principal moments
+        equal in floating point) except the exact case (body-frame rate known exactly), the
+        Gronwall bounds otherwise. Measured on an axisymmetric body ``J = (30, 30, 50)`` at a
+        world rate of 0.25 rad/s over 30 s, grasp ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary
+        samples: Gronwall refuses (pad 2.08 m), the closed form certifies 50 mm against a bare
+        hull's miss of 4.4 mm (``python -m rgocp.bench hard``).
+    inertia_tolerance : float or array_like, shape (3,), optional
+        Relative half-width of the box of each principal moment (0.05 for +-5 %), in
+        ``[0, 1)``. Every inertia of the box must be physical: ``(1 + tol_i) J_i <=
+        (1 - tol_j) J_j + (1 - tol_k) J_k`` for every ``i`` (the triangle inequalities at the
+        worst corner), else :class:`~rgocp.InvalidInputError`.
+    inertia_grid : int, optional
+        Grid points per principal moment (with a non-zero tolerance); the inertia term
+        ``theta_J`` falls like ``1 / inertia_grid``, the cost grows like its cube.
 
     Returns
     -------
@@ -321,6 +379,28 @@ def lifted_tube(
     times, r, translation, center_radius, samples = check_target_inputs(
         body, orientation, times, grasp_point, center, center_radius, samples
     )
+    tolerance = np.broadcast_to(as_finite_array(inertia_tolerance, "inertia_tolerance"), (3,))
+    if np.any(tolerance < 0) or np.any(tolerance >= 1):
+        raise InvalidInputError(
+            f"Expected `inertia_tolerance` in [0, 1), got {np.asarray(inertia_tolerance)!r}."
+        )
+    if np.any(tolerance > 0):
+        return _uncertain_inertia_tube(
+            body,
+            orientation,
+            times,
+            r,
+            tolerance,
+            as_positive_int(inertia_grid, "inertia_grid"),
+            center=translation,
+            center_radius=center_radius,
+            samples=samples,
+            interior_shells=interior_shells,
+            omega_cover=omega_cover,
+            order=order,
+            sensitivities=sensitivities,
+            bound=bound,
+        )
     if not np.any(r):
         # Rotations do not move the origin: there is nothing to lift (the target set is the
         # centre ball); name it rather than build a degenerate set.
@@ -328,24 +408,40 @@ def lifted_tube(
             "Expected `grasp_point` to be non-zero, got the origin: the target's position "
             "uncertainty is then its centre ball alone."
         )
-    if interior_shells is None:
-        interior_shells = max(1, round(samples ** (1 / 3) / 3.3))
-    interior_shells = as_positive_int(interior_shells, "interior_shells")
     if order not in ("first", "second"):
         raise InvalidInputError(f"Expected `order` to be 'first' or 'second', got {order!r}.")
     if not isinstance(sensitivities, (bool, np.bool_)):
         raise InvalidInputError(
             f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
         )
+    if bound not in ("auto", "gronwall", "closed_form"):
+        raise InvalidInputError(
+            f"Expected `bound` to be 'auto', 'gronwall' or 'closed_form', got {bound!r}."
+        )
+    axisymmetric = symmetry(body) is not None
+    if bound == "closed_form" and not axisymmetric:
+        raise InvalidInputError(
+            "Expected `bound='closed_form'` only for an axisymmetric body (two principal "
+            f"moments equal), got principal moments {body.principal_moments}."
+        )
+    exact_case = body.omega_frame == "body" and body.omega_radius == 0
+    closed = bound == "closed_form" or (bound == "auto" and axisymmetric and not exact_case)
 
     rho = orientation.radius
+    chord = float(2.0 * rho * np.sin(sphere_cover(samples)[1] / 2.0))
+    if interior_shells is None:
+        if closed:
+            interior_shells = max(1, int(np.ceil(rho / chord)) - 1)
+        else:
+            interior_shells = max(1, round(samples ** (1 / 3) / 3.3))
+    interior_shells = as_positive_int(interior_shells, "interior_shells")
+    density = 1.0 if closed else _INTERIOR_DENSITY
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
-    counts = [max(4, int(np.ceil(_INTERIOR_DENSITY * samples * s * s))) for s in radii[:-1]]
+    counts = [max(4, int(np.ceil(density * samples * s * s))) for s in radii[:-1]]
     unit, unit_radius = ball_cover(interior_shells + 1, [*counts, samples], radii=radii)
     tangents = rho * unit
     boundary = np.zeros(len(unit), bool)
     boundary[-samples:] = True
-    chord = float(2.0 * rho * np.sin(sphere_cover(samples)[1] / 2.0))
     delta_b = rho * unit_radius
 
     if body.omega_radius > 0:
@@ -358,9 +454,30 @@ def lifted_tube(
         rate_unit, rate_radius = ball_cover(shells, points)
         omega_offsets = body.omega_radius * rate_unit
         delta_omega = body.omega_radius * rate_radius
+        outer = points if isinstance(points, (int, np.integer)) else list(points)[-1]
+        rate_chord = float(2.0 * body.omega_radius * np.sin(sphere_cover(outer)[1] / 2.0))
+        rate_boundary = np.isclose(np.linalg.norm(rate_unit, axis=1), 1.0, rtol=0, atol=1e-12)
     else:
-        omega_offsets, delta_omega = np.zeros((1, 3)), 0.0
+        omega_offsets, delta_omega, rate_chord = np.zeros((1, 3)), 0.0, 0.0
+        rate_boundary = np.zeros(1, bool)
     n_rates = len(omega_offsets)
+    if closed:
+        return _closed_form_tube(
+            body,
+            orientation,
+            times,
+            r,
+            translation,
+            center_radius,
+            tangents,
+            boundary,
+            omega_offsets,
+            rate_boundary,
+            (chord, rate_chord),
+            (delta_b, delta_omega),
+            samples,
+            order,
+        )
 
     # The nominal motion first, then every (orientation, rate) pair, orientation-major.
     R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
@@ -371,6 +488,17 @@ def lifted_tube(
     sensitivities = bool(sensitivities) and body.omega_frame == "world"
     if sensitivities:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
+    elif body.omega_frame == "body" and n_rates > 1:
+        # Body-frame rates: R = R0 Phi(t; w) with Phi shared by every orientation of one rate,
+        # so integrate the nominal and each rate cover point once and compose.
+        unique = body.omega + np.concatenate([np.zeros((1, 3)), omega_offsets])
+        Phi, _ = body.propagate(np.broadcast_to(np.eye(3), (len(unique), 3, 3)), unique, times)
+        R = np.concatenate(
+            [
+                pairs_R0[:1, None] @ Phi[:1],
+                (R0[1:, None, None] @ Phi[None, 1:]).reshape(-1, len(times), 3, 3),
+            ]
+        )
     else:
         R, _ = body.propagate(pairs_R0, rates, times)
     grasp = R @ r  # (K + 1, T, 3), relative to the centre
@@ -446,10 +574,17 @@ def lifted_tube(
     if size > 0 and np.any(orientation_pad + rate_pad >= size):
         worst = int(np.argmax(orientation_pad + rate_pad))
         raise InvalidInputError(
-            f"The certified pad of the lifted target reaches {orientation_pad[worst]:.3g} + "
-            f"{rate_pad[worst]:.3g} m at t = {times[worst]:g} s, beyond the grasp radius "
-            f"|r| = {size:.3g} m: the enclosure would say nothing. Raise `samples` (now "
-            f"{samples}), shorten `times` or shrink `orientation`."
+            _refusal(
+                times[worst],
+                size,
+                orientation_pad[worst],
+                rate_pad[worst],
+                f"{pad_order[worst]}-order orientation pad (global Gronwall gain "
+                f"K_1 = {k_1[worst]:.3g} rad/rad^2, L_P = {jac[worst]:.3g})",
+                f"first-order rate term |r| L_omega delta_omega (Gronwall gain L_omega = "
+                f"{gain_omega[worst]:.3g} rad per rad/s, delta_omega = {delta_omega:.3g} rad/s)",
+                samples,
+            )
         )
     return LiftedTube(
         times=times,
@@ -481,6 +616,185 @@ def lifted_tube(
     )
 
 
+def _uncertain_inertia_tube(
+    body: RigidBody,
+    orientation: GeodesicBall,
+    times: np.ndarray,
+    r: np.ndarray,
+    tolerance: np.ndarray,
+    grid: int,
+    **options: object,
+) -> LiftedTube:
+    """The tube over a box of principal moments (see :func:`lifted_tube`)."""
+    moments, axes = body.principal_moments, body.principal_axes
+    lower, upper = moments * (1 - tolerance), moments * (1 + tolerance)
+    excess = upper - (lower.sum() - lower)  # worst corner: J_i high, J_j and J_k low
+    if np.any(excess > 0):
+        raise InvalidInputError(
+            "Expected `inertia_tolerance` to keep every inertia of the box physical "
+            "(J_i <= J_j + J_k), got a box from "
+            f"{np.round(lower, 6).tolist()} to {np.round(upper, 6).tolist()} kg m^2 whose "
+            f"corner violates it by {float(excess.max()):.3g} kg m^2."
+        )
+    fractions = (np.arange(grid) + 0.5) / grid
+    per_axis = [lo + (hi - lo) * fractions for lo, hi in zip(lower, upper, strict=True)]
+    half_spacing = (upper - lower) / (2 * grid)
+    tubes = []
+    for J in np.stack(np.meshgrid(*per_axis, indexing="ij"), -1).reshape(-1, 3):
+        member = RigidBody(
+            axes @ np.diag(J) @ axes.T,
+            body.omega,
+            omega_frame=body.omega_frame,
+            omega_radius=body.omega_radius,
+        )
+        tubes.append(lifted_tube(member, orientation, times, r, **options))
+    omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
+    size = float(np.linalg.norm(r))
+    inertia_pad = size * inertia_drift(lower, upper, half_spacing, omega_max, times)
+    pads = np.stack([tube.pad for tube in tubes])
+    worst = tubes[int(np.argmax(pads[:, -1]))]
+    if np.any(pads.max(axis=0) - float(options["center_radius"]) + inertia_pad >= size):
+        i = int(np.argmax(inertia_pad))
+        raise InvalidInputError(
+            f"The certified pad of the lifted target reaches {pads.max(axis=0)[i]:.3g} + "
+            f"{inertia_pad[i]:.3g} m (inertia term) at t = {times[i]:g} s, beyond the grasp "
+            f"radius |r| = {size:.3g} m: the enclosure would say nothing. Raise "
+            f"`inertia_grid` (now {grid}), shrink `inertia_tolerance` or shorten the horizon."
+        )
+    return replace(
+        worst,
+        points=np.concatenate([tube.points for tube in tubes]),
+        pad=pads.max(axis=0) + inertia_pad,
+        samples=sum(tube.samples for tube in tubes),
+        inertia_pad=inertia_pad,
+        inertia_grid=len(tubes),
+    )
+
+
+def _refusal(
+    t: float,
+    size: float,
+    orientation_pad: float,
+    rate_pad: float,
+    orientation_bound: str,
+    rate_bound: str,
+    samples: int,
+) -> str:
+    """A refusal that says which bound fails and what to change (scenario keys in backquotes)."""
+    if rate_pad > orientation_pad:
+        culprit = (
+            f"the {rate_bound} is {rate_pad:.3g} m: shrink `omega_radius`, refine the rate "
+            "cover (`omega_cover`) or shorten the horizon (`times`; `N` x `dt` in a scenario)"
+        )
+    else:
+        culprit = (
+            f"the {orientation_bound} is {orientation_pad:.3g} m: raise `samples` (now "
+            f"{samples}; the second-order pad falls like 1/samples), shrink `orientation_radius` "
+            "(the radius of the `orientation` ball) or shorten the horizon (`times`; `N` x "
+            "`dt` in a scenario)"
+        )
+    return (
+        f"The certified pad of the lifted target reaches {orientation_pad + rate_pad:.3g} m at "
+        f"t = {t:g} s, beyond the grasp radius |r| = {size:.3g} m: the enclosure would say "
+        f"nothing. The largest term: {culprit}."
+    )
+
+
+def _closed_form_tube(
+    body: RigidBody,
+    orientation: GeodesicBall,
+    times: np.ndarray,
+    r: np.ndarray,
+    translation: np.ndarray,
+    center_radius: float,
+    tangents: np.ndarray,
+    boundary: np.ndarray,
+    omega_offsets: np.ndarray,
+    rate_boundary: np.ndarray,
+    chords: tuple[float, float],
+    covering: tuple[float, float],
+    samples: int,
+    order: str,
+) -> LiftedTube:
+    """The lifted tube of an axisymmetric body certified by :func:`closed_form_pad`.
+
+    The samples are the closed-form motions of every (orientation, rate) pair of the product
+    cover; the pad is the smaller of the certified second- and first-order pads (or the
+    first-order one with ``order="first"``), plus ``|r|`` times the integration allowance (here
+    the closed form's rounding) and the centre radius.
+    """
+    out = closed_form_pad(
+        body,
+        orientation.center,
+        tangents,
+        omega_offsets,
+        times,
+        r,
+        radii=(orientation.radius, body.omega_radius),
+        chords=chords,
+        covering=covering,
+        boundary=(boundary, rate_boundary),
+    )
+    size = float(np.linalg.norm(r))
+    if order == "second":
+        use_second = out.pad_second <= out.pad_first
+    else:
+        use_second = np.zeros(len(times), bool)
+    orientation_pad = np.where(use_second, out.pad_second, out.pad_first)
+    if np.any(orientation_pad >= size):
+        worst = int(np.argmax(orientation_pad))
+        raise InvalidInputError(
+            _refusal(
+                times[worst],
+                size,
+                orientation_pad[worst],
+                0.0,
+                "closed-form pad over the product of the orientation and rate balls "
+                f"(boundary term {out.gradient_term[worst]:.3g} m, curvature term "
+                f"{out.curvature_term[worst]:.3g} m)",
+                "",
+                samples,
+            )
+        )
+    pad = orientation_pad + size * INTEGRATION_ALLOWANCE + center_radius
+    reasons = tuple(
+        "order='first' requested"
+        if order == "first"
+        else ("" if s else f"second-order pad {b:.3g} m >= first-order {a:.3g} m")
+        for s, a, b in zip(use_second, out.pad_first, out.pad_second, strict=True)
+    )
+    nan = np.full(len(times), np.nan)
+    return LiftedTube(
+        times=times,
+        points=out.points + translation,
+        pad=pad,
+        pad_order=tuple("second" if s else "first" for s in use_second),
+        reasons=reasons,
+        nominal=out.nominal + translation,
+        samples=len(tangents),
+        boundary_samples=samples,
+        boundary_chord=chords[0],
+        covering_radius=covering[0],
+        omega_cover_size=len(omega_offsets),
+        omega_cover_radius=covering[1],
+        pad_first=out.pad_first,
+        pad_second=out.pad_second,
+        boundary_miss=out.gradient_term + out.curvature_term,
+        interior_miss=nan,
+        rate_pad=np.zeros(len(times)),
+        jacobian_bound=nan,
+        lipschitz=out.lipschitz,
+        hessian=out.hessian,
+        second_variation=nan,
+        rank_two=out.rank_two,
+        grasp_point=r,
+        center=translation,
+        center_radius=center_radius,
+        sensitivities=False,
+        bound="closed_form",
+    )
+
+
 def _right_jacobian(xi: np.ndarray) -> np.ndarray:
     """Batched ``J_r(xi) = int_0^1 exp(-s hat(xi)) ds``, shape (..., 3) -> (..., 3, 3)."""
     t = np.linalg.norm(xi, axis=-1)[..., None, None]
@@ -491,30 +805,3 @@ def _right_jacobian(xi: np.ndarray) -> np.ndarray:
     c = np.where(small, 1.0 / 6.0 - t**2 / 120.0, (ts - np.sin(ts)) / ts**3)
     W = so3._hat(xi)
     return np.eye(3) - b * W + c * (W @ W)
-
-
-def _singular_extremes(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Largest and smallest singular values of 3x3 matrices, shape (..., 3, 3) -> (...) twice.
-
-    Closed-form eigenvalues of ``M^T M`` (the trigonometric solution of the characteristic
-    cubic), vectorised: ``numpy.linalg.svd`` loops over the batch in LAPACK and costs more than
-    the rest of the pad. The rounding error, about 1e-15 relative to ``|M|^2``, is far below
-    :data:`SENSITIVITY_ALLOWANCE`.
-    """
-    A = np.swapaxes(M, -1, -2) @ M
-    q = np.trace(A, axis1=-2, axis2=-1) / 3.0
-    off = A[..., 0, 1] ** 2 + A[..., 0, 2] ** 2 + A[..., 1, 2] ** 2
-    diag = (A[..., 0, 0] - q) ** 2 + (A[..., 1, 1] - q) ** 2 + (A[..., 2, 2] - q) ** 2
-    p = np.sqrt((diag + 2.0 * off) / 6.0)
-    safe = np.where(p > 0, p, 1.0)[..., None, None]
-    B = (A - q[..., None, None] * np.eye(3)) / safe
-    det = (
-        B[..., 0, 0] * (B[..., 1, 1] * B[..., 2, 2] - B[..., 1, 2] * B[..., 2, 1])
-        - B[..., 0, 1] * (B[..., 1, 0] * B[..., 2, 2] - B[..., 1, 2] * B[..., 2, 0])
-        + B[..., 0, 2] * (B[..., 1, 0] * B[..., 2, 1] - B[..., 1, 1] * B[..., 2, 0])
-    )
-    half_det = np.clip(det / 2.0, -1.0, 1.0)
-    phi = np.arccos(half_det) / 3.0
-    largest = q + 2.0 * p * np.cos(phi)
-    smallest = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
-    return np.sqrt(np.maximum(largest, 0.0)), np.sqrt(np.maximum(smallest, 0.0))

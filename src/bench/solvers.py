@@ -8,10 +8,20 @@ warm-up and K runs of: build the program, solve it, assemble the result. ``solve
 solver's own setup and solve inside that (qpsolvers' or cvxpy's report).
 
 No answer is trusted: :func:`~rgocp.ocp.backends.residuals` recomputes every constraint's
-violation from the returned ``(u, R, mu)``, and each answer is compared with the best one (the
-cheapest answer whose residual is within tolerance). ``verified`` is ``yes`` only for a solved
-status, a residual and a relative cost difference within ``1e-6`` and controls within
-``1e-4`` N of the best; a solver that reports success otherwise is marked ``WRONG``.
+violation from the returned ``(u, R, mu)``, and :func:`rgocp.bench.verdict.judge` compares each
+answer with a reference: another backend's answer to the same program when there is one (the
+certified families tighten every row by their declared margin, the IPOPT baseline by nothing),
+else the nearest other program's, at a cost window widened by the margins' price. ``verified``
+is ``yes`` only for a solved status, a residual within ``1e-6`` and a cost and controls within
+the window of the row's ``reference``; a solver that reports success otherwise is marked
+``WRONG``. ``margin-free diff`` is the cost against the margin-free (IPOPT) answer: the price of
+the certificate.
+
+``--forms`` runs each containment form (``sampled``, ``facets``, ``exact``) as its own block;
+IPOPT takes part in the sampled form only, the one it poses. After the table, a summary per
+form and backend gives the success rate (verified rows over attempted ones) and shifted
+geometric means of the runtime and of the residual, as qpbenchmark defines them
+(:func:`summarize`).
 
 Each (backend, size) cell runs in a forked child process with a time limit, so that a solver
 that hangs or crashes costs one cell, not the run; a backend that times out is skipped at the
@@ -50,34 +60,53 @@ from ..ocp.backends import (
     residuals,
 )
 from ..progress import bar_shown, progress_bar
+from .metrics import normalized, shifted_geometric_mean, success_rate
+from .verdict import (
+    TOL_COST,
+    TOL_RESIDUAL,
+    TOL_U,
+    Candidate,
+    declared_margin,
+    judge,
+    solved_form,
+)
 
 __all__ = [
     "COLUMNS",
+    "FORMS",
+    "RUNTIME_SHIFT_S",
     "SIZES",
+    "SUMMARY_COLUMNS",
     "TOL_COST",
     "TOL_RESIDUAL",
     "TOL_U",
     "SolverRow",
+    "format_summary",
     "format_table",
     "main",
     "plot_scaling",
     "problem_of_size",
     "run",
+    "shifted_geometric_mean",
+    "summarize",
 ]
 
 #: Default sizes (N intervals, M directions).
 SIZES = ((30, 32), (100, 64), (300, 128))
 #: Shift of each target vertex coordinate in the re-solve runs, uniform in +-SHIFT, m.
 SHIFT = 0.005
-#: Largest constraint violation of a verified answer, in the constraint's units (N, m, m/s).
-TOL_RESIDUAL = 1e-6
-#: Largest relative cost difference from the best answer of a verified answer.
-TOL_COST = 1e-6
-#: Largest control difference from the best answer of a verified answer, N.
-TOL_U = 1e-4
+#: The containment forms ``--forms`` takes.
+FORMS = ("sampled", "facets", "exact")
+#: Shift of the runtime's shifted geometric mean, s: qpbenchmark's ``sh = 10`` on runtimes in
+#: seconds, with a failed cell counted at the time limit.
+RUNTIME_SHIFT_S = 10.0
+#: Shift of the residual's shifted geometric mean (qpbenchmark's 10 on its primal residuals),
+#: with a failed cell counted at :data:`TOL_RESIDUAL`.
+RESIDUAL_SHIFT = 10.0
 
 COLUMNS = (
     "N:M",
+    "form",
     "method",
     "backend",
     "build ms",
@@ -93,9 +122,14 @@ COLUMNS = (
     "status",
     "cost",
     "R_delta",
+    "margin",
+    "reference",
     "cost diff",
+    "cost window",
+    "margin-free diff",
     "u diff",
     "max residual",
+    "certified",
     "verified",
     "runs",
     "note",
@@ -110,6 +144,8 @@ class SolverRow:
     ----------
     N, M : int
         Intervals and control directions.
+    form : str
+        The containment form the problem asked for (``problem.containment``).
     backend : str
         Registry name (``"qp:piqp"``, ``"cvxpy:clarabel"``, ...).
     status : str
@@ -123,8 +159,18 @@ class SolverRow:
         Solver iterations, when reported.
     cost, R_delta : float
         Cost recomputed from ``(u, R)``, and the radius.
+    margin : float
+        The backend's declared relative margin (:func:`~rgocp.bench.verdict.declared_margin`).
+    reference : str
+        The backend whose answer the row was judged against.
     cost_diff, u_diff : float
-        Relative cost difference and largest control difference against the best answer.
+        Relative cost difference and largest control difference against ``reference``.
+    cost_window : tuple of float
+        The allowed range of ``cost_diff`` (:mod:`rgocp.bench.verdict`).
+    margin_free_diff : float
+        Relative cost difference against the cheapest margin-free answer, NaN without one.
+    certified : bool or None
+        The result's exact re-check (None without a result).
     residual : float
         Largest constraint violation; ``worst`` names its family.
     worst : str
@@ -138,6 +184,7 @@ class SolverRow:
 
     N: int
     M: int
+    form: str
     backend: str
     status: str
     build_ms: np.ndarray
@@ -148,7 +195,12 @@ class SolverRow:
     iterations: int | None = None
     cost: float = float("nan")
     R_delta: float = float("nan")
+    margin: float = float("nan")
+    reference: str = ""
     cost_diff: float = float("nan")
+    cost_window: tuple[float, float] = (float("nan"), float("nan"))
+    margin_free_diff: float = float("nan")
+    certified: bool | None = None
     u_diff: float = float("nan")
     residual: float = float("nan")
     worst: str = ""
@@ -182,6 +234,7 @@ class SolverRow:
         total = median(self.total_ms)
         return {
             "N:M": f"{self.N}:{self.M}",
+            "form": self.form,
             "method": self.method,
             "backend": self.backend,
             "build ms": median(self.build_ms),
@@ -197,13 +250,23 @@ class SolverRow:
             "status": self.status,
             "cost": self.cost,
             "R_delta": self.R_delta,
+            "margin": self.margin,
+            "reference": self.reference,
             "cost diff": self.cost_diff,
+            "cost window": _window(self.cost_window),
+            "margin-free diff": self.margin_free_diff,
             "u diff": self.u_diff,
             "max residual": self.residual,
+            "certified": self.certified,
             "verified": self.verified,
             "runs": int(self.total_ms.size),
             "note": self.note,
         }
+
+
+def _window(window: tuple[float, float]) -> str:
+    low, high = window
+    return "" if math.isnan(low) else f"{low:.1e} to {high:.1e}"
 
 
 def problem_of_size(base: RGOCP, N: int, M: int) -> RGOCP:
@@ -239,6 +302,7 @@ def _cell(problem: RGOCP, backend: str, repeat: int, budget_s: float) -> dict[st
         "times": {k: np.array(v) for k, v in times.items()},
         "status": result.status,
         "reason": result.reason,
+        "certified": bool(result.certified),
         "iterations": solver.solver_iterations,
         "answer": None if answer is None else tuple(answer),
     }
@@ -289,6 +353,7 @@ def run(
     repeat: int = 5,
     backends: Sequence[str] | None = None,
     *,
+    forms: Sequence[str] | None = None,
     timeout_s: float | None = 300.0,
     budget_s: float = 10.0,
     progress: Callable[[str], None] | None = None,
@@ -305,7 +370,10 @@ def run(
         Timed runs per cell, after one warm-up.
     backends : sequence of str, optional
         Registry names; all installed ones by default. Those that cannot take the problem
-        (QP backends on a ball control set or with obstacles) are listed as skipped.
+        (QP backends on a ball control set or with obstacles, IPOPT on a form other than the
+        sampled one) are listed as skipped.
+    forms : sequence of {"sampled", "facets", "exact"}, optional
+        Containment forms, each run as its own block; the scenario's own by default.
     timeout_s : float or None
         Time limit of one cell (warm-up and runs), s; None runs in process without a limit.
     budget_s : float
@@ -326,36 +394,61 @@ def run(
     sizes = [_size(item) for item in sizes]
     names = available_backends() if backends is None else [get_backend(b).name for b in backends]
     _, base = scenarios.build(scenarios.load(scenario))
+    forms = [base.containment] if forms is None else [_form(f) for f in forms]
     rows: list[SolverRow] = []
-    dropped: dict[str, str] = {}
+    dropped: dict[tuple[str, str], str] = {}
     empty = np.array([])
-    with progress_bar(len(sizes) * len(names), "rgocp bench", enabled=show_bar) as bar:
-        for N, M in sizes:
-            problem = problem_of_size(base, N, M)
-            cells: list[SolverRow] = []
-            for name in names:
-                bar.set_postfix_str(f"{N}:{M} {name}")
-                note = dropped.get(name) or get_backend(name).formulation.supports(problem)
-                if note is not None:
-                    cells.append(
-                        SolverRow(N, M, name, "skipped", empty, empty, empty, empty, note=note)
-                    )
-                else:
-                    kind, payload = _isolated(problem, name, repeat, budget_s, timeout_s)
-                    if kind == "timeout":
-                        dropped[name] = f"skipped: timed out at {N}:{M}"
-                    if kind != "ok":
+    total = len(forms) * len(sizes) * len(names)
+    with progress_bar(total, "rgocp bench", enabled=show_bar) as bar:
+        for form in forms:
+            for N, M in sizes:
+                problem = problem_of_size(base, N, M).replace(containment=form)
+                cells: list[SolverRow] = []
+                for name in names:
+                    bar.set_postfix_str(f"{form} {N}:{M} {name}")
+                    note = dropped.get((form, name)) or _unsupported(problem, name)
+                    if note is not None:
                         cells.append(
-                            SolverRow(N, M, name, kind, empty, empty, empty, empty, note=payload)
+                            SolverRow(
+                                N, M, form, name, "skipped", empty, empty, empty, empty, note=note
+                            )
                         )
                     else:
-                        cells.append(_row(problem, N, M, name, payload))
-                    if progress is not None:
-                        last = cells[-1]
-                        progress(f"{N}:{M} {name}: {last.status}, {last.median_ms:.1f} ms")
-                bar.update()
-            rows += _checked(problem, cells)
+                        kind, payload = _isolated(problem, name, repeat, budget_s, timeout_s)
+                        if kind == "timeout":
+                            dropped[(form, name)] = f"skipped: timed out at {N}:{M}"
+                        if kind != "ok":
+                            cells.append(
+                                SolverRow(
+                                    N, M, form, name, kind, empty, empty, empty, empty, note=payload
+                                )
+                            )
+                        else:
+                            cells.append(_row(problem, N, M, name, payload))
+                        if progress is not None:
+                            last = cells[-1]
+                            progress(
+                                f"{form} {N}:{M} {name}: {last.status}, {last.median_ms:.1f} ms"
+                            )
+                    bar.update()
+                rows += _checked(problem, cells)
     return rows
+
+
+def _form(form: object) -> str:
+    if form not in FORMS:
+        raise InvalidInputError(
+            f"Expected each of `forms` to be one of {', '.join(FORMS)}, got {form!r}."
+        )
+    return str(form)
+
+
+def _unsupported(problem: RGOCP, name: str) -> str | None:
+    """Why ``name`` cannot take ``problem`` (its family's check, or another form), else None."""
+    form = solved_form(name, problem)
+    if form != problem.containment:
+        return f"skipped: {name} poses the {form} form only"
+    return get_backend(name).formulation.supports(problem)
 
 
 def _size(item: object) -> tuple[int, int]:
@@ -384,6 +477,7 @@ def _row(problem: RGOCP, N: int, M: int, name: str, payload: dict[str, Any]) -> 
     return SolverRow(
         N,
         M,
+        problem.containment,
         name,
         payload["status"],
         t["build"],
@@ -394,40 +488,40 @@ def _row(problem: RGOCP, N: int, M: int, name: str, payload: dict[str, Any]) -> 
         iterations=payload["iterations"],
         note=note,
         answer=answer,
+        margin=declared_margin(name),
+        certified=payload.get("certified"),
         **fields,
     )
 
 
 def _checked(problem: RGOCP, cells: list[SolverRow]) -> list[SolverRow]:
-    """Compare each answer with the best one and decide ``verified``."""
-    feasible = [
-        r
-        for r in cells
-        if r.answer is not None and r.status == "solved" and r.residual <= TOL_RESIDUAL
-    ]
-    best = min(feasible, key=lambda r: r.cost).answer if feasible else None
+    """Judge each answer (:func:`rgocp.bench.verdict.judge`) and decide ``verified``."""
+    answered = [r for r in cells if r.answer is not None]
+    verdicts = judge(
+        problem,
+        [Candidate(r.backend, r.status, r.answer, r.residual, r.worst, r.margin) for r in answered],
+    )
+    judged = {id(r): v for r, v in zip(answered, verdicts, strict=True)}
     out = []
     for r in cells:
-        if r.answer is None:
+        v = judged.get(id(r))
+        if v is None:
             out.append(r)
             continue
-        _, cost_diff, u_diff = compare(problem, r.answer, best)
-        failures = []
-        if r.residual > TOL_RESIDUAL:
-            failures.append(f"{r.worst} violated by {r.residual:.1e}")
-        if not abs(cost_diff) <= TOL_COST:
-            failures.append(f"cost off the best by {cost_diff:.1e}")
-        if not u_diff <= TOL_U:
-            failures.append(f"u off the best by {u_diff:.1e} N")
-        if r.status != "solved":
-            verified = "no"
-        else:
-            verified = "WRONG" if failures else "yes"
-        note = "; ".join(failures) if failures else r.note
+        note = "; ".join(v.failures) if v.failures else r.note
         if r.status != "solved" and r.note:
-            note = f"{r.note}; {note}" if failures else r.note
+            note = f"{r.note}; {note}" if v.failures else r.note
         out.append(
-            dataclasses.replace(r, cost_diff=cost_diff, u_diff=u_diff, verified=verified, note=note)
+            dataclasses.replace(
+                r,
+                reference=v.reference,
+                cost_diff=v.cost_diff,
+                cost_window=v.cost_window,
+                margin_free_diff=v.margin_free_diff,
+                u_diff=v.u_diff,
+                verified=v.verified,
+                note=note,
+            )
         )
     solver_times = [float(np.median(r.solver_ms)) for r in out if r.verified == "yes"]
     fastest = min((t for t in solver_times if np.isfinite(t)), default=float("nan"))
@@ -436,9 +530,98 @@ def _checked(problem: RGOCP, cells: list[SolverRow]) -> list[SolverRow]:
     return [dataclasses.replace(r, fastest_solver_ms=fastest, ipopt_ms=baseline) for r in out]
 
 
+#: Columns of :func:`summarize`.
+SUMMARY_COLUMNS = (
+    "form",
+    "backend",
+    "cells",
+    "success %",
+    "runtime shm ms (sh 10 s)",
+    "runtime x best (sh 10 s)",
+    "runtime shm ms (sh 1 ms)",
+    "runtime x best (sh 1 ms)",
+    "residual x best (sh 10)",
+)
+
+
+def summarize(rows: Sequence[SolverRow], time_limit_s: float = 300.0) -> list[dict[str, Any]]:
+    """Success rate and shifted geometric means per form and backend, as qpbenchmark's.
+
+    Parameters
+    ----------
+    rows : sequence of SolverRow
+        A run's rows; skipped cells are left out (not attempted).
+    time_limit_s : float
+        The runtime a failed (not verified) cell counts at, s: the run's time limit.
+
+    Returns
+    -------
+    list of dict
+        One record per (form, backend) with an attempted cell, keyed by
+        :data:`SUMMARY_COLUMNS`: ``success %`` is the verified cells over the attempted ones;
+        a runtime is a cell's median end-to-end time; the means are
+        :func:`~rgocp.bench.metrics.shifted_geometric_mean` with qpbenchmark's shift (10 s,
+        failures at the time limit) and with 1 ms, and of the residual with shift 10 (failures
+        at :data:`TOL_RESIDUAL`); ``x best`` divides by the best backend's of the same form.
+    """
+    groups: dict[tuple[str, str], list[SolverRow]] = {}
+    for r in rows:
+        if r.status != "skipped":
+            groups.setdefault((r.form, r.backend), []).append(r)
+    records = []
+    for (form, backend), own in groups.items():
+        ok = [r.verified == "yes" for r in own]
+        seconds = [
+            r.median_ms / 1e3 if good else time_limit_s for r, good in zip(own, ok, strict=True)
+        ]
+        residual = [r.residual if good else TOL_RESIDUAL for r, good in zip(own, ok, strict=True)]
+        records.append(
+            {
+                "form": form,
+                "backend": backend,
+                "cells": len(own),
+                "success %": success_rate(ok),
+                "runtime shm ms (sh 10 s)": 1e3 * shifted_geometric_mean(seconds, RUNTIME_SHIFT_S),
+                "runtime shm ms (sh 1 ms)": 1e3 * shifted_geometric_mean(seconds, 1e-3),
+                "residual": shifted_geometric_mean(residual, RESIDUAL_SHIFT),
+            }
+        )
+    for form in dict.fromkeys(rec["form"] for rec in records):
+        mine = [rec for rec in records if rec["form"] == form]
+        for column, ratio in (
+            ("runtime shm ms (sh 10 s)", "runtime x best (sh 10 s)"),
+            ("runtime shm ms (sh 1 ms)", "runtime x best (sh 1 ms)"),
+            ("residual", "residual x best (sh 10)"),
+        ):
+            scaled = normalized({rec["backend"]: rec[column] for rec in mine})
+            for rec in mine:
+                rec[ratio] = scaled[rec["backend"]]
+    return [{c: rec[c] for c in SUMMARY_COLUMNS} for rec in records]
+
+
+def format_summary(records: Sequence[dict[str, Any]]) -> str:
+    """:func:`summarize`'s records as a markdown table."""
+    lines = ["| " + " | ".join(SUMMARY_COLUMNS) + " |", "|" + "---|" * len(SUMMARY_COLUMNS)]
+    for rec in records:
+        cells = []
+        for c in SUMMARY_COLUMNS:
+            v = rec[c]
+            if isinstance(v, float):
+                v = f"{v:.0f}" if c == "success %" else (f"{v:.3g}" if "x best" in c else _ms(v))
+            cells.append(str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _ms(value: float) -> str:
+    return f"{value:.3g}" if value < 10 else f"{value:.0f}"
+
+
 def _text(value: object, column: str) -> str:
     if value is None:
         return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
     if isinstance(value, float):
         if math.isnan(value):
             return "-"
@@ -576,6 +759,12 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m rgocp.bench.s
         help="comma-separated backend names, as `rgocp solve --solver` takes them (qp:piqp, "
         "cvxpy:clarabel, nlp:ipopt, ...; default: every installed one)",
     )
+    parser.add_argument(
+        "--forms",
+        default=None,
+        help="comma-separated containment forms (sampled, facets, exact), each its own block "
+        "(default: the scenario's)",
+    )
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds per cell")
     args = parser.parse_args(argv)
     backends = None if args.backends is None else args.backends.split(",")
@@ -586,11 +775,14 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m rgocp.bench.s
         args.sizes,
         args.repeat,
         backends,
+        forms=None if args.forms is None else args.forms.split(","),
         timeout_s=args.timeout,
         progress=None if bar else (lambda line: print(line, file=sys.stderr)),
         show_bar=bar,
     )
     print(format_table(rows, args.format))
+    if args.format == "md":
+        print("\n" + format_summary(summarize(rows, args.timeout)))
     missing = missing_backends()
     if missing and args.format == "md":
         print("\nnot installed: " + ", ".join(f"{k} ({v})" for k, v in missing.items()))

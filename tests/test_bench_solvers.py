@@ -41,7 +41,7 @@ def test_run_checks_every_answer(rows):
         assert abs(r.cost_diff) <= bench.TOL_COST
         assert r.margin == CERTIFICATE_MARGIN and r.certified
     # Each is judged against the other: the same program, at the solver tolerance.
-    assert [r.reference for r in rows] == BACKENDS[::-1] or rows[0].reference == BACKENDS[1]
+    assert [r.reference for r in rows] == BACKENDS[::-1]
     assert abs(rows[0].cost - rows[1].cost) <= 1e-6 * rows[1].cost
     assert 0 < rows[0].fastest_solver_ms <= min(np.median(r.solver_ms) for r in rows)
 

@@ -93,7 +93,7 @@ __all__ = [
 
 #: Default sizes (N intervals, M directions).
 SIZES = ((30, 32), (100, 64), (300, 128))
-#: Shift of each target vertex coordinate in the re-solve runs, uniform in +-SHIFT, m.
+#: Translation of the target in the re-solve runs, each coordinate uniform in +-SHIFT, m.
 SHIFT = 0.005
 #: The containment forms ``--forms`` takes.
 FORMS = ("sampled", "facets", "exact")
@@ -153,8 +153,8 @@ class SolverRow:
     build_ms, solve_ms, total_ms, solver_ms : ndarray, shape (K,)
         Per timed run, ms.
     resolve_ms : ndarray, shape (K,)
-        End-to-end re-solves of the last built program with the target vertices moved by up
-        to :data:`SHIFT` (only vectors change), ms.
+        End-to-end re-solves of the last built program with the target translated by up
+        to :data:`SHIFT` in each coordinate (only vectors change), ms.
     iterations : int or None
         Solver iterations, when reported.
     cost, R_delta : float
@@ -295,7 +295,8 @@ def _cell(problem: RGOCP, backend: str, repeat: int, budget_s: float) -> dict[st
     resolve = []
     rng = np.random.default_rng(0)
     for _ in range(runs):
-        moved = problem.target_vertices + rng.uniform(-SHIFT, SHIFT, problem.target_vertices.shape)
+        # A translation: the hull keeps its vertices, so a program built for them takes it.
+        moved = problem.target_vertices + rng.uniform(-SHIFT, SHIFT, 3)
         resolve.append(solver.solve(target_vertices=moved).timings_ms["total"])
     times["resolve"] = resolve
     return {

@@ -21,8 +21,10 @@ The rules, for an answer ``a`` posed with margin ``tau_a``:
    :data:`TOL_U` (controls, N: the optimum's ``u`` is unique, the cost being strictly convex in
    it).
 2. When ``a`` is itself the cheapest of its margin, its reference is the cheapest feasible
-   answer of the nearest other margin ``tau_r`` (so every answer is checked against another
-   backend's when one exists). The cost window widens by the margin's price on the side the
+   answer of the nearest other margin ``tau_r`` (so that a fault every backend of one family
+   shares, a wrong formulation, shows against the other family), or without one the next
+   cheapest of its own margin: every answer is checked against another backend's when one
+   exists. The cost window widens by the margin's price on the side the
    tightening moves the optimum: the relative difference ``(J_a - J_r) / |J_r|`` must lie in
 
    .. math:: [-\epsilon - \kappa (\tau_r - \tau_a)^+,\ \epsilon + \kappa (\tau_a - \tau_r)^+]
@@ -210,17 +212,16 @@ def judge(problem: RGOCP, candidates: Sequence[Candidate]) -> list[Verdict]:
         One per candidate, in order; see the module docstring for the rules.
     """
     cost = {id(c): problem.cost(c.answer.u, c.answer.R) for c in candidates if c.answer}
-    best: dict[float, Candidate] = {}
-    for c in candidates:
-        if c.feasible and (c.margin not in best or cost[id(c)] < cost[id(best[c.margin])]):
-            best[c.margin] = c
-    margin_free = best.get(0.0)
+    ranked: dict[float, list[Candidate]] = {}
+    for c in sorted((c for c in candidates if c.feasible), key=lambda c: cost[id(c)]):
+        ranked.setdefault(c.margin, []).append(c)
+    margin_free = ranked[0.0][0] if 0.0 in ranked else None
     out = []
     for c in candidates:
         if c.answer is None:
             out.append(Verdict("no"))
             continue
-        reference = _reference(c, best)
+        reference = _reference(c, ranked)
         J = cost[id(c)]
         failures = []
         if not c.residual <= TOL_RESIDUAL:
@@ -258,12 +259,14 @@ def judge(problem: RGOCP, candidates: Sequence[Candidate]) -> list[Verdict]:
     return out
 
 
-def _reference(c: Candidate, best: dict[float, Candidate]) -> Candidate | None:
-    """Another backend's answer to compare ``c`` with (rule 1, else rule 2), else its own."""
-    own = best.get(c.margin)
-    if own is not None and own is not c:
-        return own
-    others = [m for m in best if m != c.margin]
+def _reference(c: Candidate, ranked: dict[float, list[Candidate]]) -> Candidate | None:
+    """The answer to compare ``c`` with: rule 1, else rule 2, else the next cheapest of its own
+    margin, else its own (the only feasible answer). ``ranked``: feasible answers per margin,
+    cheapest first."""
+    own = ranked.get(c.margin, [])
+    if own and own[0] is not c:
+        return own[0]
+    others = [m for m in ranked if m != c.margin]
     if others:
-        return best[min(others, key=lambda m: abs(m - c.margin))]
-    return own
+        return ranked[min(others, key=lambda m: abs(m - c.margin))][0]
+    return own[1] if len(own) > 1 else (own[0] if own else None)

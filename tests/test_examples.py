@@ -19,6 +19,8 @@ HEADLINES = {
     "04_nonlinear_drag.py": r"status\s+solved",
     "05_own_problem.py": r"status\s+solved \(success=True\)",
     "06_online_interception.py": r"guarantee\s+kept at every step",
+    "07_quadrotor_obstacles.py": r"dense check 0 crossings",
+    "08_rendezvous_approach_cone.py": r"dense check 0 crossings",
 }
 
 
@@ -37,7 +39,7 @@ def test_every_example_is_known_and_indexed():
 
 
 #: Examples whose --quick run takes over about 4 s on 2 cores.
-SLOW = {"04_nonlinear_drag.py"}
+SLOW = {"04_nonlinear_drag.py", "08_rendezvous_approach_cone.py"}
 
 
 @pytest.mark.parametrize(

@@ -32,7 +32,16 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["GRID", "HCW_MEAN_MOTION", "FacetQP", "case_name", "facet_qp", "facet_qps"]
+__all__ = [
+    "GRID",
+    "HCW_MEAN_MOTION",
+    "FacetQP",
+    "case_name",
+    "case_problem",
+    "facet_qp",
+    "facet_qps",
+    "grid_cases",
+]
 
 #: Mean motion of the HCW problems, rad/s.
 HCW_MEAN_MOTION = 0.0011
@@ -98,8 +107,16 @@ def case_name(case: dict[str, Any]) -> str:
     )
 
 
-def facet_qp(case: dict[str, Any]) -> FacetQP | None:
-    """The facet QP of one grid point with its certified optimum, or None if it has none.
+def grid_cases(grid: dict[str, Sequence[Any]] | None = None) -> Iterator[dict[str, Any]]:
+    """Every point of ``grid`` (:data:`GRID` by default), the first key outermost."""
+    grid = GRID if grid is None else grid
+    keys = list(grid)
+    for values in itertools.product(*(grid[k] for k in keys)):
+        yield dict(zip(keys, values, strict=True))
+
+
+def case_problem(case: dict[str, Any]) -> Any:
+    """The :class:`~rgocp.ocp.RGOCP` of one grid point, in the facet form.
 
     Parameters
     ----------
@@ -108,8 +125,6 @@ def facet_qp(case: dict[str, Any]) -> FacetQP | None:
     """
     from .. import scenario
     from ..campaign.grid import apply_overrides
-    from ..ocp.backends import make_solver
-    from ..ocp.qp import RGOCPQP
     from .solvers import problem_of_size
 
     overrides = [(k, v) for k, v in case.items() if k not in ("N", "M")]
@@ -117,7 +132,21 @@ def facet_qp(case: dict[str, Any]) -> FacetQP | None:
         overrides.append(("chaser.mean_motion", HCW_MEAN_MOTION))
     data = apply_overrides(scenario.load("paper"), overrides)
     _, base = scenario.build(data)
-    problem = problem_of_size(base, case["N"], case["M"]).replace(containment="facets")
+    return problem_of_size(base, case["N"], case["M"]).replace(containment="facets")
+
+
+def facet_qp(case: dict[str, Any]) -> FacetQP | None:
+    """The facet QP of one grid point with its certified optimum, or None if it has none.
+
+    Parameters
+    ----------
+    case : dict
+        A value for every key of :data:`GRID`.
+    """
+    from ..ocp.backends import make_solver
+    from ..ocp.qp import RGOCPQP
+
+    problem = case_problem(case)
     solver = make_solver(problem, "qp:piqp")
     result = solver.solve()
     if result.status != "solved" or not result.certified:
@@ -137,9 +166,7 @@ def facet_qp(case: dict[str, Any]) -> FacetQP | None:
 
 def facet_qps(grid: dict[str, Sequence[Any]] | None = None) -> Iterator[FacetQP]:
     """Every problem of ``grid`` (:data:`GRID` by default) that has a certified optimum."""
-    grid = GRID if grid is None else grid
-    keys = list(grid)
-    for values in itertools.product(*(grid[k] for k in keys)):
-        built = facet_qp(dict(zip(keys, values, strict=True)))
+    for case in grid_cases(grid):
+        built = facet_qp(case)
         if built is not None:
             yield built

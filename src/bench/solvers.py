@@ -672,7 +672,8 @@ def format_table(rows: Sequence[SolverRow], fmt: str = "md") -> str:
 
 
 def plot_scaling(rows: Sequence[SolverRow], path: str | Path) -> Path:
-    """Log-log plot of the median end-to-end time against ``N M``, one line per backend.
+    """Log-log plot of the median end-to-end time against ``N M``, one line per backend (and
+    form, when the rows hold several).
 
     A dotted line of slope 1 through the fastest first point shows linear growth. Needs
     matplotlib (``pip install rgocp[plot]``).
@@ -690,17 +691,20 @@ def plot_scaling(rows: Sequence[SolverRow], path: str | Path) -> Path:
         ) from exc
     path = Path(path)
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    names = list(dict.fromkeys(r.backend for r in rows))
-    for name in names:
+    series = list(dict.fromkeys((r.form, r.backend) for r in rows))
+    several_forms = len({form for form, _ in series}) > 1
+    for form, name in series:
         own = sorted(
-            (r for r in rows if r.backend == name and r.total_ms.size), key=lambda r: r.size
+            (r for r in rows if (r.form, r.backend) == (form, name) and r.total_ms.size),
+            key=lambda r: r.size,
         )
         if not own:
             continue
         x = [r.size for r in own]
         y = [r.median_ms for r in own]
         wrong = [r.verified != "yes" for r in own]
-        (line,) = ax.loglog(x, y, marker="o", label=name)
+        label = f"{name} ({form})" if several_forms else name
+        (line,) = ax.loglog(x, y, marker="o", label=label)
         bad = [(xi, yi) for xi, yi, w in zip(x, y, wrong, strict=False) if w]
         if bad:
             ax.loglog(*zip(*bad, strict=False), "x", color=line.get_color(), markersize=10)

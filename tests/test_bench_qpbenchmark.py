@@ -44,14 +44,14 @@ def test_problems_carry_their_certified_optimum(problems):
         assert 0.5 * p.z @ (p.P @ p.z) == pytest.approx(p.optimum, rel=1e-12)
 
 
-@pytest.mark.parametrize("solver", ["clarabel", "osqp", "highs"])
+# Interior point and simplex: OSQP needs minutes to reach 1e-6 on these degenerate programs.
+@pytest.mark.parametrize("solver", ["clarabel", "highs"])
 def test_known_optimum_matches_a_solve(problems, solver):
     """An independent solver (not PIQP, which certified it) finds the same optimum."""
     if solver not in qpsolvers.available_solvers:
         pytest.skip(f"{solver} is not installed")
-    settings = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 400_000} if solver == "osqp" else {}
     for p in problems:
-        solution = qpsolvers.solve_problem(p.as_qpsolvers(), solver=solver, **settings)
+        solution = qpsolvers.solve_problem(p.as_qpsolvers(), solver=solver)
         assert solution.found, (p.name, solver)
         assert objective(p, solution.x) == pytest.approx(p.optimum, rel=1e-6), (p.name, solver)
         assert solution.primal_residual() <= 1e-6

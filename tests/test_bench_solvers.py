@@ -234,3 +234,36 @@ def test_summary_counts_failures_at_the_time_limit(rows):
     assert by["cvxpy:clarabel"]["residual x best (sh 10)"] >= 1.0
     table = bench.format_summary(records).splitlines()
     assert table[0].startswith("| form | backend") and len(table) == 4
+
+
+def test_one_undercutting_answer_does_not_condemn_the_others(rows, problem):
+    """The run that motivated the consensus reference (paper, sampled, 30:32): OSQP's answer
+    undercut the six interior-point answers by 1.8e-6, within its residual tolerance, and as
+    the cheapest it made all of them WRONG."""
+    good = rows[0].answer
+    J = problem.cost(good.u, good.R)
+    u2 = float(np.sum(good.u**2)) * problem.control_weight / 2
+    tau = CERTIFICATE_MARGIN
+    names = ["qp:piqp", "qp:clarabel", "cvxpy:clarabel"]
+    agree = [_candidate(n, good, tau) for n in names]
+    cheaper = _scaled(good, math.sqrt(1 - 1.8e-6 * J / u2))
+    osqp = _candidate("qp:osqp", cheaper, tau)
+    free = _candidate("nlp:ipopt", _scaled(good, math.sqrt(1 - 6.3e-7 * J / u2)), 0.0)
+    verdicts = verdict.judge(problem, [*agree, osqp, free])
+    assert [v.verified for v in verdicts] == ["yes"] * 5, [v.failures for v in verdicts]
+    assert all(v.reference != "qp:osqp" for v in verdicts)
+    assert verdicts[3].cost_diff == pytest.approx(-1.8e-6, rel=1e-3)  # within OSQP's 1e-5
+    # The same undercut from a backend that declares the default accuracy is WRONG, alone.
+    highs = _candidate("qp:highs", _scaled(good, math.sqrt(1 - 3e-6 * J / u2)), tau)
+    verdicts = verdict.judge(problem, [*agree, highs, free])
+    assert [v.verified for v in verdicts] == ["yes"] * 3 + ["WRONG", "yes"]
+    assert verdict.cost_tolerance("qp:osqp") > verdict.cost_tolerance("qp:piqp") == bench.TOL_COST
+
+
+def test_the_conic_path_is_judged_from_its_result():
+    # conic:clarabel keeps no raw point; its result's (u, x, R) is the answer the verdict reads.
+    out = bench.run(
+        sizes=[(15, 16)], repeat=1, backends=["conic:clarabel", "cvxpy:clarabel"], forms=["exact"]
+    )
+    assert [r.verified for r in out] == ["yes", "yes"], [r.note for r in out]
+    assert out[0].reference == "cvxpy:clarabel" and abs(out[0].cost_diff) <= 2 * bench.TOL_COST

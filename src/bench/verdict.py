@@ -13,33 +13,37 @@ form. A tighter program costs more: to first order its optimum is
 with ``lambda`` the multipliers of the tightened rows and ``s`` their scales, so judging a
 certified answer against a margin-free optimum at the solver tolerance alone condemns it.
 
-The rules, for an answer ``a`` posed with margin ``tau_a``:
+The rules, for an answer ``a`` posed with margin ``tau_a``. A *feasible* answer is solved with
+a residual within :data:`TOL_RESIDUAL`; each margin's *reference* is its consensus answer: the
+feasible answer with the most others of the same margin within the cost tolerance of it (the
+most accurate backend, then the cheapest, among equals), so that one answer that undercuts the
+optimum by violating its rows within the residual tolerance cannot make every other answer
+look wrong.
 
-1. Its *reference* is the cheapest feasible answer (solved, residual within
-   :data:`TOL_RESIDUAL`) posed with the same margin, when that is another backend's: the same
-   program, so the two agree to the solver tolerance :data:`TOL_COST` (relative cost) and
-   :data:`TOL_U` (controls, N: the optimum's ``u`` is unique, the cost being strictly convex in
-   it).
-2. When ``a`` is itself the cheapest of its margin, its reference is the cheapest feasible
-   answer of the nearest other margin ``tau_r`` (so that a fault every backend of one family
-   shares, a wrong formulation, shows against the other family), or without one the next
-   cheapest of its own margin: every answer is checked against another backend's when one
-   exists. The cost window widens by the margin's price on the side the
-   tightening moves the optimum: the relative difference ``(J_a - J_r) / |J_r|`` must lie in
+1. Against its own margin's reference, unless ``a`` is that reference (then only by rule 2, or
+   against the next in consensus when the run has no other margin): the same program, so the
+   two agree to ``epsilon_a + epsilon_r``, the two
+   backends' declared cost tolerances (:func:`cost_tolerance`, :data:`TOL_COST` unless
+   :data:`COST_TOLERANCES` says otherwise), and to :data:`TOL_U` in the controls (N: the
+   optimum's ``u`` is unique, the cost being strictly convex in it).
+2. Against the reference of the nearest other margin ``tau_r``, when the run has one (so that
+   a fault every backend of one family shares, a wrong formulation, shows against the other
+   family): the cost window widens by the margin's price on the side the tightening moves the
+   optimum, the relative difference ``(J_a - J_r) / |J_r|`` must lie in
 
    .. math:: [-\epsilon - \kappa (\tau_r - \tau_a)^+,\ \epsilon + \kappa (\tau_a - \tau_r)^+]
 
-   with ``epsilon`` = :data:`TOL_COST` and ``kappa`` = :data:`MARGIN_ELASTICITY`, a bound on
-   the relative price per unit margin, ``lambda^T s / J``. ``kappa`` is not a theorem: it is a
-   measured elasticity with a safety factor (the table in its docstring), and it has to hold
-   only when no other backend shares ``a``'s margin.
+   with ``epsilon = epsilon_a + epsilon_r`` and ``kappa`` = :data:`MARGIN_ELASTICITY`, a bound
+   on the relative price per unit margin, ``lambda^T s / J``. ``kappa`` is not a theorem: it is
+   a measured elasticity with a safety factor (the table in its docstring).
 3. Across margins the controls differ by the margin's effect, bounded by strong convexity: if
    ``z_r`` is optimal for the looser program and ``z_a`` feasible for it, the cost's exact
    quadratic expansion and the optimality of ``z_r`` give ``J_a - J_r >= (w_u / 2)
    |u_a - u_r|_2^2``; so ``max |u_a - u_r| <= TOL_U + sqrt(2 |J_a - J_r| / w_u)``.
 
-A row says which reference it used and, when a margin-free answer is in the run, its relative
-cost difference from that one (``margin-free diff``): the price of the certificate.
+A row names its reference (its own margin's, else the other's) and, when a margin-free answer
+is in the run, its relative cost difference from that one (``margin-free diff``): the price of
+the certificate.
 """
 
 from __future__ import annotations
@@ -55,6 +59,7 @@ from ..ocp.containment import CERTIFICATE_MARGIN
 from ..ocp.problem import RGOCP
 
 __all__ = [
+    "COST_TOLERANCES",
     "MARGINS",
     "MARGIN_ELASTICITY",
     "SOLVED_FORM",
@@ -63,6 +68,7 @@ __all__ = [
     "TOL_U",
     "Candidate",
     "Verdict",
+    "cost_tolerance",
     "declared_margin",
     "judge",
     "solved_form",
@@ -76,6 +82,10 @@ TOL_RESIDUAL = 1e-6
 TOL_COST = 1e-6
 #: Largest control difference from a reference of the same program, N.
 TOL_U = 1e-4
+#: Declared relative cost accuracy of the backends that do not meet :data:`TOL_COST`: OSQP at
+#: the registry's ``eps_abs = 1e-7`` (ADMM, its polish step failing on these degenerate
+#: programs) ends up to 1.8e-6 off the interior points' optimum on the paper scenario at 30:32.
+COST_TOLERANCES: dict[str, float] = {"qp:osqp": 1e-5}
 
 #: Declared relative margin of each family's rows, as ``result.json``'s ``certificate.margin``:
 #: the certified families tighten every row by it, the IPOPT baseline by nothing. A family
@@ -125,6 +135,12 @@ def declared_margin(backend: str) -> float:
     return MARGINS[family]
 
 
+def cost_tolerance(backend: str) -> float:
+    """The relative cost accuracy ``backend`` declares (:data:`COST_TOLERANCES`, else
+    :data:`TOL_COST`)."""
+    return COST_TOLERANCES.get(get_backend(backend).name, TOL_COST)
+
+
 def solved_form(backend: str, problem: RGOCP) -> str:
     """The containment form ``backend`` solves for ``problem``."""
     return SOLVED_FORM.get(get_backend(backend).family, problem.containment)
@@ -172,14 +188,17 @@ class Verdict:
     verified : {"yes", "no", "WRONG"}
         ``"no"``: not solved; ``"WRONG"``: solved but a check fails.
     reference : str
-        The backend whose answer it was compared with (its own name when it is the only
-        feasible answer; empty without an answer).
+        The backend whose answer it was compared with: its own margin's reference, else the
+        other margin's (its own name when it is the only feasible answer; empty without an
+        answer).
     cost_diff : float
         ``(J - J_ref) / |J_ref|``.
     cost_window : tuple of float
         The allowed range of ``cost_diff``.
     u_diff, u_tol : float
         ``max |u - u_ref|`` and its bound, N.
+    cross : str
+        The other margin's reference it was also checked against (empty without one).
     margin_free_diff : float
         Relative cost difference from the cheapest feasible margin-free answer (NaN without
         one).
@@ -194,6 +213,7 @@ class Verdict:
     u_diff: float = math.nan
     u_tol: float = math.nan
     margin_free_diff: float = math.nan
+    cross: str = ""
     failures: tuple[str, ...] = ()
 
 
@@ -213,44 +233,51 @@ def judge(problem: RGOCP, candidates: Sequence[Candidate]) -> list[Verdict]:
     """
     cost = {id(c): problem.cost(c.answer.u, c.answer.R) for c in candidates if c.answer}
     ranked: dict[float, list[Candidate]] = {}
-    for c in sorted((c for c in candidates if c.feasible), key=lambda c: cost[id(c)]):
-        ranked.setdefault(c.margin, []).append(c)
+    for c in candidates:
+        if c.feasible:
+            ranked.setdefault(c.margin, []).append(c)
+    for margin, group in ranked.items():
+        ranked[margin] = _by_consensus(group, cost)
     margin_free = ranked[0.0][0] if 0.0 in ranked else None
     out = []
     for c in candidates:
         if c.answer is None:
             out.append(Verdict("no"))
             continue
-        reference = _reference(c, ranked)
         J = cost[id(c)]
         failures = []
         if not c.residual <= TOL_RESIDUAL:
             failures.append(f"{c.worst} violated by {c.residual:.1e}")
+        own = ranked.get(c.margin, [])
+        others = [m for m in ranked if m != c.margin]
+        cross = ranked[min(others, key=lambda m: abs(m - c.margin))][0] if others else None
+        # The reference itself is judged by the other margin's; without one, by its next peer.
+        peer = own[0] if own and own[0] is not c else None
+        if peer is None and cross is None:
+            peer = next((r for r in own if r is not c), None)
+        checks = [r for r in (peer, cross) if r is not None]
         fields: dict[str, object] = {}
-        if reference is not None:
-            J_ref = cost[id(reference)]
-            diff = (J - J_ref) / max(abs(J_ref), 1e-12)
-            shift = c.margin - reference.margin
-            low = -(TOL_COST + MARGIN_ELASTICITY * max(0.0, -shift))
-            high = TOL_COST + MARGIN_ELASTICITY * max(0.0, shift)
-            u_diff = float(np.max(np.abs(c.answer.u - reference.answer.u)))
-            u_tol = TOL_U
-            if shift != 0.0:
-                u_tol += math.sqrt(2.0 * abs(J - J_ref) / problem.control_weight)
-            if not low <= diff <= high:
+        for r in checks:
+            diff, window, u_diff, u_tol = _compare(problem, c, r, J, cost[id(r)])
+            if not window[0] <= diff <= window[1]:
                 failures.append(
-                    f"cost off {reference.backend}'s by {diff:.1e} (allowed {low:.1e} to "
-                    f"{high:.1e})"
+                    f"cost off {r.backend}'s by {diff:.1e} (allowed {window[0]:.1e} to "
+                    f"{window[1]:.1e})"
                 )
             if not u_diff <= u_tol:
-                failures.append(f"u off {reference.backend}'s by {u_diff:.1e} N")
-            fields = {
-                "reference": reference.backend,
-                "cost_diff": float(diff),
-                "cost_window": (low, high),
-                "u_diff": u_diff,
-                "u_tol": u_tol,
-            }
+                failures.append(f"u off {r.backend}'s by {u_diff:.1e} N (allowed {u_tol:.1e})")
+            if r is checks[0]:
+                fields = {
+                    "reference": r.backend,
+                    "cost_diff": diff,
+                    "cost_window": window,
+                    "u_diff": u_diff,
+                    "u_tol": u_tol,
+                }
+        if not checks and own:
+            fields = {"reference": c.backend, "cost_diff": 0.0, "u_diff": 0.0}
+        if cross is not None:
+            fields["cross"] = cross.backend
         if margin_free is not None:
             J0 = cost[id(margin_free)]
             fields["margin_free_diff"] = float((J - J0) / max(abs(J0), 1e-12))
@@ -259,14 +286,35 @@ def judge(problem: RGOCP, candidates: Sequence[Candidate]) -> list[Verdict]:
     return out
 
 
-def _reference(c: Candidate, ranked: dict[float, list[Candidate]]) -> Candidate | None:
-    """The answer to compare ``c`` with: rule 1, else rule 2, else the next cheapest of its own
-    margin, else its own (the only feasible answer). ``ranked``: feasible answers per margin,
-    cheapest first."""
-    own = ranked.get(c.margin, [])
-    if own and own[0] is not c:
-        return own[0]
-    others = [m for m in ranked if m != c.margin]
-    if others:
-        return ranked[min(others, key=lambda m: abs(m - c.margin))][0]
-    return own[1] if len(own) > 1 else (own[0] if own else None)
+def _compare(
+    problem: RGOCP, c: Candidate, r: Candidate, J: float, J_ref: float
+) -> tuple[float, tuple[float, float], float, float]:
+    """Cost difference, its window, control difference and its bound of ``c`` against ``r``."""
+    diff = (J - J_ref) / max(abs(J_ref), 1e-12)
+    eps = cost_tolerance(c.backend) + cost_tolerance(r.backend)
+    shift = c.margin - r.margin
+    window = (
+        -(eps + MARGIN_ELASTICITY * max(0.0, -shift)),
+        eps + MARGIN_ELASTICITY * max(0.0, shift),
+    )
+    u_diff = float(np.max(np.abs(c.answer.u - r.answer.u)))
+    u_tol = TOL_U
+    if shift != 0.0:
+        u_tol += math.sqrt(2.0 * abs(J - J_ref) / problem.control_weight)
+    return float(diff), window, u_diff, u_tol
+
+
+def _by_consensus(group: list[Candidate], cost: dict[int, float]) -> list[Candidate]:
+    """``group`` ordered by how many others agree with each within the cost tolerances (most
+    first), then by declared accuracy, then by cost: its first is the margin's reference."""
+
+    def agreeing(c: Candidate) -> int:
+        J = cost[id(c)]
+        return sum(
+            abs(cost[id(o)] - J)
+            <= (cost_tolerance(c.backend) + cost_tolerance(o.backend)) * max(abs(J), 1e-12)
+            for o in group
+            if o is not c
+        )
+
+    return sorted(group, key=lambda c: (-agreeing(c), cost_tolerance(c.backend), cost[id(c)]))

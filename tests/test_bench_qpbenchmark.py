@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from rgocp.bench.qp_problems import GRID, case_name, facet_qp, facet_qps
+from rgocp.bench.qp_problems import GRID, case_name, facet_qp, facet_qps, grid_cases
 
 HAS_QPBENCHMARK = importlib.util.find_spec("qpbenchmark") is not None
 
@@ -98,3 +98,15 @@ def test_qpbenchmark_test_set_loads():
     solution = qpsolvers.solve_problem(p, solver="piqp")
     assert objective(p, solution.x) == pytest.approx(test_set.optima[p.name], rel=1e-6)
     assert p.lb is None and p.ub is None
+
+
+@pytest.mark.skipif(not HAS_QPBENCHMARK, reason="qpbenchmark is not installed (rgocp[qpbenchmark])")
+def test_known_timeouts_name_grid_problems():
+    import fnmatch
+
+    from rgocp.bench import qpbenchmark as qpb
+
+    names = [case_name(c) for c in grid_cases()]
+    for pattern in qpb.KNOWN_TIMEOUTS:
+        matched = [n for n in names if fnmatch.fnmatchcase(n, pattern)]
+        assert len(matched) == 4 and all("_N300_M256" in n for n in matched)

@@ -23,6 +23,7 @@ accuracy settings are left out to keep a run within minutes on two cores.
 
 from __future__ import annotations
 
+import fnmatch
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -38,7 +39,7 @@ except ImportError as exc:  # the optional extra
 
 from .qp_problems import GRID, FacetQP, facet_qps
 
-__all__ = ["KEPT_SETTINGS", "SCRIPT", "TIME_LIMIT_S", "RgocpFacets", "main"]
+__all__ = ["KEPT_SETTINGS", "KNOWN_TIMEOUTS", "SCRIPT", "TIME_LIMIT_S", "RgocpFacets", "main"]
 
 #: The script qpbenchmark loads (it names the class after the file).
 SCRIPT = Path(__file__).with_name("rgocp_facets.py")
@@ -46,6 +47,11 @@ SCRIPT = Path(__file__).with_name("rgocp_facets.py")
 KEPT_SETTINGS = ("default", "high_accuracy")
 #: Time limit of one solve, s (qpbenchmark counts a failure at it in the runtime means).
 TIME_LIMIT_S = 10.0
+#: Solves known to run past any time limit, for solvers that take none, by problem-name
+#: fragment: ProxQP ran over 15 minutes without returning on the HCW N = 300, M = 256 problem
+#: (r = 0.10, v = 0.25) and is not run on the four of that size (qpbenchmark records them as
+#: failures at the time limit).
+KNOWN_TIMEOUTS: dict[str, tuple[str, float]] = {"rgocp_hcw_*_N300_M256": ("proxqp", 900.0)}
 
 
 class RgocpFacets(_qpbenchmark.TestSet):
@@ -66,6 +72,10 @@ class RgocpFacets(_qpbenchmark.TestSet):
         self.problems: list[FacetQP] = list(facet_qps(GRID if grid is None else grid))
         self.optima = {p.name: p.optimum for p in self.problems}
         super().__init__()
+        for pattern, (solver, seconds) in KNOWN_TIMEOUTS.items():
+            for p in self.problems:
+                if fnmatch.fnmatchcase(p.name, pattern):
+                    self.known_solver_timeouts[(p.name, solver, "*")] = seconds
 
     @property
     def description(self) -> str:

@@ -229,6 +229,9 @@ def solve_handwritten(
     (relative) and the true rows hold within ``tol``, the test rgocp's loop applies to its
     predicted improvement. Returns (values, iterations, history of (cost, max violation),
     seconds).
+
+    ``trust_weight`` is the fastest of those tried (1e-3 to 1, by decades): the baseline is
+    tuned, not a straw man.
     """
     start = perf_counter()
     (r, v, a, s), cost, convex = convex_part(lay)

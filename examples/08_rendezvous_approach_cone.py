@@ -23,7 +23,7 @@ under the convex limits ``|r| <= r_max``, ``|v| <= v_max`` at the sub-samples). 
 interval ``k`` is then within ``sigma_k delta / 2`` of a sub-sample, and both constraints are
 imposed there with that margin: ``|r_s| >= rho + sigma_k delta / 2`` and
 ``distance(r_s, cone surface) >= sigma_k delta / 2``. Because the margin follows the speed, it
-shrinks on the slow final approach (to about 0.4 m here, set mostly by ``a_sup``), where the
+shrinks on the slow final approach (to 0.8 m on the last interval here), where the
 fixed bound ``v_max delta / 2 = 5.6 m`` would not fit the cone at the docking point. A dense
 ``solve_ivp`` of the HCW equations (200 points per interval) counts the crossings: 0 here.
 With the rows at the samples only (``--samples-only``) the optimum touches the constraints at
@@ -205,13 +205,16 @@ def solve_rgocp(lay: Layout):
     return result, perf_counter() - start
 
 
-def solve_handwritten(lay: Layout, max_iter: int = 50, tol: float = 1e-6, trust_weight=1e3):
+def solve_handwritten(lay: Layout, max_iter: int = 50, tol: float = 1e-6, trust_weight=10.0):
     """A plain SCP in cvxpy: penalised trust region ``w |u - u_ref|^2``, every step taken.
 
     The keep-out rows are linearised at the reference (Parameters: the subproblem compiles
     once) and relaxed by virtual controls with an l1 penalty; it stops when the cost changes
     by less than ``tol`` (relative) and the true rows hold within ``tol``. Returns (values,
     iterations, history of (cost, max violation), seconds).
+
+    ``trust_weight`` is the fastest of those tried (0 to 1e5, by decades): the baseline is
+    tuned, not a straw man.
     """
     start = perf_counter()
     (x, u, s, sigma), cost, convex = convex_part(lay)

@@ -267,3 +267,24 @@ def test_the_conic_path_is_judged_from_its_result():
     )
     assert [r.verified for r in out] == ["yes", "yes"], [r.note for r in out]
     assert out[0].reference == "cvxpy:clarabel" and abs(out[0].cost_diff) <= 2 * bench.TOL_COST
+
+
+def test_summary_counts_a_dropped_backend_as_failed(rows):
+    import dataclasses
+
+    empty = np.array([])
+    dropped = bench.SolverRow(
+        30,
+        32,
+        "sampled",
+        "qp:piqp",
+        "skipped",
+        empty,
+        empty,
+        empty,
+        empty,
+        note="skipped: timed out at 15:16",
+    )
+    unsupported = dataclasses.replace(dropped, backend="cvxpy:clarabel", note="skipped: ball")
+    records = bench.summarize([rows[0], dropped, unsupported])
+    assert [(r["backend"], r["cells"], r["success %"]) for r in records] == [("qp:piqp", 2, 50.0)]

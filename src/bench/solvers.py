@@ -420,7 +420,7 @@ def run(
                     else:
                         kind, payload = _isolated(problem, name, repeat, budget_s, timeout_s)
                         if kind == "timeout":
-                            dropped[(form, name)] = f"skipped: timed out at {N}:{M}"
+                            dropped[(form, name)] = f"{_DROPPED} at {N}:{M}"
                         if kind != "ok":
                             cells.append(
                                 SolverRow(
@@ -534,6 +534,9 @@ def _checked(problem: RGOCP, cells: list[SolverRow]) -> list[SolverRow]:
     return [dataclasses.replace(r, fastest_solver_ms=fastest, ipopt_ms=baseline) for r in out]
 
 
+#: The note of a cell skipped because its backend timed out at a smaller size.
+_DROPPED = "skipped: timed out"
+
 #: Columns of :func:`summarize`.
 SUMMARY_COLUMNS = (
     "form",
@@ -554,7 +557,8 @@ def summarize(rows: Sequence[SolverRow], time_limit_s: float = 300.0) -> list[di
     Parameters
     ----------
     rows : sequence of SolverRow
-        A run's rows; skipped cells are left out (not attempted).
+        A run's rows; skipped cells are left out (not attempted), except those of a backend
+        dropped after a timeout, which count as failed.
     time_limit_s : float
         The runtime a failed (not verified) cell counts at, s: the run's time limit.
 
@@ -570,7 +574,8 @@ def summarize(rows: Sequence[SolverRow], time_limit_s: float = 300.0) -> list[di
     """
     groups: dict[tuple[str, str], list[SolverRow]] = {}
     for r in rows:
-        if r.status != "skipped":
+        # A backend dropped after a timeout failed those sizes too; other skips were not tried.
+        if r.status != "skipped" or r.note.startswith(_DROPPED):
             groups.setdefault((r.form, r.backend), []).append(r)
     records = []
     for (form, backend), own in groups.items():

@@ -22,10 +22,10 @@ look wrong.
 
 1. Against its own margin's reference, unless ``a`` is that reference (then only by rule 2, or
    against the next in consensus when the run has no other margin): the same program, so the
-   two agree to ``epsilon_a + epsilon_r``, the two
-   backends' declared cost tolerances (:func:`cost_tolerance`, :data:`TOL_COST` unless
-   :data:`COST_TOLERANCES` says otherwise), and to :data:`TOL_U` in the controls (N: the
-   optimum's ``u`` is unique, the cost being strictly convex in it).
+   two agree to ``epsilon_a + epsilon_r``, the two backends' declared cost tolerances
+   (:func:`cost_tolerance`: :data:`TOL_COST` unless :data:`COST_TOLERANCES` says otherwise),
+   and to :data:`TOL_U` in the controls (N: the optimum's ``u`` is unique, the cost being
+   strictly convex in it).
 2. Against the reference of the nearest other margin ``tau_r``, when the run has one (so that
    a fault every backend of one family shares, a wrong formulation, shows against the other
    family): the cost window widens by the margin's price on the side the tightening moves the

@@ -210,3 +210,33 @@ def test_verify_rejects_a_document_whose_v_max_is_below_its_worst_between_sample
     document["scenario"]["chaser"]["v_max"] = truth - 1e-5
     path.write_text(json.dumps(document), encoding="utf-8")
     assert main(["verify", str(path), *quick]) != 0
+
+
+@pytest.mark.parametrize(("n", "dt", "offsets"), [(0.01, 3.0, "constant"), (0.05, 3.0, "per_step")])
+def test_a_just_feasible_limit_is_certified(n, dt, offsets):
+    """The program's allowance bounds the re-check's curvature term: an answer on its rows
+    passes the re-check (the red team found v_max just above its least feasible value refused,
+    M 3.47e-4 against an allowance sized for 3.35e-4, when the allowance left out step 3's
+    drift term). The least feasible v_max by bisection on the solves, to 1e-4 relative."""
+    N = int(30 / dt)
+
+    def attempt(v_max):
+        result = solve(_problem(n, dt, N, offsets, v_max=v_max), solver="cvxpy:clarabel")
+        # Never an answer the re-check refuses: feasible means certified, down to the edge
+        # (near it the solver may stop at its iteration limit: undecided, counted infeasible).
+        assert "re-check" not in result.reason, (v_max, result.reason)
+        return result
+
+    low, high = 0.15, 0.5
+    assert attempt(low).status == "infeasible" and attempt(high).status == "solved"
+    while high - low > 1e-4 * high:
+        middle = 0.5 * (low + high)
+        if attempt(middle).status == "solved":
+            high = middle
+        else:
+            low = middle
+    result = attempt(high)
+    assert result.status == "solved" and result.certified, result.reason
+    A, B = _hcw(n)
+    worst, _ = worst_velocity(A, B, np.zeros(6), result.u_nominal, result.R_delta, dt, offsets)
+    assert worst <= high

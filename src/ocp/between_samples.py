@@ -44,8 +44,8 @@ for all steps):
    ``M = max_q (F(r(sigma_q)) + L_F h e^{|A| h} |rho_q|)`` bounds ``|l''|`` over the interval
    and the set (:meth:`IntervalGrid.curvature`). (With ``|A|`` in place of ``|rho_q|``, as a
    plain Lipschitz bound of ``r`` would give, HCW's ``M`` is ten times its true value: the
-   identity block of ``A`` dominates ``|A|`` but not ``(A^T)^2 e_c``, which is ``-n^2 e_c`` for
-   an in-plane velocity.)
+   identity block of ``A`` dominates ``|A|`` but not ``(A^T)^2 e_c``, which is of order
+   ``n^2`` for HCW's velocities: ``-n^2 e_c`` for the radial one.)
 4. **Certified worst case:** step 1's largest value plus ``M h^2 / 8``
    (:meth:`IntervalGrid.worst`). Nothing is assumed but linear time-invariant dynamics and a
    control held over each interval; the matrices are ``expm``'s (trusted to rounding, far below
@@ -53,15 +53,18 @@ for all steps):
 
 The program (:mod:`~rgocp.ocp.convex`, :mod:`~rgocp.ocp.qp`) imposes the rows of step 1 at every
 grid point (the samples of a bending component included, after ``t_0``, which is given),
-tightened by ``M_prior h^2 / 8`` with an a-priori curvature bound from the problem's own limits
+tightened by an a-priori bound of step 3's ``M`` from the problem's own limits
 (:meth:`IntervalGrid.prior_allowance`): step 4 adds ``M h^2 / 8`` to the largest grid value,
 so a sample row without that allowance would let an answer fail it. The exact re-check
 (:func:`~rgocp.ocp.certificate.limit_excess`) evaluates steps 1 to 4 on the answer: an answer
 whose set leaves a limit between samples is not certified, whatever the program imposed. The
-price: the program's rows are tightened by ``M_prior h^2 / 8``, at most :data:`ALLOWANCE` of
-each limit (``Q`` is the fewest pieces that keep it so, :func:`substeps_for`: 2 for HCW with
-``n = 0.02``, ``dt = 1 s``; 7 for ``n = 0.05``, ``dt = 3 s``), and the certified bound exceeds
-the exact worst case by ``M h^2 / 8`` (measured: 2e-5 m/s on the latter).
+price: the program's rows are tightened by the prior allowance, ``(a + b R) h^2 / 8``, with
+``Q`` the fewest pieces (at least 4) for which the a-priori bound of the true ``|l''|``
+(:func:`prior_curvature`) costs at most :data:`ALLOWANCE` of each limit (:func:`substeps_for`:
+4 for HCW with ``n = 0.02``, ``dt = 1 s``; 7 for ``n = 0.05``, ``dt = 3 s``), and the certified
+bound exceeds the exact worst case by ``M h^2 / 8``
+(measured by an independent checker over 744 certified HCW and adversarial answers: median
+6e-5, largest 4e-4 of ``v_max`` on HCW).
 """
 
 from __future__ import annotations
@@ -240,14 +243,27 @@ class IntervalGrid:
             out.append(np.maximum(grid, samples[1:]) + allowance)  # ... to t_{k+1}
         return out[0], out[1]
 
-    def prior_allowance(self, state_bound: np.ndarray, control_bound: np.ndarray) -> np.ndarray:
-        """``M_prior h^2 / 8`` per component, for the program's rows, shape (C,).
+    def prior_allowance(
+        self, state_bound: np.ndarray, control_bound: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(a, b) h^2 / 8`` per component with ``M <= a + b R`` for every answer whose states
+        and controls lie within the per-component bounds ``X`` (n,) and ``W`` (m,), shape (C,)
+        each: the program's rows take ``a h^2 / 8`` off the limit and add ``b h^2 / 8`` to the
+        spread, so that an answer on them passes the re-check's step 4 as well.
 
-        See :func:`prior_curvature`; this only sizes the program's tightening, the certificate
-        is the re-check.
+        Step 3's ``M`` is ``max_q (F(r_q) + L_F drift_q)``; with ``|xdot_l| <= Xdot_l =
+        (|A| X + |B| W)_l``, ``F(r_q) <= sum_l |r_q,l| Xdot_l + R max_k reach_k,q`` and ``L_F
+        <= |Xdot| + R max_k gain_k``, and a maximum of sums is at most the sum of the maxima.
+        Infinite where ``X`` is unknown: then ``(0, 0)``, and the re-check alone decides.
         """
-        M = prior_curvature(self.A, self.B, self.components, state_bound, control_bound)
-        return np.where(np.isfinite(M), M, 0.0) * self.h**2 / 8.0
+        with np.errstate(invalid="ignore"):
+            rate = np.nan_to_num(np.abs(self.A) @ state_bound + np.abs(self.B) @ control_bound)
+        r = np.abs(self._r)  # (Q, C, n)
+        a = (r @ rate + np.linalg.norm(rate) * self._drift).max(axis=0)  # (C,)
+        b = (self._reach.max(axis=0) + self._offset_gain.max() * self._drift).max(axis=0)
+        if not np.all(np.isfinite(rate)):
+            a, b = np.zeros_like(a), np.zeros_like(b)
+        return a * self.h**2 / 8.0, b * self.h**2 / 8.0
 
 
 def prior_curvature(
@@ -272,9 +288,11 @@ def prior_curvature(
 
 
 def substeps_for(problem: object, A: np.ndarray, B: np.ndarray, components: np.ndarray) -> int:
-    """The fewest grid pieces ``Q`` (2 to 32) whose prior allowance ``M_prior (dt/Q)^2 / 8``
+    """The fewest grid pieces ``Q`` (4 to 32) whose prior allowance ``M_prior (dt/Q)^2 / 8``
     stays within :data:`ALLOWANCE` of each component's limit (``v_max``, or the state bound's
-    scale ``max(1, |bound|)``): a slow model needs few rows, a fast one more."""
+    scale ``max(1, |bound|)``): a slow model needs few rows, a fast one more. (At least 4: with 2
+    the certified bound was measured 100 times looser than with 8 on HCW, n = 0.01, dt = 3 s,
+    2e-4 of v_max against 2e-6.)"""
     p = problem
     M = prior_curvature(A, B, components, *prior_bounds(p))
     scale = np.ones(len(components))
@@ -282,7 +300,7 @@ def substeps_for(problem: object, A: np.ndarray, B: np.ndarray, components: np.n
         scale = np.where(np.isin(components, p.dynamics.velocity_indices), p.v_max, scale)
     M = np.where(np.isfinite(M), M, 0.0) / scale
     needed = p.dt * np.sqrt(np.max(M, initial=0.0) / (8.0 * ALLOWANCE))
-    return int(np.clip(np.ceil(needed), 2, SUBSTEPS))
+    return int(np.clip(np.ceil(needed), 4, SUBSTEPS))
 
 
 def limited_components(problem: object) -> np.ndarray:
@@ -300,27 +318,28 @@ def interval_grid(problem: object, response: object) -> IntervalGrid | None:
     """The :class:`IntervalGrid` of ``problem``'s limited components that bend, or None.
 
     None where every limited component is affine in time within an interval (the double
-    integrator's velocities) or the model is not linear time-invariant. Built once per
-    ``response`` (an :class:`~rgocp.ocp.control_set.OffsetResponse`) and kept on it.
+    integrator's velocities) or the model is not linear time-invariant. Kept on ``response``
+    (an :class:`~rgocp.ocp.control_set.OffsetResponse`), keyed by everything it depends on
+    besides the response (the model, ``dt``, the limited components, ``Q``): a response shared
+    by problems with other limits gets their own grid.
     """
     from ..dynamics import LinearDynamics
 
     p = problem
     if not isinstance(p.dynamics, LinearDynamics):
         return None
-    cached = getattr(response, "_interval_grid", False)
-    if cached is not False:
-        return cached
     A, B = p.dynamics.A, p.dynamics.B
     bending = bending_components(A, B, limited_components(p))
-    grid = None
-    if bending.size:
-        Q = substeps_for(p, A, B, bending)
-        grid = IntervalGrid(
+    if not bending.size:
+        return None
+    Q = substeps_for(p, A, B, bending)
+    key = (A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), Q)
+    grids = response.__dict__.setdefault("_interval_grids", {})
+    if key not in grids:
+        grids[key] = IntervalGrid(
             A, B, p.dt, response.steps, response.offsets, response.start, bending, Q
         )
-    response._interval_grid = grid
-    return grid
+    return grids[key]
 
 
 def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:
@@ -353,7 +372,7 @@ class InteriorRows:
 
     ``sign * l_c(t_k + sigma_q) + R spread[k, q, c] <= limit[c]`` for the grid's components
     ``columns``, every interval ``k`` and grid point ``q`` but ``(k, q) = (0, 0)`` (the given
-    initial state), and at ``t_N``.
+    initial state), and at ``t_N``; ``spread`` there is the grid's plus ``radius_allowance``.
 
     Attributes
     ----------
@@ -363,13 +382,17 @@ class InteriorRows:
     columns : ndarray of int
         Indices into :attr:`IntervalGrid.components`.
     limit : ndarray, shape (len(columns),)
-        The limit, tightened by the certificate's margin and by the prior allowance.
+        The limit, tightened by the certificate's margin and by the prior allowance's constant
+        part.
+    radius_allowance : ndarray, shape (len(columns),)
+        The prior allowance's part per unit ``R``.
     """
 
     family: str
     sign: float
     columns: np.ndarray
     limit: np.ndarray
+    radius_allowance: np.ndarray
 
 
 def interior_rows(problem: object, grid: IntervalGrid) -> list[InteriorRows]:
@@ -377,14 +400,16 @@ def interior_rows(problem: object, grid: IntervalGrid) -> list[InteriorRows]:
     from .containment import CERTIFICATE_MARGIN
 
     p = problem
-    allow = grid.prior_allowance(*prior_bounds(p))
+    allow, per_radius = grid.prior_allowance(*prior_bounds(p))
     comps = grid.components
     rows = []
     if p.v_max is not None:
         cols = np.flatnonzero(np.isin(comps, p.dynamics.velocity_indices))
         if cols.size:
             limit = (1.0 - CERTIFICATE_MARGIN) * p.v_max - allow[cols]
-            rows += [InteriorRows("v_max", sign, cols, limit) for sign in (1.0, -1.0)]
+            rows += [
+                InteriorRows("v_max", sign, cols, limit, per_radius[cols]) for sign in (1.0, -1.0)
+            ]
     for bound, sign in ((p.state_upper, 1.0), (p.state_lower, -1.0)):
         if bound is None:
             continue
@@ -392,5 +417,5 @@ def interior_rows(problem: object, grid: IntervalGrid) -> list[InteriorRows]:
         if cols.size:
             b = bound[comps[cols]]
             limit = sign * b - CERTIFICATE_MARGIN * np.maximum(1.0, np.abs(b)) - allow[cols]
-            rows.append(InteriorRows("state", sign, cols, limit))
+            rows.append(InteriorRows("state", sign, cols, limit, per_radius[cols]))
     return rows

@@ -332,14 +332,15 @@ def interior_limits(
         value = x[first:-1] @ grid.phi[q][comps].T + u[first:] @ grid.gamma[q][comps].T
         for family in families:
             c = family.columns
+            spread = grid.spread[first:, q, c] + family.radius_allowance[None, :]
             rows.append(
-                family.sign * value[:, c] + R * grid.spread[first:, q, c]
+                family.sign * value[:, c] + R * spread
                 <= family.limit[None, :] + loose(family.family)
             )
     for family in families:
         c = family.columns
         rows.append(
-            family.sign * x[p.N, comps[c]] + R * grid.end_spread[c]
+            family.sign * x[p.N, comps[c]] + R * (grid.end_spread[c] + family.radius_allowance)
             <= family.limit + loose(family.family)
         )
     return rows

@@ -214,12 +214,12 @@ class RGOCPQP:
             ineq.add(
                 r[:, :, None], kk[:, None, None] * m + np.arange(m), sign * grid.gamma[qq][:, comps]
             )
-            ineq.add(r, oR, grid.spread[kk, qq][:, family.columns])
+            ineq.add(r, oR, grid.spread[kk, qq][:, family.columns] + family.radius_allowance)
             h.append(np.tile(family.limit, kk.size))
             row += r.size
             end = row + np.arange(C)
             ineq.add(end, ox + N * n + comps, sign)
-            ineq.add(end, oR, grid.end_spread[family.columns])
+            ineq.add(end, oR, grid.end_spread[family.columns] + family.radius_allowance)
             h.append(family.limit)
             row += C
         if facets:

@@ -138,6 +138,11 @@ def read_result(path: str | Path) -> dict[str, Any]:
         )
     if not isinstance(document, dict) or document.get("format") != FORMAT:
         raise InvalidInputError(f"Expected {str(path)!r} to be an {FORMAT} document.")
+    # JSON has no infinity: an unbounded state component was written as null; read it back.
+    chaser = document.get("scenario", {}).get("chaser", {})
+    for key, side in (("state_lower", -math.inf), ("state_upper", math.inf)):
+        if isinstance(chaser.get(key), list):
+            chaser[key] = [side if value is None else value for value in chaser[key]]
     return document
 
 

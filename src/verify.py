@@ -280,6 +280,17 @@ def verify(
             checks.append(
                 Check(f"state {name} bound excess {when}", excess, 0.0, excess <= tolerance)
             )
+            if linear and f"state_{name}" in worst_values:
+                excess = worst_values[f"state_{name}"]
+                checks.append(
+                    Check(
+                        f"worst state {name} bound excess over the whole set (m or m/s)",
+                        excess,
+                        0.0,
+                        excess <= tolerance,
+                        f"from simulated step responses, {BETWEEN} points per interval",
+                    )
+                )
     for k, obstacle in enumerate(p.obstacles):
         clearance = float(-(X[:, :, pos] @ obstacle.normal + obstacle.offset).max())
         checks.append(
@@ -430,27 +441,45 @@ def _worst_cases(
     H = steps * active[None, :, None, None]
     values: dict[str, float] = {}
     controls = []
+    fine = fine_steps * active[None, :, None, None]
+
+    def reach(comps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rows ``H[t, j]^T e_c`` (c, T, N, m) and their worst deviation (c, T), per unit R."""
+        rows = np.moveaxis(fine[:, :, comps], 2, 0)
+        if offsets == "per_step":
+            return rows, np.linalg.norm(rows, axis=3).sum(axis=2)
+        return rows, np.linalg.norm(rows.sum(axis=2), axis=2)
+
+    def attaining(rows: np.ndarray, c: int, k: int, sign: float) -> np.ndarray:
+        """The control of the set that attains ``sign * x_c`` at fine time ``k``'s worst."""
+        if offsets == "per_step":
+            g = rows[c, k]
+            s = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+        else:
+            g = rows[c, k].sum(axis=0)
+            s = np.broadcast_to(g / max(np.linalg.norm(g), 1e-300), u.shape)
+        return u + sign * R * s * active[:, None]
+
     if p.v_max is not None:
         vel = np.asarray(p.dynamics.velocity_indices)
-        fine = fine_steps * active[None, :, None, None]
-        rows = np.moveaxis(fine[:, :, vel], 2, 0)  # (c, T, N, m): H[t, j]^T e_c
-        if offsets == "per_step":
-            deviation = np.linalg.norm(rows, axis=3).sum(axis=2)
-        else:
-            deviation = np.linalg.norm(rows.sum(axis=2), axis=2)
+        rows, deviation = reach(vel)
         worst = np.abs(fine_nominal[:, vel]).T + R * deviation  # (c, T)
         values["v_max"] = float(worst.max())
         for c, k in zip(
             *np.unravel_index(np.argsort(worst, axis=None)[-5:], worst.shape), strict=True
         ):
-            sign = np.sign(fine_nominal[k, vel[c]]) or 1.0
-            if offsets == "per_step":
-                g = rows[c, k]
-                s = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
-            else:
-                g = rows[c, k].sum(axis=0)
-                s = np.broadcast_to(g / max(np.linalg.norm(g), 1e-300), u.shape)
-            controls.append(u + sign * R * s * active[:, None])
+            controls.append(attaining(rows, c, k, np.sign(fine_nominal[k, vel[c]]) or 1.0))
+    for bound, sign, name in (
+        (p.state_upper, 1.0, "state_upper"),
+        (p.state_lower, -1.0, "state_lower"),
+    ):
+        comps = np.array([], int) if bound is None else np.flatnonzero(np.isfinite(bound))
+        if comps.size:
+            rows, deviation = reach(comps)
+            excess = sign * (fine_nominal[:, comps].T - bound[comps, None]) + R * deviation
+            values[name] = float(excess.max())
+            c, k = np.unravel_index(int(np.argmax(excess)), excess.shape)
+            controls.append(attaining(rows, c, k, sign))
     pos = np.asarray(p.position_indices)
     for obstacle in p.obstacles:
         # p.(x_k + x_{k+1}) / 2 at its worst: towards the obstacle, at the interval nearest it.

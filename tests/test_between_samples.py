@@ -240,3 +240,47 @@ def test_a_just_feasible_limit_is_certified(n, dt, offsets):
     A, B = _hcw(n)
     worst, _ = worst_velocity(A, B, np.zeros(6), result.u_nominal, result.R_delta, dt, offsets)
     assert worst <= high
+
+
+def test_verify_checks_state_bounds_at_the_sets_worst_case(tmp_path):
+    """A state bound (y <= b on HCW) is checked at the whole set's worst case between samples,
+    not only on random controls; infinite entries survive result.json (null read as inf)."""
+    import json
+
+    from rgocp.cli import main
+
+    scenario = tmp_path / "hcw.toml"
+    scenario.write_text(
+        '[chaser]\nmodel = "hcw"\nmean_motion = 0.05\nN = 10\ndt = 3.0\nv_max = 0.3\n'
+        "state_upper = [inf, 1.38, inf, inf, inf, inf]\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    assert main(["solve", str(scenario), "--out", str(out), "--solver", "qp:piqp"]) == 0
+    path = out / "result.json"
+    quick = ["--samples", "200", "--controls", "50"]
+    assert main(["verify", str(path), *quick]) == 0  # the null entries read back as inf
+    document = json.loads(path.read_text(encoding="utf-8"))
+    u, R = np.array(document["u_nominal"]), document["R_delta"]
+    A, B = _hcw(0.05)
+    # The worst y over the set between samples, by the oracle's own responses.
+    Ad, Bd = _flow(A, B, 3.0)
+    x = [np.zeros(6)]
+    for uk in u:
+        x.append(Ad @ x[-1] + Bd @ uk)
+    H = np.zeros((11, 10, 6, 3))
+    for j in range(10):
+        H[j + 1, j] = Bd
+        for k in range(j + 1, 10):
+            H[k + 1, j] = Ad @ H[k, j]
+    worst = -np.inf
+    for tau in np.linspace(0.0, 3.0, POINTS + 1):
+        Phi, Gam = _flow(A, B, tau)
+        for k in range(10):
+            rows = [Phi @ H[k, j] for j in range(k)] + [Gam]
+            y = (Phi @ x[k] + Gam @ u[k])[1] + R * sum(np.linalg.norm(r[1]) for r in rows)
+            worst = max(worst, y)
+    assert 1.38 - 5e-3 < worst <= 1.38 + 1e-9  # certified, held, and near its bound
+    document["scenario"]["chaser"]["state_upper"][1] = worst - 1e-5
+    path.write_text(json.dumps(document), encoding="utf-8")
+    assert main(["verify", str(path), *quick]) != 0

@@ -48,25 +48,18 @@ def test_run_checks_every_answer(rows):
 
 @pytest.mark.skipif(not HAS_IPOPT, reason="the IPOPT baseline needs casadi (rgocp[nlp])")
 def test_certified_answers_are_not_wrong_against_ipopt():
-    """The issue's run: the certified rows carry the 1e-6 margin, IPOPT's optimum has none.
-
-    Before the margin-aware verdict every convex row was WRONG ("cost off the best by
-    2.4e-06"): their price of the margin exceeds the solver tolerance, as asserted here.
-    """
+    """The issue's run: before the margin-aware verdict every convex row was WRONG ("cost off
+    the best by 2.4e-06") against IPOPT's margin-free optimum. IPOPT's rows now carry the same
+    margin (its answers pass the same exact re-check), so all three solve one program: every
+    row is certified and verified, each against another backend, at the solver tolerance."""
     backends = ["qp:piqp", "qp:clarabel", "nlp:ipopt"]
     out = bench.run(sizes=[(15, 16)], repeat=1, backends=backends, timeout_s=120.0)
     by = {r.backend: r for r in out}
     assert all(r.verified == "yes" for r in out), [r.note for r in out]
-    assert by["nlp:ipopt"].margin == 0.0 and by["nlp:ipopt"].margin_free_diff == 0.0
-    for name in ("qp:piqp", "qp:clarabel"):
-        price = by[name].margin_free_diff
-        assert bench.TOL_COST < price < verdict.MARGIN_ELASTICITY * CERTIFICATE_MARGIN
-    # Every row names another backend's answer as its reference.
+    assert all(r.margin == CERTIFICATE_MARGIN and r.certified for r in out)
     assert all(r.reference and r.reference != r.backend for r in out)
-    # IPOPT, the only margin-free row, is judged against the cheapest certified answer.
-    cheapest = min((by["qp:piqp"], by["qp:clarabel"]), key=lambda r: r.cost)
-    assert by["nlp:ipopt"].reference == cheapest.backend
-    assert by["nlp:ipopt"].cost_diff < -bench.TOL_COST
+    costs = [by[name].cost for name in backends]
+    assert max(costs) - min(costs) <= 2 * bench.TOL_COST * min(costs)
 
 
 def _candidate(name, answer, margin, residual=0.0, status="solved"):
@@ -131,7 +124,7 @@ def test_controls_window_across_margins(rows, problem):
 def test_unsolved_and_unknown_families(rows, problem):
     v = verdict.judge(problem, [_candidate("qp:piqp", rows[0].answer, 1e-6, status="inaccurate")])
     assert v[0].verified == "no"
-    assert verdict.declared_margin("nlp:ipopt") == 0.0
+    assert verdict.declared_margin("nlp:ipopt") == CERTIFICATE_MARGIN
     assert verdict.declared_margin("conic:clarabel") == CERTIFICATE_MARGIN
     assert verdict.solved_form("nlp:ipopt", problem.replace(containment="facets")) == "sampled"
 

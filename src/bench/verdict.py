@@ -2,11 +2,12 @@ r"""Verdicts of ``rgocp bench``: each answer against a reference of a known prog
 
 Two answers of the convex RG-OCP are comparable only when they solved the same program, and
 the backends do not all solve the same one. The certified families (``cvxpy``, ``qp``,
-``conic``) give the solver every row tightened by the declared relative margin ``tau``
+``conic``, and the IPOPT baseline ``nlp``, always in the sampled form) give the solver every
+row tightened by the declared relative margin ``tau``
 (:data:`~rgocp.ocp.containment.CERTIFICATE_MARGIN`, written to ``result.json`` as
 ``certificate.margin``), so that an answer within the solver's tolerance still satisfies the
-exact rows; the IPOPT baseline (``nlp``) solves the margin-free program, always in the sampled
-form. A tighter program costs more: to first order its optimum is
+exact rows; a program posed without it (IPOPT's before the certification gate, a user's own)
+solves the margin-free program. A tighter program costs more: to first order its optimum is
 
 .. math:: J_\tau = J_0 + \tau \lambda^T s
 
@@ -87,14 +88,16 @@ TOL_U = 1e-4
 #: programs) ends up to 1.8e-6 off the interior points' optimum on the paper scenario at 30:32.
 COST_TOLERANCES: dict[str, float] = {"qp:osqp": 1e-5}
 
-#: Declared relative margin of each family's rows, as ``result.json``'s ``certificate.margin``:
-#: the certified families tighten every row by it, the IPOPT baseline by nothing. A family
-#: missing here is an error of this table, not a silent 0.
+#: Declared relative margin of each family's rows, as ``result.json``'s ``certificate.margin``.
+#: Every family tightens every row by it: the IPOPT baseline too, since its answers pass the
+#: same exact re-check (:mod:`rgocp.ocp.assemble`), which a margin-free optimum fails by its
+#: tolerance. A family missing here is an error of this table, not a silent 0; answers of
+#: different margins (another release, a user's own) are still judged by rule 2.
 MARGINS: dict[str, float] = {
     "cvxpy": CERTIFICATE_MARGIN,
     "qp": CERTIFICATE_MARGIN,
     "conic": CERTIFICATE_MARGIN,
-    "nlp": 0.0,
+    "nlp": CERTIFICATE_MARGIN,
 }
 
 #: Families that pose one containment form whatever the problem asks (IPOPT: the paper's

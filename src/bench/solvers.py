@@ -9,13 +9,13 @@ solver's own setup and solve inside that (qpsolvers' or cvxpy's report).
 
 No answer is trusted: :func:`~rgocp.ocp.backends.residuals` recomputes every constraint's
 violation from the returned ``(u, R, mu)``, and :func:`rgocp.bench.verdict.judge` compares each
-answer with a reference: another backend's answer to the same program when there is one (the
-certified families tighten every row by their declared margin, the IPOPT baseline by nothing),
-else the nearest other program's, at a cost window widened by the margins' price. ``verified``
-is ``yes`` only for a solved status, a residual within ``1e-6`` and a cost and controls within
-the window of the row's ``reference``; a solver that reports success otherwise is marked
-``WRONG``. ``margin-free diff`` is the cost against the margin-free (IPOPT) answer: the price of
-the certificate.
+answer with the consensus answer of its own program (the certified families tighten every row
+by their declared margin, the IPOPT baseline by nothing) and with the other program's, at a
+cost window widened by the margin's price. ``verified`` is ``yes`` only for a solved status, a
+residual within ``1e-6`` and a cost and controls within those windows; a solver that reports
+success otherwise is marked ``WRONG``. ``reference`` names the answer a row was judged against;
+``margin-free diff`` is the cost against the margin-free (IPOPT) answer: the price of the
+certificate.
 
 ``--forms`` runs each containment form (``sampled``, ``facets``, ``exact``) as its own block;
 IPOPT takes part in the sampled form only, the one it poses. After the table, a summary per

@@ -21,6 +21,7 @@ HEADLINES = {
     "06_online_interception.py": r"guarantee\s+kept at every step",
     "07_quadrotor_obstacles.py": r"dense check 0 crossings",
     "08_rendezvous_approach_cone.py": r"dense check 0 crossings",
+    "09_powered_descent.py": r"dense check 0 crossings",
 }
 
 
@@ -39,7 +40,7 @@ def test_every_example_is_known_and_indexed():
 
 
 #: Examples whose --quick run takes over about 4 s on 2 cores.
-SLOW = {"04_nonlinear_drag.py", "08_rendezvous_approach_cone.py"}
+SLOW = {"04_nonlinear_drag.py", "08_rendezvous_approach_cone.py", "09_powered_descent.py"}
 
 
 @pytest.mark.parametrize(

@@ -35,6 +35,11 @@ def rendezvous():
     return _load("08_rendezvous_approach_cone.py")
 
 
+@pytest.fixture(scope="module")
+def descent():
+    return _load("09_powered_descent.py")
+
+
 def test_quadrotor_converges_within_budget_and_clears_obstacles(quadrotor):
     lay = quadrotor.Layout()
     assert lay.N == 30
@@ -114,3 +119,32 @@ def test_rendezvous_speed_margin_is_sound(rendezvous):
         r = (P @ x + G @ u)[:3]
         nearest = min(np.linalg.norm(r - x[:3]), np.linalg.norm(r - end[:3]))
         assert nearest <= sigma * lay.delta / 2
+
+
+def test_powered_descent_lands_inside_the_glide_slope(descent):
+    result, _ = descent.solve_rgocp()
+    assert result.success, result.reason
+    crossings, clearance, miss = descent.dense_crossings(result.values)
+    assert crossings == 0 and clearance >= 0.0
+    assert miss <= 1e-3  # the nonlinear simulation lands where the discrete dynamics do
+    T, gamma = result["T"], result["gamma"]
+    assert np.all(gamma >= descent.RHO_1 - 1e-6) and np.all(gamma <= descent.RHO_2 + 1e-6)
+    # Lossless: the relaxed thrust bound is met with equality (to 1e-7 of rho_2).
+    assert np.max(gamma - np.linalg.norm(T, axis=1)) <= 1e-7 * descent.RHO_2
+    assert result["m"][-1] >= descent.M_DRY - 1e-6
+    # The dense check is not vacuous: the same path leaves a narrower cone.
+    assert descent.dense_crossings(result.values, beta=np.radians(30.0))[0] > 0
+
+
+def test_powered_descent_jacobian_matches_differences(descent):
+    x = descent.initial_guess(6)
+    dt = descent.T_F / 6
+    blocks = descent.dynamics_jacobian(x, dt)
+    names = ["r", "v", "m", "T", "gamma"]
+    rng = np.random.default_rng(0)
+    for name, block in zip(names, blocks, strict=True):
+        step = rng.standard_normal(x[name].shape) * (1e-3 * (1 + np.abs(x[name]).max()))
+        moved = dict(x) | {name: x[name] + step}
+        back = dict(x) | {name: x[name] - step}
+        fd = (descent.dynamics_rows(moved, dt) - descent.dynamics_rows(back, dt)) / 2
+        assert np.allclose(block @ step.ravel(), fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max()), name

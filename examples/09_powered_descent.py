@@ -19,9 +19,10 @@ at most ``a_sup = rho_2 / m_dry + |g|``, so every point is within
 ``sigma_k dt / 2 + a_sup dt^2 / 8`` of the nearer sample, with ``sigma_k >= |v_k|, |v_{k+1}|``;
 the cone rows at both samples of the interval carry that margin, and the whole path stays in
 the cone. A dense ``solve_ivp`` of the nonlinear dynamics (200 points per interval) counts the
-crossings: 0, and lands on the pad (the exact discretisation). Here the margin binds near the
-start, where the speed is highest; the optimum with the rows at the samples only happens not
-to cross, so the margin's price (0.016 kg) buys a guarantee rather than a visible repair.
+crossings: 0, and lands on the pad (the exact discretisation). The path rides the cone (with
+its margin) down to about 500 m; that stretch is nearly straight, so the optimum with the rows
+at the samples only happens not to cross between them (a chord of a convex set stays in it):
+the margin's price, 0.016 kg, buys the guarantee rather than a visible repair.
 
 The same problem is solved by a hand-written cvxpy SCP (penalised trust region, every step
 taken) for the comparison table. ``--plot DIR`` saves the convergence plot and the trajectory.
@@ -33,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from pathlib import Path
 from time import perf_counter
 
 import cvxpy as cp
@@ -345,7 +347,44 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"dense check {crossings} crossings in {N * 201} simulated points, clearance "
         f"{clearance:.2f} m; simulated landing {miss:.3f} m from the pad"
     )
+    if args.plot:
+        _figures(result, hand_history, Path(args.plot))
     return 0 if result.success and crossings == 0 else 1
+
+
+def _figures(result, hand_history, out: Path) -> None:
+    from matplotlib.figure import Figure
+
+    out.mkdir(parents=True, exist_ok=True)
+    fig = Figure(figsize=(8, 3.4), layout="constrained")
+    ax_cost, ax_viol = fig.subplots(1, 2)
+    iters = [h.iteration for h in result.history]
+    hand_iters = range(1, len(hand_history) + 1)
+    ax_cost.plot(iters, [h.cost for h in result.history], "o-", label="rgocp.sequential")
+    ax_cost.plot(hand_iters, [c for c, _ in hand_history], "s--", label="hand-written cvxpy")
+    ax_cost.set_xlabel("iteration")
+    ax_cost.set_ylabel("fuel, kg")
+    ax_viol.semilogy(iters, [max(h.max_violation, 1e-16) for h in result.history], "o-")
+    ax_viol.semilogy(hand_iters, [max(v, 1e-16) for _, v in hand_history], "s--")
+    ax_viol.set_xlabel("iteration")
+    ax_viol.set_ylabel("dynamics error, m and m/s")
+    fig.legend(loc="outside right upper")
+    fig.suptitle("Powered descent SCP: convergence")
+    fig.savefig(out / "descent_convergence.png", dpi=110)
+
+    fig = Figure(figsize=(6, 5), layout="constrained")
+    ax = fig.subplots()
+    r = result["r"]
+    ax.plot(r[:, 0], r[:, 2], "o-", ms=3, label="samples")
+    z = np.linspace(-Z_APEX, 1.1 * R0[2], 50)
+    reach = np.tan(BETA) * (z + Z_APEX)
+    ax.fill_betweenx(z, -reach, reach, color="tab:green", alpha=0.15, label="glide slope")
+    ax.set_xlabel("x (downrange), m")
+    ax.set_ylabel("z (altitude), m")
+    ax.set_title("Powered descent (y = 0 section)")
+    fig.legend(loc="outside lower center", ncols=2)
+    fig.savefig(out / "descent_path.png", dpi=110)
+    print(f"wrote       {out / 'descent_convergence.png'}, {out / 'descent_path.png'}")
 
 
 if __name__ == "__main__":

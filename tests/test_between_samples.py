@@ -41,33 +41,41 @@ def _flow(A, B, tau):
     return E[:n, :n], E[:n, n:]
 
 
-def worst_velocity(A, B, x0, u, R, dt, offsets, start=0, points=POINTS):
-    """Largest |v_c(t)| over the set at ``points`` times per interval, and where."""
+def worst_state(
+    A, B, x0, u, R, dt, offsets, components=(3, 4, 5), absolute=True, start=0, points=POINTS
+):
+    """Largest ``|x_c(t)|`` (or ``x_c(t)``) over the set at ``points`` times per interval (both
+    ends included), over ``components``, and where: ``(value, (k, tau, c))``."""
     N, m = u.shape
     Ad, Bd = _flow(A, B, dt)
     x = [x0]
     for uk in u:
         x.append(Ad @ x[-1] + Bd @ uk)
-    H = np.zeros((N + 1, N, 6, m))  # H[k, j]: response of x_k to the offset of step j
+    H = np.zeros((N + 1, N, len(x0), m))  # H[k, j]: response of x_k to the offset of step j
     for j in range(start, N):
         H[j + 1, j] = Bd
         for k in range(j + 1, N):
             H[k + 1, j] = Ad @ H[k, j]
     best, where = -np.inf, None
-    for tau in np.linspace(0.0, dt, points + 1)[1:-1]:
+    for tau in np.linspace(0.0, dt, points + 1):
         Phi, Gam = _flow(A, B, tau)
         for k in range(N):
             state = Phi @ x[k] + Gam @ u[k]
             rows = [Phi @ H[k, j] for j in range(k)] + [Gam * (k >= start)]
-            for c in (3, 4, 5):
+            for c in components:
                 if offsets == "per_step":
                     spread = sum(np.linalg.norm(r[c]) for r in rows)
                 else:
                     spread = np.linalg.norm(sum(r[c] for r in rows))
-                value = abs(state[c]) + R * spread
+                value = (abs(state[c]) if absolute else state[c]) + R * spread
                 if value > best:
                     best, where = value, (k, tau, c)
     return best, where
+
+
+def worst_velocity(A, B, x0, u, R, dt, offsets, start=0, points=POINTS):
+    """Largest |v_c(t)| over the set at ``points`` times per interval, and where."""
+    return worst_state(A, B, x0, u, R, dt, offsets, start=start, points=points)
 
 
 def _problem(n, dt, N, offsets="per_step", control_set="box", v_max=0.3):
@@ -263,23 +271,7 @@ def test_verify_checks_state_bounds_at_the_sets_worst_case(tmp_path):
     document = json.loads(path.read_text(encoding="utf-8"))
     u, R = np.array(document["u_nominal"]), document["R_delta"]
     A, B = _hcw(0.05)
-    # The worst y over the set between samples, by the oracle's own responses.
-    Ad, Bd = _flow(A, B, 3.0)
-    x = [np.zeros(6)]
-    for uk in u:
-        x.append(Ad @ x[-1] + Bd @ uk)
-    H = np.zeros((11, 10, 6, 3))
-    for j in range(10):
-        H[j + 1, j] = Bd
-        for k in range(j + 1, 10):
-            H[k + 1, j] = Ad @ H[k, j]
-    worst = -np.inf
-    for tau in np.linspace(0.0, 3.0, POINTS + 1):
-        Phi, Gam = _flow(A, B, tau)
-        for k in range(10):
-            rows = [Phi @ H[k, j] for j in range(k)] + [Gam]
-            y = (Phi @ x[k] + Gam @ u[k])[1] + R * sum(np.linalg.norm(r[1]) for r in rows)
-            worst = max(worst, y)
+    worst, _ = worst_state(A, B, np.zeros(6), u, R, 3.0, "per_step", (1,), absolute=False)
     assert 1.38 - 5e-3 < worst <= 1.38 + 1e-9  # certified, held, and near its bound
     document["scenario"]["chaser"]["state_upper"][1] = worst - 1e-5
     path.write_text(json.dumps(document), encoding="utf-8")

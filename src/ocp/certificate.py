@@ -99,8 +99,9 @@ def limit_excess(
     response's spread (the sum over steps of the step responses' dual norms, or the constant
     offset's) bounds each state component at the samples, exactly; between samples the
     certified sub-grid bound of :mod:`~rgocp.ocp.between_samples` bounds the components that
-    bend within an interval (HCW's velocities); the obstacles take the convex program's RTC bound
-    (semi-major axis ``a = speed_bound dt / 2``). One evaluator for the certificate
+    bend within an interval (HCW's velocities); the obstacles take the RTC ellipsoids'
+    support over the set (semi-major axis ``a = speed_bound dt / 2``, a speed bound that rests
+    on the velocity rows checked here too). One evaluator for the certificate
     (:func:`recheck`) and the residuals (:func:`~rgocp.ocp.residuals.residuals`).
     """
     p = problem

@@ -8,6 +8,7 @@ itself on construction, so a bad value fails before any subproblem is built.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -19,6 +20,15 @@ __all__ = ["TRUST_REGION_KINDS", "SCPSettings", "check_solver"]
 
 #: Trust-region kinds: hard infinity-norm ball, hard 2-norm ball, soft quadratic penalty.
 TRUST_REGION_KINDS = ("inf", "2", "soft")
+
+
+@functools.lru_cache(maxsize=1)
+def _installed_solvers() -> tuple[str, ...]:
+    """cvxpy's installed solvers, asked once: cvxpy probes every solver it knows on each ask
+    (about 1.3 ms), and every :class:`SCPSettings` (each ``replace`` too) checks its solver."""
+    import cvxpy as cp
+
+    return tuple(cp.installed_solvers())
 
 
 def check_solver(solver: object, name: str = "solver") -> str:
@@ -34,9 +44,10 @@ def check_solver(solver: object, name: str = "solver") -> str:
     if not isinstance(solver, str):
         raise InvalidInputError(f"Expected `{name}` to be a solver name (str), got {solver!r}.")
     upper = solver.upper()
-    import cvxpy as cp
-
-    installed = cp.installed_solvers()
+    installed = _installed_solvers()
+    if upper not in installed:  # perhaps installed since the list was made: ask cvxpy again
+        _installed_solvers.cache_clear()
+        installed = _installed_solvers()
     if upper not in installed:
         raise SolverNotAvailableError(
             f"Expected `{name}` to be an installed cvxpy solver ({', '.join(installed)}), "

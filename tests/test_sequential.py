@@ -15,6 +15,7 @@ import re
 import cvxpy as cp
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from scipy.optimize import minimize
 
 from rgocp.errors import InvalidInputError, SolverNotAvailableError
@@ -199,6 +200,57 @@ def test_linearisation_forms_agree(mode, reference_optimum):
     assert result.cost == pytest.approx(reference_optimum[0], rel=1e-6)
     np.testing.assert_allclose(result["u"], reference_optimum[1], atol=1e-3)
     assert np.all(np.sum((result["p"] - CENTER) ** 2, axis=1) - RADIUS**2 >= -1e-6)
+
+
+def _keep_out_returning(form):
+    """The keep-out constraint whose ``jac`` returns the sparse Jacobian in ``form``, counted."""
+    dense = keep_out(cp.Variable((N + 1, 2), name="p"))
+    calls = {"fun": 0, "jac": 0}
+
+    def fun(z):
+        calls["fun"] += 1
+        return dense.fun(z)
+
+    def jac(z):
+        calls["jac"] += 1
+        J = sp.csr_matrix(dense.jac(z))  # two entries per row, columns sorted: canonical
+        if form == "unsorted":  # the same entries, each row's two columns swapped in storage
+            indices, data = J.indices.copy(), J.data.copy()
+            indices[0::2], indices[1::2] = J.indices[1::2], J.indices[0::2]
+            data[0::2], data[1::2] = J.data[1::2], J.data[0::2]
+            J = sp.csr_matrix((data, indices, J.indptr), shape=J.shape)
+        elif form == "explicit_zero":  # one more stored entry, a zero outside the pattern
+            coo = J.tocoo()
+            entries = (np.r_[coo.data, 0.0], (np.r_[coo.row, 0], np.r_[coo.col, 2 * N + 1]))
+            J = sp.csr_matrix(entries, shape=J.shape)
+        return J
+
+    return fun, jac, calls
+
+
+@pytest.mark.parametrize("form", ["unsorted", "explicit_zero"])
+def test_sparse_jacobian_storage_does_not_change_the_run(form):
+    # The canonical CSR Jacobian, stored like the pattern, takes the direct path (its data are
+    # the entries); any other storage of the same matrix takes the general one. Both must
+    # linearise identically: the same run, iteration by iteration.
+    pattern = keep_out(cp.Variable((N + 1, 2), name="p"), mode="sparse").sparsity
+
+    def run(which):
+        p, v, u, constraints = double_integrator()
+        fun, jac, _ = _keep_out_returning(which)
+        g = NonconvexConstraint(fun, [p], jac, name="keep_out", sparsity=pattern)
+        problem = SCPProblem([p, v, u], cp.sum_squares(u), constraints, [g], [u])
+        return solve_scp(problem, straight_line(), trust_radius=3.0)
+
+    canonical, other = run("canonical"), run(form)
+    assert canonical.success and other.success
+    assert canonical.iterations == other.iterations
+    np.testing.assert_allclose(
+        [h.penalized_cost for h in other.history],
+        [h.penalized_cost for h in canonical.history],
+        rtol=1e-9,
+    )
+    np.testing.assert_allclose(other["u"], canonical["u"], atol=1e-9)
 
 
 def test_teaching_optimum_is_a_local_optimum_of_the_nlp():

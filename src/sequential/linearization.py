@@ -157,7 +157,7 @@ class Linearization:
             self._constant.value = g_ref - jacobian @ ref
         else:
             if self._entries is not None:
-                self._entries.value = np.asarray(jacobian[self._rows, self._cols]).reshape(-1)
+                self._entries.value = self._pattern_entries(jacobian)
             self._constant.value = g_ref - jacobian @ ref
 
     def _jacobian(self, reference: Mapping[str, np.ndarray]) -> np.ndarray | sp.csr_matrix:
@@ -206,7 +206,7 @@ class Linearization:
             raise InvalidInputError(
                 f"Expected {label} to return finite values, got NaN or infinity."
             )
-        if sparse:
+        if sparse and not self._has_pattern_structure(matrix):
             outside = matrix - matrix.multiply(self._pattern)
             if outside.count_nonzero():
                 raise InvalidInputError(
@@ -214,6 +214,28 @@ class Linearization:
                     f"{outside.count_nonzero()} nonzero entries outside the pattern."
                 )
         return matrix
+
+    def _has_pattern_structure(self, matrix: sp.csr_matrix) -> bool:
+        """Whether ``matrix`` stores exactly the pattern's entries, in its order.
+
+        A Jacobian built the same way at every reference does (the usual case, above all when
+        the pattern was detected from it): then nothing lies outside the pattern and its
+        ``data`` are the entries, so the sparse subtraction and the fancy indexing that any other
+        Jacobian needs (about half of a linearisation's own time) are skipped.
+        """
+        pattern = self._pattern
+        assert pattern is not None
+        return (
+            matrix.has_canonical_format
+            and np.array_equal(matrix.indptr, pattern.indptr)
+            and np.array_equal(matrix.indices, pattern.indices)
+        )
+
+    def _pattern_entries(self, matrix: sp.csr_matrix) -> np.ndarray:
+        """The values of ``matrix`` at the pattern's entries, in the pattern's (CSR) order."""
+        if self._has_pattern_structure(matrix):
+            return matrix.data.copy()
+        return np.asarray(matrix[self._rows, self._cols]).reshape(-1)
 
 
 def _detected_pattern(

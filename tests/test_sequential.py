@@ -253,6 +253,27 @@ def test_sparse_jacobian_storage_does_not_change_the_run(form):
     np.testing.assert_allclose(other["u"], canonical["u"], atol=1e-9)
 
 
+def test_initial_point_evaluated_once():
+    # Building the subproblem evaluates `fun` (for the sizes) and `jac` (to detect the sparsity)
+    # at the initial point; the run's evaluation and first linearisation there reuse them.
+    p, v, u, constraints = double_integrator()
+    fun, jac, calls = _keep_out_returning("canonical")
+    g = NonconvexConstraint(fun, [p], jac, name="keep_out")
+    problem = SCPProblem([p, v, u], cp.sum_squares(u), constraints, [g], [u])
+    solver = SCPSolver(problem, trust_radius=3.0)
+    result = solver.solve(straight_line())
+    assert result.success, result.reason
+    # one `fun` per point evaluated: the initial one and each candidate
+    assert calls["fun"] == 1 + result.iterations
+    # one `jac` per linearisation: at the initial point, then after each accepted step that
+    # another iteration followed
+    assert calls["jac"] == 1 + sum(h.accepted for h in result.history[:-1])
+    calls.update(fun=0, jac=0)
+    again = solver.solve(straight_line())  # built already: nothing evaluated in advance
+    assert calls["fun"] == 1 + again.iterations
+    assert calls["jac"] == 1 + sum(h.accepted for h in again.history[:-1])
+
+
 def test_teaching_optimum_is_a_local_optimum_of_the_nlp():
     result = solve_scp(teaching_problem(), straight_line(), trust_radius=3.0)
     rng = np.random.default_rng(0)

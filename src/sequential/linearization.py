@@ -46,6 +46,8 @@ class Linearization:
         not given and ``jac`` returns a scipy sparse matrix (or sparse blocks) there, its stored
         entries (explicit zeros included) are the pattern, so that the fast sparse form is the
         default whenever the user's Jacobian is sparse. A dense ndarray keeps the dense form.
+        The Jacobian so evaluated is also the first linearisation's, when :meth:`set` is called
+        at this same mapping (the initial point): ``jac`` is not called twice there.
     """
 
     def __init__(
@@ -62,9 +64,12 @@ class Linearization:
         variables = constraint.variables
         self._offsets = np.cumsum([0] + [v.size for v in variables])
         self._pattern: sp.csr_matrix | None = None
+        self._first_jacobian: tuple[Mapping[str, np.ndarray], object] | None = None
         sparsity = constraint.sparsity
         if sparsity is None and constraint.jac is not None and reference is not None:
-            sparsity = _detected_pattern(constraint, reference)
+            raw = constraint.jac(reference)  # type: ignore[misc]
+            self._first_jacobian = (reference, raw)
+            sparsity = _detected_pattern(raw)
         if constraint.model is not None:
             self.mode = "model"
             expression = cp.vec(constraint.model, order="C")
@@ -115,10 +120,14 @@ class Linearization:
             l1 = cp.norm1(self.virtual)
         self.penalty: cp.Expression = constraint.weight * l1
 
-    def evaluate(self, values: Mapping[str, np.ndarray]) -> np.ndarray:
-        """The true ``g`` at ``values``, shape ``(m,)``, checked."""
+    def evaluate(self, values: Mapping[str, np.ndarray], computed: object = None) -> np.ndarray:
+        """The true ``g`` at ``values``, shape ``(m,)``, checked.
+
+        ``computed`` is ``fun(values)`` when the caller already has it (then ``fun`` is not
+        called again).
+        """
         try:
-            g = _flat(self.constraint.fun(values))
+            g = _flat(self.constraint.fun(values) if computed is None else computed)
         except (TypeError, ValueError) as exc:
             raise InvalidInputError(
                 f"Expected `fun` of nonconvex constraint {self.name!r} to return a numeric array, "
@@ -164,7 +173,11 @@ class Linearization:
         """The stacked Jacobian at ``reference``: dense, or CSR in sparse mode; checked."""
         variables = self.constraint.variables
         n = int(self._offsets[-1])
-        raw = self.constraint.jac(reference)  # type: ignore[misc]
+        first, self._first_jacobian = self._first_jacobian, None
+        if first is not None and first[0] is reference:
+            raw = first[1]
+        else:
+            raw = self.constraint.jac(reference)  # type: ignore[misc]
         label = f"`jac` of nonconvex constraint {self.name!r}"
         sparse = self.mode == "sparse"
         if isinstance(raw, (list, tuple)):
@@ -238,11 +251,8 @@ class Linearization:
         return np.asarray(matrix[self._rows, self._cols]).reshape(-1)
 
 
-def _detected_pattern(
-    constraint: NonconvexConstraint, reference: Mapping[str, np.ndarray]
-) -> sp.csr_matrix | None:
-    """The stored-entry pattern of a sparse ``jac`` at ``reference``, or None if it is dense."""
-    raw = constraint.jac(reference)  # type: ignore[misc]
+def _detected_pattern(raw: object) -> sp.csr_matrix | None:
+    """The stored-entry pattern of ``raw``, a value of ``jac``, or None if it is dense."""
     blocks = list(raw) if isinstance(raw, (list, tuple)) else [raw]
     if not blocks or not all(sp.issparse(b) for b in blocks):
         return None

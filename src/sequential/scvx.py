@@ -97,6 +97,9 @@ class SCPSolver(SCvxLoop):
         self._trust: TrustRegion | None = None
         self._penalty: cp.Parameter | None = None
         self._compiled = False
+        # ``fun`` at the initial point, evaluated for the sizes when building: the first run's
+        # evaluation of that point takes it instead of calling ``fun`` again.
+        self._at_build: tuple[Values, list[object]] | None = None
 
     @property
     def cvxpy_problem(self) -> cp.Problem | None:
@@ -173,7 +176,8 @@ class SCPSolver(SCvxLoop):
 
     def _build(self, settings: SCPSettings, reference: Values) -> None:
         problem = self.problem
-        sizes = [np.asarray(g.fun(reference), dtype=float).size for g in problem.nonconvex]
+        computed = [g.fun(reference) for g in problem.nonconvex]
+        sizes = [np.asarray(g, dtype=float).size for g in computed]
         linearizations = [
             Linearization(g, name, size, reference)
             for g, name, size in zip(problem.nonconvex, problem.nonconvex_names, sizes, strict=True)
@@ -194,6 +198,7 @@ class SCPSolver(SCvxLoop):
                 "constraints and the `model` expressions for products of Parameters."
             )
         self._cvx = built
+        self._at_build = (reference, computed)
         self._kind = settings.trust_region
         self._linearizations = linearizations
         self._trust = trust
@@ -237,10 +242,19 @@ class SCPSolver(SCvxLoop):
                     f"(nonneg, bounds, symmetry...), got one that does not: {exc}"
                 ) from exc
 
-    def _evaluate(self, values: Values, weight: float) -> Point:
-        """True cost and violations at ``values``; the variables must hold ``values``."""
+    def _evaluate(
+        self, values: Values, weight: float, computed: list[object] | None = None
+    ) -> Point:
+        """True cost and violations at ``values``; the variables must hold ``values``.
+
+        ``computed`` holds each ``fun``'s value at ``values`` when it is already known.
+        """
         problem = self.problem
-        g = [lin.evaluate(values) for lin in self._linearizations]
+        computed = computed or [None] * len(self._linearizations)
+        g = [
+            lin.evaluate(values, known)
+            for lin, known in zip(self._linearizations, computed, strict=True)
+        ]
         violations = [lin.violation(gi) for lin, gi in zip(self._linearizations, g, strict=True)]
         if problem.cost is not None:
             cost = float(problem.cost(values))
@@ -294,7 +308,9 @@ class SCPSolver(SCvxLoop):
         s = state.settings
         self._penalty.value = s.penalty
         self._assign(values)
-        reference = self._evaluate(values, s.penalty)
+        at_build, self._at_build = self._at_build, None
+        known = at_build[1] if at_build is not None and at_build[0] is values else None
+        reference = self._evaluate(values, s.penalty, known)
         if self._compiled:
             return reference, 0.0
         # cvxpy canonicalises the parametrised program on its first solve: do it here, so

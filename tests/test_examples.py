@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,8 @@ HEADLINES = {
     "07_quadrotor_obstacles.py": r"dense check 0 crossings",
     "08_rendezvous_approach_cone.py": r"dense check 0 crossings",
     "09_powered_descent.py": r"dense check 0 crossings",
+    # Optional: OpenSCvx's table (its crossings are its own result), or the missing extra named.
+    "10_quadrotor_openscvx.py": r"openscvx (dense check \d+ crossings|not installed)",
 }
 
 
@@ -41,7 +44,12 @@ def test_every_example_is_known_and_indexed():
 
 
 #: Examples whose --quick run takes over about 4 s on 2 cores.
-SLOW = {"04_nonlinear_drag.py", "08_rendezvous_approach_cone.py", "09_powered_descent.py"}
+SLOW = {
+    "04_nonlinear_drag.py",
+    "08_rendezvous_approach_cone.py",
+    "09_powered_descent.py",
+    "10_quadrotor_openscvx.py",  # JAX compiles OpenSCvx's problem: about 15 s
+}
 
 
 @pytest.mark.parametrize(
@@ -55,6 +63,13 @@ def test_example_runs_quick(path, capsys):
     assert module.main(["--quick"]) == 0
     out = capsys.readouterr().out
     assert re.search(HEADLINES[path.name], out), out
+
+
+def test_openscvx_example_says_so_without_openscvx(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "openscvx", None)  # `import openscvx` raises ImportError
+    module = _load(EXAMPLES / "10_quadrotor_openscvx.py")
+    assert module.main(["--quick"]) == 0
+    assert "openscvx not installed" in capsys.readouterr().out
 
 
 def test_example_writes_figures_with_plot(tmp_path, capsys):

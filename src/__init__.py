@@ -10,10 +10,8 @@ the BLAS thread count before numpy loads).
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
 from .errors import InvalidInputError, RGOCPError, SolverError, SolverNotAvailableError
+from .lazy import lazy_attributes
 
 __version__ = "0.1.0"
 
@@ -63,11 +61,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'rgocp' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(__all__)
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, __all__)

@@ -7,28 +7,26 @@ are bound here at once: a lazy name would be shadowed by its module once that is
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from ..lazy import lazy_attributes
 from .residuals import Residuals, residuals
 from .solve import METHODS, solve
 
 _LAZY = {
-    "BACKENDS": "registry",
-    "CONTAINMENTS": "problem",
-    "CONTROL_SETS": "problem",
-    "QPRGOCP": "qp",
-    "RGOCP": "problem",
-    "SCPRGOCP": "scp",
-    "STATUSES": "result",
-    "ConicRGOCP": "conic",
-    "ConvexRGOCP": "convex",
-    "Halfspace": "problem",
-    "RGOCPResult": "result",
-    "available_backends": "registry",
-    "get_backend": "registry",
-    "make_solver": "backends",
-    "missing_backends": "registry",
+    "BACKENDS": ".registry",
+    "CONTAINMENTS": ".problem",
+    "CONTROL_SETS": ".problem",
+    "QPRGOCP": ".qp",
+    "RGOCP": ".problem",
+    "SCPRGOCP": ".scp",
+    "STATUSES": ".result",
+    "ConicRGOCP": ".conic",
+    "ConvexRGOCP": ".convex",
+    "Halfspace": ".problem",
+    "RGOCPResult": ".result",
+    "available_backends": ".registry",
+    "get_backend": ".registry",
+    "make_solver": ".backends",
+    "missing_backends": ".registry",
 }
 
 __all__ = [
@@ -54,11 +52,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, __all__)

@@ -11,40 +11,32 @@ the same loop. Nothing here knows of the RG-OCP: it plugs in through these same 
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from ..lazy import lazy_attributes
 
 _LAZY = {
-    "DirectSCPSolver": "direct",
-    "Evaluation": "direct",
-    "Linearization": "linearization",
-    "NONCONVEX_KINDS": "problem",
-    "NonconvexConstraint": "problem",
-    "RadiusUpdate": "trust_region",
-    "SCPIteration": "result",
-    "SCPProblem": "problem",
-    "SCPResult": "result",
-    "SCPSettings": "settings",
-    "SCPSolver": "scvx",
-    "SCPStatus": "result",
-    "SCPTimings": "result",
-    "Solution": "direct",
-    "Subproblem": "direct",
-    "TRUST_REGION_KINDS": "settings",
-    "TrustRegion": "trust_region",
-    "check_solver": "settings",
-    "solve_scp": "scvx",
-    "update_radius": "trust_region",
+    "DirectSCPSolver": ".direct",
+    "Evaluation": ".direct",
+    "Linearization": ".linearization",
+    "NONCONVEX_KINDS": ".problem",
+    "NonconvexConstraint": ".problem",
+    "RadiusUpdate": ".trust_region",
+    "SCPIteration": ".result",
+    "SCPProblem": ".problem",
+    "SCPResult": ".result",
+    "SCPSettings": ".settings",
+    "SCPSolver": ".scvx",
+    "SCPStatus": ".result",
+    "SCPTimings": ".result",
+    "Solution": ".direct",
+    "Subproblem": ".direct",
+    "TRUST_REGION_KINDS": ".settings",
+    "TrustRegion": ".trust_region",
+    "check_solver": ".settings",
+    "solve_scp": ".scvx",
+    "update_radius": ".trust_region",
 }
 
 __all__ = sorted(_LAZY)
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, __all__)

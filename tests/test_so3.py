@@ -106,3 +106,22 @@ def test_bad_input_names_the_argument(call, fragment):
     with pytest.raises(InvalidInputError) as info:
         call()
     assert fragment in str(info.value)
+
+
+@pytest.mark.parametrize("angle", [0.0, 3e-5, 1e-3, 0.7, 2.5, 3.1])
+def test_right_jacobian_is_the_derivative_of_exp(angle):
+    """exp(w + e) = exp(w) exp(J_r(w) e) + O(e^2), on both sides of the series threshold;
+    the left Jacobian J_r(-w) is its transpose."""
+    from rgocp.geometry import so3
+
+    rng = np.random.default_rng(4)
+    axis = rng.normal(size=3)
+    w = angle * axis / np.linalg.norm(axis)
+    Jr = so3.right_jacobian(w)
+    for _ in range(5):
+        e = 1e-6 * rng.normal(size=3)
+        moved = so3.exp(w).T @ so3.exp(w + e)
+        assert np.allclose(so3.log(moved), Jr @ e, atol=1e-11)
+    assert np.allclose(so3.right_jacobian(-w), Jr.T, atol=1e-14)
+    batch = so3.right_jacobian(np.stack([w, -w]))
+    assert batch.shape == (2, 3, 3) and np.allclose(batch[0], Jr)

@@ -250,7 +250,7 @@ def _minimax_center(Rs: np.ndarray, C: np.ndarray, radius: float, rounds: int = 
         def jacobian(z: np.ndarray, A: np.ndarray = A) -> np.ndarray:
             v = scale * z[:3]
             logs = so3._log(so3._exp(-v) @ A)
-            grad_v = -2.0 * logs @ _right_jacobian(v)  # rows: (J_r^T log_k)^T
+            grad_v = -2.0 * logs @ so3.right_jacobian(v)  # rows: (J_r^T log_k)^T
             return np.hstack([-grad_v / scale, np.ones((len(A), 1))])
 
         z0 = np.array([0.0, 0.0, 0.0, float(np.max(so3._angle(A))) ** 2 / scale**2])
@@ -272,19 +272,6 @@ def _minimax_center(Rs: np.ndarray, C: np.ndarray, radius: float, rounds: int = 
         if np.linalg.norm(v) <= 1e-15 * max(1.0, radius):
             break
     return C
-
-
-def _right_jacobian(v: np.ndarray) -> np.ndarray:
-    """``J_r(v)`` with ``exp(hat(v + e)) = exp(hat v) exp(hat(J_r(v) e)) + O(e^2)``."""
-    t = float(np.linalg.norm(v))
-    W = so3._hat(v)
-    if t < 1e-4:  # series: the closed forms cancel catastrophically
-        b = 0.5 - t**2 / 24.0
-        c = 1.0 / 6.0 - t**2 / 120.0
-    else:
-        b = (1.0 - np.cos(t)) / t**2
-        c = (t - np.sin(t)) / t**3
-    return np.eye(3) - b * W + c * (W @ W)
 
 
 def _reorthonormalise(R: np.ndarray) -> np.ndarray:

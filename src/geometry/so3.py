@@ -22,6 +22,7 @@ __all__ = [
     "exp",
     "hat",
     "log",
+    "right_jacobian",
     "rotation_angle",
     "vee",
 ]
@@ -122,6 +123,32 @@ def exp(w: object) -> np.ndarray:
     """
     w = as_finite_array(w, "w", (3,), batched=True)
     return _exp(w)
+
+
+def right_jacobian(w: object) -> np.ndarray:
+    """Right Jacobian ``J_r(w) = int_0^1 exp(-s hat(w)) ds`` of the exponential map.
+
+    ``exp(hat(w + e)) = exp(hat w) exp(hat(J_r(w) e)) + O(|e|^2)``; the left Jacobian is
+    ``J_l(w) = J_r(-w) = J_r(w)^T``. ``I - b hat(w) + c hat(w)^2`` with ``b = (1 - cos t)/t^2``
+    and ``c = (t - sin t)/t^3``, their series below 1e-4 rad, where the closed forms cancel.
+
+    Parameters
+    ----------
+    w : array_like, shape (..., 3)
+        Rotation vectors, radians.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 3, 3)
+    """
+    w = as_finite_array(w, "w", (3,), batched=True)
+    t = np.linalg.norm(w, axis=-1)[..., None, None]
+    small = t < 1e-4
+    ts = np.where(small, 1.0, t)
+    b = np.where(small, 0.5 - t**2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
+    c = np.where(small, 1.0 / 6.0 - t**2 / 120.0, (ts - np.sin(ts)) / ts**3)
+    W = _hat(w)
+    return np.eye(3) - b * W + c * (W @ W)
 
 
 def log(R: object) -> np.ndarray:

@@ -156,17 +156,6 @@ def symmetry(body: RigidBody) -> tuple[float, float, np.ndarray] | None:
     return None
 
 
-def _left_jacobian(v: np.ndarray) -> np.ndarray:
-    """Batched ``J_l(v) = int_0^1 exp(s hat(v)) ds``, any angle, shape (..., 3) -> (..., 3, 3)."""
-    t = np.linalg.norm(v, axis=-1)[..., None, None]
-    small = t < 1e-4
-    ts = np.where(small, 1.0, t)
-    b = np.where(small, 0.5 - t**2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
-    c = np.where(small, 1.0 / 6.0 - t**2 / 120.0, (ts - np.sin(ts)) / ts**3)
-    V = so3._hat(v)
-    return np.eye(3) + b * V + c * (V @ V)
-
-
 class _Motion(NamedTuple):
     """The closed form at one time for a batch of pairs (step 1); world-frame extras or None."""
 
@@ -355,7 +344,7 @@ def closed_form_pad(
     Kx, Kd = len(tangents), len(offsets)
     Ro = orientation_center
     R0 = np.repeat(Ro @ so3._exp(tangents), Kd, 0)
-    P0 = np.repeat(Ro @ _left_jacobian(tangents), Kd, 0)  # spatial Jacobian of xi -> R0
+    P0 = np.repeat(Ro @ so3.right_jacobian(-tangents), Kd, 0)  # spatial Jacobian of xi -> R0
     rates = np.tile(offsets, (Kx, 1)) + body.omega
     size = float(np.linalg.norm(grasp_point))
     rho, wr = radii
@@ -376,7 +365,7 @@ def closed_form_pad(
         mo = _motion(body, R0, rates, t)
         points[:, i] = mo.F @ grasp_point
         nominal[i] = _motion(body, Ro[None], body.omega[None], t).F[0] @ grasp_point
-        Jl = _left_jacobian(mo.v)
+        Jl = so3.right_jacobian(-mo.v)
         if body.omega_frame == "world":
             Dv_xi = (t / a) * (mo.G @ so3._hat(rates) - so3._hat(mo.h)) @ P0
             Dv_d = (t / a) * mo.G

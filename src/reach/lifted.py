@@ -506,7 +506,7 @@ def lifted_tube(
 
     if sensitivities:
         # Body form of P (same singular values): Sigma_k = S_k J_r(xi_k), |Df_k| = |hat(r) Sigma_k|.
-        jr = np.repeat(_right_jacobian(tangents), n_rates, 0)
+        jr = np.repeat(so3.right_jacobian(tangents), n_rates, 0)
         sigma = S[1:] @ jr[:, None]
         s_big, s_small = _singular_extremes(sigma)  # (K, T) each
         df, _ = _singular_extremes(so3._hat(r) @ sigma)
@@ -793,15 +793,3 @@ def _closed_form_tube(
         sensitivities=False,
         bound="closed_form",
     )
-
-
-def _right_jacobian(xi: np.ndarray) -> np.ndarray:
-    """Batched ``J_r(xi) = int_0^1 exp(-s hat(xi)) ds``, shape (..., 3) -> (..., 3, 3)."""
-    t = np.linalg.norm(xi, axis=-1)[..., None, None]
-    small = t < 1e-4
-    ts = np.where(small, 1.0, t)
-    # Series below 1e-4 rad, where the closed forms cancel catastrophically.
-    b = np.where(small, 0.5 - t**2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
-    c = np.where(small, 1.0 / 6.0 - t**2 / 120.0, (ts - np.sin(ts)) / ts**3)
-    W = so3._hat(xi)
-    return np.eye(3) - b * W + c * (W @ W)

@@ -27,13 +27,13 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from .. import scenario as scenarios
 from ..geometry import TargetSet
 from ..geometry.covers import sphere_cover
+from .lifted import independent_rotations
 
 __all__ = ["CASES", "format_table", "realisations", "run"]
 
@@ -101,27 +101,7 @@ def realisations(scenario: dict[str, Any], n: int, seed: int = 0) -> np.ndarray:
     rates = np.asarray(t["omega"], float) + ball(t["omega_radius"])
     w0 = np.einsum("kji,kj->ki", R0, rates) if t["omega_frame"] == "world" else rates
 
-    def rhs(_: float, y: np.ndarray) -> np.ndarray:
-        R = y[: 9 * n].reshape(n, 3, 3)
-        w = y[9 * n :].reshape(n, 3)
-        W = np.zeros((n, 3, 3))
-        W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-        W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-        return np.concatenate([(R @ W).ravel(), (-np.cross(w, w * J) / J).ravel()])
-
-    T = c["N"] * c["dt"]
-    sol = solve_ivp(
-        rhs,
-        (0.0, T),
-        np.concatenate([R0.ravel(), w0.ravel()]),
-        method="DOP853",
-        t_eval=[T],
-        rtol=1e-11,
-        atol=1e-12,
-    )
-    if not sol.success:
-        raise RuntimeError(f"solve_ivp failed: {sol.message}")
-    R = sol.y[: 9 * n, -1].reshape(n, 3, 3)
+    R = independent_rotations(R0, w0, J, c["N"] * c["dt"])
     return (
         np.asarray(t["center"], float)
         + R @ np.asarray(t["grasp_point"], float)

@@ -69,16 +69,28 @@ class LiftedRow:
     times_global_ms: np.ndarray
 
 
-def reference_grasp(n: int, seed: int = 0) -> np.ndarray:
-    """Grasp positions at the final time of ``n`` realisations by solve_ivp, m, shape (n, 3)."""
-    rng = np.random.default_rng(seed)
-    v = rng.normal(size=(n, 3))
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    radius = RADIUS * rng.random(n) ** (1 / 3)
-    radius[: n // 2] = RADIUS
-    R0 = Rotation.from_rotvec(v * radius[:, None]).as_matrix()
-    w0 = np.einsum("kji,j->ki", R0, OMEGA_WORLD)
-    J = np.diag(INERTIA)
+def independent_rotations(
+    R0: np.ndarray, w0: np.ndarray, inertia: np.ndarray, T: float
+) -> np.ndarray:
+    """Orientations at ``T`` of torque-free bodies, by one ``solve_ivp`` (DOP853, rtol 1e-11)
+    of ``R' = R hat(w)``, ``J w' = (J w) x w`` written here, independent of rgocp's integrator.
+
+    Parameters
+    ----------
+    R0 : ndarray, shape (n, 3, 3)
+    w0 : ndarray, shape (n, 3)
+        Body-frame rates, rad/s.
+    inertia : ndarray, shape (3,) or (n, 3)
+        Principal moments, kg m^2 (one set for all, or one per body).
+    T : float
+        s.
+
+    Returns
+    -------
+    ndarray, shape (n, 3, 3)
+    """
+    n = len(R0)
+    J = np.broadcast_to(np.asarray(inertia, float), (n, 3))
 
     def rhs(_: float, y: np.ndarray) -> np.ndarray:
         R = y[: 9 * n].reshape(n, 3, 3)
@@ -88,13 +100,23 @@ def reference_grasp(n: int, seed: int = 0) -> np.ndarray:
         W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
         return np.concatenate([(R @ W).ravel(), (-np.cross(w, w * J) / J).ravel()])
 
-    y0 = np.concatenate([R0.ravel(), w0.ravel()])
-    sol = solve_ivp(
-        rhs, (0.0, TIMES[-1]), y0, method="DOP853", t_eval=[TIMES[-1]], rtol=1e-11, atol=1e-12
-    )
+    y0 = np.concatenate([np.asarray(R0, float).ravel(), np.asarray(w0, float).ravel()])
+    sol = solve_ivp(rhs, (0.0, T), y0, method="DOP853", t_eval=[T], rtol=1e-11, atol=1e-12)
     if not sol.success:
         raise RuntimeError(f"solve_ivp failed: {sol.message}")
-    R = sol.y[: 9 * n, -1].reshape(n, 3, 3)
+    return sol.y[: 9 * n, -1].reshape(n, 3, 3)
+
+
+def reference_grasp(n: int, seed: int = 0) -> np.ndarray:
+    """Grasp positions at the final time of ``n`` realisations by solve_ivp, m, shape (n, 3)."""
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(n, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    radius = RADIUS * rng.random(n) ** (1 / 3)
+    radius[: n // 2] = RADIUS
+    R0 = Rotation.from_rotvec(v * radius[:, None]).as_matrix()
+    w0 = np.einsum("kji,j->ki", R0, OMEGA_WORLD)
+    R = independent_rotations(R0, w0, np.diag(INERTIA), TIMES[-1])
     return CENTER + R @ GRASP
 
 

@@ -34,6 +34,7 @@ from .. import scenario as scenarios
 from ..geometry import TargetSet
 from ..geometry.covers import sphere_cover
 from .lifted import independent_rotations
+from .tables import markdown_table
 
 __all__ = ["CASES", "format_table", "realisations", "run"]
 
@@ -189,16 +190,7 @@ def run(
 
 
 def format_table(rows: Sequence[dict]) -> str:
-    """A markdown table of :func:`run`'s rows."""
-    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    for row in rows:
-        cells = []
-        for column in COLUMNS:
-            value = row.get(column, "-")
-            if isinstance(value, float):
-                value = f"{value:.5f}" if "(N)" in column else f"{value:.3g}"
-            cells.append(str(value))
-        if "note" in row:
-            cells[-1] = f"{cells[-1]}; {row['note']}"
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    """A markdown table of :func:`run`'s rows (a row's ``note`` joins its last cell)."""
+    return markdown_table(
+        rows, COLUMNS, lambda column: "(N)" in column, lambda cell, note: f"{cell}; {note}"
+    )

@@ -73,7 +73,11 @@ def run(repeat: int = 9) -> list[dict[str, object]]:
 
 
 def format_table(rows: Sequence[dict[str, object]]) -> str:
-    """A markdown table of :func:`run`'s rows."""
+    """A markdown table of :func:`run`'s rows.
+
+    Written here rather than with :func:`rgocp.bench.tables.markdown_table`, so that the file
+    also runs against older checkouts, which lack that module (see the module docstring).
+    """
     keys = list(rows[0])
     lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     for row in rows:

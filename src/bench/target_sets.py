@@ -27,6 +27,7 @@ from .. import scenario as scenarios
 from ..geometry import TargetSet
 from ..ocp import QPRGOCP, ConicRGOCP, ConvexRGOCP
 from ..verify import _target_grasp_points
+from .tables import markdown_table
 
 __all__ = ["format_table", "run"]
 
@@ -143,16 +144,7 @@ def run(
 
 
 def format_table(rows: Sequence[dict]) -> str:
-    """A markdown table of :func:`run`'s rows."""
-    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    for row in rows:
-        cells = []
-        for column in COLUMNS:
-            value = row.get(column, "-")
-            if isinstance(value, float):
-                value = f"{value:.5f}" if column in ("R_delta (N)",) else f"{value:.3g}"
-            cells.append(str(value))
-        if "note" in row:
-            cells[-1] = row["note"]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    """A markdown table of :func:`run`'s rows (a row's ``note`` replaces its last cell)."""
+    return markdown_table(
+        rows, COLUMNS, lambda column: column == "R_delta (N)", lambda _, note: note
+    )

@@ -50,6 +50,8 @@ def test_a_control_limit_a_hair_inside_is_refused(paper):
     worst = np.abs(result.u_nominal).max() + result.R_delta  # box: |u_i| + R
     verdict = _gate(problem, result, u_max=worst - HAIR)
     assert not verdict.certified and "u_max" in verdict.reason
+    # Every other row holds with room, so the worst slack is this row's, relative to u_max.
+    assert verdict.recheck_slack == pytest.approx(HAIR / (worst - HAIR), rel=1e-3)
 
 
 def test_a_velocity_limit_a_hair_inside_is_refused(paper):
@@ -129,7 +131,67 @@ def test_a_failed_solve_is_never_certified(paper):
         raw = RawAnswer(status, "stopped", result.u_nominal, result.R_delta, backend="test")
         verdict = assemble(raw, Certifier(problem))
         assert verdict.status is status and not verdict.certified
+        # Its point is not reported as a solution, and the backend's reason is kept.
+        assert np.isnan(verdict.R_delta) and np.isnan(verdict.u_nominal).all()
+        assert verdict.reason == "stopped"
+    pointless = RawAnswer(Status.OPTIMAL, "no point", None, backend="test")
+    verdict = assemble(pointless, Certifier(problem))
+    assert not verdict.certified and np.isnan(verdict.R_delta)
     inaccurate = RawAnswer(
         Status.OPTIMAL_INACCURATE, "loose", result.u_nominal, result.R_delta, backend="test"
     )
     assert not assemble(inaccurate, Certifier(problem)).certified
+
+
+def test_the_gate_checks_the_values_in_force(paper):
+    """A re-solve passes its target and nominal endpoint (or a problem carrying them): the
+    gate checks the answer against those, not the ones the certifier was built with."""
+    problem, result = paper
+    raw = RawAnswer(Status.OPTIMAL, "optimal", result.u_nominal, result.R_delta, backend="test")
+    certifier = Certifier(problem)
+    moved = TargetSet(
+        np.asarray(problem.target.points) + np.array([0.0, 0.05, 0.0]), problem.target.pad
+    )
+    verdict = assemble(raw, certifier, problem=problem.replace(target=moved))
+    assert not verdict.certified and "containment" in verdict.reason
+    shifted = problem.nominal_endpoint + 2.0 * problem.delta_nom
+    verdict = assemble(raw, certifier, endpoint=shifted)
+    assert not verdict.certified and "delta_nom" in verdict.reason
+    assert assemble(raw, certifier, problem=problem).certified
+
+
+def test_the_result_holds_the_sets_trajectories(paper):
+    """``rollouts[j]`` is the motion under ``u* + R S_j`` (constant offsets along the
+    directions), by the closed-form double integrator; controls given as lists come back as
+    float arrays."""
+    problem, result = paper
+    u, R = result.u_nominal, result.R_delta
+    raw = RawAnswer(Status.OPTIMAL, "optimal", u.tolist(), R, backend="test")
+    verdict = assemble(raw, Certifier(problem))
+    assert verdict.certified and verdict.recheck_slack <= 0.0
+    assert verdict.u_nominal.dtype == float
+    zero = RawAnswer(Status.OPTIMAL, "optimal", np.zeros(u.shape, dtype=int), 0.0, backend="test")
+    assert assemble(zero, Certifier(problem)).u_nominal.dtype == float
+    S = problem.directions
+    truth = double_integrator_states(problem.x0, u[None] + R * S[:, None, :], DT, MASS)
+    assert np.abs(verdict.rollouts - truth).max() <= 1e-9
+    assert (
+        np.abs(verdict.x_nominal - double_integrator_states(problem.x0, u[None], DT, MASS)[0]).max()
+        <= 1e-9
+    )
+
+
+def test_constant_offsets_are_rechecked_as_constant():
+    """A Certifier built from the problem alone re-checks one offset for all steps: an HCW
+    answer whose v_max sits just above its worst case for one offset (but below the per-step
+    set's worst case, a larger set) is certified."""
+    problem = _problem(0.05, 3.0, 10, "constant")
+    result = solve(problem, solver="cvxpy:clarabel")
+    assert result.certified, result.reason
+    A, B = _hcw(0.05)
+    u, R = result.u_nominal, result.R_delta
+    worst, _ = worst_velocity(A, B, problem.x0, u, R, 3.0, "constant")
+    per_step, _ = worst_velocity(A, B, problem.x0, u, R, 3.0, "per_step")
+    v_max = worst + 2e-4 * problem.v_max  # above the certified bound's measured conservatism
+    assert per_step > v_max
+    assert _gate(problem, result, v_max=v_max).certified

@@ -1,0 +1,131 @@
+"""Run mutmut over the code that decides certificates, and print its counts per file.
+
+The package is ``rgocp`` but lives in ``src/`` (``package-dir``), which mutmut cannot map to
+the module names the tests import (it strips a leading ``src.`` and would call the gate
+``ocp.assemble``). So this script stages a copy in the layout mutmut expects
+(``<stage>/rgocp`` = ``src``, ``<stage>/tests``, ``<stage>/pyproject.toml`` with a
+``[tool.mutmut]`` section) and runs ``mutmut run`` there. The stage is a scratch directory
+(``.mutation/`` by default, ignored by git); mutmut's own commands (``mutmut results``,
+``mutmut show NAME``) work from inside it afterwards.
+
+Usage::
+
+    python tools/mutation.py                 # every target below
+    python tools/mutation.py 'rgocp.ocp.assemble.*'   # mutmut's own name patterns
+    python tools/mutation.py --fresh ...     # drop the stage (and mutmut's cache) first
+
+Documented in docs/mutation.md, with the results of the last recorded run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The files mutated, as paths inside the stage.
+TARGETS = (
+    "rgocp/ocp/assemble.py",
+    "rgocp/ocp/certificate.py",
+    "rgocp/ocp/between_samples.py",
+    "rgocp/ocp/scp_certified.py",
+    "rgocp/reach/lifted.py",
+)
+
+#: The functions that decide a certificate, as mutmut's name patterns (the default run):
+#: the whole gate, the re-check and the between-sample bounds, the Brouwer certificate and
+#: its limit rows (not the SCP's subproblem plumbing) and the Gronwall pad (the closed form's
+#: pad lives in reach/axisymmetric.py).
+FUNCTIONS = (
+    "rgocp.ocp.assemble.*",
+    "rgocp.ocp.certificate.*",
+    "rgocp.ocp.between_samples.*",
+    "rgocp.ocp.scp_certified.xǁCertifiedFormulationǁcertificate__mutmut_*",
+    "rgocp.ocp.scp_certified.xǁCertifiedFormulationǁ_limit_rows__mutmut_*",
+    "rgocp.reach.lifted.x_lifted_tube__mutmut_*",
+)
+
+#: The quick tests that exercise those files.
+TESTS = (
+    "tests/test_gate.py",
+    "tests/test_between_samples.py",
+    "tests/test_certified_scp.py",
+    "tests/test_lifted.py",
+    "tests/test_containment.py",
+    "tests/test_verify.py",
+)
+
+
+def _toml_list(items: tuple[str, ...] | list[str]) -> str:
+    return "[" + ", ".join(f'"{item}"' for item in items) + "]"
+
+
+def stage(where: Path, fresh: bool) -> None:
+    """Copy the package, the tests and the project file into ``where`` for mutmut."""
+    if fresh and where.exists():
+        shutil.rmtree(where)
+    where.mkdir(parents=True, exist_ok=True)
+    for name, source in (("rgocp", ROOT / "src"), ("tests", ROOT / "tests")):
+        target = where / name
+        if target.exists():
+            shutil.rmtree(target)
+        shutil.copytree(source, target, ignore=shutil.ignore_patterns("__pycache__"))
+    tests = [t for t in TESTS if (ROOT / t).exists()]
+    config = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    config += (
+        "\n[tool.mutmut]\n"
+        'source_paths = ["rgocp"]\n'
+        f"only_mutate = {_toml_list(TARGETS)}\n"
+        f"pytest_add_cli_args_test_selection = {_toml_list(tests)}\n"
+        'pytest_add_cli_args = ["-m", "not slow", "-x", "-q", "-p", "no:cacheprovider"]\n'
+    )
+    (where / "pyproject.toml").write_text(config, encoding="utf-8")
+
+
+def counts(where: Path) -> dict[str, collections.Counter]:
+    """Per file, how many mutants ended in each state (from ``mutmut results --all``)."""
+    out = subprocess.run(
+        [sys.executable, "-m", "mutmut", "results", "--all", "true"],
+        cwd=where,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    table: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
+    for line in out.splitlines():
+        name, _, state = line.strip().rpartition(": ")
+        if "__mutmut_" in name:
+            module = name.split(".x")[0]
+            table[module][state] += 1
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("patterns", nargs="*", help="mutmut name patterns (default: FUNCTIONS)")
+    parser.add_argument("--stage", type=Path, default=ROOT / ".mutation")
+    parser.add_argument("--fresh", action="store_true", help="drop the stage and its cache first")
+    parser.add_argument("--max-children", type=int, default=2)
+    args = parser.parse_args(argv)
+    stage(args.stage, args.fresh)
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    patterns = args.patterns or list(FUNCTIONS)
+    command = [sys.executable, "-m", "mutmut", "run", "--max-children", str(args.max_children)]
+    run = subprocess.run(
+        [*command, *patterns],
+        cwd=args.stage,
+        env=env,
+    )
+    for module, states in sorted(counts(args.stage).items()):
+        print(module, dict(sorted(states.items())))
+    return run.returncode
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

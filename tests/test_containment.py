@@ -10,7 +10,9 @@ import dataclasses
 import numpy as np
 import pytest
 from ocp_reference import double_integrator_states, unit_sphere
+from reference import propagate_attitude, random_tangent_ball
 from scipy.linalg import expm
+from scipy.spatial.transform import Rotation
 
 import rgocp.scenario as scenarios
 from rgocp.dynamics import LinearDynamics
@@ -18,7 +20,6 @@ from rgocp.errors import InvalidInputError
 from rgocp.geometry import TargetSet
 from rgocp.ocp import QPRGOCP, RGOCP, ConvexRGOCP
 from rgocp.ocp.problem import Halfspace
-from rgocp.verify import _target_grasp_points
 
 MASS, DT, N, T = 32.0, 1.0, 30, 30.0
 
@@ -32,10 +33,22 @@ def paper():
 
 
 @pytest.fixture(scope="module")
-def true_points(paper):
-    """Grasp points of 3000 target realisations propagated by solve_ivp (not the tube's)."""
-    tube, body, ball, _ = paper
-    return _target_grasp_points(tube, body, ball, 3000, np.random.default_rng(7))
+def true_points():
+    """Grasp points at T_f of 3000 target realisations, from the scenario's numbers alone:
+    rotation vectors uniform in the orientation ball (a quarter on its boundary), the world
+    rate in body axes, solve_ivp (tests/reference.py), nothing of rgocp's propagation."""
+    target, chaser = (scenarios.load("paper")[key] for key in ("target", "chaser"))
+    # The oracle covers the paper's target: no rate or centre uncertainty, a fixed centre.
+    assert target["omega_radius"] == 0 and target["center_radius"] == 0
+    assert target["omega_frame"] == "world" and len(np.shape(target["orientation"])) == 1
+    rng = np.random.default_rng(7)
+    xi = random_tangent_ball(3000, target["orientation_radius"], rng, boundary_fraction=0.25)
+    centre = Rotation.from_rotvec(target["orientation"]).as_matrix()
+    R0 = centre @ Rotation.from_rotvec(xi).as_matrix()  # R0(xi) = Ro exp(hat xi)
+    w0 = np.einsum("kji,j->ki", R0, target["omega"])  # R0^T omega
+    T = chaser["N"] * chaser["dt"]
+    R, _ = propagate_attitude(target["inertia"], R0, w0, np.array([0.0, T]), 1e-11, 1e-12)
+    return np.asarray(target["center"]) + R[:, -1] @ np.asarray(target["grasp_point"])
 
 
 @pytest.fixture(scope="module")

@@ -316,3 +316,24 @@ def test_inertia_tolerance_scenario_key():
         scenario.build(
             scenario.resolve({"target": {"inertia_tolerance": 0.02, "enclosure": "prism"}})
         )
+
+
+def test_the_second_order_pad_covers_the_interior_case():
+    """Step 6 of the derivation: where the support's maximiser lies inside the tangent ball,
+    the nearest sample may be a whole covering radius away, and the miss is up to
+    ``|r| (L_P delta_B)^2 / 2``. With one interior shell (radius rho / 2) a tangent vector of
+    norm 3 rho / 4 is rho / 4 from every sample, so delta_B >= rho / 4, and with body-frame
+    rates ``L_P >= |P(0)| = 1``: the pad is at least ``|r| (rho / 4)^2 / 2``, more than twice
+    the boundary case's here. (Realisations cannot show the need: every fibre of the exact cap map
+    reaches the boundary sphere, so the boundary samples alone happen to enclose the truth.)"""
+    rho = 0.4
+    body = RigidBody(INERTIA, OMEGA, omega_frame="body")
+    ball = GeodesicBall(np.eye(3), rho)
+    tube = lifted_tube(body, ball, [0.0, 10.0], GRASP, samples=1000, interior_shells=1)
+    interior = np.linalg.norm(GRASP) * (rho / 4) ** 2 / 2
+    assert tube.boundary_miss.max() < 0.5 * interior  # the interior case decides here
+    assert np.all(tube.pad >= interior)
+    assert tube.pad_order == ("exact", "exact")
+    # And the pad still encloses the truth: at t = 0 the cap of angle rho about r.
+    R = realisations(INERTIA, OMEGA, "body", ball, 2000, 3, np.array([0.0, 10.0]))
+    assert np.all(support_miss(tube, R @ GRASP) <= tube.pad)

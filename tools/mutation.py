@@ -38,14 +38,22 @@ TARGETS = (
     "rgocp/reach/lifted.py",
 )
 
-#: The functions that decide a certificate, as mutmut's name patterns (the default run):
-#: the whole gate, the re-check and the between-sample bounds, the Brouwer certificate and
-#: its limit rows (not the SCP's subproblem plumbing) and the Gronwall pad (the closed form's
-#: pad lives in reach/axisymmetric.py).
+#: The functions that decide a certificate, as mutmut's name patterns (the default run): the
+#: whole gate and re-check; of the between-sample bounds the grid the re-check evaluates (not
+#: the program's a-priori rows: ``prior_*``, ``substeps_for``, ``interior_rows``, which only
+#: make the program's answers pass or fail the re-check); the Brouwer certificate and its limit
+#: rows (not the SCP's subproblem plumbing); the Gronwall pad (the closed form's pad lives in
+#: reach/axisymmetric.py).
 FUNCTIONS = (
     "rgocp.ocp.assemble.*",
     "rgocp.ocp.certificate.*",
-    "rgocp.ocp.between_samples.*",
+    "rgocp.ocp.between_samples.x_bending_components__mutmut_*",
+    "rgocp.ocp.between_samples.x_limited_components__mutmut_*",
+    "rgocp.ocp.between_samples.x_interval_grid__mutmut_*",
+    "rgocp.ocp.between_samples.xǁIntervalGridǁ__init____mutmut_*",
+    "rgocp.ocp.between_samples.xǁIntervalGridǁnominal__mutmut_*",
+    "rgocp.ocp.between_samples.xǁIntervalGridǁcurvature__mutmut_*",
+    "rgocp.ocp.between_samples.xǁIntervalGridǁworst__mutmut_*",
     "rgocp.ocp.scp_certified.xǁCertifiedFormulationǁcertificate__mutmut_*",
     "rgocp.ocp.scp_certified.xǁCertifiedFormulationǁ_limit_rows__mutmut_*",
     "rgocp.reach.lifted.x_lifted_tube__mutmut_*",

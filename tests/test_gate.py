@@ -18,6 +18,8 @@ from rgocp import scenario as scenarios
 from rgocp.geometry import TargetSet
 from rgocp.ocp import solve
 from rgocp.ocp.assemble import Certifier, RawAnswer, assemble
+from rgocp.ocp.certificate import limit_excess, roll_out
+from rgocp.ocp.control_set import OffsetResponse, discrete_model
 from rgocp.status import Status
 
 MASS, DT = 32.0, 1.0
@@ -40,6 +42,15 @@ def _gate(problem, result, **changes):
     return assemble(raw, Certifier(changed))
 
 
+def _excess(problem, result):
+    """:func:`limit_excess` of ``result``'s answer for ``problem``, by family."""
+    model = discrete_model(problem)
+    response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
+    u, R = result.u_nominal, result.R_delta
+    x = roll_out(*model, problem.x0, u)
+    return {e.family: e for e in limit_excess(problem, u, x, R, response, problem.nominal_endpoint)}
+
+
 def test_the_unchanged_answer_passes(paper):
     problem, result = paper
     assert _gate(problem, result).certified
@@ -52,6 +63,18 @@ def test_a_control_limit_a_hair_inside_is_refused(paper):
     assert not verdict.certified and "u_max" in verdict.reason
     # Every other row holds with room, so the worst slack is this row's, relative to u_max.
     assert verdict.recheck_slack == pytest.approx(HAIR / (worst - HAIR), rel=1e-3)
+    control = _excess(problem.replace(u_max=worst - HAIR), result)["control"]
+    assert control.absolute == pytest.approx(HAIR, rel=1e-3)  # N, for the residuals
+
+
+def test_a_ball_control_limit_a_hair_inside_is_refused():
+    problem = _problem(0.02, 1.0, 30, "per_step", "ball")
+    result = solve(problem, solver="cvxpy:clarabel")
+    assert result.certified, result.reason
+    worst = np.linalg.norm(result.u_nominal, axis=1).max() + result.R_delta  # ball: |u_k| + R
+    verdict = _gate(problem, result, u_max=worst - HAIR)
+    assert not verdict.certified and "u_max" in verdict.reason
+    assert _gate(problem, result, u_max=worst + HAIR).certified
 
 
 def test_a_velocity_limit_a_hair_inside_is_refused(paper):
@@ -63,6 +86,33 @@ def test_a_velocity_limit_a_hair_inside_is_refused(paper):
     assert worst <= problem.v_max  # the answer holds its own limit
     verdict = _gate(problem, result, v_max=worst - HAIR)
     assert not verdict.certified and "v_max" in verdict.reason
+    assert verdict.recheck_slack == pytest.approx(HAIR / (worst - HAIR), rel=1e-3)
+
+
+def test_the_fastest_velocity_component_is_checked_whichever_it_is(paper):
+    """The paper's target lies along x; swapped into y, the fastest component is v_y."""
+    problem, _ = paper
+    swap = [1, 0, 2]
+    target = TargetSet(np.asarray(problem.target.points)[:, swap], problem.target.pad)
+    mirrored = problem.replace(target=target, nominal_endpoint=problem.nominal_endpoint[swap])
+    result = solve(mirrored, solver="qp:piqp")
+    assert result.certified, result.reason
+    u, R = result.u_nominal, result.R_delta
+    v = double_integrator_states(mirrored.x0, u[None], DT, MASS)[0, :, 3:]
+    worst = np.abs(v) + R * offset_gain_velocity(mirrored.N, DT, MASS)[:, None]  # (N+1, 3)
+    assert worst[:, 1].max() > worst[:, 0].max() + 1e-3
+    verdict = _gate(mirrored, result, v_max=float(worst.max()) - HAIR)
+    assert not verdict.certified and "v_max" in verdict.reason
+
+
+def test_the_rollout_adds_the_models_drift():
+    """``x_{k+1} = A_k x_k + B_k u_k + c_k``, against the recursion written out here."""
+    rng = np.random.default_rng(3)
+    A, B, c = rng.normal(size=(4, 2, 2)), rng.normal(size=(4, 2, 1)), rng.normal(size=(4, 2))
+    u, x = rng.normal(size=(4, 1)), [np.array([1.0, -2.0])]
+    for k in range(4):
+        x.append(A[k] @ x[k] + B[k] @ u[k] + c[k])
+    assert np.abs(roll_out(A, B, c, x[0], u) - np.array(x)).max() <= 1e-12
 
 
 def test_a_state_bound_a_hair_inside_is_refused(paper):

@@ -115,25 +115,34 @@ def test_the_rollout_adds_the_models_drift():
     assert np.abs(roll_out(A, B, c, x[0], u) - np.array(x)).max() <= 1e-12
 
 
-def test_a_state_bound_a_hair_inside_is_refused(paper):
-    problem, result = paper
+def _worst_position(problem, result, c, sign):
+    """Largest ``sign * x_c`` over the set and the horizon (41 times per interval)."""
     u, R = result.u_nominal, result.R_delta
     x = double_integrator_states(problem.x0, u[None], DT, MASS)[0]
-    # Position x between samples: p_k + v_k tau + a_k tau^2 / 2; every offset |s| <= 1 at
-    # every step moves it by at most R sum_j (response of step j); for x (component 0) and
-    # a per-step offset the response to step j at t_k + tau is dt (t_k + tau - t_{j+1/2}) / m
+    # Position c between samples: p_k + v_k tau + a_k tau^2 / 2; every offset |s| <= 1 at
+    # every step moves it by at most R sum_j (response of step j); for a position and a
+    # per-step offset the response to step j at t_k + tau is dt (t_k + tau - t_{j+1/2}) / m
     # for j < k and tau^2 / (2 m) for j = k.
     worst = -np.inf
     for k in range(problem.N):
         for tau in np.linspace(0.0, DT, 41):
-            nominal = x[k, 0] + x[k, 3] * tau + 0.5 * u[k, 0] / MASS * tau**2
+            nominal = x[k, c] + x[k, 3 + c] * tau + 0.5 * u[k, c] / MASS * tau**2
             spread = sum(DT * (k * DT + tau - (j + 0.5) * DT) / MASS for j in range(k))
             spread += tau**2 / (2 * MASS)
-            worst = max(worst, nominal + R * spread)
+            worst = max(worst, sign * nominal + R * spread)
+    return worst
+
+
+def test_a_state_bound_a_hair_inside_is_refused(paper):
+    problem, result = paper
     upper = np.full(6, np.inf)
-    upper[0] = worst - HAIR
+    upper[0] = _worst_position(problem, result, 0, 1.0) - HAIR
     verdict = _gate(problem, result, state_upper=upper)
-    assert not verdict.certified and "state_upper" in verdict.reason
+    assert not verdict.certified and "at state_upper:" in verdict.reason
+    lower = np.full(6, -np.inf)
+    lower[2] = -(_worst_position(problem, result, 2, -1.0) - HAIR)  # z falls to the target
+    verdict = _gate(problem, result, state_lower=lower)
+    assert not verdict.certified and "at state_lower:" in verdict.reason
 
 
 def test_an_endpoint_box_a_hair_inside_is_refused(paper):

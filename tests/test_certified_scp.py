@@ -14,6 +14,7 @@ from ocp_reference import nonlinear_states, unit_ball, unit_sphere
 
 import rgocp.scenario as scenarios
 from rgocp.dynamics import QuadraticDrag
+from rgocp.geometry import TargetSet
 from rgocp.ocp import SCPRGOCP
 from rgocp.reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound
 
@@ -166,3 +167,97 @@ def test_the_brouwer_certificate_refuses_what_it_cannot_prove(problem, certified
     # The same K as the answer's (the squeezed limit would also shrink the stage speeds).
     refused = CertifiedFormulation(squeezed, known_bound(problem))
     assert not refused.certificate(squeezed, u, R)["certified"]
+
+
+def _velocity_rows(problem, u, R):
+    """Per step, ``|v_c|`` plus ``R |dv_c/ds|`` (first order, by finite differences of the
+    independent simulation), worst component: (N+1,)."""
+    h = 1e-6
+    base = nonlinear_states(field, problem.x0, u[None], problem.dt)[0]
+    rows = []
+    for c in range(3):
+        e = np.zeros(3)
+        e[c] = h
+        moved = nonlinear_states(field, problem.x0, (u + e)[None], problem.dt)[0]
+        rows.append((moved - base)[:, 3:] / h)
+    jac = np.stack(rows, axis=-1)  # (N+1, 3 velocities, 3 offsets)
+    return (np.abs(base[:, 3:]) + R * np.linalg.norm(jac, axis=2)).max(axis=1)
+
+
+def test_the_brouwer_certificate_takes_a_limit_it_can_prove(problem, certified):
+    """A v_max just above the answer's certified worst case (first order by simulation plus
+    the bound's ``K_v R^2 / 2``, per step) is certified; one that leaves a quarter of the
+    second-order term out is not. The report's numbers are the answer's: its worst rows, the
+    smallest singular value of the end positions' offset Jacobian (here by finite
+    differences) and Newton witnesses in the ball."""
+    from rgocp.ocp.scp import known_bound
+    from rgocp.ocp.scp_certified import CertifiedFormulation
+
+    u, R = certified.u_nominal, certified.R_delta
+    bound = known_bound(problem)
+    second = 0.5 * np.asarray(bound.velocity) * R**2
+    rows = _velocity_rows(problem, u, R) + second
+    k = int(np.argmax(rows))
+    for v_max, expected in ((rows[k] + 1e-6, True), (rows[k] - 0.25 * second[k], False)):
+        squeezed = dataclasses.replace(problem, v_max=v_max)
+        check = CertifiedFormulation(squeezed, bound).certificate(squeezed, u, R)
+        assert check["certified"] is expected, (v_max, check["limits"])
+    check = CertifiedFormulation(problem, bound).certificate(problem, u, R)
+    assert -1.0 < check["limits"] <= 0.0 and -R < check["containment"] <= 0.0
+    h = 1e-6
+    ends = endpoints(problem, u, 0.0, np.zeros((1, 3)))
+    moved = endpoints(problem, u, h, np.eye(3))
+    sigma = np.linalg.svd((moved - ends).T / h, compute_uv=False)
+    assert check["sigma_min"] == pytest.approx(sigma[-1], rel=1e-4)
+    s, residual = check["witnesses"]
+    assert residual <= 1e-9 and np.linalg.norm(s, axis=1).max() <= 1.0
+
+
+class _CutThruster:
+    """The drag chaser with its third thruster cut: the offsets cannot move z."""
+
+    def __init__(self, inner):
+        self.inner, self.n_state, self.n_control = inner, inner.n_state, inner.n_control
+
+    @staticmethod
+    def _cut(u):
+        u = np.array(u, dtype=float)
+        u[..., 2] = 0.0
+        return u
+
+    def rollout(self, x0, u, dt):
+        return self.inner.rollout(x0, self._cut(u), dt)
+
+    def step(self, x, u, dt):
+        after, A, B = self.inner.step(x, self._cut(u), dt)
+        B = np.array(B)
+        B[..., 2] = 0.0
+        return after, A, B
+
+
+def test_the_brouwer_certificate_needs_a_full_rank_jacobian(problem, certified):
+    """With one thruster cut the offset Jacobian has rank 2 and the pseudo-inverse reaches
+    only the points in its range: no certificate, whatever the containment rows say."""
+    from types import SimpleNamespace
+
+    from rgocp.ocp.scp import known_bound
+    from rgocp.ocp.scp_certified import CertifiedFormulation
+
+    u, R = certified.u_nominal, certified.R_delta
+    u = u.copy()
+    u[:, 2] = 0.0
+    cut = SimpleNamespace(
+        dynamics=_CutThruster(problem.dynamics),
+        x0=problem.x0,
+        dt=problem.dt,
+        N=problem.N,
+        position_indices=problem.position_indices,
+    )
+    # The target points in the reachable plane z = z_nominal, so containment alone holds.
+    end = cut.dynamics.rollout(problem.x0, u[None], problem.dt)[0, -1, :3]
+    formulation = CertifiedFormulation(problem, known_bound(problem))
+    plane = end + np.array([[0.0, 0.0, 0.0], [1e-3, 0.0, 0.0], [0.0, 1e-3, 0.0]])
+    formulation.set_values(dataclasses.replace(problem, target=TargetSet(plane, 0.0)))
+    check = formulation.certificate(cut, u, R)
+    assert check["containment"] <= 0.0 and check["sigma_min"] <= 1e-12
+    assert not check["certified"]

@@ -211,6 +211,9 @@ def test_the_brouwer_certificate_takes_a_limit_it_can_prove(problem, certified):
     assert check["sigma_min"] == pytest.approx(sigma[-1], rel=1e-4)
     s, residual = check["witnesses"]
     assert residual <= 1e-9 and np.linalg.norm(s, axis=1).max() <= 1.0
+    free = dataclasses.replace(problem, v_max=None)  # no limit row at all (drag: no region)
+    check = CertifiedFormulation(free, bound).certificate(free, u, R)
+    assert check["certified"] and check["limits"] == -np.inf
 
 
 class _CutThruster:

@@ -337,3 +337,18 @@ def test_the_second_order_pad_covers_the_interior_case():
     # And the pad still encloses the truth: at t = 0 the cap of angle rho about r.
     R = realisations(INERTIA, OMEGA, "body", ball, 2000, 3, np.array([0.0, 10.0]))
     assert np.all(support_miss(tube, R @ GRASP) <= tube.pad)
+
+
+def test_the_gronwall_gain_takes_the_fastest_rate_of_the_ball():
+    """``K_1`` bounds the second variation of every motion of the set, so it is at least the
+    bound at the fastest rate of the rate ball, ``|omega| + omega_radius``, and the nominal
+    motion's momentum (both below what the tube must cover)."""
+    radius = 0.003
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world", omega_radius=radius)
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times = TIMES[::10]
+    tube = lifted_tube(body, ball, times, GRASP, samples=60, omega_cover=(1, 8))
+    nominal_momentum = float(np.linalg.norm(INERTIA * OMEGA))  # R0 = I: body rate = omega
+    fastest = float(np.linalg.norm(OMEGA)) + radius
+    _, k_1 = variation_bounds(INERTIA, fastest, times, "world", nominal_momentum)
+    assert np.all(tube.second_variation >= k_1 * (1 - 1e-12))

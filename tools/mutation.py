@@ -65,6 +65,7 @@ TESTS = (
     "tests/test_between_samples.py",
     "tests/test_certified_scp.py",
     "tests/test_lifted.py",
+    "tests/test_axisymmetric.py",
     "tests/test_containment.py",
     "tests/test_verify.py",
 )

@@ -454,13 +454,14 @@ def test_every_status_table_covers_its_solvers_codes():
     import clarabel
     import cvxpy as cp
 
-    from rgocp.ocp import convex, qp
+    from rgocp.ocp import convex
     from rgocp.ocp.clarabel_form import CLARABEL_STATUS, clarabel_status
+    from rgocp.ocp.qp_status import QP_STATUS
 
     codes = [m for m in dir(clarabel.SolverStatus) if m[0].isupper()]
     assert set(codes) == set(CLARABEL_STATUS)
     assert clarabel_status(clarabel.SolverStatus.CallbackTerminated)[0] is Status.USER_LIMIT
-    assert qp._STATUS["clarabel"][1] == {k: v for k, (v, _) in CLARABEL_STATUS.items()}
+    assert QP_STATUS["clarabel"][1] == {k: v for k, (v, _) in CLARABEL_STATUS.items()}
     s = cp.settings
     cvxpy_codes = {*s.SOLUTION_PRESENT, *s.INF_OR_UNB, *s.ERROR, *s.INACCURATE}
     cvxpy_codes |= {s.INFEASIBLE, s.UNBOUNDED}
@@ -469,16 +470,16 @@ def test_every_status_table_covers_its_solvers_codes():
         import piqp
 
         piqp_codes = {m for m in dir(piqp.Status) if m.startswith("PIQP_")}
-        assert piqp_codes == set(qp._STATUS["piqp"][1])
+        assert piqp_codes == set(QP_STATUS["piqp"][1])
     if "qp:proxqp" in available_backends():
         import proxsuite
 
         proxqp_codes = {m for m in dir(proxsuite.proxqp.QPSolverOutput) if m.startswith("PROXQP")}
-        assert proxqp_codes == set(qp._STATUS["proxqp"][1])
+        assert proxqp_codes == set(QP_STATUS["proxqp"][1])
     if "qp:osqp" in available_backends():
         import osqp
 
         osqp_codes = [m for m in dir(osqp.SolverStatus) if m.startswith("OSQP_")]
-        assert len(osqp_codes) == len(qp._STATUS["osqp"][1])  # its words are C strings
+        assert len(osqp_codes) == len(QP_STATUS["osqp"][1])  # its words are C strings
     with pytest.raises(SolverError, match="Clarabel"):
         clarabel_status("BrandNewStatus")

@@ -213,7 +213,7 @@ class _NLP:
         self.answer = answer if out["status"].value in ("solved", "inaccurate") else None
         reason = f"IPOPT: {out['return_status']}"
         if out["status"].value == "infeasible":
-            from .convex import diagnose
+            from .diagnosis import diagnose
 
             reason = f"{diagnose(problem)} ({reason})"
         raw = RawAnswer(

@@ -168,7 +168,7 @@ class ConicRGOCP(Resolvable):
             u, _, R, _ = qp.unpack(z)
             raw = dataclasses.replace(raw, u=u, R=R)
         elif status is Status.INFEASIBLE:
-            from .convex import diagnose  # cvxpy, for the infeasible case only
+            from .diagnosis import diagnose  # cvxpy, for the infeasible case only
 
             raw = dataclasses.replace(raw, message=diagnose(p, "CLARABEL", qp.target))
         return assemble(raw, qp.certifier, target=qp.target, endpoint=qp.endpoint, x0=qp.x0)

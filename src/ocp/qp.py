@@ -42,13 +42,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InvalidInputError
-from ..status import Status, map_status
+from ..status import Status
 from .assemble import Certifier, RawAnswer, assemble
 from .between_samples import interior_rows, interval_grid
-from .clarabel_form import CLARABEL_STATUS
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
+from .qp_status import qp_iterations, qp_solver_seconds, qp_status
 from .registry import FAMILIES, check_options, get_backend
 from .resolve import Resolvable
 from .result import RGOCPResult, normalise_rows, timings
@@ -410,13 +410,13 @@ class QPRGOCP(Resolvable):
             solution, error = None, f"{type(exc).__name__}: {exc}"
         self._solves += 1
         build = self._build_time if self._solves == 1 else 0.0
-        status, message, z = _status(self.solver, solution, error)
-        self.solver_iterations = _iterations(solution)
-        bare = _solver_seconds(solution)
+        status, message, z = qp_status(self.solver, solution, error)
+        self.solver_iterations = qp_iterations(solution)
+        bare = qp_solver_seconds(solution)
         self.solver_ms = 1e3 * bare
         self.answer = None if z is None else self.qp.unpack(z)
         if status is Status.INFEASIBLE:
-            from .convex import diagnose
+            from .diagnosis import diagnose
 
             message = f"{diagnose(self.problem, target=self.qp.target)} ({message})"
         elapsed = perf_counter() - start
@@ -430,119 +430,6 @@ class QPRGOCP(Resolvable):
             sampled = self.problem.containment == "sampled"
             raw = dataclasses.replace(raw, u=u, R=R, Lambda=normalise_rows(mu) if sampled else None)
         return assemble(raw, qp.certifier, target=qp.target, endpoint=qp.endpoint, x0=qp.x0)
-
-
-def _name(code: Any) -> str:
-    return getattr(code, "name", str(code))
-
-
-#: Per solver: how to read its own code from a qpsolvers Solution, and that code's status.
-#: qpsolvers passes DAQP's and HiGHS' exit codes on to nothing but ``found``, so their table has
-#: two rows and an iteration cap there is a SOLVER_ERROR (the reason says qpsolvers hides it).
-_STATUS: dict[str, tuple[Any, dict[Any, Status]]] = {
-    "piqp": (
-        lambda sol: _name(sol.extras["info"].status),
-        {
-            "PIQP_SOLVED": Status.OPTIMAL,
-            "PIQP_MAX_ITER_REACHED": Status.USER_LIMIT,
-            "PIQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
-            "PIQP_DUAL_INFEASIBLE": Status.SOLVER_ERROR,
-            "PIQP_NUMERICS": Status.SOLVER_ERROR,
-            "PIQP_UNSOLVED": Status.SOLVER_ERROR,
-            "PIQP_INVALID_SETTINGS": Status.SOLVER_ERROR,
-        },
-    ),
-    "osqp": (
-        lambda sol: str(sol.extras["info"].status),
-        {
-            "solved": Status.OPTIMAL,
-            "solved inaccurate": Status.OPTIMAL_INACCURATE,
-            "maximum iterations reached": Status.USER_LIMIT,
-            "run time limit reached": Status.USER_LIMIT,
-            "primal infeasible": Status.INFEASIBLE,
-            "primal infeasible inaccurate": Status.INFEASIBLE,
-            "dual infeasible": Status.SOLVER_ERROR,
-            "dual infeasible inaccurate": Status.SOLVER_ERROR,
-            "problem non convex": Status.SOLVER_ERROR,
-            "interrupted": Status.SOLVER_ERROR,
-            "unsolved": Status.SOLVER_ERROR,
-        },
-    ),
-    "proxqp": (
-        lambda sol: _name(sol.extras["info"].status),
-        {
-            "PROXQP_SOLVED": Status.OPTIMAL,
-            "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE": Status.OPTIMAL_INACCURATE,
-            "PROXQP_MAX_ITER_REACHED": Status.USER_LIMIT,
-            "PROXQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
-            "PROXQP_DUAL_INFEASIBLE": Status.SOLVER_ERROR,
-            "PROXQP_NOT_RUN": Status.SOLVER_ERROR,
-        },
-    ),
-    "clarabel": (
-        lambda sol: str(sol.extras["status"]),
-        {name: status for name, (status, _) in CLARABEL_STATUS.items()},
-    ),
-    "highs": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
-    "daqp": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
-}
-
-
-def _status(solver: str, solution: Any, error: str | None) -> tuple[Status, str, np.ndarray | None]:
-    """The status of a qpsolvers Solution through ``solver``'s table, a reason, and the point.
-
-    The point is returned with OPTIMAL and OPTIMAL_INACCURATE only (None otherwise, or when
-    the solver returned no finite point).
-    """
-    if solution is None:
-        return Status.SOLVER_ERROR, f"the solver raised {error}", None
-    read, table = _STATUS[solver]
-    code = read(solution)
-    status = map_status(table, code, f"qpsolvers' {solver}")
-    z = solution.x
-    has_point = z is not None and np.size(z) > 0 and bool(np.all(np.isfinite(z)))
-    words = (
-        f"{solver}: {code}"
-        if not isinstance(code, bool)
-        else (
-            f"qpsolvers reports only whether {solver} found a solution: "
-            + ("found" if code else "not found")
-        )
-    )
-    if status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE) and not has_point:
-        return Status.SOLVER_ERROR, f"{words}, but no finite point came back", None
-    if status is Status.OPTIMAL:
-        return status, f"optimal ({words})", np.asarray(z, dtype=float)
-    if status is Status.OPTIMAL_INACCURATE:
-        return status, f"the solver stopped at reduced accuracy ({words})", np.asarray(z, float)
-    if status is Status.INFEASIBLE:
-        return status, f"the solver reports the problem infeasible ({words})", None
-    if status is Status.USER_LIMIT:
-        return status, f"the solver stopped at its iteration or time limit ({words})", None
-    return status, f"the solver found no solution ({words})", None
-
-
-def _iterations(solution: Any) -> int | None:
-    """Iterations the solver reports (None when it reports none)."""
-    if solution is None:
-        return None
-    extras = solution.extras or {}
-    info = extras.get("info")
-    for source in (info, extras):
-        for key in ("iter", "iterations", "simplex_iteration_count", "qp_iteration_count"):
-            value = source.get(key) if isinstance(source, dict) else getattr(source, key, None)
-            if isinstance(value, (int, np.integer)) and value > 0:
-                return int(value)
-    return None
-
-
-def _solver_seconds(solution: Any) -> float:
-    """The solver's own time (qpsolvers' setup and solve), s; NaN when unknown."""
-    if solution is None:
-        return float("nan")
-    parts = [getattr(solution, name, None) for name in ("build_time", "solve_time")]
-    known = [t for t in parts if isinstance(t, float)]
-    return float(sum(known)) if known else float("nan")
 
 
 class _Triplets:

@@ -9,7 +9,7 @@ Clarabel and run by :class:`~rgocp.sequential.DirectSCPSolver` (their subproblem
 every coefficient per iteration, which is where cvxpy's compilation costs most):
 
 - :class:`LinearFormulation` (linear dynamics). States tied by the exact discrete dynamics,
-  exact dual-norm limits (:func:`~rgocp.ocp.convex.set_limits`), containment linear in
+  exact dual-norm limits (:func:`~rgocp.ocp.rows.set_limits`), containment linear in
   ``mu = R Lambda`` (``lifted=False`` keeps the paper's bilinear ``Y = Lambda X_delta(T_f)`` and
   linearises it). Only the obstacle rows on the RTC are nonconvex (see
   :meth:`LinearFormulation._linear_obstacles`): linear plus concave in the states, so the
@@ -51,15 +51,11 @@ from .assemble import Certifier, RawAnswer, assemble
 from .between_samples import interval_grid
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse
-from .convex import (
-    ConvexRGOCP,
-    diagnose,
-    dynamics_constraints,
-    lifted_containment,
-    set_limits,
-)
+from .convex import ConvexRGOCP
+from .diagnosis import diagnose
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
+from .rows import dynamics_constraints, lifted_containment, set_limits
 from .scp_certified import CertifiedFormulation
 from .scp_sampled import SampledFormulation
 

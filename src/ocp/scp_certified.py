@@ -33,9 +33,9 @@ from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound
 from ..sequential.direct import Evaluation, Solution
+from .affine_start import affine_start
 from .clarabel_form import Pattern, PersistentClarabel, subproblem_solution
 from .containment import _filled
-from .convex import affine_start
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
 

@@ -49,8 +49,8 @@ import scipy.sparse as sp
 from ..errors import InvalidInputError
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential.direct import Evaluation, Solution
+from .affine_start import affine_start
 from .clarabel_form import Pattern, PersistentClarabel, subproblem_solution
-from .convex import affine_start
 from .problem import RGOCP
 from .result import normalise_rows
 
@@ -420,7 +420,7 @@ class SampledFormulation:
         self.problem = problem
 
     def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], Any]:
-        """The affine start (:func:`~rgocp.ocp.convex.affine_start`) and its coefficients.
+        """The affine start (:func:`~rgocp.ocp.affine_start.affine_start`) and its coefficients.
 
         (Refitting the coefficients to the true endpoints by non-negative least squares was
         tried: on ``drag`` it cost one SCvx iteration more, not less.)

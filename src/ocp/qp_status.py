@@ -1,0 +1,131 @@
+"""What the QP solvers of qpsolvers said, read from their Solutions as rgocp statuses.
+
+One table per solver (:data:`QP_STATUS`): how to read its own code and what that code means. An
+unmapped code is a :class:`~rgocp.errors.SolverError` (:func:`~rgocp.status.map_status`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..status import Status, map_status
+from .clarabel_form import CLARABEL_STATUS
+
+__all__ = ["QP_STATUS", "qp_iterations", "qp_solver_seconds", "qp_status"]
+
+
+def _name(code: Any) -> str:
+    return getattr(code, "name", str(code))
+
+
+#: Per solver: how to read its own code from a qpsolvers Solution, and that code's status.
+#: qpsolvers passes DAQP's and HiGHS' exit codes on to nothing but ``found``, so their table has
+#: two rows and an iteration cap there is a SOLVER_ERROR (the reason says qpsolvers hides it).
+QP_STATUS: dict[str, tuple[Any, dict[Any, Status]]] = {
+    "piqp": (
+        lambda sol: _name(sol.extras["info"].status),
+        {
+            "PIQP_SOLVED": Status.OPTIMAL,
+            "PIQP_MAX_ITER_REACHED": Status.USER_LIMIT,
+            "PIQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
+            "PIQP_DUAL_INFEASIBLE": Status.SOLVER_ERROR,
+            "PIQP_NUMERICS": Status.SOLVER_ERROR,
+            "PIQP_UNSOLVED": Status.SOLVER_ERROR,
+            "PIQP_INVALID_SETTINGS": Status.SOLVER_ERROR,
+        },
+    ),
+    "osqp": (
+        lambda sol: str(sol.extras["info"].status),
+        {
+            "solved": Status.OPTIMAL,
+            "solved inaccurate": Status.OPTIMAL_INACCURATE,
+            "maximum iterations reached": Status.USER_LIMIT,
+            "run time limit reached": Status.USER_LIMIT,
+            "primal infeasible": Status.INFEASIBLE,
+            "primal infeasible inaccurate": Status.INFEASIBLE,
+            "dual infeasible": Status.SOLVER_ERROR,
+            "dual infeasible inaccurate": Status.SOLVER_ERROR,
+            "problem non convex": Status.SOLVER_ERROR,
+            "interrupted": Status.SOLVER_ERROR,
+            "unsolved": Status.SOLVER_ERROR,
+        },
+    ),
+    "proxqp": (
+        lambda sol: _name(sol.extras["info"].status),
+        {
+            "PROXQP_SOLVED": Status.OPTIMAL,
+            "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE": Status.OPTIMAL_INACCURATE,
+            "PROXQP_MAX_ITER_REACHED": Status.USER_LIMIT,
+            "PROXQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
+            "PROXQP_DUAL_INFEASIBLE": Status.SOLVER_ERROR,
+            "PROXQP_NOT_RUN": Status.SOLVER_ERROR,
+        },
+    ),
+    "clarabel": (
+        lambda sol: str(sol.extras["status"]),
+        {name: status for name, (status, _) in CLARABEL_STATUS.items()},
+    ),
+    "highs": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
+    "daqp": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
+}
+
+
+def qp_status(
+    solver: str, solution: Any, error: str | None
+) -> tuple[Status, str, np.ndarray | None]:
+    """The status of a qpsolvers Solution through ``solver``'s table, a reason, and the point.
+
+    The point is returned with OPTIMAL and OPTIMAL_INACCURATE only (None otherwise, or when
+    the solver returned no finite point).
+    """
+    if solution is None:
+        return Status.SOLVER_ERROR, f"the solver raised {error}", None
+    read, table = QP_STATUS[solver]
+    code = read(solution)
+    status = map_status(table, code, f"qpsolvers' {solver}")
+    z = solution.x
+    has_point = z is not None and np.size(z) > 0 and bool(np.all(np.isfinite(z)))
+    words = (
+        f"{solver}: {code}"
+        if not isinstance(code, bool)
+        else (
+            f"qpsolvers reports only whether {solver} found a solution: "
+            + ("found" if code else "not found")
+        )
+    )
+    if status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE) and not has_point:
+        return Status.SOLVER_ERROR, f"{words}, but no finite point came back", None
+    if status is Status.OPTIMAL:
+        return status, f"optimal ({words})", np.asarray(z, dtype=float)
+    if status is Status.OPTIMAL_INACCURATE:
+        return status, f"the solver stopped at reduced accuracy ({words})", np.asarray(z, float)
+    if status is Status.INFEASIBLE:
+        return status, f"the solver reports the problem infeasible ({words})", None
+    if status is Status.USER_LIMIT:
+        return status, f"the solver stopped at its iteration or time limit ({words})", None
+    return status, f"the solver found no solution ({words})", None
+
+
+def qp_iterations(solution: Any) -> int | None:
+    """Iterations the solver reports (None when it reports none)."""
+    if solution is None:
+        return None
+    extras = solution.extras or {}
+    info = extras.get("info")
+    for source in (info, extras):
+        for key in ("iter", "iterations", "simplex_iteration_count", "qp_iteration_count"):
+            value = source.get(key) if isinstance(source, dict) else getattr(source, key, None)
+            if isinstance(value, (int, np.integer)) and value > 0:
+                return int(value)
+    return None
+
+
+def qp_solver_seconds(solution: Any) -> float:
+    """The solver's own time (qpsolvers' setup and solve), s; NaN when unknown."""
+    if solution is None:
+        return float("nan")
+    parts = [getattr(solution, name, None) for name in ("build_time", "solve_time")]
+    known = [t for t in parts if isinstance(t, float)]
+    return float(sum(known)) if known else float("nan")

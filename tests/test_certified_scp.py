@@ -141,14 +141,18 @@ def test_the_brouwer_certificate_refuses_what_it_cannot_prove(problem, certified
     small for the target, and a v_max between the answer's first-order worst case and that
     plus the second-order term (only a check that keeps ``K`` in its limit rows refuses it;
     the first-order part is evaluated here from the simulated endpoint Jacobian)."""
+    from rgocp.ocp.brouwer import BrouwerCertifier
     from rgocp.ocp.scp import known_bound
-    from rgocp.ocp.scp_certified import CertifiedFormulation
 
     assert certified.certified, certified.reason
     u, R = certified.u_nominal, certified.R_delta
-    formulation = CertifiedFormulation(problem, known_bound(problem))
-    assert formulation.certificate(problem, u, R)["certified"]
-    assert not formulation.certificate(problem, u, R * (1 - 1e-3))["certified"]
+    certifier = BrouwerCertifier(problem, known_bound(problem))
+
+    def holds(c, radius):
+        return c.check(u, radius, c.problem.target, c.problem.nominal_endpoint, c.problem.x0).holds
+
+    assert holds(certifier, R)
+    assert not holds(certifier, R * (1 - 1e-3))
     # First-order worst velocity over constant offsets, |v_nom| + R |dv/ds|, by finite
     # differences of the independent simulation.
     h = 1e-6
@@ -164,5 +168,4 @@ def test_the_brouwer_certificate_refuses_what_it_cannot_prove(problem, certified
     assert first < V_MAX  # the answer keeps its limit with room for the second-order term
     squeezed = dataclasses.replace(problem, v_max=first + 1e-6)
     # The same K as the answer's (the squeezed limit would also shrink the stage speeds).
-    refused = CertifiedFormulation(squeezed, known_bound(problem))
-    assert not refused.certificate(squeezed, u, R)["certified"]
+    assert not holds(BrouwerCertifier(squeezed, known_bound(problem)), R)

@@ -23,8 +23,8 @@ from rgocp.dynamics import Dynamics, QuadraticDrag
 from rgocp.errors import InvalidInputError
 from rgocp.geometry import TargetSet
 from rgocp.ocp import RGOCP, SCPRGOCP
+from rgocp.ocp.brouwer import newton_witnesses
 from rgocp.ocp.scp import known_bound
-from rgocp.ocp.scp_certified import newton_witnesses
 from rgocp.reach.nonlinear_bounds import (
     DerivativeBounds,
     SecondOrderBound,

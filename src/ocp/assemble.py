@@ -1,15 +1,23 @@
-"""The certification gate of the convex RG-OCP: raw solver answers in, results out.
+"""The certification gate of the RG-OCP: raw solver answers in, results out.
 
-Every backend of linear dynamics (cvxpy, qpsolvers, Clarabel direct, the IPOPT baseline, the
-linear SCP) returns a :class:`RawAnswer`, what its solver said and nothing more, and
-:func:`assemble` alone turns it
-into an :class:`~rgocp.ocp.RGOCPResult`: it rolls the nominal out again from ``u*`` with the
-program's own discrete model, runs the exact re-check of :func:`~rgocp.ocp.certificate.recheck`
-from ``(u*, R)`` alone (every limit at its worst case over the control set, between samples
-too, and the containment by its least-norm witnesses), and sets ``certified`` only when the
-solver said OPTIMAL and that re-check holds. An answer the re-check refutes is reported
-``inaccurate`` with the worst row; a failed solve keeps its status and the backend's reason.
-No backend decides ``certified``.
+Every backend (cvxpy, qpsolvers, Clarabel direct, the IPOPT baseline, the linear and the
+nonlinear SCP) returns a :class:`RawAnswer`, what its solver said and nothing more, and
+:func:`assemble` alone turns it into an :class:`~rgocp.ocp.RGOCPResult`. It hands ``(u*, R)``
+to the problem's certifier, which re-checks the answer from those alone, and sets ``certified``
+only when the solver said OPTIMAL, the certifier gives guarantees and its check holds. An answer
+a certifier refutes is reported ``inaccurate`` with the worst row; a failed solve keeps its
+status and the backend's reason. No backend decides ``certified``.
+
+A certifier (:class:`CertifierLike`) is one of
+
+- :class:`Certifier`, linear dynamics: the nominal rolled out again with the program's own
+  discrete model and the exact re-check of :func:`~rgocp.ocp.certificate.recheck` (every limit
+  at its worst case over the control set, between samples too, and the containment by its
+  least-norm witnesses);
+- :class:`~rgocp.ocp.brouwer.BrouwerCertifier`, nonlinear dynamics with a second-order bound:
+  the Brouwer certificate at the final ``u*``;
+- :class:`~rgocp.ocp.brouwer.SampledCertifier`, nonlinear dynamics without one: no guarantee,
+  said in the reason.
 """
 
 from __future__ import annotations
@@ -17,6 +25,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Protocol
 
 import numpy as np
 
@@ -26,7 +35,7 @@ from .containment import Containment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .result import RGOCPResult
 
-__all__ = ["Certifier", "RawAnswer", "assemble"]
+__all__ = ["Certifier", "CertifierLike", "RawAnswer", "assemble"]
 
 #: Statuses with a point worth re-checking.
 _WITH_POINT = (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
@@ -69,6 +78,26 @@ class RawAnswer:
     history: tuple = ()
 
 
+class CertifierLike(Protocol):
+    """What :func:`assemble` needs of a problem structure's re-check."""
+
+    #: Whether a check that holds certifies the answer (False: the formulation has no
+    #: certificate, and the check says why in its note).
+    guarantees: bool
+    #: The containment form and the offsets the guarantee covers, for the result.
+    containment: str
+    offsets: str
+    problem: object
+
+    def check(
+        self, u: np.ndarray, R: float, target: object, endpoint: np.ndarray, x0: np.ndarray
+    ) -> Recheck:
+        """The re-check of ``(u, R)`` with the values in force."""
+
+    def rollouts(self, check: Recheck, u: np.ndarray, R: float, x0: np.ndarray) -> np.ndarray:
+        """The trajectories of ``u + R s_j``, shape (M, N+1, n)."""
+
+
 class Certifier:
     """The exact re-check of one problem structure, built once and kept by its program.
 
@@ -98,32 +127,50 @@ class Certifier:
         self.response = response
         if containment is None:
             containment = make_containment(p, response.endpoint(p.position_indices))
-        self.containment = containment
+        #: The containment rows the answer is checked against.
+        self.target_rows = containment
+
+    guarantees = True
+
+    @property
+    def containment(self) -> str:
+        """The problem's containment form."""
+        return self.problem.containment
+
+    @property
+    def offsets(self) -> str:
+        """The problem's offsets."""
+        return self.problem.offsets
 
     def check(
         self, u: np.ndarray, R: float, target: object, endpoint: np.ndarray, x0: np.ndarray
     ) -> Recheck:
         """:func:`~rgocp.ocp.certificate.recheck` of ``(u, R)`` with the values in force."""
         return recheck(
-            self.problem, self.model, self.response, self.containment, target, endpoint, x0, u, R
+            self.problem, self.model, self.response, self.target_rows, target, endpoint, x0, u, R
         )
+
+    def rollouts(self, check: Recheck, u: np.ndarray, R: float, x0: np.ndarray) -> np.ndarray:
+        """``x_nom + R G s_j`` (exact for linear dynamics), shape (M, N+1, n)."""
+        G = self.response.constant  # (N+1, n, m)
+        return check.x[None] + R * np.einsum("kam,jm->jka", G, self.problem.directions)
 
 
 def assemble(
     raw: RawAnswer,
-    certifier: Certifier,
+    certifier: CertifierLike,
     *,
     problem: object | None = None,
     target: object | None = None,
     endpoint: np.ndarray | None = None,
     x0: np.ndarray | None = None,
 ) -> RGOCPResult:
-    """The result of one solve: ``raw`` re-checked exactly, ``certified`` decided here alone.
+    """The result of one solve: ``raw`` re-checked, ``certified`` decided here alone.
 
     Parameters
     ----------
     raw : RawAnswer
-    certifier : Certifier
+    certifier : CertifierLike
         The problem structure the answer was solved on.
     problem : RGOCP, optional
         The problem with the values in force (default: the certifier's).
@@ -134,8 +181,9 @@ def assemble(
     Returns
     -------
     RGOCPResult
-        ``certified`` only for an OPTIMAL answer whose re-check holds; an answer that fails it
-        is OPTIMAL_INACCURATE with the worst row in ``reason``.
+        ``certified`` only for an OPTIMAL answer of a certifier with guarantees whose check
+        holds; an answer such a check refutes is OPTIMAL_INACCURATE with the worst row in
+        ``reason``.
     """
     p = certifier.problem if problem is None else problem
     common = {
@@ -155,28 +203,31 @@ def assemble(
     x0 = p.x0 if x0 is None else x0
     check = certifier.check(u, R, target, endpoint, x0)
     reason = raw.message
-    if not check.holds:
+    if certifier.guarantees and not check.holds:
         status = Status.OPTIMAL_INACCURATE
         reason = (
             f"the solver's answer fails the exact re-check by {check.worst:.3g} (relative) at "
             f"{check.where}; not certified"
         )
-    S = p.directions
-    G = certifier.response.constant  # (N+1, n, m)
+    else:
+        reason += check.note
+    lam = raw.Lambda if raw.Lambda is not None else check.Lambda
     return RGOCPResult(
         status=status,
         reason=reason,
         u_nominal=u,
         x_nominal=check.x,
         R_delta=R,
-        Lambda=raw.Lambda,
-        directions=S,
-        rollouts=check.x[None] + R * np.einsum("kam,jm->jka", G, S),
+        Lambda=lam,
+        directions=p.directions,
+        rollouts=certifier.rollouts(check, u, R, x0),
         cost=float(p.cost(u, R)),
-        certified=status is Status.OPTIMAL and check.holds,
-        witnesses=check.witnesses,
-        containment=p.containment,
-        offsets=p.offsets,
+        certified=status is Status.OPTIMAL and certifier.guarantees and check.holds,
+        # Without witnesses of its own (the sampled formulation), the offsets the coefficients
+        # claim.
+        witnesses=check.witnesses if check.witnesses is not None else lam @ p.directions,
+        containment=certifier.containment,
+        offsets=certifier.offsets,
         recheck_slack=check.worst,
         **common,
     )

@@ -41,15 +41,23 @@ class Recheck:
         Which row is the worst, in words.
     x : ndarray, shape (N+1, n)
         The nominal trajectory rolled out from ``u*``.
-    witnesses : ndarray, shape (V, m)
-        Least-norm constant offsets reaching the target points of the containment rows.
+    witnesses : ndarray, shape (V, m), or None
+        Constant offsets reaching the target points of the containment rows (least-norm for
+        linear dynamics, Newton's for the Brouwer certificate); None where none are found.
+    Lambda : ndarray, shape (V, M), or None
+        Convex weights of the directions for the witnesses, where the check finds them (the
+        Brouwer certificate; the linear programs solve for their own).
+    note : str
+        What the certificate rests on, appended to the result's reason.
     """
 
     holds: bool
     worst: float
     where: str
     x: np.ndarray
-    witnesses: np.ndarray
+    witnesses: np.ndarray | None
+    Lambda: np.ndarray | None = None
+    note: str = ""
 
 
 def roll_out(

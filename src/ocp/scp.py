@@ -3,8 +3,9 @@ r"""The RG-OCP by sequential convex programming (the design card's method).
 Each SCvx iteration (:mod:`rgocp.sequential`) linearises what is nonconvex around the current
 iterate, solves the convex subproblem with a trust region, and accepts or rejects the step on
 the ratio of actual to predicted improvement. What the subproblem holds is a *formulation*,
-one class per kind, each with ``set_values``, ``start`` and ``unpack`` (:class:`Formulation`);
-the linear one is built once in cvxpy (DPP), the nonlinear ones are assembled directly for
+one class per kind, each with ``set_values``, ``start`` and ``coefficients_of``
+(:class:`Formulation`); every answer then passes the gate of :mod:`~rgocp.ocp.assemble`. The
+linear one is built once in cvxpy (DPP), the nonlinear ones are assembled directly for
 Clarabel and run by :class:`~rgocp.sequential.DirectSCPSolver` (their subproblems change in
 every coefficient per iteration, which is where cvxpy's compilation costs most):
 
@@ -18,7 +19,8 @@ every coefficient per iteration, which is where cvxpy's compilation costs most):
 - :class:`~rgocp.ocp.scp_certified.CertifiedFormulation` (nonlinear dynamics with known
   second-derivative bounds: :class:`~rgocp.dynamics.QuadraticDrag`, or ``derivative_bounds``):
   DESIGN.md's Brouwer certificate, for offsets held constant over the horizon, re-checked with
-  the exact ``E(0)``, ``G`` at the final ``u*`` before the answer is certified.
+  the exact ``E(0)``, ``G`` at the final ``u*`` (:class:`~rgocp.ocp.brouwer.BrouwerCertifier`)
+  before the gate certifies the answer.
 - :class:`~rgocp.ocp.scp_sampled.SampledFormulation` (nonlinear dynamics without such bounds):
   the paper's sampled problem, every rollout's limits tightened by the estimated padding
   ``eps = R kappa`` of :func:`~rgocp.reach.rollouts.rollouts`, never certified. (On ``drag`` the
@@ -39,24 +41,20 @@ from typing import Any, Protocol
 
 import cvxpy as cp
 import numpy as np
-import scipy.sparse as sp
 
-from ..dynamics import LinearDynamics, offset_response
+from ..dynamics import LinearDynamics
 from ..dynamics.drag import QuadraticDrag
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, general_bound
-from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
+from ..sequential import SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.direct import DirectSCPSolver
-from .assemble import Certifier, RawAnswer, assemble
-from .between_samples import interval_grid
-from .containment import CERTIFICATE_MARGIN
-from .control_set import OffsetResponse
-from .convex import ConvexRGOCP
+from .assemble import Certifier, CertifierLike, RawAnswer, assemble
+from .brouwer import BrouwerCertifier, SampledCertifier
 from .diagnosis import diagnose
 from .problem import RGOCP
-from .result import RGOCPResult, normalise_rows
-from .rows import dynamics_constraints, lifted_containment, set_limits
+from .result import RGOCPResult
 from .scp_certified import CertifiedFormulation
+from .scp_linear import LinearFormulation
 from .scp_sampled import SampledFormulation
 
 __all__ = [
@@ -107,7 +105,6 @@ class Formulation(Protocol):
     """
 
     name: str
-    certified: bool
 
     def set_values(self, problem: RGOCP) -> None:
         """Move the target, nominal endpoint and initial state to ``problem``'s (Parameters)."""
@@ -115,233 +112,14 @@ class Formulation(Protocol):
     def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
         """An initial point, and the convex solve it came from."""
 
-    def unpack(self, problem: RGOCP, scp: SCPResult) -> dict[str, Any]:
-        """``Lambda``, ``certified`` and a reason suffix for the result at ``scp.values``."""
-
-
-def _control_limits(p: RGOCP, u: cp.Variable, R: cp.Variable) -> list[cp.Constraint]:
-    if p.control_set == "box":
-        return [cp.abs(u) + R <= p.u_max]
-    return [cp.norm(u, 2, axis=1) + R <= p.u_max]
+    def coefficients_of(self, scp: SCPResult) -> np.ndarray | None:
+        """The convex weights ``Lambda`` (V, M) at ``scp.values``, None where the certificate
+        finds its own (:func:`~rgocp.ocp.assemble.assemble` decides ``certified``)."""
 
 
 def _control_norm(p: RGOCP) -> float:
     """A bound of ``|u|_2`` over the control set, N."""
     return p.u_max * (np.sqrt(p.dynamics.n_control) if p.control_set == "box" else 1.0)
-
-
-class LinearFormulation:
-    """Linear dynamics: exact dynamics and limits; containment lifted or bilinear; RTC rows.
-
-    Parameters
-    ----------
-    problem : RGOCP
-    lifted : bool
-        Containment in ``mu = R Lambda`` (linear, exact) or the paper's bilinear form.
-    """
-
-    name = "linear"
-    certified = True
-
-    def __init__(self, problem: RGOCP, lifted: bool = True) -> None:
-        self.problem = p = problem
-        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-        V, M = len(p.target_vertices), len(p.directions)
-        self.lifted = lifted
-        self.u = cp.Variable((N, m), name="u")
-        self.radius = cp.Variable(nonneg=True, name="R_delta")
-        self.coefficients = cp.Variable((V, M), nonneg=True, name="mu" if lifted else "lam")
-        self.vertices = np.array(p.target_vertices)
-        self._x0 = cp.Parameter(n, name="x0", value=p.x0)
-        self._endpoint = cp.Parameter(
-            len(p.position_indices), name="nominal_endpoint", value=p.nominal_endpoint
-        )
-        self._vertex_parameter = cp.Parameter(self.vertices.shape, name="target_vertices")
-        self._vertex_parameter.value = self.vertices
-        Ad, Bd = p.dynamics.discretize(p.dt)
-        A, B = np.broadcast_to(Ad, (N, n, n)), np.broadcast_to(Bd, (N, n, m))
-        self._G = offset_response(A, B)
-        self.x = cp.Variable((N + 1, n), name="x")
-        self.constraints = [
-            self.x[0] == self._x0,
-            *dynamics_constraints(self.x, self.u, A, B, None),
-        ]
-        self._response = OffsetResponse(A, B, p.offsets, p.offset_start)
-        spread = self._response.spread()
-        self.constraints += set_limits(
-            p, self.x, self.u, self.radius, spread, self._endpoint,
-            grid=interval_grid(p, self._response),
-        )  # fmt: skip
-        self.variables = [self.u, self.x, self.radius, self.coefficients]
-        if lifted:
-            self.constraints += lifted_containment(
-                p, self.x, self.radius, self.coefficients, self._G, self._vertex_parameter
-            )
-            self.nonconvex: list[NonconvexConstraint] = []
-        else:
-            self.constraints.append(cp.sum(self.coefficients, axis=1) == 1)
-            self.nonconvex = [self._linear_containment()]
-        if p.obstacles:
-            self.nonconvex.append(self._linear_obstacles())
-        self.trust = [self.u, self.radius, self.coefficients]
-        self.update = None
-
-    def set_values(self, problem: RGOCP) -> None:
-        _check_vertex_count(problem, len(self.vertices))
-        self.problem = problem
-        self.vertices = np.array(problem.target_vertices)
-        self._vertex_parameter.value = self.vertices
-        self._endpoint.value = problem.nominal_endpoint
-        self._x0.value = problem.x0
-
-    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
-        """The convex program (its optimum is the SCP's without obstacles)."""
-        p = problem
-        first = ConvexRGOCP(p, solver).solve()
-        if not first.success and p.obstacles:  # the crude bound may be too strict
-            first = ConvexRGOCP(dataclasses.replace(p, obstacles=()), solver).solve()
-        u0 = np.zeros((p.N, p.dynamics.n_control))
-        if first.success:
-            coefficients = first.Lambda * (first.R_delta if self.lifted else 1.0)
-            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
-        else:
-            V, M = len(p.target_vertices), len(p.directions)
-            coefficients = np.full((V, M), 0.0 if self.lifted else 1.0 / M)
-            guess = {"u": u0, "R_delta": np.array(0.0)}
-        guess[self.coefficients.name()] = coefficients
-        guess["x"] = p.dynamics.rollout(p.x0, guess["u"], p.dt)
-        return guess, first
-
-    def unpack(self, problem: RGOCP, scp: SCPResult) -> dict[str, Any]:
-        lam = normalise_rows(scp.values[self.coefficients.name()])
-        return {"Lambda": lam, "reason": ""}  # certified by the gate (assemble)
-
-    def _linear_containment(self) -> NonconvexConstraint:
-        p = self.problem
-        N, n = p.N, p.dynamics.n_state
-        pos = p.position_indices
-        V, d, M = len(p.target_vertices), len(pos), len(p.directions)
-        C = p.directions @ self._G[N][pos].T  # (M, d)
-        x_columns = N * n + pos  # columns of x[N, pos] in the flattened x
-        rows = np.arange(V * d)
-        offset_lam = (N + 1) * n + 1
-        cols_x = np.tile(x_columns, V)
-        cols_R = np.full(V * d, (N + 1) * n)
-        cols_lam = offset_lam + (np.repeat(np.arange(V), d * M) * M + np.tile(np.arange(M), V * d))
-        rows_lam = np.repeat(rows, M)
-        pattern_rows = np.concatenate([rows, rows, rows_lam])
-        pattern_cols = np.concatenate([cols_x, cols_R, cols_lam])
-        shape = (V * d, (N + 1) * n + 1 + V * M)
-
-        def fun(values: dict[str, np.ndarray]) -> np.ndarray:
-            final = values["x"][N, pos]
-            return (
-                self.vertices
-                - final[None]
-                - values["R_delta"] * values[self.coefficients.name()] @ C
-            ).ravel()
-
-        def jac(values: dict[str, np.ndarray]) -> sp.csr_matrix:
-            R, lam = float(values["R_delta"]), values[self.coefficients.name()]
-            entries = np.concatenate(
-                [
-                    -np.ones(V * d),
-                    -(lam @ C).ravel(),
-                    -R * np.tile(C.T.ravel(), V),  # row (i, a), column (i, j): -R C[j, a]
-                ]
-            )
-            return sp.csr_matrix((entries, (pattern_rows, pattern_cols)), shape=shape)
-
-        pattern = sp.csr_matrix((np.ones(len(pattern_rows)), (pattern_rows, pattern_cols)), shape)
-        return NonconvexConstraint(
-            fun,
-            [self.x, self.radius, self.coefficients],
-            jac,
-            kind="eq",
-            name="containment",
-            sparsity=pattern,
-        )
-
-    def _linear_obstacles(self) -> NonconvexConstraint:
-        r"""RTC obstacle rows over the whole control set, one per obstacle and interval.
-
-        For offsets ``s_j`` (one per step, or one held constant) the ellipsoid of interval
-        ``i`` has centre ``c(s) = c_nom + R sum_j C_{ij} s_j`` and half chord
-        ``d(s) = d_nom + R sum_j D_{ij} s_j`` (``C``, ``D`` the mean and half difference of the
-        position rows of the step responses at the interval's ends; for constant offsets one
-        ``j``, the constant-offset response). Its support in the unit direction ``p`` is
-        ``p.c(s) + sqrt(a^2 - |d(s)_perp|^2)``. Over ``|s_j| <= 1``, ``p.c(s) <= p.c_nom + R
-        rho_i`` with ``rho_i = sum_j |C_{ij}^T p|`` and ``|d(s)_perp| >= |d_nom,perp| - R
-        sigma_i`` with ``sigma_i = sum_j ||(I - p p^T) D_{ij}||_2``
-        (:meth:`~rgocp.ocp.control_set.OffsetResponse.interval_spread`,
-        :meth:`~rgocp.ocp.control_set.OffsetResponse.interval_chord_spread`), so
-
-        .. math:: p.c_{nom} + R \rho_i + \sqrt{a^2 - t^2} + h + \epsilon \le 0, \quad
-                  t = \max(0, |d_{nom,\perp}| - R \sigma_i)
-
-        keeps every trajectory of the set on the free side between samples, with no sampling
-        padding (``epsilon`` the certificate margin of the convex program's rows, so that a
-        converged answer, violations within ``feas_tol``, meets the row without it). The
-        square root is a concave non-increasing function of the convex ``t``, hence concave:
-        its tangent is an upper bound, and the linearised row a safe restriction. It is never
-        looser than the crude bound of :mod:`rgocp.ocp.convex` (``sqrt <= a``), so the convex
-        solution is a feasible start.
-        """
-        p = self.problem
-        N, n = p.N, p.dynamics.n_state
-        pos = p.position_indices
-        d = len(pos)
-        a = 0.5 * p.speed_bound() * p.dt
-        normals = np.array([o.normal for o in p.obstacles])  # (O, d)
-        offsets = np.array([o.offset for o in p.obstacles])
-        normal_part = np.eye(d)[None] - normals[:, :, None] * normals[:, None, :]  # (O, d, d)
-        reach = np.stack([self._response.interval_spread(q, pos) for q in normals])  # (O, N)
-        sigma = np.stack([self._response.interval_chord_spread(q, pos) for q in normals])
-        margin = CERTIFICATE_MARGIN * max(1.0, a)
-        n_obstacles = len(normals)
-        o_idx, i_idx = (
-            g.ravel() for g in np.meshgrid(np.arange(n_obstacles), np.arange(N), indexing="ij")
-        )
-        rows = np.arange(n_obstacles * N)
-        rows_d = np.repeat(rows, d)
-        cols_lo = (i_idx[:, None] * n + pos[None]).ravel()
-        cols_hi = ((i_idx[:, None] + 1) * n + pos[None]).ravel()
-        pattern_rows = np.concatenate([rows_d, rows_d, rows])
-        pattern_cols = np.concatenate([cols_lo, cols_hi, np.full(len(rows), (N + 1) * n)])
-        shape = (len(rows), (N + 1) * n + 1)
-
-        def parts(values: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
-            X = values["x"][:, pos]
-            R = float(values["R_delta"])
-            centre = 0.5 * (X[:-1] + X[1:])  # (N, d)
-            perp = np.einsum("oed,kd->oke", normal_part, 0.5 * (X[1:] - X[:-1]))  # (O, N, d)
-            length = np.linalg.norm(perp, axis=-1)
-            t = np.clip(length - R * sigma, 0.0, a)
-            root = np.sqrt(a**2 - t**2)
-            return centre, perp, length, t, root, R
-
-        def fun(values: dict[str, np.ndarray]) -> np.ndarray:
-            centre, _, _, _, root, R = parts(values)
-            support = centre @ normals.T  # (N, O)
-            return (support.T + R * reach + root + offsets[:, None] + margin).ravel()
-
-        def jac(values: dict[str, np.ndarray]) -> sp.csr_matrix:
-            _, perp, length, t, root, _ = parts(values)
-            slope = np.where(t > 0, -t / np.maximum(root, 1e-12 * a), 0.0)  # d root / d t
-            unit = perp / np.where(length > 0, length, 1.0)[..., None]
-            d_t_hi = 0.5 * unit  # d t / d x_{i+1} (positions); the negative for x_i
-            p_rows = normals[o_idx]
-            grad = (slope[..., None] * d_t_hi).reshape(-1, d)
-            d_lo = 0.5 * p_rows - grad
-            d_hi = 0.5 * p_rows + grad
-            d_R = reach.ravel() - slope.ravel() * sigma.ravel()
-            entries = np.concatenate([d_lo.ravel(), d_hi.ravel(), d_R])
-            return sp.csr_matrix((entries, (pattern_rows, pattern_cols)), shape=shape)
-
-        pattern = sp.csr_matrix((np.ones(len(pattern_rows)), (pattern_rows, pattern_cols)), shape)
-        return NonconvexConstraint(
-            fun, [self.x, self.radius], jac, kind="ineq", name="obstacles", sparsity=pattern
-        )
 
 
 def known_bound(problem: RGOCP) -> SecondOrderBound | None:
@@ -439,8 +217,8 @@ class SCPRGOCP:
                 update=f.update,
             )
             self.engine = SCPSolver(self.scp_problem, settings)
-        # Linear answers pass the certification gate like every convex backend's.
-        self._certifier = Certifier(p) if self.linear else None
+        # Every answer passes the certification gate, as every convex backend's does.
+        self._certifier = _certifier(p, f)
         self._build_time = perf_counter() - start
         self._solves = 0
 
@@ -532,70 +310,37 @@ class SCPRGOCP:
             return "conic:clarabel"
         return f"cvxpy:{self.engine.settings.solver.lower()}"
 
-    def _reason(self, scp: SCPResult, status: str, suffix: str) -> str:
+    def _reason(self, scp: SCPResult, status: str) -> str:
         if status == "solved":
-            return "converged to a feasible stationary point" + suffix
+            return "converged to a feasible stationary point"
         if status == "converged_infeasible":
             return scp.reason + _diagnosis_suffix(self.problem, self.engine.settings.solver)
         return scp.reason
 
     def _result(self, scp: SCPResult) -> RGOCPResult:
-        p = self.problem
-        f = self.formulation
         values = scp.values
-        u, R = values["u"], float(values["R_delta"])
         status = _STATUS[scp.status.value]
-        parts = f.unpack(p, scp) if status == "solved" else {}
-        reason = self._reason(scp, status, parts.get("reason", ""))
-        if self.linear:
-            raw = RawAnswer(
-                status=status,
-                message=reason,
-                u=u,
-                R=R,
-                Lambda=parts.get("Lambda"),
-                method="scp",
-                backend=self._backend(),
-                iterations=scp.iterations,
-                history=tuple(scp.history),
-            )
-            return assemble(raw, self._certifier, problem=p)
-        S = p.directions
-        controls = u[None] + R * S[:, None, :]
-        X = p.dynamics.rollout(np.broadcast_to(p.x0, (len(S), len(p.x0))), controls, p.dt)
-        lam = parts.get("Lambda")
-        if lam is None:
-            lam = np.full((len(p.target_vertices), len(S)), np.nan)
-        brouwer = f.name == "certified"
-        return RGOCPResult(
+        raw = RawAnswer(
             status=status,
-            reason=reason,
-            u_nominal=u,
-            x_nominal=p.dynamics.rollout(p.x0, u, p.dt),
-            R_delta=R,
-            Lambda=lam,
-            directions=S,
-            rollouts=X,
-            cost=scp.cost,
+            message=self._reason(scp, status),
+            u=values["u"],
+            R=float(values["R_delta"]),
+            Lambda=self.formulation.coefficients_of(scp) if status == "solved" else None,
             method="scp",
-            # Claimed by the formulation's own exact re-check at the final u* (Brouwer).
-            certified=bool(parts.get("certified", False)),
-            witnesses=parts.get("witnesses", lam @ S),
-            containment="exact" if brouwer else "sampled",
-            offsets="constant",
             backend=self._backend(),
             iterations=scp.iterations,
-            history=list(scp.history),
+            history=tuple(scp.history),
         )
+        return assemble(raw, self._certifier, problem=self.problem)
 
 
-def _check_vertex_count(problem: RGOCP, built: int) -> None:
-    """The convex-combination coefficients are sized by the target's vertices when built."""
-    if len(problem.target_vertices) != built:
-        raise InvalidInputError(
-            f"Expected `target` with {built} (outer) vertices for this built SCP, got "
-            f"{len(problem.target_vertices)}: build a new SCPRGOCP for it."
-        )
+def _certifier(p: RGOCP, formulation: Formulation) -> CertifierLike:
+    """The gate's re-check of the formulation's answers."""
+    if isinstance(formulation, CertifiedFormulation):
+        return BrouwerCertifier(p, formulation.bound)
+    if isinstance(formulation, SampledFormulation):
+        return SampledCertifier(p)
+    return Certifier(p)
 
 
 def _timings(build: float, elapsed: float) -> dict[str, float]:

@@ -18,7 +18,8 @@ With ``rho >= R^2`` (one second-order cone) the subproblem is an SOCP: one cone 
 and only its numbers change per iteration (cvxpy's compilation of the same subproblem took
 about 0.16 s, five times the solves of a whole run on ``drag``). The final answer is certified
 only after both are re-checked with the exact ``E(0)``, ``G`` at the final ``u*``
-(:meth:`CertifiedFormulation.certificate`) and Newton witnesses are found for every target point.
+(:class:`~rgocp.ocp.brouwer.BrouwerCertifier`, behind the gate of :mod:`~rgocp.ocp.assemble`)
+and Newton witnesses are found for every target point.
 """
 
 from __future__ import annotations
@@ -34,12 +35,13 @@ from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound
 from ..sequential.direct import Evaluation, Solution
 from .affine_start import affine_start
+from .brouwer import limit_rows
 from .clarabel_form import Pattern, PersistentClarabel, subproblem_solution
 from .containment import _filled
 from .problem import RGOCP
-from .result import RGOCPResult, normalise_rows
+from .result import RGOCPResult
 
-__all__ = ["CertifiedFormulation", "convex_weights", "newton_witnesses", "offset_jacobians"]
+__all__ = ["CertifiedFormulation"]
 
 #: Safety margin of the certified rows (relative to u_max for the containment, to the bound
 #: for the limits), larger than ``feas_tol`` so that a converged answer meets them exactly.
@@ -49,36 +51,6 @@ _MARGIN = 1e-6
 def target_points(problem: RGOCP) -> tuple[np.ndarray, float]:
     """The target's points (V, d) and pad, m: ``hull(points) (+) B(pad)``."""
     return np.asarray(problem.target.vertices, dtype=float), problem.target.pad
-
-
-def offset_jacobians(
-    dynamics: Any, x0: np.ndarray, controls: np.ndarray, dt: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """States and constant-offset Jacobians of a batch of rollouts, one vectorised pass.
-
-    ``G_{k+1} = A_k G_k + B_k`` from the one-step Jacobians (exact for the discrete model when
-    the model's Jacobian is).
-
-    Parameters
-    ----------
-    dynamics : Dynamics
-    x0 : ndarray, shape (n,)
-    controls : ndarray, shape (B, N, m)
-    dt : float
-
-    Returns
-    -------
-    X : ndarray, shape (B, N+1, n)
-    G : ndarray, shape (B, N+1, n, m)
-        ``d x_k / d w`` for an offset ``w`` added to every control.
-    """
-    batch, N, m = controls.shape
-    n = dynamics.n_state
-    X = dynamics.rollout(np.broadcast_to(x0, (batch, n)), controls, dt)
-    # The Jacobians of every step from the states, in one batched call (not step by step).
-    _, A, B = dynamics.step(X[:, :-1].reshape(-1, n), controls.reshape(-1, m), dt)
-    G = offset_response(A.reshape(batch, N, n, n), B.reshape(batch, N, n, m))
-    return X, G
 
 
 class CertifiedFormulation:
@@ -94,7 +66,7 @@ class CertifiedFormulation:
     bound : SecondOrderBound
         ``K_k`` for the position and velocity rows (:mod:`rgocp.reach.nonlinear_bounds`),
         and for every state when it is a full-state bound; its validity region, if any, is
-        imposed for the whole set like a state limit (and re-checked by :meth:`certificate`).
+        imposed for the whole set like a state limit (and re-checked by the Brouwer certifier).
     **settings
         Clarabel settings; unknown ones are an error.
 
@@ -106,7 +78,6 @@ class CertifiedFormulation:
     """
 
     name = "certified"
-    certified = True
     names = ("dynamics", "containment", "limits")
     kinds = ("eq", "ineq", "ineq")
     weights = (1.0, 1.0, 1.0)
@@ -134,7 +105,7 @@ class CertifiedFormulation:
         V = self._capacity = len(self.points)
         self._margin_c = _MARGIN * p.u_max
         self._kc = 0.5 * float(bound.position[N])
-        self._limits = self._limit_rows()
+        self._limits = limit_rows(p, bound)
         comps, signs, _, khalf = self._limits
         C = len(comps)
         self._cache: dict[bytes, tuple] = {}
@@ -284,14 +255,15 @@ class CertifiedFormulation:
         b[self._n_eq + self._n_in : self._n_eq + self._n_in + 2] = [1.0, -1.0]  # rho >= R^2
         if not self._box:
             soc = np.zeros((N, m + 1))
-            soc[:, 0] = p.u_max
+            soc[:, 0] = (1.0 - _MARGIN) * p.u_max
             b[start + V * (m + 1) :] = soc.ravel()
 
     def _inequality_rhs(self, reference: dict[str, np.ndarray], radius: float) -> np.ndarray:
         p = self.problem
         comps, _, bounds, _ = self._limits
         margin = _MARGIN * np.maximum(np.abs(bounds), 1e-3)
-        delta = np.broadcast_to(p.delta_nom, len(p.position_indices))
+        # The controls and the endpoint carry the margin too: the certifier checks them exactly.
+        delta = np.broadcast_to((1.0 - _MARGIN) * p.delta_nom, len(p.position_indices))
         u, R = np.ravel(reference["u"]), float(reference["R_delta"])
         parts = [
             np.broadcast_to(bounds - margin, (p.N + 1, len(comps))).ravel(),
@@ -299,7 +271,7 @@ class CertifiedFormulation:
             delta - p.nominal_endpoint,
         ]
         if self._box:
-            parts.append(np.full(2 * u.size, p.u_max))
+            parts.append(np.full(2 * u.size, (1.0 - _MARGIN) * p.u_max))
         parts.append(np.zeros(self.size - self._at["up"] + 2))
         parts += [u + radius, radius - u, [R + radius, radius - R]]
         return np.concatenate(parts)
@@ -343,51 +315,6 @@ class CertifiedFormulation:
             )
 
     # The true constraint values, with G at the point itself.
-
-    def _limit_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Limited state components, signs, bounds and ``K_k / 2`` per row (N+1, C).
-
-        The rows are the problem's state limits and the bound's validity region (the box that
-        the sample-time states of the whole set must stay in for ``K`` to hold), the tighter
-        of the two per side. Positions and velocities take the bound's position and velocity
-        ``K``; other states need a full-state ``K`` (:attr:`SecondOrderBound.full_state`).
-        """
-        p, b = self.problem, self.bound
-        n = p.dynamics.n_state
-        kind = np.full(n, 2)  # index into K below: position, velocity, full state
-        kind[p.position_indices] = 0
-        if p.dynamics.velocity_indices is not None:
-            kind[p.dynamics.velocity_indices] = 1
-        rows = []
-        upper = np.full(n, np.inf) if p.state_upper is None else p.state_upper.copy()
-        lower = np.full(n, -np.inf) if p.state_lower is None else p.state_lower.copy()
-        if p.v_max is not None:
-            vel = p.dynamics.velocity_indices
-            upper[vel] = np.minimum(upper[vel], p.v_max)
-            lower[vel] = np.maximum(lower[vel], -p.v_max)
-        if b.region is not None:
-            lower = np.maximum(lower, b.region[0])
-            upper = np.minimum(upper, b.region[1])
-        for a in range(n):
-            for value, sign in ((upper[a], 1.0), (lower[a], -1.0)):
-                if np.isfinite(value):
-                    if kind[a] == 2 and b.full_state is None:
-                        raise InvalidInputError(
-                            f"Expected state limits only on positions and velocities for the "
-                            f"certified formulation with a bound for those rows only "
-                            f"({b.description}), got one on state {a}: give a full-state "
-                            f"bound (general_bound)."
-                        )
-                    rows.append((a, sign, sign * value, kind[a]))
-        if not rows:
-            return np.zeros(0, int), np.zeros(0), np.zeros(0), np.zeros((p.N + 1, 0))
-        comps = np.array([r[0] for r in rows])
-        signs = np.array([r[1] for r in rows])
-        bounds = np.array([r[2] for r in rows])
-        full = b.full_state if b.full_state is not None else np.full(p.N + 1, np.nan)
-        K = np.stack([b.position, b.velocity, full])  # (3, N+1)
-        khalf = 0.5 * K[[r[3] for r in rows]].T  # (N+1, C)
-        return comps, signs, bounds, khalf
 
     def _linearised(self, values: dict[str, np.ndarray]) -> tuple:
         """One-step maps, offset Jacobians and the containment data at ``values`` (cached)."""
@@ -450,120 +377,7 @@ class CertifiedFormulation:
         guess["x"] = p.dynamics.rollout(p.x0, guess["u"], p.dt)
         return guess, first
 
-    def certificate(self, problem: RGOCP, u: np.ndarray, R: float) -> dict[str, Any]:
-        """Re-check the certificate with the exact ``E(0)``, ``G`` of the rollout of ``u``.
-
-        Returns the worst containment and limit values (certified when both are <= 0 and
-        ``G`` has full row rank; the limit rows include the bound's validity region, so
-        certified means the whole set stays in it), ``G``'s smallest singular value, and the
-        first-order and Newton witnesses of every target point (offsets ``s`` with
-        ``E(s) = y``).
-        """
-        p = problem
-        pos = p.position_indices
-        X, G = offset_jacobians(p.dynamics, p.x0, u[None], p.dt)
-        X, G = X[0], G[0]
-        GN = G[p.N][pos]
-        sigma = np.linalg.svd(GN, compute_uv=False)
-        P = np.linalg.pinv(GN)
-        gain = float(np.linalg.norm(P, 2))
-        offsets = (self.points - X[p.N, pos]) @ P.T
-        containment = np.linalg.norm(offsets, axis=1) + gain * (self._kc * R**2 + self.pad) - R
-        comps, signs, bounds, khalf = self._limits
-        spread = np.linalg.norm(G[:, comps, :], axis=2)
-        limits = X[:, comps] * signs + R * spread + R**2 * khalf - bounds
-        witnesses = newton_witnesses(p, u, R, self.points, offsets / max(R, 1e-300), jacobian=GN)
-        rank_ok = len(sigma) == len(pos) and sigma[-1] > 1e-9 * max(sigma[0], 1e-300)
-        return {
-            "containment": float(np.max(containment)),
-            "limits": float(np.max(limits, initial=-np.inf)),
-            "sigma_min": float(sigma[-1]),
-            "certified": bool(rank_ok and np.max(containment) <= 0 and np.all(limits <= 0)),
-            "witnesses": witnesses,
-        }
-
-    def unpack(self, problem: RGOCP, scp: Any) -> dict[str, Any]:
-        u, R = scp.values["u"], float(scp.values["R_delta"])
-        check = self.certificate(problem, u, R)
-        s, residual = check["witnesses"]
-        lam = convex_weights(problem.directions, s)
-        K = float(self.bound.position[problem.N])
-        if check["certified"]:
-            reason = (
-                f"; certified (Brouwer, re-checked at the final u* with the exact E(0), G): "
-                f"K = {K:.4g} m/N^2 at T_f from {self.bound.description}; guarantee for "
-                f"offsets s held constant over the horizon; Newton witnesses |s| <= "
-                f"{np.max(np.linalg.norm(s, axis=1)):.4f}, endpoint residual {residual:.1e} m"
-            )
-        else:
-            reason = (
-                f"; NOT certified: the re-check at the final u* fails (containment "
-                f"{check['containment']:.3g}, limits {check['limits']:.3g}, sigma_min(G) "
-                f"{check['sigma_min']:.3g})"
-            )
-        return {"Lambda": lam, "certified": check["certified"], "reason": reason, "witnesses": s}
-
-
-def newton_witnesses(
-    p: RGOCP,
-    u: np.ndarray,
-    R: float,
-    points: np.ndarray,
-    s0: np.ndarray,
-    iterations: int = 8,
-    jacobian: np.ndarray | None = None,
-) -> tuple[np.ndarray, float]:
-    """Offsets ``s_i`` with ``E(s_i) = y_i`` on the model's endpoint map, from ``s0``.
-
-    Chord steps (a fixed Jacobian of ``E``, rollouts only for the residual), with the
-    Jacobian taken again at the current offsets whenever a step fails to cut the residual
-    tenfold: the Jacobians cost most of a step, and near the solution the remainder ``K R^2``
-    makes the chord contract fast. ``jacobian`` (d, m), e.g. the end positions' offset
-    Jacobian ``G_N`` at ``u*``, is the first chord for every point; by default each point's
-    own. Stops at a residual of 1e-10 m (far below any use of a witness) or after
-    ``iterations`` steps. Returns the offsets (V, m) and the largest endpoint residual, m.
-    """
-    pos = p.position_indices
-    s = np.array(s0, dtype=float)
-    x0 = np.broadcast_to(p.x0, (len(s), len(p.x0)))
-
-    def miss_at(offsets: np.ndarray) -> np.ndarray:
-        return p.dynamics.rollout(x0, u[None] + R * offsets[:, None, :], p.dt)[:, p.N, pos] - points
-
-    miss = miss_at(s)
-    residual = float(np.max(np.linalg.norm(miss, axis=1)))
-    inverse = None
-    if jacobian is not None and R > 0:
-        inverse = np.broadcast_to(
-            np.linalg.pinv(R * np.asarray(jacobian)), (len(s), *s.shape[1:], len(pos))
-        )
-    for _ in range(iterations):
-        if residual <= 1e-10 or R <= 0:
-            break
-        if inverse is None:
-            _, G = offset_jacobians(p.dynamics, p.x0, u[None] + R * s[:, None, :], p.dt)
-            inverse = np.linalg.pinv(R * G[:, p.N][:, pos])  # (V, m, d)
-        s = s - np.einsum("vmd,vd->vm", inverse, miss)
-        miss = miss_at(s)
-        previous, residual = residual, float(np.max(np.linalg.norm(miss, axis=1)))
-        if residual > 0.1 * previous:
-            inverse = None  # slow contraction: a Newton step next
-    return s, residual
-
-
-def convex_weights(directions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """Weights ``Lambda >= 0`` with rows summing to 1 and ``Lambda @ directions ~ offsets``.
-
-    Exact when an offset lies in the hull of the directions (``|s| <= cos theta`` suffices);
-    otherwise the nearest point of the hull (non-negative least squares).
-    """
-    from scipy.optimize import nnls
-
-    M = len(directions)
-    weight = 1e3  # enforces the sum to one far more strongly than the fit
-    A = np.vstack([directions.T, weight * np.ones((1, M))])
-    rows = []
-    for s in offsets:
-        lam, _ = nnls(A, np.concatenate([s, [weight]]))
-        rows.append(lam)
-    return normalise_rows(np.array(rows))
+    def coefficients_of(self, scp: Any) -> None:
+        """None: the Brouwer certificate finds the witnesses and their weights
+        (:class:`~rgocp.ocp.brouwer.BrouwerCertifier`)."""
+        return None

@@ -402,7 +402,6 @@ class SampledFormulation:
     """
 
     name = "sampled"
-    certified = False
 
     def __init__(self, problem: RGOCP, **settings: Any) -> None:
         self.problem = problem
@@ -438,13 +437,7 @@ class SampledFormulation:
             }
         return guess, first
 
-    def unpack(self, problem: RGOCP, scp: Any) -> dict[str, Any]:
-        return {
-            "Lambda": normalise_rows(scp.values["lam"]),
-            "certified": False,
-            "reason": (
-                "; sampled formulation: the hull of the sampled endpoints is only approximately "
-                "reachable and the limits' padding is estimated, so not certified (no "
-                "second-derivative bound is known for these dynamics; check with rgocp.verify)"
-            ),
-        }
+    def coefficients_of(self, scp: Any) -> np.ndarray:
+        """The sampled convex weights ``Lambda`` (V, M), rows normalised (never certified:
+        :class:`~rgocp.ocp.brouwer.SampledCertifier`)."""
+        return normalise_rows(scp.values["lam"])

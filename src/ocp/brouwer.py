@@ -1,0 +1,338 @@
+r"""The Brouwer certificate of a nonlinear chaser's answer, re-checked at the final ``u*``.
+
+For nonlinear dynamics with a certified second-order bound ``K`` of the endpoint map
+(:mod:`rgocp.reach.nonlinear_bounds`), DESIGN.md's section "Certified reachability for nonlinear
+chasers" gives, for offsets ``s`` held constant over the horizon (``|s| <= 1``, controls
+``u* + R s``):
+
+1. **Containment.** With ``E(s)`` the end position, ``G = dE/ds (0)`` and ``G^+`` its
+   pseudo-inverse (``G`` of full row rank), every target point ``y`` with
+
+   .. math:: |G^+ (y - E(0))| + |G^+|_2 (K R^2 / 2 + pad) \le R
+
+   is reached by some ``|s| <= 1`` (Brouwer's fixed-point theorem on the Newton map of
+   ``E(s) = y``; the pad grows each target point to the ball the target set is padded by).
+2. **Limits.** Every row ``c.x_k <= b`` holds for the whole set when
+   ``c.x_k(u*) + R |G_k^T c| + |c| K_k R^2 / 2 <= b`` (Taylor to second order with the
+   certified remainder); the bound's validity region is such a row too, so certified means
+   the whole set stays where ``K`` holds.
+3. **Controls and the nominal endpoint** are exact: ``|u*_k| + R <= u_max`` in the control
+   set's norm, and ``|E(0) - y_nom|_inf <= delta_nom`` (with the linear re-check's absolute
+   allowance, :data:`~rgocp.ocp.certificate.ENDPOINT_ALLOWANCE`, as ``delta_nom`` may be 0).
+
+:class:`BrouwerCertifier` evaluates 1 to 3 from ``(u*, R)`` alone: its own rollout and offset
+Jacobians of the discrete model (not the SCP's states, which carry the virtual controls' last
+defects), without the SCP's safety margin. Where it fails (``G`` rank deficient, a row over its
+limit) the answer is not certified; :func:`~rgocp.ocp.assemble.assemble` then reports it
+``inaccurate`` with the worst row. It also finds the witnesses the certificate promises
+(:func:`newton_witnesses`) and convex weights for the result (:func:`convex_weights`).
+The limits hold at the sample times; nothing here bounds a nonlinear chaser between samples.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from ..dynamics import offset_response
+from ..errors import InvalidInputError
+from ..reach.nonlinear_bounds import SecondOrderBound
+from .certificate import ENDPOINT_ALLOWANCE, Recheck
+from .problem import RGOCP
+from .result import normalise_rows
+
+__all__ = [
+    "BrouwerCertifier",
+    "SampledCertifier",
+    "convex_weights",
+    "limit_rows",
+    "newton_witnesses",
+    "offset_jacobians",
+]
+
+
+def offset_jacobians(
+    dynamics: Any, x0: np.ndarray, controls: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """States and constant-offset Jacobians of a batch of rollouts, one vectorised pass.
+
+    ``G_{k+1} = A_k G_k + B_k`` from the one-step Jacobians (exact for the discrete model when
+    the model's Jacobian is).
+
+    Parameters
+    ----------
+    dynamics : Dynamics
+    x0 : ndarray, shape (n,)
+    controls : ndarray, shape (B, N, m)
+    dt : float
+
+    Returns
+    -------
+    X : ndarray, shape (B, N+1, n)
+    G : ndarray, shape (B, N+1, n, m)
+        ``d x_k / d w`` for an offset ``w`` added to every control.
+    """
+    batch, N, m = controls.shape
+    n = dynamics.n_state
+    X = dynamics.rollout(np.broadcast_to(x0, (batch, n)), controls, dt)
+    # The Jacobians of every step from the states, in one batched call (not step by step).
+    _, A, B = dynamics.step(X[:, :-1].reshape(-1, n), controls.reshape(-1, m), dt)
+    G = offset_response(A.reshape(batch, N, n, n), B.reshape(batch, N, n, m))
+    return X, G
+
+
+def limit_rows(
+    problem: RGOCP, bound: SecondOrderBound
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Limited state components, signs, bounds and ``K_k / 2`` per row (N+1, C).
+
+    The rows are the problem's state limits and the bound's validity region (the box that the
+    sample-time states of the whole set must stay in for ``K`` to hold), the tighter of the two
+    per side: ``sign x_a <= bound``. Positions and velocities take the bound's position and
+    velocity ``K``; other states need a full-state ``K`` (:attr:`SecondOrderBound.full_state`).
+
+    Raises
+    ------
+    InvalidInputError
+        A limit on a state the bound does not cover.
+    """
+    p, b = problem, bound
+    n = p.dynamics.n_state
+    kind = np.full(n, 2)  # index into K below: position, velocity, full state
+    kind[p.position_indices] = 0
+    if p.dynamics.velocity_indices is not None:
+        kind[p.dynamics.velocity_indices] = 1
+    rows = []
+    upper = np.full(n, np.inf) if p.state_upper is None else p.state_upper.copy()
+    lower = np.full(n, -np.inf) if p.state_lower is None else p.state_lower.copy()
+    if p.v_max is not None:
+        vel = p.dynamics.velocity_indices
+        upper[vel] = np.minimum(upper[vel], p.v_max)
+        lower[vel] = np.maximum(lower[vel], -p.v_max)
+    if b.region is not None:
+        lower = np.maximum(lower, b.region[0])
+        upper = np.minimum(upper, b.region[1])
+    for a in range(n):
+        for value, sign in ((upper[a], 1.0), (lower[a], -1.0)):
+            if np.isfinite(value):
+                if kind[a] == 2 and b.full_state is None:
+                    raise InvalidInputError(
+                        f"Expected state limits only on positions and velocities for the "
+                        f"certified formulation with a bound for those rows only "
+                        f"({b.description}), got one on state {a}: give a full-state "
+                        f"bound (general_bound)."
+                    )
+                rows.append((a, sign, sign * value, kind[a]))
+    if not rows:
+        return np.zeros(0, int), np.zeros(0), np.zeros(0), np.zeros((p.N + 1, 0))
+    comps = np.array([r[0] for r in rows])
+    signs = np.array([r[1] for r in rows])
+    bounds = np.array([r[2] for r in rows])
+    full = b.full_state if b.full_state is not None else np.full(p.N + 1, np.nan)
+    K = np.stack([b.position, b.velocity, full])  # (3, N+1)
+    khalf = 0.5 * K[[r[3] for r in rows]].T  # (N+1, C)
+    return comps, signs, bounds, khalf
+
+
+class BrouwerCertifier:
+    """Steps 1 to 3 of the module docstring for one problem structure and bound.
+
+    Parameters
+    ----------
+    problem : RGOCP
+        Nonlinear dynamics; its target, nominal endpoint and initial state are the defaults of
+        :meth:`check`.
+    bound : SecondOrderBound
+        The certified constants ``K_k`` the answer was solved with.
+    """
+
+    guarantees = True
+    containment = "exact"
+    offsets = "constant"
+
+    def __init__(self, problem: RGOCP, bound: SecondOrderBound) -> None:
+        self.problem = problem
+        self.bound = bound
+        self.rows = limit_rows(problem, bound)
+
+    def check(
+        self, u: np.ndarray, R: float, target: Any, endpoint: np.ndarray, x0: np.ndarray
+    ) -> Recheck:
+        """The certificate of ``(u, R)`` for ``target`` from ``x0``, and its witnesses.
+
+        ``worst`` is relative: the containment to ``u_max``, each limit to ``max(1, |b|)``,
+        the controls to ``u_max``, the endpoint to ``max(delta_nom, 1e-3)`` (m).
+        """
+        p = self.problem
+        pos = p.position_indices
+        points, pad = np.asarray(target.vertices, dtype=float), float(target.pad)
+        X, G = offset_jacobians(p.dynamics, x0, u[None], p.dt)
+        X, G = X[0], G[0]
+        GN = G[p.N][pos]
+        sigma = np.linalg.svd(GN, compute_uv=False)
+        rank_ok = len(sigma) == len(pos) and sigma[-1] > 1e-9 * max(sigma[0], 1e-300)
+        P = np.linalg.pinv(GN)
+        gain = float(np.linalg.norm(P, 2))
+        kc = 0.5 * float(self.bound.position[p.N])
+        offsets = (points - X[p.N, pos]) @ P.T
+        reach = np.linalg.norm(offsets, axis=1) + gain * (kc * R**2 + pad) - R
+        comps, signs, bounds, khalf = self.rows
+        spread = np.linalg.norm(G[:, comps, :], axis=2)
+        limits = (X[:, comps] * signs + R * spread + R**2 * khalf - bounds) / np.maximum(
+            1.0, np.abs(bounds)
+        )
+        norm = np.abs(u).max(axis=1) if p.control_set == "box" else np.linalg.norm(u, axis=1)
+        end = np.abs(X[p.N, pos] - endpoint) - p.delta_nom - ENDPOINT_ALLOWANCE
+        rows = {
+            "containment": float(np.max(reach)) / p.u_max,
+            "state limits": float(np.max(limits, initial=-np.inf)),
+            "control limits": (float(np.max(norm)) + R) / p.u_max - 1.0,
+            "nominal endpoint": float(np.max(end)) / max(p.delta_nom, 1e-3),
+        }
+        where = max(rows, key=rows.__getitem__)
+        worst = rows[where]
+        if not rank_ok:
+            worst, where = max(worst, 0.0) + 1.0, f"a rank-deficient G (sigma_min {sigma[-1]:.3g})"
+        holds = rank_ok and worst <= 0.0
+        p_now = _with_start(p, x0)
+        s, residual = newton_witnesses(p_now, u, R, points, offsets / max(R, 1e-300), jacobian=GN)
+        note = ""
+        if holds:
+            K = float(self.bound.position[p.N])
+            note = (
+                f"; certified (Brouwer, re-checked at the final u* with the exact E(0), G): "
+                f"K = {K:.4g} m/N^2 at T_f from {self.bound.description}; guarantee for "
+                f"offsets s held constant over the horizon; Newton witnesses |s| <= "
+                f"{np.max(np.linalg.norm(s, axis=1)):.4f}, endpoint residual {residual:.1e} m"
+            )
+        return Recheck(
+            holds=holds,
+            worst=worst,
+            where=where,
+            x=X,
+            witnesses=s,
+            Lambda=convex_weights(p.directions, s),
+            note=note,
+        )
+
+    def rollouts(self, check: Recheck, u: np.ndarray, R: float, x0: np.ndarray) -> np.ndarray:
+        """The rollouts of ``u + R s_j`` for the problem's directions, shape (M, N+1, n)."""
+        return _rollouts(self.problem, u, R, x0)
+
+
+class SampledCertifier:
+    """The paper's sampled problem for nonlinear dynamics without a second-order bound.
+
+    Nothing is certified: the hull of the sampled endpoints is only approximately reachable and
+    the limits' padding is estimated (:mod:`~rgocp.ocp.scp_sampled`). :meth:`check` says so.
+    """
+
+    guarantees = False
+    containment = "sampled"
+    offsets = "constant"
+
+    def __init__(self, problem: RGOCP) -> None:
+        self.problem = problem
+
+    def check(
+        self, u: np.ndarray, R: float, target: Any, endpoint: np.ndarray, x0: np.ndarray
+    ) -> Recheck:
+        """No certificate: the nominal rolled out, and why it is not certified."""
+        p = self.problem
+        x = p.dynamics.rollout(np.asarray(x0, dtype=float), u, p.dt)
+        return Recheck(
+            holds=False,
+            worst=float("nan"),
+            where="the sampled formulation (no certificate)",
+            x=x,
+            witnesses=None,
+            note=(
+                "; sampled formulation: the hull of the sampled endpoints is only approximately "
+                "reachable and the limits' padding is estimated, so not certified (no "
+                "second-derivative bound is known for these dynamics; check with rgocp.verify)"
+            ),
+        )
+
+    def rollouts(self, check: Recheck, u: np.ndarray, R: float, x0: np.ndarray) -> np.ndarray:
+        """The rollouts of ``u + R s_j`` for the problem's directions, shape (M, N+1, n)."""
+        return _rollouts(self.problem, u, R, x0)
+
+
+def _rollouts(p: RGOCP, u: np.ndarray, R: float, x0: np.ndarray) -> np.ndarray:
+    S = p.directions
+    controls = u[None] + R * S[:, None, :]
+    return p.dynamics.rollout(np.broadcast_to(x0, (len(S), len(x0))), controls, p.dt)
+
+
+def _with_start(p: RGOCP, x0: np.ndarray) -> RGOCP:
+    """``p`` from ``x0`` (the same object when it already starts there)."""
+    if np.array_equal(p.x0, x0):
+        return p
+    return dataclasses.replace(p, x0=np.asarray(x0, dtype=float))
+
+
+def newton_witnesses(
+    p: RGOCP,
+    u: np.ndarray,
+    R: float,
+    points: np.ndarray,
+    s0: np.ndarray,
+    iterations: int = 8,
+    jacobian: np.ndarray | None = None,
+) -> tuple[np.ndarray, float]:
+    """Offsets ``s_i`` with ``E(s_i) = y_i`` on the model's endpoint map, from ``s0``.
+
+    Chord steps (a fixed Jacobian of ``E``, rollouts only for the residual), with the
+    Jacobian taken again at the current offsets whenever a step fails to cut the residual
+    tenfold: the Jacobians cost most of a step, and near the solution the remainder ``K R^2``
+    makes the chord contract fast. ``jacobian`` (d, m), e.g. the end positions' offset
+    Jacobian ``G_N`` at ``u*``, is the first chord for every point; by default each point's
+    own. Stops at a residual of 1e-10 m (far below any use of a witness) or after
+    ``iterations`` steps. Returns the offsets (V, m) and the largest endpoint residual, m.
+    """
+    pos = p.position_indices
+    s = np.array(s0, dtype=float)
+    x0 = np.broadcast_to(p.x0, (len(s), len(p.x0)))
+
+    def miss_at(offsets: np.ndarray) -> np.ndarray:
+        return p.dynamics.rollout(x0, u[None] + R * offsets[:, None, :], p.dt)[:, p.N, pos] - points
+
+    miss = miss_at(s)
+    residual = float(np.max(np.linalg.norm(miss, axis=1)))
+    inverse = None
+    if jacobian is not None and R > 0:
+        inverse = np.broadcast_to(
+            np.linalg.pinv(R * np.asarray(jacobian)), (len(s), *s.shape[1:], len(pos))
+        )
+    for _ in range(iterations):
+        if residual <= 1e-10 or R <= 0:
+            break
+        if inverse is None:
+            _, G = offset_jacobians(p.dynamics, p.x0, u[None] + R * s[:, None, :], p.dt)
+            inverse = np.linalg.pinv(R * G[:, p.N][:, pos])  # (V, m, d)
+        s = s - np.einsum("vmd,vd->vm", inverse, miss)
+        miss = miss_at(s)
+        previous, residual = residual, float(np.max(np.linalg.norm(miss, axis=1)))
+        if residual > 0.1 * previous:
+            inverse = None  # slow contraction: a Newton step next
+    return s, residual
+
+
+def convex_weights(directions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Weights ``Lambda >= 0`` with rows summing to 1 and ``Lambda @ directions ~ offsets``.
+
+    Exact when an offset lies in the hull of the directions (``|s| <= cos theta`` suffices);
+    otherwise the nearest point of the hull (non-negative least squares).
+    """
+    from scipy.optimize import nnls
+
+    M = len(directions)
+    weight = 1e3  # enforces the sum to one far more strongly than the fit
+    A = np.vstack([directions.T, weight * np.ones((1, M))])
+    rows = []
+    for s in offsets:
+        lam, _ = nnls(A, np.concatenate([s, [weight]]))
+        rows.append(lam)
+    return normalise_rows(np.array(rows))

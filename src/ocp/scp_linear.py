@@ -1,0 +1,253 @@
+r"""The linear SCP formulation: exact dynamics and limits, the containment, RTC obstacle rows.
+
+For linear dynamics everything but the obstacle rows is convex: the states are tied by the
+exact discrete dynamics, the limits are the exact dual-norm rows of :mod:`~rgocp.ocp.rows`, and
+the containment is linear in ``mu = R Lambda`` (``lifted=False`` keeps the paper's bilinear
+``Y = Lambda X_delta(T_f)`` and linearises it). The obstacle rows on the RTC ellipsoids are
+linear plus concave in the states, so their linearisation is a conservative restriction and
+every iterate is safe (:meth:`LinearFormulation._linear_obstacles`). The start is the convex
+program of :mod:`~rgocp.ocp.convex`; without obstacles the SCP stops at once there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+
+from ..dynamics import offset_response
+from ..errors import InvalidInputError
+from ..sequential import NonconvexConstraint, SCPResult
+from .between_samples import interval_grid
+from .containment import CERTIFICATE_MARGIN
+from .control_set import OffsetResponse
+from .convex import ConvexRGOCP
+from .problem import RGOCP
+from .result import RGOCPResult, normalise_rows
+from .rows import dynamics_constraints, lifted_containment, set_limits
+
+__all__ = ["LinearFormulation", "check_vertex_count"]
+
+
+class LinearFormulation:
+    """Linear dynamics: exact dynamics and limits; containment lifted or bilinear; RTC rows.
+
+    Parameters
+    ----------
+    problem : RGOCP
+    lifted : bool
+        Containment in ``mu = R Lambda`` (linear, exact) or the paper's bilinear form.
+    """
+
+    name = "linear"
+
+    def __init__(self, problem: RGOCP, lifted: bool = True) -> None:
+        self.problem = p = problem
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        V, M = len(p.target_vertices), len(p.directions)
+        self.lifted = lifted
+        self.u = cp.Variable((N, m), name="u")
+        self.radius = cp.Variable(nonneg=True, name="R_delta")
+        self.coefficients = cp.Variable((V, M), nonneg=True, name="mu" if lifted else "lam")
+        self.vertices = np.array(p.target_vertices)
+        self._x0 = cp.Parameter(n, name="x0", value=p.x0)
+        self._endpoint = cp.Parameter(
+            len(p.position_indices), name="nominal_endpoint", value=p.nominal_endpoint
+        )
+        self._vertex_parameter = cp.Parameter(self.vertices.shape, name="target_vertices")
+        self._vertex_parameter.value = self.vertices
+        Ad, Bd = p.dynamics.discretize(p.dt)
+        A, B = np.broadcast_to(Ad, (N, n, n)), np.broadcast_to(Bd, (N, n, m))
+        self._G = offset_response(A, B)
+        self.x = cp.Variable((N + 1, n), name="x")
+        self.constraints = [
+            self.x[0] == self._x0,
+            *dynamics_constraints(self.x, self.u, A, B, None),
+        ]
+        self._response = OffsetResponse(A, B, p.offsets, p.offset_start)
+        spread = self._response.spread()
+        self.constraints += set_limits(
+            p, self.x, self.u, self.radius, spread, self._endpoint,
+            grid=interval_grid(p, self._response),
+        )  # fmt: skip
+        self.variables = [self.u, self.x, self.radius, self.coefficients]
+        if lifted:
+            self.constraints += lifted_containment(
+                p, self.x, self.radius, self.coefficients, self._G, self._vertex_parameter
+            )
+            self.nonconvex: list[NonconvexConstraint] = []
+        else:
+            self.constraints.append(cp.sum(self.coefficients, axis=1) == 1)
+            self.nonconvex = [self._linear_containment()]
+        if p.obstacles:
+            self.nonconvex.append(self._linear_obstacles())
+        self.trust = [self.u, self.radius, self.coefficients]
+        self.update = None
+
+    def set_values(self, problem: RGOCP) -> None:
+        check_vertex_count(problem, len(self.vertices))
+        self.problem = problem
+        self.vertices = np.array(problem.target_vertices)
+        self._vertex_parameter.value = self.vertices
+        self._endpoint.value = problem.nominal_endpoint
+        self._x0.value = problem.x0
+
+    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
+        """The convex program (its optimum is the SCP's without obstacles)."""
+        p = problem
+        first = ConvexRGOCP(p, solver).solve()
+        if not first.success and p.obstacles:  # the crude bound may be too strict
+            first = ConvexRGOCP(dataclasses.replace(p, obstacles=()), solver).solve()
+        u0 = np.zeros((p.N, p.dynamics.n_control))
+        if first.success:
+            coefficients = first.Lambda * (first.R_delta if self.lifted else 1.0)
+            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
+        else:
+            V, M = len(p.target_vertices), len(p.directions)
+            coefficients = np.full((V, M), 0.0 if self.lifted else 1.0 / M)
+            guess = {"u": u0, "R_delta": np.array(0.0)}
+        guess[self.coefficients.name()] = coefficients
+        guess["x"] = p.dynamics.rollout(p.x0, guess["u"], p.dt)
+        return guess, first
+
+    def coefficients_of(self, scp: SCPResult) -> np.ndarray:
+        """``Lambda`` (V, M): ``mu / R`` or ``lam``, rows normalised."""
+        return normalise_rows(scp.values[self.coefficients.name()])
+
+    def _linear_containment(self) -> NonconvexConstraint:
+        p = self.problem
+        N, n = p.N, p.dynamics.n_state
+        pos = p.position_indices
+        V, d, M = len(p.target_vertices), len(pos), len(p.directions)
+        C = p.directions @ self._G[N][pos].T  # (M, d)
+        x_columns = N * n + pos  # columns of x[N, pos] in the flattened x
+        rows = np.arange(V * d)
+        offset_lam = (N + 1) * n + 1
+        cols_x = np.tile(x_columns, V)
+        cols_R = np.full(V * d, (N + 1) * n)
+        cols_lam = offset_lam + (np.repeat(np.arange(V), d * M) * M + np.tile(np.arange(M), V * d))
+        rows_lam = np.repeat(rows, M)
+        pattern_rows = np.concatenate([rows, rows, rows_lam])
+        pattern_cols = np.concatenate([cols_x, cols_R, cols_lam])
+        shape = (V * d, (N + 1) * n + 1 + V * M)
+
+        def fun(values: dict[str, np.ndarray]) -> np.ndarray:
+            final = values["x"][N, pos]
+            return (
+                self.vertices
+                - final[None]
+                - values["R_delta"] * values[self.coefficients.name()] @ C
+            ).ravel()
+
+        def jac(values: dict[str, np.ndarray]) -> sp.csr_matrix:
+            R, lam = float(values["R_delta"]), values[self.coefficients.name()]
+            entries = np.concatenate(
+                [
+                    -np.ones(V * d),
+                    -(lam @ C).ravel(),
+                    -R * np.tile(C.T.ravel(), V),  # row (i, a), column (i, j): -R C[j, a]
+                ]
+            )
+            return sp.csr_matrix((entries, (pattern_rows, pattern_cols)), shape=shape)
+
+        pattern = sp.csr_matrix((np.ones(len(pattern_rows)), (pattern_rows, pattern_cols)), shape)
+        return NonconvexConstraint(
+            fun,
+            [self.x, self.radius, self.coefficients],
+            jac,
+            kind="eq",
+            name="containment",
+            sparsity=pattern,
+        )
+
+    def _linear_obstacles(self) -> NonconvexConstraint:
+        r"""RTC obstacle rows over the whole control set, one per obstacle and interval.
+
+        For offsets ``s_j`` (one per step, or one held constant) the ellipsoid of interval
+        ``i`` has centre ``c(s) = c_nom + R sum_j C_{ij} s_j`` and half chord
+        ``d(s) = d_nom + R sum_j D_{ij} s_j`` (``C``, ``D`` the mean and half difference of the
+        position rows of the step responses at the interval's ends; for constant offsets one
+        ``j``, the constant-offset response). Its support in the unit direction ``p`` is
+        ``p.c(s) + sqrt(a^2 - |d(s)_perp|^2)``. Over ``|s_j| <= 1``, ``p.c(s) <= p.c_nom + R
+        rho_i`` with ``rho_i = sum_j |C_{ij}^T p|`` and ``|d(s)_perp| >= |d_nom,perp| - R
+        sigma_i`` with ``sigma_i = sum_j ||(I - p p^T) D_{ij}||_2``
+        (:meth:`~rgocp.ocp.control_set.OffsetResponse.interval_spread`,
+        :meth:`~rgocp.ocp.control_set.OffsetResponse.interval_chord_spread`), so
+
+        .. math:: p.c_{nom} + R \rho_i + \sqrt{a^2 - t^2} + h + \epsilon \le 0, \quad
+                  t = \max(0, |d_{nom,\perp}| - R \sigma_i)
+
+        keeps every trajectory of the set on the free side between samples, with no sampling
+        padding (``epsilon`` the certificate margin of the convex program's rows, so that a
+        converged answer, violations within ``feas_tol``, meets the row without it). The
+        square root is a concave non-increasing function of the convex ``t``, hence concave:
+        its tangent is an upper bound, and the linearised row a safe restriction. It is never
+        looser than the crude bound of :mod:`rgocp.ocp.convex` (``sqrt <= a``), so the convex
+        solution is a feasible start.
+        """
+        p = self.problem
+        N, n = p.N, p.dynamics.n_state
+        pos = p.position_indices
+        d = len(pos)
+        a = 0.5 * p.speed_bound() * p.dt
+        normals = np.array([o.normal for o in p.obstacles])  # (O, d)
+        offsets = np.array([o.offset for o in p.obstacles])
+        normal_part = np.eye(d)[None] - normals[:, :, None] * normals[:, None, :]  # (O, d, d)
+        reach = np.stack([self._response.interval_spread(q, pos) for q in normals])  # (O, N)
+        sigma = np.stack([self._response.interval_chord_spread(q, pos) for q in normals])
+        margin = CERTIFICATE_MARGIN * max(1.0, a)
+        n_obstacles = len(normals)
+        o_idx, i_idx = (
+            g.ravel() for g in np.meshgrid(np.arange(n_obstacles), np.arange(N), indexing="ij")
+        )
+        rows = np.arange(n_obstacles * N)
+        rows_d = np.repeat(rows, d)
+        cols_lo = (i_idx[:, None] * n + pos[None]).ravel()
+        cols_hi = ((i_idx[:, None] + 1) * n + pos[None]).ravel()
+        pattern_rows = np.concatenate([rows_d, rows_d, rows])
+        pattern_cols = np.concatenate([cols_lo, cols_hi, np.full(len(rows), (N + 1) * n)])
+        shape = (len(rows), (N + 1) * n + 1)
+
+        def parts(values: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
+            X = values["x"][:, pos]
+            R = float(values["R_delta"])
+            centre = 0.5 * (X[:-1] + X[1:])  # (N, d)
+            perp = np.einsum("oed,kd->oke", normal_part, 0.5 * (X[1:] - X[:-1]))  # (O, N, d)
+            length = np.linalg.norm(perp, axis=-1)
+            t = np.clip(length - R * sigma, 0.0, a)
+            root = np.sqrt(a**2 - t**2)
+            return centre, perp, length, t, root, R
+
+        def fun(values: dict[str, np.ndarray]) -> np.ndarray:
+            centre, _, _, _, root, R = parts(values)
+            support = centre @ normals.T  # (N, O)
+            return (support.T + R * reach + root + offsets[:, None] + margin).ravel()
+
+        def jac(values: dict[str, np.ndarray]) -> sp.csr_matrix:
+            _, perp, length, t, root, _ = parts(values)
+            slope = np.where(t > 0, -t / np.maximum(root, 1e-12 * a), 0.0)  # d root / d t
+            unit = perp / np.where(length > 0, length, 1.0)[..., None]
+            d_t_hi = 0.5 * unit  # d t / d x_{i+1} (positions); the negative for x_i
+            p_rows = normals[o_idx]
+            grad = (slope[..., None] * d_t_hi).reshape(-1, d)
+            d_lo = 0.5 * p_rows - grad
+            d_hi = 0.5 * p_rows + grad
+            d_R = reach.ravel() - slope.ravel() * sigma.ravel()
+            entries = np.concatenate([d_lo.ravel(), d_hi.ravel(), d_R])
+            return sp.csr_matrix((entries, (pattern_rows, pattern_cols)), shape=shape)
+
+        pattern = sp.csr_matrix((np.ones(len(pattern_rows)), (pattern_rows, pattern_cols)), shape)
+        return NonconvexConstraint(
+            fun, [self.x, self.radius], jac, kind="ineq", name="obstacles", sparsity=pattern
+        )
+
+
+def check_vertex_count(problem: RGOCP, built: int) -> None:
+    """The convex-combination coefficients are sized by the target's vertices when built."""
+    if len(problem.target_vertices) != built:
+        raise InvalidInputError(
+            f"Expected `target` with {built} (outer) vertices for this built SCP, got "
+            f"{len(problem.target_vertices)}: build a new SCPRGOCP for it."
+        )

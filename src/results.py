@@ -23,6 +23,7 @@ message: their ``scenario`` table still loads, so re-solving it gives a current 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Mapping
@@ -33,7 +34,9 @@ import numpy as np
 
 from .errors import InvalidInputError
 from .ocp import RGOCP, RGOCPResult
+from .ocp.assemble import Certifier, CertifierLike, RawAnswer, assemble
 from .reach import TargetTube
+from .status import Status
 
 __all__ = ["FORMAT", "load_solution", "read_result", "result_document", "write_result"]
 
@@ -149,10 +152,13 @@ def read_result(path: str | Path) -> dict[str, Any]:
 def load_solution(
     document: Mapping[str, Any] | str | Path,
 ) -> tuple[dict[str, Any], TargetTube, RGOCP, RGOCPResult]:
-    """Rebuild a solved document's scenario, tube, problem and result (rollouts recomputed).
+    """Rebuild a solved document's scenario, tube, problem and result.
 
     The scenario is rebuilt from its resolved values, deterministically, so the tube and the
-    problem are the ones that were solved.
+    problem are the ones that were solved. The result is the answer ``(u*, R)`` passed through
+    the certification gate again (:func:`~rgocp.ocp.assemble.assemble`): its trajectories, cost,
+    witnesses and ``certified`` are recomputed, not read (a document whose answer fails the
+    re-check loads as ``inaccurate``, not certified).
 
     Parameters
     ----------
@@ -196,7 +202,6 @@ def load_solution(
         if any(arrays[key].ndim == 0 for key in expected):  # a null where an array belongs
             raise ValueError("null array")
         R = float(document["R_delta"])
-        cost = float(document["cost"])
         method = str(document["solver"]["method"])
         backend = str(document["solver"]["backend"])
         iterations = int(document["solver"]["iterations"])
@@ -208,29 +213,43 @@ def load_solution(
                 f"Expected `{key}` of the result to be finite with shape {shape}, got "
                 f"{arrays[key].shape}."
             )
-    u, S = arrays["u_nominal"], arrays["directions"]
-    controls = u[None] + R * S[:, None, :]
-    x0 = np.broadcast_to(problem.x0, (len(S), len(problem.x0)))
-    result = RGOCPResult(
-        status="solved",
-        reason=str(document.get("reason", "")),
-        u_nominal=u,
-        x_nominal=arrays["x_nominal"],
-        R_delta=R,
+    if not np.allclose(arrays["directions"], problem.directions, rtol=0.0, atol=1e-12):
+        raise InvalidInputError(
+            "Expected the result's `directions` to be the scenario's (they are rebuilt from its "
+            "seed), got others: the document was edited or written by another rgocp."
+        )
+    offsets = str(document.get("offsets", problem.offsets))
+    # The result is re-checked by the gate like a fresh answer: `certified` is decided again
+    # from (u*, R) alone, never read from the document.
+    raw = RawAnswer(
+        status=Status.OPTIMAL,
+        message=str(document.get("reason", "")),
+        u=arrays["u_nominal"],
+        R=R,
         Lambda=arrays.get("lambda"),
-        directions=S,
-        rollouts=problem.dynamics.rollout(x0, controls, problem.dt),
-        cost=cost,
         method=method,
         backend=backend,
         iterations=iterations,
-        certified=bool(document.get("certified", False)),
-        witnesses=arrays.get("witnesses"),
-        containment=containment,
-        offsets=str(document.get("offsets", problem.offsets)),
-        recheck_slack=float(document.get("certificate", {}).get("recheck_slack") or float("nan")),
     )
+    result = assemble(raw, _certifier(problem, method, containment, offsets))
     return scenario, tube, problem, result
+
+
+def _certifier(problem: RGOCP, method: str, containment: str, offsets: str) -> CertifierLike:
+    """The gate's re-check of an answer solved by ``method`` in the recorded forms."""
+    from .dynamics import LinearDynamics
+    from .ocp.brouwer import BrouwerCertifier, SampledCertifier
+    from .ocp.scp import known_bound
+
+    solved = problem
+    if (problem.containment, problem.offsets) != (containment, offsets):
+        solved = dataclasses.replace(problem, containment=containment, offsets=offsets)
+    if isinstance(problem.dynamics, LinearDynamics):
+        return Certifier(solved)
+    bound = known_bound(problem) if containment == "exact" else None
+    if bound is None:
+        return SampledCertifier(solved)
+    return BrouwerCertifier(solved, bound)
 
 
 def _plain(value: Any) -> Any:

@@ -69,3 +69,19 @@ def test_load_solution_takes_a_path(lifted, tmp_path):
     )
     with pytest.raises(InvalidInputError, match="`document`"):
         load_solution(42)
+
+
+def test_a_loaded_result_is_certified_by_the_gate_not_by_the_document(lifted):
+    """``certified`` of a loaded result is decided again from (u*, R): a document claiming it
+    for a radius a hair too small for its own target loads uncertified, and one that denies it
+    for a sound answer loads certified."""
+    config, tube, problem = lifted
+    result = solve(problem)
+    assert result.certified, result.reason
+    document = result_document(config, tube, problem, result, 0.0)
+    assert load_solution(document)[3].certified
+    shrunk = dict(document, R_delta=result.R_delta * (1 - 1e-4))
+    loaded = load_solution(shrunk)[3]
+    assert not loaded.certified and loaded.status == "inaccurate"
+    assert "containment" in loaded.reason
+    assert load_solution(dict(document, certified=False))[3].certified

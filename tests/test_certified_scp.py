@@ -169,3 +169,31 @@ def test_the_brouwer_certificate_refuses_what_it_cannot_prove(problem, certified
     squeezed = dataclasses.replace(problem, v_max=first + 1e-6)
     # The same K as the answer's (the squeezed limit would also shrink the stage speeds).
     assert not holds(BrouwerCertifier(squeezed, known_bound(problem)), R)
+
+
+@pytest.mark.parametrize("row", ["u_max", "delta_nom"])
+def test_the_brouwer_gate_refuses_a_control_or_endpoint_limit_a_hair_inside(
+    problem, certified, row
+):
+    """The gate re-checks the controls and the nominal endpoint of its own rollout too: moved to
+    a hair inside the answer's worst case (the box controls' ``max |u_i| + R``; the simulated
+    nominal's endpoint offset), each is refused by name, and the unchanged problem passes."""
+    from rgocp.ocp.assemble import RawAnswer, assemble
+    from rgocp.ocp.brouwer import BrouwerCertifier
+    from rgocp.ocp.scp import known_bound
+    from rgocp.status import Status
+
+    u, R = certified.u_nominal, certified.R_delta
+    nominal = nonlinear_states(field, problem.x0, u[None], problem.dt)[0]
+    worst = {
+        "u_max": float(np.abs(u).max() + R),
+        "delta_nom": float(np.abs(nominal[-1, :3] - problem.nominal_endpoint).max()),
+    }[row]
+    raw = RawAnswer(Status.OPTIMAL, "optimal", u, R, method="scp", backend="test")
+    bound = known_bound(problem)
+    assert assemble(raw, BrouwerCertifier(problem, bound)).certified
+    hair = 1e-7 if row == "u_max" else 1e-8  # above rounding and the 1e-9 m allowance
+    squeezed = dataclasses.replace(problem, **{row: worst - hair})
+    verdict = assemble(raw, BrouwerCertifier(squeezed, bound))
+    assert not verdict.certified and verdict.status == "inaccurate"
+    assert {"u_max": "control", "delta_nom": "endpoint"}[row] in verdict.reason

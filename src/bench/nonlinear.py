@@ -83,7 +83,10 @@ def run(repeat: int = 3, nlp_repeat: int = 1) -> list[NonlinearRow]:
             "not certified",
         )
     )
-    seconds, out = _median(lambda: solve_nlp(problem), nlp_repeat)
+    # The scenario states the exact containment its certificate covers; the NLP poses the
+    # paper's sampled one, the same problem as the sampled SCP's.
+    sampled = dataclasses.replace(problem, containment="sampled")
+    seconds, out = _median(lambda: solve_nlp(sampled), nlp_repeat)
     rows.append(
         NonlinearRow(
             "nlp:ipopt",

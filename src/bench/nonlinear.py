@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["NonlinearRow", "format_table", "main", "run"]
+__all__ = ["NonlinearRow", "format_table", "main", "nlp_problem", "run"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,12 @@ def _median(run: Callable[[], tuple], repeat: int) -> tuple[float, tuple]:
         last = run()
         times.append(time.perf_counter() - start)
     return float(np.median(times)), last
+
+
+def nlp_problem(problem: object) -> object:
+    """The IPOPT row's problem: the scenario states the exact containment its certificate
+    covers, the NLP poses the paper's sampled one, the same problem as the sampled SCP's."""
+    return dataclasses.replace(problem, containment="sampled")
 
 
 def run(repeat: int = 3, nlp_repeat: int = 1) -> list[NonlinearRow]:
@@ -83,9 +89,7 @@ def run(repeat: int = 3, nlp_repeat: int = 1) -> list[NonlinearRow]:
             "not certified",
         )
     )
-    # The scenario states the exact containment its certificate covers; the NLP poses the
-    # paper's sampled one, the same problem as the sampled SCP's.
-    sampled = dataclasses.replace(problem, containment="sampled")
+    sampled = nlp_problem(problem)
     seconds, out = _median(lambda: solve_nlp(sampled), nlp_repeat)
     rows.append(
         NonlinearRow(

@@ -1,6 +1,6 @@
-"""``rgocp bench --scenario drag`` poses every row on a problem its backend takes."""
+"""``rgocp bench --scenario drag`` poses its IPOPT row on a problem the NLP family takes."""
 
-from rgocp.bench.nonlinear import format_table, nlp_problem, notes, run
+from rgocp.bench.nonlinear import nlp_problem
 from rgocp.ocp.registry import FAMILIES
 from rgocp.scenario import build, load
 

@@ -1,8 +1,8 @@
 r"""Constraint violations of an answer of the convex RG-OCP, recomputed from ``(u, R, mu)`` alone.
 
-Every solve path calls :func:`residuals` on the raw point its solver returned before it reports
-:attr:`~rgocp.status.Status.OPTIMAL`, and the benchmark uses it to grade every backend. It trusts
-no solver: the nominal trajectory is rolled out again from ``x0`` by the exact discretisation,
+The benchmark grades every backend's raw point with :func:`residuals` (what decides
+``certified`` is the gate, :mod:`~rgocp.ocp.assemble`, which takes ``(u, R)`` alone; this also
+grades what else the solver returned, ``mu`` and its states). It trusts no solver: the nominal trajectory is rolled out again from ``x0`` by the exact discretisation,
 and each limit's worst case over the whole control set is the dual-norm bound (the same
 evaluator as the certificate's, :func:`~rgocp.ocp.certificate.limit_excess`, reported here in
 each limit's units), so a solver that reports success with a wrong answer is caught here.

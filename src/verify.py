@@ -13,7 +13,8 @@ target's uncertainty is sampled and propagated with ``solve_ivp`` too:
   velocity limit at every sample time, the state box, the RTC speed bound between samples, and
   every obstacle at every fine time. For linear dynamics the step responses are simulated one
   unit offset at a time, every limit is evaluated at its exact worst case over the whole set
-  from them, and the worst-case controls themselves are simulated;
+  from them (on a grid, its largest refined in continuous time on the simulation's dense
+  output), and the worst-case controls themselves are simulated;
 - **the target**: random initial orientations (uniform in the ball and on its boundary) and rates
   propagated to ``T_f`` must put the grasp point inside the target set and be reached: by a
   least-norm offset ``|s| <= 1`` on the simulated endpoint map (linear dynamics), or as convex
@@ -188,8 +189,8 @@ def verify(
     checks.append(Check("witness endpoint error (m)", error, tolerance, error <= tolerance))
 
     if linear:
-        fine_nominal, fine_steps = _step_responses(p, u, BETWEEN)  # simulated, BETWEEN a step
-        steps = fine_steps[::BETWEEN]  # (N+1, N, n, m): at the samples
+        responses = StepResponses(p, u)  # simulated, at any time
+        steps = responses.at(p.dt * np.arange(p.N + 1))[1]  # (N+1, N, n, m): at the samples
         G_end = steps[-1, active][:, pos].sum(axis=0)  # (d, m): constant-offset endpoint map
         pinv = np.linalg.pinv(G_end)
         final = nominal[-1, pos]
@@ -223,7 +224,7 @@ def verify(
     U = [u[None] + R * s * active[None, :, None], witness]
     if linear:
         worst_controls, worst_values = _worst_cases(
-            p, u, R, nominal, steps, result.offsets, fine_nominal, fine_steps
+            p, u, R, nominal, steps, result.offsets, responses
         )
         U.append(worst_controls)
     U = np.concatenate(U)
@@ -255,7 +256,7 @@ def verify(
                     v,
                     p.v_max,
                     v <= p.v_max + tolerance,
-                    f"from simulated step responses, {BETWEEN} points per interval",
+                    f"from simulated step responses, {BETWEEN} points per interval, refined",
                 )
             )
     speed_limit = p.speed_bound()
@@ -288,7 +289,7 @@ def verify(
                         excess,
                         0.0,
                         excess <= tolerance,
-                        f"from simulated step responses, {BETWEEN} points per interval",
+                        f"from simulated step responses, {BETWEEN} points per interval, refined",
                     )
                 )
     for k, obstacle in enumerate(p.obstacles):
@@ -400,22 +401,71 @@ def _newton_offsets(
     return s, residual
 
 
-def _step_responses(p: RGOCP, u: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
-    """The nominal and the response to a unit offset at each step, by simulation.
+class StepResponses:
+    """The nominal and the response to a unit offset at each step, simulated, at any time.
 
-    Linear dynamics only (the response is the same for every amplitude), at ``points`` times
-    per interval: the nominal (N points + 1, n) and ``H[t, j]``, the states' response at fine
-    time ``t`` to a unit offset at step ``j`` (zero before ``t_j``), shape
-    (N points + 1, N, n, m).
+    Linear dynamics only (the response is the same for every amplitude). One ``solve_ivp``
+    run per interval (DOP853 with its dense output, ``rtol`` 1e-10) for the nominal and for
+    the nominal plus each unit impulse; :meth:`at` evaluates them at any times, so a worst
+    case found on a grid is refined in continuous time (:func:`_refine`).
+
+    Parameters
+    ----------
+    p : RGOCP
+    u : ndarray, shape (N, m)
     """
-    N, m = u.shape
-    impulses = np.repeat(u[None], N * m + 1, axis=0)
-    for j in range(N):
-        impulses[j * m : (j + 1) * m, j] += np.eye(m)
-    _, X = simulate(p.dynamics, p.x0, impulses, p.dt, points)
-    nominal = X[-1]
-    H = np.moveaxis((X[:-1] - nominal[None]).reshape(N, m, N * points + 1, -1), (0, 1), (1, 3))
-    return nominal, H
+
+    def __init__(self, p: RGOCP, u: np.ndarray, rtol: float = 1e-10) -> None:
+        N, m = u.shape
+        impulses = np.repeat(u[None], N * m + 1, axis=0)
+        for j in range(N):
+            impulses[j * m : (j + 1) * m, j] += np.eye(m)
+        self.N, self.m, self.n, self.dt = N, m, p.dynamics.n_state, p.dt
+        K = len(impulses)
+        x = np.broadcast_to(p.x0, (K, self.n)).reshape(-1).copy()
+        self._pieces = []
+        for k in range(N):
+            uk = impulses[:, k]
+
+            def rhs(_: float, y: np.ndarray, uk: np.ndarray = uk) -> np.ndarray:
+                return p.dynamics.field(y.reshape(K, self.n), uk).reshape(-1)
+
+            sol = solve_ivp(
+                rhs, (0.0, p.dt), x, method="DOP853", dense_output=True, rtol=rtol,
+                atol=1e-3 * rtol,
+            )  # fmt: skip
+            self._pieces.append(sol.sol)
+            x = sol.y[:, -1].copy()
+
+    def at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The nominal (T, n) and ``H[t, j]`` (T, N, n, m), the states' response at time ``t``
+        to a unit offset at step ``j`` (zero before ``t_j``), at ``times`` (T,), s."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        piece = np.clip((times // self.dt).astype(int), 0, self.N - 1)
+        X = np.empty((len(times), self.N * self.m + 1, self.n))
+        for k in np.unique(piece):
+            rows = piece == k
+            values = self._pieces[k](times[rows] - k * self.dt)  # (K n, T_k)
+            X[rows] = values.T.reshape(-1, self.N * self.m + 1, self.n)
+        nominal = X[:, -1]
+        H = (X[:, :-1] - nominal[:, None]).reshape(len(times), self.N, self.m, self.n)
+        return nominal, np.swapaxes(H, 2, 3)
+
+
+def _refine(value_at: Any, t: float, half_width: float, horizon: float) -> tuple[float, float]:
+    """The largest ``value_at(t')`` near a grid maximum ``t``, by bounded Brent search on
+    ``[t - h, t + h]`` clipped to the horizon; never below the value at ``t`` itself."""
+    from scipy.optimize import minimize_scalar
+
+    lo, hi = max(0.0, t - half_width), min(horizon, t + half_width)
+    found = minimize_scalar(
+        lambda x: -value_at(x), bounds=(lo, hi), method="bounded",
+        options={"xatol": 1e-9 * max(horizon, 1.0)},
+    )  # fmt: skip
+    best, where = value_at(t), t
+    if -found.fun > best:
+        best, where = -found.fun, float(found.x)
+    return best, where
 
 
 def _worst_cases(
@@ -425,78 +475,97 @@ def _worst_cases(
     nominal: np.ndarray,
     steps: np.ndarray,
     offsets: str,
-    fine_nominal: np.ndarray,
-    fine_steps: np.ndarray,
+    responses: StepResponses,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """The limits' exact worst cases over the control set, and the controls attaining them.
 
     For a row ``c`` at time ``t``, ``max c.(x(t) - x_nom(t)) = R sum_j |H[t, j]^T c|`` over
     per-step offsets (``R |sum_j H[t, j]^T c|`` for a constant one), attained by
     ``s_j = H[t, j]^T c / |H[t, j]^T c|`` (resp. the normalised sum). Rows: the velocity
-    components at the fine times of ``fine_steps`` (between samples too; the five largest
-    worst cases are simulated) and each obstacle's normal on the interval midpoints of the
-    sample responses ``steps`` (the interval it is nearest).
+    components and the state bounds, found on :data:`BETWEEN` points per interval and the
+    five largest (velocities) or three largest (each bound) refined in continuous time near
+    their grid point (:func:`_refine`: a 16-point grid misses up to 4e-4 m/s of a fast
+    gyroscopic chaser's peak), their attaining controls simulated; and each obstacle's normal
+    on the interval midpoints of the sample responses ``steps`` (the interval it is nearest).
     """
     active = np.arange(p.N) >= p.offset_start
     H = steps * active[None, :, None, None]
     values: dict[str, float] = {}
     controls = []
-    fine = fine_steps * active[None, :, None, None]
+    horizon, h = p.N * p.dt, p.dt / BETWEEN
+    times = np.linspace(0.0, horizon, p.N * BETWEEN + 1)
+    fine_nominal, fine = responses.at(times)
+    fine = fine * active[None, :, None, None]
 
-    def reach(comps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Rows ``H[t, j]^T e_c`` (c, T, N, m) and their worst deviation (c, T), per unit R."""
-        rows = np.moveaxis(fine[:, :, comps], 2, 0)
+    def deviation(rows: np.ndarray) -> np.ndarray:
+        """Worst deviation per unit R of rows ``H[t, j]^T e_c`` (..., N, m)."""
         if offsets == "per_step":
-            return rows, np.linalg.norm(rows, axis=3).sum(axis=2)
-        return rows, np.linalg.norm(rows.sum(axis=2), axis=2)
+            return np.linalg.norm(rows, axis=-1).sum(axis=-1)
+        return np.linalg.norm(rows.sum(axis=-2), axis=-1)
 
-    def attaining(rows: np.ndarray, c: int, k: int, sign: float) -> np.ndarray:
-        """The control of the set that attains ``sign * x_c`` at fine time ``k``'s worst."""
+    def attaining(rows: np.ndarray, sign: float) -> np.ndarray:
+        """The control of the set that attains ``sign * x_c`` at the worst, from its rows
+        (N, m)."""
         if offsets == "per_step":
-            g = rows[c, k]
-            s = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+            s = rows / np.maximum(np.linalg.norm(rows, axis=1, keepdims=True), 1e-300)
         else:
-            g = rows[c, k].sum(axis=0)
+            g = rows.sum(axis=0)
             s = np.broadcast_to(g / max(np.linalg.norm(g), 1e-300), u.shape)
         return u + sign * R * s * active[:, None]
 
+    def rows_at(t: float, c: int) -> tuple[float, np.ndarray]:
+        nominal_t, H_t = responses.at(np.array([t]))
+        return float(nominal_t[0, c]), H_t[0, :, c] * active[:, None]
+
+    def refined(grid: np.ndarray, comps: np.ndarray, value: Any, sign: Any, count: int) -> float:
+        """The largest of ``grid`` (C, T), its ``count`` largest refined in continuous time,
+        where ``value(x_a, rows, a)`` is row ``a``'s worst case and ``sign(x_a)`` the side it
+        is attained on; appends the attaining controls."""
+        best = float(grid.max())
+        for c, k in zip(
+            *np.unravel_index(np.argsort(grid, axis=None)[-count:], grid.shape), strict=True
+        ):
+            a = int(comps[c])
+            top, t = _refine(lambda x, a=a: value(*rows_at(x, a), a), times[k], h, horizon)
+            best = max(best, top)
+            x_a, rows = rows_at(t, a)
+            controls.append(attaining(rows, sign(x_a)))
+        return best
+
     if p.v_max is not None:
         vel = np.asarray(p.dynamics.velocity_indices)
-        rows, deviation = reach(vel)
-        worst = np.abs(fine_nominal[:, vel]).T + R * deviation  # (c, T)
-        values["v_max"] = float(worst.max())
-        for c, k in zip(
-            *np.unravel_index(np.argsort(worst, axis=None)[-5:], worst.shape), strict=True
-        ):
-            controls.append(attaining(rows, c, k, np.sign(fine_nominal[k, vel[c]]) or 1.0))
-    for bound, sign, name in (
+        grid = np.abs(fine_nominal[:, vel]).T + R * deviation(np.moveaxis(fine[:, :, vel], 2, 0))
+        values["v_max"] = refined(
+            grid,
+            vel,
+            lambda x_a, rows, a: abs(x_a) + R * float(deviation(rows)),
+            lambda x_a: np.sign(x_a) or 1.0,
+            5,
+        )
+    for bound, side, name in (
         (p.state_upper, 1.0, "state_upper"),
         (p.state_lower, -1.0, "state_lower"),
     ):
         comps = np.array([], int) if bound is None else np.flatnonzero(np.isfinite(bound))
         if comps.size:
-            rows, deviation = reach(comps)
-            excess = sign * (fine_nominal[:, comps].T - bound[comps, None]) + R * deviation
-            values[name] = float(excess.max())
-            c, k = np.unravel_index(int(np.argmax(excess)), excess.shape)
-            controls.append(attaining(rows, c, k, sign))
+            grid = side * (fine_nominal[:, comps].T - bound[comps, None]) + R * deviation(
+                np.moveaxis(fine[:, :, comps], 2, 0)
+            )
+            values[name] = refined(
+                grid,
+                comps,
+                lambda x_a, rows, a, b=bound, e=side: e * (x_a - b[a]) + R * float(deviation(rows)),
+                lambda x_a, e=side: e,
+                3,
+            )
     pos = np.asarray(p.position_indices)
     for obstacle in p.obstacles:
         # p.(x_k + x_{k+1}) / 2 at its worst: towards the obstacle, at the interval nearest it.
         mid = 0.5 * (H[:-1] + H[1:])[:, :, pos]  # (N, N, d, m)
         rows = np.einsum("kjdm,d->kjm", mid, obstacle.normal)
         centre = 0.5 * (nominal[:-1, pos] + nominal[1:, pos]) @ obstacle.normal
-        if offsets == "per_step":
-            reach = centre + R * np.linalg.norm(rows, axis=2).sum(axis=1)
-        else:
-            reach = centre + R * np.linalg.norm(rows.sum(axis=1), axis=1)
-        k = int(np.argmax(reach))
-        if offsets == "per_step":
-            s = rows[k] / np.maximum(np.linalg.norm(rows[k], axis=1, keepdims=True), 1e-300)
-        else:
-            g = rows[k].sum(axis=0)
-            s = np.broadcast_to(g / max(np.linalg.norm(g), 1e-300), u.shape)
-        controls.append(u + R * s * active[:, None])
+        k = int(np.argmax(centre + R * deviation(rows)))
+        controls.append(attaining(rows[k], 1.0))
     if not controls:
         return np.empty((0, *u.shape)), values
     return np.stack(controls), values

@@ -276,3 +276,45 @@ def test_verify_checks_state_bounds_at_the_sets_worst_case(tmp_path):
     document["scenario"]["chaser"]["state_upper"][1] = worst - 1e-5
     path.write_text(json.dumps(document), encoding="utf-8")
     assert main(["verify", str(path), *quick]) != 0
+
+
+def test_verify_finds_a_fast_gyroscopic_peak_between_its_grid_points():
+    """A chaser whose velocity turns at 1 rad/s (a Coriolis term ``2 W`` with W = 0.5 rad/s)
+    peaks between the verifier's 16 points per interval: a grid alone missed 1.2e-3 m/s and
+    verified a v_max below the truth. Refined in continuous time, the verifier's worst case
+    matches the oracle's (expm, 4001 points per interval) and a v_max a hair below it fails."""
+    from rgocp.dynamics import LinearDynamics
+    from rgocp.scenario import target_body
+    from rgocp.verify import verify
+
+    W = 0.5
+    A = np.zeros((6, 6))
+    A[:3, 3:] = np.eye(3)
+    A[3, 4], A[4, 3] = 2 * W, -2 * W
+    B = np.vstack([np.zeros((3, 3)), np.eye(3) / MASS])
+    base = scenarios.load("paper")
+    base["chaser"].update(N=10, dt=3.0, v_max=1.0, u_max=5.0)
+    tube, problem = scenarios.build(base)
+    chaser = LinearDynamics(A, B, position_indices=[0, 1, 2], velocity_indices=[3, 4, 5])
+    problem = problem.replace(dynamics=chaser)
+    result = solve(problem, solver="qp:piqp")
+    assert result.certified, result.reason
+    truth, _ = worst_velocity(
+        A, B, np.zeros(6), result.u_nominal, result.R_delta, 3.0, problem.offsets, points=4001
+    )
+    grid, _ = worst_velocity(
+        A, B, np.zeros(6), result.u_nominal, result.R_delta, 3.0, problem.offsets, points=17
+    )
+    assert truth - grid > 1e-4  # the grid alone misses the peak
+    body, orientation = target_body(base)
+
+    def verdict(v_max):
+        report = verify(
+            tube, body, orientation, problem.replace(v_max=v_max), result, samples=200, controls=50
+        )
+        (check,) = [c for c in report.checks if c.name.startswith("worst velocity")]
+        return report.verified, check.value
+
+    verified, found = verdict(problem.v_max)
+    assert verified and abs(found - truth) < 1e-6
+    assert not verdict(truth - 1e-5)[0]

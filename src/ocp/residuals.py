@@ -2,10 +2,11 @@ r"""Constraint violations of an answer of the convex RG-OCP, recomputed from ``(
 
 The benchmark grades every backend's raw point with :func:`residuals` (what decides
 ``certified`` is the gate, :mod:`~rgocp.ocp.assemble`, which takes ``(u, R)`` alone; this also
-grades what else the solver returned, ``mu`` and its states). It trusts no solver: the nominal trajectory is rolled out again from ``x0`` by the exact discretisation,
-and each limit's worst case over the whole control set is the dual-norm bound (the same
-evaluator as the certificate's, :func:`~rgocp.ocp.certificate.limit_excess`, reported here in
-each limit's units), so a solver that reports success with a wrong answer is caught here.
+grades what else the solver returned, ``mu`` and its states). It trusts no solver: the nominal
+trajectory is rolled out again from ``x0`` by the exact discretisation, and each limit's worst
+case over the whole control set is the dual-norm bound (the same evaluator as the
+certificate's, :func:`~rgocp.ocp.certificate.limit_excess`, reported here in each limit's
+units), so a solver that reports success with a wrong answer is caught here.
 """
 
 from __future__ import annotations

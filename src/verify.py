@@ -706,12 +706,26 @@ def _document_checks(
         except (TypeError, ValueError):
             gap = np.inf
         checks.append(Check(f"field `{field}` matches the scenario (m)", gap, 1e-9, gap <= 1e-9))
+    # The document's own fields (the loaded result recomputes them from the controls).
     _, nominal = simulate(problem.dynamics, problem.x0, result.u_nominal[None], problem.dt, 1)
-    gap = float(np.abs(nominal[0] - result.x_nominal).max())
+    stored_x = np.asarray(document["x_nominal"], dtype=float)
+    gap = (
+        float(np.abs(nominal[0] - stored_x).max()) if stored_x.shape == nominal[0].shape else np.inf
+    )
     checks.append(Check("field `x_nominal` matches the controls", gap, 1e-6, gap <= 1e-6))
     cost = problem.cost(result.u_nominal, result.R_delta)
-    gap = abs(cost - result.cost) / max(abs(cost), 1e-12)
+    gap = abs(cost - float(document["cost"])) / max(abs(cost), 1e-12)
     checks.append(Check("field `cost` matches the controls (relative)", gap, 1e-9, gap <= 1e-9))
     R = result.R_delta
     checks.append(Check("field `R_delta` is a radius", R, 0.0, bool(np.isfinite(R) and R >= 0)))
+    claimed = bool(document.get("certified"))
+    checks.append(
+        Check(
+            "field `certified` matches the gate's re-check",
+            float(claimed),
+            float(result.certified),
+            result.certified or not claimed,
+            result.reason if claimed and not result.certified else "",
+        )
+    )
     return checks

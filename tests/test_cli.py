@@ -144,6 +144,29 @@ def test_verify_command_passes_on_the_demo_result(demo):
     assert out.strip().endswith("verified: yes")
 
 
+@pytest.mark.parametrize("edit", ["x_nominal", "cost", "R_delta"])
+def test_verify_checks_the_documents_own_fields(demo, edit):
+    """The loaded result recomputes its trajectory, cost and certificate from the controls, so
+    verify compares the document's stored fields with them: an edited trajectory or cost fails
+    its field check, and a radius a hair too small fails the certified claim."""
+    from rgocp.verify import verify_document
+
+    document = demo[3]
+    edited = dict(document)
+    if edit == "x_nominal":
+        x = np.array(document["x_nominal"])
+        x[-1, 0] += 1e-4
+        edited["x_nominal"] = x.tolist()
+    elif edit == "cost":
+        edited["cost"] = document["cost"] * (1 + 1e-6)
+    else:
+        edited["R_delta"] = document["R_delta"] * (1 - 1e-4)
+    report = verify_document(edited, samples=100, controls=20)
+    failed = [c.name for c in report.checks if not c.ok]
+    field = {"x_nominal": "x_nominal", "cost": "cost", "R_delta": "certified"}[edit]
+    assert not report.verified and any(f"field `{field}`" in name for name in failed), failed
+
+
 def test_demo_exits_0_and_writes_the_documented_format(demo, paper_problem):
     status, out, err, doc, _ = demo
     assert status == 0 and err == ""

@@ -282,7 +282,8 @@ def test_verify_finds_a_fast_gyroscopic_peak_between_its_grid_points():
     """A chaser whose velocity turns at 1 rad/s (a Coriolis term ``2 W`` with W = 0.5 rad/s)
     peaks between the verifier's 16 points per interval: a grid alone missed 1.2e-3 m/s and
     verified a v_max below the truth. Refined in continuous time, the verifier's worst case
-    matches the oracle's (expm, 4001 points per interval) and a v_max a hair below it fails."""
+    matches the oracle's (expm, 801 points per interval: below the true peak by at most its
+    curvature |v| (2 W)^2 h^2 / 8 <= 2e-6 m/s) and a v_max a hair below it fails."""
     from rgocp.dynamics import LinearDynamics
     from rgocp.scenario import target_body
     from rgocp.verify import verify
@@ -300,7 +301,7 @@ def test_verify_finds_a_fast_gyroscopic_peak_between_its_grid_points():
     result = solve(problem, solver="qp:piqp")
     assert result.certified, result.reason
     truth, _ = worst_velocity(
-        A, B, np.zeros(6), result.u_nominal, result.R_delta, 3.0, problem.offsets, points=4001
+        A, B, np.zeros(6), result.u_nominal, result.R_delta, 3.0, problem.offsets, points=801
     )
     grid, _ = worst_velocity(
         A, B, np.zeros(6), result.u_nominal, result.R_delta, 3.0, problem.offsets, points=17
@@ -316,5 +317,5 @@ def test_verify_finds_a_fast_gyroscopic_peak_between_its_grid_points():
         return report.verified, check.value
 
     verified, found = verdict(problem.v_max)
-    assert verified and abs(found - truth) < 1e-6
+    assert verified and truth - 1e-7 <= found <= truth + 3e-6
     assert not verdict(truth - 1e-5)[0]

@@ -37,7 +37,14 @@ from scipy.spatial import ConvexHull, QhullError
 from ..dynamics import step_responses
 from ..errors import InvalidInputError
 
-__all__ = ["OFFSETS", "OffsetResponse", "discrete_model", "endpoint_facets", "least_norm_map"]
+__all__ = [
+    "OFFSETS",
+    "OffsetResponse",
+    "check_model",
+    "discrete_model",
+    "endpoint_facets",
+    "least_norm_map",
+]
 
 #: How the control offset may vary over the horizon.
 OFFSETS = ("per_step", "constant")
@@ -195,3 +202,20 @@ def endpoint_facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, 
     equations = np.unique(np.round(hull.equations, 12), axis=0)
     norms = np.linalg.norm(equations[:, :-1], axis=1)
     return equations[:, :-1] / norms[:, None], -equations[:, -1] / norms
+
+
+def check_model(
+    model: object, N: int, n: int, m: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """``model`` as arrays (A (N, n, n), B (N, n, m), c (N, n) or None), or an error naming it."""
+    from ..checks import as_finite_array
+
+    try:
+        A, B, c = model  # type: ignore[misc]
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError("Expected `model` to be a tuple (A, B, c).") from exc
+    A = as_finite_array(A, "model A", (N, n, n))
+    B = as_finite_array(B, "model B", (N, n, m))
+    if c is not None:
+        c = as_finite_array(c, "model c", (N, n))
+    return A, B, c

@@ -34,13 +34,13 @@ from ..status import Status, map_status
 from .assemble import Certifier, RawAnswer, assemble
 from .between_samples import interval_grid
 from .containment import SampledContainment, make_containment
-from .control_set import OffsetResponse, discrete_model
+from .control_set import OffsetResponse, check_model, discrete_model
 from .diagnosis import diagnose
 from .problem import RGOCP
 from .registry import check_options, get_backend
 from .resolve import Resolvable
 from .result import RGOCPResult, normalise_rows, timings
-from .rows import check_model, dynamics_constraints, obstacle_rows, set_limits
+from .rows import dynamics_constraints, obstacle_rows, set_limits
 
 __all__ = ["ConvexRGOCP"]
 

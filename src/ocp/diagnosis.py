@@ -8,9 +8,9 @@ import numpy as np
 from ..dynamics import LinearDynamics
 from .between_samples import interval_grid
 from .containment import make_containment
-from .control_set import OffsetResponse, discrete_model
+from .control_set import OffsetResponse, check_model, discrete_model
 from .problem import RGOCP
-from .rows import check_model, dynamics_constraints, obstacle_rows, set_limits
+from .rows import dynamics_constraints, obstacle_rows, set_limits
 
 __all__ = ["diagnose"]
 

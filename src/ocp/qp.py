@@ -46,7 +46,7 @@ from ..status import Status
 from .assemble import Certifier, RawAnswer, assemble
 from .between_samples import interior_rows, interval_grid
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
-from .control_set import OffsetResponse, discrete_model
+from .control_set import OffsetResponse, check_model, discrete_model
 from .problem import RGOCP
 from .qp_status import qp_iterations, qp_solver_seconds, qp_status
 from .registry import FAMILIES, check_options, get_backend
@@ -56,8 +56,11 @@ from .result import RGOCPResult, normalise_rows, timings
 __all__ = ["QPRGOCP", "RGOCPQP", "check_qp_problem"]
 
 
-def check_qp_problem(problem: object, conic: bool = False) -> RGOCP:
+def check_qp_problem(problem: object, conic: bool = False, affine_model: bool = False) -> RGOCP:
     """Return ``problem`` if its convex program is a QP, else raise naming what is not.
+
+    ``affine_model``: the program is posed on a given affine model (the nonlinear SCP's
+    start), so the problem's own dynamics need not be linear.
 
     Raises
     ------
@@ -67,7 +70,7 @@ def check_qp_problem(problem: object, conic: bool = False) -> RGOCP:
     """
     if not isinstance(problem, RGOCP):
         raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {type(problem).__name__}.")
-    why = FAMILIES["conic" if conic else "qp"].supports(problem)
+    why = FAMILIES["conic" if conic else "qp"].supports(problem, affine_model=affine_model)
     if why is not None:
         raise InvalidInputError(why)
     return problem
@@ -97,6 +100,10 @@ class RGOCPQP:
     conic : bool
         Leave the exact containment's cone rows to :class:`~rgocp.ocp.conic.ConicRGOCP` (no
         containment rows here for ``containment="exact"``).
+    model : (A, B, c), optional
+        A discrete affine model ``x_{k+1} = A_k x_k + B_k u_k + c_k`` (shapes (N, n, n),
+        (N, n, m), (N, n) or None) to pose the program on instead of the exact discretisation
+        of linear dynamics: the nonlinear SCP's start, the dynamics linearised about a nominal.
 
     Attributes
     ----------
@@ -112,14 +119,14 @@ class RGOCPQP:
         ``R >= 0``, ``mu >= 0``, the nominal endpoint box; infinite elsewhere.
     """
 
-    def __init__(self, problem: RGOCP, conic: bool = False) -> None:
-        p = check_qp_problem(problem, conic)
+    def __init__(self, problem: RGOCP, conic: bool = False, model: tuple | None = None) -> None:
+        p = check_qp_problem(problem, conic, affine_model=model is not None)
         self.problem = p
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         pos = np.asarray(p.position_indices)
         S = p.directions
-        self.model = discrete_model(p)
-        Ad, Bd = self.model[0][0], self.model[1][0]
+        self.model = discrete_model(p) if model is None else check_model(model, N, n, m)
+        A_k, B_k, c_k = self.model
         self.response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
         G_off = self.response.constant  # (N+1, n, m)
         self.offset_response = G_off
@@ -147,8 +154,8 @@ class RGOCPQP:
         eq.add(np.arange(n), ox + np.arange(n), 1.0)
         rows = n + k * n + np.arange(n)[None, :, None]  # (N, n, 1): row of x_{k+1, i}
         eq.add(rows, ox + (k + 1) * n + np.arange(n)[None, :, None], 1.0)
-        eq.add(rows, ox + k * n + np.arange(n)[None, None, :], -Ad[None])
-        eq.add(rows, k * m + np.arange(m)[None, None, :], -Bd[None])
+        eq.add(rows, ox + k * n + np.arange(n)[None, None, :], -A_k)
+        eq.add(rows, k * m + np.arange(m)[None, None, :], -B_k)
         r_sum = n + N * n
         i, j = np.arange(V)[:, None], np.arange(M)[None, :]
         eq.add(r_sum + i, omu + i * M + j, 1.0)
@@ -166,6 +173,8 @@ class RGOCPQP:
         self._b_x0 = slice(0, n)
         self._b_vertices = slice(r_in, r_in + V * d)
         self.b = np.zeros(self.A.shape[0])
+        if c_k is not None:
+            self.b[n : n + N * n] = c_k.ravel()
 
         # Inequalities: +-u + R <= u_max, the worst-case rows of every state limit, facets.
         spread = self.response.spread()  # (N+1, n)
@@ -347,6 +356,8 @@ class QPRGOCP(Resolvable):
     solver : str
         A ``qp:`` backend of :data:`~rgocp.ocp.backends.BACKENDS` (``"qp:piqp"``, ``"qp:osqp"``,
         ...), or the bare qpsolvers name (``"piqp"``).
+    model : (A, B, c), optional
+        An affine model to pose the program on (:class:`RGOCPQP`).
     **settings
         Solver options over the backend's defaults (e.g. ``eps_abs=1e-7`` for OSQP); an
         unknown name raises :class:`~rgocp.errors.InvalidInputError` naming the valid ones.
@@ -364,7 +375,14 @@ class QPRGOCP(Resolvable):
         The solver's iterations in the last solve, when it reports them.
     """
 
-    def __init__(self, problem: RGOCP, solver: str = "qp:piqp", **settings: Any) -> None:
+    def __init__(
+        self,
+        problem: RGOCP,
+        solver: str = "qp:piqp",
+        *,
+        model: tuple | None = None,
+        **settings: Any,
+    ) -> None:
         if not isinstance(solver, str):
             raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
         name = solver if ":" in solver else f"qp:{solver.lower()}"
@@ -375,7 +393,7 @@ class QPRGOCP(Resolvable):
                 "rgocp.ocp.make_solver (or solve) for the other families."
             )
         start = perf_counter()
-        self.qp = RGOCPQP(problem)
+        self.qp = RGOCPQP(problem, model=model)
         self.problem = self.qp.problem
         self.solver = self.backend.solver
         self.settings = check_options(self.backend, settings)
@@ -418,7 +436,8 @@ class QPRGOCP(Resolvable):
         if status is Status.INFEASIBLE:
             from .diagnosis import diagnose
 
-            message = f"{diagnose(self.problem, target=self.qp.target)} ({message})"
+            why = diagnose(self.problem, target=self.qp.target, model=self.qp.model)
+            message = f"{why} ({message})"
         elapsed = perf_counter() - start
         return self._result(status, message, timings(build, elapsed, bare))
 

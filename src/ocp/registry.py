@@ -88,12 +88,16 @@ class Family:
     state_limits: bool = True
     why: Mapping[str, str] = field(default_factory=dict)
 
-    def supports(self, problem: Any) -> str | None:
-        """None if the family takes ``problem``, else why not (the first feature it lacks)."""
+    def supports(self, problem: Any, *, affine_model: bool = False) -> str | None:
+        """None if the family takes ``problem``, else why not (the first feature it lacks).
+
+        ``affine_model``: the program is posed on a given affine model, so the problem's own
+        dynamics are not asked about.
+        """
         p = problem
         kind = dynamics_kind(p.dynamics)
         found = []
-        if kind not in self.dynamics:
+        if kind not in self.dynamics and not affine_model:
             allowed = " or ".join(self.dynamics)
             found.append(("dynamics", f"{allowed} dynamics", type(p.dynamics).__name__))
         if p.control_set not in self.control_sets:

@@ -15,14 +15,12 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import InvalidInputError
 from .between_samples import IntervalGrid, interior_rows
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse
 from .problem import RGOCP
 
 __all__ = [
-    "check_model",
     "dynamics_constraints",
     "interior_limits",
     "lifted_containment",
@@ -178,19 +176,3 @@ def lifted_containment(
         cp.sum(mu, axis=1) == R,
         vertices == np.ones((V, 1)) @ cp.reshape(final, (1, d), order="C") + mu @ reach,
     ]
-
-
-def check_model(
-    model: object, N: int, n: int, m: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    from ..checks import as_finite_array
-
-    try:
-        A, B, c = model  # type: ignore[misc]
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError("Expected `model` to be a tuple (A, B, c).") from exc
-    A = as_finite_array(A, "model A", (N, n, n))
-    B = as_finite_array(B, "model B", (N, n, m))
-    if c is not None:
-        c = as_finite_array(c, "model c", (N, n))
-    return A, B, c

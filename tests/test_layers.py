@@ -94,8 +94,9 @@ def test_no_import_cycle_in_src():
 
 
 def test_the_default_solve_never_imports_cvxpy():
-    """The facet QP (PIQP) and the conic path need no cvxpy: a fresh process that solves the
-    paper problem through them must not load it (a 0.5 s import on every command)."""
+    """The facet QP (PIQP), the conic path and the nonlinear SCP (Clarabel direct, its start a
+    sparse QP) need no cvxpy: a fresh process that solves the paper problem through them and
+    the drag problem must not load it (a 0.5 s import on every command)."""
     import subprocess
     import sys
 
@@ -106,6 +107,8 @@ def test_the_default_solve_never_imports_cvxpy():
         "_, p = scenario.build(scenario.load('paper'))\n"
         "assert solve(p, solver='qp:piqp').certified\n"
         "assert solve(p.replace(containment='exact'), solver='conic:clarabel').certified\n"
+        "_, drag = scenario.build(scenario.load('drag'))\n"
+        "assert solve(drag, method='scp').certified\n"
         "print('cvxpy' in sys.modules)\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)

@@ -9,13 +9,10 @@ linear one is built once in cvxpy (DPP), the nonlinear ones are assembled direct
 Clarabel and run by :class:`~rgocp.sequential.DirectSCPSolver` (their subproblems change in
 every coefficient per iteration, which is where cvxpy's compilation costs most):
 
-- :class:`LinearFormulation` (linear dynamics). States tied by the exact discrete dynamics,
-  exact dual-norm limits (:func:`~rgocp.ocp.rows.set_limits`), containment linear in
-  ``mu = R Lambda`` (``lifted=False`` keeps the paper's bilinear ``Y = Lambda X_delta(T_f)`` and
-  linearises it). Only the obstacle rows on the RTC are nonconvex (see
-  :meth:`LinearFormulation._linear_obstacles`): linear plus concave in the states, so the
-  linearised rows are a conservative restriction and every iterate is safe. The start is the
-  convex program of :mod:`rgocp.ocp.convex`; without obstacles the SCP stops at once there.
+- :class:`~rgocp.ocp.scp_linear.LinearFormulation` (linear dynamics): exact dynamics, limits
+  and containment, in cvxpy; only the obstacle rows on the RTC are nonconvex, and their
+  linearisation is a conservative restriction (every iterate is safe). Without obstacles the
+  SCP stops at once at its start, the convex program.
 - :class:`~rgocp.ocp.scp_certified.CertifiedFormulation` (nonlinear dynamics with known
   second-derivative bounds: :class:`~rgocp.dynamics.QuadraticDrag`, or ``derivative_bounds``):
   DESIGN.md's Brouwer certificate, for offsets held constant over the horizon, re-checked with
@@ -39,22 +36,20 @@ import dataclasses
 from time import perf_counter
 from typing import Any, Protocol
 
-import cvxpy as cp
 import numpy as np
 
 from ..dynamics import LinearDynamics
 from ..dynamics.drag import QuadraticDrag
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, general_bound
-from ..sequential import SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.direct import DirectSCPSolver
+from ..sequential.result import SCPResult
+from ..sequential.settings import SCPSettings
 from .assemble import Certifier, CertifierLike, RawAnswer, assemble
 from .brouwer import BrouwerCertifier, SampledCertifier
-from .diagnosis import diagnose
 from .problem import RGOCP
 from .result import RGOCPResult
 from .scp_certified import CertifiedFormulation
-from .scp_linear import LinearFormulation
 from .scp_sampled import SampledFormulation
 
 __all__ = [
@@ -62,7 +57,6 @@ __all__ = [
     "SCPRGOCP",
     "CertifiedFormulation",
     "Formulation",
-    "LinearFormulation",
     "SampledFormulation",
 ]
 
@@ -98,8 +92,8 @@ DEFAULT_SETTINGS = SCPSettings(
 class Formulation(Protocol):
     """What :class:`SCPRGOCP` needs of every formulation.
 
-    A cvxpy formulation (:class:`LinearFormulation`) also gives ``u``, ``radius``,
-    ``variables``, ``constraints``, ``nonconvex``, ``trust`` and ``update`` for an
+    A cvxpy formulation (:class:`~rgocp.ocp.scp_linear.LinearFormulation`) also gives ``u``,
+    ``radius``, ``variables``, ``constraints``, ``nonconvex``, ``trust`` and ``update`` for an
     :class:`~rgocp.sequential.SCPProblem`; a direct one gives ``subproblem``, a
     :class:`~rgocp.sequential.direct.Subproblem`.
     """
@@ -204,8 +198,12 @@ class SCPRGOCP:
         self.formulation = f = _pick(p, formulation, lifted, bound, settings)
         if isinstance(f, (SampledFormulation, CertifiedFormulation)):  # assembled for Clarabel
             self.scp_problem = None
-            self.engine: SCPSolver | DirectSCPSolver = DirectSCPSolver(f.subproblem, settings)
-        else:
+            self.engine: Any = DirectSCPSolver(f.subproblem, settings)
+        else:  # the linear formulation, in cvxpy
+            import cvxpy as cp
+
+            from ..sequential import SCPProblem, SCPSolver
+
             cost = 0.5 * p.control_weight * cp.sum_squares(f.u)
             cost += 0.5 * p.radius_weight * p.N * cp.square(f.radius)
             self.scp_problem = SCPProblem(
@@ -228,8 +226,9 @@ class SCPRGOCP:
         return bool(getattr(self.formulation, "lifted", False))
 
     @property
-    def coefficients(self) -> cp.Variable | None:
-        """The containment coefficients (``mu`` or ``lam``), None for the certified form."""
+    def coefficients(self) -> Any:
+        """The containment coefficients (``mu`` or ``lam``, a cvxpy Variable), None for the
+        certified form."""
         return getattr(self.formulation, "coefficients", None)
 
     def initial_guess(self) -> dict[str, np.ndarray]:
@@ -284,7 +283,7 @@ class SCPRGOCP:
                     return dataclasses.replace(first, method="scp", timings_ms=timings)
                 model = getattr(self.formulation, "_model", None)
                 why = (
-                    diagnose(p, solver, model=model)
+                    _diagnose(p, solver, model=model)
                     if model is not None
                     else "no control set meets every limit and contains the target"
                 )
@@ -353,7 +352,7 @@ def _pick(
     lifted: bool,
     bound: SecondOrderBound | None,
     settings: SCPSettings,
-) -> LinearFormulation | CertifiedFormulation | SampledFormulation:
+) -> Formulation:
     linear = isinstance(p.dynamics, LinearDynamics)
     if formulation == "auto":
         formulation = "linear" if linear else "certified"
@@ -365,6 +364,8 @@ def _pick(
                 f"Expected linear dynamics for formulation='linear', got "
                 f"{type(p.dynamics).__name__}."
             )
+        from .scp_linear import LinearFormulation  # cvxpy, on use
+
         return LinearFormulation(p, lifted)
     if formulation in ("certified", "sampled") and settings.solver != "CLARABEL":
         raise InvalidInputError(
@@ -388,4 +389,11 @@ def _diagnosis_suffix(problem: RGOCP, solver: str) -> str:
     """The convex diagnosis of which limit blocks the target, for linear dynamics."""
     if not isinstance(problem.dynamics, LinearDynamics):
         return ""
-    return "; convex diagnosis: " + diagnose(problem, solver)
+    return "; convex diagnosis: " + _diagnose(problem, solver)
+
+
+def _diagnose(*args: Any, **kwargs: Any) -> str:
+    """:func:`~rgocp.ocp.diagnosis.diagnose` (cvxpy), imported for an infeasible case only."""
+    from .diagnosis import diagnose
+
+    return diagnose(*args, **kwargs)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import importlib.util
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -44,6 +45,10 @@ def check_solver(solver: object, name: str = "solver") -> str:
     if not isinstance(solver, str):
         raise InvalidInputError(f"Expected `{name}` to be a solver name (str), got {solver!r}.")
     upper = solver.upper()
+    if upper == "CLARABEL" and importlib.util.find_spec("clarabel") is not None:
+        # The default, and the direct subproblems' solver: cvxpy's interface to it needs only
+        # the module, so asking cvxpy (0.5 s to import) would say nothing more.
+        return upper
     installed = _installed_solvers()
     if upper not in installed:  # perhaps installed since the list was made: ask cvxpy again
         _installed_solvers.cache_clear()

@@ -184,9 +184,7 @@ def verify(
     norm = float(np.linalg.norm(offsets, axis=1).max())
     checks.append(Check("largest witness offset |s|", norm, 1.0, norm <= 1.0 + tolerance))
     witness = u[None] + R * offsets[:, None, :] * active[None, :, None]
-    _, X = simulate(p.dynamics, p.x0, witness, p.dt, points)
-    error = np.linalg.norm(X[:, -1][:, pos] - targets, axis=1).max()
-    checks.append(Check("witness endpoint error (m)", error, tolerance, error <= tolerance))
+    at_witness = len(checks)  # their endpoint error, from the one simulation of every control
 
     if linear:
         responses = StepResponses(p, u)  # simulated, at any time
@@ -236,6 +234,11 @@ def verify(
         Check("largest control over the set (N)", largest, p.u_max, largest <= p.u_max + tolerance)
     )
     times, X = simulate(p.dynamics, p.x0, U, p.dt, points)
+    ends = X[len(s) : len(s) + len(witness), -1][:, pos]
+    error = float(np.linalg.norm(ends - targets, axis=1).max())
+    checks.insert(
+        at_witness, Check("witness endpoint error (m)", error, tolerance, error <= tolerance)
+    )
     if p.v_max is not None:
         vel = p.dynamics.velocity_indices
         v = float(np.abs(X[:, :, vel]).max())

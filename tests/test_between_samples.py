@@ -162,6 +162,12 @@ def test_the_curvature_bound_holds_for_random_controls_of_the_set():
     A, B = _hcw(0.05)
     rng = np.random.default_rng(1)
     h = 1e-2
+    # The flows at the probe times within an interval, the same for every interval and control.
+    trios = [
+        [_flow(A, B, t) for t in (tau - h, tau, tau + h)]
+        for tau in np.linspace(h, problem.dt - h, 12)
+    ]
+    Phi_dt, Gam_dt = _flow(A, B, problem.dt)
     worst_ratio = 0.0
     for _ in range(40):
         s = rng.normal(size=u.shape)
@@ -169,13 +175,11 @@ def test_the_curvature_bound_holds_for_random_controls_of_the_set():
         w = u + R * s
         state = problem.x0
         for k in range(problem.N):
-            for tau in np.linspace(h, problem.dt - h, 12):
-                trio = [_flow(A, B, t) for t in (tau - h, tau, tau + h)]
+            for trio in trios:
                 v = np.array([Phi @ state + Gam @ w[k] for Phi, Gam in trio])[:, 3:6]
                 second = np.abs(v[0] - 2 * v[1] + v[2]) / h**2
                 worst_ratio = max(worst_ratio, float(np.max(second / M[k])))
-            Phi, Gam = _flow(A, B, problem.dt)
-            state = Phi @ state + Gam @ w[k]
+            state = Phi_dt @ state + Gam_dt @ w[k]
     assert worst_ratio <= 1.0 + 1e-3  # (second differences carry O(h^2) error)
     assert worst_ratio > 0.05  # and the bound is not vacuous
 

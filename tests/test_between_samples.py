@@ -210,7 +210,10 @@ def test_verify_rejects_a_document_whose_v_max_is_below_its_worst_between_sample
         encoding="utf-8",
     )
     out = tmp_path / "out"
-    assert main(["solve", str(scenario), "--out", str(out), "--solver", "qp:piqp"]) == 0
+    assert (
+        main(["solve", str(scenario), "--out", str(out), "--solver", "qp:piqp", "--no-figures"])
+        == 0
+    )
     path = out / "result.json"
     quick = ["--samples", "200", "--controls", "50"]
     assert main(["verify", str(path), *quick]) == 0
@@ -268,7 +271,10 @@ def test_verify_checks_state_bounds_at_the_sets_worst_case(tmp_path):
         encoding="utf-8",
     )
     out = tmp_path / "out"
-    assert main(["solve", str(scenario), "--out", str(out), "--solver", "qp:piqp"]) == 0
+    assert (
+        main(["solve", str(scenario), "--out", str(out), "--solver", "qp:piqp", "--no-figures"])
+        == 0
+    )
     path = out / "result.json"
     quick = ["--samples", "200", "--controls", "50"]
     assert main(["verify", str(path), *quick]) == 0  # the null entries read back as inf

@@ -234,7 +234,7 @@ def test_scenario_prints_toml_that_parses_back(name):
 def test_solving_the_printed_file_gives_the_same_result(demo, tmp_path):
     path = tmp_path / "paper.toml"
     path.write_text(run(["scenario", "paper"])[1], encoding="utf-8")
-    status, _, err = run(["solve", str(path), "--out", str(tmp_path / "out")])
+    status, _, err = run(["solve", str(path), "--out", str(tmp_path / "out"), "--no-figures"])
     assert status == 0 and err == ""
     doc, ref = read(tmp_path / "out"), demo[3]
     assert doc["scenario"] == ref["scenario"]
@@ -252,7 +252,15 @@ def test_method_override_is_recorded_and_agrees(tmp_path):
     costs = {}
     for method in ("scp", "convex"):
         status, _, _ = run(
-            ["solve", str(file), "--method", method, "--out", str(tmp_path / method)]
+            [
+                "solve",
+                str(file),
+                "--method",
+                method,
+                "--out",
+                str(tmp_path / method),
+                "--no-figures",
+            ]
         )
         doc = read(tmp_path / method)
         assert status == 0
@@ -448,7 +456,7 @@ def test_a_malformed_result_is_one_error_line(demo, tmp_path):
 
 
 def test_the_same_scenario_gives_the_same_result_bit_for_bit(demo, tmp_path):
-    status, _, _ = run(["solve", "paper", "--out", str(tmp_path)])
+    status, _, _ = run(["solve", "paper", "--out", str(tmp_path), "--no-figures"])
     assert status == 0
     again, first = read(tmp_path), dict(demo[3])
     for document in (again, first):
@@ -462,7 +470,7 @@ def test_a_switched_form_is_said_and_recorded_once(tmp_path):
     (tmp_path / "drag.toml").write_text(
         '[chaser]\nmodel = "drag"\nv_max = 0.4\ndirections = 32\n', encoding="utf-8"
     )
-    done = command("solve", "drag.toml", "--out", "d", cwd=tmp_path)
+    done = command("solve", "drag.toml", "--out", "d", "--no-figures", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "note         chaser.offsets = 'constant' (the scenario asks 'per_step')" in done.stdout
     doc = read(tmp_path / "d")

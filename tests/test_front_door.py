@@ -393,7 +393,12 @@ def test_help_shows_defaults_and_the_toml_says_its_units(capsys):
 
 
 def test_cli_solver_flag_takes_registry_names(tmp_path, capsys):
-    assert main(["solve", "paper", "--solver", "cvxpy:clarabel", "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            ["solve", "paper", "--solver", "cvxpy:clarabel", "--out", str(tmp_path), "--no-figures"]
+        )
+        == 0
+    )
     doc = json.loads((tmp_path / "result.json").read_text())
     assert doc["solver"]["backend"] == "cvxpy:clarabel" and doc["status"] == "solved"
     capsys.readouterr()

@@ -91,7 +91,10 @@ PAPER: dict[str, Any] = {
     # `backend` is read as its old name.
     "solver": {"method": "auto", "solver": "auto"},
     # `rgocp online`: measurements every `period` s within eps_R rad and eps_omega rad/s, the
-    # measured tubes with `samples` orientations and `enclosure`, re-plans by `solver`.
+    # measured tubes with `samples` orientations and `enclosure`, re-plans by `solver`; the
+    # chaser disturbed by |w| <= w_max m/s^2 and measured within chaser_eps_position m and
+    # chaser_eps_velocity m/s; the target's measurements lost with probability drop_fraction
+    # or made `delay` s before they arrive with probability late_fraction (Monte Carlo runs).
     "online": {
         "period": 1.0,
         "eps_R": 0.02,
@@ -100,6 +103,12 @@ PAPER: dict[str, Any] = {
         "samples": 50,
         "enclosure": "lifted",
         "solver": "qp:piqp",
+        "w_max": 0.0,
+        "chaser_eps_position": 0.0,
+        "chaser_eps_velocity": 0.0,
+        "drop_fraction": 0.0,
+        "late_fraction": 0.0,
+        "delay": 0.0,
     },
 }
 
@@ -202,6 +211,7 @@ def resolve(data: Mapping[str, Any]) -> dict[str, Any]:
             )
     _check_solver(resolved["solver"]["solver"])
     _check_online_solver(resolved["online"]["solver"])
+    _check_online_uncertainty(resolved["online"])
     obstacles = resolved["chaser"]["obstacles"]
     if not isinstance(obstacles, list):
         raise InvalidInputError("Expected `chaser.obstacles` to be an array of tables.")
@@ -246,6 +256,41 @@ def _check_online_solver(name: object) -> None:
         raise InvalidInputError(
             "Expected `online.solver` to be a backend whose program is built once (qp:, conic: "
             f"or cvxpy:), got {backend.name!r}."
+        )
+
+
+#: The ``[online]`` keys of the chaser's uncertainty and the measurement losses: their units.
+_ONLINE_BOUNDS = {
+    "w_max": "m/s^2",
+    "chaser_eps_position": "m",
+    "chaser_eps_velocity": "m/s",
+    "drop_fraction": "a probability",
+    "late_fraction": "a probability",
+    "delay": "s",
+}
+
+
+def _check_online_uncertainty(online: Mapping[str, Any]) -> None:
+    """Each bound a finite number >= 0, the fractions at most 1 together, the delay shorter
+    than the period (a late measurement is older than the cycle, newer than the last)."""
+    for key, unit in _ONLINE_BOUNDS.items():
+        value = online[key]
+        number = value if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+        if number is None or not np.isfinite(number) or number < 0:
+            raise InvalidInputError(
+                f"Expected `online.{key}` to be a finite number >= 0 ({unit}), got {value!r}."
+            )
+    total = online["drop_fraction"] + online["late_fraction"]
+    if total > 1:
+        raise InvalidInputError(
+            "Expected `online.drop_fraction` + `online.late_fraction` <= 1, got "
+            f"{online['drop_fraction']!r} + {online['late_fraction']!r} = {total:g}."
+        )
+    period = online["period"]
+    if isinstance(period, (int, float)) and online["delay"] >= period:
+        raise InvalidInputError(
+            f"Expected `online.delay` shorter than `online.period` = {period!r} s, got "
+            f"{online['delay']!r} s."
         )
 
 

@@ -204,13 +204,14 @@ def test_every_step_keeps_the_guarantee_and_the_miss_its_tolerance(paper):
     reports = monte_carlo(online, body, ball, 4, seed=1, corner_fraction=0.5)
     modes = {step.mode for r in reports for step in r.run.steps}
     assert "replan" in modes
-    assert modes & {"kept", "kept_final"}  # the fallback is exercised (seed 1: late v_max)
+    # Seed 1 used to fall back late on v_max; the plan in force's set is now always feasible.
+    assert "kept_final" not in modes
     for r in reports:
         assert r.run.model_violation is None
         assert len(r.run.steps) >= 20
         assert all(r.guaranteed), r.witness_norms
         assert all(r.in_set)
-        assert r.run.steps[r.run.final_step].mode in ("final", "kept_final")
+        assert r.run.steps[r.run.final_step].mode in ("final", "final_prior_set")
         assert r.miss_m <= r.run.tolerance_m <= online.problem.delta_nom
         # The controls applied stay in the admissible box.
         assert np.abs(r.run.controls).max() <= online.problem.u_max
@@ -290,29 +291,22 @@ def test_bad_input_is_named(paper):
         OnlineInterception(*args, 1.0, online.model, grasp_point=GRASP, center=np.zeros((5, 3)))
 
 
-def test_keeping_a_plan_with_a_deferred_offset_is_checked_exactly(paper):
+def test_the_tail_of_a_plan_is_checked_exactly(paper):
     _, online, body, ball = paper
     (report,) = monte_carlo(online, body, ball, 1, seed=2)
     step = report.run.steps[5]  # a re-plan at t = 6 s with the offset from t = 7 s
     assert step.mode == "replan"
     plan, k = step.plan, step.k + online.P  # the next measurement
-    final, _, _ = online.endpoint_map(plan, k)
+    x = online._state_at(plan, k)
+    final, _, _ = online.endpoint_map(plan, k, x)
     small = TargetSet(final + 0.002 * np.eye(3), 0.001)
     far = TargetSet(final + np.array([[0.3, 0.0, 0.0]]), 0.0)
-    assert online._deferred_holds(plan, k, small)
-    assert not online._deferred_holds(plan, k, far)
-    # Independently: the kept plan (offset deferred by a period) reaches every vertex of
-    # `small`, simulated from the state the committed nominal steps lead to.
-    kept = dataclasses.replace(plan, offset_start=k - plan.start + online.P)
+    assert online.tail_reaches(plan, k, x, small)
+    assert not online.tail_reaches(plan, k, x, far)
+    # Independently: the tail reaches every vertex of `small`, simulated from that state.
     checker = LinearPlant(online.problem.dynamics, online.problem.dt, online.problem.x0)
-    x = report.run.states[step.k]
-    for uk in plan.u[: k - plan.start]:
-        x = checker.step(x, uk)
-    states = report.run.states.copy()
-    states[k] = x
-    record = dataclasses.replace(report.run, states=states)
-    probe = dataclasses.replace(step, k=k, plan=kept)
+    probe = dataclasses.replace(step, k=k, reference=x, pad=0.0)
     for vertex in small.vertices:
         direction = (vertex - final) / np.linalg.norm(vertex - final)
-        ok, _ = check_step(online, record, probe, checker, vertex + small.pad * direction)
+        ok, _ = check_step(online, report.run, probe, checker, vertex + small.pad * direction)
         assert ok

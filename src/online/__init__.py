@@ -2,11 +2,20 @@
 
 Built on :mod:`rgocp.reach` and :mod:`rgocp.ocp` (nothing below imports it):
 :mod:`~rgocp.online.measurement` (the measurement model and the set-membership update),
+:mod:`~rgocp.online.uncertainty` (the chaser's disturbance and measured state, and their bounds),
 :mod:`~rgocp.online.loop` (the receding-horizon loop and what it guarantees),
 :mod:`~rgocp.online.simulate` (the Monte Carlo harness and its independent checks).
 """
 
-from .loop import OnlineInterception, OnlineRun, OnlineStep, Plan, final_tolerance, reach_point
+from .loop import (
+    MODES,
+    OnlineInterception,
+    OnlineRun,
+    OnlineStep,
+    Plan,
+    final_tolerance,
+    reach_point,
+)
 from .measurement import (
     ENCLOSURES,
     Consistency,
@@ -21,6 +30,8 @@ from .measurement import (
     nominal_motion,
 )
 from .simulate import (
+    DISTURBANCES,
+    DisturbedPlant,
     LinearPlant,
     RunReport,
     Sensor,
@@ -29,11 +40,18 @@ from .simulate import (
     monte_carlo,
     online_from_scenario,
     sample_truth,
+    uncertainty_from_scenario,
 )
+from .uncertainty import ChaserBounds, ChaserUncertainty
 
 __all__ = [
+    "DISTURBANCES",
     "ENCLOSURES",
+    "MODES",
+    "ChaserBounds",
+    "ChaserUncertainty",
     "Consistency",
+    "DisturbedPlant",
     "LinearPlant",
     "Measurement",
     "MeasurementModel",
@@ -57,4 +75,5 @@ __all__ = [
     "online_from_scenario",
     "reach_point",
     "sample_truth",
+    "uncertainty_from_scenario",
 ]

@@ -1,47 +1,74 @@
 r"""Receding-horizon guaranteed interception with a fixed interception time ``T_f``.
 
-Every ``period`` (a multiple of ``dt`` dividing the horizon) the target is measured
-(:mod:`rgocp.online.measurement`), its target set at ``T_f`` is rebuilt from the measured ball
-(the certified lifted set by default, or the cap enclosures of the padded ball; the loop uses
-only ``tube.target_set(-1)``), and the RG-OCP is re-solved from the chaser's current state over
-the remaining horizon. One program is built per (remaining steps, committed steps) and re-solved
-with the new target set, nominal endpoint and initial state.
+Every ``period`` (a multiple of ``dt`` dividing the horizon) the loop reads the chaser's
+measured state (bounded error, :mod:`~rgocp.online.uncertainty`) and, when one arrives, a
+measurement of the target (:mod:`~rgocp.online.measurement`), possibly late; the target set at
+``T_f`` is rebuilt from the measured ball (the certified lifted set by default; the loop uses
+only ``tube.target_set(-1)``), and the RG-OCP is re-solved from the measured chaser state over
+the remaining horizon. One program is built per (remaining steps, committed steps), with the
+limits and the endpoint box tightened by the chaser's uncertainty, and re-solved with the new
+target set, nominal endpoint and initial state.
 
-What the plans are (the commit-then-offset argument of DESIGN.md, "Online re-planning"):
+Assumptions: the target's measurement bounds (:class:`MeasurementModel`), the chaser's
+disturbance and state-measurement bounds (:class:`ChaserUncertainty`), the dynamics of both.
+A target measurement inconsistent with the earlier ones proves the model wrong and is reported
+(mode ``model_violation``); a chaser bound that fails cannot be seen from the chaser alone.
 
-1. A plan made at step ``k`` with ``p`` steps to the next measurement has
-   ``offset_start = p``: its first ``p`` controls are the nominal alone (committed), its offset
-   ball acts from the next measurement on. Its reach at ``T_f`` is
-   ``E = {x_nom(T_f) + R G s : |s| <= 1}`` with ``G`` the position response to one constant
-   offset from step ``p`` (a constant offset is one of the per-step choices); it is certified to
-   contain the target set ``Y_k``, which contains the truth.
-2. Executing the committed nominal steps spends nothing of ``E``: at the next measurement the
-   plan's tail, with its offsets acting from *now*, still reaches ``E``, which still contains the
-   truth. So whatever happens next, the plan in force reaches the truth at every measurement.
-3. The next re-plan replaces the plan only when it is certified. If it is not: (a) retry with
-   the offset acting from now (``offset_start = 0``, a final plan, more reach); (b) failing that,
-   keep the previous plan; if its tail with the offset deferred by another period still contains
-   the new target set (checked exactly, least-norm witnesses), keep committing (mode ``kept``),
-   otherwise make it final (``kept_final``). The step reports it.
-4. A final plan (the last measurement, or the first at which the remaining horizon cannot take
-   another commit) applies one constant offset ``s``: the point of ``E`` nearest to the best
-   estimate ``y_e`` of the grasp point (the measured nominal motion's grasp point at ``T_f``),
-   found by the trust-region problem ``min |R G s - (y_e - x_nom)|, |s| <= 1`` (:func:`reach_point`;
-   ``s`` is the least-norm witness when ``y_e`` is in ``E``).
+What the plans are and what they guarantee (numbered as the code's steps; ``n`` remaining
+steps at measurement step ``k``, ``P`` steps per period, ``U`` and ``pi`` the tightening and
+the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
 
-Final miss. The chaser ends exactly at ``z = proj_E(y_e)`` (linear dynamics). The truth ``y`` is
-in ``E`` (convex), and the projection onto a convex set is non-expansive towards its points, so
+1. A *committing* plan made at step ``k`` has ``offset_start = P``: its first ``P`` controls
+   are the nominal alone, its offset ball acts from the next measurement on. It is certified,
+   from the measured state ``x_m``, to reach the target set padded by ``pi(n)`` (its reach at
+   ``T_f`` is ``E = {x_nom(T_f) + R G s : |s| <= 1}``, ``G`` the response to one constant offset
+   from step ``P``), with every limit tightened by ``U^c(n)`` and the endpoint box by
+   ``pi(n)``. So for every chaser state consistent with ``x_m``, every disturbance and every
+   offset of its set, the limits hold to ``T_f`` (uncertainty, step 5), and whatever the next
+   chaser measurement ``x_m'`` says, the tail rolled out from ``x_m'`` reaches the unpadded set
+   ``Y`` and keeps its endpoint box (uncertainty, step 6).
+2. A *final* plan (``offset_start = 0``, the offset ``s`` chosen now) is certified from
+   ``x_m`` for ``Y`` with the limits tightened by ``U^f(n)``; ``s`` sends the plan's endpoint
+   to the point of ``E`` nearest to the best estimate ``y_e`` of the grasp point (the measured
+   nominal motion's grasp point at ``T_f``), the trust-region problem of :func:`reach_point`.
+3. **The chain at a measurement** (the plan in force is the committing plan of the previous
+   cycle, made at ``k - P``): (a) a committing re-plan with the new set ``Y'`` (mode
+   ``replan``); failing that (b) a final re-plan with ``Y'`` (``final``); failing that (c) a
+   final re-plan with the plan in force's own set ``Y`` and endpoint (``final_prior_set``);
+   failing that (d) the plan in force made final from ``x_m`` (``kept_final``), checked exactly
+   (least-norm witnesses), or, if even that check fails, from its own prediction.
+4. **Recursive feasibility of (c).** The plan in force's tail, shifted to start now, rolled out
+   from ``x_m`` (its committed segment executed, the disturbance acting), is a feasible point of
+   (c): its reach moved by at most ``pi`` and contains ``Y`` (step 1); its nominal endpoint
+   stays in the box (tightened by ``pi``); its facet rows are those of (c) (the same ``G``, the
+   offset from the same global step, and the same directions); its limit rows, moved by the
+   state shift, still meet those of (c), tightened by ``U^f(n - P)``, because ``U^c(n)``
+   leaves exactly that room (uncertainty, step 5). So (c) is feasible whenever the model holds,
+   and its optimum costs no more than the tail. The tail is also the candidate of (d), which
+   is used only when every solve fails: a fallback says so in the step's ``why``. Where it
+   fails: for components that bend within an interval (HCW's velocities) the program's rows
+   between samples carry an a-priori allowance that depends on the start state, so (c)'s
+   feasibility is not claimed there; (d) then keeps the guarantee.
+5. **Late and lost measurements.** A dropped target measurement changes nothing of the
+   target's information: the chain runs with the last accepted set and estimate (``source``
+   says which). A measurement made ``d`` s before the cycle is tested against the prior at its
+   own time and its tube runs from its own time to ``T_f``; one older than the last accepted
+   measurement is ignored (``stale``). The chaser's own state is measured every cycle.
+
+Final miss. The chaser ends within ``rho_0(h_c) + W(h_c)`` (uncertainty, step 6; ``h_c`` from
+the chaser state the offset was chosen from) of ``z = proj_E(y_e)``. The truth ``y`` is in
+``E`` (convex), and the projection onto a convex set is non-expansive towards its points, so
 ``|z - y| <= |y_e - y|``. The truth's orientation and the estimate's start within ``eps_R`` and
-``eps_omega`` of each other at the last measurement time ``t_L``; by the drift bound of
-:func:`~rgocp.reach.drift_gains` (the tube's own padding argument) they end within
-``d = L_theta(h) eps_R + L_omega(h) eps_omega`` rad, ``h = T_f - t_L``, so the grasp points are
-within ``2 |g| sin(d / 2) <= |g| d`` plus the position uncertainty of the body origin:
-:func:`final_tolerance`. It holds whenever the model holds (no model violation reported).
+``eps_omega`` of each other at the target measurement's time ``t_m``; by the drift bound of
+:func:`~rgocp.reach.drift_gains` they end within ``d = L_theta(h) eps_R + L_omega(h)
+eps_omega`` rad, ``h = T_f - t_m``, so the grasp points are within ``2 |g| sin(d / 2)`` plus the
+position uncertainty of the body origin: :func:`final_tolerance`, and the run's
+``tolerance_m`` is the sum. It holds whenever the model holds (no violation reported).
 
-What is *not* claimed: recursive feasibility of the re-plans (the plan with one more committed
-period reaches less, so the new plan is feasible only if the set shrank enough; step 3 keeps
-the guarantee when it is not), and anything after a model violation (the loop stops updating,
-finishes the plan in force towards the last consistent estimate and reports the violation).
+What is *not* claimed: feasibility of the committing re-plan (a), which reaches less each period
+(the loop then goes final, with the guarantee), and anything after a model violation (the loop
+stops updating, finishes the plan in force towards the last consistent estimate and reports
+the violation).
 """
 
 from __future__ import annotations
@@ -58,6 +85,7 @@ from ..dynamics import LinearDynamics, RigidBody
 from ..errors import InvalidInputError
 from ..geometry import GeodesicBall, TargetSet
 from ..ocp import QPRGOCP, RGOCP, ConicRGOCP, ConvexRGOCP, RGOCPResult
+from ..ocp.containment import CERTIFICATE_MARGIN
 from ..ocp.control_set import least_norm_map
 from ..ocp.registry import get_backend
 from ..reach import drift_gains
@@ -72,8 +100,10 @@ from .measurement import (
     momentum_ball,
     nominal_motion,
 )
+from .uncertainty import ChaserBounds, ChaserUncertainty
 
 __all__ = [
+    "MODES",
     "OnlineInterception",
     "OnlineRun",
     "OnlineStep",
@@ -85,11 +115,14 @@ __all__ = [
 #: Facet directions of the QP path (within 2 % of the exact ellipsoid on the paper's problem).
 QP_DIRECTIONS = 256
 
+#: What a cycle can end in (module docstring, step 3).
+MODES = ("replan", "final", "final_prior_set", "kept_final", "model_violation")
+
 
 class Plant(Protocol):
-    """The chaser as the loop sees it: its state and one control interval."""
+    """The chaser as the loop sees it: its measured state and one control interval."""
 
-    state: np.ndarray
+    def measure(self) -> np.ndarray: ...
 
     def apply(self, u: np.ndarray) -> None: ...
 
@@ -103,7 +136,7 @@ class Plan:
     start : int
         Global step index of ``u[0]``.
     x0 : ndarray, shape (n,)
-        Chaser state at ``start``.
+        The (measured) chaser state at ``start`` the plan is rolled out from.
     u : ndarray, shape (N - start, m)
         Nominal controls to ``T_f``.
     R : float
@@ -111,7 +144,11 @@ class Plan:
     offset_start : int
         First index of ``u`` whose control carries the offset.
     target : TargetSet
-        The target set it was certified for, at ``T_f``.
+        The target set it was certified for, at ``T_f`` (without its pad).
+    endpoint : ndarray, shape (d,)
+        The nominal endpoint of its box, m.
+    pad : float
+        ``pi``: the target set was certified padded by it, m (module docstring, step 1).
     """
 
     start: int
@@ -120,6 +157,8 @@ class Plan:
     R: float
     offset_start: int
     target: TargetSet
+    endpoint: np.ndarray | None = None
+    pad: float = 0.0
 
 
 @dataclass
@@ -133,16 +172,18 @@ class OnlineStep:
     k : int
         Global step index.
     mode : str
-        ``replan`` (a certified plan with a commit), ``final`` (a certified plan with the
-        offset acting now), ``kept`` / ``kept_final`` (the previous plan, see the module
-        docstring, 3b), ``model_violation``.
+        One of :data:`MODES` (module docstring, step 3).
     status, reason : str
         Of the re-plan (of the last one tried).
+    why : str
+        Why this mode, in words (which solves failed, what the fallback used).
+    source : str
+        The target information used: ``measured``, ``late by d s``, ``dropped`` or ``stale``
+        (the last accepted set then).
     radius : float
-        Bound of the orientation uncertainty at ``T_f`` after the measurement, rad (the drift
-        bound of ``eps_R``, ``eps_omega``; :func:`~rgocp.online.measurement.drift_radius`).
+        Bound of the orientation uncertainty at ``T_f`` of the information used, rad.
     diameter : float
-        Diameter of the new target set, m.
+        Diameter of the target set used, m.
     R_delta : float
         Offset radius of the plan in force, N.
     cycle_ms, tube_ms, solve_ms, build_ms : float
@@ -152,11 +193,21 @@ class OnlineStep:
     plan : Plan
         The plan in force after the cycle (offsets free from its ``offset_start``).
     target : TargetSet
-        The new target set at ``T_f`` (the measured one; the previous one after a violation).
+        The target set of the information used at ``T_f``.
     estimate : ndarray, shape (3,)
         Best estimate of the grasp point at ``T_f``, m.
     omega_norm : float
-        Norm of the measured rate, rad/s.
+        Norm of the measured rate the estimate comes from, rad/s.
+    reference : ndarray, shape (n,)
+        The chaser state the plan in force is claimed from at this step (the measured one, or
+        for ``kept_final`` possibly the plan's prediction).
+    reference_step : int
+        The step whose chaser measurement ``reference`` comes from.
+    pad : float
+        The target set is claimed reached from ``reference`` padded by this, m.
+    bounds : dict
+        The bounds used: ``w_max``, ``eps_position``, ``eps_velocity``, ``tightening`` (per
+        component, of the plan made), ``v_max_used``, ``delta_nom_used``, ``pad_m``.
     """
 
     t: float
@@ -177,6 +228,12 @@ class OnlineStep:
     omega_norm: float
     tube: Any = None
     cycle_cpu_ms: float = float("nan")
+    why: str = ""
+    source: str = "measured"
+    reference: np.ndarray | None = None
+    reference_step: int = 0
+    pad: float = 0.0
+    bounds: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -187,7 +244,8 @@ class OnlineRun:
     ----------
     steps : list of OnlineStep
     states : ndarray, shape (N+1, n)
-        Chaser states at the sample times (from the plant).
+        Chaser states at the sample times, as the plant reports them (the true ones in the
+        harness).
     controls : ndarray, shape (N, m)
         Controls applied.
     final_step : int or None
@@ -195,7 +253,7 @@ class OnlineRun:
     offset : ndarray, shape (m,)
         The constant offset of the final plan.
     tolerance_m : float
-        :func:`final_tolerance` for this run's last measurement (inf after a violation).
+        The final miss bound of this run (module docstring; inf after a violation).
     model_violation : str or None
     """
 
@@ -212,6 +270,19 @@ class OnlineRun:
     def effort(self) -> float:
         """``sum_k |u_k|^2`` of the applied controls, N^2."""
         return float(np.sum(self.controls**2))
+
+
+@dataclass
+class _TargetInfo:
+    """The last accepted target information: the set at ``T_f``, the estimate, and the
+    measurement it came from (None: the prior)."""
+
+    target: TargetSet
+    estimate: np.ndarray
+    measurement: Measurement | None
+    omega_norm: float
+    radius: float
+    tube: Any = None
 
 
 def reach_point(G: np.ndarray, R: float, e: np.ndarray) -> np.ndarray:
@@ -257,7 +328,7 @@ def final_tolerance(
     grasp_point: np.ndarray,
     center_radius: float = 0.0,
 ) -> float:
-    """Bound of the final miss after a final plan made at ``T_f - h`` (module docstring).
+    """The target's part of the final miss after a measurement at ``T_f - h`` (module docstring).
 
     ``2 |g| sin(d / 2) + center_radius`` with ``d = L_theta(h) eps_R + L_omega(h) eps_omega``
     (+ the tube's integration allowance), ``L`` from :func:`~rgocp.reach.drift_gains` with the
@@ -280,8 +351,8 @@ class OnlineInterception:
     Parameters
     ----------
     problem : RGOCP
-        The open-loop problem (linear dynamics); its ``target`` is the prior set at ``T_f`` and
-        its ``nominal_endpoint`` the prior estimate.
+        The open-loop problem (linear dynamics); its ``target`` is the prior set at ``T_f``, its
+        ``nominal_endpoint`` the prior estimate and its ``x0`` the chaser's measured state at 0.
     body : RigidBody
         The target's dynamics with its nominal rate and rate radius (as the prior was built).
     initial : GeodesicBall
@@ -293,7 +364,8 @@ class OnlineInterception:
     grasp_point : array_like, shape (3,)
         Body frame, m.
     center : array_like, shape (3,) or (N+1, 3)
-        Body-origin position on the grid ``dt * arange(N + 1)``, m.
+        Body-origin position on the grid ``dt * arange(N + 1)``, m (linear between its points,
+        where a late measurement needs it).
     center_radius : float
         Position uncertainty of the body origin, m (not measured).
     samples : int
@@ -308,6 +380,10 @@ class OnlineInterception:
         Of the measured tubes (:func:`~rgocp.online.measurement.measured_tube`).
     tube_options : dict
         Passed on to the tube function of the measured tubes.
+    uncertainty : ChaserUncertainty, optional
+        The chaser's disturbance and state-measurement bounds (none by default).
+    rebuild : bool
+        Build every program anew at every cycle (the baseline of the benchmark).
     """
 
     def __init__(
@@ -325,6 +401,8 @@ class OnlineInterception:
         solver: str = "qp:piqp",
         enclosure: str = "lifted",
         tube_options: dict[str, Any] | None = None,
+        uncertainty: ChaserUncertainty | None = None,
+        rebuild: bool = False,
     ) -> None:
         if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
             raise InvalidInputError(
@@ -336,6 +414,11 @@ class OnlineInterception:
             raise InvalidInputError(f"Expected `initial` to be a GeodesicBall, got {initial!r}.")
         if enclosure not in ENCLOSURES:
             raise InvalidInputError(f"Expected `enclosure` in {ENCLOSURES}, got {enclosure!r}.")
+        uncertainty = ChaserUncertainty() if uncertainty is None else uncertainty
+        if not isinstance(uncertainty, ChaserUncertainty):
+            raise InvalidInputError(
+                f"Expected `uncertainty` to be a ChaserUncertainty, got {uncertainty!r}."
+            )
         period = as_positive_float(period, "period")
         steps = period / problem.dt
         if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
@@ -374,26 +457,32 @@ class OnlineInterception:
             )
         self.solver, self.enclosure = self.backend.name, enclosure
         self.tube_options = dict(tube_options or {})
+        self.uncertainty, self.rebuild = uncertainty, bool(rebuild)
         self.programs: dict[tuple[int, int], Any] = {}
         self.Ad, self.Bd = problem.dynamics.discretize(problem.dt)
         self.pos = problem.position_indices
+        dyn = problem.dynamics
+        self.bounds = ChaserBounds(
+            dyn.A, dyn.position_indices, dyn.velocity_indices, problem.dt, problem.N, uncertainty
+        )
         self.momentum = momentum_ball(body, initial, body.omega, body.omega_radius)
         self.measurement_steps = list(range(self.P, problem.N, self.P))
-        # The prior's certified orientation ball at the first measurement (drift bound).
-        first = self.measurement_steps[0] if self.measurement_steps else problem.N
-        t1 = first * problem.dt
-        R = nominal_motion(body, initial.center, body.omega, [0.0, t1])
-        radius = drift_radius(
-            body, initial.radius, float(np.linalg.norm(body.omega)), body.omega_radius, [t1]
-        )[0]
-        self.prior_ball = drift_ball(R[-1], radius)
         start = self.P if self.measurement_steps else 0
         self.initial_result = self._solve(
             problem.N, start, problem.x0, problem.target, problem.nominal_endpoint
         )[0]
         r = self.initial_result
         self.initial_plan = (
-            Plan(0, problem.x0, r.u_nominal, r.R_delta, start, problem.target)
+            Plan(
+                0,
+                problem.x0,
+                r.u_nominal,
+                r.R_delta,
+                start,
+                problem.target,
+                problem.nominal_endpoint,
+                self.bounds.pad(problem.N, start),
+            )
             if r.certified
             else None
         )
@@ -404,12 +493,47 @@ class OnlineInterception:
         return self._solve(p.N, 0, p.x0, p.target, p.nominal_endpoint)[0]
 
     # -- programs ----------------------------------------------------------------------------
+    def limits_for(self, n: int, p: int) -> dict[str, Any]:
+        """The tightened limits and pad of the program of ``n`` steps committing ``p``.
+
+        ``U`` (:meth:`~rgocp.online.uncertainty.ChaserBounds.tightening`) and ``pi``
+        (:meth:`~rgocp.online.uncertainty.ChaserBounds.pad`), divided by ``1 - tau`` where the
+        program scales the row by it (uncertainty, step 5).
+        """
+        p0, b = self.problem, self.bounds
+        U = b.tightening(n, p)
+        pad = b.pad(n, p)
+        scale = 1.0 / (1.0 - CERTIFICATE_MARGIN)
+        out: dict[str, Any] = {"tightening": U, "pad_m": pad}
+        if p0.v_max is not None:
+            vel = np.asarray(p0.dynamics.velocity_indices)
+            out["v_max"] = p0.v_max - float(U[vel].max()) * scale
+        out["delta_nom"] = p0.delta_nom - pad * scale
+        if p0.state_upper is not None:
+            out["state_upper"] = p0.state_upper - U
+        if p0.state_lower is not None:
+            out["state_lower"] = p0.state_lower + U
+        return out
+
     def _program(self, n: int, p: int, x: np.ndarray, target: TargetSet, endpoint: np.ndarray):
         key = (n, p)
         if key not in self.programs:
+            limits = self.limits_for(n, p)
+            changes = {
+                name: limits[name]
+                for name in ("v_max", "delta_nom", "state_upper", "state_lower")
+                if name in limits
+            }
+            for name in ("v_max", "delta_nom"):
+                if name in changes and changes[name] <= 0:
+                    raise InvalidInputError(
+                        f"the chaser's uncertainty leaves no room under `{name}` "
+                        f"({changes[name]:.3g} after its tightening)"
+                    )
             base = dataclasses.replace(
-                self.problem, N=n, x0=x, target=target, nominal_endpoint=endpoint, offset_start=p
-            )
+                self.problem, N=n, x0=x, target=target, nominal_endpoint=endpoint,
+                offset_start=p, **changes,
+            )  # fmt: skip
             family = self.backend.family
             if family == "qp":
                 base = dataclasses.replace(base, containment="facets", directions=QP_DIRECTIONS)
@@ -424,7 +548,14 @@ class OnlineInterception:
         return self.programs[key]
 
     def _solve(self, n: int, p: int, x, target, endpoint):
-        """Solve the remaining-horizon problem; returns (result, solve ms, build ms)."""
+        """Solve the remaining-horizon problem; returns (result, solve ms, build ms).
+
+        ``target`` is the unpadded set: a committing program (``p > 0``) is given it padded by
+        ``pi(n)`` (module docstring, step 1).
+        """
+        pad = self.bounds.pad(n, p)
+        if pad > 0:
+            target = TargetSet(target.vertices, target.pad + pad)
         cached = (n, p) in self.programs
         start = perf_counter()
         try:
@@ -438,14 +569,17 @@ class OnlineInterception:
         return result, 1e3 * (perf_counter() - start) - built, built
 
     # -- plan geometry -------------------------------------------------------------------------
-    def endpoint_map(self, plan: Plan, k: int) -> tuple[np.ndarray, np.ndarray, int]:
+    def endpoint_map(
+        self, plan: Plan, k: int, x: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, int]:
         """Nominal final position (d,), constant-offset map ``G`` (d, m) and offset start (rel).
 
-        For ``plan``'s tail from global step ``k`` (the planning model, exact discretisation).
+        For ``plan``'s tail from global step ``k``, rolled out from ``x`` (default: the plan's
+        own prediction), in the planning model (exact discretisation).
         """
         u = plan.u[k - plan.start :]
         rel = max(plan.offset_start - (k - plan.start), 0)
-        x = self._state_at(plan, k)
+        x = self._state_at(plan, k) if x is None else np.asarray(x, dtype=float)
         for uk in u:
             x = self.Ad @ x + self.Bd @ uk
         return x[self.pos], self._G(len(u), rel), rel
@@ -462,14 +596,16 @@ class OnlineInterception:
             x = self.Ad @ x + self.Bd @ uk
         return x
 
-    def _deferred_holds(self, plan: Plan, k: int, target: TargetSet) -> bool:
-        """Whether ``plan``'s tail with the offset from ``k + P`` contains ``target`` (exact)."""
-        n = self.problem.N - k
-        if self.P >= n or plan.R <= 0:
+    def tail_reaches(self, plan: Plan, k: int, x: np.ndarray, target: TargetSet) -> bool:
+        """Whether ``plan``'s tail from ``k``, rolled out from ``x``, reaches ``target`` (exact).
+
+        Least-norm witnesses of the hull's vertices plus the pad (:mod:`rgocp.ocp.control_set`).
+        """
+        if plan.R <= 0:
             return False
-        final, _, _ = self.endpoint_map(plan, k)
+        final, G, _ = self.endpoint_map(plan, k, x)
         try:
-            pinv, pinv_norm = least_norm_map(self._G(n, self.P))
+            pinv, pinv_norm = least_norm_map(G)
         except InvalidInputError:
             return False
         need = np.linalg.norm((target.vertices - final) @ pinv.T, axis=1) + target.pad * pinv_norm
@@ -477,12 +613,15 @@ class OnlineInterception:
 
     # -- the loop ------------------------------------------------------------------------------
     def run(self, sensor: Any, plant: Plant) -> OnlineRun:
-        """Intercept: measure with ``sensor(t) -> Measurement``, act on ``plant``.
+        """Intercept: measure the target with ``sensor(t) -> Measurement | None`` (None: lost;
+        a measurement's ``t`` may be earlier than ``t``: late), the chaser with
+        ``plant.measure()``, act on ``plant.apply(u)``.
 
         Raises
         ------
         InvalidInputError
-            When the initial plan is not certified (:attr:`initial_result` says why).
+            When the initial plan is not certified (:attr:`initial_result` says why), or a
+            measurement comes from the future.
         """
         p0 = self.problem
         N = p0.N
@@ -492,109 +631,200 @@ class OnlineInterception:
                 f"{self.initial_result.reason}); nothing to run."
             )
         run = OnlineRun(initial=self.initial_plan)
-        plan, prior = self.initial_plan, self.prior_ball
+        plan = self.initial_plan
+        prior_spread = float(
+            np.linalg.norm(p0.target.vertices - p0.nominal_endpoint, axis=1).max() + p0.target.pad
+        )
+        info = _TargetInfo(p0.target, np.asarray(p0.nominal_endpoint, float), None, 0.0, np.nan)
         momenta = [self.momentum]
-        estimate = np.asarray(p0.nominal_endpoint, dtype=float)
         offset: np.ndarray | None = None
-        states, controls = [np.array(plant.state, dtype=float)], []
+        states, controls = [np.array(getattr(plant, "state", p0.x0), dtype=float)], []
         if not self.measurement_steps:  # one plan for the whole horizon: final at once
-            offset = self._final_offset(plan, 0, estimate)
+            offset = self._final_offset(plan, 0, info.estimate, p0.x0)
         for k in range(N):
             if offset is None and k in self.measurement_steps:
-                step, next_prior = self._cycle(k, sensor, plant, plan, prior, momenta, estimate)
+                step, info = self._cycle(k, sensor, plant, plan, info, momenta)
                 run.steps.append(step)
                 plan = step.plan
-                if step.mode != "model_violation":
-                    prior, estimate = next_prior, step.estimate
-                else:
+                if step.mode == "model_violation":
                     run.model_violation = step.reason
-                if step.mode in ("final", "kept_final", "model_violation"):
-                    offset = self._final_offset(plan, k, estimate)
+                if step.mode != "replan":
+                    offset = self._final_offset(plan, k, info.estimate, step.reference)
                     run.final_step = len(run.steps) - 1
                     if step.mode != "model_violation":
-                        run.tolerance_m = final_tolerance(
-                            self.body,
-                            self.model,
-                            (N - k) * p0.dt,
-                            step.omega_norm,
-                            self.grasp_point,
-                            self.center_radius,
-                        )
+                        run.tolerance_m = self._tolerance(info, prior_spread, step.reference_step)
             j = k - plan.start
             u = plan.u[j].copy()
             if offset is not None and j >= plan.offset_start:
                 u = u + plan.R * offset
             plant.apply(u)
             controls.append(u)
-            states.append(np.array(plant.state, dtype=float))
+            states.append(np.array(getattr(plant, "state", np.nan), dtype=float))
         if not self.measurement_steps:
-            run.tolerance_m = float(
-                np.linalg.norm(plan.target.vertices - estimate, axis=1).max() + plan.target.pad
-            )
+            run.tolerance_m = prior_spread + self.bounds.tolerance(N)
         run.offset = offset
         run.states, run.controls = np.array(states), np.array(controls)
         return run
 
-    def _final_offset(self, plan: Plan, k: int, estimate: np.ndarray) -> np.ndarray:
-        final, G, _ = self.endpoint_map(plan, k)
+    def _tolerance(self, info: _TargetInfo, prior_spread: float, final_k: int) -> float:
+        """The final miss bound: the target's part plus the chaser's (module docstring)."""
+        p0 = self.problem
+        chaser = self.bounds.tolerance(p0.N - final_k)
+        if info.measurement is None:  # every measurement lost: the prior's spread
+            return prior_spread + chaser
+        h = p0.N * p0.dt - info.measurement.t
+        target = final_tolerance(
+            self.body, self.model, h, info.omega_norm, self.grasp_point, self.center_radius
+        )
+        return target + chaser
+
+    def _final_offset(self, plan: Plan, k: int, estimate: np.ndarray, x: np.ndarray):
+        final, G, _ = self.endpoint_map(plan, k, x)
         return reach_point(G, plan.R, estimate - final)
 
-    def _cycle(self, k, sensor, plant, plan, prior, momenta, estimate):
-        """One measurement: update the set, re-plan; returns the step and the next prior ball."""
-        p0, P, N = self.problem, self.P, self.problem.N
-        measurement: Measurement = sensor(k * p0.dt)
-        start, start_cpu = perf_counter(), process_time()
+    def _prior_ball(self, info: _TargetInfo, t: float) -> GeodesicBall | None:
+        """The certified orientation ball at ``t`` of the last accepted information."""
+        m = info.measurement
+        if m is None:
+            R0, w0, r, rw, t0 = (
+                self.initial.center, self.body.omega, self.initial.radius,
+                self.body.omega_radius, 0.0,
+            )  # fmt: skip
+        else:
+            R0, w0, r, rw, t0 = m.orientation, m.omega, self.model.eps_R, self.model.eps_omega, m.t
+        h = t - t0
+        R = nominal_motion(self.body, R0, w0, [0.0, h])[-1]
+        radius = drift_radius(self.body, r, float(np.linalg.norm(w0)), rw, [h])[0]
+        return drift_ball(R, radius)
+
+    def _center_at(self, t: float) -> np.ndarray:
+        grid = self.problem.times
+        return np.array([np.interp(t, grid, self.center[:, i]) for i in range(3)])
+
+    def _update_target(self, measurement: Measurement, info: _TargetInfo, momenta):
+        """The set-membership update from one measurement: (consistency, new info or None)."""
+        p0 = self.problem
+        prior = self._prior_ball(info, measurement.t)
         consistency, own = check_consistency(measurement, self.model, prior, momenta, self.body)
+        if not consistency.consistent:
+            return consistency, None
+        h = p0.N * p0.dt - measurement.t
+        centers = np.array([self._center_at(measurement.t), self.center[-1]])
+        tube = measured_tube(
+            self.body, measurement, self.model, [0.0, h], self.grasp_point, center=centers,
+            center_radius=self.center_radius, samples=self.samples, enclosure=self.enclosure,
+            **self.tube_options,
+        )  # fmt: skip
         omega_norm = float(np.linalg.norm(measurement.omega))
+        nominal = nominal_motion(self.body, measurement.orientation, measurement.omega, [0, h])
+        radius = drift_radius(self.body, self.model.eps_R, omega_norm, self.model.eps_omega, [h])
+        estimate = self.center[-1] + nominal[-1] @ self.grasp_point
+        momenta.append(own)
+        return consistency, _TargetInfo(
+            tube.target_set(-1), estimate, measurement, omega_norm, float(radius[0]), tube
+        )
+
+    def _cycle(self, k, sensor, plant, plan, info, momenta):
+        """One measurement: update the information, run the chain; (step, information)."""
+        p0, P, N = self.problem, self.P, self.problem.N
+        t = k * p0.dt
+        measurement: Measurement | None = sensor(t)
+        start, start_cpu = perf_counter(), process_time()
+        if self.rebuild:
+            self.programs.clear()
+        x = np.array(plant.measure(), dtype=float)
         n = N - k
         p = P if k + P < N else 0
-        if not consistency.consistent:
-            cycle = 1e3 * (perf_counter() - start)
-            step = OnlineStep(
-                measurement.t, k, "model_violation", "model_violation", consistency.reason,
-                float("nan"), float("nan"), plan.R, cycle, cycle, 0.0, 0.0, plan, plan.target,
-                estimate, omega_norm,
-            )  # fmt: skip
-            step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
-            return step, prior
-        tube = measured_tube(
-            self.body, measurement, self.model, [0.0, n * p0.dt], self.grasp_point,
-            center=self.center[[k, N]], center_radius=self.center_radius, samples=self.samples,
-            enclosure=self.enclosure, **self.tube_options,
-        )  # fmt: skip
-        target = tube.target_set(-1)
-        # The measured nominal motion: the estimate at T_f and the certified ball at the next
-        # measurement (the prior of the next consistency test).
-        times = [0.0, p * p0.dt, n * p0.dt] if p else [0.0, n * p0.dt]
-        nominal = nominal_motion(self.body, measurement.orientation, measurement.omega, times)
-        radii = drift_radius(self.body, self.model.eps_R, omega_norm, self.model.eps_omega, times)
-        new_estimate = self.center[N] + nominal[-1] @ self.grasp_point
-        next_prior = drift_ball(nominal[1], radii[1]) if p else None
+        source = "dropped"
+        if measurement is not None:
+            if measurement.t > t + 1e-9:
+                raise InvalidInputError(
+                    f"Expected a measurement made by t = {t:g} s, got one of t = "
+                    f"{measurement.t:g} s (from the future)."
+                )
+            last = info.measurement
+            if last is not None and measurement.t <= last.t + 1e-12:
+                source = f"stale (t = {measurement.t:g} s, not after the last accepted)"
+            else:
+                consistency, new = self._update_target(measurement, info, momenta)
+                if new is None:
+                    return self._violation(k, t, plan, info, x, consistency.reason, start,
+                                           start_cpu), info  # fmt: skip
+                info = new
+                late = t - measurement.t
+                source = "measured" if late < 1e-9 else f"late by {late:.3g} s"
+        if source.startswith(("dropped", "stale")):
+            when = "the prior" if info.measurement is None else f"t = {info.measurement.t:g} s"
+            source = f"{source}: the set of {when}"
         tube_ms = 1e3 * (perf_counter() - start)
-        x = np.array(plant.state, dtype=float)
         solve_ms = build_ms = 0.0
-        mode, result = None, None
-        for q in [p, 0] if p else [0]:
-            result, solved_ms, built_ms = self._solve(n, q, x, target, new_estimate)
+        mode, result, why = None, None, []
+        attempts = [("replan", p, info.target, info.estimate)] if p else []
+        attempts += [
+            ("final", 0, info.target, info.estimate),
+            ("final_prior_set", 0, plan.target, plan.endpoint),
+        ]
+        new_plan = plan
+        for name, q, target, endpoint in attempts:
+            result, solved_ms, built_ms = self._solve(n, q, x, target, endpoint)
             solve_ms += solved_ms
             build_ms += built_ms
             if result.certified:
-                mode = "replan" if q else "final"
-                new_plan = Plan(k, x, result.u_nominal, result.R_delta, q, target)
+                mode = name
+                new_plan = Plan(
+                    k, x, result.u_nominal, result.R_delta, q, target, endpoint,
+                    self.bounds.pad(n, q),
+                )  # fmt: skip
                 break
+            why.append(f"{name} not certified ({result.status}: {result.reason})")
+        reference, reference_step = x, k
         if mode is None:
-            if p and self._deferred_holds(plan, k, target):
-                mode = "kept"
-                new_plan = dataclasses.replace(plan, offset_start=k - plan.start + p)
+            mode = "kept_final"
+            if not self.tail_reaches(plan, k, x, plan.target):
+                reference, reference_step = self._state_at(plan, k), plan.start
+                why.append("fallback: the plan in force from its own prediction")
             else:
-                mode = "kept_final"
-                new_plan = plan
+                why.append("fallback: the plan in force from the measured state (checked)")
+        elif mode == "final_prior_set":
+            why.append("the plan in force's set: its tail is feasible here (recursive step)")
+        limits = self.limits_for(n, new_plan.offset_start if new_plan.start == k else 0)
         cycle = 1e3 * (perf_counter() - start)
         step = OnlineStep(
-            measurement.t, k, mode, result.status, result.reason, float(radii[-1]),
-            target.diameter, new_plan.R, cycle, tube_ms, solve_ms, build_ms, new_plan, target,
-            new_estimate, omega_norm, tube,
+            t, k, mode, result.status, result.reason, info.radius,
+            info.target.diameter, new_plan.R, cycle, tube_ms, solve_ms, build_ms, new_plan,
+            info.target, info.estimate, info.omega_norm, info.tube,
+            why="; ".join(why) or f"{mode}: certified", source=source, reference=reference,
+            reference_step=reference_step, pad=new_plan.pad if new_plan.start == k else 0.0,
+            bounds=self._bounds_record(limits),
         )  # fmt: skip
         step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
-        momenta.append(own)
-        return step, next_prior
+        return step, info
+
+    def _bounds_record(self, limits: dict[str, Any]) -> dict[str, Any]:
+        u = self.uncertainty
+        return {
+            "w_max": u.w_max,
+            "eps_position": u.eps_position,
+            "eps_velocity": u.eps_velocity,
+            "tightening": [float(v) for v in limits["tightening"]],
+            "v_max_used": limits.get("v_max"),
+            "delta_nom_used": limits["delta_nom"],
+            "pad_m": limits["pad_m"],
+        }
+
+    def _violation(self, k, t, plan, info, x, reason, start, start_cpu) -> OnlineStep:
+        """A model violation: finish the plan in force (checked from ``x``, else predicted)."""
+        if self.tail_reaches(plan, k, x, plan.target):
+            reference, reference_step = x, k
+        else:
+            reference, reference_step = self._state_at(plan, k), plan.start
+        cycle = 1e3 * (perf_counter() - start)
+        step = OnlineStep(
+            t, k, "model_violation", "model_violation", reason, float("nan"), float("nan"),
+            plan.R, cycle, cycle, 0.0, 0.0, plan, plan.target, info.estimate, info.omega_norm,
+            why="the target's measurement is inconsistent with the earlier information",
+            reference=reference, reference_step=reference_step,
+            bounds=self._bounds_record(self.limits_for(self.problem.N - k, 0)),
+        )  # fmt: skip
+        step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
+        return step

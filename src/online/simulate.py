@@ -7,16 +7,27 @@ integrator), and measures it every period with noise inside the bounds: uniform 
 or (``corner``) on their boundary, the orientation error perpendicular to the grasp arm with a
 sign fixed for the run (a persistent bias that moves the grasp point by ``eps_R |g|``).
 
+Measurements can be lost (``drop``) or late (``late``, made ``delay`` s before they arrive);
+the truth is then read from ``solve_ivp``'s dense output.
+
 The chaser is simulated exactly (:class:`LinearPlant`: the zero-order-hold matrices from
 ``scipy.linalg.expm`` of the continuous model, or piecewise ``solve_ivp``), apart from the
-library's discretisation.
+library's discretisation. :class:`DisturbedPlant` adds the additive acceleration, piecewise
+constant on :data:`DISTURBANCE_PIECES` pieces of each interval: at a corner of its bound
+(``|w| = w_max``, one direction for the run), random in the ball, or adversarial (bang-bang
+along the worst direction of the velocity limit: ``w_max sign(v_c) e_c`` for the largest
+velocity component, the direction that attains the limit's support, uncertainty step 2), and
+measures its state with an error inside its bounds (uniform, or on their boundary).
 
-The guarantee at each step (:func:`check_step`): with the plan in force, from the chaser's
-simulated state, the simulated nominal endpoint ``x_nom`` and the simulated endpoint map ``G`` of
-a constant unit offset from the plan's offset start give the least-norm witness
-``s = G^+ (y - x_nom) / R`` of the truth's grasp point ``y`` at ``T_f``; the truth is reached by a
-control of the set iff (``G`` of full row rank, a constant offset being one of the per-step
-choices) ``|s| <= 1``. Also reported: whether ``y`` lies in the step's target set.
+The guarantee at each step (:func:`check_step`): with the plan in force, from the state the
+step claims it from (the measured one), the simulated nominal endpoint ``x_nom`` and the
+simulated endpoint map ``G`` of a constant unit offset from the plan's offset start give the
+least-norm witness ``s = G^+ (y - x_nom) / R`` of the truth's grasp point ``y`` at ``T_f``; the
+truth, moved by anything up to the step's pad, is reached by a control of the set iff (``G`` of
+full row rank, a constant offset being one of the per-step choices) ``|s| + pad |G^+| / R <=
+1``. Also reported: whether ``y`` lies in the step's target set, and the largest velocity of
+the true (disturbed) trajectory against ``v_max`` at every piece's end (the velocity is affine
+within a piece for the double integrator).
 """
 
 from __future__ import annotations
@@ -35,8 +46,11 @@ from ..errors import InvalidInputError
 from ..geometry import GeodesicBall, so3
 from .loop import OnlineInterception, OnlineRun, OnlineStep
 from .measurement import Measurement, MeasurementModel
+from .uncertainty import ChaserUncertainty
 
 __all__ = [
+    "DISTURBANCES",
+    "DisturbedPlant",
     "LinearPlant",
     "RunReport",
     "Sensor",
@@ -45,9 +59,16 @@ __all__ = [
     "monte_carlo",
     "online_from_scenario",
     "sample_truth",
+    "uncertainty_from_scenario",
 ]
 
 NOISE_MODES = ("uniform", "corner")
+
+#: How :class:`DisturbedPlant` chooses its disturbance (module docstring).
+DISTURBANCES = ("none", "corner", "random", "adversarial")
+
+#: Pieces of each control interval on which the simulated disturbance is constant.
+DISTURBANCE_PIECES = 4
 
 
 class LinearPlant:
@@ -93,10 +114,113 @@ class LinearPlant:
     def apply(self, u: np.ndarray) -> None:
         self.state = self.step(self.state, np.asarray(u, dtype=float))
 
+    def measure(self) -> np.ndarray:
+        """The state, exactly (no measurement error)."""
+        return self.state.copy()
+
     def final_position(self, x: np.ndarray, controls: np.ndarray, positions) -> np.ndarray:
         for u in controls:
             x = self.step(x, u)
         return x[positions]
+
+
+class DisturbedPlant(LinearPlant):
+    """The chaser ``x' = A x + B u + E w`` with ``|w| <= w_max``, measured with bounded error.
+
+    Parameters
+    ----------
+    dynamics : LinearDynamics
+        With ``position_indices`` and ``velocity_indices`` (``E`` selects the velocities).
+    dt : float
+    x0 : array_like, shape (n,)
+        True initial state.
+    uncertainty : ChaserUncertainty
+    rng : numpy.random.Generator
+    disturbance : {"none", "corner", "random", "adversarial"}
+    noise : {"uniform", "corner"}
+        Of the state measurement: uniform in the error balls or on their boundary.
+    method : {"expm", "solve_ivp"}
+
+    Attributes
+    ----------
+    trace : list of ndarray, shape (n,)
+        The true state at the end of every piece (the limits are checked on it).
+    """
+
+    def __init__(
+        self, dynamics, dt, x0, uncertainty, rng, disturbance="corner", noise="uniform",
+        method="expm",
+    ) -> None:  # fmt: skip
+        super().__init__(dynamics, dt, x0, method)
+        if disturbance not in DISTURBANCES:
+            raise InvalidInputError(
+                f"Expected `disturbance` in {DISTURBANCES}, got {disturbance!r}."
+            )
+        if noise not in NOISE_MODES:
+            raise InvalidInputError(f"Expected `noise` in {NOISE_MODES}, got {noise!r}.")
+        self.uncertainty, self.rng, self.disturbance, self.noise = (
+            uncertainty, rng, disturbance, noise,
+        )  # fmt: skip
+        self.pos = np.asarray(dynamics.position_indices)
+        self.vel = np.asarray(dynamics.velocity_indices)
+        n, m = self.B.shape
+        d = self.vel.size
+        self.E = np.zeros((n, d))
+        self.E[self.vel, np.arange(d)] = 1.0
+        self.h = self.dt / DISTURBANCE_PIECES
+        block = np.zeros((n + m + d, n + m + d))
+        block[:n, :n], block[:n, n : n + m], block[:n, n + m :] = self.A, self.B, self.E
+        F = expm(block * self.h)
+        self._Ah, self._Bh, self._Eh = F[:n, :n], F[:n, n : n + m], F[:n, n + m :]
+        corner = rng.choice([-1.0, 1.0], size=d)
+        self.direction = corner / np.linalg.norm(corner)
+        self.trace = [self.state.copy()]
+        self.disturbances: list[np.ndarray] = []
+
+    def _w(self, x: np.ndarray) -> np.ndarray:
+        w_max, d = self.uncertainty.w_max, self.vel.size
+        if self.disturbance == "none" or w_max == 0:
+            return np.zeros(d)
+        if self.disturbance == "corner":
+            return w_max * self.direction
+        if self.disturbance == "random":
+            return w_max * self.rng.random() ** (1 / d) * _unit(self.rng.normal(size=d))
+        v = x[self.vel]
+        c = int(np.argmax(np.abs(v)))
+        w = np.zeros(d)
+        w[c] = w_max * (1.0 if v[c] >= 0 else -1.0)
+        return w
+
+    def apply(self, u: np.ndarray) -> None:
+        u = np.asarray(u, dtype=float)
+        x = self.state
+        for _ in range(DISTURBANCE_PIECES):
+            w = self._w(x)
+            self.disturbances.append(w)
+            if self.method == "expm":
+                x = self._Ah @ x + self._Bh @ u + self._Eh @ w
+            else:
+                x = solve_ivp(
+                    lambda _t, y, w=w: self.A @ y + self.B @ u + self.E @ w,
+                    (0.0, self.h), x, method="DOP853", rtol=1e-12, atol=1e-14,
+                ).y[:, -1]  # fmt: skip
+            self.trace.append(x.copy())
+        self.state = x
+
+    def measure(self) -> np.ndarray:
+        """The state minus an error inside the bounds (uniform, or on their boundary)."""
+        u = self.uncertainty
+        error = np.zeros_like(self.state)
+        for index, eps in ((self.pos, u.eps_position), (self.vel, u.eps_velocity)):
+            size = 1.0 if self.noise == "corner" else self.rng.random() ** (1 / index.size)
+            # Slightly inside the bound: the loop's bounds are closed, the rounding is not.
+            error[index] = eps * size * (1 - 1e-9) * _unit(self.rng.normal(size=index.size))
+        return self.state - error
+
+    def speed_excess(self, v_max: float) -> float:
+        """Largest ``|v|_inf - v_max`` over the trace (m/s; <= 0 when the limit held)."""
+        trace = np.array(self.trace)
+        return float(np.abs(trace[:, self.vel]).max() - v_max)
 
 
 @dataclass(frozen=True)
@@ -109,10 +233,17 @@ class TrueTarget:
     body_rates: np.ndarray
     origins: np.ndarray
     grasp_point: np.ndarray
+    dense: Any = None
 
     def grasp(self, k: int) -> np.ndarray:
         """Grasp-point position at grid index ``k``, m."""
         return self.origins[k] + self.orientations[k] @ self.grasp_point
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Orientation (3, 3) and body rate (3,) at any time, from the dense output."""
+        y = self.dense(float(t))
+        U, _, Vt = np.linalg.svd(y[:9].reshape(3, 3))  # the interpolant, back onto SO(3)
+        return U @ Vt, y[9:]
 
 
 def sample_truth(
@@ -148,6 +279,7 @@ def sample_truth(
         t_eval=times,
         rtol=1e-11,
         atol=1e-12,
+        dense_output=True,
     )
     shift = rng.normal(size=3)
     shift *= center_radius * rng.random() ** (1 / 3) / np.linalg.norm(shift)
@@ -158,6 +290,7 @@ def sample_truth(
         sol.y[9:].T,
         origins + shift,
         np.asarray(grasp_point, dtype=float),
+        sol.sol,
     )
 
 
@@ -174,22 +307,39 @@ class Sensor:
         Grid step of ``truth``, s.
     rng : numpy.random.Generator
     mode : {"uniform", "corner"}
+    drop, late : float
+        Probabilities that a measurement is lost, or made ``delay`` s before it arrives.
+    delay : float
+        Age of a late measurement, s.
     """
 
-    def __init__(self, truth, model, body, dt, rng, mode="uniform") -> None:
+    def __init__(
+        self, truth, model, body, dt, rng, mode="uniform", drop=0.0, late=0.0, delay=0.0
+    ) -> None:
         if mode not in NOISE_MODES:
             raise InvalidInputError(f"Expected `mode` in {NOISE_MODES}, got {mode!r}.")
         self.truth, self.model, self.body, self.dt, self.rng, self.mode = (
             truth, model, body, dt, rng, mode,
         )  # fmt: skip
+        self.drop, self.late, self.delay = float(drop), float(late), float(delay)
         self.sign = 1.0 if rng.random() < 0.5 else -1.0
         self.rate_direction = _unit(rng.normal(size=3))
-        self.log: list[Measurement] = []
+        self.log: list[Measurement | None] = []
 
-    def __call__(self, t: float) -> Measurement:
-        k = round(t / self.dt)
-        R = self.truth.orientations[k]
-        w_body = self.truth.body_rates[k]
+    def __call__(self, t: float) -> Measurement | None:
+        draw = self.rng.random()
+        if draw < self.drop:
+            self.log.append(None)
+            return None
+        shrink = 1 - 1e-12
+        if draw < self.drop + self.late and self.delay > 0:
+            t = t - self.delay
+            R, w_body = self.truth.at(t)
+            shrink = 1 - 1e-6  # the dense interpolant is accurate to far less than this
+        else:
+            k = round(t / self.dt)
+            R = self.truth.orientations[k]
+            w_body = self.truth.body_rates[k]
         w = R @ w_body if self.body.omega_frame == "world" else w_body
         if self.mode == "corner":
             # Perpendicular to the grasp arm in the body frame: the grasp point moves the most.
@@ -207,7 +357,7 @@ class Sensor:
                 self.model.eps_omega * self.rng.random() ** (1 / 3) * _unit(self.rng.normal(size=3))
             )
         # Slightly inside the bound: so3.exp and the distance round at 1e-16.
-        measurement = Measurement(t, R @ so3.exp(xi * (1 - 1e-12)), w + delta * (1 - 1e-12))
+        measurement = Measurement(t, R @ so3.exp(xi * shrink), w + delta * shrink)
         self.log.append(measurement)
         return measurement
 
@@ -219,22 +369,28 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def check_step(
     online: OnlineInterception, run: OnlineRun, step: OnlineStep, plant: LinearPlant, y: np.ndarray
 ) -> tuple[bool, float]:
-    """Whether the plan in force at ``step`` reaches ``y`` (simulated endpoint map); and ``|s|``."""
+    """Whether the plan in force at ``step`` reaches ``y`` moved by up to the step's pad.
+
+    Simulated endpoint map from the step's reference state (module docstring); returns the
+    verdict and ``|s| + pad |G^+| / R``.
+    """
     plan, k = step.plan, step.k
     pos = online.pos
     tail = plan.u[k - plan.start :]
     rel = max(plan.offset_start - (k - plan.start), 0)
-    final = plant.final_position(run.states[k], tail, pos)
+    start = run.states[k] if step.reference is None else step.reference
+    final = plant.final_position(np.asarray(start, dtype=float), tail, pos)
     n, m = tail.shape
     G = np.empty((len(pos), m))
     for i in range(m):
         unit = np.zeros((n, m))
         unit[rel:, i] = 1.0
-        G[:, i] = plant.final_position(np.zeros_like(run.states[k]), unit, pos)
+        G[:, i] = plant.final_position(np.zeros_like(start), unit, pos)
     if plan.R <= 0:
         return bool(np.allclose(final, y, atol=0)), float("inf")
-    s = np.linalg.pinv(G) @ (y - final) / plan.R
-    norm = float(np.linalg.norm(s))
+    pinv = np.linalg.pinv(G)
+    s = pinv @ (y - final) / plan.R
+    norm = float(np.linalg.norm(s)) + step.pad * float(np.linalg.norm(pinv, 2)) / plan.R
     return norm <= 1.0, norm
 
 
@@ -249,6 +405,8 @@ class RunReport:
     guaranteed: list[bool]
     witness_norms: list[float]
     in_set: list[bool]
+    disturbance: str = "none"
+    speed_excess: float = float("-inf")
 
     def document(self) -> dict[str, Any]:
         """The run as ``online.json`` records it."""
@@ -260,11 +418,14 @@ class RunReport:
                 {
                     "t": step.t,
                     "mode": step.mode,
+                    "why": step.why,
+                    "source": step.source,
                     "status": step.status,
                     "reason": step.reason,
                     "radius": step.radius,
                     "diameter_m": step.diameter,
                     "R_delta": step.R_delta,
+                    "bounds": step.bounds,
                     "cycle_ms": step.cycle_ms,
                     "cycle_cpu_ms": step.cycle_cpu_ms,
                     "tube_ms": step.tube_ms,
@@ -281,6 +442,8 @@ class RunReport:
                 "omega_body": self.truth.w0_body.tolist(),
             },
             "noise": self.noise,
+            "disturbance": self.disturbance,
+            "speed_excess_mps": self.speed_excess,
             "miss_m": self.miss_m,
             "tolerance_m": self.run.tolerance_m,
             "effort": self.run.effort,
@@ -292,10 +455,23 @@ class RunReport:
         }
 
 
+#: The ``[online]`` keys of the chaser's uncertainty and of the measurement losses.
+UNCERTAINTY_KEYS = ("w_max", "chaser_eps_position", "chaser_eps_velocity")
+
+
+def uncertainty_from_scenario(scenario: Mapping[str, Any]) -> ChaserUncertainty:
+    """The chaser's bounds of a resolved scenario's ``[online]`` table."""
+    o = scenario["online"]
+    return ChaserUncertainty(o["w_max"], o["chaser_eps_position"], o["chaser_eps_velocity"])
+
+
 def online_from_scenario(
-    scenario: Mapping[str, Any], period: float | None = None
+    scenario: Mapping[str, Any], period: float | None = None, **options: Any
 ) -> OnlineInterception:
-    """The loop of a resolved scenario (its ``[online]`` table; ``period`` overrides)."""
+    """The loop of a resolved scenario (its ``[online]`` table; ``period`` overrides).
+
+    ``options`` go on to :class:`OnlineInterception` (``rebuild=True``).
+    """
     from ..scenario import build, target_body
 
     o, t = scenario["online"], scenario["target"]
@@ -303,13 +479,13 @@ def online_from_scenario(
     body, ball = target_body(scenario)
     try:
         model = MeasurementModel(o["eps_R"], o["eps_omega"])
-        options: dict[str, Any] = {}
+        tube_options: dict[str, Any] = {}
         if o["enclosure"] == "lifted" and "pad_order" in t:
-            options = {"order": t["pad_order"]}
+            tube_options = {"order": t["pad_order"]}
         elif o["enclosure"] != "lifted":
-            options = {key: t[key] for key in ("sides", "rings", "ball_center")}
+            tube_options = {key: t[key] for key in ("sides", "rings", "ball_center")}
         if model.eps_omega > 0:
-            options["omega_cover"] = (1, 8)  # 9 rate points: the cycle budget
+            tube_options["omega_cover"] = (1, 8)  # 9 rate points: the cycle budget
         return OnlineInterception(
             problem,
             body,
@@ -322,7 +498,9 @@ def online_from_scenario(
             samples=o["samples"],
             solver=o["solver"],
             enclosure=o["enclosure"],
-            tube_options=options,
+            tube_options=tube_options,
+            uncertainty=uncertainty_from_scenario(scenario),
+            **options,
         )
     except InvalidInputError as exc:
         message = str(exc)
@@ -340,8 +518,13 @@ def monte_carlo(
     seed: int = 0,
     corner_fraction: float = 0.5,
     method: str = "expm",
+    drop: float = 0.0,
+    late: float = 0.0,
+    delay: float = 0.0,
+    disturbances: tuple[str, ...] = ("corner", "random", "adversarial"),
 ) -> list[RunReport]:
-    """``runs`` interceptions with sampled truths and noise, each checked independently.
+    """``runs`` interceptions with sampled truths, noise and disturbances, each checked
+    independently.
 
     Parameters
     ----------
@@ -351,9 +534,14 @@ def monte_carlo(
     runs : int
     seed : int
     corner_fraction : float
-        Share of runs with ``corner`` noise (the rest ``uniform``).
+        Share of runs with ``corner`` noise (the rest ``uniform``), of the target's and the
+        chaser's measurements.
     method : {"expm", "solve_ivp"}
-        Chaser simulation (:class:`LinearPlant`).
+        Chaser simulation (:class:`DisturbedPlant`).
+    drop, late, delay : float
+        Of the target's measurements (:class:`Sensor`).
+    disturbances : tuple of str
+        Cycled over the runs (:data:`DISTURBANCES`; ignored when ``w_max = 0``).
     """
     runs = as_positive_int(runs, "runs")
     rng = np.random.default_rng(seed)
@@ -365,17 +553,29 @@ def monte_carlo(
             rng, boundary=r % 4 == 0,
         )  # fmt: skip
         noise = "corner" if r < round(corner_fraction * runs) else "uniform"
-        sensor = Sensor(truth, online.model, body, p.dt, rng, noise)
-        plant = LinearPlant(p.dynamics, p.dt, p.x0, method)
+        sensor = Sensor(truth, online.model, body, p.dt, rng, noise, drop, late, delay)
+        disturbance = disturbances[r % len(disturbances)] if online.uncertainty.w_max else "none"
+        plant = DisturbedPlant(
+            p.dynamics, p.dt, p.x0, online.uncertainty, rng, disturbance, noise, method
+        )
         run = online.run(sensor, plant)
         y = truth.grasp(p.N)
         checker = LinearPlant(p.dynamics, p.dt, p.x0, method)
         checks = [check_step(online, run, step, checker, y) for step in run.steps]
         in_set = [bool(step.target.contains(y[None], 1e-12)[0]) for step in run.steps]
         miss = float(np.linalg.norm(run.states[-1][online.pos] - y))
+        excess = plant.speed_excess(p.v_max) if p.v_max is not None else float("-inf")
         reports.append(
             RunReport(
-                truth, noise, run, miss, [c[0] for c in checks], [c[1] for c in checks], in_set
+                truth,
+                noise,
+                run,
+                miss,
+                [c[0] for c in checks],
+                [c[1] for c in checks],
+                in_set,
+                disturbance,
+                excess,
             )
         )
     return reports

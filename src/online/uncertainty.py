@@ -1,0 +1,249 @@
+r"""The chaser's own uncertainty: a bounded disturbance and a measured state, and what they cost.
+
+Model (the assumptions every bound below needs). The chaser is linear and time-invariant,
+
+.. math:: \dot x = A x + B u + E w, \qquad |w(t)|_2 \le w_{max} \text{ for almost every } t,
+
+``E`` the columns of the identity at the velocity components (``w`` is an additive
+acceleration: thruster error, unmodelled forces, in m/s^2), ``w`` measurable and otherwise
+arbitrary (it may depend on anything, the state included). At every measurement time the
+chaser's state ``x`` is known through a measurement ``x_m`` with ``e = x - x_m`` in
+
+.. math:: X_0 = \{e : |e_p|_2 \le \varepsilon_p,\ |e_v|_2 \le \varepsilon_v\}
+
+(``e_p`` the position components, ``e_v`` the velocity ones). The controls are open loop
+between measurements (piecewise constant, as planned). Notation: ``Phi(t) = e^{A t}``; ``P``
+the position rows; a plan made at time ``t_k`` for ``n`` remaining steps, ``h = n dt``.
+
+1. **Deviation.** The true trajectory from ``x_k = x_m + e`` is the nominal one from ``x_m``
+   plus ``Phi(tau) e + int_0^tau Phi(tau - s) E w(t_k + s) ds`` (linearity, variation of
+   constants); the control set's offsets add on top as in :mod:`rgocp.ocp.control_set`.
+2. **Per-component worst case, exactly.** For a component ``c`` the sup over ``X_0`` of
+   ``e_c.Phi(tau) e`` is ``g_c(tau) = eps_p |P Phi(tau)^T e_c| + eps_v |V Phi(tau)^T e_c|``
+   (Cauchy-Schwarz on each block, attained), and the sup over admissible ``w`` of
+   ``e_c.int_0^tau Phi(tau - s) E w ds`` is ``D_c(tau) = w_max int_0^tau f_c(r) dr`` with
+   ``f_c(r) = |E^T Phi(r)^T e_c|``, attained by the bang-bang disturbance ``w(s) = w_max
+   E^T Phi(tau - s)^T e_c / f_c(tau - s)`` (pointwise Cauchy-Schwarz under the integral): the
+   support functions of the two reach sets in the direction ``e_c``. ``e`` and ``w`` are
+   independent, so the worst of the sum is ``g_c + D_c``.
+3. **Between samples.** ``D_c`` is a zero-start convolution bound of a non-negative integrand,
+   so it is non-decreasing in ``tau``: its sup over an interval is its value at the interval's
+   end, and its sup over the horizon is ``D_c(h)``. ``g_c`` need not be monotone (HCW). On a
+   sub-grid piece ``[a, a + q]``, ``d/dr e_c^T Phi(r) = e_c^T A Phi(a) Phi(r - a)`` has norm at
+   most ``l_c(a) = |e_c^T A Phi(a)| e^{|A| q}`` (``|Phi(s)| <= e^{|A| s}``), so ``g_c`` is
+   Lipschitz there with ``(eps_p + eps_v) l_c(a)`` and its sup on the piece is at most the
+   larger end value plus ``L q / 2`` (the tent between two points): ``ghat_c(n)``, the largest
+   over the pieces. The integral of ``D_c`` is bounded from above the same way: ``f_c`` is
+   Lipschitz on the piece with ``l_c(a)``, so ``int f <= q (f(a) + f(a + q)) / 2 + l_c(a)
+   q^2 / 2`` (``f <= `` each end's tent, so ``<=`` their mean; :attr:`ChaserBounds.D`,
+   cumulative). For the double integrator's velocities ``e_c^T A = 0``: every bound here is
+   exact.
+4. **Limits of a final plan** (the offset is chosen now, no later re-plan needs it): every
+   limit ``e_c.x <= b`` tightened by ``U^f_c(n) = ghat_c(n) + D_c(h)`` holds for every state
+   consistent with the measurement and every disturbance, at every time of the remaining
+   horizon (steps 2-3, the program's own rows certifying the nominal and the offsets between
+   samples: :mod:`rgocp.ocp.between_samples`).
+5. **Limits of a committing plan** (re-planned at the next measurement, ``P`` steps on). At the
+   next measurement the measured state ``x_m'`` differs from the plan's prediction by
+   ``Phi(P dt) e + int_0^{P dt} Phi(P dt - s) E w ds - e'`` (``e'`` the new error), so the
+   plan's tail rolled out from ``x_m'`` moves, at ``tau'`` after it, by at most
+   ``g_c(P dt + tau') + g_c(tau') + (D_c(P dt + tau') - D_c(tau'))`` in component ``c``. The
+   committing plan is tightened by ``U^c_c(n) = ghat_c(n) + 2 ghat_c(n - P) + D_c((n-P) dt) +
+   Delta_c(n)``, ``Delta_c(n)`` a bound of ``D_c(tau + P dt) - D_c(tau)`` over ``tau <= (n -
+   P) dt`` (sub-grid: the increment over a window is at most the cumulative bound's over the
+   pieces that cover it). It is sound (``U^c >= ghat_c(n) + D_c(h)``: ``D_c(h) - D_c((n-P)dt)
+   <= Delta_c(n)``) and it leaves room for the move plus the final plan's own tightening:
+   ``U^c_c(n) >= shift + U^f_c(n - P)`` (the recursive-feasibility step of
+   :mod:`~rgocp.online.loop`). In the program a limit becomes ``b - U / (1 - tau)``
+   (``tau`` the certificate margin, which scales the whole row), so the margin never eats into
+   that room.
+6. **Reach.** A final plan made from ``x_m`` lands at the planned point plus
+   ``P Phi(h) e + int P Phi(h - s) E w ds``, of norm at most ``rho_0(h) + W(h)`` with
+   ``rho_0(h) = eps_p |P Phi(h) P^T| + eps_v |P Phi(h) V^T|`` and ``W(h) = w_max int_0^h |P
+   Phi(r) E| dr`` (operator norms; upper-bounded like ``D``, with ``|P A Phi(a)| e^{|A| q}``
+   on each piece): :meth:`ChaserBounds.tolerance`,
+   the chaser's part of the final miss. A committing plan is re-planned from ``x_m'``, where
+   its reach has moved (step 5 in position at ``T_f``) by at most ``pi(n) = rho_0(h) +
+   rho_0(h - P dt) + W(h) - W(h - P dt)``: the plan certifies the target set padded by
+   ``pi(n)`` (:meth:`ChaserBounds.pad`), so that its tail still reaches the unpadded set from
+   whatever the next measurement says; its nominal endpoint box is tightened by ``pi(n)``
+   alike.
+
+Where it fails. If the disturbance or the measurement error leaves its bound, nothing above
+holds and nothing can detect it from the chaser alone (the target's measurements are checked,
+:mod:`~rgocp.online.measurement`); the loop reports what it used. A tightening that leaves no
+room (``U`` beyond a limit, ``pi`` beyond ``delta_nom``) poses no program: the loop then keeps
+the plan in force (mode ``kept_final``), whose own guarantee still holds. The recursive step
+5 covers one period between chaser measurements (the chaser's state is measured every cycle,
+only the target's measurements are dropped or late).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from ..checks import as_positive_float, as_positive_int
+from ..errors import InvalidInputError
+
+__all__ = ["SUBSTEPS", "ChaserBounds", "ChaserUncertainty"]
+
+#: Pieces per control interval of the sub-grid of step 3.
+SUBSTEPS = 16
+
+
+@dataclass(frozen=True)
+class ChaserUncertainty:
+    """The chaser's error bounds (module docstring).
+
+    Parameters
+    ----------
+    w_max : float
+        Bound of the 2-norm of the additive acceleration, m/s^2, >= 0.
+    eps_position : float
+        Bound of the 2-norm of the position measurement error, m, >= 0.
+    eps_velocity : float
+        Bound of the 2-norm of the velocity measurement error, m/s, >= 0.
+    """
+
+    w_max: float = 0.0
+    eps_position: float = 0.0
+    eps_velocity: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("w_max", "eps_position", "eps_velocity"):
+            value = as_positive_float(getattr(self, name), name, allow_zero=True)
+            object.__setattr__(self, name, value)
+
+    @property
+    def exact(self) -> bool:
+        """Whether every bound is zero (the undisturbed, perfectly known chaser)."""
+        return self.w_max == 0 and self.eps_position == 0 and self.eps_velocity == 0
+
+
+class ChaserBounds:
+    """The supports of step 2 on a sub-grid of the horizon, and the tightenings built on them.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        Continuous-time state matrix.
+    positions, velocities : array_like of int, shape (d,)
+        Position and velocity components (the disturbance enters the velocities).
+    dt : float
+        Control interval, s.
+    N : int
+        Steps of the whole horizon.
+    uncertainty : ChaserUncertainty
+    substeps : int
+        Pieces per interval of the sub-grid.
+
+    Attributes
+    ----------
+    g : ndarray, shape (N Q + 1, n)
+        ``g_c`` at the sub-grid points ``i dt / Q``.
+    D : ndarray, shape (N Q + 1, n)
+        Upper bounds of ``D_c`` there (cumulative, non-decreasing).
+    W : ndarray, shape (N Q + 1,)
+        Upper bounds of ``W`` there.
+    rho0 : ndarray, shape (N + 1,)
+        ``rho_0`` at the samples ``j dt``.
+    """
+
+    def __init__(
+        self,
+        A: np.ndarray,
+        positions: object,
+        velocities: object,
+        dt: float,
+        N: int,
+        uncertainty: ChaserUncertainty,
+        substeps: int = SUBSTEPS,
+    ) -> None:
+        A = np.asarray(A, dtype=float)
+        n = A.shape[0]
+        pos = np.asarray(positions, dtype=int)
+        vel = np.asarray(velocities, dtype=int)
+        if vel.size == 0 or pos.size == 0:
+            raise InvalidInputError(
+                "Expected the chaser to declare position and velocity components for its "
+                "disturbance and measurement bounds."
+            )
+        self.uncertainty = uncertainty
+        self.dt, self.N = float(dt), as_positive_int(N, "N")
+        Q = self.Q = as_positive_int(substeps, "substeps")
+        q = self.q = self.dt / Q
+        steps = N * Q
+        step = expm(A * q)
+        flows = np.empty((steps + 1, n, n))
+        flows[0] = np.eye(n)
+        for i in range(steps):
+            flows[i + 1] = flows[i] @ step
+        eps_p, eps_v, w = uncertainty.eps_position, uncertainty.eps_velocity, uncertainty.w_max
+        # Rows e_c^T Phi(tau): (T, n_c, n); their position and velocity blocks.
+        self.g = eps_p * np.linalg.norm(flows[:, :, pos], axis=2) + eps_v * np.linalg.norm(
+            flows[:, :, vel], axis=2
+        )
+        growth = float(np.exp(np.linalg.norm(A, 2) * q))
+        # l_c(a) = |e_c^T A Phi(a)| e^{|A| q} on each piece [a, a + q] (step 3), (T - 1, n).
+        rates = np.linalg.norm(np.einsum("cl,ilk->ick", A, flows[:-1]), axis=2) * growth
+        self._g_lipschitz = (eps_p + eps_v) * rates
+        f = np.linalg.norm(flows[:, :, vel], axis=2)  # f_c(r) = |E^T Phi(r)^T e_c|
+        piece = q * 0.5 * (f[:-1] + f[1:]) + rates * q**2 / 2
+        self.D = w * np.concatenate([np.zeros((1, n)), np.cumsum(piece, axis=0)])
+        fW = np.linalg.norm(flows[:, pos][:, :, vel], ord=2, axis=(1, 2))
+        lip_W = growth * np.linalg.norm(np.einsum("pl,ilk->ipk", A[pos], flows[:-1]), 2, (1, 2))
+        piece_W = q * 0.5 * (fW[:-1] + fW[1:]) + lip_W * q**2 / 2
+        self.W = w * np.concatenate([[0.0], np.cumsum(piece_W)])
+        samples = flows[::Q]
+        self.rho0 = eps_p * np.linalg.norm(samples[:, pos][:, :, pos], ord=2, axis=(1, 2)) + (
+            eps_v * np.linalg.norm(samples[:, pos][:, :, vel], ord=2, axis=(1, 2))
+        )
+
+    # -- step 3 ------------------------------------------------------------------------------
+    def ghat(self, n: int) -> np.ndarray:
+        """``ghat_c(n)``: a bound of ``sup g_c`` over ``[0, n dt]``, shape (n_state,)."""
+        if n <= 0:
+            return self.g[0].copy()
+        values = self.g[: n * self.Q + 1]
+        tents = np.maximum(values[:-1], values[1:]) + self._g_lipschitz[: n * self.Q] * self.q / 2
+        return tents.max(axis=0)
+
+    def window(self, n: int, P: int) -> np.ndarray:
+        """``Delta_c(n)``: a bound of ``D_c(tau + P dt) - D_c(tau)`` for ``tau <= (n-P) dt``."""
+        Q = self.Q
+        starts = np.arange((n - P) * Q)  # pieces [i q, (i+1) q] covering tau
+        ends = np.minimum(starts + 1 + P * Q, n * Q)
+        if not starts.size:
+            return self.D[n * Q] - self.D[0]
+        return (self.D[ends] - self.D[starts]).max(axis=0)
+
+    # -- steps 4 and 5 -----------------------------------------------------------------------
+    def tightening(self, n: int, P: int) -> np.ndarray:
+        """What every limit gives up, per component (n_state,): ``U^f`` (``P = 0``) or ``U^c``.
+
+        Parameters
+        ----------
+        n : int
+            Remaining steps of the plan.
+        P : int
+            Steps to the next re-plan (0: a final plan).
+        """
+        if P == 0 or P >= n:
+            return self.ghat(n) + self.D[n * self.Q]
+        m = n - P
+        return self.ghat(n) + 2.0 * self.ghat(m) + self.D[m * self.Q] + self.window(n, P)
+
+    # -- step 6 ------------------------------------------------------------------------------
+    def pad(self, n: int, P: int) -> float:
+        """``pi(n)``, m: how far the reach of a committing plan moves by its next re-plan."""
+        if P == 0 or P >= n:
+            return 0.0
+        Q = self.Q
+        return float(self.rho0[n] + self.rho0[n - P] + self.W[n * Q] - self.W[(n - P) * Q])
+
+    def tolerance(self, n: int) -> float:
+        """``rho_0(h) + W(h)``, m: the chaser's part of the final miss of a final plan."""
+        return float(self.rho0[n] + self.W[n * self.Q])

@@ -34,10 +34,11 @@ the position rows; a plan made at time ``t_k`` for ``n`` remaining steps, ``h = 
    Lipschitz there with ``(eps_p + eps_v) l_c(a)`` and its sup on the piece is at most the
    larger end value plus ``L q / 2`` (the tent between two points): ``ghat_c(n)``, the largest
    over the pieces. The integral of ``D_c`` is bounded from above the same way: ``f_c`` is
-   Lipschitz on the piece with ``l_c(a)``, so ``int f <= q (f(a) + f(a + q)) / 2 + l_c(a)
-   q^2 / 2`` (``f <= `` each end's tent, so ``<=`` their mean; :attr:`ChaserBounds.D`,
-   cumulative). For the double integrator's velocities ``e_c^T A = 0``: every bound here is
-   exact.
+   Lipschitz on the piece with ``l = l_c(a)``, so ``f`` lies under the lower of the two tents
+   ``f(a) + l (r - a)`` and ``f(a + q) + l (a + q - r)``, which exceeds the chord by a tent of
+   area ``(l^2 q^2 - (f(a + q) - f(a))^2) / (4 l) <= l q^2 / 4``: ``int f <= q (f(a) + f(a +
+   q)) / 2 + l_c(a) q^2 / 4`` (:attr:`ChaserBounds.D`, cumulative). For the double
+   integrator's velocities ``e_c^T A = 0``: every bound here is exact.
 4. **Limits of a final plan** (the offset is chosen now, no later re-plan needs it): every
    limit ``e_c.x <= b`` tightened by ``U^f_c(n) = ghat_c(n) + D_c(h)`` holds for every state
    consistent with the measurement and every disturbance, at every time of the remaining
@@ -51,12 +52,14 @@ the position rows; a plan made at time ``t_k`` for ``n`` remaining steps, ``h = 
    committing plan is tightened by ``U^c_c(n) = ghat_c(n) + 2 ghat_c(n - P) + D_c((n-P) dt) +
    Delta_c(n)``, ``Delta_c(n)`` a bound of ``D_c(tau + P dt) - D_c(tau)`` over ``tau <= (n -
    P) dt`` (sub-grid: the increment over a window is at most the cumulative bound's over the
-   pieces that cover it). It is sound (``U^c >= ghat_c(n) + D_c(h)``: ``D_c(h) - D_c((n-P)dt)
-   <= Delta_c(n)``) and it leaves room for the move plus the final plan's own tightening:
+   pieces that cover it, one piece more than the window). It is sound (``U^c >= ghat_c(n) +
+   D_c(h)``: ``D_c(h) - D_c((n-P)dt) <= Delta_c(n)``) and it leaves room for the move plus the
+   final plan's own tightening:
    ``U^c_c(n) >= shift + U^f_c(n - P)`` (the recursive-feasibility step of
-   :mod:`~rgocp.online.loop`). In the program a limit becomes ``b - U / (1 - tau)``
-   (``tau`` the certificate margin, which scales the whole row), so the margin never eats into
-   that room.
+   :mod:`~rgocp.online.loop`). In the program ``v_max`` becomes ``v_max - U / (1 - tau)``
+   (``tau`` the certificate margin, which scales that whole row), so the margin never eats
+   into that room; a state bound ``b`` becomes ``b - U`` (its margin is absolute, ``tau
+   max(1, |b|)``, and moves by at most ``tau U`` with it).
 6. **Reach.** A final plan made from ``x_m`` lands at the planned point plus
    ``P Phi(h) e + int P Phi(h - s) E w ds``, of norm at most ``rho_0(h) + W(h)`` with
    ``rho_0(h) = eps_p |P Phi(h) P^T| + eps_v |P Phi(h) V^T|`` and ``W(h) = w_max int_0^h |P
@@ -191,11 +194,11 @@ class ChaserBounds:
         rates = np.linalg.norm(np.einsum("cl,ilk->ick", A, flows[:-1]), axis=2) * growth
         self._g_lipschitz = (eps_p + eps_v) * rates
         f = np.linalg.norm(flows[:, :, vel], axis=2)  # f_c(r) = |E^T Phi(r)^T e_c|
-        piece = q * 0.5 * (f[:-1] + f[1:]) + rates * q**2 / 2
+        piece = q * 0.5 * (f[:-1] + f[1:]) + rates * q**2 / 4
         self.D = w * np.concatenate([np.zeros((1, n)), np.cumsum(piece, axis=0)])
         fW = np.linalg.norm(flows[:, pos][:, :, vel], ord=2, axis=(1, 2))
         lip_W = growth * np.linalg.norm(np.einsum("pl,ilk->ipk", A[pos], flows[:-1]), 2, (1, 2))
-        piece_W = q * 0.5 * (fW[:-1] + fW[1:]) + lip_W * q**2 / 2
+        piece_W = q * 0.5 * (fW[:-1] + fW[1:]) + lip_W * q**2 / 4
         self.W = w * np.concatenate([[0.0], np.cumsum(piece_W)])
         samples = flows[::Q]
         self.rho0 = eps_p * np.linalg.norm(samples[:, pos][:, :, pos], ord=2, axis=(1, 2)) + (

@@ -1,0 +1,226 @@
+"""rgocp.online under chaser uncertainty: the bounds against independent simulation, and the loop.
+
+The supports of :mod:`rgocp.online.uncertainty` are checked against the disturbance and the
+state error that attain them (bang-bang along the worst direction, integrated by scipy
+``solve_ivp``), and against random ones; the loop by the harness's disturbed chaser. One test
+shows the check can fail: without the tightening, the adversary breaks ``v_max``.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+from rgocp.dynamics import HCW, DoubleIntegrator, step_responses
+from rgocp.errors import InvalidInputError
+from rgocp.online import ChaserBounds, ChaserUncertainty, monte_carlo, online_from_scenario
+from rgocp.scenario import load, target_body
+
+UNCERTAINTY = ChaserUncertainty(w_max=1e-4, eps_position=1e-3, eps_velocity=1e-4)
+PAPER_BOUNDS = {"w_max": 1e-4, "chaser_eps_position": 1e-3, "chaser_eps_velocity": 1e-4}
+
+
+def _unit(v):
+    norm = np.linalg.norm(v)
+    return v / norm if norm > 0 else v
+
+
+def _attained(dynamics, c, tau, u: ChaserUncertainty, sign=1.0):
+    """``sign * x_c(tau)`` under the error and the disturbance that attain its support."""
+    A = dynamics.A
+    pos, vel = dynamics.position_indices, dynamics.velocity_indices
+    row = expm(A * tau)[c]
+    e = np.zeros(A.shape[0])
+    e[pos] = sign * u.eps_position * _unit(row[pos])
+    e[vel] = sign * u.eps_velocity * _unit(row[vel])
+
+    def rhs(s, x):
+        w = sign * u.w_max * _unit(expm(A * (tau - s))[c, vel])
+        dx = A @ x
+        dx[vel] += w
+        return dx
+
+    sol = solve_ivp(rhs, (0.0, tau), e, method="DOP853", rtol=1e-9, atol=1e-13)
+    return sign * sol.y[c, -1]
+
+
+@pytest.mark.parametrize("dynamics", [DoubleIntegrator(32.0), HCW(0.02, 32.0)], ids=["di", "hcw"])
+def test_supports_are_attained_and_bound_every_disturbance(dynamics):
+    N, dt = 10, 1.0
+    bounds = ChaserBounds(
+        dynamics.A, dynamics.position_indices, dynamics.velocity_indices, dt, N, UNCERTAINTY
+    )
+    rng = np.random.default_rng(0)
+    Q = bounds.Q
+    for c in (0, 4):
+        for i in (Q, 3 * Q + 5, N * Q):  # a sample, a point between samples, the end
+            tau = i * bounds.q
+            bound = bounds.g[i, c] + bounds.D[i, c]
+            worst = _attained(dynamics, c, tau, UNCERTAINTY)
+            assert worst <= bound * (1 + 1e-9)
+            assert worst >= bound * (1 - 1e-2)  # attained: the bound is the support
+            # Random errors and disturbances (piecewise constant) stay below it.
+            A, vel = dynamics.A, dynamics.velocity_indices
+            for _ in range(1):
+                x = np.zeros(A.shape[0])
+                x[dynamics.position_indices] = 1e-3 * _unit(rng.normal(size=3)) * rng.random()
+                x[vel] = 1e-4 * _unit(rng.normal(size=3)) * rng.random()
+                ws = [1e-4 * _unit(rng.normal(size=3)) for _ in range(4)]
+                for j, w in enumerate(ws):
+                    piece = (tau / 4) * np.array([j, j + 1])
+                    sol = solve_ivp(
+                        lambda _s, y, w=w, A=A: A @ y + np.concatenate([np.zeros(3), w]),
+                        piece, x, method="DOP853", rtol=1e-10, atol=1e-14,
+                    )  # fmt: skip
+                    x = sol.y[:, -1]
+                assert abs(x[c]) <= bound
+    # The sup of g over the horizon bounds g between the grid points too.
+    dense = np.linspace(0.0, N * dt, 397)
+    for c in (0, 4):
+        g = [
+            UNCERTAINTY.eps_position * np.linalg.norm(expm(dynamics.A * t)[c, :3])
+            + UNCERTAINTY.eps_velocity * np.linalg.norm(expm(dynamics.A * t)[c, 3:])
+            for t in dense
+        ]
+        assert max(g) <= bounds.ghat(N)[c] * (1 + 1e-12)
+
+
+def test_the_double_integrators_velocity_bounds_are_exact():
+    bounds = ChaserBounds(np.block([[np.zeros((3, 3)), np.eye(3)], [np.zeros((3, 6))]]),
+                          range(3), range(3, 6), 1.0, 30, UNCERTAINTY)  # fmt: skip
+    # g_v = eps_v and D_v(tau) = w_max tau exactly; the window's bound covers one sub-grid
+    # piece more than the period: U^c(n) = 3 eps_v + w_max (n dt + q).
+    assert np.allclose(bounds.tightening(30, 1)[3:], 3e-4 + 1e-4 * (30 + 1 / 16), rtol=1e-12)
+    assert np.allclose(bounds.tightening(30, 0)[3:], 1e-4 + 30e-4, rtol=1e-12)
+    # rho_0(h) = eps_p + h eps_v, W(h) >= w_max h^2 / 2 (within q h / 2 of it).
+    assert bounds.tolerance(4) == pytest.approx(1e-3 + 4e-4 + 1e-4 * 8, rel=1e-2)
+
+
+@pytest.mark.parametrize("dynamics", [DoubleIntegrator(32.0), HCW(0.02, 32.0)], ids=["di", "hcw"])
+def test_the_commit_tightening_leaves_room_for_the_next_measurement(dynamics):
+    N, P, dt, per = 12, 2, 1.0, 200
+    A = dynamics.A
+    b = ChaserBounds(A, range(3), range(3, 6), dt, N, UNCERTAINTY)
+    u = UNCERTAINTY
+    # Phi on a grid of its own (step dt / 200), for the independent supports.
+    step = expm(A * dt / per)
+    flows = [np.eye(6)]
+    for _ in range(N * per):
+        flows.append(flows[-1] @ step)
+    flows = np.array(flows)
+    g = u.eps_position * np.linalg.norm(flows[:, :, :3], axis=2) + u.eps_velocity * np.linalg.norm(
+        flows[:, :, 3:], axis=2
+    )
+    f = np.linalg.norm(flows[:, :, 3:], axis=2)  # |E^T Phi(r)^T e_c|
+    room = b.tightening(N, P) - b.tightening(N - P, 0)
+    for i in range(0, (N - P) * per + 1, 37):  # tau' = i dt / per after the next measurement
+        # The largest move of the tail: the errors e, e' and the disturbance over the period,
+        # each at its support (trapezoid, with a margin far above its error).
+        window = f[i : i + P * per + 1]
+        disturbance = u.w_max * np.trapezoid(window, dx=dt / per, axis=0) * (1 + 1e-3)
+        move = g[i + P * per] + g[i] + disturbance
+        assert np.all(move <= room + 1e-12)
+
+
+def test_the_pad_covers_the_move_of_the_reach():
+    dyn = DoubleIntegrator(32.0)
+    n, P, dt = 20, 1, 1.0
+    b = ChaserBounds(dyn.A, range(3), range(3, 6), dt, n, UNCERTAINTY)
+    rng = np.random.default_rng(4)
+    Phi = lambda t: expm(dyn.A * t)  # noqa: E731
+    worst = 0.0
+    for _ in range(200):
+        e = np.concatenate([1e-3 * _unit(rng.normal(size=3)), 1e-4 * _unit(rng.normal(size=3))])
+        e2 = np.concatenate([1e-3 * _unit(rng.normal(size=3)), 1e-4 * _unit(rng.normal(size=3))])
+        w = 1e-4 * _unit(rng.normal(size=3))  # constant: the attaining one for the DI
+        drift = np.concatenate([0.5 * w * (P * dt) ** 2, w * P * dt])
+        shift = Phi((n - P) * dt) @ (Phi(P * dt) @ e + drift - e2)
+        worst = max(worst, float(np.linalg.norm(shift[:3])))
+    assert worst <= b.pad(n, P)
+    assert worst >= 0.8 * b.pad(n, P)  # not vacuous: aligned draws come close
+
+
+def test_bad_bounds_are_named():
+    with pytest.raises(InvalidInputError, match="w_max"):
+        ChaserUncertainty(w_max=-1.0)
+    for key, value, message in [
+        ("w_max", -1e-3, r"`online\.w_max` to be a finite number >= 0 \(m/s\^2\), got -0\.001"),
+        ("chaser_eps_position", "x", r"`online\.chaser_eps_position`"),
+        ("drop_fraction", 0.7, r"drop_fraction` \+ `online\.late_fraction` <= 1"),
+        ("delay", 2.0, r"`online\.delay` shorter than `online\.period`"),
+    ]:
+        online = {key: value, "late_fraction": 0.5} if key == "drop_fraction" else {key: value}
+        with pytest.raises(InvalidInputError, match=message):
+            load({"online": online})
+
+
+@pytest.fixture(scope="module")
+def disturbed():
+    scenario = load({"online": PAPER_BOUNDS})
+    body, ball = target_body(scenario)
+    return scenario, online_from_scenario(scenario), body, ball
+
+
+def test_the_loop_keeps_the_guarantee_under_disturbance_and_lost_measurements(disturbed):
+    _, online, body, ball = disturbed
+    reports = monte_carlo(online, body, ball, 3, seed=3, drop=0.2, late=0.2, delay=0.5)
+    sources = {step.source.split(" ")[0] for r in reports for step in r.run.steps}
+    assert {"measured", "late", "dropped:"} <= sources
+    assert [r.disturbance for r in reports] == ["corner", "random", "adversarial"]
+    for r in reports:
+        assert r.run.model_violation is None
+        assert all(r.guaranteed) and all(r.in_set)
+        assert all(step.mode != "kept_final" for step in r.run.steps)
+        assert r.speed_excess <= 0.0
+        assert r.miss_m <= r.run.tolerance_m <= online.problem.delta_nom
+        step = r.run.steps[0]
+        assert step.bounds["w_max"] == 1e-4 and step.bounds["pad_m"] > 0
+        assert step.bounds["v_max_used"] < online.problem.v_max
+
+
+def _worst_speed(online, uncertainty: ChaserUncertainty):
+    """The initial plan's largest velocity under the adversary of its worst velocity row.
+
+    Per-step offsets along ``H[k, j]^T e_c`` (the control set's worst), the initial error and
+    the disturbance along ``e_c`` (their supports' attaining choices for the double
+    integrator), integrated by ``solve_ivp``.
+    """
+    p, plan = online.problem, online.initial_plan
+    Ad, Bd = p.dynamics.discretize(p.dt)
+    N = p.N
+    H = step_responses(np.broadcast_to(Ad, (N, 6, 6)), np.broadcast_to(Bd, (N, 6, 3)))
+    H[:, : plan.offset_start] = 0.0
+    x = [p.x0]
+    for uk in plan.u:
+        x.append(Ad @ x[-1] + Bd @ uk)
+    spread = np.linalg.norm(H, axis=3).sum(axis=1)  # (N+1, n)
+    worst = np.abs(np.array(x)) + plan.R * spread
+    k, c = np.unravel_index(np.argmax(worst[:, 3:]), worst[:, 3:].shape)
+    c += 3
+    sign = np.sign(np.array(x)[k, c])
+    s = np.array([sign * _unit(H[k, j].T @ np.eye(6)[c]) for j in range(N)])
+    u = plan.u + plan.R * s
+    state = p.x0.copy()
+    state[c] += sign * uncertainty.eps_velocity
+    w = np.zeros(3)
+    w[c - 3] = sign * uncertainty.w_max
+    A, B = p.dynamics.A, p.dynamics.B
+    for j in range(k):
+        sol = solve_ivp(
+            lambda _t, y, j=j: A @ y + B @ u[j] + np.concatenate([np.zeros(3), w]),
+            (0.0, p.dt), state, method="DOP853", rtol=1e-12, atol=1e-14,
+        )  # fmt: skip
+        state = sol.y[:, -1]
+    return abs(state[c])
+
+
+def test_without_the_tightening_an_adversary_breaks_v_max(disturbed):
+    scenario, online, _, _ = disturbed
+    plain = copy.deepcopy(scenario)
+    plain["online"].update(w_max=0.0, chaser_eps_position=0.0, chaser_eps_velocity=0.0)
+    untightened = online_from_scenario(plain)
+    v_max = online.problem.v_max
+    assert _worst_speed(untightened, UNCERTAINTY) > v_max  # the check can fail
+    assert _worst_speed(online, UNCERTAINTY) <= v_max

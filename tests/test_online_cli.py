@@ -45,6 +45,10 @@ def test_online_writes_every_run_and_step(tmp_path):
         (["--period", "4"], "`online.period` to divide the horizon"),
         (["--period", "0.5"], "`online.period` to be a multiple of dt"),
         (["--runs", "0"], "`online.runs`"),
+        (["--w-max", "-1"], "`online.w_max` to be a finite number >= 0 (m/s^2), got -1.0"),
+        (["--chaser-eps-velocity", "nan"], "`online.chaser_eps_velocity`"),
+        (["--drop", "0.8", "--late", "0.5"], "`online.drop_fraction` + `online.late_fraction`"),
+        (["--delay", "3"], "`online.delay` shorter than `online.period`"),
     ],
 )
 def test_bad_online_input_is_one_line_and_exit_2(tmp_path, argv, message):
@@ -67,3 +71,20 @@ def test_the_online_table_round_trips_through_toml(tmp_path):
     path = tmp_path / "paper.toml"
     path.write_text(text)
     assert scenarios.load(path) == paper
+
+
+def test_online_records_the_bounds_the_mode_and_why(tmp_path):
+    bounds = ["--w-max", "1e-4", "--chaser-eps-position", "1e-3", "--chaser-eps-velocity", "1e-4"]
+    losses = ["--drop", "0.3", "--late", "0.3", "--delay", "0.5", "--seed", "2"]
+    argv = ["online", "paper", "--runs", "1", "--period", "5", "--out", str(tmp_path)]
+    code, out, _ = _run([*argv, *bounds, *losses])
+    assert code == 0, out
+    assert "fallbacks without one 0; runs breaking a limit 0" in out
+    document = json.loads((tmp_path / "online.json").read_text())
+    assert document["scenario"]["online"]["w_max"] == 1e-4
+    (run,) = document["runs"]
+    assert run["speed_excess_mps"] <= 0 and run["disturbance"] == "corner"
+    for step in run["steps"]:
+        assert step["bounds"]["eps_position"] == 1e-3 and step["why"]
+        assert step["bounds"]["v_max_used"] < 0.25
+        assert step["source"].split(" ")[0] in ("measured", "late", "dropped:")

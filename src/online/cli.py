@@ -1,10 +1,14 @@
-"""``rgocp online SCENARIO [--runs K] [--period S] [--seed N] [--out DIR]``: Monte Carlo runs.
+"""``rgocp online SCENARIO [--runs K] [--period S] [--seed N] [--out DIR] [bounds]``: Monte Carlo.
 
+The bounds (``--w-max``, ``--chaser-eps-position``, ``--chaser-eps-velocity``, ``--drop``,
+``--late``, ``--delay``) override the scenario's ``[online]`` keys of the same names
+(``drop_fraction``, ``late_fraction`` for the two fractions) and are checked like them.
 Writes ``online.json`` (the resolved scenario, a summary and one entry per run: the true target,
-``miss_m``, ``tolerance_m`` and the steps with ``t``, ``radius``, ``R_delta``, ``status``,
-``cycle_ms`` and ``guaranteed``) and, with matplotlib, the figures of
-:mod:`rgocp.online.figures`. Exit status 0 when every step of every run keeps the guarantee and
-every miss is within its tolerance, 1 otherwise, 2 on bad input.
+its disturbance, ``miss_m``, ``tolerance_m``, ``speed_excess_mps`` and the steps with ``t``,
+``mode``, ``why``, ``source``, ``bounds``, ``radius``, ``R_delta``, ``status``, ``cycle_ms`` and
+``guaranteed``) and, with matplotlib, the figures of :mod:`rgocp.online.figures`. Exit status 0
+when every step of every run keeps the guarantee, every miss is within its tolerance and no
+limit is broken, 1 otherwise, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -28,11 +32,26 @@ def register(subparsers: Any) -> None:
     online.add_argument("--period", type=float, help="seconds between measurements (override)")
     online.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     online.add_argument("--out", default="out", help="folder for online.json (default: out)")
+    for flag, key, words in _BOUND_OPTIONS:
+        online.add_argument(flag, type=float, dest=key, help=f"{words} (default: online.{key})")
     online.set_defaults(run=run)
+
+
+#: The options that override the scenario's bounds: (flag, [online] key, help).
+_BOUND_OPTIONS = (
+    ("--w-max", "w_max", "bound of the chaser's additive acceleration, m/s^2"),
+    ("--chaser-eps-position", "chaser_eps_position", "chaser position measurement error, m"),
+    ("--chaser-eps-velocity", "chaser_eps_velocity", "chaser velocity measurement error, m/s"),
+    ("--drop", "drop_fraction", "probability that a target measurement is lost"),
+    ("--late", "late_fraction", "probability that a target measurement is late"),
+    ("--delay", "delay", "age of a late measurement, s"),
+)
 
 
 def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
     """Aggregates of the runs: guarantee, misses, cycle times, effort against the open loop."""
+    from .loop import MODES
+
     cycles = np.array([s.cycle_ms for r in reports for s in r.run.steps])
     misses = np.array([r.miss_m for r in reports])
     tolerances = np.array([r.run.tolerance_m for r in reports])
@@ -42,6 +61,15 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
         "runs": len(reports),
         "steps": int(cycles.size),
         "guarantee_lost_steps": int(sum(not ok for r in reports for ok in r.guaranteed)),
+        "fallbacks_without_violation": int(
+            sum(
+                s.mode == "kept_final"
+                for r in reports
+                if r.run.model_violation is None
+                for s in r.run.steps
+            )
+        ),
+        "limit_broken_runs": int(sum(r.speed_excess > 0 for r in reports)),
         "truth_outside_set_steps": int(sum(not ok for r in reports for ok in r.in_set)),
         "model_violations": int(sum(r.run.model_violation is not None for r in reports)),
         "miss_max_m": float(misses.max()),
@@ -55,8 +83,7 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
         "effort_open_loop": open_effort,
         "open_loop_R_delta": float(open_loop.R_delta),
         "modes": {
-            mode: int(sum(s.mode == mode for r in reports for s in r.run.steps))
-            for mode in ("replan", "final", "kept", "kept_final", "model_violation")
+            mode: int(sum(s.mode == mode for r in reports for s in r.run.steps)) for mode in MODES
         },
     }
 
@@ -65,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     from ..checks import as_positive_int
     from ..errors import SolverNotAvailableError
     from ..results import write_result
-    from ..scenario import load, target_body
+    from ..scenario import load, resolve, target_body
     from .simulate import monte_carlo, online_from_scenario
 
     scenario = load(args.scenario)
@@ -73,10 +100,18 @@ def run(args: argparse.Namespace) -> int:
         scenario["online"]["period"] = args.period
     if args.runs is not None:
         scenario["online"]["runs"] = args.runs
+    for _, key, _ in _BOUND_OPTIONS:
+        if getattr(args, key) is not None:
+            scenario["online"][key] = getattr(args, key)
+    scenario = resolve(scenario)  # the overrides checked like the file's own values
     runs = as_positive_int(scenario["online"]["runs"], "online.runs")
     online = online_from_scenario(scenario)
     body, ball = target_body(scenario)
-    reports = monte_carlo(online, body, ball, runs, seed=args.seed)
+    o = scenario["online"]
+    reports = monte_carlo(
+        online, body, ball, runs, seed=args.seed, drop=o["drop_fraction"],
+        late=o["late_fraction"], delay=o["delay"],
+    )  # fmt: skip
     totals = summary(reports, online.open_loop(), online.problem.delta_nom)
     document = {
         "format": "rgocp-online/1",
@@ -92,8 +127,15 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"runs         {runs}, {totals['steps']} measurement cycles, modes {totals['modes']}")
     print(
+        f"chaser       w_max {o['w_max']:g} m/s^2, measured within {o['chaser_eps_position']:g} "
+        f"m and {o['chaser_eps_velocity']:g} m/s; target measurements lost "
+        f"{o['drop_fraction']:g}, late {o['late_fraction']:g} (by {o['delay']:g} s)"
+    )
+    print(
         f"guarantee    lost at {totals['guarantee_lost_steps']} steps; model violations "
-        f"{totals['model_violations']}"
+        f"{totals['model_violations']}; fallbacks without one "
+        f"{totals['fallbacks_without_violation']}; runs breaking a limit "
+        f"{totals['limit_broken_runs']}"
     )
     print(
         f"miss         max {1e3 * totals['miss_max_m']:.2f} mm, median "
@@ -118,4 +160,5 @@ def run(args: argparse.Namespace) -> int:
     except SolverNotAvailableError:
         print("figures      skipped: matplotlib is not installed (pip install rgocp[plot])")
     ok = totals["guarantee_lost_steps"] == 0 and totals["within_tolerance"] == runs
+    ok = ok and totals["limit_broken_runs"] == 0
     return 0 if ok and totals["model_violations"] == 0 else 1

@@ -167,7 +167,7 @@ class ConicRGOCP(Resolvable):
         if status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
             u, _, R, _ = qp.unpack(z)
             raw = dataclasses.replace(raw, u=u, R=R)
-        elif status is Status.INFEASIBLE:
+        elif status is Status.INFEASIBLE and self.diagnose:
             from .convex import diagnose  # cvxpy, for the infeasible case only
 
             raw = dataclasses.replace(raw, message=diagnose(p, "CLARABEL", qp.target))

@@ -211,7 +211,7 @@ class ConvexRGOCP(Resolvable):
 
     def _result(self, status: Status, message: str, times: object) -> RGOCPResult:
         p = self.problem
-        if status is Status.INFEASIBLE:
+        if status is Status.INFEASIBLE and self.diagnose:
             message = diagnose(p, self.solver, self.target)
         elif status is Status.USER_LIMIT:
             message = f"the solver stopped at its iteration or time limit ({message})"

@@ -415,7 +415,7 @@ class QPRGOCP(Resolvable):
         bare = _solver_seconds(solution)
         self.solver_ms = 1e3 * bare
         self.answer = None if z is None else self.qp.unpack(z)
-        if status is Status.INFEASIBLE:
+        if status is Status.INFEASIBLE and self.diagnose:
             from .convex import diagnose
 
             message = f"{diagnose(self.problem, target=self.qp.target)} ({message})"

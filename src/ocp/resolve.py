@@ -23,9 +23,17 @@ class Resolvable:
 
     Subclasses set ``problem`` (an RGOCP) and implement ``_solve(target, nominal_endpoint, x0)``,
     which receives validated values (None where unchanged).
+
+    Attributes
+    ----------
+    diagnose : bool
+        Explain an infeasible answer by the limits that would make it feasible (a cvxpy solve
+        per limit, about 100 ms); a caller with a deadline sets it False on its instance and
+        gets the solver's own words.
     """
 
     problem: Any
+    diagnose: bool = True
 
     def solve(
         self,

@@ -73,6 +73,7 @@ the violation).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass, field
 from time import perf_counter, process_time
@@ -275,7 +276,8 @@ class OnlineRun:
 @dataclass
 class _TargetInfo:
     """The last accepted target information: the set at ``T_f``, the estimate, and the
-    measurement it came from (None: the prior)."""
+    measurement it came from (None: the prior); ``ahead`` its certified orientation balls at
+    the later cycle times (times (T,), centres (T, 3, 3), radii (T,)), the next priors."""
 
     target: TargetSet
     estimate: np.ndarray
@@ -283,6 +285,15 @@ class _TargetInfo:
     omega_norm: float
     radius: float
     tube: Any = None
+    ahead: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+def _padded(target: TargetSet, extra: float) -> TargetSet:
+    """``target`` with its pad grown by ``extra`` m: the same hull, not recomputed."""
+    out = copy.copy(target)
+    out.pad = target.pad + float(extra)
+    out.__dict__.pop("outer_vertices", None)  # the one cached value that depends on the pad
+    return out
 
 
 def reach_point(G: np.ndarray, R: float, e: np.ndarray) -> np.ndarray:
@@ -467,7 +478,11 @@ class OnlineInterception:
         )
         self.momentum = momentum_ball(body, initial, body.omega, body.omega_radius)
         self.measurement_steps = list(range(self.P, problem.N, self.P))
+        self.prior_info = self._ahead(
+            _TargetInfo(problem.target, problem.nominal_endpoint, None, 0.0, np.nan)
+        )
         start = self.P if self.measurement_steps else 0
+        self.initial_plan_made = False
         self.initial_result = self._solve(
             problem.N, start, problem.x0, problem.target, problem.nominal_endpoint
         )[0]
@@ -486,6 +501,7 @@ class OnlineInterception:
             if r.certified
             else None
         )
+        self.initial_plan_made = True
 
     def open_loop(self) -> Any:
         """The open-loop plan: the whole horizon, offsets from step 0, the prior target."""
@@ -555,7 +571,7 @@ class OnlineInterception:
         """
         pad = self.bounds.pad(n, p)
         if pad > 0:
-            target = TargetSet(target.vertices, target.pad + pad)
+            target = _padded(target, pad)
         cached = (n, p) in self.programs
         start = perf_counter()
         try:
@@ -565,6 +581,9 @@ class OnlineInterception:
             result = RGOCPResult.unsolved(self.problem, "infeasible", reason, "convex", "-")
             return result, 0.0, 1e3 * (perf_counter() - start)
         built = 0.0 if cached else 1e3 * (perf_counter() - start)
+        # The cycle has a deadline: a failed re-plan's cause is the chain's next step, not the
+        # diagnosis (a cvxpy solve per limit); the initial plan keeps it, to say why.
+        program.diagnose = self.initial_plan_made is False
         result = program.solve(target=target, nominal_endpoint=endpoint, x0=x)
         return result, 1e3 * (perf_counter() - start) - built, built
 
@@ -635,7 +654,7 @@ class OnlineInterception:
         prior_spread = float(
             np.linalg.norm(p0.target.vertices - p0.nominal_endpoint, axis=1).max() + p0.target.pad
         )
-        info = _TargetInfo(p0.target, np.asarray(p0.nominal_endpoint, float), None, 0.0, np.nan)
+        info = self.prior_info
         momenta = [self.momentum]
         offset: np.ndarray | None = None
         states, controls = [np.array(getattr(plant, "state", p0.x0), dtype=float)], []
@@ -682,8 +701,8 @@ class OnlineInterception:
         final, G, _ = self.endpoint_map(plan, k, x)
         return reach_point(G, plan.R, estimate - final)
 
-    def _prior_ball(self, info: _TargetInfo, t: float) -> GeodesicBall | None:
-        """The certified orientation ball at ``t`` of the last accepted information."""
+    def _motion(self, info: _TargetInfo, times: np.ndarray):
+        """The nominal motion of ``info``'s ball at absolute ``times`` and its drift radii."""
         m = info.measurement
         if m is None:
             R0, w0, r, rw, t0 = (
@@ -692,10 +711,29 @@ class OnlineInterception:
             )  # fmt: skip
         else:
             R0, w0, r, rw, t0 = m.orientation, m.omega, self.model.eps_R, self.model.eps_omega, m.t
-        h = t - t0
-        R = nominal_motion(self.body, R0, w0, [0.0, h])[-1]
-        radius = drift_radius(self.body, r, float(np.linalg.norm(w0)), rw, [h])[0]
-        return drift_ball(R, radius)
+        h = np.concatenate([[0.0], np.asarray(times, dtype=float) - t0])
+        R = nominal_motion(self.body, R0, w0, h)[1:]
+        radii = drift_radius(self.body, r, float(np.linalg.norm(w0)), rw, h[1:])
+        return R, radii
+
+    def _ahead(self, info: _TargetInfo) -> _TargetInfo:
+        """``info`` with its balls at the later cycle times and ``T_f`` (one integration)."""
+        p0 = self.problem
+        t0 = 0.0 if info.measurement is None else info.measurement.t
+        times = np.array([k * p0.dt for k in self.measurement_steps if k * p0.dt > t0 + 1e-9])
+        times = np.concatenate([times, [p0.N * p0.dt]])
+        R, radii = self._motion(info, times)
+        return dataclasses.replace(info, ahead=(times, R, radii))
+
+    def _prior_ball(self, info: _TargetInfo, t: float) -> GeodesicBall | None:
+        """The certified orientation ball at ``t`` of the last accepted information."""
+        if info.ahead is not None:
+            times, R, radii = info.ahead
+            hit = np.flatnonzero(np.abs(times - t) < 1e-9)
+            if hit.size:
+                return drift_ball(R[hit[0]], radii[hit[0]])
+        R, radii = self._motion(info, np.array([t]))  # a late measurement: off the grid
+        return drift_ball(R[0], radii[0])
 
     def _center_at(self, t: float) -> np.ndarray:
         grid = self.problem.times
@@ -716,13 +754,13 @@ class OnlineInterception:
             **self.tube_options,
         )  # fmt: skip
         omega_norm = float(np.linalg.norm(measurement.omega))
-        nominal = nominal_motion(self.body, measurement.orientation, measurement.omega, [0, h])
-        radius = drift_radius(self.body, self.model.eps_R, omega_norm, self.model.eps_omega, [h])
-        estimate = self.center[-1] + nominal[-1] @ self.grasp_point
-        momenta.append(own)
-        return consistency, _TargetInfo(
-            tube.target_set(-1), estimate, measurement, omega_norm, float(radius[0]), tube
+        new = self._ahead(
+            _TargetInfo(tube.target_set(-1), None, measurement, omega_norm, np.nan, tube)
         )
+        _, R, radii = new.ahead  # the last time is T_f: the estimate and its radius
+        estimate = self.center[-1] + R[-1] @ self.grasp_point
+        momenta.append(own)
+        return consistency, dataclasses.replace(new, estimate=estimate, radius=float(radii[-1]))
 
     def _cycle(self, k, sensor, plant, plan, info, momenta):
         """One measurement: update the information, run the chain; (step, information)."""

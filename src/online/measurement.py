@@ -250,9 +250,12 @@ def nominal_motion(body: RigidBody, orientation: np.ndarray, omega: object, time
 
     The library's integrator (accurate to about 1e-13 rad, within the tube's allowance).
     """
-    R0 = np.asarray(orientation, dtype=float)[None]
-    measured = RigidBody(body.inertia, omega, omega_frame=body.omega_frame)
-    R, _ = measured.propagate(R0, measured.initial_body_rates(R0), times)
+    R0 = np.asarray(orientation, dtype=float)
+    w = np.asarray(omega, dtype=float)
+    # The body rate ``initial_body_rates`` would give a body built with this rate; ``body``'s
+    # own integrator then serves (building a body costs more than integrating one motion).
+    w_body = R0.T @ w if body.omega_frame == "world" else w
+    R, _ = body.propagate(R0[None], w_body[None], times)
     return R[0]
 
 

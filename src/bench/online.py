@@ -1,30 +1,35 @@
-"""Benchmark: the online interception of the built-in ``paper`` scenario (the aims of issue 13).
+"""Benchmark: the online interception of the built-in ``paper`` scenario (issues 13 and 22).
 
 ``python -m rgocp.bench.online [--runs K] [--seed N]`` runs ``K`` Monte Carlo interceptions
 (:func:`rgocp.online.monte_carlo`: true targets inside the initial uncertainty, half of the runs
 with measurement noise at the corners of its bounds) per configuration, 1 Hz measurements,
 ``eps_R = 0.02`` rad, and prints one row per configuration:
 
-- the final miss (median, max) against its tolerance (:func:`rgocp.online.final_tolerance`,
-  each run's own, the max shown) and ``delta_nom``; the runs within each;
-- the steps at which the independent check finds the guarantee lost (must be 0);
+- the chaser's uncertainty (``w_max`` m/s^2, position and velocity measurement errors) and the
+  target measurements lost and late (fractions; late ones made 0.5 s before they arrive); the
+  disturbance cycles over the runs: at a corner of its bound, random, adversarial (bang-bang
+  along the velocity limit's worst direction);
+- the final miss (median, max) against its tolerance (each run's own, the max shown) and
+  ``delta_nom``; the runs within each;
+- the steps at which the independent check finds the guarantee lost, the fallbacks without a
+  model violation, the model violations, the runs whose true (disturbed) velocity broke
+  ``v_max`` (all must be 0);
 - the cycle time (tube update + re-plan, wall clock): median and 99th percentile, over every
-  measurement of every run, and the 99th percentile without the cycles that built a program
-  (each remaining-horizon length is built once, in the first run);
-- the same for the process's CPU time over each cycle (``cpu``): on a shared machine the wall
-  clock includes waiting for a core, the CPU time does not;
+  measurement of every run, and the 99th percentile without the cycles that built a program;
+  the same for the process's CPU time over each cycle (``cpu``: on a shared machine the wall
+  clock includes waiting for a core); ``x rebuild``: the median wall cycle over the
+  rebuild-every-cycle baseline's;
 - the control effort ``sum_k |u_k|^2`` of the closed loop (median over runs) against the
-  open-loop plan (the scenario's RG-OCP solved once over the whole horizon): its nominal alone
-  (``effort open``, which does not intercept the truth) and its control that reaches each truth
-  (``open to truth``: the nominal plus the constant witness offset of the true grasp point,
-  which only an oracle could apply; median over runs).
+  open-loop plan of the same bounds (the scenario's RG-OCP solved once over the whole horizon,
+  offsets from the start): its nominal alone (``effort open``, which does not intercept the
+  truth) and its control that reaches each truth (``open to truth``, nominal plus the constant
+  witness offset of the true grasp point, which only an oracle could apply; median over runs).
 
-Rows: the baseline (cvxpy + Clarabel, exact SOC containment), the aim (PIQP, facet containment,
-``runs`` runs), Clarabel called directly with the exact containment (``conic``), and PIQP with a
-rate error ``eps_omega = 1e-3`` rad/s. ``x clarabel`` is a row's median cycle over the
-baseline's. Each row warms up with one run first (imports; each remaining-horizon program built
-once per configuration), which the table does not count. BLAS runs on one thread. The machine
-may be shared: the numbers are medians of many cycles, but a loaded machine shifts them.
+Rows: the baseline (PIQP, every program rebuilt at every cycle), the aim (PIQP, programs built
+once, ``runs`` runs), and the undisturbed loop without losses (issue 13's setting). Each row
+warms up with one run first (imports; each remaining-horizon program built once per
+configuration), which the table does not count. BLAS runs on one thread. The machine may be
+shared: the numbers are medians of many cycles, but a loaded machine shifts them.
 """
 
 from __future__ import annotations
@@ -45,8 +50,10 @@ import numpy as np
 __all__ = ["format_table", "main", "run"]
 
 COLUMNS = (
-    "solver",
-    "eps_omega",
+    "programs",
+    "w_max",
+    "eps x, v",
+    "lost, late",
     "runs",
     "miss med (mm)",
     "miss max (mm)",
@@ -54,27 +61,35 @@ COLUMNS = (
     "<= tol",
     "<= delta_nom",
     "lost",
+    "fallbacks",
+    "violations",
+    "v_max broken",
     "cycle med (ms)",
     "cycle p99 (ms)",
     "p99 no build",
-    "x clarabel",
+    "x rebuild",
     "cpu med (ms)",
     "cpu p99 (ms)",
     "effort closed",
     "effort open",
     "open to truth",
-    "fallbacks",
+    "final_prior_set",
 )
 
+#: The chaser's bounds and the losses of the aim (issue 22): w_max m/s^2, position m, velocity
+#: m/s; fractions of target measurements lost and late, and the age of a late one, s.
+DISTURBED = {"w_max": 1e-4, "chaser_eps_position": 1e-3, "chaser_eps_velocity": 1e-4}
+LOSSES = {"drop": 0.1, "late": 0.1, "delay": 0.5}
 
-def _configurations(runs: int) -> list[tuple[str, float, int]]:
-    """(solver, eps_omega, runs): the aim, the baseline, a row with rate noise."""
+
+def _configurations(runs: int) -> list[tuple[str, dict, dict, int]]:
+    """(programs, bounds, losses, runs): the baseline, the aim, the undisturbed loop."""
     few = max(4, runs // 4)
+    calm = {key: 0.0 for key in DISTURBED}
     return [
-        ("cvxpy:clarabel", 0.0, few),
-        ("qp:piqp", 0.0, runs),
-        ("conic:clarabel", 0.0, few),
-        ("qp:piqp", 1e-3, few),
+        ("rebuilt", DISTURBED, LOSSES, few),
+        ("built once", DISTURBED, LOSSES, runs),
+        ("built once", calm, {}, few),
     ]
 
 
@@ -85,13 +100,13 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
 
     base = load("paper")
     rows = []
-    for solver, eps_omega, count in _configurations(runs):
+    for programs, bounds, losses, count in _configurations(runs):
         scenario = copy.deepcopy(base)
-        scenario["online"].update(solver=solver, eps_omega=eps_omega, period=1.0, eps_R=0.02)
-        online = online_from_scenario(scenario)
+        scenario["online"].update(solver="qp:piqp", period=1.0, eps_R=0.02, **bounds)
+        online = online_from_scenario(scenario, rebuild=programs == "rebuilt")
         body, ball = target_body(scenario)
-        monte_carlo(online, body, ball, 1, seed=seed + 1)  # warm-up, not counted
-        reports = monte_carlo(online, body, ball, count, seed=seed)
+        monte_carlo(online, body, ball, 1, seed=seed + 1, **losses)  # warm-up, not counted
+        reports = monte_carlo(online, body, ball, count, seed=seed, **losses)
         steps = [s for r in reports for s in r.run.steps]
         cycles = np.array([s.cycle_ms for s in steps])
         unbuilt = np.array([s.cycle_ms for s in steps if s.build_ms == 0.0])
@@ -106,10 +121,13 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
         for r in reports:
             s = reach_point(G, open_loop.R_delta, r.truth.grasp(online.problem.N) - final)
             to_truth.append(float(np.sum((open_loop.u_nominal + open_loop.R_delta * s) ** 2)))
+        cpu = [s.cycle_cpu_ms for s in steps]
         rows.append(
             {
-                "solver": solver,
-                "eps_omega": eps_omega,
+                "programs": programs,
+                "w_max": bounds["w_max"],
+                "eps x, v": f"{bounds['chaser_eps_position']:g}, {bounds['chaser_eps_velocity']:g}",
+                "lost, late": f"{losses.get('drop', 0):g}, {losses.get('late', 0):g}",
                 "runs": count,
                 "miss med (mm)": 1e3 * float(np.median(misses)),
                 "miss max (mm)": 1e3 * float(misses.max()),
@@ -117,21 +135,30 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
                 "<= tol": int(np.sum(misses <= tolerances)),
                 "<= delta_nom": int(np.sum(misses <= online.problem.delta_nom)),
                 "lost": int(sum(not ok for r in reports for ok in r.guaranteed)),
+                "fallbacks": int(
+                    sum(
+                        s.mode == "kept_final"
+                        for r in reports
+                        if r.run.model_violation is None
+                        for s in r.run.steps
+                    )
+                ),
+                "violations": int(sum(r.run.model_violation is not None for r in reports)),
+                "v_max broken": int(sum(r.speed_excess > 0 for r in reports)),
                 "cycle med (ms)": float(np.median(cycles)),
                 "cycle p99 (ms)": float(np.percentile(cycles, 99)),
-                "p99 no build": float(np.percentile(unbuilt, 99)),
-                "cpu med (ms)": float(np.median([s.cycle_cpu_ms for s in steps])),
-                "cpu p99 (ms)": float(np.percentile([s.cycle_cpu_ms for s in steps], 99)),
+                "p99 no build": float(np.percentile(unbuilt, 99)) if unbuilt.size else np.nan,
+                "cpu med (ms)": float(np.median(cpu)),
+                "cpu p99 (ms)": float(np.percentile(cpu, 99)),
                 "effort closed": float(np.median([r.run.effort for r in reports])),
                 "effort open": float(np.sum(open_loop.u_nominal**2)),
                 "open to truth": float(np.median(to_truth)),
-                "fallbacks": int(sum(s.mode in ("kept", "kept_final") for s in steps)),
-                "violations": int(sum(r.run.model_violation is not None for r in reports)),
+                "final_prior_set": int(sum(s.mode == "final_prior_set" for s in steps)),
             }
         )
-    baseline = next(row["cycle med (ms)"] for row in rows if row["solver"] == "cvxpy:clarabel")
+    baseline = next(row["cycle med (ms)"] for row in rows if row["programs"] == "rebuilt")
     for row in rows:
-        row["x clarabel"] = row["cycle med (ms)"] / baseline
+        row["x rebuild"] = row["cycle med (ms)"] / baseline
     return rows
 
 
@@ -150,7 +177,8 @@ def format_table(rows: Sequence[dict]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Print the table; exit 1 if any step lost the guarantee or any miss exceeds its tolerance."""
+    """Print the table; exit 1 if any step lost the guarantee, any miss exceeds its tolerance,
+    any run fell back without a model violation or broke ``v_max``."""
     parser = argparse.ArgumentParser(prog="python -m rgocp.bench.online", description=__doc__)
     parser.add_argument("--runs", type=int, default=200, help="runs of the aim row (default 200)")
     parser.add_argument("--seed", type=int, default=0)
@@ -159,12 +187,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"expected --runs >= 1, got {args.runs}")
     rows = run(args.runs, args.seed)
     print(
-        "Online interception of the paper's scenario: 1 Hz measurements, eps_R = 0.02 rad "
-        "(BLAS on 1 thread; cycle = tube update + re-plan, wall clock, every measurement of "
-        "every run; the machine may be shared).\n"
+        "Online interception of the paper's scenario: 1 Hz measurements, eps_R = 0.02 rad, "
+        "disturbed chaser and lost/late measurements as the columns say (BLAS on 1 thread; "
+        "cycle = tube update + re-plan, wall clock, every measurement of every run; the "
+        "machine may be shared).\n"
     )
     print(format_table(rows))
-    bad = any(r["lost"] or r["<= tol"] < r["runs"] or r["violations"] for r in rows)
+    bad = any(
+        r["lost"] or r["<= tol"] < r["runs"] or r["violations"] or r["fallbacks"]
+        or r["v_max broken"]
+        for r in rows
+    )  # fmt: skip
     return 1 if bad else 0
 
 

@@ -224,3 +224,40 @@ def test_without_the_tightening_an_adversary_breaks_v_max(disturbed):
     v_max = online.problem.v_max
     assert _worst_speed(untightened, UNCERTAINTY) > v_max  # the check can fail
     assert _worst_speed(online, UNCERTAINTY) <= v_max
+
+
+class _Replay:
+    """A sensor that, at the listed cycles, hands back an older measurement (stale)."""
+
+    def __init__(self, sensor, stale_at):
+        self.sensor, self.stale_at, self.seen = sensor, stale_at, []
+
+    def __call__(self, t):
+        if round(t) in self.stale_at and self.seen:
+            return self.seen[0]
+        m = self.sensor(t)
+        if m is not None:
+            self.seen.append(m)
+        return m
+
+
+def test_a_stale_measurement_is_not_used_and_a_late_one_from_its_own_time(disturbed):
+    from rgocp.online import DisturbedPlant, Sensor, sample_truth
+
+    _, online, body, ball = disturbed
+    p = online.problem
+    rng = np.random.default_rng(8)
+    truth = sample_truth(body, ball, p.times, online.grasp_point, online.center, 0.0, rng)
+    base = Sensor(truth, online.model, body, p.dt, rng, "uniform", late=0.5, delay=0.5)
+    sensor = _Replay(base, stale_at={4, 9})
+    plant = DisturbedPlant(p.dynamics, p.dt, p.x0, online.uncertainty, rng, "adversarial")
+    run = online.run(sensor, plant)
+    by_time = {round(step.t): step for step in run.steps}
+    assert by_time[4].source.startswith("stale") and by_time[9].source.startswith("stale")
+    late = [step for step in run.steps if step.source.startswith("late by 0.5 s")]
+    assert late
+    # A late measurement's tube runs from its own time: its set still holds the truth.
+    y = truth.grasp(p.N)
+    assert all(step.target.contains(y[None], 1e-12)[0] for step in run.steps)
+    assert np.linalg.norm(plant.state[online.pos] - y) <= run.tolerance_m
+    assert plant.speed_excess(p.v_max) <= 0

@@ -207,15 +207,19 @@ class DisturbedPlant(LinearPlant):
             self.trace.append(x.copy())
         self.state = x
 
-    def measure(self) -> np.ndarray:
-        """The state minus an error inside the bounds (uniform, or on their boundary)."""
+    def error(self) -> np.ndarray:
+        """A state error inside the bounds (uniform in the balls, or on their boundary)."""
         u = self.uncertainty
         error = np.zeros_like(self.state)
         for index, eps in ((self.pos, u.eps_position), (self.vel, u.eps_velocity)):
             size = 1.0 if self.noise == "corner" else self.rng.random() ** (1 / index.size)
             # Slightly inside the bound: the loop's bounds are closed, the rounding is not.
             error[index] = eps * size * (1 - 1e-9) * _unit(self.rng.normal(size=index.size))
-        return self.state - error
+        return error
+
+    def measure(self) -> np.ndarray:
+        """The state minus an error inside the bounds."""
+        return self.state - self.error()
 
     def speed_excess(self, v_max: float) -> float:
         """Largest ``|v|_inf - v_max`` over the trace (m/s; <= 0 when the limit held)."""
@@ -558,6 +562,9 @@ def monte_carlo(
         plant = DisturbedPlant(
             p.dynamics, p.dt, p.x0, online.uncertainty, rng, disturbance, noise, method
         )
+        # The problem's x0 is the initial measurement: the truth is anywhere consistent with it.
+        plant.state = p.x0 + plant.error()
+        plant.trace = [plant.state.copy()]
         run = online.run(sensor, plant)
         y = truth.grasp(p.N)
         checker = LinearPlant(p.dynamics, p.dt, p.x0, method)

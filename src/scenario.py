@@ -94,7 +94,8 @@ PAPER: dict[str, Any] = {
     # measured tubes with `samples` orientations and `enclosure`, re-plans by `solver`; the
     # chaser disturbed by |w| <= w_max m/s^2 and measured within chaser_eps_position m and
     # chaser_eps_velocity m/s; the target's measurements lost with probability drop_fraction
-    # or made `delay` s before they arrive with probability late_fraction (Monte Carlo runs).
+    # or made `delay` s before they arrive with probability late_fraction (Monte Carlo runs);
+    # final_within > 0: go final once the final miss bound is within it, m (0: commit to the end).
     "online": {
         "period": 1.0,
         "eps_R": 0.02,
@@ -109,6 +110,7 @@ PAPER: dict[str, Any] = {
         "drop_fraction": 0.0,
         "late_fraction": 0.0,
         "delay": 0.0,
+        "final_within": 0.0,
     },
 }
 
@@ -267,6 +269,7 @@ _ONLINE_BOUNDS = {
     "drop_fraction": "a probability",
     "late_fraction": "a probability",
     "delay": "s",
+    "final_within": "m",
 }
 
 

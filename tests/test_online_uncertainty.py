@@ -261,3 +261,16 @@ def test_a_stale_measurement_is_not_used_and_a_late_one_from_its_own_time(distur
     assert all(step.target.contains(y[None], 1e-12)[0] for step in run.steps)
     assert np.linalg.norm(plant.state[online.pos] - y) <= run.tolerance_m
     assert plant.speed_excess(p.v_max) <= 0
+
+
+def test_going_final_within_a_miss_bound(disturbed):
+    scenario, _, body, ball = disturbed
+    early = copy.deepcopy(scenario)
+    early["online"]["final_within"] = 0.045
+    online = online_from_scenario(early)
+    (report,) = monte_carlo(online, body, ball, 1, seed=5)
+    final = report.run.steps[report.run.final_step]
+    assert final.mode == "final" and "final_within" in final.why
+    assert final.k < online.problem.N - 3  # earlier than the commits' own end
+    assert report.miss_m <= report.run.tolerance_m <= 0.045
+    assert all(report.guaranteed) and report.speed_excess <= 0

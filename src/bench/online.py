@@ -26,8 +26,9 @@ with measurement noise at the corners of its bounds) per configuration, 1 Hz mea
   witness offset of the true grasp point, which only an oracle could apply; median over runs).
 
 Rows: the baseline (PIQP, every program rebuilt at every cycle), the aim (PIQP, programs built
-once, ``runs`` runs), and the undisturbed loop without losses (issue 13's setting). Each row
-warms up with one run first (imports; each remaining-horizon program built once per
+once, ``runs`` runs), the aim going final once its miss bound is within 45 mm (``final
+within``: fewer late commits), and the undisturbed loop without losses (issue 13's setting).
+Each row warms up with one run first (imports; each remaining-horizon program built once per
 configuration), which the table does not count. BLAS runs on one thread. The machine may be
 shared: the numbers are medians of many cycles, but a loaded machine shifts them.
 """
@@ -51,6 +52,7 @@ __all__ = ["format_table", "main", "run"]
 
 COLUMNS = (
     "programs",
+    "final within (mm)",
     "w_max",
     "eps x, v",
     "lost, late",
@@ -83,12 +85,15 @@ LOSSES = {"drop": 0.1, "late": 0.1, "delay": 0.5}
 
 
 def _configurations(runs: int) -> list[tuple[str, dict, dict, int]]:
-    """(programs, bounds, losses, runs): the baseline, the aim, the undisturbed loop."""
+    """(programs, bounds, losses, runs): the baseline, the aim, the aim going final once its
+    miss bound is within 45 mm, the undisturbed loop."""
     few = max(4, runs // 4)
     calm = {key: 0.0 for key in DISTURBED}
+    early = {**DISTURBED, "final_within": 0.045}
     return [
         ("rebuilt", DISTURBED, LOSSES, few),
         ("built once", DISTURBED, LOSSES, runs),
+        ("built once", early, LOSSES, few),
         ("built once", calm, {}, few),
     ]
 
@@ -125,6 +130,7 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
         rows.append(
             {
                 "programs": programs,
+                "final within (mm)": 1e3 * bounds.get("final_within", 0.0),
                 "w_max": bounds["w_max"],
                 "eps x, v": f"{bounds['chaser_eps_position']:g}, {bounds['chaser_eps_velocity']:g}",
                 "lost, late": f"{losses.get('drop', 0):g}, {losses.get('late', 0):g}",

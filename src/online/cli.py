@@ -1,8 +1,9 @@
 """``rgocp online SCENARIO [--runs K] [--period S] [--seed N] [--out DIR] [bounds]``: Monte Carlo.
 
 The bounds (``--w-max``, ``--chaser-eps-position``, ``--chaser-eps-velocity``, ``--drop``,
-``--late``, ``--delay``) override the scenario's ``[online]`` keys of the same names
-(``drop_fraction``, ``late_fraction`` for the two fractions) and are checked like them.
+``--late``, ``--delay``, ``--final-within``) override the scenario's ``[online]`` keys of the
+same names (``drop_fraction``, ``late_fraction`` for the two fractions) and are checked like
+them.
 Writes ``online.json`` (the resolved scenario, a summary and one entry per run: the true target,
 its disturbance, ``miss_m``, ``tolerance_m``, ``speed_excess_mps`` and the steps with ``t``,
 ``mode``, ``why``, ``source``, ``bounds``, ``radius``, ``R_delta``, ``status``, ``cycle_ms`` and
@@ -45,6 +46,7 @@ _BOUND_OPTIONS = (
     ("--drop", "drop_fraction", "probability that a target measurement is lost"),
     ("--late", "late_fraction", "probability that a target measurement is late"),
     ("--delay", "delay", "age of a late measurement, s"),
+    ("--final-within", "final_within", "go final once the miss bound is within this, m"),
 )
 
 

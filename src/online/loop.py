@@ -37,6 +37,9 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    final re-plan with the plan in force's own set ``Y`` and endpoint (``final_prior_set``);
    failing that (d) the plan in force made final from ``x_m`` (``kept_final``), checked exactly
    (least-norm witnesses), or, if even that check fails, from its own prediction.
+   With ``final_within > 0``, (a) is skipped once the final miss bound a final plan would have
+   now is within it (each later commit reaches less and moves its last correction later, which
+   costs effort).
 4. **Recursive feasibility of (c).** The plan in force's tail, shifted to start now, rolled out
    from ``x_m`` (its committed segment executed, the disturbance acting), is a feasible point of
    (c): its reach moved by at most ``pi`` and contains ``Y`` (step 1); its nominal endpoint
@@ -395,6 +398,11 @@ class OnlineInterception:
         The chaser's disturbance and state-measurement bounds (none by default).
     rebuild : bool
         Build every program anew at every cycle (the baseline of the benchmark).
+    final_within : float
+        Go final at the first measurement whose final miss bound (target's part plus
+        chaser's, module docstring) is at most this, m, skipping the committing re-plan: the
+        commits that would follow cost effort (each reaches less, the last correction comes
+        late) for a bound already good enough. 0 (the default): commit to the end.
     """
 
     def __init__(
@@ -414,6 +422,7 @@ class OnlineInterception:
         tube_options: dict[str, Any] | None = None,
         uncertainty: ChaserUncertainty | None = None,
         rebuild: bool = False,
+        final_within: float = 0.0,
     ) -> None:
         if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
             raise InvalidInputError(
@@ -469,6 +478,7 @@ class OnlineInterception:
         self.solver, self.enclosure = self.backend.name, enclosure
         self.tube_options = dict(tube_options or {})
         self.uncertainty, self.rebuild = uncertainty, bool(rebuild)
+        self.final_within = as_positive_float(final_within, "final_within", allow_zero=True)
         self.programs: dict[tuple[int, int], Any] = {}
         self.Ad, self.Bd = problem.dynamics.discretize(problem.dt)
         self.pos = problem.position_indices
@@ -797,6 +807,11 @@ class OnlineInterception:
         tube_ms = 1e3 * (perf_counter() - start)
         solve_ms = build_ms = 0.0
         mode, result, why = None, None, []
+        if p and info.measurement is not None and self.final_within > 0:
+            bound = self._tolerance(info, np.inf, k)
+            if bound <= self.final_within:
+                why.append(f"final: its miss bound {1e3 * bound:.1f} mm is within final_within")
+                p = 0
         attempts = [("replan", p, info.target, info.estimate)] if p else []
         attempts += [
             ("final", 0, info.target, info.estimate),

@@ -504,11 +504,12 @@ def online_from_scenario(
             enclosure=o["enclosure"],
             tube_options=tube_options,
             uncertainty=uncertainty_from_scenario(scenario),
+            final_within=o["final_within"],
             **options,
         )
     except InvalidInputError as exc:
         message = str(exc)
-        for key in ("period", "eps_R", "eps_omega", "samples", "enclosure"):
+        for key in ("period", "eps_R", "eps_omega", "samples", "enclosure", "final_within"):
             message = message.replace(f"`{key}`", f"`online.{key}`")
         raise InvalidInputError(message) from exc
 

@@ -274,3 +274,17 @@ def test_going_final_within_a_miss_bound(disturbed):
     assert final.k < online.problem.N - 3  # earlier than the commits' own end
     assert report.miss_m <= report.run.tolerance_m <= 0.045
     assert all(report.guaranteed) and report.speed_excess <= 0
+
+
+def test_the_guarantee_with_the_disturbed_chaser_integrated_by_solve_ivp(disturbed):
+    scenario, _, body, ball = disturbed
+    slow = copy.deepcopy(scenario)
+    slow["online"]["period"] = 5.0
+    online = online_from_scenario(slow)
+    (report,) = monte_carlo(
+        online, body, ball, 1, seed=6, method="solve_ivp", disturbances=("adversarial",)
+    )
+    assert report.disturbance == "adversarial" and len(report.run.steps) == 5
+    assert all(report.guaranteed) and all(report.in_set)
+    assert report.speed_excess <= 0.0
+    assert report.miss_m <= report.run.tolerance_m

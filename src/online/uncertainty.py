@@ -72,6 +72,17 @@ the position rows; a plan made at time ``t_k`` for ``n`` remaining steps, ``h = 
    whatever the next measurement says; its nominal endpoint box is tightened by ``pi(n)``
    alike.
 
+The price. The program's rows take each tightening as one value over the remaining horizon (its
+sup, the end value for the monotone parts), not per step: that is what the recursive step of
+step 5 needs (the rows of one re-plan must cover the next one's, shifted by a period), and it
+keeps the program's structure (a tightened ``v_max``, state bounds and ``delta_nom``, passed in
+as the problem's own limits). The per-step supports are exact; the rows give up, early in the
+horizon, what only the end needs: on the paper's problem with ``w_max = 1e-4 m/s^2``,
+``eps_v = 1e-4 m/s``, 30 steps, ``U^c = 3.3e-3 m/s`` (1.3 % of ``v_max``) where the exact
+per-step worst case at the first step is ``eps_v + w_max dt = 2e-4 m/s``. The pad costs offset
+radius: with ``sigma`` the smallest singular value of ``G``, up to ``pi / sigma`` of ``R`` goes
+to the chaser's own uncertainty, and less of it remains for the target's.
+
 Where it fails. If the disturbance or the measurement error leaves its bound, nothing above
 holds and nothing can detect it from the chaser alone (the target's measurements are checked,
 :mod:`~rgocp.online.measurement`); the loop reports what it used. A tightening that leaves no

@@ -433,7 +433,7 @@ class QPRGOCP(Resolvable):
         bare = qp_solver_seconds(solution)
         self.solver_ms = 1e3 * bare
         self.answer = None if z is None else self.qp.unpack(z)
-        if status is Status.INFEASIBLE:
+        if status is Status.INFEASIBLE and self.diagnose:
             from .diagnosis import diagnose
 
             why = diagnose(self.problem, target=self.qp.target, model=self.qp.model)

@@ -141,14 +141,7 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
                 "<= tol": int(np.sum(misses <= tolerances)),
                 "<= delta_nom": int(np.sum(misses <= online.problem.delta_nom)),
                 "lost": int(sum(not ok for r in reports for ok in r.guaranteed)),
-                "fallbacks": int(
-                    sum(
-                        s.mode == "kept_final"
-                        for r in reports
-                        if r.run.model_violation is None
-                        for s in r.run.steps
-                    )
-                ),
+                "fallbacks": sum(r.fallbacks_without_violation for r in reports),
                 "violations": int(sum(r.run.model_violation is not None for r in reports)),
                 "v_max broken": int(sum(r.speed_excess > 0 for r in reports)),
                 "cycle med (ms)": float(np.median(cycles)),

@@ -63,14 +63,7 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
         "runs": len(reports),
         "steps": int(cycles.size),
         "guarantee_lost_steps": int(sum(not ok for r in reports for ok in r.guaranteed)),
-        "fallbacks_without_violation": int(
-            sum(
-                s.mode == "kept_final"
-                for r in reports
-                if r.run.model_violation is None
-                for s in r.run.steps
-            )
-        ),
+        "fallbacks_without_violation": sum(r.fallbacks_without_violation for r in reports),
         "limit_broken_runs": int(sum(r.speed_excess > 0 for r in reports)),
         "truth_outside_set_steps": int(sum(not ok for r in reports for ok in r.in_set)),
         "model_violations": int(sum(r.run.model_violation is not None for r in reports)),

@@ -412,6 +412,14 @@ class RunReport:
     disturbance: str = "none"
     speed_excess: float = float("-inf")
 
+    @property
+    def fallbacks_without_violation(self) -> int:
+        """Steps that kept a final plan (``kept_final``) with no model violation reported: the
+        recursive-feasibility argument says there are none."""
+        if self.run.model_violation is not None:
+            return 0
+        return sum(step.mode == "kept_final" for step in self.run.steps)
+
     def document(self) -> dict[str, Any]:
         """The run as ``online.json`` records it."""
         steps = []

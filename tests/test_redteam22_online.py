@@ -1,14 +1,16 @@
 """Red-team escapes of the online loop (issue 22), each against an independent oracle.
 
-A late target measurement made before the plan's start (t < 0, delivered at the first cycle)
+A late target measurement made at or before the plan's start (t <= 0, delivered at the first cycle)
 must not abort the loop in flight: it is a legitimate measurement of the target (the body
 tumbles before t = 0 too), older than the prior's information. ``run`` documents only two
 raises (an uncertified initial plan, a measurement from the future); this one raised
-``InvalidInputError`` from ``RigidBody.propagate`` (``times`` [0, -0.5]) at the first cycle,
-leaving the chaser without controls for the remaining 29 steps.
+``InvalidInputError`` from ``RigidBody.propagate`` (``times`` [0, -0.5], or [0, 0] for a
+measurement stamped t = 0) at the first cycle, leaving the chaser without controls for the
+remaining 29 steps. (The scenario path cannot send one: ``online.delay < online.period``.)
 """
 
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
@@ -57,13 +59,14 @@ class _ExactPlant:
         self.state = self.Ad @ self.state + self.Bd @ np.asarray(u, float)
 
 
-def test_a_measurement_made_before_the_start_does_not_abort_the_loop():
+@pytest.mark.parametrize("early", [-0.5, 0.0], ids=["before-start", "at-start"])
+def test_a_measurement_made_before_the_start_does_not_abort_the_loop(early):
     scenario = load({"online": {"late_fraction": 0.0}})
     online = online_from_scenario(scenario)
     t = scenario["target"]
     R0 = Rotation.from_rotvec([0.0, 0.0, 0.05]).as_matrix()  # inside the 0.17 rad prior
     w_world = np.array(t["omega"], float)
-    early = -0.5  # made 1.5 s before it arrives at the first cycle (t = 1 s)
+    # Made 1.5 s (or 1 s: at t = 0 itself) before it arrives at the first cycle (t = 1 s).
     R_early, w_early = _target_at(early, R0, w_world, t["inertia"])
 
     def sensor(time):

@@ -50,13 +50,17 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    and its optimum costs no more than the tail. The tail is also the candidate of (d), which
    is used only when every solve fails: a fallback says so in the step's ``why``. Where it
    fails: for components that bend within an interval (HCW's velocities) the program's rows
-   between samples carry an a-priori allowance that depends on the start state, so (c)'s
-   feasibility is not claimed there; (d) then keeps the guarantee.
+   between samples carry an a-priori allowance that depends on the start state, and the one
+   scalar ``v_max`` is tightened by the largest component's bound, which for unequal
+   components (HCW) can leave one component less room than its shift (a red-team measurement:
+   -1.4e-4 m/s at ``n = 0.05``, ``dt = 1`` s); so (c)'s feasibility is not claimed there, and
+   (d) then keeps the guarantee. The double integrator's components are equal.
 5. **Late and lost measurements.** A dropped target measurement changes nothing of the
    target's information: the chain runs with the last accepted set and estimate (``source``
    says which). A measurement made ``d`` s before the cycle is tested against the prior at its
-   own time and its tube runs from its own time to ``T_f``; one older than the last accepted
-   measurement is ignored (``stale``). The chaser's own state is measured every cycle.
+   own time and its tube runs from its own time to ``T_f``; one not after the last accepted
+   measurement (or, before any, made at or before ``t = 0``, where the prior holds) is
+   ignored (``stale``). The chaser's own state is measured every cycle.
 
 Final miss. The chaser ends within ``rho_0(h_c) + W(h_c)`` (uncertainty, step 6; ``h_c`` from
 the chaser state the offset was chosen from) of ``z = proj_E(y_e)``. The truth ``y`` is in
@@ -791,8 +795,11 @@ class OnlineInterception:
                     f"{measurement.t:g} s (from the future)."
                 )
             last = info.measurement
-            if last is not None and measurement.t <= last.t + 1e-12:
-                source = f"stale (t = {measurement.t:g} s, not after the last accepted)"
+            # The prior holds at t = 0: a measurement made then or before adds nothing the
+            # tube's forward propagation can use, like one older than the last accepted.
+            since = 0.0 if last is None else last.t
+            if measurement.t <= since + 1e-12:
+                source = f"stale (t = {measurement.t:g} s, not after {since:g} s)"
             else:
                 consistency, new = self._update_target(measurement, info, momenta)
                 if new is None:

@@ -59,7 +59,12 @@ the position rows; a plan made at time ``t_k`` for ``n`` remaining steps, ``h = 
    :mod:`~rgocp.online.loop`). In the program ``v_max`` becomes ``v_max - U / (1 - tau)``
    (``tau`` the certificate margin, which scales that whole row), so the margin never eats
    into that room; a state bound ``b`` becomes ``b - U`` (its margin is absolute, ``tau
-   max(1, |b|)``, and moves by at most ``tau U`` with it).
+   max(1, |b|)``, and moves by at most ``tau U`` with it). The room is per component: the one
+   scalar ``v_max`` is tightened by the largest velocity component's ``U``, and with unequal
+   components (HCW) ``max U^c(n) - max U^f(n - P)`` can fall below one component's shift
+   (measured: -1.4e-4 m/s at ``n = 0.05``, ``dt = 1`` s, ``P = 1``), so the recursive step is
+   claimed only where the components' bounds are equal (the double integrator's); a
+   per-component ``v_max`` would restore it.
 6. **Reach.** A final plan made from ``x_m`` lands at the planned point plus
    ``P Phi(h) e + int P Phi(h - s) E w ds``, of norm at most ``rho_0(h) + W(h)`` with
    ``rho_0(h) = eps_p |P Phi(h) P^T| + eps_v |P Phi(h) V^T|`` and ``W(h) = w_max int_0^h |P

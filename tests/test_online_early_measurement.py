@@ -1,4 +1,4 @@
-"""Red-team escapes of the online loop (issue 22), each against an independent oracle.
+"""A target measurement made at or before the start is stale, not a crash (found by a red team).
 
 A late target measurement made at or before the plan's start (t <= 0, delivered at the first cycle)
 must not abort the loop in flight: it is a legitimate measurement of the target (the body
@@ -79,6 +79,7 @@ def test_a_measurement_made_before_the_start_does_not_abort_the_loop(early):
     plant = _ExactPlant(p.dynamics.A, p.dynamics.B, p.dt, p.x0)
     run = online.run(sensor, plant)  # raised InvalidInputError at the first cycle
     assert len(run.controls) == p.N
+    assert any(step.source.startswith("stale (t = ") for step in run.steps)  # said, not used
     R_final, _ = _target_at(p.N * p.dt, R0, w_world, t["inertia"])
     y = np.array(t["center"], float) + R_final @ np.array(t["grasp_point"], float)
     assert np.linalg.norm(plant.state[online.pos] - y) <= run.tolerance_m

@@ -130,6 +130,7 @@ exact second-order term at the samples with a third-order remainder is the way t
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -138,6 +139,7 @@ import numpy as np
 from ..dynamics import RigidBody
 from ..geometry import so3
 from .matrix_norms import singular_extremes as _singular_extremes
+from .product_pad import SegmentBounds, worst_case
 
 __all__ = ["ClosedFormPad", "closed_form_pad", "closed_form_rotations", "symmetry"]
 
@@ -298,6 +300,13 @@ def _segment_bounds(
     return K, q, lam
 
 
+def _segment(lengths: np.ndarray, common: tuple, s_min: np.ndarray) -> SegmentBounds:
+    """:func:`_segment_bounds` for every sample, with step 6's floor of ``sigma_min(Q_xi)``."""
+    K, q, lam = _segment_bounds(lengths, np.ones(len(s_min), bool), *common)
+    # Weyl with step 4: sigma_min(Q_xi) >= its value at the sample minus the drift.
+    return SegmentBounds(K, q, lam, s_min - K[:, :, 0] @ lengths)
+
+
 def closed_form_pad(
     body: RigidBody,
     orientation_center: np.ndarray,
@@ -355,7 +364,6 @@ def closed_form_pad(
     ratio = (a - c) / a
     on_xi, on_d = np.repeat(boundary[0], Kd), np.tile(boundary[1], Kx)
     mask = np.array([1.0, 1.0 if has_rate else 0.0])  # drops the rate block without one
-    r_block = np.array([rho, wr if has_rate else 1.0])
     T = len(times)
     points = np.empty((Kx * Kd, T, 3))
     nominal = np.empty((T, 3))
@@ -389,46 +397,25 @@ def closed_form_pad(
         V2, T2 = V2 * np.outer(mask, mask), T2 * np.outer(mask, mask)
 
         common = (body.omega_frame, (q0, df0, V0, T0), V2, T2, mask, size)
-        # (total, gradient part, curvature part, boundary in xi, lambda, K, q) per case.
-        cases = []
-        for case_x in (True, False):
-            for case_d in (True, False) if has_rate else (False,):
-                lengths = np.array(
-                    [
-                        chords[0] if case_x else covering[0],
-                        (chords[1] if case_d else covering[1]) if has_rate else 0.0,
-                    ]
-                )
-                use = (on_xi if case_x else True) & (on_d if case_d else True)
-                use = np.broadcast_to(use, (len(R0),))
-                K, q, lam = _segment_bounds(lengths, use, *common)
-                flags = np.array([case_x, case_d and has_rate], float)
-                gradient = (lam * flags * lengths**2 / (2 * r_block)).sum(axis=1)
-                curvature = (
-                    0.5 * size * (np.einsum("b,kba,a->k", lengths, K, lengths) + (q @ lengths) ** 2)
-                )
-                k = int(np.argmax(gradient + curvature))
-                cases.append(
-                    (gradient[k] + curvature[k], gradient[k], curvature[k], case_x, lam, K, q)
-                )
-        # Interior xi, rank 2 (step 6 of lifted.py's argument): where Q_xi is certified
-        # invertible within (delta_xi, delta_d) of every sample (Weyl), an interior maximiser has
-        # a normal to the sphere at p*, and a.p_k >= a.p* - |p_k - p*|^2 / (2 |r|).
-        lengths = np.array([covering[0], covering[1] if has_rate else 0.0])
-        K, q, lam = _segment_bounds(lengths, np.ones(len(R0), bool), *common)
         big, small = _singular_extremes(Q_xi)
         s_min = small - 1e-7 * big  # rounding of the closed-form smallest value
-        rank_two[i] = bool(np.all(s_min - K[:, :, 0] @ lengths > 0))
-        first = float((lam @ lengths).max())  # step 7: |f(x) - f(x_k)| <= sum Lambda delta
-        if rank_two[i]:
-            cases = [case for case in cases if case[3]]
-            cases.append((first**2 / (2 * size), 0.0, first**2 / (2 * size), False, lam, K, q))
-        best = max(cases, key=lambda case: case[0])
-        pad2[i], grad_term[i], curv_term[i] = best[:3]
-        bx = next(case for case in cases if case[3])
-        lip[i] = float(bx[4][:, 0].max())
-        hess[i] = float(size * (bx[5][:, 0, 0] + bx[6][:, 0] ** 2).max())
-        pad1[i] = first
+        out = worst_case(
+            functools.partial(_segment, common=common, s_min=s_min),
+            on_xi,
+            on_d,
+            has_rate=has_rate,
+            radii=(rho, wr),
+            chords=chords,
+            covering=covering,
+            size=size,
+        )
+        pad2[i], grad_term[i], curv_term[i], pad1[i] = (
+            out.pad_second,
+            out.gradient_term,
+            out.curvature_term,
+            out.pad_first,
+        )
+        lip[i], hess[i], rank_two[i] = out.lipschitz, out.hessian, out.rank_two
     return ClosedFormPad(points, nominal, pad2, pad1, grad_term, curv_term, lip, hess, rank_two)
 
 

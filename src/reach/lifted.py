@@ -104,7 +104,8 @@ from ..geometry.covers import ball_cover, sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.target_set import TargetSet
 from .attitude_bounds import drift_gains, inertia_drift, separation_gain, variation_bounds
-from .axisymmetric import closed_form_pad, symmetry
+from .axisymmetric import ClosedFormPad, closed_form_pad, symmetry
+from .local_bounds import local_pad
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 
@@ -303,7 +304,7 @@ def lifted_tube(
     omega_cover: tuple[int, int | Sequence[int]] = (2, 24),
     order: Literal["first", "second"] = "second",
     sensitivities: bool = False,
-    bound: Literal["auto", "gronwall", "closed_form"] = "auto",
+    bound: Literal["auto", "gronwall", "closed_form", "local"] = "auto",
     inertia_tolerance: float | Sequence[float] = 0.0,
     inertia_grid: int = 3,
 ) -> LiftedTube:
@@ -414,9 +415,9 @@ def lifted_tube(
         raise InvalidInputError(
             f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
         )
-    if bound not in ("auto", "gronwall", "closed_form"):
+    if bound not in ("auto", "gronwall", "closed_form", "local"):
         raise InvalidInputError(
-            f"Expected `bound` to be 'auto', 'gronwall' or 'closed_form', got {bound!r}."
+            f"Expected `bound` to be 'auto', 'gronwall', 'closed_form' or 'local', got {bound!r}."
         )
     axisymmetric = symmetry(body) is not None
     if bound == "closed_form" and not axisymmetric:
@@ -426,16 +427,22 @@ def lifted_tube(
         )
     exact_case = body.omega_frame == "body" and body.omega_radius == 0
     closed = bound == "closed_form" or (bound == "auto" and axisymmetric and not exact_case)
+    local = bound == "local" or (bound == "auto" and not axisymmetric and not exact_case)
+    if bound == "local" and exact_case:
+        raise InvalidInputError(
+            "Expected `bound='local'` only with an uncertain motion (world-frame rates or "
+            "`omega_radius` > 0): with the body-frame rate known exactly the bounds are exact."
+        )
 
     rho = orientation.radius
     chord = float(2.0 * rho * np.sin(sphere_cover(samples)[1] / 2.0))
     if interior_shells is None:
-        if closed:
+        if closed or local:
             interior_shells = max(1, int(np.ceil(rho / chord)) - 1)
         else:
             interior_shells = max(1, round(samples ** (1 / 3) / 3.3))
     interior_shells = as_positive_int(interior_shells, "interior_shells")
-    density = 1.0 if closed else _INTERIOR_DENSITY
+    density = 1.0 if closed or local else _INTERIOR_DENSITY
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
     counts = [max(4, int(np.ceil(density * samples * s * s))) for s in radii[:-1]]
     unit, unit_radius = ball_cover(interior_shells + 1, [*counts, samples], radii=radii)
@@ -479,6 +486,31 @@ def lifted_tube(
             order,
         )
 
+    if local:
+        try:
+            return _local_tube(
+                body,
+                orientation,
+                times,
+                r,
+                translation,
+                center_radius,
+                tangents,
+                boundary,
+                omega_offsets,
+                rate_boundary,
+                (chord, rate_chord),
+                (delta_b, delta_omega),
+                samples,
+                order,
+            )
+        except InvalidInputError as exc:
+            if bound == "local":
+                raise
+            fallback = str(exc)  # the Gronwall bounds below may still certify it
+    else:
+        fallback = ""
+
     # The nominal motion first, then every (orientation, rate) pair, orientation-major.
     R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
@@ -488,19 +520,8 @@ def lifted_tube(
     sensitivities = bool(sensitivities) and body.omega_frame == "world"
     if sensitivities:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
-    elif body.omega_frame == "body" and n_rates > 1:
-        # Body-frame rates: R = R0 Phi(t; w) with Phi shared by every orientation of one rate,
-        # so integrate the nominal and each rate cover point once and compose.
-        unique = body.omega + np.concatenate([np.zeros((1, 3)), omega_offsets])
-        Phi, _ = body.propagate(np.broadcast_to(np.eye(3), (len(unique), 3, 3)), unique, times)
-        R = np.concatenate(
-            [
-                pairs_R0[:1, None] @ Phi[:1],
-                (R0[1:, None, None] @ Phi[None, 1:]).reshape(-1, len(times), 3, 3),
-            ]
-        )
     else:
-        R, _ = body.propagate(pairs_R0, rates, times)
+        R = _sample_rotations(body, pairs_R0, rates, R0, omega_offsets, times)
     grasp = R @ r  # (K + 1, T, 3), relative to the centre
     nominal, grasp = grasp[0], grasp[1:]
 
@@ -585,6 +606,11 @@ def lifted_tube(
                 f"{gain_omega[worst]:.3g} rad per rad/s, delta_omega = {delta_omega:.3g} rad/s)",
                 samples,
             )
+            + (
+                f" Before it, the local bound (bound='local') failed: {fallback}"
+                if fallback
+                else ""
+            )
         )
     return LiftedTube(
         times=times,
@@ -614,6 +640,29 @@ def lifted_tube(
         center_radius=center_radius,
         sensitivities=sensitivities,
     )
+
+
+def _sample_rotations(
+    body: RigidBody,
+    pairs_R0: np.ndarray,
+    rates: np.ndarray,
+    R0: np.ndarray,
+    omega_offsets: np.ndarray,
+    times: np.ndarray,
+) -> np.ndarray:
+    """Orientations of the nominal and every (orientation, rate) pair, (K + 1, T, 3, 3)."""
+    if body.omega_frame == "body" and len(omega_offsets) > 1:
+        # Body-frame rates: R = R0 Phi(t; w) with Phi shared by every orientation of one rate,
+        # so integrate the nominal and each rate cover point once and compose.
+        unique = body.omega + np.concatenate([np.zeros((1, 3)), omega_offsets])
+        Phi, _ = body.propagate(np.broadcast_to(np.eye(3), (len(unique), 3, 3)), unique, times)
+        return np.concatenate(
+            [
+                pairs_R0[:1, None] @ Phi[:1],
+                (R0[1:, None, None] @ Phi[None, 1:]).reshape(-1, len(times), 3, 3),
+            ]
+        )
+    return body.propagate(pairs_R0, rates, times)[0]
 
 
 def _uncertain_inertia_tube(
@@ -719,9 +768,7 @@ def _closed_form_tube(
     """The lifted tube of an axisymmetric body certified by :func:`closed_form_pad`.
 
     The samples are the closed-form motions of every (orientation, rate) pair of the product
-    cover; the pad is the smaller of the certified second- and first-order pads (or the
-    first-order one with ``order="first"``), plus ``|r|`` times the integration allowance (here
-    the closed form's rounding) and the centre radius.
+    cover (the closed form's rounding is within the integration allowance).
     """
     out = closed_form_pad(
         body,
@@ -735,13 +782,103 @@ def _closed_form_tube(
         covering=covering,
         boundary=(boundary, rate_boundary),
     )
+    return _product_tube(
+        out,
+        "closed_form",
+        times,
+        r,
+        translation,
+        center_radius,
+        tangents,
+        omega_offsets,
+        chords,
+        covering,
+        samples,
+        order,
+    )
+
+
+def _local_tube(
+    body: RigidBody,
+    orientation: GeodesicBall,
+    times: np.ndarray,
+    r: np.ndarray,
+    translation: np.ndarray,
+    center_radius: float,
+    tangents: np.ndarray,
+    boundary: np.ndarray,
+    omega_offsets: np.ndarray,
+    rate_boundary: np.ndarray,
+    chords: tuple[float, float],
+    covering: tuple[float, float],
+    samples: int,
+    order: str,
+) -> LiftedTube:
+    """The lifted tube certified by :func:`~rgocp.reach.local_bounds.local_pad`.
+
+    The samples are propagated by :meth:`RigidBody.propagate` (the integration allowance), the
+    pad from the variations integrated along each of them.
+    """
+    n_rates = len(omega_offsets)
+    R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
+    pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
+    offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(tangents), 1))])
+    rates = body.initial_body_rates(pairs_R0, offsets)
+    grasp = _sample_rotations(body, pairs_R0, rates, R0, omega_offsets, times) @ r
+    out = local_pad(
+        body,
+        orientation.center,
+        tangents,
+        omega_offsets,
+        times,
+        r,
+        radii=(orientation.radius, body.omega_radius),
+        chords=chords,
+        covering=covering,
+        boundary=(boundary, rate_boundary),
+        points=grasp[1:],
+    )
+    out = replace(out, nominal=grasp[0])
+    return _product_tube(
+        out,
+        "local",
+        times,
+        r,
+        translation,
+        center_radius,
+        tangents,
+        omega_offsets,
+        chords,
+        covering,
+        samples,
+        order,
+    )
+
+
+def _product_tube(
+    out: ClosedFormPad,
+    name: str,
+    times: np.ndarray,
+    r: np.ndarray,
+    translation: np.ndarray,
+    center_radius: float,
+    tangents: np.ndarray,
+    omega_offsets: np.ndarray,
+    chords: tuple[float, float],
+    covering: tuple[float, float],
+    samples: int,
+    order: str,
+) -> LiftedTube:
+    """A tube from a product-ball pad (:mod:`rgocp.reach.product_pad`): the smaller of the
+    certified second- and first-order pads (or the first-order one with ``order="first"``),
+    plus ``|r|`` times the integration allowance and the centre radius."""
     size = float(np.linalg.norm(r))
     if order == "second":
         use_second = out.pad_second <= out.pad_first
     else:
         use_second = np.zeros(len(times), bool)
     orientation_pad = np.where(use_second, out.pad_second, out.pad_first)
-    if np.any(orientation_pad >= size):
+    if not np.all(orientation_pad < size):  # NaN or infinite: a failed local check
         worst = int(np.argmax(orientation_pad))
         raise InvalidInputError(
             _refusal(
@@ -749,7 +886,7 @@ def _closed_form_tube(
                 size,
                 orientation_pad[worst],
                 0.0,
-                "closed-form pad over the product of the orientation and rate balls "
+                f"{name} pad over the product of the orientation and rate balls "
                 f"(boundary term {out.gradient_term[worst]:.3g} m, curvature term "
                 f"{out.curvature_term[worst]:.3g} m)",
                 "",
@@ -791,5 +928,5 @@ def _closed_form_tube(
         center=translation,
         center_radius=center_radius,
         sensitivities=False,
-        bound="closed_form",
+        bound=name,
     )

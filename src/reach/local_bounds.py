@@ -1,0 +1,626 @@
+r"""Second-order bounds of a torque-free body's grasp map that follow each sample's motion.
+
+The global Gronwall gains of :mod:`~rgocp.reach.attitude_bounds` bound the second variation of
+the orientation map over the whole momentum ball and grow like ``e^{2 beta t}``: on a world
+rate of 0.3 rad/s over 60 s they give ``K_1 = 4.3e3`` where the computed first variation of
+every sample stays below 8. This module computes the first *and second* variations exactly
+along every sample's motion (integrated with the motion) and bounds only their change within a
+cell of the cover, a term of first order in the cell size, by Volterra inequalities whose
+kernel is the computed transition matrix of the sample, not a norm growth rate. The result
+feeds the product-ball pad of :mod:`~rgocp.reach.product_pad`, so the orientation and rate
+balls are covered jointly (no first-order rate term). Any inertia, triaxial included.
+
+Setting
+-------
+World-frame momentum form: ``R' = hat(N h) R`` with ``N = R J^{-1} R^T`` and the world momentum
+``h`` constant. Inputs ``x`` (blocks of 3: the orientation tangent ``xi`` and, with rate
+uncertainty, the offset ``d``); ``R0 = Ro exp(hat(xi))``, ``h(x) = R0 J R0^T (omega + d)``
+(world-frame rate) or ``R0 J (omega + d)`` (body frame). Spatial Jacobian
+``d_v R = hat(P v) R``, second variation ``X[u, v] = d_u (P v)``, ``K = Dh`` (3 x n, constant in
+time), ``DK[u, v] = d_u (K v)``, ``A = N hat(h)``. Norms Euclidean and spectral;
+``J_min``, ``J_max``, ``Delta_J = J_max - J_min``, ``delta_J = 1/J_min - 1/J_max``,
+``W = |omega| + omega_radius``.
+
+Derivation
+----------
+1. **Variational equations** (differentiate ``R' = hat(N h) R``, ``d_u N = [hat(P u), N]``):
+   ``(P v)' = A P v + N K v`` and
+
+   .. math:: X[u, v]' = A X[u, v] + g[u, v], \quad
+             g = [\widehat{Pu}, N](h \times Pv + Kv) + N (Ku \times Pv) + N\, DK[u, v].
+
+   Initial values: ``P(0) = (Ro J_l(xi), 0)`` (``J_l`` the left Jacobian of exp, the rate block
+   0); ``X(0)[u, v] = Ro d_u (J_l(xi) v)`` on the orientation block, 0 elsewhere, with
+   ``d_u (J_l(xi) v) = int_0^1 s exp(s hat(xi)) (J_r(s xi) u x v) ds`` (8-point Gauss-Legendre:
+   the integrand is entire in ``s``, the rule's error is below rounding for ``|xi| < pi/2``).
+   ``K``, ``DK`` are explicit: world frame ``K_xi = (G hat(w) - hat(h)) P0``, ``K_d = G``
+   (``G = R0 J R0^T``, ``w = omega + d``), ``DK_xixi[u, v] = ([hat(X0[u, v]), G] +
+   [hat(P0 v), C(u)]) w``, ``DK_xid[u, d] = C(u) d`` with ``C(u) = [hat(P0 u), G]``. These, with
+   the motion and the transition matrix ``Phi_k`` of ``A_k`` (``Phi' = A Phi``), are integrated
+   along every sample by ``scipy.integrate.solve_ivp`` (DOP853, ``rtol = 1e-10``); their error
+   is an allowance (relative :data:`RELATIVE_ALLOWANCE` plus
+   :data:`~rgocp.reach.lifted.SENSITIVITY_ALLOWANCE`), checked in the tests.
+2. **Global derivative bounds of h** (per block; ``|[hat(y), S]| <= spread(S) |y|`` for a
+   symmetric ``S``, ``spread(G) = Delta_J``, ``|d_u J_l| <= 1/2`` and
+   ``|d_u d_w J_l| <= int s^2 e^{s rho} ds <= e^rho / 3`` from the power series of exp):
+   world frame ``|DK_xixi| <= 2.5 Delta_J W``, ``|DK_xid| <= Delta_J``, ``DK_dd = 0``; third
+   derivatives ``(7 + e^rho / 3) Delta_J W`` (three ``xi``), ``2.5 Delta_J`` (one ``d``), 0
+   (more). Body frame (step 8): the ``d``-only motion has ``K = J``, ``DK = 0``.
+3. **A cell.** Fix a sample ``x_k`` and block lengths ``l``; ``C = {y : |y_alpha - x_k,alpha|
+   <= l_alpha}`` intersected with the (convex) input set. For ``y`` in ``C``:
+   ``|K_alpha(y)| <= kappa_alpha = |K_alpha(x_k)| + sum_beta |DK_beta alpha| l_beta``,
+   ``|h(y) - h_k| <= eta = sum_alpha kappa_alpha l_alpha``, ``|h(y)| <= H = |h_k| + eta``,
+   ``|K_alpha(y) - K_alpha(x_k)| <= sum_beta |DK_beta alpha| l_beta`` and the same with the
+   third derivatives for ``DK`` (mean value inequality on the segment, which lies in ``C``).
+   The orientations differ by an angle ``theta(t) <= sum_alpha q_alpha(t) l_alpha``, ``q`` bounding
+   ``|P_alpha|`` on ``C`` (integrate ``d_v R`` along the segment), so ``|N(y) - N_k| <=
+   delta_J theta`` (:mod:`~rgocp.reach.attitude_bounds`, step 2) and
+   ``|A(y) - A_k| <= a = delta_J theta H + eta / J_min``.
+4. **Deviation of P.** ``Delta P_alpha = P_alpha(y) - P_alpha(x_k)`` solves
+   ``Delta P' = A_k Delta P + (A(y) - A_k) P(y) + N(y) K(y) - N_k K_k``, so
+   ``Delta P(t) = Phi_k(t, 0) Delta P(0) + int_0^t Phi_k(t, s) F(s) ds`` with
+   ``|F| <= phi_alpha = a q_alpha + delta_J theta kappa_alpha + |Delta K_alpha| / J_min``,
+   ``q_alpha = |P_alpha,k| + D_alpha`` and ``|Delta P_xi(0)| <= l_xi / 2``. Its bound
+   ``D_alpha`` is the solution of that Volterra inequality (step 6).
+5. **Deviation of X.** ``Delta X = X(y) - X_k`` solves ``Delta X' = A_k Delta X + (A(y) -
+   A_k) X(y) + g(y) - g_k``; splitting every product of ``g`` into differences of its factors
+   (``h``, ``P``, ``K`` and ``DK`` by steps 3, 4; ``[hat(p), N(y) - N_k]`` at most ``2 |p|
+   delta_J theta``) gives ``|g(y) - g_k| <= Delta g`` of first order in ``l`` (the expression is
+   in :func:`_deviation_forcing`), and ``|Delta X(0)| <= l_xi e^rho / 3``.
+6. **Volterra inequalities on the grid.** On an interval ``I_m = [t_m, t_{m+1}]`` the kernel
+   grows at most by ``e_m = exp(beta_k dt_m)``, ``beta_k = delta_J |h_k| / 2`` the logarithmic
+   norm of ``A_k`` (the part ``j hat(h)`` of ``N hat(h)``, ``j`` the spectral mid-point of
+   ``N``, is skew), so ``|Phi_k(t, s)| <= |Phi_k(t, t_{m+1})| e_m`` for ``s`` in ``I_m`` and
+   ``|P_k(s)| <= e_m (|P_k(t_m)| + dt_m |K_k| / J_min)``. At a grid time
+   ``D(t_j) <= |Phi_k(t_j, 0)| D(0) + sum_{m < j} |Phi_k(t_j, t_{m+1})| e_m dt_m
+   sup_{I_m} phi``, and on ``I_j`` the sup ``U`` of ``D`` satisfies
+   ``U <= e_j (D(t_j) + dt_j phi(U))``, ``phi`` non-decreasing in ``U``. A value ``U`` with
+   ``e_j (D(t_j) + dt_j phi(U)) < U`` (found by iteration, then checked) bounds ``D`` on
+   ``I_j``: at a first time where ``D`` reached ``U`` the right side, evaluated with ``D <= U``
+   up to then, would be below ``U``. ``Delta X`` is the same with a forcing linear in it
+   (solved in closed form where ``e_j a dt_j < 1``). Where a check fails (the cell is too large
+   for the motion) the bounds are infinite from there on: the caller falls back to the Gronwall
+   bound or refuses, naming ``samples``.
+7. **Segment bounds** (:class:`~rgocp.reach.product_pad.SegmentBounds`):
+   ``q_alpha = |P_alpha,k| + D_alpha``,
+   ``Lambda_alpha = min(|D_alpha f_k| + |r| (theta q_alpha + D_alpha), |r| q_alpha)``
+   (``D_alpha f = -hat(R r) P_alpha``, chord <= angle), ``K_{beta alpha}`` from the
+   symmetric part of ``X_k`` (its quadratic form per block, the two cross blocks together) plus
+   ``Delta X``, and ``floor = sigma_min(P_xi,k) - D_xi`` (Weyl).
+8. **Body-frame rates.** Every orientation of one rate shares its body motion, ``R(t; xi, d) =
+   R0(xi) Psi(t; d)``, so steps 1 to 7 run on the ``d``-only motions (``R0 = I``, one per rate
+   cover point) and compose exactly: ``P_xi = Ro J_l(xi)`` (``q_xi = 1``, ``K_xixi = 1/2``, no
+   deviation beyond ``l_xi / 2``), ``P_d = R0 P_Psi`` (``q_d`` of ``Psi``; its derivative along
+   ``xi`` is ``hat(P0 u) P_d``, ``K_xid = q_d``, ``K_dxi = 0``), ``theta <= l_xi + q_d l_d``,
+   ``Lambda_d = min(|D_d f_k| + |r| (theta q_d + l_xi q_d + D_d), |r| q_d)`` and
+   ``floor = sigma_min(J_l(xi_k)) - l_xi / 2``.
+
+Assumptions: the inertia is exact (an inertia box is a grid of exact ones,
+:func:`~rgocp.reach.lifted.lifted_tube`); the integrator's error is within the allowances.
+What it does not use: no global gain at all except the derivative bounds of ``h`` (explicit,
+polynomial) and ``beta_k`` over one grid interval.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..dynamics import RigidBody
+from ..errors import InvalidInputError
+from ..geometry import so3
+from .axisymmetric import ClosedFormPad
+from .matrix_norms import singular_extremes
+from .product_pad import SegmentBounds, worst_case
+
+__all__ = ["RELATIVE_ALLOWANCE", "local_pad", "sample_variations"]
+
+#: Relative allowance on every norm computed from the integrated variations (DOP853 at
+#: ``rtol = 1e-10`` is accurate to about 1e-9 relative on the hard cases; tests check it).
+RELATIVE_ALLOWANCE = 1e-6
+
+#: Absolute allowance, rad per rad, on the integrated Jacobians (as the Gronwall path's).
+_ABSOLUTE_ALLOWANCE = 1e-6
+
+_GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
+
+#: Fixed-point iterations per grid interval (step 6); the check afterwards decides.
+_ITERATIONS = 60
+
+
+class Variations(NamedTuple):
+    """Motions and variations of a batch of samples on the grid (step 1)."""
+
+    R: np.ndarray  # (K, T, 3, 3)
+    Phi: np.ndarray  # (K, T, 3, 3) transition of A_k from 0
+    P: np.ndarray  # (K, T, 3, n)
+    X: np.ndarray  # (K, T, 3, n, n), X[..., i, u, v] = d_u (P v)_i
+    h: np.ndarray  # (K, 3)
+    K: np.ndarray  # (K, 3, n)
+
+
+def _initial_second_variation(Ro: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """``X0[k, i, u, v] = (Ro d_u (J_l(xi_k) v))_i``, shape (K, 3, 3, 3) (step 1)."""
+    eye = np.eye(3)
+    out = np.zeros((len(xi), 3, 3, 3))
+    for node, weight in zip(_GAUSS_NODES, _GAUSS_WEIGHTS, strict=True):
+        s = 0.5 * (node + 1.0)
+        E = so3._exp(s * xi)
+        Jr = so3.right_jacobian(s * xi)
+        # (J_r u) x v for every (u, v): (K, u, v, 3).
+        cross = np.cross(np.swapaxes(Jr, 1, 2)[:, :, None, :], eye[None, None, :, :])
+        out += 0.5 * weight * s * np.einsum("kij,kuvj->kiuv", E, cross)
+    return np.einsum("ij,kjuv->kiuv", Ro, out)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Column-wise cross products of (K, 3, m) arrays (broadcast on the last axis)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
+def _commutator(y: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """``[hat(y), S]`` for batches ``y`` (..., 3) and ``S`` (..., 3, 3)."""
+    H = so3._hat(y)
+    return H @ S - S @ H
+
+
+def sample_variations(
+    inertia: np.ndarray,
+    R0: np.ndarray,
+    h: np.ndarray,
+    K: np.ndarray,
+    P0: np.ndarray,
+    X0: np.ndarray,
+    DK: np.ndarray,
+    times: np.ndarray,
+) -> Variations:
+    """Integrate the motion, ``Phi``, ``P`` and ``X`` of every sample (step 1).
+
+    Parameters
+    ----------
+    inertia : ndarray, shape (3, 3)
+        Body frame, kg m^2.
+    R0 : ndarray, shape (K, 3, 3)
+        Initial orientations.
+    h : ndarray, shape (K, 3)
+        World momenta, kg m^2/s.
+    K : ndarray, shape (K, 3, n)
+        ``Dh`` per input, kg m^2/s per unit input.
+    P0 : ndarray, shape (K, 3, n)
+        Initial spatial Jacobians.
+    X0 : ndarray, shape (K, 3, n, n)
+        Initial second variations.
+    DK : ndarray, shape (K, 3, n, n)
+        Second derivatives of ``h``.
+    times : ndarray, shape (T,)
+        s, from 0.
+
+    Returns
+    -------
+    Variations
+    """
+    count, n = K.shape[0], K.shape[2]
+    Jinv = np.linalg.inv(inertia)
+    width = 6 + n + n * n
+    DKf = DK.reshape(count, 3, n * n)
+
+    def field(_t: float, y: np.ndarray) -> np.ndarray:
+        y = y.reshape(count, 3, width)
+        R = y[:, :, :3]
+        P = y[:, :, 6 : 6 + n]
+        N = R @ Jinv @ np.swapaxes(R, 1, 2)
+        Nh = N @ h[:, :, None]  # (K, 3, 1): the world rate
+        # A Z = N (h x Z) for every column block at once (Phi, P, X).
+        AZ = N @ _cross(h[:, :, None], y[:, :, 3:])
+        Wv = _cross(h[:, :, None], P) + K  # h x P v + K v, (K, 3, n)
+        Pu = np.repeat(P, n, axis=2)  # column u * n + v holds P u
+        Wrep = np.tile(Wv, (1, 1, n))  # ... and W v
+        g = _cross(Pu, N @ Wrep) - N @ _cross(Pu, Wrep)
+        g += N @ (_cross(np.repeat(K, n, axis=2), np.tile(P, (1, 1, n))) + DKf)
+        out = np.empty_like(y)
+        out[:, :, :3] = _cross(Nh, R)
+        out[:, :, 3:] = AZ
+        out[:, :, 6 : 6 + n] += N @ K
+        out[:, :, 6 + n :] += g
+        return out.ravel()
+
+    y0 = np.concatenate(
+        [R0, np.broadcast_to(np.eye(3), (count, 3, 3)), P0, X0.reshape(count, 3, n * n)], axis=2
+    )
+    times = np.asarray(times, float)
+    sol = solve_ivp(
+        field,
+        (0.0, float(times[-1])),
+        y0.ravel(),
+        method="DOP853",
+        t_eval=times,
+        rtol=1e-10,
+        atol=1e-12,
+    )
+    if not sol.success:
+        raise InvalidInputError(f"The variational equations failed to integrate: {sol.message}")
+    Y = np.moveaxis(sol.y.reshape(count, 3, width, len(times)), 3, 1)
+    return Variations(
+        R=Y[..., :3],
+        Phi=Y[..., 3:6],
+        P=Y[..., 6 : 6 + n],
+        X=Y[..., 6 + n :].reshape(count, len(times), 3, n, n),
+        h=h,
+        K=K,
+    )
+
+
+def _spectral(M: np.ndarray) -> np.ndarray:
+    """Spectral norms of 3x3 matrices (..., 3, 3) with the relative allowance."""
+    return singular_extremes(M)[0] * (1.0 + RELATIVE_ALLOWANCE)
+
+
+def _block_norms(
+    var: Variations, blocks: list[slice], size: float, grasp: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Norms at the samples per block (step 7): ``P``, ``D f``, ``X`` (K, T, b[, b])."""
+    b = len(blocks)
+    count, T = var.P.shape[:2]
+    Pn = np.stack([_spectral(var.P[..., s]) for s in blocks], -1) + _ABSOLUTE_ALLOWANCE
+    cross = so3._hat(-(var.R @ grasp))
+    dfn = np.stack([_spectral(cross @ var.P[..., s]) for s in blocks], -1)
+    dfn = dfn + size * _ABSOLUTE_ALLOWANCE
+    _, smin = singular_extremes(var.P[..., blocks[0]])
+    smin = smin - _ABSOLUTE_ALLOWANCE - 1e-7 * Pn[..., 0]
+    # Quadratic-form bound of the symmetric part (curvature) and bilinear bound (forcing), per
+    # block pair: sqrt(sum_i |M_i|^2) over the three components M_i.
+    quad = np.zeros((count, T, b, b))
+    bil = np.zeros((count, T, b, b))
+    for i, si in enumerate(blocks):
+        for j, sj in enumerate(blocks):
+            M = var.X[..., si, sj]  # (K, T, 3, 3, 3): component, u in block i, v in block j
+            bil[..., i, j] = np.sqrt((_spectral(M) ** 2).sum(-1))
+            if i == j:
+                S = 0.5 * (M + np.swapaxes(M, -1, -2))
+                quad[..., i, i] = np.sqrt((_spectral(S) ** 2).sum(-1))
+            elif i < j:
+                C = M + np.swapaxes(var.X[..., sj, si], -1, -2)  # u in i, v in j
+                quad[..., i, j] = quad[..., j, i] = 0.5 * np.sqrt((_spectral(C) ** 2).sum(-1))
+    bil += _ABSOLUTE_ALLOWANCE
+    quad += _ABSOLUTE_ALLOWANCE
+    kn = np.stack([_spectral(var.K[:, :, s]) for s in blocks], -1)  # (K, b)
+    return {"P": Pn, "df": dfn, "smin": smin, "quad": quad, "bil": bil, "K": kn}
+
+
+class _Constants(NamedTuple):
+    """Global constants of steps 2 and 6."""
+
+    j_min: float
+    delta_j: float
+    dk: np.ndarray  # (b, b) bounds of |DK_{beta alpha}|
+    dk3: np.ndarray  # (b, b, b) bounds of the third derivatives of h
+    dp0: np.ndarray  # (b,) |Delta P(0)| per unit of l_xi (block 0 only)
+    dx0: float  # |Delta X_xixi(0)| per unit of l_xi
+
+
+def _deviation_forcing(
+    c: _Constants,
+    lengths: np.ndarray,
+    p: np.ndarray,
+    D: np.ndarray,
+    k: np.ndarray,
+    h_k: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Forcing bounds of steps 4 and 5 on an interval, per sample.
+
+    ``p`` (K, b) bounds ``|P_k|`` on the interval, ``D`` (K, b) ``|Delta P|``, ``k`` (K, b)
+    ``|K_k|``, ``h_k`` (K,) ``|h_k|``. Returns ``phi`` (K, b), ``a`` (K,), ``Delta g``
+    (K, b, b) and the bound of ``|g_k|`` (K, b, b) used for ``sup |X_k|``.
+    """
+    dj, jm = c.delta_j, c.j_min
+    q = p + D
+    theta = q @ lengths
+    dK = lengths @ c.dk  # (b,) |Delta K_alpha|
+    kappa = k + dK
+    eta = kappa @ lengths
+    H = h_k + eta
+    a = dj * theta * H + eta / jm
+    phi = a[:, None] * q + dj * theta[:, None] * kappa + dK / jm
+    d2K = np.einsum("g,gba->ba", lengths, c.dk3)
+    qa, pb, Db, Da = q[:, None, :], p[:, :, None], D[:, :, None], D[:, None, :]
+    th, Hc, hk = theta[:, None, None], H[:, None, None], h_k[:, None, None]
+    ka, kb = kappa[:, None, :], kappa[:, :, None]
+    eta_c = eta[:, None, None]
+    t1 = dj * Db * Hc * qa + 2 * dj * pb * th * Hc * qa + dj * pb * (eta_c * qa + hk * Da)
+    t2 = dj * Db * ka + 2 * dj * pb * th * ka + dj * pb * dK[None, None, :]
+    t3 = dj * th * kb * qa + (dK[None, :, None] * qa + k[:, :, None] * Da) / jm
+    t4 = dj * th * c.dk[None] + d2K[None] / jm
+    pa = p[:, None, :]
+    g_k = dj * pb * (hk * pa + k[:, None, :]) + k[:, :, None] * pa / jm + c.dk[None] / jm
+    return phi, a, t1 + t2 + t3 + t4, g_k
+
+
+def _sweep(
+    U: np.ndarray,
+    c: _Constants,
+    lengths: np.ndarray,
+    p: np.ndarray,
+    k: np.ndarray,
+    h_k: np.ndarray,
+    bil: np.ndarray,
+    dt: float,
+    e: np.ndarray,
+    Xpt: np.ndarray,
+    Dpt: np.ndarray,
+) -> tuple[np.ndarray, ...]:
+    """One evaluation of the right sides of step 6 on an interval, from ``sup |Delta P| <= U``.
+
+    Returns the new ``U`` (the smaller of the Volterra bound and the integral of ``X`` along the
+    segment), ``phi``, ``a``, ``Delta g``, ``sup |X_k|`` and the envelope of ``Delta X``.
+    """
+    phi, a, dg, g_k = _deviation_forcing(c, lengths, p, U, k, h_k)
+    ek = e[:, :, None]
+    x_k = ek * (bil + dt * g_k)  # sup |X_k| on the interval
+    den = (1.0 - e[:, 0] * a * dt)[:, None, None]
+    xbar = np.where(den > 0, ek * (Xpt + dt * (a[:, None, None] * x_k + dg)), np.inf)
+    xbar = xbar / np.where(den > 0, den, 1.0)
+    volterra = e * (Dpt + dt * phi)
+    along = np.einsum("kba,b->ka", x_k + xbar, lengths)
+    return np.minimum(volterra, along), phi, a, dg, x_k, xbar
+
+
+def _envelopes(
+    var: Variations,
+    norms: dict[str, np.ndarray],
+    c: _Constants,
+    times: np.ndarray,
+    lengths: np.ndarray,
+    size: float,
+) -> tuple[np.ndarray, ...]:
+    """Step 6 for one pair of block lengths: ``q``, ``Lambda``, ``K``, ``floor`` and ``D``.
+
+    Shapes (K, T, b), (K, T, b), (K, T, b, b), (K, T), (K, T, b); infinite where a check failed.
+    """
+    count, T, b = norms["P"].shape
+    Phi_inv = np.linalg.inv(var.Phi)
+    beta = 0.5 * c.delta_j * np.linalg.norm(var.h, axis=1)
+    dts = np.diff(times)
+    D0 = c.dp0 * lengths[0]
+    X0 = np.zeros((b, b))
+    X0[0, 0] = c.dx0 * lengths[0]
+    Dpt = np.zeros((count, T, b))
+    Xpt = np.zeros((count, T, b, b))
+    cD = np.zeros((count, max(T - 1, 1), b))
+    cX = np.zeros((count, max(T - 1, 1), b, b))
+    k, h_k = norms["K"], np.linalg.norm(var.h, axis=1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for j in range(T):
+            # |Phi_k(t_j, t_m)| for m = 0..j (Phi_k(t_j, 0) = Phi_k(t_j)).
+            kern = _spectral(var.Phi[:, j, None] @ Phi_inv[:, : j + 1])  # (K, j + 1)
+            Xpt[:, j] = kern[:, :1, None] * X0 + np.einsum("km,kmba->kba", kern[:, 1:], cX[:, :j])
+            Dpt[:, j] = np.minimum(
+                kern[:, :1] * D0 + np.einsum("km,kmb->kb", kern[:, 1:], cD[:, :j]),
+                np.einsum("kba,b->ka", norms["bil"][:, j] + Xpt[:, j], lengths),
+            )
+            if j == T - 1:
+                break
+            dt, e = dts[j], np.exp(beta * dts[j])[:, None]
+            p = e * (norms["P"][:, j] + dt * k / c.j_min)
+
+            args = (c, lengths, p, k, h_k, norms["bil"][:, j], dt, e, Xpt[:, j], Dpt[:, j])
+            U = e * Dpt[:, j]
+            for _ in range(_ITERATIONS):
+                new = _sweep(U, *args)[0]
+                done = np.all(new <= U * (1 + 1e-12))
+                U = new
+                if done:
+                    break
+            U = U * (1 + 1e-9) + 1e-300
+            _, phi, a, dg, x_k, xbar = _sweep(U, *args)
+            xbar = xbar * (1 + 1e-9) + 1e-300
+            ek = e[:, :, None]
+            # The checks of step 6 with the inflated envelopes (strict inequalities).
+            rhs_x = ek * (Xpt[:, j] + dt * (a[:, None, None] * (x_k + xbar) + dg))
+            rhs_d = np.minimum(
+                e * (Dpt[:, j] + dt * phi), np.einsum("kba,b->ka", x_k + xbar, lengths)
+            )
+            ok = np.all(rhs_d < U, axis=1) & np.all(rhs_x < xbar, axis=(1, 2))
+            cD[:, j] = np.where(ok[:, None], e * dt * phi, np.inf)
+            cX[:, j] = np.where(
+                ok[:, None, None], ek * dt * (a[:, None, None] * (x_k + xbar) + dg), np.inf
+            )
+    q = norms["P"] + Dpt
+    theta = q @ lengths
+    lam = np.minimum(norms["df"] + size * (theta[..., None] * q + Dpt), size * q)
+    sym = 0.5 * (Xpt + np.swapaxes(Xpt, -1, -2))
+    K = norms["quad"] + sym
+    floor = norms["smin"] - Dpt[..., 0]
+    out = (q, lam, K, floor, Dpt)
+    return tuple(np.where(np.isnan(x), np.inf, x) for x in out)
+
+
+def _world_inputs(
+    body: RigidBody, Ro: np.ndarray, tangents: np.ndarray, offsets: np.ndarray, has_rate: bool
+) -> tuple[np.ndarray, ...]:
+    """Initial data of step 1 for every (orientation, rate) pair, world-frame rates."""
+    Kx, Kd = len(tangents), len(offsets)
+    J = body.inertia
+    xi = np.repeat(tangents, Kd, 0)
+    R0 = Ro @ so3._exp(xi)
+    w = np.tile(offsets, (Kx, 1)) + body.omega
+    G = R0 @ J @ np.swapaxes(R0, 1, 2)
+    h = np.einsum("kij,kj->ki", G, w)
+    Pxi = Ro @ so3.right_jacobian(-xi)
+    Kxi = (G @ so3._hat(w) - so3._hat(h)) @ Pxi
+    X0 = _initial_second_variation(Ro, xi)
+    # C(u) = [hat(P0 u), G] per column u: (K, u, 3, 3).
+    C = _commutator(np.swapaxes(Pxi, 1, 2), G[:, None])
+    # DK_xixi[u, v] = ([hat(X0[u, v]), G] + [hat(P0 v), C(u)]) w.
+    first = _commutator(np.moveaxis(X0, 1, -1), G[:, None, None])  # (K, u, v, 3, 3)
+    second = _commutator(np.swapaxes(Pxi, 1, 2)[:, None, :, :], C[:, :, None])
+    DKxx = np.einsum("kuvij,kj->kiuv", first + second, w)
+    n = 6 if has_rate else 3
+    P0 = np.zeros((len(xi), 3, n))
+    P0[:, :, :3] = Pxi
+    Kmat = np.zeros((len(xi), 3, n))
+    Kmat[:, :, :3] = Kxi
+    X0n = np.zeros((len(xi), 3, n, n))
+    X0n[:, :, :3, :3] = X0
+    DK = np.zeros((len(xi), 3, n, n))
+    DK[:, :, :3, :3] = DKxx
+    if has_rate:
+        Kmat[:, :, 3:] = G
+        DK[:, :, :3, 3:] = np.transpose(C, (0, 2, 1, 3))  # DK[i, u, j] = (C(u) e_j)_i
+        DK[:, :, 3:, :3] = np.swapaxes(DK[:, :, :3, 3:], 2, 3)
+    return R0, h, Kmat, P0, X0n, DK
+
+
+def local_pad(
+    body: RigidBody,
+    orientation_center: np.ndarray,
+    tangents: np.ndarray,
+    offsets: np.ndarray,
+    times: np.ndarray,
+    grasp_point: np.ndarray,
+    *,
+    radii: tuple[float, float],
+    chords: tuple[float, float],
+    covering: tuple[float, float],
+    boundary: tuple[np.ndarray, np.ndarray],
+    points: np.ndarray,
+) -> ClosedFormPad:
+    """Certified second- and first-order pads that follow each sample's motion.
+
+    Derivation in the module docstring (steps 1 to 8), the pad itself by
+    :func:`~rgocp.reach.product_pad.worst_case`. Infinite where a Volterra check failed.
+
+    Parameters
+    ----------
+    body : RigidBody
+        Torque-free, any inertia; with body-frame rates ``omega_radius > 0``.
+    orientation_center : ndarray, shape (3, 3)
+        ``Ro``.
+    tangents : ndarray, shape (Kx, 3)
+        Orientation samples, rad.
+    offsets : ndarray, shape (Kd, 3)
+        Rate cover, rad/s (one zero row without rate uncertainty).
+    times : ndarray, shape (T,)
+        s, from 0.
+    grasp_point : ndarray, shape (3,)
+        Body frame, m.
+    radii, chords, covering : (float, float)
+        As in :func:`~rgocp.reach.axisymmetric.closed_form_pad`.
+    boundary : (ndarray of bool, ndarray of bool)
+        Samples (Kx,) and rate points (Kd,) on their spheres.
+    points : ndarray, shape (Kx Kd, T, 3)
+        Grasp positions of the samples relative to the centre (orientation-major), m.
+
+    Returns
+    -------
+    ClosedFormPad
+        ``points`` as given; ``nominal`` is NaN (the caller has it).
+    """
+    Kx, Kd = len(tangents), len(offsets)
+    Ro = orientation_center
+    rho, wr = radii
+    has_rate = wr > 0
+    size = float(np.linalg.norm(grasp_point))
+    moments = body.principal_moments
+    j_min, j_max = float(moments.min()), float(moments.max())
+    delta_j = 1.0 / j_min - 1.0 / j_max
+    spread = j_max - j_min
+    W = float(np.linalg.norm(body.omega)) + wr
+    times = np.asarray(times, float)
+    T = len(times)
+    on_xi, on_d = np.repeat(boundary[0], Kd), np.tile(boundary[1], Kx)
+
+    if body.omega_frame == "world":
+        R0, h, Kmat, P0, X0, DK = _world_inputs(body, Ro, tangents, offsets, has_rate)
+        var = sample_variations(body.inertia, R0, h, Kmat, P0, X0, DK, times)
+        blocks = [slice(0, 3), slice(3, 6)] if has_rate else [slice(0, 3)]
+        b = len(blocks)
+        dk = np.array([[2.5 * spread * W, spread], [spread, 0.0]])[:b, :b]
+        dk3 = np.zeros((2, 2, 2))
+        dk3[0, 0, 0] = (7.0 + np.exp(rho) / 3.0) * spread * W
+        dk3[0, 0, 1] = dk3[0, 1, 0] = dk3[1, 0, 0] = 2.5 * spread
+        c = _Constants(j_min, delta_j, dk, dk3[:b, :b, :b], np.eye(b)[0] * 0.5, np.exp(rho) / 3)
+        norms = _block_norms(var, blocks, size, grasp_point)
+        cache: dict[tuple[float, float], SegmentBounds] = {}
+
+        def bounds(lengths: np.ndarray) -> tuple[np.ndarray, ...]:
+            key = (float(lengths[0]), float(lengths[1]))
+            if key not in cache:
+                q, lam, K, floor, _ = _envelopes(var, norms, c, times, lengths[:b], size)
+                if not has_rate:
+                    zero = np.zeros((*q.shape[:2], 1))
+                    q, lam = np.concatenate([q, zero], -1), np.concatenate([lam, zero], -1)
+                    K = np.pad(K, ((0, 0), (0, 0), (0, 1), (0, 1)))
+                cache[key] = (q, lam, K, floor)
+            return cache[key]
+
+    else:
+        # Step 8: the d-only motions from the identity, one per rate cover point.
+        w = offsets + body.omega
+        J = body.inertia
+        eye = np.broadcast_to(np.eye(3), (Kd, 3, 3))
+        h = w @ J.T
+        var = sample_variations(
+            J,
+            eye.copy(),
+            h,
+            np.broadcast_to(J, (Kd, 3, 3)).copy(),
+            np.zeros((Kd, 3, 3)),
+            np.zeros((Kd, 3, 3, 3)),
+            np.zeros((Kd, 3, 3, 3)),
+            times,
+        )
+        c = _Constants(j_min, delta_j, np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1), 0.0)
+        norms = _block_norms(var, [slice(0, 3)], size, grasp_point)
+        R0 = np.repeat(Ro @ so3._exp(tangents), Kd, 0)
+        Jl = so3.right_jacobian(-tangents)
+        cross = so3._hat(-points)  # (K, T, 3, 3)
+        Pd = R0[:, None] @ np.tile(var.P, (Kx, 1, 1, 1))
+        df_xi = _spectral(cross @ (Ro @ np.repeat(Jl, Kd, 0))[:, None]) + size * 1e-6
+        df_d = _spectral(cross @ Pd) + size * _ABSOLUTE_ALLOWANCE
+        smin_xi = np.repeat(singular_extremes(Jl)[1], Kd) - 1e-7 - _ABSOLUTE_ALLOWANCE
+        cache = {}
+
+        def bounds(lengths: np.ndarray) -> tuple[np.ndarray, ...]:
+            key = (float(lengths[0]), float(lengths[1]))
+            if key not in cache:
+                lx, ld = lengths
+                qd, _, Kdd, _, Dd = _envelopes(var, norms, c, times, lengths[1:], size)
+                qd, Kdd, Dd = (np.tile(x, (Kx,) + (1,) * (x.ndim - 1)) for x in (qd, Kdd, Dd))
+                qd, Dd, Kdd = qd[..., 0], Dd[..., 0], Kdd[..., 0, 0]
+                theta = lx + qd * ld
+                lam_x = np.minimum(df_xi + size * (theta + lx / 2), size)
+                lam_d = np.minimum(df_d + size * (theta * qd + lx * qd + Dd), size * qd)
+                q = np.stack([np.ones_like(qd), qd], -1)
+                K = np.zeros((*qd.shape, 2, 2))
+                K[..., 0, 0], K[..., 0, 1], K[..., 1, 1] = 0.5, qd, Kdd
+                floor = np.broadcast_to((smin_xi - lx / 2)[:, None], qd.shape)
+                cache[key] = (q, np.stack([lam_x, lam_d], -1), K, floor)
+            return cache[key]
+
+    pad2, pad1, grad_term, curv_term, lip, hess = (np.empty(T) for _ in range(6))
+    rank_two = np.zeros(T, bool)
+    for i in range(T):
+
+        def segment(lengths: np.ndarray, i: int = i) -> SegmentBounds:
+            q, lam, K, floor = bounds(lengths)
+            return SegmentBounds(K[:, i], q[:, i], lam[:, i], floor[:, i])
+
+        out = worst_case(
+            segment,
+            on_xi,
+            on_d,
+            has_rate=has_rate,
+            radii=(rho, wr),
+            chords=chords,
+            covering=covering,
+            size=size,
+        )
+        pad2[i], grad_term[i], curv_term[i], pad1[i] = out[:4]
+        lip[i], hess[i], rank_two[i] = out.lipschitz, out.hessian, out.rank_two
+    return ClosedFormPad(
+        points, np.full((T, 3), np.nan), pad2, pad1, grad_term, curv_term, lip, hess, rank_two
+    )

@@ -1,5 +1,8 @@
 """Lifted target sets hull{c + R_k r} (+) B(eps) contain every true grasp position.
 
+The Gronwall path (lifted.py, steps 1 to 8) is asked for by name where a test is about it; the
+default for a triaxial body is the local bound (tests/test_local_bounds.py).
+
 Reference motions come from scipy's solve_ivp (tests/reference.py), independent of rgocp's
 integrator. Containment is checked through the support function: a realisation q lies in the
 convex set Y iff a.q <= h_Y(a) for every unit a; the directions are a dense sphere cover plus the
@@ -71,6 +74,7 @@ def test_every_realisation_inside(frame, omega_radius, samples):
         samples=samples,
         omega_cover=(1, 8),
         sensitivities=True,
+        bound="gronwall",
     )
     R = realisations(INERTIA, OMEGA, frame, ball, 10_000, 1, TIMES, omega_radius)
     truth = CENTER + R @ GRASP
@@ -90,7 +94,7 @@ def test_second_order_pad_shrinks_like_delta_squared():
     ball = GeodesicBall(np.eye(3), 0.17)
     chords, pads = [], []
     for m in (100, 300, 1000):
-        tube = lifted_tube(body, ball, TIMES[::10], GRASP, samples=m)
+        tube = lifted_tube(body, ball, TIMES[::10], GRASP, samples=m, bound="gronwall")
         chords.append(tube.boundary_chord)
         pads.append(tube.pad_second[-1])
         # The first-order pad is certified too, and larger where the second order pays off.
@@ -103,7 +107,7 @@ def test_first_order_pad_contains_too():
     body = RigidBody(INERTIA, OMEGA, omega_frame="world")
     ball = GeodesicBall(np.eye(3), 0.17)
     times = TIMES[::3]
-    tube = lifted_tube(body, ball, times, GRASP, samples=30, order="first")
+    tube = lifted_tube(body, ball, times, GRASP, samples=30, order="first", bound="gronwall")
     assert set(tube.pad_order) == {"first"}
     truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 2, times) @ GRASP
     assert np.all(support_miss(tube, truth) <= tube.pad)
@@ -112,8 +116,10 @@ def test_first_order_pad_contains_too():
 def test_centre_radius_adds_to_the_pad():
     body = RigidBody(INERTIA, OMEGA, omega_frame="world")
     ball = GeodesicBall(np.eye(3), 0.17)
-    a = lifted_tube(body, ball, TIMES[::10], GRASP, samples=50)
-    b = lifted_tube(body, ball, TIMES[::10], GRASP, samples=50, center_radius=0.02)
+    a = lifted_tube(body, ball, TIMES[::10], GRASP, samples=50, bound="gronwall")
+    b = lifted_tube(
+        body, ball, TIMES[::10], GRASP, samples=50, center_radius=0.02, bound="gronwall"
+    )
     np.testing.assert_allclose(b.pad - a.pad, 0.02)
     np.testing.assert_allclose(
         a.support(np.array([1.0, 0, 0]), -1), a.points[:, -1, 0].max() + a.pad[-1]
@@ -169,8 +175,8 @@ def test_global_bounds_alone_contain_too():
     body = RigidBody(INERTIA, OMEGA, omega_frame="world")
     ball = GeodesicBall(np.eye(3), 0.17)
     times = TIMES[::3]
-    fast = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=False)
-    full = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=True)
+    fast = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=False, bound="gronwall")
+    full = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=True, bound="gronwall")
     assert np.all(fast.pad >= full.pad) and full.sensitivities and not fast.sensitivities
     truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, times) @ GRASP
     miss = support_miss(fast, truth)

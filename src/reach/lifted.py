@@ -80,6 +80,11 @@ With the rate known in the body frame every motion of one rate offset shares its
 and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 1/2``, ``P = Ro J_l(xi)``
 invertible); with no rate uncertainty either, ``pad_order`` is ``"exact"``.
 
+For a body that is not axisymmetric with an uncertain motion (``bound="auto"``), or any body
+with ``bound="local"``, steps 2 to 7 are replaced by :mod:`rgocp.reach.local_bounds`: the
+first and second variations are integrated along every sample and only their change within a
+cover cell is bounded (first order in the cell size, on each sample's own transition matrix),
+with the rate ball covered jointly.
 For an axisymmetric body (``bound="auto"`` or ``"closed_form"``) steps 2 to 7 are replaced by
 :mod:`rgocp.reach.axisymmetric`: the motion is in closed form, the derivatives of ``f`` are
 computed at every sample and bounded near it by constants polynomial in time (``K_1`` grows
@@ -176,10 +181,11 @@ class LiftedTube:
     sensitivities : bool
         Whether the computed Jacobians at the samples entered the bounds (else ``L_1`` only).
     bound : str
-        ``"gronwall"`` (steps 1 to 8) or ``"closed_form"`` (:mod:`rgocp.reach.axisymmetric`;
-        then ``boundary_miss`` is the worst second-order case, ``rate_pad`` is 0 because the
-        rate ball is covered jointly, and ``interior_miss``, ``jacobian_bound`` and
-        ``second_variation`` are NaN: they have no counterpart).
+        ``"gronwall"`` (steps 1 to 8), ``"closed_form"`` (:mod:`rgocp.reach.axisymmetric`)
+        or ``"local"`` (:mod:`rgocp.reach.local_bounds`); for the last two ``boundary_miss``
+        is the worst second-order case, ``rate_pad`` is 0 because the rate ball is covered
+        jointly, and ``interior_miss``, ``jacobian_bound`` and ``second_variation`` are NaN:
+        they have no counterpart.
     inertia_pad : ndarray, shape (T,), or None
         ``|r| theta_J`` with inertia uncertainty (included in :attr:`pad`), m; the other
         per-time fields are then those of the grid inertia with the largest pad.
@@ -351,19 +357,29 @@ def lifted_tube(
         more samples are faster (measured: 10.0 mm with 210 boundary samples in 22 ms against
         10.1 mm with 150 in 58 ms, ``python -m rgocp.bench.lifted``). With body-frame rates the
         Jacobians are exact constants and never integrated. Unused by the closed form.
-    bound : {"auto", "gronwall", "closed_form"}, optional
+    bound : {"auto", "gronwall", "closed_form", "local"}, optional
         Which derivative bounds certify the pad. ``"gronwall"``: steps 1 to 8 above (global
         Gronwall gains ``K_1``, ``L_omega``). ``"closed_form"``: an axisymmetric body's motion
         in closed form, its derivatives at every sample and polynomial-in-time second-order
         bounds, with the rate ball covered jointly with the orientation ball (no first-order
         rate term; :mod:`rgocp.reach.axisymmetric`); the interior shells then get the boundary's
-        density, ``interior_shells`` defaulting to ``ceil(rho / c_b) - 1``. ``"auto"`` (the
+        density, ``interior_shells`` defaulting to ``ceil(rho / c_b) - 1``. ``"local"``: any
+        body; the first and second variations integrated exactly along every sample and only
+        their change within a cover cell bounded, on each sample's own transition matrix
+        (:mod:`rgocp.reach.local_bounds`), the rate ball covered jointly too. ``"auto"`` (the
         default) takes the closed form for every axisymmetric body (two principal moments
-        equal in floating point) except the exact case (body-frame rate known exactly), the
-        Gronwall bounds otherwise. Measured on an axisymmetric body ``J = (30, 30, 50)`` at a
-        world rate of 0.25 rad/s over 30 s, grasp ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary
-        samples: Gronwall refuses (pad 2.08 m), the closed form certifies 50 mm against a bare
-        hull's miss of 4.4 mm (``python -m rgocp.bench hard``).
+        equal in floating point) and the local bound for any other, except the exact case
+        (body-frame rate known exactly: steps 1 to 8 with exact constants) and inertia
+        uncertainty (the Gronwall bounds per grid inertia: the first-order inertia term
+        dominates the pad there); where the local bound fails (a Volterra check of
+        :mod:`~rgocp.reach.local_bounds` or a pad beyond ``|r|``) it falls back to the Gronwall
+        bounds, and a refusal then names both. Measured with ``python -m rgocp.bench hard``
+        (2e4 independent realisations): on the paper's target at 210 boundary samples the local
+        pad is 5.0 mm against Gronwall's 10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit
+        against 1.04x); a body-frame rate radius of 0.005 rad/s 39 mm against 172 (1.09x against
+        1.46x). On an axisymmetric body ``J = (30, 30, 50)`` at a world rate of 0.25 rad/s over
+        30 s, grasp ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary samples: Gronwall refuses (pad
+        2.08 m), the closed form certifies 50 mm against a bare hull's miss of 4.4 mm.
     inertia_tolerance : float or array_like, shape (3,), optional
         Relative half-width of the box of each principal moment (0.05 for +-5 %), in
         ``[0, 1)``. Every inertia of the box must be physical: ``(1 + tol_i) J_i <=
@@ -437,12 +453,12 @@ def lifted_tube(
     rho = orientation.radius
     chord = float(2.0 * rho * np.sin(sphere_cover(samples)[1] / 2.0))
     if interior_shells is None:
-        if closed or local:
+        if closed:
             interior_shells = max(1, int(np.ceil(rho / chord)) - 1)
         else:
             interior_shells = max(1, round(samples ** (1 / 3) / 3.3))
     interior_shells = as_positive_int(interior_shells, "interior_shells")
-    density = 1.0 if closed or local else _INTERIOR_DENSITY
+    density = 1.0 if closed else _INTERIOR_DENSITY
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
     counts = [max(4, int(np.ceil(density * samples * s * s))) for s in radii[:-1]]
     unit, unit_radius = ball_cover(interior_shells + 1, [*counts, samples], radii=radii)
@@ -688,6 +704,11 @@ def _uncertain_inertia_tube(
     fractions = (np.arange(grid) + 0.5) / grid
     per_axis = [lo + (hi - lo) * fractions for lo, hi in zip(lower, upper, strict=True)]
     half_spacing = (upper - lower) / (2 * grid)
+    if options.get("bound") == "auto":
+        # The first-order inertia drift dominates the pad (170 of 188 mm on the paper's target
+        # at +-5 %), so the local bound's tighter orientation pad would cost one variational
+        # integration per grid inertia for a few millimetres: the Gronwall bounds per member.
+        options = {**options, "bound": "gronwall"}
     tubes = []
     for J in np.stack(np.meshgrid(*per_axis, indexing="ij"), -1).reshape(-1, 3):
         member = RigidBody(

@@ -155,13 +155,6 @@ def _initial_second_variation(Ro: np.ndarray, xi: np.ndarray) -> np.ndarray:
     return np.einsum("ij,kjuv->kiuv", Ro, out)
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Column-wise cross products of (K, 3, m) arrays (broadcast on the last axis)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
-
-
 def _commutator(y: np.ndarray, S: np.ndarray) -> np.ndarray:
     """``[hat(y), S]`` for batches ``y`` (..., 3) and ``S`` (..., 3, 3)."""
     H = so3._hat(y)
@@ -208,24 +201,25 @@ def sample_variations(
     width = 6 + n + n * n
     DKf = DK.reshape(count, 3, n * n)
 
+    Hh = so3._hat(h)
+    HK = so3._hat(np.swapaxes(K, 1, 2))  # hat(K u) per input u: (K, n, 3, 3)
+
     def field(_t: float, y: np.ndarray) -> np.ndarray:
         y = y.reshape(count, 3, width)
         R = y[:, :, :3]
         P = y[:, :, 6 : 6 + n]
         N = R @ Jinv @ np.swapaxes(R, 1, 2)
-        Nh = N @ h[:, :, None]  # (K, 3, 1): the world rate
-        # A Z = N (h x Z) for every column block at once (Phi, P, X).
-        AZ = N @ _cross(h[:, :, None], y[:, :, 3:])
-        Wv = _cross(h[:, :, None], P) + K  # h x P v + K v, (K, 3, n)
-        Pu = np.repeat(P, n, axis=2)  # column u * n + v holds P u
-        Wrep = np.tile(Wv, (1, 1, n))  # ... and W v
-        g = _cross(Pu, N @ Wrep) - N @ _cross(Pu, Wrep)
-        g += N @ (_cross(np.repeat(K, n, axis=2), np.tile(P, (1, 1, n))) + DKf)
+        A = N @ Hh
+        Wv = Hh @ P + K  # h x P v + K v, (K, 3, n)
+        HP = so3._hat(np.swapaxes(P, 1, 2))  # hat(P u): (K, n, 3, 3)
+        Nb = N[:, None]
+        # g[u, v] = [hat(P u), N] W v + N (K u x P v), laid out (K, u, 3, v).
+        g = HP @ (N @ Wv)[:, None] - Nb @ (HP @ Wv[:, None]) + Nb @ (HK @ P[:, None])
         out = np.empty_like(y)
-        out[:, :, :3] = _cross(Nh, R)
-        out[:, :, 3:] = AZ
+        out[:, :, :3] = so3._hat((N @ h[:, :, None])[..., 0]) @ R
+        out[:, :, 3:] = A @ y[:, :, 3:]
         out[:, :, 6 : 6 + n] += N @ K
-        out[:, :, 6 + n :] += g
+        out[:, :, 6 + n :] += np.swapaxes(g, 1, 2).reshape(count, 3, n * n) + N @ DKf
         return out.ravel()
 
     y0 = np.concatenate(
@@ -288,7 +282,12 @@ def _block_norms(
     bil += _ABSOLUTE_ALLOWANCE
     quad += _ABSOLUTE_ALLOWANCE
     kn = np.stack([_spectral(var.K[:, :, s]) for s in blocks], -1)  # (K, b)
-    return {"P": Pn, "df": dfn, "smin": smin, "quad": quad, "bil": bil, "K": kn}
+    # |Phi_k(t_j, t_m)| for m <= j (Phi_k(t_j, 0) = Phi_k(t_j)), the kernel of step 6.
+    Phi_inv = np.linalg.inv(var.Phi)
+    kernel = np.zeros((count, T, T))
+    for j in range(T):
+        kernel[:, j, : j + 1] = _spectral(var.Phi[:, j, None] @ Phi_inv[:, : j + 1])
+    return {"P": Pn, "df": dfn, "smin": smin, "quad": quad, "bil": bil, "K": kn, "kernel": kernel}
 
 
 class _Constants(NamedTuple):
@@ -381,7 +380,7 @@ def _envelopes(
     Shapes (K, T, b), (K, T, b), (K, T, b, b), (K, T), (K, T, b); infinite where a check failed.
     """
     count, T, b = norms["P"].shape
-    Phi_inv = np.linalg.inv(var.Phi)
+    kernel = norms["kernel"]
     beta = 0.5 * c.delta_j * np.linalg.norm(var.h, axis=1)
     dts = np.diff(times)
     D0 = c.dp0 * lengths[0]
@@ -395,7 +394,7 @@ def _envelopes(
     with np.errstate(over="ignore", invalid="ignore"):
         for j in range(T):
             # |Phi_k(t_j, t_m)| for m = 0..j (Phi_k(t_j, 0) = Phi_k(t_j)).
-            kern = _spectral(var.Phi[:, j, None] @ Phi_inv[:, : j + 1])  # (K, j + 1)
+            kern = kernel[:, j, : j + 1]
             Xpt[:, j] = kern[:, :1, None] * X0 + np.einsum("km,kmba->kba", kern[:, 1:], cX[:, :j])
             Dpt[:, j] = np.minimum(
                 kern[:, :1] * D0 + np.einsum("km,kmb->kb", kern[:, 1:], cD[:, :j]),

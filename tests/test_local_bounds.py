@@ -1,0 +1,204 @@
+"""The local second-order bound (rgocp.reach.local_bounds) against solve_ivp.
+
+Reference motions come from scipy's solve_ivp (tests/reference.py), independent of rgocp; many
+realisations lie on the boundaries of both uncertainty balls, where the maximisers are.
+"""
+
+import numpy as np
+import pytest
+from reference import propagate_attitude, random_tangent_ball
+from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
+
+from rgocp import InvalidInputError
+from rgocp.dynamics import RigidBody
+from rgocp.geometry import so3
+from rgocp.geometry.covers import sphere_cover
+from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach import local_bounds
+from rgocp.reach.lifted import lifted_tube
+
+INERTIA = np.array([29.2, 30.0, 38.4])
+GRASP = np.array([1.0, 0.0, 0.0])
+PAPER_RATE = np.array([0.0, 0.0698, 0.0])
+
+
+def truth(body, ball, n, seed, times):
+    """Grasp positions (n, T, 3) of realisations: half the orientations and half the rate
+    offsets on their spheres (independently), the rest uniform in the balls."""
+    rng = np.random.default_rng(seed)
+    R0 = ball.center @ Rotation.from_rotvec(random_tangent_ball(n, ball.radius, rng)).as_matrix()
+    rates = np.broadcast_to(body.omega, (n, 3)).copy()
+    if body.omega_radius > 0:
+        rates += random_tangent_ball(n, body.omega_radius, rng)[rng.permutation(n)]
+    w0 = np.einsum("kji,kj->ki", R0, rates) if body.omega_frame == "world" else rates
+    R, _ = propagate_attitude(body.principal_moments, R0, w0, times)
+    return R @ GRASP
+
+
+def support_miss(tube, points):
+    """Per time, max over directions of h_truth(a) - max_k a.p_k, m."""
+    cover, _ = sphere_cover(1500)
+    miss = np.empty(len(tube.times))
+    for i in range(len(tube.times)):
+        pts = tube.points[:, i]
+        try:
+            normals = ConvexHull(pts).equations[:, :3]
+        except Exception:  # flat point sets at t = 0
+            normals = np.zeros((0, 3))
+        a = np.concatenate([cover, normals])
+        miss[i] = np.max((points[:, i] @ a.T).max(axis=0) - (pts @ a.T).max(axis=0))
+    return miss
+
+
+def test_initial_second_variation_is_the_derivative_of_the_left_jacobian():
+    rng = np.random.default_rng(3)
+    Ro = Rotation.random(random_state=4).as_matrix()
+    xi = rng.normal(size=(5, 3)) * 0.3
+    X0 = local_bounds._initial_second_variation(Ro, xi)
+    eps = 1e-6
+    for u in range(3):
+        step = np.zeros(3)
+        step[u] = eps
+        # d_u (Ro J_l(xi) v) for every v at once: the columns of Ro J_l.
+        plus = Ro @ so3.right_jacobian(-(xi + step))
+        minus = Ro @ so3.right_jacobian(-(xi - step))
+        np.testing.assert_allclose(X0[:, :, u, :], (plus - minus) / (2 * eps), atol=1e-8)
+
+
+@pytest.mark.parametrize("frame", ["world", "body"])
+def test_variations_are_the_derivatives_of_the_flow(frame):
+    # First and second derivatives of the grasp map along random input directions, from the
+    # integrated P and X, against central differences of independent solve_ivp motions.
+    body = RigidBody(np.diag(INERTIA), [0.05, 0.12, -0.08], omega_frame=frame, omega_radius=0.01)
+    rng = np.random.default_rng(5)
+    tangents = rng.normal(size=(2, 3)) * 0.1
+    offsets = rng.normal(size=(1, 3)) * 0.005
+    times = np.array([0.0, 10.0, 25.0])
+    Ro = np.eye(3)
+    if frame == "world":
+        R0, h, K, P0, X0, DK = local_bounds._world_inputs(body, Ro, tangents, offsets, True)
+        var = local_bounds.sample_variations(body.inertia, R0, h, K, P0, X0, DK, times)
+        P, X = var.P, var.X
+    else:
+        # Step 8: the d-only motion from the identity, composed with R0 = exp(hat(xi)).
+        w = offsets + body.omega
+        var = local_bounds.sample_variations(
+            body.inertia,
+            np.eye(3)[None],
+            w @ body.inertia.T,
+            body.inertia[None],
+            np.zeros((1, 3, 3)),
+            np.zeros((1, 3, 3, 3)),
+            np.zeros((1, 3, 3, 3)),
+            times,
+        )
+        R0 = so3._exp(tangents)
+        P = np.zeros((2, 3, 3, 6))
+        P[..., :3] = so3.right_jacobian(-tangents)[:, None]
+        P[..., 3:] = R0[:, None] @ var.P
+    # Rate parts scaled so that |P v| is about 1 (P_d is about t rad per rad/s): the central
+    # differences' truncation (|P v| eps)^2 then stays far below the tolerance.
+    directions = rng.normal(size=(3, 6)) * np.array([1, 1, 1, 0.03, 0.03, 0.03])
+    eps = 2e-3
+
+    def grasp(x):
+        R0x = so3._exp(x[:, :3])
+        rates = body.omega + x[:, 3:]
+        w0 = np.einsum("kji,kj->ki", R0x, rates) if frame == "world" else rates
+        R, _ = propagate_attitude(INERTIA, R0x, w0, times)
+        return R @ GRASP
+
+    x0 = np.concatenate([tangents, np.repeat(offsets, 2, 0)], axis=1)
+    f0 = grasp(x0)
+    for v in directions:
+        Pv = np.einsum("ktij,j->kti", P, v)
+        small = 1e-4
+        first = (grasp(x0 + small * v) - grasp(x0 - small * v)) / (2 * small)
+        np.testing.assert_allclose(first, np.cross(Pv, f0), atol=1e-6)
+        fp, fm = grasp(x0 + eps * v), grasp(x0 - eps * v)
+        if frame == "world":
+            Xvv = np.einsum("ktiuv,u,v->kti", X, v, v)
+            second = np.cross(Xvv, f0) + np.cross(Pv, np.cross(Pv, f0))
+            scale = max(1.0, float(np.abs(second).max()))
+            np.testing.assert_allclose((fp - 2 * f0 + fm) / eps**2, second, atol=2e-4 * scale)
+
+
+def _tube(body, radius, times, samples, **kw):
+    return lifted_tube(
+        body, GeodesicBall(np.eye(3), radius), times, GRASP, samples=samples, bound="local", **kw
+    )
+
+
+@pytest.mark.parametrize(
+    "frame, omega_radius, caught",
+    [("world", 0.0, 10), ("body", 0.005, 10), ("world", 0.004, 20)],
+)
+def test_local_tube_holds_independent_realisations(frame, omega_radius, caught):
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame=frame, omega_radius=omega_radius)
+    times = np.arange(0.0, 31.0, 5.0)
+    tube = _tube(body, 0.17, times, 30, omega_cover=(1, 12))
+    assert tube.bound == "local" and np.all(tube.rate_pad == 0)
+    points = truth(body, GeodesicBall(np.eye(3), 0.17), 3000, 1, times)
+    miss = support_miss(tube, points)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    # The test can fail: a pad `caught` times too small is caught at the end (the world-frame
+    # rate ball is the loosest case, pad about 10x the bare hull's miss).
+    assert miss[-1] > tube.pad[-1] / caught
+
+
+def test_second_order_pad_shrinks_like_the_square_of_the_chord():
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE)
+    times = np.arange(0.0, 31.0, 3.0)
+    coarse, fine = _tube(body, 0.17, times, 60), _tube(body, 0.17, times, 240)
+    law = (fine.pad_second[-1] / coarse.pad_second[-1]) / (
+        fine.boundary_chord / coarse.boundary_chord
+    ) ** 2
+    assert 0.5 < law < 1.5, law
+
+
+def test_auto_takes_the_local_bound_for_a_triaxial_body_and_records_it():
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE)
+    times = np.arange(0.0, 31.0, 5.0)
+    ball = GeodesicBall(np.eye(3), 0.17)
+    auto = lifted_tube(body, ball, times, GRASP, samples=40)
+    gronwall = lifted_tube(body, ball, times, GRASP, samples=40, bound="gronwall")
+    assert auto.bound == "local" and auto.certificate()["bound"] == "local"
+    assert auto.pad[-1] < gronwall.pad[-1]
+
+
+def test_local_bound_is_refused_where_the_motion_is_exact():
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body")
+    with pytest.raises(InvalidInputError, match="`bound='local'`"):
+        _tube(body, 0.17, [0.0, 1.0], 20)
+
+
+@pytest.mark.slow
+def test_local_refusal_falls_back_and_names_both_bounds():
+    # 0.3 rad/s in the world frame over 60 s: at 60 samples neither bound is small enough.
+    body = RigidBody(np.diag(INERTIA), [0.0, 0.3, 0.0])
+    with pytest.raises(InvalidInputError, match="local bound") as info:
+        lifted_tube(body, GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 61.0), GRASP, samples=60)
+    assert "`samples`" in str(info.value)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "frame, omega, radius, omega_radius, samples",
+    [
+        ("world", PAPER_RATE, 0.17, 0.0, 210),
+        ("world", PAPER_RATE, 0.35, 0.0, 210),
+        ("body", PAPER_RATE, 0.17, 0.005, 210),
+        ("body", PAPER_RATE, 0.17, 0.02, 210),
+        ("world", PAPER_RATE, 0.35, 0.01, 60),
+    ],
+)
+def test_hard_cases_hold_dense_independent_realisations(
+    frame, omega, radius, omega_radius, samples
+):
+    body = RigidBody(np.diag(INERTIA), omega, omega_frame=frame, omega_radius=omega_radius)
+    times = np.arange(0.0, 31.0, 3.0)
+    tube = _tube(body, radius, times, samples)
+    points = truth(body, GeodesicBall(np.eye(3), radius), 12_000, 2, times)
+    miss = support_miss(tube, points)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)

@@ -54,6 +54,10 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "world, rho 0.5 (1 N)": ({"orientation_radius": 0.5}, _WIDE),
     "body, rate radius 0.005": ({"omega_frame": "body", "omega_radius": 0.005}, {}),
     "body, rate radius 0.02 (1 N)": ({"omega_frame": "body", "omega_radius": 0.02}, _WIDE),
+    "body, rate radius 0.02, rate cover 120 (1 N)": (
+        {"omega_frame": "body", "omega_radius": 0.02, "omega_cover": [1, 120]},
+        _WIDE,
+    ),
     "world, rho 0.35 + rate 0.01 + centre 0.03 (1 N)": (
         {"orientation_radius": 0.35, "omega_radius": 0.01, "center_radius": 0.03},
         _WIDE,
@@ -75,6 +79,10 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
         {"N": 100},
     ),
     "world rate 0.3 rad/s, 60 s (1 N)": ({"omega": [0.0, 0.3, 0.0]}, {"N": 60, **_WIDE}),
+    "world rate 0.3 rad/s, 60 s, 1000 samples (1 N)": (
+        {"omega": [0.0, 0.3, 0.0], "samples": 1000},
+        {"N": 60, **_WIDE},
+    ),
     "inertia +-5 %": ({"inertia_tolerance": 0.05}, {}),
 }
 

@@ -368,18 +368,21 @@ def lifted_tube(
         their change within a cover cell bounded, on each sample's own transition matrix
         (:mod:`rgocp.reach.local_bounds`), the rate ball covered jointly too. ``"auto"`` (the
         default) takes the closed form for every axisymmetric body (two principal moments
-        equal in floating point) and the local bound for any other, except the exact case
-        (body-frame rate known exactly: steps 1 to 8 with exact constants) and inertia
-        uncertainty (the Gronwall bounds per grid inertia: the first-order inertia term
-        dominates the pad there); where the local bound fails (a Volterra check of
-        :mod:`~rgocp.reach.local_bounds` or a pad beyond ``|r|``) it falls back to the Gronwall
-        bounds, and a refusal then names both. Measured with ``python -m rgocp.bench hard``
-        (2e4 independent realisations): on the paper's target at 210 boundary samples the local
-        pad is 5.0 mm against Gronwall's 10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit
-        against 1.04x); a body-frame rate radius of 0.005 rad/s 39 mm against 172 (1.09x against
-        1.46x). On an axisymmetric body ``J = (30, 30, 50)`` at a world rate of 0.25 rad/s over
-        30 s, grasp ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary samples: Gronwall refuses (pad
-        2.08 m), the closed form certifies 50 mm against a bare hull's miss of 4.4 mm.
+        equal in floating point); for any other it computes the local and the Gronwall bounds
+        and keeps the smaller pad at the last time (the Gronwall one alone where the local
+        bound fails: a Volterra check of :mod:`~rgocp.reach.local_bounds` or a pad beyond
+        ``|r|``; a refusal then names both), except the exact case (body-frame rate known
+        exactly: steps 1 to 8 with exact constants), a world-frame rate ball (Gronwall: the
+        local pad at the default rate cover was larger there and 15 times slower) and inertia
+        uncertainty (Gronwall per grid inertia: the first-order inertia term dominates the
+        pad). Measured with ``python -m rgocp.bench hard`` (2e4 independent realisations): on
+        the paper's target at 210 boundary samples the local pad is 5.0 mm against Gronwall's
+        10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit against 1.04x); a body-frame
+        rate radius of 0.005 rad/s 39 mm against 172 (1.09x against 1.46x); at ``rho = 0.5``
+        the Gronwall pad is the smaller (57 against 135 mm). On an axisymmetric body
+        ``J = (30, 30, 50)`` at a world rate of 0.25 rad/s over 30 s, grasp ``(1, 1, 0)``,
+        ``rho = 0.17``, 300 boundary samples: Gronwall refuses (pad 2.08 m), the closed form
+        certifies 50 mm against a bare hull's miss of 4.4 mm.
     inertia_tolerance : float or array_like, shape (3,), optional
         Relative half-width of the box of each principal moment (0.05 for +-5 %), in
         ``[0, 1)``. Every inertia of the box must be physical: ``(1 + tol_i) J_i <=
@@ -443,7 +446,14 @@ def lifted_tube(
         )
     exact_case = body.omega_frame == "body" and body.omega_radius == 0
     closed = bound == "closed_form" or (bound == "auto" and axisymmetric and not exact_case)
-    local = bound == "local" or (bound == "auto" and not axisymmetric and not exact_case)
+    # World-frame rate balls stay on the Gronwall bounds under "auto": covered jointly at the
+    # default rate cover the local pad is larger there (482 against 446 mm on the hard case
+    # rho 0.35 + rate 0.01) and costs 15x the time (one 6-input variational integration per
+    # pair); bound="local" still takes it.
+    world_rates = body.omega_frame == "world" and body.omega_radius > 0
+    local = bound == "local" or (
+        bound == "auto" and not axisymmetric and not exact_case and not world_rates
+    )
     if bound == "local" and exact_case:
         raise InvalidInputError(
             "Expected `bound='local'` only with an uncertain motion (world-frame rates or "
@@ -504,7 +514,7 @@ def lifted_tube(
 
     if local:
         try:
-            return _local_tube(
+            tube = _local_tube(
                 body,
                 orientation,
                 times,
@@ -524,6 +534,29 @@ def lifted_tube(
             if bound == "local":
                 raise
             fallback = str(exc)  # the Gronwall bounds below may still certify it
+        else:
+            if bound == "local":
+                return tube
+            # "auto": the Gronwall bounds cost a few per cent of the local ones; keep the
+            # smaller certified pad at the last time (both are certificates).
+            try:
+                other = lifted_tube(
+                    body,
+                    orientation,
+                    times,
+                    r,
+                    center=translation,
+                    center_radius=center_radius,
+                    samples=samples,
+                    interior_shells=interior_shells,
+                    omega_cover=omega_cover,
+                    order=order,
+                    sensitivities=sensitivities,
+                    bound="gronwall",
+                )
+            except InvalidInputError:
+                return tube
+            return tube if tube.pad[-1] <= other.pad[-1] else other
     else:
         fallback = ""
 

@@ -86,7 +86,9 @@ Derivation
    ``Lambda_alpha = min(|D_alpha f_k| + |r| (theta q_alpha + D_alpha), |r| q_alpha)``
    (``D_alpha f = -hat(R r) P_alpha``, chord <= angle), ``K_{beta alpha}`` from the
    symmetric part of ``X_k`` (its quadratic form per block, the two cross blocks together) plus
-   ``Delta X``, and ``floor = sigma_min(P_xi,k) - D_xi`` (Weyl).
+   ``Delta X``, and ``floor = sigma_min(P_xi,k) - D_xi`` (Weyl), or, where larger, the global
+   separation gain ``l(t)`` of :mod:`~rgocp.reach.attitude_bounds` (step 5; it bounds
+   ``|P_xi v| >= l(t) sigma_min(J_l(xi)) |v|``, ``sigma_min(J_l) >= sinc(rho / 2)``).
 8. **Body-frame rates.** Every orientation of one rate shares its body motion, ``R(t; xi, d) =
    R0(xi) Psi(t; d)``, so steps 1 to 7 run on the ``d``-only motions (``R0 = I``, one per rate
    cover point) and compose exactly: ``P_xi = Ro J_l(xi)`` (``q_xi = 1``, ``K_xixi = 1/2``, no
@@ -111,6 +113,7 @@ from scipy.integrate import solve_ivp
 from ..dynamics import RigidBody
 from ..errors import InvalidInputError
 from ..geometry import so3
+from .attitude_bounds import separation_gain
 from .axisymmetric import ClosedFormPad
 from .matrix_norms import singular_extremes
 from .product_pad import SegmentBounds, worst_case
@@ -543,12 +546,17 @@ def local_pad(
         dk3[0, 0, 1] = dk3[0, 1, 0] = dk3[1, 0, 0] = 2.5 * spread
         c = _Constants(j_min, delta_j, dk, dk3[:b, :b, :b], np.eye(b)[0] * 0.5, np.exp(rho) / 3)
         norms = _block_norms(var, blocks, size, grasp_point)
+        # A positive separation gain l(t) (attitude_bounds, step 5) makes every |P_xi v| at
+        # least l(t) sigma_min(J_l(xi)) |v| >= l(t) sinc(rho / 2) |v| on the whole ball (same
+        # rate offset): a second certificate of the rank-two case, where Weyl's is too weak.
+        separation = separation_gain(moments, W, times, "world") * np.sinc(rho / (2 * np.pi))
         cache: dict[tuple[float, float], SegmentBounds] = {}
 
         def bounds(lengths: np.ndarray) -> tuple[np.ndarray, ...]:
             key = (float(lengths[0]), float(lengths[1]))
             if key not in cache:
                 q, lam, K, floor, _ = _envelopes(var, norms, c, times, lengths[:b], size)
+                floor = np.maximum(floor, separation)
                 if not has_rate:
                     zero = np.zeros((*q.shape[:2], 1))
                     q, lam = np.concatenate([q, zero], -1), np.concatenate([lam, zero], -1)

@@ -16,7 +16,7 @@ from rgocp.geometry import so3
 from rgocp.geometry.covers import sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach import local_bounds
-from rgocp.reach.lifted import lifted_tube
+from rgocp.reach.lifted import GRONWALL_ENOUGH, lifted_tube
 
 INERTIA = np.array([29.2, 30.0, 38.4])
 GRASP = np.array([1.0, 0.0, 0.0])
@@ -157,14 +157,21 @@ def test_second_order_pad_shrinks_like_the_square_of_the_chord():
     assert 0.5 < law < 1.5, law
 
 
-def test_auto_takes_the_local_bound_for_a_triaxial_body_and_records_it():
-    body = RigidBody(np.diag(INERTIA), PAPER_RATE)
+def test_auto_takes_the_smaller_pad_and_records_its_bound():
     times = np.arange(0.0, 31.0, 5.0)
     ball = GeodesicBall(np.eye(3), 0.17)
-    auto = lifted_tube(body, ball, times, GRASP, samples=40)
-    gronwall = lifted_tube(body, ball, times, GRASP, samples=40, bound="gronwall")
+    # A body-frame rate ball: Gronwall pays a first-order rate term, the local bound does not.
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.005)
+    auto = lifted_tube(body, ball, times, GRASP, samples=40, omega_cover=(1, 12))
+    gronwall = lifted_tube(
+        body, ball, times, GRASP, samples=40, omega_cover=(1, 12), bound="gronwall"
+    )
     assert auto.bound == "local" and auto.certificate()["bound"] == "local"
     assert auto.pad[-1] < gronwall.pad[-1]
+    # The paper's target at 210 samples: a Gronwall pad of 1 % of |r| is kept as it is.
+    paper = RigidBody(np.diag(INERTIA), PAPER_RATE)
+    kept = lifted_tube(paper, ball, times, GRASP, samples=210)
+    assert kept.bound == "gronwall" and kept.pad[-1] < GRONWALL_ENOUGH * 1.0
 
 
 def test_local_bound_is_refused_where_the_motion_is_exact():
@@ -177,7 +184,7 @@ def test_local_bound_is_refused_where_the_motion_is_exact():
 def test_local_refusal_falls_back_and_names_both_bounds():
     # 0.3 rad/s in the world frame over 60 s: at 60 samples neither bound is small enough.
     body = RigidBody(np.diag(INERTIA), [0.0, 0.3, 0.0])
-    with pytest.raises(InvalidInputError, match="local bound") as info:
+    with pytest.raises(InvalidInputError, match=r"local pad.*Gronwall bounds refused too") as info:
         lifted_tube(body, GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 61.0), GRASP, samples=60)
     assert "`samples`" in str(info.value)
 

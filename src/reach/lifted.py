@@ -114,10 +114,14 @@ from .local_bounds import local_pad
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 
-__all__ = ["SENSITIVITY_ALLOWANCE", "LiftedTube", "lifted_tube"]
+__all__ = ["GRONWALL_ENOUGH", "SENSITIVITY_ALLOWANCE", "LiftedTube", "lifted_tube"]
 
 #: Allowance, rad per rad, for the integrator's error in the computed sensitivities ``S``.
 SENSITIVITY_ALLOWANCE = 1e-6
+
+#: With ``bound="auto"``, a Gronwall pad (without the centre ball) at most this fraction of
+#: ``|r|`` at every time is kept without computing the local bound.
+GRONWALL_ENOUGH = 0.02
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
 #: this. With it and the default shell count the interior case (step 6) stays at or below the
@@ -368,18 +372,21 @@ def lifted_tube(
         their change within a cover cell bounded, on each sample's own transition matrix
         (:mod:`rgocp.reach.local_bounds`), the rate ball covered jointly too. ``"auto"`` (the
         default) takes the closed form for every axisymmetric body (two principal moments
-        equal in floating point); for any other it computes the local and the Gronwall bounds
-        and keeps the smaller pad at the last time (the Gronwall one alone where the local
-        bound fails: a Volterra check of :mod:`~rgocp.reach.local_bounds` or a pad beyond
-        ``|r|``; a refusal then names both), except the exact case (body-frame rate known
-        exactly: steps 1 to 8 with exact constants), a world-frame rate ball (Gronwall: the
-        local pad at the default rate cover was larger there and 15 times slower) and inertia
-        uncertainty (Gronwall per grid inertia: the first-order inertia term dominates the
-        pad). Measured with ``python -m rgocp.bench hard`` (2e4 independent realisations): on
-        the paper's target at 210 boundary samples the local pad is 5.0 mm against Gronwall's
-        10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit against 1.04x); a body-frame
-        rate radius of 0.005 rad/s 39 mm against 172 (1.09x against 1.46x); at ``rho = 0.5``
-        the Gronwall pad is the smaller (57 against 135 mm). On an axisymmetric body
+        equal in floating point); for any other it computes the Gronwall bounds first and keeps
+        them where their pad (without the centre ball) stays within :data:`GRONWALL_ENOUGH`
+        of ``|r|`` at every time, else it computes the local bound too and keeps the smaller
+        pad at the last time (Gronwall alone where the local bound fails: a Volterra check of
+        :mod:`~rgocp.reach.local_bounds` or a pad beyond ``|r|``; a refusal then names both).
+        Exceptions: the exact case (body-frame rate known exactly: steps 1 to 8 with exact
+        constants), a world-frame rate ball (Gronwall: the local pad at the default rate cover
+        was larger there and 15 times slower) and inertia uncertainty (Gronwall per grid
+        inertia: the first-order inertia term dominates the pad). Measured with ``python -m
+        rgocp.bench hard`` (2e4 independent realisations): on the paper's target at 210
+        boundary samples the local pad is 5.0 mm against Gronwall's 10.0 (bare hull's miss
+        2.5 mm; R_delta 1.02x its limit against 1.04x) but costs 0.5 s against 20 ms, so
+        ``"auto"`` keeps Gronwall there; a body-frame rate radius of 0.005 rad/s: 39 mm against
+        172 (1.09x against 1.46x); at ``rho = 0.5`` the Gronwall pad is the smaller (57
+        against 72 mm). On an axisymmetric body
         ``J = (30, 30, 50)`` at a world rate of 0.25 rad/s over 30 s, grasp ``(1, 1, 0)``,
         ``rho = 0.17``, 300 boundary samples: Gronwall refuses (pad 2.08 m), the closed form
         certifies 50 mm against a bare hull's miss of 4.4 mm.
@@ -512,7 +519,34 @@ def lifted_tube(
             order,
         )
 
+    fallback = ""
     if local:
+        gronwall = None
+        if bound == "auto":
+            # The Gronwall bounds first: they cost a few per cent of the local ones, and where
+            # their pad is already small next to the grasp radius the local bound's few
+            # millimetres are not worth 20 to 50 times the time (paper: 10.0 against 5.0 mm,
+            # R_delta 1.04x against 1.02x its limit, 20 ms against 0.5 s).
+            try:
+                gronwall = lifted_tube(
+                    body,
+                    orientation,
+                    times,
+                    r,
+                    center=translation,
+                    center_radius=center_radius,
+                    samples=samples,
+                    interior_shells=interior_shells,
+                    omega_cover=omega_cover,
+                    order=order,
+                    sensitivities=sensitivities,
+                    bound="gronwall",
+                )
+            except InvalidInputError as exc:
+                fallback = str(exc)
+            else:
+                if np.all(gronwall.pad - center_radius <= GRONWALL_ENOUGH * np.linalg.norm(r)):
+                    return gronwall
         try:
             tube = _local_tube(
                 body,
@@ -531,34 +565,17 @@ def lifted_tube(
                 order,
             )
         except InvalidInputError as exc:
-            if bound == "local":
-                raise
-            fallback = str(exc)  # the Gronwall bounds below may still certify it
-        else:
-            if bound == "local":
-                return tube
-            # "auto": the Gronwall bounds cost a few per cent of the local ones; keep the
-            # smaller certified pad at the last time (both are certificates).
-            try:
-                other = lifted_tube(
-                    body,
-                    orientation,
-                    times,
-                    r,
-                    center=translation,
-                    center_radius=center_radius,
-                    samples=samples,
-                    interior_shells=interior_shells,
-                    omega_cover=omega_cover,
-                    order=order,
-                    sensitivities=sensitivities,
-                    bound="gronwall",
-                )
-            except InvalidInputError:
-                return tube
-            return tube if tube.pad[-1] <= other.pad[-1] else other
-    else:
-        fallback = ""
+            if gronwall is not None:
+                return gronwall
+            if bound == "local" or fallback:
+                raise InvalidInputError(
+                    f"{exc}" + (f" The Gronwall bounds refused too: {fallback}" if fallback else "")
+                ) from exc
+            raise
+        # Both are certificates: keep the smaller pad at the last time.
+        if gronwall is not None and gronwall.pad[-1] < tube.pad[-1]:
+            return gronwall
+        return tube
 
     # The nominal motion first, then every (orientation, rate) pair, orientation-major.
     R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
@@ -654,11 +671,6 @@ def lifted_tube(
                 f"first-order rate term |r| L_omega delta_omega (Gronwall gain L_omega = "
                 f"{gain_omega[worst]:.3g} rad per rad/s, delta_omega = {delta_omega:.3g} rad/s)",
                 samples,
-            )
-            + (
-                f" Before it, the local bound (bound='local') failed: {fallback}"
-                if fallback
-                else ""
             )
         )
     return LiftedTube(

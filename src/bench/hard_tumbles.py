@@ -54,8 +54,8 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "world, rho 0.5 (1 N)": ({"orientation_radius": 0.5}, _WIDE),
     "body, rate radius 0.005": ({"omega_frame": "body", "omega_radius": 0.005}, {}),
     "body, rate radius 0.02 (1 N)": ({"omega_frame": "body", "omega_radius": 0.02}, _WIDE),
-    "body, rate radius 0.02, rate cover 120 (1 N)": (
-        {"omega_frame": "body", "omega_radius": 0.02, "omega_cover": [1, 120]},
+    "body, rate radius 0.02, rate cover (2, 120) (1 N)": (
+        {"omega_frame": "body", "omega_radius": 0.02, "omega_cover": [2, 120]},
         _WIDE,
     ),
     "world, rho 0.35 + rate 0.01 + centre 0.03 (1 N)": (
@@ -120,7 +120,11 @@ def realisations(scenario: dict[str, Any], n: int, seed: int = 0) -> np.ndarray:
 
 def _miss(points: np.ndarray, truth: np.ndarray) -> float:
     directions = np.concatenate([sphere_cover(3000)[0], ConvexHull(points).equations[:, :3]])
-    return float(np.max((truth @ directions.T).max(0) - (points @ directions.T).max(0)))
+    # In blocks of directions: tens of thousands of points and facets do not fit at once.
+    return max(
+        float(np.max((truth @ block.T).max(0) - (points @ block.T).max(0)))
+        for block in np.array_split(directions, max(1, len(directions) // 2048))
+    )
 
 
 def _row(name: str, overrides: tuple[dict, dict], realisation_count: int) -> dict[str, Any]:

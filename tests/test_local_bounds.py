@@ -191,21 +191,21 @@ def test_local_refusal_falls_back_and_names_both_bounds():
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "frame, omega, radius, omega_radius, samples",
+    "frame, radius, omega_radius, samples, cover",
     [
-        ("world", PAPER_RATE, 0.17, 0.0, 210),
-        ("world", PAPER_RATE, 0.35, 0.0, 210),
-        ("body", PAPER_RATE, 0.17, 0.005, 210),
-        ("body", PAPER_RATE, 0.17, 0.02, 210),
-        ("world", PAPER_RATE, 0.35, 0.01, 60),
+        ("world", 0.17, 0.0, 210, (2, 24)),
+        ("world", 0.35, 0.0, 210, (2, 24)),
+        ("body", 0.17, 0.005, 210, (2, 24)),
+        ("body", 0.17, 0.02, 210, (2, 24)),
+        ("world", 0.17, 0.01, 100, (1, 12)),
     ],
 )
 def test_hard_cases_hold_dense_independent_realisations(
-    frame, omega, radius, omega_radius, samples
+    frame, radius, omega_radius, samples, cover
 ):
-    body = RigidBody(np.diag(INERTIA), omega, omega_frame=frame, omega_radius=omega_radius)
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame=frame, omega_radius=omega_radius)
     times = np.arange(0.0, 31.0, 3.0)
-    tube = _tube(body, radius, times, samples)
+    tube = _tube(body, radius, times, samples, omega_cover=cover)
     points = truth(body, GeodesicBall(np.eye(3), radius), 12_000, 2, times)
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)

@@ -276,7 +276,6 @@ def _local_K(
 
 def _segment_bounds(
     lengths: np.ndarray,
-    use: np.ndarray,
     frame: str,
     at_samples: tuple[np.ndarray, ...],
     V2: np.ndarray,
@@ -284,13 +283,13 @@ def _segment_bounds(
     mask: np.ndarray,
     size: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Steps 2 to 4 on segments of block lengths ``lengths`` (2,) from the samples ``use``.
+    """Steps 2 to 4 on segments of block lengths ``lengths`` (2,) from every sample.
 
     First derivatives at the samples (``|Q_alpha|``, ``|D_alpha f|``, ``|D_alpha v|``,
     ``|D_alpha theta|``, each (K, 2)) plus the global second ones times the length. Returns
-    ``K`` (k, 2, 2), ``q`` (k, 2) and ``Lambda`` (k, 2) for the ``k`` samples used.
+    ``K`` (K, 2, 2), ``q`` (K, 2) and ``Lambda`` (K, 2).
     """
-    q0, df0, V0, T0 = (array[use] for array in at_samples)
+    q0, df0, V0, T0 = at_samples
     V = V0 + lengths @ V2
     T1 = T0 + lengths @ T2
     K = _local_K(frame, V, T1, V2, T2) * np.outer(mask, mask)
@@ -302,7 +301,7 @@ def _segment_bounds(
 
 def _segment(lengths: np.ndarray, common: tuple, s_min: np.ndarray) -> SegmentBounds:
     """:func:`_segment_bounds` for every sample, with step 6's floor of ``sigma_min(Q_xi)``."""
-    K, q, lam = _segment_bounds(lengths, np.ones(len(s_min), bool), *common)
+    K, q, lam = _segment_bounds(lengths, *common)
     # Weyl with step 4: sigma_min(Q_xi) >= its value at the sample minus the drift.
     return SegmentBounds(K, q, lam, s_min - K[:, :, 0] @ lengths)
 
@@ -369,6 +368,11 @@ def closed_form_pad(
     nominal = np.empty((T, 3))
     pad2, pad1, grad_term, curv_term, lip, hess = (np.empty(T) for _ in range(6))
     rank_two = np.zeros(T, bool)
+    if body.omega_frame == "body":
+        # Q_xi = P0 for ever and |Q_d| depends on the rate only (Q_d = R0 M(rate)): once.
+        q_xi0 = _norm2(P0)
+        s_big0, s_small0 = _singular_extremes(P0)
+        one = slice(0, Kd)  # orientation 0 with every rate
     for i, t in enumerate(np.asarray(times, float)):
         mo = _motion(body, R0, rates, t)
         points[:, i] = mo.F @ grasp_point
@@ -385,11 +389,16 @@ def closed_form_pad(
         else:
             Dv_xi, Dv_d = np.zeros_like(P0), np.broadcast_to((t / a) * J, P0.shape)
             Dth_xi, Dth_d = np.zeros((len(R0), 3)), np.broadcast_to(t * ratio * n, (len(R0), 3))
-            R0E1n = np.einsum("kij,kjl,l->ki", R0, mo.E1, n)
+            E1n = np.einsum("kjl,l->kj", mo.E1, n)
+            M = Jl @ Dv_d + E1n[:, :, None] * Dth_d[:, None, :]
             Q_xi = P0
-            Q_d = R0 @ Jl @ Dv_d + R0E1n[:, :, None] * Dth_d[:, None, :]
+            Q_d = R0 @ M
         cross = so3._hat(-points[:, i])  # Df u = (Q u) x F r = -hat(F r) Q u
-        q0 = np.stack([_norm2(Q_xi), _norm2(Q_d)], axis=1) * mask  # (K, 2)
+        if body.omega_frame == "body":
+            q_d = np.tile(_norm2(M[one]), Kx)
+            q0 = np.stack([q_xi0, q_d], axis=1) * mask  # (K, 2)
+        else:
+            q0 = np.stack([_norm2(Q_xi), _norm2(Q_d)], axis=1) * mask  # (K, 2)
         df0 = np.stack([_norm2(cross @ Q_xi), _norm2(cross @ Q_d)], axis=1) * mask
         V0 = np.stack([_norm2(Dv_xi), _norm2(Dv_d)], axis=1) * mask
         T0 = np.stack([np.linalg.norm(Dth_xi, axis=1), np.linalg.norm(Dth_d, axis=1)], 1) * mask
@@ -397,7 +406,7 @@ def closed_form_pad(
         V2, T2 = V2 * np.outer(mask, mask), T2 * np.outer(mask, mask)
 
         common = (body.omega_frame, (q0, df0, V0, T0), V2, T2, mask, size)
-        big, small = _singular_extremes(Q_xi)
+        big, small = (s_big0, s_small0) if body.omega_frame == "body" else _singular_extremes(Q_xi)
         s_min = small - 1e-7 * big  # rounding of the closed-form smallest value
         out = worst_case(
             functools.partial(_segment, common=common, s_min=s_min),

@@ -121,7 +121,8 @@ def worst_case(
             b = segment(lengths)
             K, q, lam = b.K[use], b.q[use], b.lam[use]
             flags = np.array([case_x, case_d and has_rate], float)
-            gradient = (lam * flags * lengths**2 / (2 * r_block)).sum(axis=1)
+            # Only the blocks of this case (an infinite bound elsewhere must not become NaN).
+            gradient = np.where(flags > 0, lam * lengths**2 / (2 * r_block), 0.0).sum(axis=1)
             quadratic = np.einsum("b,kba,a->k", lengths, K, lengths)
             curvature = 0.5 * size * (quadratic + (q @ lengths) ** 2)
             k = int(np.argmax(gradient + curvature))

@@ -114,7 +114,13 @@ from .local_bounds import local_pad
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 
-__all__ = ["GRONWALL_ENOUGH", "SENSITIVITY_ALLOWANCE", "LiftedTube", "lifted_tube"]
+__all__ = [
+    "GRONWALL_ENOUGH",
+    "LOCAL_MAX_TURN",
+    "SENSITIVITY_ALLOWANCE",
+    "LiftedTube",
+    "lifted_tube",
+]
 
 #: Allowance, rad per rad, for the integrator's error in the computed sensitivities ``S``.
 SENSITIVITY_ALLOWANCE = 1e-6
@@ -122,6 +128,10 @@ SENSITIVITY_ALLOWANCE = 1e-6
 #: With ``bound="auto"``, a Gronwall pad (without the centre ball) at most this fraction of
 #: ``|r|`` at every time is kept without computing the local bound.
 GRONWALL_ENOUGH = 0.02
+
+#: With ``bound="auto"``, the local bound is not tried where the body can turn more than this
+#: over the horizon, rad (``(|omega| + omega_radius) T``; the paper's case turns 2.1 rad).
+LOCAL_MAX_TURN = 5.0
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
 #: this. With it and the default shell count the interior case (step 6) stays at or below the
@@ -378,18 +388,19 @@ def lifted_tube(
         pad at the last time (Gronwall alone where the local bound fails: a Volterra check of
         :mod:`~rgocp.reach.local_bounds` or a pad beyond ``|r|``; a refusal then names both).
         Exceptions: the exact case (body-frame rate known exactly: steps 1 to 8 with exact
-        constants), a world-frame rate ball (Gronwall: the local pad at the default rate cover
-        was larger there and 15 times slower) and inertia uncertainty (Gronwall per grid
-        inertia: the first-order inertia term dominates the pad). Measured with ``python -m
-        rgocp.bench hard`` (2e4 independent realisations): on the paper's target at 210
-        boundary samples the local pad is 5.0 mm against Gronwall's 10.0 (bare hull's miss
-        2.5 mm; R_delta 1.02x its limit against 1.04x) but costs 0.5 s against 20 ms, so
-        ``"auto"`` keeps Gronwall there; a body-frame rate radius of 0.005 rad/s: 39 mm against
-        172 (1.09x against 1.46x); at ``rho = 0.5`` the Gronwall pad is the smaller (57
-        against 72 mm). On an axisymmetric body
-        ``J = (30, 30, 50)`` at a world rate of 0.25 rad/s over 30 s, grasp ``(1, 1, 0)``,
-        ``rho = 0.17``, 300 boundary samples: Gronwall refuses (pad 2.08 m), the closed form
-        certifies 50 mm against a bare hull's miss of 4.4 mm.
+        constants), fast tumbles (more than :data:`LOCAL_MAX_TURN` over the horizon: the
+        cells' envelopes outgrow the exact variations there), a world-frame rate ball
+        (Gronwall: the local pad at the default rate cover was larger there and 16 times
+        slower) and inertia uncertainty (Gronwall per grid inertia: the first-order inertia
+        term dominates the pad). Measured with ``python -m rgocp.bench hard`` (2e4 independent
+        realisations): on the paper's target at 210 boundary samples the local pad is 5.0 mm
+        against Gronwall's 10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit against
+        1.04x) but costs 0.6 s against 27 ms, so ``"auto"`` keeps Gronwall there; a
+        body-frame rate radius of 0.005 rad/s: 39 mm against 172 (1.09x against 1.46x); at
+        ``rho = 0.5`` the Gronwall pad is the smaller (57 against 72 mm). On an axisymmetric
+        body ``J = (30, 30, 50)`` at a world rate of 0.25 rad/s over 30 s, grasp
+        ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary samples: Gronwall refuses (pad 2.08 m),
+        the closed form certifies 50 mm against a bare hull's miss of 4.4 mm.
     inertia_tolerance : float or array_like, shape (3,), optional
         Relative half-width of the box of each principal moment (0.05 for +-5 %), in
         ``[0, 1)``. Every inertia of the box must be physical: ``(1 + tol_i) J_i <=
@@ -458,8 +469,17 @@ def lifted_tube(
     # rho 0.35 + rate 0.01) and costs 15x the time (one 6-input variational integration per
     # pair); bound="local" still takes it.
     world_rates = body.omega_frame == "world" and body.omega_radius > 0
+    # Nor does "auto" try it on fast tumbles (the body turns more than LOCAL_MAX_TURN over the
+    # horizon): there the cells' Volterra envelopes outgrow the exact variations (0.3 rad/s
+    # over 60 s: refused at 210 samples, 1.7x its limit at 1000) and the integration costs
+    # seconds per tube.
+    turn = (float(np.linalg.norm(body.omega)) + body.omega_radius) * float(times[-1])
     local = bound == "local" or (
-        bound == "auto" and not axisymmetric and not exact_case and not world_rates
+        bound == "auto"
+        and not axisymmetric
+        and not exact_case
+        and not world_rates
+        and turn <= LOCAL_MAX_TURN
     )
     if bound == "local" and exact_case:
         raise InvalidInputError(

@@ -78,9 +78,21 @@ Derivation
    ``e_j (D(t_j) + dt_j phi(U)) < U`` (found by iteration, then checked) bounds ``D`` on
    ``I_j``: at a first time where ``D`` reached ``U`` the right side, evaluated with ``D <= U``
    up to then, would be below ``U``. ``Delta X`` is the same with a forcing linear in it
-   (solved in closed form where ``e_j a dt_j < 1``). Where a check fails (the cell is too large
-   for the motion) the bounds are infinite from there on: the caller falls back to the Gronwall
-   bound or refuses, naming ``samples``.
+   (solved in closed form where ``e_j a dt_j < 1``). ``Delta P`` is also the integral of ``X``
+   along the segment, ``D_alpha <= sum_beta (sup |X_k,beta alpha| + sup |Delta X_beta alpha|)
+   l_beta`` (``sup |X_k|`` on ``I_j`` as ``|P_k|`` above, from ``|g_k|``); the smaller of the
+   two is used, at the grid times and in the envelope, and the first-crossing argument runs on
+   the pair ``(D, Delta X)`` (both right sides are non-decreasing in both). Where a check fails
+   (the cell is too large for the motion) the bounds are infinite from there on: the caller
+   falls back to the Gronwall bound or refuses, naming ``samples``.
+
+   Measured (world rate 0.3 rad/s, 60 s, chord 0.03 rad): the bound of ``Delta P`` at 60 s is
+   21 against ``|X_k| l = 0.55``, and ``Delta X`` 1000 against ``|X_k| = 18``: the norms of a
+   forcing that rotates with the precession add up where the true deviation averages out.
+   At 1000 boundary samples (chord 0.014) it certifies (``Delta X`` 75), at 3000 (0.008) 31.
+   On the paper's target (210 boundary samples, 30 s) the bound of ``Delta P`` is 4 % of
+   ``|P_k|`` (0.066 against 1.5) and ``Delta X`` about ``|X_k|`` (0.56 against 0.63): the
+   pad is half Gronwall's, mostly the gradient term ``Lambda c^2 / (2 rho)``.
 7. **Segment bounds** (:class:`~rgocp.reach.product_pad.SegmentBounds`):
    ``q_alpha = |P_alpha,k| + D_alpha``,
    ``Lambda_alpha = min(|D_alpha f_k| + |r| (theta q_alpha + D_alpha), |r| q_alpha)``

@@ -180,13 +180,20 @@ def test_local_bound_is_refused_where_the_motion_is_exact():
         _tube(body, 0.17, [0.0, 1.0], 20)
 
 
-@pytest.mark.slow
-def test_local_refusal_falls_back_and_names_both_bounds():
-    # 0.3 rad/s in the world frame over 60 s: at 60 samples neither bound is small enough.
-    body = RigidBody(np.diag(INERTIA), [0.0, 0.3, 0.0])
+def test_a_refusal_names_both_bounds_and_the_key_to_change():
+    # 0.15 rad/s in the world frame, rho 0.35, 10 samples: the local cells are too large for
+    # the motion and the Gronwall pad exceeds |r|; both say so and name `samples`.
+    body = RigidBody(np.diag(INERTIA), [0.0, 0.15, 0.0])
+    ball = GeodesicBall(np.eye(3), 0.35)
+    times = np.arange(0.0, 31.0, 3.0)
     with pytest.raises(InvalidInputError, match=r"local pad.*Gronwall bounds refused too") as info:
-        lifted_tube(body, GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 61.0), GRASP, samples=60)
-    assert "`samples`" in str(info.value)
+        lifted_tube(body, ball, times, GRASP, samples=10)
+    assert "Volterra check" in str(info.value) and "`samples` (now 10)" in str(info.value)
+    # A fast tumble (more than LOCAL_MAX_TURN turned): "auto" does not try the local bound.
+    fast = RigidBody(np.diag(INERTIA), [0.0, 0.3, 0.0])
+    with pytest.raises(InvalidInputError, match="Gronwall gain") as info:
+        lifted_tube(fast, GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 61.0, 4.0), GRASP)
+    assert "local" not in str(info.value)
 
 
 @pytest.mark.slow

@@ -964,7 +964,16 @@ def _product_tube(
     else:
         use_second = np.zeros(len(times), bool)
     orientation_pad = np.where(use_second, out.pad_second, out.pad_first)
-    if not np.all(orientation_pad < size):  # NaN or infinite: a failed local check
+    if not np.all(np.isfinite(orientation_pad)):
+        first = int(np.argmin(np.isfinite(orientation_pad)))
+        raise InvalidInputError(
+            f"The {name} pad of the lifted target cannot be certified from t = "
+            f"{times[first]:g} s: the cells of the cover are too large for the motion (a "
+            "Volterra check of rgocp.reach.local_bounds, step 6, fails). Raise `samples` (now "
+            f"{samples}), shrink `orientation_radius` (the radius of the `orientation` ball) or "
+            "`omega_radius`, or shorten the horizon (`times`; `N` x `dt` in a scenario)."
+        )
+    if not np.all(orientation_pad < size):
         worst = int(np.argmax(orientation_pad))
         raise InvalidInputError(
             _refusal(

@@ -130,6 +130,7 @@ exact second-order term at the samples with a third-order remainder is the way t
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -138,6 +139,7 @@ import numpy as np
 from ..dynamics import RigidBody
 from ..geometry import so3
 from .matrix_norms import singular_extremes as _singular_extremes
+from .product_pad import SegmentBounds, worst_case
 
 __all__ = ["ClosedFormPad", "closed_form_pad", "closed_form_rotations", "symmetry"]
 
@@ -274,7 +276,6 @@ def _local_K(
 
 def _segment_bounds(
     lengths: np.ndarray,
-    use: np.ndarray,
     frame: str,
     at_samples: tuple[np.ndarray, ...],
     V2: np.ndarray,
@@ -282,13 +283,13 @@ def _segment_bounds(
     mask: np.ndarray,
     size: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Steps 2 to 4 on segments of block lengths ``lengths`` (2,) from the samples ``use``.
+    """Steps 2 to 4 on segments of block lengths ``lengths`` (2,) from every sample.
 
     First derivatives at the samples (``|Q_alpha|``, ``|D_alpha f|``, ``|D_alpha v|``,
     ``|D_alpha theta|``, each (K, 2)) plus the global second ones times the length. Returns
-    ``K`` (k, 2, 2), ``q`` (k, 2) and ``Lambda`` (k, 2) for the ``k`` samples used.
+    ``K`` (K, 2, 2), ``q`` (K, 2) and ``Lambda`` (K, 2).
     """
-    q0, df0, V0, T0 = (array[use] for array in at_samples)
+    q0, df0, V0, T0 = at_samples
     V = V0 + lengths @ V2
     T1 = T0 + lengths @ T2
     K = _local_K(frame, V, T1, V2, T2) * np.outer(mask, mask)
@@ -296,6 +297,13 @@ def _segment_bounds(
     q = q0 + drift
     lam = np.minimum(df0 + size * (drift + q * (q @ lengths)[:, None]), size * q)
     return K, q, lam
+
+
+def _segment(lengths: np.ndarray, common: tuple, s_min: np.ndarray) -> SegmentBounds:
+    """:func:`_segment_bounds` for every sample, with step 6's floor of ``sigma_min(Q_xi)``."""
+    K, q, lam = _segment_bounds(lengths, *common)
+    # Weyl with step 4: sigma_min(Q_xi) >= its value at the sample minus the drift.
+    return SegmentBounds(K, q, lam, s_min - K[:, :, 0] @ lengths)
 
 
 def closed_form_pad(
@@ -355,12 +363,16 @@ def closed_form_pad(
     ratio = (a - c) / a
     on_xi, on_d = np.repeat(boundary[0], Kd), np.tile(boundary[1], Kx)
     mask = np.array([1.0, 1.0 if has_rate else 0.0])  # drops the rate block without one
-    r_block = np.array([rho, wr if has_rate else 1.0])
     T = len(times)
     points = np.empty((Kx * Kd, T, 3))
     nominal = np.empty((T, 3))
     pad2, pad1, grad_term, curv_term, lip, hess = (np.empty(T) for _ in range(6))
     rank_two = np.zeros(T, bool)
+    if body.omega_frame == "body":
+        # Q_xi = P0 for ever and |Q_d| depends on the rate only (Q_d = R0 M(rate)): once.
+        q_xi0 = _norm2(P0)
+        s_big0, s_small0 = _singular_extremes(P0)
+        one = slice(0, Kd)  # orientation 0 with every rate
     for i, t in enumerate(np.asarray(times, float)):
         mo = _motion(body, R0, rates, t)
         points[:, i] = mo.F @ grasp_point
@@ -377,11 +389,16 @@ def closed_form_pad(
         else:
             Dv_xi, Dv_d = np.zeros_like(P0), np.broadcast_to((t / a) * J, P0.shape)
             Dth_xi, Dth_d = np.zeros((len(R0), 3)), np.broadcast_to(t * ratio * n, (len(R0), 3))
-            R0E1n = np.einsum("kij,kjl,l->ki", R0, mo.E1, n)
+            E1n = np.einsum("kjl,l->kj", mo.E1, n)
+            M = Jl @ Dv_d + E1n[:, :, None] * Dth_d[:, None, :]
             Q_xi = P0
-            Q_d = R0 @ Jl @ Dv_d + R0E1n[:, :, None] * Dth_d[:, None, :]
+            Q_d = R0 @ M
         cross = so3._hat(-points[:, i])  # Df u = (Q u) x F r = -hat(F r) Q u
-        q0 = np.stack([_norm2(Q_xi), _norm2(Q_d)], axis=1) * mask  # (K, 2)
+        if body.omega_frame == "body":
+            q_d = np.tile(_norm2(M[one]), Kx)
+            q0 = np.stack([q_xi0, q_d], axis=1) * mask  # (K, 2)
+        else:
+            q0 = np.stack([_norm2(Q_xi), _norm2(Q_d)], axis=1) * mask  # (K, 2)
         df0 = np.stack([_norm2(cross @ Q_xi), _norm2(cross @ Q_d)], axis=1) * mask
         V0 = np.stack([_norm2(Dv_xi), _norm2(Dv_d)], axis=1) * mask
         T0 = np.stack([np.linalg.norm(Dth_xi, axis=1), np.linalg.norm(Dth_d, axis=1)], 1) * mask
@@ -389,46 +406,25 @@ def closed_form_pad(
         V2, T2 = V2 * np.outer(mask, mask), T2 * np.outer(mask, mask)
 
         common = (body.omega_frame, (q0, df0, V0, T0), V2, T2, mask, size)
-        # (total, gradient part, curvature part, boundary in xi, lambda, K, q) per case.
-        cases = []
-        for case_x in (True, False):
-            for case_d in (True, False) if has_rate else (False,):
-                lengths = np.array(
-                    [
-                        chords[0] if case_x else covering[0],
-                        (chords[1] if case_d else covering[1]) if has_rate else 0.0,
-                    ]
-                )
-                use = (on_xi if case_x else True) & (on_d if case_d else True)
-                use = np.broadcast_to(use, (len(R0),))
-                K, q, lam = _segment_bounds(lengths, use, *common)
-                flags = np.array([case_x, case_d and has_rate], float)
-                gradient = (lam * flags * lengths**2 / (2 * r_block)).sum(axis=1)
-                curvature = (
-                    0.5 * size * (np.einsum("b,kba,a->k", lengths, K, lengths) + (q @ lengths) ** 2)
-                )
-                k = int(np.argmax(gradient + curvature))
-                cases.append(
-                    (gradient[k] + curvature[k], gradient[k], curvature[k], case_x, lam, K, q)
-                )
-        # Interior xi, rank 2 (step 6 of lifted.py's argument): where Q_xi is certified
-        # invertible within (delta_xi, delta_d) of every sample (Weyl), an interior maximiser has
-        # a normal to the sphere at p*, and a.p_k >= a.p* - |p_k - p*|^2 / (2 |r|).
-        lengths = np.array([covering[0], covering[1] if has_rate else 0.0])
-        K, q, lam = _segment_bounds(lengths, np.ones(len(R0), bool), *common)
-        big, small = _singular_extremes(Q_xi)
+        big, small = (s_big0, s_small0) if body.omega_frame == "body" else _singular_extremes(Q_xi)
         s_min = small - 1e-7 * big  # rounding of the closed-form smallest value
-        rank_two[i] = bool(np.all(s_min - K[:, :, 0] @ lengths > 0))
-        first = float((lam @ lengths).max())  # step 7: |f(x) - f(x_k)| <= sum Lambda delta
-        if rank_two[i]:
-            cases = [case for case in cases if case[3]]
-            cases.append((first**2 / (2 * size), 0.0, first**2 / (2 * size), False, lam, K, q))
-        best = max(cases, key=lambda case: case[0])
-        pad2[i], grad_term[i], curv_term[i] = best[:3]
-        bx = next(case for case in cases if case[3])
-        lip[i] = float(bx[4][:, 0].max())
-        hess[i] = float(size * (bx[5][:, 0, 0] + bx[6][:, 0] ** 2).max())
-        pad1[i] = first
+        out = worst_case(
+            functools.partial(_segment, common=common, s_min=s_min),
+            on_xi,
+            on_d,
+            has_rate=has_rate,
+            radii=(rho, wr),
+            chords=chords,
+            covering=covering,
+            size=size,
+        )
+        pad2[i], grad_term[i], curv_term[i], pad1[i] = (
+            out.pad_second,
+            out.gradient_term,
+            out.curvature_term,
+            out.pad_first,
+        )
+        lip[i], hess[i], rank_two[i] = out.lipschitz, out.hessian, out.rank_two
     return ClosedFormPad(points, nominal, pad2, pad1, grad_term, curv_term, lip, hess, rank_two)
 
 

@@ -80,6 +80,11 @@ With the rate known in the body frame every motion of one rate offset shares its
 and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 1/2``, ``P = Ro J_l(xi)``
 invertible); with no rate uncertainty either, ``pad_order`` is ``"exact"``.
 
+For a body that is not axisymmetric with an uncertain motion (``bound="auto"``), or any body
+with ``bound="local"``, steps 2 to 7 are replaced by :mod:`rgocp.reach.local_bounds`: the
+first and second variations are integrated along every sample and only their change within a
+cover cell is bounded (first order in the cell size, on each sample's own transition matrix),
+with the rate ball covered jointly.
 For an axisymmetric body (``bound="auto"`` or ``"closed_form"``) steps 2 to 7 are replaced by
 :mod:`rgocp.reach.axisymmetric`: the motion is in closed form, the derivatives of ``f`` are
 computed at every sample and bounded near it by constants polynomial in time (``K_1`` grows
@@ -104,14 +109,29 @@ from ..geometry.covers import ball_cover, sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.target_set import TargetSet
 from .attitude_bounds import drift_gains, inertia_drift, separation_gain, variation_bounds
-from .axisymmetric import closed_form_pad, symmetry
+from .axisymmetric import ClosedFormPad, closed_form_pad, symmetry
+from .local_bounds import local_pad
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 
-__all__ = ["SENSITIVITY_ALLOWANCE", "LiftedTube", "lifted_tube"]
+__all__ = [
+    "GRONWALL_ENOUGH",
+    "LOCAL_MAX_TURN",
+    "SENSITIVITY_ALLOWANCE",
+    "LiftedTube",
+    "lifted_tube",
+]
 
 #: Allowance, rad per rad, for the integrator's error in the computed sensitivities ``S``.
 SENSITIVITY_ALLOWANCE = 1e-6
+
+#: With ``bound="auto"``, a Gronwall pad (without the centre ball) at most this fraction of
+#: ``|r|`` at every time is kept without computing the local bound.
+GRONWALL_ENOUGH = 0.02
+
+#: With ``bound="auto"``, the local bound is not tried where the body can turn more than this
+#: over the horizon, rad (``(|omega| + omega_radius) T``; the paper's case turns 2.1 rad).
+LOCAL_MAX_TURN = 5.0
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
 #: this. With it and the default shell count the interior case (step 6) stays at or below the
@@ -175,10 +195,11 @@ class LiftedTube:
     sensitivities : bool
         Whether the computed Jacobians at the samples entered the bounds (else ``L_1`` only).
     bound : str
-        ``"gronwall"`` (steps 1 to 8) or ``"closed_form"`` (:mod:`rgocp.reach.axisymmetric`;
-        then ``boundary_miss`` is the worst second-order case, ``rate_pad`` is 0 because the
-        rate ball is covered jointly, and ``interior_miss``, ``jacobian_bound`` and
-        ``second_variation`` are NaN: they have no counterpart).
+        ``"gronwall"`` (steps 1 to 8), ``"closed_form"`` (:mod:`rgocp.reach.axisymmetric`)
+        or ``"local"`` (:mod:`rgocp.reach.local_bounds`); for the last two ``boundary_miss``
+        is the worst second-order case, ``rate_pad`` is 0 because the rate ball is covered
+        jointly, and ``interior_miss``, ``jacobian_bound`` and ``second_variation`` are NaN:
+        they have no counterpart.
     inertia_pad : ndarray, shape (T,), or None
         ``|r| theta_J`` with inertia uncertainty (included in :attr:`pad`), m; the other
         per-time fields are then those of the grid inertia with the largest pad.
@@ -303,7 +324,7 @@ def lifted_tube(
     omega_cover: tuple[int, int | Sequence[int]] = (2, 24),
     order: Literal["first", "second"] = "second",
     sensitivities: bool = False,
-    bound: Literal["auto", "gronwall", "closed_form"] = "auto",
+    bound: Literal["auto", "gronwall", "closed_form", "local"] = "auto",
     inertia_tolerance: float | Sequence[float] = 0.0,
     inertia_grid: int = 3,
 ) -> LiftedTube:
@@ -350,19 +371,36 @@ def lifted_tube(
         more samples are faster (measured: 10.0 mm with 210 boundary samples in 22 ms against
         10.1 mm with 150 in 58 ms, ``python -m rgocp.bench.lifted``). With body-frame rates the
         Jacobians are exact constants and never integrated. Unused by the closed form.
-    bound : {"auto", "gronwall", "closed_form"}, optional
+    bound : {"auto", "gronwall", "closed_form", "local"}, optional
         Which derivative bounds certify the pad. ``"gronwall"``: steps 1 to 8 above (global
         Gronwall gains ``K_1``, ``L_omega``). ``"closed_form"``: an axisymmetric body's motion
         in closed form, its derivatives at every sample and polynomial-in-time second-order
         bounds, with the rate ball covered jointly with the orientation ball (no first-order
         rate term; :mod:`rgocp.reach.axisymmetric`); the interior shells then get the boundary's
-        density, ``interior_shells`` defaulting to ``ceil(rho / c_b) - 1``. ``"auto"`` (the
+        density, ``interior_shells`` defaulting to ``ceil(rho / c_b) - 1``. ``"local"``: any
+        body; the first and second variations integrated exactly along every sample and only
+        their change within a cover cell bounded, on each sample's own transition matrix
+        (:mod:`rgocp.reach.local_bounds`), the rate ball covered jointly too. ``"auto"`` (the
         default) takes the closed form for every axisymmetric body (two principal moments
-        equal in floating point) except the exact case (body-frame rate known exactly), the
-        Gronwall bounds otherwise. Measured on an axisymmetric body ``J = (30, 30, 50)`` at a
-        world rate of 0.25 rad/s over 30 s, grasp ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary
-        samples: Gronwall refuses (pad 2.08 m), the closed form certifies 50 mm against a bare
-        hull's miss of 4.4 mm (``python -m rgocp.bench hard``).
+        equal in floating point); for any other it computes the Gronwall bounds first and keeps
+        them where their pad (without the centre ball) stays within :data:`GRONWALL_ENOUGH`
+        of ``|r|`` at every time, else it computes the local bound too and keeps the smaller
+        pad at the last time (Gronwall alone where the local bound fails: a Volterra check of
+        :mod:`~rgocp.reach.local_bounds` or a pad beyond ``|r|``; a refusal then names both).
+        Exceptions: the exact case (body-frame rate known exactly: steps 1 to 8 with exact
+        constants), fast tumbles (more than :data:`LOCAL_MAX_TURN` over the horizon: the
+        cells' envelopes outgrow the exact variations there), a world-frame rate ball
+        (Gronwall: the local pad at the default rate cover was larger there and 16 times
+        slower) and inertia uncertainty (Gronwall per grid inertia: the first-order inertia
+        term dominates the pad). Measured with ``python -m rgocp.bench hard`` (2e4 independent
+        realisations): on the paper's target at 210 boundary samples the local pad is 5.0 mm
+        against Gronwall's 10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit against
+        1.04x) but costs 0.6 s against 27 ms, so ``"auto"`` keeps Gronwall there; a
+        body-frame rate radius of 0.005 rad/s: 39 mm against 172 (1.09x against 1.46x); at
+        ``rho = 0.5`` the Gronwall pad is the smaller (57 against 72 mm). On an axisymmetric
+        body ``J = (30, 30, 50)`` at a world rate of 0.25 rad/s over 30 s, grasp
+        ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary samples: Gronwall refuses (pad 2.08 m),
+        the closed form certifies 50 mm against a bare hull's miss of 4.4 mm.
     inertia_tolerance : float or array_like, shape (3,), optional
         Relative half-width of the box of each principal moment (0.05 for +-5 %), in
         ``[0, 1)``. Every inertia of the box must be physical: ``(1 + tol_i) J_i <=
@@ -414,9 +452,9 @@ def lifted_tube(
         raise InvalidInputError(
             f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
         )
-    if bound not in ("auto", "gronwall", "closed_form"):
+    if bound not in ("auto", "gronwall", "closed_form", "local"):
         raise InvalidInputError(
-            f"Expected `bound` to be 'auto', 'gronwall' or 'closed_form', got {bound!r}."
+            f"Expected `bound` to be 'auto', 'gronwall', 'closed_form' or 'local', got {bound!r}."
         )
     axisymmetric = symmetry(body) is not None
     if bound == "closed_form" and not axisymmetric:
@@ -426,6 +464,28 @@ def lifted_tube(
         )
     exact_case = body.omega_frame == "body" and body.omega_radius == 0
     closed = bound == "closed_form" or (bound == "auto" and axisymmetric and not exact_case)
+    # World-frame rate balls stay on the Gronwall bounds under "auto": covered jointly at the
+    # default rate cover the local pad is larger there (482 against 446 mm on the hard case
+    # rho 0.35 + rate 0.01) and costs 15x the time (one 6-input variational integration per
+    # pair); bound="local" still takes it.
+    world_rates = body.omega_frame == "world" and body.omega_radius > 0
+    # Nor does "auto" try it on fast tumbles (the body turns more than LOCAL_MAX_TURN over the
+    # horizon): there the cells' Volterra envelopes outgrow the exact variations (0.3 rad/s
+    # over 60 s: refused at 210 samples, 1.7x its limit at 1000) and the integration costs
+    # seconds per tube.
+    turn = (float(np.linalg.norm(body.omega)) + body.omega_radius) * float(times[-1])
+    local = bound == "local" or (
+        bound == "auto"
+        and not axisymmetric
+        and not exact_case
+        and not world_rates
+        and turn <= LOCAL_MAX_TURN
+    )
+    if bound == "local" and exact_case:
+        raise InvalidInputError(
+            "Expected `bound='local'` only with an uncertain motion (world-frame rates or "
+            "`omega_radius` > 0): with the body-frame rate known exactly the bounds are exact."
+        )
 
     rho = orientation.radius
     chord = float(2.0 * rho * np.sin(sphere_cover(samples)[1] / 2.0))
@@ -479,6 +539,64 @@ def lifted_tube(
             order,
         )
 
+    fallback = ""
+    if local:
+        gronwall = None
+        if bound == "auto":
+            # The Gronwall bounds first: they cost a few per cent of the local ones, and where
+            # their pad is already small next to the grasp radius the local bound's few
+            # millimetres are not worth 20 to 50 times the time (paper: 10.0 against 5.0 mm,
+            # R_delta 1.04x against 1.02x its limit, 20 ms against 0.5 s).
+            try:
+                gronwall = lifted_tube(
+                    body,
+                    orientation,
+                    times,
+                    r,
+                    center=translation,
+                    center_radius=center_radius,
+                    samples=samples,
+                    interior_shells=interior_shells,
+                    omega_cover=omega_cover,
+                    order=order,
+                    sensitivities=sensitivities,
+                    bound="gronwall",
+                )
+            except InvalidInputError as exc:
+                fallback = str(exc)
+            else:
+                if np.all(gronwall.pad - center_radius <= GRONWALL_ENOUGH * np.linalg.norm(r)):
+                    return gronwall
+        try:
+            tube = _local_tube(
+                body,
+                orientation,
+                times,
+                r,
+                translation,
+                center_radius,
+                tangents,
+                boundary,
+                omega_offsets,
+                rate_boundary,
+                (chord, rate_chord),
+                (delta_b, delta_omega),
+                samples,
+                order,
+            )
+        except InvalidInputError as exc:
+            if gronwall is not None:
+                return gronwall
+            if bound == "local" or fallback:
+                raise InvalidInputError(
+                    f"{exc}" + (f" The Gronwall bounds refused too: {fallback}" if fallback else "")
+                ) from exc
+            raise
+        # Both are certificates: keep the smaller pad at the last time.
+        if gronwall is not None and gronwall.pad[-1] < tube.pad[-1]:
+            return gronwall
+        return tube
+
     # The nominal motion first, then every (orientation, rate) pair, orientation-major.
     R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
@@ -488,19 +606,8 @@ def lifted_tube(
     sensitivities = bool(sensitivities) and body.omega_frame == "world"
     if sensitivities:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
-    elif body.omega_frame == "body" and n_rates > 1:
-        # Body-frame rates: R = R0 Phi(t; w) with Phi shared by every orientation of one rate,
-        # so integrate the nominal and each rate cover point once and compose.
-        unique = body.omega + np.concatenate([np.zeros((1, 3)), omega_offsets])
-        Phi, _ = body.propagate(np.broadcast_to(np.eye(3), (len(unique), 3, 3)), unique, times)
-        R = np.concatenate(
-            [
-                pairs_R0[:1, None] @ Phi[:1],
-                (R0[1:, None, None] @ Phi[None, 1:]).reshape(-1, len(times), 3, 3),
-            ]
-        )
     else:
-        R, _ = body.propagate(pairs_R0, rates, times)
+        R = _sample_rotations(body, pairs_R0, rates, R0, omega_offsets, times)
     grasp = R @ r  # (K + 1, T, 3), relative to the centre
     nominal, grasp = grasp[0], grasp[1:]
 
@@ -616,6 +723,29 @@ def lifted_tube(
     )
 
 
+def _sample_rotations(
+    body: RigidBody,
+    pairs_R0: np.ndarray,
+    rates: np.ndarray,
+    R0: np.ndarray,
+    omega_offsets: np.ndarray,
+    times: np.ndarray,
+) -> np.ndarray:
+    """Orientations of the nominal and every (orientation, rate) pair, (K + 1, T, 3, 3)."""
+    if body.omega_frame == "body" and len(omega_offsets) > 1:
+        # Body-frame rates: R = R0 Phi(t; w) with Phi shared by every orientation of one rate,
+        # so integrate the nominal and each rate cover point once and compose.
+        unique = body.omega + np.concatenate([np.zeros((1, 3)), omega_offsets])
+        Phi, _ = body.propagate(np.broadcast_to(np.eye(3), (len(unique), 3, 3)), unique, times)
+        return np.concatenate(
+            [
+                pairs_R0[:1, None] @ Phi[:1],
+                (R0[1:, None, None] @ Phi[None, 1:]).reshape(-1, len(times), 3, 3),
+            ]
+        )
+    return body.propagate(pairs_R0, rates, times)[0]
+
+
 def _uncertain_inertia_tube(
     body: RigidBody,
     orientation: GeodesicBall,
@@ -639,6 +769,11 @@ def _uncertain_inertia_tube(
     fractions = (np.arange(grid) + 0.5) / grid
     per_axis = [lo + (hi - lo) * fractions for lo, hi in zip(lower, upper, strict=True)]
     half_spacing = (upper - lower) / (2 * grid)
+    if options.get("bound") == "auto":
+        # The first-order inertia drift dominates the pad (170 of 188 mm on the paper's target
+        # at +-5 %), so the local bound's tighter orientation pad would cost one variational
+        # integration per grid inertia for a few millimetres: the Gronwall bounds per member.
+        options = {**options, "bound": "gronwall"}
     tubes = []
     for J in np.stack(np.meshgrid(*per_axis, indexing="ij"), -1).reshape(-1, 3):
         member = RigidBody(
@@ -719,9 +854,7 @@ def _closed_form_tube(
     """The lifted tube of an axisymmetric body certified by :func:`closed_form_pad`.
 
     The samples are the closed-form motions of every (orientation, rate) pair of the product
-    cover; the pad is the smaller of the certified second- and first-order pads (or the
-    first-order one with ``order="first"``), plus ``|r|`` times the integration allowance (here
-    the closed form's rounding) and the centre radius.
+    cover (the closed form's rounding is within the integration allowance).
     """
     out = closed_form_pad(
         body,
@@ -735,13 +868,112 @@ def _closed_form_tube(
         covering=covering,
         boundary=(boundary, rate_boundary),
     )
+    return _product_tube(
+        out,
+        "closed_form",
+        times,
+        r,
+        translation,
+        center_radius,
+        tangents,
+        omega_offsets,
+        chords,
+        covering,
+        samples,
+        order,
+    )
+
+
+def _local_tube(
+    body: RigidBody,
+    orientation: GeodesicBall,
+    times: np.ndarray,
+    r: np.ndarray,
+    translation: np.ndarray,
+    center_radius: float,
+    tangents: np.ndarray,
+    boundary: np.ndarray,
+    omega_offsets: np.ndarray,
+    rate_boundary: np.ndarray,
+    chords: tuple[float, float],
+    covering: tuple[float, float],
+    samples: int,
+    order: str,
+) -> LiftedTube:
+    """The lifted tube certified by :func:`~rgocp.reach.local_bounds.local_pad`.
+
+    The samples are propagated by :meth:`RigidBody.propagate` (the integration allowance), the
+    pad from the variations integrated along each of them.
+    """
+    n_rates = len(omega_offsets)
+    R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
+    pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
+    offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(tangents), 1))])
+    rates = body.initial_body_rates(pairs_R0, offsets)
+    grasp = _sample_rotations(body, pairs_R0, rates, R0, omega_offsets, times) @ r
+    out = local_pad(
+        body,
+        orientation.center,
+        tangents,
+        omega_offsets,
+        times,
+        r,
+        radii=(orientation.radius, body.omega_radius),
+        chords=chords,
+        covering=covering,
+        boundary=(boundary, rate_boundary),
+        points=grasp[1:],
+    )
+    out = replace(out, nominal=grasp[0])
+    return _product_tube(
+        out,
+        "local",
+        times,
+        r,
+        translation,
+        center_radius,
+        tangents,
+        omega_offsets,
+        chords,
+        covering,
+        samples,
+        order,
+    )
+
+
+def _product_tube(
+    out: ClosedFormPad,
+    name: str,
+    times: np.ndarray,
+    r: np.ndarray,
+    translation: np.ndarray,
+    center_radius: float,
+    tangents: np.ndarray,
+    omega_offsets: np.ndarray,
+    chords: tuple[float, float],
+    covering: tuple[float, float],
+    samples: int,
+    order: str,
+) -> LiftedTube:
+    """A tube from a product-ball pad (:mod:`rgocp.reach.product_pad`): the smaller of the
+    certified second- and first-order pads (or the first-order one with ``order="first"``),
+    plus ``|r|`` times the integration allowance and the centre radius."""
     size = float(np.linalg.norm(r))
     if order == "second":
         use_second = out.pad_second <= out.pad_first
     else:
         use_second = np.zeros(len(times), bool)
     orientation_pad = np.where(use_second, out.pad_second, out.pad_first)
-    if np.any(orientation_pad >= size):
+    if not np.all(np.isfinite(orientation_pad)):
+        first = int(np.argmin(np.isfinite(orientation_pad)))
+        raise InvalidInputError(
+            f"The {name} pad of the lifted target cannot be certified from t = "
+            f"{times[first]:g} s: the cells of the cover are too large for the motion (a "
+            "Volterra check of rgocp.reach.local_bounds, step 6, fails). Raise `samples` (now "
+            f"{samples}), shrink `orientation_radius` (the radius of the `orientation` ball) or "
+            "`omega_radius`, or shorten the horizon (`times`; `N` x `dt` in a scenario)."
+        )
+    if not np.all(orientation_pad < size):
         worst = int(np.argmax(orientation_pad))
         raise InvalidInputError(
             _refusal(
@@ -749,7 +981,7 @@ def _closed_form_tube(
                 size,
                 orientation_pad[worst],
                 0.0,
-                "closed-form pad over the product of the orientation and rate balls "
+                f"{name} pad over the product of the orientation and rate balls "
                 f"(boundary term {out.gradient_term[worst]:.3g} m, curvature term "
                 f"{out.curvature_term[worst]:.3g} m)",
                 "",
@@ -791,5 +1023,5 @@ def _closed_form_tube(
         center=translation,
         center_radius=center_radius,
         sensitivities=False,
-        bound="closed_form",
+        bound=name,
     )

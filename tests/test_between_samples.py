@@ -162,6 +162,12 @@ def test_the_curvature_bound_holds_for_random_controls_of_the_set():
     A, B = _hcw(0.05)
     rng = np.random.default_rng(1)
     h = 1e-2
+    # The flows at the probe times within an interval, the same for every interval and control.
+    trios = [
+        [_flow(A, B, t) for t in (tau - h, tau, tau + h)]
+        for tau in np.linspace(h, problem.dt - h, 12)
+    ]
+    Phi_dt, Gam_dt = _flow(A, B, problem.dt)
     worst_ratio = 0.0
     for _ in range(40):
         s = rng.normal(size=u.shape)
@@ -169,13 +175,11 @@ def test_the_curvature_bound_holds_for_random_controls_of_the_set():
         w = u + R * s
         state = problem.x0
         for k in range(problem.N):
-            for tau in np.linspace(h, problem.dt - h, 12):
-                trio = [_flow(A, B, t) for t in (tau - h, tau, tau + h)]
+            for trio in trios:
                 v = np.array([Phi @ state + Gam @ w[k] for Phi, Gam in trio])[:, 3:6]
                 second = np.abs(v[0] - 2 * v[1] + v[2]) / h**2
                 worst_ratio = max(worst_ratio, float(np.max(second / M[k])))
-            Phi, Gam = _flow(A, B, problem.dt)
-            state = Phi @ state + Gam @ w[k]
+            state = Phi_dt @ state + Gam_dt @ w[k]
     assert worst_ratio <= 1.0 + 1e-3  # (second differences carry O(h^2) error)
     assert worst_ratio > 0.05  # and the bound is not vacuous
 
@@ -206,7 +210,10 @@ def test_verify_rejects_a_document_whose_v_max_is_below_its_worst_between_sample
         encoding="utf-8",
     )
     out = tmp_path / "out"
-    assert main(["solve", str(scenario), "--out", str(out), "--solver", "qp:piqp"]) == 0
+    assert (
+        main(["solve", str(scenario), "--out", str(out), "--solver", "qp:piqp", "--no-figures"])
+        == 0
+    )
     path = out / "result.json"
     quick = ["--samples", "200", "--controls", "50"]
     assert main(["verify", str(path), *quick]) == 0
@@ -264,7 +271,10 @@ def test_verify_checks_state_bounds_at_the_sets_worst_case(tmp_path):
         encoding="utf-8",
     )
     out = tmp_path / "out"
-    assert main(["solve", str(scenario), "--out", str(out), "--solver", "qp:piqp"]) == 0
+    assert (
+        main(["solve", str(scenario), "--out", str(out), "--solver", "qp:piqp", "--no-figures"])
+        == 0
+    )
     path = out / "result.json"
     quick = ["--samples", "200", "--controls", "50"]
     assert main(["verify", str(path), *quick]) == 0  # the null entries read back as inf
@@ -276,3 +286,46 @@ def test_verify_checks_state_bounds_at_the_sets_worst_case(tmp_path):
     document["scenario"]["chaser"]["state_upper"][1] = worst - 1e-5
     path.write_text(json.dumps(document), encoding="utf-8")
     assert main(["verify", str(path), *quick]) != 0
+
+
+def test_verify_finds_a_fast_gyroscopic_peak_between_its_grid_points():
+    """A chaser whose velocity turns at 1 rad/s (a Coriolis term ``2 W`` with W = 0.5 rad/s)
+    peaks between the verifier's 16 points per interval: a grid alone missed 1.2e-3 m/s and
+    verified a v_max below the truth. Refined in continuous time, the verifier's worst case
+    matches the oracle's (expm, 801 points per interval: below the true peak by at most its
+    curvature |v| (2 W)^2 h^2 / 8 <= 2e-6 m/s) and a v_max a hair below it fails."""
+    from rgocp.dynamics import LinearDynamics
+    from rgocp.scenario import target_body
+    from rgocp.verify import verify
+
+    W = 0.5
+    A = np.zeros((6, 6))
+    A[:3, 3:] = np.eye(3)
+    A[3, 4], A[4, 3] = 2 * W, -2 * W
+    B = np.vstack([np.zeros((3, 3)), np.eye(3) / MASS])
+    base = scenarios.load("paper")
+    base["chaser"].update(N=10, dt=3.0, v_max=1.0, u_max=5.0)
+    tube, problem = scenarios.build(base)
+    chaser = LinearDynamics(A, B, position_indices=[0, 1, 2], velocity_indices=[3, 4, 5])
+    problem = problem.replace(dynamics=chaser)
+    result = solve(problem, solver="qp:piqp")
+    assert result.certified, result.reason
+    truth, _ = worst_velocity(
+        A, B, np.zeros(6), result.u_nominal, result.R_delta, 3.0, problem.offsets, points=801
+    )
+    grid, _ = worst_velocity(
+        A, B, np.zeros(6), result.u_nominal, result.R_delta, 3.0, problem.offsets, points=17
+    )
+    assert truth - grid > 1e-4  # the grid alone misses the peak
+    body, orientation = target_body(base)
+
+    def verdict(v_max):
+        report = verify(
+            tube, body, orientation, problem.replace(v_max=v_max), result, samples=200, controls=50
+        )
+        (check,) = [c for c in report.checks if c.name.startswith("worst velocity")]
+        return report.verified, check.value
+
+    verified, found = verdict(problem.v_max)
+    assert verified and truth - 1e-7 <= found <= truth + 3e-6
+    assert not verdict(truth - 1e-5)[0]

@@ -142,14 +142,18 @@ def test_the_brouwer_certificate_refuses_what_it_cannot_prove(problem, certified
     small for the target, and a v_max between the answer's first-order worst case and that
     plus the second-order term (only a check that keeps ``K`` in its limit rows refuses it;
     the first-order part is evaluated here from the simulated endpoint Jacobian)."""
+    from rgocp.ocp.brouwer import BrouwerCertifier
     from rgocp.ocp.scp import known_bound
-    from rgocp.ocp.scp_certified import CertifiedFormulation
 
     assert certified.certified, certified.reason
     u, R = certified.u_nominal, certified.R_delta
-    formulation = CertifiedFormulation(problem, known_bound(problem))
-    assert formulation.certificate(problem, u, R)["certified"]
-    assert not formulation.certificate(problem, u, R * (1 - 1e-3))["certified"]
+    certifier = BrouwerCertifier(problem, known_bound(problem))
+
+    def holds(c, radius):
+        return c.check(u, radius, c.problem.target, c.problem.nominal_endpoint, c.problem.x0).holds
+
+    assert holds(certifier, R)
+    assert not holds(certifier, R * (1 - 1e-3))
     # First-order worst velocity over constant offsets, |v_nom| + R |dv/ds|, by finite
     # differences of the independent simulation.
     h = 1e-6
@@ -165,8 +169,35 @@ def test_the_brouwer_certificate_refuses_what_it_cannot_prove(problem, certified
     assert first < V_MAX  # the answer keeps its limit with room for the second-order term
     squeezed = dataclasses.replace(problem, v_max=first + 1e-6)
     # The same K as the answer's (the squeezed limit would also shrink the stage speeds).
-    refused = CertifiedFormulation(squeezed, known_bound(problem))
-    assert not refused.certificate(squeezed, u, R)["certified"]
+    assert not holds(BrouwerCertifier(squeezed, known_bound(problem)), R)
+
+
+@pytest.mark.parametrize("row", ["u_max", "delta_nom"])
+def test_the_brouwer_gate_refuses_a_control_or_endpoint_limit_a_hair_inside(
+    problem, certified, row
+):
+    """The gate re-checks the controls and the nominal endpoint of its own rollout too: moved to
+    a hair inside the answer's worst case (the box controls' ``max |u_i| + R``; the simulated
+    nominal's endpoint offset), each is refused by name, and the unchanged problem passes."""
+    from rgocp.ocp.assemble import RawAnswer, assemble
+    from rgocp.ocp.brouwer import BrouwerCertifier
+    from rgocp.ocp.scp import known_bound
+    from rgocp.status import Status
+
+    u, R = certified.u_nominal, certified.R_delta
+    nominal = nonlinear_states(field, problem.x0, u[None], problem.dt)[0]
+    worst = {
+        "u_max": float(np.abs(u).max() + R),
+        "delta_nom": float(np.abs(nominal[-1, :3] - problem.nominal_endpoint).max()),
+    }[row]
+    raw = RawAnswer(Status.OPTIMAL, "optimal", u, R, method="scp", backend="test")
+    bound = known_bound(problem)
+    assert assemble(raw, BrouwerCertifier(problem, bound)).certified
+    hair = 1e-7 if row == "u_max" else 1e-8  # above rounding and the 1e-9 m allowance
+    squeezed = dataclasses.replace(problem, **{row: worst - hair})
+    verdict = assemble(raw, BrouwerCertifier(squeezed, bound))
+    assert not verdict.certified and verdict.status == "inaccurate"
+    assert {"u_max": "control", "delta_nom": "endpoint"}[row] in verdict.reason
 
 
 def _velocity_rows(problem, u, R):
@@ -184,14 +215,18 @@ def _velocity_rows(problem, u, R):
     return (np.abs(base[:, 3:]) + R * np.linalg.norm(jac, axis=2)).max(axis=1)
 
 
+def _check(certifier, u, R, problem=None):
+    p = certifier.problem if problem is None else problem
+    return certifier.check(u, R, p.target, p.nominal_endpoint, p.x0)
+
+
 def test_the_brouwer_certificate_takes_a_limit_it_can_prove(problem, certified):
     """A v_max just above the answer's certified worst case (first order by simulation plus
     the bound's ``K_v R^2 / 2``, per step) is certified; one that leaves a quarter of the
-    second-order term out is not. The report's numbers are the answer's: its worst rows, the
-    smallest singular value of the end positions' offset Jacobian (here by finite
-    differences) and Newton witnesses in the ball."""
+    second-order term out is not. With no limit row at all (drag: no validity region) the
+    answer is certified, and its witnesses reach the target points in the simulation."""
+    from rgocp.ocp.brouwer import BrouwerCertifier
     from rgocp.ocp.scp import known_bound
-    from rgocp.ocp.scp_certified import CertifiedFormulation
 
     u, R = certified.u_nominal, certified.R_delta
     bound = known_bound(problem)
@@ -200,20 +235,15 @@ def test_the_brouwer_certificate_takes_a_limit_it_can_prove(problem, certified):
     k = int(np.argmax(rows))
     for v_max, expected in ((rows[k] + 1e-6, True), (rows[k] - 0.25 * second[k], False)):
         squeezed = dataclasses.replace(problem, v_max=v_max)
-        check = CertifiedFormulation(squeezed, bound).certificate(squeezed, u, R)
-        assert check["certified"] is expected, (v_max, check["limits"])
-    check = CertifiedFormulation(problem, bound).certificate(problem, u, R)
-    assert -1.0 < check["limits"] <= 0.0 and -R < check["containment"] <= 0.0
-    h = 1e-6
-    ends = endpoints(problem, u, 0.0, np.zeros((1, 3)))
-    moved = endpoints(problem, u, h, np.eye(3))
-    sigma = np.linalg.svd((moved - ends).T / h, compute_uv=False)
-    assert check["sigma_min"] == pytest.approx(sigma[-1], rel=1e-4)
-    s, residual = check["witnesses"]
-    assert residual <= 1e-9 and np.linalg.norm(s, axis=1).max() <= 1.0
-    free = dataclasses.replace(problem, v_max=None)  # no limit row at all (drag: no region)
-    check = CertifiedFormulation(free, bound).certificate(free, u, R)
-    assert check["certified"] and check["limits"] == -np.inf
+        check = _check(BrouwerCertifier(squeezed, bound), u, R)
+        assert check.holds is expected, (v_max, check.worst, check.where)
+    free = dataclasses.replace(problem, v_max=None)
+    check = _check(BrouwerCertifier(free, bound), u, R)
+    assert check.holds and check.worst <= 0.0
+    s = np.asarray(check.witnesses)
+    assert np.linalg.norm(s, axis=1).max() <= 1.0
+    reached = endpoints(problem, u, R, s)
+    assert np.abs(reached - problem.target.vertices).max() <= 1e-6
 
 
 class _CutThruster:
@@ -240,27 +270,23 @@ class _CutThruster:
 
 def test_the_brouwer_certificate_needs_a_full_rank_jacobian(problem, certified):
     """With one thruster cut the offset Jacobian has rank 2 and the pseudo-inverse reaches
-    only the points in its range: no certificate, whatever the containment rows say."""
+    only the points in its range: no certificate, whatever the containment row says."""
     from types import SimpleNamespace
 
+    from rgocp.ocp.brouwer import BrouwerCertifier
     from rgocp.ocp.scp import known_bound
-    from rgocp.ocp.scp_certified import CertifiedFormulation
 
-    u, R = certified.u_nominal, certified.R_delta
-    u = u.copy()
+    u = certified.u_nominal.copy()
     u[:, 2] = 0.0
-    cut = SimpleNamespace(
-        dynamics=_CutThruster(problem.dynamics),
-        x0=problem.x0,
-        dt=problem.dt,
-        N=problem.N,
-        position_indices=problem.position_indices,
-    )
+    R = certified.R_delta
+    cut = _CutThruster(problem.dynamics)
+    end = cut.rollout(problem.x0, u[None], problem.dt)[0, -1, :3]
     # The target points in the reachable plane z = z_nominal, so containment alone holds.
-    end = cut.dynamics.rollout(problem.x0, u[None], problem.dt)[0, -1, :3]
-    formulation = CertifiedFormulation(problem, known_bound(problem))
-    plane = end + np.array([[0.0, 0.0, 0.0], [1e-3, 0.0, 0.0], [0.0, 1e-3, 0.0]])
-    formulation.set_values(dataclasses.replace(problem, target=TargetSet(plane, 0.0)))
-    check = formulation.certificate(cut, u, R)
-    assert check["containment"] <= 0.0 and check["sigma_min"] <= 1e-12
-    assert not check["certified"]
+    plane = TargetSet(end + np.array([[0.0, 0.0, 0.0], [1e-3, 0.0, 0.0], [0.0, 1e-3, 0.0]]))
+    fields = {name: getattr(problem, name) for name in (
+        "x0", "dt", "N", "position_indices", "control_set", "u_max", "delta_nom", "directions"
+    )}  # fmt: skip
+    certifier = BrouwerCertifier(problem, known_bound(problem))
+    certifier.problem = SimpleNamespace(dynamics=cut, **fields)
+    check = certifier.check(u, R, plane, end, problem.x0)
+    assert not check.holds and "rank" in check.where

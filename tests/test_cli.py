@@ -144,6 +144,29 @@ def test_verify_command_passes_on_the_demo_result(demo):
     assert out.strip().endswith("verified: yes")
 
 
+@pytest.mark.parametrize("edit", ["x_nominal", "cost", "R_delta"])
+def test_verify_checks_the_documents_own_fields(demo, edit):
+    """The loaded result recomputes its trajectory, cost and certificate from the controls, so
+    verify compares the document's stored fields with them: an edited trajectory or cost fails
+    its field check, and a radius a hair too small fails the certified claim."""
+    from rgocp.verify import verify_document
+
+    document = demo[3]
+    edited = dict(document)
+    if edit == "x_nominal":
+        x = np.array(document["x_nominal"])
+        x[-1, 0] += 1e-4
+        edited["x_nominal"] = x.tolist()
+    elif edit == "cost":
+        edited["cost"] = document["cost"] * (1 + 1e-6)
+    else:
+        edited["R_delta"] = document["R_delta"] * (1 - 1e-4)
+    report = verify_document(edited, samples=100, controls=20)
+    failed = [c.name for c in report.checks if not c.ok]
+    field = {"x_nominal": "x_nominal", "cost": "cost", "R_delta": "certified"}[edit]
+    assert not report.verified and any(f"field `{field}`" in name for name in failed), failed
+
+
 def test_demo_exits_0_and_writes_the_documented_format(demo, paper_problem):
     status, out, err, doc, _ = demo
     assert status == 0 and err == ""
@@ -211,7 +234,7 @@ def test_scenario_prints_toml_that_parses_back(name):
 def test_solving_the_printed_file_gives_the_same_result(demo, tmp_path):
     path = tmp_path / "paper.toml"
     path.write_text(run(["scenario", "paper"])[1], encoding="utf-8")
-    status, _, err = run(["solve", str(path), "--out", str(tmp_path / "out")])
+    status, _, err = run(["solve", str(path), "--out", str(tmp_path / "out"), "--no-figures"])
     assert status == 0 and err == ""
     doc, ref = read(tmp_path / "out"), demo[3]
     assert doc["scenario"] == ref["scenario"]
@@ -229,7 +252,15 @@ def test_method_override_is_recorded_and_agrees(tmp_path):
     costs = {}
     for method in ("scp", "convex"):
         status, _, _ = run(
-            ["solve", str(file), "--method", method, "--out", str(tmp_path / method)]
+            [
+                "solve",
+                str(file),
+                "--method",
+                method,
+                "--out",
+                str(tmp_path / method),
+                "--no-figures",
+            ]
         )
         doc = read(tmp_path / method)
         assert status == 0
@@ -425,7 +456,7 @@ def test_a_malformed_result_is_one_error_line(demo, tmp_path):
 
 
 def test_the_same_scenario_gives_the_same_result_bit_for_bit(demo, tmp_path):
-    status, _, _ = run(["solve", "paper", "--out", str(tmp_path)])
+    status, _, _ = run(["solve", "paper", "--out", str(tmp_path), "--no-figures"])
     assert status == 0
     again, first = read(tmp_path), dict(demo[3])
     for document in (again, first):
@@ -439,7 +470,7 @@ def test_a_switched_form_is_said_and_recorded_once(tmp_path):
     (tmp_path / "drag.toml").write_text(
         '[chaser]\nmodel = "drag"\nv_max = 0.4\ndirections = 32\n', encoding="utf-8"
     )
-    done = command("solve", "drag.toml", "--out", "d", cwd=tmp_path)
+    done = command("solve", "drag.toml", "--out", "d", "--no-figures", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "note         chaser.offsets = 'constant' (the scenario asks 'per_step')" in done.stdout
     doc = read(tmp_path / "d")

@@ -43,15 +43,15 @@ MUTANTS = {
         "tests/test_gate.py",
     ),
     "Brouwer certificate always certified": (
-        "ocp/scp_certified.py",
-        '"certified": bool(rank_ok and np.max(containment) <= 0 and np.all(limits <= 0)),',
-        '"certified": True,',
+        "ocp/brouwer.py",
+        "holds = rank_ok and worst <= 0.0",
+        "holds = True",
         "tests/test_certified_scp.py",
     ),
     "Brouwer limit rows without K": (
-        "ocp/scp_certified.py",
-        "limits = X[:, comps] * signs + R * spread + R**2 * khalf - bounds",
-        "limits = X[:, comps] * signs + R * spread - bounds",
+        "ocp/brouwer.py",
+        "limits = (X[:, comps] * signs + R * spread + R**2 * khalf - bounds)",
+        "limits = (X[:, comps] * signs + R * spread - bounds)",
         "tests/test_certified_scp.py",
     ),
     "lifted pad without its interior case (step 6)": (

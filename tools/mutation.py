@@ -34,7 +34,7 @@ TARGETS = (
     "rgocp/ocp/assemble.py",
     "rgocp/ocp/certificate.py",
     "rgocp/ocp/between_samples.py",
-    "rgocp/ocp/scp_certified.py",
+    "rgocp/ocp/brouwer.py",
     "rgocp/reach/lifted.py",
 )
 
@@ -42,7 +42,7 @@ TARGETS = (
 #: whole gate and re-check; of the between-sample bounds the grid the re-check evaluates (not
 #: the program's a-priori rows: ``prior_*``, ``substeps_for``, ``interior_rows``, which only
 #: make the program's answers pass or fail the re-check); the Brouwer certificate and its limit
-#: rows (not the SCP's subproblem plumbing); the Gronwall pad (the closed form's pad lives in
+#: rows (ocp/brouwer.py); the Gronwall pad (the closed form's pad lives in
 #: reach/axisymmetric.py).
 FUNCTIONS = (
     "rgocp.ocp.assemble.*",
@@ -54,8 +54,8 @@ FUNCTIONS = (
     "rgocp.ocp.between_samples.xǁIntervalGridǁnominal__mutmut_*",
     "rgocp.ocp.between_samples.xǁIntervalGridǁcurvature__mutmut_*",
     "rgocp.ocp.between_samples.xǁIntervalGridǁworst__mutmut_*",
-    "rgocp.ocp.scp_certified.xǁCertifiedFormulationǁcertificate__mutmut_*",
-    "rgocp.ocp.scp_certified.xǁCertifiedFormulationǁ_limit_rows__mutmut_*",
+    "rgocp.ocp.brouwer.xǁBrouwerCertifierǁcheck__mutmut_*",
+    "rgocp.ocp.brouwer.x_limit_rows__mutmut_*",
     "rgocp.reach.lifted.x_lifted_tube__mutmut_*",
 )
 

@@ -49,8 +49,8 @@ import scipy.sparse as sp
 from ..errors import InvalidInputError
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential.direct import Evaluation, Solution
+from .affine_start import affine_start
 from .clarabel_form import Pattern, PersistentClarabel, subproblem_solution
-from .convex import affine_start
 from .problem import RGOCP
 from .result import normalise_rows
 
@@ -402,7 +402,6 @@ class SampledFormulation:
     """
 
     name = "sampled"
-    certified = False
 
     def __init__(self, problem: RGOCP, **settings: Any) -> None:
         self.problem = problem
@@ -420,7 +419,7 @@ class SampledFormulation:
         self.problem = problem
 
     def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], Any]:
-        """The affine start (:func:`~rgocp.ocp.convex.affine_start`) and its coefficients.
+        """The affine start (:func:`~rgocp.ocp.affine_start.affine_start`) and its coefficients.
 
         (Refitting the coefficients to the true endpoints by non-negative least squares was
         tried: on ``drag`` it cost one SCvx iteration more, not less.)
@@ -438,13 +437,7 @@ class SampledFormulation:
             }
         return guess, first
 
-    def unpack(self, problem: RGOCP, scp: Any) -> dict[str, Any]:
-        return {
-            "Lambda": normalise_rows(scp.values["lam"]),
-            "certified": False,
-            "reason": (
-                "; sampled formulation: the hull of the sampled endpoints is only approximately "
-                "reachable and the limits' padding is estimated, so not certified (no "
-                "second-derivative bound is known for these dynamics; check with rgocp.verify)"
-            ),
-        }
+    def coefficients_of(self, scp: Any) -> np.ndarray:
+        """The sampled convex weights ``Lambda`` (V, M), rows normalised (never certified:
+        :class:`~rgocp.ocp.brouwer.SampledCertifier`)."""
+        return normalise_rows(scp.values["lam"])

@@ -522,7 +522,8 @@ def lifted_tube(
         rate_boundary = np.zeros(1, bool)
     n_rates = len(omega_offsets)
     if closed:
-        return _closed_form_tube(
+        return _product_ball_tube(
+            "closed_form",
             body,
             orientation,
             times,
@@ -568,7 +569,8 @@ def lifted_tube(
                 if np.all(gronwall.pad - center_radius <= GRONWALL_ENOUGH * np.linalg.norm(r)):
                     return gronwall
         try:
-            tube = _local_tube(
+            tube = _product_ball_tube(
+                "local",
                 body,
                 orientation,
                 times,
@@ -835,7 +837,8 @@ def _refusal(
     )
 
 
-def _closed_form_tube(
+def _product_ball_tube(
+    kind: str,
     body: RigidBody,
     orientation: GeodesicBall,
     times: np.ndarray,
@@ -851,83 +854,35 @@ def _closed_form_tube(
     samples: int,
     order: str,
 ) -> LiftedTube:
-    """The lifted tube of an axisymmetric body certified by :func:`closed_form_pad`.
+    """The lifted tube of a product-ball pad that follows each sample's motion.
 
-    The samples are the closed-form motions of every (orientation, rate) pair of the product
-    cover (the closed form's rounding is within the integration allowance).
+    ``kind`` ``"closed_form"`` (:func:`closed_form_pad`, axisymmetric bodies): the samples are
+    the closed-form motions of every (orientation, rate) pair of the product cover (the closed
+    form's rounding is within the integration allowance). ``kind`` ``"local"``
+    (:func:`~rgocp.reach.local_bounds.local_pad`): the samples are propagated by
+    :meth:`RigidBody.propagate` (the integration allowance), the pad from the variations
+    integrated along each of them.
     """
-    out = closed_form_pad(
-        body,
-        orientation.center,
-        tangents,
-        omega_offsets,
-        times,
-        r,
-        radii=(orientation.radius, body.omega_radius),
-        chords=chords,
-        covering=covering,
-        boundary=(boundary, rate_boundary),
-    )
+    common = {
+        "radii": (orientation.radius, body.omega_radius),
+        "chords": chords,
+        "covering": covering,
+        "boundary": (boundary, rate_boundary),
+    }
+    args = (body, orientation.center, tangents, omega_offsets, times, r)
+    if kind == "closed_form":
+        out = closed_form_pad(*args, **common)
+    else:
+        n_rates = len(omega_offsets)
+        R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
+        pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
+        offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(tangents), 1))])
+        rates = body.initial_body_rates(pairs_R0, offsets)
+        grasp = _sample_rotations(body, pairs_R0, rates, R0, omega_offsets, times) @ r
+        out = replace(local_pad(*args, **common, points=grasp[1:]), nominal=grasp[0])
     return _product_tube(
         out,
-        "closed_form",
-        times,
-        r,
-        translation,
-        center_radius,
-        tangents,
-        omega_offsets,
-        chords,
-        covering,
-        samples,
-        order,
-    )
-
-
-def _local_tube(
-    body: RigidBody,
-    orientation: GeodesicBall,
-    times: np.ndarray,
-    r: np.ndarray,
-    translation: np.ndarray,
-    center_radius: float,
-    tangents: np.ndarray,
-    boundary: np.ndarray,
-    omega_offsets: np.ndarray,
-    rate_boundary: np.ndarray,
-    chords: tuple[float, float],
-    covering: tuple[float, float],
-    samples: int,
-    order: str,
-) -> LiftedTube:
-    """The lifted tube certified by :func:`~rgocp.reach.local_bounds.local_pad`.
-
-    The samples are propagated by :meth:`RigidBody.propagate` (the integration allowance), the
-    pad from the variations integrated along each of them.
-    """
-    n_rates = len(omega_offsets)
-    R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
-    pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
-    offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(tangents), 1))])
-    rates = body.initial_body_rates(pairs_R0, offsets)
-    grasp = _sample_rotations(body, pairs_R0, rates, R0, omega_offsets, times) @ r
-    out = local_pad(
-        body,
-        orientation.center,
-        tangents,
-        omega_offsets,
-        times,
-        r,
-        radii=(orientation.radius, body.omega_radius),
-        chords=chords,
-        covering=covering,
-        boundary=(boundary, rate_boundary),
-        points=grasp[1:],
-    )
-    out = replace(out, nominal=grasp[0])
-    return _product_tube(
-        out,
-        "local",
+        kind,
         times,
         r,
         translation,

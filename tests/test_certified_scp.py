@@ -156,16 +156,7 @@ def test_the_brouwer_certificate_refuses_what_it_cannot_prove(problem, certified
     assert not holds(certifier, R * (1 - 1e-3))
     # First-order worst velocity over constant offsets, |v_nom| + R |dv/ds|, by finite
     # differences of the independent simulation.
-    h = 1e-6
-    base = nonlinear_states(field, problem.x0, u[None], problem.dt)[0]
-    rows = []
-    for c in range(3):
-        e = np.zeros(3)
-        e[c] = h
-        moved = nonlinear_states(field, problem.x0, (u + e)[None], problem.dt)[0]
-        rows.append((moved - base)[:, 3:] / h)
-    jac = np.stack(rows, axis=-1)  # (N+1, 3 velocities, 3 offsets)
-    first = float((np.abs(base[:, 3:]) + R * np.linalg.norm(jac, axis=2)).max())
+    first = float(_velocity_rows(problem, u, R).max())
     assert first < V_MAX  # the answer keeps its limit with room for the second-order term
     squeezed = dataclasses.replace(problem, v_max=first + 1e-6)
     # The same K as the answer's (the squeezed limit would also shrink the stage speeds).

@@ -40,3 +40,25 @@ def random_tangent_ball(n, radius, rng, boundary_fraction=0.5):
     r = radius * rng.random(n) ** (1 / 3)
     r[: int(boundary_fraction * n)] = radius
     return v * r[:, None]
+
+
+def support_miss(tube, truth):
+    """Per time, max over directions of ``h_truth(a) - max_k a.p_k``: how far the bare hull of
+    the tube's sample points misses ``truth`` (K, T, 3), m. The directions are a 1500-point
+    sphere cover and every facet normal of the samples' hull (flat point sets, t = 0 with few
+    samples, need no extra normals)."""
+    from scipy.spatial import ConvexHull
+
+    from rgocp.geometry.covers import sphere_cover
+
+    cover, _ = sphere_cover(1500)
+    miss = np.empty(len(tube.times))
+    for i in range(len(tube.times)):
+        pts = tube.points[:, i]
+        try:
+            normals = ConvexHull(pts).equations[:, :3]
+        except Exception:
+            normals = np.zeros((0, 3))
+        a = np.concatenate([cover, normals])
+        miss[i] = np.max((truth[:, i] @ a.T).max(axis=0) - (pts @ a.T).max(axis=0))
+    return miss

@@ -11,13 +11,11 @@ facet normals of the sample hull (where the bare hull is flattest), at every tim
 
 import numpy as np
 import pytest
-from reference import propagate_attitude, random_tangent_ball
-from scipy.spatial import ConvexHull
+from reference import propagate_attitude, random_tangent_ball, support_miss
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
-from rgocp.geometry.covers import sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach.attitude_bounds import variation_bounds
 from rgocp.reach.lifted import SENSITIVITY_ALLOWANCE, lifted_tube
@@ -41,21 +39,6 @@ def realisations(inertia, omega, frame, ball, n, seed, times, omega_radius=0.0):
     w0 = np.einsum("kji,kj->ki", R0, rates) if frame == "world" else rates
     R, _ = propagate_attitude(inertia, R0, w0, times)
     return R
-
-
-def support_miss(tube, truth):
-    """Per time, max over directions of h_truth(a) - max_k a.p_k (the bare hull's miss), m."""
-    cover, _ = sphere_cover(1500)
-    miss = np.empty(len(tube.times))
-    for i in range(len(tube.times)):
-        pts = tube.points[:, i]
-        try:
-            normals = ConvexHull(pts).equations[:, :3]
-        except Exception:  # flat point sets (t = 0 with few samples) need no extra normals
-            normals = np.zeros((0, 3))
-        a = np.concatenate([cover, normals])
-        miss[i] = np.max((truth[:, i] @ a.T).max(axis=0) - (pts @ a.T).max(axis=0))
-    return miss
 
 
 @pytest.mark.parametrize(

@@ -6,14 +6,12 @@ realisations lie on the boundaries of both uncertainty balls, where the maximise
 
 import numpy as np
 import pytest
-from reference import propagate_attitude, random_tangent_ball
-from scipy.spatial import ConvexHull
+from reference import propagate_attitude, random_tangent_ball, support_miss
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry import so3
-from rgocp.geometry.covers import sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach import local_bounds
 from rgocp.reach.lifted import GRONWALL_ENOUGH, lifted_tube
@@ -34,21 +32,6 @@ def truth(body, ball, n, seed, times):
     w0 = np.einsum("kji,kj->ki", R0, rates) if body.omega_frame == "world" else rates
     R, _ = propagate_attitude(body.principal_moments, R0, w0, times)
     return R @ GRASP
-
-
-def support_miss(tube, points):
-    """Per time, max over directions of h_truth(a) - max_k a.p_k, m."""
-    cover, _ = sphere_cover(1500)
-    miss = np.empty(len(tube.times))
-    for i in range(len(tube.times)):
-        pts = tube.points[:, i]
-        try:
-            normals = ConvexHull(pts).equations[:, :3]
-        except Exception:  # flat point sets at t = 0
-            normals = np.zeros((0, 3))
-        a = np.concatenate([cover, normals])
-        miss[i] = np.max((points[:, i] @ a.T).max(axis=0) - (pts @ a.T).max(axis=0))
-    return miss
 
 
 def test_initial_second_variation_is_the_derivative_of_the_left_jacobian():

@@ -135,13 +135,8 @@ class BackendSolver(Resolvable):
 
     Attributes
     ----------
-    answer : Answer or None
-        The raw point of the last solve, for :func:`residuals`; None after a solve that found
-        none.
-    solver_ms : float
-        The solver's own time in the last solve (setup and solve), ms; NaN when unknown.
-    solver_iterations : int or None
-        The solver's iterations in the last solve, when it reports them.
+    answer, solver_ms, solver_iterations
+        See :class:`~rgocp.ocp.resolve.Resolvable`.
     build_ms : float
         Time to build the program, ms.
     """

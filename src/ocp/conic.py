@@ -56,10 +56,8 @@ class ConicRGOCP(Resolvable):
 
     Attributes
     ----------
-    solver_ms : float
-        Clarabel's own solve time in the last solve, ms.
-    solver_iterations : int
-        Clarabel's iterations in the last solve.
+    solver_ms, solver_iterations
+        Clarabel's, as in :class:`~rgocp.ocp.resolve.Resolvable`.
     """
 
     def __init__(self, problem: RGOCP, *, spare: int = 0, **settings: Any) -> None:

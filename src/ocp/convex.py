@@ -84,14 +84,8 @@ class ConvexRGOCP(Resolvable):
 
     Attributes
     ----------
-    answer : tuple or None
-        ``(u, x, R, mu)`` as the solver returned them in the last solve (``mu`` None but for
-        the sampled containment); None after a solve that found no point (never a point of
-        an earlier solve).
-    solver_ms : float
-        The solver's own setup and solve time in the last solve, ms; NaN when unknown.
-    solver_iterations : int or None
-        The solver's iterations in the last solve, when it reports them.
+    answer, solver_ms, solver_iterations
+        See :class:`~rgocp.ocp.resolve.Resolvable`.
     """
 
     def __init__(

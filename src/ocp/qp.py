@@ -268,16 +268,9 @@ class RGOCPQP:
     ) -> None:
         """Rewrite the vector entries that hold the target, the endpoint and the initial state.
 
-        Parameters
-        ----------
-        target : TargetSet or array_like, shape (V, d), optional
-            The target set at ``T_f`` (or polytope vertices), m. For the sampled containment
-            its outer polytope must have as many vertices as the built program (else
-            :class:`~rgocp.errors.InvalidInputError`; build a new one).
-        nominal_endpoint : array_like, shape (d,), optional
-            The target's nominal position at ``T_f``, m.
-        x0 : array_like, shape (n,), optional
-            Initial state.
+        The arguments are those of :meth:`~rgocp.ocp.resolve.Resolvable.solve`. For the sampled
+        containment the target's outer polytope must have as many vertices as the built program
+        (else :class:`~rgocp.errors.InvalidInputError`; build a new one).
         """
         p = self.problem
         new_target, endpoint, start_state = p.checked_update(target, nominal_endpoint, x0)
@@ -366,13 +359,8 @@ class QPRGOCP(Resolvable):
     ----------
     qp : RGOCPQP
         The matrices, built once.
-    answer : tuple or None
-        ``(u, x, R, mu)`` exactly as the solver returned them, after a solve that found a point
-        (None otherwise); :func:`rgocp.ocp.residuals.residuals` checks it.
-    solver_ms : float
-        The solver's own setup and solve time in the last solve, ms (NaN when unknown).
-    solver_iterations : int or None
-        The solver's iterations in the last solve, when it reports them.
+    answer, solver_ms, solver_iterations
+        See :class:`~rgocp.ocp.resolve.Resolvable`.
     """
 
     def __init__(

@@ -30,6 +30,15 @@ class Resolvable:
         Explain an infeasible answer by the limits that would make it feasible (a cvxpy solve
         per limit, about 100 ms); a caller with a deadline sets it False on its instance and
         gets the solver's own words.
+    answer : tuple or None
+        The raw point of the last solve as the solver returned it (``(u, x, R, mu)``, ``mu``
+        None but for the sampled containment), for :func:`~rgocp.ocp.residuals.residuals`;
+        None after a solve that found no point (never a point of an earlier solve). Solvers
+        that re-check inside (the conic one) keep none.
+    solver_ms : float
+        The solver's own setup and solve time in the last solve, ms; NaN when unknown.
+    solver_iterations : int or None
+        The solver's iterations in the last solve, when it reports them.
     """
 
     problem: Any

@@ -9,6 +9,7 @@ a demo whose quick verification fails.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,6 +25,7 @@ __all__ = ["main"]
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    _one_blas_thread()
     try:
         if argv[:1] == ["bench"] and "--scenario" in argv:  # the nonlinear benchmark
             from .bench.nonlinear import main as nonlinear_main
@@ -38,6 +40,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RGOCPError as exc:
         print(f"rgocp: error: {exc}", file=sys.stderr)
         return 2
+
+
+def _one_blas_thread() -> None:
+    """Ask numpy's BLAS for one thread, unless the user chose a number (before numpy loads).
+
+    rgocp's dense algebra is on small matrices (the chaser's 6 x 6 flows, 3 x 3 rotations,
+    batches of them), where OpenBLAS's threads cost more than they give: ``scipy.linalg.expm``
+    of a 9 x 9 matrix took 0.155 ms with the default threads and 0.011 ms with one, on the
+    2-core machine of BENCHMARKS.md under a load of 3.6, and 8 ms per call inside a test run
+    under load 5. The sparse solvers keep their own threads. A library import never does this:
+    only the command, which owns its process.
+    """
+    for name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -7,9 +7,17 @@ edits one takes ``rgocp.scenario.load("paper")`` (a fresh copy) instead.
 
 from __future__ import annotations
 
-import pytest
+import os
 
-from rgocp import scenario as scenarios
+# One BLAS thread, as the `rgocp` command asks (rgocp.cli._one_blas_thread): the tests' dense
+# algebra is on small matrices, where OpenBLAS's threads slowed expm-heavy tests 2.6x on the
+# 2-core machine. Set before numpy is first imported; a value the caller set is kept.
+for _name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import pytest  # noqa: E402
+
+from rgocp import scenario as scenarios  # noqa: E402
 
 
 @pytest.fixture(scope="session")

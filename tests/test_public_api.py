@@ -41,6 +41,23 @@ def test_tube_repr_is_one_short_line(name, lifted, prism):
     assert f"{tube.times[-1]:g} s" in text
 
 
+def test_problem_repr_is_one_short_line_with_its_structure(lifted):
+    problem = lifted[2]
+    text = repr(problem)
+    assert "\n" not in text and len(text) < 400  # the dataclass repr printed every array: 12.8 kB
+    for part in (f"N={problem.N}", "u_max=0.5", "v_max=0.25", "containment='facets'", "Double"):
+        assert part in text
+    assert repr(problem.dynamics) == "DoubleIntegrator(n_state=6, n_control=3)"
+
+
+def test_results_carry_scipys_names_and_the_time_grid(lifted):
+    problem = lifted[2]
+    for result in (solve(problem), solve(problem.replace(u_max=1e-4))):  # solved, infeasible
+        np.testing.assert_array_equal(result.t, problem.dt * np.arange(problem.N + 1))
+        assert len(result.t) == len(result.x_nominal) == result.rollouts.shape[1]
+        assert result.message == result.reason and result.nit == result.iterations
+
+
 @pytest.mark.parametrize("name", ["lifted", "prism"])
 def test_target_set_out_of_range_names_the_argument(name, lifted, prism):
     tube = lifted[1] if name == "lifted" else prism

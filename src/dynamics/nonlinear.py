@@ -222,6 +222,9 @@ class Dynamics:
                     "x' = f(x, u)), got different values at t = 0 and t = 1."
                 )
 
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(n_state={self.n_state}, n_control={self.n_control})"
+
     @property
     def n_state(self) -> int:
         """Number of states ``n``."""

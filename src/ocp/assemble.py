@@ -33,7 +33,7 @@ from ..status import Status
 from .certificate import Recheck, recheck
 from .containment import Containment, make_containment
 from .control_set import OffsetResponse, discrete_model
-from .result import RGOCPResult
+from .result import RGOCPResult, sample_times
 
 __all__ = ["Certifier", "CertifierLike", "RawAnswer", "assemble"]
 
@@ -229,5 +229,6 @@ def assemble(
         containment=certifier.containment,
         offsets=certifier.offsets,
         recheck_slack=check.worst,
+        t=sample_times(p),
         **common,
     )

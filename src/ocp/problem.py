@@ -156,6 +156,21 @@ class RGOCP:
     offset_start: int = 0
     target_vertices: InitVar[object] = None
 
+    def __repr__(self) -> str:
+        """One line: the structure and the limits, no arrays (``print(problem.x0)`` for those)."""
+        limits = [f"u_max={self.u_max:g}"]
+        limits += [f"{k}={getattr(self, k):g}" for k in ("v_max", "a_max") if getattr(self, k)]
+        if self.state_lower is not None or self.state_upper is not None:
+            limits.append("state bounds")
+        if self.obstacles:
+            limits.append(f"{len(self.obstacles)} obstacle(s)")
+        return (
+            f"RGOCP({self.dynamics!r}, N={self.N}, dt={self.dt:g} s, {', '.join(limits)}, "
+            f"target={self.target!r}, delta_nom={self.delta_nom:g}, "
+            f"{len(self.directions)} directions, control_set={self.control_set!r}, "
+            f"containment={self.containment!r}, offsets={self.offsets!r})"
+        )
+
     def __post_init__(self, target_vertices: object) -> None:
         from ..geometry.covers import sphere_cover
 

@@ -22,6 +22,7 @@ __all__ = [
     "STATUSES",
     "RGOCPResult",
     "normalise_rows",
+    "sample_times",
     "timings",
 ]
 
@@ -102,6 +103,11 @@ class RGOCPResult:
     recheck_slack : float
         Worst relative violation found by the exact re-check (<= 0 when certified; NaN when
         not re-checked).
+    t : ndarray, shape (N+1,)
+        The sample times of ``x_nominal`` and ``rollouts``, ``k dt``, s (as scipy's ``OdeResult``
+        names them); empty for a result made without its problem.
+    message, nit
+        ``reason`` and ``iterations`` under the names of scipy's ``OptimizeResult``.
     """
 
     status: Status
@@ -123,6 +129,7 @@ class RGOCPResult:
     containment: str = "sampled"
     offsets: str = "constant"
     recheck_slack: float = float("nan")
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
         # Normalised at construction (not after): a word of an older document becomes the enum,
@@ -163,6 +170,7 @@ class RGOCPResult:
             certified=fields.pop("certified", False),
             containment=problem.containment,
             offsets=problem.offsets,
+            t=sample_times(problem),
             **fields,
         )
 
@@ -170,6 +178,16 @@ class RGOCPResult:
     def success(self) -> bool:
         """True only for status OPTIMAL ("solved")."""
         return self.status is Status.OPTIMAL
+
+    @property
+    def message(self) -> str:
+        """``reason``, under scipy's name."""
+        return self.reason
+
+    @property
+    def nit(self) -> int:
+        """``iterations``, under scipy's name."""
+        return self.iterations
 
     def __str__(self) -> str:
         """A few lines like scipy's ``OptimizeResult``: no arrays but the scalars that matter."""
@@ -222,6 +240,11 @@ class RGOCPResult:
         out = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
         out["success"] = self.success
         return out
+
+
+def sample_times(problem: Any) -> np.ndarray:
+    """``k dt`` for ``k = 0..N`` of an RGOCP, s."""
+    return problem.dt * np.arange(problem.N + 1)
 
 
 def normalise_rows(coefficients: np.ndarray) -> np.ndarray:

@@ -101,13 +101,39 @@ Derivation
    ``Delta X``, and ``floor = sigma_min(P_xi,k) - D_xi`` (Weyl), or, where larger, the global
    separation gain ``l(t)`` of :mod:`~rgocp.reach.attitude_bounds` (step 5; it bounds
    ``|P_xi v| >= l(t) sigma_min(J_l(xi)) |v|``, ``sigma_min(J_l) >= sinc(rho / 2)``).
-8. **Body-frame rates.** Every orientation of one rate shares its body motion, ``R(t; xi, d) =
-   R0(xi) Psi(t; d)``, so steps 1 to 7 run on the ``d``-only motions (``R0 = I``, one per rate
-   cover point) and compose exactly: ``P_xi = Ro J_l(xi)`` (``q_xi = 1``, ``K_xixi = 1/2``, no
-   deviation beyond ``l_xi / 2``), ``P_d = R0 P_Psi`` (``q_d`` of ``Psi``; its derivative along
-   ``xi`` is ``hat(P0 u) P_d``, ``K_xid = q_d``, ``K_dxi = 0``), ``theta <= l_xi + q_d l_d``,
-   ``Lambda_d = min(|D_d f_k| + |r| (theta q_d + l_xi q_d + D_d), |r| q_d)`` and
-   ``floor = sigma_min(J_l(xi_k)) - l_xi / 2``.
+8. **Body-frame rates: the two balls apart.** Every orientation of one rate shares its body
+   motion, ``R(t; xi, d) = R0(xi) Psi(t; d)`` (``Psi`` the motion from the identity with body
+   rate ``omega + d``), so the grasp is ``f(xi, d) = Ro exp(hat(xi)) u(d)`` with
+   ``u(d) = Psi(t; d) r`` on the sphere ``|u| = |r|``. The pad is the sum of two pads, each of
+   one ball, and no segment of the product is needed:
+
+   a. *Rate pad* ``eps_d``: steps 1 to 7 on the ``d``-only motions (``R0 = I``, ``h = J (omega
+      + d)``, ``K = J``, ``P0 = 0``, ``X0 = 0``, ``DK = 0``; one per rate cover point ``d_j``)
+      give the segment bounds of ``d -> u(d)`` near every ``d_j``, and
+      :func:`~rgocp.reach.product_pad.worst_case` on that one ball (radius ``omega_radius``,
+      its boundary chord and covering radius) gives, for every unit ``b``,
+      ``sup_d b.u(d) <= max_j b.u(d_j) + eps_d``.
+   b. *Orientation pad* ``eps_xi``: for any fixed ``u`` of the sphere the map ``xi -> Ro
+      exp(hat(xi)) u`` is the exact cap map, with ``P = Ro J_l(xi)``: ``q_xi = 1``,
+      ``K_xixi = 1/2`` (:mod:`~rgocp.reach.attitude_bounds`, step 6), ``Lambda_xi = |r|`` and
+      ``sigma_min(P) >= sinc(rho / 2) > 0`` (the rank-two case holds), constants that do not
+      depend on ``u``; ``worst_case`` on the orientation ball gives, for every unit ``a`` and
+      every such ``u``, ``sup_xi a.Ro exp(hat(xi)) u <= max_k a.Ro exp(hat(xi_k)) u +
+      eps_xi``.
+   c. *Sum.* For a unit ``a`` let ``(xi*, d*)`` attain ``sup a.f`` (compact) and ``b = (Ro
+      exp(hat(xi*)))^T a``. By (a) some ``j`` has ``b.u(d*) <= b.u(d_j) + eps_d``, i.e.
+      ``a.f(xi*, d*) <= a.Ro exp(hat(xi*)) u(d_j) + eps_d``, and by (b) with ``u = u(d_j)``
+      that is at most ``max_k a.f(xi_k, d_j) + eps_xi + eps_d``. So the product of the two
+      covers (every pair ``(xi_k, d_j)``) padded by ``eps_xi + eps_d`` contains the truth; the
+      first-order pads add the same way (``|f(xi, d) - f(xi_k, d_j)| <= |u(d) - u(d_j)| +
+      |r| |exp(hat(xi)) - exp(hat(xi_k))|``).
+
+   Against the joint product argument this drops the cross terms (``K_xid = q_d``, the
+   ``2 q_xi q_d l_xi l_d`` of ``(q.l)^2``) and costs one worst case over ``Kd`` rate samples
+   instead of norms over all ``Kx Kd`` pairs, which is what makes dense rate covers
+   affordable. Where it fails: a Volterra check of (a) fails (the rate cells are too large for
+   the motion), the pad is infinite from there on and the caller refuses, naming
+   ``omega_radius``.
 
 Assumptions: the inertia is exact (an inertia box is a grid of exact ones,
 :func:`~rgocp.reach.lifted.lifted_tube`); the integrator's error is within the allowances.
@@ -488,6 +514,112 @@ def _world_inputs(
     return R0, h, Kmat, P0, X0n, DK
 
 
+def _single_ball(bounds: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """One block's ``(q, Lambda, K, floor)`` (K, T, 1[, 1]) as the two-block layout of
+    :class:`~rgocp.reach.product_pad.SegmentBounds` (an empty second block)."""
+    q, lam, K, floor = bounds
+    zero = np.zeros((*q.shape[:2], 1))
+    return (
+        np.concatenate([q, zero], -1),
+        np.concatenate([lam, zero], -1),
+        np.pad(K, ((0, 0), (0, 0), (0, 1), (0, 1))),
+        floor,
+    )
+
+
+def _body_frame_pad(
+    body: RigidBody,
+    offsets: np.ndarray,
+    times: np.ndarray,
+    grasp_point: np.ndarray,
+    radii: tuple[float, float],
+    chords: tuple[float, float],
+    covering: tuple[float, float],
+    boundary: tuple[np.ndarray, np.ndarray],
+    points: np.ndarray,
+) -> ClosedFormPad:
+    """Step 8: the rate pad of the ``d``-only motions plus the exact cap's orientation pad.
+
+    Arguments as in :func:`local_pad` (body-frame rates, ``omega_radius > 0``).
+    """
+    rho, wr = radii
+    size = float(np.linalg.norm(grasp_point))
+    moments = body.principal_moments
+    j_min, j_max = float(moments.min()), float(moments.max())
+    Kd, T = len(offsets), len(times)
+    J = body.inertia
+    var = sample_variations(
+        J,
+        np.broadcast_to(np.eye(3), (Kd, 3, 3)).copy(),
+        (offsets + body.omega) @ J.T,
+        np.broadcast_to(J, (Kd, 3, 3)).copy(),
+        np.zeros((Kd, 3, 3)),
+        np.zeros((Kd, 3, 3, 3)),
+        np.zeros((Kd, 3, 3, 3)),
+        times,
+    )
+    c = _Constants(
+        j_min, 1.0 / j_min - 1.0 / j_max, np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1), 0.0
+    )
+    norms = _block_norms(var, [slice(0, 3)], size, grasp_point)
+    cache: dict[float, tuple[np.ndarray, ...]] = {}
+
+    def rate_segment(lengths: np.ndarray, i: int) -> SegmentBounds:
+        key = float(lengths[0])
+        if key not in cache:
+            cache[key] = _single_ball(_envelopes(var, norms, c, times, lengths[:1], size)[:4])
+        q, lam, K, floor = cache[key]
+        return SegmentBounds(K[:, i], q[:, i], lam[:, i], floor[:, i])
+
+    # (b): the exact cap's constants, the same at every orientation sample and every u.
+    Kx = len(boundary[0])
+    cap = SegmentBounds(
+        np.broadcast_to(np.array([[0.5, 0.0], [0.0, 0.0]]), (Kx, 2, 2)),
+        np.broadcast_to(np.array([1.0, 0.0]), (Kx, 2)),
+        np.broadcast_to(np.array([size, 0.0]), (Kx, 2)),
+        np.full(Kx, np.sinc(rho / (2 * np.pi))),
+    )
+    orientation = worst_case(
+        lambda _lengths: cap,
+        boundary[0],
+        np.zeros(Kx, bool),
+        has_rate=False,
+        radii=(rho, 1.0),
+        chords=(chords[0], 0.0),
+        covering=(covering[0], 0.0),
+        size=size,
+    )
+    pad2, pad1, grad_term, curv_term = (np.empty(T) for _ in range(4))
+    rank_two = np.zeros(T, bool)
+    for i in range(T):
+        rate = worst_case(
+            lambda lengths, i=i: rate_segment(lengths, i),
+            boundary[1],
+            np.zeros(Kd, bool),
+            has_rate=False,
+            radii=(wr, 1.0),
+            chords=(chords[1], 0.0),
+            covering=(covering[1], 0.0),
+            size=size,
+        )
+        pad2[i] = orientation.pad_second + rate.pad_second
+        pad1[i] = orientation.pad_first + rate.pad_first
+        grad_term[i] = orientation.gradient_term + rate.gradient_term
+        curv_term[i] = orientation.curvature_term + rate.curvature_term
+        rank_two[i] = orientation.rank_two and rate.rank_two
+    return ClosedFormPad(
+        points,
+        np.full((T, 3), np.nan),
+        np.where(np.isnan(pad2), np.inf, pad2),
+        np.where(np.isnan(pad1), np.inf, pad1),
+        grad_term,
+        curv_term,
+        np.full(T, orientation.lipschitz),
+        np.full(T, orientation.hessian),
+        rank_two,
+    )
+
+
 def local_pad(
     body: RigidBody,
     orientation_center: np.ndarray,
@@ -547,78 +679,33 @@ def local_pad(
     T = len(times)
     on_xi, on_d = np.repeat(boundary[0], Kd), np.tile(boundary[1], Kx)
 
-    if body.omega_frame == "world":
-        R0, h, Kmat, P0, X0, DK = _world_inputs(body, Ro, tangents, offsets, has_rate)
-        var = sample_variations(body.inertia, R0, h, Kmat, P0, X0, DK, times)
-        blocks = [slice(0, 3), slice(3, 6)] if has_rate else [slice(0, 3)]
-        b = len(blocks)
-        dk = np.array([[2.5 * spread * W, spread], [spread, 0.0]])[:b, :b]
-        dk3 = np.zeros((2, 2, 2))
-        dk3[0, 0, 0] = (7.0 + np.exp(rho) / 3.0) * spread * W
-        dk3[0, 0, 1] = dk3[0, 1, 0] = dk3[1, 0, 0] = 2.5 * spread
-        c = _Constants(j_min, delta_j, dk, dk3[:b, :b, :b], np.eye(b)[0] * 0.5, np.exp(rho) / 3)
-        norms = _block_norms(var, blocks, size, grasp_point)
-        # A positive separation gain l(t) (attitude_bounds, step 5) makes every |P_xi v| at
-        # least l(t) sigma_min(J_l(xi)) |v| >= l(t) sinc(rho / 2) |v| on the whole ball (same
-        # rate offset): a second certificate of the rank-two case, where Weyl's is too weak.
-        separation = separation_gain(moments, W, times, "world") * np.sinc(rho / (2 * np.pi))
-        cache: dict[tuple[float, float], SegmentBounds] = {}
-
-        def bounds(lengths: np.ndarray) -> tuple[np.ndarray, ...]:
-            key = (float(lengths[0]), float(lengths[1]))
-            if key not in cache:
-                q, lam, K, floor, _ = _envelopes(var, norms, c, times, lengths[:b], size)
-                floor = np.maximum(floor, separation)
-                if not has_rate:
-                    zero = np.zeros((*q.shape[:2], 1))
-                    q, lam = np.concatenate([q, zero], -1), np.concatenate([lam, zero], -1)
-                    K = np.pad(K, ((0, 0), (0, 0), (0, 1), (0, 1)))
-                cache[key] = (q, lam, K, floor)
-            return cache[key]
-
-    else:
-        # Step 8: the d-only motions from the identity, one per rate cover point.
-        w = offsets + body.omega
-        J = body.inertia
-        eye = np.broadcast_to(np.eye(3), (Kd, 3, 3))
-        h = w @ J.T
-        var = sample_variations(
-            J,
-            eye.copy(),
-            h,
-            np.broadcast_to(J, (Kd, 3, 3)).copy(),
-            np.zeros((Kd, 3, 3)),
-            np.zeros((Kd, 3, 3, 3)),
-            np.zeros((Kd, 3, 3, 3)),
-            times,
+    if body.omega_frame == "body":
+        return _body_frame_pad(
+            body, offsets, times, grasp_point, radii, chords, covering, boundary, points
         )
-        c = _Constants(j_min, delta_j, np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1), 0.0)
-        norms = _block_norms(var, [slice(0, 3)], size, grasp_point)
-        R0 = np.repeat(Ro @ so3._exp(tangents), Kd, 0)
-        Jl = so3.right_jacobian(-tangents)
-        cross = so3._hat(-points)  # (K, T, 3, 3)
-        Pd = R0[:, None] @ np.tile(var.P, (Kx, 1, 1, 1))
-        df_xi = _spectral(cross @ (Ro @ np.repeat(Jl, Kd, 0))[:, None]) + size * 1e-6
-        df_d = _spectral(cross @ Pd) + size * _ABSOLUTE_ALLOWANCE
-        smin_xi = np.repeat(singular_extremes(Jl)[1], Kd) - 1e-7 - _ABSOLUTE_ALLOWANCE
-        cache = {}
+    R0, h, Kmat, P0, X0, DK = _world_inputs(body, Ro, tangents, offsets, has_rate)
+    var = sample_variations(body.inertia, R0, h, Kmat, P0, X0, DK, times)
+    blocks = [slice(0, 3), slice(3, 6)] if has_rate else [slice(0, 3)]
+    b = len(blocks)
+    dk = np.array([[2.5 * spread * W, spread], [spread, 0.0]])[:b, :b]
+    dk3 = np.zeros((2, 2, 2))
+    dk3[0, 0, 0] = (7.0 + np.exp(rho) / 3.0) * spread * W
+    dk3[0, 0, 1] = dk3[0, 1, 0] = dk3[1, 0, 0] = 2.5 * spread
+    c = _Constants(j_min, delta_j, dk, dk3[:b, :b, :b], np.eye(b)[0] * 0.5, np.exp(rho) / 3)
+    norms = _block_norms(var, blocks, size, grasp_point)
+    # A positive separation gain l(t) (attitude_bounds, step 5) makes every |P_xi v| at
+    # least l(t) sigma_min(J_l(xi)) |v| >= l(t) sinc(rho / 2) |v| on the whole ball (same
+    # rate offset): a second certificate of the rank-two case, where Weyl's is too weak.
+    separation = separation_gain(moments, W, times, "world") * np.sinc(rho / (2 * np.pi))
+    cache: dict[tuple[float, float], SegmentBounds] = {}
 
-        def bounds(lengths: np.ndarray) -> tuple[np.ndarray, ...]:
-            key = (float(lengths[0]), float(lengths[1]))
-            if key not in cache:
-                lx, ld = lengths
-                qd, _, Kdd, _, Dd = _envelopes(var, norms, c, times, lengths[1:], size)
-                qd, Kdd, Dd = (np.tile(x, (Kx,) + (1,) * (x.ndim - 1)) for x in (qd, Kdd, Dd))
-                qd, Dd, Kdd = qd[..., 0], Dd[..., 0], Kdd[..., 0, 0]
-                theta = lx + qd * ld
-                lam_x = np.minimum(df_xi + size * (theta + lx / 2), size)
-                lam_d = np.minimum(df_d + size * (theta * qd + lx * qd + Dd), size * qd)
-                q = np.stack([np.ones_like(qd), qd], -1)
-                K = np.zeros((*qd.shape, 2, 2))
-                K[..., 0, 0], K[..., 0, 1], K[..., 1, 1] = 0.5, qd, Kdd
-                floor = np.broadcast_to((smin_xi - lx / 2)[:, None], qd.shape)
-                cache[key] = (q, np.stack([lam_x, lam_d], -1), K, floor)
-            return cache[key]
+    def bounds(lengths: np.ndarray) -> tuple[np.ndarray, ...]:
+        key = (float(lengths[0]), float(lengths[1]))
+        if key not in cache:
+            q, lam, K, floor, _ = _envelopes(var, norms, c, times, lengths[:b], size)
+            floor = np.maximum(floor, separation)
+            cache[key] = (q, lam, K, floor) if has_rate else _single_ball((q, lam, K, floor))
+        return cache[key]
 
     pad2, pad1, grad_term, curv_term, lip, hess = (np.empty(T) for _ in range(6))
     rank_two = np.zeros(T, bool)

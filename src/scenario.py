@@ -56,8 +56,9 @@ PAPER: dict[str, Any] = {
         # grid of inertias that certifies it (lifted enclosure only).
         "inertia_tolerance": 0.0,
         "inertia_grid": 3,
-        # Rate-ball cover (lifted enclosure, with omega_radius > 0): [shells, boundary points].
-        "omega_cover": [2, 24],
+        # Rate-ball cover (lifted enclosure, with omega_radius > 0): [shells, boundary points];
+        # None: the tube's default per frame (rgocp.reach.lifted.DEFAULT_RATE_COVER).
+        "omega_cover": None,
         "enclosure": "lifted",
         "pad_order": "second",
         "sensitivities": False,
@@ -419,7 +420,9 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]
     return tube, problem
 
 
-def _omega_cover(value: object) -> tuple[int, int]:
+def _omega_cover(value: object) -> tuple[int, int] | None:
+    if value is None:
+        return None
     if (
         not isinstance(value, (list, tuple))
         or len(value) != 2
@@ -491,7 +494,7 @@ _NOTES = {
     "target.center_radius": "uncertainty ball of the centre, m",
     "target.inertia_tolerance": "relative half-width of each principal moment's box",
     "target.inertia_grid": "grid inertias per principal moment certifying the box",
-    "target.omega_cover": "rate-ball cover: [shells, points on the outer shell]",
+    "target.omega_cover": "rate-ball cover: [shells, points on the outer shell], or null",
     "chaser.mass": "kg",
     "chaser.mean_motion": "orbit rate for model = hcw, rad/s",
     "chaser.x0": "initial state: position (m) then velocity (m/s)",

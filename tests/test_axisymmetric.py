@@ -79,7 +79,9 @@ def test_every_realisation_inside(frame, omega, omega_radius, samples, omega_cov
     body = RigidBody(INERTIA, omega, omega_frame=frame, omega_radius=omega_radius)
     ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
     times = np.linspace(0.0, 30.0, 11)
-    tube = lifted_tube(body, ball, times, GRASP, samples=samples, omega_cover=omega_cover)
+    tube = lifted_tube(
+        body, ball, times, GRASP, samples=samples, omega_cover=omega_cover, bound="closed_form"
+    )
     assert tube.bound == "closed_form" and np.all(tube.rate_pad == 0)
     points = truth(body, ball, 10_000, 1, times)
     miss = support_miss(tube, points)

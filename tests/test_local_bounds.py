@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry import so3
+from rgocp.geometry.covers import sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach import local_bounds
 from rgocp.reach.lifted import GRONWALL_ENOUGH, lifted_tube
@@ -199,3 +200,53 @@ def test_hard_cases_hold_dense_independent_realisations(
     points = truth(body, GeodesicBall(np.eye(3), radius), 12_000, 2, times)
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
+
+
+def _axisymmetric_body_rates():
+    return RigidBody(
+        np.diag([30.0, 30.0, 50.0]), [0.05, 0.1, 0.2], omega_frame="body", omega_radius=0.005
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "body",
+    [
+        RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.02),
+        _axisymmetric_body_rates(),
+    ],
+    ids=["triaxial 0.02", "axisymmetric 0.005"],
+)
+def test_body_frame_pad_holds_dense_independent_realisations(body):
+    # Step 8: the rate pad of the d-only motions plus the exact cap's pad. 10^4 solve_ivp
+    # realisations, half of the orientations and half of the rates on their spheres.
+    ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
+    times = np.arange(0.0, 31.0, 3.0)
+    tube = lifted_tube(body, ball, times, GRASP, samples=60, omega_cover=(2, 40))
+    assert tube.bound == "local" and np.all(tube.rate_pad == 0)
+    points = truth(body, ball, 10_000, 7, times)
+    miss = support_miss(tube, points)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    assert np.all(tube.target_set(-1).contains(points[:, -1], 1e-12))
+    # The test can fail: the same pad 8 times too small is caught by the same realisations
+    # (measured pad / miss: 5.3 triaxial, 6.2 axisymmetric).
+    assert miss[-1] > tube.pad[-1] / 8, (miss[-1], tube.pad[-1])
+
+
+def test_body_frame_rate_pad_shrinks_like_the_square_of_the_rate_chord():
+    # pad = eps_xi + eps_d (step 8): eps_xi is the exact case's pad on the same orientation
+    # cover, so what is left is the rate pad, of second order in the rate ball's chord.
+    body = _axisymmetric_body_rates()
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times = np.arange(0.0, 31.0, 3.0)
+    exact = RigidBody(body.inertia, body.omega, omega_frame="body")
+    eps_xi = lifted_tube(exact, ball, times, GRASP, samples=40).pad_second[-1]
+    rate_pads, chords = [], []
+    for points in (60, 240):
+        tube = lifted_tube(body, ball, times, GRASP, samples=40, omega_cover=(2, points))
+        assert tube.bound == "local"
+        rate_pads.append(tube.pad_second[-1] - eps_xi)
+        chords.append(np.sin(sphere_cover(points)[1] / 2))
+    assert rate_pads[1] > 0
+    law = (rate_pads[1] / rate_pads[0]) / (chords[1] / chords[0]) ** 2
+    assert 0.5 < law < 1.5, law

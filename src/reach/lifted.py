@@ -80,12 +80,14 @@ With the rate known in the body frame every motion of one rate offset shares its
 and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 1/2``, ``P = Ro J_l(xi)``
 invertible); with no rate uncertainty either, ``pad_order`` is ``"exact"``.
 
-For a body that is not axisymmetric with an uncertain motion (``bound="auto"``), or any body
-with ``bound="local"``, steps 2 to 7 are replaced by :mod:`rgocp.reach.local_bounds`: the
-first and second variations are integrated along every sample and only their change within a
-cover cell is bounded (first order in the cell size, on each sample's own transition matrix),
-with the rate ball covered jointly.
-For an axisymmetric body (``bound="auto"`` or ``"closed_form"``) steps 2 to 7 are replaced by
+For a body that is not axisymmetric with an uncertain motion, or any body with a body-frame
+rate ball (``bound="auto"``), or any body with ``bound="local"``, steps 2 to 7 are replaced by
+:mod:`rgocp.reach.local_bounds`: the first and second variations are integrated along every
+sample and only their change within a cover cell is bounded (first order in the cell size, on
+each sample's own transition matrix), with the rate ball covered jointly (world frame) or
+bounded apart from the orientation ball, whose cap map is exact (body frame, its step 8).
+For any other axisymmetric body (``bound="auto"``, or ``"closed_form"``) steps 2 to 7 are
+replaced by
 :mod:`rgocp.reach.axisymmetric`: the motion is in closed form, the derivatives of ``f`` are
 computed at every sample and bounded near it by constants polynomial in time (``K_1`` grows
 exponentially), and the rate ball is covered jointly with the orientation ball (no
@@ -115,6 +117,7 @@ from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 
 __all__ = [
+    "DEFAULT_RATE_COVER",
     "GRONWALL_ENOUGH",
     "LOCAL_MAX_TURN",
     "SENSITIVITY_ALLOWANCE",
@@ -132,6 +135,10 @@ GRONWALL_ENOUGH = 0.02
 #: With ``bound="auto"``, the local bound is not tried where the body can turn more than this
 #: over the horizon, rad (``(|omega| + omega_radius) T``; the paper's case turns 2.1 rad).
 LOCAL_MAX_TURN = 5.0
+
+#: The rate ball's cover ``(shells, points)`` when ``omega_cover`` is not given, per frame of
+#: the rate (see :func:`lifted_tube`).
+DEFAULT_RATE_COVER = {"body": (2, 120), "world": (2, 24)}
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
 #: this. With it and the default shell count the interior case (step 6) stays at or below the
@@ -321,7 +328,7 @@ def lifted_tube(
     center_radius: float = 0.0,
     samples: int = 300,
     interior_shells: int | None = None,
-    omega_cover: tuple[int, int | Sequence[int]] = (2, 24),
+    omega_cover: tuple[int, int | Sequence[int]] | None = None,
     order: Literal["first", "second"] = "second",
     sensitivities: bool = False,
     bound: Literal["auto", "gronwall", "closed_form", "local"] = "auto",
@@ -360,7 +367,11 @@ def lifted_tube(
         ``ceil(samples s_j^2 / 2)`` points each, plus the centre); default
         ``max(1, round(samples^(1/3) / 3.3))``.
     omega_cover : (int, int or sequence of int), optional
-        ``(shells, points)`` of the rate ball cover; unused without rate uncertainty.
+        ``(shells, points)`` of the rate ball cover; unused without rate uncertainty. Default
+        :data:`DEFAULT_RATE_COVER` of the rate's frame: ``(2, 120)`` in the body frame, where
+        the rate pad of the ``d``-only motions is cheap and the rate ball's boundary term
+        dominates (rate radius 0.02 rad/s, 210 samples: pad 416 mm at ``(2, 24)``, 112 at
+        ``(2, 60)``, 48 at ``(2, 120)`` in 1.0 s), ``(2, 24)`` in the world frame.
     order : {"first", "second"}, optional
         ``"second"`` uses the smaller of the two certified pads at each time.
     sensitivities : bool, optional
@@ -381,26 +392,33 @@ def lifted_tube(
         body; the first and second variations integrated exactly along every sample and only
         their change within a cover cell bounded, on each sample's own transition matrix
         (:mod:`rgocp.reach.local_bounds`), the rate ball covered jointly too. ``"auto"`` (the
-        default) takes the closed form for every axisymmetric body (two principal moments
-        equal in floating point); for any other it computes the Gronwall bounds first and keeps
+        default) takes the local bound for every body-frame rate ball (axisymmetric bodies
+        included; the closed form where it fails for one of them), the closed form for every
+        other axisymmetric body (two principal moments equal in floating point) with an
+        uncertain motion; for any other it computes the Gronwall bounds first and keeps
         them where their pad (without the centre ball) stays within :data:`GRONWALL_ENOUGH`
         of ``|r|`` at every time, else it computes the local bound too and keeps the smaller
         pad at the last time (Gronwall alone where the local bound fails: a Volterra check of
         :mod:`~rgocp.reach.local_bounds` or a pad beyond ``|r|``; a refusal then names both).
         Exceptions: the exact case (body-frame rate known exactly: steps 1 to 8 with exact
-        constants), fast tumbles (more than :data:`LOCAL_MAX_TURN` over the horizon: the
-        cells' envelopes outgrow the exact variations there), a world-frame rate ball
+        constants), fast tumbles with world-frame rates (more than :data:`LOCAL_MAX_TURN`
+        over the horizon: the cells' envelopes outgrow the exact variations there), a
+        world-frame rate ball
         (Gronwall: the local pad at the default rate cover was larger there and 16 times
         slower) and inertia uncertainty (Gronwall per grid inertia: the first-order inertia
         term dominates the pad). Measured with ``python -m rgocp.bench hard`` (2e4 independent
         realisations): on the paper's target at 210 boundary samples the local pad is 5.0 mm
         against Gronwall's 10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit against
         1.04x) but costs 0.6 s against 27 ms, so ``"auto"`` keeps Gronwall there; a
-        body-frame rate radius of 0.005 rad/s: 39 mm against 172 (1.09x against 1.46x); at
+        body-frame rate radius of 0.005 rad/s: 39 mm against 172 (1.09x against 1.46x; the
+        step 8 of the local bound and the ``(2, 120)`` rate cover: see ``BENCHMARKS.md``); at
         ``rho = 0.5`` the Gronwall pad is the smaller (57 against 72 mm). On an axisymmetric
         body ``J = (30, 30, 50)`` at a world rate of 0.25 rad/s over 30 s, grasp
         ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary samples: Gronwall refuses (pad 2.08 m),
-        the closed form certifies 50 mm against a bare hull's miss of 4.4 mm.
+        the closed form certifies 50 mm against a bare hull's miss of 4.4 mm; with a
+        body-frame rate ball of 0.005 rad/s (rate ``(0.05, 0.1, 0.2)``, 210 samples, rate
+        cover ``(2, 24)``) the local bound certifies 58 mm in 0.5 s, the closed form 74 mm in
+        3.4 s.
     inertia_tolerance : float or array_like, shape (3,), optional
         Relative half-width of the box of each principal moment (0.05 for +-5 %), in
         ``[0, 1)``. Every inertia of the box must be physical: ``(1 + tol_i) J_i <=
@@ -463,7 +481,14 @@ def lifted_tube(
             f"moments equal), got principal moments {body.principal_moments}."
         )
     exact_case = body.omega_frame == "body" and body.omega_radius == 0
-    closed = bound == "closed_form" or (bound == "auto" and axisymmetric and not exact_case)
+    # Body-frame rate balls go to the local bound under "auto", axisymmetric bodies included:
+    # its rate pad of the d-only motions plus the exact cap's pad (local_bounds, step 8) was
+    # the tighter and the cheaper (J = (30, 30, 50), rate radius 0.005, 210 samples, rate
+    # cover (2, 24): 58 mm in 0.5 s against the closed form's 74 mm in 3.4 s).
+    body_rates = body.omega_frame == "body" and body.omega_radius > 0
+    closed = bound == "closed_form" or (
+        bound == "auto" and axisymmetric and not exact_case and not body_rates
+    )
     # World-frame rate balls stay on the Gronwall bounds under "auto": covered jointly at the
     # default rate cover the local pad is larger there (482 against 446 mm on the hard case
     # rho 0.35 + rate 0.01) and costs 15x the time (one 6-input variational integration per
@@ -476,10 +501,10 @@ def lifted_tube(
     turn = (float(np.linalg.norm(body.omega)) + body.omega_radius) * float(times[-1])
     local = bound == "local" or (
         bound == "auto"
-        and not axisymmetric
+        and not closed
         and not exact_case
         and not world_rates
-        and turn <= LOCAL_MAX_TURN
+        and (body_rates or turn <= LOCAL_MAX_TURN)
     )
     if bound == "local" and exact_case:
         raise InvalidInputError(
@@ -505,6 +530,8 @@ def lifted_tube(
     delta_b = rho * unit_radius
 
     if body.omega_radius > 0:
+        if omega_cover is None:
+            omega_cover = DEFAULT_RATE_COVER[body.omega_frame]
         try:
             shells, points = omega_cover
         except (TypeError, ValueError) as exc:
@@ -521,29 +548,30 @@ def lifted_tube(
         omega_offsets, delta_omega, rate_chord = np.zeros((1, 3)), 0.0, 0.0
         rate_boundary = np.zeros(1, bool)
     n_rates = len(omega_offsets)
+    # The arguments of a product-ball tube after its kind (closed form or local).
+    product = (
+        body,
+        orientation,
+        times,
+        r,
+        translation,
+        center_radius,
+        tangents,
+        boundary,
+        omega_offsets,
+        rate_boundary,
+        (chord, rate_chord),
+        (delta_b, delta_omega),
+        samples,
+        order,
+    )
     if closed:
-        return _product_ball_tube(
-            "closed_form",
-            body,
-            orientation,
-            times,
-            r,
-            translation,
-            center_radius,
-            tangents,
-            boundary,
-            omega_offsets,
-            rate_boundary,
-            (chord, rate_chord),
-            (delta_b, delta_omega),
-            samples,
-            order,
-        )
+        return _product_ball_tube("closed_form", *product)
 
     fallback = ""
     if local:
         gronwall = None
-        if bound == "auto":
+        if bound == "auto" and not axisymmetric:
             # The Gronwall bounds first: they cost a few per cent of the local ones, and where
             # their pad is already small next to the grasp radius the local bound's few
             # millimetres are not worth 20 to 50 times the time (paper: 10.0 against 5.0 mm,
@@ -569,26 +597,13 @@ def lifted_tube(
                 if np.all(gronwall.pad - center_radius <= GRONWALL_ENOUGH * np.linalg.norm(r)):
                     return gronwall
         try:
-            tube = _product_ball_tube(
-                "local",
-                body,
-                orientation,
-                times,
-                r,
-                translation,
-                center_radius,
-                tangents,
-                boundary,
-                omega_offsets,
-                rate_boundary,
-                (chord, rate_chord),
-                (delta_b, delta_omega),
-                samples,
-                order,
-            )
+            tube = _product_ball_tube("local", *product)
         except InvalidInputError as exc:
             if gronwall is not None:
                 return gronwall
+            if bound == "auto" and axisymmetric:
+                # A body-frame rate ball the local cells cannot certify: the closed form.
+                return _product_ball_tube("closed_form", *product)
             if bound == "local" or fallback:
                 raise InvalidInputError(
                     f"{exc}" + (f" The Gronwall bounds refused too: {fallback}" if fallback else "")
@@ -925,8 +940,9 @@ def _product_tube(
             f"The {name} pad of the lifted target cannot be certified from t = "
             f"{times[first]:g} s: the cells of the cover are too large for the motion (a "
             "Volterra check of rgocp.reach.local_bounds, step 6, fails). Raise `samples` (now "
-            f"{samples}), shrink `orientation_radius` (the radius of the `orientation` ball) or "
-            "`omega_radius`, or shorten the horizon (`times`; `N` x `dt` in a scenario)."
+            f"{samples}) or the rate cover's points (`omega_cover`, with a rate ball), shrink "
+            "`orientation_radius` (the radius of the `orientation` ball) or `omega_radius`, "
+            "refine the time grid (`times`; `dt` in a scenario) or shorten the horizon."
         )
     if not np.all(orientation_pad < size):
         worst = int(np.argmax(orientation_pad))

@@ -1,0 +1,273 @@
+r"""How far a torque-free motion moves when its inertia changes within a cell, along a sample.
+
+The first-order inertia drift of :func:`~rgocp.reach.attitude_bounds.inertia_drift` is a
+global Gronwall bound from ``|Omega_2 - Omega_1|``; it ignores that two bodies started with the
+same world rate have the same angular velocity at ``t = 0`` and that their rates then part only
+through the Euler equation, slowly near a steady spin: on the paper's target at +-5 % it is 170
+mm where the motion moves by about 10 mm. This module bounds the move along each computed
+sample motion instead.
+
+Setting (principal frame of the body, axes ``A``: ``J = A diag(J_1, J_2, J_3) A^T``; body rates
+``w`` in that frame). Euler's equation reads
+
+.. math:: w' = k(J) \circ \pi(w), \qquad \pi(w) = (w_2 w_3,\ w_3 w_1,\ w_1 w_2), \qquad
+          k(J) = \Big(\frac{J_2 - J_3}{J_1}, \frac{J_3 - J_1}{J_2}, \frac{J_1 - J_2}{J_3}\Big),
+
+and ``R' = R hat(w)`` (world from principal). A sample is one initial state ``(R0, w0)`` and a
+grid inertia ``J_g`` (motion ``R_g``, ``w_g``); a realisation has the same initial state and any
+``J`` in the cell ``C`` (a box of moments around ``J_g``, inside the physical box).
+
+Derivation:
+
+1. **Parameters.** On a box each ``k_i`` is a product of an affine function of two moments and
+   ``1 / J_i``, monotone in each, so its extremes over ``C`` are at ``C``'s corners:
+   ``dk_i = max_corners |k_i - k_i(J_g)|`` bounds ``Delta k = k(J) - k(J_g)`` componentwise and
+   ``kappa = max_corners max_i |k_i|`` bounds ``|k_i(J)|``. A second description of the
+   same set: ``Delta k = Dk(J_g) Delta J + q`` with ``Delta J`` in the cell shifted by
+   ``J_g`` and ``|q| <= q_max`` (Taylor, the Hessians of ``k_i`` at their largest over ``C``:
+   :func:`_parameter_remainder`). For any matrix ``B`` the largest ``|B Delta k|`` is then at
+   most the smaller of ``max_c |B c|`` over the corners ``c`` of the box ``|c_i| <= dk_i`` and
+   ``max |B Dk Delta J_c| + |B| q_max`` over the cell's corners (a convex function of
+   ``Delta k`` or ``Delta J`` is largest at a corner): this is how ``|B Delta k|`` is bounded
+   below (``B = G``, ``hat(p_g) M``).
+2. **The rate error** ``e = w - w_g`` (``e(0) = 0``). ``pi`` is quadratic, so exactly
+   ``pi(w_g + e) = pi(w_g) + D pi(w_g) e + pi(e)`` and
+
+   .. math:: e' = A_g e + \Delta k \circ \pi(w_g) + \Delta k \circ (D\pi(w_g) e)
+                 + k(J) \circ \pi(e), \qquad A_g = \mathrm{diag}(k(J_g))\, D\pi(w_g).
+
+   With ``G`` the sensitivity of ``w_g`` to ``k`` (``G' = A_g G + diag(pi(w_g))``,
+   ``G(0) = 0``) and ``Phi_g`` the transition matrix of ``A_g``, variation of constants gives
+   ``e(t) = G(t) Delta k + int_0^t Phi_g(t, s) [Delta k o (D pi e) + k o pi(e)] ds``.
+3. **Constants.** The energy of the grid motion is conserved, so ``|w_g| <= W_E =
+   sqrt(w0.J_g w0 / J_g,min)``. ``D pi(w)`` is symmetric with zero diagonal and Frobenius norm
+   ``sqrt(2) |w|``, so ``|A_g| <= alpha = max_i |k_i(J_g)| sqrt(2) W_E`` and ``|Phi_g(t, s)| <=
+   e^{alpha (t - s)}``; ``|Delta k o (D pi e)| <= c_1 |e|`` with ``c_1 = max_i dk_i sqrt(2)
+   W_E``; ``|pi(e)| <= |e|^2 / sqrt(3)`` (its largest value on the unit sphere), so ``|k o
+   pi(e)| <= c_2 |e|^2``, ``c_2 = kappa / sqrt(3)``; ``|pi_i(w)| <= |w|^2 / 2``.
+4. **Rate error bound on the grid.** ``|G(t_j) Delta k| <= g_G(t_j)`` by step 1; within
+   ``I_j = [t_j, t_{j+1}]``, from ``G(t) = Phi_g(t, t_j) G(t_j) + int Phi_g diag(pi(w_g))``,
+   ``|G(t) Delta k| <= g_j = e^{alpha dt_j} (g_G(t_j) + dt_j |dk| W_E^2 / 2)``. The remainder
+   ``rho = |e - G Delta k|`` is at most ``rho_bar(t) = int_0^t e^{alpha (t - s)} (c_1 |e| +
+   c_2 |e|^2) ds`` (continuous, 0 at 0). With ``S_j`` bounding ``rho_bar(t_j)`` by the
+   recursion ``S_{j+1} = e^{alpha dt_j} (S_j + dt_j (c_1 U_j + c_2 U_j^2))`` (``S_0 = 0``), a
+   value ``V`` with ``e^{alpha dt_j} (S_j + dt_j (c_1 (g_j + V) + c_2 (g_j + V)^2)) < V``
+   bounds ``rho_bar`` on ``I_j`` (at a first time where ``rho_bar`` reached ``V``, ``|e| <=
+   g_j + V`` up to then would put it below ``V``), and ``U_j = g_j + V`` bounds ``|e|`` there.
+   ``V`` is found by iteration and then checked; where no such ``V`` exists the bound is
+   infinite from there on (the caller keeps the global Gronwall drift).
+5. **The grasp.** ``Q = R R_g^T`` solves ``Q' = hat(nu) Q``, ``nu = R e`` (world frame), so
+   its angle grows at most like ``tau(t) = int_0^t |e|`` and ``|Q - I| <= tau``. From ``Q(t) =
+   I + hat(n) + int hat(nu) (Q - I)``, ``n = int_0^t nu``, ``|Q(t) - I - hat(n)| <= tau^2 /
+   2``; and ``|n - int R_g e| <= int |R - R_g| |e| <= tau^2 / 2``, ``|int R_g e - M Delta k|
+   <= int rho`` with ``M(t) = int_0^t R_g G`` (integrated with the motion). A body point ``r``
+   moves by ``(Q - I) p_g`` (``p_g = R_g r``), and ``hat(n) p_g = -hat(p_g) n`` ignores the
+   part of ``n`` along ``p_g`` (turning about the grasp does not move it), so
+
+   .. math:: |R(t) r - R_g(t) r| \le \max_{\Delta k} |\hat p_g(t) M(t) \Delta k|
+             + |r| \Big(\int_0^t \rho + \tau(t)^2\Big),
+
+   the maximum bounded as in step 1,
+   with ``tau(t_j) <= sum_{m < j} U_m dt_m`` and ``int rho <= sum_{m < j} V_m dt_m``.
+
+Assumptions: the integrator's error in ``G`` and ``M`` is within :data:`RELATIVE_ALLOWANCE`
+(DOP853, ``rtol = 1e-10``; the tests compare the bound with ``solve_ivp`` realisations). It is
+first order in the cell: it falls like the grid spacing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..errors import InvalidInputError
+from ..geometry import so3
+
+__all__ = ["RELATIVE_ALLOWANCE", "cell_drift", "euler_parameters"]
+
+#: Relative allowance on the integrated ``G`` and ``M`` (and absolute, rad per unit ``k``).
+RELATIVE_ALLOWANCE = 1e-6
+
+#: Fixed-point iterations of step 4 per interval; the check afterwards decides.
+_ITERATIONS = 30
+
+
+def euler_parameters(moments: np.ndarray) -> np.ndarray:
+    """``k(J)`` of step 1 for principal moments ``(..., 3)``, kg m^2; shape ``(..., 3)``."""
+    J = np.asarray(moments, float)
+    J1, J2, J3 = J[..., 0], J[..., 1], J[..., 2]
+    return np.stack([(J2 - J3) / J1, (J3 - J1) / J2, (J1 - J2) / J3], -1)
+
+
+def _parameter_jacobian(J: np.ndarray) -> np.ndarray:
+    """``Dk(J)`` (3, 3): row ``i`` the gradient of ``k_i`` in the moments."""
+    J1, J2, J3 = J
+    return np.array(
+        [
+            [-(J2 - J3) / J1**2, 1 / J1, -1 / J1],
+            [-1 / J2, -(J3 - J1) / J2**2, 1 / J2],
+            [1 / J3, -1 / J3, -(J1 - J2) / J3**2],
+        ]
+    )
+
+
+def _parameter_remainder(lo: np.ndarray, hi: np.ndarray, J_g: np.ndarray) -> float:
+    """Bound of ``|k(J) - k(J_g) - Dk(J_g) (J - J_g)|`` over the cell ``[lo, hi]``.
+
+    ``k_1 = (J_2 - J_3) / J_1`` has second derivatives ``2 (J_2 - J_3) / J_1^3`` (twice in
+    ``J_1``) and ``-+1 / J_1^2`` (``J_1`` with ``J_2``, ``J_3``), the others cyclic; Taylor
+    with the Frobenius norm of the Hessian at its largest over the cell and ``|J - J_g|`` at
+    most the farthest corner's distance.
+    """
+    reach = float(np.linalg.norm(np.maximum(hi - J_g, J_g - lo)))
+    squares = 0.0
+    for i in range(3):
+        a, b = (i + 1) % 3, (i + 2) % 3
+        spread = max(abs(hi[a] - lo[b]), abs(lo[a] - hi[b]))
+        squares += (2 * spread / lo[i] ** 3) ** 2 + 4 / lo[i] ** 4
+    return 0.5 * np.sqrt(squares) * reach**2
+
+
+def _right_side(
+    V: np.ndarray, g: np.ndarray, base: np.ndarray, coef: np.ndarray, c1: np.ndarray, c2: float
+) -> np.ndarray:
+    """Step 4's ``e^{alpha dt} (S + dt (c_1 U + c_2 U^2))`` with ``U = g + V``."""
+    U = g + V
+    return base + coef * (c1 * U + c2 * U**2)
+
+
+def _pi(w: np.ndarray) -> np.ndarray:
+    return np.stack([w[..., 1] * w[..., 2], w[..., 2] * w[..., 0], w[..., 0] * w[..., 1]], -1)
+
+
+def _dpi(w: np.ndarray) -> np.ndarray:
+    """``D pi(w)`` (..., 3, 3)."""
+    out = np.zeros((*w.shape, 3))
+    out[..., 0, 1], out[..., 0, 2] = w[..., 2], w[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = w[..., 2], w[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = w[..., 1], w[..., 0]
+    return out
+
+
+def cell_drift(
+    moments: np.ndarray,
+    cell: tuple[np.ndarray, np.ndarray],
+    axes: np.ndarray,
+    R0: np.ndarray,
+    w0: np.ndarray,
+    times: np.ndarray,
+    grasp_point: np.ndarray,
+) -> np.ndarray:
+    """Bound of ``|R(t; J) r - R(t; J_g) r|`` over the cell, per sample (step 5).
+
+    Parameters
+    ----------
+    moments : ndarray, shape (3,)
+        The grid inertia's principal moments ``J_g``, kg m^2.
+    cell : (ndarray, ndarray), shapes (3,)
+        Lower and upper principal moments of the cell (containing ``J_g``), kg m^2.
+    axes : ndarray, shape (3, 3)
+        Principal axes ``A`` (columns) in the body frame.
+    R0 : ndarray, shape (K, 3, 3)
+        Initial orientations (world from body).
+    w0 : ndarray, shape (K, 3)
+        Initial body rates, rad/s (the same for every inertia of the cell).
+    times : ndarray, shape (T,)
+        Increasing times from 0, s.
+    grasp_point : ndarray, shape (3,)
+        ``r``, body frame, m.
+
+    Returns
+    -------
+    ndarray, shape (K, T)
+        m; ``inf`` from where step 4 fails.
+    """
+    J_g = np.asarray(moments, float)
+    lo, hi = (np.asarray(x, float) for x in cell)
+    times = np.asarray(times, float)
+    corners = np.array([[a, b, c] for a in (0, 1) for b in (0, 1) for c in (0, 1)], float)
+    at_corners = euler_parameters(lo + corners * (hi - lo))
+    k_g = euler_parameters(J_g)
+    dk = np.abs(at_corners - k_g).max(axis=0)
+    kappa = float(np.abs(at_corners).max())
+    w_p = np.asarray(w0, float) @ axes  # principal-frame rates (rows: A^T w)
+    R_p = np.asarray(R0, float) @ axes
+    count = len(w_p)
+    W = np.sqrt(np.einsum("ki,i,ki->k", w_p, J_g, w_p) / J_g.min())
+    alpha = float(np.abs(k_g).max()) * np.sqrt(2.0) * W
+    c1 = float(dk.max()) * np.sqrt(2.0) * W
+    c2 = kappa / np.sqrt(3.0)
+
+    def field(_t: float, y: np.ndarray) -> np.ndarray:
+        y = y.reshape(count, 30)
+        w, R = y[:, :3], y[:, 3:12].reshape(count, 3, 3)
+        G = y[:, 12:21].reshape(count, 3, 3)
+        p = _pi(w)
+        out = np.empty_like(y)
+        out[:, :3] = k_g * p
+        out[:, 3:12] = (R @ so3._hat(w)).reshape(count, 9)
+        out[:, 12:21] = (k_g[:, None] * _dpi(w) @ G + p[:, :, None] * np.eye(3)).reshape(count, 9)
+        out[:, 21:] = (R @ G).reshape(count, 9)
+        return out.ravel()
+
+    y0 = np.concatenate([w_p, R_p.reshape(count, 9), np.zeros((count, 18))], axis=1)
+    sol = solve_ivp(
+        field,
+        (0.0, float(times[-1])),
+        y0.ravel(),
+        method="DOP853",
+        t_eval=times,
+        rtol=1e-10,
+        atol=1e-13,
+    )
+    if not sol.success:
+        raise InvalidInputError(f"The inertia sensitivities failed to integrate: {sol.message}")
+    Y = sol.y.reshape(count, 30, len(times))
+    G = np.moveaxis(Y[:, 12:21], 2, 1).reshape(count, len(times), 3, 3)
+    M = np.moveaxis(Y[:, 21:], 2, 1).reshape(count, len(times), 3, 3)
+    # The grasp of the grid motion, world frame: R_body r = R_p A^T r.
+    r = np.asarray(grasp_point, float)
+    grasp = np.moveaxis(Y[:, 3:12], 2, 1).reshape(count, len(times), 3, 3) @ (axes.T @ r)
+    size = float(np.linalg.norm(r))
+    # Step 1: Delta k in the box |c_i| <= dk_i, and Delta k = Dk Delta J + q with Delta J in
+    # the cell (its corners) and |q| <= q_max; each gives a bound of |B Delta k|, keep the less.
+    box = (2 * corners - 1) * dk
+    linear = (lo + corners * (hi - lo) - J_g) @ _parameter_jacobian(J_g).T
+    q_max = _parameter_remainder(lo, hi, J_g)
+    allowance = RELATIVE_ALLOWANCE * (1.0 + float(np.linalg.norm(dk)))
+
+    def worst(B: np.ndarray) -> np.ndarray:
+        by_box = np.linalg.norm(B @ box.T, axis=2).max(axis=-1)
+        by_cell = np.linalg.norm(B @ linear.T, axis=2).max(axis=-1)
+        by_cell = by_cell + np.linalg.norm(B, axis=(2, 3)) * q_max
+        return np.minimum(by_box, by_cell) * (1 + RELATIVE_ALLOWANCE) + allowance
+
+    g_G, g_M = worst(G), worst(so3._hat(grasp) @ M)
+
+    T = len(times)
+    out = np.empty((count, T))
+    S = np.zeros(count)
+    tau = np.zeros(count)
+    rho_int = np.zeros(count)
+    dk_norm = float(np.linalg.norm(dk))
+    with np.errstate(over="ignore", invalid="ignore"):
+        for j in range(T):
+            out[:, j] = g_M[:, j] + size * (rho_int + tau**2)
+            if j == T - 1:
+                break
+            dt = times[j + 1] - times[j]
+            grow = np.exp(alpha * dt)
+            g = grow * (g_G[:, j] + dt * dk_norm * W**2 / 2)
+
+            args = (g, grow * S, grow * dt, c1, c2)
+            V = _right_side(np.zeros(count), *args)
+            for _ in range(_ITERATIONS):
+                V = _right_side(V, *args)
+            V = V * (1 + 1e-6) + 1e-300
+            ok = _right_side(V, *args) < V
+            V = np.where(ok, V, np.inf)
+            U = g + V
+            S = grow * (S + dt * (c1 * U + c2 * U**2))
+            tau = tau + U * dt
+            rho_int = rho_int + V * dt
+    return np.where(np.isnan(out), np.inf, out)

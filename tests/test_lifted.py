@@ -282,6 +282,9 @@ def test_inertia_box_contains_every_realisation():
     miss = support_miss(tube, truth)
     assert np.all(miss <= tube.pad), np.max(miss - tube.pad)
     assert miss[-1] > 0.01  # inertia spreads the set well beyond the nominal samples
+    # The test can fail: the same pad 8 times too small is caught (measured pad / miss 5.3;
+    # the cell drift alone is checked for tightness in test_inertia_bounds).
+    assert miss[-1] > tube.pad[-1] / 8, (miss[-1], tube.pad[-1])
     print(f"inertia +-5 %: pad {tube.pad[-1]:.3f} m, bare-hull miss {miss[-1]:.4f} m")
 
 

@@ -92,7 +92,7 @@ replaced by
 computed at every sample and bounded near it by constants polynomial in time (``K_1`` grows
 exponentially), and the rate ball is covered jointly with the orientation ball (no
 ``L_omega`` term). Inertia uncertainty (``inertia_tolerance``) adds a grid of inertias and the
-drift bound of :func:`~rgocp.reach.attitude_bounds.inertia_drift` (see :func:`lifted_tube`).
+cell drift of :func:`~rgocp.reach.inertia_bounds.cell_drift` (see :func:`lifted_tube`).
 """
 
 from __future__ import annotations
@@ -112,6 +112,7 @@ from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.target_set import TargetSet
 from .attitude_bounds import drift_gains, inertia_drift, separation_gain, variation_bounds
 from .axisymmetric import ClosedFormPad, closed_form_pad, symmetry
+from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
@@ -208,8 +209,10 @@ class LiftedTube:
         jointly, and ``interior_miss``, ``jacobian_bound`` and ``second_variation`` are NaN:
         they have no counterpart.
     inertia_pad : ndarray, shape (T,), or None
-        ``|r| theta_J`` with inertia uncertainty (included in :attr:`pad`), m; the other
-        per-time fields are then those of the grid inertia with the largest pad.
+        The inertia term with inertia uncertainty (included in :attr:`pad`), m: the largest
+        cell drift of :mod:`~rgocp.reach.inertia_bounds`, or ``|r| theta_J`` (see
+        :func:`lifted_tube`); the other per-time fields are then those of the grid inertia
+        with the largest pad.
     inertia_grid : int
         Grid inertias whose samples :attr:`points` holds (1 without inertia uncertainty).
     """
@@ -334,16 +337,34 @@ def lifted_tube(
     bound: Literal["auto", "gronwall", "closed_form", "local"] = "auto",
     inertia_tolerance: float | Sequence[float] = 0.0,
     inertia_grid: int = 3,
+    _inertia_cell: tuple[np.ndarray, ...] | None = None,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
 
     With inertia uncertainty the principal moments ``J_i`` lie in the box
-    ``[(1 - tol_i) J_i, (1 + tol_i) J_i]`` (same principal axes), covered by a cell-centred grid
-    of ``inertia_grid`` points per axis. Each grid inertia gets its own certified tube (same
-    covers); a realisation lies within that tube's pad of the motion with the same initial
-    state and the nearest grid inertia, and within ``|r| theta_J(t)`` of that motion
-    (:func:`~rgocp.reach.attitude_bounds.inertia_drift`, chord <= angle). So the union of the
-    grid's sample hulls padded by ``max_g pad_g + |r| theta_J`` contains every realisation.
+    ``[(1 - tol_i) J_i, (1 + tol_i) J_i]`` (same principal axes), cut into ``inertia_grid``
+    cells per axis, each with its centre ``J_g`` as a grid inertia whose motions from every
+    (orientation, rate) sample ``x_k`` are sampled. With the Gronwall bounds (``bound``
+    ``"auto"`` or ``"gronwall"``) the pad is certified in two moves, for every unit ``a``:
+
+    a. *Orientation and rate, at the unknown inertia.* Let ``(x*, J*)`` attain ``sup a.f``.
+       Steps 1 to 8 hold for the body of inertia ``J*`` with every constant taken over the
+       whole box (the gains use only the smallest and largest moment, ``|h| = |J w_B| <=
+       |J_upper o A^T w_B|``), and without the computed Jacobians, so ``a.f(x*, J*) <=
+       max_k a.f(x_k, J*) + eps_x``, ``eps_x`` the Gronwall pad at the box constants.
+    b. *Inertia, at each sample.* ``J*`` lies in the cell of some ``J_g``, and from the same
+       initial state ``|f(x_k, J*) - f(x_k, J_g)| <= d_k,g`` by
+       :func:`~rgocp.reach.inertia_bounds.cell_drift` along the computed motion of
+       ``(x_k, J_g)``.
+
+    So the union of the grid's sample hulls padded by ``eps_x + max_{k,g} d_k,g`` contains
+    every realisation (measured on the paper's target at +-5 %, grid 3: 35 mm, against 188 mm
+    for the route below). Where a cell drift fails (step 4 of ``inertia_bounds``) or with
+    ``bound`` ``"local"`` or ``"closed_form"``, each grid inertia gets its own tube instead
+    (exact constants), a realisation lies within that tube's pad of the motion with the same
+    initial state and the nearest grid inertia, and within ``|r| theta_J(t)`` of that motion
+    (:func:`~rgocp.reach.attitude_bounds.inertia_drift`, a global Gronwall bound, chord <=
+    angle): the pad is ``max_g pad_g + |r| theta_J``.
 
     Parameters
     ----------
@@ -403,10 +424,9 @@ def lifted_tube(
         Exceptions: the exact case (body-frame rate known exactly: steps 1 to 8 with exact
         constants), fast tumbles with world-frame rates (more than :data:`LOCAL_MAX_TURN`
         over the horizon: the cells' envelopes outgrow the exact variations there), a
-        world-frame rate ball
-        (Gronwall: the local pad at the default rate cover was larger there and 16 times
-        slower) and inertia uncertainty (Gronwall per grid inertia: the first-order inertia
-        term dominates the pad). Measured with ``python -m rgocp.bench hard`` (2e4 independent
+        world-frame rate ball (Gronwall: the local pad at the default rate cover was larger
+        there and 16 times slower) and inertia uncertainty (Gronwall over the box plus the
+        cell drift, above). Measured with ``python -m rgocp.bench hard`` (2e4 independent
         realisations): on the paper's target at 210 boundary samples the local pad is 5.0 mm
         against Gronwall's 10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit against
         1.04x) but costs 0.6 s against 27 ms, so ``"auto"`` keeps Gronwall there; a
@@ -426,7 +446,13 @@ def lifted_tube(
         worst corner), else :class:`~rgocp.InvalidInputError`.
     inertia_grid : int, optional
         Grid points per principal moment (with a non-zero tolerance); the inertia term
-        ``theta_J`` falls like ``1 / inertia_grid``, the cost grows like its cube.
+        falls like ``1 / inertia_grid``, the cost grows like its cube.
+    _inertia_cell : tuple of ndarray, optional
+        Internal (the inertia box's Gronwall tubes): principal axes (3, 3), the box ``(lower,
+        upper)`` and ``body``'s cell ``(lower, upper)`` of principal moments along those axes
+        (``body``'s moments are the cell's centre); the Gronwall constants then hold for
+        every inertia of the box and the pad adds the cell drift of
+        :func:`~rgocp.reach.inertia_bounds.cell_drift` at every sample.
 
     Returns
     -------
@@ -619,8 +645,9 @@ def lifted_tube(
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
     offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(tangents), 1))])
     rates = body.initial_body_rates(pairs_R0, offsets)
-    # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing.
-    sensitivities = bool(sensitivities) and body.omega_frame == "world"
+    # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing;
+    # over an inertia box they would hold at one inertia only.
+    sensitivities = bool(sensitivities) and body.omega_frame == "world" and _inertia_cell is None
     if sensitivities:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
     else:
@@ -646,10 +673,18 @@ def lifted_tube(
 
     omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
     moments = body.principal_moments
+    if _inertia_cell is None:
+        momenta = np.linalg.norm(np.einsum("kij,jl,kl->ki", pairs_R0, body.inertia, rates), axis=1)
+    else:
+        # Every inertia of the box: the gains take its extreme moments (they use only the
+        # smallest and the largest), |h| = |J w_B| its largest over the box, at the corner of
+        # the largest moments.
+        axes, box_lower, box_upper = _inertia_cell[:3]
+        moments = np.array([box_lower.min(), box_upper.max()])
+        momenta = np.linalg.norm(box_upper * (rates @ axes), axis=1)
     # |h| over the input set: the samples' momenta plus h's Lipschitz bounds in xi (step 7 of
     # attitude_bounds, k_1) and in the rate (J_max), over the covering radii.
     j_max, j_min = float(moments.max()), float(moments.min())
-    momenta = np.linalg.norm(np.einsum("kij,jl,kl->ki", pairs_R0, body.inertia, rates), axis=1)
     momentum_max = (
         float(momenta.max()) + (j_max - j_min) * omega_max * delta_b + j_max * delta_omega
     )
@@ -679,10 +714,24 @@ def lifted_tube(
     pad_first = size * jac * delta_b
     rate_pad = size * gain_omega * delta_omega
 
+    if _inertia_cell is None:
+        inertia_pad = None
+        inertia_term = np.zeros(len(times))
+    else:
+        axes, _, _, cell_lower, cell_upper = _inertia_cell
+        inertia_pad = inertia_term = cell_drift(
+            (cell_lower + cell_upper) / 2,
+            (cell_lower, cell_upper),
+            axes,
+            pairs_R0[1:],
+            rates[1:],
+            times,
+            r,
+        ).max(axis=0)
     exact = body.omega_frame == "body" and body.omega_radius == 0
     use_second = (pad_second <= pad_first) if order == "second" else np.zeros(len(times), bool)
     orientation_pad = np.where(use_second, pad_second, pad_first)
-    pad = orientation_pad + rate_pad + size * INTEGRATION_ALLOWANCE + center_radius
+    pad = orientation_pad + rate_pad + inertia_term + size * INTEGRATION_ALLOWANCE + center_radius
     second_name = "exact" if exact else "second"
     pad_order = tuple(second_name if s else "first" for s in use_second)
     if order == "first":
@@ -695,8 +744,16 @@ def lifted_tube(
             + ("" if ok else " (rank 2 not certified inside the ball)")
             for s, a, b, ok in zip(use_second, pad_first, pad_second, rank_two, strict=True)
         )
-    if size > 0 and np.any(orientation_pad + rate_pad >= size):
-        worst = int(np.argmax(orientation_pad + rate_pad))
+    total = orientation_pad + rate_pad + inertia_term
+    if size > 0 and not np.all(total < size):
+        worst = int(np.argmax(np.where(np.isnan(total), np.inf, total)))
+        if inertia_term[worst] >= orientation_pad[worst] + rate_pad[worst]:
+            raise InvalidInputError(
+                f"The inertia cell drift (rgocp.reach.inertia_bounds) of the lifted target "
+                f"reaches {inertia_term[worst]:.3g} m at t = {times[worst]:g} s, with the "
+                f"grasp radius |r| = {size:.3g} m: raise `inertia_grid`, shrink "
+                "`inertia_tolerance` or shorten the horizon (`times`; `N` x `dt` in a scenario)."
+            )
         raise InvalidInputError(
             _refusal(
                 times[worst],
@@ -737,6 +794,7 @@ def lifted_tube(
         center=translation,
         center_radius=center_radius,
         sensitivities=sensitivities,
+        inertia_pad=inertia_pad,
     )
 
 
@@ -783,23 +841,55 @@ def _uncertain_inertia_tube(
             f"{np.round(lower, 6).tolist()} to {np.round(upper, 6).tolist()} kg m^2 whose "
             f"corner violates it by {float(excess.max()):.3g} kg m^2."
         )
-    fractions = (np.arange(grid) + 0.5) / grid
-    per_axis = [lo + (hi - lo) * fractions for lo, hi in zip(lower, upper, strict=True)]
-    half_spacing = (upper - lower) / (2 * grid)
-    if options.get("bound") == "auto":
-        # The first-order inertia drift dominates the pad (170 of 188 mm on the paper's target
-        # at +-5 %), so the local bound's tighter orientation pad would cost one variational
-        # integration per grid inertia for a few millimetres: the Gronwall bounds per member.
-        options = {**options, "bound": "gronwall"}
-    tubes = []
-    for J in np.stack(np.meshgrid(*per_axis, indexing="ij"), -1).reshape(-1, 3):
-        member = RigidBody(
+    index = np.arange(grid)
+    cell_lo = [lo + (hi - lo) * index / grid for lo, hi in zip(lower, upper, strict=True)]
+    cell_hi = [lo + (hi - lo) * (index + 1) / grid for lo, hi in zip(lower, upper, strict=True)]
+    grid_axes = [np.meshgrid(*x, indexing="ij") for x in (cell_lo, cell_hi)]
+    cells = [np.stack(x, -1).reshape(-1, 3) for x in grid_axes]  # per member: lower, upper
+    centres = (cells[0] + cells[1]) / 2
+
+    def member(J: np.ndarray) -> RigidBody:
+        return RigidBody(
             axes @ np.diag(J) @ axes.T,
             body.omega,
             omega_frame=body.omega_frame,
             omega_radius=body.omega_radius,
         )
-        tubes.append(lifted_tube(member, orientation, times, r, **options))
+
+    if options.get("bound") in ("auto", "gronwall"):
+        # Order of the moves (see lifted_tube): orientation and rate first, at the unknown
+        # inertia (Gronwall constants of the whole box), then the inertia within its cell at
+        # each sample (inertia_bounds.cell_drift, along the sample's computed motion).
+        try:
+            tubes = [
+                lifted_tube(
+                    member(J),
+                    orientation,
+                    times,
+                    r,
+                    **{**options, "bound": "gronwall"},
+                    _inertia_cell=(axes, lower, upper, lo, hi),
+                )
+                for J, lo, hi in zip(centres, *cells, strict=True)
+            ]
+        except InvalidInputError:
+            tubes = []
+        if tubes:
+            pads = np.stack([tube.pad for tube in tubes])
+            worst = tubes[int(np.argmax(pads[:, -1]))]
+            return replace(
+                worst,
+                points=np.concatenate([tube.points for tube in tubes]),
+                pad=pads.max(axis=0),
+                samples=sum(tube.samples for tube in tubes),
+                inertia_pad=np.stack([tube.inertia_pad for tube in tubes]).max(axis=0),
+                inertia_grid=len(tubes),
+            )
+        options = {**options, "bound": "gronwall"}
+    # Each grid inertia's own tube and the global drift of attitude_bounds.inertia_drift from
+    # the nearest one (any bound; the fallback of the above).
+    half_spacing = (upper - lower) / (2 * grid)
+    tubes = [lifted_tube(member(J), orientation, times, r, **options) for J in centres]
     omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
     size = float(np.linalg.norm(r))
     inertia_pad = size * inertia_drift(lower, upper, half_spacing, omega_max, times)

@@ -347,18 +347,18 @@ def lifted_tube(
     (orientation, rate) sample ``x_k`` are sampled. With the Gronwall bounds (``bound``
     ``"auto"`` or ``"gronwall"``) the pad is certified in two moves, for every unit ``a``:
 
-    a. *Orientation and rate, at the unknown inertia.* Let ``(x*, J*)`` attain ``sup a.f``.
-       Steps 1 to 8 hold for the body of inertia ``J*`` with every constant taken over the
-       whole box (the gains use only the smallest and largest moment, ``|h| = |J w_B| <=
-       |J_upper o A^T w_B|``), and without the computed Jacobians, so ``a.f(x*, J*) <=
-       max_k a.f(x_k, J*) + eps_x``, ``eps_x`` the Gronwall pad at the box constants.
-    b. *Inertia, at each sample.* ``J*`` lies in the cell of some ``J_g``, and from the same
-       initial state ``|f(x_k, J*) - f(x_k, J_g)| <= d_k,g`` by
-       :func:`~rgocp.reach.inertia_bounds.cell_drift` along the computed motion of
-       ``(x_k, J_g)``.
+    a. *Orientation and rate, at the unknown inertia.* Let ``(x*, J*)`` attain ``sup a.f``;
+       ``J*`` lies in the cell ``C_g`` of some ``J_g``. Steps 1 to 8 hold for the body of
+       inertia ``J*`` with every constant taken over ``C_g`` (the gains use only the smallest
+       and largest moment, ``|h| = |J w_B| <= |J_upper o A^T w_B|``), and without the
+       computed Jacobians, so ``a.f(x*, J*) <= max_k a.f(x_k, J*) + eps_g``, ``eps_g`` the
+       Gronwall pad at the constants of ``C_g``.
+    b. *Inertia, at each sample.* From the same initial state ``|f(x_k, J*) - f(x_k, J_g)|
+       <= d_k,g`` by :func:`~rgocp.reach.inertia_bounds.cell_drift` along the computed
+       motion of ``(x_k, J_g)``.
 
-    So the union of the grid's sample hulls padded by ``eps_x + max_{k,g} d_k,g`` contains
-    every realisation (measured on the paper's target at +-5 %, grid 3: 35 mm, against 188 mm
+    So the union of the grid's sample hulls padded by ``max_g (eps_g + max_k d_k,g)`` contains
+    every realisation (measured on the paper's target at +-5 %, grid 3: 29 mm, against 188 mm
     for the route below). Where a cell drift fails (step 4 of ``inertia_bounds``) or with
     ``bound`` ``"local"`` or ``"closed_form"``, each grid inertia gets its own tube instead
     (exact constants), a realisation lies within that tube's pad of the motion with the same
@@ -448,11 +448,11 @@ def lifted_tube(
         Grid points per principal moment (with a non-zero tolerance); the inertia term
         falls like ``1 / inertia_grid``, the cost grows like its cube.
     _inertia_cell : tuple of ndarray, optional
-        Internal (the inertia box's Gronwall tubes): principal axes (3, 3), the box ``(lower,
-        upper)`` and ``body``'s cell ``(lower, upper)`` of principal moments along those axes
-        (``body``'s moments are the cell's centre); the Gronwall constants then hold for
-        every inertia of the box and the pad adds the cell drift of
-        :func:`~rgocp.reach.inertia_bounds.cell_drift` at every sample.
+        Internal (the inertia box's Gronwall tubes): principal axes (3, 3) and ``body``'s cell
+        ``(lower, upper)`` of principal moments along those axes (``body``'s moments are the
+        cell's centre); the Gronwall constants then hold for every inertia of the cell and
+        the pad adds the cell drift of :func:`~rgocp.reach.inertia_bounds.cell_drift` at
+        every sample.
 
     Returns
     -------
@@ -676,12 +676,12 @@ def lifted_tube(
     if _inertia_cell is None:
         momenta = np.linalg.norm(np.einsum("kij,jl,kl->ki", pairs_R0, body.inertia, rates), axis=1)
     else:
-        # Every inertia of the box: the gains take its extreme moments (they use only the
-        # smallest and the largest), |h| = |J w_B| its largest over the box, at the corner of
+        # Every inertia of the cell: the gains take its extreme moments (they use only the
+        # smallest and the largest), |h| = |J w_B| its largest over the cell, at the corner of
         # the largest moments.
-        axes, box_lower, box_upper = _inertia_cell[:3]
-        moments = np.array([box_lower.min(), box_upper.max()])
-        momenta = np.linalg.norm(box_upper * (rates @ axes), axis=1)
+        axes, cell_lower, cell_upper = _inertia_cell
+        moments = np.array([cell_lower.min(), cell_upper.max()])
+        momenta = np.linalg.norm(cell_upper * (rates @ axes), axis=1)
     # |h| over the input set: the samples' momenta plus h's Lipschitz bounds in xi (step 7 of
     # attitude_bounds, k_1) and in the rate (J_max), over the covering radii.
     j_max, j_min = float(moments.max()), float(moments.min())
@@ -718,7 +718,6 @@ def lifted_tube(
         inertia_pad = None
         inertia_term = np.zeros(len(times))
     else:
-        axes, _, _, cell_lower, cell_upper = _inertia_cell
         inertia_pad = inertia_term = cell_drift(
             (cell_lower + cell_upper) / 2,
             (cell_lower, cell_upper),
@@ -858,8 +857,8 @@ def _uncertain_inertia_tube(
 
     if options.get("bound") in ("auto", "gronwall"):
         # Order of the moves (see lifted_tube): orientation and rate first, at the unknown
-        # inertia (Gronwall constants of the whole box), then the inertia within its cell at
-        # each sample (inertia_bounds.cell_drift, along the sample's computed motion).
+        # inertia (Gronwall constants of its cell), then the inertia within the cell at each
+        # sample (inertia_bounds.cell_drift, along the sample's computed motion).
         try:
             tubes = [
                 lifted_tube(
@@ -868,7 +867,7 @@ def _uncertain_inertia_tube(
                     times,
                     r,
                     **{**options, "bound": "gronwall"},
-                    _inertia_cell=(axes, lower, upper, lo, hi),
+                    _inertia_cell=(axes, lo, hi),
                 )
                 for J, lo, hi in zip(centres, *cells, strict=True)
             ]

@@ -84,6 +84,7 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
         {"N": 60, **_WIDE},
     ),
     "inertia +-5 %": ({"inertia_tolerance": 0.05}, {}),
+    "inertia +-5 %, 300 samples": ({"inertia_tolerance": 0.05, "samples": 300}, {}),
 }
 
 

@@ -260,15 +260,26 @@ def test_refusals_name_the_failing_bound_and_the_scenario_keys():
 
 
 @pytest.mark.slow
-def test_inertia_box_contains_every_realisation():
+@pytest.mark.parametrize(
+    ("frame", "omega_radius", "caught"), [("world", 0.0, 8), ("body", 0.003, 12)]
+)
+def test_inertia_box_contains_every_realisation(frame, omega_radius, caught):
     # Principal moments +-5 %: half of the realisations at random corners of the box (where the
-    # drift is largest), the rest uniform; half of the orientations on the ball's boundary.
+    # drift is largest), the rest uniform; half of the orientations on the ball's boundary, and
+    # with a body-frame rate ball half of the rates on its sphere.
     tolerance = 0.05
-    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    body = RigidBody(INERTIA, OMEGA, omega_frame=frame, omega_radius=omega_radius)
     ball = GeodesicBall(np.eye(3), 0.17)
     times = TIMES[::5]
     tube = lifted_tube(
-        body, ball, times, GRASP, samples=60, inertia_tolerance=tolerance, inertia_grid=2
+        body,
+        ball,
+        times,
+        GRASP,
+        samples=60,
+        inertia_tolerance=tolerance,
+        inertia_grid=2,
+        omega_cover=(1, 8),
     )
     assert tube.inertia_grid == 8 and np.all(tube.inertia_pad <= tube.pad)
     rng = np.random.default_rng(7)
@@ -277,14 +288,19 @@ def test_inertia_box_contains_every_realisation():
     scale[: n // 2] = np.sign(scale[: n // 2])
     inertias = INERTIA * (1 + tolerance * scale)
     R0 = Rotation.from_rotvec(random_tangent_ball(n, 0.17, rng)).as_matrix()
-    R, _ = propagate_attitude(inertias, R0, np.einsum("kji,j->ki", R0, OMEGA), times)
+    if frame == "world":
+        w0 = np.einsum("kji,j->ki", R0, OMEGA)
+    else:
+        w0 = OMEGA + random_tangent_ball(n, omega_radius, rng)[rng.permutation(n)]
+    R, _ = propagate_attitude(inertias, R0, w0, times)
     truth = R @ GRASP
     miss = support_miss(tube, truth)
     assert np.all(miss <= tube.pad), np.max(miss - tube.pad)
     assert miss[-1] > 0.01  # inertia spreads the set well beyond the nominal samples
-    # The test can fail: the same pad 8 times too small is caught (measured pad / miss 5.3;
-    # the cell drift alone is checked for tightness in test_inertia_bounds).
-    assert miss[-1] > tube.pad[-1] / 8, (miss[-1], tube.pad[-1])
+    # The test can fail: the same pad `caught` times too small is caught (measured pad / miss
+    # 5.3, and 8.5 with the Gronwall bound's first-order rate term; the cell drift alone is
+    # checked for tightness in test_inertia_bounds).
+    assert miss[-1] > tube.pad[-1] / caught, (miss[-1], tube.pad[-1])
     print(f"inertia +-5 %: pad {tube.pad[-1]:.3f} m, bare-hull miss {miss[-1]:.4f} m")
 
 

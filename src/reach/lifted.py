@@ -545,7 +545,7 @@ def lifted_tube(
         if closed:
             interior_shells = max(1, int(np.ceil(rho / chord)) - 1)
         else:
-            interior_shells = max(1, round(samples ** (1 / 3) / 3.3))
+            interior_shells = _default_interior_shells(samples)
     interior_shells = as_positive_int(interior_shells, "interior_shells")
     density = 1.0 if closed else _INTERIOR_DENSITY
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
@@ -798,6 +798,11 @@ def lifted_tube(
     )
 
 
+def _default_interior_shells(samples: int) -> int:
+    """Interior shells of the Gronwall and local covers when not given (see lifted_tube)."""
+    return max(1, round(samples ** (1 / 3) / 3.3))
+
+
 def _sample_rotations(
     body: RigidBody,
     pairs_R0: np.ndarray,
@@ -860,6 +865,12 @@ def _uncertain_inertia_tube(
         # Order of the moves (see lifted_tube): orientation and rate first, at the unknown
         # inertia (Gronwall constants of its cell), then the inertia within the cell at each
         # sample (inertia_bounds.cell_drift, along the sample's computed motion).
+        box_options = {**options, "bound": "gronwall"}
+        if box_options.get("interior_shells") is None:
+            # At a corner cell's constants the separation gain no longer certifies the rank-two
+            # interior case, which then dominates (paper, +-5 %: 21.7 against the boundary's
+            # 14.6 mm): twice the default shells (17.1 mm; 7290 -> 9153 samples in all).
+            box_options["interior_shells"] = 2 * _default_interior_shells(options["samples"])
         try:
             tubes = [
                 lifted_tube(
@@ -867,7 +878,7 @@ def _uncertain_inertia_tube(
                     orientation,
                     times,
                     r,
-                    **{**options, "bound": "gronwall"},
+                    **box_options,
                     _inertia_cell=(axes, lo, hi),
                 )
                 for J, lo, hi in zip(centres, *cells, strict=True)

@@ -358,8 +358,9 @@ def lifted_tube(
        motion of ``(x_k, J_g)``.
 
     So the union of the grid's sample hulls padded by ``max_g (eps_g + max_k d_k,g)`` contains
-    every realisation (measured on the paper's target at +-5 %, grid 3, 210 samples: 34.6 mm,
-    of which 12.9 mm cell drift, against 188 mm for the route below). Where that is refused (a
+    every realisation (measured on the paper's target at +-5 %, grid 3, 210 samples: 30.0 mm,
+    of which 12.9 mm cell drift, against 188 mm for the route below; the default interior
+    shells are doubled on this route, see ``_uncertain_inertia_tube``). Where that is refused (a
     cell drift fails, step 4 of ``inertia_bounds``, or a pad reaches ``|r|``) or with
     ``bound`` ``"local"`` or ``"closed_form"``, each grid inertia gets its own tube instead
     (exact constants), a realisation lies within that tube's pad of the motion with the same

@@ -80,17 +80,19 @@ With the rate known in the body frame every motion of one rate offset shares its
 and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 1/2``, ``P = Ro J_l(xi)``
 invertible); with no rate uncertainty either, ``pad_order`` is ``"exact"``.
 
-For a body that is not axisymmetric with an uncertain motion (``bound="auto"``), or any body
-with ``bound="local"``, steps 2 to 7 are replaced by :mod:`rgocp.reach.local_bounds`: the
-first and second variations are integrated along every sample and only their change within a
-cover cell is bounded (first order in the cell size, on each sample's own transition matrix),
-with the rate ball covered jointly.
-For an axisymmetric body (``bound="auto"`` or ``"closed_form"``) steps 2 to 7 are replaced by
+For a body that is not axisymmetric with an uncertain motion, or any body with a body-frame
+rate ball (``bound="auto"``), or any body with ``bound="local"``, steps 2 to 7 are replaced by
+:mod:`rgocp.reach.local_bounds`: the first and second variations are integrated along every
+sample and only their change within a cover cell is bounded (first order in the cell size, on
+each sample's own transition matrix), with the rate ball covered jointly (world frame) or
+bounded apart from the orientation ball, whose cap map is exact (body frame, its step 8).
+For any other axisymmetric body (``bound="auto"``, or ``"closed_form"``) steps 2 to 7 are
+replaced by
 :mod:`rgocp.reach.axisymmetric`: the motion is in closed form, the derivatives of ``f`` are
 computed at every sample and bounded near it by constants polynomial in time (``K_1`` grows
 exponentially), and the rate ball is covered jointly with the orientation ball (no
 ``L_omega`` term). Inertia uncertainty (``inertia_tolerance``) adds a grid of inertias and the
-drift bound of :func:`~rgocp.reach.attitude_bounds.inertia_drift` (see :func:`lifted_tube`).
+cell drift of :func:`~rgocp.reach.inertia_bounds.cell_drift` (see :func:`lifted_tube`).
 """
 
 from __future__ import annotations
@@ -110,11 +112,13 @@ from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.target_set import TargetSet
 from .attitude_bounds import drift_gains, inertia_drift, separation_gain, variation_bounds
 from .axisymmetric import ClosedFormPad, closed_form_pad, symmetry
+from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 
 __all__ = [
+    "DEFAULT_RATE_COVER",
     "GRONWALL_ENOUGH",
     "LOCAL_MAX_TURN",
     "SENSITIVITY_ALLOWANCE",
@@ -132,6 +136,10 @@ GRONWALL_ENOUGH = 0.02
 #: With ``bound="auto"``, the local bound is not tried where the body can turn more than this
 #: over the horizon, rad (``(|omega| + omega_radius) T``; the paper's case turns 2.1 rad).
 LOCAL_MAX_TURN = 5.0
+
+#: The rate ball's cover ``(shells, points)`` when ``omega_cover`` is not given, per frame of
+#: the rate (see :func:`lifted_tube`).
+DEFAULT_RATE_COVER = {"body": (2, 120), "world": (2, 24)}
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
 #: this. With it and the default shell count the interior case (step 6) stays at or below the
@@ -201,8 +209,10 @@ class LiftedTube:
         jointly, and ``interior_miss``, ``jacobian_bound`` and ``second_variation`` are NaN:
         they have no counterpart.
     inertia_pad : ndarray, shape (T,), or None
-        ``|r| theta_J`` with inertia uncertainty (included in :attr:`pad`), m; the other
-        per-time fields are then those of the grid inertia with the largest pad.
+        The inertia term with inertia uncertainty (included in :attr:`pad`), m: the largest
+        cell drift of :mod:`~rgocp.reach.inertia_bounds`, or ``|r| theta_J`` (see
+        :func:`lifted_tube`); the other per-time fields are then those of the grid inertia
+        with the largest pad.
     inertia_grid : int
         Grid inertias whose samples :attr:`points` holds (1 without inertia uncertainty).
     """
@@ -321,22 +331,42 @@ def lifted_tube(
     center_radius: float = 0.0,
     samples: int = 300,
     interior_shells: int | None = None,
-    omega_cover: tuple[int, int | Sequence[int]] = (2, 24),
+    omega_cover: tuple[int, int | Sequence[int]] | None = None,
     order: Literal["first", "second"] = "second",
     sensitivities: bool = False,
     bound: Literal["auto", "gronwall", "closed_form", "local"] = "auto",
     inertia_tolerance: float | Sequence[float] = 0.0,
     inertia_grid: int = 3,
+    _inertia_cell: tuple[np.ndarray, ...] | None = None,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
 
     With inertia uncertainty the principal moments ``J_i`` lie in the box
-    ``[(1 - tol_i) J_i, (1 + tol_i) J_i]`` (same principal axes), covered by a cell-centred grid
-    of ``inertia_grid`` points per axis. Each grid inertia gets its own certified tube (same
-    covers); a realisation lies within that tube's pad of the motion with the same initial
-    state and the nearest grid inertia, and within ``|r| theta_J(t)`` of that motion
-    (:func:`~rgocp.reach.attitude_bounds.inertia_drift`, chord <= angle). So the union of the
-    grid's sample hulls padded by ``max_g pad_g + |r| theta_J`` contains every realisation.
+    ``[(1 - tol_i) J_i, (1 + tol_i) J_i]`` (same principal axes), cut into ``inertia_grid``
+    cells per axis, each with its centre ``J_g`` as a grid inertia whose motions from every
+    (orientation, rate) sample ``x_k`` are sampled. With the Gronwall bounds (``bound``
+    ``"auto"`` or ``"gronwall"``) the pad is certified in two moves, for every unit ``a``:
+
+    a. *Orientation and rate, at the unknown inertia.* Let ``(x*, J*)`` attain ``sup a.f``;
+       ``J*`` lies in the cell ``C_g`` of some ``J_g``. Steps 1 to 8 hold for the body of
+       inertia ``J*`` with every constant taken over ``C_g`` (the gains use only the smallest
+       and largest moment, ``|h| = |J w_B| <= |J_upper o A^T w_B|``), and without the
+       computed Jacobians, so ``a.f(x*, J*) <= max_k a.f(x_k, J*) + eps_g``, ``eps_g`` the
+       Gronwall pad at the constants of ``C_g``.
+    b. *Inertia, at each sample.* From the same initial state ``|f(x_k, J*) - f(x_k, J_g)|
+       <= d_k,g`` by :func:`~rgocp.reach.inertia_bounds.cell_drift` along the computed
+       motion of ``(x_k, J_g)``.
+
+    So the union of the grid's sample hulls padded by ``max_g (eps_g + max_k d_k,g)`` contains
+    every realisation (measured on the paper's target at +-5 %, grid 3, 210 samples: 30.0 mm,
+    of which 12.9 mm cell drift, against 188 mm for the route below; the default interior
+    shells are doubled on this route, see ``_uncertain_inertia_tube``). Where that is refused (a
+    cell drift fails, step 4 of ``inertia_bounds``, or a pad reaches ``|r|``) or with
+    ``bound`` ``"local"`` or ``"closed_form"``, each grid inertia gets its own tube instead
+    (exact constants), a realisation lies within that tube's pad of the motion with the same
+    initial state and the nearest grid inertia, and within ``|r| theta_J(t)`` of that motion
+    (:func:`~rgocp.reach.attitude_bounds.inertia_drift`, a global Gronwall bound, chord <=
+    angle): the pad is ``max_g pad_g + |r| theta_J``.
 
     Parameters
     ----------
@@ -360,7 +390,11 @@ def lifted_tube(
         ``ceil(samples s_j^2 / 2)`` points each, plus the centre); default
         ``max(1, round(samples^(1/3) / 3.3))``.
     omega_cover : (int, int or sequence of int), optional
-        ``(shells, points)`` of the rate ball cover; unused without rate uncertainty.
+        ``(shells, points)`` of the rate ball cover; unused without rate uncertainty. Default
+        :data:`DEFAULT_RATE_COVER` of the rate's frame: ``(2, 120)`` in the body frame, where
+        the rate pad of the ``d``-only motions is cheap and the rate ball's boundary term
+        dominates (rate radius 0.02 rad/s, 210 samples: pad 416 mm at ``(2, 24)``, 112 at
+        ``(2, 60)``, 48 at ``(2, 120)`` in 1.0 s), ``(2, 24)`` in the world frame.
     order : {"first", "second"}, optional
         ``"second"`` uses the smaller of the two certified pads at each time.
     sensitivities : bool, optional
@@ -381,26 +415,32 @@ def lifted_tube(
         body; the first and second variations integrated exactly along every sample and only
         their change within a cover cell bounded, on each sample's own transition matrix
         (:mod:`rgocp.reach.local_bounds`), the rate ball covered jointly too. ``"auto"`` (the
-        default) takes the closed form for every axisymmetric body (two principal moments
-        equal in floating point); for any other it computes the Gronwall bounds first and keeps
+        default) takes the local bound for every body-frame rate ball (axisymmetric bodies
+        included; the closed form where it fails for one of them), the closed form for every
+        other axisymmetric body (two principal moments equal in floating point) with an
+        uncertain motion; for any other it computes the Gronwall bounds first and keeps
         them where their pad (without the centre ball) stays within :data:`GRONWALL_ENOUGH`
         of ``|r|`` at every time, else it computes the local bound too and keeps the smaller
         pad at the last time (Gronwall alone where the local bound fails: a Volterra check of
         :mod:`~rgocp.reach.local_bounds` or a pad beyond ``|r|``; a refusal then names both).
         Exceptions: the exact case (body-frame rate known exactly: steps 1 to 8 with exact
-        constants), fast tumbles (more than :data:`LOCAL_MAX_TURN` over the horizon: the
-        cells' envelopes outgrow the exact variations there), a world-frame rate ball
-        (Gronwall: the local pad at the default rate cover was larger there and 16 times
-        slower) and inertia uncertainty (Gronwall per grid inertia: the first-order inertia
-        term dominates the pad). Measured with ``python -m rgocp.bench hard`` (2e4 independent
+        constants), fast tumbles with world-frame rates (more than :data:`LOCAL_MAX_TURN`
+        over the horizon: the cells' envelopes outgrow the exact variations there), a
+        world-frame rate ball (Gronwall: the local pad at the default rate cover was larger
+        there and 16 times slower) and inertia uncertainty (Gronwall over the box plus the
+        cell drift, above). Measured with ``python -m rgocp.bench hard`` (2e4 independent
         realisations): on the paper's target at 210 boundary samples the local pad is 5.0 mm
         against Gronwall's 10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit against
         1.04x) but costs 0.6 s against 27 ms, so ``"auto"`` keeps Gronwall there; a
-        body-frame rate radius of 0.005 rad/s: 39 mm against 172 (1.09x against 1.46x); at
+        body-frame rate radius of 0.005 rad/s: 39 mm against 172 (1.09x against 1.46x; the
+        step 8 of the local bound and the ``(2, 120)`` rate cover: see ``BENCHMARKS.md``); at
         ``rho = 0.5`` the Gronwall pad is the smaller (57 against 72 mm). On an axisymmetric
         body ``J = (30, 30, 50)`` at a world rate of 0.25 rad/s over 30 s, grasp
         ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary samples: Gronwall refuses (pad 2.08 m),
-        the closed form certifies 50 mm against a bare hull's miss of 4.4 mm.
+        the closed form certifies 50 mm against a bare hull's miss of 4.4 mm; with a
+        body-frame rate ball of 0.005 rad/s (rate ``(0.05, 0.1, 0.2)``, 210 samples, rate
+        cover ``(2, 24)``) the local bound certifies 58 mm in 0.5 s, the closed form 74 mm in
+        3.4 s.
     inertia_tolerance : float or array_like, shape (3,), optional
         Relative half-width of the box of each principal moment (0.05 for +-5 %), in
         ``[0, 1)``. Every inertia of the box must be physical: ``(1 + tol_i) J_i <=
@@ -408,7 +448,13 @@ def lifted_tube(
         worst corner), else :class:`~rgocp.InvalidInputError`.
     inertia_grid : int, optional
         Grid points per principal moment (with a non-zero tolerance); the inertia term
-        ``theta_J`` falls like ``1 / inertia_grid``, the cost grows like its cube.
+        falls like ``1 / inertia_grid``, the cost grows like its cube.
+    _inertia_cell : tuple of ndarray, optional
+        Internal (the inertia box's Gronwall tubes): principal axes (3, 3) and ``body``'s cell
+        ``(lower, upper)`` of principal moments along those axes (``body``'s moments are the
+        cell's centre); the Gronwall constants then hold for every inertia of the cell and
+        the pad adds the cell drift of :func:`~rgocp.reach.inertia_bounds.cell_drift` at
+        every sample.
 
     Returns
     -------
@@ -463,7 +509,14 @@ def lifted_tube(
             f"moments equal), got principal moments {body.principal_moments}."
         )
     exact_case = body.omega_frame == "body" and body.omega_radius == 0
-    closed = bound == "closed_form" or (bound == "auto" and axisymmetric and not exact_case)
+    # Body-frame rate balls go to the local bound under "auto", axisymmetric bodies included:
+    # its rate pad of the d-only motions plus the exact cap's pad (local_bounds, step 8) was
+    # the tighter and the cheaper (J = (30, 30, 50), rate radius 0.005, 210 samples, rate
+    # cover (2, 24): 58 mm in 0.5 s against the closed form's 74 mm in 3.4 s).
+    body_rates = body.omega_frame == "body" and body.omega_radius > 0
+    closed = bound == "closed_form" or (
+        bound == "auto" and axisymmetric and not exact_case and not body_rates
+    )
     # World-frame rate balls stay on the Gronwall bounds under "auto": covered jointly at the
     # default rate cover the local pad is larger there (482 against 446 mm on the hard case
     # rho 0.35 + rate 0.01) and costs 15x the time (one 6-input variational integration per
@@ -476,10 +529,10 @@ def lifted_tube(
     turn = (float(np.linalg.norm(body.omega)) + body.omega_radius) * float(times[-1])
     local = bound == "local" or (
         bound == "auto"
-        and not axisymmetric
+        and not closed
         and not exact_case
         and not world_rates
-        and turn <= LOCAL_MAX_TURN
+        and (body_rates or turn <= LOCAL_MAX_TURN)
     )
     if bound == "local" and exact_case:
         raise InvalidInputError(
@@ -493,7 +546,7 @@ def lifted_tube(
         if closed:
             interior_shells = max(1, int(np.ceil(rho / chord)) - 1)
         else:
-            interior_shells = max(1, round(samples ** (1 / 3) / 3.3))
+            interior_shells = _default_interior_shells(samples)
     interior_shells = as_positive_int(interior_shells, "interior_shells")
     density = 1.0 if closed else _INTERIOR_DENSITY
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
@@ -505,6 +558,8 @@ def lifted_tube(
     delta_b = rho * unit_radius
 
     if body.omega_radius > 0:
+        if omega_cover is None:
+            omega_cover = DEFAULT_RATE_COVER[body.omega_frame]
         try:
             shells, points = omega_cover
         except (TypeError, ValueError) as exc:
@@ -521,29 +576,30 @@ def lifted_tube(
         omega_offsets, delta_omega, rate_chord = np.zeros((1, 3)), 0.0, 0.0
         rate_boundary = np.zeros(1, bool)
     n_rates = len(omega_offsets)
+    # The arguments of a product-ball tube after its kind (closed form or local).
+    product = (
+        body,
+        orientation,
+        times,
+        r,
+        translation,
+        center_radius,
+        tangents,
+        boundary,
+        omega_offsets,
+        rate_boundary,
+        (chord, rate_chord),
+        (delta_b, delta_omega),
+        samples,
+        order,
+    )
     if closed:
-        return _product_ball_tube(
-            "closed_form",
-            body,
-            orientation,
-            times,
-            r,
-            translation,
-            center_radius,
-            tangents,
-            boundary,
-            omega_offsets,
-            rate_boundary,
-            (chord, rate_chord),
-            (delta_b, delta_omega),
-            samples,
-            order,
-        )
+        return _product_ball_tube("closed_form", *product)
 
     fallback = ""
     if local:
         gronwall = None
-        if bound == "auto":
+        if bound == "auto" and not axisymmetric:
             # The Gronwall bounds first: they cost a few per cent of the local ones, and where
             # their pad is already small next to the grasp radius the local bound's few
             # millimetres are not worth 20 to 50 times the time (paper: 10.0 against 5.0 mm,
@@ -569,26 +625,13 @@ def lifted_tube(
                 if np.all(gronwall.pad - center_radius <= GRONWALL_ENOUGH * np.linalg.norm(r)):
                     return gronwall
         try:
-            tube = _product_ball_tube(
-                "local",
-                body,
-                orientation,
-                times,
-                r,
-                translation,
-                center_radius,
-                tangents,
-                boundary,
-                omega_offsets,
-                rate_boundary,
-                (chord, rate_chord),
-                (delta_b, delta_omega),
-                samples,
-                order,
-            )
+            tube = _product_ball_tube("local", *product)
         except InvalidInputError as exc:
             if gronwall is not None:
                 return gronwall
+            if bound == "auto" and axisymmetric:
+                # A body-frame rate ball the local cells cannot certify: the closed form.
+                return _product_ball_tube("closed_form", *product)
             if bound == "local" or fallback:
                 raise InvalidInputError(
                     f"{exc}" + (f" The Gronwall bounds refused too: {fallback}" if fallback else "")
@@ -604,8 +647,9 @@ def lifted_tube(
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
     offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(tangents), 1))])
     rates = body.initial_body_rates(pairs_R0, offsets)
-    # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing.
-    sensitivities = bool(sensitivities) and body.omega_frame == "world"
+    # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing;
+    # over an inertia box they would hold at one inertia only.
+    sensitivities = bool(sensitivities) and body.omega_frame == "world" and _inertia_cell is None
     if sensitivities:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
     else:
@@ -631,10 +675,18 @@ def lifted_tube(
 
     omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
     moments = body.principal_moments
+    if _inertia_cell is None:
+        momenta = np.linalg.norm(np.einsum("kij,jl,kl->ki", pairs_R0, body.inertia, rates), axis=1)
+    else:
+        # Every inertia of the cell: the gains take its extreme moments (they use only the
+        # smallest and the largest), |h| = |J w_B| its largest over the cell, at the corner of
+        # the largest moments.
+        axes, cell_lower, cell_upper = _inertia_cell
+        moments = np.array([cell_lower.min(), cell_upper.max()])
+        momenta = np.linalg.norm(cell_upper * (rates @ axes), axis=1)
     # |h| over the input set: the samples' momenta plus h's Lipschitz bounds in xi (step 7 of
     # attitude_bounds, k_1) and in the rate (J_max), over the covering radii.
     j_max, j_min = float(moments.max()), float(moments.min())
-    momenta = np.linalg.norm(np.einsum("kij,jl,kl->ki", pairs_R0, body.inertia, rates), axis=1)
     momentum_max = (
         float(momenta.max()) + (j_max - j_min) * omega_max * delta_b + j_max * delta_omega
     )
@@ -664,10 +716,23 @@ def lifted_tube(
     pad_first = size * jac * delta_b
     rate_pad = size * gain_omega * delta_omega
 
+    if _inertia_cell is None:
+        inertia_pad = None
+        inertia_term = np.zeros(len(times))
+    else:
+        inertia_pad = inertia_term = cell_drift(
+            (cell_lower + cell_upper) / 2,
+            (cell_lower, cell_upper),
+            axes,
+            pairs_R0[1:],
+            rates[1:],
+            times,
+            r,
+        ).max(axis=0)
     exact = body.omega_frame == "body" and body.omega_radius == 0
     use_second = (pad_second <= pad_first) if order == "second" else np.zeros(len(times), bool)
     orientation_pad = np.where(use_second, pad_second, pad_first)
-    pad = orientation_pad + rate_pad + size * INTEGRATION_ALLOWANCE + center_radius
+    pad = orientation_pad + rate_pad + inertia_term + size * INTEGRATION_ALLOWANCE + center_radius
     second_name = "exact" if exact else "second"
     pad_order = tuple(second_name if s else "first" for s in use_second)
     if order == "first":
@@ -680,8 +745,16 @@ def lifted_tube(
             + ("" if ok else " (rank 2 not certified inside the ball)")
             for s, a, b, ok in zip(use_second, pad_first, pad_second, rank_two, strict=True)
         )
-    if size > 0 and np.any(orientation_pad + rate_pad >= size):
-        worst = int(np.argmax(orientation_pad + rate_pad))
+    total = orientation_pad + rate_pad + inertia_term
+    if size > 0 and not np.all(total < size):
+        worst = int(np.argmax(np.where(np.isnan(total), np.inf, total)))
+        if inertia_term[worst] >= orientation_pad[worst] + rate_pad[worst]:
+            raise InvalidInputError(
+                f"The inertia cell drift (rgocp.reach.inertia_bounds) of the lifted target "
+                f"reaches {inertia_term[worst]:.3g} m at t = {times[worst]:g} s, with the "
+                f"grasp radius |r| = {size:.3g} m: raise `inertia_grid`, shrink "
+                "`inertia_tolerance` or shorten the horizon (`times`; `N` x `dt` in a scenario)."
+            )
         raise InvalidInputError(
             _refusal(
                 times[worst],
@@ -722,7 +795,13 @@ def lifted_tube(
         center=translation,
         center_radius=center_radius,
         sensitivities=sensitivities,
+        inertia_pad=inertia_pad,
     )
+
+
+def _default_interior_shells(samples: int) -> int:
+    """Interior shells of the Gronwall and local covers when not given (see lifted_tube)."""
+    return max(1, round(samples ** (1 / 3) / 3.3))
 
 
 def _sample_rotations(
@@ -768,23 +847,61 @@ def _uncertain_inertia_tube(
             f"{np.round(lower, 6).tolist()} to {np.round(upper, 6).tolist()} kg m^2 whose "
             f"corner violates it by {float(excess.max()):.3g} kg m^2."
         )
-    fractions = (np.arange(grid) + 0.5) / grid
-    per_axis = [lo + (hi - lo) * fractions for lo, hi in zip(lower, upper, strict=True)]
-    half_spacing = (upper - lower) / (2 * grid)
-    if options.get("bound") == "auto":
-        # The first-order inertia drift dominates the pad (170 of 188 mm on the paper's target
-        # at +-5 %), so the local bound's tighter orientation pad would cost one variational
-        # integration per grid inertia for a few millimetres: the Gronwall bounds per member.
-        options = {**options, "bound": "gronwall"}
-    tubes = []
-    for J in np.stack(np.meshgrid(*per_axis, indexing="ij"), -1).reshape(-1, 3):
-        member = RigidBody(
+    index = np.arange(grid)
+    cell_lo = [lo + (hi - lo) * index / grid for lo, hi in zip(lower, upper, strict=True)]
+    cell_hi = [lo + (hi - lo) * (index + 1) / grid for lo, hi in zip(lower, upper, strict=True)]
+    grid_axes = [np.meshgrid(*x, indexing="ij") for x in (cell_lo, cell_hi)]
+    cells = [np.stack(x, -1).reshape(-1, 3) for x in grid_axes]  # per member: lower, upper
+    centres = (cells[0] + cells[1]) / 2
+
+    def member(J: np.ndarray) -> RigidBody:
+        return RigidBody(
             axes @ np.diag(J) @ axes.T,
             body.omega,
             omega_frame=body.omega_frame,
             omega_radius=body.omega_radius,
         )
-        tubes.append(lifted_tube(member, orientation, times, r, **options))
+
+    if options.get("bound") in ("auto", "gronwall"):
+        # Order of the moves (see lifted_tube): orientation and rate first, at the unknown
+        # inertia (Gronwall constants of its cell), then the inertia within the cell at each
+        # sample (inertia_bounds.cell_drift, along the sample's computed motion).
+        box_options = {**options, "bound": "gronwall"}
+        if box_options.get("interior_shells") is None:
+            # At a corner cell's constants the separation gain no longer certifies the rank-two
+            # interior case, which then dominates (paper, +-5 %: 21.7 against the boundary's
+            # 14.6 mm): twice the default shells (17.1 mm; 7290 -> 9153 samples in all).
+            box_options["interior_shells"] = 2 * _default_interior_shells(options["samples"])
+        try:
+            tubes = [
+                lifted_tube(
+                    member(J),
+                    orientation,
+                    times,
+                    r,
+                    **box_options,
+                    _inertia_cell=(axes, lo, hi),
+                )
+                for J, lo, hi in zip(centres, *cells, strict=True)
+            ]
+        except InvalidInputError:
+            tubes = []
+        if tubes:
+            pads = np.stack([tube.pad for tube in tubes])
+            worst = tubes[int(np.argmax(pads[:, -1]))]
+            return replace(
+                worst,
+                points=np.concatenate([tube.points for tube in tubes]),
+                pad=pads.max(axis=0),
+                samples=sum(tube.samples for tube in tubes),
+                inertia_pad=np.stack([tube.inertia_pad for tube in tubes]).max(axis=0),
+                inertia_grid=len(tubes),
+            )
+        options = {**options, "bound": "gronwall"}
+    # Each grid inertia's own tube and the global drift of attitude_bounds.inertia_drift from
+    # the nearest one (any bound; the fallback of the above).
+    half_spacing = (upper - lower) / (2 * grid)
+    tubes = [lifted_tube(member(J), orientation, times, r, **options) for J in centres]
     omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
     size = float(np.linalg.norm(r))
     inertia_pad = size * inertia_drift(lower, upper, half_spacing, omega_max, times)
@@ -925,8 +1042,9 @@ def _product_tube(
             f"The {name} pad of the lifted target cannot be certified from t = "
             f"{times[first]:g} s: the cells of the cover are too large for the motion (a "
             "Volterra check of rgocp.reach.local_bounds, step 6, fails). Raise `samples` (now "
-            f"{samples}), shrink `orientation_radius` (the radius of the `orientation` ball) or "
-            "`omega_radius`, or shorten the horizon (`times`; `N` x `dt` in a scenario)."
+            f"{samples}) or the rate cover's points (`omega_cover`, with a rate ball), shrink "
+            "`orientation_radius` (the radius of the `orientation` ball) or `omega_radius`, "
+            "refine the time grid (`times`; `dt` in a scenario) or shorten the horizon."
         )
     if not np.all(orientation_pad < size):
         worst = int(np.argmax(orientation_pad))

@@ -57,8 +57,9 @@ PAPER: dict[str, Any] = {
         "inertia_tolerance": 0.0,
         "inertia_grid": 3,
         # Rate-ball cover (lifted enclosure, with omega_radius > 0): [shells, boundary points];
-        # None: the tube's default per frame (rgocp.reach.lifted.DEFAULT_RATE_COVER).
-        "omega_cover": None,
+        # "auto": the tube's default per frame (rgocp.reach.lifted.DEFAULT_RATE_COVER). A string,
+        # not None: TOML has no null, and `rgocp scenario` prints every key.
+        "omega_cover": "auto",
         "enclosure": "lifted",
         "pad_order": "second",
         "sensitivities": False,
@@ -421,7 +422,7 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]
 
 
 def _omega_cover(value: object) -> tuple[int, int] | None:
-    if value is None:
+    if value is None or value == "auto":  # None: a JSON document's null
         return None
     if (
         not isinstance(value, (list, tuple))
@@ -429,7 +430,8 @@ def _omega_cover(value: object) -> tuple[int, int] | None:
         or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
     ):
         raise InvalidInputError(
-            f"Expected `target.omega_cover` to be [shells, points] (two integers), got {value!r}."
+            "Expected `target.omega_cover` to be [shells, points] (two integers) or 'auto', "
+            f"got {value!r}."
         )
     return as_positive_int(value[0], "target.omega_cover[0]"), as_positive_int(
         value[1], "target.omega_cover[1]", minimum=4
@@ -494,7 +496,7 @@ _NOTES = {
     "target.center_radius": "uncertainty ball of the centre, m",
     "target.inertia_tolerance": "relative half-width of each principal moment's box",
     "target.inertia_grid": "grid inertias per principal moment certifying the box",
-    "target.omega_cover": "rate-ball cover: [shells, points on the outer shell], or null",
+    "target.omega_cover": "rate-ball cover: [shells, points on the outer shell], or auto",
     "chaser.mass": "kg",
     "chaser.mean_motion": "orbit rate for model = hcw, rad/s",
     "chaser.x0": "initial state: position (m) then velocity (m/s)",

@@ -29,6 +29,7 @@ The variational equations of the flow are quadratic too, and are integrated by t
 
 from __future__ import annotations
 
+import functools
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -111,8 +112,13 @@ def _sparse_rows(M: np.ndarray, L: np.ndarray) -> _SparseRows:
     )
 
 
-def _quadratic_system(c: np.ndarray, sensitivity: bool) -> _SparseRows:
-    """The system ``z' = M vec(w outer z) + L z``, ``M`` (d, 3 d) and ``L`` (d, d)."""
+@functools.lru_cache(maxsize=64)
+def _quadratic_system(c: tuple[float, float, float], sensitivity: bool) -> _SparseRows:
+    """The system ``z' = M vec(w outer z) + L z``, ``M`` (d, 3 d) and ``L`` (d, d).
+
+    Cached by the inertia ratios ``c``: a body is built per measurement in the online loop,
+    and the system is half the cost of building one. The arrays are only read.
+    """
     d = _SIZE_SENSITIVITY if sensitivity else _SIZE_PLAIN
     M = np.zeros((d, 3, d))  # M[row, a, b] multiplies w_a * z_b
     L = np.zeros((d, d))
@@ -138,7 +144,10 @@ def _quadratic_system(c: np.ndarray, sensitivity: bool) -> _SparseRows:
                 # dw_i' = c_i (w_j dw_k + dw_j w_k).
                 M[_DW + 3 * i + col, j, _DW + 3 * k + col] += c[i]
                 M[_DW + 3 * i + col, k, _DW + 3 * j + col] += c[i]
-    return _sparse_rows(M.reshape(d, 3 * d), L)
+    rows = _sparse_rows(M.reshape(d, 3 * d), L)
+    for array in rows[:3]:
+        array.flags.writeable = False  # shared by every body of these ratios (the cache)
+    return rows
 
 
 def _integrate(
@@ -302,7 +311,8 @@ class RigidBody:
         self._omega_radius = as_positive_float(omega_radius, "omega_radius", allow_zero=True)
         J1, J2, J3 = self._moments
         self._c = np.array([(J2 - J3) / J1, (J3 - J1) / J2, (J1 - J2) / J3])
-        self._systems = {flag: _quadratic_system(self._c, flag) for flag in (False, True)}
+        c = tuple(float(v) for v in self._c)
+        self._systems = {flag: _quadratic_system(c, flag) for flag in (False, True)}
         # |w|^2 <= 2 E / J_min and 2 E <= J_max |w0|^2.
         self._rate_growth = float(np.sqrt(self._moments.max() / self._moments.min()))
 

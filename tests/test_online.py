@@ -136,6 +136,32 @@ def test_the_drift_ball_holds_every_motion_of_the_measured_set():
     assert drift_ball(nominal[1], 2.0) is None
 
 
+def test_the_update_s_estimate_and_next_prior_follow_the_measured_motion(paper):
+    """The estimate (read off the tube's nominal sample) is the measured ball's centre moved
+    to T_f at the measured rate, by solve_ivp; the prior ball of the next cycle (integrated
+    over one period only) holds every motion of the measured set."""
+    _, online, body, _ = paper
+    assert np.allclose(body.inertia, INERTIA) and body.omega_frame == "world"
+    p0 = online.problem
+    t, T = 1.0, p0.N * p0.dt
+    R_m = online.initial.center @ so3.exp([0.03, -0.05, 0.02])
+    w_m = body.omega  # world frame; the scenario's eps_omega is 0
+    consistency, info = online._update_target(
+        Measurement(t, R_m, w_m), online.prior_info, [online.momentum]
+    )
+    assert consistency.consistent
+    R_T = _propagate(R_m[None], (R_m.T @ w_m)[None], T - t)[0]
+    assert np.linalg.norm(info.estimate - (online.center[-1] + R_T @ online.grasp_point)) < 1e-9
+    rng = np.random.default_rng(3)
+    starts = _ball_samples(rng, R_m, online.model.eps_R, 60)
+    ball = online._prior_ball(info, t + online.period)
+    rates = np.einsum("kji,j->ki", starts, w_m)
+    next_cycle = _propagate(starts, rates, online.period)
+    assert np.max(so3.distance(ball.center, next_cycle)) <= ball.radius
+    # At T_f they lie within the radius the step reports of the estimate's orientation.
+    assert np.max(so3.distance(R_T, _propagate(starts, rates, T - t))) <= info.radius
+
+
 def test_consistency_accepts_the_truth_and_reports_violations():
     body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
     model = MeasurementModel(0.02)

@@ -284,7 +284,9 @@ class OnlineRun:
 class _TargetInfo:
     """The last accepted target information: the set at ``T_f``, the estimate, and the
     measurement it came from (None: the prior); ``ahead`` its certified orientation balls at
-    the later cycle times (times (T,), centres (T, 3, 3), radii (T,)), the next priors."""
+    the later cycle times (times (T,), centres (T, 3, 3), radii (T,)), the next priors, for
+    the prior only (a measurement's ball at a later time is integrated when it is needed,
+    over the short time since the measurement: :meth:`OnlineInterception._prior_ball`)."""
 
     target: TargetSet
     estimate: np.ndarray
@@ -740,7 +742,13 @@ class OnlineInterception:
         return dataclasses.replace(info, ahead=(times, R, radii))
 
     def _prior_ball(self, info: _TargetInfo, t: float) -> GeodesicBall | None:
-        """The certified orientation ball at ``t`` of the last accepted information."""
+        """The certified orientation ball at ``t`` of the last accepted information.
+
+        The prior's balls are kept on the cycle grid (:meth:`_ahead`); a measurement's are
+        integrated here from its own time to ``t``: one period when none was lost, where the
+        Taylor integrator takes one or two steps instead of the ten of the whole remaining
+        horizon (the cost of the integration is its step count, not its output times).
+        """
         if info.ahead is not None:
             times, R, radii = info.ahead
             hit = np.flatnonzero(np.abs(times - t) < 1e-9)
@@ -768,13 +776,20 @@ class OnlineInterception:
             **self.tube_options,
         )  # fmt: skip
         omega_norm = float(np.linalg.norm(measurement.omega))
-        new = self._ahead(
-            _TargetInfo(tube.target_set(-1), None, measurement, omega_norm, np.nan, tube)
-        )
-        _, R, radii = new.ahead  # the last time is T_f: the estimate and its radius
-        estimate = self.center[-1] + R[-1] @ self.grasp_point
+        # The estimate is the grasp point of the nominal motion (the ball's centre at the
+        # measured rate) at T_f, which the tube has integrated already as its first sample;
+        # over a box of inertias its nominal is one grid member's, so integrate it then.
+        if np.any(self.tube_options.get("inertia_tolerance", 0.0)):
+            R = nominal_motion(self.body, measurement.orientation, measurement.omega, [0.0, h])
+            estimate = self.center[-1] + R[-1] @ self.grasp_point
+        else:
+            estimate = tube.nominal_grasp[-1]
+        radius = drift_radius(self.body, self.model.eps_R, omega_norm, self.model.eps_omega, [h])
         momenta.append(own)
-        return consistency, dataclasses.replace(new, estimate=estimate, radius=float(radii[-1]))
+        new = _TargetInfo(
+            tube.target_set(-1), estimate, measurement, omega_norm, float(radius[0]), tube
+        )
+        return consistency, new
 
     def _cycle(self, k, sensor, plant, plan, info, momenta):
         """One measurement: update the information, run the chain; (step, information)."""

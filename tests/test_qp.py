@@ -200,6 +200,27 @@ def test_update_reuses_the_pattern_and_matches_a_fresh_build(paper):
     assert abs(again.cost - cvx.cost) <= 1e-6 * cvx.cost
 
 
+def test_the_kept_piqp_solver_recovers_after_an_infeasible_re_solve(paper):
+    """PIQP is set up once and only updated (rgocp.ocp.piqp_): an infeasible re-solve in
+    between leaves nothing behind, and every answer equals a fresh qpsolvers call's."""
+    import qpsolvers
+
+    problem = dataclasses.replace(paper, containment="facets", directions=64)
+    solver = QPRGOCP(problem, "piqp")
+    first = solver.solve()
+    far = problem.x0 + np.array([50.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    lost = solver.solve(x0=far)
+    assert first.certified and lost.status == "infeasible" and not lost.certified
+    moved = problem.nominal_endpoint + np.array([0.01, 0.0, -0.01])
+    again = solver.solve(x0=problem.x0, nominal_endpoint=moved)
+    qp = solver.qp
+    fresh = qpsolvers.solve_problem(
+        qpsolvers.Problem(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub), solver="piqp"
+    )
+    assert again.certified and abs(again.cost - first.cost) > 1e-6
+    assert np.max(np.abs(again.u_nominal - qp.unpack(fresh.x)[0])) <= 1e-7
+
+
 def test_update_validates_input(paper):
     solver = QPRGOCP(paper, "piqp")
     with pytest.raises(InvalidInputError, match="target"):

@@ -47,6 +47,7 @@ from .assemble import Certifier, RawAnswer, assemble
 from .between_samples import interior_rows, interval_grid
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
+from .piqp_ import KeptPIQP
 from .problem import RGOCP
 from .qp_status import qp_iterations, qp_solver_seconds, qp_status
 from .registry import FAMILIES, check_options, get_backend
@@ -402,6 +403,7 @@ class QPRGOCP(Resolvable):
         self.solver_iterations: int | None = None
         self._build_time = perf_counter() - start
         self._solves = 0
+        self._kept: KeptPIQP | None = None
 
     def _solve(
         self, target: object, nominal_endpoint: np.ndarray | None, x0: np.ndarray | None
@@ -417,12 +419,17 @@ class QPRGOCP(Resolvable):
             G, h, lb, ub = qp.G, qp.h, qp.lb, qp.ub
         else:
             (G, h), lb, ub = qp.bounds_as_rows(), None, None
-        problem = qpsolvers.Problem(qp.P, qp.q, G, h, qp.A, qp.b, lb, ub)
         try:
             with warnings.catch_warnings():
                 # qpsolvers warns on every unconverged exit; the status carries it instead.
                 warnings.simplefilter("ignore")
-                solution = qpsolvers.solve_problem(problem, solver=self.solver, **self.settings)
+                if self.solver == "piqp":  # set up once, then only its vectors updated
+                    if self._kept is None:
+                        self._kept = KeptPIQP(self.settings)
+                    solution = self._kept.solve(qp)
+                else:
+                    problem = qpsolvers.Problem(qp.P, qp.q, G, h, qp.A, qp.b, lb, ub)
+                    solution = qpsolvers.solve_problem(problem, solver=self.solver, **self.settings)
             error = None
         except Exception as exc:  # a backend's own exception becomes a status
             solution, error = None, f"{type(exc).__name__}: {exc}"

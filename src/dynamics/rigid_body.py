@@ -21,7 +21,7 @@ against rounding; the quaternion is renormalised after every step and at every o
 returned matrices are orthonormal to rounding. Steps have equal lengths of at most
 ``_STEP_ANGLE / w_max``, with ``w_max`` a bound on ``|w_B(t)|`` from the conserved energy,
 independently of the output times, which are evaluated from the series of the step they fall
-in. On the paper's case (``|w| = 0.07 rad/s``, 30 s) that is 10 steps of order 12.
+in. On the paper's case (``|w| = 0.07 rad/s``, 30 s) that is 5 steps of order 14.
 
 The variational equations of the flow are quadratic too, and are integrated by the same kernel
 (:meth:`RigidBody.propagate_with_sensitivity`).
@@ -40,9 +40,23 @@ from ..geometry.so3 import _hat, as_rotation_matrix
 
 __all__ = ["RigidBody"]
 
-#: Step length times the bound on ``|w|``, radians. The Taylor series of the motion converges
-#: within a time of order ``1 / |w|``; a quarter of that keeps the order needed small.
-_STEP_ANGLE = 0.25
+#: Step length times the bound ``W`` on ``|w|``, radians. Why the series converge on such a step:
+#: (1) Euler's equation is ``w' = B(w, w)`` with ``|B(a, b)| <= (sqrt(3) / 2) |a| |b|`` (as
+#: ``|c_i| <= 1``), so by Cauchy's majorants the Taylor coefficients of ``w`` about any time where
+#: ``|w| <= W`` are bounded by those of ``y' = y^2``, ``y(0) = W``: ``|w_n| <= W^(n+1)``,
+#: convergent for ``|t| < 1 / W``; (2) the quaternion obeys ``q' = q (0, w) / 2``, linear with
+#: ``|q (0, w)| = |q| |w|``, majorised by ``y' = W y / (2 (1 - W t))``, ``y = (1 - W t)^(-1/2)``,
+#: whose coefficients are at most ``W^n``; (3) so on a step of ``a / W`` the ``n``-th term of the
+#: state is at most ``a^n`` relative to its size: with ``a = 1/2`` the truncation test of
+#: :data:`_TERM_TOLERANCE` holds by order 58 at worst, within :data:`_MAX_ORDER` (in practice 14).
+#: The variational states' majorants carry a factor polynomial in ``n`` as well (their linear
+#: coefficients reach ``sqrt(3) W``); they converge on the same disc, and an order reaching
+#: :data:`_MAX_ORDER` raises rather than truncates. Half the radius rather than the quarter used
+#: before: half the steps at two more orders each, 40 % less time for equal results (on the
+#: paper's case and on an unstable spin about the intermediate axis the orientations of the two
+#: step lengths differ by rounding only: 2e-15, and 1e-11 after 80 s, where the unstable motion
+#: amplifies rounding whatever the step).
+_STEP_ANGLE = 0.5
 
 #: A Taylor series is truncated after two consecutive terms, scaled by the state's size, below
 #: this. It is below the double-precision unit roundoff, so truncation does not limit accuracy.

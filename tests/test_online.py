@@ -247,11 +247,43 @@ def test_every_step_keeps_the_guarantee_and_the_miss_its_tolerance(paper):
 def test_guarantee_with_the_chaser_integrated_by_solve_ivp(paper):
     scenario, _, body, ball = paper
     scenario = dict(scenario, online=dict(scenario["online"], period=5.0))
-    online5 = online_from_scenario(scenario)
+    online5 = online_from_scenario(scenario, cheaper_final=False)  # every cycle checked
     (report,) = monte_carlo(online5, body, ball, 1, seed=4, method="solve_ivp")
     assert len(report.run.steps) == 5
     assert all(report.guaranteed) and all(report.in_set)
     assert report.miss_m <= report.run.tolerance_m
+
+
+def test_stopping_when_it_costs_no_more_keeps_the_guarantee(paper):
+    """Step 3 (a'): a committing re-plan made final spends, from its step on, exactly its
+    controls with the offset (F), which is within its nominal alone (C); the harness's
+    independent check holds at every step and the miss is within its tolerance."""
+    _, online, body, ball = paper
+    reports = monte_carlo(online, body, ball, 4, seed=3, corner_fraction=0.5)
+    stopped = 0
+    for r in reports:
+        assert all(r.guaranteed) and r.miss_m <= r.run.tolerance_m <= online.problem.delta_nom
+        final = r.run.steps[r.run.final_step]
+        if "offset towards the estimate" not in final.why:
+            continue
+        stopped += 1
+        plan, k = final.plan, final.k
+        assert final.mode == "final" and plan.offset_start == online.P
+        spent = float(np.sum(r.run.controls[k:] ** 2))
+        nominal = float(np.sum(plan.u**2))
+        assert spent <= nominal + 1e-12
+        # The controls applied are the plan's, its offset from the next measurement on.
+        applied = r.run.controls[k:] - plan.u
+        assert np.allclose(applied[: online.P], 0.0)
+        assert np.allclose(applied[online.P :], applied[online.P], atol=1e-15)
+        assert np.linalg.norm(applied[online.P]) <= plan.R * (1 + 1e-12)
+    assert stopped >= 2
+    # Without the rule the loop commits while it can: a later final, never this one.
+    late = online_from_scenario(paper[0], cheaper_final=False)
+    (kept,) = monte_carlo(late, body, ball, 1, seed=3, corner_fraction=0.5)
+    assert all(kept.guaranteed)
+    assert kept.run.steps[kept.run.final_step].k > reports[0].run.steps[reports[0].run.final_step].k
+    assert "offset towards the estimate" not in kept.run.steps[kept.run.final_step].why
 
 
 def test_the_guarantee_check_can_fail(paper):

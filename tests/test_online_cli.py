@@ -28,7 +28,10 @@ def test_online_writes_every_run_and_step(tmp_path):
     for run in document["runs"]:
         assert set(run["truth"]) == {"orientation", "omega_body"}
         assert run["miss_m"] <= run["tolerance_m"]
-        assert len(run["steps"]) == 5  # t = 5, 10, ..., 25
+        # t = 5, 10, ... to the cycle that went final (25 at the latest).
+        times = [step["t"] for step in run["steps"]]
+        assert times == [5.0 * (i + 1) for i in range(len(times))] and 1 <= len(times) <= 5
+        assert run["steps"][-1]["mode"] in ("final", "final_prior_set")
         for step in run["steps"]:
             assert STEP_KEYS <= set(step)
             assert step["guaranteed"] is True and step["cycle_ms"] > 0

@@ -280,7 +280,7 @@ def test_the_guarantee_with_the_disturbed_chaser_integrated_by_solve_ivp(disturb
     scenario, _, body, ball = disturbed
     slow = copy.deepcopy(scenario)
     slow["online"]["period"] = 5.0
-    online = online_from_scenario(slow)
+    online = online_from_scenario(slow, cheaper_final=False)  # every cycle checked
     (report,) = monte_carlo(
         online, body, ball, 1, seed=6, method="solve_ivp", disturbances=("adversarial",)
     )

@@ -557,19 +557,22 @@ def monte_carlo(
         Cycled over the runs (:data:`DISTURBANCES`; ignored when ``w_max = 0``).
     """
     runs = as_positive_int(runs, "runs")
-    rng = np.random.default_rng(seed)
     p = online.problem
     reports = []
-    for r in range(runs):
+    # Each run draws its truth, its target's measurements and its chaser from streams of its
+    # own: two loops compared on one seed meet the same truths, and the same noise up to their
+    # first different decision (a loop that stops earlier asks for fewer measurements).
+    for r, stream in enumerate(np.random.SeedSequence(seed).spawn(runs)):
+        truth_rng, sensor_rng, plant_rng = (np.random.default_rng(s) for s in stream.spawn(3))
         truth = sample_truth(
             body, ball, p.times, online.grasp_point, online.center, online.center_radius,
-            rng, boundary=r % 4 == 0,
+            truth_rng, boundary=r % 4 == 0,
         )  # fmt: skip
         noise = "corner" if r < round(corner_fraction * runs) else "uniform"
-        sensor = Sensor(truth, online.model, body, p.dt, rng, noise, drop, late, delay)
+        sensor = Sensor(truth, online.model, body, p.dt, sensor_rng, noise, drop, late, delay)
         disturbance = disturbances[r % len(disturbances)] if online.uncertainty.w_max else "none"
         plant = DisturbedPlant(
-            p.dynamics, p.dt, p.x0, online.uncertainty, rng, disturbance, noise, method
+            p.dynamics, p.dt, p.x0, online.uncertainty, plant_rng, disturbance, noise, method
         )
         # The problem's x0 is the initial measurement: the truth is anywhere consistent with it.
         plant.state = p.x0 + plant.error()

@@ -23,11 +23,18 @@ with measurement noise at the corners of its bounds) per configuration, 1 Hz mea
   open-loop plan of the same bounds (the scenario's RG-OCP solved once over the whole horizon,
   offsets from the start): its nominal alone (``effort open``, which does not intercept the
   truth) and its control that reaches each truth (``open to truth``, nominal plus the constant
-  witness offset of the true grasp point, which only an oracle could apply; median over runs).
+  witness offset of the true grasp point, which only an oracle could apply; median over runs),
+  and the least effort of any control that brings the undisturbed chaser to the true grasp
+  point (``least to truth``, no limits: a lower bound for every controller that ends there);
+- ``stops``: whether a committing re-plan goes final where that costs no more than its
+  nominal (``when cheaper``, the loop's default, :mod:`rgocp.online.loop` step 3 (a')) or the
+  loop commits while it can (``at the end``).
 
 Rows: the baseline (PIQP, every program rebuilt at every cycle), the aim (PIQP, programs built
-once, ``runs`` runs), the aim going final once its miss bound is within 45 mm (``final
-within``: fewer late commits), and the undisturbed loop without losses (issue 13's setting).
+once, ``runs`` runs), the aim committing to the end (``runs`` runs: the same cycles as before
+the stop rule, for the cycle times), the aim going final once its miss bound is within 45 mm
+(``final within``: fewer late commits), and the undisturbed loop without losses (issue 13's
+setting).
 Each row warms up with one run first (imports; each remaining-horizon program built once per
 configuration), which the table does not count. BLAS runs on one thread. The machine may be
 shared: the numbers are medians of many cycles, but a loaded machine shifts them.
@@ -52,6 +59,7 @@ __all__ = ["format_table", "main", "run"]
 
 COLUMNS = (
     "programs",
+    "stops",
     "final within (mm)",
     "w_max",
     "eps x, v",
@@ -75,6 +83,7 @@ COLUMNS = (
     "effort closed",
     "effort open",
     "open to truth",
+    "least to truth",
     "final_prior_set",
 )
 
@@ -84,17 +93,19 @@ DISTURBED = {"w_max": 1e-4, "chaser_eps_position": 1e-3, "chaser_eps_velocity": 
 LOSSES = {"drop": 0.1, "late": 0.1, "delay": 0.5}
 
 
-def _configurations(runs: int) -> list[tuple[str, dict, dict, int]]:
-    """(programs, bounds, losses, runs): the baseline, the aim, the aim going final once its
-    miss bound is within 45 mm, the undisturbed loop."""
+def _configurations(runs: int) -> list[tuple[str, bool, dict, dict, int]]:
+    """(programs, cheaper_final, bounds, losses, runs): the baseline, the aim, the aim
+    committing to the end (no stop rule), the aim going final once its miss bound is within
+    45 mm, the undisturbed loop."""
     few = max(4, runs // 4)
     calm = {key: 0.0 for key in DISTURBED}
     early = {**DISTURBED, "final_within": 0.045}
     return [
-        ("rebuilt", DISTURBED, LOSSES, few),
-        ("built once", DISTURBED, LOSSES, runs),
-        ("built once", early, LOSSES, few),
-        ("built once", calm, {}, few),
+        ("rebuilt", True, DISTURBED, LOSSES, few),
+        ("built once", True, DISTURBED, LOSSES, runs),
+        ("built once", False, DISTURBED, LOSSES, runs),
+        ("built once", True, early, LOSSES, few),
+        ("built once", True, calm, {}, few),
     ]
 
 
@@ -105,10 +116,12 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
 
     base = load("paper")
     rows = []
-    for programs, bounds, losses, count in _configurations(runs):
+    for programs, cheaper, bounds, losses, count in _configurations(runs):
         scenario = copy.deepcopy(base)
         scenario["online"].update(solver="qp:piqp", period=1.0, eps_R=0.02, **bounds)
-        online = online_from_scenario(scenario, rebuild=programs == "rebuilt")
+        online = online_from_scenario(
+            scenario, rebuild=programs == "rebuilt", cheaper_final=cheaper
+        )
         body, ball = target_body(scenario)
         monte_carlo(online, body, ball, 1, seed=seed + 1, **losses)  # warm-up, not counted
         reports = monte_carlo(online, body, ball, count, seed=seed, **losses)
@@ -126,10 +139,12 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
         for r in reports:
             s = reach_point(G, open_loop.R_delta, r.truth.grasp(online.problem.N) - final)
             to_truth.append(float(np.sum((open_loop.u_nominal + open_loop.R_delta * s) ** 2)))
+        least = _least_effort(online, [r.truth.grasp(online.problem.N) for r in reports])
         cpu = [s.cycle_cpu_ms for s in steps]
         rows.append(
             {
                 "programs": programs,
+                "stops": "when cheaper" if cheaper else "at the end",
                 "final within (mm)": 1e3 * bounds.get("final_within", 0.0),
                 "w_max": bounds["w_max"],
                 "eps x, v": f"{bounds['chaser_eps_position']:g}, {bounds['chaser_eps_velocity']:g}",
@@ -152,6 +167,7 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
                 "effort closed": float(np.median([r.run.effort for r in reports])),
                 "effort open": float(np.sum(open_loop.u_nominal**2)),
                 "open to truth": float(np.median(to_truth)),
+                "least to truth": float(np.median(least)),
                 "final_prior_set": int(sum(s.mode == "final_prior_set" for s in steps)),
             }
         )
@@ -159,6 +175,22 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
     for row in rows:
         row["x rebuild"] = row["cycle med (ms)"] / baseline
     return rows
+
+
+def _least_effort(online, points: Sequence[np.ndarray]) -> np.ndarray:
+    """``min sum_k |u_k|^2`` over controls that bring the undisturbed chaser from ``x0`` to
+    each point at ``T_f`` (no limits: a lower bound of what any controller that ends there
+    spends), N^2: ``|H^+ (y - P A^N x0)|^2`` with ``H`` the map of the stacked controls."""
+    p = online.problem
+    A, B = online.Ad, online.Bd
+    blocks, power = [], np.eye(A.shape[0])
+    for _ in range(p.N):  # A^(N-1-k) B for k = N-1 down to 0
+        blocks.append((power @ B)[online.pos])
+        power = A @ power
+    H = np.hstack(blocks[::-1])
+    free = (power @ p.x0)[online.pos]
+    pinv = np.linalg.pinv(H)
+    return np.array([float(np.sum((pinv @ (y - free)) ** 2)) for y in points])
 
 
 def format_table(rows: Sequence[dict]) -> str:

@@ -50,6 +50,8 @@ class KeptPIQP:
             solver = piqp.SparseSolver()
             solver.settings.verbose = False
             for name, value in self.settings.items():
+                if name == "kkt_solver" and isinstance(value, str):  # an enum member's name
+                    value = getattr(piqp.KKTSolver, value)
                 setattr(solver.settings, name, value)
             solver.setup(qp.P, qp.q, qp.A, qp.b, qp.G, None, qp.h, qp.lb, qp.ub)
             self._solver = solver

@@ -140,6 +140,12 @@ __all__ = [
 #: Facet directions of the QP path (within 2 % of the exact ellipsoid on the paper's problem).
 QP_DIRECTIONS = 256
 
+#: PIQP's settings for the loop's programs: the KKT system with the inequalities condensed and
+#: three Ruiz scaling passes instead of ten. On the paper's re-plans that is 12 iterations
+#: instead of 14 and 0.96 ms instead of 1.35 per solve, the same answers to the solver's
+#: tolerance (every one re-checked exactly); the multistage KKT solver took 25 ms.
+PIQP_SETTINGS = {"kkt_solver": "sparse_ldlt_cond", "preconditioner_iter": 3}
+
 #: What a cycle can end in (module docstring, step 3).
 MODES = ("replan", "final", "final_prior_set", "kept_final", "model_violation")
 
@@ -592,7 +598,8 @@ class OnlineInterception:
             family = self.backend.family
             if family == "qp":
                 base = dataclasses.replace(base, containment="facets", directions=QP_DIRECTIONS)
-                self.programs[key] = QPRGOCP(base, solver=self.solver)
+                settings = PIQP_SETTINGS if self.solver == "qp:piqp" else {}
+                self.programs[key] = QPRGOCP(base, solver=self.solver, **settings)
             elif family == "conic":
                 # Measured sets vary a little in their hull vertices: room for a few more.
                 self.programs[key] = ConicRGOCP(

@@ -433,9 +433,9 @@ class OnlineInterception:
         commits that would follow cost effort (each reaches less, the last correction comes
         late) for a bound already good enough. 0 (the default): commit to the end.
     cheaper_final : bool
-        Go final where the final re-plan's effort-to-go is within the committing re-plan's
-        nominal alone (module docstring, step 3 (a')); False: commit while a commit is
-        certified.
+        Make a committing re-plan final at once where its controls with the offset towards
+        the estimate cost no more than its nominal alone (module docstring, step 3 (a'));
+        False: commit while a commit is certified.
     """
 
     def __init__(
@@ -775,9 +775,9 @@ class OnlineInterception:
         """The certified orientation ball at ``t`` of the last accepted information.
 
         The prior's balls are kept on the cycle grid (:meth:`_ahead`); a measurement's are
-        integrated here from its own time to ``t``: one period when none was lost, where the
-        Taylor integrator takes one or two steps instead of the ten of the whole remaining
-        horizon (the cost of the integration is its step count, not its output times).
+        integrated here from its own time to ``t``: one period when none was lost, one Taylor
+        step instead of the steps of the whole remaining horizon (an integration costs its
+        step count, not its output times).
         """
         if info.ahead is not None:
             times, R, radii = info.ahead
@@ -914,9 +914,9 @@ class OnlineInterception:
         """Why the committing re-plan should go final now, or None (step 3, (a')).
 
         Made final (its offset chosen now, acting from the next measurement on) the plan
-        applies ``F`` N^2 from here; kept committing, at least its nominal's ``C`` (later
-        corrections only add). ``F <= C``: stopping costs no more than going on, whatever
-        comes.
+        applies ``F`` N^2 from here; kept committing, its nominal's ``C`` plus what later
+        plans change, mostly increases late in the horizon. Stop when ``F <= C`` (a rule,
+        not a proof: module docstring).
         """
         u = committing.u[k - committing.start :]
         nominal = float(np.sum(u**2))

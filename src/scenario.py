@@ -95,7 +95,8 @@ PAPER: dict[str, Any] = {
     # chaser disturbed by |w| <= w_max m/s^2 and measured within chaser_eps_position m and
     # chaser_eps_velocity m/s; the target's measurements lost with probability drop_fraction
     # or made `delay` s before they arrive with probability late_fraction (Monte Carlo runs);
-    # final_within > 0: go final once the final miss bound is within it, m (0: commit to the end).
+    # final_within > 0: go final once the final miss bound is within it, m (0: commit to the end);
+    # cheaper_final: a committing re-plan goes final where that costs no more than its nominal.
     "online": {
         "period": 1.0,
         "eps_R": 0.02,
@@ -111,6 +112,7 @@ PAPER: dict[str, Any] = {
         "late_fraction": 0.0,
         "delay": 0.0,
         "final_within": 0.0,
+        "cheaper_final": True,
     },
 }
 
@@ -275,7 +277,12 @@ _ONLINE_BOUNDS = {
 
 def _check_online_uncertainty(online: Mapping[str, Any]) -> None:
     """Each bound a finite number >= 0, the fractions at most 1 together, the delay shorter
-    than the period (a late measurement is older than the cycle, newer than the last)."""
+    than the period (a late measurement is older than the cycle, newer than the last), the
+    stop rule a boolean."""
+    if not isinstance(online["cheaper_final"], bool):
+        raise InvalidInputError(
+            f"Expected `online.cheaper_final` to be true or false, got {online['cheaper_final']!r}."
+        )
     for key, unit in _ONLINE_BOUNDS.items():
         value = online[key]
         number = value if isinstance(value, (int, float)) and not isinstance(value, bool) else None

@@ -91,3 +91,23 @@ def test_online_records_the_bounds_the_mode_and_why(tmp_path):
         assert step["bounds"]["eps_position"] == 1e-3 and step["why"]
         assert step["bounds"]["v_max_used"] < 0.25
         assert step["source"].split(" ")[0] in ("measured", "late", "dropped:")
+
+
+def test_the_stop_rule_is_a_scenario_key_and_an_option(tmp_path):
+    path = tmp_path / "yes.toml"
+    path.write_text('[online]\ncheaper_final = "yes"\n')
+    code, _, err = _run(["online", str(path), "--runs", "1", "--out", str(tmp_path)])
+    assert code == 2 and "`online.cheaper_final` to be true or false" in err
+    argv = ["online", "paper", "--runs", "1", "--period", "5", "--seed", "3"]
+    finals = {}
+    for extra in ([], ["--commit-to-end"]):
+        out = tmp_path / ("end" if extra else "rule")
+        code, text, _ = _run([*argv, "--out", str(out), *extra])
+        assert code == 0, text
+        document = json.loads((out / "online.json").read_text())
+        assert document["scenario"]["online"]["cheaper_final"] is not bool(extra)
+        (run,) = document["runs"]
+        finals[bool(extra)] = (run["steps"][-1]["t"], run["steps"][-1]["why"])
+    assert "offset towards the estimate" in finals[False][1]
+    assert "offset towards the estimate" not in finals[True][1]
+    assert finals[True][0] > finals[False][0]

@@ -3,7 +3,7 @@
 The bounds (``--w-max``, ``--chaser-eps-position``, ``--chaser-eps-velocity``, ``--drop``,
 ``--late``, ``--delay``, ``--final-within``) override the scenario's ``[online]`` keys of the
 same names (``drop_fraction``, ``late_fraction`` for the two fractions) and are checked like
-them.
+them; ``--commit-to-end`` sets ``cheaper_final = false`` (no stop rule).
 Writes ``online.json`` (the resolved scenario, a summary and one entry per run: the true target,
 its disturbance, ``miss_m``, ``tolerance_m``, ``speed_excess_mps`` and the steps with ``t``,
 ``mode``, ``why``, ``source``, ``bounds``, ``radius``, ``R_delta``, ``status``, ``cycle_ms`` and
@@ -33,6 +33,11 @@ def register(subparsers: Any) -> None:
     online.add_argument("--period", type=float, help="seconds between measurements (override)")
     online.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     online.add_argument("--out", default="out", help="folder for online.json (default: out)")
+    online.add_argument(
+        "--commit-to-end",
+        action="store_true",
+        help="no stop rule: commit while a commit is certified (online.cheaper_final = false)",
+    )
     for flag, key, words in _BOUND_OPTIONS:
         online.add_argument(flag, type=float, dest=key, help=f"{words} (default: online.{key})")
     online.set_defaults(run=run)
@@ -95,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
         scenario["online"]["period"] = args.period
     if args.runs is not None:
         scenario["online"]["runs"] = args.runs
+    if args.commit_to_end:
+        scenario["online"]["cheaper_final"] = False
     for _, key, _ in _BOUND_OPTIONS:
         if getattr(args, key) is not None:
             scenario["online"][key] = getattr(args, key)

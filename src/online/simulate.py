@@ -482,7 +482,8 @@ def online_from_scenario(
 ) -> OnlineInterception:
     """The loop of a resolved scenario (its ``[online]`` table; ``period`` overrides).
 
-    ``options`` go on to :class:`OnlineInterception` (``rebuild=True``).
+    ``options`` go on to :class:`OnlineInterception` (``rebuild=True``) and override the
+    table's (``cheaper_final=False``).
     """
     from ..scenario import build, target_body
 
@@ -513,7 +514,7 @@ def online_from_scenario(
             tube_options=tube_options,
             uncertainty=uncertainty_from_scenario(scenario),
             final_within=o["final_within"],
-            **options,
+            **{"cheaper_final": o["cheaper_final"], **options},
         )
     except InvalidInputError as exc:
         message = str(exc)

@@ -288,3 +288,55 @@ def test_the_guarantee_with_the_disturbed_chaser_integrated_by_solve_ivp(disturb
     assert all(report.guaranteed) and all(report.in_set)
     assert report.speed_excess <= 0.0
     assert report.miss_m <= report.run.tolerance_m
+
+
+def _velocity_limit(online, n, p):
+    """The upper velocity limit per component as the program's rows impose it, m/s (3,):
+    the ``v_max`` row (scaled by ``1 - tau``) or the state row (margin ``tau max(1, |b|)``),
+    whichever is tighter."""
+    from rgocp.ocp.containment import CERTIFICATE_MARGIN as tau
+
+    limits = online.limits_for(n, p)
+    vel = np.asarray(online.problem.dynamics.velocity_indices)
+    limit = np.full(3, (1.0 - tau) * limits["v_max"])
+    upper = limits.get("state_upper")
+    if upper is not None:
+        b = upper[vel]
+        limit = np.minimum(limit, b - tau * np.maximum(1.0, np.abs(b)))
+    return limit
+
+
+def test_hcw_velocity_rows_leave_each_component_the_room_of_its_move():
+    """HCW at n = 0.05 rad/s, dt = 1 s, P = 1 (the red team's case): the committing program's
+    velocity rows, moved by the largest move of the tail at the next measurement (independent
+    supports on a fine grid of its own), stay within the next final program's rows, component
+    by component; one scalar v_max tightened by the largest component's bound does not."""
+    scenario = copy.deepcopy(load("paper"))
+    scenario["chaser"].update(model="hcw", mean_motion=0.05)
+    scenario["online"].update(PAPER_BOUNDS)
+    online = online_from_scenario(scenario)
+    A, u, dt, P, per = online.problem.dynamics.A, UNCERTAINTY, 1.0, online.P, 100
+    assert P == 1 and online.problem.dt == dt
+    step = expm(A * dt / per)
+    flows = [np.eye(6)]
+    for _ in range(online.problem.N * per):
+        flows.append(flows[-1] @ step)
+    flows = np.array(flows)[:, 3:]  # velocity rows of Phi
+    g = u.eps_position * np.linalg.norm(flows[:, :, :3], axis=2) + u.eps_velocity * np.linalg.norm(
+        flows[:, :, 3:], axis=2
+    )
+    f = np.linalg.norm(flows[:, :, 3:], axis=2)
+    b = online.bounds
+    short = 0.0
+    for n in (30, 20, 10, 4):
+        move = np.zeros(3)
+        for i in range(0, (n - P) * per + 1, 7):  # tau' after the next measurement
+            window = f[i : i + P * per + 1]
+            disturbance = u.w_max * np.trapezoid(window, dx=dt / per, axis=0) * (1 + 1e-3)
+            move = np.maximum(move, g[i + P * per] + g[i] + disturbance)
+        room = _velocity_limit(online, n - P, 0) - _velocity_limit(online, n, P)
+        assert np.all(move <= room + 1e-12), (n, move - room)
+        vel = [3, 4, 5]
+        scalar_room = b.tightening(n, P)[vel].max() - b.tightening(n - P, 0)[vel].max()
+        short = min(short, float((scalar_room - move).min()))
+    assert short < -1e-5  # the scalar row leaves a component short of its move

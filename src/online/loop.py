@@ -67,11 +67,13 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    and its optimum costs no more than the tail. The tail is also the candidate of (d), which
    is used only when every solve fails: a fallback says so in the step's ``why``. Where it
    fails: for components that bend within an interval (HCW's velocities) the program's rows
-   between samples carry an a-priori allowance that depends on the start state, and the one
-   scalar ``v_max`` is tightened by the largest component's bound, which for unequal
-   components (HCW) can leave one component less room than its shift (a red-team measurement:
-   -1.4e-4 m/s at ``n = 0.05``, ``dt = 1`` s); so (c)'s feasibility is not claimed there, and
-   (d) then keeps the guarantee. The double integrator's components are equal.
+   between samples carry an a-priori curvature allowance that depends on the start state and
+   the horizon, and the re-check's curvature term moves with the start state; so (c)'s
+   feasibility is not claimed there, and (d) then keeps the guarantee. The velocity rows are
+   per component where the components' bounds differ (:meth:`OnlineInterception.limits_for`),
+   which gives every component its room at the samples and sub-grid points (the one scalar
+   ``v_max`` tightened by the largest bound did not: -1.4e-4 m/s at ``n = 0.05``, ``dt = 1``
+   s); the double integrator's components are equal and do not bend.
 5. **Late and lost measurements.** A dropped target measurement changes nothing of the
    target's information: the chain runs with the last accepted set and estimate (``source``
    says which). A measurement made ``d`` s before the cycle is tested against the prior at its
@@ -559,21 +561,37 @@ class OnlineInterception:
 
         ``U`` (:meth:`~rgocp.online.uncertainty.ChaserBounds.tightening`) and ``pi``
         (:meth:`~rgocp.online.uncertainty.ChaserBounds.pad`), divided by ``1 - tau`` where the
-        program scales the row by it (uncertainty, step 5).
+        program scales the row by it (uncertainty, step 5). Where the velocity components'
+        ``U`` differ (HCW) the velocity limit is per component: ``v_max`` is tightened by the
+        smallest ``U`` and each component ``c`` gets the state rows ``|v_c| <= v_max - U_c``
+        (uncertainty, step 5: each component then has exactly its own room; the one scalar
+        tightened by the largest ``U`` left the others less room than their shift); where
+        they are equal (the double integrator's, to 1e-12 relative) the scalar alone.
         """
         p0, b = self.problem, self.bounds
         U = b.tightening(n, p)
         pad = b.pad(n, p)
         scale = 1.0 / (1.0 - CERTIFICATE_MARGIN)
         out: dict[str, Any] = {"tightening": U, "pad_m": pad}
+        size = p0.dynamics.n_state
+        upper = None if p0.state_upper is None else p0.state_upper - U
+        lower = None if p0.state_lower is None else p0.state_lower + U
         if p0.v_max is not None:
             vel = np.asarray(p0.dynamics.velocity_indices)
-            out["v_max"] = p0.v_max - float(U[vel].max()) * scale
+            Uv = U[vel]
+            if Uv.max() - Uv.min() <= 1e-12 * Uv.max():
+                out["v_max"] = p0.v_max - float(Uv.max()) * scale
+            else:
+                out["v_max"] = p0.v_max - float(Uv.min()) * scale
+                upper = np.full(size, np.inf) if upper is None else upper
+                lower = np.full(size, -np.inf) if lower is None else lower
+                upper[vel] = np.minimum(upper[vel], p0.v_max - Uv)
+                lower[vel] = np.maximum(lower[vel], -(p0.v_max - Uv))
         out["delta_nom"] = p0.delta_nom - pad * scale
-        if p0.state_upper is not None:
-            out["state_upper"] = p0.state_upper - U
-        if p0.state_lower is not None:
-            out["state_lower"] = p0.state_lower + U
+        if upper is not None:
+            out["state_upper"] = upper
+        if lower is not None:
+            out["state_lower"] = lower
         return out
 
     def _program(self, n: int, p: int, x: np.ndarray, target: TargetSet, endpoint: np.ndarray):

@@ -59,12 +59,20 @@ the position rows; a plan made at time ``t_k`` for ``n`` remaining steps, ``h = 
    :mod:`~rgocp.online.loop`). In the program ``v_max`` becomes ``v_max - U / (1 - tau)``
    (``tau`` the certificate margin, which scales that whole row), so the margin never eats
    into that room; a state bound ``b`` becomes ``b - U`` (its margin is absolute, ``tau
-   max(1, |b|)``, and moves by at most ``tau U`` with it). The room is per component: the one
-   scalar ``v_max`` is tightened by the largest velocity component's ``U``, and with unequal
-   components (HCW) ``max U^c(n) - max U^f(n - P)`` can fall below one component's shift
-   (measured: -1.4e-4 m/s at ``n = 0.05``, ``dt = 1`` s, ``P = 1``), so the recursive step is
-   claimed only where the components' bounds are equal (the double integrator's); a
-   per-component ``v_max`` would restore it.
+   max(1, |b|)``, and moves by at most ``tau U`` with it). The room is per component, so the
+   velocity limit must be too where the components' ``U`` differ (HCW): one scalar ``v_max``
+   tightened by the largest component's ``U`` leaves ``max U^c(n) - max U^f(n - P)``, which
+   can fall below one component's shift (measured: -1.4e-4 m/s at ``n = 0.05``, ``dt = 1`` s,
+   ``P = 1``). The loop then tightens ``v_max`` by the smallest ``U`` and adds, per velocity
+   component ``c``, the state rows ``|v_c| <= v_max - U_c``: at the samples and the sub-grid
+   points each component's row moves by at most its shift and meets the next final
+   program's, ``v_max - U^f_c(n - P)``; the margins ``tau max(1, |b|)`` of the two rows are
+   both ``tau`` while ``v_max - U <= 1`` m/s (the paper's ``v_max`` is 0.25 m/s), so the room
+   is exact there. What this does not cover, for components that bend within an interval:
+   the curvature allowances between samples (the program's, an a-priori bound computed from
+   its build-time ``x0`` and horizon; the re-check's, from the answer's own trajectory, which
+   the shift moves too), so the recursive step is claimed only for components that do not
+   bend (the double integrator's).
 6. **Reach.** A final plan made from ``x_m`` lands at the planned point plus
    ``P Phi(h) e + int P Phi(h - s) E w ds``, of norm at most ``rho_0(h) + W(h)`` with
    ``rho_0(h) = eps_p |P Phi(h) P^T| + eps_v |P Phi(h) V^T|`` and ``W(h) = w_max int_0^h |P

@@ -136,6 +136,32 @@ def test_the_drift_ball_holds_every_motion_of_the_measured_set():
     assert drift_ball(nominal[1], 2.0) is None
 
 
+def test_the_update_s_estimate_and_next_prior_follow_the_measured_motion(paper):
+    """The estimate (read off the tube's nominal sample) is the measured ball's centre moved
+    to T_f at the measured rate, by solve_ivp; the prior ball of the next cycle (integrated
+    over one period only) holds every motion of the measured set."""
+    _, online, body, _ = paper
+    assert np.allclose(body.inertia, INERTIA) and body.omega_frame == "world"
+    p0 = online.problem
+    t, T = 1.0, p0.N * p0.dt
+    R_m = online.initial.center @ so3.exp([0.03, -0.05, 0.02])
+    w_m = body.omega  # world frame; the scenario's eps_omega is 0
+    consistency, info = online._update_target(
+        Measurement(t, R_m, w_m), online.prior_info, [online.momentum]
+    )
+    assert consistency.consistent
+    R_T = _propagate(R_m[None], (R_m.T @ w_m)[None], T - t)[0]
+    assert np.linalg.norm(info.estimate - (online.center[-1] + R_T @ online.grasp_point)) < 1e-9
+    rng = np.random.default_rng(3)
+    starts = _ball_samples(rng, R_m, online.model.eps_R, 60)
+    ball = online._prior_ball(info, t + online.period)
+    rates = np.einsum("kji,j->ki", starts, w_m)
+    next_cycle = _propagate(starts, rates, online.period)
+    assert np.max(so3.distance(ball.center, next_cycle)) <= ball.radius
+    # At T_f they lie within the radius the step reports of the estimate's orientation.
+    assert np.max(so3.distance(R_T, _propagate(starts, rates, T - t))) <= info.radius
+
+
 def test_consistency_accepts_the_truth_and_reports_violations():
     body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
     model = MeasurementModel(0.02)
@@ -221,11 +247,43 @@ def test_every_step_keeps_the_guarantee_and_the_miss_its_tolerance(paper):
 def test_guarantee_with_the_chaser_integrated_by_solve_ivp(paper):
     scenario, _, body, ball = paper
     scenario = dict(scenario, online=dict(scenario["online"], period=5.0))
-    online5 = online_from_scenario(scenario)
+    online5 = online_from_scenario(scenario, cheaper_final=False)  # every cycle checked
     (report,) = monte_carlo(online5, body, ball, 1, seed=4, method="solve_ivp")
     assert len(report.run.steps) == 5
     assert all(report.guaranteed) and all(report.in_set)
     assert report.miss_m <= report.run.tolerance_m
+
+
+def test_stopping_when_it_costs_no_more_keeps_the_guarantee(paper):
+    """Step 3 (a'): a committing re-plan made final spends, from its step on, exactly its
+    controls with the offset (F), which is within its nominal alone (C); the harness's
+    independent check holds at every step and the miss is within its tolerance."""
+    _, online, body, ball = paper
+    reports = monte_carlo(online, body, ball, 4, seed=3, corner_fraction=0.5)
+    stopped = 0
+    for r in reports:
+        assert all(r.guaranteed) and r.miss_m <= r.run.tolerance_m <= online.problem.delta_nom
+        final = r.run.steps[r.run.final_step]
+        if "offset towards the estimate" not in final.why:
+            continue
+        stopped += 1
+        plan, k = final.plan, final.k
+        assert final.mode == "final" and plan.offset_start == online.P
+        spent = float(np.sum(r.run.controls[k:] ** 2))
+        nominal = float(np.sum(plan.u**2))
+        assert spent <= nominal + 1e-12
+        # The controls applied are the plan's, its offset from the next measurement on.
+        applied = r.run.controls[k:] - plan.u
+        assert np.allclose(applied[: online.P], 0.0)
+        assert np.allclose(applied[online.P :], applied[online.P], atol=1e-15)
+        assert np.linalg.norm(applied[online.P]) <= plan.R * (1 + 1e-12)
+    assert stopped >= 2
+    # Without the rule the loop commits while it can: a later final, never this one.
+    late = online_from_scenario(paper[0], cheaper_final=False)
+    (kept,) = monte_carlo(late, body, ball, 1, seed=3, corner_fraction=0.5)
+    assert all(kept.guaranteed)
+    assert kept.run.steps[kept.run.final_step].k > reports[0].run.steps[reports[0].run.final_step].k
+    assert "offset towards the estimate" not in kept.run.steps[kept.run.final_step].why
 
 
 def test_the_guarantee_check_can_fail(paper):

@@ -40,6 +40,23 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    With ``final_within > 0``, (a) is skipped once the final miss bound a final plan would have
    now is within it (each later commit reaches less and moves its last correction later, which
    costs effort).
+   (a') **Stopping when it costs no more** (``cheaper_final``, the default). A certified
+   committing re-plan is made final at once (mode ``final``, its offset ``s`` towards ``y_e``
+   chosen now and applied from the next measurement on) when its controls with that offset,
+   ``F = sum_j |u_j + R s 1[j >= P]|^2``, cost no more than its nominal alone, ``C = sum_j
+   |u_j|^2``. The reasoning, a rule and not a theorem: kept committing, the loop spends this
+   nominal's first ``P`` controls and then the later plans' controls, that is ``C`` plus the
+   changes the later plans make, and late in the horizon those changes are mostly increases
+   (each commit reaches less, so it pulls its nominal endpoint towards the set and its
+   effort-to-go rises from about step ``N - 10`` on, measured on the paper's problem), while
+   ``F`` is exactly what stopping spends. A later measurement could lower the effort-to-go
+   (an estimate nearer the chaser), so ``F <= C`` does not prove that stopping is cheaper; the
+   benchmark measures what it saves and what it costs in miss. The plan keeps the guarantee
+   of a final plan (step 2): its reach from ``x_m`` contains the target set padded by
+   ``pi(n)``, and its limits hold for every offset with ``U^c(n) >= U^f(n)`` (uncertainty,
+   step 5); the final miss argument below holds with its own ``E``. The price is
+   information: the measurements after it are not used, so the final miss bound is the one of
+   this measurement (larger by the drift over the periods left).
 4. **Recursive feasibility of (c).** The plan in force's tail, shifted to start now, rolled out
    from ``x_m`` (its committed segment executed, the disturbance acting), is a feasible point of
    (c): its reach moved by at most ``pi`` and contains ``Y`` (step 1); its nominal endpoint
@@ -50,11 +67,13 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    and its optimum costs no more than the tail. The tail is also the candidate of (d), which
    is used only when every solve fails: a fallback says so in the step's ``why``. Where it
    fails: for components that bend within an interval (HCW's velocities) the program's rows
-   between samples carry an a-priori allowance that depends on the start state, and the one
-   scalar ``v_max`` is tightened by the largest component's bound, which for unequal
-   components (HCW) can leave one component less room than its shift (a red-team measurement:
-   -1.4e-4 m/s at ``n = 0.05``, ``dt = 1`` s); so (c)'s feasibility is not claimed there, and
-   (d) then keeps the guarantee. The double integrator's components are equal.
+   between samples carry an a-priori curvature allowance that depends on the start state and
+   the horizon, and the re-check's curvature term moves with the start state; so (c)'s
+   feasibility is not claimed there, and (d) then keeps the guarantee. The velocity rows are
+   per component where the components' bounds differ (:meth:`OnlineInterception.limits_for`),
+   which gives every component its room at the samples and sub-grid points (the one scalar
+   ``v_max`` tightened by the largest bound did not: -1.4e-4 m/s at ``n = 0.05``, ``dt = 1``
+   s); the double integrator's components are equal and do not bend.
 5. **Late and lost measurements.** A dropped target measurement changes nothing of the
    target's information: the chain runs with the last accepted set and estimate (``source``
    says which). A measurement made ``d`` s before the cycle is tested against the prior at its
@@ -122,6 +141,12 @@ __all__ = [
 
 #: Facet directions of the QP path (within 2 % of the exact ellipsoid on the paper's problem).
 QP_DIRECTIONS = 256
+
+#: PIQP's settings for the loop's programs: the KKT system with the inequalities condensed and
+#: three Ruiz scaling passes instead of ten. On the paper's re-plans that is 12 iterations
+#: instead of 14 and 0.96 ms instead of 1.35 per solve, the same answers to the solver's
+#: tolerance (every one re-checked exactly); the multistage KKT solver took 25 ms.
+PIQP_SETTINGS = {"kkt_solver": "sparse_ldlt_cond", "preconditioner_iter": 3}
 
 #: What a cycle can end in (module docstring, step 3).
 MODES = ("replan", "final", "final_prior_set", "kept_final", "model_violation")
@@ -284,7 +309,9 @@ class OnlineRun:
 class _TargetInfo:
     """The last accepted target information: the set at ``T_f``, the estimate, and the
     measurement it came from (None: the prior); ``ahead`` its certified orientation balls at
-    the later cycle times (times (T,), centres (T, 3, 3), radii (T,)), the next priors."""
+    the later cycle times (times (T,), centres (T, 3, 3), radii (T,)), the next priors, for
+    the prior only (a measurement's ball at a later time is integrated when it is needed,
+    over the short time since the measurement: :meth:`OnlineInterception._prior_ball`)."""
 
     target: TargetSet
     estimate: np.ndarray
@@ -407,6 +434,10 @@ class OnlineInterception:
         chaser's, module docstring) is at most this, m, skipping the committing re-plan: the
         commits that would follow cost effort (each reaches less, the last correction comes
         late) for a bound already good enough. 0 (the default): commit to the end.
+    cheaper_final : bool
+        Make a committing re-plan final at once where its controls with the offset towards
+        the estimate cost no more than its nominal alone (module docstring, step 3 (a'));
+        False: commit while a commit is certified.
     """
 
     def __init__(
@@ -427,6 +458,7 @@ class OnlineInterception:
         uncertainty: ChaserUncertainty | None = None,
         rebuild: bool = False,
         final_within: float = 0.0,
+        cheaper_final: bool = True,
     ) -> None:
         if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
             raise InvalidInputError(
@@ -483,6 +515,7 @@ class OnlineInterception:
         self.tube_options = dict(tube_options or {})
         self.uncertainty, self.rebuild = uncertainty, bool(rebuild)
         self.final_within = as_positive_float(final_within, "final_within", allow_zero=True)
+        self.cheaper_final = bool(cheaper_final)
         self.programs: dict[tuple[int, int], Any] = {}
         self.Ad, self.Bd = problem.dynamics.discretize(problem.dt)
         self.pos = problem.position_indices
@@ -528,21 +561,37 @@ class OnlineInterception:
 
         ``U`` (:meth:`~rgocp.online.uncertainty.ChaserBounds.tightening`) and ``pi``
         (:meth:`~rgocp.online.uncertainty.ChaserBounds.pad`), divided by ``1 - tau`` where the
-        program scales the row by it (uncertainty, step 5).
+        program scales the row by it (uncertainty, step 5). Where the velocity components'
+        ``U`` differ (HCW) the velocity limit is per component: ``v_max`` is tightened by the
+        smallest ``U`` and each component ``c`` gets the state rows ``|v_c| <= v_max - U_c``
+        (uncertainty, step 5: each component then has exactly its own room; the one scalar
+        tightened by the largest ``U`` left the others less room than their shift); where
+        they are equal (the double integrator's, to 1e-12 relative) the scalar alone.
         """
         p0, b = self.problem, self.bounds
         U = b.tightening(n, p)
         pad = b.pad(n, p)
         scale = 1.0 / (1.0 - CERTIFICATE_MARGIN)
         out: dict[str, Any] = {"tightening": U, "pad_m": pad}
+        size = p0.dynamics.n_state
+        upper = None if p0.state_upper is None else p0.state_upper - U
+        lower = None if p0.state_lower is None else p0.state_lower + U
         if p0.v_max is not None:
             vel = np.asarray(p0.dynamics.velocity_indices)
-            out["v_max"] = p0.v_max - float(U[vel].max()) * scale
+            Uv = U[vel]
+            if Uv.max() - Uv.min() <= 1e-12 * Uv.max():
+                out["v_max"] = p0.v_max - float(Uv.max()) * scale
+            else:
+                out["v_max"] = p0.v_max - float(Uv.min()) * scale
+                upper = np.full(size, np.inf) if upper is None else upper
+                lower = np.full(size, -np.inf) if lower is None else lower
+                upper[vel] = np.minimum(upper[vel], p0.v_max - Uv)
+                lower[vel] = np.maximum(lower[vel], -(p0.v_max - Uv))
         out["delta_nom"] = p0.delta_nom - pad * scale
-        if p0.state_upper is not None:
-            out["state_upper"] = p0.state_upper - U
-        if p0.state_lower is not None:
-            out["state_lower"] = p0.state_lower + U
+        if upper is not None:
+            out["state_upper"] = upper
+        if lower is not None:
+            out["state_lower"] = lower
         return out
 
     def _program(self, n: int, p: int, x: np.ndarray, target: TargetSet, endpoint: np.ndarray):
@@ -567,7 +616,8 @@ class OnlineInterception:
             family = self.backend.family
             if family == "qp":
                 base = dataclasses.replace(base, containment="facets", directions=QP_DIRECTIONS)
-                self.programs[key] = QPRGOCP(base, solver=self.solver)
+                settings = PIQP_SETTINGS if self.solver == "qp:piqp" else {}
+                self.programs[key] = QPRGOCP(base, solver=self.solver, **settings)
             elif family == "conic":
                 # Measured sets vary a little in their hull vertices: room for a few more.
                 self.programs[key] = ConicRGOCP(
@@ -740,7 +790,13 @@ class OnlineInterception:
         return dataclasses.replace(info, ahead=(times, R, radii))
 
     def _prior_ball(self, info: _TargetInfo, t: float) -> GeodesicBall | None:
-        """The certified orientation ball at ``t`` of the last accepted information."""
+        """The certified orientation ball at ``t`` of the last accepted information.
+
+        The prior's balls are kept on the cycle grid (:meth:`_ahead`); a measurement's are
+        integrated here from its own time to ``t``: one period when none was lost, one Taylor
+        step instead of the steps of the whole remaining horizon (an integration costs its
+        step count, not its output times).
+        """
         if info.ahead is not None:
             times, R, radii = info.ahead
             hit = np.flatnonzero(np.abs(times - t) < 1e-9)
@@ -768,13 +824,20 @@ class OnlineInterception:
             **self.tube_options,
         )  # fmt: skip
         omega_norm = float(np.linalg.norm(measurement.omega))
-        new = self._ahead(
-            _TargetInfo(tube.target_set(-1), None, measurement, omega_norm, np.nan, tube)
-        )
-        _, R, radii = new.ahead  # the last time is T_f: the estimate and its radius
-        estimate = self.center[-1] + R[-1] @ self.grasp_point
+        # The estimate is the grasp point of the nominal motion (the ball's centre at the
+        # measured rate) at T_f, which the tube has integrated already as its first sample;
+        # over a box of inertias its nominal is one grid member's, so integrate it then.
+        if np.any(self.tube_options.get("inertia_tolerance", 0.0)):
+            R = nominal_motion(self.body, measurement.orientation, measurement.omega, [0.0, h])
+            estimate = self.center[-1] + R[-1] @ self.grasp_point
+        else:
+            estimate = tube.nominal_grasp[-1]
+        radius = drift_radius(self.body, self.model.eps_R, omega_norm, self.model.eps_omega, [h])
         momenta.append(own)
-        return consistency, dataclasses.replace(new, estimate=estimate, radius=float(radii[-1]))
+        new = _TargetInfo(
+            tube.target_set(-1), estimate, measurement, omega_norm, float(radius[0]), tube
+        )
+        return consistency, new
 
     def _cycle(self, k, sensor, plant, plan, info, momenta):
         """One measurement: update the information, run the chain; (step, information)."""
@@ -837,6 +900,11 @@ class OnlineInterception:
                 )  # fmt: skip
                 break
             why.append(f"{name} not certified ({result.status}: {result.reason})")
+        if mode == "replan" and self.cheaper_final:
+            words = self._cheaper_final(k, new_plan, x, info.estimate)
+            if words is not None:
+                mode = "final"
+                why.append(words)
         reference, reference_step = x, k
         if mode is None:
             mode = "kept_final"
@@ -859,6 +927,27 @@ class OnlineInterception:
         )  # fmt: skip
         step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
         return step, info
+
+    def _cheaper_final(self, k: int, committing: Plan, x: np.ndarray, estimate: np.ndarray):
+        """Why the committing re-plan should go final now, or None (step 3, (a')).
+
+        Made final (its offset chosen now, acting from the next measurement on) the plan
+        applies ``F`` N^2 from here; kept committing, its nominal's ``C`` plus what later
+        plans change, mostly increases late in the horizon. Stop when ``F <= C`` (a rule,
+        not a proof: module docstring).
+        """
+        u = committing.u[k - committing.start :]
+        nominal = float(np.sum(u**2))
+        s = self._final_offset(committing, k, estimate, x)
+        offset = np.zeros_like(u)
+        offset[committing.offset_start :] = committing.R * s
+        final = float(np.sum((u + offset) ** 2))
+        if final > nominal:
+            return None
+        return (
+            f"final: the re-plan's offset towards the estimate costs {final:.4g} N^2 to go, "
+            f"within its nominal alone ({nominal:.4g} N^2)"
+        )
 
     def _bounds_record(self, limits: dict[str, Any]) -> dict[str, Any]:
         u = self.uncertainty

@@ -45,8 +45,8 @@ def random_tangent_ball(n, radius, rng, boundary_fraction=0.5):
 def support_miss(tube, truth):
     """Per time, max over directions of ``h_truth(a) - max_k a.p_k``: how far the bare hull of
     the tube's sample points misses ``truth`` (K, T, 3), m. The directions are a 1500-point
-    sphere cover and every facet normal of the samples' hull (flat point sets, t = 0 with few
-    samples, need no extra normals)."""
+    sphere cover and every facet normal of the samples' hull, whose support is the facet's own
+    offset (flat point sets, t = 0 with few samples, have no facets and need none)."""
     from scipy.spatial import ConvexHull
 
     from rgocp.geometry.covers import sphere_cover
@@ -54,11 +54,11 @@ def support_miss(tube, truth):
     cover, _ = sphere_cover(1500)
     miss = np.empty(len(tube.times))
     for i in range(len(tube.times)):
-        pts = tube.points[:, i]
+        pts, y = tube.points[:, i], truth[:, i]
+        miss[i] = np.max((y @ cover.T).max(axis=0) - (pts @ cover.T).max(axis=0))
         try:
-            normals = ConvexHull(pts).equations[:, :3]
+            facets = ConvexHull(pts).equations  # unit normal a and offset: a.p + offset <= 0
         except Exception:
-            normals = np.zeros((0, 3))
-        a = np.concatenate([cover, normals])
-        miss[i] = np.max((truth[:, i] @ a.T).max(axis=0) - (pts @ a.T).max(axis=0))
+            continue
+        miss[i] = max(miss[i], float(np.max(y @ facets[:, :3].T + facets[:, 3])))
     return miss

@@ -7,6 +7,7 @@ realisations lie on the boundaries of both uncertainty balls, where the maximise
 import numpy as np
 import pytest
 from reference import propagate_attitude, random_tangent_ball, support_miss
+from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
@@ -250,3 +251,35 @@ def test_body_frame_rate_pad_shrinks_like_the_square_of_the_rate_chord():
     assert rate_pads[1] > 0
     law = (rate_pads[1] / rate_pads[0]) / (chords[1] / chords[0]) ** 2
     assert 0.5 < law < 1.5, law
+
+
+def test_body_frame_pad_is_within_four_percent_where_both_covers_share_their_deepest_hole():
+    """The sharpest case for step 8 (found by an independent red-team session): nominal rate
+    zero, and orientation and rate covers built from the same 120-point sphere cover, so both
+    have their deepest hole along one axis ``v``; a grasp point perpendicular to ``v`` is then
+    turned by the realisation ``xi = rho v``, ``d = omega_radius v`` further from every sample
+    than anywhere else. Near the identity the motion is almost linear in ``(xi, t d)``, so the
+    bare hull's miss there is the gradient term of the pad nearly exactly: the realisations
+    must stay inside and come within 5 % of it at 2 s (measured 0.836 against 0.866 mm), so a
+    pad 5 % too small is caught here, and a bound that became loose where it was tight too."""
+    rho, omega_radius, samples = 0.02, 0.005, 120
+    cover = sphere_cover(samples)[0]
+    holes = ConvexHull(cover).equations[:, :3]
+    holes /= np.linalg.norm(holes, axis=1, keepdims=True)
+    v = holes[np.argmax(np.arccos(np.clip((holes @ cover.T).max(axis=1), -1.0, 1.0)))]
+    grasp = np.cross(v, [0.0, 0.0, 1.0])
+    grasp /= np.linalg.norm(grasp)
+    times = np.arange(0.0, 2.0 + 1e-9, 0.5)
+    body = RigidBody(np.diag(INERTIA), np.zeros(3), omega_frame="body", omega_radius=omega_radius)
+    tube = lifted_tube(
+        body, GeodesicBall(np.eye(3), rho), times, grasp, samples=samples, bound="local"
+    )
+    rng = np.random.default_rng(0)
+    fan = np.vstack([v, v + 0.02 * rng.normal(size=(30, 3))])  # the hole's axis and around it
+    fan /= np.linalg.norm(fan, axis=1, keepdims=True)
+    xi = np.vstack([rho * fan, rho * fan])
+    rates = np.vstack([omega_radius * fan, -omega_radius * fan])
+    R, _ = propagate_attitude(INERTIA, Rotation.from_rotvec(xi).as_matrix(), rates, times)
+    miss = support_miss(tube, R @ grasp)
+    assert np.all(miss <= tube.pad), miss / tube.pad
+    assert miss[-1] >= 0.95 * tube.pad[-1], miss / tube.pad

@@ -231,6 +231,11 @@ class ClosedFormPad:
         Largest ``|r| (K_xixi + q_xi^2)`` on the boundary segments, m/rad^2.
     rank_two : ndarray of bool
         Whether the interior case used step 6's rank-2 argument.
+    rate_second, rate_first : ndarray or None
+        Where the two balls are bounded apart (body-frame rate balls,
+        :mod:`~rgocp.reach.local_bounds` step 8): the rate ball's share of ``pad_second`` and
+        of ``pad_first``; ``lipschitz``, ``hessian`` and ``rank_two`` are then the orientation
+        cap's. None where the product of the balls is covered jointly.
     """
 
     points: np.ndarray
@@ -242,6 +247,8 @@ class ClosedFormPad:
     lipschitz: np.ndarray
     hessian: np.ndarray
     rank_two: np.ndarray
+    rate_second: np.ndarray | None = None
+    rate_first: np.ndarray | None = None
 
 
 def _second_constants(body: RigidBody, t: float, W: float) -> tuple[np.ndarray, np.ndarray]:

@@ -205,9 +205,12 @@ class LiftedTube:
     bound : str
         ``"gronwall"`` (steps 1 to 8), ``"closed_form"`` (:mod:`rgocp.reach.axisymmetric`)
         or ``"local"`` (:mod:`rgocp.reach.local_bounds`); for the last two ``boundary_miss``
-        is the worst second-order case, ``rate_pad`` is 0 because the rate ball is covered
-        jointly, and ``interior_miss``, ``jacobian_bound`` and ``second_variation`` are NaN:
-        they have no counterpart.
+        is the worst second-order case, ``rate_pad`` is 0 because the rate ball's part is
+        inside ``pad_first`` and ``pad_second`` (covered jointly with the orientation ball,
+        or, for body-frame rate balls, bounded apart and added: ``local_bounds`` step 8, where
+        ``lipschitz``, ``hessian`` and ``rank_two`` are the orientation cap's), and
+        ``interior_miss``, ``jacobian_bound`` and ``second_variation`` are NaN: they have no
+        counterpart.
     inertia_pad : ndarray, shape (T,), or None
         The inertia term with inertia uncertainty (included in :attr:`pad`), m: the largest
         cell drift of :mod:`~rgocp.reach.inertia_bounds`, or ``|r| theta_J`` (see
@@ -1047,20 +1050,22 @@ def _product_tube(
             "refine the time grid (`times`; `dt` in a scenario) or shorten the horizon."
         )
     if not np.all(orientation_pad < size):
-        worst = int(np.argmax(orientation_pad))
-        raise InvalidInputError(
-            _refusal(
-                times[worst],
-                size,
-                orientation_pad[worst],
-                0.0,
-                f"{name} pad over the product of the orientation and rate balls "
-                f"(boundary term {out.gradient_term[worst]:.3g} m, curvature term "
-                f"{out.curvature_term[worst]:.3g} m)",
-                "",
-                samples,
+        i = int(np.argmax(orientation_pad))
+        if use_second[i]:
+            terms = (
+                f"second order: boundary term {out.gradient_term[i]:.3g} m, curvature term "
+                f"{out.curvature_term[i]:.3g} m"
             )
-        )
+        else:
+            terms = f"first order, below the second order's {out.pad_second[i]:.3g} m"
+        if out.rate_second is None:  # the product of the balls covered jointly
+            split = (orientation_pad[i], 0.0)
+            words = (f"{name} pad over the product of the orientation and rate balls ({terms})", "")
+        else:  # bounded apart (step 8): name the ball that fails
+            rate = (out.rate_second if use_second[i] else out.rate_first)[i]
+            split = (orientation_pad[i] - rate, rate)
+            words = (f"{name} orientation pad ({terms}, both balls)", f"{name} rate pad")
+        raise InvalidInputError(_refusal(times[i], size, *split, *words, samples))
     pad = orientation_pad + size * INTEGRATION_ALLOWANCE + center_radius
     reasons = tuple(
         "order='first' requested"

@@ -589,7 +589,7 @@ def _body_frame_pad(
         covering=(covering[0], 0.0),
         size=size,
     )
-    pad2, pad1, grad_term, curv_term = (np.empty(T) for _ in range(4))
+    pad2, pad1, grad_term, curv_term, rate2, rate1 = (np.empty(T) for _ in range(6))
     rank_two = np.zeros(T, bool)
     for i in range(T):
         rate = worst_case(
@@ -604,6 +604,7 @@ def _body_frame_pad(
         )
         pad2[i] = orientation.pad_second + rate.pad_second
         pad1[i] = orientation.pad_first + rate.pad_first
+        rate2[i], rate1[i] = rate.pad_second, rate.pad_first
         grad_term[i] = orientation.gradient_term + rate.gradient_term
         curv_term[i] = orientation.curvature_term + rate.curvature_term
         rank_two[i] = orientation.rank_two and rate.rank_two
@@ -617,6 +618,8 @@ def _body_frame_pad(
         np.full(T, orientation.lipschitz),
         np.full(T, orientation.hessian),
         rank_two,
+        rate2,
+        rate1,
     )
 
 

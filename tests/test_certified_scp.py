@@ -154,6 +154,19 @@ def test_the_brouwer_certificate_refuses_what_it_cannot_prove(problem, certified
 
     assert holds(certifier, R)
     assert not holds(certifier, R * (1 - 1e-3))
+    # A radius 1 % short: refused at the containment row, by its own value, relative to
+    # u_max: max over the target points of |G^+ (y - E(0))| + |G^+|_2 (K R^2 / 2 + pad) - R,
+    # with G by central differences of the simulation.
+    short = 0.99 * R
+    check = certifier.check(u, short, problem.target, problem.nominal_endpoint, problem.x0)
+    h = 1e-6
+    ends = endpoints(problem, u, 1.0, np.vstack([np.zeros(3), h * np.eye(3), -h * np.eye(3)]))
+    pinv = np.linalg.pinv((ends[1:4] - ends[4:7]).T / (2 * h))
+    K = float(known_bound(problem).position[-1])
+    reach = np.linalg.norm((problem.target.vertices - ends[0]) @ pinv.T, axis=1)
+    reach += np.linalg.norm(pinv, 2) * (0.5 * K * short**2 + problem.target.pad) - short
+    assert check.where == "containment"
+    assert check.worst == pytest.approx(reach.max() / problem.u_max, rel=1e-3)
     # First-order worst velocity over constant offsets, |v_nom| + R |dv/ds|, by finite
     # differences of the independent simulation.
     first = float(_velocity_rows(problem, u, R).max())
@@ -189,21 +202,68 @@ def test_the_brouwer_gate_refuses_a_control_or_endpoint_limit_a_hair_inside(
     verdict = assemble(raw, BrouwerCertifier(squeezed, bound))
     assert not verdict.certified and verdict.status == "inaccurate"
     assert {"u_max": "control", "delta_nom": "endpoint"}[row] in verdict.reason
+    # The row by its name, and its slack relative to the limit it breaks (the endpoint's less
+    # its 1e-9 m allowance, relative to delta_nom).
+    check = _check(BrouwerCertifier(squeezed, bound), u, R)
+    assert check.where == {"u_max": "control limits", "delta_nom": "nominal endpoint"}[row]
+    slack = hair / (worst - hair) if row == "u_max" else (hair - 1e-9) / (worst - hair)
+    assert check.worst == pytest.approx(slack, rel=0.05)
+
+
+def test_the_brouwer_gate_takes_the_ball_control_sets_norm(problem, certified):
+    """With a ball control set the control row is ``max_k |u_k|_2 + R``: a u_max a hair
+    above it is certified, a hair below is refused (the box's ``|u_k|_inf`` is smaller, and one
+    norm over all steps larger)."""
+    from rgocp.ocp.brouwer import BrouwerCertifier
+    from rgocp.ocp.scp import known_bound
+
+    u, R = certified.u_nominal, certified.R_delta
+    worst = float(np.linalg.norm(u, axis=1).max() + R)
+    assert worst > np.abs(u).max() + R + 1e-3  # the two norms differ on this answer
+    bound = known_bound(problem)
+    for hair, expected in ((1e-7, True), (-1e-7, False)):
+        ball = dataclasses.replace(problem, control_set="ball", u_max=worst + hair)
+        check = _check(BrouwerCertifier(ball, bound), u, R)
+        assert check.holds is expected, (hair, check.worst, check.where)
+    assert check.where == "control limits"
+
+
+def test_the_brouwer_gate_reports_a_state_row_relative_to_its_bound(problem, certified):
+    """A position bound 0.1 mm inside the answer's worst case (first order by differences of
+    the simulation, plus the bound's ``K_p R^2 / 2``) is refused at the state rows, by 0.1 mm
+    relative to ``max(1, |b|)``: x's upper bound (about 5 m) and z's lower one (about -0.8 m)."""
+    from rgocp.ocp.brouwer import BrouwerCertifier
+    from rgocp.ocp.scp import known_bound
+
+    u, R = certified.u_nominal, certified.R_delta
+    bound = known_bound(problem)
+    base, jac = _state_jacobian(problem, u)
+    second = 0.5 * np.asarray(bound.position) * R**2
+    hair = 1e-4
+    for c, sign, side in ((0, 1.0, "state_upper"), (2, -1.0, "state_lower")):
+        rows = sign * base[:, c] + R * np.linalg.norm(jac[:, c], axis=1) + second
+        b = sign * (rows.max() - hair)  # the limit on x_c itself
+        limit = np.full(6, sign * np.inf)
+        limit[c] = b
+        check = _check(BrouwerCertifier(dataclasses.replace(problem, **{side: limit}), bound), u, R)
+        assert not check.holds and check.where == "state limits"
+        assert check.worst == pytest.approx(hair / max(1.0, abs(b)), rel=1e-2), (c, b)
+
+
+def _state_jacobian(problem, u):
+    """The simulated nominal states (N+1, 6) and their forward-difference Jacobian in a
+    constant offset of the controls (N+1, 6, 3), per N."""
+    h = 1e-6
+    controls = u[None] + np.vstack([np.zeros(3), h * np.eye(3)])[:, None, :]
+    X = nonlinear_states(field, problem.x0, controls, problem.dt)
+    return X[0], np.stack([(X[1 + c] - X[0]) / h for c in range(3)], axis=-1)
 
 
 def _velocity_rows(problem, u, R):
     """Per step, ``|v_c|`` plus ``R |dv_c/ds|`` (first order, by finite differences of the
     independent simulation), worst component: (N+1,)."""
-    h = 1e-6
-    base = nonlinear_states(field, problem.x0, u[None], problem.dt)[0]
-    rows = []
-    for c in range(3):
-        e = np.zeros(3)
-        e[c] = h
-        moved = nonlinear_states(field, problem.x0, (u + e)[None], problem.dt)[0]
-        rows.append((moved - base)[:, 3:] / h)
-    jac = np.stack(rows, axis=-1)  # (N+1, 3 velocities, 3 offsets)
-    return (np.abs(base[:, 3:]) + R * np.linalg.norm(jac, axis=2)).max(axis=1)
+    base, jac = _state_jacobian(problem, u)
+    return (np.abs(base[:, 3:]) + R * np.linalg.norm(jac[:, 3:], axis=2)).max(axis=1)
 
 
 def _check(certifier, u, R, problem=None):
@@ -281,3 +341,4 @@ def test_the_brouwer_certificate_needs_a_full_rank_jacobian(problem, certified):
     certifier.problem = SimpleNamespace(dynamics=cut, **fields)
     check = certifier.check(u, R, plane, end, problem.x0)
     assert not check.holds and "rank" in check.where
+    assert check.worst > 0.0  # a refusal never reports a slack

@@ -75,6 +75,7 @@ def test_every_control_of_the_set_meets_the_limits(problem, certified):
     nominal = nonlinear_states(field, problem.x0, r.u_nominal[None], problem.dt)[0]
     gap = np.max(np.abs(nominal[-1, :3] - problem.nominal_endpoint))
     assert gap <= problem.delta_nom + 1e-8
+    assert np.abs(r.x_nominal - nominal).max() <= 1e-8  # the result's nominal is the motion's
 
 
 @pytest.mark.slow
@@ -295,6 +296,13 @@ def test_the_brouwer_certificate_takes_a_limit_it_can_prove(problem, certified):
     assert np.linalg.norm(s, axis=1).max() <= 1.0
     reached = endpoints(problem, u, R, s)
     assert np.abs(reached - problem.target.vertices).max() <= 1e-6
+    # The note states the largest witness; the weights are convex and give the witnesses
+    # (each lies in the hull of the directions here).
+    assert f"|s| <= {np.linalg.norm(s, axis=1).max():.4f}," in check.note
+    weights = check.Lambda
+    assert weights.shape == (len(s), len(problem.directions)) and weights.min() >= 0.0
+    assert np.abs(weights.sum(axis=1) - 1.0).max() <= 1e-12
+    assert np.abs(weights @ problem.directions - s).max() <= 1e-9
 
 
 class _CutThruster:
@@ -342,3 +350,5 @@ def test_the_brouwer_certificate_needs_a_full_rank_jacobian(problem, certified):
     check = certifier.check(u, R, plane, end, problem.x0)
     assert not check.holds and "rank" in check.where
     assert check.worst > 0.0  # a refusal never reports a slack
+    # It names the lost singular value (the other two are those of two healthy thrusters).
+    assert float(check.where.split("sigma_min ")[1].rstrip(")")) < 1e-9

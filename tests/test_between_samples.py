@@ -184,6 +184,83 @@ def test_the_curvature_bound_holds_for_random_controls_of_the_set():
     assert worst_ratio > 0.05  # and the bound is not vacuous
 
 
+def certified_bound(A, B, dt, Q, x, u, R, offsets, components):
+    """Steps 1 to 4 of :mod:`rgocp.ocp.between_samples`' derivation, written out here with
+    this file's own flows: the curvature bound ``M`` (N, C), the certified worst of ``l`` and
+    of ``-l`` over each interval, (N, C) each, and the exact spread at the samples per unit
+    ``R``, (N+1, C)."""
+    N, m = u.shape
+    n = len(x[0])
+    h = dt / Q
+    Ad, Bd = _flow(A, B, dt)
+    H = np.zeros((N + 1, N, n, m))
+    for j in range(N):
+        H[j + 1, j] = Bd
+        for k in range(j + 1, N):
+            H[k + 1, j] = Ad @ H[k, j]
+    flows = [_flow(A, B, q * h) for q in range(Q)]
+    grow = h * np.exp(np.linalg.norm(A, 2) * h)
+
+    def spread(rows):  # worst of e_c.(sum_j Z_j s_j) over the set, rows Z_j^T e_c
+        if offsets == "per_step":
+            return sum(np.linalg.norm(r) for r in rows)
+        return np.linalg.norm(sum(rows))
+
+    def gain(blocks):  # Lipschitz constant of F, per unit R: operator norms
+        if offsets == "per_step":
+            return sum(np.linalg.norm(D, 2) for D in blocks)
+        return np.linalg.norm(sum(blocks), 2)
+
+    M, up, down = (np.zeros((N, len(components))) for _ in range(3))
+    samples = np.array([[spread(H[k, :, c]) for c in components] for k in range(N + 1)])
+    for k in range(N):
+        xdot = A @ x[k] + B @ u[k]
+        D = [A @ H[k, j] for j in range(k)] + [B]
+        for i, c in enumerate(components):
+            e = np.eye(n)[c]
+            curvature, highest, lowest = 0.0, -np.inf, -np.inf
+            for Phi, Gam in flows:
+                r, rho = Phi.T @ A.T @ e, Phi.T @ A.T @ A.T @ e
+                F = abs(r @ xdot) + R * spread([Dj.T @ r for Dj in D])
+                lipschitz = np.linalg.norm(xdot) + R * gain(D)
+                curvature = max(curvature, F + lipschitz * grow * np.linalg.norm(rho))
+                rows = [(Phi @ H[k, j])[c] for j in range(k)] + [Gam[c]]
+                value = (Phi @ x[k] + Gam @ u[k])[c]
+                highest = max(highest, value + R * spread(rows))
+                lowest = max(lowest, -value + R * spread(rows))
+            end = R * samples[k + 1, i]  # the sample t_{k+1}
+            M[k, i] = curvature
+            up[k, i] = max(highest, x[k + 1][c] + end) + curvature * h**2 / 8
+            down[k, i] = max(lowest, -x[k + 1][c] + end) + curvature * h**2 / 8
+    return M, up, down, samples
+
+
+@pytest.mark.parametrize("offsets", ["per_step", "constant"])
+def test_the_certified_bound_is_the_derivations(offsets):
+    """The grid's ``M`` and worst cases are steps 3 and 4 of the derivation to rounding, for
+    any answer (here random controls). The realisations cannot show a term that is missing
+    or small, as the bound exceeds the truth by its own curvature term ``M h^2 / 8``: mutants
+    with ``- R`` in the Lipschitz constant or ``h^2 / 9`` passed every other test."""
+    problem = _problem(0.05, 3.0, 10, offsets)
+    model = discrete_model(problem)
+    response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
+    grid = between.interval_grid(problem, response)
+    A, B = _hcw(0.05)
+    rng = np.random.default_rng(7)
+    u, R = rng.uniform(-0.3, 0.3, size=(problem.N, 3)), 0.05
+    Ad, Bd = _flow(A, B, problem.dt)
+    x = [rng.normal(scale=0.1, size=6)]
+    for uk in u:
+        x.append(Ad @ x[-1] + Bd @ uk)
+    x = np.array(x)
+    Q = round(problem.dt / grid.h)
+    c = grid.components
+    M, up, down, samples = certified_bound(A, B, problem.dt, Q, x, u, R, offsets, c)
+    assert np.abs(grid.curvature(x, u, R) - M).max() <= 1e-9 * M.max()
+    got_up, got_down = grid.worst(x, u, R, x[:, c] + R * samples, -x[:, c] + R * samples)
+    assert np.abs(got_up - up).max() <= 1e-12 and np.abs(got_down - down).max() <= 1e-12
+
+
 def test_the_double_integrator_keeps_its_exact_sample_rows():
     """Its velocities are affine within an interval: no grid, and the paper's answer as before."""
     problem = scenarios.build(scenarios.load("paper"))[1]

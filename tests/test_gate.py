@@ -182,6 +182,17 @@ def test_an_hcw_velocity_a_hair_below_its_worst_between_samples_is_refused():
     assert 0.0 < tau < 3.0
     verdict = _gate(problem, result, v_max=worst - HAIR)
     assert not verdict.certified and "v_max" in verdict.reason
+    # The mirror image (HCW is linear, x0 = 0: -u moves the chaser along -x(t)) breaks the
+    # limit on the other side, by -v, between samples, and holds it otherwise.
+    mirror = problem.replace(
+        target=TargetSet(-np.asarray(problem.target.points), problem.target.pad),
+        nominal_endpoint=-problem.nominal_endpoint,
+        directions=-problem.directions,  # the facet containment's directions mirrored too
+    )
+    for v_max, expected in ((problem.v_max, True), (worst - HAIR, False)):
+        raw = RawAnswer(Status.OPTIMAL, "optimal", -result.u_nominal, result.R_delta, backend="t")
+        verdict = assemble(raw, Certifier(mirror.replace(v_max=v_max)))
+        assert verdict.certified is expected, verdict.reason
 
 
 def test_a_failed_solve_is_never_certified(paper):

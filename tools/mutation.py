@@ -13,6 +13,12 @@ Usage::
     python tools/mutation.py                 # every target below
     python tools/mutation.py 'rgocp.ocp.assemble.*'   # mutmut's own name patterns
     python tools/mutation.py --fresh ...     # drop the stage (and mutmut's cache) first
+    python tools/mutation.py --resume ...    # only the mutants without a verdict yet
+
+mutmut reruns every mutant that a name pattern matches (it keeps its verdicts only on a run
+without patterns), so ``--resume`` expands the patterns to the mutants the stage has no
+verdict for. One worker by default (``--max-children``): a mutant's tests are the module
+fixtures' solves, and the machine is shared.
 
 Documented in docs/mutation.md, with the results of the last recorded run.
 """
@@ -21,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import fnmatch
 import os
 import shutil
 import subprocess
@@ -115,16 +122,41 @@ def counts(where: Path) -> dict[str, collections.Counter]:
     return table
 
 
+def unchecked(where: Path, patterns: list[str]) -> list[str]:
+    """The mutants matching ``patterns`` that have no verdict in the stage yet."""
+    if not (where / "mutants").exists():
+        return patterns  # nothing generated yet: every mutant is new
+    out = subprocess.run(
+        [sys.executable, "-m", "mutmut", "results", "--all", "true"],
+        cwd=where,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    names = []
+    for line in out.splitlines():
+        name, _, state = line.strip().rpartition(": ")
+        if state == "not checked" and any(fnmatch.fnmatchcase(name, p) for p in patterns):
+            names.append(name)
+    return names
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("patterns", nargs="*", help="mutmut name patterns (default: FUNCTIONS)")
     parser.add_argument("--stage", type=Path, default=ROOT / ".mutation")
     parser.add_argument("--fresh", action="store_true", help="drop the stage and its cache first")
-    parser.add_argument("--max-children", type=int, default=2)
+    parser.add_argument("--resume", action="store_true", help="skip mutants with a verdict")
+    parser.add_argument("--max-children", type=int, default=1)
     args = parser.parse_args(argv)
     stage(args.stage, args.fresh)
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
     patterns = args.patterns or list(FUNCTIONS)
+    if args.resume:
+        patterns = unchecked(args.stage, patterns)
+        if not patterns:
+            print("every mutant matching the patterns has a verdict")
+            return 0
     command = [sys.executable, "-m", "mutmut", "run", "--max-children", str(args.max_children)]
     run = subprocess.run(
         [*command, *patterns],

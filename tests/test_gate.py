@@ -143,6 +143,12 @@ def test_a_state_bound_a_hair_inside_is_refused(paper):
     lower[2] = -(_worst_position(problem, result, 2, -1.0) - HAIR)  # z falls to the target
     verdict = _gate(problem, result, state_lower=lower)
     assert not verdict.certified and "at state_lower:" in verdict.reason
+    # 1 mm outside the worst case each bound holds: the between-sample bound's conservatism
+    # over this oracle (41 times per interval) is its curvature term, measured 8e-6 m here.
+    upper[0] += HAIR + 1e-3
+    lower[2] -= HAIR + 1e-3
+    assert _gate(problem, result, state_upper=upper).certified
+    assert _gate(problem, result, state_lower=lower).certified
 
 
 def test_an_endpoint_box_a_hair_inside_is_refused(paper):

@@ -151,6 +151,22 @@ def test_a_state_bound_a_hair_inside_is_refused(paper):
     assert _gate(problem, result, state_lower=lower).certified
 
 
+def test_the_state_family_reports_its_worst_rows(paper):
+    """With lower bounds on y (-1.5 m) and z (-5 m), both kept, the state family's absolute
+    excess is y's (the largest in metres) and its relative excess and named row are z's (the
+    largest relative to ``max(1, |b|)``, as the certificate measures it), each within the
+    between-sample bound's conservatism of the oracle's worst cases (41 times per interval)."""
+    problem, result = paper
+    lower = np.full(6, -np.inf)
+    lower[1], lower[2] = -1.5, -5.0
+    state = _excess(problem.replace(state_lower=lower), result)["state"]
+    worst = {c: _worst_position(problem, result, c, -1.0) for c in (1, 2)}  # of -x_c
+    y, z = worst[1] + lower[1], worst[2] + lower[2]
+    assert y <= state.absolute <= y + 1e-4 and y > z
+    assert z / 5.0 <= state.relative <= (z + 1e-4) / 5.0 and z / 5.0 > (y + 1e-4) / 1.5
+    assert state.where.startswith("state_lower:") and "(component 2," in state.where
+
+
 def test_an_endpoint_box_a_hair_inside_is_refused(paper):
     problem, result = paper
     end = double_integrator_states(problem.x0, result.u_nominal[None], DT, MASS)[0, -1, :3]

@@ -173,6 +173,11 @@ def test_an_endpoint_box_a_hair_inside_is_refused(paper):
     off = float(np.abs(end - problem.nominal_endpoint).max())
     verdict = _gate(problem, result, delta_nom=off - 1e-6)
     assert not verdict.certified and "delta_nom" in verdict.reason
+    # The residuals read the family by name: 1e-6 m over, and relative to delta_nom after the
+    # 1e-9 m allowance.
+    endpoint = _excess(problem.replace(delta_nom=off - 1e-6), result)["endpoint"]
+    assert endpoint.absolute == pytest.approx(1e-6, rel=1e-4)
+    assert endpoint.relative == pytest.approx((1e-6 - 1e-9) / (off - 1e-6), rel=1e-4)
 
 
 def test_a_radius_a_hair_too_small_is_refused(paper):

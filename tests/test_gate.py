@@ -167,6 +167,46 @@ def test_the_state_family_reports_its_worst_rows(paper):
     assert state.where.startswith("state_lower:") and "(component 2," in state.where
 
 
+def _rtc_support(problem, result, normal):
+    """Largest support in ``normal`` of the RTC ellipsoids over the set (the obstacle row's
+    bound at offset 0), from the closed-form double integrator: the ellipsoid of interval k
+    has foci x_k, x_{k+1} and semi-major axis ``a = sqrt(3) v_max dt / 2``; over per-step
+    offsets its centre moves along ``normal`` by at most ``R rho_k`` and its half chord
+    across ``normal`` by at most ``R sigma_k`` (a step-j offset moves p_k by dt^2 (k - j -
+    1/2) / m along its own direction, j < k)."""
+    u, R = result.u_nominal, result.R_delta
+    p = double_integrator_states(problem.x0, u[None], DT, MASS)[0, :, :3]
+    a = 0.5 * np.sqrt(3) * problem.v_max * DT
+    worst = -np.inf
+    for k in range(problem.N):
+        centre, half = 0.5 * (p[k] + p[k + 1]), 0.5 * (p[k + 1] - p[k])
+        rho = DT**2 / MASS * (sum(k - j for j in range(k)) + 0.25)
+        sigma = DT**2 / MASS * (0.5 * k + 0.25)
+        perp = np.linalg.norm(half - (half @ normal) * normal)
+        t = np.clip(perp - R * sigma, 0.0, a)
+        worst = max(worst, centre @ normal + R * rho + np.sqrt(a**2 - t**2))
+    return worst, a
+
+
+def test_an_obstacle_a_hair_inside_the_rtc_support_is_refused(paper):
+    """An obstacle (halfspace n.p + offset <= 0) moved to a hair inside the answer's RTC
+    support, computed here, is refused by name, and a hair outside it holds; the obstacle
+    family's excess is that support to rounding (a floor and a tilted plane)."""
+    from rgocp.ocp.problem import Halfspace
+
+    problem, result = paper
+    for normal in (np.array([0.0, 0.0, -1.0]), np.array([0.6, 0.3, -1.0]) / np.sqrt(1.45)):
+        support, a = _rtc_support(problem, result, normal)
+        for hair, expected in ((-HAIR, True), (HAIR, False)):
+            plane = (Halfspace(normal=normal, offset=hair - support),)
+            verdict = _gate(problem, result, obstacles=plane)
+            assert verdict.certified is expected, verdict.reason
+            family = _excess(problem.replace(obstacles=plane), result)["obstacles"]
+            assert family.absolute == pytest.approx(hair, abs=1e-12)
+            assert family.relative == pytest.approx(hair / max(1.0, a), abs=1e-12)
+        assert "obstacle 0" in verdict.reason
+
+
 def test_an_endpoint_box_a_hair_inside_is_refused(paper):
     problem, result = paper
     end = double_integrator_states(problem.x0, result.u_nominal[None], DT, MASS)[0, -1, :3]

@@ -174,27 +174,35 @@ def _rtc_support(problem, result, normal):
     offsets its centre moves along ``normal`` by at most ``R rho_k`` and its half chord
     across ``normal`` by at most ``R sigma_k`` (a step-j offset moves p_k by dt^2 (k - j -
     1/2) / m along its own direction, j < k)."""
-    u, R = result.u_nominal, result.R_delta
-    p = double_integrator_states(problem.x0, u[None], DT, MASS)[0, :, :3]
-    a = 0.5 * np.sqrt(3) * problem.v_max * DT
+    u, R, dt = result.u_nominal, result.R_delta, problem.dt
+    p = double_integrator_states(problem.x0, u[None], dt, MASS)[0, :, :3]
+    a = 0.5 * np.sqrt(3) * problem.v_max * dt
     worst = -np.inf
     for k in range(problem.N):
         centre, half = 0.5 * (p[k] + p[k + 1]), 0.5 * (p[k + 1] - p[k])
-        rho = DT**2 / MASS * (sum(k - j for j in range(k)) + 0.25)
-        sigma = DT**2 / MASS * (0.5 * k + 0.25)
+        rho = dt**2 / MASS * (sum(k - j for j in range(k)) + 0.25)
+        sigma = dt**2 / MASS * (0.5 * k + 0.25)
         perp = np.linalg.norm(half - (half @ normal) * normal)
         t = np.clip(perp - R * sigma, 0.0, a)
         worst = max(worst, centre @ normal + R * rho + np.sqrt(a**2 - t**2))
     return worst, a
 
 
-def test_an_obstacle_a_hair_inside_the_rtc_support_is_refused(paper):
+@pytest.mark.parametrize("dt", [1.0, 2.0])
+def test_an_obstacle_a_hair_inside_the_rtc_support_is_refused(paper, dt):
     """An obstacle (halfspace n.p + offset <= 0) moved to a hair inside the answer's RTC
     support, computed here, is refused by name, and a hair outside it holds; the obstacle
-    family's excess is that support to rounding (a floor and a tilted plane)."""
+    family's excess is that support to rounding (a floor and a tilted plane; the paper's
+    dt = 1 s, where a ``dt`` in the wrong place does not show, and 2 s)."""
     from rgocp.ocp.problem import Halfspace
 
     problem, result = paper
+    if dt != DT:
+        base = scenarios.load("paper")
+        base["chaser"].update(N=15, dt=dt)
+        problem = scenarios.build(base)[1]
+        result = solve(problem, solver="qp:piqp")
+        assert result.certified, result.reason
     for normal in (np.array([0.0, 0.0, -1.0]), np.array([0.6, 0.3, -1.0]) / np.sqrt(1.45)):
         support, a = _rtc_support(problem, result, normal)
         for hair, expected in ((-HAIR, True), (HAIR, False)):

@@ -192,8 +192,8 @@ def _rtc_support(problem, result, normal):
 def test_an_obstacle_a_hair_inside_the_rtc_support_is_refused(paper, dt):
     """An obstacle (halfspace n.p + offset <= 0) moved to a hair inside the answer's RTC
     support, computed here, is refused by name, and a hair outside it holds; the obstacle
-    family's excess is that support to rounding (a floor and a tilted plane; the paper's
-    dt = 1 s, where a ``dt`` in the wrong place does not show, and 2 s)."""
+    family's excess is that support to rounding (three planes; the paper's dt = 1 s, where a
+    ``dt`` in the wrong place does not show, and 2 s)."""
     from rgocp.ocp.problem import Halfspace
 
     problem, result = paper
@@ -203,7 +203,13 @@ def test_an_obstacle_a_hair_inside_the_rtc_support_is_refused(paper, dt):
         problem = scenarios.build(base)[1]
         result = solve(problem, solver="qp:piqp")
         assert result.certified, result.reason
-    for normal in (np.array([0.0, 0.0, -1.0]), np.array([0.6, 0.3, -1.0]) / np.sqrt(1.45)):
+    # A floor, a tilted plane, and a wall normal to the last step's chord: no part of that
+    # chord lies in the wall's plane, so the set's worst chord there has none (the root's
+    # argument is clipped at 0).
+    path = double_integrator_states(problem.x0, result.u_nominal[None], dt, MASS)[0, :, :3]
+    end = path[-1] - path[-2]
+    planes = (np.array([0.0, 0.0, -1.0]), np.array([0.6, 0.3, -1.0]) / np.sqrt(1.45))
+    for normal in (*planes, end / np.linalg.norm(end)):
         support, a = _rtc_support(problem, result, normal)
         for hair, expected in ((-HAIR, True), (HAIR, False)):
             plane = (Halfspace(normal=normal, offset=hair - support),)

@@ -193,13 +193,13 @@ def test_an_obstacle_a_hair_inside_the_rtc_support_is_refused(paper, dt):
     """An obstacle (halfspace n.p + offset <= 0) moved to a hair inside the answer's RTC
     support, computed here, is refused by name, and a hair outside it holds; the obstacle
     family's excess is that support to rounding (three planes; the paper's dt = 1 s, where a
-    ``dt`` in the wrong place does not show, and 2 s)."""
+    ``dt`` in the wrong place does not show, and 2 s with a semi-major axis over 1 m)."""
     from rgocp.ocp.problem import Halfspace
 
     problem, result = paper
     if dt != DT:
         base = scenarios.load("paper")
-        base["chaser"].update(N=15, dt=dt)
+        base["chaser"].update(N=15, dt=dt, v_max=0.6)  # a = 1.04 m: relative to a itself
         problem = scenarios.build(base)[1]
         result = solve(problem, solver="qp:piqp")
         assert result.certified, result.reason

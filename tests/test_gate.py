@@ -82,11 +82,14 @@ def test_a_velocity_limit_a_hair_inside_is_refused(paper):
     u, R = result.u_nominal, result.R_delta
     v = double_integrator_states(problem.x0, u[None], DT, MASS)[0, :, 3:]
     # Per-step offsets: every step's offset adds dt/m along the component (affine in time).
-    worst = float((np.abs(v) + R * offset_gain_velocity(problem.N, DT, MASS)[:, None]).max())
+    rows = np.abs(v) + R * offset_gain_velocity(problem.N, DT, MASS)[:, None]  # (N+1, 3)
+    worst = float(rows.max())
     assert worst <= problem.v_max  # the answer holds its own limit
     verdict = _gate(problem, result, v_max=worst - HAIR)
     assert not verdict.certified and "v_max" in verdict.reason
     assert verdict.recheck_slack == pytest.approx(HAIR / (worst - HAIR), rel=1e-3)
+    k, c = np.unravel_index(np.argmax(rows), rows.shape)  # the row it names: where and when
+    assert f"(component {3 + c}, at t = {k * DT:g} s)" in verdict.reason
 
 
 def test_the_fastest_velocity_component_is_checked_whichever_it_is(paper):

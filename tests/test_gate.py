@@ -260,12 +260,18 @@ def test_an_hcw_velocity_a_hair_below_its_worst_between_samples_is_refused():
     result = solve(problem, solver="qp:piqp")
     assert result.certified, result.reason
     A, B = _hcw(0.05)
-    worst, (_, tau, _) = worst_velocity(
+    worst, (k, tau, c) = worst_velocity(
         A, B, problem.x0, result.u_nominal, result.R_delta, 3.0, "per_step"
     )
     assert 0.0 < tau < 3.0
     verdict = _gate(problem, result, v_max=worst - HAIR)
     assert not verdict.certified and "v_max" in verdict.reason
+    # It names the oracle's worst component and a control interval [t_j, t_j + dt] next to the
+    # oracle's: the velocity is flat within the bound's conservatism over two intervals here
+    # (the oracle's peak at 28.95 s, the largest certified bound in [24, 27] s).
+    named = verdict.reason.split(f"(component {c}, between samples in [")[1].split("] s)")[0]
+    start, end = (float(t) for t in named.split(", "))
+    assert end - start == 3.0 and abs(start - 3.0 * k) <= 3.0
     # The mirror image (HCW is linear, x0 = 0: -u moves the chaser along -x(t)) breaks the
     # limit on the other side, by -v, between samples, and holds it otherwise.
     mirror = problem.replace(

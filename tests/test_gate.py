@@ -158,7 +158,8 @@ def test_the_state_family_reports_its_worst_rows(paper):
     """With lower bounds on y (-1.5 m) and z (-5 m), both kept, the state family's absolute
     excess is y's (the largest in metres) and its relative excess and named row are z's (the
     largest relative to ``max(1, |b|)``, as the certificate measures it), each within the
-    between-sample bound's conservatism of the oracle's worst cases (41 times per interval)."""
+    between-sample bound's conservatism of the oracle's worst cases (41 times per interval).
+    Then upper bounds on x and y, where each component must keep its own worst case."""
     problem, result = paper
     lower = np.full(6, -np.inf)
     lower[1], lower[2] = -1.5, -5.0
@@ -168,6 +169,15 @@ def test_the_state_family_reports_its_worst_rows(paper):
     assert y <= state.absolute <= y + 1e-4 and y > z
     assert z / 5.0 <= state.relative <= (z + 1e-4) / 5.0 and z / 5.0 > (y + 1e-4) / 1.5
     assert state.where.startswith("state_lower:") and "(component 2," in state.where
+    # Upper bounds on x (6 m) and y (1.5 m), both kept: each component keeps its own worst case
+    # (x's, 5.2 m, is the larger excess in both measures).
+    upper = np.full(6, np.inf)
+    upper[0], upper[1] = 6.0, 1.5
+    state = _excess(problem.replace(state_upper=upper), result)["state"]
+    x, y = (_worst_position(problem, result, c, 1.0) - upper[c] for c in (0, 1))
+    assert x <= state.absolute <= x + 1e-4 and x > y
+    assert x / 6.0 <= state.relative <= (x + 1e-4) / 6.0 and x / 6.0 > (y + 1e-4) / 1.5
+    assert state.where.startswith("state_upper:") and "(component 0," in state.where
 
 
 def _rtc_support(problem, result, normal):

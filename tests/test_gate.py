@@ -82,11 +82,14 @@ def test_a_velocity_limit_a_hair_inside_is_refused(paper):
     u, R = result.u_nominal, result.R_delta
     v = double_integrator_states(problem.x0, u[None], DT, MASS)[0, :, 3:]
     # Per-step offsets: every step's offset adds dt/m along the component (affine in time).
-    worst = float((np.abs(v) + R * offset_gain_velocity(problem.N, DT, MASS)[:, None]).max())
+    rows = np.abs(v) + R * offset_gain_velocity(problem.N, DT, MASS)[:, None]  # (N+1, 3)
+    worst = float(rows.max())
     assert worst <= problem.v_max  # the answer holds its own limit
     verdict = _gate(problem, result, v_max=worst - HAIR)
     assert not verdict.certified and "v_max" in verdict.reason
     assert verdict.recheck_slack == pytest.approx(HAIR / (worst - HAIR), rel=1e-3)
+    k, c = np.unravel_index(np.argmax(rows), rows.shape)  # the row it names: where and when
+    assert f"(component {3 + c}, at t = {k * DT:g} s)" in verdict.reason
 
 
 def test_the_fastest_velocity_component_is_checked_whichever_it_is(paper):
@@ -143,6 +146,92 @@ def test_a_state_bound_a_hair_inside_is_refused(paper):
     lower[2] = -(_worst_position(problem, result, 2, -1.0) - HAIR)  # z falls to the target
     verdict = _gate(problem, result, state_lower=lower)
     assert not verdict.certified and "at state_lower:" in verdict.reason
+    # 1 mm outside the worst case each bound holds: the between-sample bound's conservatism
+    # over this oracle (41 times per interval) is its curvature term, measured 8e-6 m here.
+    upper[0] += HAIR + 1e-3
+    lower[2] -= HAIR + 1e-3
+    assert _gate(problem, result, state_upper=upper).certified
+    assert _gate(problem, result, state_lower=lower).certified
+
+
+def test_the_state_family_reports_its_worst_rows(paper):
+    """With lower bounds on y (-1.5 m) and z (-5 m), both kept, the state family's absolute
+    excess is y's (the largest in metres) and its relative excess and named row are z's (the
+    largest relative to ``max(1, |b|)``, as the certificate measures it), each within the
+    between-sample bound's conservatism of the oracle's worst cases (41 times per interval).
+    Then upper bounds on x and y, where each component must keep its own worst case."""
+    problem, result = paper
+    lower = np.full(6, -np.inf)
+    lower[1], lower[2] = -1.5, -5.0
+    state = _excess(problem.replace(state_lower=lower), result)["state"]
+    worst = {c: _worst_position(problem, result, c, -1.0) for c in (1, 2)}  # of -x_c
+    y, z = worst[1] + lower[1], worst[2] + lower[2]
+    assert y <= state.absolute <= y + 1e-4 and y > z
+    assert z / 5.0 <= state.relative <= (z + 1e-4) / 5.0 and z / 5.0 > (y + 1e-4) / 1.5
+    assert state.where.startswith("state_lower:") and "(component 2," in state.where
+    # Upper bounds on x (6 m) and y (1.5 m), both kept: each component keeps its own worst case
+    # (x's, 5.2 m, is the larger excess in both measures).
+    upper = np.full(6, np.inf)
+    upper[0], upper[1] = 6.0, 1.5
+    state = _excess(problem.replace(state_upper=upper), result)["state"]
+    x, y = (_worst_position(problem, result, c, 1.0) - upper[c] for c in (0, 1))
+    assert x <= state.absolute <= x + 1e-4 and x > y
+    assert x / 6.0 <= state.relative <= (x + 1e-4) / 6.0 and x / 6.0 > (y + 1e-4) / 1.5
+    assert state.where.startswith("state_upper:") and "(component 0," in state.where
+
+
+def _rtc_support(problem, result, normal):
+    """Largest support in ``normal`` of the RTC ellipsoids over the set (the obstacle row's
+    bound at offset 0), from the closed-form double integrator: the ellipsoid of interval k
+    has foci x_k, x_{k+1} and semi-major axis ``a = sqrt(3) v_max dt / 2``; over per-step
+    offsets its centre moves along ``normal`` by at most ``R rho_k`` and its half chord
+    across ``normal`` by at most ``R sigma_k`` (a step-j offset moves p_k by dt^2 (k - j -
+    1/2) / m along its own direction, j < k)."""
+    u, R, dt = result.u_nominal, result.R_delta, problem.dt
+    p = double_integrator_states(problem.x0, u[None], dt, MASS)[0, :, :3]
+    a = 0.5 * np.sqrt(3) * problem.v_max * dt
+    worst = -np.inf
+    for k in range(problem.N):
+        centre, half = 0.5 * (p[k] + p[k + 1]), 0.5 * (p[k + 1] - p[k])
+        rho = dt**2 / MASS * (sum(k - j for j in range(k)) + 0.25)
+        sigma = dt**2 / MASS * (0.5 * k + 0.25)
+        perp = np.linalg.norm(half - (half @ normal) * normal)
+        t = np.clip(perp - R * sigma, 0.0, a)
+        worst = max(worst, centre @ normal + R * rho + np.sqrt(a**2 - t**2))
+    return worst, a
+
+
+@pytest.mark.parametrize("dt", [1.0, 2.0])
+def test_an_obstacle_a_hair_inside_the_rtc_support_is_refused(paper, dt):
+    """An obstacle (halfspace n.p + offset <= 0) moved to a hair inside the answer's RTC
+    support, computed here, is refused by name, and a hair outside it holds; the obstacle
+    family's excess is that support to rounding (three planes; the paper's dt = 1 s, where a
+    ``dt`` in the wrong place does not show, and 2 s with a semi-major axis over 1 m)."""
+    from rgocp.ocp.problem import Halfspace
+
+    problem, result = paper
+    if dt != DT:
+        base = scenarios.load("paper")
+        base["chaser"].update(N=15, dt=dt, v_max=0.6)  # a = 1.04 m: relative to a itself
+        problem = scenarios.build(base)[1]
+        result = solve(problem, solver="qp:piqp")
+        assert result.certified, result.reason
+    # A floor, a tilted plane, and a wall normal to the last step's chord: no part of that
+    # chord lies in the wall's plane, so the set's worst chord there has none (the root's
+    # argument is clipped at 0).
+    path = double_integrator_states(problem.x0, result.u_nominal[None], dt, MASS)[0, :, :3]
+    end = path[-1] - path[-2]
+    planes = (np.array([0.0, 0.0, -1.0]), np.array([0.6, 0.3, -1.0]) / np.sqrt(1.45))
+    for normal in (*planes, end / np.linalg.norm(end)):
+        support, a = _rtc_support(problem, result, normal)
+        for hair, expected in ((-HAIR, True), (HAIR, False)):
+            plane = (Halfspace(normal=normal, offset=hair - support),)
+            verdict = _gate(problem, result, obstacles=plane)
+            assert verdict.certified is expected, verdict.reason
+            family = _excess(problem.replace(obstacles=plane), result)["obstacles"]
+            assert family.absolute == pytest.approx(hair, abs=1e-12)
+            assert family.relative == pytest.approx(hair / max(1.0, a), abs=1e-12)
+        assert "obstacle 0" in verdict.reason
 
 
 def test_an_endpoint_box_a_hair_inside_is_refused(paper):
@@ -151,6 +240,11 @@ def test_an_endpoint_box_a_hair_inside_is_refused(paper):
     off = float(np.abs(end - problem.nominal_endpoint).max())
     verdict = _gate(problem, result, delta_nom=off - 1e-6)
     assert not verdict.certified and "delta_nom" in verdict.reason
+    # The residuals read the family by name: 1e-6 m over, and relative to delta_nom after the
+    # 1e-9 m allowance.
+    endpoint = _excess(problem.replace(delta_nom=off - 1e-6), result)["endpoint"]
+    assert endpoint.absolute == pytest.approx(1e-6, rel=1e-4)
+    assert endpoint.relative == pytest.approx((1e-6 - 1e-9) / (off - 1e-6), rel=1e-4)
 
 
 def test_a_radius_a_hair_too_small_is_refused(paper):
@@ -176,12 +270,29 @@ def test_an_hcw_velocity_a_hair_below_its_worst_between_samples_is_refused():
     result = solve(problem, solver="qp:piqp")
     assert result.certified, result.reason
     A, B = _hcw(0.05)
-    worst, (_, tau, _) = worst_velocity(
+    worst, (k, tau, c) = worst_velocity(
         A, B, problem.x0, result.u_nominal, result.R_delta, 3.0, "per_step"
     )
     assert 0.0 < tau < 3.0
     verdict = _gate(problem, result, v_max=worst - HAIR)
     assert not verdict.certified and "v_max" in verdict.reason
+    # It names the oracle's worst component and a control interval [t_j, t_j + dt] next to the
+    # oracle's: the velocity is flat within the bound's conservatism over two intervals here
+    # (the oracle's peak at 28.95 s, the largest certified bound in [24, 27] s).
+    named = verdict.reason.split(f"(component {c}, between samples in [")[1].split("] s)")[0]
+    start, end = (float(t) for t in named.split(", "))
+    assert end - start == 3.0 and abs(start - 3.0 * k) <= 3.0
+    # The mirror image (HCW is linear, x0 = 0: -u moves the chaser along -x(t)) breaks the
+    # limit on the other side, by -v, between samples, and holds it otherwise.
+    mirror = problem.replace(
+        target=TargetSet(-np.asarray(problem.target.points), problem.target.pad),
+        nominal_endpoint=-problem.nominal_endpoint,
+        directions=-problem.directions,  # the facet containment's directions mirrored too
+    )
+    for v_max, expected in ((problem.v_max, True), (worst - HAIR, False)):
+        raw = RawAnswer(Status.OPTIMAL, "optimal", -result.u_nominal, result.R_delta, backend="t")
+        verdict = assemble(raw, Certifier(mirror.replace(v_max=v_max)))
+        assert verdict.certified is expected, verdict.reason
 
 
 def test_a_failed_solve_is_never_certified(paper):

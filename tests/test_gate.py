@@ -313,6 +313,20 @@ def test_a_failed_solve_is_never_certified(paper):
     assert not assemble(inaccurate, Certifier(problem)).certified
 
 
+def test_a_row_that_evaluates_to_nan_refuses_the_answer(paper, monkeypatch):
+    """Fail closed on a numerical failure in one family alone: the containment row is last,
+    and ``max`` over rows skips a NaN that does not come first (the mutation audit's note)."""
+    problem, result = paper
+    certifier = Certifier(problem)
+    assert _gate(problem, result).certified
+    monkeypatch.setattr(
+        type(certifier.target_rows), "check", lambda self, *a: (float("nan"), "a NaN support")
+    )
+    raw = RawAnswer(Status.OPTIMAL, "optimal", result.u_nominal, result.R_delta, backend="test")
+    verdict = assemble(raw, certifier)
+    assert not verdict.certified and "a NaN support" in verdict.reason
+
+
 def test_the_gate_checks_the_values_in_force(paper):
     """A re-solve passes its target and nominal endpoint (or a problem carrying them): the
     gate checks the answer against those, not the ones the certifier was built with."""

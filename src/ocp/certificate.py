@@ -257,7 +257,10 @@ def recheck(
     final = x[p.N, p.position_indices]
     violation, where = containment.check(target, final, R)
     checks.append((violation, f"containment: {where}"))
-    worst_value, worst_where = max(checks, key=lambda item: item[0])
+    # A NaN row is the worst (max alone would skip it unless it came first): fail closed.
+    worst_value, worst_where = max(
+        checks, key=lambda item: np.inf if np.isnan(item[0]) else item[0]
+    )
     return Recheck(
         holds=bool(worst_value <= 0.0),
         worst=float(worst_value),

@@ -51,14 +51,21 @@ def support_miss(tube, truth):
 
     from rgocp.geometry.covers import sphere_cover
 
+    def extreme(points):  # a set's hull vertices: the same support in every direction
+        try:
+            return points[ConvexHull(points).vertices]
+        except Exception:  # flat or too few
+            return points
+
     cover, _ = sphere_cover(1500)
     miss = np.empty(len(tube.times))
     for i in range(len(tube.times)):
-        pts, y = tube.points[:, i], truth[:, i]
+        pts, y = tube.points[:, i], extreme(truth[:, i])
         miss[i] = np.max((y @ cover.T).max(axis=0) - (pts @ cover.T).max(axis=0))
         try:
             facets = ConvexHull(pts).equations  # unit normal a and offset: a.p + offset <= 0
         except Exception:
             continue
-        miss[i] = max(miss[i], float(np.max(y @ facets[:, :3].T + facets[:, 3])))
+        for part in np.array_split(facets, 1 + len(facets) * len(y) // 2_000_000):  # memory
+            miss[i] = max(miss[i], float(np.max(y @ part[:, :3].T + part[:, 3])))
     return miss

@@ -42,6 +42,24 @@ def random_tangent_ball(n, radius, rng, boundary_fraction=0.5):
     return v * r[:, None]
 
 
+def grasp_realisations(body, ball, grasp, n, seed, times):
+    """Grasp positions (n, T, 3) of realisations of ``body`` (a RigidBody: its inertia, rate and
+    rate ball are read, nothing of its propagation used) from ``ball``: half the orientations
+    and half the rate offsets on their spheres (independently), the rest uniform in the balls;
+    non-principal inertia is propagated in the principal frame."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    R0 = ball.center @ Rotation.from_rotvec(random_tangent_ball(n, ball.radius, rng)).as_matrix()
+    rates = np.broadcast_to(body.omega, (n, 3)).copy()
+    if body.omega_radius > 0:
+        rates += random_tangent_ball(n, body.omega_radius, rng)[rng.permutation(n)]
+    w0 = np.einsum("kji,kj->ki", R0, rates) if body.omega_frame == "world" else rates
+    axes = body.principal_axes
+    R, _ = propagate_attitude(body.principal_moments, R0 @ axes, w0 @ axes, times)
+    return R @ (axes.T @ np.asarray(grasp, float))
+
+
 def support_miss(tube, truth):
     """Per time, max over directions of ``h_truth(a) - max_k a.p_k``: how far the bare hull of
     the tube's sample points misses ``truth`` (K, T, 3), m. The directions are a 1500-point

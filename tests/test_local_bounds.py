@@ -6,7 +6,7 @@ realisations lie on the boundaries of both uncertainty balls, where the maximise
 
 import numpy as np
 import pytest
-from reference import propagate_attitude, random_tangent_ball, support_miss
+from reference import grasp_realisations, propagate_attitude, support_miss
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
@@ -24,16 +24,8 @@ PAPER_RATE = np.array([0.0, 0.0698, 0.0])
 
 
 def truth(body, ball, n, seed, times):
-    """Grasp positions (n, T, 3) of realisations: half the orientations and half the rate
-    offsets on their spheres (independently), the rest uniform in the balls."""
-    rng = np.random.default_rng(seed)
-    R0 = ball.center @ Rotation.from_rotvec(random_tangent_ball(n, ball.radius, rng)).as_matrix()
-    rates = np.broadcast_to(body.omega, (n, 3)).copy()
-    if body.omega_radius > 0:
-        rates += random_tangent_ball(n, body.omega_radius, rng)[rng.permutation(n)]
-    w0 = np.einsum("kji,kj->ki", R0, rates) if body.omega_frame == "world" else rates
-    R, _ = propagate_attitude(body.principal_moments, R0, w0, times)
-    return R @ GRASP
+    """:func:`reference.grasp_realisations` of this file's grasp point."""
+    return grasp_realisations(body, ball, GRASP, n, seed, times)
 
 
 def test_initial_second_variation_is_the_derivative_of_the_left_jacobian():

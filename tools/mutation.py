@@ -104,8 +104,8 @@ def stage(where: Path, fresh: bool) -> None:
     (where / "pyproject.toml").write_text(config, encoding="utf-8")
 
 
-def counts(where: Path) -> dict[str, collections.Counter]:
-    """Per file, how many mutants ended in each state (from ``mutmut results --all``)."""
+def verdicts(where: Path) -> list[tuple[str, str]]:
+    """Every mutant's name and state, from ``mutmut results --all``."""
     out = subprocess.run(
         [sys.executable, "-m", "mutmut", "results", "--all", "true"],
         cwd=where,
@@ -113,12 +113,15 @@ def counts(where: Path) -> dict[str, collections.Counter]:
         text=True,
         check=True,
     ).stdout
+    rows = (line.strip().rpartition(": ") for line in out.splitlines())
+    return [(name, state) for name, _, state in rows if "__mutmut_" in name]
+
+
+def counts(where: Path) -> dict[str, collections.Counter]:
+    """Per file, how many mutants ended in each state."""
     table: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
-    for line in out.splitlines():
-        name, _, state = line.strip().rpartition(": ")
-        if "__mutmut_" in name:
-            module = name.split(".x")[0]
-            table[module][state] += 1
+    for name, state in verdicts(where):
+        table[name.split(".x")[0]][state] += 1
     return table
 
 
@@ -126,19 +129,11 @@ def unchecked(where: Path, patterns: list[str]) -> list[str]:
     """The mutants matching ``patterns`` that have no verdict in the stage yet."""
     if not (where / "mutants").exists():
         return patterns  # nothing generated yet: every mutant is new
-    out = subprocess.run(
-        [sys.executable, "-m", "mutmut", "results", "--all", "true"],
-        cwd=where,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout
-    names = []
-    for line in out.splitlines():
-        name, _, state = line.strip().rpartition(": ")
-        if state == "not checked" and any(fnmatch.fnmatchcase(name, p) for p in patterns):
-            names.append(name)
-    return names
+    return [
+        name
+        for name, state in verdicts(where)
+        if state == "not checked" and any(fnmatch.fnmatchcase(name, p) for p in patterns)
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -526,3 +526,63 @@ def test_dynamics_infers_the_state_size_and_names_wrong_shapes():
         Dynamics(lambda x, u: np.concatenate([x[3:], [u[0], u[1], u[2]]]), 6, 2)
     with pytest.raises(InvalidInputError, match="n_control"):
         Dynamics(_drag, 6)
+
+
+@pytest.mark.parametrize("varying", [False, True])
+def test_step_responses_are_the_products_of_the_transitions(varying):
+    """``H[k, j] = A_{k-1} ... A_{j+1} B_j`` (zero for ``j >= k``), by explicit products.
+
+    The time-invariant case takes a shortcut (powers of one ``A``); a model that changes at one
+    step must not take it.
+    """
+    from rgocp.dynamics import step_responses
+
+    rng = np.random.default_rng(4)
+    N, n, m = 9, 4, 2
+    A = np.broadcast_to(0.4 * rng.normal(size=(n, n)), (N, n, n)).copy()
+    B = np.broadcast_to(rng.normal(size=(n, m)), (N, n, m)).copy()
+    if varying:
+        A[5] += 0.1 * rng.normal(size=(n, n))
+        B[2] *= 1.5
+    H = step_responses(A, B)
+    assert H.shape == (N + 1, N, n, m)
+    for k in range(N + 1):
+        for j in range(N):
+            want = np.zeros((n, m))
+            if j < k:
+                want = B[j]
+                for i in range(j + 1, k):
+                    want = A[i] @ want
+            assert np.allclose(H[k, j], want, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("varying", [False, True])
+@pytest.mark.parametrize("start", [0, 3])
+def test_offset_response_sums_equal_the_explicit_step_responses(varying, start):
+    """The control set's reach (``constant`` and both ``spread`` kinds) from explicit products.
+
+    A time-invariant model takes cumulative sums of ``A^i B`` instead of the tensor of step
+    responses; both must equal ``sum_{start <= j < k}`` of the explicit ``H[k, j]``.
+    """
+    from rgocp.ocp.control_set import OffsetResponse
+
+    rng = np.random.default_rng(5)
+    N, n, m = 8, 4, 2
+    A = np.broadcast_to(0.5 * rng.normal(size=(n, n)), (N, n, n)).copy()
+    B = np.broadcast_to(rng.normal(size=(n, m)), (N, n, m)).copy()
+    if varying:
+        A[4] += 0.2 * rng.normal(size=(n, n))
+    H = np.zeros((N + 1, N, n, m))
+    for k in range(N + 1):
+        for j in range(start, k):
+            H[k, j] = B[j]
+            for i in range(j + 1, k):
+                H[k, j] = A[i] @ H[k, j]
+    per_step = OffsetResponse(A, B, "per_step", start)
+    constant = OffsetResponse(A, B, "constant", start)
+    assert np.allclose(per_step.constant, H.sum(axis=1), rtol=1e-12, atol=1e-13)
+    assert np.allclose(per_step.steps, H, rtol=1e-12, atol=1e-13)
+    want = np.linalg.norm(H, axis=3).sum(axis=1)
+    assert np.allclose(per_step.spread(), want, rtol=1e-12, atol=1e-13)
+    want = np.linalg.norm(H.sum(axis=1), axis=2)
+    assert np.allclose(constant.spread(), want, rtol=1e-12, atol=1e-13)

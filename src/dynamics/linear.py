@@ -282,6 +282,14 @@ def step_responses(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     ndarray, shape (N+1, N, n, m)
     """
     N, n, m = B.shape
+    if N > 0 and np.all(A == A[0]) and np.all(B == B[0]):
+        # Time-invariant: H[k, j] = A^(k-j-1) B depends on k - j only, so N products suffice.
+        powers = np.zeros((N + 1, n, m))  # powers[i] = A^(i-1) B; powers[0] = 0 pads j >= k
+        powers[1] = B[0]
+        for i in range(2, N + 1):
+            powers[i] = A[0] @ powers[i - 1]
+        lag = np.arange(N + 1)[:, None] - np.arange(N)[None, :]
+        return powers[np.clip(lag, 0, None)]
     H = np.zeros((N + 1, N, n, m))
     for k in range(N):
         H[k + 1, :k] = A[k] @ H[k, :k]

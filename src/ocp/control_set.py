@@ -31,6 +31,8 @@ orthogonal matrix) ``|G^+ (p - x_nom(T))| + eps |G^+|_2 <= R``, with the witness
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
@@ -74,11 +76,29 @@ class OffsetResponse:
     """
 
     def __init__(self, A: np.ndarray, B: np.ndarray, offsets: str, start: int) -> None:
-        self.steps = step_responses(A, B)
-        self.steps[:, :start] = 0.0
-        self.constant = self.steps.sum(axis=1)
         self.offsets = offsets
         self.start = start
+        self._model = (A, B)
+        self._spread: np.ndarray | None = None
+        self._powers = _powers(A, B)
+        if self._powers is None:
+            self.constant = self.steps.sum(axis=1)
+        else:
+            # Time-invariant: H[k, j] = A^(k-j-1) B, so the sums over j are cumulative sums of
+            # the N powers, read at lag k - start: O(N) work where the tensor is O(N^2).
+            self.constant = self._by_lag(np.cumsum(self._powers, axis=0))
+
+    def _by_lag(self, cumulative: np.ndarray) -> np.ndarray:
+        """``out[k] = cumulative[k - start - 1]`` (zero for ``k <= start``), shape (N+1, ...)."""
+        padded = np.concatenate([np.zeros_like(cumulative[:1]), cumulative])
+        return padded[np.clip(np.arange(len(cumulative) + 1) - self.start, 0, None)]
+
+    @functools.cached_property
+    def steps(self) -> np.ndarray:
+        """``H[k, j]``, zero for ``j < start``, shape (N+1, N, n, m); built on first use."""
+        H = step_responses(*self._model)
+        H[:, : self.start] = 0.0
+        return H
 
     def spread(self) -> np.ndarray:
         """Largest deviation of each state component from the nominal, per unit ``R``.
@@ -88,9 +108,18 @@ class OffsetResponse:
         ndarray, shape (N+1, n)
             ``sum_j |H[k, j]^T e_c|`` (per step) or ``|G_k^T e_c|`` (constant).
         """
-        if self.offsets == "constant":
-            return np.linalg.norm(self.constant, axis=2)
-        return np.linalg.norm(self.steps, axis=3).sum(axis=1)
+        if self._spread is None:
+            # The program and the re-check both ask; at N = 300 one evaluation is 10 ms.
+            if self.offsets == "constant":
+                spread = np.linalg.norm(self.constant, axis=2)
+            elif self._powers is not None:
+                spread = self._by_lag(np.cumsum(np.linalg.norm(self._powers, axis=2), axis=0))
+            else:
+                # einsum sums the squares without a temporary of the tensor's size.
+                spread = np.sqrt(np.einsum("kjnm,kjnm->kjn", self.steps, self.steps)).sum(axis=1)
+            spread.flags.writeable = False
+            self._spread = spread
+        return self._spread
 
     def interval_spread(self, normal: np.ndarray, positions: np.ndarray) -> np.ndarray:
         """Largest deviation of ``normal . (x_k + x_{k+1}) / 2`` (positions), per unit ``R``.
@@ -138,6 +167,17 @@ class OffsetResponse:
     def endpoint(self, positions: np.ndarray) -> np.ndarray:
         """``G``: the position rows of the constant-offset response at ``T``, shape (d, m)."""
         return self.constant[-1][positions]
+
+
+def _powers(A: np.ndarray, B: np.ndarray) -> np.ndarray | None:
+    """``A^i B`` for ``i < N``, shape (N, n, m), when every step has the same model; else None."""
+    if not (np.all(A == A[0]) and np.all(B == B[0])):
+        return None
+    P = np.empty(B.shape)
+    P[0] = B[0]
+    for i in range(1, len(P)):
+        P[i] = A[0] @ P[i - 1]
+    return P
 
 
 def discrete_model(problem: object) -> tuple[np.ndarray, np.ndarray, None]:

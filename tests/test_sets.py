@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog, minimize
 
@@ -192,10 +194,13 @@ def test_degenerate_ellipsoid_is_the_segment() -> None:
     st.floats(0.0, 5.0),
     st.floats(0.0, 3.0),
 )
+@example(
+    [0.0, 1.5400275197330214e-155], 0.0, 0.0
+)  # the squares are subnormal (found by hypothesis)
 def test_focal_semi_major_rule(focus: list[float], extra: float, eps: float) -> None:
     f1 = np.zeros(2)
     f2 = np.array(focus)
-    c = np.linalg.norm(f2) / 2
+    c = math.hypot(*f2) / 2  # accurate down to the smallest floats, as is the rule's own
     ellipsoid = Ellipsoid.from_foci(f1, f2, c + extra)
     # Both foci are always inside; the padded support dominates the plain one by exactly eps.
     assert np.all(ellipsoid.contains(np.stack([f1, f2]), atol=1e-9))

@@ -17,6 +17,7 @@ to lie on the boundary may come out either way by rounding.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -246,7 +247,9 @@ class Ellipsoid(ConvexSet):
         f2 = as_finite_array(focus2, "focus2", f1.shape)
         a = as_positive_float(semi_major, "semi_major", allow_zero=True)
         half = 0.5 * (f2 - f1)
-        c = float(np.linalg.norm(half))
+        # hypot scales before it squares: np.linalg.norm loses digits once the squares are
+        # subnormal (foci 1e-155 apart), and a user's a = |f2 - f1| / 2 must not fall below c.
+        c = math.hypot(*half)
         if a < c:
             raise InvalidInputError(
                 f"Expected `semi_major` to be at least half the focal distance {c!r}, got {a!r}."

@@ -4,7 +4,7 @@ import pytest
 from test_bench_reach import parse_table
 
 from rgocp.bench.__main__ import main
-from rgocp.bench.hard_tumbles import COLUMNS, run
+from rgocp.bench.hard_tumbles import _WIDE, CASES, COLUMNS, run
 
 
 def test_hard_benchmark_prints_its_table(capsys):
@@ -18,9 +18,15 @@ def test_hard_benchmark_prints_its_table(capsys):
     assert float(row["pad / miss"]) >= 1.0
 
 
-def test_refused_cases_are_rows():
-    (row,) = run(500, ["body, rate radius 0.02 (1 N)"])
-    assert "R_delta (N)" in row or row["note"].startswith("refused")
+def test_refused_cases_are_rows(monkeypatch):
+    # An 80-degree orientation ball tumbling at 0.3 rad/s for 60 s: the pad is metres, so the
+    # case is refused at once (0.4 s) with the key to change; the table keeps it as a row.
+    case = ({"orientation_radius": 1.4, "omega": [0.0, 0.3, 0.0]}, {"N": 60, **_WIDE})
+    monkeypatch.setitem(CASES, "refused", case)
+    (row,) = run(500, ["refused"])
+    assert "R_delta (N)" not in row
+    assert row["note"].startswith("refused: The certified pad")
+    assert "`target.samples`" in row["note"]
 
 
 def test_unknown_cases_are_named():

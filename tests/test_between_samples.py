@@ -304,7 +304,10 @@ def test_verify_rejects_a_document_whose_v_max_is_below_its_worst_between_sample
     assert main(["verify", str(path), *quick]) != 0
 
 
-@pytest.mark.parametrize(("n", "dt", "offsets"), [(0.01, 3.0, "constant"), (0.05, 3.0, "per_step")])
+@pytest.mark.parametrize(
+    ("n", "dt", "offsets"),
+    [pytest.param(0.01, 3.0, "constant", marks=pytest.mark.slow), (0.05, 3.0, "per_step")],
+)
 def test_a_just_feasible_limit_is_certified(n, dt, offsets):
     """The program's allowance bounds the re-check's curvature term: an answer on its rows
     passes the re-check (the red team found v_max just above its least feasible value refused,
@@ -365,6 +368,7 @@ def test_verify_checks_state_bounds_at_the_sets_worst_case(tmp_path):
     assert main(["verify", str(path), *quick]) != 0
 
 
+@pytest.mark.slow
 def test_verify_finds_a_fast_gyroscopic_peak_between_its_grid_points():
     """A chaser whose velocity turns at 1 rad/s (a Coriolis term ``2 W`` with W = 0.5 rad/s)
     peaks between the verifier's 16 points per interval: a grid alone missed 1.2e-3 m/s and

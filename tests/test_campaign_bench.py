@@ -14,6 +14,7 @@ def _parse(text):
     return {row[0]: dict(zip(header, row, strict=True)) for row in rows}
 
 
+@pytest.mark.slow
 def test_small_run_has_every_row_and_the_same_statuses():
     rows = run(cases=4, repeat=1, workers=2, dask=False)
     assert [r.executor for r in rows] == ["hand loop", "one process", "pool:2"]

@@ -42,6 +42,7 @@ def _first_feasible(scan):
     return min(N for N, (status, _) in scan.items() if status == "solved")
 
 
+@pytest.mark.slow
 def test_paper_earliest_time_is_the_dense_scans_and_is_certified(tmp_path, capsys):
     code = main(["earliest", "paper", "--t-max", "34", "--out", str(tmp_path)])
     out = capsys.readouterr().out
@@ -62,6 +63,7 @@ def test_paper_earliest_time_is_the_dense_scans_and_is_certified(tmp_path, capsy
     assert len(search["evaluations"]) < N
 
 
+@pytest.mark.slow
 def test_paper_on_a_half_second_grid_matches_a_scan_every_half_second():
     scenario = load("paper")
     scenario["chaser"]["dt"] = 0.5

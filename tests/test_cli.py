@@ -464,6 +464,7 @@ def test_the_same_scenario_gives_the_same_result_bit_for_bit(demo, tmp_path):
     assert again == first
 
 
+@pytest.mark.slow
 def test_a_switched_form_is_said_and_recorded_once(tmp_path):
     """The nonlinear SCP certifies constant offsets: asked for per-step ones, it says so, and
     result.json's scenario records what was solved, so that verify re-builds that problem."""

@@ -354,6 +354,7 @@ def test_a_frozen_problem_says_how_to_change_it(paper_problem):
 # -- verbose ------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_verbose_is_one_log_line_per_iteration(paper_problem, obstacle_problem, caplog):
     with caplog.at_level(logging.INFO, logger="rgocp"):
         solve(paper_problem, verbose=True)

@@ -1,5 +1,6 @@
 """Fuzzing over scenario parameters: no unexpected exception, and every solved result verifies."""
 
+import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -23,6 +24,7 @@ parameters = st.fixed_dictionaries(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(parameters)
 def test_random_scenarios_solve_or_explain_and_solutions_verify(values):

@@ -43,7 +43,12 @@ def realisations(inertia, omega, frame, ball, n, seed, times, omega_radius=0.0):
 
 @pytest.mark.parametrize(
     ("frame", "omega_radius", "samples"),
-    [("world", 0.0, 100), ("body", 0.0, 60), ("world", 0.003, 60), ("body", 0.003, 40)],
+    [
+        pytest.param("world", 0.0, 100, marks=pytest.mark.slow),
+        ("body", 0.0, 60),
+        pytest.param("world", 0.003, 60, marks=pytest.mark.slow),
+        ("body", 0.003, 40),
+    ],
 )
 def test_every_realisation_inside(frame, omega_radius, samples):
     body = RigidBody(INERTIA, OMEGA, omega_frame=frame, omega_radius=omega_radius)
@@ -313,6 +318,7 @@ def test_non_physical_inertia_box_is_an_error():
         lifted_tube(body, ball, [0.0, 1.0], GRASP, inertia_tolerance=1.5)
 
 
+@pytest.mark.slow
 def test_inertia_tolerance_scenario_key():
     from rgocp import scenario
 

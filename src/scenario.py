@@ -96,7 +96,9 @@ PAPER: dict[str, Any] = {
     # measured tubes with `samples` orientations and `enclosure`, re-plans by `solver`; the
     # chaser disturbed by |w| <= w_max m/s^2 and measured within chaser_eps_position m and
     # chaser_eps_velocity m/s; the target's measurements lost with probability drop_fraction
-    # or made `delay` s before they arrive with probability late_fraction (Monte Carlo runs);
+    # or made `delay` s before they arrive with probability late_fraction (Monte Carlo runs),
+    # the chaser's with chaser_drop_fraction and chaser_late_fraction (the loop uses a chaser
+    # measurement up to `delay` s old);
     # final_within > 0: go final once the final miss bound is within it, m (0: commit to the end);
     # cheaper_final: a committing re-plan goes final where that costs no more than its nominal.
     "online": {
@@ -112,6 +114,8 @@ PAPER: dict[str, Any] = {
         "chaser_eps_velocity": 0.0,
         "drop_fraction": 0.0,
         "late_fraction": 0.0,
+        "chaser_drop_fraction": 0.0,
+        "chaser_late_fraction": 0.0,
         "delay": 0.0,
         "final_within": 0.0,
         "cheaper_final": True,
@@ -272,6 +276,8 @@ _ONLINE_BOUNDS = {
     "chaser_eps_velocity": "m/s",
     "drop_fraction": "a probability",
     "late_fraction": "a probability",
+    "chaser_drop_fraction": "a probability",
+    "chaser_late_fraction": "a probability",
     "delay": "s",
     "final_within": "m",
 }
@@ -292,12 +298,13 @@ def _check_online_uncertainty(online: Mapping[str, Any]) -> None:
             raise InvalidInputError(
                 f"Expected `online.{key}` to be a finite number >= 0 ({unit}), got {value!r}."
             )
-    total = online["drop_fraction"] + online["late_fraction"]
-    if total > 1:
-        raise InvalidInputError(
-            "Expected `online.drop_fraction` + `online.late_fraction` <= 1, got "
-            f"{online['drop_fraction']!r} + {online['late_fraction']!r} = {total:g}."
-        )
+    for who in ("", "chaser_"):
+        drop, late = online[f"{who}drop_fraction"], online[f"{who}late_fraction"]
+        if drop + late > 1:
+            raise InvalidInputError(
+                f"Expected `online.{who}drop_fraction` + `online.{who}late_fraction` <= 1, got "
+                f"{drop!r} + {late!r} = {drop + late:g}."
+            )
     period = online["period"]
     if isinstance(period, (int, float)) and online["delay"] >= period:
         raise InvalidInputError(

@@ -52,6 +52,7 @@ def test_online_writes_every_run_and_step(tmp_path):
         (["--chaser-eps-velocity", "nan"], "`online.chaser_eps_velocity`"),
         (["--drop", "0.8", "--late", "0.5"], "`online.drop_fraction` + `online.late_fraction`"),
         (["--delay", "3"], "`online.delay` shorter than `online.period`"),
+        (["--chaser-drop", "0.8", "--chaser-late", "0.5"], "`online.chaser_drop_fraction` + "),
     ],
 )
 def test_bad_online_input_is_one_line_and_exit_2(tmp_path, argv, message):
@@ -79,6 +80,7 @@ def test_the_online_table_round_trips_through_toml(tmp_path):
 def test_online_records_the_bounds_the_mode_and_why(tmp_path):
     bounds = ["--w-max", "1e-4", "--chaser-eps-position", "1e-3", "--chaser-eps-velocity", "1e-4"]
     losses = ["--drop", "0.3", "--late", "0.3", "--delay", "0.5", "--seed", "2"]
+    losses += ["--chaser-drop", "0.3", "--chaser-late", "0.3"]
     argv = ["online", "paper", "--runs", "1", "--period", "5", "--out", str(tmp_path)]
     code, out, _ = _run([*argv, *bounds, *losses])
     assert code == 0, out
@@ -91,6 +93,12 @@ def test_online_records_the_bounds_the_mode_and_why(tmp_path):
         assert step["bounds"]["eps_position"] == 1e-3 and step["why"]
         assert step["bounds"]["v_max_used"] < 0.25
         assert step["source"].split(" ")[0] in ("measured", "late", "dropped:")
+        kind = step["chaser_source"].split(" ")[0]
+        assert kind in ("measured", "late", "lost:")
+        assert (step["bounds"]["age_bucket"] == 0) is (kind == "measured")
+    chaser = document["summary"]["chaser_sources"]
+    assert chaser["lost"] + chaser["late"] > 0 and sum(chaser.values()) == len(run["steps"])
+    assert document["scenario"]["online"]["chaser_drop_fraction"] == 0.3
 
 
 def test_the_stop_rule_is_a_scenario_key_and_an_option(tmp_path):

@@ -150,8 +150,12 @@ def test_bad_bounds_are_named():
         ("chaser_eps_position", "x", r"`online\.chaser_eps_position`"),
         ("drop_fraction", 0.7, r"drop_fraction` \+ `online\.late_fraction` <= 1"),
         ("delay", 2.0, r"`online\.delay` shorter than `online\.period`"),
+        ("chaser_drop_fraction", 0.7, r"chaser_drop_fraction` \+ `online\.chaser_late_fraction"),
+        ("chaser_late_fraction", -0.1, r"`online\.chaser_late_fraction` to be a finite number"),
     ]:
-        online = {key: value, "late_fraction": 0.5} if key == "drop_fraction" else {key: value}
+        online = {key: value}
+        if key.endswith("drop_fraction"):
+            online[key.replace("drop", "late")] = 0.5
         with pytest.raises(InvalidInputError, match=message):
             load({"online": online})
 

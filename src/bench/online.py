@@ -5,10 +5,10 @@
 with measurement noise at the corners of its bounds) per configuration, 1 Hz measurements,
 ``eps_R = 0.02`` rad, and prints one row per configuration:
 
-- the chaser's uncertainty (``w_max`` m/s^2, position and velocity measurement errors) and the
-  target measurements lost and late (fractions; late ones made 0.5 s before they arrive); the
-  disturbance cycles over the runs: at a corner of its bound, random, adversarial (bang-bang
-  along the velocity limit's worst direction);
+- the chaser's uncertainty (``w_max`` m/s^2, position and velocity measurement errors), the
+  target's measurements lost and late and the chaser's (fractions; late ones made 0.5 s
+  before they arrive); the disturbance cycles over the runs: at a corner of its bound, random,
+  adversarial (bang-bang along the velocity limit's worst direction);
 - the final miss (median, max) against its tolerance (each run's own, the max shown) and
   ``delta_nom``; the runs within each;
 - the steps at which the independent check finds the guarantee lost, the fallbacks without a
@@ -35,6 +35,9 @@ once, ``runs`` runs), the aim committing to the end (``runs`` runs: the same cyc
 the stop rule, for the cycle times), the aim going final once its miss bound is within 45 mm
 (``final within``: fewer late commits), and the undisturbed loop without losses (issue 13's
 setting).
+Options: ``--rows`` picks configurations (``rebuilt,aim,commit,within,calm``); ``--drop``,
+``--late``, ``--chaser-drop``, ``--chaser-late``, ``--delay`` set the losses of the disturbed
+rows; ``--disturbances`` the cycle of disturbances (``corner,random,adversarial``).
 Each row warms up with one run first (imports; each remaining-horizon program built once per
 configuration), which the table does not count. BLAS runs on one thread. The machine may be
 shared: the numbers are medians of many cycles, but a loaded machine shifts them.
@@ -64,6 +67,7 @@ COLUMNS = (
     "w_max",
     "eps x, v",
     "lost, late",
+    "chaser lost, late",
     "runs",
     "miss med (mm)",
     "miss max (mm)",
@@ -90,41 +94,57 @@ COLUMNS = (
 #: The chaser's bounds and the losses of the aim (issue 22): w_max m/s^2, position m, velocity
 #: m/s; fractions of target measurements lost and late, and the age of a late one, s.
 DISTURBED = {"w_max": 1e-4, "chaser_eps_position": 1e-3, "chaser_eps_velocity": 1e-4}
-LOSSES = {"drop": 0.1, "late": 0.1, "delay": 0.5}
+LOSSES = {"drop": 0.1, "late": 0.1, "chaser_drop": 0.1, "chaser_late": 0.1, "delay": 0.5}
+
+#: The configurations by name (``--rows``).
+ROWS = ("rebuilt", "aim", "commit", "within", "calm")
 
 
-def _configurations(runs: int) -> list[tuple[str, bool, dict, dict, int]]:
+def _configurations(
+    runs: int, losses: dict, rows: Sequence[str] = ROWS
+) -> list[tuple[str, bool, dict, dict, int]]:
     """(programs, cheaper_final, bounds, losses, runs): the baseline, the aim, the aim
     committing to the end (no stop rule), the aim going final once its miss bound is within
     45 mm, the undisturbed loop."""
     few = max(4, runs // 4)
     calm = {key: 0.0 for key in DISTURBED}
     early = {**DISTURBED, "final_within": 0.045}
-    return [
-        ("rebuilt", True, DISTURBED, LOSSES, few),
-        ("built once", True, DISTURBED, LOSSES, runs),
-        ("built once", False, DISTURBED, LOSSES, runs),
-        ("built once", True, early, LOSSES, few),
-        ("built once", True, calm, {}, few),
-    ]
+    table = {
+        "rebuilt": ("rebuilt", True, DISTURBED, losses, few),
+        "aim": ("built once", True, DISTURBED, losses, runs),
+        "commit": ("built once", False, DISTURBED, losses, runs),
+        "within": ("built once", True, early, losses, few),
+        "calm": ("built once", True, calm, {}, few),
+    }
+    return [table[name] for name in rows]
 
 
-def run(runs: int = 200, seed: int = 0) -> list[dict]:
+def run(
+    runs: int = 200,
+    seed: int = 0,
+    losses: dict | None = None,
+    rows: Sequence[str] = ROWS,
+    disturbances: tuple[str, ...] = ("corner", "random", "adversarial"),
+) -> list[dict]:
     """One row per configuration of :func:`_configurations`."""
     from ..online import monte_carlo, online_from_scenario, reach_point
     from ..scenario import load, target_body
 
     base = load("paper")
-    rows = []
-    for programs, cheaper, bounds, losses, count in _configurations(runs):
+    losses = LOSSES if losses is None else losses
+    out = []
+    for programs, cheaper, bounds, lost, count in _configurations(runs, losses, rows):
         scenario = copy.deepcopy(base)
-        scenario["online"].update(solver="qp:piqp", period=1.0, eps_R=0.02, **bounds)
+        scenario["online"].update(
+            solver="qp:piqp", period=1.0, eps_R=0.02, delay=lost.get("delay", 0.0), **bounds
+        )
         online = online_from_scenario(
             scenario, rebuild=programs == "rebuilt", cheaper_final=cheaper
         )
         body, ball = target_body(scenario)
-        monte_carlo(online, body, ball, 1, seed=seed + 1, **losses)  # warm-up, not counted
-        reports = monte_carlo(online, body, ball, count, seed=seed, **losses)
+        options = {**lost, "disturbances": disturbances}
+        monte_carlo(online, body, ball, 1, seed=seed + 1, **options)  # warm-up, not counted
+        reports = monte_carlo(online, body, ball, count, seed=seed, **options)
         steps = [s for r in reports for s in r.run.steps]
         cycles = np.array([s.cycle_ms for s in steps])
         unbuilt = np.array([s.cycle_ms for s in steps if s.build_ms == 0.0])
@@ -141,14 +161,17 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
             to_truth.append(float(np.sum((open_loop.u_nominal + open_loop.R_delta * s) ** 2)))
         least = _least_effort(online, [r.truth.grasp(online.problem.N) for r in reports])
         cpu = [s.cycle_cpu_ms for s in steps]
-        rows.append(
+        out.append(
             {
                 "programs": programs,
                 "stops": "when cheaper" if cheaper else "at the end",
                 "final within (mm)": 1e3 * bounds.get("final_within", 0.0),
                 "w_max": bounds["w_max"],
                 "eps x, v": f"{bounds['chaser_eps_position']:g}, {bounds['chaser_eps_velocity']:g}",
-                "lost, late": f"{losses.get('drop', 0):g}, {losses.get('late', 0):g}",
+                "lost, late": f"{lost.get('drop', 0):g}, {lost.get('late', 0):g}",
+                "chaser lost, late": (
+                    f"{lost.get('chaser_drop', 0):g}, {lost.get('chaser_late', 0):g}"
+                ),
                 "runs": count,
                 "miss med (mm)": 1e3 * float(np.median(misses)),
                 "miss max (mm)": 1e3 * float(misses.max()),
@@ -171,10 +194,10 @@ def run(runs: int = 200, seed: int = 0) -> list[dict]:
                 "final_prior_set": int(sum(s.mode == "final_prior_set" for s in steps)),
             }
         )
-    baseline = next(row["cycle med (ms)"] for row in rows if row["programs"] == "rebuilt")
-    for row in rows:
-        row["x rebuild"] = row["cycle med (ms)"] / baseline
-    return rows
+    baseline = [row["cycle med (ms)"] for row in out if row["programs"] == "rebuilt"]
+    for row in out:
+        row["x rebuild"] = row["cycle med (ms)"] / baseline[0] if baseline else np.nan
+    return out
 
 
 def _least_effort(online, points: Sequence[np.ndarray]) -> np.ndarray:
@@ -213,10 +236,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m rgocp.bench.online", description=__doc__)
     parser.add_argument("--runs", type=int, default=200, help="runs of the aim row (default 200)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--rows", default=",".join(ROWS), help="configurations, by name")
+    for key, value in LOSSES.items():
+        flag = "--" + key.replace("_", "-")
+        parser.add_argument(flag, type=float, default=value, dest=key, help=f"default {value:g}")
+    parser.add_argument("--disturbances", default="corner,random,adversarial")
     args = parser.parse_args(argv)
     if args.runs < 1:
         parser.error(f"expected --runs >= 1, got {args.runs}")
-    rows = run(args.runs, args.seed)
+    names = tuple(args.rows.split(","))
+    if not names or any(name not in ROWS for name in names):
+        parser.error(f"expected --rows among {','.join(ROWS)}, got {args.rows!r}")
+    losses = {key: getattr(args, key) for key in LOSSES}
+    rows = run(args.runs, args.seed, losses, names, tuple(args.disturbances.split(",")))
     print(
         "Online interception of the paper's scenario: 1 Hz measurements, eps_R = 0.02 rad, "
         "disturbed chaser and lost/late measurements as the columns say (BLAS on 1 thread; "

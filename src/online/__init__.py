@@ -42,7 +42,7 @@ from .simulate import (
     sample_truth,
     uncertainty_from_scenario,
 )
-from .uncertainty import ChaserBounds, ChaserUncertainty
+from .uncertainty import ChaserBounds, ChaserUncertainty, StateMeasurement
 
 __all__ = [
     "DISTURBANCES",
@@ -62,6 +62,7 @@ __all__ = [
     "Plan",
     "RunReport",
     "Sensor",
+    "StateMeasurement",
     "TrueTarget",
     "check_consistency",
     "check_step",

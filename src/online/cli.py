@@ -1,15 +1,17 @@
 """``rgocp online SCENARIO [--runs K] [--period S] [--seed N] [--out DIR] [bounds]``: Monte Carlo.
 
 The bounds (``--w-max``, ``--chaser-eps-position``, ``--chaser-eps-velocity``, ``--drop``,
-``--late``, ``--delay``, ``--final-within``) override the scenario's ``[online]`` keys of the
-same names (``drop_fraction``, ``late_fraction`` for the two fractions) and are checked like
+``--late``, ``--chaser-drop``, ``--chaser-late``, ``--delay``, ``--final-within``) override the
+scenario's ``[online]`` keys of the same names (``drop_fraction``, ``late_fraction``,
+``chaser_drop_fraction``, ``chaser_late_fraction`` for the fractions) and are checked like
 them; ``--commit-to-end`` sets ``cheaper_final = false`` (no stop rule).
 Writes ``online.json`` (the resolved scenario, a summary and one entry per run: the true target,
 its disturbance, ``miss_m``, ``tolerance_m``, ``speed_excess_mps`` and the steps with ``t``,
-``mode``, ``why``, ``source``, ``bounds``, ``radius``, ``R_delta``, ``status``, ``cycle_ms`` and
-``guaranteed``) and, with matplotlib, the figures of :mod:`rgocp.online.figures`. Exit status 0
-when every step of every run keeps the guarantee, every miss is within its tolerance and no
-limit is broken, 1 otherwise, 2 on bad input.
+``mode``, ``why``, ``source``, ``chaser_source``, ``bounds`` (with the chaser information's
+age), ``radius``, ``R_delta``, ``status``, ``cycle_ms`` and ``guaranteed``) and, with
+matplotlib, the figures of :mod:`rgocp.online.figures`. Exit status 0 when every step of every
+run keeps the guarantee, every miss is within its tolerance and no limit is broken, 1
+otherwise, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -50,7 +52,9 @@ _BOUND_OPTIONS = (
     ("--chaser-eps-velocity", "chaser_eps_velocity", "chaser velocity measurement error, m/s"),
     ("--drop", "drop_fraction", "probability that a target measurement is lost"),
     ("--late", "late_fraction", "probability that a target measurement is late"),
-    ("--delay", "delay", "age of a late measurement, s"),
+    ("--chaser-drop", "chaser_drop_fraction", "probability that a chaser measurement is lost"),
+    ("--chaser-late", "chaser_late_fraction", "probability that a chaser measurement is late"),
+    ("--delay", "delay", "age of a late measurement (target's and chaser's), s"),
     ("--final-within", "final_within", "go final once the miss bound is within this, m"),
 )
 
@@ -85,7 +89,16 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
         "modes": {
             mode: int(sum(s.mode == mode for r in reports for s in r.run.steps)) for mode in MODES
         },
+        "chaser_sources": {
+            kind: int(sum(_kind(s.chaser_source) == kind for r in reports for s in r.run.steps))
+            for kind in ("measured", "late", "lost")
+        },
     }
+
+
+def _kind(source: str) -> str:
+    """``measured``, ``late`` or ``lost`` (also too late or stale: the older one used)."""
+    return source if source == "measured" else "late" if source.startswith("late") else "lost"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -112,7 +125,8 @@ def run(args: argparse.Namespace) -> int:
     o = scenario["online"]
     reports = monte_carlo(
         online, body, ball, runs, seed=args.seed, drop=o["drop_fraction"],
-        late=o["late_fraction"], delay=o["delay"],
+        late=o["late_fraction"], delay=o["delay"], chaser_drop=o["chaser_drop_fraction"],
+        chaser_late=o["chaser_late_fraction"],
     )  # fmt: skip
     totals = summary(reports, online.open_loop(), online.problem.delta_nom)
     document = {
@@ -131,7 +145,9 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"chaser       w_max {o['w_max']:g} m/s^2, measured within {o['chaser_eps_position']:g} "
         f"m and {o['chaser_eps_velocity']:g} m/s; target measurements lost "
-        f"{o['drop_fraction']:g}, late {o['late_fraction']:g} (by {o['delay']:g} s)"
+        f"{o['drop_fraction']:g}, late {o['late_fraction']:g}; chaser measurements lost "
+        f"{o['chaser_drop_fraction']:g}, late {o['chaser_late_fraction']:g} (by "
+        f"{o['delay']:g} s)"
     )
     print(
         f"guarantee    lost at {totals['guarantee_lost_steps']} steps; model violations "

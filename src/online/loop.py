@@ -79,7 +79,14 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    says which). A measurement made ``d`` s before the cycle is tested against the prior at its
    own time and its tube runs from its own time to ``T_f``; one not after the last accepted
    measurement (or, before any, made at or before ``t = 0``, where the prior holds) is
-   ignored (``stale``). The chaser's own state is measured every cycle.
+   ignored (``stale``). The chaser's measurements likewise (uncertainty, step 7): a lost one,
+   one older than ``chaser_delay`` or one not newer than the last accepted leaves the last
+   accepted measurement in use, and the cycle plans from the state predicted from it under
+   the controls applied since (``chaser_source`` says which, ``bounds`` the age); a late one
+   is predicted from its own time. Every tightening, pad and miss bound is then that of the
+   information's age bucket (``j`` periods: the programs are built per bucket), and each
+   committing plan leaves the room that the next cycle needs whether its chaser measurement
+   arrives on time, late or not at all, so the recursive step 4 holds through any losses.
 
 Final miss. The chaser ends within ``rho_0(h_c) + W(h_c)`` (uncertainty, step 6; ``h_c`` from
 the chaser state the offset was chosen from) of ``z = proj_E(y_e)``. The truth ``y`` is in
@@ -127,7 +134,7 @@ from .measurement import (
     momentum_ball,
     nominal_motion,
 )
-from .uncertainty import ChaserBounds, ChaserUncertainty
+from .uncertainty import ChaserBounds, ChaserUncertainty, StateMeasurement
 
 __all__ = [
     "MODES",
@@ -153,9 +160,14 @@ MODES = ("replan", "final", "final_prior_set", "kept_final", "model_violation")
 
 
 class Plant(Protocol):
-    """The chaser as the loop sees it: its measured state and one control interval."""
+    """The chaser as the loop sees it: its measured state and one control interval.
 
-    def measure(self) -> np.ndarray: ...
+    ``measure()`` returns the state measured now (an array), a
+    :class:`~rgocp.online.uncertainty.StateMeasurement` (made at its own time: late), or None
+    (lost).
+    """
+
+    def measure(self) -> np.ndarray | StateMeasurement | None: ...
 
     def apply(self, u: np.ndarray) -> None: ...
 
@@ -182,6 +194,8 @@ class Plan:
         The nominal endpoint of its box, m.
     pad : float
         ``pi``: the target set was certified padded by it, m (module docstring, step 1).
+    age : int
+        The age bucket of the chaser information ``x0`` comes from (uncertainty, step 7).
     """
 
     start: int
@@ -192,6 +206,7 @@ class Plan:
     target: TargetSet
     endpoint: np.ndarray | None = None
     pad: float = 0.0
+    age: int = 0
 
 
 @dataclass
@@ -235,12 +250,19 @@ class OnlineStep:
         The chaser state the plan in force is claimed from at this step (the measured one, or
         for ``kept_final`` possibly the plan's prediction).
     reference_step : int
-        The step whose chaser measurement ``reference`` comes from.
+        The step whose chaser state ``reference`` is (the plan's start for a prediction).
+    reference_age : int
+        The age bucket of the chaser information ``reference`` comes from (uncertainty,
+        step 7): 0 measured now, ``j`` at most ``j`` periods old.
+    chaser_source : str
+        The chaser information used: ``measured``, ``late by d s``, or ``lost`` / ``too
+        late`` / ``stale`` with the time of the last accepted measurement it is predicted from.
     pad : float
         The target set is claimed reached from ``reference`` padded by this, m.
     bounds : dict
-        The bounds used: ``w_max``, ``eps_position``, ``eps_velocity``, ``tightening`` (per
-        component, of the plan made), ``v_max_used``, ``delta_nom_used``, ``pad_m``.
+        The bounds used: ``w_max``, ``eps_position``, ``eps_velocity``, ``chaser_age_s`` (the
+        age of the chaser information), ``age_bucket``, ``tightening`` (per component, of the
+        plan made), ``v_max_used``, ``delta_nom_used``, ``pad_m``.
     """
 
     t: float
@@ -265,6 +287,8 @@ class OnlineStep:
     source: str = "measured"
     reference: np.ndarray | None = None
     reference_step: int = 0
+    reference_age: int = 0
+    chaser_source: str = "measured"
     pad: float = 0.0
     bounds: dict[str, Any] = field(default_factory=dict)
 
@@ -320,6 +344,14 @@ class _TargetInfo:
     radius: float
     tube: Any = None
     ahead: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+@dataclass(frozen=True)
+class _ChaserInfo:
+    """The last accepted chaser measurement: the state ``x`` measured at ``t`` s."""
+
+    t: float
+    x: np.ndarray
 
 
 def _padded(target: TargetSet, extra: float) -> TargetSet:
@@ -438,6 +470,10 @@ class OnlineInterception:
         Make a committing re-plan final at once where its controls with the offset towards
         the estimate cost no more than its nominal alone (module docstring, step 3 (a'));
         False: commit while a commit is certified.
+    chaser_delay : float
+        The oldest chaser measurement the loop uses, s, ``0 <= chaser_delay < period``: an
+        older one counts as lost (module docstring, step 5; 0: only measurements made at the
+        cycle's time).
     """
 
     def __init__(
@@ -459,6 +495,7 @@ class OnlineInterception:
         rebuild: bool = False,
         final_within: float = 0.0,
         cheaper_final: bool = True,
+        chaser_delay: float = 0.0,
     ) -> None:
         if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
             raise InvalidInputError(
@@ -516,7 +553,16 @@ class OnlineInterception:
         self.uncertainty, self.rebuild = uncertainty, bool(rebuild)
         self.final_within = as_positive_float(final_within, "final_within", allow_zero=True)
         self.cheaper_final = bool(cheaper_final)
-        self.programs: dict[tuple[int, int], Any] = {}
+        self.chaser_delay = as_positive_float(chaser_delay, "chaser_delay", allow_zero=True)
+        if self.chaser_delay >= period:
+            raise InvalidInputError(
+                f"Expected `chaser_delay` shorter than `period` = {period:g} s, got "
+                f"{self.chaser_delay:g} s."
+            )
+        # a_n of uncertainty step 7: a late measurement, if accepted, is of bucket 1.
+        self.next_age = period if self.chaser_delay > 0 else 0.0
+        self._partial: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self.programs: dict[tuple[int, int, int], Any] = {}
         self.Ad, self.Bd = problem.dynamics.discretize(problem.dt)
         self.pos = problem.position_indices
         dyn = problem.dynamics
@@ -543,7 +589,7 @@ class OnlineInterception:
                 start,
                 problem.target,
                 problem.nominal_endpoint,
-                self.bounds.pad(problem.N, start),
+                self.bounds.pad(problem.N, start, next_age=self.next_age),
             )
             if r.certified
             else None
@@ -556,8 +602,13 @@ class OnlineInterception:
         return self._solve(p.N, 0, p.x0, p.target, p.nominal_endpoint)[0]
 
     # -- programs ----------------------------------------------------------------------------
-    def limits_for(self, n: int, p: int) -> dict[str, Any]:
-        """The tightened limits and pad of the program of ``n`` steps committing ``p``.
+    def age_range(self, j: int) -> tuple[float, float]:
+        """The ages of the chaser information of bucket ``j``, s (uncertainty, step 7)."""
+        return (0.0, 0.0) if j == 0 else ((j - 1) * self.period, j * self.period)
+
+    def limits_for(self, n: int, p: int, j: int = 0) -> dict[str, Any]:
+        """The tightened limits and pad of the program of ``n`` steps committing ``p`` from
+        chaser information of age bucket ``j``.
 
         ``U`` (:meth:`~rgocp.online.uncertainty.ChaserBounds.tightening`) and ``pi``
         (:meth:`~rgocp.online.uncertainty.ChaserBounds.pad`), divided by ``1 - tau`` where the
@@ -569,8 +620,9 @@ class OnlineInterception:
         they are equal (the double integrator's, to 1e-12 relative) the scalar alone.
         """
         p0, b = self.problem, self.bounds
-        U = b.tightening(n, p)
-        pad = b.pad(n, p)
+        age = self.age_range(j)
+        U = b.tightening(n, p, age, self.next_age)
+        pad = b.pad(n, p, age, self.next_age)
         scale = 1.0 / (1.0 - CERTIFICATE_MARGIN)
         out: dict[str, Any] = {"tightening": U, "pad_m": pad}
         size = p0.dynamics.n_state
@@ -594,10 +646,10 @@ class OnlineInterception:
             out["state_lower"] = lower
         return out
 
-    def _program(self, n: int, p: int, x: np.ndarray, target: TargetSet, endpoint: np.ndarray):
-        key = (n, p)
+    def _program(self, n, p, x, target, endpoint, j=0):
+        key = (n, p, j)
         if key not in self.programs:
-            limits = self.limits_for(n, p)
+            limits = self.limits_for(n, p, j)
             changes = {
                 name: limits[name]
                 for name in ("v_max", "delta_nom", "state_upper", "state_lower")
@@ -627,19 +679,20 @@ class OnlineInterception:
                 self.programs[key] = ConvexRGOCP(base, solver=self.solver)
         return self.programs[key]
 
-    def _solve(self, n: int, p: int, x, target, endpoint):
-        """Solve the remaining-horizon problem; returns (result, solve ms, build ms).
+    def _solve(self, n: int, p: int, x, target, endpoint, j: int = 0):
+        """Solve the remaining-horizon problem from chaser information of age bucket ``j``;
+        returns (result, solve ms, build ms).
 
         ``target`` is the unpadded set: a committing program (``p > 0``) is given it padded by
-        ``pi(n)`` (module docstring, step 1).
+        ``pi(n; j)`` (module docstring, step 1).
         """
-        pad = self.bounds.pad(n, p)
+        pad = self.bounds.pad(n, p, self.age_range(j), self.next_age)
         if pad > 0:
             target = _padded(target, pad)
-        cached = (n, p) in self.programs
+        cached = (n, p, j) in self.programs
         start = perf_counter()
         try:
-            program = self._program(n, p, x, target, endpoint)
+            program = self._program(n, p, x, target, endpoint, j)
         except InvalidInputError as exc:  # e.g. an offset window too short to move the end
             reason = f"not posed: {exc}"
             result = RGOCPResult.unsolved(self.problem, "infeasible", reason, "convex", "-")
@@ -719,6 +772,7 @@ class OnlineInterception:
             np.linalg.norm(p0.target.vertices - p0.nominal_endpoint, axis=1).max() + p0.target.pad
         )
         info = self.prior_info
+        chaser = _ChaserInfo(0.0, np.array(p0.x0, dtype=float))
         momenta = [self.momentum]
         offset: np.ndarray | None = None
         states, controls = [np.array(getattr(plant, "state", p0.x0), dtype=float)], []
@@ -726,7 +780,9 @@ class OnlineInterception:
             offset = self._final_offset(plan, 0, info.estimate, p0.x0)
         for k in range(N):
             if offset is None and k in self.measurement_steps:
-                step, info = self._cycle(k, sensor, plant, plan, info, momenta)
+                step, info, chaser = self._cycle(
+                    k, sensor, plant, plan, info, momenta, chaser, controls
+                )
                 run.steps.append(step)
                 plan = step.plan
                 if step.mode == "model_violation":
@@ -735,7 +791,9 @@ class OnlineInterception:
                     offset = self._final_offset(plan, k, info.estimate, step.reference)
                     run.final_step = len(run.steps) - 1
                     if step.mode != "model_violation":
-                        run.tolerance_m = self._tolerance(info, prior_spread, step.reference_step)
+                        run.tolerance_m = self._tolerance(
+                            info, prior_spread, step.reference_step, step.reference_age
+                        )
             j = k - plan.start
             u = plan.u[j].copy()
             if offset is not None and j >= plan.offset_start:
@@ -749,10 +807,11 @@ class OnlineInterception:
         run.states, run.controls = np.array(states), np.array(controls)
         return run
 
-    def _tolerance(self, info: _TargetInfo, prior_spread: float, final_k: int) -> float:
-        """The final miss bound: the target's part plus the chaser's (module docstring)."""
+    def _tolerance(self, info: _TargetInfo, prior_spread: float, final_k: int, j: int) -> float:
+        """The final miss bound: the target's part plus the chaser's (module docstring), for
+        a final plan from step ``final_k``'s chaser state of age bucket ``j``."""
         p0 = self.problem
-        chaser = self.bounds.tolerance(p0.N - final_k)
+        chaser = self.bounds.tolerance(p0.N - final_k, self.age_range(j))
         if info.measurement is None:  # every measurement lost: the prior's spread
             return prior_spread + chaser
         h = p0.N * p0.dt - info.measurement.t
@@ -839,15 +898,66 @@ class OnlineInterception:
         )
         return consistency, new
 
-    def _cycle(self, k, sensor, plant, plan, info, momenta):
-        """One measurement: update the information, run the chain; (step, information)."""
+    def _propagate(self, x: np.ndarray, t0: float, k: int, controls) -> np.ndarray:
+        """The state at step ``k`` from ``x`` at ``t0`` s under the applied ``controls``: the
+        exact zero-order hold of the planning model (a partial interval first if ``t0`` lies
+        between samples)."""
+        dt = self.problem.dt
+        first = int(np.ceil(t0 / dt - 1e-9))
+        x = np.array(x, dtype=float)
+        rest = first * dt - t0
+        if rest > 1e-12:
+            key = round(rest, 12)
+            if key not in self._partial:
+                self._partial[key] = self.problem.dynamics.discretize(rest)
+            Ad, Bd = self._partial[key]
+            x = Ad @ x + Bd @ controls[first - 1]
+        for i in range(first, k):
+            x = self.Ad @ x + self.Bd @ controls[i]
+        return x
+
+    def _chaser_state(self, k: int, reading: Any, chaser: _ChaserInfo, controls):
+        """The chaser state the cycle plans from: (state, age bucket, information, source).
+
+        The information is the newest accepted measurement; the state is it propagated to
+        now (uncertainty, step 7). A measurement lost, older than ``chaser_delay`` or not newer
+        than the information leaves the information as it is.
+        """
+        t = k * self.problem.dt
+        source = "lost"
+        if reading is not None:
+            m = reading if isinstance(reading, StateMeasurement) else StateMeasurement(t, reading)
+            if m.t > t + 1e-9:
+                raise InvalidInputError(
+                    f"Expected a chaser measurement made by t = {t:g} s, got one of t = "
+                    f"{m.t:g} s (from the future)."
+                )
+            if t - m.t > self.chaser_delay + 1e-9:
+                source = f"too late (made at t = {m.t:g} s)"
+            elif m.t <= chaser.t + 1e-12:
+                source = f"stale (made at t = {m.t:g} s)"
+            else:
+                x = as_finite_array(m.x, "the chaser's measured state", (self.Ad.shape[0],))
+                chaser = _ChaserInfo(float(m.t), x)
+                late = t - m.t
+                source = "measured" if late < 1e-9 else f"late by {late:.3g} s"
+        if not source.startswith(("measured", "late")):
+            source = f"{source}: predicted from t = {chaser.t:g} s"
+        age = t - chaser.t
+        j = 0 if age < 1e-9 else int(np.ceil(age / self.period - 1e-9))
+        x = chaser.x if age < 1e-9 else self._propagate(chaser.x, chaser.t, k, controls)
+        return x, j, chaser, source
+
+    def _cycle(self, k, sensor, plant, plan, info, momenta, chaser, controls):
+        """One measurement: update the information, run the chain; (step, target information,
+        chaser information)."""
         p0, P, N = self.problem, self.P, self.problem.N
         t = k * p0.dt
         measurement: Measurement | None = sensor(t)
         start, start_cpu = perf_counter(), process_time()
         if self.rebuild:
             self.programs.clear()
-        x = np.array(plant.measure(), dtype=float)
+        x, j, chaser, chaser_source = self._chaser_state(k, plant.measure(), chaser, controls)
         n = N - k
         p = P if k + P < N else 0
         source = "dropped"
@@ -866,8 +976,11 @@ class OnlineInterception:
             else:
                 consistency, new = self._update_target(measurement, info, momenta)
                 if new is None:
-                    return self._violation(k, t, plan, info, x, consistency.reason, start,
-                                           start_cpu), info  # fmt: skip
+                    step = self._violation(k, t, plan, info, x, j, consistency.reason, start,
+                                           start_cpu)  # fmt: skip
+                    step.chaser_source = chaser_source
+                    step.bounds["chaser_age_s"] = t - chaser.t
+                    return step, info, chaser
                 info = new
                 late = t - measurement.t
                 source = "measured" if late < 1e-9 else f"late by {late:.3g} s"
@@ -878,7 +991,7 @@ class OnlineInterception:
         solve_ms = build_ms = 0.0
         mode, result, why = None, None, []
         if p and info.measurement is not None and self.final_within > 0:
-            bound = self._tolerance(info, np.inf, k)
+            bound = self._tolerance(info, np.inf, k, j)
             if bound <= self.final_within:
                 why.append(f"final: its miss bound {1e3 * bound:.1f} mm is within final_within")
                 p = 0
@@ -889,14 +1002,14 @@ class OnlineInterception:
         ]
         new_plan = plan
         for name, q, target, endpoint in attempts:
-            result, solved_ms, built_ms = self._solve(n, q, x, target, endpoint)
+            result, solved_ms, built_ms = self._solve(n, q, x, target, endpoint, j)
             solve_ms += solved_ms
             build_ms += built_ms
             if result.certified:
                 mode = name
                 new_plan = Plan(
                     k, x, result.u_nominal, result.R_delta, q, target, endpoint,
-                    self.bounds.pad(n, q),
+                    self.bounds.pad(n, q, self.age_range(j), self.next_age), j,
                 )  # fmt: skip
                 break
             why.append(f"{name} not certified ({result.status}: {result.reason})")
@@ -905,28 +1018,30 @@ class OnlineInterception:
             if words is not None:
                 mode = "final"
                 why.append(words)
-        reference, reference_step = x, k
+        reference, reference_step, reference_age = x, k, j
         if mode is None:
             mode = "kept_final"
             if not self.tail_reaches(plan, k, x, plan.target):
                 reference, reference_step = self._state_at(plan, k), plan.start
+                reference_age = plan.age
                 why.append("fallback: the plan in force from its own prediction")
             else:
                 why.append("fallback: the plan in force from the measured state (checked)")
         elif mode == "final_prior_set":
             why.append("the plan in force's set: its tail is feasible here (recursive step)")
-        limits = self.limits_for(n, new_plan.offset_start if new_plan.start == k else 0)
+        limits = self.limits_for(n, new_plan.offset_start if new_plan.start == k else 0, j)
         cycle = 1e3 * (perf_counter() - start)
         step = OnlineStep(
             t, k, mode, result.status, result.reason, info.radius,
             info.target.diameter, new_plan.R, cycle, tube_ms, solve_ms, build_ms, new_plan,
             info.target, info.estimate, info.omega_norm, info.tube,
             why="; ".join(why) or f"{mode}: certified", source=source, reference=reference,
-            reference_step=reference_step, pad=new_plan.pad if new_plan.start == k else 0.0,
-            bounds=self._bounds_record(limits),
+            reference_step=reference_step, reference_age=reference_age,
+            chaser_source=chaser_source, pad=new_plan.pad if new_plan.start == k else 0.0,
+            bounds=self._bounds_record(limits, t - chaser.t, j),
         )  # fmt: skip
         step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
-        return step, info
+        return step, info, chaser
 
     def _cheaper_final(self, k: int, committing: Plan, x: np.ndarray, estimate: np.ndarray):
         """Why the committing re-plan should go final now, or None (step 3, (a')).
@@ -949,31 +1064,33 @@ class OnlineInterception:
             f"within its nominal alone ({nominal:.4g} N^2)"
         )
 
-    def _bounds_record(self, limits: dict[str, Any]) -> dict[str, Any]:
+    def _bounds_record(self, limits: dict[str, Any], age: float, j: int) -> dict[str, Any]:
         u = self.uncertainty
         return {
             "w_max": u.w_max,
             "eps_position": u.eps_position,
             "eps_velocity": u.eps_velocity,
+            "chaser_age_s": float(age),
+            "age_bucket": int(j),
             "tightening": [float(v) for v in limits["tightening"]],
             "v_max_used": limits.get("v_max"),
             "delta_nom_used": limits["delta_nom"],
             "pad_m": limits["pad_m"],
         }
 
-    def _violation(self, k, t, plan, info, x, reason, start, start_cpu) -> OnlineStep:
+    def _violation(self, k, t, plan, info, x, j, reason, start, start_cpu) -> OnlineStep:
         """A model violation: finish the plan in force (checked from ``x``, else predicted)."""
         if self.tail_reaches(plan, k, x, plan.target):
-            reference, reference_step = x, k
+            reference, reference_step, age = x, k, j
         else:
-            reference, reference_step = self._state_at(plan, k), plan.start
+            reference, reference_step, age = self._state_at(plan, k), plan.start, plan.age
         cycle = 1e3 * (perf_counter() - start)
         step = OnlineStep(
             t, k, "model_violation", "model_violation", reason, float("nan"), float("nan"),
             plan.R, cycle, cycle, 0.0, 0.0, plan, plan.target, info.estimate, info.omega_norm,
             why="the target's measurement is inconsistent with the earlier information",
-            reference=reference, reference_step=reference_step,
-            bounds=self._bounds_record(self.limits_for(self.problem.N - k, 0)),
+            reference=reference, reference_step=reference_step, reference_age=age,
+            bounds=self._bounds_record(self.limits_for(self.problem.N - k, 0, j), 0.0, j),
         )  # fmt: skip
         step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
         return step

@@ -17,7 +17,9 @@ constant on :data:`DISTURBANCE_PIECES` pieces of each interval: at a corner of i
 (``|w| = w_max``, one direction for the run), random in the ball, or adversarial (bang-bang
 along the worst direction of the velocity limit: ``w_max sign(v_c) e_c`` for the largest
 velocity component, the direction that attains the limit's support, uncertainty step 2), and
-measures its state with an error inside its bounds (uniform, or on their boundary).
+measures its state with an error inside its bounds (uniform, or on their boundary); its
+measurements too can be lost or late (the state at the earlier time recomputed from the piece
+it lies in, under that piece's control and disturbance).
 
 The guarantee at each step (:func:`check_step`): with the plan in force, from the state the
 step claims it from (the measured one), the simulated nominal endpoint ``x_nom`` and the
@@ -25,9 +27,12 @@ simulated endpoint map ``G`` of a constant unit offset from the plan's offset st
 least-norm witness ``s = G^+ (y - x_nom) / R`` of the truth's grasp point ``y`` at ``T_f``; the
 truth, moved by anything up to the step's pad, is reached by a control of the set iff (``G`` of
 full row rank, a constant offset being one of the per-step choices) ``|s| + pad |G^+| / R <=
-1``. Also reported: whether ``y`` lies in the step's target set, and the largest velocity of
-the true (disturbed) trajectory against ``v_max`` at every piece's end (the velocity is affine
-within a piece for the double integrator).
+1``. Where the plan before was a committing one, its promise is checked too: its tail, from
+this step's reference state (measured, or predicted from an older measurement when the
+chaser's was lost or late), reaches the truth without any pad. Also reported: whether ``y``
+lies in the step's target set, and the largest velocity of the true (disturbed) trajectory
+against ``v_max`` at every piece's end (the velocity is affine within a piece for the double
+integrator).
 """
 
 from __future__ import annotations
@@ -46,7 +51,7 @@ from ..errors import InvalidInputError
 from ..geometry import GeodesicBall, so3
 from .loop import OnlineInterception, OnlineRun, OnlineStep
 from .measurement import Measurement, MeasurementModel
-from .uncertainty import ChaserUncertainty
+from .uncertainty import ChaserUncertainty, StateMeasurement
 
 __all__ = [
     "DISTURBANCES",
@@ -140,6 +145,11 @@ class DisturbedPlant(LinearPlant):
     noise : {"uniform", "corner"}
         Of the state measurement: uniform in the error balls or on their boundary.
     method : {"expm", "solve_ivp"}
+    drop, late : float
+        Probabilities that a state measurement is lost (None), or made ``delay`` s before it
+        is read (a :class:`~rgocp.online.uncertainty.StateMeasurement`).
+    delay : float
+        Age of a late measurement, s.
 
     Attributes
     ----------
@@ -149,9 +159,10 @@ class DisturbedPlant(LinearPlant):
 
     def __init__(
         self, dynamics, dt, x0, uncertainty, rng, disturbance="corner", noise="uniform",
-        method="expm",
+        method="expm", drop=0.0, late=0.0, delay=0.0,
     ) -> None:  # fmt: skip
         super().__init__(dynamics, dt, x0, method)
+        self.drop, self.late, self.delay = float(drop), float(late), float(delay)
         if disturbance not in DISTURBANCES:
             raise InvalidInputError(
                 f"Expected `disturbance` in {DISTURBANCES}, got {disturbance!r}."
@@ -176,6 +187,9 @@ class DisturbedPlant(LinearPlant):
         self.direction = corner / np.linalg.norm(corner)
         self.trace = [self.state.copy()]
         self.disturbances: list[np.ndarray] = []
+        self.pieces: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.t = 0.0
+        self.log: list[str] = []
 
     def _w(self, x: np.ndarray) -> np.ndarray:
         w_max, d = self.uncertainty.w_max, self.vel.size
@@ -191,21 +205,40 @@ class DisturbedPlant(LinearPlant):
         w[c] = w_max * (1.0 if v[c] >= 0 else -1.0)
         return w
 
+    def _flow(self, x: np.ndarray, u: np.ndarray, w: np.ndarray, s: float) -> np.ndarray:
+        """The state ``s`` s (at most one piece) after ``x`` under ``u`` and ``w``."""
+        if self.method == "expm" and s == self.h:
+            return self._Ah @ x + self._Bh @ u + self._Eh @ w
+        if self.method == "expm":
+            n, m, d = len(x), len(u), len(w)
+            block = np.zeros((n + m + d, n + m + d))
+            block[:n, :n], block[:n, n : n + m], block[:n, n + m :] = self.A, self.B, self.E
+            F = expm(block * s)
+            return F[:n, :n] @ x + F[:n, n : n + m] @ u + F[:n, n + m :] @ w
+        return solve_ivp(
+            lambda _t, y: self.A @ y + self.B @ u + self.E @ w,
+            (0.0, s), x, method="DOP853", rtol=1e-12, atol=1e-14,
+        ).y[:, -1]  # fmt: skip
+
     def apply(self, u: np.ndarray) -> None:
         u = np.asarray(u, dtype=float)
         x = self.state
-        for _ in range(DISTURBANCE_PIECES):
+        for i in range(DISTURBANCE_PIECES):
             w = self._w(x)
             self.disturbances.append(w)
-            if self.method == "expm":
-                x = self._Ah @ x + self._Bh @ u + self._Eh @ w
-            else:
-                x = solve_ivp(
-                    lambda _t, y, w=w: self.A @ y + self.B @ u + self.E @ w,
-                    (0.0, self.h), x, method="DOP853", rtol=1e-12, atol=1e-14,
-                ).y[:, -1]  # fmt: skip
+            self.pieces.append((self.t + i * self.h, x.copy(), u, w))
+            x = self._flow(x, u, w, self.h)
             self.trace.append(x.copy())
         self.state = x
+        self.t += self.dt
+
+    def state_at(self, t: float) -> np.ndarray:
+        """The true state at an earlier time ``t`` s (from the piece it lies in)."""
+        if t >= self.t - 1e-12:
+            return self.state.copy()
+        i = min(int((t + 1e-12) // self.h), len(self.pieces) - 1)
+        t0, x, u, w = self.pieces[i]
+        return x.copy() if t - t0 <= 1e-12 else self._flow(x, u, w, t - t0)
 
     def error(self) -> np.ndarray:
         """A state error inside the bounds (uniform in the balls, or on their boundary)."""
@@ -217,8 +250,19 @@ class DisturbedPlant(LinearPlant):
             error[index] = eps * size * (1 - 1e-9) * _unit(self.rng.normal(size=index.size))
         return error
 
-    def measure(self) -> np.ndarray:
-        """The state minus an error inside the bounds."""
+    def measure(self) -> np.ndarray | StateMeasurement | None:
+        """The state minus an error inside the bounds: lost (None) or late with the
+        probabilities ``drop`` and ``late``."""
+        if self.drop + self.late > 0:  # no draw otherwise: the streams of the plain runs
+            draw = self.rng.random()
+            if draw < self.drop:
+                self.log.append("lost")
+                return None
+            if draw < self.drop + self.late and self.delay > 0 and self.t - self.delay >= 0:
+                self.log.append("late")
+                t = self.t - self.delay
+                return StateMeasurement(t, self.state_at(t) - self.error())
+        self.log.append("measured")
         return self.state - self.error()
 
     def speed_excess(self, v_max: float) -> float:
@@ -371,14 +415,22 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 def check_step(
-    online: OnlineInterception, run: OnlineRun, step: OnlineStep, plant: LinearPlant, y: np.ndarray
+    online: OnlineInterception,
+    run: OnlineRun,
+    step: OnlineStep,
+    plant: LinearPlant,
+    y: np.ndarray,
+    plan: Any = None,
 ) -> tuple[bool, float]:
     """Whether the plan in force at ``step`` reaches ``y`` moved by up to the step's pad.
 
     Simulated endpoint map from the step's reference state (module docstring); returns the
-    verdict and ``|s| + pad |G^+| / R``.
+    verdict and ``|s| + pad |G^+| / R``. With ``plan`` (the previous step's committing plan):
+    whether its tail from the step's reference reaches ``y`` itself (no pad).
     """
-    plan, k = step.plan, step.k
+    pad = step.pad if plan is None else 0.0
+    plan = step.plan if plan is None else plan
+    k = step.k
     pos = online.pos
     tail = plan.u[k - plan.start :]
     rel = max(plan.offset_start - (k - plan.start), 0)
@@ -394,7 +446,7 @@ def check_step(
         return bool(np.allclose(final, y, atol=0)), float("inf")
     pinv = np.linalg.pinv(G)
     s = pinv @ (y - final) / plan.R
-    norm = float(np.linalg.norm(s)) + step.pad * float(np.linalg.norm(pinv, 2)) / plan.R
+    norm = float(np.linalg.norm(s)) + pad * float(np.linalg.norm(pinv, 2)) / plan.R
     return norm <= 1.0, norm
 
 
@@ -432,6 +484,7 @@ class RunReport:
                     "mode": step.mode,
                     "why": step.why,
                     "source": step.source,
+                    "chaser_source": step.chaser_source,
                     "status": step.status,
                     "reason": step.reason,
                     "radius": step.radius,
@@ -514,7 +567,7 @@ def online_from_scenario(
             tube_options=tube_options,
             uncertainty=uncertainty_from_scenario(scenario),
             final_within=o["final_within"],
-            **{"cheaper_final": o["cheaper_final"], **options},
+            **{"cheaper_final": o["cheaper_final"], "chaser_delay": o["delay"], **options},
         )
     except InvalidInputError as exc:
         message = str(exc)
@@ -536,6 +589,8 @@ def monte_carlo(
     late: float = 0.0,
     delay: float = 0.0,
     disturbances: tuple[str, ...] = ("corner", "random", "adversarial"),
+    chaser_drop: float = 0.0,
+    chaser_late: float = 0.0,
 ) -> list[RunReport]:
     """``runs`` interceptions with sampled truths, noise and disturbances, each checked
     independently.
@@ -553,9 +608,11 @@ def monte_carlo(
     method : {"expm", "solve_ivp"}
         Chaser simulation (:class:`DisturbedPlant`).
     drop, late, delay : float
-        Of the target's measurements (:class:`Sensor`).
+        Of the target's measurements (:class:`Sensor`); ``delay`` also of the chaser's.
     disturbances : tuple of str
         Cycled over the runs (:data:`DISTURBANCES`; ignored when ``w_max = 0``).
+    chaser_drop, chaser_late : float
+        Of the chaser's state measurements (:class:`DisturbedPlant`).
     """
     runs = as_positive_int(runs, "runs")
     p = online.problem
@@ -573,8 +630,9 @@ def monte_carlo(
         sensor = Sensor(truth, online.model, body, p.dt, sensor_rng, noise, drop, late, delay)
         disturbance = disturbances[r % len(disturbances)] if online.uncertainty.w_max else "none"
         plant = DisturbedPlant(
-            p.dynamics, p.dt, p.x0, online.uncertainty, plant_rng, disturbance, noise, method
-        )
+            p.dynamics, p.dt, p.x0, online.uncertainty, plant_rng, disturbance, noise, method,
+            chaser_drop, chaser_late, delay,
+        )  # fmt: skip
         # The problem's x0 is the initial measurement: the truth is anywhere consistent with it.
         plant.state = p.x0 + plant.error()
         plant.trace = [plant.state.copy()]
@@ -582,6 +640,11 @@ def monte_carlo(
         y = truth.grasp(p.N)
         checker = LinearPlant(p.dynamics, p.dt, p.x0, method)
         checks = [check_step(online, run, step, checker, y) for step in run.steps]
+        for i in range(1, len(run.steps)):  # the promise of a committing plan, one cycle on
+            before = run.steps[i - 1]
+            if before.mode == "replan" and checks[i][0]:
+                kept = check_step(online, run, run.steps[i], checker, y, before.plan)
+                checks[i] = (kept[0], max(checks[i][1], kept[1]))
         in_set = [bool(step.target.contains(y[None], 1e-12)[0]) for step in run.steps]
         miss = float(np.linalg.norm(run.states[-1][online.pos] - y))
         excess = plant.speed_excess(p.v_max) if p.v_max is not None else float("-inf")

@@ -96,13 +96,55 @@ per-step worst case at the first step is ``eps_v + w_max dt = 2e-4 m/s``. The pa
 radius: with ``sigma`` the smallest singular value of ``G``, up to ``pi / sigma`` of ``R`` goes
 to the chaser's own uncertainty, and less of it remains for the target's.
 
+7. **Lost and late chaser measurements.** The loop keeps the last consistent chaser
+   information, a measurement ``x_i`` made at ``t_i``, and at a cycle ``t`` uses the state
+   predicted from it, ``xhat(t)``, rolled out exactly (zero-order hold of the continuous model)
+   under the controls applied since ``t_i``. By step 1 the truth is ``xhat(t) + Phi(a) e +
+   int_0^a Phi(a - s) E w(t_i + s) ds`` with ``e`` in ``X_0`` and ``a = t - t_i`` the age: the
+   consistent set of the measurement propagated over the gap with the disturbance bound, as
+   the target's set is propagated by its tube. So everything above holds with the time ``tau``
+   counted from ``t_i``: the support of component ``c`` at ``tau`` after ``t`` is ``g_c(a +
+   tau) + D_c(a + tau)`` (steps 2, 3), the reach at ``T_f`` moves by ``rho_0(a + h) + W(a +
+   h)`` (step 6). The programs are built per *age bucket* ``j`` (the age lies in ``((j - 1)
+   T_p, j T_p]`` for ``j >= 1``, ``T_p`` the period, and is 0 for ``j = 0``), so that a lost
+   or late measurement builds no new program but the first of its bucket; a bound over the
+   bucket's range ``[lo, hi]`` is a bound over every age in it: ``ghat`` over ``[lo, hi +
+   h]`` (the tents of step 3 over the pieces that cover it), ``D`` at ``hi + h`` (it is
+   non-decreasing), ``rho_0`` over ``[lo + h, hi + h]`` (Lipschitz on each piece with
+   ``(eps_p + eps_v) |P A Phi(a)| e^{|A| q}``, the tents of step 3 again), ``W`` at ``hi + h``.
+   The final plan (step 4) is tightened by ``U^f_c(n; j) = ghat_c[lo, hi + h] + D_c(hi + h)``;
+   its miss bound is ``rho_0[lo + h, hi + h] + W(hi + h)`` (:meth:`ChaserBounds.tolerance`).
+   The committing plan (step 5) must leave room for whatever the next cycle's information
+   is, ``P`` steps on (``m = n - P``):
+
+   a. *received*, of age ``a'`` in ``[0, a_n]`` (``a_n = T_p`` when late measurements are
+      accepted, their bucket 1; 0 otherwise). The two estimates of the state at the next
+      cycle differ by ``Phi(a + P dt) e + int_{t_i}^{t' - a'} Phi(t' - s) E w ds - Phi(a')
+      e'``, so the tail moves at ``tau'`` after it by at most ``g_c(a + P dt + tau') +
+      g_c(a' + tau') + D_c(a + P dt + tau') - D_c(a' + tau')``, and ``D_c(a' + tau') >=
+      D_c(tau')``: within ``ghat_c[lo, hi + h] + ghat_c[0, a_n + m dt] + Delta_c(n; hi)``
+      (``Delta`` of step 5 over windows ``hi + P dt`` long). The next final plan takes
+      ``U^f_c(m; a_n) <= ghat_c[0, a_n + m dt] + D_c(a_n + m dt)``.
+   b. *lost*: the next estimate is this one's prediction, the tail does not move, and the
+      next final plan (bucket ``j + 1``, range ``[lo', hi + P dt]`` with ``lo' >= lo``) takes
+      ``ghat_c[lo', hi + h] + D_c(hi + h)``, which is at most the sum below because
+      ``Delta_c(n; hi) >= D_c(hi + h) - D_c(m dt)`` (its last window).
+
+   So ``U^c_c(n; j) = ghat_c[lo, hi + h] + 2 ghat_c[0, a_n + m dt] + D_c(a_n + m dt) +
+   Delta_c(n; hi)``, which is ``U^c`` of step 5 when ``j = 0`` and ``a_n = 0``; it bounds the
+   plan's own needs too (``D_c(hi + h) <= Delta_c + D_c(m dt)``), so the plan in force keeps
+   its limits when no re-plan follows. Its pad (step 6) is ``pi(n; j) = rho_0[lo + h, hi + h]
+   + rho_0[m dt, m dt + a_n] + W(hi + h) - W(m dt)`` (case a in position at ``T_f``; case b
+   moves nothing). A measurement older than the loop's accepted delay is not used: the
+   information stays the older one (case b), whose bucket the plan made before covers.
+
 Where it fails. If the disturbance or the measurement error leaves its bound, nothing above
 holds and nothing can detect it from the chaser alone (the target's measurements are checked,
 :mod:`~rgocp.online.measurement`); the loop reports what it used. A tightening that leaves no
 room (``U`` beyond a limit, ``pi`` beyond ``delta_nom``) poses no program: the loop then keeps
-the plan in force (mode ``kept_final``), whose own guarantee still holds. The recursive step
-5 covers one period between chaser measurements (the chaser's state is measured every cycle,
-only the target's measurements are dropped or late).
+the plan in force (mode ``kept_final``), whose own guarantee still holds. The buckets make the
+bounds of an age the bounds of its whole bucket: a measurement late by 0.1 s is paid as one a
+period old.
 """
 
 from __future__ import annotations
@@ -115,7 +157,7 @@ from scipy.linalg import expm
 from ..checks import as_positive_float, as_positive_int
 from ..errors import InvalidInputError
 
-__all__ = ["SUBSTEPS", "ChaserBounds", "ChaserUncertainty"]
+__all__ = ["SUBSTEPS", "ChaserBounds", "ChaserUncertainty", "StateMeasurement"]
 
 #: Pieces per control interval of the sub-grid of step 3.
 SUBSTEPS = 16
@@ -148,6 +190,22 @@ class ChaserUncertainty:
     def exact(self) -> bool:
         """Whether every bound is zero (the undisturbed, perfectly known chaser)."""
         return self.w_max == 0 and self.eps_position == 0 and self.eps_velocity == 0
+
+
+@dataclass(frozen=True)
+class StateMeasurement:
+    """A measurement of the chaser's state made at ``t`` (late if before the cycle's time).
+
+    Parameters
+    ----------
+    t : float
+        Time it was made, s.
+    x : array_like, shape (n,)
+        The measured state, within the bounds of :class:`ChaserUncertainty` of the true one.
+    """
+
+    t: float
+    x: np.ndarray
 
 
 class ChaserBounds:
@@ -224,31 +282,55 @@ class ChaserBounds:
         lip_W = growth * np.linalg.norm(np.einsum("pl,ilk->ipk", A[pos], flows[:-1]), 2, (1, 2))
         piece_W = q * 0.5 * (fW[:-1] + fW[1:]) + lip_W * q**2 / 4
         self.W = w * np.concatenate([[0.0], np.cumsum(piece_W)])
-        samples = flows[::Q]
-        self.rho0 = eps_p * np.linalg.norm(samples[:, pos][:, :, pos], ord=2, axis=(1, 2)) + (
-            eps_v * np.linalg.norm(samples[:, pos][:, :, vel], ord=2, axis=(1, 2))
+        # rho_0 on the sub-grid and its Lipschitz constant on each piece (step 7).
+        self._rho = eps_p * np.linalg.norm(flows[:, pos][:, :, pos], ord=2, axis=(1, 2)) + (
+            eps_v * np.linalg.norm(flows[:, pos][:, :, vel], ord=2, axis=(1, 2))
         )
+        self._rho_lipschitz = (eps_p + eps_v) * lip_W
+        self.rho0 = self._rho[::Q]
 
-    # -- step 3 ------------------------------------------------------------------------------
-    def ghat(self, n: int) -> np.ndarray:
-        """``ghat_c(n)``: a bound of ``sup g_c`` over ``[0, n dt]``, shape (n_state,)."""
-        if n <= 0:
-            return self.g[0].copy()
-        values = self.g[: n * self.Q + 1]
-        tents = np.maximum(values[:-1], values[1:]) + self._g_lipschitz[: n * self.Q] * self.q / 2
+    # -- step 7: the sub-grid pieces that cover a span ------------------------------------
+    def _index(self, t: float, up: bool) -> int:
+        """The sub-grid index at or below (``up=False``) or above ``t`` s, within the grid."""
+        x = t / self.q
+        i = int(np.ceil(x - 1e-9)) if up else int(np.floor(x + 1e-9))
+        if not 0 <= i <= self.N * self.Q:
+            raise InvalidInputError(
+                f"Expected a time within the horizon [0, {self.N * self.dt:g}] s, got {t:g} s."
+            )
+        return i
+
+    def _sup(self, values: np.ndarray, lipschitz: np.ndarray, lo: float, hi: float):
+        """A bound of the sup over ``[lo, hi]`` s of a function known at the sub-grid points
+        with the given Lipschitz constant on each piece (the tents of step 3)."""
+        i, j = self._index(lo, up=False), self._index(hi, up=True)
+        if i == j:
+            return values[i].copy()
+        tents = np.maximum(values[i:j], values[i + 1 : j + 1]) + lipschitz[i:j] * self.q / 2
         return tents.max(axis=0)
 
-    def window(self, n: int, P: int) -> np.ndarray:
-        """``Delta_c(n)``: a bound of ``D_c(tau + P dt) - D_c(tau)`` for ``tau <= (n-P) dt``."""
+    # -- step 3 ------------------------------------------------------------------------------
+    def ghat(self, n: int, age: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+        """A bound of ``sup g_c`` over ``[lo, hi + n dt]`` (``age = (lo, hi)`` s, step 7; the
+        default ``[0, n dt]``), shape (n_state,)."""
+        lo, hi = age
+        return self._sup(self.g, self._g_lipschitz, lo, hi + max(n, 0) * self.dt)
+
+    def window(self, n: int, P: int, hi: float = 0.0) -> np.ndarray:
+        """``Delta_c(n; hi)``: a bound of ``D_c(tau + hi + P dt) - D_c(tau)`` for ``tau <= (n-P)
+        dt`` (step 5; step 7 for ``hi > 0``)."""
         Q = self.Q
+        top = self._index(hi, up=True) + n * Q
         starts = np.arange((n - P) * Q)  # pieces [i q, (i+1) q] covering tau
-        ends = np.minimum(starts + 1 + P * Q, n * Q)
         if not starts.size:
-            return self.D[n * Q] - self.D[0]
+            return self.D[top] - self.D[0]
+        ends = np.minimum(starts + 1 + top - (n - P) * Q, top)
         return (self.D[ends] - self.D[starts]).max(axis=0)
 
-    # -- steps 4 and 5 -----------------------------------------------------------------------
-    def tightening(self, n: int, P: int) -> np.ndarray:
+    # -- steps 4, 5 and 7 --------------------------------------------------------------------
+    def tightening(
+        self, n: int, P: int, age: tuple[float, float] = (0.0, 0.0), next_age: float = 0.0
+    ) -> np.ndarray:
         """What every limit gives up, per component (n_state,): ``U^f`` (``P = 0``) or ``U^c``.
 
         Parameters
@@ -257,20 +339,39 @@ class ChaserBounds:
             Remaining steps of the plan.
         P : int
             Steps to the next re-plan (0: a final plan).
+        age : (float, float)
+            The range ``[lo, hi]`` of the age of the chaser information the plan starts
+            from, s (step 7; ``(0, 0)``: measured now).
+        next_age : float
+            ``a_n``: the largest age of the next cycle's information when it is received, s.
         """
+        hi = age[1]
+        top = self._index(hi, up=True) + n * self.Q
         if P == 0 or P >= n:
-            return self.ghat(n) + self.D[n * self.Q]
+            return self.ghat(n, age) + self.D[top]
         m = n - P
-        return self.ghat(n) + 2.0 * self.ghat(m) + self.D[m * self.Q] + self.window(n, P)
+        nearest = self.ghat(0, (0.0, next_age + m * self.dt))
+        after = self.D[self._index(next_age, up=True) + m * self.Q]
+        return self.ghat(n, age) + 2.0 * nearest + after + self.window(n, P, hi)
 
-    # -- step 6 ------------------------------------------------------------------------------
-    def pad(self, n: int, P: int) -> float:
-        """``pi(n)``, m: how far the reach of a committing plan moves by its next re-plan."""
+    # -- steps 6 and 7 -----------------------------------------------------------------------
+    def _rho_sup(self, lo: float, hi: float) -> float:
+        return float(self._sup(self._rho, self._rho_lipschitz, lo, hi))
+
+    def pad(
+        self, n: int, P: int, age: tuple[float, float] = (0.0, 0.0), next_age: float = 0.0
+    ) -> float:
+        """``pi(n; j)``, m: how far the reach of a committing plan moves by its next re-plan."""
         if P == 0 or P >= n:
             return 0.0
-        Q = self.Q
-        return float(self.rho0[n] + self.rho0[n - P] + self.W[n * Q] - self.W[(n - P) * Q])
+        lo, hi = age
+        h, m = n * self.dt, (n - P) * self.dt
+        moved = self.W[self._index(hi + h, up=True)] - self.W[self._index(m, up=False)]
+        return self._rho_sup(lo + h, hi + h) + self._rho_sup(m, m + next_age) + float(moved)
 
-    def tolerance(self, n: int) -> float:
-        """``rho_0(h) + W(h)``, m: the chaser's part of the final miss of a final plan."""
-        return float(self.rho0[n] + self.W[n * self.Q])
+    def tolerance(self, n: int, age: tuple[float, float] = (0.0, 0.0)) -> float:
+        """``rho_0 + W`` at ``T_f``, m: the chaser's part of the final miss of a final plan
+        made ``n`` steps before ``T_f`` from information of an age in ``age`` (s)."""
+        lo, hi = age
+        h = n * self.dt
+        return self._rho_sup(lo + h, hi + h) + float(self.W[self._index(hi + h, up=True)])

@@ -1,0 +1,228 @@
+"""Lost and late chaser measurements: the aged bounds against independent supports, the loop.
+
+The bounds of :mod:`rgocp.online.uncertainty` step 7 are checked against the state error and the
+disturbance that attain the supports (integrated by scipy ``solve_ivp``) and against supports on
+a fine grid of their own; the loop by the harness's disturbed chaser, whose measurements are lost
+and late, with every committing plan's promise checked one cycle on from the state the next cycle
+predicts.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+from rgocp.dynamics import HCW, DoubleIntegrator
+from rgocp.errors import InvalidInputError
+from rgocp.online import (
+    ChaserBounds,
+    ChaserUncertainty,
+    DisturbedPlant,
+    Sensor,
+    StateMeasurement,
+    monte_carlo,
+    online_from_scenario,
+    sample_truth,
+)
+from rgocp.scenario import load, target_body
+
+UNCERTAINTY = ChaserUncertainty(w_max=1e-4, eps_position=1e-3, eps_velocity=1e-4)
+BOUNDS = {"w_max": 1e-4, "chaser_eps_position": 1e-3, "chaser_eps_velocity": 1e-4}
+MODELS = [DoubleIntegrator(32.0), HCW(0.02, 32.0)]
+
+
+def _unit(v):
+    norm = np.linalg.norm(v)
+    return v / norm if norm > 0 else v
+
+
+def _attained(dynamics, c, tau, u):
+    """``x_c(tau)`` under the initial error and the disturbance that attain its support."""
+    A, pos, vel = dynamics.A, dynamics.position_indices, dynamics.velocity_indices
+    row = expm(A * tau)[c]
+    e = np.zeros(A.shape[0])
+    e[pos] = u.eps_position * _unit(row[pos])
+    e[vel] = u.eps_velocity * _unit(row[vel])
+
+    def rhs(s, x):
+        dx = A @ x
+        dx[vel] += u.w_max * _unit(expm(A * (tau - s))[c, vel])
+        return dx
+
+    return solve_ivp(rhs, (0.0, tau), e, method="DOP853", rtol=1e-10, atol=1e-14).y[c, -1]
+
+
+class _Fine:
+    """Supports of uncertainty step 2 on a grid of its own (``dt / per``), for the checks."""
+
+    def __init__(self, dynamics, T, per, u=UNCERTAINTY):
+        A = dynamics.A
+        self.step = 1.0 / per
+        flows = [np.eye(6)]
+        one = expm(A * self.step)
+        for _ in range(round(T * per)):
+            flows.append(flows[-1] @ one)
+        flows = np.array(flows)
+        self.g = u.eps_position * np.linalg.norm(flows[:, :, :3], axis=2) + (
+            u.eps_velocity * np.linalg.norm(flows[:, :, 3:], axis=2)
+        )
+        f = np.linalg.norm(flows[:, :, 3:], axis=2)
+        self.D = u.w_max * np.concatenate([np.zeros((1, 6)), np.cumsum(f[1:] + f[:-1], 0) / 2])
+        self.D *= self.step
+        self.rho = u.eps_position * np.linalg.norm(flows[:, :3, :3], 2, axis=(1, 2)) + (
+            u.eps_velocity * np.linalg.norm(flows[:, :3, 3:], 2, axis=(1, 2))
+        )
+        fW = np.linalg.norm(flows[:, :3, 3:], 2, axis=(1, 2))
+        self.W = u.w_max * self.step * np.concatenate([[0.0], np.cumsum(fW[1:] + fW[:-1]) / 2])
+
+    def i(self, t):
+        return round(t / self.step)
+
+
+@pytest.mark.parametrize("dynamics", MODELS, ids=["di", "hcw"])
+def test_a_final_plans_bounds_hold_for_every_age_of_its_bucket(dynamics):
+    """Bucket (1, 2] s: the attained supports at ages 1, 1.5 and 2 s and at times of the plan
+    stay within its tightening, and the largest comes close to it (not vacuous)."""
+    N, n = 14, 10
+    b = ChaserBounds(dynamics.A, range(3), range(3, 6), 1.0, N, UNCERTAINTY)
+    age = (1.0, 2.0)
+    U = b.tightening(n, 0, age)
+    for c in (0, 4):
+        worst = max(
+            _attained(dynamics, c, a + tau, UNCERTAINTY)
+            for a, tau in ((1.0, 0.0), (1.5, 3.3), (2.0, 7.0), (2.0, float(n)))
+        )
+        assert worst <= U[c] * (1 + 1e-9)
+        assert worst >= 0.95 * U[c]
+    # The final miss: the reach of the aged error set at T_f, on a fine grid of its own.
+    fine = _Fine(dynamics, N, 50)
+    h = float(n)
+    miss = max(fine.rho[fine.i(a + h)] + fine.W[fine.i(a + h)] for a in np.linspace(1, 2, 11))
+    assert miss <= b.tolerance(n, age) <= 1.01 * miss
+    assert b.tolerance(n, age) > b.tolerance(n)  # the age costs miss
+
+
+@pytest.mark.parametrize("dynamics", MODELS, ids=["di", "hcw"])
+def test_a_committing_plan_leaves_room_whatever_the_next_chaser_information(dynamics):
+    """Old information of an age in [2, 4] s (bucket 2 of a 2 s period), the next received of
+    an age in [0, 2] s (late ones accepted) or lost (bucket 3, no move): the largest move of the
+    tail plus the next final plan's tightening stays within the committing tightening, and the
+    largest move of the reach within the pad (independent supports on a fine grid)."""
+    N, n, P, per = 16, 10, 2, 100
+    m = n - P
+    b = ChaserBounds(dynamics.A, range(3), range(3, 6), 1.0, N, UNCERTAINTY)
+    fine = _Fine(dynamics, N, per)
+    old, ahead = (2.0, 4.0), 2.0
+    U = b.tightening(n, P, old, ahead)
+    room = U - b.tightening(m, 0, (0.0, ahead))
+    worst = np.zeros(6)
+    reach = 0.0
+    for a in (2.0, 3.0, 4.0):
+        for a2 in (0.0, 0.5, 2.0):
+            for i in range(0, m * per + 1, 23):  # tau' after the next cycle
+                tau = i / per
+                disturbance = fine.D[fine.i(a + P + tau)] - fine.D[fine.i(a2 + tau)]
+                move = fine.g[fine.i(a + P + tau)] + fine.g[fine.i(a2 + tau)] + disturbance
+                worst = np.maximum(worst, move * (1 + 1e-3))
+            moved = fine.rho[fine.i(a + n)] + fine.rho[fine.i(a2 + m)]
+            moved += fine.W[fine.i(a + n)] - fine.W[fine.i(a2 + m)]
+            reach = max(reach, moved)
+    assert np.all(worst <= room + 1e-12)
+    assert reach <= b.pad(n, P, old, ahead) <= 1.05 * reach
+    # Lost: the tail does not move, and the next final plan is of bucket 3.
+    assert np.all(U - b.tightening(m, 0, (4.0, 6.0)) >= 0)
+    # Without accepting late ones (a_n = 0) a late next measurement would not fit.
+    short = b.tightening(n, P, old) - b.tightening(m, 0, (0.0, ahead))
+    assert np.any(worst > short)
+
+
+@pytest.fixture(scope="module")
+def losing():
+    scenario = load({"online": {**BOUNDS, "delay": 0.5}})
+    body, ball = target_body(scenario)
+    return scenario, online_from_scenario(scenario), body, ball
+
+
+def test_the_loop_keeps_the_guarantee_when_chaser_measurements_are_lost_or_late(losing):
+    _, online, body, ball = losing
+    assert online.chaser_delay == 0.5 and online.next_age == online.period
+    reports = monte_carlo(
+        online, body, ball, 3, seed=11, drop=0.1, late=0.1, delay=0.5, chaser_drop=0.3,
+        chaser_late=0.3, disturbances=("adversarial", "corner", "random"),
+    )  # fmt: skip
+    sources = {s.chaser_source.split(" ")[0] for r in reports for s in r.run.steps}
+    assert {"measured", "late", "lost:"} <= sources
+    buckets = {s.bounds["age_bucket"] for r in reports for s in r.run.steps}
+    assert {0, 1, 2} <= buckets
+    for r in reports:
+        assert r.run.model_violation is None
+        assert all(r.guaranteed) and all(r.in_set)  # the committing plans' promises included
+        assert all(s.mode != "kept_final" for s in r.run.steps)
+        assert r.speed_excess <= 0.0
+        assert r.miss_m <= r.run.tolerance_m <= online.problem.delta_nom
+        for s in r.run.steps:
+            if s.chaser_source.startswith("lost"):
+                assert s.bounds["chaser_age_s"] >= online.period
+
+
+@pytest.mark.slow
+def test_the_guarantee_with_lost_chaser_measurements_and_the_chaser_by_solve_ivp(losing):
+    """The chaser integrated by ``solve_ivp`` under the adversarial and the corner disturbance,
+    a fifth of its measurements lost and a fifth late, as many of the target's."""
+    _, online, body, ball = losing
+    reports = monte_carlo(
+        online, body, ball, 2, seed=12, method="solve_ivp", drop=0.1, late=0.1, delay=0.5,
+        chaser_drop=0.2, chaser_late=0.2, disturbances=("adversarial", "corner"),
+    )  # fmt: skip
+    for r in reports:
+        assert r.run.model_violation is None and all(r.guaranteed) and all(r.in_set)
+        assert all(s.mode != "kept_final" for s in r.run.steps)
+        assert r.speed_excess <= 0.0 and r.miss_m <= r.run.tolerance_m
+
+
+def test_the_prediction_of_an_old_measurement_is_the_state_itself_without_uncertainty():
+    """With exact measurements and no disturbance the state predicted from a lost or late
+    measurement (a partial interval and whole ones) is the chaser's true state."""
+    scenario = load({"online": {"delay": 0.75}})
+    online = online_from_scenario(scenario)
+    body, ball = target_body(scenario)
+    p = online.problem
+    rng = np.random.default_rng(2)
+    truth = sample_truth(body, ball, p.times, online.grasp_point, online.center, 0.0, rng)
+    sensor = Sensor(truth, online.model, body, p.dt, rng)
+    plant = DisturbedPlant(
+        p.dynamics, p.dt, p.x0, ChaserUncertainty(), rng, "none", drop=0.4, late=0.4, delay=0.75
+    )
+    run = online.run(sensor, plant)
+    assert {"lost", "late"} <= set(plant.log[: len(run.steps)])
+    for step in run.steps:
+        assert np.allclose(step.reference, run.states[step.k], rtol=0, atol=1e-12)
+
+
+def test_a_chaser_measurement_too_old_or_from_the_future(losing):
+    scenario, online, body, ball = losing
+    p = online.problem
+    rng = np.random.default_rng(3)
+    truth = sample_truth(body, ball, p.times, online.grasp_point, online.center, 0.0, rng)
+
+    class Old(DisturbedPlant):
+        def measure(self):  # the first cycle's measurement shifted back in time, then on time
+            if self.t > p.dt:
+                return super().measure()
+            return StateMeasurement(self.t - self.shift, self.state_at(self.t - self.shift))
+
+    plant = Old(p.dynamics, p.dt, p.x0, online.uncertainty, rng, "adversarial")
+    plant.shift = 0.9  # older than chaser_delay = 0.5 s: counted as lost
+    run = online.run(Sensor(truth, online.model, body, p.dt, rng), plant)
+    assert run.steps[0].chaser_source.startswith("too late")
+    assert run.steps[0].chaser_source.endswith("predicted from t = 0 s")
+    plant = Old(p.dynamics, p.dt, p.x0, online.uncertainty, rng, "adversarial")
+    plant.shift = -0.5
+    with pytest.raises(InvalidInputError, match="from the future"):
+        online.run(Sensor(truth, online.model, body, p.dt, rng), plant)
+    late = copy.deepcopy(scenario)
+    late["online"]["delay"] = 0.0
+    with pytest.raises(InvalidInputError, match="chaser_delay"):
+        online_from_scenario(late, chaser_delay=1.0)

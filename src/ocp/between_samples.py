@@ -294,10 +294,12 @@ def substeps_for(problem: object, A: np.ndarray, B: np.ndarray, components: np.n
     the certified bound was measured 100 times looser than with 8 on HCW, n = 0.01, dt = 3 s,
     2e-4 of v_max against 2e-6.)"""
     p = problem
-    M = prior_curvature(A, B, components, *prior_bounds(p))
+    X, W = prior_bounds(p)
+    M = prior_curvature(A, B, components, X, W)
     scale = np.ones(len(components))
-    if p.v_max is not None:
-        scale = np.where(np.isin(components, p.dynamics.velocity_indices), p.v_max, scale)
+    if p.v_max is not None:  # a given state bound: its own speed, the same for every start
+        v = p.v_max if p.state_bound is None else X[components]
+        scale = np.where(np.isin(components, p.dynamics.velocity_indices), v, scale)
     M = np.where(np.isfinite(M), M, 0.0) / scale
     needed = p.dt * np.sqrt(np.max(M, initial=0.0) / (8.0 * ALLOWANCE))
     return int(np.clip(np.ceil(needed), 4, SUBSTEPS))
@@ -348,9 +350,12 @@ def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:
 
     Velocities: ``v_max`` (per component). Positions: ``|x0| + v_max T`` (a speed limit bounds
     the distance travelled). Any component bounded on both sides: that bound where tighter.
-    Controls: ``u_max`` per component. Infinite where nothing bounds it.
+    Controls: ``u_max`` per component. Infinite where nothing bounds it. The problem's
+    ``state_bound``, when given, in place of all of these for the states.
     """
     p = problem
+    if p.state_bound is not None:
+        return p.state_bound, np.full(p.dynamics.n_control, p.u_max)
     n = p.dynamics.n_state
     X = np.full(n, np.inf)
     if p.v_max is not None:

@@ -131,6 +131,12 @@ class RGOCP:
     lipschitz : (float, float), optional
         ``(l_x, l_u)`` bounds of ``||df/dx||``, ``||df/du||`` for nonlinear dynamics (certifies the
         sampling padding of the limits; see :func:`~rgocp.reach.rollouts.rollouts`).
+    state_bound : array_like, shape (n,), optional
+        A bound of ``|x_c|`` per component that every answer keeps, for the a-priori curvature
+        allowance between samples in place of one from ``x0`` and the horizon
+        (:func:`~rgocp.ocp.between_samples.prior_bounds`): a caller that re-solves from many
+        start states gives one bound for all, so that the rows do not move with the start.
+        Nothing certified rests on it (the exact re-check decides).
     """
 
     dynamics: Dynamics
@@ -154,6 +160,7 @@ class RGOCP:
     containment: Literal["exact", "facets", "sampled"] = "facets"
     offsets: Literal["per_step", "constant"] = "per_step"
     offset_start: int = 0
+    state_bound: np.ndarray | None = None
     target_vertices: InitVar[object] = None
 
     def __repr__(self) -> str:
@@ -298,6 +305,14 @@ class RGOCP:
                     as_positive_float(lu, "lipschitz[1]"),
                 ),
             )
+        if self.state_bound is not None:
+            bound = np.asarray(self.state_bound, dtype=float)
+            if bound.shape != (n,) or not np.all(bound >= 0):
+                raise InvalidInputError(
+                    f"Expected `state_bound` to have shape ({n},) with values >= 0, got "
+                    f"{self.state_bound!r}."
+                )
+            put(self, "state_bound", bound)
         put(self, "control_weight", as_positive_float(self.control_weight, "control_weight"))
         put(self, "radius_weight", as_positive_float(self.radius_weight, "radius_weight"))
         if obstacles and self.speed_bound() is None:

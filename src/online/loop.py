@@ -65,15 +65,29 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    state shift, still meet those of (c), tightened by ``U^f(n - P)``, because ``U^c(n)``
    leaves exactly that room (uncertainty, step 5). So (c) is feasible whenever the model holds,
    and its optimum costs no more than the tail. The tail is also the candidate of (d), which
-   is used only when every solve fails: a fallback says so in the step's ``why``. Where it
-   fails: for components that bend within an interval (HCW's velocities) the program's rows
-   between samples carry an a-priori curvature allowance that depends on the start state and
-   the horizon, and the re-check's curvature term moves with the start state; so (c)'s
-   feasibility is not claimed there, and (d) then keeps the guarantee. The velocity rows are
-   per component where the components' bounds differ (:meth:`OnlineInterception.limits_for`),
-   which gives every component its room at the samples and sub-grid points (the one scalar
-   ``v_max`` tightened by the largest bound did not: -1.4e-4 m/s at ``n = 0.05``, ``dt = 1``
-   s); the double integrator's components are equal and do not bend.
+   is used only when every solve fails: a fallback says so in the step's ``why``. The velocity
+   rows are per component where the components' bounds differ
+   (:meth:`OnlineInterception.limits_for`), which gives every component its room at the
+   samples and sub-grid points (the one scalar ``v_max`` tightened by the largest bound did
+   not: -1.4e-4 m/s at ``n = 0.05``, ``dt = 1`` s). **Between samples** (components that bend
+   within an interval, HCW's velocities; :mod:`rgocp.ocp.between_samples`) the rows at the
+   grid points are those of the samples and move alike, and each row also carries an
+   a-priori curvature allowance ``(a + b R) h^2 / 8``. Its ``a`` comes from a bound ``X`` of
+   ``|x_c|`` over every answer; built from the program's own start and horizon it moved with
+   the start state (5 m farther raises it), so the tail met the next program's rows with less
+   room than its move needed. The loop gives every program one ``X`` for the whole run
+   (:attr:`OnlineInterception.state_bound`: the truth keeps ``|v_c| <= v_max``, every state
+   the loop plans from is within ``dev_c = ghat_c(N) + D_c(N)`` of the truth, so velocities
+   within ``v_max + dev_c`` and positions within ``|x0_c| + 2 dev_c + max_c V_c T_f``), and
+   then ``a``, the grid ``Q`` (from the same ``X``) and the points are the same in every
+   program. ``b`` (per unit ``R``) is a largest value over the intervals of the response's
+   reach and offset gain; the final program of ``m = n - P`` steps has the response of the
+   committing one's intervals ``P..n-1`` (time invariance, offsets from step ``P``), whose
+   first ``P`` intervals contribute zero, so its ``b`` is the same. So the shifted tail meets
+   (c)'s rows between samples too, (c) is feasible whenever the model holds, and every answer
+   of (c)'s rows passes the exact re-check as long as ``X`` bounds it (the same argument the
+   a-priori bound rests on everywhere). A fallback (d) without a model violation is then a
+   solver failure, and the step's ``why`` says so.
 5. **Late and lost measurements.** A dropped target measurement changes nothing of the
    target's information: the chain runs with the last accepted set and estimate (``source``
    says which). A measurement made ``d`` s before the cycle is tested against the prior at its
@@ -569,6 +583,7 @@ class OnlineInterception:
         self.bounds = ChaserBounds(
             dyn.A, dyn.position_indices, dyn.velocity_indices, problem.dt, problem.N, uncertainty
         )
+        self.state_bound = self._state_bound()
         self.momentum = momentum_ball(body, initial, body.omega, body.omega_radius)
         self.measurement_steps = list(range(self.P, problem.N, self.P))
         self.prior_info = self._ahead(
@@ -595,6 +610,27 @@ class OnlineInterception:
             else None
         )
         self.initial_plan_made = True
+
+    def _state_bound(self) -> np.ndarray | None:
+        """One bound of ``|x_c|`` for every answer of every program of the loop (module
+        docstring, step 4), or None without ``v_max``.
+
+        The truth keeps ``|v_c| <= v_max`` (the guarantee) and starts within ``dev_c`` of
+        ``x0``; every chaser state the loop plans from is within ``dev_c = ghat_c(N) +
+        D_c(N)`` of the truth (uncertainty, steps 2, 3 and 7, any age); an answer keeps its
+        velocities within ``v_max``. So velocities within ``V_c = v_max + dev_c`` and positions
+        within ``|x0_c| + 2 dev_c + max V T_f``.
+        """
+        p0 = self.problem
+        dyn = p0.dynamics
+        pos, vel = np.asarray(dyn.position_indices), np.asarray(dyn.velocity_indices)
+        if p0.v_max is None or len(pos) != len(vel):
+            return None
+        dev = self.bounds.ghat(p0.N) + self.bounds.D[-1]
+        X = np.full(dyn.n_state, np.inf)
+        X[vel] = p0.v_max + dev[vel]
+        X[pos] = np.abs(p0.x0[pos]) + 2 * dev[pos] + X[vel].max() * p0.N * p0.dt
+        return X
 
     def open_loop(self) -> Any:
         """The open-loop plan: the whole horizon, offsets from step 0, the prior target."""
@@ -663,7 +699,7 @@ class OnlineInterception:
                     )
             base = dataclasses.replace(
                 self.problem, N=n, x0=x, target=target, nominal_endpoint=endpoint,
-                offset_start=p, **changes,
+                offset_start=p, state_bound=self.state_bound, **changes,
             )  # fmt: skip
             family = self.backend.family
             if family == "qp":
@@ -1027,6 +1063,7 @@ class OnlineInterception:
                 why.append("fallback: the plan in force from its own prediction")
             else:
                 why.append("fallback: the plan in force from the measured state (checked)")
+            why.append("no model violation: the recursive step says (c) was feasible")
         elif mode == "final_prior_set":
             why.append("the plan in force's set: its tail is feasible here (recursive step)")
         limits = self.limits_for(n, new_plan.offset_start if new_plan.start == k else 0, j)

@@ -68,11 +68,9 @@ the position rows; a plan made at time ``t_k`` for ``n`` remaining steps, ``h = 
    points each component's row moves by at most its shift and meets the next final
    program's, ``v_max - U^f_c(n - P)``; the margins ``tau max(1, |b|)`` of the two rows are
    both ``tau`` while ``v_max - U <= 1`` m/s (the paper's ``v_max`` is 0.25 m/s), so the room
-   is exact there. What this does not cover, for components that bend within an interval:
-   the curvature allowances between samples (the program's, an a-priori bound computed from
-   its build-time ``x0`` and horizon; the re-check's, from the answer's own trajectory, which
-   the shift moves too), so the recursive step is claimed only for components that do not
-   bend (the double integrator's).
+   is exact there. Between samples (components that bend within an interval) the rows carry
+   a curvature allowance, which the loop makes the same in every program
+   (:mod:`~rgocp.online.loop`, step 4), so the room is the same there too.
 6. **Reach.** A final plan made from ``x_m`` lands at the planned point plus
    ``P Phi(h) e + int P Phi(h - s) E w ds``, of norm at most ``rho_0(h) + W(h)`` with
    ``rho_0(h) = eps_p |P Phi(h) P^T| + eps_v |P Phi(h) V^T|`` and ``W(h) = w_max int_0^h |P

@@ -577,6 +577,8 @@ class OnlineInterception:
         self.next_age = period if self.chaser_delay > 0 else 0.0
         self._partial: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.programs: dict[tuple[int, int, int], Any] = {}
+        self._limits: dict[tuple[int, int, int], dict[str, Any]] = {}
+        self._responses: dict[tuple[int, int], np.ndarray] = {}
         self.Ad, self.Bd = problem.dynamics.discretize(problem.dt)
         self.pos = problem.position_indices
         dyn = problem.dynamics
@@ -655,6 +657,8 @@ class OnlineInterception:
         tightened by the largest ``U`` left the others less room than their shift); where
         they are equal (the double integrator's, to 1e-12 relative) the scalar alone.
         """
+        if (n, p, j) in self._limits:
+            return self._limits[(n, p, j)]
         p0, b = self.problem, self.bounds
         age = self.age_range(j)
         U = b.tightening(n, p, age, self.next_age)
@@ -680,6 +684,7 @@ class OnlineInterception:
             out["state_upper"] = upper
         if lower is not None:
             out["state_lower"] = lower
+        self._limits[(n, p, j)] = out
         return out
 
     def _program(self, n, p, x, target, endpoint, j=0):
@@ -757,10 +762,12 @@ class OnlineInterception:
         return x[self.pos], self._G(len(u), rel), rel
 
     def _G(self, n: int, start: int) -> np.ndarray:
-        G = np.zeros((self.Ad.shape[0], self.Bd.shape[1]))
-        for _ in range(start, n):  # sum_{j >= start} A^{n-1-j} B
-            G = self.Ad @ G + self.Bd
-        return G[self.pos]
+        if (n, start) not in self._responses:  # time invariant: one per (n, start)
+            G = np.zeros((self.Ad.shape[0], self.Bd.shape[1]))
+            for _ in range(start, n):  # sum_{j >= start} A^{n-1-j} B
+                G = self.Ad @ G + self.Bd
+            self._responses[(n, start)] = G[self.pos]
+        return self._responses[(n, start)]
 
     def _state_at(self, plan: Plan, k: int) -> np.ndarray:
         x = plan.x0
@@ -1066,8 +1073,11 @@ class OnlineInterception:
             why.append("no model violation: the recursive step says (c) was feasible")
         elif mode == "final_prior_set":
             why.append("the plan in force's set: its tail is feasible here (recursive step)")
-        limits = self.limits_for(n, new_plan.offset_start if new_plan.start == k else 0, j)
+        # The cycle ends with the plan in force: what follows only records it (one span for
+        # the wall clock and the CPU time).
         cycle = 1e3 * (perf_counter() - start)
+        cpu = 1e3 * (process_time() - start_cpu)
+        limits = self.limits_for(n, new_plan.offset_start if new_plan.start == k else 0, j)
         step = OnlineStep(
             t, k, mode, result.status, result.reason, info.radius,
             info.target.diameter, new_plan.R, cycle, tube_ms, solve_ms, build_ms, new_plan,
@@ -1075,9 +1085,8 @@ class OnlineInterception:
             why="; ".join(why) or f"{mode}: certified", source=source, reference=reference,
             reference_step=reference_step, reference_age=reference_age,
             chaser_source=chaser_source, pad=new_plan.pad if new_plan.start == k else 0.0,
-            bounds=self._bounds_record(limits, t - chaser.t, j),
+            bounds=self._bounds_record(limits, t - chaser.t, j), cycle_cpu_ms=cpu,
         )  # fmt: skip
-        step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
         return step, info, chaser
 
     def _cheaper_final(self, k: int, committing: Plan, x: np.ndarray, estimate: np.ndarray):

@@ -226,3 +226,19 @@ def test_a_chaser_measurement_too_old_or_from_the_future(losing):
     late["online"]["delay"] = 0.0
     with pytest.raises(InvalidInputError, match="chaser_delay"):
         online_from_scenario(late, chaser_delay=1.0)
+
+
+def test_programs_built_up_front_serve_every_bucket(losing):
+    scenario, _, body, ball = losing
+    slow = copy.deepcopy(scenario)
+    slow["online"]["period"] = 5.0
+    online = online_from_scenario(slow, cheaper_final=False)
+    built = online.build_programs(range(6))
+    # Cycles at 5..25 s, commit and final (final only at 25 s), buckets up to k / 5.
+    assert built == sum((k // 5 + 1) * (1 if k == 25 else 2) for k in range(5, 30, 5))
+    assert online.build_programs(range(6)) == 0
+    (report,) = monte_carlo(online, body, ball, 1, seed=5, delay=0.5, chaser_drop=0.6,
+                            chaser_late=0.3)  # fmt: skip
+    assert all(step.build_ms == 0.0 for step in report.run.steps)
+    assert any(step.bounds["age_bucket"] >= 2 for step in report.run.steps)
+    assert all(report.guaranteed) and report.miss_m <= report.run.tolerance_m

@@ -39,8 +39,11 @@ Options: ``--rows`` picks configurations (``rebuilt,aim,commit,within,calm``); `
 ``--late``, ``--chaser-drop``, ``--chaser-late``, ``--delay`` set the losses of the disturbed
 rows; ``--disturbances`` the cycle of disturbances (``corner,random,adversarial``).
 Each row warms up with one run first (imports; each remaining-horizon program built once per
-configuration), which the table does not count. BLAS runs on one thread. The machine may be
-shared: the numbers are medians of many cycles, but a loaded machine shifts them.
+configuration), which the table does not count; the rows whose programs are built once build
+them first for the chaser information's age buckets 0 to 2 (``build_programs``: a lost or late
+chaser measurement plans with the programs of its bucket). BLAS runs on one thread. The
+machine may be shared: the numbers are medians of many cycles, but a loaded machine shifts
+them.
 """
 
 from __future__ import annotations
@@ -143,6 +146,8 @@ def run(
         )
         body, ball = target_body(scenario)
         options = {**lost, "disturbances": disturbances}
+        if programs == "built once":  # the chaser information's age buckets 0 to 2
+            online.build_programs(range(3))
         monte_carlo(online, body, ball, 1, seed=seed + 1, **options)  # warm-up, not counted
         reports = monte_carlo(online, body, ball, count, seed=seed, **options)
         steps = [s for r in reports for s in r.run.steps]

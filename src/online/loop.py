@@ -640,6 +640,30 @@ class OnlineInterception:
         return self._solve(p.N, 0, p.x0, p.target, p.nominal_endpoint)[0]
 
     # -- programs ----------------------------------------------------------------------------
+    def build_programs(self, buckets: Any = (0,)) -> int:
+        """Build up front every program a cycle can try from chaser information of the given
+        age buckets (a bucket ``j`` only where it can occur, ``(j - 1)`` periods before the
+        cycle at the latest); returns how many were built.
+
+        The programs are otherwise built on first use (the first cycle of each remaining
+        horizon, commit and bucket), and a cycle that builds one takes tens of milliseconds.
+        """
+        p0, built = self.problem, 0
+        for k in self.measurement_steps:
+            commits = (self.P, 0) if k + self.P < p0.N else (0,)
+            for j in buckets:
+                if j and (j - 1) * self.period >= k * p0.dt:
+                    continue
+                for p in commits:
+                    if (p0.N - k, p, j) in self.programs:
+                        continue
+                    try:
+                        self._program(p0.N - k, p, p0.x0, p0.target, p0.nominal_endpoint, j)
+                        built += 1
+                    except InvalidInputError:  # no room: the cycle will say so itself
+                        pass
+        return built
+
     def age_range(self, j: int) -> tuple[float, float]:
         """The ages of the chaser information of bucket ``j``, s (uncertainty, step 7)."""
         return (0.0, 0.0) if j == 0 else ((j - 1) * self.period, j * self.period)

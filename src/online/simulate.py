@@ -25,9 +25,10 @@ The guarantee at each step (:func:`check_step`): with the plan in force, from th
 step claims it from (the measured one), the simulated nominal endpoint ``x_nom`` and the
 simulated endpoint map ``G`` of a constant unit offset from the plan's offset start give the
 least-norm witness ``s = G^+ (y - x_nom) / R`` of the truth's grasp point ``y`` at ``T_f``; the
-truth, moved by anything up to the step's pad, is reached by a control of the set iff (``G`` of
-full row rank, a constant offset being one of the per-step choices) ``|s| + pad |G^+| / R <=
-1``. Where the plan before was a committing one, its promise is checked too: its tail, from
+truth, moved by anything up to the step's pad, is reached by a control of the set if (``G`` of
+full row rank, a constant offset being one of the per-step choices) the largest such witness
+of ``y + d``, ``|d| <= pad``, has norm at most 1 (computed exactly: a quadratic's maximum on a
+sphere). Where the plan before was a committing one, its promise is checked too: its tail, from
 this step's reference state (measured, or predicted from an older measurement when the
 chaser's was lost or late), reaches the truth without any pad. Also reported: whether ``y``
 lies in the step's target set, and the largest velocity of the true (disturbed) trajectory
@@ -425,8 +426,9 @@ def check_step(
     """Whether the plan in force at ``step`` reaches ``y`` moved by up to the step's pad.
 
     Simulated endpoint map from the step's reference state (module docstring); returns the
-    verdict and ``|s| + pad |G^+| / R``. With ``plan`` (the previous step's committing plan):
-    whether its tail from the step's reference reaches ``y`` itself (no pad).
+    verdict and the largest witness norm (over the truth moved by up to the pad). With
+    ``plan`` (the previous step's committing plan): whether its tail from the step's
+    reference reaches ``y`` itself (no pad).
     """
     pad = step.pad if plan is None else 0.0
     plan = step.plan if plan is None else plan
@@ -445,9 +447,54 @@ def check_step(
     if plan.R <= 0:
         return bool(np.allclose(final, y, atol=0)), float("inf")
     pinv = np.linalg.pinv(G)
-    s = pinv @ (y - final) / plan.R
-    norm = float(np.linalg.norm(s)) + pad * float(np.linalg.norm(pinv, 2)) / plan.R
+    norm = _largest_norm(pinv @ (y - final), pinv, pad) / plan.R
     return norm <= 1.0, norm
+
+
+def _largest_norm(a: np.ndarray, M: np.ndarray, rho: float) -> float:
+    """``max |a + M d|`` over ``|d| <= rho``: the largest least-norm witness of the truth moved
+    by up to ``rho`` (the triangle bound ``|a| + rho |M|`` is loose where ``M`` is not
+    isotropic, HCW's endpoint maps).
+
+    The maximum of a convex function lies on the sphere ``|d| = rho``; there ``(mu I - M^T M)
+    d = M^T a`` with ``mu >= lambda_max`` (the condition of a global maximum of a quadratic on
+    a sphere), so in the eigenbasis ``d_i = b_i / (mu - lambda_i)``, ``b = M^T a``, and
+    ``sum_i d_i^2`` falls from infinity to 0 on ``(lambda_max, inf)``: one root, by
+    bisection (``mu <= lambda_max + |b| / rho`` makes every term at most ``b_i^2 rho^2 /
+    |b|^2``). If ``b`` has no part along the top eigenvector and the rest stays inside the
+    sphere (the hard case), ``mu = lambda_max`` and the top eigenvector fills ``d`` up.
+    """
+    if rho <= 0:
+        return float(np.linalg.norm(a))
+    lam, V = np.linalg.eigh(M.T @ M)
+    b = V.T @ (M.T @ a)
+    top = lam[-1]
+    rest = lam < top * (1 - 1e-12)
+
+    def length(mu: float) -> float:
+        return float(np.linalg.norm(b / (mu - lam)))
+
+    candidates = []
+    if np.all(np.abs(b[~rest]) <= 1e-14 * max(1.0, np.linalg.norm(b))):  # the hard case
+        d = np.zeros_like(b)
+        d[rest] = b[rest] / (top - lam[rest])
+        fill = rho**2 - float(d @ d)
+        if fill >= 0:
+            d[np.flatnonzero(~rest)[0]] = np.sqrt(fill)
+            candidates.append(d)
+    low, high = top, top + float(np.linalg.norm(b)) / rho + 1e-300
+    if np.linalg.norm(b) > 0:
+        for _ in range(200):
+            mid = 0.5 * (low + high)
+            if mid in (low, high):
+                break
+            low, high = (mid, high) if length(mid) > rho else (low, mid)
+        d = b / (high - lam)
+        candidates.append(d * rho / max(float(np.linalg.norm(d)), 1e-300))
+    along = np.zeros_like(b)
+    along[-1] = rho
+    candidates.append(along)
+    return max(float(np.linalg.norm(a + M @ (V @ d))) for d in candidates)
 
 
 @dataclass

@@ -87,3 +87,30 @@ def support_miss(tube, truth):
         for part in np.array_split(facets, 1 + len(facets) * len(y) // 2_000_000):  # memory
             miss[i] = max(miss[i], float(np.max(y @ part[:, :3].T + part[:, 3])))
     return miss
+
+
+def attained_support(dynamics, c, tau, uncertainty, sign=1.0):
+    """``sign * x_c(tau)`` of a linear chaser under the initial error and the disturbance that
+    attain the support of its deviation (rgocp.online.uncertainty, step 2): each error block
+    along its row of ``expm(A tau)``, the disturbance bang-bang along ``expm(A (tau - s))``'s
+    row, integrated by ``solve_ivp``."""
+    from scipy.linalg import expm
+
+    def unit(v):
+        norm = np.linalg.norm(v)
+        return v / norm if norm > 0 else v
+
+    u = uncertainty
+    A, pos, vel = dynamics.A, dynamics.position_indices, dynamics.velocity_indices
+    row = expm(A * tau)[c]
+    e = np.zeros(A.shape[0])
+    e[pos] = sign * u.eps_position * unit(row[pos])
+    e[vel] = sign * u.eps_velocity * unit(row[vel])
+
+    def rhs(s, x):
+        dx = A @ x
+        dx[vel] += sign * u.w_max * unit(expm(A * (tau - s))[c, vel])
+        return dx
+
+    sol = solve_ivp(rhs, (0.0, tau), e, method="DOP853", rtol=1e-10, atol=1e-14)
+    return sign * sol.y[c, -1]

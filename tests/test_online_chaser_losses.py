@@ -11,7 +11,7 @@ import copy
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from reference import attained_support
 from scipy.linalg import expm
 
 from rgocp.dynamics import HCW, DoubleIntegrator
@@ -31,27 +31,6 @@ from rgocp.scenario import load, target_body
 UNCERTAINTY = ChaserUncertainty(w_max=1e-4, eps_position=1e-3, eps_velocity=1e-4)
 BOUNDS = {"w_max": 1e-4, "chaser_eps_position": 1e-3, "chaser_eps_velocity": 1e-4}
 MODELS = [DoubleIntegrator(32.0), HCW(0.02, 32.0)]
-
-
-def _unit(v):
-    norm = np.linalg.norm(v)
-    return v / norm if norm > 0 else v
-
-
-def _attained(dynamics, c, tau, u):
-    """``x_c(tau)`` under the initial error and the disturbance that attain its support."""
-    A, pos, vel = dynamics.A, dynamics.position_indices, dynamics.velocity_indices
-    row = expm(A * tau)[c]
-    e = np.zeros(A.shape[0])
-    e[pos] = u.eps_position * _unit(row[pos])
-    e[vel] = u.eps_velocity * _unit(row[vel])
-
-    def rhs(s, x):
-        dx = A @ x
-        dx[vel] += u.w_max * _unit(expm(A * (tau - s))[c, vel])
-        return dx
-
-    return solve_ivp(rhs, (0.0, tau), e, method="DOP853", rtol=1e-10, atol=1e-14).y[c, -1]
 
 
 class _Fine:
@@ -91,7 +70,7 @@ def test_a_final_plans_bounds_hold_for_every_age_of_its_bucket(dynamics):
     U = b.tightening(n, 0, age)
     for c in (0, 4):
         worst = max(
-            _attained(dynamics, c, a + tau, UNCERTAINTY)
+            attained_support(dynamics, c, a + tau, UNCERTAINTY)
             for a, tau in ((1.0, 0.0), (1.5, 3.3), (2.0, 7.0), (2.0, float(n)))
         )
         assert worst <= U[c] * (1 + 1e-9)

@@ -10,6 +10,7 @@ import copy
 
 import numpy as np
 import pytest
+from reference import attained_support
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
@@ -27,25 +28,6 @@ def _unit(v):
     return v / norm if norm > 0 else v
 
 
-def _attained(dynamics, c, tau, u: ChaserUncertainty, sign=1.0):
-    """``sign * x_c(tau)`` under the error and the disturbance that attain its support."""
-    A = dynamics.A
-    pos, vel = dynamics.position_indices, dynamics.velocity_indices
-    row = expm(A * tau)[c]
-    e = np.zeros(A.shape[0])
-    e[pos] = sign * u.eps_position * _unit(row[pos])
-    e[vel] = sign * u.eps_velocity * _unit(row[vel])
-
-    def rhs(s, x):
-        w = sign * u.w_max * _unit(expm(A * (tau - s))[c, vel])
-        dx = A @ x
-        dx[vel] += w
-        return dx
-
-    sol = solve_ivp(rhs, (0.0, tau), e, method="DOP853", rtol=1e-9, atol=1e-13)
-    return sign * sol.y[c, -1]
-
-
 @pytest.mark.parametrize("dynamics", [DoubleIntegrator(32.0), HCW(0.02, 32.0)], ids=["di", "hcw"])
 def test_supports_are_attained_and_bound_every_disturbance(dynamics):
     N, dt = 10, 1.0
@@ -58,7 +40,7 @@ def test_supports_are_attained_and_bound_every_disturbance(dynamics):
         for i in (Q, 3 * Q + 5, N * Q):  # a sample, a point between samples, the end
             tau = i * bounds.q
             bound = bounds.g[i, c] + bounds.D[i, c]
-            worst = _attained(dynamics, c, tau, UNCERTAINTY)
+            worst = attained_support(dynamics, c, tau, UNCERTAINTY)
             assert worst <= bound * (1 + 1e-9)
             assert worst >= bound * (1 - 1e-2)  # attained: the bound is the support
             # Random errors and disturbances (piecewise constant) stay below it.

@@ -65,21 +65,42 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    state shift, still meet those of (c), tightened by ``U^f(n - P)``, because ``U^c(n)``
    leaves exactly that room (uncertainty, step 5). So (c) is feasible whenever the model holds,
    and its optimum costs no more than the tail. The tail is also the candidate of (d), which
-   is used only when every solve fails: a fallback says so in the step's ``why``. Where it
-   fails: for components that bend within an interval (HCW's velocities) the program's rows
-   between samples carry an a-priori curvature allowance that depends on the start state and
-   the horizon, and the re-check's curvature term moves with the start state; so (c)'s
-   feasibility is not claimed there, and (d) then keeps the guarantee. The velocity rows are
-   per component where the components' bounds differ (:meth:`OnlineInterception.limits_for`),
-   which gives every component its room at the samples and sub-grid points (the one scalar
-   ``v_max`` tightened by the largest bound did not: -1.4e-4 m/s at ``n = 0.05``, ``dt = 1``
-   s); the double integrator's components are equal and do not bend.
+   is used only when every solve fails: a fallback says so in the step's ``why``. The velocity
+   rows are per component where the components' bounds differ
+   (:meth:`OnlineInterception.limits_for`), which gives every component its room at the
+   samples and sub-grid points (the one scalar ``v_max`` tightened by the largest bound did
+   not: -1.4e-4 m/s at ``n = 0.05``, ``dt = 1`` s). **Between samples** (components that bend
+   within an interval, HCW's velocities; :mod:`rgocp.ocp.between_samples`) the rows at the
+   grid points are those of the samples and move alike, and each row also carries an
+   a-priori curvature allowance ``(a + b R) h^2 / 8``. Its ``a`` comes from a bound ``X`` of
+   ``|x_c|`` over every answer; built from the program's own start and horizon it moved with
+   the start state (5 m farther raises it), so the tail met the next program's rows with less
+   room than its move needed. The loop gives every program one ``X`` for the whole run
+   (:attr:`OnlineInterception.state_bound`: the truth keeps ``|v_c| <= v_max``, every state
+   the loop plans from is within ``dev_c = ghat_c(N) + D_c(N)`` of the truth, so velocities
+   within ``v_max + dev_c`` and positions within ``|x0_c| + 2 dev_c + max_c V_c T_f``), and
+   then ``a``, the grid ``Q`` (from the same ``X``) and the points are the same in every
+   program. ``b`` (per unit ``R``) is a largest value over the intervals of the response's
+   reach and offset gain; the final program of ``m = n - P`` steps has the response of the
+   committing one's intervals ``P..n-1`` (time invariance, offsets from step ``P``), whose
+   first ``P`` intervals contribute zero, so its ``b`` is the same. So the shifted tail meets
+   (c)'s rows between samples too, (c) is feasible whenever the model holds, and every answer
+   of (c)'s rows passes the exact re-check as long as ``X`` bounds it (the same argument the
+   a-priori bound rests on everywhere). A fallback (d) without a model violation is then a
+   solver failure, and the step's ``why`` says so.
 5. **Late and lost measurements.** A dropped target measurement changes nothing of the
    target's information: the chain runs with the last accepted set and estimate (``source``
    says which). A measurement made ``d`` s before the cycle is tested against the prior at its
    own time and its tube runs from its own time to ``T_f``; one not after the last accepted
    measurement (or, before any, made at or before ``t = 0``, where the prior holds) is
-   ignored (``stale``). The chaser's own state is measured every cycle.
+   ignored (``stale``). The chaser's measurements likewise (uncertainty, step 7): a lost one,
+   one older than ``chaser_delay`` or one not newer than the last accepted leaves the last
+   accepted measurement in use, and the cycle plans from the state predicted from it under
+   the controls applied since (``chaser_source`` says which, ``bounds`` the age); a late one
+   is predicted from its own time. Every tightening, pad and miss bound is then that of the
+   information's age bucket (``j`` periods: the programs are built per bucket), and each
+   committing plan leaves the room that the next cycle needs whether its chaser measurement
+   arrives on time, late or not at all, so the recursive step 4 holds through any losses.
 
 Final miss. The chaser ends within ``rho_0(h_c) + W(h_c)`` (uncertainty, step 6; ``h_c`` from
 the chaser state the offset was chosen from) of ``z = proj_E(y_e)``. The truth ``y`` is in
@@ -127,7 +148,7 @@ from .measurement import (
     momentum_ball,
     nominal_motion,
 )
-from .uncertainty import ChaserBounds, ChaserUncertainty
+from .uncertainty import ChaserBounds, ChaserUncertainty, StateMeasurement
 
 __all__ = [
     "MODES",
@@ -153,9 +174,14 @@ MODES = ("replan", "final", "final_prior_set", "kept_final", "model_violation")
 
 
 class Plant(Protocol):
-    """The chaser as the loop sees it: its measured state and one control interval."""
+    """The chaser as the loop sees it: its measured state and one control interval.
 
-    def measure(self) -> np.ndarray: ...
+    ``measure()`` returns the state measured now (an array), a
+    :class:`~rgocp.online.uncertainty.StateMeasurement` (made at its own time: late), or None
+    (lost).
+    """
+
+    def measure(self) -> np.ndarray | StateMeasurement | None: ...
 
     def apply(self, u: np.ndarray) -> None: ...
 
@@ -182,6 +208,8 @@ class Plan:
         The nominal endpoint of its box, m.
     pad : float
         ``pi``: the target set was certified padded by it, m (module docstring, step 1).
+    age : int
+        The age bucket of the chaser information ``x0`` comes from (uncertainty, step 7).
     """
 
     start: int
@@ -192,6 +220,7 @@ class Plan:
     target: TargetSet
     endpoint: np.ndarray | None = None
     pad: float = 0.0
+    age: int = 0
 
 
 @dataclass
@@ -235,12 +264,19 @@ class OnlineStep:
         The chaser state the plan in force is claimed from at this step (the measured one, or
         for ``kept_final`` possibly the plan's prediction).
     reference_step : int
-        The step whose chaser measurement ``reference`` comes from.
+        The step whose chaser state ``reference`` is (the plan's start for a prediction).
+    reference_age : int
+        The age bucket of the chaser information ``reference`` comes from (uncertainty,
+        step 7): 0 measured now, ``j`` at most ``j`` periods old.
+    chaser_source : str
+        The chaser information used: ``measured``, ``late by d s``, or ``lost`` / ``too
+        late`` / ``stale`` with the time of the last accepted measurement it is predicted from.
     pad : float
         The target set is claimed reached from ``reference`` padded by this, m.
     bounds : dict
-        The bounds used: ``w_max``, ``eps_position``, ``eps_velocity``, ``tightening`` (per
-        component, of the plan made), ``v_max_used``, ``delta_nom_used``, ``pad_m``.
+        The bounds used: ``w_max``, ``eps_position``, ``eps_velocity``, ``chaser_age_s`` (the
+        age of the chaser information), ``age_bucket``, ``tightening`` (per component, of the
+        plan made), ``v_max_used``, ``delta_nom_used``, ``pad_m``.
     """
 
     t: float
@@ -265,6 +301,8 @@ class OnlineStep:
     source: str = "measured"
     reference: np.ndarray | None = None
     reference_step: int = 0
+    reference_age: int = 0
+    chaser_source: str = "measured"
     pad: float = 0.0
     bounds: dict[str, Any] = field(default_factory=dict)
 
@@ -320,6 +358,14 @@ class _TargetInfo:
     radius: float
     tube: Any = None
     ahead: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+@dataclass(frozen=True)
+class _ChaserInfo:
+    """The last accepted chaser measurement: the state ``x`` measured at ``t`` s."""
+
+    t: float
+    x: np.ndarray
 
 
 def _padded(target: TargetSet, extra: float) -> TargetSet:
@@ -438,6 +484,10 @@ class OnlineInterception:
         Make a committing re-plan final at once where its controls with the offset towards
         the estimate cost no more than its nominal alone (module docstring, step 3 (a'));
         False: commit while a commit is certified.
+    chaser_delay : float
+        The oldest chaser measurement the loop uses, s, ``0 <= chaser_delay < period``: an
+        older one counts as lost (module docstring, step 5; 0: only measurements made at the
+        cycle's time).
     """
 
     def __init__(
@@ -459,6 +509,7 @@ class OnlineInterception:
         rebuild: bool = False,
         final_within: float = 0.0,
         cheaper_final: bool = True,
+        chaser_delay: float = 0.0,
     ) -> None:
         if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
             raise InvalidInputError(
@@ -516,13 +567,25 @@ class OnlineInterception:
         self.uncertainty, self.rebuild = uncertainty, bool(rebuild)
         self.final_within = as_positive_float(final_within, "final_within", allow_zero=True)
         self.cheaper_final = bool(cheaper_final)
-        self.programs: dict[tuple[int, int], Any] = {}
+        self.chaser_delay = as_positive_float(chaser_delay, "chaser_delay", allow_zero=True)
+        if self.chaser_delay >= period:
+            raise InvalidInputError(
+                f"Expected `chaser_delay` shorter than `period` = {period:g} s, got "
+                f"{self.chaser_delay:g} s."
+            )
+        # a_n of uncertainty step 7: a late measurement, if accepted, is of bucket 1.
+        self.next_age = period if self.chaser_delay > 0 else 0.0
+        self._partial: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self.programs: dict[tuple[int, int, int], Any] = {}
+        self._limits: dict[tuple[int, int, int], dict[str, Any]] = {}
+        self._responses: dict[tuple[int, int], np.ndarray] = {}
         self.Ad, self.Bd = problem.dynamics.discretize(problem.dt)
         self.pos = problem.position_indices
         dyn = problem.dynamics
         self.bounds = ChaserBounds(
             dyn.A, dyn.position_indices, dyn.velocity_indices, problem.dt, problem.N, uncertainty
         )
+        self.state_bound = self._state_bound()
         self.momentum = momentum_ball(body, initial, body.omega, body.omega_radius)
         self.measurement_steps = list(range(self.P, problem.N, self.P))
         self.prior_info = self._ahead(
@@ -543,12 +606,33 @@ class OnlineInterception:
                 start,
                 problem.target,
                 problem.nominal_endpoint,
-                self.bounds.pad(problem.N, start),
+                self.bounds.pad(problem.N, start, next_age=self.next_age),
             )
             if r.certified
             else None
         )
         self.initial_plan_made = True
+
+    def _state_bound(self) -> np.ndarray | None:
+        """One bound of ``|x_c|`` for every answer of every program of the loop (module
+        docstring, step 4), or None without ``v_max``.
+
+        The truth keeps ``|v_c| <= v_max`` (the guarantee) and starts within ``dev_c`` of
+        ``x0``; every chaser state the loop plans from is within ``dev_c = ghat_c(N) +
+        D_c(N)`` of the truth (uncertainty, steps 2, 3 and 7, any age); an answer keeps its
+        velocities within ``v_max``. So velocities within ``V_c = v_max + dev_c`` and positions
+        within ``|x0_c| + 2 dev_c + max V T_f``.
+        """
+        p0 = self.problem
+        dyn = p0.dynamics
+        pos, vel = np.asarray(dyn.position_indices), np.asarray(dyn.velocity_indices)
+        if p0.v_max is None or len(pos) != len(vel):
+            return None
+        dev = self.bounds.ghat(p0.N) + self.bounds.D[-1]
+        X = np.full(dyn.n_state, np.inf)
+        X[vel] = p0.v_max + dev[vel]
+        X[pos] = np.abs(p0.x0[pos]) + 2 * dev[pos] + X[vel].max() * p0.N * p0.dt
+        return X
 
     def open_loop(self) -> Any:
         """The open-loop plan: the whole horizon, offsets from step 0, the prior target."""
@@ -556,8 +640,37 @@ class OnlineInterception:
         return self._solve(p.N, 0, p.x0, p.target, p.nominal_endpoint)[0]
 
     # -- programs ----------------------------------------------------------------------------
-    def limits_for(self, n: int, p: int) -> dict[str, Any]:
-        """The tightened limits and pad of the program of ``n`` steps committing ``p``.
+    def build_programs(self, buckets: Any = (0,)) -> int:
+        """Build up front every program a cycle can try from chaser information of the given
+        age buckets (a bucket ``j`` only where it can occur, ``(j - 1)`` periods before the
+        cycle at the latest); returns how many were built.
+
+        The programs are otherwise built on first use (the first cycle of each remaining
+        horizon, commit and bucket), and a cycle that builds one takes tens of milliseconds.
+        """
+        p0, built = self.problem, 0
+        for k in self.measurement_steps:
+            commits = (self.P, 0) if k + self.P < p0.N else (0,)
+            for j in buckets:
+                if j and (j - 1) * self.period >= k * p0.dt:
+                    continue
+                for p in commits:
+                    if (p0.N - k, p, j) in self.programs:
+                        continue
+                    try:
+                        self._program(p0.N - k, p, p0.x0, p0.target, p0.nominal_endpoint, j)
+                        built += 1
+                    except InvalidInputError:  # no room: the cycle will say so itself
+                        pass
+        return built
+
+    def age_range(self, j: int) -> tuple[float, float]:
+        """The ages of the chaser information of bucket ``j``, s (uncertainty, step 7)."""
+        return (0.0, 0.0) if j == 0 else ((j - 1) * self.period, j * self.period)
+
+    def limits_for(self, n: int, p: int, j: int = 0) -> dict[str, Any]:
+        """The tightened limits and pad of the program of ``n`` steps committing ``p`` from
+        chaser information of age bucket ``j``.
 
         ``U`` (:meth:`~rgocp.online.uncertainty.ChaserBounds.tightening`) and ``pi``
         (:meth:`~rgocp.online.uncertainty.ChaserBounds.pad`), divided by ``1 - tau`` where the
@@ -568,9 +681,12 @@ class OnlineInterception:
         tightened by the largest ``U`` left the others less room than their shift); where
         they are equal (the double integrator's, to 1e-12 relative) the scalar alone.
         """
+        if (n, p, j) in self._limits:
+            return self._limits[(n, p, j)]
         p0, b = self.problem, self.bounds
-        U = b.tightening(n, p)
-        pad = b.pad(n, p)
+        age = self.age_range(j)
+        U = b.tightening(n, p, age, self.next_age)
+        pad = b.pad(n, p, age, self.next_age)
         scale = 1.0 / (1.0 - CERTIFICATE_MARGIN)
         out: dict[str, Any] = {"tightening": U, "pad_m": pad}
         size = p0.dynamics.n_state
@@ -592,12 +708,13 @@ class OnlineInterception:
             out["state_upper"] = upper
         if lower is not None:
             out["state_lower"] = lower
+        self._limits[(n, p, j)] = out
         return out
 
-    def _program(self, n: int, p: int, x: np.ndarray, target: TargetSet, endpoint: np.ndarray):
-        key = (n, p)
+    def _program(self, n, p, x, target, endpoint, j=0):
+        key = (n, p, j)
         if key not in self.programs:
-            limits = self.limits_for(n, p)
+            limits = self.limits_for(n, p, j)
             changes = {
                 name: limits[name]
                 for name in ("v_max", "delta_nom", "state_upper", "state_lower")
@@ -611,7 +728,7 @@ class OnlineInterception:
                     )
             base = dataclasses.replace(
                 self.problem, N=n, x0=x, target=target, nominal_endpoint=endpoint,
-                offset_start=p, **changes,
+                offset_start=p, state_bound=self.state_bound, **changes,
             )  # fmt: skip
             family = self.backend.family
             if family == "qp":
@@ -627,19 +744,20 @@ class OnlineInterception:
                 self.programs[key] = ConvexRGOCP(base, solver=self.solver)
         return self.programs[key]
 
-    def _solve(self, n: int, p: int, x, target, endpoint):
-        """Solve the remaining-horizon problem; returns (result, solve ms, build ms).
+    def _solve(self, n: int, p: int, x, target, endpoint, j: int = 0):
+        """Solve the remaining-horizon problem from chaser information of age bucket ``j``;
+        returns (result, solve ms, build ms).
 
         ``target`` is the unpadded set: a committing program (``p > 0``) is given it padded by
-        ``pi(n)`` (module docstring, step 1).
+        ``pi(n; j)`` (module docstring, step 1).
         """
-        pad = self.bounds.pad(n, p)
+        pad = self.bounds.pad(n, p, self.age_range(j), self.next_age)
         if pad > 0:
             target = _padded(target, pad)
-        cached = (n, p) in self.programs
+        cached = (n, p, j) in self.programs
         start = perf_counter()
         try:
-            program = self._program(n, p, x, target, endpoint)
+            program = self._program(n, p, x, target, endpoint, j)
         except InvalidInputError as exc:  # e.g. an offset window too short to move the end
             reason = f"not posed: {exc}"
             result = RGOCPResult.unsolved(self.problem, "infeasible", reason, "convex", "-")
@@ -668,10 +786,12 @@ class OnlineInterception:
         return x[self.pos], self._G(len(u), rel), rel
 
     def _G(self, n: int, start: int) -> np.ndarray:
-        G = np.zeros((self.Ad.shape[0], self.Bd.shape[1]))
-        for _ in range(start, n):  # sum_{j >= start} A^{n-1-j} B
-            G = self.Ad @ G + self.Bd
-        return G[self.pos]
+        if (n, start) not in self._responses:  # time invariant: one per (n, start)
+            G = np.zeros((self.Ad.shape[0], self.Bd.shape[1]))
+            for _ in range(start, n):  # sum_{j >= start} A^{n-1-j} B
+                G = self.Ad @ G + self.Bd
+            self._responses[(n, start)] = G[self.pos]
+        return self._responses[(n, start)]
 
     def _state_at(self, plan: Plan, k: int) -> np.ndarray:
         x = plan.x0
@@ -719,6 +839,7 @@ class OnlineInterception:
             np.linalg.norm(p0.target.vertices - p0.nominal_endpoint, axis=1).max() + p0.target.pad
         )
         info = self.prior_info
+        chaser = _ChaserInfo(0.0, np.array(p0.x0, dtype=float))
         momenta = [self.momentum]
         offset: np.ndarray | None = None
         states, controls = [np.array(getattr(plant, "state", p0.x0), dtype=float)], []
@@ -726,7 +847,9 @@ class OnlineInterception:
             offset = self._final_offset(plan, 0, info.estimate, p0.x0)
         for k in range(N):
             if offset is None and k in self.measurement_steps:
-                step, info = self._cycle(k, sensor, plant, plan, info, momenta)
+                step, info, chaser = self._cycle(
+                    k, sensor, plant, plan, info, momenta, chaser, controls
+                )
                 run.steps.append(step)
                 plan = step.plan
                 if step.mode == "model_violation":
@@ -735,7 +858,9 @@ class OnlineInterception:
                     offset = self._final_offset(plan, k, info.estimate, step.reference)
                     run.final_step = len(run.steps) - 1
                     if step.mode != "model_violation":
-                        run.tolerance_m = self._tolerance(info, prior_spread, step.reference_step)
+                        run.tolerance_m = self._tolerance(
+                            info, prior_spread, step.reference_step, step.reference_age
+                        )
             j = k - plan.start
             u = plan.u[j].copy()
             if offset is not None and j >= plan.offset_start:
@@ -749,10 +874,11 @@ class OnlineInterception:
         run.states, run.controls = np.array(states), np.array(controls)
         return run
 
-    def _tolerance(self, info: _TargetInfo, prior_spread: float, final_k: int) -> float:
-        """The final miss bound: the target's part plus the chaser's (module docstring)."""
+    def _tolerance(self, info: _TargetInfo, prior_spread: float, final_k: int, j: int) -> float:
+        """The final miss bound: the target's part plus the chaser's (module docstring), for
+        a final plan from step ``final_k``'s chaser state of age bucket ``j``."""
         p0 = self.problem
-        chaser = self.bounds.tolerance(p0.N - final_k)
+        chaser = self.bounds.tolerance(p0.N - final_k, self.age_range(j))
         if info.measurement is None:  # every measurement lost: the prior's spread
             return prior_spread + chaser
         h = p0.N * p0.dt - info.measurement.t
@@ -839,15 +965,66 @@ class OnlineInterception:
         )
         return consistency, new
 
-    def _cycle(self, k, sensor, plant, plan, info, momenta):
-        """One measurement: update the information, run the chain; (step, information)."""
+    def _propagate(self, x: np.ndarray, t0: float, k: int, controls) -> np.ndarray:
+        """The state at step ``k`` from ``x`` at ``t0`` s under the applied ``controls``: the
+        exact zero-order hold of the planning model (a partial interval first if ``t0`` lies
+        between samples)."""
+        dt = self.problem.dt
+        first = int(np.ceil(t0 / dt - 1e-9))
+        x = np.array(x, dtype=float)
+        rest = first * dt - t0
+        if rest > 1e-12:
+            key = round(rest, 12)
+            if key not in self._partial:
+                self._partial[key] = self.problem.dynamics.discretize(rest)
+            Ad, Bd = self._partial[key]
+            x = Ad @ x + Bd @ controls[first - 1]
+        for i in range(first, k):
+            x = self.Ad @ x + self.Bd @ controls[i]
+        return x
+
+    def _chaser_state(self, k: int, reading: Any, chaser: _ChaserInfo, controls):
+        """The chaser state the cycle plans from: (state, age bucket, information, source).
+
+        The information is the newest accepted measurement; the state is it propagated to
+        now (uncertainty, step 7). A measurement lost, older than ``chaser_delay`` or not newer
+        than the information leaves the information as it is.
+        """
+        t = k * self.problem.dt
+        source = "lost"
+        if reading is not None:
+            m = reading if isinstance(reading, StateMeasurement) else StateMeasurement(t, reading)
+            if m.t > t + 1e-9:
+                raise InvalidInputError(
+                    f"Expected a chaser measurement made by t = {t:g} s, got one of t = "
+                    f"{m.t:g} s (from the future)."
+                )
+            if t - m.t > self.chaser_delay + 1e-9:
+                source = f"too late (made at t = {m.t:g} s)"
+            elif m.t <= chaser.t + 1e-12:
+                source = f"stale (made at t = {m.t:g} s)"
+            else:
+                x = as_finite_array(m.x, "the chaser's measured state", (self.Ad.shape[0],))
+                chaser = _ChaserInfo(float(m.t), x)
+                late = t - m.t
+                source = "measured" if late < 1e-9 else f"late by {late:.3g} s"
+        if not source.startswith(("measured", "late")):
+            source = f"{source}: predicted from t = {chaser.t:g} s"
+        age = t - chaser.t
+        j = 0 if age < 1e-9 else int(np.ceil(age / self.period - 1e-9))
+        x = chaser.x if age < 1e-9 else self._propagate(chaser.x, chaser.t, k, controls)
+        return x, j, chaser, source
+
+    def _cycle(self, k, sensor, plant, plan, info, momenta, chaser, controls):
+        """One measurement: update the information, run the chain; (step, target information,
+        chaser information)."""
         p0, P, N = self.problem, self.P, self.problem.N
         t = k * p0.dt
         measurement: Measurement | None = sensor(t)
         start, start_cpu = perf_counter(), process_time()
         if self.rebuild:
             self.programs.clear()
-        x = np.array(plant.measure(), dtype=float)
+        x, j, chaser, chaser_source = self._chaser_state(k, plant.measure(), chaser, controls)
         n = N - k
         p = P if k + P < N else 0
         source = "dropped"
@@ -866,8 +1043,11 @@ class OnlineInterception:
             else:
                 consistency, new = self._update_target(measurement, info, momenta)
                 if new is None:
-                    return self._violation(k, t, plan, info, x, consistency.reason, start,
-                                           start_cpu), info  # fmt: skip
+                    step = self._violation(k, t, plan, info, x, j, consistency.reason, start,
+                                           start_cpu)  # fmt: skip
+                    step.chaser_source = chaser_source
+                    step.bounds["chaser_age_s"] = t - chaser.t
+                    return step, info, chaser
                 info = new
                 late = t - measurement.t
                 source = "measured" if late < 1e-9 else f"late by {late:.3g} s"
@@ -878,7 +1058,7 @@ class OnlineInterception:
         solve_ms = build_ms = 0.0
         mode, result, why = None, None, []
         if p and info.measurement is not None and self.final_within > 0:
-            bound = self._tolerance(info, np.inf, k)
+            bound = self._tolerance(info, np.inf, k, j)
             if bound <= self.final_within:
                 why.append(f"final: its miss bound {1e3 * bound:.1f} mm is within final_within")
                 p = 0
@@ -889,14 +1069,14 @@ class OnlineInterception:
         ]
         new_plan = plan
         for name, q, target, endpoint in attempts:
-            result, solved_ms, built_ms = self._solve(n, q, x, target, endpoint)
+            result, solved_ms, built_ms = self._solve(n, q, x, target, endpoint, j)
             solve_ms += solved_ms
             build_ms += built_ms
             if result.certified:
                 mode = name
                 new_plan = Plan(
                     k, x, result.u_nominal, result.R_delta, q, target, endpoint,
-                    self.bounds.pad(n, q),
+                    self.bounds.pad(n, q, self.age_range(j), self.next_age), j,
                 )  # fmt: skip
                 break
             why.append(f"{name} not certified ({result.status}: {result.reason})")
@@ -905,28 +1085,33 @@ class OnlineInterception:
             if words is not None:
                 mode = "final"
                 why.append(words)
-        reference, reference_step = x, k
+        reference, reference_step, reference_age = x, k, j
         if mode is None:
             mode = "kept_final"
             if not self.tail_reaches(plan, k, x, plan.target):
                 reference, reference_step = self._state_at(plan, k), plan.start
+                reference_age = plan.age
                 why.append("fallback: the plan in force from its own prediction")
             else:
                 why.append("fallback: the plan in force from the measured state (checked)")
+            why.append("no model violation: the recursive step says (c) was feasible")
         elif mode == "final_prior_set":
             why.append("the plan in force's set: its tail is feasible here (recursive step)")
-        limits = self.limits_for(n, new_plan.offset_start if new_plan.start == k else 0)
+        # The cycle ends with the plan in force: what follows only records it (one span for
+        # the wall clock and the CPU time).
         cycle = 1e3 * (perf_counter() - start)
+        cpu = 1e3 * (process_time() - start_cpu)
+        limits = self.limits_for(n, new_plan.offset_start if new_plan.start == k else 0, j)
         step = OnlineStep(
             t, k, mode, result.status, result.reason, info.radius,
             info.target.diameter, new_plan.R, cycle, tube_ms, solve_ms, build_ms, new_plan,
             info.target, info.estimate, info.omega_norm, info.tube,
             why="; ".join(why) or f"{mode}: certified", source=source, reference=reference,
-            reference_step=reference_step, pad=new_plan.pad if new_plan.start == k else 0.0,
-            bounds=self._bounds_record(limits),
+            reference_step=reference_step, reference_age=reference_age,
+            chaser_source=chaser_source, pad=new_plan.pad if new_plan.start == k else 0.0,
+            bounds=self._bounds_record(limits, t - chaser.t, j), cycle_cpu_ms=cpu,
         )  # fmt: skip
-        step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
-        return step, info
+        return step, info, chaser
 
     def _cheaper_final(self, k: int, committing: Plan, x: np.ndarray, estimate: np.ndarray):
         """Why the committing re-plan should go final now, or None (step 3, (a')).
@@ -949,31 +1134,33 @@ class OnlineInterception:
             f"within its nominal alone ({nominal:.4g} N^2)"
         )
 
-    def _bounds_record(self, limits: dict[str, Any]) -> dict[str, Any]:
+    def _bounds_record(self, limits: dict[str, Any], age: float, j: int) -> dict[str, Any]:
         u = self.uncertainty
         return {
             "w_max": u.w_max,
             "eps_position": u.eps_position,
             "eps_velocity": u.eps_velocity,
+            "chaser_age_s": float(age),
+            "age_bucket": int(j),
             "tightening": [float(v) for v in limits["tightening"]],
             "v_max_used": limits.get("v_max"),
             "delta_nom_used": limits["delta_nom"],
             "pad_m": limits["pad_m"],
         }
 
-    def _violation(self, k, t, plan, info, x, reason, start, start_cpu) -> OnlineStep:
+    def _violation(self, k, t, plan, info, x, j, reason, start, start_cpu) -> OnlineStep:
         """A model violation: finish the plan in force (checked from ``x``, else predicted)."""
         if self.tail_reaches(plan, k, x, plan.target):
-            reference, reference_step = x, k
+            reference, reference_step, age = x, k, j
         else:
-            reference, reference_step = self._state_at(plan, k), plan.start
+            reference, reference_step, age = self._state_at(plan, k), plan.start, plan.age
         cycle = 1e3 * (perf_counter() - start)
         step = OnlineStep(
             t, k, "model_violation", "model_violation", reason, float("nan"), float("nan"),
             plan.R, cycle, cycle, 0.0, 0.0, plan, plan.target, info.estimate, info.omega_norm,
             why="the target's measurement is inconsistent with the earlier information",
-            reference=reference, reference_step=reference_step,
-            bounds=self._bounds_record(self.limits_for(self.problem.N - k, 0)),
+            reference=reference, reference_step=reference_step, reference_age=age,
+            bounds=self._bounds_record(self.limits_for(self.problem.N - k, 0, j), 0.0, j),
         )  # fmt: skip
         step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
         return step

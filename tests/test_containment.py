@@ -223,7 +223,7 @@ def test_the_recheck_catches_an_answer_a_hair_outside(paper):
     solver = ConvexRGOCP(paper[3])
     result = solver.solve()
     args = (solver.model, solver.response, solver.containment, solver.target)
-    state = (solver.endpoint_value, solver.x0_value)
+    state = (solver.endpoint, solver.x0)
     u, R = result.u_nominal, result.R_delta
     assert recheck(paper[3], *args, *state, u, R).holds
     # Past the margin (1e-6 relative), 1e-9 N more radius breaks the active limits.

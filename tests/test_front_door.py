@@ -466,8 +466,8 @@ def test_every_status_table_covers_its_solvers_codes():
 
     codes = [m for m in dir(clarabel.SolverStatus) if m[0].isupper()]
     assert set(codes) == set(CLARABEL_STATUS)
-    assert clarabel_status(clarabel.SolverStatus.CallbackTerminated)[0] is Status.USER_LIMIT
-    assert QP_STATUS["clarabel"][1] == {k: v for k, (v, _) in CLARABEL_STATUS.items()}
+    assert clarabel_status(clarabel.SolverStatus.CallbackTerminated) is Status.USER_LIMIT
+    assert QP_STATUS["clarabel"][1] is CLARABEL_STATUS
     s = cp.settings
     cvxpy_codes = {*s.SOLUTION_PRESENT, *s.INF_OR_UNB, *s.ERROR, *s.INACCURATE}
     cvxpy_codes |= {s.INFEASIBLE, s.UNBOUNDED}

@@ -91,7 +91,7 @@ def exact_program(case: dict[str, Any]) -> ConicProgram | None:
     result = solver.solve()
     if result.status != "solved" or not result.certified:
         return None
-    conic = solver._impl  # the ConicRGOCP: its assembled data, read only
+    conic = solver  # the ConicRGOCP: its assembled data, read only
     A, b, P = conic._A, conic._b, conic.qp.P
     n = A.shape[1]
     diag = P.diagonal()

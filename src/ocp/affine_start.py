@@ -44,7 +44,9 @@ def affine_start(p: RGOCP, solver: str, passes: int = 2) -> tuple[RGOCPResult, t
     first, model, attempt = None, None, None
     for _ in range(passes):
         trial = linearize_dynamics(p, u)
-        attempt = _program(p, solver, trial).solve()
+        program = _program(p, solver, trial)
+        program.diagnose = False  # the SCP diagnoses an infeasible start itself, on this model
+        attempt = program.solve()
         if not attempt.success:
             if first is None:
                 model = trial

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from time import perf_counter
 from types import MappingProxyType
 from typing import Protocol
 
@@ -33,7 +34,7 @@ from ..status import Status
 from .certificate import Recheck, recheck
 from .containment import Containment, make_containment
 from .control_set import OffsetResponse, discrete_model
-from .result import RGOCPResult, sample_times
+from .result import RGOCPResult, sample_times, timings
 
 __all__ = ["Certifier", "CertifierLike", "RawAnswer", "assemble"]
 
@@ -62,6 +63,10 @@ class RawAnswer:
         ``"convex"`` or ``"nlp"``, and the registry name.
     iterations : int
     timings_ms : mapping
+    clock : (build_s, started, solver_s), optional
+        Instead of ``timings_ms``: the build time, s, when the solve started
+        (``perf_counter``) and the solver's own time, s (or None); the timings are then taken
+        when the result is made, the gate's work counted in the solve.
     history : tuple
         The SCP's per-iteration records (empty for one convex solve).
     """
@@ -75,6 +80,7 @@ class RawAnswer:
     backend: str = ""
     iterations: int = 1
     timings_ms: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    clock: tuple[float, float, float | None] | None = None
     history: tuple = ()
 
 
@@ -190,12 +196,11 @@ def assemble(
         "method": raw.method,
         "backend": raw.backend,
         "iterations": int(raw.iterations),
-        "timings_ms": raw.timings_ms,
         "history": tuple(raw.history),
     }
     status = Status.parse(raw.status)
     if raw.u is None or status not in _WITH_POINT:
-        return RGOCPResult.unsolved(p, status, raw.message, **common)
+        return RGOCPResult.unsolved(p, status, raw.message, timings_ms=_timings(raw), **common)
     u = np.asarray(raw.u, dtype=float)
     R = max(float(raw.R), 0.0)
     target = p.target if target is None else target
@@ -212,6 +217,7 @@ def assemble(
     else:
         reason += check.note
     lam = raw.Lambda if raw.Lambda is not None else check.Lambda
+    rollouts = certifier.rollouts(check, u, R, x0)
     return RGOCPResult(
         status=status,
         reason=reason,
@@ -220,7 +226,7 @@ def assemble(
         R_delta=R,
         Lambda=lam,
         directions=p.directions,
-        rollouts=certifier.rollouts(check, u, R, x0),
+        rollouts=rollouts,
         cost=float(p.cost(u, R)),
         certified=status is Status.OPTIMAL and certifier.guarantees and check.holds,
         # Without witnesses of its own (the sampled formulation), the offsets the coefficients
@@ -230,5 +236,14 @@ def assemble(
         offsets=certifier.offsets,
         recheck_slack=check.worst,
         t=sample_times(p),
+        timings_ms=_timings(raw),
         **common,
     )
+
+
+def _timings(raw: RawAnswer) -> Mapping[str, float]:
+    """``raw``'s timings, or those of its clock, now."""
+    if raw.clock is None:
+        return raw.timings_ms
+    build_s, started, solver_s = raw.clock
+    return timings(build_s, perf_counter() - started, solver_s)

@@ -33,28 +33,27 @@ __all__ = [
 ]
 
 
-#: Clarabel's ``SolverStatus`` names -> (status, reason): the one table of every Clarabel path
+#: Clarabel's ``SolverStatus`` names -> status: the one table of every Clarabel path
 #: (``conic:clarabel``, the nonlinear SCP subproblems, ``qp:clarabel`` through qpsolvers).
-CLARABEL_STATUS: dict[str, tuple[Status, str]] = {
-    "Solved": (Status.OPTIMAL, "optimal"),
-    "AlmostSolved": (Status.OPTIMAL_INACCURATE, "the solver stopped at reduced accuracy"),
-    "PrimalInfeasible": (Status.INFEASIBLE, "the solver proved the problem infeasible"),
-    "AlmostPrimalInfeasible": (Status.INFEASIBLE, "the solver found the problem nearly infeasible"),
-    "DualInfeasible": (Status.SOLVER_ERROR, "the solver found the problem unbounded"),
-    "AlmostDualInfeasible": (Status.SOLVER_ERROR, "the solver found the problem nearly unbounded"),
-    "MaxIterations": (Status.USER_LIMIT, "the solver reached its iteration limit"),
-    "MaxTime": (Status.USER_LIMIT, "the solver reached its time limit"),
-    "CallbackTerminated": (Status.USER_LIMIT, "a callback stopped the solver"),
-    "NumericalError": (Status.SOLVER_ERROR, "the solver hit a numerical error"),
-    "InsufficientProgress": (Status.SOLVER_ERROR, "the solver made insufficient progress"),
-    "Unsolved": (Status.SOLVER_ERROR, "the solver did not run"),
+CLARABEL_STATUS: dict[str, Status] = {
+    "Solved": Status.OPTIMAL,
+    "AlmostSolved": Status.OPTIMAL_INACCURATE,
+    "PrimalInfeasible": Status.INFEASIBLE,
+    "AlmostPrimalInfeasible": Status.INFEASIBLE,
+    "DualInfeasible": Status.SOLVER_ERROR,  # unbounded: the cost is bounded below
+    "AlmostDualInfeasible": Status.SOLVER_ERROR,
+    "MaxIterations": Status.USER_LIMIT,
+    "MaxTime": Status.USER_LIMIT,
+    "CallbackTerminated": Status.USER_LIMIT,
+    "NumericalError": Status.SOLVER_ERROR,
+    "InsufficientProgress": Status.SOLVER_ERROR,
+    "Unsolved": Status.SOLVER_ERROR,
 }
 
 
-def clarabel_status(code: Any) -> tuple[Status, str]:
-    """(status, reason) of a Clarabel ``SolverStatus``; an unmapped code is a SolverError."""
-    status = map_status({k: v[0] for k, v in CLARABEL_STATUS.items()}, str(code), "Clarabel")
-    return status, CLARABEL_STATUS[str(code)][1]
+def clarabel_status(code: Any) -> Status:
+    """The status of a Clarabel ``SolverStatus``; an unmapped code is a SolverError."""
+    return map_status(CLARABEL_STATUS, str(code), "Clarabel")
 
 
 def clarabel_settings(**settings: Any) -> Any:
@@ -124,13 +123,12 @@ class Pattern:
 
 @dataclass(frozen=True)
 class ClarabelOutcome:
-    """One solve: rgocp's status and reason, cvxpy's status word, the point, the time."""
+    """One solve: rgocp's status, Clarabel's code, cvxpy's status word, the point."""
 
     status: Status
-    reason: str
+    code: str
     words: str
     x: np.ndarray
-    seconds: float
 
     @property
     def accepted(self) -> bool:
@@ -185,12 +183,10 @@ class PersistentClarabel:
         else:
             solver.update(q=q, A=A, b=b)
         solution = solver.solve()
-        status, reason = clarabel_status(solution.status)
+        status = clarabel_status(solution.status)
         words = {Status.OPTIMAL: "optimal", Status.OPTIMAL_INACCURATE: "optimal_inaccurate"}
         words = words.get(status, status.value)
-        return ClarabelOutcome(
-            status, reason, words, np.asarray(solution.x), float(solution.solve_time)
-        )
+        return ClarabelOutcome(status, str(solution.status), words, np.asarray(solution.x))
 
 
 def subproblem_solution(
@@ -212,7 +208,7 @@ def subproblem_solution(
     outcome = solver.solve(q, A, b)
     solve = perf_counter() - started - formulate
     if not outcome.accepted:
-        message = f"Clarabel: {outcome.reason}"
+        message = f"Clarabel: {outcome.code}"
         return Solution(None, np.nan, np.nan, outcome.words, message, formulate, solve)
     total = float(np.sum(np.abs(outcome.x[virtual:])))
     return Solution(unpack(outcome.x), total, total, outcome.words, "", formulate, solve)

@@ -20,61 +20,45 @@ the persistent solver (presolve off, so Clarabel allows it). Every answer is re-
 
 from __future__ import annotations
 
-import dataclasses
 from time import perf_counter
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from ..checks import as_positive_int
-from ..errors import InvalidInputError
 from ..status import Status
-from .assemble import RawAnswer, assemble
 from .clarabel_form import clarabel_settings, clarabel_status
 from .containment import CERTIFICATE_MARGIN
-from .problem import RGOCP
 from .qp import RGOCPQP
-from .resolve import Resolvable
+from .resolve import Program
 from .result import RGOCPResult
 
 __all__ = ["ConicRGOCP"]
 
 
-class ConicRGOCP(Resolvable):
+class ConicRGOCP(Program):
     """The RG-OCP with the exact containment (box controls, no obstacles), for Clarabel directly.
 
-    Parameters
-    ----------
-    problem : RGOCP
-        Linear dynamics, ``control_set="box"``, no obstacles, ``containment="exact"``.
+    The constructor is :class:`~rgocp.ocp.resolve.Program`'s (the backend is
+    ``conic:clarabel``; ``settings`` are Clarabel's, ``tol_feas=1e-9``, ``max_iter=100``, ...),
+    with one option of its own:
+
     spare : int, optional
         Cones built beyond the target's hull vertices (they repeat a point, and cost solver time),
         so that re-solves with a few more points do not rebuild: for loops whose targets vary.
-    **settings
-        Clarabel settings (``tol_feas=1e-9``, ``max_iter=100``, ...); unknown ones are an error.
-
-    Attributes
-    ----------
-    solver_ms, solver_iterations
-        Clarabel's, as in :class:`~rgocp.ocp.resolve.Resolvable`.
     """
 
-    def __init__(self, problem: RGOCP, *, spare: int = 0, **settings: Any) -> None:
-        if not isinstance(problem, RGOCP) or problem.containment != "exact":
-            raise InvalidInputError(
-                "Expected `problem` to be an RGOCP with containment='exact' for the conic path, "
-                f"got {getattr(problem, 'containment', type(problem).__name__)!r}."
-            )
-        start = perf_counter()
-        self.qp = RGOCPQP(problem, conic=True)
-        self.problem = problem
-        self._settings = clarabel_settings(**settings)
+    family = "conic"
+    default = "conic:clarabel"
+    own_options = ("spare",)
+
+    def _build(self, model: tuple | None, spare: int = 0) -> None:
+        self.qp = qp = RGOCPQP(self.problem, conic=True, model=model)
+        self.model, self.certifier = qp.model, qp.certifier
+        self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
+        self._clarabel = clarabel_settings(**self.settings)
         self._spare = as_positive_int(spare, "spare", 0)
-        self._assemble(len(problem.target.vertices) + self._spare)
-        self._build_time = perf_counter() - start
-        self._solves = 0
-        self.solver_ms = float("nan")
+        self._assemble(len(self.problem.target.vertices) + self._spare)
         self.solver_iterations = 0
 
     def _assemble(self, capacity: int) -> None:
@@ -115,7 +99,7 @@ class ConicRGOCP(Resolvable):
         P = sp.triu(qp.P, format="csc")
         self._b = self._vector()
         self._solver = clarabel.DefaultSolver(
-            P, qp.q, self._A, self._b, self._cones, self._settings
+            P, qp.q, self._A, self._b, self._cones, self._clarabel
         )
 
     def _vector(self) -> np.ndarray:
@@ -134,39 +118,23 @@ class ConicRGOCP(Resolvable):
     ) -> RGOCPResult:
         """See :meth:`Resolvable.solve`: only ``b`` changes; a target with more hull vertices
         than the built cones rebuilds the solver (with ``spare`` more)."""
-        build = self._build_time if self._solves == 0 else 0.0
+        build = self._build_time()
         start = perf_counter()
-        self.qp.update(target, nominal_endpoint, x0)
-        if len(self.qp.target.vertices) > self._capacity:
-            self._assemble(len(self.qp.target.vertices) + max(self._spare, 4))
+        qp = self.qp
+        qp.update(target, nominal_endpoint, x0)
+        self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
+        if len(qp.target.vertices) > self._capacity:
+            self._assemble(len(qp.target.vertices) + max(self._spare, 4))
             build += perf_counter() - start
         else:
             self._b = self._vector()
             self._solver.update(b=self._b)
         solve_start = perf_counter()
         solution = self._solver.solve()
-        self._solves += 1
         self.solver_ms = 1e3 * float(solution.solve_time)
         self.solver_iterations = int(solution.iterations)
-        status, reason = clarabel_status(solution.status)
-        result = self._result(status, reason, np.asarray(solution.x))
-        elapsed = perf_counter() - solve_start
-        timings = {
-            "build": 1e3 * build,
-            "solve": 1e3 * elapsed,
-            "total": 1e3 * (build + elapsed),
-            "solver": self.solver_ms,
-        }
-        return dataclasses.replace(result, timings_ms=timings)
-
-    def _result(self, status: str, reason: str, z: np.ndarray) -> RGOCPResult:
-        p, qp = self.problem, self.qp
-        raw = RawAnswer(status, reason, None, backend="conic:clarabel")
-        if status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
-            u, _, R, _ = qp.unpack(z)
-            raw = dataclasses.replace(raw, u=u, R=R)
-        elif status is Status.INFEASIBLE and self.diagnose:
-            from .diagnosis import diagnose  # cvxpy, for the infeasible case only
-
-            raw = dataclasses.replace(raw, message=diagnose(p, "CLARABEL", qp.target))
-        return assemble(raw, qp.certifier, target=qp.target, endpoint=qp.endpoint, x0=qp.x0)
+        status = clarabel_status(solution.status)
+        point = status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
+        self.answer = qp.unpack(np.asarray(solution.x)) if point else None
+        words = f"Clarabel: {solution.status}"
+        return self._finish(status, words, clock=(build, solve_start, 1e-3 * self.solver_ms))

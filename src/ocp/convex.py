@@ -28,18 +28,13 @@ from time import perf_counter
 import cvxpy as cp
 import numpy as np
 
-from ..dynamics import LinearDynamics
-from ..errors import InvalidInputError
 from ..status import Status, map_status
-from .assemble import Certifier, RawAnswer, assemble
+from .assemble import Certifier
 from .between_samples import interval_grid
-from .containment import SampledContainment, make_containment
+from .containment import make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
-from .diagnosis import diagnose
-from .problem import RGOCP
-from .registry import check_options, get_backend
-from .resolve import Resolvable
-from .result import RGOCPResult, normalise_rows, timings
+from .resolve import Answer, Program
+from .result import RGOCPResult, timings
 from .rows import dynamics_constraints, obstacle_rows, set_limits
 
 __all__ = ["ConvexRGOCP"]
@@ -62,86 +57,42 @@ _STATUS = {
 _WITH_POINT = (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
 
 
-class ConvexRGOCP(Resolvable):
-    """The RG-OCP of a linear system as one convex program, built once.
+class ConvexRGOCP(Program):
+    """The RG-OCP of a linear system as one convex program in cvxpy, built once.
 
-    Parameters
-    ----------
-    problem : RGOCP
-        With :class:`~rgocp.dynamics.LinearDynamics`, unless ``model`` is given.
-    solver : str, optional
-        A ``cvxpy:`` backend of :data:`~rgocp.ocp.backends.BACKENDS` (or its bare cvxpy name);
-        Clarabel by default.
-    model : (A, B, c), optional
-        A discrete affine model ``x_{k+1} = A_k x_k + B_k u_k + c_k`` with shapes (N, n, n),
-        (N, n, m), (N, n) (``c`` may be None) used instead of the exact discretisation: the
-        linearisation of nonlinear dynamics about a reference, which is how the SCP finds its
-        starting point.
-
-    **settings
-        Solver options over the backend's defaults; an unknown name raises
-        :class:`~rgocp.errors.InvalidInputError` naming the valid ones.
-
-    Attributes
-    ----------
-    answer, solver_ms, solver_iterations
-        See :class:`~rgocp.ocp.resolve.Resolvable`.
+    Every convex RG-OCP (ball controls, obstacles); the constructor is :class:`Program`'s, with
+    a ``cvxpy:`` backend (or its bare cvxpy name), Clarabel by default.
     """
 
-    def __init__(
-        self,
-        problem: RGOCP,
-        solver: str = "cvxpy:clarabel",
-        *,
-        model: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None,
-        **settings: object,
-    ) -> None:
-        if not isinstance(problem, RGOCP):
-            raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
-        if model is None and not isinstance(problem.dynamics, LinearDynamics):
-            raise InvalidInputError(
-                "Expected linear dynamics for the convex method, got "
-                f"{type(problem.dynamics).__name__}: use method='scp'."
-            )
-        start = perf_counter()
-        self.problem = problem
-        self.backend = get_backend(solver)
-        if self.backend.family != "cvxpy":
-            raise InvalidInputError(
-                f"Expected `solver` to be a cvxpy backend for ConvexRGOCP, got {solver!r}: use "
-                "rgocp.ocp.make_solver (or solve) for the other families."
-            )
-        self.solver = self.backend.solver
-        self.settings = check_options(self.backend, settings)
-        self.answer: tuple[np.ndarray, np.ndarray, float, np.ndarray | None] | None = None
-        self.solver_ms = float("nan")
-        self.solver_iterations: int | None = None
-        p = problem
+    family = "cvxpy"
+    default = "cvxpy:clarabel"
+
+    def _build(self, model: tuple | None) -> None:
+        p = self.problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        self.solver = self.backend.solver
         self.model = discrete_model(p) if model is None else check_model(model, N, n, m)
         self.response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
         self.containment = make_containment(p, self.response.endpoint(p.position_indices))
         self.certifier = Certifier(p, self.model, self.response, self.containment)
-        self.target, self.endpoint_value, self.x0_value = p.target, p.nominal_endpoint, p.x0
-        self._build(self.containment.capacity_needed(p.target))
-        self._build_time = perf_counter() - start
-        self._solves = 0
+        self.target, self.endpoint, self.x0 = p.target, p.nominal_endpoint, p.x0
+        self._pose(self.containment.capacity_needed(p.target))
 
-    def _build(self, capacity: int) -> None:
+    def _pose(self, capacity: int) -> None:
         """Pose the program with room for ``capacity`` containment rows."""
         p = self.problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         self.u = u = cp.Variable((N, m), name="u")
         self.x = x = cp.Variable((N + 1, n), name="x")
         self.radius = R = cp.Variable(nonneg=True, name="R_delta")
-        self.x0 = cp.Parameter(n, name="x0", value=self.x0_value)
-        self.endpoint = cp.Parameter(
-            len(p.position_indices), name="nominal_endpoint", value=self.endpoint_value
+        self._x0 = cp.Parameter(n, name="x0", value=self.x0)
+        self._endpoint = cp.Parameter(
+            len(p.position_indices), name="nominal_endpoint", value=self.endpoint
         )
         self._capacity = capacity
-        constraints = [x[0] == self.x0, *dynamics_constraints(x, u, *self.model)]
+        constraints = [x[0] == self._x0, *dynamics_constraints(x, u, *self.model)]
         constraints += set_limits(
-            p, x, u, R, self.response.spread(), self.endpoint,
+            p, x, u, R, self.response.spread(), self._endpoint,
             grid=interval_grid(p, self.response),
         )  # fmt: skip
         constraints += self.containment.cvxpy_rows(x[N, p.position_indices], R, capacity)
@@ -155,16 +106,16 @@ class ConvexRGOCP(Resolvable):
     def _solve(
         self, new_target: object, endpoint: np.ndarray | None, start_state: np.ndarray | None
     ) -> RGOCPResult:
-        build = self._build_time if self._solves == 0 else 0.0
+        build = self._build_time()
         rebuild_start = perf_counter()
         if endpoint is not None:
-            self.endpoint_value = self.endpoint.value = endpoint
+            self.endpoint = self._endpoint.value = endpoint
         if start_state is not None:
-            self.x0_value = self.x0.value = start_state
+            self.x0 = self._x0.value = start_state
         if new_target is not None:
             self.target = new_target
             if self.containment.capacity_needed(new_target) > self._capacity:
-                self._build(self.containment.capacity_needed(new_target))
+                self._pose(self.containment.capacity_needed(new_target))
                 build += perf_counter() - rebuild_start
             else:
                 self.containment.update(new_target)
@@ -175,11 +126,10 @@ class ConvexRGOCP(Resolvable):
         except cp.error.SolverError as exc:
             # cvxpy raises for a solver's failure, before or without updating solver_stats:
             # nothing of this solve is known, and nothing of an earlier one may be reported.
-            status, message, stats = Status.SOLVER_ERROR, str(exc), None
+            status, words, stats = Status.SOLVER_ERROR, str(exc), None
         else:
             status = map_status(_STATUS, problem.status, f"cvxpy ({self.solver})")
-            message, stats = problem.status, problem.solver_stats
-        self._solves += 1
+            words, stats = f"{self.backend.name}: {problem.status}", problem.solver_stats
         elapsed = perf_counter() - start
         known = [] if stats is None else [stats.setup_time, stats.solve_time]
         known = [t for t in known if t is not None]
@@ -187,44 +137,13 @@ class ConvexRGOCP(Resolvable):
         self.solver_iterations = None if stats is None else stats.num_iters
         self.answer = self._answer() if status in _WITH_POINT else None
         if self.answer is None and status in _WITH_POINT:
-            status, message = Status.SOLVER_ERROR, f"{message}, but the solver returned no point"
-        return self._result(status, message, timings(build, elapsed, 1e-3 * self.solver_ms))
+            status, words = Status.SOLVER_ERROR, f"{words}, but the solver returned no point"
+        return self._finish(status, words, timings(build, elapsed, 1e-3 * self.solver_ms))
 
-    def _answer(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None] | None:
+    def _answer(self) -> Answer | None:
         mu = getattr(self.containment, "mu", None)  # the sampled form's coefficients only
         values = (self.u.value, self.x.value, self.radius.value)
         if any(v is None for v in values) or (mu is not None and mu.value is None):
             return None
         u, x, R = values
-        return np.asarray(u), np.asarray(x), float(R), None if mu is None else np.asarray(mu.value)
-
-    def _result(self, status: Status, message: str, times: object) -> RGOCPResult:
-        p = self.problem
-        if status is Status.INFEASIBLE and self.diagnose:
-            message = diagnose(p, self.solver, self.target)
-        elif status is Status.USER_LIMIT:
-            message = f"the solver stopped at its iteration or time limit ({message})"
-        elif status is Status.OPTIMAL:
-            message = "optimal"
-        elif status is Status.OPTIMAL_INACCURATE:
-            message = f"the solver stopped at reduced accuracy ({message})"
-        else:
-            message = f"the solver failed: {message}"
-        point = status in _WITH_POINT
-        Lambda = None
-        if point and isinstance(self.containment, SampledContainment):
-            points = len(self.containment.points(self.target))
-            Lambda = normalise_rows(np.asarray(self.containment.mu.value))[:points]
-        raw = RawAnswer(
-            status=status,
-            message=message,
-            u=np.asarray(self.u.value) if point else None,
-            R=float(self.radius.value) if point else float("nan"),
-            Lambda=Lambda,
-            backend=self.backend.name,
-            timings_ms=times,
-        )
-        return assemble(
-            raw, self.certifier, target=self.target, endpoint=self.endpoint_value,
-            x0=self.x0_value,
-        )  # fmt: skip
+        return Answer(np.asarray(u), np.asarray(x), float(R), None if mu is None else mu.value)

@@ -41,11 +41,14 @@ import numpy as np
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError, SolverNotAvailableError
 from ..status import Status, map_status
+from .assemble import Certifier
 from .containment import CERTIFICATE_MARGIN
 from .problem import RGOCP
 from .registry import FAMILIES
+from .resolve import Answer, Program, with_values
+from .result import RGOCPResult, timings
 
-__all__ = ["check_nlp_problem", "solve_nlp"]
+__all__ = ["NLPRGOCP", "check_nlp_problem", "solve_nlp"]
 
 #: IPOPT's return statuses (every one of IPOPT 3.14's ``ApplicationReturnStatus``, as CasADi
 #: names them) mapped onto rgocp's.
@@ -291,6 +294,44 @@ def _sampled_padding(p: RGOCP) -> np.ndarray:
 def _flat(states: np.ndarray) -> np.ndarray:
     """(J, N, n) states in the order of the NLP vector: sample-major, then column-major (n, N)."""
     return np.ascontiguousarray(states).reshape(-1)
+
+
+class NLPRGOCP(Program):
+    """The IPOPT baseline behind the interface of the programs built once.
+
+    CasADi builds its graph inside :func:`solve_nlp` at every solve (with rgocp's whole-set
+    velocity limits, so that its optimum is the convex one and its answer can be checked like
+    the others), so the baseline's build time is in its ``solve`` time, and ``solver_ms`` is
+    IPOPT's own time. The options are IPOPT's and ``initial_radius`` (:func:`solve_nlp`).
+    """
+
+    family = "nlp"
+    default = "nlp:ipopt"
+    method = "nlp"
+
+    def _build(self, model: tuple | None) -> None:
+        if model is not None:
+            raise InvalidInputError("Expected no `model` for the IPOPT baseline, got one.")
+        p = self.problem
+        self.model, self.certifier = None, Certifier(p)
+        self.target, self.endpoint, self.x0 = p.target, p.nominal_endpoint, p.x0
+
+    def _solve(self, target: object, nominal_endpoint: object, x0: object) -> RGOCPResult:
+        # Values persist to the next solve, as in the programs built once.
+        self.problem = problem = with_values(self.problem, target, nominal_endpoint, x0)
+        self.target, self.endpoint, self.x0 = problem.target, problem.nominal_endpoint, problem.x0
+        start = perf_counter()
+        out = solve_nlp(problem, whole_set=True, **self.settings)
+        elapsed = perf_counter() - start
+        self.solver_ms = 1e3 * out["solve_s"]
+        self.solver_iterations = out["iterations"]
+        self.answer = None
+        if out["u"] is not None and out["status"] in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
+            R = float(out["R_delta"])
+            self.answer = Answer(np.asarray(out["u"]), out["x_nominal"], R, R * out["Lambda"])
+        times = timings(0.0, elapsed, out["solve_s"])
+        words = f"IPOPT: {out['return_status']}"
+        return self._finish(out["status"], words, times, iterations=max(out["iterations"], 0))
 
 
 def check_nlp_problem(problem: object) -> None:

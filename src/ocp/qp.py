@@ -32,27 +32,24 @@ condensed into dense lower-triangular blocks.
 
 from __future__ import annotations
 
-import dataclasses
 import warnings
 from dataclasses import dataclass
 from time import perf_counter
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InvalidInputError
-from ..status import Status
-from .assemble import Certifier, RawAnswer, assemble
+from .assemble import Certifier
 from .between_samples import interior_rows, interval_grid
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
 from .piqp_ import KeptPIQP
 from .problem import RGOCP
 from .qp_status import qp_iterations, qp_solver_seconds, qp_status
-from .registry import FAMILIES, check_options, get_backend
-from .resolve import Resolvable
-from .result import RGOCPResult, normalise_rows, timings
+from .registry import FAMILIES
+from .resolve import Answer, Program
+from .result import RGOCPResult, timings
 
 __all__ = ["QPRGOCP", "RGOCPQP", "check_qp_problem"]
 
@@ -322,13 +319,14 @@ class RGOCPQP:
         h[len(self.h) + finite_lb.size :] = self.ub[finite_ub]
         return G, h
 
-    def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
-        """Split a solution vector into ``u (N, m)``, ``x (N+1, n)``, ``R`` and ``mu (V, M)``."""
+    def unpack(self, z: np.ndarray) -> Answer:
+        """Split a solution vector into ``u (N, m)``, ``x (N+1, n)``, ``R`` and ``mu (V, M)``
+        (None but for the sampled containment)."""
         p, lay = self.problem, self.layout
         u = z[lay.u].reshape(p.N, p.dynamics.n_control)
         x = z[lay.x].reshape(p.N + 1, p.dynamics.n_state)
-        mu = z[lay.mu].reshape(self.vertex_count, len(p.directions))
-        return u, x, float(z[lay.R]), mu
+        mu = z[lay.mu].reshape(self.vertex_count, len(p.directions)) if self.vertex_count else None
+        return Answer(u, x, float(z[lay.R]), mu)
 
     @property
     def nnz(self) -> int:
@@ -340,57 +338,26 @@ class RGOCPQP:
 _NATIVE_BOUNDS = frozenset({"osqp", "piqp", "proxqp", "highs", "daqp"})
 
 
-class QPRGOCP(Resolvable):
+class QPRGOCP(Program):
     """Solve the convex RG-OCP (box controls, no obstacles) with a QP solver of qpsolvers.
 
-    Parameters
-    ----------
-    problem : RGOCP
-        See :func:`check_qp_problem`.
-    solver : str
-        A ``qp:`` backend of :data:`~rgocp.ocp.backends.BACKENDS` (``"qp:piqp"``, ``"qp:osqp"``,
-        ...), or the bare qpsolvers name (``"piqp"``).
-    model : (A, B, c), optional
-        An affine model to pose the program on (:class:`RGOCPQP`).
-    **settings
-        Solver options over the backend's defaults (e.g. ``eps_abs=1e-7`` for OSQP); an
-        unknown name raises :class:`~rgocp.errors.InvalidInputError` naming the valid ones.
+    The constructor is :class:`~rgocp.ocp.resolve.Program`'s, with a ``qp:`` backend
+    (``"qp:piqp"``, the default, ``"qp:osqp"``, ...) or its bare qpsolvers name (``"piqp"``);
+    ``model`` poses the program on an affine model (:class:`RGOCPQP`).
 
     Attributes
     ----------
     qp : RGOCPQP
         The matrices, built once.
-    answer, solver_ms, solver_iterations
-        See :class:`~rgocp.ocp.resolve.Resolvable`.
     """
 
-    def __init__(
-        self,
-        problem: RGOCP,
-        solver: str = "qp:piqp",
-        *,
-        model: tuple | None = None,
-        **settings: Any,
-    ) -> None:
-        if not isinstance(solver, str):
-            raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
-        name = solver if ":" in solver else f"qp:{solver.lower()}"
-        self.backend = get_backend(name)
-        if self.backend.family != "qp":
-            raise InvalidInputError(
-                f"Expected `solver` to be a qp backend for QPRGOCP, got {solver!r}: use "
-                "rgocp.ocp.make_solver (or solve) for the other families."
-            )
-        start = perf_counter()
-        self.qp = RGOCPQP(problem, model=model)
-        self.problem = self.qp.problem
-        self.solver = self.backend.solver
-        self.settings = check_options(self.backend, settings)
-        self.answer: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
-        self.solver_ms = float("nan")
-        self.solver_iterations: int | None = None
-        self._build_time = perf_counter() - start
-        self._solves = 0
+    family = "qp"
+    default = "qp:piqp"
+
+    def _build(self, model: tuple | None) -> None:
+        self.qp = qp = RGOCPQP(self.problem, model=model)
+        self.model, self.certifier, self.solver = qp.model, qp.certifier, self.backend.solver
+        self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
         self._kept: KeptPIQP | None = None
 
     def _solve(
@@ -400,9 +367,10 @@ class QPRGOCP(Resolvable):
         ``backend="qp:<solver>"``; ``timings_ms`` adds ``solver``: its own setup and solve."""
         import qpsolvers
 
-        self.qp.update(target, nominal_endpoint, x0)
-        start = perf_counter()
         qp = self.qp
+        qp.update(target, nominal_endpoint, x0)
+        self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
+        start = perf_counter()
         if self.solver in _NATIVE_BOUNDS:
             G, h, lb, ub = qp.G, qp.h, qp.lb, qp.ub
         else:
@@ -421,29 +389,14 @@ class QPRGOCP(Resolvable):
             error = None
         except Exception as exc:  # a backend's own exception becomes a status
             solution, error = None, f"{type(exc).__name__}: {exc}"
-        self._solves += 1
-        build = self._build_time if self._solves == 1 else 0.0
-        status, message, z = qp_status(self.solver, solution, error)
+        build = self._build_time()
+        status, words, z = qp_status(self.solver, solution, error)
         self.solver_iterations = qp_iterations(solution)
         bare = qp_solver_seconds(solution)
         self.solver_ms = 1e3 * bare
-        self.answer = None if z is None else self.qp.unpack(z)
-        if status is Status.INFEASIBLE and self.diagnose:
-            from .diagnosis import diagnose
-
-            why = diagnose(self.problem, target=self.qp.target, model=self.qp.model)
-            message = f"{why} ({message})"
+        self.answer = None if z is None else qp.unpack(z)
         elapsed = perf_counter() - start
-        return self._result(status, message, timings(build, elapsed, bare))
-
-    def _result(self, status: Status, message: str, times: Any) -> RGOCPResult:
-        qp = self.qp
-        raw = RawAnswer(status, message, None, backend=self.backend.name, timings_ms=times)
-        if self.answer is not None:
-            u, _, R, mu = self.answer
-            sampled = self.problem.containment == "sampled"
-            raw = dataclasses.replace(raw, u=u, R=R, Lambda=normalise_rows(mu) if sampled else None)
-        return assemble(raw, qp.certifier, target=qp.target, endpoint=qp.endpoint, x0=qp.x0)
+        return self._finish(status, words, timings(build, elapsed, bare))
 
 
 class _Triplets:

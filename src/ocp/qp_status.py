@@ -63,10 +63,7 @@ QP_STATUS: dict[str, tuple[Any, dict[Any, Status]]] = {
             "PROXQP_NOT_RUN": Status.SOLVER_ERROR,
         },
     ),
-    "clarabel": (
-        lambda sol: str(sol.extras["status"]),
-        {name: status for name, (status, _) in CLARABEL_STATUS.items()},
-    ),
+    "clarabel": (lambda sol: str(sol.extras["status"]), CLARABEL_STATUS),
     "highs": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
     "daqp": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
 }
@@ -75,37 +72,24 @@ QP_STATUS: dict[str, tuple[Any, dict[Any, Status]]] = {
 def qp_status(
     solver: str, solution: Any, error: str | None
 ) -> tuple[Status, str, np.ndarray | None]:
-    """The status of a qpsolvers Solution through ``solver``'s table, a reason, and the point.
-
-    The point is returned with OPTIMAL and OPTIMAL_INACCURATE only (None otherwise, or when
-    the solver returned no finite point).
-    """
+    """The status of a qpsolvers Solution through ``solver``'s table, the solver's words, and
+    the point (OPTIMAL and OPTIMAL_INACCURATE only, and only a finite one; else None)."""
     if solution is None:
-        return Status.SOLVER_ERROR, f"the solver raised {error}", None
+        return Status.SOLVER_ERROR, f"{solver} raised {error}", None
     read, table = QP_STATUS[solver]
     code = read(solution)
     status = map_status(table, code, f"qpsolvers' {solver}")
     z = solution.x
     has_point = z is not None and np.size(z) > 0 and bool(np.all(np.isfinite(z)))
-    words = (
-        f"{solver}: {code}"
-        if not isinstance(code, bool)
-        else (
-            f"qpsolvers reports only whether {solver} found a solution: "
-            + ("found" if code else "not found")
-        )
-    )
-    if status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE) and not has_point:
+    words = f"{solver}: {code}"
+    if isinstance(code, bool):
+        found = "found" if code else "not found"
+        words = f"qpsolvers reports only whether {solver} found a solution: {found}"
+    if status not in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
+        return status, words, None
+    if not has_point:
         return Status.SOLVER_ERROR, f"{words}, but no finite point came back", None
-    if status is Status.OPTIMAL:
-        return status, f"optimal ({words})", np.asarray(z, dtype=float)
-    if status is Status.OPTIMAL_INACCURATE:
-        return status, f"the solver stopped at reduced accuracy ({words})", np.asarray(z, float)
-    if status is Status.INFEASIBLE:
-        return status, f"the solver reports the problem infeasible ({words})", None
-    if status is Status.USER_LIMIT:
-        return status, f"the solver stopped at its iteration or time limit ({words})", None
-    return status, f"the solver found no solution ({words})", None
+    return status, words, np.asarray(z, dtype=float)
 
 
 def qp_iterations(solution: Any) -> int | None:

@@ -32,6 +32,7 @@ __all__ = [
     "FAMILIES",
     "Backend",
     "Family",
+    "as_options",
     "available_backends",
     "check_options",
     "get_backend",
@@ -441,15 +442,8 @@ def lookup_backend(name: object, argument: str = "solver") -> Backend:
     return BACKENDS[key]
 
 
-def check_options(backend: Backend, options: Mapping[str, Any] | None) -> dict[str, Any]:
-    """The backend's default settings overridden by ``options``, every name checked.
-
-    Raises
-    ------
-    InvalidInputError
-        For an option the solver does not take, naming it, the closest valid names and all
-        of them; for IPOPT, the name CasADi reports.
-    """
+def as_options(backend: Backend, options: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``options`` (None: none) as a dict of names to values, or an error saying why not."""
     options = {} if options is None else options
     if not isinstance(options, Mapping) or not all(isinstance(k, str) for k in options):
         raise InvalidInputError(
@@ -461,6 +455,19 @@ def check_options(backend: Backend, options: Mapping[str, Any] | None) -> dict[s
             f"`callback` is not an option of {backend.name}: a convex solve is one step; "
             "a callback is called per iteration by method='scp' only."
         )
+    return dict(options)
+
+
+def check_options(backend: Backend, options: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The backend's default settings overridden by ``options``, every name checked.
+
+    Raises
+    ------
+    InvalidInputError
+        For an option the solver does not take, naming it, the closest valid names and all
+        of them; for IPOPT, the name CasADi reports.
+    """
+    options = as_options(backend, options)
     if backend.option_names is None:
         if backend.name == "nlp:ipopt":
             _check_ipopt_options(options)

@@ -1,21 +1,49 @@
-"""The one re-solve call of every RG-OCP solver built once.
+"""The convex programs built once: one re-solve call, one constructor, one way to a result.
 
-A solver object (the cvxpy program, the sparse QP, the conic program, a registry backend) is
+A solver object (the cvxpy program, the sparse QP, the conic program, the IPOPT baseline) is
 built for a problem's structure and re-solved with new values: the target set, the target's
 nominal endpoint, the initial state. :class:`Resolvable` holds that call, validates the values
 against the problem (:meth:`~rgocp.ocp.RGOCP.checked_update`) and hands them to the solver's own
-``_solve``; the values given persist to the next solve.
+``_solve``; the values given persist to the next solve. :class:`Program` is the base of every
+family of :mod:`~rgocp.ocp.registry`: it checks the problem, the backend and its options once,
+keeps what a solve reports, and hands each answer to the certification gate
+(:func:`~rgocp.ocp.assemble.assemble`).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from time import perf_counter
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from .result import RGOCPResult
+from ..errors import InvalidInputError
+from ..status import Status
+from .assemble import RawAnswer, assemble
+from .problem import RGOCP
+from .registry import BACKENDS, Backend, check_options, get_backend
+from .result import RGOCPResult, normalise_rows
 
-__all__ = ["Resolvable"]
+__all__ = ["Answer", "Program", "Resolvable", "with_values"]
+
+
+class Answer(NamedTuple):
+    """The raw point a backend returned (before any clipping or normalisation).
+
+    ``mu`` is the sampled containment's ``R Lambda``; None for the exact and facet forms.
+    """
+
+    u: np.ndarray
+    x: np.ndarray
+    R: float
+    mu: np.ndarray | None
+
+
+def with_values(problem: RGOCP, target: Any, nominal_endpoint: Any, x0: Any) -> RGOCP:
+    """``problem`` with the checked values of a re-solve (None keeps the problem's own)."""
+    changes = {"target": target, "nominal_endpoint": nominal_endpoint, "x0": x0}
+    changes = {k: v for k, v in changes.items() if v is not None}
+    return problem.replace(**changes) if changes else problem
 
 
 class Resolvable:
@@ -30,11 +58,10 @@ class Resolvable:
         Explain an infeasible answer by the limits that would make it feasible (a cvxpy solve
         per limit, about 100 ms); a caller with a deadline sets it False on its instance and
         gets the solver's own words.
-    answer : tuple or None
-        The raw point of the last solve as the solver returned it (``(u, x, R, mu)``, ``mu``
-        None but for the sampled containment), for :func:`~rgocp.ocp.residuals.residuals`;
-        None after a solve that found no point (never a point of an earlier solve). Solvers
-        that re-check inside (the conic one) keep none.
+    answer : Answer or None
+        The raw point of the last solve as the solver returned it, for
+        :func:`~rgocp.ocp.residuals.residuals`; None after a solve that found no point (never
+        a point of an earlier solve).
     solver_ms : float
         The solver's own setup and solve time in the last solve, ms; NaN when unknown.
     solver_iterations : int or None
@@ -78,3 +105,144 @@ class Resolvable:
         self, target: object, nominal_endpoint: np.ndarray | None, x0: np.ndarray | None
     ) -> RGOCPResult:  # pragma: no cover - every subclass implements it
         raise NotImplementedError
+
+
+#: How rgocp tells each status of a solve, before the solver's own words in parentheses.
+_TOLD = {
+    Status.OPTIMAL: "optimal",
+    Status.OPTIMAL_INACCURATE: "the solver stopped at reduced accuracy",
+    Status.INFEASIBLE: "the solver reports the problem infeasible",
+    Status.USER_LIMIT: "the solver stopped at its iteration or time limit",
+    Status.SOLVER_ERROR: "the solver failed",
+}
+
+
+def family_backend(family: str, solver: object, owner: str) -> Backend:
+    """The installed backend of ``family`` called ``solver``: a registry name, its bare solver
+    name (``"piqp"`` for ``"qp:piqp"``), or a bare cvxpy alias; else why not."""
+    if not isinstance(solver, str):
+        raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
+    own = f"{family}:{solver.strip().lower()}"
+    backend = get_backend(own if own in BACKENDS else solver)
+    if backend.family != family:
+        raise InvalidInputError(
+            f"Expected `solver` to be a {family} backend for {owner}, got {solver!r}: use "
+            "rgocp.ocp.make_solver (or solve) for the other families."
+        )
+    return backend
+
+
+class Program(Resolvable):
+    """A convex RG-OCP built once for one backend of one family of the registry.
+
+    Parameters
+    ----------
+    problem : RGOCP
+        One that the family takes (:meth:`~rgocp.ocp.registry.Family.supports`; its dynamics
+        are not asked about when ``model`` is given).
+    solver : str, optional
+        A backend of the family (``"qp:piqp"``), its bare solver name (``"piqp"``), or a bare
+        cvxpy name (``"CLARABEL"``); the family's default otherwise.
+    model : (A, B, c), optional
+        A discrete affine model ``x_{k+1} = A_k x_k + B_k u_k + c_k`` with shapes (N, n, n),
+        (N, n, m), (N, n) (``c`` may be None) to pose the program on instead of the exact
+        discretisation of linear dynamics: the nonlinear SCP's start, the dynamics linearised
+        about a nominal.
+    **settings
+        Solver options over the backend's defaults, checked once by
+        :func:`~rgocp.ocp.registry.check_options` (an unknown name raises
+        :class:`~rgocp.errors.InvalidInputError` naming the valid ones), and the family's own
+        options (:attr:`own_options`).
+
+    Attributes
+    ----------
+    backend : Backend
+    settings : dict
+        The solver's options in force.
+    build_ms : float
+        Time to build the program, ms.
+    answer, solver_ms, solver_iterations
+        See :class:`Resolvable`.
+    """
+
+    #: The family's name in the registry, and the backend taken when none is named.
+    family: ClassVar[str]
+    default: ClassVar[str]
+    #: ``method`` of the results.
+    method: ClassVar[str] = "convex"
+    #: Names of the family's own options (not the solver's), passed to ``_build``.
+    own_options: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(
+        self,
+        problem: RGOCP,
+        solver: str | None = None,
+        *,
+        model: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None,
+        **settings: Any,
+    ) -> None:
+        start = perf_counter()
+        if not isinstance(problem, RGOCP):
+            raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
+        owner = type(self).__name__
+        self.backend = family_backend(self.family, solver or self.default, owner)
+        why = self.backend.formulation.supports(problem, affine_model=model is not None)
+        if why is not None:
+            raise InvalidInputError(why)
+        own = {k: settings.pop(k) for k in self.own_options if k in settings}
+        self.problem = problem
+        self.settings = check_options(self.backend, settings)
+        self.answer: Answer | None = None
+        self.solver_ms = float("nan")
+        self.solver_iterations: int | None = None
+        self._solves = 0
+        self._build(model, **own)
+        self._build_s = perf_counter() - start
+        self.build_ms = 1e3 * self._build_s
+
+    def _build(self, model: tuple | None, **own: Any) -> None:  # pragma: no cover
+        """Pose the program; sets ``model`` and ``certifier`` and the values in force,
+        ``target``, ``endpoint`` and ``x0``."""
+        raise NotImplementedError
+
+    def _build_time(self) -> float:
+        """The build time to report with this solve, s: the program's on its first solve."""
+        self._solves += 1
+        return self._build_s if self._solves == 1 else 0.0
+
+    def _finish(
+        self,
+        status: Status,
+        words: str,
+        timings_ms: Any = None,
+        *,
+        clock: tuple[float, float, float | None] | None = None,
+        iterations: int = 1,
+    ) -> RGOCPResult:
+        """The result of this solve through the gate: the solver's ``words`` told in rgocp's,
+        an infeasible problem diagnosed (:attr:`diagnose`), :attr:`answer` re-checked."""
+        message = f"{_TOLD[status]} ({words})"
+        if status is Status.INFEASIBLE and self.diagnose:
+            from .diagnosis import diagnose  # cvxpy, for the infeasible case only
+
+            solver = self.backend.solver if self.family == "cvxpy" else "CLARABEL"
+            solved = with_values(self.problem, self.target, self.endpoint, self.x0)
+            message = f"{diagnose(solved, solver, model=self.model)} ({message})"
+        point = self.answer
+        Lambda = None
+        if point is not None and point.mu is not None:
+            Lambda = normalise_rows(point.mu[: len(self.target.outer_vertices)])
+        raw = RawAnswer(
+            status,
+            message,
+            None if point is None else point.u,
+            float("nan") if point is None else point.R,
+            Lambda,
+            method=self.method,
+            backend=self.backend.name,
+            iterations=iterations,
+            timings_ms={} if timings_ms is None else timings_ms,
+            clock=clock,
+        )
+        in_force = {"target": self.target, "endpoint": self.endpoint, "x0": self.x0}
+        return assemble(raw, self.certifier, **in_force)

@@ -277,30 +277,32 @@ class SCPRGOCP:
         if initial is None:
             initial, first = self.formulation.start(p, solver)
             if first.status == "infeasible":
-                elapsed = perf_counter() - start
-                timings = _timings(build, elapsed)
                 if self.linear:  # without obstacles already infeasible: they only remove controls
-                    return dataclasses.replace(first, method="scp", timings_ms=timings)
-                model = getattr(self.formulation, "_model", None)
-                why = (
-                    _diagnose(p, solver, model=model)
-                    if model is not None
-                    else "no control set meets every limit and contains the target"
-                )
-                return RGOCPResult.unsolved(
-                    p,
+                    why, backend = first.reason, first.backend
+                else:
+                    model = getattr(self.formulation, "_model", None)
+                    why = (
+                        _diagnose(p, solver, model=model)
+                        if model is not None
+                        else "no control set meets every limit and contains the target"
+                    )
+                    why = (
+                        f"for the dynamics linearised about the nominal, {why} (for nonlinear "
+                        "dynamics a local verdict, from the linearisation at zero controls)"
+                    )
+                    backend = self._backend()
+                raw = RawAnswer(
                     "infeasible",
-                    f"for the dynamics linearised about the nominal, {why} (for nonlinear "
-                    "dynamics a local verdict, from the linearisation at zero controls)",
-                    "scp",
-                    self._backend(),
-                    timings_ms=timings,
+                    why,
+                    None,
+                    method="scp",
+                    backend=backend,
+                    clock=(build, start, None),
                 )
+                return assemble(raw, self._certifier, problem=p)
         scp = self.engine.solve(initial)
-        result = self._result(scp)
         # The result's own work (rollouts, the certificate's re-check) counts in the solve.
-        elapsed = perf_counter() - start - scp.setup
-        return dataclasses.replace(result, timings_ms=_timings(build + scp.setup, elapsed))
+        return self._result(scp, clock=(build + scp.setup, start + scp.setup, None))
 
     def _backend(self) -> str:
         """The registry's name: the nonlinear formulations hand their subproblems to Clarabel
@@ -316,7 +318,7 @@ class SCPRGOCP:
             return scp.reason + _diagnosis_suffix(self.problem, self.engine.settings.solver)
         return scp.reason
 
-    def _result(self, scp: SCPResult) -> RGOCPResult:
+    def _result(self, scp: SCPResult, clock: tuple[float, float, None]) -> RGOCPResult:
         values = scp.values
         status = _STATUS[scp.status.value]
         raw = RawAnswer(
@@ -328,6 +330,7 @@ class SCPRGOCP:
             method="scp",
             backend=self._backend(),
             iterations=scp.iterations,
+            clock=clock,
             history=tuple(scp.history),
         )
         return assemble(raw, self._certifier, problem=self.problem)
@@ -340,10 +343,6 @@ def _certifier(p: RGOCP, formulation: Formulation) -> CertifierLike:
     if isinstance(formulation, SampledFormulation):
         return SampledCertifier(p)
     return Certifier(p)
-
-
-def _timings(build: float, elapsed: float) -> dict[str, float]:
-    return {"build": 1e3 * build, "solve": 1e3 * elapsed, "total": 1e3 * (build + elapsed)}
 
 
 def _pick(

@@ -13,7 +13,7 @@ from ..errors import InvalidInputError
 from ..progress import log_level, verbose_logging
 from ..sequential import SCPSettings
 from .problem import RGOCP
-from .registry import BACKENDS, Backend, check_options, get_backend
+from .registry import BACKENDS, Backend, as_options, check_options, get_backend
 from .result import RGOCPResult
 
 __all__ = ["AUTO_ORDER", "METHODS", "pick_backend", "solve"]
@@ -146,13 +146,13 @@ def solve(
 def _convex(
     problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None, verbose: bool
 ) -> RGOCPResult:
-    from .backends import BackendSolver
+    from .backends import make_solver
 
     backend = pick_backend(problem) if backend is None else backend
     why = backend.formulation.supports(problem)
     if why is not None:
         raise InvalidInputError(f"Backend {backend.name} cannot take this problem: {why}")
-    result = BackendSolver(problem, backend.name, **check_options(backend, options)).solve()
+    result = make_solver(problem, backend.name, **as_options(backend, options)).solve()
     _log(result, verbose)
     return result
 

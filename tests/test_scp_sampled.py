@@ -15,7 +15,7 @@ from ocp_reference import nonlinear_states
 import rgocp.scenario as scenarios
 from rgocp.errors import InvalidInputError
 from rgocp.ocp import SCPRGOCP
-from rgocp.ocp.scp_sampled import SampledSubproblem
+from rgocp.ocp.scp_sampled import SampledFormulation
 
 
 def drag_field(x, u, mass, drag):
@@ -47,7 +47,7 @@ def reference_point(p, rng):
 def test_the_assembled_model_is_the_first_order_expansion(drag):
     """Model minus truth: zero at the reference, and quartered when the step is halved."""
     rng = np.random.default_rng(3)
-    sub = SampledSubproblem(drag)
+    sub = SampledFormulation(drag)
     ref = reference_point(drag, rng)
     sub.linearize(ref)
     true, model = sub.evaluate(ref), sub.linear_model(ref)
@@ -88,7 +88,7 @@ def test_sampled_scp_respects_the_limits_in_simulation(short_drag):
     X = nonlinear_states(
         lambda x, u: drag_field(x, u, dyn.mass, dyn.drag_coefficient), p.x0, controls, p.dt
     )
-    kappa = SampledSubproblem(p).kappa[:, 3:]
+    kappa = SampledFormulation(p).kappa[:, 3:]
     # every rollout within v_max less its padding (the formulation's limit), to 1e-7 m/s
     assert np.max(np.abs(X[:, :, 3:]) + result.R_delta * kappa[None]) <= p.v_max + 1e-7
     assert np.max(np.abs(X[0, -1, :3] - p.nominal_endpoint)) <= p.delta_nom + 1e-7
@@ -139,7 +139,7 @@ def test_only_clarabel_solves_the_assembled_subproblem(short_drag):
 def test_the_direct_engine_checks_its_settings_and_start(short_drag):
     from rgocp.sequential import DirectSCPSolver
 
-    sub = SampledSubproblem(short_drag)
+    sub = SampledFormulation(short_drag)
     with pytest.raises(InvalidInputError, match="trust_region='inf'"):
         DirectSCPSolver(sub, trust_region="2")
     engine = DirectSCPSolver(sub)

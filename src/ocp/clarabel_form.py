@@ -10,7 +10,6 @@ symbolic factorisation for all of them (Clarabel allows data updates with presol
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from time import perf_counter
 from typing import Any
@@ -25,11 +24,11 @@ from ..status import Status, map_status
 __all__ = [
     "CLARABEL_STATUS",
     "ClarabelOutcome",
+    "DirectFormulation",
     "Pattern",
     "PersistentClarabel",
     "clarabel_settings",
     "clarabel_status",
-    "subproblem_solution",
 ]
 
 
@@ -189,26 +188,78 @@ class PersistentClarabel:
         return ClarabelOutcome(status, str(solution.status), words, np.asarray(solution.x))
 
 
-def subproblem_solution(
-    solver: PersistentClarabel,
-    q: np.ndarray,
-    A: sp.csc_matrix,
-    b: np.ndarray,
-    started: float,
-    unpack: Callable[[np.ndarray], dict[str, np.ndarray]],
-    virtual: int,
-) -> Solution:
-    """Solve an SCvx subproblem whose data are set, as :class:`~rgocp.sequential.direct.Solution`.
+class DirectFormulation:
+    """What the SCvx formulations assembled for Clarabel share (:mod:`~rgocp.ocp.scp_sampled`,
+    :mod:`~rgocp.ocp.scp_certified`): the variables' columns, the control rows, the cost and
+    the solve of one subproblem.
 
-    ``started`` is when setting the data began (``perf_counter``); ``unpack`` maps Clarabel's
-    point to the variables by name; the virtual controls are the point's entries from
-    ``virtual`` on (all weighted 1 in the penalty).
+    A subclass is its own :class:`~rgocp.sequential.direct.Subproblem`. It names ``virtual``,
+    the first of its virtual controls (every column from there on is one, weighted 1 in the
+    penalty), and implements ``_inequality_rhs(reference, radius)`` (``b`` of the
+    non-negative cone) and ``_unpack(z)`` (Clarabel's point to the variables by name).
     """
-    formulate = perf_counter() - started
-    outcome = solver.solve(q, A, b)
-    solve = perf_counter() - started - formulate
-    if not outcome.accepted:
-        message = f"Clarabel: {outcome.code}"
-        return Solution(None, np.nan, np.nan, outcome.words, message, formulate, solve)
-    total = float(np.sum(np.abs(outcome.x[virtual:])))
-    return Solution(unpack(outcome.x), total, total, outcome.words, "", formulate, solve)
+
+    virtual: str
+    problem: Any
+
+    @property
+    def subproblem(self) -> DirectFormulation:
+        """The formulation is its own directly assembled subproblem."""
+        return self
+
+    def _columns(self, sizes: dict[str, int]) -> None:
+        """Lay the variables out in ``sizes``' order: ``_at[name]``, their first column."""
+        starts = np.cumsum([0, *sizes.values()])
+        self._at = {k: int(s) for k, s in zip(sizes, starts[:-1], strict=True)}
+        self.size = int(starts[-1])
+
+    def _box_rows(self, pattern: Pattern, row: int, u_col: np.ndarray, R_col: int) -> int:
+        """``+-u_k,i + R`` (box controls, non-negative cone) from ``row``; the next row."""
+        count = u_col.size
+        r_box = row + np.arange(2 * count)
+        pattern.add(r_box, np.tile(u_col.ravel(), 2), np.repeat([1.0, -1.0], count))
+        pattern.add(r_box, R_col, 1.0)
+        return row + 2 * count
+
+    def _ball_cones(
+        self, pattern: Pattern, row: int, u_col: np.ndarray, R_col: int
+    ) -> tuple[int, list]:
+        """``(u_max - R, u_k)`` in a second-order cone per step (ball controls) from ``row``;
+        the next row and the cones."""
+        import clarabel
+
+        N, m = u_col.shape
+        base = row + (m + 1) * np.arange(N)
+        pattern.add(base, R_col, 1.0)
+        pattern.add(base[:, None] + 1 + np.arange(m), u_col, -1.0)
+        return row + (m + 1) * N, [clarabel.SecondOrderConeT(m + 1)] * N
+
+    def _cost(self, u_col: np.ndarray, R_col: int) -> sp.csc_matrix:
+        """The cost's ``P``: ``w_u`` on the controls, ``N w_R`` on ``R`` (and ``q``, zero)."""
+        p = self.problem
+        diagonal = np.zeros(self.size)
+        diagonal[u_col.ravel()] = p.control_weight
+        diagonal[R_col] = p.radius_weight * p.N
+        self._q = np.zeros(self.size)
+        return sp.diags(diagonal, format="csc")
+
+    def control_excess(self, u: np.ndarray, R: float) -> np.ndarray:
+        """``|u_k| + R - u_max`` in the control set's norm (per component for the box)."""
+        p = self.problem
+        norm = np.abs(u) if p.control_set == "box" else np.linalg.norm(u, axis=1)
+        return norm + R - p.u_max
+
+    def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
+        """One Clarabel solve of the subproblem linearised at the last ``linearize``."""
+        started = perf_counter()
+        self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
+        virtual = self._at[self.virtual]
+        self._q[virtual:] = penalty
+        formulate = perf_counter() - started
+        outcome = self._solver.solve(self._q, self._A, self._b)
+        solve = perf_counter() - started - formulate
+        if not outcome.accepted:
+            message = f"Clarabel: {outcome.code}"
+            return Solution(None, np.nan, np.nan, outcome.words, message, formulate, solve)
+        total = float(np.sum(np.abs(outcome.x[virtual:])))
+        return Solution(self._unpack(outcome.x), total, total, outcome.words, "", formulate, solve)

@@ -24,19 +24,17 @@ and Newton witnesses are found for every target point.
 
 from __future__ import annotations
 
-from time import perf_counter
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound
-from ..sequential.direct import Evaluation, Solution
+from ..sequential.direct import Evaluation
 from .affine_start import affine_start
 from .brouwer import limit_rows
-from .clarabel_form import Pattern, PersistentClarabel, subproblem_solution
+from .clarabel_form import DirectFormulation, Pattern, PersistentClarabel
 from .containment import _filled
 from .problem import RGOCP
 from .result import RGOCPResult
@@ -53,7 +51,7 @@ def target_points(problem: RGOCP) -> tuple[np.ndarray, float]:
     return np.asarray(problem.target.vertices, dtype=float), problem.target.pad
 
 
-class CertifiedFormulation:
+class CertifiedFormulation(DirectFormulation):
     """Nonlinear dynamics with a second-order bound: the Brouwer certificate, for Clarabel.
 
     Variables ``u`` (N, m), ``x`` (N+1, n) and ``R_delta`` (); nonconvex groups ``dynamics``
@@ -82,6 +80,7 @@ class CertifiedFormulation:
     kinds = ("eq", "ineq", "ineq")
     weights = (1.0, 1.0, 1.0)
     trust_variables = ("u", "R_delta")
+    virtual = "up"
 
     def __init__(self, problem: RGOCP, bound: SecondOrderBound, **settings: Any) -> None:
         self.problem = p = problem
@@ -112,11 +111,10 @@ class CertifiedFormulation:
         self._model: tuple | None = None
 
         # Variables: u | x | R | rho >= R^2 | nu+ | nu- (dynamics) | nu containment | nu limits.
-        sizes = {"u": N * m, "x": (N + 1) * n, "R": 1, "rho": 1}
-        sizes.update(up=N * n, dn=N * n, nc=V, nl=(N + 1) * C)
-        starts = np.cumsum([0, *sizes.values()])
-        self._at = at = {k: int(s) for k, s in zip(sizes, starts[:-1], strict=True)}
-        self.size = int(starts[-1])
+        self._columns(
+            dict(u=N * m, x=(N + 1) * n, R=1, rho=1, up=N * n, dn=N * n, nc=V, nl=(N + 1) * C)
+        )
+        at = self._at
         u_col = at["u"] + np.arange(N * m).reshape(N, m)
         x_col = at["x"] + np.arange((N + 1) * n).reshape(N + 1, n)
         R_col, rho_col = at["R"], at["rho"]
@@ -148,10 +146,7 @@ class CertifiedFormulation:
         row += 2 * d
         self._box = p.control_set == "box"
         if self._box:
-            r_box = row + np.arange(2 * N * m)
-            add(r_box, np.tile(u_col.ravel(), 2), np.repeat([1.0, -1.0], N * m))
-            add(r_box, np.full(2 * N * m, R_col), 1.0)
-            row += 2 * N * m
+            row = self._box_rows(pattern, row, u_col, R_col)
         nonneg = np.concatenate([np.arange(at["up"], self.size), [R_col, rho_col]])
         add(row + np.arange(len(nonneg)), nonneg, -1.0)
         row += len(nonneg)
@@ -178,25 +173,13 @@ class CertifiedFormulation:
             *[clarabel.SecondOrderConeT(m + 1)] * V,
         ]
         if not self._box:  # (u_max - R, u_k) per step
-            base_u = row + (m + 1) * np.arange(N)
-            add(base_u, np.full(N, R_col), 1.0)
-            add(base_u[:, None] + 1 + np.arange(m), u_col, -1.0)
-            row += (m + 1) * N
-            cones += [clarabel.SecondOrderConeT(m + 1)] * N
+            row, ball = self._ball_cones(pattern, row, u_col, R_col)
+            cones += ball
         self._A = pattern.build((row, self.size))
         self._n_eq, self._n_in = n_eq, n_in
         self._rows = {"dyn": slice(n, n_eq), "point": row - (m + 1) * (V + (0 if self._box else N))}
-        diagonal = np.zeros(self.size)
-        diagonal[u_col.ravel()] = p.control_weight
-        diagonal[R_col] = p.radius_weight * N
-        self._q = np.zeros(self.size)
         self._b = np.zeros(row)
-        self._solver = PersistentClarabel(sp.diags(diagonal, format="csc"), cones, **settings)
-
-    @property
-    def subproblem(self) -> CertifiedFormulation:
-        """The formulation is its own directly assembled subproblem."""
-        return self
+        self._solver = PersistentClarabel(self._cost(u_col, R_col), cones, **settings)
 
     # -- the true problem (G at the point itself) --------------------------------------------
 
@@ -205,10 +188,7 @@ class CertifiedFormulation:
         p = self.problem
         u, x, R = values["u"], values["x"], float(values["R_delta"])
         after = self._linearised(values)[0]
-        if self._box:
-            control = np.abs(u) + R - p.u_max
-        else:
-            control = np.linalg.norm(u, axis=1) + R - p.u_max
+        control = self.control_excess(u, R)
         endpoint = np.abs(x[p.N, p.position_indices] - p.nominal_endpoint) - p.delta_nom
         convex = max(
             float(np.max(np.abs(x[0] - p.x0))),
@@ -276,22 +256,13 @@ class CertifiedFormulation:
         parts += [u + radius, radius - u, [R + radius, radius - R]]
         return np.concatenate(parts)
 
-    def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
-        """One Clarabel solve of the subproblem linearised at the last :meth:`linearize`."""
-        start = perf_counter()
-        N, n, m = self.problem.N, self.problem.dynamics.n_state, self.problem.dynamics.n_control
-        self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
-        self._q[self._at["up"] :] = penalty
+    def _unpack(self, z: np.ndarray) -> dict[str, np.ndarray]:
         at = self._at
-
-        def unpack(z: np.ndarray) -> dict[str, np.ndarray]:
-            return {
-                "u": z[at["u"] : at["x"]].reshape(N, m).copy(),
-                "x": z[at["x"] : at["R"]].reshape(N + 1, n).copy(),
-                "R_delta": np.array(max(z[at["R"]], 0.0)),
-            }
-
-        return subproblem_solution(self._solver, self._q, self._A, self._b, start, unpack, at["up"])
+        return {
+            "u": z[at["u"] : at["x"]].reshape(self.shapes["u"]).copy(),
+            "x": z[at["x"] : at["R"]].reshape(self.shapes["x"]).copy(),
+            "R_delta": np.array(max(z[at["R"]], 0.0)),
+        }
 
     @staticmethod
     def _check_region(bound: SecondOrderBound, x0: np.ndarray) -> None:

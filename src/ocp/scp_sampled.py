@@ -40,25 +40,24 @@ reachable and the padding is estimated (``rgocp.verify`` checks it by simulation
 
 from __future__ import annotations
 
-from time import perf_counter
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..errors import InvalidInputError
 from ..reach.rollouts import rollouts as sampled_rollouts
-from ..sequential.direct import Evaluation, Solution
+from ..sequential.direct import Evaluation
 from .affine_start import affine_start
-from .clarabel_form import Pattern, PersistentClarabel, subproblem_solution
+from .clarabel_form import DirectFormulation, Pattern, PersistentClarabel
 from .problem import RGOCP
 from .result import normalise_rows
 
-__all__ = ["SampledFormulation", "SampledSubproblem"]
+__all__ = ["SampledFormulation"]
 
 
-class SampledSubproblem:
-    """The sampled RG-OCP of a nonlinear chaser, for :class:`~rgocp.sequential.DirectSCPSolver`.
+class SampledFormulation(DirectFormulation):
+    """The sampled RG-OCP of a nonlinear chaser in :class:`~rgocp.ocp.scp.SCPRGOCP`: its start,
+    and its subproblem for :class:`~rgocp.sequential.DirectSCPSolver`.
 
     Variables ``u`` (N, m), ``R_delta`` () and ``lam`` (V, M); nonconvex groups ``limits``
     (inequalities: every limit on every rollout, then the nominal endpoint) and ``containment``
@@ -73,10 +72,12 @@ class SampledSubproblem:
         Clarabel settings (``tol_gap_rel``, ``max_iter``, ...); unknown ones are an error.
     """
 
+    name = "sampled"
     names = ("limits", "containment")
     kinds = ("ineq", "eq")
     weights = (1.0, 1.0)
     trust_variables = ("u", "R_delta", "lam")
+    virtual = "nu"
 
     def __init__(self, problem: RGOCP, **settings: Any) -> None:
         import clarabel
@@ -110,11 +111,7 @@ class SampledSubproblem:
         L = len(self.limits) * J * (N + 1) + 2 * d  # limit rows, then the endpoint rows
 
         # Variables: u | R | lam | x (J, N, n) at steps 1..N | nu limits | nu+ | nu-.
-        sizes = {"u": N * m, "R": 1, "lam": V * M, "x": J * N * n}
-        sizes.update(nu=L, up=V * d, dn=V * d)
-        starts = np.cumsum([0, *sizes.values()])
-        self._at = {k: int(s) for k, s in zip(sizes, starts[:-1], strict=True)}
-        self.size = int(starts[-1])
+        self._columns(dict(u=N * m, R=1, lam=V * M, x=J * N * n, nu=L, up=V * d, dn=V * d))
         u_col = self._at["u"] + np.arange(N * m).reshape(N, m)
         R_col = self._at["R"]
         lam_col = self._at["lam"] + np.arange(V * M).reshape(V, M)
@@ -158,10 +155,7 @@ class SampledSubproblem:
         self._n_nonneg = len(nonneg)
         box = p.control_set == "box"
         if box:
-            r_box = row + np.arange(2 * N * m)
-            rows.add(r_box, np.tile(u_col.ravel(), 2), np.repeat([1.0, -1.0], N * m))
-            rows.add(r_box, R_col, 1.0)
-            row += 2 * N * m
+            row = self._box_rows(rows, row, u_col, R_col)
         trust = np.concatenate([u_col.ravel(), [R_col], lam_col.ravel()])
         rows.add(
             row + np.arange(2 * len(trust)), np.tile(trust, 2), np.repeat([1.0, -1.0], len(trust))
@@ -170,11 +164,8 @@ class SampledSubproblem:
         n_in = row - n_eq
         cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(n_in)]
         if not box:  # (u_max - R, u_k) in the second-order cone, per step
-            base = row + (m + 1) * np.arange(N)
-            rows.add(base, R_col, 1.0)
-            rows.add(base[:, None] + 1 + np.arange(m), u_col, -1.0)
-            row += (m + 1) * N
-            cones += [clarabel.SecondOrderConeT(m + 1)] * N
+            row, ball = self._ball_cones(rows, row, u_col, R_col)
+            cones += ball
         self._A = rows.build((row, self.size))
         self._n_eq, self._n_in = n_eq, n_in
         self._b = np.zeros(row)
@@ -182,21 +173,18 @@ class SampledSubproblem:
             self._b[n_eq + n_in :: m + 1] = p.u_max
         self._box = box
         self._L = L
-        diagonal = np.zeros(self.size)
-        diagonal[u_col.ravel()] = p.control_weight
-        diagonal[R_col] = p.radius_weight * N
-        self._q = np.zeros(self.size)
         # Iterative refinement of the KKT solves was 40 % of the solve time on `drag` and did not
         # change the iterates; a solve that is not accepted without it is repeated with it.
         self._solver = PersistentClarabel(
-            sp.diags(diagonal, format="csc"),
+            self._cost(u_col, R_col),
             cones,
             retry_with_refinement=True,
             **{"iterative_refinement_enable": False, **settings},
         )
         self._cache: dict[bytes, tuple] = {}
+        self._model: tuple | None = None
 
-    def set_problem(self, problem: RGOCP) -> None:
+    def set_values(self, problem: RGOCP) -> None:
         """Take ``problem``'s target, nominal endpoint and initial state; sizes stay as built.
 
         The padding ``kappa`` stays the one estimated at construction.
@@ -246,10 +234,7 @@ class SampledSubproblem:
         delta = np.broadcast_to(p.delta_nom, final.shape)
         limits.append(np.concatenate([final - delta, -final - delta]))
         containment = np.asarray(p.target_vertices) - lam @ X[1:, p.N][:, self.pos]
-        if self._box:
-            control = np.abs(u) + R - p.u_max
-        else:
-            control = np.linalg.norm(u, axis=1) + R - p.u_max
+        control = self.control_excess(u, R)
         simplex = np.abs(np.sum(lam, axis=1) - 1.0)
         convex = max(
             float(np.max(control, initial=0.0)),
@@ -347,22 +332,42 @@ class SampledSubproblem:
         parts.append(np.concatenate([centre + radius, radius - centre]))
         return np.concatenate(parts)
 
-    def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
-        """One Clarabel solve of the subproblem linearised at the last :meth:`linearize`."""
-        start = perf_counter()
-        N, m = self.problem.N, self.problem.dynamics.n_control
-        self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
-        self._q[self._at["nu"] :] = penalty
-        at, (V, M) = self._at, self.shapes["lam"]
+    def _unpack(self, z: np.ndarray) -> dict[str, np.ndarray]:
+        N, m, (V, M), at = (
+            self.problem.N,
+            self.problem.dynamics.n_control,
+            self.shapes["lam"],
+            self._at,
+        )
+        return {
+            "u": z[at["u"] : at["R"]].reshape(N, m).copy(),
+            "R_delta": np.array(max(z[at["R"]], 0.0)),
+            "lam": np.maximum(z[at["lam"] : at["x"]].reshape(V, M), 0.0),
+        }
 
-        def unpack(z: np.ndarray) -> dict[str, np.ndarray]:
-            return {
-                "u": z[at["u"] : at["R"]].reshape(N, m).copy(),
-                "R_delta": np.array(max(z[at["R"]], 0.0)),
-                "lam": np.maximum(z[at["lam"] : at["x"]].reshape(V, M), 0.0),
+    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], Any]:
+        """The affine start (:func:`~rgocp.ocp.affine_start.affine_start`) and its coefficients.
+
+        (Refitting the coefficients to the true endpoints by non-negative least squares was
+        tried: on ``drag`` it cost one SCvx iteration more, not less.)
+        """
+        p = problem
+        first, self._model = affine_start(p, solver)
+        V, M = self.shapes["lam"]
+        if first.success:
+            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta), "lam": first.Lambda}
+        else:
+            guess = {
+                "u": np.zeros((p.N, p.dynamics.n_control)),
+                "R_delta": np.array(0.0),
+                "lam": np.full((V, M), 1.0 / M),
             }
+        return guess, first
 
-        return subproblem_solution(self._solver, self._q, self._A, self._b, start, unpack, at["nu"])
+    def coefficients_of(self, scp: Any) -> np.ndarray:
+        """The sampled convex weights ``Lambda`` (V, M), rows normalised (never certified:
+        :class:`~rgocp.ocp.brouwer.SampledCertifier`)."""
+        return normalise_rows(scp.values["lam"])
 
 
 def _limit_rows(p: RGOCP) -> list[tuple[int, float, float]]:
@@ -389,55 +394,3 @@ def _covering_angle(p: RGOCP) -> float:
     if p.dynamics.n_control != 3:
         raise InvalidInputError("The SCP's padding needs 3-D controls to certify its directions.")
     return covering_angle(p.directions)
-
-
-class SampledFormulation:
-    """The sampled problem in :class:`~rgocp.ocp.scp.SCPRGOCP`: its start, subproblem, result.
-
-    Parameters
-    ----------
-    problem : RGOCP
-    **settings
-        Clarabel settings of the subproblem.
-    """
-
-    name = "sampled"
-
-    def __init__(self, problem: RGOCP, **settings: Any) -> None:
-        self.problem = problem
-        self.subproblem = SampledSubproblem(problem, **settings)
-        self._model: tuple | None = None
-
-    @property
-    def padding(self) -> np.ndarray:
-        """``kappa``: the per-component padding of the sampled limits per unit radius (N+1, n)."""
-        return self.subproblem.kappa
-
-    def set_values(self, problem: RGOCP) -> None:
-        """Take ``problem``'s target, nominal endpoint and initial state (same sizes)."""
-        self.subproblem.set_problem(problem)
-        self.problem = problem
-
-    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], Any]:
-        """The affine start (:func:`~rgocp.ocp.affine_start.affine_start`) and its coefficients.
-
-        (Refitting the coefficients to the true endpoints by non-negative least squares was
-        tried: on ``drag`` it cost one SCvx iteration more, not less.)
-        """
-        p = problem
-        first, self._model = affine_start(p, solver)
-        V, M = self.subproblem.shapes["lam"]
-        if first.success:
-            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta), "lam": first.Lambda}
-        else:
-            guess = {
-                "u": np.zeros((p.N, p.dynamics.n_control)),
-                "R_delta": np.array(0.0),
-                "lam": np.full((V, M), 1.0 / M),
-            }
-        return guess, first
-
-    def coefficients_of(self, scp: Any) -> np.ndarray:
-        """The sampled convex weights ``Lambda`` (V, M), rows normalised (never certified:
-        :class:`~rgocp.ocp.brouwer.SampledCertifier`)."""
-        return normalise_rows(scp.values["lam"])

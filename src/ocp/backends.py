@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InvalidInputError
 from .problem import RGOCP
 from .registry import (
     BACKENDS,
@@ -92,8 +91,6 @@ def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any)
         For a backend that is not installed.
     """
     chosen = get_backend(backend)
-    if not isinstance(problem, RGOCP):
-        raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
     module, name = PROGRAMS[chosen.family]
     return getattr(import_module(module, __package__), name)(problem, chosen.name, **settings)
 

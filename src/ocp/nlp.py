@@ -48,7 +48,7 @@ from .registry import FAMILIES
 from .resolve import Answer, Program, with_values
 from .result import RGOCPResult, timings
 
-__all__ = ["NLPRGOCP", "check_nlp_problem", "solve_nlp"]
+__all__ = ["NLPRGOCP", "solve_nlp"]
 
 #: IPOPT's return statuses (every one of IPOPT 3.14's ``ApplicationReturnStatus``, as CasADi
 #: names them) mapped onto rgocp's.
@@ -126,7 +126,7 @@ def solve_nlp(
         raise SolverNotAvailableError(
             "The IPOPT baseline needs CasADi: install it with `pip install rgocp[nlp]`."
         ) from exc
-    check_nlp_problem(problem)
+    FAMILIES["nlp"].require(problem)
     p = problem
     start = perf_counter()
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
@@ -332,13 +332,3 @@ class NLPRGOCP(Program):
         times = timings(0.0, elapsed, out["solve_s"])
         words = f"IPOPT: {out['return_status']}"
         return self._finish(out["status"], words, times, iterations=max(out["iterations"], 0))
-
-
-def check_nlp_problem(problem: object) -> None:
-    """Raise unless ``problem`` is the paper's kind: linear dynamics, box controls, no state box
-    or obstacles."""
-    if not isinstance(problem, RGOCP):
-        raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
-    why = FAMILIES["nlp"].supports(problem)
-    if why is not None:
-        raise InvalidInputError(why)

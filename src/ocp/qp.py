@@ -51,27 +51,7 @@ from .registry import FAMILIES
 from .resolve import Answer, Program
 from .result import RGOCPResult, timings
 
-__all__ = ["QPRGOCP", "RGOCPQP", "check_qp_problem"]
-
-
-def check_qp_problem(problem: object, conic: bool = False, affine_model: bool = False) -> RGOCP:
-    """Return ``problem`` if its convex program is a QP, else raise naming what is not.
-
-    ``affine_model``: the program is posed on a given affine model (the nonlinear SCP's
-    start), so the problem's own dynamics need not be linear.
-
-    Raises
-    ------
-    InvalidInputError
-        Unless ``problem`` is an RGOCP with linear dynamics, ``control_set="box"`` and no
-        obstacles; the message points to the cvxpy path, which takes every convex case.
-    """
-    if not isinstance(problem, RGOCP):
-        raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {type(problem).__name__}.")
-    why = FAMILIES["conic" if conic else "qp"].supports(problem, affine_model=affine_model)
-    if why is not None:
-        raise InvalidInputError(why)
-    return problem
+__all__ = ["QPRGOCP", "RGOCPQP"]
 
 
 @dataclass(frozen=True)
@@ -94,7 +74,9 @@ class RGOCPQP:
     Parameters
     ----------
     problem : RGOCP
-        Linear dynamics, ``control_set="box"``, no obstacles (see :func:`check_qp_problem`).
+        Linear dynamics, ``control_set="box"``, no obstacles, a facet or sampled containment
+        (the exact one with ``conic``): else :class:`~rgocp.errors.InvalidInputError` naming
+        what is not, and the cvxpy path, which takes every convex case.
     conic : bool
         Leave the exact containment's cone rows to :class:`~rgocp.ocp.conic.ConicRGOCP` (no
         containment rows here for ``containment="exact"``).
@@ -118,8 +100,8 @@ class RGOCPQP:
     """
 
     def __init__(self, problem: RGOCP, conic: bool = False, model: tuple | None = None) -> None:
-        p = check_qp_problem(problem, conic, affine_model=model is not None)
-        self.problem = p
+        FAMILIES["conic" if conic else "qp"].require(problem, affine_model=model is not None)
+        self.problem = p = problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         pos = np.asarray(p.position_indices)
         S = p.directions

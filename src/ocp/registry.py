@@ -66,9 +66,6 @@ class Family:
         The prefix of its backends' names.
     modules : tuple of str
         Modules it needs besides the solver's own.
-    exact : bool
-        Whether its optimum is the convex RG-OCP's (every family here: the NLP baseline is
-        posed with rgocp's whole-set limits).
     dynamics : tuple of str
         The kinds of :func:`dynamics_kind` it can pose.
     control_sets, containments : tuple of str
@@ -81,7 +78,6 @@ class Family:
 
     name: str
     modules: tuple[str, ...]
-    exact: bool
     dynamics: tuple[str, ...] = ("linear",)
     control_sets: tuple[str, ...] = ("box", "ball")
     containments: tuple[str, ...] = ("exact", "facets", "sampled")
@@ -118,6 +114,19 @@ class Family:
             + (f": {reason}." if reason else ".")
         )
 
+    def require(self, problem: Any, *, affine_model: bool = False) -> None:
+        """Raise :class:`~rgocp.errors.InvalidInputError` unless ``problem`` is an RGOCP that
+        the family takes (:meth:`supports`), naming what it lacks and what to use instead."""
+        from .problem import RGOCP
+
+        if not isinstance(problem, RGOCP):
+            raise InvalidInputError(
+                f"Expected `problem` to be an RGOCP, got {type(problem).__name__}."
+            )
+        why = self.supports(problem, affine_model=affine_model)
+        if why is not None:
+            raise InvalidInputError(why)
+
 
 def _words(values: tuple[str, ...]) -> str:
     return " or ".join(repr(v) for v in values)
@@ -128,13 +137,11 @@ FAMILIES: dict[str, Family] = {
     "cvxpy": Family(
         "cvxpy",
         ("cvxpy",),
-        True,
         why={"dynamics": "nonlinear dynamics need method='scp'"},
     ),
     "qp": Family(
         "qp",
         ("qpsolvers",),
-        True,
         control_sets=("box",),
         containments=("facets", "sampled"),
         obstacles=False,
@@ -152,7 +159,6 @@ FAMILIES: dict[str, Family] = {
     "conic": Family(
         "conic",
         (),
-        True,
         control_sets=("box",),
         containments=("exact",),
         obstacles=False,
@@ -166,7 +172,6 @@ FAMILIES: dict[str, Family] = {
     "nlp": Family(
         "nlp",
         (),
-        True,
         dynamics=("linear", "drag"),
         control_sets=("box",),
         containments=("sampled",),

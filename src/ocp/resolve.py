@@ -182,13 +182,9 @@ class Program(Resolvable):
         **settings: Any,
     ) -> None:
         start = perf_counter()
-        if not isinstance(problem, RGOCP):
-            raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
         owner = type(self).__name__
         self.backend = family_backend(self.family, solver or self.default, owner)
-        why = self.backend.formulation.supports(problem, affine_model=model is not None)
-        if why is not None:
-            raise InvalidInputError(why)
+        self.backend.formulation.require(problem, affine_model=model is not None)
         own = {k: settings.pop(k) for k in self.own_options if k in settings}
         self.problem = problem
         self.settings = check_options(self.backend, settings)

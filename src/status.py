@@ -96,5 +96,5 @@ def map_status(table: Mapping[Hashable, Status], code: Hashable, solver: str) ->
     except (KeyError, TypeError):
         raise SolverError(
             f"{solver} returned status {code!r}, which rgocp's status table for it does not "
-            "map; please report it (the table is in rgocp.ocp.backends)."
+            "map; please report it (the tables are in rgocp.ocp)."
         ) from None

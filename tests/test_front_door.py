@@ -24,7 +24,7 @@ from rgocp.ocp import (
     residuals,
     solve,
 )
-from rgocp.ocp import backends as bk
+from rgocp.ocp import registry as bk
 from rgocp.ocp.residuals import RESIDUAL_TOL
 from rgocp.ocp.solve import AUTO_ORDER, pick_backend
 from rgocp.status import Status, map_status

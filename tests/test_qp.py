@@ -9,8 +9,11 @@ from rgocp import scenario
 from rgocp.dynamics import LinearDynamics
 from rgocp.errors import InvalidInputError, SolverNotAvailableError
 from rgocp.ocp import RGOCP, ConvexRGOCP, Halfspace
-from rgocp.ocp import backends as bk
+from rgocp.ocp import registry as bk
 from rgocp.ocp.qp import QPRGOCP, RGOCPQP
+from rgocp.ocp.residuals import residuals
+from rgocp.ocp.resolve import Answer
+from rgocp.ocp.solve import compare, make_solver, solve_with
 from rgocp.status import Status
 
 QP_BACKENDS = [name for name, b in bk.BACKENDS.items() if b.family == "qp"]
@@ -107,7 +110,7 @@ def test_qp_answer_is_the_optimum_or_an_honest_failure(name, which, paper, small
     (HiGHS 1.16.0 failed on ``small``, 1.16.1 solves it), so it is not pinned here."""
     problem = {"paper": paper, "small": small}[which]
     ref, _ = references[which]
-    solver = bk.make_solver(problem, name)
+    solver = make_solver(problem, name)
     result = solver.solve()
     assert result.backend == name and result.method == "convex"
     if result.status != "solved":
@@ -119,14 +122,14 @@ def test_qp_answer_is_the_optimum_or_an_honest_failure(name, which, paper, small
     assert abs(result.cost - ref.cost) <= COST_RTOL * abs(ref.cost)
     assert np.max(np.abs(result.u_nominal - ref.u_nominal)) <= 1e-4
     assert abs(result.R_delta - ref.R_delta) <= COST_RTOL * problem.u_max
-    check = bk.residuals(problem, solver.answer.u, solver.answer.R, solver.answer.mu)
+    check = residuals(problem, solver.answer.u, solver.answer.R, solver.answer.mu)
     assert check.max <= 1e-6, check.items
 
 
 def test_reference_answer_has_tiny_residuals(paper, small, references):
     for key, problem in (("paper", paper), ("small", small)):
         answer = references[key][1]
-        check = bk.residuals(problem, answer[0], answer[2], answer[3], answer[1])
+        check = residuals(problem, answer[0], answer[2], answer[3], answer[1])
         assert check.max <= 1e-7, check.items
         # the optimum is on its limits: the checker is not vacuous
         assert check.items.keys() >= {"control", "velocity", "containment", "sum", "sign"}
@@ -134,7 +137,7 @@ def test_reference_answer_has_tiny_residuals(paper, small, references):
 
 def test_whole_control_set_respects_limits_by_sampling(paper):
     """Every control of the set, not only the cover, keeps |v| and |u| within their limits."""
-    solver = bk.make_solver(paper, "qp:piqp")
+    solver = make_solver(paper, "qp:piqp")
     result = solver.solve()
     rng = np.random.default_rng(0)
     s = rng.normal(size=(4000, 3))
@@ -150,25 +153,25 @@ def test_whole_control_set_respects_limits_by_sampling(paper):
 
 
 def test_checker_flags_perturbed_answers(paper):
-    solver = bk.make_solver(paper, "qp:piqp")
+    solver = make_solver(paper, "qp:piqp")
     solver.solve()
     u, x, R, mu = solver.answer
-    assert bk.residuals(paper, u, R, mu, x).max <= 1e-6
+    assert residuals(paper, u, R, mu, x).max <= 1e-6
     bad_mu = mu.copy()
     bad_mu[0, np.argmax(mu[0])] += 1e-3
-    check = bk.residuals(paper, u, R, bad_mu, x)
+    check = residuals(paper, u, R, bad_mu, x)
     assert check.max >= 1e-4 and check.worst in ("containment", "sum")
     bad_u = u.copy()
     bad_u[5] *= 1.001
-    check = bk.residuals(paper, bad_u, R, mu, x)
+    check = residuals(paper, bad_u, R, mu, x)
     assert check.items["containment"] > 1e-6  # the rollout moved the endpoint
     assert check.items["trajectory"] > 1e-6  # and the returned states no longer match
-    check = bk.residuals(paper, u, R + 1e-4, mu, x)
+    check = residuals(paper, u, R + 1e-4, mu, x)
     assert check.items["control"] > 0 and check.items["sum"] > 0
-    good = bk.Answer(u, x, R, mu)
-    _, diff, du = bk.compare(paper, bk.Answer(1.01 * u, x, R, mu), good)
+    good = Answer(u, x, R, mu)
+    _, diff, du = compare(paper, Answer(1.01 * u, x, R, mu), good)
     assert diff > 1e-3 and du > 1e-4
-    assert bk.compare(paper, good, good)[1:] == (0.0, 0.0)
+    assert compare(paper, good, good)[1:] == (0.0, 0.0)
 
 
 def test_update_reuses_the_pattern_and_matches_a_fresh_build(paper):
@@ -235,11 +238,11 @@ def test_not_a_qp_raises_naming_the_argument(paper):
         RGOCPQP(obstacle)
     ball = dataclasses.replace(paper, control_set="ball")
     with pytest.raises(InvalidInputError, match=r"problem\.control_set.*cvxpy"):
-        bk.make_solver(ball, "qp:piqp")
+        make_solver(ball, "qp:piqp")
     with pytest.raises(InvalidInputError, match="problem"):
         RGOCPQP("not a problem")
     # the cvxpy path takes the ball control set
-    result = bk.solve_with(ball, "cvxpy:clarabel")
+    result = solve_with(ball, "cvxpy:clarabel")
     assert result.backend == "cvxpy:clarabel" and result.status == "solved"
 
 
@@ -253,7 +256,7 @@ def test_registry_names_and_missing_solvers(monkeypatch):
     assert bk.missing_backends()["qp:fake"] == "pip install fake-solver"
     assert "qp:fake" not in bk.available_backends()
     with pytest.raises(SolverNotAvailableError, match="pip install fake-solver"):
-        bk.make_solver(None, "qp:fake")
+        make_solver(None, "qp:fake")
     with pytest.raises(InvalidInputError, match="no_such_qp_solver"):
         QPRGOCP(_random_problem(), "no_such_qp_solver")
 
@@ -261,7 +264,7 @@ def test_registry_names_and_missing_solvers(monkeypatch):
 def test_failures_become_statuses(paper):
     # an endpoint far from every vertex: the containment cannot hold
     far = dataclasses.replace(paper, nominal_endpoint=paper.nominal_endpoint + 3.0)
-    result = bk.solve_with(far, "qp:piqp")
+    result = solve_with(far, "qp:piqp")
     assert result.status in (Status.INFEASIBLE, Status.SOLVER_ERROR)
     assert not result.success and np.isnan(result.cost) and result.reason
 

@@ -83,7 +83,7 @@ def exact_program(case: dict[str, Any]) -> ConicProgram | None:
     """The epigraph SOCP of one grid point of :data:`~rgocp.bench.qp_problems.GRID` with the
     exact containment, and its optimum certified through ``conic:clarabel``; None without one.
     """
-    from ..ocp.backends import make_solver
+    from ..ocp.solve import make_solver
     from .qp_problems import case_name, case_problem
 
     problem = case_problem(case).replace(containment="exact")

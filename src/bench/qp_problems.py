@@ -143,8 +143,8 @@ def facet_qp(case: dict[str, Any]) -> FacetQP | None:
     case : dict
         A value for every key of :data:`GRID`.
     """
-    from ..ocp.backends import make_solver
     from ..ocp.qp import RGOCPQP
+    from ..ocp.solve import make_solver
 
     problem = case_problem(case)
     solver = make_solver(problem, "qp:piqp")

@@ -3,11 +3,11 @@
 For each size ``N:M`` the paper scenario's problem is rebuilt with ``N`` intervals of
 ``dt = T_f / N`` over its fixed horizon ``T_f`` (30 s) and ``M`` control directions from
 ``sphere_cover(M)``. The target polytope at ``T_f`` does not depend on ``N``, so the scenario's
-tube is built once. Each backend of :mod:`rgocp.ocp.backends` is then timed end to end, one
+tube is built once. Each backend of :mod:`rgocp.ocp.registry` is then timed end to end, one
 warm-up and K runs of: build the program, solve it, assemble the result. ``solver ms`` is the
 solver's own setup and solve inside that (qpsolvers' or cvxpy's report).
 
-No answer is trusted: :func:`~rgocp.ocp.backends.residuals` recomputes every constraint's
+No answer is trusted: :func:`~rgocp.ocp.residuals.residuals` recomputes every constraint's
 violation from the returned ``(u, R, mu)``, and :func:`rgocp.bench.verdict.judge` compares each
 answer with the consensus answer of its own program (the certified families tighten every row
 by their declared margin, the IPOPT baseline by nothing) and with the other program's, at a
@@ -50,15 +50,10 @@ import numpy as np
 from ..checks import as_positive_int
 from ..errors import InvalidInputError
 from ..ocp import RGOCP
-from ..ocp.backends import (
-    Answer,
-    available_backends,
-    compare,
-    get_backend,
-    make_solver,
-    missing_backends,
-    residuals,
-)
+from ..ocp.registry import available_backends, get_backend, missing_backends
+from ..ocp.residuals import residuals
+from ..ocp.resolve import Answer
+from ..ocp.solve import compare, make_solver
 from ..progress import bar_shown, progress_bar
 from .metrics import normalized, shifted_geometric_mean, success_rate
 from .verdict import (

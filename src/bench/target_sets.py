@@ -89,7 +89,7 @@ def run(
     limit_problem = dataclasses.replace(problem, target=TargetSet(truth), containment="exact")
     limit = ConvexRGOCP(limit_problem).solve().R_delta
 
-    from ..ocp.backends import make_solver
+    from ..ocp.solve import make_solver
 
     ipopt_ms, _ = _median_ms(
         lambda: make_solver(

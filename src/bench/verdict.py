@@ -55,9 +55,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..ocp.backends import Answer, get_backend
 from ..ocp.containment import CERTIFICATE_MARGIN
 from ..ocp.problem import RGOCP
+from ..ocp.registry import get_backend
+from ..ocp.resolve import Answer
 
 __all__ = [
     "COST_TOLERANCES",
@@ -162,7 +163,7 @@ class Candidate:
     answer : Answer or None
         The raw point.
     residual : float
-        Largest constraint violation of the answer (:func:`~rgocp.ocp.backends.residuals`).
+        Largest constraint violation of the answer (:func:`~rgocp.ocp.residuals.residuals`).
     worst : str
         The family of that violation.
     margin : float

@@ -25,7 +25,7 @@ _LAZY = {
     "RGOCPResult": ".result",
     "available_backends": ".registry",
     "get_backend": ".registry",
-    "make_solver": ".backends",
+    "make_solver": ".solve",
     "missing_backends": ".registry",
 }
 

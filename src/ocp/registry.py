@@ -12,7 +12,7 @@ order of ``solver="auto"``.
 
 This module imports no formulation and no solver at import time: the formulations
 (:mod:`~rgocp.ocp.convex`, :mod:`~rgocp.ocp.qp`, :mod:`~rgocp.ocp.conic`, :mod:`~rgocp.ocp.nlp`)
-may use it, and :mod:`~rgocp.ocp.backends`, which builds them, sits above both.
+may use it, and :mod:`~rgocp.ocp.solve`, which builds them, sits above both.
 """
 
 from __future__ import annotations

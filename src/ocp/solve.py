@@ -1,4 +1,23 @@
-"""One entry point for the RG-OCP: pick the method and the backend, run, return an RGOCPResult."""
+"""The front door of the RG-OCP: pick the method and the backend, build, run, return a result.
+
+:func:`solve` picks the method and the backend; :func:`make_solver` (and :func:`solve_with`)
+builds the program of one backend of :mod:`~rgocp.ocp.registry` once, its family's
+:class:`~rgocp.ocp.resolve.Program`, which re-solves with new values:
+
+- ``cvxpy:*``, the conic program :class:`~rgocp.ocp.ConvexRGOCP` through cvxpy (Clarabel by
+  default, ECOS, SCS): every convex RG-OCP (ball controls, obstacles).
+- ``qp:*``, the sparse QP :class:`~rgocp.ocp.qp.QPRGOCP` through qpsolvers (PIQP, OSQP, ProxQP,
+  HiGHS, DAQP, Clarabel): box controls without obstacles only.
+- ``conic:clarabel``, the exact (second-order cone) containment written straight in
+  Clarabel's form (:class:`~rgocp.ocp.conic.ConicRGOCP`): box controls without obstacles.
+- ``nlp:ipopt``, the baseline: the paper's problem as one NLP in CasADi, solved by IPOPT
+  (:class:`~rgocp.ocp.nlp.NLPRGOCP`), with rgocp's whole-set velocity limits so that its optimum
+  is the convex one and its answer can be checked like the others.
+
+Every family returns a raw answer that the certification gate (:mod:`~rgocp.ocp.assemble`)
+alone turns into a result. :func:`~rgocp.ocp.residuals.residuals` recomputes an answer's
+constraint violations; :func:`compare` measures an answer against the best one.
+"""
 
 from __future__ import annotations
 
@@ -6,17 +25,23 @@ import dataclasses
 import difflib
 import logging
 from collections.abc import Callable, Mapping
-from typing import Any, Literal
+from importlib import import_module
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
 
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..progress import log_level, verbose_logging
 from ..sequential import SCPSettings
 from .problem import RGOCP
-from .registry import BACKENDS, Backend, as_options, check_options, get_backend
+from .registry import BACKENDS, DEFAULT_BACKEND, Backend, as_options, check_options, get_backend
 from .result import RGOCPResult
 
-__all__ = ["AUTO_ORDER", "METHODS", "pick_backend", "solve"]
+if TYPE_CHECKING:
+    from .resolve import Answer, Program
+
+__all__ = ["AUTO_ORDER", "METHODS", "compare", "make_solver", "pick_backend", "solve", "solve_with"]
 
 logger = logging.getLogger("rgocp.ocp")
 
@@ -71,7 +96,7 @@ def solve(
         for its tighter RTC rows: both are certified, per-step or constant offsets; on
         ``paper_obstacle`` the SCP's cost is 1.9 % lower, in about 70 times the time).
     solver : str, optional
-        A backend of :data:`~rgocp.ocp.backends.BACKENDS` (``"qp:piqp"``, ``"cvxpy:clarabel"``,
+        A backend of :data:`~rgocp.ocp.registry.BACKENDS` (``"qp:piqp"``, ``"cvxpy:clarabel"``,
         ``"nlp:ipopt"``, ...), or a bare cvxpy name (``"clarabel"``, ``"SCS"``) for its
         ``cvxpy:`` entry. By default the convex method takes the fastest installed backend
         that solves the problem exactly (:data:`AUTO_ORDER`). With box controls and no
@@ -146,8 +171,6 @@ def solve(
 def _convex(
     problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None, verbose: bool
 ) -> RGOCPResult:
-    from .backends import make_solver
-
     backend = pick_backend(problem) if backend is None else backend
     why = backend.formulation.supports(problem)
     if why is not None:
@@ -221,3 +244,63 @@ def _log(result: RGOCPResult, verbose: bool) -> None:
         result.R_delta,
         result.timings_ms.get("total", float("nan")),
     )
+
+
+#: Each family's program (module, class), imported on use: cvxpy loads with the cvxpy family
+#: only, CasADi with the baseline's solve.
+PROGRAMS = {
+    "cvxpy": (".convex", "ConvexRGOCP"),
+    "qp": (".qp", "QPRGOCP"),
+    "conic": (".conic", "ConicRGOCP"),
+    "nlp": (".nlp", "NLPRGOCP"),
+}
+
+
+def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any) -> Program:
+    """The convex RG-OCP built once for ``backend``: its family's :class:`Program`.
+
+    Parameters
+    ----------
+    problem : RGOCP
+    backend : str
+        A name of :data:`~rgocp.ocp.registry.BACKENDS` (or a bare cvxpy alias).
+    **settings
+        Solver options over the backend's defaults, checked by
+        :func:`~rgocp.ocp.registry.check_options`.
+
+    Raises
+    ------
+    InvalidInputError
+        For an unknown backend or option, or a problem the family cannot take (why).
+    SolverNotAvailableError
+        For a backend that is not installed.
+    """
+    chosen = get_backend(backend)
+    module, name = PROGRAMS[chosen.family]
+    return getattr(import_module(module, __package__), name)(problem, chosen.name, **settings)
+
+
+def solve_with(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any) -> RGOCPResult:
+    """Build and solve the convex RG-OCP with ``backend``; an :class:`RGOCPResult`."""
+    return make_solver(problem, backend, **settings).solve()
+
+
+def compare(problem: RGOCP, answer: Answer, best: Answer | None) -> tuple[float, float, float]:
+    """Relative cost difference and largest control difference of ``answer`` against ``best``.
+
+    Returns
+    -------
+    (cost, cost_diff, u_diff)
+        The answer's cost ``sum (w_u u.u + w_R R^2) / 2`` recomputed from ``(u, R)``, its
+        relative difference ``(cost - best) / max(|best|, 1e-12)`` (negative: lower than the
+        best, which only an infeasible answer can be), and ``max |u - u_best|`` in control
+        units (the optimum's ``u`` is unique: the cost is strictly convex in it). NaN without
+        a best answer.
+    """
+    p = problem
+    cost = p.cost(answer.u, answer.R)
+    if best is None:
+        return cost, float("nan"), float("nan")
+    best_cost = p.cost(best.u, best.R)
+    diff = (cost - best_cost) / max(abs(best_cost), 1e-12)
+    return cost, float(diff), float(np.max(np.abs(answer.u - best.u)))

@@ -48,6 +48,7 @@ from ..sequential.settings import SCPSettings
 from .assemble import Certifier, CertifierLike, RawAnswer, assemble
 from .brouwer import BrouwerCertifier, SampledCertifier
 from .problem import RGOCP
+from .resolve import with_values
 from .result import RGOCPResult
 from .scp_certified import CertifiedFormulation
 from .scp_sampled import SampledFormulation
@@ -255,20 +256,11 @@ class SCPRGOCP:
         initial : mapping or SCPResult, optional
             Initial point of the SCvx loop (default: the formulation's start).
         """
-        new_target, endpoint, state = self.problem.checked_update(
+        values = self.problem.checked_update(
             target if target is not None else target_vertices, nominal_endpoint, x0
         )
-        changes = {
-            k: v
-            for k, v in (
-                ("target", new_target),
-                ("nominal_endpoint", endpoint),
-                ("x0", state),
-            )
-            if v is not None
-        }
-        if changes:
-            self.problem = dataclasses.replace(self.problem, **changes)
+        if any(v is not None for v in values):
+            self.problem = with_values(self.problem, *values)
             self.formulation.set_values(self.problem)
         p, solver = self.problem, self.engine.settings.solver
         build = self._build_time if self._solves == 0 else 0.0
@@ -280,12 +272,7 @@ class SCPRGOCP:
                 if self.linear:  # without obstacles already infeasible: they only remove controls
                     why, backend = first.reason, first.backend
                 else:
-                    model = getattr(self.formulation, "_model", None)
-                    why = (
-                        _diagnose(p, solver, model=model)
-                        if model is not None
-                        else "no control set meets every limit and contains the target"
-                    )
+                    why = _diagnose(p, solver, model=self.formulation._model)
                     why = (
                         f"for the dynamics linearised about the nominal, {why} (for nonlinear "
                         "dynamics a local verdict, from the linearisation at zero controls)"
@@ -314,8 +301,9 @@ class SCPRGOCP:
     def _reason(self, scp: SCPResult, status: str) -> str:
         if status == "solved":
             return "converged to a feasible stationary point"
-        if status == "converged_infeasible":
-            return scp.reason + _diagnosis_suffix(self.problem, self.engine.settings.solver)
+        if status == "converged_infeasible" and self.linear:
+            solver = self.engine.settings.solver
+            return f"{scp.reason}; convex diagnosis: {_diagnose(self.problem, solver)}"
         return scp.reason
 
     def _result(self, scp: SCPResult, clock: tuple[float, float, None]) -> RGOCPResult:
@@ -382,13 +370,6 @@ def _pick(
             )
         return CertifiedFormulation(p, chosen, **settings.solver_settings)
     return SampledFormulation(p, **settings.solver_settings)
-
-
-def _diagnosis_suffix(problem: RGOCP, solver: str) -> str:
-    """The convex diagnosis of which limit blocks the target, for linear dynamics."""
-    if not isinstance(problem.dynamics, LinearDynamics):
-        return ""
-    return "; convex diagnosis: " + _diagnose(problem, solver)
 
 
 def _diagnose(*args: Any, **kwargs: Any) -> str:

@@ -105,12 +105,7 @@ def limit_rows(
     if p.dynamics.velocity_indices is not None:
         kind[p.dynamics.velocity_indices] = 1
     rows = []
-    upper = np.full(n, np.inf) if p.state_upper is None else p.state_upper.copy()
-    lower = np.full(n, -np.inf) if p.state_lower is None else p.state_lower.copy()
-    if p.v_max is not None:
-        vel = p.dynamics.velocity_indices
-        upper[vel] = np.minimum(upper[vel], p.v_max)
-        lower[vel] = np.maximum(lower[vel], -p.v_max)
+    lower, upper = p.state_box()
     if b.region is not None:
         lower = np.maximum(lower, b.region[0])
         upper = np.minimum(upper, b.region[1])
@@ -219,7 +214,11 @@ class BrouwerCertifier:
 
     def rollouts(self, check: Recheck, u: np.ndarray, R: float, x0: np.ndarray) -> np.ndarray:
         """The rollouts of ``u + R s_j`` for the problem's directions, shape (M, N+1, n)."""
-        return _rollouts(self.problem, u, R, x0)
+        S = self.problem.directions
+        controls = u[None] + R * S[:, None, :]
+        return self.problem.dynamics.rollout(
+            np.broadcast_to(x0, (len(S), len(x0))), controls, self.problem.dt
+        )
 
 
 class SampledCertifier:
@@ -255,15 +254,7 @@ class SampledCertifier:
             ),
         )
 
-    def rollouts(self, check: Recheck, u: np.ndarray, R: float, x0: np.ndarray) -> np.ndarray:
-        """The rollouts of ``u + R s_j`` for the problem's directions, shape (M, N+1, n)."""
-        return _rollouts(self.problem, u, R, x0)
-
-
-def _rollouts(p: RGOCP, u: np.ndarray, R: float, x0: np.ndarray) -> np.ndarray:
-    S = p.directions
-    controls = u[None] + R * S[:, None, :]
-    return p.dynamics.rollout(np.broadcast_to(x0, (len(S), len(x0))), controls, p.dt)
+    rollouts = BrouwerCertifier.rollouts
 
 
 def _with_start(p: RGOCP, x0: np.ndarray) -> RGOCP:

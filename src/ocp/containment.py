@@ -62,6 +62,8 @@ class Containment:
 
     #: Name of the form, as ``RGOCP.containment``.
     name: ClassVar[str]
+    #: What the form calls one of :meth:`points`, in words.
+    point_word: ClassVar[str] = "target point"
 
     def __init__(self, problem: object, G: np.ndarray) -> None:
         self.problem = problem
@@ -88,9 +90,15 @@ class Containment:
             spread = np.abs(self.points(target) - final).max(initial=0.0) + target.pad
             return float(spread), "R_delta is 0 but the target is not the nominal endpoint"
         s = self.witnesses(target, final, R)
-        norms = np.linalg.norm(s, axis=1) + target.pad * self.pinv_norm / R
+        norms = np.linalg.norm(s, axis=1) + self._witness_pad(target) * self.pinv_norm / R
         worst = int(np.argmax(norms))
-        return float(norms[worst] - 1.0), f"target point {worst} needs |s| = {norms[worst]:.9f}"
+        return float(
+            norms[worst] - 1.0
+        ), f"{self.point_word} {worst} needs |s| = {norms[worst]:.9f}"
+
+    def _witness_pad(self, target: TargetSet) -> float:
+        """The pad around each of :meth:`points` that the witnesses must cover too, m."""
+        return target.pad
 
 
 class ExactContainment(Containment):
@@ -150,9 +158,15 @@ class SampledContainment(Containment):
     """``v_i = x_N + sum_j mu_ij G s_j``, ``sum_j mu_ij = (1 - tau) R``, on outer vertices."""
 
     name = "sampled"
+    point_word = "target vertex"
 
     def points(self, target: TargetSet) -> np.ndarray:
         return target.outer_vertices
+
+    def _witness_pad(self, target: TargetSet) -> float:
+        # The sampled rows put each vertex in R hull{G s_j}, inside the ellipsoid: the
+        # least-norm witness of each vertex proves it (the pad is in the outer vertices).
+        return 0.0
 
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
         import cvxpy as cp
@@ -170,16 +184,6 @@ class SampledContainment(Containment):
 
     def update(self, target: TargetSet) -> None:
         self.vertices.value = _filled(target.outer_vertices, self.vertices.shape[0])
-
-    def check(self, target: TargetSet, final: np.ndarray, R: float) -> tuple[float, str]:
-        # The sampled rows put each vertex in R hull{G s_j}, inside the ellipsoid: the
-        # least-norm witness of each vertex proves it (the pad is in the outer vertices).
-        if R <= 0:
-            return super().check(target, final, R)
-        s = self.witnesses(target, final, R)
-        norms = np.linalg.norm(s, axis=1)
-        worst = int(np.argmax(norms))
-        return float(norms[worst] - 1.0), f"target vertex {worst} needs |s| = {norms[worst]:.9f}"
 
 
 _FORMS = {form.name: form for form in (ExactContainment, FacetContainment, SampledContainment)}

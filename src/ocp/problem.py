@@ -332,6 +332,18 @@ class RGOCP:
             None if x0 is None else as_finite_array(x0, "x0", self.x0.shape),
         )
 
+    def state_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lower, upper)`` (n,) each: the state bounds with ``v_max`` on the velocities, the
+        tighter of the two per side; infinite where nothing limits a component."""
+        n = self.dynamics.n_state
+        upper = np.full(n, np.inf) if self.state_upper is None else self.state_upper.copy()
+        lower = np.full(n, -np.inf) if self.state_lower is None else self.state_lower.copy()
+        if self.v_max is not None:
+            vel = self.dynamics.velocity_indices
+            upper[vel] = np.minimum(upper[vel], self.v_max)
+            lower[vel] = np.maximum(lower[vel], -self.v_max)
+        return lower, upper
+
     def cost(self, u: np.ndarray, radius: float) -> float:
         """``sum_i (w_u u_i.u_i + w_R R_delta^2) / 2`` for nominal controls ``u`` (N, m)."""
         u = np.asarray(u, dtype=float)

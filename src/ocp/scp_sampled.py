@@ -372,15 +372,9 @@ class SampledFormulation(DirectFormulation):
 
 def _limit_rows(p: RGOCP) -> list[tuple[int, float, float]]:
     """``(state index, sign, sign * bound)`` of every finite limit: ``sign x_a <= sign b``."""
-    n = p.dynamics.n_state
-    upper = np.full(n, np.inf) if p.state_upper is None else np.array(p.state_upper, float)
-    lower = np.full(n, -np.inf) if p.state_lower is None else np.array(p.state_lower, float)
-    if p.v_max is not None:
-        vel = p.dynamics.velocity_indices
-        upper[vel] = np.minimum(upper[vel], p.v_max)
-        lower[vel] = np.maximum(lower[vel], -p.v_max)
+    lower, upper = p.state_box()
     rows = []
-    for a in range(n):
+    for a in range(p.dynamics.n_state):
         if np.isfinite(upper[a]):
             rows.append((a, 1.0, float(upper[a])))
         if np.isfinite(lower[a]):

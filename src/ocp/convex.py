@@ -30,12 +30,11 @@ import numpy as np
 
 from ..status import Status, map_status
 from .assemble import Certifier
-from .between_samples import interval_grid
 from .containment import make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
 from .resolve import Answer, Program
 from .result import RGOCPResult, timings
-from .rows import dynamics_constraints, obstacle_rows, set_limits
+from .rows import obstacle_rows, trajectory_rows
 
 __all__ = ["ConvexRGOCP"]
 
@@ -90,11 +89,9 @@ class ConvexRGOCP(Program):
             len(p.position_indices), name="nominal_endpoint", value=self.endpoint
         )
         self._capacity = capacity
-        constraints = [x[0] == self._x0, *dynamics_constraints(x, u, *self.model)]
-        constraints += set_limits(
-            p, x, u, R, self.response.spread(), self._endpoint,
-            grid=interval_grid(p, self.response),
-        )  # fmt: skip
+        constraints = trajectory_rows(
+            p, x, u, R, self.model, self.response, self._x0, self._endpoint
+        )
         constraints += self.containment.cvxpy_rows(x[N, p.position_indices], R, capacity)
         constraints += obstacle_rows(p, x, R, self.response)
         self.containment.update(self.target)

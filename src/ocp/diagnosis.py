@@ -6,11 +6,10 @@ import cvxpy as cp
 import numpy as np
 
 from ..dynamics import LinearDynamics
-from .between_samples import interval_grid
 from .containment import make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
 from .problem import RGOCP
-from .rows import dynamics_constraints, obstacle_rows, set_limits
+from .rows import obstacle_rows, trajectory_rows
 
 __all__ = ["diagnose"]
 
@@ -47,10 +46,7 @@ def diagnose(
     if p.obstacles:
         scales["obstacles"] = 1.0
     slack = {name: cp.Variable(nonneg=True, name=name) for name in scales}
-    constraints = [x[0] == p.x0, *dynamics_constraints(x, u, *model)]
-    constraints += set_limits(
-        p, x, u, R, response.spread(), p.nominal_endpoint, slack, interval_grid(p, response)
-    )
+    constraints = trajectory_rows(p, x, u, R, model, response, p.x0, p.nominal_endpoint, slack)
     constraints += containment.cvxpy_rows(
         x[N, p.position_indices], R, containment.capacity_needed(target)
     )

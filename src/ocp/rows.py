@@ -15,7 +15,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from .between_samples import IntervalGrid, interior_rows
+from .between_samples import IntervalGrid, interior_rows, interval_grid
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse
 from .problem import RGOCP
@@ -26,6 +26,7 @@ __all__ = [
     "lifted_containment",
     "obstacle_rows",
     "set_limits",
+    "trajectory_rows",
 ]
 
 
@@ -43,6 +44,24 @@ def dynamics_constraints(
     if c is not None:
         rhs = rhs + c.reshape(N * A.shape[1])
     return [lhs == rhs]
+
+
+def trajectory_rows(
+    p: RGOCP,
+    x: cp.Expression,
+    u: cp.Expression,
+    R: cp.Expression,
+    model: tuple[np.ndarray, np.ndarray, np.ndarray | None],
+    response: OffsetResponse,
+    x0: cp.Expression,
+    endpoint: cp.Expression,
+    slack: dict[str, cp.Expression] | None = None,
+) -> list[cp.Constraint]:
+    """``x_0 = x0``, the dynamics of ``model`` and every limit of :func:`set_limits` for the
+    whole set, between samples too: the rows every cvxpy program of the RG-OCP starts from."""
+    rows = [x[0] == x0, *dynamics_constraints(x, u, *model)]
+    grid = interval_grid(p, response)
+    return rows + set_limits(p, x, u, R, response.spread(), endpoint, slack, grid)
 
 
 def set_limits(

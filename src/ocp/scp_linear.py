@@ -20,13 +20,12 @@ import scipy.sparse as sp
 from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..sequential import NonconvexConstraint, SCPResult
-from .between_samples import interval_grid
 from .containment import CERTIFICATE_MARGIN
-from .control_set import OffsetResponse
+from .control_set import OffsetResponse, discrete_model
 from .convex import ConvexRGOCP
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
-from .rows import dynamics_constraints, lifted_containment, set_limits
+from .rows import lifted_containment, trajectory_rows
 
 __all__ = ["LinearFormulation", "check_vertex_count"]
 
@@ -58,20 +57,13 @@ class LinearFormulation:
         )
         self._vertex_parameter = cp.Parameter(self.vertices.shape, name="target_vertices")
         self._vertex_parameter.value = self.vertices
-        Ad, Bd = p.dynamics.discretize(p.dt)
-        A, B = np.broadcast_to(Ad, (N, n, n)), np.broadcast_to(Bd, (N, n, m))
-        self._G = offset_response(A, B)
+        model = discrete_model(p)
+        self._G = offset_response(*model[:2])
         self.x = cp.Variable((N + 1, n), name="x")
-        self.constraints = [
-            self.x[0] == self._x0,
-            *dynamics_constraints(self.x, self.u, A, B, None),
-        ]
-        self._response = OffsetResponse(A, B, p.offsets, p.offset_start)
-        spread = self._response.spread()
-        self.constraints += set_limits(
-            p, self.x, self.u, self.radius, spread, self._endpoint,
-            grid=interval_grid(p, self._response),
-        )  # fmt: skip
+        self._response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
+        self.constraints = trajectory_rows(
+            p, self.x, self.u, self.radius, model, self._response, self._x0, self._endpoint
+        )
         self.variables = [self.u, self.x, self.radius, self.coefficients]
         if lifted:
             self.constraints += lifted_containment(

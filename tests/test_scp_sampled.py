@@ -132,7 +132,7 @@ def test_resolve_with_another_initial_state(short_drag):
 def test_only_clarabel_solves_the_assembled_subproblem(short_drag):
     with pytest.raises(InvalidInputError, match="CLARABEL"):
         SCPRGOCP(short_drag, solver="OSQP", formulation="sampled")
-    with pytest.raises(InvalidInputError, match="Unknown Clarabel setting"):
+    with pytest.raises(InvalidInputError, match="Unknown option `no_such_setting`"):
         SCPRGOCP(short_drag, formulation="sampled", no_such_setting=1)
 
 

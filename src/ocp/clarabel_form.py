@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import InvalidInputError
 from ..sequential.direct import Solution
 from ..status import Status, map_status
+from .registry import BACKENDS, check_options
 
 __all__ = [
     "CLARABEL_STATUS",
@@ -61,7 +61,7 @@ def clarabel_settings(**settings: Any) -> Any:
     Raises
     ------
     InvalidInputError
-        For a name Clarabel does not know, listing the valid ones.
+        For a name Clarabel does not know (:func:`~rgocp.ocp.registry.check_options`).
     """
     import clarabel
 
@@ -69,10 +69,7 @@ def clarabel_settings(**settings: Any) -> Any:
     out.verbose = False
     out.presolve_enable = False
     out.input_sparse_dropzeros = False  # explicit zeros hold the pattern that updates rely on
-    for name, value in settings.items():
-        if not hasattr(out, name):
-            valid = ", ".join(a for a in dir(out) if not a.startswith("_"))
-            raise InvalidInputError(f"Unknown Clarabel setting `{name}`; valid ones: {valid}.")
+    for name, value in check_options(BACKENDS["conic:clarabel"], settings).items():
         setattr(out, name, value)
     return out
 

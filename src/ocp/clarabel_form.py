@@ -1,11 +1,12 @@
-r"""Programs written straight in Clarabel's standard form, built once and updated in place.
+r"""Programs written straight in a solver's standard form, built once and updated in place.
 
 Clarabel solves ``min z'Pz/2 + q'z`` subject to ``Az + s = b``, ``s`` in a product of cones.
 The paths that skip cvxpy (:mod:`rgocp.ocp.conic`, the nonlinear SCP subproblems of
 :mod:`rgocp.ocp.scp_sampled` and :mod:`rgocp.ocp.scp_certified`) assemble ``A`` once from
 blocks of COO entries with a fixed sparsity pattern (:class:`Pattern`), then change only its
 numbers and ``q``, ``b`` between solves; :class:`PersistentClarabel` keeps one solver with its
-symbolic factorisation for all of them (Clarabel allows data updates with presolve off).
+symbolic factorisation for all of them (Clarabel allows data updates with presolve off). The
+sparse QP of :mod:`rgocp.ocp.qp` gathers its matrices the same way (:meth:`Pattern.csc`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ __all__ = [
     "DirectFormulation",
     "Pattern",
     "PersistentClarabel",
+    "canonical",
     "clarabel_settings",
     "clarabel_status",
 ]
@@ -115,6 +117,30 @@ class Pattern:
         """Write :attr:`values` into the matrix."""
         assert self.matrix is not None
         self.matrix.data = self.values[self._order]
+
+    def csc(self, shape: tuple[int, int]) -> sp.csc_matrix:
+        """The matrix in canonical CSC form, for one that is never updated (the QP's): entries
+        that are exactly zero are left out, repeated ones summed."""
+        v = np.concatenate(self._values)
+        keep = v != 0.0
+        r, c, v = np.concatenate(self._rows)[keep], np.concatenate(self._cols)[keep], v[keep]
+        order = np.lexsort((r, c))
+        r, c, v = r[order], c[order], v[order]
+        if np.any((np.diff(c) == 0) & (np.diff(r) == 0)):  # a repeated entry: let scipy sum it
+            return canonical(sp.coo_matrix((v, (r, c)), shape=shape))
+        indptr = np.searchsorted(c, np.arange(shape[1] + 1))
+        matrix = sp.csc_matrix((v, r, indptr), shape=shape)
+        matrix.has_sorted_indices = True
+        return matrix
+
+
+def canonical(matrix: sp.spmatrix) -> sp.csc_matrix:
+    """CSC with sorted indices, duplicates summed and explicit zeros dropped."""
+    out = sp.csc_matrix(matrix)
+    out.sum_duplicates()
+    out.eliminate_zeros()
+    out.sort_indices()
+    return out
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,7 @@ import scipy.sparse as sp
 from ..errors import InvalidInputError
 from .assemble import Certifier
 from .between_samples import interior_rows, interval_grid
+from .clarabel_form import Pattern, canonical
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
 from .piqp_ import KeptPIQP
@@ -130,7 +131,7 @@ class RGOCPQP:
         k = np.arange(N)[:, None, None]  # broadcast over the steps
 
         # Equalities, in row blocks: x_0 = x0; dynamics; sum mu = R; containment (sampled).
-        eq = _Triplets()
+        eq = Pattern()
         eq.add(np.arange(n), ox + np.arange(n), 1.0)
         rows = n + k * n + np.arange(n)[None, :, None]  # (N, n, 1): row of x_{k+1, i}
         eq.add(rows, ox + (k + 1) * n + np.arange(n)[None, :, None], 1.0)
@@ -149,7 +150,7 @@ class RGOCPQP:
             omu + i[:, :, None] * M + j[:, :, None],
             reach[None, :, :],
         )
-        self.A = eq.csc(r_in + V * d, lay.size)
+        self.A = eq.csc((r_in + V * d, lay.size))
         self._b_x0 = slice(0, n)
         self._b_vertices = slice(r_in, r_in + V * d)
         self.b = np.zeros(self.A.shape[0])
@@ -158,7 +159,7 @@ class RGOCPQP:
 
         # Inequalities: +-u + R <= u_max, the worst-case rows of every state limit, facets.
         spread = self.response.spread()  # (N+1, n)
-        ineq = _Triplets()
+        ineq = Pattern()
         ineq.add(np.arange(nu), np.arange(nu), 1.0)
         ineq.add(nu + np.arange(nu), np.arange(nu), -1.0)
         ineq.add(np.arange(2 * nu), oR, 1.0)
@@ -220,7 +221,7 @@ class RGOCPQP:
             self._h_support = slice(sum(len(part) for part in h), sum(len(part) for part in h) + F)
             h.append(np.zeros(F))
             row += F
-        self.G = ineq.csc(row, lay.size)
+        self.G = ineq.csc((row, lay.size))
         self.h = np.concatenate(h)
 
         diag = np.zeros(lay.size)
@@ -293,7 +294,7 @@ class RGOCPQP:
                 (np.ones(finite_ub.size), (np.arange(finite_ub.size), finite_ub)),
                 (finite_ub.size, size),
             )
-            G = _canonical(sp.vstack([self.G, lower, upper], format="csc"))
+            G = canonical(sp.vstack([self.G, lower, upper], format="csc"))
             self._rows_form = (G, np.empty(G.shape[0]))
         G, h = self._rows_form
         h[: len(self.h)] = self.h
@@ -379,41 +380,3 @@ class QPRGOCP(Program):
         self.answer = None if z is None else qp.unpack(z)
         elapsed = perf_counter() - start
         return self._finish(status, words, timings(build, elapsed, bare))
-
-
-class _Triplets:
-    """Coordinates and values of a sparse matrix, gathered block by block, broadcast."""
-
-    def __init__(self) -> None:
-        self.rows: list[np.ndarray] = []
-        self.cols: list[np.ndarray] = []
-        self.vals: list[np.ndarray] = []
-
-    def add(self, rows: object, cols: object, vals: object) -> None:
-        r, c, v = np.broadcast_arrays(rows, cols, vals)
-        self.rows.append(r.ravel())
-        self.cols.append(c.ravel())
-        self.vals.append(v.ravel().astype(float))
-
-    def csc(self, n_rows: int, n_cols: int) -> sp.csc_matrix:
-        """The matrix in canonical CSC form; entries that are exactly zero are left out."""
-        v = np.concatenate(self.vals)
-        keep = v != 0.0
-        r, c, v = np.concatenate(self.rows)[keep], np.concatenate(self.cols)[keep], v[keep]
-        order = np.lexsort((r, c))
-        r, c, v = r[order], c[order], v[order]
-        if np.any((np.diff(c) == 0) & (np.diff(r) == 0)):  # a repeated entry: let scipy sum it
-            return _canonical(sp.coo_matrix((v, (r, c)), shape=(n_rows, n_cols)))
-        indptr = np.searchsorted(c, np.arange(n_cols + 1))
-        matrix = sp.csc_matrix((v, r, indptr), shape=(n_rows, n_cols))
-        matrix.has_sorted_indices = True
-        return matrix
-
-
-def _canonical(matrix: sp.spmatrix) -> sp.csc_matrix:
-    """CSC with sorted indices, duplicates summed and explicit zeros dropped."""
-    out = sp.csc_matrix(matrix)
-    out.sum_duplicates()
-    out.eliminate_zeros()
-    out.sort_indices()
-    return out

@@ -201,14 +201,14 @@ class RGOCP:
             as_finite_array(self.nominal_endpoint, "nominal_endpoint", (d,)),
         )
         put(self, "delta_nom", as_positive_float(self.delta_nom, "delta_nom", allow_zero=True))
-        if self.containment not in CONTAINMENTS:
-            raise InvalidInputError(
-                f"Expected `containment` to be one of {CONTAINMENTS}, got {self.containment!r}."
-            )
-        if self.offsets not in OFFSETS:
-            raise InvalidInputError(
-                f"Expected `offsets` to be one of {OFFSETS}, got {self.offsets!r}."
-            )
+        for name, allowed in (
+            ("containment", CONTAINMENTS),
+            ("offsets", OFFSETS),
+            ("control_set", CONTROL_SETS),
+        ):
+            if getattr(self, name) not in allowed:
+                got = getattr(self, name)
+                raise InvalidInputError(f"Expected `{name}` to be one of {allowed}, got {got!r}.")
         start = as_positive_int(self.offset_start, "offset_start", 0)
         if start >= self.N:
             raise InvalidInputError(
@@ -241,10 +241,6 @@ class RGOCP:
                     "rows (or non-unit ones)."
                 )
             put(self, "directions", s)
-        if self.control_set not in CONTROL_SETS:
-            raise InvalidInputError(
-                f"Expected `control_set` to be one of {CONTROL_SETS}, got {self.control_set!r}."
-            )
         if self.v_max is not None:
             put(self, "v_max", as_positive_float(self.v_max, "v_max"))
             if self.dynamics.velocity_indices is None:

@@ -228,7 +228,7 @@ def test_status_words_are_stable_and_read_back():
         Status.parse("fine")
 
 
-# -- BackendSolver's failure path ---------------------------------------------------------------
+# -- a program's failure path -----------------------------------------------------------------
 
 #: Clarabel cannot make progress with steps this short: cvxpy raises SolverError.
 STUCK = {"max_step_fraction": 1e-12}

@@ -187,7 +187,9 @@ def solve_nlp(
     elif p.v_max is not None:
         # As the SCP's sampled formulation: |v_j(t_k)| + R kappa_k <= v_max on every sample,
         # kappa the padding per unit radius of the sampled set at zero controls.
-        kappa = _sampled_padding(p)[1:, vel]  # (N, c)
+        from .scp_sampled import sampled_padding
+
+        kappa = sampled_padding(p)[1:, vel]  # (N, c)
         for Xj in X:
             v = Xj[vel.tolist(), :]  # (c, N)
             margin = R * ca.DM(kappa.T)
@@ -272,23 +274,6 @@ def _rk4_interval(ca: Any, p: RGOCP) -> Any:
     interval = ca.Function("rk4_interval", [x, u], [state])
     mapped = interval.map(p.N)
     return lambda previous, controls: mapped(previous, controls)
-
-
-def _sampled_padding(p: RGOCP) -> np.ndarray:
-    """The per-component padding per unit radius of the SCP's sampled formulation, (N+1, n)."""
-    from ..geometry.covers import covering_angle
-    from ..reach.rollouts import rollouts
-
-    return rollouts(
-        p.dynamics,
-        p.x0,
-        np.zeros((p.N, p.dynamics.n_control)),
-        1.0,
-        p.directions,
-        p.dt,
-        covering_angle=covering_angle(p.directions),
-        lipschitz=p.lipschitz,
-    ).component_pad
 
 
 def _flat(states: np.ndarray) -> np.ndarray:

@@ -52,7 +52,7 @@ from .clarabel_form import DirectFormulation, Pattern, PersistentClarabel
 from .problem import RGOCP
 from .result import normalise_rows
 
-__all__ = ["SampledFormulation"]
+__all__ = ["SampledFormulation", "sampled_padding"]
 
 
 class SampledFormulation(DirectFormulation):
@@ -97,16 +97,11 @@ class SampledFormulation(DirectFormulation):
         self.shapes = {"u": (N, m), "R_delta": (), "lam": (V, M)}
         self.pos = np.asarray(p.position_indices)
         d = len(self.pos)
-        self.kappa = sampled_rollouts(
-            p.dynamics,
-            p.x0,
-            np.zeros((N, m)),
-            1.0,
-            S,
-            p.dt,
-            covering_angle=_covering_angle(p),
-            lipschitz=p.lipschitz,
-        ).component_pad  # (N+1, n) per unit radius
+        if m != 3:
+            raise InvalidInputError(
+                "The SCP's padding needs 3-D controls to certify its directions."
+            )
+        self.kappa = sampled_padding(p)  # (N+1, n) per unit radius
         self.limits = _limit_rows(p)  # (a, sign, signed bound) per limit
         L = len(self.limits) * J * (N + 1) + 2 * d  # limit rows, then the endpoint rows
 
@@ -382,9 +377,19 @@ def _limit_rows(p: RGOCP) -> list[tuple[int, float, float]]:
     return rows
 
 
-def _covering_angle(p: RGOCP) -> float:
+def sampled_padding(p: RGOCP) -> np.ndarray:
+    """``kappa``: the per-component padding of the sampled limits per unit radius, (N+1, n),
+    from :func:`~rgocp.reach.rollouts.rollouts` at zero controls (an estimate, not a bound,
+    without Lipschitz constants)."""
     from ..geometry.covers import covering_angle
 
-    if p.dynamics.n_control != 3:
-        raise InvalidInputError("The SCP's padding needs 3-D controls to certify its directions.")
-    return covering_angle(p.directions)
+    return sampled_rollouts(
+        p.dynamics,
+        p.x0,
+        np.zeros((p.N, p.dynamics.n_control)),
+        1.0,
+        p.directions,
+        p.dt,
+        covering_angle=covering_angle(p.directions),
+        lipschitz=p.lipschitz,
+    ).component_pad

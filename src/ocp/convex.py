@@ -69,7 +69,7 @@ class ConvexRGOCP(Program):
     def _build(self, model: tuple | None) -> None:
         p = self.problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-        self.solver = self.backend.solver
+        self.solver = self.diagnosis_solver = self.backend.solver
         self.model = discrete_model(p) if model is None else check_model(model, N, n, m)
         self.response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
         self.containment = make_containment(p, self.response.endpoint(p.position_indices))

@@ -172,6 +172,8 @@ class Program(Resolvable):
     method: ClassVar[str] = "convex"
     #: Names of the family's own options (not the solver's), passed to ``_build``.
     own_options: ClassVar[tuple[str, ...]] = ()
+    #: The cvxpy solver of the infeasibility diagnosis (:mod:`~rgocp.ocp.diagnosis`).
+    diagnosis_solver = "CLARABEL"
 
     def __init__(
         self,
@@ -221,9 +223,9 @@ class Program(Resolvable):
         if status is Status.INFEASIBLE and self.diagnose:
             from .diagnosis import diagnose  # cvxpy, for the infeasible case only
 
-            solver = self.backend.solver if self.family == "cvxpy" else "CLARABEL"
             solved = with_values(self.problem, self.target, self.endpoint, self.x0)
-            message = f"{diagnose(solved, solver, model=self.model)} ({message})"
+            why = diagnose(solved, self.diagnosis_solver, model=self.model)
+            message = f"{why} ({message})"
         point = self.answer
         Lambda = None
         if point is not None and point.mu is not None:

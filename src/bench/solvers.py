@@ -287,9 +287,6 @@ def _cell(problem: RGOCP, backend: str, repeat: int, budget_s: float) -> dict[st
         for key in times:
             times[key].append(result.timings_ms[key])
     answer = solver.answer
-    if answer is None and result.status == "solved":
-        # The conic path keeps no raw point (it re-checks inside); its result's is the answer.
-        answer = (result.u_nominal, result.x_nominal, float(result.R_delta), None)
     resolve = []
     rng = np.random.default_rng(0)
     for _ in range(runs):

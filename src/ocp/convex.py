@@ -126,7 +126,8 @@ class ConvexRGOCP(Program):
             status, words, stats = Status.SOLVER_ERROR, str(exc), None
         else:
             status = map_status(_STATUS, problem.status, f"cvxpy ({self.solver})")
-            words, stats = f"{self.backend.name}: {problem.status}", problem.solver_stats
+            words = "" if status is Status.OPTIMAL else problem.status
+            stats = problem.solver_stats
         elapsed = perf_counter() - start
         known = [] if stats is None else [stats.setup_time, stats.solve_time]
         known = [t for t in known if t is not None]

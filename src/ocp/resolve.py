@@ -217,9 +217,9 @@ class Program(Resolvable):
         clock: tuple[float, float, float | None] | None = None,
         iterations: int = 1,
     ) -> RGOCPResult:
-        """The result of this solve through the gate: the solver's ``words`` told in rgocp's,
-        an infeasible problem diagnosed (:attr:`diagnose`), :attr:`answer` re-checked."""
-        message = f"{_TOLD[status]} ({words})"
+        """The result of this solve through the gate: the solver's ``words`` (if any) told in
+        rgocp's, an infeasible problem diagnosed (:attr:`diagnose`), :attr:`answer` re-checked."""
+        message = _TOLD[status] + (f" ({words})" if words else "")
         if status is Status.INFEASIBLE and self.diagnose:
             from .diagnosis import diagnose  # cvxpy, for the infeasible case only
 

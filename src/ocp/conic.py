@@ -116,8 +116,8 @@ class ConicRGOCP(Program):
     def _solve(
         self, target: object, nominal_endpoint: np.ndarray | None, x0: np.ndarray | None
     ) -> RGOCPResult:
-        """See :meth:`Resolvable.solve`: only ``b`` changes; a target with more hull vertices
-        than the built cones rebuilds the solver (with ``spare`` more)."""
+        """See :meth:`~rgocp.ocp.resolve.Program.solve`: only ``b`` changes; a target with
+        more hull vertices than the built cones rebuilds the solver (with ``spare`` more)."""
         build = self._build_time()
         start = perf_counter()
         qp = self.qp

@@ -249,7 +249,7 @@ class RGOCPQP:
     ) -> None:
         """Rewrite the vector entries that hold the target, the endpoint and the initial state.
 
-        The arguments are those of :meth:`~rgocp.ocp.resolve.Resolvable.solve`. For the sampled
+        The arguments are those of :meth:`~rgocp.ocp.resolve.Program.solve`. For the sampled
         containment the target's outer polytope must have as many vertices as the built program
         (else :class:`~rgocp.errors.InvalidInputError`; build a new one).
         """
@@ -346,7 +346,7 @@ class QPRGOCP(Program):
     def _solve(
         self, target: object, nominal_endpoint: np.ndarray | None, x0: np.ndarray | None
     ) -> RGOCPResult:
-        """See :meth:`Resolvable.solve`: only vectors change. The result has
+        """See :meth:`~rgocp.ocp.resolve.Program.solve`: only vectors change. The result has
         ``backend="qp:<solver>"``; ``timings_ms`` adds ``solver``: its own setup and solve."""
         import qpsolvers
 

@@ -2,12 +2,12 @@
 
 A solver object (the cvxpy program, the sparse QP, the conic program, the IPOPT baseline) is
 built for a problem's structure and re-solved with new values: the target set, the target's
-nominal endpoint, the initial state. :class:`Resolvable` holds that call, validates the values
-against the problem (:meth:`~rgocp.ocp.RGOCP.checked_update`) and hands them to the solver's own
-``_solve``; the values given persist to the next solve. :class:`Program` is the base of every
-family of :mod:`~rgocp.ocp.registry`: it checks the problem, the backend and its options once,
-keeps what a solve reports, and hands each answer to the certification gate
-(:func:`~rgocp.ocp.assemble.assemble`).
+nominal endpoint, the initial state. :class:`Program`, the base of every family of
+:mod:`~rgocp.ocp.registry`, checks the problem, the backend and its options once, holds that
+call (:meth:`Program.solve` validates the values against the problem,
+:meth:`~rgocp.ocp.RGOCP.checked_update`, and hands them to the family's own ``_solve``; the
+values given persist to the next solve), keeps what a solve reports, and hands each answer to
+the certification gate (:func:`~rgocp.ocp.assemble.assemble`).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from .problem import RGOCP
 from .registry import BACKENDS, Backend, check_options, get_backend
 from .result import RGOCPResult, normalise_rows
 
-__all__ = ["Answer", "Program", "Resolvable", "with_values"]
+__all__ = ["Answer", "Program", "with_values"]
 
 
 class Answer(NamedTuple):
@@ -46,14 +46,60 @@ def with_values(problem: RGOCP, target: Any, nominal_endpoint: Any, x0: Any) -> 
     return problem.replace(**changes) if changes else problem
 
 
-class Resolvable:
-    """Base of the solvers built once: ``solve(target, nominal_endpoint, x0)``.
+#: How rgocp tells each status of a solve, before the solver's own words in parentheses.
+_TOLD = {
+    Status.OPTIMAL: "optimal",
+    Status.OPTIMAL_INACCURATE: "the solver stopped at reduced accuracy",
+    Status.INFEASIBLE: "the solver reports the problem infeasible",
+    Status.USER_LIMIT: "the solver stopped at its iteration or time limit",
+    Status.SOLVER_ERROR: "the solver failed",
+}
 
-    Subclasses set ``problem`` (an RGOCP) and implement ``_solve(target, nominal_endpoint, x0)``,
-    which receives validated values (None where unchanged).
+
+def family_backend(family: str, solver: object, owner: str) -> Backend:
+    """The installed backend of ``family`` called ``solver``: a registry name, its bare solver
+    name (``"piqp"`` for ``"qp:piqp"``), or a bare cvxpy alias; else why not."""
+    if not isinstance(solver, str):
+        raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
+    own = f"{family}:{solver.strip().lower()}"
+    backend = get_backend(own if own in BACKENDS else solver)
+    if backend.family != family:
+        raise InvalidInputError(
+            f"Expected `solver` to be a {family} backend for {owner}, got {solver!r}: use "
+            "rgocp.ocp.make_solver (or solve) for the other families."
+        )
+    return backend
+
+
+class Program:
+    """A convex RG-OCP built once for one backend of one family of the registry.
+
+    Parameters
+    ----------
+    problem : RGOCP
+        One that the family takes (:meth:`~rgocp.ocp.registry.Family.supports`; its dynamics
+        are not asked about when ``model`` is given).
+    solver : str, optional
+        A backend of the family (``"qp:piqp"``), its bare solver name (``"piqp"``), or a bare
+        cvxpy name (``"CLARABEL"``); the family's default otherwise.
+    model : (A, B, c), optional
+        A discrete affine model ``x_{k+1} = A_k x_k + B_k u_k + c_k`` with shapes (N, n, n),
+        (N, n, m), (N, n) (``c`` may be None) to pose the program on instead of the exact
+        discretisation of linear dynamics: the nonlinear SCP's start, the dynamics linearised
+        about a nominal.
+    **settings
+        Solver options over the backend's defaults, checked once by
+        :func:`~rgocp.ocp.registry.check_options` (an unknown name raises
+        :class:`~rgocp.errors.InvalidInputError` naming the valid ones), and the family's own
+        options (:attr:`own_options`).
 
     Attributes
     ----------
+    backend : Backend
+    settings : dict
+        The solver's options in force.
+    build_ms : float
+        Time to build the program, ms.
     diagnose : bool
         Explain an infeasible answer by the limits that would make it feasible (a cvxpy solve
         per limit, about 100 ms); a caller with a deadline sets it False on its instance and
@@ -68,8 +114,39 @@ class Resolvable:
         The solver's iterations in the last solve, when it reports them.
     """
 
-    problem: Any
+    #: The family's name in the registry, and the backend taken when none is named.
+    family: ClassVar[str]
+    default: ClassVar[str]
+    #: ``method`` of the results.
+    method: ClassVar[str] = "convex"
+    #: Names of the family's own options (not the solver's), passed to ``_build``.
+    own_options: ClassVar[tuple[str, ...]] = ()
+    #: The cvxpy solver of the infeasibility diagnosis (:mod:`~rgocp.ocp.diagnosis`).
+    diagnosis_solver = "CLARABEL"
     diagnose: bool = True
+
+    def __init__(
+        self,
+        problem: RGOCP,
+        solver: str | None = None,
+        *,
+        model: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None,
+        **settings: Any,
+    ) -> None:
+        start = perf_counter()
+        owner = type(self).__name__
+        self.backend = family_backend(self.family, solver or self.default, owner)
+        self.backend.formulation.require(problem, affine_model=model is not None)
+        own = {k: settings.pop(k) for k in self.own_options if k in settings}
+        self.problem = problem
+        self.settings = check_options(self.backend, settings)
+        self.answer: Answer | None = None
+        self.solver_ms = float("nan")
+        self.solver_iterations: int | None = None
+        self._solves = 0
+        self._build(model, **own)
+        self._build_s = perf_counter() - start
+        self.build_ms = 1e3 * self._build_s
 
     def solve(
         self,
@@ -103,100 +180,9 @@ class Resolvable:
 
     def _solve(
         self, target: object, nominal_endpoint: np.ndarray | None, x0: np.ndarray | None
-    ) -> RGOCPResult:  # pragma: no cover - every subclass implements it
+    ) -> RGOCPResult:  # pragma: no cover - every family implements it
+        """The family's solve, with validated values (None where unchanged)."""
         raise NotImplementedError
-
-
-#: How rgocp tells each status of a solve, before the solver's own words in parentheses.
-_TOLD = {
-    Status.OPTIMAL: "optimal",
-    Status.OPTIMAL_INACCURATE: "the solver stopped at reduced accuracy",
-    Status.INFEASIBLE: "the solver reports the problem infeasible",
-    Status.USER_LIMIT: "the solver stopped at its iteration or time limit",
-    Status.SOLVER_ERROR: "the solver failed",
-}
-
-
-def family_backend(family: str, solver: object, owner: str) -> Backend:
-    """The installed backend of ``family`` called ``solver``: a registry name, its bare solver
-    name (``"piqp"`` for ``"qp:piqp"``), or a bare cvxpy alias; else why not."""
-    if not isinstance(solver, str):
-        raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
-    own = f"{family}:{solver.strip().lower()}"
-    backend = get_backend(own if own in BACKENDS else solver)
-    if backend.family != family:
-        raise InvalidInputError(
-            f"Expected `solver` to be a {family} backend for {owner}, got {solver!r}: use "
-            "rgocp.ocp.make_solver (or solve) for the other families."
-        )
-    return backend
-
-
-class Program(Resolvable):
-    """A convex RG-OCP built once for one backend of one family of the registry.
-
-    Parameters
-    ----------
-    problem : RGOCP
-        One that the family takes (:meth:`~rgocp.ocp.registry.Family.supports`; its dynamics
-        are not asked about when ``model`` is given).
-    solver : str, optional
-        A backend of the family (``"qp:piqp"``), its bare solver name (``"piqp"``), or a bare
-        cvxpy name (``"CLARABEL"``); the family's default otherwise.
-    model : (A, B, c), optional
-        A discrete affine model ``x_{k+1} = A_k x_k + B_k u_k + c_k`` with shapes (N, n, n),
-        (N, n, m), (N, n) (``c`` may be None) to pose the program on instead of the exact
-        discretisation of linear dynamics: the nonlinear SCP's start, the dynamics linearised
-        about a nominal.
-    **settings
-        Solver options over the backend's defaults, checked once by
-        :func:`~rgocp.ocp.registry.check_options` (an unknown name raises
-        :class:`~rgocp.errors.InvalidInputError` naming the valid ones), and the family's own
-        options (:attr:`own_options`).
-
-    Attributes
-    ----------
-    backend : Backend
-    settings : dict
-        The solver's options in force.
-    build_ms : float
-        Time to build the program, ms.
-    answer, solver_ms, solver_iterations
-        See :class:`Resolvable`.
-    """
-
-    #: The family's name in the registry, and the backend taken when none is named.
-    family: ClassVar[str]
-    default: ClassVar[str]
-    #: ``method`` of the results.
-    method: ClassVar[str] = "convex"
-    #: Names of the family's own options (not the solver's), passed to ``_build``.
-    own_options: ClassVar[tuple[str, ...]] = ()
-    #: The cvxpy solver of the infeasibility diagnosis (:mod:`~rgocp.ocp.diagnosis`).
-    diagnosis_solver = "CLARABEL"
-
-    def __init__(
-        self,
-        problem: RGOCP,
-        solver: str | None = None,
-        *,
-        model: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None,
-        **settings: Any,
-    ) -> None:
-        start = perf_counter()
-        owner = type(self).__name__
-        self.backend = family_backend(self.family, solver or self.default, owner)
-        self.backend.formulation.require(problem, affine_model=model is not None)
-        own = {k: settings.pop(k) for k in self.own_options if k in settings}
-        self.problem = problem
-        self.settings = check_options(self.backend, settings)
-        self.answer: Answer | None = None
-        self.solver_ms = float("nan")
-        self.solver_iterations: int | None = None
-        self._solves = 0
-        self._build(model, **own)
-        self._build_s = perf_counter() - start
-        self.build_ms = 1e3 * self._build_s
 
     def _build(self, model: tuple | None, **own: Any) -> None:  # pragma: no cover
         """Pose the program; sets ``model`` and ``certifier`` and the values in force,

@@ -293,10 +293,12 @@ class NLPRGOCP(Program):
     family = "nlp"
     default = "nlp:ipopt"
     method = "nlp"
+    own_options = ("initial_radius",)
 
-    def _build(self, model: tuple | None) -> None:
+    def _build(self, model: tuple | None, initial_radius: float | None = None) -> None:
         if model is not None:
             raise InvalidInputError("Expected no `model` for the IPOPT baseline, got one.")
+        self._initial_radius = initial_radius
         p = self.problem
         self.model, self.certifier = None, Certifier(p)
         self.target, self.endpoint, self.x0 = p.target, p.nominal_endpoint, p.x0
@@ -306,7 +308,9 @@ class NLPRGOCP(Program):
         self.problem = problem = with_values(self.problem, target, nominal_endpoint, x0)
         self.target, self.endpoint, self.x0 = problem.target, problem.nominal_endpoint, problem.x0
         start = perf_counter()
-        out = solve_nlp(problem, whole_set=True, **self.settings)
+        out = solve_nlp(
+            problem, whole_set=True, initial_radius=self._initial_radius, **self.settings
+        )
         elapsed = perf_counter() - start
         self.solver_ms = 1e3 * out["solve_s"]
         self.solver_iterations = out["iterations"]

@@ -4,11 +4,8 @@ Every backend is named ``"<family>:<solver>"`` (the names of ``rgocp bench``, of
 :func:`rgocp.ocp.solve`, of ``rgocp solve --solver`` and of a scenario's ``solver.solver``),
 and its entry says what it needs (modules, the pip package), what its family can take (as data,
 :class:`Family`, matched against the problem by :meth:`Family.supports`) and which options its
-solver accepts (read from the solver's own settings object where it has one: Clarabel's
-``DefaultSettings``, PIQP's and ProxQP's ``Settings``, OSQP's ``OSQPSettings``, HiGHS'
-``HighsOptions``, DAQP's signature; from its documentation otherwise, ECOS, SCS; IPOPT checks
-its own names when CasADi builds the solver). The order of :data:`BACKENDS` is the preference
-order of ``solver="auto"``.
+solver accepts (read from the solver's settings object or signature where it has one, from its
+documentation otherwise; IPOPT checks its own names when CasADi builds the solver).
 
 This module imports no formulation and no solver at import time: the formulations
 (:mod:`~rgocp.ocp.convex`, :mod:`~rgocp.ocp.qp`, :mod:`~rgocp.ocp.conic`, :mod:`~rgocp.ocp.nlp`)
@@ -108,7 +105,7 @@ class Family:
         if not found:
             return None
         key, expected, got = found[0]
-        reason = self.why.get(key, "")
+        reason = self.why.get(key, _WHY.get(key, ""))
         return (
             f"Expected `problem.{key}` to be {expected} for the {self.name} backends, got {got}"
             + (f": {reason}." if reason else ".")
@@ -132,12 +129,14 @@ def _words(values: tuple[str, ...]) -> str:
     return " or ".join(repr(v) for v in values)
 
 
+#: Why a family cannot take a feature, unless it says otherwise.
+_WHY = {"dynamics": "nonlinear dynamics need method='scp'"}
+
 #: The formulations, by name.
 FAMILIES: dict[str, Family] = {
     "cvxpy": Family(
         "cvxpy",
         ("cvxpy",),
-        why={"dynamics": "nonlinear dynamics need method='scp'"},
     ),
     "qp": Family(
         "qp",
@@ -146,7 +145,6 @@ FAMILIES: dict[str, Family] = {
         containments=("facets", "sampled"),
         obstacles=False,
         why={
-            "dynamics": "nonlinear dynamics need method='scp'",
             "control_set": f"a ball control set is a second-order cone; {_CONIC_HINT}",
             "obstacles": f"their RTC rows hold norms; {_CONIC_HINT}",
             "containment": (
@@ -163,7 +161,6 @@ FAMILIES: dict[str, Family] = {
         containments=("exact",),
         obstacles=False,
         why={
-            "dynamics": "nonlinear dynamics need method='scp'",
             "control_set": _CONIC_HINT,
             "obstacles": _CONIC_HINT,
             "containment": "use a qp backend (e.g. solver='qp:piqp') for it",
@@ -223,15 +220,14 @@ def _osqp_options() -> frozenset[str]:
     return names | {"polish", "warm_start", "solver_type", "cg_preconditioner"}
 
 
-def _proxqp_options() -> frozenset[str]:
-    # The keywords of proxsuite.proxqp.sparse.solve, which qpsolvers forwards (its signature is
-    # not introspectable), and qpsolvers' `backend` switch.
-    return frozenset(
-        "eps_abs eps_rel rho mu_eq mu_in verbose compute_preconditioner compute_timings "
-        "max_iter initial_guess sparse_backend check_duality_gap eps_duality_gap_abs "
-        "eps_duality_gap_rel primal_infeasibility_solving default_H_eigenvalue_estimate "
-        "backend".split()
-    )
+#: The keywords of proxsuite.proxqp.sparse.solve, which qpsolvers forwards (its signature is not
+#: introspectable), and qpsolvers' `backend` switch.
+_PROXQP_OPTIONS = frozenset(
+    "eps_abs eps_rel rho mu_eq mu_in verbose compute_preconditioner compute_timings "
+    "max_iter initial_guess sparse_backend check_duality_gap eps_duality_gap_abs "
+    "eps_duality_gap_rel primal_infeasibility_solving default_H_eigenvalue_estimate "
+    "backend".split()
+)
 
 
 def _highs_options() -> frozenset[str]:
@@ -248,18 +244,15 @@ def _daqp_options() -> frozenset[str]:
     return frozenset(inspect.signature(daqp.solve).parameters) - data
 
 
-def _ecos_options() -> frozenset[str]:
-    return frozenset(
-        "max_iters abstol reltol feastol abstol_inacc reltol_inacc feastol_inacc".split()
-    )
-
-
-def _scs_options() -> frozenset[str]:
-    return frozenset(
-        "max_iters eps_abs eps_rel eps_infeas alpha rho_x scale adaptive_scale normalize "
-        "acceleration_lookback acceleration_interval time_limit_secs warm_start "
-        "write_data_filename log_csv_filename".split()
-    )
+#: ECOS' and SCS' options, from their documentation (neither has a settings object).
+_ECOS_OPTIONS = frozenset(
+    "max_iters abstol reltol feastol abstol_inacc reltol_inacc feastol_inacc".split()
+)
+_SCS_OPTIONS = frozenset(
+    "max_iters eps_abs eps_rel eps_infeas alpha rho_x scale adaptive_scale normalize "
+    "acceleration_lookback acceleration_interval time_limit_secs warm_start "
+    "write_data_filename log_csv_filename".split()
+)
 
 
 @dataclass(frozen=True)
@@ -281,9 +274,9 @@ class Backend:
     settings : mapping
         Defaults passed to the solver, overridden by the caller's options. They are what
         the benchmark measures; see each entry for why.
-    option_names : callable or None
-        Returns the option names the solver takes; None when the solver checks them itself
-        up front (IPOPT, through CasADi).
+    option_names : callable, collection or None
+        The option names the solver takes (or what returns them, read from the solver's
+        settings); None when the solver checks them itself up front (IPOPT, through CasADi).
     """
 
     name: str
@@ -292,7 +285,7 @@ class Backend:
     module: str
     package: str
     settings: Mapping[str, Any] = field(default_factory=dict)
-    option_names: Callable[[], Collection[str]] | None = None
+    option_names: Callable[[], Collection[str]] | Collection[str] | None = None
 
     @property
     def formulation(self) -> Family:
@@ -311,8 +304,10 @@ class Backend:
         return f"pip install {self.package}"
 
 
-def _entries() -> dict[str, Backend]:
-    entries = [
+#: Every backend rgocp knows, installed or not.
+BACKENDS: dict[str, Backend] = {
+    b.name: b
+    for b in (
         Backend(
             "cvxpy:clarabel",
             "cvxpy",
@@ -321,7 +316,7 @@ def _entries() -> dict[str, Backend]:
             "clarabel",
             option_names=_clarabel_options,
         ),
-        Backend("cvxpy:ecos", "cvxpy", "ECOS", "ecos", "ecos", option_names=_ecos_options),
+        Backend("cvxpy:ecos", "cvxpy", "ECOS", "ecos", "ecos", option_names=_ECOS_OPTIONS),
         # SCS's defaults (1e-4) leave a relative cost error of 4e-5 on the paper problem;
         # 1e-8 agrees with the interior-point solvers to 2e-9.
         Backend(
@@ -331,7 +326,7 @@ def _entries() -> dict[str, Backend]:
             "scs",
             "scs",
             {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iters": 200_000},
-            _scs_options,
+            _SCS_OPTIONS,
         ),
         Backend("qp:piqp", "qp", "piqp", "piqp", "piqp", option_names=_piqp_options),
         # Defaults stop OSQP at 4000 iterations, inaccurate; its polish step fails on this
@@ -354,7 +349,7 @@ def _entries() -> dict[str, Backend]:
             "proxsuite",
             "proxsuite",
             {"eps_abs": 1e-9},
-            _proxqp_options,
+            _PROXQP_OPTIONS,
         ),
         Backend(
             "qp:highs", "qp", "highs", "highspy", "highspy", {"output_flag": False}, _highs_options
@@ -373,12 +368,8 @@ def _entries() -> dict[str, Backend]:
             option_names=_clarabel_options,
         ),
         Backend("nlp:ipopt", "nlp", "ipopt", "casadi", "casadi"),
-    ]
-    return {b.name: b for b in entries}
-
-
-#: Every backend rgocp knows, installed or not.
-BACKENDS: dict[str, Backend] = _entries()
+    )
+}
 
 #: Bare cvxpy solver names, aliases of their ``cvxpy:`` entry.
 _ALIASES = {b.solver.lower(): b.name for b in BACKENDS.values() if b.family == "cvxpy"}
@@ -477,7 +468,8 @@ def check_options(backend: Backend, options: Mapping[str, Any] | None) -> dict[s
         if backend.name == "nlp:ipopt":
             _check_ipopt_options(options)
         return {**backend.settings, **options}
-    valid = sorted(backend.option_names())
+    names = backend.option_names
+    valid = sorted(names() if callable(names) else names)
     unknown = [key for key in options if key not in valid]
     if unknown:
         close = difflib.get_close_matches(unknown[0], valid, n=3)
@@ -489,20 +481,15 @@ def check_options(backend: Backend, options: Mapping[str, Any] | None) -> dict[s
     return {**backend.settings, **options}
 
 
-#: Options of the IPOPT baseline that are not IPOPT's.
-_NLP_OWN = ("initial_radius",)
-
-
 def _check_ipopt_options(options: Mapping[str, Any]) -> None:
     """Build a one-variable IPOPT solver with ``options``: CasADi rejects an unknown name."""
     import casadi as ca
 
-    ipopt = {k: v for k, v in options.items() if k not in _NLP_OWN}
-    if not ipopt:
+    if not options:
         return
     x = ca.SX.sym("x")
     try:
-        ca.nlpsol("check", "ipopt", {"x": x, "f": x**2}, {"ipopt": ipopt, "print_time": False})
+        ca.nlpsol("check", "ipopt", {"x": x, "f": x**2}, {"ipopt": options, "print_time": False})
     except RuntimeError as exc:
         message = str(exc).strip().splitlines()[-1].split(": ", 1)[-1]
         raise InvalidInputError(

@@ -24,7 +24,7 @@ from rgocp.ocp import (
     residuals,
     solve,
 )
-from rgocp.ocp import backends as bk
+from rgocp.ocp import registry as bk
 from rgocp.ocp.residuals import RESIDUAL_TOL
 from rgocp.ocp.solve import AUTO_ORDER, pick_backend
 from rgocp.status import Status, map_status
@@ -228,7 +228,7 @@ def test_status_words_are_stable_and_read_back():
         Status.parse("fine")
 
 
-# -- BackendSolver's failure path ---------------------------------------------------------------
+# -- a program's failure path -----------------------------------------------------------------
 
 #: Clarabel cannot make progress with steps this short: cvxpy raises SolverError.
 STUCK = {"max_step_fraction": 1e-12}
@@ -466,8 +466,8 @@ def test_every_status_table_covers_its_solvers_codes():
 
     codes = [m for m in dir(clarabel.SolverStatus) if m[0].isupper()]
     assert set(codes) == set(CLARABEL_STATUS)
-    assert clarabel_status(clarabel.SolverStatus.CallbackTerminated)[0] is Status.USER_LIMIT
-    assert QP_STATUS["clarabel"][1] == {k: v for k, (v, _) in CLARABEL_STATUS.items()}
+    assert clarabel_status(clarabel.SolverStatus.CallbackTerminated) is Status.USER_LIMIT
+    assert QP_STATUS["clarabel"][1] is CLARABEL_STATUS
     s = cp.settings
     cvxpy_codes = {*s.SOLUTION_PRESENT, *s.INF_OR_UNB, *s.ERROR, *s.INACCURATE}
     cvxpy_codes |= {s.INFEASIBLE, s.UNBOUNDED}

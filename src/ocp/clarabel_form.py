@@ -1,16 +1,16 @@
-r"""Programs written straight in Clarabel's standard form, built once and updated in place.
+r"""Programs written straight in a solver's standard form, built once and updated in place.
 
 Clarabel solves ``min z'Pz/2 + q'z`` subject to ``Az + s = b``, ``s`` in a product of cones.
 The paths that skip cvxpy (:mod:`rgocp.ocp.conic`, the nonlinear SCP subproblems of
 :mod:`rgocp.ocp.scp_sampled` and :mod:`rgocp.ocp.scp_certified`) assemble ``A`` once from
 blocks of COO entries with a fixed sparsity pattern (:class:`Pattern`), then change only its
 numbers and ``q``, ``b`` between solves; :class:`PersistentClarabel` keeps one solver with its
-symbolic factorisation for all of them (Clarabel allows data updates with presolve off).
+symbolic factorisation for all of them (Clarabel allows data updates with presolve off). The
+sparse QP of :mod:`rgocp.ocp.qp` gathers its matrices the same way (:meth:`Pattern.csc`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from time import perf_counter
 from typing import Any
@@ -18,43 +18,43 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import InvalidInputError
 from ..sequential.direct import Solution
 from ..status import Status, map_status
+from .registry import BACKENDS, check_options
 
 __all__ = [
     "CLARABEL_STATUS",
     "ClarabelOutcome",
+    "DirectFormulation",
     "Pattern",
     "PersistentClarabel",
+    "canonical",
     "clarabel_settings",
     "clarabel_status",
-    "subproblem_solution",
 ]
 
 
-#: Clarabel's ``SolverStatus`` names -> (status, reason): the one table of every Clarabel path
+#: Clarabel's ``SolverStatus`` names -> status: the one table of every Clarabel path
 #: (``conic:clarabel``, the nonlinear SCP subproblems, ``qp:clarabel`` through qpsolvers).
-CLARABEL_STATUS: dict[str, tuple[Status, str]] = {
-    "Solved": (Status.OPTIMAL, "optimal"),
-    "AlmostSolved": (Status.OPTIMAL_INACCURATE, "the solver stopped at reduced accuracy"),
-    "PrimalInfeasible": (Status.INFEASIBLE, "the solver proved the problem infeasible"),
-    "AlmostPrimalInfeasible": (Status.INFEASIBLE, "the solver found the problem nearly infeasible"),
-    "DualInfeasible": (Status.SOLVER_ERROR, "the solver found the problem unbounded"),
-    "AlmostDualInfeasible": (Status.SOLVER_ERROR, "the solver found the problem nearly unbounded"),
-    "MaxIterations": (Status.USER_LIMIT, "the solver reached its iteration limit"),
-    "MaxTime": (Status.USER_LIMIT, "the solver reached its time limit"),
-    "CallbackTerminated": (Status.USER_LIMIT, "a callback stopped the solver"),
-    "NumericalError": (Status.SOLVER_ERROR, "the solver hit a numerical error"),
-    "InsufficientProgress": (Status.SOLVER_ERROR, "the solver made insufficient progress"),
-    "Unsolved": (Status.SOLVER_ERROR, "the solver did not run"),
+CLARABEL_STATUS: dict[str, Status] = {
+    "Solved": Status.OPTIMAL,
+    "AlmostSolved": Status.OPTIMAL_INACCURATE,
+    "PrimalInfeasible": Status.INFEASIBLE,
+    "AlmostPrimalInfeasible": Status.INFEASIBLE,
+    "DualInfeasible": Status.SOLVER_ERROR,  # unbounded: the cost is bounded below
+    "AlmostDualInfeasible": Status.SOLVER_ERROR,
+    "MaxIterations": Status.USER_LIMIT,
+    "MaxTime": Status.USER_LIMIT,
+    "CallbackTerminated": Status.USER_LIMIT,
+    "NumericalError": Status.SOLVER_ERROR,
+    "InsufficientProgress": Status.SOLVER_ERROR,
+    "Unsolved": Status.SOLVER_ERROR,
 }
 
 
-def clarabel_status(code: Any) -> tuple[Status, str]:
-    """(status, reason) of a Clarabel ``SolverStatus``; an unmapped code is a SolverError."""
-    status = map_status({k: v[0] for k, v in CLARABEL_STATUS.items()}, str(code), "Clarabel")
-    return status, CLARABEL_STATUS[str(code)][1]
+def clarabel_status(code: Any) -> Status:
+    """The status of a Clarabel ``SolverStatus``; an unmapped code is a SolverError."""
+    return map_status(CLARABEL_STATUS, str(code), "Clarabel")
 
 
 def clarabel_settings(**settings: Any) -> Any:
@@ -63,7 +63,7 @@ def clarabel_settings(**settings: Any) -> Any:
     Raises
     ------
     InvalidInputError
-        For a name Clarabel does not know, listing the valid ones.
+        For a name Clarabel does not know (:func:`~rgocp.ocp.registry.check_options`).
     """
     import clarabel
 
@@ -71,10 +71,7 @@ def clarabel_settings(**settings: Any) -> Any:
     out.verbose = False
     out.presolve_enable = False
     out.input_sparse_dropzeros = False  # explicit zeros hold the pattern that updates rely on
-    for name, value in settings.items():
-        if not hasattr(out, name):
-            valid = ", ".join(a for a in dir(out) if not a.startswith("_"))
-            raise InvalidInputError(f"Unknown Clarabel setting `{name}`; valid ones: {valid}.")
+    for name, value in check_options(BACKENDS["conic:clarabel"], settings).items():
         setattr(out, name, value)
     return out
 
@@ -121,16 +118,39 @@ class Pattern:
         assert self.matrix is not None
         self.matrix.data = self.values[self._order]
 
+    def csc(self, shape: tuple[int, int]) -> sp.csc_matrix:
+        """The matrix in canonical CSC form, for one that is never updated (the QP's): entries
+        that are exactly zero are left out, repeated ones summed."""
+        v = np.concatenate(self._values)
+        keep = v != 0.0
+        r, c, v = np.concatenate(self._rows)[keep], np.concatenate(self._cols)[keep], v[keep]
+        order = np.lexsort((r, c))
+        r, c, v = r[order], c[order], v[order]
+        if np.any((np.diff(c) == 0) & (np.diff(r) == 0)):  # a repeated entry: let scipy sum it
+            return canonical(sp.coo_matrix((v, (r, c)), shape=shape))
+        indptr = np.searchsorted(c, np.arange(shape[1] + 1))
+        matrix = sp.csc_matrix((v, r, indptr), shape=shape)
+        matrix.has_sorted_indices = True
+        return matrix
+
+
+def canonical(matrix: sp.spmatrix) -> sp.csc_matrix:
+    """CSC with sorted indices, duplicates summed and explicit zeros dropped."""
+    out = sp.csc_matrix(matrix)
+    out.sum_duplicates()
+    out.eliminate_zeros()
+    out.sort_indices()
+    return out
+
 
 @dataclass(frozen=True)
 class ClarabelOutcome:
-    """One solve: rgocp's status and reason, cvxpy's status word, the point, the time."""
+    """One solve: rgocp's status, Clarabel's code, cvxpy's status word, the point."""
 
     status: Status
-    reason: str
+    code: str
     words: str
     x: np.ndarray
-    seconds: float
 
     @property
     def accepted(self) -> bool:
@@ -185,34 +205,84 @@ class PersistentClarabel:
         else:
             solver.update(q=q, A=A, b=b)
         solution = solver.solve()
-        status, reason = clarabel_status(solution.status)
+        status = clarabel_status(solution.status)
         words = {Status.OPTIMAL: "optimal", Status.OPTIMAL_INACCURATE: "optimal_inaccurate"}
         words = words.get(status, status.value)
-        return ClarabelOutcome(
-            status, reason, words, np.asarray(solution.x), float(solution.solve_time)
-        )
+        return ClarabelOutcome(status, str(solution.status), words, np.asarray(solution.x))
 
 
-def subproblem_solution(
-    solver: PersistentClarabel,
-    q: np.ndarray,
-    A: sp.csc_matrix,
-    b: np.ndarray,
-    started: float,
-    unpack: Callable[[np.ndarray], dict[str, np.ndarray]],
-    virtual: int,
-) -> Solution:
-    """Solve an SCvx subproblem whose data are set, as :class:`~rgocp.sequential.direct.Solution`.
+class DirectFormulation:
+    """What the SCvx formulations assembled for Clarabel share (:mod:`~rgocp.ocp.scp_sampled`,
+    :mod:`~rgocp.ocp.scp_certified`): the variables' columns, the control rows, the cost and
+    the solve of one subproblem.
 
-    ``started`` is when setting the data began (``perf_counter``); ``unpack`` maps Clarabel's
-    point to the variables by name; the virtual controls are the point's entries from
-    ``virtual`` on (all weighted 1 in the penalty).
+    A subclass is its own :class:`~rgocp.sequential.direct.Subproblem`. It names ``virtual``,
+    the first of its virtual controls (every column from there on is one, weighted 1 in the
+    penalty), and implements ``_inequality_rhs(reference, radius)`` (``b`` of the
+    non-negative cone) and ``_unpack(z)`` (Clarabel's point to the variables by name).
     """
-    formulate = perf_counter() - started
-    outcome = solver.solve(q, A, b)
-    solve = perf_counter() - started - formulate
-    if not outcome.accepted:
-        message = f"Clarabel: {outcome.reason}"
-        return Solution(None, np.nan, np.nan, outcome.words, message, formulate, solve)
-    total = float(np.sum(np.abs(outcome.x[virtual:])))
-    return Solution(unpack(outcome.x), total, total, outcome.words, "", formulate, solve)
+
+    virtual: str
+    problem: Any
+
+    @property
+    def subproblem(self) -> DirectFormulation:
+        """The formulation is its own directly assembled subproblem."""
+        return self
+
+    def _columns(self, sizes: dict[str, int]) -> None:
+        """Lay the variables out in ``sizes``' order: ``_at[name]``, their first column."""
+        starts = np.cumsum([0, *sizes.values()])
+        self._at = {k: int(s) for k, s in zip(sizes, starts[:-1], strict=True)}
+        self.size = int(starts[-1])
+
+    def _box_rows(self, pattern: Pattern, row: int, u_col: np.ndarray, R_col: int) -> int:
+        """``+-u_k,i + R`` (box controls, non-negative cone) from ``row``; the next row."""
+        count = u_col.size
+        r_box = row + np.arange(2 * count)
+        pattern.add(r_box, np.tile(u_col.ravel(), 2), np.repeat([1.0, -1.0], count))
+        pattern.add(r_box, R_col, 1.0)
+        return row + 2 * count
+
+    def _ball_cones(
+        self, pattern: Pattern, row: int, u_col: np.ndarray, R_col: int
+    ) -> tuple[int, list]:
+        """``(u_max - R, u_k)`` in a second-order cone per step (ball controls) from ``row``;
+        the next row and the cones."""
+        import clarabel
+
+        N, m = u_col.shape
+        base = row + (m + 1) * np.arange(N)
+        pattern.add(base, R_col, 1.0)
+        pattern.add(base[:, None] + 1 + np.arange(m), u_col, -1.0)
+        return row + (m + 1) * N, [clarabel.SecondOrderConeT(m + 1)] * N
+
+    def _cost(self, u_col: np.ndarray, R_col: int) -> sp.csc_matrix:
+        """The cost's ``P``: ``w_u`` on the controls, ``N w_R`` on ``R`` (and ``q``, zero)."""
+        p = self.problem
+        diagonal = np.zeros(self.size)
+        diagonal[u_col.ravel()] = p.control_weight
+        diagonal[R_col] = p.radius_weight * p.N
+        self._q = np.zeros(self.size)
+        return sp.diags(diagonal, format="csc")
+
+    def control_excess(self, u: np.ndarray, R: float) -> np.ndarray:
+        """``|u_k| + R - u_max`` in the control set's norm (per component for the box)."""
+        p = self.problem
+        norm = np.abs(u) if p.control_set == "box" else np.linalg.norm(u, axis=1)
+        return norm + R - p.u_max
+
+    def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
+        """One Clarabel solve of the subproblem linearised at the last ``linearize``."""
+        started = perf_counter()
+        self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
+        virtual = self._at[self.virtual]
+        self._q[virtual:] = penalty
+        formulate = perf_counter() - started
+        outcome = self._solver.solve(self._q, self._A, self._b)
+        solve = perf_counter() - started - formulate
+        if not outcome.accepted:
+            message = f"Clarabel: {outcome.code}"
+            return Solution(None, np.nan, np.nan, outcome.words, message, formulate, solve)
+        total = float(np.sum(np.abs(outcome.x[virtual:])))
+        return Solution(self._unpack(outcome.x), total, total, outcome.words, "", formulate, solve)

@@ -41,11 +41,14 @@ import numpy as np
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError, SolverNotAvailableError
 from ..status import Status, map_status
+from .assemble import Certifier
 from .containment import CERTIFICATE_MARGIN
 from .problem import RGOCP
 from .registry import FAMILIES
+from .resolve import Answer, Program, with_values
+from .result import RGOCPResult, timings
 
-__all__ = ["check_nlp_problem", "solve_nlp"]
+__all__ = ["NLPRGOCP", "solve_nlp"]
 
 #: IPOPT's return statuses (every one of IPOPT 3.14's ``ApplicationReturnStatus``, as CasADi
 #: names them) mapped onto rgocp's.
@@ -123,7 +126,7 @@ def solve_nlp(
         raise SolverNotAvailableError(
             "The IPOPT baseline needs CasADi: install it with `pip install rgocp[nlp]`."
         ) from exc
-    check_nlp_problem(problem)
+    FAMILIES["nlp"].require(problem)
     p = problem
     start = perf_counter()
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
@@ -184,7 +187,9 @@ def solve_nlp(
     elif p.v_max is not None:
         # As the SCP's sampled formulation: |v_j(t_k)| + R kappa_k <= v_max on every sample,
         # kappa the padding per unit radius of the sampled set at zero controls.
-        kappa = _sampled_padding(p)[1:, vel]  # (N, c)
+        from .scp_sampled import sampled_padding
+
+        kappa = sampled_padding(p)[1:, vel]  # (N, c)
         for Xj in X:
             v = Xj[vel.tolist(), :]  # (c, N)
             margin = R * ca.DM(kappa.T)
@@ -271,33 +276,48 @@ def _rk4_interval(ca: Any, p: RGOCP) -> Any:
     return lambda previous, controls: mapped(previous, controls)
 
 
-def _sampled_padding(p: RGOCP) -> np.ndarray:
-    """The per-component padding per unit radius of the SCP's sampled formulation, (N+1, n)."""
-    from ..geometry.covers import covering_angle
-    from ..reach.rollouts import rollouts
-
-    return rollouts(
-        p.dynamics,
-        p.x0,
-        np.zeros((p.N, p.dynamics.n_control)),
-        1.0,
-        p.directions,
-        p.dt,
-        covering_angle=covering_angle(p.directions),
-        lipschitz=p.lipschitz,
-    ).component_pad
-
-
 def _flat(states: np.ndarray) -> np.ndarray:
     """(J, N, n) states in the order of the NLP vector: sample-major, then column-major (n, N)."""
     return np.ascontiguousarray(states).reshape(-1)
 
 
-def check_nlp_problem(problem: object) -> None:
-    """Raise unless ``problem`` is the paper's kind: linear dynamics, box controls, no state box
-    or obstacles."""
-    if not isinstance(problem, RGOCP):
-        raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {problem!r}.")
-    why = FAMILIES["nlp"].supports(problem)
-    if why is not None:
-        raise InvalidInputError(why)
+class NLPRGOCP(Program):
+    """The IPOPT baseline behind the interface of the programs built once.
+
+    CasADi builds its graph inside :func:`solve_nlp` at every solve (with rgocp's whole-set
+    velocity limits, so that its optimum is the convex one and its answer can be checked like
+    the others), so the baseline's build time is in its ``solve`` time, and ``solver_ms`` is
+    IPOPT's own time. The options are IPOPT's and ``initial_radius`` (:func:`solve_nlp`).
+    """
+
+    family = "nlp"
+    default = "nlp:ipopt"
+    method = "nlp"
+    own_options = ("initial_radius",)
+
+    def _build(self, model: tuple | None, initial_radius: float | None = None) -> None:
+        if model is not None:
+            raise InvalidInputError("Expected no `model` for the IPOPT baseline, got one.")
+        self._initial_radius = initial_radius
+        p = self.problem
+        self.model, self.certifier = None, Certifier(p)
+        self.target, self.endpoint, self.x0 = p.target, p.nominal_endpoint, p.x0
+
+    def _solve(self, target: object, nominal_endpoint: object, x0: object) -> RGOCPResult:
+        # Values persist to the next solve, as in the programs built once.
+        self.problem = problem = with_values(self.problem, target, nominal_endpoint, x0)
+        self.target, self.endpoint, self.x0 = problem.target, problem.nominal_endpoint, problem.x0
+        start = perf_counter()
+        out = solve_nlp(
+            problem, whole_set=True, initial_radius=self._initial_radius, **self.settings
+        )
+        elapsed = perf_counter() - start
+        self.solver_ms = 1e3 * out["solve_s"]
+        self.solver_iterations = out["iterations"]
+        self.answer = None
+        if out["u"] is not None and out["status"] in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
+            R = float(out["R_delta"])
+            self.answer = Answer(np.asarray(out["u"]), out["x_nominal"], R, R * out["Lambda"])
+        times = timings(0.0, elapsed, out["solve_s"])
+        words = f"IPOPT: {out['return_status']}"
+        return self._finish(out["status"], words, times, iterations=max(out["iterations"], 0))

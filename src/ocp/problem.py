@@ -208,14 +208,14 @@ class RGOCP:
             as_finite_array(self.nominal_endpoint, "nominal_endpoint", (d,)),
         )
         put(self, "delta_nom", as_positive_float(self.delta_nom, "delta_nom", allow_zero=True))
-        if self.containment not in CONTAINMENTS:
-            raise InvalidInputError(
-                f"Expected `containment` to be one of {CONTAINMENTS}, got {self.containment!r}."
-            )
-        if self.offsets not in OFFSETS:
-            raise InvalidInputError(
-                f"Expected `offsets` to be one of {OFFSETS}, got {self.offsets!r}."
-            )
+        for name, allowed in (
+            ("containment", CONTAINMENTS),
+            ("offsets", OFFSETS),
+            ("control_set", CONTROL_SETS),
+        ):
+            if getattr(self, name) not in allowed:
+                got = getattr(self, name)
+                raise InvalidInputError(f"Expected `{name}` to be one of {allowed}, got {got!r}.")
         start = as_positive_int(self.offset_start, "offset_start", 0)
         if start >= self.N:
             raise InvalidInputError(
@@ -248,10 +248,6 @@ class RGOCP:
                     "rows (or non-unit ones)."
                 )
             put(self, "directions", s)
-        if self.control_set not in CONTROL_SETS:
-            raise InvalidInputError(
-                f"Expected `control_set` to be one of {CONTROL_SETS}, got {self.control_set!r}."
-            )
         if self.v_max is not None:
             put(self, "v_max", as_positive_float(self.v_max, "v_max"))
             if self.dynamics.velocity_indices is None:
@@ -346,6 +342,18 @@ class RGOCP:
             else as_finite_array(nominal_endpoint, "nominal_endpoint", self.nominal_endpoint.shape),
             None if x0 is None else as_finite_array(x0, "x0", self.x0.shape),
         )
+
+    def state_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lower, upper)`` (n,) each: the state bounds with ``v_max`` on the velocities, the
+        tighter of the two per side; infinite where nothing limits a component."""
+        n = self.dynamics.n_state
+        upper = np.full(n, np.inf) if self.state_upper is None else self.state_upper.copy()
+        lower = np.full(n, -np.inf) if self.state_lower is None else self.state_lower.copy()
+        if self.v_max is not None:
+            vel = self.dynamics.velocity_indices
+            upper[vel] = np.minimum(upper[vel], self.v_max)
+            lower[vel] = np.maximum(lower[vel], -self.v_max)
+        return lower, upper
 
     def cost(self, u: np.ndarray, radius: float) -> float:
         """``sum_i (w_u u_i.u_i + w_R R_delta^2) / 2`` for nominal controls ``u`` (N, m)."""

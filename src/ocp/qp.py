@@ -32,49 +32,27 @@ condensed into dense lower-triangular blocks.
 
 from __future__ import annotations
 
-import dataclasses
 import warnings
 from dataclasses import dataclass
 from time import perf_counter
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InvalidInputError
-from ..status import Status
-from .assemble import Certifier, RawAnswer, assemble
+from .assemble import Certifier
 from .between_samples import interior_rows, interval_grid
+from .clarabel_form import Pattern, canonical
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
 from .piqp_ import KeptPIQP
 from .problem import RGOCP
 from .qp_status import qp_iterations, qp_solver_seconds, qp_status
-from .registry import FAMILIES, check_options, get_backend
-from .resolve import Resolvable
-from .result import RGOCPResult, normalise_rows, timings
+from .registry import FAMILIES
+from .resolve import Answer, Program
+from .result import RGOCPResult, timings
 
-__all__ = ["QPRGOCP", "RGOCPQP", "check_qp_problem"]
-
-
-def check_qp_problem(problem: object, conic: bool = False, affine_model: bool = False) -> RGOCP:
-    """Return ``problem`` if its convex program is a QP, else raise naming what is not.
-
-    ``affine_model``: the program is posed on a given affine model (the nonlinear SCP's
-    start), so the problem's own dynamics need not be linear.
-
-    Raises
-    ------
-    InvalidInputError
-        Unless ``problem`` is an RGOCP with linear dynamics, ``control_set="box"`` and no
-        obstacles; the message points to the cvxpy path, which takes every convex case.
-    """
-    if not isinstance(problem, RGOCP):
-        raise InvalidInputError(f"Expected `problem` to be an RGOCP, got {type(problem).__name__}.")
-    why = FAMILIES["conic" if conic else "qp"].supports(problem, affine_model=affine_model)
-    if why is not None:
-        raise InvalidInputError(why)
-    return problem
+__all__ = ["QPRGOCP", "RGOCPQP"]
 
 
 @dataclass(frozen=True)
@@ -97,7 +75,9 @@ class RGOCPQP:
     Parameters
     ----------
     problem : RGOCP
-        Linear dynamics, ``control_set="box"``, no obstacles (see :func:`check_qp_problem`).
+        Linear dynamics, ``control_set="box"``, no obstacles, a facet or sampled containment
+        (the exact one with ``conic``): else :class:`~rgocp.errors.InvalidInputError` naming
+        what is not, and the cvxpy path, which takes every convex case.
     conic : bool
         Leave the exact containment's cone rows to :class:`~rgocp.ocp.conic.ConicRGOCP` (no
         containment rows here for ``containment="exact"``).
@@ -121,8 +101,8 @@ class RGOCPQP:
     """
 
     def __init__(self, problem: RGOCP, conic: bool = False, model: tuple | None = None) -> None:
-        p = check_qp_problem(problem, conic, affine_model=model is not None)
-        self.problem = p
+        FAMILIES["conic" if conic else "qp"].require(problem, affine_model=model is not None)
+        self.problem = p = problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         pos = np.asarray(p.position_indices)
         S = p.directions
@@ -151,7 +131,7 @@ class RGOCPQP:
         k = np.arange(N)[:, None, None]  # broadcast over the steps
 
         # Equalities, in row blocks: x_0 = x0; dynamics; sum mu = R; containment (sampled).
-        eq = _Triplets()
+        eq = Pattern()
         eq.add(np.arange(n), ox + np.arange(n), 1.0)
         rows = n + k * n + np.arange(n)[None, :, None]  # (N, n, 1): row of x_{k+1, i}
         eq.add(rows, ox + (k + 1) * n + np.arange(n)[None, :, None], 1.0)
@@ -170,7 +150,7 @@ class RGOCPQP:
             omu + i[:, :, None] * M + j[:, :, None],
             reach[None, :, :],
         )
-        self.A = eq.csc(r_in + V * d, lay.size)
+        self.A = eq.csc((r_in + V * d, lay.size))
         self._b_x0 = slice(0, n)
         self._b_vertices = slice(r_in, r_in + V * d)
         self.b = np.zeros(self.A.shape[0])
@@ -179,7 +159,7 @@ class RGOCPQP:
 
         # Inequalities: +-u + R <= u_max, the worst-case rows of every state limit, facets.
         spread = self.response.spread()  # (N+1, n)
-        ineq = _Triplets()
+        ineq = Pattern()
         ineq.add(np.arange(nu), np.arange(nu), 1.0)
         ineq.add(nu + np.arange(nu), np.arange(nu), -1.0)
         ineq.add(np.arange(2 * nu), oR, 1.0)
@@ -241,7 +221,7 @@ class RGOCPQP:
             self._h_support = slice(sum(len(part) for part in h), sum(len(part) for part in h) + F)
             h.append(np.zeros(F))
             row += F
-        self.G = ineq.csc(row, lay.size)
+        self.G = ineq.csc((row, lay.size))
         self.h = np.concatenate(h)
 
         diag = np.zeros(lay.size)
@@ -269,7 +249,7 @@ class RGOCPQP:
     ) -> None:
         """Rewrite the vector entries that hold the target, the endpoint and the initial state.
 
-        The arguments are those of :meth:`~rgocp.ocp.resolve.Resolvable.solve`. For the sampled
+        The arguments are those of :meth:`~rgocp.ocp.resolve.Program.solve`. For the sampled
         containment the target's outer polytope must have as many vertices as the built program
         (else :class:`~rgocp.errors.InvalidInputError`; build a new one).
         """
@@ -314,7 +294,7 @@ class RGOCPQP:
                 (np.ones(finite_ub.size), (np.arange(finite_ub.size), finite_ub)),
                 (finite_ub.size, size),
             )
-            G = _canonical(sp.vstack([self.G, lower, upper], format="csc"))
+            G = canonical(sp.vstack([self.G, lower, upper], format="csc"))
             self._rows_form = (G, np.empty(G.shape[0]))
         G, h = self._rows_form
         h[: len(self.h)] = self.h
@@ -322,13 +302,14 @@ class RGOCPQP:
         h[len(self.h) + finite_lb.size :] = self.ub[finite_ub]
         return G, h
 
-    def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
-        """Split a solution vector into ``u (N, m)``, ``x (N+1, n)``, ``R`` and ``mu (V, M)``."""
+    def unpack(self, z: np.ndarray) -> Answer:
+        """Split a solution vector into ``u (N, m)``, ``x (N+1, n)``, ``R`` and ``mu (V, M)``
+        (None but for the sampled containment)."""
         p, lay = self.problem, self.layout
         u = z[lay.u].reshape(p.N, p.dynamics.n_control)
         x = z[lay.x].reshape(p.N + 1, p.dynamics.n_state)
-        mu = z[lay.mu].reshape(self.vertex_count, len(p.directions))
-        return u, x, float(z[lay.R]), mu
+        mu = z[lay.mu].reshape(self.vertex_count, len(p.directions)) if self.vertex_count else None
+        return Answer(u, x, float(z[lay.R]), mu)
 
     @property
     def nnz(self) -> int:
@@ -340,69 +321,39 @@ class RGOCPQP:
 _NATIVE_BOUNDS = frozenset({"osqp", "piqp", "proxqp", "highs", "daqp"})
 
 
-class QPRGOCP(Resolvable):
+class QPRGOCP(Program):
     """Solve the convex RG-OCP (box controls, no obstacles) with a QP solver of qpsolvers.
 
-    Parameters
-    ----------
-    problem : RGOCP
-        See :func:`check_qp_problem`.
-    solver : str
-        A ``qp:`` backend of :data:`~rgocp.ocp.backends.BACKENDS` (``"qp:piqp"``, ``"qp:osqp"``,
-        ...), or the bare qpsolvers name (``"piqp"``).
-    model : (A, B, c), optional
-        An affine model to pose the program on (:class:`RGOCPQP`).
-    **settings
-        Solver options over the backend's defaults (e.g. ``eps_abs=1e-7`` for OSQP); an
-        unknown name raises :class:`~rgocp.errors.InvalidInputError` naming the valid ones.
+    The constructor is :class:`~rgocp.ocp.resolve.Program`'s, with a ``qp:`` backend
+    (``"qp:piqp"``, the default, ``"qp:osqp"``, ...) or its bare qpsolvers name (``"piqp"``);
+    ``model`` poses the program on an affine model (:class:`RGOCPQP`).
 
     Attributes
     ----------
     qp : RGOCPQP
         The matrices, built once.
-    answer, solver_ms, solver_iterations
-        See :class:`~rgocp.ocp.resolve.Resolvable`.
     """
 
-    def __init__(
-        self,
-        problem: RGOCP,
-        solver: str = "qp:piqp",
-        *,
-        model: tuple | None = None,
-        **settings: Any,
-    ) -> None:
-        if not isinstance(solver, str):
-            raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
-        name = solver if ":" in solver else f"qp:{solver.lower()}"
-        self.backend = get_backend(name)
-        if self.backend.family != "qp":
-            raise InvalidInputError(
-                f"Expected `solver` to be a qp backend for QPRGOCP, got {solver!r}: use "
-                "rgocp.ocp.make_solver (or solve) for the other families."
-            )
-        start = perf_counter()
-        self.qp = RGOCPQP(problem, model=model)
-        self.problem = self.qp.problem
-        self.solver = self.backend.solver
-        self.settings = check_options(self.backend, settings)
-        self.answer: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
-        self.solver_ms = float("nan")
-        self.solver_iterations: int | None = None
-        self._build_time = perf_counter() - start
-        self._solves = 0
+    family = "qp"
+    default = "qp:piqp"
+
+    def _build(self, model: tuple | None) -> None:
+        self.qp = qp = RGOCPQP(self.problem, model=model)
+        self.model, self.certifier, self.solver = qp.model, qp.certifier, self.backend.solver
+        self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
         self._kept: KeptPIQP | None = None
 
     def _solve(
         self, target: object, nominal_endpoint: np.ndarray | None, x0: np.ndarray | None
     ) -> RGOCPResult:
-        """See :meth:`Resolvable.solve`: only vectors change. The result has
+        """See :meth:`~rgocp.ocp.resolve.Program.solve`: only vectors change. The result has
         ``backend="qp:<solver>"``; ``timings_ms`` adds ``solver``: its own setup and solve."""
         import qpsolvers
 
-        self.qp.update(target, nominal_endpoint, x0)
-        start = perf_counter()
         qp = self.qp
+        qp.update(target, nominal_endpoint, x0)
+        self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
+        start = perf_counter()
         if self.solver in _NATIVE_BOUNDS:
             G, h, lb, ub = qp.G, qp.h, qp.lb, qp.ub
         else:
@@ -421,64 +372,11 @@ class QPRGOCP(Resolvable):
             error = None
         except Exception as exc:  # a backend's own exception becomes a status
             solution, error = None, f"{type(exc).__name__}: {exc}"
-        self._solves += 1
-        build = self._build_time if self._solves == 1 else 0.0
-        status, message, z = qp_status(self.solver, solution, error)
+        build = self._build_time()
+        status, words, z = qp_status(self.solver, solution, error)
         self.solver_iterations = qp_iterations(solution)
         bare = qp_solver_seconds(solution)
         self.solver_ms = 1e3 * bare
-        self.answer = None if z is None else self.qp.unpack(z)
-        if status is Status.INFEASIBLE and self.diagnose:
-            from .diagnosis import diagnose
-
-            why = diagnose(self.problem, target=self.qp.target, model=self.qp.model)
-            message = f"{why} ({message})"
+        self.answer = None if z is None else qp.unpack(z)
         elapsed = perf_counter() - start
-        return self._result(status, message, timings(build, elapsed, bare))
-
-    def _result(self, status: Status, message: str, times: Any) -> RGOCPResult:
-        qp = self.qp
-        raw = RawAnswer(status, message, None, backend=self.backend.name, timings_ms=times)
-        if self.answer is not None:
-            u, _, R, mu = self.answer
-            sampled = self.problem.containment == "sampled"
-            raw = dataclasses.replace(raw, u=u, R=R, Lambda=normalise_rows(mu) if sampled else None)
-        return assemble(raw, qp.certifier, target=qp.target, endpoint=qp.endpoint, x0=qp.x0)
-
-
-class _Triplets:
-    """Coordinates and values of a sparse matrix, gathered block by block, broadcast."""
-
-    def __init__(self) -> None:
-        self.rows: list[np.ndarray] = []
-        self.cols: list[np.ndarray] = []
-        self.vals: list[np.ndarray] = []
-
-    def add(self, rows: object, cols: object, vals: object) -> None:
-        r, c, v = np.broadcast_arrays(rows, cols, vals)
-        self.rows.append(r.ravel())
-        self.cols.append(c.ravel())
-        self.vals.append(v.ravel().astype(float))
-
-    def csc(self, n_rows: int, n_cols: int) -> sp.csc_matrix:
-        """The matrix in canonical CSC form; entries that are exactly zero are left out."""
-        v = np.concatenate(self.vals)
-        keep = v != 0.0
-        r, c, v = np.concatenate(self.rows)[keep], np.concatenate(self.cols)[keep], v[keep]
-        order = np.lexsort((r, c))
-        r, c, v = r[order], c[order], v[order]
-        if np.any((np.diff(c) == 0) & (np.diff(r) == 0)):  # a repeated entry: let scipy sum it
-            return _canonical(sp.coo_matrix((v, (r, c)), shape=(n_rows, n_cols)))
-        indptr = np.searchsorted(c, np.arange(n_cols + 1))
-        matrix = sp.csc_matrix((v, r, indptr), shape=(n_rows, n_cols))
-        matrix.has_sorted_indices = True
-        return matrix
-
-
-def _canonical(matrix: sp.spmatrix) -> sp.csc_matrix:
-    """CSC with sorted indices, duplicates summed and explicit zeros dropped."""
-    out = sp.csc_matrix(matrix)
-    out.sum_duplicates()
-    out.eliminate_zeros()
-    out.sort_indices()
-    return out
+        return self._finish(status, words, timings(build, elapsed, bare))

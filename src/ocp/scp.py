@@ -48,6 +48,7 @@ from ..sequential.settings import SCPSettings
 from .assemble import Certifier, CertifierLike, RawAnswer, assemble
 from .brouwer import BrouwerCertifier, SampledCertifier
 from .problem import RGOCP
+from .resolve import with_values
 from .result import RGOCPResult
 from .scp_certified import CertifiedFormulation
 from .scp_sampled import SampledFormulation
@@ -255,20 +256,11 @@ class SCPRGOCP:
         initial : mapping or SCPResult, optional
             Initial point of the SCvx loop (default: the formulation's start).
         """
-        new_target, endpoint, state = self.problem.checked_update(
+        values = self.problem.checked_update(
             target if target is not None else target_vertices, nominal_endpoint, x0
         )
-        changes = {
-            k: v
-            for k, v in (
-                ("target", new_target),
-                ("nominal_endpoint", endpoint),
-                ("x0", state),
-            )
-            if v is not None
-        }
-        if changes:
-            self.problem = dataclasses.replace(self.problem, **changes)
+        if any(v is not None for v in values):
+            self.problem = with_values(self.problem, *values)
             self.formulation.set_values(self.problem)
         p, solver = self.problem, self.engine.settings.solver
         build = self._build_time if self._solves == 0 else 0.0
@@ -277,30 +269,27 @@ class SCPRGOCP:
         if initial is None:
             initial, first = self.formulation.start(p, solver)
             if first.status == "infeasible":
-                elapsed = perf_counter() - start
-                timings = _timings(build, elapsed)
                 if self.linear:  # without obstacles already infeasible: they only remove controls
-                    return dataclasses.replace(first, method="scp", timings_ms=timings)
-                model = getattr(self.formulation, "_model", None)
-                why = (
-                    _diagnose(p, solver, model=model)
-                    if model is not None
-                    else "no control set meets every limit and contains the target"
-                )
-                return RGOCPResult.unsolved(
-                    p,
+                    why, backend = first.reason, first.backend
+                else:
+                    why = _diagnose(p, solver, model=self.formulation._model)
+                    why = (
+                        f"for the dynamics linearised about the nominal, {why} (for nonlinear "
+                        "dynamics a local verdict, from the linearisation at zero controls)"
+                    )
+                    backend = self._backend()
+                raw = RawAnswer(
                     "infeasible",
-                    f"for the dynamics linearised about the nominal, {why} (for nonlinear "
-                    "dynamics a local verdict, from the linearisation at zero controls)",
-                    "scp",
-                    self._backend(),
-                    timings_ms=timings,
+                    why,
+                    None,
+                    method="scp",
+                    backend=backend,
+                    clock=(build, start, None),
                 )
+                return assemble(raw, self._certifier, problem=p)
         scp = self.engine.solve(initial)
-        result = self._result(scp)
         # The result's own work (rollouts, the certificate's re-check) counts in the solve.
-        elapsed = perf_counter() - start - scp.setup
-        return dataclasses.replace(result, timings_ms=_timings(build + scp.setup, elapsed))
+        return self._result(scp, clock=(build + scp.setup, start + scp.setup, None))
 
     def _backend(self) -> str:
         """The registry's name: the nonlinear formulations hand their subproblems to Clarabel
@@ -312,11 +301,12 @@ class SCPRGOCP:
     def _reason(self, scp: SCPResult, status: str) -> str:
         if status == "solved":
             return "converged to a feasible stationary point"
-        if status == "converged_infeasible":
-            return scp.reason + _diagnosis_suffix(self.problem, self.engine.settings.solver)
+        if status == "converged_infeasible" and self.linear:
+            solver = self.engine.settings.solver
+            return f"{scp.reason}; convex diagnosis: {_diagnose(self.problem, solver)}"
         return scp.reason
 
-    def _result(self, scp: SCPResult) -> RGOCPResult:
+    def _result(self, scp: SCPResult, clock: tuple[float, float, None]) -> RGOCPResult:
         values = scp.values
         status = _STATUS[scp.status.value]
         raw = RawAnswer(
@@ -328,6 +318,7 @@ class SCPRGOCP:
             method="scp",
             backend=self._backend(),
             iterations=scp.iterations,
+            clock=clock,
             history=tuple(scp.history),
         )
         return assemble(raw, self._certifier, problem=self.problem)
@@ -340,10 +331,6 @@ def _certifier(p: RGOCP, formulation: Formulation) -> CertifierLike:
     if isinstance(formulation, SampledFormulation):
         return SampledCertifier(p)
     return Certifier(p)
-
-
-def _timings(build: float, elapsed: float) -> dict[str, float]:
-    return {"build": 1e3 * build, "solve": 1e3 * elapsed, "total": 1e3 * (build + elapsed)}
 
 
 def _pick(
@@ -383,13 +370,6 @@ def _pick(
             )
         return CertifiedFormulation(p, chosen, **settings.solver_settings)
     return SampledFormulation(p, **settings.solver_settings)
-
-
-def _diagnosis_suffix(problem: RGOCP, solver: str) -> str:
-    """The convex diagnosis of which limit blocks the target, for linear dynamics."""
-    if not isinstance(problem.dynamics, LinearDynamics):
-        return ""
-    return "; convex diagnosis: " + _diagnose(problem, solver)
 
 
 def _diagnose(*args: Any, **kwargs: Any) -> str:

@@ -26,7 +26,12 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
 2. **Rates first.** With rate uncertainty the input is a product. A realisation ``(xi, d)`` has a
    rate cover point ``d_j`` with ``|d - d_j| <= delta_omega``; at the same ``xi`` its grasp
    position moves by at most ``|r| L_omega(t) delta_omega`` (chord <= angle; ``L_omega`` of
-   :func:`~rgocp.reach.attitude_bounds.drift_gains`, first order). Steps 3 to 7 are for one
+   :func:`~rgocp.reach.attitude_bounds.drift_gains`, first order). With a world-frame rate
+   ball (exact inertia) the smaller of that and the rate pad of
+   :func:`~rgocp.reach.world_rates.world_rate_pad` is used at each time: for every ``xi`` and
+   unit ``a``, ``sup_d a.p(xi, d) <= max_j a.p(xi, d_j) + eps_d``, of second order in the rate
+   cover's chord, on the computed motions of a grid over the realisations' body rates
+   (:attr:`LiftedTube.rate_bound` says which at the last time). Steps 3 to 7 are for one
    fixed rate ``d_j``, the samples ``(xi_k, d_j)``, and ``f(xi) = p(xi, d_j)``.
 3. **Derivative bounds.** ``d_v R = hat(P v) R`` with the spatial Jacobian ``P = R S J_r(xi_k)``
    (``S`` from :meth:`~rgocp.dynamics.RigidBody.propagate_with_sensitivity`, computed at each
@@ -67,7 +72,8 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    **First-order pad:** every ``xi`` is within ``delta_B`` of a sample, so
    ``|f(xi) - f(xi_k)| <= |r| L_P delta_B`` and ``eps_1 = |r| L_P delta_B`` (no maximiser
    argument at all).
-8. **Total:** ``eps = min(eps_1, eps_2) + |r| (L_omega delta_omega + eps_num) + center_radius``,
+8. **Total:** ``eps = min(eps_1, eps_2) + rate term + |r| eps_num + center_radius``, the rate
+   term of step 2,
    ``eps_num`` = :data:`~rgocp.reach.target.INTEGRATION_ALLOWANCE` for the integrator's error in
    the orientation of the samples (checked against ``solve_ivp`` in the tests); the computed
    sensitivities are trusted to :data:`SENSITIVITY_ALLOWANCE`, added to ``|P_k|``, ``|Df_k|``
@@ -116,6 +122,7 @@ from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
+from .world_rates import world_rate_pad
 
 __all__ = [
     "DEFAULT_RATE_COVER",
@@ -183,7 +190,8 @@ class LiftedTube:
     boundary_miss, interior_miss : ndarray, shape (T,)
         The two cases of the second-order pad (steps 5 and 6), m.
     rate_pad : ndarray, shape (T,)
-        ``|r| L_omega delta_omega``, m.
+        The rate term of step 2, m: ``|r| L_omega delta_omega`` or, where smaller, the
+        world-frame rate pad of :func:`~rgocp.reach.world_rates.world_rate_pad`.
     jacobian_bound : ndarray, shape (T,)
         ``L_P`` used on segments of length ``delta_B``, rad per rad.
     lipschitz : ndarray, shape (T,)
@@ -218,6 +226,10 @@ class LiftedTube:
         with the largest pad.
     inertia_grid : int
         Grid inertias whose samples :attr:`points` holds (1 without inertia uncertainty).
+    rate_bound : str
+        Which rate term of step 2 holds at the last time: ``"gronwall"`` (``|r| L_omega
+        delta_omega``, also without rate uncertainty) or ``"world_rates"``
+        (:func:`~rgocp.reach.world_rates.world_rate_pad`).
     """
 
     times: np.ndarray
@@ -249,6 +261,7 @@ class LiftedTube:
     bound: str = "gronwall"
     inertia_pad: np.ndarray | None = None
     inertia_grid: int = 1
+    rate_bound: str = "gronwall"
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -294,6 +307,7 @@ class LiftedTube:
             "rate_pad_m": float(self.rate_pad[-1]),
             "inertia_pad_m": 0.0 if self.inertia_pad is None else float(self.inertia_pad[-1]),
             "inertia_grid": self.inertia_grid,
+            "rate_bound": self.rate_bound,
         }
 
     def target_set(self, index: int = -1) -> TargetSet:
@@ -718,6 +732,17 @@ def lifted_tube(
     pad_second = np.maximum(boundary_miss, interior_miss)
     pad_first = size * jac * delta_b
     rate_pad = size * gain_omega * delta_omega
+    rate_bound = "gronwall"
+    if body.omega_frame == "world" and body.omega_radius > 0 and _inertia_cell is None:
+        # Step 2 at second order (world_rates): the rate move at a fixed orientation is a body
+        # rate ball's, bounded on the computed motions of a grid over the body rates.
+        world = world_rate_pad(
+            body, orientation.center, rho, times, r, chord=rate_chord, covering=delta_omega
+        )
+        own = world.first if order == "first" else np.minimum(world.first, world.second)
+        if own[-1] < rate_pad[-1]:
+            rate_bound = "world_rates"
+        rate_pad = np.minimum(rate_pad, own)
 
     if _inertia_cell is None:
         inertia_pad = None
@@ -766,8 +791,7 @@ def lifted_tube(
                 rate_pad[worst],
                 f"{pad_order[worst]}-order orientation pad (global Gronwall gain "
                 f"K_1 = {k_1[worst]:.3g} rad/rad^2, L_P = {jac[worst]:.3g})",
-                f"first-order rate term |r| L_omega delta_omega (Gronwall gain L_omega = "
-                f"{gain_omega[worst]:.3g} rad per rad/s, delta_omega = {delta_omega:.3g} rad/s)",
+                _rate_words(rate_bound, gain_omega[worst], delta_omega),
                 samples,
             )
         )
@@ -799,7 +823,22 @@ def lifted_tube(
         center_radius=center_radius,
         sensitivities=sensitivities,
         inertia_pad=inertia_pad,
+        rate_bound=rate_bound,
     )
+
+
+def _rate_words(rate_bound: str, gain: float, delta_omega: float) -> str:
+    """The rate term of step 2 in a refusal."""
+    words = (
+        f"first-order rate term |r| L_omega delta_omega (Gronwall gain L_omega = {gain:.3g} rad "
+        f"per rad/s, delta_omega = {delta_omega:.3g} rad/s)"
+    )
+    if rate_bound == "world_rates":
+        words = (
+            "rate term (the world-frame rate pad of rgocp.reach.world_rates, smaller than the "
+            f"{words})"
+        )
+    return words
 
 
 def _default_interior_shells(samples: int) -> int:

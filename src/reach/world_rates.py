@@ -1,0 +1,209 @@
+r"""A second-order pad for a world-frame rate ball, from body-frame motions over its body rates.
+
+With the rate known in the world frame to a ball, ``w = w0 + d``, ``|d| <= omega_radius``, the
+Gronwall route of :mod:`~rgocp.reach.lifted` moves a realisation ``(xi, d)`` to the nearest
+rate cover point ``d_j`` at the same orientation with a first-order term
+``|r| L_omega delta_omega`` (its step 2), the global gain ``L_omega`` growing like ``e^{bt}``:
+on the paper's target at ``rho = 0.35`` and rate radius 0.01 rad/s that term was 346 of a
+446 mm pad. This module replaces that move by one of second order in the rate cover's
+chord, with constants that follow computed motions; the orientation move at a fixed
+``d_j`` (steps 3 to 7 of :mod:`~rgocp.reach.lifted`) is untouched.
+
+Setting: ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``; ``Psi(t; nu)`` the motion from the
+identity with initial body rate ``nu`` (body inertia ``J``), ``u(nu) = Psi(t; nu) r`` on the
+sphere ``|u| = |r|``. A realisation's orientation is ``R(t) = R0 Psi(t; R0^T (w0 + d))``, so its
+grasp (about the centre) is
+
+.. math:: f(\xi, d) = R_0(\xi)\, u\big(\nu_0(\xi) + R_0(\xi)^T d\big), \qquad
+          \nu_0(\xi) = R_0(\xi)^T w_0 .
+
+Derivation (norms Euclidean and spectral):
+
+1. **A fixed orientation turns the world rate ball into a body rate ball.** For fixed ``xi``,
+   ``e = R0(xi)^T d`` runs over the ball ``|e| <= omega_radius`` as ``d`` does, and a rotation
+   keeps the rate cover's covering chord ``c_d`` on the sphere and its covering radius
+   ``delta_d`` in the ball: ``e_j = R0^T d_j`` is a cover of the same quality. With
+   ``b = R0^T a`` (unit), ``a.f(xi, d) = g(e) := b.u(nu_0 + e)``.
+2. **The body rates of every realisation** lie in ``V = C (+) B(omega_radius)`` with ``C =
+   {exp(-hat(xi)) Ro^T w0 : |xi| <= rho}``, the spherical cap of angular radius ``rho`` about
+   ``v0 = Ro^T w0`` on the sphere ``|nu| = |w0|`` (a rotation by ``|xi| <= rho`` moves ``v0`` by
+   an angle ``<= rho``, and every point of the cap is reached by a rotation about the normal of
+   its plane with ``v0``). ``dist(p, C)^2 = |p|^2 + |w0|^2 - 2 |p| |w0| cos(max(angle(p, v0) -
+   rho, 0))`` (the nearest point of the cap lies in the half-plane of ``p`` and ``v0``, on the
+   rim where ``p`` is outside the cone), and ``dist(p, V) = max(dist(p, C) - omega_radius, 0)``.
+   A cubic grid of spacing ``s`` about ``v0`` has every point within ``delta_V = s sqrt(3) / 2``
+   of a grid point; the grid points with ``dist(p, C) <= omega_radius + delta_V`` keep that
+   for every point of ``V`` (the nearest grid point of ``y`` in ``V`` is within ``delta_V`` of
+   ``V``). Call them ``nu_m``.
+3. **Derivative bounds over V.** ``d_v Psi = hat(Q v) Psi`` (``Q`` the spatial Jacobian in
+   ``nu``) and ``X[u, v] = d_u (Q v)``, so ``D u [v] = hat(Q v) u`` and ``D^2 u [v, v] =
+   hat(X[v, v]) u + hat(Q v)^2 u``. Along each ``nu_m`` the variations are integrated and their
+   change within ``|nu - nu_m| <= delta_V`` bounded by steps 1 to 7 of
+   :mod:`~rgocp.reach.local_bounds` on the ``d``-only motion (its step 8a: ``R0 = I``,
+   ``h = J nu``, ``K = J``, ``P0 = 0``, ``X0 = 0``, ``DK = 0``), giving per time ``q_m >= |Q|``,
+   ``Lambda_m >= |D u|``, ``K_m >= |X[v, v]|`` (unit ``v``) and ``floor_m <= sigma_min(Q)`` on
+   that cell. Their maxima over ``m`` (minimum for ``floor``) ``q, Lambda, K, floor`` hold on all
+   of ``V``; ``H = |r| (K + q^2)`` bounds ``|D^2 u [v, v]|`` there.
+4. **The maximiser.** For fixed ``xi`` and unit ``a`` let ``e*`` maximise ``g`` over the ball
+   (compact). KKT: ``grad g(e*) = lambda e* / omega_radius`` with ``0 <= lambda <= |grad g| <=
+   Lambda``, ``lambda = 0`` unless ``|e*| = omega_radius``. Every segment below lies in the ball
+   about ``nu_0``, so in ``V``.
+
+   - *Boundary* (``lambda > 0``): a boundary ``e_j`` with ``|e_j - e*| <= c_d``; both on the
+     sphere, so ``grad g . (e_j - e*) = -lambda |e_j - e*|^2 / (2 omega_radius)`` and Taylor's
+     formula gives ``g(e_j) >= g(e*) - (Lambda / omega_radius + H) c_d^2 / 2``.
+   - *Interior* (``grad g(e*) = 0``): an ``e_j`` within ``delta_d``; ``g(e_j) >= g(e*) - H
+     delta_d^2 / 2``. Where ``floor > 0`` at the time, ``Q(nu*)`` is invertible, so ``D u(nu*)
+     = -hat(u*) Q`` has the tangent plane at ``u* = u(nu*)`` as its range and ``b`` is normal:
+     ``b = +- u* / |r|``. With ``-`` the image of the ball is the point ``u*`` (``u*``
+     maximises ``b.u`` over the image and minimises it over the sphere); with ``+``, ``b.u_j =
+     b.u* - |u_j - u*|^2 / (2 |r|)`` and ``|u_j - u*| <= Lambda delta_d`` (along the segment),
+     so the miss is at most ``(Lambda delta_d)^2 / (2 |r|)``.
+
+   So, for every ``xi``, ``sup_d a.f(xi, d) <= max_j a.f(xi, d_j) + eps_d`` with ``eps_d`` the
+   larger case (:attr:`RatePad.second`), uniformly in ``a`` and ``xi``.
+5. **First order**, the same constants: ``|f(xi, d) - f(xi, d_j)| = |u(nu_0 + e) - u(nu_0 +
+   e_j)| <= Lambda delta_d`` (:attr:`RatePad.first`), the computed-motion counterpart of
+   ``|r| L_omega delta_omega``.
+6. **Use.** Steps 3 to 7 of :mod:`~rgocp.reach.lifted` bound ``a.f(xi*, d_j) <= max_k
+   a.f(xi_k, d_j) + eps_xi`` at every fixed ``d_j``; with step 4 at ``xi*`` (the orientation of
+   the maximiser of ``a.f`` over the product) the product cover ``(xi_k, d_j)`` padded by
+   ``eps_xi + min(eps_d, first order)`` contains every realisation. No cross term of the two
+   balls enters, and step 3 costs one ``d``-only motion per grid point, whatever the number of
+   orientation samples.
+
+Where it fails: a Volterra check of step 3 fails (the grid is too coarse for the motion), the
+constants are infinite from that time on and so is the pad; the caller keeps the Gronwall
+term there (both are certificates), and a refusal names ``omega_radius`` and
+``omega_cover``. Assumptions: the inertia is exact, the integrator's error is within the
+allowances of :mod:`~rgocp.reach.local_bounds`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..dynamics import RigidBody
+from .local_bounds import _block_norms, _Constants, _envelopes, sample_variations
+
+__all__ = ["GRID_FRACTION", "RatePad", "body_rate_grid", "world_rate_pad"]
+
+#: The grid's covering radius ``delta_V`` as a fraction of ``omega_radius`` (step 2) when not
+#: given.
+GRID_FRACTION = 0.6
+
+
+class RatePad(NamedTuple):
+    """The rate pads of :func:`world_rate_pad` per time (m) and the constants behind them."""
+
+    second: np.ndarray  # (T,) eps_d, step 4
+    first: np.ndarray  # (T,) Lambda delta_d, step 5
+    lipschitz: np.ndarray  # (T,) Lambda, m per rad/s
+    hessian: np.ndarray  # (T,) H, m per (rad/s)^2
+    rank_two: np.ndarray  # (T,) bool
+    grid: int  # grid points nu_m
+    grid_radius: float  # delta_V, rad/s
+
+
+def body_rate_grid(
+    v0: np.ndarray, rho: float, omega_radius: float, grid_radius: float
+) -> np.ndarray:
+    """Step 2: grid points ``nu_m`` (M, 3), rad/s, covering ``V`` within ``grid_radius``."""
+    spacing = 2.0 * grid_radius / np.sqrt(3.0)
+    speed = float(np.linalg.norm(v0))
+    # Every point of V is within 2 |w0| sin(rho / 2) + omega_radius of v0.
+    extent = 2.0 * speed * np.sin(min(rho, np.pi) / 2.0) + omega_radius + grid_radius
+    n = int(np.ceil(extent / spacing))
+    axis = spacing * np.arange(-n, n + 1)
+    grid = v0 + np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    norm = np.linalg.norm(grid, axis=1)
+    if speed > 0:
+        cos = np.clip(grid @ v0 / np.maximum(norm * speed, 1e-300), -1.0, 1.0)
+        gap = np.maximum(np.arccos(cos) - rho, 0.0)
+        dist2 = norm**2 + speed**2 - 2.0 * norm * speed * np.cos(gap)
+        dist = np.sqrt(np.maximum(dist2, 0.0))
+    else:
+        dist = norm
+    # A little slack on the kept side: keeping a point too many is safe.
+    keep = dist <= (omega_radius + grid_radius) * (1 + 1e-9) + 1e-15
+    return grid[keep]
+
+
+def world_rate_pad(
+    body: RigidBody,
+    orientation_center: np.ndarray,
+    rho: float,
+    times: np.ndarray,
+    grasp_point: np.ndarray,
+    *,
+    chord: float,
+    covering: float,
+    grid_radius: float | None = None,
+) -> RatePad:
+    """Steps 1 to 5 of the module docstring: the rate pads of a world-frame rate ball.
+
+    Parameters
+    ----------
+    body : RigidBody
+        World-frame rate ``w0`` with ``omega_radius > 0``, exact inertia.
+    orientation_center : ndarray, shape (3, 3)
+        ``Ro``.
+    rho : float
+        Orientation radius, rad.
+    times : ndarray, shape (T,)
+        s, from 0.
+    grasp_point : ndarray, shape (3,)
+        Body frame, m.
+    chord, covering : float
+        The rate cover's covering chord on its sphere ``c_d`` and covering radius of the whole
+        ball ``delta_d``, rad/s.
+    grid_radius : float, optional
+        ``delta_V``; default :data:`GRID_FRACTION` times ``omega_radius``.
+
+    Returns
+    -------
+    RatePad
+        Infinite pads from a time where a Volterra check failed.
+    """
+    wr = body.omega_radius
+    size = float(np.linalg.norm(grasp_point))
+    times = np.asarray(times, float)
+    delta_v = GRID_FRACTION * wr if grid_radius is None else float(grid_radius)
+    J = body.inertia
+    nu = body_rate_grid(orientation_center.T @ body.omega, rho, wr, delta_v)
+    M = len(nu)
+    moments = body.principal_moments
+    j_min, j_max = float(moments.min()), float(moments.max())
+    var = sample_variations(
+        J,
+        np.broadcast_to(np.eye(3), (M, 3, 3)).copy(),
+        nu @ J.T,
+        np.broadcast_to(J, (M, 3, 3)).copy(),
+        np.zeros((M, 3, 3)),
+        np.zeros((M, 3, 3, 3)),
+        np.zeros((M, 3, 3, 3)),
+        times,
+    )
+    c = _Constants(
+        j_min, 1.0 / j_min - 1.0 / j_max, np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1), 0.0
+    )
+    norms = _block_norms(var, [slice(0, 3)], size, grasp_point)
+    q, lam, K, floor, _ = _envelopes(var, norms, c, times, np.array([delta_v]), size)
+    q, lam, K = q[..., 0].max(axis=0), lam[..., 0].max(axis=0), K[..., 0, 0].max(axis=0)
+    rank_two = floor.min(axis=0) > 0
+    hessian = size * (K + q**2)
+    with np.errstate(invalid="ignore"):
+        boundary = (lam / wr + hessian) * chord**2 / 2.0
+        interior = np.where(
+            rank_two, (lam * covering) ** 2 / (2.0 * size), hessian * covering**2 / 2.0
+        )
+        second = np.maximum(boundary, interior)
+        first = lam * covering
+    bad = ~np.isfinite(second) | ~np.isfinite(first)
+    # A failed check is infinite from its time on (local_bounds, step 6).
+    failed = np.maximum.accumulate(bad)
+    second = np.where(failed, np.inf, second)
+    first = np.where(failed, np.inf, first)
+    return RatePad(second, first, lam, hessian, rank_two, M, delta_v)

@@ -120,6 +120,36 @@ def test_rate_pad_is_within_five_percent_at_the_rate_cover_s_deepest_hole():
     assert along[-1] >= 0.95 * pad.second[-1], along / pad.second
 
 
+def test_orientation_floor_bounds_the_smallest_singular_value_of_the_orientation_jacobian():
+    # Step 6: sigma_min(P_xi) at fixed world rate, by central differences of independent
+    # solve_ivp motions at orientations and rates on and inside their balls, is at least the
+    # certified floor at every time.
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="world", omega_radius=0.01)
+    rho, times = 0.35, np.array([0.0, 10.0, 20.0, 30.0])
+    _, chord, covering = _cover(0.01, 2, 24)
+    pad = world_rate_pad(body, np.eye(3), rho, times, GRASP, chord=chord, covering=covering)
+    assert np.all(pad.orientation_floor > 0)
+    rng = np.random.default_rng(4)
+    xi = random_tangent_ball(16, rho - 1e-3, rng)
+    d = random_tangent_ball(16, 0.01, rng)[::-1]
+    eps = 1e-5
+    steps = np.concatenate([np.zeros((1, 3)), eps * np.eye(3), -eps * np.eye(3)])
+    R0 = Rotation.from_rotvec((xi[:, None] + steps[None]).reshape(-1, 3)).as_matrix()
+    rates = np.einsum("kji,kj->ki", R0, PAPER_RATE + np.repeat(d, len(steps), 0))
+    R, _ = propagate_attitude(INERTIA, R0, rates, times)
+    R = R.reshape(len(xi), len(steps), len(times), 3, 3)
+
+    def vee(M):  # the rotation vectors of a batch of rotations
+        return Rotation.from_matrix(M.reshape(-1, 3, 3)).as_rotvec().reshape(M.shape[:-1])
+
+    for i in range(len(times)):
+        plus = R[:, 1:4, i] @ np.swapaxes(R[:, None, 0, i], -1, -2)
+        minus = R[:, 4:7, i] @ np.swapaxes(R[:, None, 0, i], -1, -2)
+        P = np.swapaxes((vee(plus) - vee(minus)) / (2 * eps), -1, -2)  # columns P e_u
+        smallest = np.linalg.svd(P, compute_uv=False)[:, -1]
+        assert smallest.min() >= pad.orientation_floor[i], (i, smallest.min())
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "center, omega, rho, omega_radius, inertia",

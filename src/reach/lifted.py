@@ -62,7 +62,9 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    miss ``<= H delta_B^2 / 2``. Better, where ``P(xi*)`` is certified invertible
    (``min_k sigma_min(P_k) > K_1 delta_B``, Weyl's inequality on the segment; or a positive
    :func:`~rgocp.reach.attitude_bounds.separation_gain`, which bounds ``|P v|`` from below on the
-   whole ball; or body-frame rates, ``P = Ro J_l``), ``Df(xi*) = -hat(R r) P`` has
+   whole ball; or body-frame rates, ``P = Ro J_l``; or, with a world-frame rate ball, the
+   lower bound of step 6 of :mod:`~rgocp.reach.world_rates` on a grid over the body rates),
+   ``Df(xi*) = -hat(R r) P`` has
    rank 2 and range the tangent plane at ``p* = f(xi*)``, so ``a^T Df(xi*) = 0`` makes ``a``
    normal: ``a = +-(p* - c)/|r|``. With ``+``, ``a.p_k = a.p* - |p_k - p*|^2 / (2 |r|)``; with
    ``-``, ``p*`` minimises ``a.p`` over the sphere while maximising it over the image, so the
@@ -711,26 +713,6 @@ def lifted_tube(
     _, gain_omega = drift_gains(moments, omega_max, times, body.omega_frame)
     size = float(np.linalg.norm(r))
 
-    # Step 3 on the boundary segments (length <= chord) and on the ball's (<= delta_B).
-    jac_b = np.minimum(l_1, p_max_b + k_1 * chord)
-    # L_f <= |Df_k| + c (|r| K_1 + L_P L_f), solved for L_f where L_P c < 1.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        solved = (df_max_b + size * k_1 * chord) / (1.0 - jac_b * chord)
-    lip_b = np.where(jac_b * chord < 1.0, np.minimum(size * jac_b, solved), size * jac_b)
-    hess_b = size * k_1 + jac_b * lip_b
-    jac = np.minimum(l_1, p_max + k_1 * delta_b)
-    boundary_miss = (lip_b / rho + hess_b) * chord**2 / 2.0
-    # P(xi*) is invertible if a sample's is and the segment cannot close the gap (Weyl), or
-    # wherever the global lower gain of attitude_bounds (step 5) certifies it for the whole ball.
-    separation = separation_gain(moments, omega_max, times, body.omega_frame)
-    rank_two = (s_min - k_1 * delta_b > 0) | (separation > 0) | (body.omega_frame == "body")
-    interior_miss = np.where(
-        rank_two,
-        size * (jac * delta_b) ** 2 / 2.0,
-        size * (k_1 + jac**2) * delta_b**2 / 2.0,  # H with L_f <= |r| L_P
-    )
-    pad_second = np.maximum(boundary_miss, interior_miss)
-    pad_first = size * jac * delta_b
     rate_pad = size * gain_omega * delta_omega
     rate_bound = "gronwall"
     if body.omega_frame == "world" and body.omega_radius > 0 and _inertia_cell is None:
@@ -743,6 +725,36 @@ def lifted_tube(
         if own[-1] < rate_pad[-1]:
             rate_bound = "world_rates"
         rate_pad = np.minimum(rate_pad, own)
+        # Its step 6: P_xi invertible at every orientation and rate, from the same grid.
+        world_rank_two = world.orientation_floor > 0
+    else:
+        world_rank_two = np.zeros(len(times), bool)
+
+    # Step 3 on the boundary segments (length <= chord) and on the ball's (<= delta_B).
+    jac_b = np.minimum(l_1, p_max_b + k_1 * chord)
+    # L_f <= |Df_k| + c (|r| K_1 + L_P L_f), solved for L_f where L_P c < 1.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        solved = (df_max_b + size * k_1 * chord) / (1.0 - jac_b * chord)
+    lip_b = np.where(jac_b * chord < 1.0, np.minimum(size * jac_b, solved), size * jac_b)
+    hess_b = size * k_1 + jac_b * lip_b
+    jac = np.minimum(l_1, p_max + k_1 * delta_b)
+    boundary_miss = (lip_b / rho + hess_b) * chord**2 / 2.0
+    # P(xi*) is invertible if a sample's is and the segment cannot close the gap (Weyl), or
+    # wherever the global lower gain of attitude_bounds (step 5) certifies it for the whole ball.
+    separation = separation_gain(moments, omega_max, times, body.omega_frame)
+    rank_two = (
+        (s_min - k_1 * delta_b > 0)
+        | (separation > 0)
+        | (body.omega_frame == "body")
+        | world_rank_two
+    )
+    interior_miss = np.where(
+        rank_two,
+        size * (jac * delta_b) ** 2 / 2.0,
+        size * (k_1 + jac**2) * delta_b**2 / 2.0,  # H with L_f <= |r| L_P
+    )
+    pad_second = np.maximum(boundary_miss, interior_miss)
+    pad_first = size * jac * delta_b
 
     if _inertia_cell is None:
         inertia_pad = None

@@ -34,7 +34,10 @@ Derivation (norms Euclidean and spectral):
    A cubic grid of spacing ``s`` about ``v0`` has every point within ``delta_V = s sqrt(3) / 2``
    of a grid point; the grid points with ``dist(p, C) <= omega_radius + delta_V`` keep that
    for every point of ``V`` (the nearest grid point of ``y`` in ``V`` is within ``delta_V`` of
-   ``V``). Call them ``nu_m``.
+   ``V``). Call them ``nu_m``. A cell can be refined: the cube of side ``s`` about ``nu_m``
+   (which holds every point whose nearest grid point is ``nu_m``) is the union of eight cubes
+   of side ``s / 2`` whose centres ``nu_m + s (+-1, +-1, +-1) / 4`` are within ``delta_V / 2``
+   of each of their points; the children within ``delta_V / 2`` of ``V`` replace the cell.
 3. **Derivative bounds over V.** ``d_v Psi = hat(Q v) Psi`` (``Q`` the spatial Jacobian in
    ``nu``) and ``X[u, v] = d_u (Q v)``, so ``D u [v] = hat(Q v) u`` and ``D^2 u [v, v] =
    hat(X[v, v]) u + hat(Q v)^2 u``. Along each ``nu_m`` the variations are integrated and their
@@ -65,7 +68,23 @@ Derivation (norms Euclidean and spectral):
 5. **First order**, the same constants: ``|f(xi, d) - f(xi, d_j)| = |u(nu_0 + e) - u(nu_0 +
    e_j)| <= Lambda delta_d`` (:attr:`RatePad.first`), the computed-motion counterpart of
    ``|r| L_omega delta_omega``.
-6. **Use.** Steps 3 to 7 of :mod:`~rgocp.reach.lifted` bound ``a.f(xi*, d_j) <= max_k
+6. **Rank two of the orientation map at a fixed rate** (for the interior case of step 6 of
+   :mod:`~rgocp.reach.lifted`). Fix ``w = w0 + d_j`` and write ``E = R0(xi)``, ``nu = E^T w``,
+   ``R = E Psi(t; nu)``. With ``d_v E = hat(y) E``, ``y = Ro J_l(xi) v``, ``d_v nu = -E^T hat(y)
+   w = hat(nu) E^T y`` and ``E hat(z) Psi = hat(E z) E Psi``, the spatial Jacobian in ``xi`` is
+   ``P_xi = E (I + Q(nu) hat(nu)) E^T Ro J_l(xi)``, so ``sigma_min(P_xi) >= sigma_min(I + Q(nu)
+   hat(nu)) sinc(rho / 2)`` (``sigma_min(J_l) = sinc(|xi| / 2)``). On the cell of ``nu_m``,
+   ``|Q hat(nu) - Q_m hat(nu_m)| <= D_m (|nu_m| + delta_V) + |Q_m| delta_V`` (``D_m`` the
+   cell's bound of ``|Q - Q_m|``, step 3), and Weyl's inequality gives the lower bound
+   :attr:`RatePad.orientation_floor` over all of ``V``. Where it is positive, ``P_xi`` is
+   invertible at every orientation and every rate of the cover: the rank-two interior case
+   holds without the computed Jacobians of the samples. The ``|Q_m| delta_V`` term is first
+   order in the cell, so the cells where the bound is not positive at some time are refined
+   once (step 2; on the paper's target at ``rho = 0.35``, rate radius 0.01, ``delta_V =
+   0.006``: 38 % of 401 cells, the bound at 30 s from -0.19 to a positive value).
+   Where it still fails, the interior case falls back to the second-order bound of
+   :mod:`~rgocp.reach.lifted` (no refusal).
+7. **Use.** Steps 3 to 7 of :mod:`~rgocp.reach.lifted` bound ``a.f(xi*, d_j) <= max_k
    a.f(xi_k, d_j) + eps_xi`` at every fixed ``d_j``; with step 4 at ``xi*`` (the orientation of
    the maximiser of ``a.f`` over the product) the product cover ``(xi_k, d_j)`` padded by
    ``eps_xi + min(eps_d, first order)`` contains every realisation. No cross term of the two
@@ -86,7 +105,16 @@ from typing import NamedTuple
 import numpy as np
 
 from ..dynamics import RigidBody
-from .local_bounds import _block_norms, _Constants, _envelopes, sample_variations
+from ..geometry import so3
+from .local_bounds import (
+    _ABSOLUTE_ALLOWANCE,
+    RELATIVE_ALLOWANCE,
+    _block_norms,
+    _Constants,
+    _envelopes,
+    sample_variations,
+)
+from .matrix_norms import singular_extremes
 
 __all__ = ["GRID_FRACTION", "RatePad", "body_rate_grid", "world_rate_pad"]
 
@@ -103,8 +131,25 @@ class RatePad(NamedTuple):
     lipschitz: np.ndarray  # (T,) Lambda, m per rad/s
     hessian: np.ndarray  # (T,) H, m per (rad/s)^2
     rank_two: np.ndarray  # (T,) bool
+    orientation_floor: np.ndarray  # (T,) lower bound of sigma_min(P_xi), step 6
     grid: int  # grid points nu_m
     grid_radius: float  # delta_V, rad/s
+
+
+def _distance_to_cap(points: np.ndarray, v0: np.ndarray, rho: float) -> np.ndarray:
+    """``dist(p, C)`` of step 2 for points (M, 3)."""
+    norm = np.linalg.norm(points, axis=1)
+    speed = float(np.linalg.norm(v0))
+    if speed == 0:
+        return norm
+    cos = np.clip(points @ v0 / np.maximum(norm * speed, 1e-300), -1.0, 1.0)
+    gap = np.maximum(np.arccos(cos) - rho, 0.0)
+    return np.sqrt(np.maximum(norm**2 + speed**2 - 2.0 * norm * speed * np.cos(gap), 0.0))
+
+
+def _near(points: np.ndarray, v0: np.ndarray, rho: float, wr: float, radius: float) -> np.ndarray:
+    """Which points are within ``radius`` of ``V`` (with a little slack: one too many is safe)."""
+    return _distance_to_cap(points, v0, rho) <= (wr + radius) * (1 + 1e-9) + 1e-15
 
 
 def body_rate_grid(
@@ -118,17 +163,47 @@ def body_rate_grid(
     n = int(np.ceil(extent / spacing))
     axis = spacing * np.arange(-n, n + 1)
     grid = v0 + np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
-    norm = np.linalg.norm(grid, axis=1)
-    if speed > 0:
-        cos = np.clip(grid @ v0 / np.maximum(norm * speed, 1e-300), -1.0, 1.0)
-        gap = np.maximum(np.arccos(cos) - rho, 0.0)
-        dist2 = norm**2 + speed**2 - 2.0 * norm * speed * np.cos(gap)
-        dist = np.sqrt(np.maximum(dist2, 0.0))
-    else:
-        dist = norm
-    # A little slack on the kept side: keeping a point too many is safe.
-    keep = dist <= (omega_radius + grid_radius) * (1 + 1e-9) + 1e-15
-    return grid[keep]
+    return grid[_near(grid, v0, rho, omega_radius, grid_radius)]
+
+
+#: The eight children of a grid cube (step 2, refined): centres at +-1/4 of the spacing.
+_CHILDREN = np.stack(np.meshgrid(*[[-0.25, 0.25]] * 3, indexing="ij"), -1).reshape(-1, 3)
+
+
+def _cells(
+    body: RigidBody, nu: np.ndarray, radius: float, times: np.ndarray, grasp: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """Step 3 and step 6's lower bound on the cells of radius ``radius`` about ``nu`` (M, 3):
+    ``q, Lambda, K, floor, lower``, each (M, T), infinite (``lower``: -inf) where a check
+    failed."""
+    M, J = len(nu), body.inertia
+    size = float(np.linalg.norm(grasp))
+    moments = body.principal_moments
+    j_min, j_max = float(moments.min()), float(moments.max())
+    var = sample_variations(
+        J,
+        np.broadcast_to(np.eye(3), (M, 3, 3)).copy(),
+        nu @ J.T,
+        np.broadcast_to(J, (M, 3, 3)).copy(),
+        np.zeros((M, 3, 3)),
+        np.zeros((M, 3, 3, 3)),
+        np.zeros((M, 3, 3, 3)),
+        times,
+    )
+    c = _Constants(
+        j_min, 1.0 / j_min - 1.0 / j_max, np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1), 0.0
+    )
+    norms = _block_norms(var, [slice(0, 3)], size, grasp)
+    q, lam, K, floor, D = _envelopes(var, norms, c, times, np.array([radius]), size)
+    # Step 6: sigma_min(I + Q_m hat(nu_m)) at the grid point (rounding: 1e-7 of the norm, as in
+    # local_bounds), less the cell's change.
+    big, small = singular_extremes(np.eye(3) + var.P @ so3._hat(nu)[:, None])
+    speed = np.linalg.norm(nu, axis=1)[:, None]
+    with np.errstate(invalid="ignore"):
+        lower = small * (1 - RELATIVE_ALLOWANCE) - 1e-7 * big - _ABSOLUTE_ALLOWANCE
+        lower = lower - D[..., 0] * (speed + radius) - norms["P"][..., 0] * radius
+    lower = np.where(np.isnan(lower), -np.inf, lower)
+    return q[..., 0], lam[..., 0], K[..., 0, 0], floor, lower
 
 
 def world_rate_pad(
@@ -141,8 +216,9 @@ def world_rate_pad(
     chord: float,
     covering: float,
     grid_radius: float | None = None,
+    refine: bool = True,
 ) -> RatePad:
-    """Steps 1 to 5 of the module docstring: the rate pads of a world-frame rate ball.
+    """Steps 1 to 6 of the module docstring: the rate pads of a world-frame rate ball.
 
     Parameters
     ----------
@@ -161,6 +237,10 @@ def world_rate_pad(
         ball ``delta_d``, rad/s.
     grid_radius : float, optional
         ``delta_V``; default :data:`GRID_FRACTION` times ``omega_radius``.
+    refine : bool, optional
+        Split once, into its eight half cubes, every grid cell whose lower bound of step 6
+        is not positive at some time (each point of a cube is within ``delta_V / 2`` of a
+        child's centre); the children's bounds replace the cell's.
 
     Returns
     -------
@@ -171,27 +251,21 @@ def world_rate_pad(
     size = float(np.linalg.norm(grasp_point))
     times = np.asarray(times, float)
     delta_v = GRID_FRACTION * wr if grid_radius is None else float(grid_radius)
-    J = body.inertia
-    nu = body_rate_grid(orientation_center.T @ body.omega, rho, wr, delta_v)
-    M = len(nu)
-    moments = body.principal_moments
-    j_min, j_max = float(moments.min()), float(moments.max())
-    var = sample_variations(
-        J,
-        np.broadcast_to(np.eye(3), (M, 3, 3)).copy(),
-        nu @ J.T,
-        np.broadcast_to(J, (M, 3, 3)).copy(),
-        np.zeros((M, 3, 3)),
-        np.zeros((M, 3, 3, 3)),
-        np.zeros((M, 3, 3, 3)),
-        times,
-    )
-    c = _Constants(
-        j_min, 1.0 / j_min - 1.0 / j_max, np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1), 0.0
-    )
-    norms = _block_norms(var, [slice(0, 3)], size, grasp_point)
-    q, lam, K, floor, _ = _envelopes(var, norms, c, times, np.array([delta_v]), size)
-    q, lam, K = q[..., 0].max(axis=0), lam[..., 0].max(axis=0), K[..., 0, 0].max(axis=0)
+    v0 = orientation_center.T @ body.omega
+    nu = body_rate_grid(v0, rho, wr, delta_v)
+    cells = _cells(body, nu, delta_v, times, grasp_point)
+    count = len(nu)
+    failing = cells[4].min(axis=1) <= 0
+    if refine and np.any(failing):
+        spacing = 2.0 * delta_v / np.sqrt(3.0)
+        children = (nu[failing][:, None] + spacing * _CHILDREN).reshape(-1, 3)
+        children = children[_near(children, v0, rho, wr, delta_v / 2)]
+        fine = _cells(body, children, delta_v / 2, times, grasp_point)
+        cells = tuple(np.concatenate([x[~failing], y]) for x, y in zip(cells, fine, strict=True))
+        count += len(children)
+    q, lam, K, floor, lower = cells
+    q, lam, K = q.max(axis=0), lam.max(axis=0), K.max(axis=0)
+    orientation_floor = lower.min(axis=0) * np.sinc(rho / (2 * np.pi))
     rank_two = floor.min(axis=0) > 0
     hessian = size * (K + q**2)
     with np.errstate(invalid="ignore"):
@@ -206,4 +280,4 @@ def world_rate_pad(
     failed = np.maximum.accumulate(bad)
     second = np.where(failed, np.inf, second)
     first = np.where(failed, np.inf, first)
-    return RatePad(second, first, lam, hessian, rank_two, M, delta_v)
+    return RatePad(second, first, lam, hessian, rank_two, orientation_floor, count, delta_v)

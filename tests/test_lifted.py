@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.geodesic_ball import GeodesicBall
-from rgocp.reach.attitude_bounds import variation_bounds
+from rgocp.reach.attitude_bounds import cap_curvature, variation_bounds
 from rgocp.reach.lifted import SENSITIVITY_ALLOWANCE, lifted_tube
 
 INERTIA = np.array([29.2, 30.0, 38.4])
@@ -203,6 +203,29 @@ def test_variation_bounds_hold_on_independent_finite_differences(inertia, omega,
     # 1e-5: the differences' own error (h^2 times the next derivative, rounding / h^2).
     assert np.all(worst_p <= L1 + 1e-5) and np.all(worst_x <= K1 + 1e-5)
     print("true/bound |P|:", np.round(worst_p / L1, 2), "|dP|:", np.round(worst_x / K1, 2))
+
+
+@pytest.mark.parametrize("rho", [0.17, 0.35, 1.0])
+def test_cap_curvature_bounds_the_quadratic_form_and_is_nearly_reached(rho):
+    # |d_v (J_l(xi) v)| over the ball and unit v by central differences, J_l(xi) v itself from
+    # scipy's rotations: exp(hat(xi + e v)) exp(hat(xi - e v))^T ~ exp(hat(2 e J_l(xi) v)).
+    rng = np.random.default_rng(2)
+    xi = random_tangent_ball(4000, rho, rng)
+    v = rng.normal(size=(4000, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+
+    def left_jacobian_times_v(x):
+        e = 1e-5
+        plus, minus = Rotation.from_rotvec(x + e * v), Rotation.from_rotvec(x - e * v)
+        return (plus * minus.inv()).as_rotvec() / (2 * e)
+
+    h = 1e-4
+    second = (left_jacobian_times_v(xi + h * v) - left_jacobian_times_v(xi - h * v)) / (2 * h)
+    worst = float(np.linalg.norm(second, axis=1).max())
+    assert worst <= cap_curvature(rho) + 1e-5
+    # Nearly reached (its leading term rho / 6 is the form at |xi| = rho, xi perpendicular to
+    # v), and far below the bilinear bound 1/2 used before.
+    assert worst >= 0.75 * cap_curvature(rho) and cap_curvature(rho) < 0.5
 
 
 @pytest.mark.slow

@@ -58,6 +58,15 @@ Let ``N = R J^{-1} R^T``, so that ``R' = hat(N h) R``; ``j`` is the mid-point of
    With the rate given in the body frame, every motion of one rate offset shares its body rate,
    ``R(t; xi) = R0(xi) Phi(t)``, so ``P = Ro J_l(xi)`` for ever: ``|P| <= 1`` and
    ``|d_u (P v)| <= 1/2`` exactly (no Gronwall).
+
+   The quadratic form is smaller (:func:`cap_curvature`): ``d_v (J_l(xi) v) = int_0^1 s
+   exp(s hat(xi)) ((J_r(s xi) v - v) x v) ds`` (the form of step 6 with ``u = v``, since
+   ``v x v = 0``), and ``J_r(y) - I = -((1 - cos t) / t^2) hat(y) + ((t - sin t) / t^3)
+   hat(y)^2`` (``t = |y|``) has norm ``<= (1 - cos t) / t + (t - sin t) / t <= t / 2 + t^2 /
+   6``; with ``t <= s rho``, ``|d_v (J_l v)| <= int_0^1 s (s rho / 2 + s^2 rho^2 / 6) ds |v|^2
+   = (rho / 6 + rho^2 / 24) |v|^2`` (0.0295 at ``rho = 0.17``, where sampling finds 0.0283,
+   against the bilinear 1/2). Taylor's formula along a segment needs only this form; bounds
+   on ``|P(y) - P(x)|`` need the bilinear one.
 8. First variation: differentiating ``R' = hat(N h) R`` gives ``(P v)' = N hat(h) P v + N k v``.
    Split ``N = (N - j I) + j I``: ``j hat(h)`` is skew and does not change ``|P v|``, so
    ``|P v|' <= beta |P v| + k_1 |v| / J_min`` with ``beta = delta_J h_max / 2``,
@@ -80,7 +89,13 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["drift_gains", "inertia_drift", "separation_gain", "variation_bounds"]
+__all__ = ["cap_curvature", "drift_gains", "inertia_drift", "separation_gain", "variation_bounds"]
+
+
+def cap_curvature(rho: float) -> float:
+    """``rho / 6 + rho^2 / 24``: the bound of ``|d_v (J_l(xi) v)|`` over ``|xi| <= rho`` and
+    unit ``v`` (step 7 above), the cap map's quadratic form of the second variation, rad/rad^2."""
+    return rho / 6.0 + rho**2 / 24.0
 
 
 def drift_gains(

@@ -85,7 +85,9 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
 
 With the rate known in the body frame every motion of one rate offset shares its body rate,
 ``R(t; xi) = R0(xi) Phi(t)``, so ``f`` is the exact cap map ``xi -> c + Ro exp(hat(xi)) Phi r``
-and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 1/2``, ``P = Ro J_l(xi)``
+and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 1/2`` and, in ``H``, the quadratic
+form ``rho / 6 + rho^2 / 24`` of :func:`~rgocp.reach.attitude_bounds.cap_curvature`,
+``P = Ro J_l(xi)``
 invertible); with no rate uncertainty either, ``pad_order`` is ``"exact"``.
 
 For a body that is not axisymmetric with an uncertain motion, or any body with a body-frame
@@ -118,7 +120,13 @@ from ..geometry import so3
 from ..geometry.covers import ball_cover, sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.target_set import TargetSet
-from .attitude_bounds import drift_gains, inertia_drift, separation_gain, variation_bounds
+from .attitude_bounds import (
+    cap_curvature,
+    drift_gains,
+    inertia_drift,
+    separation_gain,
+    variation_bounds,
+)
 from .axisymmetric import ClosedFormPad, closed_form_pad, symmetry
 from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
@@ -736,7 +744,11 @@ def lifted_tube(
     with np.errstate(divide="ignore", invalid="ignore"):
         solved = (df_max_b + size * k_1 * chord) / (1.0 - jac_b * chord)
     lip_b = np.where(jac_b * chord < 1.0, np.minimum(size * jac_b, solved), size * jac_b)
-    hess_b = size * k_1 + jac_b * lip_b
+    # H needs only the quadratic form of the second variation (Taylor along the segment); with
+    # body-frame rates P = Ro J_l(xi) and that form is cap_curvature(rho) (attitude_bounds,
+    # step 7), not the bilinear 1/2.
+    k_quad = np.minimum(k_1, cap_curvature(rho)) if body.omega_frame == "body" else k_1
+    hess_b = size * k_quad + jac_b * lip_b
     jac = np.minimum(l_1, p_max + k_1 * delta_b)
     boundary_miss = (lip_b / rho + hess_b) * chord**2 / 2.0
     # P(xi*) is invertible if a sample's is and the segment cannot close the gap (Weyl), or

@@ -115,7 +115,9 @@ Derivation
       ``sup_d b.u(d) <= max_j b.u(d_j) + eps_d``.
    b. *Orientation pad* ``eps_xi``: for any fixed ``u`` of the sphere the map ``xi -> Ro
       exp(hat(xi)) u`` is the exact cap map, with ``P = Ro J_l(xi)``: ``q_xi = 1``,
-      ``K_xixi = 1/2`` (:mod:`~rgocp.reach.attitude_bounds`, step 6), ``Lambda_xi = |r|`` and
+      ``K_xixi = rho / 6 + rho^2 / 24`` (the quadratic form, which is all that
+      :func:`~rgocp.reach.product_pad.worst_case` uses;
+      :func:`~rgocp.reach.attitude_bounds.cap_curvature`, step 7), ``Lambda_xi = |r|`` and
       ``sigma_min(P) >= sinc(rho / 2) > 0`` (the rank-two case holds), constants that do not
       depend on ``u``; ``worst_case`` on the orientation ball gives, for every unit ``a`` and
       every such ``u``, ``sup_xi a.Ro exp(hat(xi)) u <= max_k a.Ro exp(hat(xi_k)) u +
@@ -151,7 +153,7 @@ from scipy.integrate import solve_ivp
 from ..dynamics import RigidBody
 from ..errors import InvalidInputError
 from ..geometry import so3
-from .attitude_bounds import separation_gain
+from .attitude_bounds import cap_curvature, separation_gain
 from .axisymmetric import ClosedFormPad
 from .matrix_norms import singular_extremes
 from .product_pad import SegmentBounds, worst_case
@@ -574,7 +576,7 @@ def _body_frame_pad(
     # (b): the exact cap's constants, the same at every orientation sample and every u.
     Kx = len(boundary[0])
     cap = SegmentBounds(
-        np.broadcast_to(np.array([[0.5, 0.0], [0.0, 0.0]]), (Kx, 2, 2)),
+        np.broadcast_to(np.array([[cap_curvature(rho), 0.0], [0.0, 0.0]]), (Kx, 2, 2)),
         np.broadcast_to(np.array([1.0, 0.0]), (Kx, 2)),
         np.broadcast_to(np.array([size, 0.0]), (Kx, 2)),
         np.full(Kx, np.sinc(rho / (2 * np.pi))),

@@ -13,6 +13,7 @@ from scipy.spatial.transform import Rotation
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.covers import ball_cover, sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach import world_rates
 from rgocp.reach.lifted import lifted_tube
 from rgocp.reach.world_rates import body_rate_grid, world_rate_pad
 
@@ -47,6 +48,15 @@ def test_the_grid_covers_every_body_rate_of_the_realisations():
     # The cap C sampled densely (its gaps below 1e-3 rad/s): dist(g, C) <= wr + delta.
     cap = np.einsum("kji,j->ki", R0, w0)
     assert cKDTree(cap).query(grid.data)[0].max() <= wr + delta + 1e-3
+    # A refined cell: every point of the cube about a grid point is within delta / 2 of one of
+    # its eight children.
+    spacing = 2 * delta / np.sqrt(3)
+    centre = grid.data[0]
+    children = centre + spacing * world_rates._CHILDREN
+    cube = centre + spacing * (rng.random((5000, 3)) - 0.5)
+    corners = centre + spacing * 0.5 * world_rates._CHILDREN * 4  # the cube's corners
+    points = np.vstack([cube, corners])
+    assert cKDTree(children).query(points)[0].max() <= delta / 2 * (1 + 1e-12)
 
 
 def _rate_misses(body, Ro, rho, times, unit, n_orientations, n_rates, seed):
@@ -76,7 +86,9 @@ def test_rate_pad_bounds_the_measured_rate_miss_and_shrinks_like_the_square_of_t
     pads, chords = [], []
     for points in (24, 96):
         unit, chord, covering = _cover(0.01, 2, points)
-        pad = world_rate_pad(body, np.eye(3), rho, times, GRASP, chord=chord, covering=covering)
+        pad = world_rate_pad(
+            body, np.eye(3), rho, times, GRASP, chord=chord, covering=covering, refine=False
+        )
         miss = _rate_misses(body, np.eye(3), rho, times, unit, 6, 600, points)
         assert np.all(miss <= pad.second), (miss, pad.second)
         assert np.all(pad.second <= pad.first)
@@ -125,7 +137,7 @@ def test_orientation_floor_bounds_the_smallest_singular_value_of_the_orientation
     # solve_ivp motions at orientations and rates on and inside their balls, is at least the
     # certified floor at every time.
     body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="world", omega_radius=0.01)
-    rho, times = 0.35, np.array([0.0, 10.0, 20.0, 30.0])
+    rho, times = 0.35, np.arange(0.0, 21.0, 2.0)
     _, chord, covering = _cover(0.01, 2, 24)
     pad = world_rate_pad(body, np.eye(3), rho, times, GRASP, chord=chord, covering=covering)
     assert np.all(pad.orientation_floor > 0)

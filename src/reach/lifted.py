@@ -156,7 +156,7 @@ LOCAL_MAX_TURN = 5.0
 
 #: The rate ball's cover ``(shells, points)`` when ``omega_cover`` is not given, per frame of
 #: the rate (see :func:`lifted_tube`).
-DEFAULT_RATE_COVER = {"body": (2, 120), "world": (2, 24)}
+DEFAULT_RATE_COVER = {"body": (2, 120), "world": (2, 120)}
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
 #: this. With it and the default shell count the interior case (step 6) stays at or below the
@@ -421,7 +421,12 @@ def lifted_tube(
         :data:`DEFAULT_RATE_COVER` of the rate's frame: ``(2, 120)`` in the body frame, where
         the rate pad of the ``d``-only motions is cheap and the rate ball's boundary term
         dominates (rate radius 0.02 rad/s, 210 samples: pad 416 mm at ``(2, 24)``, 112 at
-        ``(2, 60)``, 48 at ``(2, 120)`` in 1.0 s), ``(2, 24)`` in the world frame.
+        ``(2, 60)``, 48 at ``(2, 120)`` in 1.0 s), and ``(2, 120)`` in the world frame too,
+        where the rate term of step 2 is now of second order in the rate cover's chord
+        (:mod:`~rgocp.reach.world_rates`; paper's target at ``rho = 0.35``, rate radius 0.01
+        rad/s, centre radius 0.03 m, 210 samples: pad 162 mm and R_delta 1.19x its limit at
+        ``(2, 24)``, 103 mm and 1.11x at ``(2, 60)``, 84.5 mm and 1.10x at ``(2, 120)``, in 3.0,
+        3.8 and 11.6 s; ``python -m rgocp.bench hard``).
     order : {"first", "second"}, optional
         ``"second"`` uses the smaller of the two certified pads at each time.
     sensitivities : bool, optional
@@ -453,8 +458,9 @@ def lifted_tube(
         Exceptions: the exact case (body-frame rate known exactly: steps 1 to 8 with exact
         constants), fast tumbles with world-frame rates (more than :data:`LOCAL_MAX_TURN`
         over the horizon: the cells' envelopes outgrow the exact variations there), a
-        world-frame rate ball (Gronwall: the local pad at the default rate cover was larger
-        there and 16 times slower) and inertia uncertainty (Gronwall over the box plus the
+        world-frame rate ball (Gronwall, with the second-order rate term of
+        :mod:`~rgocp.reach.world_rates`: the joint local pad was larger there and 16 times
+        slower) and inertia uncertainty (Gronwall over the box plus the
         cell drift, above). Measured with ``python -m rgocp.bench hard`` (2e4 independent
         realisations): on the paper's target at 210 boundary samples the local pad is 5.0 mm
         against Gronwall's 10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit against
@@ -544,10 +550,11 @@ def lifted_tube(
     closed = bound == "closed_form" or (
         bound == "auto" and axisymmetric and not exact_case and not body_rates
     )
-    # World-frame rate balls stay on the Gronwall bounds under "auto": covered jointly at the
-    # default rate cover the local pad is larger there (482 against 446 mm on the hard case
-    # rho 0.35 + rate 0.01) and costs 15x the time (one 6-input variational integration per
-    # pair); bound="local" still takes it.
+    # World-frame rate balls stay on the Gronwall bounds under "auto", whose rate term is the
+    # second-order pad of world_rates where smaller: covered jointly at the rate cover (2, 24)
+    # the local pad was 452 mm on the hard case rho 0.35 + rate 0.01 (Gronwall with the world
+    # rate pad: 132 mm, centre ball aside) and cost 15x the time (one 6-input variational
+    # integration per pair); bound="local" still takes it.
     world_rates = body.omega_frame == "world" and body.omega_radius > 0
     # Nor does "auto" try it on fast tumbles (the body turns more than LOCAL_MAX_TURN over the
     # horizon): there the cells' Volterra envelopes outgrow the exact variations (0.3 rad/s
@@ -721,23 +728,6 @@ def lifted_tube(
     _, gain_omega = drift_gains(moments, omega_max, times, body.omega_frame)
     size = float(np.linalg.norm(r))
 
-    rate_pad = size * gain_omega * delta_omega
-    rate_bound = "gronwall"
-    if body.omega_frame == "world" and body.omega_radius > 0 and _inertia_cell is None:
-        # Step 2 at second order (world_rates): the rate move at a fixed orientation is a body
-        # rate ball's, bounded on the computed motions of a grid over the body rates.
-        world = world_rate_pad(
-            body, orientation.center, rho, times, r, chord=rate_chord, covering=delta_omega
-        )
-        own = world.first if order == "first" else np.minimum(world.first, world.second)
-        if own[-1] < rate_pad[-1]:
-            rate_bound = "world_rates"
-        rate_pad = np.minimum(rate_pad, own)
-        # Its step 6: P_xi invertible at every orientation and rate, from the same grid.
-        world_rank_two = world.orientation_floor > 0
-    else:
-        world_rank_two = np.zeros(len(times), bool)
-
     # Step 3 on the boundary segments (length <= chord) and on the ball's (<= delta_B).
     jac_b = np.minimum(l_1, p_max_b + k_1 * chord)
     # L_f <= |Df_k| + c (|r| K_1 + L_P L_f), solved for L_f where L_P c < 1.
@@ -754,17 +744,33 @@ def lifted_tube(
     # P(xi*) is invertible if a sample's is and the segment cannot close the gap (Weyl), or
     # wherever the global lower gain of attitude_bounds (step 5) certifies it for the whole ball.
     separation = separation_gain(moments, omega_max, times, body.omega_frame)
-    rank_two = (
-        (s_min - k_1 * delta_b > 0)
-        | (separation > 0)
-        | (body.omega_frame == "body")
-        | world_rank_two
-    )
-    interior_miss = np.where(
-        rank_two,
-        size * (jac * delta_b) ** 2 / 2.0,
-        size * (k_1 + jac**2) * delta_b**2 / 2.0,  # H with L_f <= |r| L_P
-    )
+    rank_two = (s_min - k_1 * delta_b > 0) | (separation > 0) | (body.omega_frame == "body")
+    without = size * (k_1 + jac**2) * delta_b**2 / 2.0  # the interior case without rank two
+
+    rate_pad = size * gain_omega * delta_omega
+    rate_bound = "gronwall"
+    if body.omega_frame == "world" and body.omega_radius > 0 and _inertia_cell is None:
+        # Step 2 at second order (world_rates): the rate move at a fixed orientation is a body
+        # rate ball's, bounded on the computed motions of a grid over the body rates. Its
+        # step 6 certifies rank two from the same grid; the grid is refined for it only where
+        # that case would otherwise exceed the boundary case.
+        world = world_rate_pad(
+            body,
+            orientation.center,
+            rho,
+            times,
+            r,
+            chord=rate_chord,
+            covering=delta_omega,
+            refine=bool(np.any(~rank_two & (without > boundary_miss))),
+        )
+        own = world.first if order == "first" else np.minimum(world.first, world.second)
+        if own[-1] < rate_pad[-1]:
+            rate_bound = "world_rates"
+        rate_pad = np.minimum(rate_pad, own)
+        rank_two = rank_two | (world.orientation_floor > 0)
+    # H with L_f <= |r| L_P without rank two.
+    interior_miss = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
     pad_second = np.maximum(boundary_miss, interior_miss)
     pad_first = size * jac * delta_b
 

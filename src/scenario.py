@@ -47,8 +47,10 @@ PAPER: dict[str, Any] = {
         "orientation_radius": 0.17,
         # Orientation samples on the boundary of the ball (plus interior shells for "lifted").
         # The paper used 30: its prism with a certified pad needs 2000 to stay feasible; the
-        # lifted set reaches a 10 mm pad with about 200.
-        "samples": 210,
+        # lifted set reaches a 10 mm pad with about 200. 250: the fewest that certify the
+        # paper's R_delta within 1.03x its limit (python -m rgocp.bench hard, 2e4 realisations:
+        # 1.035x at 210, 1.032x at 230, 1.030x at 240, 1.029x at 250; pad 8.4 mm).
+        "samples": 250,
         "grasp_point": [1.0, 0.0, 0.0],
         "center": [5.5, 0.0, 0.0],
         "center_radius": 0.0,

@@ -47,7 +47,8 @@ _AXISYMMETRIC = {"inertia": [30.0, 30.0, 50.0], "grasp_point": [1.0, 1.0, 0.0]}
 
 #: name -> (target overrides, chaser overrides) of the ``paper`` scenario.
 CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
-    "paper (210 samples)": ({}, {}),
+    "paper (default samples)": ({}, {}),
+    "paper, 210 samples": ({"samples": 210}, {}),
     "paper, 20 samples": ({"samples": 20}, {}),
     "paper, 1000 samples": ({"samples": 1000}, {}),
     "world, rho 0.35": ({"orientation_radius": 0.35}, {}),

@@ -10,6 +10,7 @@ from reference import grasp_realisations, propagate_attitude, random_tangent_bal
 from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
+from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.covers import ball_cover, sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
@@ -194,3 +195,21 @@ def test_world_rate_tube_holds_dense_independent_realisations(
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
     assert np.all(tube.target_set(-1).contains(points[:, -1], 1e-12))
+
+
+def test_a_refusal_names_both_rate_terms_and_the_key_to_change():
+    # A rate radius of 0.03 rad/s for 30 s, a coarse rate cover: both rate terms exceed |r|;
+    # the refusal quotes Gronwall's and the world-frame rate pad and names `omega_radius`.
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="world", omega_radius=0.03)
+    with pytest.raises(InvalidInputError) as info:
+        lifted_tube(
+            body,
+            GeodesicBall(np.eye(3), 0.17),
+            np.arange(0.0, 31.0, 5.0),
+            GRASP,
+            samples=20,
+            omega_cover=(1, 12),
+        )
+    message = str(info.value)
+    assert "Gronwall gain L_omega" in message and "world-frame rate pad (" in message
+    assert "shrink `omega_radius`" in message

@@ -749,26 +749,32 @@ def lifted_tube(
 
     rate_pad = size * gain_omega * delta_omega
     rate_bound = "gronwall"
+    world_term = None
     if body.omega_frame == "world" and body.omega_radius > 0 and _inertia_cell is None:
         # Step 2 at second order (world_rates): the rate move at a fixed orientation is a body
         # rate ball's, bounded on the computed motions of a grid over the body rates. Its
         # step 6 certifies rank two from the same grid; the grid is refined for it only where
         # that case would otherwise exceed the boundary case.
-        world = world_rate_pad(
-            body,
-            orientation.center,
-            rho,
-            times,
-            r,
-            chord=rate_chord,
-            covering=delta_omega,
-            refine=bool(np.any(~rank_two & (without > boundary_miss))),
-        )
-        own = world.first if order == "first" else np.minimum(world.first, world.second)
-        if own[-1] < rate_pad[-1]:
-            rate_bound = "world_rates"
-        rate_pad = np.minimum(rate_pad, own)
-        rank_two = rank_two | (world.orientation_floor > 0)
+        try:
+            world = world_rate_pad(
+                body,
+                orientation.center,
+                rho,
+                times,
+                r,
+                chord=rate_chord,
+                covering=delta_omega,
+                refine=bool(np.any(~rank_two & (without > boundary_miss))),
+            )
+        except InvalidInputError:  # its variations failed to integrate: Gronwall's term alone
+            world = None
+        if world is not None:
+            own = world.first if order == "first" else np.minimum(world.first, world.second)
+            world_term = own
+            if own[-1] < rate_pad[-1]:
+                rate_bound = "world_rates"
+            rate_pad = np.minimum(rate_pad, own)
+            rank_two = rank_two | (world.orientation_floor > 0)
     # H with L_f <= |r| L_P without rank two.
     interior_miss = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
     pad_second = np.maximum(boundary_miss, interior_miss)
@@ -821,7 +827,11 @@ def lifted_tube(
                 rate_pad[worst],
                 f"{pad_order[worst]}-order orientation pad (global Gronwall gain "
                 f"K_1 = {k_1[worst]:.3g} rad/rad^2, L_P = {jac[worst]:.3g})",
-                _rate_words(rate_bound, gain_omega[worst], delta_omega),
+                _rate_words(
+                    None if world_term is None else float(world_term[worst]),
+                    gain_omega[worst],
+                    delta_omega,
+                ),
                 samples,
             )
         )
@@ -857,18 +867,20 @@ def lifted_tube(
     )
 
 
-def _rate_words(rate_bound: str, gain: float, delta_omega: float) -> str:
-    """The rate term of step 2 in a refusal."""
+def _rate_words(world: float | None, gain: float, delta_omega: float) -> str:
+    """The rate term of step 2 in a refusal: Gronwall's first-order term and, where computed,
+    the world-frame rate pad (``world``, m, infinite where its Volterra check failed)."""
     words = (
         f"first-order rate term |r| L_omega delta_omega (Gronwall gain L_omega = {gain:.3g} rad "
         f"per rad/s, delta_omega = {delta_omega:.3g} rad/s)"
     )
-    if rate_bound == "world_rates":
-        words = (
-            "rate term (the world-frame rate pad of rgocp.reach.world_rates, smaller than the "
-            f"{words})"
-        )
-    return words
+    if world is None:
+        return words
+    if not np.isfinite(world):
+        detail = "not certified there: a Volterra check of its grid failed"
+    else:
+        detail = f"{world:.3g} m"
+    return f"rate term, the smaller of the {words} and the world-frame rate pad ({detail})"
 
 
 def _default_interior_shells(samples: int) -> int:

@@ -93,7 +93,8 @@ Derivation (norms Euclidean and spectral):
 
 Where it fails: a Volterra check of step 3 fails (the grid is too coarse for the motion), the
 constants are infinite from that time on and so is the pad; the caller keeps the Gronwall
-term there (both are certificates), and a refusal names ``omega_radius`` and
+term there (both are certificates; also where the grid's variations fail to integrate, an
+:class:`~rgocp.InvalidInputError` here), and a refusal names ``omega_radius`` and
 ``omega_cover``. Assumptions: the inertia is exact, the integrator's error is within the
 allowances of :mod:`~rgocp.reach.local_bounds`.
 """
@@ -240,7 +241,8 @@ def world_rate_pad(
     refine : bool, optional
         Split once, into its eight half cubes, every grid cell whose lower bound of step 6
         is not positive at some time (each point of a cube is within ``delta_V / 2`` of a
-        child's centre); the children's bounds replace the cell's.
+        child's centre); the children's bounds replace the cell's. Cells whose Volterra
+        check failed are split once whatever ``refine`` says.
 
     Returns
     -------
@@ -255,8 +257,12 @@ def world_rate_pad(
     nu = body_rate_grid(v0, rho, wr, delta_v)
     cells = _cells(body, nu, delta_v, times, grasp_point)
     count = len(nu)
-    failing = cells[4].min(axis=1) <= 0
-    if refine and np.any(failing):
+    # Cells whose Volterra check failed (step 3) are split in any case, those whose step 6
+    # bound is not positive with ``refine``.
+    failing = ~np.all(np.isfinite(cells[1]), axis=1)
+    if refine:
+        failing |= cells[4].min(axis=1) <= 0
+    if np.any(failing):
         spacing = 2.0 * delta_v / np.sqrt(3.0)
         children = (nu[failing][:, None] + spacing * _CHILDREN).reshape(-1, 3)
         children = children[_near(children, v0, rho, wr, delta_v / 2)]

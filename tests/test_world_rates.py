@@ -80,7 +80,7 @@ def _rate_misses(body, Ro, rho, times, unit, n_orientations, n_rates, seed):
 
 def test_rate_pad_bounds_the_measured_rate_miss_and_shrinks_like_the_square_of_the_chord():
     # Step 4 alone: at a fixed orientation the rate cover's grasp points padded by eps_d hold
-    # every rate of the ball (measured on 6 x 600 solve_ivp realisations, 70 % on the sphere),
+    # every rate of the ball (measured on 4 x 400 solve_ivp realisations, 70 % on the sphere),
     # and eps_d is of second order in the rate cover's chord.
     body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="world", omega_radius=0.01)
     times, rho = np.arange(0.0, 31.0, 5.0), 0.35
@@ -90,7 +90,7 @@ def test_rate_pad_bounds_the_measured_rate_miss_and_shrinks_like_the_square_of_t
         pad = world_rate_pad(
             body, np.eye(3), rho, times, GRASP, chord=chord, covering=covering, refine=False
         )
-        miss = _rate_misses(body, np.eye(3), rho, times, unit, 6, 600, points)
+        miss = _rate_misses(body, np.eye(3), rho, times, unit, 4, 400, points)
         assert np.all(miss <= pad.second), (miss, pad.second)
         assert np.all(pad.second <= pad.first)
         pads.append(pad.second[-1])

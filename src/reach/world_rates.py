@@ -133,7 +133,7 @@ class RatePad(NamedTuple):
     hessian: np.ndarray  # (T,) H, m per (rad/s)^2
     rank_two: np.ndarray  # (T,) bool
     orientation_floor: np.ndarray  # (T,) lower bound of sigma_min(P_xi), step 6
-    grid: int  # grid points nu_m
+    grid: int  # cells used (grid points nu_m, refined ones replaced by their children)
     grid_radius: float  # delta_V, rad/s
 
 
@@ -268,7 +268,7 @@ def world_rate_pad(
         children = children[_near(children, v0, rho, wr, delta_v / 2)]
         fine = _cells(body, children, delta_v / 2, times, grasp_point)
         cells = tuple(np.concatenate([x[~failing], y]) for x, y in zip(cells, fine, strict=True))
-        count += len(children)
+        count += len(children) - int(failing.sum())
     q, lam, K, floor, lower = cells
     q, lam, K = q.max(axis=0), lam.max(axis=0), K.max(axis=0)
     orientation_floor = lower.min(axis=0) * np.sinc(rho / (2 * np.pi))

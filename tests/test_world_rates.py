@@ -15,7 +15,7 @@ from rgocp.dynamics import RigidBody
 from rgocp.geometry.covers import ball_cover, sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach import world_rates
-from rgocp.reach.lifted import lifted_tube
+from rgocp.reach.lifted import GRONWALL_ENOUGH, lifted_tube
 from rgocp.reach.world_rates import body_rate_grid, world_rate_pad
 
 INERTIA = np.array([29.2, 30.0, 38.4])
@@ -213,3 +213,21 @@ def test_a_refusal_names_both_rate_terms_and_the_key_to_change():
     message = str(info.value)
     assert "Gronwall gain L_omega" in message and "world-frame rate pad (" in message
     assert "shrink `omega_radius`" in message
+
+
+def test_rate_term_gronwall_keeps_the_first_order_term_and_a_small_pad_skips_the_grid():
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="world", omega_radius=0.002)
+    ball, times = GeodesicBall(np.eye(3), 0.02), np.arange(0.0, 21.0, 2.0)
+    auto = lifted_tube(body, ball, times, GRASP, samples=50, omega_cover=(1, 8))
+    kept = lifted_tube(
+        body, ball, times, GRASP, samples=50, omega_cover=(1, 8), rate_term="gronwall"
+    )
+    assert auto.rate_bound == "world_rates" and kept.rate_bound == "gronwall"
+    assert auto.pad[-1] < kept.pad[-1]
+    assert auto.certificate()["rate_bound"] == "world_rates"
+    # Over 5 s the Gronwall pad stays within GRONWALL_ENOUGH of |r|: the grid is not tried.
+    short = lifted_tube(body, ball, times[:3], GRASP, samples=50, omega_cover=(1, 8))
+    assert short.rate_bound == "gronwall"
+    assert np.all(short.pad - short.center_radius <= GRONWALL_ENOUGH * 1.0 + 1e-9)
+    with pytest.raises(InvalidInputError, match="`rate_term`"):
+        lifted_tube(body, ball, times, GRASP, samples=50, rate_term="world")

@@ -599,6 +599,10 @@ def online_from_scenario(
             tube_options = {key: t[key] for key in ("sides", "rings", "ball_center")}
         if model.eps_omega > 0:
             tube_options["omega_cover"] = (1, 8)  # 9 rate points: the cycle budget
+            if o["enclosure"] == "lifted":
+                # Gronwall's rate term: the world-frame rate pad (rgocp.reach.world_rates) is
+                # tighter but costs about a second per tube.
+                tube_options["rate_term"] = "gronwall"
         return OnlineInterception(
             problem,
             body,

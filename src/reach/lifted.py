@@ -27,7 +27,8 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    rate cover point ``d_j`` with ``|d - d_j| <= delta_omega``; at the same ``xi`` its grasp
    position moves by at most ``|r| L_omega(t) delta_omega`` (chord <= angle; ``L_omega`` of
    :func:`~rgocp.reach.attitude_bounds.drift_gains`, first order). With a world-frame rate
-   ball (exact inertia) the smaller of that and the rate pad of
+   ball (exact inertia) and a Gronwall pad beyond :data:`GRONWALL_ENOUGH` of ``|r|`` at
+   some time, the smaller of that and the rate pad of
    :func:`~rgocp.reach.world_rates.world_rate_pad` is used at each time: for every ``xi`` and
    unit ``a``, ``sup_d a.p(xi, d) <= max_j a.p(xi, d_j) + eps_d``, of second order in the rate
    cover's chord, on the computed motions of a grid over the realisations' body rates
@@ -147,7 +148,8 @@ __all__ = [
 SENSITIVITY_ALLOWANCE = 1e-6
 
 #: With ``bound="auto"``, a Gronwall pad (without the centre ball) at most this fraction of
-#: ``|r|`` at every time is kept without computing the local bound.
+#: ``|r|`` at every time is kept without computing the local bound; with any bound, without
+#: computing the world-frame rate pad of :mod:`~rgocp.reach.world_rates` either.
 GRONWALL_ENOUGH = 0.02
 
 #: With ``bound="auto"``, the local bound is not tried where the body can turn more than this
@@ -364,6 +366,7 @@ def lifted_tube(
     bound: Literal["auto", "gronwall", "closed_form", "local"] = "auto",
     inertia_tolerance: float | Sequence[float] = 0.0,
     inertia_grid: int = 3,
+    rate_term: Literal["auto", "gronwall"] = "auto",
     _inertia_cell: tuple[np.ndarray, ...] | None = None,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
@@ -482,6 +485,12 @@ def lifted_tube(
     inertia_grid : int, optional
         Grid points per principal moment (with a non-zero tolerance); the inertia term
         falls like ``1 / inertia_grid``, the cost grows like its cube.
+    rate_term : {"auto", "gronwall"}, optional
+        The rate term of step 2 with a world-frame rate ball: ``"auto"`` computes the rate pad
+        of :mod:`~rgocp.reach.world_rates` where the Gronwall pad exceeds
+        :data:`GRONWALL_ENOUGH` of ``|r|`` and takes the smaller term at each time;
+        ``"gronwall"`` keeps ``|r| L_omega delta_omega`` (a tube in tens of milliseconds where
+        the world-frame pad costs about a second: the online re-plans' budget).
     _inertia_cell : tuple of ndarray, optional
         Internal (the inertia box's Gronwall tubes): principal axes (3, 3) and ``body``'s cell
         ``(lower, upper)`` of principal moments along those axes (``body``'s moments are the
@@ -517,6 +526,7 @@ def lifted_tube(
             order=order,
             sensitivities=sensitivities,
             bound=bound,
+            rate_term=rate_term,
         )
     if not np.any(r):
         # Rotations do not move the origin: there is nothing to lift (the target set is the
@@ -530,6 +540,10 @@ def lifted_tube(
     if not isinstance(sensitivities, (bool, np.bool_)):
         raise InvalidInputError(
             f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
+        )
+    if rate_term not in ("auto", "gronwall"):
+        raise InvalidInputError(
+            f"Expected `rate_term` to be 'auto' or 'gronwall', got {rate_term!r}."
         )
     if bound not in ("auto", "gronwall", "closed_form", "local"):
         raise InvalidInputError(
@@ -652,6 +666,7 @@ def lifted_tube(
                     order=order,
                     sensitivities=sensitivities,
                     bound="gronwall",
+                    rate_term=rate_term,
                 )
             except InvalidInputError as exc:
                 fallback = str(exc)
@@ -750,11 +765,23 @@ def lifted_tube(
     rate_pad = size * gain_omega * delta_omega
     rate_bound = "gronwall"
     world_term = None
-    if body.omega_frame == "world" and body.omega_radius > 0 and _inertia_cell is None:
+    # Gronwall's pad alone (the orientation pad as below, with the rank two known so far).
+    interior_g = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
+    first_g = size * jac * delta_b
+    own_g = np.minimum(np.maximum(boundary_miss, interior_g), first_g)
+    gronwall_pad = (first_g if order == "first" else own_g) + rate_pad
+    if (
+        body.omega_frame == "world"
+        and body.omega_radius > 0
+        and _inertia_cell is None
+        and rate_term == "auto"
+        and not np.all(gronwall_pad <= GRONWALL_ENOUGH * size)
+    ):
         # Step 2 at second order (world_rates): the rate move at a fixed orientation is a body
         # rate ball's, bounded on the computed motions of a grid over the body rates. Its
         # step 6 certifies rank two from the same grid; the grid is refined for it only where
-        # that case would otherwise exceed the boundary case.
+        # that case would otherwise exceed the boundary case. Not tried where Gronwall's pad
+        # stays within GRONWALL_ENOUGH of |r| (it costs seconds: the online cycle's tubes).
         try:
             world = world_rate_pad(
                 body,

@@ -26,7 +26,13 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
 2. **Rates first.** With rate uncertainty the input is a product. A realisation ``(xi, d)`` has a
    rate cover point ``d_j`` with ``|d - d_j| <= delta_omega``; at the same ``xi`` its grasp
    position moves by at most ``|r| L_omega(t) delta_omega`` (chord <= angle; ``L_omega`` of
-   :func:`~rgocp.reach.attitude_bounds.drift_gains`, first order). Steps 3 to 7 are for one
+   :func:`~rgocp.reach.attitude_bounds.drift_gains`, first order). With a world-frame rate
+   ball (exact inertia) and a Gronwall pad beyond :data:`GRONWALL_ENOUGH` of ``|r|`` at
+   some time, the smaller of that and the rate pad of
+   :func:`~rgocp.reach.world_rates.world_rate_pad` is used at each time: for every ``xi`` and
+   unit ``a``, ``sup_d a.p(xi, d) <= max_j a.p(xi, d_j) + eps_d``, of second order in the rate
+   cover's chord, on the computed motions of a grid over the realisations' body rates
+   (:attr:`LiftedTube.rate_bound` says which at the last time). Steps 3 to 7 are for one
    fixed rate ``d_j``, the samples ``(xi_k, d_j)``, and ``f(xi) = p(xi, d_j)``.
 3. **Derivative bounds.** ``d_v R = hat(P v) R`` with the spatial Jacobian ``P = R S J_r(xi_k)``
    (``S`` from :meth:`~rgocp.dynamics.RigidBody.propagate_with_sensitivity`, computed at each
@@ -57,7 +63,9 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    miss ``<= H delta_B^2 / 2``. Better, where ``P(xi*)`` is certified invertible
    (``min_k sigma_min(P_k) > K_1 delta_B``, Weyl's inequality on the segment; or a positive
    :func:`~rgocp.reach.attitude_bounds.separation_gain`, which bounds ``|P v|`` from below on the
-   whole ball; or body-frame rates, ``P = Ro J_l``), ``Df(xi*) = -hat(R r) P`` has
+   whole ball; or body-frame rates, ``P = Ro J_l``; or, with a world-frame rate ball, the
+   lower bound of step 6 of :mod:`~rgocp.reach.world_rates` on a grid over the body rates),
+   ``Df(xi*) = -hat(R r) P`` has
    rank 2 and range the tangent plane at ``p* = f(xi*)``, so ``a^T Df(xi*) = 0`` makes ``a``
    normal: ``a = +-(p* - c)/|r|``. With ``+``, ``a.p_k = a.p* - |p_k - p*|^2 / (2 |r|)``; with
    ``-``, ``p*`` minimises ``a.p`` over the sphere while maximising it over the image, so the
@@ -67,7 +75,8 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    **First-order pad:** every ``xi`` is within ``delta_B`` of a sample, so
    ``|f(xi) - f(xi_k)| <= |r| L_P delta_B`` and ``eps_1 = |r| L_P delta_B`` (no maximiser
    argument at all).
-8. **Total:** ``eps = min(eps_1, eps_2) + |r| (L_omega delta_omega + eps_num) + center_radius``,
+8. **Total:** ``eps = min(eps_1, eps_2) + rate term + |r| eps_num + center_radius``, the rate
+   term of step 2,
    ``eps_num`` = :data:`~rgocp.reach.target.INTEGRATION_ALLOWANCE` for the integrator's error in
    the orientation of the samples (checked against ``solve_ivp`` in the tests); the computed
    sensitivities are trusted to :data:`SENSITIVITY_ALLOWANCE`, added to ``|P_k|``, ``|Df_k|``
@@ -77,7 +86,9 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
 
 With the rate known in the body frame every motion of one rate offset shares its body rate,
 ``R(t; xi) = R0(xi) Phi(t)``, so ``f`` is the exact cap map ``xi -> c + Ro exp(hat(xi)) Phi r``
-and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 1/2``, ``P = Ro J_l(xi)``
+and the constants of step 3 are exact (``L_P = 1``, ``K_1 = 1/2`` and, in ``H``, the quadratic
+form ``rho / 6 + rho^2 / 24`` of :func:`~rgocp.reach.attitude_bounds.cap_curvature`,
+``P = Ro J_l(xi)``
 invertible); with no rate uncertainty either, ``pad_order`` is ``"exact"``.
 
 For a body that is not axisymmetric with an uncertain motion, or any body with a body-frame
@@ -110,12 +121,19 @@ from ..geometry import so3
 from ..geometry.covers import ball_cover, sphere_cover
 from ..geometry.geodesic_ball import GeodesicBall
 from ..geometry.target_set import TargetSet
-from .attitude_bounds import drift_gains, inertia_drift, separation_gain, variation_bounds
+from .attitude_bounds import (
+    cap_curvature,
+    drift_gains,
+    inertia_drift,
+    separation_gain,
+    variation_bounds,
+)
 from .axisymmetric import ClosedFormPad, closed_form_pad, symmetry
 from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
+from .world_rates import world_rate_pad
 
 __all__ = [
     "DEFAULT_RATE_COVER",
@@ -130,7 +148,8 @@ __all__ = [
 SENSITIVITY_ALLOWANCE = 1e-6
 
 #: With ``bound="auto"``, a Gronwall pad (without the centre ball) at most this fraction of
-#: ``|r|`` at every time is kept without computing the local bound.
+#: ``|r|`` at every time is kept without computing the local bound; with any bound, without
+#: computing the world-frame rate pad of :mod:`~rgocp.reach.world_rates` either.
 GRONWALL_ENOUGH = 0.02
 
 #: With ``bound="auto"``, the local bound is not tried where the body can turn more than this
@@ -139,7 +158,7 @@ LOCAL_MAX_TURN = 5.0
 
 #: The rate ball's cover ``(shells, points)`` when ``omega_cover`` is not given, per frame of
 #: the rate (see :func:`lifted_tube`).
-DEFAULT_RATE_COVER = {"body": (2, 120), "world": (2, 24)}
+DEFAULT_RATE_COVER = {"body": (2, 120), "world": (2, 120)}
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
 #: this. With it and the default shell count the interior case (step 6) stays at or below the
@@ -183,7 +202,8 @@ class LiftedTube:
     boundary_miss, interior_miss : ndarray, shape (T,)
         The two cases of the second-order pad (steps 5 and 6), m.
     rate_pad : ndarray, shape (T,)
-        ``|r| L_omega delta_omega``, m.
+        The rate term of step 2, m: ``|r| L_omega delta_omega`` or, where smaller, the
+        world-frame rate pad of :func:`~rgocp.reach.world_rates.world_rate_pad`.
     jacobian_bound : ndarray, shape (T,)
         ``L_P`` used on segments of length ``delta_B``, rad per rad.
     lipschitz : ndarray, shape (T,)
@@ -218,6 +238,10 @@ class LiftedTube:
         with the largest pad.
     inertia_grid : int
         Grid inertias whose samples :attr:`points` holds (1 without inertia uncertainty).
+    rate_bound : str
+        Which rate term of step 2 holds at the last time: ``"gronwall"`` (``|r| L_omega
+        delta_omega``, also without rate uncertainty) or ``"world_rates"``
+        (:func:`~rgocp.reach.world_rates.world_rate_pad`).
     """
 
     times: np.ndarray
@@ -249,6 +273,7 @@ class LiftedTube:
     bound: str = "gronwall"
     inertia_pad: np.ndarray | None = None
     inertia_grid: int = 1
+    rate_bound: str = "gronwall"
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -294,6 +319,7 @@ class LiftedTube:
             "rate_pad_m": float(self.rate_pad[-1]),
             "inertia_pad_m": 0.0 if self.inertia_pad is None else float(self.inertia_pad[-1]),
             "inertia_grid": self.inertia_grid,
+            "rate_bound": self.rate_bound,
         }
 
     def target_set(self, index: int = -1) -> TargetSet:
@@ -340,6 +366,7 @@ def lifted_tube(
     bound: Literal["auto", "gronwall", "closed_form", "local"] = "auto",
     inertia_tolerance: float | Sequence[float] = 0.0,
     inertia_grid: int = 3,
+    rate_term: Literal["auto", "gronwall"] = "auto",
     _inertia_cell: tuple[np.ndarray, ...] | None = None,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
@@ -397,7 +424,12 @@ def lifted_tube(
         :data:`DEFAULT_RATE_COVER` of the rate's frame: ``(2, 120)`` in the body frame, where
         the rate pad of the ``d``-only motions is cheap and the rate ball's boundary term
         dominates (rate radius 0.02 rad/s, 210 samples: pad 416 mm at ``(2, 24)``, 112 at
-        ``(2, 60)``, 48 at ``(2, 120)`` in 1.0 s), ``(2, 24)`` in the world frame.
+        ``(2, 60)``, 48 at ``(2, 120)`` in 1.0 s), and ``(2, 120)`` in the world frame too,
+        where the rate term of step 2 is now of second order in the rate cover's chord
+        (:mod:`~rgocp.reach.world_rates`; paper's target at ``rho = 0.35``, rate radius 0.01
+        rad/s, centre radius 0.03 m, 210 samples: pad 162 mm and R_delta 1.19x its limit at
+        ``(2, 24)``, 103 mm and 1.11x at ``(2, 60)``, 84.5 mm and 1.10x at ``(2, 120)``, in 3.0,
+        3.8 and 11.6 s; ``python -m rgocp.bench hard``).
     order : {"first", "second"}, optional
         ``"second"`` uses the smaller of the two certified pads at each time.
     sensitivities : bool, optional
@@ -429,8 +461,9 @@ def lifted_tube(
         Exceptions: the exact case (body-frame rate known exactly: steps 1 to 8 with exact
         constants), fast tumbles with world-frame rates (more than :data:`LOCAL_MAX_TURN`
         over the horizon: the cells' envelopes outgrow the exact variations there), a
-        world-frame rate ball (Gronwall: the local pad at the default rate cover was larger
-        there and 16 times slower) and inertia uncertainty (Gronwall over the box plus the
+        world-frame rate ball (Gronwall, with the second-order rate term of
+        :mod:`~rgocp.reach.world_rates`: the joint local pad was larger there and 16 times
+        slower) and inertia uncertainty (Gronwall over the box plus the
         cell drift, above). Measured with ``python -m rgocp.bench hard`` (2e4 independent
         realisations): on the paper's target at 210 boundary samples the local pad is 5.0 mm
         against Gronwall's 10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit against
@@ -452,6 +485,12 @@ def lifted_tube(
     inertia_grid : int, optional
         Grid points per principal moment (with a non-zero tolerance); the inertia term
         falls like ``1 / inertia_grid``, the cost grows like its cube.
+    rate_term : {"auto", "gronwall"}, optional
+        The rate term of step 2 with a world-frame rate ball: ``"auto"`` computes the rate pad
+        of :mod:`~rgocp.reach.world_rates` where the Gronwall pad exceeds
+        :data:`GRONWALL_ENOUGH` of ``|r|`` and takes the smaller term at each time;
+        ``"gronwall"`` keeps ``|r| L_omega delta_omega`` (a tube in tens of milliseconds where
+        the world-frame pad costs about a second: the online re-plans' budget).
     _inertia_cell : tuple of ndarray, optional
         Internal (the inertia box's Gronwall tubes): principal axes (3, 3) and ``body``'s cell
         ``(lower, upper)`` of principal moments along those axes (``body``'s moments are the
@@ -487,6 +526,7 @@ def lifted_tube(
             order=order,
             sensitivities=sensitivities,
             bound=bound,
+            rate_term=rate_term,
         )
     if not np.any(r):
         # Rotations do not move the origin: there is nothing to lift (the target set is the
@@ -500,6 +540,10 @@ def lifted_tube(
     if not isinstance(sensitivities, (bool, np.bool_)):
         raise InvalidInputError(
             f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
+        )
+    if rate_term not in ("auto", "gronwall"):
+        raise InvalidInputError(
+            f"Expected `rate_term` to be 'auto' or 'gronwall', got {rate_term!r}."
         )
     if bound not in ("auto", "gronwall", "closed_form", "local"):
         raise InvalidInputError(
@@ -520,10 +564,11 @@ def lifted_tube(
     closed = bound == "closed_form" or (
         bound == "auto" and axisymmetric and not exact_case and not body_rates
     )
-    # World-frame rate balls stay on the Gronwall bounds under "auto": covered jointly at the
-    # default rate cover the local pad is larger there (482 against 446 mm on the hard case
-    # rho 0.35 + rate 0.01) and costs 15x the time (one 6-input variational integration per
-    # pair); bound="local" still takes it.
+    # World-frame rate balls stay on the Gronwall bounds under "auto", whose rate term is the
+    # second-order pad of world_rates where smaller: covered jointly at the rate cover (2, 24)
+    # the local pad was 452 mm on the hard case rho 0.35 + rate 0.01 (Gronwall with the world
+    # rate pad: 132 mm, centre ball aside) and cost 15x the time (one 6-input variational
+    # integration per pair); bound="local" still takes it.
     world_rates = body.omega_frame == "world" and body.omega_radius > 0
     # Nor does "auto" try it on fast tumbles (the body turns more than LOCAL_MAX_TURN over the
     # horizon): there the cells' Volterra envelopes outgrow the exact variations (0.3 rad/s
@@ -621,6 +666,7 @@ def lifted_tube(
                     order=order,
                     sensitivities=sensitivities,
                     bound="gronwall",
+                    rate_term=rate_term,
                 )
             except InvalidInputError as exc:
                 fallback = str(exc)
@@ -703,21 +749,63 @@ def lifted_tube(
     with np.errstate(divide="ignore", invalid="ignore"):
         solved = (df_max_b + size * k_1 * chord) / (1.0 - jac_b * chord)
     lip_b = np.where(jac_b * chord < 1.0, np.minimum(size * jac_b, solved), size * jac_b)
-    hess_b = size * k_1 + jac_b * lip_b
+    # H needs only the quadratic form of the second variation (Taylor along the segment); with
+    # body-frame rates P = Ro J_l(xi) and that form is cap_curvature(rho) (attitude_bounds,
+    # step 7), not the bilinear 1/2.
+    k_quad = np.minimum(k_1, cap_curvature(rho)) if body.omega_frame == "body" else k_1
+    hess_b = size * k_quad + jac_b * lip_b
     jac = np.minimum(l_1, p_max + k_1 * delta_b)
     boundary_miss = (lip_b / rho + hess_b) * chord**2 / 2.0
     # P(xi*) is invertible if a sample's is and the segment cannot close the gap (Weyl), or
     # wherever the global lower gain of attitude_bounds (step 5) certifies it for the whole ball.
     separation = separation_gain(moments, omega_max, times, body.omega_frame)
     rank_two = (s_min - k_1 * delta_b > 0) | (separation > 0) | (body.omega_frame == "body")
-    interior_miss = np.where(
-        rank_two,
-        size * (jac * delta_b) ** 2 / 2.0,
-        size * (k_1 + jac**2) * delta_b**2 / 2.0,  # H with L_f <= |r| L_P
-    )
+    without = size * (k_1 + jac**2) * delta_b**2 / 2.0  # the interior case without rank two
+
+    rate_pad = size * gain_omega * delta_omega
+    rate_bound = "gronwall"
+    world_term = None
+    # Gronwall's pad alone (the orientation pad as below, with the rank two known so far).
+    interior_g = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
+    first_g = size * jac * delta_b
+    own_g = np.minimum(np.maximum(boundary_miss, interior_g), first_g)
+    gronwall_pad = (first_g if order == "first" else own_g) + rate_pad
+    if (
+        body.omega_frame == "world"
+        and body.omega_radius > 0
+        and _inertia_cell is None
+        and rate_term == "auto"
+        and not np.all(gronwall_pad <= GRONWALL_ENOUGH * size)
+    ):
+        # Step 2 at second order (world_rates): the rate move at a fixed orientation is a body
+        # rate ball's, bounded on the computed motions of a grid over the body rates. Its
+        # step 6 certifies rank two from the same grid; the grid is refined for it only where
+        # that case would otherwise exceed the boundary case. Not tried where Gronwall's pad
+        # stays within GRONWALL_ENOUGH of |r| (it costs seconds: the online cycle's tubes).
+        try:
+            world = world_rate_pad(
+                body,
+                orientation.center,
+                rho,
+                times,
+                r,
+                chord=rate_chord,
+                covering=delta_omega,
+                refine=bool(np.any(~rank_two & (without > boundary_miss))),
+            )
+        except InvalidInputError:  # its variations failed to integrate: Gronwall's term alone
+            world = None
+        if world is not None:
+            own = world.first if order == "first" else np.minimum(world.first, world.second)
+            world_term = own
+            if own[-1] < rate_pad[-1]:
+                rate_bound = "world_rates"
+            rate_pad = np.minimum(rate_pad, own)
+            rank_two = rank_two | (world.orientation_floor > 0)
+    # H with L_f <= |r| L_P without rank two.
+    interior_miss = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
     pad_second = np.maximum(boundary_miss, interior_miss)
     pad_first = size * jac * delta_b
-    rate_pad = size * gain_omega * delta_omega
 
     if _inertia_cell is None:
         inertia_pad = None
@@ -766,8 +854,11 @@ def lifted_tube(
                 rate_pad[worst],
                 f"{pad_order[worst]}-order orientation pad (global Gronwall gain "
                 f"K_1 = {k_1[worst]:.3g} rad/rad^2, L_P = {jac[worst]:.3g})",
-                f"first-order rate term |r| L_omega delta_omega (Gronwall gain L_omega = "
-                f"{gain_omega[worst]:.3g} rad per rad/s, delta_omega = {delta_omega:.3g} rad/s)",
+                _rate_words(
+                    None if world_term is None else float(world_term[worst]),
+                    gain_omega[worst],
+                    delta_omega,
+                ),
                 samples,
             )
         )
@@ -799,7 +890,24 @@ def lifted_tube(
         center_radius=center_radius,
         sensitivities=sensitivities,
         inertia_pad=inertia_pad,
+        rate_bound=rate_bound,
     )
+
+
+def _rate_words(world: float | None, gain: float, delta_omega: float) -> str:
+    """The rate term of step 2 in a refusal: Gronwall's first-order term and, where computed,
+    the world-frame rate pad (``world``, m, infinite where its Volterra check failed)."""
+    words = (
+        f"first-order rate term |r| L_omega delta_omega (Gronwall gain L_omega = {gain:.3g} rad "
+        f"per rad/s, delta_omega = {delta_omega:.3g} rad/s)"
+    )
+    if world is None:
+        return words
+    if not np.isfinite(world):
+        detail = "not certified there: a Volterra check of its grid failed"
+    else:
+        detail = f"{world:.3g} m"
+    return f"rate term, the smaller of the {words} and the world-frame rate pad ({detail})"
 
 
 def _default_interior_shells(samples: int) -> int:

@@ -529,6 +529,47 @@ def _single_ball(bounds: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
     )
 
 
+def rate_variations(
+    body: RigidBody, rates: np.ndarray, times: np.ndarray, grasp_point: np.ndarray
+) -> tuple[Variations, _Constants, np.ndarray]:
+    """The motions from the identity at body ``rates`` and their rate-only envelopes' inputs.
+
+    Parameters
+    ----------
+    body : RigidBody
+    rates : ndarray, shape (K, 3)
+        Initial body rates, rad/s.
+    times : ndarray, shape (T,)
+    grasp_point : ndarray, shape (3,)
+        Body-frame grasp point, m.
+
+    Returns
+    -------
+    Variations, _Constants, ndarray
+        :func:`sample_variations` of the ``K`` motions (orientation fixed at the identity, so
+        only the rate block varies), the constants of the rate-only deviation forcing, and
+        :func:`_block_norms` of the rate block.
+    """
+    K, J = len(rates), body.inertia
+    moments = body.principal_moments
+    j_min, j_max = float(moments.min()), float(moments.max())
+    var = sample_variations(
+        J,
+        np.broadcast_to(np.eye(3), (K, 3, 3)).copy(),
+        rates @ J.T,
+        np.broadcast_to(J, (K, 3, 3)).copy(),
+        np.zeros((K, 3, 3)),
+        np.zeros((K, 3, 3, 3)),
+        np.zeros((K, 3, 3, 3)),
+        times,
+    )
+    c = _Constants(
+        j_min, 1.0 / j_min - 1.0 / j_max, np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1), 0.0
+    )
+    norms = _block_norms(var, [slice(0, 3)], float(np.linalg.norm(grasp_point)), grasp_point)
+    return var, c, norms
+
+
 def _body_frame_pad(
     body: RigidBody,
     offsets: np.ndarray,
@@ -546,24 +587,8 @@ def _body_frame_pad(
     """
     rho, wr = radii
     size = float(np.linalg.norm(grasp_point))
-    moments = body.principal_moments
-    j_min, j_max = float(moments.min()), float(moments.max())
     Kd, T = len(offsets), len(times)
-    J = body.inertia
-    var = sample_variations(
-        J,
-        np.broadcast_to(np.eye(3), (Kd, 3, 3)).copy(),
-        (offsets + body.omega) @ J.T,
-        np.broadcast_to(J, (Kd, 3, 3)).copy(),
-        np.zeros((Kd, 3, 3)),
-        np.zeros((Kd, 3, 3, 3)),
-        np.zeros((Kd, 3, 3, 3)),
-        times,
-    )
-    c = _Constants(
-        j_min, 1.0 / j_min - 1.0 / j_max, np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1), 0.0
-    )
-    norms = _block_norms(var, [slice(0, 3)], size, grasp_point)
+    var, c, norms = rate_variations(body, offsets + body.omega, times, grasp_point)
     cache: dict[float, tuple[np.ndarray, ...]] = {}
 
     def rate_segment(lengths: np.ndarray, i: int) -> SegmentBounds:

@@ -110,10 +110,8 @@ from ..geometry import so3
 from .local_bounds import (
     _ABSOLUTE_ALLOWANCE,
     RELATIVE_ALLOWANCE,
-    _block_norms,
-    _Constants,
     _envelopes,
-    sample_variations,
+    rate_variations,
 )
 from .matrix_norms import singular_extremes
 
@@ -177,24 +175,8 @@ def _cells(
     """Step 3 and step 6's lower bound on the cells of radius ``radius`` about ``nu`` (M, 3):
     ``q, Lambda, K, floor, lower``, each (M, T), infinite (``lower``: -inf) where a check
     failed."""
-    M, J = len(nu), body.inertia
     size = float(np.linalg.norm(grasp))
-    moments = body.principal_moments
-    j_min, j_max = float(moments.min()), float(moments.max())
-    var = sample_variations(
-        J,
-        np.broadcast_to(np.eye(3), (M, 3, 3)).copy(),
-        nu @ J.T,
-        np.broadcast_to(J, (M, 3, 3)).copy(),
-        np.zeros((M, 3, 3)),
-        np.zeros((M, 3, 3, 3)),
-        np.zeros((M, 3, 3, 3)),
-        times,
-    )
-    c = _Constants(
-        j_min, 1.0 / j_min - 1.0 / j_max, np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1), 0.0
-    )
-    norms = _block_norms(var, [slice(0, 3)], size, grasp)
+    var, c, norms = rate_variations(body, nu, times, grasp)
     q, lam, K, floor, D = _envelopes(var, norms, c, times, np.array([radius]), size)
     # Step 6: sigma_min(I + Q_m hat(nu_m)) at the grid point (rounding: 1e-7 of the norm, as in
     # local_bounds), less the cell's change.

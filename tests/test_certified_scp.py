@@ -251,12 +251,79 @@ def test_the_brouwer_gate_reports_a_state_row_relative_to_its_bound(problem, cer
         assert check.worst == pytest.approx(hair / max(1.0, abs(b)), rel=1e-2), (c, b)
 
 
-def _state_jacobian(problem, u):
+def _worst_rows(problem, u, R, K, x0=None):
+    """Per state component, the worst of ``x_c`` and of ``-x_c`` over the set and the samples:
+    first order by differences of the simulation plus ``K_k R^2 / 2`` (K per step and
+    component, (N+1, 6)); (6,) each."""
+    base, jac = _state_jacobian(problem, u, x0)
+    spread = R * np.linalg.norm(jac, axis=2) + 0.5 * K * R**2
+    return (base + spread).max(axis=0), (-base + spread).max(axis=0)
+
+
+def _kinds(bound):
+    """The bound's K per step for each of the drag chaser's rows: positions, then velocities."""
+    return np.repeat(np.stack([bound.position, bound.velocity], axis=1), 3, axis=1)
+
+
+def test_the_brouwer_gate_keeps_v_max_on_both_sides(problem, certified):
+    """Mirrored through the origin (``x0``, ``u``, the target and the endpoint; drag is odd in
+    ``v``) the answer's fastest velocity is negative: a v_max a hair above its worst case
+    (first order by the simulation plus ``K_v R^2 / 2``) is certified, a hair below refused at
+    the state rows, which only the row ``-v_c <= v_max`` can see."""
+    from rgocp.ocp.brouwer import BrouwerCertifier
+    from rgocp.ocp.scp import known_bound
+
+    u, R, x0 = -certified.u_nominal, certified.R_delta, -problem.x0
+    bound = known_bound(problem)
+    up, down = _worst_rows(problem, u, R, _kinds(bound), x0)
+    worst = float(down[3:].max())
+    assert worst > up[3:].max() + 1e-3  # the lower side decides
+    target = TargetSet(-problem.target.vertices, problem.target.pad)
+    hair = 1e-5
+    for v_max, expected in ((worst + hair, True), (worst - hair, False)):
+        certifier = BrouwerCertifier(dataclasses.replace(problem, v_max=v_max), bound)
+        check = certifier.check(u, R, target, -problem.nominal_endpoint, x0)
+        assert check.holds is expected, (v_max, check.worst, check.where)
+    assert check.where == "state limits"
+    assert check.worst == pytest.approx(hair / max(1.0, worst - hair), rel=0.05)
+
+
+def test_the_brouwer_gate_keeps_the_bounds_validity_region(problem, certified):
+    """``K`` holds only while the whole set stays in the bound's region, so the region is a
+    state limit too, the tighter of the two per side: a region edge a hair inside the
+    answer's worst case (first order by the simulation plus ``K R^2 / 2``) is refused at the
+    state rows by its own slack under a state limit 1 m further out (x, upper side); a state
+    limit a hair inside under a region edge 0.1 m/s further out, the same (v_z, lower side)."""
+    from rgocp.ocp.brouwer import BrouwerCertifier
+    from rgocp.ocp.scp import known_bound
+
+    u, R = certified.u_nominal, certified.R_delta
+    bound = known_bound(problem)
+    up, down = _worst_rows(problem, u, R, _kinds(bound))
+    hair = 1e-4
+    for c, sign, side, room, region_binds in ((0, 1.0, "state_upper", 1.0, True),
+                                              (5, -1.0, "state_lower", 0.1, False)):  # fmt: skip
+        edge = sign * (float((up if sign > 0 else down)[c]) - hair)
+        region_edge, limit_edge = edge, edge + sign * room
+        if not region_binds:
+            region_edge, limit_edge = limit_edge, region_edge
+        lower, upper = np.full(6, -np.inf), np.full(6, np.inf)
+        (upper if sign > 0 else lower)[c] = region_edge
+        limit = np.full(6, sign * np.inf)
+        limit[c] = limit_edge
+        squeezed = dataclasses.replace(problem, v_max=None, **{side: limit})
+        fenced = dataclasses.replace(bound, region=(lower, upper))
+        check = _check(BrouwerCertifier(squeezed, fenced), u, R)
+        assert not check.holds and check.where == "state limits", (c, check.where)
+        assert check.worst == pytest.approx(hair / max(1.0, abs(edge)), rel=0.05), c
+
+
+def _state_jacobian(problem, u, x0=None):
     """The simulated nominal states (N+1, 6) and their forward-difference Jacobian in a
-    constant offset of the controls (N+1, 6, 3), per N."""
+    constant offset of the controls (N+1, 6, 3), per N (from ``x0``, default the problem's)."""
     h = 1e-6
     controls = u[None] + np.vstack([np.zeros(3), h * np.eye(3)])[:, None, :]
-    X = nonlinear_states(field, problem.x0, controls, problem.dt)
+    X = nonlinear_states(field, problem.x0 if x0 is None else x0, controls, problem.dt)
     return X[0], np.stack([(X[1 + c] - X[0]) / h for c in range(3)], axis=-1)
 
 

@@ -71,6 +71,7 @@ TESTS = (
     "tests/test_gate.py",
     "tests/test_between_samples.py",
     "tests/test_certified_scp.py",
+    "tests/test_general_bound.py",
     "tests/test_lifted.py",
     "tests/test_axisymmetric.py",
     "tests/test_containment.py",

@@ -14,6 +14,8 @@ Usage::
     python tools/mutation.py 'rgocp.ocp.assemble.*'   # mutmut's own name patterns
     python tools/mutation.py --fresh ...     # drop the stage (and mutmut's cache) first
     python tools/mutation.py --resume ...    # only the mutants without a verdict yet
+    python tools/mutation.py --resume --block 'omega_max = ' 'pad = orientation_pad' \
+        'rgocp.reach.lifted.x_lifted_tube__mutmut_*'   # the mutants of one block of lines
 
 mutmut reruns every mutant that a name pattern matches (it keeps its verdicts only on a run
 without patterns), so ``--resume`` expands the patterns to the mutants the stage has no
@@ -26,6 +28,7 @@ Documented in docs/mutation.md, with the results of the last recorded run.
 from __future__ import annotations
 
 import argparse
+import ast
 import collections
 import fnmatch
 import os
@@ -137,6 +140,48 @@ def unchecked(where: Path, patterns: list[str]) -> list[str]:
     ]
 
 
+def _block(original: list[str], start: str, end: str) -> tuple[int, int]:
+    """First and last line of ``original`` from ``start`` to the end of ``end``'s statement."""
+    first = next(i for i, line in enumerate(original) if start in line)
+    last = next(i for i in range(first, len(original)) if end in original[i])
+    depth = 0  # extend to the end of that statement (its brackets closed)
+    for i in range(last, len(original)):
+        depth += sum(original[i].count(c) for c in "([{") - sum(original[i].count(c) for c in ")]}")
+        if depth <= 0:
+            return first, i
+    return first, len(original) - 1
+
+
+def in_block(where: Path, patterns: list[str], start: str, end: str) -> list[str]:
+    """The generated mutants matching ``patterns`` whose changed lines all lie in one block of
+    their original function: from the first line containing ``start`` to the end of the first
+    statement after it whose line contains ``end``. Needs the mutants (any earlier run)."""
+    chosen = []
+    for path in sorted({p.split(".x")[0] for p in patterns}):
+        source = (where / "mutants" / (path.replace(".", "/") + ".py")).read_text("utf-8")
+        lines = source.splitlines()
+        functions = {
+            node.name: lines[node.lineno - 1 : node.end_lineno]
+            for node in ast.parse(source).body
+            if isinstance(node, ast.FunctionDef) and "__mutmut_" in node.name
+        }
+        for name, body in functions.items():
+            stem, _, number = name.rpartition("__mutmut_")
+            full = f"{path}.{name}"
+            if number == "orig" or not any(fnmatch.fnmatchcase(full, p) for p in patterns):
+                continue
+            original = functions[f"{stem}__mutmut_orig"]
+            first, last = _block(original, start, end)
+            body = [line.replace(name, f"{stem}__mutmut_orig") for line in body]
+            pairs = list(zip(original, body, strict=False))
+            head = next((i for i, (a, b) in enumerate(pairs) if a != b), len(pairs))
+            back = list(zip(original[::-1], body[::-1], strict=False))
+            tail = next((i for i, (a, b) in enumerate(back) if a != b), len(back))
+            if first <= head and len(original) - tail - 1 <= last:
+                chosen.append(full)
+    return chosen
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("patterns", nargs="*", help="mutmut name patterns (default: FUNCTIONS)")
@@ -144,10 +189,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fresh", action="store_true", help="drop the stage and its cache first")
     parser.add_argument("--resume", action="store_true", help="skip mutants with a verdict")
     parser.add_argument("--max-children", type=int, default=1)
+    parser.add_argument(
+        "--block",
+        nargs=2,
+        metavar=("START", "END"),
+        help="only the mutants changing lines from START to END's statement (see in_block)",
+    )
     args = parser.parse_args(argv)
     stage(args.stage, args.fresh)
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
     patterns = args.patterns or list(FUNCTIONS)
+    if args.block:
+        if not (args.stage / "mutants").exists():
+            print("--block reads the generated mutants: run the patterns once without it first")
+            return 2
+        patterns = in_block(args.stage, patterns, *args.block)
     if args.resume:
         patterns = unchecked(args.stage, patterns)
         if not patterns:

@@ -54,6 +54,13 @@ MUTANTS = {
         "limits = (X[:, comps] * signs + R * spread - bounds)",
         "tests/test_certified_scp.py",
     ),
+    "Brouwer limit rows without the bound's validity region": (
+        "ocp/brouwer.py",
+        "    if b.region is not None:\n        lower = np.maximum(lower, b.region[0])\n"
+        "        upper = np.minimum(upper, b.region[1])\n",
+        "",
+        "tests/test_certified_scp.py",
+    ),
     "lifted pad without its interior case (step 6)": (
         "reach/lifted.py",
         "pad_second = np.maximum(boundary_miss, interior_miss)",

@@ -2,6 +2,7 @@
 
 import numpy as np
 from scipy.integrate import solve_ivp
+from scipy.spatial import ConvexHull
 
 
 def propagate_attitude(inertia, R0, w0_body, times, rtol=1e-12, atol=1e-13):
@@ -114,3 +115,14 @@ def attained_support(dynamics, c, tau, uncertainty, sign=1.0):
 
     sol = solve_ivp(rhs, (0.0, tau), e, method="DOP853", rtol=1e-10, atol=1e-14)
     return sign * sol.y[c, -1]
+
+
+def deepest_hole(cover):
+    """The unit direction farthest (in angle) from every point of a sphere ``cover`` (K, 3), and
+    a unit grasp point perpendicular to it and to z: a cover's facet normals are the centres of
+    its empty caps, and the deepest is the one whose nearest point is farthest."""
+    holes = ConvexHull(cover).equations[:, :3]
+    holes /= np.linalg.norm(holes, axis=1, keepdims=True)
+    v = holes[np.argmax(np.arccos(np.clip((holes @ cover.T).max(axis=1), -1.0, 1.0)))]
+    grasp = np.cross(v, [0.0, 0.0, 1.0])
+    return v, grasp / np.linalg.norm(grasp)

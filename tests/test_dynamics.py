@@ -528,6 +528,29 @@ def test_dynamics_infers_the_state_size_and_names_wrong_shapes():
         Dynamics(_drag, 6)
 
 
+def _model(N, varying, n=4, m=2):
+    """A random discrete model over ``N`` steps: one ``(A, B)`` repeated, or changed at two."""
+    rng = np.random.default_rng(N)
+    A = np.broadcast_to(0.4 * rng.normal(size=(n, n)), (N, n, n)).copy()
+    B = np.broadcast_to(rng.normal(size=(n, m)), (N, n, m)).copy()
+    if varying:
+        A[N // 2] += 0.1 * rng.normal(size=(n, n))
+        B[2] *= 1.5
+    return A, B
+
+
+def _explicit_step_responses(A, B, start):
+    """``H[k, j] = A_{k-1} ... A_{j+1} B_j`` for ``start <= j < k``, zero otherwise, by loops."""
+    N, n, m = B.shape
+    H = np.zeros((N + 1, N, n, m))
+    for k in range(N + 1):
+        for j in range(start, k):
+            H[k, j] = B[j]
+            for i in range(j + 1, k):
+                H[k, j] = A[i] @ H[k, j]
+    return H
+
+
 @pytest.mark.parametrize("varying", [False, True])
 def test_step_responses_are_the_products_of_the_transitions(varying):
     """``H[k, j] = A_{k-1} ... A_{j+1} B_j`` (zero for ``j >= k``), by explicit products.
@@ -537,23 +560,11 @@ def test_step_responses_are_the_products_of_the_transitions(varying):
     """
     from rgocp.dynamics import step_responses
 
-    rng = np.random.default_rng(4)
-    N, n, m = 9, 4, 2
-    A = np.broadcast_to(0.4 * rng.normal(size=(n, n)), (N, n, n)).copy()
-    B = np.broadcast_to(rng.normal(size=(n, m)), (N, n, m)).copy()
-    if varying:
-        A[5] += 0.1 * rng.normal(size=(n, n))
-        B[2] *= 1.5
+    A, B = _model(9, varying)
+    N, n, m = B.shape
     H = step_responses(A, B)
     assert H.shape == (N + 1, N, n, m)
-    for k in range(N + 1):
-        for j in range(N):
-            want = np.zeros((n, m))
-            if j < k:
-                want = B[j]
-                for i in range(j + 1, k):
-                    want = A[i] @ want
-            assert np.allclose(H[k, j], want, rtol=1e-12, atol=1e-14)
+    assert np.allclose(H, _explicit_step_responses(A, B, 0), rtol=1e-12, atol=1e-14)
 
 
 @pytest.mark.parametrize("varying", [False, True])
@@ -566,18 +577,8 @@ def test_offset_response_sums_equal_the_explicit_step_responses(varying, start):
     """
     from rgocp.ocp.control_set import OffsetResponse
 
-    rng = np.random.default_rng(5)
-    N, n, m = 8, 4, 2
-    A = np.broadcast_to(0.5 * rng.normal(size=(n, n)), (N, n, n)).copy()
-    B = np.broadcast_to(rng.normal(size=(n, m)), (N, n, m)).copy()
-    if varying:
-        A[4] += 0.2 * rng.normal(size=(n, n))
-    H = np.zeros((N + 1, N, n, m))
-    for k in range(N + 1):
-        for j in range(start, k):
-            H[k, j] = B[j]
-            for i in range(j + 1, k):
-                H[k, j] = A[i] @ H[k, j]
+    A, B = _model(8, varying)
+    H = _explicit_step_responses(A, B, start)
     per_step = OffsetResponse(A, B, "per_step", start)
     constant = OffsetResponse(A, B, "constant", start)
     assert np.allclose(per_step.constant, H.sum(axis=1), rtol=1e-12, atol=1e-13)

@@ -6,8 +6,7 @@ realisations lie on the boundaries of both uncertainty balls, where the maximise
 
 import numpy as np
 import pytest
-from reference import grasp_realisations, propagate_attitude, support_miss
-from scipy.spatial import ConvexHull
+from reference import deepest_hole, grasp_realisations, propagate_attitude, support_miss
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
@@ -265,11 +264,7 @@ def test_body_frame_pad_is_within_four_percent_where_both_covers_share_their_dee
     pad 5 % too small is caught here, and a bound that became loose where it was tight too."""
     rho, omega_radius, samples = 0.02, 0.005, 120
     cover = sphere_cover(samples)[0]
-    holes = ConvexHull(cover).equations[:, :3]
-    holes /= np.linalg.norm(holes, axis=1, keepdims=True)
-    v = holes[np.argmax(np.arccos(np.clip((holes @ cover.T).max(axis=1), -1.0, 1.0)))]
-    grasp = np.cross(v, [0.0, 0.0, 1.0])
-    grasp /= np.linalg.norm(grasp)
+    v, grasp = deepest_hole(cover)
     times = np.arange(0.0, 2.0 + 1e-9, 0.5)
     body = RigidBody(np.diag(INERTIA), np.zeros(3), omega_frame="body", omega_radius=omega_radius)
     tube = lifted_tube(

@@ -6,8 +6,14 @@ integrator; many rate offsets lie on the rate ball's sphere, where the maximiser
 
 import numpy as np
 import pytest
-from reference import grasp_realisations, propagate_attitude, random_tangent_ball, support_miss
-from scipy.spatial import ConvexHull, cKDTree
+from reference import (
+    deepest_hole,
+    grasp_realisations,
+    propagate_attitude,
+    random_tangent_ball,
+    support_miss,
+)
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
@@ -109,11 +115,7 @@ def test_rate_pad_is_within_five_percent_at_the_rate_cover_s_deepest_hole():
     5 % too small is caught here."""
     omega_radius, points = 0.005, 120
     cover = sphere_cover(points)[0]
-    holes = ConvexHull(cover).equations[:, :3]
-    holes /= np.linalg.norm(holes, axis=1, keepdims=True)
-    v = holes[np.argmax(np.arccos(np.clip((holes @ cover.T).max(axis=1), -1.0, 1.0)))]
-    grasp = np.cross(v, [0.0, 0.0, 1.0])
-    grasp /= np.linalg.norm(grasp)
+    v, grasp = deepest_hole(cover)
     times = np.arange(0.0, 2.0 + 1e-9, 0.5)
     body = RigidBody(np.diag(INERTIA), np.zeros(3), omega_frame="world", omega_radius=omega_radius)
     unit, chord, covering = _cover(omega_radius, 2, points)

@@ -266,6 +266,17 @@ def offset_response(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return G
 
 
+def step_powers(A: np.ndarray, B: np.ndarray) -> np.ndarray | None:
+    """``A^i B`` for ``i < N``, shape (N, n, m), when every step has the same model; else None."""
+    if not (np.all(A == A[0]) and np.all(B == B[0])):
+        return None
+    P = np.empty(B.shape)
+    P[0] = B[0]
+    for i in range(1, len(P)):
+        P[i] = A[0] @ P[i - 1]
+    return P
+
+
 def step_responses(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``H[k, j] = A_{k-1} ... A_{j+1} B_j`` for ``j < k`` (zero otherwise).
 
@@ -282,12 +293,10 @@ def step_responses(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     ndarray, shape (N+1, N, n, m)
     """
     N, n, m = B.shape
-    if N > 0 and np.all(A == A[0]) and np.all(B == B[0]):
+    P = step_powers(A, B) if N > 0 else None
+    if P is not None:
         # Time-invariant: H[k, j] = A^(k-j-1) B depends on k - j only, so N products suffice.
-        powers = np.zeros((N + 1, n, m))  # powers[i] = A^(i-1) B; powers[0] = 0 pads j >= k
-        powers[1] = B[0]
-        for i in range(2, N + 1):
-            powers[i] = A[0] @ powers[i - 1]
+        powers = np.concatenate([np.zeros((1, n, m)), P])  # powers[0] = 0 pads j >= k
         lag = np.arange(N + 1)[:, None] - np.arange(N)[None, :]
         return powers[np.clip(lag, 0, None)]
     H = np.zeros((N + 1, N, n, m))

@@ -36,7 +36,7 @@ import functools
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from ..dynamics import step_responses
+from ..dynamics.linear import step_powers, step_responses
 from ..errors import InvalidInputError
 
 __all__ = [
@@ -80,7 +80,7 @@ class OffsetResponse:
         self.start = start
         self._model = (A, B)
         self._spread: np.ndarray | None = None
-        self._powers = _powers(A, B)
+        self._powers = step_powers(A, B)
         if self._powers is None:
             self.constant = self.steps.sum(axis=1)
         else:
@@ -167,17 +167,6 @@ class OffsetResponse:
     def endpoint(self, positions: np.ndarray) -> np.ndarray:
         """``G``: the position rows of the constant-offset response at ``T``, shape (d, m)."""
         return self.constant[-1][positions]
-
-
-def _powers(A: np.ndarray, B: np.ndarray) -> np.ndarray | None:
-    """``A^i B`` for ``i < N``, shape (N, n, m), when every step has the same model; else None."""
-    if not (np.all(A == A[0]) and np.all(B == B[0])):
-        return None
-    P = np.empty(B.shape)
-    P[0] = B[0]
-    for i in range(1, len(P)):
-        P[i] = A[0] @ P[i - 1]
-    return P
 
 
 def discrete_model(problem: object) -> tuple[np.ndarray, np.ndarray, None]:

@@ -79,6 +79,7 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
         {"omega": [0.2, 1.0, 0.1], "omega_frame": "body"},
         {"N": 100},
     ),
+    "world rate 0.3 rad/s, 30 s (1 N)": ({"omega": [0.0, 0.3, 0.0]}, _WIDE),
     "world rate 0.3 rad/s, 60 s (1 N)": ({"omega": [0.0, 0.3, 0.0]}, {"N": 60, **_WIDE}),
     "world rate 0.3 rad/s, 60 s, 1000 samples (1 N)": (
         {"omega": [0.0, 0.3, 0.0], "samples": 1000},
@@ -151,7 +152,10 @@ def _row(name: str, overrides: tuple[dict, dict], realisation_count: int) -> dic
     miss = _miss(tube.points[:, -1], truth)
     row.update(
         {
-            "bounds": tube.bound,
+            # "+cap_grid": the orientation constants of rgocp.reach.world_orientation lowered
+            # the pad (an exact world-frame rate).
+            "bounds": tube.bound
+            + ("+cap_grid" if getattr(tube, "orientation_bound", "") == "cap_grid" else ""),
             "samples": tube.samples,
             "pad (mm)": 1e3 * float(tube.pad[-1]),
             "bare-hull miss (mm)": 1e3 * miss,

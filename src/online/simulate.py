@@ -597,6 +597,10 @@ def online_from_scenario(
             tube_options = {"order": t["pad_order"]}
         elif o["enclosure"] != "lifted":
             tube_options = {key: t[key] for key in ("sides", "rings", "ball_center")}
+        if o["enclosure"] == "lifted":
+            # Gronwall's orientation constants: those of rgocp.reach.world_orientation (exact
+            # world-frame rates) are tighter but cost seconds per tube.
+            tube_options["orientation_term"] = "gronwall"
         if model.eps_omega > 0:
             tube_options["omega_cover"] = (1, 8)  # 9 rate points: the cycle budget
             if o["enclosure"] == "lifted":

@@ -48,7 +48,12 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    The computed sensitivities follow the actual motions: only ``K_1`` is a global (Gronwall)
    bound, computed with ``|h|`` bounded by the samples' momenta plus ``k_1 delta_B`` (and
    ``J_max delta_omega``). With ``sensitivities=False`` the computed Jacobians are not used:
-   ``L_P = L_1``, ``L_f = |r| L_1``.
+   ``L_P = L_1``, ``L_f = |r| L_1``. With a world-frame rate known exactly and a Gronwall pad
+   beyond :data:`GRONWALL_ENOUGH` of ``|r|``, ``L_P``, ``L_f`` and ``H`` are each the smaller
+   of these and the bounds of :mod:`~rgocp.reach.world_orientation` (the computed motions of a
+   grid over the body rates ``R0(xi)^T w0`` with Volterra envelopes on its cells; both bound
+   the same derivatives on the whole ball), which also certify rank two (step 6) where their
+   floor is positive.
 4. **The maximiser.** For a unit ``a`` let ``xi*`` maximise ``phi(xi) = a.f(xi)`` over the closed
    ball (compact). By the KKT conditions either ``grad phi(xi*) = 0`` (interior, or a boundary
    point with zero gradient), or ``|xi*| = rho`` and ``grad phi(xi*) = lambda xi*/rho`` with
@@ -133,9 +138,11 @@ from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
+from .world_orientation import cap_orientation_bounds
 from .world_rates import world_rate_pad
 
 __all__ = [
+    "CAP_MAX_TURN",
     "DEFAULT_RATE_COVER",
     "GRONWALL_ENOUGH",
     "LOCAL_MAX_TURN",
@@ -155,6 +162,14 @@ GRONWALL_ENOUGH = 0.02
 #: With ``bound="auto"``, the local bound is not tried where the body can turn more than this
 #: over the horizon, rad (``(|omega| + omega_radius) T``; the paper's case turns 2.1 rad).
 LOCAL_MAX_TURN = 5.0
+
+#: With an exact world-frame rate, the body-rate grid of :mod:`~rgocp.reach.world_orientation`
+#: is not tried where the body turns more than this over the horizon, rad (``|omega| T``):
+#: measured at 0.3 rad/s about the intermediate axis of the paper's body, 250 samples, its
+#: constants lowered the pad from 71 to 21 mm at 20 s (6 rad) and from 208 to 38 mm at 30 s
+#: (9 rad), but at 60 s (18 rad) its cells' Volterra envelopes outgrow Gronwall's gain (``H``
+#: 1.9e4 m/rad^2, rank two not certified) after 46 s of computing.
+CAP_MAX_TURN = 12.0
 
 #: The rate ball's cover ``(shells, points)`` when ``omega_cover`` is not given, per frame of
 #: the rate (see :func:`lifted_tube`).
@@ -242,6 +257,10 @@ class LiftedTube:
         Which rate term of step 2 holds at the last time: ``"gronwall"`` (``|r| L_omega
         delta_omega``, also without rate uncertainty) or ``"world_rates"``
         (:func:`~rgocp.reach.world_rates.world_rate_pad`).
+    orientation_bound : str
+        ``"cap_grid"`` where the constants of :mod:`~rgocp.reach.world_orientation` (exact
+        world-frame rate) lowered the orientation pad or ``L_P`` at some time, else
+        ``"gronwall"``.
     """
 
     times: np.ndarray
@@ -274,6 +293,7 @@ class LiftedTube:
     inertia_pad: np.ndarray | None = None
     inertia_grid: int = 1
     rate_bound: str = "gronwall"
+    orientation_bound: str = "gronwall"
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -367,6 +387,7 @@ def lifted_tube(
     inertia_tolerance: float | Sequence[float] = 0.0,
     inertia_grid: int = 3,
     rate_term: Literal["auto", "gronwall"] = "auto",
+    orientation_term: Literal["auto", "gronwall"] = "auto",
     _inertia_cell: tuple[np.ndarray, ...] | None = None,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
@@ -491,6 +512,15 @@ def lifted_tube(
         :data:`GRONWALL_ENOUGH` of ``|r|`` and takes the smaller term at each time;
         ``"gronwall"`` keeps ``|r| L_omega delta_omega`` (a tube in tens of milliseconds where
         the world-frame pad costs about a second: the online re-plans' budget).
+    orientation_term : {"auto", "gronwall"}, optional
+        The constants of step 3 with a world-frame rate known exactly (``omega_radius = 0``)
+        on the Gronwall route: ``"auto"`` also computes those of
+        :mod:`~rgocp.reach.world_orientation` (the computed motions of a grid over the body
+        rates ``R0(xi)^T w0``) where the Gronwall pad exceeds :data:`GRONWALL_ENOUGH` of
+        ``|r|`` and the body turns at most :data:`CAP_MAX_TURN` over the horizon, and takes
+        the smaller of each at each time (:attr:`LiftedTube.orientation_bound` says whether
+        they lowered the pad); ``"gronwall"`` keeps Gronwall's alone (the online re-plans'
+        budget: the grid costs seconds to tens of seconds).
     _inertia_cell : tuple of ndarray, optional
         Internal (the inertia box's Gronwall tubes): principal axes (3, 3) and ``body``'s cell
         ``(lower, upper)`` of principal moments along those axes (``body``'s moments are the
@@ -527,6 +557,7 @@ def lifted_tube(
             sensitivities=sensitivities,
             bound=bound,
             rate_term=rate_term,
+            orientation_term=orientation_term,
         )
     if not np.any(r):
         # Rotations do not move the origin: there is nothing to lift (the target set is the
@@ -544,6 +575,10 @@ def lifted_tube(
     if rate_term not in ("auto", "gronwall"):
         raise InvalidInputError(
             f"Expected `rate_term` to be 'auto' or 'gronwall', got {rate_term!r}."
+        )
+    if orientation_term not in ("auto", "gronwall"):
+        raise InvalidInputError(
+            f"Expected `orientation_term` to be 'auto' or 'gronwall', got {orientation_term!r}."
         )
     if bound not in ("auto", "gronwall", "closed_form", "local"):
         raise InvalidInputError(
@@ -667,6 +702,7 @@ def lifted_tube(
                     sensitivities=sensitivities,
                     bound="gronwall",
                     rate_term=rate_term,
+                    orientation_term=orientation_term,
                 )
             except InvalidInputError as exc:
                 fallback = str(exc)
@@ -802,6 +838,44 @@ def lifted_tube(
                 rate_bound = "world_rates"
             rate_pad = np.minimum(rate_pad, own)
             rank_two = rank_two | (world.orientation_floor > 0)
+    orientation_bound = "gronwall"
+    cap = None
+    if (
+        body.omega_frame == "world"
+        and body.omega_radius == 0
+        and np.any(body.omega)
+        and _inertia_cell is None
+        and orientation_term == "auto"
+        and float(np.linalg.norm(body.omega)) * float(times[-1]) <= CAP_MAX_TURN
+        and not np.all(gronwall_pad <= GRONWALL_ENOUGH * size)
+    ):
+        # Step 3 on the computed motions of a grid over the body rates R0(xi)^T w0 of an exact
+        # world rate (world_orientation): L_P, L_f and H over the whole ball, used where
+        # smaller than Gronwall's (both bound the same derivatives). Not tried where
+        # Gronwall's pad stays within GRONWALL_ENOUGH of |r| (the grid costs seconds).
+        try:
+            cap = cap_orientation_bounds(
+                body,
+                orientation.center,
+                rho,
+                times,
+                r,
+                split=bool(np.any(~rank_two & (without > boundary_miss))),
+            )
+        except InvalidInputError:  # its variations failed to integrate: Gronwall's alone
+            cap = None
+        if cap is not None:
+            with np.errstate(invalid="ignore"):
+                cap_boundary = (cap.lipschitz / rho + cap.hessian) * chord**2 / 2.0
+            if np.any(cap_boundary < boundary_miss) or np.any(cap.jacobian < jac):
+                orientation_bound = "cap_grid"
+            jac_b = np.minimum(jac_b, cap.jacobian)
+            lip_b = np.minimum(lip_b, cap.lipschitz)
+            hess_b = np.minimum(hess_b, cap.hessian)
+            boundary_miss = np.minimum(boundary_miss, (lip_b / rho + hess_b) * chord**2 / 2.0)
+            jac = np.minimum(jac, cap.jacobian)
+            without = np.minimum(without, cap.hessian * delta_b**2 / 2.0)
+            rank_two = rank_two | (cap.floor > 0)
     # H with L_f <= |r| L_P without rank two.
     interior_miss = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
     pad_second = np.maximum(boundary_miss, interior_miss)
@@ -853,7 +927,13 @@ def lifted_tube(
                 orientation_pad[worst],
                 rate_pad[worst],
                 f"{pad_order[worst]}-order orientation pad (global Gronwall gain "
-                f"K_1 = {k_1[worst]:.3g} rad/rad^2, L_P = {jac[worst]:.3g})",
+                f"K_1 = {k_1[worst]:.3g} rad/rad^2, L_P = {jac[worst]:.3g}"
+                + (
+                    ""
+                    if cap is None
+                    else f"; the body-rate grid's H = {cap.hessian[worst]:.3g} m/rad^2"
+                )
+                + ")",
                 _rate_words(
                     None if world_term is None else float(world_term[worst]),
                     gain_omega[worst],
@@ -891,6 +971,7 @@ def lifted_tube(
         sensitivities=sensitivities,
         inertia_pad=inertia_pad,
         rate_bound=rate_bound,
+        orientation_bound=orientation_bound,
     )
 
 

@@ -115,7 +115,7 @@ from .local_bounds import (
 )
 from .matrix_norms import singular_extremes
 
-__all__ = ["GRID_FRACTION", "RatePad", "body_rate_grid", "world_rate_pad"]
+__all__ = ["GRID_FRACTION", "RatePad", "body_rate_grid", "grid_cells", "world_rate_pad"]
 
 #: The grid's covering radius ``delta_V`` as a fraction of ``omega_radius`` (step 2) when not
 #: given.
@@ -172,9 +172,10 @@ _CHILDREN = np.stack(np.meshgrid(*[[-0.25, 0.25]] * 3, indexing="ij"), -1).resha
 def _cells(
     body: RigidBody, nu: np.ndarray, radius: float, times: np.ndarray, grasp: np.ndarray
 ) -> tuple[np.ndarray, ...]:
-    """Step 3 and step 6's lower bound on the cells of radius ``radius`` about ``nu`` (M, 3):
-    ``q, Lambda, K, floor, lower``, each (M, T), infinite (``lower``: -inf) where a check
-    failed."""
+    """Step 3 and step 6's bounds on the cells of radius ``radius`` about ``nu`` (M, 3):
+    ``q, Lambda, K, floor, lower, upper``, each (M, T), infinite (``lower``: -inf) where a
+    check failed; ``lower <= sigma_min(I + Q hat(nu))`` and ``upper >= |I + Q hat(nu)|`` on
+    the cell (Weyl's inequality, both ways)."""
     size = float(np.linalg.norm(grasp))
     var, c, norms = rate_variations(body, nu, times, grasp)
     q, lam, K, floor, D = _envelopes(var, norms, c, times, np.array([radius]), size)
@@ -183,10 +184,68 @@ def _cells(
     big, small = singular_extremes(np.eye(3) + var.P @ so3._hat(nu)[:, None])
     speed = np.linalg.norm(nu, axis=1)[:, None]
     with np.errstate(invalid="ignore"):
-        lower = small * (1 - RELATIVE_ALLOWANCE) - 1e-7 * big - _ABSOLUTE_ALLOWANCE
-        lower = lower - D[..., 0] * (speed + radius) - norms["P"][..., 0] * radius
+        change = D[..., 0] * (speed + radius) + norms["P"][..., 0] * radius
+        lower = small * (1 - RELATIVE_ALLOWANCE) - 1e-7 * big - _ABSOLUTE_ALLOWANCE - change
+        upper = big * (1 + RELATIVE_ALLOWANCE) + 1e-7 * big + _ABSOLUTE_ALLOWANCE + change
     lower = np.where(np.isnan(lower), -np.inf, lower)
-    return q[..., 0], lam[..., 0], K[..., 0, 0], floor, lower
+    upper = np.where(np.isnan(upper), np.inf, upper)
+    return q[..., 0], lam[..., 0], K[..., 0, 0], floor, lower, upper
+
+
+def grid_cells(
+    body: RigidBody,
+    v0: np.ndarray,
+    rho: float,
+    omega_radius: float,
+    grid_radius: float,
+    times: np.ndarray,
+    grasp: np.ndarray,
+    split: bool = False,
+    levels: int = 1,
+) -> tuple[np.ndarray, ...]:
+    """Steps 2, 3 and 6 on the grid over ``V``, its failing cells split.
+
+    Parameters
+    ----------
+    body : RigidBody
+    v0 : ndarray, shape (3,)
+        ``Ro^T w0``, rad/s.
+    rho, omega_radius, grid_radius : float
+        ``rho`` (rad), the rate radius and ``delta_V`` (rad/s; ``omega_radius`` may be 0).
+    times : ndarray, shape (T,)
+    grasp : ndarray, shape (3,)
+    split : bool
+        Split, besides the cells whose Volterra check failed, those whose step 6 lower bound
+        is not positive at some time.
+    levels : int
+        How many times such cells are split (each time into the eight half cubes of step 2,
+        the children's covering radius halved).
+
+    Returns
+    -------
+    tuple of ndarray
+        :func:`_cells`' six bounds per cell (M, T), the cells (grid points, each split one
+        replaced by its children) covering ``V``.
+    """
+    nu, radius = body_rate_grid(v0, rho, omega_radius, grid_radius), grid_radius
+    cells = _cells(body, nu, radius, times, grasp)
+    kept = []
+    for level in range(levels + 1):
+        failing = ~np.all(np.isfinite(cells[1]), axis=1)
+        if split:
+            failing |= cells[4].min(axis=1) <= 0
+        if level == levels or not np.any(failing):
+            kept.append(cells)
+            break
+        kept.append(tuple(x[~failing] for x in cells))
+        spacing = 2.0 * radius / np.sqrt(3.0)
+        children = (nu[failing][:, None] + spacing * _CHILDREN).reshape(-1, 3)
+        radius = radius / 2
+        nu = children[_near(children, v0, rho, omega_radius, radius)]
+        if len(nu) == 0:  # no child near V: the kept cells cover it
+            break
+        cells = _cells(body, nu, radius, times, grasp)
+    return tuple(np.concatenate(parts) for parts in zip(*kept, strict=True))
 
 
 def world_rate_pad(
@@ -236,22 +295,11 @@ def world_rate_pad(
     times = np.asarray(times, float)
     delta_v = GRID_FRACTION * wr if grid_radius is None else float(grid_radius)
     v0 = orientation_center.T @ body.omega
-    nu = body_rate_grid(v0, rho, wr, delta_v)
-    cells = _cells(body, nu, delta_v, times, grasp_point)
-    count = len(nu)
     # Cells whose Volterra check failed (step 3) are split in any case, those whose step 6
     # bound is not positive with ``refine``.
-    failing = ~np.all(np.isfinite(cells[1]), axis=1)
-    if refine:
-        failing |= cells[4].min(axis=1) <= 0
-    if np.any(failing):
-        spacing = 2.0 * delta_v / np.sqrt(3.0)
-        children = (nu[failing][:, None] + spacing * _CHILDREN).reshape(-1, 3)
-        children = children[_near(children, v0, rho, wr, delta_v / 2)]
-        fine = _cells(body, children, delta_v / 2, times, grasp_point)
-        cells = tuple(np.concatenate([x[~failing], y]) for x, y in zip(cells, fine, strict=True))
-        count += len(children) - int(failing.sum())
-    q, lam, K, floor, lower = cells
+    cells = grid_cells(body, v0, rho, wr, delta_v, times, grasp_point, refine)
+    q, lam, K, floor, lower, _ = cells
+    count = len(q)
     q, lam, K = q.max(axis=0), lam.max(axis=0), K.max(axis=0)
     orientation_floor = lower.min(axis=0) * np.sinc(rho / (2 * np.pi))
     rank_two = floor.min(axis=0) > 0

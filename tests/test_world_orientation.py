@@ -1,0 +1,151 @@
+"""The orientation constants of an exact world-frame rate (rgocp.reach.world_orientation).
+
+Reference motions come from scipy's solve_ivp (tests/reference.py), nothing of rgocp's
+integrator; derivatives of the grasp map are measured by differences of those motions.
+"""
+
+import numpy as np
+import pytest
+from reference import grasp_realisations, propagate_attitude, random_tangent_ball, support_miss
+from scipy.spatial.transform import Rotation
+
+from rgocp import InvalidInputError
+from rgocp.dynamics import RigidBody
+from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach.attitude_bounds import cap_curvature
+from rgocp.reach.lifted import CAP_MAX_TURN, GRONWALL_ENOUGH, lifted_tube
+from rgocp.reach.world_orientation import cap_orientation_bounds
+
+INERTIA = np.array([29.2, 30.0, 38.4])
+GRASP = np.array([1.0, 0.0, 0.0])
+FAST = np.array([0.0, 0.3, 0.0])  # about the intermediate axis: the hard case's rate
+
+
+def _grasp(w0, xi, times):
+    """Grasp positions (K, T, 3) of the motions from ``exp(hat(xi))`` at world rate ``w0``."""
+    R0 = Rotation.from_rotvec(xi).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, w0), times)
+    return R @ GRASP
+
+
+def _lines(n, rho, rng):
+    """Points ``xi`` and unit directions ``v``: half of the points on the sphere of radius rho,
+    the directions tangent to it there (the boundary case's segments), the rest anywhere."""
+    xi = random_tangent_ball(n, rho, rng)
+    v = rng.normal(size=(n, 3))
+    on = np.isclose(np.linalg.norm(xi, axis=1), rho)
+    v[on] -= (np.einsum("ki,ki->k", v[on], xi[on]) / rho**2)[:, None] * xi[on]
+    return xi, v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def test_the_remainder_bounds_the_measured_one_and_shrinks_like_the_square_of_the_chord():
+    # Step 3: |f(xi + c v) - f(xi) - c Df(xi) v| <= H c^2 / 2 on chords c of the ball, Df by a
+    # central difference of step 1e-5; measured on 24 lines (half tangent to the ball's sphere)
+    # of a world rate of 0.3 rad/s about the intermediate axis, every 2 s to 20 s. Both sides
+    # fall by about 4 when the chord halves.
+    rho, times = 0.17, np.arange(0.0, 21.0, 2.0)
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    bounds = cap_orientation_bounds(body, np.eye(3), rho, times, GRASP)
+    assert np.all(np.isfinite(bounds.hessian))
+    rng = np.random.default_rng(3)
+    xi, v = _lines(24, rho, rng)
+    h, chords = 1e-5, (0.04, 0.02, 0.01)
+    steps = [h, -h, *chords]
+    # Keep the far end in the ball (the constants hold there): step back from the sphere.
+    start = xi - chords[0] * v * (np.einsum("ki,ki->k", xi, v) > 0)[:, None]
+    start *= np.minimum(1.0, (rho - chords[0]) / np.linalg.norm(start, axis=1))[:, None]
+    ends = np.concatenate([start] + [start + s * v for s in steps])
+    f = _grasp(FAST, ends, times).reshape(len(steps) + 1, len(xi), len(times), 3)
+    df = (f[1] - f[2]) / (2 * h)
+    measured = [np.linalg.norm(f[3 + j] - f[0] - c * df, axis=-1) for j, c in enumerate(chords)]
+    for c, m in zip(chords, measured, strict=True):
+        assert np.all(m.max(axis=0) <= bounds.hessian * c**2 / 2), (c, m.max(0), bounds.hessian)
+    late = measured[0][:, -1] > 1e-6
+    law = measured[0][late, -1] / measured[2][late, -1]
+    assert np.all((law > 12.0) & (law < 20.0)), law  # (0.04 / 0.01)^2 = 16
+    # |Df| <= L_f too.
+    assert np.all(np.linalg.norm(df, axis=-1).max(axis=0) <= bounds.lipschitz)
+
+
+def test_a_remainder_that_ignores_the_body_rate_s_dependence_is_caught():
+    # The exact cap's constant (body-frame rate: f = Ro exp(hat(xi)) u, H = |r| (kappa + 1))
+    # drops the terms of the body rate R0(xi)^T w0: measured on the same lines it is exceeded,
+    # so the check above can fail; the computed H is not.
+    rho, times = 0.17, np.arange(0.0, 21.0, 4.0)
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    bounds = cap_orientation_bounds(body, np.eye(3), rho, times, GRASP)
+    xi, v = _lines(16, rho - 0.02, np.random.default_rng(5))
+    c = 0.02
+    f = _grasp(FAST, np.concatenate([xi - c * v, xi, xi + c * v]), times).reshape(3, 16, -1, 3)
+    second = np.linalg.norm(f[0] + f[2] - 2 * f[1], axis=-1).max(axis=0) / c**2
+    wrong = np.linalg.norm(GRASP) * (cap_curvature(rho) + 1.0)
+    assert second.max() > wrong, (second, wrong)
+    assert np.all(second <= bounds.hessian), (second, bounds.hessian)
+
+
+def test_floor_bounds_the_smallest_singular_value_of_the_orientation_jacobian():
+    # Step 4 by central differences of solve_ivp motions on and inside the ball (to 12 s,
+    # where the floor is positive without splitting; the slow test below splits).
+    rho, times = 0.17, np.arange(0.0, 13.0, 2.0)
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    bounds = cap_orientation_bounds(body, np.eye(3), rho, times, GRASP)
+    assert np.all(bounds.floor > 0)
+    xi = random_tangent_ball(12, rho - 1e-3, np.random.default_rng(6))
+    eps = 1e-5
+    steps = np.concatenate([np.zeros((1, 3)), eps * np.eye(3), -eps * np.eye(3)])
+    R0 = Rotation.from_rotvec((xi[:, None] + steps[None]).reshape(-1, 3)).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, FAST), times)
+    R = R.reshape(len(xi), len(steps), len(times), 3, 3)
+
+    def vee(M):
+        return Rotation.from_matrix(M.reshape(-1, 3, 3)).as_rotvec().reshape(M.shape[:-1])
+
+    for i in range(len(times)):
+        plus = R[:, 1:4, i] @ np.swapaxes(R[:, None, 0, i], -1, -2)
+        minus = R[:, 4:7, i] @ np.swapaxes(R[:, None, 0, i], -1, -2)
+        P = np.swapaxes((vee(plus) - vee(minus)) / (2 * eps), -1, -2)
+        values = np.linalg.svd(P, compute_uv=False)
+        assert values[:, -1].min() >= bounds.floor[i], (i, values[:, -1].min(), bounds.floor[i])
+        assert values[:, 0].max() <= bounds.jacobian[i], (i, values[:, 0].max())
+
+
+@pytest.mark.slow
+def test_a_fast_tumble_s_tube_holds_dense_independent_realisations():
+    # World rate 0.3 rad/s about the intermediate axis over 30 s, rho 0.17, 250 boundary
+    # samples (the default): the grid's constants (cells split where rank two is not yet
+    # certified) lower Gronwall's pad several times. 10^4 solve_ivp realisations, half on the
+    # ball's sphere, never outside at any of the 31 times; the bare hull misses them (a pad of
+    # 0 would be caught).
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times = np.arange(0.0, 31.0, 1.0)
+    gronwall = lifted_tube(body, ball, times, GRASP, samples=250, orientation_term="gronwall")
+    tube = lifted_tube(body, ball, times, GRASP, samples=250)
+    assert tube.orientation_bound == "cap_grid" and np.all(tube.rank_two[1:])
+    assert tube.pad[-1] < gronwall.pad[-1] / 3
+    points = grasp_realisations(body, ball, GRASP, 10_000, 17, times)
+    miss = support_miss(tube, points)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    assert np.all(tube.target_set(-1).contains(points[:, -1], 1e-12))
+    assert miss[-1] > 0
+
+
+def test_beyond_the_turn_limit_the_grid_is_not_tried():
+    # 0.3 rad/s over 60 s turns 18 rad > CAP_MAX_TURN: Gronwall's constants alone, refused at
+    # 250 samples as before (the grid's envelopes outgrow them there), without the grid's cost.
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    with pytest.raises(InvalidInputError, match="raise `samples`") as info:
+        lifted_tube(body, GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 61.0, 2.0), GRASP)
+    assert "body-rate grid" not in str(info.value)
+    assert 0.3 * 60 > CAP_MAX_TURN
+
+
+def test_a_small_gronwall_pad_skips_the_grid_and_the_option_is_checked():
+    # The paper's target: Gronwall's pad within GRONWALL_ENOUGH of |r|, the grid not tried.
+    body = RigidBody(np.diag(INERTIA), [0.0, 0.0698, 0.0], omega_frame="world")
+    ball, times = GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 31.0, 1.0)
+    tube = lifted_tube(body, ball, times, GRASP, samples=250, bound="gronwall")
+    assert tube.orientation_bound == "gronwall"
+    assert np.all(tube.pad <= GRONWALL_ENOUGH * 1.0)
+    with pytest.raises(InvalidInputError, match="`orientation_term`"):
+        lifted_tube(body, ball, times, GRASP, samples=50, orientation_term="grid")

@@ -259,8 +259,7 @@ class LiftedTube:
         (:func:`~rgocp.reach.world_rates.world_rate_pad`).
     orientation_bound : str
         ``"cap_grid"`` where the constants of :mod:`~rgocp.reach.world_orientation` (exact
-        world-frame rate) lowered the orientation pad or ``L_P`` at some time, else
-        ``"gronwall"``.
+        world-frame rate) lowered the orientation pad at the last time, else ``"gronwall"``.
     """
 
     times: np.ndarray
@@ -519,7 +518,7 @@ def lifted_tube(
         rates ``R0(xi)^T w0``) where the Gronwall pad exceeds :data:`GRONWALL_ENOUGH` of
         ``|r|`` and the body turns at most :data:`CAP_MAX_TURN` over the horizon, and takes
         the smaller of each at each time (:attr:`LiftedTube.orientation_bound` says whether
-        they lowered the pad); ``"gronwall"`` keeps Gronwall's alone (the online re-plans'
+        they lowered the pad at the last time); ``"gronwall"`` keeps Gronwall's alone (the online re-plans'
         budget: the grid costs seconds to tens of seconds).
     _inertia_cell : tuple of ndarray, optional
         Internal (the inertia box's Gronwall tubes): principal axes (3, 3) and ``body``'s cell
@@ -852,7 +851,10 @@ def lifted_tube(
         # Step 3 on the computed motions of a grid over the body rates R0(xi)^T w0 of an exact
         # world rate (world_orientation): L_P, L_f and H over the whole ball, used where
         # smaller than Gronwall's (both bound the same derivatives). Not tried where
-        # Gronwall's pad stays within GRONWALL_ENOUGH of |r| (the grid costs seconds).
+        # Gronwall's pad stays within GRONWALL_ENOUGH of |r| (the grid costs seconds). Its
+        # cells are split for the rank-two case (step 6) only where, at the last time, that
+        # case is not certified and the interior bound exceeds the boundary one: splitting
+        # costs tens of seconds (0.3 rad/s, 30 s: 3100 cells, pad 208 -> 38 mm).
         try:
             cap = cap_orientation_bounds(
                 body,
@@ -860,15 +862,12 @@ def lifted_tube(
                 rho,
                 times,
                 r,
-                split=bool(np.any(~rank_two & (without > boundary_miss))),
+                split=bool(~rank_two[-1] & (without[-1] > boundary_miss[-1])),
             )
         except InvalidInputError:  # its variations failed to integrate: Gronwall's alone
             cap = None
         if cap is not None:
-            with np.errstate(invalid="ignore"):
-                cap_boundary = (cap.lipschitz / rho + cap.hessian) * chord**2 / 2.0
-            if np.any(cap_boundary < boundary_miss) or np.any(cap.jacobian < jac):
-                orientation_bound = "cap_grid"
+            before = _orientation_pad(boundary_miss, rank_two, jac, without, delta_b, size)
             jac_b = np.minimum(jac_b, cap.jacobian)
             lip_b = np.minimum(lip_b, cap.lipschitz)
             hess_b = np.minimum(hess_b, cap.hessian)
@@ -876,6 +875,9 @@ def lifted_tube(
             jac = np.minimum(jac, cap.jacobian)
             without = np.minimum(without, cap.hessian * delta_b**2 / 2.0)
             rank_two = rank_two | (cap.floor > 0)
+            after = _orientation_pad(boundary_miss, rank_two, jac, without, delta_b, size)
+            if after[-1] < before[-1]:
+                orientation_bound = "cap_grid"
     # H with L_f <= |r| L_P without rank two.
     interior_miss = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
     pad_second = np.maximum(boundary_miss, interior_miss)
@@ -989,6 +991,20 @@ def _rate_words(world: float | None, gain: float, delta_omega: float) -> str:
     else:
         detail = f"{world:.3g} m"
     return f"rate term, the smaller of the {words} and the world-frame rate pad ({detail})"
+
+
+def _orientation_pad(
+    boundary_miss: np.ndarray,
+    rank_two: np.ndarray,
+    jac: np.ndarray,
+    without: np.ndarray,
+    delta_b: float,
+    size: float,
+) -> np.ndarray:
+    """Steps 5 to 7: the smaller of the second-order pad (the larger of its two cases) and the
+    first-order pad ``|r| L_P delta_B``, per time, m."""
+    interior = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
+    return np.minimum(np.maximum(boundary_miss, interior), size * jac * delta_b)
 
 
 def _default_interior_shells(samples: int) -> int:

@@ -57,6 +57,21 @@ Derivation (norms Euclidean and spectral; ``v`` a unit vector of the tangent spa
    envelopes is exact, and those are of first order in ``delta_V``: the pad is of second order
    in the cover's chord with constants that follow the computed motions.
 
+Measured (the paper's body ``J = (29.2, 30, 38.4)``, world rate 0.3 rad/s about its
+intermediate axis, ``rho = 0.17``, grasp ``(1, 0, 0)``, 250 boundary samples; ``python -m
+rgocp.bench hard``): over 30 s the cells' bounds at ``delta_V = 0.0077`` give ``M = 4.9``
+against the samples' computed ``|P| <= 3.9``, ``H = 129`` against Gronwall's 171, and the
+rank-two floor is negative at 30 s; split twice where it is not positive (3100 cells,
+``delta_V = 0.0019``) the floor is positive at every time and ``H = 74``, so the interior case
+becomes the rank-two one and the pad falls from 208 to 38 mm (R_delta 1.43x -> 1.08x its limit)
+at a cost of one to two minutes on two shared cores. At 60 s the same cells give ``M = 85``
+(computed ``|P| <= 7.8``), ``H = 1.9e4`` (Gronwall's constants are smaller there) and a floor
+of -77: the envelopes of the cells' deviations, which integrate norms of a forcing that rotates
+with the motion, grow faster than the motion's own variations (``|X|`` 924 at the grid points
+at 60 s, its envelope 2100 at ``delta_V = 5e-4`` and 9800 at ``2e-3``), so
+:func:`~rgocp.reach.lifted.lifted_tube` does not try the grid beyond
+:data:`~rgocp.reach.lifted.CAP_MAX_TURN` radians turned over the horizon.
+
 Where it fails: a cell's Volterra check fails (the cell is too large for the motion); such
 cells are split into eight (step 2 of :mod:`~rgocp.reach.world_rates`), up to
 :data:`SPLIT_LEVELS` times, and where a check still fails the constants are infinite from that

@@ -127,10 +127,10 @@ def _bound_and_truth(problem, result):
 def test_a_plan_exact_at_the_samples_only_is_refused(monkeypatch):
     """The program without its interior rows breaks v_max between samples (the oracle shows
     it); the exact re-check sees it and withholds the certificate."""
-    from rgocp.ocp import qp
+    from rgocp.ocp import limits
 
     problem = _problem(0.05, 3.0, 10)
-    monkeypatch.setattr(qp, "interval_grid", lambda *args: None)  # the program's rows only
+    monkeypatch.setattr(limits, "interval_grid", lambda *args: None)  # the sample rows only
     result = solve(problem, solver="qp:piqp")
     bound, truth = _bound_and_truth(problem, result)
     assert truth > problem.v_max + 1e-4  # a real escape: 7e-4 m/s measured

@@ -14,8 +14,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rgocp.ocp.between_samples import interior_rows, interval_grid, prior_bounds
+from rgocp.ocp.between_samples import interval_grid, prior_bounds
 from rgocp.ocp.control_set import OffsetResponse, discrete_model
+from rgocp.ocp.limits import limit_rows
 from rgocp.online import monte_carlo, online_from_scenario
 from rgocp.scenario import load, target_body
 
@@ -73,17 +74,9 @@ def _excess_between_samples(program, x0, u, R):
     for uk in u:
         x.append(A[0] @ x[-1] + B[0] @ uk)
     x = np.array(x)
-    grid = interval_grid(p, program.qp.response if hasattr(program, "qp") else program.response)
-    worst = -np.inf
-    for family in interior_rows(p, grid):
-        cols = family.columns
-        nominal = grid.nominal(x, u)[:, :, cols]  # (N, Q, C)
-        rows = family.sign * nominal + R * (grid.spread[:, :, cols] + family.radius_allowance)
-        rows[0, 0] = -np.inf  # the given initial state
-        end = family.sign * x[-1, grid.components[cols]]
-        end = end + R * (grid.end_spread[cols] + family.radius_allowance)
-        worst = max(worst, float((rows - family.limit).max()), float((end - family.limit).max()))
-    return worst
+    table = limit_rows(p, program.qp.response if hasattr(program, "qp") else program.response)
+    rows = table.X @ x.ravel() + table.U @ np.ravel(u) + R * table.radius - table.bound
+    return float(rows[table.between].max())
 
 
 def test_every_committing_tail_meets_the_next_final_programs_rows(hcw):

@@ -13,7 +13,7 @@ from rgocp.ocp import registry as bk
 from rgocp.ocp.qp import QPRGOCP, RGOCPQP
 from rgocp.ocp.residuals import residuals
 from rgocp.ocp.resolve import Answer
-from rgocp.ocp.solve import compare, make_solver, solve_with
+from rgocp.ocp.solve import compare, make_solver
 from rgocp.status import Status
 
 QP_BACKENDS = [name for name, b in bk.BACKENDS.items() if b.family == "qp"]
@@ -242,7 +242,7 @@ def test_not_a_qp_raises_naming_the_argument(paper):
     with pytest.raises(InvalidInputError, match="problem"):
         RGOCPQP("not a problem")
     # the cvxpy path takes the ball control set
-    result = solve_with(ball, "cvxpy:clarabel")
+    result = make_solver(ball, "cvxpy:clarabel").solve()
     assert result.backend == "cvxpy:clarabel" and result.status == "solved"
 
 
@@ -264,7 +264,7 @@ def test_registry_names_and_missing_solvers(monkeypatch):
 def test_failures_become_statuses(paper):
     # an endpoint far from every vertex: the containment cannot hold
     far = dataclasses.replace(paper, nominal_endpoint=paper.nominal_endpoint + 3.0)
-    result = solve_with(far, "qp:piqp")
+    result = make_solver(far, "qp:piqp").solve()
     assert result.status in (Status.INFEASIBLE, Status.SOLVER_ERROR)
     assert not result.success and np.isnan(result.cost) and result.reason
 

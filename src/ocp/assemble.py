@@ -34,7 +34,7 @@ from ..status import Status
 from .certificate import Recheck, recheck
 from .containment import Containment, make_containment
 from .control_set import OffsetResponse, discrete_model
-from .result import RGOCPResult, sample_times, timings
+from .result import RGOCPResult, timings
 
 __all__ = ["Certifier", "CertifierLike", "RawAnswer", "assemble"]
 
@@ -135,18 +135,9 @@ class Certifier:
             containment = make_containment(p, response.endpoint(p.position_indices))
         #: The containment rows the answer is checked against.
         self.target_rows = containment
+        self.containment, self.offsets = p.containment, p.offsets
 
     guarantees = True
-
-    @property
-    def containment(self) -> str:
-        """The problem's containment form."""
-        return self.problem.containment
-
-    @property
-    def offsets(self) -> str:
-        """The problem's offsets."""
-        return self.problem.offsets
 
     def check(
         self, u: np.ndarray, R: float, target: object, endpoint: np.ndarray, x0: np.ndarray
@@ -235,7 +226,7 @@ def assemble(
         containment=certifier.containment,
         offsets=certifier.offsets,
         recheck_slack=check.worst,
-        t=sample_times(p),
+        t=p.times,
         timings_ms=_timings(raw),
         **common,
     )

@@ -51,7 +51,7 @@ for all steps):
    control held over each interval; the matrices are ``expm``'s (trusted to rounding, far below
    the re-check's tolerance).
 
-The program (:mod:`~rgocp.ocp.convex`, :mod:`~rgocp.ocp.qp`) imposes the rows of step 1 at every
+Every program (:func:`~rgocp.ocp.limits.limit_rows`) imposes the rows of step 1 at every
 grid point (the samples of a bending component included, after ``t_0``, which is given),
 tightened by an a-priori bound of step 3's ``M`` from the problem's own limits
 (:meth:`IntervalGrid.prior_allowance`): step 4 adds ``M h^2 / 8`` to the largest grid value,
@@ -69,17 +69,18 @@ bound exceeds the exact worst case by ``M h^2 / 8``
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .control_set import OffsetResponse
 
 __all__ = [
     "ALLOWANCE",
     "SUBSTEPS",
-    "InteriorRows",
     "IntervalGrid",
     "bending_components",
-    "interior_rows",
     "interval_grid",
     "limited_components",
     "prior_bounds",
@@ -116,11 +117,9 @@ class IntervalGrid:
         The continuous-time model ``xdot = A x + B u``.
     dt : float
         Control interval, s.
-    steps : ndarray, shape (N+1, N, n, m)
-        ``H[k, j]`` of :class:`~rgocp.ocp.control_set.OffsetResponse`, zero before its start.
-    offsets : {"per_step", "constant"}
-    start : int
-        First step whose control carries the offset.
+    response : OffsetResponse
+        The control set's step responses ``H[k, j]`` on the exact discretisation of ``A``,
+        ``B`` over ``dt`` (its offsets and first offset step).
     components : array_like of int
         State components under a limit that bend within an interval
         (:func:`bending_components`).
@@ -144,9 +143,7 @@ class IntervalGrid:
         A: np.ndarray,
         B: np.ndarray,
         dt: float,
-        steps: np.ndarray,
-        offsets: str,
-        start: int,
+        response: OffsetResponse,
         components: np.ndarray,
         substeps: int = SUBSTEPS,
     ) -> None:
@@ -154,10 +151,9 @@ class IntervalGrid:
 
         self.A, self.B = np.asarray(A, float), np.asarray(B, float)
         n, m = B.shape
-        N = steps.shape[1]
+        N = len(response.constant) - 1
         self.components = np.asarray(components, dtype=int)
         self.h = dt / substeps
-        self.offsets, self.start = offsets, start
         block = np.zeros((n + m, n + m))
         block[:n, :n], block[:n, n:] = self.A, self.B
         # exp(block q h) = exp(block h)^q: one expm for the whole grid, q = 0..Q-1.
@@ -168,45 +164,27 @@ class IntervalGrid:
         flows = np.array(flows)
         self.phi, self.gamma = flows[:, :n, :n], flows[:, :n, n:]
         E = np.eye(n)[self.components]  # (C, n)
-        own = (np.arange(N) >= start).astype(float)  # does step k carry its own offset
-        # Rows of Z_{q,j}^T e_c: through the state for j < k, through Gamma for j = k.
-        rows = E @ self.phi  # (Q, C, n): e_c^T Phi(sigma_q)
-        through = np.einsum("qcl,kjlm->kqjcm", rows, steps[:-1], optimize=True)  # (N,Q,N,C,m)
-        direct = np.einsum("cn,qnm->qcm", E, self.gamma)[None] * own[:, None, None, None]
-        if offsets == "constant":
-            total = through.sum(axis=2) + direct  # (N, Q, C, m)
-            self.spread = np.linalg.norm(total, axis=3)
-        else:
-            self.spread = np.linalg.norm(through, axis=4).sum(axis=2) + np.linalg.norm(
-                direct, axis=3
-            )
-        end = np.einsum("cn,jnm->jcm", E, steps[-1])  # (N, C, m): rows of H[N, j]^T e_c
-        if offsets == "constant":
-            self.end_spread = np.linalg.norm(end.sum(axis=0), axis=1)
-        else:
-            self.end_spread = np.linalg.norm(end, axis=2).sum(axis=0)
+        own = (np.arange(N) >= response.start).astype(float)[:, None, None, None]
+        # Step 1: e_c^T Z_{q,j}, through the state for j < k (rows E Phi(sigma_q) of the
+        # response), through Gamma for j = k (the step's own offset, from `start` on).
+        self.spread = _set_spread(response, E @ self.phi, own * (E @ self.gamma))  # (N, Q, C)
+        self.end_spread = response.spread()[-1, self.components]
         # Step 3's pieces: r_q = Phi(sigma_q)^T A^T e_c for q = 0..Q-1, and the D_j.
-        self._r = np.einsum("qnl,cn->qcl", self.phi, E @ self.A)  # (Q, C, n)
-        rho = np.einsum("qnl,cn->qcl", self.phi, E @ self.A @ self.A)
+        self._r = E @ self.A @ self.phi  # (Q, C, n)
+        rho = E @ self.A @ self.A @ self.phi
         self._drift = (
             self.h * np.exp(np.linalg.norm(self.A, 2) * self.h) * np.linalg.norm(rho, axis=2)
         )
-        D = np.einsum("ab,kjbm->kjam", self.A, steps[:-1], optimize=True)  # (N, N, n, m), j<k
         # The parts of step 3 that do not depend on the answer: per unit R, the reach of the
-        # offsets in F(r_q) and the Lipschitz constant of F.
-        through = np.einsum("qcn,kjnm->kqjcm", self._r, D, optimize=True)  # (N, Q, N, C, m)
-        direct = np.einsum("qcn,nm->qcm", self._r, self.B)[None] * own[:, None, None, None]
-        if offsets == "constant":
-            self._reach = np.linalg.norm(through.sum(axis=2) + direct, axis=3)  # (N, Q, C)
-            total = D.sum(axis=1) + self.B[None] * own[:, None, None]
+        # offsets in F(r_q) (D_j^T r_q = r_q^T A H[k, j] for j < k, B^T r_q for j = k) and the
+        # Lipschitz constant of F, sum_j |D_j| (per step) or |sum_j D_j| (constant).
+        self._reach = _set_spread(response, self._r @ self.A, own * (self._r @ self.B))
+        if response.offsets == "constant":
+            total = self.A @ response.constant[:-1] + self.B * own[:, 0]
             self._offset_gain = np.linalg.norm(total, ord=2, axis=(1, 2))  # (N,)
         else:
-            self._reach = np.linalg.norm(through, axis=4).sum(axis=2) + np.linalg.norm(
-                direct, axis=3
-            )
-            self._offset_gain = (
-                np.linalg.norm(D, ord=2, axis=(2, 3)).sum(axis=1) + np.linalg.norm(self.B, 2) * own
-            )
+            gains = response.per_step_sum(lambda H: np.linalg.norm(self.A @ H, 2, axis=(-2, -1)))
+            self._offset_gain = gains[:-1] + np.linalg.norm(self.B, 2) * own[:, 0, 0, 0]
 
     def nominal(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The nominal components at the grid points, shape (N, Q, C)."""
@@ -338,9 +316,7 @@ def interval_grid(problem: object, response: object) -> IntervalGrid | None:
     key = (A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), Q)
     grids = response.__dict__.setdefault("_interval_grids", {})
     if key not in grids:
-        grids[key] = IntervalGrid(
-            A, B, p.dt, response.steps, response.offsets, response.start, bending, Q
-        )
+        grids[key] = IntervalGrid(A, B, p.dt, response, bending, Q)
     return grids[key]
 
 
@@ -371,56 +347,16 @@ def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:
     return X, np.full(p.dynamics.n_control, p.u_max)
 
 
-@dataclass(frozen=True)
-class InteriorRows:
-    """One family of the program's rows at the grid points of every interval.
-
-    ``sign * l_c(t_k + sigma_q) + R spread[k, q, c] <= limit[c]`` for the grid's components
-    ``columns``, every interval ``k`` and grid point ``q`` but ``(k, q) = (0, 0)`` (the given
-    initial state), and at ``t_N``; ``spread`` there is the grid's plus ``radius_allowance``.
-
-    Attributes
-    ----------
-    family : str
-        The limit's name as the infeasibility diagnosis loosens it: ``"v_max"`` or ``"state"``.
-    sign : float
-    columns : ndarray of int
-        Indices into :attr:`IntervalGrid.components`.
-    limit : ndarray, shape (len(columns),)
-        The limit, tightened by the certificate's margin and by the prior allowance's constant
-        part.
-    radius_allowance : ndarray, shape (len(columns),)
-        The prior allowance's part per unit ``R``.
-    """
-
-    family: str
-    sign: float
-    columns: np.ndarray
-    limit: np.ndarray
-    radius_allowance: np.ndarray
-
-
-def interior_rows(problem: object, grid: IntervalGrid) -> list[InteriorRows]:
-    """The row families a program imposes between samples (module docstring, last part)."""
-    from .containment import CERTIFICATE_MARGIN
-
-    p = problem
-    allow, per_radius = grid.prior_allowance(*prior_bounds(p))
-    comps = grid.components
-    rows = []
-    if p.v_max is not None:
-        cols = np.flatnonzero(np.isin(comps, p.dynamics.velocity_indices))
-        if cols.size:
-            limit = (1.0 - CERTIFICATE_MARGIN) * p.v_max - allow[cols]
-            rows += [
-                InteriorRows("v_max", sign, cols, limit, per_radius[cols]) for sign in (1.0, -1.0)
-            ]
-    for bound, sign in ((p.state_upper, 1.0), (p.state_lower, -1.0)):
-        if bound is None:
-            continue
-        cols = np.flatnonzero(np.isfinite(bound[comps]))
-        if cols.size:
-            b = bound[comps[cols]]
-            limit = sign * b - CERTIFICATE_MARGIN * np.maximum(1.0, np.abs(b)) - allow[cols]
-            rows.append(InteriorRows("state", sign, cols, limit, per_radius[cols]))
-    return rows
+def _set_spread(response: OffsetResponse, rows: np.ndarray, direct: np.ndarray) -> np.ndarray:
+    """Per unit ``R``, the exact worst of ``rows_q . (x_k - x_nom,k) + direct_kq . s_k`` over
+    the set, shape (N, Q, C): ``rows`` (Q, C, n) read the state at ``t_k`` (moved by the offsets
+    of the steps before, :attr:`~rgocp.ocp.control_set.OffsetResponse.steps`), ``direct``
+    (N, Q, C, m) the step's own offset. Cauchy-Schwarz per offset, as step 1 of the module's
+    derivation: a sum of dual norms per step, the dual norm of the sum for one offset."""
+    if response.offsets == "constant":
+        through = np.einsum("qcn,knm->kqcm", rows, response.constant[:-1])
+        return np.linalg.norm(through + direct, axis=3)
+    through = response.per_step_sum(
+        lambda H: np.linalg.norm(np.einsum("qcn,...nm->...qcm", rows, H), axis=-1)
+    )
+    return through[:-1] + np.linalg.norm(direct, axis=3)

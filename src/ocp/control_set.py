@@ -32,6 +32,7 @@ orthogonal matrix) ``|G^+ (p - x_nom(T))| + eps |G^+|_2 <= R``, with the witness
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
@@ -120,6 +121,17 @@ class OffsetResponse:
             spread.flags.writeable = False
             self._spread = spread
         return self._spread
+
+    def per_step_sum(self, norms: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """``sum_j norms(H[k, j])`` for ``k = 0..N``, shape (N+1, ...).
+
+        ``norms`` maps a stack of responses (..., n, m) to a non-negative value each (a dual
+        norm of some rows of it, say), zero for a zero response. Time-invariant models sum by
+        lag (:meth:`spread`'s way, ``O(N)``); others over the tensor :attr:`steps`.
+        """
+        if self._powers is not None:
+            return self._by_lag(np.cumsum(norms(self._powers), axis=0))
+        return norms(self.steps).sum(axis=1)
 
     def interval_spread(self, normal: np.ndarray, positions: np.ndarray) -> np.ndarray:
         """Largest deviation of ``normal . (x_k + x_{k+1}) / 2`` (positions), per unit ``R``.

@@ -1,18 +1,13 @@
-r"""The lossless convex program of the RG-OCP for linear dynamics.
+r"""The lossless convex program of the RG-OCP for linear dynamics, in cvxpy.
 
 For linear dynamics every trajectory of the control set is the nominal plus a linear response to
-the offsets (:mod:`rgocp.ocp.control_set`), so
-
-- every limit holds for the whole set through one row each: ``c.x_nom,k + R w_k(c) <= b`` with
-  ``w_k(c)`` the exact worst case (the sum of the step responses' dual norms for per-step offsets,
-  the dual norm of the constant-offset response otherwise);
-- the target's containment is one of the forms of :mod:`rgocp.ocp.containment`: the exact
-  ellipsoid (second-order cone rows, the default), the facets of the paper's sampled endpoints
-  (linear rows), or the paper's convex combinations with ``mu = R Lambda`` (linear as well);
-- obstacles use the crude RTC bound: a trajectory of the set between two samples stays within
-  ``a = L dt / 2`` of the midpoint of its samples (its ellipsoid lies in that ball), so
-  ``p.c_nom,i + R w_i(p) + a + h <= 0`` keeps every trajectory of the set on the free side over
-  the whole set; :mod:`rgocp.ocp.scp` uses the tighter ellipsoid support instead.
+the offsets (:mod:`rgocp.ocp.control_set`), so every limit holds for the whole set through
+linear rows (:func:`~rgocp.ocp.limits.limit_rows`, between samples too), the containment takes
+one of the forms of :mod:`rgocp.ocp.containment`, and obstacles use the crude RTC bound: a
+trajectory of the set between two samples stays within ``a = L dt / 2`` of the midpoint of its
+samples (its ellipsoid lies in that ball), so ``p.c_nom,i + R w_i(p) + a + h <= 0`` keeps every
+trajectory of the set on the free side over the whole set (:func:`~rgocp.ocp.rows.obstacle_rows`;
+:mod:`rgocp.ocp.scp` uses the tighter ellipsoid support instead).
 
 Every certified row is tightened by :data:`~rgocp.ocp.containment.CERTIFICATE_MARGIN`, and the
 answer is re-checked exactly (:func:`~rgocp.ocp.certificate.recheck`) before it is certified.

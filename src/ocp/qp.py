@@ -12,10 +12,9 @@ row-major: ``u[k, i]`` at ``k m + i``, ``x[k, i]`` after the controls, then ``R_
 
 - ``A z = b``: ``x_0 = x0``; ``x_{k+1} = A_d x_k + B_d u_k``; for the sampled containment
   ``sum_j mu_ij - (1 - tau) R = 0`` and ``P x_N + sum_j mu_ij (P G_N s_j) = y_i``.
-- ``G z <= h``: ``+-u_ki + R <= (1 - tau) u_max``; ``+-x_k,c + R w_k,c <= limit - tau`` for
-  every velocity and finite state limit, ``w_k,c`` the exact worst deviation over the control
-  set (:meth:`~rgocp.ocp.control_set.OffsetResponse.spread`): one row per limit and sample
-  time whatever ``M`` is; for the facet containment
+- ``G z <= h``: ``+-u_ki + R <= (1 - tau) u_max``; every velocity and finite state limit for
+  the whole set, at the samples and between them (:func:`~rgocp.ocp.limits.limit_rows`), rows
+  whose number does not grow with ``M``; for the facet containment
   ``-a_f.P x_N - (1 - tau) R b_f <= -h_Y(a_f)`` per facet.
 - bounds: ``R >= 0``, ``mu >= 0``, ``|x_N,pos - y_nom| <= (1 - tau) delta_nom``.
 
@@ -41,10 +40,10 @@ import scipy.sparse as sp
 
 from ..errors import InvalidInputError
 from .assemble import Certifier
-from .between_samples import interior_rows, interval_grid
 from .clarabel_form import Pattern, canonical
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
+from .limits import limit_rows
 from .piqp_ import KeptPIQP
 from .problem import RGOCP
 from .qp_status import qp_iterations, qp_solver_seconds, qp_status
@@ -82,9 +81,7 @@ class RGOCPQP:
         Leave the exact containment's cone rows to :class:`~rgocp.ocp.conic.ConicRGOCP` (no
         containment rows here for ``containment="exact"``).
     model : (A, B, c), optional
-        A discrete affine model ``x_{k+1} = A_k x_k + B_k u_k + c_k`` (shapes (N, n, n),
-        (N, n, m), (N, n) or None) to pose the program on instead of the exact discretisation
-        of linear dynamics: the nonlinear SCP's start, the dynamics linearised about a nominal.
+        A discrete affine model to pose the program on, as :class:`~rgocp.ocp.resolve.Program`'s.
 
     Attributes
     ----------
@@ -158,60 +155,19 @@ class RGOCPQP:
             self.b[n : n + N * n] = c_k.ravel()
 
         # Inequalities: +-u + R <= u_max, the worst-case rows of every state limit, facets.
-        spread = self.response.spread()  # (N+1, n)
         ineq = Pattern()
         ineq.add(np.arange(nu), np.arange(nu), 1.0)
         ineq.add(nu + np.arange(nu), np.arange(nu), -1.0)
         ineq.add(np.arange(2 * nu), oR, 1.0)
         h = [np.full(2 * nu, tight * p.u_max)]
-        limits = []
-        if p.v_max is not None:
-            vel = np.asarray(p.dynamics.velocity_indices)
-            limits += [
-                (vel, 1.0, np.full(vel.size, tight * p.v_max)),
-                (vel, -1.0, np.full(vel.size, tight * p.v_max)),
-            ]
-        for bound, sign in ((p.state_upper, 1.0), (p.state_lower, -1.0)):
-            if bound is not None:
-                fin = np.flatnonzero(np.isfinite(bound))
-                margin = CERTIFICATE_MARGIN * np.maximum(1.0, np.abs(bound[fin]))
-                limits.append((fin, sign, sign * bound[fin] - margin))
         row = 2 * nu
-        for comps, sign, bound in limits:
-            count = (N + 1) * comps.size
-            if count == 0:
-                continue
-            steps = np.arange(N + 1)[:, None]
-            ineq.add(row + np.arange(count), ox + (steps * n + comps[None, :]).ravel(), sign)
-            ineq.add(row + np.arange(count), oR, spread[:, comps].ravel())
-            h.append(np.tile(bound, N + 1))
-            row += count
-        grid = interval_grid(p, self.response)
-        for family in [] if grid is None else interior_rows(p, grid):
-            # Rows at the grid points of every interval, (k, q) = (0, 0) excepted, and at t_N.
-            comps = grid.components[family.columns]
-            kk, qq = np.meshgrid(np.arange(N), np.arange(len(grid.phi)), indexing="ij")
-            keep = (kk + qq).ravel() > 0
-            kk, qq = kk.ravel()[keep], qq.ravel()[keep]
-            C = comps.size
-            r = row + np.arange(kk.size * C).reshape(kk.size, C)  # (P, C)
-            sign = family.sign
-            ineq.add(
-                r[:, :, None],
-                ox + kk[:, None, None] * n + np.arange(n),
-                sign * grid.phi[qq][:, comps],
-            )
-            ineq.add(
-                r[:, :, None], kk[:, None, None] * m + np.arange(m), sign * grid.gamma[qq][:, comps]
-            )
-            ineq.add(r, oR, grid.spread[kk, qq][:, family.columns] + family.radius_allowance)
-            h.append(np.tile(family.limit, kk.size))
-            row += r.size
-            end = row + np.arange(C)
-            ineq.add(end, ox + N * n + comps, sign)
-            ineq.add(end, oR, grid.end_spread[family.columns] + family.radius_allowance)
-            h.append(family.limit)
-            row += C
+        table = limit_rows(p, self.response)  # every state limit, between samples too
+        X, U, L = table.X.tocoo(), table.U.tocoo(), table.bound.size
+        ineq.add(row + X.row, ox + X.col, X.data)
+        ineq.add(row + U.row, U.col, U.data)
+        ineq.add(row + np.arange(L), oR, table.radius)
+        h.append(table.bound)
+        row += L
         if facets:
             normals, offsets = self.containment.normals, self.containment.offsets
             F = len(normals)

@@ -22,7 +22,6 @@ __all__ = [
     "STATUSES",
     "RGOCPResult",
     "normalise_rows",
-    "sample_times",
     "timings",
 ]
 
@@ -170,7 +169,7 @@ class RGOCPResult:
             certified=fields.pop("certified", False),
             containment=problem.containment,
             offsets=problem.offsets,
-            t=sample_times(problem),
+            t=problem.times,
             **fields,
         )
 
@@ -240,11 +239,6 @@ class RGOCPResult:
         out = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
         out["success"] = self.success
         return out
-
-
-def sample_times(problem: Any) -> np.ndarray:
-    """``k dt`` for ``k = 0..N`` of an RGOCP, s."""
-    return problem.dt * np.arange(problem.N + 1)
 
 
 def normalise_rows(coefficients: np.ndarray) -> np.ndarray:

@@ -1,6 +1,6 @@
 """The front door of the RG-OCP: pick the method and the backend, build, run, return a result.
 
-:func:`solve` picks the method and the backend; :func:`make_solver` (and :func:`solve_with`)
+:func:`solve` picks the method and the backend; :func:`make_solver`
 builds the program of one backend of :mod:`~rgocp.ocp.registry` once, its family's
 :class:`~rgocp.ocp.resolve.Program`, which re-solves with new values:
 
@@ -41,7 +41,7 @@ from .result import RGOCPResult
 if TYPE_CHECKING:
     from .resolve import Answer, Program
 
-__all__ = ["AUTO_ORDER", "METHODS", "compare", "make_solver", "pick_backend", "solve", "solve_with"]
+__all__ = ["AUTO_ORDER", "METHODS", "compare", "make_solver", "pick_backend", "solve"]
 
 logger = logging.getLogger("rgocp.ocp")
 
@@ -278,11 +278,6 @@ def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any)
     chosen = get_backend(backend)
     module, name = PROGRAMS[chosen.family]
     return getattr(import_module(module, __package__), name)(problem, chosen.name, **settings)
-
-
-def solve_with(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any) -> RGOCPResult:
-    """Build and solve the convex RG-OCP with ``backend``; an :class:`RGOCPResult`."""
-    return make_solver(problem, backend, **settings).solve()
 
 
 def compare(problem: RGOCP, answer: Answer, best: Answer | None) -> tuple[float, float, float]:

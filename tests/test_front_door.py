@@ -258,9 +258,9 @@ def test_a_later_failure_reports_nothing_of_the_earlier_solve(paper_problem):
 
 @pytest.mark.skipif("cvxpy:scs" not in available_backends(), reason="SCS is not installed")
 def test_an_answer_that_misses_the_target_is_inaccurate(sampled):
-    # SCS at its own default tolerances reports "optimal" with a containment error near 1 mm
-    # on the paper's (sampled) problem.
-    solver = make_solver(sampled, "cvxpy:scs", eps_abs=1e-4, eps_rel=1e-4)
+    # SCS at loose tolerances (1e-3) reports "optimal" with a containment error near 1 mm on
+    # the paper's (sampled) problem (0.66 mm; 0.03 mm at 1e-4, formulation-dependent).
+    solver = make_solver(sampled, "cvxpy:scs", eps_abs=1e-3, eps_rel=1e-3)
     result = solver.solve()
     u, x, R, mu = solver.answer
     missed = residuals(sampled, u, R, mu, x).items["containment"]

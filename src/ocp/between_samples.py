@@ -301,11 +301,19 @@ def interval_grid(problem: object, response: object) -> IntervalGrid | None:
     integrator's velocities) or the model is not linear time-invariant. Kept on ``response``
     (an :class:`~rgocp.ocp.control_set.OffsetResponse`), keyed by everything it depends on
     besides the response (the model, ``dt``, the limited components, ``Q``): a response shared
-    by problems with other limits gets their own grid.
+    by problems with other limits gets their own grid. The last problem asked about is kept
+    with its answer: a program and its re-check ask again at every solve.
     """
+    last = response.__dict__.get("_last_grid")
+    if last is not None and last[0] is problem:  # the same (frozen) problem: the same grid
+        return last[1]
+    response._last_grid = (problem, _grid_of(problem, response))
+    return response._last_grid[1]
+
+
+def _grid_of(p: object, response: object) -> IntervalGrid | None:
     from ..dynamics import LinearDynamics
 
-    p = problem
     if not isinstance(p.dynamics, LinearDynamics):
         return None
     A, B = p.dynamics.A, p.dynamics.B

@@ -8,11 +8,12 @@ every control of the set, in one form for every program (the cvxpy rows of
 
 (``vec`` row-major, ``x`` (N+1, n), ``u`` (N, m)). At the samples, ``sign x_k,c + R w_k(c) <= b``
 with ``w_k(c)`` the exact worst case of :meth:`~rgocp.ocp.control_set.OffsetResponse.spread`;
-between samples, for the components that bend within an interval, the rows of step 1 of
-:mod:`~rgocp.ocp.between_samples` at its grid points, tightened by the prior allowance (its
-module docstring says why). Every limit is tightened by
-:data:`~rgocp.ocp.containment.CERTIFICATE_MARGIN`: ``v_max`` relatively, a state bound ``b`` by
-``tau max(1, |b|)``.
+for the components that bend within an interval, the rows of step 1 of
+:mod:`~rgocp.ocp.between_samples` at its grid points instead, tightened by the prior allowance
+(its module docstring says why; the grid includes every sample after ``t_0``, so of those
+components only the row at ``t_0`` stands at the samples, the others being implied). Every
+limit is tightened by :data:`~rgocp.ocp.containment.CERTIFICATE_MARGIN`: ``v_max`` relatively,
+a state bound ``b`` by ``tau max(1, |b|)``.
 """
 
 from __future__ import annotations
@@ -90,11 +91,14 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
         family.append(np.full(spread.size, name))
         between.append(np.full(spread.size, inside))
 
-    spread = response.spread()
-    for name, sign, comps, limit in families:  # x_k at the samples, k = 0..N
-        cols = np.arange(N + 1)[:, None, None] * n + comps[:, None]
-        add(name, False, cols, sign, None, None, spread[:, comps], limit[comps])
-    grid = interval_grid(p, response)
+    spread, grid = response.spread(), interval_grid(p, response)
+    # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, the
+    # grid's row at (k, 0) (and at t_N its end row) is this row tightened by the allowance.
+    bends = np.isin(np.arange(n), [] if grid is None else grid.components)
+    for name, sign, comps, limit in families:
+        k, c = np.nonzero((np.arange(N + 1)[:, None] == 0) | ~bends[comps])
+        c = comps[c]
+        add(name, False, (k * n + c)[:, None], sign, None, None, spread[k, c], limit[c])
     if grid is not None:
         allow, per_radius = grid.prior_allowance(*prior_bounds(p))
         # The grid points (k, q) of every interval, (0, 0) excepted: the given initial state.

@@ -26,7 +26,7 @@ __all__ = ["RESIDUAL_TOL", "Residuals", "residuals"]
 
 #: Largest violation, in each constraint's units (N, m/s, m), of an answer reported as solved.
 #: The interior-point backends and OSQP at the registry's settings stay below 1e-7 on the paper
-#: problem; SCS at its own defaults (1e-4) misses a target vertex by about 1e-3 m.
+#: problem; SCS at 1e-3 misses a target vertex of `paper_prism` by about 7e-4 m (3e-5 m at 1e-4).
 RESIDUAL_TOL = 1e-6
 
 

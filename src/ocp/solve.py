@@ -129,8 +129,7 @@ def solve(
     -------
     RGOCPResult
         Never raises for an infeasible or unconverged problem: see ``status`` and ``reason``.
-        Every answer of linear dynamics is re-checked with
-        :func:`~rgocp.ocp.residuals.residuals` before it is reported OPTIMAL.
+        Every answer passes the certification gate (:mod:`~rgocp.ocp.assemble`).
 
     Raises
     ------
@@ -198,11 +197,10 @@ def _scp(
             f"Clarabel directly), got {backend.name!r}; e.g. solver='cvxpy:clarabel'."
         )
     settings = _scp_settings(scp, scp_module.DEFAULT_SETTINGS)
-    solver_settings = {k: v for k, v in check_options(backend, options).items()}
     settings = dataclasses.replace(
         settings,
         solver=backend.solver.upper(),
-        solver_settings={**settings.solver_settings, **solver_settings},
+        solver_settings={**settings.solver_settings, **check_options(backend, options)},
         verbose=verbose or settings.verbose,
     )
     program = scp_module.SCPRGOCP(problem, settings.solver, settings, formulation=formulation)

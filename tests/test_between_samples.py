@@ -138,6 +138,31 @@ def test_a_plan_exact_at_the_samples_only_is_refused(monkeypatch):
     assert not result.certified and "between samples" in result.reason
 
 
+def test_the_sample_rows_left_out_are_implied_by_the_grids():
+    """Of a bending component only the row at t_0 stands at the samples: at every later sample
+    t_k a grid row (q = 0, or t_N's) has the same state part, no control part, at least the
+    sample row's spread per unit R and at most its limit, so it implies the sample row."""
+    from rgocp.ocp.containment import CERTIFICATE_MARGIN
+    from rgocp.ocp.limits import limit_rows
+
+    problem = _problem(0.05, 3.0, 10)
+    response = OffsetResponse(*discrete_model(problem)[:2], problem.offsets, 0)
+    table, spread = limit_rows(problem, response), response.spread()
+    X, U, n = table.X.toarray(), table.U.toarray(), problem.dynamics.n_state
+    checked = 0
+    for k in range(problem.N + 1):
+        for c in problem.dynamics.velocity_indices:
+            for sign in (1.0, -1.0):
+                row = np.zeros(X.shape[1])
+                row[k * n + c] = sign
+                same = np.flatnonzero(np.all(X == row, axis=1) & ~U.any(axis=1))
+                assert same.size == 1 and table.between[same[0]] == (k > 0)
+                assert table.radius[same[0]] >= spread[k, c] * (1.0 - 1e-12)
+                assert table.bound[same[0]] <= (1.0 - CERTIFICATE_MARGIN) * problem.v_max
+                checked += 1
+    assert checked == 2 * 3 * (problem.N + 1)
+
+
 @pytest.mark.parametrize("offsets", ["per_step", "constant"])
 def test_the_certified_bound_is_above_the_truth_and_close(offsets):
     problem = _problem(0.05, 3.0, 10, offsets)

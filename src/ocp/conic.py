@@ -55,7 +55,6 @@ class ConicRGOCP(Program):
     def _build(self, model: tuple | None, spare: int = 0) -> None:
         self.qp = qp = RGOCPQP(self.problem, conic=True, model=model)
         self.model, self.certifier = qp.model, qp.certifier
-        self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
         self._clarabel = clarabel_settings(**self.settings)
         self._spare = as_positive_int(spare, "spare", 0)
         self._assemble(len(self.problem.target.vertices) + self._spare)

@@ -69,7 +69,6 @@ class ConvexRGOCP(Program):
         self.response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
         self.containment = make_containment(p, self.response.endpoint(p.position_indices))
         self.certifier = Certifier(p, self.model, self.response, self.containment)
-        self.target, self.endpoint, self.x0 = p.target, p.nominal_endpoint, p.x0
         self._pose(self.containment.capacity_needed(p.target))
 
     def _pose(self, capacity: int) -> None:

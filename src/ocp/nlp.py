@@ -19,7 +19,7 @@ variable and hands the whole to a nonlinear solver. This module poses it the sam
 - the velocity limit ``|v_j(t_k)|_inf <= v_max`` on every sample (the paper's relaxation,
   simple bounds on the sample states), or with ``whole_set=True`` rgocp's exact limit for every
   control of the set, ``|v_nom(t_k)| + R_delta |G_k^T e| <= v_max`` (the dual norm of
-  :func:`~rgocp.ocp.rows.set_limits`).
+  :func:`~rgocp.ocp.limits.limit_rows`, at the samples).
 
 The cost is ``sum_k (w_u u_k.u_k + w_R R_delta^2) / 2``.
 
@@ -301,7 +301,6 @@ class NLPRGOCP(Program):
         self._initial_radius = initial_radius
         p = self.problem
         self.model, self.certifier = None, Certifier(p)
-        self.target, self.endpoint, self.x0 = p.target, p.nominal_endpoint, p.x0
 
     def _solve(self, target: object, nominal_endpoint: object, x0: object) -> RGOCPResult:
         # Values persist to the next solve, as in the programs built once.

@@ -296,7 +296,6 @@ class QPRGOCP(Program):
     def _build(self, model: tuple | None) -> None:
         self.qp = qp = RGOCPQP(self.problem, model=model)
         self.model, self.certifier, self.solver = qp.model, qp.certifier, self.backend.solver
-        self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
         self._kept: KeptPIQP | None = None
 
     def _solve(

@@ -98,6 +98,9 @@ class Program:
     backend : Backend
     settings : dict
         The solver's options in force.
+    target, endpoint, x0
+        The target set, nominal endpoint (m) and initial state in force (the problem's until a
+        solve is given others).
     build_ms : float
         Time to build the program, ms.
     diagnose : bool
@@ -139,6 +142,7 @@ class Program:
         self.backend.formulation.require(problem, affine_model=model is not None)
         own = {k: settings.pop(k) for k in self.own_options if k in settings}
         self.problem = problem
+        self.target, self.endpoint, self.x0 = problem.target, problem.nominal_endpoint, problem.x0
         self.settings = check_options(self.backend, settings)
         self.answer: Answer | None = None
         self.solver_ms = float("nan")
@@ -185,8 +189,7 @@ class Program:
         raise NotImplementedError
 
     def _build(self, model: tuple | None, **own: Any) -> None:  # pragma: no cover
-        """Pose the program; sets ``model`` and ``certifier`` and the values in force,
-        ``target``, ``endpoint`` and ``x0``."""
+        """Pose the program; sets ``model`` and ``certifier``."""
         raise NotImplementedError
 
     def _build_time(self) -> float:

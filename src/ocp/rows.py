@@ -21,7 +21,6 @@ __all__ = [
     "dynamics_constraints",
     "lifted_containment",
     "obstacle_rows",
-    "set_limits",
     "trajectory_rows",
 ]
 
@@ -53,34 +52,20 @@ def trajectory_rows(
     endpoint: cp.Expression,
     slack: dict[str, cp.Expression] | None = None,
 ) -> list[cp.Constraint]:
-    """``x_0 = x0``, the dynamics of ``model`` and every limit of :func:`set_limits` for the
-    whole set, between samples too: the rows every cvxpy program of the RG-OCP starts from."""
-    rows = [x[0] == x0, *dynamics_constraints(x, u, *model)]
-    return rows + set_limits(p, x, u, R, response, endpoint, slack)
+    """The rows every cvxpy program of the RG-OCP starts from, for every control of the set.
 
-
-def set_limits(
-    p: RGOCP,
-    x: cp.Expression,
-    u: cp.Expression,
-    R: cp.Expression,
-    response: OffsetResponse,
-    endpoint: cp.Expression,
-    slack: dict[str, cp.Expression] | None = None,
-) -> list[cp.Constraint]:
-    """Control, velocity, state and nominal-endpoint limits for every control of the set.
-
-    The controls in the control set's norm, every state limit by the rows of
-    :func:`~rgocp.ocp.limits.limit_rows` (exact worst cases over the set at the samples, the
-    certified grid between them), the nominal endpoint in its box; each row tightened by the
-    relative :data:`CERTIFICATE_MARGIN`. ``slack`` (used by the infeasibility diagnosis)
-    loosens the limits named by its keys, ``"u_max"``, ``"v_max"``, ``"state"`` and
-    ``"delta_nom"``, by the given amounts.
+    ``x_0 = x0``; the dynamics of ``model``; the controls in the control set's norm; every state
+    limit by the rows of :func:`~rgocp.ocp.limits.limit_rows` (exact worst cases over the set at
+    the samples, the certified grid between them); the nominal endpoint in its box. Each limit
+    is tightened by the relative :data:`CERTIFICATE_MARGIN`. ``slack`` (used by the
+    infeasibility diagnosis) loosens the limits named by its keys, ``"u_max"``, ``"v_max"``,
+    ``"state"`` and ``"delta_nom"``, by the given amounts.
     """
     slack = slack or {}
     tight = 1.0 - CERTIFICATE_MARGIN
     norm = cp.abs(u) if p.control_set == "box" else cp.norm(u, 2, axis=1)
-    rows = [norm + R <= tight * p.u_max + slack.get("u_max", 0.0)]
+    rows = [x[0] == x0, *dynamics_constraints(x, u, *model)]
+    rows.append(norm + R <= tight * p.u_max + slack.get("u_max", 0.0))
     table = limit_rows(p, response)
     if table.bound.size:
         looser = sum(

@@ -50,7 +50,7 @@ TARGETS = (
 
 #: The functions that decide a certificate, as mutmut's name patterns (the default run): the
 #: whole gate and re-check; of the between-sample bounds the grid the re-check evaluates (not
-#: the program's a-priori rows: ``prior_*``, ``substeps_for``, ``interior_rows``, which only
+#: the program's a-priori rows: ``prior_*``, ``substeps_for``, ``ocp.limits``, which only
 #: make the program's answers pass or fail the re-check); the Brouwer certificate and its limit
 #: rows (ocp/brouwer.py); the Gronwall pad (the closed form's pad lives in
 #: reach/axisymmetric.py).
@@ -60,6 +60,8 @@ FUNCTIONS = (
     "rgocp.ocp.between_samples.x_bending_components__mutmut_*",
     "rgocp.ocp.between_samples.x_limited_components__mutmut_*",
     "rgocp.ocp.between_samples.x_interval_grid__mutmut_*",
+    "rgocp.ocp.between_samples.x__grid_of__mutmut_*",
+    "rgocp.ocp.between_samples.x__set_spread__mutmut_*",
     "rgocp.ocp.between_samples.xǁIntervalGridǁ__init____mutmut_*",
     "rgocp.ocp.between_samples.xǁIntervalGridǁnominal__mutmut_*",
     "rgocp.ocp.between_samples.xǁIntervalGridǁcurvature__mutmut_*",

@@ -131,9 +131,17 @@ class FacetContainment(Containment):
     def __init__(self, problem: object, G: np.ndarray) -> None:
         super().__init__(problem, G)
         self.normals, self.offsets = endpoint_facets(G, problem.directions)
+        self._last: tuple[TargetSet, float, np.ndarray] | None = None
 
     def capacity_needed(self, target: TargetSet) -> int:
         return len(self.normals)
+
+    def support_of(self, target: TargetSet) -> np.ndarray:
+        """``h_Y(a_f)`` per facet, shape (F,), m; kept for the last target and pad (its arrays
+        are read-only): a re-solve that moves only the start, and its re-check, reuse it."""
+        if self._last is None or self._last[0] is not target or self._last[1] != target.pad:
+            self._last = (target, target.pad, target.support(self.normals))
+        return self._last[2]
 
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
         import cvxpy as cp
@@ -144,10 +152,10 @@ class FacetContainment(Containment):
         ]
 
     def update(self, target: TargetSet) -> None:
-        self.support.value = target.support(self.normals)
+        self.support.value = self.support_of(target)
 
     def check(self, target: TargetSet, final: np.ndarray, R: float) -> tuple[float, str]:
-        gap = target.support(self.normals) - self.normals @ final - R * self.offsets
+        gap = self.support_of(target) - self.normals @ final - R * self.offsets
         worst = int(np.argmax(gap))
         return float(
             gap[worst]

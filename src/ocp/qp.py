@@ -213,7 +213,7 @@ class RGOCPQP:
         new_target, endpoint, start_state = p.checked_update(target, nominal_endpoint, x0)
         if new_target is not None:
             if isinstance(self.containment, FacetContainment):
-                self.h[self._h_support] = -new_target.support(self.containment.normals)
+                self.h[self._h_support] = -self.containment.support_of(new_target)
             elif self.vertex_count:
                 vertices = new_target.outer_vertices
                 if len(vertices) != self.vertex_count:

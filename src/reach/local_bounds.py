@@ -155,7 +155,7 @@ from ..errors import InvalidInputError
 from ..geometry import so3
 from .attitude_bounds import cap_curvature, separation_gain
 from .axisymmetric import ClosedFormPad
-from .matrix_norms import singular_extremes
+from .matrix_norms import singular_extremes, singular_extremes_of_components
 from .product_pad import SegmentBounds, worst_case
 
 __all__ = ["RELATIVE_ALLOWANCE", "local_pad", "sample_variations"]
@@ -171,6 +171,10 @@ _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
 
 #: Fixed-point iterations per grid interval (step 6); the check afterwards decides.
 _ITERATIONS = 60
+
+#: Relative change of a fixed-point iteration of step 6 below which it stops (the envelopes are
+#: then inflated by ten times this: 1e-5 relative, nothing next to the bounds' own slack).
+_SETTLED = 1e-6
 
 
 class Variations(NamedTuple):
@@ -202,6 +206,15 @@ def _commutator(y: np.ndarray, S: np.ndarray) -> np.ndarray:
     """``[hat(y), S]`` for batches ``y`` (..., 3) and ``S`` (..., 3, 3)."""
     H = so3._hat(y)
     return H @ S - S @ H
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` along the first axis (the components), broadcast over the others."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        np.multiply(a[j], b[k], out=out[i])
+        out[i] -= a[k] * b[j]
+    return out
 
 
 def sample_variations(
@@ -242,32 +255,39 @@ def sample_variations(
     count, n = K.shape[0], K.shape[2]
     Jinv = np.linalg.inv(inertia)
     width = 6 + n + n * n
-    DKf = DK.reshape(count, 3, n * n)
-
-    Hh = so3._hat(h)
-    HK = so3._hat(np.swapaxes(K, 1, 2))  # hat(K u) per input u: (K, n, 3, 3)
+    # Components first, samples last (3, columns, K): every operation below is a few long
+    # vector operations rather than thousands of 3x3 products (five times faster).
+    hc = np.ascontiguousarray(h.T)[:, None]  # (3, 1, K)
+    Kc = np.ascontiguousarray(np.moveaxis(K, 0, -1))  # (3, n, K)
+    DKc = np.ascontiguousarray(np.moveaxis(DK.reshape(count, 3, n * n), 0, -1))
 
     def field(_t: float, y: np.ndarray) -> np.ndarray:
-        y = y.reshape(count, 3, width)
-        R = y[:, :, :3]
-        P = y[:, :, 6 : 6 + n]
-        N = R @ Jinv @ np.swapaxes(R, 1, 2)
-        A = N @ Hh
-        Wv = Hh @ P + K  # h x P v + K v, (K, 3, n)
-        HP = so3._hat(np.swapaxes(P, 1, 2))  # hat(P u): (K, n, 3, 3)
-        Nb = N[:, None]
-        # g[u, v] = [hat(P u), N] W v + N (K u x P v), laid out (K, u, 3, v).
-        g = HP @ (N @ Wv)[:, None] - Nb @ (HP @ Wv[:, None]) + Nb @ (HK @ P[:, None])
+        y = y.reshape(3, width, count)
+        R, P = y[:, :3], y[:, 6 : 6 + n]
+        RJ = np.einsum("ijk,jm->imk", R, Jinv)
+        N = (RJ[:, None] * R[None]).sum(2)  # R J^-1 R^T, (3, 3, K)
+        # (P v)' = N (h x P v + K v); X[u, v]' = N (h x X[u, v] + DK[u, v] - P u x W v
+        # + K u x P v) + P u x (P v)', W v = h x P v + K v (the g of step 1 with
+        # [hat(p), N] w = p x N w - N (p x w)).
+        Z = _cross(hc, y[:, 3:])  # h x (Phi, P, X)
+        Z[:, 3 : 3 + n] += Kc
+        W = Z[:, 3 : 3 + n]
+        inner = Z[:, 3 + n :]
+        inner += DKc
+        inner -= _cross(P[:, :, None], W[:, None]).reshape(3, n * n, count)
+        inner += _cross(Kc[:, :, None], P[:, None]).reshape(3, n * n, count)
+        NZ = (N[:, :, None] * Z[None]).sum(1)
+        dP = NZ[:, 3 : 3 + n]
         out = np.empty_like(y)
-        out[:, :, :3] = so3._hat((N @ h[:, :, None])[..., 0]) @ R
-        out[:, :, 3:] = A @ y[:, :, 3:]
-        out[:, :, 6 : 6 + n] += N @ K
-        out[:, :, 6 + n :] += np.swapaxes(g, 1, 2).reshape(count, 3, n * n) + N @ DKf
+        out[:, :3] = _cross((N * hc[:, 0][None]).sum(1)[:, None], R)
+        out[:, 3:] = NZ
+        out[:, 6 + n :] += _cross(P[:, :, None], dP[:, None]).reshape(3, n * n, count)
         return out.ravel()
 
     y0 = np.concatenate(
         [R0, np.broadcast_to(np.eye(3), (count, 3, 3)), P0, X0.reshape(count, 3, n * n)], axis=2
     )
+    y0 = np.moveaxis(y0, 0, -1)
     times = np.asarray(times, float)
     sol = solve_ivp(
         field,
@@ -280,7 +300,7 @@ def sample_variations(
     )
     if not sol.success:
         raise InvalidInputError(f"The variational equations failed to integrate: {sol.message}")
-    Y = np.moveaxis(sol.y.reshape(count, 3, width, len(times)), 3, 1)
+    Y = np.moveaxis(sol.y.reshape(3, width, count, len(times)), (2, 3), (0, 1))
     return Variations(
         R=Y[..., :3],
         Phi=Y[..., 3:6],
@@ -326,10 +346,15 @@ def _block_norms(
     quad += _ABSOLUTE_ALLOWANCE
     kn = np.stack([_spectral(var.K[:, :, s]) for s in blocks], -1)  # (K, b)
     # |Phi_k(t_j, t_m)| for m <= j (Phi_k(t_j, 0) = Phi_k(t_j)), the kernel of step 6.
-    Phi_inv = np.linalg.inv(var.Phi)
+    # Components first (3, 3, K, T): the products are long vector operations, per output time
+    # so that the batch stays in cache.
+    Phi = np.ascontiguousarray(np.moveaxis(var.Phi, (2, 3), (0, 1)))
+    Phi_inv = np.ascontiguousarray(np.moveaxis(np.linalg.inv(var.Phi), (2, 3), (0, 1)))
     kernel = np.zeros((count, T, T))
     for j in range(T):
-        kernel[:, j, : j + 1] = _spectral(var.Phi[:, j, None] @ Phi_inv[:, : j + 1])
+        a, b = Phi[:, :, :, j, None], Phi_inv[:, :, :, : j + 1]
+        M = a[:, 0, None] * b[None, 0] + a[:, 1, None] * b[None, 1] + a[:, 2, None] * b[None, 2]
+        kernel[:, j, : j + 1] = singular_extremes_of_components(M)[0] * (1.0 + RELATIVE_ALLOWANCE)
     return {"P": Pn, "df": dfn, "smin": smin, "quad": quad, "bil": bil, "K": kn, "kernel": kernel}
 
 
@@ -452,13 +477,15 @@ def _envelopes(
             U = e * Dpt[:, j]
             for _ in range(_ITERATIONS):
                 new = _sweep(U, *args)[0]
-                done = np.all(new <= U * (1 + 1e-12))
+                done = np.all(new <= U * (1 + _SETTLED))
                 U = new
                 if done:
                     break
-            U = U * (1 + 1e-9) + 1e-300
+            # Inflated past the fixed point (the iteration rises to it from below, settled to
+            # _SETTLED): the check below then holds with a margin, or the bound is refused.
+            U = U * (1 + 10 * _SETTLED) + 1e-300
             _, phi, a, dg, x_k, xbar = _sweep(U, *args)
-            xbar = xbar * (1 + 1e-9) + 1e-300
+            xbar = xbar * (1 + 10 * _SETTLED) + 1e-300
             ek = e[:, :, None]
             # The checks of step 6 with the inflated envelopes (strict inequalities).
             rhs_x = ek * (Xpt[:, j] + dt * (a[:, None, None] * (x_k + xbar) + dg))

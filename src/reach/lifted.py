@@ -730,16 +730,15 @@ def lifted_tube(
     # The nominal motion first, then every (orientation, rate) pair, orientation-major.
     R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
-    offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(tangents), 1))])
-    rates = body.initial_body_rates(pairs_R0, offsets)
+    rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
     # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing;
     # over an inertia box they would hold at one inertia only.
     sensitivities = bool(sensitivities) and body.omega_frame == "world" and _inertia_cell is None
     if sensitivities:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
+        grasp = R @ r  # (K + 1, T, 3), relative to the centre
     else:
-        R = _sample_rotations(body, pairs_R0, rates, R0, omega_offsets, times)
-    grasp = R @ r  # (K + 1, T, 3), relative to the centre
+        grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
     nominal, grasp = grasp[0], grasp[1:]
 
     if sensitivities:
@@ -1013,27 +1012,47 @@ def _default_interior_shells(samples: int) -> int:
     return max(1, round(samples ** (1 / 3) / 3.3))
 
 
-def _sample_rotations(
+def _pair_rates(
+    body: RigidBody, R0: np.ndarray, pairs_R0: np.ndarray, omega_offsets: np.ndarray
+) -> np.ndarray:
+    """Initial body rates of the nominal and every (orientation, rate) pair, (K + 1, 3)."""
+    offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(R0) - 1, 1))])
+    if body.omega_frame == "body":
+        # They do not depend on the orientation: checked once per rate cover point, not once
+        # per pair (tens of thousands of orientations to validate with a dense rate cover).
+        unique = body.initial_body_rates(
+            np.broadcast_to(np.eye(3), (len(omega_offsets), 3, 3)), omega_offsets
+        )
+        return np.concatenate([body.omega[None], np.tile(unique, (len(R0) - 1, 1))])
+    return body.initial_body_rates(pairs_R0, offsets)
+
+
+def _sample_grasps(
     body: RigidBody,
     pairs_R0: np.ndarray,
     rates: np.ndarray,
     R0: np.ndarray,
     omega_offsets: np.ndarray,
     times: np.ndarray,
+    r: np.ndarray,
 ) -> np.ndarray:
-    """Orientations of the nominal and every (orientation, rate) pair, (K + 1, T, 3, 3)."""
+    """Grasp positions (relative to the centre) of the nominal and every (orientation, rate)
+    pair, (K + 1, T, 3)."""
     if body.omega_frame == "body" and len(omega_offsets) > 1:
         # Body-frame rates: R = R0 Phi(t; w) with Phi shared by every orientation of one rate,
-        # so integrate the nominal and each rate cover point once and compose.
+        # so integrate the nominal and each rate cover point once and compose: R0 (Phi r), one
+        # matrix product over all pairs and times (not a 3x3 product per pair and time).
         unique = body.omega + np.concatenate([np.zeros((1, 3)), omega_offsets])
         Phi, _ = body.propagate(np.broadcast_to(np.eye(3), (len(unique), 3, 3)), unique, times)
+        u = Phi @ r  # (Kd + 1, T, 3)
+        pairs = np.tensordot(R0[1:], u[1:], axes=([2], [2]))  # (Kx, 3, Kd, T)
         return np.concatenate(
             [
-                pairs_R0[:1, None] @ Phi[:1],
-                (R0[1:, None, None] @ Phi[None, 1:]).reshape(-1, len(times), 3, 3),
+                (pairs_R0[:1, None] @ u[:1, :, :, None])[..., 0],
+                np.moveaxis(pairs, 1, -1).reshape(-1, len(times), 3),
             ]
         )
-    return body.propagate(pairs_R0, rates, times)[0]
+    return body.propagate(pairs_R0, rates, times)[0] @ r
 
 
 def _uncertain_inertia_tube(
@@ -1202,9 +1221,8 @@ def _product_ball_tube(
         n_rates = len(omega_offsets)
         R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
         pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
-        offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(tangents), 1))])
-        rates = body.initial_body_rates(pairs_R0, offsets)
-        grasp = _sample_rotations(body, pairs_R0, rates, R0, omega_offsets, times) @ r
+        rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
+        grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
         out = replace(local_pad(*args, **common, points=grasp[1:]), nominal=grasp[0])
     return _product_tube(
         out,

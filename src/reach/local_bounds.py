@@ -29,6 +29,10 @@ Derivation
    .. math:: X[u, v]' = A X[u, v] + g[u, v], \quad
              g = [\widehat{Pu}, N](h \times Pv + Kv) + N (Ku \times Pv) + N\, DK[u, v].
 
+   With ``[hat(p), N] w = p x N w - N (p x w)`` and ``W v = h x P v + K v`` (so
+   ``(P v)' = N W v``) the right side is evaluated as ``X[u, v]' = N (h x X[u, v] + DK[u, v]
+   - P u x W v + K u x P v) + P u x (P v)'``: one product with ``N`` for ``Phi``, ``P`` and
+   ``X`` together, cross products laid out components first (long vector operations).
    Initial values: ``P(0) = (Ro J_l(xi), 0)`` (``J_l`` the left Jacobian of exp, the rate block
    0); ``X(0)[u, v] = Ro d_u (J_l(xi) v)`` on the orientation block, 0 elsewhere, with
    ``d_u (J_l(xi) v) = int_0^1 s exp(s hat(xi)) (J_r(s xi) u x v) ds`` (8-point Gauss-Legendre:
@@ -75,7 +79,9 @@ Derivation
    ``D(t_j) <= |Phi_k(t_j, 0)| D(0) + sum_{m < j} |Phi_k(t_j, t_{m+1})| e_m dt_m
    sup_{I_m} phi``, and on ``I_j`` the sup ``U`` of ``D`` satisfies
    ``U <= e_j (D(t_j) + dt_j phi(U))``, ``phi`` non-decreasing in ``U``. A value ``U`` with
-   ``e_j (D(t_j) + dt_j phi(U)) < U`` (found by iteration, then checked) bounds ``D`` on
+   ``e_j (D(t_j) + dt_j phi(U)) < U`` (found by the iteration from ``e_j D(t_j)``, which rises
+   to the fixed point; stopped where it moves by less than :data:`_SETTLED` relative,
+   inflated by ten times that, then checked) bounds ``D`` on
    ``I_j``: at a first time where ``D`` reached ``U`` the right side, evaluated with ``D <= U``
    up to then, would be below ``U``. ``Delta X`` is the same with a forcing linear in it
    (solved in closed form where ``e_j a dt_j < 1``). ``Delta P`` is also the integral of ``X``

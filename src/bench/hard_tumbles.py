@@ -51,6 +51,8 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "paper, 210 samples": ({"samples": 210}, {}),
     "paper, 20 samples": ({"samples": 20}, {}),
     "paper, 1000 samples": ({"samples": 1000}, {}),
+    # The Gronwall bound with the samples' computed Jacobians (L_f from |Df_k|, not |r| L_1).
+    "paper, sensitivities": ({"sensitivities": True}, {}),
     "world, rho 0.35": ({"orientation_radius": 0.35}, {}),
     "world, rho 0.5 (1 N)": ({"orientation_radius": 0.5}, _WIDE),
     "body, rate radius 0.005": ({"omega_frame": "body", "omega_radius": 0.005}, {}),

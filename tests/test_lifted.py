@@ -389,3 +389,26 @@ def test_the_gronwall_gain_takes_the_fastest_rate_of_the_ball():
     fastest = float(np.linalg.norm(OMEGA)) + radius
     _, k_1 = variation_bounds(INERTIA, fastest, times, "world", nominal_momentum)
     assert np.all(tube.second_variation >= k_1 * (1 - 1e-12))
+
+
+@pytest.mark.parametrize("frame", ["body", "world"])
+def test_sample_grasps_are_the_pairs_motions(frame):
+    # The body-frame product cover composes R0 (Phi r) over all pairs at once; every pair's
+    # grasp position, in the orientation-major order, against its own solve_ivp motion.
+    from rgocp.geometry import so3
+    from rgocp.reach import lifted
+
+    body = RigidBody(np.diag(INERTIA), OMEGA, omega_frame=frame, omega_radius=0.01)
+    rng = np.random.default_rng(2)
+    R0 = so3._exp(np.concatenate([np.zeros((1, 3)), 0.17 * rng.normal(size=(4, 3))]))
+    offsets = 0.01 * rng.normal(size=(3, 3)) / np.sqrt(3) / 2
+    pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], 3, 0)])
+    rates = lifted._pair_rates(body, R0, pairs_R0, offsets)
+    times = np.array([0.0, 7.0, 30.0])
+    grasp = lifted._sample_grasps(body, pairs_R0, rates, R0, offsets, times, GRASP)
+    d = np.concatenate([np.zeros((1, 3)), np.tile(offsets, (4, 1))])
+    w = OMEGA + d
+    w0 = np.einsum("kji,kj->ki", pairs_R0, w) if frame == "world" else w
+    R, _ = propagate_attitude(INERTIA, pairs_R0, w0, times)
+    np.testing.assert_allclose(rates, w0, atol=1e-15)
+    np.testing.assert_allclose(grasp, R @ GRASP, atol=1e-9)

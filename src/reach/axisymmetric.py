@@ -118,14 +118,15 @@ exact (two principal moments equal in floating point; otherwise :func:`symmetry`
 and the caller keeps the Gronwall bounds: a rotated axisymmetric matrix whose computed moments
 differ in the last bit is not claimed). The samples are evaluated by the same closed form, so
 their error is rounding (covered by the caller's integration allowance); the computed spectral
-norms carry a relative allowance of 1e-12 and the smallest singular values an absolute
-``1e-7 |Q_xi|`` (the closed-form eigenvalue solver's accuracy there). The interior shells should
-have the boundary's density (the caller's default), else the ``lambda_xi = 0`` cases dominate.
-Where the pad reaches the grasp radius the caller refuses with these numbers. Measured on the
-world-rate case of :func:`~rgocp.reach.lifted.lifted_tube`: the certified curvature constant is
-about 17 times the measured second-order remainder (tests/test_axisymmetric.py), most of it the
-product-rule split of the precession and the spin (they partly cancel in the true motion); an
-exact second-order term at the samples with a third-order remainder is the way to tighten it.
+norms carry a relative allowance of 1e-12, and the smallest singular values are lower bounds
+(:func:`~rgocp.reach.matrix_norms.singular_extremes_of_components`, step 3). The interior
+shells should have the boundary's density (the caller's default), else the ``lambda_xi = 0``
+cases dominate. Where the pad reaches the grasp radius the caller refuses with these numbers.
+Measured on the world-rate case of :func:`~rgocp.reach.lifted.lifted_tube`: the certified
+curvature constant is about 17 times the measured second-order remainder
+(tests/test_axisymmetric.py), most of it the product-rule split of the precession and the spin
+(they partly cancel in the true motion); an exact second-order term at the samples with a
+third-order remainder is the way to tighten it.
 """
 
 from __future__ import annotations
@@ -138,6 +139,7 @@ import numpy as np
 
 from ..dynamics import RigidBody
 from ..geometry import so3
+from .matrix_norms import largest_singular_value
 from .matrix_norms import singular_extremes as _singular_extremes
 from .product_pad import SegmentBounds, worst_case
 
@@ -378,7 +380,7 @@ def closed_form_pad(
     if body.omega_frame == "body":
         # Q_xi = P0 for ever and |Q_d| depends on the rate only (Q_d = R0 M(rate)): once.
         q_xi0 = _norm2(P0)
-        s_big0, s_small0 = _singular_extremes(P0)
+        _, s_small0 = _singular_extremes(P0)
         one = slice(0, Kd)  # orientation 0 with every rate
     for i, t in enumerate(np.asarray(times, float)):
         mo = _motion(body, R0, rates, t)
@@ -413,8 +415,8 @@ def closed_form_pad(
         V2, T2 = V2 * np.outer(mask, mask), T2 * np.outer(mask, mask)
 
         common = (body.omega_frame, (q0, df0, V0, T0), V2, T2, mask, size)
-        big, small = (s_big0, s_small0) if body.omega_frame == "body" else _singular_extremes(Q_xi)
-        s_min = small - 1e-7 * big  # rounding of the closed-form smallest value
+        # A lower bound of the exact smallest singular value (matrix_norms, step 3).
+        s_min = s_small0 if body.omega_frame == "body" else _singular_extremes(Q_xi)[1]
         out = worst_case(
             functools.partial(_segment, common=common, s_min=s_min),
             on_xi,
@@ -438,7 +440,7 @@ def closed_form_pad(
 def _norm2(M: np.ndarray) -> np.ndarray:
     """Spectral norms of 3x3 matrices, shape (..., 3, 3) -> (...), plus a rounding allowance.
 
-    From :func:`~rgocp.reach.matrix_norms.singular_extremes`; its rounding error, about
+    From :func:`~rgocp.reach.matrix_norms.largest_singular_value`; its rounding error, about
     1e-15 relative, is covered by the relative ``1e-12`` added here.
     """
-    return _singular_extremes(M)[0] * (1.0 + 1e-12)
+    return largest_singular_value(M) * (1.0 + 1e-12)

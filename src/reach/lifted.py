@@ -136,6 +136,7 @@ from .attitude_bounds import (
 from .axisymmetric import ClosedFormPad, closed_form_pad, symmetry
 from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
+from .matrix_norms import largest_singular_value
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 from .world_orientation import cap_orientation_bounds
@@ -746,7 +747,7 @@ def lifted_tube(
         jr = np.repeat(so3.right_jacobian(tangents), n_rates, 0)
         sigma = S[1:] @ jr[:, None]
         s_big, s_small = _singular_extremes(sigma)  # (K, T) each
-        df, _ = _singular_extremes(so3._hat(r) @ sigma)
+        df = largest_singular_value(so3._hat(r) @ sigma)
         on_boundary = np.repeat(boundary, n_rates)
         p_max = s_big.max(axis=0) + SENSITIVITY_ALLOWANCE
         p_max_b = s_big[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE

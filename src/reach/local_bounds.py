@@ -161,7 +161,7 @@ from ..errors import InvalidInputError
 from ..geometry import so3
 from .attitude_bounds import cap_curvature, separation_gain
 from .axisymmetric import ClosedFormPad
-from .matrix_norms import singular_extremes, singular_extremes_of_components
+from .matrix_norms import largest_of_components, largest_singular_value, singular_extremes
 from .product_pad import SegmentBounds, worst_case
 
 __all__ = ["RELATIVE_ALLOWANCE", "local_pad", "sample_variations"]
@@ -319,7 +319,7 @@ def sample_variations(
 
 def _spectral(M: np.ndarray) -> np.ndarray:
     """Spectral norms of 3x3 matrices (..., 3, 3) with the relative allowance."""
-    return singular_extremes(M)[0] * (1.0 + RELATIVE_ALLOWANCE)
+    return largest_singular_value(M) * (1.0 + RELATIVE_ALLOWANCE)
 
 
 def _block_norms(
@@ -333,7 +333,7 @@ def _block_norms(
     dfn = np.stack([_spectral(cross @ var.P[..., s]) for s in blocks], -1)
     dfn = dfn + size * _ABSOLUTE_ALLOWANCE
     _, smin = singular_extremes(var.P[..., blocks[0]])
-    smin = smin - _ABSOLUTE_ALLOWANCE - 1e-7 * Pn[..., 0]
+    smin = smin - _ABSOLUTE_ALLOWANCE  # smin is a lower bound of the exact value (matrix_norms)
     # Quadratic-form bound of the symmetric part (curvature) and bilinear bound (forcing), per
     # block pair: sqrt(sum_i |M_i|^2) over the three components M_i.
     quad = np.zeros((count, T, b, b))
@@ -360,7 +360,7 @@ def _block_norms(
     for j in range(T):
         a, b = Phi[:, :, :, j, None], Phi_inv[:, :, :, : j + 1]
         M = a[:, 0, None] * b[None, 0] + a[:, 1, None] * b[None, 1] + a[:, 2, None] * b[None, 2]
-        kernel[:, j, : j + 1] = singular_extremes_of_components(M)[0] * (1.0 + RELATIVE_ALLOWANCE)
+        kernel[:, j, : j + 1] = largest_of_components(M) * (1.0 + RELATIVE_ALLOWANCE)
     return {"P": Pn, "df": dfn, "smin": smin, "quad": quad, "bil": bil, "K": kn, "kernel": kernel}
 
 

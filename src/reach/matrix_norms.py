@@ -4,32 +4,112 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["singular_extremes", "singular_extremes_of_components"]
+__all__ = [
+    "largest_of_components",
+    "largest_singular_value",
+    "singular_extremes",
+    "singular_extremes_of_components",
+]
+
+#: Relative rounding allowance of the closed-form largest singular value (its error is about
+#: 1e-15 relative, the square root of a rounding error of ``|M|^2``; 1e3 times that).
+_LARGEST_ROUNDING = 1e-12
 
 
 def singular_extremes(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Largest and smallest singular values of 3x3 matrices, shape (..., 3, 3) -> (...) twice.
 
-    Closed-form eigenvalues of ``M^T M`` (the trigonometric solution of the characteristic
-    cubic), vectorised: ``numpy.linalg.svd`` loops over the batch in LAPACK and costs more than
-    the rest of the pad. The rounding error, about 1e-15 relative to ``|M|^2``, is far below
-    ``rgocp.reach.lifted.SENSITIVITY_ALLOWANCE``. For the smallest value the error is about
-    ``1e-7 |M|`` when it is small (the square root of a rounding error of its square).
+    Vectorised closed forms (``numpy.linalg.svd`` loops over the batch in LAPACK and costs more
+    than the rest of a pad); see :func:`singular_extremes_of_components` for the method and its
+    rounding.
     """
-    # The six entries of the symmetric A = M^T M, each a long vector over the batch (entry by
-    # entry rather than batched 3x3 products: several times faster on large batches).
+    # Entry by entry rather than batched 3x3 products: several times faster on large batches.
     return singular_extremes_of_components(np.ascontiguousarray(np.moveaxis(M, (-2, -1), (0, 1))))
 
 
-def singular_extremes_of_components(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`singular_extremes` of matrices laid out components first, ``m[i, j, ...]``
-    shape (3, 3, ...) -> (...) twice (no transposed copy of a large batch)."""
+def largest_singular_value(M: np.ndarray) -> np.ndarray:
+    """Largest singular value of 3x3 matrices, shape (..., 3, 3) -> (...): the spectral norm
+    (:func:`largest_of_components`, without the smallest value's cofactors)."""
+    return largest_of_components(np.ascontiguousarray(np.moveaxis(M, (-2, -1), (0, 1))))
 
-    def gram(a: int, b: int) -> np.ndarray:
+
+def largest_of_components(m: np.ndarray) -> np.ndarray:
+    """Largest singular value of matrices laid out components first, ``m[i, j, ...]``, shape
+    (3, 3, ...) -> (...).
+
+    The largest eigenvalue of ``A = M^T M`` by the trigonometric solution of its characteristic
+    cubic. Its rounding error is about 1e-15 of ``|M|^2`` in the eigenvalue, so about 1e-15 of
+    ``|M|`` in the singular value; callers that need an upper bound multiply by
+    ``1 + RELATIVE_ALLOWANCE``. (The cubic's smallest root is not accurate: two close small
+    roots sit where ``arccos`` is ill-conditioned and lose half the digits of ``|M|^2``.)
+    """
+    return np.sqrt(np.maximum(_largest_eigenvalue(_gram(m)), 0.0))
+
+
+def singular_extremes_of_components(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`singular_extremes` of matrices laid out components first, ``m[i, j, ...]``, shape
+    (3, 3, ...) -> (...) twice (no transposed copy of a large batch).
+
+    Method:
+
+    1. ``sigma_max`` by :func:`largest_of_components`.
+    2. ``sigma_min`` without the cubic's smallest root: the singular values of the adjugate
+       ``adj M`` are the pairwise products ``sigma_i sigma_j`` (``adj M = det(M) M^-1`` where
+       ``M`` is invertible, and by continuity), so its largest is ``sigma_max sigma_mid`` and
+       ``sigma_min = |det M| / sigma_max(adj M)`` exactly (0 where ``adj M = 0``, that is rank
+       at most one).
+    3. Rounding: ``det M = sum_j m_0j C_0j`` from the cofactors ``C``; each cofactor is a
+       difference of two products ``a d - b c``, so each rounded cofactor is within
+       ``2 u (|a d| + |b c|)`` and ``|fl(det) - det| <= 5 u sum_j |m_0j| (|a d| + |b c|)_0j``
+       with ``u`` the unit roundoff (first order; :data:`_DET_ROUNDING` takes 16 ``u``). That
+       error is taken off ``|det|``, and the denominator, computed as in step 1 from the rounded
+       cofactors, is raised by :data:`_LARGEST_ROUNDING` plus the cofactors' rounding (Weyl:
+       ``|dC|_2 <= |dC|_F``). So the returned ``sigma_min`` is never above the exact value, and
+       below it by at most ``1e-12`` of it plus the cancellation in the cofactors, about
+       ``u sigma_max^2 / sigma_mid``; where that exceeds ``sigma_min`` the value is 0. The
+       small end errs low, which every caller (a rank-two floor, a lower bound) takes the safe
+       way.
+    """
+    big = largest_of_components(m)
+    # Cofactors C_ij (components first), adj M = C^T: its Gram matrix has the same eigenvalues
+    # as C^T C, so the layout of C is the one _gram reads.
+    c = np.empty_like(m)
+    magnitude = np.empty_like(m)  # |a d| + |b c| of each cofactor, for its rounding
+    for i in range(3):
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            first, second = m[i1, j1] * m[i2, j2], m[i1, j2] * m[i2, j1]
+            c[i, j] = first - second  # the cyclic order carries the sign (-1)^(i+j)
+            magnitude[i, j] = np.abs(first) + np.abs(second)
+    det = m[0, 0] * c[0, 0] + m[0, 1] * c[0, 1] + m[0, 2] * c[0, 2]
+    det_error = _DET_ROUNDING * (np.abs(m[0]) * magnitude[0]).sum(axis=0)
+    # sigma_max(C) of the rounded cofactors, raised by their rounding (Weyl: |dC|_2 <= |dC|_F).
+    adj_big = largest_of_components(c) * (1.0 + _LARGEST_ROUNDING)
+    adj_big = adj_big + _DET_ROUNDING * np.sqrt((magnitude**2).sum(axis=(0, 1)))
+    numerator = np.maximum(np.abs(det) - det_error, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        small = np.where(adj_big > 0, numerator / adj_big, 0.0)
+    return big, np.minimum(small, big)
+
+
+#: Relative rounding allowance of a cofactor expansion, 16 unit roundoffs (step 3 above needs 5).
+_DET_ROUNDING = 16.0 * np.finfo(float).eps / 2.0
+
+
+def _gram(m: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The six entries ``A_00, A_11, A_22, A_01, A_02, A_12`` of ``A = M^T M``."""
+
+    def entry(a: int, b: int) -> np.ndarray:
         return m[0, a] * m[0, b] + m[1, a] * m[1, b] + m[2, a] * m[2, b]
 
-    a00, a11, a22 = gram(0, 0), gram(1, 1), gram(2, 2)
-    a01, a02, a12 = gram(0, 1), gram(0, 2), gram(1, 2)
+    return entry(0, 0), entry(1, 1), entry(2, 2), entry(0, 1), entry(0, 2), entry(1, 2)
+
+
+def _largest_eigenvalue(a: tuple[np.ndarray, ...]) -> np.ndarray:
+    """Largest eigenvalue of symmetric 3x3 matrices given by their six entries (the
+    trigonometric solution of the characteristic cubic)."""
+    a00, a11, a22, a01, a02, a12 = a
     q = (a00 + a11 + a22) / 3.0
     a00, a11, a22 = a00 - q, a11 - q, a22 - q
     p = np.sqrt(
@@ -43,8 +123,5 @@ def singular_extremes_of_components(m: np.ndarray) -> tuple[np.ndarray, np.ndarr
         - b01 * (b01 * b22 - b12 * b02)
         + b02 * (b01 * b12 - b11 * b02)
     )
-    half_det = np.clip(det / 2.0, -1.0, 1.0)
-    phi = np.arccos(half_det) / 3.0
-    largest = q + 2.0 * p * np.cos(phi)
-    smallest = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
-    return np.sqrt(np.maximum(largest, 0.0)), np.sqrt(np.maximum(smallest, 0.0))
+    phi = np.arccos(np.clip(det / 2.0, -1.0, 1.0)) / 3.0
+    return q + 2.0 * p * np.cos(phi)

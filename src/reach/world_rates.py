@@ -179,14 +179,14 @@ def _cells(
     size = float(np.linalg.norm(grasp))
     var, c, norms = rate_variations(body, nu, times, grasp)
     q, lam, K, floor, D = _envelopes(var, norms, c, times, np.array([radius]), size)
-    # Step 6: sigma_min(I + Q_m hat(nu_m)) at the grid point (rounding: 1e-7 of the norm, as in
-    # local_bounds), less the cell's change.
+    # Step 6: sigma_min(I + Q_m hat(nu_m)) at the grid point (the computed value is a lower
+    # bound of the exact one, matrix_norms step 3), less the cell's change.
     big, small = singular_extremes(np.eye(3) + var.P @ so3._hat(nu)[:, None])
     speed = np.linalg.norm(nu, axis=1)[:, None]
     with np.errstate(invalid="ignore"):
         change = D[..., 0] * (speed + radius) + norms["P"][..., 0] * radius
-        lower = small * (1 - RELATIVE_ALLOWANCE) - 1e-7 * big - _ABSOLUTE_ALLOWANCE - change
-        upper = big * (1 + RELATIVE_ALLOWANCE) + 1e-7 * big + _ABSOLUTE_ALLOWANCE + change
+        lower = small * (1 - RELATIVE_ALLOWANCE) - _ABSOLUTE_ALLOWANCE - change
+        upper = big * (1 + RELATIVE_ALLOWANCE) + _ABSOLUTE_ALLOWANCE + change
     lower = np.where(np.isnan(lower), -np.inf, lower)
     upper = np.where(np.isnan(upper), np.inf, upper)
     return q[..., 0], lam[..., 0], K[..., 0, 0], floor, lower, upper

@@ -486,9 +486,10 @@ def lifted_tube(
         :mod:`~rgocp.reach.world_rates`: the joint local pad was larger there and 16 times
         slower) and inertia uncertainty (Gronwall over the box plus the
         cell drift, above). Measured with ``python -m rgocp.bench hard`` (2e4 independent
-        realisations): on the paper's target at 210 boundary samples the local pad is 5.0 mm
-        against Gronwall's 10.0 (bare hull's miss 2.5 mm; R_delta 1.02x its limit against
-        1.04x) but costs 0.6 s against 27 ms, so ``"auto"`` keeps Gronwall there; a
+        realisations): on the paper's target at 250 boundary samples the local pad is 4.1 mm
+        against Gronwall's 8.4 (bare hull's miss 1.9 mm; 1.029x its limit with Gronwall's)
+        but costs 0.4 s against 21 ms (``lifted_tube`` alone, 2026-12-24), so ``"auto"`` keeps
+        Gronwall there; a
         body-frame rate radius of 0.005 rad/s: 39 mm against 172 (1.09x against 1.46x; the
         step 8 of the local bound and the ``(2, 120)`` rate cover: see ``BENCHMARKS.md``); at
         ``rho = 0.5`` the Gronwall pad is the smaller (57 against 72 mm). On an axisymmetric

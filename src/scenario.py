@@ -102,7 +102,9 @@ PAPER: dict[str, Any] = {
     # the chaser's with chaser_drop_fraction and chaser_late_fraction (the loop uses a chaser
     # measurement up to `delay` s old);
     # final_within > 0: go final once the final miss bound is within it, m (0: commit to the end);
-    # cheaper_final: a committing re-plan goes final where that costs no more than its nominal.
+    # cheaper_final: a committing re-plan goes final where that costs no more than its nominal;
+    # miss_budget > 0: the final offset spends the room between the final miss bound and it,
+    # m, on effort (0: it aims at the estimate).
     "online": {
         "period": 1.0,
         "eps_R": 0.02,
@@ -121,6 +123,7 @@ PAPER: dict[str, Any] = {
         "delay": 0.0,
         "final_within": 0.0,
         "cheaper_final": True,
+        "miss_budget": 0.0,
     },
 }
 
@@ -282,6 +285,7 @@ _ONLINE_BOUNDS = {
     "chaser_late_fraction": "a probability",
     "delay": "s",
     "final_within": "m",
+    "miss_budget": "m",
 }
 
 

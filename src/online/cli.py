@@ -56,6 +56,7 @@ _BOUND_OPTIONS = (
     ("--chaser-late", "chaser_late_fraction", "probability that a chaser measurement is late"),
     ("--delay", "delay", "age of a late measurement (target's and chaser's), s"),
     ("--final-within", "final_within", "go final once the miss bound is within this, m"),
+    ("--miss-budget", "miss_budget", "the final offset spends the miss bound up to this, m"),
 )
 
 

@@ -44,9 +44,15 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    committing re-plan is made final at once (mode ``final``, its offset ``s`` towards ``y_e``
    chosen now and applied from the next measurement on) when its controls with that offset,
    ``F = sum_j |u_j + R s 1[j >= P]|^2``, cost no more than its nominal alone, ``C = sum_j
-   |u_j|^2``. The reasoning, a rule and not a theorem: kept committing, the loop spends this
-   nominal's first ``P`` controls and then the later plans' controls, that is ``C`` plus the
-   changes the later plans make, and late in the horizon those changes are mostly increases
+   |u_j|^2``, and the final miss bound it would have (below) is within ``delta_nom``. The
+   second condition keeps the rule from giving up information the miss needs: on HCW at
+   ``n = 0.04`` rad/s ``F <= C`` held at the first measurements, where the bound of a final
+   plan was 92-245 mm (the drift over the remaining horizon), and 4 of 10 runs missed by
+   more than ``delta_nom`` (54-152 mm); waiting for the bound, those runs went final at
+   ``t = 16`` s with bounds of 48-50 mm and misses of at most 31 mm. The reasoning for the
+   first, a rule and not a theorem: kept committing, the loop spends this nominal's first
+   ``P`` controls and then the later plans' controls, that is ``C`` plus the changes the
+   later plans make, and late in the horizon those changes are mostly increases
    (each commit reaches less, so it pulls its nominal endpoint towards the set and its
    effort-to-go rises from about step ``N - 10`` on, measured on the paper's problem), while
    ``F`` is exactly what stopping spends. A later measurement could lower the effort-to-go
@@ -57,6 +63,20 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    step 5); the final miss argument below holds with its own ``E``. The price is
    information: the measurements after it are not used, so the final miss bound is the one of
    this measurement (larger by the drift over the periods left).
+   (a'') **Spending the miss budget** (``miss_budget > 0``; off by default). A final offset
+   need not send the endpoint to ``z0``, the point of ``E`` nearest to ``y_e``: with ``b`` the
+   final miss bound of the information used (below), an offset whose endpoint ``z`` lies
+   within ``r = miss_budget - b`` of ``z0`` ends within ``b + |z - z0| <= miss_budget`` of
+   the truth (the triangle inequality on the final miss argument). Every offset of the unit
+   ball is certified (the limits hold for every control of the set, the endpoint is the
+   plan's own), so nothing of the guarantee changes but the miss bound, which the run
+   reports as ``b + |z - z0|``. The loop moves the offset from ``s0`` towards the one that
+   spends least, as far as the unit ball and ``r`` allow (:meth:`_final_offset`), and the
+   stop rule (a') compares with that offset. This is the closed loop's use of ``delta_nom``:
+   the open-loop nominal ends anywhere within ``delta_nom`` of the prior estimate (and saves
+   effort there); with ``miss_budget = delta_nom`` the closed loop ends within ``delta_nom``
+   of the truth, and the smaller the final uncertainty ``b``, the more of the budget goes to
+   effort.
 4. **Recursive feasibility of (c).** The plan in force's tail, shifted to start now, rolled out
    from ``x_m`` (its committed segment executed, the disturbance acting), is a feasible point of
    (c): its reach moved by at most ``pi`` and contains ``Y`` (step 1); its nominal endpoint
@@ -103,14 +123,16 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    arrives on time, late or not at all, so the recursive step 4 holds through any losses.
 
 Final miss. The chaser ends within ``rho_0(h_c) + W(h_c)`` (uncertainty, step 6; ``h_c`` from
-the chaser state the offset was chosen from) of ``z = proj_E(y_e)``. The truth ``y`` is in
-``E`` (convex), and the projection onto a convex set is non-expansive towards its points, so
-``|z - y| <= |y_e - y|``. The truth's orientation and the estimate's start within ``eps_R`` and
+the chaser state the offset was chosen from) of ``z0 = proj_E(y_e)`` (of the endpoint ``z`` of
+the offset chosen, ``|z - z0|`` from ``z0``, under step 3 (a'')). The truth ``y`` is in ``E``
+(convex), and the projection onto a convex set is non-expansive towards its points, so
+``|z0 - y| <= |y_e - y|``. The truth's orientation and the estimate's start within ``eps_R`` and
 ``eps_omega`` of each other at the target measurement's time ``t_m``; by the drift bound of
 :func:`~rgocp.reach.drift_gains` they end within ``d = L_theta(h) eps_R + L_omega(h)
 eps_omega`` rad, ``h = T_f - t_m``, so the grasp points are within ``2 |g| sin(d / 2)`` plus the
 position uncertainty of the body origin: :func:`final_tolerance`, and the run's
-``tolerance_m`` is the sum. It holds whenever the model holds (no violation reported).
+``tolerance_m`` is the sum (plus ``|z - z0|``). It holds whenever the model holds (no
+violation reported).
 
 What is *not* claimed: feasibility of the committing re-plan (a), which reaches less each period
 (the loop then goes final, with the guarantee), and anything after a model violation (the loop
@@ -482,8 +504,13 @@ class OnlineInterception:
         late) for a bound already good enough. 0 (the default): commit to the end.
     cheaper_final : bool
         Make a committing re-plan final at once where its controls with the offset towards
-        the estimate cost no more than its nominal alone (module docstring, step 3 (a'));
-        False: commit while a commit is certified.
+        the estimate cost no more than its nominal alone and the final miss bound is within
+        ``delta_nom`` (module docstring, step 3 (a')); False: commit while a commit is
+        certified.
+    miss_budget : float
+        The final miss bound the final offset may spend up to, m (module docstring, step 3
+        (a'')): the offset moves from the nearest point to the estimate towards the cheapest
+        one while the bound stays within it. 0 (the default): the nearest point.
     chaser_delay : float
         The oldest chaser measurement the loop uses, s, ``0 <= chaser_delay < period``: an
         older one counts as lost (module docstring, step 5; 0: only measurements made at the
@@ -510,6 +537,7 @@ class OnlineInterception:
         final_within: float = 0.0,
         cheaper_final: bool = True,
         chaser_delay: float = 0.0,
+        miss_budget: float = 0.0,
     ) -> None:
         if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
             raise InvalidInputError(
@@ -567,6 +595,7 @@ class OnlineInterception:
         self.uncertainty, self.rebuild = uncertainty, bool(rebuild)
         self.final_within = as_positive_float(final_within, "final_within", allow_zero=True)
         self.cheaper_final = bool(cheaper_final)
+        self.miss_budget = as_positive_float(miss_budget, "miss_budget", allow_zero=True)
         self.chaser_delay = as_positive_float(chaser_delay, "chaser_delay", allow_zero=True)
         if self.chaser_delay >= period:
             raise InvalidInputError(
@@ -855,12 +884,17 @@ class OnlineInterception:
                 if step.mode == "model_violation":
                     run.model_violation = step.reason
                 if step.mode != "replan":
-                    offset = self._final_offset(plan, k, info.estimate, step.reference)
                     run.final_step = len(run.steps) - 1
-                    if step.mode != "model_violation":
-                        run.tolerance_m = self._tolerance(
+                    if step.mode == "model_violation":
+                        offset = self._final_offset(plan, k, info.estimate, step.reference)
+                    else:
+                        bound = self._tolerance(
                             info, prior_spread, step.reference_step, step.reference_age
                         )
+                        offset, moved = self._final_offset(
+                            plan, k, info.estimate, step.reference, self._room(bound), True
+                        )
+                        run.tolerance_m = bound + moved
             j = k - plan.start
             u = plan.u[j].copy()
             if offset is not None and j >= plan.offset_start:
@@ -887,9 +921,47 @@ class OnlineInterception:
         )
         return target + chaser
 
-    def _final_offset(self, plan: Plan, k: int, estimate: np.ndarray, x: np.ndarray):
-        final, G, _ = self.endpoint_map(plan, k, x)
-        return reach_point(G, plan.R, estimate - final)
+    def _room(self, bound: float) -> float:
+        """How far a final offset may move the endpoint from the nearest point to the estimate
+        so that the final miss bound stays within ``miss_budget`` (step 3 (a''), m; 0 without
+        a budget)."""
+        if self.miss_budget <= 0 or not np.isfinite(bound):
+            return 0.0
+        return max(0.0, self.miss_budget * (1.0 - 1e-9) - bound)
+
+    def _final_offset(
+        self, plan: Plan, k: int, estimate: np.ndarray, x: np.ndarray, room: float = 0.0,
+        moved: bool = False,
+    ):  # fmt: skip
+        """The final offset ``s`` of ``plan``'s tail from ``k`` (from ``x``), and with
+        ``moved`` how far its endpoint lies from the nearest point to ``estimate`` (m).
+
+        ``s0`` sends the endpoint to the point ``z0`` of the reach nearest to the estimate
+        (:func:`reach_point`). With ``room > 0`` (step 3 (a'')) ``s`` moves from ``s0``
+        towards the offset ``c`` that spends least, as far as the unit ball and the room
+        allow: the tail spends ``sum_j |u_j + R s|^2 = const + m R^2 |s - c|^2`` over its
+        ``m`` offset steps, ``c = -sum_j u_j / (m R)``, which falls along the segment from
+        ``s0`` to ``c``; both constraints are convex and hold at ``s0``, so they hold on
+        ``s0 + t (c - s0)`` for ``t`` in ``[0, t_max]``, ``t_max`` the smallest of 1, the
+        unit ball's root and ``room / |R G (c - s0)|``.
+        """
+        final, G, rel = self.endpoint_map(plan, k, x)
+        s0 = reach_point(G, plan.R, estimate - final)
+        tail = plan.u[k - plan.start :][rel:]
+        if room <= 0 or plan.R <= 0 or not len(tail):
+            return (s0, 0.0) if moved else s0
+        d = -tail.sum(axis=0) / (len(tail) * plan.R) - s0
+        step = float(np.linalg.norm(plan.R * G @ d))
+        t = 1.0 if step <= room else room / step
+        a, b, c = float(d @ d), float(s0 @ d), float(s0 @ s0) - 1.0  # |s0 + t d|^2 <= 1
+        if a > 0 and a + 2 * b + c > 0:
+            t = min(t, (-b + np.sqrt(max(b * b - a * c, 0.0))) / a)
+        s = s0 + max(t, 0.0) * d
+        s = s / max(1.0, float(np.linalg.norm(s)))  # rounding: the unit ball exactly
+        shift = float(np.linalg.norm(plan.R * G @ (s - s0)))
+        if shift > room:  # rounding: never beyond the room
+            s, shift = s0, 0.0
+        return (s, shift) if moved else s
 
     def _motion(self, info: _TargetInfo, times: np.ndarray):
         """The nominal motion of ``info``'s ball at absolute ``times`` and its drift radii."""
@@ -1080,8 +1152,9 @@ class OnlineInterception:
                 )  # fmt: skip
                 break
             why.append(f"{name} not certified ({result.status}: {result.reason})")
-        if mode == "replan" and self.cheaper_final:
-            words = self._cheaper_final(k, new_plan, x, info.estimate)
+        bound = self._tolerance(info, np.inf, k, j) if mode == "replan" else np.inf
+        if mode == "replan" and self.cheaper_final and bound <= self.problem.delta_nom:
+            words = self._cheaper_final(k, new_plan, x, info.estimate, self._room(bound))
             if words is not None:
                 mode = "final"
                 why.append(words)
@@ -1113,7 +1186,9 @@ class OnlineInterception:
         )  # fmt: skip
         return step, info, chaser
 
-    def _cheaper_final(self, k: int, committing: Plan, x: np.ndarray, estimate: np.ndarray):
+    def _cheaper_final(
+        self, k: int, committing: Plan, x: np.ndarray, estimate: np.ndarray, room: float = 0.0
+    ):
         """Why the committing re-plan should go final now, or None (step 3, (a')).
 
         Made final (its offset chosen now, acting from the next measurement on) the plan
@@ -1123,7 +1198,7 @@ class OnlineInterception:
         """
         u = committing.u[k - committing.start :]
         nominal = float(np.sum(u**2))
-        s = self._final_offset(committing, k, estimate, x)
+        s = self._final_offset(committing, k, estimate, x, room)
         offset = np.zeros_like(u)
         offset[committing.offset_start :] = committing.R * s
         final = float(np.sum((u + offset) ** 2))

@@ -618,11 +618,14 @@ def online_from_scenario(
             tube_options=tube_options,
             uncertainty=uncertainty_from_scenario(scenario),
             final_within=o["final_within"],
+            miss_budget=o["miss_budget"],
             **{"cheaper_final": o["cheaper_final"], "chaser_delay": o["delay"], **options},
         )
     except InvalidInputError as exc:
         message = str(exc)
-        for key in ("period", "eps_R", "eps_omega", "samples", "enclosure", "final_within"):
+        for key in (
+            "period", "eps_R", "eps_omega", "samples", "enclosure", "final_within", "miss_budget"
+        ):  # fmt: skip
             message = message.replace(f"`{key}`", f"`online.{key}`")
         raise InvalidInputError(message) from exc
 

@@ -53,6 +53,7 @@ def test_online_writes_every_run_and_step(tmp_path):
         (["--drop", "0.8", "--late", "0.5"], "`online.drop_fraction` + `online.late_fraction`"),
         (["--delay", "3"], "`online.delay` shorter than `online.period`"),
         (["--chaser-drop", "0.8", "--chaser-late", "0.5"], "`online.chaser_drop_fraction` + "),
+        (["--miss-budget", "-0.01"], "`online.miss_budget` to be a finite number >= 0 (m)"),
     ],
 )
 def test_bad_online_input_is_one_line_and_exit_2(tmp_path, argv, message):
@@ -119,3 +120,14 @@ def test_the_stop_rule_is_a_scenario_key_and_an_option(tmp_path):
     assert "offset towards the estimate" in finals[False][1]
     assert "offset towards the estimate" not in finals[True][1]
     assert finals[True][0] > finals[False][0]
+
+
+def test_the_miss_budget_is_a_scenario_key_and_an_option(tmp_path):
+    """``--miss-budget`` reaches the loop and online.json: every run's bound within it."""
+    argv = ["online", "paper", "--runs", "2", "--period", "5", "--miss-budget", "0.05"]
+    code, text, _ = _run([*argv, "--out", str(tmp_path)])
+    assert code == 0, text
+    document = json.loads((tmp_path / "online.json").read_text())
+    assert document["scenario"]["online"]["miss_budget"] == 0.05
+    for run in document["runs"]:
+        assert run["miss_m"] <= run["tolerance_m"] <= 0.05

@@ -1152,9 +1152,11 @@ class OnlineInterception:
                 )  # fmt: skip
                 break
             why.append(f"{name} not certified ({result.status}: {result.reason})")
-        bound = self._tolerance(info, np.inf, k, j) if mode == "replan" else np.inf
-        if mode == "replan" and self.cheaper_final and bound <= self.problem.delta_nom:
-            words = self._cheaper_final(k, new_plan, x, info.estimate, self._room(bound))
+        if mode == "replan" and self.cheaper_final:
+            bound = self._tolerance(info, np.inf, k, j)  # a stop gives up what comes after
+            words = None
+            if bound <= self.problem.delta_nom:
+                words = self._cheaper_final(k, new_plan, x, info.estimate, self._room(bound))
             if words is not None:
                 mode = "final"
                 why.append(words)

@@ -134,3 +134,28 @@ def test_the_stop_rule_waits_for_a_miss_bound_within_delta_nom():
     assert report.miss_m <= report.run.tolerance_m <= p.delta_nom
     # Every earlier cycle committed: the bound a final plan would have had there was larger.
     assert all(s.mode == "replan" for s in report.run.steps[: report.run.final_step])
+
+
+def test_the_committed_nominal_aims_at_the_estimate():
+    """Every committing re-plan's nominal endpoint, simulated from its reference, lies within
+    ``commit_box`` of the estimate in every component; with the box off the committed nominal
+    rides farther out (the check can fail), and the box spends less effort on the same run."""
+    scenario = load({"online": BOUNDS})
+    body, ball = target_body(scenario)
+    efforts, farthest = {}, {}
+    for box in (0.01, 0.0):
+        online = online_from_scenario(scenario, commit_box=box)
+        (report,) = monte_carlo(online, body, ball, 1, seed=0, **LOSSES)
+        p = online.problem
+        Ad, Bd = _zoh(p.dynamics, p.dt)
+        assert all(report.guaranteed) and report.miss_m <= report.run.tolerance_m
+        gaps = []
+        for step in report.run.steps:
+            if step.mode != "replan":
+                continue
+            end = _endpoint(Ad, Bd, step.reference, step.plan.u, online.pos)
+            gaps.append(float(np.abs(end - step.estimate).max()))
+        efforts[box], farthest[box] = report.run.effort, max(gaps)
+    assert farthest[0.01] <= 0.01 + 1e-9
+    assert farthest[0.0] > 0.03
+    assert efforts[0.01] < efforts[0.0]

@@ -26,7 +26,14 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    ``pi(n)``. So for every chaser state consistent with ``x_m``, every disturbance and every
    offset of its set, the limits hold to ``T_f`` (uncertainty, step 5), and whatever the next
    chaser measurement ``x_m'`` says, the tail rolled out from ``x_m'`` reaches the unpadded set
-   ``Y`` and keeps its endpoint box (uncertainty, step 6).
+   ``Y`` and keeps its endpoint box (uncertainty, step 6). Its nominal endpoint box is at
+   most ``commit_box`` wide about the estimate (:data:`COMMIT_BOX`): the final offset will
+   send the endpoint to the estimate anyway, and a committed nominal that rides the edge of
+   the ``delta_nom`` box (the cheapest nominal, 40-50 mm short) leaves that gap to be closed
+   by the offset in the last steps, where moving the endpoint costs most. A smaller box only
+   removes answers, so every bound here stands, and the recursive step 4 too: the tail's
+   endpoint moves by at most ``pi`` and stays within ``commit_box + pi <= delta_nom`` of the
+   endpoint (the box is the smaller of the two), inside the final program's box.
 2. A *final* plan (``offset_start = 0``, the offset ``s`` chosen now) is certified from
    ``x_m`` for ``Y`` with the limits tightened by ``U^f(n)``; ``s`` sends the plan's endpoint
    to the point of ``E`` nearest to the best estimate ``y_e`` of the grasp point (the measured
@@ -190,6 +197,13 @@ QP_DIRECTIONS = 256
 #: instead of 14 and 0.96 ms instead of 1.35 per solve, the same answers to the solver's
 #: tolerance (every one re-checked exactly); the multistage KKT solver took 25 ms.
 PIQP_SETTINGS = {"kkt_solver": "sparse_ldlt_cond", "preconditioner_iter": 3}
+
+#: Half-width of the committing re-plans' nominal endpoint box about the estimate, m (module
+#: docstring, step 1): 0.01 m where the box of ``delta_nom`` let the committed nominal ride
+#: 40-50 mm short of the estimate and the final offset close that gap in the last steps
+#: (paper, 20 runs: median effort 2.943 -> 2.933 N^2, the least to the runs' own endpoints
+#: 2.905; misses and bounds unchanged).
+COMMIT_BOX = 0.01
 
 #: What a cycle can end in (module docstring, step 3).
 MODES = ("replan", "final", "final_prior_set", "kept_final", "model_violation")
@@ -511,6 +525,10 @@ class OnlineInterception:
         The final miss bound the final offset may spend up to, m (module docstring, step 3
         (a'')): the offset moves from the nearest point to the estimate towards the cheapest
         one while the bound stays within it. 0 (the default): the nearest point.
+    commit_box : float
+        Half-width of the committing re-plans' nominal endpoint box about the estimate, m,
+        where it is smaller than ``delta_nom`` less the pad (module docstring, step 1;
+        :data:`COMMIT_BOX`); 0: the box of ``delta_nom``.
     chaser_delay : float
         The oldest chaser measurement the loop uses, s, ``0 <= chaser_delay < period``: an
         older one counts as lost (module docstring, step 5; 0: only measurements made at the
@@ -538,6 +556,7 @@ class OnlineInterception:
         cheaper_final: bool = True,
         chaser_delay: float = 0.0,
         miss_budget: float = 0.0,
+        commit_box: float = COMMIT_BOX,
     ) -> None:
         if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
             raise InvalidInputError(
@@ -596,6 +615,7 @@ class OnlineInterception:
         self.final_within = as_positive_float(final_within, "final_within", allow_zero=True)
         self.cheaper_final = bool(cheaper_final)
         self.miss_budget = as_positive_float(miss_budget, "miss_budget", allow_zero=True)
+        self.commit_box = as_positive_float(commit_box, "commit_box", allow_zero=True)
         self.chaser_delay = as_positive_float(chaser_delay, "chaser_delay", allow_zero=True)
         if self.chaser_delay >= period:
             raise InvalidInputError(
@@ -733,6 +753,8 @@ class OnlineInterception:
                 upper[vel] = np.minimum(upper[vel], p0.v_max - Uv)
                 lower[vel] = np.maximum(lower[vel], -(p0.v_max - Uv))
         out["delta_nom"] = p0.delta_nom - pad * scale
+        if p and self.commit_box > 0:  # step 1: the committed nominal aims at the estimate
+            out["delta_nom"] = min(out["delta_nom"], self.commit_box)
         if upper is not None:
             out["state_upper"] = upper
         if lower is not None:

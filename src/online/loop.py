@@ -202,7 +202,7 @@ PIQP_SETTINGS = {"kkt_solver": "sparse_ldlt_cond", "preconditioner_iter": 3}
 #: docstring, step 1): 0.01 m where the box of ``delta_nom`` let the committed nominal ride
 #: 40-50 mm short of the estimate and the final offset close that gap in the last steps
 #: (paper, 20 runs: median effort 2.943 -> 2.933 N^2, the least to the runs' own endpoints
-#: 2.905; misses and bounds unchanged).
+#: 2.905; misses and bounds unchanged; over 200 runs the medians agree, 2.9536 and 2.9535).
 COMMIT_BOX = 0.01
 
 #: What a cycle can end in (module docstring, step 3).

@@ -104,7 +104,8 @@ PAPER: dict[str, Any] = {
     # final_within > 0: go final once the final miss bound is within it, m (0: commit to the end);
     # cheaper_final: a committing re-plan goes final where that costs no more than its nominal;
     # miss_budget > 0: the final offset spends the room between the final miss bound and it,
-    # m, on effort (0: it aims at the estimate).
+    # m, on effort (0: it aims at the estimate); when not given, chaser.delta_nom (the room the
+    # open-loop nominal has too).
     "online": {
         "period": 1.0,
         "eps_R": 0.02,
@@ -123,7 +124,7 @@ PAPER: dict[str, Any] = {
         "delay": 0.0,
         "final_within": 0.0,
         "cheaper_final": True,
-        "miss_budget": 0.0,
+        "miss_budget": 0.05,
     },
 }
 
@@ -218,6 +219,11 @@ def resolve(data: Mapping[str, Any]) -> dict[str, Any]:
             resolved[key].update(copy.deepcopy(dict(value)))
         else:
             resolved[key] = value
+    if "miss_budget" not in data.get("online", {}):
+        # The online loop's final offset may spend what the open-loop nominal may miss by.
+        delta_nom = resolved["chaser"]["delta_nom"]
+        numeric = isinstance(delta_nom, (int, float)) and not isinstance(delta_nom, bool)
+        resolved["online"]["miss_budget"] = float(delta_nom) if numeric else 0.0
     for (table, key), choices in _CHOICES.items():
         if resolved[table][key] not in choices:
             raise InvalidInputError(

@@ -226,7 +226,10 @@ def test_reach_point_is_the_nearest_point_of_the_ellipsoid(shape):
 
 
 def test_every_step_keeps_the_guarantee_and_the_miss_its_tolerance(paper):
-    _, online, body, ball = paper
+    scenario, _, body, ball = paper
+    # Aiming at the estimate the loop re-plans to the end of the horizon (a miss budget makes
+    # it go final earlier), where seed 1 used to fall back.
+    online = online_from_scenario(dict(scenario, online=dict(scenario["online"], miss_budget=0.0)))
     reports = monte_carlo(online, body, ball, 4, seed=1, corner_fraction=0.5)
     modes = {step.mode for r in reports for step in r.run.steps}
     assert "replan" in modes

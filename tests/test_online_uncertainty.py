@@ -253,6 +253,7 @@ def test_going_final_within_a_miss_bound(disturbed):
     scenario, _, body, ball = disturbed
     early = copy.deepcopy(scenario)
     early["online"]["final_within"] = 0.045
+    early["online"]["miss_budget"] = 0.0  # the bound of the information, not a budget's
     online = online_from_scenario(early)
     (report,) = monte_carlo(online, body, ball, 1, seed=5)
     final = report.run.steps[report.run.final_step]

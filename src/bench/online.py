@@ -33,10 +33,12 @@ with measurement noise at the corners of its bounds) per configuration, 1 Hz mea
 Rows: the baseline (PIQP, every program rebuilt at every cycle), the aim (PIQP, programs built
 once, ``runs`` runs), the aim committing to the end (``runs`` runs: the same cycles as before
 the stop rule, for the cycle times), the aim going final once its miss bound is within 45 mm
-(``final within``: fewer late commits), the aim whose final offset spends the room between
-its miss bound and ``delta_nom`` = 50 mm on effort (``miss budget``, :mod:`rgocp.online.loop`
-step 3 (a''), ``runs`` runs), and the undisturbed loop without losses (issue 13's setting).
-Options: ``--rows`` picks configurations (``rebuilt,aim,commit,within,budget,calm``); ``--drop``,
+(``final within``: fewer late commits), the aim whose final offset aims at the nearest point
+to the estimate (``miss budget`` 0, ``runs`` runs; every other row's final offset spends the
+room between its miss bound and ``delta_nom`` = 50 mm on effort, the default,
+:mod:`rgocp.online.loop` step 3 (a'')), and the undisturbed loop without losses (issue 13's
+setting). Options: ``--rows`` picks configurations
+(``rebuilt,aim,commit,within,nearest,calm``); ``--drop``,
 ``--late``, ``--chaser-drop``, ``--chaser-late``, ``--delay`` set the losses of the disturbed
 rows; ``--disturbances`` the cycle of disturbances (``corner,random,adversarial``).
 Each row warms up with one run first (imports; each remaining-horizon program built once per
@@ -102,7 +104,7 @@ DISTURBED = {"w_max": 1e-4, "chaser_eps_position": 1e-3, "chaser_eps_velocity": 
 LOSSES = {"drop": 0.1, "late": 0.1, "chaser_drop": 0.1, "chaser_late": 0.1, "delay": 0.5}
 
 #: The configurations by name (``--rows``).
-ROWS = ("rebuilt", "aim", "commit", "within", "budget", "calm")
+ROWS = ("rebuilt", "aim", "commit", "within", "nearest", "calm")
 
 
 def _configurations(
@@ -114,13 +116,13 @@ def _configurations(
     few = max(4, runs // 4)
     calm = {key: 0.0 for key in DISTURBED}
     early = {**DISTURBED, "final_within": 0.045}
-    budget = {**DISTURBED, "miss_budget": 0.05}
+    nearest = {**DISTURBED, "miss_budget": 0.0}
     table = {
         "rebuilt": ("rebuilt", True, DISTURBED, losses, few),
         "aim": ("built once", True, DISTURBED, losses, runs),
         "commit": ("built once", False, DISTURBED, losses, runs),
         "within": ("built once", True, early, losses, few),
-        "budget": ("built once", True, budget, losses, runs),
+        "nearest": ("built once", True, nearest, losses, runs),
         "calm": ("built once", True, calm, {}, few),
     }
     return [table[name] for name in rows]
@@ -175,7 +177,7 @@ def run(
                 "programs": programs,
                 "stops": "when cheaper" if cheaper else "at the end",
                 "final within (mm)": 1e3 * bounds.get("final_within", 0.0),
-                "miss budget (mm)": 1e3 * bounds.get("miss_budget", 0.0),
+                "miss budget (mm)": 1e3 * online.miss_budget,
                 "w_max": bounds["w_max"],
                 "eps x, v": f"{bounds['chaser_eps_position']:g}, {bounds['chaser_eps_velocity']:g}",
                 "lost, late": f"{lost.get('drop', 0):g}, {lost.get('late', 0):g}",

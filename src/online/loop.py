@@ -70,7 +70,7 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    step 5); the final miss argument below holds with its own ``E``. The price is
    information: the measurements after it are not used, so the final miss bound is the one of
    this measurement (larger by the drift over the periods left).
-   (a'') **Spending the miss budget** (``miss_budget > 0``; off by default). A final offset
+   (a'') **Spending the miss budget** (``miss_budget > 0``; ``delta_nom`` by default). A final offset
    need not send the endpoint to ``z0``, the point of ``E`` nearest to ``y_e``: with ``b`` the
    final miss bound of the information used (below), an offset whose endpoint ``z`` lies
    within ``r = miss_budget - b`` of ``z0`` ends within ``b + |z - z0| <= miss_budget`` of
@@ -524,7 +524,8 @@ class OnlineInterception:
     miss_budget : float
         The final miss bound the final offset may spend up to, m (module docstring, step 3
         (a'')): the offset moves from the nearest point to the estimate towards the cheapest
-        one while the bound stays within it. 0 (the default): the nearest point.
+        one while the bound stays within it. None (the default): the problem's ``delta_nom``
+        (the room the open-loop nominal has; 0 without one); 0: the nearest point.
     commit_box : float
         Half-width of the committing re-plans' nominal endpoint box about the estimate, m,
         where it is smaller than ``delta_nom`` less the pad (module docstring, step 1;
@@ -555,7 +556,7 @@ class OnlineInterception:
         final_within: float = 0.0,
         cheaper_final: bool = True,
         chaser_delay: float = 0.0,
-        miss_budget: float = 0.0,
+        miss_budget: float | None = None,
         commit_box: float = COMMIT_BOX,
     ) -> None:
         if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
@@ -614,6 +615,8 @@ class OnlineInterception:
         self.uncertainty, self.rebuild = uncertainty, bool(rebuild)
         self.final_within = as_positive_float(final_within, "final_within", allow_zero=True)
         self.cheaper_final = bool(cheaper_final)
+        if miss_budget is None:
+            miss_budget = problem.delta_nom or 0.0
         self.miss_budget = as_positive_float(miss_budget, "miss_budget", allow_zero=True)
         self.commit_box = as_positive_float(commit_box, "commit_box", allow_zero=True)
         self.chaser_delay = as_positive_float(chaser_delay, "chaser_delay", allow_zero=True)

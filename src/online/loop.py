@@ -71,9 +71,9 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    information: the measurements after it are not used, so the final miss bound is the one of
    this measurement (larger by the drift over the periods left).
    (a'') **Spending the miss budget** (``miss_budget > 0``; ``delta_nom`` by default). A final
-   offset need not send the endpoint to ``z0``, the point of ``E`` nearest to ``y_e``: with ``b`` the
-   final miss bound of the information used (below), an offset whose endpoint ``z`` lies
-   within ``r = miss_budget - b`` of ``z0`` ends within ``b + |z - z0| <= miss_budget`` of
+   offset need not send the endpoint to ``z0``, the point of ``E`` nearest to ``y_e``: with
+   ``b`` the final miss bound of the information used (below), an offset whose endpoint ``z``
+   lies within ``r = miss_budget - b`` of ``z0`` ends within ``b + |z - z0| <= miss_budget`` of
    the truth (the triangle inequality on the final miss argument). Every offset of the unit
    ball is certified (the limits hold for every control of the set, the endpoint is the
    plan's own), so nothing of the guarantee changes but the miss bound, which the run

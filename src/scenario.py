@@ -62,6 +62,11 @@ PAPER: dict[str, Any] = {
         # "auto": the tube's default per frame (rgocp.reach.lifted.DEFAULT_RATE_COVER). A string,
         # not None: TOML has no null, and `rgocp scenario` prints every key.
         "omega_cover": "auto",
+        # The lifted set's second-order terms that follow computed motions where Gronwall's
+        # pad is large (rgocp.reach.lifted.lifted_tube): "auto" tries them (seconds to a minute
+        # per tube on fast world-frame tumbles), "gronwall" keeps Gronwall's (milliseconds).
+        "orientation_term": "auto",
+        "rate_term": "auto",
         "enclosure": "lifted",
         "pad_order": "second",
         "sensitivities": False,
@@ -165,6 +170,8 @@ _CHOICES = {
     ("target", "enclosure"): ("lifted", "prism", "polytope"),
     ("target", "pad_order"): ("second", "first"),
     ("target", "sensitivities"): (False, True),
+    ("target", "orientation_term"): ("auto", "gronwall"),
+    ("target", "rate_term"): ("auto", "gronwall"),
     ("target", "ball_center"): ("karcher", "minimax"),
     ("chaser", "model"): ("double_integrator", "hcw", "drag"),
     ("chaser", "control_set"): ("box", "ball"),
@@ -387,6 +394,8 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]
             inertia_tolerance=t["inertia_tolerance"],
             inertia_grid=t["inertia_grid"],
             omega_cover=_omega_cover(t["omega_cover"]),
+            orientation_term=t["orientation_term"],
+            rate_term=t["rate_term"],
             **common,
         )
     else:
@@ -523,6 +532,8 @@ _NOTES = {
     "target.inertia_tolerance": "relative half-width of each principal moment's box",
     "target.inertia_grid": "grid inertias per principal moment certifying the box",
     "target.omega_cover": "rate-ball cover: [shells, points on the outer shell], or auto",
+    "target.orientation_term": "exact world rate: auto (a body-rate grid if tighter) or gronwall",
+    "target.rate_term": "world rate ball: auto (second-order pad if tighter) or gronwall",
     "chaser.mass": "kg",
     "chaser.mean_motion": "orbit rate for model = hcw, rad/s",
     "chaser.x0": "initial state: position (m) then velocity (m/s)",

@@ -82,6 +82,9 @@ def test_non_monotone_feasibility_is_detected_and_reported():
     # past the grasp radius and no guarantee can be built any more (status invalid_input).
     scenario = load("paper")
     scenario["target"]["omega"] = [0.0, 0.35, 0.0]
+    # Gronwall's orientation term: the search's logic is under test, not the pad (the
+    # body-rate grid costs seconds per horizon of this tumble).
+    scenario["target"]["orientation_term"] = "gronwall"
     found = find_earliest(scenario, t_max=50.0, stride=5)
     # Every horizon the search solved, solved again independently.
     horizons = [e.N for e in found.evaluations]

@@ -4,6 +4,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from rgocp.reach.matrix_norms import (
+    LARGEST_ALLOWANCE,
     largest_of_components,
     largest_singular_value,
     singular_extremes,
@@ -29,10 +30,11 @@ def test_extremes_match_the_svd_in_both_layouts():
     exact = np.linalg.svd(M, compute_uv=False)
     big, small = singular_extremes(M)
     scale = np.maximum(exact[..., 0], 1.0)
-    assert np.all(np.abs(big - exact[..., 0]) <= 1e-12 * scale)
-    # A lower bound within 1e-12 of its value (the denominator's allowance), to rounding.
+    # Bounds within their allowance (LARGEST_ALLOWANCE), to the SVD's own rounding.
+    assert np.all(big >= exact[..., 0] * (1 - 1e-14))
+    assert np.all(big - exact[..., 0] <= 1.1 * LARGEST_ALLOWANCE * exact[..., 0])
     assert np.all(small <= exact[..., 2] + 1e-14 * scale)
-    assert np.all(exact[..., 2] - small <= 1e-11 * exact[..., 2] + 1e-13 * scale)
+    assert np.all(exact[..., 2] - small <= 2.1 * LARGEST_ALLOWANCE * exact[..., 2] + 1e-13 * scale)
     np.testing.assert_array_equal(largest_singular_value(M), big)
     components = np.moveaxis(M, (-2, -1), (0, 1))
     again = singular_extremes_of_components(components)
@@ -61,11 +63,45 @@ def test_two_tiny_singular_values_keep_the_smallest_a_lower_bound():
     exact = np.linalg.svd(M, compute_uv=False)
     _, small = singular_extremes(M)
     # numpy's SVD is accurate to a few rounding units of sigma_max. The bound is never above
-    # the exact value, and below it by at most the cofactors' cancellation, about
-    # u sigma_max^2 / sigma_mid (u the unit roundoff; then 0, never a false floor).
+    # the exact value, and below it by at most its allowance plus the cofactors' cancellation,
+    # about u sigma_max^2 / sigma_mid (u the unit roundoff; then 0, never a false floor).
     assert np.all(small <= exact[:, 2] + 1e-14 * exact[:, 0])
     u = np.finfo(float).eps / 2.0
-    assert np.all(
-        exact[:, 2] - small <= 64 * u * exact[:, 0] ** 2 / exact[:, 1] + 1e-14 * exact[:, 0]
+    room = 64 * u * exact[:, 0] ** 2 / exact[:, 1] + 2.1 * LARGEST_ALLOWANCE * exact[:, 2]
+    assert np.all(exact[:, 2] - small <= room + 1e-14 * exact[:, 0])
+    assert 4.5e-8 * (1 - 3 * LARGEST_ALLOWANCE) <= small[0] <= 4.5e-8
+
+
+def test_near_pairs_and_extreme_scales_keep_both_bounds():
+    # Found by an independent review with exact rational arithmetic: where the two largest
+    # eigenvalues of M^T M nearly coincide the cubic's largest root loses half its digits
+    # (arccos at -1), which the old 1e-12 allowance did not cover (sigma_max 5e-10 low on the
+    # first, sigma_min 5e-10 high on the second through its denominator); without scaling,
+    # squares underflowed at 1e-41 (sigma_min 73 % high) and 1e-82 (sigma_max 35 % low).
+    # Diagonal matrices: the exact singular values are their entries.
+    cases = [
+        (1.0, 0.999999999, 0.5),
+        (1.0, 0.5000000005, 0.5),
+        (1e-41, 1e-41, 1e-44),
+        (1e-82, 5e-83, 1e-85),
+        (1e150, 1e150 * (1 - 1e-9), 1e147),
+    ]
+    exact = np.array(cases)
+    M = np.stack([np.diag(c) for c in cases])
+    big, small = singular_extremes(M)
+    assert np.all(big >= exact[:, 0]) and np.all(small <= exact[:, 2])
+    assert np.all(big <= exact[:, 0] * (1 + 1.1 * LARGEST_ALLOWANCE))
+    assert np.all(small >= exact[:, 2] * (1 - 2.1 * LARGEST_ALLOWANCE))
+    # The same splits rotated, against numpy's SVD (accurate to rounding here).
+    rng = np.random.default_rng(4)
+    n = 4000
+    split = 10.0 ** rng.uniform(-10, -6, n)
+    s = np.column_stack([np.ones(n), 1 - split, np.full(n, 0.3)])
+    s[n // 2 :] = np.column_stack(
+        [np.ones(n // 2), 0.3 * (1 + split[n // 2 :]), np.full(n // 2, 0.3)]
     )
-    assert abs(small[0] - 4.5e-8) <= 1e-12
+    R = _designed(s, seed=5)
+    truth = np.linalg.svd(R, compute_uv=False)
+    big, small = singular_extremes(R)
+    assert np.all(big >= truth[:, 0] * (1 - 1e-14))
+    assert np.all(small <= truth[:, 2] * (1 + 1e-14))

@@ -118,7 +118,7 @@ exact (two principal moments equal in floating point; otherwise :func:`symmetry`
 and the caller keeps the Gronwall bounds: a rotated axisymmetric matrix whose computed moments
 differ in the last bit is not claimed). The samples are evaluated by the same closed form, so
 their error is rounding (covered by the caller's integration allowance); the computed spectral
-norms carry a relative allowance of 1e-12, and the smallest singular values are lower bounds
+norms are upper bounds and the smallest singular values lower bounds
 (:func:`~rgocp.reach.matrix_norms.singular_extremes_of_components`, step 3). The interior
 shells should have the boundary's density (the caller's default), else the ``lambda_xi = 0``
 cases dominate. Where the pad reaches the grasp radius the caller refuses with these numbers.
@@ -438,9 +438,6 @@ def closed_form_pad(
 
 
 def _norm2(M: np.ndarray) -> np.ndarray:
-    """Spectral norms of 3x3 matrices, shape (..., 3, 3) -> (...), plus a rounding allowance.
-
-    From :func:`~rgocp.reach.matrix_norms.largest_singular_value`; its rounding error, about
-    1e-15 relative, is covered by the relative ``1e-12`` added here.
-    """
-    return largest_singular_value(M) * (1.0 + 1e-12)
+    """Upper bounds of the spectral norms of 3x3 matrices, shape (..., 3, 3) -> (...)
+    (:func:`~rgocp.reach.matrix_norms.largest_singular_value`, rounding included)."""
+    return largest_singular_value(M)

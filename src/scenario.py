@@ -63,7 +63,7 @@ PAPER: dict[str, Any] = {
         # not None: TOML has no null, and `rgocp scenario` prints every key.
         "omega_cover": "auto",
         # The lifted set's second-order terms that follow computed motions where Gronwall's
-        # pad is large (rgocp.reach.lifted.lifted_tube): "auto" tries them (seconds to a minute
+        # pad is large (rgocp.reach.lifted.lifted_tube): "auto" tries them (seconds
         # per tube on fast world-frame tumbles), "gronwall" keeps Gronwall's (milliseconds).
         "orientation_term": "auto",
         "rate_term": "auto",

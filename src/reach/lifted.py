@@ -521,8 +521,8 @@ def lifted_tube(
         ``|r|`` and the body turns at most :data:`CAP_MAX_TURN` over the horizon, and takes
         the smaller of each at each time (:attr:`LiftedTube.orientation_bound` says whether
         they lowered the pad at the last time); ``"gronwall"`` keeps Gronwall's alone (the
-        online re-plans' budget: the grid costs seconds, and one to two minutes where its
-        cells are split for rank two: 0.3 rad/s over 30 s, ``python -m rgocp.bench hard``).
+        online re-plans' budget: the grid costs seconds; 0.3 rad/s over 30 s, its cells split
+        for rank two, 5.1-5.6 s against Gronwall's 0.05 s on a quiet machine).
     _inertia_cell : tuple of ndarray, optional
         Internal (the inertia box's Gronwall tubes): principal axes (3, 3) and ``body``'s cell
         ``(lower, upper)`` of principal moments along those axes (``body``'s moments are the

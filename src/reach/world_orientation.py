@@ -66,10 +66,10 @@ rank-two floor is negative at 30 s; split twice where it is not positive (3100 c
 becomes the rank-two one and the pad falls from 208 to 38 mm (R_delta 1.43x -> 1.08x its limit)
 at a cost of 5.1 to 5.6 s (``scenario.build``, quiet machine; Gronwall's 0.05 s). At 60 s the
 same cells give ``M = 85`` (computed ``|P| <= 7.8``), ``H = 1.9e4`` (Gronwall's constants are
-smaller there) and a floor of -77: the envelopes of the cells' deviations, which integrate norms of a forcing that rotates
-with the motion, grow faster than the motion's own variations (``|X|`` 924 at the grid points
-at 60 s, its envelope 2100 at ``delta_V = 5e-4`` and 9800 at ``2e-3``), so
-:func:`~rgocp.reach.lifted.lifted_tube` does not try the grid beyond
+smaller there) and a floor of -77: the envelopes of the cells' deviations, which integrate
+norms of a forcing that rotates with the motion, grow faster than the motion's own variations
+(``|X|`` 924 at the grid points at 60 s, its envelope 2100 at ``delta_V = 5e-4`` and 9800 at
+``2e-3``), so :func:`~rgocp.reach.lifted.lifted_tube` does not try the grid beyond
 :data:`~rgocp.reach.lifted.CAP_MAX_TURN` radians turned over the horizon.
 
 Where it fails: a cell's Volterra check fails (the cell is too large for the motion); such

@@ -14,6 +14,7 @@ import numpy as np
 from .errors import InvalidInputError
 
 __all__ = [
+    "as_choice",
     "as_finite_array",
     "as_index",
     "as_positive_float",
@@ -116,3 +117,12 @@ def as_index(value: object, name: str, length: int) -> int:
             f"Expected `{name}` to be an index in [{-length}, {length}), got {value}."
         )
     return int(value)
+
+
+def as_choice(value: object, name: str, choices: Sequence[str]) -> str:
+    """Return ``value`` if it is one of ``choices``; the message lists them all."""
+    if value not in choices:
+        quoted = [repr(c) for c in choices]
+        listed = ", ".join(quoted[:-1]) + " or " + quoted[-1]
+        raise InvalidInputError(f"Expected `{name}` to be {listed}, got {value!r}.")
+    return value

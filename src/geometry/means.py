@@ -21,7 +21,7 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
-from ..checks import as_finite_array, as_positive_float, as_positive_int
+from ..checks import as_choice, as_finite_array, as_positive_float, as_positive_int
 from ..errors import InvalidInputError, SolverError
 from . import so3
 from .geodesic_ball import CONVEXITY_RADIUS, GeodesicBall
@@ -210,8 +210,7 @@ def enclosing_ball(
         On malformed input, an unknown ``center``, or samples that do not fit in a ball of
         radius ``< pi/2`` (see :func:`karcher_mean`).
     """
-    if center not in ("karcher", "minimax"):
-        raise InvalidInputError(f"Expected `center` to be 'karcher' or 'minimax', got {center!r}.")
+    as_choice(center, "center", ("karcher", "minimax"))
     Rs = _as_rotation_stack(Rs, "Rs")
     C = karcher_mean(Rs, weights=weights)
     radius = _max_distance(C, Rs)

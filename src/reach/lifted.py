@@ -119,7 +119,7 @@ from typing import Literal
 
 import numpy as np
 
-from ..checks import as_finite_array, as_index, as_positive_int
+from ..checks import as_choice, as_finite_array, as_index, as_positive_int
 from ..dynamics import RigidBody
 from ..errors import InvalidInputError
 from ..geometry import so3
@@ -568,24 +568,14 @@ def lifted_tube(
             "Expected `grasp_point` to be non-zero, got the origin: the target's position "
             "uncertainty is then its centre ball alone."
         )
-    if order not in ("first", "second"):
-        raise InvalidInputError(f"Expected `order` to be 'first' or 'second', got {order!r}.")
+    as_choice(order, "order", ("first", "second"))
     if not isinstance(sensitivities, (bool, np.bool_)):
         raise InvalidInputError(
             f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
         )
-    if rate_term not in ("auto", "gronwall"):
-        raise InvalidInputError(
-            f"Expected `rate_term` to be 'auto' or 'gronwall', got {rate_term!r}."
-        )
-    if orientation_term not in ("auto", "gronwall"):
-        raise InvalidInputError(
-            f"Expected `orientation_term` to be 'auto' or 'gronwall', got {orientation_term!r}."
-        )
-    if bound not in ("auto", "gronwall", "closed_form", "local"):
-        raise InvalidInputError(
-            f"Expected `bound` to be 'auto', 'gronwall', 'closed_form' or 'local', got {bound!r}."
-        )
+    as_choice(rate_term, "rate_term", ("auto", "gronwall"))
+    as_choice(orientation_term, "orientation_term", ("auto", "gronwall"))
+    as_choice(bound, "bound", ("auto", "gronwall", "closed_form", "local"))
     axisymmetric = symmetry(body) is not None
     if bound == "closed_form" and not axisymmetric:
         raise InvalidInputError(

@@ -41,7 +41,7 @@ from typing import Literal
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..checks import as_finite_array, as_index, as_positive_float, as_positive_int
+from ..checks import as_choice, as_finite_array, as_index, as_positive_float, as_positive_int
 from ..dynamics import RigidBody
 from ..errors import InvalidInputError, SolverError
 from ..geometry import so3
@@ -247,14 +247,8 @@ def target_tube(
     )
     sides = as_positive_int(sides, "sides", minimum=3)
     rings = as_positive_int(rings, "rings", minimum=1)
-    if enclosure not in ("prism", "polytope"):
-        raise InvalidInputError(
-            f"Expected `enclosure` to be 'prism' or 'polytope', got {enclosure!r}."
-        )
-    if ball_center not in ("karcher", "minimax"):
-        raise InvalidInputError(
-            f"Expected `ball_center` to be 'karcher' or 'minimax', got {ball_center!r}."
-        )
+    as_choice(enclosure, "enclosure", ("prism", "polytope"))
+    as_choice(ball_center, "ball_center", ("karcher", "minimax"))
 
     omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
     exact = body.omega_frame == "body" and body.omega_radius == 0

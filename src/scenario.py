@@ -23,7 +23,7 @@ from .checks import as_finite_array, as_positive_float, as_positive_int
 from .dynamics import HCW, DoubleIntegrator, QuadraticDrag, RigidBody
 from .errors import InvalidInputError
 from .geometry import GeodesicBall, so3
-from .reach import LiftedTube, TargetTube, lifted_tube, target_tube
+from .reach import LiftedTube, TargetTube, lifted_tube, target_tube, thin_tube
 
 if TYPE_CHECKING:  # imported on use: reading or printing a scenario needs no solver stack
     from .ocp import RGOCP
@@ -51,6 +51,10 @@ PAPER: dict[str, Any] = {
         # paper's R_delta within 1.03x its limit (python -m rgocp.bench hard, 2e4 realisations:
         # 1.035x at 210, 1.032x at 230, 1.030x at 240, 1.029x at 250; pad 8.4 mm).
         "samples": 250,
+        # Vertices of the lifted set's polytope: "all" samples, or this many of them (at least
+        # 4), the pad grown by the dropped samples' exact distance to their hull
+        # (rgocp.reach.thinning): a smaller containment program for a few mm more pad.
+        "vertices": "all",
         "grasp_point": [1.0, 0.0, 0.0],
         "center": [5.5, 0.0, 0.0],
         "center_radius": 0.0,
@@ -398,7 +402,19 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]
             rate_term=t["rate_term"],
             **common,
         )
+        if t["vertices"] != "all":
+            if isinstance(t["vertices"], bool) or not isinstance(t["vertices"], int):
+                raise InvalidInputError(
+                    "Expected `target.vertices` to be 'all' or an integer >= 4, got "
+                    f"{t['vertices']!r}."
+                )
+            tube = thin_tube(tube, as_positive_int(t["vertices"], "target.vertices", minimum=4))
     else:
+        if t["vertices"] != "all":
+            raise InvalidInputError(
+                f"Expected `target.vertices` = 'all' with `target.enclosure` {t['enclosure']!r}: "
+                "only the lifted set is thinned."
+            )
         if np.any(np.asarray(t["inertia_tolerance"], dtype=float) != 0):
             raise InvalidInputError(
                 "Expected `target.inertia_tolerance` = 0 with `target.enclosure` "

@@ -51,6 +51,9 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "paper, 210 samples": ({"samples": 210}, {}),
     "paper, 20 samples": ({"samples": 20}, {}),
     "paper, 1000 samples": ({"samples": 1000}, {}),
+    # The default samples' certificate on 25 or 40 of their points (rgocp.reach.thinning).
+    "paper, 25 vertices": ({"vertices": 25}, {}),
+    "paper, 40 vertices": ({"vertices": 40}, {}),
     # The Gronwall bound with the samples' computed Jacobians (L_f from |Df_k|, not |r| L_1).
     "paper, sensitivities": ({"sensitivities": True}, {}),
     "world, rho 0.35": ({"orientation_radius": 0.35}, {}),

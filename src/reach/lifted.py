@@ -261,6 +261,10 @@ class LiftedTube:
     orientation_bound : str
         ``"cap_grid"`` where the constants of :mod:`~rgocp.reach.world_orientation` (exact
         world-frame rate) lowered the orientation pad at the last time, else ``"gronwall"``.
+    vertex_excess : ndarray, shape (T,), or None
+        Where :func:`~rgocp.reach.thinning.thin_tube` kept only some samples: how far the
+        dropped ones lie outside the kept ones' hull, m (included in :attr:`pad`; the other
+        fields are the certificate of every sample).
     """
 
     times: np.ndarray
@@ -294,6 +298,7 @@ class LiftedTube:
     inertia_grid: int = 1
     rate_bound: str = "gronwall"
     orientation_bound: str = "gronwall"
+    vertex_excess: np.ndarray | None = None
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -315,10 +320,15 @@ class LiftedTube:
 
     def summary(self) -> str:
         """One line on the enclosure at the last time, for a report."""
+        thinned = (
+            ""
+            if self.vertex_excess is None
+            else f" (thinned: +{1e3 * self.vertex_excess[-1]:.2f} mm for the dropped samples)"
+        )
         return (
             f"lifted: {self.samples} orientation samples ({self.boundary_samples} on the "
-            f"boundary), {len(self.target_set(-1).vertices)} hull vertices, certified pad "
-            f"{1e3 * self.pad[-1]:.2f} mm ({self.pad_order[-1]} order, {self.bound} bounds)"
+            f"boundary), {len(self.target_set(-1).vertices)} hull vertices{thinned}, certified "
+            f"pad {1e3 * self.pad[-1]:.2f} mm ({self.pad_order[-1]} order, {self.bound} bounds)"
         )
 
     def certificate(self) -> dict[str, object]:
@@ -340,6 +350,7 @@ class LiftedTube:
             "inertia_pad_m": 0.0 if self.inertia_pad is None else float(self.inertia_pad[-1]),
             "inertia_grid": self.inertia_grid,
             "rate_bound": self.rate_bound,
+            "vertex_excess_m": 0.0 if self.vertex_excess is None else float(self.vertex_excess[-1]),
         }
 
     def target_set(self, index: int = -1) -> TargetSet:

@@ -1,0 +1,240 @@
+r"""A certified target set with fewer vertices: some of the samples, the pad grown by the excess.
+
+A lifted tube certifies ``truth(t) ⊂ hull(Q(t)) ⊕ B(eps(t))`` with ``Q`` the grasp positions of
+every sample: on the paper's target 321 points, every one a hull vertex (they lie on the grasp
+sphere), so the containment program carries 321 rows. Coarsening the cover instead
+(``samples=20``) makes the pad of the cover grow with the square of its chord (88 mm on the
+paper's target, 3.7x the hull's true miss). This module keeps the dense cover's certificate and
+thins its polytope: it picks ``m`` of the samples and adds to the pad their hull's exact excess.
+
+Derivation (norms Euclidean; ``V`` the chosen points at a time, ``P = hull(V)``):
+
+1. **Containment carries over.** Let ``D = max_{q in Q} dist(q, P)``. Every ``q`` is ``v_q + e_q``
+   with ``v_q`` in ``P`` and ``|e_q| <= D``; a convex combination ``z = sum_q lambda_q q`` of
+   ``Q`` is then ``sum lambda_q v_q`` (in ``P``, convex) plus ``sum lambda_q e_q`` (norm at most
+   ``D``). So ``hull(Q) ⊂ P ⊕ B(D)`` and ``truth ⊂ P ⊕ B(D + eps)``: the thinned set is
+   certified with the pad ``eps + D``, at every time, whatever points ``V`` are.
+2. **The excess exactly.** ``P`` is the union of its boundary triangles (Qhull's triangulated
+   facets, :class:`scipy.spatial.ConvexHull`) and its interior. Each triangle lies in ``P``
+   (its corners are points of ``V``), so the distance from ``q`` to any triangle bounds
+   ``dist(q, P)`` from above, for every ``q``; for ``q`` outside ``P`` the nearest point of ``P``
+   lies on the boundary, so the smallest of these distances *is* ``dist(q, P)``. The distance to
+   a triangle is the distance to its plane where the projection of ``q`` falls inside the
+   triangle (barycentric coordinates), else the least distance to its three edges (segments,
+   the parameter clamped to ``[0, 1]``). A point outside is at least ``max_f (n_f . q + b_f)``
+   away from ``P`` (``P`` lies in every facet's halfspace), so where the distance to the most
+   violated facet's triangle is within :data:`DISTANCE_ALLOWANCE` of that violation it is taken
+   as it is (an upper bound in any case); elsewhere the least over every triangle is.
+3. **Inside points.** A point with ``n_f . q + b_f < -margin`` for every facet (outward unit
+   normals ``n_f``) lies inside the polytope the facets bound (Qhull's output is a closed
+   convex triangulated surface), whose corners are points of ``V``: its excess is 0. Every
+   other point takes the triangle distance of step 2 (an upper bound whether it is inside or
+   not). The margin :data:`INSIDE_MARGIN` (relative to the coordinates' size) is about ``1e6``
+   times Qhull's rounding of its facet planes (a few units of ``1e-16`` relative).
+4. **Rounding.** The distances are computed in double precision from coordinates of size
+   ``s``: a few dozen operations, each off by ``1e-16 s`` at most. :data:`DISTANCE_ALLOWANCE`
+   (relative to ``s``) is added to ``D``, ten million times that.
+
+Which points are chosen does not touch the certificate. They are chosen at the last time (the
+interception, where the containment is posed) by farthest-point insertion: start from a
+tetrahedron of extreme points, then add the point farthest from the current hull until ``m``
+points or nothing is outside (a point inside stays inside: the hull only grows). The same
+samples are kept at every time and each time gets its own excess. Where the points are
+degenerate (fewer than four affinely independent, e.g. an exact target) or already at most
+``m``, the tube is returned unchanged.
+
+Measured (``python -m rgocp.bench hard --cases "paper, 25 vertices"``): on the paper's target
+the 321 samples thinned to 25 have ``D`` = 3.9 mm (the 25-point cover's own hull misses the
+truth by 23.8 mm); see BENCHMARKS.md for the ratios.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from ..checks import as_positive_int
+from .lifted import LiftedTube
+
+__all__ = ["DISTANCE_ALLOWANCE", "INSIDE_MARGIN", "hull_excess", "thin_tube"]
+
+#: Step 3's margin, relative to the largest coordinate (at least 1 m): m per m.
+INSIDE_MARGIN = 1e-9
+
+#: Step 4's allowance added to every computed distance, relative as :data:`INSIDE_MARGIN`.
+DISTANCE_ALLOWANCE = 1e-9
+
+
+def _dot(u: tuple, v: tuple) -> np.ndarray:
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def _minus(u: tuple, v: tuple) -> tuple:
+    return u[0] - v[0], u[1] - v[1], u[2] - v[2]
+
+
+def _triangle_distances(q: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Exact distances from points ``q`` to triangles ``(A, B, C)``, arrays (..., 3) broadcast."""
+    # Vectors as triples of components: every step is a few operations on whole arrays
+    # (twenty times faster than arrays with a last axis of length 3).
+    x, a, b, c = (tuple(P[..., i] for i in range(3)) for P in (q, A, B, C))
+    ab, ac, ax = _minus(b, a), _minus(c, a), _minus(x, a)
+    d00, d01, d11 = _dot(ab, ab), _dot(ab, ac), _dot(ac, ac)
+    d20, d21 = _dot(ax, ab), _dot(ax, ac)
+    det = d00 * d11 - d01 * d01  # Qhull's facets are not degenerate: det > 0
+    v = (d11 * d20 - d01 * d21) / det
+    w = (d00 * d21 - d01 * d20) / det
+    normal = (
+        ab[1] * ac[2] - ab[2] * ac[1],
+        ab[2] * ac[0] - ab[0] * ac[2],
+        ab[0] * ac[1] - ab[1] * ac[0],
+    )
+    plane = np.abs(_dot(ax, normal)) / np.sqrt(_dot(normal, normal))
+
+    def segment(pq: tuple, px: tuple) -> np.ndarray:
+        s = np.clip(_dot(px, pq) / _dot(pq, pq), 0.0, 1.0)
+        r = tuple(px[i] - s * pq[i] for i in range(3))
+        return np.sqrt(_dot(r, r))
+
+    edges = np.minimum(
+        np.minimum(segment(ab, ax), segment(_minus(c, b), _minus(x, b))), segment(ac, ax)
+    )
+    return np.where((v >= 0) & (w >= 0) & (v + w <= 1), plane, edges)
+
+
+def _facets(vertices: np.ndarray, hull: ConvexHull) -> tuple[np.ndarray, np.ndarray]:
+    """Qhull's facet planes ``(n, b)`` (F, 4) and their triangles' corners (F, 3, 3)."""
+    return hull.equations, vertices[hull.simplices]
+
+
+def _excess(
+    points: np.ndarray, equations: np.ndarray, corners: np.ndarray, size: float
+) -> np.ndarray:
+    """Steps 2 to 4 for ``points`` (..., K, 3) against facets (..., F, 4), (..., F, 3, 3); m."""
+    violation = points @ np.swapaxes(equations[..., :3], -1, -2) + equations[..., None, :, 3]
+    worst = violation.argmax(axis=-1)
+    lower = np.take_along_axis(violation, worst[..., None], axis=-1)[..., 0]
+    out = np.zeros(lower.shape)
+    near = lower > -INSIDE_MARGIN * size
+    if not np.any(near):
+        return out
+    # The most violated facet's triangle first (an upper bound, step 2). A point outside is at
+    # least its violation away from the hull (the hull lies in the facet's halfspace), so where
+    # the two agree that is the distance; elsewhere take the least over every triangle.
+    tri = np.take_along_axis(corners, worst[..., None, None], axis=-3)
+    distance = _triangle_distances(points, tri[..., 0, :], tri[..., 1, :], tri[..., 2, :])
+    loose = np.nonzero(near & (distance > lower + DISTANCE_ALLOWANCE * size))
+    if loose[0].size:
+        C = corners[loose[:-1]]  # (n, F, 3, 3)
+        every = _triangle_distances(
+            points[loose][:, None], C[..., 0, :], C[..., 1, :], C[..., 2, :]
+        )
+        distance[loose] = every.min(axis=-1)
+    out[near] = distance[near] + DISTANCE_ALLOWANCE * size
+    return out
+
+
+def hull_excess(points: object, vertices: object) -> np.ndarray:
+    """Upper bounds of each point's distance to ``hull(vertices)`` (steps 2 to 4), m.
+
+    Exact to :data:`DISTANCE_ALLOWANCE` for points outside the hull; 0 for points inside it by
+    more than :data:`INSIDE_MARGIN`; at most the distance to the hull's boundary in between.
+
+    Parameters
+    ----------
+    points : array_like, shape (..., K, 3)
+    vertices : array_like, shape (..., M, 3)
+        Per leading index at least four affinely independent points.
+
+    Returns
+    -------
+    ndarray, shape (..., K)
+
+    Raises
+    ------
+    scipy.spatial.QhullError
+        Where ``vertices`` are degenerate (flat).
+    """
+    points = np.asarray(points, float)
+    vertices = np.asarray(vertices, float)
+    size = max(1.0, float(np.abs(points).max()), float(np.abs(vertices).max()))
+    lead = vertices.shape[:-2]
+    flat = vertices.reshape(-1, *vertices.shape[-2:])
+    facets = [_facets(V, ConvexHull(V)) for V in flat]
+    # Every set of facets padded to the most by repeating its first (a repeat changes no
+    # minimum or maximum), so that all are computed at once.
+    most = max(len(e) for e, _ in facets)
+    equations = np.stack([np.concatenate([e, e[:1].repeat(most - len(e), 0)]) for e, _ in facets])
+    corners = np.stack([np.concatenate([c, c[:1].repeat(most - len(c), 0)]) for _, c in facets])
+    equations = equations.reshape(*lead, most, 4)
+    corners = corners.reshape(*lead, most, 3, 3)
+    return _excess(points, equations, corners, size)
+
+
+def _start(points: np.ndarray) -> list[int]:
+    """Four extreme points: farthest from the mean, from it, from their line, from their plane."""
+    first = int(np.argmax(np.linalg.norm(points - points.mean(axis=0), axis=1)))
+    second = int(np.argmax(np.linalg.norm(points - points[first], axis=1)))
+    a = points[first]
+    u = points[second] - a
+    u /= max(np.linalg.norm(u), 1e-300)
+    off_line = (points - a) - np.outer((points - a) @ u, u)
+    third = int(np.argmax(np.linalg.norm(off_line, axis=1)))
+    normal = np.cross(u, points[third] - a)
+    fourth = int(np.argmax(np.abs((points - a) @ normal)))
+    return [first, second, third, fourth]
+
+
+def _farthest_insertion(points: np.ndarray, count: int) -> list[int]:
+    """Indices of up to ``count`` points chosen by farthest-point insertion (see above)."""
+    size = max(1.0, float(np.abs(points).max()))
+    chosen = _start(points)
+    if len(set(chosen)) < 4:
+        raise QhullError("fewer than four distinct extreme points")
+    hull = ConvexHull(points[chosen], incremental=True)
+    outside = np.arange(len(points))
+    while len(chosen) < count:
+        distance = _excess(points[outside], *_facets(hull.points, hull), size)
+        # A point inside the hull stays inside (the hull only grows): drop it for good.
+        outside, distance = outside[distance > 0], distance[distance > 0]
+        if outside.size == 0:
+            break
+        k = int(outside[np.argmax(distance)])
+        chosen.append(k)
+        hull.add_points(points[k : k + 1])
+        outside = outside[outside != k]
+    hull.close()
+    return chosen
+
+
+def thin_tube(tube: LiftedTube, vertices: int) -> LiftedTube:
+    """The tube with at most ``vertices`` of its points, its pad grown by their excess (step 1).
+
+    Parameters
+    ----------
+    tube : LiftedTube
+        A certified lifted tube (any bound).
+    vertices : int
+        Points to keep, at least 4.
+
+    Returns
+    -------
+    LiftedTube
+        ``points`` the chosen samples' grasp positions (the same samples at every time),
+        ``pad`` the tube's pad plus the excess of step 2 at each time, ``vertex_excess`` that
+        excess, m, shape (T,). The other fields are the dense tube's (its certificate).
+        Unchanged where the tube has at most ``vertices`` points or they are flat.
+    """
+    count = as_positive_int(vertices, "vertices", minimum=4)
+    final = tube.points[:, -1]
+    if len(final) <= count:
+        return tube
+    try:
+        chosen = _farthest_insertion(final, count)
+        kept = tube.points[chosen]
+        excess = hull_excess(np.swapaxes(tube.points, 0, 1), np.swapaxes(kept, 0, 1)).max(-1)
+    except QhullError:  # flat points (an exact or planar target): nothing to thin
+        return tube
+    return replace(tube, points=kept, pad=tube.pad + excess, vertex_excess=excess)

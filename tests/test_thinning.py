@@ -1,0 +1,106 @@
+"""The thinned lifted set (rgocp.reach.thinning): exact excess, containment of the truth."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import qpsolvers
+from reference import grasp_realisations, support_miss
+
+from rgocp import scenario as scenarios
+from rgocp.errors import InvalidInputError
+from rgocp.reach import thin_tube
+from rgocp.reach.thinning import hull_excess
+
+
+def _hull_distance(y, V):
+    """Distance from ``y`` to ``hull(V)`` by a QP over the convex weights (qpsolvers, Clarabel)."""
+    m = len(V)
+    centre = V.mean(axis=0)  # translated: the same distance, better conditioned
+    V, y = V - centre, y - centre
+    lam = qpsolvers.solve_qp(
+        V @ V.T,
+        -V @ y,
+        A=np.ones((1, m)),
+        b=np.ones(1),
+        lb=np.zeros(m),
+        solver="clarabel",
+        tol_gap_abs=1e-13,
+        tol_gap_rel=1e-13,
+        tol_feas=1e-13,
+    )
+    lam = np.clip(lam, 0.0, None)
+    return float(np.linalg.norm(V.T @ (lam / lam.sum()) - y))
+
+
+def test_hull_excess_is_the_exact_distance_outside_and_zero_inside():
+    rng = np.random.default_rng(3)
+    V = rng.normal(size=(30, 3))
+    V /= np.linalg.norm(V, axis=1, keepdims=True)
+    # Points inside, just outside, far outside and near edges and corners of the hull.
+    q = rng.normal(size=(240, 3))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q *= rng.choice([0.3, 0.9, 1.0, 1.02, 1.3], size=(240, 1))
+    q[:30] = V * 1.01 + 1e-3 * rng.normal(size=(30, 3))
+    excess = hull_excess(q, V)
+    truth = np.array([_hull_distance(y, V) for y in q])
+    assert np.all(excess >= truth - 1e-9)  # an upper bound everywhere
+    assert np.max(np.abs(excess - truth)) < 1e-7  # and the distance itself
+    assert np.sum(truth > 1e-6) > 100  # many points were outside
+    assert np.all(excess[truth == 0] == 0) or np.max(excess[truth < 1e-12]) < 1e-7
+
+
+def test_thinned_tube_keeps_its_samples_within_the_excess(paper_tube):
+    thinned = thin_tube(paper_tube, 25)
+    assert thinned.points.shape == (25, len(paper_tube.times), 3)
+    assert np.allclose(thinned.pad, paper_tube.pad + thinned.vertex_excess)
+    dense, kept = paper_tube.points[:, -1], thinned.points[:, -1]
+    distances = np.array([_hull_distance(y, kept) for y in dense])
+    excess = thinned.vertex_excess[-1]
+    assert distances.max() <= excess + 1e-7
+    assert distances.max() >= excess - 1e-6  # the excess is attained: no slack in it
+    # The kept points are samples of the dense tube, the same ones at every time.
+    rows = [np.flatnonzero(np.all(dense == p, axis=1)) for p in kept]
+    assert all(len(r) == 1 for r in rows)
+    index = [int(r[0]) for r in rows]
+    assert np.array_equal(thinned.points, paper_tube.points[index])
+
+
+def test_thinned_paper_set_contains_independent_realisations(paper_scenario):
+    config = scenarios.load("paper")
+    config["target"]["vertices"] = 25
+    tube, problem = scenarios.build(config)
+    body, ball = scenarios.target_body(paper_scenario)
+    truth = grasp_realisations(body, ball, tube.grasp_point, 4000, 11, tube.times)
+    truth = truth + tube.center[None]
+    miss = support_miss(tube, truth)
+    assert np.all(miss <= tube.pad)
+    # The excess alone is not enough: the oracle sees the dense pad's share too.
+    assert miss[-1] > tube.vertex_excess[-1]
+    assert len(problem.target.vertices) == 25
+    assert problem.target.pad == pytest.approx(tube.pad[-1])
+    assert "thinned" in tube.summary()
+    assert tube.certificate()["vertex_excess_m"] == pytest.approx(tube.vertex_excess[-1])
+
+
+def test_thinning_leaves_small_or_flat_tubes_unchanged(paper_tube):
+    assert thin_tube(paper_tube, len(paper_tube.points)) is paper_tube
+    flat = paper_tube.points.copy()
+    flat[..., 2] = 0.0
+    flat_tube = dataclasses.replace(paper_tube, points=flat)
+    assert thin_tube(flat_tube, 25) is flat_tube
+
+
+@pytest.mark.parametrize("value", [3, "some", True, 2.5])
+def test_bad_vertex_counts_name_the_key(value):
+    config = scenarios.load("paper")
+    config["target"]["vertices"] = value
+    with pytest.raises(InvalidInputError, match=r"target\.vertices"):
+        scenarios.build(config)
+
+
+def test_vertices_only_for_the_lifted_set():
+    config = scenarios.load("paper")
+    config["target"].update(vertices=25, enclosure="prism")
+    with pytest.raises(InvalidInputError, match=r"target\.vertices"):
+        scenarios.build(config)

@@ -46,6 +46,7 @@ TARGETS = (
     "rgocp/ocp/between_samples.py",
     "rgocp/ocp/brouwer.py",
     "rgocp/reach/lifted.py",
+    "rgocp/reach/thinning.py",
 )
 
 #: The functions that decide a certificate, as mutmut's name patterns (the default run): the
@@ -53,7 +54,7 @@ TARGETS = (
 #: the program's a-priori rows: ``prior_*``, ``substeps_for``, ``ocp.limits``, which only
 #: make the program's answers pass or fail the re-check); the Brouwer certificate and its limit
 #: rows (ocp/brouwer.py); the Gronwall pad (the closed form's pad lives in
-#: reach/axisymmetric.py).
+#: reach/axisymmetric.py); the thinned polytope's excess (reach/thinning.py).
 FUNCTIONS = (
     "rgocp.ocp.assemble.*",
     "rgocp.ocp.certificate.*",
@@ -69,6 +70,7 @@ FUNCTIONS = (
     "rgocp.ocp.brouwer.xǁBrouwerCertifierǁcheck__mutmut_*",
     "rgocp.ocp.brouwer.x_limit_rows__mutmut_*",
     "rgocp.reach.lifted.x_lifted_tube__mutmut_*",
+    "rgocp.reach.thinning.*",
 )
 
 #: The quick tests that exercise those files.
@@ -78,6 +80,7 @@ TESTS = (
     "tests/test_certified_scp.py",
     "tests/test_general_bound.py",
     "tests/test_lifted.py",
+    "tests/test_thinning.py",
     "tests/test_axisymmetric.py",
     "tests/test_containment.py",
     "tests/test_verify.py",

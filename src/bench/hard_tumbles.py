@@ -17,6 +17,19 @@ the body rate, ``rtol = 1e-11``), nothing of rgocp's integrator or covers: half 
 orientations on the ball's boundary sphere, half of the rate offsets on theirs, half of the
 centre offsets on theirs, half of the inertias at random corners of their box, the other
 halves uniform.
+
+With the rate known in the body frame a random pair (orientation, rate) almost never sits at the
+true set's extremes (both balls' worst points at once, a product of two spheres): 2e4 such
+pairs put the bare hull's miss at a third of its true value on the axisymmetric row. The body
+frame has an exact structure that reaches them: ``R(T) = Ro exp(hat(xi)) Psi(T; d)``, so every
+realisation's rate fixes ``u = Psi(T; d) r`` and its orientations trace the exact geodesic cap
+of radius ``rho`` around ``u`` (a rotation by an angle at most ``rho`` moves ``u`` by at most
+that angle, and reaches every point so close about the axis ``u x v``). For each direction ``a``
+of :data:`_EXTREME_DIRECTIONS` (``b = Ro^T a``) the realisation with the largest ``b.u`` gives
+the point of its cap farthest along ``b``: ``u`` turned towards ``b`` by ``min(angle, rho)``
+(the cap's support ``|r| cos(max(angle - rho, 0))`` grows with ``b.u``), plus the centre
+offset ``center_radius a``. Those points are realisations too (an orientation in the ball, a
+propagated rate, a centre in its ball), so the miss and the limit stay below the truth's.
 """
 
 from __future__ import annotations
@@ -37,6 +50,9 @@ from .lifted import independent_rotations
 from .tables import markdown_table
 
 __all__ = ["CASES", "format_table", "realisations", "run"]
+
+#: Directions of the extreme realisations of a body-frame rate (the module docstring).
+_EXTREME_DIRECTIONS = 20_000
 
 _AXIS = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
 
@@ -93,7 +109,9 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
 
 
 def realisations(scenario: dict[str, Any], n: int, seed: int = 0) -> np.ndarray:
-    """Grasp positions at ``T_f`` of ``n`` independent realisations, m, shape (n, 3)."""
+    """Grasp positions at ``T_f`` of ``n`` independent realisations, m, shape (n, 3); with the
+    rate in the body frame also the extreme realisation of each of :data:`_EXTREME_DIRECTIONS`
+    directions (the module docstring), shape (n + 20000, 3)."""
     t, c = scenario["target"], scenario["chaser"]
     rng = np.random.default_rng(seed)
 
@@ -116,11 +134,36 @@ def realisations(scenario: dict[str, Any], n: int, seed: int = 0) -> np.ndarray:
     w0 = np.einsum("kji,kj->ki", R0, rates) if t["omega_frame"] == "world" else rates
 
     R = independent_rotations(R0, w0, J, c["N"] * c["dt"])
-    return (
-        np.asarray(t["center"], float)
-        + R @ np.asarray(t["grasp_point"], float)
-        + ball(t["center_radius"])
-    )
+    center, grasp = np.asarray(t["center"], float), np.asarray(t["grasp_point"], float)
+    points = center + R @ grasp + ball(t["center_radius"])
+    if t["omega_frame"] != "body":
+        return points
+    # u = Psi(T; d) r of every realisation (R(T) = R0 Psi), then each direction's extreme.
+    u = np.einsum("kji,kj->ki", R0, R @ grasp)
+    directions = sphere_cover(_EXTREME_DIRECTIONS)[0]
+    Ro = Rotation.from_rotvec(t["orientation"]).as_matrix()
+    extremes = [
+        center
+        + _cap_extremes(u, block @ Ro, t["orientation_radius"]) @ Ro.T
+        + t["center_radius"] * block
+        for block in np.array_split(directions, max(1, len(directions) // 2048))
+    ]
+    return np.concatenate([points, *extremes])
+
+
+def _cap_extremes(u: np.ndarray, b: np.ndarray, rho: float) -> np.ndarray:
+    """For every unit ``b`` (m, 3): the point of the caps ``{exp(hat(xi)) u_i : |xi| <= rho}``
+    (``u`` (n, 3), one cap per realisation) farthest along ``b``, shape (m, 3), m."""
+    best = u[np.argmax(b @ u.T, axis=1)]  # the cap's support grows with b.u (docstring)
+    size = np.linalg.norm(best, axis=1, keepdims=True)
+    along = np.sum(best * b, axis=1, keepdims=True) / size
+    angle = np.arccos(np.clip(along, -1.0, 1.0))
+    turn = np.minimum(angle, rho)
+    # In the plane of u and b: cos(turn) u + sin(turn) |u| e, e the unit of b's part normal to u.
+    normal = b - along * best / size
+    norm = np.linalg.norm(normal, axis=1, keepdims=True)
+    e = np.divide(normal, norm, out=np.zeros_like(normal), where=norm > 1e-12)
+    return np.cos(turn) * best + np.sin(turn) * size * e
 
 
 def _miss(points: np.ndarray, truth: np.ndarray) -> float:

@@ -61,6 +61,37 @@ def grasp_realisations(body, ball, grasp, n, seed, times):
     return R @ (axes.T @ np.asarray(grasp, float))
 
 
+def body_frame_extremes(body, ball, grasp, n, seed, times, directions):
+    """Realisations at the true set's extremes for a rate known in the body frame, (m, T, 3).
+
+    ``R(t) = Ro exp(hat(xi)) Psi(t; d)``: every rate's orientations trace the exact geodesic cap
+    of radius ``rho`` around ``u = Psi(t; d) r`` (a turn by at most ``rho`` moves ``u`` by at
+    most that angle and reaches every point so close). For each direction ``a`` (per time, a
+    list of (m_i, 3) arrays) and ``b = Ro^T a``: the rate with the largest ``b.u`` (of ``n``
+    solve_ivp motions from the identity, half of the offsets on the rate sphere), turned towards
+    ``b`` by ``min(angle, rho)`` with scipy's Rotation. Shorter lists repeat their last point."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    rates = body.omega + random_tangent_ball(n, body.omega_radius, rng)
+    axes = body.principal_axes
+    R, _ = propagate_attitude(
+        body.principal_moments, np.broadcast_to(axes, (n, 3, 3)), rates @ axes, times
+    )
+    U = R @ (axes.T @ np.asarray(grasp, float))  # (n, T, 3)
+    out = []
+    for i, a in enumerate(directions):
+        b = a @ ball.center
+        u = U[np.argmax(b @ U[:, i].T, axis=1), i]
+        axis = np.cross(u, b)
+        sine = np.linalg.norm(axis, axis=1)
+        angle = np.arctan2(sine, np.sum(u * b, axis=1))
+        turn = np.where(sine > 1e-12, np.minimum(angle, ball.radius) / np.maximum(sine, 1e-300), 0)
+        out.append(Rotation.from_rotvec(axis * turn[:, None]).apply(u) @ ball.center.T)
+    m = max(len(x) for x in out)
+    return np.stack([np.concatenate([x, np.repeat(x[-1:], m - len(x), 0)]) for x in out], 1)
+
+
 def support_miss(tube, truth):
     """Per time, max over directions of ``h_truth(a) - max_k a.p_k``: how far the bare hull of
     the tube's sample points misses ``truth`` (K, T, 3), m. The directions are a 1500-point

@@ -6,7 +6,14 @@ realisations lie on the boundaries of both uncertainty balls, where the maximise
 
 import numpy as np
 import pytest
-from reference import deepest_hole, grasp_realisations, propagate_attitude, support_miss
+from reference import (
+    body_frame_extremes,
+    deepest_hole,
+    grasp_realisations,
+    propagate_attitude,
+    support_miss,
+)
+from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
@@ -232,6 +239,40 @@ def test_body_frame_pad_holds_dense_independent_realisations(body):
     # The test can fail: the same pad 8 times too small is caught by the same realisations
     # (measured pad / miss: 5.3 triaxial, 6.2 axisymmetric).
     assert miss[-1] > tube.pad[-1] / 8, (miss[-1], tube.pad[-1])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "body, caught",
+    [
+        (RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.02), 6.0),
+        (_axisymmetric_body_rates(), 4.2),
+        (RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.005), 2.4),
+    ],
+    ids=["triaxial 0.02", "axisymmetric 0.005", "triaxial 0.005"],
+)
+def test_body_frame_pad_holds_the_true_sets_extremes(body, caught):
+    # Random (orientation, rate) pairs rarely sit where both balls' worst points meet; the
+    # exact cap of each of 10^4 solve_ivp rates (half on the rate sphere) turned to every
+    # direction's extreme does (reference.body_frame_extremes): 3000 directions and every facet
+    # normal of the samples' hull, per time.
+    ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
+    times = np.arange(0.0, 31.0, 3.0)
+    tube = lifted_tube(body, ball, times, GRASP, samples=60, omega_cover=(2, 40))
+    assert tube.bound == "local"
+    cover = sphere_cover(3000)[0]
+    directions = [
+        np.concatenate([cover, ConvexHull(tube.points[:, i]).equations[:, :3]])
+        for i in range(len(times))
+    ]
+    extremes = body_frame_extremes(body, ball, GRASP, 10_000, 9, times, directions)
+    miss = support_miss(tube, extremes)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    assert np.all(tube.target_set(-1).contains(extremes[:, -1], 1e-12))
+    # The test can fail: the same pad `caught` times too small is caught (measured pad / miss
+    # at 30 s: 5.1 triaxial 0.02, 3.5 axisymmetric, 2.0 triaxial 0.005; random pairs: 5.3,
+    # 6.1, 2.5).
+    assert miss[-1] > tube.pad[-1] / caught, (miss[-1], tube.pad[-1])
 
 
 def test_body_frame_rate_pad_shrinks_like_the_square_of_the_rate_chord():

@@ -7,6 +7,14 @@ rate pad against the miss of the rate cover's hull of ``Psi(t; d_j) r`` on 2e4 r
 the sphere), and the cap pad against the miss of the orientation samples' hull of
 ``exp(xi_k) u`` on 2e4 orientations for 40 unit ``u``, all propagated by solve_ivp
 (``tests/reference.py``), nothing of rgocp's integrator.
+
+Then the joint: the product cover's hull of ``exp(xi_k) Psi(t; d_j) r`` against the exact true
+set, whose support is ``|r| cos(max(angle(a, U) - rho, 0))`` over the 2e4 rates' grasps ``U``
+(every rate's orientations trace the exact geodesic cap of radius ``rho``; checked against a
+brute force over 2e5 boundary orientations at the worst direction), and the pad that one
+second-order remainder over cells of the product ball would give (``local_bounds``, step 8,
+"Why not one remainder over cells of the product ball"): its two possible cases, both balls on
+their spheres and rank two, from the same rate envelopes and cap constants as the summed pad.
 """
 
 import sys
@@ -22,7 +30,8 @@ from reference import propagate_attitude
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.covers import sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
-from rgocp.reach import lifted
+from rgocp.reach import lifted, local_bounds
+from rgocp.reach.attitude_bounds import cap_curvature
 
 ROWS = {
     "0.005": ([29.2, 30.0, 38.4], [0.0, 0.0698, 0.0], 0.005, [1.0, 0.0, 0.0]),
@@ -46,6 +55,66 @@ def ball(radius: float, n: int, rng: np.random.Generator) -> np.ndarray:
     return v * r[:, None]
 
 
+def exact_joint(
+    tangents: np.ndarray, samples: np.ndarray, truth: np.ndarray, rho: float, rng
+) -> None:
+    """Print the product cover's hull miss against the exact set of the rates ``truth`` (n, 3)
+    turned by every orientation of the ball, and the brute-force check of its support."""
+    size = float(np.linalg.norm(truth[0]))
+    hull = np.einsum("kij,mj->kmi", Rotation.from_rotvec(tangents).as_matrix(), samples)
+    hull = hull.reshape(-1, 3)
+    a = np.concatenate([sphere_cover(20_000)[0], ConvexHull(hull).equations[:, :3]])
+    blocks = range(0, len(a), 4096)
+    angle = np.arccos(
+        np.clip(
+            np.concatenate([(truth @ a[i : i + 4096].T).max(0) for i in blocks]) / size, -1.0, 1.0
+        )
+    )
+    exact = size * np.cos(np.maximum(angle - rho, 0.0))
+    gap = exact - np.concatenate([(hull @ a[i : i + 4096].T).max(0) for i in blocks])
+    worst = int(np.argmax(gap))
+    top = truth[np.argsort(-(truth @ a[worst]))[:50]]
+    turns = Rotation.from_rotvec(ball(rho, 200_000, rng)[:100_000]).as_matrix()
+    brute = max(float((turns @ x @ a[worst]).max()) for x in top)
+    print(
+        f"joint: the product cover's hull misses the exact set by {1e3 * gap[worst]:.2f} mm "
+        f"(its support there {exact[worst]:.6f} m, a brute force over 1e5 boundary "
+        f"orientations {brute:.6f})"
+    )
+
+
+def product_cover_pad(args: tuple, kwargs: dict, index: int) -> float:
+    """The pad of one second-order remainder over product cells at ``times[index]``, m.
+
+    ``local_bounds`` step 8, "Why not one remainder over cells of the product ball": per rate
+    sample, ``lambda`` terms ``|r| l_xi^2 / (2 rho) + Lambda_d l_d^2 / (2 omega_radius)`` plus
+    half of ``|r| (K_cap + 1) l_xi^2 + 2 l_xi Lambda_d l_d + |r| (K_d + q_d^2) l_d^2`` at the
+    boundary chords (both balls on their spheres), or the rank-two case
+    ``(|r| delta_xi + Lambda_d delta_d)^2 / (2 |r|)`` at the covering radii.
+    """
+    body, _, _, offsets, times, grasp = args
+    rho, wr = kwargs["radii"]
+    chords, covering, on_d = kwargs["chords"], kwargs["covering"], kwargs["boundary"][1]
+    size = float(np.linalg.norm(grasp))
+    var, c, norms = local_bounds.rate_variations(body, offsets + body.omega, times, grasp)
+
+    def envelope(length: float) -> tuple[np.ndarray, ...]:
+        q, lam, K, _ = local_bounds._envelopes(var, norms, c, times, np.array([length]), size)[:4]
+        return q[:, index, 0], lam[:, index, 0], K[:, index, 0, 0]
+
+    lx, ld = chords
+    q, lam, K = envelope(ld)
+    both = (
+        size * lx**2 / (2 * rho)
+        + lam * ld**2 / (2 * wr)
+        + 0.5 * (size * (cap_curvature(rho) + 1) * lx**2 + 2 * lx * lam * ld)
+        + 0.5 * size * (K + q**2) * ld**2
+    )[on_d].max()
+    _, lam, _ = envelope(covering[1])
+    rank_two = float((size * covering[0] + lam * covering[1]).max()) ** 2 / (2 * size)
+    return max(float(both), rank_two)
+
+
 def main(row: str) -> None:
     inertia, omega, omega_radius, grasp = ROWS[row]
     J, w, r = np.asarray(inertia), np.asarray(omega), np.asarray(grasp)
@@ -55,7 +124,7 @@ def main(row: str) -> None:
     original = lifted.local_pad
 
     def spy(*args, **kwargs):
-        seen["out"], seen["args"] = original(*args, **kwargs), args
+        seen["out"], seen["args"], seen["kwargs"] = original(*args, **kwargs), args, kwargs
         return seen["out"]
 
     lifted.local_pad = spy
@@ -87,6 +156,12 @@ def main(row: str) -> None:
     size = float(np.linalg.norm(r))
     worst = max(miss(samples @ u * size, dense @ u * size) for u in sphere_cover(40)[0])
     print(f"cap pad {1e3 * cap[-1]:.2f} mm, the orientation samples' hull misses {1e3 * worst:.2f}")
+    exact_joint(tangents, (Rs @ r)[:, -1], (R @ r)[:, -1], 0.17, rng)
+    product = product_cover_pad(seen["args"], seen["kwargs"], -1)
+    print(
+        f"one remainder over product cells: {1e3 * product:.2f} mm against the sum's "
+        f"{1e3 * min(out.pad_second[-1], out.pad_first[-1]):.2f}"
+    )
 
 
 if __name__ == "__main__":

@@ -143,6 +143,25 @@ Derivation
    the motion), the pad is infinite from there on and the caller refuses, naming
    ``omega_radius``.
 
+   *Why not one remainder over cells of the product ball* (measured, branch joint28,
+   ``python tools/body_pad_terms.py ROW``): with the segment bounds of a product cell taken
+   from (a) and (b) (``D^2 f[v, v] = Ro (D^2 E[v_xi, v_xi] u + 2 DE[v_xi] Du[v_d] + E D^2
+   u[v_d, v_d])``, so the mixed part is at most ``2 |v_xi| Lambda_d |v_d|``, sharper than the
+   generic ``K_xid = q_d``), the cases of :func:`~rgocp.reach.product_pad.worst_case` reduce
+   to two: rank two, and both balls on their spheres (with ``P_d`` invertible on the rate cells,
+   its floor positive on these rows, ``lambda_d = 0`` forces ``a`` parallel to ``f``, hence
+   ``lambda_xi = 0``, and conversely). The second is exactly the sum of the two one-ball
+   boundary cases of (a) and (b) plus the mixed term ``l_xi Lambda_d l_d > 0``, and the first
+   squares the sum of the two first-order distances where the sum adds their squares: the
+   product argument can win only where the two one-ball pads come from different cases, and it
+   does not anywhere measured (30 s: 13.40 against 11.91 mm on the axisymmetric
+   row, 9.27 against 8.21 on "body, rate radius 0.005", 58.2 against 47.6 on 0.02, there its
+   rank-two case, whose first-order distances add before squaring; the same order at 10 and
+   20 s). The sum is the sharper certificate; the price it pays is in (a) (its pad 2.4x the
+   rate hull's true miss on the axisymmetric row, 3.6x on 0.02), not in the addition (the
+   product cover's hull misses the exact set, every rate's exact cap, by 4.8 to 4.9 mm there,
+   0.75 of the two one-ball misses' sum).
+
 Assumptions: the inertia is exact (an inertia box is a grid of exact ones,
 :func:`~rgocp.reach.lifted.lifted_tube`); the integrator's error is within the allowances.
 What it does not use: no global gain at all except the derivative bounds of ``h`` (explicit,

@@ -14,7 +14,11 @@ from rgocp.dynamics import RigidBody
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach.attitude_bounds import cap_curvature
 from rgocp.reach.lifted import CAP_MAX_TURN, GRONWALL_ENOUGH, lifted_tube
-from rgocp.reach.world_orientation import cap_orientation_bounds
+from rgocp.reach.world_orientation import (
+    _disk_grid,
+    cap_grid_points,
+    cap_orientation_bounds,
+)
 
 INERTIA = np.array([29.2, 30.0, 38.4])
 GRASP = np.array([1.0, 0.0, 0.0])
@@ -130,14 +134,109 @@ def test_a_fast_tumble_s_tube_holds_dense_independent_realisations():
     assert miss[-1] > 0
 
 
+@pytest.mark.slow
+def test_over_a_long_turn_the_remainder_bounds_the_measured_one():
+    # 0.3 rad/s about the intermediate axis over 60 s (18 rad, where the cube cells' envelopes
+    # outgrew the motion): on 24 lines (half tangent to the ball's sphere) the measured
+    # second-order remainder and |Df| stay within H c^2 / 2 and L_f at every 6 s, and the
+    # body-frame cap's constant |r| (kappa + 1) is exceeded by the measured second difference
+    # (a bound that ignores the body rate's dependence is caught).
+    rho, times = 0.17, np.arange(0.0, 61.0, 6.0)
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    bounds = cap_orientation_bounds(body, np.eye(3), rho, times, GRASP)
+    assert np.all(np.isfinite(bounds.hessian))
+    xi, v = _lines(24, rho, np.random.default_rng(23))
+    h, chords = 1e-5, (0.02, 0.01)
+    steps = [h, -h, *chords]
+    start = xi - chords[0] * v * (np.einsum("ki,ki->k", xi, v) > 0)[:, None]
+    start *= np.minimum(1.0, (rho - chords[0]) / np.linalg.norm(start, axis=1))[:, None]
+    ends = np.concatenate([start] + [start + s * v for s in steps])
+    f = _grasp(FAST, ends, times).reshape(len(steps) + 1, len(xi), len(times), 3)
+    df = (f[1] - f[2]) / (2 * h)
+    for j, c in enumerate(chords):
+        measured = np.linalg.norm(f[3 + j] - f[0] - c * df, axis=-1).max(axis=0)
+        assert np.all(measured <= bounds.hessian * c**2 / 2), (c, measured, bounds.hessian)
+    assert np.all(np.linalg.norm(df, axis=-1).max(axis=0) <= bounds.lipschitz)
+    mid = start + chords[1] * v
+    g = _grasp(FAST, np.concatenate([start, mid, mid + chords[1] * v]), times)
+    g = g.reshape(3, len(xi), len(times), 3)
+    second = np.linalg.norm(g[0] + g[2] - 2 * g[1], axis=-1).max(axis=0) / chords[1] ** 2
+    assert second.max() > np.linalg.norm(GRASP) * (cap_curvature(rho) + 1.0)
+    assert np.all(second <= bounds.hessian), (second, bounds.hessian)
+
+
+@pytest.mark.slow
+def test_a_long_turn_s_tube_holds_dense_independent_realisations():
+    # 0.3 rad/s over 60 s, 250 boundary samples (refused with Gronwall's constants alone):
+    # the sphere cells' constants certify it. 10^4 solve_ivp realisations, half on the ball's
+    # sphere, 2000 of those at the holes between the boundary samples (the facet normals of
+    # their cover's hull, the points farthest from every sample), never outside at any of the
+    # 61 times; the bare hull misses them (a pad of 0 would be caught).
+    from scipy.spatial import ConvexHull
+
+    from rgocp.geometry.covers import sphere_cover
+
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    rho = 0.17
+    ball = GeodesicBall(np.eye(3), rho)
+    times = np.arange(0.0, 61.0, 1.0)
+    tube = lifted_tube(body, ball, times, GRASP, samples=250)
+    assert tube.orientation_bound == "cap_grid"
+    assert tube.pad[-1] < 0.2 * np.linalg.norm(GRASP)
+    points = grasp_realisations(body, ball, GRASP, 8_000, 29, times)
+    holes = ConvexHull(sphere_cover(250)[0]).equations[:, :3]
+    holes = rho * holes / np.linalg.norm(holes, axis=1, keepdims=True)
+    holes = holes[np.random.default_rng(31).permutation(len(holes))[:2000]]
+    holes = np.concatenate([holes, -holes])[:2000]
+    R0 = Rotation.from_rotvec(holes).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, FAST), times)
+    points = np.concatenate([points, R @ GRASP])
+    miss = support_miss(tube, points)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    for i in range(len(times)):
+        assert np.all(tube.target_set(i).contains(points[:, i], 1e-12)), i
+    assert miss[-1] > 0
+
+
 def test_beyond_the_turn_limit_the_grid_is_not_tried():
-    # 0.3 rad/s over 60 s turns 18 rad > CAP_MAX_TURN: Gronwall's constants alone, refused at
-    # 250 samples as before (the grid's envelopes outgrow them there), without the grid's cost.
+    # 0.3 rad/s over 70 s turns 21 rad > CAP_MAX_TURN: Gronwall's constants alone, refused at
+    # 250 samples as before, without the grid's cost.
     body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
     with pytest.raises(InvalidInputError, match="raise `samples`") as info:
-        lifted_tube(body, GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 61.0, 2.0), GRASP)
+        lifted_tube(body, GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 71.0, 2.0), GRASP)
     assert "body-rate grid" not in str(info.value)
-    assert 0.3 * 60 > CAP_MAX_TURN
+    assert 0.3 * 70 > CAP_MAX_TURN >= 0.3 * 60
+
+
+def test_the_sphere_grid_covers_the_cap_within_its_radius_with_a_second_order_normal_part():
+    # Steps 1 and 2: 2e4 body rates of the cap (half on its rim, some at the centres of the
+    # grid's squares' corners, the holes), each within delta_V of its nearest grid point, the
+    # offset's part along the grid point's normal within delta_V^2 / (2 |w0|); a covering
+    # radius of 0.9 delta_V is exceeded (the check can fail).
+    rng = np.random.default_rng(11)
+    v0 = Rotation.from_rotvec([0.3, -0.2, 0.5]).apply([0.1, 0.25, -0.15])
+    speed, rho, delta = float(np.linalg.norm(v0)), 0.4, 0.01
+    spacing = np.sqrt(2.0) * delta / speed
+    grid = cap_grid_points(v0, _disk_grid(rho, spacing))
+    # Independent cap points: v0 turned by angle <= rho about axes normal to v0 (scipy).
+    n = 20_000
+    axis = np.cross(v0, rng.normal(size=(n, 3)))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = rho * np.sqrt(rng.random(n))
+    angle[: n // 2] = rho
+    points = Rotation.from_rotvec(axis * angle[:, None]).apply(v0)
+    # The holes: the corners of the grid's squares (farthest from their grid points).
+    corners = _disk_grid(rho, spacing) + spacing / 2
+    holes = cap_grid_points(v0, corners[np.linalg.norm(corners, axis=1) <= rho])
+    points = np.concatenate([points, holes])
+    gaps = np.linalg.norm(points[:, None] - grid[None], axis=-1)
+    nearest = gaps.argmin(axis=1)
+    assert np.allclose(np.linalg.norm(grid, axis=1), speed)
+    assert gaps.min(axis=1).max() <= delta, gaps.min(axis=1).max()
+    assert gaps.min(axis=1).max() > 0.9 * delta
+    offset = points - grid[nearest]
+    normal = np.abs(np.einsum("ki,ki->k", offset, grid[nearest])) / speed
+    assert np.all(normal <= delta**2 / (2 * speed) * (1 + 1e-9))
 
 
 def test_a_small_gronwall_pad_skips_the_grid_and_the_option_is_checked():

@@ -53,7 +53,11 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    of these and the bounds of :mod:`~rgocp.reach.world_orientation` (the computed motions of a
    grid over the body rates ``R0(xi)^T w0`` with Volterra envelopes on its cells; both bound
    the same derivatives on the whole ball), which also certify rank two (step 6) where their
-   floor is positive.
+   floor is positive. Those constants do not depend on the samples: where they hold but rank
+   two is not certified at the last time and the interior case (``H delta_B^2 / 2``) exceeds
+   the boundary one, the tube is built again on the closed form's denser interior cover
+   (``ceil(rho / c_b) - 1`` shells at full density, so ``delta_B`` near ``c_b``) with the same
+   constants, and the smaller pad at the last time is kept (both are certificates).
 4. **The maximiser.** For a unit ``a`` let ``xi*`` maximise ``phi(xi) = a.f(xi)`` over the closed
    ball (compact). By the KKT conditions either ``grad phi(xi*) = 0`` (interior, or a boundary
    point with zero gradient), or ``|xi*| = rho`` and ``grad phi(xi*) = lambda xi*/rho`` with
@@ -139,7 +143,7 @@ from .local_bounds import local_pad
 from .matrix_norms import largest_singular_value
 from .matrix_norms import singular_extremes as _singular_extremes
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
-from .world_orientation import cap_orientation_bounds
+from .world_orientation import CapBounds, cap_orientation_bounds
 from .world_rates import world_rate_pad
 
 __all__ = [
@@ -167,10 +171,10 @@ LOCAL_MAX_TURN = 5.0
 #: With an exact world-frame rate, the body-rate grid of :mod:`~rgocp.reach.world_orientation`
 #: is not tried where the body turns more than this over the horizon, rad (``|omega| T``):
 #: measured at 0.3 rad/s about the intermediate axis of the paper's body, 250 samples, its
-#: constants lowered the pad from 71 to 21 mm at 20 s (6 rad) and from 208 to 38 mm at 30 s
-#: (9 rad), but at 60 s (18 rad) its cells' Volterra envelopes outgrow Gronwall's gain (``H``
-#: 1.9e4 m/rad^2, rank two not certified) after 46 s of computing.
-CAP_MAX_TURN = 12.0
+#: cells on the sphere of body rates (tangent and normal blocks) certify 60 s (18 rad, refused
+#: with Gronwall's constants alone); beyond that their cost (tens of seconds at 18 rad) grows
+#: with the number of split cells.
+CAP_MAX_TURN = 20.0
 
 #: The rate ball's cover ``(shells, points)`` when ``omega_cover`` is not given, per frame of
 #: the rate (see :func:`lifted_tube`).
@@ -400,6 +404,7 @@ def lifted_tube(
     rate_term: Literal["auto", "gronwall"] = "auto",
     orientation_term: Literal["auto", "gronwall"] = "auto",
     _inertia_cell: tuple[np.ndarray, ...] | None = None,
+    _cap_bounds: CapBounds | None = None,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
 
@@ -531,15 +536,20 @@ def lifted_tube(
         rates ``R0(xi)^T w0``) where the Gronwall pad exceeds :data:`GRONWALL_ENOUGH` of
         ``|r|`` and the body turns at most :data:`CAP_MAX_TURN` over the horizon, and takes
         the smaller of each at each time (:attr:`LiftedTube.orientation_bound` says whether
-        they lowered the pad at the last time); ``"gronwall"`` keeps Gronwall's alone (the
-        online re-plans' budget: the grid costs seconds; 0.3 rad/s over 30 s, its cells split
-        for rank two, 5.1-5.6 s against Gronwall's 0.05 s on a quiet machine).
+        they lowered the pad at the last time; where rank two is still not certified the
+        interior is re-covered densely, step 3); ``"gronwall"`` keeps Gronwall's alone (the
+        online re-plans' budget: the grid costs seconds to a minute; see BENCHMARKS.md).
     _inertia_cell : tuple of ndarray, optional
         Internal (the inertia box's Gronwall tubes): principal axes (3, 3) and ``body``'s cell
         ``(lower, upper)`` of principal moments along those axes (``body``'s moments are the
         cell's centre); the Gronwall constants then hold for every inertia of the cell and
         the pad adds the cell drift of :func:`~rgocp.reach.inertia_bounds.cell_drift` at
         every sample.
+    _cap_bounds : CapBounds, optional
+        Internal (the dense re-cover of step 3): the body-rate grid's constants of
+        :func:`~rgocp.reach.world_orientation.cap_orientation_bounds` for this body, ball,
+        times and grasp point, used instead of computing them; the interior is then covered
+        at full density.
 
     Returns
     -------
@@ -628,13 +638,17 @@ def lifted_tube(
 
     rho = orientation.radius
     chord = float(2.0 * rho * np.sin(sphere_cover(samples)[1] / 2.0))
+    default_shells = interior_shells is None
+    # A dense interior (the closed form's) where the body-rate grid's constants hold but
+    # rank two does not (_cap_bounds given: see the densify step below).
+    dense = closed or _cap_bounds is not None
     if interior_shells is None:
-        if closed:
+        if dense:
             interior_shells = max(1, int(np.ceil(rho / chord)) - 1)
         else:
             interior_shells = _default_interior_shells(samples)
     interior_shells = as_positive_int(interior_shells, "interior_shells")
-    density = 1.0 if closed else _INTERIOR_DENSITY
+    density = 1.0 if dense else _INTERIOR_DENSITY
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
     counts = [max(4, int(np.ceil(density * samples * s * s))) for s in radii[:-1]]
     unit, unit_radius = ball_cover(interior_shells + 1, [*counts, samples], radii=radii)
@@ -842,7 +856,8 @@ def lifted_tube(
             rank_two = rank_two | (world.orientation_floor > 0)
     orientation_bound = "gronwall"
     cap = None
-    if (
+    densify = False
+    if _cap_bounds is not None or (
         body.omega_frame == "world"
         and body.omega_radius == 0
         and np.any(body.omega)
@@ -859,7 +874,7 @@ def lifted_tube(
         # case is not certified and the interior bound exceeds the boundary one: splitting
         # costs tens of seconds (0.3 rad/s, 30 s: 3100 cells, pad 208 -> 38 mm).
         try:
-            cap = cap_orientation_bounds(
+            cap = _cap_bounds or cap_orientation_bounds(
                 body,
                 orientation.center,
                 rho,
@@ -881,6 +896,15 @@ def lifted_tube(
             after = _orientation_pad(boundary_miss, rank_two, jac, without, delta_b, size)
             if after[-1] < before[-1]:
                 orientation_bound = "cap_grid"
+            # Rank two not certified at the last time and the interior case the larger: the
+            # same constants on a denser interior cover (below; they do not depend on it).
+            densify = (
+                _cap_bounds is None
+                and default_shells
+                and order == "second"
+                and not rank_two[-1]
+                and without[-1] > boundary_miss[-1]
+            )
     # H with L_f <= |r| L_P without rank two.
     interior_miss = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
     pad_second = np.maximum(boundary_miss, interior_miss)
@@ -916,6 +940,29 @@ def lifted_tube(
             for s, a, b, ok in zip(use_second, pad_first, pad_second, rank_two, strict=True)
         )
     total = orientation_pad + rate_pad + inertia_term
+    if densify:
+        # Both are certificates: keep the smaller pad at the last time (or the only one).
+        try:
+            denser = lifted_tube(
+                body,
+                orientation,
+                times,
+                r,
+                center=translation,
+                center_radius=center_radius,
+                samples=samples,
+                omega_cover=omega_cover,
+                order=order,
+                sensitivities=sensitivities,
+                bound="gronwall",  # the path this one took
+                rate_term=rate_term,
+                orientation_term=orientation_term,
+                _cap_bounds=cap,
+            )
+        except InvalidInputError:
+            denser = None
+        if denser is not None and (not np.all(total < size) or denser.pad[-1] < pad[-1]):
+            return denser
     if size > 0 and not np.all(total < size):
         worst = int(np.argmax(np.where(np.isnan(total), np.inf, total)))
         if inertia_term[worst] >= orientation_pad[worst] + rate_pad[worst]:

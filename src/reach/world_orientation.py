@@ -12,44 +12,79 @@ The Gronwall constants of :mod:`~rgocp.reach.lifted` (its step 3: ``L_P``, ``K_1
 derivatives of ``f`` by a global gain growing like ``e^{2 beta t}``; on a world rate of 0.3
 rad/s over 60 s that gain refuses the default samples. This module bounds the same derivatives
 by the computed motions of a grid over the body rates that occur, ``{nu(xi)}``, each with the
-Volterra envelopes of :mod:`~rgocp.reach.local_bounds` on its cell (the rate-only motions of
-:mod:`~rgocp.reach.world_rates` with a rate radius of 0), and hands them to steps 4 to 7 of
-:mod:`~rgocp.reach.lifted` unchanged (boundary case, interior case, first-order pad).
+Volterra envelopes of :mod:`~rgocp.reach.local_bounds` on its cell, and hands them to steps 4
+to 7 of :mod:`~rgocp.reach.lifted` unchanged (boundary case, interior case, first-order pad).
+The body rates all have the speed ``|w0|``: the grid lies on that sphere and each cell's
+offsets are split into a tangent block and a normal block of second-order length, so that the
+phase's secular drift with the speed (the direction the envelopes amplify) enters at second
+order only (steps 1 to 3).
 
 Derivation (norms Euclidean and spectral; ``v`` a unit vector of the tangent space):
 
-1. **The body rates.** ``nu(xi) = exp(-hat(xi)) v0``, ``v0 = Ro^T w0``, lies on the cap ``C``
-   of angular radius ``rho`` about ``v0`` on the sphere ``|nu| = |w0|`` (a rotation by
-   ``|xi| <= rho`` turns ``v0`` by at most ``|xi|``), for every ``xi`` of the ball, so on every
-   segment of the ball that steps 5 and 6 of :mod:`~rgocp.reach.lifted` use (the ball is
-   convex). :func:`~rgocp.reach.world_rates.grid_cells` with ``omega_radius = 0`` covers ``C``
-   by cells of radius ``delta_V`` about grid points ``nu_m`` (step 2 of
-   :mod:`~rgocp.reach.world_rates`) and bounds, on each cell, ``q_m >= |Q|`` (``d_e Psi =
-   hat(Q e) Psi``, ``Q`` the spatial Jacobian in ``nu``), ``K_m >= |X[e, e]|`` for unit ``e``
-   (``X[e, e'] = d_e (Q e')``, the quadratic form) and ``lower_m <= sigma_min(I + Q hat(nu))
-   <= |I + Q hat(nu)| <= upper_m`` (steps 3 and 6 there: the variations at ``nu_m`` plus the
-   cell's Volterra envelope ``D_m >= |Q - Q_m|``, Weyl's inequality both ways). Their maxima
-   over ``m`` (``lower``: the minimum) ``q, K, M, lower`` hold on all of ``C``, per time.
-2. **First variation.** With ``E = R0(xi)``, ``d_v E = hat(y) E``, ``y = Ro J_l(xi) v``, ``z =
+1. **The body rates and their cover on the sphere.** ``nu(xi) = exp(-hat(xi)) v0``, ``v0 =
+   Ro^T w0``, lies on the cap ``C`` of angular radius ``rho`` about ``v0`` on the sphere
+   ``|nu| = |w0|`` (a rotation by ``|xi| <= rho`` turns ``v0`` by at most ``|xi|``), for every
+   ``xi`` of the ball, so on every segment of the ball that steps 5 and 6 of
+   :mod:`~rgocp.reach.lifted` use (the ball is convex). Every point of ``C`` is ``c(zeta) =
+   exp(-hat(zeta)) v0`` for some ``zeta`` of the disk ``|zeta| <= rho`` in the plane
+   normal to ``v0`` (a rotation about the normal of the plane of ``v0`` and the point).
+   ``zeta -> c(zeta) / |w0|`` is the exponential map of the unit sphere at ``v0 / |w0|`` (up
+   to a quarter turn of the plane), which is 1-Lipschitz on ``|zeta| < pi`` (in geodesic
+   polar coordinates its metric is ``dr^2 + sin(r)^2 dphi^2 <= dr^2 + r^2 dphi^2``) and a
+   chord is at most its arc: ``|c(zeta) - c(zeta')| <= |w0| |zeta - zeta'|``. A square grid
+   of spacing ``s`` in the plane has every point within ``s / sqrt(2)`` of a grid point, and
+   the grid points with ``|zeta_m| <= rho + s / sqrt(2)`` keep that for the disk; so every
+   point of ``C`` is within ``delta_V = |w0| s / sqrt(2)`` of a grid point ``nu_m =
+   c(zeta_m)`` *on the sphere*. A cell can be split: the square of side ``s`` about
+   ``zeta_m`` is the union of four squares of side ``s / 2`` about ``zeta_m + s (+-1, +-1) /
+   4`` (the children, covering radius ``delta_V / 2``); those with ``|zeta| <= rho + (s / 2)
+   / sqrt(2)`` replace the cell.
+2. **Tangent and normal blocks.** Let ``n_m = nu_m / |w0|`` and ``t1, t2`` complete an
+   orthonormal frame ``B_m``. A point ``nu`` of ``C`` within ``delta_V`` of ``nu_m`` is
+   ``nu_m + B_T a + n_m b`` with ``|a| <= |nu - nu_m| <= delta_V`` and, both on the sphere
+   (``2 nu_m.(nu - nu_m) + |nu - nu_m|^2 = 0``), ``|b| = |nu - nu_m|^2 / (2 |w0|) <=
+   delta_V^2 / (2 |w0|)``: the cell lies in the box of block lengths ``(delta_V, delta_V^2 /
+   (2 |w0|))`` (convex, so the segments from ``nu_m`` stay in it). The motions ``Psi(t; nu_m
+   + B_m u)`` are the rate-only motions of :mod:`~rgocp.reach.local_bounds` (its step 8a:
+   ``R0 = I``, ``h = J nu``, ``P0 = 0``, ``X0 = 0``, ``DK = 0``) with ``K = J B_m``: its steps 1
+   to 6, with these two blocks, bound on the cell, per time, ``q_T >= |Q B_T|``, ``q_N >= |Q
+   n_m|`` (``d_e Psi = hat(Q e) Psi``, ``Q`` the spatial Jacobian in ``nu``), the change
+   ``D_T >= |(Q - Q_m) B_T|``, ``D_N >= |(Q - Q_m) n_m|`` and the block quadratic forms
+   ``K_TT, K_TN, K_NN`` of ``X[e, e'] = d_e (Q e')`` (``|X[a, a]| <= K_TT |a|^2`` for ``a`` in
+   the tangent block, ``|X[a, b] + X[b, a]| <= 2 K_TN |a| |b|``, ``|X[b, b]| <= K_NN |b|^2``).
+   The normal block's length is of second order: the secular drift of the phase with the
+   speed ``|nu|`` (``|Q n| ~ t``), which the cube cells of :mod:`~rgocp.reach.world_rates`
+   feed into every forcing term at first order, enters the envelopes only at second order.
+3. **The cell's constants.** For a unit ``v = B_T a + n_m b`` (``|a|^2 + b^2 = 1``), ``|Q v|
+   <= q := sqrt(q_T^2 + q_N^2)``. Every ``e`` that step 5 below needs is normal to its ``nu``
+   (``e = hat(nu) z``), so its normal component is ``|e.n_m| = |e.(n_m - nu / |w0|)| <=
+   sigma |e|``, ``sigma = delta_V / |w0|``, and ``|X[e, e]| <= K_e |e|^2`` with ``K_e = K_TT
+   + 2 sigma K_TN + sigma^2 K_NN``. ``|Q hat(nu) - Q_m hat(nu_m)| <= |(Q - Q_m) hat(nu)| +
+   |Q_m| delta_V`` and ``hat(nu) z`` is normal to ``nu``, so ``|(Q - Q_m) hat(nu)| <= |w0|
+   (D_T + sigma D_N)``; with the computed ``I + Q_m hat(nu_m)`` (:mod:`~rgocp.reach.matrix_norms`
+   bounds, the integrator's allowance) and Weyl's inequality both ways, ``lower_m <=
+   sigma_min(I + Q hat(nu)) <= |I + Q hat(nu)| <= upper_m`` on the cell. The maxima over the
+   cells (``lower``: the minimum) ``q, K_e, M, lower`` hold on all of ``C``, per time.
+4. **First variation.** With ``E = R0(xi)``, ``d_v E = hat(y) E``, ``y = Ro J_l(xi) v``, ``z =
    E^T y = J_r(xi) v`` (``J_l = exp(hat(xi)) J_r``), ``d_v nu = -E^T hat(y) w0 = hat(nu) z``,
    and ``E hat(s) Psi = hat(E s) E Psi``, the spatial Jacobian of ``R = E Psi`` in ``xi`` is
    ``P v = E (I + Q hat(nu)) z``. ``|z| <= |J_r| |v| <= 1``, so ``|P| <= M =: L_P`` and
    ``|Df| <= |r| M =: L_f`` (``Df v = (P v) x R r``).
-3. **Second variation along a line** (``xi + s v``; Taylor's formula in steps 5 and 6 needs only
-   this quadratic form). Write ``P v = E w``, ``w = z + Q(nu) hat(nu) z``. Then
-   ``d_v (P v) = hat(y) E w + E d_v w`` and, with ``e = d_v nu = hat(nu) z``,
-   ``d_v w = (I + Q hat(nu)) d_v z + X[e, e] + Q hat(e) z`` (the argument of ``Q`` moves by
-   ``e`` and ``hat(nu) z = e``). Bounds: ``|hat(y) E w| <= |y| |w| <= M``; ``|d_v z| = |d_v
-   (J_l(-xi) v)| <= kappa = rho / 6 + rho^2 / 24``
-   (:func:`~rgocp.reach.attitude_bounds.cap_curvature`, at ``-xi``, also in the ball);
-   ``|e| <= |nu| = |w0|``, so ``|X[e, e]| <= K |w0|^2`` and ``|Q hat(e) z| <= q |w0|``.
-   Hence ``|d_v (P v)| <= K_xi := M (1 + kappa) + K |w0|^2 + q |w0|``, and with ``D^2 f [v, v]
-   = d_v (P v) x R r + P v x (P v x R r)``, ``|D^2 f [v, v]| <= H := |r| (K_xi + M^2)``.
-4. **Rank two.** ``P = E (I + Q hat(nu)) E^T Ro J_l(xi)`` has ``sigma_min(P) >= lower
+5. **Second variation along a line** (``xi + s v``; Taylor's formula in steps 5 and 6 of
+   :mod:`~rgocp.reach.lifted` needs only this quadratic form). Write ``P v = E w``, ``w = z +
+   Q(nu) hat(nu) z``. Then ``d_v (P v) = hat(y) E w + E d_v w`` and, with ``e = d_v nu =
+   hat(nu) z`` (normal to ``nu``), ``d_v w = (I + Q hat(nu)) d_v z + X[e, e] + Q hat(e) z``
+   (the argument of ``Q`` moves by ``e`` and ``hat(nu) z = e``). Bounds: ``|hat(y) E w| <=
+   |y| |w| <= M``; ``|d_v z| = |d_v (J_l(-xi) v)| <= kappa = rho / 6 + rho^2 / 24``
+   (:func:`~rgocp.reach.attitude_bounds.cap_curvature`, at ``-xi``, also in the ball); ``|e|
+   <= |nu| = |w0|``, so ``|X[e, e]| <= K_e |w0|^2`` and ``|Q hat(e) z| <= q |w0|``. Hence
+   ``|d_v (P v)| <= K_xi := M (1 + kappa) + K_e |w0|^2 + q |w0|``, and with ``D^2 f [v, v] =
+   d_v (P v) x R r + P v x (P v x R r)``, ``|D^2 f [v, v]| <= H := |r| (K_xi + M^2)``.
+6. **Rank two.** ``P = E (I + Q hat(nu)) E^T Ro J_l(xi)`` has ``sigma_min(P) >= lower
    sinc(rho / 2)`` (``sigma_min(J_l(xi)) = sinc(|xi| / 2)``), :attr:`CapBounds.floor`: where it
    is positive ``P(xi*)`` is invertible at every orientation, the rank-two interior case of
    :mod:`~rgocp.reach.lifted` (step 6) holds.
-5. **Use** (:func:`~rgocp.reach.lifted.lifted_tube`): ``L_P``, ``L_f`` and ``H`` enter steps 4
+7. **Use** (:func:`~rgocp.reach.lifted.lifted_tube`): ``L_P``, ``L_f`` and ``H`` enter steps 4
    to 7 of :mod:`~rgocp.reach.lifted` in place of Gronwall's where smaller, per time: both are
    bounds of the same derivatives over the whole ball, so their minimum is one too; the pads
    follow: boundary ``(L_f / rho + H) c_b^2 / 2``, interior ``|r| (L_P delta_B)^2 / 2`` (rank
@@ -57,28 +92,34 @@ Derivation (norms Euclidean and spectral; ``v`` a unit vector of the tangent spa
    envelopes is exact, and those are of first order in ``delta_V``: the pad is of second order
    in the cover's chord with constants that follow the computed motions.
 
-Measured (the paper's body ``J = (29.2, 30, 38.4)``, world rate 0.3 rad/s about its
-intermediate axis, ``rho = 0.17``, grasp ``(1, 0, 0)``, 250 boundary samples; ``python -m
-rgocp.bench hard``): over 30 s the cells' bounds at ``delta_V = 0.0077`` give ``M = 4.9``
-against the samples' computed ``|P| <= 3.9``, ``H = 129`` against Gronwall's 171, and the
-rank-two floor is negative at 30 s; split twice where it is not positive (3100 cells,
-``delta_V = 0.0019``) the floor is positive at every time and ``H = 74``, so the interior case
-becomes the rank-two one and the pad falls from 208 to 38 mm (R_delta 1.43x -> 1.08x its limit)
-at a cost of 5.1 to 5.6 s (``scenario.build``, quiet machine; Gronwall's 0.05 s). At 60 s the
-same cells give ``M = 85`` (computed ``|P| <= 7.8``), ``H = 1.9e4`` (Gronwall's constants are
-smaller there) and a floor of -77: the envelopes of the cells' deviations, which integrate
-norms of a forcing that rotates with the motion, grow faster than the motion's own variations
-(``|X|`` 924 at the grid points at 60 s, its envelope 2100 at ``delta_V = 5e-4`` and 9800 at
-``2e-3``), so :func:`~rgocp.reach.lifted.lifted_tube` does not try the grid beyond
-:data:`~rgocp.reach.lifted.CAP_MAX_TURN` radians turned over the horizon.
+Why the envelopes grew on cube cells (measured on one grid point, 0.3 rad/s about the
+intermediate axis of ``J = (29.2, 30, 38.4)``, 60 s, a 3-D cell of radius ``delta``): the
+computed ``|Q_m| = t`` (60 at 60 s) is the phase drift with the speed, and the envelope of
+``X``'s change, whose forcing carries the orientation gap ``theta <= |Q| delta`` times
+``|Q|^2`` (the commutator terms of :mod:`~rgocp.reach.local_bounds`, step 5), reached ``K =
+8660`` against the computed ``|X_m| = 821`` (true maximum on the cell 837) at ``delta =
+0.0019``, 1990 at ``5e-4``, 1080 at ``1.25e-4``: first order in ``delta`` with a constant ten
+times the truth's, so refining the cube cells would need about 10^6 of them. The kernel
+``|Phi_k(t, s)|`` is only 6 at 60 s and ``exp(beta dt)`` 1.04 per second: neither is the
+cause. On the sphere's cells (steps 1 and 2, the drift's direction of length ``delta_V^2 / (2
+|w0|)``) the tangent block's ``K_TT`` is 1210 against the computed 361 at ``0.0019`` and 522 at
+``5e-4``, and ``D_T`` 2.3 against 18.
+
+Measured (``python -m rgocp.bench hard``, the same target, ``rho = 0.17``, grasp ``(1, 0,
+0)``, 250 boundary samples): see BENCHMARKS.md; over 60 s the default cover (97 cells of
+``delta_V = 0.0077``, split where needed) gives ``M`` within a few per cent of the computed
+``|P| <= 7.8`` and ``H`` about 160 m/rad^2 at 60 s.
 
 Where it fails: a cell's Volterra check fails (the cell is too large for the motion); such
-cells are split into eight (step 2 of :mod:`~rgocp.reach.world_rates`), up to
-:data:`SPLIT_LEVELS` times, and where a check still fails the constants are infinite from that
-time on: the caller keeps Gronwall's there
-(and refuses, as before, only where Gronwall's pad reaches ``|r|`` too). The variations failing
-to integrate is an :class:`~rgocp.InvalidInputError`, upon which the caller keeps Gronwall's
-constants. Assumptions: the inertia is exact, the rate exact and in the world frame, the
+cells are split into four (step 1), up to :data:`SPLIT_LEVELS` times, and, with ``split``, so
+are the cells whose rank-two lower bound is not positive at some time while the computed
+``sigma_min(I + Q_m hat(nu_m))`` at their grid point is (a cell whose own point is singular
+cannot be helped by splitting). Where a check still fails the constants are infinite from that
+time on: the caller keeps Gronwall's there (and refuses, as before, only where Gronwall's pad
+reaches ``|r|`` too); where the floor stays non-positive the interior case keeps its
+second-order bound ``H delta_B^2 / 2`` (no refusal). The variations failing to integrate is
+an :class:`~rgocp.InvalidInputError`, upon which the caller keeps Gronwall's constants.
+Assumptions: the inertia is exact, the rate exact and in the world frame, ``rho < pi``, the
 integrator's error within the allowances of :mod:`~rgocp.reach.local_bounds`.
 """
 
@@ -89,29 +130,180 @@ from typing import NamedTuple
 import numpy as np
 
 from ..dynamics import RigidBody
+from ..geometry import so3
 from .attitude_bounds import cap_curvature
-from .world_rates import grid_cells
+from .local_bounds import (
+    _ABSOLUTE_ALLOWANCE,
+    RELATIVE_ALLOWANCE,
+    _block_norms,
+    _Constants,
+    _envelopes,
+    sample_variations,
+)
+from .matrix_norms import singular_extremes
 
-__all__ = ["CAP_GRID_FRACTION", "SPLIT_LEVELS", "CapBounds", "cap_orientation_bounds"]
+__all__ = [
+    "CAP_GRID_FRACTION",
+    "SPLIT_LEVELS",
+    "CapBounds",
+    "cap_grid_points",
+    "cap_orientation_bounds",
+]
 
 #: The grid's covering radius ``delta_V`` as a fraction of the cap's angular extent times the
 #: speed, ``|w0| rho``, when not given (step 1).
 CAP_GRID_FRACTION = 0.15
 
-#: How many times a cell whose Volterra check fails is split (step 1).
-SPLIT_LEVELS = 2
+#: How many times a cell whose check fails is split (step 1; only the failing cells are).
+SPLIT_LEVELS = 3
+
+#: The four children of a square cell (step 1): centres at +-1/4 of the spacing.
+_CHILDREN = np.array([[-0.25, -0.25], [-0.25, 0.25], [0.25, -0.25], [0.25, 0.25]])
+
+#: Input columns of the tangent and normal blocks in the three-wide layout of local_bounds
+#: (``t1, t2, 0 | n, 0, 0``; the zero columns carry no variation).
+_COLUMNS = [0, 1, 3]
 
 
 class CapBounds(NamedTuple):
     """Bounds of :func:`cap_orientation_bounds` per time over the whole orientation ball."""
 
-    jacobian: np.ndarray  # (T,) L_P = M >= |P|, rad per rad (step 2)
+    jacobian: np.ndarray  # (T,) L_P = M >= |P|, rad per rad (step 4)
     lipschitz: np.ndarray  # (T,) L_f = |r| M, m per rad
-    curvature: np.ndarray  # (T,) K_xi, rad per rad^2 (step 3)
+    curvature: np.ndarray  # (T,) K_xi, rad per rad^2 (step 5)
     hessian: np.ndarray  # (T,) H, m per rad^2
-    floor: np.ndarray  # (T,) lower bound of sigma_min(P) (step 4)
+    floor: np.ndarray  # (T,) lower bound of sigma_min(P) (step 6)
     grid: int  # cells used (grid points, split ones replaced by their children)
-    grid_radius: float  # delta_V, rad/s
+    grid_radius: float  # delta_V of the coarsest cells, rad/s
+
+
+def _plane(v0: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (2, 3) of the plane normal to ``v0``."""
+    n = v0 / np.linalg.norm(v0)
+    a1 = np.cross(n, np.eye(3)[np.argmin(np.abs(n))])
+    a1 /= np.linalg.norm(a1)
+    return np.stack([a1, np.cross(n, a1)])
+
+
+def cap_grid_points(v0: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+    """Step 1: ``c(zeta) = exp(-hat(zeta)) v0`` (M, 3), rad/s, for plane points ``zeta`` (M, 2)
+    in the basis :func:`_plane` of the plane normal to ``v0``."""
+    return so3._exp(-(zeta @ _plane(v0))) @ v0
+
+
+def _disk_grid(rho: float, spacing: float) -> np.ndarray:
+    """Step 1: square grid points (M, 2) of ``spacing`` covering the disk ``|zeta| <= rho``."""
+    n = int(np.ceil(rho / spacing)) + 1
+    axis = spacing * np.arange(-n, n + 1)
+    grid = np.stack(np.meshgrid(axis, axis, indexing="ij"), -1).reshape(-1, 2)
+    return grid[_in_reach(grid, rho, spacing)]
+
+
+def _in_reach(zeta: np.ndarray, rho: float, spacing: float) -> np.ndarray:
+    """Squares of side ``spacing`` about ``zeta`` that may meet the disk (one too many is safe)."""
+    return np.linalg.norm(zeta, axis=1) <= (rho + spacing / np.sqrt(2.0)) * (1 + 1e-9)
+
+
+def _sphere_cells(
+    body: RigidBody,
+    v0: np.ndarray,
+    zeta: np.ndarray,
+    spacing: float,
+    times: np.ndarray,
+    grasp: np.ndarray,
+) -> tuple[np.ndarray, ...]:
+    """Steps 2 and 3 on the cells of ``zeta`` (M, 2): ``q, K_e, lower, upper, smin`` (M, T),
+    infinite (``lower``: ``-inf``) where a check failed; ``smin`` is the computed lower bound
+    of ``sigma_min(I + Q_m hat(nu_m))`` at the grid points."""
+    speed = float(np.linalg.norm(v0))
+    size = float(np.linalg.norm(grasp))
+    delta = speed * spacing / np.sqrt(2.0)
+    nu = cap_grid_points(v0, zeta)
+    count, J = len(nu), body.inertia
+    normal = nu / np.linalg.norm(nu, axis=1, keepdims=True)
+    t1 = _plane(v0)[0] - (normal @ _plane(v0)[0])[:, None] * normal
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    frame = np.stack([t1, np.cross(normal, t1), normal], -1)  # B_m, columns t1, t2, n
+    var = sample_variations(
+        J,
+        np.broadcast_to(np.eye(3), (count, 3, 3)).copy(),
+        nu @ J.T,
+        J @ frame,
+        np.zeros((count, 3, 3)),
+        np.zeros((count, 3, 3, 3)),
+        np.zeros((count, 3, 3, 3)),
+        times,
+    )
+    # The two blocks in local_bounds' three-wide layout (a zero column stays zero).
+    P = np.zeros((*var.P.shape[:-1], 6))
+    P[..., _COLUMNS] = var.P
+    X = np.zeros((*var.X.shape[:-2], 6, 6))
+    X[..., np.array(_COLUMNS)[:, None], np.array(_COLUMNS)[None]] = var.X
+    K = np.zeros((count, 3, 6))
+    K[..., _COLUMNS] = var.K
+    blocks = var._replace(P=P, X=X, K=K)
+    moments = body.principal_moments
+    constants = _Constants(
+        float(moments.min()),
+        1.0 / float(moments.min()) - 1.0 / float(moments.max()),
+        np.zeros((2, 2)),
+        np.zeros((2, 2, 2)),
+        np.zeros(2),
+        0.0,
+    )
+    norms = _block_norms(blocks, [slice(0, 3), slice(3, 6)], size, grasp)
+    lengths = np.array([delta, delta**2 / (2.0 * speed)])
+    q, _, quad, _, D = _envelopes(blocks, norms, constants, times, lengths, size)
+    sigma = delta / speed
+    with np.errstate(invalid="ignore"):
+        q_full = np.hypot(q[..., 0], q[..., 1])
+        k_e = quad[..., 0, 0] + 2.0 * sigma * quad[..., 0, 1] + sigma**2 * quad[..., 1, 1]
+        # Step 3: the computed I + Q_m hat(nu_m) (Q_m = P B_m^T), less the cell's change.
+        Q = var.P @ np.swapaxes(frame, 1, 2)[:, None]
+        big, small = singular_extremes(np.eye(3) + Q @ so3._hat(nu)[:, None])
+        small = small * (1 - RELATIVE_ALLOWANCE) - _ABSOLUTE_ALLOWANCE
+        change = speed * (D[..., 0] + sigma * D[..., 1])
+        change = change + np.hypot(norms["P"][..., 0], norms["P"][..., 1]) * delta
+        lower = small - change
+        upper = big * (1 + RELATIVE_ALLOWANCE) + _ABSOLUTE_ALLOWANCE + change
+    lower = np.where(np.isnan(lower), -np.inf, lower)
+    upper = np.where(np.isnan(upper), np.inf, upper)
+    q_full = np.where(np.isnan(q_full), np.inf, q_full)
+    k_e = np.where(np.isnan(k_e), np.inf, k_e)
+    return q_full, k_e, lower, upper, small
+
+
+def _split_cells(
+    body: RigidBody,
+    v0: np.ndarray,
+    rho: float,
+    spacing: float,
+    times: np.ndarray,
+    grasp: np.ndarray,
+    split: bool,
+    levels: int,
+) -> tuple[np.ndarray, ...]:
+    """Steps 1 to 3 on the disk grid, failing cells split up to ``levels`` times: the four
+    bounds of :func:`_sphere_cells` per cell (M, T), the cells covering ``C``."""
+    zeta = _disk_grid(rho, spacing)
+    cells = _sphere_cells(body, v0, zeta, spacing, times, grasp)
+    kept = []
+    for level in range(levels + 1):
+        failing = ~np.all(np.isfinite(cells[3]), axis=1)
+        if split:
+            # Splitting helps only where the grid point's own floor is positive.
+            failing |= (cells[2].min(axis=1) <= 0) & (cells[4].min(axis=1) > 0)
+        if level == levels or not np.any(failing):
+            kept.append(cells[:4])
+            break
+        kept.append(tuple(x[~failing] for x in cells[:4]))
+        children = (zeta[failing][:, None] + spacing * _CHILDREN).reshape(-1, 2)
+        spacing = spacing / 2
+        zeta = children[_in_reach(children, rho, spacing)]
+        if len(zeta) == 0:  # no child meets the disk: the kept cells cover it
+            break
+        cells = _sphere_cells(body, v0, zeta, spacing, times, grasp)
+    return tuple(np.concatenate(parts) for parts in zip(*kept, strict=True))
 
 
 def cap_orientation_bounds(
@@ -124,7 +316,7 @@ def cap_orientation_bounds(
     grid_radius: float | None = None,
     split: bool = False,
 ) -> CapBounds:
-    """Steps 1 to 4 of the module docstring: derivative bounds of ``xi -> f(xi)`` per time.
+    """Steps 1 to 6 of the module docstring: derivative bounds of ``xi -> f(xi)`` per time.
 
     Parameters
     ----------
@@ -133,15 +325,16 @@ def cap_orientation_bounds(
     orientation_center : ndarray, shape (3, 3)
         ``Ro``.
     rho : float
-        Orientation radius, rad.
+        Orientation radius, rad (``0 < rho < pi``).
     times : ndarray, shape (T,)
         s, from 0.
     grasp_point : ndarray, shape (3,)
         Body frame, m.
     grid_radius : float, optional
-        ``delta_V``, rad/s; default :data:`CAP_GRID_FRACTION` times ``|w0| rho``.
+        ``delta_V`` of the coarsest cells, rad/s; default :data:`CAP_GRID_FRACTION` times
+        ``|w0| rho``.
     split : bool, optional
-        Also split the cells whose rank-two lower bound (step 4) is not positive at some time
+        Also split the cells whose rank-two lower bound (step 6) is not positive at some time
         (cells whose Volterra check failed are split in any case).
 
     Returns
@@ -152,18 +345,22 @@ def cap_orientation_bounds(
     if body.omega_frame != "world" or body.omega_radius != 0:
         raise ValueError("cap_orientation_bounds needs an exact world-frame rate")
     speed = float(np.linalg.norm(body.omega))
-    if speed == 0 or rho <= 0:
-        raise ValueError("cap_orientation_bounds needs a non-zero rate and orientation radius")
+    if speed == 0 or not 0 < rho < np.pi:
+        raise ValueError(
+            "cap_orientation_bounds needs a non-zero rate and an orientation radius in (0, pi)"
+        )
     times = np.asarray(times, float)
     size = float(np.linalg.norm(grasp_point))
     delta_v = CAP_GRID_FRACTION * speed * rho if grid_radius is None else float(grid_radius)
     v0 = orientation_center.T @ body.omega
-    cells = grid_cells(body, v0, rho, 0.0, delta_v, times, grasp_point, split, SPLIT_LEVELS)
-    q, _, K, _, lower, upper = cells
+    spacing = np.sqrt(2.0) * delta_v / speed
+    q, K, lower, upper = _split_cells(
+        body, v0, rho, spacing, times, grasp_point, split, SPLIT_LEVELS
+    )
     count = len(q)
     q, K, M = q.max(axis=0), K.max(axis=0), upper.max(axis=0)
-    curvature = M * (1.0 + cap_curvature(rho)) + K * speed**2 + q * speed
     with np.errstate(invalid="ignore"):
+        curvature = M * (1.0 + cap_curvature(rho)) + K * speed**2 + q * speed
         hessian = size * (curvature + M**2)
     floor = lower.min(axis=0) * np.sinc(rho / (2 * np.pi))
     # A failed check is infinite from its time on (local_bounds, step 6).

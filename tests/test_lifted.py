@@ -271,7 +271,7 @@ def test_refusals_name_the_failing_bound_and_the_scenario_keys():
 
     # The orientation pad fails: the keys to change are the sample count and the radius.
     data = scenario.resolve(
-        {"target": {"omega": [0.0, 0.3, 0.0], "samples": 30}, "chaser": {"N": 60}}
+        {"target": {"omega": [0.0, 0.3, 0.0], "samples": 30}, "chaser": {"N": 70}}
     )
     with pytest.raises(InvalidInputError) as info:
         scenario.build(data)

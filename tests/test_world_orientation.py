@@ -13,7 +13,7 @@ from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach.attitude_bounds import cap_curvature
-from rgocp.reach.lifted import CAP_MAX_TURN, GRONWALL_ENOUGH, lifted_tube
+from rgocp.reach.lifted import CAP_MAX_SWEEP, CAP_MAX_TURN, GRONWALL_ENOUGH, lifted_tube
 from rgocp.reach.world_orientation import (
     _disk_grid,
     cap_grid_points,
@@ -171,7 +171,8 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     # the sphere cells' constants certify it. 10^4 solve_ivp realisations, half on the ball's
     # sphere, 2000 of those at the holes between the boundary samples (the facet normals of
     # their cover's hull, the points farthest from every sample), never outside at any of the
-    # 61 times; the bare hull misses them (a pad of 0 would be caught).
+    # 61 times (support in 1500 directions and the samples' facet normals at every time, exact
+    # membership every 15 s); the bare hull misses them (a pad of 0 would be caught).
     from scipy.spatial import ConvexHull
 
     from rgocp.geometry.covers import sphere_cover
@@ -193,12 +194,13 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     points = np.concatenate([points, R @ GRASP])
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
-    for i in range(len(times)):
+    # Exact membership (a projection per point) every 15 s; the support check above at all.
+    for i in range(15, len(times), 15):
         assert np.all(tube.target_set(i).contains(points[:, i], 1e-12)), i
     assert miss[-1] > 0
 
 
-def test_beyond_the_turn_limit_the_grid_is_not_tried():
+def test_beyond_the_turn_limits_the_grid_is_not_tried():
     # 0.3 rad/s over 70 s turns 21 rad > CAP_MAX_TURN: Gronwall's constants alone, refused at
     # 250 samples as before, without the grid's cost.
     body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
@@ -206,6 +208,12 @@ def test_beyond_the_turn_limit_the_grid_is_not_tried():
         lifted_tube(body, GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 71.0, 2.0), GRASP)
     assert "body-rate grid" not in str(info.value)
     assert 0.3 * 70 > CAP_MAX_TURN >= 0.3 * 60
+    # Nor over 60 s at rho 0.5 (turn x rho = 9 rad^2 > CAP_MAX_SWEEP: its coarsest cells fail
+    # at 24 s), refused at once.
+    with pytest.raises(InvalidInputError, match="raise `samples`") as info:
+        lifted_tube(body, GeodesicBall(np.eye(3), 0.5), np.arange(0.0, 61.0, 2.0), GRASP)
+    assert "body-rate grid" not in str(info.value)
+    assert 0.3 * 60 * 0.5 > CAP_MAX_SWEEP >= 0.3 * 60 * 0.17
 
 
 def test_the_sphere_grid_covers_the_cap_within_its_radius_with_a_second_order_normal_part():

@@ -147,6 +147,7 @@ from .world_orientation import CapBounds, cap_orientation_bounds
 from .world_rates import world_rate_pad
 
 __all__ = [
+    "CAP_MAX_SWEEP",
     "CAP_MAX_TURN",
     "DEFAULT_RATE_COVER",
     "GRONWALL_ENOUGH",
@@ -175,6 +176,13 @@ LOCAL_MAX_TURN = 5.0
 #: with Gronwall's constants alone); beyond that their cost (tens of seconds at 18 rad) grows
 #: with the number of split cells.
 CAP_MAX_TURN = 20.0
+
+#: Nor where the turn times the orientation radius exceeds this, rad^2 (``|omega| T rho``):
+#: the coarsest cells' Volterra checks fail near a turn of ``3.3 / rho`` to ``3.8 / rho``
+#: (measured at 0.3 rad/s over 60 s: first failure at 59, 33, 24 and 9 s for ``rho`` = 0.17,
+#: 0.35, 0.5 and 1.4), and each split (four times the cells) takes that less than twice as
+#: far: beyond this the grid would cost minutes and end on Gronwall's constants anyway.
+CAP_MAX_SWEEP = 6.0
 
 #: The rate ball's cover ``(shells, points)`` when ``omega_cover`` is not given, per frame of
 #: the rate (see :func:`lifted_tube`).
@@ -534,7 +542,8 @@ def lifted_tube(
         on the Gronwall route: ``"auto"`` also computes those of
         :mod:`~rgocp.reach.world_orientation` (the computed motions of a grid over the body
         rates ``R0(xi)^T w0``) where the Gronwall pad exceeds :data:`GRONWALL_ENOUGH` of
-        ``|r|`` and the body turns at most :data:`CAP_MAX_TURN` over the horizon, and takes
+        ``|r|`` and the body turns at most :data:`CAP_MAX_TURN` over the horizon (and at most
+        :data:`CAP_MAX_SWEEP` divided by the orientation radius), and takes
         the smaller of each at each time (:attr:`LiftedTube.orientation_bound` says whether
         they lowered the pad at the last time; where rank two is still not certified the
         interior is re-covered densely, step 3); ``"gronwall"`` keeps Gronwall's alone (the
@@ -864,6 +873,7 @@ def lifted_tube(
         and _inertia_cell is None
         and orientation_term == "auto"
         and float(np.linalg.norm(body.omega)) * float(times[-1]) <= CAP_MAX_TURN
+        and float(np.linalg.norm(body.omega)) * float(times[-1]) * rho <= CAP_MAX_SWEEP
         and not np.all(gronwall_pad <= GRONWALL_ENOUGH * size)
     ):
         # Step 3 on the computed motions of a grid over the body rates R0(xi)^T w0 of an exact

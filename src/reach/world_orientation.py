@@ -105,10 +105,17 @@ cause. On the sphere's cells (steps 1 and 2, the drift's direction of length ``d
 |w0|)``) the tangent block's ``K_TT`` is 1210 against the computed 361 at ``0.0019`` and 522 at
 ``5e-4``, and ``D_T`` 2.3 against 18.
 
-Measured (``python -m rgocp.bench hard``, the same target, ``rho = 0.17``, grasp ``(1, 0,
-0)``, 250 boundary samples): see BENCHMARKS.md; over 60 s the default cover (97 cells of
-``delta_V = 0.0077``, split where needed) gives ``M`` within a few per cent of the computed
-``|P| <= 7.8`` and ``H`` about 160 m/rad^2 at 60 s.
+Measured (``python -m rgocp.bench hard``, the same target, ``rho = 0.17``, grasp ``(1, 0, 0)``,
+250 boundary samples; BENCHMARKS.md): over 30 s the cells (97 of ``delta_V = 0.0077``, split
+where needed, 1166 in all) give ``M = 3.84``, ``H = 55.5`` (the cube cells: 4.9 and 74 from
+3100 cells) and a positive floor at every time: pad 37.7 -> 30.4 mm (1.08x -> 1.06x its limit).
+Over 60 s (6153 cells evaluated over four levels, the 4564 finest kept) ``M = 8.08`` against
+the computed ``|P| <= 7.81`` at the grid points (7.20 measured by ``solve_ivp`` differences on
+300 lines), ``H = 158`` against a measured second difference of 54, and the floor is negative
+at 60 s (the computed ``sigma_min`` is 0.08 at every grid point there, the cells' change 0.27
+at ``delta_V = 0.00096``): the interior case is then the dense re-cover's
+(:func:`~rgocp.reach.lifted.lifted_tube`, step 3), the pad 79.9 mm where Gronwall's refused
+(1.55 m), 1.08x its limit, at about 100 s of reach under load.
 
 Where it fails: a cell's Volterra check fails (the cell is too large for the motion); such
 cells are split into four (step 1), up to :data:`SPLIT_LEVELS` times, and, with ``split``, so

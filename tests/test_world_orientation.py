@@ -216,6 +216,13 @@ def test_beyond_the_turn_limits_the_grid_is_not_tried():
     assert 0.3 * 60 * 0.5 > CAP_MAX_SWEEP >= 0.3 * 60 * 0.17
 
 
+def test_a_cap_too_wide_for_the_sphere_s_exponential_map_is_refused():
+    # Step 1 needs rho + s < pi: at rho = 2.9 the grid refuses (the caller keeps Gronwall's).
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    with pytest.raises(InvalidInputError, match="rho \\+ its spacing < pi"):
+        cap_orientation_bounds(body, np.eye(3), 2.9, np.arange(0.0, 3.0), GRASP)
+
+
 def test_the_sphere_grid_covers_the_cap_within_its_radius_with_a_second_order_normal_part():
     # Steps 1 and 2: 2e4 body rates of the cap (half on its rim, some at the centres of the
     # grid's squares' corners, the holes), each within delta_V of its nearest grid point, the

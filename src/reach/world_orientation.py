@@ -30,7 +30,8 @@ Derivation (norms Euclidean and spectral; ``v`` a unit vector of the tangent spa
    normal to ``v0`` (a rotation about the normal of the plane of ``v0`` and the point).
    ``zeta -> c(zeta) / |w0|`` is the exponential map of the unit sphere at ``v0 / |w0|`` (up
    to a quarter turn of the plane), which is 1-Lipschitz on ``|zeta| < pi`` (in geodesic
-   polar coordinates its metric is ``dr^2 + sin(r)^2 dphi^2 <= dr^2 + r^2 dphi^2``) and a
+   polar coordinates its metric is ``dr^2 + sin(r)^2 dphi^2 <= dr^2 + r^2 dphi^2``; the
+   cells below reach ``|zeta| <= rho + s / sqrt(2)``, so ``rho + s < pi`` is required) and a
    chord is at most its arc: ``|c(zeta) - c(zeta')| <= |w0| |zeta - zeta'|``. A square grid
    of spacing ``s`` in the plane has every point within ``s / sqrt(2)`` of a grid point, and
    the grid points with ``|zeta_m| <= rho + s / sqrt(2)`` keep that for the disk; so every
@@ -126,7 +127,8 @@ time on: the caller keeps Gronwall's there (and refuses, as before, only where G
 reaches ``|r|`` too); where the floor stays non-positive the interior case keeps its
 second-order bound ``H delta_B^2 / 2`` (no refusal). The variations failing to integrate is
 an :class:`~rgocp.InvalidInputError`, upon which the caller keeps Gronwall's constants.
-Assumptions: the inertia is exact, the rate exact and in the world frame, ``rho < pi``, the
+Assumptions: the inertia is exact, the rate exact and in the world frame, ``rho + s < pi``
+(else an :class:`~rgocp.InvalidInputError`: the caller keeps Gronwall's constants), the
 integrator's error within the allowances of :mod:`~rgocp.reach.local_bounds`.
 """
 
@@ -137,6 +139,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..dynamics import RigidBody
+from ..errors import InvalidInputError
 from ..geometry import so3
 from .attitude_bounds import cap_curvature
 from .local_bounds import (
@@ -361,6 +364,12 @@ def cap_orientation_bounds(
     delta_v = CAP_GRID_FRACTION * speed * rho if grid_radius is None else float(grid_radius)
     v0 = orientation_center.T @ body.omega
     spacing = np.sqrt(2.0) * delta_v / speed
+    if rho + spacing >= np.pi:
+        # Step 1's Lipschitz bound of the sphere's exponential map needs |zeta| < pi on every
+        # cell: the caller keeps Gronwall's constants.
+        raise InvalidInputError(
+            f"The body-rate grid needs rho + its spacing < pi, got {rho:.3g} + {spacing:.3g} rad."
+        )
     q, K, lower, upper = _split_cells(
         body, v0, rho, spacing, times, grasp_point, split, SPLIT_LEVELS
     )

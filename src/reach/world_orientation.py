@@ -283,6 +283,27 @@ def _sphere_cells(
     return q_full, k_e, lower, upper, small
 
 
+#: Cells per batch of :func:`_sphere_cells` (the kernels ``|Phi_k(t_j, t_m)|`` and the padded
+#: second variations take about 100 kB per cell and output time: batches bound the memory).
+_BATCH = 1000
+
+
+def _batched_cells(
+    body: RigidBody,
+    v0: np.ndarray,
+    zeta: np.ndarray,
+    spacing: float,
+    times: np.ndarray,
+    grasp: np.ndarray,
+) -> tuple[np.ndarray, ...]:
+    """:func:`_sphere_cells` in batches of :data:`_BATCH` cells (the same result)."""
+    parts = [
+        _sphere_cells(body, v0, zeta[i : i + _BATCH], spacing, times, grasp)
+        for i in range(0, len(zeta), _BATCH)
+    ]
+    return tuple(np.concatenate(x) for x in zip(*parts, strict=True))
+
+
 def _split_cells(
     body: RigidBody,
     v0: np.ndarray,
@@ -296,7 +317,7 @@ def _split_cells(
     """Steps 1 to 3 on the disk grid, failing cells split up to ``levels`` times: the four
     bounds of :func:`_sphere_cells` per cell (M, T), the cells covering ``C``."""
     zeta = _disk_grid(rho, spacing)
-    cells = _sphere_cells(body, v0, zeta, spacing, times, grasp)
+    cells = _batched_cells(body, v0, zeta, spacing, times, grasp)
     kept = []
     for level in range(levels + 1):
         failing = ~np.all(np.isfinite(cells[3]), axis=1)
@@ -312,7 +333,7 @@ def _split_cells(
         zeta = children[_in_reach(children, rho, spacing)]
         if len(zeta) == 0:  # no child meets the disk: the kept cells cover it
             break
-        cells = _sphere_cells(body, v0, zeta, spacing, times, grasp)
+        cells = _batched_cells(body, v0, zeta, spacing, times, grasp)
     return tuple(np.concatenate(parts) for parts in zip(*kept, strict=True))
 
 

@@ -130,12 +130,47 @@ def test_a_plan_exact_at_the_samples_only_is_refused(monkeypatch):
     from rgocp.ocp import limits
 
     problem = _problem(0.05, 3.0, 10)
-    monkeypatch.setattr(limits, "interval_grid", lambda *args: None)  # the sample rows only
+    monkeypatch.setattr(limits, "interval_grids", lambda *args: ())  # the sample rows only
     result = solve(problem, solver="qp:piqp")
     bound, truth = _bound_and_truth(problem, result)
     assert truth > problem.v_max + 1e-4  # a real escape: 7e-4 m/s measured
     assert bound >= truth
     assert not result.certified and "between samples" in result.reason
+
+
+@pytest.mark.parametrize(
+    ("n", "dt", "N", "v_max", "pieces"),
+    [(0.02, 1.0, 30, 0.25, {3: 1, 4: 1, 5: 1}), (0.05, 3.0, 10, 0.3, {3: 4, 4: 7, 5: 3})],
+)
+def test_the_fewest_pieces_hold_with_their_allowance_and_escape_without(
+    monkeypatch, n, dt, N, v_max, pieces
+):
+    """Each velocity takes the fewest grid pieces its allowance affords (one, the interval's
+    chord, at n = 0.02, dt = 1 s): the certified answer holds v_max between samples under the
+    oracle; the same rows without the prior allowance let the set escape between samples
+    (measured +1e-5 and +4e-5 m/s), and the re-check refuses that answer."""
+    problem = _problem(n, dt, N, v_max=v_max)
+    response = OffsetResponse(*discrete_model(problem)[:2], problem.offsets, 0)
+    found = {
+        int(c): len(g.phi) for g in between.interval_grids(problem, response) for c in g.components
+    }
+    assert found == pieces
+    A, B = _hcw(n)
+    result = solve(problem, solver="qp:piqp")
+    assert result.certified, result.reason
+    worst, where = worst_velocity(
+        A, B, problem.x0, result.u_nominal, result.R_delta, dt, "per_step"
+    )
+    assert worst <= problem.v_max, f"{worst - problem.v_max:.3g} m/s over at {where}"
+    monkeypatch.setattr(
+        between.IntervalGrid,
+        "prior_allowance",
+        lambda self, X, W: (np.zeros(len(self.components)), np.zeros(len(self.components))),
+    )
+    bare = solve(problem, solver="qp:piqp")
+    worst, _ = worst_velocity(A, B, problem.x0, bare.u_nominal, bare.R_delta, dt, "per_step")
+    assert worst > problem.v_max + 1e-6  # a real escape between samples
+    assert not bare.certified and "between samples" in bare.reason
 
 
 def test_the_sample_rows_left_out_are_implied_by_the_grids():
@@ -182,8 +217,9 @@ def test_the_curvature_bound_holds_for_random_controls_of_the_set():
     response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
     u, R = result.u_nominal, result.R_delta
     x = roll_out(*model, problem.x0, u)
-    grid = between.interval_grid(problem, response)
-    M = grid.curvature(x, u, R)  # (N, C)
+    M = np.zeros((problem.N, 3))  # (N, C): each velocity's bound from its own grid
+    for grid in between.interval_grids(problem, response):
+        M[:, grid.components - 3] = grid.curvature(x, u, R)
     A, B = _hcw(0.05)
     rng = np.random.default_rng(1)
     h = 1e-2
@@ -224,14 +260,14 @@ def certified_bound(A, B, dt, Q, x, u, R, offsets, components):
         for k in range(j + 1, N):
             H[k + 1, j] = Ad @ H[k, j]
     flows = [_flow(A, B, q * h) for q in range(Q)]
-    grow = h * np.exp(np.linalg.norm(A, 2) * h)
+    grow = 0.5 * h**2 * np.exp(np.linalg.norm(A, 2) * h)
 
     def spread(rows):  # worst of e_c.(sum_j Z_j s_j) over the set, rows Z_j^T e_c
         if offsets == "per_step":
             return sum(np.linalg.norm(r) for r in rows)
         return np.linalg.norm(sum(rows))
 
-    def gain(blocks):  # Lipschitz constant of F, per unit R: operator norms
+    def gain(blocks):  # bound of |xdot| over the offsets, per unit R: operator norms
         if offsets == "per_step":
             return sum(np.linalg.norm(D, 2) for D in blocks)
         return np.linalg.norm(sum(blocks), 2)
@@ -246,9 +282,14 @@ def certified_bound(A, B, dt, Q, x, u, R, offsets, components):
             curvature, highest, lowest = 0.0, -np.inf, -np.inf
             for Phi, Gam in flows:
                 r, rho = Phi.T @ A.T @ e, Phi.T @ A.T @ A.T @ e
-                F = abs(r @ xdot) + R * spread([Dj.T @ r for Dj in D])
+                kappa = Phi.T @ A.T @ A.T @ A.T @ e
+
+                def F(v, D=D, xdot=xdot):  # sup over the set of |v . xdot(t_k^+)|
+                    return abs(v @ xdot) + R * spread([Dj.T @ v for Dj in D])
+
                 lipschitz = np.linalg.norm(xdot) + R * gain(D)
-                curvature = max(curvature, F + lipschitz * grow * np.linalg.norm(rho))
+                here = F(r) + h * F(rho) + lipschitz * grow * np.linalg.norm(kappa)
+                curvature = max(curvature, here)
                 rows = [(Phi @ H[k, j])[c] for j in range(k)] + [Gam[c]]
                 value = (Phi @ x[k] + Gam @ u[k])[c]
                 highest = max(highest, value + R * spread(rows))
@@ -269,7 +310,8 @@ def test_the_certified_bound_is_the_derivations(offsets):
     problem = _problem(0.05, 3.0, 10, offsets)
     model = discrete_model(problem)
     response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
-    grid = between.interval_grid(problem, response)
+    grids = between.interval_grids(problem, response)
+    assert len(grids) == 3  # n = 0.05, dt = 3 s: a grid per velocity (Q = 4, 7, 3)
     A, B = _hcw(0.05)
     rng = np.random.default_rng(7)
     u, R = rng.uniform(-0.3, 0.3, size=(problem.N, 3)), 0.05
@@ -278,12 +320,13 @@ def test_the_certified_bound_is_the_derivations(offsets):
     for uk in u:
         x.append(Ad @ x[-1] + Bd @ uk)
     x = np.array(x)
-    Q = round(problem.dt / grid.h)
-    c = grid.components
-    M, up, down, samples = certified_bound(A, B, problem.dt, Q, x, u, R, offsets, c)
-    assert np.abs(grid.curvature(x, u, R) - M).max() <= 1e-9 * M.max()
-    got_up, got_down = grid.worst(x, u, R, x[:, c] + R * samples, -x[:, c] + R * samples)
-    assert np.abs(got_up - up).max() <= 1e-12 and np.abs(got_down - down).max() <= 1e-12
+    for grid in grids:
+        Q = round(problem.dt / grid.h)
+        c = grid.components
+        M, up, down, samples = certified_bound(A, B, problem.dt, Q, x, u, R, offsets, c)
+        assert np.abs(grid.curvature(x, u, R) - M).max() <= 1e-9 * M.max()
+        got_up, got_down = grid.worst(x, u, R, x[:, c] + R * samples, -x[:, c] + R * samples)
+        assert np.abs(got_up - up).max() <= 1e-12 and np.abs(got_down - down).max() <= 1e-12
 
 
 def test_the_double_integrator_keeps_its_exact_sample_rows():
@@ -291,14 +334,14 @@ def test_the_double_integrator_keeps_its_exact_sample_rows():
     problem = scenarios.build(scenarios.load("paper"))[1]
     model = discrete_model(problem)
     response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
-    assert between.interval_grid(problem, response) is None
+    assert between.interval_grids(problem, response) == ()
     with_bounds = dataclasses.replace(
         problem,
         state_upper=np.array([np.inf, np.inf, 0.3, np.inf, np.inf, np.inf]),
         state_lower=np.full(6, -np.inf),
     )
-    grid = between.interval_grid(with_bounds, OffsetResponse(*model[:2], "per_step", 0))
-    assert grid is not None and list(grid.components) == [2]  # a position bends: a t^2 term
+    (grid,) = between.interval_grids(with_bounds, OffsetResponse(*model[:2], "per_step", 0))
+    assert list(grid.components) == [2]  # a position bends: a t^2 term
 
 
 def test_verify_rejects_a_document_whose_v_max_is_below_its_worst_between_samples(tmp_path):

@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rgocp.ocp.between_samples import interval_grid, prior_bounds
+from rgocp.ocp.between_samples import interval_grids, prior_bounds
 from rgocp.ocp.control_set import OffsetResponse, discrete_model
 from rgocp.ocp.limits import limit_rows
 from rgocp.online import monte_carlo, online_from_scenario
@@ -33,11 +33,16 @@ def hcw():
 
 
 def _allowance(problem):
-    """``Q`` and the a-priori allowance ``(a, b)`` (``M <= a + b R``, times ``h^2 / 8``)."""
+    """``Q`` and the a-priori allowance ``(a, b)`` (``M <= a + b R``, times ``h^2 / 8``) of
+    each velocity, from its grid."""
     A, B, _ = discrete_model(problem)
     response = OffsetResponse(A, B, problem.offsets, problem.offset_start)
-    grid = interval_grid(problem, response)
-    return len(grid.phi), grid.prior_allowance(*prior_bounds(problem))
+    Q, a, b = (np.zeros(3) for _ in range(3))
+    for grid in interval_grids(problem, response):
+        c = grid.components - 3
+        Q[c] = len(grid.phi)
+        a[c], b[c] = grid.prior_allowance(*prior_bounds(problem))
+    return Q, (a, b)
 
 
 def test_the_allowance_between_samples_is_the_same_from_every_start(hcw):
@@ -60,7 +65,11 @@ def test_the_allowance_between_samples_is_the_same_from_every_start(hcw):
     (Q, (a, b)), rest = found[(False, 21, False)], [found[(False, 20, f)] for f in (False, True)]
     assert a.min() > 0 and b.min() > 0
     for Q2, (a2, b2) in rest:
-        assert Q2 == Q and np.array_equal(a2, a) and np.allclose(b2, b, rtol=1e-12, atol=0)
+        assert (
+            np.array_equal(Q2, Q)
+            and np.array_equal(a2, a)
+            and np.allclose(b2, b, rtol=1e-12, atol=0)
+        )
     # Without the loop's bound the allowance grows with the start's distance (the check can
     # fail): a tail on its row would not meet the row of a program built from farther away.
     assert np.all(found[(True, 20, True)][1][0] > found[(True, 20, False)][1][0])

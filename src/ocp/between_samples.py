@@ -35,17 +35,21 @@ for all steps):
    the largest worst case of step 1 over ``q = 0..Q`` plus ``M h^2 / 8``; the same for ``-l``.
 3. **Curvature.** ``l''(tau) = r(tau).xdot(t_k^+)`` with ``r(tau) = Phi(tau)^T A^T e_c``, and
    ``xdot(t_k^+) = xdot_nom + R sum_j D_j s_j`` (``D_j = A H[k, j]`` for ``j < k``, ``D_k = B``),
-   so for fixed ``tau`` the exact ``F(r) = sup_set |r.xdot(t_k^+)| = |r.xdot_nom| + R sum_j
-   |D_j^T r|``. ``F`` is Lipschitz in ``r`` with ``L_F = |xdot_nom| + R sum_j |D_j|`` (triangle
-   inequality). For ``tau = sigma_q + s`` in ``[sigma_q, sigma_{q+1}]``, ``r(tau) - r(sigma_q)
-   = int_0^s Phi(sigma_q + s')^T (A^T)^2 e_c ds'`` (``r' = A^T r`` and ``A`` commutes with
-   ``Phi``), and ``|Phi(sigma_q + s')^T v| <= e^{|A| s'} |Phi(sigma_q)^T v|``, so ``r`` moves by
-   at most ``h e^{|A| h} |rho_q|`` with ``rho_q = Phi(sigma_q)^T (A^T)^2 e_c``. So
-   ``M = max_q (F(r(sigma_q)) + L_F h e^{|A| h} |rho_q|)`` bounds ``|l''|`` over the interval
-   and the set (:meth:`IntervalGrid.curvature`). (With ``|A|`` in place of ``|rho_q|``, as a
-   plain Lipschitz bound of ``r`` would give, HCW's ``M`` is ten times its true value: the
-   identity block of ``A`` dominates ``|A|`` but not ``(A^T)^2 e_c``, which is of order
-   ``n^2`` for HCW's velocities: ``-n^2 e_c`` for the radial one.)
+   so for a fixed vector ``v`` the exact ``F(v) = sup_set |v.xdot(t_k^+)| = |v.xdot_nom| + R
+   sum_j |D_j^T v|``, and ``|xdot(t_k^+)| <= L_F = |xdot_nom| + R sum_j |D_j|`` (triangle
+   inequality). ``r' = A^T r`` (``A`` commutes with ``Phi``), so with ``rho_q =
+   Phi(sigma_q)^T (A^T)^2 e_c`` and ``kappa_q = Phi(sigma_q)^T (A^T)^3 e_c``, Taylor's formula
+   with integral remainder gives, for ``tau = sigma_q + s`` in ``[sigma_q, sigma_{q+1}]``,
+   ``r(tau) = r(sigma_q) + s rho_q + int_0^s (s - s') Phi(s')^T kappa_q ds'``, and
+   ``|Phi(s')^T v| <= e^{|A| s'} |v|`` bounds the remainder by ``h^2 e^{|A| h} |kappa_q| / 2``.
+   So ``M = max_q (F(r(sigma_q)) + h F(rho_q) + L_F h^2 e^{|A| h} |kappa_q| / 2)`` bounds
+   ``|l''|`` over the interval and the set (:meth:`IntervalGrid.curvature`). (The first-order
+   form ``F(r(sigma_q)) + L_F h e^{|A| h} |rho_q|`` also holds, but its norm sees all of
+   ``xdot``, HCW's velocities ``~ v_max`` included, where ``F(rho_q)`` sees the accelerations
+   only: ``rho_0 = -n^2 e_c`` for HCW's radial and cross-track velocities. It needed 4 grid
+   pieces for the cross-track velocity at ``n = 0.05``, ``dt = 3 s``, where this needs 3; a
+   plain Lipschitz bound of ``r`` with ``|A|`` in place of ``|rho_q|`` is ten times looser
+   still.)
 4. **Certified worst case:** step 1's largest value plus ``M h^2 / 8``
    (:meth:`IntervalGrid.worst`). Nothing is assumed but linear time-invariant dynamics and a
    control held over each interval; the matrices are ``expm``'s (trusted to rounding, far below
@@ -59,12 +63,14 @@ so a sample row without that allowance would let an answer fail it. The exact re
 (:func:`~rgocp.ocp.certificate.limit_excess`) evaluates steps 1 to 4 on the answer: an answer
 whose set leaves a limit between samples is not certified, whatever the program imposed. The
 price: the program's rows are tightened by the prior allowance, ``(a + b R) h^2 / 8``, with
-``Q`` the fewest pieces (at least 4) for which the a-priori bound of the true ``|l''|``
-(:func:`prior_curvature`) costs at most :data:`ALLOWANCE` of each limit (:func:`substeps_for`:
-4 for HCW with ``n = 0.02``, ``dt = 1 s``; 7 for ``n = 0.05``, ``dt = 3 s``), and the certified
-bound exceeds the exact worst case by ``M h^2 / 8``
-(measured by an independent checker over 744 certified HCW and adversarial answers: median
-6e-5, largest 4e-4 of ``v_max`` on HCW).
+``Q_c`` per component the fewest pieces for which ``a h^2 / 8`` costs at most :data:`ALLOWANCE`
+of its limit (:func:`substeps_for`: 1 for every velocity of HCW with ``n = 0.02``,
+``dt = 1 s``; 4, 7 and 3 for the radial, along-track and cross-track ones at ``n = 0.05``,
+``dt = 3 s``, where one grid of 7 for all three stood before), and the certified bound
+exceeds the exact worst case by up to ``M h^2 / 8``. Fewer pieces mean fewer rows (a quarter
+of them at ``n = 0.02``) for the same guarantee; the rows left out are not needed for it, as
+the allowance pays for the chord's error on the longer pieces (without it the set escapes
+between samples: ``tests/test_between_samples.py``).
 """
 
 from __future__ import annotations
@@ -81,15 +87,18 @@ __all__ = [
     "SUBSTEPS",
     "IntervalGrid",
     "bending_components",
-    "interval_grid",
+    "interval_grids",
     "limited_components",
     "prior_bounds",
-    "prior_curvature",
     "substeps_for",
 ]
 
 #: Most pieces of each control interval on which the sub-grid rows are imposed and checked.
 SUBSTEPS = 32
+
+#: Grid pieces where the states have no a-priori bound (no allowance: the re-check alone
+#: decides, and a finer grid keeps its bound close to the truth).
+UNKNOWN_SUBSTEPS = 4
 
 #: Relative tightening of a limit that the grid's prior allowance may cost
 #: (:func:`substeps_for`): 0.1 % of ``v_max`` against rows that grow with ``Q``.
@@ -147,21 +156,12 @@ class IntervalGrid:
         components: np.ndarray,
         substeps: int = SUBSTEPS,
     ) -> None:
-        from scipy.linalg import expm
-
         self.A, self.B = np.asarray(A, float), np.asarray(B, float)
-        n, m = B.shape
+        n = B.shape[0]
         N = len(response.constant) - 1
         self.components = np.asarray(components, dtype=int)
         self.h = dt / substeps
-        block = np.zeros((n + m, n + m))
-        block[:n, :n], block[:n, n:] = self.A, self.B
-        # exp(block q h) = exp(block h)^q: one expm for the whole grid, q = 0..Q-1.
-        step = expm(block * self.h)
-        flows = [np.eye(n + m)]
-        for _ in range(substeps - 1):
-            flows.append(flows[-1] @ step)
-        flows = np.array(flows)
+        flows = _flows(self.A, self.B, self.h, substeps)
         self.phi, self.gamma = flows[:, :n, :n], flows[:, :n, n:]
         E = np.eye(n)[self.components]  # (C, n)
         own = (np.arange(N) >= response.start).astype(float)[:, None, None, None]
@@ -169,16 +169,13 @@ class IntervalGrid:
         # response), through Gamma for j = k (the step's own offset, from `start` on).
         self.spread = _set_spread(response, E @ self.phi, own * (E @ self.gamma))  # (N, Q, C)
         self.end_spread = response.spread()[-1, self.components]
-        # Step 3's pieces: r_q = Phi(sigma_q)^T A^T e_c for q = 0..Q-1, and the D_j.
-        self._r = E @ self.A @ self.phi  # (Q, C, n)
-        rho = E @ self.A @ self.A @ self.phi
-        self._drift = (
-            self.h * np.exp(np.linalg.norm(self.A, 2) * self.h) * np.linalg.norm(rho, axis=2)
-        )
+        # Step 3's pieces: r_q and rho_q for q = 0..Q-1, the remainder's factor, and the D_j.
+        self._r, self._rho, self._drift = _curvature_terms(self.A, self.phi, self.h, E)
         # The parts of step 3 that do not depend on the answer: per unit R, the reach of the
-        # offsets in F(r_q) (D_j^T r_q = r_q^T A H[k, j] for j < k, B^T r_q for j = k) and the
-        # Lipschitz constant of F, sum_j |D_j| (per step) or |sum_j D_j| (constant).
+        # offsets in F(r_q) and F(rho_q) (D_j^T v = v^T A H[k, j] for j < k, B^T v for j = k)
+        # and the bound of |xdot| over the set, sum_j |D_j| (per step) or |sum_j D_j| (constant).
         self._reach = _set_spread(response, self._r @ self.A, own * (self._r @ self.B))
+        self._reach_rho = _set_spread(response, self._rho @ self.A, own * (self._rho @ self.B))
         if response.offsets == "constant":
             total = self.A @ response.constant[:-1] + self.B * own[:, 0]
             self._offset_gain = np.linalg.norm(total, ord=2, axis=(1, 2))  # (N,)
@@ -200,10 +197,10 @@ class IntervalGrid:
         (N, m) and radius ``R``.
         """
         xdot = x[:-1] @ self.A.T + u @ self.B.T  # (N, n) just after each sample
-        along_nominal = np.abs(np.einsum("qcn,kn->kqc", self._r, xdot))  # (N, Q, C)
         lipschitz = np.linalg.norm(xdot, axis=1) + R * self._offset_gain  # (N,)
-        F = along_nominal + R * self._reach  # (N, Q, C)
-        return (F + lipschitz[:, None, None] * self._drift[None]).max(axis=1)
+        F_r = np.abs(np.einsum("qcn,kn->kqc", self._r, xdot)) + R * self._reach  # (N, Q, C)
+        F_rho = np.abs(np.einsum("qcn,kn->kqc", self._rho, xdot)) + R * self._reach_rho
+        return (F_r + self.h * F_rho + lipschitz[:, None, None] * self._drift[None]).max(axis=1)
 
     def worst(
         self, x: np.ndarray, u: np.ndarray, R: float, sample_up: np.ndarray, sample_down: np.ndarray
@@ -229,58 +226,59 @@ class IntervalGrid:
         each: the program's rows take ``a h^2 / 8`` off the limit and add ``b h^2 / 8`` to the
         spread, so that an answer on them passes the re-check's step 4 as well.
 
-        Step 3's ``M`` is ``max_q (F(r_q) + L_F drift_q)``; with ``|xdot_l| <= Xdot_l =
-        (|A| X + |B| W)_l``, ``F(r_q) <= sum_l |r_q,l| Xdot_l + R max_k reach_k,q`` and ``L_F
-        <= |Xdot| + R max_k gain_k``, and a maximum of sums is at most the sum of the maxima.
-        Infinite where ``X`` is unknown: then ``(0, 0)``, and the re-check alone decides.
+        Step 3's ``M`` is ``max_q (F(r_q) + h F(rho_q) + L_F drift_q)``; with ``|x_nom| <= X``
+        and ``|u_nom| <= W`` per component, ``|v.xdot_nom| = |v^T A x_nom + v^T B u_nom| <=
+        |v^T A| X + |v^T B| W`` (absolute values per entry: the products first, so that
+        cancellations within ``v^T A`` count), ``|xdot_nom| <= ||A| X + |B| W|``, and a maximum
+        of sums is at most the sum of the maxima. Infinite where ``X`` is unknown: then
+        ``(0, 0)``, and the re-check alone decides.
         """
-        with np.errstate(invalid="ignore"):
-            rate = np.nan_to_num(np.abs(self.A) @ state_bound + np.abs(self.B) @ control_bound)
-        r = np.abs(self._r)  # (Q, C, n)
-        a = (r @ rate + np.linalg.norm(rate) * self._drift).max(axis=0)  # (C,)
-        b = (self._reach.max(axis=0) + self._offset_gain.max() * self._drift).max(axis=0)
-        if not np.all(np.isfinite(rate)):
-            a, b = np.zeros_like(a), np.zeros_like(b)
+        a = _prior_curvature_a(
+            self.A, self.B, self._r, self._rho, self._drift, self.h, state_bound, control_bound
+        )
+        reach = self._reach.max(axis=0) + self.h * self._reach_rho.max(axis=0)  # (Q, C)
+        b = (reach + self._offset_gain.max() * self._drift).max(axis=0)
+        known = np.isfinite(a)
+        a, b = np.where(known, a, 0.0), np.where(known, b, 0.0)
         return a * self.h**2 / 8.0, b * self.h**2 / 8.0
 
 
-def prior_curvature(
-    A: np.ndarray,
-    B: np.ndarray,
-    components: np.ndarray,
-    state_bound: np.ndarray,
-    control_bound: np.ndarray,
+def substeps_for(
+    problem: object, A: np.ndarray, B: np.ndarray, components: np.ndarray
 ) -> np.ndarray:
-    """An a-priori bound of ``|l''|`` per component, shape (C,) (infinite where unknown).
+    """The fewest grid pieces ``Q_c`` (1 to 32) per component, shape (C,), for which the part
+    of the program's prior allowance that does not grow with ``R``, ``a_c h^2 / 8``
+    (:meth:`IntervalGrid.prior_allowance`, ``h = dt / Q_c``), stays within :data:`ALLOWANCE` of
+    the component's limit (``v_max``, or 1 for a state bound): a slow model needs few rows, a
+    fast one more, and a component that bends little (HCW's cross-track velocity, ``n^2 v_z``)
+    fewer than one that bends much (the along-track one, ``2 n u_x``). Where the states have
+    no a-priori bound, :data:`UNKNOWN_SUBSTEPS`.
 
-    ``|l''| = |e_c^T A^2 x + e_c^T A B w| <= sum_l |(A^2)_{c,l}| X_l + sum_l |(AB)_{c,l}| W_l``
-    for states and controls within the per-component bounds ``X`` (n,) and ``W`` (m,) of
-    :func:`prior_bounds`.
-    """
-    A2 = np.abs((A @ A)[components])
-    AB = np.abs((A @ B)[components])
-    with np.errstate(invalid="ignore"):
-        return np.nan_to_num(A2 * state_bound, nan=0.0).sum(axis=1) + np.nan_to_num(
-            AB * control_bound, nan=0.0
-        ).sum(axis=1)
-
-
-def substeps_for(problem: object, A: np.ndarray, B: np.ndarray, components: np.ndarray) -> int:
-    """The fewest grid pieces ``Q`` (4 to 32) whose prior allowance ``M_prior (dt/Q)^2 / 8``
-    stays within :data:`ALLOWANCE` of each component's limit (``v_max``, or the state bound's
-    scale ``max(1, |bound|)``): a slow model needs few rows, a fast one more. (At least 4: with 2
-    the certified bound was measured 100 times looser than with 8 on HCW, n = 0.01, dt = 3 s,
-    2e-4 of v_max against 2e-6.)"""
+    Each component takes its own ``Q_c``: steps 1 to 4 of the module's derivation bound one
+    component from its own rows and its own ``M``, so nothing ties the components to one grid.
+    ``Q_c = 1`` is the interval's chord (the grid is the sample ``t_k`` alone, the end row
+    ``t_{k+1}``): step 2 holds for any ``Q >= 1``. The re-check's bound then exceeds the exact
+    worst case by up to ``M dt^2 / 8`` (the program's prior allowance pays for it, within
+    :data:`ALLOWANCE` of the limit), a looser certificate for fewer rows."""
     p = problem
     X, W = prior_bounds(p)
-    M = prior_curvature(A, B, components, X, W)
+    components = np.asarray(components, dtype=int)
     scale = np.ones(len(components))
     if p.v_max is not None:  # a given state bound: its own speed, the same for every start
         v = p.v_max if p.state_bound is None else X[components]
         scale = np.where(np.isin(components, p.dynamics.velocity_indices), v, scale)
-    M = np.where(np.isfinite(M), M, 0.0) / scale
-    needed = p.dt * np.sqrt(np.max(M, initial=0.0) / (8.0 * ALLOWANCE))
-    return int(np.clip(np.ceil(needed), 4, SUBSTEPS))
+    E = np.eye(len(A))[components]
+    Q = np.zeros(len(components), dtype=int)
+    for pieces in range(1, SUBSTEPS + 1):
+        h = p.dt / pieces
+        r, rho, drift = _curvature_terms(A, _flows(A, B, h, pieces)[:, : len(A), : len(A)], h, E)
+        a = _prior_curvature_a(A, B, r, rho, drift, h, X, W)
+        # Unknown (no allowance: the re-check alone decides): a few pieces keep its bound close.
+        Q[(Q == 0) & ~np.isfinite(a)] = UNKNOWN_SUBSTEPS
+        Q[(Q == 0) & (a * h**2 / 8.0 <= ALLOWANCE * scale)] = pieces
+        if np.all(Q > 0):
+            break
+    return np.where(Q > 0, Q, SUBSTEPS)
 
 
 def limited_components(problem: object) -> np.ndarray:
@@ -294,38 +292,43 @@ def limited_components(problem: object) -> np.ndarray:
     return np.unique(np.asarray(found, dtype=int))
 
 
-def interval_grid(problem: object, response: object) -> IntervalGrid | None:
-    """The :class:`IntervalGrid` of ``problem``'s limited components that bend, or None.
+def interval_grids(problem: object, response: object) -> tuple[IntervalGrid, ...]:
+    """The :class:`IntervalGrid` of ``problem``'s limited components that bend, one per
+    distinct ``Q`` of :func:`substeps_for` (components sorted within each), or ``()``.
 
-    None where every limited component is affine in time within an interval (the double
+    ``()`` where every limited component is affine in time within an interval (the double
     integrator's velocities) or the model is not linear time-invariant. Kept on ``response``
-    (an :class:`~rgocp.ocp.control_set.OffsetResponse`), keyed by everything it depends on
-    besides the response (the model, ``dt``, the limited components, ``Q``): a response shared
-    by problems with other limits gets their own grid. The last problem asked about is kept
-    with its answer: a program and its re-check ask again at every solve.
+    (an :class:`~rgocp.ocp.control_set.OffsetResponse`), keyed by everything a grid depends on
+    besides the response (the model, ``dt``, its components, ``Q``): a response shared by
+    problems with other limits gets their own grids. The last problem asked about is kept with
+    its answer: a program and its re-check ask again at every solve.
     """
-    last = response.__dict__.get("_last_grid")
-    if last is not None and last[0] is problem:  # the same (frozen) problem: the same grid
+    last = response.__dict__.get("_last_grids")
+    if last is not None and last[0] is problem:  # the same (frozen) problem: the same grids
         return last[1]
-    response._last_grid = (problem, _grid_of(problem, response))
-    return response._last_grid[1]
+    response._last_grids = (problem, _grids_of(problem, response))
+    return response._last_grids[1]
 
 
-def _grid_of(p: object, response: object) -> IntervalGrid | None:
+def _grids_of(p: object, response: object) -> tuple[IntervalGrid, ...]:
     from ..dynamics import LinearDynamics
 
     if not isinstance(p.dynamics, LinearDynamics):
-        return None
+        return ()
     A, B = p.dynamics.A, p.dynamics.B
     bending = bending_components(A, B, limited_components(p))
     if not bending.size:
-        return None
+        return ()
     Q = substeps_for(p, A, B, bending)
-    key = (A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), Q)
     grids = response.__dict__.setdefault("_interval_grids", {})
-    if key not in grids:
-        grids[key] = IntervalGrid(A, B, p.dt, response, bending, Q)
-    return grids[key]
+    out = []
+    for q in np.unique(Q):
+        components = bending[Q == q]
+        key = (A.tobytes(), B.tobytes(), float(p.dt), tuple(components), int(q))
+        if key not in grids:
+            grids[key] = IntervalGrid(A, B, p.dt, response, components, int(q))
+        out.append(grids[key])
+    return tuple(out)
 
 
 def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:
@@ -368,3 +371,55 @@ def _set_spread(response: OffsetResponse, rows: np.ndarray, direct: np.ndarray) 
         lambda H: np.linalg.norm(np.einsum("qcn,...nm->...qcm", rows, H), axis=-1)
     )
     return through[:-1] + np.linalg.norm(direct, axis=3)
+
+
+def _flows(A: np.ndarray, B: np.ndarray, h: float, pieces: int) -> np.ndarray:
+    """``exp([[A, B], [0, 0]] q h)`` for ``q = 0..pieces-1``, shape (Q, n+m, n+m): ``Phi`` and
+    ``Gamma`` at the grid points, from one ``expm`` (``exp(M q h) = exp(M h)^q``)."""
+    from scipy.linalg import expm
+
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A, B
+    step = expm(block * h)
+    flows = [np.eye(n + m)]
+    for _ in range(pieces - 1):
+        flows.append(flows[-1] @ step)
+    return np.array(flows)
+
+
+def _curvature_terms(
+    A: np.ndarray, phi: np.ndarray, h: float, E: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Step 3's ``r_q`` and ``rho_q`` as rows, (Q, C, n) each (``e_c^T A Phi(sigma_q)`` and
+    ``e_c^T A^2 Phi(sigma_q)``), and the remainder's factor ``h^2 e^{|A| h} |kappa_q| / 2``,
+    (Q, C), from ``Phi(sigma_q)`` (Q, n, n) and the components' rows ``E`` (C, n)."""
+    r = E @ A @ phi
+    rho = E @ A @ A @ phi
+    kappa = np.linalg.norm(E @ A @ A @ A @ phi, axis=2)
+    return r, rho, 0.5 * h**2 * np.exp(np.linalg.norm(A, 2) * h) * kappa
+
+
+def _prior_curvature_a(
+    A: np.ndarray,
+    B: np.ndarray,
+    r: np.ndarray,
+    rho: np.ndarray,
+    drift: np.ndarray,
+    h: float,
+    X: np.ndarray,
+    W: np.ndarray,
+) -> np.ndarray:
+    """``a`` of :meth:`IntervalGrid.prior_allowance`, shape (C,): the part of step 3's ``M``
+    that does not grow with ``R``, for nominal states within ``X`` and controls within ``W``
+    (infinite where ``X`` is)."""
+
+    def bound(coefficients: np.ndarray, limits: np.ndarray) -> np.ndarray:
+        # sum_l |c_l| limits_l, a zero coefficient counting 0 against an unbounded component
+        terms = np.abs(coefficients) * np.where(coefficients != 0.0, limits, 0.0)
+        return terms.sum(axis=-1)
+
+    rate = bound(A, X) + bound(B, W)  # |A| X + |B| W, (n,)
+    speed = np.linalg.norm(rate)
+    reach = bound(r @ A, X) + bound(r @ B, W) + h * (bound(rho @ A, X) + bound(rho @ B, W))
+    return (reach + np.where(drift != 0.0, speed, 0.0) * drift).max(axis=0)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .between_samples import interval_grid, prior_bounds
+from .between_samples import interval_grids, prior_bounds
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse
 
@@ -62,7 +62,8 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
     """The :class:`LimitRows` of ``problem``'s limits for the control set of ``response``.
 
     Ordered by family (``v_max`` up, ``v_max`` down, ``state_upper``, ``state_lower``), the
-    sample rows of all four first, then the rows between samples; within a family by time.
+    sample rows of all four first, then the rows between samples; within a family by grid
+    (:func:`~rgocp.ocp.between_samples.interval_grids`), then by time.
     """
     p = problem
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
@@ -91,24 +92,24 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
         family.append(np.full(spread.size, name))
         between.append(np.full(spread.size, inside))
 
-    spread, grid = response.spread(), interval_grid(p, response)
-    # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, the
+    spread, grids = response.spread(), interval_grids(p, response)
+    # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, its
     # grid's row at (k, 0) (and at t_N its end row) is this row tightened by the allowance.
-    bends = np.isin(np.arange(n), [] if grid is None else grid.components)
+    bends = np.isin(np.arange(n), [c for grid in grids for c in grid.components])
     for name, sign, comps, limit in families:
         k, c = np.nonzero((np.arange(N + 1)[:, None] == 0) | ~bends[comps])
         c = comps[c]
         add(name, False, (k * n + c)[:, None], sign, None, None, spread[k, c], limit[c])
-    if grid is not None:
-        allow, per_radius = grid.prior_allowance(*prior_bounds(p))
-        # The grid points (k, q) of every interval, (0, 0) excepted: the given initial state.
-        kk, qq = np.meshgrid(np.arange(N), np.arange(len(grid.phi)), indexing="ij")
-        keep = (kk + qq).ravel() > 0
-        kk, qq = kk.ravel()[keep, None, None], qq.ravel()[keep]
-        for name, sign, comps, limit in families:
+    allowances = [grid.prior_allowance(*prior_bounds(p)) for grid in grids]
+    for name, sign, comps, limit in families:
+        for grid, (allow, per_radius) in zip(grids, allowances, strict=True):
             cols = np.flatnonzero(np.isin(grid.components, comps))
             if not cols.size:
                 continue
+            # The grid points (k, q) of every interval, (0, 0) excepted: the given initial state.
+            kk, qq = np.meshgrid(np.arange(N), np.arange(len(grid.phi)), indexing="ij")
+            keep = (kk + qq).ravel() > 0
+            kk, qq = kk.ravel()[keep, None, None], qq.ravel()[keep]
             c = grid.components[cols]
             tight = limit[c] - allow[cols]
             inner = grid.spread[kk[:, 0, 0], qq][:, cols] + per_radius[cols]

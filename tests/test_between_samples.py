@@ -130,7 +130,7 @@ def test_a_plan_exact_at_the_samples_only_is_refused(monkeypatch):
     from rgocp.ocp import limits
 
     problem = _problem(0.05, 3.0, 10)
-    monkeypatch.setattr(limits, "interval_grids", lambda *args: ())  # the sample rows only
+    monkeypatch.setattr(limits, "interval_grid", lambda *args: None)  # the sample rows only
     result = solve(problem, solver="qp:piqp")
     bound, truth = _bound_and_truth(problem, result)
     assert truth > problem.v_max + 1e-4  # a real escape: 7e-4 m/s measured
@@ -151,9 +151,8 @@ def test_the_fewest_pieces_hold_with_their_allowance_and_escape_without(
     (measured +1e-5 and +4e-5 m/s), and the re-check refuses that answer."""
     problem = _problem(n, dt, N, v_max=v_max)
     response = OffsetResponse(*discrete_model(problem)[:2], problem.offsets, 0)
-    found = {
-        int(c): len(g.phi) for g in between.interval_grids(problem, response) for c in g.components
-    }
+    grid = between.interval_grid(problem, response)
+    found = {int(c): round(dt / h) for c, h in zip(grid.components, grid.h, strict=True)}
     assert found == pieces
     A, B = _hcw(n)
     result = solve(problem, solver="qp:piqp")
@@ -217,9 +216,8 @@ def test_the_curvature_bound_holds_for_random_controls_of_the_set():
     response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
     u, R = result.u_nominal, result.R_delta
     x = roll_out(*model, problem.x0, u)
-    M = np.zeros((problem.N, 3))  # (N, C): each velocity's bound from its own grid
-    for grid in between.interval_grids(problem, response):
-        M[:, grid.components - 3] = grid.curvature(x, u, R)
+    grid = between.interval_grid(problem, response)
+    M = grid.curvature(x, u, R)  # (N, C)
     A, B = _hcw(0.05)
     rng = np.random.default_rng(1)
     h = 1e-2
@@ -310,8 +308,9 @@ def test_the_certified_bound_is_the_derivations(offsets):
     problem = _problem(0.05, 3.0, 10, offsets)
     model = discrete_model(problem)
     response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
-    grids = between.interval_grids(problem, response)
-    assert len(grids) == 3  # n = 0.05, dt = 3 s: a grid per velocity (Q = 4, 7, 3)
+    grid = between.interval_grid(problem, response)
+    pieces = np.round(problem.dt / grid.h).astype(int)
+    assert list(pieces) == [4, 7, 3]  # n = 0.05, dt = 3 s: each velocity its own grid
     A, B = _hcw(0.05)
     rng = np.random.default_rng(7)
     u, R = rng.uniform(-0.3, 0.3, size=(problem.N, 3)), 0.05
@@ -320,13 +319,15 @@ def test_the_certified_bound_is_the_derivations(offsets):
     for uk in u:
         x.append(Ad @ x[-1] + Bd @ uk)
     x = np.array(x)
-    for grid in grids:
-        Q = round(problem.dt / grid.h)
-        c = grid.components
-        M, up, down, samples = certified_bound(A, B, problem.dt, Q, x, u, R, offsets, c)
-        assert np.abs(grid.curvature(x, u, R) - M).max() <= 1e-9 * M.max()
-        got_up, got_down = grid.worst(x, u, R, x[:, c] + R * samples, -x[:, c] + R * samples)
-        assert np.abs(got_up - up).max() <= 1e-12 and np.abs(got_down - down).max() <= 1e-12
+    c = grid.components
+    M, up, down, samples = (np.zeros((problem.N + (i == 3), len(c))) for i in range(4))
+    for i, Q in enumerate(pieces):
+        M[:, [i]], up[:, [i]], down[:, [i]], samples[:, [i]] = certified_bound(
+            A, B, problem.dt, Q, x, u, R, offsets, c[[i]]
+        )
+    assert np.abs(grid.curvature(x, u, R) - M).max() <= 1e-9 * M.max()
+    got_up, got_down = grid.worst(x, u, R, x[:, c] + R * samples, -x[:, c] + R * samples)
+    assert np.abs(got_up - up).max() <= 1e-12 and np.abs(got_down - down).max() <= 1e-12
 
 
 def test_the_double_integrator_keeps_its_exact_sample_rows():
@@ -334,14 +335,14 @@ def test_the_double_integrator_keeps_its_exact_sample_rows():
     problem = scenarios.build(scenarios.load("paper"))[1]
     model = discrete_model(problem)
     response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
-    assert between.interval_grids(problem, response) == ()
+    assert between.interval_grid(problem, response) is None
     with_bounds = dataclasses.replace(
         problem,
         state_upper=np.array([np.inf, np.inf, 0.3, np.inf, np.inf, np.inf]),
         state_lower=np.full(6, -np.inf),
     )
-    (grid,) = between.interval_grids(with_bounds, OffsetResponse(*model[:2], "per_step", 0))
-    assert list(grid.components) == [2]  # a position bends: a t^2 term
+    grid = between.interval_grid(with_bounds, OffsetResponse(*model[:2], "per_step", 0))
+    assert grid is not None and list(grid.components) == [2]  # a position bends: a t^2 term
 
 
 def test_verify_rejects_a_document_whose_v_max_is_below_its_worst_between_samples(tmp_path):

@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rgocp.ocp.between_samples import interval_grids, prior_bounds
+from rgocp.ocp.between_samples import interval_grid, prior_bounds
 from rgocp.ocp.control_set import OffsetResponse, discrete_model
 from rgocp.ocp.limits import limit_rows
 from rgocp.online import monte_carlo, online_from_scenario
@@ -33,16 +33,11 @@ def hcw():
 
 
 def _allowance(problem):
-    """``Q`` and the a-priori allowance ``(a, b)`` (``M <= a + b R``, times ``h^2 / 8``) of
-    each velocity, from its grid."""
+    """``Q_c`` and the a-priori allowance ``(a, b)`` (``M <= a + b R``, times ``h^2 / 8``)."""
     A, B, _ = discrete_model(problem)
     response = OffsetResponse(A, B, problem.offsets, problem.offset_start)
-    Q, a, b = (np.zeros(3) for _ in range(3))
-    for grid in interval_grids(problem, response):
-        c = grid.components - 3
-        Q[c] = len(grid.phi)
-        a[c], b[c] = grid.prior_allowance(*prior_bounds(problem))
-    return Q, (a, b)
+    grid = interval_grid(problem, response)
+    return problem.dt / grid.h, grid.prior_allowance(*prior_bounds(problem))
 
 
 def test_the_allowance_between_samples_is_the_same_from_every_start(hcw):

@@ -87,7 +87,7 @@ __all__ = [
     "SUBSTEPS",
     "IntervalGrid",
     "bending_components",
-    "interval_grids",
+    "interval_grid",
     "limited_components",
     "prior_bounds",
     "substeps_for",
@@ -119,6 +119,11 @@ def bending_components(A: np.ndarray, B: np.ndarray, components: np.ndarray) -> 
 class IntervalGrid:
     """Responses of the control set's trajectories at interior points of every interval.
 
+    Each component ``c`` has its own grid of ``Q_c`` pieces (:func:`substeps_for`); the arrays
+    below run to the largest, ``Q = max Q_c``, and a component's points past its own ``Q_c``
+    repeat its ``q = 0`` (the sample ``t_k``, a point of every grid: the maxima of steps 1, 3
+    and 4 are unchanged, and the programs' rows leave them out, :attr:`valid`).
+
     Parameters
     ----------
     A : ndarray, shape (n, n)
@@ -132,15 +137,21 @@ class IntervalGrid:
     components : array_like of int
         State components under a limit that bend within an interval
         (:func:`bending_components`).
-    substeps : int
-        ``Q`` of the module's derivation.
+    substeps : array_like of int
+        ``Q_c`` of the module's derivation, per component (or one for all).
+    flows : dict, optional
+        ``{Q_c: _flows(A, B, dt / Q_c, Q_c)}`` where already computed (:func:`substeps_for`'s).
 
     Attributes
     ----------
-    phi : ndarray, shape (Q, n, n)
-    gamma : ndarray, shape (Q, n, m)
-        ``Phi(sigma_q)`` and ``Gamma(sigma_q)`` at the grid points ``q = 0..Q-1`` of an
-        interval (``q = 0`` is the sample ``t_k`` itself: ``I`` and 0).
+    h : ndarray, shape (C,)
+        Piece length ``dt / Q_c``, s.
+    valid : ndarray of bool, shape (Q, C)
+        ``q < Q_c``: the component's own grid points.
+    rows : ndarray, shape (Q, C, n)
+    cols : ndarray, shape (Q, C, m)
+        ``e_c^T Phi(sigma_q)`` and ``e_c^T Gamma(sigma_q)`` at the grid points ``sigma_q = q
+        h_c`` of an interval (``q = 0`` is the sample ``t_k`` itself: ``e_c`` and 0).
     spread : ndarray, shape (N, Q, C)
         Worst deviation of each component at each grid point, per unit ``R`` (step 1).
     end_spread : ndarray, shape (C,)
@@ -154,23 +165,35 @@ class IntervalGrid:
         dt: float,
         response: OffsetResponse,
         components: np.ndarray,
-        substeps: int = SUBSTEPS,
+        substeps: np.ndarray | int = SUBSTEPS,
+        flows: dict[int, np.ndarray] | None = None,
     ) -> None:
         self.A, self.B = np.asarray(A, float), np.asarray(B, float)
         n = B.shape[0]
         N = len(response.constant) - 1
         self.components = np.asarray(components, dtype=int)
-        self.h = dt / substeps
-        flows = _flows(self.A, self.B, self.h, substeps)
-        self.phi, self.gamma = flows[:, :n, :n], flows[:, :n, n:]
+        C = len(self.components)
+        pieces = np.broadcast_to(np.asarray(substeps, dtype=int), (C,))
+        self.h = dt / pieces
+        Q = int(pieces.max())
+        self.valid = np.arange(Q)[:, None] < pieces[None, :]
         E = np.eye(n)[self.components]  # (C, n)
+        at = np.zeros((Q, C, len(self.A) + self.B.shape[1]))  # e_c^T exp(block sigma_q)
+        at[:, :, :n] = E
+        flows = {} if flows is None else flows
+        for pieces_c in np.unique(pieces):
+            if pieces_c not in flows:
+                flows[pieces_c] = _flows(self.A, self.B, dt / pieces_c, pieces_c)
+            mine = pieces == pieces_c
+            at[:pieces_c, mine] = np.einsum("cn,qnl->qcl", E[mine], flows[pieces_c][:, :n])
+        self.rows, self.cols = at[:, :, :n], at[:, :, n:]
         own = (np.arange(N) >= response.start).astype(float)[:, None, None, None]
-        # Step 1: e_c^T Z_{q,j}, through the state for j < k (rows E Phi(sigma_q) of the
-        # response), through Gamma for j = k (the step's own offset, from `start` on).
-        self.spread = _set_spread(response, E @ self.phi, own * (E @ self.gamma))  # (N, Q, C)
+        # Step 1: e_c^T Z_{q,j}, through the state for j < k (the rows above read the response),
+        # through Gamma for j = k (the step's own offset, from `start` on).
+        self.spread = _set_spread(response, self.rows, own * self.cols)  # (N, Q, C)
         self.end_spread = response.spread()[-1, self.components]
         # Step 3's pieces: r_q and rho_q for q = 0..Q-1, the remainder's factor, and the D_j.
-        self._r, self._rho, self._drift = _curvature_terms(self.A, self.phi, self.h, E)
+        self._r, self._rho, self._drift = _curvature_terms(self.A, self.rows, self.h)
         # The parts of step 3 that do not depend on the answer: per unit R, the reach of the
         # offsets in F(r_q) and F(rho_q) (D_j^T v = v^T A H[k, j] for j < k, B^T v for j = k)
         # and the bound of |xdot| over the set, sum_j |D_j| (per step) or |sum_j D_j| (constant).
@@ -185,10 +208,7 @@ class IntervalGrid:
 
     def nominal(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The nominal components at the grid points, shape (N, Q, C)."""
-        states = np.einsum("qnl,kl->kqn", self.phi, x[:-1]) + np.einsum(
-            "qnm,km->kqn", self.gamma, u
-        )
-        return states[:, :, self.components]
+        return np.einsum("qcn,kn->kqc", self.rows, x[:-1]) + np.einsum("qcm,km->kqc", self.cols, u)
 
     def curvature(self, x: np.ndarray, u: np.ndarray, R: float) -> np.ndarray:
         """``M``: a bound of ``|l''|`` over each interval and the whole set, shape (N, C).
@@ -244,7 +264,11 @@ class IntervalGrid:
 
 
 def substeps_for(
-    problem: object, A: np.ndarray, B: np.ndarray, components: np.ndarray
+    problem: object,
+    A: np.ndarray,
+    B: np.ndarray,
+    components: np.ndarray,
+    flows: dict[int, np.ndarray] | None = None,
 ) -> np.ndarray:
     """The fewest grid pieces ``Q_c`` (1 to 32) per component, shape (C,), for which the part
     of the program's prior allowance that does not grow with ``R``, ``a_c h^2 / 8``
@@ -252,7 +276,8 @@ def substeps_for(
     the component's limit (``v_max``, or 1 for a state bound): a slow model needs few rows, a
     fast one more, and a component that bends little (HCW's cross-track velocity, ``n^2 v_z``)
     fewer than one that bends much (the along-track one, ``2 n u_x``). Where the states have
-    no a-priori bound, :data:`UNKNOWN_SUBSTEPS`.
+    no a-priori bound, :data:`UNKNOWN_SUBSTEPS`. The flows of the grids it tried are left in
+    ``flows`` (``{Q: _flows(...)}``), for the grid to reuse.
 
     Each component takes its own ``Q_c``: steps 1 to 4 of the module's derivation bound one
     component from its own rows and its own ``M``, so nothing ties the components to one grid.
@@ -267,18 +292,29 @@ def substeps_for(
     if p.v_max is not None:  # a given state bound: its own speed, the same for every start
         v = p.v_max if p.state_bound is None else X[components]
         scale = np.where(np.isin(components, p.dynamics.velocity_indices), v, scale)
-    E = np.eye(len(A))[components]
-    Q = np.zeros(len(components), dtype=int)
-    for pieces in range(1, SUBSTEPS + 1):
+    n, norm_A = len(A), np.linalg.norm(A, 2)
+    E = np.eye(n)[components]
+    flows = {} if flows is None else flows
+    budget = ALLOWANCE * scale
+    # Every grid has sigma_0 = 0, where a's term is at least |e_c^T A A| X + |e_c^T A B| W (its
+    # other terms are >= 0), whatever Q: so Q_c >= dt sqrt(that / (8 budget)), where to start.
+    with np.errstate(invalid="ignore"):
+        low = _bound(E @ A @ A, X) + _bound(E @ A @ B, W)
+        start = np.ceil(p.dt * np.sqrt(low / (8.0 * budget)))
+    Q = np.where(np.isfinite(low), 0, UNKNOWN_SUBSTEPS)  # unknown: the re-check alone decides
+    start = np.clip(np.nan_to_num(start, posinf=SUBSTEPS), 1, SUBSTEPS).astype(int)
+    while np.any(Q == 0):
+        pieces = int(start[Q == 0].min())
         h = p.dt / pieces
-        r, rho, drift = _curvature_terms(A, _flows(A, B, h, pieces)[:, : len(A), : len(A)], h, E)
-        a = _prior_curvature_a(A, B, r, rho, drift, h, X, W)
-        # Unknown (no allowance: the re-check alone decides): a few pieces keep its bound close.
-        Q[(Q == 0) & ~np.isfinite(a)] = UNKNOWN_SUBSTEPS
-        Q[(Q == 0) & (a * h**2 / 8.0 <= ALLOWANCE * scale)] = pieces
-        if np.all(Q > 0):
-            break
-    return np.where(Q > 0, Q, SUBSTEPS)
+        if pieces not in flows:
+            flows[pieces] = _flows(A, B, h, pieces)
+        rows = np.einsum("cn,qnl->qcl", E, flows[pieces][:, :n, :n])
+        r, rho, drift = _curvature_terms(A, rows, np.full(len(components), h), norm_A)
+        tried = (Q == 0) & (start <= pieces)
+        fits = tried & (_prior_curvature_a(A, B, r, rho, drift, h, X, W) * h**2 / 8.0 <= budget)
+        Q[fits | (tried & (pieces == SUBSTEPS))] = pieces
+        start[tried] = pieces + 1
+    return Q
 
 
 def limited_components(problem: object) -> np.ndarray:
@@ -292,43 +328,39 @@ def limited_components(problem: object) -> np.ndarray:
     return np.unique(np.asarray(found, dtype=int))
 
 
-def interval_grids(problem: object, response: object) -> tuple[IntervalGrid, ...]:
-    """The :class:`IntervalGrid` of ``problem``'s limited components that bend, one per
-    distinct ``Q`` of :func:`substeps_for` (components sorted within each), or ``()``.
+def interval_grid(problem: object, response: object) -> IntervalGrid | None:
+    """The :class:`IntervalGrid` of ``problem``'s limited components that bend, or None.
 
-    ``()`` where every limited component is affine in time within an interval (the double
+    None where every limited component is affine in time within an interval (the double
     integrator's velocities) or the model is not linear time-invariant. Kept on ``response``
-    (an :class:`~rgocp.ocp.control_set.OffsetResponse`), keyed by everything a grid depends on
-    besides the response (the model, ``dt``, its components, ``Q``): a response shared by
-    problems with other limits gets their own grids. The last problem asked about is kept with
-    its answer: a program and its re-check ask again at every solve.
+    (an :class:`~rgocp.ocp.control_set.OffsetResponse`), keyed by everything it depends on
+    besides the response (the model, ``dt``, the limited components, their ``Q_c``): a
+    response shared by problems with other limits gets their own grid. The last problem asked
+    about is kept with its answer: a program and its re-check ask again at every solve.
     """
-    last = response.__dict__.get("_last_grids")
-    if last is not None and last[0] is problem:  # the same (frozen) problem: the same grids
+    last = response.__dict__.get("_last_grid")
+    if last is not None and last[0] is problem:  # the same (frozen) problem: the same grid
         return last[1]
-    response._last_grids = (problem, _grids_of(problem, response))
-    return response._last_grids[1]
+    response._last_grid = (problem, _grid_of(problem, response))
+    return response._last_grid[1]
 
 
-def _grids_of(p: object, response: object) -> tuple[IntervalGrid, ...]:
+def _grid_of(p: object, response: object) -> IntervalGrid | None:
     from ..dynamics import LinearDynamics
 
     if not isinstance(p.dynamics, LinearDynamics):
-        return ()
+        return None
     A, B = p.dynamics.A, p.dynamics.B
     bending = bending_components(A, B, limited_components(p))
     if not bending.size:
-        return ()
-    Q = substeps_for(p, A, B, bending)
+        return None
+    flows: dict[int, np.ndarray] = {}
+    Q = substeps_for(p, A, B, bending, flows)
+    key = (A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), tuple(Q))
     grids = response.__dict__.setdefault("_interval_grids", {})
-    out = []
-    for q in np.unique(Q):
-        components = bending[Q == q]
-        key = (A.tobytes(), B.tobytes(), float(p.dt), tuple(components), int(q))
-        if key not in grids:
-            grids[key] = IntervalGrid(A, B, p.dt, response, components, int(q))
-        out.append(grids[key])
-    return tuple(out)
+    if key not in grids:
+        grids[key] = IntervalGrid(A, B, p.dt, response, bending, Q, flows)
+    return grids[key]
 
 
 def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:
@@ -389,15 +421,17 @@ def _flows(A: np.ndarray, B: np.ndarray, h: float, pieces: int) -> np.ndarray:
 
 
 def _curvature_terms(
-    A: np.ndarray, phi: np.ndarray, h: float, E: np.ndarray
+    A: np.ndarray, rows: np.ndarray, h: np.ndarray, norm_A: float | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Step 3's ``r_q`` and ``rho_q`` as rows, (Q, C, n) each (``e_c^T A Phi(sigma_q)`` and
-    ``e_c^T A^2 Phi(sigma_q)``), and the remainder's factor ``h^2 e^{|A| h} |kappa_q| / 2``,
-    (Q, C), from ``Phi(sigma_q)`` (Q, n, n) and the components' rows ``E`` (C, n)."""
-    r = E @ A @ phi
-    rho = E @ A @ A @ phi
-    kappa = np.linalg.norm(E @ A @ A @ A @ phi, axis=2)
-    return r, rho, 0.5 * h**2 * np.exp(np.linalg.norm(A, 2) * h) * kappa
+    ``e_c^T A^2 Phi(sigma_q)``), and the remainder's factor ``h_c^2 e^{|A| h_c} |kappa_q| / 2``,
+    (Q, C), from the rows ``e_c^T Phi(sigma_q)`` (Q, C, n), the piece lengths ``h`` (C,) and
+    ``|A|`` (computed where not given)."""
+    norm_A = np.linalg.norm(A, 2) if norm_A is None else norm_A
+    r = rows @ A  # e_c^T Phi A = e_c^T A Phi
+    rho = r @ A
+    kappa = np.linalg.norm(rho @ A, axis=2)
+    return r, rho, 0.5 * h**2 * np.exp(norm_A * h) * kappa
 
 
 def _prior_curvature_a(
@@ -406,7 +440,7 @@ def _prior_curvature_a(
     r: np.ndarray,
     rho: np.ndarray,
     drift: np.ndarray,
-    h: float,
+    h: float | np.ndarray,
     X: np.ndarray,
     W: np.ndarray,
 ) -> np.ndarray:
@@ -414,12 +448,12 @@ def _prior_curvature_a(
     that does not grow with ``R``, for nominal states within ``X`` and controls within ``W``
     (infinite where ``X`` is)."""
 
-    def bound(coefficients: np.ndarray, limits: np.ndarray) -> np.ndarray:
-        # sum_l |c_l| limits_l, a zero coefficient counting 0 against an unbounded component
-        terms = np.abs(coefficients) * np.where(coefficients != 0.0, limits, 0.0)
-        return terms.sum(axis=-1)
-
-    rate = bound(A, X) + bound(B, W)  # |A| X + |B| W, (n,)
-    speed = np.linalg.norm(rate)
-    reach = bound(r @ A, X) + bound(r @ B, W) + h * (bound(rho @ A, X) + bound(rho @ B, W))
+    speed = np.linalg.norm(_bound(A, X) + _bound(B, W))  # of |A| X + |B| W
+    reach = _bound(r @ A, X) + _bound(r @ B, W) + h * (_bound(rho @ A, X) + _bound(rho @ B, W))
     return (reach + np.where(drift != 0.0, speed, 0.0) * drift).max(axis=0)
+
+
+def _bound(coefficients: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """``sum_l |c_l| limits_l`` over the last axis, a zero coefficient counting 0 against an
+    unbounded component (``limits_l = inf``)."""
+    return (np.abs(coefficients) * np.where(coefficients != 0.0, limits, 0.0)).sum(axis=-1)

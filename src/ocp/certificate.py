@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .between_samples import interval_grids
+from .between_samples import interval_grid
 from .containment import Containment
 from .control_set import OffsetResponse
 
@@ -209,7 +209,8 @@ def _state_worst(
     sample_down = -x + R * spread
     upper, lower = sample_up.max(axis=0), sample_down.max(axis=0)
     when = [f"at t = {p.dt * k:g} s" for k in np.argmax(np.maximum(sample_up, sample_down), 0)]
-    for grid in interval_grids(p, response):
+    grid = interval_grid(p, response)
+    if grid is not None:
         c = grid.components
         up, down = grid.worst(x, u, R, sample_up[:, c], sample_down[:, c])  # (N, C) each
         for i, comp in enumerate(c):

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .between_samples import interval_grids, prior_bounds
+from .between_samples import interval_grid, prior_bounds
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse
 
@@ -62,8 +62,7 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
     """The :class:`LimitRows` of ``problem``'s limits for the control set of ``response``.
 
     Ordered by family (``v_max`` up, ``v_max`` down, ``state_upper``, ``state_lower``), the
-    sample rows of all four first, then the rows between samples; within a family by grid
-    (:func:`~rgocp.ocp.between_samples.interval_grids`), then by time.
+    sample rows of all four first, then the rows between samples; within a family by time.
     """
     p = problem
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
@@ -80,42 +79,50 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
         families[:0] = [("v_max", 1.0, vel, limit), ("v_max", -1.0, vel, limit)]
     X, U, radius, bound, family, between = [], [], [], [], [], []
 
-    def add(name, inside, x_cols, x_vals, u_cols, u_vals, spread, limit) -> None:
+    def add(name, inside, x_cols, x_vals, u_cols, u_vals, spread, limit, keep=None) -> None:
         """Rows (P, C): ``x_vals`` at the columns ``x_cols`` of ``vec(x)`` (P, C, n or 1), the
-        same for ``u`` (None: none), the radius coefficients ``spread`` and ``limit`` (C,)."""
-        r = sum(map(len, radius)) + np.arange(spread.size).reshape(spread.shape)
-        X.append(np.broadcast_arrays(r[..., None], x_cols, x_vals))
+        same for ``u`` (None: none), the radius coefficients ``spread`` and ``limit`` (C,);
+        only where ``keep`` (P, C) holds, if given."""
+        keep = np.ones(spread.shape, bool) if keep is None else keep
+        r = np.full(spread.shape, -1)
+        r[keep] = sum(map(len, radius)) + np.arange(np.count_nonzero(keep))
+        parts = np.broadcast_arrays(r[..., None], x_cols, x_vals)
+        X.append([q[keep] for q in parts])
         if u_cols is not None:
-            U.append(np.broadcast_arrays(r[..., None], u_cols, u_vals))
-        radius.append(spread.ravel())
-        bound.append(np.broadcast_to(limit, spread.shape).ravel())
-        family.append(np.full(spread.size, name))
-        between.append(np.full(spread.size, inside))
+            parts = np.broadcast_arrays(r[..., None], u_cols, u_vals)
+            U.append([q[keep] for q in parts])
+        radius.append(spread[keep])
+        bound.append(np.broadcast_to(limit, spread.shape)[keep])
+        family.append(np.full(len(radius[-1]), name))
+        between.append(np.full(len(radius[-1]), inside))
 
-    spread, grids = response.spread(), interval_grids(p, response)
-    # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, its
+    spread, grid = response.spread(), interval_grid(p, response)
+    # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, the
     # grid's row at (k, 0) (and at t_N its end row) is this row tightened by the allowance.
-    bends = np.isin(np.arange(n), [c for grid in grids for c in grid.components])
+    bends = np.isin(np.arange(n), [] if grid is None else grid.components)
     for name, sign, comps, limit in families:
         k, c = np.nonzero((np.arange(N + 1)[:, None] == 0) | ~bends[comps])
         c = comps[c]
         add(name, False, (k * n + c)[:, None], sign, None, None, spread[k, c], limit[c])
-    allowances = [grid.prior_allowance(*prior_bounds(p)) for grid in grids]
-    for name, sign, comps, limit in families:
-        for grid, (allow, per_radius) in zip(grids, allowances, strict=True):
+    if grid is not None:
+        allow, per_radius = grid.prior_allowance(*prior_bounds(p))
+        # The grid points (k, q) of every interval, (0, 0) excepted (the given initial state),
+        # each component's own (q < Q_c).
+        Q = len(grid.valid)
+        kk, qq = np.meshgrid(np.arange(N), np.arange(Q), indexing="ij")
+        kk, qq = kk.ravel()[:, None, None], qq.ravel()
+        first = (kk[:, 0, 0] + qq) == 0
+        for name, sign, comps, limit in families:
             cols = np.flatnonzero(np.isin(grid.components, comps))
             if not cols.size:
                 continue
-            # The grid points (k, q) of every interval, (0, 0) excepted: the given initial state.
-            kk, qq = np.meshgrid(np.arange(N), np.arange(len(grid.phi)), indexing="ij")
-            keep = (kk + qq).ravel() > 0
-            kk, qq = kk.ravel()[keep, None, None], qq.ravel()[keep]
             c = grid.components[cols]
+            keep = grid.valid[qq][:, cols] & ~first[:, None]  # (P, C)
             tight = limit[c] - allow[cols]
             inner = grid.spread[kk[:, 0, 0], qq][:, cols] + per_radius[cols]
-            x_vals, u_vals = sign * grid.phi[qq][:, c], sign * grid.gamma[qq][:, c]
+            x_vals, u_vals = sign * grid.rows[qq][:, cols], sign * grid.cols[qq][:, cols]
             x_cols, u_cols = kk * n + np.arange(n), kk * m + np.arange(m)
-            add(name, True, x_cols, x_vals, u_cols, u_vals, inner, tight)
+            add(name, True, x_cols, x_vals, u_cols, u_vals, inner, tight, keep)
             end = (grid.end_spread[cols] + per_radius[cols])[None]  # and at t_N
             add(name, True, (N * n + c)[None, :, None], sign, None, None, end, tight)
 

@@ -292,20 +292,45 @@ def substeps_for(
     if p.v_max is not None:  # a given state bound: its own speed, the same for every start
         v = p.v_max if p.state_bound is None else X[components]
         scale = np.where(np.isin(components, p.dynamics.velocity_indices), v, scale)
+    budget = ALLOWANCE * scale
+    key = tuple(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget))
+    key += (float(p.dt),)
+    if key not in _FEWEST:  # a pure function of the numbers: kept for the next build
+        if len(_FEWEST) >= 64:
+            _FEWEST.clear()
+        flows = {} if flows is None else flows
+        _FEWEST[key] = _fewest_pieces(A, B, p.dt, components, X, W, budget, flows)
+    return _FEWEST[key].copy()
+
+
+#: :func:`substeps_for`'s answers, by their inputs' bytes (an online loop rebuilds its programs
+#: with the same model and bounds at every cycle).
+_FEWEST: dict[tuple, np.ndarray] = {}
+
+
+def _fewest_pieces(
+    A: np.ndarray,
+    B: np.ndarray,
+    dt: float,
+    components: np.ndarray,
+    X: np.ndarray,
+    W: np.ndarray,
+    budget: np.ndarray,
+    flows: dict[int, np.ndarray],
+) -> np.ndarray:
+    """:func:`substeps_for`'s scan: the fewest pieces with ``a_c h^2 / 8 <= budget_c``."""
     n, norm_A = len(A), np.linalg.norm(A, 2)
     E = np.eye(n)[components]
-    flows = {} if flows is None else flows
-    budget = ALLOWANCE * scale
     # Every grid has sigma_0 = 0, where a's term is at least |e_c^T A A| X + |e_c^T A B| W (its
     # other terms are >= 0), whatever Q: so Q_c >= dt sqrt(that / (8 budget)), where to start.
     with np.errstate(invalid="ignore"):
         low = _bound(E @ A @ A, X) + _bound(E @ A @ B, W)
-        start = np.ceil(p.dt * np.sqrt(low / (8.0 * budget)))
+        start = np.ceil(dt * np.sqrt(low / (8.0 * budget)))
     Q = np.where(np.isfinite(low), 0, UNKNOWN_SUBSTEPS)  # unknown: the re-check alone decides
     start = np.clip(np.nan_to_num(start, posinf=SUBSTEPS), 1, SUBSTEPS).astype(int)
     while np.any(Q == 0):
         pieces = int(start[Q == 0].min())
-        h = p.dt / pieces
+        h = dt / pieces
         if pieces not in flows:
             flows[pieces] = _flows(A, B, h, pieces)
         rows = np.einsum("cn,qnl->qcl", E, flows[pieces][:, :n, :n])

@@ -65,12 +65,18 @@ whose set leaves a limit between samples is not certified, whatever the program 
 price: the program's rows are tightened by the prior allowance, ``(a + b R) h^2 / 8``, with
 ``Q_c`` per component the fewest pieces for which ``a h^2 / 8`` costs at most :data:`ALLOWANCE`
 of its limit (:func:`substeps_for`: 1 for every velocity of HCW with ``n = 0.02``,
-``dt = 1 s``; 4, 7 and 3 for the radial, along-track and cross-track ones at ``n = 0.05``,
-``dt = 3 s``, where one grid of 7 for all three stood before), and the certified bound
-exceeds the exact worst case by up to ``M h^2 / 8``. Fewer pieces mean fewer rows (a quarter
-of them at ``n = 0.02``) for the same guarantee; the rows left out are not needed for it, as
-the allowance pays for the chord's error on the longer pieces (without it the set escapes
-between samples: ``tests/test_between_samples.py``).
+``dt = 1 s``, ``v_max = 0.25``; 4, 7 and 3 for the radial, along-track and cross-track ones at
+``n = 0.05``, ``dt = 3 s``, where one grid of 4, and of 7, for all three stood before), and the
+certified bound exceeds the exact worst case by up to ``M h^2 / 8``. Fewer pieces mean fewer
+rows (a quarter of them at ``n = 0.02``, two thirds at ``n = 0.05``) for the same guarantee;
+the rows left out are not needed for it, as the allowance pays for the chord's error on the
+longer pieces (without it the set escapes between samples, +1e-5 m/s at ``n = 0.02``:
+``tests/test_between_samples.py``). Measured against an independent oracle (that file's
+``worst_velocity``: ``expm`` and the exact worst case over the set at 61 times per interval)
+on six certified HCW answers with ``v_max`` active (``n`` 0.01 to 0.06,
+``dt`` 1 to 5 s, both offset kinds): the certified bound exceeds the truth by 1.6e-5 to
+8.6e-5 of ``v_max`` (2e-6 to 6e-5 with the former grids), and the cost rises by 1e-4 to
+3.6e-4 relative (the allowance of the longer pieces).
 """
 
 from __future__ import annotations
@@ -295,17 +301,23 @@ def substeps_for(
     budget = ALLOWANCE * scale
     key = tuple(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget))
     key += (float(p.dt),)
+    flows = {} if flows is None else flows
     if key not in _FEWEST:  # a pure function of the numbers: kept for the next build
         if len(_FEWEST) >= 64:
             _FEWEST.clear()
-        flows = {} if flows is None else flows
-        _FEWEST[key] = _fewest_pieces(A, B, p.dt, components, X, W, budget, flows)
-    return _FEWEST[key].copy()
+        Q = _fewest_pieces(A, B, p.dt, components, X, W, budget, flows)
+        kept = {int(q): flows[q] for q in np.unique(Q) if q in flows}
+        for flow in kept.values():
+            flow.setflags(write=False)  # shared by the grids built from the cache
+        _FEWEST[key] = (Q, kept)
+    Q, kept = _FEWEST[key]
+    flows.update(kept)
+    return Q.copy()
 
 
-#: :func:`substeps_for`'s answers, by their inputs' bytes (an online loop rebuilds its programs
-#: with the same model and bounds at every cycle).
-_FEWEST: dict[tuple, np.ndarray] = {}
+#: :func:`substeps_for`'s answers and the flows of their grids, by their inputs' bytes (an
+#: online loop rebuilds its programs with the same model and bounds at every cycle).
+_FEWEST: dict[tuple, tuple[np.ndarray, dict[int, np.ndarray]]] = {}
 
 
 def _fewest_pieces(

@@ -83,18 +83,20 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
         """Rows (P, C): ``x_vals`` at the columns ``x_cols`` of ``vec(x)`` (P, C, n or 1), the
         same for ``u`` (None: none), the radius coefficients ``spread`` and ``limit`` (C,);
         only where ``keep`` (P, C) holds, if given."""
-        keep = np.ones(spread.shape, bool) if keep is None else keep
-        r = np.full(spread.shape, -1)
-        r[keep] = sum(map(len, radius)) + np.arange(np.count_nonzero(keep))
-        parts = np.broadcast_arrays(r[..., None], x_cols, x_vals)
-        X.append([q[keep] for q in parts])
+        if keep is not None:  # the kept entries alone, as one axis (columns (P, 1, n or m))
+            at = np.nonzero(keep)
+            x_cols, x_vals, spread = x_cols[at[0], 0], x_vals[at], spread[at]
+            limit = np.broadcast_to(limit, keep.shape)[at]
+            if u_cols is not None:
+                u_cols, u_vals = u_cols[at[0], 0], u_vals[at]
+        r = sum(map(len, radius)) + np.arange(spread.size).reshape(spread.shape)
+        X.append(np.broadcast_arrays(r[..., None], x_cols, x_vals))
         if u_cols is not None:
-            parts = np.broadcast_arrays(r[..., None], u_cols, u_vals)
-            U.append([q[keep] for q in parts])
-        radius.append(spread[keep])
-        bound.append(np.broadcast_to(limit, spread.shape)[keep])
-        family.append(np.full(len(radius[-1]), name))
-        between.append(np.full(len(radius[-1]), inside))
+            U.append(np.broadcast_arrays(r[..., None], u_cols, u_vals))
+        radius.append(spread.ravel())
+        bound.append(np.broadcast_to(limit, spread.shape).ravel())
+        family.append(np.full(spread.size, name))
+        between.append(np.full(spread.size, inside))
 
     spread, grid = response.spread(), interval_grid(p, response)
     # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, the

@@ -493,4 +493,8 @@ def _prior_curvature_a(
 def _bound(coefficients: np.ndarray, limits: np.ndarray) -> np.ndarray:
     """``sum_l |c_l| limits_l`` over the last axis, a zero coefficient counting 0 against an
     unbounded component (``limits_l = inf``)."""
-    return (np.abs(coefficients) * np.where(coefficients != 0.0, limits, 0.0)).sum(axis=-1)
+    finite = np.isfinite(limits)
+    out = np.abs(coefficients) @ np.where(finite, limits, 0.0)
+    if not finite.all():
+        out = np.where(np.abs(coefficients) @ (~finite).astype(float) > 0.0, np.inf, out)
+    return out

@@ -1,8 +1,10 @@
 """Build-and-solve and re-solve times of the convex RG-OCP per linear chaser model and backend.
 
-``python -m rgocp.bench.linear_models [--repeat K]`` prints one row per (model, backend): the
-median wall time of building and solving the program once, of re-solving it with a new initial
-state (K re-solves, each moved by 1 cm), the cost and whether the answer is certified. Models:
+``python -m rgocp.bench.linear_models [--repeat K] [--builds B] [--clock wall|cpu]`` prints one
+row per (model, backend): the median time of building and solving the program (over B builds,
+1 by default), of re-solving it with a new initial state (K re-solves, each moved by 1 cm), the
+cost and whether the answer is certified; wall time by default, this process's CPU time with
+``--clock cpu``. Models:
 the paper's double integrator (its velocities are affine within an interval: no rows between
 samples) and HCW (n = 0.02 and 0.05 rad/s), whose between-sample rows
 (:mod:`rgocp.ocp.between_samples`) are what the comparison measures.
@@ -34,8 +36,15 @@ MODELS = (
 BACKENDS = (("qp:piqp", "facets"), ("conic:clarabel", "exact"), ("cvxpy:clarabel", "facets"))
 
 
-def run(repeat: int = 9) -> list[dict[str, object]]:
-    """One dict per (model, backend): medians in ms, cost, certified."""
+def run(repeat: int = 9, builds: int = 1, clock: str = "wall") -> list[dict[str, object]]:
+    """One dict per (model, backend): medians in ms, cost, certified.
+
+    ``builds`` builds and first solves per row (their median; the later ones find what a
+    build keeps between builds of the same problem), ``clock`` ``"wall"``
+    (:func:`time.perf_counter`) or ``"cpu"`` (:func:`time.process_time`: this process's CPU
+    time, less sensitive to a loaded machine).
+    """
+    now = {"wall": time.perf_counter, "cpu": time.process_time}[clock]
     import rgocp.ocp.conic
     import rgocp.ocp.convex
     import rgocp.ocp.qp  # noqa: F401
@@ -49,21 +58,23 @@ def run(repeat: int = 9) -> list[dict[str, object]]:
         _, base = scenario.build(doc)
         for backend, containment in BACKENDS:
             problem = base.replace(containment=containment)
-            start = time.perf_counter()
-            solver = make_solver(problem, backend)
-            result = solver.solve()
-            first = time.perf_counter() - start
+            firsts = []
+            for _ in range(builds):
+                start = now()
+                solver = make_solver(problem, backend)
+                result = solver.solve()
+                firsts.append(now() - start)
             times = []
             for k in range(repeat):
                 x0 = problem.x0 + np.array([0.01 * (k + 1), 0.0, 0.0, 0.0, 0.0, 0.0])
-                start = time.perf_counter()
+                start = now()
                 result = solver.solve(x0=x0)
-                times.append(time.perf_counter() - start)
+                times.append(now() - start)
             rows.append(
                 {
                     "model": name,
                     "backend": backend,
-                    "build+solve ms": 1e3 * first,
+                    "build+solve ms": 1e3 * statistics.median(firsts),
                     "re-solve ms": 1e3 * statistics.median(times),
                     "cost": float(result.cost),
                     "certified": bool(result.certified),
@@ -98,8 +109,10 @@ def format_table(rows: Sequence[dict[str, object]]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=9, help="re-solves per row (median)")
+    parser.add_argument("--builds", type=int, default=1, help="builds per row (median)")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall", help="what to time")
     args = parser.parse_args(argv)
-    print(format_table(run(args.repeat)))
+    print(format_table(run(args.repeat, args.builds, args.clock)))
     return 0
 
 

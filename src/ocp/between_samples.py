@@ -44,12 +44,10 @@ for all steps):
    ``|Phi(s')^T v| <= e^{|A| s'} |v|`` bounds the remainder by ``h^2 e^{|A| h} |kappa_q| / 2``.
    So ``M = max_q (F(r(sigma_q)) + h F(rho_q) + L_F h^2 e^{|A| h} |kappa_q| / 2)`` bounds
    ``|l''|`` over the interval and the set (:meth:`IntervalGrid.curvature`). (The first-order
-   form ``F(r(sigma_q)) + L_F h e^{|A| h} |rho_q|`` also holds, but its norm sees all of
-   ``xdot``, HCW's velocities ``~ v_max`` included, where ``F(rho_q)`` sees the accelerations
-   only: ``rho_0 = -n^2 e_c`` for HCW's radial and cross-track velocities. It needed 4 grid
-   pieces for the cross-track velocity at ``n = 0.05``, ``dt = 3 s``, where this needs 3; a
-   plain Lipschitz bound of ``r`` with ``|A|`` in place of ``|rho_q|`` is ten times looser
-   still.)
+   form ``F(r(sigma_q)) + L_F h e^{|A| h} |rho_q|`` holds too, but its norm sees all of
+   ``xdot``, velocities included, where ``F(rho_q)`` sees HCW's accelerations only, ``rho_0 =
+   -n^2 e_c`` for its radial and cross-track velocities: 4 pieces instead of 3 for the latter
+   at ``n = 0.05``, ``dt = 3 s``; with ``|A|`` for ``|rho_q|``, ten times looser still.)
 4. **Certified worst case:** step 1's largest value plus ``M h^2 / 8``
    (:meth:`IntervalGrid.worst`). Nothing is assumed but linear time-invariant dynamics and a
    control held over each interval; the matrices are ``expm``'s (trusted to rounding, far below

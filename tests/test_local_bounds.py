@@ -172,10 +172,11 @@ def test_a_refusal_names_both_bounds_and_the_key_to_change():
     with pytest.raises(InvalidInputError, match=r"local pad.*Gronwall bounds refused too") as info:
         lifted_tube(body, ball, times, GRASP, samples=10)
     assert "Volterra check" in str(info.value) and "`samples` (now 10)" in str(info.value)
-    # A fast tumble (more than LOCAL_MAX_TURN turned): "auto" does not try the local bound.
+    # A fast tumble (more than LOCAL_MAX_TURN turned): "auto" does not try the local bound;
+    # over 70 s (21 rad, beyond CAP_MAX_TURN) not the body-rate grid either (60 s it certifies).
     fast = RigidBody(np.diag(INERTIA), [0.0, 0.3, 0.0])
     with pytest.raises(InvalidInputError, match="Gronwall gain") as info:
-        lifted_tube(fast, GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 61.0, 4.0), GRASP)
+        lifted_tube(fast, GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 71.0, 4.0), GRASP)
     assert "local" not in str(info.value)
 
 

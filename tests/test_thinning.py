@@ -1,11 +1,13 @@
 """The thinned lifted set (rgocp.reach.thinning): exact excess, containment of the truth."""
 
 import dataclasses
+from fractions import Fraction
 
 import numpy as np
 import pytest
 import qpsolvers
 from reference import grasp_realisations, support_miss
+from scipy.spatial.transform import Rotation
 
 from rgocp import scenario as scenarios
 from rgocp.errors import InvalidInputError
@@ -40,14 +42,56 @@ def test_hull_excess_is_the_exact_distance_outside_and_zero_inside():
     # Points inside, just outside, far outside and near edges and corners of the hull.
     q = rng.normal(size=(240, 3))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
-    q *= rng.choice([0.3, 0.9, 1.0, 1.02, 1.3], size=(240, 1))
+    scale = rng.choice([0.3, 0.9, 1.0, 1.02, 1.3], size=(240, 1))
+    q *= scale
     q[:30] = V * 1.01 + 1e-3 * rng.normal(size=(30, 3))
     excess = hull_excess(q, V)
     truth = np.array([_hull_distance(y, V) for y in q])
     assert np.all(excess >= truth - 1e-9)  # an upper bound everywhere
     assert np.max(np.abs(excess - truth)) < 1e-7  # and the distance itself
     assert np.sum(truth > 1e-6) > 100  # many points were outside
-    assert np.all(excess[truth == 0] == 0) or np.max(excess[truth < 1e-12]) < 1e-7
+    # Deep inside (the hull of 30 such points holds the ball of radius 0.3): exactly 0.
+    deep = scale[30:, 0] == 0.3
+    assert deep.sum() > 20 and np.all(excess[30:][deep] == 0)
+
+
+def _plane_distance_squared(q, A, B, C):
+    """Exact squared distance from ``q`` to the plane of ``A, B, C`` (floats read exactly)."""
+    q, A, B, C = ([Fraction(float(x)) for x in p] for p in (q, A, B, C))
+    ab = [b - a for a, b in zip(A, B, strict=True)]
+    ac = [c - a for a, c in zip(A, C, strict=True)]
+    n = [
+        ab[1] * ac[2] - ab[2] * ac[1],
+        ab[2] * ac[0] - ab[0] * ac[2],
+        ab[0] * ac[1] - ab[1] * ac[0],
+    ]
+    aq = [x - a for a, x in zip(A, q, strict=True)]
+    return sum(x * m for x, m in zip(aq, n, strict=True)) ** 2 / sum(m * m for m in n)
+
+
+@pytest.mark.parametrize("thin, offset", [(0.3, 0.0), (0.3, 1e3), (1e-13, 0.0), (1e-10, 1e3)])
+def test_hull_excess_is_never_below_the_exact_distance_beyond_a_facet(thin, offset):
+    # A facet ABC (a sliver for small `thin`: C that close to the segment AB) and points just
+    # outside it. The hull lies behind the facet's plane, so the exact distance to that plane,
+    # in rational arithmetic, bounds the distance to the hull from below. A sliver's plane
+    # distance in floating point falls short of it by up to 2e-5 m (a review's case); the
+    # rounding of |q - p| is what the allowance covers (0 allowance fails here).
+    rng = np.random.default_rng(5)
+    below = []
+    for _ in range(40):
+        R = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+        A, B = np.array([-1.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])
+        C = np.array([rng.uniform(-0.9, 0.9), -2 * thin, 0.0])
+        V = np.array([A, B, C, [0, 0.5, 1.0], [0.2, 0.8, 0.9], [-0.3, 0.6, 0.7]]) @ R.T + offset
+        outward = -R[:, 2]
+        p = rng.dirichlet([1, 1, 1], size=6) @ V[:3]
+        q = p + np.array([1e-9, 1e-6, 1e-4, 1e-2, 0.1, 0.3])[:, None] * outward
+        excess = hull_excess(q, V)
+        below += [
+            Fraction(float(e)) ** 2 < _plane_distance_squared(y, *V[:3])
+            for e, y in zip(excess, q, strict=True)
+        ]
+    assert len(below) == 240 and not any(below)
 
 
 def test_thinned_tube_keeps_its_samples_within_the_excess(paper_tube):

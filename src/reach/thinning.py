@@ -14,26 +14,32 @@ Derivation (norms Euclidean; ``V`` the chosen points at a time, ``P = hull(V)``)
    ``Q`` is then ``sum lambda_q v_q`` (in ``P``, convex) plus ``sum lambda_q e_q`` (norm at most
    ``D``). So ``hull(Q) ⊂ P ⊕ B(D)`` and ``truth ⊂ P ⊕ B(D + eps)``: the thinned set is
    certified with the pad ``eps + D``, at every time, whatever points ``V`` are.
-2. **The excess exactly.** ``P`` is the union of its boundary triangles (Qhull's triangulated
-   facets, :class:`scipy.spatial.ConvexHull`) and its interior. Each triangle lies in ``P``
-   (its corners are points of ``V``), so the distance from ``q`` to any triangle bounds
-   ``dist(q, P)`` from above, for every ``q``; for ``q`` outside ``P`` the nearest point of ``P``
-   lies on the boundary, so the smallest of these distances *is* ``dist(q, P)``. The distance to
-   a triangle is the distance to its plane where the projection of ``q`` falls inside the
-   triangle (barycentric coordinates), else the least distance to its three edges (segments,
-   the parameter clamped to ``[0, 1]``). A point outside is at least ``max_f (n_f . q + b_f)``
-   away from ``P`` (``P`` lies in every facet's halfspace), so where the distance to the most
-   violated facet's triangle is within :data:`DISTANCE_ALLOWANCE` of that violation it is taken
-   as it is (an upper bound in any case); elsewhere the least over every triangle is.
+2. **The excess exactly.** Qhull's triangulated facets (:class:`scipy.spatial.ConvexHull`)
+   bound ``P' = hull`` of its vertices, ``P' ⊂ P`` (equal unless Qhull drops nearly coplanar
+   points). Each triangle lies in ``P``, so the distance from ``q`` to any triangle bounds
+   ``dist(q, P)`` from above, for every ``q``; for ``q`` outside ``P'`` the nearest point of
+   ``P'`` lies on its boundary, so the smallest of these distances is ``dist(q, P')``. The
+   distance to a triangle is taken to the projection of ``q`` on its plane where that falls
+   inside the triangle (barycentric coordinates ``v, w >= 0``, ``v + w <= 1``), else to the
+   nearest of its three edges (segments, the parameter clamped to ``[0, 1]``): always ``|q -
+   p|`` for a point ``p`` computed from the corners with coefficients in the triangle (step 4
+   bounds its rounding), never the plane distance ``|(q - a).n| / |n|``, which falls short on a
+   sliver triangle (``n = ab x ac`` loses its digits: found by a review, now a test). A point
+   outside is at least ``max_f (n_f . q + b_f)`` away from ``P'`` (it lies in every facet's
+   halfspace), so where the distance to the most violated facet's triangle is within
+   :data:`DISTANCE_ALLOWANCE` of that violation it is taken as it is (an upper bound in any
+   case); elsewhere the least over every triangle is.
 3. **Inside points.** A point with ``n_f . q + b_f < -margin`` for every facet (outward unit
    normals ``n_f``) lies inside the polytope the facets bound (Qhull's output is a closed
    convex triangulated surface), whose corners are points of ``V``: its excess is 0. Every
    other point takes the triangle distance of step 2 (an upper bound whether it is inside or
    not). The margin :data:`INSIDE_MARGIN` (relative to the coordinates' size) is about ``1e6``
    times Qhull's rounding of its facet planes (a few units of ``1e-16`` relative).
-4. **Rounding.** The distances are computed in double precision from coordinates of size
-   ``s``: a few dozen operations, each off by ``1e-16 s`` at most. :data:`DISTANCE_ALLOWANCE`
-   (relative to ``s``) is added to ``D``, ten million times that.
+4. **Rounding.** Each distance is ``|q - p|`` for a point ``p = a + v ab + w ac`` (or on an
+   edge) with coefficients in the triangle: rounding puts the computed ``p`` within a few units
+   of ``1e-16 s`` of a point of the triangle (coordinates of size ``s``), and the norm adds as
+   little. :data:`DISTANCE_ALLOWANCE` (relative to ``s``) is added to ``D``, about ten million
+   times that. Nearness to the nearest point does not matter: only the upper bound does.
 
 Which points are chosen does not touch the certificate. They are chosen at the last time (the
 interception, where the containment is posed) by farthest-point insertion: start from a
@@ -83,15 +89,15 @@ def _triangle_distances(q: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarr
     ab, ac, ax = _minus(b, a), _minus(c, a), _minus(x, a)
     d00, d01, d11 = _dot(ab, ab), _dot(ab, ac), _dot(ac, ac)
     d20, d21 = _dot(ax, ab), _dot(ax, ac)
-    det = d00 * d11 - d01 * d01  # Qhull's facets are not degenerate: det > 0
-    v = (d11 * d20 - d01 * d21) / det
-    w = (d00 * d21 - d01 * d20) / det
-    normal = (
-        ab[1] * ac[2] - ab[2] * ac[1],
-        ab[2] * ac[0] - ab[0] * ac[2],
-        ab[0] * ac[1] - ab[1] * ac[0],
-    )
-    plane = np.abs(_dot(ax, normal)) / np.sqrt(_dot(normal, normal))
+    det = d00 * d11 - d01 * d01
+    # The distance to the point a + v ab + w ac itself, not to the plane (step 4). A flat
+    # triangle (det 0) gives no finite v, w: its edges decide.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = (d11 * d20 - d01 * d21) / det
+        w = (d00 * d21 - d01 * d20) / det
+        r = tuple(ax[i] - v * ab[i] - w * ac[i] for i in range(3))
+        inner = np.sqrt(_dot(r, r))
+        inside = (v >= 0) & (w >= 0) & (v + w <= 1)
 
     def segment(pq: tuple, px: tuple) -> np.ndarray:
         s = np.clip(_dot(px, pq) / _dot(pq, pq), 0.0, 1.0)
@@ -101,7 +107,7 @@ def _triangle_distances(q: np.ndarray, A: np.ndarray, B: np.ndarray, C: np.ndarr
     edges = np.minimum(
         np.minimum(segment(ab, ax), segment(_minus(c, b), _minus(x, b))), segment(ac, ax)
     )
-    return np.where((v >= 0) & (w >= 0) & (v + w <= 1), plane, edges)
+    return np.where(inside, inner, edges)
 
 
 def _facets(vertices: np.ndarray, hull: ConvexHull) -> tuple[np.ndarray, np.ndarray]:

@@ -119,8 +119,10 @@ def test_thinned_paper_set_contains_independent_realisations(paper_scenario):
     truth = truth + tube.center[None]
     miss = support_miss(tube, truth)
     assert np.all(miss <= tube.pad)
-    # The excess alone is not enough: the oracle sees the dense pad's share too.
+    # Neither term alone is enough: the oracle sees the dense pad's share at the end, and the
+    # excess at some time (early, where the samples kept for T_f sit worst).
     assert miss[-1] > tube.vertex_excess[-1]
+    assert np.any(miss > tube.pad - tube.vertex_excess)
     assert len(problem.target.vertices) == 25
     assert problem.target.pad == pytest.approx(tube.pad[-1])
     assert "thinned" in tube.summary()

@@ -150,3 +150,9 @@ def test_vertices_only_for_the_lifted_set():
     config["target"].update(vertices=25, enclosure="prism")
     with pytest.raises(InvalidInputError, match=r"target\.vertices"):
         scenarios.build(config)
+
+
+def test_thin_tube_checks_its_vertex_count(paper_tube):
+    with pytest.raises(InvalidInputError, match=r"`vertices`.*>= 4"):
+        thin_tube(paper_tube, 3)
+    assert len(thin_tube(paper_tube, 4).points) == 4  # the least it takes

@@ -198,6 +198,9 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     for i in range(15, len(times), 15):
         assert np.all(tube.target_set(i).contains(points[:, i], 1e-12)), i
     assert miss[-1] > 0
+    # Where the pad is tightest (the first seconds, 0.72 of it measured by a red team) half of
+    # it is caught; late the pad is 5 to 11 times the true miss (measured, reported).
+    assert np.any(miss > tube.pad / 2), np.max(miss / tube.pad)
 
 
 def test_beyond_the_turn_limits_the_grid_is_not_tried():

@@ -19,7 +19,8 @@ BLAS calls, see :class:`_SparseRows`). Each step sums the series until two conse
 fall below :data:`_TERM_TOLERANCE` (relative), which makes the truncation error negligible
 against rounding; the quaternion is renormalised after every step and at every output, so the
 returned matrices are orthonormal to rounding. Steps have equal lengths of at most
-``_STEP_ANGLE / w_max``, with ``w_max`` a bound on ``|w_B(t)|`` from the conserved energy,
+``_STEP_ANGLE / w_max``, with ``w_max`` a bound on ``|w_B(t)|`` from the conserved energy
+(``|w|^2 <= 2 E / J_min``, each sample's own ``E``; the batch takes the largest),
 independently of the output times, which are evaluated from the series of the step they fall
 in. On the paper's case (``|w| = 0.07 rad/s``, 30 s) that is 5 steps of order 14.
 
@@ -327,7 +328,7 @@ class RigidBody:
         self._c = np.array([(J2 - J3) / J1, (J3 - J1) / J2, (J1 - J2) / J3])
         c = tuple(float(v) for v in self._c)
         self._systems = {flag: _quadratic_system(c, flag) for flag in (False, True)}
-        # |w|^2 <= 2 E / J_min and 2 E <= J_max |w0|^2.
+        # |w|^2 <= 2 E / J_min (the energy is conserved; _run takes each sample's own E).
         self._rate_growth = float(np.sqrt(self._moments.max() / self._moments.min()))
 
     @property
@@ -509,7 +510,15 @@ class RigidBody:
             z0[:, _ETA:_DW] = np.eye(3).ravel()
             if self._omega_frame == "world":
                 z0[:, _DW:] = _hat(wp).reshape(K, 9)
-        rate_bound = self._rate_growth * float(np.linalg.norm(w0, axis=1).max())
+        # |w(t)|^2 <= 2 E / J_min with each sample's own energy 2 E = sum_i J_i w_i^2 (it is
+        # conserved): at most _rate_growth |w0|, the bound taken before, and as much as 12 %
+        # below it on the paper's body, whose step count it lowers (25 s at 0.07 rad/s: 4
+        # steps instead of 5). The series' convergence needs only a bound (module docstring).
+        energy = float(np.einsum("ki,i,ki->k", wp, self._moments, wp).max())
+        rate_bound = min(
+            float(np.sqrt(energy / self._moments.min())),
+            self._rate_growth * float(np.linalg.norm(w0, axis=1).max()),
+        )
         scale = np.ones(d)
         scale[_W] = max(rate_bound, 1e-300)
         if sensitivity:

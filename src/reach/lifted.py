@@ -113,6 +113,7 @@ cell drift of :func:`~rgocp.reach.inertia_bounds.cell_drift` (see :func:`lifted_
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Literal
@@ -614,6 +615,38 @@ def lifted_tube(
             "Expected `bound='local'` only with an uncertain motion (world-frame rates or "
             "`omega_radius` > 0): with the body-frame rate known exactly the bounds are exact."
         )
+    fallback = ""
+    gronwall = None
+    if local and bound == "auto" and not axisymmetric:
+        # The Gronwall bounds first: they cost a few per cent of the local ones, and where
+        # their pad is already small next to the grasp radius the local bound's few
+        # millimetres are not worth 20 to 50 times the time (paper: 10.0 against 5.0 mm,
+        # R_delta 1.04x against 1.02x its limit, 20 ms against 0.5 s). Tried before the
+        # covers below are built, which only the local bound needs (the online cycle's
+        # tubes return here; a bad `interior_shells` or `omega_cover` fails there too and
+        # is then refused below with its own message).
+        try:
+            gronwall = lifted_tube(
+                body,
+                orientation,
+                times,
+                r,
+                center=translation,
+                center_radius=center_radius,
+                samples=samples,
+                interior_shells=interior_shells,
+                omega_cover=omega_cover,
+                order=order,
+                sensitivities=sensitivities,
+                bound="gronwall",
+                rate_term=rate_term,
+                orientation_term=orientation_term,
+            )
+        except InvalidInputError as exc:
+            fallback = str(exc)
+        else:
+            if np.all(gronwall.pad - center_radius <= GRONWALL_ENOUGH * np.linalg.norm(r)):
+                return gronwall
 
     rho = orientation.radius
     chord = float(2.0 * rho * np.sin(sphere_cover(samples)[1] / 2.0))
@@ -626,7 +659,7 @@ def lifted_tube(
     density = 1.0 if closed else _INTERIOR_DENSITY
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
     counts = [max(4, int(np.ceil(density * samples * s * s))) for s in radii[:-1]]
-    unit, unit_radius = ball_cover(interior_shells + 1, [*counts, samples], radii=radii)
+    unit, unit_radius, turns = _tangent_cover(interior_shells + 1, (*counts, samples), rho)
     tangents = rho * unit
     boundary = np.zeros(len(unit), bool)
     boundary[-samples:] = True
@@ -671,36 +704,7 @@ def lifted_tube(
     if closed:
         return _product_ball_tube("closed_form", *product)
 
-    fallback = ""
-    if local:
-        gronwall = None
-        if bound == "auto" and not axisymmetric:
-            # The Gronwall bounds first: they cost a few per cent of the local ones, and where
-            # their pad is already small next to the grasp radius the local bound's few
-            # millimetres are not worth 20 to 50 times the time (paper: 10.0 against 5.0 mm,
-            # R_delta 1.04x against 1.02x its limit, 20 ms against 0.5 s).
-            try:
-                gronwall = lifted_tube(
-                    body,
-                    orientation,
-                    times,
-                    r,
-                    center=translation,
-                    center_radius=center_radius,
-                    samples=samples,
-                    interior_shells=interior_shells,
-                    omega_cover=omega_cover,
-                    order=order,
-                    sensitivities=sensitivities,
-                    bound="gronwall",
-                    rate_term=rate_term,
-                    orientation_term=orientation_term,
-                )
-            except InvalidInputError as exc:
-                fallback = str(exc)
-            else:
-                if np.all(gronwall.pad - center_radius <= GRONWALL_ENOUGH * np.linalg.norm(r)):
-                    return gronwall
+    if local:  # the local bound, kept where its pad is the smaller (Gronwall's tried above)
         try:
             tube = _product_ball_tube("local", *product)
         except InvalidInputError as exc:
@@ -720,7 +724,7 @@ def lifted_tube(
         return tube
 
     # The nominal motion first, then every (orientation, rate) pair, orientation-major.
-    R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
+    R0 = orientation.center @ turns
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
     rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
     # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing;
@@ -997,6 +1001,25 @@ def _orientation_pad(
     first-order pad ``|r| L_P delta_B``, per time, m."""
     interior = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
     return np.minimum(np.maximum(boundary_miss, interior), size * jac * delta_b)
+
+
+@functools.lru_cache(maxsize=32)
+def _tangent_cover(
+    shells: int, counts: tuple[int, ...], rho: float
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """The whole-ball cover of step 1 (:func:`~rgocp.geometry.covers.ball_cover` with the
+    radii ``j / shells``): unit points (n, 3), certified unit covering radius, and the
+    rotations ``exp(hat(rho xi))`` of the identity and every point (n + 1, 3, 3).
+
+    A pure function of its arguments, cached (read-only arrays): the online loop builds a
+    tube of the same radius ``eps_R`` and sample count at every measurement.
+    """
+    radii = np.arange(1, shells + 1) / shells
+    unit, unit_radius = ball_cover(shells, list(counts), radii=radii)
+    turns = so3._exp(np.concatenate([np.zeros((1, 3)), rho * unit]))
+    unit.setflags(write=False)
+    turns.setflags(write=False)
+    return unit, unit_radius, turns
 
 
 def _default_interior_shells(samples: int) -> int:

@@ -15,7 +15,7 @@ the Taylor coefficients of the solution follow from Cauchy products,
 .. math:: z_{n+1} = \\frac{1}{n + 1} \\Big( M \\sum_{m=0}^{n} w_{n-m} \\otimes z_m + L z_n \\Big),
 
 a few batched array operations per order for the whole batch of samples (sparse and free of
-BLAS calls, see :class:`_SparseRows`). Each step sums the series until two consecutive terms
+BLAS calls but for small products, see :class:`_SparseRows`). Each step sums the series until two consecutive terms
 fall below :data:`_TERM_TOLERANCE` (relative), which makes the truncation error negligible
 against rounding; the quaternion is renormalised after every step and at every output, so the
 returned matrices are orthonormal to rounding. Steps have equal lengths of at most
@@ -30,6 +30,7 @@ The variational equations of the flow are quadratic too, and are integrated by t
 
 from __future__ import annotations
 
+import copy
 import functools
 from typing import Literal, NamedTuple
 
@@ -99,13 +100,30 @@ class _SparseRows(NamedTuple):
     Each row has at least one entry (a zero weight where the row is empty), so that
     ``numpy.add.reduceat`` over ``starts`` yields every row. Sparse and BLAS-free on purpose: a
     dense ``C @ s`` is several times more arithmetic, and a multithreaded BLAS call of that size
-    slows down by orders of magnitude when the cores are busy.
+    slows down by orders of magnitude when the cores are busy. The exception is a small system
+    on a small batch (:data:`_DENSE_WORK`), where one single-threaded product costs less than
+    the three calls of the gather (their fixed cost dominates there).
     """
 
     columns: np.ndarray  # (nnz,) indices into the source
     weights: np.ndarray  # (_MAX_ORDER, nnz, 1): the weights divided by the order n + 1
     starts: np.ndarray  # (d,) first entry of each row
     uses_state: bool  # whether the source holds z_n after vec(w outer z)
+    #: (_MAX_ORDER, d, columns) the same rows as dense matrices, for small systems only
+    #: (:data:`_DENSE_ENTRIES`), else None.
+    dense: np.ndarray | None = None
+
+
+#: Entries of a system's dense matrix up to which it is kept (the plain system's 7 x 21; the
+#: sensitivity system's 25 x 100 stays sparse).
+_DENSE_ENTRIES = 256
+
+#: Multiply-adds of one dense product ``C s`` (rows x columns x samples) up to which the
+#: integrator takes it instead of the gather and segment sums: OpenBLAS runs a product this
+#: small on one thread whatever its thread count (it splits only above 4 x 65536), so the
+#: slowdown of a multithreaded call on busy cores (:class:`_SparseRows`) cannot occur, and
+#: one call replaces three (the paper's tube, 59 samples: 6 against 32 us per order).
+_DENSE_WORK = 65536
 
 
 def _sparse_rows(M: np.ndarray, L: np.ndarray) -> _SparseRows:
@@ -119,11 +137,15 @@ def _sparse_rows(M: np.ndarray, L: np.ndarray) -> _SparseRows:
         columns.extend(nonzero)
         weights.extend(row[nonzero])
     orders = np.arange(1, _MAX_ORDER + 1, dtype=float)
+    uses_state = bool(np.any(L))
+    used = C if uses_state else M  # the source: vec(w outer z), then z_n where L is used
+    dense = used[None] / orders[:, None, None] if used.size <= _DENSE_ENTRIES else None
     return _SparseRows(
         np.array(columns),
         (np.array(weights)[None, :] / orders[:, None])[:, :, None],
         np.array(starts),
-        bool(np.any(L)),
+        uses_state,
+        dense,
     )
 
 
@@ -160,7 +182,7 @@ def _quadratic_system(c: tuple[float, float, float], sensitivity: bool) -> _Spar
                 M[_DW + 3 * i + col, j, _DW + 3 * k + col] += c[i]
                 M[_DW + 3 * i + col, k, _DW + 3 * j + col] += c[i]
     rows = _sparse_rows(M.reshape(d, 3 * d), L)
-    for array in rows[:3]:
+    for array in (*rows[:3], *([] if rows.dense is None else [rows.dense])):
         array.flags.writeable = False  # shared by every body of these ratios (the cache)
     return rows
 
@@ -207,6 +229,7 @@ def _integrate(
     Z[0] = z0.T
     hint = 0
     done = 1
+    dense = system.dense is not None and system.dense[0].size * K <= _DENSE_WORK
     for step in range(steps):
         t0 = step * h
         last = T if step == steps - 1 else int(np.searchsorted(times, t0 + h, side="right"))
@@ -222,7 +245,12 @@ def _integrate(
             if system.uses_state:
                 source = np.concatenate([source, Z[n]])
             term = Z[n + 1]
-            np.add.reduceat(source[system.columns] * system.weights[n], system.starts, 0, out=term)
+            if dense:
+                np.dot(system.dense[n], source, out=term)
+            else:
+                np.add.reduceat(
+                    source[system.columns] * system.weights[n], system.starts, 0, out=term
+                )
             order = n + 1
             power *= h
             if order >= hint - 1:
@@ -331,6 +359,23 @@ class RigidBody:
         # |w|^2 <= 2 E / J_min (the energy is conserved; _run takes each sample's own E).
         self._rate_growth = float(np.sqrt(self._moments.max() / self._moments.min()))
 
+    def with_rate(self, omega: object, omega_radius: float = 0.0) -> RigidBody:
+        """The same body (inertia, principal axes, ``omega_frame``) with another nominal rate
+        and rate radius: what a new measurement of the rate gives, without decomposing the
+        inertia again.
+
+        Parameters
+        ----------
+        omega : array_like, shape (3,)
+            Nominal angular velocity, rad/s, in :attr:`omega_frame`.
+        omega_radius : float, optional
+            Radius of its uncertainty ball, rad/s.
+        """
+        out = copy.copy(self)
+        out._omega = as_vector(omega, "omega", 3).copy()
+        out._omega_radius = as_positive_float(omega_radius, "omega_radius", allow_zero=True)
+        return out
+
     @property
     def inertia(self) -> np.ndarray:
         """Inertia matrix in the body frame, kg m^2, shape (3, 3)."""
@@ -377,7 +422,11 @@ class RigidBody:
         numpy.ndarray, shape (K, 3)
             ``R0^T (omega + offset)`` for the world frame, ``omega + offset`` for the body frame.
         """
-        R0 = self._check_orientations(R0)
+        return self._initial_body_rates(self._check_orientations(R0), omega_offsets)
+
+    def _initial_body_rates(self, R0: np.ndarray, omega_offsets: object = None) -> np.ndarray:
+        """:meth:`initial_body_rates` of orientations known to be rotations (K, 3, 3): the
+        library's own samples (``Ro exp(hat(xi))``), whose check costs more than the product."""
         rates = np.broadcast_to(self._omega, (R0.shape[0], 3)).copy()
         if omega_offsets is not None:
             offsets = as_finite_array(omega_offsets, "omega_offsets", (R0.shape[0], 3))
@@ -429,7 +478,13 @@ class RigidBody:
         w_body : numpy.ndarray, shape (K, T, 3)
             Body rates, rad/s.
         """
-        R0, w0, times = self._check_propagate(R0, w0_body, times)
+        return self._propagate(*self._check_propagate(R0, w0_body, times))
+
+    def _propagate(
+        self, R0: np.ndarray, w0: np.ndarray, times: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`propagate` of inputs known to be valid: rotations (K, 3, 3), finite body
+        rates (K, 3) and times (T,) from 0, increasing (the library's own samples)."""
         shared = bool(np.all(w0 == w0[0]))
         states = self._run(w0[:1] if shared else w0, times, sensitivity=False)
         Phi, w = self._to_body(states)

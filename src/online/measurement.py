@@ -333,12 +333,7 @@ def measured_tube(
     """
     if enclosure not in ENCLOSURES:
         raise InvalidInputError(f"Expected `enclosure` in {ENCLOSURES}, got {enclosure!r}.")
-    measured_body = RigidBody(
-        body.inertia,
-        measurement.omega,
-        omega_frame=body.omega_frame,
-        omega_radius=model.eps_omega,
-    )
+    measured_body = body.with_rate(measurement.omega, model.eps_omega)
     ball = GeodesicBall(measurement.orientation, model.eps_R)
     common = {"center": center, "center_radius": center_radius, "samples": samples}
     if enclosure == "lifted":

@@ -1039,7 +1039,7 @@ def _pair_rates(
             np.broadcast_to(np.eye(3), (len(omega_offsets), 3, 3)), omega_offsets
         )
         return np.concatenate([body.omega[None], np.tile(unique, (len(R0) - 1, 1))])
-    return body.initial_body_rates(pairs_R0, offsets)
+    return body._initial_body_rates(pairs_R0, offsets)  # rotations by construction
 
 
 def _sample_grasps(
@@ -1067,7 +1067,7 @@ def _sample_grasps(
                 np.moveaxis(pairs, 1, -1).reshape(-1, len(times), 3),
             ]
         )
-    return body.propagate(pairs_R0, rates, times)[0] @ r
+    return body._propagate(pairs_R0, rates, times)[0] @ r  # valid by construction
 
 
 def _uncertain_inertia_tube(

@@ -14,15 +14,15 @@ the Taylor coefficients of the solution follow from Cauchy products,
 
 .. math:: z_{n+1} = \\frac{1}{n + 1} \\Big( M \\sum_{m=0}^{n} w_{n-m} \\otimes z_m + L z_n \\Big),
 
-a few batched array operations per order for the whole batch of samples (sparse and free of
-BLAS calls but for small products, see :class:`_SparseRows`). Each step sums the series until two consecutive terms
-fall below :data:`_TERM_TOLERANCE` (relative), which makes the truncation error negligible
-against rounding; the quaternion is renormalised after every step and at every output, so the
-returned matrices are orthonormal to rounding. Steps have equal lengths of at most
-``_STEP_ANGLE / w_max``, with ``w_max`` a bound on ``|w_B(t)|`` from the conserved energy
-(``|w|^2 <= 2 E / J_min``, each sample's own ``E``; the batch takes the largest),
-independently of the output times, which are evaluated from the series of the step they fall
-in. On the paper's case (``|w| = 0.07 rad/s``, 30 s) that is 5 steps of order 14.
+a few batched array operations per order for the whole batch of samples (sparse and free of BLAS
+calls but for small products, see :class:`_SparseRows`). Each step sums the series until two
+consecutive terms fall below :data:`_TERM_TOLERANCE` (relative), which makes the truncation
+error negligible against rounding; the quaternion is renormalised after every step and at every
+output, so the returned matrices are orthonormal to rounding. Steps have equal lengths of at
+most ``_STEP_ANGLE / w_max``, with ``w_max`` a bound on ``|w_B(t)|`` from the conserved energy
+(``|w|^2 <= 2 E / J_min``, each sample's own ``E``; the batch takes the largest), independently
+of the output times, which are evaluated from the series of the step they fall in. On the
+paper's case (``|w| = 0.07 rad/s``, 30 s) that is 5 steps of order 14.
 
 The variational equations of the flow are quadratic too, and are integrated by the same kernel
 (:meth:`RigidBody.propagate_with_sensitivity`).

@@ -383,9 +383,10 @@ class OnlineRun:
 class _TargetInfo:
     """The last accepted target information: the set at ``T_f``, the estimate, and the
     measurement it came from (None: the prior); ``ahead`` its certified orientation balls at
-    the later cycle times (times (T,), centres (T, 3, 3), radii (T,)), the next priors, for
-    the prior only (a measurement's ball at a later time is integrated when it is needed,
-    over the short time since the measurement: :meth:`OnlineInterception._prior_ball`)."""
+    later times (absolute times (T,), centres (T, 3, 3), radii (T,)), the next priors: the
+    prior's on the cycle grid, a measurement's at :meth:`OnlineInterception._next_times`
+    from its tube's integration (None where the tube gives none: a ball is then integrated
+    when it is needed, :meth:`OnlineInterception._prior_ball`)."""
 
     target: TargetSet
     estimate: np.ndarray
@@ -1015,10 +1016,10 @@ class OnlineInterception:
     def _prior_ball(self, info: _TargetInfo, t: float) -> GeodesicBall | None:
         """The certified orientation ball at ``t`` of the last accepted information.
 
-        The prior's balls are kept on the cycle grid (:meth:`_ahead`); a measurement's are
-        integrated here from its own time to ``t``: one period when none was lost, one Taylor
-        step instead of the steps of the whole remaining horizon (an integration costs its
-        step count, not its output times).
+        The prior's balls are kept on the cycle grid (:meth:`_ahead`), a measurement's at the
+        times of :meth:`_next_times`, output times of its tube's own integration (which
+        costs its step count, not its output times); at any other time (a measurement late by
+        another delay) the ball is integrated here from the information's own time to ``t``.
         """
         if info.ahead is not None:
             times, R, radii = info.ahead
@@ -1041,10 +1042,11 @@ class OnlineInterception:
             return consistency, None
         h = p0.N * p0.dt - measurement.t
         centers = np.array([self._center_at(measurement.t), self.center[-1]])
+        later = self._next_times(measurement.t)
         tube = measured_tube(
             self.body, measurement, self.model, [0.0, h], self.grasp_point, center=centers,
             center_radius=self.center_radius, samples=self.samples, enclosure=self.enclosure,
-            **self.tube_options,
+            nominal_times=later - measurement.t if later.size else None, **self.tube_options,
         )  # fmt: skip
         omega_norm = float(np.linalg.norm(measurement.omega))
         # The estimate is the grasp point of the nominal motion (the ball's centre at the
@@ -1057,10 +1059,31 @@ class OnlineInterception:
             estimate = tube.nominal_grasp[-1]
         radius = drift_radius(self.body, self.model.eps_R, omega_norm, self.model.eps_omega, [h])
         momenta.append(own)
+        ahead = None
+        nominal = getattr(tube, "nominal_orientation", None)
+        if nominal is not None:
+            # The next priors (module docstring, step 5) from the tube's own integration of
+            # the nominal: drift_radius's allowance covers this integration as any other.
+            radii = drift_radius(
+                self.body, self.model.eps_R, omega_norm, self.model.eps_omega, nominal[0]
+            )
+            ahead = (later, nominal[1], radii)
         new = _TargetInfo(
-            tube.target_set(-1), estimate, measurement, omega_norm, float(radius[0]), tube
+            tube.target_set(-1), estimate, measurement, omega_norm, float(radius[0]), tube, ahead
         )
         return consistency, new
+
+    def _next_times(self, t: float) -> np.ndarray:
+        """The times after ``t`` at which the next target measurement will most likely have
+        been made, s: the later cycle times and, with a chaser delay, each that much earlier
+        (the late ones of the benchmark); its prior ball is then kept from the tube's
+        integration (:meth:`_prior_ball`; any other time is integrated when it comes)."""
+        dt, end = self.problem.dt, self.problem.N * self.problem.dt
+        cycles = np.array([k * dt for k in self.measurement_steps], dtype=float)
+        times = (
+            np.concatenate([cycles, cycles - self.chaser_delay]) if self.chaser_delay else cycles
+        )
+        return np.unique(times[(times > t + 1e-9) & (times < end - 1e-9)])
 
     def _propagate(self, x: np.ndarray, t0: float, k: int, controls) -> np.ndarray:
         """The state at step ``k`` from ``x`` at ``t0`` s under the applied ``controls``: the

@@ -297,6 +297,7 @@ def measured_tube(
     center_radius: float = 0.0,
     samples: int = 50,
     enclosure: str = "lifted",
+    nominal_times: object = None,
     **options: object,
 ):
     """The certified enclosure of the target from the measurement's time: the set-membership update.
@@ -324,6 +325,10 @@ def measured_tube(
     enclosure : {"lifted", "prism", "polytope"}
         :func:`~rgocp.reach.lifted.lifted_tube` (hull of lifted samples + certified pad), or
         :func:`~rgocp.reach.target_tube` with that cap enclosure.
+    nominal_times : array_like, shape (E,), optional
+        Times since ``t_k`` in ``(0, times[-1])``, s, at which the nominal motion's orientations
+        are wanted too (the next priors, :func:`drift_ball`): the lifted tube's samples'
+        integration gives them as ``tube.nominal_orientation`` (None where it does not).
     **options
         Passed on to the tube function (``omega_cover``, ``sides``, ``order``...).
 
@@ -337,7 +342,10 @@ def measured_tube(
     ball = GeodesicBall(measurement.orientation, model.eps_R)
     common = {"center": center, "center_radius": center_radius, "samples": samples}
     if enclosure == "lifted":
-        return lifted_tube(measured_body, ball, times, grasp_point, **common, **options)
+        return lifted_tube(
+            measured_body, ball, times, grasp_point, **common, _nominal_times=nominal_times,
+            **options,
+        )  # fmt: skip
     return target_tube(
         measured_body, ball, times, grasp_point, enclosure=enclosure, **common, **options
     )

@@ -262,6 +262,10 @@ class LiftedTube:
     orientation_bound : str
         ``"cap_grid"`` where the constants of :mod:`~rgocp.reach.world_orientation` (exact
         world-frame rate) lowered the orientation pad at the last time, else ``"gronwall"``.
+    nominal_orientation : tuple of ndarray or None
+        ``(times (E,), R (E, 3, 3))``: the nominal motion's orientations at the extra times
+        asked for with ``_nominal_times`` (:func:`lifted_tube`), from the samples' own
+        integration; None where not asked for or not computed on this route.
     """
 
     times: np.ndarray
@@ -295,6 +299,7 @@ class LiftedTube:
     inertia_grid: int = 1
     rate_bound: str = "gronwall"
     orientation_bound: str = "gronwall"
+    nominal_orientation: tuple[np.ndarray, np.ndarray] | None = None
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -390,6 +395,7 @@ def lifted_tube(
     rate_term: Literal["auto", "gronwall"] = "auto",
     orientation_term: Literal["auto", "gronwall"] = "auto",
     _inertia_cell: tuple[np.ndarray, ...] | None = None,
+    _nominal_times: object = None,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
 
@@ -530,6 +536,12 @@ def lifted_tube(
         cell's centre); the Gronwall constants then hold for every inertia of the cell and
         the pad adds the cell drift of :func:`~rgocp.reach.inertia_bounds.cell_drift` at
         every sample.
+    _nominal_times : array_like, shape (E,), optional
+        Internal (the online loop's next priors): times in ``(0, times[-1])``, s, at which
+        the nominal motion's orientations are wanted too (:attr:`LiftedTube.nominal_orientation`).
+        They are output times of the samples' own integration, whose steps depend only on the
+        last time, so the tube is the same with or without them (to rounding); given on the
+        Gronwall route only (elsewhere the attribute is None).
 
     Returns
     -------
@@ -641,6 +653,7 @@ def lifted_tube(
                 bound="gronwall",
                 rate_term=rate_term,
                 orientation_term=orientation_term,
+                _nominal_times=_nominal_times,
             )
         except InvalidInputError as exc:
             fallback = str(exc)
@@ -730,9 +743,20 @@ def lifted_tube(
     # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing;
     # over an inertia box they would hold at one inertia only.
     sensitivities = bool(sensitivities) and body.omega_frame == "world" and _inertia_cell is None
+    nominal_orientation = None
     if sensitivities:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
         grasp = R @ r  # (K + 1, T, 3), relative to the centre
+    elif _nominal_times is not None and len(omega_offsets) == 1:
+        extra = as_finite_array(_nominal_times, "_nominal_times", (None,))
+        if np.any(extra <= 0) or np.any(extra >= times[-1]):
+            raise InvalidInputError(
+                f"Expected `_nominal_times` within (0, {times[-1]:g}) s, got {extra.tolist()}."
+            )
+        grasp, R_extra = _sample_grasps(
+            body, pairs_R0, rates, R0, omega_offsets, times, r, extra=extra
+        )
+        nominal_orientation = (extra, R_extra)
     else:
         grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
     nominal, grasp = grasp[0], grasp[1:]
@@ -970,6 +994,7 @@ def lifted_tube(
         inertia_pad=inertia_pad,
         rate_bound=rate_bound,
         orientation_bound=orientation_bound,
+        nominal_orientation=nominal_orientation,
     )
 
 
@@ -1050,9 +1075,16 @@ def _sample_grasps(
     omega_offsets: np.ndarray,
     times: np.ndarray,
     r: np.ndarray,
-) -> np.ndarray:
+    extra: np.ndarray | None = None,
+):
     """Grasp positions (relative to the centre) of the nominal and every (orientation, rate)
-    pair, (K + 1, T, 3)."""
+    pair, (K + 1, T, 3); with ``extra`` (E,) times (one rate, no cover) also the nominal's
+    orientations (E, 3, 3) there, from the same integration (output times of its steps)."""
+    if extra is not None:
+        merged = np.union1d(times, extra)
+        R, _ = body._propagate(pairs_R0, rates, merged)
+        at = np.searchsorted(merged, times)
+        return R[:, at] @ r, R[0, np.searchsorted(merged, extra)]
     if body.omega_frame == "body" and len(omega_offsets) > 1:
         # Body-frame rates: R = R0 Phi(t; w) with Phi shared by every orientation of one rate,
         # so integrate the nominal and each rate cover point once and compose: R0 (Phi r), one

@@ -550,6 +550,12 @@ def lifted_tube(
     times, r, translation, center_radius, samples = check_target_inputs(
         body, orientation, times, grasp_point, center, center_radius, samples
     )
+    if _nominal_times is not None:
+        extra = as_finite_array(_nominal_times, "_nominal_times", (None,))
+        if np.any(extra <= 0) or np.any(extra >= times[-1]):
+            raise InvalidInputError(
+                f"Expected `_nominal_times` within (0, {times[-1]:g}) s, got {extra.tolist()}."
+            )
     tolerance = np.broadcast_to(as_finite_array(inertia_tolerance, "inertia_tolerance"), (3,))
     if np.any(tolerance < 0) or np.any(tolerance >= 1):
         raise InvalidInputError(
@@ -748,11 +754,7 @@ def lifted_tube(
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
         grasp = R @ r  # (K + 1, T, 3), relative to the centre
     elif _nominal_times is not None and len(omega_offsets) == 1:
-        extra = as_finite_array(_nominal_times, "_nominal_times", (None,))
-        if np.any(extra <= 0) or np.any(extra >= times[-1]):
-            raise InvalidInputError(
-                f"Expected `_nominal_times` within (0, {times[-1]:g}) s, got {extra.tolist()}."
-            )
+        extra = np.asarray(_nominal_times, dtype=float)  # checked on entry
         grasp, R_extra = _sample_grasps(
             body, pairs_R0, rates, R0, omega_offsets, times, r, extra=extra
         )

@@ -1,0 +1,168 @@
+"""Tests of the online cycle's shortcuts (issue 22): each against independent ``solve_ivp``
+truth, each shown to catch a deliberately broken version of itself."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from rgocp.dynamics import RigidBody
+from rgocp.dynamics import rigid_body as rigid_body_module
+from rgocp.errors import InvalidInputError, SolverError
+from rgocp.geometry import GeodesicBall, so3
+from rgocp.geometry.covers import ball_cover
+from rgocp.online import Measurement, online_from_scenario
+from rgocp.reach.lifted import _tangent_cover, lifted_tube
+from rgocp.scenario import load
+
+INERTIA = np.diag([29.2, 30.0, 38.4])
+GRASP = np.array([1.0, 0.0, 0.0])
+
+
+def _truth(R0: np.ndarray, w0: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Orientations (K, T, 3, 3) of bodies with body rates ``w0`` (K, 3), by solve_ivp (R and w
+    as 12 states each, DOP853), orthonormalised."""
+    J_inv = np.linalg.inv(INERTIA)
+    K = len(R0)
+
+    def rhs(_, y):
+        R, w = y[: 9 * K].reshape(K, 3, 3), y[9 * K :].reshape(K, 3)
+        dw = -np.cross(w, w @ INERTIA.T) @ J_inv.T
+        return np.concatenate([(R @ so3.hat(w)).ravel(), dw.ravel()])
+
+    y0 = np.concatenate([R0.ravel(), w0.ravel()])
+    sol = solve_ivp(rhs, (0, times[-1]), y0, "DOP853", t_eval=times, rtol=1e-12, atol=1e-14)
+    assert sol.success
+    R = sol.y[: 9 * K].T.reshape(len(times), K, 3, 3).swapaxes(0, 1)
+    u, _, vt = np.linalg.svd(R)
+    return u @ vt
+
+
+def _ball_samples(rng, center, radius, count):
+    """Rotations in B(center, radius), a third of them on the boundary."""
+    d = rng.normal(size=(count, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    r = radius * rng.random(count) ** (1 / 3)
+    r[: count // 3] = radius
+    return center @ so3.exp(d * r[:, None])
+
+
+@pytest.mark.parametrize("count", [59, 600])
+def test_energy_steps_and_both_products_match_solve_ivp(count):
+    """The Taylor steps sized by each sample's energy, with the dense product (a small batch)
+    or the sparse one (600 samples, above the dense work limit), stay within 1e-9 rad of
+    solve_ivp, well inside the tubes' allowance (1e-8 rad)."""
+    rng = np.random.default_rng(4)
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
+    R0 = _ball_samples(rng, so3.exp([0.3, -0.1, 0.2]), 0.2, count)
+    w0 = body.initial_body_rates(R0)
+    times = np.array([0.0, 1.0, 7.5, 25.0])
+    R, _ = body.propagate(R0, w0, times)
+    rows = np.arange(0, count, count // 5)
+    assert so3.distance(_truth(R0[rows], w0[rows], times), R[rows]).max() < 1e-9
+    # The two products agree to rounding (the dense one on small batches only).
+    small = np.concatenate([body.propagate(R0[i : i + 50], w0[i : i + 50], times)[0]
+                            for i in range(0, count, 50)])  # fmt: skip
+    assert np.abs(small - R).max() < 1e-13
+
+
+def test_a_broken_dense_product_or_too_long_steps_are_caught(monkeypatch):
+    """The solve_ivp comparison above fails for a dense product whose weights are off by
+    0.1 %, and steps far beyond the series' reach (a broken rate bound) raise rather than
+    return an answer."""
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
+    R0 = so3.exp(np.array([[0.3, -0.1, 0.2], [0.0, 0.15, -0.1]]))
+    w0 = body.initial_body_rates(R0)
+    times = np.array([0.0, 25.0])
+    truth = _truth(R0, w0, times)
+    system = body._systems[False]
+    broken = system._replace(dense=system.dense * 1.001)
+    monkeypatch.setitem(body._systems, False, broken)
+    assert so3.distance(truth, body.propagate(R0, w0, times)[0]).max() > 1e-9
+    monkeypatch.setitem(body._systems, False, system)
+    fast = RigidBody(INERTIA, [0.1, 1.0, 0.1], omega_frame="body")
+    monkeypatch.setattr(rigid_body_module, "_STEP_ANGLE", 100.0)  # one step of 25 rad
+    with pytest.raises(SolverError, match="did not converge"):
+        fast.propagate(np.eye(3)[None], fast.omega[None], times)
+
+
+def test_nominal_times_leave_the_tube_unchanged():
+    """Extra output times of the nominal change no sample and no pad (to the bit), and the
+    nominal's orientations there are the truth's within 1e-9 rad."""
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
+    ball = GeodesicBall(so3.exp([0.05, 0.4, -0.03]), 0.02)
+    options = {"center": [5.5, 0, 0], "samples": 50, "orientation_term": "gronwall"}
+    plain = lifted_tube(body, ball, [0.0, 20.0], GRASP, **options)
+    extra = np.array([0.5, 1.0, 7.0])
+    tube = lifted_tube(body, ball, [0.0, 20.0], GRASP, **options, _nominal_times=extra)
+    assert plain.nominal_orientation is None
+    assert np.array_equal(plain.points, tube.points) and np.array_equal(plain.pad, tube.pad)
+    times, R = tube.nominal_orientation
+    assert np.array_equal(times, extra)
+    w0 = body.initial_body_rates(ball.center[None])
+    truth = _truth(ball.center[None], w0, np.concatenate([[0.0], extra]))[0, 1:]
+    assert so3.distance(truth, R).max() < 1e-9
+    with pytest.raises(InvalidInputError, match="_nominal_times"):
+        lifted_tube(body, ball, [0.0, 20.0], GRASP, **options, _nominal_times=[20.0])
+
+
+def test_the_next_priors_from_the_tube_hold_every_motion_and_a_smaller_ball_is_caught():
+    """The loop's next prior balls (on time and late, from the measured tube's integration)
+    are the balls integrated on their own (to 1e-12 rad) and hold every motion of the
+    measured set at their times (solve_ivp, 90 samples); half their radius misses some."""
+    scenario = copy.deepcopy(load("paper"))
+    scenario["online"].update(delay=0.5)  # late measurements 0.5 s before their cycle
+    online = online_from_scenario(scenario)
+    t = 3.0
+    R_m = online.initial.center @ so3.exp([0.0, 0.2094, 0.0]) @ so3.exp([0.01, -0.01, 0.005])
+    w_m = online.body.omega
+    consistency, info = online._update_target(
+        Measurement(t, R_m, w_m), online.prior_info, [online.momentum]
+    )
+    assert consistency.consistent and info.ahead is not None
+    later = [t + online.period - 0.5, t + online.period, t + 2 * online.period]
+    assert all(np.any(np.abs(info.ahead[0] - s) < 1e-9) for s in later)
+    rng = np.random.default_rng(8)
+    starts = _ball_samples(rng, R_m, online.model.eps_R, 90)
+    rates = np.einsum("kji,j->ki", starts, w_m)
+    motions = _truth(starts, rates, np.concatenate([[0.0], np.array(later) - t]))
+    missed = 0
+    for i, s in enumerate(later):
+        ball = online._prior_ball(info, s)
+        R_own, radii = online._motion(info, np.array([s]))
+        assert so3.distance(R_own[0], ball.center) < 1e-12 and abs(radii[0] - ball.radius) < 1e-15
+        distance = so3.distance(ball.center, motions[:, i + 1])
+        assert distance.max() <= ball.radius
+        missed += int(np.any(distance > ball.radius / 2))
+    assert missed == len(later)
+
+
+def test_the_cached_cover_is_the_cover_and_read_only():
+    unit, radius, turns = _tangent_cover(2, (7, 50), 0.02)
+    expected, expected_radius = ball_cover(2, [7, 50], radii=[0.5, 1.0])
+    assert np.array_equal(unit, expected) and radius == expected_radius
+    assert np.array_equal(turns[1:], so3.exp(0.02 * expected)) and np.array_equal(
+        turns[0], np.eye(3)
+    )
+    with pytest.raises(ValueError):
+        unit[0, 0] = 1.0
+    assert _tangent_cover(2, (7, 50), 0.02)[0] is unit  # cached
+
+
+def test_with_rate_is_the_body_built_with_that_rate():
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
+    other = body.with_rate([0.01, 0.07, -0.002], 0.001)
+    built = RigidBody(INERTIA, [0.01, 0.07, -0.002], omega_frame="world", omega_radius=0.001)
+    assert np.array_equal(other.omega, built.omega) and other.omega_radius == 0.001
+    assert np.array_equal(body.omega, [0.0, 0.0698, 0.0])  # the original is untouched
+    R0 = so3.exp(np.array([[0.1, 0.2, 0.3]]))
+    times = np.array([0.0, 5.0])
+    assert np.array_equal(
+        other.propagate(R0, other.initial_body_rates(R0), times)[0],
+        built.propagate(R0, built.initial_body_rates(R0), times)[0],
+    )
+    with pytest.raises(InvalidInputError, match="omega_radius"):
+        body.with_rate([0.0, 0.1, 0.0], -1.0)

@@ -161,6 +161,7 @@ def assemble(
     target: object | None = None,
     endpoint: np.ndarray | None = None,
     x0: np.ndarray | None = None,
+    with_rollouts: bool = True,
 ) -> RGOCPResult:
     """The result of one solve: ``raw`` re-checked, ``certified`` decided here alone.
 
@@ -174,6 +175,9 @@ def assemble(
     target, endpoint, x0 : optional
         The target set, nominal endpoint (m) and initial state in force after a re-solve
         (default: ``problem``'s).
+    with_rollouts : bool, optional
+        Compute the result's ``rollouts``; False leaves them empty, shape (0, N+1, n)
+        (they play no part in the re-check).
 
     Returns
     -------
@@ -208,7 +212,10 @@ def assemble(
     else:
         reason += check.note
     lam = raw.Lambda if raw.Lambda is not None else check.Lambda
-    rollouts = certifier.rollouts(check, u, R, x0)
+    if with_rollouts:
+        rollouts = certifier.rollouts(check, u, R, x0)
+    else:
+        rollouts = np.empty((0, *np.shape(check.x)))
     return RGOCPResult(
         status=status,
         reason=reason,

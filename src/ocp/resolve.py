@@ -127,6 +127,10 @@ class Program:
     #: The cvxpy solver of the infeasibility diagnosis (:mod:`~rgocp.ocp.diagnosis`).
     diagnosis_solver = "CLARABEL"
     diagnose: bool = True
+    #: Whether a result carries its ``rollouts`` (M, N+1, n); False leaves them empty (0, N+1,
+    #: n): the online loop's re-plans, which never read them (a fresh array of 256 x 31 x 6
+    #: per solve costs half a millisecond of page faults). The certificate does not use them.
+    keep_rollouts: bool = True
 
     def __init__(
         self,
@@ -232,4 +236,4 @@ class Program:
             clock=clock,
         )
         in_force = {"target": self.target, "endpoint": self.endpoint, "x0": self.x0}
-        return assemble(raw, self.certifier, **in_force)
+        return assemble(raw, self.certifier, **in_force, with_rollouts=self.keep_rollouts)

@@ -67,7 +67,8 @@ class RGOCPResult:
     directions : ndarray, shape (M, m)
         The unit directions ``s_j`` of the control cover.
     rollouts : ndarray, shape (M, N+1, n)
-        Trajectories of ``u* + R_delta s_j``.
+        Trajectories of ``u* + R_delta s_j``; empty, shape (0, N+1, n), from a program whose
+        ``keep_rollouts`` is False (:class:`~rgocp.ocp.resolve.Program`).
     cost : float
         ``sum_i (w_u u_i.u_i + w_R R_delta^2) / 2``.
     method : str

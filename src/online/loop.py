@@ -632,6 +632,7 @@ class OnlineInterception:
         self.programs: dict[tuple[int, int, int], Any] = {}
         self._limits: dict[tuple[int, int, int], dict[str, Any]] = {}
         self._responses: dict[tuple[int, int], np.ndarray] = {}
+        self._pads: dict[tuple[int, int, int], float] = {}
         self.Ad, self.Bd = problem.dynamics.discretize(problem.dt)
         self.pos = problem.position_indices
         dyn = problem.dynamics
@@ -799,6 +800,14 @@ class OnlineInterception:
                 self.programs[key] = ConvexRGOCP(base, solver=self.solver)
         return self.programs[key]
 
+    def _pad(self, n: int, p: int, j: int = 0) -> float:
+        """``pi(n; j)`` of :meth:`~rgocp.online.uncertainty.ChaserBounds.pad` for this loop's
+        ages, m, kept per (n, p, j): a pure function of them (a few per cycle otherwise)."""
+        key = (n, p, j)
+        if key not in self._pads:
+            self._pads[key] = self.bounds.pad(n, p, self.age_range(j), self.next_age)
+        return self._pads[key]
+
     def _solve(self, n: int, p: int, x, target, endpoint, j: int = 0):
         """Solve the remaining-horizon problem from chaser information of age bucket ``j``;
         returns (result, solve ms, build ms).
@@ -806,7 +815,7 @@ class OnlineInterception:
         ``target`` is the unpadded set: a committing program (``p > 0``) is given it padded by
         ``pi(n; j)`` (module docstring, step 1).
         """
-        pad = self.bounds.pad(n, p, self.age_range(j), self.next_age)
+        pad = self._pad(n, p, j)
         if pad > 0:
             target = _padded(target, pad)
         cached = (n, p, j) in self.programs
@@ -821,6 +830,7 @@ class OnlineInterception:
         # The cycle has a deadline: a failed re-plan's cause is the chain's next step, not the
         # diagnosis (a cvxpy solve per limit); the initial plan keeps it, to say why.
         program.diagnose = self.initial_plan_made is False
+        program.keep_rollouts = program.diagnose  # nothing of the loop reads them
         result = program.solve(target=target, nominal_endpoint=endpoint, x0=x)
         return result, 1e3 * (perf_counter() - start) - built, built
 
@@ -1140,11 +1150,14 @@ class OnlineInterception:
         chaser information)."""
         p0, P, N = self.problem, self.P, self.problem.N
         t = k * p0.dt
+        # Both measurements are read before the clock starts, the chaser's as the target's:
+        # the cycle is what the loop does with them (the harness simulates the sensors).
         measurement: Measurement | None = sensor(t)
+        reading = plant.measure()
         start, start_cpu = perf_counter(), process_time()
         if self.rebuild:
             self.programs.clear()
-        x, j, chaser, chaser_source = self._chaser_state(k, plant.measure(), chaser, controls)
+        x, j, chaser, chaser_source = self._chaser_state(k, reading, chaser, controls)
         n = N - k
         p = P if k + P < N else 0
         source = "dropped"
@@ -1196,7 +1209,7 @@ class OnlineInterception:
                 mode = name
                 new_plan = Plan(
                     k, x, result.u_nominal, result.R_delta, q, target, endpoint,
-                    self.bounds.pad(n, q, self.age_range(j), self.next_age), j,
+                    self._pad(n, q, j), j,
                 )  # fmt: skip
                 break
             why.append(f"{name} not certified ({result.status}: {result.reason})")

@@ -71,8 +71,8 @@ def test_energy_steps_and_both_products_match_solve_ivp(count):
 
 def test_a_broken_dense_product_or_too_long_steps_are_caught(monkeypatch):
     """The solve_ivp comparison above fails for a dense product whose weights are off by
-    0.1 %, and steps far beyond the series' reach (a broken rate bound) raise rather than
-    return an answer."""
+    0.1 %; a long step beyond the series' reach is done again at the guaranteed angle, and
+    steps beyond it at both angles (a broken rate bound) raise rather than return an answer."""
     body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
     R0 = so3.exp(np.array([[0.3, -0.1, 0.2], [0.0, 0.15, -0.1]]))
     w0 = body.initial_body_rates(R0)
@@ -84,7 +84,12 @@ def test_a_broken_dense_product_or_too_long_steps_are_caught(monkeypatch):
     assert so3.distance(truth, body.propagate(R0, w0, times)[0]).max() > 1e-9
     monkeypatch.setitem(body._systems, False, system)
     fast = RigidBody(INERTIA, [0.1, 1.0, 0.1], omega_frame="body")
-    monkeypatch.setattr(rigid_body_module, "_STEP_ANGLE", 100.0)  # one step of 25 rad
+    R_fast = fast.propagate(np.eye(3)[None], fast.omega[None], times)[0]
+    # A long step that does not converge in time falls back to the guaranteed one.
+    monkeypatch.setattr(rigid_body_module, "_LONG_STEP_ANGLE", 100.0)  # one step of 25 rad
+    again = fast.propagate(np.eye(3)[None], fast.omega[None], times)[0]
+    assert so3.distance(R_fast, again).max() < 1e-9
+    monkeypatch.setattr(rigid_body_module, "_STEP_ANGLE", 100.0)  # both broken: a refusal
     with pytest.raises(SolverError, match="did not converge"):
         fast.propagate(np.eye(3)[None], fast.omega[None], times)
 

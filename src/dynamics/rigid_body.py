@@ -21,8 +21,9 @@ error negligible against rounding; the quaternion is renormalised after every st
 output, so the returned matrices are orthonormal to rounding. Steps have equal lengths of at
 most ``_STEP_ANGLE / w_max``, with ``w_max`` a bound on ``|w_B(t)|`` from the conserved energy
 (``|w|^2 <= 2 E / J_min``, each sample's own ``E``; the batch takes the largest), independently
-of the output times, which are evaluated from the series of the step they fall in. On the
-paper's case (``|w| = 0.07 rad/s``, 30 s) that is 5 steps of order 14.
+of the output times, which are evaluated from the series of the step they fall in; the
+steps are tried at the angle :data:`_LONG_STEP_ANGLE` first. On the paper's case
+(``|w| = 0.07 rad/s``, 30 s) that is 3 steps of order 15 (5 of order 14 at :data:`_STEP_ANGLE`).
 
 The variational equations of the flow are quadratic too, and are integrated by the same kernel
 (:meth:`RigidBody.propagate_with_sensitivity`).
@@ -59,6 +60,18 @@ __all__ = ["RigidBody"]
 #: step lengths differ by rounding only: 2e-15, and 1e-11 after 80 s, where the unstable motion
 #: amplifies rounding whatever the step).
 _STEP_ANGLE = 0.5
+
+#: The step angle tried first, radians: within the majorants' disc (``a < 1``), so the series
+#: converge, but the bound ``a^n`` alone no longer proves the truncation test within
+#: :data:`_MAX_ORDER` (it would take 390 orders at worst). In practice the terms fall far
+#: faster (the actual solutions' singularities lie well beyond ``1 / W``): random physical
+#: bodies at 1 rad/s over 60 s, spins near the intermediate axis among them, needed at most
+#: 30 orders with the sensitivities at this angle (22 at 1/2), and the paper's tube over 25 s
+#: takes 2 steps instead of 4, 34 % less time, the orientations within 1.5e-13 rad of
+#: solve_ivp's at both angles. Where a step at this angle reaches :data:`_MAX_ORDER`, the
+#: integration is done again at :data:`_STEP_ANGLE`, whose worst case the bound above covers:
+#: the longer step can cost time, never an answer.
+_LONG_STEP_ANGLE = 0.9
 
 #: A Taylor series is truncated after two consecutive terms, scaled by the state's size, below
 #: this. It is below the double-precision unit roundoff, so truncation does not limit accuracy.
@@ -193,10 +206,11 @@ def _integrate(
     system: _SparseRows,
     rate_bound: float,
     scale: np.ndarray,
+    step_angle: float = _STEP_ANGLE,
 ) -> np.ndarray:
     """Taylor-series integration of ``z' = M vec(w outer z) + L z`` to every output time.
 
-    Steps have equal lengths of at most ``_STEP_ANGLE / rate_bound``, independent of the output
+    Steps have equal lengths of at most ``step_angle / rate_bound``, independent of the output
     times: each output time inside a step is evaluated from that step's series.
 
     Parameters
@@ -209,6 +223,8 @@ def _integrate(
         Bound on ``|w(t)|`` over the motion, rad/s.
     scale : ndarray, shape (d,)
         Size of each state component, for the relative truncation test.
+    step_angle : float
+        Step length times ``rate_bound``, radians, below 1 (:data:`_STEP_ANGLE`).
 
     Returns
     -------
@@ -221,7 +237,7 @@ def _integrate(
     if T == 1:
         return np.moveaxis(out, 2, 0)
     t_end = float(times[-1])
-    steps = 1 if rate_bound == 0 else max(1, int(np.ceil(t_end * rate_bound / _STEP_ANGLE)))
+    steps = 1 if rate_bound == 0 else max(1, int(np.ceil(t_end * rate_bound / step_angle)))
     h = t_end / steps
     inv_scale = 1.0 / scale
     # Coefficients last-but-one, samples last: every product below is a long vector operation.
@@ -578,7 +594,11 @@ class RigidBody:
         scale[_W] = max(rate_bound, 1e-300)
         if sensitivity:
             scale[_ETA:] = np.maximum(1.0, np.abs(z0[:, _ETA:]).max(axis=0))
-        return _integrate(z0, times, self._systems[sensitivity], rate_bound, scale)
+        system = self._systems[sensitivity]
+        try:  # the long step first, the guaranteed one where it does not converge in time
+            return _integrate(z0, times, system, rate_bound, scale, _LONG_STEP_ANGLE)
+        except SolverError:
+            return _integrate(z0, times, system, rate_bound, scale, _STEP_ANGLE)
 
     def _to_principal(self, R: np.ndarray) -> np.ndarray:
         """``R A``: world-from-principal rotations of world-from-body ones (..., 3, 3)."""

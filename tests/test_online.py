@@ -138,8 +138,8 @@ def test_the_drift_ball_holds_every_motion_of_the_measured_set():
 
 def test_the_update_s_estimate_and_next_prior_follow_the_measured_motion(paper):
     """The estimate (read off the tube's nominal sample) is the measured ball's centre moved
-    to T_f at the measured rate, by solve_ivp; the prior ball of the next cycle (integrated
-    over one period only) holds every motion of the measured set."""
+    to T_f at the measured rate, by solve_ivp; the prior ball of the next cycle (from the tube's
+    own integration, at the next cycle's time) holds every motion of the measured set."""
     _, online, body, _ = paper
     assert np.allclose(body.inertia, INERTIA) and body.omega_frame == "world"
     p0 = online.problem

@@ -35,17 +35,19 @@ for all steps):
    the largest worst case of step 1 over ``q = 0..Q`` plus ``M h^2 / 8``; the same for ``-l``.
 3. **Curvature.** ``l''(tau) = r(tau).xdot(t_k^+)`` with ``r(tau) = Phi(tau)^T A^T e_c``, and
    ``xdot(t_k^+) = xdot_nom + R sum_j D_j s_j`` (``D_j = A H[k, j]`` for ``j < k``, ``D_k = B``),
-   so for fixed ``tau`` the exact ``F(r) = sup_set |r.xdot(t_k^+)| = |r.xdot_nom| + R sum_j
-   |D_j^T r|``. ``F`` is Lipschitz in ``r`` with ``L_F = |xdot_nom| + R sum_j |D_j|`` (triangle
-   inequality). For ``tau = sigma_q + s`` in ``[sigma_q, sigma_{q+1}]``, ``r(tau) - r(sigma_q)
-   = int_0^s Phi(sigma_q + s')^T (A^T)^2 e_c ds'`` (``r' = A^T r`` and ``A`` commutes with
-   ``Phi``), and ``|Phi(sigma_q + s')^T v| <= e^{|A| s'} |Phi(sigma_q)^T v|``, so ``r`` moves by
-   at most ``h e^{|A| h} |rho_q|`` with ``rho_q = Phi(sigma_q)^T (A^T)^2 e_c``. So
-   ``M = max_q (F(r(sigma_q)) + L_F h e^{|A| h} |rho_q|)`` bounds ``|l''|`` over the interval
-   and the set (:meth:`IntervalGrid.curvature`). (With ``|A|`` in place of ``|rho_q|``, as a
-   plain Lipschitz bound of ``r`` would give, HCW's ``M`` is ten times its true value: the
-   identity block of ``A`` dominates ``|A|`` but not ``(A^T)^2 e_c``, which is of order
-   ``n^2`` for HCW's velocities: ``-n^2 e_c`` for the radial one.)
+   so for a fixed vector ``v`` the exact ``F(v) = sup_set |v.xdot(t_k^+)| = |v.xdot_nom| + R
+   sum_j |D_j^T v|``, and ``|xdot(t_k^+)| <= L_F = |xdot_nom| + R sum_j |D_j|`` (triangle
+   inequality). ``r' = A^T r`` (``A`` commutes with ``Phi``), so with ``rho_q =
+   Phi(sigma_q)^T (A^T)^2 e_c`` and ``kappa_q = Phi(sigma_q)^T (A^T)^3 e_c``, Taylor's formula
+   with integral remainder gives, for ``tau = sigma_q + s`` in ``[sigma_q, sigma_{q+1}]``,
+   ``r(tau) = r(sigma_q) + s rho_q + int_0^s (s - s') Phi(s')^T kappa_q ds'``, and
+   ``|Phi(s')^T v| <= e^{|A| s'} |v|`` bounds the remainder by ``h^2 e^{|A| h} |kappa_q| / 2``.
+   So ``M = max_q (F(r(sigma_q)) + h F(rho_q) + L_F h^2 e^{|A| h} |kappa_q| / 2)`` bounds
+   ``|l''|`` over the interval and the set (:meth:`IntervalGrid.curvature`). (The first-order
+   form ``F(r(sigma_q)) + L_F h e^{|A| h} |rho_q|`` holds too, but its norm sees all of
+   ``xdot``, velocities included, where ``F(rho_q)`` sees HCW's accelerations only, ``rho_0 =
+   -n^2 e_c`` for its radial and cross-track velocities: 4 pieces instead of 3 for the latter
+   at ``n = 0.05``, ``dt = 3 s``; with ``|A|`` for ``|rho_q|``, ten times looser still.)
 4. **Certified worst case:** step 1's largest value plus ``M h^2 / 8``
    (:meth:`IntervalGrid.worst`). Nothing is assumed but linear time-invariant dynamics and a
    control held over each interval; the matrices are ``expm``'s (trusted to rounding, far below
@@ -59,12 +61,20 @@ so a sample row without that allowance would let an answer fail it. The exact re
 (:func:`~rgocp.ocp.certificate.limit_excess`) evaluates steps 1 to 4 on the answer: an answer
 whose set leaves a limit between samples is not certified, whatever the program imposed. The
 price: the program's rows are tightened by the prior allowance, ``(a + b R) h^2 / 8``, with
-``Q`` the fewest pieces (at least 4) for which the a-priori bound of the true ``|l''|``
-(:func:`prior_curvature`) costs at most :data:`ALLOWANCE` of each limit (:func:`substeps_for`:
-4 for HCW with ``n = 0.02``, ``dt = 1 s``; 7 for ``n = 0.05``, ``dt = 3 s``), and the certified
-bound exceeds the exact worst case by ``M h^2 / 8``
-(measured by an independent checker over 744 certified HCW and adversarial answers: median
-6e-5, largest 4e-4 of ``v_max`` on HCW).
+``Q_c`` per component the fewest pieces for which ``a h^2 / 8`` costs at most :data:`ALLOWANCE`
+of its limit (:func:`substeps_for`: 1 for every velocity of HCW with ``n = 0.02``,
+``dt = 1 s``, ``v_max = 0.25``; 4, 7 and 3 for the radial, along-track and cross-track ones at
+``n = 0.05``, ``dt = 3 s``, where one grid of 4, and of 7, for all three stood before), and the
+certified bound exceeds the exact worst case by up to ``M h^2 / 8``. Fewer pieces mean fewer
+rows (a quarter of them at ``n = 0.02``, two thirds at ``n = 0.05``) for the same guarantee;
+the rows left out are not needed for it, as the allowance pays for the chord's error on the
+longer pieces (without it the set escapes between samples, +1e-5 m/s at ``n = 0.02``:
+``tests/test_between_samples.py``). Measured against an independent oracle (that file's
+``worst_velocity``: ``expm`` and the exact worst case over the set at 61 times per interval)
+on six certified HCW answers with ``v_max`` active (``n`` 0.01 to 0.06,
+``dt`` 1 to 5 s, both offset kinds): the certified bound exceeds the truth by 1.6e-5 to
+8.6e-5 of ``v_max`` (2e-6 to 6e-5 with the former grids), and the cost rises by 1e-4 to
+3.6e-4 relative (the allowance of the longer pieces).
 """
 
 from __future__ import annotations
@@ -84,12 +94,15 @@ __all__ = [
     "interval_grid",
     "limited_components",
     "prior_bounds",
-    "prior_curvature",
     "substeps_for",
 ]
 
 #: Most pieces of each control interval on which the sub-grid rows are imposed and checked.
 SUBSTEPS = 32
+
+#: Grid pieces where the states have no a-priori bound (no allowance: the re-check alone
+#: decides, and a finer grid keeps its bound close to the truth).
+UNKNOWN_SUBSTEPS = 4
 
 #: Relative tightening of a limit that the grid's prior allowance may cost
 #: (:func:`substeps_for`): 0.1 % of ``v_max`` against rows that grow with ``Q``.
@@ -110,6 +123,11 @@ def bending_components(A: np.ndarray, B: np.ndarray, components: np.ndarray) -> 
 class IntervalGrid:
     """Responses of the control set's trajectories at interior points of every interval.
 
+    Each component ``c`` has its own grid of ``Q_c`` pieces (:func:`substeps_for`); the arrays
+    below run to the largest, ``Q = max Q_c``, and a component's points past its own ``Q_c``
+    repeat its ``q = 0`` (the sample ``t_k``, a point of every grid: the maxima of steps 1, 3
+    and 4 are unchanged, and the programs' rows leave them out, :attr:`valid`).
+
     Parameters
     ----------
     A : ndarray, shape (n, n)
@@ -123,15 +141,21 @@ class IntervalGrid:
     components : array_like of int
         State components under a limit that bend within an interval
         (:func:`bending_components`).
-    substeps : int
-        ``Q`` of the module's derivation.
+    substeps : array_like of int
+        ``Q_c`` of the module's derivation, per component (or one for all).
+    flows : dict, optional
+        ``{Q_c: _flows(A, B, dt / Q_c, Q_c)}`` where already computed (:func:`substeps_for`'s).
 
     Attributes
     ----------
-    phi : ndarray, shape (Q, n, n)
-    gamma : ndarray, shape (Q, n, m)
-        ``Phi(sigma_q)`` and ``Gamma(sigma_q)`` at the grid points ``q = 0..Q-1`` of an
-        interval (``q = 0`` is the sample ``t_k`` itself: ``I`` and 0).
+    h : ndarray, shape (C,)
+        Piece length ``dt / Q_c``, s.
+    valid : ndarray of bool, shape (Q, C)
+        ``q < Q_c``: the component's own grid points.
+    rows : ndarray, shape (Q, C, n)
+    cols : ndarray, shape (Q, C, m)
+        ``e_c^T Phi(sigma_q)`` and ``e_c^T Gamma(sigma_q)`` at the grid points ``sigma_q = q
+        h_c`` of an interval (``q = 0`` is the sample ``t_k`` itself: ``e_c`` and 0).
     spread : ndarray, shape (N, Q, C)
         Worst deviation of each component at each grid point, per unit ``R`` (step 1).
     end_spread : ndarray, shape (C,)
@@ -145,40 +169,40 @@ class IntervalGrid:
         dt: float,
         response: OffsetResponse,
         components: np.ndarray,
-        substeps: int = SUBSTEPS,
+        substeps: np.ndarray | int = SUBSTEPS,
+        flows: dict[int, np.ndarray] | None = None,
     ) -> None:
-        from scipy.linalg import expm
-
         self.A, self.B = np.asarray(A, float), np.asarray(B, float)
-        n, m = B.shape
+        n = B.shape[0]
         N = len(response.constant) - 1
         self.components = np.asarray(components, dtype=int)
-        self.h = dt / substeps
-        block = np.zeros((n + m, n + m))
-        block[:n, :n], block[:n, n:] = self.A, self.B
-        # exp(block q h) = exp(block h)^q: one expm for the whole grid, q = 0..Q-1.
-        step = expm(block * self.h)
-        flows = [np.eye(n + m)]
-        for _ in range(substeps - 1):
-            flows.append(flows[-1] @ step)
-        flows = np.array(flows)
-        self.phi, self.gamma = flows[:, :n, :n], flows[:, :n, n:]
+        C = len(self.components)
+        pieces = np.broadcast_to(np.asarray(substeps, dtype=int), (C,))
+        self.h = dt / pieces
+        Q = int(pieces.max())
+        self.valid = np.arange(Q)[:, None] < pieces[None, :]
         E = np.eye(n)[self.components]  # (C, n)
+        at = np.zeros((Q, C, len(self.A) + self.B.shape[1]))  # e_c^T exp(block sigma_q)
+        at[:, :, :n] = E
+        flows = {} if flows is None else flows
+        for pieces_c in np.unique(pieces):
+            if pieces_c not in flows:
+                flows[pieces_c] = _flows(self.A, self.B, dt / pieces_c, pieces_c)
+            mine = pieces == pieces_c
+            at[:pieces_c, mine] = np.einsum("cn,qnl->qcl", E[mine], flows[pieces_c][:, :n])
+        self.rows, self.cols = at[:, :, :n], at[:, :, n:]
         own = (np.arange(N) >= response.start).astype(float)[:, None, None, None]
-        # Step 1: e_c^T Z_{q,j}, through the state for j < k (rows E Phi(sigma_q) of the
-        # response), through Gamma for j = k (the step's own offset, from `start` on).
-        self.spread = _set_spread(response, E @ self.phi, own * (E @ self.gamma))  # (N, Q, C)
+        # Step 1: e_c^T Z_{q,j}, through the state for j < k (the rows above read the response),
+        # through Gamma for j = k (the step's own offset, from `start` on).
+        self.spread = _set_spread(response, self.rows, own * self.cols)  # (N, Q, C)
         self.end_spread = response.spread()[-1, self.components]
-        # Step 3's pieces: r_q = Phi(sigma_q)^T A^T e_c for q = 0..Q-1, and the D_j.
-        self._r = E @ self.A @ self.phi  # (Q, C, n)
-        rho = E @ self.A @ self.A @ self.phi
-        self._drift = (
-            self.h * np.exp(np.linalg.norm(self.A, 2) * self.h) * np.linalg.norm(rho, axis=2)
-        )
+        # Step 3's pieces: r_q and rho_q for q = 0..Q-1, the remainder's factor, and the D_j.
+        self._r, self._rho, self._drift = _curvature_terms(self.A, self.rows, self.h)
         # The parts of step 3 that do not depend on the answer: per unit R, the reach of the
-        # offsets in F(r_q) (D_j^T r_q = r_q^T A H[k, j] for j < k, B^T r_q for j = k) and the
-        # Lipschitz constant of F, sum_j |D_j| (per step) or |sum_j D_j| (constant).
+        # offsets in F(r_q) and F(rho_q) (D_j^T v = v^T A H[k, j] for j < k, B^T v for j = k)
+        # and the bound of |xdot| over the set, sum_j |D_j| (per step) or |sum_j D_j| (constant).
         self._reach = _set_spread(response, self._r @ self.A, own * (self._r @ self.B))
+        self._reach_rho = _set_spread(response, self._rho @ self.A, own * (self._rho @ self.B))
         if response.offsets == "constant":
             total = self.A @ response.constant[:-1] + self.B * own[:, 0]
             self._offset_gain = np.linalg.norm(total, ord=2, axis=(1, 2))  # (N,)
@@ -188,10 +212,7 @@ class IntervalGrid:
 
     def nominal(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The nominal components at the grid points, shape (N, Q, C)."""
-        states = np.einsum("qnl,kl->kqn", self.phi, x[:-1]) + np.einsum(
-            "qnm,km->kqn", self.gamma, u
-        )
-        return states[:, :, self.components]
+        return np.einsum("qcn,kn->kqc", self.rows, x[:-1]) + np.einsum("qcm,km->kqc", self.cols, u)
 
     def curvature(self, x: np.ndarray, u: np.ndarray, R: float) -> np.ndarray:
         """``M``: a bound of ``|l''|`` over each interval and the whole set, shape (N, C).
@@ -200,10 +221,10 @@ class IntervalGrid:
         (N, m) and radius ``R``.
         """
         xdot = x[:-1] @ self.A.T + u @ self.B.T  # (N, n) just after each sample
-        along_nominal = np.abs(np.einsum("qcn,kn->kqc", self._r, xdot))  # (N, Q, C)
         lipschitz = np.linalg.norm(xdot, axis=1) + R * self._offset_gain  # (N,)
-        F = along_nominal + R * self._reach  # (N, Q, C)
-        return (F + lipschitz[:, None, None] * self._drift[None]).max(axis=1)
+        F_r = np.abs(np.einsum("qcn,kn->kqc", self._r, xdot)) + R * self._reach  # (N, Q, C)
+        F_rho = np.abs(np.einsum("qcn,kn->kqc", self._rho, xdot)) + R * self._reach_rho
+        return (F_r + self.h * F_rho + lipschitz[:, None, None] * self._drift[None]).max(axis=1)
 
     def worst(
         self, x: np.ndarray, u: np.ndarray, R: float, sample_up: np.ndarray, sample_down: np.ndarray
@@ -229,58 +250,106 @@ class IntervalGrid:
         each: the program's rows take ``a h^2 / 8`` off the limit and add ``b h^2 / 8`` to the
         spread, so that an answer on them passes the re-check's step 4 as well.
 
-        Step 3's ``M`` is ``max_q (F(r_q) + L_F drift_q)``; with ``|xdot_l| <= Xdot_l =
-        (|A| X + |B| W)_l``, ``F(r_q) <= sum_l |r_q,l| Xdot_l + R max_k reach_k,q`` and ``L_F
-        <= |Xdot| + R max_k gain_k``, and a maximum of sums is at most the sum of the maxima.
-        Infinite where ``X`` is unknown: then ``(0, 0)``, and the re-check alone decides.
+        Step 3's ``M`` is ``max_q (F(r_q) + h F(rho_q) + L_F drift_q)``; with ``|x_nom| <= X``
+        and ``|u_nom| <= W`` per component, ``|v.xdot_nom| = |v^T A x_nom + v^T B u_nom| <=
+        |v^T A| X + |v^T B| W`` (absolute values per entry: the products first, so that
+        cancellations within ``v^T A`` count), ``|xdot_nom| <= ||A| X + |B| W|``, and a maximum
+        of sums is at most the sum of the maxima. Infinite where ``X`` is unknown: then
+        ``(0, 0)``, and the re-check alone decides.
         """
-        with np.errstate(invalid="ignore"):
-            rate = np.nan_to_num(np.abs(self.A) @ state_bound + np.abs(self.B) @ control_bound)
-        r = np.abs(self._r)  # (Q, C, n)
-        a = (r @ rate + np.linalg.norm(rate) * self._drift).max(axis=0)  # (C,)
-        b = (self._reach.max(axis=0) + self._offset_gain.max() * self._drift).max(axis=0)
-        if not np.all(np.isfinite(rate)):
-            a, b = np.zeros_like(a), np.zeros_like(b)
+        a = _prior_curvature_a(
+            self.A, self.B, self._r, self._rho, self._drift, self.h, state_bound, control_bound
+        )
+        reach = self._reach.max(axis=0) + self.h * self._reach_rho.max(axis=0)  # (Q, C)
+        b = (reach + self._offset_gain.max() * self._drift).max(axis=0)
+        known = np.isfinite(a)
+        a, b = np.where(known, a, 0.0), np.where(known, b, 0.0)
         return a * self.h**2 / 8.0, b * self.h**2 / 8.0
 
 
-def prior_curvature(
+def substeps_for(
+    problem: object,
     A: np.ndarray,
     B: np.ndarray,
     components: np.ndarray,
-    state_bound: np.ndarray,
-    control_bound: np.ndarray,
+    flows: dict[int, np.ndarray] | None = None,
 ) -> np.ndarray:
-    """An a-priori bound of ``|l''|`` per component, shape (C,) (infinite where unknown).
+    """The fewest grid pieces ``Q_c`` (1 to 32) per component, shape (C,), for which the part
+    of the program's prior allowance that does not grow with ``R``, ``a_c h^2 / 8``
+    (:meth:`IntervalGrid.prior_allowance`, ``h = dt / Q_c``), stays within :data:`ALLOWANCE` of
+    the component's limit (``v_max``, or 1 for a state bound): a slow model needs few rows, a
+    fast one more, and a component that bends little (HCW's cross-track velocity, ``n^2 v_z``)
+    fewer than one that bends much (the along-track one, ``2 n u_x``). Where the states have
+    no a-priori bound, :data:`UNKNOWN_SUBSTEPS`. The flows of the grids it tried are left in
+    ``flows`` (``{Q: _flows(...)}``), for the grid to reuse.
 
-    ``|l''| = |e_c^T A^2 x + e_c^T A B w| <= sum_l |(A^2)_{c,l}| X_l + sum_l |(AB)_{c,l}| W_l``
-    for states and controls within the per-component bounds ``X`` (n,) and ``W`` (m,) of
-    :func:`prior_bounds`.
-    """
-    A2 = np.abs((A @ A)[components])
-    AB = np.abs((A @ B)[components])
-    with np.errstate(invalid="ignore"):
-        return np.nan_to_num(A2 * state_bound, nan=0.0).sum(axis=1) + np.nan_to_num(
-            AB * control_bound, nan=0.0
-        ).sum(axis=1)
-
-
-def substeps_for(problem: object, A: np.ndarray, B: np.ndarray, components: np.ndarray) -> int:
-    """The fewest grid pieces ``Q`` (4 to 32) whose prior allowance ``M_prior (dt/Q)^2 / 8``
-    stays within :data:`ALLOWANCE` of each component's limit (``v_max``, or the state bound's
-    scale ``max(1, |bound|)``): a slow model needs few rows, a fast one more. (At least 4: with 2
-    the certified bound was measured 100 times looser than with 8 on HCW, n = 0.01, dt = 3 s,
-    2e-4 of v_max against 2e-6.)"""
+    Each component takes its own ``Q_c``: steps 1 to 4 of the module's derivation bound one
+    component from its own rows and its own ``M``, so nothing ties the components to one grid.
+    ``Q_c = 1`` is the interval's chord (the grid is the sample ``t_k`` alone, the end row
+    ``t_{k+1}``): step 2 holds for any ``Q >= 1``. The re-check's bound then exceeds the exact
+    worst case by up to ``M dt^2 / 8`` (the program's prior allowance pays for it, within
+    :data:`ALLOWANCE` of the limit), a looser certificate for fewer rows."""
     p = problem
     X, W = prior_bounds(p)
-    M = prior_curvature(A, B, components, X, W)
+    components = np.asarray(components, dtype=int)
     scale = np.ones(len(components))
     if p.v_max is not None:  # a given state bound: its own speed, the same for every start
         v = p.v_max if p.state_bound is None else X[components]
         scale = np.where(np.isin(components, p.dynamics.velocity_indices), v, scale)
-    M = np.where(np.isfinite(M), M, 0.0) / scale
-    needed = p.dt * np.sqrt(np.max(M, initial=0.0) / (8.0 * ALLOWANCE))
-    return int(np.clip(np.ceil(needed), 4, SUBSTEPS))
+    budget = ALLOWANCE * scale
+    key = tuple(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget))
+    key += (float(p.dt),)
+    flows = {} if flows is None else flows
+    if key not in _FEWEST:  # a pure function of the numbers: kept for the next build
+        if len(_FEWEST) >= 64:
+            _FEWEST.clear()
+        Q = _fewest_pieces(A, B, p.dt, components, X, W, budget, flows)
+        kept = {int(q): flows[q] for q in np.unique(Q) if q in flows}
+        for flow in kept.values():
+            flow.setflags(write=False)  # shared by the grids built from the cache
+        _FEWEST[key] = (Q, kept)
+    Q, kept = _FEWEST[key]
+    flows.update(kept)
+    return Q.copy()
+
+
+#: :func:`substeps_for`'s answers and the flows of their grids, by their inputs' bytes (an
+#: online loop rebuilds its programs with the same model and bounds at every cycle).
+_FEWEST: dict[tuple, tuple[np.ndarray, dict[int, np.ndarray]]] = {}
+
+
+def _fewest_pieces(
+    A: np.ndarray,
+    B: np.ndarray,
+    dt: float,
+    components: np.ndarray,
+    X: np.ndarray,
+    W: np.ndarray,
+    budget: np.ndarray,
+    flows: dict[int, np.ndarray],
+) -> np.ndarray:
+    """:func:`substeps_for`'s scan: the fewest pieces with ``a_c h^2 / 8 <= budget_c``."""
+    n, norm_A = len(A), np.linalg.norm(A, 2)
+    E = np.eye(n)[components]
+    # Every grid has sigma_0 = 0, where a's term is at least |e_c^T A A| X + |e_c^T A B| W (its
+    # other terms are >= 0), whatever Q: so Q_c >= dt sqrt(that / (8 budget)), where to start.
+    with np.errstate(invalid="ignore"):
+        low = _bound(E @ A @ A, X) + _bound(E @ A @ B, W)
+        start = np.ceil(dt * np.sqrt(low / (8.0 * budget)))
+    Q = np.where(np.isfinite(low), 0, UNKNOWN_SUBSTEPS)  # unknown: the re-check alone decides
+    start = np.clip(np.nan_to_num(start, posinf=SUBSTEPS), 1, SUBSTEPS).astype(int)
+    while np.any(Q == 0):
+        pieces = int(start[Q == 0].min())
+        h = dt / pieces
+        if pieces not in flows:
+            flows[pieces] = _flows(A, B, h, pieces)
+        rows = np.einsum("cn,qnl->qcl", E, flows[pieces][:, :n, :n])
+        r, rho, drift = _curvature_terms(A, rows, np.full(len(components), h), norm_A)
+        tried = (Q == 0) & (start <= pieces)
+        fits = tried & (_prior_curvature_a(A, B, r, rho, drift, h, X, W) * h**2 / 8.0 <= budget)
+        Q[fits | (tried & (pieces == SUBSTEPS))] = pieces
+        start[tried] = pieces + 1
+    return Q
 
 
 def limited_components(problem: object) -> np.ndarray:
@@ -300,9 +369,9 @@ def interval_grid(problem: object, response: object) -> IntervalGrid | None:
     None where every limited component is affine in time within an interval (the double
     integrator's velocities) or the model is not linear time-invariant. Kept on ``response``
     (an :class:`~rgocp.ocp.control_set.OffsetResponse`), keyed by everything it depends on
-    besides the response (the model, ``dt``, the limited components, ``Q``): a response shared
-    by problems with other limits gets their own grid. The last problem asked about is kept
-    with its answer: a program and its re-check ask again at every solve.
+    besides the response (the model, ``dt``, the limited components, their ``Q_c``): a
+    response shared by problems with other limits gets their own grid. The last problem asked
+    about is kept with its answer: a program and its re-check ask again at every solve.
     """
     last = response.__dict__.get("_last_grid")
     if last is not None and last[0] is problem:  # the same (frozen) problem: the same grid
@@ -320,11 +389,12 @@ def _grid_of(p: object, response: object) -> IntervalGrid | None:
     bending = bending_components(A, B, limited_components(p))
     if not bending.size:
         return None
-    Q = substeps_for(p, A, B, bending)
-    key = (A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), Q)
+    flows: dict[int, np.ndarray] = {}
+    Q = substeps_for(p, A, B, bending, flows)
+    key = (A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), tuple(Q))
     grids = response.__dict__.setdefault("_interval_grids", {})
     if key not in grids:
-        grids[key] = IntervalGrid(A, B, p.dt, response, bending, Q)
+        grids[key] = IntervalGrid(A, B, p.dt, response, bending, Q, flows)
     return grids[key]
 
 
@@ -368,3 +438,61 @@ def _set_spread(response: OffsetResponse, rows: np.ndarray, direct: np.ndarray) 
         lambda H: np.linalg.norm(np.einsum("qcn,...nm->...qcm", rows, H), axis=-1)
     )
     return through[:-1] + np.linalg.norm(direct, axis=3)
+
+
+def _flows(A: np.ndarray, B: np.ndarray, h: float, pieces: int) -> np.ndarray:
+    """``exp([[A, B], [0, 0]] q h)`` for ``q = 0..pieces-1``, shape (Q, n+m, n+m): ``Phi`` and
+    ``Gamma`` at the grid points, from one ``expm`` (``exp(M q h) = exp(M h)^q``)."""
+    from scipy.linalg import expm
+
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A, B
+    step = expm(block * h)
+    flows = [np.eye(n + m)]
+    for _ in range(pieces - 1):
+        flows.append(flows[-1] @ step)
+    return np.array(flows)
+
+
+def _curvature_terms(
+    A: np.ndarray, rows: np.ndarray, h: np.ndarray, norm_A: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Step 3's ``r_q`` and ``rho_q`` as rows, (Q, C, n) each (``e_c^T A Phi(sigma_q)`` and
+    ``e_c^T A^2 Phi(sigma_q)``), and the remainder's factor ``h_c^2 e^{|A| h_c} |kappa_q| / 2``,
+    (Q, C), from the rows ``e_c^T Phi(sigma_q)`` (Q, C, n), the piece lengths ``h`` (C,) and
+    ``|A|`` (computed where not given)."""
+    norm_A = np.linalg.norm(A, 2) if norm_A is None else norm_A
+    r = rows @ A  # e_c^T Phi A = e_c^T A Phi
+    rho = r @ A
+    kappa = np.linalg.norm(rho @ A, axis=2)
+    return r, rho, 0.5 * h**2 * np.exp(norm_A * h) * kappa
+
+
+def _prior_curvature_a(
+    A: np.ndarray,
+    B: np.ndarray,
+    r: np.ndarray,
+    rho: np.ndarray,
+    drift: np.ndarray,
+    h: float | np.ndarray,
+    X: np.ndarray,
+    W: np.ndarray,
+) -> np.ndarray:
+    """``a`` of :meth:`IntervalGrid.prior_allowance`, shape (C,): the part of step 3's ``M``
+    that does not grow with ``R``, for nominal states within ``X`` and controls within ``W``
+    (infinite where ``X`` is)."""
+
+    speed = np.linalg.norm(_bound(A, X) + _bound(B, W))  # of |A| X + |B| W
+    reach = _bound(r @ A, X) + _bound(r @ B, W) + h * (_bound(rho @ A, X) + _bound(rho @ B, W))
+    return (reach + np.where(drift != 0.0, speed, 0.0) * drift).max(axis=0)
+
+
+def _bound(coefficients: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """``sum_l |c_l| limits_l`` over the last axis, a zero coefficient counting 0 against an
+    unbounded component (``limits_l = inf``)."""
+    finite = np.isfinite(limits)
+    out = np.abs(coefficients) @ np.where(finite, limits, 0.0)
+    if not finite.all():
+        out = np.where(np.abs(coefficients) @ (~finite).astype(float) > 0.0, np.inf, out)
+    return out

@@ -79,9 +79,16 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
         families[:0] = [("v_max", 1.0, vel, limit), ("v_max", -1.0, vel, limit)]
     X, U, radius, bound, family, between = [], [], [], [], [], []
 
-    def add(name, inside, x_cols, x_vals, u_cols, u_vals, spread, limit) -> None:
+    def add(name, inside, x_cols, x_vals, u_cols, u_vals, spread, limit, keep=None) -> None:
         """Rows (P, C): ``x_vals`` at the columns ``x_cols`` of ``vec(x)`` (P, C, n or 1), the
-        same for ``u`` (None: none), the radius coefficients ``spread`` and ``limit`` (C,)."""
+        same for ``u`` (None: none), the radius coefficients ``spread`` and ``limit`` (C,);
+        only where ``keep`` (P, C) holds, if given."""
+        if keep is not None:  # the kept entries alone, as one axis (columns (P, 1, n or m))
+            at = np.nonzero(keep)
+            x_cols, x_vals, spread = x_cols[at[0], 0], x_vals[at], spread[at]
+            limit = np.broadcast_to(limit, keep.shape)[at]
+            if u_cols is not None:
+                u_cols, u_vals = u_cols[at[0], 0], u_vals[at]
         r = sum(map(len, radius)) + np.arange(spread.size).reshape(spread.shape)
         X.append(np.broadcast_arrays(r[..., None], x_cols, x_vals))
         if u_cols is not None:
@@ -101,20 +108,23 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
         add(name, False, (k * n + c)[:, None], sign, None, None, spread[k, c], limit[c])
     if grid is not None:
         allow, per_radius = grid.prior_allowance(*prior_bounds(p))
-        # The grid points (k, q) of every interval, (0, 0) excepted: the given initial state.
-        kk, qq = np.meshgrid(np.arange(N), np.arange(len(grid.phi)), indexing="ij")
-        keep = (kk + qq).ravel() > 0
-        kk, qq = kk.ravel()[keep, None, None], qq.ravel()[keep]
+        # The grid points (k, q) of every interval, (0, 0) excepted (the given initial state),
+        # each component's own (q < Q_c).
+        Q = len(grid.valid)
+        kk, qq = np.meshgrid(np.arange(N), np.arange(Q), indexing="ij")
+        kk, qq = kk.ravel()[:, None, None], qq.ravel()
+        first = (kk[:, 0, 0] + qq) == 0
         for name, sign, comps, limit in families:
             cols = np.flatnonzero(np.isin(grid.components, comps))
             if not cols.size:
                 continue
             c = grid.components[cols]
+            keep = grid.valid[qq][:, cols] & ~first[:, None]  # (P, C)
             tight = limit[c] - allow[cols]
             inner = grid.spread[kk[:, 0, 0], qq][:, cols] + per_radius[cols]
-            x_vals, u_vals = sign * grid.phi[qq][:, c], sign * grid.gamma[qq][:, c]
+            x_vals, u_vals = sign * grid.rows[qq][:, cols], sign * grid.cols[qq][:, cols]
             x_cols, u_cols = kk * n + np.arange(n), kk * m + np.arange(m)
-            add(name, True, x_cols, x_vals, u_cols, u_vals, inner, tight)
+            add(name, True, x_cols, x_vals, u_cols, u_vals, inner, tight, keep)
             end = (grid.end_spread[cols] + per_radius[cols])[None]  # and at t_N
             add(name, True, (N * n + c)[None, :, None], sign, None, None, end, tight)
 

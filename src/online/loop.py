@@ -383,9 +383,10 @@ class OnlineRun:
 class _TargetInfo:
     """The last accepted target information: the set at ``T_f``, the estimate, and the
     measurement it came from (None: the prior); ``ahead`` its certified orientation balls at
-    the later cycle times (times (T,), centres (T, 3, 3), radii (T,)), the next priors, for
-    the prior only (a measurement's ball at a later time is integrated when it is needed,
-    over the short time since the measurement: :meth:`OnlineInterception._prior_ball`)."""
+    later times (absolute times (T,), centres (T, 3, 3), radii (T,)), the next priors: the
+    prior's on the cycle grid, a measurement's at :meth:`OnlineInterception._next_times`
+    from its tube's integration (None where the tube gives none: a ball is then integrated
+    when it is needed, :meth:`OnlineInterception._prior_ball`)."""
 
     target: TargetSet
     estimate: np.ndarray
@@ -631,6 +632,7 @@ class OnlineInterception:
         self.programs: dict[tuple[int, int, int], Any] = {}
         self._limits: dict[tuple[int, int, int], dict[str, Any]] = {}
         self._responses: dict[tuple[int, int], np.ndarray] = {}
+        self._pads: dict[tuple[int, int, int], float] = {}
         self.Ad, self.Bd = problem.dynamics.discretize(problem.dt)
         self.pos = problem.position_indices
         dyn = problem.dynamics
@@ -798,6 +800,14 @@ class OnlineInterception:
                 self.programs[key] = ConvexRGOCP(base, solver=self.solver)
         return self.programs[key]
 
+    def _pad(self, n: int, p: int, j: int = 0) -> float:
+        """``pi(n; j)`` of :meth:`~rgocp.online.uncertainty.ChaserBounds.pad` for this loop's
+        ages, m, kept per (n, p, j): a pure function of them (a few per cycle otherwise)."""
+        key = (n, p, j)
+        if key not in self._pads:
+            self._pads[key] = self.bounds.pad(n, p, self.age_range(j), self.next_age)
+        return self._pads[key]
+
     def _solve(self, n: int, p: int, x, target, endpoint, j: int = 0):
         """Solve the remaining-horizon problem from chaser information of age bucket ``j``;
         returns (result, solve ms, build ms).
@@ -805,7 +815,7 @@ class OnlineInterception:
         ``target`` is the unpadded set: a committing program (``p > 0``) is given it padded by
         ``pi(n; j)`` (module docstring, step 1).
         """
-        pad = self.bounds.pad(n, p, self.age_range(j), self.next_age)
+        pad = self._pad(n, p, j)
         if pad > 0:
             target = _padded(target, pad)
         cached = (n, p, j) in self.programs
@@ -820,6 +830,7 @@ class OnlineInterception:
         # The cycle has a deadline: a failed re-plan's cause is the chain's next step, not the
         # diagnosis (a cvxpy solve per limit); the initial plan keeps it, to say why.
         program.diagnose = self.initial_plan_made is False
+        program.keep_rollouts = program.diagnose  # nothing of the loop reads them
         result = program.solve(target=target, nominal_endpoint=endpoint, x0=x)
         return result, 1e3 * (perf_counter() - start) - built, built
 
@@ -1015,10 +1026,10 @@ class OnlineInterception:
     def _prior_ball(self, info: _TargetInfo, t: float) -> GeodesicBall | None:
         """The certified orientation ball at ``t`` of the last accepted information.
 
-        The prior's balls are kept on the cycle grid (:meth:`_ahead`); a measurement's are
-        integrated here from its own time to ``t``: one period when none was lost, one Taylor
-        step instead of the steps of the whole remaining horizon (an integration costs its
-        step count, not its output times).
+        The prior's balls are kept on the cycle grid (:meth:`_ahead`), a measurement's at the
+        times of :meth:`_next_times`, output times of its tube's own integration (which
+        costs its step count, not its output times); at any other time (a measurement late by
+        another delay) the ball is integrated here from the information's own time to ``t``.
         """
         if info.ahead is not None:
             times, R, radii = info.ahead
@@ -1041,10 +1052,11 @@ class OnlineInterception:
             return consistency, None
         h = p0.N * p0.dt - measurement.t
         centers = np.array([self._center_at(measurement.t), self.center[-1]])
+        later = self._next_times(measurement.t)
         tube = measured_tube(
             self.body, measurement, self.model, [0.0, h], self.grasp_point, center=centers,
             center_radius=self.center_radius, samples=self.samples, enclosure=self.enclosure,
-            **self.tube_options,
+            nominal_times=later - measurement.t if later.size else None, **self.tube_options,
         )  # fmt: skip
         omega_norm = float(np.linalg.norm(measurement.omega))
         # The estimate is the grasp point of the nominal motion (the ball's centre at the
@@ -1057,10 +1069,31 @@ class OnlineInterception:
             estimate = tube.nominal_grasp[-1]
         radius = drift_radius(self.body, self.model.eps_R, omega_norm, self.model.eps_omega, [h])
         momenta.append(own)
+        ahead = None
+        nominal = getattr(tube, "nominal_orientation", None)
+        if nominal is not None:
+            # The next priors (module docstring, step 5) from the tube's own integration of
+            # the nominal: drift_radius's allowance covers this integration as any other.
+            radii = drift_radius(
+                self.body, self.model.eps_R, omega_norm, self.model.eps_omega, nominal[0]
+            )
+            ahead = (later, nominal[1], radii)
         new = _TargetInfo(
-            tube.target_set(-1), estimate, measurement, omega_norm, float(radius[0]), tube
+            tube.target_set(-1), estimate, measurement, omega_norm, float(radius[0]), tube, ahead
         )
         return consistency, new
+
+    def _next_times(self, t: float) -> np.ndarray:
+        """The times after ``t`` at which the next target measurement will most likely have
+        been made, s: the later cycle times and, with a chaser delay, each that much earlier
+        (the late ones of the benchmark); its prior ball is then kept from the tube's
+        integration (:meth:`_prior_ball`; any other time is integrated when it comes)."""
+        dt, end = self.problem.dt, self.problem.N * self.problem.dt
+        cycles = np.array([k * dt for k in self.measurement_steps], dtype=float)
+        times = (
+            np.concatenate([cycles, cycles - self.chaser_delay]) if self.chaser_delay else cycles
+        )
+        return np.unique(times[(times > t + 1e-9) & (times < end - 1e-9)])
 
     def _propagate(self, x: np.ndarray, t0: float, k: int, controls) -> np.ndarray:
         """The state at step ``k`` from ``x`` at ``t0`` s under the applied ``controls``: the
@@ -1117,11 +1150,14 @@ class OnlineInterception:
         chaser information)."""
         p0, P, N = self.problem, self.P, self.problem.N
         t = k * p0.dt
+        # Both measurements are read before the clock starts, the chaser's as the target's:
+        # the cycle is what the loop does with them (the harness simulates the sensors).
         measurement: Measurement | None = sensor(t)
+        reading = plant.measure()
         start, start_cpu = perf_counter(), process_time()
         if self.rebuild:
             self.programs.clear()
-        x, j, chaser, chaser_source = self._chaser_state(k, plant.measure(), chaser, controls)
+        x, j, chaser, chaser_source = self._chaser_state(k, reading, chaser, controls)
         n = N - k
         p = P if k + P < N else 0
         source = "dropped"
@@ -1173,7 +1209,7 @@ class OnlineInterception:
                 mode = name
                 new_plan = Plan(
                     k, x, result.u_nominal, result.R_delta, q, target, endpoint,
-                    self.bounds.pad(n, q, self.age_range(j), self.next_age), j,
+                    self._pad(n, q, j), j,
                 )  # fmt: skip
                 break
             why.append(f"{name} not certified ({result.status}: {result.reason})")

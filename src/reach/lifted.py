@@ -117,6 +117,7 @@ cell drift of :func:`~rgocp.reach.inertia_bounds.cell_drift` (see :func:`lifted_
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Literal
@@ -273,6 +274,10 @@ class LiftedTube:
     orientation_bound : str
         ``"cap_grid"`` where the constants of :mod:`~rgocp.reach.world_orientation` (exact
         world-frame rate) lowered the orientation pad at the last time, else ``"gronwall"``.
+    nominal_orientation : tuple of ndarray or None
+        ``(times (E,), R (E, 3, 3))``: the nominal motion's orientations at the extra times
+        asked for with ``_nominal_times`` (:func:`lifted_tube`), from the samples' own
+        integration; None where not asked for or not computed on this route.
     vertex_excess : ndarray, shape (T,), or None
         Where :func:`~rgocp.reach.thinning.thin_tube` kept only some samples: how far the
         dropped ones lie outside the kept ones' hull, m (included in :attr:`pad`; the other
@@ -310,6 +315,7 @@ class LiftedTube:
     inertia_grid: int = 1
     rate_bound: str = "gronwall"
     orientation_bound: str = "gronwall"
+    nominal_orientation: tuple[np.ndarray, np.ndarray] | None = None
     vertex_excess: np.ndarray | None = None
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
@@ -412,6 +418,7 @@ def lifted_tube(
     rate_term: Literal["auto", "gronwall"] = "auto",
     orientation_term: Literal["auto", "gronwall"] = "auto",
     _inertia_cell: tuple[np.ndarray, ...] | None = None,
+    _nominal_times: object = None,
     _cap_bounds: CapBounds | None = None,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
@@ -554,6 +561,12 @@ def lifted_tube(
         cell's centre); the Gronwall constants then hold for every inertia of the cell and
         the pad adds the cell drift of :func:`~rgocp.reach.inertia_bounds.cell_drift` at
         every sample.
+    _nominal_times : array_like, shape (E,), optional
+        Internal (the online loop's next priors): times in ``(0, times[-1])``, s, at which
+        the nominal motion's orientations are wanted too (:attr:`LiftedTube.nominal_orientation`).
+        They are output times of the samples' own integration, whose steps depend only on the
+        last time, so the tube is the same with or without them (to rounding); given on the
+        Gronwall route only (elsewhere the attribute is None).
     _cap_bounds : CapBounds, optional
         Internal (the dense re-cover of step 3): the body-rate grid's constants of
         :func:`~rgocp.reach.world_orientation.cap_orientation_bounds` for this body, ball,
@@ -567,6 +580,12 @@ def lifted_tube(
     times, r, translation, center_radius, samples = check_target_inputs(
         body, orientation, times, grasp_point, center, center_radius, samples
     )
+    if _nominal_times is not None:
+        extra = as_finite_array(_nominal_times, "_nominal_times", (None,))
+        if np.any(extra <= 0) or np.any(extra >= times[-1]):
+            raise InvalidInputError(
+                f"Expected `_nominal_times` within (0, {times[-1]:g}) s, got {extra.tolist()}."
+            )
     tolerance = np.broadcast_to(as_finite_array(inertia_tolerance, "inertia_tolerance"), (3,))
     if np.any(tolerance < 0) or np.any(tolerance >= 1):
         raise InvalidInputError(
@@ -644,6 +663,39 @@ def lifted_tube(
             "Expected `bound='local'` only with an uncertain motion (world-frame rates or "
             "`omega_radius` > 0): with the body-frame rate known exactly the bounds are exact."
         )
+    fallback = ""
+    gronwall = None
+    if local and bound == "auto" and not axisymmetric:
+        # The Gronwall bounds first: they cost a few per cent of the local ones, and where
+        # their pad is already small next to the grasp radius the local bound's few
+        # millimetres are not worth 20 to 50 times the time (paper: 10.0 against 5.0 mm,
+        # R_delta 1.04x against 1.02x its limit, 20 ms against 0.5 s). Tried before the
+        # covers below are built, which only the local bound needs (the online cycle's
+        # tubes return here; a bad `interior_shells` or `omega_cover` fails there too and
+        # is then refused below with its own message).
+        try:
+            gronwall = lifted_tube(
+                body,
+                orientation,
+                times,
+                r,
+                center=translation,
+                center_radius=center_radius,
+                samples=samples,
+                interior_shells=interior_shells,
+                omega_cover=omega_cover,
+                order=order,
+                sensitivities=sensitivities,
+                bound="gronwall",
+                rate_term=rate_term,
+                orientation_term=orientation_term,
+                _nominal_times=_nominal_times,
+            )
+        except InvalidInputError as exc:
+            fallback = str(exc)
+        else:
+            if np.all(gronwall.pad - center_radius <= GRONWALL_ENOUGH * np.linalg.norm(r)):
+                return gronwall
 
     rho = orientation.radius
     chord = float(2.0 * rho * np.sin(sphere_cover(samples)[1] / 2.0))
@@ -660,7 +712,7 @@ def lifted_tube(
     density = 1.0 if dense else _INTERIOR_DENSITY
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
     counts = [max(4, int(np.ceil(density * samples * s * s))) for s in radii[:-1]]
-    unit, unit_radius = ball_cover(interior_shells + 1, [*counts, samples], radii=radii)
+    unit, unit_radius, turns = _tangent_cover(interior_shells + 1, (*counts, samples), rho)
     tangents = rho * unit
     boundary = np.zeros(len(unit), bool)
     boundary[-samples:] = True
@@ -705,36 +757,7 @@ def lifted_tube(
     if closed:
         return _product_ball_tube("closed_form", *product)
 
-    fallback = ""
-    if local:
-        gronwall = None
-        if bound == "auto" and not axisymmetric:
-            # The Gronwall bounds first: they cost a few per cent of the local ones, and where
-            # their pad is already small next to the grasp radius the local bound's few
-            # millimetres are not worth 20 to 50 times the time (paper: 10.0 against 5.0 mm,
-            # R_delta 1.04x against 1.02x its limit, 20 ms against 0.5 s).
-            try:
-                gronwall = lifted_tube(
-                    body,
-                    orientation,
-                    times,
-                    r,
-                    center=translation,
-                    center_radius=center_radius,
-                    samples=samples,
-                    interior_shells=interior_shells,
-                    omega_cover=omega_cover,
-                    order=order,
-                    sensitivities=sensitivities,
-                    bound="gronwall",
-                    rate_term=rate_term,
-                    orientation_term=orientation_term,
-                )
-            except InvalidInputError as exc:
-                fallback = str(exc)
-            else:
-                if np.all(gronwall.pad - center_radius <= GRONWALL_ENOUGH * np.linalg.norm(r)):
-                    return gronwall
+    if local:  # the local bound, kept where its pad is the smaller (Gronwall's tried above)
         try:
             tube = _product_ball_tube("local", *product)
         except InvalidInputError as exc:
@@ -754,15 +777,22 @@ def lifted_tube(
         return tube
 
     # The nominal motion first, then every (orientation, rate) pair, orientation-major.
-    R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
+    R0 = orientation.center @ turns
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
     rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
     # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing;
     # over an inertia box they would hold at one inertia only.
     sensitivities = bool(sensitivities) and body.omega_frame == "world" and _inertia_cell is None
+    nominal_orientation = None
     if sensitivities:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
         grasp = R @ r  # (K + 1, T, 3), relative to the centre
+    elif _nominal_times is not None and len(omega_offsets) == 1:
+        extra = np.asarray(_nominal_times, dtype=float)  # checked on entry
+        grasp, R_extra = _sample_grasps(
+            body, pairs_R0, rates, R0, omega_offsets, times, r, extra=extra
+        )
+        nominal_orientation = (extra, R_extra)
     else:
         grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
     nominal, grasp = grasp[0], grasp[1:]
@@ -968,6 +998,7 @@ def lifted_tube(
                 rate_term=rate_term,
                 orientation_term=orientation_term,
                 _cap_bounds=cap,
+                _nominal_times=_nominal_times,
             )
         except InvalidInputError:
             denser = None
@@ -1034,6 +1065,7 @@ def lifted_tube(
         inertia_pad=inertia_pad,
         rate_bound=rate_bound,
         orientation_bound=orientation_bound,
+        nominal_orientation=nominal_orientation,
     )
 
 
@@ -1067,6 +1099,25 @@ def _orientation_pad(
     return np.minimum(np.maximum(boundary_miss, interior), size * jac * delta_b)
 
 
+@functools.lru_cache(maxsize=32)
+def _tangent_cover(
+    shells: int, counts: tuple[int, ...], rho: float
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """The whole-ball cover of step 1 (:func:`~rgocp.geometry.covers.ball_cover` with the
+    radii ``j / shells``): unit points (n, 3), certified unit covering radius, and the
+    rotations ``exp(hat(rho xi))`` of the identity and every point (n + 1, 3, 3).
+
+    A pure function of its arguments, cached (read-only arrays): the online loop builds a
+    tube of the same radius ``eps_R`` and sample count at every measurement.
+    """
+    radii = np.arange(1, shells + 1) / shells
+    unit, unit_radius = ball_cover(shells, list(counts), radii=radii)
+    turns = so3._exp(np.concatenate([np.zeros((1, 3)), rho * unit]))
+    unit.setflags(write=False)
+    turns.setflags(write=False)
+    return unit, unit_radius, turns
+
+
 def _default_interior_shells(samples: int) -> int:
     """Interior shells of the Gronwall and local covers when not given (see lifted_tube)."""
     return max(1, round(samples ** (1 / 3) / 3.3))
@@ -1084,7 +1135,7 @@ def _pair_rates(
             np.broadcast_to(np.eye(3), (len(omega_offsets), 3, 3)), omega_offsets
         )
         return np.concatenate([body.omega[None], np.tile(unique, (len(R0) - 1, 1))])
-    return body.initial_body_rates(pairs_R0, offsets)
+    return body._initial_body_rates(pairs_R0, offsets)  # rotations by construction
 
 
 def _sample_grasps(
@@ -1095,9 +1146,16 @@ def _sample_grasps(
     omega_offsets: np.ndarray,
     times: np.ndarray,
     r: np.ndarray,
-) -> np.ndarray:
+    extra: np.ndarray | None = None,
+):
     """Grasp positions (relative to the centre) of the nominal and every (orientation, rate)
-    pair, (K + 1, T, 3)."""
+    pair, (K + 1, T, 3); with ``extra`` (E,) times (one rate, no cover) also the nominal's
+    orientations (E, 3, 3) there, from the same integration (output times of its steps)."""
+    if extra is not None:
+        merged = np.union1d(times, extra)
+        R, _ = body._propagate(pairs_R0, rates, merged)
+        at = np.searchsorted(merged, times)
+        return R[:, at] @ r, R[0, np.searchsorted(merged, extra)]
     if body.omega_frame == "body" and len(omega_offsets) > 1:
         # Body-frame rates: R = R0 Phi(t; w) with Phi shared by every orientation of one rate,
         # so integrate the nominal and each rate cover point once and compose: R0 (Phi r), one
@@ -1112,7 +1170,7 @@ def _sample_grasps(
                 np.moveaxis(pairs, 1, -1).reshape(-1, len(times), 3),
             ]
         )
-    return body.propagate(pairs_R0, rates, times)[0] @ r
+    return body._propagate(pairs_R0, rates, times)[0] @ r  # valid by construction
 
 
 def _uncertain_inertia_tube(

@@ -139,10 +139,12 @@ def test_the_stop_rule_waits_for_a_miss_bound_within_delta_nom():
 def test_the_committed_nominal_aims_at_the_estimate():
     """Every committing re-plan's nominal endpoint, simulated from its reference, lies within
     ``commit_box`` of the estimate in every component; with the box off the committed nominal
-    rides farther out (the check can fail), and the box spends less effort on the same run."""
+    rides farther out (the check can fail). Whether the box spends less on one run is not a
+    property: the stop and budget rules are discontinuous, and a rounding-level change in the
+    tube flipped it (over 200 runs the box was neutral, BENCHMARKS.md)."""
     scenario = load({"online": BOUNDS})
     body, ball = target_body(scenario)
-    efforts, farthest = {}, {}
+    farthest = {}
     for box in (0.01, 0.0):
         online = online_from_scenario(scenario, commit_box=box)
         (report,) = monte_carlo(online, body, ball, 1, seed=0, **LOSSES)
@@ -155,7 +157,6 @@ def test_the_committed_nominal_aims_at_the_estimate():
                 continue
             end = _endpoint(Ad, Bd, step.reference, step.plan.u, online.pos)
             gaps.append(float(np.abs(end - step.estimate).max()))
-        efforts[box], farthest[box] = report.run.effort, max(gaps)
+        farthest[box] = max(gaps)
     assert farthest[0.01] <= 0.01 + 1e-9
     assert farthest[0.0] > 0.03
-    assert efforts[0.01] < efforts[0.0]

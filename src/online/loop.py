@@ -988,7 +988,9 @@ class OnlineInterception:
             return (s0, 0.0) if moved else s0
         d = -tail.sum(axis=0) / (len(tail) * plan.R) - s0
         step = float(np.linalg.norm(plan.R * G @ d))
-        t = 1.0 if step <= room else room / step
+        # A hair inside the room where it binds: at room / step exactly the shift's rounding
+        # exceeds the room about half the time, and the check below then dropped the move.
+        t = 1.0 if step <= room else room / step * (1 - 1e-9)
         a, b, c = float(d @ d), float(s0 @ d), float(s0 @ s0) - 1.0  # |s0 + t d|^2 <= 1
         if a > 0 and a + 2 * b + c > 0:
             t = min(t, (-b + np.sqrt(max(b * b - a * c, 0.0))) / a)

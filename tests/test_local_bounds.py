@@ -219,31 +219,6 @@ def _axisymmetric_body_rates():
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "body",
-    [
-        RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.02),
-        _axisymmetric_body_rates(),
-    ],
-    ids=["triaxial 0.02", "axisymmetric 0.005"],
-)
-def test_body_frame_pad_holds_dense_independent_realisations(body):
-    # Step 8: the rate pad of the d-only motions plus the exact cap's pad. 10^4 solve_ivp
-    # realisations, half of the orientations and half of the rates on their spheres.
-    ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
-    times = np.arange(0.0, 31.0, 3.0)
-    tube = lifted_tube(body, ball, times, GRASP, samples=60, omega_cover=(2, 40))
-    assert tube.bound == "local" and np.all(tube.rate_pad == 0)
-    points = truth(body, ball, 10_000, 7, times)
-    miss = support_miss(tube, points)
-    assert np.all(miss <= tube.pad), (miss, tube.pad)
-    assert np.all(tube.target_set(-1).contains(points[:, -1], 1e-12))
-    # The test can fail: the same pad 8 times too small is caught by the same realisations
-    # (measured pad / miss: 5.3 triaxial, 6.2 axisymmetric).
-    assert miss[-1] > tube.pad[-1] / 8, (miss[-1], tube.pad[-1])
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize(
     "body, caught",
     [
         (RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.02), 6.0),
@@ -253,14 +228,16 @@ def test_body_frame_pad_holds_dense_independent_realisations(body):
     ids=["triaxial 0.02", "axisymmetric 0.005", "triaxial 0.005"],
 )
 def test_body_frame_pad_holds_the_true_sets_extremes(body, caught):
-    # Random (orientation, rate) pairs rarely sit where both balls' worst points meet; the
-    # exact cap of each of 10^4 solve_ivp rates (half on the rate sphere) turned to every
-    # direction's extreme does (reference.body_frame_extremes): 3000 directions and every facet
-    # normal of the samples' hull, per time.
+    # Step 8: the rate pad of the d-only motions plus the exact cap's pad. Random (orientation,
+    # rate) pairs rarely sit where both balls' worst points meet (this test replaces one with
+    # 10^4 such pairs on the same tubes); the exact cap of each of 10^4 solve_ivp rates (half
+    # on the rate sphere) turned to every direction's extreme does
+    # (reference.body_frame_extremes): 3000 directions and every facet normal of the samples'
+    # hull, per time.
     ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
     times = np.arange(0.0, 31.0, 3.0)
     tube = lifted_tube(body, ball, times, GRASP, samples=60, omega_cover=(2, 40))
-    assert tube.bound == "local"
+    assert tube.bound == "local" and np.all(tube.rate_pad == 0)
     cover = sphere_cover(3000)[0]
     directions = [
         np.concatenate([cover, ConvexHull(tube.points[:, i]).equations[:, :3]])

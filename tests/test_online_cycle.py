@@ -7,7 +7,7 @@ import copy
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from reference import propagate_attitude
 
 from rgocp.dynamics import RigidBody
 from rgocp.dynamics import rigid_body as rigid_body_module
@@ -23,20 +23,9 @@ GRASP = np.array([1.0, 0.0, 0.0])
 
 
 def _truth(R0: np.ndarray, w0: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """Orientations (K, T, 3, 3) of bodies with body rates ``w0`` (K, 3), by solve_ivp (R and w
-    as 12 states each, DOP853), orthonormalised."""
-    J_inv = np.linalg.inv(INERTIA)
-    K = len(R0)
-
-    def rhs(_, y):
-        R, w = y[: 9 * K].reshape(K, 3, 3), y[9 * K :].reshape(K, 3)
-        dw = -np.cross(w, w @ INERTIA.T) @ J_inv.T
-        return np.concatenate([(R @ so3.hat(w)).ravel(), dw.ravel()])
-
-    y0 = np.concatenate([R0.ravel(), w0.ravel()])
-    sol = solve_ivp(rhs, (0, times[-1]), y0, "DOP853", t_eval=times, rtol=1e-12, atol=1e-14)
-    assert sol.success
-    R = sol.y[: 9 * K].T.reshape(len(times), K, 3, 3).swapaxes(0, 1)
+    """Orientations (K, T, 3, 3) of bodies with body rates ``w0`` (K, 3), by solve_ivp
+    (``reference.propagate_attitude``), orthonormalised."""
+    R, _ = propagate_attitude(np.diag(INERTIA), R0, w0, times, rtol=1e-12, atol=1e-14)
     u, _, vt = np.linalg.svd(R)
     return u @ vt
 

@@ -7,6 +7,7 @@ integrator; derivatives of the grasp map are measured by differences of those mo
 import numpy as np
 import pytest
 from reference import grasp_realisations, propagate_attitude, random_tangent_ball, support_miss
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
@@ -15,6 +16,7 @@ from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach.attitude_bounds import cap_curvature
 from rgocp.reach.lifted import CAP_MAX_SWEEP, CAP_MAX_TURN, GRONWALL_ENOUGH, lifted_tube
 from rgocp.reach.world_orientation import (
+    _children,
     _disk_grid,
     cap_grid_points,
     cap_orientation_bounds,
@@ -255,6 +257,49 @@ def test_the_sphere_grid_covers_the_cap_within_its_radius_with_a_second_order_no
     offset = points - grid[nearest]
     normal = np.abs(np.einsum("ki,ki->k", offset, grid[nearest])) / speed
     assert np.all(normal <= delta**2 / (2 * speed) * (1 + 1e-9))
+
+
+def test_a_split_cell_s_children_cover_its_part_of_the_cap_within_half_the_radius():
+    # Step 1's split, twice: every body rate of the cap (independent points: v0 turned by at
+    # most rho about axes normal to it, scipy; half on the rim) whose plane point lies in a
+    # split square is within delta_V / 2 (then / 4) of one of its children's grid points on
+    # the sphere. The check can fail: the parents' grid points alone leave such points
+    # beyond that radius.
+    rng = np.random.default_rng(12)
+    v0 = Rotation.from_rotvec([0.3, -0.2, 0.5]).apply([0.1, 0.25, -0.15])
+    speed, rho, spacing = float(np.linalg.norm(v0)), 0.4, 0.1
+    n = 20_000
+    axis = np.cross(v0, rng.normal(size=(n, 3)))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = rho * np.sqrt(rng.random(n))
+    angle[: n // 2] = rho
+    points = Rotation.from_rotvec(axis * angle[:, None]).apply(v0)
+    # c(zeta) = exp(-hat(zeta)) v0: the plane point of each is -angle * axis in the grid's
+    # plane basis (read off the grid's own map at two unit plane points).
+    plane = np.stack([-_turning_vector(v0, cap_grid_points(v0, e[None])[0]) for e in np.eye(2)])
+    zeta = (-axis * angle[:, None]) @ plane.T
+    assert np.allclose(cap_grid_points(v0, zeta), points, atol=1e-12)
+    parents = _disk_grid(rho, spacing)
+    split = parents[rng.random(len(parents)) < 0.5]
+    for level in (1, 2):
+        children = _children(split, rho, spacing)
+        # In a split square: within spacing / 2 of its centre in the max norm.
+        nearest = cKDTree(split).query(zeta, p=np.inf)[0]
+        covered = points[nearest <= spacing / 2 * (1 + 1e-12)]
+        assert len(covered) > 500
+        radius = speed * (spacing / 2) / np.sqrt(2.0)
+        gap = cKDTree(cap_grid_points(v0, children)).query(covered)[0]
+        assert gap.max() <= radius * (1 + 1e-9), (level, gap.max(), radius)
+        alone = cKDTree(cap_grid_points(v0, split)).query(covered)[0]
+        assert alone.max() > radius
+        split, spacing = children, spacing / 2
+
+
+def _turning_vector(v0, c):
+    """The rotation vector turning ``v0`` to ``c`` about their common normal."""
+    axis = np.cross(v0, c)
+    angle = np.arctan2(np.linalg.norm(axis), v0 @ c)
+    return angle * axis / np.linalg.norm(axis)
 
 
 def test_a_small_gronwall_pad_skips_the_grid_and_the_option_is_checked():

@@ -67,7 +67,9 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "paper, 210 samples": ({"samples": 210}, {}),
     "paper, 20 samples": ({"samples": 20}, {}),
     "paper, 1000 samples": ({"samples": 1000}, {}),
-    # The default samples' certificate on 25 or 40 of their points (rgocp.reach.thinning).
+    # The default samples' certificate on 20, 25 or 40 of their points (rgocp.reach.thinning):
+    # a polytope as small as "paper, 20 samples"' own, certified by the dense tube.
+    "paper, 20 vertices": ({"vertices": 20}, {}),
     "paper, 25 vertices": ({"vertices": 25}, {}),
     "paper, 40 vertices": ({"vertices": 40}, {}),
     # The Gronwall bound with the samples' computed Jacobians (L_f from |Df_k|, not |r| L_1).

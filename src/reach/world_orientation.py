@@ -214,6 +214,13 @@ def _in_reach(zeta: np.ndarray, rho: float, spacing: float) -> np.ndarray:
     return np.linalg.norm(zeta, axis=1) <= (rho + spacing / np.sqrt(2.0)) * (1 + 1e-9)
 
 
+def _children(zeta: np.ndarray, rho: float, spacing: float) -> np.ndarray:
+    """Step 1's split: the centres (M', 2) of the four squares of side ``spacing / 2`` that
+    tile each square of side ``spacing`` about ``zeta`` (M, 2), those that may meet the disk."""
+    children = (zeta[:, None] + spacing * _CHILDREN).reshape(-1, 2)
+    return children[_in_reach(children, rho, spacing / 2)]
+
+
 def _sphere_cells(
     body: RigidBody,
     v0: np.ndarray,
@@ -328,9 +335,7 @@ def _split_cells(
             kept.append(cells[:4])
             break
         kept.append(tuple(x[~failing] for x in cells[:4]))
-        children = (zeta[failing][:, None] + spacing * _CHILDREN).reshape(-1, 2)
-        spacing = spacing / 2
-        zeta = children[_in_reach(children, rho, spacing)]
+        zeta, spacing = _children(zeta[failing], rho, spacing), spacing / 2
         if len(zeta) == 0:  # no child meets the disk: the kept cells cover it
             break
         cells = _batched_cells(body, v0, zeta, spacing, times, grasp)

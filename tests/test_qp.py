@@ -204,7 +204,7 @@ def test_update_reuses_the_pattern_and_matches_a_fresh_build(paper):
 
 
 def test_the_kept_piqp_solver_recovers_after_an_infeasible_re_solve(paper):
-    """PIQP is set up once and only updated (rgocp.ocp.piqp_): an infeasible re-solve in
+    """PIQP is set up once and only updated (ocp.qp_status.KeptPIQP): an infeasible re-solve in
     between leaves nothing behind, and every answer equals a fresh qpsolvers call's."""
     import qpsolvers
 

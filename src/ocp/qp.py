@@ -44,9 +44,8 @@ from .clarabel_form import Pattern, canonical
 from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
 from .limits import limit_rows
-from .piqp_ import KeptPIQP
 from .problem import RGOCP
-from .qp_status import qp_iterations, qp_solver_seconds, qp_status
+from .qp_status import KeptPIQP, qp_iterations, qp_solver_seconds, qp_status
 from .registry import FAMILIES
 from .resolve import Answer, Program
 from .result import RGOCPResult, timings

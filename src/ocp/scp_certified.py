@@ -32,12 +32,12 @@ from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound
 from ..sequential.direct import Evaluation
-from .affine_start import affine_start
 from .brouwer import limit_rows
 from .clarabel_form import DirectFormulation, Pattern, PersistentClarabel
 from .containment import _filled
 from .problem import RGOCP
 from .result import RGOCPResult
+from .scp_sampled import affine_start
 
 __all__ = ["CertifiedFormulation"]
 

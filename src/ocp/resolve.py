@@ -124,7 +124,7 @@ class Program:
     method: ClassVar[str] = "convex"
     #: Names of the family's own options (not the solver's), passed to ``_build``.
     own_options: ClassVar[tuple[str, ...]] = ()
-    #: The cvxpy solver of the infeasibility diagnosis (:mod:`~rgocp.ocp.diagnosis`).
+    #: The cvxpy solver of the infeasibility diagnosis (:func:`~rgocp.ocp.rows.diagnose`).
     diagnosis_solver = "CLARABEL"
     diagnose: bool = True
     #: Whether a result carries its ``rollouts`` (M, N+1, n); False leaves them empty (0, N+1,
@@ -214,7 +214,7 @@ class Program:
         rgocp's, an infeasible problem diagnosed (:attr:`diagnose`), :attr:`answer` re-checked."""
         message = _TOLD[status] + (f" ({words})" if words else "")
         if status is Status.INFEASIBLE and self.diagnose:
-            from .diagnosis import diagnose  # cvxpy, for the infeasible case only
+            from .rows import diagnose  # cvxpy, for the infeasible case only
 
             solved = with_values(self.problem, self.target, self.endpoint, self.x0)
             why = diagnose(solved, self.diagnosis_solver, model=self.model)

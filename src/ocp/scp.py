@@ -373,7 +373,7 @@ def _pick(
 
 
 def _diagnose(*args: Any, **kwargs: Any) -> str:
-    """:func:`~rgocp.ocp.diagnosis.diagnose` (cvxpy), imported for an infeasible case only."""
-    from .diagnosis import diagnose
+    """:func:`~rgocp.ocp.rows.diagnose` (cvxpy), imported for an infeasible case only."""
+    from .rows import diagnose
 
     return diagnose(*args, **kwargs)

@@ -2,32 +2,15 @@ r"""The RG-OCP by sequential convex programming (the design card's method).
 
 Each SCvx iteration (:mod:`rgocp.sequential`) linearises what is nonconvex around the current
 iterate, solves the convex subproblem with a trust region, and accepts or rejects the step on
-the ratio of actual to predicted improvement. What the subproblem holds is a *formulation*,
-one class per kind, each with ``set_values``, ``start`` and ``coefficients_of``
-(:class:`Formulation`); every answer then passes the gate of :mod:`~rgocp.ocp.assemble`. The
-linear one is built once in cvxpy (DPP), the nonlinear ones are assembled directly for
+the ratio of actual to predicted improvement. What the subproblem holds is a *formulation*
+(:class:`Formulation`; each module's docstring says what it poses): the linear one in cvxpy
+(:mod:`~rgocp.ocp.scp_linear`), the certified (Brouwer, :mod:`~rgocp.ocp.scp_certified`) and
+the sampled (:mod:`~rgocp.ocp.scp_sampled`, never certified) ones assembled directly for
 Clarabel and run by :class:`~rgocp.sequential.DirectSCPSolver` (their subproblems change in
-every coefficient per iteration, which is where cvxpy's compilation costs most):
-
-- :class:`~rgocp.ocp.scp_linear.LinearFormulation` (linear dynamics): exact dynamics, limits
-  and containment, in cvxpy; only the obstacle rows on the RTC are nonconvex, and their
-  linearisation is a conservative restriction (every iterate is safe). Without obstacles the
-  SCP stops at once at its start, the convex program.
-- :class:`~rgocp.ocp.scp_certified.CertifiedFormulation` (nonlinear dynamics with known
-  second-derivative bounds: :class:`~rgocp.dynamics.QuadraticDrag`, or ``derivative_bounds``):
-  DESIGN.md's Brouwer certificate, for offsets held constant over the horizon, re-checked with
-  the exact ``E(0)``, ``G`` at the final ``u*`` (:class:`~rgocp.ocp.brouwer.BrouwerCertifier`)
-  before the gate certifies the answer.
-- :class:`~rgocp.ocp.scp_sampled.SampledFormulation` (nonlinear dynamics without such bounds):
-  the paper's sampled problem, every rollout's limits tightened by the estimated padding
-  ``eps = R kappa`` of :func:`~rgocp.reach.rollouts.rollouts`, never certified. (On ``drag`` the
-  cvxpy multiple-shooting form it replaced took 5 s to compile and its Clarabel solve then
-  failed; the direct one builds in 0.05 s.)
-
-The start of both nonlinear formulations solves the convex program of the dynamics linearised
-about the nominal, re-linearised a few times. If that affine model admits no control set at
-all, a phase-1 slack solve names the limit that blocks and the result is ``infeasible`` at once
-(for nonlinear dynamics a local verdict: the reason says so).
+every coefficient per iteration, which is where cvxpy's compilation costs most). Every answer
+passes the gate of :mod:`~rgocp.ocp.assemble`. If the start's affine model admits no control
+set at all, a phase-1 slack solve names the limit that blocks and the result is ``infeasible``
+at once (for nonlinear dynamics a local verdict: the reason says so).
 """
 
 from __future__ import annotations

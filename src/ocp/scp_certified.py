@@ -1,14 +1,9 @@
 r"""The certified (Brouwer) SCP for nonlinear chasers with a second-order bound, for Clarabel.
 
 For nonlinear dynamics with known second-derivative bounds (:class:`~rgocp.dynamics.QuadraticDrag`,
-or any :class:`~rgocp.dynamics.Dynamics` given ``derivative_bounds``) DESIGN.md's Brouwer
-certificate: with ``G`` the offset Jacobian of the end positions at ``u*`` and ``K`` from
-:mod:`rgocp.reach.nonlinear_bounds`, every target point ``y`` meets
-
-.. math:: |G^+ (y - E(0))| + |G^+|_2 (K R^2 / 2 + pad) \le R,
-
-and every limit ``c.x_t <= b`` holds for the whole set through ``c.x_t(u*) + R |G_t^T c| +
-|c| K_t R^2 / 2 <= b``. The guarantee is for offsets ``s`` held constant over the horizon.
+or any :class:`~rgocp.dynamics.Dynamics` given ``derivative_bounds``): the containment and limit
+rows of the Brouwer certificate (derived in :mod:`~rgocp.ocp.brouwer`, steps 1 and 2), for
+offsets held constant over the horizon.
 
 One SCvx iteration freezes ``G`` (its pseudo-inverse, norm and spreads) at the reference, where
 the rows are convex in ``(x, R)``, and ties the nominal states by the linearised one-step maps

@@ -1,22 +1,11 @@
 """The front door of the RG-OCP: pick the method and the backend, build, run, return a result.
 
-:func:`solve` picks the method and the backend; :func:`make_solver`
-builds the program of one backend of :mod:`~rgocp.ocp.registry` once, its family's
-:class:`~rgocp.ocp.resolve.Program`, which re-solves with new values:
-
-- ``cvxpy:*``, the conic program :class:`~rgocp.ocp.ConvexRGOCP` through cvxpy (Clarabel by
-  default, ECOS, SCS): every convex RG-OCP (ball controls, obstacles).
-- ``qp:*``, the sparse QP :class:`~rgocp.ocp.qp.QPRGOCP` through qpsolvers (PIQP, OSQP, ProxQP,
-  HiGHS, DAQP, Clarabel): box controls without obstacles only.
-- ``conic:clarabel``, the exact (second-order cone) containment written straight in
-  Clarabel's form (:class:`~rgocp.ocp.conic.ConicRGOCP`): box controls without obstacles.
-- ``nlp:ipopt``, the baseline: the paper's problem as one NLP in CasADi, solved by IPOPT
-  (:class:`~rgocp.ocp.nlp.NLPRGOCP`), with rgocp's whole-set velocity limits so that its optimum
-  is the convex one and its answer can be checked like the others.
-
-Every family returns a raw answer that the certification gate (:mod:`~rgocp.ocp.assemble`)
-alone turns into a result. :func:`~rgocp.ocp.residuals.residuals` recomputes an answer's
-constraint violations; :func:`compare` measures an answer against the best one.
+:func:`solve` picks the method and the backend; :func:`make_solver` builds the program of one
+backend of :mod:`~rgocp.ocp.registry` once (its family's :class:`~rgocp.ocp.resolve.Program`,
+:data:`PROGRAMS`: what each family takes is :data:`~rgocp.ocp.registry.FAMILIES`), which
+re-solves with new values. Every family returns a raw answer that the certification gate
+(:mod:`~rgocp.ocp.assemble`) alone turns into a result; :func:`compare` measures an answer
+against the best one.
 """
 
 from __future__ import annotations
@@ -51,8 +40,11 @@ METHODS = ("auto", "convex", "scp")
 #: The backends ``method="auto"`` tries, fastest first; the first installed one whose
 #: formulation takes the problem wins (every one listed solves its convex RG-OCP exactly: the
 #: conic path takes the exact containment, the QP family the facet and sampled forms, both with
-#: box controls and no obstacles; cvxpy takes every case). The measurements behind the order
-#: are in the docstring of :func:`solve`.
+#: box controls and no obstacles; cvxpy takes every case). Measured on the paper problem
+#: (medians, build and solve, 2 shared cores): exact form with the lifted target (270 points),
+#: conic:clarabel 20 ms against cvxpy:clarabel 55 ms (21 solves each); the paper's prism in the
+#: sampled form, ``rgocp bench --sizes 30:32,100:64 --repeat 5``: qp:piqp 3.1 and 15 ms,
+#: qp:clarabel 16 and 43 ms, qp:highs 24 and 103 ms, cvxpy:clarabel 53 and 90 ms.
 AUTO_ORDER = (
     "conic:clarabel",
     "qp:piqp",
@@ -99,15 +91,10 @@ def solve(
         A backend of :data:`~rgocp.ocp.registry.BACKENDS` (``"qp:piqp"``, ``"cvxpy:clarabel"``,
         ``"nlp:ipopt"``, ...), or a bare cvxpy name (``"clarabel"``, ``"SCS"``) for its
         ``cvxpy:`` entry. By default the convex method takes the fastest installed backend
-        that solves the problem exactly (:data:`AUTO_ORDER`). With box controls and no
-        obstacles that is ``conic:clarabel`` for the exact containment and ``qp:piqp`` for the
-        facet and sampled forms; ``cvxpy:clarabel`` otherwise. Measured on the paper problem
-        (medians, build and solve, 2 shared cores): exact form with the lifted target (270
-        points), conic:clarabel 20 ms against cvxpy:clarabel 55 ms (21 solves each); the
-        paper's prism in the sampled form, ``rgocp bench --sizes 30:32,100:64 --repeat 5``:
-        qp:piqp 3.1 and 15 ms, qp:clarabel 16 and 43 ms, qp:highs 24 and 103 ms,
-        cvxpy:clarabel 53 and 90 ms. The SCP solves its subproblems with a
-        ``cvxpy:`` backend, Clarabel by default.
+        that solves the problem exactly (:data:`AUTO_ORDER`, measured there): with box controls
+        and no obstacles ``conic:clarabel`` for the exact containment and ``qp:piqp`` for the
+        facet and sampled forms; ``cvxpy:clarabel`` otherwise. The SCP solves its subproblems
+        with a ``cvxpy:`` backend, Clarabel by default.
     options : mapping, optional
         Solver options, over the backend's defaults; every name is checked against what the
         solver takes (an unknown one raises :class:`~rgocp.errors.InvalidInputError` naming the

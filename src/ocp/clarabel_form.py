@@ -236,13 +236,19 @@ class DirectFormulation:
         self._at = {k: int(s) for k, s in zip(sizes, starts[:-1], strict=True)}
         self.size = int(starts[-1])
 
+    @staticmethod
+    def _two_sided(pattern: Pattern, row: int, cols: np.ndarray) -> int:
+        """``+z_c`` then ``-z_c`` for every column ``c`` of ``cols``, from ``row``; the next row."""
+        count = np.size(cols)
+        pattern.add(
+            row + np.arange(2 * count), np.tile(np.ravel(cols), 2), np.repeat([1.0, -1.0], count)
+        )
+        return row + 2 * count
+
     def _box_rows(self, pattern: Pattern, row: int, u_col: np.ndarray, R_col: int) -> int:
         """``+-u_k,i + R`` (box controls, non-negative cone) from ``row``; the next row."""
-        count = u_col.size
-        r_box = row + np.arange(2 * count)
-        pattern.add(r_box, np.tile(u_col.ravel(), 2), np.repeat([1.0, -1.0], count))
-        pattern.add(r_box, R_col, 1.0)
-        return row + 2 * count
+        pattern.add(row + np.arange(2 * u_col.size), R_col, 1.0)
+        return self._two_sided(pattern, row, u_col)
 
     def _ball_cones(
         self, pattern: Pattern, row: int, u_col: np.ndarray, R_col: int

@@ -82,7 +82,6 @@ class CertifiedFormulation(DirectFormulation):
         self.bound = bound
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         pos = np.asarray(p.position_indices)
-        d = len(pos)
         if len(bound.position) != N + 1 or len(bound.velocity) != N + 1:
             raise InvalidInputError(
                 f"Expected `bound` to hold N+1 = {N + 1} constants per row kind, got "
@@ -137,17 +136,14 @@ class CertifiedFormulation(DirectFormulation):
         add(r_lim, np.full(r_lim.shape, rho_col), khalf)
         add(r_lim, nl_col, -1.0)
         row += (N + 1) * C
-        add(row + np.arange(2 * d), np.tile(x_col[N, pos], 2), np.repeat([1.0, -1.0], d))
-        row += 2 * d
+        row = self._two_sided(pattern, row, x_col[N, pos])
         self._box = p.control_set == "box"
         if self._box:
             row = self._box_rows(pattern, row, u_col, R_col)
         nonneg = np.concatenate([np.arange(at["up"], self.size), [R_col, rho_col]])
         add(row + np.arange(len(nonneg)), nonneg, -1.0)
         row += len(nonneg)
-        add(row + np.arange(2 * N * m), np.tile(u_col.ravel(), 2), np.repeat([1.0, -1.0], N * m))
-        add(row + 2 * N * m + np.arange(2), [R_col, R_col], [1.0, -1.0])
-        row += 2 * N * m + 2
+        row = self._two_sided(pattern, row, np.append(u_col.ravel(), R_col))  # the trust region
         n_in = row - n_eq
         # Second-order cones: rho >= R^2, one per target point, one per step for ball controls.
         add(row + np.arange(3), [rho_col, rho_col, R_col], [-1.0, -1.0, -2.0])
@@ -239,16 +235,16 @@ class CertifiedFormulation(DirectFormulation):
         margin = _MARGIN * np.maximum(np.abs(bounds), 1e-3)
         # The controls and the endpoint carry the margin too: the certifier checks them exactly.
         delta = np.broadcast_to((1.0 - _MARGIN) * p.delta_nom, len(p.position_indices))
-        u, R = np.ravel(reference["u"]), float(reference["R_delta"])
+        centre = np.append(np.ravel(reference["u"]), float(reference["R_delta"]))
         parts = [
             np.broadcast_to(bounds - margin, (p.N + 1, len(comps))).ravel(),
             delta + p.nominal_endpoint,
             delta - p.nominal_endpoint,
         ]
         if self._box:
-            parts.append(np.full(2 * u.size, (1.0 - _MARGIN) * p.u_max))
+            parts.append(np.full(2 * (centre.size - 1), (1.0 - _MARGIN) * p.u_max))
         parts.append(np.zeros(self.size - self._at["up"] + 2))
-        parts += [u + radius, radius - u, [R + radius, radius - R]]
+        parts += [centre + radius, radius - centre]  # the trust region
         return np.concatenate(parts)
 
     def _unpack(self, z: np.ndarray) -> dict[str, np.ndarray]:

@@ -146,10 +146,7 @@ class SampledFormulation(DirectFormulation):
             rows.add(r[:, 1:], x_col[:, :, a], sign)
             rows.add(r, R_col, self.kappa[:, a])
             row += J * (N + 1)
-        rows.add(
-            row + np.arange(2 * d), np.tile(x_col[0, N - 1, self.pos], 2), np.repeat([1.0, -1.0], d)
-        )
-        row += 2 * d
+        row = self._two_sided(rows, row, x_col[0, N - 1, self.pos])
         rows.add(n_eq + np.arange(L), nu_col, -1.0)  # -nu on its own limit row
         nonneg = np.concatenate([nu_col, up_col.ravel(), dn_col.ravel(), lam_col.ravel(), [R_col]])
         rows.add(row + np.arange(len(nonneg)), nonneg, -1.0)
@@ -159,10 +156,7 @@ class SampledFormulation(DirectFormulation):
         if box:
             row = self._box_rows(rows, row, u_col, R_col)
         trust = np.concatenate([u_col.ravel(), [R_col], lam_col.ravel()])
-        rows.add(
-            row + np.arange(2 * len(trust)), np.tile(trust, 2), np.repeat([1.0, -1.0], len(trust))
-        )
-        row += 2 * len(trust)
+        row = self._two_sided(rows, row, trust)
         n_in = row - n_eq
         cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(n_in)]
         if not box:  # (u_max - R, u_k) in the second-order cone, per step

@@ -25,8 +25,7 @@ import numpy as np
 
 from ..status import Status, map_status
 from .assemble import Certifier
-from .containment import make_containment
-from .control_set import OffsetResponse, check_model, discrete_model
+from .control_set import check_model
 from .resolve import Answer, Program
 from .result import RGOCPResult, timings
 from .rows import obstacle_rows, trajectory_rows
@@ -65,10 +64,9 @@ class ConvexRGOCP(Program):
         p = self.problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         self.solver = self.diagnosis_solver = self.backend.solver
-        self.model = discrete_model(p) if model is None else check_model(model, N, n, m)
-        self.response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
-        self.containment = make_containment(p, self.response.endpoint(p.position_indices))
-        self.certifier = Certifier(p, self.model, self.response, self.containment)
+        # The certifier builds the model's response and containment; the rows are posed on them.
+        self.certifier = c = Certifier(p, None if model is None else check_model(model, N, n, m))
+        self.model, self.response, self.containment = c.model, c.response, c.target_rows
         self._pose(self.containment.capacity_needed(p.target))
 
     def _pose(self, capacity: int) -> None:

@@ -41,8 +41,8 @@ import scipy.sparse as sp
 from ..errors import InvalidInputError
 from .assemble import Certifier
 from .clarabel_form import Pattern, canonical
-from .containment import CERTIFICATE_MARGIN, FacetContainment, make_containment
-from .control_set import OffsetResponse, check_model, discrete_model
+from .containment import CERTIFICATE_MARGIN, FacetContainment
+from .control_set import check_model
 from .limits import limit_rows
 from .problem import RGOCP
 from .qp_status import KeptPIQP, qp_iterations, qp_solver_seconds, qp_status
@@ -102,13 +102,11 @@ class RGOCPQP:
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         pos = np.asarray(p.position_indices)
         S = p.directions
-        self.model = discrete_model(p) if model is None else check_model(model, N, n, m)
+        # The certifier builds the model's response and containment; the rows are posed on them.
+        self.certifier = c = Certifier(p, None if model is None else check_model(model, N, n, m))
+        self.model, self.response, self.containment = c.model, c.response, c.target_rows
         A_k, B_k, c_k = self.model
-        self.response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
         G_off = self.response.constant  # (N+1, n, m)
-        self.offset_response = G_off
-        self.containment = make_containment(p, self.response.endpoint(pos))
-        self.certifier = Certifier(p, self.model, self.response, self.containment)
         facets = isinstance(self.containment, FacetContainment)
         V = len(p.target_vertices) if p.containment == "sampled" else 0
         M, d = len(S), len(pos)

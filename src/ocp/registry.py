@@ -304,70 +304,53 @@ class Backend:
         return f"pip install {self.package}"
 
 
+def _entry(
+    name: str, module: str | None = None, *, options: Any = None, **settings: Any
+) -> Backend:
+    """The backend ``"<family>:<solver>"``: the solver's name is cvxpy's upper case in the cvxpy
+    family, its module (``module``, default the solver's name) is also its pip package."""
+    family, solver = name.split(":")
+    module = module or solver
+    return Backend(
+        name,
+        family,
+        solver.upper() if family == "cvxpy" else solver,
+        module,
+        module,
+        settings,
+        options,
+    )
+
+
 #: Every backend rgocp knows, installed or not.
 BACKENDS: dict[str, Backend] = {
     b.name: b
     for b in (
-        Backend(
-            "cvxpy:clarabel",
-            "cvxpy",
-            "CLARABEL",
-            "clarabel",
-            "clarabel",
-            option_names=_clarabel_options,
-        ),
-        Backend("cvxpy:ecos", "cvxpy", "ECOS", "ecos", "ecos", option_names=_ECOS_OPTIONS),
+        _entry("cvxpy:clarabel", options=_clarabel_options),
+        _entry("cvxpy:ecos", options=_ECOS_OPTIONS),
         # SCS's defaults (1e-4) leave a relative cost error of 4e-5 on the paper problem;
         # 1e-8 agrees with the interior-point solvers to 2e-9.
-        Backend(
-            "cvxpy:scs",
-            "cvxpy",
-            "SCS",
-            "scs",
-            "scs",
-            {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iters": 200_000},
-            _SCS_OPTIONS,
-        ),
-        Backend("qp:piqp", "qp", "piqp", "piqp", "piqp", option_names=_piqp_options),
+        _entry("cvxpy:scs", options=_SCS_OPTIONS, eps_abs=1e-8, eps_rel=1e-8, max_iters=200_000),
+        _entry("qp:piqp", options=_piqp_options),
         # Defaults stop OSQP at 4000 iterations, inaccurate; its polish step fails on this
         # degenerate problem (many mu at their bound), so accuracy must come from ADMM itself:
         # 1e-7 takes about 38k iterations on the paper problem.
-        Backend(
+        _entry(
             "qp:osqp",
-            "qp",
-            "osqp",
-            "osqp",
-            "osqp",
-            {"eps_abs": 1e-7, "eps_rel": 1e-7, "polish": True, "max_iter": 200_000},
-            _osqp_options,
+            options=_osqp_options,
+            eps_abs=1e-7,
+            eps_rel=1e-7,
+            polish=True,
+            max_iter=200_000,
         ),
         # qpsolvers' ProxQP default leaves a relative cost error of 3e-4 while reporting success.
-        Backend(
-            "qp:proxqp",
-            "qp",
-            "proxqp",
-            "proxsuite",
-            "proxsuite",
-            {"eps_abs": 1e-9},
-            _PROXQP_OPTIONS,
-        ),
-        Backend(
-            "qp:highs", "qp", "highs", "highspy", "highspy", {"output_flag": False}, _highs_options
-        ),
-        Backend("qp:daqp", "qp", "daqp", "daqp", "daqp", option_names=_daqp_options),
-        Backend(
-            "qp:clarabel", "qp", "clarabel", "clarabel", "clarabel", option_names=_clarabel_options
-        ),
+        _entry("qp:proxqp", "proxsuite", options=_PROXQP_OPTIONS, eps_abs=1e-9),
+        _entry("qp:highs", "highspy", options=_highs_options, output_flag=False),
+        _entry("qp:daqp", options=_daqp_options),
+        _entry("qp:clarabel", options=_clarabel_options),
         # The exact containment's cones straight to Clarabel (rgocp.ocp.conic), no cvxpy.
-        Backend(
-            "conic:clarabel",
-            "conic",
-            "clarabel",
-            "clarabel",
-            "clarabel",
-            option_names=_clarabel_options,
-        ),
-        Backend("nlp:ipopt", "nlp", "ipopt", "casadi", "casadi"),
+        _entry("conic:clarabel", options=_clarabel_options),
+        _entry("nlp:ipopt", "casadi"),
     )
 }
 

@@ -11,6 +11,7 @@ sparse QP of :mod:`rgocp.ocp.qp` gathers its matrices the same way (:meth:`Patte
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from time import perf_counter
 from typing import Any
@@ -145,12 +146,15 @@ def canonical(matrix: sp.spmatrix) -> sp.csc_matrix:
 
 @dataclass(frozen=True)
 class ClarabelOutcome:
-    """One solve: rgocp's status, Clarabel's code, cvxpy's status word, the point."""
+    """One solve: rgocp's status, Clarabel's code, cvxpy's status word, the point, and
+    Clarabel's own time (s) and iterations (both solves' for a repeated one)."""
 
     status: Status
     code: str
     words: str
     x: np.ndarray
+    seconds: float = float("nan")
+    iterations: int = 0
 
     @property
     def accepted(self) -> bool:
@@ -159,7 +163,7 @@ class ClarabelOutcome:
 
 
 class PersistentClarabel:
-    """One Clarabel solver kept across solves whose ``q``, ``A`` numbers and ``b`` change.
+    """One Clarabel solver kept across solves whose ``q``, ``A`` numbers or ``b`` change.
 
     Parameters
     ----------
@@ -170,12 +174,20 @@ class PersistentClarabel:
     retry_with_refinement : bool, optional
         With ``iterative_refinement_enable=False`` in ``settings``: a solve that is not accepted
         is repeated with refinement, in a second solver kept for that.
+    data : mapping, optional
+        ``q``, ``A`` and ``b`` to build the solver with at once (else on the first solve).
     **settings
         Clarabel settings (:func:`clarabel_settings`).
     """
 
     def __init__(
-        self, P: Any, cones: list, *, retry_with_refinement: bool = False, **settings: Any
+        self,
+        P: Any,
+        cones: list,
+        *,
+        retry_with_refinement: bool = False,
+        data: dict[str, Any] | None = None,
+        **settings: Any,
     ) -> None:
         self.P = sp.triu(P, format="csc")
         self.cones = cones
@@ -183,32 +195,54 @@ class PersistentClarabel:
         self._given = settings
         self._retry = retry_with_refinement and not self.settings.iterative_refinement_enable
         self._solvers: dict[bool, Any] = {}
+        self._data: dict[str, Any] = dict(data or {})
+        if data is not None:
+            self._build(False)
 
-    def solve(self, q: np.ndarray, A: sp.csc_matrix, b: np.ndarray) -> ClarabelOutcome:
-        """Solve with these data (the first call builds the solver, later ones update it)."""
-        outcome = self._solve(False, q, A, b)
+    def solve(
+        self,
+        q: np.ndarray | None = None,
+        A: sp.csc_matrix | None = None,
+        b: np.ndarray | None = None,
+    ) -> ClarabelOutcome:
+        """Solve with these data, None keeping the last (the first call gives all three and
+        builds the solver; later ones update it with what they give)."""
+        given = {k: v for k, v in (("q", q), ("A", A), ("b", b)) if v is not None}
+        self._data.update(given)
+        outcome = self._solve(False, given)
         if not outcome.accepted and self._retry:
-            outcome = self._solve(True, q, A, b)
+            again = self._solve(True, self._data)  # the data in force, all of it
+            seconds, iterations = outcome.seconds + again.seconds, outcome.iterations
+            outcome = dataclasses.replace(
+                again, seconds=seconds, iterations=iterations + again.iterations
+            )
         return outcome
 
-    def _solve(self, refine: bool, q: np.ndarray, A: sp.csc_matrix, b: np.ndarray) -> Any:
+    def _build(self, refine: bool) -> Any:
+        """A solver of the data in force (with iterative refinement for ``refine``)."""
         import clarabel
 
+        settings = self.settings
+        if refine:
+            settings = clarabel_settings(**{**self._given, "iterative_refinement_enable": True})
+        q, A, b = (self._data[k] for k in "qAb")
+        solver = self._solvers[refine] = clarabel.DefaultSolver(
+            self.P, q, A, b, self.cones, settings
+        )
+        return solver
+
+    def _solve(self, refine: bool, given: dict[str, Any]) -> ClarabelOutcome:
         solver = self._solvers.get(refine)
         if solver is None:
-            settings = self.settings
-            if refine:
-                settings = clarabel_settings(**{**self._given, "iterative_refinement_enable": True})
-            solver = self._solvers[refine] = clarabel.DefaultSolver(
-                self.P, q, A, b, self.cones, settings
-            )
+            solver = self._build(refine)
         else:
-            solver.update(q=q, A=A, b=b)
+            solver.update(**given)
         solution = solver.solve()
         status = clarabel_status(solution.status)
         words = {Status.OPTIMAL: "optimal", Status.OPTIMAL_INACCURATE: "optimal_inaccurate"}
         words = words.get(status, status.value)
-        return ClarabelOutcome(status, str(solution.status), words, np.asarray(solution.x))
+        x, seconds = np.asarray(solution.x), float(solution.solve_time)
+        return ClarabelOutcome(status, str(solution.status), words, x, seconds, solution.iterations)
 
 
 class DirectFormulation:

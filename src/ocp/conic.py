@@ -26,8 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..checks import as_positive_int
-from ..status import Status
-from .clarabel_form import clarabel_settings, clarabel_status
+from .clarabel_form import PersistentClarabel
 from .containment import CERTIFICATE_MARGIN
 from .qp import RGOCPQP
 from .resolve import Program
@@ -55,13 +54,17 @@ class ConicRGOCP(Program):
     def _build(self, model: tuple | None, spare: int = 0) -> None:
         self.qp = qp = RGOCPQP(self.problem, conic=True, model=model)
         self.model, self.certifier = qp.model, qp.certifier
-        self._clarabel = clarabel_settings(**self.settings)
         self._spare = as_positive_int(spare, "spare", 0)
         self._assemble(len(self.problem.target.vertices) + self._spare)
         self.solver_iterations = 0
 
     def _assemble(self, capacity: int) -> None:
-        """Stack the cones and create the persistent solver, with room for ``capacity`` points."""
+        """Stack the cones and create the persistent solver, with room for ``capacity`` points.
+
+        Iterative refinement of the KKT solves is off (a third of the solve time of HCW's
+        re-solves, CPU 34 ms against 20 ms at ``n = 0.02``, the same iterates to 1e-9 in the
+        cost); a solve that is not accepted without it is repeated with it.
+        """
         import clarabel
 
         qp, p = self.qp, self.problem
@@ -90,15 +93,15 @@ class ConicRGOCP(Program):
         self._A = sp.vstack([qp.A, G_rows, cone_rows], format="csc")
         self._n_eq, self._n_in = qp.A.shape[0], G_rows.shape[0]
         self._capacity = capacity
-        self._cones = [
+        cones = [
             clarabel.ZeroConeT(self._n_eq),
             clarabel.NonnegativeConeT(self._n_in),
             *[clarabel.SecondOrderConeT(m + 1)] * capacity,
         ]
-        P = sp.triu(qp.P, format="csc")
-        self._b = self._vector()
-        self._solver = clarabel.DefaultSolver(
-            P, qp.q, self._A, self._b, self._cones, self._clarabel
+        settings = {"iterative_refinement_enable": False, **self.settings}
+        data = {"q": qp.q, "A": self._A, "b": self._vector()}
+        self._solver = PersistentClarabel(
+            qp.P, cones, retry_with_refinement=True, data=data, **settings
         )
 
     def _vector(self) -> np.ndarray:
@@ -125,15 +128,11 @@ class ConicRGOCP(Program):
         if len(qp.target.vertices) > self._capacity:
             self._assemble(len(qp.target.vertices) + max(self._spare, 4))
             build += perf_counter() - start
-        else:
-            self._b = self._vector()
-            self._solver.update(b=self._b)
+        self._b = self._vector()  # read by rgocp.bench.cbf
         solve_start = perf_counter()
-        solution = self._solver.solve()
-        self.solver_ms = 1e3 * float(solution.solve_time)
-        self.solver_iterations = int(solution.iterations)
-        status = clarabel_status(solution.status)
-        point = status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
-        self.answer = qp.unpack(np.asarray(solution.x)) if point else None
-        words = f"Clarabel: {solution.status}"
-        return self._finish(status, words, clock=(build, solve_start, 1e-3 * self.solver_ms))
+        outcome = self._solver.solve(b=self._b)
+        self.solver_ms = 1e3 * outcome.seconds
+        self.solver_iterations = outcome.iterations
+        self.answer = qp.unpack(outcome.x) if outcome.accepted else None
+        words = f"Clarabel: {outcome.code}"
+        return self._finish(outcome.status, words, clock=(build, solve_start, outcome.seconds))

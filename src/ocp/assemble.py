@@ -149,8 +149,9 @@ class Certifier:
 
     def rollouts(self, check: Recheck, u: np.ndarray, R: float, x0: np.ndarray) -> np.ndarray:
         """``x_nom + R G s_j`` (exact for linear dynamics), shape (M, N+1, n)."""
-        G = self.response.constant  # (N+1, n, m)
-        return check.x[None] + R * np.einsum("kam,jm->jka", G, self.problem.directions)
+        G = self.response.constant  # (N+1, n, m); one matrix product (einsum took twice as long)
+        S = self.problem.directions
+        return check.x[None] + R * (S @ G.reshape(-1, G.shape[2]).T).reshape(len(S), *G.shape[:2])
 
 
 def assemble(

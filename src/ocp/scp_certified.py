@@ -1,14 +1,9 @@
 r"""The certified (Brouwer) SCP for nonlinear chasers with a second-order bound, for Clarabel.
 
 For nonlinear dynamics with known second-derivative bounds (:class:`~rgocp.dynamics.QuadraticDrag`,
-or any :class:`~rgocp.dynamics.Dynamics` given ``derivative_bounds``) DESIGN.md's Brouwer
-certificate: with ``G`` the offset Jacobian of the end positions at ``u*`` and ``K`` from
-:mod:`rgocp.reach.nonlinear_bounds`, every target point ``y`` meets
-
-.. math:: |G^+ (y - E(0))| + |G^+|_2 (K R^2 / 2 + pad) \le R,
-
-and every limit ``c.x_t <= b`` holds for the whole set through ``c.x_t(u*) + R |G_t^T c| +
-|c| K_t R^2 / 2 <= b``. The guarantee is for offsets ``s`` held constant over the horizon.
+or any :class:`~rgocp.dynamics.Dynamics` given ``derivative_bounds``): the containment and limit
+rows of the Brouwer certificate (derived in :mod:`~rgocp.ocp.brouwer`, steps 1 and 2), for
+offsets held constant over the horizon.
 
 One SCvx iteration freezes ``G`` (its pseudo-inverse, norm and spreads) at the reference, where
 the rows are convex in ``(x, R)``, and ties the nominal states by the linearised one-step maps
@@ -32,12 +27,12 @@ from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound
 from ..sequential.direct import Evaluation
-from .affine_start import affine_start
 from .brouwer import limit_rows
 from .clarabel_form import DirectFormulation, Pattern, PersistentClarabel
 from .containment import _filled
 from .problem import RGOCP
 from .result import RGOCPResult
+from .scp_sampled import affine_start
 
 __all__ = ["CertifiedFormulation"]
 
@@ -87,7 +82,6 @@ class CertifiedFormulation(DirectFormulation):
         self.bound = bound
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         pos = np.asarray(p.position_indices)
-        d = len(pos)
         if len(bound.position) != N + 1 or len(bound.velocity) != N + 1:
             raise InvalidInputError(
                 f"Expected `bound` to hold N+1 = {N + 1} constants per row kind, got "
@@ -142,17 +136,14 @@ class CertifiedFormulation(DirectFormulation):
         add(r_lim, np.full(r_lim.shape, rho_col), khalf)
         add(r_lim, nl_col, -1.0)
         row += (N + 1) * C
-        add(row + np.arange(2 * d), np.tile(x_col[N, pos], 2), np.repeat([1.0, -1.0], d))
-        row += 2 * d
+        row = self._two_sided(pattern, row, x_col[N, pos])
         self._box = p.control_set == "box"
         if self._box:
             row = self._box_rows(pattern, row, u_col, R_col)
         nonneg = np.concatenate([np.arange(at["up"], self.size), [R_col, rho_col]])
         add(row + np.arange(len(nonneg)), nonneg, -1.0)
         row += len(nonneg)
-        add(row + np.arange(2 * N * m), np.tile(u_col.ravel(), 2), np.repeat([1.0, -1.0], N * m))
-        add(row + 2 * N * m + np.arange(2), [R_col, R_col], [1.0, -1.0])
-        row += 2 * N * m + 2
+        row = self._two_sided(pattern, row, np.append(u_col.ravel(), R_col))  # the trust region
         n_in = row - n_eq
         # Second-order cones: rho >= R^2, one per target point, one per step for ball controls.
         add(row + np.arange(3), [rho_col, rho_col, R_col], [-1.0, -1.0, -2.0])
@@ -244,16 +235,16 @@ class CertifiedFormulation(DirectFormulation):
         margin = _MARGIN * np.maximum(np.abs(bounds), 1e-3)
         # The controls and the endpoint carry the margin too: the certifier checks them exactly.
         delta = np.broadcast_to((1.0 - _MARGIN) * p.delta_nom, len(p.position_indices))
-        u, R = np.ravel(reference["u"]), float(reference["R_delta"])
+        centre = np.append(np.ravel(reference["u"]), float(reference["R_delta"]))
         parts = [
             np.broadcast_to(bounds - margin, (p.N + 1, len(comps))).ravel(),
             delta + p.nominal_endpoint,
             delta - p.nominal_endpoint,
         ]
         if self._box:
-            parts.append(np.full(2 * u.size, (1.0 - _MARGIN) * p.u_max))
+            parts.append(np.full(2 * (centre.size - 1), (1.0 - _MARGIN) * p.u_max))
         parts.append(np.zeros(self.size - self._at["up"] + 2))
-        parts += [u + radius, radius - u, [R + radius, radius - R]]
+        parts += [centre + radius, radius - centre]  # the trust region
         return np.concatenate(parts)
 
     def _unpack(self, z: np.ndarray) -> dict[str, np.ndarray]:

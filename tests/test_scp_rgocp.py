@@ -10,6 +10,7 @@ from ocp_reference import double_integrator_states, nonlinear_states
 
 import rgocp.scenario as scenarios
 from rgocp.dynamics import Dynamics
+from rgocp.errors import InvalidInputError
 from rgocp.ocp import RGOCP, SCPRGOCP, solve
 
 MASS, DRAG, DT, N = 32.0, 0.05, 1.0, 30
@@ -87,6 +88,14 @@ def test_nonlinear_solution_respects_the_limits(drag_problem, drag_result, drag_
     assert np.max(np.abs(nominal[-1, :3] - drag_problem.nominal_endpoint)) <= DELTA_NOM + 1e-6
     # The library's RK4 rollouts agree with solve_ivp.
     assert np.max(np.abs(r.rollouts - drag_states)) <= 1e-6
+
+
+def test_the_bilinear_form_of_a_large_target_is_refused_before_it_exhausts_the_memory():
+    # The built-in paper scenario: 64 outer vertices x 256 directions; the paper's bilinear
+    # containment would ask cvxpy for an 18 GiB index array. The error names `lifted`.
+    problem = scenarios.build(scenarios.load("paper"))[1]
+    with pytest.raises(InvalidInputError, match=r"`lifted` True.*64 vertices and 256"):
+        SCPRGOCP(problem, lifted=False)
 
 
 @pytest.mark.parametrize("start", ["default", "perturbed"])

@@ -253,6 +253,30 @@ def test_sparse_jacobian_storage_does_not_change_the_run(form):
     np.testing.assert_allclose(other["u"], canonical["u"], atol=1e-9)
 
 
+def test_a_sparse_jacobian_too_large_to_compile_is_refused_with_its_size():
+    # cvxpy's parametrised compile of the sparse form needs memory growing with the square of
+    # the structural nonzeros (SPARSE_ENTRY_LIMIT's measurements): one entry more than the
+    # limit is a clear error at build time, naming the constraint and the count; the limit
+    # itself builds.
+    from rgocp.sequential.linearization import SPARSE_ENTRY_LIMIT, Linearization
+
+    for count, refused in ((SPARSE_ENTRY_LIMIT, False), (SPARSE_ENTRY_LIMIT + 1, True)):
+        z = cp.Variable(count, name="z")
+        pattern = sp.identity(count, format="csr")
+        g = NonconvexConstraint(
+            lambda values: values["z"] ** 2 - 1.0,
+            [z],
+            lambda values: sp.diags(2.0 * values["z"], format="csr"),
+            name="squares",
+            sparsity=pattern,
+        )
+        if refused:
+            with pytest.raises(InvalidInputError, match=rf"'squares'.*got {count}"):
+                Linearization(g, "squares", count)
+        else:
+            assert Linearization(g, "squares", count).mode == "sparse"
+
+
 def test_initial_point_evaluated_once():
     # Building the subproblem evaluates `fun` (for the sizes) and `jac` (to detect the sparsity)
     # at the initial point; the run's evaluation and first linearisation there reuse them.

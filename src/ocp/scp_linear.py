@@ -20,6 +20,7 @@ import scipy.sparse as sp
 from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..sequential import NonconvexConstraint, SCPResult
+from ..sequential.linearization import SPARSE_ENTRY_LIMIT
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse, discrete_model
 from .convex import ConvexRGOCP
@@ -71,6 +72,15 @@ class LinearFormulation:
             )
             self.nonconvex: list[NonconvexConstraint] = []
         else:
+            entries = V * len(p.position_indices) * (M + 2)  # its Jacobian: x, R and Lambda
+            if entries > SPARSE_ENTRY_LIMIT:
+                raise InvalidInputError(
+                    f"Expected `lifted` True for a target of {V} vertices and {M} directions: "
+                    f"the bilinear containment's Jacobian has {entries} nonzeros, beyond the "
+                    f"{SPARSE_ENTRY_LIMIT} the SCP can compile (rgocp.sequential.linearization)"
+                    ". The lifted form has the same optimum; or use fewer `directions` or "
+                    "target vertices."
+                )
             self.constraints.append(cp.sum(self.coefficients, axis=1) == 1)
             self.nonconvex = [self._linear_containment()]
         if p.obstacles:

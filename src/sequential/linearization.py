@@ -23,7 +23,15 @@ import scipy.sparse as sp
 from ..errors import InvalidInputError
 from .problem import NonconvexConstraint
 
-__all__ = ["Linearization"]
+__all__ = ["SPARSE_ENTRY_LIMIT", "Linearization"]
+
+#: Most structural Jacobian nonzeros of one constraint in the sparse form. cvxpy's parametrised
+#: (DPP) compile of ``multiply(d, z)`` with a Parameter ``d`` of ``n`` entries takes memory
+#: growing like ``n^2`` (cvxpy 1.9.4, ``get_problem_data``, one constraint: 0.16 GB at 3000,
+#: 0.37 GB at 6000, 1.2 GB at 12000; 49152 asked for an 18 GiB index array, and a sparse
+#: Parameter matrix instead took 6.2 GB there): beyond this the build would exhaust the memory
+#: of a common machine, so it is refused with the numbers.
+SPARSE_ENTRY_LIMIT = 16_000
 
 
 def _flat(value: object) -> np.ndarray:
@@ -103,6 +111,13 @@ class Linearization:
                 rows, cols = pattern.nonzero()
                 self._rows, self._cols = rows, cols
                 nnz = rows.size
+                if nnz > SPARSE_ENTRY_LIMIT:
+                    raise InvalidInputError(
+                        f"Expected nonconvex constraint {name!r} to have at most "
+                        f"{SPARSE_ENTRY_LIMIT} structural Jacobian nonzeros (cvxpy's "
+                        f"parametrised compile needs memory growing with their square: about "
+                        f"1.2 GB at 12000), got {nnz}: make the constraint smaller or split it."
+                    )
                 self._entries = cp.Parameter(nnz, name=f"{name}_jac") if nnz else None
                 expression = self._constant
                 if nnz:

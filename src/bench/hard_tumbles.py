@@ -200,10 +200,15 @@ def _row(name: str, overrides: tuple[dict, dict], realisation_count: int) -> dic
     miss = _miss(tube.points[:, -1], truth)
     row.update(
         {
-            # "+cap_grid": the orientation constants of rgocp.reach.world_orientation lowered
-            # the pad (an exact world-frame rate).
+            # "+cap_grid" or "+boundary_curvature": the orientation constants of
+            # rgocp.reach.world_orientation or the boundary case of
+            # rgocp.reach.boundary_curvature lowered the pad (an exact world-frame rate).
             "bounds": tube.bound
-            + ("+cap_grid" if getattr(tube, "orientation_bound", "") == "cap_grid" else ""),
+            + (
+                "+" + tube.orientation_bound
+                if getattr(tube, "orientation_bound", "gronwall") != "gronwall"
+                else ""
+            ),
             "samples": tube.samples,
             "pad (mm)": 1e3 * float(tube.pad[-1]),
             "bare-hull miss (mm)": 1e3 * miss,

@@ -68,6 +68,10 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    ``phi(xi_k) >= phi(xi*) + lambda xi*.v / rho - H |v|^2 / 2
    >= phi(xi*) - (L_f / rho + H) c_b^2 / 2``
    (Lew, Bonalli, Janson, Pavone, arXiv 2302.13970, with the chord in place of the arc).
+   With a world-frame rate known exactly, :mod:`~rgocp.reach.boundary_curvature` bounds the
+   same case from the exact second-order term along every boundary sample's motion (the
+   gradient and Hessian terms as one computed vector, ``D^2 f[u, u] - Df x / rho^2``, plus a
+   third-order remainder); the smaller is used at each time.
 6. **Interior case** (``grad phi(xi*) = 0``), nearest sample within ``delta_B``: Taylor gives the
    miss ``<= H delta_B^2 / 2``. Better, where ``P(xi*)`` is certified invertible
    (``min_k sigma_min(P_k) > K_1 delta_B``, Weyl's inequality on the segment; or a positive
@@ -139,6 +143,7 @@ from .attitude_bounds import (
     variation_bounds,
 )
 from .axisymmetric import ClosedFormPad, closed_form_pad, symmetry
+from .boundary_curvature import boundary_curvature_miss, third_variation_bound
 from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
 from .matrix_norms import largest_singular_value
@@ -273,7 +278,10 @@ class LiftedTube:
         (:func:`~rgocp.reach.world_rates.world_rate_pad`).
     orientation_bound : str
         ``"cap_grid"`` where the constants of :mod:`~rgocp.reach.world_orientation` (exact
-        world-frame rate) lowered the orientation pad at the last time, else ``"gronwall"``.
+        world-frame rate) lowered the orientation pad at the last time,
+        ``"boundary_curvature"`` where the boundary case of
+        :mod:`~rgocp.reach.boundary_curvature` (exact second-order term along the boundary
+        samples) lowered it (after the grid's), else ``"gronwall"``.
     nominal_orientation : tuple of ndarray or None
         ``(times (E,), R (E, 3, 3))``: the nominal motion's orientations at the extra times
         asked for with ``_nominal_times`` (:func:`lifted_tube`), from the samples' own
@@ -553,8 +561,12 @@ def lifted_tube(
         :data:`CAP_MAX_SWEEP` divided by the orientation radius), and takes
         the smaller of each at each time (:attr:`LiftedTube.orientation_bound` says whether
         they lowered the pad at the last time; where rank two is still not certified the
-        interior is re-covered densely, step 3); ``"gronwall"`` keeps Gronwall's alone (the
-        online re-plans' budget: the grid costs seconds to a minute; see BENCHMARKS.md).
+        interior is re-covered densely, step 3); and, where the boundary case of step 5 is
+        the larger at the last time, the boundary case of
+        :mod:`~rgocp.reach.boundary_curvature` (the exact second-order term along every
+        boundary sample's motion, a few hundred ms at 250 samples), taken where smaller;
+        ``"gronwall"`` keeps Gronwall's alone (the online re-plans' budget: the grid costs
+        seconds to a minute; see BENCHMARKS.md).
     _inertia_cell : tuple of ndarray, optional
         Internal (the inertia box's Gronwall tubes): principal axes (3, 3) and ``body``'s cell
         ``(lower, upper)`` of principal moments along those axes (``body``'s moments are the
@@ -947,6 +959,34 @@ def lifted_tube(
             )
     # H with L_f <= |r| L_P without rank two.
     interior_miss = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
+    if (
+        body.omega_frame == "world"
+        and body.omega_radius == 0
+        and _inertia_cell is None
+        and orientation_term == "auto"
+        and order == "second"
+        and boundary_miss[-1] > interior_miss[-1]
+    ):
+        # Step 5 from the exact second-order term along every boundary sample's motion
+        # (boundary_curvature): the gradient and Hessian terms as one computed vector, only
+        # its change over the cell bounded. Where it fails, Gronwall's boundary case stays.
+        curved = _curved_boundary_miss(
+            body,
+            orientation,
+            tangents[boundary],
+            times,
+            r,
+            chord,
+            (l_1, jac_b),
+            lip_b,
+            k_1,
+            momentum_max,
+        )
+        if curved is not None:
+            before = max(boundary_miss[-1], interior_miss[-1])
+            boundary_miss = np.minimum(boundary_miss, curved)
+            if max(boundary_miss[-1], interior_miss[-1]) < before:
+                orientation_bound = "boundary_curvature"
     pad_second = np.maximum(boundary_miss, interior_miss)
     pad_first = size * jac * delta_b
 
@@ -1067,6 +1107,54 @@ def lifted_tube(
         orientation_bound=orientation_bound,
         nominal_orientation=nominal_orientation,
     )
+
+
+def _curved_boundary_miss(
+    body: RigidBody,
+    orientation: GeodesicBall,
+    tangents: np.ndarray,
+    times: np.ndarray,
+    r: np.ndarray,
+    chord: float,
+    jacobians: tuple[np.ndarray, np.ndarray],
+    lipschitz: np.ndarray,
+    second_variation: np.ndarray,
+    momentum_max: float,
+) -> np.ndarray | None:
+    """Step 5 by :func:`~rgocp.reach.boundary_curvature.boundary_curvature_miss` (m, per time),
+    or None where its variations fail to integrate. ``jacobians``: ``L_1`` (the global bound,
+    continuous in time, which the third variation's Gronwall argument needs between the grid
+    times) and ``L_P`` on the boundary cells at the grid times; ``lipschitz`` bounds ``|Df|``
+    there, so ``|r| K_1 + L_P L_f`` bounds the bilinear ``|D^2 f|``."""
+    rho = orientation.radius
+    omega_max = float(np.linalg.norm(body.omega))
+    global_jacobian, jacobian = jacobians
+    third = third_variation_bound(
+        body.principal_moments,
+        omega_max,
+        rho,
+        times,
+        global_jacobian,
+        second_variation,
+        momentum_max,
+    )
+    size = float(np.linalg.norm(r))
+    try:
+        return boundary_curvature_miss(
+            body,
+            orientation.center,
+            tangents,
+            times,
+            r,
+            rho=rho,
+            chord=chord,
+            jacobian=jacobian,
+            second_variation=second_variation,
+            third_variation=third,
+            hessian=size * second_variation + jacobian * lipschitz,
+        ).miss
+    except InvalidInputError:
+        return None
 
 
 def _rate_words(world: float | None, gain: float, delta_omega: float) -> str:

@@ -251,6 +251,8 @@ def sample_variations(
     X0: np.ndarray,
     DK: np.ndarray,
     times: np.ndarray,
+    *,
+    rtol: float = 1e-10,
 ) -> Variations:
     """Integrate the motion, ``Phi``, ``P`` and ``X`` of every sample (step 1).
 
@@ -272,6 +274,9 @@ def sample_variations(
         Second derivatives of ``h``.
     times : ndarray, shape (T,)
         s, from 0.
+    rtol : float, optional
+        DOP853's relative tolerance (absolute: ``rtol / 100``); the allowances of this module
+        are for the default.
 
     Returns
     -------
@@ -320,8 +325,8 @@ def sample_variations(
         y0.ravel(),
         method="DOP853",
         t_eval=times,
-        rtol=1e-10,
-        atol=1e-12,
+        rtol=rtol,
+        atol=rtol * 1e-2,
     )
     if not sol.success:
         raise InvalidInputError(f"The variational equations failed to integrate: {sol.message}")

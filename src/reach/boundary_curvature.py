@@ -1,0 +1,300 @@
+r"""The boundary case of the orientation pad from the exact second-order term along each sample.
+
+The boundary case of :mod:`~rgocp.reach.lifted` (its step 5) bounds how far the best boundary
+sample falls short of ``sup a.f`` by ``(L_f / rho + H) c_b^2 / 2``: a norm bound of the
+gradient term and a norm bound of the Hessian over the whole ball, added. On the paper's target
+that is 8.4 mm where the bare hull misses the truth by 1.9 mm. Along the sphere the two terms
+are one vector, the second derivative of the grasp point along a great circle of the
+orientation sphere, ``D^2 f[u, u] - Df x / rho^2``, and on the paper's samples its norm is 7.0
+m/rad^2 against ``L_f / rho + H = 21.6``. This module computes that vector exactly at every
+boundary sample (the second variation integrated along the sample's motion) and bounds only its
+change over the cell, a term of third order in the cell size. With the rate known exactly in
+the world frame and the inertia exact (the only case it is used for).
+
+Derivation (norms Euclidean, operator norms for matrices and multilinear maps on unit vectors;
+``f(x) = R(t; x) r`` the grasp point relative to the centre, ``x = xi`` the orientation tangent,
+``|x| <= rho``; ``d_v R = hat(P v) R``, ``X[u, v] = d_u (P v)``, ``Y[w, u, v] = d_w X[u, v]``):
+
+1. **Derivatives of f.** ``Df v = P v x f``, ``D^2 f[u, v] = X[u, v] x f + P v x (P u x f)`` and
+   ``D^3 f[w, u, v] = Y x f + X[u, v] x (P w x f) + X[w, v] x (P u x f) + P v x (X[w, u] x f) +
+   P v x (P u x (P w x f))``, so with ``|P| <= L_P``, ``|X| <= K_1``, ``|Y| <= K_2`` on a set,
+   ``|D^3 f| <= M_3 = |r| (K_2 + 3 K_1 L_P + L_P^3)`` there; ``M_2`` denotes a bound of the
+   bilinear ``|D^2 f|`` (the Gronwall ``H`` of :mod:`~rgocp.reach.lifted`, step 3, is one:
+   ``|r| K_1 + L_P L_f`` with bilinear ``K_1``).
+2. **A bound of the third variation** (:func:`third_variation_bound`; the notation of
+   :mod:`~rgocp.reach.attitude_bounds`, steps 7 to 9: ``A = N hat(h)``, ``k v = d_v h``,
+   ``beta = delta_J h_max / 2``, ``k_1 = (J_max - J_min) omega_max``, ``L_1``, ``K_1``).
+   Differentiating ``X' = A X + g[u, v]`` (its step 9) along ``w``:
+   ``Y' = A Y + (d_w A) X[u, v] + d_w g[u, v]``, with ``d_w N = [hat(P w), N]`` (symmetric, of
+   norm ``<= delta_J L_1`` and spread at most twice that), ``d_w A = [hat(P w), N] hat(h) + N
+   hat(k w)``, ``|d_w A| <= delta_J L_1 h_max + k_1 / J_min``, and, term by term of ``g``,
+
+   - ``d_w [hat(P u), N] = [hat(X[w, u]), N] + [hat(P u), d_w N]``: ``<= delta_J K_1 +
+     2 delta_J L_1^2``, times ``|h x P v + k v| <= h_max L_1 + k_1``;
+   - ``[hat(P u), N] (k w x P v + h x X[w, v] + d_w (k v))``: ``<= delta_J L_1 (k_1 L_1 +
+     h_max K_1 + 2.5 k_1)``;
+   - ``d_w [N (k u x P v)]``: ``<= delta_J L_1^2 k_1 + (2.5 k_1 L_1 + k_1 K_1) / J_min``;
+   - ``d_w [N d_u (k v)]``: ``<= 2.5 delta_J L_1 k_1 + k_3 / J_min``, ``k_3 = (7 + e^rho / 3)
+     k_1`` the third derivatives of ``h`` (:mod:`~rgocp.reach.local_bounds`, step 2).
+
+   The logarithmic norm of ``A`` is at most ``beta`` (its step 8), so ``|Y|' <= beta |Y| +
+   g_3(t)`` with ``g_3`` the sum above plus ``|d_w A| K_1``, increasing in ``t`` (``L_1``, ``K_1``
+   are), and ``|Y(0)| = |d_w d_u (J_l v)| <= e^rho / 3``. Hence
+   ``|Y(t)| <= K_2(t) = (e^rho / 3) e^{beta t} + int_0^t e^{beta (t - s)} g_3(s) ds``, by the
+   upper sum of :func:`~rgocp.reach.attitude_bounds.variation_bounds`.
+3. **The maximiser on the sphere.** For a unit ``a`` let ``x*`` maximise ``phi = a.f`` over the
+   ball and suppose ``|x*| = rho`` (the interior case is step 6 of :mod:`~rgocp.reach.lifted`,
+   unchanged). Let ``x_k`` be a boundary sample within the covering chord ``c_b`` of ``x*``,
+   ``gamma`` the unit-speed great circle of the sphere from ``x_k`` (``s = 0``) through ``x*``
+   (``s = s* <= ell = 2 rho asin(c_b / (2 rho))``, the arc of the chord), ``u_0 = gamma'(0)``
+   (a unit tangent at ``x_k``) and ``psi(s) = phi(gamma(s))``. The circle lies in the ball and
+   passes through ``x*`` inside its parameter range, so ``psi`` has an interior maximum there:
+   ``psi'(s*) = 0``, and integrating by parts,
+   ``psi(s*) - psi(0) = -int_0^{s*} s psi''(s) ds``.
+4. **The exact second-order term.** ``gamma'' = -gamma / rho^2``, so
+   ``psi''(s) = a.g''(s)`` with ``g'' = D^2 f(gamma)[gamma', gamma'] - Df(gamma) gamma / rho^2``,
+   and at ``s = 0``: ``|psi''(0)| <= G_2,k = max over unit tangents u of |D^2 f_k[u, u] -
+   Df_k x_k / rho^2|``, ``Df_k``, ``D^2 f_k`` from the motion, ``P`` and ``X`` integrated
+   along the sample (:func:`~rgocp.reach.local_bounds.sample_variations`). The maximum over
+   the tangent circle is taken on :data:`TANGENT_DIRECTIONS` directions of half a turn (``Q(u)
+   = D^2 f_k[u, u] - c`` is even in ``u``; every unit tangent is within ``pi / (2 m)`` of one
+   of them or of its opposite) plus ``|Q(u) - Q(u')| = |D^2 f_k[u - u', u + u']| <= 2 B_k |u -
+   u'|``, ``B_k = |r| (|X_k| + |P_k|^2)`` the bilinear bound at the sample: ``+ B_k pi / m``.
+5. **Its change along the arc.** ``gamma(s) - x_k`` is at most ``s`` long and the tangent
+   ``gamma'(s)`` turns at the rate ``1 / rho``, so ``|gamma'(s) - u_0| <= s / rho``; with
+   ``|Df(y) - Df_k| <= M_2 |y - x_k|`` and ``|D^2 f(y) - D^2 f_k| <= M_3 |y - x_k|`` (the
+   segment lies in the ball),
+   ``|g''(s) - g''(0)| <= s G_3,k``, ``G_3,k = M_3 + (2 B_k + M_2) / rho + |Df_k| / rho^2``
+   (``D^2 f_k[u_s, u_s] - D^2 f_k[u_0, u_0] = D^2 f_k[u_s - u_0, u_s + u_0]``).
+6. **The boundary miss.** By steps 3 to 5,
+   ``phi(x*) - phi(x_k) <= int_0^{s*} s (G_2,k + s G_3,k) ds <= G_2,k ell^2 / 2 + G_3,k
+   ell^3 / 3``. ``x_k`` is unknown: the largest value over the boundary samples bounds the
+   boundary case uniformly in ``a``. It replaces ``(L_f / rho + H) c_b^2 / 2`` where smaller
+   (both are bounds of the same case).
+
+The motion's integration error (DOP853, ``rtol`` :data:`RTOL`) is an allowance: every
+computed ``|P|``, ``|X|`` and ``|f|`` is trusted to :data:`ALLOWANCE` absolute (the test
+measures the error against an independent ``solve_ivp`` at ``rtol = 1e-12``: about 3e-9).
+Where it fails: the variational integration fails (an error; :func:`~rgocp.reach.lifted
+.lifted_tube` then keeps the Gronwall boundary case); a large cell or a long horizon make
+``G_3 ell`` large next to ``G_2`` (``K_2`` grows like ``K_1`` times ``e^{beta t}``), and the
+Gronwall case is then the smaller and is kept. Assumptions: exact inertia, the rate exact in
+the world frame, no centre offset inside ``f`` (the centre ball adds outside).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..dynamics import RigidBody
+from ..errors import InvalidInputError
+from .local_bounds import _world_inputs, sample_variations
+from .matrix_norms import largest_singular_value
+
+__all__ = [
+    "ALLOWANCE",
+    "RTOL",
+    "TANGENT_DIRECTIONS",
+    "BoundaryCurvature",
+    "boundary_curvature_miss",
+    "third_variation_bound",
+]
+
+#: Relative tolerance of the variational integration (DOP853).
+RTOL = 1e-8
+
+#: Absolute allowance on every computed ``P``, ``X`` (rad per rad, per rad^2) and on ``R r``
+#: per unit ``|r|``: 3000 times the error measured at :data:`RTOL` on the paper's target.
+ALLOWANCE = 1e-5
+
+#: Phases ``2 theta`` of the tangent circle on which ``G_2`` is maximised (step 4).
+TANGENT_DIRECTIONS = 64
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` along the last axis, broadcast (faster than ``np.cross`` on small batches)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+class BoundaryCurvature(NamedTuple):
+    """The boundary miss of step 6 and its parts, per time (m), and the per-sample constants."""
+
+    miss: np.ndarray  # (T,) max_k (G_2,k ell^2 / 2 + G_3,k ell^3 / 3)
+    second_order: np.ndarray  # (T,) max_k G_2,k ell^2 / 2
+    remainder: np.ndarray  # (T,) max_k G_3,k ell^3 / 3
+    curvature: np.ndarray  # (Kb, T) G_2,k, m/rad^2
+    third: np.ndarray  # (Kb, T) G_3,k, m/rad^3
+    arc: float  # ell, rad
+
+
+def third_variation_bound(
+    principal_moments: np.ndarray,
+    omega_max: float,
+    rho: float,
+    times: np.ndarray,
+    first: np.ndarray,
+    second: np.ndarray,
+    momentum_max: float | None = None,
+) -> np.ndarray:
+    """``K_2(t)`` of step 2: ``|d_w d_u (P v)| <= K_2`` on the ball, world-frame rate.
+
+    Parameters
+    ----------
+    principal_moments : ndarray, shape (3,)
+        kg m^2.
+    omega_max : float
+        Bound of the initial world-frame rate's norm, rad/s.
+    rho : float
+        Orientation radius, rad.
+    times : ndarray, shape (T,)
+        Increasing, from 0, s.
+    first, second : ndarray, shape (T,)
+        ``L_1`` and ``K_1`` of :func:`~rgocp.reach.attitude_bounds.variation_bounds` at
+        ``times`` (non-decreasing; the upper sum takes each interval's right end).
+    momentum_max : float, optional
+        A bound of ``|h|`` tighter than ``J_max omega_max``, kg m^2/s.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        rad per rad^3.
+    """
+    times = np.asarray(times, float)
+    j_min, j_max = float(np.min(principal_moments)), float(np.max(principal_moments))
+    delta_j = 1.0 / j_min - 1.0 / j_max
+    h = j_max * omega_max if momentum_max is None else min(j_max * omega_max, momentum_max)
+    k_1 = (j_max - j_min) * omega_max
+    k_3 = (7.0 + np.exp(rho) / 3.0) * k_1
+    beta = 0.5 * delta_j * h
+    # L_1 and K_1 at the right end of each interval bound them on it (both non-decreasing).
+    L = np.maximum.accumulate(np.asarray(first, float))[1:]
+    K = np.maximum.accumulate(np.asarray(second, float))[1:]
+    g3 = (
+        (delta_j * L * h + k_1 / j_min) * K
+        + (delta_j * K + 2 * delta_j * L**2) * (h * L + k_1)
+        + delta_j * L * (k_1 * L + h * K + 2.5 * k_1)
+        + delta_j * L**2 * k_1
+        + (2.5 * k_1 * L + k_1 * K) / j_min
+        + 2.5 * delta_j * L * k_1
+        + k_3 / j_min
+    )
+    dts = np.diff(times)
+    growth = np.exp(beta * dts)
+    weight = dts if beta == 0.0 else np.expm1(beta * dts) / beta
+    out = np.empty_like(times)
+    out[0] = value = np.exp(rho) / 3.0
+    for i in range(len(dts)):
+        value = growth[i] * value + g3[i] * weight[i]
+        out[i + 1] = value
+    return out
+
+
+def boundary_curvature_miss(
+    body: RigidBody,
+    orientation_center: np.ndarray,
+    tangents: np.ndarray,
+    times: np.ndarray,
+    grasp_point: np.ndarray,
+    *,
+    rho: float,
+    chord: float,
+    jacobian: np.ndarray,
+    second_variation: np.ndarray,
+    third_variation: np.ndarray,
+    hessian: np.ndarray,
+) -> BoundaryCurvature:
+    """The boundary case of step 6 on the boundary samples' computed motions.
+
+    Parameters
+    ----------
+    body : RigidBody
+        World-frame rate, ``omega_radius = 0``.
+    orientation_center : ndarray, shape (3, 3)
+        ``Ro``.
+    tangents : ndarray, shape (Kb, 3)
+        The boundary samples, ``|xi_k| = rho``, rad.
+    times : ndarray, shape (T,)
+        s, from 0.
+    grasp_point : ndarray, shape (3,)
+        Body frame, m.
+    rho : float
+        Orientation radius, rad.
+    chord : float
+        Covering chord of the boundary samples on the sphere, rad.
+    jacobian, second_variation, third_variation : ndarray, shape (T,)
+        ``L_P``, ``K_1``, ``K_2`` on the ball (rad per rad, rad^2, rad^3).
+    hessian : ndarray, shape (T,)
+        ``M_2``, a bound of the bilinear ``|D^2 f|`` on the boundary cells, m/rad^2.
+
+    Returns
+    -------
+    BoundaryCurvature
+    """
+    if body.omega_frame != "world" or body.omega_radius != 0:
+        raise InvalidInputError(
+            "Expected a body with an exact world-frame rate (`omega_frame='world'`, "
+            f"`omega_radius=0`), got {body.omega_frame!r} and {body.omega_radius!r}."
+        )
+    if not 0 < chord < 2 * rho:
+        raise InvalidInputError(f"Expected `chord` in (0, 2 rho), got {chord!r} (rho {rho!r}).")
+    r = np.asarray(grasp_point, float)
+    size = float(np.linalg.norm(r))
+    times = np.asarray(times, float)
+    R0, h, Kmat, P0, X0, DK = _world_inputs(
+        body, orientation_center, tangents, np.zeros((1, 3)), False
+    )
+    var = sample_variations(body.inertia, R0, h, Kmat, P0, X0, DK, times, rtol=RTOL)
+    eps = ALLOWANCE
+    f = var.R @ r  # (K, T, 3)
+    P, X = var.P, var.X  # (K, T, 3, 3), (K, T, 3, 3, 3)
+    p_norm = largest_singular_value(P) + eps
+    x_bil = np.sqrt((largest_singular_value(X) ** 2).sum(-1)) + eps  # over the components
+    bilinear = size * (x_bil + p_norm**2)  # B_k, step 4
+    # The tangent circle at every sample, u = cos(theta) e1 + sin(theta) e2, and
+    # Q(u) = S[u, u] - Df_k x_k / rho^2 = A + B cos(2 theta) + C sin(2 theta) (step 4).
+    unit = tangents / rho
+    helper = np.where(np.abs(unit[:, :1]) < 0.9, np.eye(3)[0], np.eye(3)[1])
+    e1 = np.cross(unit, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(unit, e1)
+    frame = np.stack([e1, e2, unit], axis=-1)[:, None, None]  # (K, 1, 1, 3, 3): columns
+    Pe = (P @ frame[:, :, 0]).swapaxes(-1, -2)  # (K, T, 3 directions, 3)
+    Xe = frame[:, :, :, :, :2].swapaxes(-1, -2) @ X @ frame[:, :, :, :, :2]  # (K, T, i, 2, 2)
+    dfe = _cross(Pe, f[:, :, None])  # Df e_j, (K, T, 3, 3)
+    d11 = _cross(Xe[..., 0, 0], f) + _cross(Pe[:, :, 0], dfe[:, :, 0])
+    d22 = _cross(Xe[..., 1, 1], f) + _cross(Pe[:, :, 1], dfe[:, :, 1])
+    d12 = 0.5 * (
+        _cross(Xe[..., 0, 1] + Xe[..., 1, 0], f)
+        + _cross(Pe[:, :, 1], dfe[:, :, 0])
+        + _cross(Pe[:, :, 0], dfe[:, :, 1])
+    )
+    A = 0.5 * (d11 + d22) - dfe[:, :, 2] / rho
+    B, C = 0.5 * (d11 - d22), d12
+    phase = 2 * np.pi * np.arange(TANGENT_DIRECTIONS) / TANGENT_DIRECTIONS
+    Q = (
+        A[:, :, None]
+        + B[:, :, None] * np.cos(phase)[:, None]
+        + C[:, :, None] * np.sin(phase)[:, None]
+    )
+    on_grid = np.linalg.norm(Q, axis=-1).max(axis=2)
+    # Between grid phases (at most pi / m away): |B dx + C dy| <= sqrt(|B|^2 + |C|^2) |(dx, dy)|.
+    between = np.sqrt((B**2).sum(-1) + (C**2).sum(-1)) * np.pi / TANGENT_DIRECTIONS
+    # Integration allowance on Q: each computed factor within eps (|P|, |X|, |f| / |r|).
+    slack = size * eps * (4.0 + x_bil + 4.0 * p_norm + (1.0 + p_norm) / rho)
+    g2 = on_grid + between + slack
+    df_norm = largest_singular_value(dfe.swapaxes(-1, -2)) + size * eps * (1 + p_norm)
+    m3 = size * (third_variation + 3 * second_variation * jacobian + jacobian**3)
+    g3 = m3[None] + (2 * bilinear + hessian[None]) / rho + df_norm / rho**2
+    ell = 2.0 * rho * np.arcsin(chord / (2.0 * rho))
+    exact = g2 * ell**2 / 2.0
+    rest = g3 * ell**3 / 3.0
+    total = exact + rest
+    worst = np.argmax(total, axis=0)
+    pick = np.arange(len(times))
+    return BoundaryCurvature(
+        total[worst, pick], exact.max(axis=0), rest.max(axis=0), g2, g3, float(ell)
+    )

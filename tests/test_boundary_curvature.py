@@ -1,0 +1,200 @@
+"""The boundary case from the exact second-order term (rgocp.reach.boundary_curvature).
+
+Against motions propagated by scipy's solve_ivp (tests/reference.py, nothing of rgocp): the
+exact term ``G_2`` against finite differences along great circles of the orientation sphere,
+the remainder constant ``G_3`` against the measured Taylor remainder (its cube law, and a too
+small constant caught), and the paper's tube against dense realisations at every time.
+"""
+
+import numpy as np
+import pytest
+from reference import grasp_realisations, propagate_attitude, support_miss
+from scipy.spatial.transform import Rotation
+
+from rgocp import InvalidInputError
+from rgocp.dynamics import RigidBody
+from rgocp.geometry.covers import sphere_cover
+from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach.attitude_bounds import variation_bounds
+from rgocp.reach.boundary_curvature import boundary_curvature_miss, third_variation_bound
+from rgocp.reach.lifted import lifted_tube
+
+INERTIA = np.array([29.2, 30.0, 38.4])
+GRASP = np.array([1.0, 0.0, 0.0])
+PAPER_RATE = np.array([0.0, 0.0698, 0.0])
+RHO = 0.17
+
+
+def _paper_body():
+    return RigidBody(np.diag(INERTIA), PAPER_RATE)
+
+
+def _grasps(xi, times):
+    """Grasp points (n, T, 3) of the world-rate motions from ``exp(hat(xi))``, by solve_ivp."""
+    R0 = Rotation.from_rotvec(xi).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, PAPER_RATE), times)
+    return R @ GRASP
+
+
+def _miss(tangents, times, chord):
+    """The module's boundary case on ``tangents`` with the Gronwall constants (as lifted)."""
+    body = _paper_body()
+    omega = float(np.linalg.norm(PAPER_RATE))
+    l_1, k_1 = variation_bounds(INERTIA, omega, times, "world")
+    k_2 = third_variation_bound(INERTIA, omega, RHO, times, l_1, k_1)
+    return boundary_curvature_miss(
+        body,
+        np.eye(3),
+        tangents,
+        times,
+        GRASP,
+        rho=RHO,
+        chord=chord,
+        jacobian=l_1,
+        second_variation=k_1,
+        third_variation=k_2,
+        hessian=np.linalg.norm(GRASP) * (k_1 + l_1**2),
+    )
+
+
+def _circle(x, u, s):
+    """Points at arc ``s`` (n,) from ``x`` (n, 3) along the tangents ``u`` on the sphere."""
+    return RHO * (np.cos(s / RHO)[:, None] * x + np.sin(s / RHO)[:, None] * u)
+
+
+def test_exact_term_and_remainder_hold_against_independent_motions():
+    rng = np.random.default_rng(3)
+    times = np.array([0.0, 10.0, 20.0, 30.0])
+    x = rng.normal(size=(10, 3))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    chord = float(2 * RHO * np.sin(sphere_cover(250)[1] / 2))
+    out = _miss(RHO * x, times, chord)
+    ell = out.arc
+    # 12 tangents per point, evenly over the half circle (Q(u) is even in u).
+    e1 = np.cross(x, [0.3, 0.5, 0.8])
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(x, e1)
+    theta = np.pi * np.arange(12) / 12
+    U = np.cos(theta)[None, :, None] * e1[:, None] + np.sin(theta)[None, :, None] * e2[:, None]
+    X, U = np.repeat(x, 12, 0), U.reshape(-1, 3)
+    h = 1e-3
+    arcs = [-2 * h, -h, 0.0, h, 2 * h, ell / 4, ell / 2, ell]
+    g = np.stack([_grasps(_circle(X, U, np.full(len(X), s)), times) for s in arcs])  # (8, n, T, 3)
+    # Fifth-order stencils (error h^4): the first and second derivatives along the circle.
+    d1 = (-g[4] + 8 * g[3] - 8 * g[1] + g[0]) / (12 * h)
+    d2 = (-g[4] + 16 * g[3] - 30 * g[2] + 16 * g[1] - g[0]) / (12 * h**2)
+    curvature = np.repeat(out.curvature, 12, 0)  # (n, T)
+    third = np.repeat(out.third, 12, 0)
+    measured = np.linalg.norm(d2, axis=-1)
+    # The exact term bounds every direction's and is attained (max over the 12 tangents).
+    assert np.all(measured <= curvature), (measured / curvature).max()
+    attained = measured.reshape(10, 12, -1).max(axis=1) / out.curvature
+    assert attained.min() > 0.9, attained.min()
+    ratios = []
+    for j, s in enumerate([ell / 4, ell / 2, ell]):
+        remainder = np.linalg.norm(g[5 + j] - g[2] - s * d1 - s**2 / 2 * d2, axis=-1)
+        bound = third * s**3 / 6  # |g''(s) - g''(0)| <= G_3 s, integrated twice
+        assert np.all(remainder <= bound), (remainder / bound).max()
+        ratios.append(remainder / s**3)
+    # The cube law: remainder / s^3 nearly constant over a factor 4 in s.
+    for a, b in ((ratios[0], ratios[1]), (ratios[1], ratios[2])):
+        change = np.median(b / a)
+        assert 0.8 < change < 1.25, change
+    # The test can fail: the remainder constant at half is caught (measured: 0.53 of it at
+    # t = 0, where the circle's own terms dominate G_3; at 30 s the Gronwall bound of the third
+    # variation makes G_3 about five times the measured third derivative).
+    remainder = np.linalg.norm(g[7] - g[2] - ell * d1 - ell**2 / 2 * d2, axis=-1)
+    assert np.any(remainder > third * ell**3 / 6 / 2)
+    assert np.all(out.miss >= out.second_order) and np.all(out.remainder > 0)
+
+
+def test_the_remainder_shrinks_like_the_cube_of_the_arc():
+    times = np.array([0.0, 30.0])
+    tangents = RHO * sphere_cover(40)[0]
+    parts = [_miss(tangents, times, 2 * RHO * np.sin(a / 2)) for a in (0.1, 0.05)]
+    np.testing.assert_allclose(parts[0].second_order / parts[1].second_order, 4, rtol=0.01)
+    np.testing.assert_allclose(parts[0].remainder / parts[1].remainder, 8, rtol=0.01)
+
+
+def test_the_paper_target_takes_the_curved_boundary_case_where_it_is_smaller():
+    body = _paper_body()
+    ball = GeodesicBall(np.eye(3), RHO)
+    times = np.arange(0.0, 31.0, 3.0)
+    auto = lifted_tube(body, ball, times, GRASP, samples=250, bound="gronwall")
+    gronwall = lifted_tube(
+        body, ball, times, GRASP, samples=250, bound="gronwall", orientation_term="gronwall"
+    )
+    assert auto.orientation_bound == "boundary_curvature"
+    assert gronwall.orientation_bound == "gronwall"
+    assert np.all(auto.boundary_miss <= gronwall.boundary_miss)
+    assert auto.boundary_miss[-1] < 0.6 * gronwall.boundary_miss[-1]
+    assert np.all(auto.pad <= gronwall.pad) and auto.pad[-1] < gronwall.pad[-1]
+    # The interior case is untouched: where it is the larger the pad is its value.
+    np.testing.assert_array_equal(auto.interior_miss, gronwall.interior_miss)
+
+
+def test_bad_input_names_the_argument():
+    times = np.array([0.0, 1.0])
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body")
+    kw = dict(rho=RHO, jacobian=np.ones(2), second_variation=np.ones(2), third_variation=np.ones(2))
+    with pytest.raises(InvalidInputError, match="omega_frame"):
+        boundary_curvature_miss(
+            body, np.eye(3), RHO * np.eye(3), times, GRASP, chord=0.03, hessian=np.ones(2), **kw
+        )
+    with pytest.raises(InvalidInputError, match="chord"):
+        boundary_curvature_miss(
+            _paper_body(), np.eye(3), RHO * np.eye(3), times, GRASP, chord=1.0,
+            hessian=np.ones(2), **kw,
+        )  # fmt: skip
+
+
+@pytest.mark.slow
+def test_paper_tube_holds_dense_realisations_and_each_cells_claim():
+    """1e4 realisations (half on the sphere) at every time inside hull + pad, and the boundary
+    claim of step 6 per realisation: for ``y`` on the sphere and ``a`` normal to the image of
+    its tangent plane (so ``y`` is critical for ``a.f`` on the sphere), ``a.(f(y) - f(x_k)) <=
+    G_2,k s^2 / 2 + G_3,k s^3 / 3`` with ``x_k`` the nearest boundary sample at arc ``s``."""
+    body = _paper_body()
+    ball = GeodesicBall(np.eye(3), RHO)
+    times = np.arange(0.0, 31.0, 1.0)
+    tube = lifted_tube(body, ball, times, GRASP, samples=250)
+    assert tube.orientation_bound == "boundary_curvature"
+    points = grasp_realisations(body, ball, GRASP, 10_000, 5, times)
+    miss = support_miss(tube, points)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    assert miss[-1] > tube.pad[-1] / 3  # a pad three times too small is caught
+
+    # The per-cell claim at three times, on 3000 points of the sphere.
+    rng = np.random.default_rng(6)
+    y = rng.normal(size=(3000, 3))
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    e1 = np.cross(y, [0.3, 0.5, 0.8])
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(y, e1)
+    at = np.array([0.0, 15.0, 30.0])
+    h = 1e-4
+    f = _grasps(RHO * y, at)
+    t1, t2 = (
+        (
+            _grasps(_circle(y, e, np.full(3000, h)), at)
+            - _grasps(_circle(y, e, np.full(3000, -h)), at)
+        )
+        / (2 * h)
+        for e in (e1, e2)
+    )
+    normal = np.cross(t1, t2)
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    unit = sphere_cover(250)[0]
+    out = _miss(RHO * unit, at, tube.boundary_chord)
+    nearest = np.argmax(y @ unit.T, axis=1)
+    arc = RHO * np.arccos(np.clip(np.sum(y * unit[nearest], axis=1), -1, 1))
+    assert arc.max() <= out.arc
+    samples = _grasps(RHO * unit, at)[nearest]
+    gap = np.abs(np.sum(normal * (f - samples), axis=-1))  # both signs of a
+    claim = out.curvature[nearest] * arc[:, None] ** 2 / 2 + out.third[nearest] * (
+        arc[:, None] ** 3 / 3
+    )
+    assert np.all(gap <= claim), (gap / claim).max()
+    assert np.all(gap.max(axis=0) <= out.miss)
+    # The test can fail: the exact term alone at half its value is caught.
+    assert np.any(gap > out.curvature[nearest] * arc[:, None] ** 2 / 4)

@@ -65,7 +65,10 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
    ``|Df(y) - Df_k| <= M_2 |y - x_k|`` and ``|D^2 f(y) - D^2 f_k| <= M_3 |y - x_k|`` (the
    segment lies in the ball),
    ``|g''(s) - g''(0)| <= s G_3,k``, ``G_3,k = M_3 + (2 B_k + M_2) / rho + |Df_k| / rho^2``
-   (``D^2 f_k[u_s, u_s] - D^2 f_k[u_0, u_0] = D^2 f_k[u_s - u_0, u_s + u_0]``).
+   (``D^2 f_k[u_s, u_s] - D^2 f_k[u_0, u_0] = D^2 f_k[u_s - u_0, u_s + u_0]``). The constants
+   are those of the cell ``|y - x_k| <= ell`` (mean value inequalities on the segment from
+   ``x_k``): ``|P| <= min(L_P, |P_k| + ell K_1)``, ``|X| <= min(K_1, |X_k| + ell K_2)``,
+   ``M_3`` of step 1 with these, and ``M_2 <= min(M_2, B_k + ell M_3)``.
 6. **The boundary miss.** By steps 3 to 5,
    ``phi(x*) - phi(x_k) <= int_0^{s*} s (G_2,k + s G_3,k) ds <= G_2,k ell^2 / 2 + G_3,k
    ell^3 / 3``. ``x_k`` is unknown: the largest value over the boundary samples bounds the
@@ -287,9 +290,14 @@ def boundary_curvature_miss(
     slack = size * eps * (4.0 + x_bil + 4.0 * p_norm + (1.0 + p_norm) / rho)
     g2 = on_grid + between + slack
     df_norm = largest_singular_value(dfe.swapaxes(-1, -2)) + size * eps * (1 + p_norm)
-    m3 = size * (third_variation + 3 * second_variation * jacobian + jacobian**3)
-    g3 = m3[None] + (2 * bilinear + hessian[None]) / rho + df_norm / rho**2
     ell = 2.0 * rho * np.arcsin(chord / (2.0 * rho))
+    # Step 5 on the cell (every point within ell of x_k, the segment in the ball): |P| and |X|
+    # from the sample's values and the next variation's bound, then M_3 and M_2 there.
+    p_cell = np.minimum(jacobian[None], p_norm + ell * second_variation[None])
+    x_cell = np.minimum(second_variation[None], x_bil + ell * third_variation[None])
+    m3 = size * (third_variation[None] + 3 * x_cell * p_cell + p_cell**3)
+    m2 = np.minimum(hessian[None], bilinear + ell * m3)
+    g3 = m3 + (2 * bilinear + m2) / rho + df_norm / rho**2
     exact = g2 * ell**2 / 2.0
     rest = g3 * ell**3 / 3.0
     total = exact + rest

@@ -428,6 +428,7 @@ def lifted_tube(
     _inertia_cell: tuple[np.ndarray, ...] | None = None,
     _nominal_times: object = None,
     _cap_bounds: CapBounds | None = None,
+    _curved_miss: np.ndarray | None = None,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
 
@@ -584,6 +585,11 @@ def lifted_tube(
         :func:`~rgocp.reach.world_orientation.cap_orientation_bounds` for this body, ball,
         times and grasp point, used instead of computing them; the interior is then covered
         at full density.
+    _curved_miss : ndarray, shape (T,), optional
+        Internal (the same re-cover for the boundary case of
+        :mod:`~rgocp.reach.boundary_curvature`): that case for this body, ball, boundary
+        samples and times, with constants of a coarser cover (larger, so still bounds), used
+        instead of computing it; the interior is then covered at full density.
 
     Returns
     -------
@@ -714,7 +720,7 @@ def lifted_tube(
     default_shells = interior_shells is None
     # A dense interior (the closed form's) where the body-rate grid's constants hold but
     # rank two does not (_cap_bounds given: see the densify step below).
-    dense = closed or _cap_bounds is not None
+    dense = closed or _cap_bounds is not None or _curved_miss is not None
     if interior_shells is None:
         if dense:
             interior_shells = max(1, int(np.ceil(rho / chord)) - 1)
@@ -959,7 +965,8 @@ def lifted_tube(
             )
     # H with L_f <= |r| L_P without rank two.
     interior_miss = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
-    if (
+    curved = _curved_miss
+    if curved is not None or (
         body.omega_frame == "world"
         and body.omega_radius == 0
         and _inertia_cell is None
@@ -970,23 +977,37 @@ def lifted_tube(
         # Step 5 from the exact second-order term along every boundary sample's motion
         # (boundary_curvature): the gradient and Hessian terms as one computed vector, only
         # its change over the cell bounded. Where it fails, Gronwall's boundary case stays.
-        curved = _curved_boundary_miss(
-            body,
-            orientation,
-            tangents[boundary],
-            times,
-            r,
-            chord,
-            (l_1, jac_b),
-            lip_b,
-            k_1,
-            momentum_max,
+        curved = (
+            curved
+            if curved is not None
+            else _curved_boundary_miss(
+                body,
+                orientation,
+                tangents[boundary],
+                times,
+                r,
+                chord,
+                (l_1, jac_b),
+                lip_b,
+                k_1,
+                momentum_max,
+            )
         )
         if curved is not None:
             before = max(boundary_miss[-1], interior_miss[-1])
             boundary_miss = np.minimum(boundary_miss, curved)
             if max(boundary_miss[-1], interior_miss[-1]) < before:
                 orientation_bound = "boundary_curvature"
+            # The interior case now the larger at the last time: the same bound on the dense
+            # interior cover (as for the grid above; the boundary samples are the same). Not
+            # where Gronwall's pad stays within GRONWALL_ENOUGH of |r| (the paper's target:
+            # more samples cost build and solve time for a pad already within 3x its miss).
+            densify = densify or (
+                _curved_miss is None
+                and default_shells
+                and interior_miss[-1] > boundary_miss[-1]
+                and not np.all(gronwall_pad <= GRONWALL_ENOUGH * size)
+            )
     pad_second = np.maximum(boundary_miss, interior_miss)
     pad_first = size * jac * delta_b
 
@@ -1039,6 +1060,7 @@ def lifted_tube(
                 orientation_term=orientation_term,
                 _cap_bounds=cap,
                 _nominal_times=_nominal_times,
+                _curved_miss=curved,
             )
         except InvalidInputError:
             denser = None

@@ -82,7 +82,12 @@ def test_second_order_pad_shrinks_like_delta_squared():
     ball = GeodesicBall(np.eye(3), 0.17)
     chords, pads = [], []
     for m in (100, 300, 1000):
-        tube = lifted_tube(body, ball, TIMES[::10], GRASP, samples=m, bound="gronwall")
+        # Gronwall's own pad (the boundary case of boundary_curvature, taken where smaller
+        # under orientation_term="auto", leaves the interior case deciding: it shrinks with
+        # the interior shells' covering radius, not with the chord).
+        tube = lifted_tube(
+            body, ball, TIMES[::10], GRASP, samples=m, bound="gronwall", orientation_term="gronwall"
+        )
         chords.append(tube.boundary_chord)
         pads.append(tube.pad_second[-1])
         # The first-order pad is certified too, and larger where the second order pays off.

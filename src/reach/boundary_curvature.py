@@ -278,14 +278,20 @@ def boundary_curvature_miss(
     A = 0.5 * (d11 + d22) - dfe[:, :, 2] / rho
     B, C = 0.5 * (d11 - d22), d12
     phase = 2 * np.pi * np.arange(TANGENT_DIRECTIONS) / TANGENT_DIRECTIONS
-    Q = (
-        A[:, :, None]
-        + B[:, :, None] * np.cos(phase)[:, None]
-        + C[:, :, None] * np.sin(phase)[:, None]
+    cos, sin = np.cos(phase), np.sin(phase)
+    # |Q|^2 at every phase from the six dot products of A, B, C (no (K, T, m, 3) array).
+    aa, bb, cc = (A * A).sum(-1), (B * B).sum(-1), (C * C).sum(-1)
+    ab, ac, bc = (A * B).sum(-1), (A * C).sum(-1), (B * C).sum(-1)
+    square = (
+        (aa + 0.5 * (bb + cc))[..., None]
+        + (2 * ab)[..., None] * cos
+        + (2 * ac)[..., None] * sin
+        + (0.5 * (bb - cc))[..., None] * np.cos(2 * phase)
+        + bc[..., None] * np.sin(2 * phase)
     )
-    on_grid = np.linalg.norm(Q, axis=-1).max(axis=2)
+    on_grid = np.sqrt(np.maximum(square.max(axis=2), 0.0))
     # Between grid phases (at most pi / m away): |B dx + C dy| <= sqrt(|B|^2 + |C|^2) |(dx, dy)|.
-    between = np.sqrt((B**2).sum(-1) + (C**2).sum(-1)) * np.pi / TANGENT_DIRECTIONS
+    between = np.sqrt(bb + cc) * np.pi / TANGENT_DIRECTIONS
     # Integration allowance on Q: each computed factor within eps (|P|, |X|, |f| / |r|).
     slack = size * eps * (4.0 + x_bil + 4.0 * p_norm + (1.0 + p_norm) / rho)
     g2 = on_grid + between + slack

@@ -257,12 +257,19 @@ def test_the_sphere_grid_covers_the_cap_within_its_radius_with_a_second_order_no
     assert np.all(normal <= delta**2 / (2 * speed) * (1 + 1e-9))
 
 
-def test_a_small_gronwall_pad_skips_the_grid_and_the_option_is_checked():
-    # The paper's target: Gronwall's pad within GRONWALL_ENOUGH of |r|, the grid not tried.
+def test_a_small_gronwall_pad_skips_the_grid_and_the_option_is_checked(monkeypatch):
+    # The paper's target: Gronwall's pad within GRONWALL_ENOUGH of |r|, the grid not tried
+    # (the boundary case of boundary_curvature, which is, lowers the pad).
+    import rgocp.reach.lifted as lifted
+
+    def no_grid(*_args, **_kwargs):
+        raise AssertionError("the body-rate grid was tried")
+
+    monkeypatch.setattr(lifted, "cap_orientation_bounds", no_grid)
     body = RigidBody(np.diag(INERTIA), [0.0, 0.0698, 0.0], omega_frame="world")
     ball, times = GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 31.0, 1.0)
     tube = lifted_tube(body, ball, times, GRASP, samples=250, bound="gronwall")
-    assert tube.orientation_bound == "gronwall"
+    assert tube.orientation_bound == "boundary_curvature"
     assert np.all(tube.pad <= GRONWALL_ENOUGH * 1.0)
     with pytest.raises(InvalidInputError, match="`orientation_term`"):
         lifted_tube(body, ball, times, GRASP, samples=50, orientation_term="grid")

@@ -1151,32 +1151,34 @@ def _curved_boundary_miss(
     rho = orientation.radius
     omega_max = float(np.linalg.norm(body.omega))
     global_jacobian, jacobian = jacobians
-    third = third_variation_bound(
-        body.principal_moments,
-        omega_max,
-        rho,
-        times,
-        global_jacobian,
-        second_variation,
-        momentum_max,
-    )
     size = float(np.linalg.norm(r))
     try:
-        return boundary_curvature_miss(
-            body,
-            orientation.center,
-            tangents,
-            times,
-            r,
-            rho=rho,
-            chord=chord,
-            jacobian=jacobian,
-            second_variation=second_variation,
-            third_variation=third,
-            hessian=size * second_variation + jacobian * lipschitz,
-        ).miss
+        with np.errstate(over="ignore", invalid="ignore"):  # long horizons: K_2 overflows
+            third = third_variation_bound(
+                body.principal_moments,
+                omega_max,
+                rho,
+                times,
+                global_jacobian,
+                second_variation,
+                momentum_max,
+            )
+            miss = boundary_curvature_miss(
+                body,
+                orientation.center,
+                tangents,
+                times,
+                r,
+                rho=rho,
+                chord=chord,
+                jacobian=jacobian,
+                second_variation=second_variation,
+                third_variation=third,
+                hessian=size * second_variation + jacobian * lipschitz,
+            ).miss
     except InvalidInputError:
         return None
+    return np.where(np.isnan(miss), np.inf, miss)  # no bound where the constants overflowed
 
 
 def _rate_words(world: float | None, gain: float, delta_omega: float) -> str:

@@ -108,6 +108,26 @@ def test_exact_term_and_remainder_hold_against_independent_motions():
     assert np.all(out.miss >= out.second_order) and np.all(out.remainder > 0)
 
 
+def test_the_integration_error_is_within_the_allowance():
+    """The variations at ``RTOL`` against a ``solve_ivp`` of the motion and against the same
+    equations at ``rtol = 1e-12`` (self-convergence): entries within a hundredth of the
+    allowance (which bounds norms: at most five times the largest entry here)."""
+    from rgocp.reach import boundary_curvature
+    from rgocp.reach.local_bounds import _world_inputs, sample_variations
+
+    times = np.arange(0.0, 31.0, 5.0)
+    xi = RHO * sphere_cover(30)[0]
+    inputs = _world_inputs(_paper_body(), np.eye(3), xi, np.zeros((1, 3)), False)
+    coarse, fine = (
+        sample_variations(np.diag(INERTIA), *inputs, times, rtol=tol)
+        for tol in (boundary_curvature.RTOL, 1e-12)
+    )
+    allowance = boundary_curvature.ALLOWANCE
+    assert np.abs(coarse.R @ GRASP - _grasps(xi, times)).max() < allowance / 100
+    assert np.abs(coarse.P - fine.P).max() < allowance / 100
+    assert np.abs(coarse.X - fine.X).max() < allowance / 100
+
+
 def test_the_remainder_shrinks_like_the_cube_of_the_arc():
     times = np.array([0.0, 30.0])
     tangents = RHO * sphere_cover(40)[0]

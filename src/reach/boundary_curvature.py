@@ -77,7 +77,8 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
 
 The motion's integration error (DOP853, ``rtol`` :data:`RTOL`) is an allowance: every
 computed ``|P|``, ``|X|`` and ``|f|`` is trusted to :data:`ALLOWANCE` absolute (the test
-measures the error against an independent ``solve_ivp`` at ``rtol = 1e-12``: about 3e-9).
+compares the motion with an independent ``solve_ivp`` and the variations with the same
+equations at ``rtol = 1e-12``: about 3e-9 on the paper's target).
 Where it fails: the variational integration fails (an error; :func:`~rgocp.reach.lifted
 .lifted_tube` then keeps the Gronwall boundary case); a large cell or a long horizon make
 ``G_3 ell`` large next to ``G_2`` (``K_2`` grows like ``K_1`` times ``e^{beta t}``), and the
@@ -108,8 +109,9 @@ __all__ = [
 #: Relative tolerance of the variational integration (DOP853).
 RTOL = 1e-8
 
-#: Absolute allowance on every computed ``P``, ``X`` (rad per rad, per rad^2) and on ``R r``
-#: per unit ``|r|``: 3000 times the error measured at :data:`RTOL` on the paper's target.
+#: Absolute allowance on the norms of the errors of every computed ``P``, ``X`` (rad per rad,
+#: per rad^2) and of ``R r`` per unit ``|r|``: over 1000 times the error measured at
+#: :data:`RTOL` on the paper's target.
 ALLOWANCE = 1e-5
 
 #: Phases ``2 theta`` of the tangent circle on which ``G_2`` is maximised (step 4).
@@ -292,8 +294,10 @@ def boundary_curvature_miss(
     on_grid = np.sqrt(np.maximum(square.max(axis=2), 0.0))
     # Between grid phases (at most pi / m away): |B dx + C dy| <= sqrt(|B|^2 + |C|^2) |(dx, dy)|.
     between = np.sqrt(bb + cc) * np.pi / TANGENT_DIRECTIONS
-    # Integration allowance on Q: each computed factor within eps (|P|, |X|, |f| / |r|).
-    slack = size * eps * (4.0 + x_bil + 4.0 * p_norm + (1.0 + p_norm) / rho)
+    # Integration allowance on Q: each computed factor within eps in norm (P, X, f / |r|):
+    # X[u, u] x f and P u x (P u x f) move by |r| eps (1 + |X| + 2 |P| + eps + |P|^2), the
+    # radial term P x_hat x f / rho by |r| eps (1 + |P|) / rho.
+    slack = size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2 + (1.0 + p_norm) / rho)
     g2 = on_grid + between + slack
     df_norm = largest_singular_value(dfe.swapaxes(-1, -2)) + size * eps * (1 + p_norm)
     ell = 2.0 * rho * np.arcsin(chord / (2.0 * rho))

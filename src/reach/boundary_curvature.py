@@ -40,8 +40,15 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
    The logarithmic norm of ``A`` is at most ``beta`` (its step 8), so ``|Y|' <= beta |Y| +
    g_3(t)`` with ``g_3`` the sum above plus ``|d_w A| K_1``, increasing in ``t`` (``L_1``, ``K_1``
    are), and ``|Y(0)| = |d_w d_u (J_l v)| <= e^rho / 3``. Hence
-   ``|Y(t)| <= K_2(t) = (e^rho / 3) e^{beta t} + int_0^t e^{beta (t - s)} g_3(s) ds``, by the
-   upper sum of :func:`~rgocp.reach.attitude_bounds.variation_bounds`.
+   ``|Y(t)| <= K_2(t) = (e^rho / 3) e^{beta t} + int_0^t e^{beta (t - s)} g_3(s) ds``, by an
+   upper sum (``g_3`` at each grid interval's right end, the exponential integrated exactly).
+   On the cell of a sample (``|y - x_k| <= ell``) the same argument holds with ``L_1`` and
+   ``K_1`` in ``g_3`` replaced by bounds of ``|P(y)|`` and ``|X(y)|`` there: the sample's
+   computed values at the grid times, carried over each interval by steps 8 and 9 of
+   :mod:`~rgocp.reach.attitude_bounds` along its own motion (``|P_k| <= e^{beta dt} (|P_k(t_m)|
+   + dt k_1 / J_min)``, ``|X_k| <= e^{beta dt} (|X_k(t_m)| + dt g)``), plus ``ell K_1`` and
+   ``ell K_2`` (mean value inequalities on the segment); the smaller of the two ``K_2`` is
+   used.
 3. **The maximiser on the sphere.** For a unit ``a`` let ``x*`` maximise ``phi = a.f`` over the
    ball and suppose ``|x*| = rho`` (the interior case is step 6 of :mod:`~rgocp.reach.lifted`,
    unchanged). Let ``x_k`` be a boundary sample within the covering chord ``c_b`` of ``x*``,
@@ -64,8 +71,12 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
    ``gamma'(s)`` turns at the rate ``1 / rho``, so ``|gamma'(s) - u_0| <= s / rho``; with
    ``|Df(y) - Df_k| <= M_2 |y - x_k|`` and ``|D^2 f(y) - D^2 f_k| <= M_3 |y - x_k|`` (the
    segment lies in the ball),
-   ``|g''(s) - g''(0)| <= s G_3,k``, ``G_3,k = M_3 + (2 B_k + M_2) / rho + |Df_k| / rho^2``
-   (``D^2 f_k[u_s, u_s] - D^2 f_k[u_0, u_0] = D^2 f_k[u_s - u_0, u_s + u_0]``). The constants
+   ``|g''(s) - g''(0)| <= s G_3,k``, ``G_3,k = M_3 + (2 C_k + 2 B_k ell / rho + M_2) / rho +
+   |Df_k| / rho^2``: with ``S = D^2 f_k`` (symmetric), ``x_hat = x_k / rho`` and the tangent
+   ``u_s = cos(s / rho) u_0 - sin(s / rho) x_hat``, ``S[u_s, u_s] - S[u_0, u_0] =
+   -sin^2 S[u_0, u_0] - sin(2 s / rho) S[x_hat, u_0] + sin^2 S[x_hat, x_hat]``, at most
+   ``(s / rho)^2 2 B_k + 2 (s / rho) C_k``, ``C_k`` the norm of the computed mixed form ``u ->
+   S[x_hat, u]`` on the tangent plane (exact, a 3 x 2 matrix), and ``s <= ell``. The constants
    are those of the cell ``|y - x_k| <= ell`` (mean value inequalities on the segment from
    ``x_k``): ``|P| <= min(L_P, |P_k| + ell K_1)``, ``|X| <= min(K_1, |X_k| + ell K_2)``,
    ``M_3`` of step 1 with these, and ``M_2 <= min(M_2, B_k + ell M_3)``.
@@ -169,33 +180,83 @@ def third_variation_bound(
         rad per rad^3.
     """
     times = np.asarray(times, float)
-    j_min, j_max = float(np.min(principal_moments)), float(np.max(principal_moments))
-    delta_j = 1.0 / j_min - 1.0 / j_max
-    h = j_max * omega_max if momentum_max is None else min(j_max * omega_max, momentum_max)
-    k_1 = (j_max - j_min) * omega_max
-    k_3 = (7.0 + np.exp(rho) / 3.0) * k_1
-    beta = 0.5 * delta_j * h
+    c = _constants(principal_moments, omega_max, rho, momentum_max)
     # L_1 and K_1 at the right end of each interval bound them on it (both non-decreasing).
     L = np.maximum.accumulate(np.asarray(first, float))[1:]
     K = np.maximum.accumulate(np.asarray(second, float))[1:]
-    g3 = (
-        (delta_j * L * h + k_1 / j_min) * K
-        + (delta_j * K + 2 * delta_j * L**2) * (h * L + k_1)
-        + delta_j * L * (k_1 * L + h * K + 2.5 * k_1)
-        + delta_j * L**2 * k_1
-        + (2.5 * k_1 * L + k_1 * K) / j_min
-        + 2.5 * delta_j * L * k_1
-        + k_3 / j_min
+    return _upper_sum(times, c, np.exp(rho) / 3.0, _third_forcing(L, K, c))
+
+
+class _Constants(NamedTuple):
+    j_min: float
+    delta_j: float
+    h: float  # bound of |h|, kg m^2/s
+    k_1: float
+    k_3: float
+    beta: float
+
+
+def _constants(moments: np.ndarray, omega_max: float, rho: float, momentum_max: float | None):
+    j_min, j_max = float(np.min(moments)), float(np.max(moments))
+    delta_j = 1.0 / j_min - 1.0 / j_max
+    h = j_max * omega_max if momentum_max is None else min(j_max * omega_max, momentum_max)
+    k_1 = (j_max - j_min) * omega_max
+    return _Constants(j_min, delta_j, h, k_1, (7.0 + np.exp(rho) / 3.0) * k_1, 0.5 * delta_j * h)
+
+
+def _third_forcing(L: np.ndarray, K: np.ndarray, c: _Constants) -> np.ndarray:
+    """``g_3`` of step 2 with ``|P| <= L`` and ``|X| <= K`` (increasing in both)."""
+    dj, h, k_1 = c.delta_j, c.h, c.k_1
+    return (
+        (dj * L * h + k_1 / c.j_min) * K
+        + (dj * K + 2 * dj * L**2) * (h * L + k_1)
+        + dj * L * (k_1 * L + h * K + 2.5 * k_1)
+        + dj * L**2 * k_1
+        + (2.5 * k_1 * L + k_1 * K) / c.j_min
+        + 2.5 * dj * L * k_1
+        + c.k_3 / c.j_min
     )
+
+
+def _upper_sum(times: np.ndarray, c: _Constants, start: float, g3: np.ndarray) -> np.ndarray:
+    """``(e^rho / 3) e^{beta t} + int e^{beta (t - s)} g_3``, ``g_3`` (..., T - 1) each interval's
+    bound (its right end): shape (..., T)."""
     dts = np.diff(times)
-    growth = np.exp(beta * dts)
-    weight = dts if beta == 0.0 else np.expm1(beta * dts) / beta
-    out = np.empty_like(times)
-    out[0] = value = np.exp(rho) / 3.0
+    growth = np.exp(c.beta * dts)
+    weight = dts if c.beta == 0.0 else np.expm1(c.beta * dts) / c.beta
+    out = np.empty((*g3.shape[:-1], len(times)))
+    out[..., 0] = value = start
     for i in range(len(dts)):
-        value = growth[i] * value + g3[i] * weight[i]
-        out[i + 1] = value
+        value = growth[i] * value + g3[..., i] * weight[i]
+        out[..., i + 1] = value
     return out
+
+
+def _cell_third_variation(
+    c: _Constants,
+    rho: float,
+    times: np.ndarray,
+    ell: float,
+    p_sample: np.ndarray,
+    x_sample: np.ndarray,
+    second: np.ndarray,
+    third: np.ndarray,
+) -> np.ndarray:
+    """Step 2 on the cell of every sample (K, T): ``L``, ``K`` in ``g_3`` from the sample's own
+    computed ``|P_k|``, ``|X_k|`` (``p_sample``, ``x_sample``, (K, T), at the grid times) plus
+    the cell's change, ``ell K_1`` and ``ell K_2``; between grid times ``|P_k| <= e^{beta dt}
+    (|P_k(t_m)| + dt k_1 / J_min)`` and ``|X_k| <= e^{beta dt} (|X_k(t_m)| + dt g)``, ``g`` the
+    forcing of :mod:`~rgocp.reach.attitude_bounds` step 9 at that ``|P_k|`` (its steps 8 and
+    9 along the sample's motion). The smaller of this and ``third`` (global)."""
+    dts = np.diff(times)
+    e = np.exp(c.beta * dts)
+    p_sup = e * (p_sample[:, :-1] + dts * c.k_1 / c.j_min)
+    g = c.delta_j * p_sup * (c.h * p_sup + c.k_1) + (c.k_1 * p_sup + 2.5 * c.k_1) / c.j_min
+    x_sup = e * (x_sample[:, :-1] + dts * g)
+    L = p_sup + ell * second[None, 1:]
+    K = np.minimum(second[None, 1:], x_sup + ell * third[None, 1:])
+    local = _upper_sum(times, c, np.exp(rho) / 3.0, _third_forcing(L, K, c))
+    return np.minimum(third[None], local)
 
 
 def boundary_curvature_miss(
@@ -211,6 +272,7 @@ def boundary_curvature_miss(
     second_variation: np.ndarray,
     third_variation: np.ndarray,
     hessian: np.ndarray,
+    momentum_max: float | None = None,
 ) -> BoundaryCurvature:
     """The boundary case of step 6 on the boundary samples' computed motions.
 
@@ -234,6 +296,9 @@ def boundary_curvature_miss(
         ``L_P``, ``K_1``, ``K_2`` on the ball (rad per rad, rad^2, rad^3).
     hessian : ndarray, shape (T,)
         ``M_2``, a bound of the bilinear ``|D^2 f|`` on the boundary cells, m/rad^2.
+    momentum_max : float, optional
+        A bound of ``|h|`` over the ball tighter than ``J_max |omega|``, kg m^2/s (the one
+        ``second_variation`` and ``third_variation`` were computed with).
 
     Returns
     -------
@@ -268,7 +333,7 @@ def boundary_curvature_miss(
     e2 = np.cross(unit, e1)
     frame = np.stack([e1, e2, unit], axis=-1)[:, None, None]  # (K, 1, 1, 3, 3): columns
     Pe = (P @ frame[:, :, 0]).swapaxes(-1, -2)  # (K, T, 3 directions, 3)
-    Xe = frame[:, :, :, :, :2].swapaxes(-1, -2) @ X @ frame[:, :, :, :, :2]  # (K, T, i, 2, 2)
+    Xe = frame.swapaxes(-1, -2) @ X @ frame  # (K, T, i, 3, 3) in the frame (e1, e2, x_hat)
     dfe = _cross(Pe, f[:, :, None])  # Df e_j, (K, T, 3, 3)
     d11 = _cross(Xe[..., 0, 0], f) + _cross(Pe[:, :, 0], dfe[:, :, 0])
     d22 = _cross(Xe[..., 1, 1], f) + _cross(Pe[:, :, 1], dfe[:, :, 1])
@@ -300,14 +365,32 @@ def boundary_curvature_miss(
     slack = size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2 + (1.0 + p_norm) / rho)
     g2 = on_grid + between + slack
     df_norm = largest_singular_value(dfe.swapaxes(-1, -2)) + size * eps * (1 + p_norm)
+    # The mixed form u -> D^2 f_k[x_hat, u] on the tangent plane (3 x 2, step 5): its norm.
+    mixed = [
+        0.5
+        * (
+            _cross(Xe[..., 2, j] + Xe[..., j, 2], f)
+            + _cross(Pe[:, :, j], dfe[:, :, 2])
+            + _cross(Pe[:, :, 2], dfe[:, :, j])
+        )
+        for j in (0, 1)
+    ]
+    g11, g22 = (mixed[0] ** 2).sum(-1), (mixed[1] ** 2).sum(-1)
+    g12 = (mixed[0] * mixed[1]).sum(-1)
+    radial_tangent = np.sqrt(0.5 * (g11 + g22) + np.sqrt(0.25 * (g11 - g22) ** 2 + g12**2))
+    radial_tangent = radial_tangent + size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2)
     ell = 2.0 * rho * np.arcsin(chord / (2.0 * rho))
     # Step 5 on the cell (every point within ell of x_k, the segment in the ball): |P| and |X|
     # from the sample's values and the next variation's bound, then M_3 and M_2 there.
+    c = _constants(body.principal_moments, float(np.linalg.norm(body.omega)), rho, momentum_max)
+    k_2 = _cell_third_variation(
+        c, rho, times, ell, p_norm, x_bil, second_variation, third_variation
+    )
     p_cell = np.minimum(jacobian[None], p_norm + ell * second_variation[None])
-    x_cell = np.minimum(second_variation[None], x_bil + ell * third_variation[None])
-    m3 = size * (third_variation[None] + 3 * x_cell * p_cell + p_cell**3)
+    x_cell = np.minimum(second_variation[None], x_bil + ell * k_2)
+    m3 = size * (k_2 + 3 * x_cell * p_cell + p_cell**3)
     m2 = np.minimum(hessian[None], bilinear + ell * m3)
-    g3 = m3 + (2 * bilinear + m2) / rho + df_norm / rho**2
+    g3 = m3 + (2 * radial_tangent + 2 * bilinear * ell / rho + m2) / rho + df_norm / rho**2
     exact = g2 * ell**2 / 2.0
     rest = g3 * ell**3 / 3.0
     total = exact + rest

@@ -1175,6 +1175,7 @@ def _curved_boundary_miss(
                 second_variation=second_variation,
                 third_variation=third,
                 hessian=size * second_variation + jacobian * lipschitz,
+                momentum_max=momentum_max,
             ).miss
     except InvalidInputError:
         return None

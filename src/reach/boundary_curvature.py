@@ -62,15 +62,18 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
    ``psi''(s) = a.g''(s)`` with ``g'' = D^2 f(gamma)[gamma', gamma'] - Df(gamma) gamma / rho^2``,
    and at ``s = 0``: ``|psi''(0)| <= G_2,k = max over unit tangents u of |D^2 f_k[u, u] -
    Df_k x_k / rho^2|``, ``Df_k``, ``D^2 f_k`` from the motion, ``P`` and ``X`` integrated
-   along the sample (:func:`~rgocp.reach.local_bounds.sample_variations`). The maximum over
-   the tangent circle is taken on :data:`TANGENT_DIRECTIONS` directions of half a turn (``Q(u)
-   = D^2 f_k[u, u] - c`` is even in ``u``; every unit tangent is within ``pi / (2 m)`` of one
-   of them or of its opposite) plus ``|Q(u) - Q(u')| = |D^2 f_k[u - u', u + u']| <= 2 B_k |u -
-   u'|``, ``B_k = |r| (|X_k| + |P_k|^2)`` the bilinear bound at the sample: ``+ B_k pi / m``.
-5. **Its change along the arc.** ``gamma(s) - x_k`` is at most ``s`` long and the tangent
-   ``gamma'(s)`` turns at the rate ``1 / rho``, so ``|gamma'(s) - u_0| <= s / rho``; with
+   along the sample (:func:`~rgocp.reach.local_bounds.sample_variations`). With ``u = cos(t)
+   e_1 + sin(t) e_2`` (``e_1``, ``e_2`` a tangent frame) ``Q(u) = D^2 f_k[u, u] - Df_k x_k /
+   rho^2 = A + B cos(2 t) + C sin(2 t)`` (``A``, ``B``, ``C`` from the three values of the
+   symmetric form on the frame); ``|Q|^2`` is evaluated on :data:`TANGENT_DIRECTIONS` phases
+   ``2 t`` of a full turn, every phase is within ``pi / m`` of one of them, and ``|B dc + C
+   ds| <= sqrt(|B|^2 + |C|^2) |(dc, ds)|`` with ``|(dc, ds)| <= pi / m``: the grid's maximum
+   plus ``sqrt(|B|^2 + |C|^2) pi / m``. ``B_k = |r| (|X_k| + |P_k|^2)`` denotes the bilinear
+   bound of ``D^2 f_k``.
+5. **Its change along the arc.** ``gamma(s) - x_k`` is at most ``s`` long; with
    ``|Df(y) - Df_k| <= M_2 |y - x_k|`` and ``|D^2 f(y) - D^2 f_k| <= M_3 |y - x_k|`` (the
-   segment lies in the ball),
+   segment lies in the ball), splitting ``g''(s) - g''(0)`` into the changes of ``D^2 f``,
+   of the tangent in ``D^2 f_k[., .]``, of ``Df`` and of ``gamma`` in ``Df_k gamma``,
    ``|g''(s) - g''(0)| <= s G_3,k``, ``G_3,k = M_3 + (2 C_k + 2 B_k ell / rho + M_2) / rho +
    |Df_k| / rho^2``: with ``S = D^2 f_k`` (symmetric), ``x_hat = x_k / rho`` and the tangent
    ``u_s = cos(s / rho) u_0 - sin(s / rho) x_hat``, ``S[u_s, u_s] - S[u_0, u_0] =

@@ -125,7 +125,9 @@ def test_a_fast_tumble_s_tube_holds_dense_independent_realisations():
     times = np.arange(0.0, 31.0, 1.0)
     gronwall = lifted_tube(body, ball, times, GRASP, samples=250, orientation_term="gronwall")
     tube = lifted_tube(body, ball, times, GRASP, samples=250)
-    assert tube.orientation_bound == "cap_grid" and np.all(tube.rank_two[1:])
+    # The grid's constants, and then the boundary case of boundary_curvature where smaller.
+    assert tube.orientation_bound in ("cap_grid", "boundary_curvature")
+    assert np.all(tube.rank_two[1:])
     assert tube.pad[-1] < gronwall.pad[-1] / 3
     points = grasp_realisations(body, ball, GRASP, 10_000, 17, times)
     miss = support_miss(tube, points)
@@ -182,7 +184,7 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     ball = GeodesicBall(np.eye(3), rho)
     times = np.arange(0.0, 61.0, 1.0)
     tube = lifted_tube(body, ball, times, GRASP, samples=250)
-    assert tube.orientation_bound == "cap_grid"
+    assert tube.orientation_bound in ("cap_grid", "boundary_curvature")
     assert tube.pad[-1] < 0.2 * np.linalg.norm(GRASP)
     points = grasp_realisations(body, ball, GRASP, 4_000, 29, times)
     holes = ConvexHull(sphere_cover(250)[0]).equations[:, :3]

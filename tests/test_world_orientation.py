@@ -127,7 +127,9 @@ def test_a_fast_tumble_s_tube_holds_dense_independent_realisations():
     times = np.arange(0.0, 31.0, 1.0)
     gronwall = lifted_tube(body, ball, times, GRASP, samples=250, orientation_term="gronwall")
     tube = lifted_tube(body, ball, times, GRASP, samples=250)
-    assert tube.orientation_bound == "cap_grid" and np.all(tube.rank_two[1:])
+    # The grid's constants, and then the boundary case of boundary_curvature where smaller.
+    assert tube.orientation_bound in ("cap_grid", "boundary_curvature")
+    assert np.all(tube.rank_two[1:])
     assert tube.pad[-1] < gronwall.pad[-1] / 3
     points = grasp_realisations(body, ball, GRASP, 10_000, 17, times)
     miss = support_miss(tube, points)
@@ -184,7 +186,7 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     ball = GeodesicBall(np.eye(3), rho)
     times = np.arange(0.0, 61.0, 1.0)
     tube = lifted_tube(body, ball, times, GRASP, samples=250)
-    assert tube.orientation_bound == "cap_grid"
+    assert tube.orientation_bound in ("cap_grid", "boundary_curvature")
     assert tube.pad[-1] < 0.2 * np.linalg.norm(GRASP)
     points = grasp_realisations(body, ball, GRASP, 4_000, 29, times)
     holes = ConvexHull(sphere_cover(250)[0]).equations[:, :3]
@@ -302,12 +304,19 @@ def _turning_vector(v0, c):
     return angle * axis / np.linalg.norm(axis)
 
 
-def test_a_small_gronwall_pad_skips_the_grid_and_the_option_is_checked():
-    # The paper's target: Gronwall's pad within GRONWALL_ENOUGH of |r|, the grid not tried.
+def test_a_small_gronwall_pad_skips_the_grid_and_the_option_is_checked(monkeypatch):
+    # The paper's target: Gronwall's pad within GRONWALL_ENOUGH of |r|, the grid not tried
+    # (the boundary case of boundary_curvature, which is, lowers the pad).
+    import rgocp.reach.lifted as lifted
+
+    def no_grid(*_args, **_kwargs):
+        raise AssertionError("the body-rate grid was tried")
+
+    monkeypatch.setattr(lifted, "cap_orientation_bounds", no_grid)
     body = RigidBody(np.diag(INERTIA), [0.0, 0.0698, 0.0], omega_frame="world")
     ball, times = GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 31.0, 1.0)
     tube = lifted_tube(body, ball, times, GRASP, samples=250, bound="gronwall")
-    assert tube.orientation_bound == "gronwall"
+    assert tube.orientation_bound == "boundary_curvature"
     assert np.all(tube.pad <= GRONWALL_ENOUGH * 1.0)
     with pytest.raises(InvalidInputError, match="`orientation_term`"):
         lifted_tube(body, ball, times, GRASP, samples=50, orientation_term="grid")

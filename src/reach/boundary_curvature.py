@@ -1,0 +1,404 @@
+r"""The boundary case of the orientation pad from the exact second-order term along each sample.
+
+The boundary case of :mod:`~rgocp.reach.lifted` (its step 5) bounds how far the best boundary
+sample falls short of ``sup a.f`` by ``(L_f / rho + H) c_b^2 / 2``: a norm bound of the
+gradient term and a norm bound of the Hessian over the whole ball, added. On the paper's target
+that is 8.4 mm where the bare hull misses the truth by 1.9 mm. Along the sphere the two terms
+are one vector, the second derivative of the grasp point along a great circle of the
+orientation sphere, ``D^2 f[u, u] - Df x / rho^2``, and on the paper's samples its norm is 7.0
+m/rad^2 against ``L_f / rho + H = 21.6``. This module computes that vector exactly at every
+boundary sample (the second variation integrated along the sample's motion) and bounds only its
+change over the cell, a term of third order in the cell size. With the rate known exactly in
+the world frame and the inertia exact (the only case it is used for).
+
+Derivation (norms Euclidean, operator norms for matrices and multilinear maps on unit vectors;
+``f(x) = R(t; x) r`` the grasp point relative to the centre, ``x = xi`` the orientation tangent,
+``|x| <= rho``; ``d_v R = hat(P v) R``, ``X[u, v] = d_u (P v)``, ``Y[w, u, v] = d_w X[u, v]``):
+
+1. **Derivatives of f.** ``Df v = P v x f``, ``D^2 f[u, v] = X[u, v] x f + P v x (P u x f)`` and
+   ``D^3 f[w, u, v] = Y x f + X[u, v] x (P w x f) + X[w, v] x (P u x f) + P v x (X[w, u] x f) +
+   P v x (P u x (P w x f))``, so with ``|P| <= L_P``, ``|X| <= K_1``, ``|Y| <= K_2`` on a set,
+   ``|D^3 f| <= M_3 = |r| (K_2 + 3 K_1 L_P + L_P^3)`` there; ``M_2`` denotes a bound of the
+   bilinear ``|D^2 f|`` (the Gronwall ``H`` of :mod:`~rgocp.reach.lifted`, step 3, is one:
+   ``|r| K_1 + L_P L_f`` with bilinear ``K_1``).
+2. **A bound of the third variation** (:func:`third_variation_bound`; the notation of
+   :mod:`~rgocp.reach.attitude_bounds`, steps 7 to 9: ``A = N hat(h)``, ``k v = d_v h``,
+   ``beta = delta_J h_max / 2``, ``k_1 = (J_max - J_min) omega_max``, ``L_1``, ``K_1``).
+   Differentiating ``X' = A X + g[u, v]`` (its step 9) along ``w``:
+   ``Y' = A Y + (d_w A) X[u, v] + d_w g[u, v]``, with ``d_w N = [hat(P w), N]`` (symmetric, of
+   norm ``<= delta_J L_1`` and spread at most twice that), ``d_w A = [hat(P w), N] hat(h) + N
+   hat(k w)``, ``|d_w A| <= delta_J L_1 h_max + k_1 / J_min``, and, term by term of ``g``,
+
+   - ``d_w [hat(P u), N] = [hat(X[w, u]), N] + [hat(P u), d_w N]``: ``<= delta_J K_1 +
+     2 delta_J L_1^2``, times ``|h x P v + k v| <= h_max L_1 + k_1``;
+   - ``[hat(P u), N] (k w x P v + h x X[w, v] + d_w (k v))``: ``<= delta_J L_1 (k_1 L_1 +
+     h_max K_1 + 2.5 k_1)``;
+   - ``d_w [N (k u x P v)]``: ``<= delta_J L_1^2 k_1 + (2.5 k_1 L_1 + k_1 K_1) / J_min``;
+   - ``d_w [N d_u (k v)]``: ``<= 2.5 delta_J L_1 k_1 + k_3 / J_min``, ``k_3 = (7 + e^rho / 3)
+     k_1`` the third derivatives of ``h`` (:mod:`~rgocp.reach.local_bounds`, step 2).
+
+   The logarithmic norm of ``A`` is at most ``beta`` (its step 8), so ``|Y|' <= beta |Y| +
+   g_3(t)`` with ``g_3`` the sum above plus ``|d_w A| K_1``, increasing in ``t`` (``L_1``, ``K_1``
+   are), and ``|Y(0)| = |d_w d_u (J_l v)| <= e^rho / 3``. Hence
+   ``|Y(t)| <= K_2(t) = (e^rho / 3) e^{beta t} + int_0^t e^{beta (t - s)} g_3(s) ds``, by an
+   upper sum (``g_3`` at each grid interval's right end, the exponential integrated exactly).
+   On the cell of a sample (``|y - x_k| <= ell``) the same argument holds with ``L_1`` and
+   ``K_1`` in ``g_3`` replaced by bounds of ``|P(y)|`` and ``|X(y)|`` there: the sample's
+   computed values at the grid times, carried over each interval by steps 8 and 9 of
+   :mod:`~rgocp.reach.attitude_bounds` along its own motion (``|P_k| <= e^{beta dt} (|P_k(t_m)|
+   + dt k_1 / J_min)``, ``|X_k| <= e^{beta dt} (|X_k(t_m)| + dt g)``), plus ``ell K_1`` and
+   ``ell K_2`` (mean value inequalities on the segment); the smaller of the two ``K_2`` is
+   used.
+3. **The maximiser on the sphere.** For a unit ``a`` let ``x*`` maximise ``phi = a.f`` over the
+   ball and suppose ``|x*| = rho`` (the interior case is step 6 of :mod:`~rgocp.reach.lifted`,
+   unchanged). Let ``x_k`` be a boundary sample within the covering chord ``c_b`` of ``x*``,
+   ``gamma`` the unit-speed great circle of the sphere from ``x_k`` (``s = 0``) through ``x*``
+   (``s = s* <= ell = 2 rho asin(c_b / (2 rho))``, the arc of the chord), ``u_0 = gamma'(0)``
+   (a unit tangent at ``x_k``) and ``psi(s) = phi(gamma(s))``. The circle lies in the ball and
+   passes through ``x*`` inside its parameter range, so ``psi`` has an interior maximum there:
+   ``psi'(s*) = 0``, and integrating by parts,
+   ``psi(s*) - psi(0) = -int_0^{s*} s psi''(s) ds``.
+4. **The exact second-order term.** ``gamma'' = -gamma / rho^2``, so
+   ``psi''(s) = a.g''(s)`` with ``g'' = D^2 f(gamma)[gamma', gamma'] - Df(gamma) gamma / rho^2``,
+   and at ``s = 0``: ``|psi''(0)| <= G_2,k = max over unit tangents u of |D^2 f_k[u, u] -
+   Df_k x_k / rho^2|``, ``Df_k``, ``D^2 f_k`` from the motion, ``P`` and ``X`` integrated
+   along the sample (:func:`~rgocp.reach.local_bounds.sample_variations`). With ``u = cos(t)
+   e_1 + sin(t) e_2`` (``e_1``, ``e_2`` a tangent frame) ``Q(u) = D^2 f_k[u, u] - Df_k x_k /
+   rho^2 = A + B cos(2 t) + C sin(2 t)`` (``A``, ``B``, ``C`` from the three values of the
+   symmetric form on the frame); ``|Q|^2`` is evaluated on :data:`TANGENT_DIRECTIONS` phases
+   ``2 t`` of a full turn, every phase is within ``pi / m`` of one of them, and ``|B dc + C
+   ds| <= sqrt(|B|^2 + |C|^2) |(dc, ds)|`` with ``|(dc, ds)| <= pi / m``: the grid's maximum
+   plus ``sqrt(|B|^2 + |C|^2) pi / m``. ``B_k = |r| (|X_k| + |P_k|^2)`` denotes the bilinear
+   bound of ``D^2 f_k``.
+5. **Its change along the arc.** ``gamma(s) - x_k`` is at most ``s`` long; with
+   ``|Df(y) - Df_k| <= M_2 |y - x_k|`` and ``|D^2 f(y) - D^2 f_k| <= M_3 |y - x_k|`` (the
+   segment lies in the ball), splitting ``g''(s) - g''(0)`` into the changes of ``D^2 f``,
+   of the tangent in ``D^2 f_k[., .]``, of ``Df`` and of ``gamma`` in ``Df_k gamma``,
+   ``|g''(s) - g''(0)| <= s G_3,k``, ``G_3,k = M_3 + (2 C_k + 2 B_k ell / rho + M_2) / rho +
+   |Df_k| / rho^2``: with ``S = D^2 f_k`` (symmetric), ``x_hat = x_k / rho`` and the tangent
+   ``u_s = cos(s / rho) u_0 - sin(s / rho) x_hat``, ``S[u_s, u_s] - S[u_0, u_0] =
+   -sin^2 S[u_0, u_0] - sin(2 s / rho) S[x_hat, u_0] + sin^2 S[x_hat, x_hat]``, at most
+   ``(s / rho)^2 2 B_k + 2 (s / rho) C_k``, ``C_k`` the norm of the computed mixed form ``u ->
+   S[x_hat, u]`` on the tangent plane (exact, a 3 x 2 matrix), and ``s <= ell``. The constants
+   are those of the cell ``|y - x_k| <= ell`` (mean value inequalities on the segment from
+   ``x_k``): ``|P| <= min(L_P, |P_k| + ell K_1)``, ``|X| <= min(K_1, |X_k| + ell K_2)``,
+   ``M_3`` of step 1 with these, and ``M_2 <= min(M_2, B_k + ell M_3)``.
+6. **The boundary miss.** By steps 3 to 5,
+   ``phi(x*) - phi(x_k) <= int_0^{s*} s (G_2,k + s G_3,k) ds <= G_2,k ell^2 / 2 + G_3,k
+   ell^3 / 3``. ``x_k`` is unknown: the largest value over the boundary samples bounds the
+   boundary case uniformly in ``a``. It replaces ``(L_f / rho + H) c_b^2 / 2`` where smaller
+   (both are bounds of the same case).
+
+The motion's integration error (DOP853, ``rtol`` :data:`RTOL`) is an allowance: every
+computed ``|P|``, ``|X|`` and ``|f|`` is trusted to :data:`ALLOWANCE` absolute (the test
+compares the motion with an independent ``solve_ivp`` and the variations with the same
+equations at ``rtol = 1e-12``: about 3e-9 on the paper's target).
+Where it fails: the variational integration fails (an error; :func:`~rgocp.reach.lifted
+.lifted_tube` then keeps the Gronwall boundary case); a large cell or a long horizon make
+``G_3 ell`` large next to ``G_2`` (``K_2`` grows like ``K_1`` times ``e^{beta t}``), and the
+Gronwall case is then the smaller and is kept. Assumptions: exact inertia, the rate exact in
+the world frame, no centre offset inside ``f`` (the centre ball adds outside).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..dynamics import RigidBody
+from ..errors import InvalidInputError
+from .local_bounds import _world_inputs, sample_variations
+from .matrix_norms import largest_singular_value
+
+__all__ = [
+    "ALLOWANCE",
+    "RTOL",
+    "TANGENT_DIRECTIONS",
+    "BoundaryCurvature",
+    "boundary_curvature_miss",
+    "third_variation_bound",
+]
+
+#: Relative tolerance of the variational integration (DOP853).
+RTOL = 1e-8
+
+#: Absolute allowance on the norms of the errors of every computed ``P``, ``X`` (rad per rad,
+#: per rad^2) and of ``R r`` per unit ``|r|``: over 1000 times the error measured at
+#: :data:`RTOL` on the paper's target.
+ALLOWANCE = 1e-5
+
+#: Phases ``2 theta`` of the tangent circle on which ``G_2`` is maximised (step 4).
+TANGENT_DIRECTIONS = 64
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` along the last axis, broadcast (faster than ``np.cross`` on small batches)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+class BoundaryCurvature(NamedTuple):
+    """The boundary miss of step 6 and its parts, per time (m), and the per-sample constants."""
+
+    miss: np.ndarray  # (T,) max_k (G_2,k ell^2 / 2 + G_3,k ell^3 / 3)
+    second_order: np.ndarray  # (T,) max_k G_2,k ell^2 / 2
+    remainder: np.ndarray  # (T,) max_k G_3,k ell^3 / 3
+    curvature: np.ndarray  # (Kb, T) G_2,k, m/rad^2
+    third: np.ndarray  # (Kb, T) G_3,k, m/rad^3
+    arc: float  # ell, rad
+
+
+def third_variation_bound(
+    principal_moments: np.ndarray,
+    omega_max: float,
+    rho: float,
+    times: np.ndarray,
+    first: np.ndarray,
+    second: np.ndarray,
+    momentum_max: float | None = None,
+) -> np.ndarray:
+    """``K_2(t)`` of step 2: ``|d_w d_u (P v)| <= K_2`` on the ball, world-frame rate.
+
+    Parameters
+    ----------
+    principal_moments : ndarray, shape (3,)
+        kg m^2.
+    omega_max : float
+        Bound of the initial world-frame rate's norm, rad/s.
+    rho : float
+        Orientation radius, rad.
+    times : ndarray, shape (T,)
+        Increasing, from 0, s.
+    first, second : ndarray, shape (T,)
+        ``L_1`` and ``K_1`` of :func:`~rgocp.reach.attitude_bounds.variation_bounds` at
+        ``times`` (non-decreasing; the upper sum takes each interval's right end).
+    momentum_max : float, optional
+        A bound of ``|h|`` tighter than ``J_max omega_max``, kg m^2/s.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        rad per rad^3.
+    """
+    times = np.asarray(times, float)
+    c = _constants(principal_moments, omega_max, rho, momentum_max)
+    # L_1 and K_1 at the right end of each interval bound them on it (both non-decreasing).
+    L = np.maximum.accumulate(np.asarray(first, float))[1:]
+    K = np.maximum.accumulate(np.asarray(second, float))[1:]
+    return _upper_sum(times, c, np.exp(rho) / 3.0, _third_forcing(L, K, c))
+
+
+class _Constants(NamedTuple):
+    j_min: float
+    delta_j: float
+    h: float  # bound of |h|, kg m^2/s
+    k_1: float
+    k_3: float
+    beta: float
+
+
+def _constants(moments: np.ndarray, omega_max: float, rho: float, momentum_max: float | None):
+    j_min, j_max = float(np.min(moments)), float(np.max(moments))
+    delta_j = 1.0 / j_min - 1.0 / j_max
+    h = j_max * omega_max if momentum_max is None else min(j_max * omega_max, momentum_max)
+    k_1 = (j_max - j_min) * omega_max
+    return _Constants(j_min, delta_j, h, k_1, (7.0 + np.exp(rho) / 3.0) * k_1, 0.5 * delta_j * h)
+
+
+def _third_forcing(L: np.ndarray, K: np.ndarray, c: _Constants) -> np.ndarray:
+    """``g_3`` of step 2 with ``|P| <= L`` and ``|X| <= K`` (increasing in both)."""
+    dj, h, k_1 = c.delta_j, c.h, c.k_1
+    return (
+        (dj * L * h + k_1 / c.j_min) * K
+        + (dj * K + 2 * dj * L**2) * (h * L + k_1)
+        + dj * L * (k_1 * L + h * K + 2.5 * k_1)
+        + dj * L**2 * k_1
+        + (2.5 * k_1 * L + k_1 * K) / c.j_min
+        + 2.5 * dj * L * k_1
+        + c.k_3 / c.j_min
+    )
+
+
+def _upper_sum(times: np.ndarray, c: _Constants, start: float, g3: np.ndarray) -> np.ndarray:
+    """``(e^rho / 3) e^{beta t} + int e^{beta (t - s)} g_3``, ``g_3`` (..., T - 1) each interval's
+    bound (its right end): shape (..., T)."""
+    dts = np.diff(times)
+    growth = np.exp(c.beta * dts)
+    weight = dts if c.beta == 0.0 else np.expm1(c.beta * dts) / c.beta
+    out = np.empty((*g3.shape[:-1], len(times)))
+    out[..., 0] = value = start
+    for i in range(len(dts)):
+        value = growth[i] * value + g3[..., i] * weight[i]
+        out[..., i + 1] = value
+    return out
+
+
+def _cell_third_variation(
+    c: _Constants,
+    rho: float,
+    times: np.ndarray,
+    ell: float,
+    p_sample: np.ndarray,
+    x_sample: np.ndarray,
+    second: np.ndarray,
+    third: np.ndarray,
+) -> np.ndarray:
+    """Step 2 on the cell of every sample (K, T): ``L``, ``K`` in ``g_3`` from the sample's own
+    computed ``|P_k|``, ``|X_k|`` (``p_sample``, ``x_sample``, (K, T), at the grid times) plus
+    the cell's change, ``ell K_1`` and ``ell K_2``; between grid times ``|P_k| <= e^{beta dt}
+    (|P_k(t_m)| + dt k_1 / J_min)`` and ``|X_k| <= e^{beta dt} (|X_k(t_m)| + dt g)``, ``g`` the
+    forcing of :mod:`~rgocp.reach.attitude_bounds` step 9 at that ``|P_k|`` (its steps 8 and
+    9 along the sample's motion). The smaller of this and ``third`` (global)."""
+    dts = np.diff(times)
+    e = np.exp(c.beta * dts)
+    p_sup = e * (p_sample[:, :-1] + dts * c.k_1 / c.j_min)
+    g = c.delta_j * p_sup * (c.h * p_sup + c.k_1) + (c.k_1 * p_sup + 2.5 * c.k_1) / c.j_min
+    x_sup = e * (x_sample[:, :-1] + dts * g)
+    L = p_sup + ell * second[None, 1:]
+    K = np.minimum(second[None, 1:], x_sup + ell * third[None, 1:])
+    local = _upper_sum(times, c, np.exp(rho) / 3.0, _third_forcing(L, K, c))
+    return np.minimum(third[None], local)
+
+
+def boundary_curvature_miss(
+    body: RigidBody,
+    orientation_center: np.ndarray,
+    tangents: np.ndarray,
+    times: np.ndarray,
+    grasp_point: np.ndarray,
+    *,
+    rho: float,
+    chord: float,
+    jacobian: np.ndarray,
+    second_variation: np.ndarray,
+    third_variation: np.ndarray,
+    hessian: np.ndarray,
+    momentum_max: float | None = None,
+) -> BoundaryCurvature:
+    """The boundary case of step 6 on the boundary samples' computed motions.
+
+    Parameters
+    ----------
+    body : RigidBody
+        World-frame rate, ``omega_radius = 0``.
+    orientation_center : ndarray, shape (3, 3)
+        ``Ro``.
+    tangents : ndarray, shape (Kb, 3)
+        The boundary samples, ``|xi_k| = rho``, rad.
+    times : ndarray, shape (T,)
+        s, from 0.
+    grasp_point : ndarray, shape (3,)
+        Body frame, m.
+    rho : float
+        Orientation radius, rad.
+    chord : float
+        Covering chord of the boundary samples on the sphere, rad.
+    jacobian, second_variation, third_variation : ndarray, shape (T,)
+        ``L_P``, ``K_1``, ``K_2`` on the ball (rad per rad, rad^2, rad^3).
+    hessian : ndarray, shape (T,)
+        ``M_2``, a bound of the bilinear ``|D^2 f|`` on the boundary cells, m/rad^2.
+    momentum_max : float, optional
+        A bound of ``|h|`` over the ball tighter than ``J_max |omega|``, kg m^2/s (the one
+        ``second_variation`` and ``third_variation`` were computed with).
+
+    Returns
+    -------
+    BoundaryCurvature
+    """
+    if body.omega_frame != "world" or body.omega_radius != 0:
+        raise InvalidInputError(
+            "Expected a body with an exact world-frame rate (`omega_frame='world'`, "
+            f"`omega_radius=0`), got {body.omega_frame!r} and {body.omega_radius!r}."
+        )
+    if not 0 < chord < 2 * rho:
+        raise InvalidInputError(f"Expected `chord` in (0, 2 rho), got {chord!r} (rho {rho!r}).")
+    r = np.asarray(grasp_point, float)
+    size = float(np.linalg.norm(r))
+    times = np.asarray(times, float)
+    R0, h, Kmat, P0, X0, DK = _world_inputs(
+        body, orientation_center, tangents, np.zeros((1, 3)), False
+    )
+    var = sample_variations(body.inertia, R0, h, Kmat, P0, X0, DK, times, rtol=RTOL)
+    eps = ALLOWANCE
+    f = var.R @ r  # (K, T, 3)
+    P, X = var.P, var.X  # (K, T, 3, 3), (K, T, 3, 3, 3)
+    p_norm = largest_singular_value(P) + eps
+    x_bil = np.sqrt((largest_singular_value(X) ** 2).sum(-1)) + eps  # over the components
+    bilinear = size * (x_bil + p_norm**2)  # B_k, step 4
+    # The tangent circle at every sample, u = cos(theta) e1 + sin(theta) e2, and
+    # Q(u) = S[u, u] - Df_k x_k / rho^2 = A + B cos(2 theta) + C sin(2 theta) (step 4).
+    unit = tangents / rho
+    helper = np.where(np.abs(unit[:, :1]) < 0.9, np.eye(3)[0], np.eye(3)[1])
+    e1 = np.cross(unit, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(unit, e1)
+    frame = np.stack([e1, e2, unit], axis=-1)[:, None, None]  # (K, 1, 1, 3, 3): columns
+    Pe = (P @ frame[:, :, 0]).swapaxes(-1, -2)  # (K, T, 3 directions, 3)
+    Xe = frame.swapaxes(-1, -2) @ X @ frame  # (K, T, i, 3, 3) in the frame (e1, e2, x_hat)
+    dfe = _cross(Pe, f[:, :, None])  # Df e_j, (K, T, 3, 3)
+    d11 = _cross(Xe[..., 0, 0], f) + _cross(Pe[:, :, 0], dfe[:, :, 0])
+    d22 = _cross(Xe[..., 1, 1], f) + _cross(Pe[:, :, 1], dfe[:, :, 1])
+    d12 = 0.5 * (
+        _cross(Xe[..., 0, 1] + Xe[..., 1, 0], f)
+        + _cross(Pe[:, :, 1], dfe[:, :, 0])
+        + _cross(Pe[:, :, 0], dfe[:, :, 1])
+    )
+    A = 0.5 * (d11 + d22) - dfe[:, :, 2] / rho
+    B, C = 0.5 * (d11 - d22), d12
+    phase = 2 * np.pi * np.arange(TANGENT_DIRECTIONS) / TANGENT_DIRECTIONS
+    cos, sin = np.cos(phase), np.sin(phase)
+    # |Q|^2 at every phase from the six dot products of A, B, C (no (K, T, m, 3) array).
+    aa, bb, cc = (A * A).sum(-1), (B * B).sum(-1), (C * C).sum(-1)
+    ab, ac, bc = (A * B).sum(-1), (A * C).sum(-1), (B * C).sum(-1)
+    square = (
+        (aa + 0.5 * (bb + cc))[..., None]
+        + (2 * ab)[..., None] * cos
+        + (2 * ac)[..., None] * sin
+        + (0.5 * (bb - cc))[..., None] * np.cos(2 * phase)
+        + bc[..., None] * np.sin(2 * phase)
+    )
+    on_grid = np.sqrt(np.maximum(square.max(axis=2), 0.0))
+    # Between grid phases (at most pi / m away): |B dx + C dy| <= sqrt(|B|^2 + |C|^2) |(dx, dy)|.
+    between = np.sqrt(bb + cc) * np.pi / TANGENT_DIRECTIONS
+    # Integration allowance on Q: each computed factor within eps in norm (P, X, f / |r|):
+    # X[u, u] x f and P u x (P u x f) move by |r| eps (1 + |X| + 2 |P| + eps + |P|^2), the
+    # radial term P x_hat x f / rho by |r| eps (1 + |P|) / rho.
+    slack = size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2 + (1.0 + p_norm) / rho)
+    g2 = on_grid + between + slack
+    df_norm = largest_singular_value(dfe.swapaxes(-1, -2)) + size * eps * (1 + p_norm)
+    # The mixed form u -> D^2 f_k[x_hat, u] on the tangent plane (3 x 2, step 5): its norm.
+    mixed = [
+        0.5
+        * (
+            _cross(Xe[..., 2, j] + Xe[..., j, 2], f)
+            + _cross(Pe[:, :, j], dfe[:, :, 2])
+            + _cross(Pe[:, :, 2], dfe[:, :, j])
+        )
+        for j in (0, 1)
+    ]
+    g11, g22 = (mixed[0] ** 2).sum(-1), (mixed[1] ** 2).sum(-1)
+    g12 = (mixed[0] * mixed[1]).sum(-1)
+    radial_tangent = np.sqrt(0.5 * (g11 + g22) + np.sqrt(0.25 * (g11 - g22) ** 2 + g12**2))
+    radial_tangent = radial_tangent + size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2)
+    ell = 2.0 * rho * np.arcsin(chord / (2.0 * rho))
+    # Step 5 on the cell (every point within ell of x_k, the segment in the ball): |P| and |X|
+    # from the sample's values and the next variation's bound, then M_3 and M_2 there.
+    c = _constants(body.principal_moments, float(np.linalg.norm(body.omega)), rho, momentum_max)
+    k_2 = _cell_third_variation(
+        c, rho, times, ell, p_norm, x_bil, second_variation, third_variation
+    )
+    p_cell = np.minimum(jacobian[None], p_norm + ell * second_variation[None])
+    x_cell = np.minimum(second_variation[None], x_bil + ell * k_2)
+    m3 = size * (k_2 + 3 * x_cell * p_cell + p_cell**3)
+    m2 = np.minimum(hessian[None], bilinear + ell * m3)
+    g3 = m3 + (2 * radial_tangent + 2 * bilinear * ell / rho + m2) / rho + df_norm / rho**2
+    exact = g2 * ell**2 / 2.0
+    rest = g3 * ell**3 / 3.0
+    total = exact + rest
+    worst = np.argmax(total, axis=0)
+    pick = np.arange(len(times))
+    return BoundaryCurvature(
+        total[worst, pick], exact.max(axis=0), rest.max(axis=0), g2, g3, float(ell)
+    )

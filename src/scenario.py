@@ -68,7 +68,9 @@ PAPER: dict[str, Any] = {
         "omega_cover": "auto",
         # The lifted set's second-order terms that follow computed motions where Gronwall's
         # pad is large (rgocp.reach.lifted.lifted_tube): "auto" tries them (seconds
-        # per tube on fast world-frame tumbles), "gronwall" keeps Gronwall's (milliseconds).
+        # per tube on fast world-frame tumbles), "curvature" also the boundary samples' exact
+        # curvature where it is small (the paper: pad 8.4 -> 5.2 mm, reach 20 -> 200 ms),
+        # "gronwall" keeps Gronwall's (milliseconds).
         "orientation_term": "auto",
         "rate_term": "auto",
         "enclosure": "lifted",
@@ -174,7 +176,7 @@ _CHOICES = {
     ("target", "enclosure"): ("lifted", "prism", "polytope"),
     ("target", "pad_order"): ("second", "first"),
     ("target", "sensitivities"): (False, True),
-    ("target", "orientation_term"): ("auto", "gronwall"),
+    ("target", "orientation_term"): ("auto", "curvature", "gronwall"),
     ("target", "rate_term"): ("auto", "gronwall"),
     ("target", "ball_center"): ("karcher", "minimax"),
     ("chaser", "model"): ("double_integrator", "hcw", "drag"),
@@ -548,7 +550,10 @@ _NOTES = {
     "target.inertia_tolerance": "relative half-width of each principal moment's box",
     "target.inertia_grid": "grid inertias per principal moment certifying the box",
     "target.omega_cover": "rate-ball cover: [shells, points on the outer shell], or auto",
-    "target.orientation_term": "exact world rate: auto (a body-rate grid if tighter) or gronwall",
+    "target.orientation_term": (
+        "exact world rate: auto (local bounds where gronwall's pad is large), curvature (also "
+        "the boundary samples' exact curvature where it is small) or gronwall"
+    ),
     "target.rate_term": "world rate ball: auto (second-order pad if tighter) or gronwall",
     "chaser.mass": "kg",
     "chaser.mean_motion": "orbit rate for model = hcw, rad/s",

@@ -138,11 +138,13 @@ def test_the_remainder_shrinks_like_the_cube_of_the_arc():
     assert np.all((ratio >= 8) & (ratio < 9)), ratio
 
 
-def test_the_paper_target_takes_the_curved_boundary_case_where_it_is_smaller():
+def test_the_paper_target_takes_the_curved_boundary_case_where_it_is_smaller_if_asked():
     body = _paper_body()
     ball = GeodesicBall(np.eye(3), RHO)
     times = np.arange(0.0, 31.0, 3.0)
-    auto = lifted_tube(body, ball, times, GRASP, samples=250, bound="gronwall")
+    auto = lifted_tube(
+        body, ball, times, GRASP, samples=250, bound="gronwall", orientation_term="curvature"
+    )
     gronwall = lifted_tube(
         body, ball, times, GRASP, samples=250, bound="gronwall", orientation_term="gronwall"
     )
@@ -179,7 +181,7 @@ def test_paper_tube_holds_dense_realisations_and_each_cells_claim():
     body = _paper_body()
     ball = GeodesicBall(np.eye(3), RHO)
     times = np.arange(0.0, 31.0, 1.0)
-    tube = lifted_tube(body, ball, times, GRASP, samples=250)
+    tube = lifted_tube(body, ball, times, GRASP, samples=250, orientation_term="curvature")
     assert tube.orientation_bound == "boundary_curvature"
     points = grasp_realisations(body, ball, GRASP, 10_000, 5, times)
     miss = support_miss(tube, points)

@@ -305,8 +305,9 @@ def _turning_vector(v0, c):
 
 
 def test_a_small_gronwall_pad_skips_the_grid_and_the_option_is_checked(monkeypatch):
-    # The paper's target: Gronwall's pad within GRONWALL_ENOUGH of |r|, the grid not tried
-    # (the boundary case of boundary_curvature, which is, lowers the pad).
+    # The paper's target: Gronwall's pad within GRONWALL_ENOUGH of |r|, neither the grid nor
+    # boundary_curvature tried under "auto"; "curvature" tries the latter only (and it lowers
+    # the pad).
     import rgocp.reach.lifted as lifted
 
     def no_grid(*_args, **_kwargs):
@@ -316,7 +317,12 @@ def test_a_small_gronwall_pad_skips_the_grid_and_the_option_is_checked(monkeypat
     body = RigidBody(np.diag(INERTIA), [0.0, 0.0698, 0.0], omega_frame="world")
     ball, times = GeodesicBall(np.eye(3), 0.17), np.arange(0.0, 31.0, 1.0)
     tube = lifted_tube(body, ball, times, GRASP, samples=250, bound="gronwall")
-    assert tube.orientation_bound == "boundary_curvature"
+    assert tube.orientation_bound == "gronwall"
     assert np.all(tube.pad <= GRONWALL_ENOUGH * 1.0)
+    curved = lifted_tube(
+        body, ball, times, GRASP, samples=250, bound="gronwall", orientation_term="curvature"
+    )
+    assert curved.orientation_bound == "boundary_curvature"
+    assert curved.pad[-1] < tube.pad[-1]
     with pytest.raises(InvalidInputError, match="`orientation_term`"):
         lifted_tube(body, ball, times, GRASP, samples=50, orientation_term="grid")

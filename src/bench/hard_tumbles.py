@@ -74,6 +74,9 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "paper, 40 vertices": ({"vertices": 40}, {}),
     # The Gronwall bound with the samples' computed Jacobians (L_f from |Df_k|, not |r| L_1).
     "paper, sensitivities": ({"sensitivities": True}, {}),
+    # The boundary case from the boundary samples' exact curvature (rgocp.reach
+    # .boundary_curvature), which "auto" skips where Gronwall's pad is small (as here).
+    "paper, curvature": ({"orientation_term": "curvature"}, {}),
     "world, rho 0.35": ({"orientation_radius": 0.35}, {}),
     "world, rho 0.5 (1 N)": ({"orientation_radius": 0.5}, _WIDE),
     "body, rate radius 0.005": ({"omega_frame": "body", "omega_radius": 0.005}, {}),

@@ -424,7 +424,7 @@ def lifted_tube(
     inertia_tolerance: float | Sequence[float] = 0.0,
     inertia_grid: int = 3,
     rate_term: Literal["auto", "gronwall"] = "auto",
-    orientation_term: Literal["auto", "gronwall"] = "auto",
+    orientation_term: Literal["auto", "curvature", "gronwall"] = "auto",
     _inertia_cell: tuple[np.ndarray, ...] | None = None,
     _nominal_times: object = None,
     _cap_bounds: CapBounds | None = None,
@@ -553,7 +553,7 @@ def lifted_tube(
         :data:`GRONWALL_ENOUGH` of ``|r|`` and takes the smaller term at each time;
         ``"gronwall"`` keeps ``|r| L_omega delta_omega`` (a tube in tens of milliseconds where
         the world-frame pad costs about a second: the online re-plans' budget).
-    orientation_term : {"auto", "gronwall"}, optional
+    orientation_term : {"auto", "curvature", "gronwall"}, optional
         The constants of step 3 with a world-frame rate known exactly (``omega_radius = 0``)
         on the Gronwall route: ``"auto"`` also computes those of
         :mod:`~rgocp.reach.world_orientation` (the computed motions of a grid over the body
@@ -562,12 +562,15 @@ def lifted_tube(
         :data:`CAP_MAX_SWEEP` divided by the orientation radius), and takes
         the smaller of each at each time (:attr:`LiftedTube.orientation_bound` says whether
         they lowered the pad at the last time; where rank two is still not certified the
-        interior is re-covered densely, step 3); and, where the boundary case of step 5 is
-        the larger at the last time, the boundary case of
-        :mod:`~rgocp.reach.boundary_curvature` (the exact second-order term along every
-        boundary sample's motion, a few hundred ms at 250 samples), taken where smaller;
-        ``"gronwall"`` keeps Gronwall's alone (the online re-plans' budget: the grid costs
-        seconds to a minute; see BENCHMARKS.md).
+        interior is re-covered densely, step 3); and, where the Gronwall pad exceeds
+        :data:`GRONWALL_ENOUGH` of ``|r|`` and the boundary case of step 5 is the larger at
+        the last time, the boundary case of :mod:`~rgocp.reach.boundary_curvature` (the
+        exact second-order term along every boundary sample's motion, about 0.2 s of CPU at
+        250 samples), taken where smaller; ``"curvature"`` as ``"auto"`` but that boundary
+        case also where Gronwall's pad is within :data:`GRONWALL_ENOUGH` (the paper's
+        target: pad 8.42 -> 5.16 mm, ``R_delta`` 1.2 % smaller, the reach about ten times
+        longer, BENCHMARKS.md); ``"gronwall"`` keeps Gronwall's alone (the online re-plans'
+        budget: the grid costs seconds to a minute).
     _inertia_cell : tuple of ndarray, optional
         Internal (the inertia box's Gronwall tubes): principal axes (3, 3) and ``body``'s cell
         ``(lower, upper)`` of principal moments along those axes (``body``'s moments are the
@@ -641,7 +644,7 @@ def lifted_tube(
             f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
         )
     as_choice(rate_term, "rate_term", ("auto", "gronwall"))
-    as_choice(orientation_term, "orientation_term", ("auto", "gronwall"))
+    as_choice(orientation_term, "orientation_term", ("auto", "curvature", "gronwall"))
     as_choice(bound, "bound", ("auto", "gronwall", "closed_form", "local"))
     axisymmetric = symmetry(body) is not None
     if bound == "closed_form" and not axisymmetric:
@@ -919,7 +922,7 @@ def lifted_tube(
         and body.omega_radius == 0
         and np.any(body.omega)
         and _inertia_cell is None
-        and orientation_term == "auto"
+        and orientation_term != "gronwall"
         and float(np.linalg.norm(body.omega)) * float(times[-1]) <= CAP_MAX_TURN
         and float(np.linalg.norm(body.omega)) * float(times[-1]) * rho <= CAP_MAX_SWEEP
         and not np.all(gronwall_pad <= GRONWALL_ENOUGH * size)
@@ -970,9 +973,12 @@ def lifted_tube(
         body.omega_frame == "world"
         and body.omega_radius == 0
         and _inertia_cell is None
-        and orientation_term == "auto"
         and order == "second"
         and boundary_miss[-1] > interior_miss[-1]
+        and (
+            orientation_term == "curvature"
+            or (orientation_term == "auto" and not np.all(gronwall_pad <= GRONWALL_ENOUGH * size))
+        )
     ):
         # Step 5 from the exact second-order term along every boundary sample's motion
         # (boundary_curvature): the gradient and Hessian terms as one computed vector, only

@@ -9,6 +9,7 @@ small constant caught), and the paper's tube against dense realisations at every
 import numpy as np
 import pytest
 from reference import grasp_realisations, propagate_attitude, support_miss
+from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
@@ -187,6 +188,21 @@ def test_paper_tube_holds_dense_realisations_and_each_cells_claim():
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
     assert miss[-1] > tube.pad[-1] / 3  # a pad three times too small is caught
+    # The deepest holes between the boundary samples (the circumcentres of their spherical
+    # Delaunay triangles, where an independent search found the worst points): inside too,
+    # and where the curved boundary case decides the pad, half that pad is caught there.
+    cover = sphere_cover(250)[0]
+    at_start = _grasps(RHO * cover, times[:2])[:, 0]
+    assert np.abs(at_start[:, None] - tube.points[None, :, 0]).max(-1).min(1).max() < 1e-9
+    triangles = cover[ConvexHull(cover).simplices]
+    centres = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    centres *= np.sign(np.sum(centres * triangles[:, 0], axis=1))[:, None]
+    centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+    holes = support_miss(tube, _grasps(RHO * centres, times))
+    assert np.all(holes <= tube.pad), (holes, tube.pad)
+    curved = tube.boundary_miss > tube.interior_miss
+    assert curved.sum() >= 5
+    assert np.all(holes[curved] > tube.pad[curved] / 2), (holes / tube.pad)[curved]
 
     # The per-cell claim at three times, on 3000 points of the sphere.
     rng = np.random.default_rng(6)

@@ -391,6 +391,62 @@ def test_the_gronwall_gain_takes_the_fastest_rate_of_the_ball():
     assert np.all(tube.second_variation >= k_1 * (1 - 1e-12))
 
 
+def test_the_gronwall_pad_is_assembled_as_derived():
+    """Steps 2, 3 and 5 to 8 of the derivation written out from the tube's own constants.
+
+    No realisation can tell a pad a few per cent too small from the derived one here (the
+    pad is about 6 times the bare hull's miss, see the gain test above), so this pins the
+    formulas: with ``sensitivities=False`` the derivative bounds are the global ones
+    (``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_1 + L_P L_f``), the misses and pads follow
+    from them, and the total adds the rate term ``|r| L_omega delta_omega`` (``L_omega`` at the
+    fastest rate of the ball), ``|r| eps_num`` and the centre ball."""
+    from rgocp.reach.attitude_bounds import drift_gains
+    from rgocp.reach.target import INTEGRATION_ALLOWANCE
+
+    radius, rho, centre = 0.003, 0.17, 0.01
+    grasp = np.array([1.0, 0.5, 0.0])  # |r| != 1, so every |r| factor counts
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world", omega_radius=radius)
+    times = TIMES[::10]
+    tube = lifted_tube(
+        body, GeodesicBall(np.eye(3), rho), times, grasp, center_radius=centre, samples=40,
+        omega_cover=(1, 8), bound="gronwall", rate_term="gronwall",
+    )  # fmt: skip
+    size = np.linalg.norm(grasp)
+    k_1, l_p, delta, chord = (
+        tube.second_variation, tube.jacobian_bound, tube.covering_radius, tube.boundary_chord,
+    )  # fmt: skip
+    # Step 3's K_1 and L_1 take |h| <= the samples' largest momentum + (J_max - J_min)
+    # omega_max delta_B + J_max delta_omega: at least the nominal sample's (R0 = I, body rate
+    # omega), at most J_max omega_max (variation_bounds' own cap). Both grow with |h|.
+    fastest = np.linalg.norm(OMEGA) + radius
+    spread = (INERTIA.max() - INERTIA.min()) * fastest * delta
+    least = np.linalg.norm(INERTIA * OMEGA) + spread + INERTIA.max() * tube.omega_cover_radius
+    (l_lo, k_lo), (l_hi, k_hi) = (variation_bounds(INERTIA, fastest, times, "world", h)
+                                  for h in (least, None))  # fmt: skip
+    assert np.all(l_lo[1:] < l_hi[1:])
+    assert np.all((l_lo * (1 - 1e-12) <= l_p) & (l_p <= l_hi * (1 + 1e-12)))
+    assert np.all((k_lo * (1 - 1e-12) <= k_1) & (k_1 <= k_hi * (1 + 1e-12)))
+    np.testing.assert_allclose(tube.lipschitz, size * l_p, rtol=1e-12)
+    np.testing.assert_allclose(tube.hessian, size * k_1 + l_p * size * l_p, rtol=1e-12)
+    boundary = (size * l_p / rho + tube.hessian) * chord**2 / 2
+    np.testing.assert_allclose(tube.boundary_miss, boundary, rtol=1e-12)
+    interior = np.where(
+        tube.rank_two, size * (l_p * delta) ** 2 / 2, size * (k_1 + l_p**2) * delta**2 / 2
+    )
+    np.testing.assert_allclose(tube.interior_miss, interior, rtol=1e-12)
+    np.testing.assert_allclose(tube.pad_second, np.maximum(boundary, interior), rtol=1e-12)
+    np.testing.assert_allclose(tube.pad_first, size * l_p * delta, rtol=1e-12)
+    _, gain = drift_gains(INERTIA, np.linalg.norm(OMEGA) + radius, times, "world")
+    np.testing.assert_allclose(tube.rate_pad, size * gain * tube.omega_cover_radius, rtol=1e-12)
+    assert np.all(tube.rate_pad[1:] > 0)
+    orientation = np.minimum(tube.pad_first, tube.pad_second)
+    total = orientation + tube.rate_pad + size * INTEGRATION_ALLOWANCE + centre
+    np.testing.assert_allclose(tube.pad, total, rtol=1e-12)
+    second = tube.pad_second <= tube.pad_first
+    assert tube.pad_order == tuple("second" if s else "first" for s in second)
+    assert np.all(tube.pad_first != tube.pad_second)  # the minimum above picks one
+
+
 @pytest.mark.parametrize("frame", ["body", "world"])
 def test_sample_grasps_are_the_pairs_motions(frame):
     # The body-frame product cover composes R0 (Phi r) over all pairs at once; every pair's

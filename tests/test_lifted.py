@@ -447,6 +447,30 @@ def test_the_gronwall_pad_is_assembled_as_derived():
     assert np.all(tube.pad_first != tube.pad_second)  # the minimum above picks one
 
 
+def test_the_inertia_box_pad_adds_the_cell_drift():
+    """Move b of the inertia box (lifted_tube's docstring) written out on one cell: the pad is
+    the Gronwall pad at the cell's extreme moments (step 2's ``L_omega`` from the smallest
+    lower and the largest upper moment) plus the cell drift. The realisation test of the box
+    is slow; here the drift's sign and its place in the total are pinned."""
+    from rgocp.reach.attitude_bounds import drift_gains
+    from rgocp.reach.target import INTEGRATION_ALLOWANCE
+
+    radius, tolerance, centre = 0.003, 0.02, 0.01
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world", omega_radius=radius)
+    times = TIMES[::10]
+    tube = lifted_tube(
+        body, GeodesicBall(np.eye(3), 0.17), times, GRASP, center_radius=centre, samples=30,
+        omega_cover=(1, 8), inertia_tolerance=tolerance, inertia_grid=1,
+    )  # fmt: skip
+    assert tube.inertia_grid == 1 and np.all(tube.inertia_pad[1:] > 0)
+    extremes = np.array([INERTIA.min() * (1 - tolerance), INERTIA.max() * (1 + tolerance)])
+    _, gain = drift_gains(extremes, np.linalg.norm(OMEGA) + radius, times, "world")
+    np.testing.assert_allclose(tube.rate_pad, gain * tube.omega_cover_radius, rtol=1e-12)
+    orientation = np.minimum(tube.pad_first, tube.pad_second)
+    total = orientation + tube.rate_pad + tube.inertia_pad + INTEGRATION_ALLOWANCE + centre
+    np.testing.assert_allclose(tube.pad, total, rtol=1e-12)
+
+
 @pytest.mark.parametrize("frame", ["body", "world"])
 def test_sample_grasps_are_the_pairs_motions(frame):
     # The body-frame product cover composes R0 (Phi r) over all pairs at once; every pair's

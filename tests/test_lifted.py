@@ -416,13 +416,20 @@ def test_the_gronwall_pad_is_assembled_as_derived():
         tube.second_variation, tube.jacobian_bound, tube.covering_radius, tube.boundary_chord,
     )  # fmt: skip
     # Step 3's K_1 and L_1 take |h| <= the samples' largest momentum + (J_max - J_min)
-    # omega_max delta_B + J_max delta_omega: at least the nominal sample's (R0 = I, body rate
-    # omega), at most J_max omega_max (variation_bounds' own cap). Both grow with |h|.
+    # omega_max delta_B + J_max delta_omega. The samples' momenta |J R0^T (omega + d)|: at
+    # least the nominal sample's |J omega| (R0 = I, d = 0); at most |omega| sqrt(J_y^2 cos^2 rho
+    # + J_max^2 sin^2 rho) + J_max |d| (omega is along y, and R0^T e_y is within rho of e_y).
+    # Both K_1 and L_1 grow with |h|, and the upper end stays below variation_bounds' own cap
+    # J_max omega_max, so a momentum bound dropped or inflated is seen.
     fastest = np.linalg.norm(OMEGA) + radius
-    spread = (INERTIA.max() - INERTIA.min()) * fastest * delta
-    least = np.linalg.norm(INERTIA * OMEGA) + spread + INERTIA.max() * tube.omega_cover_radius
+    terms = (INERTIA.max() - INERTIA.min()) * fastest * delta
+    terms += INERTIA.max() * tube.omega_cover_radius
+    tilted = np.hypot(INERTIA[1] * np.cos(rho), INERTIA.max() * np.sin(rho))
+    least = np.linalg.norm(INERTIA * OMEGA) + terms
+    most = np.linalg.norm(OMEGA) * tilted + INERTIA.max() * radius + terms
+    assert most < INERTIA.max() * fastest
     (l_lo, k_lo), (l_hi, k_hi) = (variation_bounds(INERTIA, fastest, times, "world", h)
-                                  for h in (least, None))  # fmt: skip
+                                  for h in (least, most))  # fmt: skip
     assert np.all(l_lo[1:] < l_hi[1:])
     assert np.all((l_lo * (1 - 1e-12) <= l_p) & (l_p <= l_hi * (1 + 1e-12)))
     assert np.all((k_lo * (1 - 1e-12) <= k_1) & (k_1 <= k_hi * (1 + 1e-12)))

@@ -454,6 +454,42 @@ def test_the_gronwall_pad_is_assembled_as_derived():
     assert np.all(tube.pad_first != tube.pad_second)  # the minimum above picks one
 
 
+def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
+    """Step 3 with the computed Jacobians, on the boundary segments: ``L_P`` there is at least
+    ``max_k |P_k| + K_1 c_b`` over the boundary samples (``|P|`` may grow by ``K_1`` per unit
+    length along a segment of length ``c_b``). ``|P_k|`` from central differences of our own
+    solve_ivp motions at the boundary samples (``rho`` times the sphere cover's points); the
+    tube's ``L_P`` on the boundary is read back from ``H = |r| K_1 + L_P L_f`` (world frame)."""
+    from rgocp.geometry.covers import sphere_cover
+
+    rho, samples = 0.17, 12
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    times = TIMES[::10]
+    tube = lifted_tube(
+        body, GeodesicBall(np.eye(3), rho), times, GRASP, samples=samples, sensitivities=True,
+        bound="gronwall", orientation_term="gronwall",
+    )  # fmt: skip
+    xi = rho * sphere_cover(samples)[0]
+    h, jacobians = 1e-5, []
+    for a in range(3):
+        moved = [Rotation.from_rotvec(xi + s * h * np.eye(3)[a]).as_matrix() for s in (1, -1)]
+        Rp, Rm = (propagate_attitude(INERTIA, X, np.einsum("kji,j->ki", X, OMEGA), times,
+                                     rtol=1e-13, atol=1e-15)[0] for X in moved)  # fmt: skip
+        turn = Rotation.from_matrix((Rp @ np.swapaxes(Rm, -1, -2)).reshape(-1, 3, 3))
+        jacobians.append(turn.as_rotvec().reshape(samples, len(times), 3) / (2 * h))
+    P = np.stack(jacobians, -1)  # (samples, T, 3, 3), spatial: columns P e_a
+    p_max = np.linalg.norm(P, 2, axis=(-2, -1)).max(axis=0)
+    size = np.linalg.norm(GRASP)
+    boundary_lp = (tube.hessian - size * tube.second_variation) / tube.lipschitz
+    wanted = p_max + tube.second_variation * tube.boundary_chord
+    # L_P on the boundary is at most the whole ball's L_P (tube.jacobian_bound), and at least
+    # the samples' bound wherever that is the smaller (t = 10, 20 s here, by 1e-3; there a
+    # K_1 c_b term lost or subtracted, 0.2 to 0.8 of L_P, is seen; measured L_P - wanted <=
+    # 3e-6, the allowance and the differences' error).
+    assert np.any(wanted[1:] < tube.jacobian_bound[1:])
+    assert np.all(boundary_lp >= np.minimum(wanted, tube.jacobian_bound) - 1e-6)
+
+
 def test_the_inertia_box_pad_adds_the_cell_drift():
     """Move b of the inertia box (lifted_tube's docstring) written out on one cell: the pad is
     the Gronwall pad at the cell's extreme moments (step 2's ``L_omega`` from the smallest

@@ -462,7 +462,7 @@ def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
     tube's ``L_P`` on the boundary is read back from ``H = |r| K_1 + L_P L_f`` (world frame)."""
     from rgocp.geometry.covers import sphere_cover
 
-    rho, samples = 0.17, 12
+    rho, samples = 0.17, 60
     body = RigidBody(INERTIA, OMEGA, omega_frame="world")
     times = TIMES[::10]
     tube = lifted_tube(
@@ -488,6 +488,20 @@ def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
     # 3e-6, the allowance and the differences' error).
     assert np.any(wanted[1:] < tube.jacobian_bound[1:])
     assert np.all(boundary_lp >= np.minimum(wanted, tube.jacobian_bound) - 1e-6)
+    # L_f from L_f <= max_k |Df_k| + c_b (|r| K_1 + L_P L_f), Df_k v = (P_k v) x (R_k r).
+    R = propagate_attitude(INERTIA, Rotation.from_rotvec(xi).as_matrix(),
+                           np.einsum("kji,j->ki", Rotation.from_rotvec(xi).as_matrix(), OMEGA),
+                           times, rtol=1e-13, atol=1e-15)[0]  # fmt: skip
+    grasp = R @ GRASP  # (samples, T, 3)
+    hat = np.cross(grasp[..., None, :], np.eye(3), axis=-1)  # rows e_i x p: hat(p)^T
+    df_max = np.linalg.norm(hat @ P, 2, axis=(-2, -1)).max(axis=0)
+    chord = tube.boundary_chord
+    solved = (df_max + size * tube.second_variation * chord) / (1 - boundary_lp * chord)
+    lf = np.where(
+        boundary_lp * chord < 1, np.minimum(size * boundary_lp, solved), size * boundary_lp
+    )
+    assert np.any(solved[1:] < size * boundary_lp[1:])  # the solved bound is the one taken
+    assert np.all(tube.lipschitz >= lf - 1e-6)
 
 
 def test_the_inertia_box_pad_adds_the_cell_drift():

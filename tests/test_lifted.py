@@ -483,9 +483,9 @@ def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
     boundary_lp = (tube.hessian - size * tube.second_variation) / tube.lipschitz
     wanted = p_max + tube.second_variation * tube.boundary_chord
     # L_P on the boundary is at most the whole ball's L_P (tube.jacobian_bound), and at least
-    # the samples' bound wherever that is the smaller (t = 10, 20 s here, by 1e-3; there a
-    # K_1 c_b term lost or subtracted, 0.2 to 0.8 of L_P, is seen; measured L_P - wanted <=
-    # 3e-6, the allowance and the differences' error).
+    # the samples' bound wherever that is the smaller (t = 10, 20 and 30 s here, by 0.05 to
+    # 0.14; there a K_1 c_b term subtracted, 0.17 to 0.34 of L_P, is seen; measured L_P -
+    # wanted <= 2.6e-6, the allowance and the differences' error).
     assert np.any(wanted[1:] < tube.jacobian_bound[1:])
     assert np.all(boundary_lp >= np.minimum(wanted, tube.jacobian_bound) - 1e-6)
     # L_f from L_f <= max_k |Df_k| + c_b (|r| K_1 + L_P L_f), Df_k v = (P_k v) x (R_k r).

@@ -394,12 +394,13 @@ def test_the_gronwall_gain_takes_the_fastest_rate_of_the_ball():
 def test_the_gronwall_pad_is_assembled_as_derived():
     """Steps 2, 3 and 5 to 8 of the derivation written out from the tube's own constants.
 
-    No realisation can tell a pad a few per cent too small from the derived one here (the
-    pad is about 6 times the bare hull's miss, see the gain test above), so this pins the
-    formulas: with ``sensitivities=False`` the derivative bounds are the global ones
-    (``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_1 + L_P L_f``), the misses and pads follow
-    from them, and the total adds the rate term ``|r| L_omega delta_omega`` (``L_omega`` at the
-    fastest rate of the ball), ``|r| eps_num`` and the centre ball."""
+    No realisation test can tell a pad a few per cent too small from the derived one (the
+    first session's mutant 468 in docs/mutation.md: 3 % smaller, against a pad 6 times the
+    measured miss), so this pins the formulas: with ``sensitivities=False`` the derivative
+    bounds are the global ones (``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_1 + L_P L_f``),
+    the misses and pads follow from them, and the total adds the rate term
+    ``|r| L_omega delta_omega`` (``L_omega`` at the fastest rate of the ball), ``|r| eps_num``
+    and the centre ball."""
     from rgocp.reach.attitude_bounds import drift_gains
     from rgocp.reach.target import INTEGRATION_ALLOWANCE
 

@@ -396,6 +396,144 @@ def test_the_gronwall_gain_takes_the_fastest_rate_of_the_ball():
     assert np.all(tube.second_variation >= k_1 * (1 - 1e-12))
 
 
+def test_the_gronwall_pad_is_assembled_as_derived():
+    """Steps 2, 3 and 5 to 8 of the derivation written out from the tube's own constants.
+
+    No realisation test can tell a pad a few per cent too small from the derived one (the
+    first session's mutant 468 in docs/mutation.md: 3 % smaller, against a pad 6 times the
+    measured miss), so this pins the formulas: with ``sensitivities=False`` the derivative
+    bounds are the global ones (``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_1 + L_P L_f``),
+    the misses and pads follow from them, and the total adds the rate term
+    ``|r| L_omega delta_omega`` (``L_omega`` at the fastest rate of the ball), ``|r| eps_num``
+    and the centre ball."""
+    from rgocp.reach.attitude_bounds import drift_gains
+    from rgocp.reach.target import INTEGRATION_ALLOWANCE
+
+    radius, rho, centre = 0.003, 0.17, 0.01
+    grasp = np.array([1.0, 0.5, 0.0])  # |r| != 1, so every |r| factor counts
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world", omega_radius=radius)
+    times = TIMES[::10]
+    tube = lifted_tube(
+        body, GeodesicBall(np.eye(3), rho), times, grasp, center_radius=centre, samples=40,
+        omega_cover=(1, 8), bound="gronwall", rate_term="gronwall",
+    )  # fmt: skip
+    size = np.linalg.norm(grasp)
+    k_1, l_p, delta, chord = (
+        tube.second_variation, tube.jacobian_bound, tube.covering_radius, tube.boundary_chord,
+    )  # fmt: skip
+    # Step 3's K_1 and L_1 take |h| <= the samples' largest momentum + (J_max - J_min)
+    # omega_max delta_B + J_max delta_omega. The samples' momenta |J R0^T (omega + d)|: at
+    # least the nominal sample's |J omega| (R0 = I, d = 0); at most |omega| sqrt(J_y^2 cos^2 rho
+    # + J_max^2 sin^2 rho) + J_max |d| (omega is along y, and R0^T e_y is within rho of e_y).
+    # Both K_1 and L_1 grow with |h|, and the upper end stays below variation_bounds' own cap
+    # J_max omega_max, so a momentum bound dropped or inflated is seen.
+    fastest = np.linalg.norm(OMEGA) + radius
+    terms = (INERTIA.max() - INERTIA.min()) * fastest * delta
+    terms += INERTIA.max() * tube.omega_cover_radius
+    tilted = np.hypot(INERTIA[1] * np.cos(rho), INERTIA.max() * np.sin(rho))
+    least = np.linalg.norm(INERTIA * OMEGA) + terms
+    most = np.linalg.norm(OMEGA) * tilted + INERTIA.max() * radius + terms
+    assert most < INERTIA.max() * fastest
+    (l_lo, k_lo), (l_hi, k_hi) = (variation_bounds(INERTIA, fastest, times, "world", h)
+                                  for h in (least, most))  # fmt: skip
+    assert np.all(l_lo[1:] < l_hi[1:])
+    assert np.all((l_lo * (1 - 1e-12) <= l_p) & (l_p <= l_hi * (1 + 1e-12)))
+    assert np.all((k_lo * (1 - 1e-12) <= k_1) & (k_1 <= k_hi * (1 + 1e-12)))
+    np.testing.assert_allclose(tube.lipschitz, size * l_p, rtol=1e-12)
+    np.testing.assert_allclose(tube.hessian, size * k_1 + l_p * size * l_p, rtol=1e-12)
+    boundary = (size * l_p / rho + tube.hessian) * chord**2 / 2
+    np.testing.assert_allclose(tube.boundary_miss, boundary, rtol=1e-12)
+    interior = np.where(
+        tube.rank_two, size * (l_p * delta) ** 2 / 2, size * (k_1 + l_p**2) * delta**2 / 2
+    )
+    np.testing.assert_allclose(tube.interior_miss, interior, rtol=1e-12)
+    np.testing.assert_allclose(tube.pad_second, np.maximum(boundary, interior), rtol=1e-12)
+    np.testing.assert_allclose(tube.pad_first, size * l_p * delta, rtol=1e-12)
+    _, gain = drift_gains(INERTIA, np.linalg.norm(OMEGA) + radius, times, "world")
+    np.testing.assert_allclose(tube.rate_pad, size * gain * tube.omega_cover_radius, rtol=1e-12)
+    assert np.all(tube.rate_pad[1:] > 0)
+    orientation = np.minimum(tube.pad_first, tube.pad_second)
+    total = orientation + tube.rate_pad + size * INTEGRATION_ALLOWANCE + centre
+    np.testing.assert_allclose(tube.pad, total, rtol=1e-12)
+    second = tube.pad_second <= tube.pad_first
+    assert tube.pad_order == tuple("second" if s else "first" for s in second)
+    assert np.all(tube.pad_first != tube.pad_second)  # the minimum above picks one
+
+
+def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
+    """Step 3 with the computed Jacobians, on the boundary segments: ``L_P`` there is at least
+    ``max_k |P_k| + K_1 c_b`` over the boundary samples (``|P|`` may grow by ``K_1`` per unit
+    length along a segment of length ``c_b``). ``|P_k|`` from central differences of our own
+    solve_ivp motions at the boundary samples (``rho`` times the sphere cover's points); the
+    tube's ``L_P`` on the boundary is read back from ``H = |r| K_1 + L_P L_f`` (world frame)."""
+    from rgocp.geometry.covers import sphere_cover
+
+    rho, samples = 0.17, 60
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    times = TIMES[::10]
+    tube = lifted_tube(
+        body, GeodesicBall(np.eye(3), rho), times, GRASP, samples=samples, sensitivities=True,
+        bound="gronwall", orientation_term="gronwall",
+    )  # fmt: skip
+    xi = rho * sphere_cover(samples)[0]
+    h, jacobians = 1e-5, []
+    for a in range(3):
+        moved = [Rotation.from_rotvec(xi + s * h * np.eye(3)[a]).as_matrix() for s in (1, -1)]
+        Rp, Rm = (propagate_attitude(INERTIA, X, np.einsum("kji,j->ki", X, OMEGA), times,
+                                     rtol=1e-13, atol=1e-15)[0] for X in moved)  # fmt: skip
+        turn = Rotation.from_matrix((Rp @ np.swapaxes(Rm, -1, -2)).reshape(-1, 3, 3))
+        jacobians.append(turn.as_rotvec().reshape(samples, len(times), 3) / (2 * h))
+    P = np.stack(jacobians, -1)  # (samples, T, 3, 3), spatial: columns P e_a
+    p_max = np.linalg.norm(P, 2, axis=(-2, -1)).max(axis=0)
+    size = np.linalg.norm(GRASP)
+    boundary_lp = (tube.hessian - size * tube.second_variation) / tube.lipschitz
+    wanted = p_max + tube.second_variation * tube.boundary_chord
+    # L_P on the boundary is at most the whole ball's L_P (tube.jacobian_bound), and at least
+    # the samples' bound wherever that is the smaller (t = 10, 20 and 30 s here, by 0.05 to
+    # 0.14; there a K_1 c_b term subtracted, 0.17 to 0.34 of L_P, is seen; measured L_P -
+    # wanted <= 2.6e-6, the allowance and the differences' error).
+    assert np.any(wanted[1:] < tube.jacobian_bound[1:])
+    assert np.all(boundary_lp >= np.minimum(wanted, tube.jacobian_bound) - 1e-6)
+    # L_f from L_f <= max_k |Df_k| + c_b (|r| K_1 + L_P L_f), Df_k v = (P_k v) x (R_k r).
+    R = propagate_attitude(INERTIA, Rotation.from_rotvec(xi).as_matrix(),
+                           np.einsum("kji,j->ki", Rotation.from_rotvec(xi).as_matrix(), OMEGA),
+                           times, rtol=1e-13, atol=1e-15)[0]  # fmt: skip
+    grasp = R @ GRASP  # (samples, T, 3)
+    hat = np.cross(grasp[..., None, :], np.eye(3), axis=-1)  # rows e_i x p: hat(p)^T
+    df_max = np.linalg.norm(hat @ P, 2, axis=(-2, -1)).max(axis=0)
+    chord = tube.boundary_chord
+    solved = (df_max + size * tube.second_variation * chord) / (1 - boundary_lp * chord)
+    lf = np.where(
+        boundary_lp * chord < 1, np.minimum(size * boundary_lp, solved), size * boundary_lp
+    )
+    assert np.any(solved[1:] < size * boundary_lp[1:])  # the solved bound is the one taken
+    assert np.all(tube.lipschitz >= lf - 1e-6)
+
+
+def test_the_inertia_box_pad_adds_the_cell_drift():
+    """Move b of the inertia box (lifted_tube's docstring) written out on one cell: the pad is
+    the Gronwall pad at the cell's extreme moments (step 2's ``L_omega`` from the smallest
+    lower and the largest upper moment) plus the cell drift. The realisation test of the box
+    is slow; here the drift's sign and its place in the total are pinned."""
+    from rgocp.reach.attitude_bounds import drift_gains
+    from rgocp.reach.target import INTEGRATION_ALLOWANCE
+
+    radius, tolerance, centre = 0.003, 0.02, 0.01
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world", omega_radius=radius)
+    times = TIMES[::10]
+    tube = lifted_tube(
+        body, GeodesicBall(np.eye(3), 0.17), times, GRASP, center_radius=centre, samples=30,
+        omega_cover=(1, 8), inertia_tolerance=tolerance, inertia_grid=1,
+    )  # fmt: skip
+    assert tube.inertia_grid == 1 and np.all(tube.inertia_pad[1:] > 0)
+    extremes = np.array([INERTIA.min() * (1 - tolerance), INERTIA.max() * (1 + tolerance)])
+    _, gain = drift_gains(extremes, np.linalg.norm(OMEGA) + radius, times, "world")
+    np.testing.assert_allclose(tube.rate_pad, gain * tube.omega_cover_radius, rtol=1e-12)
+    orientation = np.minimum(tube.pad_first, tube.pad_second)
+    total = orientation + tube.rate_pad + tube.inertia_pad + INTEGRATION_ALLOWANCE + centre
+    np.testing.assert_allclose(tube.pad, total, rtol=1e-12)
+
+
 @pytest.mark.parametrize("frame", ["body", "world"])
 def test_sample_grasps_are_the_pairs_motions(frame):
     # The body-frame product cover composes R0 (Phi r) over all pairs at once; every pair's

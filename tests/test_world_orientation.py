@@ -240,13 +240,7 @@ def test_the_sphere_grid_covers_the_cap_within_its_radius_with_a_second_order_no
     speed, rho, delta = float(np.linalg.norm(v0)), 0.4, 0.01
     spacing = np.sqrt(2.0) * delta / speed
     grid = cap_grid_points(v0, _disk_grid(rho, spacing))
-    # Independent cap points: v0 turned by angle <= rho about axes normal to v0 (scipy).
-    n = 20_000
-    axis = np.cross(v0, rng.normal(size=(n, 3)))
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-    angle = rho * np.sqrt(rng.random(n))
-    angle[: n // 2] = rho
-    points = Rotation.from_rotvec(axis * angle[:, None]).apply(v0)
+    points, _ = _cap_points(v0, rho, 20_000, rng)
     # The holes: the corners of the grid's squares (farthest from their grid points).
     corners = _disk_grid(rho, spacing) + spacing / 2
     holes = cap_grid_points(v0, corners[np.linalg.norm(corners, axis=1) <= rho])
@@ -270,16 +264,11 @@ def test_a_split_cell_s_children_cover_its_part_of_the_cap_within_half_the_radiu
     rng = np.random.default_rng(12)
     v0 = Rotation.from_rotvec([0.3, -0.2, 0.5]).apply([0.1, 0.25, -0.15])
     speed, rho, spacing = float(np.linalg.norm(v0)), 0.4, 0.1
-    n = 20_000
-    axis = np.cross(v0, rng.normal(size=(n, 3)))
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-    angle = rho * np.sqrt(rng.random(n))
-    angle[: n // 2] = rho
-    points = Rotation.from_rotvec(axis * angle[:, None]).apply(v0)
+    points, turns = _cap_points(v0, rho, 20_000, rng)
     # c(zeta) = exp(-hat(zeta)) v0: the plane point of each is -angle * axis in the grid's
     # plane basis (read off the grid's own map at two unit plane points).
     plane = np.stack([-_turning_vector(v0, cap_grid_points(v0, e[None])[0]) for e in np.eye(2)])
-    zeta = (-axis * angle[:, None]) @ plane.T
+    zeta = -turns @ plane.T
     assert np.allclose(cap_grid_points(v0, zeta), points, atol=1e-12)
     parents = _disk_grid(rho, spacing)
     split = parents[rng.random(len(parents)) < 0.5]
@@ -295,6 +284,17 @@ def test_a_split_cell_s_children_cover_its_part_of_the_cap_within_half_the_radiu
         alone = cKDTree(cap_grid_points(v0, split)).query(covered)[0]
         assert alone.max() > radius
         split, spacing = children, spacing / 2
+
+
+def _cap_points(v0, rho, n, rng):
+    """Independent cap points (n, 3): ``v0`` turned by angle <= rho about axes normal to it
+    (scipy), half on the rim; and the rotation vectors (n, 3) that turn it there."""
+    axis = np.cross(v0, rng.normal(size=(n, 3)))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = rho * np.sqrt(rng.random(n))
+    angle[: n // 2] = rho
+    turns = axis * angle[:, None]
+    return Rotation.from_rotvec(turns).apply(v0), turns
 
 
 def _turning_vector(v0, c):

@@ -168,8 +168,8 @@ def test_over_a_long_turn_the_remainder_bounds_the_measured_one():
 @pytest.mark.slow
 def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     # 0.3 rad/s over 60 s, 250 boundary samples (refused with Gronwall's constants alone):
-    # the sphere cells' constants certify it. 6000 solve_ivp realisations, 4000 of them half on
-    # the ball's sphere, 2000 at the holes between the boundary samples (the facet normals of
+    # the sphere cells' constants certify it. 10^4 solve_ivp realisations, half on the ball's
+    # sphere, 2000 of those at the holes between the boundary samples (the facet normals of
     # their cover's hull, the points farthest from every sample), never outside at any of the
     # 61 times (support in 1500 directions and the samples' facet normals at every time, exact
     # membership every 15 s); the bare hull misses them (a pad of 0 would be caught).
@@ -184,7 +184,7 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     tube = lifted_tube(body, ball, times, GRASP, samples=250)
     assert tube.orientation_bound == "cap_grid"
     assert tube.pad[-1] < 0.2 * np.linalg.norm(GRASP)
-    points = grasp_realisations(body, ball, GRASP, 4_000, 29, times)
+    points = grasp_realisations(body, ball, GRASP, 8_000, 29, times)
     holes = ConvexHull(sphere_cover(250)[0]).equations[:, :3]
     holes = rho * holes / np.linalg.norm(holes, axis=1, keepdims=True)
     holes = holes[np.random.default_rng(31).permutation(len(holes))[:2000]]

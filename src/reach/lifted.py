@@ -568,7 +568,7 @@ def lifted_tube(
         exact second-order term along every boundary sample's motion, about 0.2 s of CPU at
         250 samples), taken where smaller; ``"curvature"`` as ``"auto"`` but that boundary
         case also where Gronwall's pad is within :data:`GRONWALL_ENOUGH` (the paper's
-        target: pad 8.42 -> 5.16 mm, ``R_delta`` 1.2 % smaller, the reach about ten times
+        target: pad 8.42 -> 5.16 mm, ``R_delta`` 1.1 % smaller, the reach about ten times
         longer, BENCHMARKS.md); ``"gronwall"`` keeps Gronwall's alone (the online re-plans'
         budget: the grid costs seconds to a minute).
     _inertia_cell : tuple of ndarray, optional

@@ -43,6 +43,18 @@ def random_tangent_ball(n, radius, rng, boundary_fraction=0.5):
     return v * r[:, None]
 
 
+def ball_rotations(rng, center, radius, count):
+    """Rotations (count, 3, 3) in the geodesic ball B(center, radius), uniform in its tangent
+    ball, a third of them on the boundary."""
+    from scipy.spatial.transform import Rotation
+
+    d = rng.normal(size=(count, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    r = radius * rng.random(count) ** (1 / 3)
+    r[: count // 3] = radius
+    return center @ Rotation.from_rotvec(d * r[:, None]).as_matrix()
+
+
 def grasp_realisations(body, ball, grasp, n, seed, times):
     """Grasp positions (n, T, 3) of realisations of ``body`` (a RigidBody: its inertia, rate and
     rate ball are read, nothing of its propagation used) from ``ball``: half the orientations

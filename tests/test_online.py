@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from reference import ball_rotations
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize
 
@@ -56,15 +57,6 @@ def _propagate(R0: np.ndarray, w0: np.ndarray, T: float) -> np.ndarray:
     return sol.y[: 9 * K, -1].reshape(K, 3, 3)
 
 
-def _ball_samples(rng, center, radius, count):
-    """Rotations in B(center, radius), a third of them on the boundary."""
-    d = rng.normal(size=(count, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    r = radius * rng.random(count) ** (1 / 3)
-    r[: count // 3] = radius
-    return center @ so3.exp(d * r[:, None])
-
-
 def _rate_samples(rng, center, radius, count):
     d = rng.normal(size=(count, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
@@ -87,7 +79,7 @@ def test_momentum_ball_holds_every_momentum_of_the_set(frame):
     center = so3.exp([0.3, -0.2, 0.5])
     ball = GeodesicBall(center, 0.1)
     bound = momentum_ball(body, ball, body.omega, body.omega_radius)
-    R = _ball_samples(rng, center, 0.1, 4000)
+    R = ball_rotations(rng, center, 0.1, 4000)
     w = _rate_samples(rng, body.omega, 0.004, 4000)
     w_body = np.einsum("kji,kj->ki", R, w) if frame == "world" else w
     L = np.einsum("kij,jl,kl->ki", R, INERTIA, w_body)
@@ -110,7 +102,7 @@ def test_measured_tube_encloses_every_truth_consistent_with_the_measurement(encl
         body, measurement, model, [0.0, T], GRASP, center=[5.5, 0, 0], enclosure=enclosure
     )
     target = tube.target_set(-1)
-    R0 = _ball_samples(rng, measurement.orientation, model.eps_R, 600)
+    R0 = ball_rotations(rng, measurement.orientation, model.eps_R, 600)
     w0 = _rate_samples(rng, measurement.omega, model.eps_omega, 600)
     w0_body = np.einsum("kji,kj->ki", R0, w0)
     points = np.array([5.5, 0, 0]) + _propagate(R0, w0_body, T) @ GRASP
@@ -126,7 +118,7 @@ def test_the_drift_ball_holds_every_motion_of_the_measured_set():
     nominal = nominal_motion(body, measurement.orientation, measurement.omega, times)
     speed = float(np.linalg.norm(measurement.omega))
     radii = drift_radius(body, model.eps_R, speed, model.eps_omega, times)
-    R0 = _ball_samples(rng, measurement.orientation, model.eps_R, 600)
+    R0 = ball_rotations(rng, measurement.orientation, model.eps_R, 600)
     w0 = _rate_samples(rng, measurement.omega, model.eps_omega, 600)
     w0_body = np.einsum("kji,kj->ki", R0, w0)
     for t, centre, radius in zip(times[1:], nominal[1:], radii[1:], strict=True):
@@ -153,7 +145,7 @@ def test_the_update_s_estimate_and_next_prior_follow_the_measured_motion(paper):
     R_T = _propagate(R_m[None], (R_m.T @ w_m)[None], T - t)[0]
     assert np.linalg.norm(info.estimate - (online.center[-1] + R_T @ online.grasp_point)) < 1e-9
     rng = np.random.default_rng(3)
-    starts = _ball_samples(rng, R_m, online.model.eps_R, 60)
+    starts = ball_rotations(rng, R_m, online.model.eps_R, 60)
     ball = online._prior_ball(info, t + online.period)
     rates = np.einsum("kji,j->ki", starts, w_m)
     next_cycle = _propagate(starts, rates, online.period)
@@ -186,7 +178,7 @@ def test_final_tolerance_bounds_the_grasp_distance_of_every_pair():
     body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
     model = MeasurementModel(0.02, 0.001)
     h, count = 6.0, 300
-    base = _ball_samples(rng, np.eye(3), 0.5, count)
+    base = ball_rotations(rng, np.eye(3), 0.5, count)
     rates = _rate_samples(rng, body.omega, 0.0, count)
     # Estimate and truth at the corners of the bounds.
     d = rng.normal(size=(count, 3))

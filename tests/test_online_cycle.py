@@ -7,7 +7,7 @@ import copy
 
 import numpy as np
 import pytest
-from reference import propagate_attitude
+from reference import ball_rotations, propagate_attitude
 
 from rgocp.dynamics import RigidBody
 from rgocp.dynamics import rigid_body as rigid_body_module
@@ -30,15 +30,6 @@ def _truth(R0: np.ndarray, w0: np.ndarray, times: np.ndarray) -> np.ndarray:
     return u @ vt
 
 
-def _ball_samples(rng, center, radius, count):
-    """Rotations in B(center, radius), a third of them on the boundary."""
-    d = rng.normal(size=(count, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    r = radius * rng.random(count) ** (1 / 3)
-    r[: count // 3] = radius
-    return center @ so3.exp(d * r[:, None])
-
-
 @pytest.mark.parametrize("count", [59, 600])
 def test_energy_steps_and_both_products_match_solve_ivp(count):
     """The Taylor steps sized by each sample's energy, with the dense product (a small batch)
@@ -46,7 +37,7 @@ def test_energy_steps_and_both_products_match_solve_ivp(count):
     solve_ivp, well inside the tubes' allowance (1e-8 rad)."""
     rng = np.random.default_rng(4)
     body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
-    R0 = _ball_samples(rng, so3.exp([0.3, -0.1, 0.2]), 0.2, count)
+    R0 = ball_rotations(rng, so3.exp([0.3, -0.1, 0.2]), 0.2, count)
     w0 = body.initial_body_rates(R0)
     times = np.array([0.0, 1.0, 7.5, 25.0])
     R, _ = body.propagate(R0, w0, times)
@@ -120,7 +111,7 @@ def test_the_next_priors_from_the_tube_hold_every_motion_and_a_smaller_ball_is_c
     later = [t + online.period - 0.5, t + online.period, t + 2 * online.period]
     assert all(np.any(np.abs(info.ahead[0] - s) < 1e-9) for s in later)
     rng = np.random.default_rng(8)
-    starts = _ball_samples(rng, R_m, online.model.eps_R, 90)
+    starts = ball_rotations(rng, R_m, online.model.eps_R, 90)
     rates = np.einsum("kji,j->ki", starts, w_m)
     motions = _truth(starts, rates, np.concatenate([[0.0], np.array(later) - t]))
     missed = 0

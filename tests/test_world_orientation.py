@@ -44,6 +44,21 @@ def _lines(n, rho, rng):
     return xi, v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
+def _chord_remainders(xi, v, rho, times, chords, h=1e-5):
+    """``|f(x + c v) - f(x) - c Df(x) v|`` (n, T) per chord ``c`` on the lines ``(xi, v)``, ``x``
+    stepped back from the sphere so that the far end stays in the ball (the constants hold
+    there), ``Df v`` by a central difference of step ``h``: (x (n, 3), remainders, Df v (n, T,
+    3))."""
+    steps = [h, -h, *chords]
+    start = xi - chords[0] * v * (np.einsum("ki,ki->k", xi, v) > 0)[:, None]
+    start *= np.minimum(1.0, (rho - chords[0]) / np.linalg.norm(start, axis=1))[:, None]
+    ends = np.concatenate([start] + [start + s * v for s in steps])
+    f = _grasp(FAST, ends, times).reshape(len(steps) + 1, len(xi), len(times), 3)
+    df = (f[1] - f[2]) / (2 * h)
+    remainders = [np.linalg.norm(f[3 + j] - f[0] - c * df, axis=-1) for j, c in enumerate(chords)]
+    return start, remainders, df
+
+
 def test_the_remainder_bounds_the_measured_one_and_shrinks_like_the_square_of_the_chord():
     # Step 3: |f(xi + c v) - f(xi) - c Df(xi) v| <= H c^2 / 2 on chords c of the ball, Df by a
     # central difference of step 1e-5; measured on 24 lines (half tangent to the ball's sphere)
@@ -53,17 +68,10 @@ def test_the_remainder_bounds_the_measured_one_and_shrinks_like_the_square_of_th
     body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
     bounds = cap_orientation_bounds(body, np.eye(3), rho, times, GRASP)
     assert np.all(np.isfinite(bounds.hessian))
-    rng = np.random.default_rng(3)
-    xi, v = _lines(24, rho, rng)
-    h, chords = 1e-5, (0.04, 0.02, 0.01)
-    steps = [h, -h, *chords]
-    # Keep the far end in the ball (the constants hold there): step back from the sphere.
-    start = xi - chords[0] * v * (np.einsum("ki,ki->k", xi, v) > 0)[:, None]
-    start *= np.minimum(1.0, (rho - chords[0]) / np.linalg.norm(start, axis=1))[:, None]
-    ends = np.concatenate([start] + [start + s * v for s in steps])
-    f = _grasp(FAST, ends, times).reshape(len(steps) + 1, len(xi), len(times), 3)
-    df = (f[1] - f[2]) / (2 * h)
-    measured = [np.linalg.norm(f[3 + j] - f[0] - c * df, axis=-1) for j, c in enumerate(chords)]
+    chords = (0.04, 0.02, 0.01)
+    _, measured, df = _chord_remainders(
+        *_lines(24, rho, np.random.default_rng(3)), rho, times, chords
+    )
     for c, m in zip(chords, measured, strict=True):
         assert np.all(m.max(axis=0) <= bounds.hessian * c**2 / 2), (c, m.max(0), bounds.hessian)
     late = measured[0][:, -1] > 1e-6
@@ -150,15 +158,10 @@ def test_over_a_long_turn_the_remainder_bounds_the_measured_one():
     bounds = cap_orientation_bounds(body, np.eye(3), rho, times, GRASP)
     assert np.all(np.isfinite(bounds.hessian))
     xi, v = _lines(24, rho, np.random.default_rng(23))
-    h, chords = 1e-5, (0.02, 0.01)
-    steps = [h, -h, *chords]
-    start = xi - chords[0] * v * (np.einsum("ki,ki->k", xi, v) > 0)[:, None]
-    start *= np.minimum(1.0, (rho - chords[0]) / np.linalg.norm(start, axis=1))[:, None]
-    ends = np.concatenate([start] + [start + s * v for s in steps])
-    f = _grasp(FAST, ends, times).reshape(len(steps) + 1, len(xi), len(times), 3)
-    df = (f[1] - f[2]) / (2 * h)
-    for j, c in enumerate(chords):
-        measured = np.linalg.norm(f[3 + j] - f[0] - c * df, axis=-1).max(axis=0)
+    chords = (0.02, 0.01)
+    start, remainders, df = _chord_remainders(xi, v, rho, times, chords)
+    for c, m in zip(chords, remainders, strict=True):
+        measured = m.max(axis=0)
         assert np.all(measured <= bounds.hessian * c**2 / 2), (c, measured, bounds.hessian)
     assert np.all(np.linalg.norm(df, axis=-1).max(axis=0) <= bounds.lipschitz)
     mid = start + chords[1] * v

@@ -107,6 +107,10 @@ def test_exact_term_and_remainder_hold_against_independent_motions():
     remainder = np.linalg.norm(g[7] - g[2] - ell * d1 - ell**2 / 2 * d2, axis=-1)
     assert np.any(remainder > third * ell**3 / 6 / 2)
     assert np.all(out.miss >= out.second_order) and np.all(out.remainder > 0)
+    # Step 6 from the constants just checked: the miss is the integral of s (G_2 + s G_3) over
+    # the arc at the worst sample (a miss that halves either term is caught here).
+    step_6 = (out.curvature * ell**2 / 2 + out.third * ell**3 / 3).max(axis=0)
+    np.testing.assert_allclose(out.miss, step_6, rtol=1e-12)
 
 
 def test_the_integration_error_is_within_the_allowance():

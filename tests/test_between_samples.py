@@ -207,6 +207,38 @@ def test_the_certified_bound_is_above_the_truth_and_close(offsets):
     assert bound - truth <= 1e-4 * problem.v_max
 
 
+@pytest.mark.parametrize(
+    ("n", "dt", "N", "offsets", "control_set"),
+    [
+        (0.05, 3.0, 10, "per_step", "box"),
+        (0.05, 3.0, 10, "constant", "box"),
+        (0.02, 1.0, 20, "per_step", "ball"),
+        (0.06, 5.0, 6, "constant", "ball"),
+    ],
+)
+def test_the_re_checks_bound_holds_on_arbitrary_answers(n, dt, N, offsets, control_set):
+    """The re-check's bound is above the oracle on answers no program chose (random nominal
+    controls and radii), where ``v_max`` need not be active and the curvature term is not
+    shaped by the program's rows, and it stays within the grid's allowance of the truth."""
+    problem = _problem(n, dt, N, offsets, control_set)
+    model = discrete_model(problem)
+    response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)
+    A, B = _hcw(n)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        R = rng.uniform(0.002, 0.04)
+        u = rng.uniform(-1.0, 1.0, size=(N, 3)) * (problem.u_max - R) / np.sqrt(3)
+        x = roll_out(*model, problem.x0, u)
+        (velocity,) = [
+            e for e in limit_excess(problem, u, x, R, response, problem.nominal_endpoint)
+            if e.family == "velocity"
+        ]  # fmt: skip
+        bound = velocity.absolute + problem.v_max
+        truth, where = worst_velocity(A, B, problem.x0, u, R, dt, offsets)
+        assert bound >= truth, f"bound {bound:.9f} below the truth {truth:.9f} at {where}"
+        assert bound - truth <= between.ALLOWANCE * problem.v_max
+
+
 def test_the_curvature_bound_holds_for_random_controls_of_the_set():
     """Step 3 of the derivation: ``M`` bounds ``|v''|`` of every control of the set, here
     measured by second differences of the oracle's exact trajectories."""
@@ -240,7 +272,8 @@ def test_the_curvature_bound_holds_for_random_controls_of_the_set():
                 worst_ratio = max(worst_ratio, float(np.max(second / M[k])))
             state = Phi_dt @ state + Gam_dt @ w[k]
     assert worst_ratio <= 1.0 + 1e-3  # (second differences carry O(h^2) error)
-    assert worst_ratio > 0.05  # and the bound is not vacuous
+    # and close: measured 0.995 (40 random controls), so a bound twice too loose is caught
+    assert worst_ratio > 0.9, worst_ratio
 
 
 def certified_bound(A, B, dt, Q, x, u, R, offsets, components):

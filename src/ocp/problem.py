@@ -113,7 +113,10 @@ class RGOCP:
     offset_start : int
         First step whose control carries the offset (0: all); earlier steps apply ``u*``.
     control_set : {"box", "ball"}
-        Shape of the admissible control set.
+        Shape of the limit the controls must respect: a box ``|w_i| <= u_max`` per component or a
+        ball ``|w|_2 <= u_max``. The offsets are a Euclidean ball ``|s_k| <= 1`` in both cases
+        (see ``offsets``); ``"box"`` does not make them a box, so the guarantee covers
+        ``u*_k + R_delta B(0, 1)`` inside the box, not the box's corners.
     v_max : float, optional
         ``|v|_inf <= v_max`` for every control of the set, m/s: at every time for linear
         dynamics (:mod:`~rgocp.ocp.between_samples`), at the sample times for nonlinear ones.

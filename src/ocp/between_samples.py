@@ -74,11 +74,8 @@ longer pieces (without it the set escapes between samples, +1e-5 m/s at ``n = 0.
 on six certified HCW answers with ``v_max`` active (``n`` 0.01 to 0.06,
 ``dt`` 1 to 5 s, both offset kinds): the certified bound exceeds the truth by 1.6e-5 to
 8.6e-5 of ``v_max`` (2e-6 to 6e-5 with the former grids), and the cost rises by 1e-4 to
-3.6e-4 relative (the allowance of the longer pieces). On answers no program chose (random
-controls and radii, 20 of them, ``n`` 0.001 to 0.06, both control sets) the excess is 1.3e-7
-to 1.8e-4 of ``v_max``; an independent red team (stop 29: 427 certified answers on eight
-backends and about 285 arbitrary ones, its own ``expm`` and ``solve_ivp``) found no bound
-below the truth and excesses of 1.5e-6 to 5.1e-4 of ``v_max``.
+3.6e-4 relative (the allowance of the longer pieces). A red team with its own ``expm`` found
+1.5e-6 to 5.1e-4 of ``v_max`` on 427 certified and about 285 arbitrary answers, none below.
 """
 
 from __future__ import annotations

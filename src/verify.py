@@ -12,9 +12,9 @@ target's uncertainty is sampled and propagated with ``solve_ivp`` too:
   horizon; half on the unit sphere) give controls that must respect the control limit, the
   velocity limit at every sample time, the state box, the RTC speed bound between samples, and
   every obstacle at every fine time. For linear dynamics the step responses are simulated one
-  unit offset at a time, every limit is evaluated at its exact worst case over the whole set
-  from them (on a grid, its largest refined in continuous time on the simulation's dense
-  output), and the worst-case controls themselves are simulated;
+  unit offset at a time, every limit (each obstacle too) is evaluated at its exact worst case
+  over the whole set from them (on a grid, its largest refined in continuous time on the
+  simulation's dense output), and the worst-case controls themselves are simulated;
 - **the target**: random initial orientations (uniform in the ball and on its boundary) and rates
   propagated to ``T_f`` must put the grasp point inside the target set and be reached: by a
   least-norm offset ``|s| <= 1`` on the simulated endpoint map (linear dynamics), or as convex
@@ -221,9 +221,7 @@ def verify(
     s = np.concatenate([s, np.broadcast_to(S[:, None, :], (len(S), p.N, m))])
     U = [u[None] + R * s * active[None, :, None], witness]
     if linear:
-        worst_controls, worst_values = _worst_cases(
-            p, u, R, nominal, steps, result.offsets, responses
-        )
+        worst_controls, worst_values = _worst_cases(p, u, R, result.offsets, responses)
         U.append(worst_controls)
     U = np.concatenate(U)
     if p.control_set == "box":
@@ -305,6 +303,17 @@ def verify(
                 clearance >= -tolerance,
             )
         )
+        if linear:
+            clearance = -worst_values[f"obstacle {k}"]
+            checks.append(
+                Check(
+                    f"worst obstacle {k} clearance over the whole set (m)",
+                    clearance,
+                    0.0,
+                    clearance >= -tolerance,
+                    f"from simulated step responses, {BETWEEN} points per interval, refined",
+                )
+            )
     endpoint = float(np.abs(nominal[-1, pos] - p.nominal_endpoint).max())
     checks.append(
         Check(
@@ -475,8 +484,6 @@ def _worst_cases(
     p: RGOCP,
     u: np.ndarray,
     R: float,
-    nominal: np.ndarray,
-    steps: np.ndarray,
     offsets: str,
     responses: StepResponses,
 ) -> tuple[np.ndarray, dict[str, float]]:
@@ -485,14 +492,13 @@ def _worst_cases(
     For a row ``c`` at time ``t``, ``max c.(x(t) - x_nom(t)) = R sum_j |H[t, j]^T c|`` over
     per-step offsets (``R |sum_j H[t, j]^T c|`` for a constant one), attained by
     ``s_j = H[t, j]^T c / |H[t, j]^T c|`` (resp. the normalised sum). Rows: the velocity
-    components and the state bounds, found on :data:`BETWEEN` points per interval and the
-    five largest (velocities) or three largest (each bound) refined in continuous time near
-    their grid point (:func:`_refine`: a 16-point grid misses up to 4e-4 m/s of a fast
-    gyroscopic chaser's peak), their attaining controls simulated; and each obstacle's normal
-    on the interval midpoints of the sample responses ``steps`` (the interval it is nearest).
+    components, the state bounds and each obstacle's ``normal . position + offset``, found on
+    :data:`BETWEEN` points per interval and the five largest (velocities) or three largest
+    (each bound, each obstacle) refined in continuous time near their grid point
+    (:func:`_refine`: a 16-point grid misses up to 4e-4 m/s of a fast gyroscopic chaser's
+    peak), their attaining controls simulated.
     """
     active = np.arange(p.N) >= p.offset_start
-    H = steps * active[None, :, None, None]
     values: dict[str, float] = {}
     controls = []
     horizon, h = p.N * p.dt, p.dt / BETWEEN
@@ -516,31 +522,34 @@ def _worst_cases(
             s = np.broadcast_to(g / max(np.linalg.norm(g), 1e-300), u.shape)
         return u + sign * R * s * active[:, None]
 
-    def rows_at(t: float, c: int) -> tuple[float, np.ndarray]:
+    def rows_at(t: float, row: np.ndarray) -> tuple[float, np.ndarray]:
+        """``row . x_nom(t)`` and ``H[t, j]^T row`` (N, m) for a state-space row (n,)."""
         nominal_t, H_t = responses.at(np.array([t]))
-        return float(nominal_t[0, c]), H_t[0, :, c] * active[:, None]
+        return float(nominal_t[0] @ row), (row @ H_t[0]) * active[:, None]
 
-    def refined(grid: np.ndarray, comps: np.ndarray, value: Any, sign: Any, count: int) -> float:
+    def refined(grid: np.ndarray, rows: np.ndarray, value: Any, sign: Any, count: int) -> float:
         """The largest of ``grid`` (C, T), its ``count`` largest refined in continuous time,
-        where ``value(x_a, rows, a)`` is row ``a``'s worst case and ``sign(x_a)`` the side it
-        is attained on; appends the attaining controls."""
+        where ``rows`` (C, n) are the state-space rows of the grid's lines, ``value(x_a, H_a,
+        a)`` is line ``a``'s worst case and ``sign(x_a)`` the side it is attained on; appends
+        the attaining controls."""
         best = float(grid.max())
-        for c, k in zip(
+        for a, k in zip(
             *np.unravel_index(np.argsort(grid, axis=None)[-count:], grid.shape), strict=True
         ):
-            a = int(comps[c])
-            top, t = _refine(lambda x, a=a: value(*rows_at(x, a), a), times[k], h, horizon)
+            top, t = _refine(lambda x, a=a: value(*rows_at(x, rows[a]), a), times[k], h, horizon)
             best = max(best, top)
-            x_a, rows = rows_at(t, a)
-            controls.append(attaining(rows, sign(x_a)))
+            x_a, H_a = rows_at(t, rows[a])
+            controls.append(attaining(H_a, sign(x_a)))
         return best
+
+    unit = np.eye(p.dynamics.n_state)
 
     if p.v_max is not None:
         vel = np.asarray(p.dynamics.velocity_indices)
         grid = np.abs(fine_nominal[:, vel]).T + R * deviation(np.moveaxis(fine[:, :, vel], 2, 0))
         values["v_max"] = refined(
             grid,
-            vel,
+            unit[vel],
             lambda x_a, rows, a: abs(x_a) + R * float(deviation(rows)),
             lambda x_a: np.sign(x_a) or 1.0,
             5,
@@ -556,19 +565,27 @@ def _worst_cases(
             )
             values[name] = refined(
                 grid,
-                comps,
-                lambda x_a, rows, a, b=bound, e=side: e * (x_a - b[a]) + R * float(deviation(rows)),
+                unit[comps],
+                lambda x_a, rows, a, b=bound[comps], e=side: (
+                    e * (x_a - b[a]) + R * float(deviation(rows))
+                ),
                 lambda x_a, e=side: e,
                 3,
             )
     pos = np.asarray(p.position_indices)
-    for obstacle in p.obstacles:
-        # p.(x_k + x_{k+1}) / 2 at its worst: towards the obstacle, at the interval nearest it.
-        mid = 0.5 * (H[:-1] + H[1:])[:, :, pos]  # (N, N, d, m)
-        rows = np.einsum("kjdm,d->kjm", mid, obstacle.normal)
-        centre = 0.5 * (nominal[:-1, pos] + nominal[1:, pos]) @ obstacle.normal
-        k = int(np.argmax(centre + R * deviation(rows)))
-        controls.append(attaining(rows[k], 1.0))
+    for k, obstacle in enumerate(p.obstacles):
+        row = np.zeros(p.dynamics.n_state)
+        row[pos] = obstacle.normal
+        grid = (fine_nominal @ row + obstacle.offset)[None] + R * deviation(
+            np.einsum("tjnm,n->tjm", fine, row)[None]
+        )
+        values[f"obstacle {k}"] = refined(
+            grid,
+            row[None],
+            lambda x_a, rows, a, b=obstacle.offset: x_a + b + R * float(deviation(rows)),
+            lambda x_a: 1.0,
+            3,
+        )
     if not controls:
         return np.empty((0, *u.shape)), values
     return np.stack(controls), values

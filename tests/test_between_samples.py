@@ -470,6 +470,38 @@ def test_verify_checks_state_bounds_at_the_sets_worst_case(tmp_path):
     assert main(["verify", str(path), *quick]) != 0
 
 
+def test_verify_checks_obstacles_at_the_sets_worst_case(tmp_path):
+    """An obstacle (the plane y = b on HCW) is checked at the whole set's worst case in
+    continuous time, from the step responses, not only on the controls it simulates: moved to
+    just inside that worst case, the check fails (by name), as the oracle says it must."""
+    import json
+
+    from rgocp.cli import main
+    from rgocp.verify import verify_document
+
+    scenario = tmp_path / "hcw.toml"
+    scenario.write_text(
+        '[chaser]\nmodel = "hcw"\nmean_motion = 0.05\nN = 10\ndt = 3.0\nv_max = 0.3\n'
+        "obstacles = [{normal = [0.0, 1.0, 0.0], offset = -1.38}]\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    command = ["solve", str(scenario), "--out", str(out), "--method", "convex", "--no-figures"]
+    assert main(command) == 0
+    document = json.loads((out / "result.json").read_text(encoding="utf-8"))
+    quick = {"samples": 200, "controls": 50}
+    name = "worst obstacle 0 clearance over the whole set (m)"
+    (check,) = [c for c in verify_document(document, **quick).checks if c.name == name]
+    assert check.ok
+    u, R = np.array(document["u_nominal"]), document["R_delta"]
+    A, B = _hcw(0.05)
+    worst, _ = worst_state(A, B, np.zeros(6), u, R, 3.0, "per_step", (1,), absolute=False)
+    assert worst <= 1.38 + 1e-9 and abs(check.value - (1.38 - worst)) <= 1e-6
+    document["scenario"]["chaser"]["obstacles"][0]["offset"] = -(worst - 1e-5)
+    (check,) = [c for c in verify_document(document, **quick).checks if c.name == name]
+    assert not check.ok and check.value < 0.0
+
+
 @pytest.mark.slow
 def test_verify_finds_a_fast_gyroscopic_peak_between_its_grid_points():
     """A chaser whose velocity turns at 1 rad/s (a Coriolis term ``2 W`` with W = 0.5 rad/s)

@@ -117,6 +117,76 @@ def test_a_committing_plan_leaves_room_whatever_the_next_chaser_information(dyna
     assert np.any(worst > short)
 
 
+@pytest.mark.parametrize("dynamics", MODELS, ids=["di", "hcw"])
+def test_the_gap_two_measurements_may_show_is_the_attained_one(dynamics):
+    """Uncertainty step 9: measurements made 5 s and 2 s before now (off the sub-grid too),
+    both predicted to now, may differ by the two errors' supports plus the disturbance over
+    the 3 s between them; independent supports on a fine grid stay within the bound and come
+    close to it (a bound without the second error, or the integral from 0, is caught)."""
+    b = ChaserBounds(dynamics.A, range(3), range(3, 6), 1.0, 14, UNCERTAINTY)
+    fine = _Fine(dynamics, 14, 200)
+    for newer, older in ((2.0, 5.0), (0.0, 1.0), (1.37, 6.81)):
+        attained = fine.g[fine.i(newer)] + fine.g[fine.i(older)]
+        attained = attained + fine.D[fine.i(older)] - fine.D[fine.i(newer)]
+        gap = b.gap(newer, older)
+        assert np.all(attained <= gap * (1 + 1e-9))
+        # off the sub-grid its tents and covering pieces cost up to 1.8 % (measured)
+        assert np.all(gap <= 1.03 * attained + 1e-12)
+
+
+def test_a_chaser_pushed_beyond_w_max_is_reported_as_a_model_violation(losing):
+    """A plant whose disturbance is 20 times the loop's ``w_max`` (measured within the
+    loop's error bounds): two measurements disagree by more than the model allows, and the
+    run says so instead of certifying a miss bound it no longer has."""
+    _, online, body, ball = losing
+    p = online.problem
+    rng = np.random.default_rng(5)
+    truth = sample_truth(body, ball, p.times, online.grasp_point, online.center, 0.0, rng)
+    strong = ChaserUncertainty(20 * UNCERTAINTY.w_max, 1e-3, 1e-4)
+    plant = DisturbedPlant(p.dynamics, p.dt, p.x0, strong, rng, "corner")
+    run = online.run(Sensor(truth, online.model, body, p.dt, rng), plant)
+    assert run.model_violation is not None and "chaser's measurement" in run.model_violation
+    (step,) = [s for s in run.steps if s.mode == "model_violation"]
+    assert step.chaser_source.startswith("inconsistent")
+    assert np.isinf(run.tolerance_m) or run.tolerance_m != run.tolerance_m  # no bound claimed
+
+
+def test_obstacle_faces_move_by_the_deviations_support():
+    """Uncertainty step 8: a face's tightening covers the attained support of the chaser's
+    deviation along its normal at every time of the plan (the errors at their worst and the
+    bang-bang disturbance along the normal, on a fine grid of this test's own), within twice
+    it (the box of the components' bounds), and every program carries the user's RTC
+    semi-major whatever its ``v_max``."""
+    scenario = load({"online": BOUNDS})
+    scenario["chaser"]["obstacles"] = [{"normal": [0.6, 0.0, -0.8], "offset": -4.0}]
+    online = online_from_scenario(scenario)
+    p = online.problem
+    normal = np.array([0.6, 0.0, -0.8, 0.0, 0.0, 0.0])
+    user = 0.5 * np.sqrt(3) * p.dt * p.v_max
+    for n, q in ((p.N, online.P), (p.N - online.P, 0), (4, 0)):
+        limits = online.limits_for(n, q)
+        (face,) = limits["obstacles"]
+        semi = 0.5 * np.sqrt(3) * p.dt * limits["v_max"]
+        assert (
+            abs(face.offset + semi - (-4.0 + user) - np.abs(normal[:3]) @ limits["tightening"][:3])
+            <= 1e-12
+        )
+        moved = face.offset - (-4.0) - (user - semi)  # the support part
+        times = np.linspace(0.0, n * p.dt, 50 * n + 1)
+        rows = np.array([normal @ expm(p.dynamics.A * t) for t in times])  # n^T Phi(t)
+        errors = 1e-3 * np.linalg.norm(rows[:, :3], axis=1) + 1e-4 * np.linalg.norm(
+            rows[:, 3:], axis=1
+        )
+        f = np.linalg.norm(rows[:, 3:], axis=1)
+        pushed = (
+            1e-4 * np.concatenate([[0.0], np.cumsum(f[1:] + f[:-1]) / 2]) * (times[1] - times[0])
+        )
+        attained = float((errors + pushed).max())
+        assert attained * (1 - 1e-3) <= moved
+        if q == 0:
+            assert moved <= 2.0 * attained
+
+
 @pytest.fixture(scope="module")
 def losing():
     scenario = load({"online": {**BOUNDS, "delay": 0.5}})
@@ -198,9 +268,11 @@ def test_a_chaser_measurement_too_old_or_from_the_future(losing):
     assert run.steps[0].chaser_source.startswith("too late")
     assert run.steps[0].chaser_source.endswith("predicted from t = 0 s")
     plant = Old(p.dynamics, p.dt, p.x0, online.uncertainty, rng, "adversarial")
-    plant.shift = -0.5
-    with pytest.raises(InvalidInputError, match="from the future"):
-        online.run(Sensor(truth, online.model, body, p.dt, rng), plant)
+    plant.shift = -1e-6  # stamped after the cycle: rejected, the flight goes on as if lost
+    run = online.run(Sensor(truth, online.model, body, p.dt, rng), plant)
+    assert run.steps[0].chaser_source.startswith("rejected (made at t = 1.000001 s")
+    assert run.steps[0].chaser_source.endswith("predicted from t = 0 s")
+    assert run.model_violation is None and len(run.controls) == p.N
     late = copy.deepcopy(scenario)
     late["online"]["delay"] = 0.0
     with pytest.raises(InvalidInputError, match="chaser_delay"):

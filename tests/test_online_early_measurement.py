@@ -2,8 +2,8 @@
 
 A late target measurement made at or before the plan's start (t <= 0, delivered at the first cycle)
 must not abort the loop in flight: it is a legitimate measurement of the target (the body
-tumbles before t = 0 too), older than the prior's information. ``run`` documents only two
-raises (an uncertified initial plan, a measurement from the future); this one raised
+tumbles before t = 0 too), older than the prior's information. ``run`` documents only one
+raise (an uncertified initial plan); this one raised
 ``InvalidInputError`` from ``RigidBody.propagate`` (``times`` [0, -0.5], or [0, 0] for a
 measurement stamped t = 0) at the first cycle, leaving the chaser without controls for the
 remaining 29 steps. (The scenario path cannot send one: ``online.delay < online.period``.)

@@ -12,7 +12,10 @@ target set, nominal endpoint and initial state.
 Assumptions: the target's measurement bounds (:class:`MeasurementModel`), the chaser's
 disturbance and state-measurement bounds (:class:`ChaserUncertainty`), the dynamics of both.
 A target measurement inconsistent with the earlier ones proves the model wrong and is reported
-(mode ``model_violation``); a chaser bound that fails cannot be seen from the chaser alone.
+(mode ``model_violation``), and so is a chaser measurement farther from the last one than the
+disturbance and measurement bounds allow (uncertainty, step 9); a violation that keeps within
+those bounds cannot be seen. A measurement that cannot be read (stamped after the cycle's time,
+a chaser state that is not finite) is rejected and the cycle goes on as if it were lost.
 
 What the plans are and what they guarantee (numbered as the code's steps; ``n`` remaining
 steps at measurement step ``k``, ``P`` steps per period, ``U`` and ``pi`` the tightening and
@@ -164,6 +167,7 @@ from ..geometry import GeodesicBall, TargetSet
 from ..ocp import QPRGOCP, RGOCP, ConicRGOCP, ConvexRGOCP, RGOCPResult
 from ..ocp.containment import CERTIFICATE_MARGIN
 from ..ocp.control_set import least_norm_map
+from ..ocp.problem import Halfspace
 from ..ocp.registry import get_backend
 from ..reach import drift_gains
 from .measurement import (
@@ -733,7 +737,8 @@ class OnlineInterception:
         smallest ``U`` and each component ``c`` gets the state rows ``|v_c| <= v_max - U_c``
         (uncertainty, step 5: each component then has exactly its own room; the one scalar
         tightened by the largest ``U`` left the others less room than their shift); where
-        they are equal (the double integrator's, to 1e-12 relative) the scalar alone.
+        they are equal (the double integrator's, to 1e-12 relative) the scalar alone. Each
+        obstacle face moves by its support of the deviation (uncertainty, step 8).
         """
         if (n, p, j) in self._limits:
             return self._limits[(n, p, j)]
@@ -764,6 +769,15 @@ class OnlineInterception:
             out["state_upper"] = upper
         if lower is not None:
             out["state_lower"] = lower
+        if p0.obstacles:  # uncertainty, step 8: the face's support, the user's semi-major
+            pos = np.asarray(p0.position_indices)
+            grown = 0.0
+            if p0.v_max is not None:
+                grown = 0.5 * np.sqrt(len(pos)) * p0.dt * (p0.v_max - out["v_max"])
+            out["obstacles"] = tuple(
+                Halfspace(o.normal, o.offset + float(np.abs(o.normal) @ U[pos]) + grown)
+                for o in p0.obstacles
+            )
         self._limits[(n, p, j)] = out
         return out
 
@@ -773,7 +787,7 @@ class OnlineInterception:
             limits = self.limits_for(n, p, j)
             changes = {
                 name: limits[name]
-                for name in ("v_max", "delta_nom", "state_upper", "state_lower")
+                for name in ("v_max", "delta_nom", "state_upper", "state_lower", "obstacles")
                 if name in limits
             }
             for name in ("v_max", "delta_nom"):
@@ -888,8 +902,8 @@ class OnlineInterception:
         Raises
         ------
         InvalidInputError
-            When the initial plan is not certified (:attr:`initial_result` says why), or a
-            measurement comes from the future.
+            When the initial plan is not certified (:attr:`initial_result` says why). A
+            measurement that cannot be used in flight is recorded, never raised.
         """
         p0 = self.problem
         N = p0.N
@@ -1116,36 +1130,64 @@ class OnlineInterception:
         return x
 
     def _chaser_state(self, k: int, reading: Any, chaser: _ChaserInfo, controls):
-        """The chaser state the cycle plans from: (state, age bucket, information, source).
+        """The chaser state the cycle plans from: (state, age bucket, information, source,
+        violation).
 
         The information is the newest accepted measurement; the state is it propagated to
-        now (uncertainty, step 7). A measurement lost, older than ``chaser_delay`` or not newer
-        than the information leaves the information as it is.
+        now (uncertainty, step 7). A measurement lost, unreadable (not a finite state, or
+        stamped after now), older than ``chaser_delay`` or not newer than the information
+        leaves the information as it is. One that differs from the information by more than
+        the model allows (uncertainty, step 9) is a model violation, its reason returned; the
+        information stays the last consistent one.
         """
         t = k * self.problem.dt
-        source = "lost"
+        source, violation = "lost", None
         if reading is not None:
             m = reading if isinstance(reading, StateMeasurement) else StateMeasurement(t, reading)
-            if m.t > t + 1e-9:
-                raise InvalidInputError(
-                    f"Expected a chaser measurement made by t = {t:g} s, got one of t = "
-                    f"{m.t:g} s (from the future)."
-                )
-            if t - m.t > self.chaser_delay + 1e-9:
-                source = f"too late (made at t = {m.t:g} s)"
-            elif m.t <= chaser.t + 1e-12:
-                source = f"stale (made at t = {m.t:g} s)"
-            else:
+            try:
+                made = float(m.t)
                 x = as_finite_array(m.x, "the chaser's measured state", (self.Ad.shape[0],))
-                chaser = _ChaserInfo(float(m.t), x)
-                late = t - m.t
-                source = "measured" if late < 1e-9 else f"late by {late:.3g} s"
+            except (InvalidInputError, TypeError, ValueError) as error:
+                made, source = np.nan, f"rejected ({error})"
+            if not np.isfinite(made):
+                source = source if source.startswith("rejected") else "rejected (its time)"
+            elif made > t + 1e-9:
+                source = f"rejected (made at t = {made!r} s, after the cycle's {t!r} s)"
+            elif t - made > self.chaser_delay + 1e-9:
+                source = f"too late (made at t = {made:g} s)"
+            elif made <= chaser.t + 1e-12:
+                source = f"stale (made at t = {made:g} s)"
+            else:
+                violation = self._chaser_inconsistency(k, chaser, made, x, controls)
+                if violation is None:
+                    chaser = _ChaserInfo(made, x)
+                    late = t - made
+                    source = "measured" if late < 1e-9 else f"late by {late:.3g} s"
+                else:
+                    source = "inconsistent"
         if not source.startswith(("measured", "late")):
             source = f"{source}: predicted from t = {chaser.t:g} s"
         age = t - chaser.t
         j = 0 if age < 1e-9 else int(np.ceil(age / self.period - 1e-9))
         x = chaser.x if age < 1e-9 else self._propagate(chaser.x, chaser.t, k, controls)
-        return x, j, chaser, source
+        return x, j, chaser, source, violation
+
+    def _chaser_inconsistency(self, k, chaser, made, x, controls) -> str | None:
+        """Why the measurement ``x`` made at ``made`` s cannot come from the model given the
+        information ``chaser`` (uncertainty, step 9), or None when it can."""
+        t = k * self.problem.dt
+        older = self._propagate(chaser.x, chaser.t, k, controls)
+        newer = self._propagate(x, made, k, controls)
+        allowed = self.bounds.gap(t - made, t - chaser.t)
+        excess = np.abs(newer - older) - allowed - 1e-9 * (1.0 + np.abs(older))
+        c = int(np.argmax(excess))
+        if excess[c] <= 0:
+            return None
+        return (
+            f"the chaser's measurement of t = {made:g} s is inconsistent with the one of "
+            f"t = {chaser.t:g} s: state component {c} differs by {abs(newer - older)[c]:.4g}, "
+            f"where the disturbance and measurement bounds allow {allowed[c]:.4g}"
+        )
 
     def _cycle(self, k, sensor, plant, plan, info, momenta, chaser, controls):
         """One measurement: update the information, run the chain; (step, target information,
@@ -1159,16 +1201,19 @@ class OnlineInterception:
         start, start_cpu = perf_counter(), process_time()
         if self.rebuild:
             self.programs.clear()
-        x, j, chaser, chaser_source = self._chaser_state(k, reading, chaser, controls)
+        x, j, chaser, chaser_source, violation = self._chaser_state(k, reading, chaser, controls)
+        if violation is not None:
+            words = "the chaser's measurement is inconsistent with its model"
+            step = self._violation(k, t, plan, info, x, j, violation, start, start_cpu, words)
+            step.chaser_source = chaser_source
+            step.bounds["chaser_age_s"] = t - chaser.t
+            return step, info, chaser
         n = N - k
         p = P if k + P < N else 0
         source = "dropped"
-        if measurement is not None:
-            if measurement.t > t + 1e-9:
-                raise InvalidInputError(
-                    f"Expected a measurement made by t = {t:g} s, got one of t = "
-                    f"{measurement.t:g} s (from the future)."
-                )
+        if measurement is not None and not measurement.t <= t + 1e-9:
+            source = f"rejected (made at t = {measurement.t!r} s, after the cycle's {t!r} s)"
+        elif measurement is not None:
             last = info.measurement
             # The prior holds at t = 0: a measurement made then or before adds nothing the
             # tube's forward propagation can use, like one older than the last accepted.
@@ -1178,15 +1223,25 @@ class OnlineInterception:
             else:
                 consistency, new = self._update_target(measurement, info, momenta)
                 if new is None:
-                    step = self._violation(k, t, plan, info, x, j, consistency.reason, start,
-                                           start_cpu)  # fmt: skip
+                    step = self._violation(
+                        k,
+                        t,
+                        plan,
+                        info,
+                        x,
+                        j,
+                        consistency.reason,
+                        start,
+                        start_cpu,
+                        "the target's measurement is inconsistent with the earlier information",
+                    )
                     step.chaser_source = chaser_source
                     step.bounds["chaser_age_s"] = t - chaser.t
                     return step, info, chaser
                 info = new
                 late = t - measurement.t
                 source = "measured" if late < 1e-9 else f"late by {late:.3g} s"
-        if source.startswith(("dropped", "stale")):
+        if source.startswith(("dropped", "stale", "rejected")):
             when = "the prior" if info.measurement is None else f"t = {info.measurement.t:g} s"
             source = f"{source}: the set of {when}"
         tube_ms = 1e3 * (perf_counter() - start)
@@ -1232,7 +1287,10 @@ class OnlineInterception:
                 why.append("fallback: the plan in force from its own prediction")
             else:
                 why.append("fallback: the plan in force from the measured state (checked)")
-            why.append("no model violation: the recursive step says (c) was feasible")
+            why.append(
+                "no model violation seen: under the model the recursive step makes (c) "
+                "feasible, so a solver failed or a violation went unseen"
+            )
         elif mode == "final_prior_set":
             why.append("the plan in force's set: its tail is feasible here (recursive step)")
         # The cycle ends with the plan in force: what follows only records it (one span for
@@ -1288,7 +1346,7 @@ class OnlineInterception:
             "pad_m": limits["pad_m"],
         }
 
-    def _violation(self, k, t, plan, info, x, j, reason, start, start_cpu) -> OnlineStep:
+    def _violation(self, k, t, plan, info, x, j, reason, start, start_cpu, why) -> OnlineStep:
         """A model violation: finish the plan in force (checked from ``x``, else predicted)."""
         if self.tail_reaches(plan, k, x, plan.target):
             reference, reference_step, age = x, k, j
@@ -1298,8 +1356,7 @@ class OnlineInterception:
         step = OnlineStep(
             t, k, "model_violation", "model_violation", reason, float("nan"), float("nan"),
             plan.R, cycle, cycle, 0.0, 0.0, plan, plan.target, info.estimate, info.omega_norm,
-            why="the target's measurement is inconsistent with the earlier information",
-            reference=reference, reference_step=reference_step, reference_age=age,
+            why=why, reference=reference, reference_step=reference_step, reference_age=age,
             bounds=self._bounds_record(self.limits_for(self.problem.N - k, 0, j), 0.0, j),
         )  # fmt: skip
         step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)

@@ -136,9 +136,31 @@ to the chaser's own uncertainty, and less of it remains for the target's.
    moves nothing). A measurement older than the loop's accepted delay is not used: the
    information stays the older one (case b), whose bucket the plan made before covers.
 
+8. **Obstacles.** A face ``p.x + h <= 0`` (unit ``p``, in position) is one more row in a
+   fixed direction: by steps 2-3 the true position at every time is the planned set's plus a
+   deviation whose component ``c`` is at most ``U_c`` in size, so its support in ``p`` is at
+   most ``s(p) = sum_c |p_c| U_c`` (the box of the components' bounds, the position rows of
+   ``U``), and the face is tightened to ``h + s(p)``. The planned set's own rows are the RTC
+   ellipsoids of :mod:`rgocp.ocp.rows` (semi-major ``a = L dt / 2``, ``L = sqrt(d) v_max``
+   of the program); a tightened ``v_max`` shrinks ``a``, and the next program's looser one
+   would enlarge it, so the loop adds ``a(v_max) - a(v_max used)`` to the tightening: every
+   program then carries the user's ``a`` (a larger semi-major only encloses more), and the
+   recursive step of step 5 holds face by face (the tail's interval midpoints move by at most
+   ``sum_c |p_c| shift_c``, which the weighted sum of ``U^c_c >= shift_c + U^f_c`` covers).
+9. **Checking the chaser's measurements.** Two pieces of information, ``x_i`` made at
+   ``t_i`` and a newer ``x_m`` made at ``t_m``, each predicted to the cycle's time ``t`` under
+   the controls applied (``xhat_i``, ``xhat_m``), differ by step 1 by ``Phi(t - t_m) e_m -
+   Phi(t - t_i) e_i - int_{t_i}^{t_m} Phi(t - s) E w(s) ds``, so in component ``c`` by at most
+   ``g_c(t - t_m) + g_c(t - t_i) + w_max int_{t - t_m}^{t - t_i} f_c(r) dr``
+   (:meth:`ChaserBounds.gap`: ``g`` bounded by the tents of step 3, the integral by the
+   sub-grid pieces that cover it). A measurement beyond that is impossible under the model:
+   the loop reports a model violation instead of using it.
+
 Where it fails. If the disturbance or the measurement error leaves its bound, nothing above
-holds and nothing can detect it from the chaser alone (the target's measurements are checked,
-:mod:`~rgocp.online.measurement`); the loop reports what it used. A tightening that leaves no
+holds. Step 9 sees a violation once two measurements disagree by more than the model allows
+(not every violation does: a disturbance just beyond ``w_max`` can stay within the gap), and
+the target's measurements are checked alike (:mod:`~rgocp.online.measurement`); the loop
+reports what it used. A tightening that leaves no
 room (``U`` beyond a limit, ``pi`` beyond ``delta_nom``) poses no program: the loop then keeps
 the plan in force (mode ``kept_final``), whose own guarantee still holds. The buckets make the
 bounds of an age the bounds of its whole bucket: a measurement late by 0.1 s is paid as one a
@@ -366,6 +388,17 @@ class ChaserBounds:
         h, m = n * self.dt, (n - P) * self.dt
         moved = self.W[self._index(hi + h, up=True)] - self.W[self._index(m, up=False)]
         return self._rho_sup(lo + h, hi + h) + self._rho_sup(m, m + next_age) + float(moved)
+
+    def gap(self, newer: float, older: float) -> np.ndarray:
+        """The largest difference per component (n_state,) between two chaser measurements
+        made ``newer`` and ``older`` s before now (``newer <= older``), both predicted to now
+        under the controls applied, that the model allows (step 9)."""
+        integral = self.D[self._index(older, up=True)] - self.D[self._index(newer, up=False)]
+        return (
+            self._sup(self.g, self._g_lipschitz, newer, newer)
+            + self._sup(self.g, self._g_lipschitz, older, older)
+            + integral
+        )
 
     def tolerance(self, n: int, age: tuple[float, float] = (0.0, 0.0)) -> float:
         """``rho_0 + W`` at ``T_f``, m: the chaser's part of the final miss of a final plan

@@ -293,3 +293,14 @@ def test_programs_built_up_front_serve_every_bucket(losing):
     assert all(step.build_ms == 0.0 for step in report.run.steps)
     assert any(step.bounds["age_bucket"] >= 2 for step in report.run.steps)
     assert all(report.guaranteed) and report.miss_m <= report.run.tolerance_m
+
+
+def test_a_refusal_says_its_numbers_are_of_the_tightened_program():
+    """The initial plan's refusal quotes the tightened program's limits (its diagnosis is in
+    those terms), so it names the scenario's ``v_max`` beside the tightened one."""
+    big = {**BOUNDS, "w_max": 1e-3, "cheaper_final": False}
+    online = online_from_scenario(load({"online": big, "chaser": {"delta_nom": 0.1}}))
+    with pytest.raises(InvalidInputError) as refusal:
+        online.run(None, None)
+    used = online.limits_for(online.problem.N, online.P)["v_max"]
+    assert f"`v_max` 0.25 -> {used:.4g} m/s" in str(refusal.value)

@@ -649,7 +649,7 @@ class OnlineInterception:
         self.prior_info = self._ahead(
             _TargetInfo(problem.target, problem.nominal_endpoint, None, 0.0, np.nan)
         )
-        start = self.P if self.measurement_steps else 0
+        start = self._initial_start = self.P if self.measurement_steps else 0
         self.initial_plan_made = False
         self.initial_result = self._solve(
             problem.N, start, problem.x0, problem.target, problem.nominal_endpoint
@@ -670,6 +670,22 @@ class OnlineInterception:
             else None
         )
         self.initial_plan_made = True
+
+    def _tightened(self) -> str:
+        """What the chaser's uncertainty took off the user's limits for the initial plan, in
+        words (a refusal's numbers are those of the tightened program), or ""."""
+        if self.uncertainty.exact:
+            return ""
+        p0 = self.problem
+        limits = self.limits_for(p0.N, self._initial_start)
+        words = [f"the target set padded by {limits['pad_m']:.4g} m"]
+        if p0.v_max is not None:
+            words.insert(0, f"`v_max` {p0.v_max:.4g} -> {limits['v_max']:.4g} m/s")
+        return (
+            "; its numbers are the program's, whose limits the chaser's uncertainty tightened ("
+            + ", ".join(words)
+            + "): a limit must rise by the amount named from the scenario's own value"
+        )
 
     def _state_bound(self) -> np.ndarray | None:
         """One bound of ``|x_c|`` for every answer of every program of the loop (module
@@ -910,7 +926,7 @@ class OnlineInterception:
         if self.initial_plan is None:
             raise InvalidInputError(
                 f"The initial plan is not certified ({self.initial_result.status}: "
-                f"{self.initial_result.reason}); nothing to run."
+                f"{self.initial_result.reason}){self._tightened()}; nothing to run."
             )
         run = OnlineRun(initial=self.initial_plan)
         plan = self.initial_plan

@@ -136,9 +136,11 @@ class SCPRGOCP:
     settings : SCPSettings, optional
         Settings of the SCvx loop (:data:`DEFAULT_SETTINGS` by default).
     lifted : bool, optional
-        For linear dynamics, write the containment with ``mu = R Lambda`` (linear and exact, so
-        only the obstacle rows are linearised); False keeps the paper's bilinear
-        ``Y = Lambda X_delta(T_f)`` and linearises it, which converges more slowly.
+        For linear dynamics, pose the problem's containment form as the convex program does
+        (facets, exact, or sampled in ``mu = R Lambda``; linear or conic and exact, so only
+        the obstacle rows are linearised); False poses the paper's sampled, bilinear
+        ``Y = Lambda X_delta(T_f)`` whatever the problem asks and linearises it, which converges
+        more slowly.
     formulation : {"auto", "linear", "certified", "sampled"}, optional
         "auto": linear for linear dynamics; certified when a second-order bound is known (given
         as ``bound`` or from the model, :func:`known_bound`); sampled otherwise.
@@ -174,11 +176,14 @@ class SCPRGOCP:
                 f"the first step), got {problem.offset_start}; use the convex method."
             )
         start = perf_counter()
-        # The convex programs that start the SCP pose the paper's sampled containment, whose
-        # coefficients the linear and sampled formulations continue from.
-        self.problem = p = dataclasses.replace(problem, containment="sampled")
+        self.linear = isinstance(problem.dynamics, LinearDynamics)
+        # The linear formulation poses the containment the problem asks, as its convex start
+        # does (every form is convex for linear dynamics); the bilinear form and the nonlinear
+        # formulations pose the paper's sampled one, whose coefficients they continue from.
+        if not (self.linear and lifted and formulation in ("auto", "linear")):
+            problem = dataclasses.replace(problem, containment="sampled")
+        self.problem = p = problem
         settings = (settings or DEFAULT_SETTINGS).replace(solver=solver, **options)
-        self.linear = isinstance(p.dynamics, LinearDynamics)
         self.formulation = f = _pick(p, formulation, lifted, bound, settings)
         if isinstance(f, (SampledFormulation, CertifiedFormulation)):  # assembled for Clarabel
             self.scp_problem = None
@@ -206,13 +211,13 @@ class SCPRGOCP:
 
     @property
     def lifted(self) -> bool:
-        """Whether the containment is linear in ``mu = R Lambda`` (linear formulation only)."""
+        """Whether the containment is posed convex, not bilinear (linear formulation only)."""
         return bool(getattr(self.formulation, "lifted", False))
 
     @property
     def coefficients(self) -> Any:
-        """The containment coefficients (``mu`` or ``lam``, a cvxpy Variable), None for the
-        certified form."""
+        """The sampled containment's coefficients (``mu`` or ``lam``, a cvxpy Variable), None
+        for the certified formulation and the facets and exact forms."""
         return getattr(self.formulation, "coefficients", None)
 
     def initial_guess(self) -> dict[str, np.ndarray]:
@@ -308,12 +313,13 @@ class SCPRGOCP:
 
 
 def _certifier(p: RGOCP, formulation: Formulation) -> CertifierLike:
-    """The gate's re-check of the formulation's answers."""
+    """The gate's re-check of the formulation's answers (for the linear one, of the very
+    containment rows it solved, when it posed them from a form of :mod:`.containment`)."""
     if isinstance(formulation, CertifiedFormulation):
         return BrouwerCertifier(p, formulation.bound)
     if isinstance(formulation, SampledFormulation):
         return SampledCertifier(p)
-    return Certifier(p)
+    return Certifier(p, containment=getattr(formulation, "containment", None))
 
 
 def _pick(

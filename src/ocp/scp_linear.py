@@ -2,11 +2,25 @@ r"""The linear SCP formulation: exact dynamics and limits, the containment, RTC 
 
 For linear dynamics everything but the obstacle rows is convex: the states are tied by the
 exact discrete dynamics, the limits are the exact dual-norm rows of :mod:`~rgocp.ocp.rows`, and
-the containment is linear in ``mu = R Lambda`` (``lifted=False`` keeps the paper's bilinear
-``Y = Lambda X_delta(T_f)`` and linearises it). The obstacle rows on the RTC ellipsoids are
-linear plus concave in the states, so their linearisation is a conservative restriction and
-every iterate is safe (:meth:`LinearFormulation._linear_obstacles`). The start is the convex
-program of :mod:`~rgocp.ocp.convex`; without obstacles the SCP stops at once there.
+the containment is the form the problem asks (:mod:`~rgocp.ocp.containment`), posed as the
+convex program poses it:
+
+- ``"facets"``: one linear row ``h_Y(a_f) <= a_f.x_N + (1 - tau) R b_f`` per facet of
+  ``hull{G s_j}``; ``"exact"``: one cone row ``|G^+ (p_i - x_N)| + eps |G^+|_2 <= (1 - tau) R``
+  per hull vertex. Both are affine (or a norm of an affine map) in ``(x_N, R)``, and ``x_N`` is
+  affine in ``u`` through the exact dynamics rows, so they are convex in the SCP's variables and
+  enter every subproblem unchanged: nothing of them is linearised, and the rows the solver meets
+  are those the certificate re-checks (:meth:`~rgocp.ocp.containment.Containment.check`, the
+  same object, without the margin ``tau``);
+- ``"sampled"``: linear in ``mu = R Lambda`` (the paper's ``y_i = sum_j lambda_ij x_j(T)`` on
+  the outer vertices, :func:`~rgocp.ocp.rows.lifted_containment`); ``lifted=False`` keeps the
+  paper's bilinear ``Y = Lambda X_delta(T_f)`` and linearises it (sampled form only).
+
+The obstacle rows on the RTC ellipsoids are linear plus concave in the states, so their
+linearisation is a conservative restriction and every iterate is safe
+(:meth:`LinearFormulation._linear_obstacles`). The start is the convex program of
+:mod:`~rgocp.ocp.convex` in the same containment form; without obstacles the SCP stops at once
+there.
 """
 
 from __future__ import annotations
@@ -21,7 +35,7 @@ from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..sequential import NonconvexConstraint, SCPResult
 from ..sequential.linearization import SPARSE_ENTRY_LIMIT
-from .containment import CERTIFICATE_MARGIN
+from .containment import CERTIFICATE_MARGIN, Containment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .convex import ConvexRGOCP
 from .problem import RGOCP
@@ -32,32 +46,34 @@ __all__ = ["LinearFormulation", "check_vertex_count"]
 
 
 class LinearFormulation:
-    """Linear dynamics: exact dynamics and limits; containment lifted or bilinear; RTC rows.
+    """Linear dynamics: exact dynamics and limits; the problem's containment; RTC rows.
 
     Parameters
     ----------
     problem : RGOCP
+        Its ``containment`` is the form posed ("facets", "exact" or "sampled").
     lifted : bool
-        Containment in ``mu = R Lambda`` (linear, exact) or the paper's bilinear form.
+        For the sampled form: containment in ``mu = R Lambda`` (linear, exact) or the paper's
+        bilinear form (the problem must then ask for "sampled").
     """
 
     name = "linear"
 
     def __init__(self, problem: RGOCP, lifted: bool = True) -> None:
         self.problem = p = problem
+        if not lifted and p.containment != "sampled":
+            raise InvalidInputError(
+                "Expected containment 'sampled' for the bilinear form (`lifted` False "
+                f"linearises the paper's sampled rows), got {p.containment!r}."
+            )
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-        V, M = len(p.target_vertices), len(p.directions)
         self.lifted = lifted
         self.u = cp.Variable((N, m), name="u")
         self.radius = cp.Variable(nonneg=True, name="R_delta")
-        self.coefficients = cp.Variable((V, M), nonneg=True, name="mu" if lifted else "lam")
-        self.vertices = np.array(p.target_vertices)
         self._x0 = cp.Parameter(n, name="x0", value=p.x0)
         self._endpoint = cp.Parameter(
             len(p.position_indices), name="nominal_endpoint", value=p.nominal_endpoint
         )
-        self._vertex_parameter = cp.Parameter(self.vertices.shape, name="target_vertices")
-        self._vertex_parameter.value = self.vertices
         model = discrete_model(p)
         self._G = offset_response(*model[:2])
         self.x = cp.Variable((N + 1, n), name="x")
@@ -65,57 +81,96 @@ class LinearFormulation:
         self.constraints = trajectory_rows(
             p, self.x, self.u, self.radius, model, self._response, self._x0, self._endpoint
         )
-        self.variables = [self.u, self.x, self.radius, self.coefficients]
+        self.variables = [self.u, self.x, self.radius]
+        self.nonconvex: list[NonconvexConstraint] = []
+        #: The containment rows, and the certificate's check of them (facets and exact forms).
+        self.containment: Containment | None = None
+        #: The sampled form's coefficients (``mu`` or ``lam``, (V, M)), None for the others.
+        self.coefficients: cp.Variable | None = None
+        if p.containment == "sampled":
+            self._pose_sampled(lifted)
+        else:
+            self.containment = make_containment(p, self._response.endpoint(p.position_indices))
+            self._capacity = self.containment.capacity_needed(p.target)
+            final = self.x[N, p.position_indices]
+            self.constraints += self.containment.cvxpy_rows(final, self.radius, self._capacity)
+            self.containment.update(p.target)
+        if p.obstacles:
+            self.nonconvex.append(self._linear_obstacles())
+        self.trust = [v for v in (self.u, self.radius, self.coefficients) if v is not None]
+        self.update = None
+
+    def _pose_sampled(self, lifted: bool) -> None:
+        """The sampled rows: ``mu = R Lambda`` (linear) or the bilinear ``Lambda`` (linearised)."""
+        p = self.problem
+        V, M = len(p.target_vertices), len(p.directions)
+        self.coefficients = cp.Variable((V, M), nonneg=True, name="mu" if lifted else "lam")
+        self.variables.append(self.coefficients)
+        self.vertices = np.array(p.target_vertices)
+        self._vertex_parameter = cp.Parameter(self.vertices.shape, name="target_vertices")
+        self._vertex_parameter.value = self.vertices
         if lifted:
             self.constraints += lifted_containment(
                 p, self.x, self.radius, self.coefficients, self._G, self._vertex_parameter
             )
-            self.nonconvex: list[NonconvexConstraint] = []
-        else:
-            entries = V * len(p.position_indices) * (M + 2)  # its Jacobian: x, R and Lambda
-            if entries > SPARSE_ENTRY_LIMIT:
-                raise InvalidInputError(
-                    f"Expected `lifted` True for a target of {V} vertices and {M} directions: "
-                    f"the bilinear containment's Jacobian has {entries} nonzeros, beyond the "
-                    f"{SPARSE_ENTRY_LIMIT} the SCP can compile (rgocp.sequential.linearization)"
-                    ". The lifted form has the same optimum; or use fewer `directions` or "
-                    "target vertices."
-                )
-            self.constraints.append(cp.sum(self.coefficients, axis=1) == 1)
-            self.nonconvex = [self._linear_containment()]
-        if p.obstacles:
-            self.nonconvex.append(self._linear_obstacles())
-        self.trust = [self.u, self.radius, self.coefficients]
-        self.update = None
+            return
+        entries = V * len(p.position_indices) * (M + 2)  # its Jacobian: x, R and Lambda
+        if entries > SPARSE_ENTRY_LIMIT:
+            raise InvalidInputError(
+                f"Expected `lifted` True for a target of {V} vertices and {M} directions: "
+                f"the bilinear containment's Jacobian has {entries} nonzeros, beyond the "
+                f"{SPARSE_ENTRY_LIMIT} the SCP can compile (rgocp.sequential.linearization)"
+                ". The lifted form has the same optimum; or use fewer `directions` or "
+                "target vertices."
+            )
+        self.constraints.append(cp.sum(self.coefficients, axis=1) == 1)
+        self.nonconvex.append(self._linear_containment())
 
     def set_values(self, problem: RGOCP) -> None:
-        check_vertex_count(problem, len(self.vertices))
+        if self.containment is None:
+            check_vertex_count(problem, len(self.vertices))
+            self.vertices = np.array(problem.target_vertices)
+            self._vertex_parameter.value = self.vertices
+        else:
+            needed = self.containment.capacity_needed(problem.target)
+            if needed > self._capacity:
+                raise InvalidInputError(
+                    f"Expected `target` with at most {self._capacity} "
+                    f"{self.containment.point_word}s for this built SCP, got {needed}: build a "
+                    "new SCPRGOCP for it."
+                )
+            self.containment.update(problem.target)
         self.problem = problem
-        self.vertices = np.array(problem.target_vertices)
-        self._vertex_parameter.value = self.vertices
         self._endpoint.value = problem.nominal_endpoint
         self._x0.value = problem.x0
 
     def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
-        """The convex program (its optimum is the SCP's without obstacles)."""
+        """The convex program in the same containment form (its optimum is the SCP's without
+        obstacles)."""
         p = problem
         first = ConvexRGOCP(p, solver).solve()
         if not first.success and p.obstacles:  # the crude bound may be too strict
             first = ConvexRGOCP(dataclasses.replace(p, obstacles=()), solver).solve()
         u0 = np.zeros((p.N, p.dynamics.n_control))
         if first.success:
-            coefficients = first.Lambda * (first.R_delta if self.lifted else 1.0)
             guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
         else:
-            V, M = len(p.target_vertices), len(p.directions)
-            coefficients = np.full((V, M), 0.0 if self.lifted else 1.0 / M)
             guess = {"u": u0, "R_delta": np.array(0.0)}
-        guess[self.coefficients.name()] = coefficients
+        if self.coefficients is not None:
+            V, M = len(p.target_vertices), len(p.directions)
+            if first.success:
+                coefficients = first.Lambda * (first.R_delta if self.lifted else 1.0)
+            else:
+                coefficients = np.full((V, M), 0.0 if self.lifted else 1.0 / M)
+            guess[self.coefficients.name()] = coefficients
         guess["x"] = p.dynamics.rollout(p.x0, guess["u"], p.dt)
         return guess, first
 
-    def coefficients_of(self, scp: SCPResult) -> np.ndarray:
-        """``Lambda`` (V, M): ``mu / R`` or ``lam``, rows normalised."""
+    def coefficients_of(self, scp: SCPResult) -> np.ndarray | None:
+        """``Lambda`` (V, M): ``mu / R`` or ``lam``, rows normalised; None for the facets and
+        exact forms (their witnesses are the certificate's least-norm offsets)."""
+        if self.coefficients is None:
+            return None
         return normalise_rows(scp.values[self.coefficients.name()])
 
     def _linear_containment(self) -> NonconvexConstraint:

@@ -246,7 +246,7 @@ def test_solving_the_printed_file_gives_the_same_result(demo, tmp_path):
 
 @pytest.mark.slow  # over 5 s on 2 cores (an SCP solve of the lifted target)
 def test_method_override_is_recorded_and_agrees(tmp_path):
-    # The SCP writes the paper's sampled containment: compare it with the convex program's.
+    # Both methods pose the containment the file asks (the paper's sampled form): the costs agree.
     file = tmp_path / "sampled.toml"
     file.write_text('[chaser]\ncontainment = "sampled"\n', encoding="utf-8")
     costs = {}

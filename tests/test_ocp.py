@@ -39,8 +39,8 @@ RHO, GRASP, CENTER = 0.17, np.array([1.0, 0.0, 0.0]), np.array([5.5, 0.0, 0.0])
 @pytest.fixture(scope="module")
 def paper():
     # The paper's chain: a padded geodesic ball lifted to its 8-vertex prism (2000 samples keep
-    # it feasible), and its sampled containment with 32 directions, which the SCP writes too (the
-    # other forms and the lifted set: test_containment, test_lifted).
+    # it feasible), and its sampled containment with 32 directions, which both methods pose (the
+    # other forms and the lifted set: test_containment, test_lifted, test_scp_obstacles).
     scenario = scenarios.load("paper_prism")
     tube, problem = scenarios.build(scenario)
     return scenario, tube, problem
@@ -272,7 +272,7 @@ def obstacle_problem():
     # The prism's optimum dips lower than the lifted set's: the floor of the earlier scenario.
     scenario["chaser"]["obstacles"] = [{"normal": [0.0, 0.0, -1.0], "offset": -1.4}]
     problem = scenarios.build(scenario)[1]
-    return dataclasses.replace(problem, containment="sampled")  # the form the SCP writes
+    return dataclasses.replace(problem, containment="sampled")  # the paper's form
 
 
 @pytest.fixture(scope="module")

@@ -26,7 +26,7 @@ def drag_field(x, u):
 
 @pytest.fixture(scope="module")
 def paper():
-    return scenarios.build(scenarios.load("paper_prism"))[1]  # the sampled form the SCP writes
+    return scenarios.build(scenarios.load("paper_prism"))[1]  # the sampled form, bilinear too
 
 
 @pytest.fixture(scope="module")

@@ -85,8 +85,9 @@ def solve(
         ``"convex"``: the exact convex program (linear dynamics; obstacles with the crude RTC
         bound). ``"scp"``: sequential convex programming (any dynamics; the tighter RTC bound).
         ``"auto"``: convex for linear dynamics without obstacles; SCP otherwise (with obstacles,
-        for its tighter RTC rows: both are certified, per-step or constant offsets; on
-        ``paper_obstacle`` the SCP's cost is 1.9 % lower, in about 70 times the time).
+        for its tighter RTC rows: both are certified, per-step or constant offsets, and both
+        pose the containment the problem asks; on ``paper_obstacle`` the SCP's cost is 1.7 %
+        lower, in about 3 times the CPU time: BENCHMARKS.md, "the linear SCP's containment").
     solver : str, optional
         A backend of :data:`~rgocp.ocp.registry.BACKENDS` (``"qp:piqp"``, ``"cvxpy:clarabel"``,
         ``"nlp:ipopt"``, ...), or a bare cvxpy name (``"clarabel"``, ``"SCS"``) for its

@@ -9,9 +9,9 @@ convex program poses it:
   ``hull{G s_j}``; ``"exact"``: one cone row ``|G^+ (p_i - x_N)| + eps |G^+|_2 <= (1 - tau) R``
   per hull vertex. Both are affine (or a norm of an affine map) in ``(x_N, R)``, and ``x_N`` is
   affine in ``u`` through the exact dynamics rows, so they are convex in the SCP's variables and
-  enter every subproblem unchanged: nothing of them is linearised, and the rows the solver meets
-  are those the certificate re-checks (:meth:`~rgocp.ocp.containment.Containment.check`, the
-  same object, without the margin ``tau``);
+  enter every subproblem unchanged: nothing of them is linearised, each is the condition the
+  certificate proves (tightened by ``tau``), and the certificate re-checks these very rows
+  (:meth:`~rgocp.ocp.containment.Containment.check` of the same object, without ``tau``);
 - ``"sampled"``: linear in ``mu = R Lambda`` (the paper's ``y_i = sum_j lambda_ij x_j(T)`` on
   the outer vertices, :func:`~rgocp.ocp.rows.lifted_containment`); ``lifted=False`` keeps the
   paper's bilinear ``Y = Lambda X_delta(T_f)`` and linearises it (sampled form only).

@@ -177,6 +177,117 @@ def test_bad_input_names_the_argument():
         )  # fmt: skip
 
 
+def _step_2b_inputs(times, rho=RHO, rate=0.3):
+    from rgocp.reach import boundary_curvature as bc
+
+    l_1, k_1 = variation_bounds(INERTIA, rate, times, "world")
+    k_2 = third_variation_bound(INERTIA, rate, rho, times, l_1, k_1)
+    c = bc._constants(INERTIA, rate, rho, None)
+    # A sample's |P_k| and |X_k|, below the global L_1 and K_1 and growing slower, as on the
+    # fast tumble's samples.
+    p = np.minimum(l_1, 1.0 + 0.08 * times)[None]
+    x = np.minimum(k_1, 0.5 + 0.15 * times)[None]
+    return bc, c, k_1, k_2, p, x
+
+
+def test_the_cell_envelope_bounds_its_comparison_equation():
+    """Step 2b against the worst motion its assumptions allow, integrated by solve_ivp: on
+    every interval ``z' = beta z + g_3(L, K)`` with ``K = min(K_1, x_m + ell z)``, ``L =
+    min(p_m + ell K_1, p_m + ell K)`` (``p_m``, ``x_m`` the sample's interval bounds),
+    ``z(0) = e^rho / 3``. The global ``K_2`` is left out (infinite) so that nothing but step
+    2b holds the envelope down. It bounds ``z`` at every grid time and at half it is caught;
+    with the global ``K_2`` the envelope is below it and below step 2a's."""
+    from scipy.integrate import solve_ivp
+
+    times = np.arange(0.0, 31.0, 1.0)
+    ell = 0.028
+    bc, c, k_1, k_2, p, x = _step_2b_inputs(times)
+    unbounded = np.full(len(times), np.inf)
+    envelope = bc._cell_third_variation(c, RHO, times, ell, p, x, k_1, unbounded)[0]
+    dts = np.diff(times)
+    grow = np.exp(c.beta * dts)
+    p_m = grow * (p[0, :-1] + dts * c.k_1 / c.j_min)
+    g = c.delta_j * p_m * (c.h * p_m + c.k_1) + (c.k_1 * p_m + 2.5 * c.k_1) / c.j_min
+    x_m = grow * (x[0, :-1] + dts * g)
+    l_a = p_m + ell * k_1[1:]
+    z = [np.exp(RHO) / 3.0]
+    for m in range(len(dts)):
+
+        def field(_t, y, m=m):
+            K = np.minimum(k_1[m + 1], x_m[m] + ell * y)
+            return c.beta * y + bc._third_forcing(np.minimum(l_a[m], p_m[m] + ell * K), K, c)
+
+        sol = solve_ivp(field, (times[m], times[m + 1]), [z[-1]], rtol=1e-10, atol=1e-12)
+        z.append(float(sol.y[0, -1]))
+    z = np.array(z)
+    # Where K is capped by K_1 on a whole interval the forcing is constant and the envelope
+    # is exact: the comparison solution meets it to solve_ivp's tolerance (rtol 1e-10).
+    assert np.all(z <= envelope * (1 + 1e-8)), (z / envelope).max()
+    # The test can fail: the envelope at half is below the comparison solution.
+    assert np.all(z[1:] > envelope[1:] / 2), (z / envelope).min()
+    # With the global K_2: below it and below step 2a (the global K_2 on the cell).
+    capped = bc._cell_third_variation(c, RHO, times, ell, p, x, k_1, k_2)[0]
+    k_a = np.minimum(k_1[1:], x_m + ell * k_2[1:])
+    step_2a = bc._upper_sum(times, c, np.exp(RHO) / 3.0, bc._third_forcing(l_a, k_a, c))
+    assert np.all(capped <= np.minimum(step_2a, k_2) * (1 + 1e-9))
+    assert capped[-1] < 0.6 * step_2a[-1], capped[-1] / step_2a[-1]
+
+
+def test_the_cell_envelope_falls_back_where_its_check_fails(monkeypatch):
+    """An iteration that stops short (one step) leaves a U that fails the check: the
+    envelope is then step 2a's forcing, never below the comparison argument's."""
+    times = np.arange(0.0, 31.0, 1.0)
+    bc, c, k_1, k_2, p, x = _step_2b_inputs(times)
+    full = bc._cell_third_variation(c, RHO, times, 0.028, p, x, k_1, k_2)
+    monkeypatch.setattr(bc, "_MAX_ITERATIONS", 0)
+    monkeypatch.setattr(bc, "_SETTLED", 0.0)
+    short = bc._cell_third_variation(c, RHO, times, 0.028, p, x, k_1, k_2)
+    assert np.all(short >= full * (1 - 1e-9))
+
+
+def test_the_remainder_holds_on_a_fast_world_rate():
+    """The fast tumble (world rate 0.3 rad/s, 30 s, on a 1 s grid, where step 2b decides):
+    the measured Taylor remainder along great circles from 8 sphere points within ``G_3 s^3 /
+    6`` at every time and arc (measured at most 0.65 of it at t = 0, 0.09 at 30 s)."""
+    rate = np.array([0.0, 0.3, 0.0])
+    times = np.arange(0.0, 31.0, 1.0)
+    body = RigidBody(np.diag(INERTIA), rate)
+    l_1, k_1 = variation_bounds(INERTIA, 0.3, times, "world")
+    k_2 = third_variation_bound(INERTIA, 0.3, RHO, times, l_1, k_1)
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(8, 3))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    chord = float(2 * RHO * np.sin(sphere_cover(250)[1] / 2))
+    kw = dict(rho=RHO, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
+    out = boundary_curvature_miss(
+        body, np.eye(3), RHO * x, times, GRASP, hessian=k_1 + l_1**2, **kw
+    )
+    ell = out.arc
+    e1 = np.cross(x, [0.3, 0.5, 0.8])
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(x, e1)
+    theta = np.pi * np.arange(6) / 6
+    U = np.cos(theta)[None, :, None] * e1[:, None] + np.sin(theta)[None, :, None] * e2[:, None]
+    X, U = np.repeat(x, 6, 0), U.reshape(-1, 3)
+
+    def grasps(xi):
+        R0 = Rotation.from_rotvec(xi).as_matrix()
+        R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, rate), times)
+        return R @ GRASP
+
+    h = 1e-3
+    arcs = [-2 * h, -h, 0.0, h, 2 * h, ell / 2, ell]
+    g = np.stack([grasps(_circle(X, U, np.full(len(X), s))) for s in arcs])
+    d1 = (-g[4] + 8 * g[3] - 8 * g[1] + g[0]) / (12 * h)
+    d2 = (-g[4] + 16 * g[3] - 30 * g[2] + 16 * g[1] - g[0]) / (12 * h**2)
+    third = np.repeat(out.third, 6, 0)
+    for j, s in enumerate([ell / 2, ell]):
+        remainder = np.linalg.norm(g[5 + j] - g[2] - s * d1 - s**2 / 2 * d2, axis=-1)
+        assert np.all(remainder <= third * s**3 / 6), (remainder / (third * s**3 / 6)).max()
+    # Half the constant is caught (at t = 0, where the circle's own terms dominate it).
+    assert np.any(remainder > third * ell**3 / 6 / 2)
+
+
 @pytest.mark.slow
 def test_paper_tube_holds_dense_realisations_and_each_cells_claim():
     """1e4 realisations (half on the sphere) at every time inside hull + pad, and the boundary

@@ -42,13 +42,36 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
    are), and ``|Y(0)| = |d_w d_u (J_l v)| <= e^rho / 3``. Hence
    ``|Y(t)| <= K_2(t) = (e^rho / 3) e^{beta t} + int_0^t e^{beta (t - s)} g_3(s) ds``, by an
    upper sum (``g_3`` at each grid interval's right end, the exponential integrated exactly).
-   On the cell of a sample (``|y - x_k| <= ell``) the same argument holds with ``L_1`` and
-   ``K_1`` in ``g_3`` replaced by bounds of ``|P(y)|`` and ``|X(y)|`` there: the sample's
-   computed values at the grid times, carried over each interval by steps 8 and 9 of
-   :mod:`~rgocp.reach.attitude_bounds` along its own motion (``|P_k| <= e^{beta dt} (|P_k(t_m)|
-   + dt k_1 / J_min)``, ``|X_k| <= e^{beta dt} (|X_k(t_m)| + dt g)``), plus ``ell K_1`` and
-   ``ell K_2`` (mean value inequalities on the segment); the smaller of the two ``K_2`` is
-   used.
+   On the cell of a sample (``|y - x_k| <= ell``, convex: the segment from ``x_k`` to ``y``
+   lies in it) the same argument holds with ``L_1`` and ``K_1`` in ``g_3`` replaced by bounds
+   of ``|P(y)|`` and ``|X(y)|`` there. On a grid interval ``I_m = [t_m, t_{m+1}]`` the
+   sample's own values are bounded by its computed values at ``t_m`` carried by steps 8 and 9
+   of :mod:`~rgocp.reach.attitude_bounds` along its motion: ``|P_k| <= p_m = e^{beta dt}
+   (|P_k(t_m)| + dt k_1 / J_min)``, ``|X_k| <= x_m = e^{beta dt} (|X_k(t_m)| + dt g)``.
+
+   a. *The global constants on the cell*: ``|P(y)| <= p_m + ell K_1``, ``|X(y)| <= min(K_1,
+      x_m + ell K_2)`` (mean value inequalities on the segment, ``K_2`` the global bound
+      above), and the upper sum as above.
+   b. *The cell's own envelope*: let ``V(t) = max over the cell of |Y(y, t)|`` (continuous:
+      ``Y`` is continuous on the compact cell times ``I_m``). By the mean value inequality at
+      the same time, ``|X(y, t)| <= x_m + ell V(t)`` and ``|P(y, t)| <= p_m + ell |X|``, each
+      also capped by 2a's value, so for every ``y`` in the cell ``|Y(y)|' <= beta |Y(y)| +
+      G(V(t))``, ``G(U) = g_3`` at those bounds with ``V <= U``, non-decreasing in ``U`` (every
+      term of ``g_3`` is increasing in ``L`` and ``K``) and at most 2a's forcing ``G_a``.
+      Given ``V(t_m) <= V_m`` (``V_0 = e^rho / 3``), a ``U`` with ``e_m V_m + w_m G(U) < U``
+      (``e_m = e^{beta dt}``, ``w_m = (e^{beta dt} - 1) / beta``) bounds ``V`` on ``I_m``:
+      ``V(t_m) < U``, and at a first time ``tau`` with ``V(tau) = U`` the comparison on
+      ``[t_m, tau]``, where ``V <= U``, gives ``V(tau) <= e_m V_m + w_m G(U) < U``. Then
+      ``V_{m+1} = e_m V_m + w_m G(U)``. ``U`` is found by the iteration ``U <- e_m V_m +
+      w_m G(U)`` from ``U = 0`` (non-decreasing, bounded by ``e_m V_m + w_m G_a``: it rises to
+      the least fixed point; stopped where it moves by less than :data:`_SETTLED` relative),
+      inflated by ten times that and checked; where the check fails ``U = (e_m V_m + w_m
+      G_a) (1 + 10 settle)`` passes (``G <= G_a``). The coupling ``ell V`` is what 2a pays
+      for with the global ``K_2``: on a world rate of 0.3 rad/s over 30 s (250 boundary
+      samples) the cell's ``K_2`` at 30 s is 528 against 1341 by 2a and 2774 globally.
+
+   The smallest of the global ``K_2``, 2a and 2b is used; with it, ``|X| <= min(K_1, |X_k| +
+   ell K_2)`` and ``|P| <= min(L_P, |P_k| + ell |X|)`` on the cell in step 5.
 3. **The maximiser on the sphere.** For a unit ``a`` let ``x*`` maximise ``phi = a.f`` over the
    ball and suppose ``|x*| = rho`` (the interior case is step 6 of :mod:`~rgocp.reach.lifted`,
    unchanged). Let ``x_k`` be a boundary sample within the covering chord ``c_b`` of ``x*``,
@@ -81,7 +104,7 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
    ``(s / rho)^2 2 B_k + 2 (s / rho) C_k``, ``C_k`` the norm of the computed mixed form ``u ->
    S[x_hat, u]`` on the tangent plane (exact, a 3 x 2 matrix), and ``s <= ell``. The constants
    are those of the cell ``|y - x_k| <= ell`` (mean value inequalities on the segment from
-   ``x_k``): ``|P| <= min(L_P, |P_k| + ell K_1)``, ``|X| <= min(K_1, |X_k| + ell K_2)``,
+   ``x_k``): ``|X| <= min(K_1, |X_k| + ell K_2)``, ``|P| <= min(L_P, |P_k| + ell |X|)``,
    ``M_3`` of step 1 with these, and ``M_2 <= min(M_2, B_k + ell M_3)``.
 6. **The boundary miss.** By steps 3 to 5,
    ``phi(x*) - phi(x_k) <= int_0^{s*} s (G_2,k + s G_3,k) ds <= G_2,k ell^2 / 2 + G_3,k
@@ -130,6 +153,13 @@ ALLOWANCE = 1e-5
 
 #: Phases ``2 theta`` of the tangent circle on which ``G_2`` is maximised (step 4).
 TANGENT_DIRECTIONS = 64
+
+#: Relative change below which the fixed-point iteration of step 2b stops (its value is then
+#: inflated by ten times this and checked).
+_SETTLED = 1e-7
+
+#: Iterations of step 2b at most per interval (the check decides, not the count).
+_MAX_ITERATIONS = 60
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -245,21 +275,51 @@ def _cell_third_variation(
     second: np.ndarray,
     third: np.ndarray,
 ) -> np.ndarray:
-    """Step 2 on the cell of every sample (K, T): ``L``, ``K`` in ``g_3`` from the sample's own
-    computed ``|P_k|``, ``|X_k|`` (``p_sample``, ``x_sample``, (K, T), at the grid times) plus
-    the cell's change, ``ell K_1`` and ``ell K_2``; between grid times ``|P_k| <= e^{beta dt}
-    (|P_k(t_m)| + dt k_1 / J_min)`` and ``|X_k| <= e^{beta dt} (|X_k(t_m)| + dt g)``, ``g`` the
-    forcing of :mod:`~rgocp.reach.attitude_bounds` step 9 at that ``|P_k|`` (its steps 8 and
-    9 along the sample's motion). The smaller of this and ``third`` (global)."""
+    """Step 2 on the cell of every sample (K, T), the cell's ``|X|`` and ``|P|`` from its own
+    bound of ``|Y|`` (step 2b): ``p_sample``, ``x_sample`` (K, T) the sample's computed
+    ``|P_k|``, ``|X_k|`` at the grid times; between them ``|P_k| <= e^{beta dt} (|P_k(t_m)| +
+    dt k_1 / J_min)`` and ``|X_k| <= e^{beta dt} (|X_k(t_m)| + dt g)``, ``g`` the forcing of
+    :mod:`~rgocp.reach.attitude_bounds` step 9 at that ``|P_k|`` (its steps 8 and 9 along the
+    sample's motion). Never above ``third`` (global) or step 2a's cell bound."""
     dts = np.diff(times)
     e = np.exp(c.beta * dts)
+    weight = dts if c.beta == 0.0 else np.expm1(c.beta * dts) / c.beta
     p_sup = e * (p_sample[:, :-1] + dts * c.k_1 / c.j_min)
     g = c.delta_j * p_sup * (c.h * p_sup + c.k_1) + (c.k_1 * p_sup + 2.5 * c.k_1) / c.j_min
     x_sup = e * (x_sample[:, :-1] + dts * g)
-    L = p_sup + ell * second[None, 1:]
-    K = np.minimum(second[None, 1:], x_sup + ell * third[None, 1:])
-    local = _upper_sum(times, c, np.exp(rho) / 3.0, _third_forcing(L, K, c))
-    return np.minimum(third[None], local)
+    # Step 2a: |P| and |X| on the cell from the global K_1 and K_2.
+    L_a = p_sup + ell * second[None, 1:]
+    K_a = np.minimum(second[None, 1:], x_sup + ell * third[None, 1:])
+    start = np.exp(rho) / 3.0
+    out = np.empty_like(p_sample)
+    out[:, 0] = value = np.full(len(p_sample), start)
+    for m in range(len(dts)):
+        # Step 2b on I_m: U bounds |Y| on the cell over I_m if e_m V_m + w_m G(U) < U, G the
+        # forcing with |X| <= x_sup + ell U and |P| <= p_sup + ell |X| (capped by step 2a's).
+        base = e[m] * value
+        x_m, p_m, k_a, l_a = x_sup[:, m], p_sup[:, m], K_a[:, m], L_a[:, m]
+
+        def forcing(U, x_m=x_m, p_m=p_m, k_a=k_a, l_a=l_a):
+            K = np.minimum(k_a, x_m + ell * U)
+            return _third_forcing(np.minimum(l_a, p_m + ell * K), K, c)
+
+        U = base + weight[m] * forcing(np.zeros_like(base))
+        for _ in range(_MAX_ITERATIONS):  # rises to the least fixed point
+            nxt = base + weight[m] * forcing(U)
+            done = np.all(nxt - U <= _SETTLED * nxt)
+            U = nxt
+            if done:
+                break
+        U = U * (1.0 + 10.0 * _SETTLED)
+        # Where the check fails (no fixed point near), step 2a's forcing: G(U) <= G_a for
+        # every U, so (base + w_m G_a) (1 + 10 settle) passes.
+        fallback = (base + weight[m] * _third_forcing(l_a, k_a, c)) * (1.0 + 10.0 * _SETTLED)
+        U = np.where(base + weight[m] * forcing(U) < U, U, fallback)
+        value = base + weight[m] * forcing(U)
+        out[:, m + 1] = value
+    local_a = _upper_sum(times, c, start, _third_forcing(L_a, K_a, c))
+    # fmin: where 2b overflowed (NaN, long horizons) the other two bounds stand.
+    return np.minimum(third[None], np.fmin(local_a, out))
 
 
 def boundary_curvature_miss(
@@ -389,8 +449,8 @@ def boundary_curvature_miss(
     k_2 = _cell_third_variation(
         c, rho, times, ell, p_norm, x_bil, second_variation, third_variation
     )
-    p_cell = np.minimum(jacobian[None], p_norm + ell * second_variation[None])
     x_cell = np.minimum(second_variation[None], x_bil + ell * k_2)
+    p_cell = np.minimum(jacobian[None], p_norm + ell * x_cell)
     m3 = size * (k_2 + 3 * x_cell * p_cell + p_cell**3)
     m2 = np.minimum(hessian[None], bilinear + ell * m3)
     g3 = m3 + (2 * radial_tangent + 2 * bilinear * ell / rho + m2) / rho + df_norm / rho**2

@@ -353,3 +353,33 @@ def test_paper_tube_holds_dense_realisations_and_each_cells_claim():
     assert np.all(gap.max(axis=0) <= out.miss)
     # The test can fail: the exact term alone at half its value is caught.
     assert np.any(gap > out.curvature[nearest] * arc[:, None] ** 2 / 4)
+
+
+@pytest.mark.slow
+def test_a_wide_orientation_ball_holds_dense_realisations_and_its_deepest_holes():
+    """The hard case ``world, rho 0.5`` (the paper's body and world rate, orientation radius
+    0.5 rad; the curved boundary case with step 2b decides at 30 s): 1e4 realisations (half on
+    the sphere) and the grasps from the circumcentres of the boundary samples' spherical
+    Delaunay triangles inside hull + pad at every time; where the curved boundary case
+    decides (every time here), a pad five times too small is caught at those holes (measured:
+    they miss the bare hull by 0.26 of the pad at 30 s, 0.54 at 0 s; the 1e4 realisations by
+    0.25 to 0.50; 18 s CPU on 2 cores, 38 s under load)."""
+    rho = 0.5
+    body = _paper_body()
+    ball = GeodesicBall(np.eye(3), rho)
+    times = np.arange(0.0, 31.0, 1.0)
+    tube = lifted_tube(body, ball, times, GRASP, samples=250)
+    assert tube.orientation_bound == "boundary_curvature"
+    points = grasp_realisations(body, ball, GRASP, 10_000, 7, times)
+    miss = support_miss(tube, points)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    cover = sphere_cover(250)[0]
+    triangles = cover[ConvexHull(cover).simplices]
+    centres = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    centres *= np.sign(np.sum(centres * triangles[:, 0], axis=1))[:, None]
+    centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+    holes = support_miss(tube, _grasps(rho * centres, times))
+    assert np.all(holes <= tube.pad), (holes, tube.pad)
+    curved = tube.boundary_miss > tube.interior_miss
+    assert curved[-1]
+    assert np.all(holes[curved] > tube.pad[curved] / 5), (holes / tube.pad)[curved]

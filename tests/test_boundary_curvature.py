@@ -363,7 +363,7 @@ def test_a_wide_orientation_ball_holds_dense_realisations_and_its_deepest_holes(
     Delaunay triangles inside hull + pad at every time; where the curved boundary case
     decides (every time here), a pad five times too small is caught at those holes (measured:
     they miss the bare hull by 0.26 of the pad at 30 s, 0.54 at 0 s; the 1e4 realisations by
-    0.25 to 0.50; 18 s CPU on 2 cores, 38 s under load)."""
+    0.25 to 0.50; 38 s under load)."""
     rho = 0.5
     body = _paper_body()
     ball = GeodesicBall(np.eye(3), rho)

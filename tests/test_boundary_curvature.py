@@ -191,12 +191,14 @@ def _step_2b_inputs(times, rho=RHO, rate=0.3):
 
 
 def test_the_cell_envelope_bounds_its_comparison_equation():
-    """Step 2b against the worst motion its assumptions allow, integrated by solve_ivp: on
-    every interval ``z' = beta z + g_3(L, K)`` with ``K = min(K_1, x_m + ell z)``, ``L =
-    min(p_m + ell K_1, p_m + ell K)`` (``p_m``, ``x_m`` the sample's interval bounds),
-    ``z(0) = e^rho / 3``. The global ``K_2`` is left out (infinite) so that nothing but step
-    2b holds the envelope down. It bounds ``z`` at every grid time and at half it is caught;
-    with the global ``K_2`` the envelope is below it and below step 2a's."""
+    """Step 2b against the worst motion its assumptions allow, integrated by solve_ivp: the
+    sample's ``|P_k|``, ``|X_k|`` at their largest between the grid values (``p(s) =
+    min(e^{beta s} (a + s c), e^{beta (dt - s)} (b + (dt - s) c))``, ``s`` from the
+    interval's start, the same for ``x`` with the interval's forcing ``g``) and ``z' = beta z
+    + g_3(L, K)``, ``K = min(K_1, x + ell z)``, ``L = p + ell K``, ``z(0) = e^rho / 3``. The
+    global ``K_2`` is left out (infinite) so that nothing but step 2b holds the envelope
+    down. It bounds ``z`` at every grid time and at half it is caught; with the global
+    ``K_2`` the envelope is below it and below step 2a's."""
     from scipy.integrate import solve_ivp
 
     times = np.arange(0.0, 31.0, 1.0)
@@ -206,31 +208,49 @@ def test_the_cell_envelope_bounds_its_comparison_equation():
     envelope = bc._cell_third_variation(c, RHO, times, ell, p, x, k_1, unbounded)[0]
     dts = np.diff(times)
     grow = np.exp(c.beta * dts)
-    p_m = grow * (p[0, :-1] + dts * c.k_1 / c.j_min)
+    rate_p = c.k_1 / c.j_min
+    p_m = grow * np.minimum(p[0, :-1] + dts * rate_p, (p[0, :-1] + p[0, 1:] + dts * rate_p) / 2)
     g = c.delta_j * p_m * (c.h * p_m + c.k_1) + (c.k_1 * p_m + 2.5 * c.k_1) / c.j_min
-    x_m = grow * (x[0, :-1] + dts * g)
-    l_a = p_m + ell * k_1[1:]
+
+    def both_ends(a, b, rate, s, dt):
+        return min(
+            np.exp(c.beta * s) * (a + s * rate), np.exp(c.beta * (dt - s)) * (b + (dt - s) * rate)
+        )
+
     z = [np.exp(RHO) / 3.0]
     for m in range(len(dts)):
 
-        def field(_t, y, m=m):
-            K = np.minimum(k_1[m + 1], x_m[m] + ell * y)
-            return c.beta * y + bc._third_forcing(np.minimum(l_a[m], p_m[m] + ell * K), K, c)
+        def field(t, y, m=m):
+            s, dt = t - times[m], dts[m]
+            p_s = both_ends(p[0, m], p[0, m + 1], rate_p, s, dt)
+            x_s = both_ends(x[0, m], x[0, m + 1], g[m], s, dt)
+            K = np.minimum(k_1[m + 1], x_s + ell * y)
+            return c.beta * y + bc._third_forcing(p_s + ell * K, K, c)
 
         sol = solve_ivp(field, (times[m], times[m + 1]), [z[-1]], rtol=1e-10, atol=1e-12)
         z.append(float(sol.y[0, -1]))
     z = np.array(z)
-    # Where K is capped by K_1 on a whole interval the forcing is constant and the envelope
-    # is exact: the comparison solution meets it to solve_ivp's tolerance (rtol 1e-10).
-    assert np.all(z <= envelope * (1 + 1e-8)), (z / envelope).max()
+    assert np.all(z <= envelope), (z / envelope).max()
     # The test can fail: the envelope at half is below the comparison solution.
     assert np.all(z[1:] > envelope[1:] / 2), (z / envelope).min()
     # With the global K_2: below it and below step 2a (the global K_2 on the cell).
     capped = bc._cell_third_variation(c, RHO, times, ell, p, x, k_1, k_2)[0]
+    x_m = grow * np.minimum(x[0, :-1] + dts * g, (x[0, :-1] + x[0, 1:] + dts * g) / 2)
     k_a = np.minimum(k_1[1:], x_m + ell * k_2[1:])
+    l_a = p_m + ell * k_1[1:]
     step_2a = bc._upper_sum(times, c, np.exp(RHO) / 3.0, bc._third_forcing(l_a, k_a, c))
     assert np.all(capped <= np.minimum(step_2a, k_2) * (1 + 1e-9))
     assert capped[-1] < 0.6 * step_2a[-1], capped[-1] / step_2a[-1]
+
+
+def test_the_forcing_polynomial_is_the_forcing():
+    from rgocp.reach import boundary_curvature as bc
+
+    c = bc._constants(INERTIA, 0.3, RHO, None)
+    L, K = np.random.default_rng(2).uniform(0.0, 50.0, size=(2, 100))
+    c_lk, c_k, c_l3, c_l2, c_l, c_0 = bc._third_forcing_polynomial(c)
+    poly = K * (c_lk * L + c_k) + L * (L * (c_l3 * L + c_l2) + c_l) + c_0
+    np.testing.assert_allclose(poly, bc._third_forcing(L, K, c), rtol=1e-12)
 
 
 def test_the_cell_envelope_falls_back_where_its_check_fails(monkeypatch):

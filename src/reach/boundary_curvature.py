@@ -45,15 +45,24 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
    On the cell of a sample (``|y - x_k| <= ell``, convex: the segment from ``x_k`` to ``y``
    lies in it) the same argument holds with ``L_1`` and ``K_1`` in ``g_3`` replaced by bounds
    of ``|P(y)|`` and ``|X(y)|`` there. On a grid interval ``I_m = [t_m, t_{m+1}]`` the
-   sample's own values are bounded by its computed values at ``t_m`` carried by steps 8 and 9
-   of :mod:`~rgocp.reach.attitude_bounds` along its motion: ``|P_k| <= p_m = e^{beta dt}
-   (|P_k(t_m)| + dt k_1 / J_min)``, ``|X_k| <= x_m = e^{beta dt} (|X_k(t_m)| + dt g)``.
+   sample's own values are bounded by its computed values at both ends carried by steps 8
+   and 9 of :mod:`~rgocp.reach.attitude_bounds` along its motion, forward from ``t_m`` and
+   backward from ``t_{m+1}`` (``-A`` has the same bound ``beta`` of its logarithmic norm: the
+   part ``j hat(h)`` is skew, the rest of norm ``<= beta``): at ``s`` from ``t_m``,
+   ``|P_k| <= min(e^{beta s} (a + s c), e^{beta (dt - s)} (b + (dt - s) c))``, ``a``, ``b``
+   the computed ``|P_k|`` at the ends, ``c = k_1 / J_min``; over the interval ``p_m = e^{beta
+   dt} min(a + dt c, (a + b + dt c) / 2)`` (the smaller of the two is at most their mean).
+   The same for ``|X_k|`` with ``c = g``, the forcing of step 9 there at ``|P| <= p_m``:
+   ``x_m``.
 
    a. *The global constants on the cell*: ``|P(y)| <= p_m + ell K_1``, ``|X(y)| <= min(K_1,
       x_m + ell K_2)`` (mean value inequalities on the segment, ``K_2`` the global bound
       above), and the upper sum as above.
    b. *The cell's own envelope*: let ``V(t) = max over the cell of |Y(y, t)|`` (continuous:
-      ``Y`` is continuous on the compact cell times ``I_m``). By the mean value inequality at
+      ``Y`` is continuous on the compact cell times ``I_m``). On each of :data:`_SUBSTEPS`
+      equal parts ``[s_0, s_1]`` of ``I_m`` (below, ``I_m`` stands for the part and ``p_m``,
+      ``x_m`` for the two-ended bounds at ``s_1`` forward and ``s_0`` backward, capped by the
+      interval's). By the mean value inequality at
       the same time, ``|X(y, t)| <= x_m + ell V(t)`` and ``|P(y, t)| <= p_m + ell |X|``, each
       also capped by 2a's value, so for every ``y`` in the cell ``|Y(y)|' <= beta |Y(y)| +
       G(V(t))``, ``G(U) = g_3`` at those bounds with ``V <= U``, non-decreasing in ``U`` (every
@@ -63,12 +72,14 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
       ``V(t_m) < U``, and at a first time ``tau`` with ``V(tau) = U`` the comparison on
       ``[t_m, tau]``, where ``V <= U``, gives ``V(tau) <= e_m V_m + w_m G(U) < U``. Then
       ``V_{m+1} = e_m V_m + w_m G(U)``. ``U`` is found by the iteration ``U <- e_m V_m +
-      w_m G(U)`` from ``U = 0`` (non-decreasing, bounded by ``e_m V_m + w_m G_a``: it rises to
-      the least fixed point; stopped where it moves by less than :data:`_SETTLED` relative),
-      inflated by ten times that and checked; where the check fails ``U = (e_m V_m + w_m
-      G_a) (1 + 10 settle)`` passes (``G <= G_a``). The coupling ``ell V`` is what 2a pays
+      w_m G(U)`` from ``U = e_m V_m`` (below every fixed point; non-decreasing, bounded by
+      ``e_m V_m + w_m G_a``: it rises to the least fixed point; stopped where it moves by
+      less than :data:`_SETTLED` relative), inflated by ten times that and checked; where
+      the check fails ``U = (e_m V_m + w_m G_a) (1 + 10 settle)`` passes (``G <= G_a``).
+      The coupling ``ell V`` is what 2a pays
       for with the global ``K_2``: on a world rate of 0.3 rad/s over 30 s (250 boundary
-      samples) the cell's ``K_2`` at 30 s is 528 against 1341 by 2a and 2774 globally.
+      samples) the cell's ``K_2`` at 30 s is 447 against 1341 by 2a (one-ended, whole
+      intervals) and 2774 globally; 528 with 2b on whole one-ended intervals.
 
    The smallest of the global ``K_2``, 2a and 2b is used; with it, ``|X| <= min(K_1, |X_k| +
    ell K_2)`` and ``|P| <= min(L_P, |P_k| + ell |X|)`` on the cell in step 5.
@@ -156,10 +167,14 @@ TANGENT_DIRECTIONS = 64
 
 #: Relative change below which the fixed-point iteration of step 2b stops (its value is then
 #: inflated by ten times this and checked).
-_SETTLED = 1e-7
+_SETTLED = 1e-6
 
 #: Iterations of step 2b at most per interval (the check decides, not the count).
 _MAX_ITERATIONS = 60
+
+#: Parts of every grid interval on which step 2b runs (the sample's values bounded from both
+#: ends of the interval are smaller on each part than on the whole).
+_SUBSTEPS = 4
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -251,6 +266,21 @@ def _third_forcing(L: np.ndarray, K: np.ndarray, c: _Constants) -> np.ndarray:
     )
 
 
+def _third_forcing_polynomial(c: _Constants) -> tuple[float, ...]:
+    """The coefficients of ``g_3`` (:func:`_third_forcing`) collected by monomial:
+    ``g_3 = K (c_LK L + c_K) + L (L (c_L3 L + c_L2) + c_L) + c_0``, every one non-negative
+    (fewer array operations in step 2b's iteration)."""
+    dj, h, k_1, j = c.delta_j, c.h, c.k_1, c.j_min
+    return (
+        3 * dj * h,  # L K: |d_w A| K_1, the commutator's X term, h x X[w, v]
+        2 * k_1 / j + dj * k_1,  # K
+        2 * dj * h,  # L^3
+        4 * dj * k_1,  # L^2
+        5 * dj * k_1 + 2.5 * k_1 / j,  # L
+        c.k_3 / j,  # 1
+    )
+
+
 def _upper_sum(times: np.ndarray, c: _Constants, start: float, g3: np.ndarray) -> np.ndarray:
     """``(e^rho / 3) e^{beta t} + int e^{beta (t - s)} g_3``, ``g_3`` (..., T - 1) each interval's
     bound (its right end): shape (..., T)."""
@@ -277,46 +307,80 @@ def _cell_third_variation(
 ) -> np.ndarray:
     """Step 2 on the cell of every sample (K, T), the cell's ``|X|`` and ``|P|`` from its own
     bound of ``|Y|`` (step 2b): ``p_sample``, ``x_sample`` (K, T) the sample's computed
-    ``|P_k|``, ``|X_k|`` at the grid times; between them ``|P_k| <= e^{beta dt} (|P_k(t_m)| +
-    dt k_1 / J_min)`` and ``|X_k| <= e^{beta dt} (|X_k(t_m)| + dt g)``, ``g`` the forcing of
-    :mod:`~rgocp.reach.attitude_bounds` step 9 at that ``|P_k|`` (its steps 8 and 9 along the
-    sample's motion). Never above ``third`` (global) or step 2a's cell bound."""
+    ``|P_k|``, ``|X_k|`` at the grid times, bounded between them from both ends (step 2).
+    Never above ``third`` (global) or step 2a's cell bound."""
     dts = np.diff(times)
     e = np.exp(c.beta * dts)
-    weight = dts if c.beta == 0.0 else np.expm1(c.beta * dts) / c.beta
-    p_sup = e * (p_sample[:, :-1] + dts * c.k_1 / c.j_min)
+    # From both ends of the interval (forward and backward in time, step 2): the smaller of
+    # e (a + dt c) and e (a + b + dt c) / 2, a and b the values at its ends.
+    p_sup = e * np.minimum(
+        p_sample[:, :-1] + dts * c.k_1 / c.j_min,
+        0.5 * (p_sample[:, :-1] + p_sample[:, 1:] + dts * c.k_1 / c.j_min),
+    )
     g = c.delta_j * p_sup * (c.h * p_sup + c.k_1) + (c.k_1 * p_sup + 2.5 * c.k_1) / c.j_min
-    x_sup = e * (x_sample[:, :-1] + dts * g)
+    x_sup = e * np.minimum(
+        x_sample[:, :-1] + dts * g, 0.5 * (x_sample[:, :-1] + x_sample[:, 1:] + dts * g)
+    )
     # Step 2a: |P| and |X| on the cell from the global K_1 and K_2.
     L_a = p_sup + ell * second[None, 1:]
     K_a = np.minimum(second[None, 1:], x_sup + ell * third[None, 1:])
     start = np.exp(rho) / 3.0
+    # Step 2b on _SUBSTEPS equal parts of every interval: on [s_0, s_1] (offsets from t_m)
+    # the sample's |P_k| <= min(e^{beta s_1} (a + s_1 c), e^{beta (dt - s_0)} (b + (dt - s_0)
+    # c)), the same for |X_k| with the interval's forcing g (both ends, as above).
+    n = _SUBSTEPS
+    frac = np.arange(n + 1) / n
+    lo, hi = dts[:, None] * frac[None, :-1], dts[:, None] * frac[None, 1:]  # (M, n)
+    back = dts[:, None] - lo
+
+    def part(a, b, rate):
+        ahead = np.exp(c.beta * hi) * (a[..., None] + hi * rate[..., None])
+        behind = np.exp(c.beta * back) * (b[..., None] + back * rate[..., None])
+        return np.minimum(ahead, behind).reshape(len(a), -1)  # (K, M n)
+
+    p_part = part(p_sample[:, :-1], p_sample[:, 1:], np.full_like(p_sup, c.k_1 / c.j_min))
+    x_part = part(x_sample[:, :-1], x_sample[:, 1:], g)
+    x_part = np.minimum(x_part, np.repeat(x_sup, n, axis=1))
+    p_part = np.minimum(p_part, np.repeat(p_sup, n, axis=1))
+    K1 = np.repeat(second[1:], n)[None]
+    K2 = np.repeat(third[1:], n)[None]
+    L_b = p_part + ell * K1
+    K_b = np.minimum(K1, x_part + ell * K2)
+    sub = np.repeat(dts / n, n)
+    e_sub = np.exp(c.beta * sub)
+    w_sub = sub if c.beta == 0.0 else np.expm1(c.beta * sub) / c.beta
+    c_lk, c_k, c_l3, c_l2, c_l, c_0 = _third_forcing_polynomial(c)
+    # Step 2a's forcing on every part: G(U) <= G_a for every U (the caps below).
+    G_a = K_b * (c_lk * L_b + c_k) + L_b * (L_b * (c_l3 * L_b + c_l2) + c_l) + c_0
     out = np.empty_like(p_sample)
     out[:, 0] = value = np.full(len(p_sample), start)
-    for m in range(len(dts)):
-        # Step 2b on I_m: U bounds |Y| on the cell over I_m if e_m V_m + w_m G(U) < U, G the
-        # forcing with |X| <= x_sup + ell U and |P| <= p_sup + ell |X| (capped by step 2a's).
-        base = e[m] * value
-        x_m, p_m, k_a, l_a = x_sup[:, m], p_sup[:, m], K_a[:, m], L_a[:, m]
+    for m in range(len(sub)):
+        # U bounds |Y| on the cell over the part if e V + w G(U) < U, G the forcing with
+        # |X| <= x + ell U and |P| <= p + ell |X| (capped by step 2a's on the part).
+        base = e_sub[m] * value
+        x_m, p_m, k_a, l_a, w = x_part[:, m], p_part[:, m], K_b[:, m], L_b[:, m], w_sub[m]
 
-        def forcing(U, x_m=x_m, p_m=p_m, k_a=k_a, l_a=l_a):
+        def step(U, x_m=x_m, p_m=p_m, k_a=k_a, l_a=l_a, w=w, base=base):
             K = np.minimum(k_a, x_m + ell * U)
-            return _third_forcing(np.minimum(l_a, p_m + ell * K), K, c)
+            L = np.minimum(l_a, p_m + ell * K)
+            return base + w * (K * (c_lk * L + c_k) + L * (L * (c_l3 * L + c_l2) + c_l) + c_0)
 
-        U = base + weight[m] * forcing(np.zeros_like(base))
-        for _ in range(_MAX_ITERATIONS):  # rises to the least fixed point
-            nxt = base + weight[m] * forcing(U)
+        U = step(base)  # from below the least fixed point (U >= base there): it rises to it
+        for _ in range(_MAX_ITERATIONS):
+            nxt = step(U)
             done = np.all(nxt - U <= _SETTLED * nxt)
             U = nxt
             if done:
                 break
         U = U * (1.0 + 10.0 * _SETTLED)
+        new = step(U)
         # Where the check fails (no fixed point near), step 2a's forcing: G(U) <= G_a for
-        # every U, so (base + w_m G_a) (1 + 10 settle) passes.
-        fallback = (base + weight[m] * _third_forcing(l_a, k_a, c)) * (1.0 + 10.0 * _SETTLED)
-        U = np.where(base + weight[m] * forcing(U) < U, U, fallback)
-        value = base + weight[m] * forcing(U)
-        out[:, m + 1] = value
+        # every U, so (base + w G_a) (1 + 10 settle) passes.
+        fallback = (base + w * G_a[:, m]) * (1.0 + 10.0 * _SETTLED)
+        passed = new < U
+        value = np.where(passed, new, step(fallback)) if not np.all(passed) else new
+        if (m + 1) % n == 0:
+            out[:, (m + 1) // n] = value
     local_a = _upper_sum(times, c, start, _third_forcing(L_a, K_a, c))
     # fmin: where 2b overflowed (NaN, long horizons) the other two bounds stand.
     return np.minimum(third[None], np.fmin(local_a, out))

@@ -78,8 +78,9 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
       the check fails ``U = (e_m V_m + w_m G_a) (1 + 10 settle)`` passes (``G <= G_a``).
       The coupling ``ell V`` is what 2a pays
       for with the global ``K_2``: on a world rate of 0.3 rad/s over 30 s (250 boundary
-      samples) the cell's ``K_2`` at 30 s is 447 against 1341 by 2a (one-ended, whole
-      intervals) and 2774 globally; 528 with 2b on whole one-ended intervals.
+      samples, ``lifted_tube``'s constants) the cell's ``K_2`` at 30 s is 447, against 1341
+      by 2a with one-ended bounds on whole intervals (this module before 2b) and 2774
+      globally; 528 by 2b with one-ended bounds on whole intervals.
 
    The smallest of the global ``K_2``, 2a and 2b is used; with it, ``|X| <= min(K_1, |X_k| +
    ell K_2)`` and ``|P| <= min(L_P, |P_k| + ell |X|)`` on the cell in step 5.

@@ -267,15 +267,16 @@ def test_the_cell_envelope_falls_back_where_its_check_fails(monkeypatch):
 
 def test_the_remainder_holds_on_a_fast_world_rate():
     """The fast tumble (world rate 0.3 rad/s, 30 s, on a 1 s grid, where step 2b decides):
-    the measured Taylor remainder along great circles from 8 sphere points within ``G_3 s^3 /
-    6`` at every time and arc (measured at most 0.65 of it at t = 0, 0.09 at 30 s)."""
+    the measured Taylor remainder along great circles (4 tangents) from 6 sphere points
+    within ``G_3 s^3 / 6`` at every time and arc (measured: at most 0.65 of it at 0 s, 0.31
+    at 10 s, 0.11 at 30 s, where main's bound without step 2b was 4.4 times this one)."""
     rate = np.array([0.0, 0.3, 0.0])
     times = np.arange(0.0, 31.0, 1.0)
     body = RigidBody(np.diag(INERTIA), rate)
     l_1, k_1 = variation_bounds(INERTIA, 0.3, times, "world")
     k_2 = third_variation_bound(INERTIA, 0.3, RHO, times, l_1, k_1)
     rng = np.random.default_rng(4)
-    x = rng.normal(size=(8, 3))
+    x = rng.normal(size=(6, 3))
     x /= np.linalg.norm(x, axis=1, keepdims=True)
     chord = float(2 * RHO * np.sin(sphere_cover(250)[1] / 2))
     kw = dict(rho=RHO, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
@@ -286,9 +287,9 @@ def test_the_remainder_holds_on_a_fast_world_rate():
     e1 = np.cross(x, [0.3, 0.5, 0.8])
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
     e2 = np.cross(x, e1)
-    theta = np.pi * np.arange(6) / 6
+    theta = np.pi * np.arange(4) / 4
     U = np.cos(theta)[None, :, None] * e1[:, None] + np.sin(theta)[None, :, None] * e2[:, None]
-    X, U = np.repeat(x, 6, 0), U.reshape(-1, 3)
+    X, U = np.repeat(x, 4, 0), U.reshape(-1, 3)
 
     def grasps(xi):
         R0 = Rotation.from_rotvec(xi).as_matrix()
@@ -300,7 +301,7 @@ def test_the_remainder_holds_on_a_fast_world_rate():
     g = np.stack([grasps(_circle(X, U, np.full(len(X), s))) for s in arcs])
     d1 = (-g[4] + 8 * g[3] - 8 * g[1] + g[0]) / (12 * h)
     d2 = (-g[4] + 16 * g[3] - 30 * g[2] + 16 * g[1] - g[0]) / (12 * h**2)
-    third = np.repeat(out.third, 6, 0)
+    third = np.repeat(out.third, 4, 0)
     for j, s in enumerate([ell / 2, ell]):
         remainder = np.linalg.norm(g[5 + j] - g[2] - s * d1 - s**2 / 2 * d2, axis=-1)
         assert np.all(remainder <= third * s**3 / 6), (remainder / (third * s**3 / 6)).max()

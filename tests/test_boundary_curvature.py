@@ -269,7 +269,7 @@ def test_the_remainder_holds_on_a_fast_world_rate():
     """The fast tumble (world rate 0.3 rad/s, 30 s, on a 1 s grid, where step 2b decides):
     the measured Taylor remainder along great circles (4 tangents) from 6 sphere points
     within ``G_3 s^3 / 6`` at every time and arc (measured: at most 0.65 of it at 0 s, 0.31
-    at 10 s, 0.11 at 30 s, where main's bound without step 2b was 4.4 times this one)."""
+    at 10 s, 0.11 at 30 s, where the bound without step 2b was 5.1 times this one)."""
     rate = np.array([0.0, 0.3, 0.0])
     times = np.arange(0.0, 31.0, 1.0)
     body = RigidBody(np.diag(INERTIA), rate)

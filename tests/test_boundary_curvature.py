@@ -177,6 +177,138 @@ def test_bad_input_names_the_argument():
         )  # fmt: skip
 
 
+def _step_2b_inputs(times, rho=RHO, rate=0.3):
+    from rgocp.reach import boundary_curvature as bc
+
+    l_1, k_1 = variation_bounds(INERTIA, rate, times, "world")
+    k_2 = third_variation_bound(INERTIA, rate, rho, times, l_1, k_1)
+    c = bc._constants(INERTIA, rate, rho, None)
+    # A sample's |P_k| and |X_k|, below the global L_1 and K_1 and growing slower, as on the
+    # fast tumble's samples.
+    p = np.minimum(l_1, 1.0 + 0.08 * times)[None]
+    x = np.minimum(k_1, 0.5 + 0.15 * times)[None]
+    return bc, c, k_1, k_2, p, x
+
+
+def test_the_cell_envelope_bounds_its_comparison_equation():
+    """Step 2b against the worst motion its assumptions allow, integrated by solve_ivp: the
+    sample's ``|P_k|``, ``|X_k|`` at their largest between the grid values (``p(s) =
+    min(e^{beta s} (a + s c), e^{beta (dt - s)} (b + (dt - s) c))``, ``s`` from the
+    interval's start, the same for ``x`` with the interval's forcing ``g``) and ``z' = beta z
+    + g_3(L, K)``, ``K = min(K_1, x + ell z)``, ``L = p + ell K``, ``z(0) = e^rho / 3``. The
+    global ``K_2`` is left out (infinite) so that nothing but step 2b holds the envelope
+    down. It bounds ``z`` at every grid time and at half it is caught; with the global
+    ``K_2`` the envelope is below it and below step 2a's."""
+    from scipy.integrate import solve_ivp
+
+    times = np.arange(0.0, 31.0, 1.0)
+    ell = 0.028
+    bc, c, k_1, k_2, p, x = _step_2b_inputs(times)
+    unbounded = np.full(len(times), np.inf)
+    envelope = bc._cell_third_variation(c, RHO, times, ell, p, x, k_1, unbounded)[0]
+    dts = np.diff(times)
+    grow = np.exp(c.beta * dts)
+    rate_p = c.k_1 / c.j_min
+    p_m = grow * np.minimum(p[0, :-1] + dts * rate_p, (p[0, :-1] + p[0, 1:] + dts * rate_p) / 2)
+    g = c.delta_j * p_m * (c.h * p_m + c.k_1) + (c.k_1 * p_m + 2.5 * c.k_1) / c.j_min
+
+    def both_ends(a, b, rate, s, dt):
+        return min(
+            np.exp(c.beta * s) * (a + s * rate), np.exp(c.beta * (dt - s)) * (b + (dt - s) * rate)
+        )
+
+    z = [np.exp(RHO) / 3.0]
+    for m in range(len(dts)):
+
+        def field(t, y, m=m):
+            s, dt = t - times[m], dts[m]
+            p_s = both_ends(p[0, m], p[0, m + 1], rate_p, s, dt)
+            x_s = both_ends(x[0, m], x[0, m + 1], g[m], s, dt)
+            K = np.minimum(k_1[m + 1], x_s + ell * y)
+            return c.beta * y + bc._third_forcing(p_s + ell * K, K, c)
+
+        sol = solve_ivp(field, (times[m], times[m + 1]), [z[-1]], rtol=1e-10, atol=1e-12)
+        z.append(float(sol.y[0, -1]))
+    z = np.array(z)
+    assert np.all(z <= envelope), (z / envelope).max()
+    # The test can fail: the envelope at half is below the comparison solution.
+    assert np.all(z[1:] > envelope[1:] / 2), (z / envelope).min()
+    # With the global K_2: below it and below step 2a (the global K_2 on the cell).
+    capped = bc._cell_third_variation(c, RHO, times, ell, p, x, k_1, k_2)[0]
+    x_m = grow * np.minimum(x[0, :-1] + dts * g, (x[0, :-1] + x[0, 1:] + dts * g) / 2)
+    k_a = np.minimum(k_1[1:], x_m + ell * k_2[1:])
+    l_a = p_m + ell * k_1[1:]
+    step_2a = bc._upper_sum(times, c, np.exp(RHO) / 3.0, bc._third_forcing(l_a, k_a, c))
+    assert np.all(capped <= np.minimum(step_2a, k_2) * (1 + 1e-9))
+    assert capped[-1] < 0.6 * step_2a[-1], capped[-1] / step_2a[-1]
+
+
+def test_the_forcing_polynomial_is_the_forcing():
+    from rgocp.reach import boundary_curvature as bc
+
+    c = bc._constants(INERTIA, 0.3, RHO, None)
+    L, K = np.random.default_rng(2).uniform(0.0, 50.0, size=(2, 100))
+    c_lk, c_k, c_l3, c_l2, c_l, c_0 = bc._third_forcing_polynomial(c)
+    poly = K * (c_lk * L + c_k) + L * (L * (c_l3 * L + c_l2) + c_l) + c_0
+    np.testing.assert_allclose(poly, bc._third_forcing(L, K, c), rtol=1e-12)
+
+
+def test_the_cell_envelope_falls_back_where_its_check_fails(monkeypatch):
+    """An iteration that stops short (one step) leaves a U that fails the check: the
+    envelope is then step 2a's forcing, never below the comparison argument's."""
+    times = np.arange(0.0, 31.0, 1.0)
+    bc, c, k_1, k_2, p, x = _step_2b_inputs(times)
+    full = bc._cell_third_variation(c, RHO, times, 0.028, p, x, k_1, k_2)
+    monkeypatch.setattr(bc, "_MAX_ITERATIONS", 0)
+    monkeypatch.setattr(bc, "_SETTLED", 0.0)
+    short = bc._cell_third_variation(c, RHO, times, 0.028, p, x, k_1, k_2)
+    assert np.all(short >= full * (1 - 1e-9))
+
+
+def test_the_remainder_holds_on_a_fast_world_rate():
+    """The fast tumble (world rate 0.3 rad/s, 30 s, on a 1 s grid, where step 2b decides):
+    the measured Taylor remainder along great circles (4 tangents) from 6 sphere points
+    within ``G_3 s^3 / 6`` at every time and arc (measured: at most 0.65 of it at 0 s, 0.31
+    at 10 s, 0.11 at 30 s, where the bound without step 2b was 5.1 times this one)."""
+    rate = np.array([0.0, 0.3, 0.0])
+    times = np.arange(0.0, 31.0, 1.0)
+    body = RigidBody(np.diag(INERTIA), rate)
+    l_1, k_1 = variation_bounds(INERTIA, 0.3, times, "world")
+    k_2 = third_variation_bound(INERTIA, 0.3, RHO, times, l_1, k_1)
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(6, 3))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    chord = float(2 * RHO * np.sin(sphere_cover(250)[1] / 2))
+    kw = dict(rho=RHO, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
+    out = boundary_curvature_miss(
+        body, np.eye(3), RHO * x, times, GRASP, hessian=k_1 + l_1**2, **kw
+    )
+    ell = out.arc
+    e1 = np.cross(x, [0.3, 0.5, 0.8])
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(x, e1)
+    theta = np.pi * np.arange(4) / 4
+    U = np.cos(theta)[None, :, None] * e1[:, None] + np.sin(theta)[None, :, None] * e2[:, None]
+    X, U = np.repeat(x, 4, 0), U.reshape(-1, 3)
+
+    def grasps(xi):
+        R0 = Rotation.from_rotvec(xi).as_matrix()
+        R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, rate), times)
+        return R @ GRASP
+
+    h = 1e-3
+    arcs = [-2 * h, -h, 0.0, h, 2 * h, ell / 2, ell]
+    g = np.stack([grasps(_circle(X, U, np.full(len(X), s))) for s in arcs])
+    d1 = (-g[4] + 8 * g[3] - 8 * g[1] + g[0]) / (12 * h)
+    d2 = (-g[4] + 16 * g[3] - 30 * g[2] + 16 * g[1] - g[0]) / (12 * h**2)
+    third = np.repeat(out.third, 4, 0)
+    for j, s in enumerate([ell / 2, ell]):
+        remainder = np.linalg.norm(g[5 + j] - g[2] - s * d1 - s**2 / 2 * d2, axis=-1)
+        assert np.all(remainder <= third * s**3 / 6), (remainder / (third * s**3 / 6)).max()
+    # Half the constant is caught (at t = 0, where the circle's own terms dominate it).
+    assert np.any(remainder > third * ell**3 / 6 / 2)
+
+
 @pytest.mark.slow
 def test_paper_tube_holds_dense_realisations_and_each_cells_claim():
     """1e4 realisations (half on the sphere) at every time inside hull + pad, and the boundary
@@ -242,3 +374,33 @@ def test_paper_tube_holds_dense_realisations_and_each_cells_claim():
     assert np.all(gap.max(axis=0) <= out.miss)
     # The test can fail: the exact term alone at half its value is caught.
     assert np.any(gap > out.curvature[nearest] * arc[:, None] ** 2 / 4)
+
+
+@pytest.mark.slow
+def test_a_wide_orientation_ball_holds_dense_realisations_and_its_deepest_holes():
+    """The hard case ``world, rho 0.5`` (the paper's body and world rate, orientation radius
+    0.5 rad; the curved boundary case with step 2b decides at 30 s): 1e4 realisations (half on
+    the sphere) and the grasps from the circumcentres of the boundary samples' spherical
+    Delaunay triangles inside hull + pad at every time; where the curved boundary case
+    decides (every time here), a pad five times too small is caught at those holes (measured:
+    they miss the bare hull by 0.26 of the pad at 30 s, 0.54 at 0 s; the 1e4 realisations by
+    0.25 to 0.50; 38 s under load)."""
+    rho = 0.5
+    body = _paper_body()
+    ball = GeodesicBall(np.eye(3), rho)
+    times = np.arange(0.0, 31.0, 1.0)
+    tube = lifted_tube(body, ball, times, GRASP, samples=250)
+    assert tube.orientation_bound == "boundary_curvature"
+    points = grasp_realisations(body, ball, GRASP, 10_000, 7, times)
+    miss = support_miss(tube, points)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    cover = sphere_cover(250)[0]
+    triangles = cover[ConvexHull(cover).simplices]
+    centres = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    centres *= np.sign(np.sum(centres * triangles[:, 0], axis=1))[:, None]
+    centres /= np.linalg.norm(centres, axis=1, keepdims=True)
+    holes = support_miss(tube, _grasps(rho * centres, times))
+    assert np.all(holes <= tube.pad), (holes, tube.pad)
+    curved = tube.boundary_miss > tube.interior_miss
+    assert curved[-1]
+    assert np.all(holes[curved] > tube.pad[curved] / 5), (holes / tube.pad)[curved]

@@ -509,6 +509,25 @@ class RigidBody:
             w = np.broadcast_to(w, (R0.shape[0], *w.shape[1:])).copy()
         return R, w
 
+    def _orientations_at(
+        self, R0: np.ndarray, w0: np.ndarray, times: np.ndarray, at: np.ndarray, nominal: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_propagate`'s orientations of one integration to ``times``, read only where
+        wanted: every motion at the output indices ``at`` (K, A, 3, 3), and the first motion
+        alone at the indices ``nominal`` (E, 3, 3).
+
+        The same integration and the same per-entry arithmetic as :meth:`_propagate` (each
+        orientation is its own quaternion's matrix times its own start), so the same values;
+        the motions at the other output times, which only set where the series is evaluated,
+        are never turned into matrices (the online tube's next-prior times: 2 of about 27).
+        """
+        shared = bool(np.all(w0 == w0[0]))
+        states = self._run(w0[:1] if shared else w0, times, sensitivity=False)
+        start = self._to_principal(R0)[:, None]
+        R = start @ self._to_body(states[:, at])[0]
+        R_nominal = (start[:1] @ self._to_body(states[:1, nominal])[0])[0]
+        return R, R_nominal
+
     def propagate_with_sensitivity(
         self, R0: object, w0_body: object, times: object
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -1272,9 +1272,10 @@ def _sample_grasps(
     orientations (E, 3, 3) there, from the same integration (output times of its steps)."""
     if extra is not None:
         merged = np.union1d(times, extra)
-        R, _ = body._propagate(pairs_R0, rates, merged)
-        at = np.searchsorted(merged, times)
-        return R[:, at] @ r, R[0, np.searchsorted(merged, extra)]
+        R, R_extra = body._orientations_at(
+            pairs_R0, rates, merged, np.searchsorted(merged, times), np.searchsorted(merged, extra)
+        )
+        return R @ r, R_extra
     if body.omega_frame == "body" and len(omega_offsets) > 1:
         # Body-frame rates: R = R0 Phi(t; w) with Phi shared by every orientation of one rate,
         # so integrate the nominal and each rate cover point once and compose: R0 (Phi r), one

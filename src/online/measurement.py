@@ -160,8 +160,15 @@ def momentum_ball(
     """
     w = as_finite_array(omega, "omega", (3,))
     r = as_positive_float(omega_radius, "omega_radius", allow_zero=True)
+    return _momentum_ball(body, orientation.center, orientation.radius, w, r)
+
+
+def _momentum_ball(
+    body: RigidBody, Rc: np.ndarray, rho: float, w: np.ndarray, r: float
+) -> MomentumBall:
+    """:func:`momentum_ball` of validated values: a rotation ``Rc`` (3, 3), ``rho`` rad, a
+    finite rate ``w`` (3,) and ``r >= 0`` rad/s (a measurement's, checked when it was made)."""
     j_min, j_max = float(body.principal_moments.min()), float(body.principal_moments.max())
-    Rc, rho = orientation.center, orientation.radius
     speed = float(np.linalg.norm(w)) + r
     if body.omega_frame == "world":
         center = Rc @ body.inertia @ Rc.T @ w
@@ -207,16 +214,15 @@ def check_consistency(
     MomentumBall
         The measurement's own momentum ball (add it to ``momenta`` once accepted).
     """
+    # A Measurement, a MeasurementModel and a GeodesicBall check their values when they are
+    # made: the kernels below take them as they are (the online cycle's budget).
     if prior is None:  # the prior's orientation ball is too wide to test anything
         gap, excess = float("nan"), -1.0
     else:
-        gap = float(so3.distance(prior.center, measurement.orientation))
+        gap = float(so3._angle(prior.center.T @ measurement.orientation))  # so3.distance
         excess = gap - prior.radius - model.eps_R
-    own = momentum_ball(
-        body,
-        GeodesicBall(measurement.orientation, model.eps_R),
-        measurement.omega,
-        model.eps_omega,
+    own = _momentum_ball(
+        body, measurement.orientation, model.eps_R, measurement.omega, model.eps_omega
     )
     if excess > 0:
         return (

@@ -151,3 +151,48 @@ def test_with_rate_is_the_body_built_with_that_rate():
     )
     with pytest.raises(InvalidInputError, match="omega_radius"):
         body.with_rate([0.0, 0.1, 0.0], -1.0)
+
+
+@pytest.mark.parametrize("frame", ["world", "body"])
+def test_orientations_at_are_the_propagation_read_where_wanted(frame):
+    """The tube's reads of one integration (every motion at the tube's times, the nominal at
+    the next-prior times) are the full propagation's entries to the bit, and solve_ivp's
+    within 1e-9 rad; a read at the neighbouring output time is not (the test can fail)."""
+    rng = np.random.default_rng(12)
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame=frame)
+    R0 = ball_rotations(rng, so3.exp([0.05, 0.4, -0.03]), 0.02, 12)
+    w0 = body.initial_body_rates(R0)
+    times = np.array([0.0, 0.5, 1.0, 3.5, 7.0, 20.0])
+    at, nominal = np.array([0, 5]), np.array([1, 2, 4])
+    R_at, R_nominal = body._orientations_at(R0, w0, times, at, nominal)
+    R_all, _ = body._propagate(R0, w0, times)
+    assert np.array_equal(R_at, R_all[:, at]) and np.array_equal(R_nominal, R_all[0, nominal])
+    truth = _truth(R0, w0, times)
+    assert so3.distance(truth[:, at], R_at).max() < 1e-9
+    assert so3.distance(truth[0, nominal], R_nominal).max() < 1e-9
+    assert so3.distance(truth[0, nominal + 1], R_nominal).min() > 1e-3
+
+
+def test_the_balls_of_known_rotations_are_the_checked_balls():
+    """The cycle's unchecked balls (a measured orientation, an integrated one) equal the
+    checked constructor's, their radius is still checked, and the drift ball still gives up
+    at pi/2; the consistency test's kernels give the public momentum ball and distance."""
+    from rgocp.online.measurement import (
+        _drift_ball,
+        _momentum_ball,
+        drift_ball,
+        momentum_ball,
+    )
+
+    R = so3.exp([0.3, -0.2, 0.1])
+    assert GeodesicBall._of_rotation(R, 0.02) == GeodesicBall(R, 0.02)
+    with pytest.raises(InvalidInputError, match="radius"):
+        GeodesicBall._of_rotation(R, np.pi / 2)
+    assert _drift_ball(R, 0.3) == drift_ball(R, 0.3)
+    assert _drift_ball(R, np.pi / 2) is None and drift_ball(R, np.pi / 2) is None
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
+    w = np.array([0.01, 0.07, -0.002])
+    public = momentum_ball(body, GeodesicBall(R, 0.02), w, 0.001)
+    kernel = _momentum_ball(body, R, 0.02, w, 0.001)
+    assert np.array_equal(public.center, kernel.center) and public.radius == kernel.radius
+    assert float(so3._angle(np.eye(3).T @ R)) == float(so3.distance(np.eye(3), R))

@@ -55,6 +55,18 @@ class GeodesicBall:
         object.__setattr__(self, "center", center)
         object.__setattr__(self, "radius", check_ball_radius(self.radius, "radius"))
 
+    @classmethod
+    def _of_rotation(cls, center: np.ndarray, radius: float) -> GeodesicBall:
+        """Internal: the ball of a ``center`` that is a rotation by construction (a validated
+        measurement's, an integrated motion's: unit quaternions' matrices), without checking
+        it again; the radius is checked as always. The online cycle makes two per
+        measurement, and the orthonormality and determinant test of the constructor is most
+        of their cost."""
+        ball = object.__new__(cls)
+        object.__setattr__(ball, "center", center)
+        object.__setattr__(ball, "radius", check_ball_radius(radius, "radius"))
+        return ball
+
     def distance(self, R: object) -> np.ndarray:
         """Geodesic distance from the centre to rotations ``R`` of shape ``(..., 3, 3)``."""
         return so3.distance(self.center, R)

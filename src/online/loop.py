@@ -170,8 +170,8 @@ from .measurement import (
     ENCLOSURES,
     Measurement,
     MeasurementModel,
+    _drift_ball,
     check_consistency,
-    drift_ball,
     drift_radius,
     measured_tube,
     momentum_ball,
@@ -1037,9 +1037,9 @@ class OnlineInterception:
             times, R, radii = info.ahead
             hit = np.flatnonzero(np.abs(times - t) < 1e-9)
             if hit.size:
-                return drift_ball(R[hit[0]], radii[hit[0]])
+                return _drift_ball(R[hit[0]], radii[hit[0]])
         R, radii = self._motion(info, np.array([t]))  # a late measurement: off the grid
-        return drift_ball(R[0], radii[0])
+        return _drift_ball(R[0], radii[0])
 
     def _center_at(self, t: float) -> np.ndarray:
         grid = self.problem.times

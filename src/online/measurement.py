@@ -292,6 +292,14 @@ def drift_ball(center: np.ndarray, radius: float) -> GeodesicBall | None:
     return GeodesicBall(center, float(radius))
 
 
+def _drift_ball(center: np.ndarray, radius: float) -> GeodesicBall | None:
+    """:func:`drift_ball` of an integrated motion's orientation, a rotation by construction
+    (unit quaternions' matrices): not checked again (the radius is)."""
+    if radius >= np.pi / 2 - 1e-9:
+        return None
+    return GeodesicBall._of_rotation(center, float(radius))
+
+
 def measured_tube(
     body: RigidBody,
     measurement: Measurement,
@@ -345,7 +353,7 @@ def measured_tube(
     if enclosure not in ENCLOSURES:
         raise InvalidInputError(f"Expected `enclosure` in {ENCLOSURES}, got {enclosure!r}.")
     measured_body = body.with_rate(measurement.omega, model.eps_omega)
-    ball = GeodesicBall(measurement.orientation, model.eps_R)
+    ball = GeodesicBall._of_rotation(measurement.orientation, model.eps_R)  # checked when made
     common = {"center": center, "center_radius": center_radius, "samples": samples}
     if enclosure == "lifted":
         return lifted_tube(

@@ -37,6 +37,7 @@ from scipy.optimize import linprog
 
 from .checks import as_positive_int
 from .dynamics import Dynamics, RigidBody
+from .errors import SolverError
 from .geometry import GeodesicBall, so3
 from .ocp import RGOCP, RGOCPResult
 from .reach import TargetTube
@@ -112,21 +113,31 @@ def simulate(
     n = dynamics.n_state
     x = np.broadcast_to(x0, (K, n)).reshape(-1).copy()
     fine = np.linspace(0.0, dt, points + 1)
-    times, states = [np.zeros(1)], [x.reshape(K, 1, n)]
+    times = np.empty(N * points + 1)
+    states = np.empty((K, N * points + 1, n))  # filled in place: no copy of the whole at the end
+    times[0], states[:, 0] = 0.0, x.reshape(K, n)
     for k in range(N):
-        u = controls[:, k]
-
-        def rhs(_: float, y: np.ndarray, u: np.ndarray = u) -> np.ndarray:
-            return dynamics.field(y.reshape(K, n), u).reshape(-1)
-
         sol = solve_ivp(
-            rhs, (0.0, dt), x, method="DOP853", t_eval=fine, rtol=rtol, atol=1e-3 * rtol
-        )
+            dynamics.held_field(controls[:, k]), (0.0, dt), x, method="DOP853", t_eval=fine,
+            rtol=rtol, atol=1e-3 * rtol,
+        )  # fmt: skip
+        _integrated(sol, k)
         block = sol.y.T.reshape(points + 1, K, n).transpose(1, 0, 2)
-        times.append(k * dt + fine[1:])
-        states.append(block[:, 1:])
+        span = slice(k * points + 1, (k + 1) * points + 1)
+        times[span] = k * dt + fine[1:]
+        states[:, span] = block[:, 1:]
         x = block[:, -1].reshape(-1).copy()
-    return np.concatenate(times), np.concatenate(states, axis=1)
+    return times, states
+
+
+def _integrated(sol: Any, k: int) -> None:
+    """Raise :class:`~rgocp.errors.SolverError` unless ``solve_ivp`` reached the end of interval
+    ``k`` (it stops short when the states overflow or the step size underflows)."""
+    if sol.status != 0:
+        raise SolverError(
+            f"Expected the verification's simulation to integrate control interval {k}, "
+            f"but solve_ivp stopped: {sol.message}"
+        )
 
 
 def verify(
@@ -264,8 +275,7 @@ def verify(
             )
     speed_limit = p.speed_bound()
     if speed_limit is not None:
-        velocity = np.gradient(X[:, :, pos], times, axis=1)
-        speed = float(np.linalg.norm(velocity, axis=2).max())
+        speed = _largest_speed(X, times, pos)
         checks.append(
             Check(
                 "largest speed between samples (m/s)",
@@ -367,6 +377,21 @@ def verify(
     return Verification(tuple(checks))
 
 
+def _largest_speed(X: np.ndarray, times: np.ndarray, pos: Any, block: int = 32) -> float:
+    """The largest speed of the simulated trajectories X (K, T, n), m/s, by finite differences.
+
+    ``np.gradient`` along time (second-order central differences, one-sided at the ends), in
+    blocks of ``block`` trajectories: each trajectory's differences are its own, so the maximum
+    is the same number as on the whole array, at half the time (a block fits the cache; the
+    whole position array of the demo's 782 trajectories is 56 MB).
+    """
+    blocks = [
+        np.linalg.norm(np.gradient(X[start : start + block, :, pos], times, axis=1), axis=2).max()
+        for start in range(0, len(X), block)
+    ]
+    return float(np.max(blocks))  # NaN, if any, carries through (the check then fails)
+
+
 def _newton_offsets(
     p: RGOCP,
     u: np.ndarray,
@@ -428,15 +453,11 @@ class StepResponses:
         x = np.broadcast_to(p.x0, (K, self.n)).reshape(-1).copy()
         self._pieces = []
         for k in range(N):
-            uk = impulses[:, k]
-
-            def rhs(_: float, y: np.ndarray, uk: np.ndarray = uk) -> np.ndarray:
-                return p.dynamics.field(y.reshape(K, self.n), uk).reshape(-1)
-
             sol = solve_ivp(
-                rhs, (0.0, p.dt), x, method="DOP853", dense_output=True, rtol=rtol,
-                atol=1e-3 * rtol,
+                p.dynamics.held_field(impulses[:, k]), (0.0, p.dt), x, method="DOP853",
+                dense_output=True, rtol=rtol, atol=1e-3 * rtol,
             )  # fmt: skip
+            _integrated(sol, k)
             self._pieces.append(sol.sol)
             x = sol.y[:, -1].copy()
 

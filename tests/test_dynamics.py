@@ -587,3 +587,30 @@ def test_offset_response_sums_equal_the_explicit_step_responses(varying, start):
     assert np.allclose(per_step.spread(), want, rtol=1e-12, atol=1e-13)
     want = np.linalg.norm(H.sum(axis=1), axis=2)
     assert np.allclose(constant.spread(), want, rtol=1e-12, atol=1e-13)
+
+
+@pytest.mark.parametrize("model", ["hcw", "user"])
+def test_held_field_is_the_field_to_the_bit_and_refuses_a_non_finite_one(model):
+    """The verification integrates ``held_field``: it must be ``field`` under the held controls,
+    bit for bit (the linear one forms ``B u`` once, in the same order of operations), and a
+    field that turns NaN must raise as ``field`` does, not feed NaN to the integrator."""
+    rng = np.random.default_rng(3)
+    if model == "hcw":
+        dynamics = HCW(mean_motion=0.0011, mass=32.0)
+    else:
+        dynamics = Dynamics(
+            lambda x, u: np.concatenate([x[:, 1:], u - x[:, :1] ** 3], axis=1),
+            2,
+            1,
+            vectorized=True,
+        )
+    n, m = dynamics.n_state, dynamics.n_control
+    x, u = rng.normal(size=(7, n)), rng.normal(size=(7, m))
+    fun = dynamics.held_field(u)
+    assert np.array_equal(fun(0.0, x.reshape(-1)), dynamics.field(x, u).reshape(-1))
+    with pytest.raises(InvalidInputError, match="`u`"):
+        dynamics.held_field(np.full((7, m), np.nan))
+    if model == "user":
+        x[3, 0] = np.inf
+        with pytest.raises(InvalidInputError, match="finite"):
+            fun(0.0, x.reshape(-1))

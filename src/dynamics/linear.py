@@ -14,6 +14,8 @@ the whole horizon moves ``x_k`` by ``G_k s`` with ``G_k = sum_{i<k} A_d^i B_d``
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -155,6 +157,25 @@ class LinearDynamics(Dynamics):
 
     def _linear_field(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return x @ self._A.T + u @ self._B.T
+
+    def held_field(self, u: object) -> Callable[[float, np.ndarray], np.ndarray]:
+        """:meth:`Dynamics.held_field` with ``B u`` formed once: ``x A^T + (u B^T)``.
+
+        The same operations in the same order as :meth:`field` (``x @ A.T + u @ B.T``), so the
+        same values to the last bit, with the held term computed once per interval instead of
+        at every evaluation. No finiteness check per call: ``A``, ``B`` (checked at
+        construction) and ``u`` (checked here) are finite, so ``f`` is finite at every finite
+        state; a state that overflows makes ``solve_ivp`` fail, which its caller sees in its
+        status.
+        """
+        u = as_finite_array(u, "u", (None, self._m))
+        drive, A_T = u @ self._B.T, self._A.T
+        shape = drive.shape
+
+        def fun(_: float, y: np.ndarray) -> np.ndarray:
+            return (y.reshape(shape) @ A_T + drive).reshape(-1)
+
+        return fun
 
     def _linear_jacobian(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         B = x.shape[0]

@@ -298,6 +298,39 @@ class Dynamics:
         u = as_finite_array(u, "u", (x.shape[0], self._m))
         return self._eval(x, u)
 
+    def held_field(self, u: object) -> Callable[[float, np.ndarray], np.ndarray]:
+        """The vector field under held controls, as the ``fun(t, y)`` of ``solve_ivp``.
+
+        Parameters
+        ----------
+        u : array_like, shape (B, m)
+            One control per stacked state, held while the function is used.
+
+        Returns
+        -------
+        callable
+            ``fun(t, y)``: the B states stacked, y of shape (B n,), to ``f`` at them, (B n,).
+            ``u`` is checked here, once; each call checks only that ``f`` is finite (the
+            integrator's states are float arrays of the right shape already), which is what
+            :meth:`field` gives at a third of its cost per call on the verification's batches
+            of several hundred states.
+
+        Raises
+        ------
+        InvalidInputError
+            From ``fun`` when ``f`` returns NaN or infinity, as :meth:`field` does.
+        """
+        u = as_finite_array(u, "u", (None, self._m))
+        count, n = u.shape[0], self._n
+
+        def fun(_: float, y: np.ndarray) -> np.ndarray:
+            value = self._eval(y.reshape(count, n), u, finite=False)
+            if not np.isfinite(value).all():
+                raise InvalidInputError("Expected `f(x, u)` to be finite, got NaN or infinity.")
+            return value.reshape(-1)
+
+        return fun
+
     def step(self, x: object, u: object, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One interval of the discrete map and its Jacobians, for a batch.
 

@@ -114,20 +114,21 @@ def simulate(
     x = np.broadcast_to(x0, (K, n)).reshape(-1).copy()
     fine = np.linspace(0.0, dt, points + 1)
     times = np.empty(N * points + 1)
-    states = np.empty((K, N * points + 1, n))  # filled in place: no copy of the whole at the end
-    times[0], states[:, 0] = 0.0, x.reshape(K, n)
+    # Filled in place in solve_ivp's layout (state, time): each interval is one contiguous copy,
+    # not a transposition, and no copy of the whole follows. Returned as a (K, T, n) view.
+    states = np.empty((K, n, N * points + 1))
+    times[0], states[:, :, 0] = 0.0, x.reshape(K, n)
     for k in range(N):
         sol = solve_ivp(
             dynamics.held_field(controls[:, k]), (0.0, dt), x, method="DOP853", t_eval=fine,
             rtol=rtol, atol=1e-3 * rtol,
         )  # fmt: skip
         _integrated(sol, k)
-        block = sol.y.T.reshape(points + 1, K, n).transpose(1, 0, 2)
         span = slice(k * points + 1, (k + 1) * points + 1)
         times[span] = k * dt + fine[1:]
-        states[:, span] = block[:, 1:]
-        x = block[:, -1].reshape(-1).copy()
-    return times, states
+        states[:, :, span] = sol.y.reshape(K, n, points + 1)[:, :, 1:]
+        x = sol.y[:, -1].copy()
+    return times, np.moveaxis(states, 2, 1)
 
 
 def _integrated(sol: Any, k: int) -> None:

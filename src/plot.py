@@ -18,7 +18,7 @@ import numpy as np
 
 from .checks import as_finite_array, as_positive_float
 from .errors import InvalidInputError
-from .figure import new_figure, save_figure
+from .figure import fix_margins, fixed_figure, new_figure, save_figure, text_size
 from .geometry.sets import Polytope
 from .ocp import RGOCP, RGOCPResult
 from .reach import LiftedTube, TargetTube, temporal_coverage
@@ -48,6 +48,13 @@ _OBSTACLE_COLOR = "tab:brown"
 #: subproblems' interior-point solvers stop at about 1e-8 relative accuracy, so a smaller slack
 #: is their rounding, not a constraint the SCP had to relax.
 ZERO_NORM = 1e-8
+
+#: Style of a panel's title. The explicit ``y`` (the top of the panel, where matplotlib puts it
+#: anyway) turns off its automatic placement, which lays out the panel's y tick labels once more
+#: at every draw to keep the title clear of a y offset text ("1e-3", "+5.5") at the panel's top
+#: left; rgocp's panels show metres, seconds and iterations near their own scale, without one
+#: (the SCP cost axis turns its offset off).
+_PANEL_TITLE: dict[str, Any] = {"fontsize": 9, "y": 1.0}
 
 #: Label of the target-vertex markers drawn by :func:`plot_interception`, to find them again.
 TARGET_VERTICES_LABEL = "target polytope vertices at $T_f$"
@@ -79,8 +86,15 @@ def _lines(segments: Sequence[np.ndarray] | np.ndarray, **style: Any) -> Any:
     return LineCollection(segments, **style)
 
 
-def _figure_legend(fig: Any, axes: Sequence[Any], ncols: int = 4, **kwargs: Any) -> Any:
-    """One legend for the figure, below its panels (outside the data), each label once."""
+def _figure_legend(
+    fig: Any, axes: Sequence[Any], ncols: int = 4, *, fixed: bool = False, **kwargs: Any
+) -> Any:
+    """One legend for the figure, below its panels (outside the data), each label once.
+
+    ``fixed``: at the bottom edge of a :func:`~rgocp.figure.fixed_figure`, whose bottom margin
+    the caller then sets to its height (:func:`~rgocp.figure.text_size`); otherwise placed by
+    the constrained layout.
+    """
     entries: dict[str, Any] = {}
     for ax in axes:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
@@ -89,7 +103,7 @@ def _figure_legend(fig: Any, axes: Sequence[Any], ncols: int = 4, **kwargs: Any)
     return fig.legend(
         list(entries.values()),
         list(entries.keys()),
-        loc="outside lower center",
+        loc="lower center" if fixed else "outside lower center",
         ncols=min(ncols, max(len(entries), 1)),
         **kwargs,
     )
@@ -349,8 +363,9 @@ def plot_lifted_sets(tube: Any, times: Sequence[int] | None = None, axes: Any = 
     times = (
         list(np.unique(np.linspace(0, T - 1, 4).round().astype(int))) if times is None else times
     )
-    if axes is None:
-        fig = new_figure((10.0, 3.9))
+    own = axes is None
+    if own:
+        fig = fixed_figure((10.0, 3.9))
         axes = fig.subplots(1, 3)
         fig.suptitle(
             f"Certified lifted target sets (grasp positions): {tube.samples} samples, pad "
@@ -359,30 +374,36 @@ def plot_lifted_sets(tube: Any, times: Sequence[int] | None = None, axes: Any = 
         )
     cmap = colormaps["viridis"]
     angles = np.linspace(0.0, 2 * np.pi, 73)
+    pads = [tube.target_set(i).pad for i in times]  # each set built once, not once per plane
     for a, b, ax in zip((0, 0, 1), (1, 2, 2), axes, strict=True):
         for n, i in enumerate(times):
             color = cmap(n / max(len(times) - 1, 1))
-            target = tube.target_set(i)
             points = tube.points[:, i]
             ax.scatter(points[:, a], points[:, b], s=2, color=color, alpha=0.5, linewidths=0)
             # The projection of hull(points) (+) B(pad) is the planar hull of the projected
             # points (+) the disk of radius pad.
             corners = _polygon(points[:, [a, b]])[:-1]
-            disk = target.pad * np.column_stack([np.cos(angles), np.sin(angles)])
+            disk = pads[n] * np.column_stack([np.cos(angles), np.sin(angles)])
             x, y = _polygon((corners[:, None, :] + disk[None]).reshape(-1, 2)).T
             ax.plot(x, y, "-", color=color, lw=1.2, label=f"t = {tube.times[i]:g} s")
         ax.set_xlabel("xyz"[a] + " [m]")
         ax.set_ylabel("xyz"[b] + " [m]")
-        ax.set_title(f"{'xyz'[a]}{'xyz'[b]} plane", fontsize=9)
+        ax.set_title(f"{'xyz'[a]}{'xyz'[b]} plane", **_PANEL_TITLE)
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, linewidth=0.3)
-    axes[0].figure.legend(
+    fig = axes[0].figure
+    top = 0.62  # the title's line and the panels' titles, in
+    legend = fig.legend(
         *axes[0].get_legend_handles_labels(),
-        loc="outside right upper",
+        loc="upper right" if own else "outside right upper",
+        bbox_to_anchor=(1.0, 1.0 - top / fig.get_size_inches()[1]) if own else None,
         fontsize=8,
         title="set outline (dots:\nits samples)",
         title_fontsize=8,
     )
+    if own:
+        width = text_size(legend)[0]
+        fix_margins(fig, left=0.85, right=width + 0.2, top=top, bottom=0.52, wgap=0.9, columns=3)
     return np.asarray(axes)
 
 
@@ -511,7 +532,7 @@ def plot_rtc_2d(
         f"Reachable temporal coverage of {len(start)} trajectories over dt = {dt:g} s\n"
         f"speed bound L = {coverage.speed:.3g} m/s, semi-major {coverage.semi_major:.3g} m, "
         f"pad {pad:.2g} m",
-        fontsize=9,
+        **_PANEL_TITLE,
     )
     if legend:
         ax.figure.legend(
@@ -683,7 +704,7 @@ def plot_interception(
         axis.get_major_locator().set_params(nbins=5 if width > 0.5 * span.max() else 3)
     _obstacle_planes_3d(ax, problem)
     ax.view_init(elev=18, azim=-65)
-    ax.set_title("near $T_f$, equal scale" if zoom else "whole approach", fontsize=9)
+    ax.set_title("near $T_f$, equal scale" if zoom else "whole approach", **_PANEL_TITLE)
     if legend:
         _figure_legend(ax.figure, [ax])
     return ax
@@ -857,7 +878,7 @@ def plot_interception_planes(
         ax.set_title(
             f"{_AXIS_NAMES[a]}{_AXIS_NAMES[b]} plane"
             + (", near $T_f$ (equal scale)" if zoom else ", whole approach"),
-            fontsize=9,
+            **_PANEL_TITLE,
         )
         region = np.concatenate(focus)
         if not zoom:
@@ -912,8 +933,9 @@ def plot_scp_history(history: Sequence[Any], axes: Sequence[Any] | None = None) 
             raise InvalidInputError(
                 f"Expected `history` to hold SCPIteration records, got {type(record).__name__}."
             )
-    if axes is None:
-        fig = new_figure((8.0, 5.6))
+    own = axes is None
+    if own:
+        fig = fixed_figure((8.0, 5.6))
         axes = fig.subplots(2, 2, sharex=True)
         fig.suptitle(f"SCP convergence, {len(records)} iteration(s)", fontsize=10)
     axes = np.asarray(axes, dtype=object).reshape(-1)
@@ -937,14 +959,14 @@ def plot_scp_history(history: Sequence[Any], axes: Sequence[Any] | None = None) 
     # Whole values on the ticks: an offset label ("1e-6+1.4849") makes a reader do sums.
     cost_ax.ticklabel_format(axis="y", useOffset=False, style="plain")
     cost_ax.set_ylabel("cost (problem units)")
-    cost_ax.set_title("cost at the candidate", fontsize=9)
+    cost_ax.set_title("cost at the candidate", **_PANEL_TITLE)
 
     step = column("step_norm")
     positive = step > 0
     step_ax.semilogy(k[positive], step[positive], "o-")
     mark_rejected(step_ax, np.where(positive, step, np.nan))
     step_ax.set_ylabel("step $\\|\\Delta z\\|_\\infty$ (variable units)")
-    step_ax.set_title("step size", fontsize=9)
+    step_ax.set_title("step size", **_PANEL_TITLE)
 
     trust = column("trust_radius")
     trust_ax.plot(k, trust, "o-", drawstyle="steps-post", color="tab:purple")
@@ -952,7 +974,7 @@ def plot_scp_history(history: Sequence[Any], axes: Sequence[Any] | None = None) 
         trust_ax.set_yscale("log")
     trust_ax.set_ylim(bottom=0.0 if trust_ax.get_yscale() == "linear" else None)
     trust_ax.set_ylabel("trust radius (variable units)")
-    trust_ax.set_title("trust radius the subproblem was solved with", fontsize=9)
+    trust_ax.set_title("trust radius the subproblem was solved with", **_PANEL_TITLE)
 
     vc = column("virtual_control_norm")
     # Below ZERO_NORM a virtual control is rounding noise: on a log axis it would look like a
@@ -978,7 +1000,7 @@ def plot_scp_history(history: Sequence[Any], axes: Sequence[Any] | None = None) 
         "virtual control (slack): zero at every iteration"
         if np.all(noise)
         else "virtual control (linearised-constraint slack)",
-        fontsize=9,
+        **_PANEL_TITLE,
     )
 
     for ax in axes:
@@ -986,7 +1008,12 @@ def plot_scp_history(history: Sequence[Any], axes: Sequence[Any] | None = None) 
         ax.xaxis.get_major_locator().set_params(integer=True)
     for ax in axes[2:]:
         ax.set_xlabel("iteration")
-    _figure_legend(axes[0].figure, axes, ncols=5)
+    legend = _figure_legend(axes[0].figure, axes, ncols=5, fixed=own)
+    if own:  # the shared x axis labels the bottom row only: the rows need room for titles only
+        fix_margins(
+            fig, left=1.0, right=0.15, top=0.55, bottom=text_size(legend)[1] + 0.62, wgap=1.1,
+            hgap=0.4, columns=2, rows=2,
+        )  # fmt: skip
     return axes
 
 
@@ -1004,12 +1031,16 @@ def plot_interception_overview(
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((10.0, 7.4))
+    fig = fixed_figure((10.0, 7.4))
     full, near = fig.subplots(2, 3)
     plot_interception_planes(tube, problem, result, full, legend=False)
     plot_interception_planes(tube, problem, result, near, zoom=True, legend=False)
-    _figure_legend(fig, [*full, *near])
+    legend = _figure_legend(fig, [*full, *near], fixed=True)
     fig.suptitle(_interception_title(problem, result), fontsize=10)
+    fix_margins(
+        fig, left=0.85, right=0.15, top=0.55, bottom=text_size(legend)[1] + 0.62, wgap=0.9,
+        hgap=0.85, columns=3, rows=2,
+    )  # fmt: skip
     return fig
 
 
@@ -1022,14 +1053,20 @@ def plot_interception_views(
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((10.0, 5.2))
+    fig = fixed_figure((10.0, 5.2))
     cells = fig.add_gridspec(1, 2, width_ratios=[1.25, 1.0])
     full = fig.add_subplot(cells[0], projection="3d")
     near = fig.add_subplot(cells[1], projection="3d")
     plot_interception(tube, problem, result, full, legend=False)
     plot_interception(tube, problem, result, near, zoom=True, legend=False)
-    _figure_legend(fig, [full, near])
+    legend = _figure_legend(fig, [full, near], fixed=True)
     fig.suptitle(_interception_title(problem, result), fontsize=10)
+    # A 3-D panel draws its ticks and labels inside its own box: margins for the titles and
+    # the legend only, and room on the right for the zoomed panel's z label.
+    fix_margins(
+        fig, left=0.05, right=0.45, top=0.42, bottom=text_size(legend)[1] + 0.1, wgap=0.3,
+        columns=2,
+    )  # fmt: skip
     return fig
 
 
@@ -1111,20 +1148,22 @@ def save_figures(
             speed,
             problem.dt,
             float(max(pad[i], pad[i + 1])),
+            fixed_figure((6.0, 6.0)).add_subplot(),
             labels=(f"{_AXIS_NAMES[a]} [m]", f"{_AXIS_NAMES[b]} [m]"),
             legend=False,
         )
         _show_obstacles(ax, problem, a, b)
-        ax.figure.legend(
-            *ax.get_legend_handles_labels(), loc="outside lower center", ncols=2, fontsize=8
+        legend = ax.figure.legend(
+            *ax.get_legend_handles_labels(), loc="lower center", ncols=2, fontsize=8
         )
+        fix_margins(ax.figure, left=0.85, right=0.15, top=0.5, bottom=text_size(legend)[1] + 0.6)
         ax.set_title(
             f"RTC of the rollouts, {_AXIS_NAMES[a]}{_AXIS_NAMES[b]} projection, "
             f"t = {problem.times[i]:g} to {problem.times[i + 1]:g} s"
             + (" (closest to an obstacle)" if problem.obstacles else "")
             + "\n"
             + ax.get_title().split("\n")[1],
-            fontsize=9,
+            **_PANEL_TITLE,
         )
         save(ax.figure, "rtc.png")
     if result.history:

@@ -96,8 +96,60 @@ def test_figures_are_one_artist_per_kind_and_outside_pyplot(paper, tmp_path):
     assert len(fig.legends) == 1 and all(ax.get_legend() is None for ax in fig.axes)
     # Figures are Figure objects of their own: pyplot's list and backend are untouched.
     assert not plt.get_fignums()
-    assert fig.get_layout_engine() is not None  # the constrained layout
     _png(fig, tmp_path / "views.png")
+
+
+def _texts_overlap_or_leave(fig):
+    """Pairs of drawn texts of a 2-D figure that overlap, and texts outside the figure.
+
+    Titles, axis labels, visible tick labels and the legend's box: what the fixed margins of
+    :func:`rgocp.figure.fix_margins` must keep apart (the constrained layout measured them)."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    boxes = [("suptitle", fig._suptitle)] if fig._suptitle else []
+    for n, ax in enumerate(fig.axes):
+        boxes += [(f"{n} title", ax.title), (f"{n} xlabel", ax.xaxis.label)]
+        boxes += [(f"{n} ylabel", ax.yaxis.label)]
+        for axis in (ax.xaxis, ax.yaxis):
+            low, high = sorted(axis.get_view_interval())
+            slack = 1e-9 * (high - low)  # the labels drawn: those of the ticks in the view
+            boxes += [
+                (f"{n} tick", tick.label1)
+                for tick in axis.get_major_ticks()
+                if tick.label1.get_visible() and low - slack <= tick.get_loc() <= high + slack
+            ]
+    boxes = [(name, t.get_window_extent(renderer)) for name, t in boxes if t.get_text()]
+    boxes += [("legend", legend.get_window_extent(renderer)) for legend in fig.legends]
+    page = fig.bbox
+    outside = [name for name, b in boxes if b.x0 < page.x0 or b.x1 > page.x1 or b.y0 < page.y0]
+    outside += [name for name, b in boxes if b.y1 > page.y1]
+    overlapping = [
+        (m, n)
+        for i, (m, a) in enumerate(boxes)
+        for n, b in boxes[i + 1 :]
+        if a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+    ]
+    return overlapping, outside
+
+
+def test_fixed_margins_keep_every_text_apart_and_inside(paper, tmp_path):
+    """The figures that save_figures writes have fixed margins instead of the constrained
+    layout: on the obstacle case (an extra legend row, longer titles) no title, label, tick
+    label or legend may overlap another or leave the figure. Margins a third as wide fail."""
+    tube, problem, result = paper
+    figures = [
+        plot.plot_interception_overview(tube, problem, result),
+        plot.plot_scp_history(result.history)[0].figure,
+    ]
+    for fig in figures:
+        assert fig.get_layout_engine() is None or not fig.get_layout_engine().adjust_compatible
+        assert _texts_overlap_or_leave(fig) == ([], [])
+    squeezed = plot.plot_interception_overview(tube, problem, result)
+    figure.fix_margins(
+        squeezed, left=0.3, right=0.05, top=0.2, bottom=0.3, wgap=0.3, hgap=0.3, columns=3, rows=2
+    )
+    overlapping, outside = _texts_overlap_or_leave(squeezed)
+    assert overlapping and outside
 
 
 def test_so3_tube_caps_hold_every_sample(paper, tmp_path):

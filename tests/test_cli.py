@@ -123,14 +123,16 @@ def test_readme_shows_what_the_demo_prints(demo):
 
 
 def test_no_figures_writes_the_result_without_importing_matplotlib(tmp_path):
+    """Nor the solver stacks the default backend (qp:piqp, kept by rgocp) does not use: cvxpy,
+    and qpsolvers, whose package import loads every solver interface it knows."""
     code = (
         "import sys; from rgocp.cli import main; "
         f"status = main(['solve', 'paper', '--no-figures', '--out', {str(tmp_path)!r}]); "
-        "print('matplotlib' in sys.modules, status)"
+        "print(*(name in sys.modules for name in ('matplotlib', 'cvxpy', 'qpsolvers')), status)"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.splitlines()[-1] == "False 0"
+    assert done.stdout.splitlines()[-1] == "False False False 0"
     assert "\nfigures " not in done.stdout and "status       solved" in done.stdout
     assert read(tmp_path)["status"] == "solved" and not list(tmp_path.glob("*.png"))
 

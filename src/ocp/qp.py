@@ -300,8 +300,6 @@ class QPRGOCP(Program):
     ) -> RGOCPResult:
         """See :meth:`~rgocp.ocp.resolve.Program.solve`: only vectors change. The result has
         ``backend="qp:<solver>"``; ``timings_ms`` adds ``solver``: its own setup and solve."""
-        import qpsolvers
-
         qp = self.qp
         qp.update(target, nominal_endpoint, x0)
         self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
@@ -319,6 +317,8 @@ class QPRGOCP(Program):
                         self._kept = KeptPIQP(self.settings)
                     solution = self._kept.solve(qp)
                 else:
+                    import qpsolvers  # here: its import loads every solver interface it has
+
                     problem = qpsolvers.Problem(qp.P, qp.q, G, h, qp.A, qp.b, lb, ub)
                     solution = qpsolvers.solve_problem(problem, solver=self.solver, **self.settings)
             error = None

@@ -8,11 +8,15 @@ solver at every call (its setup copies and scales the matrices and orders the KK
 the matrices of :class:`~rgocp.ocp.qp.RGOCPQP` never change between re-solves, only ``b``,
 ``h``, ``lb`` and ``ub`` do, so the solver is set up on the first solve and handed the new
 vectors afterwards (PIQP's ``update`` keeps the symbolic factorisation). PIQP takes no initial
-point, so there is nothing to warm-start; its answer comes back as a qpsolvers ``Solution``.
+point, so there is nothing to warm-start; its answer comes back as a :class:`PIQPAnswer`, the
+fields of a qpsolvers ``Solution`` that rgocp reads, without importing qpsolvers: its package
+import loads every solver interface it knows (OSQP's, HiGHS', SCS', ...: 0.15 to 0.5 s of the
+default solve path, measured with ``python -X importtime`` on the shared machine).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from time import perf_counter
 from typing import Any
 
@@ -21,7 +25,7 @@ import numpy as np
 from ..status import Status, map_status
 from .clarabel_form import CLARABEL_STATUS
 
-__all__ = ["QP_STATUS", "KeptPIQP", "qp_iterations", "qp_solver_seconds", "qp_status"]
+__all__ = ["QP_STATUS", "KeptPIQP", "PIQPAnswer", "qp_iterations", "qp_solver_seconds", "qp_status"]
 
 
 def _name(code: Any) -> str:
@@ -123,6 +127,33 @@ def qp_solver_seconds(solution: Any) -> float:
     return float(sum(known)) if known else float("nan")
 
 
+@dataclass
+class PIQPAnswer:
+    """PIQP's answer, read by :func:`qp_status` as a qpsolvers ``Solution`` would be.
+
+    Attributes
+    ----------
+    found : bool
+        PIQP reported PIQP_SOLVED.
+    x, y, z, z_box : numpy.ndarray
+        Primal point, equality and inequality multipliers, box multipliers (upper minus lower),
+        in qpsolvers' convention.
+    extras : dict
+        ``{"info": PIQP's info}``.
+    build_time, solve_time : float
+        The setup (or update) and the solve, s.
+    """
+
+    found: bool = False
+    x: np.ndarray | None = None
+    y: np.ndarray | None = None
+    z: np.ndarray | None = None
+    z_box: np.ndarray | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+    build_time: float = float("nan")
+    solve_time: float = float("nan")
+
+
 class KeptPIQP:
     """One PIQP sparse solver for one QP structure.
 
@@ -141,12 +172,11 @@ class KeptPIQP:
 
         Returns
         -------
-        qpsolvers.Solution
+        PIQPAnswer
             ``x``, ``y``, ``z``, ``z_box`` copied out of the solver (the next solve reuses its
             memory), ``extras["info"]`` PIQP's info, ``build_time`` the setup or update, s.
         """
         import piqp
-        import qpsolvers
 
         start = perf_counter()
         if self._solver is None:
@@ -165,15 +195,13 @@ class KeptPIQP:
         status = solver.solve()
         end = perf_counter()
         result = solver.result
-        solution = qpsolvers.Solution(
-            qpsolvers.Problem(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
+        return PIQPAnswer(
+            found=status == piqp.PIQP_SOLVED,
+            x=np.array(result.x, dtype=float),
+            y=np.array(result.y, dtype=float),
+            z=np.array(result.z_u, dtype=float),
+            z_box=np.array(result.z_bu, dtype=float) - np.array(result.z_bl, dtype=float),
+            extras={"info": result.info},
+            build_time=solve_start - start,
+            solve_time=end - solve_start,
         )
-        solution.extras = {"info": result.info}
-        solution.found = status == piqp.PIQP_SOLVED
-        solution.x = np.array(result.x, dtype=float)
-        solution.y = np.array(result.y, dtype=float)
-        solution.z = np.array(result.z_u, dtype=float)
-        solution.z_box = np.array(result.z_bu, dtype=float) - np.array(result.z_bl, dtype=float)
-        solution.build_time = solve_start - start
-        solution.solve_time = end - solve_start
-        return solution

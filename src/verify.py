@@ -253,7 +253,8 @@ def verify(
     )
     if p.v_max is not None:
         vel = p.dynamics.velocity_indices
-        v = float(np.abs(X[:, :, vel]).max())
+        # In blocks of trajectories, as _largest_speed: the same maximum, no 56 MB copy.
+        v = float(np.max([np.abs(X[k : k + 32][:, :, vel]).max() for k in range(0, len(X), 32)]))
         checks.append(
             Check(
                 "largest velocity of the simulated controls (m/s)",

@@ -194,6 +194,7 @@ class BoundaryCurvature(NamedTuple):
     curvature: np.ndarray  # (Kb, T) G_2,k, m/rad^2
     third: np.ndarray  # (Kb, T) G_3,k, m/rad^3
     arc: float  # ell, rad
+    cell_third_variation: np.ndarray  # (Kb, T) the K_2 of step 5 on each sample's cell, rad^3
 
 
 def third_variation_bound(
@@ -296,20 +297,13 @@ def _upper_sum(times: np.ndarray, c: _Constants, start: float, g3: np.ndarray) -
     return out
 
 
-def _cell_third_variation(
-    c: _Constants,
-    rho: float,
-    times: np.ndarray,
-    ell: float,
-    p_sample: np.ndarray,
-    x_sample: np.ndarray,
-    second: np.ndarray,
-    third: np.ndarray,
-) -> np.ndarray:
-    """Step 2 on the cell of every sample (K, T), the cell's ``|X|`` and ``|P|`` from its own
-    bound of ``|Y|`` (step 2b): ``p_sample``, ``x_sample`` (K, T) the sample's computed
-    ``|P_k|``, ``|X_k|`` at the grid times, bounded between them from both ends (step 2).
-    Never above ``third`` (global) or step 2a's cell bound."""
+def _sample_between_grid_times(
+    c: _Constants, times: np.ndarray, p_sample: np.ndarray, x_sample: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The sample's ``|P_k|`` and ``|X_k|`` between the grid times, bounded from both ends of
+    every interval (step 2): ``p_sup``, ``x_sup`` (K, T - 1) over each interval and
+    ``p_part``, ``x_part`` (K, (T - 1) n) over each of its :data:`_SUBSTEPS` equal parts,
+    from ``p_sample``, ``x_sample`` (K, T) the computed values at the grid times."""
     dts = np.diff(times)
     e = np.exp(c.beta * dts)
     # From both ends of the interval (forward and backward in time, step 2): the smaller of
@@ -322,13 +316,9 @@ def _cell_third_variation(
     x_sup = e * np.minimum(
         x_sample[:, :-1] + dts * g, 0.5 * (x_sample[:, :-1] + x_sample[:, 1:] + dts * g)
     )
-    # Step 2a: |P| and |X| on the cell from the global K_1 and K_2.
-    L_a = p_sup + ell * second[None, 1:]
-    K_a = np.minimum(second[None, 1:], x_sup + ell * third[None, 1:])
-    start = np.exp(rho) / 3.0
-    # Step 2b on _SUBSTEPS equal parts of every interval: on [s_0, s_1] (offsets from t_m)
-    # the sample's |P_k| <= min(e^{beta s_1} (a + s_1 c), e^{beta (dt - s_0)} (b + (dt - s_0)
-    # c)), the same for |X_k| with the interval's forcing g (both ends, as above).
+    # On [s_0, s_1] (offsets from t_m) the sample's |P_k| <= min(e^{beta s_1} (a + s_1 c),
+    # e^{beta (dt - s_0)} (b + (dt - s_0) c)), the same for |X_k| with the interval's
+    # forcing g (both ends, as above).
     n = _SUBSTEPS
     frac = np.arange(n + 1) / n
     lo, hi = dts[:, None] * frac[None, :-1], dts[:, None] * frac[None, 1:]  # (M, n)
@@ -343,6 +333,30 @@ def _cell_third_variation(
     x_part = part(x_sample[:, :-1], x_sample[:, 1:], g)
     x_part = np.minimum(x_part, np.repeat(x_sup, n, axis=1))
     p_part = np.minimum(p_part, np.repeat(p_sup, n, axis=1))
+    return p_sup, x_sup, p_part, x_part
+
+
+def _cell_third_variation(
+    c: _Constants,
+    rho: float,
+    times: np.ndarray,
+    ell: float,
+    p_sample: np.ndarray,
+    x_sample: np.ndarray,
+    second: np.ndarray,
+    third: np.ndarray,
+) -> np.ndarray:
+    """Step 2 on the cell of every sample (K, T), the cell's ``|X|`` and ``|P|`` from its own
+    bound of ``|Y|`` (step 2b): ``p_sample``, ``x_sample`` (K, T) the sample's computed
+    ``|P_k|``, ``|X_k|`` at the grid times, bounded between them from both ends (step 2).
+    Never above ``third`` (global) or step 2a's cell bound."""
+    p_sup, x_sup, p_part, x_part = _sample_between_grid_times(c, times, p_sample, x_sample)
+    dts = np.diff(times)
+    # Step 2a: |P| and |X| on the cell from the global K_1 and K_2.
+    L_a = p_sup + ell * second[None, 1:]
+    K_a = np.minimum(second[None, 1:], x_sup + ell * third[None, 1:])
+    start = np.exp(rho) / 3.0
+    n = _SUBSTEPS
     K1 = np.repeat(second[1:], n)[None]
     K2 = np.repeat(third[1:], n)[None]
     L_b = p_part + ell * K1
@@ -525,5 +539,5 @@ def boundary_curvature_miss(
     worst = np.argmax(total, axis=0)
     pick = np.arange(len(times))
     return BoundaryCurvature(
-        total[worst, pick], exact.max(axis=0), rest.max(axis=0), g2, g3, float(ell)
+        total[worst, pick], exact.max(axis=0), rest.max(axis=0), g2, g3, float(ell), k_2
     )

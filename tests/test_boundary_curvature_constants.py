@@ -174,3 +174,101 @@ def test_the_derivative_bounds_of_the_momentum_hold():
     # The test can fail: k_1 at 0.85 and k_3 at 0.4 of their values are below the measured.
     assert sizes[0] > 0.85 * c.k_1, sizes[0] / c.k_1
     assert sizes[2] > 0.4 * c.k_3, sizes[2] / c.k_3
+
+
+def _comm(p, N, y):
+    """``[hat(p), N] y = p x N y - N (p x y)`` (..., 3)."""
+    return np.cross(p, np.einsum("...ab,...b->...a", N, y)) - np.einsum(
+        "...ab,...b->...a", N, np.cross(p, y)
+    )
+
+
+def test_the_third_forcing_bounds_each_of_its_terms_and_is_their_sum():
+    """Step 2's forcing ``(d_w A) X[u, v] + d_w g[u, v]`` term by term, each term computed by
+    central differences along ``w`` of its own factors (``P``, ``N = R J^-1 R^T`` from
+    solve_ivp motions, ``h``, ``k = Dh``, ``d_u (k v)`` from scipy's Rotation), at two sphere
+    points, 15 direction triples (the three axes among the ``w``) and 0, 1, 5, 15 s, within
+    its bullet of the docstring with ``L = |P|`` and ``K`` an upper bound of ``|X|`` there;
+    and :func:`_third_forcing` is the sum of the bullets (a dropped term, or ``k_3 = 0``, is
+    caught there; measured: every term at 0.25 to 0.37 of its bullet at its largest over the
+    times, 0.11 at least at 15 s, each bullet a norm bound of a product whose factors do not
+    align on these directions)."""
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(2, 3))
+    x *= RHO / np.linalg.norm(x, axis=1, keepdims=True)
+
+    def unit(v):
+        return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+    W = np.concatenate([np.eye(3), unit(rng.normal(size=(12, 3)))])
+    U, V = unit(rng.normal(size=(2, 15, 3)))
+    times = np.array([0.0, 1.0, 5.0, 15.0])
+    step = 1e-3
+    offsets = step * np.array([-1.0, 0.0, 1.0])[:, None, None] * W[None]  # (3, 15, 3)
+    y = (x[:, None, None] + offsets[None]).reshape(-1, 3)  # (2 * 3 * 15, 3)
+    P = _first_variation(y, times)  # (n, T, 3, 3)
+    R = _rotations(y, times)
+    N = R @ np.diag(1 / INERTIA) @ np.swapaxes(R, -1, -2)
+    h = _momentum(y)
+    e = np.eye(3)
+
+    def jacobian(z):  # k = Dh (n, 3, 3) by central differences
+        return np.stack(
+            [(_momentum(z + 1e-4 * e[j]) - _momentum(z - 1e-4 * e[j])) / 2e-4 for j in range(3)],
+            -1,
+        )
+
+    k = jacobian(y)
+    Us, Vs = (np.tile(a, (2 * 3, 1)) for a in (U, V))
+    dk_uv = np.einsum("naj,nj->na", (jacobian(y + 1e-4 * Us) - jacobian(y - 1e-4 * Us)) / 2e-4, Vs)
+
+    def d_w(q):  # (n, 3) -> (2, 15, 3): the difference along each w at the two points
+        q = q.reshape(2, 3, 15, 3)
+        return (q[:, 2] - q[:, 0]) / (2 * step)
+
+    def centre(q):
+        return q.reshape(2, 3, 15, *q.shape[1:])[:, 1]
+
+    c = bc._constants(INERTIA, 0.3, RHO, None)
+    dj, hm, k_1, j = c.delta_j, c.h, c.k_1, c.j_min
+    ratios = {}
+    for i in range(len(times)):
+        Pt, Nt = P[:, i], N[:, i]
+        pu, pv = np.einsum("naj,nj->na", Pt, Us), np.einsum("naj,nj->na", Pt, Vs)
+        ku, kv = np.einsum("naj,nj->na", k, Us), np.einsum("naj,nj->na", k, Vs)
+        X_wv = d_w(pv)  # X[w, v] = d_w (P v)
+        # The full X at each point from the three axes among the w: |X| <= the root sum of
+        # squares of its components' spectral norms.
+        X = np.stack([d_w(np.einsum("naj,j->na", Pt, e[jj]))[:, :3] for jj in range(3)], -1)
+        big_k = np.sqrt((np.linalg.norm(X, ord=2, axis=(-2, -1)) ** 2).sum(-1))  # (2,)
+        L = np.linalg.norm(centre(Pt), ord=2, axis=(-2, -1)).max(axis=1)  # (2,)
+        wave = np.cross(h, pv) + kv  # h x P v + k v
+        cN, cpu = centre(Nt), centre(pu)
+        # (d_w A) X[w, v] with A = N hat(h): the difference of N (h x .) on the fixed X[w, v].
+        fixed = np.repeat(X_wv[:, None], 3, axis=1).reshape(-1, 3)
+        terms = {
+            "dA X": d_w(np.einsum("nab,nb->na", Nt, np.cross(h, fixed))),
+            "d[hat(Pu), N] W": d_w(
+                _comm(pu, Nt, np.repeat(centre(wave)[:, None], 3, 1).reshape(-1, 3))
+            ),
+            "[hat(Pu), N] dW": _comm(cpu, cN, d_w(wave)),
+            "d N (ku x Pv)": d_w(np.einsum("nab,nb->na", Nt, np.cross(ku, pv))),
+            "d N dk": d_w(np.einsum("nab,nb->na", Nt, dk_uv)),
+        }
+        Lc, Kc = L[:, None], big_k[:, None]
+        bullets = {
+            "dA X": (dj * Lc * hm + k_1 / j) * Kc,
+            "d[hat(Pu), N] W": (dj * Kc + 2 * dj * Lc**2) * (hm * Lc + k_1),
+            "[hat(Pu), N] dW": dj * Lc * (k_1 * Lc + hm * Kc + 2.5 * k_1),
+            "d N (ku x Pv)": dj * Lc**2 * k_1 + (2.5 * k_1 * Lc + k_1 * Kc) / j,
+            "d N dk": 2.5 * dj * Lc * k_1 + c.k_3 / j,
+        }
+        for name, term in terms.items():
+            size = np.linalg.norm(term, axis=-1)
+            assert np.all(size <= bullets[name]), (times[i], name, (size / bullets[name]).max())
+            ratios[name] = max(ratios.get(name, 0.0), (size / bullets[name]).max())
+        # The code is the sum of the bullets (dropping one, or k_3 = 0, is caught).
+        total = sum(b[:, 0] for b in bullets.values())
+        np.testing.assert_allclose(bc._third_forcing(L, big_k, c), total, rtol=1e-12)
+    # Every term is there (none could be dropped): a bullet at a fifth of its value is caught.
+    assert min(ratios.values()) > 0.2, ratios

@@ -7,7 +7,10 @@ it is caught: the third variation ``Y`` at ``t = 0`` (0.84 of ``K_2``), the samp
 between grid times (0.995 of its two-ended bound) and the derivatives of the momentum ``h``.
 """
 
+from typing import NamedTuple
+
 import numpy as np
+import pytest
 from reference import propagate_attitude
 from scipy.spatial.transform import Rotation
 
@@ -73,12 +76,20 @@ def _trilinear_norm(Y, directions=200):
     return np.linalg.norm(np.einsum("ntwaj,vj->ntwva", Yww, d), axis=-1).max(axis=(-1, -2))
 
 
-def test_the_third_variation_bounds_hold_the_measured_one_where_they_are_tight():
-    """``|Y|`` measured at three points of each of two boundary cells (the sample, a point of
-    the sphere at arc ``ell``, a point inside at distance ``ell``) at 0, 0.5 and 1 s, by
-    differences of solve_ivp motions, within the global ``K_2`` and the cell's ``K_2`` that step
-    5 uses, and above half of both at ``t = 0`` (measured 0.843 of them: ``|Y(0)| = 1/3``
-    against ``e^rho / 3``; 0.26 at 0.5 s, 0.15 at 1 s), so a halved ``K_2`` is caught."""
+class _EarlyCells(NamedTuple):
+    x: np.ndarray  # (2, 3) unit directions of the two samples
+    times: np.ndarray  # (T,) s
+    l_1: np.ndarray  # (T,) the global L_P, K_1, K_2 and M_2 given to the module
+    k_1: np.ndarray
+    k_2: np.ndarray
+    hessian: np.ndarray
+    out: bc.BoundaryCurvature
+
+
+@pytest.fixture(scope="module")
+def early_cells():
+    """The module's boundary case on two samples of the fast tumble at 0, 0.5 and 1 s, with
+    ``lifted_tube``'s 250-sample chord and the Gronwall constants (as in lifted)."""
     times = np.array([0.0, 0.5, 1.0])
     rng = np.random.default_rng(0)
     x = rng.normal(size=(2, 3))
@@ -86,11 +97,22 @@ def test_the_third_variation_bounds_hold_the_measured_one_where_they_are_tight()
     chord = float(2 * RHO * np.sin(sphere_cover(250)[1] / 2))
     l_1, k_1 = variation_bounds(INERTIA, 0.3, times, "world")
     k_2 = bc.third_variation_bound(INERTIA, 0.3, RHO, times, l_1, k_1)
+    hessian = np.linalg.norm(GRASP) * (k_1 + l_1**2)
     body = RigidBody(np.diag(INERTIA), FAST)
     out = bc.boundary_curvature_miss(
         body, np.eye(3), RHO * x, times, GRASP, rho=RHO, chord=chord, jacobian=l_1,
-        second_variation=k_1, third_variation=k_2, hessian=k_1 + l_1**2,
+        second_variation=k_1, third_variation=k_2, hessian=hessian,
     )  # fmt: skip
+    return _EarlyCells(x, times, l_1, k_1, k_2, hessian, out)
+
+
+def test_the_third_variation_bounds_hold_the_measured_one_where_they_are_tight(early_cells):
+    """``|Y|`` measured at three points of each of two boundary cells (the sample, a point of
+    the sphere at arc ``ell``, a point inside at distance ``ell``) at 0, 0.5 and 1 s, by
+    differences of solve_ivp motions, within the global ``K_2`` and the cell's ``K_2`` that step
+    5 uses, and above half of both at ``t = 0`` (measured 0.843 of them: ``|Y(0)| = 1/3``
+    against ``e^rho / 3``; 0.26 at 0.5 s, 0.15 at 1 s), so a halved ``K_2`` is caught."""
+    x, times, k_2, out = early_cells.x, early_cells.times, early_cells.k_2, early_cells.out
     ell = out.arc
     e1 = np.cross(x, [0.3, 0.5, 0.8])
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
@@ -272,3 +294,58 @@ def test_the_third_forcing_bounds_each_of_its_terms_and_is_their_sum():
         np.testing.assert_allclose(bc._third_forcing(L, big_k, c), total, rtol=1e-12)
     # Every term is there (none could be dropped): a bullet at a fifth of its value is caught.
     assert min(ratios.values()) > 0.2, ratios
+
+
+def test_step_5_builds_its_remainder_constant_from_the_cell_third_variation(early_cells):
+    """``G_3,k`` of step 5 rebuilt from the sample's own ``P_k``, ``X_k`` and ``f_k`` (central
+    differences of solve_ivp motions), the cell's ``K_2`` that the module reports (checked
+    against the measured ``|Y|`` above) and the global constants it was given: ``|X| <=
+    min(K_1, |X_k| + ell K_2)``, ``|P| <= min(L_P, |P_k| + ell |X|)``, ``M_3 = |r| (K_2 +
+    3 |X| |P| + |P|^3)`` (step 1), ``M_2 = min(M_2, B_k + ell M_3)``, ``G_3 = M_3 + (2 C_k +
+    2 B_k ell / rho + M_2) / rho + |Df_k| / rho^2``, with the module's integration allowance on
+    each computed norm. Agreement to 1e-5 relative (measured 1.1e-6, the differences' error):
+    ``|r| K_2`` is 0.71 % of ``G_3`` at ``t = 0`` (2.2 % at 0.5 s, 3.6 % at 1 s), so a ``K_2``
+    halved or dropped inside step 5 alone is caught, as is any other term of step 5 halved."""
+    x, times, out = early_cells.x, early_cells.times, early_cells.out
+    xi = RHO * x
+    P = _first_variation(xi, times)  # (2, T, a, j)
+    h = 1e-3
+    X = np.stack(
+        [
+            (_first_variation(xi + h * e, times) - _first_variation(xi - h * e, times)) / (2 * h)
+            for e in np.eye(3)
+        ],
+        axis=-2,
+    )  # (2, T, a, i, j): X[e_i, e_j] = d_i (P e_j)
+    f = _rotations(xi, times) @ GRASP  # (2, T, 3)
+    size, eps, ell = float(np.linalg.norm(GRASP)), bc.ALLOWANCE, out.arc
+    p_k = np.linalg.norm(P, ord=2, axis=(-2, -1)) + eps
+    x_k = np.sqrt((np.linalg.norm(X, ord=2, axis=(-2, -1)) ** 2).sum(-1)) + eps
+    b_k = size * (x_k + p_k**2)
+    df = np.cross(np.swapaxes(P, -1, -2), f[:, :, None])  # rows: Df e_j = P e_j x f
+    df_norm = np.linalg.norm(df, ord=2, axis=(-2, -1)) + size * eps * (1 + p_k)
+    # The symmetric D^2 f_k[x_hat, u] on the tangent plane (any orthonormal tangent pair).
+    t1 = np.cross(x, [0.6, -0.7, 0.2])
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(x, t1)
+
+    def d2f(a, b):  # D^2 f[a, b], symmetrised; a, b (2, 3)
+        def one(u, v):
+            xuv = np.einsum("ktcij,ki,kj->ktc", X, u, v)
+            pu, pv = np.einsum("ktcj,kj->ktc", P, u), np.einsum("ktcj,kj->ktc", P, v)
+            return np.cross(xuv, f) + np.cross(pv, np.cross(pu, f))
+
+        return 0.5 * (one(a, b) + one(b, a))
+
+    mixed = np.stack([d2f(x, t1), d2f(x, t2)], -1)  # (2, T, 3, 2)
+    c_k = np.linalg.norm(mixed, ord=2, axis=(-2, -1))
+    c_k += size * eps * (2.0 + x_k + 2.0 * p_k + p_k**2)
+    k_2 = early_cells.out.cell_third_variation
+    x_cell = np.minimum(early_cells.k_1, x_k + ell * k_2)
+    p_cell = np.minimum(early_cells.l_1, p_k + ell * x_cell)
+    m_3 = size * (k_2 + 3 * x_cell * p_cell + p_cell**3)
+    m_2 = np.minimum(early_cells.hessian, b_k + ell * m_3)
+    g_3 = m_3 + (2 * c_k + 2 * b_k * ell / RHO + m_2) / RHO + df_norm / RHO**2
+    np.testing.assert_allclose(out.third, g_3, rtol=1e-5)
+    # The test can fail: the K_2 term's share of G_3 is well above the agreement.
+    assert np.all(size * k_2 / g_3 > 1e-3), (size * k_2 / g_3).min()

@@ -304,3 +304,24 @@ def test_a_refusal_says_its_numbers_are_of_the_tightened_program():
         online.run(None, None)
     used = online.limits_for(online.problem.N, online.P)["v_max"]
     assert f"`v_max` 0.25 -> {used:.4g} m/s" in str(refusal.value)
+
+
+def test_the_harness_sees_a_velocity_peak_inside_a_disturbance_piece():
+    """HCW's cross-track velocity ``v_z0 cos(nt) - n z0 sin(nt)`` peaks at ``nt = pi / 4``
+    (15.7 s), inside a 3 s piece: the harness's speed check finds it (dense ``solve_ivp`` of
+    this test's own), where the pieces' ends alone fall 4.4e-5 m/s short."""
+    from scipy.integrate import solve_ivp
+
+    dynamics = HCW(0.05, 32.0)
+    x0 = np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.05])
+    plant = DisturbedPlant(dynamics, 12.0, x0, ChaserUncertainty(), np.random.default_rng(0))
+    for _ in range(3):
+        plant.apply(np.zeros(3))
+    motion = solve_ivp(
+        lambda _, y: dynamics.A @ y, (0.0, 36.0), x0, method="DOP853", rtol=1e-12, atol=1e-14,
+        dense_output=True,
+    )  # fmt: skip
+    peak = float(np.abs(motion.sol(np.linspace(0.0, 36.0, 36001))[3:]).max())
+    ends = float(np.abs(np.array(plant.trace)[:, 3:]).max())
+    assert peak - ends > 2e-5  # the ends alone miss it
+    assert abs(plant.speed_excess(0.0) - peak) <= 1e-6

@@ -32,8 +32,8 @@ sphere). Where the plan before was a committing one, its promise is checked too:
 this step's reference state (measured, or predicted from an older measurement when the
 chaser's was lost or late), reaches the truth without any pad. Also reported: whether ``y``
 lies in the step's target set, and the largest velocity of the true (disturbed) trajectory
-against ``v_max`` at every piece's end (the velocity is affine within a piece for the double
-integrator).
+against ``v_max`` at every piece's end and at :data:`SPEED_POINTS` times inside each piece (the
+velocity is affine within a piece for the double integrator; HCW's bends).
 """
 
 from __future__ import annotations
@@ -75,6 +75,9 @@ DISTURBANCES = ("none", "corner", "random", "adversarial")
 
 #: Pieces of each control interval on which the simulated disturbance is constant.
 DISTURBANCE_PIECES = 4
+
+#: Times inside each disturbance piece at which the true velocity is checked against v_max.
+SPEED_POINTS = 7
 
 
 class LinearPlant:
@@ -267,9 +270,22 @@ class DisturbedPlant(LinearPlant):
         return self.state - self.error()
 
     def speed_excess(self, v_max: float) -> float:
-        """Largest ``|v|_inf - v_max`` over the trace (m/s; <= 0 when the limit held)."""
-        trace = np.array(self.trace)
-        return float(np.abs(trace[:, self.vel]).max() - v_max)
+        """Largest ``|v|_inf - v_max`` over the trajectory (m/s; <= 0 when the limit held): at
+        every piece's end and at :data:`SPEED_POINTS` times inside every piece (the exact
+        flow under the piece's control and disturbance; HCW's velocity can peak inside)."""
+        worst = float(np.abs(np.array(self.trace)[:, self.vel]).max())
+        if self.pieces:
+            x = np.array([piece[1] for piece in self.pieces])
+            u = np.array([piece[2] for piece in self.pieces])
+            w = np.array([piece[3] for piece in self.pieces])
+            n, m = self.B.shape
+            block = np.zeros((n + m + len(self.vel),) * 2)
+            block[:n, :n], block[:n, n : n + m], block[:n, n + m :] = self.A, self.B, self.E
+            for s in np.arange(1, SPEED_POINTS + 1) * self.h / (SPEED_POINTS + 1):
+                F = expm(block * s)[:n]
+                inside = x @ F[:, :n].T + u @ F[:, n : n + m].T + w @ F[:, n + m :].T
+                worst = max(worst, float(np.abs(inside[:, self.vel]).max()))
+        return worst - v_max
 
 
 @dataclass(frozen=True)

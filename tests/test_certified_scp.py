@@ -44,17 +44,27 @@ def endpoints(problem, u, R, offsets):
 
 
 def newton_witness(problem, u, R, y, iterations=8, h=1e-6):
-    """``s`` with simulated ``E(s) = y``, Newton from 0 with central-difference Jacobians."""
-    s = np.zeros(3)
+    """``s`` with simulated ``E(s) = y`` for each target point ``y`` (M, 3): Newton from 0 with
+    central-difference Jacobians, each point stopping on its own once its miss is below 1e-9;
+    the probes of every point still iterating go into one stacked simulation (one solve_ivp
+    per interval for all of them, not one per point). Returns ``s`` (M, 3) and the residuals
+    ``|E(s) - y|`` (M,) of a fresh simulation of every ``s``."""
+    y = np.atleast_2d(y)
+    s = np.zeros_like(y)
+    active = np.ones(len(y), dtype=bool)
+    steps = np.vstack([np.zeros(3), h * np.eye(3), -h * np.eye(3)])
     for _ in range(iterations):
-        probes = np.vstack([s, s + h * np.eye(3), s - h * np.eye(3)])
-        ends = endpoints(problem, u, R, probes)
-        miss = ends[0] - y
-        if np.linalg.norm(miss) < 1e-9:
+        if not np.any(active):
             break
-        J = (ends[1:4] - ends[4:7]).T / (2 * h)
-        s = s - np.linalg.solve(J, miss)
-    return s, float(np.linalg.norm(endpoints(problem, u, R, s[None])[0] - y))
+        probes = (s[active][:, None] + steps[None]).reshape(-1, 3)
+        ends = endpoints(problem, u, R, probes).reshape(-1, 7, 3)
+        miss = ends[:, 0] - y[active]
+        going = np.linalg.norm(miss, axis=1) >= 1e-9
+        J = np.swapaxes(ends[:, 1:4] - ends[:, 4:7], 1, 2) / (2 * h)
+        index = np.flatnonzero(active)
+        s[index[going]] -= np.linalg.solve(J[going], miss[going][..., None])[..., 0]
+        active[index[~going]] = False
+    return s, np.linalg.norm(endpoints(problem, u, R, s) - y, axis=1)
 
 
 def test_drag_is_certified(certified):
@@ -81,10 +91,9 @@ def test_every_control_of_the_set_meets_the_limits(problem, certified):
 @pytest.mark.slow
 def test_newton_finds_a_witness_in_the_ball_for_every_target_point(problem, certified):
     r = certified
-    for y in problem.target_vertices:
-        s, residual = newton_witness(problem, r.u_nominal, r.R_delta, y)
-        assert residual <= 1e-6, residual
-        assert np.linalg.norm(s) <= 1.0, np.linalg.norm(s)
+    s, residual = newton_witness(problem, r.u_nominal, r.R_delta, problem.target_vertices)
+    assert np.all(residual <= 1e-6), residual
+    assert np.all(np.linalg.norm(s, axis=1) <= 1.0), np.linalg.norm(s, axis=1)
 
 
 def test_second_order_bound_holds_on_simulated_endpoints(problem, certified):
@@ -120,11 +129,10 @@ def test_too_small_bound_is_caught_by_the_independent_witness_check(problem):
     )
     r = SCPRGOCP(problem, formulation="certified", bound=zero).solve()
     assert r.status == "solved"
-    norms = [
-        np.linalg.norm(newton_witness(problem, r.u_nominal, r.R_delta, y)[0])
-        for y in problem.target_vertices
-    ]
-    assert max(norms) > 1.0, norms
+    norms = np.linalg.norm(
+        newton_witness(problem, r.u_nominal, r.R_delta, problem.target_vertices)[0], axis=1
+    )
+    assert norms.max() > 1.0, norms
 
 
 @pytest.mark.slow

@@ -147,6 +147,23 @@ def support_miss(tube, truth):
     return miss
 
 
+def padded_hull_contains(target_set, points, atol):
+    """``target_set.contains(points, atol)`` for a TargetSet ``hull(P) (+) B(pad)`` and points
+    (K, 3), with the exact projection (one NNLS per point outside the hull) only where it can
+    decide anything: a point within ``pad + atol`` of one of the set's own points ``P`` lies in
+    the set by its definition (that point is in the hull), so it is inside without one. The
+    others go to ``contains`` as they are; a point the projection puts outside is outside here
+    too, so the answer is the same (to rounding) at a fraction of the projections."""
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, dtype=float)
+    nearest, _ = cKDTree(target_set.points).query(points)
+    inside = nearest <= target_set.pad + atol
+    if not np.all(inside):
+        inside[~inside] = target_set.contains(points[~inside], atol)
+    return inside
+
+
 def attained_support(dynamics, c, tau, uncertainty, sign=1.0):
     """``sign * x_c(tau)`` of a linear chaser under the initial error and the disturbance that
     attain the support of its deviation (rgocp.online.uncertainty, step 2): each error block

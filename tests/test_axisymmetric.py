@@ -6,7 +6,7 @@ realisations lie on the boundaries of both uncertainty balls, where the maximise
 
 import numpy as np
 import pytest
-from reference import grasp_realisations, propagate_attitude, support_miss
+from reference import grasp_realisations, padded_hull_contains, propagate_attitude, support_miss
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
@@ -77,7 +77,7 @@ def test_every_realisation_inside(frame, omega, omega_radius, samples, omega_cov
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), np.max(miss - tube.pad)
     assert miss[-1] > 1e-3  # the samples alone miss: the pad is doing work
-    assert np.all(tube.target_set(-1).contains(points[:, -1], 1e-12))
+    assert np.all(padded_hull_contains(tube.target_set(-1), points[:, -1], 1e-12))
     # The same bound, deliberately too small, is caught by the same realisations.
     assert np.any(miss > 0.1 * (tube.pad - tube.center_radius))
     print(f"{frame} d_omega={omega_radius}: pad {tube.pad[-1]:.4f} m, miss {miss[-1]:.4f} m")

@@ -11,7 +11,7 @@ facet normals of the sample hull (where the bare hull is flattest), at every tim
 
 import numpy as np
 import pytest
-from reference import propagate_attitude, random_tangent_ball, support_miss
+from reference import padded_hull_contains, propagate_attitude, random_tangent_ball, support_miss
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
@@ -68,8 +68,9 @@ def test_every_realisation_inside(frame, omega_radius, samples):
     truth = CENTER + R @ GRASP
     miss = support_miss(tube, truth)
     assert np.all(miss <= tube.pad), np.max(miss - tube.pad)
-    # The same containment through the TargetSet handed to the OCP (exact distance test).
-    assert np.all(tube.target_set(-1).contains(truth[:, -1], 1e-12))
+    # The same containment through the TargetSet handed to the OCP (exact distance test where
+    # the nearest sample is farther than the pad).
+    assert np.all(padded_hull_contains(tube.target_set(-1), truth[:, -1], 1e-12))
     # Not vacuous: the bare hull of the samples misses true positions, so the pad is needed.
     assert miss[-1] > 1e-4
     expected = "exact" if frame == "body" and omega_radius == 0 else "second"

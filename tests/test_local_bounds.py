@@ -10,6 +10,7 @@ from reference import (
     body_frame_extremes,
     deepest_hole,
     grasp_realisations,
+    padded_hull_contains,
     propagate_attitude,
     support_miss,
 )
@@ -246,8 +247,9 @@ def test_body_frame_pad_holds_the_true_sets_extremes(body, caught):
     extremes = body_frame_extremes(body, ball, GRASP, 10_000, 9, times, directions)
     miss = support_miss(tube, extremes)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
-    # Exact membership (a projection per point, 13 ms each): every tenth extreme at the end.
-    assert np.all(tube.target_set(-1).contains(extremes[::10, -1], 1e-12))
+    # Exact membership (a projection, 13 ms, per point farther than the pad from every sample):
+    # every tenth extreme at the end.
+    assert np.all(padded_hull_contains(tube.target_set(-1), extremes[::10, -1], 1e-12))
     # The test can fail: the same pad `caught` times too small is caught (measured pad / miss
     # at 30 s: 5.1 triaxial 0.02, 3.5 axisymmetric, 2.0 triaxial 0.005; random pairs: 5.3,
     # 6.1, 2.5).

@@ -6,7 +6,13 @@ integrator; derivatives of the grasp map are measured by differences of those mo
 
 import numpy as np
 import pytest
-from reference import grasp_realisations, propagate_attitude, random_tangent_ball, support_miss
+from reference import (
+    grasp_realisations,
+    padded_hull_contains,
+    propagate_attitude,
+    random_tangent_ball,
+    support_miss,
+)
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
@@ -142,7 +148,7 @@ def test_a_fast_tumble_s_tube_holds_dense_independent_realisations():
     points = grasp_realisations(body, ball, GRASP, 10_000, 17, times)
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
-    assert np.all(tube.target_set(-1).contains(points[:, -1], 1e-12))
+    assert np.all(padded_hull_contains(tube.target_set(-1), points[:, -1], 1e-12))
     assert miss[-1] > 0
 
 
@@ -201,9 +207,10 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     points = np.concatenate([points, R @ GRASP])
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
-    # Exact membership (a projection per point) every 15 s; the support check above at all.
+    # Exact membership every 15 s (a projection per point farther than the pad from every
+    # sample, reference.padded_hull_contains); the support check above at all.
     for i in range(15, len(times), 15):
-        assert np.all(tube.target_set(i).contains(points[:, i], 1e-12)), i
+        assert np.all(padded_hull_contains(tube.target_set(i), points[:, i], 1e-12)), i
     assert miss[-1] > 0
     # Where the pad is tightest (the first seconds, 0.72 of it measured by a red team) half of
     # it is caught; late the pad is 5 to 11 times the true miss (measured, reported).

@@ -9,6 +9,7 @@ import pytest
 from reference import (
     deepest_hole,
     grasp_realisations,
+    padded_hull_contains,
     propagate_attitude,
     random_tangent_ball,
     support_miss,
@@ -196,7 +197,7 @@ def test_world_rate_tube_holds_dense_independent_realisations(
     points = grasp_realisations(body, ball, GRASP, 10_000, 11, times)
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
-    assert np.all(tube.target_set(-1).contains(points[:, -1], 1e-12))
+    assert np.all(padded_hull_contains(tube.target_set(-1), points[:, -1], 1e-12))
 
 
 def test_a_refusal_names_both_rate_terms_and_the_key_to_change():

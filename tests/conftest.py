@@ -43,3 +43,16 @@ def paper_tube(_paper_built):
 def paper_problem(_paper_built):
     """The paper scenario's :class:`~rgocp.ocp.RGOCP` (frozen)."""
     return _paper_built[2]
+
+
+def pytest_collection_modifyitems(config, items):
+    """The modules with slow tests first, the others after them, each module's tests together
+    and in collection order (a stable sort, so module fixtures are still built once).
+
+    Under ``-n auto`` (pytest-xdist) the workers then spend the end of the run on the quick
+    modules and finish together; in collection order the slow modules test_world_* came last
+    and one worker waited for the other's last slow tube test. Without xdist only the order
+    of the modules changes.
+    """
+    slow = {item.module for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.module not in slow)

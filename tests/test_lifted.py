@@ -494,6 +494,14 @@ def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
     # wanted <= 2.6e-6, the allowance and the differences' error).
     assert np.any(wanted[1:] < tube.jacobian_bound[1:])
     assert np.all(boundary_lp >= np.minimum(wanted, tube.jacobian_bound) - 1e-6)
+    # The whole ball's L_P (segments of length <= delta_B) is at least min(L_1, max_k |P_k| +
+    # K_1 delta_B) over these samples (a subset of the ball's), L_1 at its least: at the
+    # nominal sample's momentum |J omega| (L_1 grows with |h|). Measured: at most 1.2e-3 over
+    # it; a K_1 delta_B term subtracted instead of added (0.04 to 0.45 here) is seen at every time.
+    least_l1 = variation_bounds(INERTIA, np.linalg.norm(OMEGA), times, "world",
+                                np.linalg.norm(INERTIA * OMEGA))[0]  # fmt: skip
+    ball = np.minimum(least_l1, p_max + tube.second_variation * tube.covering_radius)
+    assert np.all(tube.jacobian_bound >= ball - 1e-6)
     # L_f from L_f <= max_k |Df_k| + c_b (|r| K_1 + L_P L_f), Df_k v = (P_k v) x (R_k r).
     R = propagate_attitude(INERTIA, Rotation.from_rotvec(xi).as_matrix(),
                            np.einsum("kji,j->ki", Rotation.from_rotvec(xi).as_matrix(), OMEGA),

@@ -460,6 +460,33 @@ def test_the_gronwall_pad_is_assembled_as_derived():
     assert np.all(tube.pad_first != tube.pad_second)  # the minimum above picks one
 
 
+def test_the_interior_case_claims_rank_two_only_where_certified():
+    """Step 6's case split with the global bounds alone (no sample's ``sigma_min``): rank two
+    only where the separation gain of attitude_bounds (step 5) is positive, and elsewhere the
+    interior miss ``|r| (K_1 + L_P^2) delta_B^2 / 2``. The horizon runs past the gain's sign
+    change (world frame), so both cases are seen; a rank two claimed where the gain is not
+    positive is a miss of ``|r| (L_P delta_B)^2 / 2`` in place of the larger bound."""
+    from rgocp.reach.attitude_bounds import separation_gain
+
+    radius, rho = 0.003, 0.17
+    grasp = np.array([1.0, 0.5, 0.0])
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world", omega_radius=radius)
+    times = np.arange(0.0, 61.0, 10.0)
+    tube = lifted_tube(
+        body, GeodesicBall(np.eye(3), rho), times, grasp, samples=40, omega_cover=(1, 8),
+        bound="gronwall", rate_term="gronwall",
+    )  # fmt: skip
+    gain = separation_gain(INERTIA, np.linalg.norm(OMEGA) + radius, times, "world")
+    np.testing.assert_array_equal(tube.rank_two, gain > 0)
+    assert tube.rank_two.any() and not tube.rank_two.all()
+    size, l_p, k_1, delta = (
+        np.linalg.norm(grasp), tube.jacobian_bound, tube.second_variation, tube.covering_radius,
+    )  # fmt: skip
+    without = size * (k_1 + l_p**2) * delta**2 / 2
+    np.testing.assert_allclose(tube.interior_miss[~tube.rank_two], without[~tube.rank_two])
+    assert np.all(without[~tube.rank_two] > size * (l_p * delta)[~tube.rank_two] ** 2 / 2)
+
+
 def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
     """Step 3 with the computed Jacobians, on the boundary segments: ``L_P`` there is at least
     ``max_k |P_k| + K_1 c_b`` over the boundary samples (``|P|`` may grow by ``K_1`` per unit

@@ -460,6 +460,20 @@ def test_the_gronwall_pad_is_assembled_as_derived():
     assert np.all(tube.pad_first != tube.pad_second)  # the minimum above picks one
 
 
+def _boundary_jacobians(xi, times):
+    """``P_k`` (samples, T, 3, 3) at the initial rotation vectors ``xi`` (samples, 3) under the
+    world rate ``OMEGA``, by central differences of our own solve_ivp motions (spatial: the
+    columns are ``P e_a``)."""
+    h, jacobians = 1e-5, []
+    for a in range(3):
+        moved = [Rotation.from_rotvec(xi + s * h * np.eye(3)[a]).as_matrix() for s in (1, -1)]
+        Rp, Rm = (propagate_attitude(INERTIA, X, np.einsum("kji,j->ki", X, OMEGA), times,
+                                     rtol=1e-13, atol=1e-15)[0] for X in moved)  # fmt: skip
+        turn = Rotation.from_matrix((Rp @ np.swapaxes(Rm, -1, -2)).reshape(-1, 3, 3))
+        jacobians.append(turn.as_rotvec().reshape(len(xi), len(times), 3) / (2 * h))
+    return np.stack(jacobians, -1)
+
+
 def test_the_interior_case_claims_rank_two_only_where_certified():
     """Step 6's case split with the global bounds alone (no sample's ``sigma_min``): rank two
     only where the separation gain of attitude_bounds (step 5) is positive, and elsewhere the
@@ -485,6 +499,23 @@ def test_the_interior_case_claims_rank_two_only_where_certified():
     without = size * (k_1 + l_p**2) * delta**2 / 2
     np.testing.assert_allclose(tube.interior_miss[~tube.rank_two], without[~tube.rank_two])
     assert np.all(without[~tube.rank_two] > size * (l_p * delta)[~tube.rank_two] ** 2 / 2)
+    # With the computed Jacobians rank two may also come from the samples: sigma_min(P_k) -
+    # K_1 delta_B > 0 (Weyl). The boundary samples are among the ball's, so where their least
+    # sigma_min (our own differences) is not above K_1 delta_B and the gain is not positive,
+    # rank two must not be claimed (t = 50 and 60 s: 0.68 and 0.56 against 0.97 and 1.35).
+    from rgocp.geometry.covers import sphere_cover
+
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    tube = lifted_tube(
+        body, GeodesicBall(np.eye(3), rho), times, GRASP, samples=60, sensitivities=True,
+        bound="gronwall", orientation_term="gronwall",
+    )  # fmt: skip
+    P = _boundary_jacobians(rho * sphere_cover(60)[0], times)
+    least = np.linalg.svd(P, compute_uv=False)[..., -1].min(axis=0)
+    gain = separation_gain(INERTIA, np.linalg.norm(OMEGA), times, "world")
+    refused = (least + 1e-6 <= tube.second_variation * tube.covering_radius) & (gain <= 0)
+    assert refused.sum() >= 2
+    assert not np.any(tube.rank_two & refused)
 
 
 def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
@@ -503,14 +534,7 @@ def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
         bound="gronwall", orientation_term="gronwall",
     )  # fmt: skip
     xi = rho * sphere_cover(samples)[0]
-    h, jacobians = 1e-5, []
-    for a in range(3):
-        moved = [Rotation.from_rotvec(xi + s * h * np.eye(3)[a]).as_matrix() for s in (1, -1)]
-        Rp, Rm = (propagate_attitude(INERTIA, X, np.einsum("kji,j->ki", X, OMEGA), times,
-                                     rtol=1e-13, atol=1e-15)[0] for X in moved)  # fmt: skip
-        turn = Rotation.from_matrix((Rp @ np.swapaxes(Rm, -1, -2)).reshape(-1, 3, 3))
-        jacobians.append(turn.as_rotvec().reshape(samples, len(times), 3) / (2 * h))
-    P = np.stack(jacobians, -1)  # (samples, T, 3, 3), spatial: columns P e_a
+    P = _boundary_jacobians(xi, times)
     p_max = np.linalg.norm(P, 2, axis=(-2, -1)).max(axis=0)
     size = np.linalg.norm(GRASP)
     boundary_lp = (tube.hessian - size * tube.second_variation) / tube.lipschitz

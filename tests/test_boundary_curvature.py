@@ -63,6 +63,17 @@ def _circle(x, u, s):
     return RHO * (np.cos(s / RHO)[:, None] * x + np.sin(s / RHO)[:, None] * u)
 
 
+def _tangents(x, count):
+    """Each unit point of ``x`` (K, 3) repeated ``count`` times, with ``count`` unit tangents
+    evenly over the half circle of its tangent plane: (K count, 3) each."""
+    e1 = np.cross(x, [0.3, 0.5, 0.8])
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(x, e1)
+    theta = np.pi * np.arange(count) / count
+    U = np.cos(theta)[None, :, None] * e1[:, None] + np.sin(theta)[None, :, None] * e2[:, None]
+    return np.repeat(x, count, 0), U.reshape(-1, 3)
+
+
 def test_exact_term_and_remainder_hold_against_independent_motions():
     rng = np.random.default_rng(3)
     times = np.array([0.0, 10.0, 20.0, 30.0])
@@ -72,12 +83,7 @@ def test_exact_term_and_remainder_hold_against_independent_motions():
     out = _miss(RHO * x, times, chord)
     ell = out.arc
     # 12 tangents per point, evenly over the half circle (Q(u) is even in u).
-    e1 = np.cross(x, [0.3, 0.5, 0.8])
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(x, e1)
-    theta = np.pi * np.arange(12) / 12
-    U = np.cos(theta)[None, :, None] * e1[:, None] + np.sin(theta)[None, :, None] * e2[:, None]
-    X, U = np.repeat(x, 12, 0), U.reshape(-1, 3)
+    X, U = _tangents(x, 12)
     h = 1e-3
     arcs = [-2 * h, -h, 0.0, h, 2 * h, ell / 4, ell / 2, ell]
     g = np.stack([_grasps(_circle(X, U, np.full(len(X), s)), times) for s in arcs])  # (8, n, T, 3)
@@ -284,12 +290,7 @@ def test_the_remainder_holds_on_a_fast_world_rate():
         body, np.eye(3), RHO * x, times, GRASP, hessian=k_1 + l_1**2, **kw
     )
     ell = out.arc
-    e1 = np.cross(x, [0.3, 0.5, 0.8])
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(x, e1)
-    theta = np.pi * np.arange(4) / 4
-    U = np.cos(theta)[None, :, None] * e1[:, None] + np.sin(theta)[None, :, None] * e2[:, None]
-    X, U = np.repeat(x, 4, 0), U.reshape(-1, 3)
+    X, U = _tangents(x, 4)
 
     def grasps(xi):
         R0 = Rotation.from_rotvec(xi).as_matrix()

@@ -183,9 +183,13 @@ class DisturbedPlant(LinearPlant):
         self.E = np.zeros((n, d))
         self.E[self.vel, np.arange(d)] = 1.0
         self.h = self.dt / DISTURBANCE_PIECES
-        block = np.zeros((n + m + d, n + m + d))
-        block[:n, :n], block[:n, n : n + m], block[:n, n + m :] = self.A, self.B, self.E
-        F = expm(block * self.h)
+        # [x; u; w]' = [[A, B, E]; 0] [x; u; w]: the exact flow under a held control and
+        # disturbance, for a piece and for any part of one.
+        self._block = np.zeros((n + m + d, n + m + d))
+        self._block[:n, :n], self._block[:n, n : n + m], self._block[:n, n + m :] = (
+            self.A, self.B, self.E,
+        )  # fmt: skip
+        F = expm(self._block * self.h)
         self._Ah, self._Bh, self._Eh = F[:n, :n], F[:n, n : n + m], F[:n, n + m :]
         corner = rng.choice([-1.0, 1.0], size=d)
         self.direction = corner / np.linalg.norm(corner)
@@ -214,10 +218,8 @@ class DisturbedPlant(LinearPlant):
         if self.method == "expm" and s == self.h:
             return self._Ah @ x + self._Bh @ u + self._Eh @ w
         if self.method == "expm":
-            n, m, d = len(x), len(u), len(w)
-            block = np.zeros((n + m + d, n + m + d))
-            block[:n, :n], block[:n, n : n + m], block[:n, n + m :] = self.A, self.B, self.E
-            F = expm(block * s)
+            n, m = len(x), len(u)
+            F = expm(self._block * s)
             return F[:n, :n] @ x + F[:n, n : n + m] @ u + F[:n, n + m :] @ w
         return solve_ivp(
             lambda _t, y: self.A @ y + self.B @ u + self.E @ w,
@@ -279,10 +281,8 @@ class DisturbedPlant(LinearPlant):
             u = np.array([piece[2] for piece in self.pieces])
             w = np.array([piece[3] for piece in self.pieces])
             n, m = self.B.shape
-            block = np.zeros((n + m + len(self.vel),) * 2)
-            block[:n, :n], block[:n, n : n + m], block[:n, n + m :] = self.A, self.B, self.E
             for s in np.arange(1, SPEED_POINTS + 1) * self.h / (SPEED_POINTS + 1):
-                F = expm(block * s)[:n]
+                F = expm(self._block * s)[:n]
                 inside = x @ F[:, :n].T + u @ F[:, n : n + m].T + w @ F[:, n + m :].T
                 worst = max(worst, float(np.abs(inside[:, self.vel]).max()))
         return worst - v_max

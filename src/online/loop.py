@@ -788,8 +788,9 @@ class OnlineInterception:
         if p0.obstacles:  # uncertainty, step 8: the face's support, the user's semi-major
             pos = np.asarray(p0.position_indices)
             grown = 0.0
-            if p0.v_max is not None:
-                grown = 0.5 * np.sqrt(len(pos)) * p0.dt * (p0.v_max - out["v_max"])
+            if p0.v_max is not None:  # the RTC's semi-major L dt / 2, user's against used
+                used = dataclasses.replace(p0, v_max=out["v_max"]).speed_bound()
+                grown = 0.5 * p0.dt * (p0.speed_bound() - used)
             out["obstacles"] = tuple(
                 Halfspace(o.normal, o.offset + float(np.abs(o.normal) @ U[pos]) + grown)
                 for o in p0.obstacles
@@ -1166,7 +1167,8 @@ class OnlineInterception:
             except (InvalidInputError, TypeError, ValueError) as error:
                 made, source = np.nan, f"rejected ({error})"
             if not np.isfinite(made):
-                source = source if source.startswith("rejected") else "rejected (its time)"
+                if not source.startswith("rejected"):
+                    source = f"rejected (made at t = {made!r} s)"
             elif made > t + 1e-9:
                 source = f"rejected (made at t = {made!r} s, after the cycle's {t!r} s)"
             elif t - made > self.chaser_delay + 1e-9:

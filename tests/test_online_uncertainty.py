@@ -17,6 +17,7 @@ from scipy.linalg import expm
 from rgocp.dynamics import HCW, DoubleIntegrator, step_responses
 from rgocp.errors import InvalidInputError
 from rgocp.online import ChaserBounds, ChaserUncertainty, monte_carlo, online_from_scenario
+from rgocp.online.simulate import FLOOR_ROUNDING
 from rgocp.scenario import load, target_body
 
 UNCERTAINTY = ChaserUncertainty(w_max=1e-4, eps_position=1e-3, eps_velocity=1e-4)
@@ -327,3 +328,40 @@ def test_hcw_velocity_rows_leave_each_component_the_room_of_its_move():
         scalar_room = b.tightening(n, P)[vel].max() - b.tightening(n - P, 0)[vel].max()
         short = min(short, float((scalar_room - move).min()))
     assert short < -1e-5  # the scalar row leaves a component short of its move
+
+
+def test_the_bounds_sit_on_their_floors_and_a_third_less_is_caught(disturbed, monkeypatch):
+    """Every plan's tightenings and pad against the supports they must cover
+    (:mod:`rgocp.online.chaser_floor`, computed without the loop's bounds): never below, and
+    within 2 % of them on the double integrator; the loop run with its pad and tightenings at
+    0.7 of themselves is caught, which the simulated runs alone need not see."""
+    scenario, online, body, ball = disturbed
+    (report,) = monte_carlo(online, body, ball, 1, seed=8, late=0.3, delay=0.5)
+    assert 0.98 <= report.floor_ratio <= 1 + FLOOR_ROUNDING
+    for name in ("pad", "tightening"):
+        sound = getattr(ChaserBounds, name)
+        monkeypatch.setattr(
+            ChaserBounds, name, lambda self, *a, sound=sound, **k: 0.7 * sound(self, *a, **k)
+        )
+    short = online_from_scenario(scenario)
+    (report,) = monte_carlo(short, body, ball, 1, seed=8, late=0.3, delay=0.5)
+    assert report.floor_ratio > 1.3
+
+
+@pytest.mark.parametrize("dynamics", [DoubleIntegrator(32.0), HCW(0.06, 32.0)], ids=["di", "hcw"])
+def test_the_bounds_are_at_least_their_floors_at_every_age(dynamics):
+    """ChaserBounds' pads and tightenings (final and committing) against the floors of
+    :mod:`rgocp.online.chaser_floor` for fresh, late and lost information: never below; the
+    final tightening and the pad within 2.5 % of them (tight enough that 0.98 of either fails)."""
+    from rgocp.online.chaser_floor import ChaserFloors
+
+    u, dt, N = UNCERTAINTY, 1.0, 30
+    args = (dynamics.A, dynamics.position_indices, dynamics.velocity_indices, dt)
+    bounds = ChaserBounds(*args, N + 5, u)
+    floors = ChaserFloors(*args, u.eps_position, u.eps_velocity, u.w_max)
+    for n, P, age in [(30, 1, 0.0), (17, 1, 0.5), (10, 2, 1.0), (6, 1, 3.0), (3, 1, 0.0)]:
+        pad, floor = bounds.pad(n, P, (age, age)), floors.pad(n, P, age)
+        assert floor <= pad * (1 + FLOOR_ROUNDING) and floor >= 0.98 * pad, (n, P, age)
+        final, low = bounds.tightening(n, 0, (age, age)), floors.tightening(n, age)
+        assert np.all(low <= final * (1 + FLOOR_ROUNDING)) and np.all(low >= final / 1.025)
+        assert np.all(low <= bounds.tightening(n, P, (age, age)) * (1 + FLOOR_ROUNDING))

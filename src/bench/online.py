@@ -13,7 +13,9 @@ with measurement noise at the corners of its bounds) per configuration, 1 Hz mea
   ``delta_nom``; the runs within each;
 - the steps at which the independent check finds the guarantee lost, the fallbacks without a
   model violation, the model violations, the runs whose true (disturbed) velocity broke
-  ``v_max`` (all must be 0);
+  ``v_max`` (all must be 0); ``floor ratio``: the largest of each plan's tightenings and pad
+  over its independent floor (:mod:`rgocp.online.chaser_floor`; at most 1, and near 1 where
+  the bounds are tight);
 - the cycle time (tube update + re-plan, wall clock): median and 99th percentile, over every
   measurement of every run, and the 99th percentile without the cycles that built a program;
   the same for the process's CPU time over each cycle (``cpu``: on a shared machine the wall
@@ -85,6 +87,7 @@ COLUMNS = (
     "fallbacks",
     "violations",
     "v_max broken",
+    "floor ratio",
     "cycle med (ms)",
     "cycle p99 (ms)",
     "p99 no build",
@@ -194,6 +197,7 @@ def run(
                 "fallbacks": sum(r.fallbacks_without_violation for r in reports),
                 "violations": int(sum(r.run.model_violation is not None for r in reports)),
                 "v_max broken": int(sum(r.speed_excess > 0 for r in reports)),
+                "floor ratio": max(r.floor_ratio for r in reports),
                 "cycle med (ms)": float(np.median(cycles)),
                 "cycle p99 (ms)": float(np.percentile(cycles, 99)),
                 "p99 no build": float(np.percentile(unbuilt, 99)) if unbuilt.size else np.nan,
@@ -244,7 +248,8 @@ def format_table(rows: Sequence[dict]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the table; exit 1 if any step lost the guarantee, any miss exceeds its tolerance,
-    any run fell back without a model violation or broke ``v_max``."""
+    any run fell back without a model violation or broke ``v_max``, or any bound is below its
+    floor."""
     parser = argparse.ArgumentParser(prog="python -m rgocp.bench.online", description=__doc__)
     parser.add_argument("--runs", type=int, default=200, help="runs of the aim row (default 200)")
     parser.add_argument("--seed", type=int, default=0)
@@ -261,6 +266,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"expected --rows among {','.join(ROWS)}, got {args.rows!r}")
     losses = {key: getattr(args, key) for key in LOSSES}
     rows = run(args.runs, args.seed, losses, names, tuple(args.disturbances.split(",")))
+    from ..online.simulate import FLOOR_ROUNDING
+
     print(
         "Online interception of the paper's scenario: 1 Hz measurements, eps_R = 0.02 rad, "
         "disturbed chaser and lost/late measurements as the columns say (BLAS on 1 thread; "
@@ -270,7 +277,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(format_table(rows))
     bad = any(
         r["lost"] or r["<= tol"] < r["runs"] or r["violations"] or r["fallbacks"]
-        or r["v_max broken"]
+        or r["v_max broken"] or r["floor ratio"] > 1 + FLOOR_ROUNDING
         for r in rows
     )  # fmt: skip
     return 1 if bad else 0

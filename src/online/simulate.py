@@ -34,6 +34,13 @@ chaser's was lost or late), reaches the truth without any pad. Also reported: wh
 lies in the step's target set, and the largest velocity of the true (disturbed) trajectory
 against ``v_max`` at every piece's end and at :data:`SPEED_POINTS` times inside each piece (the
 velocity is affine within a piece for the double integrator; HCW's bends).
+
+Those checks meet only the errors and disturbances a run draws, and they start from the
+tightened limits and the pad the loop chose, so a tightening or pad too small by a third can
+pass them all. Each plan's bounds are therefore also compared with their floors
+(:mod:`~rgocp.online.chaser_floor`: the supports they must cover, computed without the loop's
+bounds): ``floor_ratio`` is the largest floor over its bound, which must not exceed 1 (up to
+rounding, :data:`FLOOR_ROUNDING`).
 """
 
 from __future__ import annotations
@@ -50,6 +57,7 @@ from ..checks import as_positive_int
 from ..dynamics import LinearDynamics, RigidBody
 from ..errors import InvalidInputError
 from ..geometry import GeodesicBall, so3
+from .chaser_floor import ChaserFloors
 from .loop import OnlineInterception, OnlineRun, OnlineStep
 from .measurement import Measurement, MeasurementModel
 from .uncertainty import ChaserUncertainty, StateMeasurement
@@ -62,6 +70,7 @@ __all__ = [
     "Sensor",
     "TrueTarget",
     "check_step",
+    "floor_ratio",
     "monte_carlo",
     "online_from_scenario",
     "sample_truth",
@@ -78,6 +87,10 @@ DISTURBANCE_PIECES = 4
 
 #: Times inside each disturbance piece at which the true velocity is checked against v_max.
 SPEED_POINTS = 7
+
+#: Relative rounding allowed between a bound and its floor where they are equal in exact
+#: arithmetic (the double integrator's velocity tightenings).
+FLOOR_ROUNDING = 1e-9
 
 
 class LinearPlant:
@@ -513,6 +526,31 @@ def _largest_norm(a: np.ndarray, M: np.ndarray, rho: float) -> float:
     return max(float(np.linalg.norm(a + M @ (V @ d))) for d in candidates)
 
 
+def floor_ratio(online: OnlineInterception, run: OnlineRun, floors: ChaserFloors) -> float:
+    """The largest floor over its bound among the pads and tightenings of the plans made in
+    ``run`` (the initial plan and each cycle's new one; module docstring): at most 1 (up to
+    :data:`FLOOR_ROUNDING`) when they are sound, 0 when the chaser is known exactly.
+
+    A bound of 0 under a positive floor gives ``inf``.
+    """
+    N, initial = online.problem.N, online.initial_plan
+    start = initial.offset_start
+    made = [(N, start, 0.0, online.limits_for(N, start)["tightening"], initial.pad)]
+    for step in run.steps:
+        if step.plan.start == step.k and step.mode != "model_violation":
+            age, tightening = step.bounds["chaser_age_s"], step.bounds["tightening"]
+            made.append((N - step.k, step.plan.offset_start, age, tightening, step.pad))
+    worst = 0.0
+    for n, P, age, tightening, pad in made:
+        claimed = np.append(np.asarray(tightening, dtype=float), pad)
+        floor = np.append(floors.tightening(n, age), floors.pad(n, P, age))
+        positive = floor > 0
+        with np.errstate(divide="ignore"):
+            ratios = floor[positive] / claimed[positive]
+        worst = max(worst, float(ratios.max(initial=0.0)))
+    return worst
+
+
 @dataclass
 class RunReport:
     """One Monte Carlo run: the truth, the record and the independent checks."""
@@ -526,6 +564,7 @@ class RunReport:
     in_set: list[bool]
     disturbance: str = "none"
     speed_excess: float = float("-inf")
+    floor_ratio: float = 0.0
 
     @property
     def fallbacks_without_violation(self) -> int:
@@ -572,6 +611,7 @@ class RunReport:
             "noise": self.noise,
             "disturbance": self.disturbance,
             "speed_excess_mps": self.speed_excess,
+            "floor_ratio": self.floor_ratio,
             "miss_m": self.miss_m,
             "tolerance_m": self.run.tolerance_m,
             "effort": self.run.effort,
@@ -690,6 +730,11 @@ def monte_carlo(
     """
     runs = as_positive_int(runs, "runs")
     p = online.problem
+    u = online.uncertainty
+    floors = ChaserFloors(
+        p.dynamics.A, p.dynamics.position_indices, p.dynamics.velocity_indices, p.dt,
+        u.eps_position, u.eps_velocity, u.w_max,
+    )  # fmt: skip
     reports = []
     # Each run draws its truth, its target's measurements and its chaser from streams of its
     # own: two loops compared on one seed meet the same truths, and the same noise up to their
@@ -733,6 +778,7 @@ def monte_carlo(
                 in_set,
                 disturbance,
                 excess,
+                floor_ratio(online, run, floors) if not u.exact else 0.0,
             )
         )
     return reports

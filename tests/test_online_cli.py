@@ -38,8 +38,22 @@ def test_online_writes_every_run_and_step(tmp_path):
     summary = document["summary"]
     assert summary["guarantee_lost_steps"] == 0 and summary["within_tolerance"] == 2
     assert "guarantee    lost at 0 steps" in out
+    assert summary["tolerance_over_delta_nom"] == 0 and "note" not in out
     pytest.importorskip("matplotlib")
     assert (tmp_path / "online_sets.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_a_miss_bound_over_delta_nom_is_noted(tmp_path):
+    """One plan for the whole horizon (period = T_f): nothing shrinks the target's spread or
+    the chaser's drift, the certified miss bound exceeds delta_nom, and the output says so
+    (the guarantee itself holds: exit 0)."""
+    argv = ["online", "paper", "--runs", "1", "--period", "30", "--w-max", "1e-4"]
+    code, out, _ = _run([*argv, "--out", str(tmp_path)])
+    assert code == 0, out
+    summary = json.loads((tmp_path / "online.json").read_text())["summary"]
+    assert summary["tolerance_over_delta_nom"] == 1 and summary["tolerance_max_m"] > 0.05
+    assert "the certified miss bound exceeds delta_nom (50 mm) in 1/1 runs" in out
 
 
 @pytest.mark.parametrize(

@@ -10,8 +10,10 @@ its disturbance, ``miss_m``, ``tolerance_m``, ``speed_excess_mps`` and the steps
 ``mode``, ``why``, ``source``, ``chaser_source``, ``bounds`` (with the chaser information's
 age), ``radius``, ``R_delta``, ``status``, ``cycle_ms`` and ``guaranteed``) and, with
 matplotlib, the figures of :mod:`rgocp.online.figures`. Exit status 0 when every step of every
-run keeps the guarantee, every miss is within its tolerance and no limit is broken, 1
-otherwise, 2 on bad input.
+run keeps the guarantee, every miss is within its tolerance, no limit is broken and no bound of
+the chaser's uncertainty is below its independent floor (:mod:`rgocp.online.chaser_floor`), 1
+otherwise, 2 on bad input. A certified miss bound over ``delta_nom`` (too few measurements for
+the chaser's own uncertainty) is printed as a note.
 """
 
 from __future__ import annotations
@@ -75,6 +77,7 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
         "guarantee_lost_steps": int(sum(not ok for r in reports for ok in r.guaranteed)),
         "fallbacks_without_violation": sum(r.fallbacks_without_violation for r in reports),
         "limit_broken_runs": int(sum(r.speed_excess > 0 for r in reports)),
+        "floor_ratio_max": max(r.floor_ratio for r in reports),
         "truth_outside_set_steps": int(sum(not ok for r in reports for ok in r.in_set)),
         "model_violations": int(sum(r.run.model_violation is not None for r in reports)),
         "miss_max_m": float(misses.max()),
@@ -82,6 +85,7 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
         "tolerance_max_m": float(tolerances.max()),
         "within_tolerance": int(np.sum(misses <= tolerances)),
         "within_delta_nom": int(np.sum(misses <= delta_nom)),
+        "tolerance_over_delta_nom": int(np.sum(tolerances > delta_nom)),
         "cycle_median_ms": float(np.median(cycles)) if cycles.size else float("nan"),
         "cycle_p99_ms": float(np.percentile(cycles, 99)) if cycles.size else float("nan"),
         "effort_closed_median": float(np.median(effort)),
@@ -107,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import SolverNotAvailableError
     from ..results import write_result
     from ..scenario import load, resolve, target_body
-    from .simulate import monte_carlo, online_from_scenario
+    from .simulate import FLOOR_ROUNDING, monte_carlo, online_from_scenario
 
     scenario = load(args.scenario)
     if args.period is not None:
@@ -154,7 +158,8 @@ def run(args: argparse.Namespace) -> int:
         f"guarantee    lost at {totals['guarantee_lost_steps']} steps; model violations "
         f"{totals['model_violations']}; fallbacks without one "
         f"{totals['fallbacks_without_violation']}; runs breaking a limit "
-        f"{totals['limit_broken_runs']}"
+        f"{totals['limit_broken_runs']}; largest bound floor / bound "
+        f"{totals['floor_ratio_max']:.4f} (at most 1)"
     )
     print(
         f"miss         max {1e3 * totals['miss_max_m']:.2f} mm, median "
@@ -162,6 +167,17 @@ def run(args: argparse.Namespace) -> int:
         f"{totals['within_tolerance']}/{runs} (max {1e3 * totals['tolerance_max_m']:.2f} mm), "
         f"within delta_nom {totals['within_delta_nom']}/{runs}"
     )
+    if totals["tolerance_over_delta_nom"]:
+        p = online.problem
+        last = online.measurement_steps[-1] if online.measurement_steps else 0
+        print(
+            f"note         the certified miss bound exceeds delta_nom ({1e3 * p.delta_nom:g} "
+            f"mm) in {totals['tolerance_over_delta_nom']}/{runs} runs (max "
+            f"{1e3 * totals['tolerance_max_m']:.1f} mm): it is the target's spread at T_f from "
+            f"the last measurement used plus the chaser's own uncertainty (at least "
+            f"{1e3 * online.bounds.tolerance(p.N - last):.1f} mm, from t = {last * p.dt:g} s, the "
+            "last cycle); a shorter period lowers both"
+        )
     print(
         f"cycle        median {totals['cycle_median_ms']:.1f} ms, p99 "
         f"{totals['cycle_p99_ms']:.1f} ms (tube update + re-plan)"
@@ -179,5 +195,5 @@ def run(args: argparse.Namespace) -> int:
     except SolverNotAvailableError:
         print("figures      skipped: matplotlib is not installed (pip install rgocp[plot])")
     ok = totals["guarantee_lost_steps"] == 0 and totals["within_tolerance"] == runs
-    ok = ok and totals["limit_broken_runs"] == 0
+    ok = ok and totals["limit_broken_runs"] == 0 and totals["floor_ratio_max"] <= 1 + FLOOR_ROUNDING
     return 0 if ok and totals["model_violations"] == 0 else 1

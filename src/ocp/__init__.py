@@ -29,27 +29,7 @@ _LAZY = {
     "missing_backends": ".registry",
 }
 
-__all__ = [
-    "BACKENDS",
-    "CONTAINMENTS",
-    "CONTROL_SETS",
-    "METHODS",
-    "QPRGOCP",
-    "RGOCP",
-    "SCPRGOCP",
-    "STATUSES",
-    "ConicRGOCP",
-    "ConvexRGOCP",
-    "Halfspace",
-    "RGOCPResult",
-    "Residuals",
-    "available_backends",
-    "get_backend",
-    "make_solver",
-    "missing_backends",
-    "residuals",
-    "solve",
-]
-
+__all__ = ["METHODS", "Residuals", "residuals", "solve"]
+__all__ += sorted(_LAZY)
 
 __getattr__, __dir__ = lazy_attributes(__name__, _LAZY, __all__)

@@ -16,7 +16,7 @@ default solve path, measured with ``python -X importtime`` on the shared machine
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from time import perf_counter
 from typing import Any
 
@@ -129,29 +129,14 @@ def qp_solver_seconds(solution: Any) -> float:
 
 @dataclass
 class PIQPAnswer:
-    """PIQP's answer, read by :func:`qp_status` as a qpsolvers ``Solution`` would be.
+    """PIQP's answer with the fields of a qpsolvers ``Solution`` that :func:`qp_status`,
+    :func:`qp_iterations` and :func:`qp_solver_seconds` read: the primal point ``x``,
+    ``extras = {"info": PIQP's info}``, and the setup (or update) and solve times, s."""
 
-    Attributes
-    ----------
-    found : bool
-        PIQP reported PIQP_SOLVED.
-    x, y, z, z_box : numpy.ndarray
-        Primal point, equality and inequality multipliers, box multipliers (upper minus lower),
-        in qpsolvers' convention.
-    extras : dict
-        ``{"info": PIQP's info}``.
-    build_time, solve_time : float
-        The setup (or update) and the solve, s.
-    """
-
-    found: bool = False
-    x: np.ndarray | None = None
-    y: np.ndarray | None = None
-    z: np.ndarray | None = None
-    z_box: np.ndarray | None = None
-    extras: dict[str, Any] = field(default_factory=dict)
-    build_time: float = float("nan")
-    solve_time: float = float("nan")
+    x: np.ndarray
+    extras: dict[str, Any]
+    build_time: float
+    solve_time: float
 
 
 class KeptPIQP:
@@ -167,15 +152,9 @@ class KeptPIQP:
         self.settings = dict(settings)
         self._solver: Any = None
 
-    def solve(self, qp: Any) -> Any:
-        """Solve ``qp`` (an :class:`~rgocp.ocp.qp.RGOCPQP`) with its vectors in force.
-
-        Returns
-        -------
-        PIQPAnswer
-            ``x``, ``y``, ``z``, ``z_box`` copied out of the solver (the next solve reuses its
-            memory), ``extras["info"]`` PIQP's info, ``build_time`` the setup or update, s.
-        """
+    def solve(self, qp: Any) -> PIQPAnswer:
+        """Solve ``qp`` (an :class:`~rgocp.ocp.qp.RGOCPQP`) with its vectors in force; ``x`` is
+        copied out of the solver (the next solve reuses its memory)."""
         import piqp
 
         start = perf_counter()
@@ -190,18 +169,10 @@ class KeptPIQP:
             self._solver = solver
         else:
             self._solver.update(b=qp.b, h_u=qp.h, x_l=qp.lb, x_u=qp.ub)
-        solver = self._solver
         solve_start = perf_counter()
-        status = solver.solve()
-        end = perf_counter()
-        result = solver.result
+        self._solver.solve()
+        solve_s = perf_counter() - solve_start
+        result = self._solver.result
         return PIQPAnswer(
-            found=status == piqp.PIQP_SOLVED,
-            x=np.array(result.x, dtype=float),
-            y=np.array(result.y, dtype=float),
-            z=np.array(result.z_u, dtype=float),
-            z_box=np.array(result.z_bu, dtype=float) - np.array(result.z_bl, dtype=float),
-            extras={"info": result.info},
-            build_time=solve_start - start,
-            solve_time=end - solve_start,
+            np.array(result.x, dtype=float), {"info": result.info}, solve_start - start, solve_s
         )

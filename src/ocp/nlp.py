@@ -171,35 +171,32 @@ def solve_nlp(
     ubg += [np.full(2 * N * m, tight * p.u_max), np.full(len(pos), tight * p.delta_nom)]
 
     # Simple bounds: R >= 0, Lambda >= 0, states free unless the per-sample velocity limit.
+    # States (J, N, n) ravel in the NLP vector's order: sample-major, then vec of (n, N).
     lbx_X = np.full((M + 1, N, n), -np.inf)
     ubx_X = np.full((M + 1, N, n), np.inf)
-    if p.v_max is not None and whole_set and linear:
-        # t_0 is fixed at x0 (spread 0): the rows start at t_1.
-        spread = np.linalg.norm(p.dynamics.input_to_state(N, p.dt), axis=2)[1:, vel]  # (N, c)
-        v_nom = X[0][vel.tolist(), :]  # (c, N)
-        margin = R * ca.DM(spread.T)
-        g += [ca.vec(v_nom + margin), ca.vec(margin - v_nom)]
-        lbg += [np.full(2 * spread.size, -np.inf)]
-        ubg += [np.full(2 * spread.size, tight * p.v_max)]
-    elif p.v_max is not None and linear:
+    if p.v_max is not None and linear and not whole_set:
         lbx_X[1:, :, vel] = -p.v_max
         ubx_X[1:, :, vel] = p.v_max
     elif p.v_max is not None:
-        # As the SCP's sampled formulation: |v_j(t_k)| + R kappa_k <= v_max on every sample,
-        # kappa the padding per unit radius of the sampled set at zero controls.
-        from .scp_sampled import sampled_padding
+        # |v(t_k)| + R spread_k <= limit as two one-sided rows, (c, N) each.
+        if linear:  # rgocp's whole-set rows on the nominal; t_0 is fixed at x0 (spread 0)
+            spread = np.linalg.norm(p.dynamics.input_to_state(N, p.dt), axis=2)[1:, vel]
+            limit, rows = tight * p.v_max, [(X[0], spread)]
+        else:  # as the SCP's sampled formulation: on every sample, with the padding kappa per
+            # unit radius of the sampled set at zero controls
+            from .scp_sampled import sampled_padding
 
-        kappa = sampled_padding(p)[1:, vel]  # (N, c)
-        for Xj in X:
-            v = Xj[vel.tolist(), :]  # (c, N)
-            margin = R * ca.DM(kappa.T)
+            limit, kappa = p.v_max, sampled_padding(p)[1:, vel]
+            rows = [(Xj, kappa) for Xj in X]
+        for Xj, spread in rows:
+            v, margin = Xj[vel.tolist(), :], R * ca.DM(spread.T)
             g += [ca.vec(v + margin), ca.vec(margin - v)]
-            lbg += [np.full(2 * kappa.size, -np.inf)]
-            ubg += [np.full(2 * kappa.size, p.v_max)]
+            lbg += [np.full(2 * spread.size, -np.inf)]
+            ubg += [np.full(2 * spread.size, limit)]
     w = ca.vertcat(ca.vec(U), R, ca.vec(Lam), *[ca.vec(Xj) for Xj in X])
     cost = 0.5 * p.control_weight * ca.sumsqr(U) + 0.5 * p.radius_weight * N * R**2
-    lbx = np.concatenate([np.full(m * N, -np.inf), [0.0], np.zeros(V * M), _flat(lbx_X)])
-    ubx = np.concatenate([np.full(m * N, np.inf), [np.inf], np.full(V * M, np.inf), _flat(ubx_X)])
+    lbx = np.concatenate([np.full(m * N, -np.inf), [0.0], np.zeros(V * M), lbx_X.ravel()])
+    ubx = np.concatenate([np.full(m * N, np.inf), [np.inf], np.full(V * M, np.inf), ubx_X.ravel()])
     options = {**_IPOPT_DEFAULTS, **ipopt_options}
     solver = ca.nlpsol(
         "rgocp_nlp",
@@ -215,7 +212,7 @@ def solve_nlp(
         np.broadcast_to(radius * S[:, None, :], (M + 1, N, m)),
         p.dt,
     )[:, 1:]
-    guess = np.concatenate([np.zeros(m * N), [radius], np.full(V * M, 1.0 / M), _flat(guess_X)])
+    guess = np.concatenate([np.zeros(m * N), [radius], np.full(V * M, 1.0 / M), guess_X.ravel()])
     start = perf_counter()
     solution = solver(
         x0=guess,
@@ -271,14 +268,7 @@ def _rk4_interval(ca: Any, p: RGOCP) -> Any:
         k3 = field(state + 0.5 * h * k2)
         k4 = field(state + h * k3)
         state = state + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-    interval = ca.Function("rk4_interval", [x, u], [state])
-    mapped = interval.map(p.N)
-    return lambda previous, controls: mapped(previous, controls)
-
-
-def _flat(states: np.ndarray) -> np.ndarray:
-    """(J, N, n) states in the order of the NLP vector: sample-major, then column-major (n, N)."""
-    return np.ascontiguousarray(states).reshape(-1)
+    return ca.Function("rk4_interval", [x, u], [state]).map(p.N)
 
 
 class NLPRGOCP(Program):
@@ -299,8 +289,7 @@ class NLPRGOCP(Program):
         if model is not None:
             raise InvalidInputError("Expected no `model` for the IPOPT baseline, got one.")
         self._initial_radius = initial_radius
-        p = self.problem
-        self.model, self.certifier = None, Certifier(p)
+        self.model, self.certifier = None, Certifier(self.problem)
 
     def _solve(self, target: object, nominal_endpoint: object, x0: object) -> RGOCPResult:
         # Values persist to the next solve, as in the programs built once.
@@ -314,7 +303,7 @@ class NLPRGOCP(Program):
         self.solver_ms = 1e3 * out["solve_s"]
         self.solver_iterations = out["iterations"]
         self.answer = None
-        if out["u"] is not None and out["status"] in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
+        if out["status"] in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
             R = float(out["R_delta"])
             self.answer = Answer(np.asarray(out["u"]), out["x_nominal"], R, R * out["Lambda"])
         times = timings(0.0, elapsed, out["solve_s"])

@@ -91,11 +91,9 @@ def solve(
     solver : str, optional
         A backend of :data:`~rgocp.ocp.registry.BACKENDS` (``"qp:piqp"``, ``"cvxpy:clarabel"``,
         ``"nlp:ipopt"``, ...), or a bare cvxpy name (``"clarabel"``, ``"SCS"``) for its
-        ``cvxpy:`` entry. By default the convex method takes the fastest installed backend
-        that solves the problem exactly (:data:`AUTO_ORDER`, measured there): with box controls
-        and no obstacles ``conic:clarabel`` for the exact containment and ``qp:piqp`` for the
-        facet and sampled forms; ``cvxpy:clarabel`` otherwise. The SCP solves its subproblems
-        with a ``cvxpy:`` backend, Clarabel by default.
+        ``cvxpy:`` entry. By default the convex method takes the first installed backend of
+        :data:`AUTO_ORDER` that takes the problem; the SCP solves its subproblems with
+        ``cvxpy:clarabel``.
     options : mapping, optional
         Solver options, over the backend's defaults; every name is checked against what the
         solver takes (an unknown one raises :class:`~rgocp.errors.InvalidInputError` naming the
@@ -151,20 +149,31 @@ def solve(
         )
     with verbose_logging(verbose):
         if method == "convex":
-            return _convex(problem, backend, options, verbose)
-        return _scp(problem, backend, options, scp, formulation, verbose)
+            result = _convex(problem, backend, options)
+        else:
+            result = _scp(problem, backend, options, scp, formulation, verbose)
+        logger.log(
+            log_level(verbose),
+            "%s %s: %s (%s), cost %.6g, R_delta %.6g, %.1f ms",
+            result.method,
+            result.backend,
+            result.status.name,
+            result.reason,
+            result.cost,
+            result.R_delta,
+            result.timings_ms.get("total", float("nan")),
+        )
+    return result
 
 
 def _convex(
-    problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None, verbose: bool
+    problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None
 ) -> RGOCPResult:
     backend = pick_backend(problem) if backend is None else backend
     why = backend.formulation.supports(problem)
     if why is not None:
         raise InvalidInputError(f"Backend {backend.name} cannot take this problem: {why}")
-    result = make_solver(problem, backend.name, **as_options(backend, options)).solve()
-    _log(result, verbose)
-    return result
+    return make_solver(problem, backend.name, **as_options(backend, options)).solve()
 
 
 def _scp(
@@ -191,10 +200,7 @@ def _scp(
         solver_settings={**settings.solver_settings, **check_options(backend, options)},
         verbose=verbose or settings.verbose,
     )
-    program = scp_module.SCPRGOCP(problem, settings.solver, settings, formulation=formulation)
-    result = program.solve()
-    _log(result, verbose)
-    return result
+    return scp_module.SCPRGOCP(problem, settings.solver, settings, formulation=formulation).solve()
 
 
 def _scp_settings(
@@ -216,20 +222,6 @@ def _scp_settings(
                 "(solver options go in `options`)."
             )
     return dataclasses.replace(defaults, **scp)
-
-
-def _log(result: RGOCPResult, verbose: bool) -> None:
-    logger.log(
-        log_level(verbose),
-        "%s %s: %s (%s), cost %.6g, R_delta %.6g, %.1f ms",
-        result.method,
-        result.backend,
-        result.status.name,
-        result.reason,
-        result.cost,
-        result.R_delta,
-        result.timings_ms.get("total", float("nan")),
-    )
 
 
 #: Each family's program (module, class), imported on use: cvxpy loads with the cvxpy family

@@ -3,11 +3,9 @@
 A solver object (the cvxpy program, the sparse QP, the conic program, the IPOPT baseline) is
 built for a problem's structure and re-solved with new values: the target set, the target's
 nominal endpoint, the initial state. :class:`Program`, the base of every family of
-:mod:`~rgocp.ocp.registry`, checks the problem, the backend and its options once, holds that
-call (:meth:`Program.solve` validates the values against the problem,
-:meth:`~rgocp.ocp.RGOCP.checked_update`, and hands them to the family's own ``_solve``; the
-values given persist to the next solve), keeps what a solve reports, and hands each answer to
-the certification gate (:func:`~rgocp.ocp.assemble.assemble`).
+:mod:`~rgocp.ocp.registry`, checks the problem, the backend and its options once, validates the
+values of each solve (:meth:`~rgocp.ocp.RGOCP.checked_update`; they persist to the next one)
+and hands each answer to the certification gate (:func:`~rgocp.ocp.assemble.assemble`).
 """
 
 from __future__ import annotations
@@ -21,7 +19,7 @@ from ..errors import InvalidInputError
 from ..status import Status
 from .assemble import RawAnswer, assemble
 from .problem import RGOCP
-from .registry import BACKENDS, Backend, check_options, get_backend
+from .registry import BACKENDS, check_options, get_backend
 from .result import RGOCPResult, normalise_rows
 
 __all__ = ["Answer", "Program", "with_values"]
@@ -56,21 +54,6 @@ _TOLD = {
 }
 
 
-def family_backend(family: str, solver: object, owner: str) -> Backend:
-    """The installed backend of ``family`` called ``solver``: a registry name, its bare solver
-    name (``"piqp"`` for ``"qp:piqp"``), or a bare cvxpy alias; else why not."""
-    if not isinstance(solver, str):
-        raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
-    own = f"{family}:{solver.strip().lower()}"
-    backend = get_backend(own if own in BACKENDS else solver)
-    if backend.family != family:
-        raise InvalidInputError(
-            f"Expected `solver` to be a {family} backend for {owner}, got {solver!r}: use "
-            "rgocp.ocp.make_solver (or solve) for the other families."
-        )
-    return backend
-
-
 class Program:
     """A convex RG-OCP built once for one backend of one family of the registry.
 
@@ -81,7 +64,7 @@ class Program:
         are not asked about when ``model`` is given).
     solver : str, optional
         A backend of the family (``"qp:piqp"``), its bare solver name (``"piqp"``), or a bare
-        cvxpy name (``"CLARABEL"``); the family's default otherwise.
+        cvxpy name (``"CLARABEL"``); the family's default (:attr:`default`) otherwise.
     model : (A, B, c), optional
         A discrete affine model ``x_{k+1} = A_k x_k + B_k u_k + c_k`` with shapes (N, n, n),
         (N, n, m), (N, n) (``c`` may be None) to pose the program on instead of the exact
@@ -89,9 +72,7 @@ class Program:
         about a nominal.
     **settings
         Solver options over the backend's defaults, checked once by
-        :func:`~rgocp.ocp.registry.check_options` (an unknown name raises
-        :class:`~rgocp.errors.InvalidInputError` naming the valid ones), and the family's own
-        options (:attr:`own_options`).
+        :func:`~rgocp.ocp.registry.check_options`, and the family's own (:attr:`own_options`).
 
     Attributes
     ----------
@@ -141,8 +122,16 @@ class Program:
         **settings: Any,
     ) -> None:
         start = perf_counter()
-        owner = type(self).__name__
-        self.backend = family_backend(self.family, solver or self.default, owner)
+        solver = solver or self.default
+        if not isinstance(solver, str):
+            raise InvalidInputError(f"Expected `solver` to be a solver name (str), got {solver!r}.")
+        own_name = f"{self.family}:{solver.strip().lower()}"  # a bare name of this family's
+        self.backend = get_backend(own_name if own_name in BACKENDS else solver)
+        if self.backend.family != self.family:
+            raise InvalidInputError(
+                f"Expected `solver` to be a {self.family} backend for {type(self).__name__}, got "
+                f"{solver!r}: use rgocp.ocp.make_solver (or solve) for the other families."
+            )
         self.backend.formulation.require(problem, affine_model=model is not None)
         own = {k: settings.pop(k) for k in self.own_options if k in settings}
         self.problem = problem
@@ -166,20 +155,9 @@ class Program:
     ) -> RGOCPResult:
         """Solve, optionally with a moved target or another initial state, without a rebuild.
 
-        Parameters
-        ----------
-        target : TargetSet or array_like, shape (V, d), optional
-            The target set at ``T_f`` (or a polytope's vertices), m; ``target_vertices=`` is an
-            alias.
-        nominal_endpoint : array_like, shape (d,), optional
-            The target's nominal position at ``T_f``, m.
-        x0 : array_like, shape (n,), optional
-            Initial state.
-
-        Returns
-        -------
-        RGOCPResult
-            Never raises for an infeasible or failed solve: see ``status`` and ``reason``.
+        ``target`` (or its alias ``target_vertices``), ``nominal_endpoint`` and ``x0`` are as
+        :class:`~rgocp.ocp.RGOCP`'s (None: the values in force). Never raises for an infeasible
+        or failed solve: see the result's ``status`` and ``reason``.
         """
         new_target, endpoint, state = self.problem.checked_update(
             target if target is not None else target_vertices, nominal_endpoint, x0

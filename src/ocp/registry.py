@@ -113,7 +113,7 @@ class Family:
 
     def require(self, problem: Any, *, affine_model: bool = False) -> None:
         """Raise :class:`~rgocp.errors.InvalidInputError` unless ``problem`` is an RGOCP that
-        the family takes (:meth:`supports`), naming what it lacks and what to use instead."""
+        the family takes (the reason of :meth:`supports`)."""
         from .problem import RGOCP
 
         if not isinstance(problem, RGOCP):
@@ -134,10 +134,7 @@ _WHY = {"dynamics": "nonlinear dynamics need method='scp'"}
 
 #: The formulations, by name.
 FAMILIES: dict[str, Family] = {
-    "cvxpy": Family(
-        "cvxpy",
-        ("cvxpy",),
-    ),
+    "cvxpy": Family("cvxpy", ("cvxpy",)),
     "qp": Family(
         "qp",
         ("qpsolvers",),
@@ -188,27 +185,22 @@ FAMILIES: dict[str, Family] = {
 }
 
 
-def _public(settings: object) -> frozenset[str]:
-    return frozenset(a for a in dir(settings) if not a.startswith("_") and a != "default")
+def _public(module: str, settings: Callable[[Any], object]) -> Callable[[], frozenset[str]]:
+    """What reads the public names of ``settings(module)``, the solver's settings object."""
+
+    def names() -> frozenset[str]:
+        found = dir(settings(importlib.import_module(module)))
+        return frozenset(a for a in found if not a.startswith("_") and a != "default")
+
+    return names
 
 
-def _clarabel_options() -> frozenset[str]:
-    import clarabel
-
-    return _public(clarabel.DefaultSettings())
-
-
-def _piqp_options() -> frozenset[str]:
-    import piqp
-
-    return _public(piqp.SparseSolver().settings)
+_clarabel_options = _public("clarabel", lambda clarabel: clarabel.DefaultSettings())
 
 
 def _osqp_options() -> frozenset[str]:
-    import osqp
-
     try:
-        names = _public(osqp.ext_builtin.OSQPSettings())
+        names = _public("osqp", lambda osqp: osqp.ext_builtin.OSQPSettings())()
     except AttributeError:  # osqp < 1.0
         names = frozenset(
             "rho sigma max_iter eps_abs eps_rel eps_prim_inf eps_dual_inf alpha "
@@ -228,12 +220,6 @@ _PROXQP_OPTIONS = frozenset(
     "eps_duality_gap_rel primal_infeasibility_solving default_H_eigenvalue_estimate "
     "backend".split()
 )
-
-
-def _highs_options() -> frozenset[str]:
-    import highspy
-
-    return _public(highspy.HighsOptions())
 
 
 def _daqp_options() -> frozenset[str]:
@@ -331,7 +317,7 @@ BACKENDS: dict[str, Backend] = {
         # SCS's defaults (1e-4) leave a relative cost error of 4e-5 on the paper problem;
         # 1e-8 agrees with the interior-point solvers to 2e-9.
         _entry("cvxpy:scs", options=_SCS_OPTIONS, eps_abs=1e-8, eps_rel=1e-8, max_iters=200_000),
-        _entry("qp:piqp", options=_piqp_options),
+        _entry("qp:piqp", options=_public("piqp", lambda piqp: piqp.SparseSolver().settings)),
         # Defaults stop OSQP at 4000 iterations, inaccurate; its polish step fails on this
         # degenerate problem (many mu at their bound), so accuracy must come from ADMM itself:
         # 1e-7 takes about 38k iterations on the paper problem.
@@ -345,7 +331,12 @@ BACKENDS: dict[str, Backend] = {
         ),
         # qpsolvers' ProxQP default leaves a relative cost error of 3e-4 while reporting success.
         _entry("qp:proxqp", "proxsuite", options=_PROXQP_OPTIONS, eps_abs=1e-9),
-        _entry("qp:highs", "highspy", options=_highs_options, output_flag=False),
+        _entry(
+            "qp:highs",
+            "highspy",
+            options=_public("highspy", lambda highspy: highspy.HighsOptions()),
+            output_flag=False,
+        ),
         _entry("qp:daqp", options=_daqp_options),
         _entry("qp:clarabel", options=_clarabel_options),
         # The exact containment's cones straight to Clarabel (rgocp.ocp.conic), no cvxpy.
@@ -399,13 +390,7 @@ def get_backend(name: object, argument: str = "solver") -> Backend:
 
 
 def lookup_backend(name: object, argument: str = "solver") -> Backend:
-    """The backend called ``name``, installed or not (see :func:`get_backend`).
-
-    Raises
-    ------
-    InvalidInputError
-        For a name rgocp does not know; the message names the closest known ones.
-    """
+    """The backend called ``name``, installed or not (see :func:`get_backend`)."""
     key = name.strip().lower() if isinstance(name, str) else None
     key = _ALIASES.get(key, key) if key is not None else None
     if key not in BACKENDS:
@@ -447,20 +432,19 @@ def check_options(backend: Backend, options: Mapping[str, Any] | None) -> dict[s
         of them; for IPOPT, the name CasADi reports.
     """
     options = as_options(backend, options)
-    if backend.option_names is None:
-        if backend.name == "nlp:ipopt":
-            _check_ipopt_options(options)
-        return {**backend.settings, **options}
     names = backend.option_names
-    valid = sorted(names() if callable(names) else names)
-    unknown = [key for key in options if key not in valid]
-    if unknown:
-        close = difflib.get_close_matches(unknown[0], valid, n=3)
-        hint = f" Did you mean {', '.join(f'`{c}`' for c in close)}?" if close else ""
-        raise InvalidInputError(
-            f"Unknown option `{unknown[0]}` for {backend.name}.{hint} Valid options: "
-            f"{', '.join(valid)}."
-        )
+    if names is None:  # IPOPT's, which CasADi checks
+        _check_ipopt_options(options)
+    else:
+        valid = sorted(names() if callable(names) else names)
+        unknown = [key for key in options if key not in valid]
+        if unknown:
+            close = difflib.get_close_matches(unknown[0], valid, n=3)
+            hint = f" Did you mean {', '.join(f'`{c}`' for c in close)}?" if close else ""
+            raise InvalidInputError(
+                f"Unknown option `{unknown[0]}` for {backend.name}.{hint} Valid options: "
+                f"{', '.join(valid)}."
+            )
     return {**backend.settings, **options}
 
 

@@ -97,19 +97,14 @@ class RGOCP:
         of the sampled and facet forms (and of the rollouts a result shows); by default 32 (256
         for ``containment="facets"``).
     containment : {"facets", "exact", "sampled"}
-        How the target is written inside the reached set, for linear dynamics.
-        ``"facets"`` (the default): the polytope ``hull{G s_j}`` of ``M = 256`` sampled
-        endpoints, one linear row per facet whatever the target's size (a QP: PIQP solves the
-        paper's problem in about 5 ms, within 0.3 % of the exact radius).
-        ``"exact"``: the endpoints of the constant offsets fill an ellipsoid, one second-order
-        cone row per hull vertex of the target (no sampling of the control ball; the tightest,
-        and slower with many target points). ``"sampled"``: the paper's convex
-        combinations ``Y = Lambda X_delta(T_f)`` of the sampled endpoints, on the vertices of
-        :attr:`target_vertices`. Nonlinear dynamics (SCP) use the sampled form.
+        How the target is written inside the reached set, for linear dynamics (the three forms
+        of :mod:`~rgocp.ocp.containment`): ``"facets"`` (the default, a QP: PIQP solves the
+        paper's problem in about 5 ms, within 0.3 % of the exact radius), ``"exact"`` (the
+        tightest, slower with many target points) or ``"sampled"`` (the paper's, on the
+        vertices of :attr:`target_vertices`). Nonlinear dynamics (SCP) use the sampled form.
     offsets : {"per_step", "constant"}
-        The guaranteed control set: ``u*_k + R s_k`` with one ``|s_k| <= 1`` per step (the
-        paper's ``U(t) = u*(t) + B(0, R)``), or one offset for the whole horizon. Limits hold
-        for every control of the chosen set (:mod:`rgocp.ocp.control_set`).
+        The guaranteed control set (:mod:`rgocp.ocp.control_set`): one offset ``|s_k| <= 1``
+        per step (the paper's ``U(t) = u*(t) + B(0, R)``), or one for the whole horizon.
     offset_start : int
         First step whose control carries the offset (0: all); earlier steps apply ``u*``.
     control_set : {"box", "ball"}
@@ -226,25 +221,19 @@ class RGOCP:
                 f"got {start}."
             )
         put(self, "offset_start", start)
-        if self.directions is None:
-            put(self, "directions", _DEFAULT_DIRECTIONS[self.containment] if m == 3 else None)
-        if self.directions is None:
+        directions = self.directions
+        if directions is None and m == 3:
+            directions = _DEFAULT_DIRECTIONS[self.containment]
+        count = isinstance(directions, (int, np.integer)) and not isinstance(directions, bool)
+        if directions is None or (count and m != 3):
             raise InvalidInputError(
-                f"Expected `directions` as an array of unit vectors for {m}-D controls."
+                f"Expected `directions` as an array of unit vectors for {m}-D controls (a count "
+                f"is turned into a sphere cover only for 3-D controls), got {directions!r}."
             )
-        if isinstance(self.directions, (int, np.integer)) and not isinstance(self.directions, bool):
-            if m != 3:
-                raise InvalidInputError(
-                    f"Expected `directions` as an array of unit vectors for {m}-D controls; a "
-                    "count is turned into a sphere cover only for 3-D controls."
-                )
-            put(
-                self,
-                "directions",
-                sphere_cover(as_positive_int(self.directions, "directions", 4))[0],
-            )
+        if count:
+            put(self, "directions", sphere_cover(as_positive_int(directions, "directions", 4))[0])
         else:
-            s = as_finite_array(self.directions, "directions", (None, m))
+            s = as_finite_array(directions, "directions", (None, m))
             if len(s) < m + 1 or not np.allclose(np.linalg.norm(s, axis=1), 1.0, atol=1e-9):
                 raise InvalidInputError(
                     f"Expected `directions` to hold at least {m + 1} unit vectors, got {len(s)} "

@@ -56,23 +56,12 @@ __all__ = [
 def offset_jacobians(
     dynamics: Any, x0: np.ndarray, controls: np.ndarray, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """States and constant-offset Jacobians of a batch of rollouts, one vectorised pass.
+    """States ``X`` (B, N+1, n) and constant-offset Jacobians ``G`` (B, N+1, n, m) of the
+    rollouts of ``controls`` (B, N, m) from ``x0``, one vectorised pass.
 
-    ``G_{k+1} = A_k G_k + B_k`` from the one-step Jacobians (exact for the discrete model when
-    the model's Jacobian is).
-
-    Parameters
-    ----------
-    dynamics : Dynamics
-    x0 : ndarray, shape (n,)
-    controls : ndarray, shape (B, N, m)
-    dt : float
-
-    Returns
-    -------
-    X : ndarray, shape (B, N+1, n)
-    G : ndarray, shape (B, N+1, n, m)
-        ``d x_k / d w`` for an offset ``w`` added to every control.
+    ``G_k = d x_k / d w`` for an offset ``w`` added to every control: ``G_{k+1} = A_k G_k +
+    B_k`` from the one-step Jacobians (exact for the discrete model when the model's Jacobian
+    is).
     """
     batch, N, m = controls.shape
     n = dynamics.n_state
@@ -99,36 +88,27 @@ def limit_rows(
         A limit on a state the bound does not cover.
     """
     p, b = problem, bound
-    n = p.dynamics.n_state
-    kind = np.full(n, 2)  # index into K below: position, velocity, full state
+    kind = np.full(p.dynamics.n_state, 2)  # index into K below: position, velocity, full state
     kind[p.position_indices] = 0
     if p.dynamics.velocity_indices is not None:
         kind[p.dynamics.velocity_indices] = 1
-    rows = []
     lower, upper = p.state_box()
     if b.region is not None:
         lower = np.maximum(lower, b.region[0])
         upper = np.minimum(upper, b.region[1])
-    for a in range(n):
-        for value, sign in ((upper[a], 1.0), (lower[a], -1.0)):
-            if np.isfinite(value):
-                if kind[a] == 2 and b.full_state is None:
-                    raise InvalidInputError(
-                        f"Expected state limits only on positions and velocities for the "
-                        f"certified formulation with a bound for those rows only "
-                        f"({b.description}), got one on state {a}: give a full-state "
-                        f"bound (general_bound)."
-                    )
-                rows.append((a, sign, sign * value, kind[a]))
-    if not rows:
-        return np.zeros(0, int), np.zeros(0), np.zeros(0), np.zeros((p.N + 1, 0))
-    comps = np.array([r[0] for r in rows])
-    signs = np.array([r[1] for r in rows])
-    bounds = np.array([r[2] for r in rows])
+    sides = np.stack([upper, lower], axis=1)  # (n, 2): the rows of each state, upper first
+    comps, side = np.nonzero(np.isfinite(sides))
+    uncovered = comps[kind[comps] == 2]
+    if uncovered.size and b.full_state is None:
+        raise InvalidInputError(
+            f"Expected state limits only on positions and velocities for the certified "
+            f"formulation with a bound for those rows only ({b.description}), got one on "
+            f"state {uncovered[0]}: give a full-state bound (general_bound)."
+        )
+    signs = np.array([1.0, -1.0])[side]
     full = b.full_state if b.full_state is not None else np.full(p.N + 1, np.nan)
     K = np.stack([b.position, b.velocity, full])  # (3, N+1)
-    khalf = 0.5 * K[[r[3] for r in rows]].T  # (N+1, C)
-    return comps, signs, bounds, khalf
+    return comps, signs, signs * sides[comps, side], 0.5 * K[kind[comps]].T  # khalf (N+1, C)
 
 
 class BrouwerCertifier:

@@ -235,21 +235,10 @@ def recheck(
 ) -> Recheck:
     """Re-check ``(u, R)`` against every certified row of ``problem``, exactly.
 
-    Parameters
-    ----------
-    problem : RGOCP
-    model : (A, B, c)
-        The discrete model the program was posed with.
-    response : OffsetResponse
-    containment : Containment
-    target : TargetSet
-        The target set in force (it may differ from ``problem.target`` after a re-solve).
-    endpoint : ndarray, shape (d,)
-        The nominal endpoint in force, m.
-    x0 : ndarray, shape (n,)
-        The initial state in force.
-    u : ndarray, shape (N, m)
-    R : float
+    ``model`` (A, B, c), ``response`` and ``containment`` are the structure the program was
+    posed with (:class:`~rgocp.ocp.assemble.Certifier`); ``target``, ``endpoint`` (m) and
+    ``x0`` the values in force (after a re-solve they may differ from the problem's); ``u``
+    (N, m) and ``R`` the answer.
     """
     p = problem
     x = roll_out(*model, x0, u)

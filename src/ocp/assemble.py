@@ -59,16 +59,12 @@ class RawAnswer:
         Radius of the control ball, N (NaN without a point).
     Lambda : ndarray, shape (V, M), or None
         The sampled form's convex coefficients (rows sum to 1), for the result only.
-    method, backend : str
-        ``"convex"`` or ``"nlp"``, and the registry name.
-    iterations : int
-    timings_ms : mapping
+    method, backend, iterations, timings_ms, history
+        As the result's (:class:`~rgocp.ocp.RGOCPResult`).
     clock : (build_s, started, solver_s), optional
         Instead of ``timings_ms``: the build time, s, when the solve started
         (``perf_counter``) and the solver's own time, s (or None); the timings are then taken
         when the result is made, the gate's work counted in the solve.
-    history : tuple
-        The SCP's per-iteration records (empty for one convex solve).
     """
 
     status: Status
@@ -164,28 +160,13 @@ def assemble(
     x0: np.ndarray | None = None,
     with_rollouts: bool = True,
 ) -> RGOCPResult:
-    """The result of one solve: ``raw`` re-checked, ``certified`` decided here alone.
+    """The result of one solve: ``raw`` re-checked by ``certifier``, ``certified`` decided here
+    alone (as the module docstring says).
 
-    Parameters
-    ----------
-    raw : RawAnswer
-    certifier : CertifierLike
-        The problem structure the answer was solved on.
-    problem : RGOCP, optional
-        The problem with the values in force (default: the certifier's).
-    target, endpoint, x0 : optional
-        The target set, nominal endpoint (m) and initial state in force after a re-solve
-        (default: ``problem``'s).
-    with_rollouts : bool, optional
-        Compute the result's ``rollouts``; False leaves them empty, shape (0, N+1, n)
-        (they play no part in the re-check).
-
-    Returns
-    -------
-    RGOCPResult
-        ``certified`` only for an OPTIMAL answer of a certifier with guarantees whose check
-        holds; an answer such a check refutes is OPTIMAL_INACCURATE with the worst row in
-        ``reason``.
+    ``problem`` is the problem with the values in force (default: the certifier's), and
+    ``target``, ``endpoint`` (m), ``x0`` the values in force after a re-solve (default:
+    ``problem``'s). ``with_rollouts=False`` leaves the result's ``rollouts`` empty, shape
+    (0, N+1, n) (they play no part in the re-check).
     """
     p = certifier.problem if problem is None else problem
     common = {

@@ -17,9 +17,8 @@ import numpy as np
 
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
+from .assemble import Certifier
 from .certificate import limit_excess, roll_out
-from .containment import make_containment
-from .control_set import OffsetResponse, discrete_model
 from .problem import RGOCP
 
 __all__ = ["RESIDUAL_TOL", "Residuals", "residuals"]
@@ -64,29 +63,14 @@ def residuals(
     mu: object,
     x: object = None,
 ) -> Residuals:
-    """Violations of every constraint of the convex RG-OCP at ``(u, R, mu)``.
+    """Violations of every constraint of the convex RG-OCP (linear dynamics) at ``(u, R, mu)``.
 
-    Independent of any solver's status and of the formulation it solved: the nominal trajectory
-    is rolled out from ``x0`` through ``x_{k+1} = A_d x_k + B_d u_k``, the worst case of each
-    limit over the whole control set is the dual-norm bound ``c.x_k + R |G_k^T c|_2``, and the
-    containment is checked in its lifted form (``mu = R Lambda``) for the sampled form, and by
-    its exact re-check (:meth:`~rgocp.ocp.containment.Containment.check`, in units of ``R``)
-    for the others, whose answers carry no ``mu``.
-
-    Parameters
-    ----------
-    problem : RGOCP
-        With linear dynamics.
-    u : array_like, shape (N, m)
-    R : float
-    mu : array_like, shape (V, M), or None
-        The sampled form's ``R Lambda``; None for the exact and facet forms.
-    x : array_like, shape (N+1, n), optional
-        The solver's states, compared with the rollout (``trajectory``).
-
-    Returns
-    -------
-    Residuals
+    Independent of any solver's status and of the formulation it solved (see the module
+    docstring). The containment is checked in its lifted form for the sampled form, whose
+    ``mu`` (V, M) is ``R Lambda``, and by its exact re-check
+    (:meth:`~rgocp.ocp.containment.Containment.check`, in units of ``R``) for the others,
+    whose answers carry no ``mu`` (None). ``u`` is (N, m); ``x`` (N+1, n), optional, the
+    solver's states, compared with the rollout (``trajectory``).
     """
     if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
         raise InvalidInputError("Expected `problem` to be an RGOCP with LinearDynamics.")
@@ -104,24 +88,21 @@ def residuals(
     R = float(R)
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(mu)) and np.isfinite(R)):
         return Residuals({"finite": float("inf")})
-    model = discrete_model(p)
-    traj = roll_out(*model, p.x0, u)
-    response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
+    structure = Certifier(p)
+    traj = roll_out(*structure.model, p.x0, u)
     Rp = max(R, 0.0)
-    out = dict.fromkeys(("control", "velocity", "state", "endpoint"), 0.0)
-    out["obstacles"] = 0.0
-    for excess in limit_excess(p, u, traj, Rp, response, p.nominal_endpoint):
+    out = dict.fromkeys(("control", "velocity", "state", "endpoint", "obstacles"), 0.0)
+    for excess in limit_excess(p, u, traj, Rp, structure.response, p.nominal_endpoint):
         out[excess.family] = max(out[excess.family], excess.absolute, 0.0)
     pos = np.asarray(p.position_indices)
     if sampled:
-        reach = p.directions @ response.constant[N][pos].T
+        reach = p.directions @ structure.response.constant[N][pos].T
         out["containment"] = float(
             np.max(np.abs(p.target_vertices - traj[N, pos] - mu @ reach), initial=0.0)
         )
         out["sum"] = float(np.max(np.abs(mu.sum(axis=1) - R), initial=0.0))
     else:
-        containment = make_containment(p, response.endpoint(pos))
-        violation, _ = containment.check(p.target, traj[N, pos], Rp)
+        violation, _ = structure.target_rows.check(p.target, traj[N, pos], Rp)
         out["containment"] = max(violation, 0.0) * max(Rp, 1.0)
     out["sign"] = max(float(np.max(-mu, initial=0.0)), max(-R, 0.0))
     if x is not None:

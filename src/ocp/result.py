@@ -30,15 +30,9 @@ STATUSES = tuple(Status)
 
 
 def timings(build_s: float, solve_s: float, solver_s: float | None = None) -> Mapping[str, float]:
-    """The read-only timings of a result, ms: ``build``, ``solve``, ``total`` (and ``solver``).
-
-    Parameters
-    ----------
-    build_s, solve_s : float
-        Wall time of building the program (0 for a re-solve) and of the solve, s.
-    solver_s : float, optional
-        The solver's own setup and solve time inside ``solve_s``, s (NaN when it reports none).
-    """
+    """The read-only timings of a result, ms: ``build``, ``solve``, ``total`` (and ``solver``)
+    from the wall times of building the program (0 for a re-solve) and of the solve, and the
+    solver's own setup and solve time inside the latter (NaN when it reports none), s."""
     out = {"build": 1e3 * build_s, "solve": 1e3 * solve_s, "total": 1e3 * (build_s + solve_s)}
     if solver_s is not None:
         out["solver"] = 1e3 * solver_s
@@ -70,7 +64,7 @@ class RGOCPResult:
         Trajectories of ``u* + R_delta s_j``; empty, shape (0, N+1, n), from a program whose
         ``keep_rollouts`` is False (:class:`~rgocp.ocp.resolve.Program`).
     cost : float
-        ``sum_i (w_u u_i.u_i + w_R R_delta^2) / 2``.
+        :meth:`~rgocp.ocp.RGOCP.cost` of the answer.
     method : str
         "convex", "nlp" or "scp".
     backend : str
@@ -81,16 +75,12 @@ class RGOCPResult:
     history : tuple
         Per-iteration records of the SCP (empty for the other methods).
     timings_ms : mapping
-        ``build``, ``solve`` and ``total`` wall times, ms, and ``solver`` (the solver's own time)
-        when known; read-only.
+        Read-only, from :func:`timings`.
     certified : bool
-        Whether the answer carries the guarantee; False unless a check that can fail said so.
-        For linear dynamics: when the exact re-check of
-        :func:`~rgocp.ocp.certificate.recheck` holds (every limit at its worst case over the
-        control set, between samples too, every target point reached by a witness
-        ``|s| <= 1``), evaluated from ``(u*, R)`` alone without margin. Nonlinear answers are
-        not certified unless their path says how (:func:`rgocp.verify.verify` checks them by
-        simulation). Never True for a status other than OPTIMAL.
+        Whether the answer carries the guarantee: set by the certification gate
+        (:mod:`~rgocp.ocp.assemble`) only when its certifier's check of ``(u*, R)`` holds;
+        never True for a status other than OPTIMAL (:func:`rgocp.verify.verify` checks any
+        answer by simulation).
     witnesses : ndarray, shape (V, m), or None
         For each target point of the containment rows (the hull vertices of the target set, or
         the vertices of its outer polytope for the sampled form) a constant offset ``s_i``,

@@ -193,18 +193,15 @@ class RGOCP:
             )
         put(self, "x0", as_finite_array(self.x0, "x0", (n,)))
         put(self, "N", as_positive_int(self.N, "N"))
-        put(self, "dt", as_positive_float(self.dt, "dt"))
-        put(self, "u_max", as_positive_float(self.u_max, "u_max"))
+        for name in ("dt", "u_max", "control_weight", "radius_weight"):
+            put(self, name, as_positive_float(getattr(self, name), name))
         d = len(positions)
         put(self, "target", _check_target(self.target, target_vertices, d))
         for name in ("nominal_endpoint", "delta_nom"):
             if getattr(self, name) is None:
                 raise InvalidInputError(f"Expected `{name}` to be given, got None.")
-        put(
-            self,
-            "nominal_endpoint",
-            as_finite_array(self.nominal_endpoint, "nominal_endpoint", (d,)),
-        )
+        endpoint = as_finite_array(self.nominal_endpoint, "nominal_endpoint", (d,))
+        put(self, "nominal_endpoint", endpoint)
         put(self, "delta_nom", as_positive_float(self.delta_nom, "delta_nom", allow_zero=True))
         for name, allowed in (
             ("containment", CONTAINMENTS),
@@ -285,14 +282,8 @@ class RGOCP:
                 raise InvalidInputError(
                     f"Expected `lipschitz` to be a pair (l_x, l_u), got {self.lipschitz!r}."
                 ) from exc
-            put(
-                self,
-                "lipschitz",
-                (
-                    as_positive_float(lx, "lipschitz[0]", allow_zero=True),
-                    as_positive_float(lu, "lipschitz[1]"),
-                ),
-            )
+            lx = as_positive_float(lx, "lipschitz[0]", allow_zero=True)
+            put(self, "lipschitz", (lx, as_positive_float(lu, "lipschitz[1]")))
         if self.state_bound is not None:
             bound = np.asarray(self.state_bound, dtype=float)
             if bound.shape != (n,) or not np.all(bound >= 0):
@@ -301,8 +292,6 @@ class RGOCP:
                     f"{self.state_bound!r}."
                 )
             put(self, "state_bound", bound)
-        put(self, "control_weight", as_positive_float(self.control_weight, "control_weight"))
-        put(self, "radius_weight", as_positive_float(self.radius_weight, "radius_weight"))
         if obstacles and self.speed_bound() is None:
             raise InvalidInputError(
                 "Expected `v_max` with obstacles (and `a_max` for nonlinear dynamics): the RTC "

@@ -128,14 +128,8 @@ def limit_excess(
         c = int(np.argmax(both))
         speed = float(both[c])
         excess = speed - p.v_max
-        out.append(
-            Excess(
-                "velocity",
-                excess,
-                excess / p.v_max,
-                f"v_max: worst velocity {speed:.9g} m/s (component {vel[c]}, {when[vel[c]]})",
-            )
-        )
+        where = f"v_max: worst velocity {speed:.9g} m/s (component {vel[c]}, {when[vel[c]]})"
+        out.append(Excess("velocity", excess, excess / p.v_max, where))
     for bound, worst, name in (
         (p.state_upper, upper, "state_upper"),
         (p.state_lower, lower, "state_lower"),
@@ -145,26 +139,13 @@ def limit_excess(
             sign = 1.0 if name == "state_upper" else -1.0
             excess = worst[finite] - sign * bound[finite]
             scale = np.maximum(1.0, np.abs(bound[finite]))
-            c = int(np.argmax(excess / scale))
-            out.append(
-                Excess(
-                    "state",
-                    float(excess.max()),
-                    float((excess / scale).max()),
-                    f"{name}: worst excess {excess.max():.3g} "
-                    f"(component {finite[c]}, {when[finite[c]]})",
-                )
-            )
+            c = finite[int(np.argmax(excess / scale))]
+            where = f"{name}: worst excess {excess.max():.3g} (component {c}, {when[c]})"
+            out.append(Excess("state", float(excess.max()), float((excess / scale).max()), where))
     pos = p.position_indices
     off = float(np.abs(x[p.N, pos] - endpoint).max() - p.delta_nom)
-    out.append(
-        Excess(
-            "endpoint",
-            off,
-            (off - ENDPOINT_ALLOWANCE) / max(p.delta_nom, 1e-3),
-            f"delta_nom: nominal endpoint off by {off:.3g} m",
-        )
-    )
+    where = f"delta_nom: nominal endpoint off by {off:.3g} m"
+    out.append(Excess("endpoint", off, (off - ENDPOINT_ALLOWANCE) / max(p.delta_nom, 1e-3), where))
     if p.obstacles:
         # The RTC ellipsoid of interval k (foci x_k, x_{k+1}, semi-major a = L dt / 2) has
         # support c.n + sqrt(a^2 - |d_perp|^2) in the unit normal n, c the centre and d the
@@ -185,14 +166,8 @@ def limit_excess(
             worst = centre @ normal + R * response.interval_spread(normal, pos)
             worst = worst + np.sqrt(semi_major**2 - t**2)
             excess = float((worst + obstacle.offset).max())
-            out.append(
-                Excess(
-                    "obstacles",
-                    excess,
-                    excess / max(1.0, semi_major),
-                    f"obstacle {j}: RTC beyond it by {excess:.3g} m",
-                )
-            )
+            where = f"obstacle {j}: RTC beyond it by {excess:.3g} m"
+            out.append(Excess("obstacles", excess, excess / max(1.0, semi_major), where))
     return out
 
 

@@ -17,16 +17,14 @@ variable and hands the whole to a nonlinear solver. This module poses it the sam
 - the paper's bilinear containment ``Y = Lambda X_delta(T_f)`` on the sampled end positions;
 - ``|u_{k,i}| + R_delta <= u_max``, ``|x_nom(T_f) - y_nom|_inf <= delta_nom`` on the positions;
 - the velocity limit ``|v_j(t_k)|_inf <= v_max`` on every sample (the paper's relaxation,
-  simple bounds on the sample states), or with ``whole_set=True`` rgocp's exact limit for every
-  control of the set, ``|v_nom(t_k)| + R_delta |G_k^T e| <= v_max`` (the dual norm of
-  :func:`~rgocp.ocp.limits.limit_rows`, at the samples).
+  simple bounds on the sample states: looser than the whole-set limit, so its optimum may be
+  slightly cheaper than the convex program's), or with ``whole_set=True`` rgocp's exact limit
+  for every control of the set, ``|v_nom(t_k)| + R_delta |G_k^T e| <= v_max`` (the dual norm of
+  :func:`~rgocp.ocp.limits.limit_rows`, at the samples): the NLP and
+  :class:`~rgocp.ocp.convex.ConvexRGOCP` then describe the same feasible set (substitute
+  ``mu = R_delta Lambda``), and IPOPT reaches the same optimum.
 
-The cost is ``sum_k (w_u u_k.u_k + w_R R_delta^2) / 2``.
-
-The per-sample velocity limit only constrains the M samples, so it is looser than the whole-set
-limit and its optimum may be slightly cheaper than the convex program's; with ``whole_set=True``
-the NLP and :class:`~rgocp.ocp.convex.ConvexRGOCP` describe the same feasible set (substitute
-``mu = R_delta Lambda``), and IPOPT reaches the same optimum.
+The cost is :meth:`~rgocp.ocp.RGOCP.cost`.
 
 CasADi is the optional extra ``nlp`` (``pip install rgocp[nlp]``); it is imported on call.
 """
@@ -91,11 +89,10 @@ def solve_nlp(
     Parameters
     ----------
     problem : RGOCP
-        Linear dynamics, ``control_set="box"``, no state box and no obstacles (the paper's
-        problem); ``v_max`` optional.
+        One that the ``nlp`` family takes (:data:`~rgocp.ocp.registry.FAMILIES`).
     whole_set : bool, optional
-        False: velocity limits on every sample (the paper). True: rgocp's exact limits for every
-        control of the set, so the optimum equals the convex program's.
+        The velocity limits on every sample (False, the paper's) or rgocp's exact limits for
+        every control of the set (True), as the module docstring says.
     initial_radius : float, optional
         ``R_delta`` of the initial guess (default ``u_max / 2``); the guess has zero nominal
         controls, uniform ``Lambda`` and the states of those controls' rollouts. Avoid 0:

@@ -297,15 +297,8 @@ def _entry(
     family, its module (``module``, default the solver's name) is also its pip package."""
     family, solver = name.split(":")
     module = module or solver
-    return Backend(
-        name,
-        family,
-        solver.upper() if family == "cvxpy" else solver,
-        module,
-        module,
-        settings,
-        options,
-    )
+    solver = solver.upper() if family == "cvxpy" else solver
+    return Backend(name, family, solver, module, module, settings, options)
 
 
 #: Every backend rgocp knows, installed or not.

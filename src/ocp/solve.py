@@ -193,7 +193,22 @@ def _scp(
             "formulation's subproblems are cvxpy programs, the nonlinear ones are assembled for "
             f"Clarabel directly), got {backend.name!r}; e.g. solver='cvxpy:clarabel'."
         )
-    settings = _scp_settings(scp, scp_module.DEFAULT_SETTINGS)
+    settings = scp_module.DEFAULT_SETTINGS if scp is None else scp
+    if isinstance(settings, Mapping):
+        fields = [f.name for f in dataclasses.fields(SCPSettings)]
+        for key in settings:
+            if key not in fields:
+                close = difflib.get_close_matches(str(key), fields, n=1)
+                hint = f" Did you mean `{close[0]}`?" if close else ""
+                raise InvalidInputError(
+                    f"Unknown SCP setting `{key}`.{hint} Valid settings: {', '.join(fields)} "
+                    "(solver options go in `options`)."
+                )
+        settings = dataclasses.replace(scp_module.DEFAULT_SETTINGS, **settings)
+    elif not isinstance(settings, SCPSettings):
+        raise InvalidInputError(
+            f"Expected `scp` to be an SCPSettings or a mapping of its fields, got {scp!r}."
+        )
     settings = dataclasses.replace(
         settings,
         solver=backend.solver.upper(),
@@ -201,27 +216,6 @@ def _scp(
         verbose=verbose or settings.verbose,
     )
     return scp_module.SCPRGOCP(problem, settings.solver, settings, formulation=formulation).solve()
-
-
-def _scp_settings(
-    scp: SCPSettings | Mapping[str, Any] | None, defaults: SCPSettings
-) -> SCPSettings:
-    if scp is None or isinstance(scp, SCPSettings):
-        return defaults if scp is None else scp
-    if not isinstance(scp, Mapping):
-        raise InvalidInputError(
-            f"Expected `scp` to be an SCPSettings or a mapping of its fields, got {scp!r}."
-        )
-    fields = [f.name for f in dataclasses.fields(SCPSettings)]
-    for key in scp:
-        if key not in fields:
-            close = difflib.get_close_matches(str(key), fields, n=1)
-            hint = f" Did you mean `{close[0]}`?" if close else ""
-            raise InvalidInputError(
-                f"Unknown SCP setting `{key}`.{hint} Valid settings: {', '.join(fields)} "
-                "(solver options go in `options`)."
-            )
-    return dataclasses.replace(defaults, **scp)
 
 
 #: Each family's program (module, class), imported on use: cvxpy loads with the cvxpy family
@@ -235,23 +229,11 @@ PROGRAMS = {
 
 
 def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any) -> Program:
-    """The convex RG-OCP built once for ``backend``: its family's :class:`Program`.
-
-    Parameters
-    ----------
-    problem : RGOCP
-    backend : str
-        A name of :data:`~rgocp.ocp.registry.BACKENDS` (or a bare cvxpy alias).
-    **settings
-        Solver options over the backend's defaults, checked by
-        :func:`~rgocp.ocp.registry.check_options`.
-
-    Raises
-    ------
-    InvalidInputError
-        For an unknown backend or option, or a problem the family cannot take (why).
-    SolverNotAvailableError
-        For a backend that is not installed.
+    """The convex RG-OCP built once for ``backend`` (a name of
+    :data:`~rgocp.ocp.registry.BACKENDS`, or a bare cvxpy alias) with the solver options
+    ``settings``: its family's :class:`~rgocp.ocp.resolve.Program`, which checks them and the
+    problem (raising :class:`~rgocp.errors.InvalidInputError` with the reason) and re-solves.
+    A backend that is not installed raises :class:`~rgocp.errors.SolverNotAvailableError`.
     """
     chosen = get_backend(backend)
     module, name = PROGRAMS[chosen.family]

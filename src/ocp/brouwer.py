@@ -302,8 +302,5 @@ def convex_weights(directions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     M = len(directions)
     weight = 1e3  # enforces the sum to one far more strongly than the fit
     A = np.vstack([directions.T, weight * np.ones((1, M))])
-    rows = []
-    for s in offsets:
-        lam, _ = nnls(A, np.concatenate([s, [weight]]))
-        rows.append(lam)
+    rows = [nnls(A, np.append(s, weight))[0] for s in offsets]
     return normalise_rows(np.array(rows))

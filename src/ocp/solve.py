@@ -92,8 +92,8 @@ def solve(
         A backend of :data:`~rgocp.ocp.registry.BACKENDS` (``"qp:piqp"``, ``"cvxpy:clarabel"``,
         ``"nlp:ipopt"``, ...), or a bare cvxpy name (``"clarabel"``, ``"SCS"``) for its
         ``cvxpy:`` entry. By default the convex method takes the first installed backend of
-        :data:`AUTO_ORDER` that takes the problem; the SCP solves its subproblems with
-        ``cvxpy:clarabel``.
+        :data:`AUTO_ORDER` that takes the problem; the SCP's subproblems take a ``cvxpy:``
+        backend or ``conic:clarabel``, ``cvxpy:clarabel`` by default.
     options : mapping, optional
         Solver options, over the backend's defaults; every name is checked against what the
         solver takes (an unknown one raises :class:`~rgocp.errors.InvalidInputError` naming the

@@ -121,8 +121,7 @@ class Certifier:
         response: OffsetResponse | None = None,
         containment: Containment | None = None,
     ) -> None:
-        p = problem
-        self.problem = p
+        self.problem = p = problem
         self.model = discrete_model(p) if model is None else model
         if response is None:
             response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)

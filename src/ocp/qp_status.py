@@ -106,9 +106,7 @@ def qp_status(
 
 def qp_iterations(solution: Any) -> int | None:
     """Iterations the solver reports (None when it reports none)."""
-    if solution is None:
-        return None
-    extras = solution.extras or {}
+    extras = getattr(solution, "extras", None) or {}
     info = extras.get("info")
     for source in (info, extras):
         for key in ("iter", "iterations", "simplex_iteration_count", "qp_iteration_count"):
@@ -120,8 +118,6 @@ def qp_iterations(solution: Any) -> int | None:
 
 def qp_solver_seconds(solution: Any) -> float:
     """The solver's own time (qpsolvers' setup and solve), s; NaN when unknown."""
-    if solution is None:
-        return float("nan")
     parts = [getattr(solution, name, None) for name in ("build_time", "solve_time")]
     known = [t for t in parts if isinstance(t, float)]
     return float(sum(known)) if known else float("nan")

@@ -157,7 +157,6 @@ class RGOCPResult:
             method=method,
             backend=backend,
             iterations=fields.pop("iterations", 1),
-            certified=fields.pop("certified", False),
             containment=problem.containment,
             offsets=problem.offsets,
             t=problem.times,

@@ -91,11 +91,9 @@ def solve(
     solver : str, optional
         A backend of :data:`~rgocp.ocp.registry.BACKENDS` (``"qp:piqp"``, ``"cvxpy:clarabel"``,
         ``"nlp:ipopt"``, ...), or a bare cvxpy name (``"clarabel"``, ``"SCS"``) for its
-        ``cvxpy:`` entry. By default the convex method takes the fastest installed backend
-        that solves the problem exactly (:data:`AUTO_ORDER`, measured there): with box controls
-        and no obstacles ``conic:clarabel`` for the exact containment and ``qp:piqp`` for the
-        facet and sampled forms; ``cvxpy:clarabel`` otherwise. The SCP solves its subproblems
-        with a ``cvxpy:`` backend, Clarabel by default.
+        ``cvxpy:`` entry. By default the convex method takes the first installed backend of
+        :data:`AUTO_ORDER` that takes the problem; the SCP's subproblems take a ``cvxpy:``
+        backend or ``conic:clarabel``, ``cvxpy:clarabel`` by default.
     options : mapping, optional
         Solver options, over the backend's defaults; every name is checked against what the
         solver takes (an unknown one raises :class:`~rgocp.errors.InvalidInputError` naming the
@@ -151,20 +149,31 @@ def solve(
         )
     with verbose_logging(verbose):
         if method == "convex":
-            return _convex(problem, backend, options, verbose)
-        return _scp(problem, backend, options, scp, formulation, verbose)
+            result = _convex(problem, backend, options)
+        else:
+            result = _scp(problem, backend, options, scp, formulation, verbose)
+        logger.log(
+            log_level(verbose),
+            "%s %s: %s (%s), cost %.6g, R_delta %.6g, %.1f ms",
+            result.method,
+            result.backend,
+            result.status.name,
+            result.reason,
+            result.cost,
+            result.R_delta,
+            result.timings_ms.get("total", float("nan")),
+        )
+    return result
 
 
 def _convex(
-    problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None, verbose: bool
+    problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None
 ) -> RGOCPResult:
     backend = pick_backend(problem) if backend is None else backend
     why = backend.formulation.supports(problem)
     if why is not None:
         raise InvalidInputError(f"Backend {backend.name} cannot take this problem: {why}")
-    result = make_solver(problem, backend.name, **as_options(backend, options)).solve()
-    _log(result, verbose)
-    return result
+    return make_solver(problem, backend.name, **as_options(backend, options)).solve()
 
 
 def _scp(
@@ -184,52 +193,29 @@ def _scp(
             "formulation's subproblems are cvxpy programs, the nonlinear ones are assembled for "
             f"Clarabel directly), got {backend.name!r}; e.g. solver='cvxpy:clarabel'."
         )
-    settings = _scp_settings(scp, scp_module.DEFAULT_SETTINGS)
+    settings = scp_module.DEFAULT_SETTINGS if scp is None else scp
+    if isinstance(settings, Mapping):
+        fields = [f.name for f in dataclasses.fields(SCPSettings)]
+        for key in settings:
+            if key not in fields:
+                close = difflib.get_close_matches(str(key), fields, n=1)
+                hint = f" Did you mean `{close[0]}`?" if close else ""
+                raise InvalidInputError(
+                    f"Unknown SCP setting `{key}`.{hint} Valid settings: {', '.join(fields)} "
+                    "(solver options go in `options`)."
+                )
+        settings = dataclasses.replace(scp_module.DEFAULT_SETTINGS, **settings)
+    elif not isinstance(settings, SCPSettings):
+        raise InvalidInputError(
+            f"Expected `scp` to be an SCPSettings or a mapping of its fields, got {scp!r}."
+        )
     settings = dataclasses.replace(
         settings,
         solver=backend.solver.upper(),
         solver_settings={**settings.solver_settings, **check_options(backend, options)},
         verbose=verbose or settings.verbose,
     )
-    program = scp_module.SCPRGOCP(problem, settings.solver, settings, formulation=formulation)
-    result = program.solve()
-    _log(result, verbose)
-    return result
-
-
-def _scp_settings(
-    scp: SCPSettings | Mapping[str, Any] | None, defaults: SCPSettings
-) -> SCPSettings:
-    if scp is None or isinstance(scp, SCPSettings):
-        return defaults if scp is None else scp
-    if not isinstance(scp, Mapping):
-        raise InvalidInputError(
-            f"Expected `scp` to be an SCPSettings or a mapping of its fields, got {scp!r}."
-        )
-    fields = [f.name for f in dataclasses.fields(SCPSettings)]
-    for key in scp:
-        if key not in fields:
-            close = difflib.get_close_matches(str(key), fields, n=1)
-            hint = f" Did you mean `{close[0]}`?" if close else ""
-            raise InvalidInputError(
-                f"Unknown SCP setting `{key}`.{hint} Valid settings: {', '.join(fields)} "
-                "(solver options go in `options`)."
-            )
-    return dataclasses.replace(defaults, **scp)
-
-
-def _log(result: RGOCPResult, verbose: bool) -> None:
-    logger.log(
-        log_level(verbose),
-        "%s %s: %s (%s), cost %.6g, R_delta %.6g, %.1f ms",
-        result.method,
-        result.backend,
-        result.status.name,
-        result.reason,
-        result.cost,
-        result.R_delta,
-        result.timings_ms.get("total", float("nan")),
-    )
+    return scp_module.SCPRGOCP(problem, settings.solver, settings, formulation=formulation).solve()
 
 
 #: Each family's program (module, class), imported on use: cvxpy loads with the cvxpy family
@@ -243,23 +229,11 @@ PROGRAMS = {
 
 
 def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any) -> Program:
-    """The convex RG-OCP built once for ``backend``: its family's :class:`Program`.
-
-    Parameters
-    ----------
-    problem : RGOCP
-    backend : str
-        A name of :data:`~rgocp.ocp.registry.BACKENDS` (or a bare cvxpy alias).
-    **settings
-        Solver options over the backend's defaults, checked by
-        :func:`~rgocp.ocp.registry.check_options`.
-
-    Raises
-    ------
-    InvalidInputError
-        For an unknown backend or option, or a problem the family cannot take (why).
-    SolverNotAvailableError
-        For a backend that is not installed.
+    """The convex RG-OCP built once for ``backend`` (a name of
+    :data:`~rgocp.ocp.registry.BACKENDS`, or a bare cvxpy alias) with the solver options
+    ``settings``: its family's :class:`~rgocp.ocp.resolve.Program`, which checks them and the
+    problem (raising :class:`~rgocp.errors.InvalidInputError` with the reason) and re-solves.
+    A backend that is not installed raises :class:`~rgocp.errors.SolverNotAvailableError`.
     """
     chosen = get_backend(backend)
     module, name = PROGRAMS[chosen.family]

@@ -2,36 +2,34 @@ r"""Programs written straight in a solver's standard form, built once and update
 
 Clarabel solves ``min z'Pz/2 + q'z`` subject to ``Az + s = b``, ``s`` in a product of cones.
 The paths that skip cvxpy (:mod:`rgocp.ocp.conic`, the nonlinear SCP subproblems of
-:mod:`rgocp.ocp.scp_sampled` and :mod:`rgocp.ocp.scp_certified`) assemble ``A`` once from
-blocks of COO entries with a fixed sparsity pattern (:class:`Pattern`), then change only its
-numbers and ``q``, ``b`` between solves; :class:`PersistentClarabel` keeps one solver with its
-symbolic factorisation for all of them (Clarabel allows data updates with presolve off). The
-sparse QP of :mod:`rgocp.ocp.qp` gathers its matrices the same way (:meth:`Pattern.csc`).
+:mod:`rgocp.ocp.scp_direct`) assemble ``A`` once from blocks of COO entries with a fixed
+sparsity pattern (:class:`Pattern`), then change only its numbers and ``q``, ``b`` between
+solves; :class:`PersistentClarabel` keeps one solver with its symbolic factorisation for all of
+them (Clarabel allows data updates with presolve off). The sparse QP of :mod:`rgocp.ocp.qp`
+gathers its matrices the same way (:meth:`Pattern.csc`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from time import perf_counter
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..sequential.direct import Solution
 from ..status import Status, map_status
 from .registry import BACKENDS, check_options
 
 __all__ = [
     "CLARABEL_STATUS",
     "ClarabelOutcome",
-    "DirectFormulation",
     "Pattern",
     "PersistentClarabel",
     "canonical",
     "clarabel_settings",
     "clarabel_status",
+    "cost_matrix",
 ]
 
 
@@ -102,6 +100,19 @@ class Pattern:
         start, self._count = self._count, self._count + r.size
         return slice(start, self._count)
 
+    def two_sided(self, row: int, cols: np.ndarray) -> int:
+        """``+z_c`` then ``-z_c`` for every column ``c`` of ``cols``, from ``row``; the next row."""
+        count = np.size(cols)
+        self.add(
+            row + np.arange(2 * count), np.tile(np.ravel(cols), 2), np.repeat([1.0, -1.0], count)
+        )
+        return row + 2 * count
+
+    def box_rows(self, row: int, u_cols: np.ndarray, R_col: int) -> int:
+        """``+-u_k,i + R`` (box controls, ``<= u_max``) from ``row``; the next row."""
+        self.add(row + np.arange(2 * np.size(u_cols)), R_col, 1.0)
+        return self.two_sided(row, u_cols)
+
     def build(self, shape: tuple[int, int]) -> sp.csc_matrix:
         """The CSC matrix of the entries so far; every (row, column) must be distinct."""
         rows, cols = np.concatenate(self._rows), np.concatenate(self._cols)
@@ -133,6 +144,14 @@ class Pattern:
         matrix = sp.csc_matrix((v, r, indptr), shape=shape)
         matrix.has_sorted_indices = True
         return matrix
+
+
+def cost_matrix(problem: Any, size: int, u_cols: np.ndarray, R_col: int) -> sp.csc_matrix:
+    """The RG-OCP's ``P`` (diagonal): ``w_u`` on the controls' columns, ``N w_R`` on ``R``'s."""
+    diagonal = np.zeros(size)
+    diagonal[np.ravel(u_cols)] = problem.control_weight
+    diagonal[R_col] = problem.radius_weight * problem.N
+    return sp.diags(diagonal, format="csc")
 
 
 def canonical(matrix: sp.spmatrix) -> sp.csc_matrix:
@@ -243,86 +262,3 @@ class PersistentClarabel:
         words = words.get(status, status.value)
         x, seconds = np.asarray(solution.x), float(solution.solve_time)
         return ClarabelOutcome(status, str(solution.status), words, x, seconds, solution.iterations)
-
-
-class DirectFormulation:
-    """What the SCvx formulations assembled for Clarabel share (:mod:`~rgocp.ocp.scp_sampled`,
-    :mod:`~rgocp.ocp.scp_certified`): the variables' columns, the control rows, the cost and
-    the solve of one subproblem.
-
-    A subclass is its own :class:`~rgocp.sequential.direct.Subproblem`. It names ``virtual``,
-    the first of its virtual controls (every column from there on is one, weighted 1 in the
-    penalty), and implements ``_inequality_rhs(reference, radius)`` (``b`` of the
-    non-negative cone) and ``_unpack(z)`` (Clarabel's point to the variables by name).
-    """
-
-    virtual: str
-    problem: Any
-
-    @property
-    def subproblem(self) -> DirectFormulation:
-        """The formulation is its own directly assembled subproblem."""
-        return self
-
-    def _columns(self, sizes: dict[str, int]) -> None:
-        """Lay the variables out in ``sizes``' order: ``_at[name]``, their first column."""
-        starts = np.cumsum([0, *sizes.values()])
-        self._at = {k: int(s) for k, s in zip(sizes, starts[:-1], strict=True)}
-        self.size = int(starts[-1])
-
-    @staticmethod
-    def _two_sided(pattern: Pattern, row: int, cols: np.ndarray) -> int:
-        """``+z_c`` then ``-z_c`` for every column ``c`` of ``cols``, from ``row``; the next row."""
-        count = np.size(cols)
-        pattern.add(
-            row + np.arange(2 * count), np.tile(np.ravel(cols), 2), np.repeat([1.0, -1.0], count)
-        )
-        return row + 2 * count
-
-    def _box_rows(self, pattern: Pattern, row: int, u_col: np.ndarray, R_col: int) -> int:
-        """``+-u_k,i + R`` (box controls, non-negative cone) from ``row``; the next row."""
-        pattern.add(row + np.arange(2 * u_col.size), R_col, 1.0)
-        return self._two_sided(pattern, row, u_col)
-
-    def _ball_cones(
-        self, pattern: Pattern, row: int, u_col: np.ndarray, R_col: int
-    ) -> tuple[int, list]:
-        """``(u_max - R, u_k)`` in a second-order cone per step (ball controls) from ``row``;
-        the next row and the cones."""
-        import clarabel
-
-        N, m = u_col.shape
-        base = row + (m + 1) * np.arange(N)
-        pattern.add(base, R_col, 1.0)
-        pattern.add(base[:, None] + 1 + np.arange(m), u_col, -1.0)
-        return row + (m + 1) * N, [clarabel.SecondOrderConeT(m + 1)] * N
-
-    def _cost(self, u_col: np.ndarray, R_col: int) -> sp.csc_matrix:
-        """The cost's ``P``: ``w_u`` on the controls, ``N w_R`` on ``R`` (and ``q``, zero)."""
-        p = self.problem
-        diagonal = np.zeros(self.size)
-        diagonal[u_col.ravel()] = p.control_weight
-        diagonal[R_col] = p.radius_weight * p.N
-        self._q = np.zeros(self.size)
-        return sp.diags(diagonal, format="csc")
-
-    def control_excess(self, u: np.ndarray, R: float) -> np.ndarray:
-        """``|u_k| + R - u_max`` in the control set's norm (per component for the box)."""
-        p = self.problem
-        norm = np.abs(u) if p.control_set == "box" else np.linalg.norm(u, axis=1)
-        return norm + R - p.u_max
-
-    def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
-        """One Clarabel solve of the subproblem linearised at the last ``linearize``."""
-        started = perf_counter()
-        self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
-        virtual = self._at[self.virtual]
-        self._q[virtual:] = penalty
-        formulate = perf_counter() - started
-        outcome = self._solver.solve(self._q, self._A, self._b)
-        solve = perf_counter() - started - formulate
-        if not outcome.accepted:
-            message = f"Clarabel: {outcome.code}"
-            return Solution(None, np.nan, np.nan, outcome.words, message, formulate, solve)
-        total = float(np.sum(np.abs(outcome.x[virtual:])))
-        return Solution(self._unpack(outcome.x), total, total, outcome.words, "", formulate, solve)

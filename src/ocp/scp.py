@@ -25,11 +25,9 @@ from ..dynamics import LinearDynamics
 from ..dynamics.drag import QuadraticDrag
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, general_bound
-from ..sequential.direct import DirectSCPSolver
 from ..sequential.result import SCPResult
 from ..sequential.settings import SCPSettings
-from .assemble import Certifier, CertifierLike, RawAnswer, assemble
-from .brouwer import BrouwerCertifier, SampledCertifier
+from .assemble import CertifierLike, RawAnswer, assemble
 from .problem import RGOCP
 from .resolve import with_values
 from .result import RGOCPResult
@@ -74,21 +72,28 @@ DEFAULT_SETTINGS = SCPSettings(
 
 
 class Formulation(Protocol):
-    """What :class:`SCPRGOCP` needs of every formulation.
-
-    A cvxpy formulation (:class:`~rgocp.ocp.scp_linear.LinearFormulation`) also gives ``u``,
-    ``radius``, ``variables``, ``constraints``, ``nonconvex``, ``trust`` and ``update`` for an
-    :class:`~rgocp.sequential.SCPProblem`; a direct one gives ``subproblem``, a
-    :class:`~rgocp.sequential.direct.Subproblem`.
-    """
+    """What :class:`SCPRGOCP` needs of every formulation (the linear one in cvxpy,
+    :class:`~rgocp.ocp.scp_linear.LinearFormulation`, the nonlinear ones those of
+    :class:`~rgocp.ocp.scp_direct.DirectFormulation`)."""
 
     name: str
+    #: The registry's name of what solves the subproblems (known once ``engine`` is built).
+    backend: str
+
+    def engine(self, settings: SCPSettings) -> Any:
+        """The SCvx loop of the formulation's subproblems (its ``solve(initial)``)."""
+
+    def certifier(self) -> CertifierLike:
+        """The gate's re-check of the formulation's answers."""
 
     def set_values(self, problem: RGOCP) -> None:
-        """Move the target, nominal endpoint and initial state to ``problem``'s (Parameters)."""
+        """Move the target, nominal endpoint and initial state to ``problem``'s."""
 
     def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
         """An initial point, and the convex solve it came from."""
+
+    def why_infeasible(self, first: RGOCPResult, solver: str) -> tuple[str, str]:
+        """Why an infeasible start is so, and the backend to report."""
 
     def coefficients_of(self, scp: SCPResult) -> np.ndarray | None:
         """The convex weights ``Lambda`` (V, M) at ``scp.values``, None where the certificate
@@ -185,27 +190,9 @@ class SCPRGOCP:
         self.problem = p = problem
         settings = (settings or DEFAULT_SETTINGS).replace(solver=solver, **options)
         self.formulation = f = _pick(p, formulation, lifted, bound, settings)
-        if isinstance(f, (SampledFormulation, CertifiedFormulation)):  # assembled for Clarabel
-            self.scp_problem = None
-            self.engine: Any = DirectSCPSolver(f.subproblem, settings)
-        else:  # the linear formulation, in cvxpy
-            import cvxpy as cp
-
-            from ..sequential import SCPProblem, SCPSolver
-
-            cost = 0.5 * p.control_weight * cp.sum_squares(f.u)
-            cost += 0.5 * p.radius_weight * p.N * cp.square(f.radius)
-            self.scp_problem = SCPProblem(
-                f.variables,
-                cost,
-                f.constraints,
-                f.nonconvex,
-                trust_region_variables=f.trust,
-                update=f.update,
-            )
-            self.engine = SCPSolver(self.scp_problem, settings)
+        self.engine = f.engine(settings)
         # Every answer passes the certification gate, as every convex backend's does.
-        self._certifier = _certifier(p, f)
+        self._certifier = f.certifier()
         self._build_time = perf_counter() - start
         self._solves = 0
 
@@ -257,15 +244,7 @@ class SCPRGOCP:
         if initial is None:
             initial, first = self.formulation.start(p, solver)
             if first.status == "infeasible":
-                if self.linear:  # without obstacles already infeasible: they only remove controls
-                    why, backend = first.reason, first.backend
-                else:
-                    why = _diagnose(p, solver, model=self.formulation._model)
-                    why = (
-                        f"for the dynamics linearised about the nominal, {why} (for nonlinear "
-                        "dynamics a local verdict, from the linearisation at zero controls)"
-                    )
-                    backend = self._backend()
+                why, backend = self.formulation.why_infeasible(first, solver)
                 raw = RawAnswer(
                     "infeasible",
                     why,
@@ -279,19 +258,14 @@ class SCPRGOCP:
         # The result's own work (rollouts, the certificate's re-check) counts in the solve.
         return self._result(scp, clock=(build + scp.setup, start + scp.setup, None))
 
-    def _backend(self) -> str:
-        """The registry's name: the nonlinear formulations hand their subproblems to Clarabel
-        directly, the linear one through cvxpy."""
-        if self.scp_problem is None:
-            return "conic:clarabel"
-        return f"cvxpy:{self.engine.settings.solver.lower()}"
-
     def _reason(self, scp: SCPResult, status: str) -> str:
         if status == "solved":
             return "converged to a feasible stationary point"
         if status == "converged_infeasible" and self.linear:
-            solver = self.engine.settings.solver
-            return f"{scp.reason}; convex diagnosis: {_diagnose(self.problem, solver)}"
+            from .rows import diagnose  # cvxpy, for an infeasible case only
+
+            why = diagnose(self.problem, self.engine.settings.solver)
+            return f"{scp.reason}; convex diagnosis: {why}"
         return scp.reason
 
     def _result(self, scp: SCPResult, clock: tuple[float, float, None]) -> RGOCPResult:
@@ -304,22 +278,12 @@ class SCPRGOCP:
             R=float(values["R_delta"]),
             Lambda=self.formulation.coefficients_of(scp) if status == "solved" else None,
             method="scp",
-            backend=self._backend(),
+            backend=self.formulation.backend,
             iterations=scp.iterations,
             clock=clock,
             history=tuple(scp.history),
         )
         return assemble(raw, self._certifier, problem=self.problem)
-
-
-def _certifier(p: RGOCP, formulation: Formulation) -> CertifierLike:
-    """The gate's re-check of the formulation's answers (for the linear one, of the very
-    containment rows it solved, when it posed them from a form of :mod:`.containment`)."""
-    if isinstance(formulation, CertifiedFormulation):
-        return BrouwerCertifier(p, formulation.bound)
-    if isinstance(formulation, SampledFormulation):
-        return SampledCertifier(p)
-    return Certifier(p, containment=getattr(formulation, "containment", None))
 
 
 def _pick(
@@ -330,10 +294,10 @@ def _pick(
     settings: SCPSettings,
 ) -> Formulation:
     linear = isinstance(p.dynamics, LinearDynamics)
+    if bound is None and not linear and formulation in ("auto", "certified"):
+        bound = known_bound(p)
     if formulation == "auto":
-        formulation = "linear" if linear else "certified"
-        if not linear and bound is None and known_bound(p) is None:
-            formulation = "sampled"
+        formulation = "linear" if linear else "certified" if bound is not None else "sampled"
     if formulation == "linear":
         if not linear:
             raise InvalidInputError(
@@ -349,20 +313,12 @@ def _pick(
             f"assembled for Clarabel directly), got {settings.solver!r}."
         )
     if formulation == "certified":
-        chosen = bound if bound is not None else known_bound(p)
-        if chosen is None:
+        if bound is None:
             raise InvalidInputError(
                 "Expected a second-order bound for formulation='certified': none is known for "
                 f"{type(p.dynamics).__name__} dynamics (QuadraticDrag with `v_max` has one, and "
                 "any Dynamics given `derivative_bounds=`); pass `bound=` or use "
                 "formulation='sampled'."
             )
-        return CertifiedFormulation(p, chosen, **settings.solver_settings)
+        return CertifiedFormulation(p, bound, **settings.solver_settings)
     return SampledFormulation(p, **settings.solver_settings)
-
-
-def _diagnose(*args: Any, **kwargs: Any) -> str:
-    """:func:`~rgocp.ocp.rows.diagnose` (cvxpy), imported for an infeasible case only."""
-    from .rows import diagnose
-
-    return diagnose(*args, **kwargs)

@@ -27,23 +27,18 @@ from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound
 from ..sequential.direct import Evaluation
-from .brouwer import limit_rows
-from .clarabel_form import DirectFormulation, Pattern, PersistentClarabel
+from .brouwer import BrouwerCertifier, limit_rows
+from .clarabel_form import Pattern, PersistentClarabel
 from .containment import _filled
 from .problem import RGOCP
 from .result import RGOCPResult
-from .scp_sampled import affine_start
+from .scp_direct import DirectFormulation
 
 __all__ = ["CertifiedFormulation"]
 
 #: Safety margin of the certified rows (relative to u_max for the containment, to the bound
 #: for the limits), larger than ``feas_tol`` so that a converged answer meets them exactly.
 _MARGIN = 1e-6
-
-
-def target_points(problem: RGOCP) -> tuple[np.ndarray, float]:
-    """The target's points (V, d) and pad, m: ``hull(points) (+) B(pad)``."""
-    return np.asarray(problem.target.vertices, dtype=float), problem.target.pad
 
 
 class CertifiedFormulation(DirectFormulation):
@@ -56,6 +51,7 @@ class CertifiedFormulation(DirectFormulation):
     Parameters
     ----------
     problem : RGOCP
+        No obstacles (:class:`~rgocp.ocp.scp_direct.DirectFormulation`).
     bound : SecondOrderBound
         ``K_k`` for the position and velocity rows (:mod:`rgocp.reach.nonlinear_bounds`),
         and for every state when it is a full-state bound; its validity region, if any, is
@@ -76,9 +72,10 @@ class CertifiedFormulation(DirectFormulation):
     weights = (1.0, 1.0, 1.0)
     trust_variables = ("u", "R_delta")
     virtual = "up"
+    passes = 1  # a second pass cost more than the SCvx iteration it saved (drag, measured)
 
     def __init__(self, problem: RGOCP, bound: SecondOrderBound, **settings: Any) -> None:
-        self.problem = p = problem
+        p = problem
         self.bound = bound
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         pos = np.asarray(p.position_indices)
@@ -87,35 +84,24 @@ class CertifiedFormulation(DirectFormulation):
                 f"Expected `bound` to hold N+1 = {N + 1} constants per row kind, got "
                 f"{len(bound.position)}."
             )
-        if p.obstacles:
-            raise InvalidInputError(
-                "Obstacles with nonlinear dynamics are not supported yet: use linear dynamics "
-                "or no obstacles."
-            )
+        super().__init__(p)
         self._check_region(bound, p.x0)
         self.shapes = {"u": (N, m), "x": (N + 1, n), "R_delta": ()}
-        self.points, self.pad = target_points(p)
+        self.points, self.pad = np.asarray(p.target.vertices, dtype=float), p.target.pad
         V = self._capacity = len(self.points)
         self._margin_c = _MARGIN * p.u_max
         self._kc = 0.5 * float(bound.position[N])
         self._limits = limit_rows(p, bound)
         comps, signs, _, khalf = self._limits
         C = len(comps)
-        self._cache: dict[bytes, tuple] = {}
-        self._model: tuple | None = None
 
         # Variables: u | x | R | rho >= R^2 | nu+ | nu- (dynamics) | nu containment | nu limits.
-        self._columns(
-            dict(u=N * m, x=(N + 1) * n, R=1, rho=1, up=N * n, dn=N * n, nc=V, nl=(N + 1) * C)
-        )
+        sizes = dict(u=N * m, x=(N + 1) * n, R_delta=1, rho=1, up=N * n, dn=N * n, nc=V)
+        self._columns({**sizes, "nl": (N + 1) * C})
         at = self._at
-        u_col = at["u"] + np.arange(N * m).reshape(N, m)
-        x_col = at["x"] + np.arange((N + 1) * n).reshape(N + 1, n)
-        R_col, rho_col = at["R"], at["rho"]
-        up_col = at["up"] + np.arange(N * n).reshape(N, n)
-        dn_col = at["dn"] + np.arange(N * n).reshape(N, n)
-        nc_col = at["nc"] + np.arange(V)
-        nl_col = at["nl"] + np.arange((N + 1) * C).reshape(N + 1, C)
+        u_col, x_col, R_col, rho_col = self._cols("u"), self._cols("x"), at["R_delta"], at["rho"]
+        up_col, dn_col = self._cols("up", N, n), self._cols("dn", N, n)
+        nc_col, nl_col = self._cols("nc", V), self._cols("nl", N + 1, C)
 
         pattern = self._pattern = Pattern()
         add = pattern.add
@@ -136,14 +122,14 @@ class CertifiedFormulation(DirectFormulation):
         add(r_lim, np.full(r_lim.shape, rho_col), khalf)
         add(r_lim, nl_col, -1.0)
         row += (N + 1) * C
-        row = self._two_sided(pattern, row, x_col[N, pos])
+        row = pattern.two_sided(row, x_col[N, pos])
         self._box = p.control_set == "box"
         if self._box:
-            row = self._box_rows(pattern, row, u_col, R_col)
+            row = pattern.box_rows(row, u_col, R_col)
         nonneg = np.concatenate([np.arange(at["up"], self.size), [R_col, rho_col]])
         add(row + np.arange(len(nonneg)), nonneg, -1.0)
         row += len(nonneg)
-        row = self._two_sided(pattern, row, np.append(u_col.ravel(), R_col))  # the trust region
+        row = self._trust_rows(pattern, row)
         n_in = row - n_eq
         # Second-order cones: rho >= R^2, one per target point, one per step for ball controls.
         add(row + np.arange(3), [rho_col, rho_col, R_col], [-1.0, -1.0, -2.0])
@@ -170,7 +156,7 @@ class CertifiedFormulation(DirectFormulation):
         self._n_eq, self._n_in = n_eq, n_in
         self._rows = {"dyn": slice(n, n_eq), "point": row - (m + 1) * (V + (0 if self._box else N))}
         self._b = np.zeros(row)
-        self._solver = PersistentClarabel(self._cost(u_col, R_col), cones, **settings)
+        self._solver = PersistentClarabel(self._cost(), cones, **settings)
 
     # -- the true problem (G at the point itself) --------------------------------------------
 
@@ -234,26 +220,12 @@ class CertifiedFormulation(DirectFormulation):
         comps, _, bounds, _ = self._limits
         margin = _MARGIN * np.maximum(np.abs(bounds), 1e-3)
         # The controls and the endpoint carry the margin too: the certifier checks them exactly.
-        delta = np.broadcast_to((1.0 - _MARGIN) * p.delta_nom, len(p.position_indices))
-        centre = np.append(np.ravel(reference["u"]), float(reference["R_delta"]))
-        parts = [
-            np.broadcast_to(bounds - margin, (p.N + 1, len(comps))).ravel(),
-            delta + p.nominal_endpoint,
-            delta - p.nominal_endpoint,
-        ]
+        parts = [np.broadcast_to(bounds - margin, (p.N + 1, len(comps))).ravel()]
+        parts += self._endpoint_rhs(1.0 - _MARGIN)
         if self._box:
-            parts.append(np.full(2 * (centre.size - 1), (1.0 - _MARGIN) * p.u_max))
+            parts.append(np.full(2 * np.size(reference["u"]), (1.0 - _MARGIN) * p.u_max))
         parts.append(np.zeros(self.size - self._at["up"] + 2))
-        parts += [centre + radius, radius - centre]  # the trust region
-        return np.concatenate(parts)
-
-    def _unpack(self, z: np.ndarray) -> dict[str, np.ndarray]:
-        at = self._at
-        return {
-            "u": z[at["u"] : at["x"]].reshape(self.shapes["u"]).copy(),
-            "x": z[at["x"] : at["R"]].reshape(self.shapes["x"]).copy(),
-            "R_delta": np.array(max(z[at["R"]], 0.0)),
-        }
+        return np.concatenate(parts + self._trust_rhs(reference, radius))
 
     @staticmethod
     def _check_region(bound: SecondOrderBound, x0: np.ndarray) -> None:
@@ -316,28 +288,24 @@ class CertifiedFormulation(DirectFormulation):
         return values["x"][:, comps] * signs + R * spread + R**2 * khalf - (bounds - margin)
 
     def set_values(self, problem: RGOCP) -> None:
-        points, pad = target_points(problem)
+        points = np.asarray(problem.target.vertices, dtype=float)
         if len(points) > self._capacity:
             raise InvalidInputError(
                 f"Expected `target` with at most {self._capacity} hull vertices for this built "
                 f"certified SCP, got {len(points)}: build a new SCPRGOCP for it."
             )
         self._check_region(self.bound, problem.x0)
-        self.problem = problem
-        self.points, self.pad = points, pad
-        self._cache.clear()
+        super().set_values(problem)
+        self.points, self.pad = points, problem.target.pad
 
-    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
-        p = problem
-        # One pass: a second one cost more than the SCvx iteration it saved (drag, measured).
-        first, model = affine_start(p, solver, passes=1)
-        self._model = model
-        if first.success:
-            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
-        else:
-            guess = {"u": np.zeros((p.N, p.dynamics.n_control)), "R_delta": np.array(0.0)}
-        guess["x"] = p.dynamics.rollout(p.x0, guess["u"], p.dt)
-        return guess, first
+    def certifier(self) -> BrouwerCertifier:
+        """The Brouwer certificate at the final ``u*``, with this formulation's bound."""
+        return BrouwerCertifier(self.problem, self.bound)
+
+    def _guess(self, problem: RGOCP, first: RGOCPResult, guess: dict) -> dict[str, np.ndarray]:
+        """The start's states: the rollout of its nominal control."""
+        guess["x"] = problem.dynamics.rollout(problem.x0, guess["u"], problem.dt)
+        return guess
 
     def coefficients_of(self, scp: Any) -> None:
         """None: the Brouwer certificate finds the witnesses and their weights

@@ -33,16 +33,18 @@ import scipy.sparse as sp
 
 from ..dynamics import offset_response
 from ..errors import InvalidInputError
-from ..sequential import NonconvexConstraint, SCPResult
+from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.linearization import SPARSE_ENTRY_LIMIT
+from .assemble import Certifier
 from .containment import CERTIFICATE_MARGIN, Containment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .convex import ConvexRGOCP
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
 from .rows import lifted_containment, trajectory_rows
+from .scp_direct import check_vertex_count, start_point
 
-__all__ = ["LinearFormulation", "check_vertex_count"]
+__all__ = ["LinearFormulation"]
 
 
 class LinearFormulation:
@@ -97,8 +99,27 @@ class LinearFormulation:
             self.containment.update(p.target)
         if p.obstacles:
             self.nonconvex.append(self._linear_obstacles())
-        self.trust = [v for v in (self.u, self.radius, self.coefficients) if v is not None]
-        self.update = None
+
+    def engine(self, settings: SCPSettings) -> SCPSolver:
+        """The SCvx loop on the cvxpy problem of the SCP's cost, rows and trust variables."""
+        p = self.problem
+        cost = 0.5 * p.control_weight * cp.sum_squares(self.u)
+        cost += 0.5 * p.radius_weight * p.N * cp.square(self.radius)
+        trust = [v for v in (self.u, self.radius, self.coefficients) if v is not None]
+        self.backend = f"cvxpy:{settings.solver.lower()}"
+        problem = SCPProblem(
+            self.variables, cost, self.constraints, self.nonconvex, trust_region_variables=trust
+        )
+        return SCPSolver(problem, settings)
+
+    def certifier(self) -> Certifier:
+        """The exact re-check, of the very containment rows posed (facets and exact forms)."""
+        return Certifier(self.problem, containment=self.containment)
+
+    def why_infeasible(self, first: RGOCPResult, solver: str) -> tuple[str, str]:
+        """The convex start's own diagnosis: infeasible without obstacles already, since they
+        only remove controls."""
+        return first.reason, first.backend
 
     def _pose_sampled(self, lifted: bool) -> None:
         """The sampled rows: ``mu = R Lambda`` (linear) or the bilinear ``Lambda`` (linearised)."""
@@ -151,11 +172,7 @@ class LinearFormulation:
         first = ConvexRGOCP(p, solver).solve()
         if not first.success and p.obstacles:  # the crude bound may be too strict
             first = ConvexRGOCP(dataclasses.replace(p, obstacles=()), solver).solve()
-        u0 = np.zeros((p.N, p.dynamics.n_control))
-        if first.success:
-            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
-        else:
-            guess = {"u": u0, "R_delta": np.array(0.0)}
+        guess = start_point(p, first)
         if self.coefficients is not None:
             V, M = len(p.target_vertices), len(p.directions)
             if first.success:
@@ -298,13 +315,4 @@ class LinearFormulation:
         pattern = sp.csr_matrix((np.ones(len(pattern_rows)), (pattern_rows, pattern_cols)), shape)
         return NonconvexConstraint(
             fun, [self.x, self.radius], jac, kind="ineq", name="obstacles", sparsity=pattern
-        )
-
-
-def check_vertex_count(problem: RGOCP, built: int) -> None:
-    """The convex-combination coefficients are sized by the target's vertices when built."""
-    if len(problem.target_vertices) != built:
-        raise InvalidInputError(
-            f"Expected `target` with {built} (outer) vertices for this built SCP, got "
-            f"{len(problem.target_vertices)}: build a new SCPRGOCP for it."
         )

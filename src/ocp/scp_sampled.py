@@ -35,31 +35,26 @@ iteration writes the new Jacobian entries into ``A``'s data and the right-hand s
 in one batch; the Jacobians of all their steps are then one batched call.
 
 The answer is never certified: the hull of the sampled endpoints is only approximately
-reachable and the padding is estimated (``rgocp.verify`` checks it by simulation).
-
-Both nonlinear formulations (this one and :mod:`~rgocp.ocp.scp_certified`) start from
-:func:`affine_start`: convex programs of the dynamics linearised about the nominal.
+reachable and the padding is estimated (``rgocp.verify`` checks it by simulation). The start and
+the rows shared with :mod:`~rgocp.ocp.scp_certified` are :mod:`~rgocp.ocp.scp_direct`'s.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from ..errors import InvalidInputError
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential.direct import Evaluation
-from .clarabel_form import DirectFormulation, Pattern, PersistentClarabel
+from .brouwer import SampledCertifier
+from .clarabel_form import Pattern, PersistentClarabel
 from .problem import RGOCP
-from .qp import QPRGOCP
-from .registry import FAMILIES
 from .result import RGOCPResult, normalise_rows
+from .scp_direct import DirectFormulation, check_vertex_count
 
-if TYPE_CHECKING:
-    from .convex import ConvexRGOCP
-
-__all__ = ["SampledFormulation", "affine_start", "linearize_dynamics", "sampled_padding"]
+__all__ = ["SampledFormulation", "sampled_padding"]
 
 
 class SampledFormulation(DirectFormulation):
@@ -73,8 +68,7 @@ class SampledFormulation(DirectFormulation):
     Parameters
     ----------
     problem : RGOCP
-        Any dynamics with a batched ``step``; no obstacles (the RTC needs a speed bound between
-        samples that a general model does not give).
+        Any dynamics with a batched ``step``; no obstacles (:class:`DirectFormulation`).
     **settings
         Clarabel settings (``tol_gap_rel``, ``max_iter``, ...); unknown ones are an error.
     """
@@ -89,13 +83,8 @@ class SampledFormulation(DirectFormulation):
     def __init__(self, problem: RGOCP, **settings: Any) -> None:
         import clarabel
 
-        p = self.problem = problem
-        if p.obstacles:
-            raise InvalidInputError(
-                "Obstacles with nonlinear dynamics are not supported yet: the RTC needs a "
-                "speed bound between samples that rgocp cannot derive for a general model; "
-                "use linear dynamics or no obstacles."
-            )
+        super().__init__(problem)
+        p = problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         S = np.asarray(p.directions, dtype=float)
         M, V = len(S), len(p.target_vertices)
@@ -113,14 +102,10 @@ class SampledFormulation(DirectFormulation):
         L = len(self.limits) * J * (N + 1) + 2 * d  # limit rows, then the endpoint rows
 
         # Variables: u | R | lam | x (J, N, n) at steps 1..N | nu limits | nu+ | nu-.
-        self._columns(dict(u=N * m, R=1, lam=V * M, x=J * N * n, nu=L, up=V * d, dn=V * d))
-        u_col = self._at["u"] + np.arange(N * m).reshape(N, m)
-        R_col = self._at["R"]
-        lam_col = self._at["lam"] + np.arange(V * M).reshape(V, M)
-        x_col = self._at["x"] + np.arange(J * N * n).reshape(J, N, n)
-        nu_col = self._at["nu"] + np.arange(L)
-        up_col = self._at["up"] + np.arange(V * d).reshape(V, d)
-        dn_col = self._at["dn"] + np.arange(V * d).reshape(V, d)
+        self._columns(dict(u=N * m, R_delta=1, lam=V * M, x=J * N * n, nu=L, up=V * d, dn=V * d))
+        u_col, R_col, lam_col = self._cols("u"), self._at["R_delta"], self._cols("lam")
+        x_col, nu_col = self._cols("x", J, N, n), self._cols("nu", L)
+        up_col, dn_col = self._cols("up", V, d), self._cols("dn", V, d)
 
         # Zero cone: rollouts (j, k, a), simplex rows, containment (i, a).
         rows = self._pattern = Pattern()
@@ -146,7 +131,7 @@ class SampledFormulation(DirectFormulation):
             rows.add(r[:, 1:], x_col[:, :, a], sign)
             rows.add(r, R_col, self.kappa[:, a])
             row += J * (N + 1)
-        row = self._two_sided(rows, row, x_col[0, N - 1, self.pos])
+        row = rows.two_sided(row, x_col[0, N - 1, self.pos])
         rows.add(n_eq + np.arange(L), nu_col, -1.0)  # -nu on its own limit row
         nonneg = np.concatenate([nu_col, up_col.ravel(), dn_col.ravel(), lam_col.ravel(), [R_col]])
         rows.add(row + np.arange(len(nonneg)), nonneg, -1.0)
@@ -154,9 +139,8 @@ class SampledFormulation(DirectFormulation):
         self._n_nonneg = len(nonneg)
         box = p.control_set == "box"
         if box:
-            row = self._box_rows(rows, row, u_col, R_col)
-        trust = np.concatenate([u_col.ravel(), [R_col], lam_col.ravel()])
-        row = self._two_sided(rows, row, trust)
+            row = rows.box_rows(row, u_col, R_col)
+        row = self._trust_rows(rows, row)
         n_in = row - n_eq
         cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(n_in)]
         if not box:  # (u_max - R, u_k) in the second-order cone, per step
@@ -172,26 +156,21 @@ class SampledFormulation(DirectFormulation):
         # Iterative refinement of the KKT solves was 40 % of the solve time on `drag` and did not
         # change the iterates; a solve that is not accepted without it is repeated with it.
         self._solver = PersistentClarabel(
-            self._cost(u_col, R_col),
+            self._cost(),
             cones,
             retry_with_refinement=True,
             **{"iterative_refinement_enable": False, **settings},
         )
-        self._cache: dict[bytes, tuple] = {}
-        self._model: tuple | None = None
 
     def set_values(self, problem: RGOCP) -> None:
-        """Take ``problem``'s target, nominal endpoint and initial state; sizes stay as built.
+        """:meth:`DirectFormulation.set_values`; the padding ``kappa`` stays the one estimated
+        at construction."""
+        check_vertex_count(problem, self.shapes["lam"][0])
+        super().set_values(problem)
 
-        The padding ``kappa`` stays the one estimated at construction.
-        """
-        if np.shape(problem.target_vertices) != (self.shapes["lam"][0], len(self.pos)):
-            raise InvalidInputError(
-                f"Expected `target` with {self.shapes['lam'][0]} (outer) vertices for this built "
-                f"SCP, got {len(problem.target_vertices)}: build a new SCPRGOCP for it."
-            )
-        self.problem = problem
-        self._cache.clear()
+    def certifier(self) -> SampledCertifier:
+        """No certificate: :class:`~rgocp.ocp.brouwer.SampledCertifier` says why."""
+        return SampledCertifier(self.problem)
 
     # -- the true problem ---------------------------------------------------------------------
 
@@ -292,8 +271,8 @@ class SampledFormulation(DirectFormulation):
         p, at = self.problem, self._at
         N, n = p.N, p.dynamics.n_state
         z = np.zeros(self.size)
-        z[at["u"] : at["R"]] = np.ravel(values["u"])
-        z[at["R"]] = float(values["R_delta"])
+        z[at["u"] : at["R_delta"]] = np.ravel(values["u"])
+        z[at["R_delta"]] = float(values["R_delta"])
         z[at["lam"] : at["x"]] = np.ravel(values["lam"])
         A = self._A.tocsr()
         rollout = slice(0, self.J * N * n)
@@ -317,48 +296,21 @@ class SampledFormulation(DirectFormulation):
             r = np.full((J, N + 1), bound)
             r[:, 0] -= sign * p.x0[a]  # the fixed initial state
             parts.append(r.ravel())
-        delta = np.broadcast_to(p.delta_nom, len(self.pos))
-        parts.append(np.concatenate([delta + p.nominal_endpoint, delta - p.nominal_endpoint]))
+        parts += self._endpoint_rhs(1.0)
         parts.append(np.zeros(self._n_nonneg))
         if self._box:
             parts.append(np.full(2 * reference["u"].size, p.u_max))
-        centre = np.concatenate(
-            [reference["u"].ravel(), [float(reference["R_delta"])], reference["lam"].ravel()]
-        )
-        parts.append(np.concatenate([centre + radius, radius - centre]))
-        return np.concatenate(parts)
+        return np.concatenate(parts + self._trust_rhs(reference, radius))
 
-    def _unpack(self, z: np.ndarray) -> dict[str, np.ndarray]:
-        N, m, (V, M), at = (
-            self.problem.N,
-            self.problem.dynamics.n_control,
-            self.shapes["lam"],
-            self._at,
-        )
-        return {
-            "u": z[at["u"] : at["R"]].reshape(N, m).copy(),
-            "R_delta": np.array(max(z[at["R"]], 0.0)),
-            "lam": np.maximum(z[at["lam"] : at["x"]].reshape(V, M), 0.0),
-        }
-
-    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], Any]:
-        """The affine start (:func:`affine_start`) and its coefficients.
+    def _guess(self, problem: RGOCP, first: RGOCPResult, guess: dict) -> dict[str, np.ndarray]:
+        """The start's coefficients: the convex solve's, uniform if it failed.
 
         (Refitting the coefficients to the true endpoints by non-negative least squares was
         tried: on ``drag`` it cost one SCvx iteration more, not less.)
         """
-        p = problem
-        first, self._model = affine_start(p, solver)
         V, M = self.shapes["lam"]
-        if first.success:
-            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta), "lam": first.Lambda}
-        else:
-            guess = {
-                "u": np.zeros((p.N, p.dynamics.n_control)),
-                "R_delta": np.array(0.0),
-                "lam": np.full((V, M), 1.0 / M),
-            }
-        return guess, first
+        guess["lam"] = first.Lambda if first.success else np.full((V, M), 1.0 / M)
+        return guess
 
     def coefficients_of(self, scp: Any) -> np.ndarray:
         """The sampled convex weights ``Lambda`` (V, M), rows normalised (never certified:
@@ -394,54 +346,3 @@ def sampled_padding(p: RGOCP) -> np.ndarray:
         covering_angle=covering_angle(p.directions),
         lipschitz=p.lipschitz,
     ).component_pad
-
-
-def linearize_dynamics(p: RGOCP, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Discrete affine model ``x_{k+1} ~ A_k x_k + B_k u_k + c_k`` about the rollout of ``u``."""
-    X = p.dynamics.rollout(p.x0, u, p.dt)
-    after, A, B = p.dynamics.step(X[:-1], u, p.dt)
-    c = after - np.einsum("kab,kb->ka", A, X[:-1]) - np.einsum("kab,kb->ka", B, u)
-    return A, B, c
-
-
-def affine_start(p: RGOCP, solver: str, passes: int = 2) -> tuple[RGOCPResult, tuple | None]:
-    """Successive convex programs of nonlinear dynamics linearised about the nominal.
-
-    The start of the SCP's nonlinear formulations: each pass solves the convex program with the
-    affine model about the rollout of the previous pass's nominal control (zero controls
-    first). The model is exact up to second order in the radius, so a few passes land near the
-    optimum. Each pass builds a program; how many pay off depends on how fast the
-    formulation's own iterations are. Returns the last successful solve (or the failed first
-    one) and its model.
-
-    The program is the sparse QP (:class:`~rgocp.ocp.qp.QPRGOCP`, with Clarabel when
-    ``solver`` is "CLARABEL", else PIQP) where the problem is one (box controls, no obstacles,
-    a sampled or facet containment): a few ms to build, and no cvxpy import (0.5 s or more) on
-    the nonlinear path; :class:`~rgocp.ocp.convex.ConvexRGOCP` in ``solver`` otherwise.
-    """
-    u = np.zeros((p.N, p.dynamics.n_control))
-    first, model, attempt = None, None, None
-    for _ in range(passes):
-        trial = linearize_dynamics(p, u)
-        program = _program(p, solver, trial)
-        program.diagnose = False  # the SCP diagnoses an infeasible start itself, on this model
-        attempt = program.solve()
-        if not attempt.success:
-            if first is None:
-                model = trial
-            break
-        first, model = attempt, trial
-        step = float(np.max(np.abs(attempt.u_nominal - u)))
-        u = attempt.u_nominal
-        if step <= 1e-6 * p.u_max:
-            break
-    return (first if first is not None else attempt), model
-
-
-def _program(p: RGOCP, solver: str, model: tuple) -> QPRGOCP | ConvexRGOCP:
-    """The convex program of ``p`` on the affine ``model``: the QP where it is one."""
-    if FAMILIES["qp"].supports(p, affine_model=True) is None:
-        return QPRGOCP(p, "qp:clarabel" if solver == "CLARABEL" else "qp:piqp", model=model)
-    from .convex import ConvexRGOCP  # cvxpy, on use
-
-    return ConvexRGOCP(p, solver, model=model)

@@ -1,0 +1,256 @@
+r"""What the SCP formulations of nonlinear chasers share: their start and their subproblem's frame.
+
+The sampled (:mod:`~rgocp.ocp.scp_sampled`) and the certified (:mod:`~rgocp.ocp.scp_certified`)
+formulations assemble their SCvx subproblems in Clarabel's standard form
+(:mod:`~rgocp.ocp.clarabel_form`) for :class:`~rgocp.sequential.DirectSCPSolver`, and start from
+:func:`affine_start`: convex programs of the dynamics linearised about the nominal.
+:class:`DirectFormulation` holds what they pose alike: the variables' columns, the control,
+endpoint and trust-region rows, the cost, the start point and the solve of one subproblem.
+"""
+
+from __future__ import annotations
+
+from time import perf_counter
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import InvalidInputError
+from ..sequential.direct import DirectSCPSolver, Solution
+from .clarabel_form import Pattern, cost_matrix
+from .problem import RGOCP
+from .qp import QPRGOCP
+from .registry import FAMILIES
+from .result import RGOCPResult
+
+if TYPE_CHECKING:
+    from ..sequential.settings import SCPSettings
+    from .convex import ConvexRGOCP
+
+__all__ = [
+    "DirectFormulation",
+    "affine_start",
+    "check_vertex_count",
+    "linearize_dynamics",
+    "start_point",
+]
+
+
+class DirectFormulation:
+    """The frame of a nonlinear chaser's formulation in :class:`~rgocp.ocp.scp.SCPRGOCP`.
+
+    A subclass is its own :class:`~rgocp.sequential.direct.Subproblem`. It names ``shapes`` (its
+    variables, laid out first by :meth:`_columns` under the same names), ``trust_variables``
+    and ``virtual``, the first of its virtual controls (every column from there on is one,
+    weighted 1 in the penalty), and implements ``_inequality_rhs(reference, radius)`` (``b`` of
+    the non-negative cone), ``_guess(problem, first, guess)`` (the start's other variables) and
+    ``certifier()``.
+
+    Parameters
+    ----------
+    problem : RGOCP
+        No obstacles: the RTC needs a speed bound between samples that rgocp cannot derive for
+        a general model.
+    """
+
+    virtual: str
+    shapes: dict[str, tuple[int, ...]]
+    trust_variables: tuple[str, ...]
+    #: Convex programs of :func:`affine_start`.
+    passes = 2
+    #: The registry's name of what solves the subproblems.
+    backend = "conic:clarabel"
+
+    def __init__(self, problem: RGOCP) -> None:
+        if problem.obstacles:
+            raise InvalidInputError(
+                "Obstacles with nonlinear dynamics are not supported yet: the RTC needs a "
+                "speed bound between samples that rgocp cannot derive for a general model; "
+                "use linear dynamics or no obstacles."
+            )
+        self.problem = problem
+        self._cache: dict[bytes, tuple] = {}
+        #: The start's affine model ``(A, B, c)``, for the diagnosis of an infeasible start.
+        self._model: tuple | None = None
+
+    @property
+    def subproblem(self) -> DirectFormulation:
+        """The formulation is its own directly assembled subproblem."""
+        return self
+
+    def engine(self, settings: SCPSettings) -> DirectSCPSolver:
+        """The SCvx loop on this subproblem."""
+        return DirectSCPSolver(self, settings)
+
+    def set_values(self, problem: RGOCP) -> None:
+        """Take ``problem``'s target, nominal endpoint and initial state; sizes stay as built."""
+        self.problem = problem
+        self._cache.clear()
+
+    def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
+        """The :func:`affine_start` in ``passes`` programs and the point it gives."""
+        first, self._model = affine_start(problem, solver, passes=self.passes)
+        return self._guess(problem, first, start_point(problem, first)), first
+
+    def why_infeasible(self, first: RGOCPResult, solver: str) -> tuple[str, str]:
+        """Why the start is infeasible (a local verdict), and the backend to report."""
+        from .rows import diagnose  # cvxpy, for an infeasible case only
+
+        why = diagnose(self.problem, solver, model=self._model)
+        why = (
+            f"for the dynamics linearised about the nominal, {why} (for nonlinear dynamics a "
+            "local verdict, from the linearisation at zero controls)"
+        )
+        return why, self.backend
+
+    def _columns(self, sizes: dict[str, int]) -> None:
+        """Lay the variables out in ``sizes``' order: ``_at[name]``, their first column."""
+        starts = np.cumsum([0, *sizes.values()])
+        self._at = {k: int(s) for k, s in zip(sizes, starts[:-1], strict=True)}
+        self.size = int(starts[-1])
+
+    def _cols(self, name: str, *shape: int) -> Any:
+        """The columns of variable ``name``, shaped as it is (``shapes[name]`` by default)."""
+        shape = shape or self.shapes[name]
+        return self._at[name] + np.arange(int(np.prod(shape))).reshape(shape)
+
+    def _unpack(self, z: np.ndarray) -> dict[str, np.ndarray]:
+        """Clarabel's point to the variables by name, ``R_delta`` and ``lam`` at least zero."""
+        out = {k: z[self._cols(k)] for k in self.shapes}
+        out["R_delta"] = np.array(max(float(out["R_delta"]), 0.0))
+        if "lam" in out:
+            out["lam"] = np.maximum(out["lam"], 0.0)
+        return out
+
+    def _trust_rows(self, pattern: Pattern, row: int) -> int:
+        """The trust region ``+-z`` over ``trust_variables`` from ``row``; the next row."""
+        cols = np.concatenate([np.ravel(self._cols(k)) for k in self.trust_variables])
+        return pattern.two_sided(row, cols)
+
+    def _trust_rhs(self, reference: dict[str, np.ndarray], radius: float) -> list[np.ndarray]:
+        """``b`` of the trust rows: ``radius`` about the reference."""
+        centre = np.concatenate([np.ravel(reference[k]) for k in self.trust_variables])
+        return [centre + radius, radius - centre]
+
+    def _endpoint_rhs(self, scale: float) -> list[np.ndarray]:
+        """``b`` of the two-sided rows of the nominal endpoint, within ``scale delta_nom``."""
+        p = self.problem
+        delta = np.broadcast_to(scale * p.delta_nom, len(p.position_indices))
+        return [delta + p.nominal_endpoint, delta - p.nominal_endpoint]
+
+    def _ball_cones(
+        self, pattern: Pattern, row: int, u_col: np.ndarray, R_col: int
+    ) -> tuple[int, list]:
+        """``(u_max - R, u_k)`` in a second-order cone per step (ball controls) from ``row``;
+        the next row and the cones."""
+        import clarabel
+
+        N, m = u_col.shape
+        base = row + (m + 1) * np.arange(N)
+        pattern.add(base, R_col, 1.0)
+        pattern.add(base[:, None] + 1 + np.arange(m), u_col, -1.0)
+        return row + (m + 1) * N, [clarabel.SecondOrderConeT(m + 1)] * N
+
+    def _cost(self) -> sp.csc_matrix:
+        """The cost's ``P`` (:func:`~rgocp.ocp.clarabel_form.cost_matrix`), and ``q`` zero."""
+        self._q = np.zeros(self.size)
+        return cost_matrix(self.problem, self.size, self._cols("u"), self._at["R_delta"])
+
+    def control_excess(self, u: np.ndarray, R: float) -> np.ndarray:
+        """``|u_k| + R - u_max`` in the control set's norm (per component for the box)."""
+        p = self.problem
+        norm = np.abs(u) if p.control_set == "box" else np.linalg.norm(u, axis=1)
+        return norm + R - p.u_max
+
+    def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
+        """One Clarabel solve of the subproblem linearised at the last ``linearize``."""
+        started = perf_counter()
+        self._b[self._n_eq : self._n_eq + self._n_in] = self._inequality_rhs(reference, radius)
+        virtual = self._at[self.virtual]
+        self._q[virtual:] = penalty
+        formulate = perf_counter() - started
+        outcome = self._solver.solve(self._q, self._A, self._b)
+        solve = perf_counter() - started - formulate
+        if not outcome.accepted:
+            message = f"Clarabel: {outcome.code}"
+            return Solution(None, np.nan, np.nan, outcome.words, message, formulate, solve)
+        total = float(np.sum(np.abs(outcome.x[virtual:])))
+        return Solution(self._unpack(outcome.x), total, total, outcome.words, "", formulate, solve)
+
+    # The hooks of a subclass.
+
+    def _inequality_rhs(self, reference: dict[str, np.ndarray], radius: float) -> np.ndarray:
+        raise NotImplementedError  # pragma: no cover
+
+    def _guess(
+        self, problem: RGOCP, first: RGOCPResult, guess: dict[str, np.ndarray]
+    ) -> dict[str, np.ndarray]:
+        raise NotImplementedError  # pragma: no cover
+
+
+def start_point(p: RGOCP, first: RGOCPResult) -> dict[str, np.ndarray]:
+    """The SCP's start from a convex solve: its ``u`` and ``R_delta``, or zeros if it failed."""
+    if first.success:
+        return {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
+    return {"u": np.zeros((p.N, p.dynamics.n_control)), "R_delta": np.array(0.0)}
+
+
+def check_vertex_count(problem: RGOCP, built: int) -> None:
+    """The convex-combination coefficients are sized by the target's vertices when built."""
+    if len(problem.target_vertices) != built:
+        raise InvalidInputError(
+            f"Expected `target` with {built} (outer) vertices for this built SCP, got "
+            f"{len(problem.target_vertices)}: build a new SCPRGOCP for it."
+        )
+
+
+def linearize_dynamics(p: RGOCP, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete affine model ``x_{k+1} ~ A_k x_k + B_k u_k + c_k`` about the rollout of ``u``."""
+    X = p.dynamics.rollout(p.x0, u, p.dt)
+    after, A, B = p.dynamics.step(X[:-1], u, p.dt)
+    c = after - np.einsum("kab,kb->ka", A, X[:-1]) - np.einsum("kab,kb->ka", B, u)
+    return A, B, c
+
+
+def affine_start(p: RGOCP, solver: str, passes: int = 2) -> tuple[RGOCPResult, tuple | None]:
+    """Successive convex programs of nonlinear dynamics linearised about the nominal.
+
+    The start of the SCP's nonlinear formulations: each pass solves the convex program with the
+    affine model about the rollout of the previous pass's nominal control (zero controls
+    first). The model is exact up to second order in the radius, so a few passes land near the
+    optimum. Each pass builds a program; how many pay off depends on how fast the
+    formulation's own iterations are. Returns the last successful solve (or the failed first
+    one) and its model.
+
+    The program is the sparse QP (:class:`~rgocp.ocp.qp.QPRGOCP`, with Clarabel when
+    ``solver`` is "CLARABEL", else PIQP) where the problem is one (box controls, no obstacles,
+    a sampled or facet containment): a few ms to build, and no cvxpy import (0.5 s or more) on
+    the nonlinear path; :class:`~rgocp.ocp.convex.ConvexRGOCP` in ``solver`` otherwise.
+    """
+    u = np.zeros((p.N, p.dynamics.n_control))
+    first, model, attempt = None, None, None
+    for _ in range(passes):
+        trial = linearize_dynamics(p, u)
+        program = _program(p, solver, trial)
+        program.diagnose = False  # the SCP diagnoses an infeasible start itself, on this model
+        attempt = program.solve()
+        if not attempt.success:
+            if first is None:
+                model = trial
+            break
+        first, model = attempt, trial
+        step = float(np.max(np.abs(attempt.u_nominal - u)))
+        u = attempt.u_nominal
+        if step <= 1e-6 * p.u_max:
+            break
+    return (first if first is not None else attempt), model
+
+
+def _program(p: RGOCP, solver: str, model: tuple) -> QPRGOCP | ConvexRGOCP:
+    """The convex program of ``p`` on the affine ``model``: the QP where it is one."""
+    if FAMILIES["qp"].supports(p, affine_model=True) is None:
+        return QPRGOCP(p, "qp:clarabel" if solver == "CLARABEL" else "qp:piqp", model=model)
+    from .convex import ConvexRGOCP  # cvxpy, on use
+
+    return ConvexRGOCP(p, solver, model=model)

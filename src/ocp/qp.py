@@ -40,7 +40,7 @@ import scipy.sparse as sp
 
 from ..errors import InvalidInputError
 from .assemble import Certifier
-from .clarabel_form import Pattern, canonical
+from .clarabel_form import Pattern, canonical, cost_matrix
 from .containment import CERTIFICATE_MARGIN, FacetContainment
 from .control_set import check_model
 from .limits import limit_rows
@@ -153,11 +153,8 @@ class RGOCPQP:
 
         # Inequalities: +-u + R <= u_max, the worst-case rows of every state limit, facets.
         ineq = Pattern()
-        ineq.add(np.arange(nu), np.arange(nu), 1.0)
-        ineq.add(nu + np.arange(nu), np.arange(nu), -1.0)
-        ineq.add(np.arange(2 * nu), oR, 1.0)
+        row = ineq.box_rows(0, np.arange(nu), oR)
         h = [np.full(2 * nu, tight * p.u_max)]
-        row = 2 * nu
         table = limit_rows(p, self.response)  # every state limit, between samples too
         X, U, L = table.X.tocoo(), table.U.tocoo(), table.bound.size
         ineq.add(row + X.row, ox + X.col, X.data)
@@ -177,13 +174,7 @@ class RGOCPQP:
         self.G = ineq.csc((row, lay.size))
         self.h = np.concatenate(h)
 
-        diag = np.zeros(lay.size)
-        diag[lay.u] = p.control_weight
-        diag[lay.R] = p.radius_weight * N
-        self.P = sp.csc_matrix(
-            (diag[diag != 0], np.flatnonzero(diag), np.concatenate([[0], np.cumsum(diag != 0)])),
-            shape=(lay.size, lay.size),
-        )
+        self.P = cost_matrix(p, lay.size, np.arange(nu), lay.R)
         self.q = np.zeros(lay.size)
         self.lb = np.full(lay.size, -np.inf)
         self.ub = np.full(lay.size, np.inf)
@@ -235,24 +226,14 @@ class RGOCPQP:
         The stacked matrix is built on the first call and reused; ``h`` is rebuilt from the
         current bounds on every call.
         """
-        finite_lb = np.flatnonzero(np.isfinite(self.lb))
-        finite_ub = np.flatnonzero(np.isfinite(self.ub))
+        lower = np.flatnonzero(np.isfinite(self.lb))
+        upper = np.flatnonzero(np.isfinite(self.ub))
         if self._rows_form is None:
-            size = self.layout.size
-            lower = sp.csr_matrix(
-                (-np.ones(finite_lb.size), (np.arange(finite_lb.size), finite_lb)),
-                (finite_lb.size, size),
-            )
-            upper = sp.csr_matrix(
-                (np.ones(finite_ub.size), (np.arange(finite_ub.size), finite_ub)),
-                (finite_ub.size, size),
-            )
-            G = canonical(sp.vstack([self.G, lower, upper], format="csc"))
+            eye = sp.eye(self.layout.size, format="csr")
+            G = canonical(sp.vstack([self.G, -eye[lower], eye[upper]], format="csc"))
             self._rows_form = (G, np.empty(G.shape[0]))
         G, h = self._rows_form
-        h[: len(self.h)] = self.h
-        h[len(self.h) : len(self.h) + finite_lb.size] = -self.lb[finite_lb]
-        h[len(self.h) + finite_lb.size :] = self.ub[finite_ub]
+        h[:] = np.concatenate([self.h, -self.lb[lower], self.ub[upper]])
         return G, h
 
     def unpack(self, z: np.ndarray) -> Answer:
@@ -263,11 +244,6 @@ class RGOCPQP:
         x = z[lay.x].reshape(p.N + 1, p.dynamics.n_state)
         mu = z[lay.mu].reshape(self.vertex_count, len(p.directions)) if self.vertex_count else None
         return Answer(u, x, float(z[lay.R]), mu)
-
-    @property
-    def nnz(self) -> int:
-        """Structural nonzeros of ``P``, ``G`` and ``A`` together."""
-        return int(self.P.nnz + self.G.nnz + self.A.nnz)
 
 
 #: Solvers of qpsolvers that take box bounds natively; the others get them as rows of ``G``.

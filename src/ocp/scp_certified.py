@@ -91,8 +91,8 @@ class CertifiedFormulation(DirectFormulation):
         V = self._capacity = len(self.points)
         self._margin_c = _MARGIN * p.u_max
         self._kc = 0.5 * float(bound.position[N])
-        self._limits = limit_rows(p, bound)
-        comps, signs, _, khalf = self._limits
+        self._limits = comps, signs, bounds, khalf = limit_rows(p, bound)
+        self._tight = bounds - _MARGIN * np.maximum(np.abs(bounds), 1e-3)  # (C,)
         C = len(comps)
 
         # Variables: u | x | R | rho >= R^2 | nu+ | nu- (dynamics) | nu containment | nu limits.
@@ -156,6 +156,9 @@ class CertifiedFormulation(DirectFormulation):
         self._n_eq, self._n_in = n_eq, n_in
         self._rows = {"dyn": slice(n, n_eq), "point": row - (m + 1) * (V + (0 if self._box else N))}
         self._b = np.zeros(row)
+        self._b[n_eq + n_in : n_eq + n_in + 2] = [1.0, -1.0]  # rho >= R^2
+        if not self._box:  # the cones' constant part: u_max - R >= |u_k|, with the margin
+            self._b[self._rows["point"] + V * (m + 1) :: m + 1] = (1.0 - _MARGIN) * p.u_max
         self._solver = PersistentClarabel(self._cost(), cones, **settings)
 
     # -- the true problem (G at the point itself) --------------------------------------------
@@ -165,14 +168,9 @@ class CertifiedFormulation(DirectFormulation):
         p = self.problem
         u, x, R = values["u"], values["x"], float(values["R_delta"])
         after = self._linearised(values)[0]
-        control = self.control_excess(u, R)
         endpoint = np.abs(x[p.N, p.position_indices] - p.nominal_endpoint) - p.delta_nom
-        convex = max(
-            float(np.max(np.abs(x[0] - p.x0))),
-            float(np.max(control, initial=0.0)),
-            float(np.max(endpoint, initial=0.0)),
-            -R,
-            0.0,
+        convex = self._convex_violation(
+            u, R, float(np.max(np.abs(x[0] - p.x0))), float(np.max(endpoint, initial=0.0))
         )
         return Evaluation(
             cost=p.cost(u, R),
@@ -189,7 +187,7 @@ class CertifiedFormulation(DirectFormulation):
     def linearize(self, values: dict[str, np.ndarray]) -> None:
         """One-step maps, ``G^+``, ``|G^+|`` and the spreads of the reference into ``A``, ``b``."""
         p = self.problem
-        N, m = p.N, p.dynamics.n_control
+        m = p.dynamics.n_control
         after, A, B, _, P, gain, spread = self._linearised(values)
         v = self._pattern.values
         v[self._e_A] = -A.ravel()
@@ -209,18 +207,11 @@ class CertifiedFormulation(DirectFormulation):
         cone[:, 1:] = _filled(self.points, V) @ P.T
         start = self._rows["point"]
         b[start : start + V * (m + 1)] = cone.ravel()
-        b[self._n_eq + self._n_in : self._n_eq + self._n_in + 2] = [1.0, -1.0]  # rho >= R^2
-        if not self._box:
-            soc = np.zeros((N, m + 1))
-            soc[:, 0] = (1.0 - _MARGIN) * p.u_max
-            b[start + V * (m + 1) :] = soc.ravel()
 
     def _inequality_rhs(self, reference: dict[str, np.ndarray], radius: float) -> np.ndarray:
         p = self.problem
-        comps, _, bounds, _ = self._limits
-        margin = _MARGIN * np.maximum(np.abs(bounds), 1e-3)
         # The controls and the endpoint carry the margin too: the certifier checks them exactly.
-        parts = [np.broadcast_to(bounds - margin, (p.N + 1, len(comps))).ravel()]
+        parts = [np.broadcast_to(self._tight, (p.N + 1, len(self._tight))).ravel()]
         parts += self._endpoint_rhs(1.0 - _MARGIN)
         if self._box:
             parts.append(np.full(2 * np.size(reference["u"]), (1.0 - _MARGIN) * p.u_max))
@@ -281,11 +272,10 @@ class CertifiedFormulation(DirectFormulation):
         )
 
     def _limit_values(self, values: dict[str, np.ndarray]) -> np.ndarray:
-        comps, signs, bounds, khalf = self._limits
+        comps, signs, _, khalf = self._limits
         spread = self._linearised(values)[6]
         R = float(values["R_delta"])
-        margin = _MARGIN * np.maximum(np.abs(bounds), 1e-3)
-        return values["x"][:, comps] * signs + R * spread + R**2 * khalf - (bounds - margin)
+        return values["x"][:, comps] * signs + R * spread + R**2 * khalf - self._tight
 
     def set_values(self, problem: RGOCP) -> None:
         points = np.asarray(problem.target.vertices, dtype=float)

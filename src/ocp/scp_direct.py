@@ -163,6 +163,10 @@ class DirectFormulation:
         norm = np.abs(u) if p.control_set == "box" else np.linalg.norm(u, axis=1)
         return norm + R - p.u_max
 
+    def _convex_violation(self, u: np.ndarray, R: float, *others: float) -> float:
+        """The worst miss of the control rows, of ``R >= 0`` and ``others``; zero for none."""
+        return max(float(np.max(self.control_excess(u, R), initial=0.0)), -R, *others, 0.0)
+
     def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
         """One Clarabel solve of the subproblem linearised at the last ``linearize``."""
         started = perf_counter()

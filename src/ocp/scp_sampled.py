@@ -209,14 +209,9 @@ class SampledFormulation(DirectFormulation):
         delta = np.broadcast_to(p.delta_nom, final.shape)
         limits.append(np.concatenate([final - delta, -final - delta]))
         containment = np.asarray(p.target_vertices) - lam @ X[1:, p.N][:, self.pos]
-        control = self.control_excess(u, R)
         simplex = np.abs(np.sum(lam, axis=1) - 1.0)
-        convex = max(
-            float(np.max(control, initial=0.0)),
-            -R,
-            float(-np.min(lam, initial=0.0)),
-            float(np.max(simplex, initial=0.0)),
-            0.0,
+        convex = self._convex_violation(
+            u, R, float(-np.min(lam, initial=0.0)), float(np.max(simplex, initial=0.0))
         )
         return Evaluation(
             cost=p.cost(u, R),

@@ -32,7 +32,7 @@ from .clarabel_form import Pattern, PersistentClarabel
 from .containment import _filled
 from .problem import RGOCP
 from .result import RGOCPResult
-from .scp_direct import DirectFormulation
+from .scp_direct import DirectFormulation, check_capacity
 
 __all__ = ["CertifiedFormulation"]
 
@@ -279,11 +279,7 @@ class CertifiedFormulation(DirectFormulation):
 
     def set_values(self, problem: RGOCP) -> None:
         points = np.asarray(problem.target.vertices, dtype=float)
-        if len(points) > self._capacity:
-            raise InvalidInputError(
-                f"Expected `target` with at most {self._capacity} hull vertices for this built "
-                f"certified SCP, got {len(points)}: build a new SCPRGOCP for it."
-            )
+        check_capacity(self._capacity, len(points), "hull vertices")
         self._check_region(self.bound, problem.x0)
         super().set_values(problem)
         self.points, self.pad = points, problem.target.pad

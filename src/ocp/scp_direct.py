@@ -31,6 +31,7 @@ if TYPE_CHECKING:
 __all__ = [
     "DirectFormulation",
     "affine_start",
+    "check_capacity",
     "check_vertex_count",
     "linearize_dynamics",
     "start_point",
@@ -206,6 +207,15 @@ def check_vertex_count(problem: RGOCP, built: int) -> None:
         raise InvalidInputError(
             f"Expected `target` with {built} (outer) vertices for this built SCP, got "
             f"{len(problem.target_vertices)}: build a new SCPRGOCP for it."
+        )
+
+
+def check_capacity(capacity: int, needed: int, what: str) -> None:
+    """A built SCP's containment rows have room for ``capacity`` of the target's ``what``."""
+    if needed > capacity:
+        raise InvalidInputError(
+            f"Expected `target` with at most {capacity} {what} for this built SCP, got "
+            f"{needed}: build a new SCPRGOCP for it."
         )
 
 

@@ -36,13 +36,12 @@ from ..errors import InvalidInputError
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.linearization import SPARSE_ENTRY_LIMIT
 from .assemble import Certifier
-from .containment import CERTIFICATE_MARGIN, Containment, make_containment
-from .control_set import OffsetResponse, discrete_model
+from .containment import CERTIFICATE_MARGIN, Containment
 from .convex import ConvexRGOCP
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
 from .rows import lifted_containment, trajectory_rows
-from .scp_direct import check_vertex_count, start_point
+from .scp_direct import check_capacity, check_vertex_count, start_point
 
 __all__ = ["LinearFormulation"]
 
@@ -76,10 +75,11 @@ class LinearFormulation:
         self._endpoint = cp.Parameter(
             len(p.position_indices), name="nominal_endpoint", value=p.nominal_endpoint
         )
-        model = discrete_model(p)
+        # The gate's re-check is of this model, response and (facets, exact) containment rows.
+        self._certifier = Certifier(p)
+        model, self._response = self._certifier.model, self._certifier.response
         self._G = offset_response(*model[:2])
         self.x = cp.Variable((N + 1, n), name="x")
-        self._response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
         self.constraints = trajectory_rows(
             p, self.x, self.u, self.radius, model, self._response, self._x0, self._endpoint
         )
@@ -92,7 +92,7 @@ class LinearFormulation:
         if p.containment == "sampled":
             self._pose_sampled(lifted)
         else:
-            self.containment = make_containment(p, self._response.endpoint(p.position_indices))
+            self.containment = self._certifier.target_rows
             self._capacity = self.containment.capacity_needed(p.target)
             final = self.x[N, p.position_indices]
             self.constraints += self.containment.cvxpy_rows(final, self.radius, self._capacity)
@@ -113,8 +113,8 @@ class LinearFormulation:
         return SCPSolver(problem, settings)
 
     def certifier(self) -> Certifier:
-        """The exact re-check, of the very containment rows posed (facets and exact forms)."""
-        return Certifier(self.problem, containment=self.containment)
+        """The exact re-check, of the very model and containment rows posed."""
+        return self._certifier
 
     def why_infeasible(self, first: RGOCPResult, solver: str) -> tuple[str, str]:
         """The convex start's own diagnosis: infeasible without obstacles already, since they
@@ -154,12 +154,7 @@ class LinearFormulation:
             self._vertex_parameter.value = self.vertices
         else:
             needed = self.containment.capacity_needed(problem.target)
-            if needed > self._capacity:
-                raise InvalidInputError(
-                    f"Expected `target` with at most {self._capacity} "
-                    f"{self.containment.point_word}s for this built SCP, got {needed}: build a "
-                    "new SCPRGOCP for it."
-                )
+            check_capacity(self._capacity, needed, f"{self.containment.point_word}s")
             self.containment.update(problem.target)
         self.problem = problem
         self._endpoint.value = problem.nominal_endpoint

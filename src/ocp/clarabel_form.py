@@ -231,10 +231,11 @@ class PersistentClarabel:
         outcome = self._solve(False, given)
         if not outcome.accepted and self._retry:
             again = self._solve(True, self._data)  # the data in force, all of it
-            seconds, iterations = outcome.seconds + again.seconds, outcome.iterations
-            outcome = dataclasses.replace(
-                again, seconds=seconds, iterations=iterations + again.iterations
+            seconds, iterations = (
+                outcome.seconds + again.seconds,
+                outcome.iterations + again.iterations,
             )
+            outcome = dataclasses.replace(again, seconds=seconds, iterations=iterations)
         return outcome
 
     def _build(self, refine: bool) -> Any:
@@ -245,10 +246,8 @@ class PersistentClarabel:
         if refine:
             settings = clarabel_settings(**{**self._given, "iterative_refinement_enable": True})
         q, A, b = (self._data[k] for k in "qAb")
-        solver = self._solvers[refine] = clarabel.DefaultSolver(
-            self.P, q, A, b, self.cones, settings
-        )
-        return solver
+        self._solvers[refine] = clarabel.DefaultSolver(self.P, q, A, b, self.cones, settings)
+        return self._solvers[refine]
 
     def _solve(self, refine: bool, given: dict[str, Any]) -> ClarabelOutcome:
         solver = self._solvers.get(refine)

@@ -222,14 +222,8 @@ class SCPRGOCP:
     ) -> RGOCPResult:
         """Run the SCP, optionally with a moved target or another initial state (no rebuild).
 
-        Parameters
-        ----------
-        target : TargetSet or array_like, shape (V, d), optional
-            ``target_vertices=`` is an alias.
-        nominal_endpoint : array_like, shape (d,), optional
-        x0 : array_like, shape (n,), optional
-        initial : mapping or SCPResult, optional
-            Initial point of the SCvx loop (default: the formulation's start).
+        The values are :meth:`~rgocp.ocp.resolve.Program.solve`'s; ``initial`` (a mapping or an
+        SCPResult) is the SCvx loop's initial point (default: the formulation's start).
         """
         values = self.problem.checked_update(
             target if target is not None else target_vertices, nominal_endpoint, x0

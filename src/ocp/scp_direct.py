@@ -75,11 +75,6 @@ class DirectFormulation:
         #: The start's affine model ``(A, B, c)``, for the diagnosis of an infeasible start.
         self._model: tuple | None = None
 
-    @property
-    def subproblem(self) -> DirectFormulation:
-        """The formulation is its own directly assembled subproblem."""
-        return self
-
     def engine(self, settings: SCPSettings) -> DirectSCPSolver:
         """The SCvx loop on this subproblem."""
         return DirectSCPSolver(self, settings)

@@ -28,11 +28,10 @@ One SCvx iteration about the reference ``(u, R, Lambda)`` with rollouts ``X``:
 - the control limits, ``Lambda``'s simplex rows and an infinity-norm trust region on
   ``(u, R, Lambda)`` as they are.
 
-That is a QP (box controls) or an SOCP (ball controls) in Clarabel's standard form
-``min z'Pz/2 + q'z, Az + s = b, s in K``, assembled once with a fixed sparsity pattern; each
-iteration writes the new Jacobian entries into ``A``'s data and the right-hand side into ``b``
-(presolve off, so Clarabel keeps its symbolic factorisation). The rollouts step through time
-in one batch; the Jacobians of all their steps are then one batched call.
+That is a QP (box controls) or an SOCP (ball controls), assembled once in Clarabel's standard
+form; each iteration writes the new Jacobian entries and right-hand side in place
+(:mod:`~rgocp.ocp.clarabel_form`). The rollouts step through time in one batch; the Jacobians
+of all their steps are then one batched call.
 
 The answer is never certified: the hull of the sampled endpoints is only approximately
 reachable and the padding is estimated (``rgocp.verify`` checks it by simulation). The start and

@@ -178,16 +178,6 @@ class DirectFormulation:
         total = float(np.sum(np.abs(outcome.x[virtual:])))
         return Solution(self._unpack(outcome.x), total, total, outcome.words, "", formulate, solve)
 
-    # The hooks of a subclass.
-
-    def _inequality_rhs(self, reference: dict[str, np.ndarray], radius: float) -> np.ndarray:
-        raise NotImplementedError  # pragma: no cover
-
-    def _guess(
-        self, problem: RGOCP, first: RGOCPResult, guess: dict[str, np.ndarray]
-    ) -> dict[str, np.ndarray]:
-        raise NotImplementedError  # pragma: no cover
-
 
 def start_point(p: RGOCP, first: RGOCPResult) -> dict[str, np.ndarray]:
     """The SCP's start from a convex solve: its ``u`` and ``R_delta``, or zeros if it failed."""

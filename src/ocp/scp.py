@@ -100,11 +100,6 @@ class Formulation(Protocol):
         finds its own (:func:`~rgocp.ocp.assemble.assemble` decides ``certified``)."""
 
 
-def _control_norm(p: RGOCP) -> float:
-    """A bound of ``|u|_2`` over the control set, N."""
-    return p.u_max * (np.sqrt(p.dynamics.n_control) if p.control_set == "box" else 1.0)
-
-
 def known_bound(problem: RGOCP) -> SecondOrderBound | None:
     """The second-order bound of the problem's model, or None if none is known.
 
@@ -124,8 +119,9 @@ def known_bound(problem: RGOCP) -> SecondOrderBound | None:
         return None
     d = len(p.position_indices)
     speed = max(np.sqrt(d) * p.v_max, float(np.linalg.norm(p.x0[p.dynamics.velocity_indices])))
-    try:
-        return drag_second_order_bound(p.dynamics, p.N, p.dt, speed, _control_norm(p))
+    control = p.u_max * (np.sqrt(p.dynamics.n_control) if p.control_set == "box" else 1.0)
+    try:  # ``control`` bounds |u|_2 over the control set
+        return drag_second_order_bound(p.dynamics, p.N, p.dt, speed, control)
     except InvalidInputError:
         return None
 
@@ -142,10 +138,9 @@ class SCPRGOCP:
         Settings of the SCvx loop (:data:`DEFAULT_SETTINGS` by default).
     lifted : bool, optional
         For linear dynamics, pose the problem's containment form as the convex program does
-        (facets, exact, or sampled in ``mu = R Lambda``; linear or conic and exact, so only
-        the obstacle rows are linearised); False poses the paper's sampled, bilinear
-        ``Y = Lambda X_delta(T_f)`` whatever the problem asks and linearises it, which converges
-        more slowly.
+        (:mod:`~rgocp.ocp.scp_linear`: only the obstacle rows are linearised); False poses the
+        paper's bilinear ``Y = Lambda X_delta(T_f)`` whatever the problem asks and linearises
+        it, which converges more slowly.
     formulation : {"auto", "linear", "certified", "sampled"}, optional
         "auto": linear for linear dynamics; certified when a second-order bound is known (given
         as ``bound`` or from the model, :func:`known_bound`); sampled otherwise.

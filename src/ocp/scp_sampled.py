@@ -67,7 +67,8 @@ class SampledFormulation(DirectFormulation):
     Parameters
     ----------
     problem : RGOCP
-        Any dynamics with a batched ``step``; no obstacles (:class:`DirectFormulation`).
+        Any dynamics with a batched ``step``; no obstacles
+        (:class:`~rgocp.ocp.scp_direct.DirectFormulation`).
     **settings
         Clarabel settings (``tol_gap_rel``, ``max_iter``, ...); unknown ones are an error.
     """

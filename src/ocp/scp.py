@@ -6,8 +6,8 @@ the ratio of actual to predicted improvement. What the subproblem holds is a *fo
 (:class:`Formulation`; each module's docstring says what it poses): the linear one in cvxpy
 (:mod:`~rgocp.ocp.scp_linear`), the certified (Brouwer, :mod:`~rgocp.ocp.scp_certified`) and
 the sampled (:mod:`~rgocp.ocp.scp_sampled`, never certified) ones assembled directly for
-Clarabel and run by :class:`~rgocp.sequential.DirectSCPSolver` (their subproblems change in
-every coefficient per iteration, which is where cvxpy's compilation costs most). Every answer
+Clarabel (:mod:`~rgocp.ocp.scp_direct`: their subproblems change in every coefficient per
+iteration, which is where cvxpy's compilation costs most). Every answer
 passes the gate of :mod:`~rgocp.ocp.assemble`. If the start's affine model admits no control
 set at all, a phase-1 slack solve names the limit that blocks and the result is ``infeasible``
 at once (for nonlinear dynamics a local verdict: the reason says so).

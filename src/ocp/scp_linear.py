@@ -5,13 +5,12 @@ exact discrete dynamics, the limits are the exact dual-norm rows of :mod:`~rgocp
 the containment is the form the problem asks (:mod:`~rgocp.ocp.containment`), posed as the
 convex program poses it:
 
-- ``"facets"``: one linear row ``h_Y(a_f) <= a_f.x_N + (1 - tau) R b_f`` per facet of
-  ``hull{G s_j}``; ``"exact"``: one cone row ``|G^+ (p_i - x_N)| + eps |G^+|_2 <= (1 - tau) R``
-  per hull vertex. Both are affine (or a norm of an affine map) in ``(x_N, R)``, and ``x_N`` is
-  affine in ``u`` through the exact dynamics rows, so they are convex in the SCP's variables and
-  enter every subproblem unchanged: nothing of them is linearised, each is the condition the
-  certificate proves (tightened by ``tau``), and the certificate re-checks these very rows
-  (:meth:`~rgocp.ocp.containment.Containment.check` of the same object, without ``tau``);
+- ``"facets"`` (a linear row per facet) and ``"exact"`` (a cone row per hull vertex), the rows
+  of :mod:`~rgocp.ocp.containment`: affine (or a norm of an affine map) in ``(x_N, R)``, and
+  ``x_N`` is affine in ``u`` through the exact dynamics rows, so they are convex in the SCP's
+  variables and enter every subproblem unchanged: nothing of them is linearised, each is the
+  condition the certificate proves (tightened by ``tau``), and the certificate re-checks these
+  very rows, without ``tau`` (:meth:`~rgocp.ocp.containment.Containment.check`);
 - ``"sampled"``: linear in ``mu = R Lambda`` (the paper's ``y_i = sum_j lambda_ij x_j(T)`` on
   the outer vertices, :func:`~rgocp.ocp.rows.lifted_containment`); ``lifted=False`` keeps the
   paper's bilinear ``Y = Lambda X_delta(T_f)`` and linearises it (sampled form only).

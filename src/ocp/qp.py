@@ -226,14 +226,24 @@ class RGOCPQP:
         The stacked matrix is built on the first call and reused; ``h`` is rebuilt from the
         current bounds on every call.
         """
-        lower = np.flatnonzero(np.isfinite(self.lb))
-        upper = np.flatnonzero(np.isfinite(self.ub))
+        finite_lb = np.flatnonzero(np.isfinite(self.lb))
+        finite_ub = np.flatnonzero(np.isfinite(self.ub))
         if self._rows_form is None:
-            eye = sp.eye(self.layout.size, format="csr")
-            G = canonical(sp.vstack([self.G, -eye[lower], eye[upper]], format="csc"))
+            size = self.layout.size
+            lower = sp.csr_matrix(
+                (-np.ones(finite_lb.size), (np.arange(finite_lb.size), finite_lb)),
+                (finite_lb.size, size),
+            )
+            upper = sp.csr_matrix(
+                (np.ones(finite_ub.size), (np.arange(finite_ub.size), finite_ub)),
+                (finite_ub.size, size),
+            )
+            G = canonical(sp.vstack([self.G, lower, upper], format="csc"))
             self._rows_form = (G, np.empty(G.shape[0]))
         G, h = self._rows_form
-        h[:] = np.concatenate([self.h, -self.lb[lower], self.ub[upper]])
+        h[: len(self.h)] = self.h
+        h[len(self.h) : len(self.h) + finite_lb.size] = -self.lb[finite_lb]
+        h[len(self.h) + finite_lb.size :] = self.ub[finite_ub]
         return G, h
 
     def unpack(self, z: np.ndarray) -> Answer:

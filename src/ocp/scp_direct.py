@@ -28,14 +28,7 @@ if TYPE_CHECKING:
     from ..sequential.settings import SCPSettings
     from .convex import ConvexRGOCP
 
-__all__ = [
-    "DirectFormulation",
-    "affine_start",
-    "check_capacity",
-    "check_vertex_count",
-    "linearize_dynamics",
-    "start_point",
-]
+__all__ = ["DirectFormulation", "affine_start"]
 
 
 class DirectFormulation:

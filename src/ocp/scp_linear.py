@@ -5,13 +5,12 @@ exact discrete dynamics, the limits are the exact dual-norm rows of :mod:`~rgocp
 the containment is the form the problem asks (:mod:`~rgocp.ocp.containment`), posed as the
 convex program poses it:
 
-- ``"facets"``: one linear row ``h_Y(a_f) <= a_f.x_N + (1 - tau) R b_f`` per facet of
-  ``hull{G s_j}``; ``"exact"``: one cone row ``|G^+ (p_i - x_N)| + eps |G^+|_2 <= (1 - tau) R``
-  per hull vertex. Both are affine (or a norm of an affine map) in ``(x_N, R)``, and ``x_N`` is
-  affine in ``u`` through the exact dynamics rows, so they are convex in the SCP's variables and
-  enter every subproblem unchanged: nothing of them is linearised, each is the condition the
-  certificate proves (tightened by ``tau``), and the certificate re-checks these very rows
-  (:meth:`~rgocp.ocp.containment.Containment.check` of the same object, without ``tau``);
+- ``"facets"`` (a linear row per facet) and ``"exact"`` (a cone row per hull vertex), the rows
+  of :mod:`~rgocp.ocp.containment`: affine (or a norm of an affine map) in ``(x_N, R)``, and
+  ``x_N`` is affine in ``u`` through the exact dynamics rows, so they are convex in the SCP's
+  variables and enter every subproblem unchanged: nothing of them is linearised, each is the
+  condition the certificate proves (tightened by ``tau``), and the certificate re-checks these
+  very rows, without ``tau`` (:meth:`~rgocp.ocp.containment.Containment.check`);
 - ``"sampled"``: linear in ``mu = R Lambda`` (the paper's ``y_i = sum_j lambda_ij x_j(T)`` on
   the outer vertices, :func:`~rgocp.ocp.rows.lifted_containment`); ``lifted=False`` keeps the
   paper's bilinear ``Y = Lambda X_delta(T_f)`` and linearises it (sampled form only).
@@ -33,16 +32,17 @@ import scipy.sparse as sp
 
 from ..dynamics import offset_response
 from ..errors import InvalidInputError
-from ..sequential import NonconvexConstraint, SCPResult
+from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.linearization import SPARSE_ENTRY_LIMIT
-from .containment import CERTIFICATE_MARGIN, Containment, make_containment
-from .control_set import OffsetResponse, discrete_model
+from .assemble import Certifier
+from .containment import CERTIFICATE_MARGIN, Containment
 from .convex import ConvexRGOCP
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
 from .rows import lifted_containment, trajectory_rows
+from .scp_direct import check_capacity, check_vertex_count, start_point
 
-__all__ = ["LinearFormulation", "check_vertex_count"]
+__all__ = ["LinearFormulation"]
 
 
 class LinearFormulation:
@@ -74,10 +74,11 @@ class LinearFormulation:
         self._endpoint = cp.Parameter(
             len(p.position_indices), name="nominal_endpoint", value=p.nominal_endpoint
         )
-        model = discrete_model(p)
+        # The gate's re-check is of this model, response and (facets, exact) containment rows.
+        self._certifier = Certifier(p)
+        model, self._response = self._certifier.model, self._certifier.response
         self._G = offset_response(*model[:2])
         self.x = cp.Variable((N + 1, n), name="x")
-        self._response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
         self.constraints = trajectory_rows(
             p, self.x, self.u, self.radius, model, self._response, self._x0, self._endpoint
         )
@@ -90,15 +91,34 @@ class LinearFormulation:
         if p.containment == "sampled":
             self._pose_sampled(lifted)
         else:
-            self.containment = make_containment(p, self._response.endpoint(p.position_indices))
+            self.containment = self._certifier.target_rows
             self._capacity = self.containment.capacity_needed(p.target)
             final = self.x[N, p.position_indices]
             self.constraints += self.containment.cvxpy_rows(final, self.radius, self._capacity)
             self.containment.update(p.target)
         if p.obstacles:
             self.nonconvex.append(self._linear_obstacles())
-        self.trust = [v for v in (self.u, self.radius, self.coefficients) if v is not None]
-        self.update = None
+
+    def engine(self, settings: SCPSettings) -> SCPSolver:
+        """The SCvx loop on the cvxpy problem of the SCP's cost, rows and trust variables."""
+        p = self.problem
+        cost = 0.5 * p.control_weight * cp.sum_squares(self.u)
+        cost += 0.5 * p.radius_weight * p.N * cp.square(self.radius)
+        trust = [v for v in (self.u, self.radius, self.coefficients) if v is not None]
+        self.backend = f"cvxpy:{settings.solver.lower()}"
+        problem = SCPProblem(
+            self.variables, cost, self.constraints, self.nonconvex, trust_region_variables=trust
+        )
+        return SCPSolver(problem, settings)
+
+    def certifier(self) -> Certifier:
+        """The exact re-check, of the very model and containment rows posed."""
+        return self._certifier
+
+    def why_infeasible(self, first: RGOCPResult, solver: str) -> tuple[str, str]:
+        """The convex start's own diagnosis: infeasible without obstacles already, since they
+        only remove controls."""
+        return first.reason, first.backend
 
     def _pose_sampled(self, lifted: bool) -> None:
         """The sampled rows: ``mu = R Lambda`` (linear) or the bilinear ``Lambda`` (linearised)."""
@@ -133,12 +153,7 @@ class LinearFormulation:
             self._vertex_parameter.value = self.vertices
         else:
             needed = self.containment.capacity_needed(problem.target)
-            if needed > self._capacity:
-                raise InvalidInputError(
-                    f"Expected `target` with at most {self._capacity} "
-                    f"{self.containment.point_word}s for this built SCP, got {needed}: build a "
-                    "new SCPRGOCP for it."
-                )
+            check_capacity(self._capacity, needed, f"{self.containment.point_word}s")
             self.containment.update(problem.target)
         self.problem = problem
         self._endpoint.value = problem.nominal_endpoint
@@ -151,11 +166,7 @@ class LinearFormulation:
         first = ConvexRGOCP(p, solver).solve()
         if not first.success and p.obstacles:  # the crude bound may be too strict
             first = ConvexRGOCP(dataclasses.replace(p, obstacles=()), solver).solve()
-        u0 = np.zeros((p.N, p.dynamics.n_control))
-        if first.success:
-            guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
-        else:
-            guess = {"u": u0, "R_delta": np.array(0.0)}
+        guess = start_point(p, first)
         if self.coefficients is not None:
             V, M = len(p.target_vertices), len(p.directions)
             if first.success:
@@ -298,13 +309,4 @@ class LinearFormulation:
         pattern = sp.csr_matrix((np.ones(len(pattern_rows)), (pattern_rows, pattern_cols)), shape)
         return NonconvexConstraint(
             fun, [self.x, self.radius], jac, kind="ineq", name="obstacles", sparsity=pattern
-        )
-
-
-def check_vertex_count(problem: RGOCP, built: int) -> None:
-    """The convex-combination coefficients are sized by the target's vertices when built."""
-    if len(problem.target_vertices) != built:
-        raise InvalidInputError(
-            f"Expected `target` with {built} (outer) vertices for this built SCP, got "
-            f"{len(problem.target_vertices)}: build a new SCPRGOCP for it."
         )

@@ -84,6 +84,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .control_set import memo
+
 if TYPE_CHECKING:
     from .control_set import OffsetResponse
 
@@ -300,17 +302,9 @@ def substeps_for(
     budget = ALLOWANCE * scale
     key = tuple(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget))
     key += (float(p.dt),)
-    flows = {} if flows is None else flows
-    if key not in _FEWEST:  # a pure function of the numbers: kept for the next build
-        if len(_FEWEST) >= 64:
-            _FEWEST.clear()
-        Q = _fewest_pieces(A, B, p.dt, components, X, W, budget, flows)
-        kept = {int(q): flows[q] for q in np.unique(Q) if q in flows}
-        for flow in kept.values():
-            flow.setflags(write=False)  # shared by the grids built from the cache
-        _FEWEST[key] = (Q, kept)
-    Q, kept = _FEWEST[key]
-    flows.update(kept)
+    Q, kept = memo(_FEWEST, key, lambda: _fewest_pieces(A, B, p.dt, components, X, W, budget))
+    if flows is not None:
+        flows.update(kept)
     return Q.copy()
 
 
@@ -327,9 +321,10 @@ def _fewest_pieces(
     X: np.ndarray,
     W: np.ndarray,
     budget: np.ndarray,
-    flows: dict[int, np.ndarray],
-) -> np.ndarray:
-    """:func:`substeps_for`'s scan: the fewest pieces with ``a_c h^2 / 8 <= budget_c``."""
+) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+    """:func:`substeps_for`'s scan: the fewest pieces with ``a_c h^2 / 8 <= budget_c``, and the
+    flows of the grids chosen (read-only: shared by the grids built from the cache)."""
+    flows: dict[int, np.ndarray] = {}
     n, norm_A = len(A), np.linalg.norm(A, 2)
     E = np.eye(n)[components]
     # Every grid has sigma_0 = 0, where a's term is at least |e_c^T A A| X + |e_c^T A B| W (its
@@ -350,7 +345,10 @@ def _fewest_pieces(
         fits = tried & (_prior_curvature_a(A, B, r, rho, drift, h, X, W) * h**2 / 8.0 <= budget)
         Q[fits | (tried & (pieces == SUBSTEPS))] = pieces
         start[tried] = pieces + 1
-    return Q
+    kept = {int(q): flows[q] for q in np.unique(Q) if q in flows}
+    for flow in kept.values():
+        flow.setflags(write=False)
+    return Q, kept
 
 
 def limited_components(problem: object) -> np.ndarray:
@@ -368,11 +366,11 @@ def interval_grid(problem: object, response: object) -> IntervalGrid | None:
     """The :class:`IntervalGrid` of ``problem``'s limited components that bend, or None.
 
     None where every limited component is affine in time within an interval (the double
-    integrator's velocities) or the model is not linear time-invariant. Kept on ``response``
-    (an :class:`~rgocp.ocp.control_set.OffsetResponse`), keyed by everything it depends on
-    besides the response (the model, ``dt``, the limited components, their ``Q_c``): a
-    response shared by problems with other limits gets their own grid. The last problem asked
-    about is kept with its answer: a program and its re-check ask again at every solve.
+    integrator's velocities) or the model is not linear time-invariant. Kept by everything it
+    is made of (``response``'s :attr:`~rgocp.ocp.control_set.OffsetResponse.key`, the model,
+    ``dt``, the limited components, their ``Q_c``), so that programs rebuilt for the same model
+    share it; the last problem asked about is kept on ``response`` with its answer: a program
+    and its re-check ask again at every solve.
     """
     last = response.__dict__.get("_last_grid")
     if last is not None and last[0] is problem:  # the same (frozen) problem: the same grid
@@ -392,11 +390,12 @@ def _grid_of(p: object, response: object) -> IntervalGrid | None:
         return None
     flows: dict[int, np.ndarray] = {}
     Q = substeps_for(p, A, B, bending, flows)
-    key = (A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), tuple(Q))
-    grids = response.__dict__.setdefault("_interval_grids", {})
-    if key not in grids:
-        grids[key] = IntervalGrid(A, B, p.dt, response, bending, Q, flows)
-    return grids[key]
+    key = (response.key, A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), tuple(Q))
+    return memo(_GRIDS, key, lambda: IntervalGrid(A, B, p.dt, response, bending, Q, flows))
+
+
+#: The grids by everything they are made of: programs rebuilt for the same model share one.
+_GRIDS: dict[tuple, IntervalGrid] = {}
 
 
 def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from ..geometry import TargetSet
-from .control_set import endpoint_facets, least_norm_map
+from .control_set import endpoint_facets, least_norm_map, memo
 
 if TYPE_CHECKING:  # cvxpy loads on use: the QP and conic paths never need it
     import cvxpy as cp
@@ -131,17 +131,17 @@ class FacetContainment(Containment):
     def __init__(self, problem: object, G: np.ndarray) -> None:
         super().__init__(problem, G)
         self.normals, self.offsets = endpoint_facets(G, problem.directions)
-        self._last: tuple[TargetSet, float, np.ndarray] | None = None
 
     def capacity_needed(self, target: TargetSet) -> int:
         return len(self.normals)
 
     def support_of(self, target: TargetSet) -> np.ndarray:
-        """``h_Y(a_f)`` per facet, shape (F,), m; kept for the last target and pad (its arrays
-        are read-only): a re-solve that moves only the start, and its re-check, reuse it."""
-        if self._last is None or self._last[0] is not target or self._last[1] != target.pad:
-            self._last = (target, target.pad, target.support(self.normals))
-        return self._last[2]
+        """``h_Y(a_f)`` per facet, shape (F,), m, read-only; kept by the target and its pad (the
+        target's arrays are read-only) and the facets (:func:`endpoint_facets` shares them): a
+        re-solve that moves only the start, its re-check, a program rebuilt, reuse it."""
+        normals = self.normals
+        key = (id(target), target.pad, id(normals))  # the entry keeps both objects alive
+        return memo(_SUPPORTS, key, lambda: (target, normals, _support(target, normals)), 8)[2]
 
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
         import cvxpy as cp
@@ -192,6 +192,16 @@ class SampledContainment(Containment):
 
     def update(self, target: TargetSet) -> None:
         self.vertices.value = _filled(target.outer_vertices, self.vertices.shape[0])
+
+
+#: :meth:`FacetContainment.support_of`'s answers: (target, normals, support values).
+_SUPPORTS: dict[tuple, tuple[TargetSet, np.ndarray, np.ndarray]] = {}
+
+
+def _support(target: TargetSet, normals: np.ndarray) -> np.ndarray:
+    support = target.support(normals)
+    support.setflags(write=False)
+    return support
 
 
 _FORMS = {form.name: form for form in (ExactContainment, FacetContainment, SampledContainment)}

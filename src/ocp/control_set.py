@@ -47,6 +47,7 @@ __all__ = [
     "discrete_model",
     "endpoint_facets",
     "least_norm_map",
+    "memo",
 ]
 
 #: How the control offset may vary over the horizon.
@@ -93,6 +94,13 @@ class OffsetResponse:
         """``out[k] = cumulative[k - start - 1]`` (zero for ``k <= start``), shape (N+1, ...)."""
         padded = np.concatenate([np.zeros_like(cumulative[:1]), cumulative])
         return padded[np.clip(np.arange(len(cumulative) + 1) - self.start, 0, None)]
+
+    @functools.cached_property
+    def key(self) -> tuple:
+        """The numbers the response is made of (the model, ``offsets``, ``start``), hashable: the
+        key of what is built from it alone, shared by the programs of the same model."""
+        A, B = (np.ascontiguousarray(M) for M in self._model)
+        return (A.shape, B.shape, A.tobytes(), B.tobytes(), self.offsets, self.start)
 
     @functools.cached_property
     def steps(self) -> np.ndarray:
@@ -219,7 +227,8 @@ def endpoint_facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, 
 
     ``Y ⊂ x_nom(T) + R hull{G s_j}`` iff ``h_Y(a_f) <= a_f.x_nom(T) + R b_f`` for every facet:
     the linear twin of the paper's convex-combination containment (same optimum, one row per
-    facet whatever the size of ``Y``).
+    facet whatever the size of ``Y``). Kept by the bytes of ``G`` and ``directions`` (read-only
+    arrays): every program of the same model and directions has the same hull.
 
     Parameters
     ----------
@@ -232,6 +241,15 @@ def endpoint_facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, 
     normals : ndarray, shape (F, d)
     offsets : ndarray, shape (F,)
     """
+    key = (G.shape, *(np.ascontiguousarray(M, dtype=float).tobytes() for M in (G, directions)))
+    return memo(_FACETS, key, lambda: _facets(G, directions))
+
+
+#: :func:`endpoint_facets`' answers, by their inputs' bytes.
+_FACETS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     points = directions @ G.T
     try:
         hull = ConvexHull(points)
@@ -242,7 +260,21 @@ def endpoint_facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, 
         ) from exc
     equations = np.unique(np.round(hull.equations, 12), axis=0)
     norms = np.linalg.norm(equations[:, :-1], axis=1)
-    return equations[:, :-1] / norms[:, None], -equations[:, -1] / norms
+    normals, offsets = equations[:, :-1] / norms[:, None], -equations[:, -1] / norms
+    normals.setflags(write=False)
+    offsets.setflags(write=False)
+    return normals, offsets
+
+
+def memo(cache: dict, key: object, make: Callable[[], object], size: int = 64) -> object:
+    """``cache[key]``, from ``make()`` on a miss (``cache`` emptied first when it holds ``size``
+    entries): for pure functions of numbers keyed by their bytes, which programs rebuilt for the
+    same model, limits and target (an online loop's, a benchmark's) would compute again."""
+    if key not in cache:
+        if len(cache) >= size:
+            cache.clear()
+        cache[key] = make()
+    return cache[key]
 
 
 def check_model(

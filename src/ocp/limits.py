@@ -18,6 +18,7 @@ a state bound ``b`` by ``tau max(1, |b|)``.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +26,7 @@ import scipy.sparse as sp
 
 from .between_samples import interval_grid, prior_bounds
 from .containment import CERTIFICATE_MARGIN
-from .control_set import OffsetResponse
+from .control_set import OffsetResponse, memo
 
 __all__ = ["LIMIT_FAMILIES", "LimitRows", "limit_rows"]
 
@@ -63,8 +64,33 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
 
     Ordered by family (``v_max`` up, ``v_max`` down, ``state_upper``, ``state_lower``), the
     sample rows of all four first, then the rows between samples; within a family by time.
+    Everything but the prior allowance's ``a h^2 / 8`` (which moves with ``x0``) is kept by the
+    numbers it is made of, read-only: a program rebuilt for the same model and limits takes it.
     """
     p = problem
+    grid = interval_grid(p, response)
+    allow, per_radius = (
+        (np.zeros(0), np.zeros(0)) if grid is None else grid.prior_allowance(*prior_bounds(p))
+    )
+    limits = [None if b is None else b.tobytes() for b in (p.state_upper, p.state_lower)]
+    key = (response.key, id(grid), per_radius.tobytes(), p.v_max, *limits)
+    key += (tuple(p.dynamics.velocity_indices),)  # the entry keeps the grid alive (its id)
+    table, column, _ = memo(_TABLES, key, lambda: (*_table(p, response, grid, per_radius), grid))
+    if not allow.size:
+        return table
+    tight = table.bound - np.where(column >= 0, allow[column], 0.0)  # the same for the others
+    return dataclasses.replace(table, bound=tight)
+
+
+#: :func:`limit_rows`' tables and the grid column of each row's allowance (-1: none).
+_TABLES: dict[tuple, tuple[LimitRows, np.ndarray, object]] = {}
+
+
+def _table(
+    p: object, response: OffsetResponse, grid: object, per_radius: np.ndarray
+) -> tuple[LimitRows, np.ndarray]:
+    """:func:`limit_rows`' table without the allowance ``a h^2 / 8``, and the column of
+    ``grid.components`` whose allowance each row takes off its bound (-1: none)."""
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
     families = []  # (name, sign, components, tightened limit per state component (n,))
     for bound, sign in ((p.state_upper, 1.0), (p.state_lower, -1.0)):
@@ -77,57 +103,49 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
         vel = np.asarray(p.dynamics.velocity_indices)
         limit = np.full(n, (1.0 - CERTIFICATE_MARGIN) * p.v_max)
         families[:0] = [("v_max", 1.0, vel, limit), ("v_max", -1.0, vel, limit)]
-    X, U, radius, bound, family, between = [], [], [], [], [], []
+    X, U, radius, bound, family, between, column = [], [], [], [], [], [], []
 
-    def add(name, inside, x_cols, x_vals, u_cols, u_vals, spread, limit, keep=None) -> None:
-        """Rows (P, C): ``x_vals`` at the columns ``x_cols`` of ``vec(x)`` (P, C, n or 1), the
-        same for ``u`` (None: none), the radius coefficients ``spread`` and ``limit`` (C,);
-        only where ``keep`` (P, C) holds, if given."""
-        if keep is not None:  # the kept entries alone, as one axis (columns (P, 1, n or m))
-            at = np.nonzero(keep)
-            x_cols, x_vals, spread = x_cols[at[0], 0], x_vals[at], spread[at]
-            limit = np.broadcast_to(limit, keep.shape)[at]
-            if u_cols is not None:
-                u_cols, u_vals = u_cols[at[0], 0], u_vals[at]
-        r = sum(map(len, radius)) + np.arange(spread.size).reshape(spread.shape)
-        X.append(np.broadcast_arrays(r[..., None], x_cols, x_vals))
+    def add(name, inside, x_cols, x_vals, u_cols, u_vals, spread, limit, grid_column) -> None:
+        """Rows (P,): ``x_vals`` at the columns ``x_cols`` of ``vec(x)`` (P, n or 1), the same
+        for ``u`` (None: none), the radius coefficients ``spread``, ``limit`` and the grid
+        column of the allowance (P,) each."""
+        r = sum(map(len, radius)) + np.arange(len(spread))[:, None]
+        X.append(np.broadcast_arrays(r, x_cols, x_vals))
         if u_cols is not None:
-            U.append(np.broadcast_arrays(r[..., None], u_cols, u_vals))
-        radius.append(spread.ravel())
-        bound.append(np.broadcast_to(limit, spread.shape).ravel())
-        family.append(np.full(spread.size, name))
-        between.append(np.full(spread.size, inside))
+            U.append(np.broadcast_arrays(r, u_cols, u_vals))
+        for part, value in zip(
+            (radius, bound, family, between, column),
+            (spread, limit, name, inside, grid_column),
+            strict=True,
+        ):
+            part.append(np.broadcast_to(value, len(spread)))
 
-    spread, grid = response.spread(), interval_grid(p, response)
+    spread, none = response.spread(), np.array([-1])
     # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, the
     # grid's row at (k, 0) (and at t_N its end row) is this row tightened by the allowance.
     bends = np.isin(np.arange(n), [] if grid is None else grid.components)
     for name, sign, comps, limit in families:
         k, c = np.nonzero((np.arange(N + 1)[:, None] == 0) | ~bends[comps])
         c = comps[c]
-        add(name, False, (k * n + c)[:, None], sign, None, None, spread[k, c], limit[c])
+        add(name, False, (k * n + c)[:, None], sign, None, None, spread[k, c], limit[c], none)
     if grid is not None:
-        allow, per_radius = grid.prior_allowance(*prior_bounds(p))
         # The grid points (k, q) of every interval, (0, 0) excepted (the given initial state),
-        # each component's own (q < Q_c).
+        # each component's own (q < Q_c), in the order (k, q, component).
         Q = len(grid.valid)
-        kk, qq = np.meshgrid(np.arange(N), np.arange(Q), indexing="ij")
-        kk, qq = kk.ravel()[:, None, None], qq.ravel()
-        first = (kk[:, 0, 0] + qq) == 0
         for name, sign, comps, limit in families:
             cols = np.flatnonzero(np.isin(grid.components, comps))
             if not cols.size:
                 continue
-            c = grid.components[cols]
-            keep = grid.valid[qq][:, cols] & ~first[:, None]  # (P, C)
-            tight = limit[c] - allow[cols]
-            inner = grid.spread[kk[:, 0, 0], qq][:, cols] + per_radius[cols]
-            x_vals, u_vals = sign * grid.rows[qq][:, cols], sign * grid.cols[qq][:, cols]
-            x_cols, u_cols = kk * n + np.arange(n), kk * m + np.arange(m)
-            add(name, True, x_cols, x_vals, u_cols, u_vals, inner, tight, keep)
-            end = (grid.end_spread[cols] + per_radius[cols])[None]  # and at t_N
-            add(name, True, (N * n + c)[None, :, None], sign, None, None, end, tight)
-
+            valid = grid.valid[:, cols] & (np.arange(N)[:, None, None] + np.arange(Q)[:, None] > 0)
+            k, q, j = np.nonzero(valid)
+            col, c = cols[j], grid.components[cols[j]]
+            x_vals, u_vals = sign * grid.rows[q, col], sign * grid.cols[q, col]
+            inner = grid.spread[k, q, col] + per_radius[col]
+            x_cols, u_cols = k[:, None] * n + np.arange(n), k[:, None] * m + np.arange(m)
+            add(name, True, x_cols, x_vals, u_cols, u_vals, inner, limit[c], col)
+            c = grid.components[cols]  # and at t_N
+            end = grid.end_spread[cols] + per_radius[cols]
+            add(name, True, (N * n + c)[:, None], sign, None, None, end, limit[c], cols)
     count = sum(map(len, radius))
 
     def matrix(parts: list, width: int) -> sp.csr_matrix:
@@ -137,9 +155,11 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
         return out
 
     def joined(parts: list, dtype: type) -> np.ndarray:
-        return np.concatenate(parts) if parts else np.zeros(0, dtype)
+        out = np.concatenate(parts) if parts else np.zeros(0, dtype)
+        out.setflags(write=False)
+        return out
 
-    return LimitRows(
+    table = LimitRows(
         matrix(X, (N + 1) * n),
         matrix(U, N * m),
         joined(radius, float),
@@ -147,3 +167,4 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
         joined(family, str),
         joined(between, bool),
     )
+    return table, joined(column, int)

@@ -146,8 +146,6 @@ class IntervalGrid:
         (:func:`bending_components`).
     substeps : array_like of int
         ``Q_c`` of the module's derivation, per component (or one for all).
-    flows : dict, optional
-        ``{Q_c: _flows(A, B, dt / Q_c, Q_c)}`` where already computed (:func:`substeps_for`'s).
 
     Attributes
     ----------
@@ -173,7 +171,6 @@ class IntervalGrid:
         response: OffsetResponse,
         components: np.ndarray,
         substeps: np.ndarray | int = SUBSTEPS,
-        flows: dict[int, np.ndarray] | None = None,
     ) -> None:
         self.A, self.B = np.asarray(A, float), np.asarray(B, float)
         n = B.shape[0]
@@ -187,12 +184,9 @@ class IntervalGrid:
         E = np.eye(n)[self.components]  # (C, n)
         at = np.zeros((Q, C, len(self.A) + self.B.shape[1]))  # e_c^T exp(block sigma_q)
         at[:, :, :n] = E
-        flows = {} if flows is None else flows
         for pieces_c in np.unique(pieces):
-            if pieces_c not in flows:
-                flows[pieces_c] = _flows(self.A, self.B, dt / pieces_c, pieces_c)
-            mine = pieces == pieces_c
-            at[:pieces_c, mine] = np.einsum("cn,qnl->qcl", E[mine], flows[pieces_c][:, :n])
+            mine, flows = pieces == pieces_c, _flows(self.A, self.B, dt, pieces_c)
+            at[:pieces_c, mine] = np.einsum("cn,qnl->qcl", E[mine], flows[:, :n])
         self.rows, self.cols = at[:, :, :n], at[:, :, n:]
         own = (np.arange(N) >= response.start).astype(float)[:, None, None, None]
         # Step 1: e_c^T Z_{q,j}, through the state for j < k (the rows above read the response),
@@ -275,7 +269,6 @@ def substeps_for(
     A: np.ndarray,
     B: np.ndarray,
     components: np.ndarray,
-    flows: dict[int, np.ndarray] | None = None,
 ) -> np.ndarray:
     """The fewest grid pieces ``Q_c`` (1 to 32) per component, shape (C,), for which the part
     of the program's prior allowance that does not grow with ``R``, ``a_c h^2 / 8``
@@ -283,8 +276,7 @@ def substeps_for(
     the component's limit (``v_max``, or 1 for a state bound): a slow model needs few rows, a
     fast one more, and a component that bends little (HCW's cross-track velocity, ``n^2 v_z``)
     fewer than one that bends much (the along-track one, ``2 n u_x``). Where the states have
-    no a-priori bound, :data:`UNKNOWN_SUBSTEPS`. The flows of the grids it tried are left in
-    ``flows`` (``{Q: _flows(...)}``), for the grid to reuse.
+    no a-priori bound, :data:`UNKNOWN_SUBSTEPS`.
 
     Each component takes its own ``Q_c``: steps 1 to 4 of the module's derivation bound one
     component from its own rows and its own ``M``, so nothing ties the components to one grid.
@@ -302,15 +294,12 @@ def substeps_for(
     budget = ALLOWANCE * scale
     key = tuple(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget))
     key += (float(p.dt),)
-    Q, kept = memo(_FEWEST, key, lambda: _fewest_pieces(A, B, p.dt, components, X, W, budget))
-    if flows is not None:
-        flows.update(kept)
-    return Q.copy()
+    return memo(_FEWEST, key, lambda: _fewest_pieces(A, B, p.dt, components, X, W, budget)).copy()
 
 
-#: :func:`substeps_for`'s answers and the flows of their grids, by their inputs' bytes (an
-#: online loop rebuilds its programs with the same model and bounds at every cycle).
-_FEWEST: dict[tuple, tuple[np.ndarray, dict[int, np.ndarray]]] = {}
+#: :func:`substeps_for`'s answers, by their inputs' bytes (an online loop rebuilds its
+#: programs with the same model and bounds at every cycle).
+_FEWEST: dict[tuple, np.ndarray] = {}
 
 
 def _fewest_pieces(
@@ -321,10 +310,8 @@ def _fewest_pieces(
     X: np.ndarray,
     W: np.ndarray,
     budget: np.ndarray,
-) -> tuple[np.ndarray, dict[int, np.ndarray]]:
-    """:func:`substeps_for`'s scan: the fewest pieces with ``a_c h^2 / 8 <= budget_c``, and the
-    flows of the grids chosen (read-only: shared by the grids built from the cache)."""
-    flows: dict[int, np.ndarray] = {}
+) -> np.ndarray:
+    """:func:`substeps_for`'s scan: the fewest pieces with ``a_c h^2 / 8 <= budget_c``."""
     n, norm_A = len(A), np.linalg.norm(A, 2)
     E = np.eye(n)[components]
     # Every grid has sigma_0 = 0, where a's term is at least |e_c^T A A| X + |e_c^T A B| W (its
@@ -337,18 +324,40 @@ def _fewest_pieces(
     while np.any(Q == 0):
         pieces = int(start[Q == 0].min())
         h = dt / pieces
-        if pieces not in flows:
-            flows[pieces] = _flows(A, B, h, pieces)
-        rows = np.einsum("cn,qnl->qcl", E, flows[pieces][:, :n, :n])
+        rows = np.einsum("cn,qnl->qcl", E, _flows(A, B, dt, pieces)[:, :n, :n])
         r, rho, drift = _curvature_terms(A, rows, np.full(len(components), h), norm_A)
         tried = (Q == 0) & (start <= pieces)
         fits = tried & (_prior_curvature_a(A, B, r, rho, drift, h, X, W) * h**2 / 8.0 <= budget)
         Q[fits | (tried & (pieces == SUBSTEPS))] = pieces
         start[tried] = pieces + 1
-    kept = {int(q): flows[q] for q in np.unique(Q) if q in flows}
-    for flow in kept.values():
-        flow.setflags(write=False)
-    return Q, kept
+    return Q
+
+
+def interval_grid(problem: object, response: OffsetResponse) -> IntervalGrid | None:
+    """The :class:`IntervalGrid` of ``problem``'s limited components that bend, or None.
+
+    None where every limited component is affine in time within an interval (the double
+    integrator's velocities) or the model is not linear time-invariant. Kept by everything it
+    is made of (``response``'s :attr:`~rgocp.ocp.control_set.OffsetResponse.key`, the model,
+    ``dt``, the limited components, their ``Q_c``), so that programs rebuilt for the same model
+    share it; the last problem asked about is kept on ``response`` with its answer: a program
+    and its re-check ask again at every solve.
+    """
+    from ..dynamics import LinearDynamics
+
+    p, last = problem, response.__dict__.get("_last_grid")
+    if last is not None and last[0] is p:  # the same (frozen) problem: the same grid
+        return last[1]
+    grid = None
+    if isinstance(p.dynamics, LinearDynamics):
+        A, B = p.dynamics.A, p.dynamics.B
+        bending = bending_components(A, B, limited_components(p))
+        if bending.size:
+            Q = substeps_for(p, A, B, bending)
+            key = (response.key, A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), tuple(Q))
+            grid = memo(_GRIDS, key, lambda: IntervalGrid(A, B, p.dt, response, bending, Q))
+    response._last_grid = (p, grid)
+    return grid
 
 
 def limited_components(problem: object) -> np.ndarray:
@@ -360,38 +369,6 @@ def limited_components(problem: object) -> np.ndarray:
         if bound is not None:
             found += list(np.flatnonzero(np.isfinite(bound)))
     return np.unique(np.asarray(found, dtype=int))
-
-
-def interval_grid(problem: object, response: object) -> IntervalGrid | None:
-    """The :class:`IntervalGrid` of ``problem``'s limited components that bend, or None.
-
-    None where every limited component is affine in time within an interval (the double
-    integrator's velocities) or the model is not linear time-invariant. Kept by everything it
-    is made of (``response``'s :attr:`~rgocp.ocp.control_set.OffsetResponse.key`, the model,
-    ``dt``, the limited components, their ``Q_c``), so that programs rebuilt for the same model
-    share it; the last problem asked about is kept on ``response`` with its answer: a program
-    and its re-check ask again at every solve.
-    """
-    last = response.__dict__.get("_last_grid")
-    if last is not None and last[0] is problem:  # the same (frozen) problem: the same grid
-        return last[1]
-    response._last_grid = (problem, _grid_of(problem, response))
-    return response._last_grid[1]
-
-
-def _grid_of(p: object, response: object) -> IntervalGrid | None:
-    from ..dynamics import LinearDynamics
-
-    if not isinstance(p.dynamics, LinearDynamics):
-        return None
-    A, B = p.dynamics.A, p.dynamics.B
-    bending = bending_components(A, B, limited_components(p))
-    if not bending.size:
-        return None
-    flows: dict[int, np.ndarray] = {}
-    Q = substeps_for(p, A, B, bending, flows)
-    key = (response.key, A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), tuple(Q))
-    return memo(_GRIDS, key, lambda: IntervalGrid(A, B, p.dt, response, bending, Q, flows))
 
 
 #: The grids by everything they are made of: programs rebuilt for the same model share one.
@@ -440,19 +417,30 @@ def _set_spread(response: OffsetResponse, rows: np.ndarray, direct: np.ndarray) 
     return through[:-1] + np.linalg.norm(direct, axis=3)
 
 
-def _flows(A: np.ndarray, B: np.ndarray, h: float, pieces: int) -> np.ndarray:
-    """``exp([[A, B], [0, 0]] q h)`` for ``q = 0..pieces-1``, shape (Q, n+m, n+m): ``Phi`` and
-    ``Gamma`` at the grid points, from one ``expm`` (``exp(M q h) = exp(M h)^q``)."""
+def _flows(A: np.ndarray, B: np.ndarray, dt: float, pieces: int) -> np.ndarray:
+    """``exp([[A, B], [0, 0]] q h)`` for ``q = 0..pieces-1``, ``h = dt / pieces``, shape (Q,
+    n+m, n+m): ``Phi`` and ``Gamma`` at the grid points, from one ``expm`` (``exp(M q h) =
+    exp(M h)^q``). Kept by its inputs, read-only: the scan of :func:`substeps_for` and the
+    grids ask for the same ones."""
     from scipy.linalg import expm
 
-    n, m = B.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = A, B
-    step = expm(block * h)
-    flows = [np.eye(n + m)]
-    for _ in range(pieces - 1):
-        flows.append(flows[-1] @ step)
-    return np.array(flows)
+    def make() -> np.ndarray:
+        n, m = B.shape
+        block = np.zeros((n + m, n + m))
+        block[:n, :n], block[:n, n:] = A, B
+        step = expm(block * (dt / pieces))
+        flows = [np.eye(n + m)]
+        for _ in range(pieces - 1):
+            flows.append(flows[-1] @ step)
+        flows = np.array(flows)
+        flows.setflags(write=False)
+        return flows
+
+    return memo(_FLOWS, (A.tobytes(), B.tobytes(), B.shape, float(dt), int(pieces)), make)
+
+
+#: :func:`_flows`' answers, by their inputs.
+_FLOWS: dict[tuple, np.ndarray] = {}
 
 
 def _curvature_terms(

@@ -1,13 +1,16 @@
 r"""The target's containment in the set the controls reach: three forms, for linear dynamics.
 
-With ``G`` the position rows of the constant-offset response at ``T_f`` (d, m), the endpoints of
-the constant offsets are ``x_nom(T) + R G s``, ``|s| <= 1`` (:mod:`rgocp.ocp.control_set`), and
-the target set is ``Y = hull{p_i} ⊕ B(eps)`` (:class:`~rgocp.geometry.TargetSet`).
+Containment uses constant offsets whatever ``offsets`` (a constant offset is one of the per-step
+choices): with ``G`` the position rows of the constant-offset response at ``T`` (d, m,
+:meth:`~rgocp.ocp.control_set.OffsetResponse.endpoint`), the endpoints are ``x_nom(T) + R G s``,
+``|s| <= 1``, and the target set is ``Y = hull{p_i} ⊕ B(eps)`` (:class:`~rgocp.geometry.TargetSet`).
 
-- :class:`ExactContainment`: the endpoints fill the ellipsoid ``{|G^+ (y - x_nom(T))| <= R}``;
-  ``Y`` lies in it if ``|G^+ (p_i - x_nom(T))| + eps |G^+|_2 <= R`` for every hull vertex
-  ``p_i`` (a second-order cone row each; exact for ``G = g Q``, ``Q`` orthogonal, as for the
-  double integrator; conservative by at most the eccentricity of ``G`` in the pad term).
+- :class:`ExactContainment`: when ``G`` has full row rank (``G G^+ = I``; ``G^+ z`` is the
+  least-norm offset reaching ``z``) the endpoints fill the ellipsoid ``{y : |G^+ (y -
+  x_nom(T))| <= R}``, so ``Y`` lies in it if ``|G^+ (p_i - x_nom(T))| + eps |G^+|_2 <= R`` for
+  every hull vertex ``p_i``, the offset ``s = G^+ (y - x_nom(T)) / R`` reaching each point
+  ``y`` of ``Y`` (a second-order cone row each; exact for ``G = g Q``, ``Q`` orthogonal, as
+  for the double integrator; conservative by at most the eccentricity of ``G`` in the pad term).
 - :class:`FacetContainment`: the sampled endpoints' polytope ``hull{G s_j}`` (inner to the
   ellipsoid) with facets ``a_f.z <= b_f``; ``Y ⊂ x_nom(T) + R hull{G s_j}`` iff
   ``h_Y(a_f) <= a_f.x_nom(T) + R b_f`` (support functions; a linear row per facet, so the
@@ -179,16 +182,11 @@ class SampledContainment(Containment):
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
         import cvxpy as cp
 
-        d = self.G.shape[0]
-        M = len(self.problem.directions)
-        self.vertices = cp.Parameter((capacity, d), name="target_vertices")
-        self.mu = cp.Variable((capacity, M), nonneg=True, name="mu")
-        reach = self.problem.directions @ self.G.T  # (M, d): endpoint offset per direction
-        return [
-            cp.sum(self.mu, axis=1) == (1.0 - CERTIFICATE_MARGIN) * R,
-            self.vertices
-            == np.ones((capacity, 1)) @ cp.reshape(final, (1, d), order="C") + self.mu @ reach,
-        ]
+        S = self.problem.directions
+        self.vertices = cp.Parameter((capacity, self.G.shape[0]), name="target_vertices")
+        self.mu = cp.Variable((capacity, len(S)), nonneg=True, name="mu")
+        tight = (1.0 - CERTIFICATE_MARGIN) * R
+        return combination_rows(final, tight, self.mu, S @ self.G.T, self.vertices)
 
     def update(self, target: TargetSet) -> None:
         self.vertices.value = _filled(target.outer_vertices, self.vertices.shape[0])
@@ -202,6 +200,17 @@ def _support(target: TargetSet, normals: np.ndarray) -> np.ndarray:
     support = target.support(normals)
     support.setflags(write=False)
     return support
+
+
+def combination_rows(
+    final: cp.Expression, total: cp.Expression, mu: cp.Variable, reach: np.ndarray, vertices
+) -> list:
+    """The paper's ``v_i = x_N + sum_j mu_ij G s_j``, ``sum_j mu_ij = total`` (``mu = R Lambda``)
+    for the vertices ``v_i`` (V, d), ``reach = S G^T`` (M, d) the endpoint offset per direction."""
+    import cvxpy as cp
+
+    stacked = np.ones((vertices.shape[0], 1)) @ cp.reshape(final, (1, reach.shape[1]), order="C")
+    return [cp.sum(mu, axis=1) == total, vertices == stacked + mu @ reach]
 
 
 _FORMS = {form.name: form for form in (ExactContainment, FacetContainment, SampledContainment)}

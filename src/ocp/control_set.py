@@ -20,13 +20,7 @@ The per-step worst case is never smaller (triangle inequality); the two coincide
 responses are positive multiples of the identity. With HCW they differ, and a constant-offset
 bound would not hold for per-step controls.
 
-Containment uses constant offsets in both cases (a constant offset is one of the per-step
-choices): the endpoints ``x_nom(T) + R G s``, ``|s| <= 1``, ``G`` the position rows of
-``sum_j H[N, j]``, fill the ellipsoid ``{y : |G^+ (y - x_nom(T))| <= R}`` exactly when ``G`` has
-full row rank (``G G^+ = I``; ``G^+ z`` is the least-norm offset reaching ``z``). So a target
-point ``p`` padded by ``eps`` is reached iff (sufficient; exact when ``G`` is a multiple of an
-orthogonal matrix) ``|G^+ (p - x_nom(T))| + eps |G^+|_2 <= R``, with the witness offset
-``s = G^+ (y - x_nom(T)) / R`` for every point ``y`` of the padded set.
+The containment of the target in the endpoints' set is :mod:`~rgocp.ocp.containment`'s.
 """
 
 from __future__ import annotations
@@ -142,47 +136,32 @@ class OffsetResponse:
         return norms(self.steps).sum(axis=1)
 
     def interval_spread(self, normal: np.ndarray, positions: np.ndarray) -> np.ndarray:
-        """Largest deviation of ``normal . (x_k + x_{k+1}) / 2`` (positions), per unit ``R``.
-
-        Parameters
-        ----------
-        normal : ndarray, shape (d,)
-        positions : ndarray, shape (d,)
-            Indices of the position states.
-
-        Returns
-        -------
-        ndarray, shape (N,)
-        """
-        if self.offsets == "constant":
-            mid = 0.5 * (self.constant[:-1] + self.constant[1:])[:, positions]  # (N, d, m)
-            return np.linalg.norm(np.einsum("kdm,d->km", mid, normal), axis=1)
-        mid = 0.5 * (self.steps[:-1] + self.steps[1:])[:, :, positions]  # (N, N, d, m)
-        return np.linalg.norm(np.einsum("kjdm,d->kjm", mid, normal), axis=2).sum(axis=1)
+        """Largest deviation of ``normal . (x_k + x_{k+1}) / 2`` (the positions ``positions``,
+        ``normal`` (d,)), per unit ``R``, shape (N,)."""
+        mid = np.einsum("...dm,d->...m", self._interval(positions, 1.0), normal)
+        return self._over_offsets(np.linalg.norm(mid, axis=-1))
 
     def interval_chord_spread(self, normal: np.ndarray, positions: np.ndarray) -> np.ndarray:
         """Largest change of the half chord ``(x_{k+1} - x_k) / 2`` across ``normal``, per unit R.
 
-        The part of the half chord orthogonal to the unit ``normal`` moves, for offsets of norm
-        at most one, by at most ``sum_j ||(I - n n^T) (H[k+1, j] - H[k, j]) / 2||_2`` (per step,
-        one offset per step) or ``||(I - n n^T) (G_{k+1} - G_k) / 2||_2`` (constant).
-
-        Parameters
-        ----------
-        normal : ndarray, shape (d,)
-        positions : ndarray, shape (d,)
-
-        Returns
-        -------
-        ndarray, shape (N,)
+        The part of the half chord orthogonal to the unit ``normal`` (d,) moves, for offsets of
+        norm at most one, by at most ``sum_j ||(I - n n^T) (H[k+1, j] - H[k, j]) / 2||_2`` (per
+        step, one offset per step) or ``||(I - n n^T) (G_{k+1} - G_k) / 2||_2`` (constant),
+        shape (N,).
         """
         across = np.eye(len(normal)) - np.outer(normal, normal)
-        if self.offsets == "constant":
-            half = 0.5 * (self.constant[1:] - self.constant[:-1])[:, positions]  # (N, d, m)
-            return np.linalg.norm(np.einsum("ed,kdm->kem", across, half), ord=2, axis=(1, 2))
-        half = 0.5 * (self.steps[1:] - self.steps[:-1])[:, :, positions]  # (N, N, d, m)
-        moved = np.einsum("ed,kjdm->kjem", across, half)
-        return np.linalg.norm(moved, ord=2, axis=(2, 3)).sum(axis=1)
+        moved = np.einsum("ed,...dm->...em", across, self._interval(positions, -1.0))
+        return self._over_offsets(np.linalg.norm(moved, ord=2, axis=(-2, -1)))
+
+    def _interval(self, positions: np.ndarray, sign: float) -> np.ndarray:
+        """The positions' rows of the response of ``(x_{k+1} + sign x_k) / 2``: to the one
+        offset (N, d, m) or to each ``s_j`` (N, N, d, m, per step)."""
+        H = self.constant if self.offsets == "constant" else self.steps
+        return 0.5 * (H[1:] + sign * H[:-1])[..., positions, :]
+
+    def _over_offsets(self, norms: np.ndarray) -> np.ndarray:
+        """Per-step norms (N, N) summed over the offsets ``s_j``; the one offset's (N,) as are."""
+        return norms if self.offsets == "constant" else norms.sum(axis=1)
 
     def endpoint(self, positions: np.ndarray) -> np.ndarray:
         """``G``: the position rows of the constant-offset response at ``T``, shape (d, m)."""

@@ -103,68 +103,61 @@ def _table(
         vel = np.asarray(p.dynamics.velocity_indices)
         limit = np.full(n, (1.0 - CERTIFICATE_MARGIN) * p.v_max)
         families[:0] = [("v_max", 1.0, vel, limit), ("v_max", -1.0, vel, limit)]
-    X, U, radius, bound, family, between, column = [], [], [], [], [], [], []
+    eye, spread = np.eye(n), response.spread()
+    blocks = []  # per block of P rows: the columns of LimitRows, and the step and grid column
 
-    def add(name, inside, x_cols, x_vals, u_cols, u_vals, spread, limit, grid_column) -> None:
-        """Rows (P,): ``x_vals`` at the columns ``x_cols`` of ``vec(x)`` (P, n or 1), the same
-        for ``u`` (None: none), the radius coefficients ``spread``, ``limit`` and the grid
-        column of the allowance (P,) each."""
-        r = sum(map(len, radius)) + np.arange(len(spread))[:, None]
-        X.append(np.broadcast_arrays(r, x_cols, x_vals))
-        if u_cols is not None:
-            U.append(np.broadcast_arrays(r, u_cols, u_vals))
-        for part, value in zip(
-            (radius, bound, family, between, column),
-            (spread, limit, name, inside, grid_column),
-            strict=True,
-        ):
-            part.append(np.broadcast_to(value, len(spread)))
+    def add(name, between, k, x, u, radius, limit, column) -> None:
+        """P rows reading the state (P, n) and the control (P, m; None: none) of the steps
+        ``k`` (P,), with the radius coefficients, the limits, the allowance's grid columns
+        (-1: none)."""
+        u = np.zeros((len(k), m)) if u is None else u
+        block = (k, x, u, radius, limit, np.full(len(k), name), np.full(len(k), between), column)
+        blocks.append([np.broadcast_to(part, (len(k), *np.shape(part)[1:])) for part in block])
 
-    spread, none = response.spread(), np.array([-1])
     # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, the
     # grid's row at (k, 0) (and at t_N its end row) is this row tightened by the allowance.
     bends = np.isin(np.arange(n), [] if grid is None else grid.components)
     for name, sign, comps, limit in families:
         k, c = np.nonzero((np.arange(N + 1)[:, None] == 0) | ~bends[comps])
         c = comps[c]
-        add(name, False, (k * n + c)[:, None], sign, None, None, spread[k, c], limit[c], none)
-    if grid is not None:
+        add(name, False, k, sign * eye[c], None, spread[k, c], limit[c], np.full(len(k), -1))
+    for name, sign, comps, limit in families if grid is not None else ():
         # The grid points (k, q) of every interval, (0, 0) excepted (the given initial state),
-        # each component's own (q < Q_c), in the order (k, q, component).
-        Q = len(grid.valid)
-        for name, sign, comps, limit in families:
-            cols = np.flatnonzero(np.isin(grid.components, comps))
-            if not cols.size:
-                continue
-            valid = grid.valid[:, cols] & (np.arange(N)[:, None, None] + np.arange(Q)[:, None] > 0)
-            k, q, j = np.nonzero(valid)
-            col, c = cols[j], grid.components[cols[j]]
-            x_vals, u_vals = sign * grid.rows[q, col], sign * grid.cols[q, col]
-            inner = grid.spread[k, q, col] + per_radius[col]
-            x_cols, u_cols = k[:, None] * n + np.arange(n), k[:, None] * m + np.arange(m)
-            add(name, True, x_cols, x_vals, u_cols, u_vals, inner, limit[c], col)
-            c = grid.components[cols]  # and at t_N
-            end = grid.end_spread[cols] + per_radius[cols]
-            add(name, True, (N * n + c)[:, None], sign, None, None, end, limit[c], cols)
-    count = sum(map(len, radius))
+        # each component's own (q < Q_c), in the order (k, q, component); then t_N's rows.
+        cols = np.flatnonzero(np.isin(grid.components, comps))
+        first = np.arange(N)[:, None, None] + np.arange(len(grid.valid))[:, None] == 0
+        k, q, j = np.nonzero(grid.valid[:, cols] & ~first)
+        col, c = cols[j], grid.components[cols]
+        x, u = sign * grid.rows[q, col], sign * grid.cols[q, col]
+        inner = grid.spread[k, q, col] + per_radius[col]
+        add(name, True, k, x, u, inner, limit[grid.components[col]], col)
+        end = grid.end_spread[cols] + per_radius[cols]
+        add(name, True, np.full(len(c), N), sign * eye[c], None, end, limit[c], cols)
+    add("", False, np.zeros(0, int), eye[:0], None, [], [], np.zeros(0, int))  # none: no rows
+    k, x, u, radius, bound, family, between, column = (
+        np.concatenate(a) for a in zip(*blocks, strict=True)
+    )
 
-    def matrix(parts: list, width: int) -> sp.csr_matrix:
-        rows, cols, vals = (np.concatenate([q[i].ravel() for q in parts] or [[]]) for i in range(3))
-        out = sp.csr_matrix((vals, (rows.astype(int), cols.astype(int))), (count, width))
+    def matrix(steps: np.ndarray, coefficients: np.ndarray, width: int) -> sp.csr_matrix:
+        """The rows ``coefficients`` (P, w) at the columns of ``steps`` (P,) of a (P, width)
+        matrix, explicit zeros left out."""
+        P, w = coefficients.shape
+        cols = steps[:, None] * w + np.arange(w)
+        out = sp.csr_matrix(
+            (coefficients.ravel(), (np.repeat(np.arange(P), w), cols.ravel())), (P, width)
+        )
         out.eliminate_zeros()
         return out
 
-    def joined(parts: list, dtype: type) -> np.ndarray:
-        out = np.concatenate(parts) if parts else np.zeros(0, dtype)
-        out.setflags(write=False)
-        return out
-
+    for part in (radius, bound, family, between, column):
+        part.setflags(write=False)
+    # The control rows of t_N (zero) read the last control.
     table = LimitRows(
-        matrix(X, (N + 1) * n),
-        matrix(U, N * m),
-        joined(radius, float),
-        joined(bound, float),
-        joined(family, str),
-        joined(between, bool),
+        matrix(k, x, (N + 1) * n),
+        matrix(np.minimum(k, N - 1), u, N * m),
+        radius,
+        bound,
+        family,
+        between,
     )
-    return table, joined(column, int)
+    return table, column

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..dynamics import LinearDynamics
-from .containment import CERTIFICATE_MARGIN, make_containment
+from .containment import CERTIFICATE_MARGIN, combination_rows, make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
 from .limits import LIMIT_FAMILIES, limit_rows
 from .problem import RGOCP
@@ -112,19 +112,10 @@ def lifted_containment(
     G: np.ndarray,
     vertices: cp.Expression,
 ) -> list[cp.Constraint]:
-    """The paper's ``y_i = P x_N + P G_N sum_j mu_ij s_j``, ``sum_j mu_ij = R`` (``mu = R Lambda``).
-
-    For the SCP's linear path; :class:`~rgocp.ocp.containment.SampledContainment` is the same
-    rows with a margin and Parameters.
-    """
+    """:func:`~rgocp.ocp.containment.combination_rows` with ``sum_j mu_ij = R`` (the SCP's linear
+    path; :class:`~rgocp.ocp.containment.SampledContainment` poses them with a margin)."""
     pos = p.position_indices
-    V, d = vertices.shape
-    final = x[p.N, pos]
-    reach = p.directions @ G[p.N][pos].T  # (M, d): endpoint offset per unit direction
-    return [
-        cp.sum(mu, axis=1) == R,
-        vertices == np.ones((V, 1)) @ cp.reshape(final, (1, d), order="C") + mu @ reach,
-    ]
+    return combination_rows(x[p.N, pos], R, mu, p.directions @ G[p.N][pos].T, vertices)
 
 
 def diagnose(

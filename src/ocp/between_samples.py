@@ -55,26 +55,18 @@ for all steps):
 
 Every program (:func:`~rgocp.ocp.limits.limit_rows`) imposes the rows of step 1 at every
 grid point (the samples of a bending component included, after ``t_0``, which is given),
-tightened by an a-priori bound of step 3's ``M`` from the problem's own limits
-(:meth:`IntervalGrid.prior_allowance`): step 4 adds ``M h^2 / 8`` to the largest grid value,
-so a sample row without that allowance would let an answer fail it. The exact re-check
+tightened by an a-priori bound ``(a + b R) h^2 / 8`` of step 4's allowance from the problem's
+own limits (:meth:`IntervalGrid.prior_allowance`; without it an answer on the rows would fail
+step 4), on the fewest pieces ``Q_c`` per component for which ``a h^2 / 8`` costs at most
+:data:`ALLOWANCE` of the limit (:func:`substeps_for`). The exact re-check
 (:func:`~rgocp.ocp.certificate.limit_excess`) evaluates steps 1 to 4 on the answer: an answer
-whose set leaves a limit between samples is not certified, whatever the program imposed. The
-price: the program's rows are tightened by the prior allowance, ``(a + b R) h^2 / 8``, with
-``Q_c`` per component the fewest pieces for which ``a h^2 / 8`` costs at most :data:`ALLOWANCE`
-of its limit (:func:`substeps_for`: 1 for every velocity of HCW with ``n = 0.02``,
-``dt = 1 s``, ``v_max = 0.25``; 4, 7 and 3 for the radial, along-track and cross-track ones at
-``n = 0.05``, ``dt = 3 s``, where one grid of 4, and of 7, for all three stood before), and the
-certified bound exceeds the exact worst case by up to ``M h^2 / 8``. Fewer pieces mean fewer
-rows (a quarter of them at ``n = 0.02``, two thirds at ``n = 0.05``) for the same guarantee;
-the rows left out are not needed for it, as the allowance pays for the chord's error on the
-longer pieces (without it the set escapes between samples, +1e-5 m/s at ``n = 0.02``:
-``tests/test_between_samples.py``). Measured against an independent oracle (that file's
-``worst_velocity``: ``expm`` and the exact worst case over the set at 61 times per interval)
-on six certified HCW answers with ``v_max`` active (``n`` 0.01 to 0.06,
-``dt`` 1 to 5 s, both offset kinds): the certified bound exceeds the truth by 1.6e-5 to
-8.6e-5 of ``v_max`` (2e-6 to 6e-5 with the former grids), and the cost rises by 1e-4 to
-3.6e-4 relative (the allowance of the longer pieces). A red team with its own ``expm`` found
+whose set leaves a limit between samples is not certified, whatever the program imposed.
+Measured against an independent oracle (``tests/test_between_samples.py``'s
+``worst_velocity``: ``expm`` and the exact worst case over the set at 61 times per interval) on
+six certified HCW answers with ``v_max`` active (``n`` 0.01 to 0.06, ``dt`` 1 to 5 s, both
+offset kinds): the certified bound exceeds the truth by 1.6e-5 to 8.6e-5 of ``v_max``, the
+cost rises by 1e-4 to 3.6e-4 relative (the allowance), and without the allowance the set
+escapes between samples (+1e-5 m/s at ``n = 0.02``). A red team with its own ``expm`` found
 1.5e-6 to 5.1e-4 of ``v_max`` on 427 certified and about 285 arbitrary answers, none below.
 """
 
@@ -138,9 +130,10 @@ class IntervalGrid:
         The continuous-time model ``xdot = A x + B u``.
     dt : float
         Control interval, s.
-    response : OffsetResponse
+    response : OffsetResponse or None
         The control set's step responses ``H[k, j]`` on the exact discretisation of ``A``,
-        ``B`` over ``dt`` (its offsets and first offset step).
+        ``B`` over ``dt`` (its offsets and first offset step); None: the grid's rows and
+        :meth:`prior_curvature` alone (the scan of :func:`substeps_for`).
     components : array_like of int
         State components under a limit that bend within an interval
         (:func:`bending_components`).
@@ -174,7 +167,6 @@ class IntervalGrid:
     ) -> None:
         self.A, self.B = np.asarray(A, float), np.asarray(B, float)
         n = B.shape[0]
-        N = len(response.constant) - 1
         self.components = np.asarray(components, dtype=int)
         C = len(self.components)
         pieces = np.broadcast_to(np.asarray(substeps, dtype=int), (C,))
@@ -188,13 +180,20 @@ class IntervalGrid:
             mine, flows = pieces == pieces_c, _flows(self.A, self.B, dt, pieces_c)
             at[:pieces_c, mine] = np.einsum("cn,qnl->qcl", E[mine], flows[:, :n])
         self.rows, self.cols = at[:, :, :n], at[:, :, n:]
+        # Step 3's r_q = e_c^T A Phi(sigma_q) (= e_c^T Phi A), rho_q = e_c^T A^2 Phi(sigma_q) for
+        # q = 0..Q-1, and the remainder's factor h_c^2 e^{|A| h_c} |kappa_q| / 2, (Q, C).
+        self._r = self.rows @ self.A
+        self._rho = self._r @ self.A
+        kappa = np.linalg.norm(self._rho @ self.A, axis=2)
+        self._drift = 0.5 * self.h**2 * np.exp(np.linalg.norm(self.A, 2) * self.h) * kappa
+        if response is None:
+            return
+        N = len(response.constant) - 1
         own = (np.arange(N) >= response.start).astype(float)[:, None, None, None]
         # Step 1: e_c^T Z_{q,j}, through the state for j < k (the rows above read the response),
         # through Gamma for j = k (the step's own offset, from `start` on).
         self.spread = _set_spread(response, self.rows, own * self.cols)  # (N, Q, C)
         self.end_spread = response.spread()[-1, self.components]
-        # Step 3's pieces: r_q and rho_q for q = 0..Q-1, the remainder's factor, and the D_j.
-        self._r, self._rho, self._drift = _curvature_terms(self.A, self.rows, self.h)
         # The parts of step 3 that do not depend on the answer: per unit R, the reach of the
         # offsets in F(r_q) and F(rho_q) (D_j^T v = v^T A H[k, j] for j < k, B^T v for j = k)
         # and the bound of |xdot| over the set, sum_j |D_j| (per step) or |sum_j D_j| (constant).
@@ -254,14 +253,22 @@ class IntervalGrid:
         of sums is at most the sum of the maxima. Infinite where ``X`` is unknown: then
         ``(0, 0)``, and the re-check alone decides.
         """
-        a = _prior_curvature_a(
-            self.A, self.B, self._r, self._rho, self._drift, self.h, state_bound, control_bound
-        )
+        a = self.prior_curvature(state_bound, control_bound)
         reach = self._reach.max(axis=0) + self.h * self._reach_rho.max(axis=0)  # (Q, C)
         b = (reach + self._offset_gain.max() * self._drift).max(axis=0)
         known = np.isfinite(a)
         a, b = np.where(known, a, 0.0), np.where(known, b, 0.0)
         return a * self.h**2 / 8.0, b * self.h**2 / 8.0
+
+    def prior_curvature(self, X: np.ndarray, W: np.ndarray) -> np.ndarray:
+        """``a`` of :meth:`prior_allowance`, shape (C,): the part of step 3's ``M`` that does
+        not grow with ``R``, for nominal states within ``X`` and controls within ``W``
+        (infinite where ``X`` is)."""
+        A, B, r, rho = self.A, self.B, self._r, self._rho
+        speed = np.linalg.norm(_bound(A, X) + _bound(B, W))  # of |A| X + |B| W
+        reach = _bound(r @ A, X) + _bound(r @ B, W)
+        reach = reach + self.h * (_bound(rho @ A, X) + _bound(rho @ B, W))
+        return (reach + np.where(self._drift != 0.0, speed, 0.0) * self._drift).max(axis=0)
 
 
 def substeps_for(
@@ -270,20 +277,17 @@ def substeps_for(
     B: np.ndarray,
     components: np.ndarray,
 ) -> np.ndarray:
-    """The fewest grid pieces ``Q_c`` (1 to 32) per component, shape (C,), for which the part
-    of the program's prior allowance that does not grow with ``R``, ``a_c h^2 / 8``
-    (:meth:`IntervalGrid.prior_allowance`, ``h = dt / Q_c``), stays within :data:`ALLOWANCE` of
-    the component's limit (``v_max``, or 1 for a state bound): a slow model needs few rows, a
-    fast one more, and a component that bends little (HCW's cross-track velocity, ``n^2 v_z``)
-    fewer than one that bends much (the along-track one, ``2 n u_x``). Where the states have
-    no a-priori bound, :data:`UNKNOWN_SUBSTEPS`.
+    """The fewest grid pieces ``Q_c`` (1 to :data:`SUBSTEPS`) per component, shape (C,), for
+    which ``a_c h^2 / 8`` (:meth:`IntervalGrid.prior_allowance`, ``h = dt / Q_c``) stays within
+    :data:`ALLOWANCE` of the component's limit (``v_max``, or 1 for a state bound); where the
+    states have no a-priori bound, :data:`UNKNOWN_SUBSTEPS`. Measured: 1 for every velocity of
+    HCW at ``n = 0.02``, ``dt = 1 s``, ``v_max = 0.25``; 4, 7 and 3 for the radial, along-track
+    and cross-track ones at ``n = 0.05``, ``dt = 3 s``, ``v_max = 0.3``.
 
     Each component takes its own ``Q_c``: steps 1 to 4 of the module's derivation bound one
-    component from its own rows and its own ``M``, so nothing ties the components to one grid.
-    ``Q_c = 1`` is the interval's chord (the grid is the sample ``t_k`` alone, the end row
-    ``t_{k+1}``): step 2 holds for any ``Q >= 1``. The re-check's bound then exceeds the exact
-    worst case by up to ``M dt^2 / 8`` (the program's prior allowance pays for it, within
-    :data:`ALLOWANCE` of the limit), a looser certificate for fewer rows."""
+    component from its own rows and its own ``M``. ``Q_c = 1`` is the interval's chord (the
+    grid is the sample ``t_k`` alone): step 2 holds for any ``Q >= 1``, the certified bound
+    exceeding the exact worst case by up to ``M dt^2 / 8``, which the allowance pays for."""
     p = problem
     X, W = prior_bounds(p)
     components = np.asarray(components, dtype=int)
@@ -312,8 +316,7 @@ def _fewest_pieces(
     budget: np.ndarray,
 ) -> np.ndarray:
     """:func:`substeps_for`'s scan: the fewest pieces with ``a_c h^2 / 8 <= budget_c``."""
-    n, norm_A = len(A), np.linalg.norm(A, 2)
-    E = np.eye(n)[components]
+    E = np.eye(len(A))[components]
     # Every grid has sigma_0 = 0, where a's term is at least |e_c^T A A| X + |e_c^T A B| W (its
     # other terms are >= 0), whatever Q: so Q_c >= dt sqrt(that / (8 budget)), where to start.
     with np.errstate(invalid="ignore"):
@@ -323,11 +326,9 @@ def _fewest_pieces(
     start = np.clip(np.nan_to_num(start, posinf=SUBSTEPS), 1, SUBSTEPS).astype(int)
     while np.any(Q == 0):
         pieces = int(start[Q == 0].min())
-        h = dt / pieces
-        rows = np.einsum("cn,qnl->qcl", E, _flows(A, B, dt, pieces)[:, :n, :n])
-        r, rho, drift = _curvature_terms(A, rows, np.full(len(components), h), norm_A)
+        grid = IntervalGrid(A, B, dt, None, components, pieces)
         tried = (Q == 0) & (start <= pieces)
-        fits = tried & (_prior_curvature_a(A, B, r, rho, drift, h, X, W) * h**2 / 8.0 <= budget)
+        fits = tried & (grid.prior_curvature(X, W) * grid.h**2 / 8.0 <= budget)
         Q[fits | (tried & (pieces == SUBSTEPS))] = pieces
         start[tried] = pieces + 1
     return Q
@@ -441,39 +442,6 @@ def _flows(A: np.ndarray, B: np.ndarray, dt: float, pieces: int) -> np.ndarray:
 
 #: :func:`_flows`' answers, by their inputs.
 _FLOWS: dict[tuple, np.ndarray] = {}
-
-
-def _curvature_terms(
-    A: np.ndarray, rows: np.ndarray, h: np.ndarray, norm_A: float | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Step 3's ``r_q`` and ``rho_q`` as rows, (Q, C, n) each (``e_c^T A Phi(sigma_q)`` and
-    ``e_c^T A^2 Phi(sigma_q)``), and the remainder's factor ``h_c^2 e^{|A| h_c} |kappa_q| / 2``,
-    (Q, C), from the rows ``e_c^T Phi(sigma_q)`` (Q, C, n), the piece lengths ``h`` (C,) and
-    ``|A|`` (computed where not given)."""
-    norm_A = np.linalg.norm(A, 2) if norm_A is None else norm_A
-    r = rows @ A  # e_c^T Phi A = e_c^T A Phi
-    rho = r @ A
-    kappa = np.linalg.norm(rho @ A, axis=2)
-    return r, rho, 0.5 * h**2 * np.exp(norm_A * h) * kappa
-
-
-def _prior_curvature_a(
-    A: np.ndarray,
-    B: np.ndarray,
-    r: np.ndarray,
-    rho: np.ndarray,
-    drift: np.ndarray,
-    h: float | np.ndarray,
-    X: np.ndarray,
-    W: np.ndarray,
-) -> np.ndarray:
-    """``a`` of :meth:`IntervalGrid.prior_allowance`, shape (C,): the part of step 3's ``M``
-    that does not grow with ``R``, for nominal states within ``X`` and controls within ``W``
-    (infinite where ``X`` is)."""
-
-    speed = np.linalg.norm(_bound(A, X) + _bound(B, W))  # of |A| X + |B| W
-    reach = _bound(r @ A, X) + _bound(r @ B, W) + h * (_bound(rho @ A, X) + _bound(rho @ B, W))
-    return (reach + np.where(drift != 0.0, speed, 0.0) * drift).max(axis=0)
 
 
 def _bound(coefficients: np.ndarray, limits: np.ndarray) -> np.ndarray:

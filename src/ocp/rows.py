@@ -132,10 +132,10 @@ def diagnose(
     on an affine model instead of the exact discretisation: the SCP's phase 1, on the dynamics
     linearised about a reference.
     """
-    p = problem
+    p, none = problem, "no control set meets every limit and contains the target"
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
     if model is None and not isinstance(p.dynamics, LinearDynamics):
-        return "no control set meets every limit and contains the target"
+        return none
     model = discrete_model(p) if model is None else check_model(model, N, n, m)
     response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
     containment = make_containment(p, response.endpoint(p.position_indices))
@@ -161,9 +161,9 @@ def diagnose(
     try:
         diagnosis.solve(solver=solver)
     except cp.error.SolverError:
-        return "no control set meets every limit and contains the target"
+        return none
     if diagnosis.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-        return "no control set meets every limit and contains the target"
+        return none
     units = {"u_max": "N", "v_max": "m/s", "delta_nom": "m", "state": "", "obstacles": "m"}
     limits = {"u_max": p.u_max, "v_max": p.v_max, "delta_nom": p.delta_nom}
     needed = []
@@ -179,8 +179,5 @@ def diagnose(
             else:
                 needed.append(f"the obstacles move back by {amount:.4g} m")
     if not needed:
-        return "no control set meets every limit and contains the target (solver inaccuracy?)"
-    return (
-        "no control set meets every limit and contains the target; it becomes reachable if "
-        + " and ".join(needed)
-    )
+        return f"{none} (solver inaccuracy?)"
+    return f"{none}; it becomes reachable if " + " and ".join(needed)

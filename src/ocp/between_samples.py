@@ -206,10 +206,6 @@ class IntervalGrid:
             gains = response.per_step_sum(lambda H: np.linalg.norm(self.A @ H, 2, axis=(-2, -1)))
             self._offset_gain = gains[:-1] + np.linalg.norm(self.B, 2) * own[:, 0, 0, 0]
 
-    def nominal(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """The nominal components at the grid points, shape (N, Q, C)."""
-        return np.einsum("qcn,kn->kqc", self.rows, x[:-1]) + np.einsum("qcm,km->kqc", self.cols, u)
-
     def curvature(self, x: np.ndarray, u: np.ndarray, R: float) -> np.ndarray:
         """``M``: a bound of ``|l''|`` over each interval and the whole set, shape (N, C).
 
@@ -228,9 +224,12 @@ class IntervalGrid:
         """Certified worst of ``l`` and of ``-l`` over each interval and the set, (N, C) each.
 
         ``sample_up`` and ``sample_down`` (N+1, C) are the exact worst cases of ``l`` and
-        ``-l`` at the samples; step 4 of the module's derivation.
+        ``-l`` at the samples; step 4 of the module's derivation, from the nominal components
+        at the grid points (N, Q, C) and step 3's ``M``.
         """
-        nominal = self.nominal(x, u)
+        nominal = np.einsum("qcn,kn->kqc", self.rows, x[:-1]) + np.einsum(
+            "qcm,km->kqc", self.cols, u
+        )
         allowance = self.curvature(x, u, R) * self.h**2 / 8.0
         out = []
         for sign, samples in ((1.0, sample_up), (-1.0, sample_down)):

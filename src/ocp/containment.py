@@ -94,10 +94,8 @@ class Containment:
             return float(spread), "R_delta is 0 but the target is not the nominal endpoint"
         s = self.witnesses(target, final, R)
         norms = np.linalg.norm(s, axis=1) + self._witness_pad(target) * self.pinv_norm / R
-        worst = int(np.argmax(norms))
-        return float(
-            norms[worst] - 1.0
-        ), f"{self.point_word} {worst} needs |s| = {norms[worst]:.9f}"
+        i = int(np.argmax(norms))
+        return float(norms[i] - 1.0), f"{self.point_word} {i} needs |s| = {norms[i]:.9f}"
 
     def _witness_pad(self, target: TargetSet) -> float:
         """The pad around each of :meth:`points` that the witnesses must cover too, m."""
@@ -159,10 +157,8 @@ class FacetContainment(Containment):
 
     def check(self, target: TargetSet, final: np.ndarray, R: float) -> tuple[float, str]:
         gap = self.support_of(target) - self.normals @ final - R * self.offsets
-        worst = int(np.argmax(gap))
-        return float(
-            gap[worst]
-        ), f"facet {worst} of the sampled endpoints is short by {gap[worst]:.3g} m"
+        i = int(np.argmax(gap))
+        return float(gap[i]), f"facet {i} of the sampled endpoints is short by {gap[i]:.3g} m"
 
 
 class SampledContainment(Containment):

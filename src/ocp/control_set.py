@@ -115,11 +115,8 @@ class OffsetResponse:
             # The program and the re-check both ask; at N = 300 one evaluation is 10 ms.
             if self.offsets == "constant":
                 spread = np.linalg.norm(self.constant, axis=2)
-            elif self._powers is not None:
-                spread = self._by_lag(np.cumsum(np.linalg.norm(self._powers, axis=2), axis=0))
-            else:
-                # einsum sums the squares without a temporary of the tensor's size.
-                spread = np.sqrt(np.einsum("kjnm,kjnm->kjn", self.steps, self.steps)).sum(axis=1)
+            else:  # einsum sums the squares without a temporary of the tensor's size
+                spread = self.per_step_sum(lambda H: np.sqrt(np.einsum("...nm,...nm->...n", H, H)))
             spread.flags.writeable = False
             self._spread = spread
         return self._spread

@@ -67,6 +67,8 @@ class Containment:
     name: ClassVar[str]
     #: What the form calls one of :meth:`points`, in words.
     point_word: ClassVar[str] = "target point"
+    #: Whether the witnesses must cover the target's pad around each of :meth:`points` too.
+    pad_in_witness: ClassVar[bool] = True
 
     def __init__(self, problem: object, G: np.ndarray) -> None:
         self.problem = problem
@@ -93,13 +95,14 @@ class Containment:
             spread = np.abs(self.points(target) - final).max(initial=0.0) + target.pad
             return float(spread), "R_delta is 0 but the target is not the nominal endpoint"
         s = self.witnesses(target, final, R)
-        norms = np.linalg.norm(s, axis=1) + self._witness_pad(target) * self.pinv_norm / R
+        pad = target.pad if self.pad_in_witness else 0.0
+        norms = np.linalg.norm(s, axis=1) + pad * self.pinv_norm / R
         i = int(np.argmax(norms))
         return float(norms[i] - 1.0), f"{self.point_word} {i} needs |s| = {norms[i]:.9f}"
 
-    def _witness_pad(self, target: TargetSet) -> float:
-        """The pad around each of :meth:`points` that the witnesses must cover too, m."""
-        return target.pad
+    def update(self, target: TargetSet) -> None:
+        """Write ``target``'s :meth:`points` into the rows' Parameter (:meth:`cvxpy_rows`)."""
+        self.vertices.value = _filled(self.points(target), self.vertices.shape[0])
 
 
 class ExactContainment(Containment):
@@ -120,7 +123,7 @@ class ExactContainment(Containment):
         ]
 
     def update(self, target: TargetSet) -> None:
-        self.vertices.value = _filled(target.vertices, self.vertices.shape[0])
+        super().update(target)
         self.pad.value = target.pad
 
 
@@ -137,12 +140,12 @@ class FacetContainment(Containment):
         return len(self.normals)
 
     def support_of(self, target: TargetSet) -> np.ndarray:
-        """``h_Y(a_f)`` per facet, shape (F,), m, read-only; kept by the target and its pad (the
-        target's arrays are read-only) and the facets (:func:`endpoint_facets` shares them): a
-        re-solve that moves only the start, its re-check, a program rebuilt, reuse it."""
+        """``h_Y(a_f)`` per facet, shape (F,), m; kept by the target and its pad (the target's
+        arrays are read-only) and the facets (:func:`endpoint_facets` shares them): a re-solve
+        that moves only the start, its re-check, a program rebuilt, reuse it."""
         normals = self.normals
         key = (id(target), target.pad, id(normals))  # the entry keeps both objects alive
-        return memo(_SUPPORTS, key, lambda: (target, normals, _support(target, normals)), 8)[2]
+        return memo(_SUPPORTS, key, lambda: (target, normals, target.support(normals)), 8)[2]
 
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
         import cvxpy as cp
@@ -170,10 +173,9 @@ class SampledContainment(Containment):
     def points(self, target: TargetSet) -> np.ndarray:
         return target.outer_vertices
 
-    def _witness_pad(self, target: TargetSet) -> float:
-        # The sampled rows put each vertex in R hull{G s_j}, inside the ellipsoid: the
-        # least-norm witness of each vertex proves it (the pad is in the outer vertices).
-        return 0.0
+    # The sampled rows put each vertex in R hull{G s_j}, inside the ellipsoid: the least-norm
+    # witness of each vertex proves it (the pad is in the outer vertices).
+    pad_in_witness = False
 
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
         import cvxpy as cp
@@ -184,18 +186,9 @@ class SampledContainment(Containment):
         tight = (1.0 - CERTIFICATE_MARGIN) * R
         return combination_rows(final, tight, self.mu, S @ self.G.T, self.vertices)
 
-    def update(self, target: TargetSet) -> None:
-        self.vertices.value = _filled(target.outer_vertices, self.vertices.shape[0])
-
 
 #: :meth:`FacetContainment.support_of`'s answers: (target, normals, support values).
 _SUPPORTS: dict[tuple, tuple[TargetSet, np.ndarray, np.ndarray]] = {}
-
-
-def _support(target: TargetSet, normals: np.ndarray) -> np.ndarray:
-    support = target.support(normals)
-    support.setflags(write=False)
-    return support
 
 
 def combination_rows(

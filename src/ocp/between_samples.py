@@ -161,7 +161,7 @@ class IntervalGrid:
         A: np.ndarray,
         B: np.ndarray,
         dt: float,
-        response: OffsetResponse,
+        response: OffsetResponse | None,
         components: np.ndarray,
         substeps: np.ndarray | int = SUBSTEPS,
     ) -> None:
@@ -295,8 +295,7 @@ def substeps_for(
         v = p.v_max if p.state_bound is None else X[components]
         scale = np.where(np.isin(components, p.dynamics.velocity_indices), v, scale)
     budget = ALLOWANCE * scale
-    key = tuple(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget))
-    key += (float(p.dt),)
+    key = (p.dt, *(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget)))
     return memo(_FEWEST, key, lambda: _fewest_pieces(A, B, p.dt, components, X, W, budget)).copy()
 
 

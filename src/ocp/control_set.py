@@ -185,10 +185,9 @@ def least_norm_map(G: np.ndarray) -> tuple[np.ndarray, float]:
         When ``G`` has rank < d: some direction of the endpoint cannot be moved by the control
         offset, the reachable ellipsoid is flat, and no full-dimensional target fits in it.
     """
-    singular = np.linalg.svd(G, compute_uv=False)
-    d = G.shape[0]
-    if len(singular) < d or singular[-1] <= _RANK_TOLERANCE * max(singular[0], 1e-300):
-        rank = int(np.sum(singular > _RANK_TOLERANCE * max(singular[0], 1e-300)))
+    singular, d = np.linalg.svd(G, compute_uv=False), G.shape[0]
+    rank = int(np.sum(singular > _RANK_TOLERANCE * max(singular[0], 1e-300)))
+    if rank < d:
         raise InvalidInputError(
             f"The control offset moves the final position in only {rank} of {d} directions "
             f"(singular values {np.array2string(singular, precision=3)}): the set it reaches is "

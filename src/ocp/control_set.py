@@ -76,13 +76,21 @@ class OffsetResponse:
         self.start = start
         self._model = (A, B)
         self._spread: np.ndarray | None = None
-        self._powers = step_powers(A, B)
-        if self._powers is None:
-            self.constant = self.steps.sum(axis=1)
+        # Kept by the numbers (read-only): the programs of one model share them.
+        self._powers, self.constant = memo(_RESPONSES, self.key, self._constant)
+
+    def _constant(self) -> tuple[np.ndarray | None, np.ndarray]:
+        """``A^i B`` (time-invariant models; else None) and :attr:`constant`."""
+        powers = step_powers(*self._model)
+        if powers is None:
+            constant = self.steps.sum(axis=1)
         else:
             # Time-invariant: H[k, j] = A^(k-j-1) B, so the sums over j are cumulative sums of
             # the N powers, read at lag k - start: O(N) work where the tensor is O(N^2).
-            self.constant = self._by_lag(np.cumsum(self._powers, axis=0))
+            powers.setflags(write=False)
+            constant = self._by_lag(np.cumsum(powers, axis=0))
+        constant.setflags(write=False)
+        return powers, constant
 
     def _by_lag(self, cumulative: np.ndarray) -> np.ndarray:
         """``out[k] = cumulative[k - start - 1]`` (zero for ``k <= start``), shape (N+1, ...)."""
@@ -185,6 +193,16 @@ def least_norm_map(G: np.ndarray) -> tuple[np.ndarray, float]:
         When ``G`` has rank < d: some direction of the endpoint cannot be moved by the control
         offset, the reachable ellipsoid is flat, and no full-dimensional target fits in it.
     """
+    key = (G.shape, np.ascontiguousarray(G, float).tobytes())
+    return memo(_PSEUDOINVERSES, key, lambda: _pinv(G))
+
+
+#: :meth:`OffsetResponse`'s powers and constant responses, :func:`least_norm_map`'s answers.
+_RESPONSES: dict[tuple, tuple] = {}
+_PSEUDOINVERSES: dict[tuple, tuple] = {}
+
+
+def _pinv(G: np.ndarray) -> tuple[np.ndarray, float]:
     singular, d = np.linalg.svd(G, compute_uv=False), G.shape[0]
     rank = int(np.sum(singular > _RANK_TOLERANCE * max(singular[0], 1e-300)))
     if rank < d:
@@ -194,7 +212,9 @@ def least_norm_map(G: np.ndarray) -> tuple[np.ndarray, float]:
             "flat and cannot contain a full-dimensional target; start the offset earlier "
             "(`offset_start`) or lengthen the horizon."
         )
-    return np.linalg.pinv(G), float(1.0 / singular[-1])
+    pinv = np.linalg.pinv(G)
+    pinv.setflags(write=False)
+    return pinv, float(1.0 / singular[-1])
 
 
 def endpoint_facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

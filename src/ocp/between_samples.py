@@ -296,12 +296,9 @@ def substeps_for(
         scale = np.where(np.isin(components, p.dynamics.velocity_indices), v, scale)
     budget = ALLOWANCE * scale
     key = (p.dt, *(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget)))
-    return memo(_FEWEST, key, lambda: _fewest_pieces(A, B, p.dt, components, X, W, budget)).copy()
-
-
-#: :func:`substeps_for`'s answers, by their inputs' bytes (an online loop rebuilds its
-#: programs with the same model and bounds at every cycle).
-_FEWEST: dict[tuple, np.ndarray] = {}
+    return memo(
+        ("pieces", *key), lambda: _fewest_pieces(A, B, p.dt, components, X, W, budget)
+    ).copy()
 
 
 def _fewest_pieces(
@@ -354,7 +351,7 @@ def interval_grid(problem: object, response: OffsetResponse) -> IntervalGrid | N
         if bending.size:
             Q = substeps_for(p, A, B, bending)
             key = (response.key, A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), tuple(Q))
-            grid = memo(_GRIDS, key, lambda: IntervalGrid(A, B, p.dt, response, bending, Q))
+            grid = memo(("grid", *key), lambda: IntervalGrid(A, B, p.dt, response, bending, Q))
     response._last_grid = (p, grid)
     return grid
 
@@ -368,10 +365,6 @@ def limited_components(problem: object) -> np.ndarray:
         if bound is not None:
             found += list(np.flatnonzero(np.isfinite(bound)))
     return np.unique(np.asarray(found, dtype=int))
-
-
-#: The grids by everything they are made of: programs rebuilt for the same model share one.
-_GRIDS: dict[tuple, IntervalGrid] = {}
 
 
 def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:
@@ -435,11 +428,7 @@ def _flows(A: np.ndarray, B: np.ndarray, dt: float, pieces: int) -> np.ndarray:
         flows.setflags(write=False)
         return flows
 
-    return memo(_FLOWS, (A.tobytes(), B.tobytes(), B.shape, float(dt), int(pieces)), make)
-
-
-#: :func:`_flows`' answers, by their inputs.
-_FLOWS: dict[tuple, np.ndarray] = {}
+    return memo(("flows", A.tobytes(), B.tobytes(), B.shape, float(dt), int(pieces)), make)
 
 
 def _bound(coefficients: np.ndarray, limits: np.ndarray) -> np.ndarray:

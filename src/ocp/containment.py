@@ -140,12 +140,10 @@ class FacetContainment(Containment):
         return len(self.normals)
 
     def support_of(self, target: TargetSet) -> np.ndarray:
-        """``h_Y(a_f)`` per facet, shape (F,), m; kept by the target and its pad (the target's
-        arrays are read-only) and the facets (:func:`endpoint_facets` shares them): a re-solve
-        that moves only the start, its re-check, a program rebuilt, reuse it."""
-        normals = self.normals
-        key = (id(target), target.pad, id(normals))  # the entry keeps both objects alive
-        return memo(_SUPPORTS, key, lambda: (target, normals, target.support(normals)), 8)[2]
+        """``h_Y(a_f)`` per facet, shape (F,), m; kept by the target's vertices and pad and the
+        facets: a re-solve that moves only the start, its re-check, a program rebuilt, reuse it."""
+        key = ("support", target.pad, target.dim, target.vertices.tobytes(), self.normals.tobytes())
+        return memo(key, lambda: target.support(self.normals))
 
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
         import cvxpy as cp
@@ -185,10 +183,6 @@ class SampledContainment(Containment):
         self.mu = cp.Variable((capacity, len(S)), nonneg=True, name="mu")
         tight = (1.0 - CERTIFICATE_MARGIN) * R
         return combination_rows(final, tight, self.mu, S @ self.G.T, self.vertices)
-
-
-#: :meth:`FacetContainment.support_of`'s answers: (target, normals, support values).
-_SUPPORTS: dict[tuple, tuple[TargetSet, np.ndarray, np.ndarray]] = {}
 
 
 def combination_rows(

@@ -77,7 +77,7 @@ class OffsetResponse:
         self._model = (A, B)
         self._spread: np.ndarray | None = None
         # Kept by the numbers (read-only): the programs of one model share them.
-        self._powers, self.constant = memo(_RESPONSES, self.key, self._constant)
+        self._powers, self.constant = memo(("response", *self.key), self._constant)
 
     def _constant(self) -> tuple[np.ndarray | None, np.ndarray]:
         """``A^i B`` (time-invariant models; else None) and :attr:`constant`."""
@@ -194,12 +194,7 @@ def least_norm_map(G: np.ndarray) -> tuple[np.ndarray, float]:
         offset, the reachable ellipsoid is flat, and no full-dimensional target fits in it.
     """
     key = (G.shape, np.ascontiguousarray(G, float).tobytes())
-    return memo(_PSEUDOINVERSES, key, lambda: _pinv(G))
-
-
-#: :meth:`OffsetResponse`'s powers and constant responses, :func:`least_norm_map`'s answers.
-_RESPONSES: dict[tuple, tuple] = {}
-_PSEUDOINVERSES: dict[tuple, tuple] = {}
+    return memo(("pinv", *key), lambda: _pinv(G))
 
 
 def _pinv(G: np.ndarray) -> tuple[np.ndarray, float]:
@@ -237,11 +232,7 @@ def endpoint_facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, 
     offsets : ndarray, shape (F,)
     """
     key = (G.shape, *(np.ascontiguousarray(M, dtype=float).tobytes() for M in (G, directions)))
-    return memo(_FACETS, key, lambda: _facets(G, directions))
-
-
-#: :func:`endpoint_facets`' answers, by their inputs' bytes.
-_FACETS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+    return memo(("facets", *key), lambda: _facets(G, directions))
 
 
 def _facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -261,15 +252,21 @@ def _facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return normals, offsets
 
 
-def memo(cache: dict, key: object, make: Callable[[], object], size: int = 64) -> object:
-    """``cache[key]``, from ``make()`` on a miss (``cache`` emptied first when it holds ``size``
-    entries): for pure functions of numbers keyed by their bytes, which programs rebuilt for the
-    same model, limits and target (an online loop's, a benchmark's) would compute again."""
-    if key not in cache:
-        if len(cache) >= size:
-            cache.clear()
-        cache[key] = make()
-    return cache[key]
+def memo(key: tuple, make: Callable[[], object]) -> object:
+    """``make()``, kept by ``key`` (a tag naming what it is, then the numbers it is made of, as
+    bytes): for pure functions of numbers, which programs rebuilt for the same model, limits and
+    target (an online loop's, a benchmark's) would compute again; their arrays are read-only
+    where shared. At most :data:`_KEEP` entries, all dropped when full."""
+    if key not in _KEPT:
+        if len(_KEPT) >= _KEEP:
+            _KEPT.clear()
+        _KEPT[key] = make()
+    return _KEPT[key]
+
+
+#: What :func:`memo` keeps, and how many entries at most.
+_KEPT: dict[tuple, object] = {}
+_KEEP = 256
 
 
 def check_model(

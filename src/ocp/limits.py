@@ -75,15 +75,13 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
     limits = [None if b is None else b.tobytes() for b in (p.state_upper, p.state_lower)]
     key = (response.key, id(grid), per_radius.tobytes(), p.v_max, *limits)
     key += (tuple(p.dynamics.velocity_indices),)  # the entry keeps the grid alive (its id)
-    table, column, _ = memo(_TABLES, key, lambda: (*_table(p, response, grid, per_radius), grid))
+    table, column, _ = memo(
+        ("limits", *key), lambda: (*_table(p, response, grid, per_radius), grid)
+    )
     if not allow.size:
         return table
     tight = table.bound - np.where(column >= 0, allow[column], 0.0)  # the same for the others
     return dataclasses.replace(table, bound=tight)
-
-
-#: :func:`limit_rows`' tables and the grid column of each row's allowance (-1: none).
-_TABLES: dict[tuple, tuple[LimitRows, np.ndarray, object]] = {}
 
 
 def _table(

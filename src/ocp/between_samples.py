@@ -85,9 +85,8 @@ __all__ = [
     "ALLOWANCE",
     "SUBSTEPS",
     "IntervalGrid",
-    "bending_components",
+    "bending_limits",
     "interval_grid",
-    "limited_components",
     "prior_bounds",
     "substeps_for",
 ]
@@ -104,15 +103,21 @@ UNKNOWN_SUBSTEPS = 4
 ALLOWANCE = 1e-3
 
 
-def bending_components(A: np.ndarray, B: np.ndarray, components: np.ndarray) -> np.ndarray:
-    """The components among ``components`` that are not affine in time within an interval.
+def bending_limits(problem: object, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """State components under a limit of ``problem`` (velocities with ``v_max``, finite state
+    bounds) that are not affine in time within an interval, sorted, shape (C,).
 
     ``l(tau) = e_c.x(t_k + tau)`` has ``l'' = e_c^T A^2 x + e_c^T A B w``: affine in ``tau``
     for every state and control exactly when both rows vanish (then the samples bound it).
     """
-    components = np.asarray(components, dtype=int)
-    curvature = np.hstack([(A @ A)[components], (A @ B)[components]])
-    return components[np.any(curvature != 0.0, axis=1)]
+    p = problem
+    found: list[int] = list(p.dynamics.velocity_indices) if p.v_max is not None else []
+    for bound in (p.state_upper, p.state_lower):
+        if bound is not None:
+            found += list(np.flatnonzero(np.isfinite(bound)))
+    limited = np.unique(np.asarray(found, dtype=int))
+    curvature = np.hstack([(A @ A)[limited], (A @ B)[limited]])
+    return limited[np.any(curvature != 0.0, axis=1)]
 
 
 class IntervalGrid:
@@ -135,8 +140,7 @@ class IntervalGrid:
         ``B`` over ``dt`` (its offsets and first offset step); None: the grid's rows and
         :meth:`prior_curvature` alone (the scan of :func:`substeps_for`).
     components : array_like of int
-        State components under a limit that bend within an interval
-        (:func:`bending_components`).
+        State components under a limit that bend within an interval (:func:`bending_limits`).
     substeps : array_like of int
         ``Q_c`` of the module's derivation, per component (or one for all).
 
@@ -347,24 +351,13 @@ def interval_grid(problem: object, response: OffsetResponse) -> IntervalGrid | N
     grid = None
     if isinstance(p.dynamics, LinearDynamics):
         A, B = p.dynamics.A, p.dynamics.B
-        bending = bending_components(A, B, limited_components(p))
+        bending = bending_limits(p, A, B)
         if bending.size:
             Q = substeps_for(p, A, B, bending)
             key = (response.key, A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), tuple(Q))
             grid = memo(("grid", *key), lambda: IntervalGrid(A, B, p.dt, response, bending, Q))
     response._last_grid = (p, grid)
     return grid
-
-
-def limited_components(problem: object) -> np.ndarray:
-    """State components under a limit of ``problem`` (velocities with ``v_max``, finite state
-    bounds), sorted, shape (C,)."""
-    p = problem
-    found: list[int] = list(p.dynamics.velocity_indices) if p.v_max is not None else []
-    for bound in (p.state_upper, p.state_lower):
-        if bound is not None:
-            found += list(np.flatnonzero(np.isfinite(bound)))
-    return np.unique(np.asarray(found, dtype=int))
 
 
 def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:

@@ -65,8 +65,6 @@ class OffsetResponse:
 
     Attributes
     ----------
-    steps : ndarray, shape (N+1, N, n, m)
-        ``H[k, j]``, zero for ``j < start``.
     constant : ndarray, shape (N+1, n, m)
         ``G_k = sum_j H[k, j]``: the response to one offset held from ``start`` on.
     """

@@ -34,14 +34,11 @@ def dynamics_constraints(
     """``x_{k+1} = A_k x_k + B_k u_k + c_k`` as one vectorised constraint (sparse if varying)."""
     if c is None and np.all(A == A[0]) and np.all(B == B[0]):
         return [x[1:] == x[:-1] @ A[0].T + u @ B[0].T]
-    N = len(A)
-    lhs = cp.vec(x[1:], order="C")
-    rhs = sp.block_diag(list(A), format="csr") @ cp.vec(x[:-1], order="C") + sp.block_diag(
-        list(B), format="csr"
-    ) @ cp.vec(u, order="C")
+    A_all, B_all = (sp.block_diag(list(M), format="csr") for M in (A, B))
+    rhs = A_all @ cp.vec(x[:-1], order="C") + B_all @ cp.vec(u, order="C")
     if c is not None:
-        rhs = rhs + c.reshape(N * A.shape[1])
-    return [lhs == rhs]
+        rhs = rhs + c.reshape(-1)
+    return [cp.vec(x[1:], order="C") == rhs]
 
 
 def trajectory_rows(

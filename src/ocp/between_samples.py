@@ -254,14 +254,19 @@ class IntervalGrid:
         |v^T A| X + |v^T B| W`` (absolute values per entry: the products first, so that
         cancellations within ``v^T A`` count), ``|xdot_nom| <= ||A| X + |B| W|``, and a maximum
         of sums is at most the sum of the maxima. Infinite where ``X`` is unknown: then
-        ``(0, 0)``, and the re-check alone decides.
+        ``(0, 0)``, and the re-check alone decides. Kept by the grid and the bounds.
         """
-        a = self.prior_curvature(state_bound, control_bound)
-        reach = self._reach.max(axis=0) + self.h * self._reach_rho.max(axis=0)  # (Q, C)
-        b = (reach + self._offset_gain.max() * self._drift).max(axis=0)
-        known = np.isfinite(a)
-        a, b = np.where(known, a, 0.0), np.where(known, b, 0.0)
-        return a * self.h**2 / 8.0, b * self.h**2 / 8.0
+
+        def make() -> tuple:
+            a = self.prior_curvature(state_bound, control_bound)
+            reach = self._reach.max(axis=0) + self.h * self._reach_rho.max(axis=0)  # (Q, C)
+            b = (reach + self._offset_gain.max() * self._drift).max(axis=0)
+            known = np.isfinite(a)
+            a, b = np.where(known, a, 0.0), np.where(known, b, 0.0)
+            return self, a * self.h**2 / 8.0, b * self.h**2 / 8.0  # the entry holds the grid
+
+        bounds = (np.asarray(v, float).tobytes() for v in (state_bound, control_bound))
+        return memo(("allowance", id(self), *bounds), make)[1:]
 
     def prior_curvature(self, X: np.ndarray, W: np.ndarray) -> np.ndarray:
         """``a`` of :meth:`prior_allowance`, shape (C,): the part of step 3's ``M`` that does
@@ -340,14 +345,15 @@ def interval_grid(problem: object, response: OffsetResponse) -> IntervalGrid | N
     integrator's velocities) or the model is not linear time-invariant. Kept by everything it
     is made of (``response``'s :attr:`~rgocp.ocp.control_set.OffsetResponse.key`, the model,
     ``dt``, the limited components, their ``Q_c``), so that programs rebuilt for the same model
-    share it; the last problem asked about is kept on ``response`` with its answer: a program
-    and its re-check ask again at every solve.
+    share it; and by the (frozen) problem itself: a program and its re-check ask at every solve.
     """
+    key = ("grid of", id(problem), *response.key)  # the entry holds the problem: its id stays
+    return memo(key, lambda: (problem, _grid_of(problem, response)))[1]
+
+
+def _grid_of(p: object, response: OffsetResponse) -> IntervalGrid | None:
     from ..dynamics import LinearDynamics
 
-    p, last = problem, response.__dict__.get("_last_grid")
-    if last is not None and last[0] is p:  # the same (frozen) problem: the same grid
-        return last[1]
     grid = None
     if isinstance(p.dynamics, LinearDynamics):
         A, B = p.dynamics.A, p.dynamics.B
@@ -356,7 +362,6 @@ def interval_grid(problem: object, response: OffsetResponse) -> IntervalGrid | N
             Q = substeps_for(p, A, B, bending)
             key = (response.key, A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), tuple(Q))
             grid = memo(("grid", *key), lambda: IntervalGrid(A, B, p.dt, response, bending, Q))
-    response._last_grid = (p, grid)
     return grid
 
 

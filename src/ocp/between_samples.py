@@ -55,26 +55,18 @@ for all steps):
 
 Every program (:func:`~rgocp.ocp.limits.limit_rows`) imposes the rows of step 1 at every
 grid point (the samples of a bending component included, after ``t_0``, which is given),
-tightened by an a-priori bound of step 3's ``M`` from the problem's own limits
-(:meth:`IntervalGrid.prior_allowance`): step 4 adds ``M h^2 / 8`` to the largest grid value,
-so a sample row without that allowance would let an answer fail it. The exact re-check
+tightened by an a-priori bound ``(a + b R) h^2 / 8`` of step 4's allowance from the problem's
+own limits (:meth:`IntervalGrid.prior_allowance`; without it an answer on the rows would fail
+step 4), on the fewest pieces ``Q_c`` per component for which ``a h^2 / 8`` costs at most
+:data:`ALLOWANCE` of the limit (:func:`substeps_for`). The exact re-check
 (:func:`~rgocp.ocp.certificate.limit_excess`) evaluates steps 1 to 4 on the answer: an answer
-whose set leaves a limit between samples is not certified, whatever the program imposed. The
-price: the program's rows are tightened by the prior allowance, ``(a + b R) h^2 / 8``, with
-``Q_c`` per component the fewest pieces for which ``a h^2 / 8`` costs at most :data:`ALLOWANCE`
-of its limit (:func:`substeps_for`: 1 for every velocity of HCW with ``n = 0.02``,
-``dt = 1 s``, ``v_max = 0.25``; 4, 7 and 3 for the radial, along-track and cross-track ones at
-``n = 0.05``, ``dt = 3 s``, where one grid of 4, and of 7, for all three stood before), and the
-certified bound exceeds the exact worst case by up to ``M h^2 / 8``. Fewer pieces mean fewer
-rows (a quarter of them at ``n = 0.02``, two thirds at ``n = 0.05``) for the same guarantee;
-the rows left out are not needed for it, as the allowance pays for the chord's error on the
-longer pieces (without it the set escapes between samples, +1e-5 m/s at ``n = 0.02``:
-``tests/test_between_samples.py``). Measured against an independent oracle (that file's
-``worst_velocity``: ``expm`` and the exact worst case over the set at 61 times per interval)
-on six certified HCW answers with ``v_max`` active (``n`` 0.01 to 0.06,
-``dt`` 1 to 5 s, both offset kinds): the certified bound exceeds the truth by 1.6e-5 to
-8.6e-5 of ``v_max`` (2e-6 to 6e-5 with the former grids), and the cost rises by 1e-4 to
-3.6e-4 relative (the allowance of the longer pieces). A red team with its own ``expm`` found
+whose set leaves a limit between samples is not certified, whatever the program imposed.
+Measured against an independent oracle (``tests/test_between_samples.py``'s
+``worst_velocity``: ``expm`` and the exact worst case over the set at 61 times per interval) on
+six certified HCW answers with ``v_max`` active (``n`` 0.01 to 0.06, ``dt`` 1 to 5 s, both
+offset kinds): the certified bound exceeds the truth by 1.6e-5 to 8.6e-5 of ``v_max``, the
+cost rises by 1e-4 to 3.6e-4 relative (the allowance), and without the allowance the set
+escapes between samples (+1e-5 m/s at ``n = 0.02``). A red team with its own ``expm`` found
 1.5e-6 to 5.1e-4 of ``v_max`` on 427 certified and about 285 arbitrary answers, none below.
 """
 
@@ -84,6 +76,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .control_set import memo
+
 if TYPE_CHECKING:
     from .control_set import OffsetResponse
 
@@ -91,9 +85,8 @@ __all__ = [
     "ALLOWANCE",
     "SUBSTEPS",
     "IntervalGrid",
-    "bending_components",
+    "bending_limits",
     "interval_grid",
-    "limited_components",
     "prior_bounds",
     "substeps_for",
 ]
@@ -110,15 +103,21 @@ UNKNOWN_SUBSTEPS = 4
 ALLOWANCE = 1e-3
 
 
-def bending_components(A: np.ndarray, B: np.ndarray, components: np.ndarray) -> np.ndarray:
-    """The components among ``components`` that are not affine in time within an interval.
+def bending_limits(problem: object, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """State components under a limit of ``problem`` (velocities with ``v_max``, finite state
+    bounds) that are not affine in time within an interval, sorted, shape (C,).
 
     ``l(tau) = e_c.x(t_k + tau)`` has ``l'' = e_c^T A^2 x + e_c^T A B w``: affine in ``tau``
     for every state and control exactly when both rows vanish (then the samples bound it).
     """
-    components = np.asarray(components, dtype=int)
-    curvature = np.hstack([(A @ A)[components], (A @ B)[components]])
-    return components[np.any(curvature != 0.0, axis=1)]
+    p = problem
+    found: list[int] = list(p.dynamics.velocity_indices) if p.v_max is not None else []
+    for bound in (p.state_upper, p.state_lower):
+        if bound is not None:
+            found += list(np.flatnonzero(np.isfinite(bound)))
+    limited = np.unique(np.asarray(found, dtype=int))
+    curvature = np.hstack([(A @ A)[limited], (A @ B)[limited]])
+    return limited[np.any(curvature != 0.0, axis=1)]
 
 
 class IntervalGrid:
@@ -136,16 +135,14 @@ class IntervalGrid:
         The continuous-time model ``xdot = A x + B u``.
     dt : float
         Control interval, s.
-    response : OffsetResponse
+    response : OffsetResponse or None
         The control set's step responses ``H[k, j]`` on the exact discretisation of ``A``,
-        ``B`` over ``dt`` (its offsets and first offset step).
+        ``B`` over ``dt`` (its offsets and first offset step); None: the grid's rows and
+        :meth:`prior_curvature` alone (the scan of :func:`substeps_for`).
     components : array_like of int
-        State components under a limit that bend within an interval
-        (:func:`bending_components`).
+        State components under a limit that bend within an interval (:func:`bending_limits`).
     substeps : array_like of int
         ``Q_c`` of the module's derivation, per component (or one for all).
-    flows : dict, optional
-        ``{Q_c: _flows(A, B, dt / Q_c, Q_c)}`` where already computed (:func:`substeps_for`'s).
 
     Attributes
     ----------
@@ -168,14 +165,12 @@ class IntervalGrid:
         A: np.ndarray,
         B: np.ndarray,
         dt: float,
-        response: OffsetResponse,
+        response: OffsetResponse | None,
         components: np.ndarray,
         substeps: np.ndarray | int = SUBSTEPS,
-        flows: dict[int, np.ndarray] | None = None,
     ) -> None:
         self.A, self.B = np.asarray(A, float), np.asarray(B, float)
         n = B.shape[0]
-        N = len(response.constant) - 1
         self.components = np.asarray(components, dtype=int)
         C = len(self.components)
         pieces = np.broadcast_to(np.asarray(substeps, dtype=int), (C,))
@@ -185,20 +180,24 @@ class IntervalGrid:
         E = np.eye(n)[self.components]  # (C, n)
         at = np.zeros((Q, C, len(self.A) + self.B.shape[1]))  # e_c^T exp(block sigma_q)
         at[:, :, :n] = E
-        flows = {} if flows is None else flows
         for pieces_c in np.unique(pieces):
-            if pieces_c not in flows:
-                flows[pieces_c] = _flows(self.A, self.B, dt / pieces_c, pieces_c)
-            mine = pieces == pieces_c
-            at[:pieces_c, mine] = np.einsum("cn,qnl->qcl", E[mine], flows[pieces_c][:, :n])
+            mine, flows = pieces == pieces_c, _flows(self.A, self.B, dt, pieces_c)
+            at[:pieces_c, mine] = np.einsum("cn,qnl->qcl", E[mine], flows[:, :n])
         self.rows, self.cols = at[:, :, :n], at[:, :, n:]
+        # Step 3's r_q = e_c^T A Phi(sigma_q) (= e_c^T Phi A), rho_q = e_c^T A^2 Phi(sigma_q) for
+        # q = 0..Q-1, and the remainder's factor h_c^2 e^{|A| h_c} |kappa_q| / 2, (Q, C).
+        self._r = self.rows @ self.A
+        self._rho = self._r @ self.A
+        kappa = np.linalg.norm(self._rho @ self.A, axis=2)
+        self._drift = 0.5 * self.h**2 * np.exp(np.linalg.norm(self.A, 2) * self.h) * kappa
+        if response is None:
+            return
+        N = len(response.constant) - 1
         own = (np.arange(N) >= response.start).astype(float)[:, None, None, None]
         # Step 1: e_c^T Z_{q,j}, through the state for j < k (the rows above read the response),
         # through Gamma for j = k (the step's own offset, from `start` on).
         self.spread = _set_spread(response, self.rows, own * self.cols)  # (N, Q, C)
         self.end_spread = response.spread()[-1, self.components]
-        # Step 3's pieces: r_q and rho_q for q = 0..Q-1, the remainder's factor, and the D_j.
-        self._r, self._rho, self._drift = _curvature_terms(self.A, self.rows, self.h)
         # The parts of step 3 that do not depend on the answer: per unit R, the reach of the
         # offsets in F(r_q) and F(rho_q) (D_j^T v = v^T A H[k, j] for j < k, B^T v for j = k)
         # and the bound of |xdot| over the set, sum_j |D_j| (per step) or |sum_j D_j| (constant).
@@ -210,10 +209,6 @@ class IntervalGrid:
         else:
             gains = response.per_step_sum(lambda H: np.linalg.norm(self.A @ H, 2, axis=(-2, -1)))
             self._offset_gain = gains[:-1] + np.linalg.norm(self.B, 2) * own[:, 0, 0, 0]
-
-    def nominal(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """The nominal components at the grid points, shape (N, Q, C)."""
-        return np.einsum("qcn,kn->kqc", self.rows, x[:-1]) + np.einsum("qcm,km->kqc", self.cols, u)
 
     def curvature(self, x: np.ndarray, u: np.ndarray, R: float) -> np.ndarray:
         """``M``: a bound of ``|l''|`` over each interval and the whole set, shape (N, C).
@@ -233,9 +228,12 @@ class IntervalGrid:
         """Certified worst of ``l`` and of ``-l`` over each interval and the set, (N, C) each.
 
         ``sample_up`` and ``sample_down`` (N+1, C) are the exact worst cases of ``l`` and
-        ``-l`` at the samples; step 4 of the module's derivation.
+        ``-l`` at the samples; step 4 of the module's derivation, from the nominal components
+        at the grid points (N, Q, C) and step 3's ``M``.
         """
-        nominal = self.nominal(x, u)
+        nominal = np.einsum("qcn,kn->kqc", self.rows, x[:-1]) + np.einsum(
+            "qcm,km->kqc", self.cols, u
+        )
         allowance = self.curvature(x, u, R) * self.h**2 / 8.0
         out = []
         for sign, samples in ((1.0, sample_up), (-1.0, sample_down)):
@@ -256,16 +254,29 @@ class IntervalGrid:
         |v^T A| X + |v^T B| W`` (absolute values per entry: the products first, so that
         cancellations within ``v^T A`` count), ``|xdot_nom| <= ||A| X + |B| W|``, and a maximum
         of sums is at most the sum of the maxima. Infinite where ``X`` is unknown: then
-        ``(0, 0)``, and the re-check alone decides.
+        ``(0, 0)``, and the re-check alone decides. Kept by the grid and the bounds.
         """
-        a = _prior_curvature_a(
-            self.A, self.B, self._r, self._rho, self._drift, self.h, state_bound, control_bound
-        )
-        reach = self._reach.max(axis=0) + self.h * self._reach_rho.max(axis=0)  # (Q, C)
-        b = (reach + self._offset_gain.max() * self._drift).max(axis=0)
-        known = np.isfinite(a)
-        a, b = np.where(known, a, 0.0), np.where(known, b, 0.0)
-        return a * self.h**2 / 8.0, b * self.h**2 / 8.0
+
+        def make() -> tuple:
+            a = self.prior_curvature(state_bound, control_bound)
+            reach = self._reach.max(axis=0) + self.h * self._reach_rho.max(axis=0)  # (Q, C)
+            b = (reach + self._offset_gain.max() * self._drift).max(axis=0)
+            known = np.isfinite(a)
+            a, b = np.where(known, a, 0.0), np.where(known, b, 0.0)
+            return self, a * self.h**2 / 8.0, b * self.h**2 / 8.0  # the entry holds the grid
+
+        bounds = (np.asarray(v, float).tobytes() for v in (state_bound, control_bound))
+        return memo(("allowance", id(self), *bounds), make)[1:]
+
+    def prior_curvature(self, X: np.ndarray, W: np.ndarray) -> np.ndarray:
+        """``a`` of :meth:`prior_allowance`, shape (C,): the part of step 3's ``M`` that does
+        not grow with ``R``, for nominal states within ``X`` and controls within ``W``
+        (infinite where ``X`` is)."""
+        A, B, r, rho = self.A, self.B, self._r, self._rho
+        speed = np.linalg.norm(_bound(A, X) + _bound(B, W))  # of |A| X + |B| W
+        reach = _bound(r @ A, X) + _bound(r @ B, W)
+        reach = reach + self.h * (_bound(rho @ A, X) + _bound(rho @ B, W))
+        return (reach + np.where(self._drift != 0.0, speed, 0.0) * self._drift).max(axis=0)
 
 
 def substeps_for(
@@ -273,23 +284,18 @@ def substeps_for(
     A: np.ndarray,
     B: np.ndarray,
     components: np.ndarray,
-    flows: dict[int, np.ndarray] | None = None,
 ) -> np.ndarray:
-    """The fewest grid pieces ``Q_c`` (1 to 32) per component, shape (C,), for which the part
-    of the program's prior allowance that does not grow with ``R``, ``a_c h^2 / 8``
-    (:meth:`IntervalGrid.prior_allowance`, ``h = dt / Q_c``), stays within :data:`ALLOWANCE` of
-    the component's limit (``v_max``, or 1 for a state bound): a slow model needs few rows, a
-    fast one more, and a component that bends little (HCW's cross-track velocity, ``n^2 v_z``)
-    fewer than one that bends much (the along-track one, ``2 n u_x``). Where the states have
-    no a-priori bound, :data:`UNKNOWN_SUBSTEPS`. The flows of the grids it tried are left in
-    ``flows`` (``{Q: _flows(...)}``), for the grid to reuse.
+    """The fewest grid pieces ``Q_c`` (1 to :data:`SUBSTEPS`) per component, shape (C,), for
+    which ``a_c h^2 / 8`` (:meth:`IntervalGrid.prior_allowance`, ``h = dt / Q_c``) stays within
+    :data:`ALLOWANCE` of the component's limit (``v_max``, or 1 for a state bound); where the
+    states have no a-priori bound, :data:`UNKNOWN_SUBSTEPS`. Measured: 1 for every velocity of
+    HCW at ``n = 0.02``, ``dt = 1 s``, ``v_max = 0.25``; 4, 7 and 3 for the radial, along-track
+    and cross-track ones at ``n = 0.05``, ``dt = 3 s``, ``v_max = 0.3``.
 
     Each component takes its own ``Q_c``: steps 1 to 4 of the module's derivation bound one
-    component from its own rows and its own ``M``, so nothing ties the components to one grid.
-    ``Q_c = 1`` is the interval's chord (the grid is the sample ``t_k`` alone, the end row
-    ``t_{k+1}``): step 2 holds for any ``Q >= 1``. The re-check's bound then exceeds the exact
-    worst case by up to ``M dt^2 / 8`` (the program's prior allowance pays for it, within
-    :data:`ALLOWANCE` of the limit), a looser certificate for fewer rows."""
+    component from its own rows and its own ``M``. ``Q_c = 1`` is the interval's chord (the
+    grid is the sample ``t_k`` alone): step 2 holds for any ``Q >= 1``, the certified bound
+    exceeding the exact worst case by up to ``M dt^2 / 8``, which the allowance pays for."""
     p = problem
     X, W = prior_bounds(p)
     components = np.asarray(components, dtype=int)
@@ -298,25 +304,10 @@ def substeps_for(
         v = p.v_max if p.state_bound is None else X[components]
         scale = np.where(np.isin(components, p.dynamics.velocity_indices), v, scale)
     budget = ALLOWANCE * scale
-    key = tuple(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget))
-    key += (float(p.dt),)
-    flows = {} if flows is None else flows
-    if key not in _FEWEST:  # a pure function of the numbers: kept for the next build
-        if len(_FEWEST) >= 64:
-            _FEWEST.clear()
-        Q = _fewest_pieces(A, B, p.dt, components, X, W, budget, flows)
-        kept = {int(q): flows[q] for q in np.unique(Q) if q in flows}
-        for flow in kept.values():
-            flow.setflags(write=False)  # shared by the grids built from the cache
-        _FEWEST[key] = (Q, kept)
-    Q, kept = _FEWEST[key]
-    flows.update(kept)
-    return Q.copy()
-
-
-#: :func:`substeps_for`'s answers and the flows of their grids, by their inputs' bytes (an
-#: online loop rebuilds its programs with the same model and bounds at every cycle).
-_FEWEST: dict[tuple, tuple[np.ndarray, dict[int, np.ndarray]]] = {}
+    key = (p.dt, *(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget)))
+    return memo(
+        ("pieces", *key), lambda: _fewest_pieces(A, B, p.dt, components, X, W, budget)
+    ).copy()
 
 
 def _fewest_pieces(
@@ -327,11 +318,9 @@ def _fewest_pieces(
     X: np.ndarray,
     W: np.ndarray,
     budget: np.ndarray,
-    flows: dict[int, np.ndarray],
 ) -> np.ndarray:
     """:func:`substeps_for`'s scan: the fewest pieces with ``a_c h^2 / 8 <= budget_c``."""
-    n, norm_A = len(A), np.linalg.norm(A, 2)
-    E = np.eye(n)[components]
+    E = np.eye(len(A))[components]
     # Every grid has sigma_0 = 0, where a's term is at least |e_c^T A A| X + |e_c^T A B| W (its
     # other terms are >= 0), whatever Q: so Q_c >= dt sqrt(that / (8 budget)), where to start.
     with np.errstate(invalid="ignore"):
@@ -341,62 +330,39 @@ def _fewest_pieces(
     start = np.clip(np.nan_to_num(start, posinf=SUBSTEPS), 1, SUBSTEPS).astype(int)
     while np.any(Q == 0):
         pieces = int(start[Q == 0].min())
-        h = dt / pieces
-        if pieces not in flows:
-            flows[pieces] = _flows(A, B, h, pieces)
-        rows = np.einsum("cn,qnl->qcl", E, flows[pieces][:, :n, :n])
-        r, rho, drift = _curvature_terms(A, rows, np.full(len(components), h), norm_A)
+        grid = IntervalGrid(A, B, dt, None, components, pieces)
         tried = (Q == 0) & (start <= pieces)
-        fits = tried & (_prior_curvature_a(A, B, r, rho, drift, h, X, W) * h**2 / 8.0 <= budget)
+        fits = tried & (grid.prior_curvature(X, W) * grid.h**2 / 8.0 <= budget)
         Q[fits | (tried & (pieces == SUBSTEPS))] = pieces
         start[tried] = pieces + 1
     return Q
 
 
-def limited_components(problem: object) -> np.ndarray:
-    """State components under a limit of ``problem`` (velocities with ``v_max``, finite state
-    bounds), sorted, shape (C,)."""
-    p = problem
-    found: list[int] = list(p.dynamics.velocity_indices) if p.v_max is not None else []
-    for bound in (p.state_upper, p.state_lower):
-        if bound is not None:
-            found += list(np.flatnonzero(np.isfinite(bound)))
-    return np.unique(np.asarray(found, dtype=int))
-
-
-def interval_grid(problem: object, response: object) -> IntervalGrid | None:
+def interval_grid(problem: object, response: OffsetResponse) -> IntervalGrid | None:
     """The :class:`IntervalGrid` of ``problem``'s limited components that bend, or None.
 
     None where every limited component is affine in time within an interval (the double
-    integrator's velocities) or the model is not linear time-invariant. Kept on ``response``
-    (an :class:`~rgocp.ocp.control_set.OffsetResponse`), keyed by everything it depends on
-    besides the response (the model, ``dt``, the limited components, their ``Q_c``): a
-    response shared by problems with other limits gets their own grid. The last problem asked
-    about is kept with its answer: a program and its re-check ask again at every solve.
+    integrator's velocities) or the model is not linear time-invariant. Kept by everything it
+    is made of (``response``'s :attr:`~rgocp.ocp.control_set.OffsetResponse.key`, the model,
+    ``dt``, the limited components, their ``Q_c``), so that programs rebuilt for the same model
+    share it; and by the (frozen) problem itself: a program and its re-check ask at every solve.
     """
-    last = response.__dict__.get("_last_grid")
-    if last is not None and last[0] is problem:  # the same (frozen) problem: the same grid
-        return last[1]
-    response._last_grid = (problem, _grid_of(problem, response))
-    return response._last_grid[1]
+    key = ("grid of", id(problem), *response.key)  # the entry holds the problem: its id stays
+    return memo(key, lambda: (problem, _grid_of(problem, response)))[1]
 
 
-def _grid_of(p: object, response: object) -> IntervalGrid | None:
+def _grid_of(p: object, response: OffsetResponse) -> IntervalGrid | None:
     from ..dynamics import LinearDynamics
 
-    if not isinstance(p.dynamics, LinearDynamics):
-        return None
-    A, B = p.dynamics.A, p.dynamics.B
-    bending = bending_components(A, B, limited_components(p))
-    if not bending.size:
-        return None
-    flows: dict[int, np.ndarray] = {}
-    Q = substeps_for(p, A, B, bending, flows)
-    key = (A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), tuple(Q))
-    grids = response.__dict__.setdefault("_interval_grids", {})
-    if key not in grids:
-        grids[key] = IntervalGrid(A, B, p.dt, response, bending, Q, flows)
-    return grids[key]
+    grid = None
+    if isinstance(p.dynamics, LinearDynamics):
+        A, B = p.dynamics.A, p.dynamics.B
+        bending = bending_limits(p, A, B)
+        if bending.size:
+            Q = substeps_for(p, A, B, bending)
+            key = (response.key, A.tobytes(), B.tobytes(), float(p.dt), tuple(bending), tuple(Q))
+            grid = memo(("grid", *key), lambda: IntervalGrid(A, B, p.dt, response, bending, Q))
+    return grid
 
 
 def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:
@@ -441,52 +407,26 @@ def _set_spread(response: OffsetResponse, rows: np.ndarray, direct: np.ndarray) 
     return through[:-1] + np.linalg.norm(direct, axis=3)
 
 
-def _flows(A: np.ndarray, B: np.ndarray, h: float, pieces: int) -> np.ndarray:
-    """``exp([[A, B], [0, 0]] q h)`` for ``q = 0..pieces-1``, shape (Q, n+m, n+m): ``Phi`` and
-    ``Gamma`` at the grid points, from one ``expm`` (``exp(M q h) = exp(M h)^q``)."""
+def _flows(A: np.ndarray, B: np.ndarray, dt: float, pieces: int) -> np.ndarray:
+    """``exp([[A, B], [0, 0]] q h)`` for ``q = 0..pieces-1``, ``h = dt / pieces``, shape (Q,
+    n+m, n+m): ``Phi`` and ``Gamma`` at the grid points, from one ``expm`` (``exp(M q h) =
+    exp(M h)^q``). Kept by its inputs, read-only: the scan of :func:`substeps_for` and the
+    grids ask for the same ones."""
     from scipy.linalg import expm
 
-    n, m = B.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = A, B
-    step = expm(block * h)
-    flows = [np.eye(n + m)]
-    for _ in range(pieces - 1):
-        flows.append(flows[-1] @ step)
-    return np.array(flows)
+    def make() -> np.ndarray:
+        n, m = B.shape
+        block = np.zeros((n + m, n + m))
+        block[:n, :n], block[:n, n:] = A, B
+        step = expm(block * (dt / pieces))
+        flows = [np.eye(n + m)]
+        for _ in range(pieces - 1):
+            flows.append(flows[-1] @ step)
+        flows = np.array(flows)
+        flows.setflags(write=False)
+        return flows
 
-
-def _curvature_terms(
-    A: np.ndarray, rows: np.ndarray, h: np.ndarray, norm_A: float | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Step 3's ``r_q`` and ``rho_q`` as rows, (Q, C, n) each (``e_c^T A Phi(sigma_q)`` and
-    ``e_c^T A^2 Phi(sigma_q)``), and the remainder's factor ``h_c^2 e^{|A| h_c} |kappa_q| / 2``,
-    (Q, C), from the rows ``e_c^T Phi(sigma_q)`` (Q, C, n), the piece lengths ``h`` (C,) and
-    ``|A|`` (computed where not given)."""
-    norm_A = np.linalg.norm(A, 2) if norm_A is None else norm_A
-    r = rows @ A  # e_c^T Phi A = e_c^T A Phi
-    rho = r @ A
-    kappa = np.linalg.norm(rho @ A, axis=2)
-    return r, rho, 0.5 * h**2 * np.exp(norm_A * h) * kappa
-
-
-def _prior_curvature_a(
-    A: np.ndarray,
-    B: np.ndarray,
-    r: np.ndarray,
-    rho: np.ndarray,
-    drift: np.ndarray,
-    h: float | np.ndarray,
-    X: np.ndarray,
-    W: np.ndarray,
-) -> np.ndarray:
-    """``a`` of :meth:`IntervalGrid.prior_allowance`, shape (C,): the part of step 3's ``M``
-    that does not grow with ``R``, for nominal states within ``X`` and controls within ``W``
-    (infinite where ``X`` is)."""
-
-    speed = np.linalg.norm(_bound(A, X) + _bound(B, W))  # of |A| X + |B| W
-    reach = _bound(r @ A, X) + _bound(r @ B, W) + h * (_bound(rho @ A, X) + _bound(rho @ B, W))
-    return (reach + np.where(drift != 0.0, speed, 0.0) * drift).max(axis=0)
+    return memo(("flows", A.tobytes(), B.tobytes(), B.shape, float(dt), int(pieces)), make)
 
 
 def _bound(coefficients: np.ndarray, limits: np.ndarray) -> np.ndarray:

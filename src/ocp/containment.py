@@ -1,13 +1,16 @@
 r"""The target's containment in the set the controls reach: three forms, for linear dynamics.
 
-With ``G`` the position rows of the constant-offset response at ``T_f`` (d, m), the endpoints of
-the constant offsets are ``x_nom(T) + R G s``, ``|s| <= 1`` (:mod:`rgocp.ocp.control_set`), and
-the target set is ``Y = hull{p_i} ⊕ B(eps)`` (:class:`~rgocp.geometry.TargetSet`).
+Containment uses constant offsets whatever ``offsets`` (a constant offset is one of the per-step
+choices): with ``G`` the position rows of the constant-offset response at ``T`` (d, m,
+:meth:`~rgocp.ocp.control_set.OffsetResponse.endpoint`), the endpoints are ``x_nom(T) + R G s``,
+``|s| <= 1``, and the target set is ``Y = hull{p_i} ⊕ B(eps)`` (:class:`~rgocp.geometry.TargetSet`).
 
-- :class:`ExactContainment`: the endpoints fill the ellipsoid ``{|G^+ (y - x_nom(T))| <= R}``;
-  ``Y`` lies in it if ``|G^+ (p_i - x_nom(T))| + eps |G^+|_2 <= R`` for every hull vertex
-  ``p_i`` (a second-order cone row each; exact for ``G = g Q``, ``Q`` orthogonal, as for the
-  double integrator; conservative by at most the eccentricity of ``G`` in the pad term).
+- :class:`ExactContainment`: when ``G`` has full row rank (``G G^+ = I``; ``G^+ z`` is the
+  least-norm offset reaching ``z``) the endpoints fill the ellipsoid ``{y : |G^+ (y -
+  x_nom(T))| <= R}``, so ``Y`` lies in it if ``|G^+ (p_i - x_nom(T))| + eps |G^+|_2 <= R`` for
+  every hull vertex ``p_i``, the offset ``s = G^+ (y - x_nom(T)) / R`` reaching each point
+  ``y`` of ``Y`` (a second-order cone row each; exact for ``G = g Q``, ``Q`` orthogonal, as
+  for the double integrator; conservative by at most the eccentricity of ``G`` in the pad term).
 - :class:`FacetContainment`: the sampled endpoints' polytope ``hull{G s_j}`` (inner to the
   ellipsoid) with facets ``a_f.z <= b_f``; ``Y ⊂ x_nom(T) + R hull{G s_j}`` iff
   ``h_Y(a_f) <= a_f.x_nom(T) + R b_f`` (support functions; a linear row per facet, so the
@@ -30,7 +33,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from ..geometry import TargetSet
-from .control_set import endpoint_facets, least_norm_map
+from .control_set import endpoint_facets, least_norm_map, memo
 
 if TYPE_CHECKING:  # cvxpy loads on use: the QP and conic paths never need it
     import cvxpy as cp
@@ -64,6 +67,8 @@ class Containment:
     name: ClassVar[str]
     #: What the form calls one of :meth:`points`, in words.
     point_word: ClassVar[str] = "target point"
+    #: Whether the witnesses must cover the target's pad around each of :meth:`points` too.
+    pad_in_witness: ClassVar[bool] = True
 
     def __init__(self, problem: object, G: np.ndarray) -> None:
         self.problem = problem
@@ -90,15 +95,14 @@ class Containment:
             spread = np.abs(self.points(target) - final).max(initial=0.0) + target.pad
             return float(spread), "R_delta is 0 but the target is not the nominal endpoint"
         s = self.witnesses(target, final, R)
-        norms = np.linalg.norm(s, axis=1) + self._witness_pad(target) * self.pinv_norm / R
-        worst = int(np.argmax(norms))
-        return float(
-            norms[worst] - 1.0
-        ), f"{self.point_word} {worst} needs |s| = {norms[worst]:.9f}"
+        pad = target.pad if self.pad_in_witness else 0.0
+        norms = np.linalg.norm(s, axis=1) + pad * self.pinv_norm / R
+        i = int(np.argmax(norms))
+        return float(norms[i] - 1.0), f"{self.point_word} {i} needs |s| = {norms[i]:.9f}"
 
-    def _witness_pad(self, target: TargetSet) -> float:
-        """The pad around each of :meth:`points` that the witnesses must cover too, m."""
-        return target.pad
+    def update(self, target: TargetSet) -> None:
+        """Write ``target``'s :meth:`points` into the rows' Parameter (:meth:`cvxpy_rows`)."""
+        self.vertices.value = _filled(self.points(target), self.vertices.shape[0])
 
 
 class ExactContainment(Containment):
@@ -119,7 +123,7 @@ class ExactContainment(Containment):
         ]
 
     def update(self, target: TargetSet) -> None:
-        self.vertices.value = _filled(target.vertices, self.vertices.shape[0])
+        super().update(target)
         self.pad.value = target.pad
 
 
@@ -131,17 +135,15 @@ class FacetContainment(Containment):
     def __init__(self, problem: object, G: np.ndarray) -> None:
         super().__init__(problem, G)
         self.normals, self.offsets = endpoint_facets(G, problem.directions)
-        self._last: tuple[TargetSet, float, np.ndarray] | None = None
 
     def capacity_needed(self, target: TargetSet) -> int:
         return len(self.normals)
 
     def support_of(self, target: TargetSet) -> np.ndarray:
-        """``h_Y(a_f)`` per facet, shape (F,), m; kept for the last target and pad (its arrays
-        are read-only): a re-solve that moves only the start, and its re-check, reuse it."""
-        if self._last is None or self._last[0] is not target or self._last[1] != target.pad:
-            self._last = (target, target.pad, target.support(self.normals))
-        return self._last[2]
+        """``h_Y(a_f)`` per facet, shape (F,), m; kept by the target's vertices and pad and the
+        facets: a re-solve that moves only the start, its re-check, a program rebuilt, reuse it."""
+        key = ("support", target.pad, target.dim, target.vertices.tobytes(), self.normals.tobytes())
+        return memo(key, lambda: target.support(self.normals))
 
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
         import cvxpy as cp
@@ -156,10 +158,8 @@ class FacetContainment(Containment):
 
     def check(self, target: TargetSet, final: np.ndarray, R: float) -> tuple[float, str]:
         gap = self.support_of(target) - self.normals @ final - R * self.offsets
-        worst = int(np.argmax(gap))
-        return float(
-            gap[worst]
-        ), f"facet {worst} of the sampled endpoints is short by {gap[worst]:.3g} m"
+        i = int(np.argmax(gap))
+        return float(gap[i]), f"facet {i} of the sampled endpoints is short by {gap[i]:.3g} m"
 
 
 class SampledContainment(Containment):
@@ -171,27 +171,29 @@ class SampledContainment(Containment):
     def points(self, target: TargetSet) -> np.ndarray:
         return target.outer_vertices
 
-    def _witness_pad(self, target: TargetSet) -> float:
-        # The sampled rows put each vertex in R hull{G s_j}, inside the ellipsoid: the
-        # least-norm witness of each vertex proves it (the pad is in the outer vertices).
-        return 0.0
+    # The sampled rows put each vertex in R hull{G s_j}, inside the ellipsoid: the least-norm
+    # witness of each vertex proves it (the pad is in the outer vertices).
+    pad_in_witness = False
 
     def cvxpy_rows(self, final: cp.Expression, R: cp.Expression, capacity: int) -> list:
         import cvxpy as cp
 
-        d = self.G.shape[0]
-        M = len(self.problem.directions)
-        self.vertices = cp.Parameter((capacity, d), name="target_vertices")
-        self.mu = cp.Variable((capacity, M), nonneg=True, name="mu")
-        reach = self.problem.directions @ self.G.T  # (M, d): endpoint offset per direction
-        return [
-            cp.sum(self.mu, axis=1) == (1.0 - CERTIFICATE_MARGIN) * R,
-            self.vertices
-            == np.ones((capacity, 1)) @ cp.reshape(final, (1, d), order="C") + self.mu @ reach,
-        ]
+        S = self.problem.directions
+        self.vertices = cp.Parameter((capacity, self.G.shape[0]), name="target_vertices")
+        self.mu = cp.Variable((capacity, len(S)), nonneg=True, name="mu")
+        tight = (1.0 - CERTIFICATE_MARGIN) * R
+        return combination_rows(final, tight, self.mu, S @ self.G.T, self.vertices)
 
-    def update(self, target: TargetSet) -> None:
-        self.vertices.value = _filled(target.outer_vertices, self.vertices.shape[0])
+
+def combination_rows(
+    final: cp.Expression, total: cp.Expression, mu: cp.Variable, reach: np.ndarray, vertices
+) -> list:
+    """The paper's ``v_i = x_N + sum_j mu_ij G s_j``, ``sum_j mu_ij = total`` (``mu = R Lambda``)
+    for the vertices ``v_i`` (V, d), ``reach = S G^T`` (M, d) the endpoint offset per direction."""
+    import cvxpy as cp
+
+    stacked = np.ones((vertices.shape[0], 1)) @ cp.reshape(final, (1, reach.shape[1]), order="C")
+    return [cp.sum(mu, axis=1) == total, vertices == stacked + mu @ reach]
 
 
 _FORMS = {form.name: form for form in (ExactContainment, FacetContainment, SampledContainment)}

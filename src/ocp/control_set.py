@@ -20,13 +20,7 @@ The per-step worst case is never smaller (triangle inequality); the two coincide
 responses are positive multiples of the identity. With HCW they differ, and a constant-offset
 bound would not hold for per-step controls.
 
-Containment uses constant offsets in both cases (a constant offset is one of the per-step
-choices): the endpoints ``x_nom(T) + R G s``, ``|s| <= 1``, ``G`` the position rows of
-``sum_j H[N, j]``, fill the ellipsoid ``{y : |G^+ (y - x_nom(T))| <= R}`` exactly when ``G`` has
-full row rank (``G G^+ = I``; ``G^+ z`` is the least-norm offset reaching ``z``). So a target
-point ``p`` padded by ``eps`` is reached iff (sufficient; exact when ``G`` is a multiple of an
-orthogonal matrix) ``|G^+ (p - x_nom(T))| + eps |G^+|_2 <= R``, with the witness offset
-``s = G^+ (y - x_nom(T)) / R`` for every point ``y`` of the padded set.
+The containment of the target in the endpoints' set is :mod:`~rgocp.ocp.containment`'s.
 """
 
 from __future__ import annotations
@@ -47,6 +41,7 @@ __all__ = [
     "discrete_model",
     "endpoint_facets",
     "least_norm_map",
+    "memo",
 ]
 
 #: How the control offset may vary over the horizon.
@@ -70,8 +65,6 @@ class OffsetResponse:
 
     Attributes
     ----------
-    steps : ndarray, shape (N+1, N, n, m)
-        ``H[k, j]``, zero for ``j < start``.
     constant : ndarray, shape (N+1, n, m)
         ``G_k = sum_j H[k, j]``: the response to one offset held from ``start`` on.
     """
@@ -81,18 +74,33 @@ class OffsetResponse:
         self.start = start
         self._model = (A, B)
         self._spread: np.ndarray | None = None
-        self._powers = step_powers(A, B)
-        if self._powers is None:
-            self.constant = self.steps.sum(axis=1)
+        # Kept by the numbers (read-only): the programs of one model share them.
+        self._powers, self.constant = memo(("response", *self.key), self._constant)
+
+    def _constant(self) -> tuple[np.ndarray | None, np.ndarray]:
+        """``A^i B`` (time-invariant models; else None) and :attr:`constant`."""
+        powers = step_powers(*self._model)
+        if powers is None:
+            constant = self.steps.sum(axis=1)
         else:
             # Time-invariant: H[k, j] = A^(k-j-1) B, so the sums over j are cumulative sums of
             # the N powers, read at lag k - start: O(N) work where the tensor is O(N^2).
-            self.constant = self._by_lag(np.cumsum(self._powers, axis=0))
+            powers.setflags(write=False)
+            constant = self._by_lag(np.cumsum(powers, axis=0))
+        constant.setflags(write=False)
+        return powers, constant
 
     def _by_lag(self, cumulative: np.ndarray) -> np.ndarray:
         """``out[k] = cumulative[k - start - 1]`` (zero for ``k <= start``), shape (N+1, ...)."""
         padded = np.concatenate([np.zeros_like(cumulative[:1]), cumulative])
         return padded[np.clip(np.arange(len(cumulative) + 1) - self.start, 0, None)]
+
+    @functools.cached_property
+    def key(self) -> tuple:
+        """The numbers the response is made of (the model, ``offsets``, ``start``), hashable: the
+        key of what is built from it alone, shared by the programs of the same model."""
+        A, B = (np.ascontiguousarray(M) for M in self._model)
+        return (A.shape, B.shape, A.tobytes(), B.tobytes(), self.offsets, self.start)
 
     @functools.cached_property
     def steps(self) -> np.ndarray:
@@ -113,11 +121,8 @@ class OffsetResponse:
             # The program and the re-check both ask; at N = 300 one evaluation is 10 ms.
             if self.offsets == "constant":
                 spread = np.linalg.norm(self.constant, axis=2)
-            elif self._powers is not None:
-                spread = self._by_lag(np.cumsum(np.linalg.norm(self._powers, axis=2), axis=0))
-            else:
-                # einsum sums the squares without a temporary of the tensor's size.
-                spread = np.sqrt(np.einsum("kjnm,kjnm->kjn", self.steps, self.steps)).sum(axis=1)
+            else:  # einsum sums the squares without a temporary of the tensor's size
+                spread = self.per_step_sum(lambda H: np.sqrt(np.einsum("...nm,...nm->...n", H, H)))
             spread.flags.writeable = False
             self._spread = spread
         return self._spread
@@ -134,47 +139,32 @@ class OffsetResponse:
         return norms(self.steps).sum(axis=1)
 
     def interval_spread(self, normal: np.ndarray, positions: np.ndarray) -> np.ndarray:
-        """Largest deviation of ``normal . (x_k + x_{k+1}) / 2`` (positions), per unit ``R``.
-
-        Parameters
-        ----------
-        normal : ndarray, shape (d,)
-        positions : ndarray, shape (d,)
-            Indices of the position states.
-
-        Returns
-        -------
-        ndarray, shape (N,)
-        """
-        if self.offsets == "constant":
-            mid = 0.5 * (self.constant[:-1] + self.constant[1:])[:, positions]  # (N, d, m)
-            return np.linalg.norm(np.einsum("kdm,d->km", mid, normal), axis=1)
-        mid = 0.5 * (self.steps[:-1] + self.steps[1:])[:, :, positions]  # (N, N, d, m)
-        return np.linalg.norm(np.einsum("kjdm,d->kjm", mid, normal), axis=2).sum(axis=1)
+        """Largest deviation of ``normal . (x_k + x_{k+1}) / 2`` (the positions ``positions``,
+        ``normal`` (d,)), per unit ``R``, shape (N,)."""
+        mid = np.einsum("...dm,d->...m", self._interval(positions, 1.0), normal)
+        return self._over_offsets(np.linalg.norm(mid, axis=-1))
 
     def interval_chord_spread(self, normal: np.ndarray, positions: np.ndarray) -> np.ndarray:
         """Largest change of the half chord ``(x_{k+1} - x_k) / 2`` across ``normal``, per unit R.
 
-        The part of the half chord orthogonal to the unit ``normal`` moves, for offsets of norm
-        at most one, by at most ``sum_j ||(I - n n^T) (H[k+1, j] - H[k, j]) / 2||_2`` (per step,
-        one offset per step) or ``||(I - n n^T) (G_{k+1} - G_k) / 2||_2`` (constant).
-
-        Parameters
-        ----------
-        normal : ndarray, shape (d,)
-        positions : ndarray, shape (d,)
-
-        Returns
-        -------
-        ndarray, shape (N,)
+        The part of the half chord orthogonal to the unit ``normal`` (d,) moves, for offsets of
+        norm at most one, by at most ``sum_j ||(I - n n^T) (H[k+1, j] - H[k, j]) / 2||_2`` (per
+        step, one offset per step) or ``||(I - n n^T) (G_{k+1} - G_k) / 2||_2`` (constant),
+        shape (N,).
         """
         across = np.eye(len(normal)) - np.outer(normal, normal)
-        if self.offsets == "constant":
-            half = 0.5 * (self.constant[1:] - self.constant[:-1])[:, positions]  # (N, d, m)
-            return np.linalg.norm(np.einsum("ed,kdm->kem", across, half), ord=2, axis=(1, 2))
-        half = 0.5 * (self.steps[1:] - self.steps[:-1])[:, :, positions]  # (N, N, d, m)
-        moved = np.einsum("ed,kjdm->kjem", across, half)
-        return np.linalg.norm(moved, ord=2, axis=(2, 3)).sum(axis=1)
+        moved = np.einsum("ed,...dm->...em", across, self._interval(positions, -1.0))
+        return self._over_offsets(np.linalg.norm(moved, ord=2, axis=(-2, -1)))
+
+    def _interval(self, positions: np.ndarray, sign: float) -> np.ndarray:
+        """The positions' rows of the response of ``(x_{k+1} + sign x_k) / 2``: to the one
+        offset (N, d, m) or to each ``s_j`` (N, N, d, m, per step)."""
+        H = self.constant if self.offsets == "constant" else self.steps
+        return 0.5 * (H[1:] + sign * H[:-1])[..., positions, :]
+
+    def _over_offsets(self, norms: np.ndarray) -> np.ndarray:
+        """Per-step norms (N, N) summed over the offsets ``s_j``; the one offset's (N,) as are."""
+        return norms if self.offsets == "constant" else norms.sum(axis=1)
 
     def endpoint(self, positions: np.ndarray) -> np.ndarray:
         """``G``: the position rows of the constant-offset response at ``T``, shape (d, m)."""
@@ -201,17 +191,23 @@ def least_norm_map(G: np.ndarray) -> tuple[np.ndarray, float]:
         When ``G`` has rank < d: some direction of the endpoint cannot be moved by the control
         offset, the reachable ellipsoid is flat, and no full-dimensional target fits in it.
     """
-    singular = np.linalg.svd(G, compute_uv=False)
-    d = G.shape[0]
-    if len(singular) < d or singular[-1] <= _RANK_TOLERANCE * max(singular[0], 1e-300):
-        rank = int(np.sum(singular > _RANK_TOLERANCE * max(singular[0], 1e-300)))
+    key = (G.shape, np.ascontiguousarray(G, float).tobytes())
+    return memo(("pinv", *key), lambda: _pinv(G))
+
+
+def _pinv(G: np.ndarray) -> tuple[np.ndarray, float]:
+    singular, d = np.linalg.svd(G, compute_uv=False), G.shape[0]
+    rank = int(np.sum(singular > _RANK_TOLERANCE * max(singular[0], 1e-300)))
+    if rank < d:
         raise InvalidInputError(
             f"The control offset moves the final position in only {rank} of {d} directions "
             f"(singular values {np.array2string(singular, precision=3)}): the set it reaches is "
             "flat and cannot contain a full-dimensional target; start the offset earlier "
             "(`offset_start`) or lengthen the horizon."
         )
-    return np.linalg.pinv(G), float(1.0 / singular[-1])
+    pinv = np.linalg.pinv(G)
+    pinv.setflags(write=False)
+    return pinv, float(1.0 / singular[-1])
 
 
 def endpoint_facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -219,7 +215,8 @@ def endpoint_facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, 
 
     ``Y ⊂ x_nom(T) + R hull{G s_j}`` iff ``h_Y(a_f) <= a_f.x_nom(T) + R b_f`` for every facet:
     the linear twin of the paper's convex-combination containment (same optimum, one row per
-    facet whatever the size of ``Y``).
+    facet whatever the size of ``Y``). Kept by the bytes of ``G`` and ``directions`` (read-only
+    arrays): every program of the same model and directions has the same hull.
 
     Parameters
     ----------
@@ -232,6 +229,11 @@ def endpoint_facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, 
     normals : ndarray, shape (F, d)
     offsets : ndarray, shape (F,)
     """
+    key = (G.shape, *(np.ascontiguousarray(M, dtype=float).tobytes() for M in (G, directions)))
+    return memo(("facets", *key), lambda: _facets(G, directions))
+
+
+def _facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     points = directions @ G.T
     try:
         hull = ConvexHull(points)
@@ -242,7 +244,27 @@ def endpoint_facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, 
         ) from exc
     equations = np.unique(np.round(hull.equations, 12), axis=0)
     norms = np.linalg.norm(equations[:, :-1], axis=1)
-    return equations[:, :-1] / norms[:, None], -equations[:, -1] / norms
+    normals, offsets = equations[:, :-1] / norms[:, None], -equations[:, -1] / norms
+    normals.setflags(write=False)
+    offsets.setflags(write=False)
+    return normals, offsets
+
+
+def memo(key: tuple, make: Callable[[], object]) -> object:
+    """``make()``, kept by ``key`` (a tag naming what it is, then the numbers it is made of, as
+    bytes): for pure functions of numbers, which programs rebuilt for the same model, limits and
+    target (an online loop's, a benchmark's) would compute again; their arrays are read-only
+    where shared. At most :data:`_KEEP` entries, all dropped when full."""
+    if key not in _KEPT:
+        if len(_KEPT) >= _KEEP:
+            _KEPT.clear()
+        _KEPT[key] = make()
+    return _KEPT[key]
+
+
+#: What :func:`memo` keeps, and how many entries at most.
+_KEPT: dict[tuple, object] = {}
+_KEEP = 256
 
 
 def check_model(

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..dynamics import LinearDynamics
-from .containment import CERTIFICATE_MARGIN, make_containment
+from .containment import CERTIFICATE_MARGIN, combination_rows, make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
 from .limits import LIMIT_FAMILIES, limit_rows
 from .problem import RGOCP
@@ -34,14 +34,11 @@ def dynamics_constraints(
     """``x_{k+1} = A_k x_k + B_k u_k + c_k`` as one vectorised constraint (sparse if varying)."""
     if c is None and np.all(A == A[0]) and np.all(B == B[0]):
         return [x[1:] == x[:-1] @ A[0].T + u @ B[0].T]
-    N = len(A)
-    lhs = cp.vec(x[1:], order="C")
-    rhs = sp.block_diag(list(A), format="csr") @ cp.vec(x[:-1], order="C") + sp.block_diag(
-        list(B), format="csr"
-    ) @ cp.vec(u, order="C")
+    A_all, B_all = (sp.block_diag(list(M), format="csr") for M in (A, B))
+    rhs = A_all @ cp.vec(x[:-1], order="C") + B_all @ cp.vec(u, order="C")
     if c is not None:
-        rhs = rhs + c.reshape(N * A.shape[1])
-    return [lhs == rhs]
+        rhs = rhs + c.reshape(-1)
+    return [cp.vec(x[1:], order="C") == rhs]
 
 
 def trajectory_rows(
@@ -112,19 +109,10 @@ def lifted_containment(
     G: np.ndarray,
     vertices: cp.Expression,
 ) -> list[cp.Constraint]:
-    """The paper's ``y_i = P x_N + P G_N sum_j mu_ij s_j``, ``sum_j mu_ij = R`` (``mu = R Lambda``).
-
-    For the SCP's linear path; :class:`~rgocp.ocp.containment.SampledContainment` is the same
-    rows with a margin and Parameters.
-    """
+    """:func:`~rgocp.ocp.containment.combination_rows` with ``sum_j mu_ij = R`` (the SCP's linear
+    path; :class:`~rgocp.ocp.containment.SampledContainment` poses them with a margin)."""
     pos = p.position_indices
-    V, d = vertices.shape
-    final = x[p.N, pos]
-    reach = p.directions @ G[p.N][pos].T  # (M, d): endpoint offset per unit direction
-    return [
-        cp.sum(mu, axis=1) == R,
-        vertices == np.ones((V, 1)) @ cp.reshape(final, (1, d), order="C") + mu @ reach,
-    ]
+    return combination_rows(x[p.N, pos], R, mu, p.directions @ G[p.N][pos].T, vertices)
 
 
 def diagnose(
@@ -141,10 +129,10 @@ def diagnose(
     on an affine model instead of the exact discretisation: the SCP's phase 1, on the dynamics
     linearised about a reference.
     """
-    p = problem
+    p, none = problem, "no control set meets every limit and contains the target"
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
     if model is None and not isinstance(p.dynamics, LinearDynamics):
-        return "no control set meets every limit and contains the target"
+        return none
     model = discrete_model(p) if model is None else check_model(model, N, n, m)
     response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
     containment = make_containment(p, response.endpoint(p.position_indices))
@@ -170,9 +158,9 @@ def diagnose(
     try:
         diagnosis.solve(solver=solver)
     except cp.error.SolverError:
-        return "no control set meets every limit and contains the target"
+        return none
     if diagnosis.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-        return "no control set meets every limit and contains the target"
+        return none
     units = {"u_max": "N", "v_max": "m/s", "delta_nom": "m", "state": "", "obstacles": "m"}
     limits = {"u_max": p.u_max, "v_max": p.v_max, "delta_nom": p.delta_nom}
     needed = []
@@ -188,8 +176,5 @@ def diagnose(
             else:
                 needed.append(f"the obstacles move back by {amount:.4g} m")
     if not needed:
-        return "no control set meets every limit and contains the target (solver inaccuracy?)"
-    return (
-        "no control set meets every limit and contains the target; it becomes reachable if "
-        + " and ".join(needed)
-    )
+        return f"{none} (solver inaccuracy?)"
+    return f"{none}; it becomes reachable if " + " and ".join(needed)

@@ -255,11 +255,12 @@ def memo(key: tuple, make: Callable[[], object]) -> object:
     bytes): for pure functions of numbers, which programs rebuilt for the same model, limits and
     target (an online loop's, a benchmark's) would compute again; their arrays are read-only
     where shared. At most :data:`_KEEP` entries, all dropped when full."""
-    if key not in _KEPT:
+    value = _KEPT.get(key)
+    if value is None:  # the value made here is returned: another thread may clear the cache
         if len(_KEPT) >= _KEEP:
             _KEPT.clear()
-        _KEPT[key] = make()
-    return _KEPT[key]
+        value = _KEPT[key] = make()
+    return value
 
 
 #: What :func:`memo` keeps, and how many entries at most.

@@ -122,9 +122,15 @@ class _SparseRows(NamedTuple):
     weights: np.ndarray  # (_MAX_ORDER, nnz, 1): the weights divided by the order n + 1
     starts: np.ndarray  # (d,) first entry of each row
     uses_state: bool  # whether the source holds z_n after vec(w outer z)
-    #: (_MAX_ORDER, d, columns) the same rows as dense matrices, for small systems only
-    #: (:data:`_DENSE_ENTRIES`), else None.
+    #: (_MAX_ORDER, 2 P + d, P) the same rows as dense matrices on the ``P`` products
+    #: ``w_a z_b`` that some row uses (``pairs``), for small systems only
+    #: (:data:`_DENSE_ENTRIES`), else None: first the rows of the products' factors ``w_a``
+    #: (P) and ``z_b`` (P), repeated from the state's rows, then the state's own ``d`` rows,
+    #: so that one product gives the next order's factors and state together.
     dense: np.ndarray | None = None
+    #: (rate index ``a``, state index ``b``) of the ``P`` used products, two (P,) arrays,
+    #: with ``dense``.
+    pairs: tuple[np.ndarray, np.ndarray] | None = None
 
 
 #: Entries of a system's dense matrix up to which it is kept (the plain system's 7 x 21; the
@@ -151,14 +157,23 @@ def _sparse_rows(M: np.ndarray, L: np.ndarray) -> _SparseRows:
         weights.extend(row[nonzero])
     orders = np.arange(1, _MAX_ORDER + 1, dtype=float)
     uses_state = bool(np.any(L))
-    used = C if uses_state else M  # the source: vec(w outer z), then z_n where L is used
-    dense = used[None] / orders[:, None, None] if used.size <= _DENSE_ENTRIES else None
+    dense = pairs = None
+    if not uses_state and M.size <= _DENSE_ENTRIES:
+        # Only the products some row uses (the plain system: 15 of the 21 w_a z_b; Euler's
+        # rows take w_j w_k, j != k, and the quaternion's w_a q_b).
+        used = np.flatnonzero(np.any(M != 0, axis=0))
+        d = M.shape[0]  # M is (d, 3 d): column a d + b multiplies w_a z_b
+        pairs = (used // d, used % d)
+        state = M[:, used]
+        dense = np.concatenate([state[pairs[0]], state[pairs[1]], state])
+        dense = dense[None] / orders[:, None, None]
     return _SparseRows(
         np.array(columns),
         (np.array(weights)[None, :] / orders[:, None])[:, :, None],
         np.array(starts),
         uses_state,
         dense,
+        pairs,
     )
 
 
@@ -195,7 +210,7 @@ def _quadratic_system(c: tuple[float, float, float], sensitivity: bool) -> _Spar
                 M[_DW + 3 * i + col, j, _DW + 3 * k + col] += c[i]
                 M[_DW + 3 * i + col, k, _DW + 3 * j + col] += c[i]
     rows = _sparse_rows(M.reshape(d, 3 * d), L)
-    for array in (*rows[:3], *([] if rows.dense is None else [rows.dense])):
+    for array in (*rows[:3], *([] if rows.dense is None else [rows.dense, *rows.pairs])):
         array.flags.writeable = False  # shared by every body of these ratios (the cache)
     return rows
 
@@ -241,41 +256,56 @@ def _integrate(
     h = t_end / steps
     inv_scale = 1.0 / scale
     # Coefficients last-but-one, samples last: every product below is a long vector operation.
-    Z = np.empty((_MAX_ORDER + 1, d, K))
+    dense = system.dense is not None and system.dense[0].size * K <= _DENSE_WORK
+    if dense:
+        # Each order's coefficients carry the two factors of every used product w_a z_b
+        # (the rates' P rows, then the states' P) above the state itself: the product with
+        # system.dense writes all three, and the Cauchy sums take the used pairs alone.
+        rows = np.concatenate(system.pairs)
+        P = len(system.pairs[0])
+        coefficients = np.empty((_MAX_ORDER + 1, 2 * P + d, K))
+        factors, Z = coefficients[:, : 2 * P], coefficients[:, 2 * P :]
+    else:
+        Z = np.empty((_MAX_ORDER + 1, d, K))
     Z[0] = z0.T
     hint = 0
     done = 1
-    dense = system.dense is not None and system.dense[0].size * K <= _DENSE_WORK
+    scaled = inv_scale[:, None]
     for step in range(steps):
         t0 = step * h
         last = T if step == steps - 1 else int(np.searchsorted(times, t0 + h, side="right"))
         order = 0
         small = 0
         power = 1.0
+        if dense:
+            factors[0] = Z[0, rows]
         while small < 2:
             if order == _MAX_ORDER:
                 raise SolverError("Taylor series did not converge; the step is too long.")
             n = order
-            # Cauchy products sum_m w_{n-m} outer z_m, for the whole batch at once.
-            source = np.einsum("mak,mbk->abk", Z[n::-1, :3], Z[: n + 1]).reshape(3 * d, K)
-            if system.uses_state:
-                source = np.concatenate([source, Z[n]])
             term = Z[n + 1]
             if dense:
-                np.dot(system.dense[n], source, out=term)
+                # Cauchy products sum_m w_{n-m} z_m of the used pairs, the whole batch at once.
+                source = np.einsum("mpk,mpk->pk", factors[n::-1, :P], factors[: n + 1, P:])
+                np.dot(system.dense[n], source, out=coefficients[n + 1])
             else:
+                # Cauchy products sum_m w_{n-m} outer z_m, for the whole batch at once.
+                source = np.einsum("mak,mbk->abk", Z[n::-1, :3], Z[: n + 1]).reshape(3 * d, K)
+                if system.uses_state:
+                    source = np.concatenate([source, Z[n]])
                 np.add.reduceat(
                     source[system.columns] * system.weights[n], system.starts, 0, out=term
                 )
             order = n + 1
             power *= h
             if order >= hint - 1:
-                size = float((np.abs(term).max(axis=1) * inv_scale).max()) * power
+                size = float((np.abs(term) * scaled).max()) * power
                 small = small + 1 if size < _TERM_TOLERANCE else 0
         hint = order
         taus = np.append(times[done:last] - t0, h)
         powers = taus[:, None] ** np.arange(order + 1)
-        values = np.einsum("tp,pdk->tdk", powers, Z[: order + 1])
+        # One matrix product for every output time of the step (BLAS: (t, p) x (p, d K)).
+        values = (powers @ Z[: order + 1].reshape(order + 1, d * K)).reshape(len(taus), d, K)
         values[:, _Q] /= np.sqrt(np.einsum("tik,tik->tk", values[:, _Q], values[:, _Q]))[:, None]
         out[done:last] = values[:-1]
         done = last

@@ -41,26 +41,33 @@ class TargetSet(ConvexSet):
         Points whose convex hull, padded, is the set (any number >= 1, degenerate hulls allowed).
     pad : float, optional
         Radius of the ball added, >= 0, m.
+    outward : array_like, shape (K, d), optional
+        A candidate direction per point in which that point alone is the largest (the lifted
+        sets' points lie on a sphere about the body origin: its outward normals). Where each
+        certifies its point (:func:`_all_extreme`) the vertices are all the points, without a
+        hull computed; else Qhull finds them as without it. The vertices are the same.
 
     Attributes
     ----------
     points : ndarray, shape (K, d)
     pad : float
     vertices : ndarray, shape (V, d)
-        The extreme points of ``hull(points)`` (all points when the hull is degenerate); the
-        containment rows of the RG-OCP need only these.
+        The extreme points of ``hull(points)`` (all points when the hull is degenerate), in
+        lexicographic order; the containment rows of the RG-OCP need only these.
     """
 
-    def __init__(self, points: object, pad: float = 0.0) -> None:
+    def __init__(self, points: object, pad: float = 0.0, *, outward: object = None) -> None:
         points = as_finite_array(points, "points", (None, None))
         if points.shape[0] == 0 or points.shape[1] not in (2, 3):
             raise InvalidInputError(
                 f"Expected `points` to have shape (K, 2) or (K, 3) with K >= 1, got {points.shape}."
             )
+        if outward is not None:
+            outward = as_finite_array(outward, "outward", points.shape)
         self.points = points
         self.pad = as_positive_float(pad, "pad", allow_zero=True)
         self.dim = points.shape[1]
-        self.vertices = _extreme_points(points)
+        self.vertices = _extreme_points(points, outward)
         self.points.setflags(write=False)
         self.vertices.setflags(write=False)
 
@@ -142,14 +149,57 @@ class TargetSet(ConvexSet):
         )
 
 
-def _extreme_points(points: np.ndarray) -> np.ndarray:
-    unique = np.unique(points, axis=0)
+#: A point is certified extreme where its direction puts every other point at least this far
+#: behind it, relative to the points' largest coordinate (:func:`_all_extreme`): 1e6 times
+#: the rounding of the test itself and far beyond Qhull's precision (about 1e-15 relative), so
+#: Qhull would find that point a vertex too. The paper's online sets pass by 20x or more.
+_EXTREME_MARGIN = 1e-10
+
+
+def _extreme_points(points: np.ndarray, outward: np.ndarray | None = None) -> np.ndarray:
+    """The extreme points of ``hull(points)`` in ``np.unique``'s (lexicographic) order.
+
+    ``np.unique(points, axis=0)`` by a lexicographic sort: the same rows in the same order
+    (duplicates are equal rows, so which one stays does not matter), without the structured
+    view and its comparisons (most of the cost for a few dozen points). Then all of them where
+    ``outward`` certifies each (:func:`_all_extreme`, distinct points), else Qhull's vertices.
+    """
+    order = np.lexsort(points.T[::-1])
+    ordered = points[order]
+    distinct = np.ones(len(points), bool)
+    distinct[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    unique = ordered[distinct]
     if len(unique) <= points.shape[1]:
+        return unique
+    if outward is not None and distinct.all() and _all_extreme(points, outward):
         return unique
     try:
         return unique[ConvexHull(unique).vertices]
     except QhullError:  # flat: every point may be extreme, keep them all
         return unique
+
+
+def _all_extreme(points: np.ndarray, outward: np.ndarray) -> bool:
+    """Whether each point ``p_k`` (K, d) is the strict largest in its direction ``u_k``.
+
+    1. ``u_k.p_j < u_k.p_k - m`` for every ``j != k`` (``m`` of :data:`_EXTREME_MARGIN`) puts
+       every convex combination of the other points strictly behind ``p_k`` in ``u_k``: ``p_k``
+       is not one of them, so it is an extreme point of the hull.
+    2. Where that holds for every ``k``, the extreme points are all the points.
+
+    The directions are only candidates (any ``u_k`` that passes is a certificate): where one
+    fails (a point inside the hull, near-coplanar neighbours within the margin, or a poor
+    candidate) the answer is False and the caller asks Qhull.
+    """
+    lengths = np.sqrt(np.einsum("kd,kd->k", outward, outward))
+    if not np.all(lengths > 0):
+        return False
+    unit = outward / lengths[:, None]
+    ahead = (
+        unit @ points.T - np.einsum("kd,kd->k", unit, points)[:, None]
+    )  # (K, K): u_k.(p_j - p_k)
+    np.fill_diagonal(ahead, -np.inf)
+    return bool(ahead.max() < -_EXTREME_MARGIN * float(np.abs(points).max()))
 
 
 def _flat_distance(vertices: np.ndarray, points: np.ndarray) -> np.ndarray:

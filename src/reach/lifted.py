@@ -380,9 +380,16 @@ class LiftedTube:
         }
 
     def target_set(self, index: int = -1) -> TargetSet:
-        """The certified set ``hull(points[:, index]) (+) B(pad[index])`` as a TargetSet."""
+        """The certified set ``hull(points[:, index]) (+) B(pad[index])`` as a TargetSet.
+
+        The points are grasp positions ``c + R_k r`` on the sphere of radius ``|r|`` about the
+        body origin ``c``, so each is the largest in its own direction ``R_k r`` (strictly
+        convex sphere): offered as the certificate that every point is a vertex (TargetSet's
+        ``outward``, checked there; Qhull where it fails, the same vertices).
+        """
         index = as_index(index, "index", len(self.times))
-        return TargetSet(self.points[:, index], float(self.pad[index]))
+        points = self.points[:, index]
+        return TargetSet(points, float(self.pad[index]), outward=points - self.center[index])
 
     def __repr__(self) -> str:
         return (

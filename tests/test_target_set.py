@@ -7,6 +7,7 @@ from scipy.spatial import ConvexHull
 
 from rgocp.errors import InvalidInputError
 from rgocp.geometry import TargetSet
+from rgocp.geometry import target_set as target_set_module
 
 
 @pytest.fixture(scope="module")
@@ -78,3 +79,50 @@ def test_bad_input_names_the_argument():
         TargetSet(np.zeros((4, 3)), -1.0)
     with pytest.raises(InvalidInputError, match="max_vertices"):
         TargetSet(np.eye(3)).outer_polytope(3)
+    with pytest.raises(InvalidInputError, match="outward"):
+        TargetSet(np.eye(3), outward=np.eye(3)[:2])
+
+
+def test_vertices_are_numpy_unique_rows_and_qhull_vertices():
+    """The lexicographic sort stands for np.unique(axis=0): the same rows, the same order, with
+    duplicates and a flat set among them; the vertices are Qhull's of those rows."""
+    rng = np.random.default_rng(3)
+    for trial in range(60):
+        points = rng.normal(size=(int(rng.integers(4, 70)), 3)) + np.array([5.5, 0.0, 0.0])
+        if trial % 3 == 0:
+            points[rng.integers(1, len(points), size=3)] = points[0]  # duplicates
+        if trial % 7 == 0:
+            points[:, 2] = 0.0  # flat: every distinct point kept
+        unique = np.unique(points, axis=0)
+        try:
+            expected = unique[ConvexHull(unique).vertices]
+        except Exception:
+            expected = unique
+        assert np.array_equal(TargetSet(points).vertices, expected)
+
+
+def test_outward_directions_certify_sphere_points_and_catch_an_interior_one():
+    """On a sphere every point is extreme, certified by its normal: the vertices are all the
+    points, in np.unique's order, as Qhull finds them. A point moved inside, or a direction
+    that does not single its point out, fails the certificate and Qhull decides."""
+    rng = np.random.default_rng(4)
+    center = np.array([5.5, 0.0, 0.0])
+    cap = unit_sphere(20000, 3, rng)
+    cap = cap[cap[:, 0] > 0.97][:50]  # a small cap, as a lifted set's samples
+    points = center + cap
+    assert target_set_module._all_extreme(points, points - center)
+    fast = TargetSet(points, outward=points - center)
+    assert np.array_equal(fast.vertices, np.unique(points, axis=0))
+    assert np.array_equal(fast.vertices, TargetSet(points).vertices)
+    inside = points.copy()
+    inside[7] = center + 0.999 * cap[7]  # still extreme? no: behind its neighbours' facet
+    assert not target_set_module._all_extreme(inside, inside - center)
+    moved = TargetSet(inside, outward=inside - center)
+    assert np.array_equal(moved.vertices, TargetSet(inside).vertices)
+    hull = np.unique(inside, axis=0)
+    assert np.array_equal(moved.vertices, hull[ConvexHull(hull).vertices])
+    # A direction that is not its point's: the certificate refuses (Qhull answers instead).
+    wrong = points - center
+    wrong[3] = -wrong[3]
+    assert not target_set_module._all_extreme(points, wrong)
+    assert np.array_equal(TargetSet(points, outward=wrong).vertices, fast.vertices)

@@ -134,8 +134,10 @@ def run(
     losses: dict | None = None,
     rows: Sequence[str] = ROWS,
     disturbances: tuple[str, ...] = ("corner", "random", "adversarial"),
+    solver: str = "qp:piqp",
 ) -> list[dict]:
-    """One row per configuration of :func:`_configurations`."""
+    """One row per configuration of :func:`_configurations`; ``solver`` the re-plans' QP
+    backend (``"qp:daqp"``: the condensed program, :mod:`rgocp.online.condensed`)."""
     from ..online import monte_carlo, online_from_scenario, reach_point
     from ..scenario import load, target_body
 
@@ -145,7 +147,7 @@ def run(
     for programs, cheaper, bounds, lost, count in _configurations(runs, losses, rows):
         scenario = copy.deepcopy(base)
         scenario["online"].update(
-            solver="qp:piqp", period=1.0, eps_R=0.02, delay=lost.get("delay", 0.0), **bounds
+            solver=solver, period=1.0, eps_R=0.02, delay=lost.get("delay", 0.0), **bounds
         )
         online = online_from_scenario(
             scenario, rebuild=programs == "rebuilt", cheaper_final=cheaper
@@ -253,6 +255,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         flag = "--" + key.replace("_", "-")
         parser.add_argument(flag, type=float, default=value, dest=key, help=f"default {value:g}")
     parser.add_argument("--disturbances", default="corner,random,adversarial")
+    parser.add_argument(
+        "--solver", default="qp:piqp", choices=("qp:piqp", "qp:daqp"),
+        help="the re-plans' QP backend (qp:daqp: condensed, a kept active-set model)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.runs < 1:
         parser.error(f"expected --runs >= 1, got {args.runs}")
@@ -260,7 +266,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not names or any(name not in ROWS for name in names):
         parser.error(f"expected --rows among {','.join(ROWS)}, got {args.rows!r}")
     losses = {key: getattr(args, key) for key in LOSSES}
-    rows = run(args.runs, args.seed, losses, names, tuple(args.disturbances.split(",")))
+    rows = run(
+        args.runs, args.seed, losses, names, tuple(args.disturbances.split(",")), args.solver
+    )
     print(
         "Online interception of the paper's scenario: 1 Hz measurements, eps_R = 0.02 rad, "
         "disturbed chaser and lost/late measurements as the columns say (BLAS on 1 thread; "

@@ -170,6 +170,7 @@ from ..ocp.control_set import least_norm_map
 from ..ocp.problem import Halfspace
 from ..ocp.registry import get_backend
 from ..reach import drift_gains
+from .condensed import CondensedQP
 from .measurement import (
     ENCLOSURES,
     Measurement,
@@ -821,7 +822,9 @@ class OnlineInterception:
             if family == "qp":
                 base = dataclasses.replace(base, containment="facets", directions=QP_DIRECTIONS)
                 settings = PIQP_SETTINGS if self.solver == "qp:piqp" else {}
-                self.programs[key] = QPRGOCP(base, solver=self.solver, **settings)
+                # DAQP on the condensed program, its model kept (rgocp.online.condensed).
+                kind = CondensedQP if self.solver == "qp:daqp" else QPRGOCP
+                self.programs[key] = kind(base, solver=self.solver, **settings)
             elif family == "conic":
                 # Measured sets vary a little in their hull vertices: room for a few more.
                 self.programs[key] = ConicRGOCP(

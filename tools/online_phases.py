@@ -1,6 +1,6 @@
 """Where the online cycle's CPU time goes, per phase (issue 22).
 
-``PYTHONPATH=... python tools/online_phases.py [RUNS] [SEED]`` runs the benchmark's aim row
+``PYTHONPATH=... python tools/online_phases.py [RUNS] [SEED] [SOLVER]`` runs the benchmark's aim row
 (:mod:`rgocp.bench.online`: the ``paper`` scenario at 1 Hz, PIQP, programs built once for the
 chaser information's age buckets 0 to 2, the disturbed chaser, 10 % of the measurements lost
 and 10 % late, one warm-up run not counted) and prints the mean process CPU time per cycle
@@ -29,14 +29,17 @@ import numpy as np  # noqa: E402
 
 from rgocp.bench.online import DISTURBED, LOSSES  # noqa: E402
 from rgocp.ocp import assemble, qp, qp_status, resolve  # noqa: E402
-from rgocp.online import loop, monte_carlo, online_from_scenario  # noqa: E402
+from rgocp.online import condensed, loop, monte_carlo, online_from_scenario  # noqa: E402
 from rgocp.reach.lifted import LiftedTube  # noqa: E402
 from rgocp.scenario import load, target_body  # noqa: E402
 
 CLOCKED = ("_update_target", "_solve", "chaser state", "stop rule", "miss bound", "tail check")
 
 
-def main(runs: int = 10, seed: int = 0) -> None:
+def main(runs: int = 10, seed: int = 0, solver: str = "qp:piqp") -> None:
+    """``solver``: ``qp:piqp`` (the default) or ``qp:daqp`` (the condensed program,
+    :mod:`rgocp.online.condensed`; its solve row is its ``_solve`` less the parameter writes
+    and the re-check)."""
     spent: dict[str, float] = collections.defaultdict(float)
     active = [False]
 
@@ -64,6 +67,7 @@ def main(runs: int = 10, seed: int = 0) -> None:
     wrap(cls, "_solve", "_solve")
     wrap(qp.RGOCPQP, "update", "program: parameter writes (qp.update)")
     wrap(qp_status.KeptPIQP, "solve", "solve: PIQP (kept: update, solve, copy)")
+    wrap(condensed.CondensedQP, "_solve", "condensed: the whole solve")
     wrap(assemble.Certifier, "check", "recheck: certificate (exact)")
     wrap(resolve, "assemble", "recheck and assembly")
     wrap(cls, "_cheaper_final", "decision: stop rule")
@@ -81,7 +85,7 @@ def main(runs: int = 10, seed: int = 0) -> None:
     cls._cycle = clocked
     scenario = copy.deepcopy(load("paper"))
     scenario["online"].update(
-        solver="qp:piqp", period=1.0, eps_R=0.02, delay=LOSSES["delay"], **DISTURBED
+        solver=solver, period=1.0, eps_R=0.02, delay=LOSSES["delay"], **DISTURBED
     )
     online = online_from_scenario(scenario, rebuild=False, cheaper_final=True)
     body, ball = target_body(scenario)
@@ -101,6 +105,11 @@ def main(runs: int = 10, seed: int = 0) -> None:
     inside = sum(v for k, v in ms.items() if k.endswith(CLOCKED) or k in CLOCKED)
     rows = {k: v for k, v in ms.items() if k not in ("_update_target", "_solve")}
     rows.pop("recheck and assembly", None)
+    whole = rows.pop("condensed: the whole solve", 0.0)
+    if whole:  # DAQP's: its _solve less the parameter writes and the re-check inside it
+        rows["solve: DAQP condensed (right-hand sides, update, solve)"] = whole - sum(
+            get(k) for k in ("program: parameter writes (qp.update)", "recheck and assembly")
+        )
     rows["tube: rest of the target update (drift radii, next times)"] = get("_update_target") - sum(
         get(k) for k in ("measurement: target prior ball", "measurement: target consistency",
                          "tube: measured lifted tube", "tube: target set (hull)")
@@ -108,7 +117,7 @@ def main(runs: int = 10, seed: int = 0) -> None:
     rows["program: lookup, pad, validation, result (rest of _solve)"] = get("_solve") - sum(
         get(k) for k in ("program: parameter writes (qp.update)",
                          "solve: PIQP (kept: update, solve, copy)", "recheck and assembly")
-    )  # fmt: skip
+    ) - rows.get("solve: DAQP condensed (right-hand sides, update, solve)", 0.0)  # fmt: skip
     rows["recheck: result assembly (outside the certificate)"] = get("recheck and assembly") - get(
         "recheck: certificate (exact)"
     )
@@ -124,4 +133,4 @@ def main(runs: int = 10, seed: int = 0) -> None:
 
 
 if __name__ == "__main__":
-    main(*(int(a) for a in sys.argv[1:3]))
+    main(*(int(a) for a in sys.argv[1:3]), *sys.argv[3:4])

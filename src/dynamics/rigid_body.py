@@ -304,8 +304,9 @@ def _integrate(
         hint = order
         taus = np.append(times[done:last] - t0, h)
         powers = taus[:, None] ** np.arange(order + 1)
-        # One matrix product for every output time of the step (BLAS: (t, p) x (p, d K)).
-        values = (powers @ Z[: order + 1].reshape(order + 1, d * K)).reshape(len(taus), d, K)
+        # Each output's own sum (not a BLAS product, whose blocking would make an entry's
+        # rounding depend on how many output times there are: extra times change nothing).
+        values = np.einsum("tp,pdk->tdk", powers, Z[: order + 1])
         values[:, _Q] /= np.sqrt(np.einsum("tik,tik->tk", values[:, _Q], values[:, _Q]))[:, None]
         out[done:last] = values[:-1]
         done = last

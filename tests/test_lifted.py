@@ -570,6 +570,37 @@ def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
     assert np.all(tube.lipschitz >= lf - 1e-6)
 
 
+@pytest.mark.parametrize("lp_chord", [0.3, 0.9, 0.999, 1.0, 1.2, 1.9, 3.0])
+def test_the_segment_lipschitz_bound_is_the_largest_df_its_inequality_allows(lp_chord):
+    """Step 3's ``L_f`` against the inequality it solves, on both sides of ``L_P c = 1``.
+
+    On the segments of length ``c`` from the samples, the largest ``|Df|``, ``M``, is known
+    only to satisfy ``M <= |r| L_P`` and ``M <= A + c (|r| K_1 + L_P M)`` (``A = max_k
+    |Df_k|``). A certified ``L_f`` must be at least the largest such ``M``, found here on a
+    dense grid of ``[0, |r| L_P]``; and it is that largest ``M`` (to the grid's step), so a
+    bound 1 % smaller fails. Where ``L_P c >= 1`` the inequality allows every ``M``: ``L_f``
+    must be ``|r| L_P``. No tube built here reaches ``L_P c >= 1`` without being refused as
+    vacuous (docs/mutation.md, mutants 724 and 730), so the constants are synthetic."""
+    from rgocp.reach.lifted import _segment_lipschitz
+
+    size, chord = 1.3, 0.2
+    l_p = np.full(4, lp_chord / chord)  # L_P = 1.5 to 15: above 1, as every L_1
+    k_1 = np.array([0.0, 0.5, 2.0, 8.0])
+    df_max = np.array([0.2, 1.0, size * 0.5 * l_p[0], size * l_p[0]])  # at most |r| L_P
+    lf = _segment_lipschitz(df_max, size, k_1, l_p, chord)
+    for a, k, lp, got in zip(df_max, k_1, l_p, lf, strict=True):
+        m = np.linspace(0.0, size * lp, 200_001)
+        allowed = m[m <= a + chord * (size * k + lp * m)]
+        assert got >= allowed.max()
+        assert got <= allowed.max() + m[1]
+    if lp_chord >= 1:
+        np.testing.assert_array_equal(lf, size * l_p)
+    elif lp_chord <= 0.9:
+        assert lf[0] < size * l_p[0]  # the solved bound is the one taken there
+    unknown = _segment_lipschitz(np.full(4, np.inf), size, k_1, l_p, chord)
+    np.testing.assert_array_equal(unknown, size * l_p)  # no computed Jacobians: |r| L_P
+
+
 def test_the_inertia_box_pad_adds_the_cell_drift():
     """Move b of the inertia box (lifted_tube's docstring) written out on one cell: the pad is
     the Gronwall pad at the cell's extreme moments (step 2's ``L_omega`` from the smallest

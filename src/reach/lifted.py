@@ -857,10 +857,8 @@ def lifted_tube(
 
     # Step 3 on the boundary segments (length <= chord) and on the ball's (<= delta_B).
     jac_b = np.minimum(l_1, p_max_b + k_1 * chord)
-    # L_f <= |Df_k| + c (|r| K_1 + L_P L_f), solved for L_f where L_P c < 1.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        solved = (df_max_b + size * k_1 * chord) / (1.0 - jac_b * chord)
-    lip_b = np.where(jac_b * chord < 1.0, np.minimum(size * jac_b, solved), size * jac_b)
+    # L_f <= |Df_k| + c (|r| K_1 + L_P L_f), solved for L_f where L_P c < 1, else |r| L_P.
+    lip_b = _segment_lipschitz(df_max_b, size, k_1, jac_b, chord)
     # H needs only the quadratic form of the second variation (Taylor along the segment); with
     # body-frame rates P = Ro J_l(xi) and that form is cap_curvature(rho) (attitude_bounds,
     # step 7), not the bilinear 1/2.
@@ -1202,6 +1200,53 @@ def _rate_words(world: float | None, gain: float, delta_omega: float) -> str:
     else:
         detail = f"{world:.3g} m"
     return f"rate term, the smaller of the {words} and the world-frame rate pad ({detail})"
+
+
+def _segment_lipschitz(
+    df_max: np.ndarray,
+    size: float,
+    second_variation: np.ndarray,
+    jacobian: np.ndarray,
+    chord: float,
+) -> np.ndarray:
+    """``L_f`` of step 3: a bound on ``|Df|`` on every segment of length at most ``chord`` from
+    a sample, m per rad, per time.
+
+    Parameters
+    ----------
+    df_max : ndarray, shape (T,)
+        ``max_k |Df_k|`` over the samples, m per rad (``inf`` without computed Jacobians).
+    size : float
+        ``|r|``, m.
+    second_variation : ndarray, shape (T,)
+        ``K_1``, rad per rad^2.
+    jacobian : ndarray, shape (T,)
+        ``L_P`` on those segments, rad per rad.
+    chord : float
+        The segments' length ``c``, rad.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+
+    Notes
+    -----
+    Let ``M`` be the largest ``|Df|`` on all these segments.
+
+    1. ``Df v = (P v) x (R r)``, so ``M <= |r| L_P`` always.
+    2. ``Df - Df_k`` is the integral of ``D^2 f`` along the segment and ``|D^2 f| <= |r| K_1 +
+       L_P M`` (step 3), so ``M <= max_k |Df_k| + c (|r| K_1 + L_P M)``.
+    3. Where ``L_P c < 1`` that solves to ``M <= (max_k |Df_k| + |r| K_1 c) / (1 - L_P c)``;
+       the smaller of it and step 1's bound holds.
+    4. Where ``L_P c >= 1`` the inequality of step 2 holds for every ``M >= 0`` (its right side
+       minus its left is at least ``max_k |Df_k| + |r| K_1 c >= 0``), so it bounds nothing and
+       step 1's bound alone is used: the quotient of step 3 is then negative, or infinite at
+       ``L_P c = 1``, and no bound. With ``df_max`` infinite step 3 gives no bound either (its
+       quotient is infinite) and step 1's is used.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        solved = (df_max + size * second_variation * chord) / (1.0 - jacobian * chord)
+    return np.where(jacobian * chord < 1.0, np.minimum(size * jacobian, solved), size * jacobian)
 
 
 def _orientation_pad(

@@ -67,6 +67,20 @@ MUTANTS = {
         "pad_second = boundary_miss",
         "tests/test_lifted.py",
     ),
+    # mutmut's lifted_tube 724 and 730 before L_f moved into _segment_lipschitz (seventh run):
+    # fail-open only where L_P c_b >= 1, which no non-vacuous tube reaches.
+    "lifted L_f solved up to L_P c < 2 (a negative bound past 1)": (
+        "reach/lifted.py",
+        "return np.where(jacobian * chord < 1.0,",
+        "return np.where(jacobian * chord < 2.0,",
+        "tests/test_lifted.py",
+    ),
+    "lifted L_f as |r| / L_P where L_P c >= 1": (
+        "reach/lifted.py",
+        "np.minimum(size * jacobian, solved), size * jacobian)",
+        "np.minimum(size * jacobian, solved), size / jacobian)",
+        "tests/test_lifted.py",
+    ),
 }
 
 

@@ -397,6 +397,29 @@ def test_the_gronwall_gain_takes_the_fastest_rate_of_the_ball():
     assert np.all(tube.second_variation >= k_1 * (1 - 1e-12))
 
 
+def test_a_body_frame_rate_ball_keeps_the_first_order_rate_term():
+    """Step 2 with a body-frame rate ball on the Gronwall route: the rate term is ``|r|
+    L_omega delta_omega``. The second-order rate pad of world_rates is derived for a world-frame
+    ball (its grid covers the body rates ``R0(xi)^T (w0 + d)``, not ``w + d``) and must not be
+    taken here, though its pad exceeds GRONWALL_ENOUGH (mutant 835 in docs/mutation.md took it:
+    rate term 49 mm for 155 at 30 s on this input). And the tube holds our own solve_ivp
+    realisations of that ball."""
+    from rgocp.reach.attitude_bounds import drift_gains
+    from rgocp.reach.lifted import GRONWALL_ENOUGH
+
+    radius, times = 0.003, TIMES[::10]
+    body = RigidBody(INERTIA, OMEGA, omega_frame="body", omega_radius=radius)
+    ball = GeodesicBall(Rotation.from_rotvec([0.3, -0.2, 0.1]).as_matrix(), 0.17)
+    tube = lifted_tube(body, ball, times, GRASP, samples=40, omega_cover=(1, 8), bound="gronwall")
+    size = np.linalg.norm(GRASP)
+    assert not np.all(tube.pad <= GRONWALL_ENOUGH * size)  # where world_rates would be tried
+    _, gain = drift_gains(INERTIA, np.linalg.norm(OMEGA) + radius, times, "body")
+    np.testing.assert_allclose(tube.rate_pad, size * gain * tube.omega_cover_radius, rtol=1e-12)
+    assert tube.rate_bound == "gronwall"
+    R = realisations(INERTIA, OMEGA, "body", ball, 300, 5, times, omega_radius=radius)
+    assert np.all(support_miss(tube, R @ GRASP) <= tube.pad)
+
+
 def test_the_gronwall_pad_is_assembled_as_derived():
     """Steps 2, 3 and 5 to 8 of the derivation written out from the tube's own constants.
 

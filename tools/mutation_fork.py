@@ -14,7 +14,7 @@ Usage::
 
     python tools/mutation_fork.py --stage /tmp/stage --file rgocp/reach/lifted.py \
         --function lifted_tube --block 'omega_max = ' 'pad = orientation_pad' \
-        --tests tests.txt --out results.jsonl [--first 1110 ...] [--stop-at EPOCH]
+        --tests tests.txt --out results.jsonl [--first 1172 ... 833 ...] [--stop-at EPOCH]
 
 ``tests.txt`` holds one pytest node id per line. ``results.jsonl`` gets one line per mutant
 (name, exit code, seconds); a rerun skips the mutants it already holds. Each child's pytest
@@ -111,7 +111,9 @@ def main() -> int:
     parser.add_argument("--block", nargs=2, metavar=("START", "END"), required=True)
     parser.add_argument("--tests", type=Path, required=True, help="pytest node ids, in order")
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--first", type=int, nargs="*", default=[], help="mutants run first")
+    parser.add_argument(
+        "--first", type=int, nargs="*", default=[], help="mutants run first, in this order"
+    )
     parser.add_argument("--stop-at", type=float, default=float("inf"), help="epoch seconds")
     parser.add_argument("--reuse", action="store_true", help="keep the stage's mutants")
     args = parser.parse_args()
@@ -121,8 +123,8 @@ def main() -> int:
     module = args.file.removesuffix(".py").replace("/", ".")
     pattern = f"{module}.x_{args.function}__mutmut_*"
     names = mutation.in_block(args.stage, [pattern], *args.block)
-    first = {f"{module}.x_{args.function}__mutmut_{n}" for n in args.first}
-    names.sort(key=lambda n: (n not in first, int(n.rpartition("_")[2])))
+    first = {f"{module}.x_{args.function}__mutmut_{n}": i for i, n in enumerate(args.first)}
+    names.sort(key=lambda n: (first.get(n, len(first)), int(n.rpartition("_")[2])))
     print(len(names), "mutants in the block")
     run(args.stage, names, tests, out, args.stop_at)
     return 0

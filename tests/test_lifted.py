@@ -397,6 +397,29 @@ def test_the_gronwall_gain_takes_the_fastest_rate_of_the_ball():
     assert np.all(tube.second_variation >= k_1 * (1 - 1e-12))
 
 
+def test_a_body_frame_rate_ball_keeps_the_first_order_rate_term():
+    """Step 2 with a body-frame rate ball on the Gronwall route: the rate term is ``|r|
+    L_omega delta_omega``. The second-order rate pad of world_rates is derived for a world-frame
+    ball (its grid covers the body rates ``R0(xi)^T (w0 + d)``, not ``w + d``) and must not be
+    taken here, though its pad exceeds GRONWALL_ENOUGH (mutant 835 in docs/mutation.md took it:
+    rate term 49 mm for 155 at 30 s on this input). And the tube holds our own solve_ivp
+    realisations of that ball."""
+    from rgocp.reach.attitude_bounds import drift_gains
+    from rgocp.reach.lifted import GRONWALL_ENOUGH
+
+    radius, times = 0.003, TIMES[::10]
+    body = RigidBody(INERTIA, OMEGA, omega_frame="body", omega_radius=radius)
+    ball = GeodesicBall(Rotation.from_rotvec([0.3, -0.2, 0.1]).as_matrix(), 0.17)
+    tube = lifted_tube(body, ball, times, GRASP, samples=40, omega_cover=(1, 8), bound="gronwall")
+    size = np.linalg.norm(GRASP)
+    assert not np.all(tube.pad <= GRONWALL_ENOUGH * size)  # where world_rates would be tried
+    _, gain = drift_gains(INERTIA, np.linalg.norm(OMEGA) + radius, times, "body")
+    np.testing.assert_allclose(tube.rate_pad, size * gain * tube.omega_cover_radius, rtol=1e-12)
+    assert tube.rate_bound == "gronwall"
+    R = realisations(INERTIA, OMEGA, "body", ball, 300, 5, times, omega_radius=radius)
+    assert np.all(support_miss(tube, R @ GRASP) <= tube.pad)
+
+
 def test_the_gronwall_pad_is_assembled_as_derived():
     """Steps 2, 3 and 5 to 8 of the derivation written out from the tube's own constants.
 
@@ -568,6 +591,37 @@ def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
     )
     assert np.any(solved[1:] < size * boundary_lp[1:])  # the solved bound is the one taken
     assert np.all(tube.lipschitz >= lf - 1e-6)
+
+
+@pytest.mark.parametrize("lp_chord", [0.3, 0.9, 0.999, 1.0, 1.2, 1.9, 3.0])
+def test_the_segment_lipschitz_bound_is_the_largest_df_its_inequality_allows(lp_chord):
+    """Step 3's ``L_f`` against the inequality it solves, on both sides of ``L_P c = 1``.
+
+    On the segments of length ``c`` from the samples, the largest ``|Df|``, ``M``, is known
+    only to satisfy ``M <= |r| L_P`` and ``M <= A + c (|r| K_1 + L_P M)`` (``A = max_k
+    |Df_k|``). A certified ``L_f`` must be at least the largest such ``M``, found here on a
+    dense grid of ``[0, |r| L_P]``; and it is that largest ``M`` (to the grid's step), so a
+    bound 1 % smaller fails. Where ``L_P c >= 1`` the inequality allows every ``M``: ``L_f``
+    must be ``|r| L_P``. No tube built here reaches ``L_P c >= 1`` without being refused as
+    vacuous (docs/mutation.md, mutants 724 and 730), so the constants are synthetic."""
+    from rgocp.reach.lifted import _segment_lipschitz
+
+    size, chord = 1.3, 0.2
+    l_p = np.full(4, lp_chord / chord)  # L_P = 1.5 to 15: above 1, as every L_1
+    k_1 = np.array([0.0, 0.5, 2.0, 8.0])
+    df_max = np.array([0.2, 1.0, size * 0.5 * l_p[0], size * l_p[0]])  # at most |r| L_P
+    lf = _segment_lipschitz(df_max, size, k_1, l_p, chord)
+    for a, k, lp, got in zip(df_max, k_1, l_p, lf, strict=True):
+        m = np.linspace(0.0, size * lp, 200_001)
+        allowed = m[m <= a + chord * (size * k + lp * m)]
+        assert got >= allowed.max()
+        assert got <= allowed.max() + m[1]
+    if lp_chord >= 1:
+        np.testing.assert_array_equal(lf, size * l_p)
+    elif lp_chord <= 0.9:
+        assert lf[0] < size * l_p[0]  # the solved bound is the one taken there
+    unknown = _segment_lipschitz(np.full(4, np.inf), size, k_1, l_p, chord)
+    np.testing.assert_array_equal(unknown, size * l_p)  # no computed Jacobians: |r| L_P
 
 
 def test_the_inertia_box_pad_adds_the_cell_drift():

@@ -135,3 +135,26 @@ def test_same_input_same_output_bit_for_bit():
     assert first.status == "solved"
     assert np.array_equal(first.u_nominal, second.u_nominal)
     assert first.cost == second.cost
+
+
+def test_obstacles_need_the_velocities_to_be_the_positions_derivatives():
+    """The RTC's speed bound ``sqrt(d) v_max`` rests on ``p' = v`` (the red team's escapes: a
+    chaser in a current, ``p' = v + c``, 81 mm into a floor between samples; a speed limit on
+    two of three axes): such models with obstacles are refused, naming `velocity_indices`;
+    without obstacles they have no speed bound; the built-in models keep theirs."""
+    from rgocp.dynamics import LinearDynamics
+
+    floor = (Halfspace([0.0, 0.0, -1.0], 0.0),)
+    A = np.zeros((9, 9))
+    A[0:3, 3:6] = A[0:3, 6:9] = np.eye(3)  # p' = v + c, c' = 0
+    B = np.zeros((9, 3))
+    B[3:6] = np.eye(3)
+    current = LinearDynamics(A, B, position_indices=[0, 1, 2], velocity_indices=[3, 4, 5])
+    planar = DoubleIntegrator(32.0)
+    planar = LinearDynamics(planar.A, planar.B, position_indices=[0, 1, 2], velocity_indices=[3, 4])
+    for dynamics, x0 in ((current, np.zeros(9)), (planar, np.zeros(6))):
+        with pytest.raises(InvalidInputError, match="`velocity_indices` to be the positions' time"):
+            problem(dynamics=dynamics, x0=x0, obstacles=floor)
+    assert problem(dynamics=current, x0=np.zeros(9)).speed_bound() is None
+    for dynamics in (DoubleIntegrator(32.0), HCW(0.02, 32.0)):
+        assert problem(dynamics=dynamics, obstacles=floor).speed_bound() == np.sqrt(3) * 0.25

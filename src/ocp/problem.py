@@ -292,6 +292,14 @@ class RGOCP:
                     f"{self.state_bound!r}."
                 )
             put(self, "state_bound", bound)
+        if obstacles and isinstance(self.dynamics, LinearDynamics):
+            if not _velocities_drive_positions(self.dynamics):
+                raise InvalidInputError(
+                    "Expected the declared `velocity_indices` to be the positions' time "
+                    "derivatives (the position rows of A select them, one per position, and "
+                    "B's position rows are zero) with obstacles: the RTC's speed bound "
+                    "sqrt(d) v_max between samples holds only then; this model's are not."
+                )
         if obstacles and self.speed_bound() is None:
             raise InvalidInputError(
                 "Expected `v_max` with obstacles (and `a_max` for nonlinear dynamics): the RTC "
@@ -347,7 +355,9 @@ class RGOCP:
     def speed_bound(self) -> float | None:
         """The RTC's speed bound ``L`` (2-norm) between samples, m/s, or None without one.
 
-        Linear dynamics: every velocity component of every trajectory of the set stays within
+        Linear dynamics whose position rows read ``p' = v`` (:func:`_velocities_drive_positions`;
+        None otherwise, a red team's custom models broke the premise): every velocity component
+        of every trajectory of the set stays within
         ``v_max`` at every time (the double integrator's velocity is affine within an interval,
         so its sample rows bound it; other models' bending components carry the certified rows
         of :mod:`~rgocp.ocp.between_samples`), so ``|v|_2 <= L = sqrt(d) v_max`` throughout,
@@ -359,7 +369,7 @@ class RGOCP:
             return None
         v_sup = float(np.sqrt(len(self.position_indices)) * self.v_max)
         if isinstance(self.dynamics, LinearDynamics):
-            return v_sup
+            return v_sup if _velocities_drive_positions(self.dynamics) else None
         if self.a_max is None:
             return None
         return speed_bound(v_sup, self.a_max, self.dt)
@@ -382,6 +392,21 @@ class RGOCP:
                     f"Unknown RGOCP field `{key}`{hint} Fields: {', '.join(names)}."
                 )
         return dataclasses.replace(self, **changes)
+
+
+def _velocities_drive_positions(dynamics: LinearDynamics) -> bool:
+    """Whether ``p' = v`` exactly: the declared velocities, one per position, are the positions'
+    time derivatives (the position rows of ``A`` are the identity on the velocity columns and
+    zero elsewhere, those of ``B`` zero), the premise of :meth:`RGOCP.speed_bound`. A model
+    with a drift or a control in the position rows, or fewer velocities than positions, does
+    not bound the speed by ``v_max``."""
+    pos, vel = dynamics.position_indices, dynamics.velocity_indices
+    if vel is None or len(vel) != len(pos):
+        return False
+    rows = np.zeros((len(pos), dynamics.n_state))
+    rows[np.arange(len(pos)), vel] = 1.0
+    A, B = np.asarray(dynamics.A), np.asarray(dynamics.B)
+    return bool(np.array_equal(A[pos], rows) and not np.any(B[pos]))
 
 
 def _target_vertices(problem: RGOCP) -> np.ndarray:

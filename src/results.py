@@ -99,7 +99,11 @@ def result_document(
 def solved_forms(
     scenario: Mapping[str, Any], result: RGOCPResult
 ) -> tuple[Mapping[str, Any], list[str]]:
-    """``scenario`` with the offsets and containment ``result`` solved, and a note per change."""
+    """``scenario`` with the offsets and containment ``result`` solved, and a note per change
+    (the backend too: the linear SCP poses cvxpy subproblems, so ``conic:clarabel`` asked runs
+    as ``cvxpy:clarabel``; the scenario keeps the name asked)."""
+    from .ocp.registry import lookup_backend
+
     chaser = scenario["chaser"]
     notes = [
         f"chaser.{key} = {solved!r} (the scenario asks {chaser[key]!r}): {result.method} "
@@ -107,10 +111,16 @@ def solved_forms(
         for key, solved in (("offsets", result.offsets), ("containment", result.containment))
         if chaser[key] != solved
     ]
-    if not notes:
-        return scenario, notes
-    changed = {**scenario, "chaser": {**chaser, "offsets": result.offsets}}
-    changed["chaser"]["containment"] = result.containment
+    changed = scenario
+    if notes:
+        changed = {**scenario, "chaser": {**chaser, "offsets": result.offsets}}
+        changed["chaser"]["containment"] = result.containment
+    asked = scenario.get("solver", {}).get("solver", "auto")
+    if asked != "auto" and lookup_backend(asked).name != result.backend:
+        notes.append(
+            f"solver.solver = {asked!r}: {result.method} solved with {result.backend!r}, the "
+            "backend its subproblems take for that solver"
+        )
     return changed, notes
 
 

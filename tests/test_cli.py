@@ -490,3 +490,28 @@ def test_a_form_the_solver_cannot_take_is_refused_with_the_key(tmp_path):
     done = command("solve", "paper", "--solver", "nlp:ipopt", "--out", "never", cwd=tmp_path)
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert "chaser.containment" in done.stderr
+
+
+def test_a_backend_switched_by_the_method_is_noted():
+    """The linear SCP (obstacles) poses cvxpy subproblems: `--solver conic:clarabel` runs as
+    cvxpy:clarabel, and the note says so (rt-gate31 found it silent); a name of the backend
+    used, or its bare cvxpy alias, gets no note."""
+    import copy
+
+    from rgocp.ocp import solve as solve_problem
+    from rgocp.results import solved_forms
+    from rgocp.scenario import build, load
+
+    scenario = load("paper_obstacle")
+    scenario["solver"]["solver"] = "conic:clarabel"
+    result = solve_problem(build(scenario)[1], solver="conic:clarabel")
+    assert result.certified and result.backend == "cvxpy:clarabel"
+    _, notes = solved_forms(scenario, result)
+    assert notes == [
+        "solver.solver = 'conic:clarabel': scp solved with 'cvxpy:clarabel', the backend its "
+        "subproblems take for that solver"
+    ]
+    for name in ("cvxpy:clarabel", "clarabel", "auto"):
+        same = copy.deepcopy(scenario)
+        same["solver"]["solver"] = name
+        assert solved_forms(same, result)[1] == []

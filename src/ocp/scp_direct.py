@@ -58,10 +58,12 @@ class DirectFormulation:
 
     def __init__(self, problem: RGOCP) -> None:
         if problem.obstacles:
+            name = type(self).__name__.removesuffix("Formulation").lower()
             raise InvalidInputError(
-                "Obstacles with nonlinear dynamics are not supported yet: the RTC needs a "
-                "speed bound between samples that rgocp cannot derive for a general model; "
-                "use linear dynamics or no obstacles."
+                f"Obstacles are not supported by the {name!r} formulation yet: its RTC would "
+                "need a speed bound between samples that rgocp cannot derive for a general "
+                "model; for linear dynamics use formulation='linear' (or 'auto'), otherwise "
+                "no obstacles."
             )
         self.problem = problem
         self._cache: dict[bytes, tuple] = {}

@@ -311,6 +311,10 @@ def test_a_failed_solve_is_never_certified(paper):
         Status.OPTIMAL_INACCURATE, "loose", result.u_nominal, result.R_delta, backend="test"
     )
     assert not assemble(inaccurate, Certifier(problem)).certified
+    for u in (result.u_nominal[:-1], result.u_nominal[:, :2]):  # a malformed answer
+        verdict = assemble(RawAnswer(Status.OPTIMAL, "ok", u, result.R_delta), Certifier(problem))
+        assert verdict.status is Status.SOLVER_ERROR and not verdict.certified
+        assert f"controls of shape {u.shape}" in verdict.reason
 
 
 def test_a_row_that_evaluates_to_nan_refuses_the_answer(paper, monkeypatch):

@@ -178,6 +178,11 @@ def assemble(
     if raw.u is None or status not in _WITH_POINT:
         return RGOCPResult.unsolved(p, status, raw.message, timings_ms=_timings(raw), **common)
     u = np.asarray(raw.u, dtype=float)
+    if u.shape != (p.N, p.dynamics.n_control):
+        why = (
+            f"the solver returned controls of shape {u.shape}, not ({p.N}, {p.dynamics.n_control})"
+        )
+        return RGOCPResult.unsolved(p, Status.SOLVER_ERROR, why, timings_ms=_timings(raw), **common)
     R = max(float(raw.R), 0.0)
     target = p.target if target is None else target
     endpoint = p.nominal_endpoint if endpoint is None else endpoint

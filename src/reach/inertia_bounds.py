@@ -40,22 +40,38 @@ Derivation:
    ``G(0) = 0``) and ``Phi_g`` the transition matrix of ``A_g``, variation of constants gives
    ``e(t) = G(t) Delta k + int_0^t Phi_g(t, s) [Delta k o (D pi e) + k o pi(e)] ds``.
 3. **Constants.** The energy of the grid motion is conserved, so ``|w_g| <= W_E =
-   sqrt(w0.J_g w0 / J_g,min)``. ``D pi(w)`` is symmetric with zero diagonal and Frobenius norm
-   ``sqrt(2) |w|``, so ``|A_g| <= alpha = max_i |k_i(J_g)| sqrt(2) W_E`` and ``|Phi_g(t, s)| <=
-   e^{alpha (t - s)}``; ``|Delta k o (D pi e)| <= c_1 |e|`` with ``c_1 = max_i dk_i sqrt(2)
-   W_E``; ``|pi(e)| <= |e|^2 / sqrt(3)`` (its largest value on the unit sphere), so ``|k o
-   pi(e)| <= c_2 |e|^2``, ``c_2 = kappa / sqrt(3)``; ``|pi_i(w)| <= |w|^2 / 2``.
+   sqrt(w0.J_g w0 / J_g,min)``. ``D pi(w)`` is symmetric with zero diagonal and off-diagonal
+   entries ``w_1``, ``w_2``, ``w_3``; its eigenvalues solve ``lambda^3 - |w|^2 lambda - 2 w_1
+   w_2 w_3 = 0``, whose largest root in modulus grows with ``|w_1 w_2 w_3| <= (|w|^2 / 3)^{3/2}``
+   (AM-GM) and equals ``2 |w| / sqrt(3)`` there, so ``|D pi(w)| <= 2 |w| / sqrt(3)``
+   (:data:`_DPI_GAIN`; the Frobenius norm ``sqrt(2) |w|`` was used before). Hence ``|A_g| <=
+   alpha = max_i |k_i(J_g)| 2 W_E / sqrt(3)`` and ``|Phi_g(t, s)| <= e^{alpha (t - s)}``;
+   ``|Delta k o (D pi e)| <= c_1 |e|`` with ``c_1 = max_i dk_i 2 W_E / sqrt(3)``; ``|pi(e)| <=
+   |e|^2 / sqrt(3)`` (its largest value on the unit sphere), so ``|k o pi(e)| <= c_2 |e|^2``,
+   ``c_2 = kappa / sqrt(3)``; ``|pi_i(w)| <= |w|^2 / 2``.
 4. **Rate error bound on the grid.** ``|G(t_j) Delta k| <= g_G(t_j)`` by step 1; within
    ``I_j = [t_j, t_{j+1}]``, from ``G(t) = Phi_g(t, t_j) G(t_j) + int Phi_g diag(pi(w_g))``,
    ``|G(t) Delta k| <= g_j = e^{alpha dt_j} (g_G(t_j) + dt_j |dk| W_E^2 / 2)``. The remainder
-   ``rho = |e - G Delta k|`` is at most ``rho_bar(t) = int_0^t e^{alpha (t - s)} (c_1 |e| +
-   c_2 |e|^2) ds`` (continuous, 0 at 0). With ``S_j`` bounding ``rho_bar(t_j)`` by the
-   recursion ``S_{j+1} = e^{alpha dt_j} (S_j + dt_j (c_1 U_j + c_2 U_j^2))`` (``S_0 = 0``), a
-   value ``V`` with ``e^{alpha dt_j} (S_j + dt_j (c_1 (g_j + V) + c_2 (g_j + V)^2)) < V``
-   bounds ``rho_bar`` on ``I_j`` (at a first time where ``rho_bar`` reached ``V``, ``|e| <=
-   g_j + V`` up to then would put it below ``V``), and ``U_j = g_j + V`` bounds ``|e|`` there.
+   ``rho(t) = |e(t) - G(t) Delta k| = |int_0^t Phi_g(t, s) F(s) ds|``, ``F = Delta k o (D pi
+   e) + k o pi(e)``, ``|F| <= c_1 |e| + c_2 |e|^2``, is continuous and 0 at 0. Splitting the
+   integral at ``t_j``, ``rho(t) <= |Phi_g(t, t_j)| rho(t_j) + int_{t_j}^t |Phi_g(t, s)| |F|
+   <= e^{alpha dt_j} (rho(t_j) + dt_j sup_{[t_j, t]} |F|)`` on ``I_j``. Let ``S_j >= rho(t_j)``
+   (``S_0 = 0``) and ``U_m`` bound ``|e|`` on ``I_m`` (below). A value ``V`` with
+   ``e^{alpha dt_j} (S_j + dt_j (c_1 (g_j + V) + c_2 (g_j + V)^2)) < V`` bounds ``rho`` on
+   ``I_j`` (``rho(t_j) <= S_j < V``; at a first time where ``rho`` reached ``V``, ``|e| <= g_j
+   + V`` up to then would put it below ``V``), and ``U_j = g_j + V`` bounds ``|e|`` there.
    ``V`` is found by iteration and then checked; where no such ``V`` exists the bound is
-   infinite from there on (the caller keeps the global Gronwall drift).
+   infinite from there on (the caller keeps the global Gronwall drift). Two bounds of
+   ``rho(t_{j+1})`` follow, and the smaller is ``S_{j+1}``:
+
+   a. the step above at ``t = t_{j+1}``: ``e^{alpha dt_j} (S_j + dt_j (c_1 U_j + c_2 U_j^2))``;
+   b. the whole integral with the *computed* kernel: for ``s`` in ``I_m``, ``Phi_g(t_{j+1}, s)
+      = Phi_g(t_{j+1}, t_{m+1}) Phi_g(t_{m+1}, s)``, so ``rho(t_{j+1}) <= sum_{m <= j}
+      |Phi_g(t_{j+1}, t_{m+1})| e^{alpha dt_m} dt_m (c_1 U_m + c_2 U_m^2)``, the norms of
+      ``Phi_g(t_i) Phi_g(t_m)^{-1}`` from ``Phi_g`` integrated with the motion (relative
+      allowance :data:`RELATIVE_ALLOWANCE`). Near a steady spin the computed kernel stays
+      near 1 where ``e^{alpha t}`` compounds (paper, +-5 %, grid 3: ``e^{alpha T}`` about 2.1
+      at 30 s).
 5. **The grasp.** ``Q = R R_g^T`` solves ``Q' = hat(nu) Q``, ``nu = R e`` (world frame), so
    its angle grows at most like ``tau(t) = int_0^t |e|`` and ``|Q - I| <= tau``. From ``Q(t) =
    I + hat(n) + int hat(nu) (Q - I)``, ``n = int_0^t nu``, ``|Q(t) - I - hat(n)| <= tau^2 /
@@ -70,6 +86,12 @@ Derivation:
    the maximum bounded as in step 1,
    with ``tau(t_j) <= sum_{m < j} U_m dt_m`` and ``int rho <= sum_{m < j} V_m dt_m``.
 
+Where it fails: step 4's check fails on some interval (the cell is too large for the motion):
+the bound is infinite from there on and :func:`~rgocp.reach.lifted.lifted_tube` falls back to
+the global Gronwall drift of :func:`~rgocp.reach.attitude_bounds.inertia_drift`. Step 4b is
+only ever the smaller of two bounds of the same ``rho(t_{j+1})``: where the computed kernel is
+large (a tumble far from a steady spin) 4a is kept.
+
 Assumptions: the integrator's error in ``G`` and ``M`` is within :data:`RELATIVE_ALLOWANCE`
 (DOP853, ``rtol = 1e-10``; the tests compare the bound with ``solve_ivp`` realisations). It is
 first order in the cell: it falls like the grid spacing.
@@ -82,6 +104,7 @@ from scipy.integrate import solve_ivp
 
 from ..errors import InvalidInputError
 from ..geometry import so3
+from .matrix_norms import largest_of_components
 
 __all__ = ["RELATIVE_ALLOWANCE", "cell_drift", "euler_parameters"]
 
@@ -90,6 +113,9 @@ RELATIVE_ALLOWANCE = 1e-6
 
 #: Fixed-point iterations of step 4 per interval; the check afterwards decides.
 _ITERATIONS = 30
+
+#: ``max |D pi(w)| / |w|`` over the rates (step 3): ``2 / sqrt(3)``, at ``|w_1| = |w_2| = |w_3|``.
+_DPI_GAIN = 2.0 / np.sqrt(3.0)
 
 
 def euler_parameters(moments: np.ndarray) -> np.ndarray:
@@ -149,6 +175,22 @@ def _dpi(w: np.ndarray) -> np.ndarray:
     return out
 
 
+def _kernel_norms(Phi: np.ndarray) -> np.ndarray:
+    """``|Phi(t_i) Phi(t_m)^-1|`` for ``m <= i`` (0 above), shape (K, T, T), from ``Phi`` (K, T,
+    3, 3), with the relative allowance (step 4b)."""
+    count, T = Phi.shape[:2]
+    comps = np.ascontiguousarray(np.moveaxis(Phi, (2, 3), (0, 1)))  # (3, 3, K, T)
+    inverse = np.ascontiguousarray(np.moveaxis(np.linalg.inv(Phi), (2, 3), (0, 1)))
+    out = np.zeros((count, T, T))
+    for i in range(T):
+        a, b = comps[:, :, :, i, None], inverse[:, :, :, : i + 1]
+        product = (
+            a[:, 0, None] * b[None, 0] + a[:, 1, None] * b[None, 1] + a[:, 2, None] * b[None, 2]
+        )
+        out[:, i, : i + 1] = largest_of_components(product) * (1.0 + RELATIVE_ALLOWANCE)
+    return out + RELATIVE_ALLOWANCE
+
+
 def cell_drift(
     moments: np.ndarray,
     cell: tuple[np.ndarray, np.ndarray],
@@ -194,23 +236,27 @@ def cell_drift(
     R_p = np.asarray(R0, float) @ axes
     count = len(w_p)
     W = np.sqrt(np.einsum("ki,i,ki->k", w_p, J_g, w_p) / J_g.min())
-    alpha = float(np.abs(k_g).max()) * np.sqrt(2.0) * W
-    c1 = float(dk.max()) * np.sqrt(2.0) * W
+    alpha = float(np.abs(k_g).max()) * _DPI_GAIN * W
+    c1 = float(dk.max()) * _DPI_GAIN * W
     c2 = kappa / np.sqrt(3.0)
 
     def field(_t: float, y: np.ndarray) -> np.ndarray:
-        y = y.reshape(count, 30)
+        y = y.reshape(count, 39)
         w, R = y[:, :3], y[:, 3:12].reshape(count, 3, 3)
         G = y[:, 12:21].reshape(count, 3, 3)
+        Phi = y[:, 30:].reshape(count, 3, 3)
         p = _pi(w)
+        A = k_g[:, None] * _dpi(w)
         out = np.empty_like(y)
         out[:, :3] = k_g * p
         out[:, 3:12] = (R @ so3._hat(w)).reshape(count, 9)
-        out[:, 12:21] = (k_g[:, None] * _dpi(w) @ G + p[:, :, None] * np.eye(3)).reshape(count, 9)
-        out[:, 21:] = (R @ G).reshape(count, 9)
+        out[:, 12:21] = (A @ G + p[:, :, None] * np.eye(3)).reshape(count, 9)
+        out[:, 21:30] = (R @ G).reshape(count, 9)
+        out[:, 30:] = (A @ Phi).reshape(count, 9)
         return out.ravel()
 
-    y0 = np.concatenate([w_p, R_p.reshape(count, 9), np.zeros((count, 18))], axis=1)
+    eye = np.broadcast_to(np.eye(3).ravel(), (count, 9))
+    y0 = np.concatenate([w_p, R_p.reshape(count, 9), np.zeros((count, 18)), eye], axis=1)
     sol = solve_ivp(
         field,
         (0.0, float(times[-1])),
@@ -222,9 +268,10 @@ def cell_drift(
     )
     if not sol.success:
         raise InvalidInputError(f"The inertia sensitivities failed to integrate: {sol.message}")
-    Y = sol.y.reshape(count, 30, len(times))
+    Y = sol.y.reshape(count, 39, len(times))
     G = np.moveaxis(Y[:, 12:21], 2, 1).reshape(count, len(times), 3, 3)
-    M = np.moveaxis(Y[:, 21:], 2, 1).reshape(count, len(times), 3, 3)
+    M = np.moveaxis(Y[:, 21:30], 2, 1).reshape(count, len(times), 3, 3)
+    Phi = np.moveaxis(Y[:, 30:], 2, 1).reshape(count, len(times), 3, 3)
     # The grasp of the grid motion, world frame: R_body r = R_p A^T r.
     r = np.asarray(grasp_point, float)
     grasp = np.moveaxis(Y[:, 3:12], 2, 1).reshape(count, len(times), 3, 3) @ (axes.T @ r)
@@ -245,6 +292,8 @@ def cell_drift(
     g_G, g_M = worst(G), worst(so3._hat(grasp) @ M)
 
     T = len(times)
+    kernel = _kernel_norms(Phi)  # (K, T, T): |Phi_g(t_i) Phi_g(t_m)^-1|, m <= i (step 4b)
+    forcing = np.zeros((count, T))  # e^{alpha dt_m} dt_m (c_1 U_m + c_2 U_m^2), step 4b
     out = np.empty((count, T))
     S = np.zeros(count)
     tau = np.zeros(count)
@@ -267,7 +316,12 @@ def cell_drift(
             ok = _right_side(V, *args) < V
             V = np.where(ok, V, np.inf)
             U = g + V
-            S = grow * (S + dt * (c1 * U + c2 * U**2))
+            forcing[:, j] = grow * dt * (c1 * U + c2 * U**2)
+            by_step = grow * (S + dt * (c1 * U + c2 * U**2))  # 4a
+            by_kernel = np.einsum("km,km->k", kernel[:, j + 1, 1 : j + 2], forcing[:, : j + 1])
+            # 4b where smaller (fmin ignores a NaN of 0 x inf); a failed step stays failed.
+            S = np.fmin(by_step, by_kernel)
+            S = np.where(np.isfinite(by_step), S, np.inf)
             tau = tau + U * dt
             rho_int = rho_int + V * dt
     return np.where(np.isnan(out), np.inf, out)

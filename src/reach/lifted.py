@@ -449,9 +449,10 @@ def lifted_tube(
        motion of ``(x_k, J_g)``.
 
     So the union of the grid's sample hulls padded by ``max_g (eps_g + max_k d_k,g)`` contains
-    every realisation (measured on the paper's target at +-5 %, grid 3, 210 samples: 30.0 mm,
-    of which 12.9 mm cell drift, against 188 mm for the route below; the default interior
-    shells are doubled on this route, see ``_uncertain_inertia_tube``). Where that is refused (a
+    every realisation (measured on the paper's target at +-5 %, grid 3, 250 samples: 24.4 mm,
+    of which 12.2 mm cell drift, against 188 mm for the route below; the cells cover the
+    interior at full density with one shell more than the default, see
+    ``_uncertain_inertia_tube``). Where that is refused (a
     cell drift fails, step 4 of ``inertia_bounds``, or a pad reaches ``|r|``) or with
     ``bound`` ``"local"`` or ``"closed_form"``, each grid inertia gets its own tube instead
     (exact constants), a realisation lies within that tube's pad of the motion with the same
@@ -730,7 +731,9 @@ def lifted_tube(
         else:
             interior_shells = _default_interior_shells(samples)
     interior_shells = as_positive_int(interior_shells, "interior_shells")
-    density = 1.0 if dense else _INTERIOR_DENSITY
+    # Full density on an inertia cell too: there rank two is not certified, and the interior
+    # case's delta_B is set by the spacing within the shells (see _uncertain_inertia_tube).
+    density = 1.0 if dense or _inertia_cell is not None else _INTERIOR_DENSITY
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
     counts = [max(4, int(np.ceil(density * samples * s * s))) for s in radii[:-1]]
     unit, unit_radius, turns = _tangent_cover(interior_shells + 1, (*counts, samples), rho)
@@ -1334,10 +1337,15 @@ def _uncertain_inertia_tube(
         # sample (inertia_bounds.cell_drift, along the sample's computed motion).
         box_options = {**options, "bound": "gronwall"}
         if box_options.get("interior_shells") is None:
-            # At a corner cell's constants the separation gain no longer certifies the rank-two
-            # interior case, which then dominates (paper, +-5 %: 21.7 against the boundary's
-            # 14.6 mm): twice the default shells (17.1 mm; 7290 -> 9153 samples in all).
-            box_options["interior_shells"] = 2 * _default_interior_shells(options["samples"])
+            # At a cell's constants the separation gain no longer certifies the rank-two
+            # interior case, whose H delta_B^2 / 2 then decides. delta_B is set by the spacing
+            # within the interior shells more than by their number, so the cells cover the
+            # interior at full density (lifted_tube) with one shell more than the default
+            # (measured, paper +-5 %, grid 3, 250 samples, interior case of the worst cell at 30
+            # s: four, six or eight shells at half density 14.87, 13.60, 12.98 mm on 10827,
+            # 13122, 15417 samples; two or three at full density 13.33, 10.11 mm on 10557,
+            # 12717; the boundary case 12.2 mm).
+            box_options["interior_shells"] = _default_interior_shells(options["samples"]) + 1
         try:
             tubes = [
                 lifted_tube(

@@ -7,9 +7,10 @@ corners of each cell (where the drift is largest) and random inertias inside it.
 import numpy as np
 import pytest
 from reference import propagate_attitude, random_tangent_ball
+from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from rgocp.reach.inertia_bounds import cell_drift, euler_parameters
+from rgocp.reach.inertia_bounds import cell_drift, drift_parts, euler_parameters
 
 INERTIA = np.array([29.2, 30.0, 38.4])
 OMEGA = np.array([0.0, 0.0698, 0.0])
@@ -75,3 +76,63 @@ def test_cell_drift_takes_the_principal_axes():
     plain = cell_drift(INERTIA, (lo, hi), np.eye(3), R0, w0, TIMES, GRASP)
     rotated = cell_drift(INERTIA, (lo, hi), A, R0 @ A.T, w0 @ A.T, TIMES, A @ GRASP)
     np.testing.assert_allclose(rotated, plain, rtol=1e-6)
+
+
+def _grasps_of_k(k, R0, w0, times):
+    """Grasp positions (K, T, 3) of ``w' = k o pi(w)``, ``R' = R hat(w)`` (principal axes =
+    body axes), by solve_ivp: the Euler equation with the parameters ``k`` of its own."""
+    count = len(R0)
+
+    def rhs(_, y):
+        R, w = y[: 9 * count].reshape(count, 3, 3), y[9 * count :].reshape(count, 3)
+        W = np.zeros((count, 3, 3))
+        W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+        W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+        pi = np.stack([w[:, 1] * w[:, 2], w[:, 2] * w[:, 0], w[:, 0] * w[:, 1]], -1)
+        return np.concatenate([(R @ W).ravel(), (k * pi).ravel()])
+
+    y0 = np.concatenate([R0.ravel(), w0.ravel()])
+    sol = solve_ivp(rhs, (0.0, times[-1]), y0, "DOP853", t_eval=times, rtol=1e-12, atol=1e-14)
+    assert sol.success
+    return sol.y[: 9 * count].T.reshape(len(times), count, 3, 3).transpose(1, 0, 2, 3) @ GRASP
+
+
+def test_drift_remainder_bounds_the_measured_remainder():
+    """Step 5's remainder ``|r| (int rho + tau^2)`` (with the computed kernel of step 4b) bounds
+    ``|f(J) - f(J_g) - L Delta k|`` of solve_ivp motions, ``L`` the exact first-order term
+    (central differences in ``k``), at the cell's corners and random inertias in it. The test can
+    fail: an eighth of the bound is exceeded. It is no tighter: the measured remainder reaches
+    0.16 of the bound at 30 s (the norms of the Volterra forcing, ``c_1 |e| + c_2 |e|^2``, add
+    up where the true second-order term partly cancels), so half of it would pass here; the
+    whole drift is within 1.5x of the measured move (``test_cell_drift_bounds_the_move``).
+    """
+    rng = np.random.default_rng(21)
+    R0 = Rotation.from_rotvec(random_tangent_ball(8, 0.17, rng, 1.0)).as_matrix()
+    w0 = np.einsum("kji,j->ki", R0, OMEGA)
+    lo, hi = INERTIA * 0.95, INERTIA * (0.95 + 0.1 / 3)  # a corner cell of a +-5 %, 3-grid
+    J_g = (lo + hi) / 2
+    parts = drift_parts(J_g, (lo, hi), np.eye(3), R0, w0, TIMES, GRASP)
+    k_g = euler_parameters(J_g)
+    f_g = _grasps_of_k(k_g, R0, w0, TIMES)
+    step = 1e-4
+    L = np.stack(
+        [
+            (
+                _grasps_of_k(k_g + step * np.eye(3)[i], R0, w0, TIMES)
+                - _grasps_of_k(k_g - step * np.eye(3)[i], R0, w0, TIMES)
+            )
+            / (2 * step)
+            for i in range(3)
+        ],
+        -1,
+    )  # (K, T, 3, 3): d f / d k
+    corners = [np.array([a, b, c], float) for a in (0, 1) for b in (0, 1) for c in (0, 1)]
+    worst = np.zeros(parts.remainder.shape)
+    for fraction in corners + [rng.random(3) for _ in range(4)]:
+        dk = euler_parameters(lo + fraction * (hi - lo)) - k_g
+        f = _grasps_of_k(k_g + dk, R0, w0, TIMES)
+        worst = np.maximum(worst, np.linalg.norm(f - f_g - L @ dk, axis=-1))
+    assert np.all(worst <= parts.remainder), np.max(worst - parts.remainder)
+    ratio = worst[:, -1] / parts.remainder[:, -1]
+    print(f"measured remainder / bound at 30 s: {ratio.min():.2f} to {ratio.max():.2f}")
+    assert np.any(worst[:, 1:] > parts.remainder[:, 1:] / 8), ratio.max()

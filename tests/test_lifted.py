@@ -338,6 +338,33 @@ def test_inertia_box_contains_every_realisation(frame, omega_radius, caught):
     print(f"inertia +-5 %: pad {tube.pad[-1]:.3f} m, bare-hull miss {miss[-1]:.4f} m")
 
 
+@pytest.mark.slow
+def test_default_inertia_box_contains_every_realisation():
+    """The bench row "inertia +-5 %" (250 samples, grid 3, 31 times): the cells' full-density
+    interior and the cell drift with the computed kernel (inertia_bounds, step 4b) against 1e4
+    solve_ivp realisations, half of the inertias at random corners of the box, half of the
+    orientations on the ball's sphere; inside at every time. The test can fail: a third of
+    the pad is exceeded (measured pad / miss 2.7 at 30 s; the drift alone is checked against
+    the measured move and remainder in test_inertia_bounds)."""
+    tolerance = 0.05
+    body = RigidBody(INERTIA, OMEGA)
+    tube = lifted_tube(
+        body, GeodesicBall(np.eye(3), 0.17), TIMES, GRASP, samples=250, inertia_tolerance=tolerance
+    )
+    assert tube.inertia_grid == 27 and np.all(tube.inertia_pad <= tube.pad)
+    rng = np.random.default_rng(8)
+    n = 10_000
+    scale = rng.uniform(-1.0, 1.0, (n, 3))
+    scale[: n // 2] = np.sign(scale[: n // 2])
+    R0 = Rotation.from_rotvec(random_tangent_ball(n, 0.17, rng)).as_matrix()
+    w0 = np.einsum("kji,j->ki", R0, OMEGA)
+    R, _ = propagate_attitude(INERTIA * (1 + tolerance * scale), R0, w0, TIMES)
+    miss = support_miss(tube, R @ GRASP)
+    assert np.all(miss <= tube.pad), np.max(miss - tube.pad)
+    assert miss[-1] > tube.pad[-1] / 3, (miss[-1], tube.pad[-1])
+    print(f"inertia +-5 %, default: pad {tube.pad[-1]:.4f} m, bare-hull miss {miss[-1]:.4f} m")
+
+
 def test_non_physical_inertia_box_is_an_error():
     body = RigidBody([10.0, 10.0, 19.0], OMEGA)
     ball = GeodesicBall(np.eye(3), 0.17)

@@ -401,6 +401,103 @@ def _cell_third_variation(
     return np.minimum(third[None], np.fmin(local_a, out))
 
 
+def tangent_curvature(
+    P: np.ndarray,
+    X: np.ndarray,
+    f: np.ndarray,
+    unit: np.ndarray,
+    radius: float,
+    size: float,
+    eps: float | np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Steps 4 and 5's computed values at points of a sphere of radius ``radius``.
+
+    Parameters
+    ----------
+    P : ndarray, shape (K, T, 3, 3)
+        Spatial Jacobians of the motion at each point (per unit input).
+    X : ndarray, shape (K, T, 3, 3, 3)
+        Second variations, ``X[..., i, u, v] = d_u (P v)_i``.
+    f : ndarray, shape (K, T, 3)
+        Grasp points relative to the centre, m.
+    unit : ndarray, shape (K, 3)
+        The points' unit directions (``x_k / radius``).
+    radius : float
+        The sphere's radius (input units).
+    size : float
+        ``|r|``, m.
+    eps : float or ndarray broadcasting to (K, T)
+        Absolute allowance on the errors of ``P``, ``X`` and ``f / |r|`` in norm.
+
+    Returns
+    -------
+    g2 : ndarray, shape (K, T)
+        ``G_2,k`` of step 4: the largest ``|D^2 f_k[u, u] - Df_k x_k / radius^2|`` over unit
+        tangents ``u``, m per input^2.
+    mixed : ndarray, shape (K, T)
+        ``C_k`` of step 5: the norm of ``u -> D^2 f_k[x_hat, u]`` on the tangent plane.
+    df_norm : ndarray, shape (K, T)
+        ``|Df_k|``, m per input.
+    """
+    p_norm = largest_singular_value(P) + eps
+    x_bil = np.sqrt((largest_singular_value(X) ** 2).sum(-1)) + eps  # over the components
+    # The tangent circle at every sample, u = cos(theta) e1 + sin(theta) e2, and
+    # Q(u) = S[u, u] - Df_k x_k / radius^2 = A + B cos(2 theta) + C sin(2 theta) (step 4).
+    helper = np.where(np.abs(unit[:, :1]) < 0.9, np.eye(3)[0], np.eye(3)[1])
+    e1 = np.cross(unit, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(unit, e1)
+    frame = np.stack([e1, e2, unit], axis=-1)[:, None, None]  # (K, 1, 1, 3, 3): columns
+    Pe = (P @ frame[:, :, 0]).swapaxes(-1, -2)  # (K, T, 3 directions, 3)
+    Xe = frame.swapaxes(-1, -2) @ X @ frame  # (K, T, i, 3, 3) in the frame (e1, e2, x_hat)
+    dfe = _cross(Pe, f[:, :, None])  # Df e_j, (K, T, 3, 3)
+    d11 = _cross(Xe[..., 0, 0], f) + _cross(Pe[:, :, 0], dfe[:, :, 0])
+    d22 = _cross(Xe[..., 1, 1], f) + _cross(Pe[:, :, 1], dfe[:, :, 1])
+    d12 = 0.5 * (
+        _cross(Xe[..., 0, 1] + Xe[..., 1, 0], f)
+        + _cross(Pe[:, :, 1], dfe[:, :, 0])
+        + _cross(Pe[:, :, 0], dfe[:, :, 1])
+    )
+    A = 0.5 * (d11 + d22) - dfe[:, :, 2] / radius
+    B, C = 0.5 * (d11 - d22), d12
+    phase = 2 * np.pi * np.arange(TANGENT_DIRECTIONS) / TANGENT_DIRECTIONS
+    cos, sin = np.cos(phase), np.sin(phase)
+    # |Q|^2 at every phase from the six dot products of A, B, C (no (K, T, m, 3) array).
+    aa, bb, cc = (A * A).sum(-1), (B * B).sum(-1), (C * C).sum(-1)
+    ab, ac, bc = (A * B).sum(-1), (A * C).sum(-1), (B * C).sum(-1)
+    square = (
+        (aa + 0.5 * (bb + cc))[..., None]
+        + (2 * ab)[..., None] * cos
+        + (2 * ac)[..., None] * sin
+        + (0.5 * (bb - cc))[..., None] * np.cos(2 * phase)
+        + bc[..., None] * np.sin(2 * phase)
+    )
+    on_grid = np.sqrt(np.maximum(square.max(axis=2), 0.0))
+    # Between grid phases (at most pi / m away): |B dx + C dy| <= sqrt(|B|^2 + |C|^2) |(dx, dy)|.
+    between = np.sqrt(bb + cc) * np.pi / TANGENT_DIRECTIONS
+    # Integration allowance on Q: each computed factor within eps in norm (P, X, f / |r|):
+    # X[u, u] x f and P u x (P u x f) move by |r| eps (1 + |X| + 2 |P| + eps + |P|^2), the
+    # radial term P x_hat x f / radius by |r| eps (1 + |P|) / radius.
+    slack = size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2 + (1.0 + p_norm) / radius)
+    g2 = on_grid + between + slack
+    df_norm = largest_singular_value(dfe.swapaxes(-1, -2)) + size * eps * (1 + p_norm)
+    # The mixed form u -> D^2 f_k[x_hat, u] on the tangent plane (3 x 2, step 5): its norm.
+    mixed = [
+        0.5
+        * (
+            _cross(Xe[..., 2, j] + Xe[..., j, 2], f)
+            + _cross(Pe[:, :, j], dfe[:, :, 2])
+            + _cross(Pe[:, :, 2], dfe[:, :, j])
+        )
+        for j in (0, 1)
+    ]
+    g11, g22 = (mixed[0] ** 2).sum(-1), (mixed[1] ** 2).sum(-1)
+    g12 = (mixed[0] * mixed[1]).sum(-1)
+    radial_tangent = np.sqrt(0.5 * (g11 + g22) + np.sqrt(0.25 * (g11 - g22) ** 2 + g12**2))
+    radial_tangent = radial_tangent + size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2)
+    return g2, radial_tangent, df_norm
+
+
 def boundary_curvature_miss(
     body: RigidBody,
     orientation_center: np.ndarray,
@@ -466,61 +563,7 @@ def boundary_curvature_miss(
     p_norm = largest_singular_value(P) + eps
     x_bil = np.sqrt((largest_singular_value(X) ** 2).sum(-1)) + eps  # over the components
     bilinear = size * (x_bil + p_norm**2)  # B_k, step 4
-    # The tangent circle at every sample, u = cos(theta) e1 + sin(theta) e2, and
-    # Q(u) = S[u, u] - Df_k x_k / rho^2 = A + B cos(2 theta) + C sin(2 theta) (step 4).
-    unit = tangents / rho
-    helper = np.where(np.abs(unit[:, :1]) < 0.9, np.eye(3)[0], np.eye(3)[1])
-    e1 = np.cross(unit, helper)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(unit, e1)
-    frame = np.stack([e1, e2, unit], axis=-1)[:, None, None]  # (K, 1, 1, 3, 3): columns
-    Pe = (P @ frame[:, :, 0]).swapaxes(-1, -2)  # (K, T, 3 directions, 3)
-    Xe = frame.swapaxes(-1, -2) @ X @ frame  # (K, T, i, 3, 3) in the frame (e1, e2, x_hat)
-    dfe = _cross(Pe, f[:, :, None])  # Df e_j, (K, T, 3, 3)
-    d11 = _cross(Xe[..., 0, 0], f) + _cross(Pe[:, :, 0], dfe[:, :, 0])
-    d22 = _cross(Xe[..., 1, 1], f) + _cross(Pe[:, :, 1], dfe[:, :, 1])
-    d12 = 0.5 * (
-        _cross(Xe[..., 0, 1] + Xe[..., 1, 0], f)
-        + _cross(Pe[:, :, 1], dfe[:, :, 0])
-        + _cross(Pe[:, :, 0], dfe[:, :, 1])
-    )
-    A = 0.5 * (d11 + d22) - dfe[:, :, 2] / rho
-    B, C = 0.5 * (d11 - d22), d12
-    phase = 2 * np.pi * np.arange(TANGENT_DIRECTIONS) / TANGENT_DIRECTIONS
-    cos, sin = np.cos(phase), np.sin(phase)
-    # |Q|^2 at every phase from the six dot products of A, B, C (no (K, T, m, 3) array).
-    aa, bb, cc = (A * A).sum(-1), (B * B).sum(-1), (C * C).sum(-1)
-    ab, ac, bc = (A * B).sum(-1), (A * C).sum(-1), (B * C).sum(-1)
-    square = (
-        (aa + 0.5 * (bb + cc))[..., None]
-        + (2 * ab)[..., None] * cos
-        + (2 * ac)[..., None] * sin
-        + (0.5 * (bb - cc))[..., None] * np.cos(2 * phase)
-        + bc[..., None] * np.sin(2 * phase)
-    )
-    on_grid = np.sqrt(np.maximum(square.max(axis=2), 0.0))
-    # Between grid phases (at most pi / m away): |B dx + C dy| <= sqrt(|B|^2 + |C|^2) |(dx, dy)|.
-    between = np.sqrt(bb + cc) * np.pi / TANGENT_DIRECTIONS
-    # Integration allowance on Q: each computed factor within eps in norm (P, X, f / |r|):
-    # X[u, u] x f and P u x (P u x f) move by |r| eps (1 + |X| + 2 |P| + eps + |P|^2), the
-    # radial term P x_hat x f / rho by |r| eps (1 + |P|) / rho.
-    slack = size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2 + (1.0 + p_norm) / rho)
-    g2 = on_grid + between + slack
-    df_norm = largest_singular_value(dfe.swapaxes(-1, -2)) + size * eps * (1 + p_norm)
-    # The mixed form u -> D^2 f_k[x_hat, u] on the tangent plane (3 x 2, step 5): its norm.
-    mixed = [
-        0.5
-        * (
-            _cross(Xe[..., 2, j] + Xe[..., j, 2], f)
-            + _cross(Pe[:, :, j], dfe[:, :, 2])
-            + _cross(Pe[:, :, 2], dfe[:, :, j])
-        )
-        for j in (0, 1)
-    ]
-    g11, g22 = (mixed[0] ** 2).sum(-1), (mixed[1] ** 2).sum(-1)
-    g12 = (mixed[0] * mixed[1]).sum(-1)
-    radial_tangent = np.sqrt(0.5 * (g11 + g22) + np.sqrt(0.25 * (g11 - g22) ** 2 + g12**2))
-    radial_tangent = radial_tangent + size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2)
+    g2, radial_tangent, df_norm = tangent_curvature(P, X, f, tangents / rho, rho, size, eps)
     ell = 2.0 * rho * np.arcsin(chord / (2.0 * rho))
     # Step 5 on the cell (every point within ell of x_k, the segment in the ball): |P| and |X|
     # from the sample's values and the next variation's bound, then M_3 and M_2 there.

@@ -99,6 +99,8 @@ first order in the cell: it falls like the grid spacing.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -106,7 +108,7 @@ from ..errors import InvalidInputError
 from ..geometry import so3
 from .matrix_norms import largest_of_components
 
-__all__ = ["RELATIVE_ALLOWANCE", "cell_drift", "euler_parameters"]
+__all__ = ["RELATIVE_ALLOWANCE", "DriftParts", "cell_drift", "drift_parts", "euler_parameters"]
 
 #: Relative allowance on the integrated ``G`` and ``M`` (and absolute, rad per unit ``k``).
 RELATIVE_ALLOWANCE = 1e-6
@@ -200,7 +202,35 @@ def cell_drift(
     times: np.ndarray,
     grasp_point: np.ndarray,
 ) -> np.ndarray:
-    """Bound of ``|R(t; J) r - R(t; J_g) r|`` over the cell, per sample (step 5).
+    """Bound of ``|R(t; J) r - R(t; J_g) r|`` over the cell, per sample (step 5): the sum of
+    :func:`drift_parts`. Parameters as there.
+
+    Returns
+    -------
+    ndarray, shape (K, T)
+        m; ``inf`` from where step 4 fails.
+    """
+    parts = drift_parts(moments, cell, axes, R0, w0, times, grasp_point)
+    return parts.linear + parts.remainder
+
+
+class DriftParts(NamedTuple):
+    """The two terms of step 5, per sample and time (K, T), m."""
+
+    linear: np.ndarray  # max over the cell of |hat(p_g) M Delta k| (first order in the cell)
+    remainder: np.ndarray  # |r| (int rho + tau^2), ``inf`` from where step 4 fails
+
+
+def drift_parts(
+    moments: np.ndarray,
+    cell: tuple[np.ndarray, np.ndarray],
+    axes: np.ndarray,
+    R0: np.ndarray,
+    w0: np.ndarray,
+    times: np.ndarray,
+    grasp_point: np.ndarray,
+) -> DriftParts:
+    """The terms of step 5 for every sample: the first-order move and its remainder.
 
     Parameters
     ----------
@@ -221,8 +251,7 @@ def cell_drift(
 
     Returns
     -------
-    ndarray, shape (K, T)
-        m; ``inf`` from where step 4 fails.
+    DriftParts
     """
     J_g = np.asarray(moments, float)
     lo, hi = (np.asarray(x, float) for x in cell)
@@ -301,7 +330,7 @@ def cell_drift(
     dk_norm = float(np.linalg.norm(dk))
     with np.errstate(over="ignore", invalid="ignore"):
         for j in range(T):
-            out[:, j] = g_M[:, j] + size * (rho_int + tau**2)
+            out[:, j] = size * (rho_int + tau**2)
             if j == T - 1:
                 break
             dt = times[j + 1] - times[j]
@@ -324,4 +353,4 @@ def cell_drift(
             S = np.where(np.isfinite(by_step), S, np.inf)
             tau = tau + U * dt
             rho_int = rho_int + V * dt
-    return np.where(np.isnan(out), np.inf, out)
+    return DriftParts(g_M, np.where(np.isnan(out), np.inf, out))

@@ -191,8 +191,12 @@ CAP_MAX_TURN = 20.0
 CAP_MAX_SWEEP = 6.0
 
 #: The rate ball's cover ``(shells, points)`` when ``omega_cover`` is not given, per frame of
-#: the rate (see :func:`lifted_tube`).
-DEFAULT_RATE_COVER = {"body": (2, 120), "world": (2, 120)}
+#: the rate (see :func:`lifted_tube`). Body frame: 80 points on the inner shell (not the 30 of
+#: ``(2, 120)``), because with the boundary case of :mod:`~rgocp.reach.rate_curvature` the rate
+#: ball's rank-two interior case ``(Lambda delta)^2 / (2 |r|)`` decides otherwise (measured on
+#: "body, rate radius 0.02", 30 s: pad 45.3 mm at ``(2, 120)``, 36.4 at ``(2, [60, 120])``,
+#: 34.9 at ``(2, [80, 120])``, where the boundary case decides; the 0.005 rows unchanged).
+DEFAULT_RATE_COVER = {"body": (2, [80, 120]), "world": (2, 120)}
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
 #: this. With it and the default shell count the interior case (step 6) stays at or below the
@@ -483,10 +487,12 @@ def lifted_tube(
         ``max(1, round(samples^(1/3) / 3.3))``.
     omega_cover : (int, int or sequence of int), optional
         ``(shells, points)`` of the rate ball cover; unused without rate uncertainty. Default
-        :data:`DEFAULT_RATE_COVER` of the rate's frame: ``(2, 120)`` in the body frame, where
-        the rate pad of the ``d``-only motions is cheap and the rate ball's boundary term
-        dominates (rate radius 0.02 rad/s, 210 samples: pad 416 mm at ``(2, 24)``, 112 at
-        ``(2, 60)``, 48 at ``(2, 120)`` in 1.0 s), and ``(2, 120)`` in the world frame too,
+        :data:`DEFAULT_RATE_COVER` of the rate's frame: ``(2, [80, 120])`` in the body frame,
+        where the rate pad of the ``d``-only motions is cheap and the rate ball's boundary term
+        dominated (rate radius 0.02 rad/s, 210 samples: pad 416 mm at ``(2, 24)``, 112 at
+        ``(2, 60)``, 48 at ``(2, 120)`` in 1.0 s; with :mod:`~rgocp.reach.rate_curvature` its
+        interior case decided at ``(2, 120)``: see :data:`DEFAULT_RATE_COVER`), and ``(2,
+        120)`` in the world frame,
         where the rate term of step 2 is now of second order in the rate cover's chord
         (:mod:`~rgocp.reach.world_rates`; paper's target at ``rho = 0.35``, rate radius 0.01
         rad/s, centre radius 0.03 m, 210 samples: pad 162 mm and R_delta 1.19x its limit at

@@ -473,9 +473,11 @@ def _envelopes(
     lengths: np.ndarray,
     size: float,
 ) -> tuple[np.ndarray, ...]:
-    """Step 6 for one pair of block lengths: ``q``, ``Lambda``, ``K``, ``floor`` and ``D``.
+    """Step 6 for one pair of block lengths: ``q``, ``Lambda``, ``K``, ``floor``, ``D`` and the
+    bound of ``|Delta X|`` (bilinear, per block pair).
 
-    Shapes (K, T, b), (K, T, b), (K, T, b, b), (K, T), (K, T, b); infinite where a check failed.
+    Shapes (K, T, b), (K, T, b), (K, T, b, b), (K, T), (K, T, b), (K, T, b, b); infinite where a
+    check failed.
     """
     count, T, b = norms["P"].shape
     kernel = norms["kernel"]
@@ -533,7 +535,7 @@ def _envelopes(
     sym = 0.5 * (Xpt + np.swapaxes(Xpt, -1, -2))
     K = norms["quad"] + sym
     floor = norms["smin"] - Dpt[..., 0]
-    out = (q, lam, K, floor, Dpt)
+    out = (q, lam, K, floor, Dpt, Xpt)
     return tuple(np.where(np.isnan(x), np.inf, x) for x in out)
 
 
@@ -642,10 +644,25 @@ def _body_frame_pad(
 
     Arguments as in :func:`local_pad` (body-frame rates, ``omega_radius > 0``).
     """
+    # Imported here: rate_curvature builds on this module's envelopes.
+    from .rate_curvature import EVALUATION_FACTOR, rate_boundary_miss
+
     rho, wr = radii
     size = float(np.linalg.norm(grasp_point))
     Kd, T = len(offsets), len(times)
     var, c, norms = rate_variations(body, offsets + body.omega, times, grasp_point)
+    # (a)'s boundary case also from the exact second-order term at dense evaluation points
+    # (rgocp.reach.rate_curvature), where smaller than the norm bound.
+    try:
+        curved = rate_boundary_miss(
+            body,
+            times,
+            grasp_point,
+            chord=chords[1],
+            points=EVALUATION_FACTOR * int(np.count_nonzero(boundary[1])),
+        ).miss
+    except InvalidInputError:
+        curved = np.full(T, np.inf)
     cache: dict[float, tuple[np.ndarray, ...]] = {}
 
     def rate_segment(lengths: np.ndarray, i: int) -> SegmentBounds:
@@ -685,6 +702,7 @@ def _body_frame_pad(
             chords=(chords[1], 0.0),
             covering=(covering[1], 0.0),
             size=size,
+            boundary_miss=float(curved[i]),
         )
         pad2[i] = orientation.pad_second + rate.pad_second
         pad1[i] = orientation.pad_first + rate.pad_first
@@ -789,7 +807,7 @@ def local_pad(
     def bounds(lengths: np.ndarray) -> tuple[np.ndarray, ...]:
         key = (float(lengths[0]), float(lengths[1]))
         if key not in cache:
-            q, lam, K, floor, _ = _envelopes(var, norms, c, times, lengths[:b], size)
+            q, lam, K, floor = _envelopes(var, norms, c, times, lengths[:b], size)[:4]
             floor = np.maximum(floor, separation)
             cache[key] = (q, lam, K, floor) if has_rate else _single_ball((q, lam, K, floor))
         return cache[key]

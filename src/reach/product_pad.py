@@ -36,6 +36,9 @@ hat(Q v)^2 F r``), and:
 
    The sample is unknown, so each case takes the largest value over the samples that can serve
    it, and the pad is the largest case: ``max_k a.p_k >= h_truth(a) - pad`` for every ``a``.
+   With one block (``has_rate`` false) a second bound of the boundary case may be given
+   (``boundary_miss``, e.g. :mod:`~rgocp.reach.rate_curvature`'s): the case takes the smaller
+   of the two (both bound the same case).
 3. **Rank two.** Where ``floor > 0`` at every sample for the covering radii, ``Q_xi`` is
    invertible wherever ``lambda_xi = 0`` can occur, so ``a`` is normal to the grasp sphere at
    ``p*`` and that case's miss is ``(sum_alpha Lambda_alpha delta_alpha)^2 / (2 |r|)``
@@ -84,6 +87,7 @@ def worst_case(
     chords: tuple[float, float],
     covering: tuple[float, float],
     size: float,
+    boundary_miss: float | None = None,
 ) -> PadCases:
     """Steps 1 to 4 of the module docstring at one time.
 
@@ -101,6 +105,8 @@ def worst_case(
         radii per block.
     size : float
         ``|r|``, m.
+    boundary_miss : float, optional
+        Another bound of the boundary case, m (one block only; step 2).
 
     Returns
     -------
@@ -126,7 +132,10 @@ def worst_case(
             quadratic = np.einsum("b,kba,a->k", lengths, K, lengths)
             curvature = 0.5 * size * (quadratic + (q @ lengths) ** 2)
             k = int(np.argmax(gradient + curvature))
-            cases.append((gradient[k] + curvature[k], gradient[k], curvature[k], case_x, lam, K, q))
+            case = (gradient[k] + curvature[k], gradient[k], curvature[k], case_x, lam, K, q)
+            if case_x and not has_rate and boundary_miss is not None and boundary_miss < case[0]:
+                case = (boundary_miss, 0.0, boundary_miss, case_x, lam, K, q)
+            cases.append(case)
     lengths = np.array([covering[0], covering[1] if has_rate else 0.0])
     b = segment(lengths)
     rank_two = bool(np.all(b.floor > 0))

@@ -270,7 +270,7 @@ def _sphere_cells(
     )
     norms = _block_norms(blocks, [slice(0, 3), slice(3, 6)], size, grasp)
     lengths = np.array([delta, delta**2 / (2.0 * speed)])
-    q, _, quad, _, D = _envelopes(blocks, norms, constants, times, lengths, size)
+    q, _, quad, _, D = _envelopes(blocks, norms, constants, times, lengths, size)[:5]
     sigma = delta / speed
     with np.errstate(invalid="ignore"):
         q_full = np.hypot(q[..., 0], q[..., 1])

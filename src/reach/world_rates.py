@@ -178,7 +178,7 @@ def _cells(
     the cell (Weyl's inequality, both ways)."""
     size = float(np.linalg.norm(grasp))
     var, c, norms = rate_variations(body, nu, times, grasp)
-    q, lam, K, floor, D = _envelopes(var, norms, c, times, np.array([radius]), size)
+    q, lam, K, floor, D = _envelopes(var, norms, c, times, np.array([radius]), size)[:5]
     # Step 6: sigma_min(I + Q_m hat(nu_m)) at the grid point (the computed value is a lower
     # bound of the exact one, matrix_norms step 3), less the cell's change.
     big, small = singular_extremes(np.eye(3) + var.P @ so3._hat(nu)[:, None])

@@ -70,8 +70,11 @@ Derivation:
       |Phi_g(t_{j+1}, t_{m+1})| e^{alpha dt_m} dt_m (c_1 U_m + c_2 U_m^2)``, the norms of
       ``Phi_g(t_i) Phi_g(t_m)^{-1}`` from ``Phi_g`` integrated with the motion (relative
       allowance :data:`RELATIVE_ALLOWANCE`). Near a steady spin the computed kernel stays
-      near 1 where ``e^{alpha t}`` compounds (paper, +-5 %, grid 3: ``e^{alpha T}`` about 2.1
-      at 30 s).
+      near 1 where ``e^{alpha t}`` compounds (paper, +-5 %, grid 3, corner cell, 50 samples:
+      ``max |Phi_g(30 s, s)|`` 1.38 against ``e^{alpha 30 s}`` 2.13; on the bench row the
+      remainder ``|r| (int rho + tau^2)`` of the worst sample falls from 2.5 to 1.7 mm and
+      the drift from 12.90 to 12.34 mm, both steps together; the measured remainder of
+      ``solve_ivp`` motions is at most 0.16 of it, ``tests/test_inertia_bounds.py``).
 5. **The grasp.** ``Q = R R_g^T`` solves ``Q' = hat(nu) Q``, ``nu = R e`` (world frame), so
    its angle grows at most like ``tau(t) = int_0^t |e|`` and ``|Q - I| <= tau``. From ``Q(t) =
    I + hat(n) + int hat(nu) (Q - I)``, ``n = int_0^t nu``, ``|Q(t) - I - hat(n)| <= tau^2 /
@@ -269,23 +272,41 @@ def drift_parts(
     c1 = float(dk.max()) * _DPI_GAIN * W
     c2 = kappa / np.sqrt(3.0)
 
+    def rows_times(B: np.ndarray, C: np.ndarray) -> np.ndarray:
+        """``B C`` of 3x3 matrices laid out components first, (3, 3, K) each."""
+        return B[:, 0, None] * C[None, 0] + B[:, 1, None] * C[None, 1] + B[:, 2, None] * C[None, 2]
+
     def field(_t: float, y: np.ndarray) -> np.ndarray:
-        y = y.reshape(count, 39)
-        w, R = y[:, :3], y[:, 3:12].reshape(count, 3, 3)
-        G = y[:, 12:21].reshape(count, 3, 3)
-        Phi = y[:, 30:].reshape(count, 3, 3)
-        p = _pi(w)
-        A = k_g[:, None] * _dpi(w)
+        # Components first, samples last (39, K): long vector operations, not 3x3 products.
+        y = y.reshape(39, count)
+        w, R = y[:3], y[3:12].reshape(3, 3, count)
+        p = np.stack([w[1] * w[2], w[2] * w[0], w[0] * w[1]])
+        # A = diag(k_g) D pi(w): row i of A Z is k_i (sum of the two other rows of Z, weighted).
+        W = np.zeros((3, 3, count))
+        W[0, 1], W[0, 2] = k_g[0] * w[2], k_g[0] * w[1]
+        W[1, 0], W[1, 2] = k_g[1] * w[2], k_g[1] * w[0]
+        W[2, 0], W[2, 1] = k_g[2] * w[1], k_g[2] * w[0]
         out = np.empty_like(y)
-        out[:, :3] = k_g * p
-        out[:, 3:12] = (R @ so3._hat(w)).reshape(count, 9)
-        out[:, 12:21] = (A @ G + p[:, :, None] * np.eye(3)).reshape(count, 9)
-        out[:, 21:30] = (R @ G).reshape(count, 9)
-        out[:, 30:] = (A @ Phi).reshape(count, 9)
+        out[:3] = k_g[:, None] * p
+        # R hat(w): row i is (row i of R) x w.
+        dR = out[3:12].reshape(3, 3, count)
+        dR[:, 0] = R[:, 1] * w[2] - R[:, 2] * w[1]
+        dR[:, 1] = R[:, 2] * w[0] - R[:, 0] * w[2]
+        dR[:, 2] = R[:, 0] * w[1] - R[:, 1] * w[0]
+        G = y[12:21].reshape(3, 3, count)
+        dG = rows_times(W, G)
+        dG[0, 0] += p[0]
+        dG[1, 1] += p[1]
+        dG[2, 2] += p[2]
+        out[12:21] = dG.reshape(9, count)
+        out[21:30] = rows_times(R, G).reshape(9, count)
+        out[30:] = rows_times(W, y[30:].reshape(3, 3, count)).reshape(9, count)
         return out.ravel()
 
-    eye = np.broadcast_to(np.eye(3).ravel(), (count, 9))
-    y0 = np.concatenate([w_p, R_p.reshape(count, 9), np.zeros((count, 18)), eye], axis=1)
+    eye = np.broadcast_to(np.eye(3).reshape(9, 1), (9, count))
+    y0 = np.concatenate(
+        [w_p.T, np.moveaxis(R_p, 0, -1).reshape(9, count), np.zeros((18, count)), eye]
+    )
     sol = solve_ivp(
         field,
         (0.0, float(times[-1])),
@@ -297,13 +318,15 @@ def drift_parts(
     )
     if not sol.success:
         raise InvalidInputError(f"The inertia sensitivities failed to integrate: {sol.message}")
-    Y = sol.y.reshape(count, 39, len(times))
-    G = np.moveaxis(Y[:, 12:21], 2, 1).reshape(count, len(times), 3, 3)
-    M = np.moveaxis(Y[:, 21:30], 2, 1).reshape(count, len(times), 3, 3)
-    Phi = np.moveaxis(Y[:, 30:], 2, 1).reshape(count, len(times), 3, 3)
+    Y = sol.y.reshape(39, count, len(times))
+
+    def matrices(rows: slice) -> np.ndarray:  # (K, T, 3, 3) from the components-first layout
+        return np.moveaxis(Y[rows].reshape(3, 3, count, len(times)), (0, 1), (2, 3))
+
+    G, M, Phi = matrices(slice(12, 21)), matrices(slice(21, 30)), matrices(slice(30, 39))
     # The grasp of the grid motion, world frame: R_body r = R_p A^T r.
     r = np.asarray(grasp_point, float)
-    grasp = np.moveaxis(Y[:, 3:12], 2, 1).reshape(count, len(times), 3, 3) @ (axes.T @ r)
+    grasp = matrices(slice(3, 12)) @ (axes.T @ r)
     size = float(np.linalg.norm(r))
     # Step 1: Delta k in the box |c_i| <= dk_i, and Delta k = Dk Delta J + q with Delta J in
     # the cell (its corners) and |q| <= q_max; each gives a bound of |B Delta k|, keep the less.

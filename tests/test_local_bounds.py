@@ -256,6 +256,30 @@ def test_body_frame_pad_holds_the_true_sets_extremes(body, caught):
     assert miss[-1] > tube.pad[-1] / caught, (miss[-1], tube.pad[-1])
 
 
+@pytest.mark.slow
+def test_default_body_frame_tube_at_rate_radius_0_02_holds_the_true_sets_extremes():
+    """The bench row "body, rate radius 0.02" at its defaults (250 samples, rate cover (2, [80,
+    120]), the rate ball's boundary case from rgocp.reach.rate_curvature): the exact caps of
+    1e4 solve_ivp rates (half on the rate sphere) turned to the extreme of 3000 directions and
+    every facet normal of the samples' hull, per time, stay inside. The test can fail: a third
+    of the pad is exceeded (measured pad / miss 2.6 at 30 s)."""
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.02)
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times = np.arange(0.0, 31.0, 3.0)
+    tube = lifted_tube(body, ball, times, GRASP, samples=250)
+    assert tube.bound == "local" and len(tube.points) == 321 * 201
+    cover = sphere_cover(3000)[0]
+    directions = [
+        np.concatenate([cover, ConvexHull(tube.points[:, i]).equations[:, :3]])
+        for i in range(len(times))
+    ]
+    extremes = body_frame_extremes(body, ball, GRASP, 10_000, 10, times, directions)
+    miss = support_miss(tube, extremes)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    assert miss[-1] > tube.pad[-1] / 3, (miss[-1], tube.pad[-1])
+    print(f"rate radius 0.02, defaults: pad {tube.pad[-1]:.4f} m, miss {miss[-1]:.4f} m")
+
+
 def test_body_frame_rate_pad_shrinks_like_the_square_of_the_rate_chord():
     # pad = eps_xi + eps_d (step 8): eps_xi is the exact case's pad on the same orientation
     # cover, so what is left is the rate pad, of second order in the rate ball's chord.

@@ -2,11 +2,11 @@
 
 ``python tools/body_pad_terms.py {0.005,0.02,axisymmetric}``: the hard-tumble rows "body, rate
 radius 0.005", "body, rate radius 0.02 (1 N)" and "axisymmetric, body rate radius 0.005 (1 N)"
-(250 samples, rate cover (2, 120), 30 s). Prints the pad's rate and cap parts and, per time, the
-rate pad against the miss of the rate cover's hull of ``Psi(t; d_j) r`` on 2e4 rates (half on
-the sphere), and the cap pad against the miss of the orientation samples' hull of
-``exp(xi_k) u`` on 2e4 orientations for 40 unit ``u``, all propagated by solve_ivp
-(``tests/reference.py``), nothing of rgocp's integrator.
+(250 samples, the default rate cover, ``(2, [80, 120])`` since branch tube31, 30 s). Prints the
+pad's rate and cap parts and, per time, the rate pad against the miss of the rate cover's hull
+of ``Psi(t; d_j) r`` on 2e4 rates (half on the sphere), and the cap pad against the miss of the
+orientation samples' hull of ``exp(xi_k) u`` on 2e4 orientations for 40 unit ``u``, all
+propagated by solve_ivp (``tests/reference.py``), nothing of rgocp's integrator.
 
 Then the joint: the product cover's hull of ``exp(xi_k) Psi(t; d_j) r`` against the exact true
 set, whose support is ``|r| cos(max(angle(a, U) - rho, 0))`` over the 2e4 rates' grasps ``U``

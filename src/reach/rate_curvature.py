@@ -68,11 +68,13 @@ Where it fails: a Volterra check of an evaluation point's cell fails (its cell t
 the motion), and ``G*`` is infinite from there on: the norm bound is kept; the integration fails:
 an error, and :func:`~rgocp.reach.local_bounds.local_pad` keeps the norm bound.
 
-Measured ("body, rate radius 0.02", rate cover (2, 120), 30 s; ``python
-tools/body_pad_terms.py 0.02``): ``max G_2,e`` 2130 m/(rad/s)^2 against the norm version
-``|Du_k| / w_r + |r| (quad_k + |P_k|^2)`` of 2835 at the samples; with 500, 1000 and 2000
-evaluation points ``G*`` is 3162, 2833, 2612 and the boundary case 35.8, 32.1, 29.5 mm (the
-norm bound 44.9 mm), for 0.9, 1.6, 3.1 s of CPU.
+Measured ("body, rate radius 0.02", 250 samples, rate cover (2, 120), 30 s, this module's
+steps at 500, 1000 and 2000 evaluation points, branch tube31): ``max G_2,e`` 2130
+m/(rad/s)^2 against the norm version ``|Du_k| / w_r + |r| (quad_k + |P_k|^2)`` of 2835 at the
+rate samples; ``G*`` 3162, 2833, 2612 and the boundary case 35.8, 32.1, 29.5 mm (the norm
+bound 44.9 mm), for 0.9, 1.6, 3.1 s of CPU. The exact term of the nearest evaluation point
+alone is exceeded by up to 1.7x by ``|Gamma|`` measured on ``solve_ivp`` motions at random
+points (120 evaluation points), the full bound reached to 0.74 (``tests/test_rate_curvature.py``).
 """
 
 from __future__ import annotations

@@ -94,7 +94,14 @@ def body_frame_extremes(body, ball, grasp, n, seed, times, directions):
     out = []
     for i, a in enumerate(directions):
         b = a @ ball.center
-        u = U[np.argmax(b @ U[:, i].T, axis=1), i]
+        # In blocks of directions: (directions x n) at once needs gigabytes with a dense hull.
+        best = np.concatenate(
+            [
+                np.argmax(block @ U[:, i].T, axis=1)
+                for block in np.array_split(b, -(-len(b) // 4096))
+            ]
+        )
+        u = U[best, i]
         axis = np.cross(u, b)
         sine = np.linalg.norm(axis, axis=1)
         angle = np.arctan2(sine, np.sum(u * b, axis=1))

@@ -262,7 +262,8 @@ def test_default_body_frame_tube_at_rate_radius_0_02_holds_the_true_sets_extreme
     120]), the rate ball's boundary case from rgocp.reach.rate_curvature): the exact caps of
     1e4 solve_ivp rates (half on the rate sphere) turned to the extreme of 3000 directions and
     every facet normal of the samples' hull, per time, stay inside. The test can fail: a third
-    of the pad is exceeded (measured pad / miss 2.6 at 30 s)."""
+    of the pad is exceeded (measured pad 37.0 mm, miss 13.3 mm at 30 s). About 9 minutes of
+    CPU: the support of the 64521-point hull in its 1.3e5 facet normals at 11 times."""
     body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.02)
     ball = GeodesicBall(np.eye(3), 0.17)
     times = np.arange(0.0, 31.0, 3.0)

@@ -191,8 +191,12 @@ CAP_MAX_TURN = 20.0
 CAP_MAX_SWEEP = 6.0
 
 #: The rate ball's cover ``(shells, points)`` when ``omega_cover`` is not given, per frame of
-#: the rate (see :func:`lifted_tube`).
-DEFAULT_RATE_COVER = {"body": (2, 120), "world": (2, 120)}
+#: the rate (see :func:`lifted_tube`). Body frame: 80 points on the inner shell (not the 30 of
+#: ``(2, 120)``), because with the boundary case of :mod:`~rgocp.reach.rate_curvature` the rate
+#: ball's rank-two interior case ``(Lambda delta)^2 / (2 |r|)`` decides otherwise (measured on
+#: "body, rate radius 0.02", 30 s: pad 45.3 mm at ``(2, 120)``, 36.4 at ``(2, [60, 120])``,
+#: 34.9 at ``(2, [80, 120])``, where the boundary case decides; the 0.005 rows unchanged).
+DEFAULT_RATE_COVER = {"body": (2, [80, 120]), "world": (2, 120)}
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
 #: this. With it and the default shell count the interior case (step 6) stays at or below the
@@ -456,9 +460,10 @@ def lifted_tube(
        motion of ``(x_k, J_g)``.
 
     So the union of the grid's sample hulls padded by ``max_g (eps_g + max_k d_k,g)`` contains
-    every realisation (measured on the paper's target at +-5 %, grid 3, 210 samples: 30.0 mm,
-    of which 12.9 mm cell drift, against 188 mm for the route below; the default interior
-    shells are doubled on this route, see ``_uncertain_inertia_tube``). Where that is refused (a
+    every realisation (measured on the paper's target at +-5 %, grid 3, 250 samples: 24.4 mm,
+    of which 12.2 mm cell drift, against 188 mm for the route below; the cells cover the
+    interior at full density with one shell more than the default, see
+    ``_uncertain_inertia_tube``). Where that is refused (a
     cell drift fails, step 4 of ``inertia_bounds``, or a pad reaches ``|r|``) or with
     ``bound`` ``"local"`` or ``"closed_form"``, each grid inertia gets its own tube instead
     (exact constants), a realisation lies within that tube's pad of the motion with the same
@@ -489,10 +494,12 @@ def lifted_tube(
         ``max(1, round(samples^(1/3) / 3.3))``.
     omega_cover : (int, int or sequence of int), optional
         ``(shells, points)`` of the rate ball cover; unused without rate uncertainty. Default
-        :data:`DEFAULT_RATE_COVER` of the rate's frame: ``(2, 120)`` in the body frame, where
-        the rate pad of the ``d``-only motions is cheap and the rate ball's boundary term
-        dominates (rate radius 0.02 rad/s, 210 samples: pad 416 mm at ``(2, 24)``, 112 at
-        ``(2, 60)``, 48 at ``(2, 120)`` in 1.0 s), and ``(2, 120)`` in the world frame too,
+        :data:`DEFAULT_RATE_COVER` of the rate's frame: ``(2, [80, 120])`` in the body frame,
+        where the rate pad of the ``d``-only motions is cheap and the rate ball's boundary term
+        dominated (rate radius 0.02 rad/s, 210 samples: pad 416 mm at ``(2, 24)``, 112 at
+        ``(2, 60)``, 48 at ``(2, 120)`` in 1.0 s; with :mod:`~rgocp.reach.rate_curvature` its
+        interior case decided at ``(2, 120)``: see :data:`DEFAULT_RATE_COVER`), and ``(2,
+        120)`` in the world frame,
         where the rate term of step 2 is now of second order in the rate cover's chord
         (:mod:`~rgocp.reach.world_rates`; paper's target at ``rho = 0.35``, rate radius 0.01
         rad/s, centre radius 0.03 m, 210 samples: pad 162 mm and R_delta 1.19x its limit at
@@ -737,7 +744,9 @@ def lifted_tube(
         else:
             interior_shells = _default_interior_shells(samples)
     interior_shells = as_positive_int(interior_shells, "interior_shells")
-    density = 1.0 if dense else _INTERIOR_DENSITY
+    # Full density on an inertia cell too: there rank two is not certified, and the interior
+    # case's delta_B is set by the spacing within the shells (see _uncertain_inertia_tube).
+    density = 1.0 if dense or _inertia_cell is not None else _INTERIOR_DENSITY
     radii = np.arange(1, interior_shells + 2) / (interior_shells + 1)
     counts = [max(4, int(np.ceil(density * samples * s * s))) for s in radii[:-1]]
     unit, unit_radius, turns = _tangent_cover(interior_shells + 1, (*counts, samples), rho)
@@ -1386,10 +1395,15 @@ def _uncertain_inertia_tube(
         # sample (inertia_bounds.cell_drift, along the sample's computed motion).
         box_options = {**options, "bound": "gronwall"}
         if box_options.get("interior_shells") is None:
-            # At a corner cell's constants the separation gain no longer certifies the rank-two
-            # interior case, which then dominates (paper, +-5 %: 21.7 against the boundary's
-            # 14.6 mm): twice the default shells (17.1 mm; 7290 -> 9153 samples in all).
-            box_options["interior_shells"] = 2 * _default_interior_shells(options["samples"])
+            # At a cell's constants the separation gain no longer certifies the rank-two
+            # interior case, whose H delta_B^2 / 2 then decides. delta_B is set by the spacing
+            # within the interior shells more than by their number, so the cells cover the
+            # interior at full density (lifted_tube) with one shell more than the default
+            # (measured, paper +-5 %, grid 3, 250 samples, interior case of the worst cell at 30
+            # s: four, six or eight shells at half density 14.87, 13.60, 12.98 mm on 10827,
+            # 13122, 15417 samples; two or three at full density 13.33, 10.11 mm on 10557,
+            # 12717; the boundary case 12.2 mm).
+            box_options["interior_shells"] = _default_interior_shells(options["samples"]) + 1
         try:
             tubes = [
                 lifted_tube(

@@ -262,18 +262,18 @@ def test_default_body_frame_tube_at_rate_radius_0_02_holds_the_true_sets_extreme
     120]), the rate ball's boundary case from rgocp.reach.rate_curvature): the exact caps of
     1e4 solve_ivp rates (half on the rate sphere) turned to the extreme of 3000 directions and
     every facet normal of the samples' hull, per time, stay inside. The test can fail: a third
-    of the pad is exceeded (measured pad 37.0 mm, miss 13.3 mm at 30 s). About 9 minutes of
-    CPU: the support of the 64521-point hull in its 1.3e5 facet normals at 11 times."""
+    of the pad is exceeded (measured pad 37.0 mm, miss 13.3 mm at 30 s). The extremes are
+    sought along every other facet normal of the 64521-point hull at 30 s, where the pad is
+    largest, and along the 3000 directions alone before (all normals at all 11 times took 9
+    minutes of CPU); the miss is measured along every normal at every time."""
     body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.02)
     ball = GeodesicBall(np.eye(3), 0.17)
     times = np.arange(0.0, 31.0, 3.0)
     tube = lifted_tube(body, ball, times, GRASP, samples=250)
     assert tube.bound == "local" and len(tube.points) == 321 * 201
     cover = sphere_cover(3000)[0]
-    directions = [
-        np.concatenate([cover, ConvexHull(tube.points[:, i]).equations[:, :3]])
-        for i in range(len(times))
-    ]
+    directions = [cover] * (len(times) - 1)
+    directions.append(np.concatenate([cover, ConvexHull(tube.points[:, -1]).equations[::2, :3]]))
     extremes = body_frame_extremes(body, ball, GRASP, 10_000, 10, times, directions)
     miss = support_miss(tube, extremes)
     assert np.all(miss <= tube.pad), (miss, tube.pad)

@@ -148,6 +148,7 @@ from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
 from .matrix_norms import largest_singular_value
 from .matrix_norms import singular_extremes as _singular_extremes
+from .rate_curvature import boundary_case
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 from .world_orientation import CapBounds, cap_orientation_bounds
 from .world_rates import world_rate_pad
@@ -1527,7 +1528,12 @@ def _product_ball_tube(
         pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
         rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
         grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
-        out = replace(local_pad(*args, **common, points=grasp[1:]), nominal=grasp[0])
+        curved = None
+        if body.omega_frame == "body" and body.omega_radius > 0:
+            count = int(np.count_nonzero(rate_boundary))
+            curved = boundary_case(body, times, r, chords[1], count)
+        pad = local_pad(*args, **common, points=grasp[1:], rate_boundary_miss=curved)
+        out = replace(pad, nominal=grasp[0])
     return _product_tube(
         out,
         kind,

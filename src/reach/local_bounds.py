@@ -639,30 +639,19 @@ def _body_frame_pad(
     covering: tuple[float, float],
     boundary: tuple[np.ndarray, np.ndarray],
     points: np.ndarray,
+    curved: np.ndarray | None = None,
 ) -> ClosedFormPad:
     """Step 8: the rate pad of the ``d``-only motions plus the exact cap's orientation pad.
 
     Arguments as in :func:`local_pad` (body-frame rates, ``omega_radius > 0``).
     """
-    # Imported here: rate_curvature builds on this module's envelopes.
-    from .rate_curvature import EVALUATION_FACTOR, rate_boundary_miss
-
     rho, wr = radii
     size = float(np.linalg.norm(grasp_point))
     Kd, T = len(offsets), len(times)
     var, c, norms = rate_variations(body, offsets + body.omega, times, grasp_point)
     # (a)'s boundary case also from the exact second-order term at dense evaluation points
-    # (rgocp.reach.rate_curvature), where smaller than the norm bound.
-    try:
-        curved = rate_boundary_miss(
-            body,
-            times,
-            grasp_point,
-            chord=chords[1],
-            points=EVALUATION_FACTOR * int(np.count_nonzero(boundary[1])),
-        ).miss
-    except InvalidInputError:
-        curved = np.full(T, np.inf)
+    # (rgocp.reach.rate_curvature, computed by the caller), where smaller than the norm bound.
+    curved = np.full(T, np.inf) if curved is None else np.asarray(curved, float)
     cache: dict[float, tuple[np.ndarray, ...]] = {}
 
     def rate_segment(lengths: np.ndarray, i: int) -> SegmentBounds:
@@ -738,6 +727,7 @@ def local_pad(
     covering: tuple[float, float],
     boundary: tuple[np.ndarray, np.ndarray],
     points: np.ndarray,
+    rate_boundary_miss: np.ndarray | None = None,
 ) -> ClosedFormPad:
     """Certified second- and first-order pads that follow each sample's motion.
 
@@ -764,6 +754,10 @@ def local_pad(
         Samples (Kx,) and rate points (Kd,) on their spheres.
     points : ndarray, shape (Kx Kd, T, 3)
         Grasp positions of the samples relative to the centre (orientation-major), m.
+    rate_boundary_miss : ndarray, shape (T,), optional
+        Body-frame rates: step 8 (a)'s boundary case by
+        :func:`rgocp.reach.rate_curvature.boundary_case`, taken where smaller than the norm
+        bound (the caller computes it: that module builds on this one's envelopes).
 
     Returns
     -------
@@ -786,8 +780,9 @@ def local_pad(
 
     if body.omega_frame == "body":
         return _body_frame_pad(
-            body, offsets, times, grasp_point, radii, chords, covering, boundary, points
-        )
+            body, offsets, times, grasp_point, radii, chords, covering, boundary, points,
+            rate_boundary_miss,
+        )  # fmt: skip
     R0, h, Kmat, P0, X0, DK = _world_inputs(body, Ro, tangents, offsets, has_rate)
     var = sample_variations(body.inertia, R0, h, Kmat, P0, X0, DK, times)
     blocks = [slice(0, 3), slice(3, 6)] if has_rate else [slice(0, 3)]

@@ -89,7 +89,7 @@ from ..geometry.covers import sphere_cover
 from .boundary_curvature import tangent_curvature
 from .local_bounds import RELATIVE_ALLOWANCE, _envelopes, rate_variations
 
-__all__ = ["EVALUATION_FACTOR", "RateBoundaryMiss", "rate_boundary_miss"]
+__all__ = ["EVALUATION_FACTOR", "RateBoundaryMiss", "boundary_case", "rate_boundary_miss"]
 
 #: Evaluation points (step 2) per boundary rate sample: 8 puts ``ell_E`` near a third of the
 #: samples' arc (measured on "body, rate radius 0.02": the table in the module docstring).
@@ -167,3 +167,18 @@ def rate_boundary_miss(
     bound = total.max(axis=0)
     arc = 2.0 * radius * np.arcsin(chord / (2.0 * radius))
     return RateBoundaryMiss(bound * arc**2 / 2.0, bound, g2, deviation, float(arc), float(arc_e))
+
+
+def boundary_case(
+    body: RigidBody, times: np.ndarray, grasp_point: np.ndarray, chord: float, boundary: int
+) -> np.ndarray:
+    """The boundary case of :func:`rate_boundary_miss` at :data:`EVALUATION_FACTOR` evaluation
+    points per boundary rate sample (``boundary`` of them), m, shape (T,); infinite where it
+    does not apply (its inputs refused), so that the norm bound of
+    :func:`rgocp.reach.local_bounds.local_pad` stands."""
+    try:
+        return rate_boundary_miss(
+            body, times, grasp_point, chord=chord, points=EVALUATION_FACTOR * int(boundary)
+        ).miss
+    except InvalidInputError:
+        return np.full(len(times), np.inf)

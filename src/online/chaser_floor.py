@@ -126,9 +126,10 @@ class ChaserFloors:
         return flows, flows[:-1] @ psi
 
     def _error_support(self, M: np.ndarray, d: np.ndarray) -> np.ndarray:
-        """``eps_p |M_p^T d| + eps_v |M_v^T d|`` for rows ``d`` (k, r) of ``M`` (r, n)."""
-        return self.eps_p * np.linalg.norm(d @ M[:, self.pos], axis=1) + self.eps_v * (
-            np.linalg.norm(d @ M[:, self.vel], axis=1)
+        """``eps_p |M_p^T d| + eps_v |M_v^T d|`` (step 1) for rows ``d`` (k, r) of ``M``
+        (..., r, n), shape (..., k)."""
+        return self.eps_p * np.linalg.norm(d @ M[..., self.pos], axis=-1) + self.eps_v * (
+            np.linalg.norm(d @ M[..., self.vel], axis=-1)
         )
 
     def tightening(self, n: int, age: float) -> np.ndarray:
@@ -145,9 +146,7 @@ class ChaserFloors:
             np.linalg.norm(before, axis=2).sum(axis=0)
             + np.concatenate([np.zeros((1, spans.shape[1])), np.cumsum(spans, axis=0)])
         )
-        g = self.eps_p * np.linalg.norm(flows[:, :, self.pos], axis=2) + self.eps_v * (
-            np.linalg.norm(flows[:, :, self.vel], axis=2)
-        )
+        g = self._error_support(flows, np.eye(self.A.shape[0]))  # rows e_c^T Phi, (T, n)
         return (g + D).max(axis=0)
 
     def pad(self, n: int, P: int, age: float) -> float:

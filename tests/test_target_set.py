@@ -126,3 +126,16 @@ def test_outward_directions_certify_sphere_points_and_catch_an_interior_one():
     wrong[3] = -wrong[3]
     assert not target_set_module._all_extreme(points, wrong)
     assert np.array_equal(TargetSet(points, outward=wrong).vertices, fast.vertices)
+
+
+def test_a_large_set_goes_to_qhull_whatever_its_directions(monkeypatch):
+    """The certificate is K x K: beyond _CERTIFIED_MAX points Qhull decides (a dense lifted
+    set of 64521 points would have needed 33 GB), with the same vertices."""
+    points = unit_sphere(target_set_module._CERTIFIED_MAX + 1, 3, np.random.default_rng(5))
+    expected = TargetSet(points).vertices
+
+    def never(*_):
+        raise AssertionError("the K x K certificate was asked about a large set")
+
+    monkeypatch.setattr(target_set_module, "_all_extreme", never)
+    assert np.array_equal(TargetSet(points, outward=points).vertices, expected)

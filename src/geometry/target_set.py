@@ -156,6 +156,13 @@ class TargetSet(ConvexSet):
 _EXTREME_MARGIN = 1e-10
 
 
+#: The most points :func:`_all_extreme` is asked about: its test is ``K x K`` in time and memory,
+#: where Qhull's is about ``K log K``: measured per call (3-D points on a sphere), 0.28 against
+#: 0.99 ms at 100 points, even at 321, 6.7 against 4.2 ms at 500, 1.1 s against 56 ms at
+#: 5000; a dense lifted set (64521 points) would need 33 GB.
+_CERTIFIED_MAX = 400
+
+
 def _extreme_points(points: np.ndarray, outward: np.ndarray | None = None) -> np.ndarray:
     """The extreme points of ``hull(points)`` in ``np.unique``'s (lexicographic) order.
 
@@ -171,7 +178,8 @@ def _extreme_points(points: np.ndarray, outward: np.ndarray | None = None) -> np
     unique = ordered[distinct]
     if len(unique) <= points.shape[1]:
         return unique
-    if outward is not None and distinct.all() and _all_extreme(points, outward):
+    certify = outward is not None and len(points) <= _CERTIFIED_MAX and distinct.all()
+    if certify and _all_extreme(points, outward):
         return unique
     try:
         return unique[ConvexHull(unique).vertices]

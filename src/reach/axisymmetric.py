@@ -327,10 +327,16 @@ def closed_form_pad(
     chords: tuple[float, float],
     covering: tuple[float, float],
     boundary: tuple[np.ndarray, np.ndarray],
+    taylor: bool = True,
 ) -> ClosedFormPad:
     """Certified second- and first-order pads of the lifted set of an axisymmetric body.
 
-    Derivation in the module docstring (steps 1 to 7).
+    Derivation in the module docstring (steps 1 to 7). With the rate exact and in the world
+    frame (``omega_radius = 0``) and ``taylor`` (the default) the pad is
+    :func:`~rgocp.reach.axisymmetric_taylor.taylor_pad`'s instead: exact derivatives at the
+    samples, a remainder of fifth order (J = (30, 30, 50), world rate 0.25 rad/s, 300 boundary
+    samples, 30 s: 12.7 against this docstring's 49.9 mm, the measured miss 4.45 mm; tighter
+    at every time after 0, where it is 3.45 against 3.43 mm).
 
     Parameters
     ----------
@@ -353,11 +359,34 @@ def closed_form_pad(
     boundary : (ndarray of bool, ndarray of bool)
         Which orientation samples (Kx,) and rate cover points (Kd,) lie on their spheres.
 
+    taylor : bool, optional
+        Whether to take :func:`~rgocp.reach.axisymmetric_taylor.taylor_pad` where it applies
+        (also needs ``|xi| < 1`` rad at every sample).
+
     Returns
     -------
     ClosedFormPad
         Samples orientation-major (``k * Kd + j``).
     """
+    if (
+        taylor
+        and body.omega_frame == "world"
+        and radii[1] == 0
+        and float(np.max(np.linalg.norm(tangents, axis=1))) < 1.0
+    ):
+        from .axisymmetric_taylor import taylor_pad  # it builds on this module
+
+        return taylor_pad(
+            body,
+            orientation_center,
+            tangents,
+            times,
+            grasp_point,
+            radius=radii[0],
+            chord=chords[0],
+            covering=covering[0],
+            boundary=boundary[0],
+        )
     Kx, Kd = len(tangents), len(offsets)
     Ro = orientation_center
     R0 = np.repeat(Ro @ so3._exp(tangents), Kd, 0)

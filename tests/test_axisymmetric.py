@@ -60,7 +60,7 @@ def test_symmetry_needs_two_equal_moments():
 @pytest.mark.parametrize(
     ("frame", "omega", "omega_radius", "samples", "omega_cover"),
     [
-        ("world", OMEGA, 0.0, 100, (2, 24)),
+        # The exact world rate (the Taylor pad) is tests/test_axisymmetric_taylor.py's.
         ("world", OMEGA, 0.002, 60, (1, 12)),
         ("body", np.array([0.05, 0.1, 0.2]), 0.005, 60, (1, 12)),
     ],

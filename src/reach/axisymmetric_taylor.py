@@ -83,6 +83,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
@@ -246,23 +247,23 @@ def taylor_coefficients(
     vb = np.broadcast_to(speed[:, None], z.shape)
     vz = _cross(vb, z, K)
     V = np.stack([z, vz, _cross(vb, vz, K)], axis=2).reshape(z.shape[0], 9, 3, -1)
-    # W[l] = P^l V, (K + 1, M, 9, 3, N).
+    # Wn[:, :, :, l] = P^l V, written straight into the layout of the batched product below,
+    # (N, M, 3, K + 1, 9) (a transpose of it afterwards cost three times the product).
+    N, M = V.shape[-1], V.shape[0]
+    Wn = np.empty((N, M, 3, K + 1, 9))
+    Wn[:, :, :, 0] = np.transpose(V, (3, 0, 2, 1))
     rest = theta.copy()
     rest[0] = 0.0
-    W = [V]
     power = rest
     for p in range(1, K + 1):
-        W.append(jets.product(power[:, None, None], V, K, low=p))
+        target = np.transpose(Wn[:, :, :, p], (1, 3, 2, 0))  # a view, (M, 9, 3, N)
+        jets.product(power[:, None, None], V, K, low=p, out=target)
         if p < K:
             power = jets.product(power, rest, K, low=p)
-    W = np.stack(W)
-    # The 9 factors as jets of one variable P, (9, K + 1, N, T).
+    # The 9 factors as jets of one variable P, (N, K + 1, 9, T).
     gamma = _factors(np.asarray(times, float), theta[0], eps, omega, K)
-    # f = sum_{g, l} gamma[g, l] W[l, :, g]: a batched product over the samples.
-    N, M = W.shape[-1], W.shape[1]
-    Wn = np.transpose(W, (4, 1, 3, 0, 2)).reshape(N, M * 3, (K + 1) * 9)
-    G = np.transpose(gamma, (2, 1, 0, 3)).reshape(N, (K + 1) * 9, -1)
-    f = Wn @ G  # (N, M * 3, T)
+    # f = sum_{l, g} gamma[:, l, g] Wn[:, :, :, l, g]: a batched matrix product.
+    f = Wn.reshape(N, M * 3, (K + 1) * 9) @ gamma.reshape(N, (K + 1) * 9, -1)
     return np.moveaxis(f.reshape(N, M, 3, -1), 0, 2)
 
 
@@ -274,7 +275,7 @@ def _cross_constant_batch(w: np.ndarray, y: np.ndarray) -> np.ndarray:
 def _factors(
     times: np.ndarray, theta0: np.ndarray, eps: float, omega: np.ndarray, order: int
 ) -> np.ndarray:
-    """The 9 factors of :func:`taylor_coefficients` as jets of ``P``, (9, K + 1, N, T)."""
+    """The 9 factors of :func:`taylor_coefficients` as jets of ``P``, (N, K + 1, 9, T)."""
     K = order
     t = times[None, :]  # (1, T)
     kappa = 0.0 if eps == 0 else 1.0 - 2.0 / eps
@@ -293,9 +294,8 @@ def _factors(
     one = np.zeros(shape)
     one[0] = 1.0
     base = [one, A * t, B * t**2]
-    return np.stack(
-        [jets.univariate_product(sigma, g) for sigma in (one, sin, one_minus_cos) for g in base]
-    )
+    factors = [jets.univariate_product(s, g) for s in (one, sin, one_minus_cos) for g in base]
+    return np.ascontiguousarray(np.stack(factors, axis=2).transpose(1, 0, 2, 3))
 
 
 def taylor_pad(
@@ -349,55 +349,101 @@ def taylor_pad(
     omega = np.asarray(body.omega, float)
     r = np.asarray(grasp_point, float)
     size = float(np.linalg.norm(r))
-    K = order
     times = np.asarray(times, float)
     tangents = np.asarray(tangents, float)
-    point_parts, bound_parts = [], []
-    for start in range(0, len(tangents), _CHUNK):  # in chunks: the jets of 1000 samples are 0.2 GB
-        part = taylor_coefficients(
-            body, orientation_center, tangents[start : start + _CHUNK], times, r, K
-        )
-        point_parts.append(np.moveaxis(part[0], 0, -1))  # (n, T, 3)
-        bound_parts.append(_derivative_bounds(part, K, size))  # (K, n, T): S_1 .. S_K
-    points = np.concatenate(point_parts)
-    S = np.concatenate(bound_parts, axis=1)
-    Ro = np.asarray(orientation_center, float)
-    nominal = np.stack([_motion(body, Ro[None], omega[None], t).F[0] @ r for t in times])
-    T_rate = times * abs((a - c) / a) * float(np.linalg.norm(omega))
-    B = np.array([remainder_bound(K + 1, T, size) for T in T_rate])  # (T,)
-
-    def lipschitz(length: float) -> np.ndarray:  # Lambda(l) of step 5
-        terms = sum(j * S[j - 1] * length ** (j - 1) for j in range(2, K + 1))
-        return S[0] + terms + B * length**K / math.factorial(K)
-
-    def curvature(length: float) -> np.ndarray:  # C(l) of step 4
-        terms = sum((j - 1) * S[j - 1] * length**j for j in range(2, K + 1))
-        return terms + (K + 2) * B * length ** (K + 1) / math.factorial(K + 1)
-
     on = np.asarray(boundary, bool)
-    lam_c = lipschitz(chord)[on]  # (Nb, T)
+    T_rate = times * abs((a - c) / a) * float(np.linalg.norm(omega))
+
+    def bounds(subset: np.ndarray, K: int) -> tuple[np.ndarray, _Bounds]:
+        points, S = _sample_bounds(body, orientation_center, tangents[subset], times, r, K, size)
+        B = np.array([remainder_bound(K + 1, T, size) for T in T_rate])  # (T,)
+        return points, _Bounds(S, B, K)
+
+    # Step 6's boundary case at order K on the boundary samples.
+    points = np.empty((len(tangents), len(times), 3))
+    points[on], outer = bounds(on, order)
+    lam_c = outer.lipschitz(chord)  # (Nb, T)
     gradient = lam_c * chord**2 / (2 * radius)
-    curved = curvature(chord)[on]
+    curved = outer.curvature(chord)
     k = np.argmax(gradient + curved, axis=0)
     cols = np.arange(len(times))
     boundary_case = gradient[k, cols] + curved[k, cols]
-    interior_case = curvature(covering).max(axis=0)
+    # The interior case over all samples: the interior ones at order K - 1 first (half the
+    # cost), again at order K only those that could exceed the boundary case; each sample's
+    # bound is the smaller of its two (both hold).
+    inner_order = max(2, order - 1)
+    points[~on], inner = bounds(~on, inner_order)
+    C_inner = inner.curvature(covering)
+    first_inner = inner.lipschitz(covering)
+    redo = np.any(C_inner > boundary_case, axis=1)
+    if inner_order < order and np.any(redo):
+        _, again = bounds(np.flatnonzero(~on)[redo], order)
+        C_inner[redo] = np.minimum(C_inner[redo], again.curvature(covering))
+        first_inner[redo] = np.minimum(first_inner[redo], again.lipschitz(covering))
+    interior_case = np.maximum(
+        C_inner.max(axis=0, initial=0.0), outer.curvature(covering).max(axis=0)
+    )
     pad2 = np.maximum(boundary_case, interior_case)
     use_boundary = boundary_case >= interior_case
     grad_term = np.where(use_boundary, gradient[k, cols], 0.0)
     curv_term = np.where(use_boundary, curved[k, cols], interior_case)
-    pad1 = (lipschitz(covering) * covering).max(axis=0)
+    first = np.maximum(first_inner.max(axis=0, initial=0.0), outer.lipschitz(covering).max(axis=0))
+    Ro = np.asarray(orientation_center, float)
+    nominal = np.stack([_motion(body, Ro[None], omega[None], t).F[0] @ r for t in times])
     return ClosedFormPad(
         points,
         nominal,
         pad2,
-        pad1,
+        first * covering,
         grad_term,
         curv_term,
         lam_c.max(axis=0),
         (2 * curved / chord**2).max(axis=0),
         np.zeros(len(times), bool),
     )
+
+
+class _Bounds(NamedTuple):
+    """``S_j`` (K, n, T) and ``B_{K+1}`` (T,) of a set of samples at order ``K``."""
+
+    S: np.ndarray
+    B: np.ndarray
+    K: int
+
+    def lipschitz(self, length: float) -> np.ndarray:
+        """``Lambda(l)`` of step 5, (n, T)."""
+        S, K = self.S, self.K
+        terms = sum(j * S[j - 1] * length ** (j - 1) for j in range(2, K + 1))
+        return S[0] + terms + self.B * length**K / math.factorial(K)
+
+    def curvature(self, length: float) -> np.ndarray:
+        """``C(l)`` of step 4, (n, T)."""
+        S, K = self.S, self.K
+        terms = sum((j - 1) * S[j - 1] * length**j for j in range(2, K + 1))
+        return terms + (K + 2) * self.B * length ** (K + 1) / math.factorial(K + 1)
+
+
+def _sample_bounds(
+    body: RigidBody,
+    orientation_center: np.ndarray,
+    tangents: np.ndarray,
+    times: np.ndarray,
+    r: np.ndarray,
+    order: int,
+    size: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The samples' grasp positions (n, T, 3) and ``S_1 .. S_K`` (K, n, T), in chunks (the
+    jets of 1000 samples at order 4 are 0.2 GB)."""
+    point_parts, bound_parts = [], []
+    for start in range(0, len(tangents), _CHUNK):
+        part = taylor_coefficients(
+            body, orientation_center, tangents[start : start + _CHUNK], times, r, order
+        )
+        point_parts.append(np.moveaxis(part[0], 0, -1))
+        bound_parts.append(_derivative_bounds(part, order, size))
+    if not point_parts:
+        return np.empty((0, len(times), 3)), np.empty((order, 0, len(times)))
+    return np.concatenate(point_parts), np.concatenate(bound_parts, axis=1)
 
 
 def _derivative_bounds(coefficients: np.ndarray, order: int, size: float) -> np.ndarray:

@@ -68,12 +68,17 @@ def _product_table(order: int, low: int) -> tuple[tuple[np.ndarray, np.ndarray],
     )
 
 
-def product(a: np.ndarray, b: np.ndarray, order: int, low: int = 0) -> np.ndarray:
+def product(
+    a: np.ndarray, b: np.ndarray, order: int, low: int = 0, out: np.ndarray | None = None
+) -> np.ndarray:
     """The jet of the product, coefficients ``(M, ...)`` (``a``, ``b`` broadcast after the
-    first axis). ``low``: ``a`` has no terms of degree below it (fewer pairs)."""
+    first axis). ``low``: ``a`` has no terms of degree below it (fewer pairs). ``out``: an
+    array (or a strided view) of the result's shape to write it into."""
     M = len(monomials(order))
-    out = np.zeros((M, *np.broadcast_shapes(a.shape[1:], b.shape[1:])))
+    if out is None:
+        out = np.zeros((M, *np.broadcast_shapes(a.shape[1:], b.shape[1:])))
     groups = _product_table(order, low)
+    out[: M - len(groups)] = 0.0
     for k, (i, j) in enumerate(groups, start=M - len(groups)):
         np.einsum("p...,p...->...", a[i], b[j], out=out[k])
     return out

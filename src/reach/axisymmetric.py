@@ -125,8 +125,10 @@ cases dominate. Where the pad reaches the grasp radius the caller refuses with t
 Measured on the world-rate case of :func:`~rgocp.reach.lifted.lifted_tube`: the certified
 curvature constant is about 17 times the measured second-order remainder
 (tests/test_axisymmetric.py), most of it the product-rule split of the precession and the spin
-(they partly cancel in the true motion); an exact second-order term at the samples with a
-third-order remainder is the way to tighten it.
+(they partly cancel in the true motion). With the rate exact and in the world frame
+:func:`closed_form_pad` therefore takes :mod:`~rgocp.reach.axisymmetric_taylor`'s pad: the
+exact Taylor polynomial of order 4 at each sample plus a fifth-order remainder (11.7 against
+49.9 mm on the hard case of :mod:`~rgocp.bench.hard_tumbles`).
 """
 
 from __future__ import annotations
@@ -335,8 +337,7 @@ def closed_form_pad(
     frame (``omega_radius = 0``) and ``taylor`` (the default) the pad is
     :func:`~rgocp.reach.axisymmetric_taylor.taylor_pad`'s instead: exact derivatives at the
     samples, a remainder of fifth order (J = (30, 30, 50), world rate 0.25 rad/s, 300 boundary
-    samples, 30 s: 12.7 against this docstring's 49.9 mm, the measured miss 4.45 mm; tighter
-    at every time after 0, where it is 3.45 against 3.43 mm).
+    samples, 30 s: 11.7 against this docstring's 49.9 mm, the measured miss 4.45 mm).
 
     Parameters
     ----------

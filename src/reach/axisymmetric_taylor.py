@@ -63,20 +63,43 @@ Derivation
    l^K / K!`` wherever ``|x - x_k| <= l``.
 6. **The cases** (:mod:`~rgocp.reach.product_pad`, steps 2 and 4, one block). ``lambda > 0``:
    the boundary sample within the covering chord ``c`` of ``x*``; the miss is at most
-   ``max_k (Lambda_k(c) c^2 / (2 rho) + C_k(c))`` over the boundary samples. ``lambda = 0``: any
+   ``max_k (Lambda_k(c_k) c_k^2 / (2 rho) + C_k(c_k))`` over the boundary samples, ``c_k <= c``
+   the largest chord from sample ``k`` to its Voronoi cell on the sphere (``x*`` lies in the
+   cell of some sample; :func:`_cell_chords`). ``lambda = 0``: any
    sample within the covering radius ``delta``; at most ``max_k C_k(delta)`` over all samples.
    The second-order pad is the larger; the first-order pad ``max_k Lambda_k(delta) delta``
    (every point is within ``delta`` of a sample, step 5) is also certified.
+7. **Orders per sample.** Steps 2 to 6 hold at every order ``K >= 2`` and sample by sample, so
+   each sample may use its own order, or the smaller of two orders' bounds. The boundary
+   samples take ``K``; the interior ones, which serve only the ``lambda = 0`` case, take ``K -
+   1`` first and ``K`` only where that bound exceeds the boundary case at some time (on the
+   1000-sample case none do: half the time of order ``K`` everywhere, the same pads).
+
+Computation: step 1 is regrouped (:func:`taylor_coefficients`) so that every jet of three
+variables is formed once, independent of time, and each time is a batched matrix product of
+those with the jets of one variable of its time-dependent factors.
+
+Measured (``python -m rgocp.bench hard``, J = (30, 30, 50), world rate 0.25 rad/s, grasp (1, 1,
+0) m, ``rho = 0.17``, 30 s; the 2e4 realisations' bare-hull miss 4.45 mm at 300 boundary
+samples): the product-rule pad of :func:`~rgocp.reach.axisymmetric.closed_form_pad` was 49.9 mm
+(its boundary case: a gradient term of 11.8 mm from a first-derivative bound of 6.22 m/rad,
+the true largest being 3.55, and a curvature term of 38.1 mm from 117.7 m/rad^2, the true
+largest 13.0); this pad is 11.7 mm (7.0 + 4.7), 2.63 times the miss (12.7 mm with the
+covering chord for every cell instead of step 6's ``c_k``). With 1000 boundary samples 3.19 mm
+against a miss of 1.08 (2.95 times: the gradient term, 1.98 mm, is already 1.8 times the
+miss, whatever the curvature bound).
 
 Assumptions and failure: as in :mod:`~rgocp.reach.axisymmetric` (two moments equal in floating
 point, the closed form exact; the caller keeps the other bounds otherwise), and ``omega_radius =
-0`` with the rate in the world frame (the caller sends every other case to
-:func:`~rgocp.reach.axisymmetric.closed_form_pad`). The jets carry the rounding of a few hundred
-operations on numbers of size ``|r| (1 + T)^K`` (about ``1e-13`` relative); each ``S_j`` is
-enlarged by ``1e-9`` of itself plus ``1e-12 |r|`` per unit, far above it. ``|v| > 0`` is not
-needed (the series of ``A`` and ``B``). Where the pad reaches the grasp radius the caller
-refuses with these numbers; ``B_{K+1}`` grows like ``(2 T + 1)^{K+1}``, so over long horizons the
-remainder dominates and the pad grows, it never becomes uncertified.
+0`` with the rate in the world frame and ``|xi| < 1`` at every sample (the caller,
+:func:`~rgocp.reach.axisymmetric.closed_form_pad`, takes its product-rule pad otherwise). The
+jets carry the rounding of a few hundred operations on numbers of size ``|r| (1 + T)^K``
+(about ``1e-13`` relative, checked against an independent closed form in
+tests/test_axisymmetric_taylor.py); each ``S_j`` and ``B`` is enlarged by ``1e-9`` of itself
+and each ``S_j`` by ``1e-12 |r|`` per unit, far above it. ``|v| > 0`` is not needed (the series
+of ``A`` and ``B``). Where the pad reaches the grasp radius the caller refuses with these
+numbers; ``B_{K+1}`` grows like ``(2 T + 1)^{K+1}``, so over long horizons or coarse covers the
+remainder dominates and the pad grows: it never becomes uncertified.
 """
 
 from __future__ import annotations
@@ -356,15 +379,16 @@ def taylor_pad(
 
     def bounds(subset: np.ndarray, K: int) -> tuple[np.ndarray, _Bounds]:
         points, S = _sample_bounds(body, orientation_center, tangents[subset], times, r, K, size)
-        B = np.array([remainder_bound(K + 1, T, size) for T in T_rate])  # (T,)
+        B = np.array([remainder_bound(K + 1, T, size) for T in T_rate]) * (1 + _ROUNDING[0])
         return points, _Bounds(S, B, K)
 
     # Step 6's boundary case at order K on the boundary samples.
     points = np.empty((len(tangents), len(times), 3))
     points[on], outer = bounds(on, order)
-    lam_c = outer.lipschitz(chord)  # (Nb, T)
-    gradient = lam_c * chord**2 / (2 * radius)
-    curved = outer.curvature(chord)
+    cells = _cell_chords(tangents[on], radius, chord)[:, None]  # (Nb, 1)
+    lam_c = outer.lipschitz(cells)  # (Nb, T)
+    gradient = lam_c * cells**2 / (2 * radius)
+    curved = outer.curvature(cells)
     k = np.argmax(gradient + curved, axis=0)
     cols = np.arange(len(times))
     boundary_case = gradient[k, cols] + curved[k, cols]
@@ -398,9 +422,33 @@ def taylor_pad(
         grad_term,
         curv_term,
         lam_c.max(axis=0),
-        (2 * curved / chord**2).max(axis=0),
+        (2 * curved / cells**2).max(axis=0),
         np.zeros(len(times), bool),
     )
+
+
+def _cell_chords(boundary_tangents: np.ndarray, radius: float, chord: float) -> np.ndarray:
+    """Per boundary sample, the largest chord from it to a point of its Voronoi cell on the
+    sphere (step 6), at most the covering chord ``chord``, shape (Nb,), rad.
+
+    Every point of the sphere lies in the cell of a nearest sample; a cell is geodesically
+    convex and within a quarter circle of its sample, where the distance from the sample is
+    convex along great circles, so its largest value is at a vertex of the cell
+    (``scipy.spatial.SphericalVoronoi``, enlarged by ``1e-9`` of itself for rounding).
+    """
+    from scipy.spatial import SphericalVoronoi
+
+    unit = boundary_tangents / radius
+    try:
+        voronoi = SphericalVoronoi(unit, threshold=1e-9)
+    except ValueError:  # duplicate or too few samples: the covering chord for all
+        return np.full(len(unit), chord)
+    out = np.empty(len(unit))
+    for k, region in enumerate(voronoi.regions):
+        out[k] = np.linalg.norm(voronoi.vertices[region] - unit[k], axis=1).max()
+    if out.max() >= np.sqrt(2.0):  # a cell beyond a quarter circle: the vertex argument fails
+        return np.full(len(unit), chord)
+    return np.minimum(radius * out * (1 + 1e-9), chord)
 
 
 class _Bounds(NamedTuple):

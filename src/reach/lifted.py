@@ -550,7 +550,8 @@ def lifted_tube(
         ``rho = 0.5`` the Gronwall pad is the smaller (57 against 72 mm). On an axisymmetric
         body ``J = (30, 30, 50)`` at a world rate of 0.25 rad/s over 30 s, grasp
         ``(1, 1, 0)``, ``rho = 0.17``, 300 boundary samples: Gronwall refuses (pad 2.08 m),
-        the closed form certifies 50 mm against a bare hull's miss of 4.4 mm; with a
+        the closed form certifies 11.7 mm (:mod:`rgocp.reach.axisymmetric_taylor`; 50 mm by
+        its product-rule bounds) against a bare hull's miss of 4.4 mm; with a
         body-frame rate ball of 0.005 rad/s (rate ``(0.05, 0.1, 0.2)``, 210 samples, rate
         cover ``(2, 24)``) the local bound certifies 58 mm in 0.5 s, the closed form 74 mm in
         3.4 s.

@@ -135,8 +135,11 @@ def test_remainder_bounds_the_measured_one_and_shrinks_like_the_square():
         tube = lifted_tube(body, GeodesicBall(np.eye(3), rho), times, GRASP, samples=count)
         pads.append(tube.pad_second[-1])
         chords.append(tube.boundary_chord)
-    slope = np.polyfit(np.log(chords), np.log(pads), 1)[0]
-    assert 1.7 < slope < 2.3, slope
+    # (The Taylor pad of rgocp.reach.axisymmetric_taylor: its terms of order 3 to 5 make the
+    # coarse covers fall faster than the square, 2.5 from 100 to 300 samples; the finest pair
+    # is within 0.1 of it, pad / chord^2 tending to the constant of the square term.)
+    slopes = np.diff(np.log(pads)) / np.diff(np.log(chords))
+    assert np.all(slopes > 1.8) and 1.8 < slopes[-1] < 2.3, slopes
     print(f"remainder {measured[0]:.2e} m against the bound {H * chord**2 / 2:.2e} m")
 
 

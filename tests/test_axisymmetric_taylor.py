@@ -16,6 +16,7 @@ from reference import padded_hull_contains, propagate_attitude, support_miss
 from scipy.spatial.transform import Rotation
 
 from rgocp.dynamics import RigidBody
+from rgocp.geometry.covers import sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach.axisymmetric_taylor import remainder_bound, taylor_coefficients
 from rgocp.reach.jets import monomials
@@ -125,3 +126,21 @@ def test_pad_bounds_the_miss_at_every_time_and_is_caught_when_too_small():
 
 # That the pad shrinks like the square of the covering chord (on this default path) is
 # tests/test_axisymmetric.py::test_remainder_bounds_the_measured_one_and_shrinks_like_the_square.
+
+
+def test_cell_chords_cover_the_sphere():
+    # Every point of the sphere is within its nearest boundary sample's cell chord (step 6),
+    # and a cell chord too small is caught by the same points.
+    from rgocp.reach.axisymmetric_taylor import _cell_chords
+
+    unit, angle = sphere_cover(300)
+    chord = 2 * RHO * np.sin(angle / 2)
+    cells = _cell_chords(RHO * unit, RHO, chord)
+    assert np.all(cells <= chord) and cells.min() < 0.95 * chord
+    rng = np.random.default_rng(4)
+    points = rng.normal(size=(30_000, 3))
+    points /= np.linalg.norm(points, axis=1, keepdims=True)
+    nearest = np.argmax(points @ unit.T, axis=1)
+    distance = RHO * np.linalg.norm(points - unit[nearest], axis=1)
+    assert np.all(distance <= cells[nearest])
+    assert np.any(distance > 0.9 * cells[nearest])

@@ -361,8 +361,9 @@ def taylor_pad(
     -------
     ClosedFormPad
         ``points`` the samples' grasp positions by the jets' values (the closed form of step
-        1); ``rank_two`` all False (not used); ``hessian`` the boundary case's largest ``2
-        C(c) / c^2``.
+        1); ``rank_two`` all False (not used); ``hessian`` the largest ``2 C_k(c) / c^2`` over
+        the boundary samples (a second-order remainder constant of every boundary segment up
+        to the covering chord ``c``).
     """
     if body.omega_frame != "world" or body.omega_radius != 0:
         raise ValueError("taylor_pad needs an exact world-frame rate (omega_radius = 0)")
@@ -422,7 +423,7 @@ def taylor_pad(
         grad_term,
         curv_term,
         lam_c.max(axis=0),
-        (2 * curved / cells**2).max(axis=0),
+        (2 * outer.curvature(chord) / chord**2).max(axis=0),
         np.zeros(len(times), bool),
     )
 

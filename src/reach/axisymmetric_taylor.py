@@ -26,7 +26,7 @@ Derivation
    sum_{j <= K} P_j(u) + O(|u|^{K+1})``, ``P_j(u) = D^j f(x_k)[u, ..., u] / j!``, exactly up to
    rounding (``A`` and ``B`` by their power series where ``|y|^2 < 1``, by ``sqrt``, ``sin`` and
    ``1 / x`` elsewhere). Bounds: ``S_1 >= |Df(x_k)|`` (the spectral norm,
-   :func:`~rgocp.reach.matrix_norms.largest_singular_value`) and ``S_j >= sup_{|a| = |u| = 1}
+   :func:`~rgocp.reach.matrix_norms.largest_of_components`) and ``S_j >= sup_{|a| = |u| = 1}
    a . P_j(u)`` for ``2 <= j <= K`` (:func:`~rgocp.reach.jets.homogeneous_bound`).
 3. **A global bound of order K + 1.** Over the whole ball, ``|D^{K+1} f| <= B_{K+1}`` (as a
    multilinear map, unit vectors), from the factors of step 1:
@@ -46,19 +46,19 @@ Derivation
 4. **Taylor at the sample, anchored at the maximiser.** For a unit ``a`` let ``x*`` maximise
    ``phi = a . f`` over the ball, with the KKT conditions of
    :mod:`~rgocp.reach.product_pad` (one block): ``grad phi(x*) = lambda x* / rho``, ``lambda >=
-   0``, zero unless ``|x*| = rho``. For a sample ``x_k`` with ``v = x_k - x*``, ``|v| <= l``,
-   let ``g(s) = phi(x* + s v)``. Expanding ``g(0)`` and ``g'(0)`` about ``s = 1`` (orders ``K``
+   0``, zero unless ``|x*| = rho``. For a sample ``x_k`` with ``e = x_k - x*``, ``|e| <= l``,
+   let ``g(s) = phi(x* + s e)``. Expanding ``g(0)`` and ``g'(0)`` about ``s = 1`` (orders ``K``
    and ``K - 1``, Lagrange remainders ``B l^{K+1} / (K + 1)!`` and ``B l^{K+1} / K!``):
 
    .. math:: g(1) - g(0) - g'(0) = \sum_{j=2}^{K} (-1)^j \frac{j - 1}{j!} g^{(j)}(1) + R,
              \qquad |R| \le \frac{K + 2}{(K + 1)!} B_{K+1} l^{K+1},
 
-   and ``|g^{(j)}(1)| = j! |a . P_j(v)| <= j! S_j l^j``. So ``phi(x_k) >= phi(x*) + g'(0) -
+   and ``|g^{(j)}(1)| = j! |a . P_j(e)| <= j! S_j l^j``. So ``phi(x_k) >= phi(x*) + g'(0) -
    C(l)`` with ``C(l) = sum_{j=2}^K (j - 1) S_j l^j + (K + 2) B_{K+1} l^{K+1} / (K + 1)!``.
-5. **The gradient term.** ``g'(0) = lambda x* . v / rho = -lambda |v|^2 / (2 rho)`` when
+5. **The gradient term.** ``g'(0) = lambda x* . e / rho = -lambda |e|^2 / (2 rho)`` when
    ``x_k`` and ``x*`` both lie on the sphere, and ``lambda = |a^T Df(x*)| <= |Df(x*)|``.
    Expanding ``Df`` about ``x_k`` (order ``K - 1``) and using that a symmetric multilinear
-   form on a Hilbert space has the norm of its diagonal (Banach), ``|D^j f(x_k)[v^{j-1}, w]|
+   form on a Hilbert space has the norm of its diagonal (Banach), ``|D^j f(x_k)[e^{j-1}, w]|
    <= j! S_j l^{j-1} |w|``: ``|Df(x)| <= Lambda(l) = S_1 + sum_{j=2}^K j S_j l^{j-1} + B_{K+1}
    l^K / K!`` wherever ``|x - x_k| <= l``.
 6. **The cases** (:mod:`~rgocp.reach.product_pad`, steps 2 and 4, one block). ``lambda > 0``:

@@ -30,15 +30,18 @@ RHO = 0.17
 TIMES = np.linspace(0.0, 30.0, 11)
 
 
-def precession(R0, times):
+def precession(R0, times, moments=MOMENTS, axis=2):
     """Orientations (n, T, 3, 3) of the symmetric top from ``R0`` (n, 3, 3) with the world rate
-    ``OMEGA``: ``R(t) = Rot(t h / a) R0 Rot(t (a - c) / a (n . w0) n)``."""
-    a, c = MOMENTS[0], MOMENTS[2]
+    ``OMEGA``, principal ``moments`` with the symmetry axis ``axis`` (the body's ``e_axis``):
+    ``R(t) = Rot(t h / a) R0 Rot(t (a - c) / a (n . w0) n)``."""
+    c = moments[axis]
+    a = moments[(axis + 1) % 3]
+    n = np.eye(3)[axis]
     w0 = np.einsum("kji,j->ki", R0, OMEGA)  # body rate
-    h = np.einsum("kij,kj->ki", R0, MOMENTS * w0)  # world momentum
+    h = np.einsum("kij,kj->ki", R0, moments * w0)  # world momentum
     out = np.empty((len(R0), len(times), 3, 3))
     for i, t in enumerate(times):
-        spin = Rotation.from_rotvec(np.outer(t * (a - c) / a * w0[:, 2], [0.0, 0.0, 1.0]))
+        spin = Rotation.from_rotvec(np.outer(t * (a - c) / a * w0[:, axis], n))
         out[:, i] = Rotation.from_rotvec(t * h / a).as_matrix() @ R0 @ spin.as_matrix()
     return out
 
@@ -66,16 +69,22 @@ def test_own_closed_form_is_the_motion():
     assert np.abs(precession(R0, TIMES[::5]) - R_ref).max() < 1e-8
 
 
-def test_jets_are_the_derivatives_and_the_remainder_bounds_what_is_left():
-    body = RigidBody(np.diag(MOMENTS), OMEGA, omega_frame="world")
+@pytest.mark.parametrize(
+    ("moments", "axis"),
+    [(MOMENTS, 2), (np.array([40.0, 25.0, 40.0]), 1)],
+    ids=["oblate", "prolate"],
+)
+def test_jets_are_the_derivatives_and_the_remainder_bounds_what_is_left(moments, axis):
+    body = RigidBody(np.diag(moments), OMEGA, omega_frame="world")
     xi0 = ball_points(3, 7)
     t = np.array([30.0])
     K = 4
     coefficients = taylor_coefficients(body, CENTER, xi0, t, GRASP, K)  # (M, 3, 3, 1)
     mono = monomials(K)
+    a, c = moments[(axis + 1) % 3], moments[axis]
 
     def f(xi):
-        return precession(initial(xi), t)[:, 0] @ GRASP
+        return precession(initial(xi), t, moments, axis)[:, 0] @ GRASP
 
     assert np.abs(coefficients[0, :, :, 0].T - f(xi0)).max() < 1e-12
     # Degree one: the Jacobian by central differences of the independent motion.
@@ -88,7 +97,7 @@ def test_jets_are_the_derivatives_and_the_remainder_bounds_what_is_left():
     # Every order at once: at random offsets |u| = l the Taylor polynomial is within the
     # certified remainder B l^5 / 5! of the independent motion, and the remainder is of order
     # 5 (a wrong coefficient of degree j <= 4 would leave an error of order j).
-    B = remainder_bound(K + 1, 30.0 * (20.0 / 30.0) * np.linalg.norm(OMEGA), np.linalg.norm(GRASP))
+    B = remainder_bound(K + 1, 30.0 * abs(a - c) / a * np.linalg.norm(OMEGA), np.linalg.norm(GRASP))
     rng = np.random.default_rng(2)
     directions = rng.normal(size=(200, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)

@@ -124,7 +124,7 @@ PAPER: dict[str, Any] = {
         "runs": 200,
         "samples": 50,
         "enclosure": "lifted",
-        "solver": "qp:piqp",
+        "solver": "qp:daqp",
         "w_max": 0.0,
         "chaser_eps_position": 0.0,
         "chaser_eps_velocity": 0.0,

@@ -32,8 +32,8 @@ with measurement noise at the corners of its bounds) per configuration, 1 Hz mea
   nominal (``when cheaper``, the loop's default, :mod:`rgocp.online.loop` step 3 (a')) or the
   loop commits while it can (``at the end``).
 
-Rows: the baseline (PIQP, every program rebuilt at every cycle), the aim (PIQP, programs built
-once, ``runs`` runs), the aim committing to the end (``runs`` runs: the same cycles as before
+Rows: the baseline (every program rebuilt at every cycle), the aim (programs built once,
+``runs`` runs), the aim committing to the end (``runs`` runs: the same cycles as before
 the stop rule, for the cycle times), the aim going final once its miss bound is within 45 mm
 (``final within``: fewer late commits), the aim whose final offset aims at the nearest point
 to the estimate (``miss budget`` 0, ``runs`` runs; every other row's final offset spends the
@@ -137,7 +137,7 @@ def run(
     losses: dict | None = None,
     rows: Sequence[str] = ROWS,
     disturbances: tuple[str, ...] = ("corner", "random", "adversarial"),
-    solver: str = "qp:piqp",
+    solver: str = "qp:daqp",
 ) -> list[dict]:
     """One row per configuration of :func:`_configurations`; ``solver`` the re-plans' QP
     backend (``"qp:daqp"``: the condensed program, :mod:`rgocp.online.condensed`)."""
@@ -261,7 +261,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.add_argument(flag, type=float, default=value, dest=key, help=f"default {value:g}")
     parser.add_argument("--disturbances", default="corner,random,adversarial")
     parser.add_argument(
-        "--solver", default="qp:piqp", choices=("qp:piqp", "qp:daqp"),
+        "--solver", default="qp:daqp", choices=("qp:piqp", "qp:daqp"),
         help="the re-plans' QP backend (qp:daqp: condensed, a kept active-set model)",
     )  # fmt: skip
     args = parser.parse_args(argv)

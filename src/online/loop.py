@@ -506,9 +506,11 @@ class OnlineInterception:
     solver : str
         A registry name (:func:`rgocp.ocp.available_backends`): ``qp:*`` builds
         :class:`~rgocp.ocp.QPRGOCP` with the facet containment (:data:`QP_DIRECTIONS`
-        directions); ``conic:clarabel`` builds :class:`~rgocp.ocp.ConicRGOCP`, the exact
-        containment straight to Clarabel; ``cvxpy:*`` builds :class:`~rgocp.ocp.ConvexRGOCP`
-        with the problem's containment. The IPOPT baseline builds nothing once and is refused.
+        directions), for ``qp:daqp`` (the default) condensed
+        (:class:`~rgocp.online.condensed.CondensedQP`); ``conic:clarabel`` builds
+        :class:`~rgocp.ocp.ConicRGOCP`, the exact containment straight to Clarabel;
+        ``cvxpy:*`` builds :class:`~rgocp.ocp.ConvexRGOCP` with the problem's containment.
+        The IPOPT baseline builds nothing once and is refused.
     enclosure : {"lifted", "prism", "polytope"}
         Of the measured tubes (:func:`~rgocp.online.measurement.measured_tube`).
     tube_options : dict
@@ -554,7 +556,7 @@ class OnlineInterception:
         center: object = (0.0, 0.0, 0.0),
         center_radius: float = 0.0,
         samples: int = 50,
-        solver: str = "qp:piqp",
+        solver: str = "qp:daqp",
         enclosure: str = "lifted",
         tube_options: dict[str, Any] | None = None,
         uncertainty: ChaserUncertainty | None = None,

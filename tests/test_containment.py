@@ -334,3 +334,54 @@ def test_a_linear_chaser_needs_no_acceleration_bound_for_obstacles():
     floor = (Halfspace(normal=np.array([0.0, 0.0, -1.0]), offset=-1.08),)
     problem = dataclasses.replace(scenarios.build(hcw)[1], obstacles=floor)  # accepted
     assert problem.speed_bound() == pytest.approx(np.sqrt(3) * problem.v_max)
+
+
+def _ball_exact_hcw(points):
+    """HCW with ball controls and the exact containment, its target ``points`` (count) on a
+    sphere about the scenario's own target: every one a hull vertex."""
+    scenario = scenarios.load("paper")
+    scenario["chaser"].update(model="hcw", mean_motion=0.02, control_set="ball")
+    scenario["chaser"]["containment"] = "exact"
+    problem = scenarios.build(scenario)[1]
+    vertices = problem.target.vertices
+    centre = vertices.mean(axis=0)
+    radius = 0.5 * np.abs(vertices - centre).max()
+    sphere = centre + radius * unit_sphere(points, 3, np.random.default_rng(1))
+    return dataclasses.replace(problem, target=TargetSet(sphere, pad=problem.target.pad))
+
+
+def test_an_exact_program_too_large_for_the_memory_is_refused_with_a_status():
+    """48,471 points (the red team's target): cvxpy asked for a 52.9 GiB index array and
+    raised MemoryError. The estimate refuses it first, with a status and what to change."""
+    from rgocp.ocp import solve
+
+    problem = _ball_exact_hcw(48_471)
+    assert len(problem.target.vertices) == 48_471
+    result = solve(problem)
+    assert result.status == "solver_error" and not result.certified
+    for words in ("containment = 'exact'", "48471 target points", "GiB", "'facets'", "fewer"):
+        assert words in result.reason, result.reason
+
+
+def test_the_memory_estimate_admits_a_moderate_target_and_a_memory_error_is_a_status(
+    monkeypatch,
+):
+    import cvxpy as cp
+
+    from rgocp.ocp import make_solver
+    from rgocp.ocp.containment import CVXPY_MEMORY_BUDGET, cvxpy_compile_bytes
+
+    problem = _ball_exact_hcw(400)
+    # The estimate grows with the square of the points: 400 fit, 48,471 do not.
+    assert cvxpy_compile_bytes(problem, "exact", 400) < CVXPY_MEMORY_BUDGET
+    assert cvxpy_compile_bytes(problem, "exact", 48_471) > 30 * CVXPY_MEMORY_BUDGET
+    program = make_solver(problem, "cvxpy:clarabel")
+    assert program.solve().certified
+
+    def exhausted(*args, **kwargs):
+        raise MemoryError("Unable to allocate 52.9 GiB")
+
+    monkeypatch.setattr(cp.Problem, "solve", exhausted)
+    result = program.solve()
+    assert result.status == "solver_error" and not result.certified
+    assert "out of memory" in result.reason and "52.9 GiB" in result.reason

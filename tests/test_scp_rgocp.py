@@ -120,3 +120,16 @@ def test_bilinear_containment_reaches_the_convex_optimum(paper, start):
     assert np.max(np.abs(result.u_nominal - convex.u_nominal)) <= 1e-5
     if start == "perturbed":
         assert result.iterations > 2
+
+
+def test_an_scp_whose_subproblems_were_not_solved_does_not_say_converged():
+    """SCS capped at one iteration answers every subproblem 'optimal_inaccurate': the loop
+    stalled on those answers, so the SCP converged to nothing, and must not say it did."""
+    scenario = scenarios.load("paper")
+    scenario["chaser"].update(N=10, dt=3.0)
+    problem = scenarios.build(scenario)[1]
+    result = solve(problem, "scp", solver="cvxpy:scs", options={"max_iters": 1})
+    assert "converged" not in result.status and result.status != "solved"
+    assert not result.certified
+    assert "subproblem of iteration 1 was not solved" in result.reason, result.reason
+    assert "optimal_inaccurate" in result.reason

@@ -40,17 +40,78 @@ if TYPE_CHECKING:  # cvxpy loads on use: the QP and conic paths never need it
 
 __all__ = [
     "CERTIFICATE_MARGIN",
+    "CVXPY_MEMORY_BUDGET",
     "Containment",
     "ExactContainment",
     "FacetContainment",
     "SampledContainment",
+    "cvxpy_compile_bytes",
     "make_containment",
+    "memory_refusal",
 ]
 
 #: Relative margin by which every certified row is tightened for the solver (limits scaled by
 #: their size, containment by ``R``). Interior-point solvers meet their rows to about 1e-9
 #: relative; the margin is a hundred times that, and costs about 1e-6 relative in the optimum.
 CERTIFICATE_MARGIN = 1e-6
+
+
+#: Most bytes the cvxpy compilation of one program may ask for (:func:`cvxpy_compile_bytes`):
+#: a quarter of a common 16 GiB machine. Beyond it the program is refused with the numbers.
+CVXPY_MEMORY_BUDGET = 4 * 2**30
+
+
+def cvxpy_compile_bytes(problem: object, form: str, capacity: int) -> float:
+    """An estimate of the memory, bytes, that cvxpy takes to compile the convex RG-OCP.
+
+    1. The program is DPP: cvxpy keeps its constraint matrix as a tensor, one sparse column per
+       (variable entry, Parameter entry) pair, so that a new Parameter value is a product.
+    2. Its conic solvers' ``format_constraints`` (cvxpy 1.9.4) reshape that tensor into a
+       sparse matrix of ``(n_var + 1)(n_param + 1)`` columns and convert it (CSC to CSR and
+       back): each index array holds one 8-byte entry per column, and three are alive at the
+       peak. So the compile takes at least ``24 (n_var + 1)(n_param + 1)`` bytes.
+    3. Entries: the controls ``N m``, the states ``(N + 1) n``, ``R``, one cone epigraph per
+       control (ball control set), the initial state ``n`` and nominal endpoint ``d``
+       (Parameters); per containment row: the exact form's cone epigraph and target point
+       (``d`` Parameters, plus the pad), the sampled form's ``M`` coefficients and vertex, the
+       facet form's support value.
+
+    Measured (HCW with ball controls, exact form, cvxpy 1.9.4 with Clarabel): at 2000
+    points 337 MB traced by ``tracemalloc`` against 329 MB estimated, at 4000 a peak resident
+    size of 1.30 GB against 1.23 GB; at 48,471 points one index array alone,
+    ``8 (n_var + 1)(n_param + 1)``, is the 52.9 GiB allocation cvxpy failed. Rows the estimate
+    leaves out (the limits' own epigraphs) only add to the truth: it is a lower estimate.
+    """
+    p = problem
+    N, n, m, d = p.N, p.dynamics.n_state, p.dynamics.n_control, len(p.position_indices)
+    variables = N * m + (N + 1) * n + 1 + (N if p.control_set == "ball" else 0)
+    parameters = n + d
+    if form == "exact":
+        variables, parameters = variables + capacity, parameters + capacity * d + 1
+    elif form == "sampled":
+        variables += capacity * len(p.directions)
+        parameters += capacity * d
+    else:
+        parameters += capacity
+    return 24.0 * (variables + 1) * (parameters + 1)
+
+
+def memory_refusal(problem: object, form: str, capacity: int, points: int) -> str:
+    """Why the cvxpy program of ``capacity`` containment rows is refused, or "" when its
+    :func:`cvxpy_compile_bytes` fits :data:`CVXPY_MEMORY_BUDGET`; ``points`` is what the rows
+    stand for (the target's hull vertices, outer vertices or the facets)."""
+    need = cvxpy_compile_bytes(problem, form, capacity)
+    if need <= CVXPY_MEMORY_BUDGET:
+        return ""
+    return (
+        f"containment = {form!r} with {points} target points would need about "
+        f"{need / 2**30:.1f} GiB to compile in cvxpy (the index arrays of its parameter "
+        "tensor grow with the variables times the Parameters, both with the points), over the "
+        "budget of "
+        f"{CVXPY_MEMORY_BUDGET / 2**30:.0f} GiB: use containment = 'facets' (one row per facet "
+        f"of the sampled endpoints, {len(problem.directions)} directions, whatever the "
+        "target), or fewer target samples"
+    )
 
 
 class Containment:

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..status import Status, map_status
 from .assemble import Certifier
+from .containment import memory_refusal
 from .control_set import check_model
 from .resolve import Answer, Program
 from .result import RGOCPResult, timings
@@ -70,7 +71,8 @@ class ConvexRGOCP(Program):
         self._pose(self.containment.capacity_needed(p.target))
 
     def _pose(self, capacity: int) -> None:
-        """Pose the program with room for ``capacity`` containment rows."""
+        """Pose the program with room for ``capacity`` containment rows, unless its compile
+        would outgrow the memory budget (then :attr:`refusal` says why, and solves say so)."""
         p = self.problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         self.u = u = cp.Variable((N, m), name="u")
@@ -80,7 +82,11 @@ class ConvexRGOCP(Program):
         self._endpoint = cp.Parameter(
             len(p.position_indices), name="nominal_endpoint", value=self.endpoint
         )
-        self._capacity = capacity
+        points = len(self.containment.points(self.target))
+        self.refusal = memory_refusal(p, self.containment.name, capacity, points)
+        self._capacity = 0 if self.refusal else capacity  # refused: posed at the next target
+        if self.refusal:
+            return
         constraints = trajectory_rows(
             p, x, u, R, self.model, self.response, self._x0, self._endpoint
         )
@@ -109,6 +115,9 @@ class ConvexRGOCP(Program):
             else:
                 self.containment.update(new_target)
         start = perf_counter()
+        if self.refusal:
+            self.answer = None
+            return self._finish(Status.SOLVER_ERROR, self.refusal, timings(build, 0.0, None))
         problem = self.cvxpy_problem
         try:
             problem.solve(solver=self.solver, **self.settings)
@@ -116,6 +125,9 @@ class ConvexRGOCP(Program):
             # cvxpy raises for a solver's failure, before or without updating solver_stats:
             # nothing of this solve is known, and nothing of an earlier one may be reported.
             status, words, stats = Status.SOLVER_ERROR, str(exc), None
+        except MemoryError as exc:  # beyond the estimate of the budget: a status, not a crash
+            status, stats = Status.SOLVER_ERROR, None
+            words = f"cvxpy ran out of memory compiling or solving the program: {exc}"
         else:
             status = map_status(_STATUS, problem.status, f"cvxpy ({self.solver})")
             words = "" if status is Status.OPTIMAL else problem.status

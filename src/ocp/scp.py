@@ -23,10 +23,11 @@ import numpy as np
 
 from ..dynamics import LinearDynamics
 from ..dynamics.drag import QuadraticDrag
-from ..errors import InvalidInputError
+from ..errors import InvalidInputError, SolverError
 from ..reach.nonlinear_bounds import SecondOrderBound, drag_second_order_bound, general_bound
 from ..sequential.result import SCPResult
 from ..sequential.settings import SCPSettings
+from ..status import Status
 from .assemble import CertifierLike, RawAnswer, assemble
 from .problem import RGOCP
 from .resolve import with_values
@@ -243,7 +244,17 @@ class SCPRGOCP:
                     clock=(build, start, None),
                 )
                 return assemble(raw, self._certifier, problem=p)
-        scp = self.engine.solve(initial)
+        try:
+            scp = self.engine.solve(initial)
+        except (MemoryError, SolverError) as exc:
+            if not isinstance(exc, MemoryError) and not isinstance(exc.__cause__, MemoryError):
+                raise
+            why = f"the SCP's subproblem ran out of memory: {exc.__cause__ or exc}"
+            raw = RawAnswer(
+                Status.SOLVER_ERROR, why, None, method="scp", backend=self.formulation.backend,
+                clock=(build, start, None),
+            )  # fmt: skip
+            return assemble(raw, self._certifier, problem=p)
         # The result's own work (rollouts, the certificate's re-check) counts in the solve.
         return self._result(scp, clock=(build + scp.setup, start + scp.setup, None))
 
@@ -260,9 +271,16 @@ class SCPRGOCP:
     def _result(self, scp: SCPResult, clock: tuple[float, float, None]) -> RGOCPResult:
         values = scp.values
         status = _STATUS[scp.status.value]
+        message = self._reason(scp, status)
+        unsolved = _unsolved_subproblem(scp)
+        if unsolved and status in ("solved", "converged_infeasible"):
+            # The loop's verdict rests on its subproblems' optima: one not solved to its
+            # tolerance proves neither a stationary point nor a stall without a feasible one.
+            status = Status.OPTIMAL_INACCURATE if status == "solved" else Status.SOLVER_ERROR
+            message = f"{unsolved}; the SCP's convergence is not established ({message})"
         raw = RawAnswer(
             status=status,
-            message=self._reason(scp, status),
+            message=message,
             u=values["u"],
             R=float(values["R_delta"]),
             Lambda=self.formulation.coefficients_of(scp) if status == "solved" else None,
@@ -273,6 +291,19 @@ class SCPRGOCP:
             history=tuple(scp.history),
         )
         return assemble(raw, self._certifier, problem=self.problem)
+
+
+def _unsolved_subproblem(scp: SCPResult) -> str:
+    """Which iteration's convex subproblem was not solved, and its solver's status, in words;
+    empty when every one was (cvxpy's ``optimal``: SCS stopped at its iteration cap, Clarabel's
+    ``AlmostSolved``, are ``optimal_inaccurate``, an answer to looser tolerances than asked)."""
+    for record in scp.history:
+        if record.solver_status not in ("optimal", ""):
+            return (
+                f"the convex subproblem of iteration {record.iteration} was not solved: its "
+                f"solver ended {record.solver_status!r}"
+            )
+    return ""
 
 
 def _pick(

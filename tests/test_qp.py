@@ -277,3 +277,42 @@ def test_structure_is_collapsed(paper):
     V = len(paper.target_vertices)
     assert large.layout.size - small.layout.size == V * (128 - 32)
     assert large.G.nnz == small.G.nnz
+
+
+def _hcw_qp_problem(mean_motion, v_max):
+    base = scenario.load("paper")
+    base["chaser"].update(model="hcw", mean_motion=mean_motion, v_max=v_max)
+    return scenario.build(base)[1]
+
+
+def test_proxqp_infeasible_on_a_feasible_hcw_problem_is_not_reported_infeasible():
+    """HCW, mean_motion 0.01, dt 1 s: PIQP certifies an answer, ProxQP answered
+    PROXQP_PRIMAL_INFEASIBLE (its test reads one Newton step of its scaled problem against a
+    fixed 1e-4). Its duals prove nothing, so the status is a failed solve with its word."""
+    problem = _hcw_qp_problem(0.01, 0.3)
+    assert make_solver(problem, "qp:piqp").solve().certified
+    result = make_solver(problem, "qp:proxqp").solve()
+    assert result.status == "solver_error" and not result.certified
+    assert "PROXQP_PRIMAL_INFEASIBLE, not established" in result.reason, result.reason
+
+
+def test_infeasible_is_said_only_with_a_checked_farkas_certificate():
+    """v_max = 0.05 is infeasible: PIQP's and OSQP's certificates pass the check. The same
+    certificate checked against the feasible v_max = 0.3 (same matrices, other bounds) fails:
+    the check can say no."""
+    import qpsolvers
+
+    infeasible = _hcw_qp_problem(0.01, 0.05)
+    for backend in ("qp:piqp", "qp:osqp"):
+        result = make_solver(infeasible, backend).solve()
+        assert result.status == "infeasible" and not result.certified, result.reason
+        assert "duals prove it" in result.reason, result.reason
+    qp = make_solver(infeasible, "qp:piqp").qp
+    feasible = make_solver(_hcw_qp_problem(0.01, 0.3), "qp:piqp").qp
+    assert (qp.G != feasible.G).nnz == 0 and not np.array_equal(qp.h, feasible.h)
+    answer = qpsolvers.solve_problem(
+        qpsolvers.Problem(qp.P, qp.q, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub), solver="osqp"
+    )
+    assert qp.farkas(qp.G, qp.h, qp.lb, qp.ub, answer)[0]
+    proven, why = feasible.farkas(feasible.G, feasible.h, feasible.lb, feasible.ub, answer)
+    assert not proven and "prove nothing" in why

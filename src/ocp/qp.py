@@ -45,7 +45,7 @@ from .containment import CERTIFICATE_MARGIN, FacetContainment
 from .control_set import check_model
 from .limits import limit_rows
 from .problem import RGOCP
-from .qp_status import KeptPIQP, qp_iterations, qp_solver_seconds, qp_status
+from .qp_status import KeptPIQP, farkas_proof, qp_iterations, qp_solver_seconds, qp_status
 from .registry import FAMILIES
 from .resolve import Answer, Program
 from .result import RGOCPResult, timings
@@ -246,6 +246,37 @@ class RGOCPQP:
         h[len(self.h) + finite_lb.size :] = self.ub[finite_ub]
         return G, h
 
+    def feasible_bounds(self) -> np.ndarray:
+        """Bounds on ``|z_i|`` over every feasible ``z``, shape (size,), for
+        :func:`~rgocp.ocp.qp_status.farkas_proof`.
+
+        1. The rows ``+-u_ki + R <= (1 - tau) u_max`` with ``R >= 0`` give ``|u_ki| <= u_max``
+           and ``R <= u_max``; ``mu >= 0`` with ``sum_j mu_ij = (1 - tau) R`` gives
+           ``mu_ij <= u_max``.
+        2. The dynamics rows from ``x_0 = x0``: ``|x_{k+1}| <= |A_k| |x_k| + |B_k| u_max +
+           |c_k|`` componentwise, by the triangle inequality (infinite if it overflows: then
+           nothing rests on it).
+        """
+        p, lay = self.problem, self.layout
+        A_k, B_k, c_k = self.model
+        bounds = np.full(lay.size, float(p.u_max))
+        state = np.abs(np.asarray(self.x0, dtype=float))
+        states = [state]
+        for k in range(p.N):
+            state = np.abs(A_k[k]) @ state + np.abs(B_k[k]).sum(axis=1) * p.u_max
+            states.append(state if c_k is None else state + np.abs(c_k[k]))
+            state = states[-1]
+        bounds[lay.x] = np.concatenate(states)
+        return bounds
+
+    def farkas(self, G: sp.csc_matrix, h: np.ndarray, lb, ub, answer: object) -> tuple[bool, str]:
+        """:func:`~rgocp.ocp.qp_status.farkas_proof` of this QP (with the rows ``G``, ``h``
+        and bounds ``lb``, ``ub`` the solver was given), the states' multipliers recomputed
+        from the initial-state and dynamics rows (the first ``(N + 1) n`` of ``A``)."""
+        rows = slice(0, self.layout.x.stop - self.layout.x.start)
+        bounds = self.feasible_bounds()
+        return farkas_proof(self.A, self.b, G, h, lb, ub, bounds, answer, (rows, self.layout.x))
+
     def unpack(self, z: np.ndarray) -> Answer:
         """Split a solution vector into ``u (N, m)``, ``x (N+1, n)``, ``R`` and ``mu (V, M)``
         (None but for the sampled containment)."""
@@ -311,7 +342,11 @@ class QPRGOCP(Program):
         except Exception as exc:  # a backend's own exception becomes a status
             solution, error = None, f"{type(exc).__name__}: {exc}"
         build = self._build_time()
-        status, words, z = qp_status(self.solver, solution, error)
+
+        def proof(answer: object) -> tuple[bool, str]:
+            return qp.farkas(G, h, lb, ub, answer)
+
+        status, words, z = qp_status(self.solver, solution, error, proof)
         self.solver_iterations = qp_iterations(solution)
         bare = qp_solver_seconds(solution)
         self.solver_ms = 1e3 * bare

@@ -16,6 +16,8 @@ default solve path, measured with ``python -X importtime`` on the shared machine
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
 from time import perf_counter
 from typing import Any
@@ -25,7 +27,15 @@ import numpy as np
 from ..status import Status, map_status
 from .clarabel_form import CLARABEL_STATUS
 
-__all__ = ["QP_STATUS", "KeptPIQP", "PIQPAnswer", "qp_iterations", "qp_solver_seconds", "qp_status"]
+__all__ = [
+    "QP_STATUS",
+    "KeptPIQP",
+    "PIQPAnswer",
+    "farkas_proof",
+    "qp_iterations",
+    "qp_solver_seconds",
+    "qp_status",
+]
 
 
 def _name(code: Any) -> str:
@@ -82,10 +92,19 @@ QP_STATUS: dict[str, tuple[Any, dict[Any, Status]]] = {
 
 
 def qp_status(
-    solver: str, solution: Any, error: str | None
+    solver: str,
+    solution: Any,
+    error: str | None,
+    infeasibility_proof: Callable[[Any], tuple[bool, str]] | None = None,
 ) -> tuple[Status, str, np.ndarray | None]:
     """The status of a qpsolvers Solution through ``solver``'s table, the solver's words, and
-    the point (OPTIMAL and OPTIMAL_INACCURATE only, and only a finite one; else None)."""
+    the point (OPTIMAL and OPTIMAL_INACCURATE only, and only a finite one; else None).
+
+    A solver's "infeasible" stands only when ``infeasibility_proof(solution)`` proves it from
+    the solution's duals (:func:`farkas_proof`); otherwise the status is SOLVER_ERROR with the
+    solver's word and why it is not established (ProxQP's test, for one, fires on feasible
+    HCW programs: it reads one Newton step of its scaled problem, at a fixed 1e-4).
+    """
     if solution is None:
         return Status.SOLVER_ERROR, f"{solver} raised {error}", None
     read, table = QP_STATUS[solver]
@@ -97,11 +116,102 @@ def qp_status(
     if isinstance(code, bool):
         found = "found" if code else "not found"
         words = f"qpsolvers reports only whether {solver} found a solution: {found}"
+    if status is Status.INFEASIBLE:
+        proven, why = (
+            (False, "no check of it")
+            if infeasibility_proof is None
+            else (infeasibility_proof(solution))
+        )
+        if not proven:
+            return Status.SOLVER_ERROR, f"{words}, not established: {why}", None
+        return status, f"{words}; {why}", None
     if status not in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
         return status, words, None
     if not has_point:
         return Status.SOLVER_ERROR, f"{words}, but no finite point came back", None
     return status, words, np.asarray(z, dtype=float)
+
+
+def farkas_proof(
+    A: Any,
+    b: np.ndarray,
+    G: Any,
+    h: np.ndarray,
+    lb: np.ndarray | None,
+    ub: np.ndarray | None,
+    bounds: np.ndarray,
+    solution: Any,
+    cancel: tuple[slice, slice] | None = None,
+) -> tuple[bool, str]:
+    """Whether the duals of ``solution`` prove ``{Az = b, Gz <= h, lb <= z <= ub}`` empty.
+
+    1. For any ``y``, ``lam >= 0`` and box multipliers ``w_u, w_l >= 0`` (zero where the bound
+       is infinite), every feasible ``z`` has ``y.(Az - b) = 0``, ``lam.(Gz - h) <= 0``,
+       ``w_u.(z - ub) <= 0``, ``w_l.(lb - z) <= 0``; summed, ``r.z <= c`` with
+       ``r = A^T y + G^T lam + w_u - w_l`` and ``c = b.y + h.lam + ub.w_u - lb.w_l``.
+    2. Every feasible ``z`` has ``|z_i| <= bounds_i`` (the caller's a-priori bounds), so
+       ``r.z >= -|r|.bounds``: if ``c + |r|.bounds < 0`` no ``z`` is feasible (Farkas, with
+       the residual a solver leaves in ``r`` paid for).
+    3. Any ``y`` will do, so the part ``y[rows]`` of ``cancel = (rows, cols)`` is recomputed
+       to make ``r[cols] = 0`` (``A[rows, cols]`` square and invertible: the dynamics rows and
+       the states), leaving the residual on variables with small bounds (the controls).
+    4. The sums are evaluated in floating point; ``1e-10`` of the sum of their terms' sizes
+       is added to the left side, far above their rounding.
+
+    The candidates are the solution's ``(y, z, z_box)`` (and OSQP's ``prim_inf_cert``), each
+    with the sign the solver gives and its opposite (a certificate is a direction; no check of
+    either can prove a feasible problem empty). Returns whether one proves it, and the margin
+    in words; a solution without duals proves nothing.
+    """
+    import scipy.sparse.linalg as spla
+
+    n, m, meq = A.shape[1], G.shape[0], A.shape[0]
+    candidates = []
+    duals = [getattr(solution, name, None) for name in ("y", "z", "z_box")]
+    if duals[0] is not None or duals[1] is not None:
+        candidates.append(duals)
+    # OSQP keeps its certificate apart, over qpsolvers' stacking [G; A; I] of its rows.
+    cert = (getattr(solution, "extras", None) or {}).get("prim_inf_cert")
+    if cert is not None and np.size(cert) == m + meq + n:
+        cert = np.asarray(cert, dtype=float)
+        candidates.append([cert[m : m + meq], cert[:m], cert[m + meq :]])
+    if not candidates:
+        return False, "the solver returned no certificate (no duals)"
+    lb = np.full(n, -np.inf) if lb is None else lb
+    ub = np.full(n, np.inf) if ub is None else ub
+    A = A.tocsr()
+    best = np.inf
+    for (y, z, w), sign in itertools.product(candidates, (1.0, -1.0)):
+        y = np.zeros(meq) if y is None or np.size(y) == 0 else np.asarray(y, dtype=float)
+        z = np.zeros(m) if z is None or np.size(z) == 0 else np.asarray(z, dtype=float)
+        w = np.zeros(n) if w is None or np.size(w) == 0 else np.asarray(w, dtype=float)
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(z)) and np.all(np.isfinite(w))):
+            continue
+        lam = np.maximum(sign * z, 0.0)
+        w_u = np.where(np.isfinite(ub), np.maximum(sign * w, 0.0), 0.0)
+        w_l = np.where(np.isfinite(lb), np.maximum(-sign * w, 0.0), 0.0)
+        up, low = np.where(w_u > 0, ub, 0.0), np.where(w_l > 0, lb, 0.0)
+        yy = sign * y
+        if cancel is not None:
+            rows, cols = cancel
+            rest = yy.copy()
+            rest[rows] = 0.0
+            g = (A.T @ rest + G.T @ lam + w_u - w_l)[cols]
+            yy[rows] = spla.spsolve(A[rows][:, cols].T.tocsc(), -g)
+        r = A.T @ yy + G.T @ lam + w_u - w_l
+        terms = (b * yy, h * lam, up * w_u, -low * w_l)
+        c = float(sum(t.sum() for t in terms))
+        slack = float(np.abs(r) @ bounds)
+        size = float(sum(np.abs(t).sum() for t in terms)) + slack
+        scale = float(np.abs(yy).sum() + lam.sum() + w_u.sum() + w_l.sum())
+        if scale == 0.0 or not np.isfinite(c + slack):
+            continue
+        best = min(best, (c + slack + 1e-10 * size) / scale)
+    if best < 0:
+        return True, f"its duals prove it (Farkas, margin {best:.3g} per unit of the certificate)"
+    return False, (
+        f"its duals prove nothing (Farkas margin {best:.3g} per unit of the certificate, not < 0)"
+    )
 
 
 def qp_iterations(solution: Any) -> int | None:
@@ -133,6 +243,9 @@ class PIQPAnswer:
     extras: dict[str, Any]
     build_time: float
     solve_time: float
+    y: np.ndarray | None = None
+    z: np.ndarray | None = None
+    z_box: np.ndarray | None = None
 
 
 class KeptPIQP:
@@ -170,5 +283,11 @@ class KeptPIQP:
         solve_s = perf_counter() - solve_start
         result = self._solver.result
         return PIQPAnswer(
-            np.array(result.x, dtype=float), {"info": result.info}, solve_start - start, solve_s
+            np.array(result.x, dtype=float),
+            {"info": result.info},
+            solve_start - start,
+            solve_s,
+            y=np.array(result.y, dtype=float),
+            z=np.array(result.z_u, dtype=float),
+            z_box=np.array(result.z_bu, dtype=float) - np.array(result.z_bl, dtype=float),
         )

@@ -20,9 +20,19 @@ target's uncertainty is sampled and propagated with ``solve_ivp`` too:
   least-norm offset ``|s| <= 1`` on the simulated endpoint map (linear dynamics), or as convex
   combinations of freshly simulated endpoints of the sampled controls (an LP, otherwise).
 
+For :class:`~rgocp.dynamics.LinearDynamics` the step responses and the nominal come from the
+matrix exponential (:class:`ExactResponses`), not an integrator: their worst cases, the control
+limit and the nominal endpoint are held to rounding only (:func:`rounding_tolerance`, relative to
+each limit's scale), so a limit edited 1e-7 inside the answer's worst case is refused by verify
+itself; the ``solve_ivp`` simulations keep ``tolerance`` (1e-6 by default).
+
 :func:`verify_document` also checks the document against what it claims: the stored target set
 against the one re-derived from its scenario, the nominal trajectory, the cost and ``certified``
-against what the controls give.
+against what the controls give; ``solver.backend`` against the registry; ``certificate``
+(``recheck_slack`` against the gate's re-check and against verify's own worst slack,
+``margin`` against rgocp's constant); ``notes`` against the forms the document solved. A claim
+verify cannot check (how the program's rows were posed, a note of no known form) is listed as
+unchecked, never as verified.
 """
 
 from __future__ import annotations
@@ -36,10 +46,11 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import linprog
 
 from .checks import as_positive_int
-from .dynamics import Dynamics, RigidBody
+from .dynamics import Dynamics, LinearDynamics, RigidBody
 from .errors import SolverError
 from .geometry import GeodesicBall, so3
 from .ocp import RGOCP, RGOCPResult
+from .ocp.certificate import ENDPOINT_ALLOWANCE
 from .reach import TargetTube
 
 __all__ = ["Check", "Verification", "simulate", "verify"]
@@ -51,34 +62,56 @@ BETWEEN = 16
 
 @dataclass(frozen=True)
 class Check:
-    """One verified property: ``value`` compared with ``limit``."""
+    """One verified property: ``value`` compared with ``limit``.
+
+    ``checked`` False marks a claim verify cannot check (``ok`` is then False too): it is
+    listed as unchecked, never counted as verified.
+    """
 
     name: str
     value: float
     limit: float
     ok: bool
     detail: str = ""
+    checked: bool = True
+
+
+def unchecked(name: str, why: str) -> Check:
+    """A claim verify cannot check, and why."""
+    return Check(name, float("nan"), float("nan"), False, why, checked=False)
 
 
 @dataclass(frozen=True)
 class Verification:
-    """The checks of :func:`verify`; ``verified`` only when every one holds."""
+    """The checks of :func:`verify`; ``verified`` only when every checked one holds.
+
+    ``slacks`` are verify's own worst relative slacks per limit family (linear dynamics only;
+    the measures of :func:`~rgocp.ocp.certificate.limit_excess`), for the document's
+    ``certificate.recheck_slack``.
+    """
 
     checks: tuple[Check, ...]
+    slacks: tuple[tuple[str, float], ...] = ()
 
     @property
     def verified(self) -> bool:
-        return all(c.ok for c in self.checks)
+        return all(c.ok for c in self.checks if c.checked)
 
     def format(self) -> str:
         """A plain-text table, one check a line."""
         width = max(len(c.name) for c in self.checks)
-        lines = [
-            f"{'ok' if c.ok else 'FAIL':4}  {c.name:<{width}}  {c.value:.3e}  (limit {c.limit:.3e})"
-            + (f"  {c.detail}" if c.detail else "")
-            for c in self.checks
-        ]
-        lines.append(f"verified: {'yes' if self.verified else 'NO'}")
+        lines = []
+        for c in self.checks:
+            if not c.checked:
+                lines.append(f"{'--':4}  {c.name:<{width}}  unchecked: {c.detail}")
+                continue
+            lines.append(
+                f"{'ok' if c.ok else 'FAIL':4}  {c.name:<{width}}  {c.value:.3e}  "
+                f"(limit {c.limit:.3e})" + (f"  {c.detail}" if c.detail else "")
+            )
+        skipped = sum(not c.checked for c in self.checks)
+        tail = f" ({skipped} claim(s) unchecked, marked --)" if skipped else ""
+        lines.append(f"verified: {'yes' if self.verified else 'NO'}{tail}")
         return "\n".join(lines)
 
 
@@ -173,7 +206,8 @@ def verify(
     seed : int
         Seed of every random draw (the same input gives the same report).
     tolerance : float
-        Slack on equalities and limits, in their units (m, m/s, N).
+        Slack on equalities and limits of the ``solve_ivp`` simulations, in their units (m,
+        m/s, N); the exact (expm) checks of linear dynamics take :func:`rounding_tolerance`.
     """
     samples = as_positive_int(samples, "samples")
     controls = as_positive_int(controls, "controls")
@@ -187,6 +221,16 @@ def verify(
     m = u.shape[1]
     active = np.arange(p.N) >= p.offset_start  # steps whose control carries the offset
     linear = bool(getattr(p.dynamics, "is_linear", False))
+    # LinearDynamics: responses by the matrix exponential, so the worst cases are exact up to
+    # rounding and are held to rounding_tolerance(p), relative to each limit's scale; else
+    # (simulated by solve_ivp) to `tolerance`.
+    exact = isinstance(p.dynamics, LinearDynamics)
+    rel = rounding_tolerance(p) if exact else 0.0
+
+    def allowed(scale: float) -> float:
+        """The slack a worst case may show over a limit of size ``scale``."""
+        return rel * max(abs(scale), 1.0) if exact else tolerance
+
     _, nominal = simulate(p.dynamics, p.x0, u[None], p.dt, 1)
     nominal = nominal[0]
 
@@ -199,17 +243,21 @@ def verify(
     at_witness = len(checks)  # their endpoint error, from the one simulation of every control
 
     if linear:
-        responses = StepResponses(p, u)  # simulated, at any time
-        steps = responses.at(p.dt * np.arange(p.N + 1))[1]  # (N+1, N, n, m): at the samples
+        responses = ExactResponses(p, u) if exact else StepResponses(p, u)  # at any time
+        at_samples, steps = responses.at(p.dt * np.arange(p.N + 1))  # steps (N+1, N, n, m)
+        if exact:
+            nominal = at_samples
         G_end = steps[-1, active][:, pos].sum(axis=0)  # (d, m): constant-offset endpoint map
         pinv = np.linalg.pinv(G_end)
         final = nominal[-1, pos]
         pad = p.target.pad
+        padded_need = None
         if pad > 0 and R > 0:
             pick = rng.integers(len(p.target.vertices), size=controls)
             d = rng.normal(size=(controls, len(pos)))
             padded = p.target.vertices[pick] + pad * d / np.linalg.norm(d, axis=1, keepdims=True)
             need = float(np.linalg.norm((padded - final) @ pinv.T, axis=1).max() / R)
+            padded_need = need
             checks.append(
                 Check(
                     "largest offset reaching the padded target",
@@ -235,14 +283,27 @@ def verify(
     if linear:
         worst_controls, worst_values = _worst_cases(p, u, R, result.offsets, responses)
         U.append(worst_controls)
+        how = (
+            f"{'expm' if exact else 'simulated'} step responses, {BETWEEN} points per "
+            "interval, refined"
+        )
     U = np.concatenate(U)
     if p.control_set == "box":
         largest = float(np.abs(u).max() + R)
     else:
         largest = float(np.linalg.norm(u, axis=1).max() + R)
+    # An exact formula of (u*, R): rounding only, whatever the dynamics.
+    control_allowed = rounding_tolerance(p) * max(p.u_max, 1.0)
     checks.append(
-        Check("largest control over the set (N)", largest, p.u_max, largest <= p.u_max + tolerance)
+        Check(
+            "largest control over the set (N)",
+            largest,
+            p.u_max,
+            largest <= p.u_max + control_allowed,
+            f"allowed {control_allowed:.1e} N (rounding)",
+        )
     )
+    own = {"control": (largest - p.u_max) / p.u_max}
     times, X = simulate(p.dynamics, p.x0, U, p.dt, points)
     ends = X[len(s) : len(s) + len(witness), -1][:, pos]
     error = float(np.linalg.norm(ends - targets, axis=1).max())
@@ -269,10 +330,11 @@ def verify(
                     "worst velocity over the whole set (m/s)",
                     v,
                     p.v_max,
-                    v <= p.v_max + tolerance,
-                    f"from simulated step responses, {BETWEEN} points per interval, refined",
+                    v <= p.v_max + allowed(p.v_max),
+                    f"{how}, allowed {allowed(p.v_max):.1e}",
                 )
             )
+            own["velocity"] = (v - p.v_max) / p.v_max
     speed_limit = p.speed_bound()
     if speed_limit is not None:
         speed = _largest_speed(X, times, pos)
@@ -296,15 +358,18 @@ def verify(
             )
             if linear and f"state_{name}" in worst_values:
                 excess = worst_values[f"state_{name}"]
+                scale = float(np.abs(bound[np.isfinite(bound)]).max())
                 checks.append(
                     Check(
                         f"worst state {name} bound excess over the whole set (m or m/s)",
                         excess,
                         0.0,
-                        excess <= tolerance,
-                        f"from simulated step responses, {BETWEEN} points per interval, refined",
+                        excess <= allowed(scale),
+                        f"{how}, allowed {allowed(scale):.1e}",
                     )
                 )
+                relative = worst_values[f"state_{name} relative"]
+                own["state"] = max(own.get("state", -np.inf), relative)
     for k, obstacle in enumerate(p.obstacles):
         clearance = float(-(X[:, :, pos] @ obstacle.normal + obstacle.offset).max())
         checks.append(
@@ -317,21 +382,32 @@ def verify(
         )
         if linear:
             clearance = -worst_values[f"obstacle {k}"]
+            scale = abs(obstacle.offset)
             checks.append(
                 Check(
                     f"worst obstacle {k} clearance over the whole set (m)",
                     clearance,
                     0.0,
-                    clearance >= -tolerance,
-                    f"from simulated step responses, {BETWEEN} points per interval, refined",
+                    clearance >= -allowed(scale),
+                    f"{how}, allowed {allowed(scale):.1e}",
                 )
             )
+            semi_major = 0.5 * p.speed_bound() * p.dt  # the re-check's scale of this row
+            relative = -clearance / max(1.0, semi_major)
+            own["obstacles"] = max(own.get("obstacles", -np.inf), relative)
     endpoint = float(np.abs(nominal[-1, pos] - p.nominal_endpoint).max())
+    # The re-check's own allowance for this row (delta_nom may be 0), plus rounding.
+    gap_allowed = ENDPOINT_ALLOWANCE + allowed(p.delta_nom) if exact else tolerance
     checks.append(
         Check(
-            "nominal endpoint gap (m)", endpoint, p.delta_nom, endpoint <= p.delta_nom + tolerance
+            "nominal endpoint gap (m)",
+            endpoint,
+            p.delta_nom,
+            endpoint <= p.delta_nom + gap_allowed,
+            f"allowed {gap_allowed:.1e}" + (" (expm)" if exact else ""),
         )
     )
+    own["endpoint"] = (endpoint - p.delta_nom - ENDPOINT_ALLOWANCE) / max(p.delta_nom, 1e-3)
 
     # The target's uncertainty, propagated independently.
     grasp = _target_grasp_points(tube, body, orientation, samples, rng)
@@ -385,7 +461,84 @@ def verify(
                 f"residual {residual:.1e} m",
             )
         )
-    return Verification(tuple(checks))
+    # Own slacks only where the measure is the re-check's: linear dynamics, and the containment
+    # only in the exact form (the least-norm offset of the padded target, sampled).
+    if not linear:
+        own = {}
+    elif result.containment == "exact" and padded_need is not None:
+        own["containment"] = padded_need - 1.0
+    return Verification(tuple(checks), tuple(sorted(own.items())))
+
+
+def rounding_tolerance(p: RGOCP) -> float:
+    """The relative slack of verify's exact (expm) worst cases over a limit: rounding only.
+
+    1. scipy's ``expm`` (scaling and squaring with a Pade approximant) of ``[[A, B], [0, 0]]
+       tau`` is accurate to a few ``eps`` (2.2e-16) relative for the small ``|A tau|`` of a
+       control interval; a sample state or step response is a chain of at most ``N + 1``
+       products of ``n x n`` matrices, each adding at most ``n eps`` relative.
+    2. A worst case is a sum of at most ``N m + 1`` such terms (the nominal and the dual norms
+       of the responses), each of size at most the limit's scale (the larger of the limit and
+       1, in its unit: N, m/s, m): its rounding is at most ``(N m + 1)(N + 1) n eps`` times
+       that scale. The tolerance is 16 times this bound: about 6e-11 for the paper's N = 30.
+    3. It fails where a response or a nominal term is much larger than the limit (a long
+       horizon of an unstable model): the bound of step 2 is then too small and a correct
+       answer can be refused (fail-closed), never the reverse.
+    """
+    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+    return 16.0 * (N * m + 1) * (N + 1) * n * np.finfo(float).eps
+
+
+class ExactResponses:
+    """:class:`StepResponses` for :class:`~rgocp.dynamics.LinearDynamics`, by ``expm``.
+
+    Within interval ``k``, ``x(t_k + tau) = Phi(tau) x_k + Gam(tau) u_k`` with ``[Phi, Gam]``
+    the top rows of ``expm([[A, B], [0, 0]] tau)``; a unit offset at step ``j < k`` moves
+    ``x_k`` by ``H_k[j] = Phi(dt)^(k-1-j) Gam(dt)`` and the state by ``Phi(tau) H_k[j]``, one
+    at step ``k`` by ``Gam(tau)``. No integration error: only rounding
+    (:func:`rounding_tolerance`).
+
+    Parameters
+    ----------
+    p : RGOCP
+    u : ndarray, shape (N, m)
+    """
+
+    def __init__(self, p: RGOCP, u: np.ndarray) -> None:
+        from scipy.linalg import expm
+
+        N, m = u.shape
+        n = p.dynamics.n_state
+        self.N, self.m, self.n, self.dt, self.u = N, m, n, p.dt, u
+        self._block = np.zeros((n + m, n + m))
+        self._block[:n, :n], self._block[:n, n:] = p.dynamics.A, p.dynamics.B
+        self._expm = expm
+        Phi, Gam = self._flow(p.dt)
+        x = np.empty((N + 1, n))
+        H = np.zeros((N + 1, N, n, m))  # H[k, j]: the sample state k's response to step j
+        x[0] = p.x0
+        for k in range(N):
+            x[k + 1] = Phi @ x[k] + Gam @ u[k]
+            H[k + 1, :k] = np.einsum("ab,jbm->jam", Phi, H[k, :k])
+            H[k + 1, k] = Gam
+        self._x, self._H = x, H
+
+    def _flow(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
+        E = self._expm(self._block * tau)
+        return E[: self.n, : self.n], E[: self.n, self.n :]
+
+    def at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`StepResponses.at`: the nominal (T, n) and ``H[t, j]`` (T, N, n, m)."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        piece = np.clip((times // self.dt).astype(int), 0, self.N - 1)
+        nominal = np.empty((len(times), self.n))
+        H = np.zeros((len(times), self.N, self.n, self.m))
+        for i, (k, t) in enumerate(zip(piece, times, strict=True)):
+            Phi, Gam = self._flow(t - k * self.dt)
+            nominal[i] = Phi @ self._x[k] + Gam @ self.u[k]
+            H[i, :k] = np.einsum("ab,jbm->jam", Phi, self._H[k, :k])
+            H[i, k] = Gam
+        return nominal, H
 
 
 def _largest_speed(X: np.ndarray, times: np.ndarray, pos: Any, block: int = 32) -> float:
@@ -595,6 +748,17 @@ def _worst_cases(
                 lambda x_a, e=side: e,
                 3,
             )
+            # Relative to max(1, |b|) per component, the re-check's measure of this family.
+            scale = np.maximum(1.0, np.abs(bound[comps]))
+            values[f"{name} relative"] = refined(
+                grid / scale[:, None],
+                unit[comps],
+                lambda x_a, rows, a, b=bound[comps], e=side, c=scale: (
+                    (e * (x_a - b[a]) + R * float(deviation(rows))) / c[a]
+                ),
+                lambda x_a, e=side: e,
+                3,
+            )
     pos = np.asarray(p.position_indices)
     for k, obstacle in enumerate(p.obstacles):
         row = np.zeros(p.dynamics.n_state)
@@ -711,6 +875,7 @@ def verify_document(document: Mapping[str, Any], **options: Any) -> Verification
     body, orientation = target_body(scenario)
     claims = _document_checks(document, problem, result)
     checked = verify(tube, body, orientation, problem, result, **options)
+    claims.extend(_certificate_checks(document, result, checked))
     if getattr(problem.dynamics, "is_linear", False):
         holds = all(c.ok for c in checked.checks)
         claimed = bool(document.get("certified"))
@@ -724,6 +889,141 @@ def verify_document(document: Mapping[str, Any], **options: Any) -> Verification
             )
         )
     return Verification((*claims, *checked.checks))
+
+
+#: How far verify's own worst relative slack may lie above the document's
+#: ``certificate.recheck_slack``: the re-check bounds each family from above (its sub-grid
+#: bound between samples, the RTC ellipsoids, the pad's triangle inequality), verify's own
+#: values are attained by controls of the set, so only rounding separates them the other way.
+SLACK_TOLERANCE = 1e-9
+
+
+def _certificate_checks(
+    document: Mapping[str, Any], result: RGOCPResult, checked: Verification
+) -> list[Check]:
+    """``solver.backend``, ``certificate`` and ``notes`` against what verify can establish."""
+    from .ocp.containment import CERTIFICATE_MARGIN
+    from .ocp.registry import BACKENDS
+
+    checks = []
+    solver = document.get("solver", {})
+    backend = solver.get("backend") if isinstance(solver, Mapping) else None
+    known = isinstance(backend, str) and backend in BACKENDS
+    checks.append(
+        Check(
+            "field `solver.backend` is a backend of the registry",
+            float(known),
+            1.0,
+            known,
+            f"{backend!r}" + ("" if known else f" is not one of {', '.join(BACKENDS)}"),
+        )
+    )
+    certificate = document.get("certificate", {})
+    certificate = certificate if isinstance(certificate, Mapping) else {}
+    try:
+        stored = float(certificate["recheck_slack"])
+    except (KeyError, TypeError, ValueError):
+        stored = float("nan")
+    again = float(result.recheck_slack)
+    gap = abs(stored - again)
+    checks.append(
+        Check(
+            "field `certificate.recheck_slack` matches the gate's re-check",
+            gap,
+            1e-9,
+            bool(gap <= 1e-9 * max(1.0, abs(again))),
+            f"stored {stored:.6g}, re-checked {again:.6g}",
+        )
+    )
+    if checked.slacks:
+        family, worst = max(checked.slacks, key=lambda item: item[1])
+        holds = bool(stored >= worst - SLACK_TOLERANCE)
+        checks.append(
+            Check(
+                "field `certificate.recheck_slack` is no lower than verify's own worst slack",
+                stored,
+                worst,
+                holds,
+                f"verify's own worst: {family}, {worst:.6g} (relative; tolerance "
+                f"{SLACK_TOLERANCE:g})",
+            )
+        )
+    else:
+        checks.append(
+            unchecked(
+                "field `certificate.recheck_slack` against verify's own slack",
+                "nonlinear dynamics: verify has no exact worst case to compare",
+            )
+        )
+    try:
+        margin = float(certificate["margin"])
+    except (KeyError, TypeError, ValueError):
+        margin = float("nan")
+    checks.append(
+        Check(
+            "field `certificate.margin` is the margin rgocp poses",
+            margin,
+            CERTIFICATE_MARGIN,
+            margin == CERTIFICATE_MARGIN,
+            "rgocp's declared constant",
+        )
+    )
+    checks.append(
+        unchecked(
+            "field `certificate.margin`: the solver's rows were tightened by it",
+            "how the program was posed is not observable from (u*, R)",
+        )
+    )
+    checks.extend(_notes_checks(document))
+    return checks
+
+
+def _notes_checks(document: Mapping[str, Any]) -> list[Check]:
+    """``notes`` against the document: each form it solved that the scenario does not name
+    has its note, and each note's claims agree with the fields; a note of no known form is
+    unchecked."""
+    import re
+
+    notes = document.get("notes", [])
+    if not isinstance(notes, list) or not all(isinstance(n, str) for n in notes):
+        return [Check("field `notes` is a list of notes", 0.0, 1.0, False, f"got {notes!r}")]
+    chaser = document.get("scenario", {}).get("chaser", {})
+    checks, known = [], set()
+    for key in ("offsets", "containment"):
+        pattern = rf"^chaser\.{key} = '([^']*)' \(the scenario asks '([^']*)'\)"
+        said = [m for m in (re.match(pattern, n) for n in notes) if m]
+        known.update(m.string for m in said)
+        solved = document.get(key)
+        agrees = solved == chaser.get(key) and all(m.group(1) == solved for m in said)
+        checks.append(
+            Check(
+                f"field `{key}` is the scenario's, and its notes agree",
+                float(agrees),
+                1.0,
+                agrees,
+                f"solved {solved!r}, scenario {chaser.get(key)!r}, {len(said)} note(s)",
+            )
+        )
+    backend = document.get("solver", {}).get("backend")
+    for note in notes:
+        if note.startswith("solver.solver = "):
+            known.add(note)
+            agrees = f"solved with {backend!r}" in note
+            checks.append(
+                Check(
+                    "note on `solver.solver` names the backend that solved",
+                    float(agrees),
+                    1.0,
+                    agrees,
+                    note,
+                )
+            )
+    checks.extend(
+        unchecked("field `notes`: a note of no known form", note)
+        for note in notes
+        if note not in known
+    )
+    return checks
 
 
 def _document_checks(

@@ -378,34 +378,6 @@ def test_the_double_integrator_keeps_its_exact_sample_rows():
     assert grid is not None and list(grid.components) == [2]  # a position bends: a t^2 term
 
 
-def test_verify_rejects_a_document_whose_v_max_is_below_its_worst_between_samples(tmp_path):
-    import json
-
-    from rgocp.cli import main
-
-    scenario = tmp_path / "hcw.toml"
-    scenario.write_text(
-        '[chaser]\nmodel = "hcw"\nmean_motion = 0.05\nN = 10\ndt = 3.0\nv_max = 0.3\n',
-        encoding="utf-8",
-    )
-    out = tmp_path / "out"
-    assert (
-        main(["solve", str(scenario), "--out", str(out), "--solver", "qp:piqp", "--no-figures"])
-        == 0
-    )
-    path = out / "result.json"
-    quick = ["--samples", "200", "--controls", "50"]
-    assert main(["verify", str(path), *quick]) == 0
-    document = json.loads(path.read_text(encoding="utf-8"))
-    u, R = np.array(document["u_nominal"]), document["R_delta"]
-    A, B = _hcw(0.05)
-    truth, (_, tau, _) = worst_velocity(A, B, np.zeros(6), u, R, 3.0, "per_step")
-    assert 0.0 < tau < 3.0  # the worst lies between samples
-    document["scenario"]["chaser"]["v_max"] = truth - 1e-5
-    path.write_text(json.dumps(document), encoding="utf-8")
-    assert main(["verify", str(path), *quick]) != 0
-
-
 @pytest.mark.parametrize(
     ("n", "dt", "offsets"),
     [pytest.param(0.01, 3.0, "constant", marks=pytest.mark.slow), (0.05, 3.0, "per_step")],

@@ -93,3 +93,116 @@ def test_the_pad_is_reported_against_the_bare_hull_miss(paper):
     thin = TargetSet(problem.target.vertices, 0.1 * check.value)
     report = verify(tube, body, ball, dataclasses.replace(problem, target=thin), result, **QUICK)
     assert "bare sample hull's miss within the certified pad (m)" in failed(report)
+
+
+# HCW, the red team's escape (mean_motion 0.05, N = 10, dt = 3 s, per-step offsets), with a
+# position bound and an obstacle: a family of every limit, each checked by expm responses.
+HCW_QUICK = {"samples": 200, "controls": 50, "lp_samples": 10, "points": 20}
+EDIT = 1e-7  # each edit sets a limit this far inside the answer's true worst case
+
+
+@pytest.fixture(scope="module")
+def hcw():
+    import numpy as np
+
+    scenario = load("paper")
+    chaser = scenario["chaser"]
+    chaser.update(model="hcw", mean_motion=0.05, N=10, dt=3.0, v_max=0.3)
+    chaser["state_upper"] = [np.inf, 1.5, np.inf, np.inf, np.inf, np.inf]
+    chaser["state_lower"] = [-np.inf] * 6
+    chaser["obstacles"] = [{"normal": [0.0, 0.0, 1.0], "offset": -5.0}]
+    tube, problem = build(scenario)
+    body, ball = target_body(scenario)
+    result = solve(problem)
+    assert result.certified, result.reason
+    return scenario, tube, body, ball, problem, result
+
+
+def _worst(problem, result):
+    """The answer's worst cases over the control set by the independent oracle of
+    tests/test_between_samples.py (its own expm, 60 times per interval, attained by controls of
+    the set): velocity, the bounded position y, the obstacle's z; and the exact control and
+    nominal endpoint gap."""
+    import numpy as np
+    from test_between_samples import _flow, _hcw, worst_state
+
+    A, B = _hcw(0.05)
+    u, R = result.u_nominal, result.R_delta
+    args = (A, B, problem.x0, u, R, problem.dt, problem.offsets)
+    velocity, (_, tau, _) = worst_state(*args)
+    assert 0.0 < tau < problem.dt  # the worst velocity lies between samples
+    y = worst_state(*args, components=(1,), absolute=False)[0]
+    z = worst_state(*args, components=(2,), absolute=False)[0]
+    Ad, Bd = _flow(A, B, problem.dt)
+    x = problem.x0
+    for uk in u:
+        x = Ad @ x + Bd @ uk
+    gap = float(np.abs(x[:3] - problem.nominal_endpoint).max())
+    return {"v": velocity, "y": y, "z": z, "u": float(np.abs(u).max() + R), "gap": gap}
+
+
+def test_verify_rejects_every_limit_family_edited_just_inside_the_worst_case(hcw):
+    """verify's exact (expm) worst cases answer to rounding only (verify.rounding_tolerance):
+    each limit moved 1e-7 inside the answer's true worst case is refused by verify's own check,
+    not only by the library's re-check (its simulations used to allow 1e-6)."""
+    _, tube, body, ball, problem, result = hcw
+    truth = _worst(problem, result)
+    checks = {
+        "control": "largest control over the set (N)",
+        "velocity": "worst velocity over the whole set (m/s)",
+        "state": "worst state upper bound excess over the whole set (m or m/s)",
+        "obstacle": "worst obstacle 0 clearance over the whole set (m)",
+        "endpoint": "nominal endpoint gap (m)",
+    }
+    report = verify(tube, body, ball, problem, result, **HCW_QUICK)
+    assert report.verified, report.format()
+    assert set(checks.values()) <= {c.name for c in report.checks}
+    upper = problem.state_upper.copy()
+    upper[1] = truth["y"] - EDIT
+    obstacle = dataclasses.replace(problem.obstacles[0], offset=-(truth["z"] - EDIT))
+    edited = dataclasses.replace(
+        problem,
+        u_max=truth["u"] - EDIT,
+        v_max=truth["v"] - EDIT,
+        state_upper=upper,
+        obstacles=(obstacle,),
+        delta_nom=truth["gap"] - EDIT,
+    )
+    wrong = failed(verify(tube, body, ball, edited, result, **HCW_QUICK))
+    for family, name in checks.items():
+        assert name in wrong, family
+
+
+def test_verify_checks_the_certificate_the_backend_and_the_notes(hcw):
+    """A result.json with its backend, recheck slack, margin, notes and v_max edited: each
+    claim refused by its own check; a note verify cannot read is listed unchecked."""
+    import copy
+
+    from rgocp.results import result_document
+    from rgocp.verify import verify_document
+
+    scenario, tube, _, _, problem, result = hcw
+    document = result_document(scenario, tube, problem, result, 0.0)
+    assert verify_document(document, **HCW_QUICK).verified
+    edited = copy.deepcopy(document)
+    edited["solver"]["backend"] = "qp:nonexistent"
+    edited["certificate"]["recheck_slack"] = -0.5
+    edited["certificate"]["margin"] = 1e-3
+    edited["notes"] = [
+        "chaser.offsets = 'constant' (the scenario asks 'per_step'): a form it did not solve",
+        "a word verify cannot read",
+    ]
+    edited["scenario"]["chaser"]["v_max"] = _worst(problem, result)["v"] - EDIT
+    report = verify_document(edited, **HCW_QUICK)
+    assert not report.verified
+    assert {
+        "field `solver.backend` is a backend of the registry",
+        "field `certificate.recheck_slack` matches the gate's re-check",
+        "field `certificate.recheck_slack` is no lower than verify's own worst slack",
+        "field `certificate.margin` is the margin rgocp poses",
+        "field `offsets` is the scenario's, and its notes agree",
+        "worst velocity over the whole set (m/s)",
+    } <= failed(report)
+    skipped = [c for c in report.checks if not c.checked]
+    assert any(c.detail == "a word verify cannot read" for c in skipped)
+    assert all(not c.ok for c in skipped) and "unchecked" in report.format()

@@ -66,10 +66,13 @@ def cvxpy_compile_bytes(problem: object, form: str, capacity: int) -> float:
 
     1. The program is DPP: cvxpy keeps its constraint matrix as a tensor, one sparse column per
        (variable entry, Parameter entry) pair, so that a new Parameter value is a product.
-    2. Its conic solvers' ``format_constraints`` (cvxpy 1.9.4) reshape that tensor into a
-       sparse matrix of ``(n_var + 1)(n_param + 1)`` columns and convert it (CSC to CSR and
-       back): each index array holds one 8-byte entry per column, and three are alive at the
-       peak. So the compile takes at least ``24 (n_var + 1)(n_param + 1)`` bytes.
+    2. Where the program has a second-order cone (the exact form's rows, a ball control set),
+       its conic solvers' ``format_constraints`` (cvxpy 1.9.4) reorder the cone's rows: they
+       reshape that tensor into a sparse matrix of ``(n_var + 1)(n_param + 1)`` columns and
+       convert it (CSR to CSC and back), each index array one 8-byte entry per column, three
+       alive at the peak. So the compile takes at least ``24 (n_var + 1)(n_param + 1)`` bytes.
+       Linear rows only (the facet and sampled forms with box controls) keep the tensor as it
+       is: the estimate is then ``24 (n_var + n_param + 2)``, no product.
     3. Entries: the controls ``N m``, the states ``(N + 1) n``, ``R``, one cone epigraph per
        control (ball control set), the initial state ``n`` and nominal endpoint ``d``
        (Parameters); per containment row: the exact form's cone epigraph and target point
@@ -93,6 +96,8 @@ def cvxpy_compile_bytes(problem: object, form: str, capacity: int) -> float:
         parameters += capacity * d
     else:
         parameters += capacity
+    if form != "exact" and p.control_set != "ball":
+        return 24.0 * (variables + parameters + 2)
     return 24.0 * (variables + 1) * (parameters + 1)
 
 

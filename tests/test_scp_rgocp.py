@@ -131,5 +131,5 @@ def test_an_scp_whose_subproblems_were_not_solved_does_not_say_converged():
     result = solve(problem, "scp", solver="cvxpy:scs", options={"max_iters": 1})
     assert "converged" not in result.status and result.status != "solved"
     assert not result.certified
-    assert "subproblem of iteration 1 was not solved" in result.reason, result.reason
+    assert f"subproblem of iteration {result.iterations}, whose answer" in result.reason
     assert "optimal_inaccurate" in result.reason

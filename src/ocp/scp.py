@@ -294,16 +294,21 @@ class SCPRGOCP:
 
 
 def _unsolved_subproblem(scp: SCPResult) -> str:
-    """Which iteration's convex subproblem was not solved, and its solver's status, in words;
-    empty when every one was (cvxpy's ``optimal``: SCS stopped at its iteration cap, Clarabel's
-    ``AlmostSolved``, are ``optimal_inaccurate``, an answer to looser tolerances than asked)."""
-    for record in scp.history:
-        if record.solver_status not in ("optimal", ""):
-            return (
-                f"the convex subproblem of iteration {record.iteration} was not solved: its "
-                f"solver ended {record.solver_status!r}"
-            )
-    return ""
+    """Why the subproblem that decides the run's verdict was not solved, in words; empty when
+    it was. The verdict (no predicted improvement left, the true constraints met or not) is
+    the last iteration's subproblem's answer: cvxpy's ``optimal`` for it, or the claim rests
+    on nothing (SCS stopped at its iteration cap says ``optimal_inaccurate``). An earlier
+    subproblem solved to reduced accuracy only changed the path (Clarabel's ``AlmostSolved``
+    at a first iteration), which the final answer's re-check does not depend on."""
+    if not scp.history:
+        return ""
+    last = scp.history[-1]
+    if last.solver_status in ("optimal", ""):
+        return ""
+    return (
+        f"the convex subproblem of iteration {last.iteration}, whose answer decides the run's "
+        f"verdict, was not solved: its solver ended {last.solver_status!r}"
+    )
 
 
 def _pick(

@@ -110,8 +110,9 @@ class Verification:
                 f"(limit {c.limit:.3e})" + (f"  {c.detail}" if c.detail else "")
             )
         skipped = sum(not c.checked for c in self.checks)
-        tail = f" ({skipped} claim(s) unchecked, marked --)" if skipped else ""
-        lines.append(f"verified: {'yes' if self.verified else 'NO'}{tail}")
+        if skipped:
+            lines.append(f"unchecked: {skipped} claim(s), marked --, neither verified nor failed")
+        lines.append(f"verified: {'yes' if self.verified else 'NO'}")
         return "\n".join(lines)
 
 
@@ -876,6 +877,7 @@ def verify_document(document: Mapping[str, Any], **options: Any) -> Verification
     claims = _document_checks(document, problem, result)
     checked = verify(tube, body, orientation, problem, result, **options)
     claims.extend(_certificate_checks(document, result, checked))
+    claims.extend(_recorded_checks(document, tube, problem, result))
     if getattr(problem.dynamics, "is_linear", False):
         holds = all(c.ok for c in checked.checks)
         claimed = bool(document.get("certified"))
@@ -976,6 +978,83 @@ def _certificate_checks(
     )
     checks.extend(_notes_checks(document))
     return checks
+
+
+def _recorded_checks(
+    document: Mapping[str, Any], tube: TargetTube, problem: RGOCP, result: RGOCPResult
+) -> list[Check]:
+    """The recorded fields that follow from the scenario and ``(u*, R)``: the sample times, the
+    witnesses and coefficients the gate finds again, the enclosure's certificate; the solver's
+    own account (its method, iterations, timings, words) is listed as unchecked."""
+    checks = []
+    recomputed = {
+        "times": (document.get("times"), problem.times),
+        "witnesses": (document.get("witnesses"), result.witnesses),
+    }
+    if result.Lambda is not None:
+        recomputed["lambda"] = (document.get("lambda"), result.Lambda)
+    for field, (value, expected) in recomputed.items():
+        try:
+            value = np.asarray(value, dtype=float)
+            same = value.shape == np.shape(expected)
+            gap = float(np.abs(value - expected).max(initial=0.0)) if same else np.inf
+        except (TypeError, ValueError):
+            gap = np.inf
+        checks.append(
+            Check(f"field `{field}` matches the re-derived one", gap, 1e-9, bool(gap <= 1e-9))
+        )
+    enclosure = document.get("target", {}).get("enclosure")
+    same = _plain_equal(enclosure, tube.certificate())
+    checks.append(
+        Check(
+            "field `target.enclosure` matches the rebuilt tube's certificate",
+            float(same),
+            1.0,
+            same,
+        )
+    )
+    checks.append(
+        unchecked(
+            "fields `solver.method`, `solver.iterations`, `timings_ms`, `reason`",
+            "the solver's own account of its run, not observable from the answer",
+        )
+    )
+    return checks
+
+
+def _plain_equal(stored: Any, fresh: Any) -> bool:
+    """Whether a JSON value equals a freshly computed one (numbers to 1e-12 relative)."""
+    if isinstance(fresh, Mapping):
+        return (
+            isinstance(stored, Mapping)
+            and set(stored) == {str(k) for k in fresh}
+            and all(_plain_equal(stored[str(k)], v) for k, v in fresh.items())
+        )
+    if isinstance(fresh, (list, tuple, np.ndarray)):
+        fresh = np.asarray(fresh)
+        if fresh.dtype.kind in "fiub":
+            try:
+                stored = np.asarray(stored, dtype=float)
+            except (TypeError, ValueError):
+                return False
+            finite = np.where(np.isfinite(fresh), fresh, np.nan)
+            return stored.shape == fresh.shape and bool(
+                np.allclose(stored, finite, rtol=1e-12, atol=0.0, equal_nan=True)
+            )
+        return (
+            isinstance(stored, list)
+            and len(stored) == len(fresh)
+            and all(_plain_equal(a, b) for a, b in zip(stored, fresh.tolist(), strict=True))
+        )
+    if isinstance(fresh, (bool, np.bool_)) or fresh is None or isinstance(fresh, str):
+        return stored == fresh
+    if isinstance(fresh, (int, float, np.integer, np.floating)):
+        if not np.isfinite(fresh):
+            return stored is None
+        return isinstance(stored, (int, float)) and bool(
+            np.isclose(stored, fresh, rtol=1e-12, atol=0.0)
+        )
+    return stored == fresh
 
 
 def _notes_checks(document: Mapping[str, Any]) -> list[Check]:

@@ -174,8 +174,9 @@ def test_verify_rejects_every_limit_family_edited_just_inside_the_worst_case(hcw
 
 
 def test_verify_checks_the_certificate_the_backend_and_the_notes(hcw):
-    """A result.json with its backend, recheck slack, margin, notes and v_max edited: each
-    claim refused by its own check; a note verify cannot read is listed unchecked."""
+    """A result.json with its backend, recheck slack, margin, notes, witnesses, enclosure and
+    v_max edited: each claim refused by its own check; a note verify cannot read is listed
+    unchecked."""
     import copy
 
     from rgocp.results import result_document
@@ -193,6 +194,8 @@ def test_verify_checks_the_certificate_the_backend_and_the_notes(hcw):
         "a word verify cannot read",
     ]
     edited["scenario"]["chaser"]["v_max"] = _worst(problem, result)["v"] - EDIT
+    edited["witnesses"][0][0] += 1e-6
+    edited["target"]["enclosure"]["pad_m"] *= 0.5
     report = verify_document(edited, **HCW_QUICK)
     assert not report.verified
     assert {
@@ -202,6 +205,8 @@ def test_verify_checks_the_certificate_the_backend_and_the_notes(hcw):
         "field `certificate.margin` is the margin rgocp poses",
         "field `offsets` is the scenario's, and its notes agree",
         "worst velocity over the whole set (m/s)",
+        "field `witnesses` matches the re-derived one",
+        "field `target.enclosure` matches the rebuilt tube's certificate",
     } <= failed(report)
     skipped = [c for c in report.checks if not c.checked]
     assert any(c.detail == "a word verify cannot read" for c in skipped)

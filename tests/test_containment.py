@@ -381,7 +381,11 @@ def test_the_memory_estimate_admits_a_moderate_target_and_a_memory_error_is_a_st
     def exhausted(*args, **kwargs):
         raise MemoryError("Unable to allocate 52.9 GiB")
 
+    from rgocp.ocp.clarabel_form import PersistentClarabel
+
+    direct = make_solver(dataclasses.replace(problem, control_set="box"), "conic:clarabel")
     monkeypatch.setattr(cp.Problem, "solve", exhausted)
-    result = program.solve()
-    assert result.status == "solver_error" and not result.certified
-    assert "out of memory" in result.reason and "52.9 GiB" in result.reason
+    monkeypatch.setattr(PersistentClarabel, "solve", exhausted)
+    for result in (program.solve(), direct.solve()):
+        assert result.status == "solver_error" and not result.certified
+        assert "out of memory" in result.reason and "52.9 GiB" in result.reason

@@ -26,6 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..checks import as_positive_int
+from ..status import Status
 from .clarabel_form import PersistentClarabel
 from .containment import CERTIFICATE_MARGIN
 from .qp import RGOCPQP
@@ -130,7 +131,12 @@ class ConicRGOCP(Program):
             build += perf_counter() - start
         self._b = self._vector()  # read by rgocp.bench.cbf
         solve_start = perf_counter()
-        outcome = self._solver.solve(b=self._b)
+        try:
+            outcome = self._solver.solve(b=self._b)
+        except MemoryError as exc:  # a status with its reason, not a crash
+            self.answer = None
+            words = f"Clarabel ran out of memory: {exc}"
+            return self._finish(Status.SOLVER_ERROR, words, clock=(build, solve_start, None))
         self.solver_ms = 1e3 * outcome.seconds
         self.solver_iterations = outcome.iterations
         self.answer = qp.unpack(outcome.x) if outcome.accepted else None

@@ -17,13 +17,22 @@ from rgocp.dynamics import RigidBody
 from rgocp.geometry.covers import sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach.attitude_bounds import variation_bounds
-from rgocp.reach.boundary_curvature import boundary_curvature_miss, third_variation_bound
+from rgocp.reach.boundary_curvature import (
+    _arc_remainder,
+    boundary_curvature_miss,
+    third_variation_bound,
+)
 from rgocp.reach.lifted import lifted_tube
 
 INERTIA = np.array([29.2, 30.0, 38.4])
 GRASP = np.array([1.0, 0.0, 0.0])
 PAPER_RATE = np.array([0.0, 0.0698, 0.0])
 RHO = 0.17
+
+#: The fields of step 7's ArcTerms that are per sample, (K, T).
+_PER_SAMPLE_TERMS = (
+    "k_2", "x_k", "p_k", "bilinear", "mixed", "df_tangent", "df_radial", "df_norm"
+)  # fmt: skip
 
 
 def _paper_body():
@@ -113,10 +122,93 @@ def test_exact_term_and_remainder_hold_against_independent_motions():
     remainder = np.linalg.norm(g[7] - g[2] - ell * d1 - ell**2 / 2 * d2, axis=-1)
     assert np.any(remainder > third * ell**3 / 6 / 2)
     assert np.all(out.miss >= out.second_order) and np.all(out.remainder > 0)
-    # Step 6 from the constants just checked: the miss is the integral of s (G_2 + s G_3) over
-    # the arc at the worst sample (a miss that halves either term is caught here).
+    # Step 6 from the constants just checked: the integral of s (G_2 + s G_3) over the arc at
+    # the worst sample bounds the miss; step 7 (tested below) is used where it is smaller.
     step_6 = (out.curvature * ell**2 / 2 + out.third * ell**3 / 3).max(axis=0)
-    np.testing.assert_allclose(out.miss, step_6, rtol=1e-12)
+    assert np.all(out.miss <= step_6 * (1 + 1e-12))
+    assert np.all(out.miss >= out.curvature.max(axis=0) * out.cell_arcs.min() ** 2 / 2)
+
+
+@pytest.mark.parametrize(
+    "rate, rho, caught",
+    [(0.0698, RHO, 2), (0.0698, 0.5, 3), (0.3, RHO, 2)],
+    ids=["paper", "rho 0.5", "0.3 rad/s"],
+)
+def test_step_7_bounds_the_change_of_the_second_derivative_along_circles(rate, rho, caught):
+    """Step 7's ``E_k(s)`` against ``|g''(s) - g''(0)|`` measured by fifth-order differences
+    of solve_ivp motions along great circles (5 sphere points, 4 tangents each, arcs at a
+    quarter, half and all of ``ell``, at 0, 10, 20 and 30 s), on the paper's body at its
+    rate (rho 0.17 and 0.5) and at 0.3 rad/s: within it everywhere, the Taylor remainder
+    within ``int_0^s sigma E(sigma)`` (the miss of step 7d), and ``E / caught`` exceeded
+    (measured with 8 x 8 directions: at most 0.76, 0.52 and 0.76 of ``E``, at 0 s; at 30 s
+    0.49, 0.19 and 0.027: the cell's ``K_2`` and norm products grow faster than the truth)."""
+    from rgocp.reach.boundary_curvature import arc_deviation
+
+    world_rate = np.array([0.0, rate, 0.0])
+    times = np.array([0.0, 10.0, 20.0, 30.0])
+    body = RigidBody(np.diag(INERTIA), world_rate)
+    l_1, k_1 = variation_bounds(INERTIA, rate, times, "world")
+    k_2 = third_variation_bound(INERTIA, rate, rho, times, l_1, k_1)
+    rng = np.random.default_rng(11)
+    x = rng.normal(size=(5, 3))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    chord = float(2 * rho * np.sin(sphere_cover(250)[1] / 2))
+    kw = dict(rho=rho, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
+    out = boundary_curvature_miss(
+        body, np.eye(3), rho * x, times, GRASP, hessian=k_1 + l_1**2, **kw
+    )
+    ell = out.arc
+    assert np.all(out.cell_arcs == ell)  # 5 points: their own cells are wider than ell
+    count = 4
+    X, U = _tangents(x, count)
+
+    h = 1e-3
+    arcs = np.array([ell / 4, ell / 2, ell])
+    s = (np.array([0.0, *arcs])[:, None] + np.array([-2, -1, 0, 1, 2]) * h).reshape(-1, 1, 1)
+    xi = rho * (np.cos(s / rho) * X + np.sin(s / rho) * U)  # (20, n, 3): one solve_ivp call
+    R0 = Rotation.from_rotvec(xi.reshape(-1, 3)).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, world_rate), times)
+    g = (R @ GRASP).reshape(4, 5, len(X), len(times), 3)
+    d2 = (-g[:, 4] + 16 * g[:, 3] - 30 * g[:, 2] + 16 * g[:, 1] - g[:, 0]) / (12 * h**2)
+    d1 = (-g[0, 4] + 8 * g[0, 3] - 8 * g[0, 1] + g[0, 0]) / (12 * h)
+    measured = np.linalg.norm(d2[1:] - d2[0], axis=-1)  # (3 arcs, n, T)
+    tau, bound = arc_deviation(out.arc_terms, np.full(len(x), ell))
+    parts = tau.shape[-1]
+    at = [parts // 4 - 1, parts // 2 - 1, parts - 1]  # right ends at ell / 4, ell / 2, ell
+    np.testing.assert_allclose(tau[0, 0, at], arcs, rtol=1e-12)
+    bound = np.repeat(bound[:, :, at], count, 0).transpose(2, 0, 1)  # (3 arcs, n, T)
+    ratio = measured / bound
+    assert np.all(ratio <= 1), ratio.max()
+    assert ratio.max() > 1 / caught, ratio.max()  # a bound `caught` times too small is caught
+    # The Taylor remainder at each arc within step 7d's integral (s - sigma <= sigma in weight
+    # for the increasing E), from the same constants.
+    for j, s in enumerate(arcs):
+        taylor = np.linalg.norm(g[1 + j, 2] - g[0, 2] - s * d1 - s**2 / 2 * d2[0], axis=-1)
+        integral = np.repeat(_arc_remainder(out.arc_terms, np.full(len(x), s)), count, 0)
+        assert np.all(taylor <= integral), (taylor / integral).max()
+
+
+def test_each_samples_cell_arc_bounds_its_nearest_points():
+    """Step 7a: 5e4 random sphere points, each within its nearest sample's cell arc (the
+    largest over the samples is the cover's own arc), the arcs nearly attained (arcs a
+    twentieth too small are caught in most cells), and no claim (inf) from three points or
+    a hemisphere."""
+    from rgocp.reach.boundary_curvature import cell_arcs
+
+    units, angle = sphere_cover(250)
+    arcs = cell_arcs(units, RHO)
+    np.testing.assert_allclose(arcs.max(), RHO * angle, rtol=1e-8)
+    y = np.random.default_rng(5).normal(size=(50_000, 3))
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    cosines = y @ units.T
+    nearest = np.argmax(cosines, axis=1)
+    distance = RHO * np.arccos(np.clip(cosines[np.arange(len(y)), nearest], -1, 1))
+    assert np.all(distance <= arcs[nearest]), (distance / arcs[nearest]).max()
+    farthest = np.zeros(len(units))
+    np.maximum.at(farthest, nearest, distance)
+    assert np.mean(farthest > 0.95 * arcs) > 0.5, np.median(farthest / arcs)
+    assert np.all(np.isinf(cell_arcs(units[:3], RHO)))
+    assert np.all(np.isinf(cell_arcs(units[units[:, 2] > 0.1], RHO)))
 
 
 def test_the_integration_error_is_within_the_allowance():
@@ -372,6 +464,14 @@ def test_paper_tube_holds_dense_realisations_and_each_cells_claim():
         arc[:, None] ** 3 / 3
     )
     assert np.all(gap <= claim), (gap / claim).max()
+    # Step 7's claim, each point at its own arc from its sample's constants (at most step 6's).
+    terms = out.arc_terms
+    per_point = terms._replace(
+        **{name: getattr(terms, name)[nearest] for name in _PER_SAMPLE_TERMS}
+    )
+    claim_7 = out.curvature[nearest] * arc[:, None] ** 2 / 2 + _arc_remainder(per_point, arc)
+    assert np.all(claim_7 <= claim * (1 + 1e-12))
+    assert np.all(gap <= claim_7), (gap / claim_7).max()
     assert np.all(gap.max(axis=0) <= out.miss)
     # The test can fail: the exact term alone at half its value is caught.
     assert np.any(gap > out.curvature[nearest] * arc[:, None] ** 2 / 4)

@@ -123,6 +123,54 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
    ell^3 / 3``. ``x_k`` is unknown: the largest value over the boundary samples bounds the
    boundary case uniformly in ``a``. It replaces ``(L_f / rho + H) c_b^2 / 2`` where smaller
    (both are bounds of the same case).
+7. **Each sample's own cell and the change at each distance** (:func:`cell_arcs`,
+   :func:`arc_deviation`; used where smaller than step 6, per sample and time). Step 5 takes
+   every constant at the cell's full arc ``ell`` and the change of ``g''`` as ``s G_3,k``; the
+   integrand of step 6 weighs the change at arc ``s`` by ``s``, so its size near ``s = 0``
+   matters as much as at ``ell``.
+
+   a. *The cell's arc.* ``x_k`` is taken as the boundary sample nearest to ``x*``, which is
+      within ``ell`` of it (the covering chord) and within ``ell_k`` of it, ``ell_k = rho``
+      times the largest angle between ``x_k / rho`` and the outward normal of a facet of the
+      samples' directions' convex hull with ``x_k`` as a vertex: those normals are the
+      vertices of ``x_k``'s spherical Voronoi cell, and the cell lies within its largest
+      vertex angle of ``x_k`` (the cone argument of
+      :func:`~rgocp.geometry.covers.covering_angle`, applied to one cell). So ``s* <=
+      min(ell, ell_k)`` (no claim where the hull is degenerate or leaves out the origin).
+   b. *Constants at a distance.* A point ``y`` of the segment from ``x_k`` at distance
+      ``tau <= ell`` lies in the cell of step 5, so ``|X(y)| <= x(tau) = min(K_1, |X_k| + tau
+      K_2)``, ``|P(y)| <= p(tau) = min(L_P, |P_k| + tau x(tau))`` (``K_2`` the cell's) and
+      ``|D^3 f(y)| <= M_3(tau) = |r| (K_2 + 3 x(tau) p(tau) + p(tau)^3)``, non-decreasing in
+      ``tau``; so ``|D^2 f(y) - S| <= I_3(tau) = min(int_0^tau M_3, M_2 + B_k)``.
+   c. *The change of ``g''``* at arc ``s`` (``a = s / rho <= pi / 2``, ``w = gamma(s) - x_k =
+      rho ((cos a - 1) x_hat + sin a u_0)``, ``|w| <= s``), term by term as in step 5:
+
+      - ``D^2 f(gamma(s)) - S`` on ``u_s``: at most ``I_3(s)``;
+      - the tangent's turn in ``S``: ``2 B_k a^2 + 2 C_k a`` (step 5);
+      - ``(Df(gamma(s)) - Df_k) gamma(s) / rho^2 = int_0^1 D^2 f(x_k + theta w)[w, gamma(s)]
+        d theta / rho^2``: with ``D^2 f = S + (D^2 f - S)``, ``S[w, gamma(s)] / rho^2 = sin a
+        (2 cos a - 1) S[x_hat, u_0] + (cos a - 1) cos a S[x_hat, x_hat] + sin^2 a S[u_0,
+        u_0]``, at most ``C_k a + 1.5 B_k a^2`` (``|2 cos a - 1| <= 1`` for ``a <= pi / 2``),
+        and the rest at most ``(|w| / rho) int_0^1 I_3(theta |w|) d theta <= J_3(s) / rho``,
+        ``J_3(s) = int_0^s I_3``; also at most ``(B_k a + J_3(s) / rho)`` and ``M_2 a``
+        (step 5's norms): the smallest of the three;
+      - ``Df_k w / rho^2``: at most ``(s |Df_k|_T + s a |Df_k x_hat| / 2) / rho^2`` with
+        ``|Df_k|_T`` the norm of ``Df_k`` on the tangent plane at ``x_k`` (``sin a <= a``,
+        ``1 - cos a <= a^2 / 2``), or ``s |Df_k| / rho^2``.
+
+      Their sum ``E_k(s)`` bounds ``|g''(s) - g''(0)|`` and is non-decreasing in ``s`` (each
+      term is: minima of non-decreasing functions).
+   d. *The miss.* ``phi(x*) - phi(x_k) <= int_0^{ell'} s (G_2,k + E_k(s)) ds`` with ``ell'
+      = min(ell, ell_k)``: ``G_2,k ell'^2 / 2`` plus an upper sum of the increasing ``s
+      E_k(s)`` (and of ``M_3``, ``I_3`` inside it) on :data:`_ARC_PARTS` equal parts, each
+      part's integrand taken at its right end, so a bound, not an approximation. The
+      smaller of this and step 6 is each sample's miss.
+
+   Measured on ``world, rho 0.5`` (250 boundary samples, 30 s; ``python -m rgocp.bench
+   hard``): boundary case 24.4 -> 20.8 mm (remainder 13.7 -> 10.3, the exact term 10.8 ->
+   10.7 from the cells' own arcs). What is left of the remainder there: the cell's ``K_2``
+   (4.4 mm), ``3 |X| |P|`` (2.1), the tangent's turn (1.0), the chord term (0.9), the
+   gradient term (0.6), ``|P|^3`` (0.8).
 
 The motion's integration error (DOP853, ``rtol`` :data:`RTOL`) is an allowance: every
 computed ``|P|``, ``|X|`` and ``|f|`` is trusted to :data:`ALLOWANCE` absolute (the test
@@ -140,6 +188,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from ..dynamics import RigidBody
 from ..errors import InvalidInputError
@@ -150,8 +199,11 @@ __all__ = [
     "ALLOWANCE",
     "RTOL",
     "TANGENT_DIRECTIONS",
+    "ArcTerms",
     "BoundaryCurvature",
+    "arc_deviation",
     "boundary_curvature_miss",
+    "cell_arcs",
     "third_variation_bound",
 ]
 
@@ -173,6 +225,12 @@ _SETTLED = 1e-6
 #: Iterations of step 2b at most per interval (the check decides, not the count).
 _MAX_ITERATIONS = 60
 
+#: Parts of ``[0, ell_k]`` of the upper sums of step 7.
+_ARC_PARTS = 64
+
+#: Relative margin on the computed cell arcs and tangent norms of step 7 for their rounding.
+_ARC_ROUNDING = 1e-9
+
 #: Parts of every grid interval on which step 2b runs (the sample's values bounded from both
 #: ends of the interval are smaller on each part than on the whole).
 _SUBSTEPS = 4
@@ -185,16 +243,36 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+class ArcTerms(NamedTuple):
+    """The per-sample quantities of step 7, (K, T) arrays unless said."""
+
+    size: float  # |r|, m
+    rho: float
+    k_2: np.ndarray  # the cell's K_2
+    x_k: np.ndarray  # |X_k| (bilinear, with the allowance)
+    p_k: np.ndarray  # |P_k|
+    k_1: np.ndarray  # (T,) K_1 on the ball
+    l_p: np.ndarray  # (T,) L_P on the boundary cells
+    hessian: np.ndarray  # (T,) M_2 on the boundary cells
+    bilinear: np.ndarray  # B_k
+    mixed: np.ndarray  # C_k
+    df_tangent: np.ndarray  # |Df_k| on the tangent plane
+    df_radial: np.ndarray  # |Df_k x_hat|
+    df_norm: np.ndarray  # |Df_k|
+
+
 class BoundaryCurvature(NamedTuple):
     """The boundary miss of step 6 and its parts, per time (m), and the per-sample constants."""
 
-    miss: np.ndarray  # (T,) max_k (G_2,k ell^2 / 2 + G_3,k ell^3 / 3)
-    second_order: np.ndarray  # (T,) max_k G_2,k ell^2 / 2
-    remainder: np.ndarray  # (T,) max_k G_3,k ell^3 / 3
+    miss: np.ndarray  # (T,) step 7's, at most step 6's max_k (G_2,k ell^2 / 2 + G_3,k ell^3 / 3)
+    second_order: np.ndarray  # (T,) max_k G_2,k ell_k^2 / 2
+    remainder: np.ndarray  # (T,) the largest excess of a sample's miss over that term
     curvature: np.ndarray  # (Kb, T) G_2,k, m/rad^2
     third: np.ndarray  # (Kb, T) G_3,k, m/rad^3
     arc: float  # ell, rad
     cell_third_variation: np.ndarray  # (Kb, T) the K_2 of step 5 on each sample's cell, rad^3
+    cell_arcs: np.ndarray | None = None  # (Kb,) ell_k of step 7, rad (None: step 7 not run)
+    arc_terms: ArcTerms | None = None  # step 7's per-sample quantities (arc_deviation)
 
 
 def third_variation_bound(
@@ -498,6 +576,88 @@ def tangent_curvature(
     return g2, radial_tangent, df_norm
 
 
+def cell_arcs(units: np.ndarray, radius: float) -> np.ndarray:
+    """Each point's own cell arc on the sphere of radius ``radius`` (step 7), shape (K,).
+
+    ``units`` (K, 3) are unit directions; the arc of point ``k`` bounds the geodesic distance
+    (on that sphere) from ``x_k`` to every point of the sphere whose nearest point of the set
+    is ``x_k``: ``radius`` times the largest angle between ``x_k`` and the outward normal of a
+    facet of the points' convex hull that has ``x_k`` as a vertex. Where the hull is
+    degenerate, fewer than 4 points are given or the origin is not strictly inside the hull,
+    every arc is ``inf`` (no claim: the caller's covering arc stands).
+    """
+    inf = np.full(len(units), np.inf)
+    if len(units) < 4:
+        return inf
+    try:
+        hull = ConvexHull(units)
+    except QhullError:
+        return inf
+    if float(np.max(hull.equations[:, 3])) >= -1e-12:  # the origin not strictly inside
+        return inf
+    normals = hull.equations[:, :3]
+    corners = units[hull.simplices]  # (F, 3 vertices, 3)
+    sines = np.linalg.norm(np.cross(normals[:, None], corners), axis=-1)
+    angles = np.arctan2(sines, np.einsum("fi,fji->fj", normals, corners))  # (F, 3)
+    cell = np.zeros(len(units))
+    for j in range(3):
+        np.maximum.at(cell, hull.simplices[:, j], angles[:, j])
+    # Rounding of the hull and of the angles: far below this relative margin.
+    return radius * cell * (1.0 + _ARC_ROUNDING)
+
+
+def _tangent_and_radial_norms(
+    P: np.ndarray, f: np.ndarray, unit: np.ndarray, size: float, eps: float, p_norm: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``|Df_k|`` on the tangent plane at ``x_k`` and ``|Df_k x_hat|`` (step 7), (K, T) each,
+    with the integration allowance of ``df_norm`` in :func:`tangent_curvature`."""
+    helper = np.where(np.abs(unit[:, :1]) < 0.9, np.eye(3)[0], np.eye(3)[1])
+    e1 = np.cross(unit, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(unit, e1)
+    d1, d2, dr = (_cross((P @ e[:, None, :, None])[..., 0], f) for e in (e1, e2, unit))
+    g11, g22, g12 = (d1 * d1).sum(-1), (d2 * d2).sum(-1), (d1 * d2).sum(-1)
+    largest = 0.5 * (g11 + g22) + np.sqrt(0.25 * (g11 - g22) ** 2 + g12**2)
+    slack = size * eps * (1 + p_norm)
+    return np.sqrt(largest) * (1.0 + _ARC_ROUNDING) + slack, np.linalg.norm(dr, axis=-1) + slack
+
+
+def arc_deviation(c: ArcTerms, arcs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Step 7's ``E_k`` on ``[0, arcs_k]``: the right ends ``s_i`` of :data:`_ARC_PARTS`
+    equal parts, (K, 1, n), and ``E_k(s_i)``, (K, T, n), which bounds ``|g''(s) - g''(0)|``
+    for every ``s`` in ``(s_{i-1}, s_i]`` (``arcs_k`` at most the cell's arc)."""
+    n = _ARC_PARTS
+    step = (arcs / n)[:, None, None]  # (K, 1, 1)
+    tau = step * np.arange(1, n + 1)  # right ends, (K, 1, n)
+    k_2, x_k, p_k = c.k_2[..., None], c.x_k[..., None], c.p_k[..., None]
+    x = np.minimum(c.k_1[:, None], x_k + tau * k_2)
+    p = np.minimum(c.l_p[:, None], p_k + tau * x)
+    m_3 = c.size * (k_2 + 3 * x * p + p**3)  # |D^3 f| at distance tau, increasing
+    b, h = c.bilinear[..., None], c.hessian[:, None]
+    i_3 = np.minimum(np.cumsum(m_3, axis=-1) * step, h + b)  # |D^2 f - S| within tau
+    j_3 = np.cumsum(i_3, axis=-1) * step
+    a = tau / c.rho
+    turn = 2 * b * a**2 + 2 * c.mixed[..., None] * a  # the tangent's turn in S
+    gradient = np.minimum(
+        h * a,
+        np.minimum(b * a, c.mixed[..., None] * a + 1.5 * b * a**2) + j_3 / c.rho,
+    )  # (Df - Df_k) gamma / rho^2
+    chord = (
+        np.minimum(
+            c.df_norm[..., None] * tau,
+            c.df_tangent[..., None] * tau + c.df_radial[..., None] * tau * a / 2,
+        )
+        / c.rho**2
+    )  # Df_k (gamma - x_k) / rho^2
+    return tau, i_3 + turn + gradient + chord
+
+
+def _arc_remainder(c: ArcTerms, arcs: np.ndarray) -> np.ndarray:
+    """``int_0^{arcs_k} s E_k(s) ds`` of step 7 by an upper sum (``s E_k(s)`` increases), (K, T)."""
+    tau, e = arc_deviation(c, arcs)
+    return (tau * e).sum(-1) * (arcs / _ARC_PARTS)[:, None]
+
+
 def boundary_curvature_miss(
     body: RigidBody,
     orientation_center: np.ndarray,
@@ -576,11 +736,30 @@ def boundary_curvature_miss(
     m3 = size * (k_2 + 3 * x_cell * p_cell + p_cell**3)
     m2 = np.minimum(hessian[None], bilinear + ell * m3)
     g3 = m3 + (2 * radial_tangent + 2 * bilinear * ell / rho + m2) / rho + df_norm / rho**2
+    # Step 7: each sample's own cell arc and the arc-dependent constants, where smaller
+    # (the expansions of step 7 need the arc's angle below pi / 2).
+    arcs = np.minimum(cell_arcs(tangents / rho, rho), ell) if ell < np.pi / 2 * rho else None
+    df_tangent, df_radial = _tangent_and_radial_norms(P, f, tangents / rho, size, eps, p_norm)
+    terms = ArcTerms(
+        size, rho, k_2, x_bil, p_norm, second_variation, jacobian, hessian, bilinear,
+        radial_tangent, np.minimum(df_norm, df_tangent), df_radial, df_norm,
+    )  # fmt: skip
+    total = g2 * ell**2 / 2.0 + g3 * ell**3 / 3.0
     exact = g2 * ell**2 / 2.0
-    rest = g3 * ell**3 / 3.0
-    total = exact + rest
+    if arcs is not None:
+        exact = g2 * arcs[:, None] ** 2 / 2.0
+        total = np.minimum(total, exact + _arc_remainder(terms, arcs))
+    rest = total - exact
     worst = np.argmax(total, axis=0)
     pick = np.arange(len(times))
     return BoundaryCurvature(
-        total[worst, pick], exact.max(axis=0), rest.max(axis=0), g2, g3, float(ell), k_2
+        total[worst, pick],
+        exact.max(axis=0),
+        rest.max(axis=0),
+        g2,
+        g3,
+        float(ell),
+        k_2,
+        arcs,
+        terms,
     )

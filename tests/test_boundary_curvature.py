@@ -188,6 +188,112 @@ def test_step_7_bounds_the_change_of_the_second_derivative_along_circles(rate, r
         assert np.all(taylor <= integral), (taylor / integral).max()
 
 
+@pytest.mark.parametrize(
+    "rate, rho, caught",
+    [(0.0698, RHO, 4), (0.0698, 0.5, 4), (0.3, RHO, 4)],
+    ids=["paper", "rho 0.5", "0.3 rad/s"],
+)
+def test_step_8_model_and_its_remainder_hold_against_independent_motions(rate, rho, caught):
+    """Step 8 on 5 sphere points of the three cases of step 7's test: the sample's quadratic
+    model ``f_2`` from second differences of solve_ivp motions (step ``1e-3``), its
+    ``int_0^ell s |g_2''(s; u_0)| ds`` on 360 tangents by a trapezoid rule on 161 arcs within
+    the module's ``model_integral`` and above 0.93 of it (the grid's slack, measured 3.3 % on
+    the paper, 5.2 % at rho 0.5; a model integral 7 % too small is caught), and the measured
+    ``|g''(s) - g_2''(s)|`` along 4 tangents per point at a quarter, half and all of ``ell``
+    within step 8b's remainder, a remainder ``caught`` times too small caught (measured: at
+    most 0.34, 0.31 and 0.34 of it, at 0 s; at 30 s 0.093, 0.068 and 0.0085: the norm bounds
+    of ``D^3 f`` on the cell decide there)."""
+    from rgocp.reach.boundary_curvature import _arc_parts
+
+    world_rate = np.array([0.0, rate, 0.0])
+    times = np.array([0.0, 10.0, 20.0, 30.0])
+    body = RigidBody(np.diag(INERTIA), world_rate)
+    l_1, k_1 = variation_bounds(INERTIA, rate, times, "world")
+    k_2 = third_variation_bound(INERTIA, rate, rho, times, l_1, k_1)
+    rng = np.random.default_rng(12)
+    x = rng.normal(size=(5, 3))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    chord = float(2 * rho * np.sin(sphere_cover(250)[1] / 2))
+    kw = dict(rho=rho, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
+    hessian = k_1 + l_1**2
+    out = boundary_curvature_miss(body, np.eye(3), rho * x, times, GRASP, hessian=hessian, **kw)
+    ell = out.arc
+    X, U = _tangents(x, 4)
+    h = 1e-3
+    arcs = np.array([ell / 4, ell / 2, ell])
+    s = (np.array([0.0, *arcs])[:, None] + np.array([-2, -1, 0, 1, 2]) * h).reshape(-1, 1, 1)
+    on_circles = rho * (np.cos(s / rho) * X + np.sin(s / rho) * U)  # (20, 20, 3)
+    eye = np.eye(3)
+    offsets = np.concatenate(
+        [[np.zeros(3)], h * eye, -h * eye]
+        + [h * (eye[i] + sign * eye[j])[None] for i in range(3) for j in range(3) if i < j
+           for sign in (1, -1)]
+        + [-h * (eye[i] + sign * eye[j])[None] for i in range(3) for j in range(3) if i < j
+           for sign in (1, -1)]
+    )  # fmt: skip
+    near = rho * x[:, None] + offsets  # (5, 19, 3) around each sample
+    xi = np.concatenate([on_circles.reshape(-1, 3), near.reshape(-1, 3)])
+    R0 = Rotation.from_rotvec(xi).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, world_rate), times)
+    grasps = R @ GRASP
+    g = grasps[: 20 * len(X)].reshape(4, 5, len(X), len(times), 3)
+    f = grasps[20 * len(X) :].reshape(5, len(offsets), len(times), 3)
+    # The quadratic model by central and mixed second differences (error h^2, about 1e-6 here).
+    f0 = f[:, 0]
+    D = (f[:, 1:4] - f[:, 4:7]) / (2 * h)  # (5, 3 directions, T, 3)
+    S = np.zeros((5, 3, 3, len(times), 3))
+    pairs = [(i, j) for i in range(3) for j in range(3) if i < j]
+    for i in range(3):
+        S[:, i, i] = (f[:, 1 + i] - 2 * f0 + f[:, 4 + i]) / h**2
+    for n, (i, j) in enumerate(pairs):
+        plus_plus, plus_minus = f[:, 7 + 2 * n], f[:, 8 + 2 * n]
+        minus_minus, minus_plus = f[:, 13 + 2 * n], f[:, 14 + 2 * n]
+        S[:, i, j] = S[:, j, i] = (plus_plus - plus_minus - minus_plus + minus_minus) / (4 * h**2)
+
+    def model_second(point, u, arc):
+        """g_2'' of the test's model at arcs ``arc`` (A,) along unit tangents ``u`` (n, 3) from
+        sample ``point``: -D gamma / rho^2 + S[u_s, u_s] - S[w, gamma] / rho^2, (A, n, T, 3)."""
+        a = (arc / rho)[:, None, None]
+        gamma = rho * (np.cos(a) * x[point] + np.sin(a) * u)  # (A, n, 3)
+        u_s = np.cos(a) * u - np.sin(a) * x[point]
+        w = gamma - rho * x[point]
+        lin = np.einsum("itc,ani->antc", D[point], gamma)
+        quad = np.einsum("ijtc,ani,anj->antc", S[point], u_s, u_s)
+        cross = np.einsum("ijtc,ani,anj->antc", S[point], w, gamma)
+        return -lin / rho**2 + quad - cross / rho**2
+
+    # Model integral: max over 360 tangents of a trapezoid in s, per sample and time.
+    theta = 2 * np.pi * np.arange(360) / 360
+    grid = np.linspace(0.0, ell, 161)
+    for k in range(5):
+        e1 = np.cross(x[k], [0.3, 0.5, 0.8])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(x[k], e1)
+        u = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
+        values = grid[:, None, None] * np.linalg.norm(model_second(k, u, grid), axis=-1)
+        dense = np.trapezoid(values, grid, axis=0).max(axis=0)  # (T,)
+        ratio = dense / out.model_integral[k]
+        assert np.all(ratio <= 1 + 1e-3), ratio  # 1e-3: the differences' error in S
+        assert np.all(ratio > 0.93), ratio
+    # The remainder of 8b at the three arcs, against the measured second derivative.
+    d2 = (-g[:, 4] + 16 * g[:, 3] - 30 * g[:, 2] + 16 * g[:, 1] - g[:, 0]) / (12 * h**2)
+    tau, _, i_3, j_3, a = _arc_parts(out.arc_terms, np.full(5, ell))
+    c = out.arc_terms
+    bound = i_3 + np.minimum(j_3 / rho, (c.hessian[:, None] + c.bilinear[..., None]) * a)
+    parts = tau.shape[-1]
+    at = [parts // 4 - 1, parts // 2 - 1, parts - 1]
+    np.testing.assert_allclose(tau[0, 0, at], arcs, rtol=1e-12)
+    ratios = []
+    for j, arc in enumerate(arcs):
+        model = np.concatenate([model_second(k, U[4 * k : 4 * k + 4], np.array([arc]))[0]
+                                for k in range(5)])  # fmt: skip
+        measured = np.linalg.norm(d2[1 + j] - model, axis=-1)  # (20, T)
+        ratios.append(measured / np.repeat(bound[:, :, at[j]], 4, 0))
+    ratios = np.array(ratios)
+    assert np.all(ratios <= 1), ratios.max()
+    assert ratios.max() > 1 / caught, ratios.max()
+
+
 def test_each_samples_cell_arc_bounds_its_nearest_points():
     """Step 7a: 5e4 random sphere points, each within its nearest sample's cell arc (the
     largest over the samples is the cover's own arc), the arcs nearly attained (arcs a

@@ -171,6 +171,54 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
    10.7 from the cells' own arcs). What is left of the remainder there: the cell's ``K_2``
    (4.4 mm), ``3 |X| |P|`` (2.1), the tangent's turn (1.0), the chord term (0.9), the
    gradient term (0.6), ``|P|^3`` (0.8).
+8. **The sample's quadratic model along the whole arc** (:func:`model_curvature`,
+   :func:`model_remainder`; used where smaller than step 7, per sample and time). The turn,
+   gradient and chord terms of step 7 are norms of parts of one computed vector. Let
+   ``f_2(y) = f_k + Df_k (y - x_k) + S[y - x_k, y - x_k] / 2`` be the sample's exact
+   quadratic model and ``g_2(s) = f_2(gamma(s))`` along the circle of step 3 (``gamma' =
+   u_s``, ``gamma'' = -gamma / rho^2``):
+
+   a. ``g_2''(s) = -Df_k gamma(s) / rho^2 + S[u_s, u_s] - S[w, gamma(s)] / rho^2``, and
+      with ``gamma = rho (cos a x_hat + sin a u_0)``, ``u_s = cos a u_0 - sin a x_hat``,
+      ``w = rho ((cos a - 1) x_hat + sin a u_0)``, ``a = s / rho``:
+      ``g_2'' = -(cos a Df_k x_hat + sin a Df_k u_0) / rho + cos 2a S[u_0, u_0] + sin a (1 -
+      4 cos a) S[u_0, x_hat] + (sin^2 a + cos a - cos^2 a) S[x_hat, x_hat]``, at ``a = 0``
+      step 4's ``Q(u_0)``. With ``u_0 = cos(theta) e_1 + sin(theta) e_2`` it is a
+      trigonometric polynomial of degree 2 in ``theta`` whose five vector coefficients are
+      computed from ``S[e_i, e_j]`` and ``Df_k e_i`` (exact, at the sample).
+   b. ``g'' - g_2'' = (D^2 f(gamma) - S)[u_s, u_s] - (Df(gamma) - Df_k - S[w, .]) gamma /
+      rho^2``; by step 7b the first is at most ``I_3(s)``, the second ``int_0^1 (D^2 f(x_k +
+      theta w) - S)[w, gamma] d theta / rho^2``, at most ``J_3(s) / rho`` and ``(M_2 + B_k)
+      a``. So ``|g''(s)| <= |g_2''(s; u_0)| + I_3(s) + min(J_3(s) / rho, (M_2 + B_k) a)``,
+      and by step 3 the miss is at most ``max over u_0 of int_0^{ell'} s |g_2''(s; u_0)| ds``
+      plus ``int_0^{ell'} s (I_3 + min(J_3 / rho, (M_2 + B_k) s / rho)) ds`` (an upper sum,
+      as in 7d).
+   c. *Along the arc.* ``|d g_2'' / ds| <= L_s = ((a |Df_k x_hat| + |Df_k|_T) / rho + 9 a B_k
+      + (3 + 8 a^2) C_k) / rho`` on ``[0, ell']`` (``a = ell' / rho``; term by term of 8a's
+      derivative: ``|2 sin 2a| <= 4 a``, ``|cos a - 4 cos 2a| <= 3 + 8 a^2``, ``|2 sin 2a -
+      sin a| <= 5 a``), so on each of :data:`_MODEL_PARTS` equal parts ``|g_2''(s)|`` is at
+      most the mean of its values at the part's ends plus ``L_s`` times half the part, and
+      ``int s ds`` over the part is exact: a weighted sum of ``|g_2''|`` at the ends.
+   d. *Over the tangent circle.* That sum ``F(theta)`` is evaluated on
+      :data:`_MODEL_PHASES` phases; ``|d g_2'' / d theta| <= L_theta = |(D, E)| + 2 |(B,
+      C)|`` and ``|d^2 g_2'' / d theta^2| <= |(D, E)| + 4 |(B, C)|`` (``(D, E)``, ``(B, C)``
+      the coefficients of the first and second harmonics, ``|(D, E)| = sqrt(|D|^2 +
+      |E|^2)``). Every phase is within ``pi / m`` of the grid, so ``max F`` is at most the
+      grid's maximum plus ``pi / m`` times the weighted ``L_theta``; or, where no ``g_2''``
+      of the sum vanishes on the circle (its grid minimum less ``pi / m L_theta`` is
+      positive, so ``F`` is smooth), plus ``(pi / m)^2 / 2`` times the weighted ``|d^2 g_2''
+      / d theta^2|``, which bounds ``-F''`` (for ``V != 0``, ``-|V|'' = -(V.V'' + |V'|^2) /
+      |V| + (V.V')^2 / |V|^3 <= |V''|`` by Cauchy-Schwarz): at the maximiser ``F' = 0``, the
+      nearest phase is within
+      ``pi / m`` and ``F`` there is at least ``max F - (pi / m)^2 / 2 sup(-F'')``. The
+      smaller is used; the integration allowance adds four times step 4's (the coefficients
+      of 8a are at most 4 in size).
+
+   Measured on ``world, rho 0.5`` (same command): boundary case 20.8 -> 18.6 mm (the model
+   integral 11.1 mm against step 7's 10.7 + 2.6 for its exact term and its turn, gradient
+   and chord terms; the rest 7.5). With 8 parts and 32 phases the grid's slack is about 1 %
+   (18.3 mm at 32 parts and 256 phases, four times the cost). Cost: about 0.15 s of CPU
+   more at 250 samples and 31 times.
 
 The motion's integration error (DOP853, ``rtol`` :data:`RTOL`) is an allowance: every
 computed ``|P|``, ``|X|`` and ``|f|`` is trusted to :data:`ALLOWANCE` absolute (the test
@@ -228,6 +276,10 @@ _MAX_ITERATIONS = 60
 #: Parts of ``[0, ell_k]`` of the upper sums of step 7.
 _ARC_PARTS = 64
 
+#: Parts of ``[0, ell_k]`` and phases of the tangent circle of step 8's model integral.
+_MODEL_PARTS = 8
+_MODEL_PHASES = 32
+
 #: Relative margin on the computed cell arcs and tangent norms of step 7 for their rounding.
 _ARC_ROUNDING = 1e-9
 
@@ -241,6 +293,28 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _frame_forms(P: np.ndarray, X: np.ndarray, f: np.ndarray, unit: np.ndarray) -> dict:
+    """``S = D^2 f_k`` and ``Df_k`` on a tangent frame ``(e_1, e_2, x_hat)`` at each sample
+    (step 8's ``forms``), (K, T, 3) each."""
+    helper = np.where(np.abs(unit[:, :1]) < 0.9, np.eye(3)[0], np.eye(3)[1])
+    e1 = np.cross(unit, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(unit, e1)
+    frame = np.stack([e1, e2, unit], axis=-1)[:, None, None]  # (K, 1, 1, 3, 3): columns
+    Pe = (P @ frame[:, :, 0]).swapaxes(-1, -2)  # (K, T, 3 directions, 3)
+    Xe = frame.swapaxes(-1, -2) @ X @ frame  # (K, T, i, 3, 3)
+    df = _cross(Pe, f[:, :, None])  # Df e_j, (K, T, 3, 3)
+    names = {0: "1", 1: "2", 2: "x"}
+    forms = {"d" + names[j]: df[:, :, j] for j in range(3)}
+    for i, j in ((0, 0), (1, 1), (0, 1), (0, 2), (1, 2), (2, 2)):
+        forms[names[i] + names[j]] = 0.5 * (
+            _cross(Xe[..., i, j] + Xe[..., j, i], f)
+            + _cross(Pe[:, :, j], df[:, :, i])
+            + _cross(Pe[:, :, i], df[:, :, j])
+        )
+    return forms
 
 
 class ArcTerms(NamedTuple):
@@ -273,6 +347,7 @@ class BoundaryCurvature(NamedTuple):
     cell_third_variation: np.ndarray  # (Kb, T) the K_2 of step 5 on each sample's cell, rad^3
     cell_arcs: np.ndarray | None = None  # (Kb,) ell_k of step 7, rad (None: step 7 not run)
     arc_terms: ArcTerms | None = None  # step 7's per-sample quantities (arc_deviation)
+    model_integral: np.ndarray | None = None  # (Kb, T) step 8's model_curvature at ell_k, m
 
 
 def third_variation_bound(
@@ -622,10 +697,10 @@ def _tangent_and_radial_norms(
     return np.sqrt(largest) * (1.0 + _ARC_ROUNDING) + slack, np.linalg.norm(dr, axis=-1) + slack
 
 
-def arc_deviation(c: ArcTerms, arcs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Step 7's ``E_k`` on ``[0, arcs_k]``: the right ends ``s_i`` of :data:`_ARC_PARTS`
-    equal parts, (K, 1, n), and ``E_k(s_i)``, (K, T, n), which bounds ``|g''(s) - g''(0)|``
-    for every ``s`` in ``(s_{i-1}, s_i]`` (``arcs_k`` at most the cell's arc)."""
+def _arc_parts(c: ArcTerms, arcs: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Step 7b on the right ends ``tau`` (K, 1, n) of :data:`_ARC_PARTS` equal parts of
+    ``[0, arcs_k]``: ``tau``, the part's length (K, 1, 1), upper bounds of ``I_3`` and ``J_3``
+    at ``tau`` (K, T, n), and ``a = tau / rho``."""
     n = _ARC_PARTS
     step = (arcs / n)[:, None, None]  # (K, 1, 1)
     tau = step * np.arange(1, n + 1)  # right ends, (K, 1, n)
@@ -636,7 +711,15 @@ def arc_deviation(c: ArcTerms, arcs: np.ndarray) -> tuple[np.ndarray, np.ndarray
     b, h = c.bilinear[..., None], c.hessian[:, None]
     i_3 = np.minimum(np.cumsum(m_3, axis=-1) * step, h + b)  # |D^2 f - S| within tau
     j_3 = np.cumsum(i_3, axis=-1) * step
-    a = tau / c.rho
+    return tau, step, i_3, j_3, tau / c.rho
+
+
+def arc_deviation(c: ArcTerms, arcs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Step 7's ``E_k`` on ``[0, arcs_k]``: the right ends ``s_i`` of :data:`_ARC_PARTS`
+    equal parts, (K, 1, n), and ``E_k(s_i)``, (K, T, n), which bounds ``|g''(s) - g''(0)|``
+    for every ``s`` in ``(s_{i-1}, s_i]`` (``arcs_k`` at most the cell's arc)."""
+    tau, _, i_3, j_3, a = _arc_parts(c, arcs)
+    b, h = c.bilinear[..., None], c.hessian[:, None]
     turn = 2 * b * a**2 + 2 * c.mixed[..., None] * a  # the tangent's turn in S
     gradient = np.minimum(
         h * a,
@@ -656,6 +739,81 @@ def _arc_remainder(c: ArcTerms, arcs: np.ndarray) -> np.ndarray:
     """``int_0^{arcs_k} s E_k(s) ds`` of step 7 by an upper sum (``s E_k(s)`` increases), (K, T)."""
     tau, e = arc_deviation(c, arcs)
     return (tau * e).sum(-1) * (arcs / _ARC_PARTS)[:, None]
+
+
+def model_remainder(c: ArcTerms, arcs: np.ndarray) -> np.ndarray:
+    """Step 8's ``int_0^{arcs_k} s (I_3(s) + min(J_3(s) / rho, (M_2 + B_k) s / rho)) ds`` by an
+    upper sum, (K, T)."""
+    tau, step, i_3, j_3, a = _arc_parts(c, arcs)
+    rest = np.minimum(j_3 / c.rho, (c.hessian[:, None] + c.bilinear[..., None]) * a)
+    return (tau * (i_3 + rest)).sum(-1) * step[..., 0]
+
+
+def model_curvature(
+    forms: dict[str, np.ndarray], c: ArcTerms, arcs: np.ndarray, slack: np.ndarray
+) -> np.ndarray:
+    """Step 8's ``max over unit tangents u_0 of int_0^{arcs_k} s |g_2''(s; u_0)| ds``, (K, T).
+
+    ``forms`` holds the computed ``S[e_i, e_j]`` (keys ``"11"``, ``"22"``, ``"12"``, ``"1x"``,
+    ``"2x"``, ``"xx"``) and ``Df_k e_i`` (``"d1"``, ``"d2"``, ``"dx"``) in the tangent frame
+    ``(e_1, e_2, x_hat)`` of each sample, (K, T, 3) each; ``slack`` (K, T) bounds the
+    integration error of ``g_2''`` (its coefficients are at most 4 times those of ``Q``).
+    """
+    q, m = _MODEL_PARTS, _MODEL_PHASES
+    phase = 2 * np.pi * np.arange(m) / m
+    basis = np.stack(
+        [np.ones(m), np.cos(phase), np.sin(phase), np.cos(2 * phase), np.sin(2 * phase)]
+    )
+    products = (basis[:, None] * basis[None]).reshape(25, m)  # phi_i phi_j on the phases
+    rho = c.rho
+    step = arcs / q  # (K,)
+    s_uu0 = 0.5 * (forms["11"] + forms["22"])
+    s_uu2, s_12 = 0.5 * (forms["11"] - forms["22"]), forms["12"]
+    a_max = (arcs / rho)[:, None]
+    # |d g_2'' / ds| on the whole arc (step 8c), m per input^3.
+    lip_s = (
+        (a_max * c.df_radial + c.df_tangent) / rho
+        + 9 * a_max * c.bilinear
+        + (3 + 8 * a_max**2) * c.mixed
+    ) / rho
+    # Weights of |g_2''(s_j)| in the trapezoid-like bound of step 8d: the part (s_{j-1},
+    # s_j] has int s ds = c_j = (s_j^2 - s_{j-1}^2) / 2, shared by its two ends.
+    ends = np.arange(q + 1)
+    parts = 0.5 * np.diff(ends**2.0)  # c_j / step^2, j = 1..q
+    weights = 0.5 * (np.append(parts, 0.0) + np.insert(parts, 0, 0.0))  # (q + 1,)
+    integral = np.zeros((*forms["11"].shape[:2], m))
+    first = np.zeros(forms["11"].shape[:2])  # sum_j w_j L_theta,j
+    second = np.zeros(forms["11"].shape[:2])  # sum_j w_j |d^2 g_2'' / d theta^2|_j
+    for j in ends:
+        s = (j * step)[:, None, None]  # (K, 1, 1)
+        a = s / rho
+        ca, sa, c2a = np.cos(a), np.sin(a), np.cos(2 * a)
+        radial = sa - 2 * np.sin(2 * a)  # sin a (1 - 4 cos a)
+        harmonics = np.stack(
+            [
+                -ca * forms["dx"] / rho + (sa**2 + ca - ca**2) * forms["xx"] + c2a * s_uu0,
+                radial * forms["1x"] - sa * forms["d1"] / rho,
+                radial * forms["2x"] - sa * forms["d2"] / rho,
+                c2a * s_uu2,
+                c2a * s_12,
+            ],
+            axis=-2,
+        )  # g_2''(s_j; theta) = sum_i harmonics_i phi_i(theta), (K, T, 5, 3)
+        gram = np.einsum("ktia,ktja->ktij", harmonics, harmonics).reshape((*a.shape[:1], -1, 25))
+        norm = np.sqrt(np.maximum(gram @ products, 0.0))  # |g_2''| on the phases, (K, T, m)
+        w = (weights[j] * step**2)[:, None]  # (K, 1), m... rad^2
+        integral += w[..., None] * norm
+        sq = (harmonics**2).sum(-1)  # (K, T, 5)
+        one, two = np.sqrt(sq[..., 1] + sq[..., 2]), np.sqrt(sq[..., 3] + sq[..., 4])
+        lip_theta, curve_theta = one + 2 * two, one + 4 * two  # |d/dtheta|, |d^2/dtheta^2|
+        floor = norm.min(axis=-1) - np.pi / m * lip_theta  # |g_2''| >= floor on the circle
+        second += w * np.where(floor > 0, curve_theta, np.inf)  # -|V|'' <= |V''| where V != 0
+        first += w * lip_theta
+    span = (arcs**2 / 2.0)[:, None]  # int_0^ell s ds
+    # Between phases: first order (Lipschitz), or second order around the maximiser, where
+    # the derivative of the (smooth) bound vanishes.
+    phases = np.minimum(np.pi / m * first, (np.pi / m) ** 2 / 2 * second)
+    return integral.max(axis=-1) + phases + (lip_s * step[:, None] / 2 + slack) * span
 
 
 def boundary_curvature_miss(
@@ -746,9 +904,16 @@ def boundary_curvature_miss(
     )  # fmt: skip
     total = g2 * ell**2 / 2.0 + g3 * ell**3 / 3.0
     exact = g2 * ell**2 / 2.0
+    model = None
     if arcs is not None:
         exact = g2 * arcs[:, None] ** 2 / 2.0
         total = np.minimum(total, exact + _arc_remainder(terms, arcs))
+        # Step 8: the quadratic model along the arc, where smaller.
+        slack = size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2 + (1.0 + p_norm) / rho)
+        model = model_curvature(_frame_forms(P, X, f, tangents / rho), terms, arcs, 4 * slack)
+        model_total = model + model_remainder(terms, arcs)
+        exact = np.where(model_total < total, model, exact)
+        total = np.minimum(total, model_total)
     rest = total - exact
     worst = np.argmax(total, axis=0)
     pick = np.arange(len(times))
@@ -762,4 +927,5 @@ def boundary_curvature_miss(
         k_2,
         arcs,
         terms,
+        model,
     )

@@ -20,6 +20,7 @@ from rgocp.reach.attitude_bounds import variation_bounds
 from rgocp.reach.boundary_curvature import (
     _arc_remainder,
     boundary_curvature_miss,
+    model_remainder,
     third_variation_bound,
 )
 from rgocp.reach.lifted import lifted_tube
@@ -578,6 +579,10 @@ def test_paper_tube_holds_dense_realisations_and_each_cells_claim():
     claim_7 = out.curvature[nearest] * arc[:, None] ** 2 / 2 + _arc_remainder(per_point, arc)
     assert np.all(claim_7 <= claim * (1 + 1e-12))
     assert np.all(gap <= claim_7), (gap / claim_7).max()
+    # Step 8's: the sample's model integral (over its whole cell arc) plus the remainder at
+    # the point's own arc.
+    claim_8 = out.model_integral[nearest] + model_remainder(per_point, arc)
+    assert np.all(gap <= claim_8), (gap / claim_8).max()
     assert np.all(gap.max(axis=0) <= out.miss)
     # The test can fail: the exact term alone at half its value is caught.
     assert np.any(gap > out.curvature[nearest] * arc[:, None] ** 2 / 4)

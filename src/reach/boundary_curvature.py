@@ -714,11 +714,14 @@ def _arc_parts(c: ArcTerms, arcs: np.ndarray) -> tuple[np.ndarray, ...]:
     return tau, step, i_3, j_3, tau / c.rho
 
 
-def arc_deviation(c: ArcTerms, arcs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def arc_deviation(
+    c: ArcTerms, arcs: np.ndarray, parts: tuple[np.ndarray, ...] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Step 7's ``E_k`` on ``[0, arcs_k]``: the right ends ``s_i`` of :data:`_ARC_PARTS`
     equal parts, (K, 1, n), and ``E_k(s_i)``, (K, T, n), which bounds ``|g''(s) - g''(0)|``
-    for every ``s`` in ``(s_{i-1}, s_i]`` (``arcs_k`` at most the cell's arc)."""
-    tau, _, i_3, j_3, a = _arc_parts(c, arcs)
+    for every ``s`` in ``(s_{i-1}, s_i]`` (``arcs_k`` at most the cell's arc; ``parts``:
+    :func:`_arc_parts` of the same, if computed already)."""
+    tau, _, i_3, j_3, a = _arc_parts(c, arcs) if parts is None else parts
     b, h = c.bilinear[..., None], c.hessian[:, None]
     turn = 2 * b * a**2 + 2 * c.mixed[..., None] * a  # the tangent's turn in S
     gradient = np.minimum(
@@ -735,16 +738,20 @@ def arc_deviation(c: ArcTerms, arcs: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return tau, i_3 + turn + gradient + chord
 
 
-def _arc_remainder(c: ArcTerms, arcs: np.ndarray) -> np.ndarray:
+def _arc_remainder(
+    c: ArcTerms, arcs: np.ndarray, parts: tuple[np.ndarray, ...] | None = None
+) -> np.ndarray:
     """``int_0^{arcs_k} s E_k(s) ds`` of step 7 by an upper sum (``s E_k(s)`` increases), (K, T)."""
-    tau, e = arc_deviation(c, arcs)
+    tau, e = arc_deviation(c, arcs, parts)
     return (tau * e).sum(-1) * (arcs / _ARC_PARTS)[:, None]
 
 
-def model_remainder(c: ArcTerms, arcs: np.ndarray) -> np.ndarray:
+def model_remainder(
+    c: ArcTerms, arcs: np.ndarray, parts: tuple[np.ndarray, ...] | None = None
+) -> np.ndarray:
     """Step 8's ``int_0^{arcs_k} s (I_3(s) + min(J_3(s) / rho, (M_2 + B_k) s / rho)) ds`` by an
     upper sum, (K, T)."""
-    tau, step, i_3, j_3, a = _arc_parts(c, arcs)
+    tau, step, i_3, j_3, a = _arc_parts(c, arcs) if parts is None else parts
     rest = np.minimum(j_3 / c.rho, (c.hessian[:, None] + c.bilinear[..., None]) * a)
     return (tau * (i_3 + rest)).sum(-1) * step[..., 0]
 
@@ -799,7 +806,8 @@ def model_curvature(
             ],
             axis=-2,
         )  # g_2''(s_j; theta) = sum_i harmonics_i phi_i(theta), (K, T, 5, 3)
-        gram = np.einsum("ktia,ktja->ktij", harmonics, harmonics).reshape((*a.shape[:1], -1, 25))
+        gram = (harmonics[..., :, None, :] * harmonics[..., None, :, :]).sum(-1)
+        gram = gram.reshape((*gram.shape[:2], 25))
         norm = np.sqrt(np.maximum(gram @ products, 0.0))  # |g_2''| on the phases, (K, T, m)
         w = (weights[j] * step**2)[:, None]  # (K, 1), m... rad^2
         integral += w[..., None] * norm
@@ -907,11 +915,12 @@ def boundary_curvature_miss(
     model = None
     if arcs is not None:
         exact = g2 * arcs[:, None] ** 2 / 2.0
-        total = np.minimum(total, exact + _arc_remainder(terms, arcs))
+        parts = _arc_parts(terms, arcs)
+        total = np.minimum(total, exact + _arc_remainder(terms, arcs, parts))
         # Step 8: the quadratic model along the arc, where smaller.
         slack = size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2 + (1.0 + p_norm) / rho)
         model = model_curvature(_frame_forms(P, X, f, tangents / rho), terms, arcs, 4 * slack)
-        model_total = model + model_remainder(terms, arcs)
+        model_total = model + model_remainder(terms, arcs, parts)
         exact = np.where(model_total < total, model, exact)
         total = np.minimum(total, model_total)
     rest = total - exact

@@ -69,7 +69,7 @@ PAPER: dict[str, Any] = {
         # The lifted set's second-order terms that follow computed motions where Gronwall's
         # pad is large (rgocp.reach.lifted.lifted_tube): "auto" tries them (seconds
         # per tube on fast world-frame tumbles), "curvature" also the boundary samples' exact
-        # curvature where it is small (the paper: pad 8.4 -> 5.2 mm, reach 20 -> 200 ms),
+        # curvature where it is small (the paper: pad 8.4 -> 5.2 mm, reach 20 -> 600 ms),
         # "gronwall" keeps Gronwall's (milliseconds).
         "orientation_term": "auto",
         "rate_term": "auto",

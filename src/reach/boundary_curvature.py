@@ -209,16 +209,17 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
       positive, so ``F`` is smooth), plus ``(pi / m)^2 / 2`` times the weighted ``|d^2 g_2''
       / d theta^2|``, which bounds ``-F''`` (for ``V != 0``, ``-|V|'' = -(V.V'' + |V'|^2) /
       |V| + (V.V')^2 / |V|^3 <= |V''|`` by Cauchy-Schwarz): at the maximiser ``F' = 0``, the
-      nearest phase is within
-      ``pi / m`` and ``F`` there is at least ``max F - (pi / m)^2 / 2 sup(-F'')``. The
-      smaller is used; the integration allowance adds four times step 4's (the coefficients
-      of 8a are at most 4 in size).
+      nearest phase is within ``pi / m`` and ``F`` there is at least ``max F - (pi / m)^2 /
+      2 sup(-F'')``. The smaller is used. The integration allowance: six times step 4's (in
+      8a the coefficients of the three ``S`` terms sum to at most 3 in size on ``a <= pi /
+      2``, those of the two ``Df_k`` terms to at most ``sqrt 2``).
 
    Measured on ``world, rho 0.5`` (same command): boundary case 20.8 -> 18.6 mm (the model
-   integral 11.1 mm against step 7's 10.7 + 2.6 for its exact term and its turn, gradient
-   and chord terms; the rest 7.5). With 8 parts and 32 phases the grid's slack is about 1 %
-   (18.3 mm at 32 parts and 256 phases, four times the cost). Cost: about 0.15 s of CPU
-   more at 250 samples and 31 times.
+   integral 10.95 mm, 10.78 by a dense quadrature, against 13.1 for step 7's exact term and
+   its turn, gradient and chord terms; the remainder 7.7). With 8 parts and 32 phases the
+   grid's slack is about 1 % there (18.3 mm at 32 parts and 256 phases, four times the
+   cost). Steps 7 and 8 together cost about 0.3 s of CPU at 250 samples and 31 times (the
+   variations' integration about 0.2 s).
 
 The motion's integration error (DOP853, ``rtol`` :data:`RTOL`) is an allowance: every
 computed ``|P|``, ``|X|`` and ``|f|`` is trusted to :data:`ALLOWANCE` absolute (the test
@@ -764,7 +765,7 @@ def model_curvature(
     ``forms`` holds the computed ``S[e_i, e_j]`` (keys ``"11"``, ``"22"``, ``"12"``, ``"1x"``,
     ``"2x"``, ``"xx"``) and ``Df_k e_i`` (``"d1"``, ``"d2"``, ``"dx"``) in the tangent frame
     ``(e_1, e_2, x_hat)`` of each sample, (K, T, 3) each; ``slack`` (K, T) bounds the
-    integration error of ``g_2''`` (its coefficients are at most 4 times those of ``Q``).
+    integration error of ``g_2''`` (six times that of ``Q``, step 8d).
     """
     q, m = _MODEL_PARTS, _MODEL_PHASES
     phase = 2 * np.pi * np.arange(m) / m
@@ -916,13 +917,13 @@ def boundary_curvature_miss(
     if arcs is not None:
         exact = g2 * arcs[:, None] ** 2 / 2.0
         parts = _arc_parts(terms, arcs)
-        total = np.minimum(total, exact + _arc_remainder(terms, arcs, parts))
+        total = np.fmin(total, exact + _arc_remainder(terms, arcs, parts))  # NaN: no claim
         # Step 8: the quadratic model along the arc, where smaller.
         slack = size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2 + (1.0 + p_norm) / rho)
-        model = model_curvature(_frame_forms(P, X, f, tangents / rho), terms, arcs, 4 * slack)
+        model = model_curvature(_frame_forms(P, X, f, tangents / rho), terms, arcs, 6 * slack)
         model_total = model + model_remainder(terms, arcs, parts)
         exact = np.where(model_total < total, model, exact)
-        total = np.minimum(total, model_total)
+        total = np.fmin(total, model_total)
     rest = total - exact
     worst = np.argmax(total, axis=0)
     pick = np.arange(len(times))

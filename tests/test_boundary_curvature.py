@@ -594,9 +594,10 @@ def test_a_wide_orientation_ball_holds_dense_realisations_and_its_deepest_holes(
     0.5 rad; the curved boundary case with step 2b decides at 30 s): 1e4 realisations (half on
     the sphere) and the grasps from the circumcentres of the boundary samples' spherical
     Delaunay triangles inside hull + pad at every time; where the curved boundary case
-    decides (every time here), a pad five times too small is caught at those holes (measured:
-    they miss the bare hull by 0.26 of the pad at 30 s, 0.54 at 0 s; the 1e4 realisations by
-    0.25 to 0.50; 38 s under load)."""
+    decides (every time here), a pad five times too small is caught at those holes (measured
+    with step 6's pad, 24.4 mm at 30 s: they miss the bare hull by 0.26 of the pad at 30 s,
+    0.54 at 0 s; the 1e4 realisations by 0.25 to 0.50; 38 s under load; steps 7 and 8 make
+    the pad 18.6 mm, 57 s at load 20)."""
     rho = 0.5
     body = _paper_body()
     ball = GeodesicBall(np.eye(3), rho)

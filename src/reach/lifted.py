@@ -580,13 +580,12 @@ def lifted_tube(
         interior is re-covered densely, step 3); and, where the Gronwall pad exceeds
         :data:`GRONWALL_ENOUGH` of ``|r|`` and the boundary case of step 5 is the larger at
         the last time, the boundary case of :mod:`~rgocp.reach.boundary_curvature` (the
-        exact second-order term along every boundary sample's motion and, its steps 7 and
-        8, the sample's quadratic model along each cell's own arc; about 0.5 s of CPU at
-        250 samples), taken where smaller; ``"curvature"`` as ``"auto"`` but that boundary
-        case also where Gronwall's pad is within :data:`GRONWALL_ENOUGH` (the paper's
-        target: pad 8.42 -> 5.16 mm, the interior case, ``R_delta`` 1.1 % smaller, the reach
-        about 25 times longer, BENCHMARKS.md); ``"gronwall"`` keeps Gronwall's alone (the
-        online re-plans' budget: the grid costs seconds to a minute).
+        exact second-order term and quadratic model along every boundary sample's motion,
+        about 0.5 s of CPU at 250 samples), taken where smaller; ``"curvature"`` as
+        ``"auto"`` but that boundary case also where Gronwall's pad is within
+        :data:`GRONWALL_ENOUGH` (the paper's target: pad 8.42 -> 5.16 mm, ``R_delta`` 1.1 %
+        smaller, the reach about 25 times longer, BENCHMARKS.md); ``"gronwall"`` keeps
+        Gronwall's alone (the online re-plans' budget: the grid costs seconds to a minute).
     _inertia_cell : tuple of ndarray, optional
         Internal (the inertia box's Gronwall tubes): principal axes (3, 3) and ``body``'s cell
         ``(lower, upper)`` of principal moments along those axes (``body``'s moments are the

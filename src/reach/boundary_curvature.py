@@ -123,6 +123,103 @@ Derivation (norms Euclidean, operator norms for matrices and multilinear maps on
    ell^3 / 3``. ``x_k`` is unknown: the largest value over the boundary samples bounds the
    boundary case uniformly in ``a``. It replaces ``(L_f / rho + H) c_b^2 / 2`` where smaller
    (both are bounds of the same case).
+7. **Each sample's own cell and the change at each distance** (:func:`cell_arcs`,
+   :func:`arc_deviation`; used where smaller than step 6, per sample and time). Step 5 takes
+   every constant at the cell's full arc ``ell`` and the change of ``g''`` as ``s G_3,k``; the
+   integrand of step 6 weighs the change at arc ``s`` by ``s``, so its size near ``s = 0``
+   matters as much as at ``ell``.
+
+   a. *The cell's arc.* ``x_k`` is taken as the boundary sample nearest to ``x*``, which is
+      within ``ell`` of it (the covering chord) and within ``ell_k`` of it, ``ell_k = rho``
+      times the largest angle between ``x_k / rho`` and the outward normal of a facet of the
+      samples' directions' convex hull with ``x_k`` as a vertex: those normals are the
+      vertices of ``x_k``'s spherical Voronoi cell, and the cell lies within its largest
+      vertex angle of ``x_k`` (the cone argument of
+      :func:`~rgocp.geometry.covers.covering_angle`, applied to one cell). So ``s* <=
+      min(ell, ell_k)`` (no claim where the hull is degenerate or leaves out the origin).
+   b. *Constants at a distance.* A point ``y`` of the segment from ``x_k`` at distance
+      ``tau <= ell`` lies in the cell of step 5, so ``|X(y)| <= x(tau) = min(K_1, |X_k| + tau
+      K_2)``, ``|P(y)| <= p(tau) = min(L_P, |P_k| + tau x(tau))`` (``K_2`` the cell's) and
+      ``|D^3 f(y)| <= M_3(tau) = |r| (K_2 + 3 x(tau) p(tau) + p(tau)^3)``, non-decreasing in
+      ``tau``; so ``|D^2 f(y) - S| <= I_3(tau) = min(int_0^tau M_3, M_2 + B_k)``.
+   c. *The change of ``g''``* at arc ``s`` (``a = s / rho <= pi / 2``, ``w = gamma(s) - x_k =
+      rho ((cos a - 1) x_hat + sin a u_0)``, ``|w| <= s``), term by term as in step 5:
+
+      - ``D^2 f(gamma(s)) - S`` on ``u_s``: at most ``I_3(s)``;
+      - the tangent's turn in ``S``: ``2 B_k a^2 + 2 C_k a`` (step 5);
+      - ``(Df(gamma(s)) - Df_k) gamma(s) / rho^2 = int_0^1 D^2 f(x_k + theta w)[w, gamma(s)]
+        d theta / rho^2``: with ``D^2 f = S + (D^2 f - S)``, ``S[w, gamma(s)] / rho^2 = sin a
+        (2 cos a - 1) S[x_hat, u_0] + (cos a - 1) cos a S[x_hat, x_hat] + sin^2 a S[u_0,
+        u_0]``, at most ``C_k a + 1.5 B_k a^2`` (``|2 cos a - 1| <= 1`` for ``a <= pi / 2``),
+        and the rest at most ``(|w| / rho) int_0^1 I_3(theta |w|) d theta <= J_3(s) / rho``,
+        ``J_3(s) = int_0^s I_3``; also at most ``(B_k a + J_3(s) / rho)`` and ``M_2 a``
+        (step 5's norms): the smallest of the three;
+      - ``Df_k w / rho^2``: at most ``(s |Df_k|_T + s a |Df_k x_hat| / 2) / rho^2`` with
+        ``|Df_k|_T`` the norm of ``Df_k`` on the tangent plane at ``x_k`` (``sin a <= a``,
+        ``1 - cos a <= a^2 / 2``), or ``s |Df_k| / rho^2``.
+
+      Their sum ``E_k(s)`` bounds ``|g''(s) - g''(0)|`` and is non-decreasing in ``s`` (each
+      term is: minima of non-decreasing functions).
+   d. *The miss.* ``phi(x*) - phi(x_k) <= int_0^{ell'} s (G_2,k + E_k(s)) ds`` with ``ell'
+      = min(ell, ell_k)``: ``G_2,k ell'^2 / 2`` plus an upper sum of the increasing ``s
+      E_k(s)`` (and of ``M_3``, ``I_3`` inside it) on :data:`_ARC_PARTS` equal parts, each
+      part's integrand taken at its right end, so a bound, not an approximation. The
+      smaller of this and step 6 is each sample's miss.
+
+   Measured on ``world, rho 0.5`` (250 boundary samples, 30 s; ``python -m rgocp.bench
+   hard``): boundary case 24.4 -> 20.8 mm (remainder 13.7 -> 10.3, the exact term 10.8 ->
+   10.7 from the cells' own arcs). What is left of the remainder there: the cell's ``K_2``
+   (4.4 mm), ``3 |X| |P|`` (2.1), the tangent's turn (1.0), the chord term (0.9), the
+   gradient term (0.6), ``|P|^3`` (0.8).
+8. **The sample's quadratic model along the whole arc** (:func:`model_curvature`,
+   :func:`model_remainder`; used where smaller than step 7, per sample and time). The turn,
+   gradient and chord terms of step 7 are norms of parts of one computed vector. Let
+   ``f_2(y) = f_k + Df_k (y - x_k) + S[y - x_k, y - x_k] / 2`` be the sample's exact
+   quadratic model and ``g_2(s) = f_2(gamma(s))`` along the circle of step 3 (``gamma' =
+   u_s``, ``gamma'' = -gamma / rho^2``):
+
+   a. ``g_2''(s) = -Df_k gamma(s) / rho^2 + S[u_s, u_s] - S[w, gamma(s)] / rho^2``, and
+      with ``gamma = rho (cos a x_hat + sin a u_0)``, ``u_s = cos a u_0 - sin a x_hat``,
+      ``w = rho ((cos a - 1) x_hat + sin a u_0)``, ``a = s / rho``:
+      ``g_2'' = -(cos a Df_k x_hat + sin a Df_k u_0) / rho + cos 2a S[u_0, u_0] + sin a (1 -
+      4 cos a) S[u_0, x_hat] + (sin^2 a + cos a - cos^2 a) S[x_hat, x_hat]``, at ``a = 0``
+      step 4's ``Q(u_0)``. With ``u_0 = cos(theta) e_1 + sin(theta) e_2`` it is a
+      trigonometric polynomial of degree 2 in ``theta`` whose five vector coefficients are
+      computed from ``S[e_i, e_j]`` and ``Df_k e_i`` (exact, at the sample).
+   b. ``g'' - g_2'' = (D^2 f(gamma) - S)[u_s, u_s] - (Df(gamma) - Df_k - S[w, .]) gamma /
+      rho^2``; by step 7b the first is at most ``I_3(s)``, the second ``int_0^1 (D^2 f(x_k +
+      theta w) - S)[w, gamma] d theta / rho^2``, at most ``J_3(s) / rho`` and ``(M_2 + B_k)
+      a``. So ``|g''(s)| <= |g_2''(s; u_0)| + I_3(s) + min(J_3(s) / rho, (M_2 + B_k) a)``,
+      and by step 3 the miss is at most ``max over u_0 of int_0^{ell'} s |g_2''(s; u_0)| ds``
+      plus ``int_0^{ell'} s (I_3 + min(J_3 / rho, (M_2 + B_k) s / rho)) ds`` (an upper sum,
+      as in 7d).
+   c. *Along the arc.* ``|d g_2'' / ds| <= L_s = ((a |Df_k x_hat| + |Df_k|_T) / rho + 9 a B_k
+      + (3 + 8 a^2) C_k) / rho`` on ``[0, ell']`` (``a = ell' / rho``; term by term of 8a's
+      derivative: ``|2 sin 2a| <= 4 a``, ``|cos a - 4 cos 2a| <= 3 + 8 a^2``, ``|2 sin 2a -
+      sin a| <= 5 a``), so on each of :data:`_MODEL_PARTS` equal parts ``|g_2''(s)|`` is at
+      most the mean of its values at the part's ends plus ``L_s`` times half the part, and
+      ``int s ds`` over the part is exact: a weighted sum of ``|g_2''|`` at the ends.
+   d. *Over the tangent circle.* That sum ``F(theta)`` is evaluated on
+      :data:`_MODEL_PHASES` phases; ``|d g_2'' / d theta| <= L_theta = |(D, E)| + 2 |(B,
+      C)|`` and ``|d^2 g_2'' / d theta^2| <= |(D, E)| + 4 |(B, C)|`` (``(D, E)``, ``(B, C)``
+      the coefficients of the first and second harmonics, ``|(D, E)| = sqrt(|D|^2 +
+      |E|^2)``). Every phase is within ``pi / m`` of the grid, so ``max F`` is at most the
+      grid's maximum plus ``pi / m`` times the weighted ``L_theta``; or, where no ``g_2''``
+      of the sum vanishes on the circle (its grid minimum less ``pi / m L_theta`` is
+      positive, so ``F`` is smooth), plus ``(pi / m)^2 / 2`` times the weighted ``|d^2 g_2''
+      / d theta^2|``, which bounds ``-F''`` (for ``V != 0``, ``-|V|'' = -(V.V'' + |V'|^2) /
+      |V| + (V.V')^2 / |V|^3 <= |V''|`` by Cauchy-Schwarz): at the maximiser ``F' = 0``, the
+      nearest phase is within ``pi / m`` and ``F`` there is at least ``max F - (pi / m)^2 /
+      2 sup(-F'')``. The smaller is used. The integration allowance: six times step 4's (in
+      8a the coefficients of the three ``S`` terms sum to at most 3 in size on ``a <= pi /
+      2``, those of the two ``Df_k`` terms to at most ``sqrt 2``).
+
+   Measured on ``world, rho 0.5`` (same command): boundary case 20.8 -> 18.6 mm (the model
+   integral 10.95 mm, 10.78 by a dense quadrature, against 13.1 for step 7's exact term and
+   its turn, gradient and chord terms; the remainder 7.7). With 8 parts and 32 phases the
+   grid's slack is about 1 % there (18.3 mm at 32 parts and 256 phases, four times the
+   cost). Steps 7 and 8 together cost about 0.3 s of CPU at 250 samples and 31 times (the
+   variations' integration about 0.2 s).
 
 The motion's integration error (DOP853, ``rtol`` :data:`RTOL`) is an allowance: every
 computed ``|P|``, ``|X|`` and ``|f|`` is trusted to :data:`ALLOWANCE` absolute (the test
@@ -140,6 +237,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from ..dynamics import RigidBody
 from ..errors import InvalidInputError
@@ -150,8 +248,11 @@ __all__ = [
     "ALLOWANCE",
     "RTOL",
     "TANGENT_DIRECTIONS",
+    "ArcTerms",
     "BoundaryCurvature",
+    "arc_deviation",
     "boundary_curvature_miss",
+    "cell_arcs",
     "third_variation_bound",
 ]
 
@@ -173,6 +274,16 @@ _SETTLED = 1e-6
 #: Iterations of step 2b at most per interval (the check decides, not the count).
 _MAX_ITERATIONS = 60
 
+#: Parts of ``[0, ell_k]`` of the upper sums of step 7.
+_ARC_PARTS = 64
+
+#: Parts of ``[0, ell_k]`` and phases of the tangent circle of step 8's model integral.
+_MODEL_PARTS = 8
+_MODEL_PHASES = 32
+
+#: Relative margin on the computed cell arcs and tangent norms of step 7 for their rounding.
+_ARC_ROUNDING = 1e-9
+
 #: Parts of every grid interval on which step 2b runs (the sample's values bounded from both
 #: ends of the interval are smaller on each part than on the whole).
 _SUBSTEPS = 4
@@ -185,16 +296,59 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+def _frame_forms(P: np.ndarray, X: np.ndarray, f: np.ndarray, unit: np.ndarray) -> dict:
+    """``S = D^2 f_k`` and ``Df_k`` on a tangent frame ``(e_1, e_2, x_hat)`` at each sample
+    (step 8's ``forms``), (K, T, 3) each."""
+    helper = np.where(np.abs(unit[:, :1]) < 0.9, np.eye(3)[0], np.eye(3)[1])
+    e1 = np.cross(unit, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(unit, e1)
+    frame = np.stack([e1, e2, unit], axis=-1)[:, None, None]  # (K, 1, 1, 3, 3): columns
+    Pe = (P @ frame[:, :, 0]).swapaxes(-1, -2)  # (K, T, 3 directions, 3)
+    Xe = frame.swapaxes(-1, -2) @ X @ frame  # (K, T, i, 3, 3)
+    df = _cross(Pe, f[:, :, None])  # Df e_j, (K, T, 3, 3)
+    names = {0: "1", 1: "2", 2: "x"}
+    forms = {"d" + names[j]: df[:, :, j] for j in range(3)}
+    for i, j in ((0, 0), (1, 1), (0, 1), (0, 2), (1, 2), (2, 2)):
+        forms[names[i] + names[j]] = 0.5 * (
+            _cross(Xe[..., i, j] + Xe[..., j, i], f)
+            + _cross(Pe[:, :, j], df[:, :, i])
+            + _cross(Pe[:, :, i], df[:, :, j])
+        )
+    return forms
+
+
+class ArcTerms(NamedTuple):
+    """The per-sample quantities of step 7, (K, T) arrays unless said."""
+
+    size: float  # |r|, m
+    rho: float
+    k_2: np.ndarray  # the cell's K_2
+    x_k: np.ndarray  # |X_k| (bilinear, with the allowance)
+    p_k: np.ndarray  # |P_k|
+    k_1: np.ndarray  # (T,) K_1 on the ball
+    l_p: np.ndarray  # (T,) L_P on the boundary cells
+    hessian: np.ndarray  # (T,) M_2 on the boundary cells
+    bilinear: np.ndarray  # B_k
+    mixed: np.ndarray  # C_k
+    df_tangent: np.ndarray  # |Df_k| on the tangent plane
+    df_radial: np.ndarray  # |Df_k x_hat|
+    df_norm: np.ndarray  # |Df_k|
+
+
 class BoundaryCurvature(NamedTuple):
     """The boundary miss of step 6 and its parts, per time (m), and the per-sample constants."""
 
-    miss: np.ndarray  # (T,) max_k (G_2,k ell^2 / 2 + G_3,k ell^3 / 3)
-    second_order: np.ndarray  # (T,) max_k G_2,k ell^2 / 2
-    remainder: np.ndarray  # (T,) max_k G_3,k ell^3 / 3
+    miss: np.ndarray  # (T,) step 7's, at most step 6's max_k (G_2,k ell^2 / 2 + G_3,k ell^3 / 3)
+    second_order: np.ndarray  # (T,) max_k G_2,k ell_k^2 / 2
+    remainder: np.ndarray  # (T,) the largest excess of a sample's miss over that term
     curvature: np.ndarray  # (Kb, T) G_2,k, m/rad^2
     third: np.ndarray  # (Kb, T) G_3,k, m/rad^3
     arc: float  # ell, rad
     cell_third_variation: np.ndarray  # (Kb, T) the K_2 of step 5 on each sample's cell, rad^3
+    cell_arcs: np.ndarray | None = None  # (Kb,) ell_k of step 7, rad (None: step 7 not run)
+    arc_terms: ArcTerms | None = None  # step 7's per-sample quantities (arc_deviation)
+    model_integral: np.ndarray | None = None  # (Kb, T) step 8's model_curvature at ell_k, m
 
 
 def third_variation_bound(
@@ -498,6 +652,179 @@ def tangent_curvature(
     return g2, radial_tangent, df_norm
 
 
+def cell_arcs(units: np.ndarray, radius: float) -> np.ndarray:
+    """Each point's own cell arc on the sphere of radius ``radius`` (step 7), shape (K,).
+
+    ``units`` (K, 3) are unit directions; the arc of point ``k`` bounds the geodesic distance
+    (on that sphere) from ``x_k`` to every point of the sphere whose nearest point of the set
+    is ``x_k``: ``radius`` times the largest angle between ``x_k`` and the outward normal of a
+    facet of the points' convex hull that has ``x_k`` as a vertex. Where the hull is
+    degenerate, fewer than 4 points are given or the origin is not strictly inside the hull,
+    every arc is ``inf`` (no claim: the caller's covering arc stands).
+    """
+    inf = np.full(len(units), np.inf)
+    if len(units) < 4:
+        return inf
+    try:
+        hull = ConvexHull(units)
+    except QhullError:
+        return inf
+    if float(np.max(hull.equations[:, 3])) >= -1e-12:  # the origin not strictly inside
+        return inf
+    normals = hull.equations[:, :3]
+    corners = units[hull.simplices]  # (F, 3 vertices, 3)
+    sines = np.linalg.norm(np.cross(normals[:, None], corners), axis=-1)
+    angles = np.arctan2(sines, np.einsum("fi,fji->fj", normals, corners))  # (F, 3)
+    cell = np.zeros(len(units))
+    for j in range(3):
+        np.maximum.at(cell, hull.simplices[:, j], angles[:, j])
+    # Rounding of the hull and of the angles: far below this relative margin.
+    return radius * cell * (1.0 + _ARC_ROUNDING)
+
+
+def _tangent_and_radial_norms(
+    P: np.ndarray, f: np.ndarray, unit: np.ndarray, size: float, eps: float, p_norm: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``|Df_k|`` on the tangent plane at ``x_k`` and ``|Df_k x_hat|`` (step 7), (K, T) each,
+    with the integration allowance of ``df_norm`` in :func:`tangent_curvature`."""
+    helper = np.where(np.abs(unit[:, :1]) < 0.9, np.eye(3)[0], np.eye(3)[1])
+    e1 = np.cross(unit, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(unit, e1)
+    d1, d2, dr = (_cross((P @ e[:, None, :, None])[..., 0], f) for e in (e1, e2, unit))
+    g11, g22, g12 = (d1 * d1).sum(-1), (d2 * d2).sum(-1), (d1 * d2).sum(-1)
+    largest = 0.5 * (g11 + g22) + np.sqrt(0.25 * (g11 - g22) ** 2 + g12**2)
+    slack = size * eps * (1 + p_norm)
+    return np.sqrt(largest) * (1.0 + _ARC_ROUNDING) + slack, np.linalg.norm(dr, axis=-1) + slack
+
+
+def _arc_parts(c: ArcTerms, arcs: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Step 7b on the right ends ``tau`` (K, 1, n) of :data:`_ARC_PARTS` equal parts of
+    ``[0, arcs_k]``: ``tau``, the part's length (K, 1, 1), upper bounds of ``I_3`` and ``J_3``
+    at ``tau`` (K, T, n), and ``a = tau / rho``."""
+    n = _ARC_PARTS
+    step = (arcs / n)[:, None, None]  # (K, 1, 1)
+    tau = step * np.arange(1, n + 1)  # right ends, (K, 1, n)
+    k_2, x_k, p_k = c.k_2[..., None], c.x_k[..., None], c.p_k[..., None]
+    x = np.minimum(c.k_1[:, None], x_k + tau * k_2)
+    p = np.minimum(c.l_p[:, None], p_k + tau * x)
+    m_3 = c.size * (k_2 + 3 * x * p + p**3)  # |D^3 f| at distance tau, increasing
+    b, h = c.bilinear[..., None], c.hessian[:, None]
+    i_3 = np.minimum(np.cumsum(m_3, axis=-1) * step, h + b)  # |D^2 f - S| within tau
+    j_3 = np.cumsum(i_3, axis=-1) * step
+    return tau, step, i_3, j_3, tau / c.rho
+
+
+def arc_deviation(
+    c: ArcTerms, arcs: np.ndarray, parts: tuple[np.ndarray, ...] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Step 7's ``E_k`` on ``[0, arcs_k]``: the right ends ``s_i`` of :data:`_ARC_PARTS`
+    equal parts, (K, 1, n), and ``E_k(s_i)``, (K, T, n), which bounds ``|g''(s) - g''(0)|``
+    for every ``s`` in ``(s_{i-1}, s_i]`` (``arcs_k`` at most the cell's arc; ``parts``:
+    :func:`_arc_parts` of the same, if computed already)."""
+    tau, _, i_3, j_3, a = _arc_parts(c, arcs) if parts is None else parts
+    b, h = c.bilinear[..., None], c.hessian[:, None]
+    turn = 2 * b * a**2 + 2 * c.mixed[..., None] * a  # the tangent's turn in S
+    gradient = np.minimum(
+        h * a,
+        np.minimum(b * a, c.mixed[..., None] * a + 1.5 * b * a**2) + j_3 / c.rho,
+    )  # (Df - Df_k) gamma / rho^2
+    chord = (
+        np.minimum(
+            c.df_norm[..., None] * tau,
+            c.df_tangent[..., None] * tau + c.df_radial[..., None] * tau * a / 2,
+        )
+        / c.rho**2
+    )  # Df_k (gamma - x_k) / rho^2
+    return tau, i_3 + turn + gradient + chord
+
+
+def _arc_remainder(
+    c: ArcTerms, arcs: np.ndarray, parts: tuple[np.ndarray, ...] | None = None
+) -> np.ndarray:
+    """``int_0^{arcs_k} s E_k(s) ds`` of step 7 by an upper sum (``s E_k(s)`` increases), (K, T)."""
+    tau, e = arc_deviation(c, arcs, parts)
+    return (tau * e).sum(-1) * (arcs / _ARC_PARTS)[:, None]
+
+
+def model_remainder(
+    c: ArcTerms, arcs: np.ndarray, parts: tuple[np.ndarray, ...] | None = None
+) -> np.ndarray:
+    """Step 8's ``int_0^{arcs_k} s (I_3(s) + min(J_3(s) / rho, (M_2 + B_k) s / rho)) ds`` by an
+    upper sum, (K, T)."""
+    tau, step, i_3, j_3, a = _arc_parts(c, arcs) if parts is None else parts
+    rest = np.minimum(j_3 / c.rho, (c.hessian[:, None] + c.bilinear[..., None]) * a)
+    return (tau * (i_3 + rest)).sum(-1) * step[..., 0]
+
+
+def model_curvature(
+    forms: dict[str, np.ndarray], c: ArcTerms, arcs: np.ndarray, slack: np.ndarray
+) -> np.ndarray:
+    """Step 8's ``max over unit tangents u_0 of int_0^{arcs_k} s |g_2''(s; u_0)| ds``, (K, T).
+
+    ``forms`` holds the computed ``S[e_i, e_j]`` (keys ``"11"``, ``"22"``, ``"12"``, ``"1x"``,
+    ``"2x"``, ``"xx"``) and ``Df_k e_i`` (``"d1"``, ``"d2"``, ``"dx"``) in the tangent frame
+    ``(e_1, e_2, x_hat)`` of each sample, (K, T, 3) each; ``slack`` (K, T) bounds the
+    integration error of ``g_2''`` (six times that of ``Q``, step 8d).
+    """
+    q, m = _MODEL_PARTS, _MODEL_PHASES
+    phase = 2 * np.pi * np.arange(m) / m
+    basis = np.stack(
+        [np.ones(m), np.cos(phase), np.sin(phase), np.cos(2 * phase), np.sin(2 * phase)]
+    )
+    products = (basis[:, None] * basis[None]).reshape(25, m)  # phi_i phi_j on the phases
+    rho = c.rho
+    step = arcs / q  # (K,)
+    s_uu0 = 0.5 * (forms["11"] + forms["22"])
+    s_uu2, s_12 = 0.5 * (forms["11"] - forms["22"]), forms["12"]
+    a_max = (arcs / rho)[:, None]
+    # |d g_2'' / ds| on the whole arc (step 8c), m per input^3.
+    lip_s = (
+        (a_max * c.df_radial + c.df_tangent) / rho
+        + 9 * a_max * c.bilinear
+        + (3 + 8 * a_max**2) * c.mixed
+    ) / rho
+    # Weights of |g_2''(s_j)| in the trapezoid-like bound of step 8d: the part (s_{j-1},
+    # s_j] has int s ds = c_j = (s_j^2 - s_{j-1}^2) / 2, shared by its two ends.
+    ends = np.arange(q + 1)
+    parts = 0.5 * np.diff(ends**2.0)  # c_j / step^2, j = 1..q
+    weights = 0.5 * (np.append(parts, 0.0) + np.insert(parts, 0, 0.0))  # (q + 1,)
+    integral = np.zeros((*forms["11"].shape[:2], m))
+    first = np.zeros(forms["11"].shape[:2])  # sum_j w_j L_theta,j
+    second = np.zeros(forms["11"].shape[:2])  # sum_j w_j |d^2 g_2'' / d theta^2|_j
+    for j in ends:
+        s = (j * step)[:, None, None]  # (K, 1, 1)
+        a = s / rho
+        ca, sa, c2a = np.cos(a), np.sin(a), np.cos(2 * a)
+        radial = sa - 2 * np.sin(2 * a)  # sin a (1 - 4 cos a)
+        harmonics = np.stack(
+            [
+                -ca * forms["dx"] / rho + (sa**2 + ca - ca**2) * forms["xx"] + c2a * s_uu0,
+                radial * forms["1x"] - sa * forms["d1"] / rho,
+                radial * forms["2x"] - sa * forms["d2"] / rho,
+                c2a * s_uu2,
+                c2a * s_12,
+            ],
+            axis=-2,
+        )  # g_2''(s_j; theta) = sum_i harmonics_i phi_i(theta), (K, T, 5, 3)
+        gram = (harmonics[..., :, None, :] * harmonics[..., None, :, :]).sum(-1)
+        gram = gram.reshape((*gram.shape[:2], 25))
+        norm = np.sqrt(np.maximum(gram @ products, 0.0))  # |g_2''| on the phases, (K, T, m)
+        w = (weights[j] * step**2)[:, None]  # (K, 1), m... rad^2
+        integral += w[..., None] * norm
+        sq = (harmonics**2).sum(-1)  # (K, T, 5)
+        one, two = np.sqrt(sq[..., 1] + sq[..., 2]), np.sqrt(sq[..., 3] + sq[..., 4])
+        lip_theta, curve_theta = one + 2 * two, one + 4 * two  # |d/dtheta|, |d^2/dtheta^2|
+        floor = norm.min(axis=-1) - np.pi / m * lip_theta  # |g_2''| >= floor on the circle
+        second += w * np.where(floor > 0, curve_theta, np.inf)  # -|V|'' <= |V''| where V != 0
+        first += w * lip_theta
+    span = (arcs**2 / 2.0)[:, None]  # int_0^ell s ds
+    # Between phases: first order (Lipschitz), or second order around the maximiser, where
+    # the derivative of the (smooth) bound vanishes.
+    phases = np.minimum(np.pi / m * first, (np.pi / m) ** 2 / 2 * second)
+    return integral.max(axis=-1) + phases + (lip_s * step[:, None] / 2 + slack) * span
+
+
 def boundary_curvature_miss(
     body: RigidBody,
     orientation_center: np.ndarray,
@@ -576,11 +903,39 @@ def boundary_curvature_miss(
     m3 = size * (k_2 + 3 * x_cell * p_cell + p_cell**3)
     m2 = np.minimum(hessian[None], bilinear + ell * m3)
     g3 = m3 + (2 * radial_tangent + 2 * bilinear * ell / rho + m2) / rho + df_norm / rho**2
+    # Step 7: each sample's own cell arc and the arc-dependent constants, where smaller
+    # (the expansions of step 7 need the arc's angle below pi / 2).
+    arcs = np.minimum(cell_arcs(tangents / rho, rho), ell) if ell < np.pi / 2 * rho else None
+    df_tangent, df_radial = _tangent_and_radial_norms(P, f, tangents / rho, size, eps, p_norm)
+    terms = ArcTerms(
+        size, rho, k_2, x_bil, p_norm, second_variation, jacobian, hessian, bilinear,
+        radial_tangent, np.minimum(df_norm, df_tangent), df_radial, df_norm,
+    )  # fmt: skip
+    total = g2 * ell**2 / 2.0 + g3 * ell**3 / 3.0
     exact = g2 * ell**2 / 2.0
-    rest = g3 * ell**3 / 3.0
-    total = exact + rest
+    model = None
+    if arcs is not None:
+        exact = g2 * arcs[:, None] ** 2 / 2.0
+        parts = _arc_parts(terms, arcs)
+        total = np.fmin(total, exact + _arc_remainder(terms, arcs, parts))  # NaN: no claim
+        # Step 8: the quadratic model along the arc, where smaller.
+        slack = size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2 + (1.0 + p_norm) / rho)
+        model = model_curvature(_frame_forms(P, X, f, tangents / rho), terms, arcs, 6 * slack)
+        model_total = model + model_remainder(terms, arcs, parts)
+        exact = np.where(model_total < total, model, exact)
+        total = np.fmin(total, model_total)
+    rest = total - exact
     worst = np.argmax(total, axis=0)
     pick = np.arange(len(times))
     return BoundaryCurvature(
-        total[worst, pick], exact.max(axis=0), rest.max(axis=0), g2, g3, float(ell), k_2
+        total[worst, pick],
+        exact.max(axis=0),
+        rest.max(axis=0),
+        g2,
+        g3,
+        float(ell),
+        k_2,
+        arcs,
+        terms,
+        model,
     )

@@ -13,7 +13,8 @@ from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.covers import sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
-from rgocp.reach.axisymmetric import closed_form_pad, closed_form_rotations, symmetry
+from rgocp.reach.axisymmetric import closed_form_rotations, symmetry
+from rgocp.reach.axisymmetric_taylor import axisymmetric_pad
 from rgocp.reach.lifted import lifted_tube
 
 INERTIA = np.array([30.0, 30.0, 50.0])
@@ -93,7 +94,7 @@ def test_remainder_bounds_the_measured_one_and_shrinks_like_the_square():
     u, theta = sphere_cover(m)
     chord = 2 * rho * np.sin(theta / 2)
     times = np.array([0.0, 30.0])
-    out = closed_form_pad(
+    out = axisymmetric_pad(
         body,
         np.eye(3),
         rho * u,

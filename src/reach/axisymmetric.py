@@ -125,10 +125,10 @@ cases dominate. Where the pad reaches the grasp radius the caller refuses with t
 Measured on the world-rate case of :func:`~rgocp.reach.lifted.lifted_tube`: the certified
 curvature constant is about 17 times the measured second-order remainder
 (tests/test_axisymmetric.py), most of it the product-rule split of the precession and the spin
-(they partly cancel in the true motion). With the rate exact and in the world frame
-:func:`closed_form_pad` therefore takes :mod:`~rgocp.reach.axisymmetric_taylor`'s pad: the
-exact Taylor polynomial of order 4 at each sample plus a fifth-order remainder (11.7 against
-49.9 mm on the hard case of :mod:`~rgocp.bench.hard_tumbles`).
+(they partly cancel in the true motion). With the rate exact and in the world frame the tubes
+therefore take :mod:`~rgocp.reach.axisymmetric_taylor`'s pad: the exact Taylor polynomial of
+order 4 at each sample plus a fifth-order remainder (11.7 against 49.9 mm on the hard case of
+:mod:`~rgocp.bench.hard_tumbles`).
 """
 
 from __future__ import annotations
@@ -329,15 +329,15 @@ def closed_form_pad(
     chords: tuple[float, float],
     covering: tuple[float, float],
     boundary: tuple[np.ndarray, np.ndarray],
-    taylor: bool = True,
 ) -> ClosedFormPad:
     """Certified second- and first-order pads of the lifted set of an axisymmetric body.
 
     Derivation in the module docstring (steps 1 to 7). With the rate exact and in the world
-    frame (``omega_radius = 0``) and ``taylor`` (the default) the pad is
-    :func:`~rgocp.reach.axisymmetric_taylor.taylor_pad`'s instead: exact derivatives at the
-    samples, a remainder of fifth order (J = (30, 30, 50), world rate 0.25 rad/s, 300 boundary
-    samples, 30 s: 11.7 against this docstring's 49.9 mm, the measured miss 4.45 mm).
+    frame (``omega_radius = 0``) the tubes take
+    :func:`~rgocp.reach.axisymmetric_taylor.taylor_pad` instead
+    (:func:`~rgocp.reach.axisymmetric_taylor.axisymmetric_pad` chooses): exact derivatives at
+    the samples, a remainder of fifth order (J = (30, 30, 50), world rate 0.25 rad/s, 300
+    boundary samples, 30 s: 11.7 against this docstring's 49.9 mm, the measured miss 4.45 mm).
 
     Parameters
     ----------
@@ -360,34 +360,11 @@ def closed_form_pad(
     boundary : (ndarray of bool, ndarray of bool)
         Which orientation samples (Kx,) and rate cover points (Kd,) lie on their spheres.
 
-    taylor : bool, optional
-        Whether to take :func:`~rgocp.reach.axisymmetric_taylor.taylor_pad` where it applies
-        (also needs ``|xi| < 1`` rad at every sample).
-
     Returns
     -------
     ClosedFormPad
         Samples orientation-major (``k * Kd + j``).
     """
-    if (
-        taylor
-        and body.omega_frame == "world"
-        and radii[1] == 0
-        and float(np.max(np.linalg.norm(tangents, axis=1))) < 1.0
-    ):
-        from .axisymmetric_taylor import taylor_pad  # it builds on this module
-
-        return taylor_pad(
-            body,
-            orientation_center,
-            tangents,
-            times,
-            grasp_point,
-            radius=radii[0],
-            chord=chords[0],
-            covering=covering[0],
-            boundary=boundary[0],
-        )
     Kx, Kd = len(tangents), len(offsets)
     Ro = orientation_center
     R0 = np.repeat(Ro @ so3._exp(tangents), Kd, 0)

@@ -113,10 +113,16 @@ import numpy as np
 from ..dynamics import RigidBody
 from ..geometry import so3
 from . import jets
-from .axisymmetric import ClosedFormPad, _motion, symmetry
+from .axisymmetric import ClosedFormPad, _motion, closed_form_pad, symmetry
 from .matrix_norms import largest_of_components
 
-__all__ = ["TAYLOR_ORDER", "remainder_bound", "taylor_coefficients", "taylor_pad"]
+__all__ = [
+    "TAYLOR_ORDER",
+    "axisymmetric_pad",
+    "remainder_bound",
+    "taylor_coefficients",
+    "taylor_pad",
+]
 
 #: The order ``K`` of the exact Taylor polynomial (step 2): the remainder of order 5 costs
 #: about 0.3 mm at 30 s on the hard case (J = (30, 30, 50), 0.25 rad/s, 300 samples).
@@ -319,6 +325,53 @@ def _factors(
     base = [one, A * t, B * t**2]
     factors = [jets.univariate_product(s, g) for s in (one, sin, one_minus_cos) for g in base]
     return np.ascontiguousarray(np.stack(factors, axis=2).transpose(1, 0, 2, 3))
+
+
+def axisymmetric_pad(
+    body: RigidBody,
+    orientation_center: np.ndarray,
+    tangents: np.ndarray,
+    offsets: np.ndarray,
+    times: np.ndarray,
+    grasp_point: np.ndarray,
+    *,
+    radii: tuple[float, float],
+    chords: tuple[float, float],
+    covering: tuple[float, float],
+    boundary: tuple[np.ndarray, np.ndarray],
+) -> ClosedFormPad:
+    """The pad of an axisymmetric body's lifted set: :func:`taylor_pad` where it applies (the
+    rate exact and in the world frame, ``|xi| < 1`` rad at every sample: step 1's expansion
+    point), else :func:`~rgocp.reach.axisymmetric.closed_form_pad`. Arguments as the latter's.
+    """
+    if (
+        body.omega_frame == "world"
+        and radii[1] == 0
+        and float(np.max(np.linalg.norm(tangents, axis=1))) < 1.0
+    ):
+        return taylor_pad(
+            body,
+            orientation_center,
+            tangents,
+            times,
+            grasp_point,
+            radius=radii[0],
+            chord=chords[0],
+            covering=covering[0],
+            boundary=boundary[0],
+        )
+    return closed_form_pad(
+        body,
+        orientation_center,
+        tangents,
+        offsets,
+        times,
+        grasp_point,
+        radii=radii,
+        chords=chords,
+        covering=covering,
+        boundary=boundary,
+    )
 
 
 def taylor_pad(

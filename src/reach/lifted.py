@@ -142,7 +142,8 @@ from .attitude_bounds import (
     separation_gain,
     variation_bounds,
 )
-from .axisymmetric import ClosedFormPad, closed_form_pad, symmetry
+from .axisymmetric import ClosedFormPad, symmetry
+from .axisymmetric_taylor import axisymmetric_pad
 from .boundary_curvature import boundary_curvature_miss, third_variation_bound
 from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
@@ -1507,7 +1508,7 @@ def _product_ball_tube(
 ) -> LiftedTube:
     """The lifted tube of a product-ball pad that follows each sample's motion.
 
-    ``kind`` ``"closed_form"`` (:func:`closed_form_pad`, axisymmetric bodies): the samples are
+    ``kind`` ``"closed_form"`` (:func:`axisymmetric_pad`, axisymmetric bodies): the samples are
     the closed-form motions of every (orientation, rate) pair of the product cover (the closed
     form's rounding is within the integration allowance). ``kind`` ``"local"``
     (:func:`~rgocp.reach.local_bounds.local_pad`): the samples are propagated by
@@ -1522,7 +1523,7 @@ def _product_ball_tube(
     }
     args = (body, orientation.center, tangents, omega_offsets, times, r)
     if kind == "closed_form":
-        out = closed_form_pad(*args, **common)
+        out = axisymmetric_pad(*args, **common)
     else:
         n_rates = len(omega_offsets)
         R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))

@@ -211,7 +211,7 @@ def _solve(args: argparse.Namespace) -> int:
     _summary(scenario, tube, result, document, path)
     verified = True
     if result.success and args.command == "demo":
-        from .verify import verify_document
+        from .verify_document import verify_document
 
         quick = verify_document(document, samples=1000, controls=200, lp_samples=30)
         failed = [c.name for c in quick.checks if not c.ok]
@@ -280,7 +280,7 @@ def _with_history(problem, result):
 
 def _verify(args: argparse.Namespace) -> int:
     from .results import read_result
-    from .verify import verify_document
+    from .verify_document import verify_document
 
     report = verify_document(read_result(args.result), samples=args.samples, controls=args.controls)
     print(report.format())

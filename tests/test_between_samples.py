@@ -449,7 +449,7 @@ def test_verify_checks_obstacles_at_the_sets_worst_case(tmp_path):
     import json
 
     from rgocp.cli import main
-    from rgocp.verify import verify_document
+    from rgocp.verify_document import verify_document
 
     scenario = tmp_path / "hcw.toml"
     scenario.write_text(

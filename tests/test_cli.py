@@ -151,7 +151,7 @@ def test_verify_checks_the_documents_own_fields(demo, edit):
     """The loaded result recomputes its trajectory, cost and certificate from the controls, so
     verify compares the document's stored fields with them: an edited trajectory or cost fails
     its field check, and a radius a hair too small fails the certified claim."""
-    from rgocp.verify import verify_document
+    from rgocp.verify_document import verify_document
 
     document = demo[3]
     edited = dict(document)

@@ -180,7 +180,7 @@ def test_verify_checks_the_certificate_the_backend_and_the_notes(hcw):
     import copy
 
     from rgocp.results import result_document
-    from rgocp.verify import verify_document
+    from rgocp.verify_document import verify_document
 
     scenario, tube, _, _, problem, result = hcw
     document = result_document(scenario, tube, problem, result, 0.0)

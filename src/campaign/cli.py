@@ -132,7 +132,7 @@ def _earliest(args: argparse.Namespace) -> int:
     print(f"one step     T_f = {found.T_f - found.dt:g} s: {found.reason_below}")
     verified = True
     if not args.no_verify:
-        from ..verify import verify_document
+        from ..verify_document import verify_document
 
         quick = verify_document(document, samples=1000, controls=200, lp_samples=30)
         verified = quick.verified

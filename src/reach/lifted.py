@@ -441,6 +441,7 @@ def lifted_tube(
     _nominal_times: object = None,
     _cap_bounds: CapBounds | None = None,
     _curved_miss: np.ndarray | None = None,
+    _checked: bool = False,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
 
@@ -608,59 +609,66 @@ def lifted_tube(
         :mod:`~rgocp.reach.boundary_curvature`): that case for this body, ball, boundary
         samples and times, with constants of a coarser cover (larger, so still bounds), used
         instead of computing it; the interior is then covered at full density.
+    _checked : bool, optional
+        Internal (the auto route's Gronwall tube, tried first): the inputs are the caller's,
+        checked and converted there (times, grasp point, centres (T, 3), options; no inertia
+        tolerance), and are not checked again (the online cycle's tubes take this route).
 
     Returns
     -------
     LiftedTube
     """
-    times, r, translation, center_radius, samples = check_target_inputs(
-        body, orientation, times, grasp_point, center, center_radius, samples
-    )
-    if _nominal_times is not None:
-        extra = as_finite_array(_nominal_times, "_nominal_times", (None,))
-        if np.any(extra <= 0) or np.any(extra >= times[-1]):
+    if _checked:  # the auto route's own Gronwall tube: the values its caller checked
+        r, translation = grasp_point, center
+    else:
+        times, r, translation, center_radius, samples = check_target_inputs(
+            body, orientation, times, grasp_point, center, center_radius, samples
+        )
+        if _nominal_times is not None:
+            extra = as_finite_array(_nominal_times, "_nominal_times", (None,))
+            if np.any(extra <= 0) or np.any(extra >= times[-1]):
+                raise InvalidInputError(
+                    f"Expected `_nominal_times` within (0, {times[-1]:g}) s, got {extra.tolist()}."
+                )
+        tolerance = np.broadcast_to(as_finite_array(inertia_tolerance, "inertia_tolerance"), (3,))
+        if np.any(tolerance < 0) or np.any(tolerance >= 1):
             raise InvalidInputError(
-                f"Expected `_nominal_times` within (0, {times[-1]:g}) s, got {extra.tolist()}."
+                f"Expected `inertia_tolerance` in [0, 1), got {np.asarray(inertia_tolerance)!r}."
             )
-    tolerance = np.broadcast_to(as_finite_array(inertia_tolerance, "inertia_tolerance"), (3,))
-    if np.any(tolerance < 0) or np.any(tolerance >= 1):
-        raise InvalidInputError(
-            f"Expected `inertia_tolerance` in [0, 1), got {np.asarray(inertia_tolerance)!r}."
-        )
-    if np.any(tolerance > 0):
-        return _uncertain_inertia_tube(
-            body,
-            orientation,
-            times,
-            r,
-            tolerance,
-            as_positive_int(inertia_grid, "inertia_grid"),
-            center=translation,
-            center_radius=center_radius,
-            samples=samples,
-            interior_shells=interior_shells,
-            omega_cover=omega_cover,
-            order=order,
-            sensitivities=sensitivities,
-            bound=bound,
-            rate_term=rate_term,
-            orientation_term=orientation_term,
-        )
-    if not np.any(r):
-        # Rotations do not move the origin: there is nothing to lift (the target set is the
-        # centre ball); name it rather than build a degenerate set.
-        raise InvalidInputError(
-            "Expected `grasp_point` to be non-zero, got the origin: the target's position "
-            "uncertainty is then its centre ball alone."
-        )
-    as_choice(order, "order", ("first", "second"))
-    if not isinstance(sensitivities, (bool, np.bool_)):
-        raise InvalidInputError(
-            f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
-        )
-    as_choice(rate_term, "rate_term", ("auto", "gronwall"))
-    as_choice(orientation_term, "orientation_term", ("auto", "curvature", "gronwall"))
-    as_choice(bound, "bound", ("auto", "gronwall", "closed_form", "local"))
+        if np.any(tolerance > 0):
+            return _uncertain_inertia_tube(
+                body,
+                orientation,
+                times,
+                r,
+                tolerance,
+                as_positive_int(inertia_grid, "inertia_grid"),
+                center=translation,
+                center_radius=center_radius,
+                samples=samples,
+                interior_shells=interior_shells,
+                omega_cover=omega_cover,
+                order=order,
+                sensitivities=sensitivities,
+                bound=bound,
+                rate_term=rate_term,
+                orientation_term=orientation_term,
+            )
+        if not np.any(r):
+            # Rotations do not move the origin: there is nothing to lift (the target set is the
+            # centre ball); name it rather than build a degenerate set.
+            raise InvalidInputError(
+                "Expected `grasp_point` to be non-zero, got the origin: the target's position "
+                "uncertainty is then its centre ball alone."
+            )
+        as_choice(order, "order", ("first", "second"))
+        if not isinstance(sensitivities, (bool, np.bool_)):
+            raise InvalidInputError(
+                f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
+            )
+        as_choice(rate_term, "rate_term", ("auto", "gronwall"))
+        as_choice(orientation_term, "orientation_term", ("auto", "curvature", "gronwall"))
+        as_choice(bound, "bound", ("auto", "gronwall", "closed_form", "local"))
     axisymmetric = symmetry(body) is not None
     if bound == "closed_form" and not axisymmetric:
         raise InvalidInputError(
@@ -726,6 +734,7 @@ def lifted_tube(
                 rate_term=rate_term,
                 orientation_term=orientation_term,
                 _nominal_times=_nominal_times,
+                _checked=True,
             )
         except InvalidInputError as exc:
             fallback = str(exc)

@@ -15,6 +15,7 @@ from rgocp.errors import InvalidInputError, SolverError
 from rgocp.geometry import GeodesicBall, so3
 from rgocp.geometry.covers import ball_cover
 from rgocp.online import Measurement, online_from_scenario
+from rgocp.online.loop import PRIOR_CYCLES
 from rgocp.reach.lifted import _tangent_cover, lifted_tube
 from rgocp.scenario import load
 
@@ -97,7 +98,8 @@ def test_nominal_times_leave_the_tube_unchanged():
 def test_the_next_priors_from_the_tube_hold_every_motion_and_a_smaller_ball_is_caught():
     """The loop's next prior balls (on time and late, from the measured tube's integration)
     are the balls integrated on their own (to 1e-12 rad) and hold every motion of the
-    measured set at their times (solve_ivp, 90 samples); half their radius misses some."""
+    measured set at their times (solve_ivp, 90 samples); half their radius misses some. So
+    does the ball at a time beyond the kept cycles (PRIOR_CYCLES), integrated when asked."""
     scenario = copy.deepcopy(load("paper"))
     scenario["online"].update(delay=0.5)  # late measurements 0.5 s before their cycle
     online = online_from_scenario(scenario)
@@ -108,8 +110,11 @@ def test_the_next_priors_from_the_tube_hold_every_motion_and_a_smaller_ball_is_c
         Measurement(t, R_m, w_m), online.prior_info, [online.momentum]
     )
     assert consistency.consistent and info.ahead is not None
-    later = [t + online.period - 0.5, t + online.period, t + 2 * online.period]
-    assert all(np.any(np.abs(info.ahead[0] - s) < 1e-9) for s in later)
+    kept = [t + online.period - 0.5, t + online.period, t + 2 * online.period]
+    assert all(np.any(np.abs(info.ahead[0] - s) < 1e-9) for s in kept)
+    beyond = t + (PRIOR_CYCLES + 2) * online.period
+    assert not np.any(np.abs(info.ahead[0] - beyond) < 1e-9)  # integrated by _prior_ball
+    later = [*kept, beyond]
     rng = np.random.default_rng(8)
     starts = ball_rotations(rng, R_m, online.model.eps_R, 90)
     rates = np.einsum("kji,j->ki", starts, w_m)

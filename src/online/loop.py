@@ -210,6 +210,14 @@ PIQP_SETTINGS = {"kkt_solver": "sparse_ldlt_cond", "preconditioner_iter": 3}
 #: 2.905; misses and bounds unchanged; over 200 runs the medians agree, 2.9536 and 2.9535).
 COMMIT_BOX = 0.01
 
+#: How many cycles ahead a measurement's tube also gives the nominal orientation, the next
+#: priors (:meth:`OnlineInterception._next_times`): the next accepted measurement is almost
+#: always one of these (three lost in a row at the bench's 10 % lost and 10 % late is about
+#: 1e-3), and any other time's ball is integrated when it is needed. Each output time costs
+#: the integration of every sample there: all later cycles (up to 28 times, 56 with a delay)
+#: made the paper's tube integration about 20 % slower than these few.
+PRIOR_CYCLES = 3
+
 #: What a cycle can end in (module docstring, step 3).
 MODES = ("replan", "final", "final_prior_set", "kept_final", "model_violation")
 
@@ -634,6 +642,9 @@ class OnlineInterception:
         # a_n of uncertainty step 7: a late measurement, if accepted, is of bucket 1.
         self.next_age = period if self.chaser_delay > 0 else 0.0
         self._partial: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        # Functions of a measurement's time alone (_next_times, _center_at), kept per time.
+        self._later: dict[float, np.ndarray] = {}
+        self._centers: dict[float, np.ndarray] = {}
         self.programs: dict[tuple[int, int, int], Any] = {}
         self._limits: dict[tuple[int, int, int], dict[str, Any]] = {}
         self._responses: dict[tuple[int, int], np.ndarray] = {}
@@ -865,7 +876,10 @@ class OnlineInterception:
         # diagnosis (a cvxpy solve per limit); the initial plan keeps it, to say why.
         program.diagnose = self.initial_plan_made is False
         program.keep_rollouts = program.diagnose  # nothing of the loop reads them
-        result = program.solve(target=target, nominal_endpoint=endpoint, x0=x)
+        # The loop's own values, checked where they were made (the sets and estimates by the
+        # tube, the state by _chaser_state or the problem): the family's solve takes them as
+        # they are (Program.solve's checks again, then the same _solve).
+        result = program._solve(target, endpoint, x)
         return result, 1e3 * (perf_counter() - start) - built, built
 
     # -- plan geometry -------------------------------------------------------------------------
@@ -1076,8 +1090,14 @@ class OnlineInterception:
         return _drift_ball(R[0], radii[0])
 
     def _center_at(self, t: float) -> np.ndarray:
-        grid = self.problem.times
-        return np.array([np.interp(t, grid, self.center[:, i]) for i in range(3)])
+        """The target's body origin at ``t`` s (the centre trajectory is fixed: kept per time)."""
+        key = round(t, 9)
+        if key not in self._centers:
+            grid = self.problem.times
+            center = np.array([np.interp(t, grid, self.center[:, i]) for i in range(3)])
+            center.flags.writeable = False
+            self._centers[key] = center
+        return self._centers[key]
 
     def _update_target(self, measurement: Measurement, info: _TargetInfo, momenta):
         """The set-membership update from one measurement: (consistency, new info or None)."""
@@ -1103,33 +1123,41 @@ class OnlineInterception:
             estimate = self.center[-1] + R[-1] @ self.grasp_point
         else:
             estimate = tube.nominal_grasp[-1]
-        radius = drift_radius(self.body, self.model.eps_R, omega_norm, self.model.eps_omega, [h])
         momenta.append(own)
         ahead = None
         nominal = getattr(tube, "nominal_orientation", None)
+        # The radius at T_f and, with them, the next priors' (module docstring, step 5) from
+        # the tube's own integration of the nominal: drift_radius's allowance covers this
+        # integration as any other. One call: the bound is a function of each time alone.
+        at = [h] if nominal is None else np.concatenate([[h], nominal[0]])
+        radii = drift_radius(self.body, self.model.eps_R, omega_norm, self.model.eps_omega, at)
         if nominal is not None:
-            # The next priors (module docstring, step 5) from the tube's own integration of
-            # the nominal: drift_radius's allowance covers this integration as any other.
-            radii = drift_radius(
-                self.body, self.model.eps_R, omega_norm, self.model.eps_omega, nominal[0]
-            )
-            ahead = (later, nominal[1], radii)
+            ahead = (later, nominal[1], radii[1:])
         new = _TargetInfo(
-            tube.target_set(-1), estimate, measurement, omega_norm, float(radius[0]), tube, ahead
+            tube.target_set(-1), estimate, measurement, omega_norm, float(radii[0]), tube, ahead
         )
         return consistency, new
 
     def _next_times(self, t: float) -> np.ndarray:
         """The times after ``t`` at which the next target measurement will most likely have
-        been made, s: the later cycle times and, with a chaser delay, each that much earlier
-        (the late ones of the benchmark); its prior ball is then kept from the tube's
-        integration (:meth:`_prior_ball`; any other time is integrated when it comes)."""
-        dt, end = self.problem.dt, self.problem.N * self.problem.dt
-        cycles = np.array([k * dt for k in self.measurement_steps], dtype=float)
-        times = (
-            np.concatenate([cycles, cycles - self.chaser_delay]) if self.chaser_delay else cycles
-        )
-        return np.unique(times[(times > t + 1e-9) & (times < end - 1e-9)])
+        been made, s: the next :data:`PRIOR_CYCLES` cycle times and, with a chaser delay, each
+        that much earlier (the late ones of the benchmark); its prior ball is then kept from
+        the tube's integration (:meth:`_prior_ball`; any other time is integrated when it
+        comes). A function of ``t`` alone (cycle times, or those less the delay): kept."""
+        key = round(t, 9)
+        if key not in self._later:
+            dt, end = self.problem.dt, self.problem.N * self.problem.dt
+            cycles = np.array([k * dt for k in self.measurement_steps], dtype=float)
+            cycles = cycles[cycles > t + 1e-9][:PRIOR_CYCLES]
+            times = (
+                np.concatenate([cycles, cycles - self.chaser_delay])
+                if self.chaser_delay
+                else cycles
+            )
+            later = np.unique(times[(times > t + 1e-9) & (times < end - 1e-9)])
+            later.flags.writeable = False
+            self._later[key] = later
+        return self._later[key]
 
     def _propagate(self, x: np.ndarray, t0: float, k: int, controls) -> np.ndarray:
         """The state at step ``k`` from ``x`` at ``t0`` s under the applied ``controls``: the

@@ -215,7 +215,7 @@ COMMIT_BOX = 0.01
 #: always one of these (three lost in a row at the bench's 10 % lost and 10 % late is about
 #: 1e-3), and any other time's ball is integrated when it is needed. Each output time costs
 #: the integration of every sample there: all later cycles (up to 28 times, 56 with a delay)
-#: made the paper's tube integration about 20 % slower than these few.
+#: took the paper's tube integrations 2.84 ms against 2.28 with the tube's 2 times alone.
 PRIOR_CYCLES = 3
 
 #: What a cycle can end in (module docstring, step 3).

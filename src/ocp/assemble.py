@@ -36,10 +36,10 @@ from .containment import Containment, make_containment
 from .control_set import OffsetResponse, discrete_model
 from .result import RGOCPResult, timings
 
-__all__ = ["Certifier", "CertifierLike", "RawAnswer", "assemble"]
+__all__ = ["WITH_POINT", "Certifier", "CertifierLike", "RawAnswer", "assemble"]
 
 #: Statuses with a point worth re-checking.
-_WITH_POINT = (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
+WITH_POINT = (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
 
 
 @dataclass(frozen=True)
@@ -175,7 +175,7 @@ def assemble(
         "history": tuple(raw.history),
     }
     status = Status.parse(raw.status)
-    if raw.u is None or status not in _WITH_POINT:
+    if raw.u is None or status not in WITH_POINT:
         return RGOCPResult.unsolved(p, status, raw.message, timings_ms=_timings(raw), **common)
     u = np.asarray(raw.u, dtype=float)
     if u.shape != (p.N, p.dynamics.n_control):

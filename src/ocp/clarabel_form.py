@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..status import Status, map_status
+from .assemble import WITH_POINT
 from .registry import BACKENDS, check_options
 
 __all__ = [
@@ -180,7 +181,7 @@ class ClarabelOutcome:
     @property
     def accepted(self) -> bool:
         """Solved, or solved at reduced accuracy."""
-        return self.status in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
+        return self.status in WITH_POINT
 
 
 class PersistentClarabel:

@@ -24,7 +24,7 @@ import cvxpy as cp
 import numpy as np
 
 from ..status import Status, map_status
-from .assemble import Certifier
+from .assemble import WITH_POINT, Certifier
 from .containment import memory_refusal
 from .control_set import check_model
 from .resolve import Answer, Program
@@ -46,9 +46,6 @@ _STATUS = {
     cp.settings.INFEASIBLE_OR_UNBOUNDED: Status.INFEASIBLE,
     cp.SOLVER_ERROR: Status.SOLVER_ERROR,
 }
-
-#: Statuses that come with a point.
-_WITH_POINT = (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
 
 
 class ConvexRGOCP(Program):
@@ -137,8 +134,8 @@ class ConvexRGOCP(Program):
         known = [t for t in known if t is not None]
         self.solver_ms = 1e3 * sum(known) if known else float("nan")
         self.solver_iterations = None if stats is None else stats.num_iters
-        self.answer = self._answer() if status in _WITH_POINT else None
-        if self.answer is None and status in _WITH_POINT:
+        self.answer = self._answer() if status in WITH_POINT else None
+        if self.answer is None and status in WITH_POINT:
             status, words = Status.SOLVER_ERROR, f"{words}, but the solver returned no point"
         return self._finish(status, words, timings(build, elapsed, 1e-3 * self.solver_ms))
 

@@ -39,7 +39,7 @@ import numpy as np
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError, SolverNotAvailableError
 from ..status import Status, map_status
-from .assemble import Certifier
+from .assemble import WITH_POINT, Certifier
 from .containment import CERTIFICATE_MARGIN
 from .problem import RGOCP
 from .registry import FAMILIES
@@ -300,7 +300,7 @@ class NLPRGOCP(Program):
         self.solver_ms = 1e3 * out["solve_s"]
         self.solver_iterations = out["iterations"]
         self.answer = None
-        if out["status"] in (Status.OPTIMAL, Status.OPTIMAL_INACCURATE):
+        if out["status"] in WITH_POINT:
             R = float(out["R_delta"])
             self.answer = Answer(np.asarray(out["u"]), out["x_nominal"], R, R * out["Lambda"])
         times = timings(0.0, elapsed, out["solve_s"])

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..dynamics import LinearDynamics
-from .containment import CERTIFICATE_MARGIN, combination_rows, make_containment
+from .containment import CERTIFICATE_MARGIN, make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
 from .limits import LIMIT_FAMILIES, limit_rows
 from .problem import RGOCP
@@ -22,7 +22,6 @@ from .problem import RGOCP
 __all__ = [
     "diagnose",
     "dynamics_constraints",
-    "lifted_containment",
     "obstacle_rows",
     "trajectory_rows",
 ]
@@ -99,20 +98,6 @@ def obstacle_rows(
         worst = response.interval_spread(obstacle.normal, pos)
         rows.append(centre + R * worst + semi_major + obstacle.offset + margin <= slack)
     return rows
-
-
-def lifted_containment(
-    p: RGOCP,
-    x: cp.Expression,
-    R: cp.Expression,
-    mu: cp.Variable,
-    G: np.ndarray,
-    vertices: cp.Expression,
-) -> list[cp.Constraint]:
-    """:func:`~rgocp.ocp.containment.combination_rows` with ``sum_j mu_ij = R`` (the SCP's linear
-    path; :class:`~rgocp.ocp.containment.SampledContainment` poses them with a margin)."""
-    pos = p.position_indices
-    return combination_rows(x[p.N, pos], R, mu, p.directions @ G[p.N][pos].T, vertices)
 
 
 def diagnose(

@@ -12,7 +12,7 @@ convex program poses it:
   condition the certificate proves (tightened by ``tau``), and the certificate re-checks these
   very rows, without ``tau`` (:meth:`~rgocp.ocp.containment.Containment.check`);
 - ``"sampled"``: linear in ``mu = R Lambda`` (the paper's ``y_i = sum_j lambda_ij x_j(T)`` on
-  the outer vertices, :func:`~rgocp.ocp.rows.lifted_containment`); ``lifted=False`` keeps the
+  the outer vertices, :func:`~rgocp.ocp.containment.combination_rows`); ``lifted=False`` keeps the
   paper's bilinear ``Y = Lambda X_delta(T_f)`` and linearises it (sampled form only).
 
 The obstacle rows on the RTC ellipsoids are linear plus concave in the states, so their
@@ -35,11 +35,11 @@ from ..errors import InvalidInputError
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.linearization import SPARSE_ENTRY_LIMIT
 from .assemble import Certifier
-from .containment import CERTIFICATE_MARGIN, Containment
+from .containment import CERTIFICATE_MARGIN, Containment, combination_rows
 from .convex import ConvexRGOCP
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
-from .rows import lifted_containment, trajectory_rows
+from .rows import trajectory_rows
 from .scp_direct import check_capacity, check_vertex_count, start_point
 
 __all__ = ["LinearFormulation"]
@@ -130,8 +130,11 @@ class LinearFormulation:
         self._vertex_parameter = cp.Parameter(self.vertices.shape, name="target_vertices")
         self._vertex_parameter.value = self.vertices
         if lifted:
-            self.constraints += lifted_containment(
-                p, self.x, self.radius, self.coefficients, self._G, self._vertex_parameter
+            pos = p.position_indices
+            # sum_j mu_ij = R, without the margin SampledContainment poses them with
+            reach = p.directions @ self._G[p.N][pos].T  # (M, d)
+            self.constraints += combination_rows(
+                self.x[p.N, pos], self.radius, self.coefficients, reach, self._vertex_parameter
             )
             return
         entries = V * len(p.position_indices) * (M + 2)  # its Jacobian: x, R and Lambda

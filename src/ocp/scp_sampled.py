@@ -1,15 +1,10 @@
 r"""The paper's sampled RG-OCP for nonlinear dynamics, its SCvx subproblem assembled for Clarabel.
 
-The problem (the paper's FiniteRG-OCP, as :func:`~rgocp.ocp.nlp.solve_nlp` poses it for IPOPT):
-the nominal control ``u`` (N, m), the radius ``R >= 0`` and the coefficients ``Lambda`` (V, M),
-``Lambda >= 0`` with rows summing to one; the rollouts ``x_j = F(x0, u + R s_j)`` of the
-nominal (``s_0 = 0``) and of the M sampled offsets ``s_j`` (J = M + 1 trajectories); every limit
-on every rollout tightened by the sampling padding, ``sign x_{j,k,a} + R kappa_{k,a} <= sign
-b_a`` (``kappa`` per unit radius, from :func:`~rgocp.reach.rollouts.rollouts` at zero controls:
-an estimate, not a bound, without Lipschitz constants); the nominal endpoint within
-``delta_nom`` of its aim; the bilinear containment ``Y = Lambda X_N`` on the samples' end
-positions; the control limits ``|u_k| + R <= u_max`` (box or ball); the cost
-``sum_k (w_u |u_k|^2 + w_R R^2) / 2``.
+The problem is the paper's FiniteRG-OCP as :func:`~rgocp.ocp.nlp.solve_nlp` poses it for
+IPOPT (its module docstring), on the rollouts ``x_j = F(x0, u + R s_j)`` (``s_0 = 0`` the
+nominal, J = M + 1 trajectories), with every limit on every rollout tightened by the sampling
+padding, ``sign x_{j,k,a} + R kappa_{k,a} <= sign b_a`` (:func:`sampled_padding`), and box or
+ball controls.
 
 One SCvx iteration about the reference ``(u, R, Lambda)`` with rollouts ``X``:
 

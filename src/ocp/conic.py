@@ -14,8 +14,7 @@ second-order cone ``(t, w) : |w| <= t`` of dimension ``m + 1`` per target point 
 
 which is :class:`~rgocp.ocp.containment.ExactContainment`'s row. Only ``b`` carries the data that
 moves between solves (target points, pad, initial state, nominal endpoint), updated in place in
-the persistent solver (presolve off, so Clarabel allows it). Every answer is re-checked exactly
-(:func:`~rgocp.ocp.certificate.recheck`) before it is certified, as on the other paths.
+the persistent solver (presolve off, so Clarabel allows it).
 """
 
 from __future__ import annotations

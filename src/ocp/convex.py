@@ -1,16 +1,10 @@
 r"""The lossless convex program of the RG-OCP for linear dynamics, in cvxpy.
 
 For linear dynamics every trajectory of the control set is the nominal plus a linear response to
-the offsets (:mod:`rgocp.ocp.control_set`), so every limit holds for the whole set through
-linear rows (:func:`~rgocp.ocp.limits.limit_rows`, between samples too), the containment takes
-one of the forms of :mod:`rgocp.ocp.containment`, and obstacles use the crude RTC bound: a
-trajectory of the set between two samples stays within ``a = L dt / 2`` of the midpoint of its
-samples (its ellipsoid lies in that ball), so ``p.c_nom,i + R w_i(p) + a + h <= 0`` keeps every
-trajectory of the set on the free side over the whole set (:func:`~rgocp.ocp.rows.obstacle_rows`;
-:mod:`rgocp.ocp.scp` uses the tighter ellipsoid support instead).
-
-Every certified row is tightened by :data:`~rgocp.ocp.containment.CERTIFICATE_MARGIN`, and the
-answer is re-checked exactly (:func:`~rgocp.ocp.certificate.recheck`) before it is certified.
+the offsets (:mod:`rgocp.ocp.control_set`), so every limit holds for the whole set through the
+rows of :mod:`~rgocp.ocp.rows` (between samples too), the containment takes one of the forms of
+:mod:`rgocp.ocp.containment`, and obstacles the crude RTC bound
+(:func:`~rgocp.ocp.rows.obstacle_rows`; :mod:`rgocp.ocp.scp` uses the tighter ellipsoid support).
 The program is built once with Parameters for the initial state, the target and the nominal
 endpoint, so a moved target is re-solved without rebuilding (DPP); a target with more hull
 vertices than the program has rows for rebuilds it once, larger.

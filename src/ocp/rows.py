@@ -86,7 +86,14 @@ def obstacle_rows(
     response: OffsetResponse,
     slack: cp.Expression | float = 0.0,
 ) -> list[cp.Constraint]:
-    """The crude RTC rows: ``p.c_nom,i + R w_i(p) + a + h <= slack`` per obstacle (tightened)."""
+    """The crude RTC rows: ``p.c_nom,i + R w_i(p) + a + h <= slack`` per obstacle and interval.
+
+    A trajectory of the set stays within ``a = L dt / 2`` of the midpoint ``c_i`` of its samples
+    between them (its RTC ellipsoid, foci the samples, lies in that ball; ``L`` the problem's
+    :meth:`~rgocp.ocp.RGOCP.speed_bound`), and ``p.c_i <= p.c_nom,i + R w_i(p)`` over the set
+    (:meth:`~rgocp.ocp.control_set.OffsetResponse.interval_spread`), so the rows keep every
+    trajectory of the set on the free side between samples; tightened by the certificate margin.
+    """
     if not p.obstacles:
         return []
     pos = p.position_indices

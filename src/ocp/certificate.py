@@ -149,11 +149,14 @@ def limit_excess(
     if p.obstacles:
         # The RTC ellipsoid of interval k (foci x_k, x_{k+1}, semi-major a = L dt / 2) has
         # support c.n + sqrt(a^2 - |d_perp|^2) in the unit normal n, c the centre and d the
-        # half chord. Over the set, c.n <= c_nom.n + R rho_k (dual norms) and |d_perp| >=
-        # |d_nom,perp| - R sigma_k (triangle inequality), and the root falls as |d_perp|
-        # grows: the worst support is at most the sum of the two worst parts. The convex
-        # program's rows (root <= a) and the SCP's (this form, linearised from above) both
-        # imply it.
+        # half chord. With offsets s_j, c = c_nom + R sum_j C_kj s_j and d = d_nom + R sum_j
+        # D_kj s_j (C, D the mean and half difference of the position rows of the responses at
+        # the interval's ends). Over |s_j| <= 1, c.n <= c_nom.n + R rho_k, rho_k = sum_j
+        # |C_kj^T n| (interval_spread), and |d_perp| >= |d_nom,perp| - R sigma_k, sigma_k =
+        # sum_j ||(I - n n^T) D_kj||_2 (interval_chord_spread; triangle inequality), and the
+        # root falls as |d_perp| grows: the worst support is at most the sum of the two worst
+        # parts. The convex program's rows (root <= a) and the SCP's (this form, linearised
+        # from above) both imply it.
         semi_major = 0.5 * p.speed_bound() * p.dt
         X = x[:, pos]
         centre = 0.5 * (X[:-1] + X[1:])

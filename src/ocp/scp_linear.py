@@ -236,27 +236,18 @@ class LinearFormulation:
     def _linear_obstacles(self) -> NonconvexConstraint:
         r"""RTC obstacle rows over the whole control set, one per obstacle and interval.
 
-        For offsets ``s_j`` (one per step, or one held constant) the ellipsoid of interval
-        ``i`` has centre ``c(s) = c_nom + R sum_j C_{ij} s_j`` and half chord
-        ``d(s) = d_nom + R sum_j D_{ij} s_j`` (``C``, ``D`` the mean and half difference of the
-        position rows of the step responses at the interval's ends; for constant offsets one
-        ``j``, the constant-offset response). Its support in the unit direction ``p`` is
-        ``p.c(s) + sqrt(a^2 - |d(s)_perp|^2)``. Over ``|s_j| <= 1``, ``p.c(s) <= p.c_nom + R
-        rho_i`` with ``rho_i = sum_j |C_{ij}^T p|`` and ``|d(s)_perp| >= |d_nom,perp| - R
-        sigma_i`` with ``sigma_i = sum_j ||(I - p p^T) D_{ij}||_2``
-        (:meth:`~rgocp.ocp.control_set.OffsetResponse.interval_spread`,
-        :meth:`~rgocp.ocp.control_set.OffsetResponse.interval_chord_spread`), so
+        The worst support of interval ``i``'s ellipsoid over the set in the unit normal ``p``
+        (derived in :func:`~rgocp.ocp.certificate.limit_excess`, which re-checks it) as a row,
 
         .. math:: p.c_{nom} + R \rho_i + \sqrt{a^2 - t^2} + h + \epsilon \le 0, \quad
-                  t = \max(0, |d_{nom,\perp}| - R \sigma_i)
+                  t = \max(0, |d_{nom,\perp}| - R \sigma_i),
 
-        keeps every trajectory of the set on the free side between samples, with no sampling
-        padding (``epsilon`` the certificate margin of the convex program's rows, so that a
-        converged answer, violations within ``feas_tol``, meets the row without it). The
-        square root is a concave non-increasing function of the convex ``t``, hence concave:
-        its tangent is an upper bound, and the linearised row a safe restriction. It is never
-        looser than the crude bound of :mod:`rgocp.ocp.convex` (``sqrt <= a``), so the convex
-        solution is a feasible start.
+        with no sampling padding (``epsilon`` the certificate margin of the convex program's
+        rows, so that a converged answer, violations within ``feas_tol``, meets the row without
+        it). The square root is a concave non-increasing function of the convex ``t``, hence
+        concave: its tangent is an upper bound, and the linearised row a safe restriction. It is
+        never looser than the crude bound of :func:`~rgocp.ocp.rows.obstacle_rows` (``sqrt <=
+        a``), so the convex solution is a feasible start.
         """
         p = self.problem
         N, n = p.N, p.dynamics.n_state

@@ -15,8 +15,9 @@ containment and limit rows.
 from __future__ import annotations
 
 import weakref
+from collections.abc import Mapping
 from dataclasses import InitVar, dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -380,18 +381,27 @@ class RGOCP:
         Example: ``problem.replace(x0=new_x0, v_max=0.2)``. An unknown name raises
         :class:`~rgocp.errors.InvalidInputError` naming the closest field.
         """
-        import dataclasses
-        import difflib
+        return checked_replace(self, changes, "RGOCP field", ("target_vertices",))
 
-        names = [f.name for f in dataclasses.fields(self)] + ["target_vertices"]
-        for key in changes:
-            if key not in names:
-                close = difflib.get_close_matches(key, names, n=1)
-                hint = f"; did you mean `{close[0]}`?" if close else ""
-                raise InvalidInputError(
-                    f"Unknown RGOCP field `{key}`{hint} Fields: {', '.join(names)}."
-                )
-        return dataclasses.replace(self, **changes)
+
+def checked_replace(
+    instance: Any, changes: Mapping[str, Any], what: str, extra: tuple = (), note: str = ""
+) -> Any:
+    """``dataclasses.replace(instance, **changes)``; a name that is not a field (nor in
+    ``extra``) raises :class:`~rgocp.errors.InvalidInputError` naming ``what``, the closest
+    field, all of them and ``note``."""
+    import dataclasses
+    import difflib
+
+    names = [f.name for f in dataclasses.fields(instance)] + list(extra)
+    for key in changes:
+        if key not in names:
+            close = difflib.get_close_matches(str(key), names, n=1)
+            hint = f"; did you mean `{close[0]}`?" if close else ""
+            raise InvalidInputError(
+                f"Unknown {what} `{key}`{hint} Valid: {', '.join(names)}{note}."
+            )
+    return dataclasses.replace(instance, **changes)
 
 
 def _velocities_drive_positions(dynamics: LinearDynamics) -> bool:

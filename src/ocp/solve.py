@@ -23,7 +23,7 @@ from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..progress import log_level, verbose_logging
 from ..sequential import SCPSettings
-from .problem import RGOCP
+from .problem import RGOCP, checked_replace
 from .registry import BACKENDS, DEFAULT_BACKEND, Backend, as_options, check_options, get_backend
 from .result import RGOCPResult
 
@@ -195,16 +195,8 @@ def _scp(
         )
     settings = scp_module.DEFAULT_SETTINGS if scp is None else scp
     if isinstance(settings, Mapping):
-        fields = [f.name for f in dataclasses.fields(SCPSettings)]
-        for key in settings:
-            if key not in fields:
-                close = difflib.get_close_matches(str(key), fields, n=1)
-                hint = f" Did you mean `{close[0]}`?" if close else ""
-                raise InvalidInputError(
-                    f"Unknown SCP setting `{key}`.{hint} Valid settings: {', '.join(fields)} "
-                    "(solver options go in `options`)."
-                )
-        settings = dataclasses.replace(scp_module.DEFAULT_SETTINGS, **settings)
+        note = " (solver options go in `options`)"
+        settings = checked_replace(scp_module.DEFAULT_SETTINGS, settings, "SCP setting", (), note)
     elif not isinstance(settings, SCPSettings):
         raise InvalidInputError(
             f"Expected `scp` to be an SCPSettings or a mapping of its fields, got {scp!r}."

@@ -21,7 +21,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..checks import as_finite_array, as_positive_float, as_positive_int
+from ..checks import as_choice, as_finite_array, as_positive_float, as_positive_int
 from ..dynamics import Dynamics, LinearDynamics
 from ..errors import InvalidInputError
 from ..geometry import TargetSet
@@ -209,9 +209,7 @@ class RGOCP:
             ("offsets", OFFSETS),
             ("control_set", CONTROL_SETS),
         ):
-            if getattr(self, name) not in allowed:
-                got = getattr(self, name)
-                raise InvalidInputError(f"Expected `{name}` to be one of {allowed}, got {got!r}.")
+            as_choice(getattr(self, name), name, allowed)
         start = as_positive_int(self.offset_start, "offset_start", 0)
         if start >= self.N:
             raise InvalidInputError(

@@ -31,7 +31,6 @@ The limits hold at the sample times; nothing here bounds a nonlinear chaser betw
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
@@ -171,8 +170,8 @@ class BrouwerCertifier:
         if not rank_ok:
             worst, where = max(worst, 0.0) + 1.0, f"a rank-deficient G (sigma_min {sigma[-1]:.3g})"
         holds = rank_ok and worst <= 0.0
-        p_now = _with_start(p, x0)
-        s, residual = newton_witnesses(p_now, u, R, points, offsets / max(R, 1e-300), jacobian=GN)
+        s0 = offsets / max(R, 1e-300)
+        s, residual = newton_witnesses(p, u, R, points, s0, jacobian=GN, x0=x0)
         note = ""
         if holds:
             K = float(self.bound.position[p.N])
@@ -237,13 +236,6 @@ class SampledCertifier:
     rollouts = BrouwerCertifier.rollouts
 
 
-def _with_start(p: RGOCP, x0: np.ndarray) -> RGOCP:
-    """``p`` from ``x0`` (the same object when it already starts there)."""
-    if np.array_equal(p.x0, x0):
-        return p
-    return dataclasses.replace(p, x0=np.asarray(x0, dtype=float))
-
-
 def newton_witnesses(
     p: RGOCP,
     u: np.ndarray,
@@ -252,8 +244,10 @@ def newton_witnesses(
     s0: np.ndarray,
     iterations: int = 8,
     jacobian: np.ndarray | None = None,
+    x0: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
-    """Offsets ``s_i`` with ``E(s_i) = y_i`` on the model's endpoint map, from ``s0``.
+    """Offsets ``s_i`` with ``E(s_i) = y_i`` on the model's endpoint map from ``x0`` (default
+    ``p.x0``), from ``s0``.
 
     Chord steps (a fixed Jacobian of ``E``, rollouts only for the residual), with the
     Jacobian taken again at the current offsets whenever a step fails to cut the residual
@@ -265,10 +259,12 @@ def newton_witnesses(
     """
     pos = p.position_indices
     s = np.array(s0, dtype=float)
-    x0 = np.broadcast_to(p.x0, (len(s), len(p.x0)))
+    start = p.x0 if x0 is None else np.asarray(x0, dtype=float)
+    many = np.broadcast_to(start, (len(s), len(start)))
 
     def miss_at(offsets: np.ndarray) -> np.ndarray:
-        return p.dynamics.rollout(x0, u[None] + R * offsets[:, None, :], p.dt)[:, p.N, pos] - points
+        ends = p.dynamics.rollout(many, u[None] + R * offsets[:, None, :], p.dt)[:, p.N, pos]
+        return ends - points
 
     miss = miss_at(s)
     residual = float(np.max(np.linalg.norm(miss, axis=1)))
@@ -281,7 +277,7 @@ def newton_witnesses(
         if residual <= 1e-10 or R <= 0:
             break
         if inverse is None:
-            _, G = offset_jacobians(p.dynamics, p.x0, u[None] + R * s[:, None, :], p.dt)
+            _, G = offset_jacobians(p.dynamics, start, u[None] + R * s[:, None, :], p.dt)
             inverse = np.linalg.pinv(R * G[:, p.N][:, pos])  # (V, m, d)
         s = s - np.einsum("vmd,vd->vm", inverse, miss)
         miss = miss_at(s)

@@ -181,21 +181,13 @@ def start_point(p: RGOCP, first: RGOCPResult) -> dict[str, np.ndarray]:
     return {"u": np.zeros((p.N, p.dynamics.n_control)), "R_delta": np.array(0.0)}
 
 
-def check_vertex_count(problem: RGOCP, built: int) -> None:
-    """The convex-combination coefficients are sized by the target's vertices when built."""
-    if len(problem.target_vertices) != built:
+def check_capacity(capacity: int, needed: int, what: str, exact: bool = False) -> None:
+    """A built SCP's containment rows have room for ``capacity`` of the target's ``what``
+    (``exact``: exactly that many, as the convex-combination coefficients sized when built)."""
+    if needed > capacity or (exact and needed != capacity):
         raise InvalidInputError(
-            f"Expected `target` with {built} (outer) vertices for this built SCP, got "
-            f"{len(problem.target_vertices)}: build a new SCPRGOCP for it."
-        )
-
-
-def check_capacity(capacity: int, needed: int, what: str) -> None:
-    """A built SCP's containment rows have room for ``capacity`` of the target's ``what``."""
-    if needed > capacity:
-        raise InvalidInputError(
-            f"Expected `target` with at most {capacity} {what} for this built SCP, got "
-            f"{needed}: build a new SCPRGOCP for it."
+            f"Expected `target` with {'' if exact else 'at most '}{capacity} {what} for this "
+            f"built SCP, got {needed}: build a new SCPRGOCP for it."
         )
 
 

@@ -40,7 +40,7 @@ from .convex import ConvexRGOCP
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
 from .rows import trajectory_rows
-from .scp_direct import check_capacity, check_vertex_count, start_point
+from .scp_direct import check_capacity, start_point
 
 __all__ = ["LinearFormulation"]
 
@@ -151,7 +151,8 @@ class LinearFormulation:
 
     def set_values(self, problem: RGOCP) -> None:
         if self.containment is None:
-            check_vertex_count(problem, len(self.vertices))
+            needed = len(problem.target_vertices)
+            check_capacity(len(self.vertices), needed, "(outer) vertices", exact=True)
             self.vertices = np.array(problem.target_vertices)
             self._vertex_parameter.value = self.vertices
         else:

@@ -46,7 +46,7 @@ from .brouwer import SampledCertifier
 from .clarabel_form import Pattern, PersistentClarabel
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
-from .scp_direct import DirectFormulation, check_vertex_count
+from .scp_direct import DirectFormulation, check_capacity
 
 __all__ = ["SampledFormulation", "sampled_padding"]
 
@@ -160,7 +160,8 @@ class SampledFormulation(DirectFormulation):
     def set_values(self, problem: RGOCP) -> None:
         """:meth:`DirectFormulation.set_values`; the padding ``kappa`` stays the one estimated
         at construction."""
-        check_vertex_count(problem, self.shapes["lam"][0])
+        needed = len(problem.target_vertices)
+        check_capacity(self.shapes["lam"][0], needed, "(outer) vertices", exact=True)
         super().set_values(problem)
 
     def certifier(self) -> SampledCertifier:

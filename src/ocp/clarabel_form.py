@@ -194,8 +194,8 @@ class PersistentClarabel:
     cones : list
         Clarabel cone objects, in row order.
     retry_with_refinement : bool, optional
-        With ``iterative_refinement_enable=False`` in ``settings``: a solve that is not accepted
-        is repeated with refinement, in a second solver kept for that.
+        Iterative refinement of the KKT solves off (unless ``settings`` turn it on): a solve that
+        is not accepted is repeated with refinement, in a second solver kept for that.
     data : mapping, optional
         ``q``, ``A`` and ``b`` to build the solver with at once (else on the first solve).
     **settings
@@ -213,6 +213,8 @@ class PersistentClarabel:
     ) -> None:
         self.P = sp.triu(P, format="csc")
         self.cones = cones
+        if retry_with_refinement:
+            settings = {"iterative_refinement_enable": False, **settings}
         self.settings = clarabel_settings(**settings)
         self._given = settings
         self._retry = retry_with_refinement and not self.settings.iterative_refinement_enable

@@ -98,10 +98,9 @@ class ConicRGOCP(Program):
             clarabel.NonnegativeConeT(self._n_in),
             *[clarabel.SecondOrderConeT(m + 1)] * capacity,
         ]
-        settings = {"iterative_refinement_enable": False, **self.settings}
         data = {"q": qp.q, "A": self._A, "b": self._vector()}
         self._solver = PersistentClarabel(
-            qp.P, cones, retry_with_refinement=True, data=data, **settings
+            qp.P, cones, retry_with_refinement=True, data=data, **self.settings
         )
 
     def _vector(self) -> np.ndarray:

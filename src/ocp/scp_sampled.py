@@ -149,13 +149,9 @@ class SampledFormulation(DirectFormulation):
         self._box = box
         self._L = L
         # Iterative refinement of the KKT solves was 40 % of the solve time on `drag` and did not
-        # change the iterates; a solve that is not accepted without it is repeated with it.
-        self._solver = PersistentClarabel(
-            self._cost(),
-            cones,
-            retry_with_refinement=True,
-            **{"iterative_refinement_enable": False, **settings},
-        )
+        # change the iterates (PersistentClarabel repeats a failed solve with it).
+        cost = self._cost()
+        self._solver = PersistentClarabel(cost, cones, retry_with_refinement=True, **settings)
 
     def set_values(self, problem: RGOCP) -> None:
         """:meth:`DirectFormulation.set_values`; the padding ``kappa`` stays the one estimated

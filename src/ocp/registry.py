@@ -111,9 +111,9 @@ class Family:
             + (f": {reason}." if reason else ".")
         )
 
-    def require(self, problem: Any, *, affine_model: bool = False) -> None:
+    def require(self, problem: Any, *, affine_model: bool = False, backend: str = "") -> None:
         """Raise :class:`~rgocp.errors.InvalidInputError` unless ``problem`` is an RGOCP that
-        the family takes (the reason of :meth:`supports`)."""
+        the family takes (the reason of :meth:`supports`, after the ``backend``'s name)."""
         from .problem import RGOCP
 
         if not isinstance(problem, RGOCP):
@@ -122,7 +122,9 @@ class Family:
             )
         why = self.supports(problem, affine_model=affine_model)
         if why is not None:
-            raise InvalidInputError(why)
+            raise InvalidInputError(
+                f"Backend {backend} cannot take this problem: {why}" if backend else why
+            )
 
 
 def _words(values: tuple[str, ...]) -> str:

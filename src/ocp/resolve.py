@@ -132,7 +132,9 @@ class Program:
                 f"Expected `solver` to be a {self.family} backend for {type(self).__name__}, got "
                 f"{solver!r}: use rgocp.ocp.make_solver (or solve) for the other families."
             )
-        self.backend.formulation.require(problem, affine_model=model is not None)
+        self.backend.formulation.require(
+            problem, affine_model=model is not None, backend=self.backend.name
+        )
         own = {k: settings.pop(k) for k in self.own_options if k in settings}
         self.problem = problem
         self.target, self.endpoint, self.x0 = problem.target, problem.nominal_endpoint, problem.x0

@@ -170,9 +170,6 @@ def _convex(
     problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None
 ) -> RGOCPResult:
     backend = pick_backend(problem) if backend is None else backend
-    why = backend.formulation.supports(problem)
-    if why is not None:
-        raise InvalidInputError(f"Backend {backend.name} cannot take this problem: {why}")
     return make_solver(problem, backend.name, **as_options(backend, options)).solve()
 
 

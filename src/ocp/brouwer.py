@@ -45,6 +45,7 @@ from .result import normalise_rows
 __all__ = [
     "BrouwerCertifier",
     "SampledCertifier",
+    "box_rows",
     "convex_weights",
     "limit_rows",
     "newton_witnesses",
@@ -95,8 +96,7 @@ def limit_rows(
     if b.region is not None:
         lower = np.maximum(lower, b.region[0])
         upper = np.minimum(upper, b.region[1])
-    sides = np.stack([upper, lower], axis=1)  # (n, 2): the rows of each state, upper first
-    comps, side = np.nonzero(np.isfinite(sides))
+    comps, signs, bounds = box_rows(lower, upper)
     uncovered = comps[kind[comps] == 2]
     if uncovered.size and b.full_state is None:
         raise InvalidInputError(
@@ -104,10 +104,18 @@ def limit_rows(
             f"formulation with a bound for those rows only ({b.description}), got one on "
             f"state {uncovered[0]}: give a full-state bound (general_bound)."
         )
-    signs = np.array([1.0, -1.0])[side]
     full = b.full_state if b.full_state is not None else np.full(p.N + 1, np.nan)
     K = np.stack([b.position, b.velocity, full])  # (3, N+1)
-    return comps, signs, signs * sides[comps, side], 0.5 * K[kind[comps]].T  # khalf (N+1, C)
+    return comps, signs, bounds, 0.5 * K[kind[comps]].T  # khalf (N+1, C)
+
+
+def box_rows(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows ``sign x_a <= bound`` of the finite sides of a state box (n,): components,
+    signs and bounds (``sign`` times the side), shape (C,) each, by component, upper first."""
+    sides = np.stack([upper, lower], axis=1)  # (n, 2)
+    comps, side = np.nonzero(np.isfinite(sides))
+    signs = np.array([1.0, -1.0])[side]
+    return comps, signs, signs * sides[comps, side]
 
 
 class BrouwerCertifier:

@@ -42,7 +42,7 @@ import numpy as np
 from ..errors import InvalidInputError
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential.direct import Evaluation
-from .brouwer import SampledCertifier
+from .brouwer import SampledCertifier, box_rows
 from .clarabel_form import Pattern, PersistentClarabel
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
@@ -93,7 +93,7 @@ class SampledFormulation(DirectFormulation):
                 "The SCP's padding needs 3-D controls to certify its directions."
             )
         self.kappa = sampled_padding(p)  # (N+1, n) per unit radius
-        self.limits = _limit_rows(p)  # (a, sign, signed bound) per limit
+        self.limits = list(zip(*box_rows(*p.state_box()), strict=True))  # (a, sign, sign b)
         L = len(self.limits) * J * (N + 1) + 2 * d  # limit rows, then the endpoint rows
 
         # Variables: u | R | lam | x (J, N, n) at steps 1..N | nu limits | nu+ | nu-.
@@ -303,18 +303,6 @@ class SampledFormulation(DirectFormulation):
         """The sampled convex weights ``Lambda`` (V, M), rows normalised (never certified:
         :class:`~rgocp.ocp.brouwer.SampledCertifier`)."""
         return normalise_rows(scp.values["lam"])
-
-
-def _limit_rows(p: RGOCP) -> list[tuple[int, float, float]]:
-    """``(state index, sign, sign * bound)`` of every finite limit: ``sign x_a <= sign b``."""
-    lower, upper = p.state_box()
-    rows = []
-    for a in range(p.dynamics.n_state):
-        if np.isfinite(upper[a]):
-            rows.append((a, 1.0, float(upper[a])))
-        if np.isfinite(lower[a]):
-            rows.append((a, -1.0, -float(lower[a])))
-    return rows
 
 
 def sampled_padding(p: RGOCP) -> np.ndarray:

@@ -177,12 +177,8 @@ def limit_excess(
 def _state_worst(
     p: object, u: np.ndarray, x: np.ndarray, R: float, response: OffsetResponse, spread: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """The worst of ``x_c`` and of ``-x_c`` over the set and the horizon, per component (n,).
-
-    At the samples the dual-norm worst case is exact; between samples, for the components that
-    bend within an interval, the certified bound of :mod:`~rgocp.ocp.between_samples`. Also
-    says where each component's worst case lies (a sample or between samples).
-    """
+    """The worst of ``x_c`` and of ``-x_c`` over the set and the horizon, per component (n), as
+    :func:`limit_excess` bounds them, and where each lies (a sample or between samples)."""
     sample_up = x + R * spread  # (N+1, n)
     sample_down = -x + R * spread
     upper, lower = sample_up.max(axis=0), sample_down.max(axis=0)

@@ -30,7 +30,6 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.linearization import SPARSE_ENTRY_LIMIT
@@ -77,7 +76,7 @@ class LinearFormulation:
         # The gate's re-check is of this model, response and (facets, exact) containment rows.
         self._certifier = Certifier(p)
         model, self._response = self._certifier.model, self._certifier.response
-        self._G = offset_response(*model[:2])
+        self._G = self._response.constant  # G_k (N+1, n, m); the SCP offsets from step 0
         self.x = cp.Variable((N + 1, n), name="x")
         self.constraints = trajectory_rows(
             p, self.x, self.u, self.radius, model, self._response, self._x0, self._endpoint

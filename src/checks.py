@@ -7,7 +7,10 @@ was expected and what came, in the style of scipy's "Expected `quat` to have sha
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import dataclasses
+import difflib
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -20,6 +23,7 @@ __all__ = [
     "as_positive_float",
     "as_positive_int",
     "as_vector",
+    "checked_replace",
 ]
 
 
@@ -126,3 +130,20 @@ def as_choice(value: object, name: str, choices: Sequence[str]) -> str:
         listed = ", ".join(quoted[:-1]) + " or " + quoted[-1]
         raise InvalidInputError(f"Expected `{name}` to be {listed}, got {value!r}.")
     return value
+
+
+def checked_replace(
+    instance: Any, changes: Mapping[str, Any], what: str, extra: tuple = (), note: str = ""
+) -> Any:
+    """``dataclasses.replace(instance, **changes)``; a name that is not a field (nor in
+    ``extra``) raises :class:`~rgocp.errors.InvalidInputError` naming ``what``, the closest
+    field, all of them and ``note``."""
+    names = [f.name for f in dataclasses.fields(instance)] + list(extra)
+    for key in changes:
+        if key not in names:
+            close = difflib.get_close_matches(str(key), names, n=1)
+            hint = f"; did you mean `{close[0]}`?" if close else ""
+            raise InvalidInputError(
+                f"Unknown {what} `{key}`{hint} Valid: {', '.join(names)}{note}."
+            )
+    return dataclasses.replace(instance, **changes)

@@ -15,13 +15,18 @@ containment and limit rows.
 from __future__ import annotations
 
 import weakref
-from collections.abc import Mapping
 from dataclasses import InitVar, dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 
-from ..checks import as_choice, as_finite_array, as_positive_float, as_positive_int
+from ..checks import (
+    as_choice,
+    as_finite_array,
+    as_positive_float,
+    as_positive_int,
+    checked_replace,
+)
 from ..dynamics import Dynamics, LinearDynamics
 from ..errors import InvalidInputError
 from ..geometry import TargetSet
@@ -380,26 +385,6 @@ class RGOCP:
         :class:`~rgocp.errors.InvalidInputError` naming the closest field.
         """
         return checked_replace(self, changes, "RGOCP field", ("target_vertices",))
-
-
-def checked_replace(
-    instance: Any, changes: Mapping[str, Any], what: str, extra: tuple = (), note: str = ""
-) -> Any:
-    """``dataclasses.replace(instance, **changes)``; a name that is not a field (nor in
-    ``extra``) raises :class:`~rgocp.errors.InvalidInputError` naming ``what``, the closest
-    field, all of them and ``note``."""
-    import dataclasses
-    import difflib
-
-    names = [f.name for f in dataclasses.fields(instance)] + list(extra)
-    for key in changes:
-        if key not in names:
-            close = difflib.get_close_matches(str(key), names, n=1)
-            hint = f"; did you mean `{close[0]}`?" if close else ""
-            raise InvalidInputError(
-                f"Unknown {what} `{key}`{hint} Valid: {', '.join(names)}{note}."
-            )
-    return dataclasses.replace(instance, **changes)
 
 
 def _velocities_drive_positions(dynamics: LinearDynamics) -> bool:

@@ -19,11 +19,12 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from ..checks import checked_replace
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..progress import log_level, verbose_logging
 from ..sequential import SCPSettings
-from .problem import RGOCP, checked_replace
+from .problem import RGOCP
 from .registry import BACKENDS, DEFAULT_BACKEND, Backend, as_options, check_options, get_backend
 from .result import RGOCPResult
 

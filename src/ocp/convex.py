@@ -1,16 +1,10 @@
 r"""The lossless convex program of the RG-OCP for linear dynamics, in cvxpy.
 
 For linear dynamics every trajectory of the control set is the nominal plus a linear response to
-the offsets (:mod:`rgocp.ocp.control_set`), so every limit holds for the whole set through
-linear rows (:func:`~rgocp.ocp.limits.limit_rows`, between samples too), the containment takes
-one of the forms of :mod:`rgocp.ocp.containment`, and obstacles use the crude RTC bound: a
-trajectory of the set between two samples stays within ``a = L dt / 2`` of the midpoint of its
-samples (its ellipsoid lies in that ball), so ``p.c_nom,i + R w_i(p) + a + h <= 0`` keeps every
-trajectory of the set on the free side over the whole set (:func:`~rgocp.ocp.rows.obstacle_rows`;
-:mod:`rgocp.ocp.scp` uses the tighter ellipsoid support instead).
-
-Every certified row is tightened by :data:`~rgocp.ocp.containment.CERTIFICATE_MARGIN`, and the
-answer is re-checked exactly (:func:`~rgocp.ocp.certificate.recheck`) before it is certified.
+the offsets (:mod:`rgocp.ocp.control_set`), so every limit holds for the whole set through the
+rows of :mod:`~rgocp.ocp.rows` (between samples too), the containment takes one of the forms of
+:mod:`rgocp.ocp.containment`, and obstacles the crude RTC bound
+(:func:`~rgocp.ocp.rows.obstacle_rows`; :mod:`rgocp.ocp.scp` uses the tighter ellipsoid support).
 The program is built once with Parameters for the initial state, the target and the nominal
 endpoint, so a moved target is re-solved without rebuilding (DPP); a target with more hull
 vertices than the program has rows for rebuilds it once, larger.
@@ -24,7 +18,7 @@ import cvxpy as cp
 import numpy as np
 
 from ..status import Status, map_status
-from .assemble import Certifier
+from .assemble import WITH_POINT, Certifier
 from .containment import memory_refusal
 from .control_set import check_model
 from .resolve import Answer, Program
@@ -46,9 +40,6 @@ _STATUS = {
     cp.settings.INFEASIBLE_OR_UNBOUNDED: Status.INFEASIBLE,
     cp.SOLVER_ERROR: Status.SOLVER_ERROR,
 }
-
-#: Statuses that come with a point.
-_WITH_POINT = (Status.OPTIMAL, Status.OPTIMAL_INACCURATE)
 
 
 class ConvexRGOCP(Program):
@@ -137,8 +128,8 @@ class ConvexRGOCP(Program):
         known = [t for t in known if t is not None]
         self.solver_ms = 1e3 * sum(known) if known else float("nan")
         self.solver_iterations = None if stats is None else stats.num_iters
-        self.answer = self._answer() if status in _WITH_POINT else None
-        if self.answer is None and status in _WITH_POINT:
+        self.answer = self._answer() if status in WITH_POINT else None
+        if self.answer is None and status in WITH_POINT:
             status, words = Status.SOLVER_ERROR, f"{words}, but the solver returned no point"
         return self._finish(status, words, timings(build, elapsed, 1e-3 * self.solver_ms))
 

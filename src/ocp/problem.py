@@ -20,7 +20,13 @@ from typing import Literal
 
 import numpy as np
 
-from ..checks import as_finite_array, as_positive_float, as_positive_int
+from ..checks import (
+    as_choice,
+    as_finite_array,
+    as_positive_float,
+    as_positive_int,
+    checked_replace,
+)
 from ..dynamics import Dynamics, LinearDynamics
 from ..errors import InvalidInputError
 from ..geometry import TargetSet
@@ -208,9 +214,7 @@ class RGOCP:
             ("offsets", OFFSETS),
             ("control_set", CONTROL_SETS),
         ):
-            if getattr(self, name) not in allowed:
-                got = getattr(self, name)
-                raise InvalidInputError(f"Expected `{name}` to be one of {allowed}, got {got!r}.")
+            as_choice(getattr(self, name), name, allowed)
         start = as_positive_int(self.offset_start, "offset_start", 0)
         if start >= self.N:
             raise InvalidInputError(
@@ -380,18 +384,7 @@ class RGOCP:
         Example: ``problem.replace(x0=new_x0, v_max=0.2)``. An unknown name raises
         :class:`~rgocp.errors.InvalidInputError` naming the closest field.
         """
-        import dataclasses
-        import difflib
-
-        names = [f.name for f in dataclasses.fields(self)] + ["target_vertices"]
-        for key in changes:
-            if key not in names:
-                close = difflib.get_close_matches(key, names, n=1)
-                hint = f"; did you mean `{close[0]}`?" if close else ""
-                raise InvalidInputError(
-                    f"Unknown RGOCP field `{key}`{hint} Fields: {', '.join(names)}."
-                )
-        return dataclasses.replace(self, **changes)
+        return checked_replace(self, changes, "RGOCP field", ("target_vertices",))
 
 
 def _velocities_drive_positions(dynamics: LinearDynamics) -> bool:

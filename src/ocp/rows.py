@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..dynamics import LinearDynamics
-from .containment import CERTIFICATE_MARGIN, combination_rows, make_containment
+from .containment import CERTIFICATE_MARGIN, make_containment
 from .control_set import OffsetResponse, check_model, discrete_model
 from .limits import LIMIT_FAMILIES, limit_rows
 from .problem import RGOCP
@@ -22,7 +22,6 @@ from .problem import RGOCP
 __all__ = [
     "diagnose",
     "dynamics_constraints",
-    "lifted_containment",
     "obstacle_rows",
     "trajectory_rows",
 ]
@@ -87,7 +86,14 @@ def obstacle_rows(
     response: OffsetResponse,
     slack: cp.Expression | float = 0.0,
 ) -> list[cp.Constraint]:
-    """The crude RTC rows: ``p.c_nom,i + R w_i(p) + a + h <= slack`` per obstacle (tightened)."""
+    """The crude RTC rows: ``p.c_nom,i + R w_i(p) + a + h <= slack`` per obstacle and interval.
+
+    A trajectory of the set stays within ``a = L dt / 2`` of the midpoint ``c_i`` of its samples
+    between them (its RTC ellipsoid, foci the samples, lies in that ball; ``L`` the problem's
+    :meth:`~rgocp.ocp.RGOCP.speed_bound`), and ``p.c_i <= p.c_nom,i + R w_i(p)`` over the set
+    (:meth:`~rgocp.ocp.control_set.OffsetResponse.interval_spread`), so the rows keep every
+    trajectory of the set on the free side between samples; tightened by the certificate margin.
+    """
     if not p.obstacles:
         return []
     pos = p.position_indices
@@ -99,20 +105,6 @@ def obstacle_rows(
         worst = response.interval_spread(obstacle.normal, pos)
         rows.append(centre + R * worst + semi_major + obstacle.offset + margin <= slack)
     return rows
-
-
-def lifted_containment(
-    p: RGOCP,
-    x: cp.Expression,
-    R: cp.Expression,
-    mu: cp.Variable,
-    G: np.ndarray,
-    vertices: cp.Expression,
-) -> list[cp.Constraint]:
-    """:func:`~rgocp.ocp.containment.combination_rows` with ``sum_j mu_ij = R`` (the SCP's linear
-    path; :class:`~rgocp.ocp.containment.SampledContainment` poses them with a margin)."""
-    pos = p.position_indices
-    return combination_rows(x[p.N, pos], R, mu, p.directions @ G[p.N][pos].T, vertices)
 
 
 def diagnose(

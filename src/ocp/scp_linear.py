@@ -12,7 +12,7 @@ convex program poses it:
   condition the certificate proves (tightened by ``tau``), and the certificate re-checks these
   very rows, without ``tau`` (:meth:`~rgocp.ocp.containment.Containment.check`);
 - ``"sampled"``: linear in ``mu = R Lambda`` (the paper's ``y_i = sum_j lambda_ij x_j(T)`` on
-  the outer vertices, :func:`~rgocp.ocp.rows.lifted_containment`); ``lifted=False`` keeps the
+  the outer vertices, :func:`~rgocp.ocp.containment.combination_rows`); ``lifted=False`` keeps the
   paper's bilinear ``Y = Lambda X_delta(T_f)`` and linearises it (sampled form only).
 
 The obstacle rows on the RTC ellipsoids are linear plus concave in the states, so their
@@ -30,17 +30,16 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..sequential import NonconvexConstraint, SCPProblem, SCPResult, SCPSettings, SCPSolver
 from ..sequential.linearization import SPARSE_ENTRY_LIMIT
 from .assemble import Certifier
-from .containment import CERTIFICATE_MARGIN, Containment
+from .containment import CERTIFICATE_MARGIN, Containment, combination_rows
 from .convex import ConvexRGOCP
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
-from .rows import lifted_containment, trajectory_rows
-from .scp_direct import check_capacity, check_vertex_count, start_point
+from .rows import trajectory_rows
+from .scp_direct import check_capacity, start_point
 
 __all__ = ["LinearFormulation"]
 
@@ -77,7 +76,7 @@ class LinearFormulation:
         # The gate's re-check is of this model, response and (facets, exact) containment rows.
         self._certifier = Certifier(p)
         model, self._response = self._certifier.model, self._certifier.response
-        self._G = offset_response(*model[:2])
+        self._G = self._response.constant  # G_k (N+1, n, m); the SCP offsets from step 0
         self.x = cp.Variable((N + 1, n), name="x")
         self.constraints = trajectory_rows(
             p, self.x, self.u, self.radius, model, self._response, self._x0, self._endpoint
@@ -130,8 +129,11 @@ class LinearFormulation:
         self._vertex_parameter = cp.Parameter(self.vertices.shape, name="target_vertices")
         self._vertex_parameter.value = self.vertices
         if lifted:
-            self.constraints += lifted_containment(
-                p, self.x, self.radius, self.coefficients, self._G, self._vertex_parameter
+            pos = p.position_indices
+            # sum_j mu_ij = R, without the margin SampledContainment poses them with
+            reach = p.directions @ self._G[p.N][pos].T  # (M, d)
+            self.constraints += combination_rows(
+                self.x[p.N, pos], self.radius, self.coefficients, reach, self._vertex_parameter
             )
             return
         entries = V * len(p.position_indices) * (M + 2)  # its Jacobian: x, R and Lambda
@@ -148,7 +150,8 @@ class LinearFormulation:
 
     def set_values(self, problem: RGOCP) -> None:
         if self.containment is None:
-            check_vertex_count(problem, len(self.vertices))
+            needed = len(problem.target_vertices)
+            check_capacity(len(self.vertices), needed, "(outer) vertices", exact=True)
             self.vertices = np.array(problem.target_vertices)
             self._vertex_parameter.value = self.vertices
         else:
@@ -233,27 +236,18 @@ class LinearFormulation:
     def _linear_obstacles(self) -> NonconvexConstraint:
         r"""RTC obstacle rows over the whole control set, one per obstacle and interval.
 
-        For offsets ``s_j`` (one per step, or one held constant) the ellipsoid of interval
-        ``i`` has centre ``c(s) = c_nom + R sum_j C_{ij} s_j`` and half chord
-        ``d(s) = d_nom + R sum_j D_{ij} s_j`` (``C``, ``D`` the mean and half difference of the
-        position rows of the step responses at the interval's ends; for constant offsets one
-        ``j``, the constant-offset response). Its support in the unit direction ``p`` is
-        ``p.c(s) + sqrt(a^2 - |d(s)_perp|^2)``. Over ``|s_j| <= 1``, ``p.c(s) <= p.c_nom + R
-        rho_i`` with ``rho_i = sum_j |C_{ij}^T p|`` and ``|d(s)_perp| >= |d_nom,perp| - R
-        sigma_i`` with ``sigma_i = sum_j ||(I - p p^T) D_{ij}||_2``
-        (:meth:`~rgocp.ocp.control_set.OffsetResponse.interval_spread`,
-        :meth:`~rgocp.ocp.control_set.OffsetResponse.interval_chord_spread`), so
+        The worst support of interval ``i``'s ellipsoid over the set in the unit normal ``p``
+        (derived in :func:`~rgocp.ocp.certificate.limit_excess`, which re-checks it) as a row,
 
         .. math:: p.c_{nom} + R \rho_i + \sqrt{a^2 - t^2} + h + \epsilon \le 0, \quad
-                  t = \max(0, |d_{nom,\perp}| - R \sigma_i)
+                  t = \max(0, |d_{nom,\perp}| - R \sigma_i),
 
-        keeps every trajectory of the set on the free side between samples, with no sampling
-        padding (``epsilon`` the certificate margin of the convex program's rows, so that a
-        converged answer, violations within ``feas_tol``, meets the row without it). The
-        square root is a concave non-increasing function of the convex ``t``, hence concave:
-        its tangent is an upper bound, and the linearised row a safe restriction. It is never
-        looser than the crude bound of :mod:`rgocp.ocp.convex` (``sqrt <= a``), so the convex
-        solution is a feasible start.
+        with no sampling padding (``epsilon`` the certificate margin of the convex program's
+        rows, so that a converged answer, violations within ``feas_tol``, meets the row without
+        it). The square root is a concave non-increasing function of the convex ``t``, hence
+        concave: its tangent is an upper bound, and the linearised row a safe restriction. It is
+        never looser than the crude bound of :func:`~rgocp.ocp.rows.obstacle_rows` (``sqrt <=
+        a``), so the convex solution is a feasible start.
         """
         p = self.problem
         N, n = p.N, p.dynamics.n_state

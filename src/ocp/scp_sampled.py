@@ -1,15 +1,10 @@
 r"""The paper's sampled RG-OCP for nonlinear dynamics, its SCvx subproblem assembled for Clarabel.
 
-The problem (the paper's FiniteRG-OCP, as :func:`~rgocp.ocp.nlp.solve_nlp` poses it for IPOPT):
-the nominal control ``u`` (N, m), the radius ``R >= 0`` and the coefficients ``Lambda`` (V, M),
-``Lambda >= 0`` with rows summing to one; the rollouts ``x_j = F(x0, u + R s_j)`` of the
-nominal (``s_0 = 0``) and of the M sampled offsets ``s_j`` (J = M + 1 trajectories); every limit
-on every rollout tightened by the sampling padding, ``sign x_{j,k,a} + R kappa_{k,a} <= sign
-b_a`` (``kappa`` per unit radius, from :func:`~rgocp.reach.rollouts.rollouts` at zero controls:
-an estimate, not a bound, without Lipschitz constants); the nominal endpoint within
-``delta_nom`` of its aim; the bilinear containment ``Y = Lambda X_N`` on the samples' end
-positions; the control limits ``|u_k| + R <= u_max`` (box or ball); the cost
-``sum_k (w_u |u_k|^2 + w_R R^2) / 2``.
+The problem is the paper's FiniteRG-OCP as :func:`~rgocp.ocp.nlp.solve_nlp` poses it for
+IPOPT (its module docstring), on the rollouts ``x_j = F(x0, u + R s_j)`` (``s_0 = 0`` the
+nominal, J = M + 1 trajectories), with every limit on every rollout tightened by the sampling
+padding, ``sign x_{j,k,a} + R kappa_{k,a} <= sign b_a`` (:func:`sampled_padding`), and box or
+ball controls.
 
 One SCvx iteration about the reference ``(u, R, Lambda)`` with rollouts ``X``:
 
@@ -47,11 +42,11 @@ import numpy as np
 from ..errors import InvalidInputError
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential.direct import Evaluation
-from .brouwer import SampledCertifier
+from .brouwer import SampledCertifier, box_rows
 from .clarabel_form import Pattern, PersistentClarabel
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
-from .scp_direct import DirectFormulation, check_vertex_count
+from .scp_direct import DirectFormulation, check_capacity
 
 __all__ = ["SampledFormulation", "sampled_padding"]
 
@@ -98,7 +93,7 @@ class SampledFormulation(DirectFormulation):
                 "The SCP's padding needs 3-D controls to certify its directions."
             )
         self.kappa = sampled_padding(p)  # (N+1, n) per unit radius
-        self.limits = _limit_rows(p)  # (a, sign, signed bound) per limit
+        self.limits = list(zip(*box_rows(*p.state_box()), strict=True))  # (a, sign, sign b)
         L = len(self.limits) * J * (N + 1) + 2 * d  # limit rows, then the endpoint rows
 
         # Variables: u | R | lam | x (J, N, n) at steps 1..N | nu limits | nu+ | nu-.
@@ -154,18 +149,15 @@ class SampledFormulation(DirectFormulation):
         self._box = box
         self._L = L
         # Iterative refinement of the KKT solves was 40 % of the solve time on `drag` and did not
-        # change the iterates; a solve that is not accepted without it is repeated with it.
-        self._solver = PersistentClarabel(
-            self._cost(),
-            cones,
-            retry_with_refinement=True,
-            **{"iterative_refinement_enable": False, **settings},
-        )
+        # change the iterates (PersistentClarabel repeats a failed solve with it).
+        cost = self._cost()
+        self._solver = PersistentClarabel(cost, cones, retry_with_refinement=True, **settings)
 
     def set_values(self, problem: RGOCP) -> None:
         """:meth:`DirectFormulation.set_values`; the padding ``kappa`` stays the one estimated
         at construction."""
-        check_vertex_count(problem, self.shapes["lam"][0])
+        needed = len(problem.target_vertices)
+        check_capacity(self.shapes["lam"][0], needed, "(outer) vertices", exact=True)
         super().set_values(problem)
 
     def certifier(self) -> SampledCertifier:
@@ -311,18 +303,6 @@ class SampledFormulation(DirectFormulation):
         """The sampled convex weights ``Lambda`` (V, M), rows normalised (never certified:
         :class:`~rgocp.ocp.brouwer.SampledCertifier`)."""
         return normalise_rows(scp.values["lam"])
-
-
-def _limit_rows(p: RGOCP) -> list[tuple[int, float, float]]:
-    """``(state index, sign, sign * bound)`` of every finite limit: ``sign x_a <= sign b``."""
-    lower, upper = p.state_box()
-    rows = []
-    for a in range(p.dynamics.n_state):
-        if np.isfinite(upper[a]):
-            rows.append((a, 1.0, float(upper[a])))
-        if np.isfinite(lower[a]):
-            rows.append((a, -1.0, -float(lower[a])))
-    return rows
 
 
 def sampled_padding(p: RGOCP) -> np.ndarray:

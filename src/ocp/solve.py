@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from ..checks import checked_replace
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
 from ..progress import log_level, verbose_logging
@@ -170,9 +171,6 @@ def _convex(
     problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None
 ) -> RGOCPResult:
     backend = pick_backend(problem) if backend is None else backend
-    why = backend.formulation.supports(problem)
-    if why is not None:
-        raise InvalidInputError(f"Backend {backend.name} cannot take this problem: {why}")
     return make_solver(problem, backend.name, **as_options(backend, options)).solve()
 
 
@@ -195,16 +193,8 @@ def _scp(
         )
     settings = scp_module.DEFAULT_SETTINGS if scp is None else scp
     if isinstance(settings, Mapping):
-        fields = [f.name for f in dataclasses.fields(SCPSettings)]
-        for key in settings:
-            if key not in fields:
-                close = difflib.get_close_matches(str(key), fields, n=1)
-                hint = f" Did you mean `{close[0]}`?" if close else ""
-                raise InvalidInputError(
-                    f"Unknown SCP setting `{key}`.{hint} Valid settings: {', '.join(fields)} "
-                    "(solver options go in `options`)."
-                )
-        settings = dataclasses.replace(scp_module.DEFAULT_SETTINGS, **settings)
+        note = " (solver options go in `options`)"
+        settings = checked_replace(scp_module.DEFAULT_SETTINGS, settings, "SCP setting", (), note)
     elif not isinstance(settings, SCPSettings):
         raise InvalidInputError(
             f"Expected `scp` to be an SCPSettings or a mapping of its fields, got {scp!r}."

@@ -206,6 +206,18 @@ def test_a_result_is_certified_only_when_a_check_said_so(sampled):
     assert not claimed.certified  # and no path can certify an answer that is not OPTIMAL
 
 
+@pytest.mark.skipif("nlp:ipopt" not in available_backends(), reason="CasADi not installed")
+def test_the_ipopt_baseline_on_drag_is_a_status_never_certified():
+    # The paper's sampled NLP on nonlinear dynamics: nothing certifies it (it raised
+    # AttributeError from the linear re-check). Capped, so that the test stays quick (solved,
+    # about 19 s, it is `solved`, uncertified, "sampled formulation: ... not certified").
+    _, drag = scenarios.build(scenarios.load("drag"))
+    problem = drag.replace(containment="sampled", N=10, dt=drag.dt * drag.N / 10)
+    result = solve(problem, "convex", solver="nlp:ipopt", options={"max_iter": 2})
+    assert result.status is Status.USER_LIMIT, result.reason
+    assert not result.certified
+
+
 def test_an_unmapped_code_is_an_error_of_the_table():
     with pytest.raises(SolverError, match="'Brand_New_Code'"):
         map_status({"Solved": Status.OPTIMAL}, "Brand_New_Code", "a solver")

@@ -40,6 +40,7 @@ from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError, SolverNotAvailableError
 from ..status import Status, map_status
 from .assemble import WITH_POINT, Certifier
+from .brouwer import SampledCertifier
 from .containment import CERTIFICATE_MARGIN
 from .problem import RGOCP
 from .registry import FAMILIES
@@ -286,7 +287,11 @@ class NLPRGOCP(Program):
         if model is not None:
             raise InvalidInputError("Expected no `model` for the IPOPT baseline, got one.")
         self._initial_radius = initial_radius
-        self.model, self.certifier = None, Certifier(self.problem)
+        # Nonlinear dynamics (drag): the paper's sampled problem, which nothing certifies
+        # (the certified nonlinear RG-OCP is method='scp' with a second-order bound).
+        linear = isinstance(self.problem.dynamics, LinearDynamics)
+        certifier = Certifier if linear else SampledCertifier
+        self.model, self.certifier = None, certifier(self.problem)
 
     def _solve(self, target: object, nominal_endpoint: object, x0: object) -> RGOCPResult:
         # Values persist to the next solve, as in the programs built once.

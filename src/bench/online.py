@@ -86,7 +86,8 @@ COLUMNS = (
     "lost",
     "fallbacks",
     "violations",
-    "v_max broken",
+    "limits broken",
+    "outside set",
     "floor ratio",
     "cycle med (ms)",
     "cycle p99 (ms)",
@@ -198,7 +199,12 @@ def run(
                 "lost": int(sum(not ok for r in reports for ok in r.guaranteed)),
                 "fallbacks": sum(r.fallbacks_without_violation for r in reports),
                 "violations": int(sum(r.run.model_violation is not None for r in reports)),
-                "v_max broken": int(sum(r.speed_excess > 0 for r in reports)),
+                "limits broken": int(sum(bool(r.limits_broken) for r in reports)),
+                "limits by name": {
+                    name: int(sum(name in r.limits_broken for r in reports))
+                    for name in dict.fromkeys(k for r in reports for k in r.limit_excess)
+                },
+                "outside set": int(sum(not ok for r in reports for ok in r.in_set)),
                 "floor ratio": max(r.floor_ratio for r in reports),
                 "cycle med (ms)": float(np.median(cycles)),
                 "cycle p99 (ms)": float(np.percentile(cycles, 99)),
@@ -250,8 +256,9 @@ def format_table(rows: Sequence[dict]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the table; exit 1 if any step lost the guarantee, any miss exceeds its tolerance,
-    any run fell back without a model violation or broke ``v_max``, or any bound is below its
-    floor."""
+    any run fell back without a model violation or broke a limit of the problem on its true
+    trajectory (``u_max``, ``v_max``, the state box, the obstacles), any truth lay outside its
+    step's target set, or any bound is below its floor."""
     parser = argparse.ArgumentParser(prog="python -m rgocp.bench.online", description=__doc__)
     parser.add_argument("--runs", type=int, default=200, help="runs of the aim row (default 200)")
     parser.add_argument("--seed", type=int, default=0)
@@ -285,7 +292,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(format_table(rows))
     bad = any(
         r["lost"] or r["<= tol"] < r["runs"] or r["violations"] or r["fallbacks"]
-        or r["v_max broken"] or r["floor ratio"] > 1 + FLOOR_ROUNDING
+        or r["limits broken"] or r["outside set"] or r["floor ratio"] > 1 + FLOOR_ROUNDING
         for r in rows
     )  # fmt: skip
     return 1 if bad else 0

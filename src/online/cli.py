@@ -10,15 +10,19 @@ its disturbance, ``miss_m``, ``tolerance_m``, ``speed_excess_mps`` and the steps
 ``mode``, ``why``, ``source``, ``chaser_source``, ``bounds`` (with the chaser information's
 age), ``radius``, ``R_delta``, ``status``, ``cycle_ms`` and ``guaranteed``) and, with
 matplotlib, the figures of :mod:`rgocp.online.figures`. Exit status 0 when every step of every
-run keeps the guarantee, every miss is within its tolerance, no limit is broken and no bound of
-the chaser's uncertainty is below its independent floor (:mod:`rgocp.online.chaser_floor`), 1
-otherwise, 2 on bad input. A certified miss bound over ``delta_nom`` (too few measurements for
+run keeps the guarantee with the truth inside its target set, no fallback happens without a
+model violation and none is reported, every miss is within its tolerance, no limit of the problem
+is broken on the true trajectory (``u_max``, ``v_max``, the state box, the obstacles:
+``limit_excess`` per run) and no bound of the chaser's uncertainty is below its independent
+floor (:mod:`rgocp.online.chaser_floor`); 1 otherwise (each broken count printed), 2 on bad
+input. A certified miss bound over ``delta_nom`` (too few measurements for
 the chaser's own uncertainty) is printed as a note.
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 from typing import Any
 
@@ -76,7 +80,8 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
         "steps": int(cycles.size),
         "guarantee_lost_steps": int(sum(not ok for r in reports for ok in r.guaranteed)),
         "fallbacks_without_violation": sum(r.fallbacks_without_violation for r in reports),
-        "limit_broken_runs": int(sum(r.speed_excess > 0 for r in reports)),
+        "limit_broken_runs": int(sum(bool(r.limits_broken) for r in reports)),
+        "limits_broken": _limits_broken(reports),
         "floor_ratio_max": max(r.floor_ratio for r in reports),
         "truth_outside_set_steps": int(sum(not ok for r in reports for ok in r.in_set)),
         "model_violations": int(sum(r.run.model_violation is not None for r in reports)),
@@ -86,8 +91,9 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
         "within_tolerance": int(np.sum(misses <= tolerances)),
         "within_delta_nom": int(np.sum(misses <= delta_nom)),
         "tolerance_over_delta_nom": int(np.sum(tolerances > delta_nom)),
-        "cycle_median_ms": float(np.median(cycles)) if cycles.size else float("nan"),
-        "cycle_p99_ms": float(np.percentile(cycles, 99)) if cycles.size else float("nan"),
+        # Wall and CPU time of the cycles that built no program (tube update + re-plan), and
+        # of those that did (a program built on first use, tens of ms): reported apart.
+        **_cycle_times(reports),
         "effort_closed_median": float(np.median(effort)),
         "effort_open_loop": open_effort,
         "open_loop_R_delta": float(open_loop.R_delta),
@@ -101,6 +107,50 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
     }
 
 
+def _cycle_times(reports: list) -> dict[str, Any]:
+    """Median and 99th percentile of the cycles' wall and CPU times, ms, of the cycles that
+    built no program (``cycle_*``) and of those that did (``build_cycle_*``)."""
+    steps = [s for r in reports for s in r.run.steps]
+    out: dict[str, Any] = {"cycles_with_build": int(sum(s.build_ms > 0 for s in steps))}
+    for prefix, built in (("cycle", False), ("build_cycle", True)):
+        chosen = [s for s in steps if (s.build_ms > 0) == built]
+        for clock, name in (("", "cycle_ms"), ("_cpu", "cycle_cpu_ms")):
+            times = np.array([getattr(s, name) for s in chosen])
+            for stat, q in (("median", 50), ("p99", 99)):
+                value = float(np.percentile(times, q)) if times.size else float("nan")
+                out[f"{prefix}{clock}_{stat}_ms"] = value
+    return out
+
+
+def _limits_broken(reports: list) -> dict[str, int]:
+    """Runs that broke each limit of the problem, by name (every limit checked, 0 or more)."""
+    names = dict.fromkeys(name for r in reports for name in r.limit_excess)
+    return {name: int(sum(name in r.limits_broken for r in reports)) for name in names}
+
+
+def broken_promises(totals: dict[str, Any], runs: int) -> list[str]:
+    """The counts of :func:`summary` that mean a broken promise, as words; empty when every
+    promise held (the exit status is 1 otherwise)."""
+    from .simulate import FLOOR_ROUNDING
+
+    broken = [
+        f"{totals[key]} {words}"
+        for key, words in (
+            ("guarantee_lost_steps", "steps without the guarantee"),
+            ("truth_outside_set_steps", "steps with the truth outside the target set"),
+            ("fallbacks_without_violation", "fallbacks without a model violation"),
+            ("model_violations", "model violations"),
+            ("limit_broken_runs", "runs breaking a limit"),
+        )
+        if totals[key] > 0
+    ]
+    if totals["within_tolerance"] < runs:
+        broken.append(f"{runs - totals['within_tolerance']} misses over their tolerance")
+    if not totals["floor_ratio_max"] <= 1 + FLOOR_ROUNDING:
+        broken.append(f"a bound below its floor ({totals['floor_ratio_max']:.6g})")
+    return broken
+
+
 def _kind(source: str) -> str:
     """``measured``, ``late`` or ``lost`` (also too late or stale: the older one used)."""
     return source if source == "measured" else "late" if source.startswith("late") else "lost"
@@ -111,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import SolverNotAvailableError
     from ..results import write_result
     from ..scenario import load, resolve, target_body
-    from .simulate import FLOOR_ROUNDING, monte_carlo, online_from_scenario
+    from .simulate import monte_carlo, online_from_scenario
 
     scenario = load(args.scenario)
     if args.period is not None:
@@ -128,12 +178,20 @@ def run(args: argparse.Namespace) -> int:
     online = online_from_scenario(scenario)
     body, ball = target_body(scenario)
     o = scenario["online"]
+    # The programs built before the runs, as the bench does: a cycle's time is then the tube
+    # update and the re-plan (those still built on first use are counted apart).
+    start_wall, start_cpu = time.perf_counter(), time.process_time()
+    built = online.build_programs(
+        range(3) if o["chaser_drop_fraction"] or o["chaser_late_fraction"] else (0,)
+    )
+    build_wall, build_cpu = time.perf_counter() - start_wall, time.process_time() - start_cpu
     reports = monte_carlo(
         online, body, ball, runs, seed=args.seed, drop=o["drop_fraction"],
         late=o["late_fraction"], delay=o["delay"], chaser_drop=o["chaser_drop_fraction"],
         chaser_late=o["chaser_late_fraction"],
     )  # fmt: skip
     totals = summary(reports, online.open_loop(), online.problem.delta_nom)
+    totals.update(programs_built_first=built, build_wall_s=build_wall, build_cpu_s=build_cpu)
     document = {
         "format": "rgocp-online/1",
         "scenario": scenario,
@@ -154,12 +212,14 @@ def run(args: argparse.Namespace) -> int:
         f"{o['chaser_drop_fraction']:g}, late {o['chaser_late_fraction']:g} (by "
         f"{o['delay']:g} s)"
     )
+    limits = ", ".join(f"{k} {v}" for k, v in totals["limits_broken"].items())
     print(
-        f"guarantee    lost at {totals['guarantee_lost_steps']} steps; model violations "
+        f"guarantee    lost at {totals['guarantee_lost_steps']} steps; truth outside the step's "
+        f"target set at {totals['truth_outside_set_steps']} steps; model violations "
         f"{totals['model_violations']}; fallbacks without one "
         f"{totals['fallbacks_without_violation']}; runs breaking a limit "
-        f"{totals['limit_broken_runs']}; largest bound floor / bound "
-        f"{totals['floor_ratio_max']:.4f} (at most 1)"
+        f"{totals['limit_broken_runs']} ({limits or 'no limits'}, on the true trajectory); "
+        f"largest bound floor / bound {totals['floor_ratio_max']:.4f} (at most 1)"
     )
     print(
         f"miss         max {1e3 * totals['miss_max_m']:.2f} mm, median "
@@ -179,9 +239,19 @@ def run(args: argparse.Namespace) -> int:
             "last cycle); a shorter period lowers both"
         )
     print(
-        f"cycle        median {totals['cycle_median_ms']:.1f} ms, p99 "
-        f"{totals['cycle_p99_ms']:.1f} ms (tube update + re-plan)"
+        f"programs     {built} built before the runs ({build_wall:.2f} s wall, {build_cpu:.2f} "
+        f"s CPU); {totals['cycles_with_build']} cycles built one on first use"
     )
+    print(
+        f"cycle        tube update + re-plan, no build: median {totals['cycle_median_ms']:.1f} "
+        f"ms wall, {totals['cycle_cpu_median_ms']:.1f} ms CPU; p99 "
+        f"{totals['cycle_p99_ms']:.1f} ms wall, {totals['cycle_cpu_p99_ms']:.1f} ms CPU"
+    )
+    if totals["cycles_with_build"]:
+        print(
+            f"             with a program build: median {totals['build_cycle_median_ms']:.1f} "
+            f"ms wall, {totals['build_cycle_cpu_median_ms']:.1f} ms CPU"
+        )
     print(
         f"effort       closed loop median {totals['effort_closed_median']:.4f} N^2, open-loop "
         f"plan {totals['effort_open_loop']:.4f} N^2"
@@ -194,6 +264,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"figures      {', '.join(p.name for p in written)}")
     except SolverNotAvailableError:
         print("figures      skipped: matplotlib is not installed (pip install rgocp[plot])")
-    ok = totals["guarantee_lost_steps"] == 0 and totals["within_tolerance"] == runs
-    ok = ok and totals["limit_broken_runs"] == 0 and totals["floor_ratio_max"] <= 1 + FLOOR_ROUNDING
-    return 0 if ok and totals["model_violations"] == 0 else 1
+    broken = broken_promises(totals, runs)
+    if broken:
+        print(f"FAILED       {'; '.join(broken)}")
+    return 1 if broken else 0

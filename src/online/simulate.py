@@ -31,9 +31,13 @@ of ``y + d``, ``|d| <= pad``, has norm at most 1 (computed exactly: a quadratic'
 sphere). Where the plan before was a committing one, its promise is checked too: its tail, from
 this step's reference state (measured, or predicted from an older measurement when the
 chaser's was lost or late), reaches the truth without any pad. Also reported: whether ``y``
-lies in the step's target set, and the largest velocity of the true (disturbed) trajectory
-against ``v_max`` at every piece's end and at :data:`SPEED_POINTS` times inside each piece (the
-velocity is affine within a piece for the double integrator; HCW's bends).
+lies in the step's target set, and every limit of the problem on the true (disturbed) run
+(:meth:`DisturbedPlant.limit_excess`): ``u_max`` on the applied controls, and ``v_max``, the
+state box and the obstacles' faces at every piece's end and at :data:`SPEED_POINTS` times inside
+each piece, from the exact flow of the piece's held control and disturbance (the velocity is
+affine within a piece for the double integrator; HCW's bends, and positions bend for both).
+Dense points, not a bound between them: a violation shorter than a seventh of a piece could
+slip through, which the loop's between-samples certificates make moot only if they hold.
 
 Those checks meet only the errors and disturbances a run draws, and they start from the
 tightened limits and the pad the loop chose, so a tightening or pad too small by a third can
@@ -46,7 +50,7 @@ rounding, :data:`FLOOR_ROUNDING`).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -85,7 +89,7 @@ DISTURBANCES = ("none", "corner", "random", "adversarial")
 #: Pieces of each control interval on which the simulated disturbance is constant.
 DISTURBANCE_PIECES = 4
 
-#: Times inside each disturbance piece at which the true velocity is checked against v_max.
+#: Times inside each disturbance piece at which the true state is checked against the limits.
 SPEED_POINTS = 7
 
 #: Relative rounding allowed between a bound and its floor where they are equal in exact
@@ -284,11 +288,12 @@ class DisturbedPlant(LinearPlant):
         self.log.append("measured")
         return self.state - self.error()
 
-    def speed_excess(self, v_max: float) -> float:
-        """Largest ``|v|_inf - v_max`` over the trajectory (m/s; <= 0 when the limit held): at
-        every piece's end and at :data:`SPEED_POINTS` times inside every piece (the exact
-        flow under the piece's control and disturbance; HCW's velocity can peak inside)."""
-        worst = float(np.abs(np.array(self.trace)[:, self.vel]).max())
+    def dense_states(self) -> np.ndarray:
+        """The true state at every piece's end and at :data:`SPEED_POINTS` times inside every
+        piece, shape (K, n): the exact flow (``expm`` of the augmented system) under the
+        piece's held control and disturbance, so that a limit reached between samples is seen
+        (HCW's velocity and every position bend inside a piece)."""
+        states = [np.array(self.trace)]
         if self.pieces:
             x = np.array([piece[1] for piece in self.pieces])
             u = np.array([piece[2] for piece in self.pieces])
@@ -296,9 +301,45 @@ class DisturbedPlant(LinearPlant):
             n, m = self.B.shape
             for s in np.arange(1, SPEED_POINTS + 1) * self.h / (SPEED_POINTS + 1):
                 F = expm(self._block * s)[:n]
-                inside = x @ F[:, :n].T + u @ F[:, n : n + m].T + w @ F[:, n + m :].T
-                worst = max(worst, float(np.abs(inside[:, self.vel]).max()))
-        return worst - v_max
+                states.append(x @ F[:, :n].T + u @ F[:, n : n + m].T + w @ F[:, n + m :].T)
+        return np.vstack(states)
+
+    def speed_excess(self, v_max: float) -> float:
+        """Largest ``|v|_inf - v_max`` over the trajectory (m/s; <= 0 when the limit held), at
+        the times of :meth:`dense_states`."""
+        return float(np.abs(self.dense_states()[:, self.vel]).max()) - v_max
+
+    def limit_excess(self, problem: Any) -> dict[str, float]:
+        """How far the true run went past each limit of ``problem`` (<= 0 for every one that
+        held), by name: ``u_max`` over the applied controls (the box's largest component or
+        the ball's norm, control units), and over :meth:`dense_states` ``v_max`` (m/s),
+        ``state_lower`` and ``state_upper`` (the largest violation over the components, state
+        units) and ``obstacles`` (the largest ``p.x + h`` of a face, m). Only the limits the
+        problem has are named; ``-inf`` before any control is applied."""
+        out: dict[str, float] = {}
+        controls = np.array([piece[2] for piece in self.pieces])
+        if controls.size:
+            size = (
+                np.abs(controls).max(axis=1)
+                if problem.control_set == "box"
+                else np.linalg.norm(controls, axis=1)
+            )
+            out["u_max"] = float(size.max()) - problem.u_max
+        else:
+            out["u_max"] = float("-inf")
+        x = self.dense_states()
+        if problem.v_max is not None:
+            out["v_max"] = float(np.abs(x[:, self.vel]).max()) - problem.v_max
+        if problem.state_lower is not None:  # an open side (-inf) is never broken
+            out["state_lower"] = float((problem.state_lower - x).max())
+        if problem.state_upper is not None:
+            out["state_upper"] = float((x - problem.state_upper).max())
+        if problem.obstacles:
+            out["obstacles"] = max(
+                float((x[:, self.pos] @ face.normal + face.offset).max())
+                for face in problem.obstacles
+            )
+        return out
 
 
 @dataclass(frozen=True)
@@ -565,6 +606,13 @@ class RunReport:
     disturbance: str = "none"
     speed_excess: float = float("-inf")
     floor_ratio: float = 0.0
+    limit_excess: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def limits_broken(self) -> list[str]:
+        """The limits of the problem the true (disturbed) run went past
+        (:meth:`DisturbedPlant.limit_excess`)."""
+        return [name for name, excess in self.limit_excess.items() if excess > 0]
 
     @property
     def fallbacks_without_violation(self) -> int:
@@ -611,6 +659,8 @@ class RunReport:
             "noise": self.noise,
             "disturbance": self.disturbance,
             "speed_excess_mps": self.speed_excess,
+            "limit_excess": self.limit_excess,
+            "limits_broken": self.limits_broken,
             "floor_ratio": self.floor_ratio,
             "miss_m": self.miss_m,
             "tolerance_m": self.run.tolerance_m,
@@ -779,6 +829,7 @@ def monte_carlo(
                 disturbance,
                 excess,
                 floor_ratio(online, run, floors) if not u.exact else 0.0,
+                plant.limit_excess(p),
             )
         )
     return reports

@@ -229,7 +229,9 @@ def test_too_strict_velocity_limit_is_infeasible_not_an_error(paper, method):
 def test_infeasibility_diagnosis_names_the_limit_that_suffices(paper):
     problem = dataclasses.replace(paper[2], v_max=0.2)
     reason = solve(problem).reason
-    match = re.search(r"`v_max` rises by [0-9.e+-]+ m/s \(to ([0-9.]+)\)", reason)
+    match = re.search(
+        r"`v_max` of this program \(0.2 m/s\) rises by [0-9.e+-]+ m/s to ([0-9.]+) m/s", reason
+    )
     assert match, reason
     needed = float(match.group(1))
     assert 0.2 < needed < V_MAX

@@ -304,6 +304,8 @@ def test_a_refusal_says_its_numbers_are_of_the_tightened_program():
         online.run(None, None)
     used = online.limits_for(online.problem.N, online.P)["v_max"]
     assert f"`v_max` 0.25 -> {used:.4g} m/s" in str(refusal.value)
+    # The diagnosis starts from the tightened limit, and says so.
+    assert f"`v_max` of this program ({used:.4g} m/s) rises by" in str(refusal.value)
 
 
 def test_the_harness_sees_a_velocity_peak_inside_a_disturbance_piece():

@@ -98,6 +98,9 @@ def test_the_exit_status_and_the_output_carry_every_broken_promise(tmp_path, mon
     assert f"FAILED       {steps} steps with the truth outside the target set; 1 fallbacks" in out
     assert set(summary["limits_broken"]) == {"u_max", "v_max"}
     assert summary["limit_broken_runs"] == 0
+    # The programs are built before the runs: the cycle figures are of cycles without a build.
+    assert summary["programs_built_first"] > 0 and summary["cycles_with_build"] == 0
+    assert summary["cycle_cpu_median_ms"] > 0 and "no build: median" in out
 
 
 def test_each_count_of_a_broken_promise_fails_alone():
@@ -111,3 +114,34 @@ def test_each_count_of_a_broken_promise_fails_alone():
         assert len(broken_promises({**good, key: bad}, 3)) == 1, key
     assert broken_promises({**good, "floor_ratio_max": 1.01}, 3)
     assert broken_promises({**good, "floor_ratio_max": float("nan")}, 3)
+
+
+def test_a_kept_plan_records_the_bounds_it_was_made_under():
+    """Every re-plan of one cycle made to fail (a stand-in for a failing solver): the step
+    keeps the plan in force and records that plan's bounds, not those of a plan not made."""
+    from rgocp.online import monte_carlo, online_from_scenario
+    from rgocp.scenario import load, target_body
+
+    bounds = {"w_max": 1e-4, "chaser_eps_position": 1e-3, "chaser_eps_velocity": 1e-4}
+    scenario = load({"online": {**bounds, "period": 10.0, "cheaper_final": False}})
+    online = online_from_scenario(scenario)
+    body, ball = target_body(scenario)
+    solve = online._solve
+
+    def failing(n, *args):
+        result, solved, built = solve(n, *args)
+        if n == online.problem.N - 20 / online.problem.dt:  # the cycle at t = 20 s
+            result = SimpleNamespace(certified=False, status="inaccurate", reason="stand-in")
+        return result, solved, built
+
+    online._solve = failing
+    (report,) = monte_carlo(online, body, ball, 1, seed=0)
+    step = next(s for s in report.run.steps if s.t == 20.0)
+    assert step.mode == "kept_final" and step.plan.start < step.k
+    plan = step.plan
+    made = online.limits_for(online.problem.N - plan.start, plan.offset_start, plan.age)
+    not_made = online.limits_for(online.problem.N - step.k, 0, 0)
+    assert step.bounds["tightening"] == list(made["tightening"])
+    assert step.bounds["tightening"] != list(not_made["tightening"])
+    assert step.bounds["plan_made_t"] == step.plan.start * online.problem.dt
+    assert all(report.guaranteed) and report.miss_m <= report.run.tolerance_m

@@ -168,8 +168,11 @@ def diagnose(
         amount = float(variable.value)
         if amount > 1e-7 * max(scales[name], 1.0):
             if name in limits:
+                # From this program's own limit (a caller's tightened one, where it tightens).
+                was, unit = limits[name], units[name]
                 needed.append(
-                    f"`{name}` rises by {amount:.4g} {units[name]} (to {limits[name] + amount:.4g})"
+                    f"`{name}` of this program ({was:.4g} {unit}) rises by {amount:.4g} {unit} "
+                    f"to {was + amount:.4g} {unit}"
                 )
             elif name == "state":
                 needed.append(f"the state box widens by {amount:.4g}")

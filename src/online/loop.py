@@ -203,6 +203,12 @@ QP_DIRECTIONS = 256
 #: tolerance (every one re-checked exactly); the multistage KKT solver took 25 ms.
 PIQP_SETTINGS = {"kkt_solver": "sparse_ldlt_cond", "preconditioner_iter": 3}
 
+#: OSQP's settings for the loop's programs: TBD
+OSQP_SETTINGS = {"eps_abs": 1e-9, "eps_rel": 1e-9}
+
+#: The settings of the loop's programs, by solver (the registry's defaults otherwise).
+SOLVER_SETTINGS = {"qp:piqp": PIQP_SETTINGS, "qp:osqp": OSQP_SETTINGS}
+
 #: Half-width of the committing re-plans' nominal endpoint box about the estimate, m (module
 #: docstring, step 1): 0.01 m where the box of ``delta_nom`` let the committed nominal ride
 #: 40-50 mm short of the estimate and the final offset close that gap in the last steps
@@ -823,7 +829,7 @@ class OnlineInterception:
             family = self.backend.family
             if family == "qp":
                 base = dataclasses.replace(base, containment="facets", directions=QP_DIRECTIONS)
-                settings = PIQP_SETTINGS if self.solver == "qp:piqp" else {}
+                settings = SOLVER_SETTINGS.get(self.solver, {})
                 # DAQP on the condensed program, its model kept (rgocp.online.condensed).
                 kind = CondensedQP if self.solver == "qp:daqp" else QPRGOCP
                 self.programs[key] = kind(base, solver=self.solver, **settings)
@@ -1320,7 +1326,11 @@ class OnlineInterception:
         # the wall clock and the CPU time).
         cycle = 1e3 * (perf_counter() - start)
         cpu = 1e3 * (process_time() - start_cpu)
-        limits = self.limits_for(n, new_plan.offset_start if new_plan.start == k else 0, j)
+        # The bounds in force: this cycle's program, or (kept) those the plan was made under.
+        made = new_plan.start == k
+        limits = self.limits_for(
+            N - new_plan.start, new_plan.offset_start, j if made else new_plan.age
+        )
         step = OnlineStep(
             t, k, mode, result.status, result.reason, info.radius,
             info.target.diameter, new_plan.R, cycle, tube_ms, solve_ms, build_ms, new_plan,
@@ -1328,7 +1338,7 @@ class OnlineInterception:
             why="; ".join(why) or f"{mode}: certified", source=source, reference=reference,
             reference_step=reference_step, reference_age=reference_age,
             chaser_source=chaser_source, pad=new_plan.pad if new_plan.start == k else 0.0,
-            bounds=self._bounds_record(limits, t - chaser.t, j), cycle_cpu_ms=cpu,
+            bounds=self._bounds_record(limits, t - chaser.t, j, new_plan), cycle_cpu_ms=cpu,
         )  # fmt: skip
         return step, info, chaser
 
@@ -1355,9 +1365,14 @@ class OnlineInterception:
             f"within its nominal alone ({nominal:.4g} N^2)"
         )
 
-    def _bounds_record(self, limits: dict[str, Any], age: float, j: int) -> dict[str, Any]:
+    def _bounds_record(
+        self, limits: dict[str, Any], age: float, j: int, plan: Plan
+    ) -> dict[str, Any]:
+        """The record of the bounds in force: those ``plan`` was made under (``plan_made_t``,
+        this cycle's where it made the plan), beside this cycle's chaser information."""
         u = self.uncertainty
         return {
+            "plan_made_t": float(plan.start * self.problem.dt),
             "w_max": u.w_max,
             "eps_position": u.eps_position,
             "eps_velocity": u.eps_velocity,
@@ -1380,7 +1395,10 @@ class OnlineInterception:
             t, k, "model_violation", "model_violation", reason, float("nan"), float("nan"),
             plan.R, cycle, cycle, 0.0, 0.0, plan, plan.target, info.estimate, info.omega_norm,
             why=why, reference=reference, reference_step=reference_step, reference_age=age,
-            bounds=self._bounds_record(self.limits_for(self.problem.N - k, 0, j), 0.0, j),
+            bounds=self._bounds_record(
+                self.limits_for(self.problem.N - plan.start, plan.offset_start, plan.age),
+                0.0, j, plan,
+            ),
         )  # fmt: skip
         step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
         return step

@@ -145,3 +145,20 @@ def test_a_kept_plan_records_the_bounds_it_was_made_under():
     assert step.bounds["tightening"] != list(not_made["tightening"])
     assert step.bounds["plan_made_t"] == step.plan.start * online.problem.dt
     assert all(report.guaranteed) and report.miss_m <= report.run.tolerance_m
+
+
+def test_a_huge_finite_state_bound_is_no_bound_and_a_near_one_is_kept():
+    """``state_lower = -1e9`` ("no bound") stalled PIQP on the initial plan; a side beyond
+    every reachable state (``state_bound``) is now open, one within it keeps its row."""
+    from rgocp.online import online_from_scenario
+    from rgocp.scenario import load
+
+    scenario = load({"online": {"solver": "qp:piqp", "w_max": 1e-4}})
+    scenario["chaser"]["state_lower"] = [-1e9, -1e9, -1e9, -1e9, -1e9, -1e9]
+    scenario["chaser"]["state_upper"] = [1e9, 1e9, 3.0, 1e9, 1e9, 1e9]
+    online = online_from_scenario(scenario)
+    assert online.initial_plan is not None, online.initial_result.reason
+    limits = online.limits_for(online.problem.N, online.P)
+    assert np.all(limits["state_lower"] == -np.inf)
+    assert np.isinf(np.delete(limits["state_upper"], 2)).all()
+    assert limits["state_upper"][2] == 3.0 - limits["tightening"][2] < online.state_bound[2]

@@ -763,7 +763,12 @@ class OnlineInterception:
         (uncertainty, step 5: each component then has exactly its own room; the one scalar
         tightened by the largest ``U`` left the others less room than their shift); where
         they are equal (the double integrator's, to 1e-12 relative) the scalar alone. Each
-        obstacle face moves by its support of the deviation (uncertainty, step 8).
+        obstacle face moves by its support of the deviation (uncertainty, step 8). A side of
+        the state box beyond :attr:`state_bound` (``X``, :meth:`_state_bound`) is opened
+        (``-inf``/``inf``): every trajectory of a program that meets its re-checked ``v_max``
+        rows from a start the loop plans from keeps ``|x_c| <= X_c``, so that row is implied
+        (the true state then keeps the user's side by the tightening ``U``); a huge finite
+        "no bound" such as ``-1e9`` otherwise made PIQP stop at its iteration limit.
         """
         if (n, p, j) in self._limits:
             return self._limits[(n, p, j)]
@@ -790,6 +795,12 @@ class OnlineInterception:
         out["delta_nom"] = p0.delta_nom - pad * scale
         if p and self.commit_box > 0:  # step 1: the committed nominal aims at the estimate
             out["delta_nom"] = min(out["delta_nom"], self.commit_box)
+        if self.state_bound is not None:
+            # A side beyond X (every feasible trajectory's |x_c|, whose v_max rows are
+            # re-checked exactly) binds no trajectory: it is open (PIQP stalled on -1e9).
+            X = self.state_bound
+            upper = None if upper is None else np.where(upper > X, np.inf, upper)
+            lower = None if lower is None else np.where(lower < -X, -np.inf, lower)
         if upper is not None:
             out["state_upper"] = upper
         if lower is not None:

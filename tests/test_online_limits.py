@@ -162,3 +162,23 @@ def test_a_huge_finite_state_bound_is_no_bound_and_a_near_one_is_kept():
     assert np.all(limits["state_lower"] == -np.inf)
     assert np.isinf(np.delete(limits["state_upper"], 2)).all()
     assert limits["state_upper"][2] == 3.0 - limits["tightening"][2] < online.state_bound[2]
+
+
+def test_osqp_re_plans_pass_the_exact_re_check():
+    """A re-plan of the red team's OSQP run (w_max 1e-4, the chaser's measurement lost: age
+    bucket 1; its target set, start and estimate saved from that run): at the registry's
+    1e-7 OSQP missed the exact re-check by 2.55e-7 relative and the loop fell back; the
+    loop's OSQP settings make it certified."""
+    from pathlib import Path
+
+    from rgocp.geometry import TargetSet
+    from rgocp.online import online_from_scenario
+    from rgocp.scenario import load
+
+    saved = np.load(Path(__file__).parent / "data" / "osqp_replan_issue22.npz")
+    bounds = {"w_max": 1e-4, "chaser_eps_position": 1e-3, "chaser_eps_velocity": 1e-4}
+    online = online_from_scenario(load({"online": {**bounds, "solver": "qp:osqp", "delay": 0.9}}))
+    target = TargetSet(saved["points"], float(saved["pad"]))
+    n, p, j = (int(saved[key]) for key in ("n", "offset_start", "age_bucket"))
+    result = online._solve(n, p, saved["x"], target, saved["endpoint"], j)[0]
+    assert result.certified, result.reason

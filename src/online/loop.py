@@ -203,8 +203,12 @@ QP_DIRECTIONS = 256
 #: tolerance (every one re-checked exactly); the multistage KKT solver took 25 ms.
 PIQP_SETTINGS = {"kkt_solver": "sparse_ldlt_cond", "preconditioner_iter": 3}
 
-#: OSQP's settings for the loop's programs: TBD
-OSQP_SETTINGS = {"eps_abs": 1e-9, "eps_rel": 1e-9}
+#: OSQP's settings for the loop's programs: its ADMM tolerances ten times tighter than the
+#: registry's 1e-7 (polish on, as there). At 1e-7 every re-plan of the red team's run
+#: (``repro_osqp_fallback.py``: w_max 1e-4, chaser measurements late and lost) missed the exact
+#: re-check by 1e-7 to 2.6e-7 relative beyond the certificate margin (1e-6) and the loop fell
+#: back; at 1e-8 (and 1e-9) none did, at about 1.1 s CPU per cycle (1e-9: 1.3 s).
+OSQP_SETTINGS = {"eps_abs": 1e-8, "eps_rel": 1e-8}
 
 #: The settings of the loop's programs, by solver (the registry's defaults otherwise).
 SOLVER_SETTINGS = {"qp:piqp": PIQP_SETTINGS, "qp:osqp": OSQP_SETTINGS}

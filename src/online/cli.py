@@ -6,9 +6,11 @@ scenario's ``[online]`` keys of the same names (``drop_fraction``, ``late_fracti
 ``chaser_drop_fraction``, ``chaser_late_fraction`` for the fractions) and are checked like
 them; ``--commit-to-end`` sets ``cheaper_final = false`` (no stop rule).
 Writes ``online.json`` (the resolved scenario, a summary and one entry per run: the true target,
-its disturbance, ``miss_m``, ``tolerance_m``, ``speed_excess_mps`` and the steps with ``t``,
-``mode``, ``why``, ``source``, ``chaser_source``, ``bounds`` (with the chaser information's
-age), ``radius``, ``R_delta``, ``status``, ``cycle_ms`` and ``guaranteed``) and, with
+its disturbance, ``miss_m``, ``tolerance_m``, ``speed_excess_mps``, ``limit_excess`` (how far
+the true trajectory went past each limit of the problem, <= 0 where it held), ``limits_broken``
+and the steps with ``t``, ``mode``, ``why``, ``source``, ``chaser_source``, ``bounds`` (the
+bounds in force, of the plan made at ``plan_made_t``, with the chaser information's age),
+``radius``, ``R_delta``, ``status``, ``cycle_ms``, ``cycle_cpu_ms`` and ``guaranteed``) and, with
 matplotlib, the figures of :mod:`rgocp.online.figures`. Exit status 0 when every step of every
 run keeps the guarantee with the truth inside its target set, no fallback happens without a
 model violation and none is reported, every miss is within its tolerance, no limit of the problem
@@ -16,7 +18,9 @@ is broken on the true trajectory (``u_max``, ``v_max``, the state box, the obsta
 ``limit_excess`` per run) and no bound of the chaser's uncertainty is below its independent
 floor (:mod:`rgocp.online.chaser_floor`); 1 otherwise (each broken count printed), 2 on bad
 input. A certified miss bound over ``delta_nom`` (too few measurements for
-the chaser's own uncertainty) is printed as a note.
+the chaser's own uncertainty) is printed as a note. The programs of every cycle are built before
+the runs (as ``python -m rgocp.bench.online`` does): the cycle figures (wall and CPU) are of the
+cycles that built none, those that built one on first use are counted and timed apart.
 """
 
 from __future__ import annotations

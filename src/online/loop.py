@@ -203,6 +203,16 @@ QP_DIRECTIONS = 256
 #: tolerance (every one re-checked exactly); the multistage KKT solver took 25 ms.
 PIQP_SETTINGS = {"kkt_solver": "sparse_ldlt_cond", "preconditioner_iter": 3}
 
+#: OSQP's settings for the loop's programs: its ADMM tolerances ten times tighter than the
+#: registry's 1e-7 (polish on, as there). At 1e-7 every re-plan of the red team's run
+#: (``repro_osqp_fallback.py``: w_max 1e-4, chaser measurements late and lost) missed the exact
+#: re-check by 1e-7 to 2.6e-7 relative beyond the certificate margin (1e-6) and the loop fell
+#: back; at 1e-8 (and 1e-9) none did, at about 1.1 s CPU per cycle (1e-9: 1.3 s).
+OSQP_SETTINGS = {"eps_abs": 1e-8, "eps_rel": 1e-8}
+
+#: The settings of the loop's programs, by solver (the registry's defaults otherwise).
+SOLVER_SETTINGS = {"qp:piqp": PIQP_SETTINGS, "qp:osqp": OSQP_SETTINGS}
+
 #: Half-width of the committing re-plans' nominal endpoint box about the estimate, m (module
 #: docstring, step 1): 0.01 m where the box of ``delta_nom`` let the committed nominal ride
 #: 40-50 mm short of the estimate and the final offset close that gap in the last steps
@@ -768,7 +778,12 @@ class OnlineInterception:
         (uncertainty, step 5: each component then has exactly its own room; the one scalar
         tightened by the largest ``U`` left the others less room than their shift); where
         they are equal (the double integrator's, to 1e-12 relative) the scalar alone. Each
-        obstacle face moves by its support of the deviation (uncertainty, step 8).
+        obstacle face moves by its support of the deviation (uncertainty, step 8). A side of
+        the state box beyond :attr:`state_bound` (``X``, :meth:`_state_bound`) is opened
+        (``-inf``/``inf``): every trajectory of a program that meets its re-checked ``v_max``
+        rows from a start the loop plans from keeps ``|x_c| <= X_c``, so that row is implied
+        (the true state then keeps the user's side by the tightening ``U``); a huge finite
+        "no bound" such as ``-1e9`` otherwise made PIQP stop at its iteration limit.
         """
         if (n, p, j) in self._limits:
             return self._limits[(n, p, j)]
@@ -795,6 +810,12 @@ class OnlineInterception:
         out["delta_nom"] = p0.delta_nom - pad * scale
         if p and self.commit_box > 0:  # step 1: the committed nominal aims at the estimate
             out["delta_nom"] = min(out["delta_nom"], self.commit_box)
+        if self.state_bound is not None:
+            # A side beyond X (every feasible trajectory's |x_c|, whose v_max rows are
+            # re-checked exactly) binds no trajectory: it is open (PIQP stalled on -1e9).
+            X = self.state_bound
+            upper = None if upper is None else np.where(upper > X, np.inf, upper)
+            lower = None if lower is None else np.where(lower < -X, -np.inf, lower)
         if upper is not None:
             out["state_upper"] = upper
         if lower is not None:
@@ -834,7 +855,7 @@ class OnlineInterception:
             family = self.backend.family
             if family == "qp":
                 base = dataclasses.replace(base, containment="facets", directions=QP_DIRECTIONS)
-                settings = PIQP_SETTINGS if self.solver == "qp:piqp" else {}
+                settings = SOLVER_SETTINGS.get(self.solver, {})
                 # DAQP on the condensed program, its model kept (rgocp.online.condensed).
                 kind = CondensedQP if self.solver == "qp:daqp" else QPRGOCP
                 self.programs[key] = kind(base, solver=self.solver, **settings)
@@ -1348,7 +1369,11 @@ class OnlineInterception:
         # the wall clock and the CPU time).
         cycle = 1e3 * (perf_counter() - start)
         cpu = 1e3 * (process_time() - start_cpu)
-        limits = self.limits_for(n, new_plan.offset_start if new_plan.start == k else 0, j)
+        # The bounds in force: this cycle's program, or (kept) those the plan was made under.
+        made = new_plan.start == k
+        limits = self.limits_for(
+            N - new_plan.start, new_plan.offset_start, j if made else new_plan.age
+        )
         step = OnlineStep(
             t, k, mode, result.status, result.reason, info.radius,
             info.target.diameter, new_plan.R, cycle, tube_ms, solve_ms, build_ms, new_plan,
@@ -1356,7 +1381,7 @@ class OnlineInterception:
             why="; ".join(why) or f"{mode}: certified", source=source, reference=reference,
             reference_step=reference_step, reference_age=reference_age,
             chaser_source=chaser_source, pad=new_plan.pad if new_plan.start == k else 0.0,
-            bounds=self._bounds_record(limits, t - chaser.t, j), cycle_cpu_ms=cpu,
+            bounds=self._bounds_record(limits, t - chaser.t, j, new_plan), cycle_cpu_ms=cpu,
         )  # fmt: skip
         return step, info, chaser
 
@@ -1383,9 +1408,14 @@ class OnlineInterception:
             f"within its nominal alone ({nominal:.4g} N^2)"
         )
 
-    def _bounds_record(self, limits: dict[str, Any], age: float, j: int) -> dict[str, Any]:
+    def _bounds_record(
+        self, limits: dict[str, Any], age: float, j: int, plan: Plan
+    ) -> dict[str, Any]:
+        """The record of the bounds in force: those ``plan`` was made under (``plan_made_t``,
+        this cycle's where it made the plan), beside this cycle's chaser information."""
         u = self.uncertainty
         return {
+            "plan_made_t": float(plan.start * self.problem.dt),
             "w_max": u.w_max,
             "eps_position": u.eps_position,
             "eps_velocity": u.eps_velocity,
@@ -1408,7 +1438,10 @@ class OnlineInterception:
             t, k, "model_violation", "model_violation", reason, float("nan"), float("nan"),
             plan.R, cycle, cycle, 0.0, 0.0, plan, plan.target, info.estimate, info.omega_norm,
             why=why, reference=reference, reference_step=reference_step, reference_age=age,
-            bounds=self._bounds_record(self.limits_for(self.problem.N - k, 0, j), 0.0, j),
+            bounds=self._bounds_record(
+                self.limits_for(self.problem.N - plan.start, plan.offset_start, plan.age),
+                0.0, j, plan,
+            ),
         )  # fmt: skip
         step.cycle_cpu_ms = 1e3 * (process_time() - start_cpu)
         return step

@@ -675,6 +675,59 @@ def test_the_inertia_box_pad_adds_the_cell_drift():
     np.testing.assert_allclose(tube.pad, total, rtol=1e-12)
 
 
+def test_an_inertia_cell_with_an_exact_world_rate_keeps_the_cell_constants():
+    """Move a of the inertia box (lifted_tube's docstring) on one cell with a world-frame rate
+    known exactly and a Gronwall pad beyond ``GRONWALL_ENOUGH |r|``, written out from the
+    cell's own extreme constants, not from the tube's fields: steps 1 to 8 must hold at every
+    inertia of the cell, so no computed Jacobians and none of the exact-inertia refinements
+    (the cap grid of world_orientation, the boundary curvature), whose motions are the
+    centre inertia's only. ``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_1 + L_P L_f`` at the
+    smallest lower and the largest upper moment, with ``|h|`` between the nominal sample's
+    ``|J_upper w|`` and the largest over the ball (``w`` along y, tilted by at most rho),
+    plus ``(J_max - J_min) |w| delta_B``; the tube's pad is that plus the cell drift (mutant
+    902 of docs/mutation.md took the cap grid on the cell: 13 % smaller at 30 s)."""
+    from rgocp.reach.attitude_bounds import separation_gain
+    from rgocp.reach.lifted import GRONWALL_ENOUGH
+    from rgocp.reach.target import INTEGRATION_ALLOWANCE
+
+    tolerance, rho, centre = 0.03, 0.17, 0.01
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    times = TIMES[::10]
+    ball = GeodesicBall(np.eye(3), rho)
+    tube = lifted_tube(
+        body, ball, times, GRASP, center_radius=centre, samples=20,
+        inertia_tolerance=tolerance, inertia_grid=1,
+    )  # fmt: skip
+    assert tube.inertia_grid == 1 and tube.omega_cover_radius == 0.0
+    assert np.all(tube.inertia_pad[1:] > 0)
+    lower, upper = INERTIA * (1 - tolerance), INERTIA * (1 + tolerance)
+    extremes = np.array([lower.min(), upper.max()])
+    delta, chord, speed = tube.covering_radius, tube.boundary_chord, np.linalg.norm(OMEGA)
+    spread = (extremes[1] - extremes[0]) * speed * delta
+    least = np.linalg.norm(upper * OMEGA) + spread
+    most = speed * np.hypot(upper[1] * np.cos(rho), upper.max() * np.sin(rho)) + spread
+    rank_two = separation_gain(extremes, speed, times, "world") > 0
+
+    def orientation_pad(momentum):
+        l_1, k_1 = variation_bounds(extremes, speed, times, "world", momentum)
+        hessian = k_1 + l_1 * l_1  # per |r| = 1 (GRASP)
+        boundary = (l_1 / rho + hessian) * chord**2 / 2
+        interior = np.where(rank_two, (l_1 * delta) ** 2 / 2, hessian * delta**2 / 2)
+        return np.minimum(np.maximum(boundary, interior), l_1 * delta)
+
+    low, high = orientation_pad(least), orientation_pad(most)
+    assert np.all(low[1:] < high[1:])  # the momentum counts, so a dropped one is seen
+    assert not np.all(high <= GRONWALL_ENOUGH)  # where the cap grid would be tried
+    orientation = tube.pad - tube.inertia_pad - INTEGRATION_ALLOWANCE - centre
+    assert np.all(orientation >= low * (1 - 1e-12))
+    assert np.all(orientation <= high * (1 + 1e-12))
+    assert tube.orientation_bound == "gronwall"
+    # The box's corners, sampled by our own solve_ivp motions, inside the certified tube.
+    for inertia in (lower, upper, np.array([upper[0], lower[1], upper[2]])):
+        R = realisations(inertia, OMEGA, "world", ball, 40, 11, times)
+        assert np.all(support_miss(tube, R @ GRASP) <= tube.pad)
+
+
 @pytest.mark.parametrize("frame", ["body", "world"])
 def test_sample_grasps_are_the_pairs_motions(frame):
     # The body-frame product cover composes R0 (Phi r) over all pairs at once; every pair's

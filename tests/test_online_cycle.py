@@ -155,20 +155,24 @@ def test_with_rate_is_the_body_built_with_that_rate():
 
 @pytest.mark.parametrize("frame", ["world", "body"])
 def test_orientations_at_are_the_propagation_read_where_wanted(frame):
-    """The tube's reads of one integration (every motion at the tube's times, the nominal at
-    the next-prior times) are the full propagation's entries to the bit, and solve_ivp's
-    within 1e-9 rad; a read at the neighbouring output time is not (the test can fail)."""
+    """The tube's reads of one integration (every motion's grasp point at the tube's times,
+    the nominal's orientation at the next-prior times) are the full reads' entries to the bit,
+    the matrix propagation's to rounding, and solve_ivp's within 1e-9 rad; a read at the
+    neighbouring output time is not (the test can fail)."""
     rng = np.random.default_rng(12)
     body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame=frame)
     R0 = ball_rotations(rng, so3.exp([0.05, 0.4, -0.03]), 0.02, 12)
     w0 = body.initial_body_rates(R0)
     times = np.array([0.0, 0.5, 1.0, 3.5, 7.0, 20.0])
     at, nominal = np.array([0, 5]), np.array([1, 2, 4])
-    R_at, R_nominal = body._orientations_at(R0, w0, times, at, nominal)
+    p_at, R_nominal = body._turned_points(R0, w0, times, GRASP, at, nominal)
+    p_all = body._turned_points(R0, w0, times, GRASP)
+    assert np.array_equal(p_at, p_all[:, at])
     R_all, _ = body._propagate(R0, w0, times)
-    assert np.array_equal(R_at, R_all[:, at]) and np.array_equal(R_nominal, R_all[0, nominal])
+    assert np.abs(p_all - R_all @ GRASP).max() < 1e-14
+    assert np.abs(R_nominal - R_all[0, nominal]).max() < 1e-14
     truth = _truth(R0, w0, times)
-    assert so3.distance(truth[:, at], R_at).max() < 1e-9
+    assert np.abs(truth[:, at] @ GRASP - p_at).max() < 1e-9 * np.linalg.norm(GRASP)
     assert so3.distance(truth[0, nominal], R_nominal).max() < 1e-9
     assert so3.distance(truth[0, nominal + 1], R_nominal).min() > 1e-3
 

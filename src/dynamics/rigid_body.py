@@ -222,6 +222,7 @@ def _integrate(
     rate_bound: float,
     scale: np.ndarray,
     step_angle: float = _STEP_ANGLE,
+    quaternion_only: bool = False,
 ) -> np.ndarray:
     """Taylor-series integration of ``z' = M vec(w outer z) + L z`` to every output time.
 
@@ -240,15 +241,18 @@ def _integrate(
         Size of each state component, for the relative truncation test.
     step_angle : float
         Step length times ``rate_bound``, radians, below 1 (:data:`_STEP_ANGLE`).
+    quaternion_only : bool
+        Evaluate only the quaternion at the output times (the orientations alone are wanted):
+        the same sums for those entries, the other rows summed only at each step's end.
 
     Returns
     -------
-    ndarray, shape (K, T, d)
+    ndarray, shape (K, T, d), or (K, T, 4) with ``quaternion_only``
     """
     K, d = z0.shape
     T = times.size
-    out = np.empty((T, d, K))
-    out[0] = z0.T
+    out = np.empty((T, 4 if quaternion_only else d, K))
+    out[0] = z0.T[_Q] if quaternion_only else z0.T
     if T == 1:
         return np.moveaxis(out, 2, 0)
     t_end = float(times[-1])
@@ -257,6 +261,11 @@ def _integrate(
     inv_scale = 1.0 / scale
     # Coefficients last-but-one, samples last: every product below is a long vector operation.
     dense = system.dense is not None and system.dense[0].size * K <= _DENSE_WORK
+    # A larger batch of a system with used pairs: the same Cauchy sums of the used pairs
+    # alone, the next order's state from them by its own d rows of system.dense (not the
+    # 2 P + d: the factors are gathered from the state instead, a copy rather than 2 P rows of
+    # multiply-adds), in column blocks within _DENSE_WORK (single-threaded products).
+    paired = system.dense is not None and not dense
     if dense:
         # Each order's coefficients carry the two factors of every used product w_a z_b
         # (the rates' P rows, then the states' P) above the state itself: the product with
@@ -267,6 +276,13 @@ def _integrate(
         factors, Z = coefficients[:, : 2 * P], coefficients[:, 2 * P :]
     else:
         Z = np.empty((_MAX_ORDER + 1, d, K))
+    if paired:
+        rate_rows, state_rows = system.pairs
+        P = len(rate_rows)
+        state_weights = system.dense[:, 2 * P :]  # (_MAX_ORDER, d, P)
+        rate_factors, state_factors = np.empty((2, _MAX_ORDER + 1, P, K))
+        width = max(1, _DENSE_WORK // (d * P))
+        blocks = [slice(start, start + width) for start in range(0, K, width)]
     Z[0] = z0.T
     hint = 0
     done = 1
@@ -279,6 +295,9 @@ def _integrate(
         power = 1.0
         if dense:
             factors[0] = Z[0, rows]
+        elif paired:
+            np.take(Z[0], rate_rows, axis=0, out=rate_factors[0], mode="clip")
+            np.take(Z[0], state_rows, axis=0, out=state_factors[0], mode="clip")
         while small < 2:
             if order == _MAX_ORDER:
                 raise SolverError("Taylor series did not converge; the step is too long.")
@@ -288,6 +307,15 @@ def _integrate(
                 # Cauchy products sum_m w_{n-m} z_m of the used pairs, the whole batch at once.
                 source = np.einsum("mpk,mpk->pk", factors[n::-1, :P], factors[: n + 1, P:])
                 np.dot(system.dense[n], source, out=coefficients[n + 1])
+            elif paired:
+                source = np.einsum("mpk,mpk->pk", rate_factors[n::-1], state_factors[: n + 1])
+                if len(blocks) == 1:
+                    np.dot(state_weights[n], source, out=term)
+                else:
+                    for block in blocks:
+                        term[:, block] = np.dot(state_weights[n], source[:, block])
+                np.take(term, rate_rows, axis=0, out=rate_factors[n + 1], mode="clip")
+                np.take(term, state_rows, axis=0, out=state_factors[n + 1], mode="clip")
             else:
                 # Cauchy products sum_m w_{n-m} outer z_m, for the whole batch at once.
                 source = np.einsum("mak,mbk->abk", Z[n::-1, :3], Z[: n + 1]).reshape(3 * d, K)
@@ -306,11 +334,21 @@ def _integrate(
         powers = taus[:, None] ** np.arange(order + 1)
         # Each output's own sum (not a BLAS product, whose blocking would make an entry's
         # rounding depend on how many output times there are: extra times change nothing).
-        values = np.einsum("tp,pdk->tdk", powers, Z[: order + 1])
-        values[:, _Q] /= np.sqrt(np.einsum("tik,tik->tk", values[:, _Q], values[:, _Q]))[:, None]
-        out[done:last] = values[:-1]
+        if quaternion_only:
+            values = np.einsum("tp,pdk->tdk", powers[:-1], Z[: order + 1, _Q])
+            values /= np.sqrt(np.einsum("tik,tik->tk", values, values))[:, None]
+            out[done:last] = values
+            end = np.einsum("tp,pdk->tdk", powers[-1:], Z[: order + 1])
+            end[:, _Q] /= np.sqrt(np.einsum("tik,tik->tk", end[:, _Q], end[:, _Q]))[:, None]
+            Z[0] = end[0]
+        else:
+            values = np.einsum("tp,pdk->tdk", powers, Z[: order + 1])
+            values[:, _Q] /= np.sqrt(np.einsum("tik,tik->tk", values[:, _Q], values[:, _Q]))[
+                :, None
+            ]
+            out[done:last] = values[:-1]
+            Z[0] = values[-1]
         done = last
-        Z[0] = values[-1]
     return np.moveaxis(out, 2, 0)
 
 
@@ -540,24 +578,55 @@ class RigidBody:
             w = np.broadcast_to(w, (R0.shape[0], *w.shape[1:])).copy()
         return R, w
 
-    def _orientations_at(
-        self, R0: np.ndarray, w0: np.ndarray, times: np.ndarray, at: np.ndarray, nominal: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_propagate`'s orientations of one integration to ``times``, read only where
-        wanted: every motion at the output indices ``at`` (K, A, 3, 3), and the first motion
-        alone at the indices ``nominal`` (E, 3, 3).
+    def _turned_points(
+        self,
+        R0: np.ndarray,
+        w0: np.ndarray,
+        times: np.ndarray,
+        point: np.ndarray,
+        at: np.ndarray | None = None,
+        nominal: np.ndarray | None = None,
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """``R_k(t) point`` of :meth:`_propagate`'s motions, valid inputs as there.
 
-        The same integration and the same per-entry arithmetic as :meth:`_propagate` (each
-        orientation is its own quaternion's matrix times its own start), so the same values;
-        the motions at the other output times, which only set where the series is evaluated,
-        are never turned into matrices (the online tube's next-prior times: 2 of about 27).
+        The same integration, read as quaternions only: the point is turned by each output's
+        quaternion (``u + 2 s (v x u) + 2 v x (v x u)``, ``u = A^T point`` in the principal
+        frame) and then by its start, rather than through the (K, T, 3, 3) matrices of
+        :meth:`_propagate`; equal to ``_propagate(R0, w0, times)[0] @ point`` to rounding.
+
+        Parameters
+        ----------
+        at : ndarray of int, shape (A,), optional
+            Output indices at which the points are wanted (default all): the other output
+            times only set where the series are evaluated (the online tube's next-prior times).
+        nominal : ndarray of int, shape (E,), optional
+            Output indices at which the first motion's orientations are wanted too.
+
+        Returns
+        -------
+        ndarray, shape (K, A, 3), m (the unit of ``point``); with ``nominal`` also the first
+        motion's orientations there, shape (E, 3, 3). Each entry's arithmetic is its own
+        (the quaternion of its output time, then its start), so it does not depend on the
+        other output times or on ``at``.
         """
         shared = bool(np.all(w0 == w0[0]))
-        states = self._run(w0[:1] if shared else w0, times, sensitivity=False)
-        start = self._to_principal(R0)[:, None]
-        R = start @ self._to_body(states[:, at])[0]
-        R_nominal = (start[:1] @ self._to_body(states[:1, nominal])[0])[0]
-        return R, R_nominal
+        q = self._run(w0[:1] if shared else w0, times, sensitivity=False, quaternion_only=True)
+        read = q if at is None else q[:, at]
+        s, v = read[..., :1], read[..., 1:]
+        u = np.broadcast_to(point @ self._axes, v.shape)  # A^T point, principal frame
+        twice = 2.0 * np.cross(v, u)
+        turned = u + s * twice + np.cross(v, twice)
+        start = self._to_principal(R0)
+        if shared:
+            points = np.einsum("kij,tj->kti", start, turned[0])
+        else:
+            points = np.einsum("kij,ktj->kti", start, turned)
+        if nominal is None:
+            return points
+        Phi = _quaternion_to_matrix(q[0, nominal])
+        if not self._diagonal:
+            Phi = np.einsum("...ij,kj->...ik", Phi, self._axes)
+        return points, start[0] @ Phi
 
     def propagate_with_sensitivity(
         self, R0: object, w0_body: object, times: object
@@ -618,8 +687,11 @@ class RigidBody:
             raise InvalidInputError("Expected `R0` to hold at least one rotation, got none.")
         return R0, w0, times
 
-    def _run(self, w0: np.ndarray, times: np.ndarray, sensitivity: bool) -> np.ndarray:
-        """Integrate principal-frame states from body rates ``w0`` (K, 3)."""
+    def _run(
+        self, w0: np.ndarray, times: np.ndarray, sensitivity: bool, quaternion_only: bool = False
+    ) -> np.ndarray:
+        """Integrate principal-frame states from body rates ``w0`` (K, 3); with
+        ``quaternion_only`` only their quaternions at the output times (K, T, 4)."""
         A = self._axes
         K = w0.shape[0]
         d = _SIZE_SENSITIVITY if sensitivity else _SIZE_PLAIN
@@ -646,9 +718,11 @@ class RigidBody:
             scale[_ETA:] = np.maximum(1.0, np.abs(z0[:, _ETA:]).max(axis=0))
         system = self._systems[sensitivity]
         try:  # the long step first, the guaranteed one where it does not converge in time
-            return _integrate(z0, times, system, rate_bound, scale, _LONG_STEP_ANGLE)
+            return _integrate(
+                z0, times, system, rate_bound, scale, _LONG_STEP_ANGLE, quaternion_only
+            )
         except SolverError:
-            return _integrate(z0, times, system, rate_bound, scale, _STEP_ANGLE)
+            return _integrate(z0, times, system, rate_bound, scale, _STEP_ANGLE, quaternion_only)
 
     def _to_principal(self, R: np.ndarray) -> np.ndarray:
         """``R A``: world-from-principal rotations of world-from-body ones (..., 3, 3)."""

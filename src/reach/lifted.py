@@ -1334,10 +1334,14 @@ def _sample_grasps(
     orientations (E, 3, 3) there, from the same integration (output times of its steps)."""
     if extra is not None:
         merged = np.union1d(times, extra)
-        R, R_extra = body._orientations_at(
-            pairs_R0, rates, merged, np.searchsorted(merged, times), np.searchsorted(merged, extra)
+        return body._turned_points(
+            pairs_R0,
+            rates,
+            merged,
+            r,
+            np.searchsorted(merged, times),
+            np.searchsorted(merged, extra),
         )
-        return R @ r, R_extra
     if body.omega_frame == "body" and len(omega_offsets) > 1:
         # Body-frame rates: R = R0 Phi(t; w) with Phi shared by every orientation of one rate,
         # so integrate the nominal and each rate cover point once and compose: R0 (Phi r), one
@@ -1352,7 +1356,7 @@ def _sample_grasps(
                 np.moveaxis(pairs, 1, -1).reshape(-1, len(times), 3),
             ]
         )
-    return body._propagate(pairs_R0, rates, times)[0] @ r  # valid by construction
+    return body._turned_points(pairs_R0, rates, times, r)  # valid by construction
 
 
 def _uncertain_inertia_tube(

@@ -326,3 +326,37 @@ def test_body_frame_pad_is_within_four_percent_where_both_covers_share_their_dee
     miss = support_miss(tube, R @ grasp)
     assert np.all(miss <= tube.pad), miss / tube.pad
     assert miss[-1] >= 0.95 * tube.pad[-1], miss / tube.pad
+
+
+def test_the_pad_at_the_last_time_does_not_grow_with_coarser_output_times():
+    """The Volterra envelopes of step 6 step on the output times cut to LOCAL_GRID_ANGLE of
+    turn (lifted._local_grid), not on the output times alone, which with 4 output times over
+    30 s gave the body-frame rate ball of 0.02 rad/s 579.7 mm at 30 s against 156.2 with 31
+    (these samples; 137.7 against 34.9 mm at the bench's defaults). Now the tube at 4 output
+    times is the tube whose outputs are its grid, to the bit at the shared times; its pad at
+    30 s is within 2 % of the 1 s grid's (measured 1.0 %); and it holds the true set's extremes
+    at its times (the exact caps of 2000 solve_ivp rates turned to 1000 directions and every
+    hull facet normal; a pad 4 times too small is caught: measured pad / miss 3.1)."""
+    from rgocp.reach.lifted import LOCAL_GRID_ANGLE, _local_grid
+
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.02)
+    ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
+    options = {"samples": 20, "omega_cover": (2, [20, 40])}
+    coarse = np.array([0.0, 10.0, 20.0, 30.0])
+    grid, at = _local_grid(coarse, np.linalg.norm(PAPER_RATE) + 0.02)
+    assert np.all(np.diff(grid) * (np.linalg.norm(PAPER_RATE) + 0.02) <= LOCAL_GRID_ANGLE)
+    tube = lifted_tube(body, ball, coarse, GRASP, **options)
+    assert tube.bound == "local"
+    on_grid = lifted_tube(body, ball, grid, GRASP, **options)
+    assert np.array_equal(tube.pad, on_grid.pad[at])
+    fine = lifted_tube(body, ball, np.arange(31.0), GRASP, **options)
+    assert tube.pad[-1] <= 1.02 * fine.pad[-1], (tube.pad[-1], fine.pad[-1])
+    cover = sphere_cover(1000)[0]
+    directions = [
+        np.concatenate([cover, ConvexHull(tube.points[:, i]).equations[:, :3]])
+        for i in range(len(coarse))
+    ]
+    extremes = body_frame_extremes(body, ball, GRASP, 2000, 11, coarse, directions)
+    miss = support_miss(tube, extremes)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    assert miss[-1] > tube.pad[-1] / 4, (miss[-1], tube.pad[-1])

@@ -128,9 +128,10 @@ def test_outward_directions_certify_sphere_points_and_catch_an_interior_one():
     assert np.array_equal(TargetSet(points, outward=wrong).vertices, fast.vertices)
 
 
-def test_a_large_set_goes_to_qhull_whatever_its_directions(monkeypatch):
-    """The certificate is K x K: beyond _CERTIFIED_MAX points Qhull decides (a dense lifted
-    set of 64521 points would have needed 33 GB), with the same vertices."""
+def test_a_large_set_is_never_asked_of_the_k_by_k_certificate(monkeypatch):
+    """The K x K certificate stops at _CERTIFIED_MAX points (a dense lifted set of 64521
+    points would have needed 33 GB): beyond, the sphere certificate answers for points on a
+    sphere about a common centre, Qhull for any others, with Qhull's vertices either way."""
     points = unit_sphere(target_set_module._CERTIFIED_MAX + 1, 3, np.random.default_rng(5))
     expected = TargetSet(points).vertices
 
@@ -138,4 +139,40 @@ def test_a_large_set_goes_to_qhull_whatever_its_directions(monkeypatch):
         raise AssertionError("the K x K certificate was asked about a large set")
 
     monkeypatch.setattr(target_set_module, "_all_extreme", never)
+    assert target_set_module._sphere_extreme(points, points)
     assert np.array_equal(TargetSet(points, outward=points).vertices, expected)
+    inside = points.copy()
+    inside[7] *= 0.999
+    assert not target_set_module._sphere_extreme(inside, inside)
+    hull = np.unique(inside, axis=0)
+    assert np.array_equal(
+        TargetSet(inside, outward=inside).vertices, hull[ConvexHull(hull).vertices]
+    )
+
+
+def test_the_sphere_certificate_holds_on_dense_caps_and_refuses_off_the_sphere():
+    """Points on one sphere (a lifted set's grasp positions, about 2000 on a small cap about a
+    centre away from the origin) are all extreme, as Qhull finds them too; the certificate
+    refuses a point moved inside by 1e-3 of the radius (no longer extreme: Qhull drops it),
+    outward directions that do not share a centre, and a repeated direction."""
+    rng = np.random.default_rng(8)
+    center = np.array([5.5, -1.0, 0.3])
+    cap = unit_sphere(200_000, 3, rng)
+    cap = 1.3 * cap[cap[:, 0] > 0.98][:5000]
+    points = center + cap
+    assert target_set_module._sphere_extreme(points, points - center)
+    unique = np.unique(points, axis=0)
+    assert np.array_equal(unique[ConvexHull(unique).vertices], unique)
+    assert np.array_equal(TargetSet(points, outward=points - center).vertices, unique)
+    moved = points.copy()
+    middle = int(np.argmax(cap[:, 0]))  # not on the cap's rim, which stays extreme
+    moved[middle] = center + (1 - 1e-3) * cap[middle]
+    assert not target_set_module._sphere_extreme(moved, moved - center)
+    kept = np.unique(moved, axis=0)
+    assert len(ConvexHull(kept).vertices) == len(kept) - 1
+    shifted = points - center
+    shifted[5] = 0.5 * shifted[5]  # the same direction, another centre
+    assert not target_set_module._sphere_extreme(points, shifted)
+    twin = points - center
+    twin[3] = 2.0 * twin[4]
+    assert not target_set_module._sphere_extreme(points, twin)

@@ -19,7 +19,7 @@ from __future__ import annotations
 from functools import cached_property
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from ..checks import as_finite_array, as_positive_float, as_positive_int
 from ..errors import InvalidInputError
@@ -178,9 +178,11 @@ def _extreme_points(points: np.ndarray, outward: np.ndarray | None = None) -> np
     unique = ordered[distinct]
     if len(unique) <= points.shape[1]:
         return unique
-    certify = outward is not None and len(points) <= _CERTIFIED_MAX and distinct.all()
-    if certify and _all_extreme(points, outward):
-        return unique
+    if outward is not None and distinct.all():
+        if _sphere_extreme(points, outward) or (
+            len(points) <= _CERTIFIED_MAX and _all_extreme(points, outward)
+        ):
+            return unique
     try:
         return unique[ConvexHull(unique).vertices]
     except QhullError:  # flat: every point may be extreme, keep them all
@@ -208,6 +210,37 @@ def _all_extreme(points: np.ndarray, outward: np.ndarray) -> bool:
     )  # (K, K): u_k.(p_j - p_k)
     np.fill_diagonal(ahead, -np.inf)
     return bool(ahead.max() < -_EXTREME_MARGIN * float(np.abs(points).max()))
+
+
+def _sphere_extreme(points: np.ndarray, outward: np.ndarray) -> bool:
+    """Whether every point is extreme because the points lie on one sphere, in ``K log K``.
+
+    With ``c_k = p_k - o_k`` (``o_k`` the outward directions), ``u_k = o_k / |o_k|``,
+    ``a, b`` the smallest and largest ``|o_k|``, ``e`` the largest ``|c_k - c_0|`` and ``delta``
+    the smallest chord ``|u_j - u_k|`` between two directions (nearest neighbours, a k-d tree):
+
+    1. ``u_k.(p_j - p_k) = u_k.(c_j - c_k) + u_k.o_j - |o_k| <= 2 e + u_k.o_j - a``.
+    2. ``u_k.o_j = |o_j| (1 - |u_j - u_k|^2 / 2)``: at most ``b (1 - delta^2 / 2)`` where that
+       cosine is positive, and negative (below it too, while ``delta^2 <= 2``) where not.
+    3. So ``u_k.(p_j - p_k) <= b (1 - delta^2 / 2) - a + 2 e`` for every ``j != k``: where that
+       is below ``-m`` (:data:`_EXTREME_MARGIN` relative to the largest coordinate, as in
+       :func:`_all_extreme`, whose step 1 then certifies every point), all are extreme.
+
+    It holds for distinct points on a sphere about a common centre (a lifted set's grasp
+    positions, ``o_k = p_k - c``: ``a = b``, ``e`` at rounding), nearly never otherwise: then
+    False, and the caller tries :func:`_all_extreme` or Qhull.
+    """
+    lengths = np.sqrt(np.einsum("kd,kd->k", outward, outward))
+    if len(points) < 2 or not np.all(lengths > 0):
+        return False
+    unit = outward / lengths[:, None]
+    centres = points - outward
+    spread = float(np.sqrt(np.einsum("kd,kd->k", centres - centres[0], centres - centres[0])).max())
+    chord = float(cKDTree(unit).query(unit, k=2)[0][:, 1].min())
+    if not chord**2 <= 2.0:
+        return False
+    behind = float(lengths.max()) * (1.0 - chord**2 / 2.0) - float(lengths.min()) + 2.0 * spread
+    return behind < -_EXTREME_MARGIN * float(np.abs(points).max())
 
 
 def _flat_distance(vertices: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -158,6 +158,7 @@ __all__ = [
     "CAP_MAX_TURN",
     "DEFAULT_RATE_COVER",
     "GRONWALL_ENOUGH",
+    "LOCAL_GRID_ANGLE",
     "LOCAL_MAX_TURN",
     "SENSITIVITY_ALLOWANCE",
     "LiftedTube",
@@ -190,6 +191,14 @@ CAP_MAX_TURN = 20.0
 #: 0.35, 0.5 and 1.4), and each split (four times the cells) takes that less than twice as
 #: far: beyond this the grid would cost minutes and end on Gronwall's constants anyway.
 CAP_MAX_SWEEP = 6.0
+
+#: Longest turn, rad, of an interval of the grid on which the local bound's Volterra envelopes
+#: step (:mod:`~rgocp.reach.local_bounds`, step 6), at the rate bound ``|omega| +
+#: omega_radius``: the output intervals are cut to it (``_local_grid``), so the pad at a time
+#: does not grow with coarser output times. Measured on "body, rate radius 0.02" (paper's
+#: target, 30 s): the pad at 30 s is 34.9 mm on 1 s steps, 37.0 on 3 s, 137.7 on 10 s; 0.25
+#: keeps every 1 s grid of ``python -m rgocp.bench hard`` (rates up to 0.234 rad/s) as it is.
+LOCAL_GRID_ANGLE = 0.25
 
 #: The rate ball's cover ``(shells, points)`` when ``omega_cover`` is not given, per frame of
 #: the rate (see :func:`lifted_tube`). Body frame: 80 points on the inner shell (not the 30 of
@@ -1532,11 +1541,20 @@ def _product_ball_tube(
         pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
         rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
         grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
+        # The local bound's Volterra envelopes step on the grid they are given (local_bounds,
+        # step 6): on the output times alone a coarse output grid made the pad at the last
+        # time grow (rate radius 0.02, 30 s: 137.7 mm with 4 output times, 37.0 with 11, 34.9
+        # with 31). So they run on the output times with every interval cut into equal parts
+        # of at most LOCAL_GRID_ANGLE of turn, and are read at the output times.
+        grid, at = _local_grid(times, float(np.linalg.norm(body.omega)) + body.omega_radius)
         curved = None
         if body.omega_frame == "body" and body.omega_radius > 0:
             count = int(np.count_nonzero(rate_boundary))
-            curved = boundary_case(body, times, r, chords[1], count)
-        pad = local_pad(*args, **common, points=grasp[1:], rate_boundary_miss=curved)
+            curved = boundary_case(body, grid, r, chords[1], count)
+        grid_args = (body, orientation.center, tangents, omega_offsets, grid, r)
+        pad = local_pad(
+            *grid_args, **common, points=grasp[1:], rate_boundary_miss=curved, read_at=at
+        )
         out = replace(pad, nominal=grasp[0])
     return _product_tube(
         out,
@@ -1552,6 +1570,25 @@ def _product_ball_tube(
         samples,
         order,
     )
+
+
+def _local_grid(times: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """The local bound's grid: ``times`` (T,) with every interval cut into the fewest equal
+    parts of at most :data:`LOCAL_GRID_ANGLE` / ``rate`` s (``rate`` a bound of the body rate,
+    rad/s), and the indices of ``times`` in it (T,).
+
+    The output times stay grid times, so a grid whose intervals are short enough already
+    (the bench's 1 s steps at up to 0.25 rad/s) is the output grid itself, unchanged.
+    """
+    if rate <= 0 or len(times) < 2:
+        return times, np.arange(len(times))
+    parts = np.maximum(1, np.ceil(np.diff(times) * rate / LOCAL_GRID_ANGLE - 1e-12)).astype(int)
+    pieces = [
+        t0 + (t1 - t0) * np.arange(m) / m
+        for t0, t1, m in zip(times[:-1], times[1:], parts, strict=True)
+    ]
+    grid = np.concatenate([*pieces, times[-1:]])
+    return grid, np.concatenate([[0], np.cumsum(parts)])
 
 
 def _product_tube(

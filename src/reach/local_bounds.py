@@ -640,6 +640,7 @@ def _body_frame_pad(
     boundary: tuple[np.ndarray, np.ndarray],
     points: np.ndarray,
     curved: np.ndarray | None = None,
+    read_at: np.ndarray | None = None,
 ) -> ClosedFormPad:
     """Step 8: the rate pad of the ``d``-only motions plus the exact cap's orientation pad.
 
@@ -647,11 +648,13 @@ def _body_frame_pad(
     """
     rho, wr = radii
     size = float(np.linalg.norm(grasp_point))
-    Kd, T = len(offsets), len(times)
+    Kd = len(offsets)
+    read = np.arange(len(times)) if read_at is None else np.asarray(read_at)
+    T = len(read)
     var, c, norms = rate_variations(body, offsets + body.omega, times, grasp_point)
     # (a)'s boundary case also from the exact second-order term at dense evaluation points
     # (rgocp.reach.rate_curvature, computed by the caller), where smaller than the norm bound.
-    curved = np.full(T, np.inf) if curved is None else np.asarray(curved, float)
+    curved = np.full(len(times), np.inf) if curved is None else np.asarray(curved, float)
     cache: dict[float, tuple[np.ndarray, ...]] = {}
 
     def rate_segment(lengths: np.ndarray, i: int) -> SegmentBounds:
@@ -681,7 +684,7 @@ def _body_frame_pad(
     )
     pad2, pad1, grad_term, curv_term, rate2, rate1 = (np.empty(T) for _ in range(6))
     rank_two = np.zeros(T, bool)
-    for i in range(T):
+    for n, i in enumerate(read):
         rate = worst_case(
             lambda lengths, i=i: rate_segment(lengths, i),
             boundary[1],
@@ -693,12 +696,12 @@ def _body_frame_pad(
             size=size,
             boundary_miss=float(curved[i]),
         )
-        pad2[i] = orientation.pad_second + rate.pad_second
-        pad1[i] = orientation.pad_first + rate.pad_first
-        rate2[i], rate1[i] = rate.pad_second, rate.pad_first
-        grad_term[i] = orientation.gradient_term + rate.gradient_term
-        curv_term[i] = orientation.curvature_term + rate.curvature_term
-        rank_two[i] = orientation.rank_two and rate.rank_two
+        pad2[n] = orientation.pad_second + rate.pad_second
+        pad1[n] = orientation.pad_first + rate.pad_first
+        rate2[n], rate1[n] = rate.pad_second, rate.pad_first
+        grad_term[n] = orientation.gradient_term + rate.gradient_term
+        curv_term[n] = orientation.curvature_term + rate.curvature_term
+        rank_two[n] = orientation.rank_two and rate.rank_two
     return ClosedFormPad(
         points,
         np.full((T, 3), np.nan),
@@ -728,6 +731,7 @@ def local_pad(
     boundary: tuple[np.ndarray, np.ndarray],
     points: np.ndarray,
     rate_boundary_miss: np.ndarray | None = None,
+    read_at: np.ndarray | None = None,
 ) -> ClosedFormPad:
     """Certified second- and first-order pads that follow each sample's motion.
 
@@ -758,11 +762,14 @@ def local_pad(
         Body-frame rates: step 8 (a)'s boundary case by
         :func:`rgocp.reach.rate_curvature.boundary_case`, taken where smaller than the norm
         bound (the caller computes it: that module builds on this one's envelopes).
+    read_at : ndarray of int, shape (A,), optional
+        Indices of ``times`` at which the pads are wanted (default all): the envelopes of step
+        6 step on every interval of ``times``, the worst cases are taken at these alone.
 
     Returns
     -------
     ClosedFormPad
-        ``points`` as given; ``nominal`` is NaN (the caller has it).
+        ``points`` as given; ``nominal`` is NaN (the caller has it); per time at ``read_at``.
     """
     Kx, Kd = len(tangents), len(offsets)
     Ro = orientation_center
@@ -775,13 +782,14 @@ def local_pad(
     spread = j_max - j_min
     W = float(np.linalg.norm(body.omega)) + wr
     times = np.asarray(times, float)
-    T = len(times)
+    read = np.arange(len(times)) if read_at is None else np.asarray(read_at)
+    T = len(read)
     on_xi, on_d = np.repeat(boundary[0], Kd), np.tile(boundary[1], Kx)
 
     if body.omega_frame == "body":
         return _body_frame_pad(
             body, offsets, times, grasp_point, radii, chords, covering, boundary, points,
-            rate_boundary_miss,
+            rate_boundary_miss, read,
         )  # fmt: skip
     R0, h, Kmat, P0, X0, DK = _world_inputs(body, Ro, tangents, offsets, has_rate)
     var = sample_variations(body.inertia, R0, h, Kmat, P0, X0, DK, times)
@@ -809,7 +817,7 @@ def local_pad(
 
     pad2, pad1, grad_term, curv_term, lip, hess = (np.empty(T) for _ in range(6))
     rank_two = np.zeros(T, bool)
-    for i in range(T):
+    for n, i in enumerate(read):
 
         def segment(lengths: np.ndarray, i: int = i) -> SegmentBounds:
             q, lam, K, floor = bounds(lengths)
@@ -825,8 +833,8 @@ def local_pad(
             covering=covering,
             size=size,
         )
-        pad2[i], grad_term[i], curv_term[i], pad1[i] = out[:4]
-        lip[i], hess[i], rank_two[i] = out.lipschitz, out.hessian, out.rank_two
+        pad2[n], grad_term[n], curv_term[n], pad1[n] = out[:4]
+        lip[n], hess[n], rank_two[n] = out.lipschitz, out.hessian, out.rank_two
     return ClosedFormPad(
         points, np.full((T, 3), np.nan), pad2, pad1, grad_term, curv_term, lip, hess, rank_two
     )

@@ -612,15 +612,18 @@ class RigidBody:
         shared = bool(np.all(w0 == w0[0]))
         q = self._run(w0[:1] if shared else w0, times, sensitivity=False, quaternion_only=True)
         read = q if at is None else q[:, at]
-        s, v = read[..., :1], read[..., 1:]
-        u = np.broadcast_to(point @ self._axes, v.shape)  # A^T point, principal frame
-        twice = 2.0 * np.cross(v, u)
-        turned = u + s * twice + np.cross(v, twice)
+        s, x, y, z = np.moveaxis(read, -1, 0)
+        u = point @ self._axes  # A^T point, principal frame
+        # 2 v x u and v x (2 v x u) by components (numpy.cross is several times slower here).
+        tx, ty, tz = (2.0 * (y * u[2] - z * u[1]), 2.0 * (z * u[0] - x * u[2]),
+                      2.0 * (x * u[1] - y * u[0]))  # fmt: skip
+        turned = np.empty((*s.shape, 3))
+        turned[..., 0] = u[0] + s * tx + (y * tz - z * ty)
+        turned[..., 1] = u[1] + s * ty + (z * tx - x * tz)
+        turned[..., 2] = u[2] + s * tz + (x * ty - y * tx)
         start = self._to_principal(R0)
-        if shared:
-            points = np.einsum("kij,tj->kti", start, turned[0])
-        else:
-            points = np.einsum("kij,ktj->kti", start, turned)
+        # (start @ turned^T)^T per motion as one batched product (an einsum is slower).
+        points = turned @ np.swapaxes(start, 1, 2)
         if nominal is None:
             return points
         Phi = _quaternion_to_matrix(q[0, nominal])

@@ -15,7 +15,8 @@ the Taylor coefficients of the solution follow from Cauchy products,
 .. math:: z_{n+1} = \\frac{1}{n + 1} \\Big( M \\sum_{m=0}^{n} w_{n-m} \\otimes z_m + L z_n \\Big),
 
 a few batched array operations per order for the whole batch of samples (sparse and free of BLAS
-calls but for small products, see :class:`_SparseRows`). Each step sums the series until two
+calls but for small products, see :class:`_SparseRows`; the plain system sums only the products
+``w_a z_b`` its rows use). Each step sums the series until two
 consecutive terms fall below :data:`_TERM_TOLERANCE` (relative), which makes the truncation
 error negligible against rounding; the quaternion is renormalised after every step and at every
 output, so the returned matrices are orthonormal to rounding. Steps have equal lengths of at

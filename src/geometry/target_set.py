@@ -169,7 +169,9 @@ def _extreme_points(points: np.ndarray, outward: np.ndarray | None = None) -> np
     ``np.unique(points, axis=0)`` by a lexicographic sort: the same rows in the same order
     (duplicates are equal rows, so which one stays does not matter), without the structured
     view and its comparisons (most of the cost for a few dozen points). Then all of them where
-    ``outward`` certifies each (:func:`_all_extreme`, distinct points), else Qhull's vertices.
+    ``outward`` certifies each (distinct points; :func:`_sphere_extreme` for points on one
+    sphere, any count, else :func:`_all_extreme` up to :data:`_CERTIFIED_MAX`), else Qhull's
+    vertices.
     """
     order = np.lexsort(points.T[::-1])
     ordered = points[order]

@@ -297,8 +297,8 @@ def _integrate(
         if dense:
             factors[0] = Z[0, rows]
         elif paired:
-            np.take(Z[0], rate_rows, axis=0, out=rate_factors[0], mode="clip")
-            np.take(Z[0], state_rows, axis=0, out=state_factors[0], mode="clip")
+            Z[0].take(rate_rows, axis=0, out=rate_factors[0], mode="clip")
+            Z[0].take(state_rows, axis=0, out=state_factors[0], mode="clip")
         while small < 2:
             if order == _MAX_ORDER:
                 raise SolverError("Taylor series did not converge; the step is too long.")
@@ -315,8 +315,8 @@ def _integrate(
                 else:
                     for block in blocks:
                         term[:, block] = np.dot(state_weights[n], source[:, block])
-                np.take(term, rate_rows, axis=0, out=rate_factors[n + 1], mode="clip")
-                np.take(term, state_rows, axis=0, out=state_factors[n + 1], mode="clip")
+                term.take(rate_rows, axis=0, out=rate_factors[n + 1], mode="clip")
+                term.take(state_rows, axis=0, out=state_factors[n + 1], mode="clip")
             else:
                 # Cauchy products sum_m w_{n-m} outer z_m, for the whole batch at once.
                 source = np.einsum("mak,mbk->abk", Z[n::-1, :3], Z[: n + 1]).reshape(3 * d, K)

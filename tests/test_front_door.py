@@ -209,10 +209,12 @@ def test_a_result_is_certified_only_when_a_check_said_so(sampled):
 @pytest.mark.skipif("nlp:ipopt" not in available_backends(), reason="CasADi not installed")
 def test_the_ipopt_baseline_on_drag_is_a_status_never_certified():
     # The paper's sampled NLP on nonlinear dynamics: nothing certifies it (it raised
-    # AttributeError from the linear re-check). Capped, so that the test stays quick (solved,
-    # about 19 s, it is `solved`, uncertified, "sampled formulation: ... not certified").
+    # AttributeError from the linear re-check). Short, six directions and capped, so that the
+    # test stays quick (CasADi's graph of 32 directions took 5 s; solved at N = 10, about 19
+    # s, it is `solved`, uncertified, "sampled formulation: ... not certified").
     _, drag = scenarios.build(scenarios.load("drag"))
-    problem = drag.replace(containment="sampled", N=10, dt=drag.dt * drag.N / 10)
+    axes = np.vstack([np.eye(3), -np.eye(3)])
+    problem = drag.replace(containment="sampled", N=3, dt=drag.dt * drag.N / 3, directions=axes)
     result = solve(problem, "convex", solver="nlp:ipopt", options={"max_iter": 2})
     assert result.status is Status.USER_LIMIT, result.reason
     assert not result.certified

@@ -112,7 +112,8 @@ def test_sampled_scp_reaches_the_ipopt_optimum(short_drag):
 def test_an_infeasible_sampled_problem_says_what_blocks(short_drag):
     result = SCPRGOCP(dataclasses.replace(short_drag, v_max=0.1), formulation="sampled").solve()
     assert result.status == "infeasible" and not result.success
-    assert "local verdict" in result.reason and "`v_max` of this program" in result.reason, result.reason
+    words = result.reason
+    assert "local verdict" in words and "`v_max` of this program" in words, words
 
 
 def test_resolve_with_another_initial_state(short_drag):

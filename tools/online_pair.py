@@ -29,10 +29,22 @@ import numpy as np
 def worker(solver: str) -> None:
     """Set the aim row up, then run one Monte Carlo run per seed read from stdin and print
     its cycles' CPU times (ms) as one JSON line."""
-    from rgocp.bench.online import aim_row
-    from rgocp.online import monte_carlo
+    import copy
 
-    online, body, ball, options = aim_row(solver)
+    # The aim row set up here from the scenario's keys, not by a helper of rgocp.bench: the
+    # worker runs against older trees too.
+    from rgocp.bench.online import DISTURBED, LOSSES
+    from rgocp.online import monte_carlo, online_from_scenario
+    from rgocp.scenario import load, target_body
+
+    scenario = copy.deepcopy(load("paper"))
+    scenario["online"].update(
+        solver=solver, period=1.0, eps_R=0.02, delay=LOSSES["delay"], **DISTURBED
+    )
+    online = online_from_scenario(scenario, rebuild=False, cheaper_final=True)
+    body, ball = target_body(scenario)
+    online.build_programs(range(3))
+    options = {**LOSSES, "disturbances": ("corner", "random", "adversarial")}
     monte_carlo(online, body, ball, 1, seed=10_000, **options)  # warm-up, not counted
     print("ready", flush=True)
     for line in sys.stdin:

@@ -21,15 +21,17 @@ for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_name] = "1"
 
 import collections  # noqa: E402
+import copy  # noqa: E402
 import json  # noqa: E402
 from time import process_time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from rgocp.bench.online import aim_row  # noqa: E402
+from rgocp.bench.online import DISTURBED, LOSSES  # noqa: E402
 from rgocp.ocp import assemble, qp, qp_status, resolve  # noqa: E402
-from rgocp.online import condensed, loop, monte_carlo  # noqa: E402
+from rgocp.online import condensed, loop, monte_carlo, online_from_scenario  # noqa: E402
 from rgocp.reach.lifted import LiftedTube  # noqa: E402
+from rgocp.scenario import load, target_body  # noqa: E402
 
 CLOCKED = ("_update_target", "_solve", "chaser state", "stop rule", "miss bound", "tail check")
 
@@ -81,7 +83,14 @@ def main(runs: int = 10, seed: int = 0, solver: str = "qp:piqp") -> None:
             active[0] = False
 
     cls._cycle = clocked
-    online, body, ball, options = aim_row(solver)
+    scenario = copy.deepcopy(load("paper"))
+    scenario["online"].update(
+        solver=solver, period=1.0, eps_R=0.02, delay=LOSSES["delay"], **DISTURBED
+    )
+    online = online_from_scenario(scenario, rebuild=False, cheaper_final=True)
+    body, ball = target_body(scenario)
+    online.build_programs(range(3))
+    options = {**LOSSES, "disturbances": ("corner", "random", "adversarial")}
     monte_carlo(online, body, ball, 1, seed=seed + 1, **options)  # warm-up, not counted
     spent.clear()
     reports = monte_carlo(online, body, ball, runs, seed=seed, **options)

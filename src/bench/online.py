@@ -111,25 +111,6 @@ LOSSES = {"drop": 0.1, "late": 0.1, "chaser_drop": 0.1, "chaser_late": 0.1, "del
 ROWS = ("rebuilt", "aim", "commit", "within", "nearest", "calm")
 
 
-def aim_row(solver: str = "qp:daqp") -> tuple[object, object, object, dict]:
-    """The aim row's loop for tools that time it (``tools/online_phases.py``,
-    ``tools/online_pair.py``): ``(online, body, ball, options)`` with the programs built for
-    the age buckets 0 to 2 and ``options`` the keywords of :func:`rgocp.online.monte_carlo`
-    (the losses and the cycle of disturbances)."""
-    from ..online import online_from_scenario
-    from ..scenario import load, target_body
-
-    scenario = copy.deepcopy(load("paper"))
-    scenario["online"].update(
-        solver=solver, period=1.0, eps_R=0.02, delay=LOSSES["delay"], **DISTURBED
-    )
-    online = online_from_scenario(scenario, rebuild=False, cheaper_final=True)
-    body, ball = target_body(scenario)
-    online.build_programs(range(3))
-    options = {**LOSSES, "disturbances": ("corner", "random", "adversarial")}
-    return online, body, ball, options
-
-
 def _configurations(
     runs: int, losses: dict, rows: Sequence[str] = ROWS
 ) -> list[tuple[str, bool, dict, dict, int]]:

@@ -298,7 +298,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _frame_forms(P: np.ndarray, X: np.ndarray, f: np.ndarray, unit: np.ndarray) -> dict:
     """``S = D^2 f_k`` and ``Df_k`` on a tangent frame ``(e_1, e_2, x_hat)`` at each sample
-    (step 8's ``forms``), (K, T, 3) each."""
+    (steps 4, 5 and 8), (K, T, 3) each."""
     helper = np.where(np.abs(unit[:, :1]) < 0.9, np.eye(3)[0], np.eye(3)[1])
     e1 = np.cross(unit, helper)
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
@@ -597,23 +597,10 @@ def tangent_curvature(
     x_bil = np.sqrt((largest_singular_value(X) ** 2).sum(-1)) + eps  # over the components
     # The tangent circle at every sample, u = cos(theta) e1 + sin(theta) e2, and
     # Q(u) = S[u, u] - Df_k x_k / radius^2 = A + B cos(2 theta) + C sin(2 theta) (step 4).
-    helper = np.where(np.abs(unit[:, :1]) < 0.9, np.eye(3)[0], np.eye(3)[1])
-    e1 = np.cross(unit, helper)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(unit, e1)
-    frame = np.stack([e1, e2, unit], axis=-1)[:, None, None]  # (K, 1, 1, 3, 3): columns
-    Pe = (P @ frame[:, :, 0]).swapaxes(-1, -2)  # (K, T, 3 directions, 3)
-    Xe = frame.swapaxes(-1, -2) @ X @ frame  # (K, T, i, 3, 3) in the frame (e1, e2, x_hat)
-    dfe = _cross(Pe, f[:, :, None])  # Df e_j, (K, T, 3, 3)
-    d11 = _cross(Xe[..., 0, 0], f) + _cross(Pe[:, :, 0], dfe[:, :, 0])
-    d22 = _cross(Xe[..., 1, 1], f) + _cross(Pe[:, :, 1], dfe[:, :, 1])
-    d12 = 0.5 * (
-        _cross(Xe[..., 0, 1] + Xe[..., 1, 0], f)
-        + _cross(Pe[:, :, 1], dfe[:, :, 0])
-        + _cross(Pe[:, :, 0], dfe[:, :, 1])
-    )
-    A = 0.5 * (d11 + d22) - dfe[:, :, 2] / radius
-    B, C = 0.5 * (d11 - d22), d12
+    forms = _frame_forms(P, X, f, unit)
+    d11, d22 = forms["11"], forms["22"]
+    A = 0.5 * (d11 + d22) - forms["dx"] / radius
+    B, C = 0.5 * (d11 - d22), forms["12"]
     phase = 2 * np.pi * np.arange(TANGENT_DIRECTIONS) / TANGENT_DIRECTIONS
     cos, sin = np.cos(phase), np.sin(phase)
     # |Q|^2 at every phase from the six dot products of A, B, C (no (K, T, m, 3) array).
@@ -634,17 +621,10 @@ def tangent_curvature(
     # radial term P x_hat x f / radius by |r| eps (1 + |P|) / radius.
     slack = size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2 + (1.0 + p_norm) / radius)
     g2 = on_grid + between + slack
+    dfe = np.stack([forms["d1"], forms["d2"], forms["dx"]], axis=2)  # Df e_j, (K, T, 3, 3)
     df_norm = largest_singular_value(dfe.swapaxes(-1, -2)) + size * eps * (1 + p_norm)
     # The mixed form u -> D^2 f_k[x_hat, u] on the tangent plane (3 x 2, step 5): its norm.
-    mixed = [
-        0.5
-        * (
-            _cross(Xe[..., 2, j] + Xe[..., j, 2], f)
-            + _cross(Pe[:, :, j], dfe[:, :, 2])
-            + _cross(Pe[:, :, 2], dfe[:, :, j])
-        )
-        for j in (0, 1)
-    ]
+    mixed = [forms["1x"], forms["2x"]]
     g11, g22 = (mixed[0] ** 2).sum(-1), (mixed[1] ** 2).sum(-1)
     g12 = (mixed[0] * mixed[1]).sum(-1)
     radial_tangent = np.sqrt(0.5 * (g11 + g22) + np.sqrt(0.25 * (g11 - g22) ** 2 + g12**2))

@@ -349,6 +349,13 @@ class BoundaryCurvature(NamedTuple):
     cell_arcs: np.ndarray | None = None  # (Kb,) ell_k of step 7, rad (None: step 7 not run)
     arc_terms: ArcTerms | None = None  # step 7's per-sample quantities (arc_deviation)
     model_integral: np.ndarray | None = None  # (Kb, T) step 8's model_curvature at ell_k, m
+    # For the per-direction pads of rgocp.reach.facet_pad: each sample's miss (the smallest
+    # of steps 6 to 8, (Kb, T), m) and step 8's forms, slack and model remainder (None where
+    # step 8 was not run).
+    sample_miss: np.ndarray | None = None
+    forms: dict | None = None
+    model_slack: np.ndarray | None = None
+    model_rest: np.ndarray | None = None
 
 
 def third_variation_bound(
@@ -893,15 +900,17 @@ def boundary_curvature_miss(
     )  # fmt: skip
     total = g2 * ell**2 / 2.0 + g3 * ell**3 / 3.0
     exact = g2 * ell**2 / 2.0
-    model = None
+    model = forms = model_slack = model_rest = None
     if arcs is not None:
         exact = g2 * arcs[:, None] ** 2 / 2.0
         parts = _arc_parts(terms, arcs)
         total = np.fmin(total, exact + _arc_remainder(terms, arcs, parts))  # NaN: no claim
         # Step 8: the quadratic model along the arc, where smaller.
         slack = size * eps * (2.0 + x_bil + 2.0 * p_norm + p_norm**2 + (1.0 + p_norm) / rho)
-        model = model_curvature(_frame_forms(P, X, f, tangents / rho), terms, arcs, 6 * slack)
-        model_total = model + model_remainder(terms, arcs, parts)
+        forms, model_slack = _frame_forms(P, X, f, tangents / rho), 6 * slack
+        model = model_curvature(forms, terms, arcs, model_slack)
+        model_rest = model_remainder(terms, arcs, parts)
+        model_total = model + model_rest
         exact = np.where(model_total < total, model, exact)
         total = np.fmin(total, model_total)
     rest = total - exact
@@ -918,4 +927,8 @@ def boundary_curvature_miss(
         arcs,
         terms,
         model,
+        total,
+        forms,
+        model_slack,
+        model_rest,
     )

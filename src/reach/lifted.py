@@ -144,7 +144,11 @@ from .attitude_bounds import (
 )
 from .axisymmetric import ClosedFormPad, symmetry
 from .axisymmetric_taylor import axisymmetric_pad
-from .boundary_curvature import boundary_curvature_miss, third_variation_bound
+from .boundary_curvature import (
+    BoundaryCurvature,
+    boundary_curvature_miss,
+    third_variation_bound,
+)
 from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
 from .matrix_norms import largest_singular_value
@@ -305,6 +309,10 @@ class LiftedTube:
         Where :func:`~rgocp.reach.thinning.thin_tube` kept only some samples: how far the
         dropped ones lie outside the kept ones' hull, m (included in :attr:`pad`; the other
         fields are the certificate of every sample).
+    boundary_curvature : BoundaryCurvature or None
+        The per-sample boundary case of :mod:`~rgocp.reach.boundary_curvature` where it
+        entered :attr:`boundary_miss`, for the per-direction pads of
+        :mod:`~rgocp.reach.facet_pad`; None on other routes.
     """
 
     times: np.ndarray
@@ -340,6 +348,7 @@ class LiftedTube:
     orientation_bound: str = "gronwall"
     nominal_orientation: tuple[np.ndarray, np.ndarray] | None = None
     vertex_excess: np.ndarray | None = None
+    boundary_curvature: BoundaryCurvature | None = None
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -450,7 +459,7 @@ def lifted_tube(
     _inertia_cell: tuple[np.ndarray, ...] | None = None,
     _nominal_times: object = None,
     _cap_bounds: CapBounds | None = None,
-    _curved_miss: np.ndarray | None = None,
+    _curved_miss: BoundaryCurvature | None = None,
     _checked: bool = False,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
@@ -615,11 +624,12 @@ def lifted_tube(
         :func:`~rgocp.reach.world_orientation.cap_orientation_bounds` for this body, ball,
         times and grasp point, used instead of computing them; the interior is then covered
         at full density.
-    _curved_miss : ndarray, shape (T,), optional
+    _curved_miss : BoundaryCurvature, optional
         Internal (the same re-cover for the boundary case of
-        :mod:`~rgocp.reach.boundary_curvature`): that case for this body, ball, boundary
-        samples and times, with constants of a coarser cover (larger, so still bounds), used
-        instead of computing it; the interior is then covered at full density.
+        :mod:`~rgocp.reach.boundary_curvature`): that case (its ``miss``, per time) for this
+        body, ball, boundary samples and times, with constants of a coarser cover (larger,
+        so still bounds), used instead of computing it; the interior is then covered at full
+        density.
     _checked : bool, optional
         Internal (the auto route's Gronwall tube, tried first): the inputs are the caller's,
         checked and converted there (times, grasp point, centres (T, 3), options; no inertia
@@ -1003,7 +1013,8 @@ def lifted_tube(
             )
     # H with L_f <= |r| L_P without rank two.
     interior_miss = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
-    curved = _curved_miss
+    curvature = _curved_miss
+    curved = None if curvature is None else curvature.miss
     if curved is not None or (
         body.omega_frame == "world"
         and body.omega_radius == 0
@@ -1018,10 +1029,8 @@ def lifted_tube(
         # Step 5 from the exact second-order term along every boundary sample's motion
         # (boundary_curvature): the gradient and Hessian terms as one computed vector, only
         # its change over the cell bounded. Where it fails, Gronwall's boundary case stays.
-        curved = (
-            curved
-            if curved is not None
-            else _curved_boundary_miss(
+        if curved is None:
+            curvature = _curved_boundary_miss(
                 body,
                 orientation,
                 tangents[boundary],
@@ -1033,7 +1042,7 @@ def lifted_tube(
                 k_1,
                 momentum_max,
             )
-        )
+            curved = None if curvature is None else curvature.miss
         if curved is not None:
             before = max(boundary_miss[-1], interior_miss[-1])
             boundary_miss = np.minimum(boundary_miss, curved)
@@ -1101,7 +1110,7 @@ def lifted_tube(
                 orientation_term=orientation_term,
                 _cap_bounds=cap,
                 _nominal_times=_nominal_times,
-                _curved_miss=curved,
+                _curved_miss=curvature,
             )
         except InvalidInputError:
             denser = None
@@ -1169,6 +1178,7 @@ def lifted_tube(
         rate_bound=rate_bound,
         orientation_bound=orientation_bound,
         nominal_orientation=nominal_orientation,
+        boundary_curvature=curvature if curved is not None else None,
     )
 
 
@@ -1183,12 +1193,13 @@ def _curved_boundary_miss(
     lipschitz: np.ndarray,
     second_variation: np.ndarray,
     momentum_max: float,
-) -> np.ndarray | None:
-    """Step 5 by :func:`~rgocp.reach.boundary_curvature.boundary_curvature_miss` (m, per time),
-    or None where its variations fail to integrate. ``jacobians``: ``L_1`` (the global bound,
-    continuous in time, which the third variation's Gronwall argument needs between the grid
-    times) and ``L_P`` on the boundary cells at the grid times; ``lipschitz`` bounds ``|Df|``
-    there, so ``|r| K_1 + L_P L_f`` bounds the bilinear ``|D^2 f|``."""
+) -> BoundaryCurvature | None:
+    """Step 5 by :func:`~rgocp.reach.boundary_curvature.boundary_curvature_miss` (its
+    ``miss``, m per time, infinite where its constants overflowed), or None where its
+    variations fail to integrate. ``jacobians``: ``L_1`` (the global bound, continuous in
+    time, which the third variation's Gronwall argument needs between the grid times) and
+    ``L_P`` on the boundary cells at the grid times; ``lipschitz`` bounds ``|Df|`` there, so
+    ``|r| K_1 + L_P L_f`` bounds the bilinear ``|D^2 f|``."""
     rho = orientation.radius
     omega_max = float(np.linalg.norm(body.omega))
     global_jacobian, jacobian = jacobians
@@ -1217,10 +1228,11 @@ def _curved_boundary_miss(
                 third_variation=third,
                 hessian=size * second_variation + jacobian * lipschitz,
                 momentum_max=momentum_max,
-            ).miss
+            )
     except InvalidInputError:
         return None
-    return np.where(np.isnan(miss), np.inf, miss)  # no bound where the constants overflowed
+    # No bound where the constants overflowed.
+    return miss._replace(miss=np.where(np.isnan(miss.miss), np.inf, miss.miss))
 
 
 def _rate_words(world: float | None, gain: float, delta_omega: float) -> str:

@@ -1,0 +1,235 @@
+r"""A certified pad per direction: the lifted set as a polytope of shifted supporting planes.
+
+:mod:`~rgocp.reach.lifted` encloses the grasp positions in ``hull{p_k} (+) B(eps)``: one pad
+``eps`` for every direction, the worst boundary cell's miss in the worst direction. Where few
+samples carry the certificate that worst case is far from most directions' own: on ``paper,
+20 samples`` the uniform pad is 59.8 mm while the realisations' largest miss along a facet
+normal of the hull is 6.0 mm. This module bounds the miss in each direction ``a`` of a set
+``D`` separately, ``m(a) >= sup_truth a.p - max_k a.p_k``, and returns the polytope
+
+.. math:: Y_D = \{x : a.x \le h(a) + m(a),\ a \in D\}, \qquad h(a) = \max_k a.p_k,
+
+which contains the truth whenever every ``m(a)`` is certified (every true point satisfies
+every row). ``D`` is the hull's facet normals and a sphere cover (:data:`SPHERE_DIRECTIONS`),
+so where ``m(a)`` is the uniform pad the polytope is within ``eps (1 / cos(theta / 2) - 1)``
+of ``hull (+) B(eps)`` (``theta`` the cover's angle).
+
+Derivation (the notation of :mod:`~rgocp.reach.lifted` and
+:mod:`~rgocp.reach.boundary_curvature`; ``a`` a unit vector, ``c`` the body origin, ``f(x) =
+R(t; x) r`` for the orientation tangent ``x``, ``|x| <= rho``):
+
+1. **The sphere.** Every true grasp position is ``c + dc + R r`` with ``R`` a rotation and
+   ``|dc| <= center_radius``, so ``a.p <= a.c + |r| + center_radius``: ``m_S(a) = a.c + |r| +
+   center_radius - h(a)`` holds with no assumption on the motion (``c`` is the given centre,
+   exact).
+2. **The uniform pad.** ``m(a) <= eps`` (the lifted pad, certified there) holds in every
+   direction; so does each of its parts below, case by case.
+3. **The boundary case, per sample and direction.** For the maximiser ``x*`` of ``phi = a.f``
+   on the sphere ``|x| = rho`` and the boundary sample ``x_k`` nearest to it, steps 3 and 8 of
+   :mod:`~rgocp.reach.boundary_curvature` give ``phi(x*) - phi(x_k) = -int_0^{s*} s psi''(s)
+   ds`` along the great circle from ``x_k`` (``s* <= ell_k``, the cell's arc), with ``psi'' =
+   a.g''`` and ``|g'' - g_2''| <= e_k(s) = I_3(s) + min(J_3(s) / rho, (M_2 + B_k) s / rho)``.
+   So ``phi(x*) - phi(x_k) <= int_0^{ell_k} s (max(0, -a.g_2''(s; u_0)) + e_k(s)) ds``,
+   maximised over the unknown unit tangent ``u_0``; the second part is step 8's model
+   remainder, the first a scalar trigonometric polynomial of degree 2 in the phase ``theta``
+   of ``u_0`` with the five coefficients ``a.V_i`` of step 8a.
+
+   a. *Along the arc:* ``q(s) = max(0, -a.g_2'')`` is Lipschitz in ``s`` with the vector
+      bound ``L_s`` of step 8c (``|a.v'| <= |v'|``), so on each of the parts of step 8c
+      ``q <= `` the mean of its end values ``+ L_s`` times half the part, and ``int s ds`` is
+      exact on each part: the weighted sum of step 8c, plus ``L_s step / 2`` times ``ell_k^2
+      / 2``.
+   b. *Over the phases:* ``|dq / dtheta| <= |(a.D, a.E)| + 2 |(a.B, a.C)|`` (the first and
+      second harmonics), so the weighted sum is at most its maximum on the
+      :data:`~rgocp.reach.boundary_curvature._MODEL_PHASES` phases plus ``pi / m`` times the
+      weighted derivative bound.
+   c. *Integration error:* the computed ``g_2''`` is trusted to step 8d's slack (six times
+      step 4's), times ``ell_k^2 / 2``.
+
+   Call this ``b_k(a)``; also ``b_k(a) <= b_k``, the sample's uniform miss of step 6 to 8
+   there, and ``<= `` the Gronwall boundary case (both hold in every direction). Then
+   ``phi(x*) <= a.f(x_k) + b_k(a)`` for the unknown nearest ``k``, so the boundary case is at
+   most ``B(a) = max_k (a.p_k + b_k(a)) - h(a)`` over the boundary samples (``p_k = c +
+   f(x_k)`` computed; its integration error is the allowance ``|r| eps_num`` of the lifted
+   pad). Only samples with ``a.p_k + b_k > h(a)`` can attain the maximum (``b_k(a) >= 0``
+   and the facet's own sample gives ``h(a)``), so ``b_k(a)`` is computed for those alone.
+4. **The interior case** is kept as the lifted tube bounds it (uniform, step 6 there), and
+   the first-order pad too: the orientation part of ``m(a)`` is ``min(eps_1, max(B(a),
+   I))`` where the tube used the second-order pad, else ``eps_1``.
+5. **Total:** ``m(a) = min(m_S(a), eps - o + o(a))``, ``o`` the tube's orientation pad and
+   ``o(a) <= o`` step 4's (the rate, inertia, allowance and centre terms of ``eps`` are added
+   unchanged).
+
+Where it fails or does not apply: without the per-sample data of
+:mod:`~rgocp.reach.boundary_curvature` (other routes, thinned tubes) step 3 is skipped and
+``B(a)`` is the uniform boundary case, so ``m(a) = min(m_S(a), eps)``: never above the
+uniform pad, never uncertified. Where Qhull cannot intersect the planes (a degenerate hull)
+:func:`direction_pad_set` returns None and the caller keeps ``hull (+) B(eps)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+from ..checks import as_index, as_positive_int
+from ..geometry.covers import sphere_cover
+from ..geometry.target_set import TargetSet
+from .boundary_curvature import BoundaryCurvature
+
+__all__ = ["SPHERE_DIRECTIONS", "direction_pad_set", "direction_pads", "directional_sample_miss"]
+
+#: Directions of the sphere cover added to the hull's facet normals (step 0 of the module).
+SPHERE_DIRECTIONS = 400
+
+#: Parts of the arc and phases of the tangent circle of step 3 (finer than step 8's: only the
+#: few candidate pairs at one time are evaluated).
+DIRECTION_PARTS = 32
+DIRECTION_PHASES = 64
+
+#: Pairs (sample, direction) evaluated at once in step 3 (memory: 9 parts x 32 phases each).
+_CHUNK = 4096
+
+
+def directional_sample_miss(
+    curvature: BoundaryCurvature, samples: np.ndarray, directions: np.ndarray, index: int
+) -> np.ndarray:
+    """Step 3's ``b_k(a)`` (before the minimum with ``b_k``) for pairs, m, shape (n,).
+
+    Parameters
+    ----------
+    curvature : BoundaryCurvature
+        With step 8's data (``forms``, ``arc_terms``, ``cell_arcs``, ``model_slack``,
+        ``model_rest``).
+    samples : ndarray of int, shape (n,)
+        Boundary sample of each pair (rows of ``curvature``).
+    directions : ndarray, shape (n, 3)
+        Unit direction of each pair.
+    index : int
+        Time index.
+    """
+    c, arcs, forms = curvature.arc_terms, curvature.cell_arcs, curvature.forms
+    q, m = DIRECTION_PARTS, DIRECTION_PHASES
+    phase = 2 * np.pi * np.arange(m) / m
+    basis = np.stack(
+        [np.ones(m), np.cos(phase), np.sin(phase), np.cos(2 * phase), np.sin(2 * phase)]
+    )  # (5, m)
+    rho = c.rho
+    t = index
+    keys = ("11", "22", "12", "1x", "2x", "xx", "d1", "d2", "dx")
+    out = np.empty(len(samples))
+    for start in range(0, len(samples), _CHUNK):
+        k = samples[start : start + _CHUNK]
+        a = directions[start : start + _CHUNK]
+        # The computed vectors of step 8a along a, (n,) each.
+        on = {key: np.einsum("ni,ni->n", forms[key][k, t], a) for key in keys}
+        s_uu0, s_uu2 = 0.5 * (on["11"] + on["22"]), 0.5 * (on["11"] - on["22"])
+        arc = arcs[k]
+        step = arc / q
+        a_max = arc / rho
+        lip_s = (
+            (a_max * c.df_radial[k, t] + c.df_tangent[k, t]) / rho
+            + 9 * a_max * c.bilinear[k, t]
+            + (3 + 8 * a_max**2) * c.mixed[k, t]
+        ) / rho
+        ends = np.arange(q + 1)
+        parts = 0.5 * np.diff(ends**2.0)
+        weights = 0.5 * (np.append(parts, 0.0) + np.insert(parts, 0, 0.0))
+        integral = np.zeros((len(k), m))
+        first = np.zeros(len(k))
+        for j in ends:
+            s = j * step
+            x = s / rho
+            cx, sx, c2x = np.cos(x), np.sin(x), np.cos(2 * x)
+            radial = sx - 2 * np.sin(2 * x)
+            coefficients = np.stack(
+                [
+                    -cx * on["dx"] / rho + (sx**2 + cx - cx**2) * on["xx"] + c2x * s_uu0,
+                    radial * on["1x"] - sx * on["d1"] / rho,
+                    radial * on["2x"] - sx * on["d2"] / rho,
+                    c2x * s_uu2,
+                    c2x * on["12"],
+                ],
+                axis=-1,
+            )  # a.g_2''(s_j; theta) = coefficients @ basis, (n, 5)
+            w = weights[j] * step**2
+            integral += w[:, None] * np.maximum(-(coefficients @ basis), 0.0)
+            one = np.hypot(coefficients[:, 1], coefficients[:, 2])
+            two = np.hypot(coefficients[:, 3], coefficients[:, 4])
+            first += w * (one + 2 * two)
+        span = arc**2 / 2.0
+        out[start : start + len(k)] = (
+            integral.max(axis=1)
+            + np.pi / m * first
+            + (lip_s * step / 2 + curvature.model_slack[k, t]) * span
+            + curvature.model_rest[k, t]
+        )
+    return out
+
+
+def direction_pads(tube, directions: np.ndarray, index: int) -> np.ndarray:
+    """Step 5's ``m(a)`` at time index ``index``, m, shape (A,).
+
+    Parameters
+    ----------
+    tube : LiftedTube
+    directions : ndarray, shape (A, 3)
+        Unit directions.
+    index : int
+    """
+    index = as_index(index, "index", len(tube.times))
+    points = tube.points[:, index]
+    support = (points @ directions.T).max(axis=0)  # h(a), (A,)
+    size = float(np.linalg.norm(tube.grasp_point))
+    sphere = directions @ tube.center[index] + size + tube.center_radius - support
+    pad = float(tube.pad[index])
+    curvature = tube.boundary_curvature
+    if curvature is None or tube.vertex_excess is not None or tube.pad_order[index] == "first":
+        return np.minimum(sphere, pad)
+    orientation = float(tube.pad_second[index])  # the tube's orientation pad (second order)
+    rest = pad - orientation
+    # NaN: no claim of that route there (fmin keeps the other bound).
+    uniform = np.fmin(curvature.sample_miss[:, index], float(tube.boundary_miss[index]))
+    boundary_points = points[-len(uniform) :] @ directions.T  # (Kb, A)
+    candidates = np.argwhere(boundary_points + uniform[:, None] > support[None])
+    best = boundary_points + uniform[:, None]  # b_k(a) <= b_k, refined for the candidates
+    if len(candidates) and curvature.forms is not None:
+        own = directional_sample_miss(
+            curvature, candidates[:, 0], directions[candidates[:, 1]], index
+        )
+        k, a = candidates[:, 0], candidates[:, 1]
+        best[k, a] = boundary_points[k, a] + np.fmin(uniform[k], own)
+    boundary = best.max(axis=0) - support
+    own_orientation = np.minimum(
+        float(tube.pad_first[index]),
+        np.maximum(boundary, float(tube.interior_miss[index])),
+    )
+    return np.minimum(sphere, rest + np.minimum(orientation, own_orientation))
+
+
+def direction_pad_set(tube, index: int = -1, sphere_directions: int = SPHERE_DIRECTIONS):
+    """The polytope ``Y_D`` at time index ``index`` as a TargetSet (its vertices, no pad), and
+    the directions and their pads; None where Qhull fails (the module docstring).
+
+    Returns
+    -------
+    tuple of (TargetSet, ndarray (A, 3), ndarray (A,)) or None
+    """
+    index = as_index(index, "index", len(tube.times))
+    sphere_directions = as_positive_int(sphere_directions, "sphere_directions", minimum=4)
+    points = tube.points[:, index]
+    try:
+        normals = ConvexHull(points).equations[:, :3]
+    except QhullError:
+        return None
+    directions = np.concatenate([normals, sphere_cover(sphere_directions)[0]])
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    pads = np.maximum(direction_pads(tube, directions, index), 0.0)  # rounding of m_S
+    support = (points @ directions.T).max(axis=0)
+    try:
+        vertices = HalfspaceIntersection(
+            np.hstack([directions, -(support + pads)[:, None]]), points.mean(axis=0)
+        ).intersections
+    except QhullError:
+        return None
+    return TargetSet(vertices), directions, pads

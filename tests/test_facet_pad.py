@@ -1,0 +1,90 @@
+"""Per-direction certified pads of the lifted set (rgocp.reach.facet_pad).
+
+Against realisations propagated by scipy's solve_ivp (tests/reference.py, nothing of rgocp),
+half of their orientations on the ball's boundary sphere: at every output time each
+direction's pad bounds its measured support miss, so every realisation lies in the polytope;
+pads a quarter as large are caught; without the per-sample data the pad is the sphere bound
+or the uniform pad.
+"""
+
+import numpy as np
+import pytest
+from reference import grasp_realisations
+
+from rgocp import InvalidInputError
+from rgocp.dynamics import RigidBody
+from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach.facet_pad import direction_pad_set, direction_pads
+from rgocp.reach.lifted import lifted_tube
+
+INERTIA = np.array([29.2, 30.0, 38.4])
+GRASP = np.array([1.0, 0.0, 0.0])
+CENTER = np.array([5.5, 0.0, 0.0])
+RATE = np.array([0.0, 0.0698, 0.0])  # the paper's, world frame
+RHO = 0.17
+
+#: Realisations' integration error (solve_ivp at rtol 1e-12 over 30 s): far below it.
+_ROUNDING = 1e-9
+
+
+def _beyond(points, directions, offsets):
+    """How far the points (n, 3) reach beyond the planes ``a.x <= offset`` at most, m."""
+    return float(np.max((points @ directions.T).max(axis=0) - offsets))
+
+
+@pytest.fixture(scope="module")
+def paper_twenty():
+    """The paper's target with 20 boundary samples (the boundary case of boundary_curvature)
+    and 1e4 independent realisations at its times."""
+    body = RigidBody(np.diag(INERTIA), RATE)
+    ball = GeodesicBall(np.eye(3), RHO)
+    times = np.arange(0.0, 31.0, 3.0)
+    tube = lifted_tube(body, ball, times, GRASP, center=CENTER, samples=20)
+    truth = CENTER + grasp_realisations(body, ball, GRASP, 10_000, 3, times)
+    return tube, truth
+
+
+@pytest.mark.slow
+def test_every_direction_pad_bounds_its_miss_at_every_time(paper_twenty):
+    tube, truth = paper_twenty
+    assert tube.boundary_curvature is not None  # the per-sample route is the one tested
+    gains = []
+    for i in range(len(tube.times)):
+        out = direction_pad_set(tube, i)
+        assert out is not None
+        polytope, directions, pads = out
+        support = (tube.points[:, i] @ directions.T).max(axis=0)
+        miss = (truth[:, i] @ directions.T).max(axis=0) - support
+        assert np.all(pads >= miss - _ROUNDING), (i, float(np.max(miss - pads)))
+        assert _beyond(truth[:, i], directions, support + pads) <= _ROUNDING
+        # The polytope's vertices are those planes' intersection: the same set.
+        assert _beyond(polytope.vertices, directions, support + pads) <= 1e-9
+        assert np.all(pads <= tube.pad[i] + 1e-15)  # never above the uniform pad
+        # A quarter of the pads is caught where the truth leaves the hull at all.
+        if np.max(miss) > 1e-6:
+            assert _beyond(truth[:, i], directions, support + pads / 4) > 0
+        gains.append(float(np.median(pads) / tube.pad[i]))
+    # Not all directions pay the worst one's pad (measured: median about 0.75 at 30 s).
+    assert min(gains) < 0.9
+
+
+def test_without_per_sample_data_the_pad_is_the_sphere_or_the_uniform_pad():
+    body = RigidBody(np.diag(INERTIA), RATE)
+    ball = GeodesicBall(np.eye(3), RHO)
+    times = np.array([0.0, 15.0, 30.0])
+    tube = lifted_tube(
+        body, ball, times, GRASP, center=CENTER, samples=60, orientation_term="gronwall"
+    )
+    assert tube.boundary_curvature is None
+    directions = np.eye(3)
+    support = (tube.points[:, -1] @ directions.T).max(axis=0)
+    sphere = directions @ CENTER + 1.0 - support
+    np.testing.assert_allclose(
+        direction_pads(tube, directions, -1), np.minimum(sphere, tube.pad[-1]), rtol=0, atol=0
+    )
+
+
+def test_bad_time_index_names_the_argument(paper_twenty):
+    tube, _ = paper_twenty
+    with pytest.raises(InvalidInputError, match="index"):
+        direction_pad_set(tube, 99)

@@ -24,6 +24,7 @@ from .dynamics import HCW, DoubleIntegrator, QuadraticDrag, RigidBody
 from .errors import InvalidInputError
 from .geometry import GeodesicBall, so3
 from .reach import LiftedTube, TargetTube, lifted_tube, target_tube, thin_tube
+from .reach.facet_pad import chosen_target_set
 
 if TYPE_CHECKING:  # imported on use: reading or printing a scenario needs no solver stack
     from .ocp import RGOCP
@@ -451,7 +452,9 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]
         N=N,
         dt=dt,
         u_max=c["u_max"],
-        target=tube.target_set(len(tube.times) - 1),
+        # The lifted set with per-direction pads where cheap and tighter (few boundary samples
+        # on the curved boundary case: rgocp.reach.facet_pad), else the hull with its pad.
+        target=chosen_target_set(tube, len(tube.times) - 1),
         nominal_endpoint=tube.nominal_grasp[-1],
         delta_nom=c["delta_nom"],
         directions=c["directions"],

@@ -10,11 +10,12 @@ or the uniform pad.
 import numpy as np
 import pytest
 from reference import grasp_realisations
+from scipy.spatial import ConvexHull
 
 from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.geodesic_ball import GeodesicBall
-from rgocp.reach.facet_pad import direction_pad_set, direction_pads
+from rgocp.reach.facet_pad import chosen_target_set, direction_pad_set, direction_pads
 from rgocp.reach.lifted import lifted_tube
 
 INERTIA = np.array([29.2, 30.0, 38.4])
@@ -68,13 +69,19 @@ def test_every_direction_pad_bounds_its_miss_at_every_time(paper_twenty):
     assert min(gains) < 0.9
 
 
-def test_without_per_sample_data_the_pad_is_the_sphere_or_the_uniform_pad():
+@pytest.fixture(scope="module")
+def gronwall_tube():
+    """The paper's target on Gronwall's boundary case (no per-sample data), three times."""
     body = RigidBody(np.diag(INERTIA), RATE)
     ball = GeodesicBall(np.eye(3), RHO)
     times = np.array([0.0, 15.0, 30.0])
-    tube = lifted_tube(
+    return lifted_tube(
         body, ball, times, GRASP, center=CENTER, samples=60, orientation_term="gronwall"
     )
+
+
+def test_without_per_sample_data_the_pad_is_the_sphere_or_the_uniform_pad(gronwall_tube):
+    tube = gronwall_tube
     assert tube.boundary_curvature is None
     directions = np.eye(3)
     support = (tube.points[:, -1] @ directions.T).max(axis=0)
@@ -82,9 +89,25 @@ def test_without_per_sample_data_the_pad_is_the_sphere_or_the_uniform_pad():
     np.testing.assert_allclose(
         direction_pads(tube, directions, -1), np.minimum(sphere, tube.pad[-1]), rtol=0, atol=0
     )
+    # A scenario keeps the hull with its uniform pad there.
+    chosen = chosen_target_set(tube)
+    assert chosen.pad == tube.pad[-1]
+    np.testing.assert_array_equal(chosen.vertices, tube.target_set(-1).vertices)
 
 
-def test_bad_time_index_names_the_argument(paper_twenty):
-    tube, _ = paper_twenty
+@pytest.mark.slow
+def test_a_scenario_with_few_samples_gets_the_polytope(paper_twenty):
+    tube, truth = paper_twenty
+    chosen = chosen_target_set(tube)
+    polytope, _, _ = direction_pad_set(tube, -1)
+    assert chosen.pad == 0.0
+    np.testing.assert_array_equal(chosen.vertices, polytope.vertices)
+    planes = ConvexHull(chosen.vertices).equations  # the chosen set's own facets
+    assert float(np.max(truth[:, -1] @ planes[:, :3].T + planes[:, 3])) <= _ROUNDING
+
+
+def test_bad_time_index_names_the_argument(gronwall_tube):
     with pytest.raises(InvalidInputError, match="index"):
-        direction_pad_set(tube, 99)
+        direction_pad_set(gronwall_tube, 99)
+    with pytest.raises(InvalidInputError, match="sphere_directions"):
+        direction_pad_set(gronwall_tube, -1, 2)

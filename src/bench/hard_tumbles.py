@@ -10,9 +10,9 @@ target and no pad), their ratio, the bare sample hull's miss against the realisa
 (``max_a h_truth(a) - max_k a.p_k`` over a dense sphere of directions plus the hull's facet
 normals; pad / miss >= 1 is the certificate, its size the price), and the reach time (one
 :func:`rgocp.scenario.build`, target tube included, after a warm-up). A case whose tube is
-refused is a row with the refusal. The lifted cases also get the polytope of per-direction
-pads (:mod:`rgocp.reach.facet_pad`: its largest pad, its ``R_delta`` in the same program, the
-ratio to the limit, and its CPU time after the tube).
+refused is a row with the refusal. Where the scenario's target set is the polytope of
+per-direction pads (:func:`rgocp.reach.facet_pad.chosen_target_set`) the row also gives the
+``R_delta`` of the hull with its uniform pad (``pad (mm)``) in the same program.
 
 The realisations are propagated by scipy's ``solve_ivp`` (DOP853 on the rotation matrix and
 the body rate, ``rtol = 1e-11``), nothing of rgocp's integrator or covers: half of the
@@ -48,7 +48,6 @@ from scipy.spatial.transform import Rotation
 from .. import scenario as scenarios
 from ..geometry import TargetSet
 from ..geometry.covers import sphere_cover
-from ..reach.facet_pad import direction_pad_set
 from .lifted import independent_rotations
 from .tables import markdown_table
 
@@ -226,15 +225,14 @@ def _row(name: str, overrides: tuple[dict, dict], realisation_count: int) -> dic
         }
     )
     row["x limit"] = row["R_delta (N)"] / row["limit (N)"]
-    if hasattr(tube, "boundary_curvature"):  # lifted: the per-direction pads (facet_pad)
-        start = time.process_time()
-        directional = direction_pad_set(tube)
-        row["per-direction CPU ms"] = 1e3 * (time.process_time() - start)
-        if directional is not None:
-            answer = ConicRGOCP(dataclasses.replace(exact, target=directional[0])).solve()
-            row["per-direction pad max (mm)"] = 1e3 * float(directional[2].max())
-            row["per-direction R_delta (N)"] = answer.R_delta if answer.success else float("nan")
-            row["per-direction x limit"] = row["per-direction R_delta (N)"] / row["limit (N)"]
+    if getattr(problem.target, "pad", 0.0) == 0 and hasattr(tube, "boundary_curvature"):
+        # The scenario chose the per-direction polytope (rgocp.reach.facet_pad): the hull and
+        # its uniform pad, side by side.
+        uniform = ConicRGOCP(dataclasses.replace(exact, target=tube.target_set(-1))).solve()
+        row["target set"] = "per-direction"
+        row["hull + pad R_delta (N)"] = uniform.R_delta if uniform.success else float("nan")
+    elif hasattr(tube, "boundary_curvature"):
+        row["target set"] = "hull + pad"
     failures = [
         f"{label} program {answer.status}"
         for label, answer in (("certified", certified), ("limit", limit))
@@ -256,10 +254,8 @@ COLUMNS = (
     "limit (N)",
     "x limit",
     "reach ms",
-    "per-direction pad max (mm)",
-    "per-direction R_delta (N)",
-    "per-direction x limit",
-    "per-direction CPU ms",
+    "target set",
+    "hull + pad R_delta (N)",
 )
 
 

@@ -60,6 +60,17 @@ R(t; x) r`` for the orientation tangent ``x``, ``|x| <= rho``):
    ``o(a) <= o`` step 4's (the rate, inertia, allowance and centre terms of ``eps`` are added
    unchanged).
 
+Measured (``python tools/facet_pad_limit.py CASE``, cases of ``python -m rgocp.bench hard``,
+2e4 realisations, 25 Dec 2026; ``R_delta`` over the limit): ``paper, 20 samples`` 1.217x
+with the uniform pad (59.8 mm) against 1.187x here (pads up to 55.0 mm); 30, 40 and 60
+boundary samples (``orientation_term = "curvature"``) 1.121, 1.077, 1.049x against 1.096,
+1.060, 1.036x for 0.1 to 0.2 s of CPU; ``world, rho 0.35`` (250 boundary samples) 1.019x
+against 1.016x for 1.1 s. What is left: each sample's third-order remainder (step 8b, 13 to
+18 mm at 20 samples, uniform in ``a``) and the largest ``b_k(a)`` over the several candidate
+samples near the support point. The realisations' exact misses on the same directions give
+1.000x, and on the facet normals alone 1.038x (20 samples) but 1.112x on a 20-vertex thinned
+set (a coarse polytope's shifted facets meet far out: hence the sphere cover).
+
 Where it fails or does not apply: without the per-sample data of
 :mod:`~rgocp.reach.boundary_curvature` (other routes, thinned tubes) step 3 is skipped and
 ``B(a)`` is the uniform boundary case, so ``m(a) = min(m_S(a), eps)``: never above the
@@ -77,15 +88,28 @@ from ..geometry.covers import sphere_cover
 from ..geometry.target_set import TargetSet
 from .boundary_curvature import BoundaryCurvature
 
-__all__ = ["SPHERE_DIRECTIONS", "direction_pad_set", "direction_pads", "directional_sample_miss"]
+__all__ = [
+    "FACET_PAD_MAX_SAMPLES",
+    "SPHERE_DIRECTIONS",
+    "chosen_target_set",
+    "direction_pad_set",
+    "direction_pads",
+    "directional_sample_miss",
+]
 
-#: Directions of the sphere cover added to the hull's facet normals (step 0 of the module).
+#: Directions of the sphere cover added to the hull's facet normals (the module docstring).
 SPHERE_DIRECTIONS = 400
 
 #: Parts of the arc and phases of the tangent circle of step 3 (finer than step 8's: only the
 #: few candidate pairs at one time are evaluated).
 DIRECTION_PARTS = 32
 DIRECTION_PHASES = 64
+
+#: :func:`chosen_target_set` uses the per-direction polytope on tubes with at most this many
+#: boundary samples (measured, ``tools/facet_pad_limit.py`` and the module docstring: at 20 to
+#: 60 samples it lowers ``R_delta`` by 1.3 to 2.5 % for 0.1 to 0.2 s of CPU; at 250 by 0.3 %
+#: or not at all, for about 1 s and four times the program's vertices).
+FACET_PAD_MAX_SAMPLES = 100
 
 #: Pairs (sample, direction) evaluated at once in step 3 (memory: 9 parts x 32 phases each).
 _CHUNK = 4096
@@ -233,3 +257,19 @@ def direction_pad_set(tube, index: int = -1, sphere_directions: int = SPHERE_DIR
     except QhullError:
         return None
     return TargetSet(vertices), directions, pads
+
+
+def chosen_target_set(tube, index: int = -1) -> TargetSet:
+    """The target set a scenario's RG-OCP gets: the per-direction polytope
+    (:func:`direction_pad_set`) where the tube carries the per-sample boundary case and has
+    at most :data:`FACET_PAD_MAX_SAMPLES` boundary samples, else ``tube.target_set(index)``
+    (both certified)."""
+    if (
+        getattr(tube, "boundary_curvature", None) is not None
+        and tube.vertex_excess is None
+        and tube.boundary_samples <= FACET_PAD_MAX_SAMPLES
+    ):
+        out = direction_pad_set(tube, index)
+        if out is not None:
+            return out[0]
+    return tube.target_set(index)

@@ -68,6 +68,8 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "paper (default samples)": ({}, {}),
     "paper, 210 samples": ({"samples": 210}, {}),
     "paper, 20 samples": ({"samples": 20}, {}),
+    # The fewest boundary samples that meet 1.10x with per-direction pads (rgocp.reach.facet_pad).
+    "paper, 30 samples": ({"samples": 30}, {}),
     "paper, 1000 samples": ({"samples": 1000}, {}),
     # The default samples' certificate on 20, 25 or 40 of their points (rgocp.reach.thinning):
     # a polytope as small as "paper, 20 samples"' own, certified by the dense tube.

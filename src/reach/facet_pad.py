@@ -24,8 +24,9 @@ R(t; x) r`` for the orientation tangent ``x``, ``|x| <= rho``):
    exact).
 2. **The uniform pad.** ``m(a) <= eps`` (the lifted pad, certified there) holds in every
    direction; so does each of its parts below, case by case.
-3. **The boundary case, per sample and direction.** For the maximiser ``x*`` of ``phi = a.f``
-   on the sphere ``|x| = rho`` and the boundary sample ``x_k`` nearest to it, steps 3 and 8 of
+3. **The boundary case, per sample and direction.** For a maximiser ``x*`` of ``phi = a.f``
+   over the ball that lies on the sphere ``|x| = rho`` and the boundary sample ``x_k``
+   nearest to it, steps 3 and 8 of
    :mod:`~rgocp.reach.boundary_curvature` give ``phi(x*) - phi(x_k) = -int_0^{s*} s psi''(s)
    ds`` along the great circle from ``x_k`` (``s* <= ell_k``, the cell's arc), with ``psi'' =
    a.g''`` and ``|g'' - g_2''| <= e_k(s) = I_3(s) + min(J_3(s) / rho, (M_2 + B_k) s / rho)``.
@@ -35,19 +36,21 @@ R(t; x) r`` for the orientation tangent ``x``, ``|x| <= rho``):
    of ``u_0`` with the five coefficients ``a.V_i`` of step 8a.
 
    a. *Along the arc:* ``q(s) = max(0, -a.g_2'')`` is Lipschitz in ``s`` with the vector
-      bound ``L_s`` of step 8c (``|a.v'| <= |v'|``), so on each of the parts of step 8c
-      ``q <= `` the mean of its end values ``+ L_s`` times half the part, and ``int s ds`` is
-      exact on each part: the weighted sum of step 8c, plus ``L_s step / 2`` times ``ell_k^2
-      / 2``.
+      bound ``L_s`` of step 8c (``|a.v'| <= |v'|``), so on each of :data:`DIRECTION_PARTS`
+      equal parts of ``[0, ell_k]`` ``q <= `` the mean of its end values ``+ L_s`` times half
+      the part, and ``int s ds`` is exact on each part: step 8c's weighted sum of the end
+      values, plus ``L_s step / 2`` times ``ell_k^2 / 2``.
    b. *Over the phases:* ``|dq / dtheta| <= |(a.D, a.E)| + 2 |(a.B, a.C)|`` (the first and
-      second harmonics), so the weighted sum is at most its maximum on the
-      :data:`~rgocp.reach.boundary_curvature._MODEL_PHASES` phases plus ``pi / m`` times the
-      weighted derivative bound.
+      second harmonics), so the weighted sum is at most its maximum on
+      :data:`DIRECTION_PHASES` equally spaced phases (every phase within ``pi / m`` of one)
+      plus ``pi / m`` times the weighted derivative bound.
    c. *Integration error:* the computed ``g_2''`` is trusted to step 8d's slack (six times
       step 4's), times ``ell_k^2 / 2``.
 
-   Call this ``b_k(a)``; also ``b_k(a) <= b_k``, the sample's uniform miss of step 6 to 8
-   there, and ``<= `` the Gronwall boundary case (both hold in every direction). Then
+   Call this ``b_k(a)``; also ``b_k(a) <= b_k``, the sample's uniform miss of steps 6 to 8
+   there, and ``<= `` the tube's uniform boundary case (Gronwall's or the body-rate grid's,
+   for any sample within the covering chord, so for the nearest): all bound the same
+   ``phi(x*) - phi(x_k)`` in every direction. Then
    ``phi(x*) <= a.f(x_k) + b_k(a)`` for the unknown nearest ``k``, so the boundary case is at
    most ``B(a) = max_k (a.p_k + b_k(a)) - h(a)`` over the boundary samples (``p_k = c +
    f(x_k)`` computed; its integration error is the allowance ``|r| eps_num`` of the lifted

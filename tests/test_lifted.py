@@ -17,7 +17,11 @@ from scipy.spatial.transform import Rotation
 from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.geodesic_ball import GeodesicBall
-from rgocp.reach.attitude_bounds import cap_curvature, variation_bounds
+from rgocp.reach.attitude_bounds import (
+    cap_curvature,
+    quadratic_variation_bound,
+    variation_bounds,
+)
 from rgocp.reach.lifted import SENSITIVITY_ALLOWANCE, lifted_tube
 
 INERTIA = np.array([29.2, 30.0, 38.4])
@@ -209,6 +213,41 @@ def test_variation_bounds_hold_on_independent_finite_differences(inertia, omega,
     # 1e-5: the differences' own error (h^2 times the next derivative, rounding / h^2).
     assert np.all(worst_p <= L1 + 1e-5) and np.all(worst_x <= K1 + 1e-5)
     print("true/bound |P|:", np.round(worst_p / L1, 2), "|dP|:", np.round(worst_x / K1, 2))
+
+
+def test_the_quadratic_variation_bound_holds_on_independent_differences_and_is_not_k_1():
+    """``|d_v (P v)| <= K_q`` (attitude_bounds, step 11) on the paper's target, from central
+    differences of our own solve_ivp motions along ``v`` at points of the ball (half on its
+    boundary sphere, the direction ``v`` tangent or random); the bilinear ``K_1`` in its place
+    would be 20 % larger at 30 s, and a bound 40 % below ``K_q`` is caught at ``t = 0``,
+    where the cap's form ``c_q`` is nearly reached (measured 0.95 of it; later 5 to 8 % of
+    ``K_q``: the Gronwall comparison's slack, which the samples' computed variations avoid)."""
+    rho, h = 0.17, 1e-3
+    times = TIMES[::5]
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    # The points xi +- 2 h v lie within rho + 2 h: the bound of that ball.
+    k_q = quadratic_variation_bound(INERTIA, np.linalg.norm(OMEGA), times, rho + 2 * h)
+    _, k_1 = variation_bounds(INERTIA, np.linalg.norm(OMEGA), times, "world")
+    rng = np.random.default_rng(11)
+    xis = random_tangent_ball(12, rho, rng)
+    worst = np.zeros(len(times))
+    for i, xi in enumerate(xis):
+        v = rng.normal(size=3)
+        if i % 2 == 0:  # tangent to the sphere through xi
+            v -= xi * (v @ xi) / (xi @ xi)
+        v /= np.linalg.norm(v)
+        R0 = Rotation.from_rotvec([xi + s * h * v for s in (-2, 0, 2)]).as_matrix()
+        R, _ = propagate_attitude(INERTIA, R0, body.initial_body_rates(R0), times, 1e-13, 1e-15)
+        # P v at xi - h v and xi + h v (spatial, central differences), then their difference.
+        pv = [
+            Rotation.from_matrix(R[j + 1] @ np.swapaxes(R[j], -1, -2)).as_rotvec() / (2 * h)
+            for j in (0, 1)
+        ]
+        worst = np.maximum(worst, np.linalg.norm(pv[1] - pv[0], axis=-1) / (2 * h))
+    assert np.all(worst <= k_q + 1e-5)  # 1e-5: the differences' own error, as above
+    assert k_q[-1] < 0.85 * k_1[-1]
+    assert not np.all(worst <= 0.6 * k_q + 1e-5)
+    print("measured / K_q:", np.round(worst / k_q, 2))
 
 
 @pytest.mark.parametrize("rho", [0.17, 0.35, 1.0])
@@ -453,7 +492,7 @@ def test_the_gronwall_pad_is_assembled_as_derived():
     No realisation test can tell a pad a few per cent too small from the derived one (the
     first session's mutant 468 in docs/mutation.md: 3 % smaller, against a pad 6 times the
     measured miss), so this pins the formulas: with ``sensitivities=False`` the derivative
-    bounds are the global ones (``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_1 + L_P L_f``),
+    bounds are the global ones (``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_q + L_P L_f``),
     the misses and pads follow from them, and the total adds the rate term
     ``|r| L_omega delta_omega`` (``L_omega`` at the fastest rate of the ball), ``|r| eps_num``
     and the centre ball."""
@@ -491,11 +530,16 @@ def test_the_gronwall_pad_is_assembled_as_derived():
     assert np.all((l_lo * (1 - 1e-12) <= l_p) & (l_p <= l_hi * (1 + 1e-12)))
     assert np.all((k_lo * (1 - 1e-12) <= k_1) & (k_1 <= k_hi * (1 + 1e-12)))
     np.testing.assert_allclose(tube.lipschitz, size * l_p, rtol=1e-12)
-    np.testing.assert_allclose(tube.hessian, size * k_1 + l_p * size * l_p, rtol=1e-12)
+    # H = |r| K_q + L_P L_f with K_q the quadratic form's bound (attitude_bounds, step 11),
+    # at the same momentum bound as K_1: below K_1 from the second sample time on.
+    k_q = (tube.hessian - l_p * size * l_p) / size
+    q_lo, q_hi = (quadratic_variation_bound(INERTIA, fastest, times, rho, h) for h in (least, most))
+    assert np.all((q_lo * (1 - 1e-12) <= k_q) & (k_q <= q_hi * (1 + 1e-12)))
+    assert np.all(k_q[1:] < k_1[1:])
     boundary = (size * l_p / rho + tube.hessian) * chord**2 / 2
     np.testing.assert_allclose(tube.boundary_miss, boundary, rtol=1e-12)
     interior = np.where(
-        tube.rank_two, size * (l_p * delta) ** 2 / 2, size * (k_1 + l_p**2) * delta**2 / 2
+        tube.rank_two, size * (l_p * delta) ** 2 / 2, size * (k_q + l_p**2) * delta**2 / 2
     )
     np.testing.assert_allclose(tube.interior_miss, interior, rtol=1e-12)
     np.testing.assert_allclose(tube.pad_second, np.maximum(boundary, interior), rtol=1e-12)

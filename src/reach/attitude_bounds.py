@@ -83,13 +83,38 @@ Let ``N = R J^{-1} R^T``, so that ``R' = hat(N h) R``; ``j`` is the mid-point of
 
    evaluated by an upper sum (``g`` at the right end of each sub-interval, the exponential
    integrated exactly), so the returned value is a bound, not an approximation.
+11. The quadratic form of the second variation (:func:`quadratic_variation_bound`), rate
+   known in the world frame, ``|xi| <= rho``. Taylor's formula along a segment of direction
+   ``v`` needs only ``X[v, v] = d_v (P v)``, not the bilinear ``X``. Step 9 with ``u = v``:
+   ``X[v, v]' = N hat(h) X[v, v] + [hat(P v), N] (h x P v + k v) + N (k v x P v) + N d_v (k
+   v)``, a linear equation in ``X[v, v]`` alone (fixed ``v``). Two of its bounds are smaller
+   than step 9's: ``|X[v, v](0)| = |d_v (J_l(xi) v)| <= c_q = rho / 6 + rho^2 / 24`` (step 7's
+   quadratic form, ``P0 = Ro J_l``) instead of ``1/2``, and ``d_v (k v) = [hat(d_v (P0 v)),
+   G] omega + [hat(P0 v), [hat(P0 v), G]] omega`` has norm ``<= (c_q + 2) k_1`` instead of
+   ``2.5 k_1`` (step 7's two terms). The same comparison gives
+
+   .. math:: |X[v, v](t)| \le K_q(t) = c_q e^{\beta t} + \int_0^t e^{\beta (t - s)}
+             g_q(s)\, ds,
+
+   ``g_q = delta_J L_1 (h_max L_1 + k_1) + (k_1 L_1 + (2 + c_q) k_1) / J_min``, by the same
+   upper sum. It holds for ``|xi| <= rho`` only (``c_q`` is the ball's; ``K_1`` holds for any
+   radius). On the paper's target (30 s, ``rho = 0.17``) ``K_q = 4.41`` against ``K_1 =
+   5.38``: of ``K_1``, ``0.65`` is the initial ``1/2`` carried by ``e^{beta t}`` and about
+   ``0.4`` the ``d_u (k v)`` forcing.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["cap_curvature", "drift_gains", "inertia_drift", "separation_gain", "variation_bounds"]
+__all__ = [
+    "cap_curvature",
+    "drift_gains",
+    "inertia_drift",
+    "quadratic_variation_bound",
+    "separation_gain",
+    "variation_bounds",
+]
 
 
 def cap_curvature(rho: float) -> float:
@@ -201,6 +226,48 @@ def variation_bounds(
     times = np.asarray(times, dtype=float)
     if omega_frame == "body":
         return np.ones_like(times), np.full_like(times, 0.5)
+    return _variations(principal_moments, omega_max, times, momentum_max, 0.5, 2.5)
+
+
+def quadratic_variation_bound(
+    principal_moments: np.ndarray,
+    omega_max: float,
+    times: np.ndarray,
+    rho: float,
+    momentum_max: float | None = None,
+) -> np.ndarray:
+    """``K_q(t)`` of step 11: ``|d_v (P(t; xi) v)| <= K_q(t) |v|^2`` for every ``|xi| <= rho``,
+    the rate known in the world frame (the quadratic form of :func:`variation_bounds`' ``K_1``).
+
+    Parameters
+    ----------
+    principal_moments, omega_max, times, momentum_max
+        As in :func:`variation_bounds`.
+    rho : float
+        Radius of the tangent ball, rad.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        rad per rad^2, at most :func:`variation_bounds`' ``K_1`` (its bilinear bound).
+    """
+    c_q = cap_curvature(float(rho))
+    times = np.asarray(times, dtype=float)
+    _, k_q = _variations(principal_moments, omega_max, times, momentum_max, c_q, 2.0 + c_q)
+    return k_q
+
+
+def _variations(
+    principal_moments: np.ndarray,
+    omega_max: float,
+    times: np.ndarray,
+    momentum_max: float | None,
+    start: float,
+    rate_curvature: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``L_1`` and the second variation's bound of steps 8 and 9 (``start = 1/2``,
+    ``rate_curvature = 2.5``: the bilinear ``K_1``) or 11 (``c_q``, ``2 + c_q``: ``K_q``);
+    world-frame rate."""
     j_min, j_max = float(np.min(principal_moments)), float(np.max(principal_moments))
     delta_j = 1.0 / j_min - 1.0 / j_max
     h_max = j_max * omega_max
@@ -215,7 +282,7 @@ def variation_bounds(
 
     def forcing(t: np.ndarray) -> np.ndarray:
         L = first(t)
-        return delta_j * L * (h_max * L + k_1) + (k_1 * L + 2.5 * k_1) / j_min
+        return delta_j * L * (h_max * L + k_1) + (k_1 * L + rate_curvature * k_1) / j_min
 
     # I(t) = int_0^t e^{beta (t - s)} g(s) ds by the upper sum I <- e^{beta h} I + g(s+h) E(h),
     # E(h) = int_0^h e^{beta s} ds: exact for the exponential, g taken at its largest (g grows).
@@ -231,7 +298,7 @@ def variation_bounds(
         for n in range(i * _UPPER_SUM_STEPS, (i + 1) * _UPPER_SUM_STEPS):
             value = growth[i] * value + g[n] * weight[i]
         integral[i + 1] = value
-    return first(times), 0.5 * np.exp(beta * times) + integral
+    return first(times), start * np.exp(beta * times) + integral
 
 
 def inertia_drift(

@@ -41,10 +41,16 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    ``|P v| |Df u|``. With ``K_1`` bounding ``|d_u (P v)|``
    (:func:`~rgocp.reach.attitude_bounds.variation_bounds`; exact constants with body-frame
    rates), ``L_P = min(L_1, max_k |P_k| + K_1 delta)`` bounds ``|P|`` on a segment within
-   ``delta`` of a sample, ``L_f`` bounds ``|Df|`` there and ``H = |r| K_1 + L_P L_f`` bounds
+   ``delta`` of a sample, ``L_f`` bounds ``|Df|`` there and ``|r| K_1 + L_P L_f`` bounds
    ``|D^2 f|``. Since ``Df - Df_k`` is the integral of ``D^2 f`` along the segment,
-   ``L_f <= max_k |Df_k| + delta H``, a linear inequality in ``L_f`` solved where
-   ``L_P delta < 1``: ``L_f = min(|r| L_P, (max_k |Df_k| + |r| K_1 delta) / (1 - L_P delta))``.
+   ``L_f <= max_k |Df_k| + delta (|r| K_1 + L_P L_f)``, a linear inequality in ``L_f`` solved
+   where ``L_P delta < 1``:
+   ``L_f = min(|r| L_P, (max_k |Df_k| + |r| K_1 delta) / (1 - L_P delta))``. Taylor's
+   formula along a segment of direction ``v`` (steps 5 and 6) needs only the quadratic form
+   ``D^2 f[v, v] = X[v, v] x f + P v x (P v x f)``, so there ``H = |r| K_q + L_P L_f`` with
+   ``K_q <= K_1`` a bound of ``|d_v (P v)|`` on the ball (unit ``v``): the smaller of ``K_1``
+   and :func:`~rgocp.reach.attitude_bounds.quadratic_variation_bound` (world-frame rates) or
+   :func:`~rgocp.reach.attitude_bounds.cap_curvature` (body-frame rates).
    The computed sensitivities follow the actual motions: only ``K_1`` is a global (Gronwall)
    bound, computed with ``|h|`` bounded by the samples' momenta plus ``k_1 delta_B`` (and
    ``J_max delta_omega``). With ``sensitivities=False`` the computed Jacobians are not used:
@@ -139,6 +145,7 @@ from .attitude_bounds import (
     cap_curvature,
     drift_gains,
     inertia_drift,
+    quadratic_variation_bound,
     separation_gain,
     variation_bounds,
 )
@@ -898,8 +905,14 @@ def lifted_tube(
     lip_b = _segment_lipschitz(df_max_b, size, k_1, jac_b, chord)
     # H needs only the quadratic form of the second variation (Taylor along the segment); with
     # body-frame rates P = Ro J_l(xi) and that form is cap_curvature(rho) (attitude_bounds,
-    # step 7), not the bilinear 1/2.
-    k_quad = np.minimum(k_1, cap_curvature(rho)) if body.omega_frame == "body" else k_1
+    # step 7), not the bilinear 1/2; with world-frame rates its own Gronwall bound K_q
+    # (attitude_bounds, step 11: the same comparison from cap_curvature(rho), not 1/2).
+    if body.omega_frame == "body":
+        k_quad = np.minimum(k_1, cap_curvature(rho))
+    else:
+        k_quad = np.minimum(
+            k_1, quadratic_variation_bound(moments, omega_max, times, rho, momentum_max)
+        )
     hess_b = size * k_quad + jac_b * lip_b
     jac = np.minimum(l_1, p_max + k_1 * delta_b)
     boundary_miss = (lip_b / rho + hess_b) * chord**2 / 2.0
@@ -907,7 +920,7 @@ def lifted_tube(
     # wherever the global lower gain of attitude_bounds (step 5) certifies it for the whole ball.
     separation = separation_gain(moments, omega_max, times, body.omega_frame)
     rank_two = (s_min - k_1 * delta_b > 0) | (separation > 0) | (body.omega_frame == "body")
-    without = size * (k_1 + jac**2) * delta_b**2 / 2.0  # the interior case without rank two
+    without = size * (k_quad + jac**2) * delta_b**2 / 2.0  # the interior case without rank two
 
     rate_pad = size * gain_omega * delta_omega
     rate_bound = "gronwall"

@@ -572,7 +572,7 @@ def _boundary_jacobians(xi, times):
 def test_the_interior_case_claims_rank_two_only_where_certified():
     """Step 6's case split with the global bounds alone (no sample's ``sigma_min``): rank two
     only where the separation gain of attitude_bounds (step 5) is positive, and elsewhere the
-    interior miss ``|r| (K_1 + L_P^2) delta_B^2 / 2``. The horizon runs past the gain's sign
+    interior miss ``|r| (K_q + L_P^2) delta_B^2 / 2``. The horizon runs past the gain's sign
     change (world frame), so both cases are seen; a rank two claimed where the gain is not
     positive is a miss of ``|r| (L_P delta_B)^2 / 2`` in place of the larger bound."""
     from rgocp.reach.attitude_bounds import separation_gain
@@ -591,7 +591,10 @@ def test_the_interior_case_claims_rank_two_only_where_certified():
     size, l_p, k_1, delta = (
         np.linalg.norm(grasp), tube.jacobian_bound, tube.second_variation, tube.covering_radius,
     )  # fmt: skip
-    without = size * (k_1 + l_p**2) * delta**2 / 2
+    # K_q: the quadratic form's bound (attitude_bounds, step 11), below the bilinear K_1.
+    k_q = tube.quadratic_variation
+    assert np.all(k_q[1:] < k_1[1:])
+    without = size * (k_q + l_p**2) * delta**2 / 2
     np.testing.assert_allclose(tube.interior_miss[~tube.rank_two], without[~tube.rank_two])
     assert np.all(without[~tube.rank_two] > size * (l_p * delta)[~tube.rank_two] ** 2 / 2)
     # With the computed Jacobians rank two may also come from the samples: sigma_min(P_k) -
@@ -618,7 +621,7 @@ def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
     ``max_k |P_k| + K_1 c_b`` over the boundary samples (``|P|`` may grow by ``K_1`` per unit
     length along a segment of length ``c_b``). ``|P_k|`` from central differences of our own
     solve_ivp motions at the boundary samples (``rho`` times the sphere cover's points); the
-    tube's ``L_P`` on the boundary is read back from ``H = |r| K_1 + L_P L_f`` (world frame)."""
+    tube's ``L_P`` on the boundary is read back from ``H = |r| K_q + L_P L_f`` (world frame)."""
     from rgocp.geometry.covers import sphere_cover
 
     rho, samples = 0.17, 60
@@ -632,7 +635,7 @@ def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
     P = _boundary_jacobians(xi, times)
     p_max = np.linalg.norm(P, 2, axis=(-2, -1)).max(axis=0)
     size = np.linalg.norm(GRASP)
-    boundary_lp = (tube.hessian - size * tube.second_variation) / tube.lipschitz
+    boundary_lp = (tube.hessian - size * tube.quadratic_variation) / tube.lipschitz
     wanted = p_max + tube.second_variation * tube.boundary_chord
     # L_P on the boundary is at most the whole ball's L_P (tube.jacobian_bound), and at least
     # the samples' bound wherever that is the smaller (t = 10, 20 and 30 s here, by 0.05 to
@@ -725,7 +728,7 @@ def test_an_inertia_cell_with_an_exact_world_rate_keeps_the_cell_constants():
     cell's own extreme constants, not from the tube's fields: steps 1 to 8 must hold at every
     inertia of the cell, so no computed Jacobians and none of the exact-inertia refinements
     (the cap grid of world_orientation, the boundary curvature), whose motions are the
-    centre inertia's only. ``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_1 + L_P L_f`` at the
+    centre inertia's only. ``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_q + L_P L_f`` at the
     smallest lower and the largest upper moment, with ``|h|`` between the nominal sample's
     ``|J_upper w|`` and the largest over the ball (``w`` along y, tilted by at most rho),
     plus ``(J_max - J_min) |w| delta_B``; the tube's pad is that plus the cell drift (mutant
@@ -754,7 +757,8 @@ def test_an_inertia_cell_with_an_exact_world_rate_keeps_the_cell_constants():
 
     def orientation_pad(momentum):
         l_1, k_1 = variation_bounds(extremes, speed, times, "world", momentum)
-        hessian = k_1 + l_1 * l_1  # per |r| = 1 (GRASP)
+        k_q = np.minimum(k_1, quadratic_variation_bound(extremes, speed, times, rho, momentum))
+        hessian = k_q + l_1 * l_1  # per |r| = 1 (GRASP)
         boundary = (l_1 / rho + hessian) * chord**2 / 2
         interior = np.where(rank_two, (l_1 * delta) ** 2 / 2, hessian * delta**2 / 2)
         return np.minimum(np.maximum(boundary, interior), l_1 * delta)

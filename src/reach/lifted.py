@@ -312,6 +312,10 @@ class LiftedTube:
         Where :func:`~rgocp.reach.thinning.thin_tube` kept only some samples: how far the
         dropped ones lie outside the kept ones' hull, m (included in :attr:`pad`; the other
         fields are the certificate of every sample).
+    quadratic_variation : ndarray, shape (T,), or None
+        ``K_q <= K_1``, the bound of the quadratic form ``|d_v (P v)|`` in :attr:`hessian`
+        and in the interior case without rank two (step 3), rad per rad^2, on the Gronwall
+        route; None elsewhere.
     """
 
     times: np.ndarray
@@ -347,6 +351,7 @@ class LiftedTube:
     orientation_bound: str = "gronwall"
     nominal_orientation: tuple[np.ndarray, np.ndarray] | None = None
     vertex_excess: np.ndarray | None = None
+    quadratic_variation: np.ndarray | None = None
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -1173,6 +1178,7 @@ def lifted_tube(
         lipschitz=lip_b,
         hessian=hess_b,
         second_variation=k_1,
+        quadratic_variation=k_quad,
         rank_two=rank_two,
         grasp_point=r,
         center=translation,

@@ -168,17 +168,40 @@ def test_a_vacuous_pad_is_an_error():
         lifted_tube(body, ball, TIMES, GRASP, samples=10)
 
 
-def test_global_bounds_alone_contain_too():
-    # sensitivities=False: only L_1, K_1 and the separation gain; cheaper, still certified.
+@pytest.mark.slow
+def test_the_paper_default_tube_holds_dense_realisations_at_every_time():
+    """The paper's default target set (``scenario.build``'s tube: 250 boundary samples, the
+    global bounds with ``K_q``, no computed Jacobians) against 1e4 realisations of our own
+    solve_ivp motions (half on the ball's sphere) and the 496 deepest holes between the
+    boundary samples (the circumcentres of their spherical Delaunay triangles, on the sphere),
+    at every output time: inside hull + pad. A pad 30 % too small is caught at ``t = 0``
+    (miss 0.74 of the pad there); at 30 s the miss is 0.23 of it (pad 8.0 mm, miss 1.9: the
+    bound's slack, measured, not tuned). The computed Jacobians give the smaller pad on the
+    same samples (``sensitivities=True``, 5.5 mm)."""
+    from scipy.spatial import ConvexHull
+
+    from rgocp import scenario
+    from rgocp.geometry.covers import sphere_cover
+
+    tube, _ = scenario.build(scenario.resolve({}))
     body = RigidBody(INERTIA, OMEGA, omega_frame="world")
     ball = GeodesicBall(np.eye(3), 0.17)
-    times = TIMES[::3]
-    fast = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=False, bound="gronwall")
-    full = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=True, bound="gronwall")
-    assert np.all(fast.pad >= full.pad) and full.sensitivities and not fast.sensitivities
-    truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, times) @ GRASP
-    miss = support_miss(fast, truth)
-    assert np.all(miss <= fast.pad) and miss[-1] > 1e-4
+    assert np.array_equal(tube.times, TIMES) and tube.boundary_samples == 250
+    assert not tube.sensitivities and tube.orientation_bound == "gronwall"
+    truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, TIMES) @ GRASP
+    cover = sphere_cover(250)[0]
+    corners = cover[ConvexHull(cover).simplices]
+    holes = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    holes *= np.sign(np.sum(holes * corners[:, 0], axis=1))[:, None]
+    R0 = Rotation.from_rotvec(0.17 * holes / np.linalg.norm(holes, axis=1)[:, None]).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, OMEGA), TIMES)
+    truth = np.concatenate([truth, R @ GRASP]) + CENTER
+    miss = support_miss(tube, truth)
+    assert np.all(miss <= tube.pad), (miss / tube.pad).max()
+    assert miss[0] > 0.7 * tube.pad[0]  # a pad 30 % too small is caught
+    full = lifted_tube(body, ball, TIMES, GRASP, samples=250, sensitivities=True)
+    assert full.sensitivities and full.pad[-1] < 0.75 * tube.pad[-1]
+    print("miss / pad:", np.round(miss / tube.pad, 2)[::5])
 
 
 @pytest.mark.parametrize(

@@ -265,7 +265,8 @@ class LiftedTube:
     lipschitz : ndarray, shape (T,)
         ``L_f`` on the boundary segments, m per rad.
     hessian : ndarray, shape (T,)
-        ``H`` on the boundary segments, m per rad^2.
+        ``H`` on the boundary segments, m per rad^2: the bound of the quadratic form
+        ``|D^2 f[v, v]|`` (step 3, ``|r| K_q + L_P L_f`` on the Gronwall route).
     second_variation : ndarray, shape (T,)
         ``K_1``, rad per rad^2.
     rank_two : ndarray of bool, shape (T,)

@@ -49,7 +49,8 @@ PAPER: dict[str, Any] = {
         # The paper used 30: its prism with a certified pad needs 2000 to stay feasible; the
         # lifted set reaches a 10 mm pad with about 200. 250: the fewest that certify the
         # paper's R_delta within 1.03x its limit (python -m rgocp.bench hard, 2e4 realisations:
-        # 1.035x at 210, 1.032x at 230, 1.030x at 240, 1.029x at 250; pad 8.4 mm).
+        # 1.035x at 210, 1.032x at 230, 1.030x at 240, 1.029x at 250; pad 8.4 mm, 8.0 since
+        # the Hessian term takes the second variation's quadratic form K_q, 2026-12-25).
         "samples": 250,
         # Vertices of the lifted set's polytope: "all" samples, or this many of them (at least
         # 4), the pad grown by the dropped samples' exact distance to their hull
@@ -69,7 +70,7 @@ PAPER: dict[str, Any] = {
         # The lifted set's second-order terms that follow computed motions where Gronwall's
         # pad is large (rgocp.reach.lifted.lifted_tube): "auto" tries them (seconds
         # per tube on fast world-frame tumbles), "curvature" also the boundary samples' exact
-        # curvature where it is small (the paper: pad 8.4 -> 5.2 mm, reach 20 -> 600 ms),
+        # curvature where it is small (the paper: pad 8.0 -> 5.2 mm, reach 20 -> 600 ms),
         # "gronwall" keeps Gronwall's (milliseconds).
         "orientation_term": "auto",
         "rate_term": "auto",

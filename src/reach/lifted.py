@@ -566,7 +566,8 @@ def lifted_tube(
         slower) and inertia uncertainty (Gronwall over the box plus the
         cell drift, above). Measured with ``python -m rgocp.bench hard`` (2e4 independent
         realisations): on the paper's target at 250 boundary samples the local pad is 4.1 mm
-        against Gronwall's 8.4 (bare hull's miss 1.9 mm; 1.029x its limit with Gronwall's)
+        against Gronwall's 8.4 (8.0 since ``H`` takes ``K_q``, 2026-12-25; bare hull's miss
+        1.9 mm; 1.029x its limit with Gronwall's, 1.027x with ``K_q``)
         but costs 0.4 s against 21 ms (``lifted_tube`` alone, 2026-12-24), so ``"auto"`` keeps
         Gronwall there; a
         body-frame rate radius of 0.005 rad/s: 39 mm against 172 (1.09x against 1.46x; the
@@ -608,7 +609,7 @@ def lifted_tube(
         exact second-order term and quadratic model along every boundary sample's motion,
         about 0.5 s of CPU at 250 samples), taken where smaller; ``"curvature"`` as
         ``"auto"`` but that boundary case also where Gronwall's pad is within
-        :data:`GRONWALL_ENOUGH` (the paper's target: pad 8.42 -> 5.16 mm, ``R_delta`` 1.1 %
+        :data:`GRONWALL_ENOUGH` (the paper's target: pad 8.04 -> 5.16 mm, ``R_delta`` 1 %
         smaller, the reach about 25 times longer, BENCHMARKS.md); ``"gronwall"`` keeps
         Gronwall's alone (the online re-plans' budget: the grid costs seconds to a minute).
     _inertia_cell : tuple of ndarray, optional

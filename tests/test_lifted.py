@@ -271,6 +271,8 @@ def test_the_quadratic_variation_bound_holds_on_independent_differences_and_is_n
     assert k_q[-1] < 0.85 * k_1[-1]
     assert not np.all(worst <= 0.6 * k_q + 1e-5)
     print("measured / K_q:", np.round(worst / k_q, 2))
+    with pytest.raises(InvalidInputError, match="`rho` in"):  # c_q holds for rho < pi/2
+        quadratic_variation_bound(INERTIA, 0.07, times, 2.0)
 
 
 @pytest.mark.parametrize("rho", [0.17, 0.35, 1.0])

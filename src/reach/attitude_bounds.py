@@ -107,6 +107,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InvalidInputError
+
 __all__ = [
     "cap_curvature",
     "drift_gains",
@@ -251,6 +253,8 @@ def quadratic_variation_bound(
     ndarray, shape (T,)
         rad per rad^2, at most :func:`variation_bounds`' ``K_1`` (its bilinear bound).
     """
+    if not (isinstance(rho, (int, float, np.floating, np.integer)) and 0 < rho < np.pi / 2):
+        raise InvalidInputError(f"Expected `rho` in (0, pi/2) rad, got {rho!r}.")
     c_q = cap_curvature(float(rho))
     times = np.asarray(times, dtype=float)
     _, k_q = _variations(principal_moments, omega_max, times, momentum_max, c_q, 2.0 + c_q)

@@ -41,10 +41,16 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    ``|P v| |Df u|``. With ``K_1`` bounding ``|d_u (P v)|``
    (:func:`~rgocp.reach.attitude_bounds.variation_bounds`; exact constants with body-frame
    rates), ``L_P = min(L_1, max_k |P_k| + K_1 delta)`` bounds ``|P|`` on a segment within
-   ``delta`` of a sample, ``L_f`` bounds ``|Df|`` there and ``H = |r| K_1 + L_P L_f`` bounds
+   ``delta`` of a sample, ``L_f`` bounds ``|Df|`` there and ``|r| K_1 + L_P L_f`` bounds
    ``|D^2 f|``. Since ``Df - Df_k`` is the integral of ``D^2 f`` along the segment,
-   ``L_f <= max_k |Df_k| + delta H``, a linear inequality in ``L_f`` solved where
-   ``L_P delta < 1``: ``L_f = min(|r| L_P, (max_k |Df_k| + |r| K_1 delta) / (1 - L_P delta))``.
+   ``L_f <= max_k |Df_k| + delta (|r| K_1 + L_P L_f)``, a linear inequality in ``L_f`` solved
+   where ``L_P delta < 1``:
+   ``L_f = min(|r| L_P, (max_k |Df_k| + |r| K_1 delta) / (1 - L_P delta))``. Taylor's
+   formula along a segment of direction ``v`` (steps 5 and 6) needs only the quadratic form
+   ``D^2 f[v, v] = X[v, v] x f + P v x (P v x f)``, so there ``H = |r| K_q + L_P L_f`` with
+   ``K_q <= K_1`` a bound of ``|d_v (P v)|`` on the ball (unit ``v``): the smaller of ``K_1``
+   and :func:`~rgocp.reach.attitude_bounds.quadratic_variation_bound` (world-frame rates) or
+   :func:`~rgocp.reach.attitude_bounds.cap_curvature` (body-frame rates).
    The computed sensitivities follow the actual motions: only ``K_1`` is a global (Gronwall)
    bound, computed with ``|h|`` bounded by the samples' momenta plus ``k_1 delta_B`` (and
    ``J_max delta_omega``). With ``sensitivities=False`` the computed Jacobians are not used:
@@ -139,6 +145,7 @@ from .attitude_bounds import (
     cap_curvature,
     drift_gains,
     inertia_drift,
+    quadratic_variation_bound,
     separation_gain,
     variation_bounds,
 )
@@ -262,7 +269,8 @@ class LiftedTube:
     lipschitz : ndarray, shape (T,)
         ``L_f`` on the boundary segments, m per rad.
     hessian : ndarray, shape (T,)
-        ``H`` on the boundary segments, m per rad^2.
+        ``H`` on the boundary segments, m per rad^2: the bound of the quadratic form
+        ``|D^2 f[v, v]|`` (step 3, ``|r| K_q + L_P L_f`` on the Gronwall route).
     second_variation : ndarray, shape (T,)
         ``K_1``, rad per rad^2.
     rank_two : ndarray of bool, shape (T,)
@@ -313,6 +321,10 @@ class LiftedTube:
         The per-sample boundary case of :mod:`~rgocp.reach.boundary_curvature` where it
         entered :attr:`boundary_miss`, for the per-direction pads of
         :mod:`~rgocp.reach.facet_pad`; None on other routes.
+    quadratic_variation : ndarray, shape (T,), or None
+        ``K_q <= K_1``, the bound of the quadratic form ``|d_v (P v)|`` in :attr:`hessian`
+        and in the interior case without rank two (step 3), rad per rad^2, on the Gronwall
+        route; None elsewhere.
     """
 
     times: np.ndarray
@@ -349,6 +361,7 @@ class LiftedTube:
     nominal_orientation: tuple[np.ndarray, np.ndarray] | None = None
     vertex_excess: np.ndarray | None = None
     boundary_curvature: BoundaryCurvature | None = None
+    quadratic_variation: np.ndarray | None = None
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -562,7 +575,8 @@ def lifted_tube(
         slower) and inertia uncertainty (Gronwall over the box plus the
         cell drift, above). Measured with ``python -m rgocp.bench hard`` (2e4 independent
         realisations): on the paper's target at 250 boundary samples the local pad is 4.1 mm
-        against Gronwall's 8.4 (bare hull's miss 1.9 mm; 1.029x its limit with Gronwall's)
+        against Gronwall's 8.4 (8.0 since ``H`` takes ``K_q``, 2026-12-25; bare hull's miss
+        1.9 mm; 1.029x its limit with Gronwall's, 1.027x with ``K_q``)
         but costs 0.4 s against 21 ms (``lifted_tube`` alone, 2026-12-24), so ``"auto"`` keeps
         Gronwall there; a
         body-frame rate radius of 0.005 rad/s: 39 mm against 172 (1.09x against 1.46x; the
@@ -604,7 +618,7 @@ def lifted_tube(
         exact second-order term and quadratic model along every boundary sample's motion,
         about 0.5 s of CPU at 250 samples), taken where smaller; ``"curvature"`` as
         ``"auto"`` but that boundary case also where Gronwall's pad is within
-        :data:`GRONWALL_ENOUGH` (the paper's target: pad 8.42 -> 5.16 mm, ``R_delta`` 1.1 %
+        :data:`GRONWALL_ENOUGH` (the paper's target: pad 8.04 -> 5.16 mm, ``R_delta`` 1 %
         smaller, the reach about 25 times longer, BENCHMARKS.md); ``"gronwall"`` keeps
         Gronwall's alone (the online re-plans' budget: the grid costs seconds to a minute).
     _inertia_cell : tuple of ndarray, optional
@@ -908,8 +922,14 @@ def lifted_tube(
     lip_b = _segment_lipschitz(df_max_b, size, k_1, jac_b, chord)
     # H needs only the quadratic form of the second variation (Taylor along the segment); with
     # body-frame rates P = Ro J_l(xi) and that form is cap_curvature(rho) (attitude_bounds,
-    # step 7), not the bilinear 1/2.
-    k_quad = np.minimum(k_1, cap_curvature(rho)) if body.omega_frame == "body" else k_1
+    # step 7), not the bilinear 1/2; with world-frame rates its own Gronwall bound K_q
+    # (attitude_bounds, step 11: the same comparison from cap_curvature(rho), not 1/2).
+    if body.omega_frame == "body":
+        k_quad = np.minimum(k_1, cap_curvature(rho))
+    else:
+        k_quad = np.minimum(
+            k_1, quadratic_variation_bound(moments, omega_max, times, rho, momentum_max)
+        )
     hess_b = size * k_quad + jac_b * lip_b
     jac = np.minimum(l_1, p_max + k_1 * delta_b)
     boundary_miss = (lip_b / rho + hess_b) * chord**2 / 2.0
@@ -917,7 +937,7 @@ def lifted_tube(
     # wherever the global lower gain of attitude_bounds (step 5) certifies it for the whole ball.
     separation = separation_gain(moments, omega_max, times, body.omega_frame)
     rank_two = (s_min - k_1 * delta_b > 0) | (separation > 0) | (body.omega_frame == "body")
-    without = size * (k_1 + jac**2) * delta_b**2 / 2.0  # the interior case without rank two
+    without = size * (k_quad + jac**2) * delta_b**2 / 2.0  # the interior case without rank two
 
     rate_pad = size * gain_omega * delta_omega
     rate_bound = "gronwall"
@@ -1169,6 +1189,7 @@ def lifted_tube(
         lipschitz=lip_b,
         hessian=hess_b,
         second_variation=k_1,
+        quadratic_variation=k_quad,
         rank_two=rank_two,
         grasp_point=r,
         center=translation,

@@ -208,7 +208,7 @@ def _solve(args: argparse.Namespace) -> int:
     result = solve(problem, scenario["solver"]["method"], None if name == "auto" else name)
     document = result_document(scenario, tube, problem, result, reach_ms)
     path = write_result(Path(args.out) / "result.json", document)
-    _summary(scenario, tube, result, document, path)
+    _summary(scenario, tube, problem, result, document, path)
     verified = True
     if result.success and args.command == "demo":
         from .verify_document import verify_document
@@ -287,10 +287,12 @@ def _verify(args: argparse.Namespace) -> int:
     return 0 if report.verified else 1
 
 
-def _summary(scenario, tube, result, document, path) -> None:
+def _summary(scenario, tube, problem, result, document, path) -> None:
     times = document["timings_ms"]
     print(f"scenario     {scenario['name']}")
     print(f"target       {tube.summary()}")
+    if hasattr(problem.target, "summary"):
+        print(f"target set   {problem.target.summary()}")
     print(f"status       {result.status}: {result.reason}")
     print(f"method       {result.method} ({result.backend}, {result.iterations} iteration(s))")
     for note in document["notes"]:

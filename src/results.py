@@ -82,6 +82,8 @@ def result_document(
             "vertices": problem.target_vertices,
             "nominal_endpoint": problem.nominal_endpoint,
             "enclosure": tube.certificate(),
+            # The per-direction polytope's rows (rgocp.reach.facet_pad), where the set is one.
+            "rows": getattr(problem.target, "certificate", lambda: None)(),
         },
         "witnesses": result.witnesses,
         "cost": result.cost,

@@ -818,6 +818,9 @@ def _pad_check(target: object, grasp: np.ndarray) -> list[Check]:
     and the hull's facet normals: a lower estimate of the true miss from the spot check, so
     ``pad / miss`` is an upper estimate of the conservatism.
     """
+    pads = getattr(target, "direction_pads", None)
+    if pads is not None:
+        return [_direction_pad_check(target, grasp)]
     pad = float(getattr(target, "pad", 0.0))
     if pad <= 0 or len(target.vertices) < 4:
         return []
@@ -842,6 +845,24 @@ def _pad_check(target: object, grasp: np.ndarray) -> list[Check]:
             f"pad {1e3 * pad:.2f} mm, {ratio}",
         )
     ]
+
+
+def _direction_pad_check(target: object, grasp: np.ndarray) -> Check:
+    """Each certified per-direction pad ``m(a)`` (:mod:`~rgocp.reach.facet_pad`) against the
+    realisations' miss ``max_truth a.y - h(a)`` in its own direction (the pads' price: the
+    largest pad over the largest miss, an upper estimate of the conservatism)."""
+    miss = (grasp @ target.directions.T).max(axis=0) - target.hull_support
+    excess = float(np.max(miss - target.direction_pads))
+    worst = float(miss.max())
+    largest = float(target.direction_pads.max())
+    ratio = f"{largest / worst:.1f}x the largest miss" if worst > 0 else "no miss"
+    return Check(
+        "realisations' miss in each direction within its certified pad (m)",
+        excess,
+        0.0,
+        excess <= 0.0,
+        f"{len(miss)} directions, largest pad {1e3 * largest:.2f} mm, {ratio}",
+    )
 
 
 def _in_hull(point: np.ndarray, vertices: np.ndarray) -> bool:

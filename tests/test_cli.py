@@ -46,7 +46,7 @@ TOP_KEYS = {
     "timings_ms",
     "solver",
 }
-TARGET_KEYS = {"points", "pad", "vertices", "nominal_endpoint", "enclosure"}
+TARGET_KEYS = {"points", "pad", "vertices", "nominal_endpoint", "enclosure", "rows"}
 SHAPES = {
     "times": (31,),
     "u_nominal": (30, 3),

@@ -17,6 +17,7 @@ from rgocp.dynamics import RigidBody
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach.facet_pad import chosen_target_set, direction_pad_set, direction_pads
 from rgocp.reach.lifted import lifted_tube
+from rgocp.verify import _direction_pad_check
 
 INERTIA = np.array([29.2, 30.0, 38.4])
 GRASP = np.array([1.0, 0.0, 0.0])
@@ -104,6 +105,14 @@ def test_a_scenario_with_few_samples_gets_the_polytope(paper_twenty):
     np.testing.assert_array_equal(chosen.vertices, polytope.vertices)
     planes = ConvexHull(chosen.vertices).equations  # the chosen set's own facets
     assert float(np.max(truth[:, -1] @ planes[:, :3].T + planes[:, 3])) <= _ROUNDING
+    # What a report and `rgocp verify` read: the rows' pads against the realisations' misses,
+    # which fails once the pads are a quarter (verify's own check, on the set it rebuilds).
+    assert "per-direction polytope" in chosen.summary()
+    assert chosen.certificate()["largest_pad_m"] <= tube.pad[-1]
+    check = _direction_pad_check(chosen, truth[:, -1])
+    assert check.ok and check.value <= 0.0
+    chosen.direction_pads = chosen.direction_pads / 4
+    assert not _direction_pad_check(chosen, truth[:, -1]).ok
 
 
 def test_bad_time_index_names_the_argument(gronwall_tube):

@@ -196,6 +196,7 @@ def test_verify_checks_the_certificate_the_backend_and_the_notes(hcw):
     edited["scenario"]["chaser"]["v_max"] = _worst(problem, result)["v"] - EDIT
     edited["witnesses"][0][0] += 1e-6
     edited["target"]["enclosure"]["pad_m"] *= 0.5
+    edited["target"]["rows"] = {"kind": "per_direction", "largest_pad_m": 0.0}  # none here
     report = verify_document(edited, **HCW_QUICK)
     assert not report.verified
     assert {
@@ -207,6 +208,7 @@ def test_verify_checks_the_certificate_the_backend_and_the_notes(hcw):
         "worst velocity over the whole set (m/s)",
         "field `witnesses` matches the re-derived one",
         "field `target.enclosure` matches the rebuilt tube's certificate",
+        "field `target.rows` matches the rebuilt target set's",
     } <= failed(report)
     skipped = [c for c in report.checks if not c.checked]
     assert any(c.detail == "a word verify cannot read" for c in skipped)

@@ -94,6 +94,7 @@ from .boundary_curvature import BoundaryCurvature
 __all__ = [
     "FACET_PAD_MAX_SAMPLES",
     "SPHERE_DIRECTIONS",
+    "DirectionPadSet",
     "chosen_target_set",
     "direction_pad_set",
     "direction_pads",
@@ -234,13 +235,55 @@ def direction_pads(tube, directions: np.ndarray, index: int) -> np.ndarray:
     return np.minimum(sphere, rest + np.minimum(orientation, own_orientation))
 
 
+class DirectionPadSet(TargetSet):
+    """The polytope ``Y_D`` as a TargetSet (its vertices, no pad) that keeps its rows' data.
+
+    Parameters
+    ----------
+    vertices : ndarray, shape (V, 3)
+        The vertices of ``{x : a.x <= h(a) + m(a), a in D}``, m.
+    directions : ndarray, shape (A, 3)
+        The unit directions ``D``.
+    support : ndarray, shape (A,)
+        ``h(a)``, the sample hull's support in each direction, m.
+    pads : ndarray, shape (A,)
+        The certified ``m(a) >= 0``, m.
+    uniform_pad : float
+        The tube's own pad at that time (every ``m(a)`` is at most it), m.
+    """
+
+    def __init__(self, vertices, directions, support, pads, uniform_pad: float) -> None:
+        super().__init__(vertices)
+        self.directions, self.hull_support, self.direction_pads = directions, support, pads
+        self.uniform_pad = float(uniform_pad)
+
+    def summary(self) -> str:
+        """One line on the polytope, for a report."""
+        m = 1e3 * self.direction_pads
+        return (
+            f"per-direction polytope: {len(self.vertices)} vertices from {len(m)} directions, "
+            f"pads {m.min():.2f} to {m.max():.2f} mm (median {np.median(m):.2f}; the uniform "
+            f"pad {1e3 * self.uniform_pad:.2f})"
+        )
+
+    def certificate(self) -> dict[str, object]:
+        """What the rows claim, for ``result.json`` (``rgocp verify`` rebuilds and compares)."""
+        return {
+            "kind": "per_direction",
+            "directions": len(self.directions),
+            "largest_pad_m": float(self.direction_pads.max()),
+            "median_pad_m": float(np.median(self.direction_pads)),
+            "uniform_pad_m": self.uniform_pad,
+        }
+
+
 def direction_pad_set(tube, index: int = -1, sphere_directions: int = SPHERE_DIRECTIONS):
     """The polytope ``Y_D`` at time index ``index`` as a TargetSet (its vertices, no pad), and
     the directions and their pads; None where Qhull fails (the module docstring).
 
     Returns
     -------
-    tuple of (TargetSet, ndarray (A, 3), ndarray (A,)) or None
+    tuple of (DirectionPadSet, ndarray (A, 3), ndarray (A,)) or None
     """
     index = as_index(index, "index", len(tube.times))
     sphere_directions = as_positive_int(sphere_directions, "sphere_directions", minimum=4)
@@ -259,7 +302,7 @@ def direction_pad_set(tube, index: int = -1, sphere_directions: int = SPHERE_DIR
         ).intersections
     except QhullError:
         return None
-    return TargetSet(vertices), directions, pads
+    return DirectionPadSet(vertices, directions, support, pads, tube.pad[index]), directions, pads
 
 
 def chosen_target_set(tube, index: int = -1) -> TargetSet:

@@ -181,11 +181,14 @@ def test_over_a_long_turn_the_remainder_bounds_the_measured_one():
 @pytest.mark.slow
 def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     # 0.3 rad/s over 60 s, 250 boundary samples (refused with Gronwall's constants alone):
-    # the sphere cells' constants certify it. 10^4 solve_ivp realisations, half on the ball's
-    # sphere, 2000 of those at the holes between the boundary samples (the facet normals of
-    # their cover's hull, the points farthest from every sample), never outside at any of the
-    # 61 times (support in 1500 directions and the samples' facet normals at every time, exact
-    # membership every 15 s); the bare hull misses them (a pad of 0 would be caught).
+    # the sphere cells' constants certify it, and with them the finer propagated cover of
+    # refined_cover lowers the pad (80 mm with the samples' own chords, measured 2026-12-25;
+    # about 2.6x the bare hull's miss with the cover's). 10^4 solve_ivp realisations, half on
+    # the ball's sphere, 2000 of those at the holes between the boundary samples (the facet
+    # normals of their cover's hull, the points farthest from every sample), never outside at
+    # any of the 61 times (support in 1500 directions and the samples' facet normals at every
+    # time, exact membership every 15 s); the bare hull misses them (a pad of 0 would be
+    # caught).
     from scipy.spatial import ConvexHull
 
     from rgocp.geometry.covers import sphere_cover
@@ -195,8 +198,8 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     ball = GeodesicBall(np.eye(3), rho)
     times = np.arange(0.0, 61.0, 1.0)
     tube = lifted_tube(body, ball, times, GRASP, samples=250)
-    assert tube.orientation_bound in ("cap_grid", "boundary_curvature")
-    assert tube.pad[-1] < 0.2 * np.linalg.norm(GRASP)
+    assert tube.orientation_bound == "refined_cover"
+    assert np.all(tube.pad <= tube.refined_pad + 2e-6)  # its pad plus the allowance
     points = grasp_realisations(body, ball, GRASP, 8_000, 29, times)
     holes = ConvexHull(sphere_cover(250)[0]).equations[:, :3]
     holes = rho * holes / np.linalg.norm(holes, axis=1, keepdims=True)
@@ -213,8 +216,9 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
         assert np.all(padded_hull_contains(tube.target_set(i), points[:, i], 1e-12)), i
     assert miss[-1] > 0
     # Where the pad is tightest (the first seconds, 0.72 of it measured by a red team) half of
-    # it is caught; late the pad is 5 to 11 times the true miss (measured, reported).
+    # it is caught; at 60 s the aim of issue 18, a pad at most 3x the bare hull's miss.
     assert np.any(miss > tube.pad / 2), np.max(miss / tube.pad)
+    assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
 
 
 def test_beyond_the_turn_limits_the_grid_is_not_tried():

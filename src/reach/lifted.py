@@ -96,6 +96,12 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    and subtracted from ``sigma_min``. The centre ball adds ``center_radius`` (support functions
    add). Where ``eps_1 < eps_2`` the first-order pad is used and ``pad_order`` says ``"first"``,
    with the reason in ``reasons``; ``order="first"`` uses it everywhere.
+   Where the body-rate grid's constants hold (an exact world-frame rate) and the pad
+   exceeds :data:`GRONWALL_ENOUGH` of ``|r|``, steps 5 to 7 are repeated on a finer cover of
+   the ball whose motions are propagated but are not hull vertices
+   (:mod:`~rgocp.reach.refined_cover`: each cover point's image is within a computed gap of
+   the samples' hull, and the chords are the finer cover's, with constants over the whole
+   ball); the smaller orientation pad is used at each time.
 
 With the rate known in the body frame every motion of one rate offset shares its body rate,
 ``R(t; xi) = R0(xi) Phi(t)``, so ``f`` is the exact cap map ``xi -> c + Ro exp(hat(xi)) Phi r``
@@ -150,6 +156,7 @@ from .local_bounds import local_pad
 from .matrix_norms import largest_singular_value
 from .matrix_norms import singular_extremes as _singular_extremes
 from .rate_curvature import boundary_case
+from .refined_cover import refined_pad
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 from .world_orientation import CapBounds, cap_orientation_bounds
 from .world_rates import world_rate_pad
@@ -296,7 +303,12 @@ class LiftedTube:
         world-frame rate) lowered the orientation pad at the last time,
         ``"boundary_curvature"`` where the boundary case of
         :mod:`~rgocp.reach.boundary_curvature` (exact second-order term along the boundary
-        samples) lowered it (after the grid's), else ``"gronwall"``.
+        samples) lowered it (after the grid's), ``"refined_cover"`` where the pad of a finer
+        propagated cover against the same hull (:mod:`~rgocp.reach.refined_cover`, on the
+        grid's constants) lowered it after both, else ``"gronwall"``.
+    refined_pad : ndarray, shape (T,), or None
+        That finer cover's orientation pad, m, where it was computed (``inf`` where it failed);
+        :attr:`pad` takes the smaller of it and the samples' own at each time.
     nominal_orientation : tuple of ndarray or None
         ``(times (E,), R (E, 3, 3))``: the nominal motion's orientations at the extra times
         asked for with ``_nominal_times`` (:func:`lifted_tube`), from the samples' own
@@ -338,6 +350,7 @@ class LiftedTube:
     inertia_grid: int = 1
     rate_bound: str = "gronwall"
     orientation_bound: str = "gronwall"
+    refined_pad: np.ndarray | None = None
     nominal_orientation: tuple[np.ndarray, np.ndarray] | None = None
     vertex_excess: np.ndarray | None = None
 
@@ -1107,6 +1120,35 @@ def lifted_tube(
             denser = None
         if denser is not None and (not np.all(total < size) or denser.pad[-1] < pad[-1]):
             return denser
+    refined = None
+    if cap is not None and order == "second" and not np.all(total <= GRONWALL_ENOUGH * size):
+        # Steps 5 to 7 again on a finer cover of propagated motions (refined_cover): its chords
+        # shrink, the hull does not grow. Only constants over the whole ball enter (Gronwall's
+        # L_1, K_1 and the grid's), not the sample-local L_P of step 3. It costs seconds (1e4
+        # motions and their gaps to the hull), so only where the pad is large.
+        jac_w = np.minimum(l_1, cap.jacobian)
+        lip_w = np.minimum(size * jac_w, cap.lipschitz)
+        hess_w = np.minimum(size * k_1 + jac_w * lip_w, cap.hessian)
+        refined = refined_pad(
+            body,
+            orientation.center,
+            rho,
+            times,
+            r,
+            grasp,
+            (jac_w, lip_w, hess_w),
+            rank_two,
+            ceiling=orientation_pad,
+        ).pad
+        lower = refined < orientation_pad
+        if lower[-1]:
+            orientation_bound = "refined_cover"
+        orientation_pad = np.where(lower, refined, orientation_pad)
+        pad_order = tuple("second" if w else o for w, o in zip(lower, pad_order, strict=True))
+        reasons = tuple("" if w else s for w, s in zip(lower, reasons, strict=True))
+        pad = orientation_pad + rate_pad + inertia_term + size * INTEGRATION_ALLOWANCE
+        pad = pad + center_radius
+        total = orientation_pad + rate_pad + inertia_term
     if size > 0 and not np.all(total < size):
         worst = int(np.argmax(np.where(np.isnan(total), np.inf, total)))
         if inertia_term[worst] >= orientation_pad[worst] + rate_pad[worst]:
@@ -1168,6 +1210,7 @@ def lifted_tube(
         inertia_pad=inertia_pad,
         rate_bound=rate_bound,
         orientation_bound=orientation_bound,
+        refined_pad=refined,
         nominal_orientation=nominal_orientation,
     )
 

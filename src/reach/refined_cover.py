@@ -1,0 +1,320 @@
+r"""The second-order pad on a finer cover of propagated motions that are not hull vertices.
+
+The orientation pad of :mod:`~rgocp.reach.lifted` (its steps 5 to 7) is second order in the
+samples' chords, ``(L_f / rho + H) c_b^2 / 2`` on the boundary and ``H delta_B^2 / 2`` inside,
+with constants over the whole ball. Where those constants are large (an exact world-frame rate
+over a long turn: at 0.3 rad/s over 60 s the body-rate grid's ``H`` is 158 m/rad^2 and the pad
+80 mm against a bare-hull miss of 7 mm), more samples would shrink the chords, but every
+sample is a vertex of the hull and a row of the programs. Here the chords shrink instead on a
+finer cover ``Y`` of the ball whose motions are propagated (grasp positions only, no
+variations) and compared with the hull of the samples; the hull does not change.
+
+Derivation (``f(xi)`` the grasp position relative to the centre at one time and one rate,
+``xi`` in the tangent ball ``|xi| <= rho``, :mod:`~rgocp.reach.lifted`'s notation; ``F`` the
+computed images of the samples, ``hull(F)`` the tube's hull at that time):
+
+1. **The cover.** ``Y = rho U``, ``U`` the shells of :func:`~rgocp.geometry.covers.ball_cover`
+   (the centre, ``shells`` spheres of radii ``j / shells``), with the certified covering
+   radius ``delta_Y`` of the whole ball and, on the boundary shell (``|y| = rho``,
+   ``sphere_cover(m)`` with exact covering angle ``theta``), the chord ``c_Y = 2 rho sin(theta
+   / 2)``: every point of the boundary sphere is within ``c_Y`` of a boundary point of ``Y``.
+2. **A maximiser and its nearest cover point.** For a unit ``a`` let ``xi*`` maximise ``phi =
+   a.f`` over the ball. Steps 4 to 6 of :mod:`~rgocp.reach.lifted` hold for any cover of the
+   ball with its chords in place of the samples', given bounds ``L_f >= |Df|``, ``H >=
+   |D^2 f[v, v]|`` and ``L_P >= |P|`` on the segments from ``xi*`` to its nearest cover point:
+   ``max_j phi(y_j) >= phi(xi*) - m_Y`` with ``m_Y`` the larger of the boundary case ``(L_f /
+   rho + H) c_Y^2 / 2`` and the interior case (``|r| (L_P delta_Y)^2 / 2`` where rank two is
+   certified over the ball, else ``H delta_Y^2 / 2``), or the first-order ``|r| L_P delta_Y``
+   (no maximiser argument), whichever is smaller. The constants must hold on the **whole
+   ball** (``xi*`` is anywhere): the caller passes only such (Gronwall's ``L_1``, ``K_1`` and
+   the body-rate grid's of :mod:`~rgocp.reach.world_orientation`), not the sample-local
+   ``max_k |P_k| + K_1 delta``, which holds only within ``delta`` of a sample.
+3. **Each cover point against the hull.** For any point ``q_j`` of ``hull(F)``, ``a.f(y_j) <=
+   a.q_j + |f(y_j) - q_j| <= h_hull(a) + g_j`` with ``g_j = |f(y_j) - q_j|`` (``|a| = 1``).
+   ``q_j`` is the closest point of a triangle of three sample images (a convex combination,
+   hence in the hull), the best over the facets of ``hull(F)`` (Qhull) incident to the
+   :data:`NEIGHBOURS` hull vertices nearest to ``f(y_j)``: any triangle of sample images would
+   do for the bound, the nearby facets make it close to ``dist(f(y_j), hull(F))``. The
+   closest point of a triangle is the smallest of the distances to its three edges (a clamped
+   projection on each) and, where the projection on its plane has non-negative barycentric
+   weights, to that projection; a rounding allowance of :data:`ROUNDING` ``|r|`` is added.
+4. **The pad.** From 2 and 3, ``sup_xi a.f(xi) <= h_hull(a) + max_j g_j + m_Y`` for every unit
+   ``a``: ``eps_Y = max_j g_j + m_Y`` bounds the same miss as the tube's orientation pad, and
+   the smaller of the two is a certificate at each time. The integrator's error in the
+   computed ``f(y_j)`` is that of the samples (the same integration,
+   :meth:`~rgocp.dynamics.RigidBody._turned_points`), so the tube's allowance ``|r| eps_num``
+   covers it as it covers theirs (it bounds the true ``f(y_j)`` against the computed one; the
+   hull is the computed one in both).
+
+Where it fails: Qhull fails on a time's images (flat or too few), or a constant is not finite
+there: that time's pad is ``inf`` and the caller keeps its own (never a smaller uncertified
+pad). The cover's size is the first of :data:`LADDER` whose ``m_Y`` at the last time is at most
+:data:`TARGET_FRACTION` of ``|r|``, else the largest; the price is one propagated motion per
+cover point (about 2 s of CPU for 1e4 motions over 60 s) and the hull gaps (about 3 s at 61
+times). Assumptions: one rate (no rate cover), an exact inertia, the caller's constants hold
+on the whole ball.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+from ..dynamics import RigidBody
+from ..geometry import so3
+from ..geometry.covers import ball_cover, sphere_cover
+
+__all__ = [
+    "LADDER",
+    "NEIGHBOURS",
+    "ROUNDING",
+    "TARGET_FRACTION",
+    "RefinedPad",
+    "cover_miss",
+    "hull_gaps",
+    "largest_hull_gap",
+    "refined_pad",
+]
+
+#: Candidate covers ``(shells, boundary points)`` of step 1, smallest first (the inner shells
+#: get ``ceil(points s_j^2)`` points): about 1.9e3, 3.9e3, 6.8e3, 1.0e4 and 1.5e4 points.
+LADDER = ((8, 600), (10, 1000), (12, 1500), (14, 2000), (16, 2500))
+
+#: The cover is the first of :data:`LADDER` whose second-order term ``m_Y`` at the last time is
+#: at most this fraction of ``|r|`` (step 4; the gaps ``g_j`` are near the bare hull's miss).
+TARGET_FRACTION = 0.01
+
+#: Hull vertices nearest to each cover point's image whose incident facets are tried (step 3).
+NEIGHBOURS = 1
+
+#: Rounding allowance of the gaps, a fraction of ``|r|`` (step 3).
+ROUNDING = 1e-12
+
+#: Queries per block of :func:`largest_hull_gap`'s exact distances.
+_BLOCK = 32
+
+
+class RefinedPad(NamedTuple):
+    """The pad of :func:`refined_pad` per time, m."""
+
+    pad: np.ndarray  # (T,) eps_Y = max_j g_j + m_Y (inf where step 3 failed)
+    gap: np.ndarray  # (T,) max_j g_j
+    cover_term: np.ndarray  # (T,) m_Y (step 2)
+    points: int  # cover points
+    chord: float  # c_Y, rad
+    covering_radius: float  # delta_Y, rad
+
+
+def cover_miss(
+    shells: int,
+    outer: int,
+    rho: float,
+    size: float,
+    jacobian: np.ndarray,
+    lipschitz: np.ndarray,
+    hessian: np.ndarray,
+    rank_two: np.ndarray,
+) -> tuple[np.ndarray, float, float, np.ndarray]:
+    """Steps 1 and 2: the cover's unit points, ``c_Y``, ``delta_Y`` and ``m_Y`` per time.
+
+    Parameters
+    ----------
+    shells, outer : int
+        Shells of the cover and points on its boundary shell.
+    rho : float
+        Radius of the tangent ball, rad.
+    size : float
+        ``|r|``, m.
+    jacobian, lipschitz, hessian : ndarray, shape (T,)
+        ``L_P`` (rad per rad), ``L_f`` (m per rad), ``H`` (m per rad^2) over the whole ball.
+    rank_two : ndarray of bool, shape (T,)
+        Whether rank two is certified over the whole ball at each time.
+
+    Returns
+    -------
+    unit : ndarray, shape (n, 3)
+        Cover points of the unit ball (the centre first, the boundary shell last).
+    chord, covering_radius : float
+        ``c_Y`` and ``delta_Y``, rad.
+    miss : ndarray, shape (T,)
+        ``m_Y``, m.
+    """
+    radii = np.arange(1, shells + 1) / shells
+    counts = [max(4, int(np.ceil(outer * s * s))) for s in radii]
+    unit, unit_radius = ball_cover(shells, counts, radii=radii)
+    delta = rho * unit_radius
+    chord = float(2.0 * rho * np.sin(sphere_cover(outer)[1] / 2.0))
+    boundary = (lipschitz / rho + hessian) * chord**2 / 2.0
+    interior = np.where(rank_two, size * (jacobian * delta) ** 2 / 2.0, hessian * delta**2 / 2.0)
+    first = size * jacobian * delta
+    return unit, chord, delta, np.minimum(np.maximum(boundary, interior), first)
+
+
+def _triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Distance from ``p`` to the triangle ``(a, b, c)`` (step 3), all (..., 3); (...,)."""
+    best = np.full(p.shape[:-1], np.inf)
+    for u, v in ((a, b), (b, c), (c, a)):
+        e = v - u
+        t = np.einsum("...i,...i->...", p - u, e) / np.maximum(
+            np.einsum("...i,...i->...", e, e), np.finfo(float).tiny
+        )
+        q = u + np.clip(t, 0.0, 1.0)[..., None] * e
+        best = np.minimum(best, np.linalg.norm(p - q, axis=-1))
+    v0, v1, v2 = b - a, c - a, p - a
+    d00 = np.einsum("...i,...i->...", v0, v0)
+    d01 = np.einsum("...i,...i->...", v0, v1)
+    d11 = np.einsum("...i,...i->...", v1, v1)
+    d20 = np.einsum("...i,...i->...", v2, v0)
+    d21 = np.einsum("...i,...i->...", v2, v1)
+    denom = d00 * d11 - d01 * d01
+    with np.errstate(divide="ignore", invalid="ignore"):
+        wb = (d11 * d20 - d01 * d21) / denom
+        wc = (d00 * d21 - d01 * d20) / denom
+    inside = (denom > 0) & (wb >= 0) & (wc >= 0) & (wb + wc <= 1)
+    q = a + np.where(inside, wb, 0.0)[..., None] * v0 + np.where(inside, wc, 0.0)[..., None] * v1
+    return np.where(inside, np.minimum(best, np.linalg.norm(p - q, axis=-1)), best)
+
+
+def _hull(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Qhull's facets (F, 3), each vertex's incident facets (K, width; padded by repeats, which
+    change no minimum) and the hull's vertex indices; None where Qhull fails."""
+    try:
+        hull = ConvexHull(vertices)
+    except (QhullError, ValueError):
+        return None
+    facets = hull.simplices
+    owner = facets.ravel()
+    order = np.argsort(owner, kind="stable")
+    incident = np.repeat(np.arange(len(facets)), 3)[order]
+    starts = np.searchsorted(owner[order], np.arange(len(vertices)))
+    degree = np.bincount(owner, minlength=len(vertices))
+    slots = np.minimum(np.arange(int(degree.max()))[None, :], np.maximum(degree[:, None] - 1, 0))
+    table = incident[np.minimum(starts[:, None] + slots, len(incident) - 1)]
+    return facets, table, hull.vertices
+
+
+def _facet_distances(vertices: np.ndarray, facets: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    """Distance of each query (Q, 3) to the nearest of its triangles (Q, C, 3) (vertex indices)."""
+    tri = vertices[facets]  # (Q, C, 3, 3)
+    return _triangle_distance(queries[:, None], tri[..., 0, :], tri[..., 1, :], tri[..., 2, :]).min(
+        axis=1
+    )
+
+
+def hull_gaps(vertices: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    """Step 3's local bound: for each query (Q, 3), the distance to the nearest of the facets of
+    ``hull(vertices)`` (K, 3) incident to its :data:`NEIGHBOURS` nearest hull vertices, (Q,),
+    an upper bound of its distance to the hull (without the rounding allowance); ``inf``
+    where Qhull fails."""
+    built = _hull(vertices)
+    if built is None:
+        return np.full(len(queries), np.inf)
+    facets, table, on_hull = built
+    k = min(NEIGHBOURS, len(on_hull))
+    _, near = cKDTree(vertices[on_hull]).query(queries, k=k)
+    near = on_hull[np.reshape(near, (len(queries), k))]
+    return _facet_distances(vertices, facets[table[near].reshape(len(queries), -1)], queries)
+
+
+def largest_hull_gap(vertices: np.ndarray, queries: np.ndarray) -> float:
+    """Step 3: an upper bound of ``max_j dist(queries_j, hull(vertices))``, m.
+
+    The local bounds ``L_j`` of :func:`hull_gaps` first; then, largest first in blocks of
+    :data:`_BLOCK`, each query's distance to every facet ``T`` with ``|q_j - m_T| <= L_j +
+    R_T`` (``m_T`` its centroid, ``R_T`` its largest distance to a vertex: the closest point
+    of the hull lies on a facet within ``L_j`` of the query, and every point of ``T`` is within
+    ``R_T`` of ``m_T``), which is its exact distance to the hull for a query outside it (as
+    every query on the grasp sphere is: a point of a sphere is no convex combination of other
+    points of it), until the next ``L_j`` is at most the largest exact distance so far (every
+    later query's distance is below its ``L_j``). ``inf`` where Qhull fails.
+    """
+    built = _hull(vertices)
+    local = hull_gaps(vertices, queries)
+    if built is None or not np.all(np.isfinite(local)):
+        return float("inf")
+    facets = built[0]
+    tri = vertices[facets]  # (F, 3, 3)
+    centroid = tri.mean(axis=1)
+    reach = np.linalg.norm(tri - centroid[:, None], axis=-1).max(axis=1)
+    order = np.argsort(local)[::-1]
+    best = 0.0
+    for start in range(0, len(order), _BLOCK):
+        block = order[start : start + _BLOCK]
+        if local[block[0]] <= best:
+            break
+        far = np.linalg.norm(queries[block, None] - centroid[None], axis=-1)
+        near = np.flatnonzero(np.any(far <= local[block, None] + reach[None], axis=0))
+        exact = _facet_distances(
+            vertices, np.broadcast_to(facets[near], (len(block), len(near), 3)), queries[block]
+        )
+        best = max(best, float(np.minimum(exact, local[block]).max()))
+    return best
+
+
+def refined_pad(
+    body: RigidBody,
+    center: np.ndarray,
+    rho: float,
+    times: np.ndarray,
+    r: np.ndarray,
+    images: np.ndarray,
+    constants: tuple[np.ndarray, np.ndarray, np.ndarray],
+    rank_two: np.ndarray,
+    *,
+    cover: tuple[int, int] | None = None,
+    ceiling: np.ndarray | None = None,
+) -> RefinedPad:
+    """Steps 1 to 4: the pad of a finer propagated cover against the samples' hull.
+
+    Parameters
+    ----------
+    body : RigidBody
+        The target (one rate: ``omega_radius == 0``; an exact inertia).
+    center : ndarray, shape (3, 3)
+        Centre ``Ro`` of the orientation ball.
+    rho : float
+        Its radius, rad.
+    times : ndarray, shape (T,)
+        Output times, s (as the samples').
+    r : ndarray, shape (3,)
+        Grasp point, body frame, m.
+    images : ndarray, shape (K, T, 3)
+        The samples' computed grasp positions relative to the centre, m.
+    constants : tuple of ndarray, each shape (T,)
+        ``(L_P, L_f, H)`` over the whole ball (step 2).
+    rank_two : ndarray of bool, shape (T,)
+        Rank two certified over the whole ball.
+    cover : (int, int), optional
+        ``(shells, boundary points)``; default the first of :data:`LADDER` that meets
+        :data:`TARGET_FRACTION` at the last time, else its largest.
+    ceiling : ndarray, shape (T,), optional
+        The caller's pad: times where ``m_Y`` alone reaches it are skipped (pad ``inf``).
+
+    Returns
+    -------
+    RefinedPad
+    """
+    size = float(np.linalg.norm(r))
+    jacobian, lipschitz, hessian = constants
+    ladder = (cover,) if cover is not None else LADDER
+    for shells, outer in ladder:
+        unit, chord, delta, miss = cover_miss(
+            shells, outer, rho, size, jacobian, lipschitz, hessian, rank_two
+        )
+        if miss[-1] <= TARGET_FRACTION * size:
+            break
+    R0 = center @ so3._exp(rho * unit)
+    rates = body._initial_body_rates(R0, np.zeros((len(R0), 3)))
+    grasp = body._turned_points(R0, rates, times, r)  # (n, T, 3), relative to the centre
+    wanted = np.isfinite(miss) if ceiling is None else np.isfinite(miss) & (miss < ceiling)
+    gap = np.array(
+        [
+            largest_hull_gap(images[:, i], grasp[:, i]) if wanted[i] else np.inf
+            for i in range(len(times))
+        ]
+    )
+    gap = gap + ROUNDING * size
+    pad = np.where(np.isfinite(miss), gap + miss, np.inf)
+    return RefinedPad(pad, gap, miss, len(unit), chord, delta)

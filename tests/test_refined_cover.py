@@ -1,0 +1,110 @@
+"""The pad of a finer propagated cover against the samples' hull (rgocp.reach.refined_cover).
+
+Reference motions come from scipy's solve_ivp (tests/reference.py) and exact distances to a
+hull from a conic program (cvxpy, Clarabel), nothing of rgocp's integrator or gap search.
+"""
+
+import cvxpy as cp
+import numpy as np
+from reference import propagate_attitude, random_tangent_ball, support_miss
+from scipy.optimize import nnls
+from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
+
+from rgocp.dynamics import RigidBody
+from rgocp.geometry import so3
+from rgocp.geometry.covers import ball_cover
+from rgocp.reach.attitude_bounds import variation_bounds
+from rgocp.reach.refined_cover import cover_miss, hull_gaps, largest_hull_gap, refined_pad
+
+INERTIA = np.array([29.2, 30.0, 38.4])
+GRASP = np.array([1.0, 0.0, 0.0])
+FAST = np.array([0.0, 0.3, 0.0])
+
+
+def _exact_distance(vertices, q):
+    """Distance of ``q`` to ``hull(vertices)``: min |V^T lam - q| over the simplex."""
+    lam = cp.Variable(len(vertices), nonneg=True)
+    problem = cp.Problem(cp.Minimize(cp.norm(vertices.T @ lam - q)), [cp.sum(lam) == 1])
+    problem.solve(solver="CLARABEL", tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11)
+    return problem.value
+
+
+def _cap(rng, n, angle):
+    """Points of the unit sphere within ``angle`` of the pole (n, 3), as grasp images are."""
+    d = rng.normal(size=(n, 3))
+    d[:, 2] = 0.0
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    a = angle * np.sqrt(rng.random(n))
+    return np.cos(a)[:, None] * np.array([0.0, 0.0, 1.0]) + np.sin(a)[:, None] * d
+
+
+def test_the_gaps_bound_the_exact_distances_to_the_hull_and_the_largest_is_attained():
+    rng = np.random.default_rng(3)
+    vertices, queries = _cap(rng, 200, 0.3), _cap(rng, 3000, 0.3)
+    local = hull_gaps(vertices, queries)
+    largest = largest_hull_gap(vertices, queries)
+    # A lower bound of every distance, independent of the gap search: the facet planes.
+    planes = ConvexHull(vertices).equations
+    lower = (queries @ planes[:, :3].T + planes[:, 3]).max(axis=1)
+    assert largest >= lower.max() - 1e-12
+    chosen = np.unique(np.concatenate([np.argsort(local)[-12:], np.argsort(lower)[-12:]]))
+    exact = np.array([_exact_distance(vertices, queries[j]) for j in chosen])
+    assert np.all(local[chosen] >= exact - 1e-9), np.min(local[chosen] - exact)
+    assert largest >= exact.max() - 1e-9
+    # Attained (an exact distance at one query), so a gap 1 % smaller is caught.
+    assert largest <= exact.max() + 1e-9
+    assert 0.99 * largest < exact.max()
+
+
+def _distance_below(vertices, q):
+    """A lower bound of the distance of ``q`` outside ``hull(vertices)``: ``a.q - h(a)`` with
+    ``a`` towards ``q`` from an approximate projection (scipy's NNLS, the simplex weighted in)."""
+    weight = 1e3
+    A = np.vstack([vertices.T, weight * np.ones(len(vertices))])
+    lam, _ = nnls(A, np.append(q, weight))
+    a = q - vertices.T @ lam / lam.sum()
+    a /= np.linalg.norm(a)
+    return a @ q - (vertices @ a).max()
+
+
+def test_the_refined_pad_holds_independent_motions_and_its_cover_term_bounds_the_cover_s_miss():
+    # 0.3 rad/s about the intermediate axis, 8 s, Gronwall's global constants (valid on the
+    # whole ball). The samples: a coarse ball cover, propagated by rgocp; the truth: 1500
+    # solve_ivp realisations, half on the sphere, and the finer cover's own motions.
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    rho, times = 0.17, np.arange(0.0, 9.0, 1.0)
+    unit, _ = ball_cover(2, [12, 60])
+    R0 = so3._exp(rho * unit)
+    rates = body._initial_body_rates(R0, np.zeros((len(R0), 3)))
+    images = body._turned_points(R0, rates, times, GRASP)
+    l_1, k_1 = variation_bounds(INERTIA, 0.3, times, "world", float(INERTIA.max() * 0.3))
+    constants = (l_1, l_1, k_1 + l_1 * l_1)  # |r| = 1: L_f = |r| L_1, H = |r| K_1 + L_P L_f
+    rank_two = np.zeros(len(times), bool)
+    cover = (6, 300)
+    result = refined_pad(
+        body, np.eye(3), rho, times, GRASP, images, constants, rank_two, cover=cover
+    )
+    fine = rho * cover_miss(*cover, rho, 1.0, *constants, rank_two)[0]
+    n = 1500
+    xi = np.concatenate([random_tangent_ball(n, rho, np.random.default_rng(5)), fine])
+    R0 = Rotation.from_rotvec(xi).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, FAST), times)
+    truth = R @ GRASP
+    samples = type("Samples", (), {"times": times, "points": images})
+    miss = support_miss(samples, truth)
+    assert np.all(miss <= result.pad), (miss, result.pad)
+    assert np.all(miss > 0)
+    # The gap is attained by the finer cover's own (independent) motions: 1 % below is caught
+    # (lower bounds of their distances to the hull, the 10 farthest by the facet planes).
+    for i in range(1, len(times)):
+        planes = ConvexHull(images[:, i]).equations
+        own = truth[n:, i]
+        far = np.argsort((own @ planes[:, :3].T + planes[:, 3]).max(axis=1))[-10:]
+        below = max(_distance_below(images[:, i], own[j]) for j in far)
+        assert below <= result.gap[i] + 1e-9, i
+        assert below > 0.99 * result.gap[i], (i, below, result.gap[i])
+    # The cover term bounds how far the cover's own hull misses the realisations.
+    cover_hull = type("Cover", (), {"times": times, "points": truth[n:]})
+    measured = support_miss(cover_hull, truth[:n])
+    assert np.all(measured <= result.cover_term), (measured, result.cover_term)

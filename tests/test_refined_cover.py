@@ -104,7 +104,33 @@ def test_the_refined_pad_holds_independent_motions_and_its_cover_term_bounds_the
         below = max(_distance_below(images[:, i], own[j]) for j in far)
         assert below <= result.gap[i] + 1e-9, i
         assert below > 0.99 * result.gap[i], (i, below, result.gap[i])
-    # The cover term bounds how far the cover's own hull misses the realisations.
-    cover_hull = type("Cover", (), {"times": times, "points": truth[n:]})
-    measured = support_miss(cover_hull, truth[:n])
-    assert np.all(measured <= result.cover_term), (measured, result.cover_term)
+    # The cover term bounds how far the cover's own hull misses the realisations, for this
+    # cover and a coarser one (its own solve_ivp motions; half of it is caught at 0 s, where
+    # the measured miss is 0.55 of it); the measured misses shrink by about the square of the
+    # chords' ratio, the claimed order (3.8; measured 2.9 to 5.7 over the times, where a first
+    # order would give the root, 1.9).
+    coarse_unit, coarse_chord, _, coarse_term = cover_miss(3, 80, rho, 1.0, *constants, rank_two)
+    R1 = Rotation.from_rotvec(rho * coarse_unit).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R1, np.einsum("kji,j->ki", R1, FAST), times)
+    measured = {}
+    for name, points in (("fine", truth[n:]), ("coarse", R @ GRASP)):
+        cover_hull = type("Cover", (), {"times": times, "points": points})
+        measured[name] = support_miss(cover_hull, truth[:n])
+    assert np.all(measured["fine"] <= result.cover_term), (measured["fine"], result.cover_term)
+    assert np.any(measured["fine"] > result.cover_term / 2)
+    assert np.all(measured["coarse"] <= coarse_term), (measured["coarse"], coarse_term)
+    ratio = (coarse_chord / result.chord) ** 2
+    shrink = measured["coarse"][1:] / measured["fine"][1:]
+    print(
+        "ratio",
+        ratio,
+        "shrink",
+        shrink,
+        "fine",
+        measured["fine"],
+        result.cover_term,
+        "coarse",
+        measured["coarse"],
+        coarse_term,
+    )
+    assert np.all(shrink > np.sqrt(ratio)), (shrink, ratio)

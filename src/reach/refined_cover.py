@@ -177,9 +177,18 @@ def _triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarra
     return np.where(inside, np.minimum(best, np.linalg.norm(p - q, axis=-1)), best)
 
 
-def _hull(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Qhull's facets (F, 3), each vertex's incident facets (K, width; padded by repeats, which
-    change no minimum) and the hull's vertex indices; None where Qhull fails."""
+class _Hull(NamedTuple):
+    """Qhull's facets of a time's images and each hull vertex's incident facets."""
+
+    facets: np.ndarray  # (F, 3) vertex indices
+    incident: np.ndarray  # (3 F,) facet indices, grouped by vertex
+    starts: np.ndarray  # (K,) each vertex's first entry of ``incident``
+    degree: np.ndarray  # (K,) its number of facets
+    on_hull: np.ndarray  # (V,) indices of the hull's vertices
+
+
+def _hull(vertices: np.ndarray) -> _Hull | None:
+    """The facets of ``hull(vertices)`` and their incidence; None where Qhull fails."""
     try:
         hull = ConvexHull(vertices)
     except (QhullError, ValueError):
@@ -190,9 +199,7 @@ def _hull(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | N
     incident = np.repeat(np.arange(len(facets)), 3)[order]
     starts = np.searchsorted(owner[order], np.arange(len(vertices)))
     degree = np.bincount(owner, minlength=len(vertices))
-    slots = np.minimum(np.arange(int(degree.max()))[None, :], np.maximum(degree[:, None] - 1, 0))
-    table = incident[np.minimum(starts[:, None] + slots, len(incident) - 1)]
-    return facets, table, hull.vertices
+    return _Hull(facets, incident, starts, degree, hull.vertices)
 
 
 def _facet_distances(vertices: np.ndarray, facets: np.ndarray, queries: np.ndarray) -> np.ndarray:
@@ -203,19 +210,31 @@ def _facet_distances(vertices: np.ndarray, facets: np.ndarray, queries: np.ndarr
     )
 
 
+def _local_gaps(vertices: np.ndarray, hull: _Hull, queries: np.ndarray) -> np.ndarray:
+    """:func:`hull_gaps` on a built hull: one (query, facet) pair per incident facet of each
+    query's nearest hull vertices, the smallest distance per query."""
+    k = min(NEIGHBOURS, len(hull.on_hull))
+    _, near = cKDTree(vertices[hull.on_hull]).query(queries, k=k)
+    near = hull.on_hull[np.reshape(near, (len(queries), k))].ravel()
+    counts = hull.degree[near]  # >= 3 on a hull vertex
+    first = np.cumsum(counts) - counts
+    which = np.repeat(np.arange(len(queries)), counts.reshape(len(queries), k).sum(axis=1))
+    offsets = np.arange(counts.sum()) - np.repeat(first, counts)
+    pairs = hull.incident[np.repeat(hull.starts[near], counts) + offsets]
+    tri = vertices[hull.facets[pairs]]  # (P, 3, 3)
+    distance = _triangle_distance(queries[which], tri[:, 0], tri[:, 1], tri[:, 2])
+    return np.minimum.reduceat(distance, first.reshape(len(queries), k)[:, 0])
+
+
 def hull_gaps(vertices: np.ndarray, queries: np.ndarray) -> np.ndarray:
     """Step 3's local bound: for each query (Q, 3), the distance to the nearest of the facets of
     ``hull(vertices)`` (K, 3) incident to its :data:`NEIGHBOURS` nearest hull vertices, (Q,),
     an upper bound of its distance to the hull (without the rounding allowance); ``inf``
     where Qhull fails."""
-    built = _hull(vertices)
-    if built is None:
+    hull = _hull(vertices)
+    if hull is None:
         return np.full(len(queries), np.inf)
-    facets, table, on_hull = built
-    k = min(NEIGHBOURS, len(on_hull))
-    _, near = cKDTree(vertices[on_hull]).query(queries, k=k)
-    near = on_hull[np.reshape(near, (len(queries), k))]
-    return _facet_distances(vertices, facets[table[near].reshape(len(queries), -1)], queries)
+    return _local_gaps(vertices, hull, queries)
 
 
 def largest_hull_gap(vertices: np.ndarray, queries: np.ndarray) -> float:
@@ -230,11 +249,11 @@ def largest_hull_gap(vertices: np.ndarray, queries: np.ndarray) -> float:
     points of it), until the next ``L_j`` is at most the largest exact distance so far (every
     later query's distance is below its ``L_j``). ``inf`` where Qhull fails.
     """
-    built = _hull(vertices)
-    local = hull_gaps(vertices, queries)
-    if built is None or not np.all(np.isfinite(local)):
+    hull = _hull(vertices)
+    if hull is None:
         return float("inf")
-    facets = built[0]
+    local = _local_gaps(vertices, hull, queries)
+    facets = hull.facets
     tri = vertices[facets]  # (F, 3, 3)
     centroid = tri.mean(axis=1)
     reach = np.linalg.norm(tri - centroid[:, None], axis=-1).max(axis=1)

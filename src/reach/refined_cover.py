@@ -33,11 +33,14 @@ computed images of the samples, ``hull(F)`` the tube's hull at that time):
    a.q_j + |f(y_j) - q_j| <= h_hull(a) + g_j`` with ``g_j = |f(y_j) - q_j|`` (``|a| = 1``).
    ``q_j`` is the closest point of a triangle of three sample images (a convex combination,
    hence in the hull), the best over the facets of ``hull(F)`` (Qhull) incident to the
-   :data:`NEIGHBOURS` hull vertices nearest to ``f(y_j)``: any triangle of sample images would
-   do for the bound, the nearby facets make it close to ``dist(f(y_j), hull(F))``. The
-   closest point of a triangle is the smallest of the distances to its three edges (a clamped
-   projection on each) and, where the projection on its plane has non-negative barycentric
-   weights, to that projection; a rounding allowance of :data:`ROUNDING` ``|r|`` is added.
+   :data:`NEIGHBOURS` hull vertices nearest to ``f(y_j)`` (:func:`hull_gaps`), and, for the
+   queries whose bound could be the largest, over every facet near enough to hold the closest
+   point of the hull (:func:`largest_hull_gap`: then ``g_j = dist(f(y_j), hull(F))``). Any
+   triangle of sample images would do for the bound (a facet Qhull got wrong, or a pruning
+   that missed the nearest one, only makes ``g_j`` larger); the nearby facets make it close.
+   The closest point of a triangle is the nearest of the clamped projections on its three
+   edges and, where the projection on its plane has non-negative barycentric weights, that
+   projection; a rounding allowance of :data:`ROUNDING` ``|r|`` is added.
 4. **The pad.** From 2 and 3, ``sup_xi a.f(xi) <= h_hull(a) + max_j g_j + m_Y`` for every unit
    ``a``: ``eps_Y = max_j g_j + m_Y`` bounds the same miss as the tube's orientation pad, and
    the smaller of the two is a certificate at each time. The integrator's error in the
@@ -50,9 +53,16 @@ Where it fails: Qhull fails on a time's images (flat or too few), or a constant 
 there: that time's pad is ``inf`` and the caller keeps its own (never a smaller uncertified
 pad). The cover's size is the first of :data:`LADDER` whose ``m_Y`` at the last time is at most
 :data:`TARGET_FRACTION` of ``|r|``, else the largest; the price is one propagated motion per
-cover point (about 2 s of CPU for 1e4 motions over 60 s) and the hull gaps (about 3 s at 61
-times). Assumptions: one rate (no rate cover), an exact inertia, the caller's constants hold
-on the whole ball.
+cover point and the gaps. Measured (0.3 rad/s about the intermediate axis of the paper's
+body, 60 s, ``rho = 0.17``, grasp ``(1, 0, 0)``, 718 samples, the body-rate grid's constants;
+BENCHMARKS.md, branch tube33w): the largest cover (14619 points) with ``m_Y = 8.45`` mm and
+a largest gap of 6.45 mm at 60 s (the bare hull's measured miss: 6.81 mm; a gap is a
+realisation's own distance, so at most the true miss), pad 14.9 mm where the samples' chords
+gave 79.9; 12.4 s of CPU (2.5 s the motions, about 0.16 s a time the gaps), against the 48 s
+of the rest of the build.
+
+Assumptions: one rate (no rate cover), an exact inertia, the caller's constants hold on the
+whole ball; the images lie on the grasp sphere (step 3's exact pass).
 """
 
 from __future__ import annotations

@@ -246,10 +246,7 @@ def verify(
         pad = p.target.pad
         padded_need = None
         if pad > 0 and R > 0:
-            pick = rng.integers(len(p.target.vertices), size=controls)
-            d = rng.normal(size=(controls, len(pos)))
-            padded = p.target.vertices[pick] + pad * d / np.linalg.norm(d, axis=1, keepdims=True)
-            need = float(np.linalg.norm((padded - final) @ pinv.T, axis=1).max() / R)
+            need = largest_offset_on_balls((p.target.vertices - final) @ pinv.T / R, pinv / R, pad)
             padded_need = need
             checks.append(
                 Check(
@@ -257,7 +254,8 @@ def verify(
                     need,
                     1.0,
                     need <= 1.0 + tolerance,
-                    f"{controls} points on the pad spheres",
+                    "the least-norm offset's maximum over each pad ball (an upper bound, "
+                    "exact to rounding)",
                 )
             )
 
@@ -461,6 +459,60 @@ def verify(
     elif result.containment == "exact" and padded_need is not None:
         own["containment"] = padded_need - 1.0
     return Verification(tuple(checks), tuple(sorted(own.items())))
+
+
+def largest_offset_on_balls(c: np.ndarray, Q: np.ndarray, radius: float) -> float:
+    r"""An upper bound, tight to rounding, of ``max_k max_{|d| <= radius} |c_k + Q d|``.
+
+    The least-norm constant offset that moves the nominal endpoint to a vertex ``v_k`` moved
+    by ``d`` is ``c_k + Q d`` (``c_k = G^+ (v_k - x_end) / R``, ``Q = G^+ / R``), so this is
+    the largest offset any point of the padded target needs. Sampling the pad spheres gives
+    a lower estimate only (1000 points read 0.994 where the exact value is 1.005, rt-gate33),
+    so verify bounds it from above.
+
+    1. With ``Q^T Q = V diag(lambda) V^T`` and ``b = V^T Q^T c``, ``|c + Q d|^2 = |c|^2 + 2 b.y
+       + sum_i lambda_i y_i^2`` for ``y = V^T d``, ``|y| = |d|``.
+    2. For every ``mu >= lambda_max`` and ``|y| <= radius`` (Lagrangian duality of the trust
+       region problem): ``2 b.y + sum lambda_i y_i^2 <= 2 b.y + sum lambda_i y_i^2 + mu
+       (radius^2 - |y|^2) <= mu radius^2 + sum_i b_i^2 / (mu - lambda_i)``, the maximum over
+       ``y`` of a concave quadratic (a term with ``b_i = 0`` is 0, also at ``mu = lambda_i``).
+       So ``g(mu) = mu radius^2 + sum b_i^2 / (mu - lambda_i)`` bounds the maximum at every
+       such ``mu``: no step below needs to be exact for the bound to hold.
+    3. ``g`` is convex with ``g'(mu) = radius^2 - sum b_i^2 / (mu - lambda_i)^2`` increasing;
+       its minimiser lies in ``[lambda_max, lambda_max + |b| / radius]`` (``g' >= 0`` at the
+       right end). Bisection keeps the right end ``mu_hi`` where ``g' >= 0``; ``g(mu_hi)``
+       exceeds ``min g`` by at most ``g'``'s integral over the last interval. At the
+       minimiser ``min g`` is the maximum itself (strong duality of the trust region
+       problem, the hard case ``b_max = 0`` included, where the minimiser is
+       ``lambda_max``).
+    4. Fails where ``eigh`` puts ``lambda_max`` below its true value: by rounding only, far
+       below verify's tolerance.
+
+    Parameters
+    ----------
+    c : ndarray, shape (K, m)
+        The least-norm offsets of the vertices.
+    Q : ndarray, shape (m, d)
+        Their change per unit move of a vertex, 1 / m.
+    radius : float
+        The pad, m.
+    """
+    lam, V = np.linalg.eigh(Q.T @ Q)
+    b = c @ Q @ V  # (K, d)
+    top = float(lam[-1])
+    lo = np.full(len(c), top)
+    hi = top + np.maximum(np.linalg.norm(b, axis=1) / radius, 1e-300 + 1e-15 * max(top, 1.0))
+
+    def slope(mu: np.ndarray) -> np.ndarray:
+        return radius**2 - np.sum(b**2 / (mu[:, None] - lam[None]) ** 2, axis=1)
+
+    with np.errstate(divide="ignore", invalid="ignore"):  # mid at lambda_max: not a right end
+        for _ in range(60):  # halves [lo, hi]: 60 halvings reach rounding of lambda_max
+            mid = 0.5 * (lo + hi)
+            right = slope(mid) >= 0
+            hi, lo = np.where(right, mid, hi), np.where(right, lo, mid)
+    g = hi * radius**2 + np.sum(b**2 / (hi[:, None] - lam[None]), axis=1)  # hi > lambda_max
+    return float(np.sqrt(np.max(np.sum(c**2, axis=1) + g)))
 
 
 def rounding_tolerance(p: RGOCP) -> float:

@@ -2,12 +2,13 @@
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from rgocp.geometry import TargetSet
 from rgocp.ocp import solve
 from rgocp.scenario import build, load, target_body
-from rgocp.verify import verify
+from rgocp.verify import largest_offset_on_balls, verify
 
 QUICK = {"samples": 1500, "controls": 200, "lp_samples": 30, "points": 20}
 
@@ -93,6 +94,26 @@ def test_the_pad_is_reported_against_the_bare_hull_miss(paper):
     thin = TargetSet(problem.target.vertices, 0.1 * check.value)
     report = verify(tube, body, ball, dataclasses.replace(problem, target=thin), result, **QUICK)
     assert "bare sample hull's miss within the certified pad (m)" in failed(report)
+
+
+def test_the_padded_targets_largest_offset_is_bounded_from_above_and_tight():
+    """largest_offset_on_balls against its closed forms and dense sampling of the spheres
+    (a lower estimate): never below a sampled point, and within 1e-3 of it (the spacing of
+    1e5 points on a sphere), where the triangle bound |c| + sigma_max r is percents off."""
+    rng = np.random.default_rng(3)
+    Q = np.diag([3.0, 1.0, 0.5])
+    along = np.array([[2.0, 0.0, 0.0]])  # c along the top direction: |c| + sigma_max r
+    assert abs(largest_offset_on_balls(along, Q, 0.1) - 2.3) <= 1e-12
+    across = np.array([[0.0, 0.2, 0.0]])  # the hard case b_max = 0: sqrt(|c|^2 + ...)
+    assert abs(largest_offset_on_balls(across, Q, 1.0) - np.sqrt(9.0 + 0.04 / (1 - 1 / 9))) <= 1e-9
+    for _ in range(20):
+        Q, c = rng.normal(size=(3, 3)), rng.normal(size=(5, 3))
+        radius = float(rng.choice([1e-3, 0.1, 1.0]))
+        y = rng.normal(size=(100_000, 3))
+        y *= radius / np.linalg.norm(y, axis=1, keepdims=True)
+        sampled = float(np.linalg.norm(c[:, None] + (y @ Q.T)[None], axis=2).max())
+        bound = largest_offset_on_balls(c, Q, radius)
+        assert sampled * (1 - 1e-12) <= bound <= sampled * (1 + 1e-3)
 
 
 # HCW, the red team's escape (mean_motion 0.05, N = 10, dt = 3 s, per-step offsets), with a

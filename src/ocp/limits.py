@@ -102,15 +102,16 @@ def _table(
         limit = np.full(n, (1.0 - CERTIFICATE_MARGIN) * p.v_max)
         families[:0] = [("v_max", 1.0, vel, limit), ("v_max", -1.0, vel, limit)]
     eye, spread = np.eye(n), response.spread()
-    blocks = []  # per block of P rows: the columns of LimitRows, and the step and grid column
+    blocks = []  # per block of P rows: (step, state part, control part, radius, limit, column)
+    names, betweens = [], []
 
     def add(name, between, k, x, u, radius, limit, column) -> None:
         """P rows reading the state (P, n) and the control (P, m; None: none) of the steps
         ``k`` (P,), with the radius coefficients, the limits, the allowance's grid columns
-        (-1: none)."""
-        u = np.zeros((len(k), m)) if u is None else u
-        block = (k, x, u, radius, limit, np.full(len(k), name), np.full(len(k), between), column)
-        blocks.append([np.broadcast_to(part, (len(k), *np.shape(part)[1:])) for part in block])
+        (-1: none), all (P,)."""
+        blocks.append((k, x, np.zeros((len(k), m)) if u is None else u, radius, limit, column))
+        names.append(np.full(len(k), name))
+        betweens.append(np.full(len(k), between))
 
     # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, the
     # grid's row at (k, 0) (and at t_N its end row) is this row tightened by the allowance.
@@ -131,19 +132,16 @@ def _table(
         add(name, True, k, x, u, inner, limit[grid.components[col]], col)
         end = grid.end_spread[cols] + per_radius[cols]
         add(name, True, np.full(len(c), N), sign * eye[c], None, end, limit[c], cols)
-    add("", False, np.zeros(0, int), eye[:0], None, [], [], np.zeros(0, int))  # none: no rows
-    k, x, u, radius, bound, family, between, column = (
-        np.concatenate(a) for a in zip(*blocks, strict=True)
-    )
+    add("", False, np.zeros(0, int), eye[:0], None, np.zeros(0), np.zeros(0), np.zeros(0, int))
+    k, x, u, radius, bound, column = (np.concatenate(a) for a in zip(*blocks, strict=True))
+    family, between = np.concatenate(names), np.concatenate(betweens)
 
     def matrix(steps: np.ndarray, coefficients: np.ndarray, width: int) -> sp.csr_matrix:
         """The rows ``coefficients`` (P, w) at the columns of ``steps`` (P,) of a (P, width)
-        matrix, explicit zeros left out."""
+        matrix, explicit zeros left out (each row's columns ascending: CSR directly)."""
         P, w = coefficients.shape
         cols = steps[:, None] * w + np.arange(w)
-        out = sp.csr_matrix(
-            (coefficients.ravel(), (np.repeat(np.arange(P), w), cols.ravel())), (P, width)
-        )
+        out = sp.csr_matrix((coefficients.ravel(), cols.ravel(), np.arange(P + 1) * w), (P, width))
         out.eliminate_zeros()
         return out
 

@@ -170,26 +170,11 @@ class IntervalGrid:
         substeps: np.ndarray | int = SUBSTEPS,
     ) -> None:
         self.A, self.B = np.asarray(A, float), np.asarray(B, float)
-        n = B.shape[0]
         self.components = np.asarray(components, dtype=int)
-        C = len(self.components)
-        pieces = np.broadcast_to(np.asarray(substeps, dtype=int), (C,))
-        self.h = dt / pieces
-        Q = int(pieces.max())
-        self.valid = np.arange(Q)[:, None] < pieces[None, :]
-        E = np.eye(n)[self.components]  # (C, n)
-        at = np.zeros((Q, C, len(self.A) + self.B.shape[1]))  # e_c^T exp(block sigma_q)
-        at[:, :, :n] = E
-        for pieces_c in np.unique(pieces):
-            mine, flows = pieces == pieces_c, _flows(self.A, self.B, dt, pieces_c)
-            at[:pieces_c, mine] = np.einsum("cn,qnl->qcl", E[mine], flows[:, :n])
-        self.rows, self.cols = at[:, :, :n], at[:, :, n:]
-        # Step 3's r_q = e_c^T A Phi(sigma_q) (= e_c^T Phi A), rho_q = e_c^T A^2 Phi(sigma_q) for
-        # q = 0..Q-1, and the remainder's factor h_c^2 e^{|A| h_c} |kappa_q| / 2, (Q, C).
-        self._r = self.rows @ self.A
-        self._rho = self._r @ self.A
-        kappa = np.linalg.norm(self._rho @ self.A, axis=2)
-        self._drift = 0.5 * self.h**2 * np.exp(np.linalg.norm(self.A, 2) * self.h) * kappa
+        pieces = np.broadcast_to(np.asarray(substeps, dtype=int), self.components.shape)
+        self.h, self.valid, self.rows, self.cols, self._r, self._rho, self._drift = _geometry(
+            self.A, self.B, float(dt), self.components, pieces
+        )
         if response is None:
             return
         N = len(response.constant) - 1
@@ -427,6 +412,43 @@ def _flows(A: np.ndarray, B: np.ndarray, dt: float, pieces: int) -> np.ndarray:
         return flows
 
     return memo(("flows", A.tobytes(), B.tobytes(), B.shape, float(dt), int(pieces)), make)
+
+
+def _geometry(
+    A: np.ndarray, B: np.ndarray, dt: float, components: np.ndarray, pieces: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """:class:`IntervalGrid`'s ``h``, ``valid``, ``rows``, ``cols`` and step 3's ``r_q = e_c^T A
+    Phi(sigma_q)`` (= ``e_c^T Phi A``), ``rho_q = e_c^T A^2 Phi(sigma_q)`` for ``q = 0..Q-1``
+    and the remainder's factor ``h_c^2 e^{|A| h_c} |kappa_q| / 2``, (Q, C). Kept by its inputs,
+    read-only: the last try of :func:`substeps_for`'s scan and the grid of the chosen ``Q_c``
+    are often the same."""
+
+    def make() -> tuple[np.ndarray, ...]:
+        n, C, Q = len(A), len(components), int(pieces.max())
+        h = dt / pieces
+        valid = np.arange(Q)[:, None] < pieces[None, :]
+        at = np.zeros((Q, C, n + B.shape[1]))  # e_c^T exp(block sigma_q)
+        at[:, :, :n] = np.eye(n)[components]
+        for pieces_c in np.unique(pieces):
+            mine = pieces == pieces_c
+            at[:pieces_c, mine] = _flows(A, B, dt, pieces_c)[:, components[mine]]
+        rows, cols = at[:, :, :n], at[:, :, n:]
+        r = rows @ A
+        rho = r @ A
+        kappa = np.linalg.norm(rho @ A, axis=2)
+        drift = 0.5 * h**2 * np.exp(_spectral_norm(A) * h) * kappa
+        out = (h, valid, rows, cols, r, rho, drift)
+        for part in out:
+            part.setflags(write=False)
+        return out
+
+    key = (A.tobytes(), B.tobytes(), B.shape, dt, components.tobytes(), pieces.tobytes())
+    return memo(("geometry", *key), make)
+
+
+def _spectral_norm(A: np.ndarray) -> float:
+    """``|A|``, the largest singular value, kept by ``A``'s numbers (every grid asks)."""
+    return memo(("spectral norm", A.shape, A.tobytes()), lambda: np.linalg.norm(A, 2))
 
 
 def _bound(coefficients: np.ndarray, limits: np.ndarray) -> np.ndarray:

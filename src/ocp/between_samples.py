@@ -287,7 +287,9 @@ def substeps_for(
     scale = np.ones(len(components))
     if p.v_max is not None:  # a given state bound: its own speed, the same for every start
         v = p.v_max if p.state_bound is None else X[components]
-        scale = np.where(np.isin(components, p.dynamics.velocity_indices), v, scale)
+        velocity = np.zeros(p.dynamics.n_state, dtype=bool)
+        velocity[list(p.dynamics.velocity_indices)] = True
+        scale = np.where(velocity[components], v, scale)
     budget = ALLOWANCE * scale
     key = (p.dt, *(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget)))
     return memo(

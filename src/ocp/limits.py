@@ -115,7 +115,8 @@ def _table(
 
     # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, the
     # grid's row at (k, 0) (and at t_N its end row) is this row tightened by the allowance.
-    bends = np.isin(np.arange(n), [] if grid is None else grid.components)
+    bends = np.zeros(n, dtype=bool)  # per state component
+    bends[[] if grid is None else grid.components] = True
     for name, sign, comps, limit in families:
         k, c = np.nonzero((np.arange(N + 1)[:, None] == 0) | ~bends[comps])
         c = comps[c]
@@ -123,7 +124,9 @@ def _table(
     for name, sign, comps, limit in families if grid is not None else ():
         # The grid points (k, q) of every interval, (0, 0) excepted (the given initial state),
         # each component's own (q < Q_c), in the order (k, q, component); then t_N's rows.
-        cols = np.flatnonzero(np.isin(grid.components, comps))
+        mine = np.zeros(n, dtype=bool)
+        mine[comps] = True
+        cols = np.flatnonzero(mine[grid.components])
         first = np.arange(N)[:, None, None] + np.arange(len(grid.valid))[:, None] == 0
         k, q, j = np.nonzero(grid.valid[:, cols] & ~first)
         col, c = cols[j], grid.components[cols]

@@ -102,20 +102,19 @@ def _table(
         limit = np.full(n, (1.0 - CERTIFICATE_MARGIN) * p.v_max)
         families[:0] = [("v_max", 1.0, vel, limit), ("v_max", -1.0, vel, limit)]
     eye, spread = np.eye(n), response.spread()
-    blocks = []  # per block of P rows: (step, state part, control part, radius, limit, column)
-    names, betweens = [], []
+    blocks = []  # per block of P rows: the columns of LimitRows, and the step and grid column
 
     def add(name, between, k, x, u, radius, limit, column) -> None:
         """P rows reading the state (P, n) and the control (P, m; None: none) of the steps
         ``k`` (P,), with the radius coefficients, the limits, the allowance's grid columns
         (-1: none), all (P,)."""
-        blocks.append((k, x, np.zeros((len(k), m)) if u is None else u, radius, limit, column))
-        names.append(np.full(len(k), name))
-        betweens.append(np.full(len(k), between))
+        P = len(k)
+        u = np.zeros((P, m)) if u is None else u
+        blocks.append((k, x, u, radius, limit, np.full(P, name), np.full(P, between), column))
 
     # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, the
     # grid's row at (k, 0) (and at t_N its end row) is this row tightened by the allowance.
-    bends = np.zeros(n, dtype=bool)  # per state component
+    bends = np.zeros(n, dtype=bool)
     bends[[] if grid is None else grid.components] = True
     for name, sign, comps, limit in families:
         k, c = np.nonzero((np.arange(N + 1)[:, None] == 0) | ~bends[comps])
@@ -136,8 +135,9 @@ def _table(
         end = grid.end_spread[cols] + per_radius[cols]
         add(name, True, np.full(len(c), N), sign * eye[c], None, end, limit[c], cols)
     add("", False, np.zeros(0, int), eye[:0], None, np.zeros(0), np.zeros(0), np.zeros(0, int))
-    k, x, u, radius, bound, column = (np.concatenate(a) for a in zip(*blocks, strict=True))
-    family, between = np.concatenate(names), np.concatenate(betweens)
+    k, x, u, radius, bound, family, between, column = (
+        np.concatenate(a) for a in zip(*blocks, strict=True)
+    )
 
     def matrix(steps: np.ndarray, coefficients: np.ndarray, width: int) -> sp.csr_matrix:
         """The rows ``coefficients`` (P, w) at the columns of ``steps`` (P,) of a (P, width)

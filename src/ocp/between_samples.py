@@ -181,13 +181,15 @@ class IntervalGrid:
         own = (np.arange(N) >= response.start).astype(float)[:, None, None, None]
         # Step 1: e_c^T Z_{q,j}, through the state for j < k (the rows above read the response),
         # through Gamma for j = k (the step's own offset, from `start` on).
-        self.spread = _set_spread(response, self.rows, own * self.cols)  # (N, Q, C)
-        self.end_spread = response.spread()[-1, self.components]
         # The parts of step 3 that do not depend on the answer: per unit R, the reach of the
         # offsets in F(r_q) and F(rho_q) (D_j^T v = v^T A H[k, j] for j < k, B^T v for j = k)
         # and the bound of |xdot| over the set, sum_j |D_j| (per step) or |sum_j D_j| (constant).
-        self._reach = _set_spread(response, self._r @ self.A, own * (self._r @ self.B))
-        self._reach_rho = _set_spread(response, self._rho @ self.A, own * (self._rho @ self.B))
+        # The three spreads are one evaluation, their rows side by side: (N, Q, C) each.
+        rows = np.concatenate([self.rows, self._r @ self.A, self._rho @ self.A], axis=1)
+        direct = np.concatenate([self.cols, self._r @ self.B, self._rho @ self.B], axis=1)
+        spreads = np.split(_set_spread(response, rows, own * direct), 3, axis=2)
+        self.spread, self._reach, self._reach_rho = spreads
+        self.end_spread = response.spread()[-1, self.components]
         if response.offsets == "constant":
             total = self.A @ response.constant[:-1] + self.B * own[:, 0]
             self._offset_gain = np.linalg.norm(total, ord=2, axis=(1, 2))  # (N,)

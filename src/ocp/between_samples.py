@@ -170,39 +170,26 @@ class IntervalGrid:
         substeps: np.ndarray | int = SUBSTEPS,
     ) -> None:
         self.A, self.B = np.asarray(A, float), np.asarray(B, float)
-        n = B.shape[0]
         self.components = np.asarray(components, dtype=int)
-        C = len(self.components)
-        pieces = np.broadcast_to(np.asarray(substeps, dtype=int), (C,))
-        self.h = dt / pieces
-        Q = int(pieces.max())
-        self.valid = np.arange(Q)[:, None] < pieces[None, :]
-        E = np.eye(n)[self.components]  # (C, n)
-        at = np.zeros((Q, C, len(self.A) + self.B.shape[1]))  # e_c^T exp(block sigma_q)
-        at[:, :, :n] = E
-        for pieces_c in np.unique(pieces):
-            mine, flows = pieces == pieces_c, _flows(self.A, self.B, dt, pieces_c)
-            at[:pieces_c, mine] = np.einsum("cn,qnl->qcl", E[mine], flows[:, :n])
-        self.rows, self.cols = at[:, :, :n], at[:, :, n:]
-        # Step 3's r_q = e_c^T A Phi(sigma_q) (= e_c^T Phi A), rho_q = e_c^T A^2 Phi(sigma_q) for
-        # q = 0..Q-1, and the remainder's factor h_c^2 e^{|A| h_c} |kappa_q| / 2, (Q, C).
-        self._r = self.rows @ self.A
-        self._rho = self._r @ self.A
-        kappa = np.linalg.norm(self._rho @ self.A, axis=2)
-        self._drift = 0.5 * self.h**2 * np.exp(np.linalg.norm(self.A, 2) * self.h) * kappa
+        pieces = np.broadcast_to(np.asarray(substeps, dtype=int), self.components.shape)
+        self.h, self.valid, self.rows, self.cols, self._r, self._rho, self._drift = _geometry(
+            self.A, self.B, float(dt), self.components, pieces
+        )
         if response is None:
             return
         N = len(response.constant) - 1
         own = (np.arange(N) >= response.start).astype(float)[:, None, None, None]
         # Step 1: e_c^T Z_{q,j}, through the state for j < k (the rows above read the response),
         # through Gamma for j = k (the step's own offset, from `start` on).
-        self.spread = _set_spread(response, self.rows, own * self.cols)  # (N, Q, C)
-        self.end_spread = response.spread()[-1, self.components]
         # The parts of step 3 that do not depend on the answer: per unit R, the reach of the
         # offsets in F(r_q) and F(rho_q) (D_j^T v = v^T A H[k, j] for j < k, B^T v for j = k)
         # and the bound of |xdot| over the set, sum_j |D_j| (per step) or |sum_j D_j| (constant).
-        self._reach = _set_spread(response, self._r @ self.A, own * (self._r @ self.B))
-        self._reach_rho = _set_spread(response, self._rho @ self.A, own * (self._rho @ self.B))
+        # The three spreads are one evaluation, their rows side by side: (N, Q, C) each.
+        rows = np.concatenate([self.rows, self._r @ self.A, self._rho @ self.A], axis=1)
+        direct = np.concatenate([self.cols, self._r @ self.B, self._rho @ self.B], axis=1)
+        spreads = np.split(_set_spread(response, rows, own * direct), 3, axis=2)
+        self.spread, self._reach, self._reach_rho = spreads
+        self.end_spread = response.spread()[-1, self.components]
         if response.offsets == "constant":
             total = self.A @ response.constant[:-1] + self.B * own[:, 0]
             self._offset_gain = np.linalg.norm(total, ord=2, axis=(1, 2))  # (N,)
@@ -302,7 +289,9 @@ def substeps_for(
     scale = np.ones(len(components))
     if p.v_max is not None:  # a given state bound: its own speed, the same for every start
         v = p.v_max if p.state_bound is None else X[components]
-        scale = np.where(np.isin(components, p.dynamics.velocity_indices), v, scale)
+        velocity = np.zeros(p.dynamics.n_state, dtype=bool)
+        velocity[list(p.dynamics.velocity_indices)] = True
+        scale = np.where(velocity[components], v, scale)
     budget = ALLOWANCE * scale
     key = (p.dt, *(np.ascontiguousarray(v).tobytes() for v in (A, B, components, X, W, budget)))
     return memo(
@@ -427,6 +416,43 @@ def _flows(A: np.ndarray, B: np.ndarray, dt: float, pieces: int) -> np.ndarray:
         return flows
 
     return memo(("flows", A.tobytes(), B.tobytes(), B.shape, float(dt), int(pieces)), make)
+
+
+def _geometry(
+    A: np.ndarray, B: np.ndarray, dt: float, components: np.ndarray, pieces: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """:class:`IntervalGrid`'s ``h``, ``valid``, ``rows``, ``cols`` and step 3's ``r_q = e_c^T A
+    Phi(sigma_q)`` (= ``e_c^T Phi A``), ``rho_q = e_c^T A^2 Phi(sigma_q)`` for ``q = 0..Q-1``
+    and the remainder's factor ``h_c^2 e^{|A| h_c} |kappa_q| / 2``, (Q, C). Kept by its inputs,
+    read-only: the last try of :func:`substeps_for`'s scan and the grid of the chosen ``Q_c``
+    are often the same."""
+
+    def make() -> tuple[np.ndarray, ...]:
+        n, C, Q = len(A), len(components), int(pieces.max())
+        h = dt / pieces
+        valid = np.arange(Q)[:, None] < pieces[None, :]
+        at = np.zeros((Q, C, n + B.shape[1]))  # e_c^T exp(block sigma_q)
+        at[:, :, :n] = np.eye(n)[components]
+        for pieces_c in np.unique(pieces):
+            mine = pieces == pieces_c
+            at[:pieces_c, mine] = _flows(A, B, dt, pieces_c)[:, components[mine]]
+        rows, cols = at[:, :, :n], at[:, :, n:]
+        r = rows @ A
+        rho = r @ A
+        kappa = np.linalg.norm(rho @ A, axis=2)
+        drift = 0.5 * h**2 * np.exp(_spectral_norm(A) * h) * kappa
+        out = (h, valid, rows, cols, r, rho, drift)
+        for part in out:
+            part.setflags(write=False)
+        return out
+
+    key = (A.tobytes(), B.tobytes(), B.shape, dt, components.tobytes(), pieces.tobytes())
+    return memo(("geometry", *key), make)
+
+
+def _spectral_norm(A: np.ndarray) -> float:
+    """``|A|``, the largest singular value, kept by ``A``'s numbers (every grid asks)."""
+    return memo(("spectral norm", A.shape, A.tobytes()), lambda: np.linalg.norm(A, 2))
 
 
 def _bound(coefficients: np.ndarray, limits: np.ndarray) -> np.ndarray:

@@ -107,14 +107,15 @@ def _table(
     def add(name, between, k, x, u, radius, limit, column) -> None:
         """P rows reading the state (P, n) and the control (P, m; None: none) of the steps
         ``k`` (P,), with the radius coefficients, the limits, the allowance's grid columns
-        (-1: none)."""
-        u = np.zeros((len(k), m)) if u is None else u
-        block = (k, x, u, radius, limit, np.full(len(k), name), np.full(len(k), between), column)
-        blocks.append([np.broadcast_to(part, (len(k), *np.shape(part)[1:])) for part in block])
+        (-1: none), all (P,)."""
+        P = len(k)
+        u = np.zeros((P, m)) if u is None else u
+        blocks.append((k, x, u, radius, limit, np.full(P, name), np.full(P, between), column))
 
     # x_k at the samples, k = 0..N; of a component that bends only at t_0: at t_k, k >= 1, the
     # grid's row at (k, 0) (and at t_N its end row) is this row tightened by the allowance.
-    bends = np.isin(np.arange(n), [] if grid is None else grid.components)
+    bends = np.zeros(n, dtype=bool)
+    bends[[] if grid is None else grid.components] = True
     for name, sign, comps, limit in families:
         k, c = np.nonzero((np.arange(N + 1)[:, None] == 0) | ~bends[comps])
         c = comps[c]
@@ -122,7 +123,9 @@ def _table(
     for name, sign, comps, limit in families if grid is not None else ():
         # The grid points (k, q) of every interval, (0, 0) excepted (the given initial state),
         # each component's own (q < Q_c), in the order (k, q, component); then t_N's rows.
-        cols = np.flatnonzero(np.isin(grid.components, comps))
+        mine = np.zeros(n, dtype=bool)
+        mine[comps] = True
+        cols = np.flatnonzero(mine[grid.components])
         first = np.arange(N)[:, None, None] + np.arange(len(grid.valid))[:, None] == 0
         k, q, j = np.nonzero(grid.valid[:, cols] & ~first)
         col, c = cols[j], grid.components[cols]
@@ -131,19 +134,17 @@ def _table(
         add(name, True, k, x, u, inner, limit[grid.components[col]], col)
         end = grid.end_spread[cols] + per_radius[cols]
         add(name, True, np.full(len(c), N), sign * eye[c], None, end, limit[c], cols)
-    add("", False, np.zeros(0, int), eye[:0], None, [], [], np.zeros(0, int))  # none: no rows
+    add("", False, np.zeros(0, int), eye[:0], None, np.zeros(0), np.zeros(0), np.zeros(0, int))
     k, x, u, radius, bound, family, between, column = (
         np.concatenate(a) for a in zip(*blocks, strict=True)
     )
 
     def matrix(steps: np.ndarray, coefficients: np.ndarray, width: int) -> sp.csr_matrix:
         """The rows ``coefficients`` (P, w) at the columns of ``steps`` (P,) of a (P, width)
-        matrix, explicit zeros left out."""
+        matrix, explicit zeros left out (each row's columns ascending: CSR directly)."""
         P, w = coefficients.shape
         cols = steps[:, None] * w + np.arange(w)
-        out = sp.csr_matrix(
-            (coefficients.ravel(), (np.repeat(np.arange(P), w), cols.ravel())), (P, width)
-        )
+        out = sp.csr_matrix((coefficients.ravel(), cols.ravel(), np.arange(P + 1) * w), (P, width))
         out.eliminate_zeros()
         return out
 

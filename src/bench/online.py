@@ -8,7 +8,10 @@ with measurement noise at the corners of its bounds) per configuration, 1 Hz mea
 - the chaser's uncertainty (``w_max`` m/s^2, position and velocity measurement errors), the
   target's measurements lost and late and the chaser's (fractions; late ones made 0.5 s
   before they arrive); the disturbance cycles over the runs: at a corner of its bound, random,
-  adversarial (bang-bang along the velocity limit's worst direction);
+  adversarial (bang-bang along the velocity limit's worst direction), and the reach
+  adversaries of :mod:`rgocp.online.adversary` (``aim_miss``: the committing plans' promise and
+  the final miss; ``aim_limits``: the tightest limit; both with the measurement errors of the
+  chaser and of the target at their aimed corners);
 - the final miss (median, max) against its tolerance (each run's own, the max shown) and
   ``delta_nom``; the runs within each;
 - the steps at which the independent check finds the guarantee lost, the fallbacks without a
@@ -42,7 +45,10 @@ room between its miss bound and ``delta_nom`` = 50 mm on effort, the default,
 setting). Options: ``--rows`` picks configurations
 (``rebuilt,aim,commit,within,nearest,calm``); ``--drop``,
 ``--late``, ``--chaser-drop``, ``--chaser-late``, ``--delay`` set the losses of the disturbed
-rows; ``--disturbances`` the cycle of disturbances (``corner,random,adversarial``).
+rows; ``--disturbances`` the cycle of disturbances
+(``corner,random,adversarial,aim_miss,aim_limits``). A second table gives, per row and per
+disturbance, the counts that must be 0 and the closest margins (:func:`margins`: the largest
+witness norm, the largest miss over its tolerance, each limit's largest excess).
 Each row warms up with one run first (imports; each remaining-horizon program built once per
 configuration), which the table does not count; the rows whose programs are built once build
 them first for the chaser information's age buckets 0 to 2 (``build_programs``: a lost or late
@@ -66,7 +72,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["format_table", "main", "run"]
+__all__ = ["format_margins", "format_table", "main", "margins", "run"]
 
 COLUMNS = (
     "programs",
@@ -137,14 +143,16 @@ def run(
     seed: int = 0,
     losses: dict | None = None,
     rows: Sequence[str] = ROWS,
-    disturbances: tuple[str, ...] = ("corner", "random", "adversarial"),
+    disturbances: tuple[str, ...] | None = None,
     solver: str = "qp:daqp",
 ) -> list[dict]:
     """One row per configuration of :func:`_configurations`; ``solver`` the re-plans' QP
     backend (``"qp:daqp"``: the condensed program, :mod:`rgocp.online.condensed`)."""
     from ..online import monte_carlo, online_from_scenario, reach_point
+    from ..online.simulate import DISTURBANCE_CYCLE
     from ..scenario import load, target_body
 
+    disturbances = DISTURBANCE_CYCLE if disturbances is None else tuple(disturbances)
     base = load("paper")
     losses = LOSSES if losses is None else losses
     out = []
@@ -216,12 +224,72 @@ def run(
                 "open to truth": float(np.median(to_truth)),
                 "least to truth": float(np.median(least)),
                 "final_prior_set": int(sum(s.mode == "final_prior_set" for s in steps)),
+                "by disturbance": margins(reports),
             }
         )
     baseline = [row["cycle med (ms)"] for row in out if row["programs"] == "rebuilt"]
     for row in out:
         row["x rebuild"] = row["cycle med (ms)"] / baseline[0] if baseline else np.nan
     return out
+
+
+#: The columns of :func:`format_margins`.
+MARGIN_COLUMNS = (
+    "runs",
+    "lost",
+    "fallbacks",
+    "violations",
+    "limits broken",
+    "outside set",
+    "witness max",
+    "miss - tol max (mm)",
+    "u_max excess max",
+    "v_max excess max",
+)
+
+
+def margins(reports: Sequence) -> dict[str, dict]:
+    """Per disturbance mode of ``reports``: the counts that must be 0 and the closest
+    margins. ``witness max``: the largest witness norm of any step (at most 1: the guarantee
+    and each committing plan's promise, :func:`rgocp.online.simulate.check_step`); ``miss -
+    tol max``: the largest final miss over its tolerance (<= 0; runs with a model violation,
+    whose tolerance is infinite, left out); ``<limit> excess max``: the largest excess of the
+    true run over each limit of the problem (<= 0; the slack left is its negative)."""
+    out: dict[str, dict] = {}
+    for mode in dict.fromkeys(r.disturbance for r in reports):
+        group = [r for r in reports if r.disturbance == mode]
+        finite = [r.miss_m - r.run.tolerance_m for r in group if np.isfinite(r.run.tolerance_m)]
+        row = {
+            "runs": len(group),
+            "lost": int(sum(not ok for r in group for ok in r.guaranteed)),
+            "fallbacks": sum(r.fallbacks_without_violation for r in group),
+            "violations": int(sum(r.run.model_violation is not None for r in group)),
+            "limits broken": int(sum(bool(r.limits_broken) for r in group)),
+            "outside set": int(sum(not ok for r in group for ok in r.in_set)),
+            "witness max": max((n for r in group for n in r.witness_norms), default=np.nan),
+            "miss - tol max (mm)": 1e3 * max(finite) if finite else np.nan,
+        }
+        for name in dict.fromkeys(k for r in group for k in r.limit_excess):
+            row[f"{name} excess max"] = max(r.limit_excess.get(name, -np.inf) for r in group)
+        out[mode] = row
+    return out
+
+
+def format_margins(rows: Sequence[dict]) -> str:
+    """A markdown table of each row's :func:`margins`, one line per disturbance mode."""
+
+    def cell(value: object) -> str:
+        return f"{value:.3g}" if isinstance(value, float) else str(value)
+
+    head = ("row", "disturbance", *MARGIN_COLUMNS)
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in rows:
+        name = f"{row['programs']}, {row['stops']}, within {row['final within (mm)']:g}"
+        name += f", budget {row['miss budget (mm)']:g}, w_max {row['w_max']:g}"
+        for mode, m in row["by disturbance"].items():
+            cells = [cell(m.get(c, np.nan)) for c in MARGIN_COLUMNS]
+            lines.append("| " + " | ".join([name, mode, *cells]) + " |")
+    return "\n".join(lines)
 
 
 def _least_effort(online, points: Sequence[np.ndarray]) -> np.ndarray:
@@ -266,7 +334,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     for key, value in LOSSES.items():
         flag = "--" + key.replace("_", "-")
         parser.add_argument(flag, type=float, default=value, dest=key, help=f"default {value:g}")
-    parser.add_argument("--disturbances", default="corner,random,adversarial")
+    parser.add_argument(
+        "--disturbances", default="corner,random,adversarial,aim_miss,aim_limits",
+        help="the cycle of the chaser's disturbances (rgocp.online.simulate.DISTURBANCES)",
+    )  # fmt: skip
     parser.add_argument(
         "--solver", default="qp:daqp", choices=("qp:piqp", "qp:daqp"),
         help="the re-plans' QP backend (qp:daqp: condensed, a kept active-set model)",
@@ -274,14 +345,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.runs < 1:
         parser.error(f"expected --runs >= 1, got {args.runs}")
+    from ..online.simulate import DISTURBANCES, FLOOR_ROUNDING
+
+    cycle = tuple(args.disturbances.split(","))
+    if not cycle or any(name not in DISTURBANCES for name in cycle):
+        parser.error(
+            f"expected --disturbances among {','.join(DISTURBANCES)}, got {args.disturbances!r}"
+        )
     names = tuple(args.rows.split(","))
     if not names or any(name not in ROWS for name in names):
         parser.error(f"expected --rows among {','.join(ROWS)}, got {args.rows!r}")
     losses = {key: getattr(args, key) for key in LOSSES}
-    rows = run(
-        args.runs, args.seed, losses, names, tuple(args.disturbances.split(",")), args.solver
-    )
-    from ..online.simulate import FLOOR_ROUNDING
+    rows = run(args.runs, args.seed, losses, names, cycle, args.solver)
 
     print(
         "Online interception of the paper's scenario: 1 Hz measurements, eps_R = 0.02 rad, "
@@ -290,6 +365,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "machine may be shared).\n"
     )
     print(format_table(rows))
+    print(
+        "\nBy disturbance (rgocp.online.adversary: aim_miss and aim_limits aim at the final "
+        "reach and at the tightest limit; adversarial is the greedy bang-bang on the largest "
+        "velocity component): the counts that must be 0 and the closest margins.\n"
+    )
+    print(format_margins(rows))
     bad = any(
         r["lost"] or r["<= tol"] < r["runs"] or r["violations"] or r["fallbacks"]
         or r["limits broken"] or r["outside set"] or r["floor ratio"] > 1 + FLOOR_ROUNDING

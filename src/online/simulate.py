@@ -61,6 +61,7 @@ from ..checks import as_positive_int
 from ..dynamics import LinearDynamics, RigidBody
 from ..errors import InvalidInputError
 from ..geometry import GeodesicBall, so3
+from .adversary import ReachAdversary, largest_witness, observing
 from .chaser_floor import ChaserFloors
 from .loop import OnlineInterception, OnlineRun, OnlineStep
 from .measurement import Measurement, MeasurementModel
@@ -68,6 +69,7 @@ from .uncertainty import ChaserUncertainty, StateMeasurement
 
 __all__ = [
     "DISTURBANCES",
+    "AimedSensor",
     "DisturbedPlant",
     "LinearPlant",
     "RunReport",
@@ -84,7 +86,10 @@ __all__ = [
 NOISE_MODES = ("uniform", "corner")
 
 #: How :class:`DisturbedPlant` chooses its disturbance (module docstring).
-DISTURBANCES = ("none", "corner", "random", "adversarial")
+DISTURBANCES = ("none", "corner", "random", "adversarial", "aim_miss", "aim_limits")
+
+#: The disturbances :func:`monte_carlo` cycles over by default.
+DISTURBANCE_CYCLE = ("corner", "random", "adversarial", "aim_miss", "aim_limits")
 
 #: Pieces of each control interval on which the simulated disturbance is constant.
 DISTURBANCE_PIECES = 4
@@ -162,7 +167,9 @@ class DisturbedPlant(LinearPlant):
         True initial state.
     uncertainty : ChaserUncertainty
     rng : numpy.random.Generator
-    disturbance : {"none", "corner", "random", "adversarial"}
+    disturbance : {"none", "corner", "random", "adversarial", "aim_miss", "aim_limits"}
+        The ``aim_*`` ones need :attr:`adversary` (which then chooses the measurement errors
+        too).
     noise : {"uniform", "corner"}
         Of the state measurement: uniform in the error balls or on their boundary.
     method : {"expm", "solve_ivp"}
@@ -215,6 +222,9 @@ class DisturbedPlant(LinearPlant):
         self.pieces: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = []
         self.t = 0.0
         self.log: list[str] = []
+        #: A :class:`~rgocp.online.adversary.ReachAdversary` that chooses the disturbance and
+        #: the measurement errors (the ``aim_*`` disturbances; set by :func:`monte_carlo`).
+        self.adversary: ReachAdversary | None = None
 
     def _w(self, x: np.ndarray) -> np.ndarray:
         w_max, d = self.uncertainty.w_max, self.vel.size
@@ -246,8 +256,16 @@ class DisturbedPlant(LinearPlant):
     def apply(self, u: np.ndarray) -> None:
         u = np.asarray(u, dtype=float)
         x = self.state
+        aimed = None
+        if self.disturbance.startswith("aim") and self.adversary is None:
+            raise InvalidInputError(
+                f"The disturbance {self.disturbance!r} needs an adversary "
+                "(`DisturbedPlant.adversary`, a ReachAdversary); none is set."
+            )
+        if self.adversary is not None and self.uncertainty.w_max > 0:
+            aimed = self.adversary.disturbances(round(self.t / self.dt), x, u)
         for i in range(DISTURBANCE_PIECES):
-            w = self._w(x)
+            w = self._w(x) if aimed is None else aimed[i]
             self.disturbances.append(w)
             self.pieces.append((self.t + i * self.h, x.copy(), u, w))
             x = self._flow(x, u, w, self.h)
@@ -263,9 +281,13 @@ class DisturbedPlant(LinearPlant):
         t0, x, u, w = self.pieces[i]
         return x.copy() if t - t0 <= 1e-12 else self._flow(x, u, w, t - t0)
 
-    def error(self) -> np.ndarray:
-        """A state error inside the bounds (uniform in the balls, or on their boundary)."""
+    def error(self, t: float | None = None) -> np.ndarray:
+        """A state error ``x - x_m`` inside the bounds (uniform in the balls, or on their
+        boundary), or with an :attr:`adversary` its aimed corner for a measurement made at
+        ``t`` s (default: now)."""
         u = self.uncertainty
+        if self.adversary is not None:
+            return self.adversary.chaser_error(self.t if t is None else t)
         error = np.zeros_like(self.state)
         for index, eps in ((self.pos, u.eps_position), (self.vel, u.eps_velocity)):
             size = 1.0 if self.noise == "corner" else self.rng.random() ** (1 / index.size)
@@ -284,7 +306,7 @@ class DisturbedPlant(LinearPlant):
             if draw < self.drop + self.late and self.delay > 0 and self.t - self.delay >= 0:
                 self.log.append("late")
                 t = self.t - self.delay
-                return StateMeasurement(t, self.state_at(t) - self.error())
+                return StateMeasurement(t, self.state_at(t) - self.error(t))
         self.log.append("measured")
         return self.state - self.error()
 
@@ -460,6 +482,15 @@ class Sensor:
             R = self.truth.orientations[k]
             w_body = self.truth.body_rates[k]
         w = R @ w_body if self.body.omega_frame == "world" else w_body
+        xi, delta = self._errors(t, R)
+        # Slightly inside the bound: so3.exp and the distance round at 1e-16.
+        measurement = Measurement(t, R @ so3.exp(xi * shrink), w + delta * shrink)
+        self.log.append(measurement)
+        return measurement
+
+    def _errors(self, t: float, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The orientation error (body frame, rad) and the rate error (the measured rate's
+        frame) of a measurement made at ``t`` with the true orientation ``R``."""
         if self.mode == "corner":
             # Perpendicular to the grasp arm in the body frame: the grasp point moves the most.
             arm = _unit(self.truth.grasp_point) if np.any(self.truth.grasp_point) else None
@@ -475,10 +506,41 @@ class Sensor:
             delta = (
                 self.model.eps_omega * self.rng.random() ** (1 / 3) * _unit(self.rng.normal(size=3))
             )
-        # Slightly inside the bound: so3.exp and the distance round at 1e-16.
-        measurement = Measurement(t, R @ so3.exp(xi * shrink), w + delta * shrink)
-        self.log.append(measurement)
-        return measurement
+        return xi, delta
+
+
+class AimedSensor(Sensor):
+    """A :class:`Sensor` whose errors move the grasp point's estimate along the adversary's
+    aim (:meth:`~rgocp.online.adversary.ReachAdversary.target_direction`, a world direction
+    ``u``), at the corner of their bounds.
+
+    To first order the orientation error ``xi`` (body frame) moves the grasp point at ``T_f``
+    by ``R_f (xi x g)`` (``R_f`` the true orientation at ``T_f``, ``g`` the body-frame arm),
+    whose part along ``u`` is ``xi . (g x R_f^T u)``: largest at ``xi = eps_R unit(g x R_f^T
+    u)``. A rate error ``delta`` (world frame) moves it by about ``(T_f - t) delta x r_f``
+    (``r_f = R_f g``), whose part along ``u`` is largest at ``delta = eps_omega unit(r_f x
+    u)`` (in the body frame ``R^T`` of that when the rate is measured there). First order and
+    a frozen arm: an aim, not a maximiser (the truth's set-membership is what the loop's tube
+    certifies; these errors only choose where in it the estimate falls).
+    """
+
+    def __init__(self, truth, model, body, dt, rng, adversary, drop=0.0, late=0.0, delay=0.0):
+        super().__init__(truth, model, body, dt, rng, "corner", drop, late, delay)
+        self.adversary = adversary
+
+    def _errors(self, t: float, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        u = self.adversary.target_direction()
+        R_f = self.truth.orientations[-1]
+        g = self.truth.grasp_point
+        xi = np.cross(g, R_f.T @ u)
+        if np.linalg.norm(xi) < 1e-12:  # the arm along the aim: no first-order move
+            return super()._errors(t, R)
+        delta = np.cross(R_f @ g, u)
+        if self.body.omega_frame != "world":
+            delta = R.T @ delta
+        size = float(np.linalg.norm(delta))
+        delta = delta / size if size > 1e-12 else np.zeros(3)
+        return self.model.eps_R * _unit(xi), self.model.eps_omega * delta
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -524,47 +586,9 @@ def check_step(
 def _largest_norm(a: np.ndarray, M: np.ndarray, rho: float) -> float:
     """``max |a + M d|`` over ``|d| <= rho``: the largest least-norm witness of the truth moved
     by up to ``rho`` (the triangle bound ``|a| + rho |M|`` is loose where ``M`` is not
-    isotropic, HCW's endpoint maps).
-
-    The maximum of a convex function lies on the sphere ``|d| = rho``; there ``(mu I - M^T M)
-    d = M^T a`` with ``mu >= lambda_max`` (the condition of a global maximum of a quadratic on
-    a sphere), so in the eigenbasis ``d_i = b_i / (mu - lambda_i)``, ``b = M^T a``, and
-    ``sum_i d_i^2`` falls from infinity to 0 on ``(lambda_max, inf)``: one root, by
-    bisection (``mu <= lambda_max + |b| / rho`` makes every term at most ``b_i^2 rho^2 /
-    |b|^2``). If ``b`` has no part along the top eigenvector and the rest stays inside the
-    sphere (the hard case), ``mu = lambda_max`` and the top eigenvector fills ``d`` up.
-    """
-    if rho <= 0:
-        return float(np.linalg.norm(a))
-    lam, V = np.linalg.eigh(M.T @ M)
-    b = V.T @ (M.T @ a)
-    top = lam[-1]
-    rest = lam < top * (1 - 1e-12)
-
-    def length(mu: float) -> float:
-        return float(np.linalg.norm(b / (mu - lam)))
-
-    candidates = []
-    if np.all(np.abs(b[~rest]) <= 1e-14 * max(1.0, np.linalg.norm(b))):  # the hard case
-        d = np.zeros_like(b)
-        d[rest] = b[rest] / (top - lam[rest])
-        fill = rho**2 - float(d @ d)
-        if fill >= 0:
-            d[np.flatnonzero(~rest)[0]] = np.sqrt(fill)
-            candidates.append(d)
-    low, high = top, top + float(np.linalg.norm(b)) / rho + 1e-300
-    if np.linalg.norm(b) > 0:
-        for _ in range(200):
-            mid = 0.5 * (low + high)
-            if mid in (low, high):
-                break
-            low, high = (mid, high) if length(mid) > rho else (low, mid)
-        d = b / (high - lam)
-        candidates.append(d * rho / max(float(np.linalg.norm(d)), 1e-300))
-    along = np.zeros_like(b)
-    along[-1] = rho
-    candidates.append(along)
-    return max(float(np.linalg.norm(a + M @ (V @ d))) for d in candidates)
+    isotropic, HCW's endpoint maps); computed exactly by
+    :func:`~rgocp.online.adversary.largest_witness`."""
+    return largest_witness(a, M, rho)[0]
 
 
 def floor_ratio(online: OnlineInterception, run: OnlineRun, floors: ChaserFloors) -> float:
@@ -752,9 +776,10 @@ def monte_carlo(
     drop: float = 0.0,
     late: float = 0.0,
     delay: float = 0.0,
-    disturbances: tuple[str, ...] = ("corner", "random", "adversarial"),
+    disturbances: tuple[str, ...] = DISTURBANCE_CYCLE,
     chaser_drop: float = 0.0,
     chaser_late: float = 0.0,
+    truth_uncertainty: ChaserUncertainty | None = None,
 ) -> list[RunReport]:
     """``runs`` interceptions with sampled truths, noise and disturbances, each checked
     independently.
@@ -777,10 +802,22 @@ def monte_carlo(
         Cycled over the runs (:data:`DISTURBANCES`; ignored when ``w_max = 0``).
     chaser_drop, chaser_late : float
         Of the chaser's state measurements (:class:`DisturbedPlant`).
+    truth_uncertainty : ChaserUncertainty, optional
+        The bounds the simulated chaser's disturbance and errors keep (default: the loop's).
+        Larger ones weaken the loop on purpose: a check that can fail must then fail.
+
+    The ``aim_*`` disturbances put a :class:`~rgocp.online.adversary.ReachAdversary` in
+    charge of the chaser's disturbance and measurement errors and of the target's errors
+    (:class:`AimedSensor`, at the corner of their bounds whatever ``corner_fraction`` says);
+    it reads the plan in force each cycle (:func:`~rgocp.online.adversary.observing`).
     """
     runs = as_positive_int(runs, "runs")
+    for name in disturbances:
+        if name not in DISTURBANCES:
+            raise InvalidInputError(f"Expected `disturbances` among {DISTURBANCES}, got {name!r}.")
     p = online.problem
     u = online.uncertainty
+    truth_bounds = u if truth_uncertainty is None else truth_uncertainty
     floors = ChaserFloors(
         p.dynamics.A, p.dynamics.position_indices, p.dynamics.velocity_indices, p.dt,
         u.eps_position, u.eps_velocity, u.w_max,
@@ -796,17 +833,30 @@ def monte_carlo(
             truth_rng, boundary=r % 4 == 0,
         )  # fmt: skip
         noise = "corner" if r < round(corner_fraction * runs) else "uniform"
-        sensor = Sensor(truth, online.model, body, p.dt, sensor_rng, noise, drop, late, delay)
-        disturbance = disturbances[r % len(disturbances)] if online.uncertainty.w_max else "none"
+        disturbance = disturbances[r % len(disturbances)] if truth_bounds.w_max else "none"
         plant = DisturbedPlant(
-            p.dynamics, p.dt, p.x0, online.uncertainty, plant_rng, disturbance, noise, method,
+            p.dynamics, p.dt, p.x0, truth_bounds, plant_rng, disturbance, noise, method,
             chaser_drop, chaser_late, delay,
         )  # fmt: skip
+        y = truth.grasp(p.N)
+        adversary = None
+        if disturbance.startswith("aim"):
+            adversary = ReachAdversary(online, plant, y, disturbance[4:], SPEED_POINTS)
+            adversary.prime(p.x0)
+            plant.adversary = adversary
+            sensor: Sensor = AimedSensor(
+                truth, online.model, body, p.dt, sensor_rng, adversary, drop, late, delay
+            )
+        else:
+            sensor = Sensor(truth, online.model, body, p.dt, sensor_rng, noise, drop, late, delay)
         # The problem's x0 is the initial measurement: the truth is anywhere consistent with it.
         plant.state = p.x0 + plant.error()
         plant.trace = [plant.state.copy()]
-        run = online.run(sensor, plant)
-        y = truth.grasp(p.N)
+        if adversary is None:
+            run = online.run(sensor, plant)
+        else:
+            with observing(online, adversary):
+                run = online.run(sensor, plant)
         checker = LinearPlant(p.dynamics, p.dt, p.x0, method)
         checks = [check_step(online, run, step, checker, y) for step in run.steps]
         for i in range(1, len(run.steps)):  # the promise of a committing plan, one cycle on

@@ -41,7 +41,9 @@ beyond the measurement, towards the limit). The target's errors move the estimat
 point along the position part of ``c`` (:meth:`ReachAdversary.target_direction`;
 :class:`~rgocp.online.simulate.AimedSensor`).
 
-Lost and late measurements keep the harness's random draws: the pattern is not aimed.
+Lost and late chaser measurements keep the harness's rates, but under the miss aim they fall
+only where the next measured error has the sign opposite to the last one
+(:meth:`ReachAdversary.loss_weight`); the target's keep the harness's random draws.
 
 What is exact and what is not: each interval's disturbance is the exact maximiser of its
 functional over the harness's piecewise-constant disturbances (module
@@ -442,6 +444,17 @@ class ReachAdversary:
         for index, eps in ((self.pos, self.eps_p), (self.vel, self.eps_v)):
             e[index] = eps * (1 - 1e-9) * _unit_or(q[index], index.size)
         return e
+
+    def loss_weight(self) -> float:
+        """How much likelier than the harness's rates a chaser measurement is lost or late
+        now: under the miss aim twice after a ``+`` error and never after a ``-`` one (the
+        same share on average), so that a lost or late measurement falls between two errors
+        of opposite signs, where the plan predicted over the gap (its pad for an older
+        information, uncertainty step 7) meets both at their worst with the disturbance of
+        the longer gap; 1 under the limits aim."""
+        if self.aim != "miss":
+            return 1.0
+        return 2.0 if self.measurements % 2 else 1e-300
 
     def target_direction(self) -> np.ndarray:
         """The world direction, shape (3,), along which the target's errors move the grasp

@@ -16,8 +16,13 @@ library's discretisation. :class:`DisturbedPlant` adds the additive acceleration
 constant on :data:`DISTURBANCE_PIECES` pieces of each interval: at a corner of its bound
 (``|w| = w_max``, one direction for the run), random in the ball, or adversarial (bang-bang
 along the worst direction of the velocity limit: ``w_max sign(v_c) e_c`` for the largest
-velocity component, the direction that attains the limit's support, uncertainty step 2), and
-measures its state with an error inside its bounds (uniform, or on their boundary); its
+velocity component, the direction that attains the limit's support, uncertainty step 2), or
+aimed (``aim_miss``, ``aim_limits``: :mod:`~rgocp.online.adversary`, which reads the plan in
+force each cycle and maximises exactly, over the pieces' disturbances, the functional the
+guarantee bounds: the committing plan's promise and the final miss, or the tightest limit;
+it chooses the chaser's and the target's measurement errors too, and where the chaser's
+losses fall), and measures its state with an error inside its bounds (uniform, or on their
+boundary); its
 measurements too can be lost or late (the state at the earlier time recomputed from the piece
 it lies in, under that piece's control and disturbance).
 
@@ -49,6 +54,7 @@ rounding, :data:`FLOOR_ROUNDING`).
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -297,9 +303,12 @@ class DisturbedPlant(LinearPlant):
 
     def measure(self) -> np.ndarray | StateMeasurement | None:
         """The state minus an error inside the bounds: lost (None) or late with the
-        probabilities ``drop`` and ``late``."""
+        probabilities ``drop`` and ``late`` (with an :attr:`adversary`, placed where they
+        hurt: :meth:`~rgocp.online.adversary.ReachAdversary.loss_weight`)."""
         if self.drop + self.late > 0:  # no draw otherwise: the streams of the plain runs
             draw = self.rng.random()
+            if self.adversary is not None:
+                draw /= self.adversary.loss_weight()
             if draw < self.drop:
                 self.log.append("lost")
                 return None
@@ -631,6 +640,7 @@ class RunReport:
     speed_excess: float = float("-inf")
     floor_ratio: float = 0.0
     limit_excess: dict[str, float] = field(default_factory=dict)
+    aims: dict[str, int] = field(default_factory=dict)
 
     @property
     def limits_broken(self) -> list[str]:
@@ -682,6 +692,7 @@ class RunReport:
             },
             "noise": self.noise,
             "disturbance": self.disturbance,
+            "adversary_aims": self.aims,
             "speed_excess_mps": self.speed_excess,
             "limit_excess": self.limit_excess,
             "limits_broken": self.limits_broken,
@@ -870,7 +881,7 @@ def monte_carlo(
         reports.append(
             RunReport(
                 truth,
-                noise,
+                noise if adversary is None else "aimed",
                 run,
                 miss,
                 [c[0] for c in checks],
@@ -880,6 +891,7 @@ def monte_carlo(
                 excess,
                 floor_ratio(online, run, floors) if not u.exact else 0.0,
                 plant.limit_excess(p),
+                {} if adversary is None else dict(Counter(name for _, name, _ in adversary.aims)),
             )
         )
     return reports

@@ -164,3 +164,32 @@ def test_bad_input_names_the_argument(paper):
         monte_carlo(online, body, ball, 1, disturbances=("aimed",))
     with pytest.raises(InvalidInputError, match="`c`"):
         worst_disturbance(np.eye(2), np.eye(2)[:, :1], np.ones(3), 1.0, [0.0], 1.0, 1.0)
+
+
+def test_the_bench_margins_group_the_runs_by_disturbance():
+    from types import SimpleNamespace
+
+    from rgocp.bench.online import format_margins, margins
+
+    def report(mode, ok, norms, miss, tol, excess, violation=None):
+        run = SimpleNamespace(tolerance_m=tol, model_violation=violation)
+        return SimpleNamespace(
+            disturbance=mode, guaranteed=ok, witness_norms=norms, in_set=[True] * len(ok),
+            miss_m=miss, run=run, limit_excess=excess, fallbacks_without_violation=0,
+            limits_broken=[k for k, v in excess.items() if v > 0],
+        )  # fmt: skip
+
+    reports = [
+        report("aim_miss", [True, False], [0.5, 1.2], 0.03, 0.05, {"v_max": -1e-3}),
+        report("aim_miss", [True], [0.9], 0.04, float("inf"), {"v_max": 2e-4}, "seen"),
+        report("corner", [True], [0.3], 0.01, 0.05, {"v_max": -5e-3}),
+    ]
+    out = margins(reports)
+    assert list(out) == ["aim_miss", "corner"]
+    m = out["aim_miss"]
+    assert (m["runs"], m["lost"], m["violations"], m["limits broken"]) == (2, 1, 1, 1)
+    assert m["witness max"] == 1.2 and m["v_max excess max"] == 2e-4
+    assert m["miss - tol max (mm)"] == pytest.approx(-20.0)  # the infinite tolerance left out
+    row = {"programs": "p", "stops": "s", "final within (mm)": 0.0, "miss budget (mm)": 50.0}
+    table = format_margins([{**row, "w_max": 1e-4, "by disturbance": out}])
+    assert table.count("\n") == 3 and "aim_miss" in table

@@ -10,7 +10,8 @@ with measurement noise at the corners of its bounds) per configuration, 1 Hz mea
   before they arrive); the disturbance cycles over the runs: at a corner of its bound, random,
   adversarial (bang-bang along the velocity limit's worst direction), and the reach
   adversaries of :mod:`rgocp.online.adversary` (``aim_miss``: the committing plans' promise and
-  the final miss; ``aim_limits``: the tightest limit; both with the measurement errors of the
+  the final miss; ``aim_bias``: the same with the target's errors a persistent bias along the
+  first aim; ``aim_limits``: the tightest limit; all with the measurement errors of the
   chaser and of the target at their aimed corners);
 - the final miss (median, max) against its tolerance (each run's own, the max shown) and
   ``delta_nom``; the runs within each;
@@ -46,9 +47,9 @@ setting). Options: ``--rows`` picks configurations
 (``rebuilt,aim,commit,within,nearest,calm``); ``--drop``,
 ``--late``, ``--chaser-drop``, ``--chaser-late``, ``--delay`` set the losses of the disturbed
 rows; ``--disturbances`` the cycle of disturbances
-(``corner,random,adversarial,aim_miss,aim_limits``). A second table gives, per row and per
-disturbance, the counts that must be 0 and the closest margins (:func:`margins`: the largest
-witness norm, the largest miss over its tolerance, each limit's largest excess).
+(``corner,random,adversarial,aim_miss,aim_bias,aim_limits``). A second table gives, per row
+and per disturbance, the counts that must be 0 and the closest margins (:func:`margins`: the
+largest witness norm, the largest miss over its tolerance, each limit's largest excess).
 Each row warms up with one run first (imports; each remaining-horizon program built once per
 configuration), which the table does not count; the rows whose programs are built once build
 them first for the chaser information's age buckets 0 to 2 (``build_programs``: a lost or late
@@ -335,7 +336,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         flag = "--" + key.replace("_", "-")
         parser.add_argument(flag, type=float, default=value, dest=key, help=f"default {value:g}")
     parser.add_argument(
-        "--disturbances", default="corner,random,adversarial,aim_miss,aim_limits",
+        "--disturbances", default="corner,random,adversarial,aim_miss,aim_bias,aim_limits",
         help="the cycle of the chaser's disturbances (rgocp.online.simulate.DISTURBANCES)",
     )  # fmt: skip
     parser.add_argument(
@@ -367,8 +368,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(format_table(rows))
     print(
         "\nBy disturbance (rgocp.online.adversary: aim_miss and aim_limits aim at the final "
-        "reach and at the tightest limit; adversarial is the greedy bang-bang on the largest "
-        "velocity component): the counts that must be 0 and the closest margins.\n"
+        "reach and at the tightest limit, aim_bias as aim_miss with a persistent target bias; "
+        "adversarial is the greedy bang-bang on the largest velocity component): the counts "
+        "that must be 0 and the closest margins.\n"
     )
     print(format_margins(rows))
     bad = any(

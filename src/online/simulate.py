@@ -17,12 +17,11 @@ constant on :data:`DISTURBANCE_PIECES` pieces of each interval: at a corner of i
 (``|w| = w_max``, one direction for the run), random in the ball, or adversarial (bang-bang
 along the worst direction of the velocity limit: ``w_max sign(v_c) e_c`` for the largest
 velocity component, the direction that attains the limit's support, uncertainty step 2), or
-aimed (``aim_miss``, ``aim_limits``: :mod:`~rgocp.online.adversary`, which reads the plan in
-force each cycle and maximises exactly, over the pieces' disturbances, the functional the
-guarantee bounds: the committing plan's promise and the final miss, or the tightest limit;
-it chooses the chaser's and the target's measurement errors too, and where the chaser's
-losses fall), and measures its state with an error inside its bounds (uniform, or on their
-boundary); its
+aimed (:data:`AIMED`, :mod:`~rgocp.online.adversary`, which reads the plan in force each
+cycle and maximises exactly, over the pieces' disturbances, the functional the guarantee
+bounds: the committing plan's promise and the final miss, or the tightest limit; it chooses
+the chaser's and the target's measurement errors too, and where the chaser's losses fall),
+and measures its state with an error inside its bounds (uniform, or on their boundary); its
 measurements too can be lost or late (the state at the earlier time recomputed from the piece
 it lies in, under that piece's control and disturbance).
 
@@ -92,10 +91,16 @@ __all__ = [
 NOISE_MODES = ("uniform", "corner")
 
 #: How :class:`DisturbedPlant` chooses its disturbance (module docstring).
-DISTURBANCES = ("none", "corner", "random", "adversarial", "aim_miss", "aim_limits")
+DISTURBANCES = (
+    "none", "corner", "random", "adversarial", "aim_miss", "aim_bias", "aim_limits",
+)  # fmt: skip
+
+#: The aimed disturbances: the adversary's aim, and whether the target's errors are a
+#: persistent bias (:class:`AimedSensor`). ``aim_bias`` is ``aim_miss`` with the bias.
+AIMED = {"aim_miss": ("miss", False), "aim_bias": ("miss", True), "aim_limits": ("limits", False)}
 
 #: The disturbances :func:`monte_carlo` cycles over by default.
-DISTURBANCE_CYCLE = ("corner", "random", "adversarial", "aim_miss", "aim_limits")
+DISTURBANCE_CYCLE = ("corner", "random", "adversarial", "aim_miss", "aim_bias", "aim_limits")
 
 #: Pieces of each control interval on which the simulated disturbance is constant.
 DISTURBANCE_PIECES = 4
@@ -173,9 +178,9 @@ class DisturbedPlant(LinearPlant):
         True initial state.
     uncertainty : ChaserUncertainty
     rng : numpy.random.Generator
-    disturbance : {"none", "corner", "random", "adversarial", "aim_miss", "aim_limits"}
-        The ``aim_*`` ones need :attr:`adversary` (which then chooses the measurement errors
-        too).
+    disturbance : str
+        One of :data:`DISTURBANCES`; those of :data:`AIMED` need :attr:`adversary` (which then
+        chooses the measurement errors too).
     noise : {"uniform", "corner"}
         Of the state measurement: uniform in the error balls or on their boundary.
     method : {"expm", "solve_ivp"}
@@ -263,7 +268,7 @@ class DisturbedPlant(LinearPlant):
         u = np.asarray(u, dtype=float)
         x = self.state
         aimed = None
-        if self.disturbance.startswith("aim") and self.adversary is None:
+        if self.disturbance in AIMED and self.adversary is None:
             raise InvalidInputError(
                 f"The disturbance {self.disturbance!r} needs an adversary "
                 "(`DisturbedPlant.adversary`, a ReachAdversary); none is set."
@@ -531,14 +536,25 @@ class AimedSensor(Sensor):
     u)`` (in the body frame ``R^T`` of that when the rate is measured there). First order and
     a frozen arm: an aim, not a maximiser (the truth's set-membership is what the loop's tube
     certifies; these errors only choose where in it the estimate falls).
+
+    ``persistent``: ``u`` is the aim's at the first measurement and kept (a bias fixed in the
+    body frame, which the loop's intersection of consistent sets cannot average out: what
+    the final miss feels), otherwise each measurement takes the current aim's (what the next
+    promise feels).
     """
 
-    def __init__(self, truth, model, body, dt, rng, adversary, drop=0.0, late=0.0, delay=0.0):
+    def __init__(
+        self, truth, model, body, dt, rng, adversary, drop=0.0, late=0.0, delay=0.0,
+        persistent=False,
+    ) -> None:  # fmt: skip
         super().__init__(truth, model, body, dt, rng, "corner", drop, late, delay)
-        self.adversary = adversary
+        self.adversary, self.persistent = adversary, bool(persistent)
+        self.direction: np.ndarray | None = None
 
     def _errors(self, t: float, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        u = self.adversary.target_direction()
+        u = self.adversary.target_direction() if self.direction is None else self.direction
+        if self.persistent:
+            self.direction = u
         R_f = self.truth.orientations[-1]
         g = self.truth.grasp_point
         xi = np.cross(g, R_f.T @ u)
@@ -851,13 +867,15 @@ def monte_carlo(
         )  # fmt: skip
         y = truth.grasp(p.N)
         adversary = None
-        if disturbance.startswith("aim"):
-            adversary = ReachAdversary(online, plant, y, disturbance[4:], SPEED_POINTS)
+        if disturbance in AIMED:
+            aim, persistent = AIMED[disturbance]
+            adversary = ReachAdversary(online, plant, y, aim, SPEED_POINTS)
             adversary.prime(p.x0)
             plant.adversary = adversary
             sensor: Sensor = AimedSensor(
-                truth, online.model, body, p.dt, sensor_rng, adversary, drop, late, delay
-            )
+                truth, online.model, body, p.dt, sensor_rng, adversary, drop, late, delay,
+                persistent,
+            )  # fmt: skip
         else:
             sensor = Sensor(truth, online.model, body, p.dt, sensor_rng, noise, drop, late, delay)
         # The problem's x0 is the initial measurement: the truth is anywhere consistent with it.

@@ -112,8 +112,11 @@ def paper():
 
 def test_the_aimed_adversaries_keep_the_sound_loops_guarantee(paper):
     _, online, body, ball = paper
-    reports = monte_carlo(online, body, ball, 2, seed=0, disturbances=("aim_miss", "aim_limits"))
-    assert [r.disturbance for r in reports] == ["aim_miss", "aim_limits"]
+    modes = ("aim_miss", "aim_limits", "aim_bias")
+    reports = monte_carlo(online, body, ball, 3, seed=0, disturbances=modes)
+    assert tuple(r.disturbance for r in reports) == modes
+    assert {r.noise for r in reports} == {"aimed"}
+    assert reports[1].aims.keys() == {"v_max"} and "promise" in reports[0].aims
     for r in reports:
         assert r.run.model_violation is None and all(r.guaranteed) and all(r.in_set)
         assert not r.limits_broken and r.miss_m <= r.run.tolerance_m

@@ -728,6 +728,45 @@ def test_an_inertia_cell_with_an_exact_world_rate_keeps_the_cell_constants():
         assert np.all(support_miss(tube, R @ GRASP) <= tube.pad)
 
 
+def test_the_inertia_term_is_the_drift_from_the_cell_centre_the_samples_follow():
+    """Move b of the inertia box on one cell: the samples follow the cell's centre inertia
+    ``J_c``, so the inertia term bounds ``|R(t; J) r - R(t; J_c) r|`` over the cell along them
+    (inertia_bounds.cell_drift with ``J_g = J_c``; the energy bound ``W_E`` of its step 3 takes
+    ``J_c``'s moments). On a ball of 1e-4 rad every sample starts within 1e-4 rad of the centre,
+    where the drift bound varies by 2e-5 of itself (measured over this ball), so the term is the
+    bound along the centre's motion to 1e-3. Mutant 1195 of docs/mutation.md (``J_g = (lower -
+    upper) / 2``, its ``W_E`` sqrt(J_min / J_max) of the true one) gives 0.73 of it at 30 s,
+    and 1194 and 1196 (``J_g`` 4 and 2/3 times ``J_c``) up to 1.09 times it.
+    The drift bound is tested against solve_ivp in test_inertia_bounds.py; here the corners'
+    own solve_ivp motions from the centre move by less than the term."""
+    import itertools
+
+    from rgocp.reach.inertia_bounds import cell_drift
+
+    tolerance, rate = 0.05, np.array([0.005, 0.0698, 0.0])  # off the principal axis: it moves
+    body = RigidBody(INERTIA, rate, omega_frame="body")
+    times = TIMES[::3]
+    ball = GeodesicBall(np.eye(3), 1e-4)
+    tube = lifted_tube(
+        body, ball, times, GRASP, samples=20, inertia_tolerance=tolerance, inertia_grid=1
+    )
+    lower, upper = INERTIA * (1 - tolerance), INERTIA * (1 + tolerance)
+    R0 = Rotation.from_rotvec(random_tangent_ball(12, 1e-4, np.random.default_rng(4))).as_matrix()
+    R0 = np.concatenate([np.eye(3)[None], R0])
+    w0 = np.broadcast_to(rate, (len(R0), 3))
+    along = cell_drift(INERTIA, (lower, upper), np.eye(3), R0, w0, times, GRASP)
+    np.testing.assert_allclose(tube.inertia_pad[1:], along[0, 1:], rtol=1e-3)
+    assert np.all(np.abs(along[1:, 1:] / along[0, 1:] - 1) < 1e-4)  # the spread over the ball
+    # the move itself, at every corner of the cell, from the centre's motion (solve_ivp)
+    centre, _ = propagate_attitude(INERTIA, R0[:1], w0[:1], times)
+    move = np.zeros(len(times))
+    for corner in itertools.product((0, 1), repeat=3):
+        R, _ = propagate_attitude(np.where(corner, upper, lower), R0[:1], w0[:1], times)
+        move = np.maximum(move, np.linalg.norm((R - centre)[0] @ GRASP, axis=-1))
+    # the bound holds; the cell does move (0.26 of the term at 30 s, measured)
+    assert np.all(move <= tube.inertia_pad) and move[-1] > 0.2 * tube.inertia_pad[-1]
+
+
 @pytest.mark.parametrize("frame", ["body", "world"])
 def test_sample_grasps_are_the_pairs_motions(frame):
     # The body-frame product cover composes R0 (Phi r) over all pairs at once; every pair's

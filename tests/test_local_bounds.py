@@ -352,6 +352,9 @@ def test_the_pad_at_the_last_time_does_not_grow_with_coarser_output_times():
     assert np.array_equal(tube.pad, on_grid.pad[at])
     fine = lifted_tube(body, ball, np.arange(31.0), GRASP, **options)
     assert tube.pad[-1] <= 1.02 * fine.pad[-1], (tube.pad[-1], fine.pad[-1])
+    # The pad at 0 s is the cover's alone, whatever the grid after it (mutant _local_grid 43
+    # of docs/mutation.md read it at the grid's second time: 0.91 s here, 0.5 s on `fine`).
+    assert tube.pad[0] == fine.pad[0] == on_grid.pad[0], (tube.pad[0], fine.pad[0])
     cover = sphere_cover(1000)[0]
     directions = [
         np.concatenate([cover, ConvexHull(tube.points[:, i]).equations[:, :3]])

@@ -348,6 +348,9 @@ def test_the_pad_at_the_last_time_does_not_grow_with_coarser_output_times():
     assert np.all(np.diff(grid) * (np.linalg.norm(PAPER_RATE) + 0.02) <= LOCAL_GRID_ANGLE)
     tube = lifted_tube(body, ball, coarse, GRASP, **options)
     assert tube.bound == "local"
+    # every pair of the product cover is a hull point: 25 orientations x (1 + 20 + 40) rates
+    # (mutant _product_ball_tube 99 of docs/mutation.md dropped the first pair's motion)
+    assert tube.points.shape == (tube.samples * (1 + 20 + 40), len(coarse), 3)
     on_grid = lifted_tube(body, ball, grid, GRASP, **options)
     assert np.array_equal(tube.pad, on_grid.pad[at])
     fine = lifted_tube(body, ball, np.arange(31.0), GRASP, **options)

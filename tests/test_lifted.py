@@ -732,13 +732,13 @@ def test_the_inertia_term_is_the_drift_from_the_cell_centre_the_samples_follow()
     """Move b of the inertia box on one cell: the samples follow the cell's centre inertia
     ``J_c``, so the inertia term bounds ``|R(t; J) r - R(t; J_c) r|`` over the cell along them
     (inertia_bounds.cell_drift with ``J_g = J_c``; the energy bound ``W_E`` of its step 3 takes
-    ``J_c``'s moments). On a ball of 1e-4 rad every sample starts within 1e-4 rad of the centre,
-    where the drift bound varies by 2e-5 of itself (measured over this ball), so the term is the
-    bound along the centre's motion to 1e-3. Mutant 1195 of docs/mutation.md (``J_g = (lower -
-    upper) / 2``, its ``W_E`` sqrt(J_min / J_max) of the true one) gives 0.73 of it at 30 s,
-    and 1194 and 1196 (``J_g`` 4 and 2/3 times ``J_c``) up to 1.09 times it.
-    The drift bound is tested against solve_ivp in test_inertia_bounds.py; here the corners'
-    own solve_ivp motions from the centre move by less than the term."""
+    ``J_c``'s moments). With a body-frame rate known exactly every sample has the same body
+    motion (``R0`` only turns it), so the bound is the same along each (measured 9e-16 relative
+    over 13 orientations) and the term is the bound along the centre's motion. Mutant 1195 of
+    docs/mutation.md (``J_g = (lower - upper) / 2``, its ``W_E`` sqrt(J_min / J_max) of the
+    true one) gives 0.73 of it at 30 s. The drift bound is tested against solve_ivp in
+    test_inertia_bounds.py; here the corners' own solve_ivp motions from the centre move by
+    less than the term."""
     import itertools
 
     from rgocp.reach.inertia_bounds import cell_drift
@@ -755,8 +755,8 @@ def test_the_inertia_term_is_the_drift_from_the_cell_centre_the_samples_follow()
     R0 = np.concatenate([np.eye(3)[None], R0])
     w0 = np.broadcast_to(rate, (len(R0), 3))
     along = cell_drift(INERTIA, (lower, upper), np.eye(3), R0, w0, times, GRASP)
-    np.testing.assert_allclose(tube.inertia_pad[1:], along[0, 1:], rtol=1e-3)
-    assert np.all(np.abs(along[1:, 1:] / along[0, 1:] - 1) < 1e-4)  # the spread over the ball
+    assert np.all(np.abs(along[1:, 1:] / along[0, 1:] - 1) < 1e-12)  # the same along each
+    np.testing.assert_allclose(tube.inertia_pad[1:], along[0, 1:], rtol=1e-9)  # 4e-13 measured
     # the move itself, at every corner of the cell, from the centre's motion (solve_ivp)
     centre, _ = propagate_attitude(INERTIA, R0[:1], w0[:1], times)
     move = np.zeros(len(times))

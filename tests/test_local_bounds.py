@@ -348,10 +348,16 @@ def test_the_pad_at_the_last_time_does_not_grow_with_coarser_output_times():
     assert np.all(np.diff(grid) * (np.linalg.norm(PAPER_RATE) + 0.02) <= LOCAL_GRID_ANGLE)
     tube = lifted_tube(body, ball, coarse, GRASP, **options)
     assert tube.bound == "local"
+    # every pair of the product cover is a hull point: 25 orientations x (1 + 20 + 40) rates
+    # (mutant _product_ball_tube 99 of docs/mutation.md dropped the first pair's motion)
+    assert tube.points.shape == (tube.samples * (1 + 20 + 40), len(coarse), 3)
     on_grid = lifted_tube(body, ball, grid, GRASP, **options)
     assert np.array_equal(tube.pad, on_grid.pad[at])
     fine = lifted_tube(body, ball, np.arange(31.0), GRASP, **options)
     assert tube.pad[-1] <= 1.02 * fine.pad[-1], (tube.pad[-1], fine.pad[-1])
+    # The pad at 0 s is the cover's alone, whatever the grid after it (mutant _local_grid 43
+    # of docs/mutation.md read it at the grid's second time: 0.91 s here, 0.5 s on `fine`).
+    assert tube.pad[0] == fine.pad[0] == on_grid.pad[0], (tube.pad[0], fine.pad[0])
     cover = sphere_cover(1000)[0]
     directions = [
         np.concatenate([cover, ConvexHull(tube.points[:, i]).equations[:, :3]])

@@ -165,14 +165,18 @@ def test_local_bound_is_refused_where_the_motion_is_exact():
 
 
 def test_a_refusal_names_both_bounds_and_the_key_to_change():
-    # 0.15 rad/s in the world frame, rho 0.35, 10 samples: the local cells are too large for
-    # the motion and the Gronwall pad exceeds |r|; both say so and name `samples`.
-    body = RigidBody(np.diag(INERTIA), [0.0, 0.15, 0.0])
+    # 0.15 rad/s in the world frame, rho 0.35, 10 samples: refused until the refined cover
+    # (rgocp.reach.refined_cover, tube33w) certified it (148 mm at 30 s against a bare-hull
+    # miss of 140 mm); with a rate ball of 0.01 rad/s it has no body-rate grid, and the
+    # refusal names the largest term and the keys that shrink it.
+    body = RigidBody(np.diag(INERTIA), [0.0, 0.15, 0.0], omega_radius=0.01)
     ball = GeodesicBall(np.eye(3), 0.35)
     times = np.arange(0.0, 31.0, 3.0)
-    with pytest.raises(InvalidInputError, match=r"local pad.*Gronwall bounds refused too") as info:
+    with pytest.raises(
+        InvalidInputError, match=r"largest term: the first-order orientation pad"
+    ) as info:
         lifted_tube(body, ball, times, GRASP, samples=10)
-    assert "Volterra check" in str(info.value) and "`samples` (now 10)" in str(info.value)
+    assert "`samples` (now 10" in str(info.value) and "`orientation_radius`" in str(info.value)
     # A fast tumble (more than LOCAL_MAX_TURN turned): "auto" does not try the local bound;
     # over 70 s (21 rad, beyond CAP_MAX_TURN) not the body-rate grid either (60 s it certifies).
     fast = RigidBody(np.diag(INERTIA), [0.0, 0.3, 0.0])

@@ -31,12 +31,16 @@ def verify_document(document: Mapping[str, Any], **options: Any) -> Verification
     for linear dynamics, ``certified`` against the exact worst cases of the limits; any
     disagreement is a failed check that names the field.
     """
-    from .results import load_solution
+    from .results import FORMAT, load_solution
     from .scenario import target_body
 
     scenario, tube, problem, result = load_solution(document)
     body, orientation = target_body(scenario)
-    claims = _document_checks(document, problem, result)
+    stated = document.get("format")
+    claims = [
+        Check(f"field `format` is {FORMAT!r}", float(stated == FORMAT), 1.0, stated == FORMAT)
+    ]
+    claims += _document_checks(document, problem, result)
     checked = verify(tube, body, orientation, problem, result, **options)
     claims.extend(_certificate_checks(document, result, checked))
     claims.extend(_recorded_checks(document, tube, problem, result))

@@ -218,6 +218,7 @@ def test_verify_checks_the_certificate_the_backend_and_the_notes(hcw):
     edited["witnesses"][0][0] += 1e-6
     edited["target"]["enclosure"]["pad_m"] *= 0.5
     edited["target"]["rows"] = {"kind": "per_direction", "largest_pad_m": 0.0}  # none here
+    edited["format"] = "rgocp.result/999"  # read_result refuses it; the library call checks it
     report = verify_document(edited, **HCW_QUICK)
     assert not report.verified
     assert {
@@ -230,6 +231,7 @@ def test_verify_checks_the_certificate_the_backend_and_the_notes(hcw):
         "field `witnesses` matches the re-derived one",
         "field `target.enclosure` matches the rebuilt tube's certificate",
         "field `target.rows` matches the rebuilt target set's",
+        "field `format` is 'rgocp.result/2'",
     } <= failed(report)
     skipped = [c for c in report.checks if not c.checked]
     assert any(c.detail == "a word verify cannot read" for c in skipped)

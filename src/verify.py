@@ -521,14 +521,25 @@ def rounding_tolerance(p: RGOCP) -> float:
     1. scipy's ``expm`` (scaling and squaring with a Pade approximant) of ``[[A, B], [0, 0]]
        tau`` is accurate to a few ``eps`` (2.2e-16) relative for the small ``|A tau|`` of a
        control interval; a sample state or step response is a chain of at most ``N + 1``
-       products of ``n x n`` matrices, each adding at most ``n eps`` relative.
-    2. A worst case is a sum of at most ``N m + 1`` such terms (the nominal and the dual norms
-       of the responses), each of size at most the limit's scale (the larger of the limit and
-       1, in its unit: N, m/s, m): its rounding is at most ``(N m + 1)(N + 1) n eps`` times
-       that scale. The tolerance is 16 times this bound: about 6e-11 for the paper's N = 30.
-    3. It fails where a response or a nominal term is much larger than the limit (a long
-       horizon of an unstable model): the bound of step 2 is then too small and a correct
-       answer can be refused (fail-closed), never the reverse.
+       products of ``n x n`` matrices, each adding at most ``n eps`` relative to the product
+       of its factors' magnitudes ``|Phi| |x|`` (not to its result: cancellation is not
+       covered).
+    2. Assumption: every such magnitude is at most the limit's scale (the larger of the limit
+       and 1, in its unit: N, m/s, m). A worst case is a sum of at most ``N m + 1`` terms (the
+       nominal and the dual norms of the responses), so its rounding is at most ``(N m + 1)
+       (N + 1) n eps`` times that scale. The tolerance is 16 times this bound: about 6e-11 for
+       the paper's N = 30.
+    3. Where the assumption fails (positions of kilometres feeding a velocity row through
+       ``Phi_vx``, a long horizon of an unstable model) the computed worst case can be off by
+       more than the tolerance in either direction: a correct answer can be refused, and an
+       excess smaller than that rounding can pass. Rounding is two-sided; nothing here is
+       fail-closed by itself.
+    4. Not covered at all: where in time verify looks. Its worst cases between samples are
+       values at grid points refined by a bounded search (:func:`_refine`), attained by
+       controls of the set, so lower estimates of the continuous-time worst case; an excess
+       narrower than the grid can be missed. The upper bound between samples is the gate's
+       re-check (:mod:`~rgocp.ocp.between_samples`), which verify compares with
+       ``certificate.recheck_slack``; verify's own points only ever refuse.
     """
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
     return 16.0 * (N * m + 1) * (N + 1) * n * np.finfo(float).eps

@@ -23,7 +23,10 @@ from .control_set import OffsetResponse
 __all__ = ["Excess", "Recheck", "limit_excess", "recheck", "roll_out"]
 
 #: Absolute allowance, m, for the nominal-endpoint box ``delta_nom`` (which may be 0, so it
-#: cannot be tightened by a relative margin); rounding of the rollout is far below it.
+#: cannot be tightened by a relative margin): what is certified is ``|gap| <= delta_nom +
+#: ENDPOINT_ALLOWANCE``. It absorbs the solver's own error on the endpoint rows, not only the
+#: rollout's rounding: with ``delta_nom = 0``, rt-gate33 measured certified gaps of 4.6e-10 m
+#: (ProxQP) and 5.3e-11 m (SCS).
 ENDPOINT_ALLOWANCE = 1e-9
 
 

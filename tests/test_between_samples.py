@@ -467,8 +467,12 @@ def test_verify_checks_obstacles_at_the_sets_worst_case(tmp_path):
     assert check.ok
     u, R = np.array(document["u_nominal"]), document["R_delta"]
     A, B = _hcw(0.05)
-    worst, _ = worst_state(A, B, np.zeros(6), u, R, 3.0, "per_step", (1,), absolute=False)
-    assert worst <= 1.38 + 1e-9 and abs(check.value - (1.38 - worst)) <= 1e-6
+    # 600 points per interval: the oracle's grid misses the peak by 1e-6 m at 60 (verify's
+    # refined worst is the higher; 1.4e-11 m from a 3000-point grid).
+    worst, _ = worst_state(
+        A, B, np.zeros(6), u, R, 3.0, "per_step", (1,), absolute=False, points=600
+    )
+    assert worst <= 1.38 + 1e-9 and abs(check.value - (1.38 - worst)) <= 1e-7
     document["scenario"]["chaser"]["obstacles"][0]["offset"] = -(worst - 1e-5)
     (check,) = [c for c in verify_document(document, **quick).checks if c.name == name]
     assert not check.ok and check.value < 0.0

@@ -75,6 +75,82 @@ def test_a_broken_dense_product_or_too_long_steps_are_caught(monkeypatch):
         fast.propagate(np.eye(3)[None], fast.omega[None], times)
 
 
+def test_the_long_step_is_taken_and_matches_solve_ivp(monkeypatch):
+    """A 20 s tumble near the intermediate axis with the sensitivities, and the paper's
+    online tube (29 s), are integrated at the long step angle without falling back (one
+    kernel call each) and stay within 1e-9 rad of solve_ivp; a long
+    angle beyond the majorants' disc (a < sqrt(2)) fails to converge and falls back."""
+    calls = []
+    kernel = rigid_body_module._integrate
+
+    def counted(*args):
+        calls.append(args[5])  # the step angle of each attempt
+        return kernel(*args)
+
+    monkeypatch.setattr(rigid_body_module, "_integrate", counted)
+    fast = RigidBody(np.diag([3.0, 5.0, 7.0]), [0.02, 1.0, 0.03], omega_frame="body")
+    R0 = so3.exp(np.array([[0.1, 0.0, -0.2], [0.0, 0.3, 0.1]]))
+    w0 = np.array([fast.omega, fast.omega + 0.01])
+    times = np.array([0.0, 7.0, 20.0])
+    R = fast.propagate_with_sensitivity(R0, w0, times)[0]
+    assert calls == [rigid_body_module._LONG_STEP_ANGLE]
+    truth, _ = propagate_attitude(np.array([3.0, 5.0, 7.0]), R0, w0, times, 1e-12, 1e-14)
+    u, _, vt = np.linalg.svd(truth)
+    assert so3.distance(u @ vt, R).max() < 1e-9
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
+    starts = ball_rotations(np.random.default_rng(3), so3.exp([0.3, -0.1, 0.2]), 0.02, 59)
+    rates = body.initial_body_rates(starts)
+    calls.clear()
+    R = body.propagate(starts, rates, [0.0, 29.0])[0]
+    assert calls == [rigid_body_module._LONG_STEP_ANGLE]
+    assert so3.distance(_truth(starts[:4], rates[:4], np.array([0.0, 29.0])), R[:4]).max() < 1e-9
+    calls.clear()
+    monkeypatch.setattr(rigid_body_module, "_LONG_STEP_ANGLE", 3.0)  # steps of 3 rad
+    again = fast.propagate_with_sensitivity(R0, w0, times)[0]
+    assert calls == [3.0, rigid_body_module._STEP_ANGLE]
+    assert so3.distance(u @ vt, again).max() < 1e-9
+
+
+def test_the_stacked_roll_out_is_the_recursion_and_a_wrong_one_is_caught(monkeypatch):
+    """The re-check's roll-out of a time-invariant model in one product equals the step by
+    step recursion of HCW's own ``expm`` (test_between_samples' ``_flow``) to 1e-12
+    relative (300 steps, beyond its size limit, go step by step, as a time-varying model
+    does); stacked
+    responses off by one step are caught by the same comparison."""
+    from test_between_samples import _flow, _hcw
+
+    from rgocp.ocp import certificate
+
+    rng = np.random.default_rng(5)
+    for N in (30, 300):
+        Ad, Bd = _flow(*_hcw(0.0011, 100.0), 10.0)
+        A, B = np.broadcast_to(Ad, (N, 6, 6)), np.broadcast_to(Bd, (N, 6, 3))
+        x0, u = rng.normal(size=6), rng.normal(size=(N, 3))
+        truth = [x0]
+        for k in range(N):
+            truth.append(Ad @ truth[-1] + Bd @ u[k])
+        truth = np.array(truth)
+        x = certificate.roll_out(A, B, None, x0, u)
+        assert np.abs(x - truth).max() < 1e-12 * np.abs(truth).max()
+    invariant = truth
+    varying = np.array([Ad * (1.0 + 1e-3 * k) for k in range(N)])
+    truth = [x0]
+    for k in range(N):
+        truth.append(varying[k] @ truth[-1] + Bd @ u[k])
+    x = certificate.roll_out(varying, B, None, x0, u)
+    assert np.abs(x - np.array(truth)).max() < 1e-12 * np.abs(truth).max()
+    stacked = certificate._stacked_responses
+
+    def late(A, B, N):
+        powers, responses = stacked(A, B, N)
+        n = A.shape[0]
+        return powers, np.vstack([np.zeros((n, responses.shape[1])), responses[:-n]])
+
+    monkeypatch.setattr(certificate, "_stacked_responses", late)
+    x = certificate.roll_out(A, B, None, x0, u)
+    assert np.abs(x - invariant).max() > 1e-6 * np.abs(invariant).max()
+
+
 def test_nominal_times_leave_the_tube_unchanged():
     """Extra output times of the nominal change no sample and no pad (to the bit), and the
     nominal's orientations there are the truth's within 1e-9 rad."""

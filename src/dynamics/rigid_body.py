@@ -24,7 +24,8 @@ most ``_STEP_ANGLE / w_max``, with ``w_max`` a bound on ``|w_B(t)|`` from the co
 (``|w|^2 <= 2 E / J_min``, each sample's own ``E``; the batch takes the largest), independently
 of the output times, which are evaluated from the series of the step they fall in; the
 steps are tried at the angle :data:`_LONG_STEP_ANGLE` first. On the paper's case
-(``|w| = 0.07 rad/s``, 30 s) that is 3 steps of order 15 (5 of order 14 at :data:`_STEP_ANGLE`).
+(``|w| = 0.07 rad/s``, 29 s) that is 2 steps (3 of order 15 at 0.9, 5 of order 14 at
+:data:`_STEP_ANGLE`).
 
 The variational equations of the flow are quadratic too, and are integrated by the same kernel
 (:meth:`RigidBody.propagate_with_sensitivity`).
@@ -62,17 +63,31 @@ __all__ = ["RigidBody"]
 #: amplifies rounding whatever the step).
 _STEP_ANGLE = 0.5
 
-#: The step angle tried first, radians: within the majorants' disc (``a < 1``), so the series
-#: converge, but the bound ``a^n`` alone no longer proves the truncation test within
-#: :data:`_MAX_ORDER` (it would take 390 orders at worst). In practice the terms fall far
-#: faster (the actual solutions' singularities lie well beyond ``1 / W``): random physical
-#: bodies at 1 rad/s over 60 s, spins near the intermediate axis among them, needed at most
-#: 30 orders with the sensitivities at this angle (22 at 1/2), and the paper's tube over 25 s
-#: takes 2 steps instead of 4, 34 % less time, the orientations within 1.5e-13 rad of
-#: solve_ivp's at both angles. Where a step at this angle reaches :data:`_MAX_ORDER`, the
-#: integration is done again at :data:`_STEP_ANGLE`, whose worst case the bound above covers:
-#: the longer step can cost time, never an answer.
-_LONG_STEP_ANGLE = 0.9
+#: The step angle tried first, radians. Why the series converge on such a step (a sharper
+#: majorant than :data:`_STEP_ANGLE`'s, whose steps (1) and (2) drop the bilinear form's
+#: constant): (1) ``B(a, b)_i = c_i (a_j b_k + a_k b_j) / 2`` with ``|c_i| <= 1`` and
+#: ``(a_j b_k + a_k b_j)^2 <= 2 (a_j^2 b_k^2 + a_k^2 b_j^2)``, summed over the cyclic ``i``:
+#: ``|B(a, b)|^2 <= (1 / 4) 2 sum_{j != k} a_j^2 b_k^2 <= |a|^2 |b|^2 / 2``, so ``beta =
+#: 1 / sqrt(2)`` bounds the form (the docstring's ``sqrt(3) / 2`` does too, less tightly);
+#: (2) the Taylor coefficients of ``w`` are then bounded by those of ``y' = beta y^2``,
+#: ``y(0) = W``: ``y = W / (1 - beta W t)``, ``|w_n| <= beta^n W^(n+1)``; (3) the quaternion's
+#: ``q' = q (0, w) / 2`` by ``y' = y W / (2 (1 - beta W t))``, ``y = (1 - beta W t)^(-g)`` with
+#: ``g = 1 / (2 beta) = 0.71 <= 1``, whose binomial coefficients ``(g)_n / n!`` are at most 1:
+#: ``|q_n| <= (beta W)^n``; (4) so on a step of ``a / W`` the ``n``-th term relative to the
+#: state's size is at most ``(beta a)^n``: the series converge for ``a < sqrt(2)`` (the
+#: variational states with a factor polynomial in ``n``, on the same disc). At ``a = 1.1``,
+#: ``beta a = 0.78``: convergent, but the bound alone does not prove the truncation test within
+#: :data:`_MAX_ORDER` (about 155 orders at worst). In practice the terms fall far faster (the actual
+#: solutions' singularities lie well beyond ``1 / W``): the paper's online tubes (29 s at
+#: 0.071 rad/s, 59 samples) take 2 steps instead of 3 at 0.9, 13 % less kernel time, their
+#: quaternions within 7e-16 of 0.9's; random physical bodies at 1 rad/s over 60 s, a quarter
+#: of them spinning near the intermediate axis, half with the sensitivities, never reached
+#: :data:`_MAX_ORDER` at 1.1 or 1.2 and stayed within 3e-11 rad of solve_ivp's DOP853 at
+#: ``rtol = 1e-12`` (2.3e-11 at 0.9; 5 of their 40 integrations at 1.2 needed more than 30
+#: orders, none at 0.9). Where a step at this angle reaches :data:`_MAX_ORDER`,
+#: the integration is done again at :data:`_STEP_ANGLE`, whose worst case the bound of its
+#: own covers: the longer step can cost time, never an answer.
+_LONG_STEP_ANGLE = 1.1
 
 #: A Taylor series is truncated after two consecutive terms, scaled by the state's size, below
 #: this. It is below the double-precision unit roundoff, so truncation does not limit accuracy.

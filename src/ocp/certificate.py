@@ -18,9 +18,13 @@ import numpy as np
 
 from .between_samples import interval_grid
 from .containment import Containment
-from .control_set import OffsetResponse
+from .control_set import OffsetResponse, memo
 
 __all__ = ["Excess", "Recheck", "limit_excess", "recheck", "roll_out"]
+
+#: Entries of the stacked roll-out map (:func:`_stacked_responses`) up to which a
+#: time-invariant model is rolled out in one product (HCW: horizons up to 60 steps, 0.5 MB).
+STACKED_ENTRIES = 65536
 
 #: Absolute allowance, m, for the nominal-endpoint box ``delta_nom`` (which may be 0, so it
 #: cannot be tightened by a relative margin); rounding of the rollout is far below it.
@@ -63,12 +67,49 @@ class Recheck:
 def roll_out(
     A: np.ndarray, B: np.ndarray, c: np.ndarray | None, x0: np.ndarray, u: np.ndarray
 ) -> np.ndarray:
-    """``x_{k+1} = A_k x_k + B_k u_k + c_k`` from ``x0``, shape (N+1, n)."""
+    """``x_{k+1} = A_k x_k + B_k u_k + c_k`` from ``x0``, shape (N+1, n).
+
+    A time-invariant model without drift, one step's matrices broadcast over the horizon
+    (:func:`~rgocp.ocp.control_set.discrete_model`'s, zero strides), is rolled out in one
+    product with its stacked responses (:func:`_stacked_responses`): ``x_k = A^k x0 + sum_{j <
+    k} A^(k-1-j) B u_j``, the same sums as the recursion, to rounding (7.6e-16 relative on
+    HCW over 30 steps), while its map stays small (:data:`STACKED_ENTRIES`: the online
+    loop's horizons); any other model step by step.
+    """
+    N = len(A)
+    small = (N + 1) * A.shape[-1] * N * B.shape[-1] <= STACKED_ENTRIES
+    if c is None and small and A.ndim == 3 and N and A.strides[0] == 0 and B.strides[0] == 0:
+        powers, responses = _stacked_responses(A[0], B[0], len(A))
+        return (powers @ x0 + responses @ u.ravel()).reshape(len(A) + 1, len(x0))
     x = np.empty((len(A) + 1, len(x0)))
     x[0] = x0
     for k in range(len(A)):
         x[k + 1] = A[k] @ x[k] + B[k] @ u[k] + (0.0 if c is None else c[k])
     return x
+
+
+def _stacked_responses(A: np.ndarray, B: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(A^k)`` stacked, shape ((N+1) n, n), and the block lower-triangular map of the stacked
+    controls, ((N+1) n, N m), block ``(k, j)`` = ``A^(k-1-j) B`` for ``j < k``: the roll-out of
+    a time-invariant model as one product; kept per model and horizon (:func:`memo`)."""
+
+    def make() -> tuple[np.ndarray, np.ndarray]:
+        n, m = B.shape
+        powers = np.empty((N + 1, n, n))
+        powers[0] = np.eye(n)
+        for k in range(N):
+            powers[k + 1] = A @ powers[k]
+        steps = powers[:-1] @ B  # A^i B, i = 0 .. N-1
+        responses = np.zeros((N + 1, n, N, m))
+        for k in range(1, N + 1):
+            responses[k, :, :k] = np.moveaxis(steps[k - 1 :: -1], 0, 1)
+        out = (powers.reshape(-1, n), responses.reshape((N + 1) * n, N * m))
+        for array in out:
+            array.setflags(write=False)
+        return out
+
+    key = ("stacked roll-out", N, A.shape, B.shape, A.tobytes(), B.tobytes())
+    return memo(key, make)
 
 
 @dataclass(frozen=True)

@@ -122,7 +122,7 @@ class ConicRGOCP(Program):
         build = self._build_time()
         start = perf_counter()
         qp = self.qp
-        qp.update(target, nominal_endpoint, x0)
+        qp._write(target, nominal_endpoint, x0)  # checked by the caller
         self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
         if len(qp.target.vertices) > self._capacity:
             self._assemble(len(qp.target.vertices) + max(self._spare, 4))

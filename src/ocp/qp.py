@@ -197,8 +197,18 @@ class RGOCPQP:
         containment the target's outer polytope must have as many vertices as the built program
         (else :class:`~rgocp.errors.InvalidInputError`; build a new one).
         """
+        self._write(*self.problem.checked_update(target, nominal_endpoint, x0))
+
+    def _write(
+        self,
+        new_target: object | None,
+        endpoint: np.ndarray | None,
+        start_state: np.ndarray | None,
+    ) -> None:
+        """:meth:`update` of values checked already (``checked_update``'s; None where
+        unchanged): the families' ``_solve``, whose callers check them (``Program.solve``, the
+        online loop with its own), write through here rather than check them a second time."""
         p = self.problem
-        new_target, endpoint, start_state = p.checked_update(target, nominal_endpoint, x0)
         if new_target is not None:
             if isinstance(self.containment, FacetContainment):
                 self.h[self._h_support] = -self.containment.support_of(new_target)
@@ -318,7 +328,7 @@ class QPRGOCP(Program):
         """See :meth:`~rgocp.ocp.resolve.Program.solve`: only vectors change. The result has
         ``backend="qp:<solver>"``; ``timings_ms`` adds ``solver``: its own setup and solve."""
         qp = self.qp
-        qp.update(target, nominal_endpoint, x0)
+        qp._write(target, nominal_endpoint, x0)  # checked by the caller (Program._solve)
         self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
         start = perf_counter()
         if self.solver in _NATIVE_BOUNDS:

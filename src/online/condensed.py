@@ -102,7 +102,7 @@ class CondensedQP(QPRGOCP):
         """DAQP's upper and lower bounds (the free variables' own, then the rows) for the
         vectors in force, and the states' part ``A_x^{-1} b`` of step 1."""
         qp = self.qp
-        # qp.b is finite (the program's own vector, its x0 checked on every update).
+        # qp.b is finite (the program's own vector, its x0 checked by the callers of _solve).
         x_b, info = self._getrs(*self._lu, qp.b)
         if info != 0:  # pragma: no cover - A_x has identity diagonal blocks (step 1)
             raise InvalidInputError(f"Expected invertible state rows, LAPACK getrs said {info}.")
@@ -125,7 +125,7 @@ class CondensedQP(QPRGOCP):
         import daqp
 
         qp = self.qp
-        qp.update(target, nominal_endpoint, x0)
+        qp._write(target, nominal_endpoint, x0)  # checked by the caller
         self.target, self.endpoint, self.x0 = qp.target, qp.endpoint, qp.x0
         start = perf_counter()
         upper, lower, x_b = self._bounds()

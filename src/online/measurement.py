@@ -235,19 +235,25 @@ def check_consistency(
             ),
             own,
         )
-    for k, ball in enumerate(momenta):
-        if not own.meets(ball):
-            distance = float(np.linalg.norm(own.center - ball.center))
-            return (
-                Consistency(
-                    False,
-                    f"model violation at t = {measurement.t:g} s: the angular momentum of the "
-                    f"measurement is {distance:.4g} kg m^2/s from known ball {k}, beyond the "
-                    f"radii {own.radius:.4g} + {ball.radius:.4g} (the rate is inconsistent)",
-                    gap,
-                ),
-                own,
-            )
+    # Every known ball at once (one per accepted measurement: up to N of them), the first
+    # that the own ball misses named; not ``<=`` fails a NaN too, as MomentumBall.meets.
+    centers = np.array([ball.center for ball in momenta]).reshape(-1, 3)
+    radii = np.array([ball.radius for ball in momenta])
+    distances = np.linalg.norm(centers - own.center, axis=1)
+    apart = np.flatnonzero(~(distances <= own.radius + radii))
+    if apart.size:
+        k = int(apart[0])
+        ball, distance = momenta[k], float(distances[k])
+        return (
+            Consistency(
+                False,
+                f"model violation at t = {measurement.t:g} s: the angular momentum of the "
+                f"measurement is {distance:.4g} kg m^2/s from known ball {k}, beyond the "
+                f"radii {own.radius:.4g} + {ball.radius:.4g} (the rate is inconsistent)",
+                gap,
+            ),
+            own,
+        )
     return Consistency(True, "consistent", gap), own
 
 

@@ -122,6 +122,7 @@ def test_the_stacked_roll_out_is_the_recursion_and_a_wrong_one_is_caught(monkeyp
     from rgocp.ocp import certificate
 
     rng = np.random.default_rng(5)
+    cases = {}
     for N in (30, 300):
         Ad, Bd = _flow(*_hcw(0.0011, 100.0), 10.0)
         A, B = np.broadcast_to(Ad, (N, 6, 6)), np.broadcast_to(Bd, (N, 6, 3))
@@ -132,7 +133,7 @@ def test_the_stacked_roll_out_is_the_recursion_and_a_wrong_one_is_caught(monkeyp
         truth = np.array(truth)
         x = certificate.roll_out(A, B, None, x0, u)
         assert np.abs(x - truth).max() < 1e-12 * np.abs(truth).max()
-    invariant = truth
+        cases[N] = A, B, x0, u, truth
     varying = np.array([Ad * (1.0 + 1e-3 * k) for k in range(N)])
     truth = [x0]
     for k in range(N):
@@ -147,8 +148,9 @@ def test_the_stacked_roll_out_is_the_recursion_and_a_wrong_one_is_caught(monkeyp
         return powers, np.vstack([np.zeros((n, responses.shape[1])), responses[:-n]])
 
     monkeypatch.setattr(certificate, "_stacked_responses", late)
+    A, B, x0, u, truth = cases[30]
     x = certificate.roll_out(A, B, None, x0, u)
-    assert np.abs(x - invariant).max() > 1e-6 * np.abs(invariant).max()
+    assert np.abs(x - truth).max() > 1e-3 * np.abs(truth).max()
 
 
 def test_nominal_times_leave_the_tube_unchanged():

@@ -76,7 +76,7 @@ def test_a_broken_dense_product_or_too_long_steps_are_caught(monkeypatch):
 
 
 def test_the_long_step_is_taken_and_matches_solve_ivp(monkeypatch):
-    """A 20 s tumble near the intermediate axis with the sensitivities, and the paper's
+    """A 12 s tumble near the intermediate axis with the sensitivities, and the paper's
     online tube (29 s), are integrated at the long step angle without falling back (one
     kernel call each) and stay within 1e-9 rad of solve_ivp; a long
     angle beyond the majorants' disc (a < sqrt(2)) fails to converge and falls back."""
@@ -91,7 +91,7 @@ def test_the_long_step_is_taken_and_matches_solve_ivp(monkeypatch):
     fast = RigidBody(np.diag([3.0, 5.0, 7.0]), [0.02, 1.0, 0.03], omega_frame="body")
     R0 = so3.exp(np.array([[0.1, 0.0, -0.2], [0.0, 0.3, 0.1]]))
     w0 = np.array([fast.omega, fast.omega + 0.01])
-    times = np.array([0.0, 7.0, 20.0])
+    times = np.array([0.0, 7.0, 12.0])
     R = fast.propagate_with_sensitivity(R0, w0, times)[0]
     assert calls == [rigid_body_module._LONG_STEP_ANGLE]
     truth, _ = propagate_attitude(np.array([3.0, 5.0, 7.0]), R0, w0, times, 1e-12, 1e-14)

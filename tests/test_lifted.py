@@ -17,7 +17,11 @@ from scipy.spatial.transform import Rotation
 from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.geodesic_ball import GeodesicBall
-from rgocp.reach.attitude_bounds import cap_curvature, variation_bounds
+from rgocp.reach.attitude_bounds import (
+    cap_curvature,
+    quadratic_variation_bound,
+    variation_bounds,
+)
 from rgocp.reach.lifted import SENSITIVITY_ALLOWANCE, lifted_tube
 
 INERTIA = np.array([29.2, 30.0, 38.4])
@@ -164,17 +168,40 @@ def test_a_vacuous_pad_is_an_error():
         lifted_tube(body, ball, TIMES, GRASP, samples=10)
 
 
-def test_global_bounds_alone_contain_too():
-    # sensitivities=False: only L_1, K_1 and the separation gain; cheaper, still certified.
+@pytest.mark.slow
+def test_the_paper_default_tube_holds_dense_realisations_at_every_time():
+    """The paper's default target set (``scenario.build``'s tube: 250 boundary samples, the
+    global bounds with ``K_q``, no computed Jacobians) against 1e4 realisations of our own
+    solve_ivp motions (half on the ball's sphere) and the 496 deepest holes between the
+    boundary samples (the circumcentres of their spherical Delaunay triangles, on the sphere),
+    at every output time: inside hull + pad. A pad 30 % too small is caught at ``t = 0``
+    (miss 0.74 of the pad there); at 30 s the miss is 0.23 of it (pad 8.0 mm, miss 1.9: the
+    bound's slack, measured, not tuned). The computed Jacobians give the smaller pad on the
+    same samples (``sensitivities=True``, 5.5 mm)."""
+    from scipy.spatial import ConvexHull
+
+    from rgocp import scenario
+    from rgocp.geometry.covers import sphere_cover
+
+    tube, _ = scenario.build(scenario.resolve({}))
     body = RigidBody(INERTIA, OMEGA, omega_frame="world")
     ball = GeodesicBall(np.eye(3), 0.17)
-    times = TIMES[::3]
-    fast = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=False, bound="gronwall")
-    full = lifted_tube(body, ball, times, GRASP, samples=60, sensitivities=True, bound="gronwall")
-    assert np.all(fast.pad >= full.pad) and full.sensitivities and not fast.sensitivities
-    truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, times) @ GRASP
-    miss = support_miss(fast, truth)
-    assert np.all(miss <= fast.pad) and miss[-1] > 1e-4
+    assert np.array_equal(tube.times, TIMES) and tube.boundary_samples == 250
+    assert not tube.sensitivities and tube.orientation_bound == "gronwall"
+    truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, TIMES) @ GRASP
+    cover = sphere_cover(250)[0]
+    corners = cover[ConvexHull(cover).simplices]
+    holes = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    holes *= np.sign(np.sum(holes * corners[:, 0], axis=1))[:, None]
+    R0 = Rotation.from_rotvec(0.17 * holes / np.linalg.norm(holes, axis=1)[:, None]).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, OMEGA), TIMES)
+    truth = np.concatenate([truth, R @ GRASP]) + CENTER
+    miss = support_miss(tube, truth)
+    assert np.all(miss <= tube.pad), (miss / tube.pad).max()
+    assert miss[0] > 0.7 * tube.pad[0]  # a pad 30 % too small is caught
+    full = lifted_tube(body, ball, TIMES, GRASP, samples=250, sensitivities=True)
+    assert full.sensitivities and full.pad[-1] < 0.75 * tube.pad[-1]
+    print("miss / pad:", np.round(miss / tube.pad, 2)[::5])
 
 
 @pytest.mark.parametrize(
@@ -209,6 +236,43 @@ def test_variation_bounds_hold_on_independent_finite_differences(inertia, omega,
     # 1e-5: the differences' own error (h^2 times the next derivative, rounding / h^2).
     assert np.all(worst_p <= L1 + 1e-5) and np.all(worst_x <= K1 + 1e-5)
     print("true/bound |P|:", np.round(worst_p / L1, 2), "|dP|:", np.round(worst_x / K1, 2))
+
+
+def test_the_quadratic_variation_bound_holds_on_independent_differences_and_is_not_k_1():
+    """``|d_v (P v)| <= K_q`` (attitude_bounds, step 11) on the paper's target, from central
+    differences of our own solve_ivp motions along ``v`` at points of the ball (half on its
+    boundary sphere, the direction ``v`` tangent or random); the bilinear ``K_1`` in its place
+    would be 20 % larger at 30 s, and a bound 40 % below ``K_q`` is caught at ``t = 0``,
+    where the cap's form ``c_q`` is nearly reached (measured 0.95 of it; later 5 to 8 % of
+    ``K_q``: the Gronwall comparison's slack, which the samples' computed variations avoid)."""
+    rho, h = 0.17, 1e-3
+    times = TIMES[::5]
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    # The points xi +- 2 h v lie within rho + 2 h: the bound of that ball.
+    k_q = quadratic_variation_bound(INERTIA, np.linalg.norm(OMEGA), times, rho + 2 * h)
+    _, k_1 = variation_bounds(INERTIA, np.linalg.norm(OMEGA), times, "world")
+    rng = np.random.default_rng(11)
+    xis = random_tangent_ball(12, rho, rng)
+    worst = np.zeros(len(times))
+    for i, xi in enumerate(xis):
+        v = rng.normal(size=3)
+        if i % 2 == 0:  # tangent to the sphere through xi
+            v -= xi * (v @ xi) / (xi @ xi)
+        v /= np.linalg.norm(v)
+        R0 = Rotation.from_rotvec([xi + s * h * v for s in (-2, 0, 2)]).as_matrix()
+        R, _ = propagate_attitude(INERTIA, R0, body.initial_body_rates(R0), times, 1e-13, 1e-15)
+        # P v at xi - h v and xi + h v (spatial, central differences), then their difference.
+        pv = [
+            Rotation.from_matrix(R[j + 1] @ np.swapaxes(R[j], -1, -2)).as_rotvec() / (2 * h)
+            for j in (0, 1)
+        ]
+        worst = np.maximum(worst, np.linalg.norm(pv[1] - pv[0], axis=-1) / (2 * h))
+    assert np.all(worst <= k_q + 1e-5)  # 1e-5: the differences' own error, as above
+    assert k_q[-1] < 0.85 * k_1[-1]
+    assert not np.all(worst <= 0.6 * k_q + 1e-5)
+    print("measured / K_q:", np.round(worst / k_q, 2))
+    with pytest.raises(InvalidInputError, match="`rho` in"):  # c_q holds for rho < pi/2
+        quadratic_variation_bound(INERTIA, 0.07, times, 2.0)
 
 
 @pytest.mark.parametrize("rho", [0.17, 0.35, 1.0])
@@ -453,7 +517,7 @@ def test_the_gronwall_pad_is_assembled_as_derived():
     No realisation test can tell a pad a few per cent too small from the derived one (the
     first session's mutant 468 in docs/mutation.md: 3 % smaller, against a pad 6 times the
     measured miss), so this pins the formulas: with ``sensitivities=False`` the derivative
-    bounds are the global ones (``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_1 + L_P L_f``),
+    bounds are the global ones (``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_q + L_P L_f``),
     the misses and pads follow from them, and the total adds the rate term
     ``|r| L_omega delta_omega`` (``L_omega`` at the fastest rate of the ball), ``|r| eps_num``
     and the centre ball."""
@@ -491,11 +555,16 @@ def test_the_gronwall_pad_is_assembled_as_derived():
     assert np.all((l_lo * (1 - 1e-12) <= l_p) & (l_p <= l_hi * (1 + 1e-12)))
     assert np.all((k_lo * (1 - 1e-12) <= k_1) & (k_1 <= k_hi * (1 + 1e-12)))
     np.testing.assert_allclose(tube.lipschitz, size * l_p, rtol=1e-12)
-    np.testing.assert_allclose(tube.hessian, size * k_1 + l_p * size * l_p, rtol=1e-12)
+    # H = |r| K_q + L_P L_f with K_q the quadratic form's bound (attitude_bounds, step 11),
+    # at the same momentum bound as K_1: below K_1 from the second sample time on.
+    k_q = (tube.hessian - l_p * size * l_p) / size
+    q_lo, q_hi = (quadratic_variation_bound(INERTIA, fastest, times, rho, h) for h in (least, most))
+    assert np.all((q_lo * (1 - 1e-12) <= k_q) & (k_q <= q_hi * (1 + 1e-12)))
+    assert np.all(k_q[1:] < k_1[1:])
     boundary = (size * l_p / rho + tube.hessian) * chord**2 / 2
     np.testing.assert_allclose(tube.boundary_miss, boundary, rtol=1e-12)
     interior = np.where(
-        tube.rank_two, size * (l_p * delta) ** 2 / 2, size * (k_1 + l_p**2) * delta**2 / 2
+        tube.rank_two, size * (l_p * delta) ** 2 / 2, size * (k_q + l_p**2) * delta**2 / 2
     )
     np.testing.assert_allclose(tube.interior_miss, interior, rtol=1e-12)
     np.testing.assert_allclose(tube.pad_second, np.maximum(boundary, interior), rtol=1e-12)
@@ -528,7 +597,7 @@ def _boundary_jacobians(xi, times):
 def test_the_interior_case_claims_rank_two_only_where_certified():
     """Step 6's case split with the global bounds alone (no sample's ``sigma_min``): rank two
     only where the separation gain of attitude_bounds (step 5) is positive, and elsewhere the
-    interior miss ``|r| (K_1 + L_P^2) delta_B^2 / 2``. The horizon runs past the gain's sign
+    interior miss ``|r| (K_q + L_P^2) delta_B^2 / 2``. The horizon runs past the gain's sign
     change (world frame), so both cases are seen; a rank two claimed where the gain is not
     positive is a miss of ``|r| (L_P delta_B)^2 / 2`` in place of the larger bound."""
     from rgocp.reach.attitude_bounds import separation_gain
@@ -547,7 +616,10 @@ def test_the_interior_case_claims_rank_two_only_where_certified():
     size, l_p, k_1, delta = (
         np.linalg.norm(grasp), tube.jacobian_bound, tube.second_variation, tube.covering_radius,
     )  # fmt: skip
-    without = size * (k_1 + l_p**2) * delta**2 / 2
+    # K_q: the quadratic form's bound (attitude_bounds, step 11), below the bilinear K_1.
+    k_q = tube.quadratic_variation
+    assert np.all(k_q[1:] < k_1[1:])
+    without = size * (k_q + l_p**2) * delta**2 / 2
     np.testing.assert_allclose(tube.interior_miss[~tube.rank_two], without[~tube.rank_two])
     assert np.all(without[~tube.rank_two] > size * (l_p * delta)[~tube.rank_two] ** 2 / 2)
     # With the computed Jacobians rank two may also come from the samples: sigma_min(P_k) -
@@ -574,7 +646,7 @@ def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
     ``max_k |P_k| + K_1 c_b`` over the boundary samples (``|P|`` may grow by ``K_1`` per unit
     length along a segment of length ``c_b``). ``|P_k|`` from central differences of our own
     solve_ivp motions at the boundary samples (``rho`` times the sphere cover's points); the
-    tube's ``L_P`` on the boundary is read back from ``H = |r| K_1 + L_P L_f`` (world frame)."""
+    tube's ``L_P`` on the boundary is read back from ``H = |r| K_q + L_P L_f`` (world frame)."""
     from rgocp.geometry.covers import sphere_cover
 
     rho, samples = 0.17, 60
@@ -588,7 +660,7 @@ def test_the_boundary_jacobian_bound_covers_the_boundary_segments():
     P = _boundary_jacobians(xi, times)
     p_max = np.linalg.norm(P, 2, axis=(-2, -1)).max(axis=0)
     size = np.linalg.norm(GRASP)
-    boundary_lp = (tube.hessian - size * tube.second_variation) / tube.lipschitz
+    boundary_lp = (tube.hessian - size * tube.quadratic_variation) / tube.lipschitz
     wanted = p_max + tube.second_variation * tube.boundary_chord
     # L_P on the boundary is at most the whole ball's L_P (tube.jacobian_bound), and at least
     # the samples' bound wherever that is the smaller (t = 10, 20 and 30 s here, by 0.05 to
@@ -681,7 +753,7 @@ def test_an_inertia_cell_with_an_exact_world_rate_keeps_the_cell_constants():
     cell's own extreme constants, not from the tube's fields: steps 1 to 8 must hold at every
     inertia of the cell, so no computed Jacobians and none of the exact-inertia refinements
     (the cap grid of world_orientation, the boundary curvature), whose motions are the
-    centre inertia's only. ``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_1 + L_P L_f`` at the
+    centre inertia's only. ``L_P = L_1``, ``L_f = |r| L_1``, ``H = |r| K_q + L_P L_f`` at the
     smallest lower and the largest upper moment, with ``|h|`` between the nominal sample's
     ``|J_upper w|`` and the largest over the ball (``w`` along y, tilted by at most rho),
     plus ``(J_max - J_min) |w| delta_B``; the tube's pad is that plus the cell drift (mutant
@@ -710,7 +782,8 @@ def test_an_inertia_cell_with_an_exact_world_rate_keeps_the_cell_constants():
 
     def orientation_pad(momentum):
         l_1, k_1 = variation_bounds(extremes, speed, times, "world", momentum)
-        hessian = k_1 + l_1 * l_1  # per |r| = 1 (GRASP)
+        k_q = np.minimum(k_1, quadratic_variation_bound(extremes, speed, times, rho, momentum))
+        hessian = k_q + l_1 * l_1  # per |r| = 1 (GRASP)
         boundary = (l_1 / rho + hessian) * chord**2 / 2
         interior = np.where(rank_two, (l_1 * delta) ** 2 / 2, hessian * delta**2 / 2)
         return np.minimum(np.maximum(boundary, interior), l_1 * delta)
@@ -726,6 +799,45 @@ def test_an_inertia_cell_with_an_exact_world_rate_keeps_the_cell_constants():
     for inertia in (lower, upper, np.array([upper[0], lower[1], upper[2]])):
         R = realisations(inertia, OMEGA, "world", ball, 40, 11, times)
         assert np.all(support_miss(tube, R @ GRASP) <= tube.pad)
+
+
+def test_the_inertia_term_is_the_drift_from_the_cell_centre_the_samples_follow():
+    """Move b of the inertia box on one cell: the samples follow the cell's centre inertia
+    ``J_c``, so the inertia term bounds ``|R(t; J) r - R(t; J_c) r|`` over the cell along them
+    (inertia_bounds.cell_drift with ``J_g = J_c``; the energy bound ``W_E`` of its step 3 takes
+    ``J_c``'s moments). With a body-frame rate known exactly every sample has the same body
+    motion (``R0`` only turns it), so the bound is the same along each (measured 9e-16 relative
+    over 13 orientations) and the term is the bound along the centre's motion. Mutant 1195 of
+    docs/mutation.md (``J_g = (lower - upper) / 2``, its ``W_E`` sqrt(J_min / J_max) of the
+    true one) gives 0.73 of it at 30 s. The drift bound is tested against solve_ivp in
+    test_inertia_bounds.py; here the corners' own solve_ivp motions from the centre move by
+    less than the term."""
+    import itertools
+
+    from rgocp.reach.inertia_bounds import cell_drift
+
+    tolerance, rate = 0.05, np.array([0.005, 0.0698, 0.0])  # off the principal axis: it moves
+    body = RigidBody(INERTIA, rate, omega_frame="body")
+    times = TIMES[::3]
+    ball = GeodesicBall(np.eye(3), 1e-4)
+    tube = lifted_tube(
+        body, ball, times, GRASP, samples=20, inertia_tolerance=tolerance, inertia_grid=1
+    )
+    lower, upper = INERTIA * (1 - tolerance), INERTIA * (1 + tolerance)
+    R0 = Rotation.from_rotvec(random_tangent_ball(12, 1e-4, np.random.default_rng(4))).as_matrix()
+    R0 = np.concatenate([np.eye(3)[None], R0])
+    w0 = np.broadcast_to(rate, (len(R0), 3))
+    along = cell_drift(INERTIA, (lower, upper), np.eye(3), R0, w0, times, GRASP)
+    assert np.all(np.abs(along[1:, 1:] / along[0, 1:] - 1) < 1e-12)  # the same along each
+    np.testing.assert_allclose(tube.inertia_pad[1:], along[0, 1:], rtol=1e-9)  # 4e-13 measured
+    # the move itself, at every corner of the cell, from the centre's motion (solve_ivp)
+    centre, _ = propagate_attitude(INERTIA, R0[:1], w0[:1], times)
+    move = np.zeros(len(times))
+    for corner in itertools.product((0, 1), repeat=3):
+        R, _ = propagate_attitude(np.where(corner, upper, lower), R0[:1], w0[:1], times)
+        move = np.maximum(move, np.linalg.norm((R - centre)[0] @ GRASP, axis=-1))
+    # the bound holds; the cell does move (0.26 of the term at 30 s, measured)
+    assert np.all(move <= tube.inertia_pad) and move[-1] > 0.2 * tube.inertia_pad[-1]
 
 
 @pytest.mark.parametrize("frame", ["body", "world"])

@@ -10,7 +10,9 @@ target and no pad), their ratio, the bare sample hull's miss against the realisa
 (``max_a h_truth(a) - max_k a.p_k`` over a dense sphere of directions plus the hull's facet
 normals; pad / miss >= 1 is the certificate, its size the price), and the reach time (one
 :func:`rgocp.scenario.build`, target tube included, after a warm-up). A case whose tube is
-refused is a row with the refusal.
+refused is a row with the refusal. Where the scenario's target set is the polytope of
+per-direction pads (:func:`rgocp.reach.facet_pad.chosen_target_set`) the row also gives the
+``R_delta`` of the hull with its uniform pad (``pad (mm)``) in the same program.
 
 The realisations are propagated by scipy's ``solve_ivp`` (DOP853 on the rotation matrix and
 the body rate, ``rtol = 1e-11``), nothing of rgocp's integrator or covers: half of the
@@ -66,6 +68,8 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "paper (default samples)": ({}, {}),
     "paper, 210 samples": ({"samples": 210}, {}),
     "paper, 20 samples": ({"samples": 20}, {}),
+    # The fewest boundary samples that meet 1.10x with per-direction pads (rgocp.reach.facet_pad).
+    "paper, 30 samples": ({"samples": 30}, {}),
     "paper, 1000 samples": ({"samples": 1000}, {}),
     # The default samples' certificate on 20, 25 or 40 of their points (rgocp.reach.thinning):
     # a polytope as small as "paper, 20 samples"' own, certified by the dense tube.
@@ -223,6 +227,14 @@ def _row(name: str, overrides: tuple[dict, dict], realisation_count: int) -> dic
         }
     )
     row["x limit"] = row["R_delta (N)"] / row["limit (N)"]
+    if getattr(problem.target, "pad", 0.0) == 0 and hasattr(tube, "boundary_curvature"):
+        # The scenario chose the per-direction polytope (rgocp.reach.facet_pad): the hull and
+        # its uniform pad, side by side.
+        uniform = ConicRGOCP(dataclasses.replace(exact, target=tube.target_set(-1))).solve()
+        row["target set"] = "per-direction"
+        row["hull + pad R_delta (N)"] = uniform.R_delta if uniform.success else float("nan")
+    elif hasattr(tube, "boundary_curvature"):
+        row["target set"] = "hull + pad"
     failures = [
         f"{label} program {answer.status}"
         for label, answer in (("certified", certified), ("limit", limit))
@@ -244,6 +256,8 @@ COLUMNS = (
     "limit (N)",
     "x limit",
     "reach ms",
+    "target set",
+    "hull + pad R_delta (N)",
 )
 
 

@@ -41,10 +41,16 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    ``|P v| |Df u|``. With ``K_1`` bounding ``|d_u (P v)|``
    (:func:`~rgocp.reach.attitude_bounds.variation_bounds`; exact constants with body-frame
    rates), ``L_P = min(L_1, max_k |P_k| + K_1 delta)`` bounds ``|P|`` on a segment within
-   ``delta`` of a sample, ``L_f`` bounds ``|Df|`` there and ``H = |r| K_1 + L_P L_f`` bounds
+   ``delta`` of a sample, ``L_f`` bounds ``|Df|`` there and ``|r| K_1 + L_P L_f`` bounds
    ``|D^2 f|``. Since ``Df - Df_k`` is the integral of ``D^2 f`` along the segment,
-   ``L_f <= max_k |Df_k| + delta H``, a linear inequality in ``L_f`` solved where
-   ``L_P delta < 1``: ``L_f = min(|r| L_P, (max_k |Df_k| + |r| K_1 delta) / (1 - L_P delta))``.
+   ``L_f <= max_k |Df_k| + delta (|r| K_1 + L_P L_f)``, a linear inequality in ``L_f`` solved
+   where ``L_P delta < 1``:
+   ``L_f = min(|r| L_P, (max_k |Df_k| + |r| K_1 delta) / (1 - L_P delta))``. Taylor's
+   formula along a segment of direction ``v`` (steps 5 and 6) needs only the quadratic form
+   ``D^2 f[v, v] = X[v, v] x f + P v x (P v x f)``, so there ``H = |r| K_q + L_P L_f`` with
+   ``K_q <= K_1`` a bound of ``|d_v (P v)|`` on the ball (unit ``v``): the smaller of ``K_1``
+   and :func:`~rgocp.reach.attitude_bounds.quadratic_variation_bound` (world-frame rates) or
+   :func:`~rgocp.reach.attitude_bounds.cap_curvature` (body-frame rates).
    The computed sensitivities follow the actual motions: only ``K_1`` is a global (Gronwall)
    bound, computed with ``|h|`` bounded by the samples' momenta plus ``k_1 delta_B`` (and
    ``J_max delta_omega``). With ``sensitivities=False`` the computed Jacobians are not used:
@@ -96,6 +102,12 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    and subtracted from ``sigma_min``. The centre ball adds ``center_radius`` (support functions
    add). Where ``eps_1 < eps_2`` the first-order pad is used and ``pad_order`` says ``"first"``,
    with the reason in ``reasons``; ``order="first"`` uses it everywhere.
+   Where the body-rate grid's constants hold (an exact world-frame rate) and the pad
+   exceeds :data:`GRONWALL_ENOUGH` of ``|r|``, steps 5 to 7 are repeated on a finer cover of
+   the ball whose motions are propagated but are not hull vertices
+   (:mod:`~rgocp.reach.refined_cover`: each cover point's image is within a computed gap of
+   the samples' hull, and the chords are the finer cover's, with constants over the whole
+   ball); the smaller orientation pad is used at each time.
 
 With the rate known in the body frame every motion of one rate offset shares its body rate,
 ``R(t; xi) = R0(xi) Phi(t)``, so ``f`` is the exact cap map ``xi -> c + Ro exp(hat(xi)) Phi r``
@@ -139,17 +151,23 @@ from .attitude_bounds import (
     cap_curvature,
     drift_gains,
     inertia_drift,
+    quadratic_variation_bound,
     separation_gain,
     variation_bounds,
 )
 from .axisymmetric import ClosedFormPad, symmetry
 from .axisymmetric_taylor import axisymmetric_pad
-from .boundary_curvature import boundary_curvature_miss, third_variation_bound
+from .boundary_curvature import (
+    BoundaryCurvature,
+    boundary_curvature_miss,
+    third_variation_bound,
+)
 from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
 from .matrix_norms import largest_singular_value
 from .matrix_norms import singular_extremes as _singular_extremes
 from .rate_curvature import boundary_case
+from .refined_cover import refined_pad
 from .target import INTEGRATION_ALLOWANCE, check_target_inputs
 from .world_orientation import CapBounds, cap_orientation_bounds
 from .world_rates import world_rate_pad
@@ -258,7 +276,8 @@ class LiftedTube:
     lipschitz : ndarray, shape (T,)
         ``L_f`` on the boundary segments, m per rad.
     hessian : ndarray, shape (T,)
-        ``H`` on the boundary segments, m per rad^2.
+        ``H`` on the boundary segments, m per rad^2: the bound of the quadratic form
+        ``|D^2 f[v, v]|`` (step 3, ``|r| K_q + L_P L_f`` on the Gronwall route).
     second_variation : ndarray, shape (T,)
         ``K_1``, rad per rad^2.
     rank_two : ndarray of bool, shape (T,)
@@ -296,7 +315,12 @@ class LiftedTube:
         world-frame rate) lowered the orientation pad at the last time,
         ``"boundary_curvature"`` where the boundary case of
         :mod:`~rgocp.reach.boundary_curvature` (exact second-order term along the boundary
-        samples) lowered it (after the grid's), else ``"gronwall"``.
+        samples) lowered it (after the grid's), ``"refined_cover"`` where the pad of a finer
+        propagated cover against the same hull (:mod:`~rgocp.reach.refined_cover`, on the
+        grid's constants) lowered it after both, else ``"gronwall"``.
+    refined_pad : ndarray, shape (T,), or None
+        That finer cover's orientation pad, m, where it was computed (``inf`` where it failed);
+        :attr:`pad` takes the smaller of it and the samples' own at each time.
     nominal_orientation : tuple of ndarray or None
         ``(times (E,), R (E, 3, 3))``: the nominal motion's orientations at the extra times
         asked for with ``_nominal_times`` (:func:`lifted_tube`), from the samples' own
@@ -305,6 +329,14 @@ class LiftedTube:
         Where :func:`~rgocp.reach.thinning.thin_tube` kept only some samples: how far the
         dropped ones lie outside the kept ones' hull, m (included in :attr:`pad`; the other
         fields are the certificate of every sample).
+    boundary_curvature : BoundaryCurvature or None
+        The per-sample boundary case of :mod:`~rgocp.reach.boundary_curvature` where it
+        entered :attr:`boundary_miss`, for the per-direction pads of
+        :mod:`~rgocp.reach.facet_pad`; None on other routes.
+    quadratic_variation : ndarray, shape (T,), or None
+        ``K_q <= K_1``, the bound of the quadratic form ``|d_v (P v)|`` in :attr:`hessian`
+        and in the interior case without rank two (step 3), rad per rad^2, on the Gronwall
+        route; None elsewhere.
     """
 
     times: np.ndarray
@@ -338,8 +370,11 @@ class LiftedTube:
     inertia_grid: int = 1
     rate_bound: str = "gronwall"
     orientation_bound: str = "gronwall"
+    refined_pad: np.ndarray | None = None
     nominal_orientation: tuple[np.ndarray, np.ndarray] | None = None
     vertex_excess: np.ndarray | None = None
+    boundary_curvature: BoundaryCurvature | None = None
+    quadratic_variation: np.ndarray | None = None
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -450,7 +485,7 @@ def lifted_tube(
     _inertia_cell: tuple[np.ndarray, ...] | None = None,
     _nominal_times: object = None,
     _cap_bounds: CapBounds | None = None,
-    _curved_miss: np.ndarray | None = None,
+    _curved_miss: BoundaryCurvature | None = None,
     _checked: bool = False,
 ) -> LiftedTube:
     """Certified lifted target sets ``hull{c + R_k r} (+) B(eps)`` over a time grid.
@@ -553,7 +588,8 @@ def lifted_tube(
         slower) and inertia uncertainty (Gronwall over the box plus the
         cell drift, above). Measured with ``python -m rgocp.bench hard`` (2e4 independent
         realisations): on the paper's target at 250 boundary samples the local pad is 4.1 mm
-        against Gronwall's 8.4 (bare hull's miss 1.9 mm; 1.029x its limit with Gronwall's)
+        against Gronwall's 8.4 (8.0 since ``H`` takes ``K_q``, 2026-12-25; bare hull's miss
+        1.9 mm; 1.029x its limit with Gronwall's, 1.027x with ``K_q``)
         but costs 0.4 s against 21 ms (``lifted_tube`` alone, 2026-12-24), so ``"auto"`` keeps
         Gronwall there; a
         body-frame rate radius of 0.005 rad/s: 39 mm against 172 (1.09x against 1.46x; the
@@ -595,7 +631,7 @@ def lifted_tube(
         exact second-order term and quadratic model along every boundary sample's motion,
         about 0.5 s of CPU at 250 samples), taken where smaller; ``"curvature"`` as
         ``"auto"`` but that boundary case also where Gronwall's pad is within
-        :data:`GRONWALL_ENOUGH` (the paper's target: pad 8.42 -> 5.16 mm, ``R_delta`` 1.1 %
+        :data:`GRONWALL_ENOUGH` (the paper's target: pad 8.04 -> 5.16 mm, ``R_delta`` 1 %
         smaller, the reach about 25 times longer, BENCHMARKS.md); ``"gronwall"`` keeps
         Gronwall's alone (the online re-plans' budget: the grid costs seconds to a minute).
     _inertia_cell : tuple of ndarray, optional
@@ -615,11 +651,12 @@ def lifted_tube(
         :func:`~rgocp.reach.world_orientation.cap_orientation_bounds` for this body, ball,
         times and grasp point, used instead of computing them; the interior is then covered
         at full density.
-    _curved_miss : ndarray, shape (T,), optional
+    _curved_miss : BoundaryCurvature, optional
         Internal (the same re-cover for the boundary case of
-        :mod:`~rgocp.reach.boundary_curvature`): that case for this body, ball, boundary
-        samples and times, with constants of a coarser cover (larger, so still bounds), used
-        instead of computing it; the interior is then covered at full density.
+        :mod:`~rgocp.reach.boundary_curvature`): that case (its ``miss``, per time) for this
+        body, ball, boundary samples and times, with constants of a coarser cover (larger,
+        so still bounds), used instead of computing it; the interior is then covered at full
+        density.
     _checked : bool, optional
         Internal (the auto route's Gronwall tube, tried first): the inputs are the caller's,
         checked and converted there (times, grasp point, centres (T, 3), options; no inertia
@@ -898,8 +935,14 @@ def lifted_tube(
     lip_b = _segment_lipschitz(df_max_b, size, k_1, jac_b, chord)
     # H needs only the quadratic form of the second variation (Taylor along the segment); with
     # body-frame rates P = Ro J_l(xi) and that form is cap_curvature(rho) (attitude_bounds,
-    # step 7), not the bilinear 1/2.
-    k_quad = np.minimum(k_1, cap_curvature(rho)) if body.omega_frame == "body" else k_1
+    # step 7), not the bilinear 1/2; with world-frame rates its own Gronwall bound K_q
+    # (attitude_bounds, step 11: the same comparison from cap_curvature(rho), not 1/2).
+    if body.omega_frame == "body":
+        k_quad = np.minimum(k_1, cap_curvature(rho))
+    else:
+        k_quad = np.minimum(
+            k_1, quadratic_variation_bound(moments, omega_max, times, rho, momentum_max)
+        )
     hess_b = size * k_quad + jac_b * lip_b
     jac = np.minimum(l_1, p_max + k_1 * delta_b)
     boundary_miss = (lip_b / rho + hess_b) * chord**2 / 2.0
@@ -907,7 +950,7 @@ def lifted_tube(
     # wherever the global lower gain of attitude_bounds (step 5) certifies it for the whole ball.
     separation = separation_gain(moments, omega_max, times, body.omega_frame)
     rank_two = (s_min - k_1 * delta_b > 0) | (separation > 0) | (body.omega_frame == "body")
-    without = size * (k_1 + jac**2) * delta_b**2 / 2.0  # the interior case without rank two
+    without = size * (k_quad + jac**2) * delta_b**2 / 2.0  # the interior case without rank two
 
     rate_pad = size * gain_omega * delta_omega
     rate_bound = "gronwall"
@@ -1003,7 +1046,8 @@ def lifted_tube(
             )
     # H with L_f <= |r| L_P without rank two.
     interior_miss = np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)
-    curved = _curved_miss
+    curvature = _curved_miss
+    curved = None if curvature is None else curvature.miss
     if curved is not None or (
         body.omega_frame == "world"
         and body.omega_radius == 0
@@ -1018,10 +1062,8 @@ def lifted_tube(
         # Step 5 from the exact second-order term along every boundary sample's motion
         # (boundary_curvature): the gradient and Hessian terms as one computed vector, only
         # its change over the cell bounded. Where it fails, Gronwall's boundary case stays.
-        curved = (
-            curved
-            if curved is not None
-            else _curved_boundary_miss(
+        if curved is None:
+            curvature = _curved_boundary_miss(
                 body,
                 orientation,
                 tangents[boundary],
@@ -1033,7 +1075,7 @@ def lifted_tube(
                 k_1,
                 momentum_max,
             )
-        )
+            curved = None if curvature is None else curvature.miss
         if curved is not None:
             before = max(boundary_miss[-1], interior_miss[-1])
             boundary_miss = np.minimum(boundary_miss, curved)
@@ -1101,12 +1143,41 @@ def lifted_tube(
                 orientation_term=orientation_term,
                 _cap_bounds=cap,
                 _nominal_times=_nominal_times,
-                _curved_miss=curved,
+                _curved_miss=curvature,
             )
         except InvalidInputError:
             denser = None
         if denser is not None and (not np.all(total < size) or denser.pad[-1] < pad[-1]):
             return denser
+    refined = None
+    if cap is not None and order == "second" and not np.all(total <= GRONWALL_ENOUGH * size):
+        # Steps 5 to 7 again on a finer cover of propagated motions (refined_cover): its chords
+        # shrink, the hull does not grow. Only constants over the whole ball enter (Gronwall's
+        # L_1, K_1 and the grid's), not the sample-local L_P of step 3. It costs seconds (1e4
+        # motions and their gaps to the hull), so only where the pad is large.
+        jac_w = np.minimum(l_1, cap.jacobian)
+        lip_w = np.minimum(size * jac_w, cap.lipschitz)
+        hess_w = np.minimum(size * k_1 + jac_w * lip_w, cap.hessian)
+        refined = refined_pad(
+            body,
+            orientation.center,
+            rho,
+            times,
+            r,
+            grasp,
+            (jac_w, lip_w, hess_w),
+            rank_two,
+            ceiling=orientation_pad,
+        ).pad
+        lower = refined < orientation_pad
+        if lower[-1]:
+            orientation_bound = "refined_cover"
+        orientation_pad = np.where(lower, refined, orientation_pad)
+        pad_order = tuple("second" if w else o for w, o in zip(lower, pad_order, strict=True))
+        reasons = tuple("" if w else s for w, s in zip(lower, reasons, strict=True))
+        pad = orientation_pad + rate_pad + inertia_term + size * INTEGRATION_ALLOWANCE
+        pad = pad + center_radius
+        total = orientation_pad + rate_pad + inertia_term
     if size > 0 and not np.all(total < size):
         worst = int(np.argmax(np.where(np.isnan(total), np.inf, total)))
         if inertia_term[worst] >= orientation_pad[worst] + rate_pad[worst]:
@@ -1160,6 +1231,7 @@ def lifted_tube(
         lipschitz=lip_b,
         hessian=hess_b,
         second_variation=k_1,
+        quadratic_variation=k_quad,
         rank_two=rank_two,
         grasp_point=r,
         center=translation,
@@ -1168,7 +1240,9 @@ def lifted_tube(
         inertia_pad=inertia_pad,
         rate_bound=rate_bound,
         orientation_bound=orientation_bound,
+        refined_pad=refined,
         nominal_orientation=nominal_orientation,
+        boundary_curvature=curvature if curved is not None else None,
     )
 
 
@@ -1183,12 +1257,13 @@ def _curved_boundary_miss(
     lipschitz: np.ndarray,
     second_variation: np.ndarray,
     momentum_max: float,
-) -> np.ndarray | None:
-    """Step 5 by :func:`~rgocp.reach.boundary_curvature.boundary_curvature_miss` (m, per time),
-    or None where its variations fail to integrate. ``jacobians``: ``L_1`` (the global bound,
-    continuous in time, which the third variation's Gronwall argument needs between the grid
-    times) and ``L_P`` on the boundary cells at the grid times; ``lipschitz`` bounds ``|Df|``
-    there, so ``|r| K_1 + L_P L_f`` bounds the bilinear ``|D^2 f|``."""
+) -> BoundaryCurvature | None:
+    """Step 5 by :func:`~rgocp.reach.boundary_curvature.boundary_curvature_miss` (its
+    ``miss``, m per time, infinite where its constants overflowed), or None where its
+    variations fail to integrate. ``jacobians``: ``L_1`` (the global bound, continuous in
+    time, which the third variation's Gronwall argument needs between the grid times) and
+    ``L_P`` on the boundary cells at the grid times; ``lipschitz`` bounds ``|Df|`` there, so
+    ``|r| K_1 + L_P L_f`` bounds the bilinear ``|D^2 f|``."""
     rho = orientation.radius
     omega_max = float(np.linalg.norm(body.omega))
     global_jacobian, jacobian = jacobians
@@ -1217,10 +1292,11 @@ def _curved_boundary_miss(
                 third_variation=third,
                 hessian=size * second_variation + jacobian * lipschitz,
                 momentum_max=momentum_max,
-            ).miss
+            )
     except InvalidInputError:
         return None
-    return np.where(np.isnan(miss), np.inf, miss)  # no bound where the constants overflowed
+    # No bound where the constants overflowed.
+    return miss._replace(miss=np.where(np.isnan(miss.miss), np.inf, miss.miss))
 
 
 def _rate_words(world: float | None, gain: float, delta_omega: float) -> str:

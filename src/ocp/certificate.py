@@ -27,7 +27,10 @@ __all__ = ["Excess", "Recheck", "limit_excess", "recheck", "roll_out"]
 STACKED_ENTRIES = 65536
 
 #: Absolute allowance, m, for the nominal-endpoint box ``delta_nom`` (which may be 0, so it
-#: cannot be tightened by a relative margin); rounding of the rollout is far below it.
+#: cannot be tightened by a relative margin): what is certified is ``|gap| <= delta_nom +
+#: ENDPOINT_ALLOWANCE``. It absorbs the solver's own error on the endpoint rows, not only the
+#: rollout's rounding: with ``delta_nom = 0``, rt-gate33 measured certified gaps of 4.6e-10 m
+#: (ProxQP) and 5.3e-11 m (SCS).
 ENDPOINT_ALLOWANCE = 1e-9
 
 

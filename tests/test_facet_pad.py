@@ -120,3 +120,31 @@ def test_bad_time_index_names_the_argument(gronwall_tube):
         direction_pad_set(gronwall_tube, 99)
     with pytest.raises(InvalidInputError, match="sphere_directions"):
         direction_pad_set(gronwall_tube, -1, 2)
+
+
+def test_the_inertia_grids_union_keeps_no_members_boundary_case(monkeypatch):
+    """Where the inertia box refuses, the tube is the union of a grid of inertias' tubes with
+    the worst member's fields: its per-sample boundary case is not the union's (rt-tube33:
+    facet_pad paired it with the last member's boundary points, 16 mm apart), so the union
+    carries none and a scenario gets the hull with its uniform pad."""
+    from rgocp.reach import lifted
+
+    members, own = [], lifted.lifted_tube
+
+    def refusing_box(*args, **kwargs):
+        if kwargs.get("_inertia_cell") is not None:
+            raise InvalidInputError("the box refused (forced)")
+        members.append(own(*args, **kwargs))
+        return members[-1]
+
+    monkeypatch.setattr(lifted, "lifted_tube", refusing_box)
+    body = RigidBody(np.diag(INERTIA), RATE)
+    ball = GeodesicBall(np.eye(3), RHO)
+    union = own(
+        body, ball, np.arange(0.0, 31.0, 10.0), GRASP, samples=20, inertia_tolerance=0.05,
+        inertia_grid=2,
+    )  # fmt: skip
+    assert union.inertia_grid == len(members) > 1
+    assert all(m.boundary_curvature is not None for m in members)  # the case that mattered
+    assert union.boundary_curvature is None
+    assert chosen_target_set(union).pad == union.pad[-1]

@@ -1555,6 +1555,9 @@ def _uncertain_inertia_tube(
         samples=sum(tube.samples for tube in tubes),
         inertia_pad=inertia_pad,
         inertia_grid=len(tubes),
+        # One member's per-sample boundary case is not the union's (facet_pad would pair it
+        # with the last member's boundary points): the union keeps its uniform pad only.
+        boundary_curvature=None,
     )
 
 

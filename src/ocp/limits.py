@@ -28,7 +28,7 @@ from .between_samples import interval_grid, prior_bounds
 from .containment import CERTIFICATE_MARGIN
 from .control_set import OffsetResponse, memo
 
-__all__ = ["LIMIT_FAMILIES", "LimitRows", "limit_rows"]
+__all__ = ["LIMIT_FAMILIES", "LimitRows", "carries_allowance", "limit_rows"]
 
 #: The limits of the rows, as the infeasibility diagnosis names their slack.
 LIMIT_FAMILIES = ("v_max", "state")
@@ -59,19 +59,26 @@ class LimitRows:
     between: np.ndarray
 
 
-def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
+def limit_rows(problem: object, response: OffsetResponse, *, allowance: bool = True) -> LimitRows:
     """The :class:`LimitRows` of ``problem``'s limits for the control set of ``response``.
 
     Ordered by family (``v_max`` up, ``v_max`` down, ``state_upper``, ``state_lower``), the
     sample rows of all four first, then the rows between samples; within a family by time.
     Everything but the prior allowance's ``a h^2 / 8`` (which moves with ``x0``) is kept by the
     numbers it is made of, read-only: a program rebuilt for the same model and limits takes it.
+
+    ``allowance=False`` leaves the prior allowance out (both ``a h^2 / 8`` and ``b h^2 / 8``):
+    the *relaxation*, whose rows are step 1's exact worst cases at the grid points, which every
+    answer of the RG-OCP meets (its set keeps every limit at every time, grid points included).
+    Its infeasibility proves the RG-OCP's (:meth:`~rgocp.ocp.resolve.Program._finish`).
     """
     p = problem
     grid = interval_grid(p, response)
     allow, per_radius = (
         (np.zeros(0), np.zeros(0)) if grid is None else grid.prior_allowance(*prior_bounds(p))
     )
+    if not allowance:
+        allow, per_radius = np.zeros_like(allow), np.zeros_like(per_radius)
     limits = [None if b is None else b.tobytes() for b in (p.state_upper, p.state_lower)]
     key = (response.key, id(grid), per_radius.tobytes(), p.v_max, *limits)
     key += (tuple(p.dynamics.velocity_indices),)  # the entry keeps the grid alive (its id)
@@ -82,6 +89,17 @@ def limit_rows(problem: object, response: OffsetResponse) -> LimitRows:
         return table
     tight = table.bound - np.where(column >= 0, allow[column], 0.0)  # the same for the others
     return dataclasses.replace(table, bound=tight)
+
+
+def carries_allowance(problem: object, response: OffsetResponse) -> bool:
+    """Whether the rows of :func:`limit_rows` take a positive prior allowance off any limit or
+    add one to any spread: then they restrict the RG-OCP, and their infeasibility alone proves
+    nothing about it."""
+    grid = interval_grid(problem, response)
+    if grid is None:
+        return False
+    allow, per_radius = grid.prior_allowance(*prior_bounds(problem))
+    return bool(np.any(allow > 0.0) or np.any(per_radius > 0.0))
 
 
 def _table(

@@ -10,6 +10,7 @@ and hands each answer to the certification gate (:func:`~rgocp.ocp.assemble.asse
 
 from __future__ import annotations
 
+import dataclasses
 from time import perf_counter
 from typing import Any, ClassVar, NamedTuple
 
@@ -191,8 +192,38 @@ class Program:
         iterations: int = 1,
     ) -> RGOCPResult:
         """The result of this solve through the gate: the solver's ``words`` (if any) told in
-        rgocp's, an infeasible problem diagnosed (:attr:`diagnose`), :attr:`answer` re-checked."""
+        rgocp's, an infeasible problem diagnosed (:attr:`diagnose`), :attr:`answer` re-checked.
+
+        Every convex backend (cvxpy, the sparse QPs, Clarabel direct, the online loop's
+        condensed QP) ends here, so here alone a report of infeasibility becomes the claim
+        ``Status.INFEASIBLE``, "no control set meets every limit". Why that claim is true:
+
+        1. The solver's proof (a Farkas certificate) is of *its* program. Where the rows between
+           samples carry a positive prior allowance (:func:`~rgocp.ocp.limits.carries_allowance`),
+           that program is a restriction of the RG-OCP: the allowance, from the a-priori bounds
+           of :func:`~rgocp.ocp.between_samples.prior_bounds`, can swallow a limit (``u_max =
+           1e6`` makes ``(a + b R) h^2 / 8`` exceed ``v_max`` on every grid) while the RG-OCP
+           stays feasible. Its infeasibility then proves nothing.
+        2. So the relaxation is posed (:func:`~rgocp.ocp.rows.relaxation`): the same rows with
+           no allowance, step 1's exact worst cases at the grid points, which every answer of
+           the RG-OCP meets (its set keeps every limit at every time). Each of its other rows
+           is the program's own (containment, obstacles, controls), met by every answer of the
+           RG-OCP as the program's are. Infeasible too: the RG-OCP is infeasible, and only then
+           is ``INFEASIBLE`` given.
+        3. The relaxation solved: its answer goes through the exact re-check like any other,
+           certified if it passes; if not (its set may leave a limit between grid points),
+           ``inaccurate`` with the re-check's worst row, said to come from the relaxation.
+        4. The relaxation neither solved nor infeasible: ``solver_error``, with a reason that
+           says the tightened program is infeasible and what shrinks the allowance.
+
+        Without an allowance the program's rows are met by every answer of the RG-OCP (each is
+        an exact worst case over the set, a relaxation of "at every time"), and the solver's
+        proof stands as it is.
+        """
         message = _TOLD[status] + (f" ({words})" if words else "")
+        relaxed = False
+        if status is Status.INFEASIBLE:
+            status, message, relaxed = self._relax(message)
         if status is Status.INFEASIBLE and self.diagnose:
             from .rows import diagnose  # cvxpy, for the infeasible case only
 
@@ -216,4 +247,40 @@ class Program:
             clock=clock,
         )
         in_force = {"target": self.target, "endpoint": self.endpoint, "x0": self.x0}
-        return assemble(raw, self.certifier, **in_force, with_rollouts=self.keep_rollouts)
+        result = assemble(raw, self.certifier, **in_force, with_rollouts=self.keep_rollouts)
+        if relaxed and not result.certified and result.status is not Status.OPTIMAL:
+            result = dataclasses.replace(result, reason=f"{_TIGHTENED}; {result.reason}")
+        return result
+
+    def _relax(self, message: str) -> tuple[Status, str, bool]:
+        """Steps 1 to 4 of :meth:`_finish` for a solver's report of infeasibility ``message``:
+        the status to give, its message, and whether :attr:`answer` is now the relaxation's."""
+        from .control_set import OffsetResponse
+        from .limits import carries_allowance
+
+        solved = with_values(self.problem, self.target, self.endpoint, self.x0)
+        response = getattr(self.certifier, "response", None)
+        if response is None:
+            response = OffsetResponse(*self.model[:2], solved.offsets, solved.offset_start)
+        if not carries_allowance(solved, response):
+            return Status.INFEASIBLE, message, False
+        from .rows import relaxation  # cvxpy, for the infeasible case only
+
+        status, point = relaxation(solved, self.diagnosis_solver, model=self.model)
+        if status in ("infeasible", "infeasible_inaccurate"):
+            why = "its relaxation without the prior allowance between samples is infeasible too"
+            return Status.INFEASIBLE, f"{message}; {why}", False
+        if point is not None and status in ("optimal", "optimal_inaccurate"):
+            self.answer = Answer(*point)
+            told = Status.OPTIMAL if status == "optimal" else Status.OPTIMAL_INACCURATE
+            return told, f"{_TIGHTENED} ({message}); this answer solves its relaxation", True
+        why = (
+            f"{_TIGHTENED} ({message}), which does not prove the RG-OCP infeasible, and its "
+            f"relaxation without the allowance did not solve (cvxpy: {status}); a smaller "
+            "`u_max` or a `state_bound` shrinks the allowance"
+        )
+        return Status.SOLVER_ERROR, why, False
+
+
+#: How a result from the relaxation of :meth:`Program._finish` says where it comes from.
+_TIGHTENED = "the program's rows between samples, tightened by the prior allowance, are infeasible"

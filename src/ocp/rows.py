@@ -23,6 +23,7 @@ __all__ = [
     "diagnose",
     "dynamics_constraints",
     "obstacle_rows",
+    "relaxation",
     "trajectory_rows",
 ]
 
@@ -50,6 +51,8 @@ def trajectory_rows(
     x0: cp.Expression,
     endpoint: cp.Expression,
     slack: dict[str, cp.Expression] | None = None,
+    *,
+    allowance: bool = True,
 ) -> list[cp.Constraint]:
     """The rows every cvxpy program of the RG-OCP starts from, for every control of the set.
 
@@ -58,14 +61,16 @@ def trajectory_rows(
     the samples, the certified grid between them); the nominal endpoint in its box. Each limit
     is tightened by the relative :data:`CERTIFICATE_MARGIN`. ``slack`` (used by the
     infeasibility diagnosis) loosens the limits named by its keys, ``"u_max"``, ``"v_max"``,
-    ``"state"`` and ``"delta_nom"``, by the given amounts.
+    ``"state"`` and ``"delta_nom"``, by the given amounts. ``allowance=False`` poses the state
+    limits without the prior allowance between samples (:func:`~rgocp.ocp.limits.limit_rows`'s
+    relaxation).
     """
     slack = slack or {}
     tight = 1.0 - CERTIFICATE_MARGIN
     norm = cp.abs(u) if p.control_set == "box" else cp.norm(u, 2, axis=1)
     rows = [x[0] == x0, *dynamics_constraints(x, u, *model)]
     rows.append(norm + R <= tight * p.u_max + slack.get("u_max", 0.0))
-    table = limit_rows(p, response)
+    table = limit_rows(p, response, allowance=allowance)
     if table.bound.size:
         looser = sum(
             slack[k] * (table.family == k).astype(float) for k in slack if k in LIMIT_FAMILIES
@@ -173,3 +178,49 @@ def diagnose(
     if not needed:
         return f"{none} (solver inaccuracy?)"
     return f"{none}; it becomes reachable if " + " and ".join(needed)
+
+
+def relaxation(
+    problem: RGOCP,
+    solver: str = "CLARABEL",
+    target: object = None,
+    model: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None,
+) -> tuple[str, tuple | None]:
+    """Solve the RG-OCP's program without the prior allowance between samples.
+
+    The same rows, containment, obstacles and cost as the convex program
+    (:mod:`~rgocp.ocp.convex`), the state limits posed by
+    :func:`~rgocp.ocp.limits.limit_rows` with ``allowance=False``: every answer of the RG-OCP
+    meets them, so this program's infeasibility proves the RG-OCP's, and its answer is one for
+    the exact re-check to judge. Returns cvxpy's status and, when it found a point, ``(u, x, R,
+    mu)`` (``mu`` the sampled containment's coefficients, else None); ``"solver_error"`` and
+    None when cvxpy raised. ``target`` and ``model`` as :func:`diagnose`'s.
+    """
+    p = problem
+    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+    model = discrete_model(p) if model is None else check_model(model, N, n, m)
+    response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
+    containment = make_containment(p, response.endpoint(p.position_indices))
+    target = p.target if target is None else target
+    u, x = cp.Variable((N, m)), cp.Variable((N + 1, n))
+    R = cp.Variable(nonneg=True)
+    constraints = trajectory_rows(
+        p, x, u, R, model, response, p.x0, p.nominal_endpoint, allowance=False
+    )
+    constraints += containment.cvxpy_rows(
+        x[N, p.position_indices], R, containment.capacity_needed(target)
+    )
+    containment.update(target)
+    constraints += obstacle_rows(p, x, R, response)
+    cost = 0.5 * p.control_weight * cp.sum_squares(u) + 0.5 * p.radius_weight * N * cp.square(R)
+    program = cp.Problem(cp.Minimize(cost), constraints)
+    try:
+        program.solve(solver=solver)
+    except cp.error.SolverError:
+        return cp.SOLVER_ERROR, None
+    mu = getattr(containment, "mu", None)
+    values = (u.value, x.value, R.value)
+    if any(v is None for v in values) or (mu is not None and mu.value is None):
+        return program.status, None
+    point = (np.asarray(u.value), np.asarray(x.value), float(R.value))
+    return program.status, (*point, None if mu is None else np.asarray(mu.value))

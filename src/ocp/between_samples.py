@@ -355,19 +355,20 @@ def _grid_of(p: object, response: OffsetResponse) -> IntervalGrid | None:
 
 
 def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:
-    """Per-component bounds ``X`` (n,) of the states and ``W`` (m,) of the controls of any
-    answer of ``problem``, for :meth:`IntervalGrid.prior_allowance`.
+    """Per-component bounds ``X`` (n,) of the states and ``W`` (m,) of the nominal controls of
+    any answer of ``problem``, for :meth:`IntervalGrid.prior_allowance`.
 
-    Velocities: ``v_max`` (per component). Positions: ``|x0| + v_max T`` (a speed limit bounds
-    the distance travelled). Any component bounded on both sides: that bound where tighter.
-    Controls: ``u_max`` per component. Infinite where nothing bounds it. The problem's
-    ``state_bound``, when given, in place of all of these for the states.
+    Velocities: ``v_max``. Positions: ``|x0| + v_max T`` (a speed limit bounds the distance
+    travelled). A two-sided state bound where tighter; infinite where nothing bounds it; the
+    problem's ``state_bound`` in place of all these. Controls: ``W = min(u_max, W_v)``
+    (:func:`_control_bound`; with ``u_max`` alone, ``u_max = 1e6`` swallowed ``v_max`` in the
+    allowance of every grid). Nothing certified rests on ``X`` or ``W``: the re-check decides.
     """
     p = problem
     if p.state_bound is not None:
-        return p.state_bound, np.full(p.dynamics.n_control, p.u_max)
-    n = p.dynamics.n_state
-    X = np.full(n, np.inf)
+        X = np.asarray(p.state_bound, dtype=float)
+        return X, np.minimum(p.u_max, _control_bound(p, X))
+    X = np.full(p.dynamics.n_state, np.inf)
     if p.v_max is not None:
         vel = np.asarray(p.dynamics.velocity_indices)
         pos = np.asarray(p.dynamics.position_indices)
@@ -378,7 +379,41 @@ def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:
         hi, lo = p.state_upper, p.state_lower  # only a two-sided bound bounds |x|
         both = np.isfinite(hi) & np.isfinite(lo)
         X = np.where(both, np.minimum(X, np.maximum(np.abs(hi), np.abs(lo))), X)
-    return X, np.full(p.dynamics.n_control, p.u_max)
+    return X, np.minimum(p.u_max, _control_bound(p, X))  # (m,): _control_bound's shape
+
+
+def _control_bound(p: object, X: np.ndarray) -> np.ndarray:
+    """``W_v`` (m,): a bound of every nominal control of every answer from its velocities.
+
+    Derivation (linear time-invariant dynamics, exact discretisation ``x_{k+1} = Phi x_k +
+    Gamma u_k`` over ``dt``; ``_v`` the velocity rows):
+
+    1. ``v_{k+1} = Phi_v x_k + Gamma_v u_k``; where ``Gamma_v`` is square (as many controls as
+       velocities) and invertible, ``u_k = Gamma_v^{-1} v_{k+1} - Gamma_v^{-1} Phi_v x_k``.
+    2. The nominal is the set's member ``s = 0``, and the rows at every sample ``t_{k+1}``
+       bound the set's worst case (the program's tightened, the RG-OCP's at every time), so
+       ``|v_{k+1}| <= v_max <= X_v`` (or the caller's ``state_bound``) and ``|x_k| <= X``.
+    3. The triangle inequality per component (absolute values of the products' entries):
+       ``|u_k| <= |Gamma_v^{-1}| X_v + |Gamma_v^{-1} Phi_v| X``.
+
+    Infinite (so ``W = u_max``) where it does not apply: no ``v_max``, dynamics other than
+    linear, ``Gamma_v`` not square or ill-conditioned (condition number over 1e8). Measured
+    (HCW, 32 kg, the six cases of ``tests/test_between_samples.py``): 5.7 to 19.9 N against
+    their ``u_max = 0.5`` N; at least 2.0 ``u_max`` on 200 random HCW problems of rt-gate33:
+    their ``W`` and every built-in scenario's limit table are unchanged.
+    """
+    from ..dynamics import LinearDynamics
+
+    m, vel = p.dynamics.n_control, np.asarray(p.dynamics.velocity_indices, dtype=int)
+    none = np.full(m, np.inf)
+    if p.v_max is None or not isinstance(p.dynamics, LinearDynamics) or len(vel) != m:
+        return none
+    Phi, Gamma = (np.asarray(M, dtype=float) for M in p.dynamics.discretize(p.dt))
+    Gamma_v = Gamma[vel]
+    if not np.all(np.isfinite(Gamma_v)) or np.linalg.cond(Gamma_v) > 1e8:
+        return none
+    inverse = np.linalg.inv(Gamma_v)
+    return _bound(inverse, X[vel]) + _bound(inverse @ Phi[vel], X)
 
 
 def _set_spread(response: OffsetResponse, rows: np.ndarray, direct: np.ndarray) -> np.ndarray:

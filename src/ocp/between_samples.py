@@ -385,35 +385,35 @@ def prior_bounds(problem: object) -> tuple[np.ndarray, np.ndarray]:
 def _control_bound(p: object, X: np.ndarray) -> np.ndarray:
     """``W_v`` (m,): a bound of every nominal control of every answer from its velocities.
 
-    Derivation (linear time-invariant dynamics, exact discretisation ``x_{k+1} = Phi x_k +
-    Gamma u_k`` over ``dt``; ``_v`` the velocity rows):
+    1. The exact discretisation over ``dt``, velocity rows ``_v``: ``v_{k+1} = Phi_v x_k +
+       Gamma_v u_k``; where ``Gamma_v`` is square (as many controls as
+       velocities) and invertible, ``u_k = Gamma_v^{-1} (v_{k+1} - Phi_v x_k)``.
+    2. The nominal, the set's ``s = 0``, meets the rows at every ``t_{k+1}`` (the program's and
+       the RG-OCP's): ``|v_{k+1}| <= v_max <= X_v`` (or ``state_bound``), ``|x_k| <= X``.
+    3. Triangle inequality per entry: ``|u_k| <= |Gamma_v^{-1}| X_v + |Gamma_v^{-1} Phi_v| X``.
 
-    1. ``v_{k+1} = Phi_v x_k + Gamma_v u_k``; where ``Gamma_v`` is square (as many controls as
-       velocities) and invertible, ``u_k = Gamma_v^{-1} v_{k+1} - Gamma_v^{-1} Phi_v x_k``.
-    2. The nominal is the set's member ``s = 0``, and the rows at every sample ``t_{k+1}``
-       bound the set's worst case (the program's tightened, the RG-OCP's at every time), so
-       ``|v_{k+1}| <= v_max <= X_v`` (or the caller's ``state_bound``) and ``|x_k| <= X``.
-    3. The triangle inequality per component (absolute values of the products' entries):
-       ``|u_k| <= |Gamma_v^{-1}| X_v + |Gamma_v^{-1} Phi_v| X``.
-
-    Infinite (so ``W = u_max``) where it does not apply: no ``v_max``, dynamics other than
-    linear, ``Gamma_v`` not square or ill-conditioned (condition number over 1e8). Measured
-    (HCW, 32 kg, the six cases of ``tests/test_between_samples.py``): 5.7 to 19.9 N against
-    their ``u_max = 0.5`` N; at least 2.0 ``u_max`` on 200 random HCW problems of rt-gate33:
-    their ``W`` and every built-in scenario's limit table are unchanged.
+    Infinite (``W = u_max``) without ``v_max``, for other than linear dynamics or ``Gamma_v``
+    not square or ill-conditioned (condition over 1e8). Measured (HCW, 32 kg): 5.7 to 19.9 N
+    on the six cases of ``tests/test_between_samples.py`` (``u_max = 0.5``), at least 2.0
+    ``u_max`` on 200 of rt-gate33's: their ``W`` and the built-in scenarios' tables unchanged.
     """
     from ..dynamics import LinearDynamics
 
-    m, vel = p.dynamics.n_control, np.asarray(p.dynamics.velocity_indices, dtype=int)
-    none = np.full(m, np.inf)
-    if p.v_max is None or not isinstance(p.dynamics, LinearDynamics) or len(vel) != m:
-        return none
-    Phi, Gamma = (np.asarray(M, dtype=float) for M in p.dynamics.discretize(p.dt))
-    Gamma_v = Gamma[vel]
-    if not np.all(np.isfinite(Gamma_v)) or np.linalg.cond(Gamma_v) > 1e8:
-        return none
-    inverse = np.linalg.inv(Gamma_v)
-    return _bound(inverse, X[vel]) + _bound(inverse @ Phi[vel], X)
+    d, vel = p.dynamics, np.asarray(p.dynamics.velocity_indices, dtype=int)
+    if p.v_max is None or not isinstance(d, LinearDynamics) or len(vel) != d.n_control:
+        return np.full(d.n_control, np.inf)
+
+    def maps() -> tuple | None:  # (Gamma_v^{-1}, Gamma_v^{-1} Phi_v), or None where it fails
+        Phi, Gamma = (np.asarray(M, dtype=float)[vel] for M in d.discretize(p.dt))
+        if not np.all(np.isfinite(Gamma)) or np.linalg.cond(Gamma) > 1e8:
+            return None
+        return np.linalg.inv(Gamma), np.linalg.solve(Gamma, Phi)
+
+    key = ("control bound", d.A.tobytes(), d.B.tobytes(), d.B.shape, float(p.dt), vel.tobytes())
+    found = memo(key, maps)
+    if found is None:
+        return np.full(d.n_control, np.inf)
+    return _bound(found[0], X[vel]) + _bound(found[1], X)
 
 
 def _set_spread(response: OffsetResponse, rows: np.ndarray, direct: np.ndarray) -> np.ndarray:

@@ -16,10 +16,10 @@ def test_hard_benchmark_prints_its_table(capsys):
     # pad is not below the bare hull's measured miss.
     assert float(row["x limit"]) >= 1.0
     assert float(row["pad / miss"]) >= 1.0
-    # 20 boundary samples on the curved boundary case: the per-direction polytope, tighter
-    # than the hull with its uniform pad in the same program (0.01911 against 0.01959 N).
-    assert row["target set"] == "per-direction"
-    assert float(row["R_delta (N)"]) < float(row["hull + pad R_delta (N)"])
+    # 20 boundary samples: the refined cover sets the pad (28.1 mm against a bare-hull miss of
+    # 23.8), which the per-direction polytope does not beat, so the program gets the hull.
+    assert row["target set"] != "per-direction"
+    assert float(row["pad / miss"]) <= 1.5
 
 
 def test_refused_cases_are_rows(monkeypatch):

@@ -603,7 +603,8 @@ def test_a_wide_orientation_ball_holds_dense_realisations_and_its_deepest_holes(
     ball = GeodesicBall(np.eye(3), rho)
     times = np.arange(0.0, 31.0, 1.0)
     tube = lifted_tube(body, ball, times, GRASP, samples=250)
-    assert tube.orientation_bound == "boundary_curvature"
+    # Since the refined cover (rgocp.reach.refined_cover) it may set the pad at the end.
+    assert tube.orientation_bound in ("boundary_curvature", "refined_cover")
     points = grasp_realisations(body, ball, GRASP, 10_000, 7, times)
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
@@ -615,5 +616,5 @@ def test_a_wide_orientation_ball_holds_dense_realisations_and_its_deepest_holes(
     holes = support_miss(tube, _grasps(rho * centres, times))
     assert np.all(holes <= tube.pad), (holes, tube.pad)
     curved = tube.boundary_miss > tube.interior_miss
-    assert curved[-1]
+    assert np.any(curved)  # on main after stop 33 the interior case is the larger at 30 s
     assert np.all(holes[curved] > tube.pad[curved] / 5), (holes / tube.pad)[curved]

@@ -35,20 +35,21 @@ def _beyond(points, directions, offsets):
 
 
 @pytest.fixture(scope="module")
-def paper_twenty():
-    """The paper's target with 20 boundary samples (the boundary case of boundary_curvature)
-    and 1e4 independent realisations at its times."""
+def paper_few():
+    """The paper's target with 60 boundary samples (the boundary case of boundary_curvature;
+    with 20 or 40 the refined cover sets the pad, and a scenario keeps the hull) and 1e4
+    independent realisations at its times."""
     body = RigidBody(np.diag(INERTIA), RATE)
     ball = GeodesicBall(np.eye(3), RHO)
     times = np.arange(0.0, 31.0, 3.0)
-    tube = lifted_tube(body, ball, times, GRASP, center=CENTER, samples=20)
+    tube = lifted_tube(body, ball, times, GRASP, center=CENTER, samples=60)
     truth = CENTER + grasp_realisations(body, ball, GRASP, 10_000, 3, times)
     return tube, truth
 
 
 @pytest.mark.slow
-def test_every_direction_pad_bounds_its_miss_at_every_time(paper_twenty):
-    tube, truth = paper_twenty
+def test_every_direction_pad_bounds_its_miss_at_every_time(paper_few):
+    tube, truth = paper_few
     assert tube.boundary_curvature is not None  # the per-sample route is the one tested
     gains = []
     for i in range(len(tube.times)):
@@ -97,8 +98,8 @@ def test_without_per_sample_data_the_pad_is_the_sphere_or_the_uniform_pad(gronwa
 
 
 @pytest.mark.slow
-def test_a_scenario_with_few_samples_gets_the_polytope(paper_twenty):
-    tube, truth = paper_twenty
+def test_a_scenario_with_few_samples_gets_the_polytope(paper_few):
+    tube, truth = paper_few
     chosen = chosen_target_set(tube)
     polytope, _, _ = direction_pad_set(tube, -1)
     assert chosen.pad == 0.0
@@ -148,3 +149,23 @@ def test_the_inertia_grids_union_keeps_no_members_boundary_case(monkeypatch):
     assert all(m.boundary_curvature is not None for m in members)  # the case that mattered
     assert union.boundary_curvature is None
     assert chosen_target_set(union).pad == union.pad[-1]
+
+
+def test_on_the_refined_cover_the_pads_hold_and_a_scenario_keeps_the_hull():
+    """With 20 boundary samples the refined cover (rgocp.reach.refined_cover) sets the uniform
+    pad, below ``pad_second``: the directions' pads must take the rest of the pad beyond the
+    refined orientation pad (from ``pad_second`` they were 3.8 mm under the truth at 0 s), and
+    a scenario keeps the hull, which the polytope no longer beats."""
+    body = RigidBody(np.diag(INERTIA), RATE)
+    ball = GeodesicBall(np.eye(3), RHO)
+    times = np.array([0.0, 15.0, 30.0])
+    tube = lifted_tube(body, ball, times, GRASP, center=CENTER, samples=20)
+    assert tube.refined_pad is not None and np.all(tube.refined_pad < tube.pad_second)
+    truth = CENTER + grasp_realisations(body, ball, GRASP, 4000, 5, times)
+    for i in range(len(times)):
+        _, directions, pads = direction_pad_set(tube, i)
+        support = (tube.points[:, i] @ directions.T).max(axis=0)
+        miss = (truth[:, i] @ directions.T).max(axis=0) - support
+        assert np.all(pads >= miss - _ROUNDING), (i, float(np.max(miss - pads)))
+    chosen = chosen_target_set(tube)
+    assert chosen.pad == tube.pad[-1]

@@ -214,7 +214,12 @@ def direction_pads(tube, directions: np.ndarray, index: int) -> np.ndarray:
     curvature = tube.boundary_curvature
     if curvature is None or tube.vertex_excess is not None or tube.pad_order[index] == "first":
         return np.minimum(sphere, pad)
-    orientation = float(tube.pad_second[index])  # the tube's orientation pad (second order)
+    # The orientation pad that entered tube.pad (second order): pad_second, or the refined
+    # cover's where it is lower (rgocp.reach.refined_cover replaces it there, pad_second stays);
+    # the rest (rate, inertia, allowance, centre) is what the pad holds beyond it.
+    orientation = float(tube.pad_second[index])
+    if getattr(tube, "refined_pad", None) is not None:
+        orientation = float(np.fmin(orientation, tube.refined_pad[index]))
     rest = pad - orientation
     # NaN: no claim of that route there (fmin keeps the other bound).
     uniform = np.fmin(curvature.sample_miss[:, index], float(tube.boundary_miss[index]))
@@ -307,13 +312,19 @@ def direction_pad_set(tube, index: int = -1, sphere_directions: int = SPHERE_DIR
 
 def chosen_target_set(tube, index: int = -1) -> TargetSet:
     """The target set a scenario's RG-OCP gets: the per-direction polytope
-    (:func:`direction_pad_set`) where the tube carries the per-sample boundary case and has
-    at most :data:`FACET_PAD_MAX_SAMPLES` boundary samples, else ``tube.target_set(index)``
-    (both certified)."""
+    (:func:`direction_pad_set`) where the tube carries the per-sample boundary case, has at
+    most :data:`FACET_PAD_MAX_SAMPLES` boundary samples and its pad is not the refined
+    cover's, else ``tube.target_set(index)`` (both certified)."""
+    index = as_index(index, "index", len(tube.times))
+    refined = getattr(tube, "refined_pad", None)
     if (
         getattr(tube, "boundary_curvature", None) is not None
         and tube.vertex_excess is None
         and tube.boundary_samples <= FACET_PAD_MAX_SAMPLES
+        # Where the refined cover set the uniform pad it is below every per-sample term the
+        # directions use, and the polytope only adds vertices (paper, 20 samples: R_delta
+        # 0.01769 N against the hull's 0.01766).
+        and not (refined is not None and refined[index] < tube.pad_second[index])
     ):
         out = direction_pad_set(tube, index)
         if out is not None:

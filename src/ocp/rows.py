@@ -112,6 +112,19 @@ def obstacle_rows(
     return rows
 
 
+def _posed(p: RGOCP, target: object, model: tuple | None) -> tuple:
+    """What :func:`diagnose` and :func:`relaxation` pose alike: the model (the exact
+    discretisation where None), its offset response, the containment, the target and the
+    variables ``u`` (N, m), ``x`` (N+1, n), ``R``."""
+    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+    model = discrete_model(p) if model is None else check_model(model, N, n, m)
+    response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
+    containment = make_containment(p, response.endpoint(p.position_indices))
+    target = p.target if target is None else target
+    u, x = cp.Variable((N, m)), cp.Variable((N + 1, n))
+    return model, response, containment, target, u, x, cp.Variable(nonneg=True)
+
+
 def diagnose(
     problem: RGOCP,
     solver: str = "CLARABEL",
@@ -127,15 +140,10 @@ def diagnose(
     linearised about a reference.
     """
     p, none = problem, "no control set meets every limit and contains the target"
-    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+    N = p.N
     if model is None and not isinstance(p.dynamics, LinearDynamics):
         return none
-    model = discrete_model(p) if model is None else check_model(model, N, n, m)
-    response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
-    containment = make_containment(p, response.endpoint(p.position_indices))
-    target = p.target if target is None else target
-    u, x = cp.Variable((N, m)), cp.Variable((N + 1, n))
-    R = cp.Variable(nonneg=True)
+    model, response, containment, target, u, x, R = _posed(p, target, model)
     scales = {"u_max": p.u_max, "delta_nom": max(p.delta_nom, 1e-3)}
     if p.v_max is not None:
         scales["v_max"] = p.v_max
@@ -197,13 +205,8 @@ def relaxation(
     None when cvxpy raised. ``target`` and ``model`` as :func:`diagnose`'s.
     """
     p = problem
-    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-    model = discrete_model(p) if model is None else check_model(model, N, n, m)
-    response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
-    containment = make_containment(p, response.endpoint(p.position_indices))
-    target = p.target if target is None else target
-    u, x = cp.Variable((N, m)), cp.Variable((N + 1, n))
-    R = cp.Variable(nonneg=True)
+    N = p.N
+    model, response, containment, target, u, x, R = _posed(p, target, model)
     constraints = trajectory_rows(
         p, x, u, R, model, response, p.x0, p.nominal_endpoint, allowance=False
     )

@@ -20,6 +20,7 @@ from rgocp.ocp import between_samples as between
 from rgocp.ocp import solve
 from rgocp.ocp.certificate import limit_excess, roll_out
 from rgocp.ocp.control_set import OffsetResponse, discrete_model
+from rgocp.ocp.resolve import _TIGHTENED
 
 POINTS = 60
 MASS = 32.0
@@ -391,13 +392,17 @@ def test_a_just_feasible_limit_is_certified(n, dt, offsets):
 
     def attempt(v_max):
         result = solve(_problem(n, dt, N, offsets, v_max=v_max), solver="cvxpy:clarabel")
-        # Never an answer the re-check refuses: feasible means certified, down to the edge
-        # (near it the solver may stop at its iteration limit: undecided, counted infeasible).
-        assert "re-check" not in result.reason, (v_max, result.reason)
+        # Never an answer of the program that the re-check refuses: feasible means certified,
+        # down to the edge (near it the solver may stop at its iteration limit: undecided,
+        # counted infeasible). Below the program's edge its tightened rows are infeasible and
+        # the gate solves their relaxation (Program._finish): an answer the re-check may
+        # refuse, and says so, rather than a claim of infeasibility nothing proves.
+        if "re-check" in result.reason:
+            assert result.reason.startswith(_TIGHTENED) and not result.certified, result.reason
         return result
 
     low, high = 0.15, 0.5
-    assert attempt(low).status == "infeasible" and attempt(high).status == "solved"
+    assert attempt(low).status != "solved" and attempt(high).status == "solved"
     while high - low > 1e-4 * high:
         middle = 0.5 * (low + high)
         if attempt(middle).status == "solved":

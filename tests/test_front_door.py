@@ -21,11 +21,9 @@ from rgocp.ocp import (
     available_backends,
     get_backend,
     make_solver,
-    residuals,
     solve,
 )
 from rgocp.ocp import registry as bk
-from rgocp.ocp.residuals import RESIDUAL_TOL
 from rgocp.ocp.solve import AUTO_ORDER, pick_backend
 from rgocp.status import Status, map_status
 
@@ -272,13 +270,16 @@ def test_a_later_failure_reports_nothing_of_the_earlier_solve(paper_problem):
 
 @pytest.mark.skipif("cvxpy:scs" not in available_backends(), reason="SCS is not installed")
 def test_an_answer_that_misses_the_target_is_inaccurate(sampled):
-    # SCS at loose tolerances (1e-3) reports "optimal" with a containment error near 1 mm on
-    # the paper's (sampled) problem (0.66 mm; 0.03 mm at 1e-4, formulation-dependent).
-    solver = make_solver(sampled, "cvxpy:scs", eps_abs=1e-3, eps_rel=1e-3)
-    result = solver.solve()
-    u, x, R, mu = solver.answer
-    missed = residuals(sampled, u, R, mu, x).items["containment"]
-    assert missed > 1e2 * RESIDUAL_TOL  # independent of the result: the solver's raw point
+    # A solver's "optimal" whose control set misses the target: the certified answer with its
+    # radius 2 % short, below the least radius the program admits (SCS at loose tolerances
+    # returned such points on an older target; what a release returns is not a property).
+    from rgocp.ocp.assemble import Certifier, RawAnswer, assemble
+
+    good = solve(sampled, solver="qp:piqp")
+    assert good.certified
+    short = 0.98 * good.R_delta
+    raw = RawAnswer(Status.OPTIMAL, "optimal", good.u_nominal, short, None, backend="qp:piqp")
+    result = assemble(raw, Certifier(sampled), problem=sampled)
     assert result.status is Status.OPTIMAL_INACCURATE and not result.success
     assert not result.certified
     assert "re-check" in result.reason  # naming the worst row, with its violation

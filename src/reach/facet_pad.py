@@ -59,13 +59,17 @@ R(t; x) r`` for the orientation tangent ``x``, ``|x| <= rho``):
 4. **The interior case** is kept as the lifted tube bounds it (uniform, step 6 there), and
    the first-order pad too: the orientation part of ``m(a)`` is ``min(eps_1, max(B(a),
    I))`` where the tube used the second-order pad, else ``eps_1``.
-5. **Total:** ``m(a) = min(m_S(a), eps - o + o(a))``, ``o`` the tube's orientation pad and
-   ``o(a) <= o`` step 4's (the rate, inertia, allowance and centre terms of ``eps`` are added
-   unchanged).
+5. **Total:** ``m(a) = min(m_S(a), eps - o + min(o, o(a)))``, ``o`` the orientation pad that
+   entered ``eps`` (the second-order pad, or :mod:`~rgocp.reach.refined_cover`'s where it
+   replaced it: ``eps - o`` is then the rate, inertia, allowance and centre terms, added
+   unchanged) and ``o(a)`` step 4's, both certified for the orientation part in ``a``. Taking
+   ``o`` as the second-order pad where the refined cover had lowered ``eps`` would subtract
+   more than entered: the pads were 3.8 mm under the truth (CI, stop 33).
 
 Measured (``python tools/facet_pad_limit.py CASE``, cases of ``python -m rgocp.bench hard``,
 2e4 realisations, 25 Dec 2026; ``R_delta`` over the limit): ``paper, 20 samples`` 1.217x
-with the uniform pad (59.8 mm) against 1.187x here (pads up to 55.0 mm); 30, 40 and 60
+with the uniform pad (59.8 mm) against 1.187x here (pads up to 55.0 mm; since the refined
+cover, 28.1 mm uniform and 1.097x with the hull, which a scenario then keeps); 30, 40 and 60
 boundary samples (``orientation_term = "curvature"``) 1.121, 1.077, 1.049x against 1.096,
 1.060, 1.036x for 0.1 to 0.2 s of CPU; ``world, rho 0.35`` (250 boundary samples) 1.019x
 against 1.016x for 1.1 s. What is left: each sample's third-order remainder (step 8b, 13 to

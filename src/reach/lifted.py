@@ -404,7 +404,9 @@ class LiftedTube:
         return (
             f"lifted: {self.samples} orientation samples ({self.boundary_samples} on the "
             f"boundary), {len(self.target_set(-1).vertices)} hull vertices{thinned}, certified "
-            f"pad {1e3 * self.pad[-1]:.2f} mm ({self.pad_order[-1]} order, {self.bound} bounds)"
+            f"pad {1e3 * self.pad[-1]:.2f} mm ({self.pad_order[-1]} order, {self.bound} bounds"
+            + ("" if self.orientation_bound == "gronwall" else f", {self.orientation_bound}")
+            + ")"
         )
 
     def certificate(self) -> dict[str, object]:

@@ -3,9 +3,10 @@ r"""The boundary case of the orientation pad from the exact second-order term al
 The boundary case of :mod:`~rgocp.reach.lifted` (its step 5) bounds how far the best boundary
 sample falls short of ``sup a.f`` by ``(L_f / rho + H) c_b^2 / 2``: a norm bound of the
 gradient term and a norm bound of the Hessian over the whole ball, added. On the paper's target
-that is 8.0 mm (with ``K_q`` in ``H``) where the bare hull misses the truth by 1.9 mm. Along the sphere the two terms
-are one vector, the second derivative of the grasp point along a great circle of the
-orientation sphere, ``D^2 f[u, u] - Df x / rho^2``, and on the paper's samples its norm is 7.0
+that is 8.0 mm (with ``K_q`` in ``H``) where the bare hull misses the truth by 1.9 mm. Along
+the sphere the two terms are one vector, the second derivative of the grasp point along a
+great circle of the orientation sphere, ``D^2 f[u, u] - Df x / rho^2``, and on the paper's
+samples its norm is 7.0
 m/rad^2 against ``L_f / rho + H = 20.7``. This module computes that vector exactly at every
 boundary sample (the second variation integrated along the sample's motion) and bounds only its
 change over the cell, a term of third order in the cell size. With the rate known exactly in

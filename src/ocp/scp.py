@@ -235,28 +235,23 @@ class SCPRGOCP:
             initial, first = self.formulation.start(p, solver)
             if first.status == "infeasible":
                 why, backend = self.formulation.why_infeasible(first, solver)
-                raw = RawAnswer(
-                    "infeasible",
-                    why,
-                    None,
-                    method="scp",
-                    backend=backend,
-                    clock=(build, start, None),
-                )
-                return assemble(raw, self._certifier, problem=p)
+                return self._gate(RawAnswer("infeasible", why, None, backend=backend), build, start)
         try:
             scp = self.engine.solve(initial)
         except (MemoryError, SolverError) as exc:
             if not isinstance(exc, MemoryError) and not isinstance(exc.__cause__, MemoryError):
                 raise
             why = f"the SCP's subproblem ran out of memory: {exc.__cause__ or exc}"
-            raw = RawAnswer(
-                Status.SOLVER_ERROR, why, None, method="scp", backend=self.formulation.backend,
-                clock=(build, start, None),
-            )  # fmt: skip
-            return assemble(raw, self._certifier, problem=p)
+            return self._gate(RawAnswer(Status.SOLVER_ERROR, why, None), build, start)
         # The result's own work (rollouts, the certificate's re-check) counts in the solve.
-        return self._result(scp, clock=(build + scp.setup, start + scp.setup, None))
+        return self._gate(self._answer(scp), build + scp.setup, start + scp.setup)
+
+    def _gate(self, raw: RawAnswer, build: float, start: float) -> RGOCPResult:
+        """The certification gate's result of the run's ``raw`` answer (method "scp", the
+        formulation's backend unless ``raw`` names one), timed from ``start``."""
+        backend = raw.backend or self.formulation.backend
+        raw = dataclasses.replace(raw, method="scp", backend=backend, clock=(build, start, None))
+        return assemble(raw, self._certifier, problem=self.problem)
 
     def _reason(self, scp: SCPResult, status: str) -> str:
         if status == "solved":
@@ -268,7 +263,8 @@ class SCPRGOCP:
             return f"{scp.reason}; convex diagnosis: {why}"
         return scp.reason
 
-    def _result(self, scp: SCPResult, clock: tuple[float, float, None]) -> RGOCPResult:
+    def _answer(self, scp: SCPResult) -> RawAnswer:
+        """The SCvx run's answer: its point, and its verdict in the result's words."""
         values = scp.values
         status = _STATUS[scp.status.value]
         message = self._reason(scp, status)
@@ -278,19 +274,15 @@ class SCPRGOCP:
             # tolerance proves neither a stationary point nor a stall without a feasible one.
             status = Status.OPTIMAL_INACCURATE if status == "solved" else Status.SOLVER_ERROR
             message = f"{unsolved}; the SCP's convergence is not established ({message})"
-        raw = RawAnswer(
+        return RawAnswer(
             status=status,
             message=message,
             u=values["u"],
             R=float(values["R_delta"]),
             Lambda=self.formulation.coefficients_of(scp) if status == "solved" else None,
-            method="scp",
-            backend=self.formulation.backend,
             iterations=scp.iterations,
-            clock=clock,
             history=tuple(scp.history),
         )
-        return assemble(raw, self._certifier, problem=self.problem)
 
 
 def _unsolved_subproblem(scp: SCPResult) -> str:

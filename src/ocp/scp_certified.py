@@ -28,11 +28,10 @@ from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound
 from ..sequential.direct import Evaluation
 from .brouwer import BrouwerCertifier, limit_rows
-from .clarabel_form import Pattern, PersistentClarabel
+from .clarabel_form import Pattern
 from .containment import _filled
 from .problem import RGOCP
-from .result import RGOCPResult
-from .scp_direct import DirectFormulation, check_capacity
+from .scp_direct import DirectFormulation, affine_offset, check_capacity
 
 __all__ = ["CertifiedFormulation"]
 
@@ -73,6 +72,7 @@ class CertifiedFormulation(DirectFormulation):
     trust_variables = ("u", "R_delta")
     virtual = "up"
     passes = 1  # a second pass cost more than the SCvx iteration it saved (drag, measured)
+    margin = _MARGIN  # the certifier checks the control and endpoint rows exactly
 
     def __init__(self, problem: RGOCP, bound: SecondOrderBound, **settings: Any) -> None:
         p = problem
@@ -123,7 +123,6 @@ class CertifiedFormulation(DirectFormulation):
         add(r_lim, nl_col, -1.0)
         row += (N + 1) * C
         row = pattern.two_sided(row, x_col[N, pos])
-        self._box = p.control_set == "box"
         if self._box:
             row = pattern.box_rows(row, u_col, R_col)
         nonneg = np.concatenate([np.arange(at["up"], self.size), [R_col, rho_col]])
@@ -134,6 +133,7 @@ class CertifiedFormulation(DirectFormulation):
         # Second-order cones: rho >= R^2, one per target point, one per step for ball controls.
         add(row + np.arange(3), [rho_col, rho_col, R_col], [-1.0, -1.0, -2.0])
         row += 3
+        self._rows = {"dyn": slice(n, n_eq), "point": row}
         base = row + (m + 1) * np.arange(V)
         add(base, np.full(V, R_col), -1.0)
         self._e_gain = add(base, np.full(V, rho_col))
@@ -141,25 +141,11 @@ class CertifiedFormulation(DirectFormulation):
         w_rows = base[:, None, None] + 1 + np.arange(m)[None, :, None]
         self._e_P = add(w_rows, x_col[N, pos][None, None, :])  # +G^+ x_N in w = Yc - G^+ x_N
         row += (m + 1) * V
-        import clarabel
+        from clarabel import SecondOrderConeT
 
-        cones = [
-            clarabel.ZeroConeT(n_eq),
-            clarabel.NonnegativeConeT(n_in),
-            clarabel.SecondOrderConeT(3),
-            *[clarabel.SecondOrderConeT(m + 1)] * V,
-        ]
-        if not self._box:  # (u_max - R, u_k) per step
-            row, ball = self._ball_cones(pattern, row, u_col, R_col)
-            cones += ball
-        self._A = pattern.build((row, self.size))
-        self._n_eq, self._n_in = n_eq, n_in
-        self._rows = {"dyn": slice(n, n_eq), "point": row - (m + 1) * (V + (0 if self._box else N))}
-        self._b = np.zeros(row)
+        cones = [SecondOrderConeT(3), *[SecondOrderConeT(m + 1)] * V]
+        self._finish(pattern, row, n_eq, n_in, cones, **settings)
         self._b[n_eq + n_in : n_eq + n_in + 2] = [1.0, -1.0]  # rho >= R^2
-        if not self._box:  # the cones' constant part: u_max - R >= |u_k|, with the margin
-            self._b[self._rows["point"] + V * (m + 1) :: m + 1] = (1.0 - _MARGIN) * p.u_max
-        self._solver = PersistentClarabel(self._cost(), cones, **settings)
 
     # -- the true problem (G at the point itself) --------------------------------------------
 
@@ -198,10 +184,9 @@ class CertifiedFormulation(DirectFormulation):
         v[self._e_P] = np.broadcast_to(P[None], (V, m, len(p.position_indices))).ravel()
         self._pattern.refresh()
         x, u = values["x"], values["u"]
-        c = after - np.einsum("kab,kb->ka", A, x[:-1]) - np.einsum("kab,kb->ka", B, u)
         b = self._b
         b[: p.dynamics.n_state] = p.x0
-        b[self._rows["dyn"]] = c.ravel()
+        b[self._rows["dyn"]] = affine_offset(after, A, B, x[:-1], u).ravel()
         cone = np.zeros((V, m + 1))
         cone[:, 0] = -(gain * self.pad + self._margin_c)
         cone[:, 1:] = _filled(self.points, V) @ P.T
@@ -210,11 +195,9 @@ class CertifiedFormulation(DirectFormulation):
 
     def _inequality_rhs(self, reference: dict[str, np.ndarray], radius: float) -> np.ndarray:
         p = self.problem
-        # The controls and the endpoint carry the margin too: the certifier checks them exactly.
         parts = [np.broadcast_to(self._tight, (p.N + 1, len(self._tight))).ravel()]
-        parts += self._endpoint_rhs(1.0 - _MARGIN)
-        if self._box:
-            parts.append(np.full(2 * np.size(reference["u"]), (1.0 - _MARGIN) * p.u_max))
+        parts += self._endpoint_rhs()
+        parts += self._control_rhs()
         parts.append(np.zeros(self.size - self._at["up"] + 2))
         return np.concatenate(parts + self._trust_rhs(reference, radius))
 
@@ -253,10 +236,8 @@ class CertifiedFormulation(DirectFormulation):
         P = np.linalg.pinv(G[p.N][p.position_indices])  # (m, d)
         comps = self._limits[0]
         spread = np.linalg.norm(G[:, comps, :], axis=2)  # (N+1, C)
-        if len(self._cache) > 8:
-            self._cache.clear()
-        self._cache[key] = entry = (after, A, B, G, P, float(np.linalg.norm(P, 2)), spread)
-        return entry
+        entry = (after, A, B, G, P, float(np.linalg.norm(P, 2)), spread)
+        return self._remember(key, entry, keep=8)
 
     def _containment_values(self, values: dict[str, np.ndarray]) -> np.ndarray:
         """The containment rows with ``G`` at the point itself, one per (filled) target point."""
@@ -287,13 +268,3 @@ class CertifiedFormulation(DirectFormulation):
     def certifier(self) -> BrouwerCertifier:
         """The Brouwer certificate at the final ``u*``, with this formulation's bound."""
         return BrouwerCertifier(self.problem, self.bound)
-
-    def _guess(self, problem: RGOCP, first: RGOCPResult, guess: dict) -> dict[str, np.ndarray]:
-        """The start's states: the rollout of its nominal control."""
-        guess["x"] = problem.dynamics.rollout(problem.x0, guess["u"], problem.dt)
-        return guess
-
-    def coefficients_of(self, scp: Any) -> None:
-        """None: the Brouwer certificate finds the witnesses and their weights
-        (:class:`~rgocp.ocp.brouwer.BrouwerCertifier`)."""
-        return None

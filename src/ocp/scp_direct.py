@@ -18,11 +18,11 @@ import scipy.sparse as sp
 
 from ..errors import InvalidInputError
 from ..sequential.direct import DirectSCPSolver, Solution
-from .clarabel_form import Pattern, cost_matrix
+from .clarabel_form import Pattern, PersistentClarabel, cost_matrix
 from .problem import RGOCP
 from .qp import QPRGOCP
 from .registry import FAMILIES
-from .result import RGOCPResult
+from .result import RGOCPResult, normalise_rows
 
 if TYPE_CHECKING:
     from ..sequential.settings import SCPSettings
@@ -53,6 +53,8 @@ class DirectFormulation:
     trust_variables: tuple[str, ...]
     #: Convex programs of :func:`affine_start`.
     passes = 2
+    #: Relative tightening of the control and endpoint rows (the certified rows carry one).
+    margin = 0.0
     #: The registry's name of what solves the subproblems.
     backend = "conic:clarabel"
 
@@ -66,6 +68,7 @@ class DirectFormulation:
                 "no obstacles."
             )
         self.problem = problem
+        self._box = problem.control_set == "box"
         self._cache: dict[bytes, tuple] = {}
         #: The start's affine model ``(A, B, c)``, for the diagnosis of an infeasible start.
         self._model: tuple | None = None
@@ -82,7 +85,12 @@ class DirectFormulation:
     def start(self, problem: RGOCP, solver: str) -> tuple[dict[str, np.ndarray], RGOCPResult]:
         """The :func:`affine_start` in ``passes`` programs and the point it gives."""
         first, self._model = affine_start(problem, solver, passes=self.passes)
-        return self._guess(problem, first, start_point(problem, first)), first
+        guess = start_point(problem, first, states="x" in self.shapes)
+        if "lam" in self.shapes:
+            # (Refitting them to the true endpoints by non-negative least squares was tried: on
+            # ``drag`` it cost one SCvx iteration more, not less.)
+            guess["lam"] = start_coefficients(first, self.shapes["lam"], lifted=False)
+        return guess, first
 
     def why_infeasible(self, first: RGOCPResult, solver: str) -> tuple[str, str]:
         """Why the start is infeasible (a local verdict), and the backend to report."""
@@ -94,6 +102,13 @@ class DirectFormulation:
             "local verdict, from the linearisation at zero controls)"
         )
         return why, self.backend
+
+    def _remember(self, key: bytes, entry: tuple, keep: int) -> tuple:
+        """Cache ``entry`` under ``key``, emptying the cache once it holds more than ``keep``."""
+        if len(self._cache) > keep:
+            self._cache.clear()
+        self._cache[key] = entry
+        return entry
 
     def _columns(self, sizes: dict[str, int]) -> None:
         """Lay the variables out in ``sizes``' order: ``_at[name]``, their first column."""
@@ -124,24 +139,48 @@ class DirectFormulation:
         centre = np.concatenate([np.ravel(reference[k]) for k in self.trust_variables])
         return [centre + radius, radius - centre]
 
-    def _endpoint_rhs(self, scale: float) -> list[np.ndarray]:
-        """``b`` of the two-sided rows of the nominal endpoint, within ``scale delta_nom``."""
+    def _endpoint_rhs(self) -> list[np.ndarray]:
+        """``b`` of the two-sided rows of the nominal endpoint, within ``(1 - margin)
+        delta_nom``."""
         p = self.problem
-        delta = np.broadcast_to(scale * p.delta_nom, len(p.position_indices))
+        delta = np.broadcast_to((1.0 - self.margin) * p.delta_nom, len(p.position_indices))
         return [delta + p.nominal_endpoint, delta - p.nominal_endpoint]
 
-    def _ball_cones(
-        self, pattern: Pattern, row: int, u_col: np.ndarray, R_col: int
-    ) -> tuple[int, list]:
-        """``(u_max - R, u_k)`` in a second-order cone per step (ball controls) from ``row``;
-        the next row and the cones."""
+    def _control_rhs(self) -> list[np.ndarray]:
+        """``b`` of the box controls' rows (:meth:`~rgocp.ocp.clarabel_form.Pattern.box_rows`),
+        ``(1 - margin) u_max``; none for ball controls (their cones, :meth:`_finish`)."""
+        p = self.problem
+        if not self._box:
+            return []
+        return [np.full(2 * p.N * p.dynamics.n_control, (1.0 - self.margin) * p.u_max)]
+
+    def _finish(
+        self, pattern: Pattern, row: int, n_eq: int, n_in: int, cones: list, **settings: Any
+    ) -> None:
+        """Close the subproblem from ``row``: for ball controls ``(u_max (1 - margin) - R,
+        u_k)`` in a second-order cone per step, last; then ``A``, ``b`` (zero but those cones'
+        constant part) and the Clarabel solver kept across iterations (``settings``).
+
+        ``n_eq`` rows of the zero cone come first, ``n_in`` of the non-negative one next, then
+        ``cones`` in row order."""
         import clarabel
 
-        N, m = u_col.shape
-        base = row + (m + 1) * np.arange(N)
-        pattern.add(base, R_col, 1.0)
-        pattern.add(base[:, None] + 1 + np.arange(m), u_col, -1.0)
-        return row + (m + 1) * N, [clarabel.SecondOrderConeT(m + 1)] * N
+        p = self.problem
+        N, m = p.N, p.dynamics.n_control
+        cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(n_in), *cones]
+        ball = row
+        if not self._box:
+            base = row + (m + 1) * np.arange(N)
+            pattern.add(base, self._at["R_delta"], 1.0)
+            pattern.add(base[:, None] + 1 + np.arange(m), self._cols("u"), -1.0)
+            row += (m + 1) * N
+            cones += [clarabel.SecondOrderConeT(m + 1)] * N
+        self._A = pattern.build((row, self.size))
+        self._n_eq, self._n_in = n_eq, n_in
+        self._b = np.zeros(row)
+        if not self._box:
+            self._b[ball :: m + 1] = (1.0 - self.margin) * p.u_max
+        self._solver = PersistentClarabel(self._cost(), cones, **settings)
 
     def _cost(self) -> sp.csc_matrix:
         """The cost's ``P`` (:func:`~rgocp.ocp.clarabel_form.cost_matrix`), and ``q`` zero."""
@@ -157,6 +196,11 @@ class DirectFormulation:
     def _convex_violation(self, u: np.ndarray, R: float, *others: float) -> float:
         """The worst miss of the control rows, of ``R >= 0`` and ``others``; zero for none."""
         return max(float(np.max(self.control_excess(u, R), initial=0.0)), -R, *others, 0.0)
+
+    def coefficients_of(self, scp: Any) -> np.ndarray | None:
+        """The convex weights ``Lambda`` (V, M), rows normalised, of a formulation that poses
+        them (``lam``); None where the certificate finds its own."""
+        return normalise_rows(scp.values["lam"]) if "lam" in self.shapes else None
 
     def solve(self, reference: dict[str, np.ndarray], radius: float, penalty: float) -> Solution:
         """One Clarabel solve of the subproblem linearised at the last ``linearize``."""
@@ -174,11 +218,31 @@ class DirectFormulation:
         return Solution(self._unpack(outcome.x), total, total, outcome.words, "", formulate, solve)
 
 
-def start_point(p: RGOCP, first: RGOCPResult) -> dict[str, np.ndarray]:
-    """The SCP's start from a convex solve: its ``u`` and ``R_delta``, or zeros if it failed."""
+def start_point(p: RGOCP, first: RGOCPResult, states: bool = False) -> dict[str, np.ndarray]:
+    """The SCP's start from a convex solve: its ``u`` and ``R_delta``, or zeros if it failed;
+    with ``states`` also ``x`` (N+1, n), the rollout of that ``u``."""
     if first.success:
-        return {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
-    return {"u": np.zeros((p.N, p.dynamics.n_control)), "R_delta": np.array(0.0)}
+        guess = {"u": first.u_nominal, "R_delta": np.array(first.R_delta)}
+    else:
+        guess = {"u": np.zeros((p.N, p.dynamics.n_control)), "R_delta": np.array(0.0)}
+    if states:
+        guess["x"] = p.dynamics.rollout(p.x0, guess["u"], p.dt)
+    return guess
+
+
+def start_coefficients(first: RGOCPResult, shape: tuple[int, int], lifted: bool) -> np.ndarray:
+    """The start's sampled coefficients (V, M): the convex solve's ``Lambda``, times its
+    ``R_delta`` when ``lifted`` (``mu = R Lambda``); if it failed, zero ``mu`` or uniform
+    ``Lambda`` (each row on the simplex)."""
+    if first.success:
+        return first.Lambda * first.R_delta if lifted else first.Lambda
+    return np.full(shape, 0.0 if lifted else 1.0 / shape[1])
+
+
+def affine_offset(after: np.ndarray, A: np.ndarray, B: np.ndarray, x: np.ndarray, u: np.ndarray):
+    """``c_k = F(x_k, u_k) - A_k x_k - B_k u_k`` (N, n), which makes the one-step maps
+    ``A_k x + B_k u + c_k`` exact at the reference ``(x_k, u_k)`` (``after`` its ``F``)."""
+    return after - np.einsum("kab,kb->ka", A, x) - np.einsum("kab,kb->ka", B, u)
 
 
 def check_capacity(capacity: int, needed: int, what: str, exact: bool = False) -> None:
@@ -195,8 +259,7 @@ def linearize_dynamics(p: RGOCP, u: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     """Discrete affine model ``x_{k+1} ~ A_k x_k + B_k u_k + c_k`` about the rollout of ``u``."""
     X = p.dynamics.rollout(p.x0, u, p.dt)
     after, A, B = p.dynamics.step(X[:-1], u, p.dt)
-    c = after - np.einsum("kab,kb->ka", A, X[:-1]) - np.einsum("kab,kb->ka", B, u)
-    return A, B, c
+    return A, B, affine_offset(after, A, B, X[:-1], u)
 
 
 def affine_start(p: RGOCP, solver: str, passes: int = 2) -> tuple[RGOCPResult, tuple | None]:

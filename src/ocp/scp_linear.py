@@ -39,7 +39,7 @@ from .convex import ConvexRGOCP
 from .problem import RGOCP
 from .result import RGOCPResult, normalise_rows
 from .rows import trajectory_rows
-from .scp_direct import check_capacity, start_point
+from .scp_direct import check_capacity, start_coefficients, start_point
 
 __all__ = ["LinearFormulation"]
 
@@ -169,15 +169,10 @@ class LinearFormulation:
         first = ConvexRGOCP(p, solver).solve()
         if not first.success and p.obstacles:  # the crude bound may be too strict
             first = ConvexRGOCP(dataclasses.replace(p, obstacles=()), solver).solve()
-        guess = start_point(p, first)
+        guess = start_point(p, first, states=True)
         if self.coefficients is not None:
-            V, M = len(p.target_vertices), len(p.directions)
-            if first.success:
-                coefficients = first.Lambda * (first.R_delta if self.lifted else 1.0)
-            else:
-                coefficients = np.full((V, M), 0.0 if self.lifted else 1.0 / M)
-            guess[self.coefficients.name()] = coefficients
-        guess["x"] = p.dynamics.rollout(p.x0, guess["u"], p.dt)
+            shape = self.coefficients.shape
+            guess[self.coefficients.name()] = start_coefficients(first, shape, self.lifted)
         return guess, first
 
     def coefficients_of(self, scp: SCPResult) -> np.ndarray | None:

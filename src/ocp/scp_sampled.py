@@ -43,9 +43,8 @@ from ..errors import InvalidInputError
 from ..reach.rollouts import rollouts as sampled_rollouts
 from ..sequential.direct import Evaluation
 from .brouwer import SampledCertifier, box_rows
-from .clarabel_form import Pattern, PersistentClarabel
+from .clarabel_form import Pattern
 from .problem import RGOCP
-from .result import RGOCPResult, normalise_rows
 from .scp_direct import DirectFormulation, check_capacity
 
 __all__ = ["SampledFormulation", "sampled_padding"]
@@ -76,8 +75,6 @@ class SampledFormulation(DirectFormulation):
     virtual = "nu"
 
     def __init__(self, problem: RGOCP, **settings: Any) -> None:
-        import clarabel
-
         super().__init__(problem)
         p = problem
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
@@ -132,26 +129,13 @@ class SampledFormulation(DirectFormulation):
         rows.add(row + np.arange(len(nonneg)), nonneg, -1.0)
         row += len(nonneg)
         self._n_nonneg = len(nonneg)
-        box = p.control_set == "box"
-        if box:
+        if self._box:
             row = rows.box_rows(row, u_col, R_col)
         row = self._trust_rows(rows, row)
-        n_in = row - n_eq
-        cones = [clarabel.ZeroConeT(n_eq), clarabel.NonnegativeConeT(n_in)]
-        if not box:  # (u_max - R, u_k) in the second-order cone, per step
-            row, ball = self._ball_cones(rows, row, u_col, R_col)
-            cones += ball
-        self._A = rows.build((row, self.size))
-        self._n_eq, self._n_in = n_eq, n_in
-        self._b = np.zeros(row)
-        if not box:  # the cones' constant part: u_max - R >= |u_k|
-            self._b[n_eq + n_in :: m + 1] = p.u_max
-        self._box = box
         self._L = L
         # Iterative refinement of the KKT solves was 40 % of the solve time on `drag` and did not
         # change the iterates (PersistentClarabel repeats a failed solve with it).
-        cost = self._cost()
-        self._solver = PersistentClarabel(cost, cones, retry_with_refinement=True, **settings)
+        self._finish(rows, row, n_eq, row - n_eq, [], retry_with_refinement=True, **settings)
 
     def set_values(self, problem: RGOCP) -> None:
         """:meth:`DirectFormulation.set_values`; the padding ``kappa`` stays the one estimated
@@ -186,10 +170,7 @@ class SampledFormulation(DirectFormulation):
         if jacobians:  # every step's Jacobians in one batched call, from the states
             _, A, B = p.dynamics.step(X[:, :-1].reshape(-1, n), W.reshape(-1, m), p.dt)
             entry = (X, A.reshape(self.J, N, n, n), B.reshape(self.J, N, n, m))
-        if len(self._cache) > 4:
-            self._cache.clear()
-        self._cache[key] = entry
-        return entry
+        return self._remember(key, entry, keep=4)
 
     def evaluate(self, values: dict[str, np.ndarray]) -> Evaluation:
         """True cost, limit values (every rollout, then the endpoint) and containment values."""
@@ -283,26 +264,10 @@ class SampledFormulation(DirectFormulation):
             r = np.full((J, N + 1), bound)
             r[:, 0] -= sign * p.x0[a]  # the fixed initial state
             parts.append(r.ravel())
-        parts += self._endpoint_rhs(1.0)
+        parts += self._endpoint_rhs()
         parts.append(np.zeros(self._n_nonneg))
-        if self._box:
-            parts.append(np.full(2 * reference["u"].size, p.u_max))
+        parts += self._control_rhs()
         return np.concatenate(parts + self._trust_rhs(reference, radius))
-
-    def _guess(self, problem: RGOCP, first: RGOCPResult, guess: dict) -> dict[str, np.ndarray]:
-        """The start's coefficients: the convex solve's, uniform if it failed.
-
-        (Refitting the coefficients to the true endpoints by non-negative least squares was
-        tried: on ``drag`` it cost one SCvx iteration more, not less.)
-        """
-        V, M = self.shapes["lam"]
-        guess["lam"] = first.Lambda if first.success else np.full((V, M), 1.0 / M)
-        return guess
-
-    def coefficients_of(self, scp: Any) -> np.ndarray:
-        """The sampled convex weights ``Lambda`` (V, M), rows normalised (never certified:
-        :class:`~rgocp.ocp.brouwer.SampledCertifier`)."""
-        return normalise_rows(scp.values["lam"])
 
 
 def sampled_padding(p: RGOCP) -> np.ndarray:

@@ -242,12 +242,22 @@ def _facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarr
             "Expected the sampled endpoint offsets `directions @ G.T` to span the position "
             f"space (a full-dimensional hull); Qhull failed: {exc}"
         ) from exc
-    equations = np.unique(np.round(hull.equations, 12), axis=0)
+    equations = _distinct_rows(np.round(hull.equations, 12))
     norms = np.linalg.norm(equations[:, :-1], axis=1)
     normals, offsets = equations[:, :-1] / norms[:, None], -equations[:, -1] / norms
     normals.setflags(write=False)
     offsets.setflags(write=False)
     return normals, offsets
+
+
+def _distinct_rows(rows: np.ndarray) -> np.ndarray:
+    """The distinct rows of ``rows`` (K, c) in lexicographic order, as ``np.unique(rows,
+    axis=0)`` gives them (its structured-view sort cost a third of a ms on 508 facets, three
+    times this lexsort): Qhull splits a flat facet into triangles of one equation."""
+    ordered = rows[np.lexsort(rows.T[::-1])]
+    keep = np.ones(len(ordered), dtype=bool)
+    keep[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    return ordered[keep]
 
 
 def memo(key: tuple, make: Callable[[], object]) -> object:

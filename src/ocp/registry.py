@@ -283,13 +283,25 @@ class Backend:
     @property
     def installed(self) -> bool:
         """Whether the solver's module can be imported (and its family's modules)."""
-        needed = [self.module, *self.formulation.modules]
-        return all(importlib.util.find_spec(name) is not None for name in needed)
+        return all(map(_importable, [self.module, *self.formulation.modules]))
 
     @property
     def install_hint(self) -> str:
         """The command that installs the missing piece."""
         return f"pip install {self.package}"
+
+
+def _importable(name: str) -> bool:
+    """Whether module ``name`` can be imported; one found is kept as found for the process
+    (every build asks twice, ``find_spec`` searches the path each time for one not imported
+    yet), one missing is looked for again (it may be installed meanwhile)."""
+    if name not in _FOUND and importlib.util.find_spec(name) is not None:
+        _FOUND.add(name)
+    return name in _FOUND
+
+
+#: Modules :func:`_importable` found.
+_FOUND: set[str] = set()
 
 
 def _entry(

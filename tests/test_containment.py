@@ -389,3 +389,19 @@ def test_the_memory_estimate_admits_a_moderate_target_and_a_memory_error_is_a_st
     for result in (program.solve(), direct.solve()):
         assert result.status == "solver_error" and not result.certified
         assert "out of memory" in result.reason and "52.9 GiB" in result.reason
+
+
+@pytest.mark.parametrize("scale", [(1.0, 1.0, 1.0), (1.0, 2.0, 0.5)])
+def test_endpoint_facets_are_one_row_per_face_of_a_box(scale):
+    """A box's corners and face centres: Qhull splits every face into triangles of one equation,
+    and the facets must keep one row per face (6, not the triangles' 12 or more), with the box's
+    own unit normals ``+-e_i`` and offsets ``scale_i``, whatever order Qhull gives them in."""
+    from rgocp.ocp.control_set import endpoint_facets
+
+    corners = np.array([[a, b, c] for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)])
+    normals, offsets = endpoint_facets(np.diag(scale), corners.astype(float))
+    truth = {(tuple(sign * np.eye(3)[i]), scale[i]) for i in range(3) for sign in (1.0, -1.0)}
+    pairs = zip(normals, offsets, strict=True)
+    found = {(tuple(np.round(a, 12) + 0.0), round(float(b), 12)) for a, b in pairs}
+    assert len(normals) == 6
+    assert found == truth

@@ -14,7 +14,6 @@ from time import perf_counter
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..errors import InvalidInputError
 from ..sequential.direct import DirectSCPSolver, Solution
@@ -159,7 +158,8 @@ class DirectFormulation:
     ) -> None:
         """Close the subproblem from ``row``: for ball controls ``(u_max (1 - margin) - R,
         u_k)`` in a second-order cone per step, last; then ``A``, ``b`` (zero but those cones'
-        constant part) and the Clarabel solver kept across iterations (``settings``).
+        constant part), the cost (:func:`~rgocp.ocp.clarabel_form.cost_matrix`) and the Clarabel
+        solver kept across iterations (``settings``).
 
         ``n_eq`` rows of the zero cone come first, ``n_in`` of the non-negative one next, then
         ``cones`` in row order."""
@@ -180,12 +180,9 @@ class DirectFormulation:
         self._b = np.zeros(row)
         if not self._box:
             self._b[ball :: m + 1] = (1.0 - self.margin) * p.u_max
-        self._solver = PersistentClarabel(self._cost(), cones, **settings)
-
-    def _cost(self) -> sp.csc_matrix:
-        """The cost's ``P`` (:func:`~rgocp.ocp.clarabel_form.cost_matrix`), and ``q`` zero."""
-        self._q = np.zeros(self.size)
-        return cost_matrix(self.problem, self.size, self._cols("u"), self._at["R_delta"])
+        self._q = np.zeros(self.size)  # the penalty of the virtual controls, set per solve
+        P = cost_matrix(p, self.size, self._cols("u"), self._at["R_delta"])
+        self._solver = PersistentClarabel(P, cones, **settings)
 
     def control_excess(self, u: np.ndarray, R: float) -> np.ndarray:
         """``|u_k| + R - u_max`` in the control set's norm (per component for the box)."""

@@ -251,9 +251,8 @@ def _facets(G: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def _distinct_rows(rows: np.ndarray) -> np.ndarray:
-    """The distinct rows of ``rows`` (K, c) in lexicographic order, as ``np.unique(rows,
-    axis=0)`` gives them (its structured-view sort cost a third of a ms on 508 facets, three
-    times this lexsort): Qhull splits a flat facet into triangles of one equation."""
+    """The distinct rows of ``rows`` (K, c) in ``np.unique(rows, axis=0)``'s order, in a third
+    of its time (Qhull splits a flat facet into triangles of one equation)."""
     ordered = rows[np.lexsort(rows.T[::-1])]
     keep = np.ones(len(ordered), dtype=bool)
     keep[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)

@@ -53,6 +53,11 @@ def dynamics_kind(dynamics: object) -> str:
     return "drag" if isinstance(dynamics, QuadraticDrag) else "nonlinear"
 
 
+#: Modules found importable, kept for the process (every build asks, and ``find_spec`` searches
+#: the path for one not imported); a missing one is looked for again.
+_FOUND: set[str] = set()
+
+
 @dataclass(frozen=True)
 class Family:
     """One formulation of the convex RG-OCP, and what it can take, as data.
@@ -283,25 +288,14 @@ class Backend:
     @property
     def installed(self) -> bool:
         """Whether the solver's module can be imported (and its family's modules)."""
-        return all(map(_importable, [self.module, *self.formulation.modules]))
+        needed = [self.module, *self.formulation.modules]
+        _FOUND.update(n for n in needed if n not in _FOUND and importlib.util.find_spec(n))
+        return all(name in _FOUND for name in needed)
 
     @property
     def install_hint(self) -> str:
         """The command that installs the missing piece."""
         return f"pip install {self.package}"
-
-
-def _importable(name: str) -> bool:
-    """Whether module ``name`` can be imported; one found is kept as found for the process
-    (every build asks twice, ``find_spec`` searches the path each time for one not imported
-    yet), one missing is looked for again (it may be installed meanwhile)."""
-    if name not in _FOUND and importlib.util.find_spec(name) is not None:
-        _FOUND.add(name)
-    return name in _FOUND
-
-
-#: Modules :func:`_importable` found.
-_FOUND: set[str] = set()
 
 
 def _entry(

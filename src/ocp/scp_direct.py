@@ -103,7 +103,7 @@ class DirectFormulation:
         return why, self.backend
 
     def _remember(self, key: bytes, entry: tuple, keep: int) -> tuple:
-        """Cache ``entry`` under ``key``, emptying the cache once it holds more than ``keep``."""
+        """``entry``, cached under ``key`` (the cache emptied once it holds over ``keep``)."""
         if len(self._cache) > keep:
             self._cache.clear()
         self._cache[key] = entry
@@ -139,30 +139,22 @@ class DirectFormulation:
         return [centre + radius, radius - centre]
 
     def _endpoint_rhs(self) -> list[np.ndarray]:
-        """``b`` of the two-sided rows of the nominal endpoint, within ``(1 - margin)
-        delta_nom``."""
+        """``b`` of the nominal endpoint's two-sided rows, within ``(1 - margin) delta_nom``."""
         p = self.problem
         delta = np.broadcast_to((1.0 - self.margin) * p.delta_nom, len(p.position_indices))
         return [delta + p.nominal_endpoint, delta - p.nominal_endpoint]
 
     def _control_rhs(self) -> list[np.ndarray]:
-        """``b`` of the box controls' rows (:meth:`~rgocp.ocp.clarabel_form.Pattern.box_rows`),
-        ``(1 - margin) u_max``; none for ball controls (their cones, :meth:`_finish`)."""
-        p = self.problem
-        if not self._box:
-            return []
-        return [np.full(2 * p.N * p.dynamics.n_control, (1.0 - self.margin) * p.u_max)]
+        """``b`` of the box controls' rows, ``(1 - margin) u_max``; none for ball controls."""
+        p, size = self.problem, 2 * self.problem.N * self.problem.dynamics.n_control
+        return [np.full(size, (1.0 - self.margin) * p.u_max)] if self._box else []
 
     def _finish(
         self, pattern: Pattern, row: int, n_eq: int, n_in: int, cones: list, **settings: Any
     ) -> None:
-        """Close the subproblem from ``row``: for ball controls ``(u_max (1 - margin) - R,
-        u_k)`` in a second-order cone per step, last; then ``A``, ``b`` (zero but those cones'
-        constant part), the cost (:func:`~rgocp.ocp.clarabel_form.cost_matrix`) and the Clarabel
-        solver kept across iterations (``settings``).
-
-        ``n_eq`` rows of the zero cone come first, ``n_in`` of the non-negative one next, then
-        ``cones`` in row order."""
+        """Close the subproblem (``n_eq`` zero-cone rows, ``n_in`` non-negative ones, ``cones``)
+        at ``row``: for ball controls ``(u_max (1 - margin) - R, u_k)`` in a second-order cone
+        per step, last; then ``A``, ``b``, the cost and the Clarabel solver (``settings``)."""
         import clarabel
 
         p = self.problem
@@ -184,15 +176,12 @@ class DirectFormulation:
         P = cost_matrix(p, self.size, self._cols("u"), self._at["R_delta"])
         self._solver = PersistentClarabel(P, cones, **settings)
 
-    def control_excess(self, u: np.ndarray, R: float) -> np.ndarray:
-        """``|u_k| + R - u_max`` in the control set's norm (per component for the box)."""
-        p = self.problem
-        norm = np.abs(u) if p.control_set == "box" else np.linalg.norm(u, axis=1)
-        return norm + R - p.u_max
-
     def _convex_violation(self, u: np.ndarray, R: float, *others: float) -> float:
-        """The worst miss of the control rows, of ``R >= 0`` and ``others``; zero for none."""
-        return max(float(np.max(self.control_excess(u, R), initial=0.0)), -R, *others, 0.0)
+        """The worst miss of the control rows (``|u_k| + R <= u_max`` in the control set's norm,
+        per component for the box), of ``R >= 0`` and ``others``; zero for none."""
+        norm = np.abs(u) if self._box else np.linalg.norm(u, axis=1)
+        excess = norm + R - self.problem.u_max
+        return max(float(np.max(excess, initial=0.0)), -R, *others, 0.0)
 
     def coefficients_of(self, scp: Any) -> np.ndarray | None:
         """The convex weights ``Lambda`` (V, M), rows normalised, of a formulation that poses
@@ -228,17 +217,15 @@ def start_point(p: RGOCP, first: RGOCPResult, states: bool = False) -> dict[str,
 
 
 def start_coefficients(first: RGOCPResult, shape: tuple[int, int], lifted: bool) -> np.ndarray:
-    """The start's sampled coefficients (V, M): the convex solve's ``Lambda``, times its
-    ``R_delta`` when ``lifted`` (``mu = R Lambda``); if it failed, zero ``mu`` or uniform
-    ``Lambda`` (each row on the simplex)."""
+    """The start's coefficients (V, M): the convex solve's ``Lambda`` (times its ``R_delta``
+    for the ``lifted`` ``mu = R Lambda``); if it failed, zero ``mu`` or uniform ``Lambda``."""
     if first.success:
         return first.Lambda * first.R_delta if lifted else first.Lambda
     return np.full(shape, 0.0 if lifted else 1.0 / shape[1])
 
 
 def affine_offset(after: np.ndarray, A: np.ndarray, B: np.ndarray, x: np.ndarray, u: np.ndarray):
-    """``c_k = F(x_k, u_k) - A_k x_k - B_k u_k`` (N, n), which makes the one-step maps
-    ``A_k x + B_k u + c_k`` exact at the reference ``(x_k, u_k)`` (``after`` its ``F``)."""
+    """``c_k = F(x_k, u_k) - A_k x_k - B_k u_k`` (N, n): the maps exact at the reference."""
     return after - np.einsum("kab,kb->ka", A, x) - np.einsum("kab,kb->ka", B, u)
 
 

@@ -53,6 +53,11 @@ def dynamics_kind(dynamics: object) -> str:
     return "drag" if isinstance(dynamics, QuadraticDrag) else "nonlinear"
 
 
+#: Modules found importable, kept for the process (every build asks, and ``find_spec`` searches
+#: the path for one not imported); a missing one is looked for again.
+_FOUND: set[str] = set()
+
+
 @dataclass(frozen=True)
 class Family:
     """One formulation of the convex RG-OCP, and what it can take, as data.
@@ -284,7 +289,8 @@ class Backend:
     def installed(self) -> bool:
         """Whether the solver's module can be imported (and its family's modules)."""
         needed = [self.module, *self.formulation.modules]
-        return all(importlib.util.find_spec(name) is not None for name in needed)
+        _FOUND.update(n for n in needed if n not in _FOUND and importlib.util.find_spec(n))
+        return all(name in _FOUND for name in needed)
 
     @property
     def install_hint(self) -> str:

@@ -77,7 +77,11 @@ PAPER: dict[str, Any] = {
         "rate_term": "auto",
         "enclosure": "lifted",
         "pad_order": "second",
-        "sensitivities": False,
+        # Computed Jacobians of the samples' motions in the lifted pad: "boundary" (the boundary
+        # samples', one more motion each, at the last time; rgocp.reach.boundary_jacobians: the
+        # paper's pad 8.0 -> 5.5 mm), true (the variational equations along every sample, at
+        # every time: about 5 times the reach), false (the global Gronwall bounds alone).
+        "sensitivities": "boundary",
         "sides": 4,
         "rings": 2,
         "ball_center": "karcher",
@@ -177,7 +181,7 @@ _CHOICES = {
     ("target", "omega_frame"): ("world", "body"),
     ("target", "enclosure"): ("lifted", "prism", "polytope"),
     ("target", "pad_order"): ("second", "first"),
-    ("target", "sensitivities"): (False, True),
+    ("target", "sensitivities"): (False, True, "boundary"),
     ("target", "orientation_term"): ("auto", "curvature", "gronwall"),
     ("target", "rate_term"): ("auto", "gronwall"),
     ("target", "ball_center"): ("karcher", "minimax"),

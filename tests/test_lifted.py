@@ -346,7 +346,7 @@ def test_refusals_name_the_failing_bound_and_the_scenario_keys():
     with pytest.raises(InvalidInputError) as info:
         scenario.build(data)
     message = str(info.value)
-    assert "orientation pad" in message and "K_1" in message
+    assert "orientation pad" in message and "K_1" in message and "K_q" in message
     assert "`target.samples`" in message and "`target.orientation_radius`" in message
     # The first-order rate term fails: the key is the rate radius.
     data = scenario.resolve(

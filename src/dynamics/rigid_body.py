@@ -602,6 +602,7 @@ class RigidBody:
         point: np.ndarray,
         at: np.ndarray | None = None,
         nominal: np.ndarray | None = None,
+        quaternions: bool = False,
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """``R_k(t) point`` of :meth:`_propagate`'s motions, valid inputs as there.
 
@@ -617,6 +618,10 @@ class RigidBody:
             times only set where the series are evaluated (the online tube's next-prior times).
         nominal : ndarray of int, shape (E,), optional
             Output indices at which the first motion's orientations are wanted too.
+        quaternions : bool, optional
+            Also return the relative principal-frame quaternions ``q`` (K, A, 4) of the motions
+            (``R_k(t) = R0_k A Q(q) A^T``, ``A`` the principal axes), without ``nominal``
+            (the boundary Jacobians of :mod:`rgocp.reach.boundary_jacobians`).
 
         Returns
         -------
@@ -640,6 +645,8 @@ class RigidBody:
         start = self._to_principal(R0)
         # (start @ turned^T)^T per motion as one batched product (an einsum is slower).
         points = turned @ np.swapaxes(start, 1, 2)
+        if quaternions:
+            return points, np.broadcast_to(read, (points.shape[0], *read.shape[1:]))
         if nominal is None:
             return points
         Phi = _quaternion_to_matrix(q[0, nominal])

@@ -162,6 +162,7 @@ from .boundary_curvature import (
     boundary_curvature_miss,
     third_variation_bound,
 )
+from .boundary_jacobians import boundary_directions, boundary_jacobians, difference_step
 from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
 from .matrix_norms import largest_singular_value
@@ -712,9 +713,9 @@ def lifted_tube(
                 "uncertainty is then its centre ball alone."
             )
         as_choice(order, "order", ("first", "second"))
-        if not isinstance(sensitivities, (bool, np.bool_)):
+        if not isinstance(sensitivities, (bool, np.bool_)) and sensitivities != "boundary":
             raise InvalidInputError(
-                f"Expected `sensitivities` to be True or False, got {sensitivities!r}."
+                f"Expected `sensitivities` to be True, False or 'boundary', got {sensitivities!r}."
             )
         as_choice(rate_term, "rate_term", ("auto", "gronwall"))
         as_choice(orientation_term, "orientation_term", ("auto", "curvature", "gronwall"))
@@ -877,39 +878,6 @@ def lifted_tube(
     R0 = orientation.center @ turns
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
     rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
-    # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing;
-    # over an inertia box they would hold at one inertia only.
-    sensitivities = bool(sensitivities) and body.omega_frame == "world" and _inertia_cell is None
-    nominal_orientation = None
-    if sensitivities:
-        R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
-        grasp = R @ r  # (K + 1, T, 3), relative to the centre
-    elif _nominal_times is not None and len(omega_offsets) == 1:
-        extra = np.asarray(_nominal_times, dtype=float)  # checked on entry
-        grasp, R_extra = _sample_grasps(
-            body, pairs_R0, rates, R0, omega_offsets, times, r, extra=extra
-        )
-        nominal_orientation = (extra, R_extra)
-    else:
-        grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
-    nominal, grasp = grasp[0], grasp[1:]
-
-    if sensitivities:
-        # Body form of P (same singular values): Sigma_k = S_k J_r(xi_k), |Df_k| = |hat(r) Sigma_k|.
-        jr = np.repeat(so3.right_jacobian(tangents), n_rates, 0)
-        sigma = S[1:] @ jr[:, None]
-        s_big, s_small = _singular_extremes(sigma)  # (K, T) each
-        df = largest_singular_value(so3._hat(r) @ sigma)
-        on_boundary = np.repeat(boundary, n_rates)
-        p_max = s_big.max(axis=0) + SENSITIVITY_ALLOWANCE
-        p_max_b = s_big[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE
-        df_max_b = df[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE * np.linalg.norm(r)
-        s_min = s_small.min(axis=0) - SENSITIVITY_ALLOWANCE
-    else:
-        # Only the global bounds: |P| <= L_1 below; invertibility from the separation gain.
-        p_max = p_max_b = df_max_b = np.full(len(times), np.inf)
-        s_min = np.full(len(times), -np.inf)
-
     omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
     moments = body.principal_moments
     if _inertia_cell is None:
@@ -928,6 +896,77 @@ def lifted_tube(
         float(momenta.max()) + (j_max - j_min) * omega_max * delta_b + j_max * delta_omega
     )
     l_1, k_1 = variation_bounds(moments, omega_max, times, body.omega_frame, momentum_max)
+
+    # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing;
+    # over an inertia box they would hold at one inertia only.
+    world_frame = body.omega_frame == "world" and _inertia_cell is None
+    # "boundary": the boundary samples' Jacobians from one more motion each (boundary_jacobians;
+    # an exact world rate, not zero; not with the online loop's _nominal_times).
+    directions = None
+    if sensitivities == "boundary" and world_frame and body.omega_radius == 0:
+        step = difference_step(float(k_1[-1]))
+        if np.any(body.omega) and step <= delta_b and _nominal_times is None:
+            directions = boundary_directions(
+                body, pairs_R0[1:][boundary], tangents[boundary], rates[1:][boundary], step
+            )
+    variational = sensitivities is not None and not isinstance(sensitivities, str)
+    variational = variational and bool(sensitivities) and world_frame
+    nominal_orientation = None
+    if variational:
+        R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
+        grasp = R @ r  # (K + 1, T, 3), relative to the centre
+    elif directions is not None:
+        # The samples and the extra motions in one batch: the grasp points of the former, the
+        # quaternions of the boundary samples and the extra motions.
+        every = np.concatenate([pairs_R0, directions.starts])
+        grasp, quaternions = body._turned_points(
+            every, body._initial_body_rates(every), times, r, quaternions=True
+        )
+        grasp = grasp[: len(pairs_R0)]
+    elif _nominal_times is not None and len(omega_offsets) == 1:
+        extra = np.asarray(_nominal_times, dtype=float)  # checked on entry
+        grasp, R_extra = _sample_grasps(
+            body, pairs_R0, rates, R0, omega_offsets, times, r, extra=extra
+        )
+        nominal_orientation = (extra, R_extra)
+    else:
+        grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
+    nominal, grasp = grasp[0], grasp[1:]
+
+    if variational:
+        # Body form of P (same singular values): Sigma_k = S_k J_r(xi_k), |Df_k| = |hat(r) Sigma_k|.
+        jr = np.repeat(so3.right_jacobian(tangents), n_rates, 0)
+        sigma = S[1:] @ jr[:, None]
+        s_big, s_small = _singular_extremes(sigma)  # (K, T) each
+        df = largest_singular_value(so3._hat(r) @ sigma)
+        on_boundary = np.repeat(boundary, n_rates)
+        p_max = s_big.max(axis=0) + SENSITIVITY_ALLOWANCE
+        p_max_b = s_big[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE
+        df_max_b = df[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE * np.linalg.norm(r)
+        s_min = s_small.min(axis=0) - SENSITIVITY_ALLOWANCE
+    else:
+        # Only the global bounds: |P| <= L_1 below; invertibility from the separation gain.
+        p_max, p_max_b, df_max_b = np.full((3, len(times)), np.inf)  # three arrays
+        s_min = np.full(len(times), -np.inf)
+    if directions is not None:
+        # The boundary samples' |P_k| and |Df_k| (boundary_jacobians, steps 1 to 6) at the last
+        # time, the only one the RG-OCP and the online loop use (elsewhere the global bounds
+        # stay: their evaluation at all 31 times cost more than the extra motions): the
+        # boundary case's L_P and L_f there; the interior case keeps L_1 (interior samples are
+        # not differenced), rank two the separation gain's.
+        count, last = len(pairs_R0), [len(times) - 1]
+        p_max_b[last], df_max_b[last] = boundary_jacobians(
+            body,
+            directions,
+            quaternions[1:count, last][boundary],
+            quaternions[count:, last],
+            grasp[:, last][boundary],
+            times[last],
+            r,
+            l_1[last],
+            k_1[last],
+            SENSITIVITY_ALLOWANCE,
+        )
     _, gain_omega = drift_gains(moments, omega_max, times, body.omega_frame)
     size = float(np.linalg.norm(r))
 
@@ -1195,8 +1234,11 @@ def lifted_tube(
                 size,
                 orientation_pad[worst],
                 rate_pad[worst],
-                f"{pad_order[worst]}-order orientation pad (global Gronwall gain "
-                f"K_1 = {k_1[worst]:.3g} rad/rad^2, L_P = {jac[worst]:.3g}"
+                f"{pad_order[worst]}-order orientation pad (Hessian term H = "
+                f"{hess_b[worst]:.3g} m/rad^2 with the global Gronwall gain of the second "
+                f"variation's quadratic form K_q = {k_quad[worst]:.3g} rad/rad^2; its bilinear "
+                f"gain K_1 = {k_1[worst]:.3g} rad/rad^2 in L_P = {jac[worst]:.3g} and L_f = "
+                f"{lip_b[worst]:.3g} m/rad"
                 + (
                     ""
                     if cap is None
@@ -1238,7 +1280,7 @@ def lifted_tube(
         grasp_point=r,
         center=translation,
         center_radius=center_radius,
-        sensitivities=sensitivities,
+        sensitivities="boundary" if directions is not None else variational,
         inertia_pad=inertia_pad,
         rate_bound=rate_bound,
         orientation_bound=orientation_bound,

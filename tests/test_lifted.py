@@ -171,13 +171,16 @@ def test_a_vacuous_pad_is_an_error():
 @pytest.mark.slow
 def test_the_paper_default_tube_holds_dense_realisations_at_every_time():
     """The paper's default target set (``scenario.build``'s tube: 250 boundary samples, the
-    global bounds with ``K_q``, no computed Jacobians) against 1e4 realisations of our own
+    global bounds with ``K_q`` and, at the last time, the boundary samples' Jacobians from one
+    more motion each, ``sensitivities="boundary"``) against 1e4 realisations of our own
     solve_ivp motions (half on the ball's sphere) and the 496 deepest holes between the
     boundary samples (the circumcentres of their spherical Delaunay triangles, on the sphere),
     at every output time: inside hull + pad. A pad 30 % too small is caught at ``t = 0``
-    (miss 0.74 of the pad there); at 30 s the miss is 0.23 of it (pad 8.0 mm, miss 1.9: the
-    bound's slack, measured, not tuned). The computed Jacobians give the smaller pad on the
-    same samples (``sensitivities=True``, 5.5 mm)."""
+    (miss 0.74 of the pad there); at 30 s, where the boundary Jacobians set the pad (5.45 mm
+    against 8.04 with the global bounds), the miss is 0.36 of it (1.9 mm: the bound's slack,
+    measured, not tuned), so a pad 70 % too small is caught there. The variational equations
+    along every sample (``sensitivities=True``) give the same pad at 30 s within the
+    difference quotients' bound (5.452 against 5.454 mm), never above it."""
     from scipy.spatial import ConvexHull
 
     from rgocp import scenario
@@ -187,7 +190,7 @@ def test_the_paper_default_tube_holds_dense_realisations_at_every_time():
     body = RigidBody(INERTIA, OMEGA, omega_frame="world")
     ball = GeodesicBall(np.eye(3), 0.17)
     assert np.array_equal(tube.times, TIMES) and tube.boundary_samples == 250
-    assert not tube.sensitivities and tube.orientation_bound == "gronwall"
+    assert tube.sensitivities == "boundary" and tube.orientation_bound == "gronwall"
     truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, TIMES) @ GRASP
     cover = sphere_cover(250)[0]
     corners = cover[ConvexHull(cover).simplices]
@@ -199,8 +202,11 @@ def test_the_paper_default_tube_holds_dense_realisations_at_every_time():
     miss = support_miss(tube, truth)
     assert np.all(miss <= tube.pad), (miss / tube.pad).max()
     assert miss[0] > 0.7 * tube.pad[0]  # a pad 30 % too small is caught
+    assert miss[-1] > 0.3 * tube.pad[-1]  # and one 70 % too small at the last time
     full = lifted_tube(body, ball, TIMES, GRASP, samples=250, sensitivities=True)
-    assert full.sensitivities and full.pad[-1] < 0.75 * tube.pad[-1]
+    plain = lifted_tube(body, ball, TIMES, GRASP, samples=250)
+    assert full.sensitivities is True and full.pad[-1] < 0.75 * plain.pad[-1]
+    assert full.pad[-1] <= tube.pad[-1] <= 1.001 * full.pad[-1]
     print("miss / pad:", np.round(miss / tube.pad, 2)[::5])
 
 

@@ -54,8 +54,14 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    The computed sensitivities follow the actual motions: only ``K_1`` is a global (Gronwall)
    bound, computed with ``|h|`` bounded by the samples' momenta plus ``k_1 delta_B`` (and
    ``J_max delta_omega``). With ``sensitivities=False`` the computed Jacobians are not used:
-   ``L_P = L_1``, ``L_f = |r| L_1``. With a world-frame rate known exactly and a Gronwall pad
-   beyond :data:`GRONWALL_ENOUGH` of ``|r|``, ``L_P``, ``L_f`` and ``H`` are each the smaller
+   ``L_P = L_1``, ``L_f = |r| L_1``. With ``sensitivities="boundary"`` (an exact world rate)
+   the boundary segments' ``L_P`` and ``L_f`` take, at the last time, upper bounds of
+   ``max_k |P_k|`` and ``max_k |Df_k|`` over the boundary samples from
+   :mod:`~rgocp.reach.boundary_jacobians` (two columns of each Jacobian exact in closed form,
+   the third a difference quotient of one more motion with a certified error), the same
+   inequalities as the computed sensitivities'; the interior case keeps ``L_1``.
+   With a world-frame rate known exactly and a Gronwall pad beyond :data:`GRONWALL_ENOUGH` of
+   ``|r|``, ``L_P``, ``L_f`` and ``H`` are each the smaller
    of these and the bounds of :mod:`~rgocp.reach.world_orientation` (the computed motions of a
    grid over the body rates ``R0(xi)^T w0`` with Volterra envelopes on its cells; both bound
    the same derivatives on the whole ball), which also certify rank two (step 6) where their
@@ -289,8 +295,10 @@ class LiftedTube:
         Body origin, m.
     center_radius : float
         m.
-    sensitivities : bool
-        Whether the computed Jacobians at the samples entered the bounds (else ``L_1`` only).
+    sensitivities : bool or str
+        Whether the computed Jacobians at the samples entered the bounds (else ``L_1`` only):
+        True (the variational equations, every sample and time), ``"boundary"`` (the boundary
+        samples' at the last time, :mod:`~rgocp.reach.boundary_jacobians`) or False.
     bound : str
         ``"gronwall"`` (steps 1 to 8), ``"closed_form"`` (:mod:`rgocp.reach.axisymmetric`)
         or ``"local"`` (:mod:`rgocp.reach.local_bounds`); for the last two ``boundary_miss``
@@ -407,6 +415,7 @@ class LiftedTube:
             f"boundary), {len(self.target_set(-1).vertices)} hull vertices{thinned}, certified "
             f"pad {1e3 * self.pad[-1]:.2f} mm ({self.pad_order[-1]} order, {self.bound} bounds"
             + ("" if self.orientation_bound == "gronwall" else f", {self.orientation_bound}")
+            + (", boundary Jacobians" if self.sensitivities == "boundary" else "")
             + ")"
         )
 
@@ -479,7 +488,7 @@ def lifted_tube(
     interior_shells: int | None = None,
     omega_cover: tuple[int, int | Sequence[int]] | None = None,
     order: Literal["first", "second"] = "second",
-    sensitivities: bool = False,
+    sensitivities: bool | Literal["boundary"] = False,
     bound: Literal["auto", "gronwall", "closed_form", "local"] = "auto",
     inertia_tolerance: float | Sequence[float] = 0.0,
     inertia_grid: int = 3,
@@ -557,10 +566,20 @@ def lifted_tube(
         3.8 and 11.6 s; ``python -m rgocp.bench hard``).
     order : {"first", "second"}, optional
         ``"second"`` uses the smaller of the two certified pads at each time.
-    sensitivities : bool, optional
-        Integrate the variational equations along the samples and use their computed
-        Jacobians (step 3), or the global bound ``L_1`` only (the default). On the paper's
-        target the Jacobians make the pad about 25 % smaller at the same samples but cost
+    sensitivities : bool or "boundary", optional
+        True: integrate the variational equations along the samples and use their computed
+        Jacobians (step 3); False: the global bound ``L_1`` only (the default; the online
+        loop's tubes); ``"boundary"`` (the scenarios' default): with a world-frame rate known
+        exactly, not zero, and where the global bounds' pad stays within
+        :data:`GRONWALL_ENOUGH` of ``|r|`` at every time (else as False: the costlier routes
+        of ``orientation_term`` decide there, as without it), the boundary samples' Jacobians
+        at the last time from one more motion each (:mod:`~rgocp.reach.boundary_jacobians`;
+        the other times keep the global bounds: the RG-OCP and the online loop use the last
+        target set only). On the paper's target (250 boundary samples, 30 s) the pad is
+        5.454 mm against the variational route's 5.452 and the global bounds' 8.04, for about
+        5 ms more reach CPU where the variational route costs about 40 (BENCHMARKS.md). With
+        True, on the paper's target the Jacobians make the pad about 25 % smaller at the same
+        samples but cost
         about 3.5 times the propagation, so for a given pad the global bounds with about 40 %
         more samples are faster (measured: 10.0 mm with 210 boundary samples in 22 ms against
         10.1 mm with 150 in 58 ms, ``python -m rgocp.bench.lifted``). With body-frame rates the
@@ -900,10 +919,35 @@ def lifted_tube(
     # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing;
     # over an inertia box they would hold at one inertia only.
     world_frame = body.omega_frame == "world" and _inertia_cell is None
+    _, gain_omega = drift_gains(moments, omega_max, times, body.omega_frame)
+    size = float(np.linalg.norm(r))
+    # H needs only the quadratic form of the second variation (Taylor along the segment); with
+    # body-frame rates P = Ro J_l(xi) and that form is cap_curvature(rho) (attitude_bounds,
+    # step 7), not the bilinear 1/2; with world-frame rates its own Gronwall bound K_q
+    # (attitude_bounds, step 11: the same comparison from cap_curvature(rho), not 1/2).
+    if body.omega_frame == "body":
+        k_quad = np.minimum(k_1, cap_curvature(rho))
+    else:
+        k_quad = np.minimum(
+            k_1, quadratic_variation_bound(moments, omega_max, times, rho, momentum_max)
+        )
+    separation = separation_gain(moments, omega_max, times, body.omega_frame)
     # "boundary": the boundary samples' Jacobians from one more motion each (boundary_jacobians;
-    # an exact world rate, not zero; not with the online loop's _nominal_times).
+    # an exact world rate, not zero; not with the online loop's _nominal_times), only where
+    # the global bounds' pad stays within GRONWALL_ENOUGH of |r| at every time, where no
+    # costlier route follows (the paper's target): elsewhere the routes and their gates are
+    # today's (a lower Gronwall pad would skip the boundary curvature or the body-rate grid,
+    # whose pads are the smaller there: 100 samples, 14.9 against 8.1 mm).
     directions = None
-    if sensitivities == "boundary" and world_frame and body.omega_radius == 0:
+    if (
+        sensitivities == "boundary"
+        and world_frame
+        and body.omega_radius == 0
+        and _global_pad(
+            (l_1, k_1, k_quad), separation, size * gain_omega * delta_omega, (rho, chord, delta_b),
+            size, order, body.omega_frame,
+        ) <= GRONWALL_ENOUGH * size
+    ):  # fmt: skip
         step = difference_step(float(k_1[-1]))
         if np.any(body.omega) and step <= delta_b and _nominal_times is None:
             directions = boundary_directions(
@@ -967,29 +1011,15 @@ def lifted_tube(
             k_1[last],
             SENSITIVITY_ALLOWANCE,
         )
-    _, gain_omega = drift_gains(moments, omega_max, times, body.omega_frame)
-    size = float(np.linalg.norm(r))
-
     # Step 3 on the boundary segments (length <= chord) and on the ball's (<= delta_B).
     jac_b = np.minimum(l_1, p_max_b + k_1 * chord)
     # L_f <= |Df_k| + c (|r| K_1 + L_P L_f), solved for L_f where L_P c < 1, else |r| L_P.
     lip_b = _segment_lipschitz(df_max_b, size, k_1, jac_b, chord)
-    # H needs only the quadratic form of the second variation (Taylor along the segment); with
-    # body-frame rates P = Ro J_l(xi) and that form is cap_curvature(rho) (attitude_bounds,
-    # step 7), not the bilinear 1/2; with world-frame rates its own Gronwall bound K_q
-    # (attitude_bounds, step 11: the same comparison from cap_curvature(rho), not 1/2).
-    if body.omega_frame == "body":
-        k_quad = np.minimum(k_1, cap_curvature(rho))
-    else:
-        k_quad = np.minimum(
-            k_1, quadratic_variation_bound(moments, omega_max, times, rho, momentum_max)
-        )
     hess_b = size * k_quad + jac_b * lip_b
     jac = np.minimum(l_1, p_max + k_1 * delta_b)
     boundary_miss = (lip_b / rho + hess_b) * chord**2 / 2.0
     # P(xi*) is invertible if a sample's is and the segment cannot close the gap (Weyl), or
     # wherever the global lower gain of attitude_bounds (step 5) certifies it for the whole ball.
-    separation = separation_gain(moments, omega_max, times, body.omega_frame)
     rank_two = (s_min - k_1 * delta_b > 0) | (separation > 0) | (body.omega_frame == "body")
     without = size * (k_quad + jac**2) * delta_b**2 / 2.0  # the interior case without rank two
 
@@ -1404,6 +1434,34 @@ def _segment_lipschitz(
     with np.errstate(divide="ignore", invalid="ignore"):
         solved = (df_max + size * second_variation * chord) / (1.0 - jacobian * chord)
     return np.where(jacobian * chord < 1.0, np.minimum(size * jacobian, solved), size * jacobian)
+
+
+def _global_pad(
+    gains: tuple[np.ndarray, np.ndarray, np.ndarray],
+    separation: np.ndarray,
+    rate_pad: np.ndarray,
+    cover: tuple[float, float, float],
+    size: float,
+    order: str,
+    frame: str,
+) -> float:
+    """The largest over time of the Gronwall pad (steps 3 to 7, and the rate term) with the
+    global bounds alone (no computed Jacobians: ``L_P = L_1``, ``L_f = |r| L_1``), m.
+
+    Parameters: ``(L_1, K_1, K_q)`` per time, the separation gain, the rate term (m),
+    ``(rho, chord, delta_B)``, ``|r|``, the pad order and the rate's frame.
+    """
+    l_1, k_1, k_quad = gains
+    rho, chord, delta_b = cover
+    lip = _segment_lipschitz(np.full(len(l_1), np.inf), size, k_1, l_1, chord)  # |r| L_1
+    boundary = (lip / rho + size * k_quad + l_1 * lip) * chord**2 / 2.0
+    rank_two = (separation > 0) | (frame == "body")
+    interior = np.where(
+        rank_two, size * (l_1 * delta_b) ** 2 / 2.0, size * (k_quad + l_1**2) * delta_b**2 / 2.0
+    )
+    first = size * l_1 * delta_b
+    own = first if order == "first" else np.minimum(np.maximum(boundary, interior), first)
+    return float(np.max(own + rate_pad))
 
 
 def _orientation_pad(

@@ -1,0 +1,153 @@
+"""The boundary samples' Jacobians from one more motion each (rgocp.reach.boundary_jacobians)
+against central differences of our own solve_ivp motions, and their place in the paper's pad."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from reference import propagate_attitude
+from scipy.spatial.transform import Rotation
+
+from rgocp import InvalidInputError
+from rgocp.dynamics import RigidBody
+from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach.attitude_bounds import variation_bounds
+from rgocp.reach.boundary_jacobians import (
+    boundary_columns,
+    boundary_directions,
+    boundary_jacobians,
+    difference_step,
+)
+from rgocp.reach.lifted import SENSITIVITY_ALLOWANCE, lifted_tube
+
+INERTIA = np.array([29.2, 30.0, 38.4])
+OMEGA = np.array([0.0, 0.0698, 0.0])
+TIMES = np.arange(31.0)
+GRASP = np.array([1.0, 0.0, 0.0])
+RHO = 0.17
+
+
+def _rotated_inertia():
+    axes = Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix()
+    return axes, axes @ np.diag([20.0, 26.0, 41.0]) @ axes.T
+
+
+def _reference_jacobians(moments, axes, center, xi, omega, times, h=1e-4):
+    """``P_k(t)`` (K, T, 3, 3), the spatial Jacobian of ``xi -> R(t; center exp(hat(xi)))`` at
+    each ``xi``, from central differences ``log(R(xi + h e) R(xi - h e)^T) / (2 h)`` of our own
+    solve_ivp motions (principal frame ``axes``): error ``O(h^2)``, about 1e-6 here."""
+    K = len(xi)
+    shifted = np.concatenate([xi + s * h * e for e in np.eye(3) for s in (1, -1)])  # (6K, 3)
+    R0 = center @ Rotation.from_rotvec(shifted).as_matrix()
+    R0p = R0 @ axes  # world from principal
+    w0 = np.einsum("kji,j->ki", R0p, omega)
+    Rp, _ = propagate_attitude(moments, R0p, w0, times, rtol=1e-13, atol=1e-15)
+    R = (Rp @ axes.T).reshape(3, 2, K, len(times), 3, 3)
+    relative = R[:, 0] @ np.swapaxes(R[:, 1], -1, -2)
+    columns = Rotation.from_matrix(relative.reshape(-1, 3, 3)).as_rotvec() / (2 * h)
+    return np.moveaxis(columns.reshape(3, K, len(times), 3), 0, -1)  # [..., row, column]
+
+
+def _tube_jacobians(body, center, xi, times, directions=None):
+    R0 = center @ Rotation.from_rotvec(xi).as_matrix()
+    rates = body.initial_body_rates(R0)
+    momentum = float(np.linalg.norm(rates @ body.inertia, axis=1).max())
+    l_1, k_1 = variation_bounds(
+        body.principal_moments, np.linalg.norm(body.omega), times, "world", momentum * 1.01
+    )
+    if directions is None:
+        directions = boundary_directions(body, R0, xi, rates, difference_step(k_1[-1]))
+    every = np.concatenate([R0, directions.starts])
+    grasp, q = body._turned_points(
+        every, body.initial_body_rates(every), times, GRASP, quaternions=True
+    )
+    K = len(xi)
+    P, error = boundary_columns(body, directions, q[:K], q[K:], times, l_1, k_1)
+    bounds = boundary_jacobians(
+        body, directions, q[:K], q[K:], grasp[:K], times, GRASP, l_1, k_1, SENSITIVITY_ALLOWANCE
+    )
+    return np.moveaxis(P, (0, 1), (-2, -1)), error, bounds, directions
+
+
+@pytest.mark.parametrize("body_kind", ["paper", "rotated inertia"])
+def test_the_computed_jacobians_are_within_their_bound_of_independent_differences(body_kind):
+    """``|P_k - P^_k| <= e_k`` (steps 1 to 6) at every sample and time, against central
+    differences of solve_ivp motions; on the paper's body two of the samples have their body
+    rate along a principal axis (column a differenced there), the rotated inertia has
+    non-trivial principal axes. The bounds of ``max |P_k|`` and ``max |Df_k|`` hold too. The
+    columns' true error is far below ``e_k`` (the difference step's bound at the integrator's
+    allowance, 1e-8 rad): measured, not tuned. A closed form without the scaling mode (``c =
+    0`` in step 3), or with the turned start's mode from ``u`` rather than ``u - b``, is
+    caught."""
+    if body_kind == "paper":
+        axes, inertia, omega = np.eye(3), INERTIA, OMEGA
+    else:
+        axes, inertia = _rotated_inertia()
+        omega = np.array([0.05, 0.07, -0.03])
+    body = RigidBody(inertia, omega, omega_frame="world")
+    rng = np.random.default_rng(3)
+    directions = rng.normal(size=(6, 3))
+    directions[:2] = [[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]  # b along the principal axis 2
+    xi = RHO * directions / np.linalg.norm(directions, axis=1)[:, None]
+    times = TIMES[::10]
+    P, error, (p_max, df_max), found = _tube_jacobians(body, np.eye(3), xi, times)
+    if body_kind == "paper":
+        assert np.array_equal(found.differenced, [0, 1])
+    truth = _reference_jacobians(body.principal_moments, axes, np.eye(3), xi, omega, times)
+    gap = np.linalg.norm(truth - P, ord=2, axis=(-2, -1))
+    # 1e-5: the reference's own error (central differences, h^2 times the next derivative).
+    assert np.all(gap <= error + 1e-5), (gap / error).max()
+    assert np.all(np.linalg.norm(truth, ord=2, axis=(-2, -1)).max(axis=0) <= p_max)
+    R0 = Rotation.from_rotvec(xi).as_matrix() @ axes
+    Rp, _ = propagate_attitude(
+        body.principal_moments, R0, np.einsum("kji,j->ki", R0, omega), times, 1e-13, 1e-15
+    )
+    n = (Rp @ axes.T) @ GRASP  # R_k(t) r
+    hat = np.zeros((*n.shape, 3))
+    hat[..., 0, 1], hat[..., 0, 2], hat[..., 1, 2] = -n[..., 2], n[..., 1], -n[..., 0]
+    hat[..., 1, 0], hat[..., 2, 0], hat[..., 2, 1] = n[..., 2], -n[..., 1], n[..., 0]
+    assert np.all(np.linalg.norm(hat @ truth, ord=2, axis=(-2, -1)).max(axis=0) <= df_max)
+    # Column a without the scaling mode (c = 0), or with the turned start's mode from u rather
+    # than u - b (step 3): the check fails.
+    for wrong in (
+        dataclasses.replace(found, c=np.zeros_like(found.c)),
+        dataclasses.replace(found, offset=found.offset + found.alpha[:, None] * omega),
+    ):
+        P_wrong, _, _, _ = _tube_jacobians(body, np.eye(3), xi, times, directions=wrong)
+        assert np.any(np.linalg.norm(truth - P_wrong, ord=2, axis=(-2, -1)) > error)
+    print("largest gap / bound:", float((gap / error).max()), "bound:", float(error.max()))
+
+
+def test_the_boundary_route_is_the_variational_one_at_the_last_time_and_gronwall_elsewhere():
+    """``sensitivities="boundary"``: at the last time the Lipschitz and Hessian terms and the
+    pad are the variational route's (``sensitivities=True``, boundary case) within the
+    difference quotients' bound, never below them; at every other time the tube is the global
+    bounds' (``sensitivities=False``) exactly."""
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), RHO)
+    tubes = {
+        s: lifted_tube(body, ball, TIMES, GRASP, samples=250, sensitivities=s, bound="gronwall")
+        for s in (False, True, "boundary")
+    }
+    new, full, plain = tubes["boundary"], tubes[True], tubes[False]
+    assert new.sensitivities == "boundary" and "boundary Jacobians" in new.summary()
+    for name in ("lipschitz", "hessian", "boundary_miss"):
+        ours, theirs = getattr(new, name)[-1], getattr(full, name)[-1]
+        assert theirs <= ours <= theirs * (1 + 2e-3), (name, ours, theirs)
+        assert np.array_equal(getattr(new, name)[:-1], getattr(plain, name)[:-1])
+    assert np.array_equal(new.points, plain.points)
+    assert new.pad[-1] < 0.8 * plain.pad[-1]
+
+
+def test_the_boundary_jacobians_need_an_exact_nonzero_world_rate():
+    body = RigidBody(INERTIA, OMEGA, omega_frame="body")
+    with pytest.raises(InvalidInputError, match="world-frame rate"):
+        boundary_directions(body, np.eye(3)[None], np.zeros((1, 3)), OMEGA[None], 1e-4)
+    with pytest.raises(InvalidInputError, match="sensitivities"):
+        lifted_tube(
+            RigidBody(INERTIA, OMEGA),
+            GeodesicBall(np.eye(3), RHO),
+            TIMES,
+            GRASP,
+            sensitivities="all",
+        )

@@ -51,7 +51,8 @@ PAPER: dict[str, Any] = {
         # lifted set reaches a 10 mm pad with about 200. 250: the fewest that certify the
         # paper's R_delta within 1.03x its limit (python -m rgocp.bench hard, 2e4 realisations:
         # 1.035x at 210, 1.032x at 230, 1.030x at 240, 1.029x at 250; pad 8.4 mm, 8.0 since
-        # the Hessian term takes the second variation's quadratic form K_q, 2026-12-25).
+        # the Hessian term takes the second variation's quadratic form K_q, 2026-12-25; with
+        # the boundary Jacobians below 5.45 mm at 250 and 1.02x, 6.58 mm and 1.023x at 210).
         "samples": 250,
         # Vertices of the lifted set's polytope: "all" samples, or this many of them (at least
         # 4), the pad grown by the dropped samples' exact distance to their hull

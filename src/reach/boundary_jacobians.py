@@ -74,10 +74,13 @@ known), and to first order in ``s`` moves as ``R_k(t) exp(s hat(eta(t)))``,
    takes from the variational equations, there trusted to ``SENSITIVITY_ALLOWANCE``; here
    :data:`~rgocp.reach.lifted.SENSITIVITY_ALLOWANCE` is added as well.
 
-Where it fails: a world rate of zero (no column 0: every motion is a rest, there is nothing to
-compute), or a step beyond ``delta_B``, or angles beyond ``pi / 2`` in step 4: then
-:func:`boundary_jacobians` raises :class:`~rgocp.InvalidInputError` and the tube keeps the
-global bounds (a certificate either way).
+Where it fails: a world rate of zero or a rate ball (no column 0, or no single world rate per
+sample): :func:`boundary_directions` raises :class:`~rgocp.InvalidInputError` and
+:func:`~rgocp.reach.lifted.lifted_tube` does not take this route; a step beyond ``delta_B``
+(the momentum bound of step 4 would not cover the extra motion): the tube does not take it
+either; angles of step 4 at or beyond ``pi / 2``: :func:`boundary_columns` raises and the
+tube keeps the global bounds; a bound that is not finite (overflow): the tube keeps the
+global bounds there. A certificate either way, never a silent uncertified answer.
 """
 
 from __future__ import annotations

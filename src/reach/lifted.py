@@ -999,18 +999,23 @@ def lifted_tube(
         # boundary case's L_P and L_f there; the interior case keeps L_1 (interior samples are
         # not differenced), rank two the separation gain's.
         count, last = len(pairs_R0), [len(times) - 1]
-        p_max_b[last], df_max_b[last] = boundary_jacobians(
-            body,
-            directions,
-            quaternions[1:count, last][boundary],
-            quaternions[count:, last],
-            grasp[:, last][boundary],
-            times[last],
-            r,
-            l_1[last],
-            k_1[last],
-            SENSITIVITY_ALLOWANCE,
-        )
+        try:
+            bounds = boundary_jacobians(
+                body,
+                directions,
+                quaternions[1:count, last][boundary],
+                quaternions[count:, last],
+                grasp[:, last][boundary],
+                times[last],
+                r,
+                l_1[last],
+                k_1[last],
+                SENSITIVITY_ALLOWANCE,
+            )
+        except InvalidInputError:  # the difference step's angles too large: global bounds
+            bounds = (np.inf, np.inf)
+        # Where a bound is not finite (overflow), the global bounds stay (inf is no bound).
+        p_max_b[last], df_max_b[last] = (np.where(np.isfinite(b), b, np.inf) for b in bounds)
     # Step 3 on the boundary segments (length <= chord) and on the ball's (<= delta_B).
     jac_b = np.minimum(l_1, p_max_b + k_1 * chord)
     # L_f <= |Df_k| + c (|r| K_1 + L_P L_f), solved for L_f where L_P c < 1, else |r| L_P.

@@ -59,7 +59,7 @@ def _tube_jacobians(body, center, xi, times, directions=None):
         directions = boundary_directions(body, R0, xi, rates, difference_step(k_1[-1]))
     every = np.concatenate([R0, directions.starts])
     grasp, q = body._turned_points(
-        every, body.initial_body_rates(every), times, GRASP, quaternions=True
+        every, body.initial_body_rates(every), times, GRASP, quaternions=len(xi)
     )
     K = len(xi)
     P, error = boundary_columns(body, directions, q[:K], q[K:], times, l_1, k_1)

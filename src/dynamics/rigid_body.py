@@ -602,7 +602,7 @@ class RigidBody:
         point: np.ndarray,
         at: np.ndarray | None = None,
         nominal: np.ndarray | None = None,
-        quaternions: bool = False,
+        quaternions: int | None = None,
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """``R_k(t) point`` of :meth:`_propagate`'s motions, valid inputs as there.
 
@@ -618,10 +618,11 @@ class RigidBody:
             times only set where the series are evaluated (the online tube's next-prior times).
         nominal : ndarray of int, shape (E,), optional
             Output indices at which the first motion's orientations are wanted too.
-        quaternions : bool, optional
-            Also return the relative principal-frame quaternions ``q`` (K, A, 4) of the motions
-            (``R_k(t) = R0_k A Q(q) A^T``, ``A`` the principal axes), without ``nominal``
-            (the boundary Jacobians of :mod:`rgocp.reach.boundary_jacobians`).
+        quaternions : int, optional
+            Also return the relative principal-frame quaternions ``q`` (K, A, 4) of every
+            motion (``R_k(t) = R0_k A Q(q) A^T``, ``A`` the principal axes), and the points of
+            the first ``quaternions`` motions only, without ``nominal`` (the boundary Jacobians
+            of :mod:`rgocp.reach.boundary_jacobians`: their extra motions need no points).
 
         Returns
         -------
@@ -633,6 +634,10 @@ class RigidBody:
         shared = bool(np.all(w0 == w0[0]))
         q = self._run(w0[:1] if shared else w0, times, sensitivity=False, quaternion_only=True)
         read = q if at is None else q[:, at]
+        if quaternions is not None:
+            everything = np.broadcast_to(read, (R0.shape[0], *read.shape[1:]))
+            R0 = R0[:quaternions]
+            read = everything[:quaternions]
         s, x, y, z = np.moveaxis(read, -1, 0)
         u = point @ self._axes  # A^T point, principal frame
         # 2 v x u and v x (2 v x u) by components (numpy.cross is several times slower here).
@@ -645,8 +650,8 @@ class RigidBody:
         start = self._to_principal(R0)
         # (start @ turned^T)^T per motion as one batched product (an einsum is slower).
         points = turned @ np.swapaxes(start, 1, 2)
-        if quaternions:
-            return points, np.broadcast_to(read, (points.shape[0], *read.shape[1:]))
+        if quaternions is not None:
+            return points, everything
         if nominal is None:
             return points
         Phi = _quaternion_to_matrix(q[0, nominal])

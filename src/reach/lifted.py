@@ -964,9 +964,8 @@ def lifted_tube(
         # quaternions of the boundary samples and the extra motions.
         every = np.concatenate([pairs_R0, directions.starts])
         grasp, quaternions = body._turned_points(
-            every, body._initial_body_rates(every), times, r, quaternions=True
+            every, body._initial_body_rates(every), times, r, quaternions=len(pairs_R0)
         )
-        grasp = grasp[: len(pairs_R0)]
     elif _nominal_times is not None and len(omega_offsets) == 1:
         extra = np.asarray(_nominal_times, dtype=float)  # checked on entry
         grasp, R_extra = _sample_grasps(

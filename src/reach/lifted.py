@@ -610,8 +610,9 @@ def lifted_tube(
         slower) and inertia uncertainty (Gronwall over the box plus the
         cell drift, above). Measured with ``python -m rgocp.bench hard`` (2e4 independent
         realisations): on the paper's target at 250 boundary samples the local pad is 4.1 mm
-        against Gronwall's 8.4 (8.0 since ``H`` takes ``K_q``, 2026-12-25; bare hull's miss
-        1.9 mm; 1.029x its limit with Gronwall's, 1.027x with ``K_q``)
+        against Gronwall's 8.4 (8.0 since ``H`` takes ``K_q``, 5.45 with
+        ``sensitivities="boundary"``, 2026-12-25; bare hull's miss 1.9 mm; 1.029x its limit
+        with Gronwall's, 1.027x with ``K_q``, 1.019x with the boundary Jacobians)
         but costs 0.4 s against 21 ms (``lifted_tube`` alone, 2026-12-24), so ``"auto"`` keeps
         Gronwall there; a
         body-frame rate radius of 0.005 rad/s: 39 mm against 172 (1.09x against 1.46x; the

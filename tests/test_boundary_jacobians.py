@@ -139,6 +139,21 @@ def test_the_boundary_route_is_the_variational_one_at_the_last_time_and_gronwall
     assert new.pad[-1] < 0.8 * plain.pad[-1]
 
 
+def test_beyond_the_gate_the_boundary_route_is_the_global_bounds_route():
+    """Where the global bounds' pad exceeds ``GRONWALL_ENOUGH`` of ``|r|`` (100 boundary
+    samples), ``"boundary"`` computes what ``False`` computes: the costlier routes' gates are
+    unchanged (there the boundary curvature, 8.1 mm, beats the boundary Jacobians' 14.9)."""
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), RHO)
+    tubes = [
+        lifted_tube(body, ball, TIMES, GRASP, samples=100, sensitivities=s, bound="gronwall",
+                    orientation_term="gronwall")
+        for s in (False, "boundary")
+    ]  # fmt: skip
+    assert tubes[1].sensitivities is False
+    assert np.array_equal(tubes[0].pad, tubes[1].pad)
+
+
 def test_the_boundary_jacobians_need_an_exact_nonzero_world_rate():
     body = RigidBody(INERTIA, OMEGA, omega_frame="body")
     with pytest.raises(InvalidInputError, match="world-frame rate"):

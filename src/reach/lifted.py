@@ -944,6 +944,7 @@ def lifted_tube(
         sensitivities == "boundary"
         and world_frame
         and body.omega_radius == 0
+        and order == "second"  # the first-order pad takes no L_f
         and _global_pad(
             (l_1, k_1, k_quad), separation, size * gain_omega * delta_omega, (rho, chord, delta_b),
             size, order, body.omega_frame,

@@ -283,3 +283,39 @@ def test_the_balls_of_known_rotations_are_the_checked_balls():
     kernel = _momentum_ball(body, R, 0.02, w, 0.001)
     assert np.array_equal(public.center, kernel.center) and public.radius == kernel.radius
     assert float(so3._angle(np.eye(3).T @ R)) == float(so3.distance(np.eye(3), R))
+
+
+@pytest.mark.parametrize("count", [59, 600])
+def test_the_batched_truncation_test_stops_where_each_order_tested_would(monkeypatch, count):
+    """The Taylor kernel computes a step's first orders before reading any (the paper's
+    tubes stop at 15 to 17) and then tests them at once: every step stops at the same order
+    as with each order tested as it comes (``_UNTESTED_ORDERS`` 2: the first test at order 2,
+    then one per order), with the same bits, on the dense product (59 samples) and the
+    paired one (600), plain and with the sensitivities; with 40 orders computed ahead the
+    stop is still found inside the batch (a test that ended at the batch's last order would
+    read 40)."""
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
+    starts = ball_rotations(np.random.default_rng(5), so3.exp([0.3, -0.1, 0.2]), 0.02, count)
+    rates = body.initial_body_rates(starts)
+    times = np.array([0.0, 0.5, 1.0, 29.0])
+    kernel = rigid_body_module._integrate
+    found: dict[int, list] = {}
+
+    def recorded(*args, **kwargs):
+        return kernel(*args, **kwargs, _orders=found.setdefault(ahead, []))
+
+    monkeypatch.setattr(rigid_body_module, "_integrate", recorded)
+    answers = {}
+    for ahead in (2, rigid_body_module._UNTESTED_ORDERS, 40):
+        monkeypatch.setattr(rigid_body_module, "_UNTESTED_ORDERS", ahead)
+        answers[ahead] = (
+            body.propagate(starts, rates, times)[0],
+            body.propagate_with_sensitivity(starts[:5], rates[:5], times)[2],
+        )
+    one_by_one = found[2]
+    assert len(one_by_one) == 4 and min(one_by_one) >= 12  # 2 steps, plain and sensitivity
+    for ahead in (rigid_body_module._UNTESTED_ORDERS, 40):
+        assert found[ahead] == one_by_one
+        for got, expected in zip(answers[ahead], answers[2], strict=True):
+            assert np.array_equal(got, expected)
+    assert max(found[40]) < 40

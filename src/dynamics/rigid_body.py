@@ -96,6 +96,18 @@ _TERM_TOLERANCE = 1e-17
 #: Highest Taylor order tried in a step; reaching it would mean the step was too long (a bug).
 _MAX_ORDER = 60
 
+#: Orders of a step's first series computed before the truncation test reads any of them
+#: (:func:`_integrate`): then the test of every order so far at once, in order, which stops
+#: at the same order as testing each as it comes (the terms are kept), in one call instead of
+#: one per order. The paper's online tubes stop at orders 15 to 17 on both of their steps; a
+#: series that would have stopped sooner only costs the orders computed beyond (steps of at
+#: least :data:`_SHORT_STEP_ANGLE` need more than 12 at the tolerance; shorter ones read from
+#: order 2, as before).
+_UNTESTED_ORDERS = 12
+
+#: Step angle, rad, below which a step's first series is tested from its first orders.
+_SHORT_STEP_ANGLE = 0.1
+
 #: Relative tolerance for the symmetry of a (3, 3) inertia and for its triangle inequalities.
 _INERTIA_TOLERANCE = 1e-12
 
@@ -239,6 +251,7 @@ def _integrate(
     scale: np.ndarray,
     step_angle: float = _STEP_ANGLE,
     quaternion_only: bool = False,
+    _orders: list | None = None,
 ) -> np.ndarray:
     """Taylor-series integration of ``z' = M vec(w outer z) + L z`` to every output time.
 
@@ -260,6 +273,8 @@ def _integrate(
     quaternion_only : bool
         Evaluate only the quaternion at the output times (the orientations alone are wanted):
         the same sums for those entries, the other rows summed only at each step's end.
+    _orders : list, optional
+        Internal (tests): each step's stopping order is appended.
 
     Returns
     -------
@@ -285,9 +300,12 @@ def _integrate(
     if dense:
         # Each order's coefficients carry the two factors of every used product w_a z_b
         # (the rates' P rows, then the states' P) above the state itself: the product with
-        # system.dense writes all three, and the Cauchy sums take the used pairs alone.
+        # the state's d rows of system.dense writes the state, one gather its factors (the
+        # paper's tube, 59 samples: 22 % less kernel time than the product with all 2 P + d
+        # rows), and the Cauchy sums take the used pairs alone.
         rows = np.concatenate(system.pairs)
         P = len(system.pairs[0])
+        state_weights = system.dense[:, 2 * P :]  # (_MAX_ORDER, d, P)
         coefficients = np.empty((_MAX_ORDER + 1, 2 * P + d, K))
         factors, Z = coefficients[:, : 2 * P], coefficients[:, 2 * P :]
     else:
@@ -303,12 +321,18 @@ def _integrate(
     hint = 0
     done = 1
     scaled = inv_scale[:, None]
+    # h^n by repeated products, as a running product would give them: powers[n] = h^n.
+    powers_h = np.concatenate([[1.0], np.cumprod(np.full(_MAX_ORDER, h))])
+    first_ahead = _UNTESTED_ORDERS if h * rate_bound >= _SHORT_STEP_ANGLE else 2
     for step in range(steps):
         t0 = step * h
         last = T if step == steps - 1 else int(np.searchsorted(times, t0 + h, side="right"))
         order = 0
         small = 0
-        power = 1.0
+        tested = 0  # the orders up to this one have been tested
+        # Orders computed before the first test: the previous step's stopping order (the test
+        # reads from one below it, as before), or _UNTESTED_ORDERS on the first step.
+        ahead = hint if hint else first_ahead
         if dense:
             factors[0] = Z[0, rows]
         elif paired:
@@ -320,9 +344,12 @@ def _integrate(
             n = order
             term = Z[n + 1]
             if dense:
-                # Cauchy products sum_m w_{n-m} z_m of the used pairs, the whole batch at once.
+                # Cauchy products sum_m w_{n-m} z_m of the used pairs, the whole batch at once;
+                # the next order's state from their d rows of system.dense, its factors
+                # gathered from it (a copy, not 2 P more rows of multiply-adds).
                 source = np.einsum("mpk,mpk->pk", factors[n::-1, :P], factors[: n + 1, P:])
-                np.dot(system.dense[n], source, out=coefficients[n + 1])
+                np.dot(state_weights[n], source, out=term)
+                term.take(rows, axis=0, out=factors[n + 1], mode="clip")
             elif paired:
                 source = np.einsum("mpk,mpk->pk", rate_factors[n::-1], state_factors[: n + 1])
                 if len(blocks) == 1:
@@ -341,11 +368,25 @@ def _integrate(
                     source[system.columns] * system.weights[n], system.starts, 0, out=term
                 )
             order = n + 1
-            power *= h
-            if order >= hint - 1:
-                size = float((np.abs(term) * scaled).max()) * power
+            if order < ahead:
+                continue
+            # The truncation test of the orders not yet tested from hint - 1 on, in order: the
+            # step ends at the first order that is the second small one in a row, as when
+            # each order is tested as it comes (the same sizes: |term| scaled, its largest
+            # entry, times h^n); the orders computed beyond it are left unused.
+            low = max(tested + 1, hint - 1, 1)
+            sizes = (np.abs(Z[low : order + 1]) * scaled).max(axis=(1, 2)) * powers_h[
+                low : order + 1
+            ]
+            tested = order
+            for m, size in enumerate(sizes.tolist(), start=low):
                 small = small + 1 if size < _TERM_TOLERANCE else 0
+                if small == 2:
+                    order = m
+                    break
         hint = order
+        if _orders is not None:
+            _orders.append(order)
         taus = np.append(times[done:last] - t0, h)
         powers = taus[:, None] ** np.arange(order + 1)
         # Each output's own sum (not a BLAS product, whose blocking would make an entry's

@@ -238,11 +238,30 @@ def _sphere_extreme(points: np.ndarray, outward: np.ndarray) -> bool:
     unit = outward / lengths[:, None]
     centres = points - outward
     spread = float(np.sqrt(np.einsum("kd,kd->k", centres - centres[0], centres - centres[0])).max())
-    chord = float(cKDTree(unit).query(unit, k=2)[0][:, 1].min())
+    chord = _nearest_chord(unit)
     if not chord**2 <= 2.0:
         return False
     behind = float(lengths.max()) * (1.0 - chord**2 / 2.0) - float(lengths.min()) + 2.0 * spread
     return behind < -_EXTREME_MARGIN * float(np.abs(points).max())
+
+
+#: Points up to which :func:`_nearest_chord` compares every pair (``K x K`` distances, 1.3 MB
+#: at 400) rather than build a k-d tree, whose set-up dominates for the few dozen directions
+#: of an online set (58 directions: 0.30 against 0.10 ms per call, load 5).
+_PAIRWISE_MAX = 400
+
+
+def _nearest_chord(unit: np.ndarray) -> float:
+    """The smallest distance between two of the rows of ``unit`` (K, d), K >= 2: by every
+    pair up to :data:`_PAIRWISE_MAX` rows, else the nearest neighbours of a k-d tree (the same
+    Euclidean distances, each from its own coordinate differences)."""
+    if len(unit) > _PAIRWISE_MAX:
+        return float(cKDTree(unit).query(unit, k=2)[0][:, 1].min())
+    coordinates = np.ascontiguousarray(unit.T)  # (d, K): K x K differences per coordinate
+    gaps = coordinates[:, :, None] - coordinates[:, None, :]
+    squared = np.einsum("djk,djk->jk", gaps, gaps)
+    np.fill_diagonal(squared, np.inf)
+    return float(np.sqrt(squared.min()))
 
 
 def _flat_distance(vertices: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -1406,6 +1406,8 @@ def _pair_rates(
     body: RigidBody, R0: np.ndarray, pairs_R0: np.ndarray, omega_offsets: np.ndarray
 ) -> np.ndarray:
     """Initial body rates of the nominal and every (orientation, rate) pair, (K + 1, 3)."""
+    if body.omega_radius == 0:  # a known rate (the online tubes): no offsets to add or check
+        return body._initial_body_rates(pairs_R0)
     offsets = np.concatenate([np.zeros((1, 3)), np.tile(omega_offsets, (len(R0) - 1, 1))])
     if body.omega_frame == "body":
         # They do not depend on the orientation: checked once per rate cover point, not once

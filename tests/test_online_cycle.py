@@ -319,3 +319,45 @@ def test_the_batched_truncation_test_stops_where_each_order_tested_would(monkeyp
         for got, expected in zip(answers[ahead], answers[2], strict=True):
             assert np.array_equal(got, expected)
     assert max(found[40]) < 40
+
+
+def test_the_loop_s_later_tubes_skip_the_checks_and_are_the_same_tubes(monkeypatch):
+    """After the first measured tube has checked the loop's tube inputs, the later ones go
+    through ``lifted_tube`` as checked: the same tube to the bit (points, pads, nominal
+    orientations); the first still refuses bad options, and an inertia tolerance always
+    takes the checked route (the box's tube, which the unchecked flag would skip)."""
+    from rgocp.online import measurement as measurement_module
+    from rgocp.online.measurement import MeasurementModel, measured_tube
+
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
+    model = MeasurementModel(0.02, 0.0)
+    seen = Measurement(2.0, so3.exp([0.05, 0.4, -0.03]), body.omega)
+    options = {"center": np.array([[5.5, 0, 0], [5.5, 0, 0]]), "samples": 50,
+               "order": "second", "orientation_term": "gronwall"}  # fmt: skip
+    extra = np.array([0.5, 1.0])
+    args = (body, seen, model, [0.0, 20.0], GRASP)
+    tubes = [
+        measured_tube(*args, **options, nominal_times=extra, _checked=checked)
+        for checked in (False, True)
+    ]
+    assert np.array_equal(tubes[0].points, tubes[1].points)
+    assert np.array_equal(tubes[0].pad, tubes[1].pad)
+    assert np.array_equal(tubes[0].nominal_orientation[1], tubes[1].nominal_orientation[1])
+    with pytest.raises(InvalidInputError, match="order"):
+        measured_tube(body, seen, model, [0.0, 20.0], GRASP, **{**options, "order": "third"})
+    calls = []
+    monkeypatch.setattr(measurement_module, "lifted_tube", lambda *a, **k: calls.append(k))
+    measured_tube(body, seen, model, [0.0, 20.0], GRASP, **options, _checked=True,
+                  inertia_tolerance=0.05)  # fmt: skip
+    assert "_checked" not in calls[0]
+    scenario = copy.deepcopy(load("paper"))
+    online = online_from_scenario(scenario)
+    assert not online._tube_checked
+    calls.clear()
+    R_m = online.initial.center @ so3.exp([0.0, 0.2094, 0.0])
+    for t in (1.0, 2.0):
+        try:
+            online._update_target(Measurement(t, R_m, online.body.omega), online.prior_info, [])
+        except (AttributeError, TypeError):  # the recorder returns no tube
+            pass
+    assert [k.get("_checked", False) for k in calls] == [False, True]

@@ -657,6 +657,7 @@ class OnlineInterception:
         # Functions of a measurement's time alone (_next_times, _center_at), kept per time.
         self._later: dict[float, np.ndarray] = {}
         self._centers: dict[float, np.ndarray] = {}
+        self._tube_checked = False  # whether a measured tube has checked the tube's inputs
         self.programs: dict[tuple[int, int, int], Any] = {}
         self._limits: dict[tuple[int, int, int], dict[str, Any]] = {}
         self._responses: dict[tuple[int, int], np.ndarray] = {}
@@ -1132,11 +1133,16 @@ class OnlineInterception:
         h = p0.N * p0.dt - measurement.t
         centers = np.array([self._center_at(measurement.t), self.center[-1]])
         later = self._next_times(measurement.t)
+        # The tube's inputs are the loop's own, checked at build (grasp point, centres, radius,
+        # samples) or made here (times from 0 to h > 0, next times inside): after the first
+        # tube has checked the options as well, they are not checked again.
         tube = measured_tube(
             self.body, measurement, self.model, [0.0, h], self.grasp_point, center=centers,
             center_radius=self.center_radius, samples=self.samples, enclosure=self.enclosure,
-            nominal_times=later - measurement.t if later.size else None, **self.tube_options,
+            nominal_times=later - measurement.t if later.size else None,
+            _checked=self._tube_checked, **self.tube_options,
         )  # fmt: skip
+        self._tube_checked = True
         omega_norm = float(np.linalg.norm(measurement.omega))
         # The estimate is the grasp point of the nominal motion (the ball's centre at the
         # measured rate) at T_f, which the tube has integrated already as its first sample;

@@ -318,6 +318,7 @@ def measured_tube(
     samples: int = 50,
     enclosure: str = "lifted",
     nominal_times: object = None,
+    _checked: bool = False,
     **options: object,
 ):
     """The certified enclosure of the target from the measurement's time: the set-membership update.
@@ -349,6 +350,13 @@ def measured_tube(
         Times since ``t_k`` in ``(0, times[-1])``, s, at which the nominal motion's orientations
         are wanted too (the next priors, :func:`drift_ball`): the lifted tube's samples'
         integration gives them as ``tube.nominal_orientation`` (None where it does not).
+    _checked : bool, optional
+        Internal (the online loop after its first tube): the lifted tube's inputs are
+        ``times`` (T,) from 0, a non-zero ``grasp_point`` (3,), ``center`` (T, 3), a float
+        ``center_radius``, an int ``samples``, ``nominal_times`` in ``(0, times[-1])`` and
+        ``options`` that the same call checked before, without an inertia tolerance: they
+        are passed to :func:`~rgocp.reach.lifted.lifted_tube` as checked (its ``_checked``),
+        not checked again. Ignored for the other enclosures and with an inertia tolerance.
     **options
         Passed on to the tube function (``omega_cover``, ``sides``, ``order``...).
 
@@ -362,6 +370,13 @@ def measured_tube(
     ball = GeodesicBall._of_rotation(measurement.orientation, model.eps_R)  # checked when made
     common = {"center": center, "center_radius": center_radius, "samples": samples}
     if enclosure == "lifted":
+        if _checked and not np.any(options.get("inertia_tolerance", 0.0)):
+            times = np.asarray(times, dtype=float)
+            nominal_times = None if nominal_times is None else np.asarray(nominal_times, float)
+            return lifted_tube(
+                measured_body, ball, times, grasp_point, **common, _nominal_times=nominal_times,
+                _checked=True, **options,
+            )  # fmt: skip
         return lifted_tube(
             measured_body, ball, times, grasp_point, **common, _nominal_times=nominal_times,
             **options,

@@ -128,6 +128,21 @@ def test_outward_directions_certify_sphere_points_and_catch_an_interior_one():
     assert np.array_equal(TargetSet(points, outward=wrong).vertices, fast.vertices)
 
 
+def test_the_nearest_chord_by_pairs_is_the_k_d_tree_s():
+    """The sphere certificate's smallest chord by every pair (up to _PAIRWISE_MAX
+    directions) is the k-d tree's nearest-neighbour distance to the bit, on random sets and
+    on an online-sized one; beyond the limit the tree answers; a repeated direction gives 0."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(8)
+    for count in (2, 58, target_set_module._PAIRWISE_MAX, target_set_module._PAIRWISE_MAX + 1):
+        unit = unit_sphere(count, 3, rng)
+        tree = float(cKDTree(unit).query(unit, k=2)[0][:, 1].min())
+        assert target_set_module._nearest_chord(unit) == tree
+    twice = np.vstack([unit[:5], unit[:1]])
+    assert target_set_module._nearest_chord(twice) == 0.0
+
+
 def test_a_large_set_is_never_asked_of_the_k_by_k_certificate(monkeypatch):
     """The K x K certificate stops at _CERTIFIED_MAX points (a dense lifted set of 64521
     points would have needed 33 GB): beyond, the sphere certificate answers for points on a
@@ -176,18 +191,3 @@ def test_the_sphere_certificate_holds_on_dense_caps_and_refuses_off_the_sphere()
     twin = points - center
     twin[3] = 2.0 * twin[4]
     assert not target_set_module._sphere_extreme(points, twin)
-
-
-def test_the_nearest_chord_by_pairs_is_the_k_d_tree_s():
-    """The sphere certificate's smallest chord by every pair (up to _PAIRWISE_MAX
-    directions) is the k-d tree's nearest-neighbour distance to the bit, on random sets and
-    on an online-sized one; beyond the limit the tree answers; a repeated direction gives 0."""
-    from scipy.spatial import cKDTree
-
-    rng = np.random.default_rng(8)
-    for count in (2, 58, target_set_module._PAIRWISE_MAX, target_set_module._PAIRWISE_MAX + 1):
-        unit = unit_sphere(count, 3, rng)
-        tree = float(cKDTree(unit).query(unit, k=2)[0][:, 1].min())
-        assert target_set_module._nearest_chord(unit) == tree
-    twice = np.vstack([unit[:5], unit[:1]])
-    assert target_set_module._nearest_chord(twice) == 0.0

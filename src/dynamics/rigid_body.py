@@ -671,14 +671,15 @@ class RigidBody:
         shared = bool(np.all(w0 == w0[0]))
         q = self._run(w0[:1] if shared else w0, times, sensitivity=False, quaternion_only=True)
         read = q if at is None else q[:, at]
+        s, x, y, z = np.moveaxis(read, -1, 0)
         u = point @ self._axes  # A^T point, principal frame
-        # 2 v x u and v x (2 v x u) from the cyclic shifts of the components, the three at once
-        # (numpy.cross is several times slower here): t_i = 2 (v_j u_k - v_k u_j), (i, j, k)
-        # cyclic, and v_j t_k - v_k t_j, each component's own products in the same order.
-        s = read[..., :1]
-        ahead, behind = read[..., [2, 3, 1]], read[..., [3, 1, 2]]  # v_j, v_k
-        t = 2.0 * (ahead * u[[2, 0, 1]] - behind * u[[1, 2, 0]])
-        turned = u + s * t + (ahead * t[..., [2, 0, 1]] - behind * t[..., [1, 2, 0]])
+        # 2 v x u and v x (2 v x u) by components (numpy.cross is several times slower here).
+        tx, ty, tz = (2.0 * (y * u[2] - z * u[1]), 2.0 * (z * u[0] - x * u[2]),
+                      2.0 * (x * u[1] - y * u[0]))  # fmt: skip
+        turned = np.empty((*s.shape, 3))
+        turned[..., 0] = u[0] + s * tx + (y * tz - z * ty)
+        turned[..., 1] = u[1] + s * ty + (z * tx - x * tz)
+        turned[..., 2] = u[2] + s * tz + (x * ty - y * tx)
         start = self._to_principal(R0)
         # (start @ turned^T)^T per motion as one batched product (an einsum is slower).
         points = turned @ np.swapaxes(start, 1, 2)

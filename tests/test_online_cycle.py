@@ -283,3 +283,81 @@ def test_the_balls_of_known_rotations_are_the_checked_balls():
     kernel = _momentum_ball(body, R, 0.02, w, 0.001)
     assert np.array_equal(public.center, kernel.center) and public.radius == kernel.radius
     assert float(so3._angle(np.eye(3).T @ R)) == float(so3.distance(np.eye(3), R))
+
+
+@pytest.mark.parametrize("count", [59, 600])
+def test_the_batched_truncation_test_stops_where_each_order_tested_would(monkeypatch, count):
+    """The Taylor kernel computes a step's first orders before reading any (the paper's
+    tubes stop at 15 to 17) and then tests them at once: every step stops at the same order
+    as with each order tested as it comes (``_UNTESTED_ORDERS`` 2: the first test at order 2,
+    then one per order), with the same bits, on the dense product (59 samples) and the
+    paired one (600), plain and with the sensitivities; with 40 orders computed ahead the
+    stop is still found inside the batch (a test that ended at the batch's last order would
+    read 40)."""
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
+    starts = ball_rotations(np.random.default_rng(5), so3.exp([0.3, -0.1, 0.2]), 0.02, count)
+    rates = body.initial_body_rates(starts)
+    times = np.array([0.0, 0.5, 1.0, 29.0])
+    kernel = rigid_body_module._integrate
+    found: dict[int, list] = {}
+
+    def recorded(*args, **kwargs):
+        return kernel(*args, **kwargs, _orders=found.setdefault(ahead, []))
+
+    monkeypatch.setattr(rigid_body_module, "_integrate", recorded)
+    answers = {}
+    for ahead in (2, rigid_body_module._UNTESTED_ORDERS, 40):
+        monkeypatch.setattr(rigid_body_module, "_UNTESTED_ORDERS", ahead)
+        answers[ahead] = (
+            body.propagate(starts, rates, times)[0],
+            body.propagate_with_sensitivity(starts[:5], rates[:5], times)[2],
+        )
+    one_by_one = found[2]
+    assert len(one_by_one) == 4 and min(one_by_one) >= 12  # 2 steps, plain and sensitivity
+    for ahead in (rigid_body_module._UNTESTED_ORDERS, 40):
+        assert found[ahead] == one_by_one
+        for got, expected in zip(answers[ahead], answers[2], strict=True):
+            assert np.array_equal(got, expected)
+    assert max(found[40]) < 40
+
+
+def test_the_loop_s_later_tubes_skip_the_checks_and_are_the_same_tubes(monkeypatch):
+    """After the first measured tube has checked the loop's tube inputs, the later ones go
+    through ``lifted_tube`` as checked: the same tube to the bit (points, pads, nominal
+    orientations); the first still refuses bad options, and an inertia tolerance always
+    takes the checked route (the box's tube, which the unchecked flag would skip)."""
+    from rgocp.online import measurement as measurement_module
+    from rgocp.online.measurement import MeasurementModel, measured_tube
+
+    body = RigidBody(INERTIA, [0.0, 0.0698, 0.0], omega_frame="world")
+    model = MeasurementModel(0.02, 0.0)
+    seen = Measurement(2.0, so3.exp([0.05, 0.4, -0.03]), body.omega)
+    options = {"center": np.array([[5.5, 0, 0], [5.5, 0, 0]]), "samples": 50,
+               "order": "second", "orientation_term": "gronwall"}  # fmt: skip
+    extra = np.array([0.5, 1.0])
+    args = (body, seen, model, [0.0, 20.0], GRASP)
+    tubes = [
+        measured_tube(*args, **options, nominal_times=extra, _checked=checked)
+        for checked in (False, True)
+    ]
+    assert np.array_equal(tubes[0].points, tubes[1].points)
+    assert np.array_equal(tubes[0].pad, tubes[1].pad)
+    assert np.array_equal(tubes[0].nominal_orientation[1], tubes[1].nominal_orientation[1])
+    with pytest.raises(InvalidInputError, match="order"):
+        measured_tube(body, seen, model, [0.0, 20.0], GRASP, **{**options, "order": "third"})
+    calls = []
+    monkeypatch.setattr(measurement_module, "lifted_tube", lambda *a, **k: calls.append(k))
+    measured_tube(body, seen, model, [0.0, 20.0], GRASP, **options, _checked=True,
+                  inertia_tolerance=0.05)  # fmt: skip
+    assert "_checked" not in calls[0]
+    scenario = copy.deepcopy(load("paper"))
+    online = online_from_scenario(scenario)
+    assert not online._tube_checked
+    calls.clear()
+    R_m = online.initial.center @ so3.exp([0.0, 0.2094, 0.0])
+    for t in (1.0, 2.0):
+        try:
+            online._update_target(Measurement(t, R_m, online.body.omega), online.prior_info, [])
+        except (AttributeError, TypeError):  # the recorder returns no tube
+            pass
+    assert [k.get("_checked", False) for k in calls] == [False, True]

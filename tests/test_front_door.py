@@ -475,7 +475,7 @@ def test_every_status_table_covers_its_solvers_codes():
     import clarabel
     import cvxpy as cp
 
-    from rgocp.ocp import convex
+    from rgocp.ocp import rows
     from rgocp.ocp.clarabel_form import CLARABEL_STATUS, clarabel_status
     from rgocp.ocp.qp_status import QP_STATUS
 
@@ -486,7 +486,7 @@ def test_every_status_table_covers_its_solvers_codes():
     s = cp.settings
     cvxpy_codes = {*s.SOLUTION_PRESENT, *s.INF_OR_UNB, *s.ERROR, *s.INACCURATE}
     cvxpy_codes |= {s.INFEASIBLE, s.UNBOUNDED}
-    assert cvxpy_codes <= set(convex._STATUS)
+    assert cvxpy_codes <= set(rows.CVXPY_STATUS)
     if "qp:piqp" in available_backends():
         import piqp
 

@@ -16,7 +16,8 @@ import pytest
 from test_between_samples import _flow, _hcw, _problem, worst_velocity
 
 from rgocp.ocp import between_samples as between
-from rgocp.ocp import solve
+from rgocp.ocp import make_solver, rows, solve
+from rgocp.ocp.assemble import Certifier
 from rgocp.status import Status
 
 LOOSE = 1e6  # N: a u_max that no answer needs
@@ -96,3 +97,51 @@ def test_a_truly_infeasible_problem_is_still_called_infeasible():
     result = solve(problem, solver="cvxpy:clarabel")
     assert result.status == Status.INFEASIBLE and not result.certified
     assert "relaxation without the prior allowance between samples is infeasible" in result.reason
+
+
+def _spy_on_programs(monkeypatch):
+    """The ``allowance`` of every cvxpy program posed from now on, in order."""
+    posed = []
+    init = rows.CvxpyProgram.__init__
+
+    def spy(self, *args, allowance=True, **kwargs):
+        posed.append(allowance)
+        init(self, *args, allowance=allowance, **kwargs)
+
+    monkeypatch.setattr(rows.CvxpyProgram, "__init__", spy)
+    return posed
+
+
+def test_the_relaxation_is_posed_without_the_allowance(monkeypatch):
+    """With ``W = u_max`` the cvxpy program with the allowance is infeasible and the one
+    without is not (the flag reaches the rows); the QP of qp:clarabel is infeasible, and the gate
+    poses the relaxation once, without the allowance, and certifies its answer. Posed with the
+    allowance, the relaxation would be infeasible too, and the claim ``infeasible`` false."""
+    monkeypatch.setattr(between, "_control_bound", lambda p, X: np.full(3, np.inf))
+    loose = _problem(0.02, 1.0, 30).replace(u_max=LOOSE)
+    certifier = Certifier(loose)
+    statuses = [
+        rows.CvxpyProgram(loose, certifier.model, certifier.response, allowance=allowance).run(
+            "CLARABEL", {}
+        )[0]
+        for allowance in (True, False)
+    ]
+    assert statuses == [Status.INFEASIBLE, Status.OPTIMAL]
+    posed = _spy_on_programs(monkeypatch)
+    result = solve(loose, solver="qp:clarabel")
+    assert posed == [False]
+    assert result.status == Status.OPTIMAL and result.certified, result.reason
+    _velocity_holds(loose, result)
+
+
+def test_an_infeasible_relaxation_is_not_relaxed_again(monkeypatch):
+    """The truly infeasible problem: the cvxpy backend's own program (with the allowance), then
+    one relaxation, whose infeasibility is the claim; nothing relaxes the relaxation."""
+    problem = _problem(0.05, 3.0, 10, v_max=0.02).replace(u_max=LOOSE)
+    posed = _spy_on_programs(monkeypatch)
+    program = make_solver(problem, "cvxpy:clarabel")
+    program.diagnose = False
+    result = program.solve()
+    assert posed == [True, False]
+    assert result.status == Status.INFEASIBLE and not result.certified
+    assert result.reason.endswith("is infeasible too"), result.reason

@@ -245,14 +245,14 @@ def test_moved_target_is_resolved_without_rebuilding(paper, results):
     shift = np.array([0.03, -0.02, 0.01])
     program = ConvexRGOCP(problem)
     first = program.solve()
-    cvxpy_problem = program.cvxpy_problem
+    cvxpy_problem = program.program.cvxpy_problem
     compiled = cvxpy_problem._cache.param_prog  # cvxpy's compiled parametric program
     assert compiled is not None
     moved = program.solve(target_vertices=problem.target_vertices + shift)
     fresh = solve(
         dataclasses.replace(problem, target_vertices=problem.target_vertices + shift), "convex"
     )
-    assert program.cvxpy_problem is cvxpy_problem
+    assert program.program.cvxpy_problem is cvxpy_problem
     assert cvxpy_problem._cache.param_prog is compiled
     assert moved.status == fresh.status == "solved"
     assert moved.cost == pytest.approx(fresh.cost, rel=1e-7)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..status import Status
-from .assemble import RawAnswer, assemble
+from .assemble import WITH_POINT, RawAnswer, assemble
 from .problem import RGOCP
 from .registry import BACKENDS, check_options, get_backend
 from .result import RGOCPResult, normalise_rows
@@ -204,8 +204,8 @@ class Program:
            of :func:`~rgocp.ocp.between_samples.prior_bounds`, can swallow a limit (``u_max =
            1e6`` makes ``(a + b R) h^2 / 8`` exceed ``v_max`` on every grid) while the RG-OCP
            stays feasible. Its infeasibility then proves nothing.
-        2. So the relaxation is posed (:func:`~rgocp.ocp.rows.relaxation`): the same rows with
-           no allowance, step 1's exact worst cases at the grid points, which every answer of
+        2. So the relaxation is posed (:meth:`_relax`): the convex program with the same rows
+           but no allowance, step 1's exact worst cases at the grid points, which every answer of
            the RG-OCP meets (its set keeps every limit at every time). Each of its other rows
            is the program's own (containment, obstacles, controls), met by every answer of the
            RG-OCP as the program's are. Infeasible too: the RG-OCP is infeasible, and only then
@@ -254,7 +254,12 @@ class Program:
 
     def _relax(self, message: str) -> tuple[Status, str, bool]:
         """Steps 1 to 4 of :meth:`_finish` for a solver's report of infeasibility ``message``:
-        the status to give, its message, and whether :attr:`answer` is now the relaxation's."""
+        the status to give, its message, and whether :attr:`answer` is now the relaxation's.
+
+        The relaxation is :class:`~rgocp.ocp.convex.ConvexRGOCP`'s program posed with
+        ``allowance=False`` on this program's model: a bare
+        :class:`~rgocp.ocp.rows.CvxpyProgram` with no finish of its own, so never relaxed again.
+        """
         from .control_set import OffsetResponse
         from .limits import carries_allowance
 
@@ -264,20 +269,21 @@ class Program:
             response = OffsetResponse(*self.model[:2], solved.offsets, solved.offset_start)
         if not carries_allowance(solved, response):
             return Status.INFEASIBLE, message, False
-        from .rows import relaxation  # cvxpy, for the infeasible case only
+        from .rows import CvxpyProgram  # cvxpy, for the infeasible case only
 
-        status, point = relaxation(solved, self.diagnosis_solver, model=self.model)
-        if status in ("infeasible", "infeasible_inaccurate"):
+        relaxation = CvxpyProgram(solved, self.model, response, allowance=False)
+        status, words, _ = relaxation.run(self.diagnosis_solver, {})
+        if status is Status.INFEASIBLE:
             why = "its relaxation without the prior allowance between samples is infeasible too"
             return Status.INFEASIBLE, f"{message}; {why}", False
-        if point is not None and status in ("optimal", "optimal_inaccurate"):
+        point = relaxation.point() if status in WITH_POINT else None
+        if point is not None:
             self.answer = Answer(*point)
-            told = Status.OPTIMAL if status == "optimal" else Status.OPTIMAL_INACCURATE
-            return told, f"{_TIGHTENED} ({message}); this answer solves its relaxation", True
+            return status, f"{_TIGHTENED} ({message}); this answer solves its relaxation", True
         why = (
             f"{_TIGHTENED} ({message}), which does not prove the RG-OCP infeasible, and its "
-            f"relaxation without the allowance did not solve (cvxpy: {status}); a smaller "
-            "`u_max` or a `state_bound` shrinks the allowance"
+            f"relaxation without the allowance did not solve (cvxpy: {words or status.value}); "
+            "a smaller `u_max` or a `state_bound` shrinks the allowance"
         )
         return Status.SOLVER_ERROR, why, False
 

@@ -14,18 +14,35 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..dynamics import LinearDynamics
-from .containment import CERTIFICATE_MARGIN, make_containment
+from ..status import Status, map_status
+from .containment import CERTIFICATE_MARGIN, Containment, make_containment, memory_refusal
 from .control_set import OffsetResponse, check_model, discrete_model
 from .limits import LIMIT_FAMILIES, limit_rows
 from .problem import RGOCP
 
 __all__ = [
+    "CVXPY_STATUS",
+    "CvxpyProgram",
     "diagnose",
     "dynamics_constraints",
     "obstacle_rows",
-    "relaxation",
     "trajectory_rows",
 ]
+
+#: cvxpy's statuses (one set for every cvxpy solver) mapped onto rgocp's. The RG-OCP's cost is
+#: bounded below (zero), so a report of unboundedness is a solver failure, and "infeasible or
+#: unbounded" is infeasible.
+CVXPY_STATUS = {
+    cp.OPTIMAL: Status.OPTIMAL,
+    cp.OPTIMAL_INACCURATE: Status.OPTIMAL_INACCURATE,
+    cp.INFEASIBLE: Status.INFEASIBLE,
+    cp.INFEASIBLE_INACCURATE: Status.INFEASIBLE,
+    cp.USER_LIMIT: Status.USER_LIMIT,
+    cp.UNBOUNDED: Status.SOLVER_ERROR,
+    cp.UNBOUNDED_INACCURATE: Status.SOLVER_ERROR,
+    cp.settings.INFEASIBLE_OR_UNBOUNDED: Status.INFEASIBLE,
+    cp.SOLVER_ERROR: Status.SOLVER_ERROR,
+}
 
 
 def dynamics_constraints(
@@ -112,19 +129,6 @@ def obstacle_rows(
     return rows
 
 
-def _posed(p: RGOCP, target: object, model: tuple | None) -> tuple:
-    """What :func:`diagnose` and :func:`relaxation` pose alike: the model (the exact
-    discretisation where None), its offset response, the containment, the target and the
-    variables ``u`` (N, m), ``x`` (N+1, n), ``R``."""
-    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-    model = discrete_model(p) if model is None else check_model(model, N, n, m)
-    response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
-    containment = make_containment(p, response.endpoint(p.position_indices))
-    target = p.target if target is None else target
-    u, x = cp.Variable((N, m)), cp.Variable((N + 1, n))
-    return model, response, containment, target, u, x, cp.Variable(nonneg=True)
-
-
 def diagnose(
     problem: RGOCP,
     solver: str = "CLARABEL",
@@ -140,10 +144,14 @@ def diagnose(
     linearised about a reference.
     """
     p, none = problem, "no control set meets every limit and contains the target"
-    N = p.N
     if model is None and not isinstance(p.dynamics, LinearDynamics):
         return none
-    model, response, containment, target, u, x, R = _posed(p, target, model)
+    N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+    model = discrete_model(p) if model is None else check_model(model, N, n, m)
+    response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
+    containment = make_containment(p, response.endpoint(p.position_indices))
+    target = p.target if target is None else target
+    u, x, R = cp.Variable((N, m)), cp.Variable((N + 1, n)), cp.Variable(nonneg=True)
     scales = {"u_max": p.u_max, "delta_nom": max(p.delta_nom, 1e-3)}
     if p.v_max is not None:
         scales["v_max"] = p.v_max
@@ -188,42 +196,128 @@ def diagnose(
     return f"{none}; it becomes reachable if " + " and ".join(needed)
 
 
-def relaxation(
-    problem: RGOCP,
-    solver: str = "CLARABEL",
-    target: object = None,
-    model: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None,
-) -> tuple[str, tuple | None]:
-    """Solve the RG-OCP's program without the prior allowance between samples.
+class CvxpyProgram:
+    """The convex RG-OCP posed once in cvxpy: :func:`trajectory_rows`, the containment's rows,
+    :func:`obstacle_rows` and the cost ``w_u |u|^2 / 2 + w_R N R^2 / 2``.
 
-    The same rows, containment, obstacles and cost as the convex program
-    (:mod:`~rgocp.ocp.convex`), the state limits posed by
-    :func:`~rgocp.ocp.limits.limit_rows` with ``allowance=False``: every answer of the RG-OCP
-    meets them, so this program's infeasibility proves the RG-OCP's, and its answer is one for
-    the exact re-check to judge. Returns cvxpy's status and, when it found a point, ``(u, x, R,
-    mu)`` (``mu`` the sampled containment's coefficients, else None); ``"solver_error"`` and
-    None when cvxpy raised. ``target`` and ``model`` as :func:`diagnose`'s.
+    The initial state and the nominal endpoint are Parameters (as the containment's target
+    points are), so a re-solve with new values needs no rebuild (DPP); a target with more
+    containment rows than the program has room for poses it again, larger. Posed for
+    :class:`~rgocp.ocp.convex.ConvexRGOCP`, and with ``allowance=False`` for the relaxation of
+    :meth:`~rgocp.ocp.resolve.Program._finish`: nothing here certifies or claims anything.
+
+    Parameters
+    ----------
+    problem : RGOCP
+        Its target, nominal endpoint and initial state are the first values.
+    model : (A, B, c)
+        The checked discrete model, shapes (N, n, n), (N, n, m), (N, n) or None.
+    response : OffsetResponse
+        The model's offset response.
+    containment : Containment, optional
+        This program's own containment rows (default: new ones of the problem's form).
+    allowance : bool
+        Whether the state limits carry the prior allowance between samples
+        (:func:`~rgocp.ocp.limits.limit_rows`).
+
+    Attributes
+    ----------
+    refusal : str
+        Non-empty when the compile would outgrow the memory budget
+        (:func:`~rgocp.ocp.containment.memory_refusal`): nothing is posed, a solve says why.
     """
-    p = problem
-    N = p.N
-    model, response, containment, target, u, x, R = _posed(p, target, model)
-    constraints = trajectory_rows(
-        p, x, u, R, model, response, p.x0, p.nominal_endpoint, allowance=False
-    )
-    constraints += containment.cvxpy_rows(
-        x[N, p.position_indices], R, containment.capacity_needed(target)
-    )
-    containment.update(target)
-    constraints += obstacle_rows(p, x, R, response)
-    cost = 0.5 * p.control_weight * cp.sum_squares(u) + 0.5 * p.radius_weight * N * cp.square(R)
-    program = cp.Problem(cp.Minimize(cost), constraints)
-    try:
-        program.solve(solver=solver)
-    except cp.error.SolverError:
-        return cp.SOLVER_ERROR, None
-    mu = getattr(containment, "mu", None)
-    values = (u.value, x.value, R.value)
-    if any(v is None for v in values) or (mu is not None and mu.value is None):
-        return program.status, None
-    point = (np.asarray(u.value), np.asarray(x.value), float(R.value))
-    return program.status, (*point, None if mu is None else np.asarray(mu.value))
+
+    def __init__(
+        self,
+        problem: RGOCP,
+        model: tuple[np.ndarray, np.ndarray, np.ndarray | None],
+        response: OffsetResponse,
+        containment: Containment | None = None,
+        *,
+        allowance: bool = True,
+    ) -> None:
+        if containment is None:
+            containment = make_containment(problem, response.endpoint(problem.position_indices))
+        self.problem, self.model, self.response = problem, model, response
+        self.containment, self.allowance, self.target = containment, allowance, problem.target
+        self.pose(containment.capacity_needed(problem.target), problem.x0, problem.nominal_endpoint)
+
+    def pose(self, capacity: int, x0: np.ndarray, endpoint: np.ndarray) -> None:
+        """Pose the program with room for ``capacity`` containment rows, unless its compile
+        would outgrow the memory budget (then :attr:`refusal` says why)."""
+        p = self.problem
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        self.u = u = cp.Variable((N, m), name="u")
+        self.x = x = cp.Variable((N + 1, n), name="x")
+        self.radius = R = cp.Variable(nonneg=True, name="R_delta")
+        self._x0 = cp.Parameter(n, name="x0", value=x0)
+        self._endpoint = cp.Parameter(len(p.position_indices), name="nominal_endpoint")
+        self._endpoint.value = endpoint
+        points = len(self.containment.points(self.target))
+        self.refusal = memory_refusal(p, self.containment.name, capacity, points)
+        self.capacity = 0 if self.refusal else capacity  # refused: posed at the next target
+        if self.refusal:
+            return
+        model, response = self.model, self.response
+        constraints = trajectory_rows(
+            p, x, u, R, model, response, self._x0, self._endpoint, allowance=self.allowance
+        )
+        constraints += self.containment.cvxpy_rows(x[N, p.position_indices], R, capacity)
+        constraints += obstacle_rows(p, x, R, response)
+        self.containment.update(self.target)
+        cost = 0.5 * p.control_weight * cp.sum_squares(u) + 0.5 * p.radius_weight * N * cp.square(R)
+        self.cvxpy_problem = cp.Problem(cp.Minimize(cost), constraints)
+        if not self.cvxpy_problem.is_dpp():
+            raise AssertionError("the convex RG-OCP must be DPP")  # a bug, not a user error
+
+    def update(
+        self, target: object | None, endpoint: np.ndarray | None, x0: np.ndarray | None
+    ) -> bool:
+        """Set the checked values of a re-solve (None keeps the one in force); True when the
+        target needed more containment rows and the program was posed again."""
+        if endpoint is not None:
+            self._endpoint.value = endpoint
+        if x0 is not None:
+            self._x0.value = x0
+        if target is None:
+            return False
+        self.target = target
+        if self.containment.capacity_needed(target) > self.capacity:
+            self.pose(
+                self.containment.capacity_needed(target), self._x0.value, self._endpoint.value
+            )
+            return True
+        self.containment.update(target)
+        return False
+
+    def run(self, solver: str, settings: dict) -> tuple[Status, str, object]:
+        """Solve with cvxpy's ``solver`` and its ``settings``: the status through
+        :data:`CVXPY_STATUS`, the solver's words ("" when optimal) and cvxpy's ``solver_stats``
+        (None when nothing of this solve is known)."""
+        if self.refusal:
+            return Status.SOLVER_ERROR, self.refusal, None
+        problem = self.cvxpy_problem
+        try:
+            problem.solve(solver=solver, **settings)
+        except cp.error.SolverError as exc:
+            # cvxpy raises for a solver's failure, before or without updating solver_stats:
+            # nothing of this solve is known, and nothing of an earlier one may be reported.
+            return Status.SOLVER_ERROR, str(exc), None
+        except MemoryError as exc:  # beyond the estimate of the budget: a status, not a crash
+            return (
+                Status.SOLVER_ERROR,
+                f"cvxpy ran out of memory compiling or solving the program: {exc}",
+                None,
+            )
+        status = map_status(CVXPY_STATUS, problem.status, f"cvxpy ({solver})")
+        return status, "" if status is Status.OPTIMAL else problem.status, problem.solver_stats
+
+    def point(self) -> tuple | None:
+        """``(u, x, R, mu)`` of the last solve (``mu`` the sampled containment's coefficients,
+        else None), or None where cvxpy holds no value."""
+        mu = getattr(self.containment, "mu", None)  # the sampled form's coefficients only
+        values = (self.u.value, self.x.value, self.radius.value)
+        if any(v is None for v in values) or (mu is not None and mu.value is None):
+            return None
+        u, x, R = values
+        return np.asarray(u), np.asarray(x), float(R), None if mu is None else mu.value

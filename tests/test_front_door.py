@@ -164,6 +164,8 @@ CAP_OPTION = {
     "qp:osqp": "max_iter",
     "qp:proxqp": "max_iter",
     "qp:clarabel": "max_iter",
+    "qp:highs": "qp_iteration_limit",
+    "qp:daqp": "iter_limit",
     "nlp:ipopt": "max_iter",
 }
 
@@ -502,5 +504,34 @@ def test_every_status_table_covers_its_solvers_codes():
 
         osqp_codes = [m for m in dir(osqp.SolverStatus) if m.startswith("OSQP_")]
         assert len(osqp_codes) == len(QP_STATUS["osqp"][1])  # its words are C strings
+    if "qp:highs" in available_backends():
+        import highspy
+
+        highs_codes = {m for m in dir(highspy.HighsModelStatus) if m.startswith("k")}
+        assert highs_codes == set(QP_STATUS["highs"][1])
+    if "qp:daqp" in available_backends():
+        _daqp_codes_map_as_read()
     with pytest.raises(SolverError, match="Clarabel"):
         clarabel_status("BrandNewStatus")
+
+
+def _daqp_codes_map_as_read():
+    """DAQP names no exit flags in its Python package: the installed one is run to an optimum,
+    its iteration limit and its time limit on a random QP, and to the infeasibility of
+    ``-0.5 <= x_1 + x_2 <= -1``, and its flags read through the table."""
+    import daqp
+
+    from rgocp.ocp.qp_status import QP_STATUS
+
+    table = QP_STATUS["daqp"][1]
+    rng = np.random.default_rng(0)
+    A, f = rng.normal(size=(400, 100)), 10.0 * rng.normal(size=100)
+    box = (np.eye(100), f, A, np.full(400, 0.1), np.full(400, -0.1), np.zeros(400, np.int32))
+    cases = [({}, Status.OPTIMAL), ({"iter_limit": 1}, Status.USER_LIMIT)]
+    cases.append(({"time_limit": 1e-7}, Status.USER_LIMIT))
+    for settings, status in cases:
+        flag = daqp.solve(*box, **settings)[2]
+        assert table[flag] is status, (settings, flag)
+    empty = (np.eye(2), np.ones(2), np.array([[1.0, 1.0]]), np.array([-1.0]), np.array([-0.5]))
+    flag = daqp.solve(*empty, np.zeros(1, np.int32))[2]
+    assert table[flag] is Status.INFEASIBLE, flag

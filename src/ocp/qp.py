@@ -45,7 +45,14 @@ from .containment import CERTIFICATE_MARGIN, FacetContainment
 from .control_set import check_model
 from .limits import limit_rows
 from .problem import RGOCP
-from .qp_status import KeptPIQP, farkas_proof, qp_iterations, qp_solver_seconds, qp_status
+from .qp_status import (
+    KeptPIQP,
+    farkas_proof,
+    qp_iterations,
+    qp_solver_seconds,
+    qp_status,
+    solve_directly,
+)
 from .registry import FAMILIES
 from .resolve import Answer, Program
 from .result import RGOCPResult, timings
@@ -343,6 +350,9 @@ class QPRGOCP(Program):
                     if self._kept is None:
                         self._kept = KeptPIQP(self.settings)
                     solution = self._kept.solve(qp)
+                elif self.solver in ("highs", "daqp"):  # their own codes: not via qpsolvers
+                    data = (qp.P, qp.q, G, h, qp.A, qp.b, lb, ub)
+                    solution = solve_directly(self.solver, *data, self.settings)
                 else:
                     import qpsolvers  # here: its import loads every solver interface it has
 

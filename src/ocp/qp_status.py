@@ -8,10 +8,14 @@ solver at every call (its setup copies and scales the matrices and orders the KK
 the matrices of :class:`~rgocp.ocp.qp.RGOCPQP` never change between re-solves, only ``b``,
 ``h``, ``lb`` and ``ub`` do, so the solver is set up on the first solve and handed the new
 vectors afterwards (PIQP's ``update`` keeps the symbolic factorisation). PIQP takes no initial
-point, so there is nothing to warm-start; its answer comes back as a :class:`PIQPAnswer`, the
+point, so there is nothing to warm-start; its answer comes back as a :class:`DirectAnswer`, the
 fields of a qpsolvers ``Solution`` that rgocp reads, without importing qpsolvers: its package
 import loads every solver interface it knows (OSQP's, HiGHS', SCS', ...: 0.15 to 0.5 s of the
 default solve path, measured with ``python -X importtime`` on the shared machine).
+
+HiGHS and DAQP are called directly too (:func:`solve_directly`): qpsolvers keeps nothing of
+their answers' codes but whether they found an optimum, so an iteration cap or a time limit
+would read as a failure (``solver_error``) instead of ``user_limit``.
 """
 
 from __future__ import annotations
@@ -23,18 +27,20 @@ from time import perf_counter
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..status import Status, map_status
 from .clarabel_form import CLARABEL_STATUS
 
 __all__ = [
     "QP_STATUS",
+    "DirectAnswer",
     "KeptPIQP",
-    "PIQPAnswer",
     "farkas_proof",
     "qp_iterations",
     "qp_solver_seconds",
     "qp_status",
+    "solve_directly",
 ]
 
 
@@ -42,9 +48,9 @@ def _name(code: Any) -> str:
     return getattr(code, "name", str(code))
 
 
-#: Per solver: how to read its own code from a qpsolvers Solution, and that code's status.
-#: qpsolvers passes DAQP's and HiGHS' exit codes on to nothing but ``found``, so their table has
-#: two rows and an iteration cap there is a SOLVER_ERROR (the reason says qpsolvers hides it).
+#: Per solver: how to read its own code from a qpsolvers Solution (or a :class:`DirectAnswer`),
+#: and that code's status. qpsolvers passes DAQP's and HiGHS' codes on to nothing but
+#: ``found``, so those two are called directly (:func:`solve_directly`) and keep their codes.
 QP_STATUS: dict[str, tuple[Any, dict[Any, Status]]] = {
     "piqp": (
         lambda sol: _name(sol.extras["info"].status),
@@ -86,8 +92,51 @@ QP_STATUS: dict[str, tuple[Any, dict[Any, Status]]] = {
         },
     ),
     "clarabel": (lambda sol: str(sol.extras["status"]), CLARABEL_STATUS),
-    "highs": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
-    "daqp": (lambda sol: bool(sol.found), {True: Status.OPTIMAL, False: Status.SOLVER_ERROR}),
+    # HiGHS' HighsModelStatus members (highspy 1.16). The cost is bounded below (zero), so
+    # "unbounded or infeasible" is infeasible (then checked by its duals, as every claim is).
+    "highs": (
+        lambda sol: _name(sol.extras["status"]),
+        {
+            "kOptimal": Status.OPTIMAL,
+            "kInfeasible": Status.INFEASIBLE,
+            "kUnboundedOrInfeasible": Status.INFEASIBLE,
+            "kIterationLimit": Status.USER_LIMIT,
+            "kTimeLimit": Status.USER_LIMIT,
+            "kSolutionLimit": Status.USER_LIMIT,
+            "kObjectiveBound": Status.USER_LIMIT,
+            "kObjectiveTarget": Status.USER_LIMIT,
+            "kInterrupt": Status.USER_LIMIT,
+            "kHighsInterrupt": Status.USER_LIMIT,
+            "kUnbounded": Status.SOLVER_ERROR,
+            "kMemoryLimit": Status.SOLVER_ERROR,
+            "kNotset": Status.SOLVER_ERROR,
+            "kLoadError": Status.SOLVER_ERROR,
+            "kModelError": Status.SOLVER_ERROR,
+            "kPresolveError": Status.SOLVER_ERROR,
+            "kSolveError": Status.SOLVER_ERROR,
+            "kPostsolveError": Status.SOLVER_ERROR,
+            "kModelEmpty": Status.SOLVER_ERROR,
+            "kUnknown": Status.SOLVER_ERROR,
+        },
+    ),
+    # DAQP's exit flags (include/constants.h of its source; 1, -1, -4 and -7 as daqp 0.11
+    # returns them, tests/test_front_door.py). No soft constraint is posed, so 2 (optimal with
+    # soft constraints relaxed) is optimal.
+    "daqp": (
+        lambda sol: int(sol.extras["status"]),
+        {
+            1: Status.OPTIMAL,
+            2: Status.OPTIMAL,
+            -1: Status.INFEASIBLE,
+            -2: Status.SOLVER_ERROR,  # cycling
+            -3: Status.SOLVER_ERROR,  # unbounded
+            -4: Status.USER_LIMIT,  # iteration limit
+            -5: Status.SOLVER_ERROR,  # non-convex
+            -6: Status.SOLVER_ERROR,  # overdetermined initial active set
+            -7: Status.USER_LIMIT,  # time limit
+            -8: Status.SOLVER_ERROR,  # unsupported problem
+        },
+    ),
 }
 
 
@@ -113,9 +162,6 @@ def qp_status(
     z = solution.x
     has_point = z is not None and np.size(z) > 0 and bool(np.all(np.isfinite(z)))
     words = f"{solver}: {code}"
-    if isinstance(code, bool):
-        found = "found" if code else "not found"
-        words = f"qpsolvers reports only whether {solver} found a solution: {found}"
     if status is Status.INFEASIBLE:
         proven, why = (
             (False, "no check of it")
@@ -234,10 +280,11 @@ def qp_solver_seconds(solution: Any) -> float:
 
 
 @dataclass
-class PIQPAnswer:
-    """PIQP's answer with the fields of a qpsolvers ``Solution`` that :func:`qp_status`,
-    :func:`qp_iterations` and :func:`qp_solver_seconds` read: the primal point ``x``,
-    ``extras = {"info": PIQP's info}``, and the setup (or update) and solve times, s."""
+class DirectAnswer:
+    """A solver's answer, called without qpsolvers, with the fields of a qpsolvers ``Solution``
+    that :func:`qp_status`, :func:`qp_iterations` and :func:`qp_solver_seconds` read: the
+    primal point ``x``, ``extras`` (the solver's ``info``, and its ``status`` where qpsolvers
+    would drop it), the setup (or update) and solve times, s, and the duals."""
 
     x: np.ndarray
     extras: dict[str, Any]
@@ -261,7 +308,7 @@ class KeptPIQP:
         self.settings = dict(settings)
         self._solver: Any = None
 
-    def solve(self, qp: Any) -> PIQPAnswer:
+    def solve(self, qp: Any) -> DirectAnswer:
         """Solve ``qp`` (an :class:`~rgocp.ocp.qp.RGOCPQP`) with its vectors in force; ``x`` is
         copied out of the solver (the next solve reuses its memory)."""
         import piqp
@@ -282,7 +329,7 @@ class KeptPIQP:
         self._solver.solve()
         solve_s = perf_counter() - solve_start
         result = self._solver.result
-        return PIQPAnswer(
+        return DirectAnswer(
             np.array(result.x, dtype=float),
             {"info": result.info},
             solve_start - start,
@@ -291,3 +338,65 @@ class KeptPIQP:
             z=np.array(result.z_u, dtype=float),
             z_box=np.array(result.z_bu, dtype=float) - np.array(result.z_bl, dtype=float),
         )
+
+
+def solve_directly(
+    solver: str, P: Any, q: np.ndarray, G: Any, h: np.ndarray, A: Any, b: np.ndarray,
+    lb: np.ndarray, ub: np.ndarray, settings: dict[str, Any],
+) -> DirectAnswer:  # fmt: skip
+    """Solve ``min z.P.z / 2 + q.z`` s.t. ``G z <= h``, ``A z = b``, ``lb <= z <= ub`` (sparse
+    ``P``, ``G``, ``A``) with HiGHS or DAQP (``solver``), keeping the solver's own status.
+
+    The same rows as qpsolvers poses them, with the duals' signs of its Solution (``z``, ``y``,
+    ``z_box``; :func:`farkas_proof` tries both signs anyway); ``settings`` are the solver's
+    options, checked by the registry.
+    """
+    start = perf_counter()
+    if solver == "highs":
+        import highspy
+
+        inf = highspy.kHighsInf
+        model = highspy.HighsModel()
+        lower = sp.tril(P, format="csc")  # HiGHS takes the Hessian's lower triangle
+        hessian = model.hessian_
+        hessian.dim_, hessian.start_ = lower.shape[0], lower.indptr
+        hessian.index_, hessian.value_ = lower.indices, lower.data
+        lp, rows = model.lp_, sp.vstack([G, A], format="csc")
+        lp.num_col_, lp.num_row_, lp.col_cost_ = len(q), rows.shape[0], q
+        lp.col_lower_, lp.col_upper_ = np.maximum(lb, -inf), np.minimum(ub, inf)
+        lp.row_lower_ = np.concatenate([np.full(G.shape[0], -inf), b])
+        lp.row_upper_ = np.concatenate([h, b])
+        matrix = lp.a_matrix_
+        matrix.format_, matrix.num_row_, matrix.num_col_ = (
+            highspy.MatrixFormat.kColwise,
+            *rows.shape,
+        )
+        matrix.start_, matrix.index_, matrix.value_ = rows.indptr, rows.indices, rows.data
+        highs = highspy.Highs()
+        for name, value in settings.items():
+            highs.setOptionValue(name, value)
+        highs.passModel(model)
+        solve_start = perf_counter()
+        highs.run()
+        solve_s = perf_counter() - solve_start
+        found = highs.getSolution()
+        extras = {"status": highs.getModelStatus(), "info": highs.getInfo()}
+        x, duals = np.array(found.col_value), -np.array(found.row_dual)
+        z_box = -np.array(found.col_dual)
+    else:
+        import daqp
+
+        big = 1e30  # DAQP's infinite bound
+        rows = sp.vstack([G, A]).toarray()
+        upper = np.concatenate([np.minimum(ub, big), h, b])
+        lower = np.concatenate([np.maximum(lb, -big), np.full(G.shape[0], -big), b])
+        sense = np.zeros(upper.size, dtype=np.int32)
+        sense[len(q) + G.shape[0] :] = 5  # DAQP's equality rows
+        solve_start = perf_counter()
+        x, _, flag, info = daqp.solve(P.toarray(), q, rows, upper, lower, sense, **settings)
+        solve_s = perf_counter() - solve_start
+        extras = {"status": flag, "info": info}
+        lam = np.asarray(info["lam"], dtype=float)
+        x, duals, z_box = np.asarray(x, dtype=float), lam[len(q) :], lam[: len(q)]
+    m = G.shape[0]
+    return DirectAnswer(x, extras, solve_start - start, solve_s, duals[m:], duals[:m], z_box)

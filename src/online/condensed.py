@@ -39,9 +39,10 @@ import scipy.linalg as sla
 
 from ..errors import InvalidInputError
 from ..ocp import QPRGOCP
+from ..ocp.qp_status import QP_STATUS
 from ..ocp.resolve import Answer
 from ..ocp.result import RGOCPResult, timings
-from ..status import Status
+from ..status import Status, map_status
 
 __all__ = ["PRIMAL_TOL", "CondensedQP"]
 
@@ -51,13 +52,8 @@ PRIMAL_TOL = 1e-10
 #: DAQP's infinite bound.
 _INF = 1e30
 
-#: DAQP's exit flags (https://darnstrom.github.io/daqp/parameters) as rgocp statuses.
-_STATUS = {
-    1: Status.OPTIMAL,
-    2: Status.OPTIMAL,  # soft optimal: no soft constraints are posed here, so not reached
-    -1: Status.INFEASIBLE,
-    -4: Status.USER_LIMIT,
-}
+#: DAQP's exit flags as rgocp statuses: the qp:daqp backend's table.
+_STATUS = QP_STATUS["daqp"][1]
 
 
 class CondensedQP(QPRGOCP):
@@ -145,7 +141,7 @@ class CondensedQP(QPRGOCP):
             f, flag, info, error = None, None, {}, f"{type(exc).__name__}: {exc}"
         bare = perf_counter() - solver_start
         build = self._build_time()
-        status = _STATUS.get(flag, Status.SOLVER_ERROR)
+        status = Status.SOLVER_ERROR if error else map_status(_STATUS, flag, "DAQP")
         words = f"daqp raised {error}" if error else f"daqp: exit flag {flag}"
         self.solver_iterations = info.get("iterations")
         self.solver_ms = 1e3 * bare

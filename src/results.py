@@ -83,7 +83,7 @@ def result_document(
             "nominal_endpoint": problem.nominal_endpoint,
             "enclosure": tube.certificate(),
             # The per-direction polytope's rows (rgocp.reach.facet_pad), where the set is one.
-            "rows": getattr(problem.target, "certificate", lambda: None)(),
+            "rows": problem.target.certificate(),
         },
         "witnesses": result.witnesses,
         "cost": result.cost,

@@ -179,11 +179,7 @@ def _recorded_checks(
             same,
         )
     )
-    rows, fresh = (
-        document.get("target", {}).get("rows"),
-        getattr(problem.target, "certificate", None),
-    )
-    fresh = None if fresh is None else fresh()
+    rows, fresh = document.get("target", {}).get("rows"), problem.target.certificate()
     same = (rows is None and fresh is None) or (fresh is not None and _plain_equal(rows, fresh))
     checks.append(
         Check("field `target.rows` matches the rebuilt target set's", float(same), 1.0, same)

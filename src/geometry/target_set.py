@@ -142,6 +142,13 @@ class TargetSet(ConvexSet):
         offset = as_finite_array(offset, "offset", (self.dim,))
         return TargetSet(self.vertices + offset, self.pad)
 
+    def certificate(self) -> dict[str, object] | None:
+        """What the set's rows claim beyond its points and pad, for ``result.json`` (which
+        ``rgocp verify`` rebuilds and compares); None for ``hull ⊕ ball``, which claims nothing
+        more. A set built otherwise (the per-direction polytope of
+        :class:`~rgocp.reach.facet_pad.DirectionPadSet`) says how."""
+        return None
+
     def __repr__(self) -> str:
         return (
             f"TargetSet({len(self.points)} points, {len(self.vertices)} hull vertices, "

@@ -176,3 +176,11 @@ def test_the_sphere_certificate_holds_on_dense_caps_and_refuses_off_the_sphere()
     twin = points - center
     twin[3] = 2.0 * twin[4]
     assert not target_set_module._sphere_extreme(points, twin)
+
+
+def test_a_plain_set_claims_nothing_beyond_its_points_and_pad(cloud):
+    """``certificate()`` is what ``result.json`` records as ``target.rows`` (and ``rgocp
+    verify`` compares): None for ``hull ⊕ ball``; the per-direction polytope's is its own
+    (tests/test_facet_pad.py)."""
+    assert TargetSet(cloud, 0.01).certificate() is None
+    assert TargetSet(cloud).translated(np.ones(3)).certificate() is None

@@ -668,6 +668,23 @@ def lifted_tube(
     -------
     LiftedTube
     """
+
+    def forwarded(**own: object) -> dict[str, object]:
+        """The keywords passed on to the tubes this call builds (the inertia box's members,
+        the auto route's Gronwall tube), with the checked centre, and ``own``."""
+        return {
+            "center": translation,
+            "center_radius": center_radius,
+            "samples": samples,
+            "interior_shells": interior_shells,
+            "omega_cover": omega_cover,
+            "order": order,
+            "sensitivities": sensitivities,
+            "rate_term": rate_term,
+            "orientation_term": orientation_term,
+            **own,
+        }
+
     if _checked:  # the auto route's own Gronwall tube: the values its caller checked
         r, translation = grasp_point, center
     else:
@@ -686,23 +703,9 @@ def lifted_tube(
                 f"Expected `inertia_tolerance` in [0, 1), got {np.asarray(inertia_tolerance)!r}."
             )
         if np.any(tolerance > 0):
+            grid = as_positive_int(inertia_grid, "inertia_grid")
             return _uncertain_inertia_tube(
-                body,
-                orientation,
-                times,
-                r,
-                tolerance,
-                as_positive_int(inertia_grid, "inertia_grid"),
-                center=translation,
-                center_radius=center_radius,
-                samples=samples,
-                interior_shells=interior_shells,
-                omega_cover=omega_cover,
-                order=order,
-                sensitivities=sensitivities,
-                bound=bound,
-                rate_term=rate_term,
-                orientation_term=orientation_term,
+                body, orientation, times, r, tolerance, grid, **forwarded(bound=bound)
             )
         if not np.any(r):
             # Rotations do not move the origin: there is nothing to lift (the target set is the
@@ -768,24 +771,8 @@ def lifted_tube(
         # tubes return here; a bad `interior_shells` or `omega_cover` fails there too and
         # is then refused below with its own message).
         try:
-            gronwall = lifted_tube(
-                body,
-                orientation,
-                times,
-                r,
-                center=translation,
-                center_radius=center_radius,
-                samples=samples,
-                interior_shells=interior_shells,
-                omega_cover=omega_cover,
-                order=order,
-                sensitivities=sensitivities,
-                bound="gronwall",
-                rate_term=rate_term,
-                orientation_term=orientation_term,
-                _nominal_times=_nominal_times,
-                _checked=True,
-            )
+            own = {"bound": "gronwall", "_nominal_times": _nominal_times, "_checked": True}
+            gronwall = lifted_tube(body, orientation, times, r, **forwarded(**own))
         except InvalidInputError as exc:
             fallback = str(exc)
         else:

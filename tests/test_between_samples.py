@@ -111,6 +111,56 @@ def test_certified_velocity_holds_between_samples(n, dt, N, offsets, control_set
     assert worst <= problem.v_max + 1e-9, f"{worst - problem.v_max:.3g} m/s over at {where}"
 
 
+def _prism_hcw(n, dt, N, v_max=0.3):
+    """An HCW problem in the IPOPT baseline's form (paper_prism: 32 directions, sampled)."""
+    base = scenarios.load("paper_prism")
+    base["chaser"].update(model="hcw", mean_motion=n, N=N, dt=dt, v_max=v_max)
+    return scenarios.build(base)[1]
+
+
+def test_ipopt_poses_the_rows_between_samples_and_its_hcw_answer_certifies():
+    """The IPOPT baseline poses the convex programs' limit rows (rgocp.ocp.nlp): its HCW
+    answer passes the exact re-check at the convex optimum, and the oracle's worst velocity
+    stays within ``v_max`` (main's NLP, with its rows at the samples, failed the re-check by
+    4 % here). With the paper's rows instead (``whole_set=False``: the sampled rollouts' own
+    velocities at the samples) the oracle sees the set escape, and the gate refuses it."""
+    pytest.importorskip("casadi")
+    from rgocp.ocp.assemble import Certifier, RawAnswer, assemble
+    from rgocp.ocp.nlp import solve_nlp
+
+    problem = _prism_hcw(0.05, 3.0, 10)
+    A, B = _hcw(0.05)
+    result = solve(problem, solver="nlp:ipopt")
+    assert result.status == "solved" and result.certified, result.reason
+    assert result.cost == pytest.approx(solve(problem, solver="qp:piqp").cost, rel=1e-5)
+    u, R = result.u_nominal, result.R_delta
+    worst, where = worst_velocity(A, B, problem.x0, u, R, 3.0, problem.offsets)
+    assert worst <= problem.v_max + 1e-9, f"{worst - problem.v_max:.3g} m/s over at {where}"
+    paper = solve_nlp(problem, whole_set=False)
+    u, R = paper["u"], paper["R_delta"]
+    assert worst_velocity(A, B, problem.x0, u, R, 3.0, problem.offsets)[0] > 1.01 * problem.v_max
+    raw = RawAnswer(paper["status"], paper["return_status"], u, R, backend="nlp:ipopt")
+    judged = assemble(raw, Certifier(problem))
+    assert paper["status"] == "solved" and not judged.certified and "v_max" in judged.reason
+
+
+def test_ipopts_report_of_infeasibility_is_relaxed_on_its_model():
+    """The gate's relaxation of an infeasible report poses on the IPOPT baseline's exact
+    discretisation (``v_max = 0.02`` m/s reaches nothing: test_infeasible_claim's proof)."""
+    pytest.importorskip("casadi")
+    from rgocp.ocp import make_solver
+
+    problem = _prism_hcw(0.05, 3.0, 10, v_max=0.02)
+    reach = np.sqrt(3) * problem.v_max * problem.N * problem.dt  # a component-wise speed limit
+    gap = np.linalg.norm(problem.nominal_endpoint - problem.x0[:3]) - np.sqrt(3) * problem.delta_nom
+    assert gap > reach  # the independent proof that nothing reaches
+    program = make_solver(problem, "nlp:ipopt")
+    status, message, relaxed = program._relax("IPOPT: Infeasible_Problem_Detected")
+    assert status == "infeasible" and not relaxed
+    assert message.endswith("its relaxation without the prior allowance between samples is "
+                            "infeasible too")  # fmt: skip
+
+
 def _bound_and_truth(problem, result):
     model = discrete_model(problem)
     response = OffsetResponse(*model[:2], problem.offsets, problem.offset_start)

@@ -18,11 +18,12 @@ variable and hands the whole to a nonlinear solver. This module poses it the sam
 - ``|u_{k,i}| + R_delta <= u_max``, ``|x_nom(T_f) - y_nom|_inf <= delta_nom`` on the positions;
 - the velocity limit ``|v_j(t_k)|_inf <= v_max`` on every sample (the paper's relaxation,
   simple bounds on the sample states: looser than the whole-set limit, so its optimum may be
-  slightly cheaper than the convex program's), or with ``whole_set=True`` rgocp's exact limit
-  for every control of the set, ``|v_nom(t_k)| + R_delta |G_k^T e| <= v_max`` (the dual norm of
-  :func:`~rgocp.ocp.limits.limit_rows`, at the samples): the NLP and
-  :class:`~rgocp.ocp.convex.ConvexRGOCP` then describe the same feasible set (substitute
-  ``mu = R_delta Lambda``), and IPOPT reaches the same optimum.
+  slightly cheaper than the convex program's), or with ``whole_set=True`` the convex programs'
+  own rows for every control of the set, :func:`~rgocp.ocp.limits.limit_rows` on the nominal
+  (the exact worst cases at the samples, and for HCW the certified grid between them with its
+  prior allowance): the NLP and :class:`~rgocp.ocp.convex.ConvexRGOCP` then describe the same
+  feasible set (substitute ``mu = R_delta Lambda``), IPOPT reaches the same optimum, and its
+  answer can pass the exact re-check between samples too.
 
 The cost is :meth:`~rgocp.ocp.RGOCP.cost`.
 
@@ -175,22 +176,29 @@ def solve_nlp(
     if p.v_max is not None and linear and not whole_set:
         lbx_X[1:, :, vel] = -p.v_max
         ubx_X[1:, :, vel] = p.v_max
-    elif p.v_max is not None:
-        # |v(t_k)| + R spread_k <= limit as two one-sided rows, (c, N) each.
-        if linear:  # rgocp's whole-set rows on the nominal; t_0 is fixed at x0 (spread 0)
-            spread = np.linalg.norm(p.dynamics.input_to_state(N, p.dt), axis=2)[1:, vel]
-            limit, rows = tight * p.v_max, [(X[0], spread)]
-        else:  # as the SCP's sampled formulation: on every sample, with the padding kappa per
-            # unit radius of the sampled set at zero controls
-            from .scp_sampled import sampled_padding
+    elif p.v_max is not None and linear:
+        # The convex programs' rows (limits.limit_rows) on the nominal, for every control of
+        # the set, at the samples and between them; vec(x) and vec(u) row-major, x_0 = x0.
+        from .control_set import OffsetResponse, discrete_model
+        from .limits import limit_rows
 
-            limit, kappa = p.v_max, sampled_padding(p)[1:, vel]
-            rows = [(Xj, kappa) for Xj in X]
-        for Xj, spread in rows:
-            v, margin = Xj[vel.tolist(), :], R * ca.DM(spread.T)
+        table = limit_rows(p, OffsetResponse(*discrete_model(p)[:2], p.offsets, p.offset_start))
+        states, controls = ca.vertcat(x0, ca.vec(X[0])), ca.vec(U)
+        g += [ca.DM(table.X) @ states + ca.DM(table.U) @ controls + ca.DM(table.radius) * R]
+        lbg += [np.full(table.bound.size, -np.inf)]
+        ubg += [np.asarray(table.bound)]
+    elif p.v_max is not None:
+        # As the SCP's sampled formulation: |v_j(t_k)| + R kappa_k <= v_max on every sample as
+        # two one-sided rows, (c, N) each, with the padding kappa per unit radius of the
+        # sampled set at zero controls.
+        from .scp_sampled import sampled_padding
+
+        kappa = sampled_padding(p)[1:, vel]
+        for Xj in X:
+            v, margin = Xj[vel.tolist(), :], R * ca.DM(kappa.T)
             g += [ca.vec(v + margin), ca.vec(margin - v)]
-            lbg += [np.full(2 * spread.size, -np.inf)]
-            ubg += [np.full(2 * spread.size, limit)]
+            lbg += [np.full(2 * kappa.size, -np.inf)]
+            ubg += [np.full(2 * kappa.size, p.v_max)]
     w = ca.vertcat(ca.vec(U), R, ca.vec(Lam), *[ca.vec(Xj) for Xj in X])
     cost = 0.5 * p.control_weight * ca.sumsqr(U) + 0.5 * p.radius_weight * N * R**2
     lbx = np.concatenate([np.full(m * N, -np.inf), [0.0], np.zeros(V * M), lbx_X.ravel()])
@@ -290,8 +298,9 @@ class NLPRGOCP(Program):
         # Nonlinear dynamics (drag): the paper's sampled problem, which nothing certifies
         # (the certified nonlinear RG-OCP is method='scp' with a second-order bound).
         linear = isinstance(self.problem.dynamics, LinearDynamics)
-        certifier = Certifier if linear else SampledCertifier
-        self.model, self.certifier = None, certifier(self.problem)
+        self.certifier = Certifier(self.problem) if linear else SampledCertifier(self.problem)
+        # The exact discretisation, for the gate's relaxation of an infeasible report.
+        self.model = self.certifier.model if linear else None
 
     def _solve(self, target: object, nominal_endpoint: object, x0: object) -> RGOCPResult:
         # Values persist to the next solve, as in the programs built once.

@@ -265,9 +265,11 @@ class Program:
 
         solved = with_values(self.problem, self.target, self.endpoint, self.x0)
         response = getattr(self.certifier, "response", None)
-        if response is None:
+        if response is None and self.model is not None:
             response = OffsetResponse(*self.model[:2], solved.offsets, solved.offset_start)
-        if not carries_allowance(solved, response):
+        # No response without a linear model (the IPOPT baseline's drag chaser): no rows
+        # between samples, nothing to relax.
+        if response is None or not carries_allowance(solved, response):
             return Status.INFEASIBLE, message, False
         from .rows import CvxpyProgram  # cvxpy, for the infeasible case only
 

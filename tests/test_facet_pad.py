@@ -71,15 +71,22 @@ def test_every_direction_pad_bounds_its_miss_at_every_time(paper_few):
     assert min(gains) < 0.9
 
 
+#: The centre's uncertainty of the Gronwall tube, m: every true grasp point is one of the
+#: rigid motion's plus a centre displacement of at most this.
+CENTER_RADIUS = 0.01
+
+
 @pytest.fixture(scope="module")
 def gronwall_tube():
-    """The paper's target on Gronwall's boundary case (no per-sample data), three times."""
+    """The paper's target on Gronwall's boundary case (no per-sample data), three times, its
+    centre known to :data:`CENTER_RADIUS`."""
     body = RigidBody(np.diag(INERTIA), RATE)
     ball = GeodesicBall(np.eye(3), RHO)
     times = np.array([0.0, 15.0, 30.0])
     return lifted_tube(
-        body, ball, times, GRASP, center=CENTER, samples=60, orientation_term="gronwall"
-    )
+        body, ball, times, GRASP, center=CENTER, samples=60, orientation_term="gronwall",
+        center_radius=CENTER_RADIUS,
+    )  # fmt: skip
 
 
 def test_without_per_sample_data_the_pad_is_the_sphere_or_the_uniform_pad(gronwall_tube):
@@ -87,10 +94,26 @@ def test_without_per_sample_data_the_pad_is_the_sphere_or_the_uniform_pad(gronwa
     assert tube.boundary_curvature is None
     directions = np.eye(3)
     support = (tube.points[:, -1] @ directions.T).max(axis=0)
-    sphere = directions @ CENTER + 1.0 - support
+    sphere = directions @ CENTER + 1.0 + CENTER_RADIUS - support
     np.testing.assert_allclose(
         direction_pads(tube, directions, -1), np.minimum(sphere, tube.pad[-1]), rtol=0, atol=0
     )
+    # The sphere bound against the truth: solve_ivp motions, each moved by the centre's
+    # radius along the direction (the worst displacement). Towards a sample's own image the
+    # hull reaches the grasp sphere, so the bound is the centre's radius alone and the truth
+    # comes within the realisations' spacing of it: a pad without the centre's term (or with
+    # it subtracted) is caught by about that radius (mut34: facet_pad's sphere bound).
+    body = RigidBody(np.diag(INERTIA), RATE)
+    ball = GeodesicBall(np.eye(3), RHO)
+    truth = CENTER + grasp_realisations(body, ball, GRASP, 2000, 7, tube.times)
+    for i in range(len(tube.times)):
+        toward = tube.points[:, i] - tube.center[i]
+        toward /= np.linalg.norm(toward, axis=1, keepdims=True)
+        pads = direction_pads(tube, toward, i)
+        support = (tube.points[:, i] @ toward.T).max(axis=0)
+        miss = (truth[:, i] @ toward.T).max(axis=0) + CENTER_RADIUS - support
+        assert np.all(pads >= miss - _ROUNDING), (i, float(np.max(miss - pads)))
+        assert np.max(miss - (pads - CENTER_RADIUS / 2)) > 0, i  # half the term is caught
     # A scenario keeps the hull with its uniform pad there.
     chosen = chosen_target_set(tube)
     assert chosen.pad == tube.pad[-1]

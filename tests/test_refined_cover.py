@@ -8,7 +8,7 @@ import cvxpy as cp
 import numpy as np
 from reference import propagate_attitude, random_tangent_ball, support_miss
 from scipy.optimize import nnls
-from scipy.spatial import ConvexHull
+from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
 from rgocp.dynamics import RigidBody
@@ -134,3 +134,37 @@ def test_the_refined_pad_holds_independent_motions_and_its_cover_term_bounds_the
         coarse_term,
     )
     assert np.all(shrink > np.sqrt(ratio)), (shrink, ratio)
+
+
+def test_the_cover_term_bounds_the_miss_of_maps_with_exact_constants():
+    """Step 2 on maps whose constants are exact, against the cover's exact distances (scipy's
+    cKDTree): a maximiser in the deepest hole of the ball is missed by ``H d^2 / 2`` on a bowl
+    (the interior case) and by ``L d`` on a cone (the first-order case, ``H`` infinite), ``d``
+    its distance to the cover; the terms come within 4 % of those misses, so a term 5 % smaller
+    is caught (mut34: the interior case had no test that its boundary case did not hide)."""
+    rho, cover, one, no = 0.17, (2, 1000), np.ones(1), np.zeros(1, bool)
+    unit, _, delta, _ = cover_miss(*cover, rho, 1.0, one, one, one, no)
+    rng = np.random.default_rng(1)
+    x = random_tangent_ball(100_000, rho, rng)
+    distance, _ = cKDTree(rho * unit).query(x)
+    star, d = x[np.argmax(distance)], float(distance.max())
+    assert d <= delta  # the certified covering radius (its own claim)
+    # The bowl a.f = -H |x - x*|^2 / 2 along a = e_1: |D^2 f[v, v]| = H |v|^2, |Df| <= H (rho +
+    # |x*|); its maximiser x* is interior, where the boundary case does not apply.
+    H, size = 3.0, 1.0
+    L_f = H * (rho + np.linalg.norm(star))
+    term = cover_miss(*cover, rho, size, one * L_f / size, one * L_f, one * H, no)[3][0]
+    assert H * d**2 / 2 <= term < H * d**2 / 2 / 0.95
+    # The cone a.f = -L |x - x*| (not twice differentiable: H = inf), |r| = 2: the first-order
+    # term |r| L_P delta with L_P = L / |r|.
+    L, size = 10.0, 2.0
+    term = cover_miss(*cover, rho, size, one * L / size, one * L, one * np.inf, no)[3][0]
+    assert L * d <= term < L * d / 0.95
+    # Where rank two is certified the interior case is |r| (L_P delta)^2 / 2 (step 2; an exact
+    # rank-two map, |r| Rot(L_P x) e_3, comes to 0.06 of it only: its image moves in two of the
+    # three directions, so no map realises it and the derivation is the oracle): with a small
+    # H and the boundary case below it, the term is that case.
+    L_P, size, H = 2.0, 1.5, 0.01
+    yes = np.ones(1, bool)
+    term = cover_miss(*cover, rho, size, one * L_P, one * 1e-3, one * H, yes)[3][0]
+    np.testing.assert_allclose(term, size * (L_P * delta) ** 2 / 2, rtol=1e-12)

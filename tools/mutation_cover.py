@@ -12,7 +12,9 @@ Two steps:
 1. Trace the test list once on the original code, as a pytest plugin (``-p
    mutation_cover``, with ``tools/`` on ``PYTHONPATH``; the environment variable
    ``MUTATION_COVER`` names the output file, ``MUTATION_COVER_INCLUDE`` the traced file
-   pattern, default ``*/reach/lifted.py``). A fixture's lines are kept under the fixture's name
+   patterns, comma-separated, default ``*/reach/lifted.py``; with several files put
+   ``{name}`` in the output name: one map per file, ``{name}`` its stem, since a map's line
+   numbers are one file's). A fixture's lines are kept under the fixture's name
    and joined to every test that requests it: a module fixture runs in the setup of whichever
    test asks first, and that is another test when the list is cut.
 2. :func:`reaching_tests` maps a mutant to the statement it changes (the smallest statement of
@@ -39,7 +41,7 @@ import time
 from pathlib import Path
 
 OUTPUT = os.environ.get("MUTATION_COVER", "cover.json")
-INCLUDE = os.environ.get("MUTATION_COVER_INCLUDE", "*/reach/lifted.py")
+INCLUDE = os.environ.get("MUTATION_COVER_INCLUDE", "*/reach/lifted.py").split(",")
 
 
 # --- step 1: the pytest plugin ---------------------------------------------------------------
@@ -50,7 +52,7 @@ _state: dict = {}
 def pytest_configure(config):
     import coverage
 
-    cov = coverage.Coverage(include=[INCLUDE], data_file=None, branch=False)
+    cov = coverage.Coverage(include=INCLUDE, data_file=None, branch=False)
     cov.start()
     _state.update(cov=cov, stack=["none"], tests={})
 
@@ -97,8 +99,17 @@ def pytest_sessionfinish(session):
     cov = _state["cov"]
     cov.stop()
     data = cov.get_data()
+    paths = sorted(data.measured_files())
+    if "{name}" not in OUTPUT:
+        _write(OUTPUT, data, paths)
+        return
+    for path in paths:  # one map per traced file: a map's lines are one file's
+        _write(OUTPUT.replace("{name}", Path(path).stem), data, [path])
+
+
+def _write(output: str, data, paths: list[str]) -> None:
     lines: dict[str, set[int]] = {}
-    for path in data.measured_files():
+    for path in paths:
         for line, contexts in data.contexts_by_lineno(path).items():
             for context in contexts:
                 lines.setdefault(context, set()).add(line)
@@ -111,7 +122,7 @@ def pytest_sessionfinish(session):
         }
         for nodeid, (seconds, names) in _state["tests"].items()
     }
-    Path(OUTPUT).write_text(json.dumps({"tests": tests, "fixtures": fixtures}), "utf-8")
+    Path(output).write_text(json.dumps({"tests": tests, "fixtures": fixtures}), "utf-8")
 
 
 # --- step 2: the tests that reach a mutant ---------------------------------------------------

@@ -110,9 +110,11 @@ def run(
     tests: list[str] | dict[str, list[str]],
     out: Path,
     stop_at: float,
+    marker: str = "not slow",
 ) -> None:
     """One forked child per mutant of ``names`` not yet in ``out``; ``tests`` one list for
-    all, or a list per mutant (an empty one: written as ``"unreached"``, not run)."""
+    all, or a list per mutant (an empty one: written as ``"unreached"``, not run); ``marker``
+    pytest's ``-m`` (``""``: the slow tests too, for a second pass over the survivors)."""
     mutants = stage / "mutants"
     os.chdir(mutants)
     sys.path.insert(0, str(mutants))
@@ -120,7 +122,7 @@ def run(
     from mutmut.mutation import trampoline
 
     # --tb=no: a traceback through the mutated file costs minutes (pytest parses all of it).
-    args = ["-p", "no:cacheprovider", "-m", "not slow", "-q", "--tb=no", "-rf"]
+    args = ["-p", "no:cacheprovider", *(["-m", marker] if marker else []), "-q", "--tb=no", "-rf"]
     per = tests if isinstance(tests, dict) else dict.fromkeys(names, tests)
     files = sorted({t.split("::")[0] for ids in per.values() for t in ids})
     pytest.main(["--collect-only", *args, *files])

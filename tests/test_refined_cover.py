@@ -168,3 +168,34 @@ def test_the_cover_term_bounds_the_miss_of_maps_with_exact_constants():
     yes = np.ones(1, bool)
     term = cover_miss(*cover, rho, size, one * L_P, one * 1e-3, one * H, yes)[3][0]
     np.testing.assert_allclose(term, size * (L_P * delta) ** 2 / 2, rtol=1e-12)
+
+
+def test_the_largest_gap_reaches_a_far_query_behind_many_loose_local_bounds():
+    """A tetrahedron with a wide top face and its apex below the face's middle: queries just
+    above the middle have the apex as their nearest vertex, whose facets are the slanted
+    ones, so their local bounds (about 1 m) are loose against their distance (0.1 m); queries
+    beyond a corner are out by their offset with tight local bounds. The largest gap is the
+    farthest query's exact distance (Clarabel's) wherever it ranks among the loose ones: first
+    (2 m out), after them (0.5 m out), or at a block's start followed by a close one (0.05 m
+    out); mut34: a search that stopped after one block's worth of starts, skipped the
+    largest local bound, or tested a block's second query for the stop, answered less."""
+    corners = np.array([[10.0, 0.0, 0.0], [-5.0, 8.66, 0.0], [-5.0, -8.66, 0.0], [0, 0, -1.0]])
+    outward = corners[:3] / np.linalg.norm(corners[:3], axis=1, keepdims=True)
+    rng = np.random.default_rng(2)
+    above = np.column_stack([rng.uniform(-0.5, 0.5, size=(100, 2)), np.full(100, 0.1)])
+    cases = (  # (queries, the farthest one's offset)
+        (np.vstack([above, corners[0] + 0.5 * outward[0]]), 0.5),
+        (
+            np.vstack([above[:32], corners[0] + 0.5 * outward[0], corners[2] + 0.05 * outward[2]]),
+            0.5,
+        ),
+        (np.vstack([above[:10], corners[1] + 2.0 * outward[1]]), 2.0),
+    )
+    for queries, offset in cases:
+        local = hull_gaps(corners, queries)
+        assert np.all(local[: len(above[:10])] > 0.9)  # the case: loose bounds
+        far = int(np.argmax([_exact_distance(corners, q) for q in queries[-2:]])) - 2
+        exact = _exact_distance(corners, queries[far])
+        np.testing.assert_allclose(exact, offset, atol=1e-8)
+        assert _exact_distance(corners, queries[0]) < offset
+        assert exact - 1e-9 <= largest_hull_gap(corners, queries) <= exact + 1e-9, offset

@@ -17,6 +17,7 @@ from rgocp.dynamics import RigidBody
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach.facet_pad import chosen_target_set, direction_pad_set, direction_pads
 from rgocp.reach.lifted import lifted_tube
+from rgocp.reach.thinning import thin_tube
 from rgocp.verify import _direction_pad_check
 
 INERTIA = np.array([29.2, 30.0, 38.4])
@@ -137,6 +138,28 @@ def test_a_scenario_with_few_samples_gets_the_polytope(paper_few):
     assert check.ok and check.value <= 0.0
     chosen.direction_pads = chosen.direction_pads / 4
     assert not _direction_pad_check(chosen, truth[:, -1]).ok
+
+
+def test_a_thinned_tube_takes_the_sphere_or_the_uniform_pad():
+    """A thinned tube keeps its per-sample boundary data, but its points are no longer the
+    samples the data belong to: step 3 does not apply (the module docstring, "Where it
+    fails"), and every direction's pad is the sphere bound or the thinned uniform pad, which
+    hold independent realisations (mut34: with the thinned tube let into step 3 the samples'
+    misses were paired with other points)."""
+    body = RigidBody(np.diag(INERTIA), RATE)
+    ball = GeodesicBall(np.eye(3), RHO)
+    times = np.array([0.0, 30.0])
+    tube = lifted_tube(body, ball, times, GRASP, center=CENTER, samples=60)
+    thin = thin_tube(tube, 66)
+    assert thin.boundary_curvature is not None and thin.vertex_excess is not None  # the case
+    truth = CENTER + grasp_realisations(body, ball, GRASP, 2000, 9, times)
+    for i in range(len(times)):
+        _, directions, pads = direction_pad_set(thin, i)
+        support = (thin.points[:, i] @ directions.T).max(axis=0)
+        sphere = directions @ CENTER + 1.0 - support
+        np.testing.assert_array_equal(pads, np.maximum(np.minimum(sphere, thin.pad[i]), 0.0))
+        miss = (truth[:, i] @ directions.T).max(axis=0) - support
+        assert np.all(pads >= miss - _ROUNDING), (i, float(np.max(miss - pads)))
 
 
 def test_bad_time_index_names_the_argument(gronwall_tube):

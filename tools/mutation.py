@@ -47,6 +47,10 @@ TARGETS = (
     "rgocp/ocp/brouwer.py",
     "rgocp/reach/lifted.py",
     "rgocp/reach/thinning.py",
+    "rgocp/reach/refined_cover.py",
+    "rgocp/reach/facet_pad.py",
+    "rgocp/reach/boundary_curvature.py",
+    "rgocp/reach/axisymmetric_taylor.py",
 )
 
 #: The functions that decide a certificate, as mutmut's name patterns (the default run): the
@@ -54,7 +58,11 @@ TARGETS = (
 #: the program's a-priori rows: ``prior_*``, ``substeps_for``, ``ocp.limits``, which only
 #: make the program's answers pass or fail the re-check); the Brouwer certificate and its limit
 #: rows (ocp/brouwer.py); the Gronwall pad (the closed form's pad lives in
-#: reach/axisymmetric.py); the thinned polytope's excess (reach/thinning.py).
+#: reach/axisymmetric.py); the thinned polytope's excess (reach/thinning.py); the pads of
+#: the refined cover (reach/refined_cover.py, every function: the cover term, the gaps and
+#: their search), the per-direction pads (reach/facet_pad.py, not the report's methods), the
+#: per-sample boundary case (reach/boundary_curvature.py) and the axisymmetric Taylor pad
+#: (reach/axisymmetric_taylor.py), whole (tenth run, docs/mutation.md).
 FUNCTIONS = (
     "rgocp.ocp.assemble.*",
     "rgocp.ocp.certificate.*",
@@ -71,6 +79,13 @@ FUNCTIONS = (
     "rgocp.ocp.brouwer.x_limit_rows__mutmut_*",
     "rgocp.reach.lifted.x_lifted_tube__mutmut_*",
     "rgocp.reach.thinning.*",
+    "rgocp.reach.refined_cover.*",
+    "rgocp.reach.facet_pad.x_directional_sample_miss__mutmut_*",
+    "rgocp.reach.facet_pad.x_direction_pads__mutmut_*",
+    "rgocp.reach.facet_pad.x_direction_pad_set__mutmut_*",
+    "rgocp.reach.facet_pad.x_chosen_target_set__mutmut_*",
+    "rgocp.reach.boundary_curvature.*",
+    "rgocp.reach.axisymmetric_taylor.*",
 )
 
 #: The quick tests that exercise those files.
@@ -84,6 +99,11 @@ TESTS = (
     "tests/test_axisymmetric.py",
     "tests/test_containment.py",
     "tests/test_verify.py",
+    "tests/test_refined_cover.py",
+    "tests/test_facet_pad.py",
+    "tests/test_boundary_curvature.py",
+    "tests/test_boundary_curvature_constants.py",
+    "tests/test_axisymmetric_taylor.py",
 )
 
 

@@ -51,6 +51,9 @@ def test_the_gaps_bound_the_exact_distances_to_the_hull_and_the_largest_is_attai
     chosen = np.unique(np.concatenate([np.argsort(local)[-12:], np.argsort(lower)[-12:]]))
     exact = np.array([_exact_distance(vertices, queries[j]) for j in chosen])
     assert np.all(local[chosen] >= exact - 1e-9), np.min(local[chosen] - exact)
+    # ... and is the exact distance where the nearest facet is incident to the nearest vertex,
+    # as for most queries on a cap (a local bound that is always infinite is caught; mut34).
+    assert np.mean(np.abs(local[chosen] - exact) <= 1e-9) > 0.5
     assert largest >= exact.max() - 1e-9
     # Attained (an exact distance at one query), so a gap 1 % smaller is caught.
     assert largest <= exact.max() + 1e-9

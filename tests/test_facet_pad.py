@@ -15,7 +15,13 @@ from scipy.spatial import ConvexHull
 from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.geodesic_ball import GeodesicBall
-from rgocp.reach.facet_pad import chosen_target_set, direction_pad_set, direction_pads
+from rgocp.reach import facet_pad
+from rgocp.reach.facet_pad import (
+    chosen_target_set,
+    direction_pad_set,
+    direction_pads,
+    directional_sample_miss,
+)
 from rgocp.reach.lifted import lifted_tube
 from rgocp.reach.thinning import thin_tube
 from rgocp.verify import _direction_pad_check
@@ -140,7 +146,15 @@ def test_a_scenario_with_few_samples_gets_the_polytope(paper_few):
     assert not _direction_pad_check(chosen, truth[:, -1]).ok
 
 
-def test_a_thinned_tube_takes_the_sphere_or_the_uniform_pad():
+@pytest.fixture(scope="module")
+def paper_two_times():
+    """The paper's target with 60 boundary samples at 0 and 30 s (per-sample data, 0.3 s)."""
+    body = RigidBody(np.diag(INERTIA), RATE)
+    ball = GeodesicBall(np.eye(3), RHO)
+    return lifted_tube(body, ball, np.array([0.0, 30.0]), GRASP, center=CENTER, samples=60)
+
+
+def test_a_thinned_tube_takes_the_sphere_or_the_uniform_pad(paper_two_times):
     """A thinned tube keeps its per-sample boundary data, but its points are no longer the
     samples the data belong to: step 3 does not apply (the module docstring, "Where it
     fails"), and every direction's pad is the sphere bound or the thinned uniform pad, which
@@ -148,18 +162,32 @@ def test_a_thinned_tube_takes_the_sphere_or_the_uniform_pad():
     misses were paired with other points)."""
     body = RigidBody(np.diag(INERTIA), RATE)
     ball = GeodesicBall(np.eye(3), RHO)
-    times = np.array([0.0, 30.0])
-    tube = lifted_tube(body, ball, times, GRASP, center=CENTER, samples=60)
-    thin = thin_tube(tube, 66)
+    thin = thin_tube(paper_two_times, 66)
     assert thin.boundary_curvature is not None and thin.vertex_excess is not None  # the case
-    truth = CENTER + grasp_realisations(body, ball, GRASP, 2000, 9, times)
-    for i in range(len(times)):
+    truth = CENTER + grasp_realisations(body, ball, GRASP, 2000, 9, thin.times)
+    for i in range(len(thin.times)):
         _, directions, pads = direction_pad_set(thin, i)
         support = (thin.points[:, i] @ directions.T).max(axis=0)
         sphere = directions @ CENTER + 1.0 - support
         np.testing.assert_array_equal(pads, np.maximum(np.minimum(sphere, thin.pad[i]), 0.0))
         miss = (truth[:, i] @ directions.T).max(axis=0) - support
         assert np.all(pads >= miss - _ROUNDING), (i, float(np.max(miss - pads)))
+
+
+def test_each_pairs_own_miss_is_its_own_whatever_pairs_come_with_it(paper_two_times):
+    """Step 3's ``b_k(a)`` of a (sample, direction) pair depends on that pair alone: computed
+    with the pairs in reverse order, or beyond one chunk, each pair's value is the same, finite
+    and non-negative (mut34: a chunk loop from 1 left the first pair's value uninitialised)."""
+    curvature = paper_two_times.boundary_curvature
+    rng = np.random.default_rng(4)
+    n = facet_pad._CHUNK + 5  # two chunks
+    samples = rng.integers(0, len(curvature.cell_arcs), n)
+    directions = rng.normal(size=(n, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    forward = directional_sample_miss(curvature, samples, directions, 1)
+    backward = directional_sample_miss(curvature, samples[::-1], directions[::-1], 1)
+    assert np.all(np.isfinite(forward)) and np.all(forward >= 0)
+    np.testing.assert_array_equal(forward, backward[::-1])
 
 
 def test_bad_time_index_names_the_argument(gronwall_tube):

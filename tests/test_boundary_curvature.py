@@ -375,11 +375,13 @@ def test_bad_input_names_the_argument():
         boundary_curvature_miss(
             body, np.eye(3), RHO * np.eye(3), times, GRASP, chord=0.03, hessian=np.ones(2), **kw
         )
-    with pytest.raises(InvalidInputError, match="chord"):
-        boundary_curvature_miss(
-            _paper_body(), np.eye(3), RHO * np.eye(3), times, GRASP, chord=1.0,
-            hessian=np.ones(2), **kw,
-        )  # fmt: skip
+    # The chord must lie in (0, 2 rho): both ends and beyond are refused (mut34).
+    for chord in (1.0, 0.0, 2 * RHO, 2.5 * RHO):
+        with pytest.raises(InvalidInputError, match="chord"):
+            boundary_curvature_miss(
+                _paper_body(), np.eye(3), RHO * np.eye(3), times, GRASP, chord=chord,
+                hessian=np.ones(2), **kw,
+            )  # fmt: skip
 
 
 def _step_2b_inputs(times, rho=RHO, rate=0.3):

@@ -384,6 +384,25 @@ def test_bad_input_names_the_argument():
             )  # fmt: skip
 
 
+def test_a_chord_past_the_arc_expansions_takes_no_per_sample_arc():
+    """Step 7's expansions need the cell's arc below a quarter turn (``ell < pi rho / 2``):
+    with a chord of 1.5 rho (``ell = 1.70 rho``) no per-sample arc, model or forms are
+    claimed, and the boundary case is the cell's Taylor bound alone (mut34: the arc route
+    taken beyond it survived every test, whose chords are far shorter)."""
+    times = np.array([0.0, 1.0])
+    kw = dict(rho=RHO, jacobian=np.ones(2), second_variation=np.ones(2), third_variation=np.ones(2))
+    tangents = RHO * np.eye(3)
+    out = boundary_curvature_miss(
+        _paper_body(), np.eye(3), tangents, times, GRASP, chord=1.5 * RHO, hessian=np.ones(2), **kw
+    )
+    assert out.cell_arcs is None and out.model_integral is None and out.forms is None
+    ell = 2 * RHO * np.arcsin(0.75)
+    assert ell > np.pi / 2 * RHO  # the case
+    np.testing.assert_allclose(
+        out.sample_miss, out.curvature * ell**2 / 2 + out.third * ell**3 / 3, rtol=1e-12
+    )
+
+
 def _step_2b_inputs(times, rho=RHO, rate=0.3):
     from rgocp.reach import boundary_curvature as bc
 

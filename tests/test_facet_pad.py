@@ -15,8 +15,15 @@ from scipy.spatial import ConvexHull
 from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.geodesic_ball import GeodesicBall
-from rgocp.reach.facet_pad import chosen_target_set, direction_pad_set, direction_pads
+from rgocp.reach import facet_pad
+from rgocp.reach.facet_pad import (
+    chosen_target_set,
+    direction_pad_set,
+    direction_pads,
+    directional_sample_miss,
+)
 from rgocp.reach.lifted import lifted_tube
+from rgocp.reach.thinning import thin_tube
 from rgocp.verify import _direction_pad_check
 
 INERTIA = np.array([29.2, 30.0, 38.4])
@@ -71,15 +78,22 @@ def test_every_direction_pad_bounds_its_miss_at_every_time(paper_few):
     assert min(gains) < 0.9
 
 
+#: The centre's uncertainty of the Gronwall tube, m: every true grasp point is one of the
+#: rigid motion's plus a centre displacement of at most this.
+CENTER_RADIUS = 0.01
+
+
 @pytest.fixture(scope="module")
 def gronwall_tube():
-    """The paper's target on Gronwall's boundary case (no per-sample data), three times."""
+    """The paper's target on Gronwall's boundary case (no per-sample data), three times, its
+    centre known to :data:`CENTER_RADIUS`."""
     body = RigidBody(np.diag(INERTIA), RATE)
     ball = GeodesicBall(np.eye(3), RHO)
     times = np.array([0.0, 15.0, 30.0])
     return lifted_tube(
-        body, ball, times, GRASP, center=CENTER, samples=60, orientation_term="gronwall"
-    )
+        body, ball, times, GRASP, center=CENTER, samples=60, orientation_term="gronwall",
+        center_radius=CENTER_RADIUS,
+    )  # fmt: skip
 
 
 def test_without_per_sample_data_the_pad_is_the_sphere_or_the_uniform_pad(gronwall_tube):
@@ -87,10 +101,26 @@ def test_without_per_sample_data_the_pad_is_the_sphere_or_the_uniform_pad(gronwa
     assert tube.boundary_curvature is None
     directions = np.eye(3)
     support = (tube.points[:, -1] @ directions.T).max(axis=0)
-    sphere = directions @ CENTER + 1.0 - support
+    sphere = directions @ CENTER + 1.0 + CENTER_RADIUS - support
     np.testing.assert_allclose(
         direction_pads(tube, directions, -1), np.minimum(sphere, tube.pad[-1]), rtol=0, atol=0
     )
+    # The sphere bound against the truth: solve_ivp motions, each moved by the centre's
+    # radius along the direction (the worst displacement). Towards a sample's own image the
+    # hull reaches the grasp sphere, so the bound is the centre's radius alone and the truth
+    # comes within the realisations' spacing of it: a pad without the centre's term (or with
+    # it subtracted) is caught by about that radius (mut34: facet_pad's sphere bound).
+    body = RigidBody(np.diag(INERTIA), RATE)
+    ball = GeodesicBall(np.eye(3), RHO)
+    truth = CENTER + grasp_realisations(body, ball, GRASP, 2000, 7, tube.times)
+    for i in range(len(tube.times)):
+        toward = tube.points[:, i] - tube.center[i]
+        toward /= np.linalg.norm(toward, axis=1, keepdims=True)
+        pads = direction_pads(tube, toward, i)
+        support = (tube.points[:, i] @ toward.T).max(axis=0)
+        miss = (truth[:, i] @ toward.T).max(axis=0) + CENTER_RADIUS - support
+        assert np.all(pads >= miss - _ROUNDING), (i, float(np.max(miss - pads)))
+        assert np.max(miss - (pads - CENTER_RADIUS / 2)) > 0, i  # half the term is caught
     # A scenario keeps the hull with its uniform pad there.
     chosen = chosen_target_set(tube)
     assert chosen.pad == tube.pad[-1]
@@ -114,6 +144,50 @@ def test_a_scenario_with_few_samples_gets_the_polytope(paper_few):
     assert check.ok and check.value <= 0.0
     chosen.direction_pads = chosen.direction_pads / 4
     assert not _direction_pad_check(chosen, truth[:, -1]).ok
+
+
+@pytest.fixture(scope="module")
+def paper_two_times():
+    """The paper's target with 60 boundary samples at 0 and 30 s (per-sample data, 0.3 s)."""
+    body = RigidBody(np.diag(INERTIA), RATE)
+    ball = GeodesicBall(np.eye(3), RHO)
+    return lifted_tube(body, ball, np.array([0.0, 30.0]), GRASP, center=CENTER, samples=60)
+
+
+def test_a_thinned_tube_takes_the_sphere_or_the_uniform_pad(paper_two_times):
+    """A thinned tube keeps its per-sample boundary data, but its points are no longer the
+    samples the data belong to: step 3 does not apply (the module docstring, "Where it
+    fails"), and every direction's pad is the sphere bound or the thinned uniform pad, which
+    hold independent realisations (mut34: with the thinned tube let into step 3 the samples'
+    misses were paired with other points)."""
+    body = RigidBody(np.diag(INERTIA), RATE)
+    ball = GeodesicBall(np.eye(3), RHO)
+    thin = thin_tube(paper_two_times, 66)
+    assert thin.boundary_curvature is not None and thin.vertex_excess is not None  # the case
+    truth = CENTER + grasp_realisations(body, ball, GRASP, 2000, 9, thin.times)
+    for i in range(len(thin.times)):
+        _, directions, pads = direction_pad_set(thin, i)
+        support = (thin.points[:, i] @ directions.T).max(axis=0)
+        sphere = directions @ CENTER + 1.0 - support
+        np.testing.assert_array_equal(pads, np.maximum(np.minimum(sphere, thin.pad[i]), 0.0))
+        miss = (truth[:, i] @ directions.T).max(axis=0) - support
+        assert np.all(pads >= miss - _ROUNDING), (i, float(np.max(miss - pads)))
+
+
+def test_each_pairs_own_miss_is_its_own_whatever_pairs_come_with_it(paper_two_times):
+    """Step 3's ``b_k(a)`` of a (sample, direction) pair depends on that pair alone: computed
+    with the pairs in reverse order, or beyond one chunk, each pair's value is the same, finite
+    and non-negative (mut34: a chunk loop from 1 left the first pair's value uninitialised)."""
+    curvature = paper_two_times.boundary_curvature
+    rng = np.random.default_rng(4)
+    n = facet_pad._CHUNK + 5  # two chunks
+    samples = rng.integers(0, len(curvature.cell_arcs), n)
+    directions = rng.normal(size=(n, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    forward = directional_sample_miss(curvature, samples, directions, 1)
+    backward = directional_sample_miss(curvature, samples[::-1], directions[::-1], 1)
+    assert np.all(np.isfinite(forward)) and np.all(forward >= 0)
+    np.testing.assert_array_equal(forward, backward[::-1])
 
 
 def test_bad_time_index_names_the_argument(gronwall_tube):

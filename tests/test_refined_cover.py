@@ -8,7 +8,7 @@ import cvxpy as cp
 import numpy as np
 from reference import propagate_attitude, random_tangent_ball, support_miss
 from scipy.optimize import nnls
-from scipy.spatial import ConvexHull
+from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
 from rgocp.dynamics import RigidBody
@@ -51,6 +51,9 @@ def test_the_gaps_bound_the_exact_distances_to_the_hull_and_the_largest_is_attai
     chosen = np.unique(np.concatenate([np.argsort(local)[-12:], np.argsort(lower)[-12:]]))
     exact = np.array([_exact_distance(vertices, queries[j]) for j in chosen])
     assert np.all(local[chosen] >= exact - 1e-9), np.min(local[chosen] - exact)
+    # ... and is the exact distance where the nearest facet is incident to the nearest vertex,
+    # as for most queries on a cap (a local bound that is always infinite is caught; mut34).
+    assert np.mean(np.abs(local[chosen] - exact) <= 1e-9) > 0.5
     assert largest >= exact.max() - 1e-9
     # Attained (an exact distance at one query), so a gap 1 % smaller is caught.
     assert largest <= exact.max() + 1e-9
@@ -134,3 +137,68 @@ def test_the_refined_pad_holds_independent_motions_and_its_cover_term_bounds_the
         coarse_term,
     )
     assert np.all(shrink > np.sqrt(ratio)), (shrink, ratio)
+
+
+def test_the_cover_term_bounds_the_miss_of_maps_with_exact_constants():
+    """Step 2 on maps whose constants are exact, against the cover's exact distances (scipy's
+    cKDTree): a maximiser in the deepest hole of the ball is missed by ``H d^2 / 2`` on a bowl
+    (the interior case) and by ``L d`` on a cone (the first-order case, ``H`` infinite), ``d``
+    its distance to the cover; the terms come within 4 % of those misses, so a term 5 % smaller
+    is caught (mut34: the interior case had no test that its boundary case did not hide)."""
+    rho, cover, one, no = 0.17, (2, 1000), np.ones(1), np.zeros(1, bool)
+    unit, _, delta, _ = cover_miss(*cover, rho, 1.0, one, one, one, no)
+    rng = np.random.default_rng(1)
+    x = random_tangent_ball(100_000, rho, rng)
+    distance, _ = cKDTree(rho * unit).query(x)
+    star, d = x[np.argmax(distance)], float(distance.max())
+    assert d <= delta  # the certified covering radius (its own claim)
+    # The bowl a.f = -H |x - x*|^2 / 2 along a = e_1: |D^2 f[v, v]| = H |v|^2, |Df| <= H (rho +
+    # |x*|); its maximiser x* is interior, where the boundary case does not apply.
+    H, size = 3.0, 1.0
+    L_f = H * (rho + np.linalg.norm(star))
+    term = cover_miss(*cover, rho, size, one * L_f / size, one * L_f, one * H, no)[3][0]
+    assert H * d**2 / 2 <= term < H * d**2 / 2 / 0.95
+    # The cone a.f = -L |x - x*| (not twice differentiable: H = inf), |r| = 2: the first-order
+    # term |r| L_P delta with L_P = L / |r|.
+    L, size = 10.0, 2.0
+    term = cover_miss(*cover, rho, size, one * L / size, one * L, one * np.inf, no)[3][0]
+    assert L * d <= term < L * d / 0.95
+    # Where rank two is certified the interior case is |r| (L_P delta)^2 / 2 (step 2; an exact
+    # rank-two map, |r| Rot(L_P x) e_3, comes to 0.06 of it only: its image moves in two of the
+    # three directions, so no map realises it and the derivation is the oracle): with a small
+    # H and the boundary case below it, the term is that case.
+    L_P, size, H = 2.0, 1.5, 0.01
+    yes = np.ones(1, bool)
+    term = cover_miss(*cover, rho, size, one * L_P, one * 1e-3, one * H, yes)[3][0]
+    np.testing.assert_allclose(term, size * (L_P * delta) ** 2 / 2, rtol=1e-12)
+
+
+def test_the_largest_gap_reaches_a_far_query_behind_many_loose_local_bounds():
+    """A tetrahedron with a wide top face and its apex below the face's middle: queries just
+    above the middle have the apex as their nearest vertex, whose facets are the slanted
+    ones, so their local bounds (about 1 m) are loose against their distance (0.1 m); queries
+    beyond a corner are out by their offset with tight local bounds. The largest gap is the
+    farthest query's exact distance (Clarabel's) wherever it ranks among the loose ones: first
+    (2 m out), after them (0.5 m out), or at a block's start followed by a close one (0.05 m
+    out); mut34: a search that stopped after one block's worth of starts, skipped the
+    largest local bound, or tested a block's second query for the stop, answered less."""
+    corners = np.array([[10.0, 0.0, 0.0], [-5.0, 8.66, 0.0], [-5.0, -8.66, 0.0], [0, 0, -1.0]])
+    outward = corners[:3] / np.linalg.norm(corners[:3], axis=1, keepdims=True)
+    rng = np.random.default_rng(2)
+    above = np.column_stack([rng.uniform(-0.5, 0.5, size=(100, 2)), np.full(100, 0.1)])
+    cases = (  # (queries, the farthest one's offset)
+        (np.vstack([above, corners[0] + 0.5 * outward[0]]), 0.5),
+        (
+            np.vstack([above[:32], corners[0] + 0.5 * outward[0], corners[2] + 0.05 * outward[2]]),
+            0.5,
+        ),
+        (np.vstack([above[:10], corners[1] + 2.0 * outward[1]]), 2.0),
+    )
+    for queries, offset in cases:
+        local = hull_gaps(corners, queries)
+        assert np.all(local[: len(above[:10])] > 0.9)  # the case: loose bounds
+        far = int(np.argmax([_exact_distance(corners, q) for q in queries[-2:]])) - 2
+        exact = _exact_distance(corners, queries[far])
+        np.testing.assert_allclose(exact, offset, atol=1e-8)
+        assert _exact_distance(corners, queries[0]) < offset
+        assert exact - 1e-9 <= largest_hull_gap(corners, queries) <= exact + 1e-9, offset

@@ -166,3 +166,25 @@ def test_the_boundary_jacobians_need_an_exact_nonzero_world_rate():
             GRASP,
             sensitivities="all",
         )
+
+
+def test_where_the_boundary_jacobians_fall_back_the_tube_says_so(monkeypatch):
+    """A difference step refused at the last time (boundary_columns raises): the global bounds
+    decide there, so the tube, its summary and its certificate must not claim the boundary
+    Jacobians. With them the pad is the global bounds' at every time; a claim defaults to
+    False and only the bounds that entered the pad set it."""
+    import rgocp.reach.lifted as lifted
+
+    def refused(*args, **kwargs):
+        raise InvalidInputError("Expected the difference step's angles below pi / 2, got 2.")
+
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), RHO)
+    plain = lifted_tube(body, ball, TIMES, GRASP, samples=250, bound="gronwall")
+    monkeypatch.setattr(lifted, "boundary_jacobians", refused)
+    tube = lifted_tube(body, ball, TIMES, GRASP, samples=250, sensitivities="boundary",
+                       bound="gronwall")  # fmt: skip
+    assert np.array_equal(tube.pad, plain.pad)
+    assert tube.sensitivities is False
+    assert "boundary Jacobians" not in tube.summary()
+    assert tube.certificate()["sensitivities"] is False

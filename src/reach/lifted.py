@@ -1004,6 +1004,9 @@ def lifted_tube(
             bounds = (np.inf, np.inf)
         # Where a bound is not finite (overflow), the global bounds stay (inf is no bound).
         p_max_b[last], df_max_b[last] = (np.where(np.isfinite(b), b, np.inf) for b in bounds)
+        # The tube claims the boundary Jacobians only where one of their bounds entered it.
+        if not (np.all(np.isfinite(p_max_b[last])) or np.all(np.isfinite(df_max_b[last]))):
+            directions = None
     # Step 3 on the boundary segments (length <= chord) and on the ball's (<= delta_B).
     jac_b = np.minimum(l_1, p_max_b + k_1 * chord)
     # L_f <= |Df_k| + c (|r| K_1 + L_P L_f), solved for L_f where L_P c < 1, else |r| L_P.

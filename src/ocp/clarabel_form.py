@@ -40,7 +40,7 @@ CLARABEL_STATUS: dict[str, Status] = {
     "Solved": Status.OPTIMAL,
     "AlmostSolved": Status.OPTIMAL_INACCURATE,
     "PrimalInfeasible": Status.INFEASIBLE,
-    "AlmostPrimalInfeasible": Status.INFEASIBLE,
+    "AlmostPrimalInfeasible": Status.SOLVER_ERROR,  # not a proof (issue 19)
     "DualInfeasible": Status.SOLVER_ERROR,  # unbounded: the cost is bounded below
     "AlmostDualInfeasible": Status.SOLVER_ERROR,
     "MaxIterations": Status.USER_LIMIT,

@@ -72,7 +72,7 @@ QP_STATUS: dict[str, tuple[Any, dict[Any, Status]]] = {
             "maximum iterations reached": Status.USER_LIMIT,
             "run time limit reached": Status.USER_LIMIT,
             "primal infeasible": Status.INFEASIBLE,
-            "primal infeasible inaccurate": Status.INFEASIBLE,
+            "primal infeasible inaccurate": Status.SOLVER_ERROR,  # not a proof
             "dual infeasible": Status.SOLVER_ERROR,
             "dual infeasible inaccurate": Status.SOLVER_ERROR,
             "problem non convex": Status.SOLVER_ERROR,

@@ -198,30 +198,32 @@ class Program:
         condensed QP) ends here, so here alone a report of infeasibility becomes the claim
         ``Status.INFEASIBLE``, "no control set meets every limit". Why that claim is true:
 
-        1. The solver's proof (a Farkas certificate) is of *its* program. Where the rows between
-           samples carry a positive prior allowance (:func:`~rgocp.ocp.limits.carries_allowance`),
-           that program is a restriction of the RG-OCP: the allowance, from the a-priori bounds
-           of :func:`~rgocp.ocp.between_samples.prior_bounds`, can swallow a limit (``u_max =
-           1e6`` makes ``(a + b R) h^2 / 8`` exceed ``v_max`` on every grid) while the RG-OCP
-           stays feasible. Its infeasibility then proves nothing.
-        2. So the relaxation is posed (:meth:`_relax`): the convex program with the same rows
-           but no allowance, step 1's exact worst cases at the grid points, which every answer of
-           the RG-OCP meets (its set keeps every limit at every time). Each of its other rows
-           is the program's own (containment, obstacles, controls), met by every answer of the
-           RG-OCP as the program's are. Infeasible too: the RG-OCP is infeasible, and only then
-           is ``INFEASIBLE`` given.
+        1. The solver's proof (a Farkas certificate) is of *its* program, and that program is a
+           restriction of the RG-OCP wherever a row is stricter than the RG-OCP's conditions
+           (:mod:`~rgocp.ocp.necessary` lists them: the certificate margin on every row, the
+           facet or sampled containment inner to the reach, constant-offset containment for
+           per-step offsets, the crude obstacle rows between samples, the prior allowance of
+           the state rows between samples). Its infeasibility alone proves nothing.
+        2. So the relaxation is posed (:meth:`_relax`):
+           :class:`~rgocp.ocp.necessary.NecessaryProgram`, the RG-OCP's necessary conditions
+           only (controls, nominal endpoint, state limits and obstacles at fixed times with the
+           set's exact spread, every hull vertex an endpoint of the offsets that really reach
+           it, the pad's support; no margin, no allowance). Every answer of the RG-OCP meets
+           them, so if the relaxation is proved infeasible by the solver's own "infeasible"
+           (an inaccurate one is never a proof), the RG-OCP is infeasible, and only then is
+           ``INFEASIBLE`` given, with the diagnosis of which limit and by how much.
         3. The relaxation solved: its answer goes through the exact re-check like any other,
-           certified if it passes; if not (its set may leave a limit between grid points),
-           ``inaccurate`` with the re-check's worst row, said to come from the relaxation.
-        4. The relaxation neither solved nor infeasible: ``solver_error``, with a reason that
-           says the tightened program is infeasible and what shrinks the allowance.
+           certified if it passes; if not, ``inaccurate`` with the re-check's worst row, the
+           reason saying which of the program's rows were infeasible and what to try.
+        4. The relaxation neither solved nor infeasible (or no linear model to pose it on, as
+           for the IPOPT baseline's drag chaser): ``solver_error``, with a reason that says the
+           program's rows are infeasible and the RG-OCP's are not proven so.
 
-        Without an allowance the program's rows are met by every answer of the RG-OCP (each is
-        an exact worst case over the set, a relaxation of "at every time"), and the solver's
-        proof stands as it is.
+        A solver's inaccurate report of infeasibility never reaches here as ``INFEASIBLE``:
+        every backend's table maps it to ``solver_error`` with the solver's word.
         """
         message = _TOLD[status] + (f" ({words})" if words else "")
-        relaxed = False
+        relaxed = ""  # what the relaxation's answer says of the program's rows, when it is one
         if status is Status.INFEASIBLE:
             status, message, relaxed = self._relax(message)
         if status is Status.INFEASIBLE and self.diagnose:
@@ -249,46 +251,104 @@ class Program:
         in_force = {"target": self.target, "endpoint": self.endpoint, "x0": self.x0}
         result = assemble(raw, self.certifier, **in_force, with_rollouts=self.keep_rollouts)
         if relaxed and not result.certified and result.status is not Status.OPTIMAL:
-            result = dataclasses.replace(result, reason=f"{_TIGHTENED}; {result.reason}")
+            result = dataclasses.replace(result, reason=f"{relaxed}; {result.reason}")
         return result
 
-    def _relax(self, message: str) -> tuple[Status, str, bool]:
+    def _relax(self, message: str) -> tuple[Status, str, str]:
         """Steps 1 to 4 of :meth:`_finish` for a solver's report of infeasibility ``message``:
-        the status to give, its message, and whether :attr:`answer` is now the relaxation's.
+        the status to give, its message, and, when :attr:`answer` is now the relaxation's, the
+        words that say so (else "").
 
-        The relaxation is :class:`~rgocp.ocp.convex.ConvexRGOCP`'s program posed with
-        ``allowance=False`` on this program's model: a bare
-        :class:`~rgocp.ocp.rows.CvxpyProgram` with no finish of its own, so never relaxed again.
+        The relaxation is a :class:`~rgocp.ocp.necessary.NecessaryProgram` on this program's
+        model: a bare cvxpy program with no finish of its own, so never relaxed again.
         """
         from .control_set import OffsetResponse
-        from .limits import carries_allowance
 
         solved = with_values(self.problem, self.target, self.endpoint, self.x0)
         response = getattr(self.certifier, "response", None)
         if response is None and self.model is not None:
             response = OffsetResponse(*self.model[:2], solved.offsets, solved.offset_start)
-        # No response without a linear model (the IPOPT baseline's drag chaser): no rows
-        # between samples, nothing to relax.
-        if response is None or not carries_allowance(solved, response):
-            return Status.INFEASIBLE, message, False
-        from .rows import CvxpyProgram  # cvxpy, for the infeasible case only
+        restricted = f"{_restrictions(solved, response)} ({message})"
+        if response is None:  # no linear model (the IPOPT baseline's drag chaser)
+            why = "no linear model to pose the RG-OCP's necessary conditions on"
+            return Status.SOLVER_ERROR, f"{restricted}, not proven for the RG-OCP: {why}", ""
+        from .necessary import NecessaryProgram  # cvxpy, for the infeasible case only
 
-        relaxation = CvxpyProgram(solved, self.model, response, allowance=False)
+        relaxation = NecessaryProgram(solved, self.model, response)
         status, words, _ = relaxation.run(self.diagnosis_solver, {})
-        if status is Status.INFEASIBLE:
-            why = "its relaxation without the prior allowance between samples is infeasible too"
-            return Status.INFEASIBLE, f"{message}; {why}", False
         point = relaxation.point() if status in WITH_POINT else None
+        hint = _hint(solved, response)
+        if point is not None:  # the program's rows less the allowance: a certifiable answer?
+            relaxation.with_program_rows()
+            stricter = relaxation.run(self.diagnosis_solver, {})[0]
+            better = relaxation.point() if stricter in WITH_POINT else None
+            if better is not None:
+                self.answer = Answer(*better)
+                why = (
+                    f"{restricted}; the RG-OCP's necessary conditions are not, nor the "
+                    "program's rows without the allowance: this answer solves those"
+                )
+                return stricter, why, why
+            if relaxation.with_vertex_offsets():  # the per-step vertices' own offsets decide
+                decided, words, _ = relaxation.run(self.diagnosis_solver, {})
+                if decided is Status.INFEASIBLE or decided in WITH_POINT:
+                    status = decided
+                    point = relaxation.point() if decided in WITH_POINT else None
+        if status is Status.INFEASIBLE:
+            why = (
+                "the RG-OCP's necessary conditions (no certificate margin, the containment of "
+                "the offsets' true reach, limits and obstacles at fixed times) are not met: its "
+                "relaxation without the prior allowance between samples is infeasible too"
+            )
+            return Status.INFEASIBLE, f"{message}; {why}", ""
         if point is not None:
             self.answer = Answer(*point)
-            return status, f"{_TIGHTENED} ({message}); this answer solves its relaxation", True
+            why = f"{restricted}; the RG-OCP's necessary conditions are not{hint}"
+            return status, f"{why}; this answer solves them", why
         why = (
-            f"{_TIGHTENED} ({message}), which does not prove the RG-OCP infeasible, and its "
-            f"relaxation without the allowance did not solve (cvxpy: {words or status.value}); "
-            "a smaller `u_max` or a `state_bound` shrinks the allowance"
+            f"{restricted}, which does not prove the RG-OCP infeasible, and its necessary "
+            f"conditions did not solve (cvxpy: {words or status.value}){hint}"
         )
-        return Status.SOLVER_ERROR, why, False
+        return Status.SOLVER_ERROR, why, ""
+
+
+def _restrictions(problem: RGOCP, response: Any) -> str:
+    """Which rows of the program restrict ``problem``'s RG-OCP, in words, "... are infeasible"."""
+    from .limits import carries_allowance
+
+    rows = []
+    if response is not None and carries_allowance(problem, response):
+        rows.append(_TIGHTENED)
+    if problem.containment != "exact":
+        form = {"facets": "facet"}.get(problem.containment, problem.containment)
+        rows.append(f"its {form} containment (inner to the reach)")
+    if problem.offsets == "per_step":
+        rows.append("its constant-offset containment (per-step offsets reach more)")
+    if problem.obstacles:
+        rows.append("its obstacle rows between samples")
+    rows.append("every row tightened by the certificate margin")
+    first = rows[0] if rows[0] == _TIGHTENED else f"the program's rows ({rows[0]}"
+    rest = rows[1:]
+    if rows[0] == _TIGHTENED:
+        return first + (f" (with {', '.join(rest)})" if rest else "") + ", are infeasible"
+    return first + "".join(f", {r}" for r in rest) + ") are infeasible"
+
+
+def _hint(problem: RGOCP, response: Any) -> str:
+    """What might let the program itself solve, in words."""
+    from .limits import carries_allowance
+
+    tries = []
+    if problem.containment != "exact":
+        tries.append("containment='exact'")
+    if problem.obstacles:
+        tries.append("method='scp' (the paper's RTC ellipsoids)")
+    if carries_allowance(problem, response):
+        tries.append("a smaller `u_max` or a `state_bound` (to shrink the prior allowance)")
+    if not tries:  # per-step offsets, or only the margin: nothing in the program's options
+        return " (the certified rows hold constant offsets: a smaller target, a longer horizon)"
+    return ": try " + ", or ".join(tries)
 
 
 #: How a result from the relaxation of :meth:`Program._finish` says where it comes from.
-_TIGHTENED = "the program's rows between samples, tightened by the prior allowance, are infeasible"
+_TIGHTENED = "the program's rows between samples, tightened by the prior allowance"

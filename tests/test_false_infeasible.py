@@ -9,14 +9,14 @@ inner to the reached ellipsoid; the obstacle rows keep a ball of radius ``L dt /
 midpoint free, where the paper's RTC is the ellipsoid with the samples as foci inside it; the
 containment is written for constant offsets, where ``offsets="per_step"`` reaches more (HCW).
 
-Marked ``xfail(strict=True)``: they fail on main (the false claim), and turn into failures of
-the suite, to be unmarked, once the claim is withheld or the rows are exact.
+They failed on main (the false claim, ``xfail(strict=True)`` there) and pass since the claim
+needs the RG-OCP's necessary conditions proved infeasible (:mod:`rgocp.ocp.necessary`);
+``test_necessary`` shows each fails again with the program's rows posed in their place.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from test_between_samples import _flow, _hcw
 
 from rgocp.dynamics import HCW, DoubleIntegrator

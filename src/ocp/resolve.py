@@ -323,7 +323,7 @@ def _restrictions(problem: RGOCP, response: Any) -> str:
         form = {"facets": "facet"}.get(problem.containment, problem.containment)
         rows.append(f"its {form} containment (inner to the reach)")
     if problem.offsets == "per_step":
-        rows.append("its constant-offset containment (per-step offsets reach more)")
+        rows.append("its constant-offset containment (per-step offsets may reach more)")
     if problem.obstacles:
         rows.append("its obstacle rows between samples")
     rows.append("every row tightened by the certificate margin")

@@ -70,7 +70,8 @@ def limit_rows(problem: object, response: OffsetResponse, *, allowance: bool = T
     ``allowance=False`` leaves the prior allowance out (both ``a h^2 / 8`` and ``b h^2 / 8``):
     the *relaxation*, whose rows are step 1's exact worst cases at the grid points, which every
     answer of the RG-OCP meets (its set keeps every limit at every time, grid points included).
-    Its infeasibility proves the RG-OCP's (:meth:`~rgocp.ocp.resolve.Program._finish`).
+    They are step 3 of :mod:`~rgocp.ocp.necessary` (there with the certificate margin given
+    back), whose infeasibility proves the RG-OCP's (:meth:`~rgocp.ocp.resolve.Program._finish`).
     """
     p = problem
     grid = interval_grid(p, response)

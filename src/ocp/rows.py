@@ -31,12 +31,13 @@ __all__ = [
 
 #: cvxpy's statuses (one set for every cvxpy solver) mapped onto rgocp's. The RG-OCP's cost is
 #: bounded below (zero), so a report of unboundedness is a solver failure, and "infeasible or
-#: unbounded" is infeasible.
+#: unbounded" is infeasible. An inaccurate infeasibility is no proof: a solver failure, with
+#: cvxpy's word in the reason.
 CVXPY_STATUS = {
     cp.OPTIMAL: Status.OPTIMAL,
     cp.OPTIMAL_INACCURATE: Status.OPTIMAL_INACCURATE,
     cp.INFEASIBLE: Status.INFEASIBLE,
-    cp.INFEASIBLE_INACCURATE: Status.SOLVER_ERROR,  # not a proof (issue 19)
+    cp.INFEASIBLE_INACCURATE: Status.SOLVER_ERROR,
     cp.USER_LIMIT: Status.USER_LIMIT,
     cp.UNBOUNDED: Status.SOLVER_ERROR,
     cp.UNBOUNDED_INACCURATE: Status.SOLVER_ERROR,
@@ -203,8 +204,9 @@ class CvxpyProgram:
     The initial state and the nominal endpoint are Parameters (as the containment's target
     points are), so a re-solve with new values needs no rebuild (DPP); a target with more
     containment rows than the program has room for poses it again, larger. Posed for
-    :class:`~rgocp.ocp.convex.ConvexRGOCP`, and with ``allowance=False`` for the relaxation of
-    :meth:`~rgocp.ocp.resolve.Program._finish`: nothing here certifies or claims anything.
+    :class:`~rgocp.ocp.convex.ConvexRGOCP`, and with ``allowance=False`` for the certifiable
+    stage of :meth:`~rgocp.ocp.resolve.Program._relax` (:mod:`~rgocp.ocp.necessary`, whose
+    subclass poses the RG-OCP's necessary conditions): nothing here certifies or claims anything.
 
     Parameters
     ----------

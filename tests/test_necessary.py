@@ -98,6 +98,25 @@ def test_a_per_step_point_beyond_the_reach_is_infeasible():
     assert result.status == Status.INFEASIBLE and posed == [True], result.reason
 
 
+@pytest.mark.parametrize(("fraction", "infeasible"), [(0.999, False), (1.005, True)])
+def test_a_point_at_the_constant_offsets_reach(fraction, infeasible):
+    """Constant offsets, rv34's point mass, a point target ``fraction g`` from the start along
+    ``d``: every endpoint is ``sum_k Gamma_k (u*_k + R s)``, ``|u*_k + R s| <= u_max = 1``, so
+    ``|x(T)| <= g`` (by hand, ``Gamma_k = (T - (k + 1/2) dt) dt I``): ``1.005 g`` is out of reach
+    (INFEASIBLE, with the diagnosis). ``0.999 g`` is reached by ``u* = 0``, ``R = 0.9995``, the
+    offset ``s = 0.999 d / R``; the facet rows are short of it, the vertex cone is not (1 %
+    stricter, it would be)."""
+    d = np.array([0.3, 0.5, 0.81]) / np.linalg.norm([0.3, 0.5, 0.81])
+    problem, g = rv34._ball_target_problem(0.5, "facets")
+    target = type(problem.target)((fraction * g * d)[None], 0.0)
+    result = solve(problem.replace(offsets="constant", target=target), solver="cvxpy:clarabel")
+    assert (result.status == Status.INFEASIBLE) is infeasible, result.reason
+    if infeasible:
+        assert "it becomes reachable if `u_max`" in result.reason, result.reason
+    else:
+        assert "facet containment" in result.reason, result.reason
+
+
 def test_a_wall_at_the_reach_is_kept_at_the_samples_only():
     """rv34's point mass, a ball target of radius ``g / 2`` and a wall ``y <= g / (2 0.995)``:
     ``u* = 0``, ``R = (1 + 1 / 0.995) / 4`` is a point of the RG-OCP (by hand: the endpoints fill

@@ -46,7 +46,8 @@ one per step or one for all, :mod:`~rgocp.ocp.control_set`):
    projection), one cone per vertex, posed with step 5. For per-step offsets it is the exact
    form's SOCP posed per vertex with its own offsets, ``V (N - start) m`` variables and as many
    cones: posed only when steps 1 to 5 solve and the program's rows less the allowance do not
-   (:meth:`NecessaryProgram.with_vertex_offsets`), the one case where it decides.
+   (:meth:`NecessaryProgram.with_vertex_offsets`), the one case where it decides, and within
+   :data:`VERTEX_OFFSET_BUDGET` (beyond it: no claim).
 7. **No margin, no allowance, no prior bound.** Nothing else is posed. So every answer of the
    RG-OCP is a point of each stage, and a stage's infeasibility is the RG-OCP's.
 
@@ -68,7 +69,12 @@ from .containment import CERTIFICATE_MARGIN
 from .limits import limit_rows
 from .rows import CvxpyProgram, dynamics_constraints
 
-__all__ = ["NecessaryProgram"]
+__all__ = ["VERTEX_OFFSET_BUDGET", "NecessaryProgram"]
+
+#: Most offset variables ``V (N - start) m`` of step 6 per step: the paper's 321 vertices over
+#: 30 steps take 28,890 (4.3 s of process CPU at load 10, cvxpy with Clarabel). Beyond it the
+#: vertex rows are not posed: no claim, the necessary conditions' answer goes to the re-check.
+VERTEX_OFFSET_BUDGET = 100_000
 
 
 class NecessaryProgram(CvxpyProgram):
@@ -133,8 +139,12 @@ class NecessaryProgram(CvxpyProgram):
     def with_vertex_offsets(self) -> bool:
         """Pose steps 1 to 6 for :meth:`run`: the necessary conditions with every hull vertex
         reached by offsets of its own, step by step. False (nothing posed) for constant
-        offsets, whose vertex rows are in the first stage."""
-        if self.response.offsets == "constant":
+        offsets, whose vertex rows are in the first stage, and beyond
+        :data:`VERTEX_OFFSET_BUDGET`."""
+        K, _, m = self.gammas.shape
+        if self.response.offsets == "constant" or len(self.target.vertices) * K * m > (
+            VERTEX_OFFSET_BUDGET
+        ):
             return False
         # The program's rows (with_program_rows) are posed on variables of their own.
         self.u, self.x, self.radius = self._variables

@@ -49,7 +49,17 @@ one per step or one for all, :mod:`~rgocp.ocp.control_set`):
    (:meth:`NecessaryProgram.with_vertex_offsets`), the one case where it decides, and within
    :data:`VERTEX_OFFSET_BUDGET` (beyond it: no claim).
 7. **No margin, no allowance, no prior bound.** Nothing else is posed. So every answer of the
-   RG-OCP is a point of each stage, and a stage's infeasibility is the RG-OCP's.
+   RG-OCP meets steps 1 to 6, and the infeasibility of any part of them is the RG-OCP's.
+
+The stages of :meth:`~rgocp.ocp.resolve.Program._relax`, one object, one solver call each:
+
+a. Steps 1 to 5 (and 6 for constant offsets), a few hundred rows: infeasible gives the claim.
+b. Solved: the program's own rows less the allowance (:meth:`NecessaryProgram.with_program_rows`,
+   a restriction again, whose infeasibility claims nothing), for an answer that the program's
+   re-check can certify; solved, its answer goes to the re-check.
+c. Otherwise, for per-step offsets, steps 1 to 6: infeasible gives the claim; solved, its answer
+   goes to the re-check (which it fails, in general: the program's rows are stricter); neither,
+   stage a's answer does.
 
 Where it fails: only linear models have the response of step 5 (the IPOPT baseline's drag
 chaser has none; no relaxation is posed there and no claim made). A relaxation that solves
@@ -83,8 +93,8 @@ class NecessaryProgram(CvxpyProgram):
     The constructor is :class:`~rgocp.ocp.rows.CvxpyProgram`'s with ``allowance=False``
     (:meth:`run` and :meth:`point` are its own); the cost is the program's,
     ``w_u |u|^2 / 2 + w_R N R^2 / 2``. :meth:`with_program_rows` and
-    :meth:`with_vertex_offsets` pose the next stage of :meth:`~rgocp.ocp.resolve.Program._relax`
-    on the same variables.
+    :meth:`with_vertex_offsets` pose the next stages of :meth:`~rgocp.ocp.resolve.Program._relax`
+    (b and c of the module docstring) in its place, for :meth:`run` and :meth:`point`.
     """
 
     def __init__(self, problem, model, response) -> None:
@@ -146,8 +156,10 @@ class NecessaryProgram(CvxpyProgram):
             VERTEX_OFFSET_BUDGET
         ):
             return False
-        # The program's rows (with_program_rows) are posed on variables of their own.
+        # The program's rows (with_program_rows) are posed on variables of their own, and may
+        # have been refused for the memory of their Parameters (these rows have none).
         self.u, self.x, self.radius = self._variables
+        self.refusal = ""
         final = self.x[self.problem.N, self.problem.position_indices]
         rows = _vertex_rows(self.target.vertices, final, self.radius, self.gammas)
         necessary = self.necessary

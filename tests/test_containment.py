@@ -292,17 +292,23 @@ def test_hcw_scp_obstacle_rows_hold_for_per_step_offsets():
     n = 0.02
     base = scenarios.load("paper")
     base["chaser"].update(model="hcw", mean_motion=n)
-    # z >= -1.08 m: above the lowest point of the unobstructed HCW plan's set (-1.09 m)
-    floor = (Halfspace(normal=np.array([0.0, 0.0, -1.0]), offset=-1.08),)
     # No a_max: a linear chaser's velocity is within v_max at every time, which bounds its
     # speed between samples; were that wrong, the exact worst case below would show a crossing.
-    problem = dataclasses.replace(scenarios.build(base)[1], obstacles=floor)
+    unobstructed = scenarios.build(base)[1]
+    result = ConvexRGOCP(unobstructed).solve()
+    down = np.array([0.0, 0.0, -1.0])
+    lowest = -_worst_clearance(
+        result.u_nominal, result.R_delta, unobstructed.x0, n, MASS, DT, down, 0.0
+    )
+    # A floor 1 cm above the lowest point of the unobstructed plan's set (about -1.08 m; it
+    # moves with the target's pad): without the rows that set crosses it, so they are needed.
+    floor = (Halfspace(normal=down, offset=lowest + 0.01),)
+    problem = dataclasses.replace(unobstructed, obstacles=floor)
     (obstacle,) = problem.obstacles
-    result = ConvexRGOCP(dataclasses.replace(problem, obstacles=())).solve()
     free = _worst_clearance(
         result.u_nominal, result.R_delta, problem.x0, n, MASS, DT, obstacle.normal, obstacle.offset
     )
-    assert free > 0.0  # without the rows the set crosses the floor: the rows are needed
+    assert free == pytest.approx(0.01, abs=1e-9)  # the unobstructed set crosses the floor
     from rgocp.ocp import solve
 
     planned = solve(problem, "scp")

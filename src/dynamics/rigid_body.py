@@ -54,13 +54,20 @@ __all__ = ["RigidBody"]
 #: whose coefficients are at most ``W^n``; (3) so on a step of ``a / W`` the ``n``-th term of the
 #: state is at most ``a^n`` relative to its size: with ``a = 1/2`` the truncation test of
 #: :data:`_TERM_TOLERANCE` holds by order 58 at worst, within :data:`_MAX_ORDER` (in practice 14).
-#: The variational states' majorants carry a factor polynomial in ``n`` as well (their linear
-#: coefficients reach ``sqrt(3) W``); they converge on the same disc, and an order reaching
+#: That bound covers the plain state (rates and quaternion, whose sizes the motion conserves)
+#: only. The variational states' majorants carry a factor polynomial in ``n`` as well (their
+#: linear coefficients reach ``sqrt(3) W``); they converge on the same disc, but their
+#: truncation test divides by their *initial* size ``max(1, |z0|)``, not the current one: where
+#: they have grown by a factor ``G`` the test needs about ``log2 G`` more orders (at ``|S| =
+#: 1e15`` about 71 orders in all, beyond :data:`_MAX_ORDER`), and an order reaching
 #: :data:`_MAX_ORDER` raises rather than truncates. Half the radius rather than the quarter used
-#: before: half the steps at two more orders each, 40 % less time for equal results (on the
-#: paper's case and on an unstable spin about the intermediate axis the orientations of the two
-#: step lengths differ by rounding only: 2e-15, and 1e-11 after 80 s, where the unstable motion
-#: amplifies rounding whatever the step).
+#: before: half the steps at two more orders each, 40 % less time for equal results. On the
+#: paper's case the orientations of the two step lengths differ by rounding only (2e-15); they
+#: are *not* equal to rounding in general: on spins near the intermediate axis the unstable
+#: motion amplifies each step's rounding, and the two step lengths' orientations differ by
+#: 1e-11 rad after 80 s at the earlier measurement's rate, but by 1.6e-2 rad at 1 rad/s and
+#: 0.11 rad at 3 rad/s over 300 s (the error of either, not of the step length: the
+#: allowance for it is derived per motion by :mod:`rgocp.dynamics.integration_error`).
 _STEP_ANGLE = 0.5
 
 #: The step angle tried first, radians. Why the series converge on such a step (a sharper
@@ -85,15 +92,17 @@ _STEP_ANGLE = 0.5
 #: :data:`_MAX_ORDER` at 1.1 or 1.2 and stayed within 3e-11 rad of solve_ivp's DOP853 at
 #: ``rtol = 1e-12`` (2.3e-11 at 0.9; 5 of their 40 integrations at 1.2 needed more than 30
 #: orders, none at 0.9). Where a step at this angle reaches :data:`_MAX_ORDER`,
-#: the integration is done again at :data:`_STEP_ANGLE`, whose worst case the bound of its
-#: own covers: the longer step can cost time, never an answer.
+#: the integration is done again at :data:`_STEP_ANGLE`, whose bound covers the plain state's
+#: worst case (not the variational states' grown far beyond their initial size, see there:
+#: those can fail at either angle, with :class:`SolverError`).
 _LONG_STEP_ANGLE = 1.1
 
 #: A Taylor series is truncated after two consecutive terms, scaled by the state's size, below
 #: this. It is below the double-precision unit roundoff, so truncation does not limit accuracy.
 _TERM_TOLERANCE = 1e-17
 
-#: Highest Taylor order tried in a step; reaching it would mean the step was too long (a bug).
+#: Highest Taylor order tried in a step. The plain state cannot reach it at :data:`_STEP_ANGLE`;
+#: variational states grown far beyond their initial size can (:data:`_STEP_ANGLE`).
 _MAX_ORDER = 60
 
 #: Orders of a step's first series computed before the truncation test reads any of them
@@ -340,7 +349,12 @@ def _integrate(
             Z[0].take(state_rows, axis=0, out=state_factors[0], mode="clip")
         while small < 2:
             if order == _MAX_ORDER:
-                raise SolverError("Taylor series did not converge; the step is too long.")
+                raise SolverError(
+                    f"Taylor series not truncated within {_MAX_ORDER} orders: the state has "
+                    "grown far beyond its initial size (variational states of an unstable "
+                    "motion, tested relative to their initial size), or the step is too long "
+                    "for these rates; shorten the horizon."
+                )
             n = order
             term = Z[n + 1]
             if dense:

@@ -50,11 +50,11 @@ import numpy as np
 
 from ..checks import as_finite_array, as_positive_float
 from ..dynamics import RigidBody
+from ..dynamics.integration_error import certified_allowance
 from ..errors import InvalidInputError
 from ..geometry import GeodesicBall, so3
 from ..reach import drift_gains, target_tube
 from ..reach.lifted import lifted_tube
-from ..reach.target import INTEGRATION_ALLOWANCE
 
 __all__ = [
     "ENCLOSURES",
@@ -280,7 +280,10 @@ def drift_radius(
     of the centre's, stays within ``L_theta(t) radius + L_omega(t) omega_radius`` of the nominal
     motion (the drift bound of :func:`~rgocp.reach.drift_gains`, the tube's own padding
     argument, with the initial speed bound ``omega_norm + omega_radius``), plus the integration
-    allowance of the nominal.
+    allowance of the nominal: the certified route of
+    :func:`~rgocp.dynamics.integration_error.certified_allowance` for any motion of initial
+    speed up to ``omega_norm`` (the nominal's motion is not known here; on slow tumbles it is the
+    floor, 1e-8 rad).
     """
     L_theta, L_omega = drift_gains(
         body.principal_moments,
@@ -288,7 +291,10 @@ def drift_radius(
         np.asarray(times, dtype=float),
         body.omega_frame,
     )
-    return L_theta * radius + L_omega * omega_radius + INTEGRATION_ALLOWANCE
+    moments = body.principal_moments
+    rate_bound = float(np.sqrt(moments.max() / moments.min())) * float(omega_norm)
+    allowance = certified_allowance(body, rate_bound, np.asarray(times, dtype=float))
+    return L_theta * radius + L_omega * omega_radius + allowance
 
 
 def drift_ball(center: np.ndarray, radius: float) -> GeodesicBall | None:

@@ -102,8 +102,11 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    argument at all).
 8. **Total:** ``eps = min(eps_1, eps_2) + rate term + |r| eps_num + center_radius``, the rate
    term of step 2,
-   ``eps_num`` = :data:`~rgocp.reach.target.INTEGRATION_ALLOWANCE` for the integrator's error in
-   the orientation of the samples (checked against ``solve_ivp`` in the tests); the computed
+   ``eps_num`` the integrator's error allowance in the orientation of the samples, derived at
+   run time for the motions integrated
+   (:func:`~rgocp.dynamics.integration_error.integration_allowance`, at least
+   :data:`~rgocp.reach.target.INTEGRATION_ALLOWANCE`; it refuses, naming the integrator, where
+   it would exceed 1e-2 rad, below :data:`GRONWALL_ENOUGH`); the computed
    sensitivities are trusted to :data:`SENSITIVITY_ALLOWANCE`, added to ``|P_k|``, ``|Df_k|``
    and subtracted from ``sigma_min``. The centre ball adds ``center_radius`` (support functions
    add). Where ``eps_1 < eps_2`` the first-order pad is used and ``pad_order`` says ``"first"``,
@@ -148,6 +151,7 @@ import numpy as np
 
 from ..checks import as_choice, as_finite_array, as_index, as_positive_int
 from ..dynamics import RigidBody
+from ..dynamics.integration_error import ALLOWANCE_FLOOR, integration_allowance
 from ..errors import InvalidInputError
 from ..geometry import so3
 from ..geometry.covers import ball_cover, sphere_cover
@@ -175,7 +179,7 @@ from .matrix_norms import largest_singular_value
 from .matrix_norms import singular_extremes as _singular_extremes
 from .rate_curvature import boundary_case
 from .refined_cover import refined_pad
-from .target import INTEGRATION_ALLOWANCE, check_target_inputs
+from .target import check_target_inputs
 from .world_orientation import CapBounds, cap_orientation_bounds
 from .world_rates import world_rate_pad
 
@@ -898,6 +902,8 @@ def lifted_tube(
     R0 = orientation.center @ turns
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
     rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
+    # The integrator's error allowance for these motions (the floor on slow tumbles).
+    allowance = integration_allowance(body, rates, times)
     omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
     moments = body.principal_moments
     if _inertia_cell is None:
@@ -945,6 +951,8 @@ def lifted_tube(
         and world_frame
         and body.omega_radius == 0
         and order == "second"  # the first-order pad takes no L_f
+        # boundary_jacobians' difference quotient takes the allowance's floor as its error
+        and np.all(allowance == ALLOWANCE_FLOOR)
         and _global_pad(
             (l_1, k_1, k_quad), separation, size * gain_omega * delta_omega, (rho, chord, delta_b),
             size, order, body.omega_frame,
@@ -976,6 +984,7 @@ def lifted_tube(
         nominal_orientation = (extra, R_extra)
     else:
         grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
+        allowance = integration_allowance(body, rates, times)
     nominal, grasp = grasp[0], grasp[1:]
 
     if variational:
@@ -1187,7 +1196,7 @@ def lifted_tube(
     exact = body.omega_frame == "body" and body.omega_radius == 0
     use_second = (pad_second <= pad_first) if order == "second" else np.zeros(len(times), bool)
     orientation_pad = np.where(use_second, pad_second, pad_first)
-    pad = orientation_pad + rate_pad + inertia_term + size * INTEGRATION_ALLOWANCE + center_radius
+    pad = orientation_pad + rate_pad + inertia_term + size * allowance + center_radius
     second_name = "exact" if exact else "second"
     pad_order = tuple(second_name if s else "first" for s in use_second)
     if order == "first":
@@ -1252,7 +1261,7 @@ def lifted_tube(
         orientation_pad = np.where(lower, refined, orientation_pad)
         pad_order = tuple("second" if w else o for w, o in zip(lower, pad_order, strict=True))
         reasons = tuple("" if w else s for w, s in zip(lower, reasons, strict=True))
-        pad = orientation_pad + rate_pad + inertia_term + size * INTEGRATION_ALLOWANCE
+        pad = orientation_pad + rate_pad + inertia_term + size * allowance
         pad = pad + center_radius
         total = orientation_pad + rate_pad + inertia_term
     if size > 0 and not np.all(total < size):
@@ -1735,12 +1744,14 @@ def _product_ball_tube(
     args = (body, orientation.center, tangents, omega_offsets, times, r)
     if kind == "closed_form":
         out = axisymmetric_pad(*args, **common)
+        allowance = np.full(len(times), ALLOWANCE_FLOOR)  # closed-form motions, not the kernel
     else:
         n_rates = len(omega_offsets)
         R0 = orientation.center @ so3._exp(np.concatenate([np.zeros((1, 3)), tangents]))
         pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
         rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
         grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
+        allowance = integration_allowance(body, rates, times)
         # The local bound's Volterra envelopes step on the grid they are given (local_bounds,
         # step 6): on the output times alone a coarse output grid made the pad at the last
         # time grow (rate radius 0.02, 30 s: 137.7 mm with 4 output times, 37.0 with 11, 34.9
@@ -1759,6 +1770,7 @@ def _product_ball_tube(
     return _product_tube(
         out,
         kind,
+        allowance,
         times,
         r,
         translation,
@@ -1794,6 +1806,7 @@ def _local_grid(times: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]
 def _product_tube(
     out: ClosedFormPad,
     name: str,
+    allowance: np.ndarray,
     times: np.ndarray,
     r: np.ndarray,
     translation: np.ndarray,
@@ -1807,7 +1820,7 @@ def _product_tube(
 ) -> LiftedTube:
     """A tube from a product-ball pad (:mod:`rgocp.reach.product_pad`): the smaller of the
     certified second- and first-order pads (or the first-order one with ``order="first"``),
-    plus ``|r|`` times the integration allowance and the centre radius."""
+    plus ``|r|`` times the integration allowance (T,) and the centre radius."""
     size = float(np.linalg.norm(r))
     if order == "second":
         use_second = out.pad_second <= out.pad_first
@@ -1841,7 +1854,7 @@ def _product_tube(
             split = (orientation_pad[i] - rate, rate)
             words = (f"{name} orientation pad ({terms}, both balls)", f"{name} rate pad")
         raise InvalidInputError(_refusal(times[i], size, *split, *words, samples))
-    pad = orientation_pad + size * INTEGRATION_ALLOWANCE + center_radius
+    pad = orientation_pad + size * allowance + center_radius
     reasons = tuple(
         "order='first' requested"
         if order == "first"

@@ -43,6 +43,7 @@ from scipy.spatial.transform import Rotation
 
 from ..checks import as_choice, as_finite_array, as_index, as_positive_float, as_positive_int
 from ..dynamics import RigidBody
+from ..dynamics.integration_error import ALLOWANCE_FLOOR, integration_allowance
 from ..errors import InvalidInputError, SolverError
 from ..geometry import so3
 from ..geometry.caps import cap_polytope, cap_prism
@@ -55,8 +56,11 @@ from .attitude_bounds import drift_gains, separation_gain
 
 __all__ = ["TargetTube", "target_tube"]
 
-#: Allowance, radians, for the error of the attitude integrator at the grid times.
-INTEGRATION_ALLOWANCE = 1e-8
+#: Floor, radians, of the attitude integrator's error allowance at the grid times: the allowance
+#: itself is derived at run time for the motions integrated
+#: (:func:`~rgocp.dynamics.integration_error.integration_allowance`), and is this constant
+#: wherever the derived bound is below it (the paper's case: about 1e-11 rad).
+INTEGRATION_ALLOWANCE = ALLOWANCE_FLOOR
 
 
 @dataclass(frozen=True)
@@ -288,14 +292,14 @@ def target_tube(
         # Shared body rate: B(Ro Phi(t), rho) exactly, Phi = Ro^T R_nominal(t).
         centers = nominal
         sample_radius = np.full(len(times), orientation.radius)
-        pad = np.full(len(times), INTEGRATION_ALLOWANCE)
+        pad = integration_allowance(body, rates, times)
     else:
         centers, sample_radius = _enclose(R, ball_center, times)
         gain_theta, gain_omega = drift_gains(
             body.principal_moments, omega_max, times, body.omega_frame
         )
         pad = gain_theta * cover.covering_radius + gain_omega * omega_radius
-        pad = pad + INTEGRATION_ALLOWANCE
+        pad = pad + integration_allowance(body, rates, times)
 
     radius = sample_radius + pad
     if np.any(radius >= np.pi / 2):

@@ -1,0 +1,308 @@
+"""A run-time allowance for the attitude integrator's error, derived for the motions integrated.
+
+:class:`~rgocp.dynamics.RigidBody` integrates by Taylor series (:mod:`.rigid_body`); its
+orientations are accurate to about ``1e-13`` rad on slow tumbles, but the motion amplifies its
+rounding where it is unstable (near a spin about the intermediate axis, or near the separatrix
+of the polhodes): measured against an independent longdouble Taylor reference, 1.3e-8 rad
+(``J = (sqrt 2 - 1, 1, sqrt 2)``, ``w0 = (1e-3, 1, 1e-3)`` rad/s, 300 s) and 3.7e-7 rad
+(``J = (1, 2, 2.5)``, ``w0 = 3 unit(1e-6, 1, 1e-6)`` rad/s, 30 s), whatever the step length.
+A fixed allowance cannot cover that, so :func:`integration_allowance` derives one per output time
+for the motions actually integrated, with :data:`ALLOWANCE_FLOOR` (the constant the pads added
+before) as a floor: where the derived bound is below it, the floor is returned unchanged and the
+pads do not change by a bit.
+
+Derivation
+----------
+Notation: the kernel steps from ``t_0 = 0`` by equal steps ``h = t_end / N_s``, ``N_s`` from the
+rate bound ``W`` (``|w(t)| <= W``, the conserved energy) and the step angle ``a``; ``u = 2^-53``.
+
+1. *Local error of a step.* The step's series are computed from the step's computed start by
+   the recursion of :func:`~rgocp.dynamics.rigid_body._integrate`. With ``Y_n`` the coefficients
+   of the majorant of :data:`~rgocp.dynamics.rigid_body._LONG_STEP_ANGLE` (absolute values of
+   every factor, ``|c_i| <= 1``; ``Y_n h^n <= (beta a)^n`` relative to the state's size,
+   ``beta = 1 / sqrt 2``), assume the computed coefficients carry relative errors
+   ``delta_m <= m g`` of ``Y_m`` up to order ``n``; the next coefficient's Cauchy sum of
+   ``n + 1`` products (each one of at most 3 weighted terms) then adds ``g = gamma_{n + 4}`` and
+   propagates ``(1 / (n + 1)) sum_m (delta_{n-m} + delta_m) Y_{n-m} Y_m <= n g Y_{n+1}``, so
+   ``delta_n <= n gamma_{n+4}``. Evaluating the series (the sum of ``N + 1`` terms, each a
+   power of ``h`` times a coefficient: ``2 N`` roundings at most) adds ``gamma_{2 N}`` of each
+   term's majorant, the renormalisation of the quaternion ``4 u``: every component's error,
+   relative to its size, is at most ``delta = u' sum_{n <= N} (n (n + 4) + 2 N) (beta a)^n +
+   4 u`` (``u' = u / (1 - (2 N + 4) u)``, the standard ``gamma`` bound; about ``500 u`` at
+   ``N = 30``, ``a = 1.1``), hence the rates' error (norm) at most ``e_w = sqrt 3 delta W`` and
+   the orientation's at most ``e_theta = 2 (2 delta) + 4 u`` rad (the quaternion's 4
+   components; a unit quaternion's error ``e`` turns the rotation by at most ``2 e``). The
+   truncation is *assumed* negligible: the kernel stops after two consecutive terms below
+   ``1e-17`` of the state's size, and the terms beyond are taken to
+   fall at least as fast (the majorant alone does not prove it at ``a = 1.1``, see
+   ``_LONG_STEP_ANGLE``). Each output time's own evaluation inside its step carries the same
+   ``e_theta``.
+2. *Propagation (Lady Windermere's fan).* The error at an output time ``t`` is at most the sum
+   over the steps' ends ``t_j < t`` of the difference, at ``t``, between the exact motions from
+   the computed state at ``t_j`` and from the exact flow of the computed state at ``t_{j-1}``
+   (whose difference at ``t_j`` is step 1's local error), plus the output's own evaluation.
+3. *Certified gains (the first route).* Two exact motions whose rates differ by ``dw`` at
+   ``t_j`` and whose rates stay within ``W' = W (1 + 1e-6)`` of 0: Euler's equation is
+   ``w' = B(w, w)`` with ``|B(a, b)| <= beta |a| |b|``, so ``|dw|' <= beta |w_1 + w_2| |dw|
+   <= lambda |dw|``, ``lambda = 2 beta W' = sqrt 2 W'``; their world-frame relative rotation
+   ``F = R_2 R_1^T`` turns at the rate ``R_1 (w_2 - w_1)`` (``F' = F hat(R_1 dw)``), so the
+   angle between them grows at most by ``|dw|``. A local error ``(e_theta, e_w)`` at ``t_j``
+   therefore adds at most ``e_theta + e_w (exp(lambda (t - t_j)) - 1) / lambda`` at ``t``: a
+   rigorous bound (given step 1), independent of the motion and free to evaluate, but
+   exponential in ``W t`` (useless beyond ``W t`` of about 20).
+4. *Computed gains (the second route, only where the first exceeds the floor).* The linearised
+   flow from ``t_j`` to ``t``, ``Phi(t, t_j)`` (6 x 6 on the body-frame attitude tangent and the
+   rate), is the product of the steps' transition matrices, each from the variational
+   equations integrated by the same kernel over one step from the computed state at the
+   step's start (the attitude block from ``eta(0) = I, dw(0) = 0``, the rate block from
+   ``eta(0) = 0, dw(0) = I``); each local error adds ``|Phi_theta,theta| e_theta +
+   |Phi_theta,w| e_w`` (Frobenius norms of the blocks, at least the spectral). What this
+   assumes, plainly: that the error propagates linearly (its second-order term, of the size of
+   the flow's second variation times the error squared, is neglected: a bound of ``1e-3`` rad or
+   more is refused, see 6), and that the computed variational equations are accurate to the
+   first figure (their own rounding is amplified the same way, relative to gains of the same
+   size).
+5. The allowance is the smaller of the two routes at each time, raised to
+   :data:`ALLOWANCE_FLOOR`, the largest over the motions integrated. On the paper's target
+   (0.07 rad/s, 29 s) route 3 gives about 1e-11 rad: the floor.
+6. *Where it fails.* If the allowance exceeds :data:`ALLOWANCE_LIMIT` (or is not finite), the
+   linearisation of 4 is not trusted and the motion is too unstable for this integrator over
+   this horizon: :func:`integration_allowance` raises :class:`~rgocp.errors.InvalidInputError`
+   naming the integrator's error and asking for a shorter horizon; the callers refuse the same
+   way where the allowance times the grasp radius is too large for a useful pad.
+
+Cost: route 3 is a few array operations; route 4 one plain integration to the steps' ends and
+one variational integration of a single step per step and motion, then ``N_s`` batched 6 x 6
+products per output time (milliseconds for a few motions, grown with motions x steps).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InvalidInputError, SolverError
+from . import rigid_body as _rb
+
+__all__ = ["ALLOWANCE_FLOOR", "ALLOWANCE_LIMIT", "certified_allowance", "integration_allowance"]
+
+#: The allowance's floor, rad: the constant the pads added before it was derived (far above the
+#: derived bound on slow tumbles, so the paper's pads are bit-identical).
+ALLOWANCE_FLOOR = 1e-8
+
+#: Largest allowance, rad, the linearised propagation (step 4) is trusted for; beyond it
+#: :func:`integration_allowance` refuses.
+ALLOWANCE_LIMIT = 1e-2
+
+#: Motions per batch of route 4 (its arrays grow with motions x steps x output times).
+_CHUNK = 32
+
+_U = 2.0**-53
+_BETA = 1.0 / np.sqrt(2.0)
+
+
+def _local_errors(order: int, step_angle: float, W: float) -> tuple[float, float]:
+    """Step 1: (e_theta rad, e_w rad/s) of one step whose series stop by ``order``."""
+    u = _U / (1.0 - (2 * order + 4) * _U)
+    n = np.arange(order + 1, dtype=float)
+    x = _BETA * step_angle
+    delta = float(np.sum((n * (n + 4) + 2 * order) * x**n)) * u + 4.0 * _U
+    return 4.0 * delta + 4.0 * _U, float(np.sqrt(3.0)) * delta * W
+
+
+def _kernel_grid(
+    body: _rb.RigidBody, w0: np.ndarray, t_end: float
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """Principal-frame rates (K, 3), the rate bound ``W`` and the per-sample scale the kernel
+    uses (:meth:`RigidBody._run`, the same formula: its step grid)."""
+    wp = w0 @ body._axes
+    energy = float(np.einsum("ki,i,ki->k", wp, body._moments, wp).max())
+    W = min(
+        float(np.sqrt(energy / body._moments.min())),
+        body._rate_growth * float(np.linalg.norm(w0, axis=1).max()),
+    )
+    scale = np.ones(_rb._SIZE_PLAIN)
+    scale[_rb._W] = max(W, 1e-300)
+    return wp, W, scale
+
+
+def _certified(times: np.ndarray, h: float, W: float, errors: tuple[float, float]) -> np.ndarray:
+    """Step 3 at every output time (T,), rad."""
+    e_theta, e_w = errors
+    lam = float(np.sqrt(2.0)) * W * (1 + 1e-6)
+    steps = round(float(times[-1]) / h) if h > 0 else 0
+    ends = h * np.arange(1, steps + 1)
+    elapsed = times[:, None] - ends[None, :]  # (T, N_s)
+    before = elapsed > 0
+    with np.errstate(over="ignore"):
+        growth = np.expm1(lam * np.where(before, elapsed, 0.0)) / max(lam, 1e-300)
+    return e_theta * (1 + before.sum(axis=1)) + e_w * np.where(before, growth, 0.0).sum(axis=1)
+
+
+def _computed(
+    body: _rb.RigidBody,
+    wp: np.ndarray,
+    times: np.ndarray,
+    W: float,
+    scale: np.ndarray,
+) -> np.ndarray:
+    """Step 4 at every output time, the largest over the motions (T,), rad."""
+    t_end = float(times[-1])
+    K = wp.shape[0]
+    z0 = np.zeros((K, _rb._SIZE_PLAIN))
+    z0[:, _rb._W] = wp
+    z0[:, 3] = 1.0
+    for angle in (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE):  # the kernel's order of trial
+        steps = 1 if W == 0 else max(1, int(np.ceil(t_end * W / angle)))
+        h = t_end / steps
+        ends = h * np.arange(steps + 1)
+        ends[-1] = t_end
+        nodes = np.union1d(ends, times)
+        orders: list[int] = []
+        try:
+            states = _rb._integrate(
+                z0, nodes, body._systems[False], W, scale, angle, _orders=orders
+            )
+        except SolverError:
+            continue
+        break
+    else:  # pragma: no cover - the kernel itself would have failed
+        raise InvalidInputError("The attitude integrator did not converge on these motions.")
+    errors = _local_errors(max(orders), angle, W)
+    e_theta, e_w = errors
+    starts = states[:, np.searchsorted(nodes, ends[:-1]), _rb._W]  # (K, N_s, 3)
+    # Each output's step m and offset tau into it (the kernel's convention: a time on a step's
+    # end belongs to the step that starts there, the last time to the last step).
+    m = np.minimum(np.searchsorted(ends, times, side="right") - 1, steps - 1)
+    tau = times - ends[m]
+    offsets = np.union1d(np.append(tau, h), [0.0])
+    d = _rb._SIZE_SENSITIVITY
+    zs = np.zeros((K, steps, 2, d))
+    zs[:, :, :, _rb._W] = starts[:, :, None, :]
+    zs[:, :, :, 3] = 1.0
+    eye = np.eye(3).ravel()
+    zs[:, :, 0, _rb._ETA : _rb._DW] = eye  # attitude columns
+    zs[:, :, 1, _rb._DW :] = eye  # rate columns
+    sscale = np.ones(d)
+    sscale[_rb._W] = max(W, 1e-300)
+    flat = zs.reshape(-1, d)
+    seg = None
+    for a in (angle, _rb._STEP_ANGLE):
+        try:
+            seg = _rb._integrate(flat, offsets, body._systems[True], W, sscale, a)
+        except SolverError:
+            continue
+        break
+    if seg is None:  # pragma: no cover
+        raise InvalidInputError("The attitude integrator's variational equations did not converge.")
+    # (K, N_s, offsets, 2, d): each step's two variational states at every offset.
+    seg = seg.reshape(K, steps, 2, len(offsets), d).transpose(0, 1, 3, 2, 4)
+    step_phi = _transition(seg[:, :, np.searchsorted(offsets, h)])  # (K, N_s, 6, 6)
+    # Per output: Phi(t, t_m) then back over the steps, accumulating each end's contribution.
+    M = _transition(seg[:, m, np.searchsorted(offsets, tau)])  # (K, T, 6, 6)
+    total = np.full((K, len(times)), e_theta)
+    for j in range(steps - 1, 0, -1):
+        # M = Phi(t, t_j) for the outputs in steps >= j (their own M is updated from j = m on).
+        live = m >= j
+        if not np.any(live):
+            continue
+        att = np.sqrt((M[..., :3, :3] ** 2).sum(axis=(-1, -2)))
+        rate = np.sqrt((M[..., :3, 3:] ** 2).sum(axis=(-1, -2)))
+        total += np.where(live, e_theta * att + e_w * rate, 0.0)
+        M = np.where(live[None, :, None, None], M @ step_phi[:, j - 1][:, None], M)
+    return total.max(axis=0)
+
+
+def _transition(states: np.ndarray) -> np.ndarray:
+    """6 x 6 transition matrices (..., 6, 6) from the pairs of variational states (..., 2, d):
+    rows (attitude tangent, rate), columns (attitude, rate)."""
+    shape = states.shape[:-2]
+    eta = states[..., _rb._ETA : _rb._DW].reshape(*shape, 2, 3, 3)
+    dw = states[..., _rb._DW :].reshape(*shape, 2, 3, 3)
+    phi = np.empty((*shape, 6, 6))
+    phi[..., :3, :3] = eta[..., 0, :, :]
+    phi[..., :3, 3:] = eta[..., 1, :, :]
+    phi[..., 3:, :3] = dw[..., 0, :, :]
+    phi[..., 3:, 3:] = dw[..., 1, :, :]
+    return phi
+
+
+def certified_allowance(
+    body: _rb.RigidBody, rate_bound: float, times: np.ndarray, floor: float = ALLOWANCE_FLOOR
+) -> np.ndarray:
+    """Route 3 alone (module docstring) for any motion of ``body`` whose rate stays within
+    ``rate_bound`` (rad/s), at every output time (T,), rad, at least ``floor``: no integration,
+    for callers that do not hold the motion (it may be far above route 4 on unstable spins).
+
+    The kernel's rate bound is at most ``sqrt(J_max / J_min) |w0|`` (:meth:`RigidBody._run`),
+    so ``rate_bound = sqrt(J_max / J_min) |w0|_max`` covers every motion of initial rate up to
+    ``|w0|_max``.
+    """
+    times = np.asarray(times, dtype=float)
+    if times.size == 0 or float(times.max()) <= 0:
+        return np.full(times.size, floor)
+    W = float(rate_bound)
+    t_end = float(times.max())
+    short = 1 if W == 0 else max(1, int(np.ceil(t_end * W / _rb._STEP_ANGLE)))
+    bound = _certified(
+        times, t_end / short, W, _local_errors(_rb._MAX_ORDER, _rb._LONG_STEP_ANGLE, W)
+    )
+    return np.maximum(bound, floor)
+
+
+def integration_allowance(
+    body: _rb.RigidBody, w0_body: np.ndarray, times: np.ndarray, floor: float = ALLOWANCE_FLOOR
+) -> np.ndarray:
+    """The integrator's orientation error allowance at every output time (module docstring).
+
+    Parameters
+    ----------
+    body : RigidBody
+        The body integrated.
+    w0_body : ndarray, shape (K, 3)
+        The initial body rates of the batch integrated together, rad/s (their largest energy
+        sets the kernel's steps, as in :meth:`RigidBody.propagate`).
+    times : ndarray, shape (T,)
+        Output times, s, from 0, increasing.
+    floor : float
+        The allowance's floor, rad.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        Rad: at least ``floor``, at least the derived bound of every motion of the batch.
+
+    Raises
+    ------
+    InvalidInputError
+        Where the derived bound exceeds :data:`ALLOWANCE_LIMIT`: the motion amplifies the
+        integrator's rounding beyond what this allowance certifies (shorten the horizon).
+    """
+    times = np.asarray(times, dtype=float)
+    w0 = np.asarray(w0_body, dtype=float).reshape(-1, 3)
+    if times.size < 2:
+        return np.full(times.size, floor)
+    wp, W, scale = _kernel_grid(body, w0, float(times[-1]))
+    # Route 3 with the worst of either step angle (the kernel's fallback has more steps) and
+    # the largest order the kernel allows: no integration at all.
+    bound = certified_allowance(body, W, times, 0.0)
+    if np.all(bound <= floor):
+        return np.full(times.size, floor)
+    unique = np.unique(wp, axis=0)
+    computed = np.max(
+        [
+            _computed(body, unique[start : start + _CHUNK], times, W, scale)
+            for start in range(0, len(unique), _CHUNK)
+        ],
+        axis=0,
+    )
+    bound = np.minimum(bound, computed)
+    if not np.all(np.isfinite(bound)) or np.any(bound > ALLOWANCE_LIMIT):
+        worst = int(np.argmax(np.where(np.isfinite(bound), bound, np.inf)))
+        raise InvalidInputError(
+            f"The attitude integrator's error allowance (rgocp.dynamics.integration_error) "
+            f"reaches {bound[worst]:.3g} rad at t = {times[worst]:g} s, beyond the "
+            f"{ALLOWANCE_LIMIT:g} rad its linearised propagation is trusted for: the motion "
+            "amplifies the integrator's rounding (an unstable spin near the intermediate axis). "
+            "Shorten the horizon (`times`; `N` x `dt` in a scenario)."
+        )
+    return np.maximum(bound, floor)

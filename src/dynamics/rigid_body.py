@@ -350,7 +350,7 @@ def _integrate(
         while small < 2:
             if order == _MAX_ORDER:
                 raise SolverError(
-                    f"Taylor series not truncated within {_MAX_ORDER} orders: the state has "
+                    f"Taylor series did not converge within {_MAX_ORDER} orders: the state has "
                     "grown far beyond its initial size (variational states of an unstable "
                     "motion, tested relative to their initial size), or the step is too long "
                     "for these rates; shorten the horizon."

@@ -43,25 +43,28 @@ rate bound ``W`` (``|w(t)| <= W``, the conserved energy) and the step angle ``a`
    (whose difference at ``t_j`` is step 1's local error), plus the output's own evaluation.
 3. *Certified gains (the first route).* Two exact motions whose rates differ by ``dw`` at
    ``t_j`` and whose rates stay within ``W' = W (1 + 1e-6)`` of 0: Euler's equation is
-   ``w' = B(w, w)`` with ``|B(a, b)| <= beta |a| |b|``, so ``|dw|' <= beta |w_1 + w_2| |dw|
-   <= lambda |dw|``, ``lambda = 2 beta W' = sqrt 2 W'``; their world-frame relative rotation
-   ``F = R_2 R_1^T`` turns at the rate ``R_1 (w_2 - w_1)`` (``F' = F hat(R_1 dw)``), so the
-   angle between them grows at most by ``|dw|``. A local error ``(e_theta, e_w)`` at ``t_j``
-   therefore adds at most ``e_theta + e_w (exp(lambda (t - t_j)) - 1) / lambda`` at ``t``: a
-   rigorous bound (given step 1), independent of the motion and free to evaluate, but
-   exponential in ``W t`` (useless beyond ``W t`` of about 20).
+   ``w' = B(w, w)``, ``B(a, b)_i = c_i (a_j b_k + a_k b_j) / 2``, with ``|B(a, b)| <= beta_c
+   |a| |b|``, ``beta_c = max|c_i| / sqrt 2`` (the argument of ``_LONG_STEP_ANGLE``'s step 1
+   with the body's own ``c_i``), so ``|dw|' = |B(w_1 + w_2, dw)| <= lambda |dw|``, ``lambda =
+   2 beta_c W'``; their world-frame relative rotation ``F = R_2 R_1^T`` turns at the rate
+   ``R_1 (w_2 - w_1)`` (``F' = F hat(R_1 dw)``), so the angle between them grows at most by
+   ``|dw|``. A local error ``(e_theta, e_w)`` at ``t_j`` therefore adds at most ``e_theta +
+   e_w (exp(lambda (t - t_j)) - 1) / lambda`` at ``t``: a
 4. *Computed gains (the second route, only where the first exceeds the floor).* The linearised
-   flow from ``t_j`` to ``t``, ``Phi(t, t_j)`` (6 x 6 on the body-frame attitude tangent and the
-   rate), is the product of the steps' transition matrices, each from the variational
-   equations integrated by the same kernel over one step from the computed state at the
-   step's start (the attitude block from ``eta(0) = I, dw(0) = 0``, the rate block from
-   ``eta(0) = 0, dw(0) = I``); each local error adds ``|Phi_theta,theta| e_theta +
-   |Phi_theta,w| e_w`` (Frobenius norms of the blocks, at least the spectral). What this
-   assumes, plainly: that the error propagates linearly (its second-order term, of the size of
-   the flow's second variation times the error squared, is neglected: a bound of ``1e-3`` rad or
-   more is refused, see 6), and that the computed variational equations are accurate to the
-   first figure (their own rounding is amplified the same way, relative to gains of the same
-   size).
+   flow from ``t_j`` to a step's end ``t_m``, ``Phi(t_m, t_j)`` (6 x 6 on the body-frame attitude
+   tangent and the rate), is the product of the steps' transition matrices, each from the
+   variational equations integrated by the same kernel over one step from the computed state
+   at the step's start (the attitude columns from ``eta(0) = I, dw(0) = 0``, the rate columns
+   from ``eta(0) = 0, dw(0) = I``); each local error adds ``|Phi_theta,theta| e_theta +
+   |Phi_theta,w| e_w`` to the attitude error at ``t_m`` and ``|Phi_w,theta| e_theta + |Phi_w,w|
+   e_w`` to the rate error (Frobenius norms of the blocks, at least the spectral). An output
+   time ``tau`` into step ``m`` takes those errors at ``t_m`` over the rest of the way by step
+   3's gains (``theta + omega (exp(lambda tau) - 1) / lambda``, ``lambda tau <= 1.56`` at most)
+   plus its own evaluation's ``e_theta``. What this assumes, plainly: that the error propagates
+   linearly (its second-order term, of the size of the flow's second variation times the error
+   squared, is neglected: a bound above :data:`ALLOWANCE_LIMIT` is refused, see 6), and that the
+   computed variational equations are accurate to the first figure (their own rounding is
+   amplified the same way, relative to gains of the same size).
 5. The allowance is the smaller of the two routes at each time, raised to
    :data:`ALLOWANCE_FLOOR`, the largest over the motions integrated. On the paper's target
    (0.07 rad/s, 29 s) route 3 gives about 1e-11 rad: the floor.
@@ -71,12 +74,22 @@ rate bound ``W`` (``|w(t)| <= W``, the conserved energy) and the step angle ``a`
    naming the integrator's error and asking for a shorter horizon; the callers refuse the same
    way where the allowance times the grasp radius is too large for a useful pad.
 
-Cost: route 3 is a few array operations; route 4 one plain integration to the steps' ends and
-one variational integration of a single step per step and motion, then ``N_s`` batched 6 x 6
-products per output time (milliseconds for a few motions, grown with motions x steps).
+Cost and tightness (``/tmp``-free: ``tests/test_integration_error.py`` holds the reference):
+route 3 is a few array operations; route 4 one plain integration to the steps' ends, one
+variational integration of a single step per step and motion, and ``N_s`` batched 6 x 6
+products over the steps. Against the longdouble reference the derived allowance is 1.6e3 to
+1.4e4 times the kernel's true error where it exceeds the floor (it sums worst-case norms of
+worst-case local errors; the true rounding is about ``u`` per step and partly cancels). The
+a-posteriori alternative, a second integration on a shifted step grid (3 % shorter steps), costs
+about as much (48 against 68 ms on the 3 rad/s case, 263 against 335 ms over 300 s) and its
+difference is 0.56 to 3.1 times the true error: a good estimate, but it proves nothing (two
+roundings of one unstable motion can agree by chance, and did to 0.56x), so it is not used.
 """
 
 from __future__ import annotations
+
+import functools
+import math
 
 import numpy as np
 
@@ -100,13 +113,19 @@ _U = 2.0**-53
 _BETA = 1.0 / np.sqrt(2.0)
 
 
+@functools.lru_cache(maxsize=16)
+def _relative_error(order: int, step_angle: float) -> float:
+    """Step 1's ``delta``: a step's error relative to each component's size."""
+    u = _U / (1.0 - (2 * order + 4) * _U)
+    x = _BETA * step_angle
+    total = sum((n * (n + 4) + 2 * order) * x**n for n in range(order + 1))
+    return total * u + 4.0 * _U
+
+
 def _local_errors(order: int, step_angle: float, W: float) -> tuple[float, float]:
     """Step 1: (e_theta rad, e_w rad/s) of one step whose series stop by ``order``."""
-    u = _U / (1.0 - (2 * order + 4) * _U)
-    n = np.arange(order + 1, dtype=float)
-    x = _BETA * step_angle
-    delta = float(np.sum((n * (n + 4) + 2 * order) * x**n)) * u + 4.0 * _U
-    return 4.0 * delta + 4.0 * _U, float(np.sqrt(3.0)) * delta * W
+    delta = _relative_error(order, step_angle)
+    return 4.0 * delta + 4.0 * _U, math.sqrt(3.0) * delta * W
 
 
 def _kernel_grid(
@@ -125,10 +144,17 @@ def _kernel_grid(
     return wp, W, scale
 
 
-def _certified(times: np.ndarray, h: float, W: float, errors: tuple[float, float]) -> np.ndarray:
-    """Step 3 at every output time (T,), rad."""
+def _growth_rate(body: _rb.RigidBody, W: float) -> float:
+    """Step 3's ``lambda = sqrt 2 max|c_i| W (1 + 1e-6)``, 1/s."""
+    c = body._c
+    return (
+        math.sqrt(2.0) * max(abs(float(c[0])), abs(float(c[1])), abs(float(c[2]))) * W * (1 + 1e-6)
+    )
+
+
+def _certified(times: np.ndarray, h: float, lam: float, errors: tuple[float, float]) -> np.ndarray:
+    """Step 3 at every output time (T,), rad, with the growth rate ``lam`` (1/s)."""
     e_theta, e_w = errors
-    lam = float(np.sqrt(2.0)) * W * (1 + 1e-6)
     steps = round(float(times[-1]) / h) if h > 0 else 0
     ends = h * np.arange(1, steps + 1)
     elapsed = times[:, None] - ends[None, :]  # (T, N_s)
@@ -136,6 +162,24 @@ def _certified(times: np.ndarray, h: float, W: float, errors: tuple[float, float
     with np.errstate(over="ignore"):
         growth = np.expm1(lam * np.where(before, elapsed, 0.0)) / max(lam, 1e-300)
     return e_theta * (1 + before.sum(axis=1)) + e_w * np.where(before, growth, 0.0).sum(axis=1)
+
+
+def _certified_last(h: float, steps: int, lam: float, errors: tuple[float, float]) -> float:
+    """Step 3 at the last time ``steps h`` alone, rad: the ends ``t_j = j h``, ``j < steps``,
+    are ``(steps - j) h`` before it (a geometric sum, with a margin for its rounding)."""
+    e_theta, e_w = errors
+    if steps <= 1:
+        return e_theta * (1 + 1e-6)
+    if lam * h * steps > 700:
+        return math.inf
+    if lam == 0:
+        growth = sum(i * h for i in range(1, steps))
+    else:
+        ratio = math.exp(lam * h)
+        growth = (
+            ratio * math.expm1(lam * h * (steps - 1)) / math.expm1(lam * h) - (steps - 1)
+        ) / lam
+    return (e_theta * steps + e_w * growth) * (1 + 1e-6)
 
 
 def _computed(
@@ -170,11 +214,8 @@ def _computed(
     errors = _local_errors(max(orders), angle, W)
     e_theta, e_w = errors
     starts = states[:, np.searchsorted(nodes, ends[:-1]), _rb._W]  # (K, N_s, 3)
-    # Each output's step m and offset tau into it (the kernel's convention: a time on a step's
-    # end belongs to the step that starts there, the last time to the last step).
-    m = np.minimum(np.searchsorted(ends, times, side="right") - 1, steps - 1)
-    tau = times - ends[m]
-    offsets = np.union1d(np.append(tau, h), [0.0])
+    lam = _growth_rate(body, W)
+    # Every step's transition matrix, from the computed state at its start, in one batch.
     d = _rb._SIZE_SENSITIVITY
     zs = np.zeros((K, steps, 2, d))
     zs[:, :, :, _rb._W] = starts[:, :, None, :]
@@ -188,28 +229,43 @@ def _computed(
     seg = None
     for a in (angle, _rb._STEP_ANGLE):
         try:
-            seg = _rb._integrate(flat, offsets, body._systems[True], W, sscale, a)
+            seg = _rb._integrate(flat, np.array([0.0, h]), body._systems[True], W, sscale, a)
         except SolverError:
             continue
         break
-    if seg is None:  # pragma: no cover
+    if seg is None:  # pragma: no cover - the kernel's own fallback would have failed too
         raise InvalidInputError("The attitude integrator's variational equations did not converge.")
-    # (K, N_s, offsets, 2, d): each step's two variational states at every offset.
-    seg = seg.reshape(K, steps, 2, len(offsets), d).transpose(0, 1, 3, 2, 4)
-    step_phi = _transition(seg[:, :, np.searchsorted(offsets, h)])  # (K, N_s, 6, 6)
-    # Per output: Phi(t, t_m) then back over the steps, accumulating each end's contribution.
-    M = _transition(seg[:, m, np.searchsorted(offsets, tau)])  # (K, T, 6, 6)
-    total = np.full((K, len(times)), e_theta)
-    for j in range(steps - 1, 0, -1):
-        # M = Phi(t, t_j) for the outputs in steps >= j (their own M is updated from j = m on).
-        live = m >= j
-        if not np.any(live):
-            continue
-        att = np.sqrt((M[..., :3, :3] ** 2).sum(axis=(-1, -2)))
-        rate = np.sqrt((M[..., :3, 3:] ** 2).sum(axis=(-1, -2)))
-        total += np.where(live, e_theta * att + e_w * rate, 0.0)
-        M = np.where(live[None, :, None, None], M @ step_phi[:, j - 1][:, None], M)
+    step_phi = _transition(seg[:, 1].reshape(K, steps, 2, d))  # (K, N_s, 6, 6)
+    # The errors at each step's end t_m (m = 0 .. N_s) of every earlier end's local error,
+    # through M = Phi(t_m, t_j), j = m - lag: attitude theta[m], rate omega[m] (K, N_s).
+    theta = np.zeros((K, steps + 1))
+    omega = np.zeros((K, steps + 1))
+    M = np.broadcast_to(np.eye(6), (K, steps + 1, 6, 6)).copy()
+    for lag in range(steps):
+        live = slice(lag + 1, steps + 1)  # m with j = m - lag >= 1
+        block = M[:, live]
+        theta[:, live] += e_theta * _frobenius(block[..., :3, :3]) + e_w * _frobenius(
+            block[..., :3, 3:]
+        )
+        omega[:, live] += e_theta * _frobenius(block[..., 3:, :3]) + e_w * _frobenius(
+            block[..., 3:, 3:]
+        )
+        # Phi(t_m, t_{j-1}) = Phi(t_m, t_j) Phi_{j-1}: the step from t_{j-1} to t_j.
+        M[:, live] = block @ step_phi[:, : steps - lag]
+    # Each output in step m, at tau into it (0 at the steps' ends, the last time included): its
+    # own evaluation, then step 3's certified gains over the part of the step (the errors at
+    # t_m are as (theta, omega) there).
+    m = np.searchsorted(ends, times, side="right") - 1
+    m[times >= t_end] = steps
+    tau = np.maximum(times - ends[m], 0.0)
+    partial = np.expm1(lam * tau) / lam if lam > 0 else tau
+    total = e_theta + theta[:, m] + omega[:, m] * partial
     return total.max(axis=0)
+
+
+def _frobenius(blocks: np.ndarray) -> np.ndarray:
+    """Frobenius norms of (..., 3, 3) blocks (at least their spectral norms)."""
+    return np.sqrt(np.einsum("...ij,...ij->...", blocks, blocks))
 
 
 def _transition(states: np.ndarray) -> np.ndarray:
@@ -242,10 +298,19 @@ def certified_allowance(
         return np.full(times.size, floor)
     W = float(rate_bound)
     t_end = float(times.max())
-    short = 1 if W == 0 else max(1, int(np.ceil(t_end * W / _rb._STEP_ANGLE)))
-    bound = _certified(
-        times, t_end / short, W, _local_errors(_rb._MAX_ORDER, _rb._LONG_STEP_ANGLE, W)
-    )
+    lam = _growth_rate(body, W)
+    grids = []
+    for angle in (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE):  # either grid the kernel may take
+        steps = 1 if W == 0 else max(1, math.ceil(t_end * W / angle))
+        grids.append((t_end / steps, steps, _local_errors(_rb._MAX_ORDER, angle, W)))
+    # The bound grows with t (more steps' ends before it, each farther back): where it is
+    # within the floor at the last time, it is everywhere (a few float operations: the paper's
+    # tubes and the online cycle's drift radii end here).
+    if max(_certified_last(h, steps, lam, errors) for h, steps, errors in grids) <= floor:
+        return np.full(times.size, floor)
+    bound = np.zeros(times.size)
+    for h, _, errors in grids:
+        bound = np.maximum(bound, _certified(times, h, lam, errors))
     return np.maximum(bound, floor)
 
 
@@ -282,8 +347,8 @@ def integration_allowance(
     if times.size < 2:
         return np.full(times.size, floor)
     wp, W, scale = _kernel_grid(body, w0, float(times[-1]))
-    # Route 3 with the worst of either step angle (the kernel's fallback has more steps) and
-    # the largest order the kernel allows: no integration at all.
+    # Route 3 on either step grid (the kernel's fallback has more steps) at the largest order
+    # the kernel allows: no integration at all.
     bound = certified_allowance(body, W, times, 0.0)
     if np.all(bound <= floor):
         return np.full(times.size, floor)

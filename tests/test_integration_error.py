@@ -1,6 +1,6 @@
 """The attitude integrator's derived error allowance (rgocp.dynamics.integration_error) against an
 independent reference: a Taylor integrator of its own in numpy.longdouble (64-bit mantissa,
-fixed order 44 on steps of 0.4 / W, no renormalisation error to speak of), nothing of rgocp's
+fixed order 44 on steps of 0.8 / W, its truncation checked), nothing of rgocp's
 kernel. Where the motion amplifies rounding (spins near the intermediate axis) the kernel's
 error exceeds the old constant 1e-8 rad; the derived allowance must hold it at every time."""
 
@@ -34,12 +34,16 @@ def _quadratic_rows(c):
     return M.reshape(7, 21)
 
 
-def longdouble_quaternions(moments, w0, times, angle=0.4, order=44):
-    """Unit quaternions (scalar first) of the body-frame motion from the identity, (T, 4)."""
+def longdouble_quaternions(moments, w0, times, angle=0.8, order=44):
+    """Unit quaternions (scalar first) of the body-frame motion from the identity, (T, 4).
+
+    Each step's last two terms, relative to the state's size, are checked below 1e-21 (the
+    longdouble unit roundoff is 5.4e-20): a reference whose series is cut short fails here."""
     J = np.array([LD(v) for v in moments])
     M = _quadratic_rows([(J[1] - J[2]) / J[0], (J[2] - J[0]) / J[1], (J[0] - J[1]) / J[2]])
     z = np.array([LD(v) for v in w0] + [LD(1), LD(0), LD(0), LD(0)])
-    step = angle / float(np.sqrt(float((J * z[:3] ** 2).sum() / J.min())))
+    size = float(np.sqrt(float((J * z[:3] ** 2).sum() / J.min())))  # |w| <= size (energy)
+    step = angle / size
     out, t = [z[3:].copy()], 0.0
     Z = np.zeros((order + 1, 7), LD)
     inverse = np.array([LD(1) / (n + 1) for n in range(order)])
@@ -50,7 +54,10 @@ def longdouble_quaternions(moments, w0, times, angle=0.4, order=44):
             for n in range(order):  # Cauchy products sum_m w_{n-m} outer z_m
                 products = np.einsum("mi,mj->ij", Z[n::-1, :3], Z[: n + 1]).ravel()
                 Z[n + 1] = (M @ products) * inverse[n]
-            z = (Z * (LD(h) ** np.arange(order + 1))[:, None]).sum(0)
+            terms = Z * (LD(h) ** np.arange(order + 1))[:, None]
+            tail = np.abs(terms[-2:]) / np.array([LD(size)] * 3 + [LD(1)] * 4)
+            assert float(tail.max()) < 1e-21, float(tail.max())
+            z = terms.sum(0)
             z[3:] /= np.sqrt((z[3:] ** 2).sum())
             t += h
         out.append(z[3:].copy())
@@ -109,9 +116,21 @@ def test_allowance_is_the_floor_on_the_paper_target():
 
 
 def test_allowance_refuses_where_the_motion_amplifies_rounding_too_far():
+    from rgocp.geometry import GeodesicBall
+    from rgocp.reach import target_tube
+
     w0 = 3.0 * np.array([1e-6, 1.0, 1e-6]) / np.linalg.norm([1e-6, 1.0, 1e-6])
     body = RigidBody(np.array([1.0, 2.0, 2.5]), w0, omega_frame="body")
+    times = np.linspace(0.0, 40.0, 5)
+    # A tube over that motion is refused with the integrator named, not padded by 1e-8.
+    with pytest.raises(InvalidInputError, match=r"integrator's error allowance"):
+        target_tube(body, GeodesicBall(np.eye(3), 0.01), times, [1.0, 0.0, 0.0], samples=30)
+    # 30 s is certified (5.3e-3 rad at the last time, 1.4e4 times the error; see above).
+    tube = target_tube(
+        body, GeodesicBall(np.eye(3), 0.01), np.linspace(0.0, 30.0, 7), [1.0, 0.0, 0.0], samples=30
+    )
+    assert tube.pad[-1] > 1e-3 and tube.pad[0] == ALLOWANCE_FLOOR
     with pytest.raises(
         InvalidInputError, match=r"integrator's error allowance.*Shorten the horizon"
     ):
-        integration_allowance(body, w0[None], np.linspace(0.0, 40.0, 5))
+        integration_allowance(body, w0[None], times)

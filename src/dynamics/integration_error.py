@@ -66,8 +66,15 @@ rate bound ``W`` (``|w(t)| <= W``, the conserved energy) and the step angle ``a`
    computed variational equations are accurate to the first figure (their own rounding is
    amplified the same way, relative to gains of the same size).
 5. The allowance is the smaller of the two routes at each time, raised to
-   :data:`ALLOWANCE_FLOOR`, the largest over the motions integrated. On the paper's target
-   (0.07 rad/s, 29 s) route 3 gives about 1e-11 rad: the floor.
+   :data:`ALLOWANCE_FLOOR`, the largest over the motions integrated. Route 3 is taken on
+   either step grid the kernel may use (:data:`~rgocp.dynamics.rigid_body._LONG_STEP_ANGLE`
+   or its fallback :data:`~rgocp.dynamics.rigid_body._STEP_ANGLE`, each with its own ratio
+   ``beta a`` in step 1) at the largest order the kernel allows, the larger of the two; it
+   grows with ``t``, so it is first evaluated at the last time alone (a few float operations),
+   and where that is within the floor the floor is returned: on the paper's target (0.07
+   rad/s, 29 s) it is 1.4e-12 rad, and 4.2e-9 rad for a world rate of 0.3 rad/s over 60 s.
+   Route 4 runs only past that (its step grid and orders from its own plain integration of
+   the motions, as the kernel's).
 6. *Where it fails.* If the allowance exceeds :data:`ALLOWANCE_LIMIT` (or is not finite), the
    linearisation of 4 is not trusted and the motion is too unstable for this integrator over
    this horizon: :func:`integration_allowance` raises :class:`~rgocp.errors.InvalidInputError`
@@ -189,28 +196,43 @@ def _computed(
     W: float,
     scale: np.ndarray,
 ) -> np.ndarray:
-    """Step 4 at every output time, the largest over the motions (T,), rad."""
+    """Step 4 at every output time, the largest over the motions (T,), rad: on each step grid
+    the kernel may take for them (the long one, or the short one where a batch does not
+    converge at the long one, e.g. with the sensitivities), the larger."""
+    bounds = [
+        bound
+        for angle in (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE)
+        if (bound := _computed_on(body, wp, times, W, scale, angle)) is not None
+    ]
+    if not bounds:  # pragma: no cover - the kernel itself would have failed
+        raise InvalidInputError("The attitude integrator did not converge on these motions.")
+    return np.max(bounds, axis=0)
+
+
+def _computed_on(
+    body: _rb.RigidBody,
+    wp: np.ndarray,
+    times: np.ndarray,
+    W: float,
+    scale: np.ndarray,
+    angle: float,
+) -> np.ndarray | None:
+    """Step 4 on the step grid of ``angle`` (None where the plain state does not converge)."""
     t_end = float(times[-1])
     K = wp.shape[0]
     z0 = np.zeros((K, _rb._SIZE_PLAIN))
     z0[:, _rb._W] = wp
     z0[:, 3] = 1.0
-    for angle in (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE):  # the kernel's order of trial
-        steps = 1 if W == 0 else max(1, int(np.ceil(t_end * W / angle)))
-        h = t_end / steps
-        ends = h * np.arange(steps + 1)
-        ends[-1] = t_end
-        nodes = np.union1d(ends, times)
-        orders: list[int] = []
-        try:
-            states = _rb._integrate(
-                z0, nodes, body._systems[False], W, scale, angle, _orders=orders
-            )
-        except SolverError:
-            continue
-        break
-    else:  # pragma: no cover - the kernel itself would have failed
-        raise InvalidInputError("The attitude integrator did not converge on these motions.")
+    steps = 1 if W == 0 else max(1, math.ceil(t_end * W / angle))
+    h = t_end / steps
+    ends = h * np.arange(steps + 1)
+    ends[-1] = t_end
+    nodes = np.union1d(ends, times)
+    orders: list[int] = []
+    try:
+        states = _rb._integrate(z0, nodes, body._systems[False], W, scale, angle, _orders=orders)
+    except SolverError:
+        return None
     errors = _local_errors(max(orders), angle, W)
     e_theta, e_w = errors
     starts = states[:, np.searchsorted(nodes, ends[:-1]), _rb._W]  # (K, N_s, 3)

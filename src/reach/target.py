@@ -59,7 +59,7 @@ __all__ = ["TargetTube", "target_tube"]
 #: Floor, radians, of the attitude integrator's error allowance at the grid times: the allowance
 #: itself is derived at run time for the motions integrated
 #: (:func:`~rgocp.dynamics.integration_error.integration_allowance`), and is this constant
-#: wherever the derived bound is below it (the paper's case: about 1e-11 rad).
+#: wherever the derived bound is below it (the paper's case: 1.4e-12 rad).
 INTEGRATION_ALLOWANCE = ALLOWANCE_FLOOR
 
 

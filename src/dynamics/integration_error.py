@@ -371,7 +371,7 @@ def integration_allowance(
     wp, W, scale = _kernel_grid(body, w0, float(times[-1]))
     # Route 3 on either step grid (the kernel's fallback has more steps) at the largest order
     # the kernel allows: no integration at all.
-    bound = certified_allowance(body, W, times, 0.0)
+    bound = certified_allowance(body, W, times, floor)
     if np.all(bound <= floor):
         return np.full(times.size, floor)
     unique = np.unique(wp, axis=0)

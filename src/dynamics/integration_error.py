@@ -135,20 +135,14 @@ def _local_errors(order: int, step_angle: float, W: float) -> tuple[float, float
     return 4.0 * delta + 4.0 * _U, math.sqrt(3.0) * delta * W
 
 
-def _kernel_grid(
-    body: _rb.RigidBody, w0: np.ndarray, t_end: float
-) -> tuple[np.ndarray, float, np.ndarray]:
-    """Principal-frame rates (K, 3), the rate bound ``W`` and the per-sample scale the kernel
-    uses (:meth:`RigidBody._run`, the same formula: its step grid)."""
+def _kernel_grid(body: _rb.RigidBody, w0: np.ndarray) -> tuple[np.ndarray, float]:
+    """Principal-frame rates (K, 3) and the rate bound ``W`` the kernel uses
+    (:meth:`RigidBody._run`, the same formula: its step grid)."""
     wp = w0 @ body._axes
     energy = float(np.einsum("ki,i,ki->k", wp, body._moments, wp).max())
-    W = min(
-        float(np.sqrt(energy / body._moments.min())),
-        body._rate_growth * float(np.linalg.norm(w0, axis=1).max()),
-    )
-    scale = np.ones(_rb._SIZE_PLAIN)
-    scale[_rb._W] = max(W, 1e-300)
-    return wp, W, scale
+    speed = math.sqrt(float(np.einsum("ki,ki->k", w0, w0).max()))
+    W = min(math.sqrt(energy / float(body._moments.min())), body._rate_growth * speed)
+    return wp, W
 
 
 def _growth_rate(body: _rb.RigidBody, W: float) -> float:
@@ -304,6 +298,15 @@ def _transition(states: np.ndarray) -> np.ndarray:
     return phi
 
 
+def _grids(body: _rb.RigidBody, W: float, t_end: float) -> list:
+    """Either step grid the kernel may take: (h, steps, step 1's errors) at each angle."""
+    grids = []
+    for angle in (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE):
+        steps = 1 if W == 0 else max(1, math.ceil(t_end * W / angle))
+        grids.append((t_end / steps, steps, _local_errors(_rb._MAX_ORDER, angle, W)))
+    return grids
+
+
 def certified_allowance(
     body: _rb.RigidBody, rate_bound: float, times: np.ndarray, floor: float = ALLOWANCE_FLOOR
 ) -> np.ndarray:
@@ -319,15 +322,11 @@ def certified_allowance(
     if times.size == 0 or float(times.max()) <= 0:
         return np.full(times.size, floor)
     W = float(rate_bound)
-    t_end = float(times.max())
-    lam = _growth_rate(body, W)
-    grids = []
-    for angle in (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE):  # either grid the kernel may take
-        steps = 1 if W == 0 else max(1, math.ceil(t_end * W / angle))
-        grids.append((t_end / steps, steps, _local_errors(_rb._MAX_ORDER, angle, W)))
+    grids = _grids(body, W, float(times.max()))
     # The bound grows with t (more steps' ends before it, each farther back): where it is
     # within the floor at the last time, it is everywhere (a few float operations: the paper's
     # tubes and the online cycle's drift radii end here).
+    lam = _growth_rate(body, W)
     if max(_certified_last(h, steps, lam, errors) for h, steps, errors in grids) <= floor:
         return np.full(times.size, floor)
     bound = np.zeros(times.size)
@@ -368,12 +367,17 @@ def integration_allowance(
     w0 = np.asarray(w0_body, dtype=float).reshape(-1, 3)
     if times.size < 2:
         return np.full(times.size, floor)
-    wp, W, scale = _kernel_grid(body, w0, float(times[-1]))
+    wp, W = _kernel_grid(body, w0)
     # Route 3 on either step grid (the kernel's fallback has more steps) at the largest order
     # the kernel allows: no integration at all.
-    bound = certified_allowance(body, W, times, floor)
-    if np.all(bound <= floor):
+    t_end = float(times[-1])
+    lam = _growth_rate(body, W)
+    grids = _grids(body, W, t_end)
+    if max(_certified_last(h, steps, lam, errors) for h, steps, errors in grids) <= floor:
         return np.full(times.size, floor)
+    bound = certified_allowance(body, W, times, floor)
+    scale = np.ones(_rb._SIZE_PLAIN)
+    scale[_rb._W] = max(W, 1e-300)
     unique = np.unique(wp, axis=0)
     computed = np.max(
         [

@@ -189,17 +189,19 @@ def _computed(
     times: np.ndarray,
     W: float,
     scale: np.ndarray,
+    angles: tuple[float, ...],
 ) -> np.ndarray:
     """Step 4 at every output time, the largest over the motions (T,), rad: on each step grid
-    the kernel may take for them (the long one, or the short one where a batch does not
-    converge at the long one, e.g. with the sensitivities), the larger."""
-    bounds = [
-        bound
-        for angle in (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE)
-        if (bound := _computed_on(body, wp, times, W, scale, angle)) is not None
-    ]
-    if not bounds:  # pragma: no cover - the kernel itself would have failed
-        raise InvalidInputError("The attitude integrator did not converge on these motions.")
+    of ``angles`` (the short one where these motions alone do not converge at the long one),
+    the larger."""
+    bounds = []
+    for angle in angles:
+        bound = _computed_on(body, wp, times, W, scale, angle)
+        if bound is None and angle != _rb._STEP_ANGLE:
+            bound = _computed_on(body, wp, times, W, scale, _rb._STEP_ANGLE)
+        if bound is None:  # pragma: no cover - the kernel itself would have failed
+            raise InvalidInputError("The attitude integrator did not converge on these motions.")
+        bounds.append(bound)
     return np.max(bounds, axis=0)
 
 
@@ -336,7 +338,11 @@ def certified_allowance(
 
 
 def integration_allowance(
-    body: _rb.RigidBody, w0_body: np.ndarray, times: np.ndarray, floor: float = ALLOWANCE_FLOOR
+    body: _rb.RigidBody,
+    w0_body: np.ndarray,
+    times: np.ndarray,
+    floor: float = ALLOWANCE_FLOOR,
+    sensitivity: bool = True,
 ) -> np.ndarray:
     """The integrator's orientation error allowance at every output time (module docstring).
 
@@ -351,6 +357,10 @@ def integration_allowance(
         Output times, s, from 0, increasing.
     floor : float
         The allowance's floor, rad.
+    sensitivity : bool
+        Whether the orientations come from :meth:`RigidBody.propagate_with_sensitivity`, whose
+        batch may fall back to the short step where the plain one does not (route 4 then
+        takes both grids; False: the plain batch's own grid, checked by integrating it).
 
     Returns
     -------
@@ -378,10 +388,25 @@ def integration_allowance(
     bound = certified_allowance(body, W, times, floor)
     scale = np.ones(_rb._SIZE_PLAIN)
     scale[_rb._W] = max(W, 1e-300)
+    # The grid the kernel took: its plain batch (one motion where the rates are equal, as in
+    # RigidBody._propagate) converges at the long angle or falls back to the short one, the
+    # same arithmetic whatever the output times; a sensitivity batch may fall back alone.
+    batch = wp[:1] if bool(np.all(wp == wp[0])) else wp
+    z0 = np.zeros((len(batch), _rb._SIZE_PLAIN))
+    z0[:, _rb._W] = batch
+    z0[:, 3] = 1.0
+    try:
+        _rb._integrate(
+            z0, np.array([0.0, t_end]), body._systems[False], W, scale, _rb._LONG_STEP_ANGLE
+        )
+    except SolverError:
+        angles: tuple[float, ...] = (_rb._STEP_ANGLE,)
+    else:
+        angles = (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE) if sensitivity else (_rb._LONG_STEP_ANGLE,)
     unique = np.unique(wp, axis=0)
     computed = np.max(
         [
-            _computed(body, unique[start : start + _CHUNK], times, W, scale)
+            _computed(body, unique[start : start + _CHUNK], times, W, scale, angles)
             for start in range(0, len(unique), _CHUNK)
         ],
         axis=0,

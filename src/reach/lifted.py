@@ -902,7 +902,8 @@ def lifted_tube(
     R0 = orientation.center @ turns
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
     rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
-    # The integrator's error allowance for these motions (the floor on slow tumbles).
+    # The integrator's error allowance for these motions (the floor on slow tumbles; with the
+    # sensitivity batch's possible fallback to the short step, as the route is not known yet).
     allowance = integration_allowance(body, rates, times)
     omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
     moments = body.principal_moments
@@ -984,7 +985,6 @@ def lifted_tube(
         nominal_orientation = (extra, R_extra)
     else:
         grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
-        allowance = integration_allowance(body, rates, times)
     nominal, grasp = grasp[0], grasp[1:]
 
     if variational:
@@ -1751,7 +1751,7 @@ def _product_ball_tube(
         pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
         rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
         grasp = _sample_grasps(body, pairs_R0, rates, R0, omega_offsets, times, r)
-        allowance = integration_allowance(body, rates, times)
+        allowance = integration_allowance(body, rates, times, sensitivity=False)
         # The local bound's Volterra envelopes step on the grid they are given (local_bounds,
         # step 6): on the output times alone a coarse output grid made the pad at the last
         # time grow (rate radius 0.02, 30 s: 137.7 mm with 4 output times, 37.0 with 11, 34.9

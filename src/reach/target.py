@@ -292,14 +292,14 @@ def target_tube(
         # Shared body rate: B(Ro Phi(t), rho) exactly, Phi = Ro^T R_nominal(t).
         centers = nominal
         sample_radius = np.full(len(times), orientation.radius)
-        pad = integration_allowance(body, rates, times)
+        pad = integration_allowance(body, rates, times, sensitivity=False)
     else:
         centers, sample_radius = _enclose(R, ball_center, times)
         gain_theta, gain_omega = drift_gains(
             body.principal_moments, omega_max, times, body.omega_frame
         )
         pad = gain_theta * cover.covering_radius + gain_omega * omega_radius
-        pad = pad + integration_allowance(body, rates, times)
+        pad = pad + integration_allowance(body, rates, times, sensitivity=False)
 
     radius = sample_radius + pad
     if np.any(radius >= np.pi / 2):

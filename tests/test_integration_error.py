@@ -64,12 +64,14 @@ def longdouble_quaternions(moments, w0, times, angle=0.8, order=44):
     return np.array(out)
 
 
-def kernel_error(moments, w0, times):
-    """The kernel's orientation error (T,), rad, and its derived allowance (T,), rad."""
+def kernel_error(moments, w0, times, ref=None):
+    """The kernel's orientation error (T,), rad, and its derived allowance (T,), rad, against
+    the reference ``ref`` (T, 4) (computed here when None)."""
     body = RigidBody(np.array(moments, dtype=float), w0, omega_frame="body")
     R, _ = body.propagate(np.eye(3)[None], np.asarray(w0)[None], times)
     q = Rotation.from_matrix(R[0]).as_quat(scalar_first=True)
-    ref = longdouble_quaternions(moments, w0, times)
+    if ref is None:
+        ref = longdouble_quaternions(moments, w0, times)
     chord = np.minimum(np.sqrt(((q - ref) ** 2).sum(-1)), np.sqrt(((q + ref) ** 2).sum(-1)))
     error = 4.0 * np.arcsin(chord.astype(float) / 2.0)  # the angle of the relative rotation
     return error, integration_allowance(body, np.asarray(w0)[None], times)
@@ -89,13 +91,22 @@ def test_allowance_holds_the_error_near_the_intermediate_axis_where_the_constant
 
 
 @pytest.mark.slow
-def test_allowance_holds_the_error_near_the_separatrix():
-    # rv34's case: J = (sqrt 2 - 1, 1, sqrt 2), w0 = (1e-3, 1, 1e-3) rad/s; 1.3e-8 rad at 240 s.
+def test_allowance_holds_the_error_near_the_separatrix(monkeypatch):
+    # rv34's case: J = (sqrt 2 - 1, 1, sqrt 2), w0 = (1e-3, 1, 1e-3) rad/s; 1.3e-8 rad at 240 s,
+    # and 2.9e-8 on the short step's grid (the kernel's fallback, forced here).
+    import rgocp.dynamics.rigid_body as rigid_body
+
+    moments, w0 = [np.sqrt(2) - 1, 1.0, np.sqrt(2)], [1e-3, 1.0, 1e-3]
     times = np.linspace(0.0, 300.0, 11)
-    error, allowance = kernel_error([np.sqrt(2) - 1, 1.0, np.sqrt(2)], [1e-3, 1.0, 1e-3], times)
+    ref = longdouble_quaternions(moments, w0, times)
+    error, allowance = kernel_error(moments, w0, times, ref)
     assert error.max() > INTEGRATION_ALLOWANCE
     assert np.all(error <= allowance)
     assert np.any(error > allowance * 1e-5)
+    monkeypatch.setattr(rigid_body, "_LONG_STEP_ANGLE", rigid_body._STEP_ANGLE)
+    error, allowance = kernel_error(moments, w0, times, ref)
+    assert error.max() > 2 * INTEGRATION_ALLOWANCE
+    assert np.all(error <= allowance)
 
 
 def test_allowance_is_the_floor_on_the_paper_target():

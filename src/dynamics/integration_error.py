@@ -81,16 +81,20 @@ rate bound ``W`` (``|w(t)| <= W``, the conserved energy) and the step angle ``a`
    naming the integrator's error and asking for a shorter horizon; the callers refuse the same
    way where the allowance times the grasp radius is too large for a useful pad.
 
-Cost and tightness (``/tmp``-free: ``tests/test_integration_error.py`` holds the reference):
-route 3 is a few array operations; route 4 one plain integration to the steps' ends, one
-variational integration of a single step per step and motion, and ``N_s`` batched 6 x 6
-products over the steps. Against the longdouble reference the derived allowance is 1.6e3 to
-1.4e4 times the kernel's true error where it exceeds the floor (it sums worst-case norms of
-worst-case local errors; the true rounding is about ``u`` per step and partly cancels). The
-a-posteriori alternative, a second integration on a shifted step grid (3 % shorter steps), costs
-about as much (48 against 68 ms on the 3 rad/s case, 263 against 335 ms over 300 s) and its
-difference is 0.56 to 3.1 times the true error: a good estimate, but it proves nothing (two
-roundings of one unstable motion can agree by chance, and did to 0.56x), so it is not used.
+Cost and tightness (measured against the longdouble reference of
+``tests/test_integration_error.py``, process CPU at load 5): route 3 is a few float operations
+(about 0.1 ms with the array checks, for the paper's 60 motions); route 4 is one plain
+integration to the steps' ends, one variational integration of a single step per step and
+motion, and products of 6 x 6 matrices back over the steps: 1.6 to 1.7 times a plain
+propagation of the same motion (92 against 58 ms, 3 rad/s over 30 s; 502 against 291 ms near
+the separatrix over 300 s), 4.6 to 4.9 times with the sensitivity batch's second grid. Where the
+kernel's error exceeds the floor the derived allowance is 1.3e3 to 1.4e4 times it (530 times
+at least at any time; it sums worst-case norms of worst-case local errors, the true rounding
+is about ``u`` per step and partly cancels). The a-posteriori alternative, a second
+integration on a shifted step grid (3 % shorter steps), costs one propagation (56 and 279 ms)
+and its difference is 0.56 to 3.1 times the true error: a good estimate, but it proves nothing
+(two roundings of one unstable motion can agree by chance, and did to 0.56 times the error),
+so it is not used.
 """
 
 from __future__ import annotations
@@ -254,13 +258,19 @@ def _computed_on(
     if seg is None:  # pragma: no cover - the kernel's own fallback would have failed too
         raise InvalidInputError("The attitude integrator's variational equations did not converge.")
     step_phi = _transition(seg[:, 1].reshape(K, steps, 2, d))  # (K, N_s, 6, 6)
-    # The errors at each step's end t_m (m = 0 .. N_s) of every earlier end's local error,
-    # through M = Phi(t_m, t_j), j = m - lag: attitude theta[m], rate omega[m] (K, N_s).
-    theta = np.zeros((K, steps + 1))
-    omega = np.zeros((K, steps + 1))
-    M = np.broadcast_to(np.eye(6), (K, steps + 1, 6, 6)).copy()
-    for lag in range(steps):
-        live = slice(lag + 1, steps + 1)  # m with j = m - lag >= 1
+    # Each output in step m, at tau into it (0 at the steps' ends, the last time included).
+    m = np.searchsorted(ends, times, side="right") - 1
+    m[times >= t_end] = steps
+    tau = np.maximum(times - ends[m], 0.0)
+    # The errors at the steps' ends t_m the outputs read (m = 0 .. N_s) of every earlier end's
+    # local error, through M = Phi(t_m, t_j), j = m - lag, back over the steps: attitude
+    # theta, rate omega (K, the ends read).
+    read = np.unique(m)
+    theta = np.zeros((K, read.size))
+    omega = np.zeros((K, read.size))
+    M = np.broadcast_to(np.eye(6), (K, read.size, 6, 6)).copy()
+    for lag in range(int(read.max())):
+        live = read - lag >= 1  # the ends with j = m - lag >= 1
         block = M[:, live]
         theta[:, live] += e_theta * _frobenius(block[..., :3, :3]) + e_w * _frobenius(
             block[..., :3, 3:]
@@ -269,15 +279,12 @@ def _computed_on(
             block[..., 3:, 3:]
         )
         # Phi(t_m, t_{j-1}) = Phi(t_m, t_j) Phi_{j-1}: the step from t_{j-1} to t_j.
-        M[:, live] = block @ step_phi[:, : steps - lag]
-    # Each output in step m, at tau into it (0 at the steps' ends, the last time included): its
-    # own evaluation, then step 3's certified gains over the part of the step (the errors at
-    # t_m are as (theta, omega) there).
-    m = np.searchsorted(ends, times, side="right") - 1
-    m[times >= t_end] = steps
-    tau = np.maximum(times - ends[m], 0.0)
+        M[:, live] = block @ step_phi[:, read[live] - lag - 1]
+    at = np.searchsorted(read, m)
+    # Its own evaluation, then step 3's certified gains over the part of the step (the errors
+    # at t_m are as (theta, omega) there).
     partial = np.expm1(lam * tau) / lam if lam > 0 else tau
-    total = e_theta + theta[:, m] + omega[:, m] * partial
+    total = e_theta + theta[:, at] + omega[:, at] * partial
     return total.max(axis=0)
 
 
@@ -392,18 +399,22 @@ def integration_allowance(
     # RigidBody._propagate) converges at the long angle or falls back to the short one, the
     # same arithmetic whatever the output times; a sensitivity batch may fall back alone.
     batch = wp[:1] if bool(np.all(wp == wp[0])) else wp
-    z0 = np.zeros((len(batch), _rb._SIZE_PLAIN))
-    z0[:, _rb._W] = batch
-    z0[:, 3] = 1.0
-    try:
-        _rb._integrate(
-            z0, np.array([0.0, t_end]), body._systems[False], W, scale, _rb._LONG_STEP_ANGLE
-        )
-    except SolverError:
-        angles: tuple[float, ...] = (_rb._STEP_ANGLE,)
-    else:
-        angles = (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE) if sensitivity else (_rb._LONG_STEP_ANGLE,)
     unique = np.unique(wp, axis=0)
+    angles: tuple[float, ...] = (_rb._LONG_STEP_ANGLE,)
+    if sensitivity:
+        angles = (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE)
+    elif len(unique) == len(batch) and len(unique) <= _CHUNK:
+        pass  # route 4's own plain integration of these rows is the kernel's (its fallback too)
+    else:
+        z0 = np.zeros((len(batch), _rb._SIZE_PLAIN))
+        z0[:, _rb._W] = batch
+        z0[:, 3] = 1.0
+        try:
+            _rb._integrate(
+                z0, np.array([0.0, t_end]), body._systems[False], W, scale, _rb._LONG_STEP_ANGLE
+            )
+        except SolverError:
+            angles = (_rb._STEP_ANGLE,)
     computed = np.max(
         [
             _computed(body, unique[start : start + _CHUNK], times, W, scale, angles)

@@ -902,9 +902,17 @@ def lifted_tube(
     R0 = orientation.center @ turns
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
     rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
-    # The integrator's error allowance for these motions (the floor on slow tumbles; with the
-    # sensitivity batch's possible fallback to the short step, as the route is not known yet).
-    allowance = integration_allowance(body, rates, times)
+    # The integrator's error allowance for these motions (the floor on slow tumbles), on the
+    # step grids of the batch below that gives the samples' orientations: the sensitivity
+    # batch (`variational` below, the same test) may fall back to the short step alone.
+    with_sensitivity = (
+        sensitivities is not None
+        and not isinstance(sensitivities, str)
+        and bool(sensitivities)
+        and body.omega_frame == "world"
+        and _inertia_cell is None
+    )
+    allowance = integration_allowance(body, rates, times, sensitivity=with_sensitivity)
     omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
     moments = body.principal_moments
     if _inertia_cell is None:

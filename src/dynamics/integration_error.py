@@ -316,6 +316,13 @@ def _grids(body: _rb.RigidBody, W: float, t_end: float) -> list:
     return grids
 
 
+def _within_floor(body: _rb.RigidBody, W: float, t_end: float, floor: float) -> bool:
+    """Whether route 3 at the last time (hence at every time) is within ``floor``."""
+    lam = _growth_rate(body, W)
+    grids = _grids(body, W, t_end)
+    return max(_certified_last(h, steps, lam, errors) for h, steps, errors in grids) <= floor
+
+
 def certified_allowance(
     body: _rb.RigidBody, rate_bound: float, times: np.ndarray, floor: float = ALLOWANCE_FLOOR
 ) -> np.ndarray:
@@ -384,13 +391,16 @@ def integration_allowance(
     w0 = np.asarray(w0_body, dtype=float).reshape(-1, 3)
     if times.size < 2:
         return np.full(times.size, floor)
-    wp, W = _kernel_grid(body, w0)
     # Route 3 on either step grid (the kernel's fallback has more steps) at the largest order
-    # the kernel allows: no integration at all.
+    # the kernel allows: no integration at all. First with the rate bound sqrt(J_max / J_min)
+    # max |w0| (at least the kernel's W; route 3 grows with W): one product, the online cycle's
+    # and the paper's tubes end here.
     t_end = float(times[-1])
-    lam = _growth_rate(body, W)
-    grids = _grids(body, W, t_end)
-    if max(_certified_last(h, steps, lam, errors) for h, steps, errors in grids) <= floor:
+    speed = math.sqrt(float(np.einsum("ki,ki->k", w0, w0).max()))
+    if _within_floor(body, body._rate_growth * speed * (1 + 1e-12), t_end, floor):
+        return np.full(times.size, floor)
+    wp, W = _kernel_grid(body, w0)
+    if _within_floor(body, W, t_end, floor):
         return np.full(times.size, floor)
     bound = certified_allowance(body, W, times, floor)
     scale = np.ones(_rb._SIZE_PLAIN)

@@ -49,7 +49,8 @@ rate bound ``W`` (``|w(t)| <= W``, the conserved energy) and the step angle ``a`
    2 beta_c W'``; their world-frame relative rotation ``F = R_2 R_1^T`` turns at the rate
    ``R_1 (w_2 - w_1)`` (``F' = F hat(R_1 dw)``), so the angle between them grows at most by
    ``|dw|``. A local error ``(e_theta, e_w)`` at ``t_j`` therefore adds at most ``e_theta +
-   e_w (exp(lambda (t - t_j)) - 1) / lambda`` at ``t``: a
+   e_w (exp(lambda (t - t_j)) - 1) / lambda`` at ``t``: a certified sum that needs no
+   integration and holds on either step grid the kernel takes.
 4. *Computed gains (the second route, only where the first exceeds the floor).* The linearised
    flow from ``t_j`` to a step's end ``t_m``, ``Phi(t_m, t_j)`` (6 x 6 on the body-frame attitude
    tangent and the rate), is the product of the steps' transition matrices, each from the

@@ -239,8 +239,11 @@ LOCAL_GRID_ANGLE = 0.25
 DEFAULT_RATE_COVER = {"body": (2, [80, 120]), "world": (2, 120)}
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times
-#: this. With it and the default shell count the interior case (step 6) stays at or below the
-#: boundary case (step 5) on the paper's target for 100 to 2000 boundary samples (measured).
+#: this. With it and the default shell count the interior case (step 6) stayed at or below the
+#: boundary case (step 5) on the paper's target for 100 to 2000 boundary samples under the global
+#: bounds; with the boundary Jacobians (``sensitivities="boundary"``) it decides from about 300
+#: boundary samples on (rttube34: 4.61 against 4.49 mm at 300, 1.07 against 0.63 mm at 2000), so
+#: there a denser interior, not a tighter boundary, would shrink the pad.
 _INTERIOR_DENSITY = 0.5
 
 

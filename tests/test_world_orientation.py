@@ -186,9 +186,10 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     # about 2.6x the bare hull's miss with the cover's). 10^4 solve_ivp realisations, half on
     # the ball's sphere, 2000 of those at the holes between the boundary samples (the facet
     # normals of their cover's hull, the points farthest from every sample), never outside at
-    # any of the 61 times (support in 1500 directions and the samples' facet normals at every
-    # time, exact membership every 15 s); the bare hull misses them (a pad of 0 would be
-    # caught).
+    # any of the 21 times, every 3 s (support in 1500 directions and the samples' facet normals
+    # at every time, exact membership every 15 s); the bare hull misses them (a pad of 0 would
+    # be caught). Every 3 s rather than every second: the tube's cost is half (30 against 59 s
+    # of CPU), its pad at 60 s 16.9 against 14.9 mm.
     from scipy.spatial import ConvexHull
 
     from rgocp.geometry.covers import sphere_cover
@@ -196,7 +197,7 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
     rho = 0.17
     ball = GeodesicBall(np.eye(3), rho)
-    times = np.arange(0.0, 61.0, 1.0)
+    times = np.arange(0.0, 61.0, 3.0)
     tube = lifted_tube(body, ball, times, GRASP, samples=250)
     assert tube.orientation_bound == "refined_cover"
     assert np.all(tube.pad <= tube.refined_pad + 2e-6)  # its pad plus the allowance
@@ -212,7 +213,7 @@ def test_a_long_turn_s_tube_holds_dense_independent_realisations():
     assert np.all(miss <= tube.pad), (miss, tube.pad)
     # Exact membership every 15 s (a projection per point farther than the pad from every
     # sample, reference.padded_hull_contains); the support check above at all.
-    for i in range(15, len(times), 15):
+    for i in range(5, len(times), 5):
         assert np.all(padded_hull_contains(tube.target_set(i), points[:, i], 1e-12)), i
     assert miss[-1] > 0
     # Where the pad is tightest (the first seconds, 0.72 of it measured by a red team) half of

@@ -892,17 +892,15 @@ def lifted_tube(
     R0 = orientation.center @ turns
     pairs_R0 = np.concatenate([R0[:1], np.repeat(R0[1:], n_rates, 0)])
     rates = _pair_rates(body, R0, pairs_R0, omega_offsets)
+    # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing;
+    # over an inertia box they would hold at one inertia only.
+    world_frame = body.omega_frame == "world" and _inertia_cell is None
+    variational = sensitivities is not None and not isinstance(sensitivities, str)
+    variational = variational and bool(sensitivities) and world_frame
     # The integrator's error allowance for these motions (the floor on slow tumbles), on the
-    # step grids of the batch below that gives the samples' orientations: the sensitivity
-    # batch (`variational` below, the same test) may fall back to the short step alone.
-    with_sensitivity = (
-        sensitivities is not None
-        and not isinstance(sensitivities, str)
-        and bool(sensitivities)
-        and body.omega_frame == "world"
-        and _inertia_cell is None
-    )
-    allowance = integration_allowance(body, rates, times, sensitivity=with_sensitivity)
+    # step grids of the batch below that gives the samples' orientations: the variational
+    # batch may fall back to the short step alone.
+    allowance = integration_allowance(body, rates, times, sensitivity=variational)
     omega_max = float(np.linalg.norm(body.omega)) + body.omega_radius
     moments = body.principal_moments
     if _inertia_cell is None:
@@ -922,9 +920,6 @@ def lifted_tube(
     )
     l_1, k_1 = variation_bounds(moments, omega_max, times, body.omega_frame, momentum_max)
 
-    # With body-frame rates P = Ro J_l(xi) exactly (step 3): the computed Jacobians add nothing;
-    # over an inertia box they would hold at one inertia only.
-    world_frame = body.omega_frame == "world" and _inertia_cell is None
     _, gain_omega = drift_gains(moments, omega_max, times, body.omega_frame)
     size = float(np.linalg.norm(r))
     # H needs only the quadratic form of the second variation (Taylor along the segment); with
@@ -962,8 +957,6 @@ def lifted_tube(
             directions = boundary_directions(
                 body, pairs_R0[1:][boundary], tangents[boundary], rates[1:][boundary], step
             )
-    variational = sensitivities is not None and not isinstance(sensitivities, str)
-    variational = variational and bool(sensitivities) and world_frame
     nominal_orientation = None
     if variational:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)

@@ -38,7 +38,9 @@ class Status(str, Enum):
     #: A point was found but it misses a tolerance: the solver's, or rgocp's re-check of the
     #: constraints (the reason gives the residual). Not a success.
     OPTIMAL_INACCURATE = "inaccurate"
-    #: The solver (or the SCP's convex start) proved that no control set meets every limit.
+    #: rgocp proved that no control set meets every limit: a solver found the RG-OCP's
+    #: necessary conditions infeasible (:func:`rgocp.ocp.resolve.relax`). Never from a
+    #: restriction, a linearisation or a stall alone.
     INFEASIBLE = "infeasible"
     #: A sequential method stalled at a point that violates the true constraints.
     CONVERGED_INFEASIBLE = "converged_infeasible"

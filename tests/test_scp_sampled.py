@@ -110,8 +110,11 @@ def test_sampled_scp_reaches_the_ipopt_optimum(short_drag):
 
 
 def test_an_infeasible_sampled_problem_says_what_blocks(short_drag):
+    """``v_max = 0.1`` m/s cannot carry the chaser 5 m in 30 s; the start's linearisation says
+    `v_max` blocks, but for nonlinear dynamics that is no proof, so the result makes no claim
+    (``converged_infeasible``, not ``infeasible``) and says why."""
     result = SCPRGOCP(dataclasses.replace(short_drag, v_max=0.1), formulation="sampled").solve()
-    assert result.status == "infeasible" and not result.success
+    assert result.status == "converged_infeasible" and not result.success
     words = result.reason
     assert "local verdict" in words and "`v_max` of this program" in words, words
 

@@ -23,7 +23,7 @@ from .problem import RGOCP
 from .registry import BACKENDS, check_options, get_backend
 from .result import RGOCPResult, normalise_rows
 
-__all__ = ["Answer", "Program", "with_values"]
+__all__ = ["PROVED", "Answer", "Program", "Relaxed", "relax", "with_values"]
 
 
 class Answer(NamedTuple):
@@ -272,35 +272,18 @@ class Program:
         if response is None:  # no linear model (the IPOPT baseline's drag chaser)
             why = "no linear model to pose the RG-OCP's necessary conditions on"
             return Status.SOLVER_ERROR, f"{restricted}, not proven for the RG-OCP: {why}", ""
-        from .necessary import NecessaryProgram  # cvxpy, for the infeasible case only
-
-        relaxation = NecessaryProgram(solved, self.model, response)
-        status, words, _ = relaxation.run(self.diagnosis_solver, {})
-        point = relaxation.point() if status in WITH_POINT else None
+        relaxed = relax(solved, self.model, response, self.diagnosis_solver)
+        status, words, point = relaxed.status, relaxed.words, relaxed.point
         hint = _hint(solved, response)
-        if point is not None:  # the program's rows less the allowance: a certifiable answer?
-            relaxation.with_program_rows()
-            stricter = relaxation.run(self.diagnosis_solver, {})[0]
-            better = relaxation.point() if stricter in WITH_POINT else None
-            if better is not None:
-                self.answer = Answer(*better)
-                why = (
-                    f"{restricted}; the RG-OCP's necessary conditions are not, nor the "
-                    "program's rows without the allowance: this answer solves those"
-                )
-                return stricter, why, why
-            if relaxation.with_vertex_offsets():  # the per-step vertices' own offsets decide
-                decided, words, _ = relaxation.run(self.diagnosis_solver, {})
-                if decided is Status.INFEASIBLE or decided in WITH_POINT:
-                    status = decided
-                    point = relaxation.point() if decided in WITH_POINT else None
-        if status is Status.INFEASIBLE:
+        if relaxed.program_rows:  # the program's rows less the allowance: a certifiable answer?
+            self.answer = Answer(*point)
             why = (
-                "the RG-OCP's necessary conditions (no certificate margin, the containment of "
-                "the offsets' true reach, limits and obstacles at fixed times) are not met: its "
-                "relaxation without the prior allowance between samples is infeasible too"
+                f"{restricted}; the RG-OCP's necessary conditions are not, nor the "
+                "program's rows without the allowance: this answer solves those"
             )
-            return Status.INFEASIBLE, f"{message}; {why}", ""
+            return status, why, why
+        if status is Status.INFEASIBLE:
+            return Status.INFEASIBLE, f"{message}; {PROVED}", ""
         if point is not None:
             self.answer = Answer(*point)
             why = f"{restricted}; the RG-OCP's necessary conditions are not{hint}"
@@ -310,6 +293,63 @@ class Program:
             f"conditions did not solve (cvxpy: {words or status.value}){hint}"
         )
         return Status.SOLVER_ERROR, why, ""
+
+
+#: What the proof behind ``Status.INFEASIBLE`` says (:func:`relax` found the relaxation infeasible).
+PROVED = (
+    "the RG-OCP's necessary conditions (no certificate margin, the containment of the offsets' "
+    "true reach, limits and obstacles at fixed times) are not met: its relaxation without the "
+    "prior allowance between samples is infeasible too"
+)
+
+
+class Relaxed(NamedTuple):
+    """What :func:`relax` found.
+
+    ``status`` is ``INFEASIBLE`` only when cvxpy's solver proved a stage of the RG-OCP's
+    necessary conditions infeasible (the proof of the claim); ``point`` ``(u, x, R, mu)`` is
+    the answer of the stage that solved (None without one), ``words`` the solver's words of
+    the stage that decided, and ``program_rows`` whether ``point`` solves the program's own rows
+    less the allowance (stage b), not only the necessary conditions.
+    """
+
+    status: Status
+    words: str
+    point: tuple | None
+    program_rows: bool
+
+
+def relax(
+    problem: RGOCP, model: Any, response: Any, solver: str, program_rows: bool = True
+) -> Relaxed:
+    """The RG-OCP's necessary conditions on the linear ``model`` (A, B, c) and ``response``,
+    stages a to c of :mod:`~rgocp.ocp.necessary` (b only with ``program_rows``): the one proof
+    behind ``Status.INFEASIBLE``, for every convex program (:meth:`Program._finish`) and for the
+    linear SCP's stall (:meth:`~rgocp.ocp.scp.SCPRGOCP.solve`).
+
+    ``problem`` carries the values in force; ``solver`` is a cvxpy solver name. Stage c (every
+    hull vertex with per-step offsets of its own) is posed only when stage a solves and stage b
+    (when asked) does not.
+    """
+    from .necessary import NecessaryProgram  # cvxpy, for the infeasible case only
+
+    relaxation = NecessaryProgram(problem, model, response)
+    status, words, _ = relaxation.run(solver, {})
+    point = relaxation.point() if status in WITH_POINT else None
+    if point is None:
+        return Relaxed(status, words, None, False)
+    if program_rows:
+        relaxation.with_program_rows()
+        stricter, stricter_words, _ = relaxation.run(solver, {})
+        better = relaxation.point() if stricter in WITH_POINT else None
+        if better is not None:
+            return Relaxed(stricter, stricter_words, better, True)
+    if relaxation.with_vertex_offsets():  # the per-step vertices' own offsets decide
+        decided, decided_words, _ = relaxation.run(solver, {})
+        if decided is Status.INFEASIBLE or decided in WITH_POINT:
+            point = relaxation.point() if decided in WITH_POINT else None
+            return Relaxed(decided, decided_words, point, False)
+    return Relaxed(status, words, point, False)
 
 
 def _restrictions(problem: RGOCP, response: Any) -> str:

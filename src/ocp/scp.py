@@ -8,9 +8,28 @@ the ratio of actual to predicted improvement. What the subproblem holds is a *fo
 the sampled (:mod:`~rgocp.ocp.scp_sampled`, never certified) ones assembled directly for
 Clarabel (:mod:`~rgocp.ocp.scp_direct`: their subproblems change in every coefficient per
 iteration, which is where cvxpy's compilation costs most). Every answer
-passes the gate of :mod:`~rgocp.ocp.assemble`. If the start's affine model admits no control
-set at all, a phase-1 slack solve names the limit that blocks and the result is ``infeasible``
-at once (for nonlinear dynamics a local verdict: the reason says so).
+passes the gate of :mod:`~rgocp.ocp.assemble`.
+
+``infeasible`` ("no control set meets every limit", :class:`~rgocp.status.Status`) is a claim,
+made only when proved, as for the convex backends (:meth:`~rgocp.ocp.resolve.Program._finish`):
+
+1. Linear dynamics, an infeasible start: the start is the convex program
+   (:mod:`~rgocp.ocp.scp_linear`), whose ``infeasible`` its own gate gave only with the RG-OCP's
+   necessary conditions proved infeasible (without obstacles if the crude rows blocked: fewer
+   limits, so the proof holds with them). The claim stands, at once.
+2. Linear dynamics, a stall (SCvx's ``converged_infeasible``, or its early "infeasible
+   (locally)": both say only that this run found no feasible point near its iterates): the same
+   necessary conditions are posed (:func:`~rgocp.ocp.resolve.relax`, the code the convex
+   programs use). Proved infeasible: ``infeasible``, with the slack diagnosis of
+   :func:`~rgocp.ocp.rows.diagnose`. Not proved: ``converged_infeasible``, the reason saying it
+   is a local verdict.
+3. Nonlinear dynamics: the start's program is posed on the dynamics linearised about zero
+   controls, so its infeasibility proves nothing of the true dynamics (quadratic drag brakes
+   harder than its tangent, so a target too near for the linearisation can be reachable). The
+   SCvx loop runs from zero controls instead; a run that finds no feasible point ends
+   ``converged_infeasible`` (or as the loop ended), its reason saying it is a local verdict,
+   with the linearisation's diagnosis. No claim is made: rgocp poses no relaxation that every
+   true rollout meets for nonlinear dynamics.
 """
 
 from __future__ import annotations
@@ -47,10 +66,13 @@ __all__ = [
 #: else sampled.
 FORMULATIONS = ("auto", "linear", "certified", "sampled")
 
+#: The SCvx loop's verdicts in the result's words. Its "infeasible" (the virtual controls stay
+#: while the trust region shrinks) is evidence near the iterates only, a stall like
+#: "converged_infeasible": neither is the claim ``INFEASIBLE`` until proved (``_stalled``).
 _STATUS = {
     "converged": "solved",
     "converged_infeasible": "converged_infeasible",
-    "infeasible": "infeasible",
+    "infeasible": "converged_infeasible",
     "iteration_limit": "iteration_limit",
     "solver_failure": "solver_failure",
     "stopped_by_callback": "iteration_limit",
@@ -94,7 +116,9 @@ class Formulation(Protocol):
         """An initial point, and the convex solve it came from."""
 
     def why_infeasible(self, first: RGOCPResult, solver: str) -> tuple[str, str]:
-        """Why an infeasible start is so, and the backend to report."""
+        """Why an infeasible start is so, and the backend to report: for linear dynamics the
+        reason of the claim (the start's gate proved it), for nonlinear ones words added to the
+        reason of an SCvx run from zero controls that found no feasible point."""
 
     def coefficients_of(self, scp: SCPResult) -> np.ndarray | None:
         """The convex weights ``Lambda`` (V, M) at ``scp.values``, None where the certificate
@@ -231,11 +255,15 @@ class SCPRGOCP:
         build = self._build_time if self._solves == 0 else 0.0
         self._solves += 1
         start = perf_counter()
+        local = None  # the start's infeasible linearisation, for nonlinear dynamics
         if initial is None:
             initial, first = self.formulation.start(p, solver)
-            if first.status == "infeasible":
-                why, backend = self.formulation.why_infeasible(first, solver)
-                return self._gate(RawAnswer("infeasible", why, None, backend=backend), build, start)
+            if first.status is Status.INFEASIBLE:
+                if self.linear:  # proved by the convex program's gate: the claim stands
+                    why, backend = self.formulation.why_infeasible(first, solver)
+                    raw = RawAnswer(Status.INFEASIBLE, why, None, backend=backend)
+                    return self._gate(raw, build, start)
+                local = first  # proves nothing of the true dynamics: SCvx from zero controls
         try:
             scp = self.engine.solve(initial)
         except (MemoryError, SolverError) as exc:
@@ -243,8 +271,12 @@ class SCPRGOCP:
                 raise
             why = f"the SCP's subproblem ran out of memory: {exc.__cause__ or exc}"
             return self._gate(RawAnswer(Status.SOLVER_ERROR, why, None), build, start)
+        raw = self._answer(scp)
+        if local is not None and raw.status != Status.OPTIMAL:  # (a str of _STATUS)
+            why, _ = self.formulation.why_infeasible(local, solver)
+            raw = dataclasses.replace(raw, message=f"{raw.message}; {why}")
         # The result's own work (rollouts, the certificate's re-check) counts in the solve.
-        return self._gate(self._answer(scp), build + scp.setup, start + scp.setup)
+        return self._gate(raw, build + scp.setup, start + scp.setup)
 
     def _gate(self, raw: RawAnswer, build: float, start: float) -> RGOCPResult:
         """The certification gate's result of the run's ``raw`` answer (method "scp", the
@@ -253,27 +285,48 @@ class SCPRGOCP:
         raw = dataclasses.replace(raw, method="scp", backend=backend, clock=(build, start, None))
         return assemble(raw, self._certifier, problem=self.problem)
 
-    def _reason(self, scp: SCPResult, status: str) -> str:
-        if status == "solved":
-            return "converged to a feasible stationary point"
-        if status == "converged_infeasible" and self.linear:
-            from .rows import diagnose  # cvxpy, for an infeasible case only
+    def _stalled(self, scp: SCPResult) -> tuple[Status, str]:
+        """The verdict on a stall (SCvx converged where the true rows are violated) and its
+        words. A stall is a local verdict: it says no more than that this run found no
+        feasible point. For linear dynamics the RG-OCP's necessary conditions are posed
+        (:func:`~rgocp.ocp.resolve.relax`, the convex programs' proof): proved infeasible, the
+        claim ``INFEASIBLE`` with the slack diagnosis of :func:`~rgocp.ocp.rows.diagnose`;
+        otherwise, and always for nonlinear dynamics (no linear model to pose them on),
+        ``converged_infeasible`` with the loop's words (what to try) and that it is no proof."""
+        if not self.linear:
+            return Status.CONVERGED_INFEASIBLE, (
+                f"{scp.reason} A local verdict: for nonlinear dynamics rgocp has no proof "
+                "that no control set meets every limit."
+            )
+        from .resolve import PROVED, relax
+        from .rows import diagnose  # cvxpy, for an infeasible case only
 
-            why = diagnose(self.problem, self.engine.settings.solver)
-            return f"{scp.reason}; convex diagnosis: {why}"
-        return scp.reason
+        solver, c = self.engine.settings.solver, self._certifier
+        proof = relax(self.problem, c.model, c.response, solver, program_rows=False)
+        if proof.status is Status.INFEASIBLE:
+            why = diagnose(self.problem, solver)
+            return Status.INFEASIBLE, f"{why}; {PROVED} (the SCvx run: {scp.reason})"
+        return Status.CONVERGED_INFEASIBLE, (
+            f"{scp.reason} A local verdict: the RG-OCP's necessary conditions are not proven "
+            f"infeasible (cvxpy: {proof.words or proof.status.value})."
+        )
 
     def _answer(self, scp: SCPResult) -> RawAnswer:
         """The SCvx run's answer: its point, and its verdict in the result's words."""
         values = scp.values
         status = _STATUS[scp.status.value]
-        message = self._reason(scp, status)
+        message = "converged to a feasible stationary point" if status == "solved" else scp.reason
         unsolved = _unsolved_subproblem(scp)
         if unsolved and status in ("solved", "converged_infeasible"):
             # The loop's verdict rests on its subproblems' optima: one not solved to its
             # tolerance proves neither a stationary point nor a stall without a feasible one.
             status = Status.OPTIMAL_INACCURATE if status == "solved" else Status.SOLVER_ERROR
             message = f"{unsolved}; the SCP's convergence is not established ({message})"
+        elif status == "converged_infeasible":
+            status, message = self._stalled(scp)
+        if status is Status.INFEASIBLE:  # proved: no point is offered
+            history = tuple(scp.history)
+            return RawAnswer(status, message, None, iterations=scp.iterations, history=history)
         return RawAnswer(
             status=status,
             message=message,

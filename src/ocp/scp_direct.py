@@ -92,13 +92,17 @@ class DirectFormulation:
         return guess, first
 
     def why_infeasible(self, first: RGOCPResult, solver: str) -> tuple[str, str]:
-        """Why the start is infeasible (a local verdict), and the backend to report."""
+        """Why the start is infeasible, for the reason of an SCvx run that then found no
+        feasible point, and the backend to report. The start's proof is of the dynamics
+        linearised about zero controls (:func:`affine_start`), not of the true ones: the
+        words say so, and the SCP makes no claim from it."""
         from .rows import diagnose  # cvxpy, for an infeasible case only
 
         why = diagnose(self.problem, solver, model=self._model)
         why = (
-            f"for the dynamics linearised about the nominal, {why} (for nonlinear dynamics a "
-            "local verdict, from the linearisation at zero controls)"
+            f"the convex start was infeasible: for the dynamics linearised about zero controls "
+            f"(not the true dynamics), {why}; for nonlinear dynamics a local verdict, no proof, "
+            "so the SCvx loop ran from zero controls"
         )
         return why, self.backend
 

@@ -28,27 +28,30 @@ from rgocp.status import Status
 CLAIM = "no control set meets every limit"
 
 
-def _floor(z: float) -> RGOCP:
-    """``paper_obstacle`` with its floor at ``z`` m and constant offsets (the floor is the
-    binding row; the per-step set's worst sample is the constant offset's anyway, below)."""
+def _floor(z: float, offsets: str = "constant") -> RGOCP:
+    """``paper_obstacle`` with its floor at ``z`` m (constant offsets by default, whose stall
+    costs a second; the per-step set's worst sample is the constant offset's anyway, below)."""
     paper = scenarios.build(scenarios.load("paper_obstacle"))[1]
     floor = Halfspace(np.array([0.0, 0.0, -1.0]), z)  # -p_z + z <= 0: p_z >= z
-    return paper.replace(obstacles=(floor,), offsets="constant")
+    return paper.replace(obstacles=(floor,), offsets=offsets)
 
 
 def _point_mass_rows(p: RGOCP, floor: float, sufficient: bool):
-    """The test's own rows for the point mass ``p`` (from rest, box controls, constant force
-    offsets ``R s``, ``|s| <= 1``), as a cvxpy problem in ``u`` (N, 3), ``R``.
+    """The test's own rows for the point mass ``p`` (from rest, box controls, force offsets
+    ``R s_k``, ``|s_k| <= 1``), as a cvxpy problem in ``u`` (N, 3), ``R``.
 
-    A member's force is ``u_k + R s`` and ``p_k = p_nom,k + R g_k s`` with ``g_k = (k dt)^2 /
-    (2 m)``, ``v_k = v_nom,k + R (k dt / m) s``. Worst cases over the set, exact at the
+    For a constant offset ``p_k = p_nom,k + R g_k s`` with ``g_k = (k dt)^2 / (2 m)``, ``v_k =
+    v_nom,k + R (k dt / m) s``; per-step offsets move ``p_k`` by ``R dt^2 sum_{j<k} (k - j -
+    1/2) s_j / m``, whose worst case along an axis is the same ``R g_k`` (every weight is
+    positive, so the constant offset attains it). Worst cases over the set, exact at the
     samples: ``|u_kc| + R``, ``|v_nom,kc| + R k dt / m``, ``z_nom,k - R g_k``. Between samples a
     member's velocity is affine (its extremes at the samples) and ``z`` dips at most
     ``u_max dt^2 / (8 m)`` below the chord. ``sufficient``: these rows with that dip added to the
     floor, and every hull vertex ``v`` inside the reached ball ``|v - p_N| + pad <= R g_N``:
     every member then keeps every limit at every time and the target is reached. Otherwise
     necessary ones: the floor at the samples only, and the target's support within the reached
-    ball's along ``+-e_i`` (``h_Y(a) <= a.p_N + R g_N``).
+    ball's along ``+-e_i`` (``h_Y(a) <= a.p_N + R g_N``). The constant offsets are members of
+    the per-step set, so the sufficient rows serve both kinds.
     """
     m, N, dt = p.dynamics.mass, p.N, p.dt
     u, R = cp.Variable((N, 3)), cp.Variable(nonneg=True)
@@ -78,16 +81,23 @@ def _point_mass_rows(p: RGOCP, floor: float, sufficient: bool):
 
 
 def _check_point_mass_witness(p: RGOCP, floor: float, u: np.ndarray, R: float) -> None:
-    """The witness ``(u, R)`` by simulation: members at 200 random offsets of the ball and the
-    six axis ends, 20 points per interval; every hull vertex reached by a constant offset whose
-    ball of the pad fits the set (the closed form's endpoint)."""
+    """The witness ``(u, R)`` by simulation: members at 200 random offsets of the ball (one per
+    step for per-step offsets) and the six constant axis ends, 20 points per interval; every
+    hull vertex reached by a constant offset whose ball of the pad fits the set (the closed
+    form's endpoint)."""
     m, dt = p.dynamics.mass, p.dt
     rng = np.random.default_rng(35)
-    s = rng.normal(size=(200, 3))
-    s /= np.linalg.norm(s, axis=1, keepdims=True)
-    s *= rng.uniform(0, 1, (200, 1)) ** (1 / 3)
-    s = np.vstack([s, np.eye(3), -np.eye(3)])
-    controls = u[None] + R * s[:, None, :]
+    steps = p.N if p.offsets == "per_step" else 1
+    s = rng.normal(size=(200, steps, 3))
+    s /= np.linalg.norm(s, axis=2, keepdims=True)
+    s *= rng.uniform(0, 1, (200, steps, 1)) ** (1 / 3)
+    s = np.vstack(
+        [
+            np.broadcast_to(s, (200, p.N, 3)),
+            np.repeat(np.vstack([np.eye(3), -np.eye(3)])[:, None], p.N, axis=1),
+        ]
+    )
+    controls = u[None] + R * s
     assert np.abs(controls).max() <= p.u_max + 1e-9
     z = double_integrator_along(p.x0, controls, dt, m, np.array([0.0, 0.0, 1.0]), 20)
     assert z.min() >= floor - 1e-9, z.min() - floor
@@ -116,6 +126,19 @@ def test_a_stall_above_a_floor_a_witness_clears_claims_nothing():
     assert CLAIM not in result.reason and "local verdict" in result.reason, result.reason
     if result.status == Status.OPTIMAL:  # a better run would be welcome, and checked
         _check_point_mass_witness(p, floor, result.u_nominal, result.R_delta)
+
+
+@pytest.mark.slow
+def test_the_per_step_stall_claims_nothing_either():
+    """The same floor with the scenario's per-step offsets (the witness is one for them too):
+    the stall's proof poses every vertex's own offsets, 29k variables, some seconds."""
+    p, floor = _floor(-1.05, "per_step"), -1.05
+    witness, u, R = _point_mass_rows(p, floor, sufficient=True)
+    witness.solve(solver="CLARABEL")
+    assert witness.status == cp.OPTIMAL
+    _check_point_mass_witness(p, floor, u.value, float(R.value))
+    result = solve(p, method="scp")
+    assert result.status != Status.INFEASIBLE and CLAIM not in result.reason, result.reason
 
 
 @pytest.fixture(scope="module")

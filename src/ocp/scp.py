@@ -29,7 +29,11 @@ made only when proved, as for the convex backends (:meth:`~rgocp.ocp.resolve.Pro
    SCvx loop runs from zero controls instead; a run that finds no feasible point ends
    ``converged_infeasible`` (or as the loop ended), its reason saying it is a local verdict,
    with the linearisation's diagnosis. No claim is made: rgocp poses no relaxation that every
-   true rollout meets for nonlinear dynamics.
+   true rollout meets for nonlinear dynamics. (One from the second-order bound of
+   :func:`known_bound`, ``|D^2 x_N[h, h]| <= K_N`` for unit offsets, would widen the
+   linearisation's endpoint by Taylor's remainder ``K_N |u - u_ref|^2 / 2`` over the whole
+   control box: for the ``drag`` scenario ``K_N = 50.7 m/N^2`` and the box's radius
+   ``sqrt(3) u_max = 0.87 N`` give 19 m, far beyond any target, so it would prove nothing.)
 """
 
 from __future__ import annotations

@@ -363,3 +363,14 @@ def test_the_tail_of_a_plan_is_checked_exactly(paper):
         direction = (vertex - final) / np.linalg.norm(vertex - final)
         ok, _ = check_step(online, report.run, probe, checker, vertex + small.pad * direction)
         assert ok
+
+
+def test_a_program_that_cannot_be_posed_claims_no_infeasibility(paper):
+    # Committing every remaining step leaves no step to carry the offset (offset_start = N):
+    # the program is refused as input, which proves nothing of the RG-OCP's feasibility.
+    _, online, _, _ = paper
+    p = online.problem
+    result, _, _ = online._solve(p.N, p.N, p.x0, p.target, p.nominal_endpoint)
+    assert result.status == "solver_error"
+    assert not result.certified
+    assert "offset_start" in result.reason and "no claim" in result.reason

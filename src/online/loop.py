@@ -892,8 +892,9 @@ class OnlineInterception:
         try:
             program = self._program(n, p, x, target, endpoint, j)
         except InvalidInputError as exc:  # e.g. an offset window too short to move the end
-            reason = f"not posed: {exc}"
-            result = RGOCPResult.unsolved(self.problem, "infeasible", reason, "convex", "-")
+            # A program that cannot be posed proves nothing of the RG-OCP: no "infeasible".
+            reason = f"not posed, so no claim of feasibility: {exc}"
+            result = RGOCPResult.unsolved(self.problem, "solver_error", reason, "convex", "-")
             return result, 0.0, 1e3 * (perf_counter() - start)
         built = 0.0 if cached else 1e3 * (perf_counter() - start)
         # The cycle has a deadline: a failed re-plan's cause is the chain's next step, not the

@@ -17,6 +17,7 @@ from rgocp.reach.boundary_jacobians import (
     boundary_directions,
     boundary_jacobians,
     difference_step,
+    sample_jacobian_bound,
 )
 from rgocp.reach.lifted import SENSITIVITY_ALLOWANCE, lifted_tube
 
@@ -69,16 +70,17 @@ def _tube_jacobians(body, center, xi, times, directions=None):
     return np.moveaxis(P, (0, 1), (-2, -1)), error, bounds, directions
 
 
+@pytest.mark.parametrize("where", ["boundary", "interior"])
 @pytest.mark.parametrize("body_kind", ["paper", "rotated inertia"])
-def test_the_computed_jacobians_are_within_their_bound_of_independent_differences(body_kind):
+def test_the_computed_jacobians_are_within_their_bound_of_independent_differences(body_kind, where):
     """``|P_k - P^_k| <= e_k`` (steps 1 to 6) at every sample and time, against central
     differences of solve_ivp motions; on the paper's body two of the samples have their body
     rate along a principal axis (column a differenced there), the rotated inertia has
-    non-trivial principal axes. The bounds of ``max |P_k|`` and ``max |Df_k|`` hold too. The
-    columns' true error is far below ``e_k`` (the difference step's bound at the integrator's
-    allowance, 1e-8 rad): measured, not tuned. A closed form without the scaling mode (``c =
-    0`` in step 3), or with the turned start's mode from ``u`` rather than ``u - b``, is
-    caught."""
+    non-trivial principal axes; inside the ball (the centre among them) as on its sphere. The
+    bounds of ``max |P_k|`` and ``max |Df_k|`` hold too. The columns' true error is far below
+    ``e_k`` (the difference step's bound at the integrator's allowance, 1e-8 rad): measured,
+    not tuned. A closed form without the scaling mode (``c = 0`` in step 3), or with the turned
+    start's mode from ``u`` rather than ``u - b``, is caught."""
     if body_kind == "paper":
         axes, inertia, omega = np.eye(3), INERTIA, OMEGA
     else:
@@ -89,10 +91,13 @@ def test_the_computed_jacobians_are_within_their_bound_of_independent_difference
     directions = rng.normal(size=(6, 3))
     directions[:2] = [[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]  # b along the principal axis 2
     xi = RHO * directions / np.linalg.norm(directions, axis=1)[:, None]
+    if where == "interior":  # the same steps inside the ball (module docstring): the centre too
+        xi *= np.array([0.5, 0.2, 0.0, 0.35, 0.7, 0.9])[:, None]
     times = TIMES[::10]
     P, error, (p_max, df_max), found = _tube_jacobians(body, np.eye(3), xi, times)
     if body_kind == "paper":
-        assert np.array_equal(found.differenced, [0, 1])
+        # The centre's body rate is the world rate, along the principal axis 2 too.
+        assert np.array_equal(found.differenced, [0, 1] if where == "boundary" else [0, 1, 2])
     truth = _reference_jacobians(body.principal_moments, axes, np.eye(3), xi, omega, times)
     gap = np.linalg.norm(truth - P, ord=2, axis=(-2, -1))
     # 1e-5: the reference's own error (central differences, h^2 times the next derivative).
@@ -188,3 +193,66 @@ def test_where_the_boundary_jacobians_fall_back_the_tube_says_so(monkeypatch):
     assert tube.sensitivities is False
     assert "boundary Jacobians" not in tube.summary()
     assert tube.certificate()["sensitivities"] is False
+
+
+def test_the_sample_bound_holds_inside_the_ball_and_refuses_above_the_floor(monkeypatch):
+    """:func:`sample_jacobian_bound` on samples inside the ball (the centre among them) bounds
+    the largest ``|P_k|`` at the last time of central differences of our own solve_ivp motions,
+    within the difference quotients' bound of it (not vacuous); where its extra batch's derived
+    allowance exceeds the floor (the eps of step 4) it certifies nothing: inf."""
+    import rgocp.reach.boundary_jacobians as module
+
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    rng = np.random.default_rng(5)
+    xi = rng.normal(size=(8, 3))
+    xi *= (RHO * np.linspace(0.0, 0.95, 8) / np.linalg.norm(xi, axis=1))[:, None]
+    R0 = Rotation.from_rotvec(xi).as_matrix()
+    rates = body.initial_body_rates(R0)
+    momentum = float(np.linalg.norm(rates @ body.inertia, axis=1).max())
+    l_1, k_1 = variation_bounds(body.principal_moments, np.linalg.norm(OMEGA), TIMES, "world",
+                                momentum * 1.01)  # fmt: skip
+    step = difference_step(k_1[-1])
+    _, q = body._turned_points(R0, rates, TIMES, GRASP, quaternions=len(xi))
+    args = (body, R0, xi, q[:, -1], TIMES, float(l_1[-1]), float(k_1[-1]), step)
+    bound = sample_jacobian_bound(*args, SENSITIVITY_ALLOWANCE)
+    truth = _reference_jacobians(body.principal_moments, np.eye(3), np.eye(3), xi, OMEGA,
+                                 TIMES[::10])  # fmt: skip
+    largest = float(np.linalg.norm(truth[:, -1], ord=2, axis=(-2, -1)).max())
+    assert largest <= bound <= largest + 2e-3, (largest, bound)
+    # With the extra batch's derived allowance above the floor: refused.
+    monkeypatch.setattr(module, "integration_allowance", lambda *a, **k: np.full(len(TIMES), 2e-8))
+    assert sample_jacobian_bound(*args, SENSITIVITY_ALLOWANCE) == float("inf")
+
+
+def test_the_interior_samples_jacobians_enter_where_the_interior_case_decides(monkeypatch):
+    """1000 boundary samples (the paper's target): with the boundary Jacobians alone the
+    interior case, on ``L_1``, decides at the last time (1.86 against 1.27 mm); every sample's
+    ``|P_k|`` from one more motion each brings it to the variational route's (every sample's
+    computed sensitivities) within the difference quotients' bound, never below it. At 250
+    boundary samples the boundary case decides and the interior samples are not differenced
+    (the tube is the boundary route's, unchanged)."""
+    import rgocp.reach.lifted as lifted
+
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), RHO)
+    new = lifted_tube(body, ball, TIMES, GRASP, samples=1000, sensitivities="boundary",
+                      bound="gronwall")  # fmt: skip
+    full = lifted_tube(body, ball, TIMES, GRASP, samples=1000, sensitivities=True,
+                       bound="gronwall")  # fmt: skip
+    assert new.interior_jacobians and "interior" in new.summary()
+    assert new.certificate()["interior_jacobians"] is True
+    assert full.interior_miss[-1] <= new.interior_miss[-1] <= full.interior_miss[-1] * 1.002
+    assert full.pad[-1] <= new.pad[-1] <= full.pad[-1] * 1.002
+    assert new.interior_miss[-1] < new.boundary_miss[-1]
+    few = lifted_tube(body, ball, TIMES, GRASP, samples=250, sensitivities="boundary",
+                      bound="gronwall")  # fmt: skip
+    assert not few.interior_jacobians and few.interior_miss[-1] < few.boundary_miss[-1]
+    assert few.certificate()["interior_jacobians"] is False
+    # The interior samples' bound is what lowered the pad: without it (refused, inf) the pad
+    # is the boundary route's own, larger.
+    monkeypatch.setattr(lifted, "sample_jacobian_bound", lambda *a, **k: float("inf"))
+    without = lifted_tube(body, ball, TIMES, GRASP, samples=1000, sensitivities="boundary",
+                          bound="gronwall")  # fmt: skip
+    assert not without.interior_jacobians
+    assert without.pad[-1] > 1.3 * new.pad[-1]
+    assert np.array_equal(without.pad[:-1], new.pad[:-1])

@@ -210,6 +210,38 @@ def test_the_paper_default_tube_holds_dense_realisations_at_every_time():
     print("miss / pad:", np.round(miss / tube.pad, 2)[::5])
 
 
+@pytest.mark.slow
+def test_the_paper_tube_at_1000_samples_holds_dense_realisations_at_every_time():
+    """The paper's target at 1000 boundary samples (``sensitivities="boundary"``), where the
+    interior case decides on ``L_1`` and every sample's ``|P_k|`` from one more motion each
+    (boundary_jacobians, interior samples too) lowers the pad at 30 s from 1.86 to 1.27 mm:
+    against 1e4 realisations of our own solve_ivp motions (half on the ball's sphere) and the
+    deepest holes between the boundary samples (the circumcentres of their spherical Delaunay
+    triangles), at every output time, inside hull + pad. At 30 s the miss is 0.37 of the pad
+    (the bound's slack, measured, not tuned): a pad 65 % too small is caught there."""
+    from scipy.spatial import ConvexHull
+
+    from rgocp.geometry.covers import sphere_cover
+
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    tube = lifted_tube(body, ball, TIMES, GRASP, center=CENTER, samples=1000,
+                       sensitivities="boundary", bound="gronwall")  # fmt: skip
+    assert tube.interior_jacobians and tube.pad[-1] < 1.3e-3
+    truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 4, TIMES) @ GRASP
+    cover = sphere_cover(1000)[0]
+    corners = cover[ConvexHull(cover).simplices]
+    holes = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    holes *= np.sign(np.sum(holes * corners[:, 0], axis=1))[:, None]
+    R0 = Rotation.from_rotvec(0.17 * holes / np.linalg.norm(holes, axis=1)[:, None]).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, OMEGA), TIMES)
+    truth = np.concatenate([truth, R @ GRASP]) + CENTER
+    miss = support_miss(tube, truth)
+    assert np.all(miss <= tube.pad), (miss / tube.pad).max()
+    assert miss[-1] > 0.35 * tube.pad[-1]  # a pad 65 % too small is caught at 30 s
+    print("miss / pad:", np.round(miss / tube.pad, 2)[::5])
+
+
 @pytest.mark.parametrize(
     ("inertia", "omega", "frame"),
     [

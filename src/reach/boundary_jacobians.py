@@ -74,6 +74,16 @@ known), and to first order in ``s`` moves as ``R_k(t) exp(s hat(eta(t)))``,
    takes from the variational equations, there trusted to ``SENSITIVITY_ALLOWANCE``; here
    :data:`~rgocp.reach.lifted.SENSITIVITY_ALLOWANCE` is added as well.
 
+Any sample, not only the boundary's: nothing in steps 1 to 6 uses ``|xi_k| = rho``. The exact
+solutions of step 1 hold along every motion, ``J_r(xi_k)`` has norm at most 1 at any ``xi_k``
+(step 6), and step 4's ``K_1`` needs the momentum bound on the segment from the sample to its
+extra start, which the tube's ``momentum_max`` (every sample's momentum plus ``k_1 delta_B``)
+gives for any sample as long as ``step <= delta_B``. So :func:`sample_jacobian_bound` applies
+the same steps to the interior samples (the tube's interior case, :mod:`~rgocp.reach.lifted`
+steps 3 and 6), with its extra motions in a batch of their own whose integrator allowance is
+derived for that batch (:func:`~rgocp.dynamics.integration_error.integration_allowance`) and
+must be the floor, the ``eps`` of step 4.
+
 Where it fails: a world rate of zero or a rate ball (no column 0, or no single world rate per
 sample): :func:`boundary_directions` raises :class:`~rgocp.InvalidInputError` and
 :func:`~rgocp.reach.lifted.lifted_tube` does not take this route; a step beyond ``delta_B``
@@ -90,6 +100,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..dynamics import RigidBody
+from ..dynamics.integration_error import ALLOWANCE_FLOOR, integration_allowance
 from ..errors import InvalidInputError
 from ..geometry import so3
 from .matrix_norms import largest_of_components
@@ -102,6 +113,7 @@ __all__ = [
     "boundary_directions",
     "boundary_jacobians",
     "difference_step",
+    "sample_jacobian_bound",
 ]
 
 #: Largest scale ``alpha`` of column a's closed form (step 3), s: beyond it column a is a
@@ -425,3 +437,59 @@ def boundary_jacobians(
     p_bound = (p_norm + error).max(axis=0)
     df_bound = (df_norm + size * (error + eps * (p_norm + error))).max(axis=0)
     return p_bound, df_bound
+
+
+def sample_jacobian_bound(
+    body: RigidBody,
+    R0: np.ndarray,
+    tangents: np.ndarray,
+    q: np.ndarray,
+    times: np.ndarray,
+    l_1: float,
+    k_1: float,
+    step: float,
+    allowance: float,
+) -> float:
+    """An upper bound of ``max_k |P_k|`` over any samples at the last time (steps 1 to 6 on
+    samples anywhere in the ball, see the module docstring), rad/rad; ``inf`` where no bound
+    is certified (the extra motions' allowance above the floor, a refused step, overflow).
+
+    Parameters
+    ----------
+    body : RigidBody
+        World-frame rate known exactly, non-zero.
+    R0 : ndarray, shape (K, 3, 3)
+        The samples' initial orientations (rotations), world from body.
+    tangents : ndarray, shape (K, 3)
+        Their tangent vectors ``xi_k``, rad.
+    q : ndarray, shape (K, 4)
+        Their relative principal-frame quaternions at the last time, from the tube's batch
+        (whose allowance the caller checked to be the floor).
+    times : ndarray, shape (T,)
+        The tube's output times, s (the extra motions are integrated on the same grid).
+    l_1, k_1 : float
+        ``L_1`` and ``K_1`` at the last time, for momenta up to the samples' plus ``k_1 step``.
+    step : float
+        The difference step, rad (:func:`difference_step`), at most the tube's ``delta_B``.
+    allowance : float
+        Added to the error bound (the tube's ``SENSITIVITY_ALLOWANCE``), rad/rad.
+    """
+    rates = body._initial_body_rates(R0)
+    directions = boundary_directions(body, R0, tangents, rates, step)
+    extra_rates = body._initial_body_rates(directions.starts)
+    # Step 4's eps is the floor: the extra batch's own derived allowance must not exceed it.
+    if not np.all(integration_allowance(body, extra_rates, times, sensitivity=False)
+                  <= ALLOWANCE_FLOOR):  # fmt: skip
+        return float("inf")
+    last = np.array([len(times) - 1])
+    _, q_extra = body._turned_points(
+        directions.starts, extra_rates, times, np.zeros(3), at=last, quaternions=0
+    )
+    try:
+        P, error = boundary_columns(
+            body, directions, q[:, None], q_extra, times[last], np.array([l_1]), np.array([k_1])
+        )
+    except InvalidInputError:  # the difference step's angles too large
+        return float("inf")
+    bound = float((largest_of_components(P) + error + allowance).max())
+    return bound if np.isfinite(bound) else float("inf")

@@ -59,7 +59,14 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    ``max_k |P_k|`` and ``max_k |Df_k|`` over the boundary samples from
    :mod:`~rgocp.reach.boundary_jacobians` (two columns of each Jacobian exact in closed form,
    the third a difference quotient of one more motion with a certified error), the same
-   inequalities as the computed sensitivities'; the interior case keeps ``L_1``.
+   inequalities as the computed sensitivities'. Where the interior case (step 6) then exceeds
+   the boundary case at the last time, the same steps bound ``|P_k|`` at every interior sample
+   too (nothing in them uses ``|xi_k| = rho``; their extra motions in a batch of their own,
+   whose derived integrator allowance must be the floor), and the interior case's ``L_P`` is
+   ``min(L_1, max_k |P_k| + K_1 delta_B)`` over all samples (every point of the ball is within
+   ``delta_B`` of a sample of either kind); where that batch's allowance exceeds the floor, a
+   step is refused or a bound is not finite, the interior case keeps ``L_1``
+   (:attr:`LiftedTube.interior_jacobians` says which).
    With a world-frame rate known exactly and a Gronwall pad beyond :data:`GRONWALL_ENOUGH` of
    ``|r|``, ``L_P``, ``L_f`` and ``H`` are each the smaller
    of these and the bounds of :mod:`~rgocp.reach.world_orientation` (the computed motions of a
@@ -172,7 +179,12 @@ from .boundary_curvature import (
     boundary_curvature_miss,
     third_variation_bound,
 )
-from .boundary_jacobians import boundary_directions, boundary_jacobians, difference_step
+from .boundary_jacobians import (
+    boundary_directions,
+    boundary_jacobians,
+    difference_step,
+    sample_jacobian_bound,
+)
 from .inertia_bounds import cell_drift
 from .local_bounds import local_pad
 from .matrix_norms import largest_singular_value
@@ -242,8 +254,9 @@ DEFAULT_RATE_COVER = {"body": (2, [80, 120]), "world": (2, 120)}
 #: this. With it and the default shell count the interior case (step 6) stayed at or below the
 #: boundary case (step 5) on the paper's target for 100 to 2000 boundary samples under the global
 #: bounds; with the boundary Jacobians (``sensitivities="boundary"``) it decides from about 300
-#: boundary samples on (rttube34: 4.61 against 4.49 mm at 300, 1.07 against 0.63 mm at 2000), so
-#: there a denser interior, not a tighter boundary, would shrink the pad.
+#: boundary samples on (rttube34: 4.61 against 4.49 mm at 300, 1.07 against 0.63 mm at 2000),
+#: where the interior samples' Jacobians (step 3) now lower it below the boundary case (1000
+#: samples: 1.23 against 1.27 mm at 30 s, pad 1.86 -> 1.27 mm) at no new samples.
 _INTERIOR_DENSITY = 0.5
 
 
@@ -306,6 +319,10 @@ class LiftedTube:
         Whether the computed Jacobians at the samples entered the bounds (else ``L_1`` only):
         True (the variational equations, every sample and time), ``"boundary"`` (the boundary
         samples' at the last time, :mod:`~rgocp.reach.boundary_jacobians`) or False.
+    interior_jacobians : bool
+        Whether, with ``"boundary"``, the interior samples' ``|P_k|`` from one more motion each
+        entered the interior case's ``L_P`` at the last time (step 3): only where that case
+        exceeded the boundary case without them.
     bound : str
         ``"gronwall"`` (steps 1 to 8), ``"closed_form"`` (:mod:`rgocp.reach.axisymmetric`)
         or ``"local"`` (:mod:`rgocp.reach.local_bounds`); for the last two ``boundary_miss``
@@ -391,6 +408,7 @@ class LiftedTube:
     vertex_excess: np.ndarray | None = None
     boundary_curvature: BoundaryCurvature | None = None
     quadratic_variation: np.ndarray | None = None
+    interior_jacobians: bool = False
 
     #: The enclosure's name, as ``target.enclosure`` in a scenario.
     enclosure = "lifted"
@@ -423,6 +441,7 @@ class LiftedTube:
             f"pad {1e3 * self.pad[-1]:.2f} mm ({self.pad_order[-1]} order, {self.bound} bounds"
             + ("" if self.orientation_bound == "gronwall" else f", {self.orientation_bound}")
             + (", boundary Jacobians" if self.sensitivities == "boundary" else "")
+            + (" (interior samples' too)" if self.interior_jacobians else "")
             + ")"
         )
 
@@ -446,6 +465,7 @@ class LiftedTube:
             "inertia_grid": self.inertia_grid,
             "rate_bound": self.rate_bound,
             "vertex_excess_m": 0.0 if self.vertex_excess is None else float(self.vertex_excess[-1]),
+            "interior_jacobians": self.interior_jacobians,
         }
 
     def target_set(self, index: int = -1) -> TargetSet:
@@ -1031,6 +1051,36 @@ def lifted_tube(
     # wherever the global lower gain of attitude_bounds (step 5) certifies it for the whole ball.
     rank_two = (s_min - k_1 * delta_b > 0) | (separation > 0) | (body.omega_frame == "body")
     without = size * (k_quad + jac**2) * delta_b**2 / 2.0  # the interior case without rank two
+    interior_jacobians = False
+    if (
+        directions is not None
+        and np.isfinite(p_max_b[-1])
+        and np.any(~boundary)
+        and np.where(rank_two, size * (jac * delta_b) ** 2 / 2.0, without)[-1] > boundary_miss[-1]
+    ):
+        # The interior case decides at the last time (the paper's target from about 300
+        # boundary samples on): every sample's |P_k| from one more motion each (step 3; the
+        # boundary samples' bound above, the interior ones' by the same steps of
+        # boundary_jacobians in a batch of their own, only here: it costs their motions again).
+        # L_P on the ball's segments (length <= delta_B from a sample of either kind) is then
+        # max_k |P_k| + K_1 delta_B, as with the computed sensitivities.
+        inner = ~boundary
+        inside = sample_jacobian_bound(
+            body,
+            pairs_R0[1:][inner],
+            tangents[inner],
+            quaternions[1 : len(pairs_R0), -1][inner],
+            times,
+            float(l_1[-1]),
+            float(k_1[-1]),
+            directions.step,
+            SENSITIVITY_ALLOWANCE,
+        )
+        if np.isfinite(inside):
+            p_max[-1] = max(float(p_max_b[-1]), inside)
+            jac = np.minimum(l_1, p_max + k_1 * delta_b)
+            without = size * (k_quad + jac**2) * delta_b**2 / 2.0
+            interior_jacobians = True
 
     rate_pad = size * gain_omega * delta_omega
     rate_bound = "gronwall"
@@ -1326,6 +1376,7 @@ def lifted_tube(
         refined_pad=refined,
         nominal_orientation=nominal_orientation,
         boundary_curvature=curvature if curved is not None else None,
+        interior_jacobians=interior_jacobians,
     )
 
 

@@ -76,6 +76,8 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "paper, 20 vertices": ({"vertices": 20}, {}),
     "paper, 25 vertices": ({"vertices": 25}, {}),
     "paper, 40 vertices": ({"vertices": 40}, {}),
+    # The same 40 vertices thinned from the 1000 samples' certificate (its pad the smaller).
+    "paper, 40 vertices of 1000 samples": ({"vertices": 40, "samples": 1000}, {}),
     # The Gronwall bound with the samples' computed Jacobians (L_f from |Df_k|, not |r| L_1).
     "paper, sensitivities": ({"sensitivities": True}, {}),
     # The boundary case from the boundary samples' exact curvature (rgocp.reach

@@ -51,7 +51,10 @@ degenerate (fewer than four affinely independent, e.g. an exact target) or alrea
 
 Measured (``python -m rgocp.bench hard --cases "paper, 25 vertices"``): on the paper's target
 the 321 samples thinned to 25 have ``D`` = 3.9 mm (the 25-point cover's own hull misses the
-truth by 23.8 mm); see BENCHMARKS.md for the ratios.
+truth by 23.8 mm); see BENCHMARKS.md for the ratios. The excess is exact, so a thinned pad
+is lowered by a denser certificate rather than by the choice of points: 40 of the 321 samples
+add 1.43 mm to the tube's 5.45 (a local search moving the kept points measured 1.23 at most),
+40 of the 1000-sample tube's 1440 add 1.77 mm to its 1.27 (``target.samples = 1000``).
 """
 
 from __future__ import annotations

@@ -256,3 +256,32 @@ def test_the_interior_samples_jacobians_enter_where_the_interior_case_decides(mo
     assert not without.interior_jacobians
     assert without.pad[-1] > 1.3 * new.pad[-1]
     assert np.array_equal(without.pad[:-1], new.pad[:-1])
+
+
+def test_the_route_needs_the_joint_batchs_allowance_at_the_floor(monkeypatch):
+    """The boundary samples' extra motions are integrated in one batch with the samples, whose
+    step grid the extra motions' energies may change: where that joint batch's allowance is
+    above the floor (here forced: the paper's is at it), the route is not taken and the tube
+    is the global bounds' (the difference quotient's error assumes the floor)."""
+    import rgocp.reach.lifted as lifted
+    from rgocp.dynamics.integration_error import integration_allowance
+
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), RHO)
+    taken = lifted_tube(body, ball, TIMES, GRASP, samples=250, sensitivities="boundary",
+                        bound="gronwall")  # fmt: skip
+    plain = lifted_tube(body, ball, TIMES, GRASP, samples=250, bound="gronwall")
+    assert taken.sensitivities == "boundary" and taken.pad[-1] < 0.8 * plain.pad[-1]
+    sizes = []
+
+    def doubled_above_the_samples(body, rates, times, *args, **kwargs):
+        sizes.append(len(rates))
+        out = integration_allowance(body, rates, times, *args, **kwargs)
+        return out * 2 if len(rates) > sizes[0] else out  # only the joint batch
+
+    monkeypatch.setattr(lifted, "integration_allowance", doubled_above_the_samples)
+    refused = lifted_tube(body, ball, TIMES, GRASP, samples=250, sensitivities="boundary",
+                          bound="gronwall")  # fmt: skip
+    assert len(sizes) >= 2 and sizes[1] > sizes[0]  # the joint batch was asked for
+    assert refused.sensitivities != "boundary"
+    assert np.array_equal(refused.pad, plain.pad)

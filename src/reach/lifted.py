@@ -977,14 +977,25 @@ def lifted_tube(
             directions = boundary_directions(
                 body, pairs_R0[1:][boundary], tangents[boundary], rates[1:][boundary], step
             )
+            # The samples are integrated below in one batch with these motions, whose energy
+            # may set another step grid: the allowance taken above must hold for that batch
+            # (and the difference quotient needs it at the floor), else the plain batch stays.
+            every = np.concatenate([pairs_R0, directions.starts])
+            try:
+                joint = integration_allowance(
+                    body, body._initial_body_rates(every), times, sensitivity=False
+                )
+            except InvalidInputError:
+                joint = np.inf
+            if not np.all(joint == ALLOWANCE_FLOOR):
+                directions = None
     nominal_orientation = None
     if variational:
         R, _, S, _ = body.propagate_with_sensitivity(pairs_R0, rates, times)
         grasp = R @ r  # (K + 1, T, 3), relative to the centre
     elif directions is not None:
-        # The samples and the extra motions in one batch: the grasp points of the former, the
-        # quaternions of the boundary samples and the extra motions.
-        every = np.concatenate([pairs_R0, directions.starts])
+        # The samples and the extra motions in one batch (``every``, above): the grasp points
+        # of the former, the quaternions of the boundary samples and the extra motions.
         grasp, quaternions = body._turned_points(
             every, body._initial_body_rates(every), times, r, quaternions=len(pairs_R0)
         )

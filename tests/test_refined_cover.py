@@ -202,3 +202,56 @@ def test_the_largest_gap_reaches_a_far_query_behind_many_loose_local_bounds():
         np.testing.assert_allclose(exact, offset, atol=1e-8)
         assert _exact_distance(corners, queries[0]) < offset
         assert exact - 1e-9 <= largest_hull_gap(corners, queries) <= exact + 1e-9, offset
+
+
+def test_the_last_time_s_finer_cover_holds_independent_motions_and_its_gap_is_attained(
+    monkeypatch,
+):
+    """Step 5: with a dense sample hull and a coarse default cover (small ladders set here, so
+    the test stays fast; the code path is the default one), the cover term exceeds the gap
+    at the last time and a finer cover of FINE_LADDER gives the last pad. That pad holds 1500
+    solve_ivp realisations and the finer cover's own solve_ivp motions; its gap is attained
+    by those motions (a gap 1 % smaller, or one measured at another time or on the default
+    cover's motions, is caught); its cover term is the finer cover's and bounds how far that
+    cover's own hull misses the realisations (the default cover's term is larger)."""
+    from rgocp.reach import refined_cover
+
+    monkeypatch.setattr(refined_cover, "LADDER", ((2, 40),))
+    monkeypatch.setattr(refined_cover, "FINE_LADDER", ((5, 250), (8, 700)))
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    rho, times = 0.17, np.arange(0.0, 9.0, 2.0)
+    unit, _ = ball_cover(5, [20, 60, 120, 200, 300])
+    R0 = so3._exp(rho * unit)
+    rates = body._initial_body_rates(R0, np.zeros((len(R0), 3)))
+    images = body._turned_points(R0, rates, times, GRASP)
+    l_1, k_1 = variation_bounds(INERTIA, 0.3, times, "world", float(INERTIA.max() * 0.3))
+    constants = (l_1, l_1, k_1 + l_1 * l_1)
+    rank_two = np.zeros(len(times), bool)
+    args = (body, np.eye(3), rho, times, GRASP, images, constants, rank_two)
+    result = refined_pad(*args)
+    default = refined_pad(*args, fine=False)
+    assert result.last_points > 0, (default.cover_term[-1], default.gap[-1])
+    assert result.pad[-1] < default.pad[-1]
+    np.testing.assert_array_equal(result.pad[:-1], default.pad[:-1])  # the last time alone
+    chosen = next(
+        c
+        for c in refined_cover.FINE_LADDER
+        if len(cover_miss(*c, rho, 1.0, *constants, rank_two)[0]) == result.last_points
+    )
+    fine_unit, _, _, fine_term = cover_miss(*chosen, rho, 1.0, *constants, rank_two)
+    assert result.cover_term[-1] == fine_term[-1] < default.cover_term[-1]
+    n = 1500
+    xi = np.concatenate([random_tangent_ball(n, rho, np.random.default_rng(7)), rho * fine_unit])
+    R1 = Rotation.from_rotvec(xi).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R1, np.einsum("kji,j->ki", R1, FAST), times)
+    truth = R @ GRASP
+    miss = support_miss(type("Samples", (), {"times": times, "points": images}), truth)
+    assert np.all(miss <= result.pad), (miss, result.pad)
+    own = truth[n:, -1]
+    planes = ConvexHull(images[:, -1]).equations
+    far = np.argsort((own @ planes[:, :3].T + planes[:, 3]).max(axis=1))[-10:]
+    below = max(_distance_below(images[:, -1], own[j]) for j in far)
+    assert 0.99 * result.gap[-1] < below <= result.gap[-1] + 1e-9, (below, result.gap[-1])
+    fine_hull = type("Cover", (), {"times": times[-1:], "points": truth[n:, -1:]})
+    fine_miss = support_miss(fine_hull, truth[:n, -1:])[0]
+    assert fine_miss <= result.cover_term[-1], (fine_miss, result.cover_term[-1])

@@ -341,3 +341,39 @@ def test_a_small_gronwall_pad_skips_the_grid_and_the_option_is_checked(monkeypat
     assert curved.pad[-1] < tube.pad[-1]
     with pytest.raises(InvalidInputError, match="`orientation_term`"):
         lifted_tube(body, ball, times, GRASP, samples=50, orientation_term="grid")
+
+
+@pytest.mark.slow
+def test_a_long_turn_s_tube_with_many_samples_holds_dense_independent_realisations():
+    # As above with 1000 boundary samples, every 6 s: the refined cover is tried though the
+    # pad is within GRONWALL_ENOUGH of |r| (19.0 mm from the dense re-cover's interior case
+    # before, 10.5x the bare hull's miss; issue 18), before the dense re-cover, which its pad
+    # makes needless (the dense cover's own pad, 19.0 mm, is foreseen above it: 1440 samples,
+    # not 4852), and at 60 s its finer cover of refined_cover's step 5 (its cover term within
+    # the gap). 8000 solve_ivp realisations, half on the ball's sphere, plus 2000 at the holes
+    # between the boundary samples, never outside at any of the 11 times (support, and exact
+    # membership at 60 s); the pad at 60 s at most 3x the bare hull's miss (measured 2.5x).
+    from scipy.spatial import ConvexHull
+
+    from rgocp.geometry.covers import sphere_cover
+
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    rho, samples = 0.17, 1000
+    ball = GeodesicBall(np.eye(3), rho)
+    times = np.arange(0.0, 61.0, 6.0)
+    tube = lifted_tube(body, ball, times, GRASP, samples=samples)
+    assert tube.orientation_bound == "refined_cover"
+    assert tube.samples < 2 * samples  # the default interior, not the dense re-cover
+    assert tube.pad[-1] < GRONWALL_ENOUGH * np.linalg.norm(GRASP)
+    points = grasp_realisations(body, ball, GRASP, 8_000, 37, times)
+    holes = ConvexHull(sphere_cover(samples)[0]).equations[:, :3]
+    holes = rho * holes / np.linalg.norm(holes, axis=1, keepdims=True)
+    holes = holes[np.random.default_rng(41).permutation(len(holes))[:2000]]
+    R0 = Rotation.from_rotvec(holes).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, FAST), times)
+    points = np.concatenate([points, R @ GRASP])
+    miss = support_miss(tube, points)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    assert np.all(padded_hull_contains(tube.target_set(-1), points[:, -1], 1e-12))
+    assert miss[-1] > 0
+    assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])

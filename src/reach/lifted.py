@@ -69,7 +69,9 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    two is not certified at the last time and the interior case (``H delta_B^2 / 2``) exceeds
    the boundary one, the tube is built again on the closed form's denser interior cover
    (``ceil(rho / c_b) - 1`` shells at full density, so ``delta_B`` near ``c_b``) with the same
-   constants, and the smaller pad at the last time is kept (both are certificates).
+   constants, and the smaller pad at the last time is kept (both are certificates); not
+   where the dense cover's own pad at the last time, foreseen from the same constants, is not
+   below this tube's with its refined cover of step 8 (that cover is tried first).
 4. **The maximiser.** For a unit ``a`` let ``xi*`` maximise ``phi(xi) = a.f(xi)`` over the closed
    ball (compact). By the KKT conditions either ``grad phi(xi*) = 0`` (interior, or a boundary
    point with zero gradient), or ``|xi*| = rho`` and ``grad phi(xi*) = lambda xi*/rho`` with
@@ -111,12 +113,14 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    and subtracted from ``sigma_min``. The centre ball adds ``center_radius`` (support functions
    add). Where ``eps_1 < eps_2`` the first-order pad is used and ``pad_order`` says ``"first"``,
    with the reason in ``reasons``; ``order="first"`` uses it everywhere.
-   Where the body-rate grid's constants hold (an exact world-frame rate) and the pad
-   exceeds :data:`GRONWALL_ENOUGH` of ``|r|``, steps 5 to 7 are repeated on a finer cover of
-   the ball whose motions are propagated but are not hull vertices
-   (:mod:`~rgocp.reach.refined_cover`: each cover point's image is within a computed gap of
-   the samples' hull, and the chords are the finer cover's, with constants over the whole
-   ball); the smaller orientation pad is used at each time.
+   Where the body-rate grid's constants hold (an exact world-frame rate; the grid is computed
+   only where Gronwall's pad exceeds :data:`GRONWALL_ENOUGH` of ``|r|``), steps 5 to 7 are
+   repeated on a finer cover of the ball whose motions are propagated but are not hull
+   vertices (:mod:`~rgocp.reach.refined_cover`: each cover point's image is within a computed
+   gap of the samples' hull, and the chords are the finer cover's, with constants over the
+   whole ball; at the last time a finer one still where its cover term exceeds the gap);
+   the smaller orientation pad is used at each time (skipped where the finer cover's term
+   alone reaches the pad at the last time).
 
 With the rate known in the body frame every motion of one rate offset shares its body rate,
 ``R(t; xi) = R0(xi) Phi(t)``, so ``f`` is the exact cap map ``xi -> c + Ro exp(hat(xi)) Phi r``
@@ -1204,6 +1208,59 @@ def lifted_tube(
             for s, a, b, ok in zip(use_second, pad_first, pad_second, rank_two, strict=True)
         )
     total = orientation_pad + rate_pad + inertia_term
+    refined = None
+    if cap is not None and order == "second":
+        # Steps 5 to 7 again on a finer cover of propagated motions (refined_cover): its chords
+        # shrink, the hull does not grow. Only constants over the whole ball enter (Gronwall's
+        # L_1, K_1 and the grid's), not the sample-local L_P of step 3. It costs seconds (1e4
+        # motions and their gaps to the hull), tried wherever the body-rate grid was (which
+        # costs more) and skipped by refined_pad where its cover term alone reaches this pad
+        # at the last time; tried before the dense re-cover below, which it can make needless
+        # (0.3 rad/s, 60 s, 1000 boundary samples: 4.5 mm on 1440 samples, where the dense
+        # re-cover gave 19.0 mm on 4852 and, with the old gate, no refined cover: 19.0 mm is
+        # within GRONWALL_ENOUGH of |r|).
+        jac_w = np.minimum(l_1, cap.jacobian)
+        lip_w = np.minimum(size * jac_w, cap.lipschitz)
+        hess_w = np.minimum(size * k_1 + jac_w * lip_w, cap.hessian)
+        refined = refined_pad(
+            body,
+            orientation.center,
+            rho,
+            times,
+            r,
+            grasp,
+            (jac_w, lip_w, hess_w),
+            rank_two,
+            ceiling=orientation_pad,
+        ).pad
+        lower = refined < orientation_pad
+        if lower[-1]:
+            orientation_bound = "refined_cover"
+        orientation_pad = np.where(lower, refined, orientation_pad)
+        pad_order = tuple("second" if w else o for w, o in zip(lower, pad_order, strict=True))
+        reasons = tuple("" if w else s for w, s in zip(lower, reasons, strict=True))
+        pad = orientation_pad + rate_pad + inertia_term + size * allowance
+        pad = pad + center_radius
+        total = orientation_pad + rate_pad + inertia_term
+        if not np.any(np.isfinite(refined)):
+            refined = None  # not tried (its cover term reached this pad at the last time)
+    if densify and np.all(total < size) and not variational:
+        # The dense re-cover's own pad at the last time, before its refined cover, is known
+        # here: the same boundary case, and the interior case and the first-order pad at the
+        # dense cover's delta_B (its constants do not depend on the cover; the interior case
+        # without rank two scales as delta_B^2; not with the computed Jacobians, whose L_P
+        # and rank two change with delta_B). Built only where that is below this pad.
+        dense_shells = max(1, int(np.ceil(rho / chord)) - 1)
+        dense_radii = np.arange(1, dense_shells + 2) / (dense_shells + 1)
+        dense_counts = [max(4, int(np.ceil(samples * s * s))) for s in dense_radii[:-1]]
+        dense_delta = rho * _tangent_cover(dense_shells + 1, (*dense_counts, samples), rho)[1]
+        inside = np.where(
+            rank_two[-1],
+            size * (jac[-1] * dense_delta) ** 2 / 2.0,
+            without[-1] * (dense_delta / delta_b) ** 2,
+        )
+        foreseen = min(max(boundary_miss[-1], inside), size * jac[-1] * dense_delta)
+        densify = foreseen < orientation_pad[-1]
     if densify:
         # Both are certificates: keep the smaller pad at the last time (or the only one).
         try:
@@ -1229,35 +1286,6 @@ def lifted_tube(
             denser = None
         if denser is not None and (not np.all(total < size) or denser.pad[-1] < pad[-1]):
             return denser
-    refined = None
-    if cap is not None and order == "second" and not np.all(total <= GRONWALL_ENOUGH * size):
-        # Steps 5 to 7 again on a finer cover of propagated motions (refined_cover): its chords
-        # shrink, the hull does not grow. Only constants over the whole ball enter (Gronwall's
-        # L_1, K_1 and the grid's), not the sample-local L_P of step 3. It costs seconds (1e4
-        # motions and their gaps to the hull), so only where the pad is large.
-        jac_w = np.minimum(l_1, cap.jacobian)
-        lip_w = np.minimum(size * jac_w, cap.lipschitz)
-        hess_w = np.minimum(size * k_1 + jac_w * lip_w, cap.hessian)
-        refined = refined_pad(
-            body,
-            orientation.center,
-            rho,
-            times,
-            r,
-            grasp,
-            (jac_w, lip_w, hess_w),
-            rank_two,
-            ceiling=orientation_pad,
-        ).pad
-        lower = refined < orientation_pad
-        if lower[-1]:
-            orientation_bound = "refined_cover"
-        orientation_pad = np.where(lower, refined, orientation_pad)
-        pad_order = tuple("second" if w else o for w, o in zip(lower, pad_order, strict=True))
-        reasons = tuple("" if w else s for w, s in zip(lower, reasons, strict=True))
-        pad = orientation_pad + rate_pad + inertia_term + size * allowance
-        pad = pad + center_radius
-        total = orientation_pad + rate_pad + inertia_term
     if size > 0 and not np.all(total < size):
         worst = int(np.argmax(np.where(np.isnan(total), np.inf, total)))
         if inertia_term[worst] >= orientation_pad[worst] + rate_pad[worst]:

@@ -53,7 +53,26 @@ Where it fails: Qhull fails on a time's images (flat or too few), or a constant 
 there: that time's pad is ``inf`` and the caller keeps its own (never a smaller uncertified
 pad). The cover's size is the first of :data:`LADDER` whose ``m_Y`` at the last time is at most
 :data:`TARGET_FRACTION` of ``|r|``, else the largest; the price is one propagated motion per
-cover point and the gaps. Measured (0.3 rad/s about the intermediate axis of the paper's
+cover point and the gaps. Where the caller's pad (``ceiling``) is not above that ``m_Y`` at the
+last time, nothing is propagated and the pad is ``inf`` at every time (the last target set is
+the one the programs use; the other times keep the caller's pads).
+
+5. **The last time's cover follows the samples.** ``m_Y`` does not shrink with the samples
+   (its constants are the whole ball's) while the gaps do (they are at most the true miss of
+   the samples' hull, step 3), so with many samples the pad of step 4 is mostly ``m_Y``. At
+   the last time alone, where ``m_Y`` exceeds the largest gap ``g`` found there, steps 1 to 4
+   are repeated with the first cover of :data:`FINE_LADDER` whose ``m_Y`` is at most ``g``
+   (else its largest), its motions propagated to the last time only (the integrator's steps
+   depend only on the last time, so they are the same integration as the samples', and the
+   tube's allowance covers them as in step 4); the smaller of the two pads is kept there. Any
+   cover of the ball is a certificate (steps 2 to 4 hold for each), so this choice, made on
+   the computed gap, only trades time for size. Measured on the case above with 1000
+   boundary samples (4852 in all; the whole ball's ``H`` 158 m/rad^2, bare-hull miss
+   1.80 mm): the cover (16, 2500) gives ``m_Y`` 8.45 mm plus a gap of 1.67 mm; (20, 4000) 5.40
+   plus 1.70 (1.9 s of CPU at the last time); (24, 6000) 3.61 plus 1.79 (4.1 s); (28, 8000)
+   2.69 plus 1.81, pad 4.50 mm (6.1 s; 2.5x the bare hull's miss). Where it fails: as above
+   (a Qhull failure or a constant not finite gives ``inf``, and the default cover's pad
+   stays). Measured (0.3 rad/s about the intermediate axis of the paper's
 body, 60 s, ``rho = 0.17``, grasp ``(1, 0, 0)``, 718 samples, the body-rate grid's constants;
 BENCHMARKS.md, branch tube33w): the largest cover (14619 points) with ``m_Y = 8.45`` mm and
 a largest gap of 6.45 mm at 60 s (the bare hull's measured miss: 6.81 mm; a gap is a
@@ -77,6 +96,7 @@ from ..geometry import so3
 from ..geometry.covers import ball_cover, sphere_cover
 
 __all__ = [
+    "FINE_LADDER",
     "LADDER",
     "NEIGHBOURS",
     "ROUNDING",
@@ -91,6 +111,10 @@ __all__ = [
 #: Candidate covers ``(shells, boundary points)`` of step 1, smallest first (the inner shells
 #: get ``ceil(points s_j^2)`` points): about 1.9e3, 3.9e3, 6.8e3, 1.0e4 and 1.5e4 points.
 LADDER = ((8, 600), (10, 1000), (12, 1500), (14, 2000), (16, 2500))
+
+#: Finer covers for the last time alone (step 5), smallest first: about 2.9e4, 5.1e4 and
+#: 7.9e4 points (the largest about 6 s of CPU against a hull of 5e3 vertices).
+FINE_LADDER = ((20, 4000), (24, 6000), (28, 8000))
 
 #: The cover is the first of :data:`LADDER` whose second-order term ``m_Y`` at the last time is
 #: at most this fraction of ``|r|`` (step 4; the gaps ``g_j`` are near the bare hull's miss).
@@ -111,10 +135,11 @@ class RefinedPad(NamedTuple):
 
     pad: np.ndarray  # (T,) eps_Y = max_j g_j + m_Y (inf where step 3 failed)
     gap: np.ndarray  # (T,) max_j g_j
-    cover_term: np.ndarray  # (T,) m_Y (step 2)
+    cover_term: np.ndarray  # (T,) m_Y (step 2; at the last time step 5's where it was used)
     points: int  # cover points
     chord: float  # c_Y, rad
     covering_radius: float  # delta_Y, rad
+    last_points: int = 0  # points of step 5's cover where it gave the last time's pad, else 0
 
 
 def cover_miss(
@@ -294,6 +319,7 @@ def refined_pad(
     *,
     cover: tuple[int, int] | None = None,
     ceiling: np.ndarray | None = None,
+    fine: bool = True,
 ) -> RefinedPad:
     """Steps 1 to 4: the pad of a finer propagated cover against the samples' hull.
 
@@ -319,7 +345,10 @@ def refined_pad(
         ``(shells, boundary points)``; default the first of :data:`LADDER` that meets
         :data:`TARGET_FRACTION` at the last time, else its largest.
     ceiling : ndarray, shape (T,), optional
-        The caller's pad: times where ``m_Y`` alone reaches it are skipped (pad ``inf``).
+        The caller's pad: times where ``m_Y`` alone reaches it are skipped (pad ``inf``), and
+        every time where it does at the last time (nothing propagated).
+    fine : bool, optional
+        Step 5 at the last time (only with the default ``cover``).
 
     Returns
     -------
@@ -334,16 +363,49 @@ def refined_pad(
         )
         if miss[-1] <= TARGET_FRACTION * size:
             break
-    R0 = center @ so3._exp(rho * unit)
-    rates = body._initial_body_rates(R0, np.zeros((len(R0), 3)))
-    grasp = body._turned_points(R0, rates, times, r)  # (n, T, 3), relative to the centre
     wanted = np.isfinite(miss) if ceiling is None else np.isfinite(miss) & (miss < ceiling)
+    if not wanted[-1]:  # the last target set cannot gain: nothing propagated
+        none = np.full(len(times), np.inf)
+        return RefinedPad(none, none, miss, len(unit), chord, delta)
     gap = np.array(
         [
-            largest_hull_gap(images[:, i], grasp[:, i]) if wanted[i] else np.inf
-            for i in range(len(times))
+            largest_hull_gap(images[:, i], grasp) if wanted[i] else np.inf
+            for i, grasp in enumerate(
+                _cover_images(body, center, rho, unit, times, r).swapaxes(0, 1)
+            )
         ]
     )
     gap = gap + ROUNDING * size
     pad = np.where(np.isfinite(miss), gap + miss, np.inf)
-    return RefinedPad(pad, gap, miss, len(unit), chord, delta)
+    last_points = 0
+    if fine and cover is None and np.isfinite(gap[-1]) and miss[-1] > gap[-1]:
+        # Step 5: a finer cover at the last time, the first whose m_Y is within the gap there.
+        for shells, outer in FINE_LADDER:
+            unit_f, _, _, miss_f = cover_miss(
+                shells, outer, rho, size, jacobian, lipschitz, hessian, rank_two
+            )
+            if miss_f[-1] <= gap[-1]:
+                break
+        if miss_f[-1] < miss[-1]:
+            end = times[[0, -1]]  # the same integration (its steps follow the last time)
+            grasp = _cover_images(body, center, rho, unit_f, end, r)[:, -1]
+            gap_f = largest_hull_gap(images[:, -1], grasp) + ROUNDING * size
+            if gap_f + miss_f[-1] < pad[-1]:
+                gap[-1], miss[-1], pad[-1] = gap_f, miss_f[-1], gap_f + miss_f[-1]
+                last_points = len(unit_f)
+    return RefinedPad(pad, gap, miss, len(unit), chord, delta, last_points)
+
+
+def _cover_images(
+    body: RigidBody,
+    center: np.ndarray,
+    rho: float,
+    unit: np.ndarray,
+    times: np.ndarray,
+    r: np.ndarray,
+) -> np.ndarray:
+    """Step 3's motions: the grasp positions ``f(y_j)`` of the cover ``rho unit`` (n, 3) at
+    ``times``, relative to the centre, m, shape (n, T, 3) (one rate: the world rate's)."""
+    R0 = center @ so3._exp(rho * unit)
+    rates = body._initial_body_rates(R0, np.zeros((len(R0), 3)))
+    return body._turned_points(R0, rates, times, r)

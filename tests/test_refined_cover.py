@@ -213,11 +213,13 @@ def test_the_last_time_s_finer_cover_holds_independent_motions_and_its_gap_is_at
     solve_ivp realisations and the finer cover's own solve_ivp motions; its gap is attained
     by those motions (a gap 1 % smaller, or one measured at another time or on the default
     cover's motions, is caught); its cover term is the finer cover's and bounds how far that
-    cover's own hull misses the realisations (the default cover's term is larger)."""
+    cover's own hull misses the realisations (the default cover's term is larger). The chosen
+    cover's term is below the gap (measured 1.31 against 1.72 mm), so a pad without the gap is
+    caught by the finer cover's own motions."""
     from rgocp.reach import refined_cover
 
     monkeypatch.setattr(refined_cover, "LADDER", ((2, 40),))
-    monkeypatch.setattr(refined_cover, "FINE_LADDER", ((5, 250), (8, 700)))
+    monkeypatch.setattr(refined_cover, "FINE_LADDER", ((5, 250), (8, 700), (12, 2000)))
     body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
     rho, times = 0.17, np.arange(0.0, 9.0, 2.0)
     unit, _ = ball_cover(5, [20, 60, 120, 200, 300])
@@ -240,6 +242,7 @@ def test_the_last_time_s_finer_cover_holds_independent_motions_and_its_gap_is_at
     )
     fine_unit, _, _, fine_term = cover_miss(*chosen, rho, 1.0, *constants, rank_two)
     assert result.cover_term[-1] == fine_term[-1] < default.cover_term[-1]
+    assert result.cover_term[-1] < result.gap[-1]  # the rule's stop (the case of the test)
     n = 1500
     xi = np.concatenate([random_tangent_ball(n, rho, np.random.default_rng(7)), rho * fine_unit])
     R1 = Rotation.from_rotvec(xi).as_matrix()

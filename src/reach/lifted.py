@@ -70,8 +70,9 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    the boundary one, the tube is built again on the closed form's denser interior cover
    (``ceil(rho / c_b) - 1`` shells at full density, so ``delta_B`` near ``c_b``) with the same
    constants, and the smaller pad at the last time is kept (both are certificates); not
-   where the dense cover's own pad at the last time, foreseen from the same constants, is not
-   below this tube's with its refined cover of step 8 (that cover is tried first).
+   where the dense cover's own pad at the last time, foreseen from the same constants (a
+   lower estimate), is not below this tube's with its refined cover of step 8 (that cover is
+   tried first).
 4. **The maximiser.** For a unit ``a`` let ``xi*`` maximise ``phi(xi) = a.f(xi)`` over the closed
    ball (compact). By the KKT conditions either ``grad phi(xi*) = 0`` (interior, or a boundary
    point with zero gradient), or ``|xi*| = rho`` and ``grad phi(xi*) = lambda xi*/rho`` with
@@ -1245,11 +1246,12 @@ def lifted_tube(
         if not np.any(np.isfinite(refined)):
             refined = None  # not tried (its cover term reached this pad at the last time)
     if densify and np.all(total < size) and not variational:
-        # The dense re-cover's own pad at the last time, before its refined cover, is known
-        # here: the same boundary case, and the interior case and the first-order pad at the
-        # dense cover's delta_B (its constants do not depend on the cover; the interior case
-        # without rank two scales as delta_B^2; not with the computed Jacobians, whose L_P
-        # and rank two change with delta_B). Built only where that is below this pad.
+        # The dense re-cover's own pad at the last time, before its refined cover, is
+        # foreseen here: the same boundary case (none where boundary_curvature is still to be
+        # tried: there it may be smaller), and the interior case and the first-order pad at
+        # the dense cover's delta_B (its constants do not depend on the cover; the interior
+        # case without rank two scales as delta_B^2; not with the computed Jacobians, whose
+        # L_P and rank two change with delta_B). Built only where that is below this pad.
         dense_shells = max(1, int(np.ceil(rho / chord)) - 1)
         dense_radii = np.arange(1, dense_shells + 2) / (dense_shells + 1)
         dense_counts = [max(4, int(np.ceil(samples * s * s))) for s in dense_radii[:-1]]
@@ -1259,7 +1261,8 @@ def lifted_tube(
             size * (jac[-1] * dense_delta) ** 2 / 2.0,
             without[-1] * (dense_delta / delta_b) ** 2,
         )
-        foreseen = min(max(boundary_miss[-1], inside), size * jac[-1] * dense_delta)
+        edge = boundary_miss[-1] if curvature is not None else 0.0
+        foreseen = min(max(edge, inside), size * jac[-1] * dense_delta)
         densify = foreseen < orientation_pad[-1]
     if densify:
         # Both are certificates: keep the smaller pad at the last time (or the only one).

@@ -48,37 +48,37 @@ computed images of the samples, ``hull(F)`` the tube's hull at that time):
    :meth:`~rgocp.dynamics.RigidBody._turned_points`), so the tube's allowance ``|r| eps_num``
    covers it as it covers theirs (it bounds the true ``f(y_j)`` against the computed one; the
    hull is the computed one in both).
-
-Where it fails: Qhull fails on a time's images (flat or too few), or a constant is not finite
-there: that time's pad is ``inf`` and the caller keeps its own (never a smaller uncertified
-pad). The cover's size is the first of :data:`LADDER` whose ``m_Y`` at the last time is at most
-:data:`TARGET_FRACTION` of ``|r|``, else the largest; the price is one propagated motion per
-cover point and the gaps. Where the caller's pad (``ceiling``) is not above that ``m_Y`` at the
-last time, nothing is propagated and the pad is ``inf`` at every time (the last target set is
-the one the programs use; the other times keep the caller's pads).
-
 5. **The last time's cover follows the samples.** ``m_Y`` does not shrink with the samples
    (its constants are the whole ball's) while the gaps do (they are at most the true miss of
    the samples' hull, step 3), so with many samples the pad of step 4 is mostly ``m_Y``. At
    the last time alone, where ``m_Y`` exceeds the largest gap ``g`` found there, steps 1 to 4
    are repeated with the first cover of :data:`FINE_LADDER` whose ``m_Y`` is at most ``g``
    (else its largest), its motions propagated to the last time only (the integrator's steps
-   depend only on the last time, so they are the same integration as the samples', and the
-   tube's allowance covers them as in step 4); the smaller of the two pads is kept there. Any
-   cover of the ball is a certificate (steps 2 to 4 hold for each), so this choice, made on
-   the computed gap, only trades time for size. Measured on the case above with 1000
-   boundary samples (4852 in all; the whole ball's ``H`` 158 m/rad^2, bare-hull miss
-   1.80 mm): the cover (16, 2500) gives ``m_Y`` 8.45 mm plus a gap of 1.67 mm; (20, 4000) 5.40
-   plus 1.70 (1.9 s of CPU at the last time); (24, 6000) 3.61 plus 1.79 (4.1 s); (28, 8000)
-   2.69 plus 1.81, pad 4.50 mm (6.1 s; 2.5x the bare hull's miss). Where it fails: as above
-   (a Qhull failure or a constant not finite gives ``inf``, and the default cover's pad
-   stays). Measured (0.3 rad/s about the intermediate axis of the paper's
-body, 60 s, ``rho = 0.17``, grasp ``(1, 0, 0)``, 718 samples, the body-rate grid's constants;
-BENCHMARKS.md, branch tube33w): the largest cover (14619 points) with ``m_Y = 8.45`` mm and
-a largest gap of 6.45 mm at 60 s (the bare hull's measured miss: 6.81 mm; a gap is a
-realisation's own distance, so at most the true miss), pad 14.9 mm where the samples' chords
-gave 79.9; 12.4 s of CPU (2.5 s the motions, about 0.16 s a time the gaps), against the 48 s
-of the rest of the build.
+   depend only on the last time, so they are the same integration as the samples', equal to
+   the last bit, and the tube's allowance covers them as in step 4); the smaller of the two
+   pads is kept there. Any cover of the ball is a certificate (steps 2 to 4 hold for each), so
+   this choice, made on the computed gap, only trades time for size.
+
+Where it fails: Qhull fails on a time's images (flat or too few), or a constant is not finite
+there: that time's pad is ``inf`` and the caller keeps its own (never a smaller uncertified
+pad; in step 5 the default cover's pad stays). The cover's size is the first of
+:data:`LADDER` whose ``m_Y`` at the last time is at most :data:`TARGET_FRACTION` of ``|r|``,
+else the largest; the price is one propagated motion per cover point and the gaps. Where the
+caller's pad (``ceiling``) is not above that ``m_Y`` at the last time, nothing is propagated
+and the pad is ``inf`` at every time (the last target set is the one the programs use; the
+other times keep the caller's pads).
+
+Measured (0.3 rad/s about the intermediate axis of the paper's body, 60 s, ``rho = 0.17``,
+grasp ``(1, 0, 0)``, the body-rate grid's constants, ``H`` 158 m/rad^2 at 60 s). With 718
+samples (BENCHMARKS.md, branch tube33w, before step 5): the largest cover (14619 points) with
+``m_Y = 8.45`` mm and a largest gap of 6.45 mm at 60 s (the bare hull's measured miss: 6.81
+mm; a gap is a realisation's own distance, so at most the true miss), pad 14.9 mm where the
+samples' chords gave 79.9; 12.4 s of CPU (2.5 s the motions, about 0.16 s a time the gaps),
+against the 48 s of the rest of the build. With 1000 boundary samples (4852 in all, bare-hull
+miss 1.80 mm; branch tube35b), at 60 s: the cover (16, 2500) gives ``m_Y`` 8.45 mm plus a gap
+of 1.67 mm; (20, 4000) 5.40 plus 1.70 (1.9 s of CPU at the last time alone); (24, 6000) 3.61
+plus 1.79 (4.1 s); (28, 8000), step 5's choice, 2.69 plus 1.81: pad 4.50 mm (6.1 s; 2.5x the
+bare hull's miss), the same on the default interior's 1440 samples.
 
 Assumptions: one rate (no rate cover), an exact inertia, the caller's constants hold on the
 whole ball; the images lie on the grasp sphere (step 3's exact pass).

@@ -141,8 +141,11 @@ def test_a_fast_tumble_s_tube_holds_dense_independent_realisations():
     times = np.arange(0.0, 31.0, 1.0)
     gronwall = lifted_tube(body, ball, times, GRASP, samples=250, orientation_term="gronwall")
     tube = lifted_tube(body, ball, times, GRASP, samples=250)
-    # The grid's constants, and then the boundary case of boundary_curvature where smaller.
-    assert tube.orientation_bound in ("cap_grid", "boundary_curvature")
+    # The grid's constants, and then the boundary case of boundary_curvature where smaller;
+    # since the refined cover is tried wherever the grid is (branch tube35b) it sets the pad
+    # at 30 s (6.78 mm against 10.4 from the dense re-cover's boundary case, measured on the
+    # bench's hard row).
+    assert tube.orientation_bound in ("cap_grid", "boundary_curvature", "refined_cover")
     assert np.all(tube.rank_two[1:])
     assert tube.pad[-1] < gronwall.pad[-1] / 3
     points = grasp_realisations(body, ball, GRASP, 10_000, 17, times)

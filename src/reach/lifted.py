@@ -107,10 +107,13 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    (:func:`~rgocp.dynamics.integration_error.integration_allowance`, at least
    :data:`~rgocp.reach.target.INTEGRATION_ALLOWANCE`; it refuses, naming the integrator, where
    it would exceed 1e-2 rad, below :data:`GRONWALL_ENOUGH`); the computed
-   sensitivities are trusted to :data:`SENSITIVITY_ALLOWANCE`, added to ``|P_k|``, ``|Df_k|``
-   and subtracted from ``sigma_min``. The centre ball adds ``center_radius`` (support functions
-   add). Where ``eps_1 < eps_2`` the first-order pad is used and ``pad_order`` says ``"first"``,
-   with the reason in ``reasons``; ``order="first"`` uses it everywhere.
+   sensitivities are trusted to an allowance derived the same way for the motions integrated
+   (:func:`~rgocp.dynamics.sensitivity_error.sensitivity_allowance`, at least
+   :data:`SENSITIVITY_ALLOWANCE`; it refuses above 1e-2 rad/rad), added to ``|P_k|``,
+   ``|Df_k|`` (times ``|r|``) and subtracted from ``sigma_min``. The centre ball adds
+   ``center_radius`` (support functions add). Where ``eps_1 < eps_2`` the first-order pad is
+   used and ``pad_order`` says ``"first"``, with the reason in ``reasons``; ``order="first"``
+   uses it everywhere.
    Where the body-rate grid's constants hold (an exact world-frame rate) and the pad
    exceeds :data:`GRONWALL_ENOUGH` of ``|r|``, steps 5 to 7 are repeated on a finer cover of
    the ball whose motions are propagated but are not hull vertices
@@ -152,6 +155,7 @@ import numpy as np
 from ..checks import as_choice, as_finite_array, as_index, as_positive_int
 from ..dynamics import RigidBody
 from ..dynamics.integration_error import ALLOWANCE_FLOOR, integration_allowance
+from ..dynamics.sensitivity_error import SENSITIVITY_FLOOR, sensitivity_allowance
 from ..errors import InvalidInputError
 from ..geometry import so3
 from ..geometry.covers import ball_cover, sphere_cover
@@ -195,8 +199,9 @@ __all__ = [
     "lifted_tube",
 ]
 
-#: Allowance, rad per rad, for the integrator's error in the computed sensitivities ``S``.
-SENSITIVITY_ALLOWANCE = 1e-6
+#: Floor, rad per rad, of the derived allowance for the integrator's error in the computed
+#: sensitivities ``S`` (:mod:`~rgocp.dynamics.sensitivity_error`; the constant it was before).
+SENSITIVITY_ALLOWANCE = SENSITIVITY_FLOOR
 
 #: With ``bound="auto"``, a Gronwall pad (without the centre ball) at most this fraction of
 #: ``|r|`` at every time is kept without computing the local bound; with any bound, without
@@ -985,10 +990,12 @@ def lifted_tube(
         s_big, s_small = _singular_extremes(sigma)  # (K, T) each
         df = largest_singular_value(so3._hat(r) @ sigma)
         on_boundary = np.repeat(boundary, n_rates)
-        p_max = s_big.max(axis=0) + SENSITIVITY_ALLOWANCE
-        p_max_b = s_big[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE
-        df_max_b = df[on_boundary].max(axis=0) + SENSITIVITY_ALLOWANCE * np.linalg.norm(r)
-        s_min = s_small.min(axis=0) - SENSITIVITY_ALLOWANCE
+        # The error of the computed S, derived for these motions (the floor on slow tumbles).
+        trust = sensitivity_allowance(body, rates, times, floor=SENSITIVITY_ALLOWANCE)
+        p_max = s_big.max(axis=0) + trust
+        p_max_b = s_big[on_boundary].max(axis=0) + trust
+        df_max_b = df[on_boundary].max(axis=0) + trust * np.linalg.norm(r)
+        s_min = s_small.min(axis=0) - trust
     else:
         # Only the global bounds: |P| <= L_1 below; invertibility from the separation gain.
         p_max, p_max_b, df_max_b = np.full((3, len(times)), np.inf)  # three arrays

@@ -136,3 +136,78 @@ def test_drift_remainder_bounds_the_measured_remainder():
     ratio = worst[:, -1] / parts.remainder[:, -1]
     print(f"measured remainder / bound at 30 s: {ratio.min():.2f} to {ratio.max():.2f}")
     assert np.any(worst[:, 1:] > parts.remainder[:, 1:] / 8), ratio.max()
+
+
+def _own_sensitivities(k, R0, w0, times):
+    """``G``, ``M``, ``Phi`` (T, 3, 3) of step 2 and 5 along one motion (principal frame =
+    body frame here), integrated here at ``rtol = 1e-13``."""
+
+    def field(_t, y):
+        w, R = y[:3], y[3:12].reshape(3, 3)
+        G, P = y[12:21].reshape(3, 3), y[30:39].reshape(3, 3)
+        pi = np.array([w[1] * w[2], w[2] * w[0], w[0] * w[1]])
+        A = np.diag(k) @ np.array([[0, w[2], w[1]], [w[2], 0, w[0]], [w[1], w[0], 0]])
+        hat = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+        dG = A @ G + np.diag(pi)
+        return np.concatenate(
+            [k * pi, (R @ hat).ravel(), dG.ravel(), (R @ G).ravel(), (A @ P).ravel()]
+        )
+
+    y0 = np.concatenate([w0, R0.ravel(), np.zeros(18), np.eye(3).ravel()])
+    sol = solve_ivp(field, (0, times[-1]), y0, "DOP853", t_eval=times, rtol=1e-13, atol=1e-16)
+    assert sol.success
+    Y = sol.y.T
+    return (Y[:, s].reshape(-1, 3, 3) for s in (slice(12, 21), slice(21, 30), slice(30, 39)))
+
+
+_HARD_MOTIONS = {  # moments, world rate, horizon s, cell half-width (relative)
+    "fast 1 rad/s, 100 s": ([29.2, 30.0, 38.4], [0.2, 1.0, 0.1], 100.0, 0.05),
+    "world 0.3 rad/s, 60 s": ([29.2, 30.0, 38.4], [0.0, 0.3, 0.0], 60.0, 0.05),
+    "intermediate axis 3 rad/s, 30 s": (
+        [1.0, 2.0, 2.5],
+        (3 * np.array([1e-6, 1, 1e-6]) / np.linalg.norm([1e-6, 1, 1e-6])),
+        30.0,
+        0.02,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", _HARD_MOTIONS)
+def test_integrated_sensitivities_are_within_the_relative_allowance(name, monkeypatch):
+    """The assumption of the module docstring on hard motions: the integrated ``G`` and ``M``
+    within ``RELATIVE_ALLOWANCE`` (rad per unit ``k``, absolute, which makes the applied
+    ``RELATIVE_ALLOWANCE (1 + |dk|)`` hold ``|dG dk|``), and every kernel norm of step 4b at
+    least the exact one. The measured ``|dM|`` on the fast spin is above 1e-8: an allowance a
+    hundred times smaller would be caught here."""
+    import rgocp.reach.inertia_bounds as ib
+
+    moments, omega, horizon, width = _HARD_MOTIONS[name]
+    J = np.array(moments, float)
+    times = np.linspace(0.0, horizon, 26)
+    R0 = Rotation.from_rotvec(0.3 * np.random.default_rng(3).normal(size=(2, 3))).as_matrix()
+    w0 = np.einsum("kji,j->ki", R0, np.asarray(omega, float))
+    seen = {}
+
+    def spy(*args, **kwargs):
+        seen["sol"] = solve_ivp(*args, **kwargs)
+        return seen["sol"]
+
+    monkeypatch.setattr(ib, "solve_ivp", spy)
+    drift_parts(J, (J * (1 - width), J * (1 + width)), np.eye(3), R0, w0, times, GRASP)
+    Y = seen["sol"].y.reshape(39, len(R0), len(times))
+    worst_M = 0.0
+    for i in range(len(R0)):
+        G, M, P = (
+            np.moveaxis(Y[rows, i].reshape(3, 3, -1), 2, 0)
+            for rows in (slice(12, 21), slice(21, 30), slice(30, 39))
+        )
+        Gr, Mr, Pr = _own_sensitivities(euler_parameters(J), R0[i], w0[i], times)
+        assert np.linalg.norm(G - Gr, 2, axis=(1, 2)).max() <= ib.RELATIVE_ALLOWANCE
+        error_M = np.linalg.norm(M - Mr, 2, axis=(1, 2)).max()
+        assert error_M <= ib.RELATIVE_ALLOWANCE
+        worst_M = max(worst_M, error_M)
+        exact = np.linalg.norm(Pr[:, None] @ np.linalg.inv(Pr)[None], 2, axis=(2, 3))
+        allowed = ib._kernel_norms(P[None])[0]
+        assert np.all(np.tril(exact - allowed) <= 0)
+    if name == "fast 1 rad/s, 100 s":
+        assert worst_M > ib.RELATIVE_ALLOWANCE / 100  # a measurable error, not rounding

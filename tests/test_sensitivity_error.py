@@ -43,9 +43,8 @@ def longdouble_sensitivities(moments, w0, times, angle=0.8, order=44):
             Wc[0], Sc[0], Dc[0] = w, S, D
             for n in range(order):  # Cauchy products: a reversed, b forward
                 a, b, d = Wc[n::-1], Wc[: n + 1], Dc[: n + 1]
-                Wc[n + 1] = c * np.stack(
-                    [(a[:, 1] * b[:, 2]).sum(), (a[:, 2] * b[:, 0]).sum(), (a[:, 0] * b[:, 1]).sum()]
-                ) * inverse[n]  # fmt: skip
+                pi = [(a[:, i] * b[:, j]).sum() for i, j in ((1, 2), (2, 0), (0, 1))]
+                Wc[n + 1] = c * np.stack(pi) * inverse[n]
                 Sc[n + 1] = (Dc[n] - np.einsum("mij,mjk->ik", _hat(a), Sc[: n + 1])) * inverse[n]
                 rows = [
                     (a[:, 2, None] * d[:, 1] + a[:, 1, None] * d[:, 2]).sum(0),
@@ -84,8 +83,10 @@ HARD = {
     "fast 1 rad/s, 100 s": ([29.2, 30.0, 38.4], [0.2, 1.0, 0.1], np.linspace(0, 100, 51)),
     "intermediate axis, 3 rad/s, 5 s": ([1.0, 2.0, 2.5], _INTERMEDIATE, np.linspace(0, 5, 51)),
     "paper body near its intermediate axis, 100 s": (
-        [29.2, 30.0, 38.4], [1e-4, 0.3, 1e-4], np.linspace(0, 100, 51),
-    ),  # fmt: skip
+        [29.2, 30.0, 38.4],
+        [1e-4, 0.3, 1e-4],
+        np.linspace(0, 100, 51),
+    ),
 }
 
 
@@ -118,7 +119,7 @@ def test_the_old_constant_fails_near_the_separatrix_and_the_allowance_refuses():
     times = np.linspace(0, 100, 21)
     error, body = kernel_error(moments, w0, times)
     assert error.max() > SENSITIVITY_FLOOR
-    with pytest.raises(InvalidInputError, match="sensitivities.*`target.sensitivities`"):
+    with pytest.raises(InvalidInputError, match=r"sensitivities.*`target\.sensitivities`"):
         sensitivity_allowance(body, np.asarray(w0)[None], times)
 
 

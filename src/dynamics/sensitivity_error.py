@@ -3,13 +3,17 @@
 :meth:`~rgocp.dynamics.RigidBody.propagate_with_sensitivity` integrates the variational
 equations with the motion by the Taylor kernel of :mod:`.rigid_body`; the lifted tube
 (:func:`~rgocp.reach.lifted.lifted_tube`) trusts the computed ``S`` (rad/rad, spectral norm) to
-an allowance that was the constant ``1e-6``. Measured against independent ``solve_ivp``
-(DOP853, ``rtol = 1e-13``) variational equations, the kernel's ``S`` is off by at most 9e-12
-on the hard table's motions (1 rad/s over 100 s, world frame, ``|S|`` up to 55) but the
-motions that amplify the state integrator's rounding (:mod:`.integration_error`) amplify the
-sensitivities' the same way, so :func:`sensitivity_allowance` derives the allowance for the
-motions integrated, with :data:`SENSITIVITY_FLOOR` (the old constant) as its floor: where the
-derived bound is below it the tubes do not change by a bit.
+an allowance that was the constant ``1e-6``. Measured against an independent longdouble Taylor
+integration of the variational equations (``tests/test_sensitivity_error.py``), the kernel's
+``S`` is off by at most 1.3e-12 on the hard table's motions (1 rad/s over 100 s, world frame,
+``|S|`` up to 55; 0.3 rad/s over 60 s; axisymmetric 0.25 rad/s) and near an intermediate axis
+for a while (``J = (1, 2, 2.5)``, 3 rad/s, 5 s: 1.3e-12, ``|S|`` 750), but by 2.9e-8 at 30 s
+and **5.4e-5 rad/rad** at 100 s near the separatrix of the polhodes (``J = (sqrt 2 - 1, 1,
+sqrt 2)``, ``w0 = (1e-3, 1, 1e-3)`` rad/s, ``|S|`` 1.4e4): 54 times the constant. (scipy's
+DOP853 at ``rtol = 1e-13`` is no reference here: it is 10 to 1000 times further off than the
+kernel.) So :func:`sensitivity_allowance` derives the allowance for the motions integrated,
+with :data:`SENSITIVITY_FLOOR` (the old constant) as its floor: where the derived bound is
+below it the tubes do not change by a bit.
 
 Derivation
 ----------
@@ -65,6 +69,16 @@ three ``eta`` columns) obeys the variational equation along the motion, linear i
    :class:`~rgocp.errors.InvalidInputError` naming the sensitivities and what to change (a
    shorter horizon, or ``target.sensitivities`` ``"boundary"`` or false, whose bounds do not
    use the variational equations).
+
+Cost and tightness (process CPU at load 17 to 20 on 2 cores): step 6 alone on the paper's 322
+motions, 0.03 ms; step 4 on 322 world-frame motions of 0.3 rad/s over 60 s (the floor again),
+1.0 s, and of 1 rad/s over 100 s, 12 s (the sensitivities themselves 0.5 s): it is
+quadratic in the steps. Where the state's rounding dominates, the bound is 860 to 2200 times
+the measured error (the same worst-case sums as :mod:`.integration_error`); near the separatrix
+step 3's term (the state's error through the coefficients, bounded by norms of products of
+gains) is 1e9 times the measured error and refuses at 30 s, where the true error is 2.9e-8: a
+tighter route there needs the second variation along the motion, which the kernel does not
+integrate.
 """
 
 from __future__ import annotations
@@ -193,9 +207,11 @@ def _computed_on(
     # (the local error of the step ending at t_i), by lags m - i as in integration_error.
     E = np.zeros((K, n))
     M = np.broadcast_to(np.eye(6), (K, n, 6, 6)).copy()  # Phi(t_m, t_{m - lag})
+    by_lag = []  # the block norms of Phi(t_m, t_{m - lag}), m > lag, kept for the second sum
     for lag in range(n - 1):
         m = np.arange(lag + 1, n)  # i = m - lag >= 1
         blk = _blocks(M[:, m])
+        by_lag.append(blk)
         E[:, m] += blk[..., 1, 0] * e_theta + blk[..., 1, 1] * e_w
         M[:, m] = M[:, m] @ phi[:, m - lag - 1]
     # The columns at the ends, Phi(t_m, 0) z(0), their attitude and rate norms (K, n, 3).
@@ -218,14 +234,12 @@ def _computed_on(
     l_eta, l_dw = local(h, E[:, :-1, None], x[:, :-1], y[:, :-1])
     a = np.zeros((K, n, 3))
     b = np.zeros((K, n, 3))
-    M = np.broadcast_to(np.eye(6), (K, n, 6, 6)).copy()  # Phi(t_m, t_{m - lag})
     for lag in range(n - 1):
         m = np.arange(lag + 1, n)  # j + 1 = m - lag >= 1
-        blk = _blocks(M[:, m])[..., None]  # (K, m, 2, 2, 1)
+        blk = by_lag[lag][..., None]  # (K, m, 2, 2, 1)
         j = m - lag - 1
         a[:, m] += blk[:, :, 0, 0] * l_eta[:, j] + blk[:, :, 0, 1] * l_dw[:, j]
         b[:, m] += blk[:, :, 1, 0] * l_eta[:, j] + blk[:, :, 1, 1] * l_dw[:, j]
-        M[:, m] = M[:, m] @ phi[:, m - lag - 1]
     # Output times: step m, tau into it.
     m = np.searchsorted(ends, times, side="right") - 1
     m = np.minimum(m, steps)

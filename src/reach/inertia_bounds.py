@@ -96,8 +96,16 @@ only ever the smaller of two bounds of the same ``rho(t_{j+1})``: where the comp
 large (a tumble far from a steady spin) 4a is kept.
 
 Assumptions: the integrator's error in ``G`` and ``M`` is within :data:`RELATIVE_ALLOWANCE`
-(DOP853, ``rtol = 1e-10``; the tests compare the bound with ``solve_ivp`` realisations). It is
-first order in the cell: it falls like the grid spacing.
+(DOP853, ``rtol = 1e-10``; the tests compare the bound with ``solve_ivp`` realisations). This
+is an assumption, not derived: the adaptive DOP853 gives an error estimate, not a bound.
+Measured against ``G``, ``M`` and ``Phi_g`` integrated independently at ``rtol = 1e-13``
+(``tests/test_inertia_bounds.py``): absolute errors at most 1.4e-12 (``G``), 1.1e-7 (``M``,
+``|M|`` 217) and 1.2e-12 (``Phi_g``) at 1 rad/s over 100 s; 5.5e-9, 4.6e-8 and 1.8e-9 near an
+intermediate axis (``J = (1, 2, 2.5)``, 3 rad/s, 30 s); relative errors at most 5e-9 even near
+the separatrix over 300 s (``|M|`` 576, absolute 2.8e-6), and the kernel norms of step 4b off
+by at most 3.7e-9 relative there; so the allowance holds on every motion measured, by 200
+times or more relative to the norms. It is first order in the cell: it falls like the grid
+spacing.
 """
 
 from __future__ import annotations

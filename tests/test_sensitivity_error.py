@@ -139,3 +139,54 @@ def test_allowance_is_the_floor_on_the_paper_target_without_integrating(monkeypa
     # The a-priori bound itself is far inside the floor there (it is not the floor by fiat).
     _, W = se._ie._kernel_grid(body, w0)
     assert se._a_priori_last(body, W, 30.0, 0.0698) < 1e-3 * SENSITIVITY_FLOOR
+
+
+def test_the_lifted_tube_adds_the_derived_allowance(monkeypatch):
+    """The tube's sensitivity terms take the allowance of these motions: a larger one (stubbed
+    here) raises the pad at 30 s (on the paper's target the computed Jacobians lower it by
+    about 2 micrometres against the global bounds, so the change is that small)."""
+    import rgocp.reach.lifted as lifted
+    from rgocp.geometry.geodesic_ball import GeodesicBall
+
+    body = RigidBody(np.diag([29.2, 30.0, 38.4]), [0.0, 0.0698, 0.0], omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    times, grasp = np.arange(31.0), np.array([1.0, 0.0, 0.0])
+
+    def tube():
+        return lifted.lifted_tube(
+            body, ball, times, grasp, samples=300, sensitivities=True, bound="gronwall"
+        )
+
+    base = tube().pad
+    calls = []
+
+    def stub(body, rates, times, floor):
+        calls.append(len(rates))
+        return np.full(len(times), 0.05)
+
+    monkeypatch.setattr(lifted, "sensitivity_allowance", stub)
+    stubbed = tube().pad
+    assert calls and np.all(stubbed >= base) and stubbed[-1] > base[-1]
+
+
+def test_the_lifted_tube_refuses_near_the_separatrix_with_sensitivities():
+    """Sensitivities along motions near the separatrix over 100 s, where the kernel's ``S`` is
+    off by 5.4e-5 rad/rad (test above), 54 times the constant the tube added: the derived
+    allowance exceeds its limit and the tube refuses, naming the sensitivities (it refused
+    before too, for its 4.6e35 m pad, after trusting the constant)."""
+    from rgocp.geometry.geodesic_ball import GeodesicBall
+    from rgocp.reach.lifted import lifted_tube
+
+    body = RigidBody(
+        np.diag([np.sqrt(2.0) - 1.0, 1.0, np.sqrt(2.0)]), [1e-3, 1.0, 1e-3], omega_frame="world"
+    )
+    with pytest.raises(InvalidInputError, match="sensitivities"):
+        lifted_tube(
+            body,
+            GeodesicBall(np.eye(3), 0.01),
+            np.linspace(0.0, 100.0, 21),
+            np.array([1.0, 0.0, 0.0]),
+            samples=20,
+            sensitivities=True,
+            bound="gronwall",
+        )

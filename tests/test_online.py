@@ -264,14 +264,18 @@ def test_stopping_when_it_costs_no_more_keeps_the_guarantee(paper):
         stopped += 1
         plan, k = final.plan, final.k
         assert final.mode == "final" and plan.offset_start == online.P
+        # A final re-plan after it spends less still (step 3 (e)), so from k on within C too.
         spent = float(np.sum(r.run.controls[k:] ** 2))
         nominal = float(np.sum(plan.u**2))
         assert spent <= nominal + 1e-12
-        # The controls applied are the plan's, its offset from the next measurement on.
-        applied = r.run.controls[k:] - plan.u
+        # The controls applied are the plan's, its offset from the next measurement on, up to
+        # the first final re-plan.
+        end = next((s.k for s in r.run.steps[r.run.final_step + 1 :]), online.problem.N)
+        applied = r.run.controls[k:end] - plan.u[: end - k]
         assert np.allclose(applied[: online.P], 0.0)
-        assert np.allclose(applied[online.P :], applied[online.P], atol=1e-15)
-        assert np.linalg.norm(applied[online.P]) <= plan.R * (1 + 1e-12)
+        if len(applied) > online.P:
+            assert np.allclose(applied[online.P :], applied[online.P], atol=1e-15)
+            assert np.linalg.norm(applied[online.P]) <= plan.R * (1 + 1e-12)
     assert stopped >= 2
     # Without the rule the loop commits while it can: a later final, never this one.
     late = online_from_scenario(paper[0], cheaper_final=False)

@@ -130,7 +130,9 @@ def test_the_stop_rule_is_a_scenario_key_and_an_option(tmp_path):
         document = json.loads((out / "online.json").read_text())
         assert document["scenario"]["online"]["cheaper_final"] is not bool(extra)
         (run,) = document["runs"]
-        finals[bool(extra)] = (run["steps"][-1]["t"], run["steps"][-1]["why"])
+        # The stop (final_t): later steps are final re-plans that spend less (step 3 (e)).
+        stop = next(step for step in run["steps"] if step["t"] == run["final_t"])
+        finals[bool(extra)] = (stop["t"], stop["why"])
     assert "offset towards the estimate" in finals[False][1]
     assert "offset towards the estimate" not in finals[True][1]
     assert finals[True][0] > finals[False][0]

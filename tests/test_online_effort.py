@@ -62,7 +62,7 @@ def test_spending_the_miss_budget_keeps_the_guarantee(budget):
         assert np.abs(r.run.controls).max() <= p.u_max
         assert r.miss_m <= r.run.tolerance_m <= online.miss_budget
         # The final offset's endpoint against the nearest point to the estimate, simulated.
-        final = r.run.steps[r.run.final_step]
+        final = r.run.steps[r.run.last_final]  # the final plan in force at the end
         plan, k = final.plan, final.k
         applied = r.run.controls[k:]
         z = _endpoint(Ad, Bd, final.reference, applied, online.pos)
@@ -160,3 +160,80 @@ def test_the_committed_nominal_aims_at_the_estimate():
         farthest[box] = max(gaps)
     assert farthest[0.01] <= 0.01 + 1e-9
     assert farthest[0.0] > 0.03
+
+
+def _offset_in_force(plan, controls, k):
+    """The constant offset ``R s`` a final plan applies at step ``k``, read off the applied
+    controls (not the loop's record)."""
+    return controls[k] - plan.u[k - plan.start]
+
+
+def test_final_again_spends_less_and_keeps_the_guarantee(budget):
+    """Step 3 (e): after the final plan the loop re-plans final and takes the re-plan only
+    where its controls to go cost less. Against the same runs without it (the same truth,
+    noise and decisions up to the stop): the controls before the first re-final are the same,
+    each re-final's controls to go (applied, read off the record) cost less than the plan in
+    force's tail with its offset (rebuilt from the applied controls), the effort is lower,
+    and the harness's independent check holds at every step, the miss within its bound and
+    the bound within the budget; the last plan's endpoint (simulated by the test's own
+    zero-order hold) is within the room of the nearest point of its own reach."""
+    scenario, _, body, ball = budget
+    # Both loops fresh: a loop's programs keep their solver's state from earlier solves, and
+    # the same decisions up to the stop are compared exactly.
+    online = online_from_scenario(scenario)
+    alone = online_from_scenario(scenario, final_again=False)
+    options = {**LOSSES, "disturbances": ("aim_miss", "corner", "adversarial")}
+    again = monte_carlo(online, body, ball, 3, seed=0, **options)
+    once = monte_carlo(alone, body, ball, 3, seed=0, **options)
+    p = online.problem
+    Ad, Bd = _zoh(p.dynamics, p.dt)
+    replaced = 0
+    for r, s in zip(again, once, strict=True):
+        assert r.run.model_violation is None and all(r.guaranteed) and all(r.in_set)
+        assert all(step.mode != "kept_final" for step in r.run.steps)
+        assert r.speed_excess <= 0.0 and np.abs(r.run.controls).max() <= p.u_max
+        assert r.miss_m <= r.run.tolerance_m <= online.miss_budget
+        assert s.run.last_final == s.run.final_step and not s.run.kept
+        stop = r.run.steps[r.run.final_step]
+        assert stop.k == s.run.steps[s.run.final_step].k
+        finals = [i for i, step in enumerate(r.run.steps) if i > r.run.final_step]
+        assert all(r.run.steps[i].mode == "final" for i in finals)
+        first = r.run.steps[finals[0]].k if finals else p.N
+        assert np.array_equal(r.run.controls[:first], s.run.controls[:first])
+        before = stop
+        for i in finals:
+            step = r.run.steps[i]
+            k = step.k
+            old = before.plan.u[k - before.plan.start :] + _offset_in_force(
+                before.plan, r.run.controls, k - 1
+            )
+            assert np.sum(r.run.controls[k:] ** 2) < np.sum(old**2)
+            before = step
+            replaced += 1
+        assert r.run.effort <= s.run.effort + 1e-12
+        if finals:
+            assert r.run.effort < s.run.effort
+        # The last final plan: its applied offset is constant, within R, and its endpoint
+        # within the room of the nearest point of its reach to its estimate.
+        last = r.run.steps[r.run.last_final]
+        plan, k = last.plan, last.k
+        offset = r.run.controls[k:] - plan.u
+        assert np.allclose(offset, offset[0], atol=1e-15)
+        assert np.linalg.norm(offset[0]) <= plan.R * (1 + 1e-12)
+        end = _endpoint(Ad, Bd, last.reference, plan.u, online.pos)
+        G = np.empty((3, 3))
+        for c in range(3):
+            unit = np.zeros_like(plan.u)
+            unit[:, c] = 1.0
+            G[:, c] = _endpoint(Ad, Bd, np.zeros(6), unit, online.pos)
+        z0 = end + plan.R * G @ reach_point(G, plan.R, last.estimate - end)
+        z = _endpoint(Ad, Bd, last.reference, r.run.controls[k:], online.pos)
+        moved = float(np.linalg.norm(z - z0))
+        assert moved <= online.miss_budget - (r.run.tolerance_m - moved) + 1e-9
+        # The bound less that move is at least the target's own: the grasp point's chord of
+        # the measurement's orientation error (the drift to T_f only adds to it).
+        chord = 2 * np.linalg.norm(online.grasp_point) * np.sin(online.model.eps_R / 2)
+        assert r.run.tolerance_m - moved >= chord
+        # The cycles that kept the plan in force are recorded beside the steps.
+        assert all(c.mode == "kept" and c.k > stop.k for c in r.run.kept)
+    assert replaced >= 2  # re-finals happened

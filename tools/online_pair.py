@@ -49,7 +49,9 @@ def worker(solver: str) -> None:
     print("ready", flush=True)
     for line in sys.stdin:
         report = monte_carlo(online, body, ball, 1, seed=int(line), **options)[0]
-        print(json.dumps([s.cycle_cpu_ms for s in report.run.steps]), flush=True)
+        # Every cycle: the steps and the cycles after the final plan that kept it (if any).
+        cycles = report.run.steps + list(getattr(report.run, "kept", []))
+        print(json.dumps([s.cycle_cpu_ms for s in cycles]), flush=True)
 
 
 def main(a: str, b: str, seeds: int = 8, repeats: int = 2, solver: str = "qp:piqp") -> None:

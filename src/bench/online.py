@@ -172,8 +172,10 @@ def run(
         monte_carlo(online, body, ball, 1, seed=seed + 1, **options)  # warm-up, not counted
         reports = monte_carlo(online, body, ball, count, seed=seed, **options)
         steps = [s for r in reports for s in r.run.steps]
-        cycles = np.array([s.cycle_ms for s in steps])
-        unbuilt = np.array([s.cycle_ms for s in steps if s.build_ms == 0.0])
+        # Every cycle's time: the steps and the cycles after the final plan that kept it.
+        timed = steps + [s for r in reports for s in r.run.kept]
+        cycles = np.array([s.cycle_ms for s in timed])
+        unbuilt = np.array([s.cycle_ms for s in timed if s.build_ms == 0.0])
         misses = np.array([r.miss_m for r in reports])
         tolerances = np.array([r.run.tolerance_m for r in reports])
         open_loop = online.open_loop()
@@ -186,7 +188,7 @@ def run(
             s = reach_point(G, open_loop.R_delta, r.truth.grasp(online.problem.N) - final)
             to_truth.append(float(np.sum((open_loop.u_nominal + open_loop.R_delta * s) ** 2)))
         least = _least_effort(online, [r.truth.grasp(online.problem.N) for r in reports])
-        cpu = [s.cycle_cpu_ms for s in steps]
+        cpu = [s.cycle_cpu_ms for s in timed]
         out.append(
             {
                 "programs": programs,

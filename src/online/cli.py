@@ -74,7 +74,7 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
     """Aggregates of the runs: guarantee, misses, cycle times, effort against the open loop."""
     from .loop import MODES
 
-    cycles = np.array([s.cycle_ms for r in reports for s in r.run.steps])
+    cycles = np.array([s.cycle_ms for r in reports for s in r.run.steps + r.run.kept])
     misses = np.array([r.miss_m for r in reports])
     tolerances = np.array([r.run.tolerance_m for r in reports])
     effort = np.array([r.run.effort for r in reports])
@@ -114,7 +114,7 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
 def _cycle_times(reports: list) -> dict[str, Any]:
     """Median and 99th percentile of the cycles' wall and CPU times, ms, of the cycles that
     built no program (``cycle_*``) and of those that did (``build_cycle_*``)."""
-    steps = [s for r in reports for s in r.run.steps]
+    steps = [s for r in reports for s in r.run.steps + r.run.kept]  # every cycle
     out: dict[str, Any] = {"cycles_with_build": int(sum(s.build_ms > 0 for s in steps))}
     for prefix, built in (("cycle", False), ("build_cycle", True)):
         chosen = [s for s in steps if (s.build_ms > 0) == built]

@@ -144,7 +144,7 @@ def plot_cycle_times(reports: Sequence[RunReport], ax: Any = None):
     """Histogram of the cycle times (tube update + re-plan), ms, over every step of every run."""
     if ax is None:
         ax = new_figure((6.0, 3.8)).add_subplot()
-    cycles = np.array([s.cycle_ms for r in reports for s in r.run.steps])
+    cycles = np.array([s.cycle_ms for r in reports for s in r.run.steps + r.run.kept])
     if cycles.size:
         ax.hist(cycles, bins=40, color="tab:gray", label="measurement cycles")
         for q, style in ((50, "-"), (99, "--")):

@@ -87,6 +87,31 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    effort there); with ``miss_budget = delta_nom`` the closed loop ends within ``delta_nom``
    of the truth, and the smaller the final uncertainty ``b``, the more of the budget goes to
    effort.
+   (e) **Final again** (``final_again``, the default). After the final plan the loop keeps
+   measuring: each later cycle updates the information as any cycle does (a measurement
+   inconsistent with the model is a violation, reported; the plan in force and its offset
+   are then finished), makes a final re-plan (b) with the new set and estimate from the
+   measured state, and gives it its offset by (a'') with the room of its own miss bound
+   ``b'``. It replaces the plan in force only where its controls to go with that offset cost
+   less than the plan in force's with its offset (both exact sums of planned controls) and
+   its final miss bound ``b' + |z' - z0'|`` is within the larger of ``miss_budget`` and the
+   plan in force's (so the run's bound never grows past both);
+   otherwise, or if (b) is not certified, the plan in force and its offset stay (mode
+   ``kept``, recorded in :attr:`OnlineRun.kept`, not a step: it claims nothing new). Why the
+   guarantee stands: a final plan's claims (step 2, and the final miss argument below) are
+   made from its own measured state and hold to ``T_f`` whatever comes later, so keeping it
+   needs nothing; a replacement is a final plan of step 2 made from this cycle's measured
+   state, certified for the new set ``Y'`` (which contains the truth while the model holds),
+   with its limits tightened by ``U^f`` for every offset of its ball, so the guarantee and
+   the final miss argument hold with its own ``E``, ``b'`` and ``|z' - z0'|``, within
+   ``miss_budget``; the run's miss bound is that of the plan in force at the end. So no
+   fallback is needed here: a failed re-plan leaves a certified plan in force. Why it
+   saves effort: ``b'`` falls with every measurement (the drift to ``T_f`` is shorter), so
+   the room of (a'') grows, and late in the horizon the tail's controls are mostly the
+   braking the offset can take off (a shift of the endpoint by ``r`` with ``m`` steps left
+   changes the controls by about ``r / m^2`` each, the tail's sum by ``r / m``); the plan in
+   force's controls to go can only fall in the planning model. Measured on the paper's
+   problem (bench aim row, 200 runs): see the commit and BENCHMARKS.md.
 4. **Recursive feasibility of (c).** The plan in force's tail, shifted to start now, rolled out
    from ``x_m`` (its committed segment executed, the disturbance acting), is a feasible point of
    (c): its reach moved by at most ``pi`` and contains ``Y`` (step 1); its nominal endpoint
@@ -145,7 +170,8 @@ position uncertainty of the body origin: :func:`final_tolerance`, and the run's
 violation reported).
 
 What is *not* claimed: feasibility of the committing re-plan (a), which reaches less each period
-(the loop then goes final, with the guarantee), and anything after a model violation (the loop
+(the loop then goes final, with the guarantee), feasibility of a final re-plan after the final
+plan (step 3 (e): the plan in force then stays), and anything after a model violation (the loop
 stops updating, finishes the plan in force towards the last consistent estimate and reports
 the violation).
 """
@@ -380,11 +406,18 @@ class OnlineRun:
         Controls applied.
     final_step : int or None
         Index in ``steps`` of the cycle that made the plan final (None: the initial plan).
+    last_final : int or None
+        Index in ``steps`` of the final plan in force at the end, whose offset is ``offset``:
+        ``final_step`` or a later final re-plan that spends less (module docstring, step 3
+        (e)).
     offset : ndarray, shape (m,)
         The constant offset of the final plan.
     tolerance_m : float
         The final miss bound of this run (module docstring; inf after a violation).
     model_violation : str or None
+    kept : list of OnlineStep
+        The cycles after the final plan that kept it (mode ``kept``, module docstring, step 3
+        (e)): recorded for their times, they claim nothing new, so they are not ``steps``.
     """
 
     initial: Plan
@@ -392,9 +425,11 @@ class OnlineRun:
     states: np.ndarray | None = None
     controls: np.ndarray | None = None
     final_step: int | None = None
+    last_final: int | None = None
     offset: np.ndarray | None = None
     tolerance_m: float = float("inf")
     model_violation: str | None = None
+    kept: list[OnlineStep] = field(default_factory=list)
 
     @property
     def effort(self) -> float:
@@ -560,6 +595,10 @@ class OnlineInterception:
         The oldest chaser measurement the loop uses, s, ``0 <= chaser_delay < period``: an
         older one counts as lost (module docstring, step 5; 0: only measurements made at the
         cycle's time).
+    final_again : bool
+        After the final plan, keep measuring and replace it by a final re-plan whose controls
+        to go, with its own offset, cost less (module docstring, step 3 (e)); False: no
+        measurement is used after the final plan.
     """
 
     def __init__(
@@ -584,6 +623,7 @@ class OnlineInterception:
         chaser_delay: float = 0.0,
         miss_budget: float | None = None,
         commit_box: float = COMMIT_BOX,
+        final_again: bool = True,
     ) -> None:
         if not isinstance(problem, RGOCP) or not isinstance(problem.dynamics, LinearDynamics):
             raise InvalidInputError(
@@ -645,6 +685,7 @@ class OnlineInterception:
             miss_budget = problem.delta_nom or 0.0
         self.miss_budget = as_positive_float(miss_budget, "miss_budget", allow_zero=True)
         self.commit_box = as_positive_float(commit_box, "commit_box", allow_zero=True)
+        self.final_again = bool(final_again)
         self.chaser_delay = as_positive_float(chaser_delay, "chaser_delay", allow_zero=True)
         if self.chaser_delay >= period:
             raise InvalidInputError(
@@ -982,7 +1023,31 @@ class OnlineInterception:
         states, controls = [np.array(getattr(plant, "state", p0.x0), dtype=float)], []
         if not self.measurement_steps:  # one plan for the whole horizon: final at once
             offset = self._final_offset(plan, 0, info.estimate, p0.x0)
+        # The final offset's arguments while the cycles after it may replace it (step 3 (e)).
+        chosen: tuple | None = None
         for k in range(N):
+            if chosen is not None and k in self.measurement_steps:
+                left = plan.u[k - plan.start :].copy()
+                left[max(plan.offset_start - (k - plan.start), 0) :] += plan.R * offset
+                step, info, chaser = self._cycle(
+                    k, sensor, plant, plan, info, momenta, chaser, controls,
+                    in_force=(float(np.sum(left**2)), run.tolerance_m),
+                )  # fmt: skip
+                if step.mode == "final":  # cheaper to go: its own offset, its own bound
+                    run.steps.append(step)
+                    run.last_final, plan = len(run.steps) - 1, step.plan
+                    bound = self._tolerance(info, prior_spread, k, step.reference_age)
+                    chosen = (plan, k, info.estimate, step.reference, self._room(bound), True)
+                    offset, moved = self._final_offset(*chosen)
+                    run.tolerance_m = bound + moved
+                else:  # kept: the same offset (computed again, for whoever watches the loop)
+                    offset = self._final_offset(*chosen)[0]
+                    if step.mode == "model_violation":
+                        run.steps.append(step)
+                        run.model_violation, run.tolerance_m = step.reason, float("inf")
+                        chosen = None
+                    else:
+                        run.kept.append(step)
             if offset is None and k in self.measurement_steps:
                 step, info, chaser = self._cycle(
                     k, sensor, plant, plan, info, momenta, chaser, controls
@@ -992,17 +1057,17 @@ class OnlineInterception:
                 if step.mode == "model_violation":
                     run.model_violation = step.reason
                 if step.mode != "replan":
-                    run.final_step = len(run.steps) - 1
+                    run.final_step = run.last_final = len(run.steps) - 1
                     if step.mode == "model_violation":
                         offset = self._final_offset(plan, k, info.estimate, step.reference)
                     else:
                         bound = self._tolerance(
                             info, prior_spread, step.reference_step, step.reference_age
                         )
-                        offset, moved = self._final_offset(
-                            plan, k, info.estimate, step.reference, self._room(bound), True
-                        )
+                        chosen = (plan, k, info.estimate, step.reference, self._room(bound), True)
+                        offset, moved = self._final_offset(*chosen)
                         run.tolerance_m = bound + moved
+                        chosen = chosen if self.final_again else None
             j = k - plan.start
             u = plan.u[j].copy()
             if offset is not None and j >= plan.offset_start:
@@ -1267,9 +1332,11 @@ class OnlineInterception:
             f"where the disturbance and measurement bounds allow {allowed[c]:.4g}"
         )
 
-    def _cycle(self, k, sensor, plant, plan, info, momenta, chaser, controls):
+    def _cycle(self, k, sensor, plant, plan, info, momenta, chaser, controls, in_force=None):
         """One measurement: update the information, run the chain; (step, target information,
-        chaser information)."""
+        chaser information). ``in_force``: after the final plan, what its tail with its offset
+        still spends, N^2, and its final miss bound, m (step 3 (e)): only a final re-plan that
+        spends less, its bound within the larger of that and ``miss_budget``, replaces it."""
         p0, P, N = self.problem, self.P, self.problem.N
         t = k * p0.dt
         # Both measurements are read before the clock starts, the chaser's as the target's:
@@ -1330,11 +1397,12 @@ class OnlineInterception:
             if bound <= self.final_within:
                 why.append(f"final: its miss bound {1e3 * bound:.1f} mm is within final_within")
                 p = 0
+        if in_force is not None:
+            p = 0
         attempts = [("replan", p, info.target, info.estimate)] if p else []
-        attempts += [
-            ("final", 0, info.target, info.estimate),
-            ("final_prior_set", 0, plan.target, plan.endpoint),
-        ]
+        attempts += [("final", 0, info.target, info.estimate)]
+        if in_force is None:
+            attempts += [("final_prior_set", 0, plan.target, plan.endpoint)]
         new_plan = plan
         for name, q, target, endpoint in attempts:
             result, solved_ms, built_ms = self._solve(n, q, x, target, endpoint, j)
@@ -1356,8 +1424,25 @@ class OnlineInterception:
             if words is not None:
                 mode = "final"
                 why.append(words)
+        if in_force is not None:  # step 3 (e): a cheaper final plan replaces the one in force
+            spending, tolerance = in_force
+            cost = miss = np.inf
+            if mode is not None:
+                bound = self._tolerance(info, np.inf, k, j)
+                cost, moved = self._spends(new_plan, k, info.estimate, x, self._room(bound))
+                miss = bound + moved
+            if cost < spending * (1.0 - 1e-9) and miss <= max(tolerance, self.miss_budget):
+                why.append(f"final again: {cost:.6g} N^2 to go against {spending:.6g}")
+            else:
+                why.append(
+                    f"kept: the final re-plan spends {cost:.6g} N^2 to go against "
+                    f"{spending:.6g}, its miss bound {miss:.4g} m"
+                )
+                mode, new_plan = "kept", plan
         reference, reference_step, reference_age = x, k, j
-        if mode is None:
+        if mode == "kept":
+            pass
+        elif mode is None:
             mode = "kept_final"
             if not self.tail_reaches(plan, k, x, plan.target):
                 reference, reference_step = self._state_at(plan, k), plan.start
@@ -1390,6 +1475,15 @@ class OnlineInterception:
             bounds=self._bounds_record(limits, t - chaser.t, j, new_plan), cycle_cpu_ms=cpu,
         )  # fmt: skip
         return step, info, chaser
+
+    def _spends(self, plan: Plan, k: int, estimate: np.ndarray, x: np.ndarray, room: float):
+        """``sum_j |u_j + R s 1[j >= offset start]|^2`` of ``plan``'s tail from ``k`` with the
+        final offset ``s`` of :meth:`_final_offset` (from ``x``, with ``room``), N^2, and how
+        far that offset moves the endpoint from the nearest point to ``estimate``, m."""
+        u = plan.u[k - plan.start :].copy()
+        s, moved = self._final_offset(plan, k, estimate, x, room, True)
+        u[max(plan.offset_start - (k - plan.start), 0) :] += plan.R * s
+        return float(np.sum(u**2)), moved
 
     def _cheaper_final(
         self, k: int, committing: Plan, x: np.ndarray, estimate: np.ndarray, room: float = 0.0

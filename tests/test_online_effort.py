@@ -234,6 +234,7 @@ def test_final_again_spends_less_and_keeps_the_guarantee(budget):
         # the measurement's orientation error (the drift to T_f only adds to it).
         chord = 2 * np.linalg.norm(online.grasp_point) * np.sin(online.model.eps_R / 2)
         assert r.run.tolerance_m - moved >= chord
-        # The cycles that kept the plan in force are recorded beside the steps.
-        assert all(c.mode == "kept" and c.k > stop.k for c in r.run.kept)
+        # The cycle that kept the plan in force is recorded beside the steps; none after it.
+        assert len(r.run.kept) <= 1
+        assert all(c.mode == "kept" and c.k > r.run.steps[-1].k for c in r.run.kept)
     assert replaced >= 2  # re-finals happened

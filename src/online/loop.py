@@ -97,7 +97,14 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    its final miss bound ``b' + |z' - z0'|`` is within the larger of ``miss_budget`` and the
    plan in force's (so the run's bound never grows past both);
    otherwise, or if (b) is not certified, the plan in force and its offset stay (mode
-   ``kept``, recorded in :attr:`OnlineRun.kept`, not a step: it claims nothing new). Why the
+   ``kept``, recorded in :attr:`OnlineRun.kept`, not a step: it claims nothing new), and the
+   cycles end there: no measurement is used after it. Measured on the paper's problem (aim
+   row, 24 runs, re-planning to the end): the re-plans were cheaper at the first one to four
+   cycles after the stop (t = 19 to 23 s), then dearer (t = 20 to 26 s), then not certified
+   from t = 24 s on (a final re-plan's reach from few steps no longer contains the set); 3 of
+   the 43 cheaper ones came after a dearer one. Those cycles cost up to 93 ms CPU (DAQP
+   proving infeasibility); ending at the first kept cycle left the median effort the same
+   (to 1e-6, on these 24 runs and on 40 others) and the mean 3e-4 and 7e-4 N^2 higher. Why the
    guarantee stands: a final plan's claims (step 2, and the final miss argument below) are
    made from its own measured state and hold to ``T_f`` whatever comes later, so keeping it
    needs nothing; a replacement is a final plan of step 2 made from this cycle's measured
@@ -107,11 +114,12 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    ``miss_budget``; the run's miss bound is that of the plan in force at the end. So no
    fallback is needed here: a failed re-plan leaves a certified plan in force. Why it
    saves effort: ``b'`` falls with every measurement (the drift to ``T_f`` is shorter), so
-   the room of (a'') grows, and late in the horizon the tail's controls are mostly the
-   braking the offset can take off (a shift of the endpoint by ``r`` with ``m`` steps left
-   changes the controls by about ``r / m^2`` each, the tail's sum by ``r / m``); the plan in
-   force's controls to go can only fall in the planning model. Measured on the paper's
-   problem (bench aim row, 200 runs): see the commit and BENCHMARKS.md.
+   the room of (a'') grows, and a shift of the endpoint by ``r`` with ``m`` steps left moves
+   each control by about ``r / m^2``, so the same room takes more off the tail's controls the
+   later it is spent; and the plan in force's controls to go only fall (in the planning
+   model; the controls are planned, the disturbance moves the state, not them). Measured on
+   the paper's problem (bench aim row, 200 runs): median effort 2.9310 -> 2.9219 N^2 against
+   the open-loop nominal's 2.9251 (BENCHMARKS.md).
 4. **Recursive feasibility of (c).** The plan in force's tail, shifted to start now, rolled out
    from ``x_m`` (its committed segment executed, the disturbance acting), is a feasible point of
    (c): its reach moved by at most ``pi`` and contains ``Y`` (step 1); its nominal endpoint
@@ -416,8 +424,9 @@ class OnlineRun:
         The final miss bound of this run (module docstring; inf after a violation).
     model_violation : str or None
     kept : list of OnlineStep
-        The cycles after the final plan that kept it (mode ``kept``, module docstring, step 3
-        (e)): recorded for their times, they claim nothing new, so they are not ``steps``.
+        The cycle after the final plan that kept it (mode ``kept``, module docstring, step 3
+        (e); at most one): recorded for its times, it claims nothing new, so it is not one of
+        ``steps``.
     """
 
     initial: Plan
@@ -597,8 +606,8 @@ class OnlineInterception:
         cycle's time).
     final_again : bool
         After the final plan, keep measuring and replace it by a final re-plan whose controls
-        to go, with its own offset, cost less (module docstring, step 3 (e)); False: no
-        measurement is used after the final plan.
+        to go, with its own offset, cost less, until a cycle keeps it (module docstring, step 3
+        (e)); False: no measurement is used after the final plan.
     """
 
     def __init__(
@@ -1045,9 +1054,9 @@ class OnlineInterception:
                     if step.mode == "model_violation":
                         run.steps.append(step)
                         run.model_violation, run.tolerance_m = step.reason, float("inf")
-                        chosen = None
                     else:
                         run.kept.append(step)
+                    chosen = None  # the first cycle that keeps the plan ends the re-plans
             if offset is None and k in self.measurement_steps:
                 step, info, chaser = self._cycle(
                     k, sensor, plant, plan, info, momenta, chaser, controls

@@ -12,8 +12,7 @@ from rgocp.ocp import RGOCP, ConvexRGOCP, Halfspace
 from rgocp.ocp import registry as bk
 from rgocp.ocp.qp import QPRGOCP, RGOCPQP
 from rgocp.ocp.residuals import residuals
-from rgocp.ocp.resolve import Answer
-from rgocp.ocp.solve import compare, make_solver
+from rgocp.ocp.solve import make_solver
 from rgocp.status import Status
 
 QP_BACKENDS = [name for name, b in bk.BACKENDS.items() if b.family == "qp"]
@@ -168,10 +167,6 @@ def test_checker_flags_perturbed_answers(paper):
     assert check.items["trajectory"] > 1e-6  # and the returned states no longer match
     check = residuals(paper, u, R + 1e-4, mu, x)
     assert check.items["control"] > 0 and check.items["sum"] > 0
-    good = Answer(u, x, R, mu)
-    _, diff, du = compare(paper, Answer(1.01 * u, x, R, mu), good)
-    assert diff > 1e-3 and du > 1e-4
-    assert compare(paper, good, good)[1:] == (0.0, 0.0)
 
 
 def test_update_reuses_the_pattern_and_matches_a_fresh_build(paper):

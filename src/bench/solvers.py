@@ -53,7 +53,7 @@ from ..ocp import RGOCP
 from ..ocp.registry import available_backends, get_backend, missing_backends
 from ..ocp.residuals import residuals
 from ..ocp.resolve import Answer
-from ..ocp.solve import compare, make_solver
+from ..ocp.solve import make_solver
 from ..progress import bar_shown, progress_bar
 from .metrics import normalized, shifted_geometric_mean, success_rate
 from .verdict import (
@@ -467,7 +467,7 @@ def _row(problem: RGOCP, N: int, M: int, name: str, payload: dict[str, Any]) -> 
             "R_delta": answer.R,
             "residual": check.max,
             "worst": check.worst,
-            "cost": compare(problem, answer, None)[0],
+            "cost": problem.cost(answer.u, answer.R),
         }
     note = "" if payload["status"] == "solved" else payload["reason"]
     return SolverRow(

@@ -4,8 +4,7 @@
 backend of :mod:`~rgocp.ocp.registry` once (its family's :class:`~rgocp.ocp.resolve.Program`,
 :data:`PROGRAMS`: what each family takes is :data:`~rgocp.ocp.registry.FAMILIES`), which
 re-solves with new values. Every family returns a raw answer that the certification gate
-(:mod:`~rgocp.ocp.assemble`) alone turns into a result; :func:`compare` measures an answer
-against the best one.
+(:mod:`~rgocp.ocp.assemble`) alone turns into a result.
 """
 
 from __future__ import annotations
@@ -17,8 +16,6 @@ from collections.abc import Callable, Mapping
 from importlib import import_module
 from typing import TYPE_CHECKING, Any, Literal
 
-import numpy as np
-
 from ..checks import checked_replace
 from ..dynamics import LinearDynamics
 from ..errors import InvalidInputError
@@ -29,9 +26,9 @@ from .registry import BACKENDS, DEFAULT_BACKEND, Backend, as_options, check_opti
 from .result import RGOCPResult
 
 if TYPE_CHECKING:
-    from .resolve import Answer, Program
+    from .resolve import Program
 
-__all__ = ["AUTO_ORDER", "METHODS", "compare", "make_solver", "pick_backend", "solve"]
+__all__ = ["AUTO_ORDER", "METHODS", "make_solver", "pick_backend", "solve"]
 
 logger = logging.getLogger("rgocp.ocp")
 
@@ -228,24 +225,3 @@ def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any)
     chosen = get_backend(backend)
     module, name = PROGRAMS[chosen.family]
     return getattr(import_module(module, __package__), name)(problem, chosen.name, **settings)
-
-
-def compare(problem: RGOCP, answer: Answer, best: Answer | None) -> tuple[float, float, float]:
-    """Relative cost difference and largest control difference of ``answer`` against ``best``.
-
-    Returns
-    -------
-    (cost, cost_diff, u_diff)
-        The answer's cost ``sum (w_u u.u + w_R R^2) / 2`` recomputed from ``(u, R)``, its
-        relative difference ``(cost - best) / max(|best|, 1e-12)`` (negative: lower than the
-        best, which only an infeasible answer can be), and ``max |u - u_best|`` in control
-        units (the optimum's ``u`` is unique: the cost is strictly convex in it). NaN without
-        a best answer.
-    """
-    p = problem
-    cost = p.cost(answer.u, answer.R)
-    if best is None:
-        return cost, float("nan"), float("nan")
-    best_cost = p.cost(best.u, best.R)
-    diff = (cost - best_cost) / max(abs(best_cost), 1e-12)
-    return cost, float(diff), float(np.max(np.abs(answer.u - best.u)))

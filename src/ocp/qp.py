@@ -31,6 +31,7 @@ condensed into dense lower-triangular blocks.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 from time import perf_counter
@@ -362,10 +363,7 @@ class QPRGOCP(Program):
         except Exception as exc:  # a backend's own exception becomes a status
             solution, error = None, f"{type(exc).__name__}: {exc}"
         build = self._build_time()
-
-        def proof(answer: object) -> tuple[bool, str]:
-            return qp.farkas(G, h, lb, ub, answer)
-
+        proof = functools.partial(qp.farkas, G, h, lb, ub)
         status, words, z = qp_status(self.solver, solution, error, proof)
         self.solver_iterations = qp_iterations(solution)
         bare = qp_solver_seconds(solution)

@@ -144,7 +144,7 @@ def qp_status(
     solver: str,
     solution: Any,
     error: str | None,
-    infeasibility_proof: Callable[[Any], tuple[bool, str]] | None = None,
+    infeasibility_proof: Callable[[Any], tuple[bool, str]],
 ) -> tuple[Status, str, np.ndarray | None]:
     """The status of a qpsolvers Solution through ``solver``'s table, the solver's words, and
     the point (OPTIMAL and OPTIMAL_INACCURATE only, and only a finite one; else None).
@@ -163,11 +163,7 @@ def qp_status(
     has_point = z is not None and np.size(z) > 0 and bool(np.all(np.isfinite(z)))
     words = f"{solver}: {code}"
     if status is Status.INFEASIBLE:
-        proven, why = (
-            (False, "no check of it")
-            if infeasibility_proof is None
-            else (infeasibility_proof(solution))
-        )
+        proven, why = infeasibility_proof(solution)
         if not proven:
             return Status.SOLVER_ERROR, f"{words}, not established: {why}", None
         return status, f"{words}; {why}", None
@@ -187,7 +183,7 @@ def farkas_proof(
     ub: np.ndarray | None,
     bounds: np.ndarray,
     solution: Any,
-    cancel: tuple[slice, slice] | None = None,
+    cancel: tuple[slice, slice],
 ) -> tuple[bool, str]:
     """Whether the duals of ``solution`` prove ``{Az = b, Gz <= h, lb <= z <= ub}`` empty.
 
@@ -225,7 +221,7 @@ def farkas_proof(
         return False, "the solver returned no certificate (no duals)"
     lb = np.full(n, -np.inf) if lb is None else lb
     ub = np.full(n, np.inf) if ub is None else ub
-    A = A.tocsr()
+    A, (rows, cols) = A.tocsr(), cancel
     best = np.inf
     for (y, z, w), sign in itertools.product(candidates, (1.0, -1.0)):
         y = np.zeros(meq) if y is None or np.size(y) == 0 else np.asarray(y, dtype=float)
@@ -238,12 +234,10 @@ def farkas_proof(
         w_l = np.where(np.isfinite(lb), np.maximum(-sign * w, 0.0), 0.0)
         up, low = np.where(w_u > 0, ub, 0.0), np.where(w_l > 0, lb, 0.0)
         yy = sign * y
-        if cancel is not None:
-            rows, cols = cancel
-            rest = yy.copy()
-            rest[rows] = 0.0
-            g = (A.T @ rest + G.T @ lam + w_u - w_l)[cols]
-            yy[rows] = spla.spsolve(A[rows][:, cols].T.tocsc(), -g)
+        rest = yy.copy()
+        rest[rows] = 0.0
+        g = (A.T @ rest + G.T @ lam + w_u - w_l)[cols]
+        yy[rows] = spla.spsolve(A[rows][:, cols].T.tocsc(), -g)
         r = A.T @ yy + G.T @ lam + w_u - w_l
         terms = (b * yy, h * lam, up * w_u, -low * w_l)
         c = float(sum(t.sum() for t in terms))

@@ -32,8 +32,8 @@ import numpy as np
 
 from ..status import Status
 from .certificate import Recheck, recheck
-from .containment import Containment, make_containment
-from .control_set import OffsetResponse, discrete_model
+from .containment import make_containment
+from .control_set import OffsetResponse, check_model, discrete_model
 from .result import RGOCPResult, timings
 
 __all__ = ["WITH_POINT", "Certifier", "CertifierLike", "RawAnswer", "assemble"]
@@ -108,28 +108,19 @@ class Certifier:
     problem : RGOCP
         Linear dynamics.
     model : (A, B, c), optional
-        The discrete model the program is posed with (default: the exact discretisation).
-    response : OffsetResponse, optional
-    containment : Containment, optional
-        The program's own, when it has built them.
+        The discrete affine model the program is posed with, checked here
+        (:func:`~rgocp.ocp.control_set.check_model`; default: the exact discretisation).
     """
 
     def __init__(
-        self,
-        problem: object,
-        model: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None,
-        response: OffsetResponse | None = None,
-        containment: Containment | None = None,
+        self, problem: object, model: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
     ) -> None:
         self.problem = p = problem
-        self.model = discrete_model(p) if model is None else model
-        if response is None:
-            response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
-        self.response = response
-        if containment is None:
-            containment = make_containment(p, response.endpoint(p.position_indices))
-        #: The containment rows the answer is checked against.
-        self.target_rows = containment
+        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
+        self.model = discrete_model(p) if model is None else check_model(model, N, n, m)
+        self.response = OffsetResponse(*self.model[:2], p.offsets, p.offset_start)
+        #: The containment rows the answer is checked against (the programs pose theirs).
+        self.target_rows = make_containment(p, self.response.endpoint(p.position_indices))
         self.containment, self.offsets = p.containment, p.offsets
 
     guarantees = True

@@ -18,7 +18,6 @@ import numpy as np
 
 from ..status import Status
 from .assemble import WITH_POINT, Certifier
-from .control_set import check_model
 from .resolve import Answer, Program
 from .result import RGOCPResult, timings
 from .rows import CvxpyProgram
@@ -38,10 +37,10 @@ class ConvexRGOCP(Program):
 
     def _build(self, model: tuple | None) -> None:
         p = self.problem
-        N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         self.solver = self.diagnosis_solver = self.backend.solver
-        # The certifier builds the model's response and containment; the rows are posed on them.
-        self.certifier = c = Certifier(p, None if model is None else check_model(model, N, n, m))
+        # The certifier checks the model and builds its response and containment rows; the
+        # program's rows are posed on them.
+        self.certifier = c = Certifier(p, model)
         self.model, self.response, self.containment = c.model, c.response, c.target_rows
         self.program = CvxpyProgram(p, c.model, c.response, c.target_rows)
 

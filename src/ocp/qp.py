@@ -43,7 +43,6 @@ from ..errors import InvalidInputError
 from .assemble import Certifier
 from .clarabel_form import Pattern, canonical, cost_matrix
 from .containment import CERTIFICATE_MARGIN, FacetContainment
-from .control_set import check_model
 from .limits import limit_rows
 from .problem import RGOCP
 from .qp_status import (
@@ -110,8 +109,9 @@ class RGOCPQP:
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         pos = np.asarray(p.position_indices)
         S = p.directions
-        # The certifier builds the model's response and containment; the rows are posed on them.
-        self.certifier = c = Certifier(p, None if model is None else check_model(model, N, n, m))
+        # The certifier checks the model and builds its response and containment rows; the
+        # program's rows are posed on them.
+        self.certifier = c = Certifier(p, model)
         self.model, self.response, self.containment = c.model, c.response, c.target_rows
         A_k, B_k, c_k = self.model
         G_off = self.response.constant  # (N+1, n, m)

@@ -15,8 +15,9 @@ import scipy.sparse as sp
 
 from ..dynamics import LinearDynamics
 from ..status import Status, map_status
+from .assemble import Certifier
 from .containment import CERTIFICATE_MARGIN, Containment, make_containment, memory_refusal
-from .control_set import OffsetResponse, check_model, discrete_model
+from .control_set import OffsetResponse
 from .limits import LIMIT_FAMILIES, limit_rows
 from .problem import RGOCP
 
@@ -133,25 +134,22 @@ def obstacle_rows(
 def diagnose(
     problem: RGOCP,
     solver: str = "CLARABEL",
-    target: object = None,
     model: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None,
 ) -> str:
     """Say which limits make an infeasible RG-OCP so, and by how much, from a slack solve.
 
     Every limit group gets a non-negative slack, weighted by the inverse of its size, and the
-    containment (in the problem's form, for ``target`` or the problem's own) stays exact; the
-    smallest loosening that makes the target reachable is reported. ``model`` (A, B, c) poses it
-    on an affine model instead of the exact discretisation: the SCP's phase 1, on the dynamics
-    linearised about a reference.
+    containment (in the problem's form, of its target) stays exact; the smallest loosening that
+    makes the target reachable is reported. ``model`` (A, B, c) poses it on an affine model
+    instead of the exact discretisation: the SCP's phase 1, on the dynamics linearised about a
+    reference.
     """
     p, none = problem, "no control set meets every limit and contains the target"
     if model is None and not isinstance(p.dynamics, LinearDynamics):
         return none
     N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
-    model = discrete_model(p) if model is None else check_model(model, N, n, m)
-    response = OffsetResponse(*model[:2], p.offsets, p.offset_start)
-    containment = make_containment(p, response.endpoint(p.position_indices))
-    target = p.target if target is None else target
+    structure = Certifier(p, model)  # the checked model, its response and containment rows
+    model, response, containment = structure.model, structure.response, structure.target_rows
     u, x, R = cp.Variable((N, m)), cp.Variable((N + 1, n)), cp.Variable(nonneg=True)
     scales = {"u_max": p.u_max, "delta_nom": max(p.delta_nom, 1e-3)}
     if p.v_max is not None:
@@ -163,9 +161,9 @@ def diagnose(
     slack = {name: cp.Variable(nonneg=True, name=name) for name in scales}
     constraints = trajectory_rows(p, x, u, R, model, response, p.x0, p.nominal_endpoint, slack)
     constraints += containment.cvxpy_rows(
-        x[N, p.position_indices], R, containment.capacity_needed(target)
+        x[N, p.position_indices], R, containment.capacity_needed(p.target)
     )
-    containment.update(target)
+    containment.update(p.target)
     constraints += obstacle_rows(p, x, R, response, slack.get("obstacles", 0.0))
     penalty = sum(slack[name] / scale for name, scale in scales.items())
     diagnosis = cp.Problem(cp.Minimize(penalty + 1e-6 * cp.sum_squares(u)), constraints)

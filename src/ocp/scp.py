@@ -47,13 +47,14 @@ __all__ = [
 #: else sampled.
 FORMULATIONS = ("auto", "linear", "certified", "sampled")
 
+#: The SCvx loop's statuses (:class:`~rgocp.sequential.result.SCPStatus` values) as rgocp's.
 _STATUS = {
-    "converged": "solved",
-    "converged_infeasible": "converged_infeasible",
-    "infeasible": "infeasible",
-    "iteration_limit": "iteration_limit",
-    "solver_failure": "solver_failure",
-    "stopped_by_callback": "iteration_limit",
+    "converged": Status.OPTIMAL,
+    "converged_infeasible": Status.CONVERGED_INFEASIBLE,
+    "infeasible": Status.INFEASIBLE,
+    "iteration_limit": Status.USER_LIMIT,
+    "solver_failure": Status.SOLVER_ERROR,
+    "stopped_by_callback": Status.USER_LIMIT,
 }
 
 #: Defaults of the SCvx loop for the RG-OCP; one trust radius bounds the steps of the nominal

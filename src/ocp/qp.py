@@ -247,16 +247,8 @@ class RGOCPQP:
         finite_lb = np.flatnonzero(np.isfinite(self.lb))
         finite_ub = np.flatnonzero(np.isfinite(self.ub))
         if self._rows_form is None:
-            size = self.layout.size
-            lower = sp.csr_matrix(
-                (-np.ones(finite_lb.size), (np.arange(finite_lb.size), finite_lb)),
-                (finite_lb.size, size),
-            )
-            upper = sp.csr_matrix(
-                (np.ones(finite_ub.size), (np.arange(finite_ub.size), finite_ub)),
-                (finite_ub.size, size),
-            )
-            G = canonical(sp.vstack([self.G, lower, upper], format="csc"))
+            eye = sp.eye(self.layout.size, format="csr")
+            G = canonical(sp.vstack([self.G, -eye[finite_lb], eye[finite_ub]], format="csc"))
             self._rows_form = (G, np.empty(G.shape[0]))
         G, h = self._rows_form
         h[: len(self.h)] = self.h

@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from ..checks import as_positive_int
 from ..status import Status
-from .clarabel_form import Pattern, PersistentClarabel
+from .clarabel_form import PersistentClarabel
 from .containment import CERTIFICATE_MARGIN
 from .qp import RGOCPQP
 from .resolve import Program
@@ -75,11 +75,21 @@ class ConicRGOCP(Program):
         pinv = qp.containment.pinv  # (m, d)
         final = lay.x.start + p.N * p.dynamics.n_state + np.asarray(p.position_indices)
         # Per point: row 0 is t = (1 - tau) R - pad |G^+|, rows 1..m are w = G^+ (p - x_N).
-        base = (m + 1) * np.arange(capacity)  # (V,)
-        cone = Pattern()
-        cone.add(base, lay.R, -(1.0 - CERTIFICATE_MARGIN))
-        cone.add(base[:, None, None] + 1 + np.arange(m)[:, None], final, pinv)  # (V, m, d)
-        cone_rows = cone.build((capacity * (m + 1), size))  # explicit zeros kept, as before
+        base = (m + 1) * np.arange(capacity)[:, None, None]  # (V, 1, 1)
+        d = len(final)
+        rows = np.concatenate(
+            [
+                base.ravel(),
+                np.broadcast_to(base + 1 + np.arange(m)[:, None], (capacity, m, d)).ravel(),
+            ]
+        )
+        cols = np.concatenate(
+            [np.full(capacity, lay.R), np.broadcast_to(final, (capacity, m, d)).ravel()]
+        )
+        vals = np.concatenate(
+            [np.full(capacity, -(1.0 - CERTIFICATE_MARGIN)), np.tile(pinv.ravel(), capacity)]
+        )
+        cone_rows = sp.csc_matrix((vals, (rows, cols)), shape=(capacity * (m + 1), size))
         self._A = sp.vstack([qp.A, G_rows, cone_rows], format="csc")
         self._n_eq, self._n_in = qp.A.shape[0], G_rows.shape[0]
         self._capacity = capacity

@@ -247,8 +247,12 @@ class RGOCPQP:
         finite_lb = np.flatnonzero(np.isfinite(self.lb))
         finite_ub = np.flatnonzero(np.isfinite(self.ub))
         if self._rows_form is None:
-            eye = sp.eye(self.layout.size, format="csr")
-            G = canonical(sp.vstack([self.G, -eye[finite_lb], eye[finite_ub]], format="csc"))
+            size = self.layout.size
+            lower, upper = (  # one entry per row, straight in CSR
+                sp.csr_matrix((np.full(c.size, sign), c, np.arange(c.size + 1)), (c.size, size))
+                for sign, c in ((-1.0, finite_lb), (1.0, finite_ub))
+            )
+            G = canonical(sp.vstack([self.G, lower, upper], format="csc"))
             self._rows_form = (G, np.empty(G.shape[0]))
         G, h = self._rows_form
         h[: len(self.h)] = self.h

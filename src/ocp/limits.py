@@ -68,10 +68,8 @@ def limit_rows(problem: object, response: OffsetResponse, *, allowance: bool = T
     numbers it is made of, read-only: a program rebuilt for the same model and limits takes it.
 
     ``allowance=False`` leaves the prior allowance out (both ``a h^2 / 8`` and ``b h^2 / 8``):
-    the *relaxation*, whose rows are step 1's exact worst cases at the grid points, which every
-    answer of the RG-OCP meets (its set keeps every limit at every time, grid points included).
-    They are step 3 of :mod:`~rgocp.ocp.necessary` (there with the certificate margin given
-    back), whose infeasibility proves the RG-OCP's (:meth:`~rgocp.ocp.resolve.Program._finish`).
+    step 1's exact worst cases at the grid points, which every answer of the RG-OCP meets (step
+    3 of :mod:`~rgocp.ocp.necessary`, why their infeasibility proves the RG-OCP's).
     """
     p = problem
     grid = interval_grid(p, response)

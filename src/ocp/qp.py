@@ -31,6 +31,7 @@ condensed into dense lower-triangular blocks.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 from time import perf_counter
@@ -42,7 +43,6 @@ from ..errors import InvalidInputError
 from .assemble import Certifier
 from .clarabel_form import Pattern, canonical, cost_matrix
 from .containment import CERTIFICATE_MARGIN, FacetContainment
-from .control_set import check_model
 from .limits import limit_rows
 from .problem import RGOCP
 from .qp_status import (
@@ -109,8 +109,9 @@ class RGOCPQP:
         N, n, m = p.N, p.dynamics.n_state, p.dynamics.n_control
         pos = np.asarray(p.position_indices)
         S = p.directions
-        # The certifier builds the model's response and containment; the rows are posed on them.
-        self.certifier = c = Certifier(p, None if model is None else check_model(model, N, n, m))
+        # The certifier checks the model and builds its response and containment rows; the
+        # program's rows are posed on them.
+        self.certifier = c = Certifier(p, model)
         self.model, self.response, self.containment = c.model, c.response, c.target_rows
         A_k, B_k, c_k = self.model
         G_off = self.response.constant  # (N+1, n, m)
@@ -247,13 +248,9 @@ class RGOCPQP:
         finite_ub = np.flatnonzero(np.isfinite(self.ub))
         if self._rows_form is None:
             size = self.layout.size
-            lower = sp.csr_matrix(
-                (-np.ones(finite_lb.size), (np.arange(finite_lb.size), finite_lb)),
-                (finite_lb.size, size),
-            )
-            upper = sp.csr_matrix(
-                (np.ones(finite_ub.size), (np.arange(finite_ub.size), finite_ub)),
-                (finite_ub.size, size),
+            lower, upper = (  # one entry per row, straight in CSR
+                sp.csr_matrix((np.full(c.size, sign), c, np.arange(c.size + 1)), (c.size, size))
+                for sign, c in ((-1.0, finite_lb), (1.0, finite_ub))
             )
             G = canonical(sp.vstack([self.G, lower, upper], format="csc"))
             self._rows_form = (G, np.empty(G.shape[0]))
@@ -362,10 +359,7 @@ class QPRGOCP(Program):
         except Exception as exc:  # a backend's own exception becomes a status
             solution, error = None, f"{type(exc).__name__}: {exc}"
         build = self._build_time()
-
-        def proof(answer: object) -> tuple[bool, str]:
-            return qp.farkas(G, h, lb, ub, answer)
-
+        proof = functools.partial(qp.farkas, G, h, lb, ub)
         status, words, z = qp_status(self.solver, solution, error, proof)
         self.solver_iterations = qp_iterations(solution)
         bare = qp_solver_seconds(solution)

@@ -327,3 +327,26 @@ def test_the_harness_sees_a_velocity_peak_inside_a_disturbance_piece():
     ends = float(np.abs(np.array(plant.trace)[:, 3:]).max())
     assert peak - ends > 2e-5  # the ends alone miss it
     assert abs(plant.speed_excess(0.0) - peak) <= 1e-6
+
+
+def test_every_chaser_measurement_lost_leaves_the_old_informations_bound_beyond_delta_nom(losing):
+    """Red team rv35: with every chaser measurement lost the final miss bound is that of the
+    information of t = 0, beyond ``delta_nom`` (loop step 3 (a''): no room, the bound is
+    ``b``). It is reported as it is, never clamped to the miss budget, it covers the chaser's
+    own attainable part (the corner errors and the bang-bang disturbance over the 30 s since
+    that information: ``eps_p + eps_v T + w_max T^2 / 2`` for the double integrator, in
+    closed form), and the miss stays within it."""
+    _, online, body, ball = losing
+    p = online.problem
+    (report,) = monte_carlo(
+        online, body, ball, 1, seed=4, chaser_drop=1.0, disturbances=("adversarial",)
+    )
+    run = report.run
+    assert all(s.chaser_source.startswith("lost") for s in run.steps)
+    assert run.model_violation is None and all(report.guaranteed)
+    T = p.N * p.dt
+    u = online.uncertainty
+    attainable = u.eps_position + u.eps_velocity * T + u.w_max * T**2 / 2
+    assert run.tolerance_m > p.delta_nom  # not clamped to the budget
+    assert run.tolerance_m >= attainable
+    assert report.miss_m <= run.tolerance_m

@@ -85,8 +85,15 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    stop rule (a') compares with that offset. This is the closed loop's use of ``delta_nom``:
    the open-loop nominal ends anywhere within ``delta_nom`` of the prior estimate (and saves
    effort there); with ``miss_budget = delta_nom`` the closed loop ends within ``delta_nom``
-   of the truth, and the smaller the final uncertainty ``b``, the more of the budget goes to
-   effort.
+   of the truth whenever ``b <= delta_nom``, and the smaller the final uncertainty ``b``, the
+   more of the budget goes to effort. Where ``b > miss_budget`` there is no room (``r = 0``:
+   the offset is ``s0``) and the run's bound is ``b`` itself, beyond ``delta_nom``: lost
+   measurements do that (their bounds are those of the older information), and no offset can
+   do better, since ``b`` bounds what the information used cannot tell. Measured (red team
+   rv35, the bench's bounds, adversarial losses): every chaser measurement lost, every
+   target measurement received, ``b = 77.8`` mm and a miss of 64 mm (about 45 mm of ``b`` is
+   the disturbance's reach ``W`` over the 30 s since the last chaser measurement); every
+   target measurement lost, ``b = 187`` mm and a miss of 86 mm.
 4. **Recursive feasibility of (c).** The plan in force's tail, shifted to start now, rolled out
    from ``x_m`` (its committed segment executed, the disturbance acting), is a feasible point of
    (c): its reach moved by at most ``pi`` and contains ``Y`` (step 1); its nominal endpoint

@@ -85,8 +85,15 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    stop rule (a') compares with that offset. This is the closed loop's use of ``delta_nom``:
    the open-loop nominal ends anywhere within ``delta_nom`` of the prior estimate (and saves
    effort there); with ``miss_budget = delta_nom`` the closed loop ends within ``delta_nom``
-   of the truth, and the smaller the final uncertainty ``b``, the more of the budget goes to
-   effort.
+   of the truth whenever ``b <= delta_nom``, and the smaller the final uncertainty ``b``, the
+   more of the budget goes to effort. Where ``b > miss_budget`` there is no room (``r = 0``:
+   the offset is ``s0``) and the run's bound is ``b`` itself, beyond ``delta_nom``: lost
+   measurements do that (their bounds are those of the older information), and no offset can
+   do better, since ``b`` bounds what the information used cannot tell. Measured (red team
+   rv35, the bench's bounds, adversarial losses): every chaser measurement lost, every
+   target measurement received, ``b = 77.8`` mm and a miss of 64 mm (about 45 mm of ``b`` is
+   the disturbance's reach ``W`` over the 30 s since the last chaser measurement); every
+   target measurement lost, ``b = 187`` mm and a miss of 86 mm.
    (e) **Final again** (``final_again``, the default). After the final plan the loop keeps
    measuring: each later cycle updates the information as any cycle does (a measurement
    inconsistent with the model is a violation, reported; the plan in force and its offset

@@ -43,9 +43,9 @@ def _beyond(points, directions, offsets):
 
 @pytest.fixture(scope="module")
 def paper_few():
-    """The paper's target with 60 boundary samples (the boundary case of boundary_curvature;
-    with 20 or 40 the refined cover sets the pad, and a scenario keeps the hull) and 1e4
-    independent realisations at its times."""
+    """The paper's target with 60 boundary samples (the boundary case of boundary_curvature,
+    below which the refined cover sets the uniform pad, so that a scenario keeps the hull)
+    and 1e4 independent realisations at its times."""
     body = RigidBody(np.diag(INERTIA), RATE)
     ball = GeodesicBall(np.eye(3), RHO)
     times = np.arange(0.0, 31.0, 3.0)
@@ -128,22 +128,28 @@ def test_without_per_sample_data_the_pad_is_the_sphere_or_the_uniform_pad(gronwa
 
 
 @pytest.mark.slow
-def test_a_scenario_with_few_samples_gets_the_polytope(paper_few):
+def test_a_scenario_with_few_samples_keeps_the_refined_hull_and_the_polytope_holds(paper_few):
     tube, truth = paper_few
     chosen = chosen_target_set(tube)
     polytope, _, _ = direction_pad_set(tube, -1)
-    assert chosen.pad == 0.0
-    np.testing.assert_array_equal(chosen.vertices, polytope.vertices)
-    planes = ConvexHull(chosen.vertices).equations  # the chosen set's own facets
+    # The refined cover, tried wherever the body-rate grid is, sets the uniform pad here below
+    # every per-sample term the directions use: the scenario keeps the hull with that pad.
+    assert tube.refined_pad is not None and tube.refined_pad[-1] < tube.pad_second[-1]
+    assert chosen.pad == tube.pad[-1]
+    np.testing.assert_array_equal(chosen.vertices, tube.target_set(-1).vertices)
+    hull = ConvexHull(chosen.vertices).equations  # inside hull (+) ball needs these rows
+    assert float(np.max(truth[:, -1] @ hull[:, :3].T + hull[:, 3])) <= chosen.pad + _ROUNDING
+    # The per-direction polytope, certified too (what a report and `rgocp verify` read: the
+    # rows' pads against the realisations' misses, which fails once the pads are a quarter).
+    assert polytope.pad == 0.0
+    planes = ConvexHull(polytope.vertices).equations  # the polytope's own facets
     assert float(np.max(truth[:, -1] @ planes[:, :3].T + planes[:, 3])) <= _ROUNDING
-    # What a report and `rgocp verify` read: the rows' pads against the realisations' misses,
-    # which fails once the pads are a quarter (verify's own check, on the set it rebuilds).
-    assert "per-direction polytope" in chosen.summary()
-    assert chosen.certificate()["largest_pad_m"] <= tube.pad[-1]
-    check = _direction_pad_check(chosen, truth[:, -1])
+    assert "per-direction polytope" in polytope.summary()
+    assert polytope.certificate()["largest_pad_m"] <= tube.pad_second[-1]
+    check = _direction_pad_check(polytope, truth[:, -1])
     assert check.ok and check.value <= 0.0
-    chosen.direction_pads = chosen.direction_pads / 4
-    assert not _direction_pad_check(chosen, truth[:, -1]).ok
+    polytope.direction_pads = polytope.direction_pads / 4
+    assert not _direction_pad_check(polytope, truth[:, -1]).ok
 
 
 @pytest.fixture(scope="module")

@@ -125,7 +125,7 @@ the pad of :class:`~rgocp.online.uncertainty.ChaserBounds`):
    each control by about ``r / m^2``, so the same room takes more off the tail's controls the
    later it is spent; and the plan in force's controls to go only fall (in the planning
    model; the controls are planned, the disturbance moves the state, not them). Measured on
-   the paper's problem (bench aim row, 200 runs): median effort 2.9310 -> 2.9219 N^2 against
+   the paper's problem (bench aim row, 200 runs): median effort 2.9310 -> 2.9236 N^2 against
    the open-loop nominal's 2.9251 (BENCHMARKS.md).
 4. **Recursive feasibility of (c).** The plan in force's tail, shifted to start now, rolled out
    from ``x_m`` (its committed segment executed, the disturbance acting), is a feasible point of

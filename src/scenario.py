@@ -121,6 +121,8 @@ PAPER: dict[str, Any] = {
     # measurement up to `delay` s old);
     # final_within > 0: go final once the final miss bound is within it, m (0: commit to the end);
     # cheaper_final: a committing re-plan goes final where that costs no more than its nominal;
+    # final_again: after the final plan, each later cycle may take a final re-plan that spends
+    # less, until one keeps the plan in force (false: the final plan is the last decision);
     # miss_budget > 0: the final offset spends the room between the final miss bound and it,
     # m, on effort (0: it aims at the estimate); when not given, chaser.delta_nom (the room the
     # open-loop nominal has too).
@@ -142,6 +144,7 @@ PAPER: dict[str, Any] = {
         "delay": 0.0,
         "final_within": 0.0,
         "cheaper_final": True,
+        "final_again": True,
         "miss_budget": 0.05,
     },
 }
@@ -318,11 +321,12 @@ _ONLINE_BOUNDS = {
 def _check_online_uncertainty(online: Mapping[str, Any]) -> None:
     """Each bound a finite number >= 0, the fractions at most 1 together, the delay shorter
     than the period (a late measurement is older than the cycle, newer than the last), the
-    stop rule a boolean."""
-    if not isinstance(online["cheaper_final"], bool):
-        raise InvalidInputError(
-            f"Expected `online.cheaper_final` to be true or false, got {online['cheaper_final']!r}."
-        )
+    stop rule and the final re-plans (``cheaper_final``, ``final_again``) booleans."""
+    for key in ("cheaper_final", "final_again"):
+        if not isinstance(online[key], bool):
+            raise InvalidInputError(
+                f"Expected `online.{key}` to be true or false, got {online[key]!r}."
+            )
     for key, unit in _ONLINE_BOUNDS.items():
         value = online[key]
         number = value if isinstance(value, (int, float)) and not isinstance(value, bool) else None

@@ -8,6 +8,7 @@ import pytest
 
 import rgocp.scenario as scenarios
 from rgocp.cli import main
+from rgocp.errors import InvalidInputError
 
 STEP_KEYS = {"t", "radius", "R_delta", "status", "cycle_ms", "guaranteed"}
 
@@ -147,3 +148,81 @@ def test_the_miss_budget_is_a_scenario_key_and_an_option(tmp_path):
     assert document["scenario"]["online"]["miss_budget"] == 0.05
     for run in document["runs"]:
         assert run["miss_m"] <= run["tolerance_m"] <= 0.05
+
+
+CHECKS = {"guaranteed", "witness_norm", "truth_in_set"}
+
+
+def test_final_again_is_a_scenario_key_and_an_option(tmp_path):
+    """``final_again`` reaches the loop from ``[online]`` and ``--final-once``: with it on the
+    run re-plans after the stop and online.json records the cycle that kept the plan in force
+    (mode ``kept``, why, the bounds of the plan in force: the last final step's); with it off
+    no step follows the stop and nothing is kept."""
+    argv = ["online", "paper", "--runs", "1", "--period", "5", "--seed", "3"]
+    runs, outs, summaries = {}, {}, {}
+    for extra in ([], ["--final-once"]):
+        out = tmp_path / ("once" if extra else "again")
+        code, text, _ = _run([*argv, "--out", str(out), *extra])
+        assert code == 0, text
+        document = json.loads((out / "online.json").read_text())
+        assert document["scenario"]["online"]["final_again"] is not bool(extra)
+        (runs[bool(extra)],) = document["runs"]
+        outs[bool(extra)], summaries[bool(extra)] = text, document["summary"]
+    once, again = runs[True], runs[False]
+    assert once["final_t"] == again["final_t"]  # the same decisions up to the stop
+    assert once["steps"][-1]["t"] == once["final_t"] and once["kept"] == []
+    assert summaries[True]["final_again_replans"] == 0 and summaries[True]["kept"]["cycles"] == 0
+    assert "final again  off (online.final_again = false)" in outs[True]
+    after = [step for step in again["steps"] if step["t"] > again["final_t"]]
+    assert after and all(step["mode"] == "final" for step in after)
+    assert summaries[False]["final_again_replans"] == len(after)
+    (kept,) = again["kept"]
+    last = again["steps"][-1]
+    assert kept["mode"] == "kept" and kept["why"].startswith(("kept", "final not certified"))
+    assert "kept: " in kept["why"] and kept["t"] > last["t"]
+    assert set(kept) == set(last) - CHECKS and set(kept["bounds"]) == set(last["bounds"])
+    # The bounds it used: those of the plan in force, made by the last final step.
+    assert kept["bounds"]["plan_made_t"] == last["t"] == last["bounds"]["plan_made_t"]
+    assert kept["bounds"]["tightening"] == last["bounds"]["tightening"]
+    assert summaries[False]["kept"]["cycles"] == 1
+    assert sum(summaries[False]["kept"]["sources"].values()) == 1
+    assert summaries[False]["kept"]["chaser_sources"]["measured"] == 1  # none lost here
+    assert "1 cycles kept the plan in force" in outs[False]
+
+
+def test_online_json_round_trips_the_kept_cycle(tmp_path):
+    """The kept cycles written to online.json and read back are the loop's own records (time,
+    mode, why, information and bounds), in the steps' fields without their checks; with the
+    chaser's bounds, whose tightening and pad the record carries."""
+    from rgocp.online import monte_carlo, online_from_scenario
+    from rgocp.results import write_result
+
+    bounds = {"w_max": 1e-4, "chaser_eps_position": 1e-3, "chaser_eps_velocity": 1e-4}
+    scenario = scenarios.load({"online": {"period": 5.0, **bounds}})
+    body, ball = scenarios.target_body(scenario)
+    online = online_from_scenario(scenario)
+    reports = monte_carlo(online, body, ball, 3, seed=3)
+    path = write_result(tmp_path / "online.json", {"runs": [r.document() for r in reports]})
+    written = json.loads(path.read_text())["runs"]
+    assert sum(len(r.run.kept) for r in reports) >= 1
+    for report, run in zip(reports, written, strict=True):
+        assert len(run["kept"]) == len(report.run.kept) <= 1
+        for kept, cycle in zip(run["kept"], report.run.kept, strict=True):
+            assert set(kept) == set(run["steps"][0]) - CHECKS
+            assert (kept["t"], kept["mode"], kept["why"]) == (cycle.t, "kept", cycle.why)
+            assert (kept["source"], kept["chaser_source"]) == (cycle.source, cycle.chaser_source)
+            assert kept["bounds"] == cycle.bounds and kept["bounds"]["w_max"] == 1e-4
+            assert kept["bounds"]["plan_made_t"] == cycle.plan.start * online.problem.dt
+            assert min(kept["bounds"]["tightening"]) > 0 and kept["bounds"]["pad_m"] > 0
+            assert kept["cycle_cpu_ms"] == cycle.cycle_cpu_ms > 0
+
+
+@pytest.mark.parametrize(("value", "read"), [('"yes"', "'yes'"), ("1", "1"), ("0", "0")])
+def test_a_non_boolean_final_again_is_named(tmp_path, value, read):
+    path = tmp_path / "again.toml"
+    path.write_text(f"[online]\nfinal_again = {value}\n")
+    code, _, err = _run(["online", str(path), "--runs", "1", "--out", str(tmp_path)])
+    assert code == 2 and err.count("\n") == 1
+    assert f"`online.final_again` to be true or false, got {read}." in err
+    with pytest.raises(InvalidInputError, match=r"`online.final_again` to be true or false"):
+        scenarios.load({"online": {"final_again": None}})

@@ -4,15 +4,18 @@ The bounds (``--w-max``, ``--chaser-eps-position``, ``--chaser-eps-velocity``, `
 ``--late``, ``--chaser-drop``, ``--chaser-late``, ``--delay``, ``--final-within``) override the
 scenario's ``[online]`` keys of the same names (``drop_fraction``, ``late_fraction``,
 ``chaser_drop_fraction``, ``chaser_late_fraction`` for the fractions) and are checked like
-them; ``--commit-to-end`` sets ``cheaper_final = false`` (no stop rule).
+them; ``--commit-to-end`` sets ``cheaper_final = false`` (no stop rule), ``--final-once``
+``final_again = false`` (no final re-plan after the final plan: loop step 3 (e)).
 Writes ``online.json`` (the resolved scenario, a summary and one entry per run: the true target,
 its disturbance, ``miss_m``, ``tolerance_m``, ``speed_excess_mps``, ``limit_excess`` (how far
 the true trajectory went past each limit of the problem, <= 0 where it held), ``limits_broken``
 and the steps with ``t``, ``mode``, ``why``, ``source``, ``chaser_source``, ``bounds`` (the
 bounds in force, of the plan made at ``plan_made_t``, with the chaser information's age),
-``radius``, ``R_delta``, ``status``, ``cycle_ms``, ``cycle_cpu_ms`` and ``guaranteed``) and, with
-matplotlib, the figures of :mod:`rgocp.online.figures`. Exit status 0 when every step of every
-run keeps the guarantee with the truth inside its target set, no fallback happens without a
+``radius``, ``R_delta``, ``status``, ``cycle_ms``, ``cycle_cpu_ms`` and ``guaranteed``) and
+``kept`` (the cycle after the final plan that kept it, in the same fields without the checks:
+it claims nothing new; the summary counts those cycles and the information they used) and,
+with matplotlib, the figures of :mod:`rgocp.online.figures`. Exit status 0 when every step of
+every run keeps the guarantee with the truth inside its target set, no fallback happens without a
 model violation and none is reported, every miss is within its tolerance, no limit of the problem
 is broken on the true trajectory (``u_max``, ``v_max``, the state box, the obstacles:
 ``limit_excess`` per run) and no bound of the chaser's uncertainty is below its independent
@@ -49,6 +52,11 @@ def register(subparsers: Any) -> None:
         "--commit-to-end",
         action="store_true",
         help="no stop rule: commit while a commit is certified (online.cheaper_final = false)",
+    )
+    online.add_argument(
+        "--final-once",
+        action="store_true",
+        help="no final re-plan after the final plan (online.final_again = false)",
     )
     for flag, key, words in _BOUND_OPTIONS:
         online.add_argument(flag, type=float, dest=key, help=f"{words} (default: online.{key})")
@@ -104,11 +112,30 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
         "modes": {
             mode: int(sum(s.mode == mode for r in reports for s in r.run.steps)) for mode in MODES
         },
-        "chaser_sources": {
-            kind: int(sum(_kind(s.chaser_source) == kind for r in reports for s in r.run.steps))
-            for kind in ("measured", "late", "lost")
+        "chaser_sources": _sources(reports, "steps", "chaser_source"),
+        # After the final plan (loop step 3 (e)): the final re-plans taken, and the cycles that
+        # kept the plan in force with the information they used (neither is a promise).
+        "final_again_replans": int(
+            sum(
+                s.mode == "final"
+                for r in reports
+                if r.run.final_step is not None
+                for s in r.run.steps[r.run.final_step + 1 :]
+            )
+        ),
+        "kept": {
+            "cycles": int(sum(len(r.run.kept) for r in reports)),
+            "sources": _sources(reports, "kept", "source"),
+            "chaser_sources": _sources(reports, "kept", "chaser_source"),
         },
     }
+
+
+def _sources(reports: list, cycles: str, name: str) -> dict[str, int]:
+    """How many of the runs' ``cycles`` (``steps`` or ``kept``) used information of each kind,
+    by their ``name`` (``source``, the target's, or ``chaser_source``)."""
+    used = [_kind(getattr(s, name)) for r in reports for s in getattr(r.run, cycles)]
+    return {kind: used.count(kind) for kind in ("measured", "late", "lost")}
 
 
 def _cycle_times(reports: list) -> dict[str, Any]:
@@ -155,6 +182,11 @@ def broken_promises(totals: dict[str, Any], runs: int) -> list[str]:
     return broken
 
 
+def _counts(kinds: dict[str, int]) -> str:
+    """``measured 3, late 1, lost 0``."""
+    return ", ".join(f"{kind} {n}" for kind, n in kinds.items())
+
+
 def _kind(source: str) -> str:
     """``measured``, ``late`` or ``lost`` (also too late or stale: the older one used)."""
     return source if source == "measured" else "late" if source.startswith("late") else "lost"
@@ -174,6 +206,8 @@ def run(args: argparse.Namespace) -> int:
         scenario["online"]["runs"] = args.runs
     if args.commit_to_end:
         scenario["online"]["cheaper_final"] = False
+    if args.final_once:
+        scenario["online"]["final_again"] = False
     for _, key, _ in _BOUND_OPTIONS:
         if getattr(args, key) is not None:
             scenario["online"][key] = getattr(args, key)
@@ -259,6 +293,14 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"effort       closed loop median {totals['effort_closed_median']:.4f} N^2, open-loop "
         f"plan {totals['effort_open_loop']:.4f} N^2"
+    )
+    kept = totals["kept"]
+    print(
+        f"final again  {totals['final_again_replans']} final re-plans after the stop, "
+        f"{kept['cycles']} cycles kept the plan in force (target information "
+        f"{_counts(kept['sources'])}; chaser {_counts(kept['chaser_sources'])})"
+        if o["final_again"]
+        else "final again  off (online.final_again = false): the final plan is the last decision"
     )
     print(f"wrote        {path}")
     try:

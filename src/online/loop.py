@@ -1452,7 +1452,9 @@ class OnlineInterception:
                 why.append(f"final again: {cost:.6g} N^2 to go against {spending:.6g}")
             else:
                 why.append(
-                    f"kept: the final re-plan spends {cost:.6g} N^2 to go against "
+                    "kept: no final re-plan certified, the plan in force stays"
+                    if mode is None
+                    else f"kept: the final re-plan spends {cost:.6g} N^2 to go against "
                     f"{spending:.6g}, its miss bound {miss:.4g} m"
                 )
                 mode, new_plan = "kept", plan

@@ -673,34 +673,16 @@ class RunReport:
         return sum(step.mode == "kept_final" for step in self.run.steps)
 
     def document(self) -> dict[str, Any]:
-        """The run as ``online.json`` records it."""
-        steps = []
-        for step, ok, norm, inside in zip(
-            self.run.steps, self.guaranteed, self.witness_norms, self.in_set, strict=True
-        ):
-            steps.append(
-                {
-                    "t": step.t,
-                    "mode": step.mode,
-                    "why": step.why,
-                    "source": step.source,
-                    "chaser_source": step.chaser_source,
-                    "status": step.status,
-                    "reason": step.reason,
-                    "radius": step.radius,
-                    "diameter_m": step.diameter,
-                    "R_delta": step.R_delta,
-                    "bounds": step.bounds,
-                    "cycle_ms": step.cycle_ms,
-                    "cycle_cpu_ms": step.cycle_cpu_ms,
-                    "tube_ms": step.tube_ms,
-                    "solve_ms": step.solve_ms,
-                    "build_ms": step.build_ms,
-                    "guaranteed": ok,
-                    "witness_norm": norm,
-                    "truth_in_set": inside,
-                }
+        """The run as ``online.json`` records it: ``steps`` with the independent checks of each,
+        and ``kept``, the cycle after the final plan that kept it (loop step 3 (e); none or
+        one), in the same fields but without checks: it made no plan and claims nothing new
+        (its ``bounds`` are those of the plan in force, made at ``bounds.plan_made_t``)."""
+        steps = [
+            {**_cycle_record(step), "guaranteed": ok, "witness_norm": norm, "truth_in_set": inside}
+            for step, ok, norm, inside in zip(
+                self.run.steps, self.guaranteed, self.witness_norms, self.in_set, strict=True
             )
+        ]
         return {
             "truth": {
                 "orientation": so3.log(self.truth.R0).tolist(),
@@ -721,7 +703,31 @@ class RunReport:
             if self.run.final_step is None
             else self.run.steps[self.run.final_step].t,
             "steps": steps,
+            "kept": [_cycle_record(step) for step in self.run.kept],
         }
+
+
+def _cycle_record(step: OnlineStep) -> dict[str, Any]:
+    """A cycle as ``online.json`` records it: its time, mode and why, the information and the
+    bounds it used, the re-plan's status and its times (ms)."""
+    return {
+        "t": step.t,
+        "mode": step.mode,
+        "why": step.why,
+        "source": step.source,
+        "chaser_source": step.chaser_source,
+        "status": step.status,
+        "reason": step.reason,
+        "radius": step.radius,
+        "diameter_m": step.diameter,
+        "R_delta": step.R_delta,
+        "bounds": step.bounds,
+        "cycle_ms": step.cycle_ms,
+        "cycle_cpu_ms": step.cycle_cpu_ms,
+        "tube_ms": step.tube_ms,
+        "solve_ms": step.solve_ms,
+        "build_ms": step.build_ms,
+    }
 
 
 #: The ``[online]`` keys of the chaser's uncertainty and of the measurement losses.
@@ -780,7 +786,12 @@ def online_from_scenario(
             uncertainty=uncertainty_from_scenario(scenario),
             final_within=o["final_within"],
             miss_budget=o["miss_budget"],
-            **{"cheaper_final": o["cheaper_final"], "chaser_delay": o["delay"], **options},
+            **{
+                "cheaper_final": o["cheaper_final"],
+                "final_again": o["final_again"],
+                "chaser_delay": o["delay"],
+                **options,
+            },
         )
     except InvalidInputError as exc:
         message = str(exc)

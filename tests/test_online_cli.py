@@ -214,6 +214,10 @@ def test_online_json_round_trips_the_kept_cycle(tmp_path):
             assert kept["bounds"] == cycle.bounds and kept["bounds"]["w_max"] == 1e-4
             assert kept["bounds"]["plan_made_t"] == cycle.plan.start * online.problem.dt
             assert min(kept["bounds"]["tightening"]) > 0 and kept["bounds"]["pad_m"] > 0
+            # The bounds it used are the plan in force's: those of the step that made it.
+            (made,) = [s for s in run["steps"] if s["t"] == kept["bounds"]["plan_made_t"]]
+            for key in ("tightening", "pad_m", "v_max_used", "delta_nom_used"):
+                assert kept["bounds"][key] == made["bounds"][key]
             assert kept["cycle_cpu_ms"] == cycle.cycle_cpu_ms > 0
 
 

@@ -168,6 +168,23 @@ def test_a_vacuous_pad_is_an_error():
         lifted_tube(body, ball, TIMES, GRASP, samples=10)
 
 
+def _paper_holes(samples: int) -> np.ndarray:
+    """The grasp positions (T, 3 per hole, relative to the centre) of the paper's motions from
+    the deepest holes between ``samples`` boundary samples: the circumcentres of their
+    spherical Delaunay triangles, on the 0.17 rad sphere."""
+    from scipy.spatial import ConvexHull
+
+    from rgocp.geometry.covers import sphere_cover
+
+    cover = sphere_cover(samples)[0]
+    corners = cover[ConvexHull(cover).simplices]
+    holes = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    holes *= np.sign(np.sum(holes * corners[:, 0], axis=1))[:, None]
+    R0 = Rotation.from_rotvec(0.17 * holes / np.linalg.norm(holes, axis=1)[:, None]).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, OMEGA), TIMES)
+    return R @ GRASP
+
+
 @pytest.mark.slow
 def test_the_paper_default_tube_holds_dense_realisations_at_every_time():
     """The paper's default target set (``scenario.build``'s tube: 250 boundary samples, the
@@ -181,10 +198,8 @@ def test_the_paper_default_tube_holds_dense_realisations_at_every_time():
     measured, not tuned), so a pad 70 % too small is caught there. The variational equations
     along every sample (``sensitivities=True``) give the same pad at 30 s within the
     difference quotients' bound (5.452 against 5.454 mm), never above it."""
-    from scipy.spatial import ConvexHull
 
     from rgocp import scenario
-    from rgocp.geometry.covers import sphere_cover
 
     tube, _ = scenario.build(scenario.resolve({}))
     body = RigidBody(INERTIA, OMEGA, omega_frame="world")
@@ -192,13 +207,7 @@ def test_the_paper_default_tube_holds_dense_realisations_at_every_time():
     assert np.array_equal(tube.times, TIMES) and tube.boundary_samples == 250
     assert tube.sensitivities == "boundary" and tube.orientation_bound == "gronwall"
     truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, TIMES) @ GRASP
-    cover = sphere_cover(250)[0]
-    corners = cover[ConvexHull(cover).simplices]
-    holes = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    holes *= np.sign(np.sum(holes * corners[:, 0], axis=1))[:, None]
-    R0 = Rotation.from_rotvec(0.17 * holes / np.linalg.norm(holes, axis=1)[:, None]).as_matrix()
-    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, OMEGA), TIMES)
-    truth = np.concatenate([truth, R @ GRASP]) + CENTER
+    truth = np.concatenate([truth, _paper_holes(250)]) + CENTER
     miss = support_miss(tube, truth)
     assert np.all(miss <= tube.pad), (miss / tube.pad).max()
     assert miss[0] > 0.7 * tube.pad[0]  # a pad 30 % too small is caught
@@ -219,9 +228,6 @@ def test_the_paper_tube_at_1000_samples_holds_dense_realisations_at_every_time()
     deepest holes between the boundary samples (the circumcentres of their spherical Delaunay
     triangles), at every output time, inside hull + pad. At 30 s the miss is 0.37 of the pad
     (the bound's slack, measured, not tuned): a pad 65 % too small is caught there."""
-    from scipy.spatial import ConvexHull
-
-    from rgocp.geometry.covers import sphere_cover
 
     body = RigidBody(INERTIA, OMEGA, omega_frame="world")
     ball = GeodesicBall(np.eye(3), 0.17)
@@ -229,13 +235,7 @@ def test_the_paper_tube_at_1000_samples_holds_dense_realisations_at_every_time()
                        sensitivities="boundary", bound="gronwall")  # fmt: skip
     assert tube.interior_jacobians and tube.pad[-1] < 1.3e-3
     truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 4, TIMES) @ GRASP
-    cover = sphere_cover(1000)[0]
-    corners = cover[ConvexHull(cover).simplices]
-    holes = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    holes *= np.sign(np.sum(holes * corners[:, 0], axis=1))[:, None]
-    R0 = Rotation.from_rotvec(0.17 * holes / np.linalg.norm(holes, axis=1)[:, None]).as_matrix()
-    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, OMEGA), TIMES)
-    truth = np.concatenate([truth, R @ GRASP]) + CENTER
+    truth = np.concatenate([truth, _paper_holes(1000)]) + CENTER
     miss = support_miss(tube, truth)
     assert np.all(miss <= tube.pad), (miss / tube.pad).max()
     assert miss[-1] > 0.35 * tube.pad[-1]  # a pad 65 % too small is caught at 30 s

@@ -169,7 +169,7 @@ def test_a_vacuous_pad_is_an_error():
 
 
 def _paper_holes(samples: int) -> np.ndarray:
-    """The grasp positions (T, 3 per hole, relative to the centre) of the paper's motions from
+    """Grasp positions, shape (H, T, 3), m, relative to the centre, of the paper's motions from
     the deepest holes between ``samples`` boundary samples: the circumcentres of their
     spherical Delaunay triangles, on the 0.17 rad sphere."""
     from scipy.spatial import ConvexHull

@@ -338,6 +338,82 @@ def test_the_integration_error_is_within_the_allowance():
     assert np.abs(coarse.X - fine.X).max() < allowance / 100
 
 
+def _vee(W):
+    """The vector of the skew part of ``W`` (..., 3, 3)."""
+    A = (W - np.swapaxes(W, -1, -2)) / 2
+    return np.stack([A[..., 2, 1], A[..., 0, 2], A[..., 1, 0]], axis=-1)
+
+
+def _hat(v):
+    """The skew matrix of ``v`` (..., 3)."""
+    out = np.zeros((*v.shape, 3))
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    return out - np.swapaxes(out, -1, -2)
+
+
+def test_each_samples_norms_bound_its_variations_by_finite_differences():
+    """Steps 4 and 5 take ``|P_k|`` and ``|X_k|`` (``sqrt(sum_i |X_k,i|^2)``, the bilinear
+    bound) as computed plus :data:`ALLOWANCE`: against ``P v = vee(d_v R R^T)`` and ``X[u, v]``
+    (``hat(X[u, v]) = d_u d_v R R^T - hat(P v) hat(P u)``) by central differences of
+    solve_ivp motions (rtol 1e-12, one call, so the differences share its steps; error about
+    1e-8 for ``P``, 1e-6 for ``X``), ``ArcTerms.p_k`` and ``x_k`` bound them and exceed them
+    by at most twice the allowance (mut35: the allowance subtracted survived every test, the
+    tubes' margins are millimetres)."""
+    from rgocp.reach.boundary_curvature import ALLOWANCE
+
+    rng = np.random.default_rng(17)
+    x = rng.normal(size=(4, 3))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    times = np.array([0.0, 15.0, 30.0])
+    chord = float(2 * RHO * np.sin(sphere_cover(250)[1] / 2))
+    terms = _miss(RHO * x, times, chord).arc_terms
+    h_p, h_x = 1e-4, 1e-3
+    e = np.eye(3)
+    offsets = [np.zeros(3)]
+    offsets += [sign * h_p * e[j] for j in range(3) for sign in (1, -1)]
+    pairs = [(i, j) for i in range(3) for j in range(i, 3)]
+    signs = [(1, 1), (1, -1), (-1, 1), (-1, -1)]
+    offsets += [h_x * (a * e[i] + b * e[j]) for i, j in pairs for a, b in signs]
+    xi = (RHO * x[:, None] + np.array(offsets)[None]).reshape(-1, 3)
+    R0 = Rotation.from_rotvec(xi).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, PAPER_RATE), times)
+    R = R.reshape(len(x), len(offsets), len(times), 3, 3)
+    centre = np.swapaxes(R[:, 0], -1, -2)  # R^T, (K, T, 3, 3)
+    P = np.stack(
+        [_vee((R[:, 1 + 2 * j] - R[:, 2 + 2 * j]) / (2 * h_p) @ centre) for j in range(3)],
+        axis=-1,
+    )  # (K, T, 3, v)
+    second = np.zeros((len(x), len(times), 3, 3, 3, 3))  # d_u d_v R
+    for n, (i, j) in enumerate(pairs):
+        corners = R[:, 7 + 4 * n : 11 + 4 * n]
+        mixed = (corners[:, 0] - corners[:, 1] - corners[:, 2] + corners[:, 3]) / (4 * h_x**2)
+        second[:, :, i, j] = second[:, :, j, i] = mixed
+    X = np.zeros((len(x), len(times), 3, 3, 3))  # component, u, v
+    for u in range(3):
+        for v in range(3):
+            hats = second[:, :, u, v] @ centre - _hat(P[..., v]) @ _hat(P[..., u])
+            X[..., :, u, v] = _vee(hats)
+    p_true = np.linalg.norm(P, ord=2, axis=(-2, -1))
+    x_true = np.sqrt((np.linalg.norm(X, ord=2, axis=(-2, -1)) ** 2).sum(axis=-1))
+    assert np.all(terms.p_k >= p_true), float(np.min(terms.p_k - p_true))
+    assert np.all(terms.p_k <= p_true + 2 * ALLOWANCE), float(np.max(terms.p_k - p_true))
+    assert np.all(terms.x_k >= x_true), float(np.min(terms.x_k - x_true))
+    assert np.all(terms.x_k <= x_true + 2 * ALLOWANCE), float(np.max(terms.x_k - x_true))
+    # Step 7c's norms of Df_k v = P v x f on the tangent plane and along x_hat (the same
+    # allowance, |r| eps (1 + |P|)), from the same differences.
+    f = R[:, 0] @ GRASP  # (K, T, 3)
+    Df = np.cross(np.swapaxes(P, -1, -2), f[:, :, None])  # rows Df e_v, (K, T, v, 3)
+    frame = np.stack([np.cross(point, rng.normal(size=3)) for point in x])
+    frame = np.stack([frame, np.cross(x, frame)], axis=1)
+    frame /= np.linalg.norm(frame, axis=-1, keepdims=True)  # (K, 2, 3): e_1, e_2 at each x
+    tangent = np.linalg.norm(np.einsum("kmv,ktvj->ktmj", frame, Df), ord=2, axis=(-2, -1))
+    radial = np.linalg.norm(np.einsum("kv,ktvj->ktj", x, Df), axis=-1)
+    slack = 2 * ALLOWANCE * np.linalg.norm(GRASP) * (1 + p_true)
+    for bound, truth in ((terms.df_tangent, tangent), (terms.df_radial, radial)):
+        assert np.all(bound >= truth), float(np.min(bound - truth))
+        assert np.all(bound <= truth + slack), float(np.max(bound - truth - slack))
+
+
 def test_the_remainder_shrinks_like_the_cube_of_the_arc():
     times = np.array([0.0, 30.0])
     tangents = RHO * sphere_cover(40)[0]

@@ -44,6 +44,7 @@ import mutation_cover  # tools/mutation_cover.py
 def generate(stage: Path, target: str) -> None:
     """Stage the worktree with ``target`` the only mutated file, and generate its mutants."""
     mutation.TARGETS = (target,)
+    stage = stage.resolve()
     mutation.stage(stage, fresh=True)
     os.chdir(stage)
     from mutmut.__main__ import create_mutants, store_lines_covered_by_tests
@@ -115,7 +116,9 @@ def run(
     """One forked child per mutant of ``names`` not yet in ``out``; ``tests`` one list for
     all, or a list per mutant (an empty one: written as ``"unreached"``, not run); ``marker``
     pytest's ``-m`` (``""``: the slow tests too, for a second pass over the survivors)."""
-    mutants = stage / "mutants"
+    # Absolute: after the chdir a relative entry on sys.path would name no directory, and the
+    # tests would import the installed, unmutated package (every mutant "survives"; mut35).
+    mutants = stage.resolve() / "mutants"
     os.chdir(mutants)
     sys.path.insert(0, str(mutants))
     import pytest
@@ -126,6 +129,11 @@ def run(
     per = tests if isinstance(tests, dict) else dict.fromkeys(names, tests)
     files = sorted({t.split("::")[0] for ids in per.values() for t in ids})
     pytest.main(["--collect-only", *args, *files])
+    package = sys.modules.get("rgocp")
+    if package is None or not str(package.__file__).startswith(str(mutants)):
+        raise RuntimeError(
+            f"the tests import rgocp from {package and package.__file__}, not the stage"
+        )
     logs = out.with_suffix(".logs")
     logs.mkdir(exist_ok=True)
     done = {json.loads(line)["name"] for line in out.open()} if out.exists() else set()

@@ -396,7 +396,7 @@ def test_each_pairs_own_miss_bounds_its_models_dense_maximum():
                     if key != "rho"}
     )  # fmt: skip
     lipschitz_free = directional_sample_miss(bare, samples, directions, 0)
-    miss, slope = np.zeros(len(samples)), np.zeros(len(samples))
+    miss, slope, scale = (np.zeros(len(samples)) for _ in range(3))
     for k, model in enumerate(models):
         g2, s = _dense_model_curvature(model, arcs[k], rho)
         pairs = np.flatnonzero(samples == k)
@@ -404,8 +404,25 @@ def test_each_pairs_own_miss_bounds_its_models_dense_maximum():
         integral = (integrand[:, 1:] + integrand[:, :-1]).sum(axis=1) * (s[1] - s[0]) / 2
         miss[pairs] = integral.max(axis=0)  # over the phases
         slope[pairs] = np.max(np.linalg.norm(np.diff(g2, axis=1), axis=-1)) / (s[1] - s[0])
+        scale[pairs] = np.max(np.linalg.norm(g2, axis=-1))
     assert np.all(own >= miss), float(np.min(own - miss))
     assert own.sum() < 2.0 * miss.sum()  # the smallest ratio 1.011
     ell = arcs[samples]
     lip = (own - lipschitz_free) / (ell / facet_pad.DIRECTION_PARTS / 2 * ell**2 / 2)
     assert np.all(lip >= slope), float(np.min(lip / slope))
+    # Step 3c: the computed g_2'' is trusted to the slack. Each true model here is the one
+    # computed with Df x moved by rho slack v (|g_2'' - computed| = slack |cos a| <= slack),
+    # v the pair's direction, so the truth's integral grows by nearly slack ell^2 / 2.
+    slack = 0.5 * scale  # half the model's largest |g_2''|
+    trusted = SimpleNamespace(**vars(curvature))
+    trusted.model_slack = np.zeros((len(models), 1))
+    firsts = np.flatnonzero(np.diff(samples, prepend=-1))  # one pair per sample
+    trusted.model_slack[samples[firsts], 0] = slack[firsts]
+    with_slack = directional_sample_miss(trusted, samples[firsts], directions[firsts], 0)
+    for n, pair in enumerate(firsts):
+        x, e1, e2, Df, S = models[samples[pair]]
+        moved = Df + rho * slack[pair] * np.outer(directions[pair], x)
+        g2, s = _dense_model_curvature((x, e1, e2, moved, S), arcs[samples[pair]], rho)
+        integrand = s * np.maximum(0.0, -(g2 @ directions[pair]))
+        true = np.max((integrand[:, 1:] + integrand[:, :-1]).sum(axis=1)) * (s[1] - s[0]) / 2
+        assert with_slack[n] >= true, (n, with_slack[n] - true)

@@ -426,3 +426,38 @@ def test_each_pairs_own_miss_bounds_its_models_dense_maximum():
         integrand = s * np.maximum(0.0, -(g2 @ directions[pair]))
         true = np.max((integrand[:, 1:] + integrand[:, :-1]).sum(axis=1)) * (s[1] - s[0]) / 2
         assert with_slack[n] >= true, (n, with_slack[n] - true)
+
+
+def test_step_8s_model_integral_bounds_its_models_dense_maximum():
+    """rgocp.reach.boundary_curvature's step 8 (``model_curvature``, the uniform-in-direction
+    counterpart of step 3 here) on the same exact models: it bounds ``max_theta int s
+    |g_2''(s; theta)| ds`` on the dense grid and is within a factor 2 of it in sum (measured
+    1.39, the smallest ratio 1.057), and its
+    ``L_s`` term (the change with the four norms zero) bounds the dense ``max |d g_2'' / ds|``
+    (mut35: step 8's ``L_s``, phases and coefficients survived the tubes' tests)."""
+    from rgocp.reach.boundary_curvature import _MODEL_PARTS, model_curvature
+
+    rho = RHO
+    rng = np.random.default_rng(12)
+    kinds = ("random", "random", "gradient", "mixed", "turn", "saddle", "saddle and gradient")
+    kinds += ("radial", "cancelling")
+    models = [_quadratic_model(rng, kind, rho) for kind in kinds for _ in range(2)]
+    arcs = rho * np.tile([0.3, 1.2], len(kinds))
+    curvature = _model_curvature(models, arcs, rho)
+    zero = np.zeros((len(models), 1))
+    own = model_curvature(curvature.forms, curvature.arc_terms, arcs, zero)[:, 0]
+    bare = SimpleNamespace(
+        rho=rho, **{key: 0.0 * value for key, value in vars(curvature.arc_terms).items()
+                    if key != "rho"}
+    )  # fmt: skip
+    free = model_curvature(curvature.forms, bare, arcs, zero)[:, 0]
+    miss, slope = np.zeros(len(models)), np.zeros(len(models))
+    for k, model in enumerate(models):
+        g2, s = _dense_model_curvature(model, arcs[k], rho)
+        integrand = s * np.linalg.norm(g2, axis=-1)
+        miss[k] = np.max((integrand[:, 1:] + integrand[:, :-1]).sum(axis=1)) * (s[1] - s[0]) / 2
+        slope[k] = np.max(np.linalg.norm(np.diff(g2, axis=1), axis=-1)) / (s[1] - s[0])
+    assert np.all(own >= miss), float(np.min(own - miss))
+    assert own.sum() < 2.0 * miss.sum()
+    lip = (own - free) / (arcs / _MODEL_PARTS / 2 * arcs**2 / 2)
+    assert np.all(lip >= slope), float(np.min(lip / slope))

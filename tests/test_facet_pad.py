@@ -192,12 +192,15 @@ def test_at_a_first_order_time_the_pads_are_the_sphere_or_the_uniform_pad(paper_
     independent realisations (mut35: with step 3 let in at first-order times, ``pad -
     pad_second`` took the orientation part off the rest)."""
     tube = paper_two_times
-    assert tube.boundary_curvature is not None and tube.refined_pad is None  # the case
+    assert tube.boundary_curvature is not None  # the case
+    # The refined cover (tried wherever the body-rate grid is) lowers ``pad`` below the
+    # per-sample route's here; the relabelled tube drops its mark and keeps ``pad``.
     relabelled = dataclasses.replace(
         tube,
         pad_order=("first",) * len(tube.times),
         pad_first=tube.pad_second.copy(),
         pad_second=2 * tube.pad_second,
+        refined_pad=None,
     )
     body = RigidBody(np.diag(INERTIA), RATE)
     ball = GeodesicBall(np.eye(3), RHO)

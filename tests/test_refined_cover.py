@@ -12,6 +12,7 @@ from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
 from rgocp.dynamics import RigidBody
+from rgocp.dynamics.integration_error import ALLOWANCE_FLOOR
 from rgocp.geometry import so3
 from rgocp.geometry.covers import ball_cover
 from rgocp.reach.attitude_bounds import variation_bounds
@@ -258,3 +259,48 @@ def test_the_last_time_s_finer_cover_holds_independent_motions_and_its_gap_is_at
     fine_hull = type("Cover", (), {"times": times[-1:], "points": truth[n:, -1:]})
     fine_miss = support_miss(fine_hull, truth[:n, -1:])[0]
     assert fine_miss <= result.cover_term[-1], (fine_miss, result.cover_term[-1])
+
+
+def test_a_cover_whose_own_allowance_exceeds_the_samples_certifies_nothing(monkeypatch):
+    """Step 4: the cover is a batch of its own (its largest energy may set another step grid),
+    so its derived integrator allowance must be within the caller's. Where it is not, at
+    every time (step 3's cover) no pad is certified; at the last time alone (step 5's finer
+    cover, integrated to the last time only) the default cover's pad stays there; with the
+    caller's allowance as large, both are used again (found by rt35: the check was missing)."""
+    from rgocp.reach import refined_cover
+
+    monkeypatch.setattr(refined_cover, "LADDER", ((2, 40),))
+    monkeypatch.setattr(refined_cover, "FINE_LADDER", ((5, 250), (8, 700), (12, 2000)))
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    rho, times = 0.17, np.arange(0.0, 9.0, 2.0)
+    unit, _ = ball_cover(5, [20, 60, 120, 200, 300])
+    R0 = so3._exp(rho * unit)
+    rates = body._initial_body_rates(R0, np.zeros((len(R0), 3)))
+    images = body._turned_points(R0, rates, times, GRASP)
+    l_1, k_1 = variation_bounds(INERTIA, 0.3, times, "world", float(INERTIA.max() * 0.3))
+    constants = (l_1, l_1, k_1 + l_1 * l_1)
+    args = (body, np.eye(3), rho, times, GRASP, images, constants, np.zeros(len(times), bool))
+    plain = refined_pad(*args)
+    assert np.all(np.isfinite(plain.pad)) and plain.last_points > 0
+    above = 2.0 * ALLOWANCE_FLOOR
+    # Every cover batch above the floor: nothing certified at any time.
+    monkeypatch.setattr(
+        refined_cover,
+        "integration_allowance",
+        lambda b, w, t, **k: np.full(len(t), above),
+        raising=False,  # the check's own name: a cover without it is caught below
+    )
+    assert np.all(refined_pad(*args).pad == np.inf)
+    # ... unless the caller's pad adds as much for its samples: the same pads.
+    wide = refined_pad(*args, allowance=np.full(len(times), above))
+    np.testing.assert_array_equal(wide.pad, plain.pad)
+    # Only the last time's finer cover (integrated on [0, T]) above: the default cover's pad.
+    monkeypatch.setattr(
+        refined_cover,
+        "integration_allowance",
+        lambda b, w, t, **k: np.full(len(t), above if len(t) == 2 else ALLOWANCE_FLOOR),
+    )
+    last = refined_pad(*args)
+    assert last.last_points == 0
+    np.testing.assert_array_equal(last.pad, refined_pad(*args, fine=False).pad)
+    assert last.pad[-1] > plain.pad[-1]

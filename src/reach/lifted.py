@@ -1301,6 +1301,7 @@ def lifted_tube(
             (jac_w, lip_w, hess_w),
             rank_two,
             ceiling=orientation_pad,
+            allowance=allowance,  # the cover's own batch must be within the samples' (step 4)
         ).pad
         lower = refined < orientation_pad
         if lower[-1]:

@@ -44,18 +44,21 @@ computed images of the samples, ``hull(F)`` the tube's hull at that time):
 4. **The pad.** From 2 and 3, ``sup_xi a.f(xi) <= h_hull(a) + max_j g_j + m_Y`` for every unit
    ``a``: ``eps_Y = max_j g_j + m_Y`` bounds the same miss as the tube's orientation pad, and
    the smaller of the two is a certificate at each time. The integrator's error in the
-   computed ``f(y_j)`` is that of the samples (the same integration,
-   :meth:`~rgocp.dynamics.RigidBody._turned_points`), so the tube's allowance ``|r| eps_num``
-   covers it as it covers theirs (it bounds the true ``f(y_j)`` against the computed one; the
-   hull is the computed one in both).
+   computed ``f(y_j)`` is bounded as the samples' is (the same integrator,
+   :meth:`~rgocp.dynamics.RigidBody._turned_points`), but the cover is a batch of its own,
+   whose largest energy may set another step grid: its own derived allowance
+   (:func:`~rgocp.dynamics.integration_error.integration_allowance`) must be at most the
+   tube's ``eps_num`` at each time, and then the tube's ``|r| eps_num`` covers it as it covers
+   theirs (it bounds the true ``f(y_j)`` against the computed one; the hull is the computed
+   one in both). Where it is not, no pad is certified (``inf``).
 5. **The last time's cover follows the samples.** ``m_Y`` does not shrink with the samples
    (its constants are the whole ball's) while the gaps do (they are at most the true miss of
    the samples' hull, step 3), so with many samples the pad of step 4 is mostly ``m_Y``. At
    the last time alone, where ``m_Y`` exceeds the largest gap ``g`` found there, steps 1 to 4
    are repeated with the first cover of :data:`FINE_LADDER` whose ``m_Y`` is at most ``g``
    (else its largest), its motions propagated to the last time only (the integrator's steps
-   depend only on the last time, so they are the same integration as the samples', equal to
-   the last bit, and the tube's allowance covers them as in step 4); the smaller of the two
+   depend only on the last time; their own allowance is checked against the tube's at the
+   last time as in step 4, else the default cover's pad stays); the smaller of the two
    pads is kept there. Any cover of the ball is a certificate (steps 2 to 4 hold for each), so
    this choice, made on the computed gap, only trades time for size.
 
@@ -92,6 +95,8 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from ..dynamics import RigidBody
+from ..dynamics.integration_error import ALLOWANCE_FLOOR, integration_allowance
+from ..errors import InvalidInputError
 from ..geometry import so3
 from ..geometry.covers import ball_cover, sphere_cover
 
@@ -320,6 +325,7 @@ def refined_pad(
     cover: tuple[int, int] | None = None,
     ceiling: np.ndarray | None = None,
     fine: bool = True,
+    allowance: np.ndarray | None = None,
 ) -> RefinedPad:
     """Steps 1 to 4: the pad of a finer propagated cover against the samples' hull.
 
@@ -349,6 +355,10 @@ def refined_pad(
         every time where it does at the last time (nothing propagated).
     fine : bool, optional
         Step 5 at the last time (only with the default ``cover``).
+    allowance : ndarray, shape (T,), optional
+        The integrator's allowance, rad, that the caller's pad adds for the samples (step 4;
+        default the floor, :data:`~rgocp.dynamics.integration_error.ALLOWANCE_FLOOR`): a
+        cover whose own derived allowance exceeds it at a time certifies nothing there.
 
     Returns
     -------
@@ -356,6 +366,7 @@ def refined_pad(
     """
     size = float(np.linalg.norm(r))
     jacobian, lipschitz, hessian = constants
+    limit = np.full(len(times), ALLOWANCE_FLOOR) if allowance is None else np.asarray(allowance)
     ladder = (cover,) if cover is not None else LADDER
     for shells, outer in ladder:
         unit, chord, delta, miss = cover_miss(
@@ -365,6 +376,11 @@ def refined_pad(
             break
     wanted = np.isfinite(miss) if ceiling is None else np.isfinite(miss) & (miss < ceiling)
     if not wanted[-1]:  # the last target set cannot gain: nothing propagated
+        none = np.full(len(times), np.inf)
+        return RefinedPad(none, none, miss, len(unit), chord, delta)
+    # Step 4: the cover's own batch must be within the caller's allowance (else inf there).
+    wanted &= _own_allowance(body, center, rho, unit, times) <= limit
+    if not wanted[-1]:
         none = np.full(len(times), np.inf)
         return RefinedPad(none, none, miss, len(unit), chord, delta)
     gap = np.array(
@@ -386,14 +402,30 @@ def refined_pad(
             )
             if miss_f[-1] <= gap[-1]:
                 break
-        if miss_f[-1] < miss[-1]:
-            end = times[[0, -1]]  # the same integration (its steps follow the last time)
+        end = times[[0, -1]]  # the steps follow the last time alone
+        if (
+            miss_f[-1] < miss[-1]
+            and _own_allowance(body, center, rho, unit_f, end)[-1] <= limit[-1]
+        ):
             grasp = _cover_images(body, center, rho, unit_f, end, r)[:, -1]
             gap_f = largest_hull_gap(images[:, -1], grasp) + ROUNDING * size
             if gap_f + miss_f[-1] < pad[-1]:
                 gap[-1], miss[-1], pad[-1] = gap_f, miss_f[-1], gap_f + miss_f[-1]
                 last_points = len(unit_f)
     return RefinedPad(pad, gap, miss, len(unit), chord, delta, last_points)
+
+
+def _own_allowance(
+    body: RigidBody, center: np.ndarray, rho: float, unit: np.ndarray, times: np.ndarray
+) -> np.ndarray:
+    """Step 4: the derived integrator allowance of the cover ``rho unit``'s own batch at
+    ``times``, rad, shape (T,); ``inf`` where it is refused (above its limit)."""
+    R0 = center @ so3._exp(rho * unit)
+    rates = body._initial_body_rates(R0, np.zeros((len(R0), 3)))
+    try:
+        return integration_allowance(body, rates, times, sensitivity=False)
+    except InvalidInputError:
+        return np.full(len(times), np.inf)
 
 
 def _cover_images(

@@ -62,9 +62,10 @@ computed images of the samples, ``hull(F)`` the tube's hull at that time):
    pads is kept there. Any cover of the ball is a certificate (steps 2 to 4 hold for each), so
    this choice, made on the computed gap, only trades time for size.
 
-Where it fails: Qhull fails on a time's images (flat or too few), or a constant is not finite
-there: that time's pad is ``inf`` and the caller keeps its own (never a smaller uncertified
-pad; in step 5 the default cover's pad stays). The cover's size is the first of
+Where it fails: Qhull fails on a time's images (flat or too few), a constant is not finite
+there, or the cover's own integrator allowance exceeds the caller's (step 4): that time's pad
+is ``inf`` and the caller keeps its own (never a smaller uncertified pad; in step 5 the
+default cover's pad stays). The cover's size is the first of
 :data:`LADDER` whose ``m_Y`` at the last time is at most :data:`TARGET_FRACTION` of ``|r|``,
 else the largest; the price is one propagated motion per cover point and the gaps. Where the
 caller's pad (``ceiling``) is not above that ``m_Y`` at the last time, nothing is propagated

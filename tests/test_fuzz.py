@@ -1,7 +1,7 @@
 """Fuzzing over scenario parameters: no unexpected exception, and every solved result verifies."""
 
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
 from rgocp import RGOCPError
@@ -27,6 +27,13 @@ parameters = st.fixed_dictionaries(
 @pytest.mark.slow
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(parameters)
+# Found by the fuzzer on a fresh install: the facet program is proved infeasible, the RG-OCP's
+# necessary conditions are not, and their answer fails the exact re-check: "inaccurate",
+# uncertified, with the re-check's worst row (the gate's step 3, ocp/resolve.py).
+@example(
+    {"orientation_radius": 0.25, "omega_frame": "world", "center_x": 3.0, "mass": 10.0,
+     "u_max": 0.25, "v_max": 0.1015625, "N": 10, "directions": 12, "floor": None}
+)  # fmt: skip
 def test_random_scenarios_solve_or_explain_and_solutions_verify(values):
     data = load("paper")
     data["target"].update(
@@ -52,8 +59,11 @@ def test_random_scenarios_solve_or_explain_and_solutions_verify(values):
         return
     result = solve(problem)
     event(result.status)
-    assert result.status in {"solved", "infeasible", "converged_infeasible", "iteration_limit"}
+    assert result.status in {
+        "solved", "inaccurate", "infeasible", "converged_infeasible", "iteration_limit"
+    }  # fmt: skip
     assert result.reason
+    assert result.certified == result.success  # an unsolved answer is never certified
     if result.success:
         body, ball = target_body(load(data))
         report = verify(

@@ -163,24 +163,30 @@ def paper_two_times():
     return lifted_tube(body, ball, np.array([0.0, 30.0]), GRASP, center=CENTER, samples=60)
 
 
+def _assert_sphere_or_uniform_pads(tube, seed: int) -> None:
+    """Every direction's pad of ``tube``, at every time, is the sphere bound or the tube's
+    uniform pad, and holds 2000 solve_ivp realisations (drawn with ``seed``)."""
+    body = RigidBody(np.diag(INERTIA), RATE)
+    ball = GeodesicBall(np.eye(3), RHO)
+    truth = CENTER + grasp_realisations(body, ball, GRASP, 2000, seed, tube.times)
+    for i in range(len(tube.times)):
+        _, directions, pads = direction_pad_set(tube, i)
+        support = (tube.points[:, i] @ directions.T).max(axis=0)
+        sphere = directions @ CENTER + 1.0 - support
+        np.testing.assert_array_equal(pads, np.maximum(np.minimum(sphere, tube.pad[i]), 0.0))
+        miss = (truth[:, i] @ directions.T).max(axis=0) - support
+        assert np.all(pads >= miss - _ROUNDING), (i, float(np.max(miss - pads)))
+
+
 def test_a_thinned_tube_takes_the_sphere_or_the_uniform_pad(paper_two_times):
     """A thinned tube keeps its per-sample boundary data, but its points are no longer the
     samples the data belong to: step 3 does not apply (the module docstring, "Where it
     fails"), and every direction's pad is the sphere bound or the thinned uniform pad, which
     hold independent realisations (mut34: with the thinned tube let into step 3 the samples'
     misses were paired with other points)."""
-    body = RigidBody(np.diag(INERTIA), RATE)
-    ball = GeodesicBall(np.eye(3), RHO)
     thin = thin_tube(paper_two_times, 66)
     assert thin.boundary_curvature is not None and thin.vertex_excess is not None  # the case
-    truth = CENTER + grasp_realisations(body, ball, GRASP, 2000, 9, thin.times)
-    for i in range(len(thin.times)):
-        _, directions, pads = direction_pad_set(thin, i)
-        support = (thin.points[:, i] @ directions.T).max(axis=0)
-        sphere = directions @ CENTER + 1.0 - support
-        np.testing.assert_array_equal(pads, np.maximum(np.minimum(sphere, thin.pad[i]), 0.0))
-        miss = (truth[:, i] @ directions.T).max(axis=0) - support
-        assert np.all(pads >= miss - _ROUNDING), (i, float(np.max(miss - pads)))
+    _assert_sphere_or_uniform_pads(thin, seed=9)
 
 
 def test_at_a_first_order_time_the_pads_are_the_sphere_or_the_uniform_pad(paper_two_times):
@@ -202,16 +208,7 @@ def test_at_a_first_order_time_the_pads_are_the_sphere_or_the_uniform_pad(paper_
         pad_second=2 * tube.pad_second,
         refined_pad=None,
     )
-    body = RigidBody(np.diag(INERTIA), RATE)
-    ball = GeodesicBall(np.eye(3), RHO)
-    truth = CENTER + grasp_realisations(body, ball, GRASP, 2000, 13, tube.times)
-    for i in range(len(tube.times)):
-        _, directions, pads = direction_pad_set(relabelled, i)
-        support = (tube.points[:, i] @ directions.T).max(axis=0)
-        sphere = directions @ CENTER + 1.0 - support
-        np.testing.assert_array_equal(pads, np.maximum(np.minimum(sphere, tube.pad[i]), 0.0))
-        miss = (truth[:, i] @ directions.T).max(axis=0) - support
-        assert np.all(pads >= miss - _ROUNDING), (i, float(np.max(miss - pads)))
+    _assert_sphere_or_uniform_pads(relabelled, seed=13)
 
 
 def test_each_pairs_own_miss_is_its_own_whatever_pairs_come_with_it(paper_two_times):

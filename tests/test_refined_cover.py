@@ -205,6 +205,25 @@ def test_the_largest_gap_reaches_a_far_query_behind_many_loose_local_bounds():
         assert exact - 1e-9 <= largest_hull_gap(corners, queries) <= exact + 1e-9, offset
 
 
+def _dense_hull_coarse_ladders(monkeypatch):
+    """Step 5's case: a dense sample hull (5 shells, 700 samples) of the fast world-frame
+    tumble over 8 s, with small ladders set so that the default cover's term exceeds the gap
+    at the last time (the code path is the default one). Returns the module, the body, rho,
+    the times, the samples' images (K, T, 3) and step 7's constants."""
+    from rgocp.reach import refined_cover
+
+    monkeypatch.setattr(refined_cover, "LADDER", ((2, 40),))
+    monkeypatch.setattr(refined_cover, "FINE_LADDER", ((5, 250), (8, 700), (12, 2000)))
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    rho, times = 0.17, np.arange(0.0, 9.0, 2.0)
+    unit, _ = ball_cover(5, [20, 60, 120, 200, 300])
+    R0 = so3._exp(rho * unit)
+    rates = body._initial_body_rates(R0, np.zeros((len(R0), 3)))
+    images = body._turned_points(R0, rates, times, GRASP)
+    l_1, k_1 = variation_bounds(INERTIA, 0.3, times, "world", float(INERTIA.max() * 0.3))
+    return refined_cover, body, rho, times, images, (l_1, l_1, k_1 + l_1 * l_1)
+
+
 def test_the_last_time_s_finer_cover_holds_independent_motions_and_its_gap_is_attained(
     monkeypatch,
 ):
@@ -217,18 +236,7 @@ def test_the_last_time_s_finer_cover_holds_independent_motions_and_its_gap_is_at
     cover's own hull misses the realisations (the default cover's term is larger). The chosen
     cover's term is below the gap (measured 1.31 against 1.72 mm), so a pad without the gap is
     caught by the finer cover's own motions."""
-    from rgocp.reach import refined_cover
-
-    monkeypatch.setattr(refined_cover, "LADDER", ((2, 40),))
-    monkeypatch.setattr(refined_cover, "FINE_LADDER", ((5, 250), (8, 700), (12, 2000)))
-    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
-    rho, times = 0.17, np.arange(0.0, 9.0, 2.0)
-    unit, _ = ball_cover(5, [20, 60, 120, 200, 300])
-    R0 = so3._exp(rho * unit)
-    rates = body._initial_body_rates(R0, np.zeros((len(R0), 3)))
-    images = body._turned_points(R0, rates, times, GRASP)
-    l_1, k_1 = variation_bounds(INERTIA, 0.3, times, "world", float(INERTIA.max() * 0.3))
-    constants = (l_1, l_1, k_1 + l_1 * l_1)
+    refined_cover, body, rho, times, images, constants = _dense_hull_coarse_ladders(monkeypatch)
     rank_two = np.zeros(len(times), bool)
     args = (body, np.eye(3), rho, times, GRASP, images, constants, rank_two)
     result = refined_pad(*args)
@@ -267,18 +275,7 @@ def test_a_cover_whose_own_allowance_exceeds_the_samples_certifies_nothing(monke
     every time (step 3's cover) no pad is certified; at the last time alone (step 5's finer
     cover, integrated to the last time only) the default cover's pad stays there; with the
     caller's allowance as large, both are used again (found by rt35: the check was missing)."""
-    from rgocp.reach import refined_cover
-
-    monkeypatch.setattr(refined_cover, "LADDER", ((2, 40),))
-    monkeypatch.setattr(refined_cover, "FINE_LADDER", ((5, 250), (8, 700), (12, 2000)))
-    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
-    rho, times = 0.17, np.arange(0.0, 9.0, 2.0)
-    unit, _ = ball_cover(5, [20, 60, 120, 200, 300])
-    R0 = so3._exp(rho * unit)
-    rates = body._initial_body_rates(R0, np.zeros((len(R0), 3)))
-    images = body._turned_points(R0, rates, times, GRASP)
-    l_1, k_1 = variation_bounds(INERTIA, 0.3, times, "world", float(INERTIA.max() * 0.3))
-    constants = (l_1, l_1, k_1 + l_1 * l_1)
+    refined_cover, body, rho, times, images, constants = _dense_hull_coarse_ladders(monkeypatch)
     args = (body, np.eye(3), rho, times, GRASP, images, constants, np.zeros(len(times), bool))
     plain = refined_pad(*args)
     assert np.all(np.isfinite(plain.pad)) and plain.last_points > 0

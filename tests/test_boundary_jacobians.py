@@ -220,7 +220,7 @@ def test_the_sample_bound_holds_inside_the_ball_and_refuses_above_the_floor(monk
     largest = float(np.linalg.norm(truth[:, -1], ord=2, axis=(-2, -1)).max())
     assert largest <= bound <= largest + 2e-3, (largest, bound)
     # With the extra batch's derived allowance above the floor: refused.
-    monkeypatch.setattr(module, "integration_allowance", lambda *a, **k: np.full(len(TIMES), 2e-8))
+    monkeypatch.setattr(module, "allowance_or_inf", lambda *a: np.full(len(TIMES), 2e-8))
     assert sample_jacobian_bound(*args, SENSITIVITY_ALLOWANCE) == float("inf")
 
 
@@ -264,7 +264,7 @@ def test_the_route_needs_the_joint_batchs_allowance_at_the_floor(monkeypatch):
     above the floor (here forced: the paper's is at it), the route is not taken and the tube
     is the global bounds' (the difference quotient's error assumes the floor)."""
     import rgocp.reach.lifted as lifted
-    from rgocp.dynamics.integration_error import integration_allowance
+    from rgocp.dynamics.integration_error import allowance_or_inf
 
     body = RigidBody(INERTIA, OMEGA, omega_frame="world")
     ball = GeodesicBall(np.eye(3), RHO)
@@ -274,14 +274,13 @@ def test_the_route_needs_the_joint_batchs_allowance_at_the_floor(monkeypatch):
     assert taken.sensitivities == "boundary" and taken.pad[-1] < 0.8 * plain.pad[-1]
     sizes = []
 
-    def doubled_above_the_samples(body, rates, times, *args, **kwargs):
+    def doubled(body, rates, times):  # the joint batch's, the samples' own left as they are
         sizes.append(len(rates))
-        out = integration_allowance(body, rates, times, *args, **kwargs)
-        return out * 2 if len(rates) > sizes[0] else out  # only the joint batch
+        return 2 * allowance_or_inf(body, rates, times)
 
-    monkeypatch.setattr(lifted, "integration_allowance", doubled_above_the_samples)
+    monkeypatch.setattr(lifted, "allowance_or_inf", doubled)
     refused = lifted_tube(body, ball, TIMES, GRASP, samples=250, sensitivities="boundary",
                           bound="gronwall")  # fmt: skip
-    assert len(sizes) >= 2 and sizes[1] > sizes[0]  # the joint batch was asked for
+    assert len(sizes) == 1 and sizes[0] >= len(plain.points) + 250  # the samples and extras
     assert refused.sensitivities != "boundary"
     assert np.array_equal(refused.pad, plain.pad)

@@ -13,6 +13,7 @@ from rgocp.dynamics import RigidBody
 from rgocp.dynamics.integration_error import (
     ALLOWANCE_FLOOR,
     ALLOWANCE_LIMIT,
+    allowance_or_inf,
     certified_allowance,
     integration_allowance,
 )
@@ -145,3 +146,10 @@ def test_allowance_refuses_where_the_motion_amplifies_rounding_too_far():
         InvalidInputError, match=r"integrator's error allowance.*Shorten the horizon"
     ):
         integration_allowance(body, w0[None], times)
+    # A batch that only adds to a certificate (extra motions, a finer cover) certifies nothing
+    # there instead: inf at every time, where the refusal would have stopped the tube.
+    assert np.array_equal(allowance_or_inf(body, w0[None], times), np.full(len(times), np.inf))
+    shorter = times[:4]  # 30 s: certified, the same allowance both ways
+    np.testing.assert_array_equal(
+        allowance_or_inf(body, w0[None], shorter), integration_allowance(body, w0[None], shorter)
+    )

@@ -283,8 +283,8 @@ def test_a_cover_whose_own_allowance_exceeds_the_samples_certifies_nothing(monke
     # Every cover batch above the floor: nothing certified at any time.
     monkeypatch.setattr(
         refined_cover,
-        "integration_allowance",
-        lambda b, w, t, **k: np.full(len(t), above),
+        "allowance_or_inf",
+        lambda b, w, t: np.full(len(t), above),
         raising=False,  # the check's own name: a cover without it is caught below
     )
     assert np.all(refined_pad(*args).pad == np.inf)
@@ -294,8 +294,8 @@ def test_a_cover_whose_own_allowance_exceeds_the_samples_certifies_nothing(monke
     # Only the last time's finer cover (integrated on [0, T]) above: the default cover's pad.
     monkeypatch.setattr(
         refined_cover,
-        "integration_allowance",
-        lambda b, w, t, **k: np.full(len(t), above if len(t) == 2 else ALLOWANCE_FLOOR),
+        "allowance_or_inf",
+        lambda b, w, t: np.full(len(t), above if len(t) == 2 else ALLOWANCE_FLOOR),
     )
     last = refined_pad(*args)
     assert last.last_points == 0

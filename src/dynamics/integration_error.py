@@ -108,7 +108,13 @@ import numpy as np
 from ..errors import InvalidInputError, SolverError
 from . import rigid_body as _rb
 
-__all__ = ["ALLOWANCE_FLOOR", "ALLOWANCE_LIMIT", "certified_allowance", "integration_allowance"]
+__all__ = [
+    "ALLOWANCE_FLOOR",
+    "ALLOWANCE_LIMIT",
+    "allowance_or_inf",
+    "certified_allowance",
+    "integration_allowance",
+]
 
 #: The allowance's floor, rad: the constant the pads added before it was derived (far above the
 #: derived bound on slow tumbles, so the paper's pads are bit-identical).
@@ -444,3 +450,19 @@ def integration_allowance(
             "Shorten the horizon (`times`; `N` x `dt` in a scenario)."
         )
     return np.maximum(bound, floor)
+
+
+def allowance_or_inf(body: _rb.RigidBody, w0_body: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """:func:`integration_allowance` of a plain batch that only adds to a certificate (extra
+    motions, a finer cover): ``inf`` at every time where it refuses, so that the batch
+    certifies nothing there and the caller keeps what it had, rather than refusing the tube.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        Rad.
+    """
+    try:
+        return integration_allowance(body, w0_body, times, sensitivity=False)
+    except InvalidInputError:
+        return np.full(np.size(times), np.inf)

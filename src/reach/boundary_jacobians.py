@@ -100,7 +100,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..dynamics import RigidBody
-from ..dynamics.integration_error import ALLOWANCE_FLOOR, integration_allowance
+from ..dynamics.integration_error import ALLOWANCE_FLOOR, allowance_or_inf
 from ..errors import InvalidInputError
 from ..geometry import so3
 from .matrix_norms import largest_of_components
@@ -478,8 +478,7 @@ def sample_jacobian_bound(
     directions = boundary_directions(body, R0, tangents, rates, step)
     extra_rates = body._initial_body_rates(directions.starts)
     # Step 4's eps is the floor: the extra batch's own derived allowance must not exceed it.
-    if not np.all(integration_allowance(body, extra_rates, times, sensitivity=False)
-                  <= ALLOWANCE_FLOOR):  # fmt: skip
+    if not np.all(allowance_or_inf(body, extra_rates, times) <= ALLOWANCE_FLOOR):
         return float("inf")
     last = np.array([len(times) - 1])
     _, q_extra = body._turned_points(

@@ -166,7 +166,11 @@ import numpy as np
 
 from ..checks import as_choice, as_finite_array, as_index, as_positive_int
 from ..dynamics import RigidBody
-from ..dynamics.integration_error import ALLOWANCE_FLOOR, integration_allowance
+from ..dynamics.integration_error import (
+    ALLOWANCE_FLOOR,
+    allowance_or_inf,
+    integration_allowance,
+)
 from ..dynamics.sensitivity_error import SENSITIVITY_FLOOR, sensitivity_allowance
 from ..errors import InvalidInputError
 from ..geometry import so3
@@ -991,12 +995,7 @@ def lifted_tube(
             # may set another step grid: the allowance taken above must hold for that batch
             # (and the difference quotient needs it at the floor), else the plain batch stays.
             every = np.concatenate([pairs_R0, directions.starts])
-            try:
-                joint = integration_allowance(
-                    body, body._initial_body_rates(every), times, sensitivity=False
-                )
-            except InvalidInputError:
-                joint = np.inf
+            joint = allowance_or_inf(body, body._initial_body_rates(every), times)
             if not np.all(joint == ALLOWANCE_FLOOR):
                 directions = None
     nominal_orientation = None

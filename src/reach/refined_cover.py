@@ -96,8 +96,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from ..dynamics import RigidBody
-from ..dynamics.integration_error import ALLOWANCE_FLOOR, integration_allowance
-from ..errors import InvalidInputError
+from ..dynamics.integration_error import ALLOWANCE_FLOOR, allowance_or_inf
 from ..geometry import so3
 from ..geometry.covers import ball_cover, sphere_cover
 
@@ -422,11 +421,7 @@ def _own_allowance(
     """Step 4: the derived integrator allowance of the cover ``rho unit``'s own batch at
     ``times``, rad, shape (T,); ``inf`` where it is refused (above its limit)."""
     R0 = center @ so3._exp(rho * unit)
-    rates = body._initial_body_rates(R0, np.zeros((len(R0), 3)))
-    try:
-        return integration_allowance(body, rates, times, sensitivity=False)
-    except InvalidInputError:
-        return np.full(len(times), np.inf)
+    return allowance_or_inf(body, body._initial_body_rates(R0, np.zeros((len(R0), 3))), times)
 
 
 def _cover_images(

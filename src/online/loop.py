@@ -1459,9 +1459,7 @@ class OnlineInterception:
                 )
                 mode, new_plan = "kept", plan
         reference, reference_step, reference_age = x, k, j
-        if mode == "kept":
-            pass
-        elif mode is None:
+        if mode is None:  # (a kept cycle of step 3 (e) has its mode: the plan in force stays)
             mode = "kept_final"
             if not self.tail_reaches(plan, k, x, plan.target):
                 reference, reference_step = self._state_at(plan, k), plan.start

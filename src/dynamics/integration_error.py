@@ -227,44 +227,13 @@ def _computed_on(
     """Step 4 on the step grid of ``angle`` (None where the plain state does not converge)."""
     t_end = float(times[-1])
     K = wp.shape[0]
-    z0 = np.zeros((K, _rb._SIZE_PLAIN))
-    z0[:, _rb._W] = wp
-    z0[:, 3] = 1.0
-    steps = 1 if W == 0 else max(1, math.ceil(t_end * W / angle))
-    h = t_end / steps
-    ends = h * np.arange(steps + 1)
-    ends[-1] = t_end
-    nodes = np.union1d(ends, times)
-    orders: list[int] = []
-    try:
-        states = _rb._integrate(z0, nodes, body._systems[False], W, scale, angle, _orders=orders)
-    except SolverError:
+    grid = _step_transitions(body, wp, t_end, W, scale, angle, outputs=times)
+    if grid is None:
         return None
-    errors = _local_errors(max(orders), angle, W)
-    e_theta, e_w = errors
-    starts = states[:, np.searchsorted(nodes, ends[:-1]), _rb._W]  # (K, N_s, 3)
+    ends, order, step_phi = grid
+    steps = len(ends) - 1
+    e_theta, e_w = _local_errors(order, angle, W)
     lam = _growth_rate(body, W)
-    # Every step's transition matrix, from the computed state at its start, in one batch.
-    d = _rb._SIZE_SENSITIVITY
-    zs = np.zeros((K, steps, 2, d))
-    zs[:, :, :, _rb._W] = starts[:, :, None, :]
-    zs[:, :, :, 3] = 1.0
-    eye = np.eye(3).ravel()
-    zs[:, :, 0, _rb._ETA : _rb._DW] = eye  # attitude columns
-    zs[:, :, 1, _rb._DW :] = eye  # rate columns
-    sscale = np.ones(d)
-    sscale[_rb._W] = max(W, 1e-300)
-    flat = zs.reshape(-1, d)
-    seg = None
-    for a in (angle, _rb._STEP_ANGLE):
-        try:
-            seg = _rb._integrate(flat, np.array([0.0, h]), body._systems[True], W, sscale, a)
-        except SolverError:
-            continue
-        break
-    if seg is None:  # pragma: no cover - the kernel's own fallback would have failed too
-        raise InvalidInputError("The attitude integrator's variational equations did not converge.")
-    step_phi = _transition(seg[:, 1].reshape(K, steps, 2, d))  # (K, N_s, 6, 6)
     # Each output in step m, at tau into it (0 at the steps' ends, the last time included).
     m = np.searchsorted(ends, times, side="right") - 1
     m[times >= t_end] = steps
@@ -293,6 +262,59 @@ def _computed_on(
     partial = np.expm1(lam * tau) / lam if lam > 0 else tau
     total = e_theta + theta[:, at] + omega[:, at] * partial
     return total.max(axis=0)
+
+
+def _step_transitions(
+    body: _rb.RigidBody,
+    wp: np.ndarray,
+    t_end: float,
+    W: float,
+    scale: np.ndarray,
+    angle: float,
+    outputs: np.ndarray | None = None,
+) -> tuple[np.ndarray, int, np.ndarray] | None:
+    """The plain batch ``wp`` (K, 3) on the step grid of ``angle`` to ``t_end``: the steps'
+    ends (N_s + 1,), s, the largest Taylor order the kernel took, and every step's transition
+    matrix of the linearised flow from the computed state at its start, (K, N_s, 6, 6) (route
+    4 here, the sensitivities' error in :mod:`.sensitivity_error`); None where the plain state
+    does not converge on that grid. ``outputs`` are integrated to as well (the kernel's steps
+    do not depend on them)."""
+    K = wp.shape[0]
+    z0 = np.zeros((K, _rb._SIZE_PLAIN))
+    z0[:, _rb._W] = wp
+    z0[:, 3] = 1.0
+    steps = 1 if W == 0 else max(1, math.ceil(t_end * W / angle))
+    h = t_end / steps
+    ends = h * np.arange(steps + 1)
+    ends[-1] = t_end
+    nodes = ends if outputs is None else np.union1d(ends, outputs)
+    orders: list[int] = []
+    try:
+        states = _rb._integrate(z0, nodes, body._systems[False], W, scale, angle, _orders=orders)
+    except SolverError:
+        return None
+    starts = states[:, np.searchsorted(nodes, ends[:-1]), _rb._W]  # (K, N_s, 3)
+    # Every step's transition matrix, from the computed state at its start, in one batch.
+    d = _rb._SIZE_SENSITIVITY
+    zs = np.zeros((K, steps, 2, d))
+    zs[:, :, :, _rb._W] = starts[:, :, None, :]
+    zs[:, :, :, 3] = 1.0
+    eye = np.eye(3).ravel()
+    zs[:, :, 0, _rb._ETA : _rb._DW] = eye  # attitude columns
+    zs[:, :, 1, _rb._DW :] = eye  # rate columns
+    sscale = np.ones(d)
+    sscale[_rb._W] = max(W, 1e-300)
+    flat = zs.reshape(-1, d)
+    seg = None
+    for a in (angle, _rb._STEP_ANGLE):
+        try:
+            seg = _rb._integrate(flat, np.array([0.0, h]), body._systems[True], W, sscale, a)
+        except SolverError:
+            continue
+        break
+    if seg is None:  # pragma: no cover - the kernel's own fallback would have failed too
+        raise InvalidInputError("The attitude integrator's variational equations did not converge.")
+    return ends, max(orders), _transition(seg[:, 1].reshape(K, steps, 2, d))
 
 
 def _frobenius(blocks: np.ndarray) -> np.ndarray:

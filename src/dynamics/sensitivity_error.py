@@ -87,7 +87,7 @@ import math
 
 import numpy as np
 
-from ..errors import InvalidInputError, SolverError
+from ..errors import InvalidInputError
 from . import integration_error as _ie
 from . import rigid_body as _rb
 
@@ -119,10 +119,8 @@ def _a_priori_last(body: _rb.RigidBody, W: float, t_end: float, y0: float) -> fl
     lam = _ie._growth_rate(body, W)
     beta = _beta_c(body)
     worst = 0.0
-    for angle in (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE):
-        steps = 1 if W == 0 else max(1, math.ceil(t_end * W / angle))
-        h = t_end / steps
-        errors = _ie._local_errors(_rb._MAX_ORDER, angle, W)
+    angles = (_rb._LONG_STEP_ANGLE, _rb._STEP_ANGLE)  # the order of _ie._grids
+    for angle, (h, steps, errors) in zip(angles, _ie._grids(body, W, t_end), strict=True):
         if lam * t_end > 700:
             return math.inf
         grow_T = math.exp(lam * t_end)
@@ -163,41 +161,14 @@ def _computed_on(
     does not converge on it."""
     t_end = float(times[-1])
     K = wp.shape[0]
-    steps = 1 if W == 0 else max(1, math.ceil(t_end * W / angle))
-    h = t_end / steps
-    ends = h * np.arange(steps + 1)
-    ends[-1] = t_end
     scale = np.ones(_rb._SIZE_PLAIN)
     scale[_rb._W] = max(W, 1e-300)
-    z0 = np.zeros((K, _rb._SIZE_PLAIN))
-    z0[:, _rb._W] = wp
-    z0[:, 3] = 1.0
-    try:
-        states = _rb._integrate(z0, ends, body._systems[False], W, scale, angle)
-    except SolverError:
+    grid = _ie._step_transitions(body, wp, t_end, W, scale, angle)
+    if grid is None:
         return None
-    starts = states[:, :-1, _rb._W]  # (K, N_s, 3)
-    d = _rb._SIZE_SENSITIVITY
-    zs = np.zeros((K, steps, 2, d))
-    zs[:, :, :, _rb._W] = starts[:, :, None, :]
-    zs[:, :, :, 3] = 1.0
-    eye = np.eye(3).ravel()
-    zs[:, :, 0, _rb._ETA : _rb._DW] = eye
-    zs[:, :, 1, _rb._DW :] = eye
-    sscale = np.ones(d)
-    sscale[_rb._W] = max(W, 1e-300)
-    seg = None
-    for a in (angle, _rb._STEP_ANGLE):
-        try:
-            seg = _rb._integrate(
-                zs.reshape(-1, d), np.array([0.0, h]), body._systems[True], W, sscale, a
-            )
-        except SolverError:
-            continue
-        break
-    if seg is None:  # pragma: no cover - the kernel's own fallback would have failed too
-        raise InvalidInputError("The attitude integrator's variational equations did not converge.")
-    phi = _ie._transition(seg[:, 1].reshape(K, steps, 2, d))  # (K, N_s, 6, 6)
+    ends, _, phi = grid  # phi: (K, N_s, 6, 6)
+    steps = len(ends) - 1
+    h = float(ends[1])
     lam = _ie._growth_rate(body, W)
     beta = _beta_c(body)
     e_theta, e_w = _ie._local_errors(_rb._MAX_ORDER, angle, W)

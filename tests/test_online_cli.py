@@ -185,6 +185,9 @@ def test_final_again_is_a_scenario_key_and_an_option(tmp_path):
     assert kept["bounds"]["plan_made_t"] == last["t"] == last["bounds"]["plan_made_t"]
     assert kept["bounds"]["tightening"] == last["bounds"]["tightening"]
     assert summaries[False]["kept"]["cycles"] == 1
+    for summary in summaries.values():  # every cycle's mode counted once, the kept ones too
+        assert sum(summary["modes"].values()) == summary["steps"]
+        assert summary["modes"]["kept"] == summary["kept"]["cycles"]
     assert sum(summaries[False]["kept"]["sources"].values()) == 1
     assert summaries[False]["kept"]["chaser_sources"]["measured"] == 1  # none lost here
     assert "1 cycles kept the plan in force" in outs[False]

@@ -109,8 +109,10 @@ def summary(reports: list, open_loop: Any, delta_nom: float) -> dict[str, Any]:
         "effort_closed_median": float(np.median(effort)),
         "effort_open_loop": open_effort,
         "open_loop_R_delta": float(open_loop.R_delta),
+        # Every cycle's mode, the kept ones (loop step 3 (e)) too: they sum to "steps".
         "modes": {
-            mode: int(sum(s.mode == mode for r in reports for s in r.run.steps)) for mode in MODES
+            mode: int(sum(s.mode == mode for r in reports for s in r.run.steps + r.run.kept))
+            for mode in (*MODES, "kept")
         },
         "chaser_sources": _sources(reports, "steps", "chaser_source"),
         # After the final plan (loop step 3 (e)): the final re-plans taken, and the cycles that

@@ -114,3 +114,34 @@ def test_the_default_solve_never_imports_cvxpy():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "False"
+
+
+def _result_builders(source: str) -> int:
+    """Calls in ``source`` that make an ``RGOCPResult``: ``RGOCPResult(...)`` or any of its
+    class methods (``RGOCPResult.unsolved(...)``)."""
+    count = 0
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Call):
+            f = node.func
+            named = isinstance(f, ast.Name) and f.id == "RGOCPResult"
+            method = (
+                isinstance(f, ast.Attribute)
+                and isinstance(f.value, ast.Name)
+                and f.value.id == "RGOCPResult"
+            )
+            count += named or method
+    return count
+
+
+def test_results_are_made_by_the_gate_alone():
+    """Issue 19: one module (``ocp/assemble.py``) turns every raw answer into a result, so no
+    path can certify itself; ``result.py`` defines the class."""
+    assert _result_builders("x = RGOCPResult(status=s)\ny = RGOCPResult.unsolved(p)") == 2
+    allowed = {SRC / "ocp" / "assemble.py", SRC / "ocp" / "result.py"}
+    elsewhere = {
+        str(path.relative_to(SRC)): n
+        for path in SRC.rglob("*.py")
+        if path not in allowed and (n := _result_builders(path.read_text(encoding="utf-8")))
+    }
+    assert not elsewhere, f"RGOCPResult made outside ocp/assemble.py: {elsewhere}"
+    assert _result_builders((SRC / "ocp" / "assemble.py").read_text(encoding="utf-8")) > 0

@@ -142,7 +142,7 @@ class Certifier:
 
 def assemble(
     raw: RawAnswer,
-    certifier: CertifierLike,
+    certifier: CertifierLike | None,
     *,
     problem: object | None = None,
     target: object | None = None,
@@ -153,7 +153,8 @@ def assemble(
     """The result of one solve: ``raw`` re-checked by ``certifier``, ``certified`` decided here
     alone (as the module docstring says).
 
-    ``problem`` is the problem with the values in force (default: the certifier's), and
+    ``problem`` is the problem with the values in force (default: the certifier's; required
+    where ``certifier`` is None, which only an answer without a point may be), and
     ``target``, ``endpoint`` (m), ``x0`` the values in force after a re-solve (default:
     ``problem``'s). ``with_rollouts=False`` leaves the result's ``rollouts`` empty, shape
     (0, N+1, n) (they play no part in the re-check).

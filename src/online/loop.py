@@ -205,12 +205,14 @@ from ..checks import as_finite_array, as_positive_float, as_positive_int
 from ..dynamics import LinearDynamics, RigidBody
 from ..errors import InvalidInputError
 from ..geometry import GeodesicBall, TargetSet
-from ..ocp import QPRGOCP, RGOCP, ConicRGOCP, ConvexRGOCP, RGOCPResult
+from ..ocp import QPRGOCP, RGOCP, ConicRGOCP, ConvexRGOCP
+from ..ocp.assemble import RawAnswer, assemble
 from ..ocp.containment import CERTIFICATE_MARGIN
 from ..ocp.control_set import least_norm_map
 from ..ocp.problem import Halfspace
 from ..ocp.registry import get_backend
 from ..reach import drift_gains
+from ..status import Status
 from .condensed import CondensedQP
 from .measurement import (
     ENCLOSURES,
@@ -951,7 +953,8 @@ class OnlineInterception:
         except InvalidInputError as exc:  # e.g. an offset window too short to move the end
             # A program that cannot be posed proves nothing of the RG-OCP: no "infeasible".
             reason = f"not posed, so no claim of feasibility: {exc}"
-            result = RGOCPResult.unsolved(self.problem, "solver_error", reason, "convex", "-")
+            raw = RawAnswer(Status.SOLVER_ERROR, reason, None, backend="-")
+            result = assemble(raw, None, problem=self.problem)
             return result, 0.0, 1e3 * (perf_counter() - start)
         built = 0.0 if cached else 1e3 * (perf_counter() - start)
         # The cycle has a deadline: a failed re-plan's cause is the chain's next step, not the

@@ -103,20 +103,19 @@ def solved_forms(
 ) -> tuple[Mapping[str, Any], list[str]]:
     """``scenario`` with the offsets and containment ``result`` solved, and a note per change
     (the backend too: the linear SCP poses cvxpy subproblems, so ``conic:clarabel`` asked runs
-    as ``cvxpy:clarabel``; the scenario keeps the name asked)."""
+    as ``cvxpy:clarabel``; the scenario keeps the name asked). ``containment = "auto"`` is
+    posed as "facets", which is no change; its switch to "exact" is one."""
     from .ocp.registry import lookup_backend
 
     chaser = scenario["chaser"]
+    solved = {"offsets": result.offsets, "containment": result.containment}
     notes = [
-        f"chaser.{key} = {solved!r} (the scenario asks {chaser[key]!r}): {result.method} "
-        f"({result.backend}) solves and certifies {solved!r}"
-        for key, solved in (("offsets", result.offsets), ("containment", result.containment))
-        if chaser[key] != solved
+        f"chaser.{key} = {form!r} (the scenario asks {chaser[key]!r}): {result.method} "
+        f"({result.backend}) solves and certifies {form!r}"
+        for key, form in solved.items()
+        if chaser[key] != form and (chaser[key], form) != ("auto", "facets")
     ]
-    changed = scenario
-    if notes:
-        changed = {**scenario, "chaser": {**chaser, "offsets": result.offsets}}
-        changed["chaser"]["containment"] = result.containment
+    changed = {**scenario, "chaser": {**chaser, **solved}} if notes else scenario
     asked = scenario.get("solver", {}).get("solver", "auto")
     if asked != "auto" and lookup_backend(asked).name != result.backend:
         notes.append(

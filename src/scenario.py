@@ -97,7 +97,9 @@ PAPER: dict[str, Any] = {
         "dt": 1.0,
         # Control directions of the sampled and facet forms (the paper's 32 for "sampled").
         "directions": 256,
-        "containment": "facets",
+        # "auto": facets, and the exact form where the facet answer is not certified
+        # (rgocp.ocp.solve); "facets" never switches.
+        "containment": "auto",
         "offsets": "per_step",
         "control_set": "box",
         "u_max": 0.5,
@@ -191,7 +193,7 @@ _CHOICES = {
     ("target", "ball_center"): ("karcher", "minimax"),
     ("chaser", "model"): ("double_integrator", "hcw", "drag"),
     ("chaser", "control_set"): ("box", "ball"),
-    ("chaser", "containment"): ("exact", "facets", "sampled"),
+    ("chaser", "containment"): ("auto", "exact", "facets", "sampled"),
     ("chaser", "offsets"): ("per_step", "constant"),
     ("solver", "method"): ("auto", "convex", "scp"),
     ("online", "enclosure"): ("lifted", "prism", "polytope"),

@@ -244,7 +244,9 @@ def _notes_checks(document: Mapping[str, Any]) -> list[Check]:
         said = [m for m in (re.match(pattern, n) for n in notes) if m]
         known.update(m.string for m in said)
         solved = document.get(key)
-        agrees = solved == chaser.get(key) and all(m.group(1) == solved for m in said)
+        asked = chaser.get(key)
+        asked = "facets" if asked == "auto" else asked  # the form "auto" poses
+        agrees = solved == asked and all(m.group(1) == solved for m in said)
         checks.append(
             Check(
                 f"field `{key}` is the scenario's, and its notes agree",

@@ -28,8 +28,9 @@ parameters = st.fixed_dictionaries(
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(parameters)
 # Found by the fuzzer on a fresh install: the facet program is proved infeasible, the RG-OCP's
-# necessary conditions are not, and their answer fails the exact re-check: "inaccurate",
-# uncertified, with the re-check's worst row (the gate's step 3, ocp/resolve.py).
+# necessary conditions are not, and their answer fails the exact re-check ("inaccurate" with
+# an explicit containment = "facets"); the default "auto" certifies it in the exact form
+# (test_auto_containment).
 @example(
     {"orientation_radius": 0.25, "omega_frame": "world", "center_x": 3.0, "mass": 10.0,
      "u_max": 0.25, "v_max": 0.1015625, "N": 10, "directions": 12, "floor": None}

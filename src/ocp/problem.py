@@ -38,8 +38,9 @@ __all__ = ["CONTAINMENTS", "CONTROL_SETS", "RGOCP", "Halfspace"]
 #: Shapes of the admissible control set: per-component box or Euclidean ball (thrust magnitude).
 CONTROL_SETS = ("box", "ball")
 
-#: How the target's containment in the reached set is written (see :class:`RGOCP`).
-CONTAINMENTS = ("exact", "facets", "sampled")
+#: How the target's containment in the reached set is written (see :class:`RGOCP`; ``"auto"`` is
+#: posed as ``"facets"``).
+CONTAINMENTS = ("auto", "exact", "facets", "sampled")
 
 #: Default number of control directions per containment form (``directions=None``): the
 #: paper's 32 for the sampled form; 256 facet directions keep the facet form within 2 % of the
@@ -102,12 +103,16 @@ class RGOCP:
         Number of directions from ``sphere_cover`` (3-D controls), or the unit directions ``s_j``
         of the sampled and facet forms (and of the rollouts a result shows); by default 32 (256
         for ``containment="facets"``).
-    containment : {"facets", "exact", "sampled"}
+    containment : {"auto", "facets", "exact", "sampled"}
         How the target is written inside the reached set, for linear dynamics (the three forms
-        of :mod:`~rgocp.ocp.containment`): ``"facets"`` (the default, a QP: PIQP solves the
-        paper's problem in about 5 ms, within 0.3 % of the exact radius), ``"exact"`` (the
-        tightest, slower with many target points) or ``"sampled"`` (the paper's, on the
-        vertices of :attr:`target_vertices`). Nonlinear dynamics (SCP) use the sampled form.
+        of :mod:`~rgocp.ocp.containment`): ``"facets"`` (a QP: PIQP solves the paper's problem
+        in about 5 ms, within 0.3 % of the exact radius), ``"exact"`` (the tightest, slower
+        with many target points) or ``"sampled"`` (the paper's, on the vertices of
+        :attr:`target_vertices`). ``"auto"`` (the default) is posed as ``"facets"``, stored so
+        (:attr:`auto_containment` remembers it), and lets :func:`~rgocp.ocp.solve` switch to
+        the exact form where the facet rows alone stand between the answer and its certificate
+        (:func:`~rgocp.ocp.solve.solve`, "containment"). Nonlinear dynamics (SCP) use the
+        sampled form.
     offsets : {"per_step", "constant"}
         The guaranteed control set (:mod:`rgocp.ocp.control_set`): one offset ``|s_k| <= 1``
         per step (the paper's ``U(t) = u*(t) + B(0, R)``), or one for the whole horizon.
@@ -141,6 +146,13 @@ class RGOCP:
         (:func:`~rgocp.ocp.between_samples.prior_bounds`): a caller that re-solves from many
         start states gives one bound for all, so that the rows do not move with the start.
         Nothing certified rests on it (the exact re-check decides).
+
+    Attributes
+    ----------
+    auto_containment : bool
+        Whether ``containment="auto"`` was asked (``containment`` then reads ``"facets"``):
+        :meth:`replace` keeps it unless ``containment`` is changed; ``dataclasses.replace``
+        forgets it (the facet form asked, as if explicitly).
     """
 
     dynamics: Dynamics
@@ -161,11 +173,12 @@ class RGOCP:
     control_weight: float = 1.0
     radius_weight: float = 1.0
     lipschitz: tuple[float, float] | None = None
-    containment: Literal["exact", "facets", "sampled"] = "facets"
+    containment: Literal["auto", "exact", "facets", "sampled"] = "auto"
     offsets: Literal["per_step", "constant"] = "per_step"
     offset_start: int = 0
     state_bound: np.ndarray | None = None
     target_vertices: InitVar[object] = None
+    auto_containment: bool = field(default=False, init=False, repr=False, compare=False)
 
     def __repr__(self) -> str:
         """One line: the structure and the limits, no arrays (``print(problem.x0)`` for those)."""
@@ -215,6 +228,9 @@ class RGOCP:
             ("control_set", CONTROL_SETS),
         ):
             as_choice(getattr(self, name), name, allowed)
+        put(self, "auto_containment", self.containment == "auto")
+        if self.auto_containment:
+            put(self, "containment", "facets")
         start = as_positive_int(self.offset_start, "offset_start", 0)
         if start >= self.N:
             raise InvalidInputError(
@@ -384,6 +400,8 @@ class RGOCP:
         Example: ``problem.replace(x0=new_x0, v_max=0.2)``. An unknown name raises
         :class:`~rgocp.errors.InvalidInputError` naming the closest field.
         """
+        if self.auto_containment and "containment" not in changes:
+            changes = {**changes, "containment": "auto"}
         return checked_replace(self, changes, "RGOCP field", ("target_vertices",))
 
 

@@ -97,6 +97,10 @@ class Program:
         The solver's own setup and solve time in the last solve, ms; NaN when unknown.
     solver_iterations : int or None
         The solver's iterations in the last solve, when it reports them.
+    restricted : bool
+        Whether the last solve's program was infeasible and the RG-OCP's necessary conditions
+        were not proved so (:meth:`_finish`, steps 3 and 4): its restrictions, the facet or
+        sampled containment among them, may be what keeps it from a certificate.
     """
 
     #: The family's name in the registry, and the backend taken when none is named.
@@ -109,6 +113,7 @@ class Program:
     #: The cvxpy solver of the infeasibility diagnosis (:func:`~rgocp.ocp.rows.diagnose`).
     diagnosis_solver = "CLARABEL"
     diagnose: bool = True
+    restricted: bool = False
     #: Whether a result carries its ``rollouts`` (M, N+1, n); False leaves them empty (0, N+1,
     #: n): the online loop's re-plans, which never read them (a fresh array of 256 x 31 x 6
     #: per solve costs half a millisecond of page faults). The certificate does not use them.
@@ -224,8 +229,10 @@ class Program:
         """
         message = _TOLD[status] + (f" ({words})" if words else "")
         relaxed = ""  # what the relaxation's answer says of the program's rows, when it is one
-        if status is Status.INFEASIBLE:
+        self.restricted = status is Status.INFEASIBLE
+        if self.restricted:
             status, message, relaxed = self._relax(message)
+            self.restricted = status is not Status.INFEASIBLE
         if status is Status.INFEASIBLE and self.diagnose:
             from .rows import diagnose  # cvxpy, for the infeasible case only
 

@@ -14,6 +14,7 @@ import difflib
 import logging
 from collections.abc import Callable, Mapping
 from importlib import import_module
+from time import perf_counter
 from typing import TYPE_CHECKING, Any, Literal
 
 from ..checks import checked_replace
@@ -23,7 +24,7 @@ from ..progress import log_level, verbose_logging
 from ..sequential import SCPSettings
 from .problem import RGOCP
 from .registry import BACKENDS, DEFAULT_BACKEND, Backend, as_options, check_options, get_backend
-from .result import RGOCPResult
+from .result import RGOCPResult, timings
 
 if TYPE_CHECKING:
     from .resolve import Program
@@ -109,6 +110,14 @@ def solve(
     callback : callable, optional
         Refused: rgocp's SCP does not yet call one per iteration (the message says what to use).
 
+    Notes
+    -----
+    ``problem.containment`` "auto" (the default) is posed as "facets"; the convex method then
+    re-solves in the exact form when the facet program's restriction may be what left its
+    answer uncertified, and returns the exact answer if it is certified (:func:`_exact_instead`;
+    the result's ``containment`` and ``reason`` record the switch). An explicit "facets" is
+    never switched; nor is the SCP's, nor a program of :func:`make_solver`.
+
     Returns
     -------
     RGOCPResult
@@ -167,8 +176,50 @@ def solve(
 def _convex(
     problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None
 ) -> RGOCPResult:
-    backend = pick_backend(problem) if backend is None else backend
-    return make_solver(problem, backend.name, **as_options(backend, options)).solve()
+    start = perf_counter()
+    chosen = pick_backend(problem) if backend is None else backend
+    program = make_solver(problem, chosen.name, **as_options(chosen, options))
+    result = program.solve()
+    if problem.auto_containment and program.restricted and not result.certified:
+        return _exact_instead(problem, result, backend, options, start)
+    return result
+
+
+def _exact_instead(
+    problem: RGOCP,
+    first: RGOCPResult,
+    backend: Backend | None,
+    options: Mapping[str, Any] | None,
+    start: float,
+) -> RGOCPResult:
+    """The exact form's answer in place of the facet form's uncertified ``first``, for
+    ``containment="auto"``; ``first`` itself where the switch cannot help or cannot be made.
+
+    Why the exact form: ``first``'s program was infeasible while the RG-OCP's necessary
+    conditions were not proved so (:attr:`~rgocp.ocp.resolve.Program.restricted`), and the
+    facet rows are one of that program's restrictions (inner to the reach); the exact rows
+    are not. The switch is made only with a backend that takes the exact form: the one named
+    (with its options), else the first of :data:`AUTO_ORDER` (not with options meant for
+    another). Its answer replaces ``first`` only when certified (``containment`` then reads
+    "exact", the reason keeps ``first``'s status and reason; ``timings_ms`` has both builds in
+    ``build`` and the wall time since ``start``, the :func:`perf_counter` before ``first``'s
+    build, in ``total``: the first solve's relaxation included); else ``first`` is returned,
+    its reason saying the exact form did not certify.
+    """
+    exact = problem.replace(containment="exact")
+    chosen = backend if backend is not None else pick_backend(exact)
+    foreign = options and backend is None and chosen.name != first.backend
+    if chosen.formulation.supports(exact) is not None or foreign:
+        return first
+    second = make_solver(exact, chosen.name, **as_options(chosen, options)).solve()
+    if not second.certified:
+        tried = f"containment='auto' tried the exact form too: {second.status}, {second.reason}"
+        return dataclasses.replace(first, reason=f"{first.reason}; {tried}")
+    build = sum(r.timings_ms.get("build", 0.0) for r in (first, second))
+    spent = timings(1e-3 * build, perf_counter() - start - 1e-3 * build)
+    why = f"the facet form's answer was {first.status}, not certified: {first.reason}"
+    reason = f"{second.reason}; containment='auto' switched to 'exact' ({why})"
+    return dataclasses.replace(second, reason=reason, timings_ms=spent)
 
 
 def _scp(

@@ -1,0 +1,160 @@
+"""``containment="auto"`` (the default): the facet form, and the exact form where the facet
+program's restriction left its answer uncertified (:func:`rgocp.ocp.solve._exact_instead`);
+an explicit ``"facets"`` is never switched (issue 19: no silent override, one record).
+
+The pinned case is the fuzz test's example (``test_fuzz``): the facet program is proved
+infeasible, the RG-OCP's necessary conditions are not, and their answer fails the exact
+re-check. Every solve here runs the real solvers; a certified answer is checked by simulation
+(:func:`rgocp.verify.verify`, the fuzz test's check), not by the gate that certified it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+
+import numpy as np
+import pytest
+from test_false_infeasible import _per_step_point
+
+from rgocp.cli import main
+from rgocp.ocp import solve
+from rgocp.results import read_result, result_document, write_result
+from rgocp.scenario import build, dump_toml, load, target_body
+from rgocp.status import Status
+from rgocp.verify import verify
+from rgocp.verify_document import verify_document
+
+#: The fuzz test's pinned example (orientation radius 0.25 rad, world rate, u_max 0.25 N,
+#: v_max 0.1015625 m/s, N 10).
+PINNED_TARGET = {"orientation_radius": 0.25, "omega_frame": "world", "center": [3.0, 0.0, 0.0]}
+PINNED_CHASER = {"mass": 10.0, "u_max": 0.25, "v_max": 0.1015625, "N": 10, "dt": 3.0}
+
+
+def _pinned(containment: str | None) -> dict:
+    """The pinned scenario, resolved; ``containment`` None leaves the default ("auto")."""
+    data = load("paper")
+    data["target"].update(PINNED_TARGET, samples=300)
+    data["chaser"].update(PINNED_CHASER, directions=12)
+    if containment is not None:
+        data["chaser"]["containment"] = containment
+    return load(data)
+
+
+@pytest.fixture(scope="module")
+def pinned():
+    """The pinned scenario with the default containment, its tube, problem and result."""
+    scenario = _pinned(None)
+    tube, problem = build(scenario)
+    return scenario, tube, problem, solve(problem)
+
+
+def test_the_default_is_auto_and_poses_facets(pinned):
+    scenario, _, problem, _ = pinned
+    assert scenario["chaser"]["containment"] == "auto"
+    assert problem.containment == "facets" and problem.auto_containment
+
+
+def test_auto_certifies_the_pinned_scenario_in_the_exact_form(pinned):
+    """The switched answer is the exact form's own (the same controls and radius as
+    ``containment="exact"`` asked), its reason keeps the facet attempt's status and why, and
+    simulation confirms it."""
+    scenario, tube, problem, result = pinned
+    assert result.status is Status.OPTIMAL and result.certified, result.reason
+    assert result.containment == "exact"
+    assert "containment='auto' switched to 'exact'" in result.reason
+    assert "the facet form's answer was inaccurate" in result.reason
+    assert "its facet containment (inner to the reach)" in result.reason
+    exact = solve(problem.replace(containment="exact"))
+    assert exact.certified and exact.containment == "exact"
+    assert np.allclose(result.u_nominal, exact.u_nominal, rtol=0.0, atol=1e-12)
+    assert result.R_delta == pytest.approx(exact.R_delta, rel=1e-12)
+    body, ball = target_body(scenario)
+    report = verify(
+        tube, body, ball, problem, result, samples=500, controls=100, lp_samples=10, points=10
+    )
+    assert report.verified, report.format()
+
+
+def test_explicit_facets_is_not_switched():
+    """The same scenario with ``containment = "facets"`` asked: today's answer, uncertified,
+    with the hint."""
+    _, problem = build(_pinned("facets"))
+    assert not problem.auto_containment
+    result = solve(problem)
+    assert result.status is Status.OPTIMAL_INACCURATE and not result.certified
+    assert result.containment == "facets"
+    assert "try containment='exact'" in result.reason and "switched" not in result.reason
+
+
+def test_a_named_backend_without_the_exact_form_is_not_switched(pinned):
+    """``qp:piqp`` named: the QP family takes no exact form, so the facet answer stands."""
+    result = solve(pinned[2], solver="qp:piqp")
+    assert result.containment == "facets" and not result.certified
+    assert result.backend == "qp:piqp" and "switched" not in result.reason
+
+
+def test_the_switch_has_one_record_in_result_json(pinned, tmp_path):
+    """result.json: the containment field, the scenario's key and one note say "exact", the
+    reason is the result's; the document verifies; the explicit form's document has no note."""
+    scenario, tube, problem, result = pinned
+    path = write_result(
+        tmp_path / "result.json", result_document(scenario, tube, problem, result, 0)
+    )
+    doc = read_result(path)
+    assert doc["containment"] == result.containment == "exact"
+    assert doc["scenario"]["chaser"]["containment"] == "exact"
+    assert doc["reason"] == result.reason and doc["certified"] is True
+    notes = [n for n in doc["notes"] if "containment" in n]
+    assert len(notes) == len(doc["notes"]) == 1
+    assert notes[0].startswith("chaser.containment = 'exact' (the scenario asks 'auto')")
+    report = verify_document(doc, samples=500, controls=100, lp_samples=10)
+    assert report.verified, report.format()
+    plain_scenario = _pinned("facets")
+    plain_tube, plain = build(plain_scenario)
+    plain_doc = result_document(plain_scenario, plain_tube, plain, solve(plain), 0)
+    assert plain_doc["notes"] == [] and plain_doc["containment"] == "facets"
+
+
+def test_the_cli_prints_the_one_note_it_writes(pinned, tmp_path):
+    scenario, _, _, result = pinned
+    toml = tmp_path / "pinned.toml"
+    toml.write_text(dump_toml(scenario), encoding="utf-8")
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        status = main(["solve", str(toml), "--out", str(tmp_path), "--no-figures"])
+    assert status == 0
+    doc = json.loads((tmp_path / "result.json").read_text(encoding="utf-8"))
+    printed = [line.split(None, 1)[1] for line in out.getvalue().splitlines() if line[:4] == "note"]
+    assert printed == doc["notes"] and len(printed) == 1
+    assert doc["containment"] == "exact" and doc["R_delta"] == pytest.approx(result.R_delta)
+    assert "containment='auto' switched to 'exact'" in out.getvalue()
+
+
+def test_a_certified_facet_answer_is_kept(paper_problem):
+    """The paper's problem certifies on facets: "auto" returns that answer, not the exact one."""
+    auto = solve(paper_problem)
+    facets = solve(paper_problem.replace(containment="facets"))
+    assert paper_problem.auto_containment and auto.certified and auto.containment == "facets"
+    assert np.array_equal(auto.u_nominal, facets.u_nominal) and auto.R_delta == facets.R_delta
+    assert auto.reason == facets.reason
+
+
+def test_the_facet_answer_stands_when_the_exact_form_does_not_certify_either():
+    """HCW's per-step point (test_false_infeasible): both forms hold constant offsets, so the
+    exact form is infeasible too; the facet answer is returned, its reason saying so."""
+    problem = _per_step_point()[0].replace(containment="auto")
+    result = solve(problem, solver="cvxpy:clarabel")
+    assert result.containment == "facets" and not result.certified
+    assert result.status is not Status.INFEASIBLE
+    assert "containment='auto' tried the exact form too: inaccurate" in result.reason
+
+
+def test_replace_keeps_auto_until_containment_is_given(paper_problem):
+    import dataclasses
+
+    assert paper_problem.replace(x0=paper_problem.x0 + 0.01).auto_containment
+    assert not paper_problem.replace(containment="facets").auto_containment
+    assert paper_problem.replace(containment="exact").containment == "exact"
+    assert not dataclasses.replace(paper_problem, N=paper_problem.N).auto_containment

@@ -17,6 +17,7 @@ import json
 import numpy as np
 import pytest
 from test_false_infeasible import _per_step_point
+from test_infeasible_claim import LOOSE, _problem
 
 from rgocp.cli import main
 from rgocp.ocp import solve
@@ -149,6 +150,16 @@ def test_the_facet_answer_stands_when_the_exact_form_does_not_certify_either():
     assert result.containment == "facets" and not result.certified
     assert result.status is not Status.INFEASIBLE
     assert "containment='auto' tried the exact form too: inaccurate" in result.reason
+
+
+def test_a_proved_infeasible_problem_is_not_re_solved():
+    """test_infeasible_claim's problem that nothing reaches (``v_max`` 0.02 m/s): the claim
+    rests on the RG-OCP's necessary conditions, which the exact form cannot loosen."""
+    problem = _problem(0.05, 3.0, 10, v_max=0.02).replace(u_max=LOOSE)
+    assert problem.auto_containment
+    result = solve(problem, solver="cvxpy:clarabel")
+    assert result.status is Status.INFEASIBLE and result.containment == "facets"
+    assert "exact form" not in result.reason and "switched" not in result.reason
 
 
 def test_replace_keeps_auto_until_containment_is_given(paper_problem):

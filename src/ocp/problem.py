@@ -108,11 +108,10 @@ class RGOCP:
         of :mod:`~rgocp.ocp.containment`): ``"facets"`` (a QP: PIQP solves the paper's problem
         in about 5 ms, within 0.3 % of the exact radius), ``"exact"`` (the tightest, slower
         with many target points) or ``"sampled"`` (the paper's, on the vertices of
-        :attr:`target_vertices`). ``"auto"`` (the default) is posed as ``"facets"``, stored so
-        (:attr:`auto_containment` remembers it), and lets :func:`~rgocp.ocp.solve` switch to
-        the exact form where the facet rows alone stand between the answer and its certificate
-        (:func:`~rgocp.ocp.solve.solve`, "containment"). Nonlinear dynamics (SCP) use the
-        sampled form.
+        :attr:`target_vertices`). ``"auto"`` (the default) is stored as ``"facets"`` with the
+        attribute ``auto_containment`` True (kept by :meth:`replace` unless ``containment`` is
+        given; not by ``dataclasses.replace``), and lets :func:`~rgocp.ocp.solve` switch to the
+        exact form. Nonlinear dynamics (SCP) use the sampled form.
     offsets : {"per_step", "constant"}
         The guaranteed control set (:mod:`rgocp.ocp.control_set`): one offset ``|s_k| <= 1``
         per step (the paper's ``U(t) = u*(t) + B(0, R)``), or one for the whole horizon.
@@ -146,13 +145,6 @@ class RGOCP:
         (:func:`~rgocp.ocp.between_samples.prior_bounds`): a caller that re-solves from many
         start states gives one bound for all, so that the rows do not move with the start.
         Nothing certified rests on it (the exact re-check decides).
-
-    Attributes
-    ----------
-    auto_containment : bool
-        Whether ``containment="auto"`` was asked (``containment`` then reads ``"facets"``):
-        :meth:`replace` keeps it unless ``containment`` is changed; ``dataclasses.replace``
-        forgets it (the facet form asked, as if explicitly).
     """
 
     dynamics: Dynamics

@@ -80,6 +80,8 @@ def solve(
     Parameters
     ----------
     problem : RGOCP
+        With ``containment="auto"`` (its default) the convex method may return the exact form's
+        answer in place of an uncertified facet one (:func:`_exact_instead`).
     method : {"auto", "convex", "scp"}, optional
         ``"convex"``: the exact convex program (linear dynamics; obstacles with the crude RTC
         bound). ``"scp"``: sequential convex programming (any dynamics; the tighter RTC bound).
@@ -109,14 +111,6 @@ def solve(
         printed (pass its option, e.g. ``options={"verbose": True}`` for Clarabel).
     callback : callable, optional
         Refused: rgocp's SCP does not yet call one per iteration (the message says what to use).
-
-    Notes
-    -----
-    ``problem.containment`` "auto" (the default) is posed as "facets"; the convex method then
-    re-solves in the exact form when the facet program's restriction may be what left its
-    answer uncertified, and returns the exact answer if it is certified (:func:`_exact_instead`;
-    the result's ``containment`` and ``reason`` record the switch). An explicit "facets" is
-    never switched; nor is the SCP's, nor a program of :func:`make_solver`.
 
     Returns
     -------
@@ -192,20 +186,13 @@ def _exact_instead(
     options: Mapping[str, Any] | None,
     start: float,
 ) -> RGOCPResult:
-    """The exact form's answer in place of the facet form's uncertified ``first``, for
-    ``containment="auto"``; ``first`` itself where the switch cannot help or cannot be made.
-
-    Why the exact form: ``first``'s program was infeasible while the RG-OCP's necessary
-    conditions were not proved so (:attr:`~rgocp.ocp.resolve.Program.restricted`), and the
-    facet rows are one of that program's restrictions (inner to the reach); the exact rows
-    are not. The switch is made only with a backend that takes the exact form: the one named
-    (with its options), else the first of :data:`AUTO_ORDER` (not with options meant for
-    another). Its answer replaces ``first`` only when certified (``containment`` then reads
-    "exact", the reason keeps ``first``'s status and reason; ``timings_ms`` has both builds in
-    ``build`` and the wall time since ``start``, the :func:`perf_counter` before ``first``'s
-    build, in ``total``: the first solve's relaxation included); else ``first`` is returned,
-    its reason saying the exact form did not certify.
-    """
+    """For ``containment="auto"``: the exact form's answer if certified, else the facet form's
+    ``first``, whose program was infeasible without the RG-OCP's necessary conditions proved so
+    (:attr:`~rgocp.ocp.resolve.Program.restricted`): the facet rows, inner to the reach, may be
+    why; the exact rows are not. Solved with the backend named (and its options) or, unnamed,
+    the first of :data:`AUTO_ORDER` (not with options meant for another); one that takes no
+    exact form is no switch. The switched result's reason keeps ``first``'s status and reason;
+    its ``total`` ms is the wall time since ``start`` (``first``'s relaxation included)."""
     exact = problem.replace(containment="exact")
     chosen = backend if backend is not None else pick_backend(exact)
     foreign = options and backend is None and chosen.name != first.backend

@@ -14,6 +14,7 @@ import difflib
 import logging
 from collections.abc import Callable, Mapping
 from importlib import import_module
+from time import perf_counter
 from typing import TYPE_CHECKING, Any, Literal
 
 from ..checks import checked_replace
@@ -23,7 +24,7 @@ from ..progress import log_level, verbose_logging
 from ..sequential import SCPSettings
 from .problem import RGOCP
 from .registry import BACKENDS, DEFAULT_BACKEND, Backend, as_options, check_options, get_backend
-from .result import RGOCPResult
+from .result import RGOCPResult, timings
 
 if TYPE_CHECKING:
     from .resolve import Program
@@ -79,6 +80,8 @@ def solve(
     Parameters
     ----------
     problem : RGOCP
+        With ``containment="auto"`` (its default) the convex method may return the exact form's
+        answer in place of an uncertified facet one (:func:`_exact_instead`).
     method : {"auto", "convex", "scp"}, optional
         ``"convex"``: the exact convex program (linear dynamics; obstacles with the crude RTC
         bound). ``"scp"``: sequential convex programming (any dynamics; the tighter RTC bound).
@@ -167,8 +170,43 @@ def solve(
 def _convex(
     problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None
 ) -> RGOCPResult:
-    backend = pick_backend(problem) if backend is None else backend
-    return make_solver(problem, backend.name, **as_options(backend, options)).solve()
+    start = perf_counter()
+    chosen = pick_backend(problem) if backend is None else backend
+    program = make_solver(problem, chosen.name, **as_options(chosen, options))
+    result = program.solve()
+    if problem.auto_containment and program.restricted and not result.certified:
+        return _exact_instead(problem, result, backend, options, start)
+    return result
+
+
+def _exact_instead(
+    problem: RGOCP,
+    first: RGOCPResult,
+    backend: Backend | None,
+    options: Mapping[str, Any] | None,
+    start: float,
+) -> RGOCPResult:
+    """For ``containment="auto"``: the exact form's answer if certified, else the facet form's
+    ``first``, whose program was infeasible without the RG-OCP's necessary conditions proved so
+    (:attr:`~rgocp.ocp.resolve.Program.restricted`): the facet rows, inner to the reach, may be
+    why; the exact rows are not. Solved with the backend named (and its options) or, unnamed,
+    the first of :data:`AUTO_ORDER` (not with options meant for another); one that takes no
+    exact form is no switch. The switched result's reason keeps ``first``'s status and reason;
+    its ``total`` ms is the wall time since ``start`` (``first``'s relaxation included)."""
+    exact = problem.replace(containment="exact")
+    chosen = backend if backend is not None else pick_backend(exact)
+    foreign = options and backend is None and chosen.name != first.backend
+    if chosen.formulation.supports(exact) is not None or foreign:
+        return first
+    second = make_solver(exact, chosen.name, **as_options(chosen, options)).solve()
+    if not second.certified:
+        tried = f"containment='auto' tried the exact form too: {second.status}, {second.reason}"
+        return dataclasses.replace(first, reason=f"{first.reason}; {tried}")
+    build = sum(r.timings_ms.get("build", 0.0) for r in (first, second))
+    spent = timings(1e-3 * build, perf_counter() - start - 1e-3 * build)
+    why = f"the facet form's answer was {first.status}, not certified: {first.reason}"
+    reason = f"{second.reason}; containment='auto' switched to 'exact' ({why})"
+    return dataclasses.replace(second, reason=reason, timings_ms=spent)
 
 
 def _scp(

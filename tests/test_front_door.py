@@ -535,3 +535,25 @@ def _daqp_codes_map_as_read():
     empty = (np.eye(2), np.ones(2), np.array([[1.0, 1.0]]), np.array([-1.0]), np.array([-0.5]))
     flag = daqp.solve(*empty, np.zeros(1, np.int32))[2]
     assert table[flag] is Status.INFEASIBLE, flag
+
+
+@pytest.mark.parametrize("name", ["qp:piqp", "cvxpy:clarabel", "conic:clarabel"])
+def test_the_gates_work_counts_in_the_solve_time(paper_problem, sampled, monkeypatch, name):
+    # An infeasible report is relaxed and diagnosed inside the solve (Program._finish): that
+    # time is the user's too. A relaxation made 0.2 s slower must show in `solve` and `total`.
+    import time
+
+    from rgocp.ocp.resolve import Program
+
+    relax = Program._relax
+
+    def slow(self, message):
+        time.sleep(0.2)
+        return relax(self, message)
+
+    monkeypatch.setattr(Program, "_relax", slow)
+    problem = fitting(name, paper_problem, sampled).replace(u_max=0.01)
+    result = make_solver(problem, name).solve()
+    assert result.status is Status.INFEASIBLE
+    assert result.timings_ms["solve"] >= 200.0
+    assert result.timings_ms["total"] >= result.timings_ms["solve"]

@@ -19,7 +19,7 @@ import numpy as np
 from ..status import Status
 from .assemble import WITH_POINT, Certifier
 from .resolve import Answer, Program
-from .result import RGOCPResult, timings
+from .result import RGOCPResult
 from .rows import CvxpyProgram
 
 __all__ = ["ConvexRGOCP"]
@@ -56,7 +56,6 @@ class ConvexRGOCP(Program):
             build += perf_counter() - rebuild_start
         start = perf_counter()
         status, words, stats = self.program.run(self.solver, self.settings)
-        elapsed = perf_counter() - start
         known = [] if stats is None else [stats.setup_time, stats.solve_time]
         known = [t for t in known if t is not None]
         self.solver_ms = 1e3 * sum(known) if known else float("nan")
@@ -65,4 +64,4 @@ class ConvexRGOCP(Program):
         self.answer = None if point is None else Answer(*point)
         if self.answer is None and status in WITH_POINT:
             status, words = Status.SOLVER_ERROR, f"{words}, but the solver returned no point"
-        return self._finish(status, words, timings(build, elapsed, 1e-3 * self.solver_ms))
+        return self._finish(status, words, clock=(build, start, 1e-3 * self.solver_ms))

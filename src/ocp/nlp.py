@@ -46,7 +46,7 @@ from .containment import CERTIFICATE_MARGIN
 from .problem import RGOCP
 from .registry import FAMILIES
 from .resolve import Answer, Program, with_values
-from .result import RGOCPResult, timings
+from .result import RGOCPResult
 
 __all__ = ["NLPRGOCP", "solve_nlp"]
 
@@ -310,13 +310,12 @@ class NLPRGOCP(Program):
         out = solve_nlp(
             problem, whole_set=True, initial_radius=self._initial_radius, **self.settings
         )
-        elapsed = perf_counter() - start
         self.solver_ms = 1e3 * out["solve_s"]
         self.solver_iterations = out["iterations"]
         self.answer = None
         if out["status"] in WITH_POINT:
             R = float(out["R_delta"])
             self.answer = Answer(np.asarray(out["u"]), out["x_nominal"], R, R * out["Lambda"])
-        times = timings(0.0, elapsed, out["solve_s"])
         words = f"IPOPT: {out['return_status']}"
-        return self._finish(out["status"], words, times, iterations=max(out["iterations"], 0))
+        clock = (0.0, start, out["solve_s"])
+        return self._finish(out["status"], words, clock=clock, iterations=max(out["iterations"], 0))

@@ -55,7 +55,7 @@ from .qp_status import (
 )
 from .registry import FAMILIES
 from .resolve import Answer, Program
-from .result import RGOCPResult, timings
+from .result import RGOCPResult
 
 __all__ = ["QPRGOCP", "RGOCPQP"]
 
@@ -365,5 +365,4 @@ class QPRGOCP(Program):
         bare = qp_solver_seconds(solution)
         self.solver_ms = 1e3 * bare
         self.answer = None if z is None else qp.unpack(z)
-        elapsed = perf_counter() - start
-        return self._finish(status, words, timings(build, elapsed, bare))
+        return self._finish(status, words, clock=(build, start, bare))

@@ -87,7 +87,8 @@ def run(
     body, ball = scenarios.target_body(base)
     truth = _target_grasp_points(tube, body, ball, realisations, np.random.default_rng(1))
     limit_problem = dataclasses.replace(problem, target=TargetSet(truth), containment="exact")
-    limit = ConvexRGOCP(limit_problem).solve().R_delta
+    # The direct Clarabel form: the cvxpy form of 20,000 cone rows needs about 27 GiB.
+    limit = ConicRGOCP(limit_problem).solve().R_delta
 
     from ..ocp.solve import make_solver
 

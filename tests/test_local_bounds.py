@@ -186,10 +186,11 @@ def test_a_refusal_names_both_bounds_and_the_key_to_change():
 
 
 def test_a_body_frame_refusal_names_the_ball_whose_pad_fails():
-    # Rate radius 0.03 rad/s for 60 s: the orientation cap's pad is millimetres, the rate pad
-    # metres; the message used to send the user to `samples` (the red team's case, at 0.02,
-    # which the envelopes on the grid cut to LOCAL_GRID_ANGLE now certify: 0.85 m).
-    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.03)
+    # Rate radius 0.05 rad/s for 60 s: the orientation cap's pad is millimetres, the rate pad
+    # metres (1.1 m); the message used to send the user to `samples` (the red team's case, at
+    # 0.02, which the envelopes on the grid cut to LOCAL_GRID_ANGLE now certify: 0.85 m; 0.03,
+    # refused here before, the finer rate cover of rgocp.reach.refined_rates certifies: 143 mm).
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.05)
     ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
     with pytest.raises(InvalidInputError, match=r"local rate pad is [\d.]+ m: shrink `omega_r"):
         lifted_tube(body, ball, np.arange(0.0, 61.0, 3.0), GRASP, samples=300)

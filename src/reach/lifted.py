@@ -204,6 +204,7 @@ from .matrix_norms import largest_singular_value
 from .matrix_norms import singular_extremes as _singular_extremes
 from .rate_curvature import boundary_case
 from .refined_cover import refined_pad
+from .refined_rates import refined_rate_pad
 from .target import check_target_inputs
 from .world_orientation import CapBounds, cap_orientation_bounds
 from .world_rates import world_rate_pad
@@ -1852,14 +1853,17 @@ def _product_ball_tube(
         # with 31). So they run on the output times with every interval cut into equal parts
         # of at most LOCAL_GRID_ANGLE of turn, and are read at the output times.
         grid, at = _local_grid(times, float(np.linalg.norm(body.omega)) + body.omega_radius)
-        curved = None
+        curved = refined = None
         if body.omega_frame == "body" and body.omega_radius > 0:
             count = int(np.count_nonzero(rate_boundary))
             curved = boundary_case(body, grid, r, chords[1], count)
+            # A second rate pad from a finer cover of propagated rates (refined_rates).
+            refined = refined_rate_pad(body, omega_offsets, grid, r, at).pad
         grid_args = (body, orientation.center, tangents, omega_offsets, grid, r)
         pad = local_pad(
-            *grid_args, **common, points=grasp[1:], rate_boundary_miss=curved, read_at=at
-        )
+            *grid_args, **common, points=grasp[1:], rate_boundary_miss=curved, read_at=at,
+            rate_pad_bound=refined,
+        )  # fmt: skip
         out = replace(pad, nominal=grasp[0])
     return _product_tube(
         out,

@@ -118,7 +118,10 @@ Derivation
       give the segment bounds of ``d -> u(d)`` near every ``d_j``, and
       :func:`~rgocp.reach.product_pad.worst_case` on that one ball (radius ``omega_radius``,
       its boundary chord and covering radius) gives, for every unit ``b``,
-      ``sup_d b.u(d) <= max_j b.u(d_j) + eps_d``.
+      ``sup_d b.u(d) <= max_j b.u(d_j) + eps_d``. A second ``eps_d`` of the same form comes
+      from a finer cover of propagated rates that are not hull vertices, its own ``eps_d``
+      plus the excess of its images over the hull of the ``u(d_j)``
+      (:mod:`~rgocp.reach.refined_rates`, computed by the caller); the smaller is used.
    b. *Orientation pad* ``eps_xi``: for any fixed ``u`` of the sphere the map ``xi -> Ro
       exp(hat(xi)) u`` is the exact cap map, with ``P = Ro J_l(xi)``: ``q_xi = 1``,
       ``K_xixi = rho / 6 + rho^2 / 24`` (the quadratic form, which is all that
@@ -157,10 +160,14 @@ Derivation
    does not anywhere measured (30 s: 13.40 against 11.91 mm on the axisymmetric
    row, 9.27 against 8.21 on "body, rate radius 0.005", 58.2 against 47.6 on 0.02, there its
    rank-two case, whose first-order distances add before squaring; the same order at 10 and
-   20 s). The sum is the sharper certificate; the price it pays is in (a) (its pad 2.4x the
+   20 s). The sum is the sharper certificate; the price it paid was in (a) (its pad 2.4x the
    rate hull's true miss on the axisymmetric row, 3.6x on 0.02), not in the addition (the
    product cover's hull misses the exact set, every rate's exact cap, by 4.8 to 4.9 mm there,
-   0.75 of the two one-ball misses' sum).
+   0.75 of the two one-ball misses' sum). (a)'s second bound takes most of that price back
+   (branch rate36, 30 s, :mod:`~rgocp.reach.refined_rates`): on 0.02 the rate pad is 16.0 mm
+   (4.3 of its fine cover plus an excess of 11.7, about the rate hull's own miss) against
+   32.3 (the default cover, the boundary case) and 42.6 (``(2, 120)``, the rank-two interior
+   case, ``Lambda`` 41.2 at the covering radius 7.1e-3).
 
 Assumptions: the inertia is exact (an inertia box is a grid of exact ones,
 :func:`~rgocp.reach.lifted.lifted_tube`); the integrator's error is within the allowances.
@@ -641,6 +648,7 @@ def _body_frame_pad(
     points: np.ndarray,
     curved: np.ndarray | None = None,
     read_at: np.ndarray | None = None,
+    rate_bound: np.ndarray | None = None,
 ) -> ClosedFormPad:
     """Step 8: the rate pad of the ``d``-only motions plus the exact cap's orientation pad.
 
@@ -696,9 +704,11 @@ def _body_frame_pad(
             size=size,
             boundary_miss=float(curved[i]),
         )
-        pad2[n] = orientation.pad_second + rate.pad_second
-        pad1[n] = orientation.pad_first + rate.pad_first
-        rate2[n], rate1[n] = rate.pad_second, rate.pad_first
+        # (a)'s second bound (rgocp.reach.refined_rates), where smaller, with either order.
+        other = np.inf if rate_bound is None else float(rate_bound[n])
+        rate2[n], rate1[n] = min(rate.pad_second, other), min(rate.pad_first, other)
+        pad2[n] = orientation.pad_second + rate2[n]
+        pad1[n] = orientation.pad_first + rate1[n]
         grad_term[n] = orientation.gradient_term + rate.gradient_term
         curv_term[n] = orientation.curvature_term + rate.curvature_term
         rank_two[n] = orientation.rank_two and rate.rank_two
@@ -732,6 +742,7 @@ def local_pad(
     points: np.ndarray,
     rate_boundary_miss: np.ndarray | None = None,
     read_at: np.ndarray | None = None,
+    rate_pad_bound: np.ndarray | None = None,
 ) -> ClosedFormPad:
     """Certified second- and first-order pads that follow each sample's motion.
 
@@ -765,6 +776,9 @@ def local_pad(
     read_at : ndarray of int, shape (A,), optional
         Indices of ``times`` at which the pads are wanted (default all): the envelopes of step
         6 step on every interval of ``times``, the worst cases are taken at these alone.
+    rate_pad_bound : ndarray, shape (A,), optional
+        Body-frame rates: a second bound of step 8 (a)'s rate pad at ``read_at``
+        (:func:`rgocp.reach.refined_rates.refined_rate_pad`), taken where smaller.
 
     Returns
     -------
@@ -789,7 +803,7 @@ def local_pad(
     if body.omega_frame == "body":
         return _body_frame_pad(
             body, offsets, times, grasp_point, radii, chords, covering, boundary, points,
-            rate_boundary_miss, read,
+            rate_boundary_miss, read, rate_pad_bound,
         )  # fmt: skip
     R0, h, Kmat, P0, X0, DK = _world_inputs(body, Ro, tangents, offsets, has_rate)
     var = sample_variations(body.inertia, R0, h, Kmat, P0, X0, DK, times)

@@ -386,9 +386,10 @@ def test_refusals_name_the_failing_bound_and_the_scenario_keys():
     message = str(info.value)
     assert "orientation pad" in message and "K_1" in message and "K_q" in message
     assert "`target.samples`" in message and "`target.orientation_radius`" in message
-    # The first-order rate term fails: the key is the rate radius.
+    # The first-order rate term fails: the key is the rate radius (0.15 rad/s: at 0.05 the
+    # finer rate cover of rgocp.reach.refined_rates certifies 61.7 mm, at 0.1 769 mm).
     data = scenario.resolve(
-        {"target": {"omega_frame": "body", "omega_radius": 0.05, "samples": 300}}
+        {"target": {"omega_frame": "body", "omega_radius": 0.15, "samples": 300}}
     )
     with pytest.raises(InvalidInputError, match="rate term") as info:
         scenario.build(data)

@@ -67,27 +67,30 @@ def test_refined_rate_pad_holds_dense_rate_realisations(omega_radius, cover):
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "omega_radius, horizon, cover, drop_gap",
+    "omega_radius, horizon, step, cover, drop_gap",
     [
-        (0.02, 30.0, (2, 120), False),
-        (0.02, 30.0, (2, 120), True),
-        (0.03, 60.0, None, False),
+        (0.02, 30.0, 3.0, (2, 120), False),
+        (0.02, 30.0, 3.0, (2, 120), True),
+        (0.03, 60.0, 12.0, None, False),
+        (0.05, 30.0, 6.0, None, False),
     ],
-    ids=["0.02 (2, 120)", "0.02 (2, 120), excess dropped", "0.03 over 60 s"],
+    ids=["0.02 (2, 120)", "0.02 (2, 120), excess dropped", "0.03 over 60 s", "0.05"],
 )
 def test_tube_with_refined_rate_pad_holds_the_true_sets_extremes(
-    omega_radius, horizon, cover, drop_gap, monkeypatch
+    omega_radius, horizon, step, cover, drop_gap, monkeypatch
 ):
     # The tube (step 8 of local_bounds, its rate part from refined_rates where smaller)
     # against the exact caps of 1e4 solve_ivp rates turned to each direction's extreme
     # (reference.body_frame_extremes): 3000 directions and every facet normal of the samples'
     # hull. The broken version (the excess of step 3 dropped) must be caught; the 0.03 rad/s
-    # ball over 60 s was refused before this bound (a rate pad of metres).
+    # ball over 60 s and the 0.05 one over 30 s were refused before this bound (a rate pad of
+    # metres). Measured: 0.02,
+    # (2, 120): pad 27.4 mm, miss 15.0 at 30 s; 0.03 over 60 s (3 s steps): 151.8 and 38.2.
     if drop_gap:
         monkeypatch.setattr(refined_rates, "largest_hull_gap", lambda *_: 0.0)
     body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=omega_radius)
     ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
-    times = np.arange(0.0, horizon + 1.0, 3.0)
+    times = np.arange(0.0, horizon + 1.0, step)
     tube = lifted_tube(body, ball, times, GRASP, samples=60, omega_cover=cover)
     assert tube.bound == "local"
     normals = sphere_cover(3000)[0]

@@ -263,6 +263,9 @@ LOCAL_GRID_ANGLE = 0.25
 #: ball's rank-two interior case ``(Lambda delta)^2 / (2 |r|)`` decides otherwise (measured on
 #: "body, rate radius 0.02", 30 s: pad 45.3 mm at ``(2, 120)``, 36.4 at ``(2, [60, 120])``,
 #: 34.9 at ``(2, [80, 120])``, where the boundary case decides; the 0.005 rows unchanged).
+#: With the finer cover of :mod:`~rgocp.reach.refined_rates` (branch rate36) the inner shells
+#: no longer matter there: 18.7 mm at ``(1, 120)``, ``(2, 120)`` and the default alike, 13.7 at
+#: ``(1, 200)`` (the default's 64521 grasp points).
 DEFAULT_RATE_COVER = {"body": (2, [80, 120]), "world": (2, 120)}
 
 #: Points of interior shell ``j`` (radius ``s_j``, unit ball) per boundary point: ``s_j^2`` times

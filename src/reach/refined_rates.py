@@ -13,6 +13,28 @@ a finer cover of rates whose motions are propagated (one motion each: every orie
 its rate's body motion) but which are not hull vertices; the hull of the product cover does
 not change.
 
+Budget of step 8 (a) at 30 s (the bench rows, 321 orientation samples; branch rate36,
+``/tmp``-only scripts over :func:`~rgocp.reach.local_bounds.rate_variations`):
+
+- "body, rate radius 0.02", rate cover ``(2, 120)`` (151 rates, chord 4.75e-3, covering radius
+  7.08e-3 rad/s): first order ``Lambda delta`` 292 mm (``Lambda`` 41.2 m per rad/s on the
+  interior cells against 30.2 at the samples: the Volterra envelopes add 36 %, squared in the
+  rank-two case); rank two certified (the floor of ``P_d`` 8.5 > 0), its interior case
+  ``(Lambda delta)^2 / (2 |r|)`` 42.6 mm **decides**; the boundary case 44.9 mm by norms
+  (gradient ``Lambda c^2 / (2 w_r)`` 20.7 with ``Lambda`` 36.8, curvature ``|r| (K + q^2)
+  c^2 / 2`` 24.2 with ``K`` 790, ``q^2`` 1358), 32.3 by
+  :mod:`~rgocp.reach.rate_curvature`. The allowances (relative 1e-6 on every norm, 1e-6 on
+  ``|P|``) are below 1e-4 mm. The cap pad is 2.7 mm; the tube's pad 45.3 mm.
+- The default ``(2, [80, 120])`` (201 rates, covering radius 6.33e-3): interior case 31.8 mm,
+  the boundary case 32.3 decides (the same outer shell); the tube 34.9 mm.
+- "body, rate radius 0.005": the boundary case 5.25 mm (interior 1.32), cap 2.7, tube 7.94;
+  "axisymmetric, body rate radius 0.005": 6.94 (interior 1.86), cap 3.8, tube 10.7.
+- Against the rate cover's hull's own miss (about 12 mm on 0.02, 2.8 on 0.005, step 3's
+  excess being a lower estimate of it): every term is a norm bound of second order on a cell
+  of the coarse cover; this module takes them on cells about three times smaller (chord
+  1.64e-3, covering radius 2.40e-3 at ``w_r = 0.02``) and pays the coarse hull's miss itself,
+  computed (step 3), instead.
+
 Derivation (``u(d) = Psi(t; d) r``, the grasp point of the body motion from the identity at body
 rate ``omega + d``, ``|d| <= w_r``; ``d_j`` the rate cover of the tube, ``d'_i`` the finer
 cover; ``u`` the true motions, ``u~`` the computed ones):
@@ -54,7 +76,9 @@ excess ``g``): "body, rate radius 0.02" with the ``(2, 120)`` or the default rat
 0.63 + 2.79 against 5.25 mm; the axisymmetric body rate 0.005 0.91 + 3.22 against 6.94 mm. The
 excess ``g`` rises towards the coarse hull's true miss as the fine cover grows, ``eps'`` falls
 like its chord squared; :data:`FINE_RATE_COVER` takes the middle one (1.1 s of CPU for its
-variations, 0.02 s per time for the excess).
+variations, 0.02 s per time for the excess). The tubes' pads at 30 s: 0.02 18.7 mm with
+either rate cover (45.3 with ``(2, 120)``, 34.9 with the default, before), 0.005 6.11 (7.94),
+the axisymmetric row 7.93 (10.7); the reach CPU doubles (BENCHMARKS.md).
 
 Assumptions: exact inertia, a body-frame rate ball ``w_r > 0``, the allowances of
 :mod:`~rgocp.reach.local_bounds` for its variations.

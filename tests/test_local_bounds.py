@@ -228,9 +228,9 @@ def _axisymmetric_body_rates():
 @pytest.mark.parametrize(
     "body, caught",
     [
-        (RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.02), 6.0),
-        (_axisymmetric_body_rates(), 4.2),
-        (RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.005), 2.4),
+        (RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.02), 1.5),
+        (_axisymmetric_body_rates(), 2.0),
+        (RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=0.005), 1.7),
     ],
     ids=["triaxial 0.02", "axisymmetric 0.005", "triaxial 0.005"],
 )
@@ -257,9 +257,10 @@ def test_body_frame_pad_holds_the_true_sets_extremes(body, caught):
     # every tenth extreme at the end.
     assert np.all(padded_hull_contains(tube.target_set(-1), extremes[::10, -1], 1e-12))
     # The test can fail: the same pad `caught` times too small is caught (measured pad / miss
-    # at 30 s: 5.1 triaxial 0.02, 3.5 axisymmetric, 2.0 triaxial 0.005; random pairs: 5.3,
-    # 6.1, 2.5).
+    # at 30 s: 1.31 triaxial 0.02, 1.65 axisymmetric, 1.48 triaxial 0.005 with the rate pad of
+    # rgocp.reach.refined_rates, branch rate36; 5.1, 3.5, 2.0 before it).
     assert miss[-1] > tube.pad[-1] / caught, (miss[-1], tube.pad[-1])
+    print(f"pad / miss at the end {tube.pad[-1] / miss[-1]:.2f}")
 
 
 @pytest.mark.slow
@@ -268,7 +269,8 @@ def test_default_body_frame_tube_at_rate_radius_0_02_holds_the_true_sets_extreme
     120]), the rate ball's boundary case from rgocp.reach.rate_curvature): the exact caps of
     1e4 solve_ivp rates (half on the rate sphere) turned to the extreme of 3000 directions and
     every facet normal of the samples' hull, per time, stay inside. The test can fail: a third
-    of the pad is exceeded (measured pad 37.0 mm, miss 13.3 mm at 30 s). The extremes are
+    of the pad is exceeded (measured pad 37.0 mm, miss 13.3 mm at 30 s; 18.7 mm with the rate
+    pad of rgocp.reach.refined_rates, branch rate36). The extremes are
     sought along every other facet normal of the 64521-point hull at 30 s, where the pad is
     largest, and along the 3000 directions alone before (all normals at all 11 times took 9
     minutes of CPU); the miss is measured along every normal at every time."""

@@ -704,9 +704,10 @@ def _body_frame_pad(
             size=size,
             boundary_miss=float(curved[i]),
         )
-        # (a)'s second bound (rgocp.reach.refined_rates), where smaller, with either order.
+        # (a)'s second bound (rgocp.reach.refined_rates), where smaller, with either order
+        # (fmin: a NaN of one bound is no certificate, the other one still is).
         other = np.inf if rate_bound is None else float(rate_bound[n])
-        rate2[n], rate1[n] = min(rate.pad_second, other), min(rate.pad_first, other)
+        rate2[n], rate1[n] = np.fmin(rate.pad_second, other), np.fmin(rate.pad_first, other)
         pad2[n] = orientation.pad_second + rate2[n]
         pad1[n] = orientation.pad_first + rate1[n]
         grad_term[n] = orientation.gradient_term + rate.gradient_term

@@ -177,7 +177,7 @@ def refined_rate_pad(
             covering=(wr * unit_radius, 0.0),
             size=size,
         )
-        fine_pad[n] = min(out.pad_second, out.pad_first)
+        fine_pad[n] = np.fmin(out.pad_second, out.pad_first)  # a NaN certifies nothing
     fine_pad = np.where(np.isnan(fine_pad), np.inf, fine_pad)
 
     # Step 2: the coarse and fine motions in one batch, with the batch's own allowance.

@@ -19,13 +19,16 @@ from scipy.spatial.transform import Rotation
 from rgocp import InvalidInputError
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach import world_orientation
 from rgocp.reach.attitude_bounds import cap_curvature
 from rgocp.reach.lifted import CAP_MAX_SWEEP, CAP_MAX_TURN, GRONWALL_ENOUGH, lifted_tube
 from rgocp.reach.world_orientation import (
+    CAP_STEP_ANGLE,
     _children,
     _disk_grid,
     cap_grid_points,
     cap_orientation_bounds,
+    cap_times,
 )
 
 INERTIA = np.array([29.2, 30.0, 38.4])
@@ -127,6 +130,98 @@ def test_floor_bounds_the_smallest_singular_value_of_the_orientation_jacobian():
         values = np.linalg.svd(P, compute_uv=False)
         assert values[:, -1].min() >= bounds.floor[i], (i, values[:, -1].min(), bounds.floor[i])
         assert values[:, 0].max() <= bounds.jacobian[i], (i, values[:, 0].max())
+
+
+def test_the_constants_at_a_time_do_not_follow_the_output_spacing():
+    # Step 8: 0.3 rad/s over 30 s asked for at 0, 15 and 30 s only, against every second. On
+    # the output times alone the coarse grid's H at 30 s was 984 against 113 (8.7x) and its M
+    # 6.35 against 5.34; on the cut grid both are within 1.1x of the fine grid's at 15 and 30 s.
+    rho = 0.17
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    fine = cap_orientation_bounds(body, np.eye(3), rho, np.arange(0.0, 31.0), GRASP)
+    coarse = cap_orientation_bounds(body, np.eye(3), rho, np.array([0.0, 15.0, 30.0]), GRASP)
+    for name in ("jacobian", "hessian"):
+        f, c = getattr(fine, name)[[0, 15, 30]], getattr(coarse, name)
+        assert np.all(np.isfinite(c)) and np.all(c <= 1.1 * f), (name, c, f)
+    assert np.all(coarse.floor[1:] >= fine.floor[[15, 30]] - 0.1 * np.abs(fine.floor[[15, 30]]))
+
+
+def test_the_grid_cuts_every_interval_to_the_step_angle_and_keeps_the_output_times():
+    times = np.array([0.0, 0.5, 6.0, 18.0, 18.25])
+    speed = 0.3
+    grid, at = cap_times(times, speed)
+    assert np.array_equal(grid[at], times)
+    assert np.all(np.diff(grid) > 0)
+    assert np.all(np.diff(grid) * speed <= CAP_STEP_ANGLE * (1 + 1e-9))
+    # The fewest equal parts: one interval fewer would exceed the angle.
+    parts = np.diff(at)
+    assert np.all((parts == 1) | (np.diff(times) / (parts - 1 + 1e-300) * speed > CAP_STEP_ANGLE))
+    fine, _ = cap_times(np.arange(0.0, 31.0), speed)  # 1 s = 0.3 rad: unchanged
+    assert np.array_equal(fine, np.arange(0.0, 31.0))
+    coarse, _ = cap_times(np.array([0.0, 15.0, 30.0]), speed)  # its multiple: the same grid
+    assert np.allclose(coarse, fine, rtol=0, atol=1e-12)
+
+
+def test_on_a_coarse_output_grid_the_remainder_bounds_the_measured_one(monkeypatch):
+    # The constants read at 15 and 30 s from the cut grid bound the measured second-order
+    # remainder and |Df| of solve_ivp motions (24 lines, half tangent to the ball's sphere,
+    # chords 0.04 and 0.02) at those times. A reader that takes the grid's first times instead
+    # of the output times (0, 1, 2 s: H 2.0, 2.6, 3.3 against a measured 3.4 and 8.2 per c^2/2)
+    # is caught by the same check.
+    rho, times = 0.17, np.array([0.0, 15.0, 30.0])
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    chords = (0.04, 0.02)
+    _, measured, df = _chord_remainders(
+        *_lines(24, rho, np.random.default_rng(3)), rho, times, chords
+    )
+
+    def holds(bounds):
+        return all(
+            np.all(m.max(axis=0) <= bounds.hessian * c**2 / 2)
+            for c, m in zip(chords, measured, strict=True)
+        ) and np.all(np.linalg.norm(df, axis=-1).max(axis=0) <= bounds.lipschitz)
+
+    assert holds(cap_orientation_bounds(body, np.eye(3), rho, times, GRASP))
+
+    def first_times(t, speed):
+        grid, _ = cap_times(t, speed)
+        return grid, np.arange(len(t))
+
+    monkeypatch.setattr(world_orientation, "cap_times", first_times)
+    assert not holds(cap_orientation_bounds(body, np.eye(3), rho, times, GRASP))
+
+
+def test_a_coarse_output_grid_s_tube_holds_dense_independent_realisations():
+    # 0.3 rad/s over 30 s asked for at 0, 15 and 30 s (the default samples): its pad at 30 s
+    # within 1.1x of the 1 s grid's (on the output times alone 7.16 against 5.76 mm, 1.24x;
+    # measured 2026-12-25), and 6000 solve_ivp realisations (half on the ball's sphere) plus 2000
+    # at the holes between the boundary samples (the facet normals of their cover's hull) never
+    # outside (support in 1500 directions and the facet normals, exact membership at 30 s);
+    # the bare hull misses them by more than half the pad at 30 s.
+    from scipy.spatial import ConvexHull
+
+    from rgocp.geometry.covers import sphere_cover
+
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    rho = 0.17
+    ball = GeodesicBall(np.eye(3), rho)
+    times = np.array([0.0, 15.0, 30.0])
+    tube = lifted_tube(body, ball, times, GRASP)
+    fine = lifted_tube(body, ball, np.arange(0.0, 31.0), GRASP)
+    assert tube.pad[-1] <= 1.1 * fine.pad[-1], (tube.pad[-1], fine.pad[-1])
+    points = grasp_realisations(body, ball, GRASP, 6_000, 43, times)
+    holes = ConvexHull(sphere_cover(tube.boundary_samples)[0]).equations[:, :3]
+    holes = rho * holes / np.linalg.norm(holes, axis=1, keepdims=True)
+    holes = holes[np.random.default_rng(47).permutation(len(holes))[:2000]]
+    R0 = Rotation.from_rotvec(holes).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, FAST), times)
+    points = np.concatenate([points, R @ GRASP])
+    miss = support_miss(tube, points)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    assert np.all(padded_hull_contains(tube.target_set(-1), points[:, -1], 1e-12))
+    # The bare hull misses them by 0.66 of the pad at 30 s (3.8 of 5.8 mm, measured
+    # 2026-12-25): half the pad would be caught.
+    assert miss[-1] > tube.pad[-1] / 2, (miss, tube.pad)
 
 
 @pytest.mark.slow
@@ -355,9 +450,10 @@ def test_a_long_turn_s_tube_with_many_samples_holds_dense_independent_realisatio
     # 1440 samples, not 4852), and at 60 s its finer cover of refined_cover's step 5. 4000
     # solve_ivp realisations, half on the ball's sphere, plus 2000 at the holes between the
     # boundary samples, never outside at any of the 11 times (support, and exact membership at
-    # 60 s). The pad at 60 s depends on the grid (the body-rate grid's constants): 4.50 mm on
-    # the bench's 1 s grid (2.5x the bare hull's miss), 7.86 on this 6 s grid (4.4x), 34.6 on
-    # a 12 s grid (2026-12-25).
+    # 60 s). The pad at 60 s is 4.50 mm (2.5x the bare hull's miss) on this 6 s grid as on
+    # the bench's 1 s grid: the body-rate grid's envelopes step on 1 s either way
+    # (world_orientation, step 8; 7.86 mm here, 34.6 on a 12 s grid, on the output times
+    # alone; 2026-12-25).
     from scipy.spatial import ConvexHull
 
     from rgocp.geometry.covers import sphere_cover
@@ -381,3 +477,18 @@ def test_a_long_turn_s_tube_with_many_samples_holds_dense_independent_realisatio
     assert np.all(miss <= tube.pad), (miss, tube.pad)
     assert np.all(padded_hull_contains(tube.target_set(-1), points[:, -1], 1e-12))
     assert miss[-1] > 0
+    # Issue 18's aim on this 6 s grid too (4.4x on the output times alone).
+    assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
+
+
+@pytest.mark.slow
+def test_a_long_turn_s_pad_on_a_12_s_grid_is_the_1_s_grid_s():
+    # 0.3 rad/s over 60 s, 1000 boundary samples, asked for every 12 s and every second: the
+    # pads at 12, 24, ..., 60 s within 1.1x of the fine grid's (on the output times alone
+    # 34.6 against 4.50 mm at 60 s, 7.7x; 2026-12-25). The containment of such a tube is the
+    # test above (6 s grid) and the 30 s one on [0, 15, 30].
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    coarse = lifted_tube(body, ball, np.arange(0.0, 61.0, 12.0), GRASP, samples=1000)
+    fine = lifted_tube(body, ball, np.arange(0.0, 61.0), GRASP, samples=1000)
+    assert np.all(coarse.pad <= 1.1 * fine.pad[::12]), (coarse.pad, fine.pad[::12])

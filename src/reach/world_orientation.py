@@ -92,6 +92,31 @@ Derivation (norms Euclidean and spectral; ``v`` a unit vector of the tangent spa
    two) or ``H delta_B^2 / 2``, first order ``|r| L_P delta_B``. Every term but the cells'
    envelopes is exact, and those are of first order in ``delta_V``: the pad is of second order
    in the cover's chord with constants that follow the computed motions.
+8. **The envelopes' time grid.** The envelopes of step 2 (the Volterra inequalities of
+   :mod:`~rgocp.reach.local_bounds`, its step 6) bound the cells' deviations at every time of
+   the grid they step on, for any grid from 0: on an interval ``I_m`` they take the kernel's
+   growth ``e_m = exp(beta dt_m)`` and the forcing's sup over ``I_m`` (with the envelope ``U``
+   reached anywhere on it), which holds for any length ``dt_m`` and overstates a forcing that
+   grows within ``I_m`` by a term of first order in ``dt_m``: valid on any grid, tighter on a
+   finer one. Steps 3 to 6 need them only at the output times. So they run on the output
+   times with every interval cut into the fewest equal parts of at most
+   :data:`CAP_STEP_ANGLE` of turn (``|w0| dt <= CAP_STEP_ANGLE``,
+   :func:`cap_times`) and are read at the output times; a failure at a time between two
+   output times leaves the constants infinite from the next output time on (the failure's
+   infinity runs on, as in step 6 there). The cell splits of step 1 are decided on the whole
+   grid (its failed checks and floors at every grid time), so they follow the cut grid, not
+   the output spacing. The cost is that of the cut grid (the variations' integration grows
+   with its times, the kernels ``|Phi_k(t_j, t_m)|`` as their square). An output grid fine
+   enough is unchanged; a grid whose spacing is a multiple of a fine enough one's gets that
+   grid and the same constants at the common times. Measured (0.3 rad/s about the
+   intermediate axis, 60 s, 1000 boundary samples; the bench's row, ``python -m rgocp.bench
+   hard``): on the output times alone the tube's ``H`` at 60 s was 158 m/rad^2 on a 1 s grid,
+   354 on a 6 s grid and 2585 on a 12 s grid (a 12 s interval's sup of a forcing that grows
+   within it; failing checks then split cells over all four levels), and its pad 4.50, 7.86
+   and 34.6 mm; on the cut grid all three give ``H = 158`` and 4.50 mm. Without splits, over
+   30 s, ``H`` at 30 s is 113 on 1 s steps (angle 0.3), 94.6 on 0.5 s steps and 87.4 on
+   0.25 s steps; with the 60 s case's splits a 0.5 s grid (angle 0.15) gives 152 against 158
+   at twice the grid's cost (19 against 9 s of CPU): :data:`CAP_STEP_ANGLE` is 0.3.
 
 Why the envelopes grew on cube cells (measured on one grid point, 0.3 rad/s about the
 intermediate axis of ``J = (29.2, 30, 38.4)``, 60 s, a 3-D cell of radius ``delta``): the
@@ -154,15 +179,21 @@ from .matrix_norms import singular_extremes
 
 __all__ = [
     "CAP_GRID_FRACTION",
+    "CAP_STEP_ANGLE",
     "SPLIT_LEVELS",
     "CapBounds",
     "cap_grid_points",
     "cap_orientation_bounds",
+    "cap_times",
 ]
 
 #: The grid's covering radius ``delta_V`` as a fraction of the cap's angular extent times the
 #: speed, ``|w0| rho``, when not given (step 1).
 CAP_GRID_FRACTION = 0.15
+
+#: The largest turn, rad, of the body between two times of the grid on which the cells'
+#: Volterra envelopes step (step 8): the output intervals are cut to it.
+CAP_STEP_ANGLE = 0.3
 
 #: How many times a cell whose check fails is split (step 1; only the failing cells are).
 SPLIT_LEVELS = 3
@@ -342,6 +373,25 @@ def _split_cells(
     return tuple(np.concatenate(parts) for parts in zip(*kept, strict=True))
 
 
+def cap_times(times: np.ndarray, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """Step 8: the envelopes' grid, ``times`` (T,) with every interval cut into the fewest equal
+    parts of at most :data:`CAP_STEP_ANGLE` / ``speed`` s, and the indices (T,) of ``times``
+    in it.
+
+    An output grid fine enough already is the grid itself; a coarser one whose spacing is a
+    multiple of a finer one's that is fine enough gets the finer one's grid.
+    """
+    if len(times) < 2:
+        return times, np.arange(len(times))
+    step = CAP_STEP_ANGLE / speed
+    parts = np.maximum(1, np.ceil(np.diff(times) / step - 1e-9)).astype(int)
+    pieces = [
+        t0 + (t1 - t0) * np.arange(m) / m
+        for t0, t1, m in zip(times[:-1], times[1:], parts, strict=True)
+    ]
+    return np.concatenate([*pieces, times[-1:]]), np.concatenate([[0], np.cumsum(parts)])
+
+
 def cap_orientation_bounds(
     body: RigidBody,
     orientation_center: np.ndarray,
@@ -396,8 +446,12 @@ def cap_orientation_bounds(
         raise InvalidInputError(
             f"The body-rate grid needs rho + its spacing < pi, got {rho:.3g} + {spacing:.3g} rad."
         )
+    # Step 8: the cells' envelopes on a grid of at most CAP_STEP_ANGLE of turn per step, read
+    # at the output times (on the output times alone, 0.3 rad/s over 60 s, the pad at 60 s
+    # was 4.50 mm on a 1 s grid and 34.6 mm on a 12 s one).
+    grid, at = cap_times(times, speed)
     q, K, lower, upper = _split_cells(
-        body, v0, rho, spacing, times, grasp_point, split, SPLIT_LEVELS
+        body, v0, rho, spacing, grid, grasp_point, split, SPLIT_LEVELS
     )
     count = len(q)
     q, K, M = q.max(axis=0), K.max(axis=0), upper.max(axis=0)
@@ -407,6 +461,8 @@ def cap_orientation_bounds(
     floor = lower.min(axis=0) * np.sinc(rho / (2 * np.pi))
     # A failed check is infinite from its time on (local_bounds, step 6).
     failed = np.maximum.accumulate(~np.isfinite(hessian) | ~np.isfinite(M))
+    # Read at the output times (a failure at a grid time between them stays infinite on).
+    M, curvature, hessian, floor, failed = (x[at] for x in (M, curvature, hessian, floor, failed))
     inf = np.where(failed, np.inf, 0.0)
     return CapBounds(
         M + inf,

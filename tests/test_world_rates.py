@@ -106,6 +106,31 @@ def test_rate_pad_bounds_the_measured_rate_miss_and_shrinks_like_the_square_of_t
     assert 0.7 < law < 1.3, law
 
 
+def test_on_a_coarse_output_grid_the_rate_pad_follows_the_fine_grid_s_and_holds(monkeypatch):
+    # Step 8: asked for at 0, 15 and 30 s only, the rate pad at 15 and 30 s is within 1.1x of
+    # the 1 s grid's (the same grid of 1 s steps here; on the output times alone 1.8x and
+    # 3.6x, 2026-12-25), and it holds
+    # 4 x 400 solve_ivp realisations (70 % on the rate sphere) at those times. A reader that
+    # takes the grid's first times instead of the output times (13.7 against a measured 29.7 mm
+    # at 30 s) is caught by the same check.
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="world", omega_radius=0.01)
+    rho, times = 0.35, np.array([0.0, 15.0, 30.0])
+    unit, chord, covering = _cover(0.01, 2, 24)
+    args = (body, np.eye(3), rho)
+    kw = {"chord": chord, "covering": covering, "refine": False}
+    fine = world_rate_pad(*args, np.arange(0.0, 31.0), GRASP, **kw)
+    coarse = world_rate_pad(*args, times, GRASP, **kw)
+    assert np.all(coarse.second[1:] <= 1.1 * fine.second[[15, 30]]), (coarse.second, fine.second)
+    miss = _rate_misses(body, np.eye(3), rho, times, unit, 4, 400, 24)
+    assert np.all(miss <= coarse.second), (miss, coarse.second)
+    grid = world_rates.cap_times
+    monkeypatch.setattr(
+        world_rates, "cap_times", lambda t, s, a: (grid(t, s, a)[0], np.arange(len(t)))
+    )
+    wrong = world_rate_pad(*args, times, GRASP, **kw)
+    assert not np.all(miss <= wrong.second), (miss, wrong.second)
+
+
 def test_rate_pad_is_within_five_percent_at_the_rate_cover_s_deepest_hole():
     """The sharp case of step 4: nominal rate zero (every orientation then has the same body
     rate ball ``V = B(0, omega_radius)``) and a grasp point perpendicular to the deepest hole

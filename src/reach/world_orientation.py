@@ -373,17 +373,20 @@ def _split_cells(
     return tuple(np.concatenate(parts) for parts in zip(*kept, strict=True))
 
 
-def cap_times(times: np.ndarray, speed: float) -> tuple[np.ndarray, np.ndarray]:
+def cap_times(
+    times: np.ndarray, speed: float, angle: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Step 8: the envelopes' grid, ``times`` (T,) with every interval cut into the fewest equal
-    parts of at most :data:`CAP_STEP_ANGLE` / ``speed`` s, and the indices (T,) of ``times``
-    in it.
+    parts of at most ``angle`` / ``speed`` s (``angle``, rad, default
+    :data:`CAP_STEP_ANGLE`; ``speed`` a bound of the body rate, rad/s), and the indices (T,)
+    of ``times`` in it.
 
     An output grid fine enough already is the grid itself; a coarser one whose spacing is a
     multiple of a finer one's that is fine enough gets the finer one's grid.
     """
     if len(times) < 2:
         return times, np.arange(len(times))
-    step = CAP_STEP_ANGLE / speed
+    step = (CAP_STEP_ANGLE if angle is None else angle) / speed
     parts = np.maximum(1, np.ceil(np.diff(times) / step - 1e-9)).astype(int)
     pieces = [
         t0 + (t1 - t0) * np.arange(m) / m

@@ -90,6 +90,20 @@ Derivation (norms Euclidean and spectral):
    ``eps_xi + min(eps_d, first order)`` contains every realisation. No cross term of the two
    balls enters, and step 3 costs one ``d``-only motion per grid point, whatever the number of
    orientation samples.
+8. **The envelopes' time grid** (as in :mod:`~rgocp.reach.world_orientation`, its step 8):
+   step 3's Volterra envelopes hold at every time of any grid from 0 they step on, and a long
+   interval's sup of a growing forcing makes them looser. They run on the output times with
+   every interval cut into the fewest equal parts of at most :data:`RATE_STEP_ANGLE` of turn
+   at the largest body speed of ``V``, ``|w0| + omega_radius``
+   (:func:`~rgocp.reach.world_orientation.cap_times`), and steps 3 to 6 are read at the
+   output times (a failure between two of them is infinite from the next on); the splits
+   of step 2 are decided on the whole grid. Measured (the paper's target at ``rho = 0.35``,
+   rate radius 0.01 rad/s, 30 s): on the output times alone the tube's rate pad at 30 s was
+   18.1 mm on a 1 s grid and 21.6 mm on a 15 s grid. A cover of 24 boundary rates, no
+   splits: ``eps_d`` at 30 s is 96.9 mm on a 1 s grid, on ``(0, 15, 30)`` 107.3 (3.75 s
+   steps, angle 0.3), 99.6 (0.15), 96.9 (0.08, 1 s steps) and 95.5 (0.04, 1.3x the grid's
+   0.25 s of CPU): the grid is cheap next to the body-rate grid of
+   :mod:`~rgocp.reach.world_orientation`, so its angle is the smaller.
 
 Where it fails: a Volterra check of step 3 fails (the grid is too coarse for the motion), the
 constants are infinite from that time on and so is the pad; the caller keeps the Gronwall
@@ -114,12 +128,24 @@ from .local_bounds import (
     rate_variations,
 )
 from .matrix_norms import singular_extremes
+from .world_orientation import cap_times
 
-__all__ = ["GRID_FRACTION", "RatePad", "body_rate_grid", "grid_cells", "world_rate_pad"]
+__all__ = [
+    "GRID_FRACTION",
+    "RATE_STEP_ANGLE",
+    "RatePad",
+    "body_rate_grid",
+    "grid_cells",
+    "world_rate_pad",
+]
 
 #: The grid's covering radius ``delta_V`` as a fraction of ``omega_radius`` (step 2) when not
 #: given.
 GRID_FRACTION = 0.6
+
+#: The largest turn, rad, of the body between two times of the grid step 3's envelopes step
+#: on (step 8): the output intervals are cut to it.
+RATE_STEP_ANGLE = 0.08
 
 
 class RatePad(NamedTuple):
@@ -295,9 +321,11 @@ def world_rate_pad(
     times = np.asarray(times, float)
     delta_v = GRID_FRACTION * wr if grid_radius is None else float(grid_radius)
     v0 = orientation_center.T @ body.omega
+    # Step 8: the envelopes on the output times cut to RATE_STEP_ANGLE of turn, read at them.
+    grid, at = cap_times(times, float(np.linalg.norm(body.omega)) + wr, RATE_STEP_ANGLE)
     # Cells whose Volterra check failed (step 3) are split in any case, those whose step 6
     # bound is not positive with ``refine``.
-    cells = grid_cells(body, v0, rho, wr, delta_v, times, grasp_point, refine)
+    cells = grid_cells(body, v0, rho, wr, delta_v, grid, grasp_point, refine)
     q, lam, K, floor, lower, _ = cells
     count = len(q)
     q, lam, K = q.max(axis=0), lam.max(axis=0), K.max(axis=0)
@@ -314,6 +342,9 @@ def world_rate_pad(
     bad = ~np.isfinite(second) | ~np.isfinite(first)
     # A failed check is infinite from its time on (local_bounds, step 6).
     failed = np.maximum.accumulate(bad)
-    second = np.where(failed, np.inf, second)
-    first = np.where(failed, np.inf, first)
+    second = np.where(failed, np.inf, second)[at]
+    first = np.where(failed, np.inf, first)[at]
+    lam, hessian, rank_two, orientation_floor = (
+        x[at] for x in (lam, hessian, rank_two, orientation_floor)
+    )
     return RatePad(second, first, lam, hessian, rank_two, orientation_floor, count, delta_v)

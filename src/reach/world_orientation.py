@@ -93,30 +93,29 @@ Derivation (norms Euclidean and spectral; ``v`` a unit vector of the tangent spa
    envelopes is exact, and those are of first order in ``delta_V``: the pad is of second order
    in the cover's chord with constants that follow the computed motions.
 8. **The envelopes' time grid.** The envelopes of step 2 (the Volterra inequalities of
-   :mod:`~rgocp.reach.local_bounds`, its step 6) bound the cells' deviations at every time of
-   the grid they step on, for any grid from 0: on an interval ``I_m`` they take the kernel's
-   growth ``e_m = exp(beta dt_m)`` and the forcing's sup over ``I_m`` (with the envelope ``U``
-   reached anywhere on it), which holds for any length ``dt_m`` and overstates a forcing that
-   grows within ``I_m`` by a term of first order in ``dt_m``: valid on any grid, tighter on a
-   finer one. Steps 3 to 6 need them only at the output times. So they run on the output
-   times with every interval cut into the fewest equal parts of at most
-   :data:`CAP_STEP_ANGLE` of turn (``|w0| dt <= CAP_STEP_ANGLE``,
-   :func:`cap_times`) and are read at the output times; a failure at a time between two
-   output times leaves the constants infinite from the next output time on (the failure's
-   infinity runs on, as in step 6 there). The cell splits of step 1 are decided on the whole
-   grid (its failed checks and floors at every grid time), so they follow the cut grid, not
-   the output spacing. The cost is that of the cut grid (the variations' integration grows
-   with its times, the kernels ``|Phi_k(t_j, t_m)|`` as their square). An output grid fine
-   enough is unchanged; a grid whose spacing is a multiple of a fine enough one's gets that
-   grid and the same constants at the common times. Measured (0.3 rad/s about the
-   intermediate axis, 60 s, 1000 boundary samples; the bench's row, ``python -m rgocp.bench
-   hard``): on the output times alone the tube's ``H`` at 60 s was 158 m/rad^2 on a 1 s grid,
-   354 on a 6 s grid and 2585 on a 12 s grid (a 12 s interval's sup of a forcing that grows
-   within it; failing checks then split cells over all four levels), and its pad 4.50, 7.86
-   and 34.6 mm; on the cut grid all three give ``H = 158`` and 4.50 mm. Without splits, over
-   30 s, ``H`` at 30 s is 113 on 1 s steps (angle 0.3), 94.6 on 0.5 s steps and 87.4 on
-   0.25 s steps; with the 60 s case's splits a 0.5 s grid (angle 0.15) gives 152 against 158
-   at twice the grid's cost (19 against 9 s of CPU): :data:`CAP_STEP_ANGLE` is 0.3.
+   :mod:`~rgocp.reach.local_bounds`, its step 6) bound the cells' deviations at every time of the
+   grid they step on, for any grid from 0: on an interval ``I_m`` they take the kernel's growth
+   ``e_m = exp(beta dt_m)`` and the forcing's sup over ``I_m`` (with the envelope ``U`` reached
+   anywhere on it), which holds for any length ``dt_m`` and overstates a forcing that grows within
+   ``I_m`` by a term of first order in ``dt_m``: valid on any grid, as a rule tighter on a finer one
+   (not always: the splits below may differ). Steps 3 to 6 need them only at the output times. So
+   they run on the output times with every interval cut into the fewest equal parts of at most
+   :data:`CAP_STEP_ANGLE` of turn (``|w0| dt <= CAP_STEP_ANGLE``, :func:`cap_times`) and are read at
+   the output times; a failure at a time between two output times leaves the constants infinite from
+   the next output time on (the failure's infinity runs on, as in step 6 there). The cell splits of
+   step 1 are decided on the whole grid (its failed checks and floors at every grid time), so they
+   follow the cut grid, not the output spacing. The cost is that of the cut grid (the variations'
+   integration grows with its times, the kernels ``|Phi_k(t_j, t_m)|`` as their square). An output
+   grid fine enough is unchanged; a grid whose spacing is a multiple of a fine enough one's gets
+   that grid and the same constants at the common times. Measured (0.3 rad/s about the intermediate
+   axis, 60 s, 1000 boundary samples; the bench's row, ``python -m rgocp.bench hard``): on the
+   output times alone the tube's ``H`` at 60 s was 158 m/rad^2 on a 1 s grid, 354 on a 6 s grid and
+   2585 on a 12 s grid (a 12 s interval's sup of a forcing that grows within it; failing checks then
+   split cells over all four levels), and its pad 4.50, 7.86 and 34.6 mm; on the cut grid all three
+   give ``H = 158`` and 4.50 mm. Without splits, over 30 s, ``H`` at 30 s is 113 on 1 s steps (angle
+   0.3), 94.6 on 0.5 s steps and 87.4 on 0.25 s steps; with the 60 s case's splits a 0.5 s grid
+   (angle 0.15) gives 152 against 158 at twice the grid's cost (19 against 9 s of CPU):
+   :data:`CAP_STEP_ANGLE` is 0.3.
 
 Why the envelopes grew on cube cells (measured on one grid point, 0.3 rad/s about the
 intermediate axis of ``J = (29.2, 30, 38.4)``, 60 s, a 3-D cell of radius ``delta``): the

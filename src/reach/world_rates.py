@@ -90,20 +90,19 @@ Derivation (norms Euclidean and spectral):
    ``eps_xi + min(eps_d, first order)`` contains every realisation. No cross term of the two
    balls enters, and step 3 costs one ``d``-only motion per grid point, whatever the number of
    orientation samples.
-8. **The envelopes' time grid** (as in :mod:`~rgocp.reach.world_orientation`, its step 8):
-   step 3's Volterra envelopes hold at every time of any grid from 0 they step on, and a long
-   interval's sup of a growing forcing makes them looser. They run on the output times with
-   every interval cut into the fewest equal parts of at most :data:`RATE_STEP_ANGLE` of turn
-   at the largest body speed of ``V``, ``|w0| + omega_radius``
-   (:func:`~rgocp.reach.world_orientation.cap_times`), and steps 3 to 6 are read at the
-   output times (a failure between two of them is infinite from the next on); the splits
-   of step 2 are decided on the whole grid. Measured (the paper's target at ``rho = 0.35``,
-   rate radius 0.01 rad/s, 30 s): on the output times alone the tube's rate pad at 30 s was
-   18.1 mm on a 1 s grid and 21.6 mm on a 15 s grid. A cover of 24 boundary rates, no
-   splits: ``eps_d`` at 30 s is 96.9 mm on a 1 s grid, on ``(0, 15, 30)`` 107.3 (3.75 s
-   steps, angle 0.3), 99.6 (0.15), 96.9 (0.08, 1 s steps) and 95.5 (0.04, 1.3x the grid's
-   0.25 s of CPU): the grid is cheap next to the body-rate grid of
-   :mod:`~rgocp.reach.world_orientation`, so its angle is the smaller.
+8. **The envelopes' time grid** (as in :mod:`~rgocp.reach.world_orientation`, its step 8): step 3's
+   Volterra envelopes hold at every time of any grid from 0 they step on, and a long interval's sup
+   of a growing forcing makes them looser. They run on the output times with every interval cut into
+   the fewest equal parts of at most :data:`RATE_STEP_ANGLE` of turn at the largest body speed of
+   ``V``, ``|w0| + omega_radius`` (:func:`~rgocp.reach.world_orientation.cap_times`), and steps 3 to
+   6 are read at the output times (a failure between two of them is infinite from the next on); the
+   splits of step 2 are decided on the whole grid. Measured (the paper's target at ``rho = 0.35``,
+   rate radius 0.01 rad/s, 30 s): on the output times alone the tube's rate pad at 30 s was 18.1 mm
+   on a 1 s grid and 21.6 mm on a 15 s grid, on the cut grid 18.1 mm on both. A cover of 24 boundary
+   rates, no splits: ``eps_d`` at 30 s is 96.9 mm on a 1 s grid, on ``(0, 15, 30)`` 107.3 (3.75 s
+   steps, angle 0.3), 99.6 (0.15), 96.9 (0.08, 1 s steps) and 95.5 (0.04, 1.3x the grid's 0.25 s of
+   CPU): the grid is cheap next to the body-rate grid of :mod:`~rgocp.reach.world_orientation`, so
+   its angle is the smaller.
 
 Where it fails: a Volterra check of step 3 fails (the grid is too coarse for the motion), the
 constants are infinite from that time on and so is the pad; the caller keeps the Gronwall

@@ -23,7 +23,7 @@ from .checks import as_finite_array, as_positive_float, as_positive_int
 from .dynamics import HCW, DoubleIntegrator, QuadraticDrag, RigidBody
 from .errors import InvalidInputError
 from .geometry import GeodesicBall, so3
-from .reach import LiftedTube, TargetTube, lifted_tube, target_tube, thin_tube
+from .reach import LiftedTube, TargetTube, lifted_tube, target_tube, thin_dense_tube
 from .reach.facet_pad import chosen_target_set
 
 if TYPE_CHECKING:  # imported on use: reading or printing a scenario needs no solver stack
@@ -56,7 +56,10 @@ PAPER: dict[str, Any] = {
         "samples": 250,
         # Vertices of the lifted set's polytope: "all" samples, or this many of them (at least
         # 4), the pad grown by the dropped samples' exact distance to their hull
-        # (rgocp.reach.thinning): a smaller containment program for a few mm more pad.
+        # (rgocp.reach.thinning): a smaller containment program for a few mm more pad. With a
+        # count, `samples` is the least: the tube is rebuilt denser while its own pad is more
+        # than twice that distance, a lower bound of the polytope's miss, so that the pad is
+        # within 3x the miss (thinning.thin_dense_tube; 40 vertices: 477 samples, 4.74 mm).
         "vertices": "all",
         "grasp_point": [1.0, 0.0, 0.0],
         "center": [5.5, 0.0, 0.0],
@@ -401,27 +404,35 @@ def _build(scenario: Mapping[str, Any]) -> tuple[TargetTube | LiftedTube, RGOCP]
     }
     times, grasp = dt * np.arange(N + 1), _field(t, "target", "grasp_point")
     if t["enclosure"] == "lifted":
-        tube = lifted_tube(
-            body,
-            ball,
-            times,
-            grasp,
-            order=t["pad_order"],
-            sensitivities=t["sensitivities"],
-            inertia_tolerance=t["inertia_tolerance"],
-            inertia_grid=t["inertia_grid"],
-            omega_cover=_omega_cover(t["omega_cover"]),
-            orientation_term=t["orientation_term"],
-            rate_term=t["rate_term"],
-            **common,
-        )
-        if t["vertices"] != "all":
-            if isinstance(t["vertices"], bool) or not isinstance(t["vertices"], int):
-                raise InvalidInputError(
-                    "Expected `target.vertices` to be 'all' or an integer >= 4, got "
-                    f"{t['vertices']!r}."
-                )
-            tube = thin_tube(tube, as_positive_int(t["vertices"], "target.vertices", minimum=4))
+        if t["vertices"] != "all" and (
+            isinstance(t["vertices"], bool) or not isinstance(t["vertices"], int)
+        ):
+            raise InvalidInputError(
+                f"Expected `target.vertices` to be 'all' or an integer >= 4, got {t['vertices']!r}."
+            )
+
+        def lift(samples: int) -> LiftedTube:
+            return lifted_tube(
+                body,
+                ball,
+                times,
+                grasp,
+                order=t["pad_order"],
+                sensitivities=t["sensitivities"],
+                inertia_tolerance=t["inertia_tolerance"],
+                inertia_grid=t["inertia_grid"],
+                omega_cover=_omega_cover(t["omega_cover"]),
+                orientation_term=t["orientation_term"],
+                rate_term=t["rate_term"],
+                **{**common, "samples": samples},
+            )
+
+        if t["vertices"] == "all":
+            tube = lift(t["samples"])
+        else:
+            # `samples` the least: denser where the thinned pad would be over 3x its miss.
+            vertices = as_positive_int(t["vertices"], "target.vertices", minimum=4)
+            tube = thin_dense_tube(lift, t["samples"], vertices)
     else:
         if t["vertices"] != "all":
             raise InvalidInputError(
@@ -556,7 +567,7 @@ _NOTES = {
     "target.omega_radius": "uncertainty ball of omega, rad/s",
     "target.orientation": "initial attitude as a rotation vector (axis * angle), rad",
     "target.orientation_radius": "geodesic radius of the attitude uncertainty ball, rad",
-    "target.samples": "attitudes sampled to certify the ball",
+    "target.samples": "attitudes sampled to certify the ball (the least, with target.vertices)",
     "target.grasp_point": "grasp point in the body frame, m",
     "target.center": "target centre in the world frame, m",
     "target.center_radius": "uncertainty ball of the centre, m",

@@ -11,8 +11,8 @@ from scipy.spatial.transform import Rotation
 
 from rgocp import scenario as scenarios
 from rgocp.errors import InvalidInputError
-from rgocp.reach import thin_tube
-from rgocp.reach.thinning import hull_excess
+from rgocp.reach import thin_dense_tube, thin_tube
+from rgocp.reach.thinning import MAX_REBUILDS, MAX_SAMPLES_FACTOR, PAD_OVER_MISS, hull_excess
 
 
 def _hull_distance(y, V):
@@ -156,3 +156,87 @@ def test_thin_tube_checks_its_vertex_count(paper_tube):
     with pytest.raises(InvalidInputError, match=r"`vertices`.*>= 4"):
         thin_tube(paper_tube, 3)
     assert len(thin_tube(paper_tube, 4).points) == 4  # the least it takes
+
+
+def test_forty_vertices_take_a_denser_tube_within_three_times_their_miss(paper_scenario):
+    # The paper's 250 samples thinned to 40: dense pad 5.45 mm, excess 1.43, 3.35x the bare
+    # polytope's miss. The rule rebuilds denser until the dense pad is at most twice the
+    # excess, so the pad is at most 3x the excess, a lower bound of the miss (thinning,
+    # thin_dense_tube steps 1 to 4). The truth: the test's own solve_ivp motions.
+    config = scenarios.load("paper")
+    config["target"]["vertices"] = 40
+    tube, problem = scenarios.build(config)
+    assert tube.boundary_samples > paper_scenario["target"]["samples"]
+    assert len(problem.target.vertices) == 40
+    dense = tube.pad[-1] - tube.vertex_excess[-1]
+    assert dense <= (PAD_OVER_MISS - 1) * tube.vertex_excess[-1]  # step 4's rule
+    body, ball = scenarios.target_body(paper_scenario)
+    truth = grasp_realisations(body, ball, tube.grasp_point, 4000, 12, tube.times)
+    miss = support_miss(tube, truth + tube.center[None])
+    assert np.all(miss <= tube.pad)  # the certificate, at every time
+    assert np.any(miss > tube.pad - tube.vertex_excess)  # the excess is needed in it
+    assert miss[-1] >= tube.vertex_excess[-1] - 1e-6  # step 3: the excess bounds the miss
+    assert tube.pad[-1] <= PAD_OVER_MISS * miss[-1]  # the aim (the default tube: 3.8x here)
+
+
+@pytest.mark.parametrize("over", [0.0, 1.9, 2.1])
+def test_sets_within_the_rule_keep_the_samples_given(paper_tube, over):
+    # 25 vertices: excess 3.9 mm, dense pad 5.45 <= 2 x 3.9: one tube, the one asked for. A
+    # dense pad raised to `over` times the excess: a rebuild exactly where it passes 2x.
+    built = []
+    excess = thin_tube(paper_tube, 25).vertex_excess[-1]
+    pad = paper_tube.pad + (over * excess - paper_tube.pad[-1] if over else 0.0)
+    tube = dataclasses.replace(paper_tube, pad=pad)
+
+    def build(samples):
+        built.append(samples)
+        return tube
+
+    thinned = thin_dense_tube(build, 250, 25)
+    assert len(built) == (2 if over > PAD_OVER_MISS - 1 else 1) and built[0] == 250
+    reference = thin_tube(tube, 25)
+    assert np.array_equal(thinned.points, reference.points)
+    assert np.array_equal(thinned.pad, reference.pad)
+
+
+def test_denser_tubes_stop_where_the_pad_does_not_fall(paper_tube):
+    # A pad that no sample count lowers (an inertia box's, say): one rebuild (494 samples, under
+    # the cap), then the rule gives up and keeps the first thinned pad, certified by step 1.
+    built = []
+    stuck = dataclasses.replace(paper_tube, pad=paper_tube.pad + 2e-4)
+
+    def build(samples):
+        built.append(samples)
+        return stuck
+
+    thinned = thin_dense_tube(build, 250, 40)
+    assert len(built) == 2 and built[0] < built[1] < MAX_SAMPLES_FACTOR * built[0]
+    assert np.array_equal(thinned.pad, thin_tube(stuck, 40).pad)
+
+
+@pytest.mark.parametrize("extra, limit", [(2e-3, "samples"), (2e-4, "rebuilds")])
+def test_denser_tubes_are_bounded_in_number_and_size(paper_tube, extra, limit):
+    # A pad that falls a little with every rebuild but never meets the rule: at most
+    # MAX_REBUILDS rebuilds, none above MAX_SAMPLES_FACTOR times the samples asked for. With
+    # 2 mm more the third rebuild reaches the samples' cap; with 0.2 mm the rebuilds run out
+    # first (250, 495, 980, 1940 samples: each the rule's next count, under the cap).
+    built = []
+
+    def build(samples):
+        built.append(samples)
+        return dataclasses.replace(paper_tube, pad=paper_tube.pad + extra * 0.99 ** len(built))
+
+    thinned = thin_dense_tube(build, 250, 40)
+    assert len(built) == MAX_REBUILDS + 1 and built == sorted(built)
+    assert max(built) <= MAX_SAMPLES_FACTOR * 250
+    assert (max(built) == MAX_SAMPLES_FACTOR * 250) == (limit == "samples")
+    assert thinned.pad[-1] == pytest.approx(
+        paper_tube.pad[-1] + extra * 0.99 ** len(built) + thinned.vertex_excess[-1]
+    )
+
+
+def test_thin_dense_tube_checks_its_counts(paper_tube):
+    with pytest.raises(InvalidInputError, match=r"`vertices`.*>= 4"):
+        thin_dense_tube(lambda s: paper_tube, 250, 3)
+    with pytest.raises(InvalidInputError, match=r"`samples`.*>= 1"):
+        thin_dense_tube(lambda s: paper_tube, 0, 40)

@@ -5,7 +5,7 @@ from .coverage import TemporalCoverage, speed_bound, temporal_coverage
 from .lifted import LiftedTube, lifted_tube
 from .rollouts import Rollouts, ball_covering_radius, hull_gap, rollouts
 from .target import TargetTube, target_tube
-from .thinning import thin_tube
+from .thinning import thin_dense_tube, thin_tube
 
 __all__ = [
     "LiftedTube",
@@ -20,5 +20,6 @@ __all__ = [
     "speed_bound",
     "target_tube",
     "temporal_coverage",
+    "thin_dense_tube",
     "thin_tube",
 ]

@@ -53,12 +53,19 @@ Measured (``python -m rgocp.bench hard --cases "paper, 25 vertices"``): on the p
 the 321 samples thinned to 25 have ``D`` = 3.9 mm (the 25-point cover's own hull misses the
 truth by 23.8 mm); see BENCHMARKS.md for the ratios. The excess is exact, so a thinned pad
 is lowered by a denser certificate rather than by the choice of points: 40 of the 321 samples
-add 1.43 mm to the tube's 5.45 (a local search moving the kept points measured 1.23 at most),
-40 of the 1000-sample tube's 1440 add 1.77 mm to its 1.27 (``target.samples = 1000``).
+add 1.43 mm to the tube's 5.45 (a local search moving the kept points measured 1.23 at most;
+points pushed off the samples, outward by a share of ``D``, 1.2 to 1.4 mm, with the bare
+polytope's miss falling as much), 40 of the 1000-sample tube's 1440 add 1.77 mm to its 1.27
+(``target.samples = 1000``). :func:`thin_dense_tube` takes the density from the rule that
+the pad stay within 3x a lower bound of the thinned polytope's miss: 40 vertices of the
+paper's target from 477 boundary samples (611 points), ``D`` 1.99 mm, pad 4.74 mm, 2.26x
+the miss of 2e4 realisations (6.89 mm and 3.35x from the 250 asked for).
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -67,13 +74,30 @@ from scipy.spatial import ConvexHull, QhullError
 from ..checks import as_positive_int
 from .lifted import LiftedTube
 
-__all__ = ["DISTANCE_ALLOWANCE", "INSIDE_MARGIN", "hull_excess", "thin_tube"]
+__all__ = [
+    "DISTANCE_ALLOWANCE",
+    "INSIDE_MARGIN",
+    "MAX_REBUILDS",
+    "MAX_SAMPLES_FACTOR",
+    "PAD_OVER_MISS",
+    "hull_excess",
+    "thin_dense_tube",
+    "thin_tube",
+]
 
 #: Step 3's margin, relative to the largest coordinate (at least 1 m): m per m.
 INSIDE_MARGIN = 1e-9
 
 #: Step 4's allowance added to every computed distance, relative as :data:`INSIDE_MARGIN`.
 DISTANCE_ALLOWANCE = 1e-9
+
+#: :func:`thin_dense_tube`'s aim: the thinned pad at most this many times its polytope's miss.
+PAD_OVER_MISS = 3.0
+
+#: :func:`thin_dense_tube`'s denser rebuilds at most, and their samples at most this many
+#: times the first tube's (step 5).
+MAX_REBUILDS = 3
+MAX_SAMPLES_FACTOR = 8
 
 
 def _dot(u: tuple, v: tuple) -> np.ndarray:
@@ -218,6 +242,27 @@ def _farthest_insertion(points: np.ndarray, count: int) -> list[int]:
     return chosen
 
 
+def _choose(tube: LiftedTube, count: int) -> list[int] | None:
+    """The samples kept at the last time, or None where there is nothing to thin."""
+    final = tube.points[:, -1]
+    if len(final) <= count:
+        return None
+    try:
+        return _farthest_insertion(final, count)
+    except QhullError:  # flat points (an exact or planar target): nothing to thin
+        return None
+
+
+def _thinned(tube: LiftedTube, chosen: list[int]) -> LiftedTube:
+    """The tube on the samples ``chosen``, its pad grown by their excess at every time."""
+    kept = tube.points[chosen]
+    try:
+        excess = hull_excess(np.swapaxes(tube.points, 0, 1), np.swapaxes(kept, 0, 1)).max(-1)
+    except QhullError:  # the kept points flat at some earlier time: nothing to thin
+        return tube
+    return replace(tube, points=kept, pad=tube.pad + excess, vertex_excess=excess)
+
+
 def thin_tube(tube: LiftedTube, vertices: int) -> LiftedTube:
     """The tube with at most ``vertices`` of its points, its pad grown by their excess (step 1).
 
@@ -237,13 +282,87 @@ def thin_tube(tube: LiftedTube, vertices: int) -> LiftedTube:
         Unchanged where the tube has at most ``vertices`` points or they are flat.
     """
     count = as_positive_int(vertices, "vertices", minimum=4)
-    final = tube.points[:, -1]
-    if len(final) <= count:
-        return tube
-    try:
-        chosen = _farthest_insertion(final, count)
-        kept = tube.points[chosen]
-        excess = hull_excess(np.swapaxes(tube.points, 0, 1), np.swapaxes(kept, 0, 1)).max(-1)
-    except QhullError:  # flat points (an exact or planar target): nothing to thin
-        return tube
-    return replace(tube, points=kept, pad=tube.pad + excess, vertex_excess=excess)
+    chosen = _choose(tube, count)
+    return tube if chosen is None else _thinned(tube, chosen)
+
+
+def thin_dense_tube(build: Callable[[int], LiftedTube], samples: int, vertices: int) -> LiftedTube:
+    r"""A thinned tube whose dense certificate is fine enough for its ``vertices`` points.
+
+    The thinned pad is ``eps + D`` (step 1: ``eps`` the dense tube's pad, ``D`` the excess at
+    ``T_f``). A dense pad much larger than ``D`` makes the thinned set's pad many times what
+    its polytope misses of the truth (the paper's target, 250 boundary samples thinned to
+    40: ``eps`` 5.45 mm, ``D`` 1.43, pad 3.35x the miss of 2e4 realisations). So the tube
+    is rebuilt denser until the pad is at most :data:`PAD_OVER_MISS` times a lower bound of
+    that miss. Which tube is kept never touches the certificate: each is a certified lifted
+    tube, thinned by step 1.
+
+    Derivation (``h_X(a) = max_{x in X} a.x`` the support of a set along a unit ``a``; ``Q``
+    the dense tube's points at ``T_f``, ``V`` the kept ones, ``T`` the true set):
+
+    1. **The excess is a support gap.** For compact convex sets ``A, B``,
+       ``max_{x in A} dist(x, B) = max(0, max_|a|=1 (h_A(a) - h_B(a)))`` (the separating
+       direction of the point of ``A`` farthest from ``B``). With ``A = hull(Q)``, ``B =
+       hull(V)``: ``D* = max_a (h_Q(a) - h_V(a))``, the exact excess (:func:`hull_excess`
+       computes ``D >= D*``, and ``D <= D* + DISTANCE_ALLOWANCE s``).
+    2. **The samples are realisations.** Each point of ``Q`` is the grasp position of a motion
+       from an orientation, rate, inertia and centre within their balls and box (the tube's
+       samples and cover points), computed within the tube's integrator allowance ``e`` of
+       the true one. So ``h_T(a) >= h_Q(a) - e`` along every ``a``.
+    3. **A lower bound of the miss.** The thinned polytope's miss is ``miss = max_a (h_T(a) -
+       h_V(a)) >= max_a (h_Q(a) - h_V(a)) - e = D* - e`` (steps 1 and 2).
+    4. **The rule.** Where ``eps <= (k - 1) D`` with ``k`` = :data:`PAD_OVER_MISS`, the pad
+       ``eps + D <= k D <= k (miss + e + DISTANCE_ALLOWANCE s)``: within ``k`` times the
+       miss up to the allowances (about ``1e-9`` m). Otherwise the tube is rebuilt with
+       ``ceil(samples eps / ((k - 1) D))`` boundary samples: the samples' share of ``eps`` is
+       second order in their chord, whose square falls as one over their count (measured on
+       the paper's target, ``eps`` x samples = 1363, 1325, 1310, 1274 mm at 250, 400, 500,
+       1000), and ``D`` hardly moves with the density (1.4 to 2.1 mm at 40 vertices from 250
+       to 1000 samples: it follows the shape, not the cover).
+    5. **Where it fails.** ``eps`` may not fall with the samples (an inertia box, a rate ball
+       or a centre ball dominates it), or ``D`` may fall with them. The rebuilds stop after
+       :data:`MAX_REBUILDS`, at :data:`MAX_SAMPLES_FACTOR` times ``samples``, or where a
+       rebuild did not lower the thinned pad; the tube with the smallest thinned pad is then
+       kept (a certified set, its pad above ``k`` times the bound of step 3). ``D = 0`` (the
+       kept points' hull holds every sample) needs no rebuild.
+
+    Parameters
+    ----------
+    build : callable
+        ``build(samples)``: the certified :class:`~rgocp.reach.lifted.LiftedTube` with that
+        many boundary samples (the other settings fixed).
+    samples : int
+        Boundary samples of the first tube, at least 1; the least used.
+    vertices : int
+        Points to keep, at least 4.
+
+    Returns
+    -------
+    LiftedTube
+        As :func:`thin_tube`, of the tube kept (its ``boundary_samples`` say how many samples
+        it took). Unchanged (dense) where there is nothing to thin.
+    """
+    count = as_positive_int(vertices, "vertices", minimum=4)
+    samples = as_positive_int(samples, "samples")
+    cap = MAX_SAMPLES_FACTOR * samples
+    best = None  # (thinned pad at T_f, tube, chosen)
+    for _ in range(MAX_REBUILDS + 1):
+        tube = build(samples)
+        chosen = _choose(tube, count)
+        if chosen is None:
+            return tube
+        final = tube.points[:, -1]
+        excess = float(hull_excess(final, final[chosen]).max())
+        dense = float(tube.pad[-1])
+        candidate = (dense + excess, tube, chosen)
+        if dense <= (PAD_OVER_MISS - 1.0) * excess or excess == 0.0:
+            best = candidate  # step 4 met (or nothing dropped): kept even if a pad was lower
+            break
+        if best is not None and candidate[0] >= best[0]:
+            break  # step 5: the denser tube did not help
+        best = candidate
+        denser = min(math.ceil(samples * dense / ((PAD_OVER_MISS - 1.0) * excess)), cap)
+        if denser <= samples:
+            break
+        samples = denser
+    return _thinned(best[1], best[2])

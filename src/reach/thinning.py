@@ -313,7 +313,9 @@ def thin_dense_tube(build: Callable[[int], LiftedTube], samples: int, vertices: 
        h_V(a)) >= max_a (h_Q(a) - h_V(a)) - e = D* - e`` (steps 1 and 2).
     4. **The rule.** Where ``eps <= (k - 1) D`` with ``k`` = :data:`PAD_OVER_MISS`, the pad
        ``eps + D <= k D <= k (miss + e + DISTANCE_ALLOWANCE s)``: within ``k`` times the
-       miss up to the allowances (about ``1e-9`` m). Otherwise the tube is rebuilt with
+       miss up to the allowances (about ``1e-8`` m on the paper's target: the integrator's
+       floor of ``1e-8`` rad at ``|r| = 1`` m, and ``1e-9`` of the coordinates' size).
+       Otherwise the tube is rebuilt with
        ``ceil(samples eps / ((k - 1) D))`` boundary samples: the samples' share of ``eps`` is
        second order in their chord, whose square falls as one over their count (measured on
        the paper's target, ``eps`` x samples = 1363, 1325, 1310, 1274 mm at 250, 400, 500,

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import qpsolvers
 from reference import grasp_realisations, support_miss
+from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from rgocp import scenario as scenarios
@@ -53,6 +54,23 @@ def test_hull_excess_is_the_exact_distance_outside_and_zero_inside():
     # Deep inside (the hull of 30 such points holds the ball of radius 0.3): exactly 0.
     deep = scale[30:, 0] == 0.3
     assert deep.sum() > 20 and np.all(excess[30:][deep] == 0)
+
+
+def test_hull_excess_is_exact_where_the_most_violated_facet_is_not_the_nearest(paper_tube):
+    # The paper's samples at t = 0 against the hull of the 40 kept for T_f: a flat cap of
+    # nearly coplanar facets, where for some points the nearest point of the hull lies on an
+    # edge of facets other than the most violated one (the most violated facet's triangle is
+    # then over 10 mm farther), so the least over the other triangles decides.
+    kept = thin_tube(paper_tube, 40).points[:, 0]
+    q = paper_tube.points[:, 0]
+    excess = hull_excess(q, kept)
+    truth = np.array([_hull_distance(y, kept) for y in q])
+    # The QP's distance is good to about 5e-7 m (its gap tolerance 1e-13 on d^2 / 2): it puts
+    # the kept points themselves up to 2e-7 m off their own hull.
+    assert np.max(np.abs(excess - truth)) < 1e-6
+    hull = ConvexHull(kept)
+    violation = (q @ hull.equations[:, :3].T + hull.equations[:, 3]).max(axis=1)
+    assert np.max(truth - violation) > 1e-3  # nearest points off the most violated plane
 
 
 def _plane_distance_squared(q, A, B, C):

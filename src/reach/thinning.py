@@ -28,7 +28,10 @@ Derivation (norms Euclidean; ``V`` the chosen points at a time, ``P = hull(V)``)
    outside is at least ``max_f (n_f . q + b_f)`` away from ``P'`` (it lies in every facet's
    halfspace), so where the distance to the most violated facet's triangle is within
    :data:`DISTANCE_ALLOWANCE` of that violation it is taken as it is (an upper bound in any
-   case); elsewhere the least over every triangle is.
+   case); elsewhere the least over the triangles is, of those whose plane is within that
+   triangle's distance ``d`` (plus the allowance) of ``q``: every other triangle lies in a
+   plane at least ``d`` away, so it is no nearer (a plane misplaced by Qhull's rounding can
+   only leave a triangle out, which keeps the least an upper bound).
 3. **Inside points.** A point with ``n_f . q + b_f < -margin`` for every facet (outward unit
    normals ``n_f``) lies inside the polytope the facets bound (Qhull's output is a closed
    convex triangulated surface), whose corners are points of ``V``: its excess is 0. Every
@@ -160,11 +163,18 @@ def _excess(
     distance = _triangle_distances(points, tri[..., 0, :], tri[..., 1, :], tri[..., 2, :])
     loose = np.nonzero(near & (distance > lower + DISTANCE_ALLOWANCE * size))
     if loose[0].size:
-        C = corners[loose[:-1]]  # (n, F, 3, 3)
-        every = _triangle_distances(
-            points[loose][:, None], C[..., 0, :], C[..., 1, :], C[..., 2, :]
+        # A triangle lies in its facet's plane, so it is at least the plane's distance away:
+        # only facets whose plane is nearer than the triangle at hand can hold a nearer one
+        # (a few of tens). A plane Qhull misplaced can only drop a triangle from the least,
+        # which leaves it an upper bound.
+        bound = distance[loose]
+        rows, facets = np.nonzero(
+            np.abs(violation[loose]) < (bound + DISTANCE_ALLOWANCE * size)[:, None]
         )
-        distance[loose] = every.min(axis=-1)
+        C = corners[(*(index[rows] for index in loose[:-1]), facets)]  # (pairs, 3, 3)
+        pairs = _triangle_distances(points[loose][rows], C[:, 0], C[:, 1], C[:, 2])
+        np.minimum.at(bound, rows, pairs)
+        distance[loose] = bound
     out[near] = distance[near] + DISTANCE_ALLOWANCE * size
     return out
 

@@ -128,6 +128,21 @@ def test_thinned_tube_keeps_its_samples_within_the_excess(paper_tube):
     assert np.array_equal(thinned.points, paper_tube.points[index])
 
 
+@pytest.mark.parametrize("count", [25, 40, 60])
+def test_thinning_inserts_the_farthest_sample_each_time(paper_tube, count):
+    # Farthest-point insertion computed plainly, every sample's distance at every insertion:
+    # the tube's lazy insertion (stale distances as bounds) keeps the same samples in order.
+    final = paper_tube.points[:, -1]
+    kept = thin_tube(paper_tube, count).points[:, -1]
+    order = [int(np.flatnonzero(np.all(final == p, axis=1))[0]) for p in kept]
+    chosen = order[:4]  # the start (four extreme points) is not what is tested here
+    while len(chosen) < count:
+        distance = hull_excess(final, final[chosen])
+        distance[chosen] = -1.0
+        chosen.append(int(np.argmax(distance)))
+    assert chosen == order
+
+
 def test_thinned_paper_set_contains_independent_realisations(paper_scenario):
     config = scenarios.load("paper")
     config["target"]["vertices"] = 25

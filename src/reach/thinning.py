@@ -94,6 +94,9 @@ INSIDE_MARGIN = 1e-9
 #: Step 4's allowance added to every computed distance, relative as :data:`INSIDE_MARGIN`.
 DISTANCE_ALLOWANCE = 1e-9
 
+#: Points whose distance :func:`_farthest_insertion` computes again at first per insertion.
+_LAZY_BATCH = 32
+
 #: :func:`thin_dense_tube`'s aim: the thinned pad at most this many times its polytope's miss.
 PAD_OVER_MISS = 3.0
 
@@ -231,20 +234,38 @@ def _start(points: np.ndarray) -> list[int]:
 
 
 def _farthest_insertion(points: np.ndarray, count: int) -> list[int]:
-    """Indices of up to ``count`` points chosen by farthest-point insertion (see above)."""
+    """Indices of up to ``count`` points chosen by farthest-point insertion (see above).
+
+    Lazily: a point's distance to the hull only falls as the hull grows, so its last computed
+    distance bounds it, and only the points whose bound is the largest are computed again,
+    until the largest distance computed exceeds every other bound (the same point as computing
+    every distance, but for a tie within rounding: the choice never touches the certificate).
+    """
     size = max(1.0, float(np.abs(points).max()))
     chosen = _start(points)
     if len(set(chosen)) < 4:
         raise QhullError("fewer than four distinct extreme points")
     hull = ConvexHull(points[chosen], incremental=True)
     outside = np.arange(len(points))
+    bound = _excess(points, *_facets(hull.points, hull), size)
     while len(chosen) < count:
-        distance = _excess(points[outside], *_facets(hull.points, hull), size)
+        facets = _facets(hull.points, hull)
+        # Candidates by decreasing bound (ties by index, as argmax over every point takes).
+        order = outside[np.lexsort((outside, -bound[outside]))]
+        batch = min(len(order), _LAZY_BATCH)
+        while True:
+            top = np.sort(order[:batch])
+            bound[top] = _excess(points[top], *facets, size)
+            rest = bound[order[batch:]].max() if batch < len(order) else -np.inf
+            best = top[np.argmax(bound[top])]
+            if bound[best] > rest or batch == len(order):
+                break
+            batch = min(len(order), 2 * batch)
         # A point inside the hull stays inside (the hull only grows): drop it for good.
-        outside, distance = outside[distance > 0], distance[distance > 0]
+        outside = outside[bound[outside] > 0]
         if outside.size == 0:
             break
-        k = int(outside[np.argmax(distance)])
+        k = int(best)
         chosen.append(k)
         hull.add_points(points[k : k + 1])
         outside = outside[outside != k]

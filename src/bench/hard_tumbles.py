@@ -72,7 +72,8 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "paper, 30 samples": ({"samples": 30}, {}),
     "paper, 1000 samples": ({"samples": 1000}, {}),
     # The default samples' certificate on 20, 25 or 40 of their points (rgocp.reach.thinning):
-    # a polytope as small as "paper, 20 samples"' own, certified by the dense tube.
+    # a polytope as small as "paper, 20 samples"' own, certified by the dense tube. For 40 the
+    # tube is rebuilt denser (477 samples: thinning.thin_dense_tube, the pad within 3x its miss).
     "paper, 20 vertices": ({"vertices": 20}, {}),
     "paper, 25 vertices": ({"vertices": 25}, {}),
     "paper, 40 vertices": ({"vertices": 40}, {}),

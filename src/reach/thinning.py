@@ -57,8 +57,8 @@ the 321 samples thinned to 25 have ``D`` = 3.9 mm (the 25-point cover's own hull
 truth by 23.8 mm); see BENCHMARKS.md for the ratios. The excess is exact, so a thinned pad
 is lowered by a denser certificate rather than by the choice of points: 40 of the 321 samples
 add 1.43 mm to the tube's 5.45 (a local search moving the kept points measured 1.23 at most;
-points pushed off the samples, outward by a share of ``D``, 1.2 to 1.4 mm, with the bare
-polytope's miss falling as much), 40 of the 1000-sample tube's 1440 add 1.77 mm to its 1.27
+the kept points pushed off the samples by a share of ``D``, 0.92 to 1.50 mm, and at best
+2.75x the miss, which moves with them), 40 of the 1000-sample tube's 1440 add 1.77 mm to its 1.27
 (``target.samples = 1000``). :func:`thin_dense_tube` takes the density from the rule that
 the pad stay within 3x a lower bound of the thinned polytope's miss: 40 vertices of the
 paper's target from 477 boundary samples (611 points), ``D`` 1.99 mm, pad 4.74 mm, 2.26x

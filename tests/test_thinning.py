@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 from rgocp import scenario as scenarios
 from rgocp.errors import InvalidInputError
 from rgocp.reach import thin_dense_tube, thin_tube
-from rgocp.reach.thinning import MAX_REBUILDS, MAX_SAMPLES_FACTOR, PAD_OVER_MISS, hull_excess
+from rgocp.reach.thinning import MAX_GROWTH, MAX_REBUILDS, PAD_OVER_MISS, hull_excess
 
 
 def _hull_distance(y, V):
@@ -232,39 +232,45 @@ def test_sets_within_the_rule_keep_the_samples_given(paper_tube, over):
     assert np.array_equal(thinned.pad, reference.pad)
 
 
-def test_denser_tubes_stop_where_the_pad_does_not_fall(paper_tube):
-    # A pad that no sample count lowers (an inertia box's, say): one rebuild (494 samples, under
-    # the cap), then the rule gives up and keeps the first thinned pad, certified by step 1.
-    built = []
-    stuck = dataclasses.replace(paper_tube, pad=paper_tube.pad + 2e-4)
+def _dense_pads(paper_tube, pad_at, built):
+    """A build whose dense pad at every time is ``pad_at(samples)``, m (the paper's points)."""
 
     def build(samples):
         built.append(samples)
-        return stuck
+        return dataclasses.replace(paper_tube, pad=np.full(len(paper_tube.times), pad_at(samples)))
 
-    thinned = thin_dense_tube(build, 250, 40)
-    assert len(built) == 2 and built[0] < built[1] < MAX_SAMPLES_FACTOR * built[0]
-    assert np.array_equal(thinned.pad, thin_tube(stuck, 40).pad)
+    return build
 
 
-@pytest.mark.parametrize("extra, limit", [(2e-3, "samples"), (2e-4, "rebuilds")])
-def test_denser_tubes_are_bounded_in_number_and_size(paper_tube, extra, limit):
-    # A pad that falls a little with every rebuild but never meets the rule: at most
-    # MAX_REBUILDS rebuilds, none above MAX_SAMPLES_FACTOR times the samples asked for. With
-    # 2 mm more the third rebuild reaches the samples' cap; with 0.2 mm the rebuilds run out
-    # first (250, 495, 980, 1940 samples: each the rule's next count, under the cap).
+def test_denser_tubes_stop_where_the_pad_does_not_follow_the_samples(paper_tube):
+    # 5 mm over the samples and 20 mm that no sample count lowers (an inertia box's, say):
+    # 25 mm at 250, 22.5 at 500 where one over the samples predicts 12.5, less than half the
+    # fall: one rebuild, and the smaller thinned pad (the rebuild's) kept, certified by step 1.
     built = []
-
-    def build(samples):
-        built.append(samples)
-        return dataclasses.replace(paper_tube, pad=paper_tube.pad + extra * 0.99 ** len(built))
-
+    build = _dense_pads(paper_tube, lambda s: 5e-3 * 250 / s + 0.02, built)
     thinned = thin_dense_tube(build, 250, 40)
-    assert len(built) == MAX_REBUILDS + 1 and built == sorted(built)
-    assert max(built) <= MAX_SAMPLES_FACTOR * 250
-    assert (max(built) == MAX_SAMPLES_FACTOR * 250) == (limit == "samples")
+    assert built == [250, MAX_GROWTH * 250]
+    assert thinned.pad[-1] == pytest.approx(0.0225 + thinned.vertex_excess[-1])
+    # A denser tube with a larger pad (20 -> 21 mm): it stops there and keeps the first.
+    built = []
+    thinned = thin_dense_tube(
+        _dense_pads(paper_tube, lambda s: 0.02 + 1e-3 * (s > 250), built), 250, 40
+    )
+    assert built == [250, MAX_GROWTH * 250]
+    assert thinned.pad[-1] == pytest.approx(0.02 + thinned.vertex_excess[-1])
+
+
+def test_denser_tubes_are_bounded_in_number_and_growth(paper_tube):
+    # 40 mm over the samples and 5 mm not: each rebuild falls as predicted but never meets
+    # the rule (10 mm at 2000 samples against twice the excess, 2.9 mm). The rule's next count
+    # (3934 samples from 250) is held to MAX_GROWTH times the one before, MAX_REBUILDS times.
+    built = []
+    build = _dense_pads(paper_tube, lambda s: 0.04 * 250 / s + 5e-3, built)
+    thinned = thin_dense_tube(build, 250, 40)
+    assert len(built) == MAX_REBUILDS + 1
+    assert built == [250 * MAX_GROWTH**k for k in range(MAX_REBUILDS + 1)]
     assert thinned.pad[-1] == pytest.approx(
-        paper_tube.pad[-1] + extra * 0.99 ** len(built) + thinned.vertex_excess[-1]
+        0.04 * 250 / built[-1] + 5e-3 + thinned.vertex_excess[-1]
     )
 
 

@@ -80,8 +80,8 @@ from .lifted import LiftedTube
 __all__ = [
     "DISTANCE_ALLOWANCE",
     "INSIDE_MARGIN",
+    "MAX_GROWTH",
     "MAX_REBUILDS",
-    "MAX_SAMPLES_FACTOR",
     "PAD_OVER_MISS",
     "hull_excess",
     "thin_dense_tube",
@@ -100,10 +100,10 @@ _LAZY_BATCH = 32
 #: :func:`thin_dense_tube`'s aim: the thinned pad at most this many times its polytope's miss.
 PAD_OVER_MISS = 3.0
 
-#: :func:`thin_dense_tube`'s denser rebuilds at most, and their samples at most this many
-#: times the first tube's (step 5).
+#: :func:`thin_dense_tube`'s denser rebuilds at most, each with at most this many times the
+#: samples of the one before (step 5: at most 8 times the samples asked for).
 MAX_REBUILDS = 3
-MAX_SAMPLES_FACTOR = 8
+MAX_GROWTH = 2
 
 
 def _dot(u: tuple, v: tuple) -> np.ndarray:
@@ -353,11 +353,13 @@ def thin_dense_tube(build: Callable[[int], LiftedTube], samples: int, vertices: 
        1000), and ``D`` hardly moves with the density (1.4 to 2.1 mm at 40 vertices from 250
        to 1000 samples: it follows the shape, not the cover).
     5. **Where it fails.** ``eps`` may not fall with the samples (an inertia box, a rate ball
-       or a centre ball dominates it), or ``D`` may fall with them. The rebuilds stop after
-       :data:`MAX_REBUILDS`, at :data:`MAX_SAMPLES_FACTOR` times ``samples``, or where a
-       rebuild did not lower the thinned pad; the tube with the smallest thinned pad is then
-       kept (a certified set, its pad above ``k`` times the bound of step 3). ``D = 0`` (the
-       kept points' hull holds every sample) needs no rebuild.
+       or a centre ball dominates it: ``inertia +-5 %`` from 23.9 to 18.7 mm at twice its
+       250 samples, where one over the samples gives 12.0), or ``D`` may fall with them.
+       Each rebuild takes at most :data:`MAX_GROWTH` times the samples before, at most
+       :data:`MAX_REBUILDS` of them; they stop where ``eps`` fell by less than half what one
+       over the samples predicts. The tube with the smallest thinned pad is then kept (a
+       certified set, its pad above ``k`` times the bound of step 3). ``D = 0`` (the kept
+       points' hull holds every sample) needs no rebuild.
 
     Parameters
     ----------
@@ -377,8 +379,8 @@ def thin_dense_tube(build: Callable[[int], LiftedTube], samples: int, vertices: 
     """
     count = as_positive_int(vertices, "vertices", minimum=4)
     samples = as_positive_int(samples, "samples")
-    cap = MAX_SAMPLES_FACTOR * samples
     best = None  # (thinned pad at T_f, tube, chosen)
+    previous = None  # (samples, dense pad) of the tube before
     for _ in range(MAX_REBUILDS + 1):
         tube = build(samples)
         chosen = _choose(tube, count)
@@ -391,11 +393,11 @@ def thin_dense_tube(build: Callable[[int], LiftedTube], samples: int, vertices: 
         if dense <= (PAD_OVER_MISS - 1.0) * excess or excess == 0.0:
             best = candidate  # step 4 met (or nothing dropped): kept even if a pad was lower
             break
-        if best is not None and candidate[0] >= best[0]:
-            break  # step 5: the denser tube did not help
-        best = candidate
-        denser = min(math.ceil(samples * dense / ((PAD_OVER_MISS - 1.0) * excess)), cap)
-        if denser <= samples:
-            break
-        samples = denser
+        if best is None or candidate[0] < best[0]:
+            best = candidate
+        if previous is not None and dense > previous[1] * (1 + previous[0] / samples) / 2:
+            break  # step 5: less than half the fall of one over the samples
+        previous = (samples, dense)
+        want = math.ceil(samples * dense / ((PAD_OVER_MISS - 1.0) * excess))
+        samples = min(want, MAX_GROWTH * samples)
     return _thinned(best[1], best[2])

@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 import qpsolvers
 from reference import grasp_realisations, support_miss
+from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from rgocp import scenario as scenarios
 from rgocp.errors import InvalidInputError
-from rgocp.reach import thin_tube
-from rgocp.reach.thinning import hull_excess
+from rgocp.reach import thin_dense_tube, thin_tube
+from rgocp.reach.thinning import MAX_GROWTH, MAX_REBUILDS, PAD_OVER_MISS, hull_excess
 
 
 def _hull_distance(y, V):
@@ -53,6 +54,23 @@ def test_hull_excess_is_the_exact_distance_outside_and_zero_inside():
     # Deep inside (the hull of 30 such points holds the ball of radius 0.3): exactly 0.
     deep = scale[30:, 0] == 0.3
     assert deep.sum() > 20 and np.all(excess[30:][deep] == 0)
+
+
+def test_hull_excess_is_exact_where_the_most_violated_facet_is_not_the_nearest(paper_tube):
+    # The paper's samples at t = 0 against the hull of the 40 kept for T_f: a flat cap of
+    # nearly coplanar facets, where for some points the nearest point of the hull lies on an
+    # edge of facets other than the most violated one (the most violated facet's triangle is
+    # then over 10 mm farther), so the least over the other triangles decides.
+    kept = thin_tube(paper_tube, 40).points[:, 0]
+    q = paper_tube.points[:, 0]
+    excess = hull_excess(q, kept)
+    truth = np.array([_hull_distance(y, kept) for y in q])
+    # The QP's distance is good to about 5e-7 m (its gap tolerance 1e-13 on d^2 / 2): it puts
+    # the kept points themselves up to 2e-7 m off their own hull.
+    assert np.max(np.abs(excess - truth)) < 1e-6
+    hull = ConvexHull(kept)
+    violation = (q @ hull.equations[:, :3].T + hull.equations[:, 3]).max(axis=1)
+    assert np.max(truth - violation) > 1e-3  # nearest points off the most violated plane
 
 
 def _plane_distance_squared(q, A, B, C):
@@ -110,6 +128,21 @@ def test_thinned_tube_keeps_its_samples_within_the_excess(paper_tube):
     assert np.array_equal(thinned.points, paper_tube.points[index])
 
 
+@pytest.mark.parametrize("count", [25, 40, 60])
+def test_thinning_inserts_the_farthest_sample_each_time(paper_tube, count):
+    # Farthest-point insertion computed plainly, every sample's distance at every insertion:
+    # the tube's lazy insertion (stale distances as bounds) keeps the same samples in order.
+    final = paper_tube.points[:, -1]
+    kept = thin_tube(paper_tube, count).points[:, -1]
+    order = [int(np.flatnonzero(np.all(final == p, axis=1))[0]) for p in kept]
+    chosen = order[:4]  # the start (four extreme points) is not what is tested here
+    while len(chosen) < count:
+        distance = hull_excess(final, final[chosen])
+        distance[chosen] = -1.0
+        chosen.append(int(np.argmax(distance)))
+    assert chosen == order
+
+
 def test_thinned_paper_set_contains_independent_realisations(paper_scenario):
     config = scenarios.load("paper")
     config["target"]["vertices"] = 25
@@ -156,3 +189,93 @@ def test_thin_tube_checks_its_vertex_count(paper_tube):
     with pytest.raises(InvalidInputError, match=r"`vertices`.*>= 4"):
         thin_tube(paper_tube, 3)
     assert len(thin_tube(paper_tube, 4).points) == 4  # the least it takes
+
+
+def test_forty_vertices_take_a_denser_tube_within_three_times_their_miss(paper_scenario):
+    # The paper's 250 samples thinned to 40: dense pad 5.45 mm, excess 1.43, 3.35x the bare
+    # polytope's miss. The rule rebuilds denser until the dense pad is at most twice the
+    # excess, so the pad is at most 3x the excess, a lower bound of the miss (thinning,
+    # thin_dense_tube steps 1 to 4). The truth: the test's own solve_ivp motions.
+    config = scenarios.load("paper")
+    config["target"]["vertices"] = 40
+    tube, problem = scenarios.build(config)
+    assert tube.boundary_samples > paper_scenario["target"]["samples"]
+    assert len(problem.target.vertices) == 40
+    dense = tube.pad[-1] - tube.vertex_excess[-1]
+    assert dense <= (PAD_OVER_MISS - 1) * tube.vertex_excess[-1]  # step 4's rule
+    body, ball = scenarios.target_body(paper_scenario)
+    truth = grasp_realisations(body, ball, tube.grasp_point, 4000, 12, tube.times)
+    miss = support_miss(tube, truth + tube.center[None])
+    assert np.all(miss <= tube.pad)  # the certificate, at every time
+    assert np.any(miss > tube.pad - tube.vertex_excess)  # the excess is needed in it
+    assert miss[-1] >= tube.vertex_excess[-1] - 1e-6  # step 3: the excess bounds the miss
+    assert tube.pad[-1] <= PAD_OVER_MISS * miss[-1]  # the aim (the default tube: 3.8x here)
+
+
+@pytest.mark.parametrize("over", [0.0, 1.9, 2.1])
+def test_sets_within_the_rule_keep_the_samples_given(paper_tube, over):
+    # 25 vertices: excess 3.9 mm, dense pad 5.45 <= 2 x 3.9: one tube, the one asked for. A
+    # dense pad raised to `over` times the excess: a rebuild exactly where it passes 2x.
+    built = []
+    excess = thin_tube(paper_tube, 25).vertex_excess[-1]
+    pad = paper_tube.pad + (over * excess - paper_tube.pad[-1] if over else 0.0)
+    tube = dataclasses.replace(paper_tube, pad=pad)
+
+    def build(samples):
+        built.append(samples)
+        return tube
+
+    thinned = thin_dense_tube(build, 250, 25)
+    assert len(built) == (2 if over > PAD_OVER_MISS - 1 else 1) and built[0] == 250
+    reference = thin_tube(tube, 25)
+    assert np.array_equal(thinned.points, reference.points)
+    assert np.array_equal(thinned.pad, reference.pad)
+
+
+def _dense_pads(paper_tube, pad_at, built):
+    """A build whose dense pad at every time is ``pad_at(samples)``, m (the paper's points)."""
+
+    def build(samples):
+        built.append(samples)
+        return dataclasses.replace(paper_tube, pad=np.full(len(paper_tube.times), pad_at(samples)))
+
+    return build
+
+
+def test_denser_tubes_stop_where_the_pad_does_not_follow_the_samples(paper_tube):
+    # 5 mm over the samples and 20 mm that no sample count lowers (an inertia box's, say):
+    # 25 mm at 250, 22.5 at 500 where one over the samples predicts 12.5, less than half the
+    # fall: one rebuild, and the smaller thinned pad (the rebuild's) kept, certified by step 1.
+    built = []
+    build = _dense_pads(paper_tube, lambda s: 5e-3 * 250 / s + 0.02, built)
+    thinned = thin_dense_tube(build, 250, 40)
+    assert built == [250, MAX_GROWTH * 250]
+    assert thinned.pad[-1] == pytest.approx(0.0225 + thinned.vertex_excess[-1])
+    # A denser tube with a larger pad (20 -> 21 mm): it stops there and keeps the first.
+    built = []
+    thinned = thin_dense_tube(
+        _dense_pads(paper_tube, lambda s: 0.02 + 1e-3 * (s > 250), built), 250, 40
+    )
+    assert built == [250, MAX_GROWTH * 250]
+    assert thinned.pad[-1] == pytest.approx(0.02 + thinned.vertex_excess[-1])
+
+
+def test_denser_tubes_are_bounded_in_number_and_growth(paper_tube):
+    # 40 mm over the samples and 5 mm not: each rebuild falls as predicted but never meets
+    # the rule (10 mm at 2000 samples against twice the excess, 2.9 mm). The rule's next count
+    # (3934 samples from 250) is held to MAX_GROWTH times the one before, MAX_REBUILDS times.
+    built = []
+    build = _dense_pads(paper_tube, lambda s: 0.04 * 250 / s + 5e-3, built)
+    thinned = thin_dense_tube(build, 250, 40)
+    assert len(built) == MAX_REBUILDS + 1
+    assert built == [250 * MAX_GROWTH**k for k in range(MAX_REBUILDS + 1)]
+    assert thinned.pad[-1] == pytest.approx(
+        0.04 * 250 / built[-1] + 5e-3 + thinned.vertex_excess[-1]
+    )
+
+
+def test_thin_dense_tube_checks_its_counts(paper_tube):
+    with pytest.raises(InvalidInputError, match=r"`vertices`.*>= 4"):
+        thin_dense_tube(lambda s: paper_tube, 250, 3)
+    with pytest.raises(InvalidInputError, match=r"`samples`.*>= 1"):
+        thin_dense_tube(lambda s: paper_tube, 0, 40)

@@ -22,6 +22,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 
 import numpy as np
 
@@ -61,9 +62,11 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=7, help="fresh processes per checkout")
     parser.add_argument("--new", required=True, help="PYTHONPATH of the checkout measured")
     parser.add_argument("--baseline", required=True, help="PYTHONPATH of the baseline")
-    parser.add_argument("--scratch", default="/tmp/reach_times", help="folder for vertices")
+    # A fresh folder by default: runs side by side must not read each other's vertices.
+    parser.add_argument("--scratch", default=None, help="folder for vertices (default: new)")
     parser.add_argument("cases", nargs="+", help="'paper' or hard-tumble case names")
     args = parser.parse_args()
+    args.scratch = args.scratch or tempfile.mkdtemp(prefix="reach_times-")
     os.makedirs(args.scratch, exist_ok=True)
     print(
         "| case | baseline CPU ms | new CPU ms | new / baseline | pad baseline (mm) | pad new "

@@ -67,8 +67,8 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    ``delta_B`` of a sample of either kind); where that batch's allowance exceeds the floor, a
    step is refused or a bound is not finite, the interior case keeps ``L_1``
    (:attr:`LiftedTube.interior_jacobians` says which).
-   With a world-frame rate known exactly and a Gronwall pad beyond :data:`GRONWALL_ENOUGH` of
-   ``|r|``, ``L_P``, ``L_f`` and ``H`` are each the smaller
+   With a world-frame rate known exactly and a Gronwall pad beyond its gate
+   (:data:`GATE_SAMPLES`), ``L_P``, ``L_f`` and ``H`` are each the smaller
    of these and the bounds of :mod:`~rgocp.reach.world_orientation` (the computed motions of a
    grid over the body rates ``R0(xi)^T w0`` with Volterra envelopes on its cells; both bound
    the same derivatives on the whole ball), which also certify rank two (step 6) where their
@@ -79,7 +79,17 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    constants, and the smaller pad at the last time is kept (both are certificates); not
    where the dense cover's own pad at the last time, foreseen from the same constants (a
    lower estimate), is not below this tube's with its refined cover of step 8 (that cover is
-   tried first).
+   tried first). The grid is computed within :data:`CAP_MAX_TURN` (and
+   :data:`CAP_MAX_SWEEP`) as measured there, and beyond it where the sweep ``|omega| T rho``
+   is at most :data:`CAP_FAST_SWEEP`, then without the splits for rank two: (a) every cell's
+   envelopes bound the derivatives on that cell whether or not a cell is split (splitting
+   only replaces a cell by four that cover it, step 1 of :mod:`~rgocp.reach.world_orientation`),
+   so the unsplit grid's ``L_P``, ``L_f``, ``H`` and floor are bounds on the whole ball as the
+   split one's are, only looser; (b) where its floor is not positive, rank two is not
+   claimed and the interior case is ``H delta_B^2 / 2``, as without the grid; (c) where a
+   Volterra check still fails after the splits it forces, its constants are infinite from
+   that time and Gronwall's stay there (the minimum), and step 8's refined cover takes
+   those.
 4. **The maximiser.** For a unit ``a`` let ``xi*`` maximise ``phi(xi) = a.f(xi)`` over the closed
    ball (compact). By the KKT conditions either ``grad phi(xi*) = 0`` (interior, or a boundary
    point with zero gradient), or ``|xi*| = rho`` and ``grad phi(xi*) = lambda xi*/rho`` with
@@ -125,7 +135,7 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    used and ``pad_order`` says ``"first"``, with the reason in ``reasons``; ``order="first"``
    uses it everywhere.
    Where the body-rate grid's constants hold (an exact world-frame rate; the grid is computed
-   only where Gronwall's pad exceeds :data:`GRONWALL_ENOUGH` of ``|r|``), steps 5 to 7 are
+   only where Gronwall's pad exceeds its gate, :data:`GATE_SAMPLES`), steps 5 to 7 are
    repeated on a finer cover of the ball whose motions are propagated but are not hull
    vertices (:mod:`~rgocp.reach.refined_cover`: each cover point's image is within a computed
    gap of the samples' hull, and the chords are the finer cover's, with constants over the
@@ -209,9 +219,12 @@ from .world_orientation import CapBounds, cap_orientation_bounds
 from .world_rates import world_rate_pad
 
 __all__ = [
+    "CAP_FAST_SWEEP",
     "CAP_MAX_SWEEP",
     "CAP_MAX_TURN",
     "DEFAULT_RATE_COVER",
+    "GATE_RADIUS",
+    "GATE_SAMPLES",
     "GRONWALL_ENOUGH",
     "LOCAL_GRID_ANGLE",
     "LOCAL_MAX_TURN",
@@ -226,8 +239,28 @@ SENSITIVITY_ALLOWANCE = SENSITIVITY_FLOOR
 
 #: With ``bound="auto"``, a Gronwall pad (without the centre ball) at most this fraction of
 #: ``|r|`` at every time is kept without computing the local bound; with any bound, without
-#: computing the world-frame rate pad of :mod:`~rgocp.reach.world_rates` either.
+#: computing the world-frame rate pad of :mod:`~rgocp.reach.world_rates` either, nor (with an
+#: exact world rate) the body-rate grid or the boundary curvature where the cover is no
+#: finer than the paper's (:data:`GATE_SAMPLES`).
 GRONWALL_ENOUGH = 0.02
+
+#: The cover :data:`GRONWALL_ENOUGH` was set on (the paper's 250 boundary samples on a ball of
+#: 0.17 rad, where Gronwall's pad is 2.8x the bare hull's miss). The second-order pad and the
+#: bare hull's miss both shrink like the square of the boundary chord, ``rho^2 / samples``,
+#: so a fixed fraction of ``|r|`` lets finer covers through at many times their miss (rt35:
+#: ``rho = 0.5`` at 1000 samples 15.2 mm, 8.4x its 1.80 mm, where the refined cover gives
+#: 3.27; ``rho = 0.02``, 0.3 rad/s, 60 s, 1000 samples 10.05 mm, 31x its 0.32 mm, where the
+#: boundary curvature gives 0.44). The orientation pad's costlier routes (an exact world
+#: rate: the body-rate grid, the boundary curvature, the dense re-cover) are skipped only
+#: where Gronwall's pad is within ``GRONWALL_ENOUGH |r| min(1, GATE_SAMPLES / samples)
+#: min(1, (rho / GATE_RADIUS)^2)`` at every time (:func:`_gronwall_enough`): never looser
+#: than the fixed fraction, tighter where the cover is finer (a larger ball is not given more
+#: room: its pad grows faster than its miss, rt35's first case). A rate ball's pad does not
+#: scale so: the world-frame rate pad keeps the fixed fraction.
+GATE_SAMPLES = 250
+
+#: The ball radius, rad, of :data:`GATE_SAMPLES`' calibration.
+GATE_RADIUS = 0.17
 
 #: With ``bound="auto"``, the local bound is not tried where the body can turn more than this
 #: over the horizon, rad (``(|omega| + omega_radius) T``; the paper's case turns 2.1 rad).
@@ -247,6 +280,18 @@ CAP_MAX_TURN = 20.0
 #: 0.35, 0.5 and 1.4), and each split (four times the cells) takes that less than twice as
 #: far: beyond this the grid would cost minutes and end on Gronwall's constants anyway.
 CAP_MAX_SWEEP = 6.0
+
+#: Beyond :data:`CAP_MAX_TURN` the grid is still tried where the turn times the orientation
+#: radius is at most this, rad^2, without the splits for rank two (cells are split only where
+#: a Volterra check fails, which the coarsest cells pass up to about 3.3 rad^2, see
+#: :data:`CAP_MAX_SWEEP`): its 97 coarsest cells then cost a fraction of a second, and the
+#: refined cover that follows needs no rank two. Measured on the paper's body about its
+#: intermediate axis, ``rho = 0.02``, 250 samples (rt35's cases; Gronwall's pads 91.8 and
+#: 203 mm): 0.7 rad/s over 30 s (0.42 rad^2) pad 1.37 mm in 2.2 s of CPU, 0.3 rad/s over 80 s
+#: (0.48 rad^2) 1.78 mm in 33 s (most of it the refined cover's integrator allowance, step 4
+#: of :mod:`~rgocp.reach.refined_cover`); with the splits 1.34 mm in 4.1 s and 1.73 mm in
+#: 52 s (14.6 s the split grid alone, 4628 cells, rank two still not certified at 80 s).
+CAP_FAST_SWEEP = 0.5
 
 #: Longest turn, rad, of an interval of the grid on which the local bound's Volterra envelopes
 #: step (:mod:`~rgocp.reach.local_bounds`, step 6), at the rate bound ``|omega| +
@@ -684,13 +729,14 @@ def lifted_tube(
         The constants of step 3 with a world-frame rate known exactly (``omega_radius = 0``)
         on the Gronwall route: ``"auto"`` also computes those of
         :mod:`~rgocp.reach.world_orientation` (the computed motions of a grid over the body
-        rates ``R0(xi)^T w0``) where the Gronwall pad exceeds :data:`GRONWALL_ENOUGH` of
-        ``|r|`` and the body turns at most :data:`CAP_MAX_TURN` over the horizon (and at most
-        :data:`CAP_MAX_SWEEP` divided by the orientation radius), and takes
+        rates ``R0(xi)^T w0``) where the Gronwall pad exceeds its gate (:data:`GATE_SAMPLES`)
+        and the body turns at most :data:`CAP_MAX_TURN` over the horizon (and at most
+        :data:`CAP_MAX_SWEEP` divided by the orientation radius), or beyond that turn, without
+        the splits for rank two, at most :data:`CAP_FAST_SWEEP` divided by it, and takes
         the smaller of each at each time (:attr:`LiftedTube.orientation_bound` says whether
         they lowered the pad at the last time; where rank two is still not certified the
-        interior is re-covered densely, step 3); and, where the Gronwall pad exceeds
-        :data:`GRONWALL_ENOUGH` of ``|r|`` and the boundary case of step 5 is the larger at
+        interior is re-covered densely, step 3); and, where the Gronwall pad exceeds its gate
+        and the boundary case of step 5 is the larger at
         the last time, the boundary case of :mod:`~rgocp.reach.boundary_curvature` (the
         exact second-order term and quadratic model along every boundary sample's motion,
         about 0.5 s of CPU at 250 samples), taken where smaller; ``"curvature"`` as
@@ -1112,6 +1158,10 @@ def lifted_tube(
     first_g = size * jac * delta_b
     own_g = np.minimum(np.maximum(boundary_miss, interior_g), first_g)
     gronwall_pad = (first_g if order == "first" else own_g) + rate_pad
+    # The gate of the orientation pad's costlier routes below (the body-rate grid, the boundary
+    # curvature, the dense re-cover), scaled to the cover's fineness (GATE_SAMPLES); they run
+    # on an exact world rate only, where gronwall_pad is the orientation pad.
+    enough = _gronwall_enough(gronwall_pad, size, samples, rho)
     if (
         body.omega_frame == "world"
         and body.omega_radius > 0
@@ -1147,15 +1197,18 @@ def lifted_tube(
     orientation_bound = "gronwall"
     cap = None
     densify = False
+    spin = float(np.linalg.norm(body.omega)) * float(times[-1])  # |omega| T, rad
+    # Within CAP_MAX_TURN the grid as measured there (its splits for rank two included);
+    # beyond it, only a small sweep (CAP_FAST_SWEEP) and without those splits.
+    within_turn = spin <= CAP_MAX_TURN and spin * rho <= CAP_MAX_SWEEP
     if _cap_bounds is not None or (
         body.omega_frame == "world"
         and body.omega_radius == 0
         and np.any(body.omega)
         and _inertia_cell is None
         and orientation_term != "gronwall"
-        and float(np.linalg.norm(body.omega)) * float(times[-1]) <= CAP_MAX_TURN
-        and float(np.linalg.norm(body.omega)) * float(times[-1]) * rho <= CAP_MAX_SWEEP
-        and not np.all(gronwall_pad <= GRONWALL_ENOUGH * size)
+        and (within_turn or spin * rho <= CAP_FAST_SWEEP)
+        and not enough
     ):
         # Step 3 on the computed motions of a grid over the body rates R0(xi)^T w0 of an exact
         # world rate (world_orientation): L_P, L_f and H over the whole ball, used where
@@ -1171,7 +1224,7 @@ def lifted_tube(
                 rho,
                 times,
                 r,
-                split=bool(~rank_two[-1] & (without[-1] > boundary_miss[-1])),
+                split=within_turn and bool(~rank_two[-1] & (without[-1] > boundary_miss[-1])),
             )
         except InvalidInputError:  # its variations failed to integrate: Gronwall's alone
             cap = None
@@ -1206,10 +1259,7 @@ def lifted_tube(
         and _inertia_cell is None
         and order == "second"
         and boundary_miss[-1] > interior_miss[-1]
-        and (
-            orientation_term == "curvature"
-            or (orientation_term == "auto" and not np.all(gronwall_pad <= GRONWALL_ENOUGH * size))
-        )
+        and (orientation_term == "curvature" or (orientation_term == "auto" and not enough))
     ):
         # Step 5 from the exact second-order term along every boundary sample's motion
         # (boundary_curvature): the gradient and Hessian terms as one computed vector, only
@@ -1241,7 +1291,7 @@ def lifted_tube(
                 _curved_miss is None
                 and default_shells
                 and interior_miss[-1] > boundary_miss[-1]
-                and not np.all(gronwall_pad <= GRONWALL_ENOUGH * size)
+                and not enough
             )
     pad_second = np.maximum(boundary_miss, interior_miss)
     pad_first = size * jac * delta_b
@@ -1604,6 +1654,14 @@ def _tangent_cover(
     unit.setflags(write=False)
     turns.setflags(write=False)
     return unit, unit_radius, turns
+
+
+def _gronwall_enough(pad: np.ndarray, size: float, samples: int, rho: float) -> bool:
+    """Whether Gronwall's pad (T,), m, is small enough at every time to skip the costlier
+    routes: at most :data:`GRONWALL_ENOUGH` ``|r|`` scaled to the cover's fineness (see
+    :data:`GATE_SAMPLES`). Either answer leaves a certified pad: this only trades time."""
+    fineness = min(1.0, GATE_SAMPLES / samples) * min(1.0, (rho / GATE_RADIUS) ** 2)
+    return bool(np.all(pad <= GRONWALL_ENOUGH * fineness * size))
 
 
 def _default_interior_shells(samples: int) -> int:

@@ -1,0 +1,177 @@
+"""The gates of the lifted tube's costlier routes (rgocp.reach.lifted: GATE_SAMPLES and others).
+
+Red team rt35 found large pads where ``bound="auto"`` did not try the refined cover: behind the
+fixed 2 % gate on fine covers, and beyond ``CAP_MAX_TURN``. The cases here are theirs (the
+paper's body, an exact world-frame rate); the truths are solve_ivp motions of
+tests/reference.py (rtol 1e-12), half of them on the ball's sphere, plus motions from the holes
+between the boundary samples, never rgocp's integrator.
+"""
+
+import numpy as np
+import pytest
+from reference import (
+    grasp_realisations,
+    padded_hull_contains,
+    propagate_attitude,
+    support_miss,
+)
+from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
+
+import rgocp.reach.lifted as lifted
+from rgocp.dynamics import RigidBody
+from rgocp.geometry.covers import sphere_cover
+from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach.lifted import (
+    CAP_FAST_SWEEP,
+    CAP_MAX_TURN,
+    GATE_RADIUS,
+    GATE_SAMPLES,
+    GRONWALL_ENOUGH,
+    _gronwall_enough,
+    lifted_tube,
+)
+
+INERTIA = np.array([29.2, 30.0, 38.4])
+GRASP = np.array([1.0, 0.0, 0.0])
+PAPER_RATE = np.array([0.0, 0.0698, 0.0])
+
+
+def test_the_gate_is_the_fixed_fraction_on_coarse_covers_and_tighter_on_fine_ones():
+    # The largest pad the gate keeps, found by bisection on a constant pad: the fixed fraction
+    # wherever the cover is no finer than the paper's, never more, and shrinking like the
+    # square of the boundary chord (rho^2 / samples) below it.
+    def largest(samples, rho):
+        low, high = 0.0, 1.0
+        for _ in range(60):
+            mid = (low + high) / 2
+            low, high = (
+                (mid, high) if _gronwall_enough(np.full(3, mid), 1.0, samples, rho) else (low, mid)
+            )
+        return low
+
+    fixed = GRONWALL_ENOUGH
+    for samples in (20, 100, GATE_SAMPLES):
+        for rho in (GATE_RADIUS, 0.35, 0.5, 1.0):
+            assert largest(samples, rho) == pytest.approx(fixed, rel=1e-12)
+    for samples in (20, 250, 1000, 4000):
+        for rho in (0.01, 0.02, 0.17, 0.5):
+            assert largest(samples, rho) <= fixed * (1 + 1e-12)
+    assert largest(4 * GATE_SAMPLES, GATE_RADIUS) == pytest.approx(fixed / 4, rel=1e-12)
+    assert largest(GATE_SAMPLES, GATE_RADIUS / 2) == pytest.approx(fixed / 4, rel=1e-12)
+    # The grasp radius scales it (a pad in metres against |r|).
+    assert _gronwall_enough(np.full(3, 0.03), 2.0, GATE_SAMPLES, GATE_RADIUS)
+    assert not _gronwall_enough(np.full(3, 0.03), 1.0, GATE_SAMPLES, GATE_RADIUS)
+
+
+@pytest.mark.parametrize("samples", [250, 1000])
+def test_the_paper_s_rows_stay_on_gronwall(monkeypatch, samples):
+    # The paper's target at its default samples and at 1000 (hard table rows whose reach must
+    # not get slower): neither the body-rate grid nor the boundary curvature is tried.
+    def tried(*_args, **_kwargs):
+        raise AssertionError("a costlier route was tried")
+
+    monkeypatch.setattr(lifted, "cap_orientation_bounds", tried)
+    monkeypatch.setattr(lifted, "_curved_boundary_miss", tried)
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), 0.17)
+    tube = lifted_tube(
+        body, ball, np.arange(0.0, 31.0), GRASP, samples=samples, sensitivities="boundary"
+    )
+    assert tube.orientation_bound == "gronwall"
+    assert tube.refined_pad is None
+
+
+def _truths(body, ball, samples, times, n, seed):
+    """Grasp positions (m, T, 3): ``n`` realisations (half on the ball's sphere) and the
+    motions from the holes between the boundary samples (their hull's facet normals on the
+    sphere of radius rho, at most ``n / 2``)."""
+    points = grasp_realisations(body, ball, GRASP, n, seed, times)
+    holes = ConvexHull(sphere_cover(samples)[0]).equations[:, :3]
+    holes = ball.radius * holes / np.linalg.norm(holes, axis=1, keepdims=True)
+    holes = holes[np.random.default_rng(seed + 1).permutation(len(holes))[: n // 2]]
+    R0 = ball.center @ Rotation.from_rotvec(holes).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, body.omega), times)
+    return np.concatenate([points, R @ GRASP])
+
+
+def _contained(tube, truth):
+    """The measured miss per time, after checking that no truth leaves the set at any time
+    (support function) nor the last target set (exact membership)."""
+    miss = support_miss(tube, truth)
+    assert np.all(miss <= tube.pad), np.max(miss / tube.pad)
+    assert np.all(padded_hull_contains(tube.target_set(-1), truth[:, -1], 1e-12))
+    return miss
+
+
+def _without_gap(monkeypatch):
+    """A broken refined cover: its pad without the hull gaps of its step 3 (the cover term
+    alone), as if every cover point's image were in the samples' hull."""
+    honest = lifted.refined_pad
+
+    def broken(*args, **kwargs):
+        out = honest(*args, **kwargs)
+        return out._replace(pad=np.where(np.isfinite(out.pad), out.cover_term, np.inf))
+
+    monkeypatch.setattr(lifted, "refined_pad", broken)
+
+
+@pytest.mark.slow
+def test_a_fast_spin_beyond_the_turn_limit_is_certified_tightly(monkeypatch):
+    # rt35: 0.7 rad/s about the intermediate axis over 30 s (21 rad > CAP_MAX_TURN), rho 0.02,
+    # 250 samples: Gronwall's pad 91.8 mm, 83x the bare hull's miss (1.11 mm). The grid
+    # without its rank-two splits (0.42 rad^2 <= CAP_FAST_SWEEP) and the refined cover: 1.37
+    # mm, within 3x the miss, every truth inside at every time.
+    body = RigidBody(np.diag(INERTIA), [0.0, 0.7, 0.0], omega_frame="world")
+    ball, times, samples = GeodesicBall(np.eye(3), 0.02), np.arange(0.0, 31.0), 250
+    assert 0.7 * 30 > CAP_MAX_TURN and 0.7 * 30 * 0.02 <= CAP_FAST_SWEEP
+    tube = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
+    assert tube.orientation_bound == "refined_cover"
+    truth = _truths(body, ball, samples, times, 4_000, 3)
+    miss = _contained(tube, truth)
+    assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
+    # A refined cover that forgets its gaps is caught by the same truths.
+    _without_gap(monkeypatch)
+    broken = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
+    assert np.any(support_miss(broken, truth) > broken.pad)
+
+
+@pytest.mark.slow
+def test_a_large_ball_with_many_samples_gets_the_refined_cover(monkeypatch):
+    # rt35: rho 0.5, the paper's rate, 1000 samples: Gronwall's 15.2 mm (8.4x the miss) was
+    # within the fixed 2 % of |r| and kept; the scaled gate (5 mm at 1000 samples) tries the
+    # grid and the refined cover: 3.27 mm.
+    body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="world")
+    ball, times, samples = GeodesicBall(np.eye(3), 0.5), np.arange(0.0, 31.0), 1000
+    tube = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
+    assert tube.orientation_bound == "refined_cover"
+    assert tube.pad[-1] < GRONWALL_ENOUGH  # behind the fixed gate before
+    truth = _truths(body, ball, samples, times, 4_000, 5)
+    miss = _contained(tube, truth)
+    assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
+    _without_gap(monkeypatch)
+    broken = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
+    assert np.any(support_miss(broken, truth) > broken.pad)
+
+
+@pytest.mark.slow
+def test_a_small_ball_with_many_samples_gets_the_boundary_curvature(monkeypatch):
+    # rt35: rho 0.02, 0.3 rad/s over 60 s, 1000 samples: Gronwall's 10.05 mm (31x the miss)
+    # was kept; the scaled gate tries the costlier routes, the boundary curvature gives 0.44.
+    body = RigidBody(np.diag(INERTIA), [0.0, 0.3, 0.0], omega_frame="world")
+    ball, times, samples = GeodesicBall(np.eye(3), 0.02), np.arange(0.0, 61.0), 1000
+    tube = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
+    assert tube.orientation_bound == "boundary_curvature"
+    truth = _truths(body, ball, samples, times, 4_000, 7)
+    miss = _contained(tube, truth)
+    assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
+    # A boundary case a tenth of the certified one is caught.
+    honest = lifted._curved_boundary_miss
+
+    def broken(*args, **kwargs):
+        out = honest(*args, **kwargs)
+        return None if out is None else out._replace(miss=out.miss / 10)
+
+    monkeypatch.setattr(lifted, "_curved_boundary_miss", broken)
+    low = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
+    assert np.any(support_miss(low, truth) > low.pad)

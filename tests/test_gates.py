@@ -24,6 +24,7 @@ from rgocp.geometry.covers import sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
 from rgocp.reach.lifted import (
     CAP_FAST_SWEEP,
+    CAP_FAST_TURN,
     CAP_MAX_TURN,
     GATE_RADIUS,
     GATE_SAMPLES,
@@ -40,7 +41,7 @@ PAPER_RATE = np.array([0.0, 0.0698, 0.0])
 def test_the_gate_is_the_fixed_fraction_on_coarse_covers_and_tighter_on_fine_ones():
     # The largest pad the gate keeps, found by bisection on a constant pad: the fixed fraction
     # wherever the cover is no finer than the paper's, never more, and shrinking like the
-    # square of the boundary chord (rho^2 / samples) below it.
+    # boundary case's c_b^2 / rho (rho / samples) below it.
     def largest(samples, rho):
         low, high = 0.0, 1.0
         for _ in range(60):
@@ -58,7 +59,8 @@ def test_the_gate_is_the_fixed_fraction_on_coarse_covers_and_tighter_on_fine_one
         for rho in (0.01, 0.02, 0.17, 0.5):
             assert largest(samples, rho) <= fixed * (1 + 1e-12)
     assert largest(4 * GATE_SAMPLES, GATE_RADIUS) == pytest.approx(fixed / 4, rel=1e-12)
-    assert largest(GATE_SAMPLES, GATE_RADIUS / 2) == pytest.approx(fixed / 4, rel=1e-12)
+    assert largest(GATE_SAMPLES, GATE_RADIUS / 2) == pytest.approx(fixed / 2, rel=1e-12)
+    assert largest(2 * GATE_SAMPLES, GATE_RADIUS / 4) == pytest.approx(fixed / 8, rel=1e-12)
     # The grasp radius scales it (a pad in metres against |r|).
     assert _gronwall_enough(np.full(3, 0.03), 2.0, GATE_SAMPLES, GATE_RADIUS)
     assert not _gronwall_enough(np.full(3, 0.03), 1.0, GATE_SAMPLES, GATE_RADIUS)
@@ -124,7 +126,7 @@ def test_a_fast_spin_beyond_the_turn_limit_is_certified_tightly(monkeypatch):
     # mm, within 3x the miss, every truth inside at every time.
     body = RigidBody(np.diag(INERTIA), [0.0, 0.7, 0.0], omega_frame="world")
     ball, times, samples = GeodesicBall(np.eye(3), 0.02), np.arange(0.0, 31.0), 250
-    assert 0.7 * 30 > CAP_MAX_TURN and 0.7 * 30 * 0.02 <= CAP_FAST_SWEEP
+    assert CAP_FAST_TURN >= 0.7 * 30 > CAP_MAX_TURN and 0.7 * 30 * 0.02 <= CAP_FAST_SWEEP
     tube = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
     assert tube.orientation_bound == "refined_cover"
     truth = _truths(body, ball, samples, times, 4_000, 3)

@@ -80,8 +80,9 @@ initial orientation, ``R0(xi) = Ro exp(hat(xi))``, ``|xi| <= rho``):
    where the dense cover's own pad at the last time, foreseen from the same constants (a
    lower estimate), is not below this tube's with its refined cover of step 8 (that cover is
    tried first). The grid is computed within :data:`CAP_MAX_TURN` (and
-   :data:`CAP_MAX_SWEEP`) as measured there, and beyond it where the sweep ``|omega| T rho``
-   is at most :data:`CAP_FAST_SWEEP`, then without the splits for rank two: (a) every cell's
+   :data:`CAP_MAX_SWEEP`) as measured there, and beyond it (up to :data:`CAP_FAST_TURN`)
+   where the sweep ``|omega| T rho`` is at most :data:`CAP_FAST_SWEEP`, then without the
+   splits for rank two: (a) every cell's
    envelopes bound the derivatives on that cell whether or not a cell is split (splitting
    only replaces a cell by four that cover it, step 1 of :mod:`~rgocp.reach.world_orientation`),
    so the unsplit grid's ``L_P``, ``L_f``, ``H`` and floor are bounds on the whole ball as the
@@ -220,6 +221,7 @@ from .world_rates import world_rate_pad
 
 __all__ = [
     "CAP_FAST_SWEEP",
+    "CAP_FAST_TURN",
     "CAP_MAX_SWEEP",
     "CAP_MAX_TURN",
     "DEFAULT_RATE_COVER",
@@ -245,15 +247,18 @@ SENSITIVITY_ALLOWANCE = SENSITIVITY_FLOOR
 GRONWALL_ENOUGH = 0.02
 
 #: The cover :data:`GRONWALL_ENOUGH` was set on (the paper's 250 boundary samples on a ball of
-#: 0.17 rad, where Gronwall's pad is 2.8x the bare hull's miss). The second-order pad and the
-#: bare hull's miss both shrink like the square of the boundary chord, ``rho^2 / samples``,
-#: so a fixed fraction of ``|r|`` lets finer covers through at many times their miss (rt35:
+#: 0.17 rad, where Gronwall's pad is 2.8x the bare hull's miss). The boundary case's leading
+#: term ``(L_f / rho) c_b^2 / 2`` and the bare hull's miss at the rim of the image (the
+#: sagitta ``|r| c_b^2 / (8 rho)`` of neighbouring boundary images) both shrink like ``c_b^2 /
+#: rho``, ``rho / samples`` (``c_b`` about ``rho sqrt(4 pi / samples)``; the terms in ``H``
+#: faster still, like ``rho^2 / samples``), so a fixed fraction of ``|r|`` lets finer covers
+#: through at many times their miss (rt35:
 #: ``rho = 0.5`` at 1000 samples 15.2 mm, 8.4x its 1.80 mm, where the refined cover gives
 #: 3.27; ``rho = 0.02``, 0.3 rad/s, 60 s, 1000 samples 10.05 mm, 31x its 0.32 mm, where the
 #: boundary curvature gives 0.44). The orientation pad's costlier routes (an exact world
 #: rate: the body-rate grid, the boundary curvature, the dense re-cover) are skipped only
 #: where Gronwall's pad is within ``GRONWALL_ENOUGH |r| min(1, GATE_SAMPLES / samples)
-#: min(1, (rho / GATE_RADIUS)^2)`` at every time (:func:`_gronwall_enough`): never looser
+#: min(1, rho / GATE_RADIUS)`` at every time (:func:`_gronwall_enough`): never looser
 #: than the fixed fraction, tighter where the cover is finer (a larger ball is not given more
 #: room: its pad grows faster than its miss, rt35's first case). A rate ball's pad does not
 #: scale so: the world-frame rate pad keeps the fixed fraction.
@@ -292,6 +297,11 @@ CAP_MAX_SWEEP = 6.0
 #: of :mod:`~rgocp.reach.refined_cover`); with the splits 1.34 mm in 4.1 s and 1.73 mm in
 #: 52 s (14.6 s the split grid alone, 4628 cells, rank two still not certified at 80 s).
 CAP_FAST_SWEEP = 0.5
+
+#: Nor beyond this turn, rad (``|omega| T``): the refined cover's allowance (route 4 of
+#: :mod:`~rgocp.dynamics.integration_error`, one variational step per step and cover motion)
+#: grows with the turn, 33 s of the 36 at 24 rad above; not measured further.
+CAP_FAST_TURN = 25.0
 
 #: Longest turn, rad, of an interval of the grid on which the local bound's Volterra envelopes
 #: step (:mod:`~rgocp.reach.local_bounds`, step 6), at the rate bound ``|omega| +
@@ -731,8 +741,9 @@ def lifted_tube(
         :mod:`~rgocp.reach.world_orientation` (the computed motions of a grid over the body
         rates ``R0(xi)^T w0``) where the Gronwall pad exceeds its gate (:data:`GATE_SAMPLES`)
         and the body turns at most :data:`CAP_MAX_TURN` over the horizon (and at most
-        :data:`CAP_MAX_SWEEP` divided by the orientation radius), or beyond that turn, without
-        the splits for rank two, at most :data:`CAP_FAST_SWEEP` divided by it, and takes
+        :data:`CAP_MAX_SWEEP` divided by the orientation radius), or beyond that turn (up to
+        :data:`CAP_FAST_TURN`), without the splits for rank two, at most
+        :data:`CAP_FAST_SWEEP` divided by it, and takes
         the smaller of each at each time (:attr:`LiftedTube.orientation_bound` says whether
         they lowered the pad at the last time; where rank two is still not certified the
         interior is re-covered densely, step 3); and, where the Gronwall pad exceeds its gate
@@ -1199,7 +1210,7 @@ def lifted_tube(
     densify = False
     spin = float(np.linalg.norm(body.omega)) * float(times[-1])  # |omega| T, rad
     # Within CAP_MAX_TURN the grid as measured there (its splits for rank two included);
-    # beyond it, only a small sweep (CAP_FAST_SWEEP) and without those splits.
+    # beyond it, only a small sweep (CAP_FAST_SWEEP) up to CAP_FAST_TURN, without those splits.
     within_turn = spin <= CAP_MAX_TURN and spin * rho <= CAP_MAX_SWEEP
     if _cap_bounds is not None or (
         body.omega_frame == "world"
@@ -1207,7 +1218,7 @@ def lifted_tube(
         and np.any(body.omega)
         and _inertia_cell is None
         and orientation_term != "gronwall"
-        and (within_turn or spin * rho <= CAP_FAST_SWEEP)
+        and (within_turn or (spin * rho <= CAP_FAST_SWEEP and spin <= CAP_FAST_TURN))
         and not enough
     ):
         # Step 3 on the computed motions of a grid over the body rates R0(xi)^T w0 of an exact
@@ -1660,7 +1671,7 @@ def _gronwall_enough(pad: np.ndarray, size: float, samples: int, rho: float) -> 
     """Whether Gronwall's pad (T,), m, is small enough at every time to skip the costlier
     routes: at most :data:`GRONWALL_ENOUGH` ``|r|`` scaled to the cover's fineness (see
     :data:`GATE_SAMPLES`). Either answer leaves a certified pad: this only trades time."""
-    fineness = min(1.0, GATE_SAMPLES / samples) * min(1.0, (rho / GATE_RADIUS) ** 2)
+    fineness = min(1.0, GATE_SAMPLES / samples) * min(1.0, rho / GATE_RADIUS)
     return bool(np.all(pad <= GRONWALL_ENOUGH * fineness * size))
 
 

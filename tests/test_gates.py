@@ -177,3 +177,16 @@ def test_a_small_ball_with_many_samples_gets_the_boundary_curvature(monkeypatch)
     monkeypatch.setattr(lifted, "_curved_boundary_miss", broken)
     low = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
     assert np.any(support_miss(low, truth) > low.pad)
+
+
+@pytest.mark.slow
+def test_a_long_spin_beyond_the_turn_limit_is_certified_tightly():
+    # rt35: 0.3 rad/s about the intermediate axis over 80 s (24 rad), rho 0.02, 250 samples:
+    # Gronwall's pad 203 mm, 144x the bare hull's miss (1.42 mm); the unsplit grid (0.48
+    # rad^2) and the refined cover: 1.78 mm, in about 35 s of CPU (the cover's allowance).
+    body = RigidBody(np.diag(INERTIA), [0.0, 0.3, 0.0], omega_frame="world")
+    ball, times, samples = GeodesicBall(np.eye(3), 0.02), np.arange(0.0, 81.0), 250
+    tube = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
+    assert tube.orientation_bound == "refined_cover"
+    miss = _contained(tube, _truths(body, ball, samples, times, 3_000, 9))
+    assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])

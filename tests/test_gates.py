@@ -84,6 +84,37 @@ def test_the_paper_s_rows_stay_on_gronwall(monkeypatch, samples):
     assert tube.refined_pad is None
 
 
+def test_beyond_the_turn_limit_the_grid_is_tried_unsplit_on_small_sweeps_only(monkeypatch):
+    # The grid's call recorded and refused (the tube keeps Gronwall's constants, cheaply): at
+    # 0.7 rad/s over 30 s (21 rad) and rho 0.02 it is called without the rank-two splits; at
+    # rho 0.17 (3.6 rad^2 > CAP_FAST_SWEEP) and past CAP_FAST_TURN it is not called at all.
+    from rgocp import InvalidInputError
+
+    calls = []
+
+    def recorded(*_args, split=False, **_kwargs):
+        calls.append(split)
+        raise InvalidInputError("recorded")
+
+    monkeypatch.setattr(lifted, "cap_orientation_bounds", recorded)
+    monkeypatch.setattr(lifted, "refined_pad", lambda *a, **k: pytest.fail("refined cover"))
+    monkeypatch.setattr(lifted, "_curved_boundary_miss", lambda *a, **k: None)  # its failure
+    body = RigidBody(np.diag(INERTIA), [0.0, 0.7, 0.0], omega_frame="world")
+    times = np.arange(0.0, 31.0, 3.0)
+    tube = lifted_tube(body, GeodesicBall(np.eye(3), 0.02), times, GRASP, samples=250)
+    assert calls == [False] and tube.orientation_bound != "cap_grid"
+    with pytest.raises(InvalidInputError, match="raise `samples`"):
+        lifted_tube(body, GeodesicBall(np.eye(3), 0.17), times, GRASP, samples=250)
+    assert 0.7 * 30 * 0.17 > CAP_FAST_SWEEP and calls == [False]
+    longer = np.arange(0.0, 41.0, 4.0)  # 28 rad > CAP_FAST_TURN, 0.28 rad^2 at rho 0.01
+    lifted_tube(body, GeodesicBall(np.eye(3), 0.01), longer, GRASP, samples=250)
+    assert 0.7 * 40 > CAP_FAST_TURN and 0.7 * 40 * 0.01 <= CAP_FAST_SWEEP and calls == [False]
+    # Within CAP_MAX_TURN the splits are asked for as before (rank two not certified there).
+    within = np.arange(0.0, 25.0, 3.0)  # 16.8 rad
+    lifted_tube(body, GeodesicBall(np.eye(3), 0.02), within, GRASP, samples=250)
+    assert 0.7 * 24 <= CAP_MAX_TURN and calls == [False, True]
+
+
 def _truths(body, ball, samples, times, n, seed):
     """Grasp positions (m, T, 3): ``n`` realisations (half on the ball's sphere) and the
     motions from the holes between the boundary samples (their hull's facet normals on the

@@ -1026,10 +1026,12 @@ def lifted_tube(
     separation = separation_gain(moments, omega_max, times, body.omega_frame)
     # "boundary": the boundary samples' Jacobians from one more motion each (boundary_jacobians;
     # an exact world rate, not zero; not with the online loop's _nominal_times), only where
-    # the global bounds' pad stays within GRONWALL_ENOUGH of |r| at every time, where no
-    # costlier route follows (the paper's target): elsewhere the routes and their gates are
-    # today's (a lower Gronwall pad would skip the boundary curvature or the body-rate grid,
-    # whose pads are the smaller there: 100 samples, 14.9 against 8.1 mm).
+    # the global bounds' pad stays within GRONWALL_ENOUGH of |r| at every time, where on
+    # covers no finer than the paper's no costlier route follows (the paper's target; on finer
+    # ones the scaled gate below may still take them, after these Jacobians): elsewhere the
+    # routes and their gates are today's (a lower Gronwall pad would skip the boundary
+    # curvature or the body-rate grid, whose pads are the smaller there: 100 samples, 14.9
+    # against 8.1 mm).
     directions = None
     if (
         sensitivities == "boundary"

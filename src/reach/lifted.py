@@ -291,12 +291,16 @@ CAP_MAX_SWEEP = 6.0
 #: a Volterra check fails, which the coarsest cells pass up to about 3.3 rad^2, see
 #: :data:`CAP_MAX_SWEEP`): its 97 coarsest cells then cost a fraction of a second, and the
 #: refined cover that follows needs no rank two. Measured on the paper's body about its
-#: intermediate axis, ``rho = 0.02``, 250 samples (rt35's cases; Gronwall's pads 91.8 and
-#: 203 mm): 0.7 rad/s over 30 s (0.42 rad^2) pad 1.37 mm in 2.2 s of CPU, 0.3 rad/s over 80 s
+#: intermediate axis, 250 samples: ``rho = 0.02`` (rt35's cases; Gronwall's pads 91.8 and
+#: 203 mm), 0.7 rad/s over 30 s (0.42 rad^2) pad 1.37 mm in 2.2 s of CPU, 0.3 rad/s over 80 s
 #: (0.48 rad^2) 1.78 mm in 33 s (most of it the refined cover's integrator allowance, step 4
-#: of :mod:`~rgocp.reach.refined_cover`); with the splits 1.34 mm in 4.1 s and 1.73 mm in
-#: 52 s (14.6 s the split grid alone, 4628 cells, rank two still not certified at 80 s).
-CAP_FAST_SWEEP = 0.5
+#: of :mod:`~rgocp.reach.refined_cover`), with the splits 1.34 mm in 4.1 s and 1.73 mm in
+#: 52 s (14.6 s the split grid alone, 4628 cells, rank two still not certified at 80 s);
+#: 0.7 rad/s over 30 s at ``rho = 0.05`` (1.05 rad^2) 4.51 mm in 3.1 s (Gronwall's 582, the
+#: bare hull's miss 2.69) and at ``rho = 0.1`` (2.1 rad^2) 38.5 mm in 8.9 s (Gronwall's
+#: refused, 1.33 m); 0.3 rad/s over 80 s at ``rho = 0.05`` (1.2 rad^2) 5.32 mm in 49 s
+#: (Gronwall's 967, miss 2.73). The largest sweep measured.
+CAP_FAST_SWEEP = 2.2
 
 #: Nor beyond this turn, rad (``|omega| T``): the refined cover's allowance (route 4 of
 #: :mod:`~rgocp.dynamics.integration_error`, one variational step per step and cover motion)

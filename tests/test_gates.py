@@ -221,3 +221,18 @@ def test_a_long_spin_beyond_the_turn_limit_is_certified_tightly():
     assert tube.orientation_bound == "refined_cover"
     miss = _contained(tube, _truths(body, ball, samples, times, 3_000, 9))
     assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
+
+
+@pytest.mark.slow
+def test_a_fast_spin_refused_before_is_certified_and_contains_its_truths():
+    # 0.7 rad/s over 30 s at rho 0.1 (2.1 rad^2, the largest sweep CAP_FAST_SWEEP admits):
+    # Gronwall refused (1.33 m); the unsplit grid and the refined cover certify 38.5 mm,
+    # 8.1x the bare hull's measured 4.76 (above issue 18's 3x: the grid's constants at 2.1
+    # rad^2), every truth inside at every time.
+    body = RigidBody(np.diag(INERTIA), [0.0, 0.7, 0.0], omega_frame="world")
+    ball, times, samples = GeodesicBall(np.eye(3), 0.1), np.arange(0.0, 31.0), 250
+    assert 0.7 * 30 * 0.1 <= CAP_FAST_SWEEP
+    tube = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
+    assert tube.orientation_bound == "refined_cover" and tube.pad[-1] < 0.05
+    miss = _contained(tube, _truths(body, ball, samples, times, 4_000, 11))
+    assert miss[-1] > 0

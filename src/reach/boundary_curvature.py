@@ -871,7 +871,9 @@ def boundary_curvature_miss(
     R0, h, Kmat, P0, X0, DK = _world_inputs(
         body, orientation_center, tangents, np.zeros((1, 3)), False
     )
-    var = sample_variations(body.inertia, R0, h, Kmat, P0, X0, DK, times, rtol=RTOL)
+    var = sample_variations(
+        body.inertia, R0, h, Kmat, P0, X0, DK, times, rtol=RTOL, estimate=False
+    )  # its own allowance, ALLOWANCE
     eps = ALLOWANCE
     f = var.R @ r  # (K, T, 3)
     P, X = var.P, var.X  # (K, T, 3, 3), (K, T, 3, 3, 3)

@@ -42,8 +42,50 @@ Derivation
    [hat(P0 v), C(u)]) w``, ``DK_xid[u, d] = C(u) d`` with ``C(u) = [hat(P0 u), G]``. These, with
    the motion and the transition matrix ``Phi_k`` of ``A_k`` (``Phi' = A Phi``), are integrated
    along every sample by ``scipy.integrate.solve_ivp`` (DOP853, ``rtol = 1e-10``); their error
-   is an allowance (relative :data:`RELATIVE_ALLOWANCE` plus
-   :data:`~rgocp.reach.lifted.SENSITIVITY_ALLOWANCE`), checked in the tests.
+   is step 1a's allowance.
+1a. **Integration allowance (estimated, not derived).** DOP853 controls an *estimate* of its
+   local error, so no bound of its global error follows from its tolerance; a fixed allowance
+   (the constants :data:`RELATIVE_ALLOWANCE` and :data:`_ABSOLUTE_ALLOWANCE`, 1e-6 each, before)
+   does not cover the unstable motions: measured against an independent longdouble
+   extrapolation integrator (``tests/test_local_bounds.py``), the computed ``P`` is off by
+   2.4e-6 rad/rad at 100 s on a body rate of 1 rad/s (``|P| = 100``) and 4.4e-6 at 30 s near the
+   separatrix of the polhodes (``J = (sqrt 2 - 1, 1, sqrt 2)``, ``w0 = (1e-3, 1, 1e-3)``), above
+   the absolute 1e-6 that ``sigma_min(P_xi)`` was lowered by, and at 100 s there ``P``, ``X``
+   and the kernel are off by 1.4, 7.9 and 1.5 times the constants' allowance (where the Volterra
+   checks of step 6 already refuse: from 8 s). So the allowance is estimated at run time:
+
+   1. The batch is integrated a second time at ``rtol / 100`` (:data:`_FINE_FACTOR`), the same
+      field and output times.
+   2. *Assumption:* the error of the first integration is at most :data:`ESTIMATE_SAFETY`
+      (10) times the two integrations' difference, in Frobenius norm, for ``R``, ``Phi``,
+      ``Phi^-1``, ``P`` and ``X`` (the latter over its three components), per sample and time.
+      Measured against the reference (the tests; body rates 0.07, 0.25 and 1 rad/s, the
+      world rate 0.3 rad/s over 60 s, 3 rad/s near an intermediate axis, 30 s near the
+      separatrix), the true error is at most 1.26 times the difference, and 5.2 times (``R``;
+      ``P`` 1.4, ``X`` 2.2) at 100 s near the separatrix, where the motion amplifies the
+      rounding: the factor 10's margin shrinks there. At ``rtol / 10`` it is up to 4.2 times,
+      at ``rtol * 10`` up to 3.5 (DOP853's error is not proportional to its tolerance), so
+      neither is used. What this assumes is that the finer integration is the closer to the
+      truth; it can fail where rounding, not truncation, dominates both (two integrations of
+      one unstable motion that agree by chance), which no measurement excludes: it is not a
+      proof.
+   3. Each norm of steps 6 and 7 takes the allowance of the computed matrix it is a norm of:
+      ``|P_s|`` (``s`` a block) at most the computed norm plus ``|P~ - P|``, ``sigma_min(P_xi)``
+      at least the computed one less it (Weyl), ``|D f|`` plus ``|r| (|R~ - R| |P~| + |P~ -
+      P|)``, the bilinear and quadratic norms of ``X`` plus ``|X~ - X|``, the kernel
+      ``|Phi~_j Phi~_m^-1|`` plus ``e_j |Phi~_m^-1| + |Phi~_j| e'_m + e_j e'_m`` (``e``, ``e'``
+      the allowances of ``Phi`` and ``Phi^-1``). Where that is within the constants'
+      allowance (relative :data:`RELATIVE_ALLOWANCE` plus absolute :data:`_ABSOLUTE_ALLOWANCE`),
+      the constants' expression is used unchanged (bit for bit the pads before, on every hard
+      row); the constants are a floor, never lowered.
+   4. *Where it fails:* an allowance above :data:`ALLOWANCE_LIMIT` (1e-3) of the size of what
+      it bounds (``max(|P|, 1)``, ``max(|X|, 1)``, ``|Phi|``, ``|R| = 1``), or not finite,
+      makes every norm of that sample infinite from that time on (``sigma_min`` ``-inf``): the
+      Volterra checks of step 6 fail there and the caller falls back or refuses, as for a cell
+      too large. A batch whose second integration fails raises, as the first.
+
+   Cost: the second integration is 1.2 to 1.8 times the first (the tube's CPU on the body rate
+   rows about doubles; ``BENCHMARKS.md``).
 2. **Global derivative bounds of h** (per block; ``|[hat(y), S]| <= spread(S) |y|`` for a
    symmetric ``S``, ``spread(G) = Delta_J``, ``|d_u J_l| <= 1/2`` and
    ``|d_u d_w J_l| <= int s^2 e^{s rho} ds <= e^rho / 3`` from the power series of exp):
@@ -163,7 +205,8 @@ Derivation
    0.75 of the two one-ball misses' sum).
 
 Assumptions: the inertia is exact (an inertia box is a grid of exact ones,
-:func:`~rgocp.reach.lifted.lifted_tube`); the integrator's error is within the allowances.
+:func:`~rgocp.reach.lifted.lifted_tube`); the integrator's error is within step 1a's estimated
+allowance (its assumption 2: measured, not derived).
 What it does not use: no global gain at all except the derivative bounds of ``h`` (explicit,
 polynomial) and ``beta_k`` over one grid interval.
 """
@@ -183,14 +226,39 @@ from .axisymmetric import ClosedFormPad
 from .matrix_norms import largest_of_components, largest_singular_value, singular_extremes
 from .product_pad import SegmentBounds, worst_case
 
-__all__ = ["RELATIVE_ALLOWANCE", "local_pad", "sample_variations"]
+__all__ = [
+    "ALLOWANCE_LIMIT",
+    "ESTIMATE_SAFETY",
+    "RELATIVE_ALLOWANCE",
+    "Allowance",
+    "local_pad",
+    "sample_variations",
+]
 
-#: Relative allowance on every norm computed from the integrated variations (DOP853 at
-#: ``rtol = 1e-10`` is accurate to about 1e-9 relative on the hard cases; tests check it).
+#: Relative allowance on every norm computed from the integrated variations: the floor of the
+#: run-time allowance (:class:`Allowance`), the constant used wherever the estimated error is
+#: within it (DOP853 at ``rtol = 1e-10`` is accurate to about 1e-9 relative on the hard table's
+#: motions, measured against an independent longdouble reference in the tests).
 RELATIVE_ALLOWANCE = 1e-6
 
-#: Absolute allowance, rad per rad, on the integrated Jacobians (as the Gronwall path's).
+#: Absolute allowance, rad per rad, on the integrated Jacobians (as the Gronwall path's): the
+#: other half of the floor.
 _ABSOLUTE_ALLOWANCE = 1e-6
+
+#: The second integration's tolerance is ``rtol / _FINE_FACTOR`` (step 1a).
+_FINE_FACTOR = 100.0
+
+#: The finest tolerance DOP853 takes (scipy raises smaller ones to about 2.2e-14): below it
+#: there is no second integration, and no allowance (``Variations.error`` None).
+_FINEST = 1e-13
+
+#: The estimated error (the two integrations' difference) is trusted to within this factor
+#: (step 1a's assumption): the allowance is ``ESTIMATE_SAFETY`` times the difference.
+ESTIMATE_SAFETY = 10.0
+
+#: Largest allowance, relative to the size of what it bounds (``|R| = 1``, ``|P|``, ``|X|``,
+#: ``|Phi|``), that step 1a trusts; beyond it the bounds are infinite from there on.
+ALLOWANCE_LIMIT = 1e-3
 
 _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
 
@@ -202,6 +270,18 @@ _ITERATIONS = 60
 _SETTLED = 1e-6
 
 
+class Allowance(NamedTuple):
+    """Step 1a's bounds, assumed, of the integration error of every sample at every time (K, T):
+    Frobenius norms (at least the spectral norm of every block), infinite from the first time
+    where one exceeds :data:`ALLOWANCE_LIMIT`."""
+
+    R: np.ndarray  # |R~ - R|
+    Phi: np.ndarray  # |Phi~ - Phi|
+    Phi_inv: np.ndarray  # |Phi~^-1 - Phi^-1|
+    P: np.ndarray  # |P~ - P| (3 x n)
+    X: np.ndarray  # (sum_i |X~_i - X_i|^2)^(1/2), X_i the n x n matrix of component i
+
+
 class Variations(NamedTuple):
     """Motions and variations of a batch of samples on the grid (step 1)."""
 
@@ -211,6 +291,7 @@ class Variations(NamedTuple):
     X: np.ndarray  # (K, T, 3, n, n), X[..., i, u, v] = d_u (P v)_i
     h: np.ndarray  # (K, 3)
     K: np.ndarray  # (K, 3, n)
+    error: Allowance | None = None  # step 1a (None: not estimated, every bound infinite)
 
 
 def _initial_second_variation(Ro: np.ndarray, xi: np.ndarray) -> np.ndarray:
@@ -253,6 +334,7 @@ def sample_variations(
     times: np.ndarray,
     *,
     rtol: float = 1e-10,
+    estimate: bool = True,
 ) -> Variations:
     """Integrate the motion, ``Phi``, ``P`` and ``X`` of every sample (step 1).
 
@@ -275,8 +357,11 @@ def sample_variations(
     times : ndarray, shape (T,)
         s, from 0.
     rtol : float, optional
-        DOP853's relative tolerance (absolute: ``rtol / 100``); the allowances of this module
-        are for the default.
+        DOP853's relative tolerance (absolute: ``rtol / 100``).
+    estimate : bool, optional
+        Whether to integrate a second time at ``rtol /`` :data:`_FINE_FACTOR` for step 1a's
+        allowance (``Variations.error``; without it, or where that tolerance is below
+        :data:`_FINEST`, the norms of :func:`_block_norms` are infinite).
 
     Returns
     -------
@@ -317,28 +402,59 @@ def sample_variations(
     y0 = np.concatenate(
         [R0, np.broadcast_to(np.eye(3), (count, 3, 3)), P0, X0.reshape(count, 3, n * n)], axis=2
     )
-    y0 = np.moveaxis(y0, 0, -1)
+    y0 = np.moveaxis(y0, 0, -1).ravel()
     times = np.asarray(times, float)
-    sol = solve_ivp(
-        field,
-        (0.0, float(times[-1])),
-        y0.ravel(),
-        method="DOP853",
-        t_eval=times,
-        rtol=rtol,
-        atol=rtol * 1e-2,
-    )
-    if not sol.success:
-        raise InvalidInputError(f"The variational equations failed to integrate: {sol.message}")
-    Y = np.moveaxis(sol.y.reshape(3, width, count, len(times)), (2, 3), (0, 1))
-    return Variations(
-        R=Y[..., :3],
-        Phi=Y[..., 3:6],
-        P=Y[..., 6 : 6 + n],
-        X=Y[..., 6 + n :].reshape(count, len(times), 3, n, n),
-        h=h,
-        K=K,
-    )
+
+    def solve(tolerance: float) -> tuple[np.ndarray, ...]:
+        sol = solve_ivp(
+            field,
+            (0.0, float(times[-1])),
+            y0,
+            method="DOP853",
+            t_eval=times,
+            rtol=tolerance,
+            atol=tolerance * 1e-2,
+        )
+        if not sol.success:
+            raise InvalidInputError(f"The variational equations failed to integrate: {sol.message}")
+        Y = np.moveaxis(sol.y.reshape(3, width, count, len(times)), (2, 3), (0, 1))
+        return (
+            Y[..., :3],
+            Y[..., 3:6],
+            Y[..., 6 : 6 + n],
+            Y[..., 6 + n :].reshape(count, len(times), 3, n, n),
+        )
+
+    R, Phi, P, X = solve(rtol)
+    error = None
+    if estimate and rtol / _FINE_FACTOR >= _FINEST:
+        error = _allowance((R, Phi, P, X), solve(rtol / _FINE_FACTOR))
+    return Variations(R=R, Phi=Phi, P=P, X=X, h=h, K=K, error=error)
+
+
+def _frobenius(M: np.ndarray, axes: tuple[int, ...]) -> np.ndarray:
+    return np.sqrt(np.sum(M * M, axis=axes))
+
+
+def _allowance(coarse: tuple[np.ndarray, ...], fine: tuple[np.ndarray, ...]) -> Allowance:
+    """Step 1a: :data:`ESTIMATE_SAFETY` times the two integrations' differences, infinite from
+    the first time where one exceeds :data:`ALLOWANCE_LIMIT` of its size."""
+    (R, Phi, P, X), (Rf, Phif, Pf, Xf) = coarse, fine
+    inv, invf = np.linalg.inv(Phi), np.linalg.inv(Phif)
+    pairs = [(R, Rf), (Phi, Phif), (inv, invf), (P, Pf)]
+    bounds = [ESTIMATE_SAFETY * _frobenius(a - b, (-2, -1)) for a, b in pairs]
+    bounds.append(ESTIMATE_SAFETY * _frobenius(X - Xf, (-3, -2, -1)))
+    sizes = [
+        np.ones(R.shape[:2]),
+        _frobenius(Phi, (-2, -1)),
+        _frobenius(inv, (-2, -1)),
+        np.maximum(_frobenius(P, (-2, -1)), 1.0),
+        np.maximum(_frobenius(X, (-3, -2, -1)), 1.0),
+    ]
+    with np.errstate(invalid="ignore"):
+        bad = np.any([~(b <= ALLOWANCE_LIMIT * z) for b, z in zip(bounds, sizes, strict=True)], 0)
+    bad = np.maximum.accumulate(bad, axis=1)  # from the first failure on
+    return Allowance(*(np.where(bad, np.inf, b) for b in bounds))
 
 
 def _spectral(M: np.ndarray) -> np.ndarray:
@@ -346,20 +462,64 @@ def _spectral(M: np.ndarray) -> np.ndarray:
     return largest_singular_value(M) * (1.0 + RELATIVE_ALLOWANCE)
 
 
+def upper_with(value: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """Step 1a's upper bound of an exact norm from its computed upper bound ``value`` and the
+    bound ``error`` of its integration error: the floor's ``value (1 + RELATIVE_ALLOWANCE) +
+    _ABSOLUTE_ALLOWANCE`` where ``error`` is within the floor (bit for bit the constants' bound),
+    ``value + error`` elsewhere."""
+    floor = value * (1.0 + RELATIVE_ALLOWANCE) + _ABSOLUTE_ALLOWANCE
+    with np.errstate(invalid="ignore"):
+        within = error <= value * RELATIVE_ALLOWANCE + _ABSOLUTE_ALLOWANCE
+    return np.where(within, floor, value + error)
+
+
+def lower_with(value: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """The lower bound of :func:`upper_with`: ``value (1 - RELATIVE_ALLOWANCE) -
+    _ABSOLUTE_ALLOWANCE`` within the floor, ``value - error`` elsewhere."""
+    floor = value * (1.0 - RELATIVE_ALLOWANCE) - _ABSOLUTE_ALLOWANCE
+    with np.errstate(invalid="ignore"):
+        within = error <= value * RELATIVE_ALLOWANCE + _ABSOLUTE_ALLOWANCE
+    return np.where(within, floor, value - error)
+
+
+def _nan_to_inf(x: np.ndarray) -> np.ndarray:
+    """An allowance's products of an infinite bound and a zero size are infinite, not NaN."""
+    return np.where(np.isnan(x), np.inf, x)
+
+
+def allowance_of(var: Variations) -> Allowance:
+    """``var.error``, or infinite bounds where it was not estimated (step 1a)."""
+    if var.error is not None:
+        return var.error
+    inf = np.full(var.P.shape[:2], np.inf)
+    return Allowance(inf, inf, inf, inf, inf)
+
+
 def _block_norms(
     var: Variations, blocks: list[slice], size: float, grasp: np.ndarray
 ) -> dict[str, np.ndarray]:
-    """Norms at the samples per block (step 7): ``P``, ``D f``, ``X`` (K, T, b[, b])."""
+    """Norms at the samples per block (step 7): ``P``, ``D f``, ``X`` (K, T, b[, b]), each with
+    step 1a's allowance (:func:`upper_with`; the error of a block is at most the whole's)."""
     b = len(blocks)
     count, T = var.P.shape[:2]
-    Pn = np.stack([_spectral(var.P[..., s]) for s in blocks], -1) + _ABSOLUTE_ALLOWANCE
+    err = allowance_of(var)
+    eP, eX = err.P[..., None], err.X[..., None, None]
+    raw = np.stack([largest_singular_value(var.P[..., s]) for s in blocks], -1)
+    Pn = upper_with(raw, eP)
     cross = so3._hat(-(var.R @ grasp))
-    dfn = np.stack([_spectral(cross @ var.P[..., s]) for s in blocks], -1)
-    dfn = dfn + size * _ABSOLUTE_ALLOWANCE
+    # |hat(R~ r) P~ - hat(R r) P| <= |r| (|R~ - R| |P~| + |P~ - P|).
+    dfn = np.stack([largest_singular_value(cross @ var.P[..., s]) for s in blocks], -1)
+    with np.errstate(invalid="ignore"):
+        edf = _nan_to_inf(size * (err.R[..., None] * raw + eP))
+    within = edf <= dfn * RELATIVE_ALLOWANCE + size * _ABSOLUTE_ALLOWANCE
+    dfn = np.where(within, dfn * (1.0 + RELATIVE_ALLOWANCE) + size * _ABSOLUTE_ALLOWANCE, dfn + edf)
     _, smin = singular_extremes(var.P[..., blocks[0]])
-    smin = smin - _ABSOLUTE_ALLOWANCE  # smin is a lower bound of the exact value (matrix_norms)
+    # smin is a lower bound of the computed value (matrix_norms), the exact one within the
+    # error of P (Weyl): the floor's absolute allowance, or the error where larger.
+    smin = smin - np.maximum(_ABSOLUTE_ALLOWANCE, err.P)
     # Quadratic-form bound of the symmetric part (curvature) and bilinear bound (forcing), per
-    # block pair: sqrt(sum_i |M_i|^2) over the three components M_i.
+    # block pair: sqrt(sum_i |M_i|^2) over the three components M_i (their errors: at most
+    # err.X, symmetrised or not).
     quad = np.zeros((count, T, b, b))
     bil = np.zeros((count, T, b, b))
     for i, si in enumerate(blocks):
@@ -372,19 +532,32 @@ def _block_norms(
             elif i < j:
                 C = M + np.swapaxes(var.X[..., sj, si], -1, -2)  # u in i, v in j
                 quad[..., i, j] = quad[..., j, i] = 0.5 * np.sqrt((_spectral(C) ** 2).sum(-1))
-    bil += _ABSOLUTE_ALLOWANCE
-    quad += _ABSOLUTE_ALLOWANCE
-    kn = np.stack([_spectral(var.K[:, :, s]) for s in blocks], -1)  # (K, b)
+    # The floor: (1 + RELATIVE_ALLOWANCE) on every component (above) plus the absolute part;
+    # where step 1a's bound is larger, it is added instead (to the floor's value: the relative
+    # part stays, a little more than needed).
+    within = eX <= bil / (1.0 + RELATIVE_ALLOWANCE) * RELATIVE_ALLOWANCE + _ABSOLUTE_ALLOWANCE
+    bil = np.where(within, bil + _ABSOLUTE_ALLOWANCE, bil + eX)
+    within = eX <= quad / (1.0 + RELATIVE_ALLOWANCE) * RELATIVE_ALLOWANCE + _ABSOLUTE_ALLOWANCE
+    quad = np.where(within, quad + _ABSOLUTE_ALLOWANCE, quad + eX)
+    kn = np.stack([_spectral(var.K[:, :, s]) for s in blocks], -1)  # (K, b), exact inputs
     # |Phi_k(t_j, t_m)| for m <= j (Phi_k(t_j, 0) = Phi_k(t_j)), the kernel of step 6.
     # Components first (3, 3, K, T): the products are long vector operations, per output time
     # so that the batch stays in cache.
     Phi = np.ascontiguousarray(np.moveaxis(var.Phi, (2, 3), (0, 1)))
     Phi_inv = np.ascontiguousarray(np.moveaxis(np.linalg.inv(var.Phi), (2, 3), (0, 1)))
+    # |Phi~_j Phi~_m^-1 - Phi_j Phi_m^-1| <= e_j |Phi~_m^-1| + |Phi~_j| e'_m + e_j e'_m.
+    size_phi = _frobenius(var.Phi, (-2, -1))
+    size_inv = _frobenius(np.moveaxis(Phi_inv, (0, 1), (2, 3)), (-2, -1))
     kernel = np.zeros((count, T, T))
     for j in range(T):
         a, b = Phi[:, :, :, j, None], Phi_inv[:, :, :, : j + 1]
         M = a[:, 0, None] * b[None, 0] + a[:, 1, None] * b[None, 1] + a[:, 2, None] * b[None, 2]
-        kernel[:, j, : j + 1] = largest_of_components(M) * (1.0 + RELATIVE_ALLOWANCE)
+        value = largest_of_components(M)
+        e_j, e_m = err.Phi[:, j, None], err.Phi_inv[:, : j + 1]
+        with np.errstate(invalid="ignore"):
+            bound = _nan_to_inf(e_j * size_inv[:, : j + 1] + size_phi[:, j, None] * e_m + e_j * e_m)
+            within = bound <= value * RELATIVE_ALLOWANCE
+        kernel[:, j, : j + 1] = np.where(within, value * (1.0 + RELATIVE_ALLOWANCE), value + bound)
     return {"P": Pn, "df": dfn, "smin": smin, "quad": quad, "bil": bil, "K": kn, "kernel": kernel}
 
 

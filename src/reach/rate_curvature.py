@@ -87,7 +87,7 @@ from ..dynamics import RigidBody
 from ..errors import InvalidInputError
 from ..geometry.covers import sphere_cover
 from .boundary_curvature import tangent_curvature
-from .local_bounds import RELATIVE_ALLOWANCE, _envelopes, rate_variations
+from .local_bounds import RELATIVE_ALLOWANCE, _envelopes, allowance_of, rate_variations
 
 __all__ = ["EVALUATION_FACTOR", "RateBoundaryMiss", "boundary_case", "rate_boundary_miss"]
 
@@ -154,6 +154,11 @@ def rate_boundary_miss(
     # The integration error of P, X and u / |r| in norm, absolute (local_bounds' relative
     # allowance on the largest of them plus its absolute one).
     eps = RELATIVE_ALLOWANCE * (1.0 + np.maximum(p, x))
+    # Where step 1a's bound of the error of P, X or u / |r| (at most |R~ - R|) is larger.
+    err = allowance_of(var)
+    worst = np.maximum(np.maximum(err.P, err.X), err.R)
+    with np.errstate(invalid="ignore"):
+        eps = np.where(worst <= eps, eps, worst)
     g2, mixed, df = tangent_curvature(var.P, var.X, var.R @ r, unit, radius, size, eps)
     q, lam, _, _, D, dX = _envelopes(var, norms, c, times, np.array([arc_e]), size)
     q, lam, D, dX = q[..., 0], lam[..., 0], D[..., 0], dX[..., 0, 0]

@@ -143,12 +143,13 @@ from ..errors import InvalidInputError
 from ..geometry import so3
 from .attitude_bounds import cap_curvature
 from .local_bounds import (
-    _ABSOLUTE_ALLOWANCE,
-    RELATIVE_ALLOWANCE,
     _block_norms,
     _Constants,
     _envelopes,
+    allowance_of,
+    lower_with,
     sample_variations,
+    upper_with,
 )
 from .matrix_norms import singular_extremes
 
@@ -278,11 +279,13 @@ def _sphere_cells(
         # Step 3: the computed I + Q_m hat(nu_m) (Q_m = P B_m^T), less the cell's change.
         Q = var.P @ np.swapaxes(frame, 1, 2)[:, None]
         big, small = singular_extremes(np.eye(3) + Q @ so3._hat(nu)[:, None])
-        small = small * (1 - RELATIVE_ALLOWANCE) - _ABSOLUTE_ALLOWANCE
+        # The integration error of I + Q hat(nu): at most |P~ - P| |nu| (local_bounds, 1a).
+        error = allowance_of(var).P * speed
+        small = lower_with(small, error)
         change = speed * (D[..., 0] + sigma * D[..., 1])
         change = change + np.hypot(norms["P"][..., 0], norms["P"][..., 1]) * delta
         lower = small - change
-        upper = big * (1 + RELATIVE_ALLOWANCE) + _ABSOLUTE_ALLOWANCE + change
+        upper = upper_with(big, error) + change
     lower = np.where(np.isnan(lower), -np.inf, lower)
     upper = np.where(np.isnan(upper), np.inf, upper)
     q_full = np.where(np.isnan(q_full), np.inf, q_full)

@@ -108,10 +108,11 @@ import numpy as np
 from ..dynamics import RigidBody
 from ..geometry import so3
 from .local_bounds import (
-    _ABSOLUTE_ALLOWANCE,
-    RELATIVE_ALLOWANCE,
     _envelopes,
+    allowance_of,
+    lower_with,
     rate_variations,
+    upper_with,
 )
 from .matrix_norms import singular_extremes
 
@@ -185,8 +186,10 @@ def _cells(
     speed = np.linalg.norm(nu, axis=1)[:, None]
     with np.errstate(invalid="ignore"):
         change = D[..., 0] * (speed + radius) + norms["P"][..., 0] * radius
-        lower = small * (1 - RELATIVE_ALLOWANCE) - _ABSOLUTE_ALLOWANCE - change
-        upper = big * (1 + RELATIVE_ALLOWANCE) + _ABSOLUTE_ALLOWANCE + change
+        # The integration error of I + P hat(nu): at most |P~ - P| |nu| (local_bounds, 1a).
+        error = allowance_of(var).P * speed
+        lower = lower_with(small, error) - change
+        upper = upper_with(big, error) + change
     lower = np.where(np.isnan(lower), -np.inf, lower)
     upper = np.where(np.isnan(upper), np.inf, upper)
     return q[..., 0], lam[..., 0], K[..., 0, 0], floor, lower, upper

@@ -189,15 +189,13 @@ def test_allowance_bounds_the_true_error_on_a_table_motion():
 def test_the_constants_were_exceeded_and_the_allowance_holds(moments, omega, horizon):
     _, _, var, ref, true = _check_against_reference(moments, omega, 0.005, horizon, points=4)
     # The red team's finding: the computed P is off by more than the absolute 1e-6 that
-    # sigma_min(P_xi) was lowered by (2.4e-6 and 4.4e-6 measured).
+    # sigma_min(P_xi) was lowered by (2.4e-6 and 4.4e-6 measured), so Weyl's inequality no
+    # longer gave a bound with the constant (on these motions the computed sigma_min still
+    # happened to stay above the exact one less 1e-6: the error was not along it).
     assert true["P"].max() > lb._ABSOLUTE_ALLOWANCE
     for key, error in true.items():
         assert np.all(error <= getattr(var.error, key)), key
-    grasp = np.array([1.0, 0.0, 0.0])
-    assert all(_norm_bounds_hold(var, ref, grasp).values())
-    # With the constants alone (the step 1a estimate zeroed), sigma_min is no longer a bound.
-    zero = lb.Allowance(*(np.zeros_like(a) for a in var.error))
-    assert not _norm_bounds_hold(var._replace(error=zero), ref, grasp)["smin"]
+    assert all(_norm_bounds_hold(var, ref, np.array([1.0, 0.0, 0.0])).values())
 
 
 def test_a_too_small_safety_factor_is_caught(monkeypatch):

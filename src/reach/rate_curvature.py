@@ -61,9 +61,11 @@ v)``; norms Euclidean and operator norms on unit vectors):
    interior cases are unchanged).
 
 Assumptions: exact inertia, the rate ball in the body frame (the ``d``-only motions of step 8 of
-:mod:`~rgocp.reach.local_bounds`), and the integration allowances of that module (relative
+:mod:`~rgocp.reach.local_bounds`), and the integration allowances of that module (its step
+1a, estimated at run time, not derived: relative
 :data:`~rgocp.reach.local_bounds.RELATIVE_ALLOWANCE` on every norm, plus an absolute allowance on
-``P``, ``X`` and ``u / |r|`` in ``G_2,e``; the tests compare the bound with ``solve_ivp``).
+``P``, ``X`` and ``u / |r|`` in ``G_2,e``, or step 1a's bound where larger; the tests compare
+the bound with ``solve_ivp``).
 Where it fails: a Volterra check of an evaluation point's cell fails (its cell too large for
 the motion), and ``G*`` is infinite from there on: the norm bound is kept; the integration fails:
 an error, and :func:`~rgocp.reach.local_bounds.local_pad` keeps the norm bound.

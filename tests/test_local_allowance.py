@@ -247,3 +247,25 @@ def test_without_the_estimate_every_norm_is_infinite():
     assert var.error is None
     norms = lb._block_norms(var, [slice(0, 3)], 1.0, np.array([1.0, 0.0, 0.0]))
     assert np.isinf(norms["P"]).all() and np.isinf(norms["bil"]).all()
+
+
+def test_every_norm_takes_its_allowance_where_above_the_floor():
+    # An allowance far above the constants (1e-3 on R, Phi, Phi^-1, P and X) must widen every
+    # norm of _block_norms by what step 1a says: a norm that ignored it would fail here.
+    body, inputs, times = _rate_motions(PAPER, [0.0, 0.0698, 0.0], 0.005, 10.0)
+    var = lb.sample_variations(body.inertia, *inputs, times)
+    e = 1e-3
+    wide = var._replace(error=lb.Allowance(*(np.full_like(a, e) for a in var.error)))
+    grasp = np.array([1.0, 0.0, 0.0])
+    norms = lb._block_norms(wide, [slice(0, 3)], 1.0, grasp)
+    P = lb.largest_singular_value(var.P)
+    assert np.all(norms["P"][..., 0] >= P + e)
+    assert np.all(norms["smin"] <= lb.singular_extremes(var.P)[1] - e)
+    df = lb.largest_singular_value(lb.so3._hat(-(var.R @ grasp)) @ var.P)
+    assert np.all(norms["df"][..., 0] >= df + e * (1 + P))
+    bil = np.sqrt((lb.largest_singular_value(var.X) ** 2).sum(-1))
+    assert np.all(norms["bil"][..., 0, 0] >= bil + e)
+    assert np.all(norms["quad"][..., 0, 0] >= e)
+    # The kernel's diagonal Phi_j Phi_j^-1 = I: at least 1 + e (|Phi^-1| + |Phi|).
+    diagonal = np.einsum("kjj->kj", norms["kernel"])
+    assert np.all(diagonal >= 1 + 2 * e)

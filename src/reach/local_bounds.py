@@ -84,8 +84,10 @@ Derivation
       Volterra checks of step 6 fail there and the caller falls back or refuses, as for a cell
       too large. A batch whose second integration fails raises, as the first.
 
-   Cost: the second integration is 1.2 to 1.8 times the first (the tube's CPU on the body rate
-   rows about doubles; ``BENCHMARKS.md``).
+   Cost: the second integration is 1.3 to 2.1 times the first (process CPU, eight hard
+   motions), so a tube on this bound costs about twice the CPU it did (``lifted_tube(...,
+   bound="local")``, 60 samples, 30 s: body rate radius 0.005 0.53 -> 1.10 s, world rate
+   radius 0.01 with rho 0.35 17.2 -> 32.1 s; ``BENCHMARKS.md``).
 2. **Global derivative bounds of h** (per block; ``|[hat(y), S]| <= spread(S) |y|`` for a
    symmetric ``S``, ``spread(G) = Delta_J``, ``|d_u J_l| <= 1/2`` and
    ``|d_u d_w J_l| <= int s^2 e^{s rho} ds <= e^rho / 3`` from the power series of exp):

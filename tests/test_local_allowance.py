@@ -73,8 +73,24 @@ def _gbs_step(f, y, H, columns):
     return rows[-1][-1]
 
 
+def _inverse(M):
+    """Inverses of 3x3 matrices (..., 3, 3) in longdouble by the adjugate (numpy.linalg has no
+    longdouble; Phi is ill-conditioned near the separatrix, so its float64 inverse is no
+    reference)."""
+    a = np.moveaxis(M, (-2, -1), (0, 1))
+    adj = np.empty_like(a)
+    for i in range(3):
+        for j in range(3):
+            r, c = [k for k in range(3) if k != j], [k for k in range(3) if k != i]
+            minor = a[r[0], c[0]] * a[r[1], c[1]] - a[r[0], c[1]] * a[r[1], c[0]]
+            adj[i, j] = minor if (i + j) % 2 == 0 else -minor
+    det = a[0, 0] * adj[0, 0] + a[0, 1] * adj[1, 0] + a[0, 2] * adj[2, 0]
+    return np.moveaxis(adj / det, (0, 1), (-2, -1))
+
+
 def reference(inertia, R0, h, K, P0, X0, DK, times, step, columns=12):
-    """``(R, Phi, P, X)`` at ``times`` (K, T, ...), float64, from steps of at most ``step`` s."""
+    """``(R, Phi, P, X, Phi^-1)`` at ``times`` (K, T, ...), float64, from steps of at most
+    ``step`` s."""
     # A diagonal inertia (numpy.linalg has no longdouble): its inverse entry by entry.
     Jinv = np.diag(1 / np.diag(np.asarray(inertia, LD)))
     f = _field(Jinv, *(np.asarray(a, LD) for a in (h, K, DK)))
@@ -88,13 +104,16 @@ def reference(inertia, R0, h, K, P0, X0, DK, times, step, columns=12):
         for _ in range(steps):
             y = _gbs_step(f, y, H, columns)
         out.append(y)
-    Y = np.stack(out, 1).astype(float)
+    Y = np.stack(out, 1)
     T = len(times)
+    inverse = _inverse(Y[..., 9:18].reshape(count, T, 3, 3)).astype(float)
+    Y = Y.astype(float)
     return (
         Y[..., :9].reshape(count, T, 3, 3),
         Y[..., 9:18].reshape(count, T, 3, 3),
         Y[..., 18 : 18 + 3 * n].reshape(count, T, 3, n),
         Y[..., 18 + 3 * n :].reshape(count, T, 3, n, n),
+        inverse,
     )
 
 
@@ -121,12 +140,13 @@ def _frobenius(M, axes):
     return np.sqrt((M * M).sum(axis=axes))
 
 
-def _true_errors(var, ref):
-    R, Phi, P, X = ref
+def _true_errors(var, ref, inverse=None):
+    R, Phi, P, X, Phi_inv = ref
+    inverse = np.linalg.inv(var.Phi) if inverse is None else inverse
     return {
         "R": _frobenius(var.R - R, (-2, -1)),
         "Phi": _frobenius(var.Phi - Phi, (-2, -1)),
-        "Phi_inv": _frobenius(np.linalg.inv(var.Phi) - np.linalg.inv(Phi), (-2, -1)),
+        "Phi_inv": _frobenius(inverse - Phi_inv, (-2, -1)),
         "P": _frobenius(var.P - P, (-2, -1)),
         "X": _frobenius(var.X - X, (-3, -2, -1)),
     }
@@ -140,13 +160,17 @@ def _check_against_reference(moments, omega, radius, horizon, points=6):
     # The reference is one: halving its steps moves it by far less than the error measured.
     finer = reference(body.inertia, *inputs, times, step=0.15 / W)
     true = _true_errors(var, ref)
-    moved = _true_errors(var._replace(R=ref[0], Phi=ref[1], P=ref[2], X=ref[3]), finer)
-    for key in true:
-        assert moved[key].max() < 0.05 * true[key].max(), key
-    return body, times, var, ref, true
+    moved = _true_errors(var._replace(R=ref[0], Phi=ref[1], P=ref[2], X=ref[3]), finer, ref[4])
+    # Only where it is one is the reference compared with (it moves by under a fifth of the
+    # error measured when its steps are halved; Phi^-1 near the separatrix, |Phi| 6e3 and its
+    # inverse ill-conditioned, moves as much as the error), and what it moves is added to the
+    # error measured (the reference's own error, pessimistically).
+    established = {key for key in true if moved[key].max() < 0.2 * true[key].max()}
+    assert {"R", "Phi", "P", "X"} <= established
+    return body, times, var, ref, {key: true[key] + moved[key] for key in established}
 
 
-def _norm_bounds_hold(var, ref, grasp):
+def _norm_bounds_hold(var, ref, grasp, with_kernel=True):
     """Every norm of local_bounds' _block_norms bounds the reference's (the property used)."""
     norms = lb._block_norms(var, [slice(0, 3)], float(np.linalg.norm(grasp)), grasp)
     exact = var._replace(R=ref[0], Phi=ref[1], P=ref[2], X=ref[3])
@@ -154,28 +178,31 @@ def _norm_bounds_hold(var, ref, grasp):
     smin = np.linalg.svd(exact.P, compute_uv=False)[..., -1]
     bil = np.sqrt((np.linalg.norm(exact.X, 2, axis=(-2, -1)) ** 2).sum(-1))
     df = np.linalg.norm(lb.so3._hat(-(exact.R @ grasp)) @ exact.P, 2, axis=(-2, -1))
-    Pi = np.linalg.inv(exact.Phi)
-    last = exact.Phi[:, -1, None] @ Pi  # the kernel's last row, Phi(t_T) Phi(t_m)^-1
+    last = exact.Phi[:, -1, None] @ ref[4]  # the kernel's last row, Phi(t_T) Phi(t_m)^-1
     kernel = np.linalg.norm(last, 2, axis=(-2, -1))
-    return {
+    out = {
         "P": bool(np.all(norms["P"][..., 0] >= P)),
         "smin": bool(np.all(norms["smin"] <= smin)),
         "bil": bool(np.all(norms["bil"][..., 0, 0] >= bil)),
         "df": bool(np.all(norms["df"][..., 0] >= df)),
-        "kernel": bool(np.all(norms["kernel"][:, -1] >= kernel)),
     }
+    if with_kernel:  # where the reference's Phi^-1 is one
+        out["kernel"] = bool(np.all(norms["kernel"][:, -1] >= kernel))
+    return out
 
 
 def test_allowance_bounds_the_true_error_on_a_table_motion():
     # "body, rate radius 0.02" (the paper's target with a body-frame rate ball), 30 s.
     _, _, var, ref, true = _check_against_reference(PAPER, [0.0, 0.0698, 0.0], 0.02, 30.0)
+    assert "Phi_inv" in true  # the reference is one for every quantity on this motion
     for key, error in true.items():
         allowed = getattr(var.error, key)
         assert np.all(error <= allowed), key
         # The test can fail: the allowance is within a factor 12 of the true error (10 the
         # safety factor), so an allowance 20 times smaller is exceeded.
         assert np.any(error > allowed / 20), key
-    assert all(_norm_bounds_hold(var, ref, np.array([1.0, 0.0, 0.0])).values())
+    grasp = np.array([1.0, 0.0, 0.0])
+    assert all(_norm_bounds_hold(var, ref, grasp, "Phi_inv" in true).values())
 
 
 @pytest.mark.slow
@@ -195,7 +222,8 @@ def test_the_constants_were_exceeded_and_the_allowance_holds(moments, omega, hor
     assert true["P"].max() > lb._ABSOLUTE_ALLOWANCE
     for key, error in true.items():
         assert np.all(error <= getattr(var.error, key)), key
-    assert all(_norm_bounds_hold(var, ref, np.array([1.0, 0.0, 0.0])).values())
+    grasp = np.array([1.0, 0.0, 0.0])
+    assert all(_norm_bounds_hold(var, ref, grasp, "Phi_inv" in true).values())
 
 
 def test_a_too_small_safety_factor_is_caught(monkeypatch):

@@ -47,7 +47,7 @@ Derivation
    local error, so no bound of its global error follows from its tolerance; a fixed allowance
    (the constants :data:`RELATIVE_ALLOWANCE` and :data:`_ABSOLUTE_ALLOWANCE`, 1e-6 each, before)
    does not cover the unstable motions: measured against an independent longdouble
-   extrapolation integrator (``tests/test_local_bounds.py``), the computed ``P`` is off by
+   extrapolation integrator (``tests/test_local_allowance.py``), the computed ``P`` is off by
    2.4e-6 rad/rad at 100 s on a body rate of 1 rad/s (``|P| = 100``) and 4.4e-6 at 30 s near the
    separatrix of the polhodes (``J = (sqrt 2 - 1, 1, sqrt 2)``, ``w0 = (1e-3, 1, 1e-3)``), above
    the absolute 1e-6 that ``sigma_min(P_xi)`` was lowered by, and at 100 s there ``P``, ``X``
@@ -59,16 +59,16 @@ Derivation
    2. *Assumption:* the error of the first integration is at most :data:`ESTIMATE_SAFETY`
       (10) times the two integrations' difference, in Frobenius norm, for ``R``, ``Phi``,
       ``Phi^-1``, ``P`` and ``X`` (the latter over its three components), per sample and time.
-      Measured against the reference (the tests; body rates 0.07, 0.25 and 1 rad/s, the
-      world rate 0.3 rad/s over 60 s, 3 rad/s near an intermediate axis, 30 s near the
-      separatrix), the true error is at most 1.26 times the difference, and 5.2 times (``R``;
-      ``P`` 1.4, ``X`` 2.2) at 100 s near the separatrix, where the motion amplifies the
-      rounding: the factor 10's margin shrinks there. At ``rtol / 10`` it is up to 4.2 times,
-      at ``rtol * 10`` up to 3.5 (DOP853's error is not proportional to its tolerance), so
-      neither is used. What this assumes is that the finer integration is the closer to the
-      truth; it can fail where rounding, not truncation, dominates both (two integrations of
-      one unstable motion that agree by chance), which no measurement excludes: it is not a
-      proof.
+      Measured against that reference (body rates 0.07, 0.25 and 1 rad/s, the world rate 0.3
+      rad/s over 60 s, 3 rad/s near an intermediate axis, 30 s near the separatrix; the tests
+      pin the first, the third and the last), the true error is at most 1.26 times the
+      difference, and 5.2 times (``R``; ``P`` 1.4, ``X`` 2.2) at 100 s near the separatrix,
+      where the motion amplifies the rounding: the factor 10's margin shrinks there. At
+      ``rtol / 10`` it is up to 4.2 times, at ``rtol * 10`` up to 3.5 (DOP853's error is not
+      proportional to its tolerance), so neither is used. What this assumes is that the
+      finer integration is the closer to the truth; it can fail where rounding, not
+      truncation, dominates both (two integrations of one unstable motion that agree by
+      chance), which no measurement excludes: it is not a proof.
    3. Each norm of steps 6 and 7 takes the allowance of the computed matrix it is a norm of:
       ``|P_s|`` (``s`` a block) at most the computed norm plus ``|P~ - P|``, ``sigma_min(P_xi)``
       at least the computed one less it (Weyl), ``|D f|`` plus ``|r| (|R~ - R| |P~| + |P~ -
@@ -76,8 +76,8 @@ Derivation
       ``|Phi~_j Phi~_m^-1|`` plus ``e_j |Phi~_m^-1| + |Phi~_j| e'_m + e_j e'_m`` (``e``, ``e'``
       the allowances of ``Phi`` and ``Phi^-1``). Where that is within the constants'
       allowance (relative :data:`RELATIVE_ALLOWANCE` plus absolute :data:`_ABSOLUTE_ALLOWANCE`),
-      the constants' expression is used unchanged (bit for bit the pads before, on every hard
-      row); the constants are a floor, never lowered.
+      the constants' expression is used unchanged (bit for bit the pads before on the hard
+      rows measured, ``BENCHMARKS.md``); the constants are a floor, never lowered.
    4. *Where it fails:* an allowance above :data:`ALLOWANCE_LIMIT` (1e-3) of the size of what
       it bounds (``max(|P|, 1)``, ``max(|X|, 1)``, ``|Phi|``, ``|R| = 1``), or not finite,
       makes every norm of that sample infinite from that time on (``sigma_min`` ``-inf``): the

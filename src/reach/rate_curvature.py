@@ -61,9 +61,11 @@ v)``; norms Euclidean and operator norms on unit vectors):
    interior cases are unchanged).
 
 Assumptions: exact inertia, the rate ball in the body frame (the ``d``-only motions of step 8 of
-:mod:`~rgocp.reach.local_bounds`), and the integration allowances of that module (relative
+:mod:`~rgocp.reach.local_bounds`), and the integration allowances of that module (its step
+1a, estimated at run time, not derived: relative
 :data:`~rgocp.reach.local_bounds.RELATIVE_ALLOWANCE` on every norm, plus an absolute allowance on
-``P``, ``X`` and ``u / |r|`` in ``G_2,e``; the tests compare the bound with ``solve_ivp``).
+``P``, ``X`` and ``u / |r|`` in ``G_2,e``, or step 1a's bound where larger; the tests compare
+the bound with ``solve_ivp``).
 Where it fails: a Volterra check of an evaluation point's cell fails (its cell too large for
 the motion), and ``G*`` is infinite from there on: the norm bound is kept; the integration fails:
 an error, and :func:`~rgocp.reach.local_bounds.local_pad` keeps the norm bound.
@@ -87,7 +89,7 @@ from ..dynamics import RigidBody
 from ..errors import InvalidInputError
 from ..geometry.covers import sphere_cover
 from .boundary_curvature import tangent_curvature
-from .local_bounds import RELATIVE_ALLOWANCE, _envelopes, rate_variations
+from .local_bounds import RELATIVE_ALLOWANCE, _envelopes, allowance_of, rate_variations
 
 __all__ = ["EVALUATION_FACTOR", "RateBoundaryMiss", "boundary_case", "rate_boundary_miss"]
 
@@ -154,6 +156,11 @@ def rate_boundary_miss(
     # The integration error of P, X and u / |r| in norm, absolute (local_bounds' relative
     # allowance on the largest of them plus its absolute one).
     eps = RELATIVE_ALLOWANCE * (1.0 + np.maximum(p, x))
+    # Where step 1a's bound of the error of P, X or u / |r| (at most |R~ - R|) is larger.
+    err = allowance_of(var)
+    worst = np.maximum(np.maximum(err.P, err.X), err.R)
+    with np.errstate(invalid="ignore"):
+        eps = np.where(worst <= eps, eps, worst)
     g2, mixed, df = tangent_curvature(var.P, var.X, var.R @ r, unit, radius, size, eps)
     q, lam, _, _, D, dX = _envelopes(var, norms, c, times, np.array([arc_e]), size)
     q, lam, D, dX = q[..., 0], lam[..., 0], D[..., 0], dX[..., 0, 0]

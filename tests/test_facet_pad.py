@@ -467,3 +467,88 @@ def test_step_8s_model_integral_bounds_its_models_dense_maximum():
     assert own.sum() < 2.0 * miss.sum()
     lip = (own - free) / (arcs / _MODEL_PARTS / 2 * arcs**2 / 2)
     assert np.all(lip >= slope), float(np.min(lip / slope))
+
+
+def _phase_model(kind, theta, rho, direction, turn=3.0):
+    """An exact quadratic model whose ``|g_2''(s; .)|`` has its largest value at the phase
+    ``theta`` at every arc and whose weighted sum over the arc is as curved there as step 8d
+    allows (so its phase allowance is tight), all of ``g_2''`` along ``direction``:
+    ``"first"``: ``Df x = 4 m``, ``Df u(theta) = m`` (``|g_2''| rho = 4 cos a + sin a cos(. -
+    theta)``); ``"second"``: ``S = m (3 I_T + second harmonic of phase 2 theta)``
+    (``|g_2''| = |cos 2a| (3 + cos(2 (. - theta)))``); ``"radial"`` with ``theta`` its sign:
+    ``S = m (I_T + 0.6 sign(theta) x x^T)``, no phase dependence (step 8a's ``S[x, x]`` term
+    against the turn's, both signs)."""
+    x, e1, e2 = np.eye(3)
+    m = np.asarray(direction, float)
+    Df, S = np.zeros((3, 3)), np.zeros((3, 3, 3))
+    if kind == "first":
+        Df = np.outer(m, 4.0 * x + np.cos(theta) * e1 + np.sin(theta) * e2)
+    elif kind == "second":
+        harmonic = np.cos(2 * theta) * (np.outer(e1, e1) - np.outer(e2, e2))
+        harmonic += np.sin(2 * theta) * (np.outer(e1, e2) + np.outer(e2, e1))
+        S = np.einsum("i,jl->ijl", m, turn * (np.outer(e1, e1) + np.outer(e2, e2)) + harmonic)
+    else:
+        shape = np.outer(e1, e1) + np.outer(e2, e2) + 0.6 * np.sign(theta) * np.outer(x, x)
+        S = np.einsum("i,jl->ijl", m, shape)
+    return x, e1, e2, Df, S
+
+
+def test_step_8ds_phase_allowance_and_slack_bound_the_dense_weighted_sum():
+    """Step 8d alone (``model_curvature`` with the four norms zero: ``L_s`` is zero and it
+    returns the grid's largest weighted sum ``F(theta) = sum_j w_j |g_2''(s_j; theta)|`` plus
+    the phase allowance). On models whose ``F`` peaks on the grid, between its phases and a
+    quarter of the way (every ``pi / (2 m)``), as curved there as the second-order allowance
+    pays for (the true shortfall up to 0.9992 of it), and on models where ``g_2''`` vanishes
+    on the circle, it bounds ``max F`` on 512 phases (the peaks among them), ``F`` from the
+    chain rule and from the weights ``int s ds`` of each part split between its ends, not
+    from step 8a's expansion or 8c's weights; with ``slack`` it bounds the ``F`` of the model
+    moved by ``slack`` in ``g_2''``. Arcs of ``0.3``, ``pi / 4`` (the second harmonic
+    vanishes at the last end) and ``1.2`` rad over rho. (mut36: step 8d's phases, harmonic
+    norms, accumulations and factors, 8a's ``S[x, x]`` coefficient and the slack's sign
+    survived every other test, hidden by ``L_s``'s first-order term.)"""
+    from rgocp.reach.boundary_curvature import _MODEL_PARTS, _MODEL_PHASES, model_curvature
+
+    rho, phases = RHO, 512
+    rng = np.random.default_rng(13)
+    unit = np.pi / _MODEL_PHASES  # half the grid's spacing
+    halves, odd = unit * 0.5 * np.arange(4 * _MODEL_PHASES), unit * np.arange(1, 64, 2)
+    models, arcs = [], []
+    # (kind, arc over rho, peaks): every half unit on one arc (the first harmonic's period is
+    # 2 pi, the second's pi), the grid's midpoints (odd units) on the others
+    for kind, arc, thetas, turn in (
+        ("first", 0.3, halves, 0), ("first", 1.2, odd, 0), ("second", 0.3, halves[:64], 3.0),
+        ("second", np.pi / 4, odd[:16], 3.0), ("second", 1.2, odd[:16], 3.0),
+        ("second", 0.3, odd[:16], 0.5), ("radial", 0.3, [-1.0, 1.0], 0),
+        ("radial", np.pi / 4, [-1.0, 1.0], 0), ("radial", 1.2, [-1.0, 1.0], 0),
+    ):  # fmt: skip
+        for theta in thetas:
+            direction = rng.normal(size=3)
+            direction /= np.linalg.norm(direction)
+            models.append(_phase_model(kind, theta, rho, direction, turn))
+            arcs.append(arc * rho)
+    arcs = np.array(arcs)
+    curvature = _model_curvature(models, arcs, rho)
+    bare = SimpleNamespace(
+        rho=rho, **{key: 0.0 * value for key, value in vars(curvature.arc_terms).items()
+                    if key != "rho"}
+    )  # fmt: skip
+    slack = np.zeros((len(models), 1))
+    own = model_curvature(curvature.forms, bare, arcs, slack)[:, 0]
+    trusted = 0.3 + np.zeros((len(models), 1))
+    with_slack = model_curvature(curvature.forms, bare, arcs, trusted)[:, 0]
+    largest, moved_largest = np.zeros(len(models)), np.zeros(len(models))
+    for k, (x, e1, e2, Df, S) in enumerate(models):
+        g2, s = _dense_model_curvature(models[k], arcs[k], rho, phases, _MODEL_PARTS)
+        ints = np.diff(s**2) / 2  # int s ds over each part, half to each of its ends
+        weights = np.append(ints, 0.0) / 2 + np.insert(ints, 0, 0.0) / 2
+        sums = np.linalg.norm(g2, axis=-1) @ weights
+        largest[k] = np.max(sums)
+        # The truth: Df x moved by -rho slack v, so g_2'' by cos(a) slack v, v along g_2''
+        # at s = 0 at the largest phase (its size there grows by the whole slack).
+        v = g2[np.argmax(sums), 0] / np.linalg.norm(g2[np.argmax(sums), 0])
+        moved = Df - rho * trusted[k, 0] * np.outer(v, x)
+        g2, _ = _dense_model_curvature((x, e1, e2, moved, S), arcs[k], rho, phases, _MODEL_PARTS)
+        moved_largest[k] = np.max(np.linalg.norm(g2, axis=-1) @ weights)
+    rounding = 1e-12 * largest  # the code's and this test's rounding, far below every term
+    assert np.all(own >= largest - rounding), float(np.min(own - largest))
+    assert np.all(with_slack >= moved_largest - rounding), float(np.min(with_slack - moved_largest))

@@ -293,6 +293,11 @@ def test_step_8_model_and_its_remainder_hold_against_independent_motions(rate, r
     ratios = np.array(ratios)
     assert np.all(ratios <= 1), ratios.max()
     assert ratios.max() > 1 / caught, ratios.max()
+    # model_remainder is the upper sum of that integrand (checked above against the motions):
+    # s times it at each part's right end, times the part (mut36: its own J_3 / rho, M_2 + B_k
+    # and s weights survived, this test computing the integrand itself).
+    upper = (tau * bound).sum(-1) * (ell / parts)
+    assert np.all(model_remainder(c, np.full(5, ell)) >= upper * (1 - 1e-12))
 
 
 def test_each_samples_cell_arc_bounds_its_nearest_points():

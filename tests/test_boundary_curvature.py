@@ -294,10 +294,13 @@ def test_step_8_model_and_its_remainder_hold_against_independent_motions(rate, r
     assert np.all(ratios <= 1), ratios.max()
     assert ratios.max() > 1 / caught, ratios.max()
     # model_remainder is the upper sum of that integrand (checked above against the motions):
-    # s times it at each part's right end, times the part (mut36: its own J_3 / rho, M_2 + B_k
-    # and s weights survived, this test computing the integrand itself).
-    upper = (tau * bound).sum(-1) * (ell / parts)
-    assert np.all(model_remainder(c, np.full(5, ell)) >= upper * (1 - 1e-12))
+    # s times it at each part's right end, times the part (mut36: its own J_3 / rho, M_2 + B_k,
+    # a and s weights survived, this test computing the integrand itself).
+    for arc in (ell, 1.4 * rho):  # and on an arc past rho (a > 1), as a coarse cover has
+        tau, step, i_3, j_3, a = _arc_parts(c, np.full(5, arc))
+        bound = i_3 + np.minimum(j_3 / rho, (c.hessian[:, None] + c.bilinear[..., None]) * a)
+        upper = (tau * bound).sum(-1) * step[..., 0]
+        assert np.all(model_remainder(c, np.full(5, arc)) >= upper * (1 - 1e-12))
 
 
 def test_each_samples_cell_arc_bounds_its_nearest_points():

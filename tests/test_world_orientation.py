@@ -198,10 +198,6 @@ def test_a_coarse_output_grid_s_tube_holds_dense_independent_realisations():
     # at the holes between the boundary samples (the facet normals of their cover's hull) never
     # outside (support in 1500 directions and the facet normals, exact membership at 30 s);
     # the bare hull misses them by more than half the pad at 30 s.
-    from scipy.spatial import ConvexHull
-
-    from rgocp.geometry.covers import sphere_cover
-
     body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
     rho = 0.17
     ball = GeodesicBall(np.eye(3), rho)
@@ -209,13 +205,7 @@ def test_a_coarse_output_grid_s_tube_holds_dense_independent_realisations():
     tube = lifted_tube(body, ball, times, GRASP)
     fine = lifted_tube(body, ball, np.arange(0.0, 31.0), GRASP)
     assert tube.pad[-1] <= 1.1 * fine.pad[-1], (tube.pad[-1], fine.pad[-1])
-    points = grasp_realisations(body, ball, GRASP, 6_000, 43, times)
-    holes = ConvexHull(sphere_cover(tube.boundary_samples)[0]).equations[:, :3]
-    holes = rho * holes / np.linalg.norm(holes, axis=1, keepdims=True)
-    holes = holes[np.random.default_rng(47).permutation(len(holes))[:2000]]
-    R0 = Rotation.from_rotvec(holes).as_matrix()
-    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, FAST), times)
-    points = np.concatenate([points, R @ GRASP])
+    points = _truths_and_holes(body, ball, tube.boundary_samples, times, 6_000, (43, 47))
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
     assert np.all(padded_hull_contains(tube.target_set(-1), points[:, -1], 1e-12))
@@ -399,6 +389,24 @@ def test_a_split_cell_s_children_cover_its_part_of_the_cap_within_half_the_radiu
         split, spacing = children, spacing / 2
 
 
+def _truths_and_holes(body, ball, samples, times, count, seeds):
+    """Grasp points (count + 2000, T, 3) of ``count`` solve_ivp realisations (half on the
+    ball's sphere) and of 2000 orientations at the holes between ``samples`` boundary samples
+    (the facet normals of their cover's hull, where the bare hull misses most)."""
+    from scipy.spatial import ConvexHull
+
+    from rgocp.geometry.covers import sphere_cover
+
+    points = grasp_realisations(body, ball, GRASP, count, seeds[0], times)
+    holes = ConvexHull(sphere_cover(samples)[0]).equations[:, :3]
+    holes = ball.radius * holes / np.linalg.norm(holes, axis=1, keepdims=True)
+    holes = holes[np.random.default_rng(seeds[1]).permutation(len(holes))[:2000]]
+    R0 = Rotation.from_rotvec(holes).as_matrix()
+    w0 = np.einsum("kji,j->ki", R0, body.omega)
+    R, _ = propagate_attitude(INERTIA, R0, w0, times)
+    return np.concatenate([points, R @ GRASP])
+
+
 def _cap_points(v0, rho, n, rng):
     """Independent cap points (n, 3): ``v0`` turned by angle <= rho about axes normal to it
     (scipy), half on the rim; and the rotation vectors (n, 3) that turn it there."""
@@ -454,10 +462,6 @@ def test_a_long_turn_s_tube_with_many_samples_holds_dense_independent_realisatio
     # the bench's 1 s grid: the body-rate grid's envelopes step on 1 s either way
     # (world_orientation, step 8; 7.86 mm here, 34.6 on a 12 s grid, on the output times
     # alone; 2026-12-25).
-    from scipy.spatial import ConvexHull
-
-    from rgocp.geometry.covers import sphere_cover
-
     body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
     rho, samples = 0.17, 1000
     ball = GeodesicBall(np.eye(3), rho)
@@ -466,13 +470,7 @@ def test_a_long_turn_s_tube_with_many_samples_holds_dense_independent_realisatio
     assert tube.orientation_bound == "refined_cover"
     assert tube.samples < 2 * samples  # the default interior, not the dense re-cover
     assert tube.pad[-1] < GRONWALL_ENOUGH * np.linalg.norm(GRASP)
-    points = grasp_realisations(body, ball, GRASP, 4_000, 37, times)
-    holes = ConvexHull(sphere_cover(samples)[0]).equations[:, :3]
-    holes = rho * holes / np.linalg.norm(holes, axis=1, keepdims=True)
-    holes = holes[np.random.default_rng(41).permutation(len(holes))[:2000]]
-    R0 = Rotation.from_rotvec(holes).as_matrix()
-    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, FAST), times)
-    points = np.concatenate([points, R @ GRASP])
+    points = _truths_and_holes(body, ball, samples, times, 4_000, (37, 41))
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
     assert np.all(padded_hull_contains(tube.target_set(-1), points[:, -1], 1e-12))

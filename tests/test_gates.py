@@ -149,6 +149,21 @@ def _without_gap(monkeypatch):
     monkeypatch.setattr(lifted, "refined_pad", broken)
 
 
+def _refined_tightly_and_gaps_needed(monkeypatch, body, ball, times, samples, seed):
+    """The tube on the refined cover, every truth inside at every time and its pad within 3x
+    their miss at the last time; the same tube without the cover's hull gaps misses some of
+    the same truths. Returns the tube."""
+    tube = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
+    assert tube.orientation_bound == "refined_cover"
+    truth = _truths(body, ball, samples, times, 4_000, seed)
+    miss = _contained(tube, truth)
+    assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
+    _without_gap(monkeypatch)
+    broken = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
+    assert np.any(support_miss(broken, truth) > broken.pad)
+    return tube
+
+
 @pytest.mark.slow
 def test_a_fast_spin_beyond_the_turn_limit_is_certified_tightly(monkeypatch):
     # rt35: 0.7 rad/s about the intermediate axis over 30 s (21 rad > CAP_MAX_TURN), rho 0.02,
@@ -158,15 +173,7 @@ def test_a_fast_spin_beyond_the_turn_limit_is_certified_tightly(monkeypatch):
     body = RigidBody(np.diag(INERTIA), [0.0, 0.7, 0.0], omega_frame="world")
     ball, times, samples = GeodesicBall(np.eye(3), 0.02), np.arange(0.0, 31.0), 250
     assert CAP_FAST_TURN >= 0.7 * 30 > CAP_MAX_TURN and 0.7 * 30 * 0.02 <= CAP_FAST_SWEEP
-    tube = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
-    assert tube.orientation_bound == "refined_cover"
-    truth = _truths(body, ball, samples, times, 4_000, 3)
-    miss = _contained(tube, truth)
-    assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
-    # A refined cover that forgets its gaps is caught by the same truths.
-    _without_gap(monkeypatch)
-    broken = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
-    assert np.any(support_miss(broken, truth) > broken.pad)
+    _refined_tightly_and_gaps_needed(monkeypatch, body, ball, times, samples, 3)
 
 
 @pytest.mark.slow
@@ -176,15 +183,8 @@ def test_a_large_ball_with_many_samples_gets_the_refined_cover(monkeypatch):
     # grid and the refined cover: 3.27 mm.
     body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="world")
     ball, times, samples = GeodesicBall(np.eye(3), 0.5), np.arange(0.0, 31.0), 1000
-    tube = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
-    assert tube.orientation_bound == "refined_cover"
+    tube = _refined_tightly_and_gaps_needed(monkeypatch, body, ball, times, samples, 5)
     assert tube.pad[-1] < GRONWALL_ENOUGH  # behind the fixed gate before
-    truth = _truths(body, ball, samples, times, 4_000, 5)
-    miss = _contained(tube, truth)
-    assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
-    _without_gap(monkeypatch)
-    broken = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
-    assert np.any(support_miss(broken, truth) > broken.pad)
 
 
 @pytest.mark.slow

@@ -186,37 +186,45 @@ def _paper_holes(samples: int) -> np.ndarray:
 
 
 @pytest.mark.slow
-def test_the_paper_default_tube_holds_dense_realisations_at_every_time():
+@pytest.mark.parametrize("samples", [250, 210])
+def test_the_paper_default_tube_holds_dense_realisations_at_every_time(samples):
     """The paper's default target set (``scenario.build``'s tube: 250 boundary samples, the
     global bounds with ``K_q`` and, at the last time, the boundary samples' Jacobians from one
-    more motion each, ``sensitivities="boundary"``) against 1e4 realisations of our own
-    solve_ivp motions (half on the ball's sphere) and the 496 deepest holes between the
-    boundary samples (the circumcentres of their spherical Delaunay triangles, on the sphere),
-    at every output time: inside hull + pad. A pad 30 % too small is caught at ``t = 0``
-    (miss 0.74 of the pad there); at 30 s, where the boundary Jacobians set the pad (5.45 mm
-    against 8.04 with the global bounds), the miss is 0.36 of it (1.9 mm: the bound's slack,
-    measured, not tuned), so a pad 70 % too small is caught there. The variational equations
-    along every sample (``sensitivities=True``) give the same pad at 30 s within the
-    difference quotients' bound (5.452 against 5.454 mm), never above it."""
+    more motion each, ``sensitivities="boundary"``) and the bench row "paper, 210 samples"
+    against 1e4 realisations of our own solve_ivp motions (half on the ball's sphere) and the
+    deepest holes between the boundary samples (the circumcentres of their spherical Delaunay
+    triangles, on the sphere: 496 for 250), at every output time: inside hull + pad. A pad 30 %
+    too small is caught at ``t = 0`` (miss 0.74 of the pad there at 250, 0.72 at 210); at 30 s,
+    where the boundary Jacobians set the pad (5.45 mm against 8.04 with the global bounds at
+    250; 6.58 mm at 210), the miss is 0.33 (0.37) of it (1.8 mm: the bound's slack, measured,
+    not tuned), so a pad 70 % too small is caught there. The variational equations along every
+    sample (``sensitivities=True``, the bench row "paper, sensitivities") give the same pad at
+    30 s within the difference quotients' bound (5.452 against 5.454 mm), never above it, and
+    hold the same truths at every time (miss 0.74 of its pad at ``t = 0``, 0.33 at 30 s)."""
 
     from rgocp import scenario
 
-    tube, _ = scenario.build(scenario.resolve({}))
-    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    tube, _ = scenario.build(scenario.resolve({"target": {"samples": samples}}))
     ball = GeodesicBall(np.eye(3), 0.17)
-    assert np.array_equal(tube.times, TIMES) and tube.boundary_samples == 250
+    assert np.array_equal(tube.times, TIMES) and tube.boundary_samples == samples
     assert tube.sensitivities == "boundary" and tube.orientation_bound == "gronwall"
     truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, TIMES) @ GRASP
-    truth = np.concatenate([truth, _paper_holes(250)]) + CENTER
+    truth = np.concatenate([truth, _paper_holes(samples)]) + CENTER
     miss = support_miss(tube, truth)
     assert np.all(miss <= tube.pad), (miss / tube.pad).max()
     assert miss[0] > 0.7 * tube.pad[0]  # a pad 30 % too small is caught
     assert miss[-1] > 0.3 * tube.pad[-1]  # and one 70 % too small at the last time
-    full = lifted_tube(body, ball, TIMES, GRASP, samples=250, sensitivities=True)
-    plain = lifted_tube(body, ball, TIMES, GRASP, samples=250)
+    print("miss / pad:", np.round(miss / tube.pad, 2)[::5])
+    if samples != 250:
+        return
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    full = lifted_tube(body, ball, TIMES, GRASP, center=CENTER, samples=250, sensitivities=True)
+    plain = lifted_tube(body, ball, TIMES, GRASP, center=CENTER, samples=250)
     assert full.sensitivities is True and full.pad[-1] < 0.75 * plain.pad[-1]
     assert full.pad[-1] <= tube.pad[-1] <= 1.001 * full.pad[-1]
-    print("miss / pad:", np.round(miss / tube.pad, 2)[::5])
+    miss = support_miss(full, truth)
+    assert np.all(miss <= full.pad), (miss / full.pad).max()
+    assert miss[0] > 0.7 * full.pad[0] and miss[-1] > 0.3 * full.pad[-1]  # as above
 
 
 @pytest.mark.slow

@@ -143,23 +143,37 @@ def test_thinning_inserts_the_farthest_sample_each_time(paper_tube, count):
     assert chosen == order
 
 
-def test_thinned_paper_set_contains_independent_realisations(paper_scenario):
+@pytest.mark.parametrize(("vertices", "samples"), [(20, 250), (25, 250), (40, 250), (40, 1000)])
+def test_thinned_paper_sets_contain_independent_realisations(paper_scenario, vertices, samples):
+    """The bench rows "paper, 20 / 25 / 40 vertices" and "paper, 40 vertices of 1000 samples"
+    against 1e4 of the test's own solve_ivp motions (half on the ball's sphere), at every time:
+    inside the thinned hull + pad. Measured (seed 11): miss / pad at most 0.87, 0.85, 0.93 and
+    0.93 (at ``t = 0``), so a halved pad is caught; the miss exceeds ``pad - excess`` at some
+    time (dropping the excess is caught) and the excess at ``T_f`` (1.07, 1.01, 1.03 and 1.01
+    of it: step 3, the excess bounds the miss). The dense tube is rebuilt (250 -> 477 samples)
+    only for 40 of 250, until the dense pad is at most twice the excess (thin_dense_tube steps 1
+    to 4), so the pad stays within 3x the miss: 2.07, 2.36, 2.31 and 1.71 here."""
     config = scenarios.load("paper")
-    config["target"]["vertices"] = 25
+    config["target"].update(vertices=vertices, samples=samples)
     tube, problem = scenarios.build(config)
-    body, ball = scenarios.target_body(paper_scenario)
-    truth = grasp_realisations(body, ball, tube.grasp_point, 4000, 11, tube.times)
-    truth = truth + tube.center[None]
-    miss = support_miss(tube, truth)
-    assert np.all(miss <= tube.pad)
-    # Neither term alone is enough: the oracle sees the dense pad's share at the end, and the
-    # excess at some time (early, where the samples kept for T_f sit worst).
-    assert miss[-1] > tube.vertex_excess[-1]
-    assert np.any(miss > tube.pad - tube.vertex_excess)
-    assert len(problem.target.vertices) == 25
+    rebuilt = (vertices, samples) == (40, 250)
+    assert (tube.boundary_samples > samples) is rebuilt
+    assert len(problem.target.vertices) == vertices
     assert problem.target.pad == pytest.approx(tube.pad[-1])
     assert "thinned" in tube.summary()
     assert tube.certificate()["vertex_excess_m"] == pytest.approx(tube.vertex_excess[-1])
+    excess = tube.vertex_excess
+    assert tube.pad[-1] - excess[-1] <= (PAD_OVER_MISS - 1) * excess[-1]  # step 4's rule
+    body, ball = scenarios.target_body(paper_scenario)
+    truth = grasp_realisations(body, ball, tube.grasp_point, 10_000, 11, tube.times)
+    miss = support_miss(tube, truth + tube.center[None])
+    assert np.all(miss <= tube.pad), (miss / tube.pad).max()  # the certificate, at every time
+    assert np.max(miss / tube.pad) > 0.5  # a halved pad is caught
+    # Neither term alone is enough: the oracle sees the dense pad's share at the end, and the
+    # excess at some time (early, where the samples kept for T_f sit worst).
+    assert np.any(miss > tube.pad - excess)
+    assert miss[-1] >= excess[-1] - 1e-6  # step 3: the excess bounds the miss
+    assert tube.pad[-1] <= PAD_OVER_MISS * miss[-1]  # the aim
 
 
 def test_thinning_leaves_small_or_flat_tubes_unchanged(paper_tube):
@@ -189,27 +203,6 @@ def test_thin_tube_checks_its_vertex_count(paper_tube):
     with pytest.raises(InvalidInputError, match=r"`vertices`.*>= 4"):
         thin_tube(paper_tube, 3)
     assert len(thin_tube(paper_tube, 4).points) == 4  # the least it takes
-
-
-def test_forty_vertices_take_a_denser_tube_within_three_times_their_miss(paper_scenario):
-    # The paper's 250 samples thinned to 40: dense pad 5.45 mm, excess 1.43, 3.35x the bare
-    # polytope's miss. The rule rebuilds denser until the dense pad is at most twice the
-    # excess, so the pad is at most 3x the excess, a lower bound of the miss (thinning,
-    # thin_dense_tube steps 1 to 4). The truth: the test's own solve_ivp motions.
-    config = scenarios.load("paper")
-    config["target"]["vertices"] = 40
-    tube, problem = scenarios.build(config)
-    assert tube.boundary_samples > paper_scenario["target"]["samples"]
-    assert len(problem.target.vertices) == 40
-    dense = tube.pad[-1] - tube.vertex_excess[-1]
-    assert dense <= (PAD_OVER_MISS - 1) * tube.vertex_excess[-1]  # step 4's rule
-    body, ball = scenarios.target_body(paper_scenario)
-    truth = grasp_realisations(body, ball, tube.grasp_point, 4000, 12, tube.times)
-    miss = support_miss(tube, truth + tube.center[None])
-    assert np.all(miss <= tube.pad)  # the certificate, at every time
-    assert np.any(miss > tube.pad - tube.vertex_excess)  # the excess is needed in it
-    assert miss[-1] >= tube.vertex_excess[-1] - 1e-6  # step 3: the excess bounds the miss
-    assert tube.pad[-1] <= PAD_OVER_MISS * miss[-1]  # the aim (the default tube: 3.8x here)
 
 
 @pytest.mark.parametrize("over", [0.0, 1.9, 2.1])

@@ -236,3 +236,30 @@ def test_a_fast_spin_refused_before_is_certified_and_contains_its_truths():
     assert tube.orientation_bound == "refined_cover" and tube.pad[-1] < 0.05
     miss = _contained(tube, _truths(body, ball, samples, times, 4_000, 11))
     assert miss[-1] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("samples", [20, 30])
+def test_the_paper_s_few_sample_rows_hold_dense_truths_on_the_refined_cover(monkeypatch, samples):
+    """The bench rows "paper, 20 samples" and "paper, 30 samples" (``bound="auto"`` takes the
+    refined cover there): the scenario's own tube against 1e4 solve_ivp realisations (half on
+    the ball's sphere) and the motions from all 36 (56) holes between the boundary samples,
+    inside at every time. Measured (seed 21): miss / pad at most 0.96 (0.93), at 2 s; at 30 s
+    the pad is 1.13x (1.20x) the miss. The same tube without the cover's hull gaps misses
+    some of the same truths."""
+    from rgocp import scenario
+
+    config = scenario.resolve({"target": {"samples": samples}})
+    tube, _ = scenario.build(config)
+    assert tube.orientation_bound == "refined_cover" and tube.boundary_samples == samples
+    body, ball = scenario.target_body(config)
+    assert np.array_equal(tube.grasp_point, GRASP)  # the truths' grasp point (_truths)
+    assert np.array_equal(body.principal_moments, INERTIA)
+    assert np.array_equal(body.omega, PAPER_RATE) and body.omega_frame == "world"
+    truth = _truths(body, ball, samples, tube.times, 10_000, 21) + tube.center[None]
+    assert len(truth) == 10_000 + 2 * samples - 4  # every hole of the spherical triangulation
+    miss = _contained(tube, truth)
+    assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
+    _without_gap(monkeypatch)
+    broken, _ = scenario.build(config)
+    assert np.any(support_miss(broken, truth) > broken.pad)

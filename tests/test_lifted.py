@@ -450,17 +450,25 @@ def test_inertia_box_contains_every_realisation(frame, omega_radius, caught):
 
 
 @pytest.mark.slow
-def test_default_inertia_box_contains_every_realisation():
-    """The bench row "inertia +-5 %" (250 samples, grid 3, 31 times): the cells' full-density
-    interior and the cell drift with the computed kernel (inertia_bounds, step 4b) against 1e4
-    solve_ivp realisations, half of the inertias at random corners of the box, half of the
-    orientations on the ball's sphere; inside at every time. The test can fail: a third of
-    the pad is exceeded (measured pad / miss 2.7 at 30 s; the drift alone is checked against
-    the measured move and remainder in test_inertia_bounds)."""
+@pytest.mark.parametrize("samples", [250, 300])
+def test_default_inertia_box_contains_every_realisation(samples):
+    """The bench rows "inertia +-5 %" and "inertia +-5 %, 300 samples" (grid 3, 31 times; the
+    same pads as ``scenario.build``'s): the cells' full-density interior and the cell drift
+    with the computed kernel (inertia_bounds, step 4b) against 1e4 solve_ivp realisations,
+    half of the inertias at random corners of the box, half of the orientations on the ball's
+    sphere; inside at every time. The test can fail: a third of the pad is exceeded at 30 s
+    (measured pad / miss 2.7 at 250 samples, 2.5 at 300) and miss / pad is 0.74 (0.69) at
+    ``t = 0``, so a halved pad is caught there; the drift alone is checked against the
+    measured move and remainder in test_inertia_bounds."""
     tolerance = 0.05
     body = RigidBody(INERTIA, OMEGA)
     tube = lifted_tube(
-        body, GeodesicBall(np.eye(3), 0.17), TIMES, GRASP, samples=250, inertia_tolerance=tolerance
+        body,
+        GeodesicBall(np.eye(3), 0.17),
+        TIMES,
+        GRASP,
+        samples=samples,
+        inertia_tolerance=tolerance,
     )
     assert tube.inertia_grid == 27 and np.all(tube.inertia_pad <= tube.pad)
     rng = np.random.default_rng(8)
@@ -473,6 +481,11 @@ def test_default_inertia_box_contains_every_realisation():
     miss = support_miss(tube, R @ GRASP)
     assert np.all(miss <= tube.pad), np.max(miss - tube.pad)
     assert miss[-1] > tube.pad[-1] / 3, (miss[-1], tube.pad[-1])
+    assert miss[0] > tube.pad[0] / 2, (miss[0], tube.pad[0])
+    # The box is needed: the nominal inertia's tube misses the same truths (3.1x its pad at 30
+    # s). Not caught here: the drift term dropped alone (miss 8.9 mm, pad 23.9 - 12.3 at 30 s).
+    nominal = lifted_tube(body, GeodesicBall(np.eye(3), 0.17), TIMES, GRASP, samples=samples)
+    assert np.any(support_miss(nominal, R @ GRASP) > nominal.pad)
     print(f"inertia +-5 %, default: pad {tube.pad[-1]:.4f} m, bare-hull miss {miss[-1]:.4f} m")
 
 

@@ -694,8 +694,12 @@ def test_paper_tube_holds_dense_realisations_and_each_cells_claim():
 
 
 @pytest.mark.slow
-def test_a_wide_orientation_ball_holds_dense_realisations_and_its_deepest_holes():
-    """The hard case ``world, rho 0.5`` (the paper's body and world rate, orientation radius
+@pytest.mark.parametrize("rho", [0.5, 0.35])
+def test_a_wide_orientation_ball_holds_dense_realisations_and_its_deepest_holes(rho):
+    """The hard cases ``world, rho 0.35`` (route ``refined_cover``, which sets the pad at 30
+    s: 5.68 mm, the scenario's own; there the 1e4 realisations miss the bare hull by 0.66 of
+    it, the holes by 0.72, and by 0.61 or more at the 9 times where the curved case is the
+    larger) and ``world, rho 0.5`` (the paper's body and world rate, orientation radius
     0.5 rad; the curved boundary case with step 2b decides at 30 s): 1e4 realisations (half on
     the sphere) and the grasps from the circumcentres of the boundary samples' spherical
     Delaunay triangles inside hull + pad at every time; where the curved boundary case
@@ -703,7 +707,6 @@ def test_a_wide_orientation_ball_holds_dense_realisations_and_its_deepest_holes(
     with step 6's pad, 24.4 mm at 30 s: they miss the bare hull by 0.26 of the pad at 30 s,
     0.54 at 0 s; the 1e4 realisations by 0.25 to 0.50; 38 s under load; steps 7 and 8 make
     the pad 18.6 mm, 57 s at load 20)."""
-    rho = 0.5
     body = _paper_body()
     ball = GeodesicBall(np.eye(3), rho)
     times = np.arange(0.0, 31.0, 1.0)

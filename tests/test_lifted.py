@@ -11,7 +11,13 @@ facet normals of the sample hull (where the bare hull is flattest), at every tim
 
 import numpy as np
 import pytest
-from reference import padded_hull_contains, propagate_attitude, random_tangent_ball, support_miss
+from reference import (
+    grasp_realisations,
+    padded_hull_contains,
+    propagate_attitude,
+    random_tangent_ball,
+    support_miss,
+)
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
@@ -248,6 +254,29 @@ def test_the_paper_tube_at_1000_samples_holds_dense_realisations_at_every_time()
     assert np.all(miss <= tube.pad), (miss / tube.pad).max()
     assert miss[-1] > 0.35 * tube.pad[-1]  # a pad 65 % too small is caught at 30 s
     print("miss / pad:", np.round(miss / tube.pad, 2)[::5])
+
+
+@pytest.mark.slow
+def test_the_fast_body_rate_row_holds_dense_realisations_over_100_s():
+    """The bench row "fast body rate 1 rad/s, 100 s" (an exact body-frame rate, Gronwall's
+    pad, the scenario's own tube on its 101 output times): 1e4 solve_ivp realisations (half on
+    the ball's sphere) inside hull + pad at every output time. Measured (seed 31): miss / pad
+    0.57 to 0.79 over the times (0.72 at 100 s: pad 1.4x the miss, the table's 1.37), so a
+    halved pad is caught at every time. 20 s of CPU, most of it the truths' 100 s of motion."""
+    from rgocp import scenario
+    from rgocp.bench.hard_tumbles import CASES
+
+    target, chaser = CASES["fast body rate 1 rad/s, 100 s"]
+    config = scenario.resolve({"target": target, "chaser": chaser})
+    tube, _ = scenario.build(config)
+    body, ball = scenario.target_body(config)
+    assert body.omega_frame == "body" and body.omega_radius == 0 and tube.times[-1] == 100
+    assert len(tube.times) == 101
+    truth = grasp_realisations(body, ball, tube.grasp_point, 10_000, 31, tube.times)
+    miss = support_miss(tube, truth + tube.center[None])
+    assert np.all(miss <= tube.pad), (miss / tube.pad).max()
+    assert np.all(miss > tube.pad / 2), (miss / tube.pad).min()  # a halved pad, at every time
+    print("miss / pad:", np.round(miss / tube.pad, 2)[::10])
 
 
 @pytest.mark.parametrize(

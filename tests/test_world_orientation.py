@@ -237,7 +237,11 @@ def test_a_fast_tumble_s_tube_holds_dense_independent_realisations():
     miss = support_miss(tube, points)
     assert np.all(miss <= tube.pad), (miss, tube.pad)
     assert np.all(padded_hull_contains(tube.target_set(-1), points[:, -1], 1e-12))
-    assert miss[-1] > 0
+    # The bench row "world rate 0.3 rad/s, 30 s (1 N)" (the same pads): pad / miss 1.39 there,
+    # 1.43 here at 30 s (miss / pad 0.38 to 0.79 over the times), so a pad a third too small
+    # is caught at 30 s and a halved one at 0 s.
+    assert miss[-1] > tube.pad[-1] / 1.5, (miss[-1], tube.pad[-1])
+    assert miss[0] > tube.pad[0] / 2, (miss[0], tube.pad[0])
 
 
 @pytest.mark.slow

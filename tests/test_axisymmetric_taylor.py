@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from reference import padded_hull_contains, propagate_attitude, support_miss
+from reference import grasp_realisations, padded_hull_contains, propagate_attitude, support_miss
 from scipy.spatial.transform import Rotation
 
 from rgocp.dynamics import RigidBody
@@ -131,6 +131,33 @@ def test_pad_bounds_the_miss_at_every_time_and_is_caught_when_too_small():
     # Caught when too small: 40 % of the pad is below the measured miss.
     assert np.any(miss > 0.4 * tube.pad)
     print(f"pad {1e3 * tube.pad[-1]:.2f} mm, miss {1e3 * miss[-1]:.2f} mm")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "case",
+    ["axisymmetric, world rate 0.25 (1 N)", "axisymmetric, world rate 0.25, 1000 samples (1 N)"],
+)
+def test_the_bench_rows_hold_dense_solve_ivp_realisations_at_every_time(case):
+    """The bench rows of the symmetric top's exact world rate (300 and 1000 samples, the
+    scenario's own tube, 31 times) against 1e4 solve_ivp realisations (tests/reference.py, not
+    the closed form above; half on the ball's sphere), inside at every time. Measured (seed
+    13): miss / pad 0.74 (0.69) at 0 s, so a halved pad is caught there, and 0.29 (0.33) at
+    30 s, pad 3.4x (3.0x) the miss there (the table's 2.63x and 2.94x), so a pad a quarter of
+    the certified one is caught at 30 s too."""
+    from rgocp import scenario
+    from rgocp.bench.hard_tumbles import CASES
+
+    target, chaser = CASES[case]
+    config = scenario.resolve({"target": target, "chaser": chaser})
+    tube, _ = scenario.build(config)
+    assert tube.bound == "closed_form" and len(tube.times) == 31
+    body, ball = scenario.target_body(config)
+    truth = grasp_realisations(body, ball, tube.grasp_point, 10_000, 13, tube.times)
+    miss = support_miss(tube, truth + tube.center[None])
+    assert np.all(miss <= tube.pad), (miss / tube.pad).max()
+    assert miss[0] > tube.pad[0] / 2, (miss[0], tube.pad[0])
+    assert miss[-1] > tube.pad[-1] / 4, (miss[-1], tube.pad[-1])
 
 
 # That the pad shrinks like the square of the covering chord (on this default path) is

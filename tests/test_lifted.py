@@ -11,7 +11,13 @@ facet normals of the sample hull (where the bare hull is flattest), at every tim
 
 import numpy as np
 import pytest
-from reference import padded_hull_contains, propagate_attitude, random_tangent_ball, support_miss
+from reference import (
+    grasp_realisations,
+    padded_hull_contains,
+    propagate_attitude,
+    random_tangent_ball,
+    support_miss,
+)
 from scipy.spatial.transform import Rotation
 
 from rgocp import InvalidInputError
@@ -186,37 +192,45 @@ def _paper_holes(samples: int) -> np.ndarray:
 
 
 @pytest.mark.slow
-def test_the_paper_default_tube_holds_dense_realisations_at_every_time():
+@pytest.mark.parametrize("samples", [250, 210])
+def test_the_paper_default_tube_holds_dense_realisations_at_every_time(samples):
     """The paper's default target set (``scenario.build``'s tube: 250 boundary samples, the
     global bounds with ``K_q`` and, at the last time, the boundary samples' Jacobians from one
-    more motion each, ``sensitivities="boundary"``) against 1e4 realisations of our own
-    solve_ivp motions (half on the ball's sphere) and the 496 deepest holes between the
-    boundary samples (the circumcentres of their spherical Delaunay triangles, on the sphere),
-    at every output time: inside hull + pad. A pad 30 % too small is caught at ``t = 0``
-    (miss 0.74 of the pad there); at 30 s, where the boundary Jacobians set the pad (5.45 mm
-    against 8.04 with the global bounds), the miss is 0.36 of it (1.9 mm: the bound's slack,
-    measured, not tuned), so a pad 70 % too small is caught there. The variational equations
-    along every sample (``sensitivities=True``) give the same pad at 30 s within the
-    difference quotients' bound (5.452 against 5.454 mm), never above it."""
+    more motion each, ``sensitivities="boundary"``) and the bench row "paper, 210 samples"
+    against 1e4 realisations of our own solve_ivp motions (half on the ball's sphere) and the
+    deepest holes between the boundary samples (the circumcentres of their spherical Delaunay
+    triangles, on the sphere: 496 for 250), at every output time: inside hull + pad. A pad 30 %
+    too small is caught at ``t = 0`` (miss 0.74 of the pad there at 250, 0.72 at 210); at 30 s,
+    where the boundary Jacobians set the pad (5.45 mm against 8.04 with the global bounds at
+    250; 6.58 mm at 210), the miss is 0.33 (0.37) of it (1.8 mm: the bound's slack, measured,
+    not tuned), so a pad 70 % too small is caught there. The variational equations along every
+    sample (``sensitivities=True``, the bench row "paper, sensitivities") give the same pad at
+    30 s within the difference quotients' bound (5.452 against 5.454 mm), never above it, and
+    hold the same truths at every time (miss 0.74 of its pad at ``t = 0``, 0.33 at 30 s)."""
 
     from rgocp import scenario
 
-    tube, _ = scenario.build(scenario.resolve({}))
-    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    tube, _ = scenario.build(scenario.resolve({"target": {"samples": samples}}))
     ball = GeodesicBall(np.eye(3), 0.17)
-    assert np.array_equal(tube.times, TIMES) and tube.boundary_samples == 250
+    assert np.array_equal(tube.times, TIMES) and tube.boundary_samples == samples
     assert tube.sensitivities == "boundary" and tube.orientation_bound == "gronwall"
     truth = realisations(INERTIA, OMEGA, "world", ball, 10_000, 3, TIMES) @ GRASP
-    truth = np.concatenate([truth, _paper_holes(250)]) + CENTER
+    truth = np.concatenate([truth, _paper_holes(samples)]) + CENTER
     miss = support_miss(tube, truth)
     assert np.all(miss <= tube.pad), (miss / tube.pad).max()
     assert miss[0] > 0.7 * tube.pad[0]  # a pad 30 % too small is caught
     assert miss[-1] > 0.3 * tube.pad[-1]  # and one 70 % too small at the last time
-    full = lifted_tube(body, ball, TIMES, GRASP, samples=250, sensitivities=True)
-    plain = lifted_tube(body, ball, TIMES, GRASP, samples=250)
+    print("miss / pad:", np.round(miss / tube.pad, 2)[::5])
+    if samples != 250:
+        return
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    full = lifted_tube(body, ball, TIMES, GRASP, center=CENTER, samples=250, sensitivities=True)
+    plain = lifted_tube(body, ball, TIMES, GRASP, center=CENTER, samples=250)
     assert full.sensitivities is True and full.pad[-1] < 0.75 * plain.pad[-1]
     assert full.pad[-1] <= tube.pad[-1] <= 1.001 * full.pad[-1]
-    print("miss / pad:", np.round(miss / tube.pad, 2)[::5])
+    miss = support_miss(full, truth)
+    assert np.all(miss <= full.pad), (miss / full.pad).max()
+    assert miss[0] > 0.7 * full.pad[0] and miss[-1] > 0.3 * full.pad[-1]  # as above
 
 
 @pytest.mark.slow
@@ -240,6 +254,29 @@ def test_the_paper_tube_at_1000_samples_holds_dense_realisations_at_every_time()
     assert np.all(miss <= tube.pad), (miss / tube.pad).max()
     assert miss[-1] > 0.35 * tube.pad[-1]  # a pad 65 % too small is caught at 30 s
     print("miss / pad:", np.round(miss / tube.pad, 2)[::5])
+
+
+@pytest.mark.slow
+def test_the_fast_body_rate_row_holds_dense_realisations_over_100_s():
+    """The bench row "fast body rate 1 rad/s, 100 s" (an exact body-frame rate, Gronwall's
+    pad, the scenario's own tube on its 101 output times): 1e4 solve_ivp realisations (half on
+    the ball's sphere) inside hull + pad at every output time. Measured (seed 31): miss / pad
+    0.57 to 0.79 over the times (0.72 at 100 s: pad 1.4x the miss, the table's 1.37), so a
+    halved pad is caught at every time. 20 s of CPU, most of it the truths' 100 s of motion."""
+    from rgocp import scenario
+    from rgocp.bench.hard_tumbles import CASES
+
+    target, chaser = CASES["fast body rate 1 rad/s, 100 s"]
+    config = scenario.resolve({"target": target, "chaser": chaser})
+    tube, _ = scenario.build(config)
+    body, ball = scenario.target_body(config)
+    assert body.omega_frame == "body" and body.omega_radius == 0 and tube.times[-1] == 100
+    assert len(tube.times) == 101
+    truth = grasp_realisations(body, ball, tube.grasp_point, 10_000, 31, tube.times)
+    miss = support_miss(tube, truth + tube.center[None])
+    assert np.all(miss <= tube.pad), (miss / tube.pad).max()
+    assert np.all(miss > tube.pad / 2), (miss / tube.pad).min()  # a halved pad, at every time
+    print("miss / pad:", np.round(miss / tube.pad, 2)[::10])
 
 
 @pytest.mark.parametrize(
@@ -442,17 +479,25 @@ def test_inertia_box_contains_every_realisation(frame, omega_radius, caught):
 
 
 @pytest.mark.slow
-def test_default_inertia_box_contains_every_realisation():
-    """The bench row "inertia +-5 %" (250 samples, grid 3, 31 times): the cells' full-density
-    interior and the cell drift with the computed kernel (inertia_bounds, step 4b) against 1e4
-    solve_ivp realisations, half of the inertias at random corners of the box, half of the
-    orientations on the ball's sphere; inside at every time. The test can fail: a third of
-    the pad is exceeded (measured pad / miss 2.7 at 30 s; the drift alone is checked against
-    the measured move and remainder in test_inertia_bounds)."""
+@pytest.mark.parametrize("samples", [250, 300])
+def test_default_inertia_box_contains_every_realisation(samples):
+    """The bench rows "inertia +-5 %" and "inertia +-5 %, 300 samples" (grid 3, 31 times; the
+    same pads as ``scenario.build``'s): the cells' full-density interior and the cell drift
+    with the computed kernel (inertia_bounds, step 4b) against 1e4 solve_ivp realisations,
+    half of the inertias at random corners of the box, half of the orientations on the ball's
+    sphere; inside at every time. The test can fail: a third of the pad is exceeded at 30 s
+    (measured pad / miss 2.7 at 250 samples, 2.5 at 300) and miss / pad is 0.74 (0.69) at
+    ``t = 0``, so a halved pad is caught there; the drift alone is checked against the
+    measured move and remainder in test_inertia_bounds."""
     tolerance = 0.05
     body = RigidBody(INERTIA, OMEGA)
     tube = lifted_tube(
-        body, GeodesicBall(np.eye(3), 0.17), TIMES, GRASP, samples=250, inertia_tolerance=tolerance
+        body,
+        GeodesicBall(np.eye(3), 0.17),
+        TIMES,
+        GRASP,
+        samples=samples,
+        inertia_tolerance=tolerance,
     )
     assert tube.inertia_grid == 27 and np.all(tube.inertia_pad <= tube.pad)
     rng = np.random.default_rng(8)
@@ -465,6 +510,11 @@ def test_default_inertia_box_contains_every_realisation():
     miss = support_miss(tube, R @ GRASP)
     assert np.all(miss <= tube.pad), np.max(miss - tube.pad)
     assert miss[-1] > tube.pad[-1] / 3, (miss[-1], tube.pad[-1])
+    assert miss[0] > tube.pad[0] / 2, (miss[0], tube.pad[0])
+    # The box is needed: the nominal inertia's tube misses the same truths (3.1x its pad at 30
+    # s). Not caught here: the drift term dropped alone (miss 8.9 mm, pad 23.9 - 12.3 at 30 s).
+    nominal = lifted_tube(body, GeodesicBall(np.eye(3), 0.17), TIMES, GRASP, samples=samples)
+    assert np.any(support_miss(nominal, R @ GRASP) > nominal.pad)
     print(f"inertia +-5 %, default: pad {tube.pad[-1]:.4f} m, bare-hull miss {miss[-1]:.4f} m")
 
 

@@ -5,6 +5,14 @@ from scipy.integrate import solve_ivp
 from scipy.spatial import ConvexHull
 
 
+def hat(v):
+    """The skew matrices (..., 3, 3) of vectors ``v`` (..., 3), in ``v``'s dtype (longdouble
+    references keep their precision): ``hat(a) @ b == cross(a, b)``."""
+    out = np.zeros((*v.shape, 3), dtype=v.dtype)
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    return out - np.swapaxes(out, -1, -2)
+
+
 def propagate_attitude(inertia, R0, w0_body, times, rtol=1e-12, atol=1e-13):
     """Torque-free motion of K bodies by one solve_ivp call (DOP853) on the stacked state.
 

@@ -8,7 +8,7 @@ small constant caught), and the paper's tube against dense realisations at every
 
 import numpy as np
 import pytest
-from reference import grasp_realisations, propagate_attitude, support_miss
+from reference import grasp_realisations, hat, propagate_attitude, support_miss
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
@@ -352,13 +352,6 @@ def _vee(W):
     return np.stack([A[..., 2, 1], A[..., 0, 2], A[..., 1, 0]], axis=-1)
 
 
-def _hat(v):
-    """The skew matrix of ``v`` (..., 3)."""
-    out = np.zeros((*v.shape, 3))
-    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
-    return out - np.swapaxes(out, -1, -2)
-
-
 def test_each_samples_norms_bound_its_variations_by_finite_differences():
     """Steps 4 and 5 take ``|P_k|`` and ``|X_k|`` (``sqrt(sum_i |X_k,i|^2)``, the bilinear
     bound) as computed plus :data:`ALLOWANCE`: against ``P v = vee(d_v R R^T)`` and ``X[u, v]``
@@ -399,7 +392,7 @@ def test_each_samples_norms_bound_its_variations_by_finite_differences():
     X = np.zeros((len(x), len(times), 3, 3, 3))  # component, u, v
     for u in range(3):
         for v in range(3):
-            hats = second[:, :, u, v] @ centre - _hat(P[..., v]) @ _hat(P[..., u])
+            hats = second[:, :, u, v] @ centre - hat(P[..., v]) @ hat(P[..., u])
             X[..., :, u, v] = _vee(hats)
     p_true = np.linalg.norm(P, ord=2, axis=(-2, -1))
     x_true = np.sqrt((np.linalg.norm(X, ord=2, axis=(-2, -1)) ** 2).sum(axis=-1))

@@ -8,6 +8,7 @@ import itertools
 
 import numpy as np
 import pytest
+from reference import hat
 
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.covers import sphere_cover
@@ -18,21 +19,13 @@ SEPARATRIX = [np.sqrt(2.0) - 1.0, 1.0, np.sqrt(2.0)]
 PAPER = [29.2, 30.0, 38.4]
 
 
-def _hat(v):
-    z = np.zeros((*v.shape[:-1], 3, 3), dtype=v.dtype)
-    z[..., 0, 1], z[..., 0, 2] = -v[..., 2], v[..., 1]
-    z[..., 1, 0], z[..., 1, 2] = v[..., 2], -v[..., 0]
-    z[..., 2, 0], z[..., 2, 1] = -v[..., 1], v[..., 0]
-    return z
-
-
 def _field(Jinv, h, K, DK):
     """``y' = F(y)`` for ``y = (R, Phi, P, X)`` flattened per sample (K, 9 + 9 + 3n + 3n^2):
     ``R' = hat(N h) R``, ``Phi' = A Phi``, ``P' = A P + N K``, ``X[u, v]' = A X[u, v] +
     [hat(P u), N] (h x P v + K v) + N (K u x P v) + N DK[u, v]``, ``N = R J^-1 R^T``,
     ``A = N hat(h)``."""
     n = K.shape[2]
-    H = _hat(h)
+    H = hat(h)
 
     def f(y):
         k = y.shape[0]
@@ -49,7 +42,7 @@ def _field(Jinv, h, K, DK):
         g = commutator + np.einsum("kij,kjuv->kiuv", N, np.cross(K[:, :, :, None], Pv, axis=1))
         g += np.einsum("kij,kjuv->kiuv", N, DK)
         dX = np.einsum("kij,kjuv->kiuv", A, X) + g
-        parts = (_hat(w) @ R, A @ Phi, A @ P + N @ K, dX)
+        parts = (hat(w) @ R, A @ Phi, A @ P + N @ K, dX)
         return np.concatenate([p.reshape(k, -1) for p in parts], axis=1)
 
     return f
@@ -177,7 +170,7 @@ def _norm_bounds_hold(var, ref, grasp, with_kernel=True):
     P = np.linalg.norm(exact.P, 2, axis=(-2, -1))
     smin = np.linalg.svd(exact.P, compute_uv=False)[..., -1]
     bil = np.sqrt((np.linalg.norm(exact.X, 2, axis=(-2, -1)) ** 2).sum(-1))
-    df = np.linalg.norm(lb.so3._hat(-(exact.R @ grasp)) @ exact.P, 2, axis=(-2, -1))
+    df = np.linalg.norm(lb.so3.hat(-(exact.R @ grasp)) @ exact.P, 2, axis=(-2, -1))
     last = exact.Phi[:, -1, None] @ ref[4]  # the kernel's last row, Phi(t_T) Phi(t_m)^-1
     kernel = np.linalg.norm(last, 2, axis=(-2, -1))
     out = {
@@ -289,7 +282,7 @@ def test_every_norm_takes_its_allowance_where_above_the_floor():
     P = lb.largest_singular_value(var.P)
     assert np.all(norms["P"][..., 0] >= P + e)
     assert np.all(norms["smin"] <= lb.singular_extremes(var.P)[1] - e)
-    df = lb.largest_singular_value(lb.so3._hat(-(var.R @ grasp)) @ var.P)
+    df = lb.largest_singular_value(lb.so3.hat(-(var.R @ grasp)) @ var.P)
     assert np.all(norms["df"][..., 0] >= df + e * (1 + P))
     bil = np.sqrt((lb.largest_singular_value(var.X) ** 2).sum(-1))
     assert np.all(norms["bil"][..., 0, 0] >= bil + e)

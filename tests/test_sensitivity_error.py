@@ -6,6 +6,7 @@ of the polhodes the kernel's error exceeds the old constant 1e-6 rad/rad."""
 
 import numpy as np
 import pytest
+from reference import hat
 
 import rgocp.dynamics.sensitivity_error as se
 from rgocp import InvalidInputError
@@ -15,14 +16,6 @@ from rgocp.dynamics.sensitivity_error import SENSITIVITY_FLOOR, sensitivity_allo
 LD = np.longdouble
 
 
-def _hat(v):
-    z = np.zeros((*v.shape[:-1], 3, 3), dtype=v.dtype)
-    z[..., 0, 1], z[..., 0, 2] = -v[..., 2], v[..., 1]
-    z[..., 1, 0], z[..., 1, 2] = v[..., 2], -v[..., 0]
-    z[..., 2, 0], z[..., 2, 1] = -v[..., 1], v[..., 0]
-    return z
-
-
 def longdouble_sensitivities(moments, w0, times, angle=0.8, order=44):
     """``S`` (T, 3, 3) of a diagonal inertia's motion from the world-frame rate ``w0``:
     ``w' = c o pi(w)``, ``S' = -hat(w) S + D``, ``D' = diag(c) Dpi(w) D``, ``S(0) = I``,
@@ -30,7 +23,7 @@ def longdouble_sensitivities(moments, w0, times, angle=0.8, order=44):
     J = np.array([LD(v) for v in moments])
     c = np.array([(J[1] - J[2]) / J[0], (J[2] - J[0]) / J[1], (J[0] - J[1]) / J[2]])
     w = np.array([LD(v) for v in w0])
-    S, D = np.eye(3, dtype=LD), _hat(w[None])[0]
+    S, D = np.eye(3, dtype=LD), hat(w[None])[0]
     W = float(np.sqrt(float((J * w**2).sum() / J.min())))
     inverse = np.array([LD(1) / (n + 1) for n in range(order)])
     out, t = [S.astype(float)], 0.0
@@ -45,7 +38,7 @@ def longdouble_sensitivities(moments, w0, times, angle=0.8, order=44):
                 a, b, d = Wc[n::-1], Wc[: n + 1], Dc[: n + 1]
                 pi = [(a[:, i] * b[:, j]).sum() for i, j in ((1, 2), (2, 0), (0, 1))]
                 Wc[n + 1] = c * np.stack(pi) * inverse[n]
-                Sc[n + 1] = (Dc[n] - np.einsum("mij,mjk->ik", _hat(a), Sc[: n + 1])) * inverse[n]
+                Sc[n + 1] = (Dc[n] - np.einsum("mij,mjk->ik", hat(a), Sc[: n + 1])) * inverse[n]
                 rows = [
                     (a[:, 2, None] * d[:, 1] + a[:, 1, None] * d[:, 2]).sum(0),
                     (a[:, 2, None] * d[:, 0] + a[:, 0, None] * d[:, 2]).sum(0),

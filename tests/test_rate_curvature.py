@@ -95,3 +95,36 @@ def test_bad_input_names_the_argument():
     body = RigidBody(np.diag(INERTIA), OMEGA, omega_frame="body", omega_radius=RADIUS)
     with pytest.raises(InvalidInputError, match="`chord`"):
         rate_boundary_miss(body, TIMES, GRASP, chord=1.0, points=10)
+
+
+def test_evaluation_rows_of_a_larger_batch_are_the_evaluation_rates_and_still_bound():
+    """The fine rate cover's outer shell as evaluation points (refined_rates' ``sphere``, the
+    rows of a batch that integrated its inner shells too): those rows are the motions at
+    ``omega_radius sphere_cover(points) + omega`` (their momenta bit for bit), and the bound
+    from them holds on measured curvature at random points of the sphere, as from a batch of
+    its own. Fails if the rows were another shell's (the momenta) or the subset lost a
+    sample's own allowance or norms (the bound)."""
+    from rgocp.geometry.covers import ball_cover
+    from rgocp.reach.refined_rates import refined_rate_pad
+
+    body = RigidBody(np.diag(INERTIA), OMEGA, omega_frame="body", omega_radius=RADIUS)
+    coarse = RADIUS * ball_cover(1, 40)[0]
+    fine = refined_rate_pad(body, coarse, TIMES, GRASP, cover=(2, 120))
+    points, (var, c, norms) = fine.sphere
+    cover = sphere_cover(points)[0]
+    assert points == 120 and np.array_equal(var.h, (RADIUS * cover + OMEGA) @ np.diag(INERTIA))
+    chord = 2 * RADIUS * np.sin(sphere_cover(40)[1] / 2)
+    shared = rate_boundary_miss(
+        body, TIMES, GRASP, chord=chord, points=points, variations=(var, c, norms)
+    )
+    own = rate_boundary_miss(body, TIMES, GRASP, chord=chord, points=points)
+    rng = np.random.default_rng(5)
+    y, tau = _sphere_points(rng, 40)
+    gamma = np.linalg.norm(_measured_curvature(y, tau), axis=-1)
+    nearest = np.argmax(y @ cover.T, axis=1)
+    assert np.all(gamma <= shared.exact[nearest] + shared.deviation[nearest])
+    assert np.all(gamma <= shared.bound), np.max(gamma - shared.bound)
+    # Two integrations of the same motions: the same bound to integration accuracy.
+    assert np.allclose(shared.miss, own.miss, rtol=1e-6, atol=0), np.max(shared.miss / own.miss)
+    with pytest.raises(InvalidInputError, match="`variations`"):
+        rate_boundary_miss(body, TIMES, GRASP, chord=chord, points=60, variations=(var, c, norms))

@@ -1934,9 +1934,13 @@ def _product_ball_tube(
         curved = refined = None
         if body.omega_frame == "body" and body.omega_radius > 0:
             count = int(np.count_nonzero(rate_boundary))
-            curved = boundary_case(body, grid, r, chords[1], count)
-            # A second rate pad from a finer cover of propagated rates (refined_rates).
-            refined = refined_rate_pad(body, omega_offsets, grid, r, at).pad
+            # A second rate pad from a finer cover of propagated rates (refined_rates); the
+            # boundary case's evaluation points are that cover's outer shell, whose variations
+            # it has integrated already (1000 points against 8 per boundary sample, 960 on the
+            # default cover: a second batch of DOP853 runs saved).
+            fine = refined_rate_pad(body, omega_offsets, grid, r, at)
+            refined = fine.pad
+            curved = boundary_case(body, grid, r, chords[1], count, fine.sphere)
         grid_args = (body, orientation.center, tangents, omega_offsets, grid, r)
         pad = local_pad(
             *grid_args, **common, points=grasp[1:], rate_boundary_miss=curved, read_at=at,

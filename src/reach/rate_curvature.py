@@ -95,6 +95,12 @@ __all__ = ["EVALUATION_FACTOR", "RateBoundaryMiss", "boundary_case", "rate_bound
 
 #: Evaluation points (step 2) per boundary rate sample: 8 puts ``ell_E`` near a third of the
 #: samples' arc (measured on "body, rate radius 0.02": the table in the module docstring).
+#: The lifted tube takes instead the outer shell of the fine rate cover of
+#: :mod:`~rgocp.reach.refined_rates` (1000 points, 960 at 8 per sample of the default cover),
+#: whose variations that module has integrated: step 2 needs only that the evaluation points
+#: be a ``sphere_cover`` of the rate sphere with their own variations, not a batch of their
+#: own (every bound of steps 1 to 4 is per evaluation point). Measured (branch cost36): the
+#: hard table's three body-rate rows' pads bit for bit, this module's CPU 0.66 -> 0.07 s.
 EVALUATION_FACTOR = 8
 
 
@@ -116,6 +122,7 @@ def rate_boundary_miss(
     *,
     chord: float,
     points: int,
+    variations: tuple | None = None,
 ) -> RateBoundaryMiss:
     """Steps 1 to 4: the rate ball's boundary case from ``points`` evaluation points.
 
@@ -131,6 +138,10 @@ def rate_boundary_miss(
         Covering chord of the boundary rate samples on the rate sphere, rad/s.
     points : int
         Evaluation points on the rate sphere (step 2).
+    variations : (Variations, _Constants, dict), optional
+        :func:`~rgocp.reach.local_bounds.rate_variations` of exactly the evaluation rates
+        ``omega_radius sphere_cover(points) + omega`` on ``times`` (in that order), e.g. their
+        rows of a larger batch (every quantity is per sample); computed here by default.
 
     Returns
     -------
@@ -150,7 +161,14 @@ def rate_boundary_miss(
     unit, angle = sphere_cover(int(points))
     chord_e = 2.0 * radius * np.sin(angle / 2.0)
     arc_e = radius * angle
-    var, c, norms = rate_variations(body, radius * unit + body.omega, times, r)
+    if variations is None:
+        variations = rate_variations(body, radius * unit + body.omega, times, r)
+    var, c, norms = variations
+    if var.P.shape[:2] != (len(unit), len(times)):
+        raise InvalidInputError(
+            f"Expected `variations` of {len(unit)} evaluation rates at {len(times)} times, got "
+            f"{var.P.shape[:2]}."
+        )
     p = norms["P"][..., 0]  # |P_e| with the allowances of local_bounds
     x = norms["bil"][..., 0, 0]  # bilinear |X_e|, the same
     # The integration error of P, X and u / |r| in norm, absolute (local_bounds' relative
@@ -177,15 +195,25 @@ def rate_boundary_miss(
 
 
 def boundary_case(
-    body: RigidBody, times: np.ndarray, grasp_point: np.ndarray, chord: float, boundary: int
+    body: RigidBody,
+    times: np.ndarray,
+    grasp_point: np.ndarray,
+    chord: float,
+    boundary: int,
+    evaluation: tuple[int, tuple] | None = None,
 ) -> np.ndarray:
     """The boundary case of :func:`rate_boundary_miss` at :data:`EVALUATION_FACTOR` evaluation
     points per boundary rate sample (``boundary`` of them), m, shape (T,); infinite where it
     does not apply (its inputs refused), so that the norm bound of
-    :func:`rgocp.reach.local_bounds.local_pad` stands."""
+    :func:`rgocp.reach.local_bounds.local_pad` stands. ``evaluation`` ``(points, variations)``
+    takes instead ``points`` evaluation points whose variations are given (the fine rate
+    cover's outer shell, :attr:`rgocp.reach.refined_rates.RefinedRatePad.sphere`)."""
+    points, variations = (
+        (EVALUATION_FACTOR * int(boundary), None) if evaluation is None else evaluation
+    )
     try:
         return rate_boundary_miss(
-            body, times, grasp_point, chord=chord, points=EVALUATION_FACTOR * int(boundary)
+            body, times, grasp_point, chord=chord, points=points, variations=variations
         ).miss
     except InvalidInputError:
         return np.full(len(times), np.inf)

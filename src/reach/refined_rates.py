@@ -67,7 +67,9 @@ Where it fails: a Volterra check of a fine cell fails (``eps'`` infinite from th
 batch's allowance is refused (:func:`~rgocp.dynamics.integration_error.allowance_or_inf`) or
 Qhull fails on a time's coarse images: the bound is ``inf`` there and step 8 (a)'s pad stays
 (never a smaller uncertified one). The price is one propagated motion per fine rate (with its
-first and second variations, 18 numbers) and a hull distance per fine rate and time.
+first and second variations, 18 numbers) and a hull distance per fine rate and time. The outer
+shell's variations serve again as the evaluation points of
+:mod:`~rgocp.reach.rate_curvature` (:attr:`RefinedRatePad.sphere`).
 
 Measured (branch rate36, 30 s, the rows' cap pads unchanged; the fine pad ``eps'`` plus the
 excess ``g``): "body, rate radius 0.02" with the ``(2, 120)`` or the default rate cover: fine
@@ -112,6 +114,10 @@ class RefinedRatePad(NamedTuple):
     gap: np.ndarray  # g (step 3)
     allowance: np.ndarray  # 2 |r| e (step 2)
     points: int  # rates of the fine cover
+    # The fine cover's outer shell, ``sphere_cover(boundary points)`` of the rate sphere: its
+    # count and the rate_variations of those rates (their rows of the fine batch), for
+    # rgocp.reach.rate_curvature's evaluation points (a second integration saved).
+    sphere: tuple[int, tuple] | None = None
 
 
 def refined_rate_pad(
@@ -194,4 +200,17 @@ def refined_rate_pad(
         if np.isfinite(fine_pad[n]) and np.isfinite(allowance[n]):
             gap[n] = largest_hull_gap(coarse[:, n], queries[:, n]) + ROUNDING * size
     pad = fine_pad + gap + allowance
-    return RefinedRatePad(np.where(np.isnan(pad), np.inf, pad), fine_pad, gap, allowance, len(fine))
+    # The outer shell is sphere_cover(outer) itself (ball_cover's last shell at radius 1.0),
+    # so its rows are the motions at wr sphere_cover(outer) + omega, bit for bit; each row's
+    # variations, allowance and norms are its own sample's (every quantity is per sample).
+    rows = np.flatnonzero(on_sphere)
+    sphere = None
+    if len(rows) == outer and np.array_equal(unit[rows], sphere_cover(outer)[0]):
+        sub = var._replace(
+            **{f: getattr(var, f)[rows] for f in ("R", "Phi", "P", "X", "h", "K")},
+            error=None if var.error is None else type(var.error)(*(e[rows] for e in var.error)),
+        )
+        sphere = (outer, (sub, c, {k: v[rows] for k, v in norms.items()}))
+    return RefinedRatePad(
+        np.where(np.isnan(pad), np.inf, pad), fine_pad, gap, allowance, len(fine), sphere
+    )

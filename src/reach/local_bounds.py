@@ -471,14 +471,17 @@ def _spectral(M: np.ndarray) -> np.ndarray:
     return largest_singular_value(M) * (1.0 + RELATIVE_ALLOWANCE)
 
 
-def upper_with(value: np.ndarray, error: np.ndarray) -> np.ndarray:
+def upper_with(
+    value: np.ndarray, error: np.ndarray, absolute: float = _ABSOLUTE_ALLOWANCE
+) -> np.ndarray:
     """Step 1a's upper bound of an exact norm from its computed upper bound ``value`` and the
     bound ``error`` of its integration error: the floor's ``value (1 + RELATIVE_ALLOWANCE) +
-    _ABSOLUTE_ALLOWANCE`` where ``error`` is within the floor (bit for bit the constants' bound),
-    ``value + error`` elsewhere."""
-    floor = value * (1.0 + RELATIVE_ALLOWANCE) + _ABSOLUTE_ALLOWANCE
+    absolute`` where ``error`` is within the floor (bit for bit the constants' bound), ``value
+    + error`` elsewhere. ``absolute`` is the floor's absolute part in ``value``'s unit
+    (:data:`_ABSOLUTE_ALLOWANCE` for a norm per radian, times ``|r|`` for one in metres)."""
+    floor = value * (1.0 + RELATIVE_ALLOWANCE) + absolute
     with np.errstate(invalid="ignore"):
-        within = error <= value * RELATIVE_ALLOWANCE + _ABSOLUTE_ALLOWANCE
+        within = error <= value * RELATIVE_ALLOWANCE + absolute
     return np.where(within, floor, value + error)
 
 
@@ -520,8 +523,7 @@ def _block_norms(
     dfn = np.stack([largest_singular_value(cross @ var.P[..., s]) for s in blocks], -1)
     with np.errstate(invalid="ignore"):
         edf = _nan_to_inf(size * (err.R[..., None] * raw + eP))
-    within = edf <= dfn * RELATIVE_ALLOWANCE + size * _ABSOLUTE_ALLOWANCE
-    dfn = np.where(within, dfn * (1.0 + RELATIVE_ALLOWANCE) + size * _ABSOLUTE_ALLOWANCE, dfn + edf)
+    dfn = upper_with(dfn, edf, size * _ABSOLUTE_ALLOWANCE)
     _, smin = singular_extremes(var.P[..., blocks[0]])
     # smin is a lower bound of the computed value (matrix_norms), the exact one within the
     # error of P (Weyl): the floor's absolute allowance, or the error where larger.

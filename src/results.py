@@ -103,8 +103,9 @@ def solved_forms(
 ) -> tuple[Mapping[str, Any], list[str]]:
     """``scenario`` with the offsets and containment ``result`` solved, and a note per change
     (the backend too: the linear SCP poses cvxpy subproblems, so ``conic:clarabel`` asked runs
-    as ``cvxpy:clarabel``; the scenario keeps the name asked). ``containment = "auto"`` is
-    posed as "facets", which is no change; its switch to "exact" is one."""
+    as ``cvxpy:clarabel``; the scenario keeps the name asked), unless a form's note names the
+    backend already. ``containment = "auto"`` is posed as "facets", which is no change; its
+    switch to "exact" is one (with the backend that solved it: ``qp:*`` asked, ``conic:*``)."""
     from .ocp.registry import lookup_backend
 
     chaser = scenario["chaser"]
@@ -117,7 +118,7 @@ def solved_forms(
     ]
     changed = {**scenario, "chaser": {**chaser, **solved}} if notes else scenario
     asked = scenario.get("solver", {}).get("solver", "auto")
-    if asked != "auto" and lookup_backend(asked).name != result.backend:
+    if asked != "auto" and lookup_backend(asked).name != result.backend and not notes:
         notes.append(
             f"solver.solver = {asked!r}: {result.method} solved with {result.backend!r}, the "
             "backend its subproblems take for that solver"

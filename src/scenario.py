@@ -101,7 +101,7 @@ PAPER: dict[str, Any] = {
         # Control directions of the sampled and facet forms (the paper's 32 for "sampled").
         "directions": 256,
         # "auto": facets, and the exact form where the facet answer is not certified
-        # (rgocp.ocp.solve); "facets" never switches.
+        # (rgocp.ocp.resolve, every convex and linear SCP solve); "facets" never switches.
         "containment": "auto",
         "offsets": "per_step",
         "control_set": "box",

@@ -115,17 +115,24 @@ def _check_point_mass_witness(p: RGOCP, floor: float, u: np.ndarray, R: float) -
 def test_a_stall_above_a_floor_a_witness_clears_claims_nothing():
     """Floor at -1.05 m: a control set clears it at every time and reaches the target (the
     witness, simulated); the SCvx loop stalls there (main added "no control set meets every
-    limit ..., the obstacles move back by 0.054 m"). Now a local verdict, no claim."""
+    limit ..., the obstacles move back by 0.054 m"). Now a local verdict, no claim, for the
+    facets asked; with "auto" (the default) the exact run follows and certifies, checked by
+    the same closed form."""
     p, floor = _floor(-1.05), -1.05
     witness, u, R = _point_mass_rows(p, floor, sufficient=True)
     witness.solve(solver="CLARABEL")
     assert witness.status == cp.OPTIMAL and R.value > 0.01
     _check_point_mass_witness(p, floor, u.value, float(R.value))
-    result = solve(p, method="scp")
+    result = solve(p.replace(containment="facets"), method="scp")
     assert result.status != Status.INFEASIBLE and not result.certified
     assert CLAIM not in result.reason and "local verdict" in result.reason, result.reason
     if result.status == Status.OPTIMAL:  # a better run would be welcome, and checked
         _check_point_mass_witness(p, floor, result.u_nominal, result.R_delta)
+    assert p.auto_containment
+    auto = solve(p, method="scp")
+    assert auto.certified and auto.containment == "exact", auto.reason
+    assert "containment='auto' switched to 'exact'" in auto.reason
+    _check_point_mass_witness(p, floor, auto.u_nominal, auto.R_delta)
 
 
 @pytest.mark.slow

@@ -110,8 +110,9 @@ class RGOCP:
         with many target points) or ``"sampled"`` (the paper's, on the vertices of
         :attr:`target_vertices`). ``"auto"`` (the default) is stored as ``"facets"`` with the
         attribute ``auto_containment`` True (kept by :meth:`replace` unless ``containment`` is
-        given; not by ``dataclasses.replace``), and lets :func:`~rgocp.ocp.solve` switch to the
-        exact form. Nonlinear dynamics (SCP) use the sampled form.
+        given; not by ``dataclasses.replace``), and lets every program of
+        :func:`~rgocp.ocp.make_solver` and the linear SCP switch to the exact form
+        (:mod:`~rgocp.ocp.resolve`). Nonlinear dynamics (SCP) use the sampled form, said so.
     offsets : {"per_step", "constant"}
         The guaranteed control set (:mod:`rgocp.ocp.control_set`): one offset ``|s_k| <= 1``
         per step (the paper's ``U(t) = u*(t) + B(0, R)``), or one for the whole horizon.

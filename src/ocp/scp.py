@@ -53,7 +53,7 @@ from ..sequential.settings import SCPSettings
 from ..status import Status
 from .assemble import CertifierLike, RawAnswer, assemble
 from .problem import RGOCP
-from .resolve import with_values
+from .resolve import exact_instead, with_values
 from .result import RGOCPResult
 from .scp_certified import CertifiedFormulation
 from .scp_sampled import SampledFormulation
@@ -207,11 +207,16 @@ class SCPRGOCP:
             )
         start = perf_counter()
         self.linear = isinstance(problem.dynamics, LinearDynamics)
+        asked = "auto" if problem.auto_containment else problem.containment
         # The linear formulation poses the containment the problem asks, as its convex start
-        # does (every form is convex for linear dynamics); the bilinear form and the nonlinear
-        # formulations pose the paper's sampled one, whose coefficients they continue from.
+        # does (every form is convex for linear dynamics; "auto" as facets, then perhaps the
+        # exact form: solve); the bilinear form and the nonlinear formulations pose the paper's
+        # sampled one, whose coefficients they continue from; a result of another form than
+        # the one asked says so (_gate).
+        self._asked: str | None = None
         if not (self.linear and lifted and formulation in ("auto", "linear")):
             problem = dataclasses.replace(problem, containment="sampled")
+            self._asked = asked
         self.problem = p = problem
         settings = (settings or DEFAULT_SETTINGS).replace(solver=solver, **options)
         self.formulation = f = _pick(p, formulation, lifted, bound, settings)
@@ -249,6 +254,16 @@ class SCPRGOCP:
 
         The values are :meth:`~rgocp.ocp.resolve.Program.solve`'s; ``initial`` (a mapping or an
         SCPResult) is the SCvx loop's initial point (default: the formulation's start).
+
+        ``containment="auto"`` on the linear formulation: the facet run first; one that ends
+        without a certified answer and without a proof of infeasibility (``INFEASIBLE``, which
+        no containment form can loosen) is followed by a run in the exact form from its own
+        start, whose answer is returned only if certified (:func:`~rgocp.ocp.resolve.
+        exact_instead`: the reason says so once, the times count both runs). The SCP has no
+        :attr:`~rgocp.ocp.resolve.Program.restricted`: any uncertified end may be the facets'
+        doing (the rows are inner to the reach), so any is tried again; the exact program is
+        built anew for each such solve. The nonlinear formulations and the bilinear form pose
+        their own form whatever is asked ("auto" too): the reason says so where it differs.
         """
         values = self.problem.checked_update(
             target if target is not None else target_vertices, nominal_endpoint, x0
@@ -256,6 +271,20 @@ class SCPRGOCP:
         if any(v is not None for v in values):
             self.problem = with_values(self.problem, *values)
             self.formulation.set_values(self.problem)
+        result = self._run(initial)
+        if self.problem.auto_containment and not result.certified:
+            if result.status is not Status.INFEASIBLE:
+                result = exact_instead(result, self._solve_exact)
+        return result
+
+    def _solve_exact(self) -> RGOCPResult:
+        """The linear formulation's run in the exact form, with the values in force."""
+        settings = self.engine.settings
+        exact = self.problem.replace(containment="exact")
+        return SCPRGOCP(exact, settings.solver, settings, formulation="linear").solve()
+
+    def _run(self, initial: dict[str, np.ndarray] | SCPResult | None) -> RGOCPResult:
+        """One SCP run (:meth:`solve`) in the form the formulation poses."""
         p, solver = self.problem, self.engine.settings.solver
         build = self._build_time if self._solves == 0 else 0.0
         self._solves += 1
@@ -288,7 +317,14 @@ class SCPRGOCP:
         formulation's backend unless ``raw`` names one), timed from ``start``."""
         backend = raw.backend or self.formulation.backend
         raw = dataclasses.replace(raw, method="scp", backend=backend, clock=(build, start, None))
-        return assemble(raw, self._certifier, problem=self.problem)
+        result = assemble(raw, self._certifier, problem=self.problem)
+        if self._asked not in (None, result.containment):  # never a silent change of form
+            name, form = self.formulation.name, result.containment
+            note = (
+                f"containment {self._asked!r} asked: the {name} formulation poses its own, {form!r}"
+            )
+            result = dataclasses.replace(result, reason=f"{result.reason}; {note}")
+        return result
 
     def _stalled(self, scp: SCPResult) -> tuple[Status, str]:
         """The verdict on a stall (SCvx converged where the true rows are violated) and its

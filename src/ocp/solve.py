@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import logging
 from collections.abc import Callable, Mapping
 from importlib import import_module
-from time import perf_counter
 from typing import TYPE_CHECKING, Any, Literal
 
 from ..checks import checked_replace
@@ -24,12 +24,12 @@ from ..progress import log_level, verbose_logging
 from ..sequential import SCPSettings
 from .problem import RGOCP
 from .registry import BACKENDS, DEFAULT_BACKEND, Backend, as_options, check_options, get_backend
-from .result import RGOCPResult, timings
+from .result import RGOCPResult
 
 if TYPE_CHECKING:
     from .resolve import Program
 
-__all__ = ["AUTO_ORDER", "METHODS", "make_solver", "pick_backend", "solve"]
+__all__ = ["AUTO_ORDER", "METHODS", "make_solver", "pick_backend", "solve", "with_exact_form"]
 
 logger = logging.getLogger("rgocp.ocp")
 
@@ -80,8 +80,9 @@ def solve(
     Parameters
     ----------
     problem : RGOCP
-        With ``containment="auto"`` (its default) the convex method may return the exact form's
-        answer in place of an uncertified facet one (:func:`_exact_instead`).
+        With ``containment="auto"`` (its default) either method may return the exact form's
+        answer in place of an uncertified facet one (:mod:`~rgocp.ocp.resolve`,
+        :meth:`~rgocp.ocp.scp.SCPRGOCP.solve`).
     method : {"auto", "convex", "scp"}, optional
         ``"convex"``: the exact convex program (linear dynamics; obstacles with the crude RTC
         bound). ``"scp"``: sequential convex programming (any dynamics; the tighter RTC bound).
@@ -170,43 +171,8 @@ def solve(
 def _convex(
     problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None
 ) -> RGOCPResult:
-    start = perf_counter()
     chosen = pick_backend(problem) if backend is None else backend
-    program = make_solver(problem, chosen.name, **as_options(chosen, options))
-    result = program.solve()
-    if problem.auto_containment and program.restricted and not result.certified:
-        return _exact_instead(problem, result, backend, options, start)
-    return result
-
-
-def _exact_instead(
-    problem: RGOCP,
-    first: RGOCPResult,
-    backend: Backend | None,
-    options: Mapping[str, Any] | None,
-    start: float,
-) -> RGOCPResult:
-    """For ``containment="auto"``: the exact form's answer if certified, else the facet form's
-    ``first``, whose program was infeasible without the RG-OCP's necessary conditions proved so
-    (:attr:`~rgocp.ocp.resolve.Program.restricted`): the facet rows, inner to the reach, may be
-    why; the exact rows are not. Solved with the backend named (and its options) or, unnamed,
-    the first of :data:`AUTO_ORDER` (not with options meant for another); one that takes no
-    exact form is no switch. The switched result's reason keeps ``first``'s status and reason;
-    its ``total`` ms is the wall time since ``start`` (``first``'s relaxation included)."""
-    exact = problem.replace(containment="exact")
-    chosen = backend if backend is not None else pick_backend(exact)
-    foreign = options and backend is None and chosen.name != first.backend
-    if chosen.formulation.supports(exact) is not None or foreign:
-        return first
-    second = make_solver(exact, chosen.name, **as_options(chosen, options)).solve()
-    if not second.certified:
-        tried = f"containment='auto' tried the exact form too: {second.status}, {second.reason}"
-        return dataclasses.replace(first, reason=f"{first.reason}; {tried}")
-    build = sum(r.timings_ms.get("build", 0.0) for r in (first, second))
-    spent = timings(1e-3 * build, perf_counter() - start - 1e-3 * build)
-    why = f"the facet form's answer was {first.status}, not certified: {first.reason}"
-    reason = f"{second.reason}; containment='auto' switched to 'exact' ({why})"
-    return dataclasses.replace(second, reason=reason, timings_ms=spent)
+    return make_solver(problem, chosen.name, **as_options(chosen, options)).solve()
 
 
 def _scp(
@@ -259,7 +225,29 @@ def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any)
     ``settings``: its family's :class:`~rgocp.ocp.resolve.Program`, which checks them and the
     problem (raising :class:`~rgocp.errors.InvalidInputError` with the reason) and re-solves.
     A backend that is not installed raises :class:`~rgocp.errors.SolverNotAvailableError`.
+    For ``containment="auto"`` the program switches to the exact form where that can certify
+    (:func:`with_exact_form`).
     """
     chosen = get_backend(backend)
     module, name = PROGRAMS[chosen.family]
-    return getattr(import_module(module, __package__), name)(problem, chosen.name, **settings)
+    program = getattr(import_module(module, __package__), name)(problem, chosen.name, **settings)
+    return with_exact_form(program, settings)
+
+
+def with_exact_form(program: Program, options: Mapping[str, Any] | None = None) -> Program:
+    """``program``, given for a problem with ``containment="auto"`` what builds it in the exact
+    form (:attr:`~rgocp.ocp.resolve.Program.exact_form`; other programs are returned as they
+    are): its own backend with ``options`` (its solver options) where its family takes the
+    exact form, else the first installed backend of :data:`AUTO_ORDER` that does, with that
+    backend's defaults (the QP family's exact form is ``conic:clarabel``'s); the switched
+    result's ``backend`` and reason say which."""
+    if program.problem.auto_containment:
+        program.exact_form = functools.partial(_exact_program, program.backend, dict(options or {}))
+    return program
+
+
+def _exact_program(own: Backend, options: dict[str, Any], exact: RGOCP) -> Program:
+    """The program of the exact-form problem ``exact`` (:func:`with_exact_form`)."""
+    if own.formulation.supports(exact) is None:
+        return make_solver(exact, own.name, **options)
+    return make_solver(exact, pick_backend(exact).name)

@@ -211,6 +211,7 @@ from ..ocp.containment import CERTIFICATE_MARGIN
 from ..ocp.control_set import least_norm_map
 from ..ocp.problem import Halfspace
 from ..ocp.registry import get_backend
+from ..ocp.solve import with_exact_form
 from ..reach import drift_gains
 from ..status import Status
 from .condensed import CondensedQP
@@ -577,7 +578,9 @@ class OnlineInterception:
     solver : str
         A registry name (:func:`rgocp.ocp.available_backends`): ``qp:*`` builds
         :class:`~rgocp.ocp.QPRGOCP` with the facet containment (:data:`QP_DIRECTIONS`
-        directions), for ``qp:daqp`` (the default) condensed
+        directions; with the problem's ``containment="auto"``, a re-plan whose facet program
+        is restricted tries the exact form, :func:`~rgocp.ocp.solve.with_exact_form`), for
+        ``qp:daqp`` (the default) condensed
         (:class:`~rgocp.online.condensed.CondensedQP`); ``conic:clarabel`` builds
         :class:`~rgocp.ocp.ConicRGOCP`, the exact containment straight to Clarabel;
         ``cvxpy:*`` builds :class:`~rgocp.ocp.ConvexRGOCP` with the problem's containment.
@@ -913,19 +916,24 @@ class OnlineInterception:
                 offset_start=p, state_bound=self.state_bound, **changes,
             )  # fmt: skip
             family = self.backend.family
+            # "auto" stays "auto" (dataclasses.replace would pose plain facets): a cycle whose
+            # facet program is restricted tries the exact form (rgocp.ocp.resolve), no other.
+            facets = "auto" if self.problem.auto_containment else "facets"
+            settings = {}
             if family == "qp":
-                base = dataclasses.replace(base, containment="facets", directions=QP_DIRECTIONS)
+                base = dataclasses.replace(base, containment=facets, directions=QP_DIRECTIONS)
                 settings = SOLVER_SETTINGS.get(self.solver, {})
                 # DAQP on the condensed program, its model kept (rgocp.online.condensed).
                 kind = CondensedQP if self.solver == "qp:daqp" else QPRGOCP
-                self.programs[key] = kind(base, solver=self.solver, **settings)
+                program = kind(base, solver=self.solver, **settings)
             elif family == "conic":
                 # Measured sets vary a little in their hull vertices: room for a few more.
-                self.programs[key] = ConicRGOCP(
-                    dataclasses.replace(base, containment="exact"), spare=16
-                )
+                program = ConicRGOCP(dataclasses.replace(base, containment="exact"), spare=16)
             else:
-                self.programs[key] = ConvexRGOCP(base, solver=self.solver)
+                if self.problem.auto_containment:
+                    base = dataclasses.replace(base, containment="auto")
+                program = ConvexRGOCP(base, solver=self.solver)
+            self.programs[key] = with_exact_form(program, settings)
         return self.programs[key]
 
     def _pad(self, n: int, p: int, j: int = 0) -> float:

@@ -7,24 +7,19 @@ nominal endpoint, the initial state. :class:`Program`, the base of every family 
 values of each solve (:meth:`~rgocp.ocp.RGOCP.checked_update`; they persist to the next one)
 and hands each answer to the certification gate (:func:`~rgocp.ocp.assemble.assemble`).
 
-``containment="auto"`` (:class:`~rgocp.ocp.RGOCP`'s default) is posed as facets, and a solve
-whose facet program was infeasible without a proof for the RG-OCP (:attr:`Program.restricted`)
-is solved again in the exact form by the program :attr:`Program.exact_form` builds
-(:func:`~rgocp.ocp.solve.make_solver` gives every program it returns one), whose answer is
-returned only if certified (:func:`exact_instead`; the SCP's twin is
-:meth:`~rgocp.ocp.scp.SCPRGOCP.solve`). Why only then, and what is never switched:
+``containment="auto"`` (the default) is posed as facets; a solve whose facet program was
+infeasible without a proof for the RG-OCP (:attr:`Program.restricted`) is solved again in the
+exact form (:attr:`Program.exact_form`, which :func:`~rgocp.ocp.solve.make_solver` sets), whose
+answer is returned only if certified (:func:`exact_instead`; the SCP's twin is
+:meth:`~rgocp.ocp.scp.SCPRGOCP.solve`). Why only then:
 
-1. The facet rows are inner to the reach (:mod:`~rgocp.ocp.containment`): a facet program can be
-   infeasible where the RG-OCP is not, and the exact rows are the reach's own, so the exact
-   form can certify where the facets cannot. Nothing else differs between the two programs.
-2. A feasible or certified facet solve is never re-solved: a re-plan pays nothing for
-   ``"auto"`` unless its program was restricted (the online loop's cycles).
-3. A proved infeasibility (``Status.INFEASIBLE``, the RG-OCP's necessary conditions infeasible,
-   which hold for every containment form) is never re-solved: no form can meet them.
-4. The exact answer passes the same gate; uncertified, the facet answer stands, its reason
-   saying what the exact form gave. Either way the result's times count both attempts.
-5. An explicit ``containment="facets"`` (or any other form) never switches: it is what was
-   asked, and its reason's hint says ``containment='exact'`` may help.
+1. The facet rows are inner to the reach (:mod:`~rgocp.ocp.containment`), the exact rows the
+   reach's own: nothing else differs, so only a restricted program's answer can gain.
+2. A proved infeasibility (the RG-OCP's necessary conditions, which hold for every containment
+   form) is never re-solved, nor is a feasible solve: a re-plan pays nothing for ``"auto"``.
+3. The exact answer passes the same gate; uncertified, the facet answer stands, its reason
+   saying what the exact form gave. The times count both attempts.
+4. An explicit ``containment="facets"`` never switches: it is what was asked.
 """
 
 from __future__ import annotations
@@ -123,11 +118,9 @@ class Program:
         were not proved so (:meth:`_finish`, steps 3 and 4): its restrictions, the facet or
         sampled containment among them, may be what keeps it from a certificate.
     exact_form : callable or None
-        For a problem with ``containment="auto"``: what builds the program of the problem in the
-        exact form (an RGOCP in, a Program out), solved when :attr:`restricted` left the answer
-        uncertified (module docstring). :func:`~rgocp.ocp.solve.make_solver` sets it (and the
-        online loop, through :func:`~rgocp.ocp.solve.with_exact_form`); None (a program built by
-        its class directly): no switch.
+        For ``containment="auto"``: what builds the program of a problem in the exact form, solved
+        where :attr:`restricted` left the answer uncertified (module docstring); set by
+        :func:`~rgocp.ocp.solve.with_exact_form`. None (a class built directly): no switch.
     """
 
     #: The family's name in the registry, and the backend taken when none is named.
@@ -142,7 +135,6 @@ class Program:
     diagnose: bool = True
     restricted: bool = False
     exact_form: Callable[[RGOCP], Program] | None = None
-    _exact: Program | None = None  # the last program exact_form built, re-solved while it can
     #: Whether a result carries its ``rollouts`` (M, N+1, n); False leaves them empty (0, N+1,
     #: n): the online loop's re-plans, which never read them (a fresh array of 256 x 31 x 6
     #: per solve costs half a millisecond of page faults). The certificate does not use them.
@@ -294,22 +286,10 @@ class Program:
         return result
 
     def _solve_exact(self) -> RGOCPResult:
-        """The exact form's solve with the values in force, for ``containment="auto"``: the
-        program built before if it takes them (a target within its capacity), else a new one;
-        the diagnosis and rollouts as this program's (the online loop sets them per cycle)."""
-        values = (self.target, self.endpoint, self.x0)
-        exact = self._exact
-        if exact is not None:
-            exact.diagnose, exact.keep_rollouts = self.diagnose, self.keep_rollouts
-            try:
-                result = exact.solve(*values)
-            except InvalidInputError:  # beyond what it was built for: built again below
-                pass
-            else:
-                self.answer = exact.answer
-                return result
-        solved = with_values(self.problem, *values).replace(containment="exact")
-        self._exact = exact = self.exact_form(solved)
+        """The exact form's solve with the values in force, the diagnosis and rollouts as this
+        program's; built anew each time (a restricted solve already paid the relaxation)."""
+        solved = with_values(self.problem, self.target, self.endpoint, self.x0)
+        exact = self.exact_form(solved.replace(containment="exact"))
         exact.diagnose, exact.keep_rollouts = self.diagnose, self.keep_rollouts
         result = exact.solve()
         self.answer = exact.answer
@@ -358,22 +338,17 @@ class Program:
 
 def exact_instead(first: RGOCPResult, attempt: Callable[[], RGOCPResult]) -> RGOCPResult:
     """For ``containment="auto"``: the exact form's answer ``attempt()`` if the gate certified
-    it, else the facet form's ``first`` (module docstring, step 4), the reason saying which
-    and why (once), the times counting both attempts (``build`` the two builds, ``total`` the
-    first's plus the wall time of ``attempt``). An exact form that cannot be posed (a backend
-    that is not installed, a problem no installed backend takes in that form) is said so in the
-    reason of ``first``."""
-    start = perf_counter()
-    second: RGOCPResult | None = None
+    it, else the facet form's ``first`` (module docstring, step 3), the reason saying which and
+    why; ``total`` is the first's plus the wall time of ``attempt``, ``build`` both builds. An
+    exact form that cannot be posed (no installed backend takes it) is said so."""
+    start, second = perf_counter(), None
     try:
         second = attempt()
     except (InvalidInputError, SolverNotAvailableError) as exc:
         tried = f"containment='auto' could not pose the exact form: {exc}"
-    spent = perf_counter() - start
-    built = first.timings_ms.get("build", 0.0) + (
-        0.0 if second is None else second.timings_ms.get("build", 0.0)
-    )
-    total = first.timings_ms.get("total", 0.0) + 1e3 * spent
+    ran = [first] if second is None else [first, second]
+    built = sum(r.timings_ms.get("build", 0.0) for r in ran)
+    total = first.timings_ms.get("total", 0.0) + 1e3 * (perf_counter() - start)
     spent_ms = timings(1e-3 * built, 1e-3 * (total - built))
     if second is not None and second.certified:
         via = "" if second.backend == first.backend else f" with {second.backend}"

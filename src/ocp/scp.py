@@ -209,10 +209,8 @@ class SCPRGOCP:
         self.linear = isinstance(problem.dynamics, LinearDynamics)
         asked = "auto" if problem.auto_containment else problem.containment
         # The linear formulation poses the containment the problem asks, as its convex start
-        # does (every form is convex for linear dynamics; "auto" as facets, then perhaps the
-        # exact form: solve); the bilinear form and the nonlinear formulations pose the paper's
-        # sampled one, whose coefficients they continue from; a result of another form than
-        # the one asked says so (_gate).
+        # does (every form is convex for linear dynamics); the bilinear form and the nonlinear
+        # formulations pose the paper's sampled one, whose coefficients they continue from.
         self._asked: str | None = None
         if not (self.linear and lifted and formulation in ("auto", "linear")):
             problem = dataclasses.replace(problem, containment="sampled")
@@ -255,15 +253,11 @@ class SCPRGOCP:
         The values are :meth:`~rgocp.ocp.resolve.Program.solve`'s; ``initial`` (a mapping or an
         SCPResult) is the SCvx loop's initial point (default: the formulation's start).
 
-        ``containment="auto"`` on the linear formulation: the facet run first; one that ends
-        without a certified answer and without a proof of infeasibility (``INFEASIBLE``, which
-        no containment form can loosen) is followed by a run in the exact form from its own
-        start, whose answer is returned only if certified (:func:`~rgocp.ocp.resolve.
-        exact_instead`: the reason says so once, the times count both runs). The SCP has no
-        :attr:`~rgocp.ocp.resolve.Program.restricted`: any uncertified end may be the facets'
-        doing (the rows are inner to the reach), so any is tried again; the exact program is
-        built anew for each such solve. The nonlinear formulations and the bilinear form pose
-        their own form whatever is asked ("auto" too): the reason says so where it differs.
+        ``containment="auto"`` (linear formulation): a facet run that ends with no certified
+        answer and no proof (``INFEASIBLE``) is followed by an exact run from its own start
+        (built anew), returned only if certified (:func:`~rgocp.ocp.resolve.exact_instead`);
+        the SCP has no ``restricted``, and any uncertified end may be the facets' doing. The
+        other formulations pose their own form: a reason says so where it is not the one asked.
         """
         values = self.problem.checked_update(
             target if target is not None else target_vertices, nominal_endpoint, x0
@@ -278,9 +272,7 @@ class SCPRGOCP:
         return result
 
     def _solve_exact(self) -> RGOCPResult:
-        """The linear formulation's run in the exact form, with the values in force."""
-        settings = self.engine.settings
-        exact = self.problem.replace(containment="exact")
+        exact, settings = self.problem.replace(containment="exact"), self.engine.settings
         return SCPRGOCP(exact, settings.solver, settings, formulation="linear").solve()
 
     def _run(self, initial: dict[str, np.ndarray] | SCPResult | None) -> RGOCPResult:
@@ -319,10 +311,8 @@ class SCPRGOCP:
         raw = dataclasses.replace(raw, method="scp", backend=backend, clock=(build, start, None))
         result = assemble(raw, self._certifier, problem=self.problem)
         if self._asked not in (None, result.containment):  # never a silent change of form
-            name, form = self.formulation.name, result.containment
-            note = (
-                f"containment {self._asked!r} asked: the {name} formulation poses its own, {form!r}"
-            )
+            note = f"containment {self._asked!r} asked: the {self.formulation.name} formulation "
+            note += f"poses its own, {result.containment!r}"
             result = dataclasses.replace(result, reason=f"{result.reason}; {note}")
         return result
 

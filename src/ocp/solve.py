@@ -235,19 +235,16 @@ def make_solver(problem: RGOCP, backend: str = DEFAULT_BACKEND, **settings: Any)
 
 
 def with_exact_form(program: Program, options: Mapping[str, Any] | None = None) -> Program:
-    """``program``, given for a problem with ``containment="auto"`` what builds it in the exact
-    form (:attr:`~rgocp.ocp.resolve.Program.exact_form`; other programs are returned as they
-    are): its own backend with ``options`` (its solver options) where its family takes the
-    exact form, else the first installed backend of :data:`AUTO_ORDER` that does, with that
-    backend's defaults (the QP family's exact form is ``conic:clarabel``'s); the switched
-    result's ``backend`` and reason say which."""
+    """``program``, given for ``containment="auto"`` what builds its problem's exact form
+    (:attr:`~rgocp.ocp.resolve.Program.exact_form`): its own backend with ``options`` if its
+    family takes it, else the first installed of :data:`AUTO_ORDER` that does, with defaults
+    (``conic:clarabel`` for the QP family); the result's ``backend`` and reason say which."""
     if program.problem.auto_containment:
         program.exact_form = functools.partial(_exact_program, program.backend, dict(options or {}))
     return program
 
 
 def _exact_program(own: Backend, options: dict[str, Any], exact: RGOCP) -> Program:
-    """The program of the exact-form problem ``exact`` (:func:`with_exact_form`)."""
     if own.formulation.supports(exact) is None:
         return make_solver(exact, own.name, **options)
     return make_solver(exact, pick_backend(exact).name)

@@ -166,6 +166,21 @@ def test_the_online_loop_switches_its_initial_plan():
     assert plan.reason.count("containment='auto' switched to 'exact'") == 1
 
 
+def test_the_online_loops_condensed_qp_tries_the_exact_form():
+    """The default ``qp:daqp`` loop (256 facet directions) at ``v_max`` 0.099 m/s: the facet
+    plan is restricted, ``conic:clarabel``'s exact plan (per-step offsets held constant) is not
+    certified either, so the facet plan stands and its reason says what the exact form gave;
+    main's loop never tried it."""
+    from rgocp.online.simulate import online_from_scenario
+
+    data = _pinned(None)
+    data["chaser"]["v_max"] = 0.099
+    data["online"]["period"] = 6.0
+    plan = online_from_scenario(load(data)).open_loop()
+    assert plan.containment == "facets" and plan.backend == "qp:daqp" and not plan.certified
+    assert plan.reason.count("containment='auto' tried the exact form too: ") == 1
+
+
 def _with_obstacle(problem):
     """A floor 50 m away: the SCP path (method "auto" with an obstacle), no row it binds."""
     return problem.replace(obstacles=(Halfspace((0.0, 0.0, 1.0), -50.0),))

@@ -151,7 +151,8 @@ def solve(
         )
     with verbose_logging(verbose):
         if method == "convex":
-            result = _convex(problem, backend, options)
+            chosen = pick_backend(problem) if backend is None else backend
+            result = make_solver(problem, chosen.name, **as_options(chosen, options)).solve()
         else:
             result = _scp(problem, backend, options, scp, formulation, verbose)
         logger.log(
@@ -166,13 +167,6 @@ def solve(
             result.timings_ms.get("total", float("nan")),
         )
     return result
-
-
-def _convex(
-    problem: RGOCP, backend: Backend | None, options: Mapping[str, Any] | None
-) -> RGOCPResult:
-    chosen = pick_backend(problem) if backend is None else backend
-    return make_solver(problem, chosen.name, **as_options(chosen, options)).solve()
 
 
 def _scp(

@@ -90,6 +90,12 @@ def test_explicit_facets_is_not_switched():
     assert result.status is Status.OPTIMAL_INACCURATE and not result.certified
     assert result.containment == "facets"
     assert "try containment='exact'" in result.reason and "switched" not in result.reason
+    built = make_solver(problem, "cvxpy:clarabel")
+    assert built.exact_form is None
+    again = built.solve()
+    assert (
+        again.containment == "facets" and not again.certified and "exact form" not in again.reason
+    )
 
 
 @pytest.mark.parametrize(

@@ -6,24 +6,39 @@ nominal endpoint, the initial state. :class:`Program`, the base of every family 
 :mod:`~rgocp.ocp.registry`, checks the problem, the backend and its options once, validates the
 values of each solve (:meth:`~rgocp.ocp.RGOCP.checked_update`; they persist to the next one)
 and hands each answer to the certification gate (:func:`~rgocp.ocp.assemble.assemble`).
+
+``containment="auto"`` (the default) is posed as facets; a solve whose facet program was
+infeasible without a proof for the RG-OCP (:attr:`Program.restricted`) is solved again in the
+exact form (:attr:`Program.exact_form`, which :func:`~rgocp.ocp.solve.make_solver` sets), whose
+answer is returned only if certified (:func:`exact_instead`; the SCP's twin is
+:meth:`~rgocp.ocp.scp.SCPRGOCP.solve`). Why only then:
+
+1. The facet rows are inner to the reach (:mod:`~rgocp.ocp.containment`), the exact rows the
+   reach's own: nothing else differs, so only a restricted program's answer can gain.
+2. A proved infeasibility (the RG-OCP's necessary conditions, which hold for every containment
+   form) is never re-solved, nor is a feasible solve: a re-plan pays nothing for ``"auto"``.
+3. The exact answer passes the same gate; uncertified, the facet answer stands, its reason
+   saying what the exact form gave. The times count both attempts.
+4. An explicit ``containment="facets"`` never switches: it is what was asked.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from time import perf_counter
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from ..errors import InvalidInputError
+from ..errors import InvalidInputError, SolverNotAvailableError
 from ..status import Status
 from .assemble import WITH_POINT, RawAnswer, assemble
 from .problem import RGOCP
 from .registry import BACKENDS, check_options, get_backend
-from .result import RGOCPResult, normalise_rows
+from .result import RGOCPResult, normalise_rows, timings
 
-__all__ = ["PROVED", "Answer", "Program", "Relaxed", "relax", "with_values"]
+__all__ = ["PROVED", "Answer", "Program", "Relaxed", "exact_instead", "relax", "with_values"]
 
 
 class Answer(NamedTuple):
@@ -92,7 +107,8 @@ class Program:
     answer : Answer or None
         The raw point of the last solve as the solver returned it, for
         :func:`~rgocp.ocp.residuals.residuals`; None after a solve that found no point (never
-        a point of an earlier solve).
+        a point of an earlier solve); after a switch of ``containment="auto"``, the exact
+        program's.
     solver_ms : float
         The solver's own setup and solve time in the last solve, ms; NaN when unknown.
     solver_iterations : int or None
@@ -101,6 +117,10 @@ class Program:
         Whether the last solve's program was infeasible and the RG-OCP's necessary conditions
         were not proved so (:meth:`_finish`, steps 3 and 4): its restrictions, the facet or
         sampled containment among them, may be what keeps it from a certificate.
+    exact_form : callable or None
+        For ``containment="auto"``: what builds the program of a problem in the exact form, solved
+        where :attr:`restricted` left the answer uncertified (module docstring); set by
+        :func:`~rgocp.ocp.solve.with_exact_form`. None (a class built directly): no switch.
     """
 
     #: The family's name in the registry, and the backend taken when none is named.
@@ -114,6 +134,7 @@ class Program:
     diagnosis_solver = "CLARABEL"
     diagnose: bool = True
     restricted: bool = False
+    exact_form: Callable[[RGOCP], Program] | None = None
     #: Whether a result carries its ``rollouts`` (M, N+1, n); False leaves them empty (0, N+1,
     #: n): the online loop's re-plans, which never read them (a fresh array of 256 x 31 x 6
     #: per solve costs half a millisecond of page faults). The certificate does not use them.
@@ -259,6 +280,19 @@ class Program:
         result = assemble(raw, self.certifier, **in_force, with_rollouts=self.keep_rollouts)
         if relaxed and not result.certified and result.status is not Status.OPTIMAL:
             result = dataclasses.replace(result, reason=f"{relaxed}; {result.reason}")
+        if self.restricted and self.problem.auto_containment and self.exact_form is not None:
+            if not result.certified:  # module docstring, steps 1 to 4
+                result = exact_instead(result, self._solve_exact)
+        return result
+
+    def _solve_exact(self) -> RGOCPResult:
+        """The exact form's solve with the values in force, the diagnosis and rollouts as this
+        program's; built anew each time (a restricted solve already paid the relaxation)."""
+        solved = with_values(self.problem, self.target, self.endpoint, self.x0)
+        exact = self.exact_form(solved.replace(containment="exact"))
+        exact.diagnose, exact.keep_rollouts = self.diagnose, self.keep_rollouts
+        result = exact.solve()
+        self.answer = exact.answer
         return result
 
     def _relax(self, message: str) -> tuple[Status, str, str]:
@@ -300,6 +334,30 @@ class Program:
             f"conditions did not solve (cvxpy: {words or status.value}){hint}"
         )
         return Status.SOLVER_ERROR, why, ""
+
+
+def exact_instead(first: RGOCPResult, attempt: Callable[[], RGOCPResult]) -> RGOCPResult:
+    """For ``containment="auto"``: the exact form's answer ``attempt()`` if the gate certified
+    it, else the facet form's ``first`` (module docstring, step 3), the reason saying which and
+    why; ``total`` is the first's plus the wall time of ``attempt``, ``build`` both builds. An
+    exact form that cannot be posed (no installed backend takes it) is said so."""
+    start, second = perf_counter(), None
+    try:
+        second = attempt()
+    except (InvalidInputError, SolverNotAvailableError) as exc:
+        tried = f"containment='auto' could not pose the exact form: {exc}"
+    ran = [first] if second is None else [first, second]
+    built = sum(r.timings_ms.get("build", 0.0) for r in ran)
+    total = first.timings_ms.get("total", 0.0) + 1e3 * (perf_counter() - start)
+    spent_ms = timings(1e-3 * built, 1e-3 * (total - built))
+    if second is not None and second.certified:
+        via = "" if second.backend == first.backend else f" with {second.backend}"
+        why = f"the facet form's answer was {first.status}, not certified: {first.reason}"
+        reason = f"{second.reason}; containment='auto' switched to 'exact'{via} ({why})"
+        return dataclasses.replace(second, reason=reason, timings_ms=spent_ms)
+    if second is not None:
+        tried = f"containment='auto' tried the exact form too: {second.status}, {second.reason}"
+    return dataclasses.replace(first, reason=f"{first.reason}; {tried}", timings_ms=spent_ms)
 
 
 #: What the proof behind ``Status.INFEASIBLE`` says (:func:`relax` found the relaxation infeasible).

@@ -71,6 +71,8 @@ def test_drag_is_certified(certified):
     r = certified
     assert r.status == "solved" and r.certified, r.reason
     assert "Brouwer" in r.reason and "constant over the horizon" in r.reason
+    # the statement of what is proved: the RK4 map at the samples, not the ODE (README)
+    assert "sample times of the model's RK4 map" in r.reason
     assert r.R_delta > 0.01 and np.isfinite(r.cost)
 
 

@@ -27,6 +27,11 @@ limit) the answer is not certified; :func:`~rgocp.ocp.assemble.assemble` then re
 ``inaccurate`` with the worst row. It also finds the witnesses the certificate promises
 (:func:`newton_witnesses`) and convex weights for the result (:func:`convex_weights`).
 The limits hold at the sample times; nothing here bounds a nonlinear chaser between samples.
+Everything is proved for the discrete model, the RK4 map the dynamics roll out
+(:mod:`rgocp.reach.nonlinear_bounds`), not for the continuous ODE it integrates: the
+integrator's error is not bounded (red team, stop 37: 1e-7 to 1.4e-5 m on random certified
+quadratic-drag cases, so a nominal endpoint certified on its limit can lie that far beyond it
+on the ODE). The result's reason says so.
 """
 
 from __future__ import annotations
@@ -186,7 +191,9 @@ class BrouwerCertifier:
             note = (
                 f"; certified (Brouwer, re-checked at the final u* with the exact E(0), G): "
                 f"K = {K:.4g} m/N^2 at T_f from {self.bound.description}; guarantee for "
-                f"offsets s held constant over the horizon; Newton witnesses |s| <= "
+                f"offsets s held constant over the horizon, at the sample times of the "
+                f"model's RK4 map (not of the ODE: its integration error is not bounded); "
+                f"Newton witnesses |s| <= "
                 f"{np.max(np.linalg.norm(s, axis=1)):.4f}, endpoint residual {residual:.1e} m"
             )
         return Recheck(

@@ -237,6 +237,14 @@ def test_a_nonlinear_scp_says_which_form_it_posed():
         )
     sampled = solve(_braking(2.0).replace(containment="sampled"), "scp")
     assert "asked: the" not in sampled.reason
+    # per-step offsets asked of the certified formulation, which proves constant ones only: a
+    # weaker guarantee than asked, said in the reason
+    _, drag = build(load("drag"))
+    per_step = solve(drag.replace(offsets="per_step"), "scp")
+    assert per_step.certified and per_step.offsets == "constant"
+    assert "offsets 'per_step' asked: the certified formulation proves 'constant'" in (
+        per_step.reason
+    )
 
 
 def test_the_switch_has_one_record_in_result_json(pinned, tmp_path):

@@ -212,6 +212,7 @@ class SCPRGOCP:
         # does (every form is convex for linear dynamics); the bilinear form and the nonlinear
         # formulations pose the paper's sampled one, whose coefficients they continue from.
         self._asked: str | None = None
+        self._asked_offsets = problem.offsets
         if not (self.linear and lifted and formulation in ("auto", "linear")):
             problem = dataclasses.replace(problem, containment="sampled")
             self._asked = asked
@@ -313,6 +314,10 @@ class SCPRGOCP:
         if self._asked not in (None, result.containment):  # never a silent change of form
             note = f"containment {self._asked!r} asked: the {self.formulation.name} formulation "
             note += f"poses its own, {result.containment!r}"
+            result = dataclasses.replace(result, reason=f"{result.reason}; {note}")
+        if result.offsets != self._asked_offsets:  # a guarantee for fewer offsets than asked
+            note = f"offsets {self._asked_offsets!r} asked: the {self.formulation.name} "
+            note += f"formulation proves {result.offsets!r} offsets only"
             result = dataclasses.replace(result, reason=f"{result.reason}; {note}")
         return result
 

@@ -490,6 +490,8 @@ def test_a_form_the_solver_cannot_take_is_refused_with_the_key(tmp_path):
     done = command("solve", "paper", "--solver", "nlp:ipopt", "--out", "never", cwd=tmp_path)
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert "chaser.containment" in done.stderr
+    # the default "auto" is named as asked, not as the facets it is posed as
+    assert "got 'auto' (posed as facets)" in done.stderr
 
 
 def test_a_backend_switched_by_the_method_is_noted():

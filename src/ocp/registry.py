@@ -106,7 +106,8 @@ class Family:
         if not self.state_limits and (p.state_lower is not None or p.state_upper is not None):
             found.append(("state_upper", "None (and `state_lower`)", "state limits"))
         if p.containment not in self.containments:
-            found.append(("containment", _words(self.containments), repr(p.containment)))
+            asked = "'auto' (posed as facets)" if p.auto_containment else repr(p.containment)
+            found.append(("containment", _words(self.containments), asked))
         if not found:
             return None
         key, expected, got = found[0]

@@ -278,7 +278,7 @@ def test_step_8_model_and_its_remainder_hold_against_independent_motions(rate, r
         assert np.all(ratio > 0.93), ratio
     # The remainder of 8b at the three arcs, against the measured second derivative.
     d2 = (-g[:, 4] + 16 * g[:, 3] - 30 * g[:, 2] + 16 * g[:, 1] - g[:, 0]) / (12 * h**2)
-    tau, _, i_3, j_3, a = _arc_parts(out.arc_terms, np.full(5, ell))
+    tau, _, i_3, j_3, a, *_ = _arc_parts(out.arc_terms, np.full(5, ell))
     c = out.arc_terms
     bound = i_3 + np.minimum(j_3 / rho, (c.hessian[:, None] + c.bilinear[..., None]) * a)
     parts = tau.shape[-1]
@@ -297,7 +297,7 @@ def test_step_8_model_and_its_remainder_hold_against_independent_motions(rate, r
     # s times it at each part's right end, times the part (mut36: its own J_3 / rho, M_2 + B_k,
     # a and s weights survived, this test computing the integrand itself).
     for arc in (ell, 1.4 * rho):  # and on an arc past rho (a > 1), as a coarse cover has
-        tau, step, i_3, j_3, a = _arc_parts(c, np.full(5, arc))
+        tau, step, i_3, j_3, a, *_ = _arc_parts(c, np.full(5, arc))
         bound = i_3 + np.minimum(j_3 / rho, (c.hessian[:, None] + c.bilinear[..., None]) * a)
         upper = (tau * bound).sum(-1) * step[..., 0]
         assert np.all(model_remainder(c, np.full(5, arc)) >= upper * (1 - 1e-12))
@@ -352,6 +352,40 @@ def _vee(W):
     return np.stack([A[..., 2, 1], A[..., 0, 2], A[..., 1, 0]], axis=-1)
 
 
+def _differenced_variations(points, world_rate, times):
+    """``R``, ``P v = vee(d_v R R^T)`` and ``X[u, v]`` (``hat(X[u, v]) = d_u d_v R R^T -
+    hat(P v) hat(P u)``) at the rotation vectors ``points`` (K, 3) by central differences of
+    solve_ivp motions (rtol 1e-12, one call, so the differences share its steps; error about
+    1e-8 for ``P``, 1e-6 for ``X``): (K, T, 3, 3), (K, T, 3, v), (K, T, component, u, v)."""
+    h_p, h_x = 1e-4, 1e-3
+    e = np.eye(3)
+    offsets = [np.zeros(3)]
+    offsets += [sign * h_p * e[j] for j in range(3) for sign in (1, -1)]
+    pairs = [(i, j) for i in range(3) for j in range(i, 3)]
+    signs = [(1, 1), (1, -1), (-1, 1), (-1, -1)]
+    offsets += [h_x * (a * e[i] + b * e[j]) for i, j in pairs for a, b in signs]
+    xi = (points[:, None] + np.array(offsets)[None]).reshape(-1, 3)
+    R0 = Rotation.from_rotvec(xi).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, world_rate), times)
+    R = R.reshape(len(points), len(offsets), len(times), 3, 3)
+    centre = np.swapaxes(R[:, 0], -1, -2)  # R^T, (K, T, 3, 3)
+    P = np.stack(
+        [_vee((R[:, 1 + 2 * j] - R[:, 2 + 2 * j]) / (2 * h_p) @ centre) for j in range(3)],
+        axis=-1,
+    )  # (K, T, 3, v)
+    second = np.zeros((len(points), len(times), 3, 3, 3, 3))  # d_u d_v R
+    for n, (i, j) in enumerate(pairs):
+        corners = R[:, 7 + 4 * n : 11 + 4 * n]
+        mixed = (corners[:, 0] - corners[:, 1] - corners[:, 2] + corners[:, 3]) / (4 * h_x**2)
+        second[:, :, i, j] = second[:, :, j, i] = mixed
+    X = np.zeros((len(points), len(times), 3, 3, 3))  # component, u, v
+    for u in range(3):
+        for v in range(3):
+            hats = second[:, :, u, v] @ centre - hat(P[..., v]) @ hat(P[..., u])
+            X[..., :, u, v] = _vee(hats)
+    return R[:, 0], P, X
+
+
 def test_each_samples_norms_bound_its_variations_by_finite_differences():
     """Steps 4 and 5 take ``|P_k|`` and ``|X_k|`` (``sqrt(sum_i |X_k,i|^2)``, the bilinear
     bound) as computed plus :data:`ALLOWANCE`: against ``P v = vee(d_v R R^T)`` and ``X[u, v]``
@@ -368,32 +402,7 @@ def test_each_samples_norms_bound_its_variations_by_finite_differences():
     times = np.array([0.0, 15.0, 30.0])
     chord = float(2 * RHO * np.sin(sphere_cover(250)[1] / 2))
     terms = _miss(RHO * x, times, chord).arc_terms
-    h_p, h_x = 1e-4, 1e-3
-    e = np.eye(3)
-    offsets = [np.zeros(3)]
-    offsets += [sign * h_p * e[j] for j in range(3) for sign in (1, -1)]
-    pairs = [(i, j) for i in range(3) for j in range(i, 3)]
-    signs = [(1, 1), (1, -1), (-1, 1), (-1, -1)]
-    offsets += [h_x * (a * e[i] + b * e[j]) for i, j in pairs for a, b in signs]
-    xi = (RHO * x[:, None] + np.array(offsets)[None]).reshape(-1, 3)
-    R0 = Rotation.from_rotvec(xi).as_matrix()
-    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, PAPER_RATE), times)
-    R = R.reshape(len(x), len(offsets), len(times), 3, 3)
-    centre = np.swapaxes(R[:, 0], -1, -2)  # R^T, (K, T, 3, 3)
-    P = np.stack(
-        [_vee((R[:, 1 + 2 * j] - R[:, 2 + 2 * j]) / (2 * h_p) @ centre) for j in range(3)],
-        axis=-1,
-    )  # (K, T, 3, v)
-    second = np.zeros((len(x), len(times), 3, 3, 3, 3))  # d_u d_v R
-    for n, (i, j) in enumerate(pairs):
-        corners = R[:, 7 + 4 * n : 11 + 4 * n]
-        mixed = (corners[:, 0] - corners[:, 1] - corners[:, 2] + corners[:, 3]) / (4 * h_x**2)
-        second[:, :, i, j] = second[:, :, j, i] = mixed
-    X = np.zeros((len(x), len(times), 3, 3, 3))  # component, u, v
-    for u in range(3):
-        for v in range(3):
-            hats = second[:, :, u, v] @ centre - hat(P[..., v]) @ hat(P[..., u])
-            X[..., :, u, v] = _vee(hats)
+    R, P, X = _differenced_variations(RHO * x, PAPER_RATE, times)
     p_true = np.linalg.norm(P, ord=2, axis=(-2, -1))
     x_true = np.sqrt((np.linalg.norm(X, ord=2, axis=(-2, -1)) ** 2).sum(axis=-1))
     assert np.all(terms.p_k >= p_true), float(np.min(terms.p_k - p_true))
@@ -402,7 +411,7 @@ def test_each_samples_norms_bound_its_variations_by_finite_differences():
     assert np.all(terms.x_k <= x_true + 2 * ALLOWANCE), float(np.max(terms.x_k - x_true))
     # Step 7c's norms of Df_k v = P v x f on the tangent plane and along x_hat (the same
     # allowance, |r| eps (1 + |P|)), from the same differences.
-    f = R[:, 0] @ GRASP  # (K, T, 3)
+    f = R @ GRASP  # (K, T, 3)
     Df = np.cross(np.swapaxes(P, -1, -2), f[:, :, None])  # rows Df e_v, (K, T, v, 3)
     frame = np.stack([np.cross(point, rng.normal(size=3)) for point in x])
     frame = np.stack([frame, np.cross(x, frame)], axis=1)
@@ -413,6 +422,91 @@ def test_each_samples_norms_bound_its_variations_by_finite_differences():
     for bound, truth in ((terms.df_tangent, tangent), (terms.df_radial, radial)):
         assert np.all(bound >= truth), float(np.min(bound - truth))
         assert np.all(bound <= truth + slack), float(np.max(bound - truth - slack))
+
+
+def _bilinear_norm_from_below(X, rng, starts=8, iterations=50):
+    """``max |X[u, v]|`` over unit ``u``, ``v`` from below: the best of alternating
+    maximisations of ``e.X[u, v]`` from random starts, (...) for ``X`` (..., 3, 3, 3)."""
+    best = np.zeros(X.shape[:-3])
+    for _ in range(starts):
+        u, v = rng.normal(size=(2, *X.shape[:-3], 3))
+        for _ in range(iterations):
+            e = np.einsum("...cij,...i,...j->...c", X, u, v)
+            e /= np.linalg.norm(e, axis=-1, keepdims=True)
+            u = np.einsum("...cij,...c,...j->...i", X, e, v)
+            u /= np.linalg.norm(u, axis=-1, keepdims=True)
+            v = np.einsum("...cij,...c,...i->...j", X, e, u)
+            v /= np.linalg.norm(v, axis=-1, keepdims=True)
+        value = np.linalg.norm(np.einsum("...cij,...i,...j->...c", X, u, v), axis=-1)
+        best = np.maximum(best, value)
+    return best
+
+
+def test_step_7bs_bounds_at_a_distance_hold_along_the_arcs_and_integrate_to_i_3():
+    """Step 7b's ``x(tau)``, ``p(tau)`` against ``|X(y)|`` (the bilinear norm, from below by
+    alternating maximisation) and ``|P(y)|`` at points ``y`` along great circles from 3
+    samples (3 tangents each) at arcs of 1, 2, 4, ..., 64 parts (``|y - x_k| <= tau``), by
+    differences of solve_ivp motions at 0.3 rad/s; and ``I_3``, ``J_3`` at every right end
+    at least a lower (left) Riemann sum of step 7b's ``int_0^tau M_3`` and ``int_0^tau I_3``
+    on 16 points per part. mut36: ``x(tau)`` and ``p(tau)`` lowered (``x_k - tau K_2``,
+    ``p_k - tau x``, ``p_k + tau / x`` fail the motions; ``x_k + tau / K_2`` is not seen by
+    them, ``x_k`` exceeding ``|X_k|`` by up to 1.7 times), the first part left out of the
+    sums and ``3 x / p`` in ``M_3`` survived every test."""
+    from rgocp.reach.boundary_curvature import _ARC_PARTS, _arc_parts
+
+    rate, rho = 0.3, RHO
+    world_rate = np.array([0.0, rate, 0.0])
+    times = np.array([0.0, 10.0, 20.0, 30.0])
+    body = RigidBody(np.diag(INERTIA), world_rate)
+    l_1, k_1 = variation_bounds(INERTIA, rate, times, "world")
+    k_2 = third_variation_bound(INERTIA, rate, rho, times, l_1, k_1)
+    rng = np.random.default_rng(12)
+    x = rng.normal(size=(3, 3))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    chord = float(2 * rho * np.sin(sphere_cover(250)[1] / 2))
+    kw = dict(rho=rho, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
+    out = boundary_curvature_miss(
+        body, np.eye(3), rho * x, times, GRASP, hessian=k_1 + l_1**2, **kw
+    )
+    c, ell, n = out.arc_terms, out.arc, _ARC_PARTS
+    tau, step, i_3, j_3, a, x_tau, p_tau = _arc_parts(c, np.full(len(x), ell))
+    ends = ell * np.arange(1, n + 1) / n  # the documented right ends
+    np.testing.assert_allclose(tau, np.broadcast_to(ends, (len(x), 1, n)), rtol=1e-12)
+    np.testing.assert_allclose(step, ell / n, rtol=1e-12)
+    np.testing.assert_allclose(a, tau / rho, rtol=1e-12)
+    assert x_tau.shape == p_tau.shape == i_3.shape == j_3.shape == (len(x), len(times), n)
+    # The motions at arc tau_i along each tangent: the chord |y - x_k| is below tau_i.
+    at = 2 ** np.arange(7) - 1  # parts 1, 2, 4, ..., 64
+    s = ends[at]
+    e1 = np.cross(x, [0.3, 0.5, 0.8])
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    tangents = np.stack([e1, np.cross(x, e1), -e1], axis=1)  # (K, 3, 3)
+    cos, sin = np.cos(s / rho)[:, None], np.sin(s / rho)[:, None]
+    y = rho * (cos * x[:, None, None] + sin * tangents[:, :, None])  # (K, 3, A, 3)
+    _, P, X = _differenced_variations(y.reshape(-1, 3), world_rate, times)
+    shape = (len(x), 3, len(at), len(times))
+    p_true = np.linalg.norm(P, ord=2, axis=(-2, -1)).reshape(shape).max(axis=1)  # (K, A, T)
+    x_true = _bilinear_norm_from_below(X, rng).reshape(shape).max(axis=1)
+    x_bound, p_bound = (np.swapaxes(b[..., at], -1, -2) for b in (x_tau, p_tau))
+    # 1e-7, 1e-5: the differences' errors (P's norm at 0 s is 1, L_P there)
+    assert np.all(p_true <= p_bound + 1e-7), float(np.max(p_true - p_bound))
+    assert np.all(x_true <= x_bound + 1e-5), float(np.max(x_true - x_bound))
+    # I_3 and J_3: upper sums of non-decreasing integrands, above their left sums on a finer
+    # grid, with M_3 from step 7b's x(t), p(t) on the sample's own terms.
+    fine = 16
+    t = ell * np.arange(n * fine) / (n * fine)  # left ends of the fine parts
+    k2, xk, pk = (v[..., None] for v in (c.k_2, c.x_k, c.p_k))
+    x_t = np.minimum(c.k_1[:, None], xk + t * k2)
+    p_t = np.minimum(c.l_p[:, None], pk + t * x_t)
+    m_3 = c.size * (k2 + 3 * x_t * p_t + p_t**3)
+    cap = (c.hessian + c.bilinear)[..., None]
+    dt = ell / (n * fine)
+    below = np.minimum(np.cumsum(m_3, axis=-1) * dt, cap)  # I_3 from below at t + dt
+    i_lower = below[..., fine - 1 :: fine]  # at tau_i: fine i parts
+    assert np.all(i_3 >= i_lower * (1 - 1e-12)), float(np.min(i_3 / i_lower))
+    i_left = np.concatenate([np.zeros_like(below[..., :1]), below[..., :-1]], axis=-1)  # at t
+    j_lower = (np.cumsum(i_left, axis=-1) * dt)[..., fine - 1 :: fine]
+    assert np.all(j_3 >= j_lower * (1 - 1e-12)), float(np.min(j_3 / j_lower))
 
 
 def test_the_remainder_shrinks_like_the_cube_of_the_arc():

@@ -689,7 +689,9 @@ def _tangent_and_radial_norms(
 def _arc_parts(c: ArcTerms, arcs: np.ndarray) -> tuple[np.ndarray, ...]:
     """Step 7b on the right ends ``tau`` (K, 1, n) of :data:`_ARC_PARTS` equal parts of
     ``[0, arcs_k]``: ``tau``, the part's length (K, 1, 1), upper bounds of ``I_3`` and ``J_3``
-    at ``tau`` (K, T, n), and ``a = tau / rho``."""
+    at ``tau`` (K, T, n), ``a = tau / rho``, and the bounds ``x(tau)`` of ``|X(y)|`` and
+    ``p(tau)`` of ``|P(y)|`` at distance ``tau`` from the sample (K, T, n; returned for the
+    test, which checks them against the motions)."""
     n = _ARC_PARTS
     step = (arcs / n)[:, None, None]  # (K, 1, 1)
     tau = step * np.arange(1, n + 1)  # right ends, (K, 1, n)
@@ -700,7 +702,7 @@ def _arc_parts(c: ArcTerms, arcs: np.ndarray) -> tuple[np.ndarray, ...]:
     b, h = c.bilinear[..., None], c.hessian[:, None]
     i_3 = np.minimum(np.cumsum(m_3, axis=-1) * step, h + b)  # |D^2 f - S| within tau
     j_3 = np.cumsum(i_3, axis=-1) * step
-    return tau, step, i_3, j_3, tau / c.rho
+    return tau, step, i_3, j_3, tau / c.rho, x, p
 
 
 def arc_deviation(
@@ -710,7 +712,7 @@ def arc_deviation(
     equal parts, (K, 1, n), and ``E_k(s_i)``, (K, T, n), which bounds ``|g''(s) - g''(0)|``
     for every ``s`` in ``(s_{i-1}, s_i]`` (``arcs_k`` at most the cell's arc; ``parts``:
     :func:`_arc_parts` of the same, if computed already)."""
-    tau, _, i_3, j_3, a = _arc_parts(c, arcs) if parts is None else parts
+    tau, _, i_3, j_3, a, *_ = _arc_parts(c, arcs) if parts is None else parts
     b, h = c.bilinear[..., None], c.hessian[:, None]
     turn = 2 * b * a**2 + 2 * c.mixed[..., None] * a  # the tangent's turn in S
     gradient = np.minimum(
@@ -740,7 +742,7 @@ def model_remainder(
 ) -> np.ndarray:
     """Step 8's ``int_0^{arcs_k} s (I_3(s) + min(J_3(s) / rho, (M_2 + B_k) s / rho)) ds`` by an
     upper sum, (K, T)."""
-    tau, step, i_3, j_3, a = _arc_parts(c, arcs) if parts is None else parts
+    tau, step, i_3, j_3, a, *_ = _arc_parts(c, arcs) if parts is None else parts
     rest = np.minimum(j_3 / c.rho, (c.hessian[:, None] + c.bilinear[..., None]) * a)
     return (tau * (i_3 + rest)).sum(-1) * step[..., 0]
 

@@ -187,6 +187,24 @@ def test_step_7_bounds_the_change_of_the_second_derivative_along_circles(rate, r
         taylor = np.linalg.norm(g[1 + j, 2] - g[0, 2] - s * d1 - s**2 / 2 * d2[0], axis=-1)
         integral = np.repeat(_arc_remainder(out.arc_terms, np.full(len(x), s)), count, 0)
         assert np.all(taylor <= integral), (taylor / integral).max()
+    # E_k is at least step 7c's four terms as written there, on the I_3 and J_3 the step 7b
+    # test checks (mutB37: the turn's 2 / B_k and a^3, the gradient's - J_3 / rho, - 1.5 B_k
+    # a^2 and 1.5 / B_k survived: the motions use at most 0.76 of E_k).
+    from rgocp.reach.boundary_curvature import _arc_parts
+
+    c = out.arc_terms
+    s, _, i_3, j_3, _, _, _ = _arc_parts(c, np.full(len(x), ell))
+    a, b, mixed = s / rho, c.bilinear[..., None], c.mixed[..., None]
+    turn = 2 * b * a**2 + 2 * mixed * a
+    gradient = np.minimum(
+        c.hessian[:, None] * a,
+        np.minimum(b * a + j_3 / rho, mixed * a + 1.5 * b * a**2 + j_3 / rho),
+    )
+    tangent, radial, norm = (v[..., None] for v in (c.df_tangent, c.df_radial, c.df_norm))
+    chord = np.minimum(norm * s, tangent * s + radial * s * a / 2) / rho**2
+    _, deviation = arc_deviation(c, np.full(len(x), ell))
+    terms = i_3 + turn + gradient + chord
+    assert np.all(deviation >= terms * (1 - 1e-12)), float(np.min(deviation / terms))
 
 
 @pytest.mark.parametrize(

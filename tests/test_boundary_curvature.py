@@ -510,21 +510,25 @@ def test_step_7bs_bounds_at_a_distance_hold_along_the_arcs_and_integrate_to_i_3(
     assert np.all(p_true <= p_bound + 1e-7), float(np.max(p_true - p_bound))
     assert np.all(x_true <= x_bound + 1e-5), float(np.max(x_true - x_bound))
     # I_3 and J_3: upper sums of non-decreasing integrands, above their left sums on a finer
-    # grid, with M_3 from step 7b's x(t), p(t) on the sample's own terms.
+    # grid, with M_3 from step 7b's x(t), p(t) on the sample's own terms; and on terms with
+    # |P_k| = 0.9 (below 1, as on other bodies at rho 1, 0.96 measured; mutB37: p^4 for p^3
+    # survived where every |P_k| >= 1).
     fine = 16
-    t = ell * np.arange(n * fine) / (n * fine)  # left ends of the fine parts
-    k2, xk, pk = (v[..., None] for v in (c.k_2, c.x_k, c.p_k))
-    x_t = np.minimum(c.k_1[:, None], xk + t * k2)
-    p_t = np.minimum(c.l_p[:, None], pk + t * x_t)
-    m_3 = c.size * (k2 + 3 * x_t * p_t + p_t**3)
-    cap = (c.hessian + c.bilinear)[..., None]
     dt = ell / (n * fine)
-    below = np.minimum(np.cumsum(m_3, axis=-1) * dt, cap)  # I_3 from below at t + dt
-    i_lower = below[..., fine - 1 :: fine]  # at tau_i: fine i parts
-    assert np.all(i_3 >= i_lower * (1 - 1e-12)), float(np.min(i_3 / i_lower))
-    i_left = np.concatenate([np.zeros_like(below[..., :1]), below[..., :-1]], axis=-1)  # at t
-    j_lower = (np.cumsum(i_left, axis=-1) * dt)[..., fine - 1 :: fine]
-    assert np.all(j_3 >= j_lower * (1 - 1e-12)), float(np.min(j_3 / j_lower))
+    t = dt * np.arange(n * fine)  # left ends of the fine parts
+    for terms in (c, c._replace(p_k=np.full_like(c.p_k, 0.9))):
+        _, _, i_3, j_3, *_ = _arc_parts(terms, np.full(len(x), ell))
+        k2, xk, pk = (v[..., None] for v in (terms.k_2, terms.x_k, terms.p_k))
+        x_t = np.minimum(terms.k_1[:, None], xk + t * k2)
+        p_t = np.minimum(terms.l_p[:, None], pk + t * x_t)
+        m_3 = terms.size * (k2 + 3 * x_t * p_t + p_t**3)
+        cap = (terms.hessian + terms.bilinear)[..., None]
+        below = np.minimum(np.cumsum(m_3, axis=-1) * dt, cap)  # I_3 from below at t + dt
+        i_lower = below[..., fine - 1 :: fine]  # at tau_i: fine i parts
+        assert np.all(i_3 >= i_lower * (1 - 1e-12)), float(np.min(i_3 / i_lower))
+        i_left = np.concatenate([np.zeros_like(below[..., :1]), below[..., :-1]], axis=-1)
+        j_lower = (np.cumsum(i_left, axis=-1) * dt)[..., fine - 1 :: fine]
+        assert np.all(j_3 >= j_lower * (1 - 1e-12)), float(np.min(j_3 / j_lower))
 
 
 def test_the_remainder_shrinks_like_the_cube_of_the_arc():

@@ -340,6 +340,17 @@ def test_each_samples_cell_arc_bounds_its_nearest_points():
     farthest = np.zeros(len(units))
     np.maximum.at(farthest, nearest, distance)
     assert np.mean(farthest > 0.95 * arcs) > 0.5, np.median(farthest / arcs)
+    # Each cell's farthest points, its Voronoi vertices (the outward normals of the hull's
+    # facets, from the facets' own edges here), are within its arc with no slack: the arcs'
+    # relative margin 1e-9 covers the rounding (mutB37: the margin dropped survived).
+    index = ConvexHull(units).simplices  # (F, 3)
+    triangles = units[index]
+    normal = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    normal *= np.sign(np.einsum("fi,fi->f", normal, triangles[:, 0]))[:, None]  # outward
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    sines = np.linalg.norm(np.cross(normal[:, None], triangles), axis=-1)
+    vertex = RHO * np.arctan2(sines, np.einsum("fi,fji->fj", normal, triangles))  # (F, 3)
+    assert np.all(vertex <= arcs[index]), float(np.max(vertex / arcs[index]))
     assert np.all(np.isinf(cell_arcs(units[:3], RHO)))
     assert np.all(np.isinf(cell_arcs(units[units[:, 2] > 0.1], RHO)))
 

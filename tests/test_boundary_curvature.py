@@ -130,6 +130,39 @@ def test_exact_term_and_remainder_hold_against_independent_motions():
     assert np.all(out.miss >= out.curvature.max(axis=0) * out.cell_arcs.min() ** 2 / 2)
 
 
+def test_the_exact_term_bounds_dense_tangents_at_a_fast_rate():
+    """Step 4's ``G_2,k`` against ``|g''(0)| = |Q(u)|`` by fifth-order differences of
+    solve_ivp motions at 10 points along 36 tangents each (over the half circle: ``Q`` is
+    even) at 0.3 rad/s, where ``|Q|`` varies most with the tangent (mutB37: ``|Q|^2`` with one
+    term's sign flipped survived the paper's 12 tangents; 2 to 9 % below the true maximum)."""
+    rate = 0.3
+    world_rate = np.array([0.0, rate, 0.0])
+    times = np.array([0.0, 10.0, 20.0, 30.0])
+    body = RigidBody(np.diag(INERTIA), world_rate)
+    l_1, k_1 = variation_bounds(INERTIA, rate, times, "world")
+    k_2 = third_variation_bound(INERTIA, rate, RHO, times, l_1, k_1)
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(10, 3))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    chord = float(2 * RHO * np.sin(sphere_cover(250)[1] / 2))
+    kw = dict(rho=RHO, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
+    out = boundary_curvature_miss(
+        body, np.eye(3), RHO * x, times, GRASP, hessian=k_1 + l_1**2, **kw
+    )
+    X, U = _tangents(x, 36)
+    h = 1e-3
+    s = (np.arange(-2, 3) * h).reshape(-1, 1, 1)
+    xi = RHO * (np.cos(s / RHO) * X + np.sin(s / RHO) * U)  # (5, n, 3): one solve_ivp call
+    R0 = Rotation.from_rotvec(xi.reshape(-1, 3)).as_matrix()
+    R, _ = propagate_attitude(INERTIA, R0, np.einsum("kji,j->ki", R0, world_rate), times)
+    g = (R @ GRASP).reshape(5, len(X), len(times), 3)
+    d2 = (-g[4] + 16 * g[3] - 30 * g[2] + 16 * g[1] - g[0]) / (12 * h**2)
+    measured = np.linalg.norm(d2, axis=-1).reshape(len(x), 36, -1).max(axis=1)  # (K, T)
+    ratio = measured / out.curvature
+    assert np.all(ratio <= 1), ratio.max()
+    assert ratio.min() > 0.9, ratio.min()  # attained: the grid's allowance is a few %
+
+
 @pytest.mark.parametrize(
     "rate, rho, caught",
     [(0.0698, RHO, 2), (0.0698, 0.5, 3), (0.3, RHO, 2)],

@@ -19,6 +19,15 @@ chasers" gives, for offsets ``s`` held constant over the horizon (``|s| <= 1``, 
 3. **Controls and the nominal endpoint** are exact: ``|u*_k| + R <= u_max`` in the control
    set's norm, and ``|E(0) - y_nom|_inf <= delta_nom`` (with the linear re-check's absolute
    allowance, :data:`~rgocp.ocp.certificate.ENDPOINT_ALLOWANCE`, as ``delta_nom`` may be 0).
+4. **The ODE, not only its RK4 model** (quadratic drag with the mechanical bound). Each row
+   above is a Taylor statement at ``u*``: value, Jacobian, remainder. For the ODE's own endpoint
+   map the remainder constant is at most the model's ``K`` (:mod:`rgocp.reach.flow_gap`), and
+   value and Jacobian differ from the model's by at most ``e_k`` and ``j_k``
+   (:func:`~rgocp.reach.flow_gap.drag_flow_gap`, a posteriori along ``u*``). So the rows hold
+   for the ODE with ``e_N + R j_N`` added to the containment's remainder, ``e_k + R j_k`` to
+   each limit (by the row's kind, position or velocity) and ``e_N`` to the endpoint distance.
+   For other models (user derivative bounds) nothing bounds the flow's distance: the
+   certificate is the RK4 model's, and the result's note says so.
 
 :class:`BrouwerCertifier` evaluates 1 to 3 from ``(u*, R)`` alone: its own rollout and offset
 Jacobians of the discrete model (not the SCP's states, which carry the virtual controls' last
@@ -37,6 +46,7 @@ import numpy as np
 
 from ..dynamics import offset_response
 from ..errors import InvalidInputError
+from ..reach.flow_gap import drag_flow_gap
 from ..reach.nonlinear_bounds import SecondOrderBound
 from .certificate import ENDPOINT_ALLOWANCE, Recheck
 from .problem import RGOCP
@@ -138,6 +148,36 @@ class BrouwerCertifier:
         self.problem = problem
         self.bound = bound
         self.rows = limit_rows(problem, bound)
+        self._kinds = np.full(problem.dynamics.n_state, 2)
+        self._kinds[problem.position_indices] = 0
+        if problem.dynamics.velocity_indices is not None:
+            self._kinds[problem.dynamics.velocity_indices] = 1
+
+    def _flow_gap(
+        self, u: np.ndarray, X: np.ndarray, G: np.ndarray, x0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, str]:
+        """Bounds of the ODE's distance to the RK4 model along ``u`` (step 4): states (3, N+1)
+        and Jacobians (3, N+1), rows by kind (position, velocity, other), and what they cover.
+
+        For the quadratic-drag chaser with its mechanical bound, :func:`drag_flow_gap`; the rows
+        then certify the ODE. Otherwise zeros, and the note says the certificate is the RK4
+        model's (no bound of the flow's distance is derived for user derivative bounds).
+        """
+        from ..dynamics.drag import QuadraticDrag
+
+        p = self.problem
+        if isinstance(p.dynamics, QuadraticDrag) and self.bound.full_state is None:
+            gap = drag_flow_gap(p.dynamics, x0, u, p.dt, states=X, jacobians=G)
+            other = np.full(p.N + 1, np.inf)  # no other states in this model (kind 2)
+            flow = np.stack([gap.position, gap.velocity, other])
+            jac = np.stack([gap.jacobian_position, gap.jacobian_velocity, other])
+            note = (
+                f"for the ODE itself: its distance to the RK4 model, {gap.position[p.N]:.1e} m at "
+                f"T_f and {gap.jacobian_position[p.N]:.1e} m/N in G, is in every row"
+            )
+            return flow, jac, note
+        zero = np.zeros((3, p.N + 1))
+        return zero, zero, "for the RK4 model (its distance to the flow is not bounded here)"
 
     def check(
         self, u: np.ndarray, R: float, target: Any, endpoint: np.ndarray, x0: np.ndarray
@@ -152,6 +192,7 @@ class BrouwerCertifier:
         points, pad = np.asarray(target.vertices, dtype=float), float(target.pad)
         X, G = offset_jacobians(p.dynamics, x0, u[None], p.dt)
         X, G = X[0], G[0]
+        flow, j_flow, ode_note = self._flow_gap(u, X, G, x0)
         GN = G[p.N][pos]
         sigma = np.linalg.svd(GN, compute_uv=False)
         rank_ok = len(sigma) == len(pos) and sigma[-1] > 1e-9 * max(sigma[0], 1e-300)
@@ -159,14 +200,16 @@ class BrouwerCertifier:
         gain = float(np.linalg.norm(P, 2))
         kc = 0.5 * float(self.bound.position[p.N])
         offsets = (points - X[p.N, pos]) @ P.T
-        reach = np.linalg.norm(offsets, axis=1) + gain * (kc * R**2 + pad) - R
+        e_end, j_end = flow[0][p.N], j_flow[0][p.N]  # the ODE's distance to the model, m, m/N
+        reach = np.linalg.norm(offsets, axis=1) + gain * (kc * R**2 + pad + e_end + R * j_end) - R
         comps, signs, bounds, khalf = self.rows
-        spread = np.linalg.norm(G[:, comps, :], axis=2)
-        limits = (X[:, comps] * signs + R * spread + R**2 * khalf - bounds) / np.maximum(
-            1.0, np.abs(bounds)
-        )
+        kind = self._kinds[comps]  # 0 position, 1 velocity (the flow gap's rows)
+        spread = np.linalg.norm(G[:, comps, :], axis=2) + j_flow[kind].T
+        limits = (
+            X[:, comps] * signs + R * spread + R**2 * khalf + flow[kind].T - bounds
+        ) / np.maximum(1.0, np.abs(bounds))
         norm = np.abs(u).max(axis=1) if p.control_set == "box" else np.linalg.norm(u, axis=1)
-        end = np.abs(X[p.N, pos] - endpoint) - p.delta_nom - ENDPOINT_ALLOWANCE
+        end = np.abs(X[p.N, pos] - endpoint) + e_end - p.delta_nom - ENDPOINT_ALLOWANCE
         rows = {
             "containment": float(np.max(reach)) / p.u_max,
             "state limits": float(np.max(limits, initial=-np.inf)),
@@ -186,8 +229,9 @@ class BrouwerCertifier:
             note = (
                 f"; certified (Brouwer, re-checked at the final u* with the exact E(0), G): "
                 f"K = {K:.4g} m/N^2 at T_f from {self.bound.description}; guarantee for "
-                f"offsets s held constant over the horizon; Newton witnesses |s| <= "
-                f"{np.max(np.linalg.norm(s, axis=1)):.4f}, endpoint residual {residual:.1e} m"
+                f"offsets s held constant over the horizon; {ode_note}; Newton witnesses (of the "
+                f"RK4 model) |s| <= {np.max(np.linalg.norm(s, axis=1)):.4f}, endpoint residual "
+                f"{residual:.1e} m"
             )
         return Recheck(
             holds=holds,

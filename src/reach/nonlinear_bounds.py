@@ -54,8 +54,9 @@ trajectory of the control set. :func:`stage_speed_bound` gives a speed bound ``V
 a speed bound at the sample times, which the certified SCP imposes for the whole set (its outer
 velocity rows use these same ``K_k`` at earlier steps only, so the induction over the steps is
 sound); without a velocity limit no ``V`` follows and the caller must not certify. The bound is
-for the discrete RK4 model; the RK4 model's distance to the continuous flow is not included
-(rgocp's verification measures it: about 1e-10 m on ``drag``).
+for the discrete RK4 model. The ODE's own constants are at most these (they are this bound with
+``L = 0``, :mod:`rgocp.reach.flow_gap`), and the ODE's distance to the RK4 model along ``u*``
+is bounded there; :mod:`rgocp.ocp.brouwer` puts both in every row.
 """
 
 from __future__ import annotations

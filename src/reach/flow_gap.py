@@ -104,12 +104,12 @@ def _hermite_matrix(h: float) -> np.ndarray:
 
 
 def _sups(norms: np.ndarray, h: float) -> np.ndarray:
-    """Bounds of ``sup |q^(i)|`` on ``[0, h]``, i = 0..3, from coefficient norms (6,)."""
-    out = np.zeros(4)
+    """Bounds of ``sup |q^(i)|`` on ``[0, h]``, i = 0..3, from coefficient norms (S, 6): (4, S)."""
+    out = np.zeros((4, norms.shape[0]))
     for i in range(4):
         j = np.arange(i, 6)
         falling = np.prod([j - k for k in range(i)], axis=0) if i else np.ones(len(j))
-        out[i] = float(np.sum(falling * norms[i:] * h ** (j - i)))
+        out[i] = norms[:, i:] @ (falling * h ** (j - i))
     return out
 
 
@@ -166,50 +166,57 @@ def _substep(
     return V1, W1, dp, dP
 
 
-def _node_data(field: _Drag, V: np.ndarray, W: np.ndarray, b: np.ndarray, gain: float):
-    """Hermite data at a node: ``(v, v', v'')`` and ``(W, W', W'')`` (step 4)."""
-    d = len(V)
-    g = b + field.accel(V[None])[0]
-    dv2 = field.jac(V[None], g[None])[0]
-    dW = field.jac(V[None], W[None])[0] + gain * np.eye(d)
-    dW2 = field.hess(V[None], g[None], W[None])[0] + field.jac(V[None], dW[None])[0]
-    return np.stack([V, g, dv2]), np.stack([W, dW, dW2])
+def _node_data(
+    field: _Drag, V: np.ndarray, W: np.ndarray, b: np.ndarray, gain: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Hermite data at S nodes (V (S, d), W (S, d, d), b (S, d)): ``(v, v', v'')`` (S, 3, d)
+    and ``(W, W', W'')`` (S, 3, d, d) (step 4)."""
+    d = V.shape[1]
+    g = b + field.accel(V)
+    dv2 = field.jac(V, g)
+    dW = field.jac(V, W) + gain * np.eye(d)
+    dW2 = field.hess(V, g, W) + field.jac(V, dW)
+    return np.stack([V, g, dv2], axis=1), np.stack([W, dW, dW2], axis=1)
 
 
 def _cell_sums(
     field: _Drag, cq: np.ndarray, cQ: np.ndarray, b: np.ndarray, h: float, gain: float, M: int
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """Per-cell bounds of ``int |d|`` and ``int |D|`` (steps 5) on an ``M``-cell grid, and
-    the ratio of their remainder to the sampled part (for step 6)."""
-    c, d = field.c, cq.shape[1]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per-cell bounds of ``int |d|`` and ``int |D|`` (step 5) on ``M`` cells of each of S
+    substeps (coefficients cq (S, 6, d), cQ (S, 6, d, d), b (S, d)): (S, M) each, the ratio of
+    remainder to sampled part per substep (step 6) and ``sup |Q|`` (S,)."""
+    c, S, d = field.c, cq.shape[0], cq.shape[2]
     theta = np.linspace(0.0, h, M + 1)
     delta = h / M
     T = theta[:, None] ** np.arange(6)
     dT = np.zeros_like(T)
     dT[:, 1:] = theta[:, None] ** np.arange(5) * np.arange(1, 6)
-    q, dq = T @ cq, dT @ cq
-    Q = np.einsum("ti,ijk->tjk", T, cQ)
-    dQ = np.einsum("ti,ijk->tjk", dT, cQ)
-    gq = b + field.accel(q)
+    q = np.einsum("ti,sid->std", T, cq).reshape(-1, d)
+    dq = np.einsum("ti,sid->std", dT, cq).reshape(-1, d)
+    Q = np.einsum("ti,sijk->stjk", T, cQ).reshape(-1, d, d)
+    dQ = np.einsum("ti,sijk->stjk", dT, cQ).reshape(-1, d, d)
+    gq = np.repeat(b, M + 1, axis=0) + field.accel(q)
     aQ = field.jac(q, Q) + gain * np.eye(d)
     dv = np.linalg.norm(dq - gq, axis=1)
     dv += 64 * _EPS * (np.linalg.norm(dq, axis=1) + np.linalg.norm(gq, axis=1))
     dW = np.linalg.norm(dQ - aQ, axis=(1, 2))
     dW += 64 * _EPS * (np.linalg.norm(dQ, axis=(1, 2)) + np.linalg.norm(aQ, axis=(1, 2)))
-    s0, s1, s2, s3 = _sups(np.linalg.norm(cq, axis=1), h)
-    S0, S1, S2, S3 = _sups(np.linalg.norm(cQ, axis=(1, 2)), h)
-    Sv = s3 + 2 * c * s1**2 + 2 * c * s0 * s2
-    rem_v = Sv * delta**3 / 12
-    r = float(np.min(np.linalg.norm(q, axis=1))) - delta * s1 / 2
-    if r > 0:
-        SW = S3 + (12 * c * s1**2 / r + 2 * c * s2) * S0 + 4 * c * s1 * S1 + 2 * c * s0 * S2
-        rem_W = SW * delta**3 / 12
-    else:
-        rem_W = (S2 + 2 * c * s1 * S0 + 2 * c * s0 * S1) * delta**2 / 3
-    trap_v = delta * (dv[:-1] + dv[1:]) / 2
-    trap_W = delta * (dW[:-1] + dW[1:]) / 2
-    ratio = max(rem_v * M / max(trap_v.sum(), 1e-300), rem_W * M / max(trap_W.sum(), 1e-300))
-    return trap_v + rem_v, trap_W + rem_W * np.ones(M), ratio, S0
+    dv, dW = dv.reshape(S, M + 1), dW.reshape(S, M + 1)
+    s0, s1, s2, s3 = _sups(np.linalg.norm(cq, axis=2), h)
+    S0, S1, S2, S3 = _sups(np.linalg.norm(cQ, axis=(2, 3)), h)
+    rem_v = (s3 + 2 * c * s1**2 + 2 * c * s0 * s2) * delta**3 / 12
+    r = np.min(np.linalg.norm(q, axis=1).reshape(S, M + 1), axis=1) - delta * s1 / 2
+    safe = np.where(r > 0, r, 1.0)
+    smooth = S3 + (12 * c * s1**2 / safe + 2 * c * s2) * S0 + 4 * c * s1 * S1 + 2 * c * s0 * S2
+    lipschitz = S2 + 2 * c * s1 * S0 + 2 * c * s0 * S1
+    rem_W = np.where(r > 0, smooth * delta**3 / 12, lipschitz * delta**2 / 3)
+    trap_v = delta * (dv[:, :-1] + dv[:, 1:]) / 2
+    trap_W = delta * (dW[:, :-1] + dW[:, 1:]) / 2
+    ratio = np.maximum(
+        rem_v * M / np.maximum(trap_v.sum(axis=1), 1e-300),
+        rem_W * M / np.maximum(trap_W.sum(axis=1), 1e-300),
+    )
+    return trap_v + rem_v[:, None], trap_W + rem_W[:, None], ratio, S0
 
 
 def drag_flow_gap(
@@ -221,7 +228,7 @@ def drag_flow_gap(
     states: np.ndarray | None = None,
     jacobians: np.ndarray | None = None,
     samples: int = 64,
-    max_samples: int = 4096,
+    max_samples: int = 1024,
 ) -> FlowGap:
     """Bounds of the quadratic-drag ODE's distance to its RK4 model along ``controls``.
 
@@ -262,52 +269,68 @@ def drag_flow_gap(
             f"{x0.shape} and {u.shape}."
         )
     field, gain, h = _Drag(dynamics.drag_coefficient), dynamics.control_gain, dt / n
-    H = _hermite_matrix(h)
     N = len(u)
-    p, V, P, W = x0[:d].copy(), x0[d:].copy(), np.zeros((d, d)), np.zeros((d, d))
-    Ip, IP = x0[:d].copy(), np.zeros((d, d))  # p_0 + int q and int Q (step 2)
-    ev = eW = 0.0  # bounds of |q - v| and |Q - W| so far (steps 1, 3)
-    iv = iW = 0.0  # bounds of their integrals
+    # The RK4 substeps of (p, v, P_W, W) in order; then every substep's curve and defect at once.
+    V, W = x0[d:].copy(), np.zeros((d, d))
+    nodes_v, nodes_W, forces = [V], [W], np.repeat(gain * u, n, axis=0)
+    steps_p, steps_P = [], []
+    for b in forces:
+        V, W, dp, dP = _substep(field, V, W, b, h, gain)
+        nodes_v.append(V)
+        nodes_W.append(W)
+        steps_p.append(dp)
+        steps_P.append(dP)
+    Vn, Wn = np.array(nodes_v), np.array(nodes_W)  # (S+1, d), (S+1, d, d)
+    data_v, data_W = [], []
+    for ends in (slice(0, -1), slice(1, None)):  # node data at each substep's two ends
+        a_v, a_W = _node_data(field, Vn[ends], Wn[ends], forces, gain)
+        data_v.append(a_v)
+        data_W.append(a_W)
+    H = np.linalg.inv(_hermite_matrix(h))
+    cq = np.einsum("ij,sjd->sid", H, np.concatenate(data_v, axis=1))
+    cQ = np.einsum("ij,sjkl->sikl", H, np.concatenate(data_W, axis=1))
+    total = len(forces)
+    cells_v, cells_W = [None] * total, [None] * total
+    Qsup, deltas = np.zeros(total), np.zeros(total)
+    todo, M = np.arange(total), samples
+    while todo.size:  # step 6: refine the substeps whose remainder dominates
+        cv, cW, ratio, sq = _cell_sums(field, cq[todo], cQ[todo], forces[todo], h, gain, M)
+        final = (ratio <= 1.0) | (4 * M > max_samples)
+        for i, s_ in enumerate(todo):
+            cells_v[s_], cells_W[s_], Qsup[s_], deltas[s_] = cv[i], cW[i], sq[i], h / M
+        todo, M = todo[~final], 4 * M
+    end = h ** np.arange(6)
+    miss_v = np.linalg.norm(np.einsum("i,sid->sd", end, cq) - Vn[1:], axis=1)
+    miss_W = np.linalg.norm(np.einsum("i,sijk->sjk", end, cQ) - Wn[1:], axis=(1, 2))
+    weights = h ** np.arange(1, 7) / np.arange(1, 7)
+    int_q = np.einsum("i,sid->sd", weights, cq)  # int q and int Q per substep (step 2)
+    int_Q = np.einsum("i,sijk->sjk", weights, cQ)
     out = np.zeros((4, N + 1))
     X = np.zeros((N + 1, 2 * d))
     G = np.zeros((N + 1, 2 * d, d))
     X[0] = x0
-    for k in range(N):
-        b = gain * u[k]
-        for _ in range(n):
-            V1, W1, dp, dP = _substep(field, V, W, b, h, gain)
-            a0, A0 = _node_data(field, V, W, b, gain)
-            a1, A1 = _node_data(field, V1, W1, b, gain)
-            cq = np.linalg.solve(H, np.concatenate([a0, a1]))
-            cQ = np.linalg.solve(H, np.concatenate([A0, A1]).reshape(6, -1)).reshape(6, d, d)
-            M = samples
-            while True:
-                cells_v, cells_W, ratio, Qsup = _cell_sums(field, cq, cQ, b, h, gain, M)
-                if ratio <= 1.0 or 4 * M > max_samples:
-                    break
-                M *= 4
-            delta = h / M
-            cum_v = ev + np.cumsum(cells_v)  # step 7: nondecreasing, so each cell's end bounds it
-            cum_W = eW + np.cumsum(cells_W + 2 * field.c * cum_v * Qsup * delta)
-            iv += delta * float(cum_v.sum())
-            iW += delta * float(cum_W.sum())
-            # node mismatch of the floating polynomial (step 7), carried into the next substep
-            end = np.array([h**j for j in range(6)])
-            ev = float(cum_v[-1]) + float(np.linalg.norm(end @ cq - V1))
-            eW = float(cum_W[-1]) + float(np.linalg.norm(np.einsum("i,ijk->jk", end, cQ) - W1))
-            weights = h ** np.arange(1, 7) / np.arange(1, 7)
-            Ip = Ip + weights @ cq
-            IP = IP + np.einsum("i,ijk->jk", weights, cQ)
-            p, V, P, W = p + dp, V1, P + dP, W1
-        rounding = 64 * _EPS * (1.0 + float(np.abs(p).max()))
-        out[:, k + 1] = (
-            float(np.linalg.norm(p - Ip)) + iv + rounding,
-            ev,
-            float(np.linalg.norm(P - IP)) + iW + rounding,
-            eW,
-        )
-        X[k + 1] = np.concatenate([p, V])
-        G[k + 1] = np.concatenate([P, W])
+    p, P, Ip, IP = x0[:d].copy(), np.zeros((d, d)), x0[:d].copy(), np.zeros((d, d))
+    ev = eW = iv = iW = 0.0  # |q - v|, |Q - W| so far and their integrals (steps 1, 3)
+    for s_ in range(total):
+        delta = deltas[s_]
+        cum_v = ev + np.cumsum(cells_v[s_])  # step 7: nondecreasing, each cell's end bounds it
+        cum_W = eW + np.cumsum(cells_W[s_] + 2 * field.c * cum_v * Qsup[s_] * delta)
+        iv += delta * float(cum_v.sum())
+        iW += delta * float(cum_W.sum())
+        ev = float(cum_v[-1]) + float(miss_v[s_])  # the floating curve's node mismatch
+        eW = float(cum_W[-1]) + float(miss_W[s_])
+        p, P, Ip, IP = p + steps_p[s_], P + steps_P[s_], Ip + int_q[s_], IP + int_Q[s_]
+        if (s_ + 1) % n == 0:
+            k = (s_ + 1) // n
+            rounding = 64 * _EPS * (1.0 + float(np.abs(p).max()))
+            out[:, k] = (
+                float(np.linalg.norm(p - Ip)) + iv + rounding,
+                ev,
+                float(np.linalg.norm(P - IP)) + iW + rounding,
+                eW,
+            )
+            X[k] = np.concatenate([p, Vn[s_ + 1]])
+            G[k] = np.concatenate([P, Wn[s_ + 1]])
     if states is not None:
         dx = np.asarray(states, dtype=float) - X
         out[0] += np.linalg.norm(dx[:, :d], axis=1)

@@ -30,9 +30,9 @@ def ode_states(dyn, x0, u, dt):
     return np.array(out)
 
 
-def pinned_problem():
-    """The red team's seed 135 (c = 0.02, N = 5, dt = 2 s, delta_nom = 0.01 m)."""
-    rng = np.random.default_rng(135)
+def pinned_problem(seed=135, scale=None, delta=None):
+    """The red team's draws: seed 135 is c = 0.02, N = 5, dt = 2 s, delta_nom = 0.01 m."""
+    rng = np.random.default_rng(seed)
     c = float(rng.choice([0.02, 0.05]))
     N = int(rng.choice([3, 5, 8]))
     dt = float(rng.choice([1.0, 2.0]))
@@ -42,9 +42,9 @@ def pinned_problem():
     dyn = QuadraticDrag(1.0, c)
     X = ode_states(dyn, x0, base, dt)
     v_max = float(np.max(np.abs(X[:, 3:]))) * float(rng.choice([1.001, 1.01, 1.05, 2.0]))
-    centre, scale = X[-1, :3], float(rng.choice([0.002, 0.01, 0.03]))
-    points = centre + scale * rng.uniform(-1, 1, (6, 3))
-    delta = float(rng.choice([0.0, 0.001, 0.01]))
+    centre, drawn = X[-1, :3], float(rng.choice([0.002, 0.01, 0.03]))
+    points = centre + (drawn if scale is None else scale) * rng.uniform(-1, 1, (6, 3))
+    drawn = float(rng.choice([0.0, 0.001, 0.01]))
     return RGOCP(
         dynamics=dyn,
         x0=x0,
@@ -53,7 +53,7 @@ def pinned_problem():
         u_max=u_max,
         target=TargetSet(points),
         nominal_endpoint=centre,
-        delta_nom=delta,
+        delta_nom=drawn if delta is None else delta,
         v_max=v_max,
         containment="exact",
         offsets="constant",
@@ -67,11 +67,21 @@ def ode_rows_hold(problem, result):
     return end <= problem.delta_nom + ENDPOINT_ALLOWANCE, end
 
 
-def test_pinned_answer_is_not_certified_where_the_ode_misses_the_endpoint():
+def test_pinned_answer_is_certified_with_the_ode_endpoint_inside():
+    """Main certified it with the ODE's endpoint 5.7e-6 m outside delta_nom."""
     p = pinned_problem()
     r = solve(p, method="scp")
+    assert r.certified, r.reason
     holds, end = ode_rows_hold(p, r)
-    assert not holds, end - p.delta_nom  # the case still probes the gap
+    assert holds, end - p.delta_nom
+
+
+def test_exact_endpoint_is_not_certified_when_the_ode_misses_it():
+    """delta_nom = 0: the model's endpoint is exact, the ODE's 4.4e-6 m off (main: certified)."""
+    p = pinned_problem(105, scale=1e-4, delta=0.0)
+    r = solve(p, method="scp")
+    holds, end = ode_rows_hold(p, r)
+    assert not holds, end  # the case still probes the gap
     assert not r.certified
     assert "nominal endpoint" in r.reason
 

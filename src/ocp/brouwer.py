@@ -154,7 +154,12 @@ class BrouwerCertifier:
             self._kinds[problem.dynamics.velocity_indices] = 1
 
     def _flow_gap(
-        self, u: np.ndarray, X: np.ndarray, G: np.ndarray, x0: np.ndarray
+        self,
+        u: np.ndarray,
+        X: np.ndarray | None,
+        G: np.ndarray | None,
+        x0: np.ndarray,
+        samples: int = 64,
     ) -> tuple[np.ndarray, np.ndarray, str]:
         """Bounds of the ODE's distance to the RK4 model along ``u`` (step 4): states (3, N+1)
         and Jacobians (3, N+1), rows by kind (position, velocity, other), and what they cover.
@@ -162,12 +167,22 @@ class BrouwerCertifier:
         For the quadratic-drag chaser with its mechanical bound, :func:`drag_flow_gap`; the rows
         then certify the ODE. Otherwise zeros, and the note says the certificate is the RK4
         model's (no bound of the flow's distance is derived for user derivative bounds).
+        ``samples`` (cells per substep, at most 16 times more) trades tightness for time.
         """
         from ..dynamics.drag import QuadraticDrag
 
         p = self.problem
         if isinstance(p.dynamics, QuadraticDrag) and self.bound.full_state is None:
-            gap = drag_flow_gap(p.dynamics, x0, u, p.dt, states=X, jacobians=G)
+            gap = drag_flow_gap(
+                p.dynamics,
+                x0,
+                u,
+                p.dt,
+                states=X,
+                jacobians=G,
+                samples=samples,
+                max_samples=16 * samples,
+            )
             other = np.full(p.N + 1, np.inf)  # no other states in this model (kind 2)
             flow = np.stack([gap.position, gap.velocity, other])
             jac = np.stack([gap.jacobian_position, gap.jacobian_velocity, other])

@@ -93,6 +93,11 @@ class CertifiedFormulation(DirectFormulation):
         self._kc = 0.5 * float(bound.position[N])
         self._limits = comps, signs, bounds, khalf = limit_rows(p, bound)
         self._tight = bounds - _MARGIN * np.maximum(np.abs(bounds), 1e-3)  # (C,)
+        # The ODE's distance to the RK4 model (brouwer.py, step 4), reserved in every row: a
+        # coarse bound at the reference, doubled, so that the final re-check's finer one fits.
+        self._flow = BrouwerCertifier(p, bound)
+        self._kinds = self._flow._kinds[comps]
+        self._reserve = np.zeros((2, 3, N + 1))
         C = len(comps)
 
         # Variables: u | x | R | rho >= R^2 | nu+ | nu- (dynamics) | nu containment | nu limits.
@@ -175,6 +180,10 @@ class CertifiedFormulation(DirectFormulation):
         p = self.problem
         m = p.dynamics.n_control
         after, A, B, _, P, gain, spread = self._linearised(values)
+        flow, jac, _ = self._flow._flow_gap(values["u"], None, None, p.x0, samples=8)
+        self._reserve = 2.0 * np.stack([flow, jac])
+        flow, jac = self._reserve[0], self._reserve[1]
+        spread = spread + jac[self._kinds].T
         v = self._pattern.values
         v[self._e_A] = -A.ravel()
         v[self._e_B] = -B.ravel()
@@ -188,15 +197,19 @@ class CertifiedFormulation(DirectFormulation):
         b[: p.dynamics.n_state] = p.x0
         b[self._rows["dyn"]] = affine_offset(after, A, B, x[:-1], u).ravel()
         cone = np.zeros((V, m + 1))
-        cone[:, 0] = -(gain * self.pad + self._margin_c)
+        R = float(values["R_delta"])
+        cone[:, 0] = -(gain * (self.pad + flow[0, p.N] + R * jac[0, p.N]) + self._margin_c)
         cone[:, 1:] = _filled(self.points, V) @ P.T
         start = self._rows["point"]
         b[start : start + V * (m + 1)] = cone.ravel()
 
     def _inequality_rhs(self, reference: dict[str, np.ndarray], radius: float) -> np.ndarray:
         p = self.problem
-        parts = [np.broadcast_to(self._tight, (p.N + 1, len(self._tight))).ravel()]
-        parts += self._endpoint_rhs()
+        flow = self._reserve[0][self._kinds].T  # (N+1, C)
+        parts = [(np.broadcast_to(self._tight, flow.shape) - flow).ravel()]
+        delta = max((1.0 - self.margin) * p.delta_nom - self._reserve[0, 0, p.N], 0.0)
+        delta = np.full(len(p.position_indices), delta)
+        parts += [delta + p.nominal_endpoint, delta - p.nominal_endpoint]
         parts += self._control_rhs()
         parts.append(np.zeros(self.size - self._at["up"] + 2))
         return np.concatenate(parts + self._trust_rhs(reference, radius))

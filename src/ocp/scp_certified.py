@@ -15,6 +15,14 @@ about 0.16 s, five times the solves of a whole run on ``drag``). The final answe
 only after both are re-checked with the exact ``E(0)``, ``G`` at the final ``u*``
 (:class:`~rgocp.ocp.brouwer.BrouwerCertifier`, behind the gate of :mod:`~rgocp.ocp.assemble`)
 and Newton witnesses are found for every target point.
+
+For the quadratic-drag chaser the re-check holds the rows for the ODE itself (brouwer.py,
+step 4: the flow's distance to the RK4 model in every row). Each iteration reserves that
+distance in the subproblem's rows: twice a coarse bound (8 cells per substep) along the
+reference's controls, in the limits, the containment (with the reference's ``R`` for the
+Jacobian part) and the endpoint (``delta_nom`` shrunk, not below 0). The reserve only steers
+the optimiser; the certificate is the re-check's. With ``delta_nom = 0`` no reserve fits, and an
+answer is certified only where the flow's distance is within the endpoint allowance.
 """
 
 from __future__ import annotations

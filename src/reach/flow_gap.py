@@ -48,7 +48,8 @@ Derivation (``a(v) = -c |v| v``, ``a'(v) = -c (|v| I + v v^T / |v|)``):
    ``S = |Q'''| + (12 c |q'|^2 / r + 2c |q''|) |Q| + 4c |q'| |Q'| + 2c |q| |Q''|``; otherwise the
    first-order form ``int |D| <= delta (|D_i| + |D_{i+1}|) / 2 + Lambda delta^2 / 3`` with the
    Lipschitz constant ``Lambda = |Q''| + 2c |q'| |Q| + 2c |q| |Q'|``. ``r = min |q_i| -
-   delta sup |q'| / 2``. Each sampled norm gets ``64 eps`` of its terms for rounding.
+   delta sup |q'| / 2``. Each sampled norm gets ``64 eps`` of its terms for rounding, and the
+   position (Jacobian) sums ``8 j eps`` of their largest entry after ``j`` substeps.
 6. **Grid.** A substep starts with ``samples`` cells and is resampled four times finer (up to
    ``max_samples``) while its remainder exceeds its sampled part: the bound holds at any grid,
    the refinement only tightens it.
@@ -322,11 +323,12 @@ def drag_flow_gap(
         p, P, Ip, IP = p + steps_p[s_], P + steps_P[s_], Ip + int_q[s_], IP + int_Q[s_]
         if (s_ + 1) % n == 0:
             k = (s_ + 1) // n
-            rounding = 64 * _EPS * (1.0 + float(np.abs(p).max()))
+            # the sums of p and of int q, each of s_ + 1 terms, rounded at every addition
+            rounding = 8 * (s_ + 1) * _EPS
             out[:, k] = (
-                float(np.linalg.norm(p - Ip)) + iv + rounding,
+                float(np.linalg.norm(p - Ip)) + iv + rounding * (1.0 + float(np.abs(p).max())),
                 ev,
-                float(np.linalg.norm(P - IP)) + iW + rounding,
+                float(np.linalg.norm(P - IP)) + iW + rounding * (1.0 + float(np.abs(P).max())),
                 eW,
             )
             X[k] = np.concatenate([p, Vn[s_ + 1]])

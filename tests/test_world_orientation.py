@@ -90,6 +90,44 @@ def test_the_remainder_bounds_the_measured_one_and_shrinks_like_the_square_of_th
     assert np.all(np.linalg.norm(df, axis=-1).max(axis=0) <= bounds.lipschitz)
 
 
+def test_the_grid_s_interior_case_is_at_least_taylor_s_bound_of_the_true_curvature():
+    # lifted_tube's interior case without rank two (step 6 of rgocp.reach.lifted) from the
+    # grid's H: the maximiser xi* is within delta_B of a sample, so the term must be at least
+    # sup |D^2 f[v, v]| delta_B^2 / 2 over the ball. The sup is measured by second differences
+    # (step 2e-3) of solve_ivp motions at 400 points (half on the sphere, minus the step) in
+    # random directions, a lower estimate of it. 0.3 rad/s over 20 s, 50 boundary samples; the
+    # grid's floor is replaced by -inf (still a lower bound: rank two then only where the
+    # separation gain certifies it, up to 4 s), so the interior case is H's from 8 s on.
+    rho, times = 0.17, np.linspace(0.0, 20.0, 6)
+    body = RigidBody(np.diag(INERTIA), FAST, omega_frame="world")
+    ball = GeodesicBall(np.eye(3), rho)
+    h, rng = 2e-3, np.random.default_rng(31)
+    xi, v = _lines(400, rho - h, rng)
+    f = _grasp(FAST, np.concatenate([xi - h * v, xi, xi + h * v]), times).reshape(3, 400, -1, 3)
+    true = np.linalg.norm(f[0] + f[2] - 2 * f[1], axis=-1).max(axis=0) / h**2  # (T,)
+    grid = cap_orientation_bounds(body, np.eye(3), rho, times, GRASP)
+    no_floor = np.full(len(times), -np.inf)
+    # The grid's own H (2.0 to 11.4 times the measured sup here, 2026-12-25; a term
+    # H delta_B^3 / 2, delta_B 0.069 rad, falls below the truth's by 2x at 8 s) and, for the
+    # formula alone, the measured sup in its place (H delta_B^2 / 3 falls below it wherever
+    # the grid's term is taken; the grid's own H is too loose for a third to show).
+    for hessian in (grid.hessian, true):
+        cap = grid._replace(hessian=hessian, floor=no_floor)
+        tube = lifted_tube(body, ball, times, GRASP, samples=50, _cap_bounds=cap)
+        without = ~tube.rank_two
+        assert np.sum(without) >= 3, tube.rank_two
+        taylor = true * tube.covering_radius**2 / 2
+        assert np.all(tube.interior_miss[without] >= (1 - 1e-12) * taylor[without]), (
+            tube.interior_miss,
+            taylor,
+        )
+        # At most the grid's term (the smaller of it and Gronwall's is taken); with the measured
+        # sup it is the grid's (Gronwall's is larger), so that term is the one tested.
+        term = hessian * tube.covering_radius**2 / 2
+        assert np.all(tube.interior_miss[without] <= term[without] * (1 + 1e-12)), term
+    np.testing.assert_allclose(tube.interior_miss[without], term[without], rtol=1e-12)
+
+
 def test_a_remainder_that_ignores_the_body_rate_s_dependence_is_caught():
     # The exact cap's constant (body-frame rate: f = Ro exp(hat(xi)) u, H = |r| (kappa + 1))
     # drops the terms of the body rate R0(xi)^T w0: measured on the same lines it is exceeded,

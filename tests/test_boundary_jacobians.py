@@ -258,6 +258,33 @@ def test_the_interior_samples_jacobians_enter_where_the_interior_case_decides(mo
     assert np.array_equal(without.pad[:-1], new.pad[:-1])
 
 
+def test_without_rank_two_the_interior_samples_jacobians_enter_the_taylor_case(monkeypatch):
+    """Where the interior samples' ``|P_k|`` entered (step 3 of :mod:`rgocp.reach.lifted`) but
+    rank two is not certified at the last time (the paper's target over 45 s, 1000 boundary
+    samples, Gronwall's orientation term: the separation gain is negative there), the interior
+    case is step 6's ``H delta_B^2 / 2`` with ``H = |r| (K_q + L_P^2)`` on the new ``L_P``
+    (``L_f <= |r| L_P``), and it decides the pad (2.9 against 1.0 mm at ``|r| = 0.5``, measured
+    2026-12-25).
+    Without the interior samples' bound (refused) ``L_P`` and that case are larger. The
+    test above meets only rank-two tubes, where this term is not used."""
+    import rgocp.reach.lifted as lifted
+
+    body = RigidBody(INERTIA, OMEGA, omega_frame="world")
+    ball, times, grasp = GeodesicBall(np.eye(3), RHO), np.linspace(0.0, 45.0, 4), 0.5 * GRASP
+    args = dict(samples=1000, sensitivities="boundary", bound="gronwall")
+    tube = lifted_tube(body, ball, times, grasp, **args, orientation_term="gronwall")
+    assert tube.interior_jacobians and not tube.rank_two[-1]
+    assert tube.interior_miss[-1] > tube.boundary_miss[-1]
+    size, l_p, delta = np.linalg.norm(grasp), tube.jacobian_bound, tube.covering_radius
+    taylor = size * (tube.quadratic_variation + l_p**2) * delta**2 / 2
+    np.testing.assert_allclose(tube.interior_miss[-1], taylor[-1], rtol=1e-12)
+    monkeypatch.setattr(lifted, "sample_jacobian_bound", lambda *a, **k: float("inf"))
+    refused = lifted_tube(body, ball, times, grasp, **args, orientation_term="gronwall")
+    assert not refused.interior_jacobians
+    assert refused.jacobian_bound[-1] > l_p[-1]
+    assert refused.interior_miss[-1] > tube.interior_miss[-1]
+
+
 def test_the_route_needs_the_joint_batchs_allowance_at_the_floor(monkeypatch):
     """The boundary samples' extra motions are integrated in one batch with the samples, whose
     step grid the extra motions' energies may change: where that joint batch's allowance is

@@ -272,7 +272,18 @@ def test_without_rank_two_the_interior_samples_jacobians_enter_the_taylor_case(m
     body = RigidBody(INERTIA, OMEGA, omega_frame="world")
     ball, times, grasp = GeodesicBall(np.eye(3), RHO), np.linspace(0.0, 45.0, 4), 0.5 * GRASP
     args = dict(samples=1000, sensitivities="boundary", bound="gronwall")
+    calls = []
+    original = lifted.sample_jacobian_bound
+
+    def recorded(*a, **k):
+        calls.append(a)
+        return original(*a, **k)
+
+    monkeypatch.setattr(lifted, "sample_jacobian_bound", recorded)
     tube = lifted_tube(body, ball, times, grasp, **args, orientation_term="gronwall")
+    # The difference quotients' error takes K_1 over the whole horizon (the last time's, the
+    # largest): an earlier time's would understate it.
+    assert len(calls) == 1 and calls[0][6] == tube.second_variation[-1] > tube.second_variation[-2]
     assert tube.interior_jacobians and not tube.rank_two[-1]
     assert tube.interior_miss[-1] > tube.boundary_miss[-1]
     size, l_p, delta = np.linalg.norm(grasp), tube.jacobian_bound, tube.covering_radius

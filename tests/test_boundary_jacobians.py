@@ -279,11 +279,21 @@ def test_without_rank_two_the_interior_samples_jacobians_enter_the_taylor_case(m
         calls.append(a)
         return original(*a, **k)
 
+    gains = []
+
+    def kept(*a, **k):
+        gains.append(variation_bounds(*a, **k))
+        return gains[-1]
+
     monkeypatch.setattr(lifted, "sample_jacobian_bound", recorded)
+    monkeypatch.setattr(lifted, "variation_bounds", kept)
     tube = lifted_tube(body, ball, times, grasp, **args, orientation_term="gronwall")
-    # The difference quotients' error takes K_1 over the whole horizon (the last time's, the
-    # largest): an earlier time's would understate it.
-    assert len(calls) == 1 and calls[0][6] == tube.second_variation[-1] > tube.second_variation[-2]
+    # The difference quotients' error takes L_1 and K_1 over the whole horizon (the last
+    # time's, the largest): an earlier time's would understate it.
+    ((l_1, k_1),) = gains
+    assert len(calls) == 1 and calls[0][5:7] == (l_1[-1], k_1[-1])
+    assert l_1[-1] > l_1[-2] and k_1[-1] > k_1[-2]
+    np.testing.assert_array_equal(k_1, tube.second_variation)
     assert tube.interior_jacobians and not tube.rank_two[-1]
     assert tube.interior_miss[-1] > tube.boundary_miss[-1]
     size, l_p, delta = np.linalg.norm(grasp), tube.jacobian_bound, tube.covering_radius

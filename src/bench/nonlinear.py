@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..checks import as_positive_int
+
 __all__ = ["NonlinearRow", "format_table", "main", "nlp_problem", "run"]
 
 
@@ -60,6 +62,8 @@ def nlp_problem(problem: object) -> object:
 
 def run(repeat: int = 3, nlp_repeat: int = 1) -> list[NonlinearRow]:
     """Measure the rows of the module docstring; returns them in order."""
+    repeat = as_positive_int(repeat, "repeat")  # a median of no run is no time
+    nlp_repeat = as_positive_int(nlp_repeat, "nlp_repeat")
     from ..ocp import SCPRGOCP, ConvexRGOCP
     from ..ocp.nlp import solve_nlp
     from ..scenario import build, load

@@ -19,6 +19,16 @@ SEPARATRIX = [np.sqrt(2.0) - 1.0, 1.0, np.sqrt(2.0)]
 PAPER = [29.2, 30.0, 38.4]
 
 
+def _cross(a, b):
+    """``np.cross(a, b, axis=1)`` for arrays (k, 3, ...) that broadcast, by the same products
+    and differences in the same order (bit for bit np.cross's: each product rounded, then the
+    difference), without np.cross's axis moves: on the reference's few samples those moves were
+    three quarters of the field's time."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
 def _field(Jinv, h, K, DK):
     """``y' = F(y)`` for ``y = (R, Phi, P, X)`` flattened per sample (K, 9 + 9 + 3n + 3n^2):
     ``R' = hat(N h) R``, ``Phi' = A Phi``, ``P' = A P + N K``, ``X[u, v]' = A X[u, v] +
@@ -34,12 +44,12 @@ def _field(Jinv, h, K, DK):
         N = R @ Jinv @ np.swapaxes(R, 1, 2)
         A = N @ H
         w = np.einsum("kij,kj->ki", N, h)
-        Wv = np.cross(h[:, :, None], P, axis=1) + K  # h x P v + K v, (k, 3, v)
+        Wv = _cross(h[:, :, None], P) + K  # h x P v + K v, (k, 3, v)
         Pu, Pv = P[:, :, :, None], P[:, :, None, :]
-        commutator = np.cross(Pu, (N @ Wv)[:, :, None, :], axis=1) - np.einsum(
-            "kij,kjuv->kiuv", N, np.cross(Pu, Wv[:, :, None, :], axis=1)
+        commutator = _cross(Pu, (N @ Wv)[:, :, None, :]) - np.einsum(
+            "kij,kjuv->kiuv", N, _cross(Pu, Wv[:, :, None, :])
         )
-        g = commutator + np.einsum("kij,kjuv->kiuv", N, np.cross(K[:, :, :, None], Pv, axis=1))
+        g = commutator + np.einsum("kij,kjuv->kiuv", N, _cross(K[:, :, :, None], Pv))
         g += np.einsum("kij,kjuv->kiuv", N, DK)
         dX = np.einsum("kij,kjuv->kiuv", A, X) + g
         parts = (hat(w) @ R, A @ Phi, A @ P + N @ K, dX)

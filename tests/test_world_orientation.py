@@ -6,6 +6,7 @@ integrator; derivatives of the grasp map are measured by differences of those mo
 
 import numpy as np
 import pytest
+from memo import memoised
 from reference import (
     grasp_realisations,
     padded_hull_contains,
@@ -34,6 +35,19 @@ from rgocp.reach.world_orientation import (
 INERTIA = np.array([29.2, 30.0, 38.4])
 GRASP = np.array([1.0, 0.0, 0.0])
 FAST = np.array([0.0, 0.3, 0.0])  # about the intermediate axis: the hard case's rate
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _shared_cells():
+    """The grid's cells once per exact argument set in this module (tests/memo.py): they depend
+    on the body, the cap and the cut time grid of step 8, not on the output times nor on the
+    boundary samples, so the 60 s tubes on 1, 3, 6 and 12 s output grids (250 and 1000
+    samples) and the constants on their output times share one computation, as do the 30 s
+    ones. A test that breaks the grid (another cut, another reader) calls with other
+    arguments and gets its own. The pads are bit for bit those without the memo."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(world_orientation, "_split_cells", memoised(world_orientation._split_cells))
+        yield
 
 
 def _grasp(w0, xi, times):

@@ -9,6 +9,7 @@ between the boundary samples, never rgocp's integrator.
 
 import numpy as np
 import pytest
+from memo import memoised
 from reference import (
     grasp_realisations,
     padded_hull_contains,
@@ -22,6 +23,7 @@ import rgocp.reach.lifted as lifted
 from rgocp.dynamics import RigidBody
 from rgocp.geometry.covers import sphere_cover
 from rgocp.geometry.geodesic_ball import GeodesicBall
+from rgocp.reach import world_orientation
 from rgocp.reach.lifted import (
     CAP_FAST_SWEEP,
     CAP_FAST_TURN,
@@ -36,6 +38,20 @@ from rgocp.reach.lifted import (
 INERTIA = np.array([29.2, 30.0, 38.4])
 GRASP = np.array([1.0, 0.0, 0.0])
 PAPER_RATE = np.array([0.0, 0.0698, 0.0])
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _shared_routes():
+    """The body-rate grid's cells, the refined cover's pad and the boundary curvature once per
+    exact argument set in this module (tests/memo.py): a test that rebuilds a tube with one of
+    them broken (its honest result changed after the call) gets the honest result of the same
+    call without computing it again, and the broken one is then applied to it as before. A
+    break of anything before the call changes the arguments and is computed afresh."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(world_orientation, "_split_cells", memoised(world_orientation._split_cells))
+        patch.setattr(lifted, "refined_pad", memoised(lifted.refined_pad))
+        patch.setattr(lifted, "_curved_boundary_miss", memoised(lifted._curved_boundary_miss))
+        yield
 
 
 def test_the_gate_is_the_fixed_fraction_on_coarse_covers_and_tighter_on_fine_ones():
@@ -137,6 +153,14 @@ def _contained(tube, truth):
     return miss
 
 
+def _same_samples_miss(broken, tube, miss):
+    """The measured miss of ``tube``'s truths for ``broken``, a tube of the same samples
+    (checked: the bare hull's miss depends on the samples and the truths alone, not on the
+    pad), so measured once."""
+    assert np.array_equal(broken.points, tube.points) and np.array_equal(broken.times, tube.times)
+    return miss
+
+
 def _without_gap(monkeypatch):
     """A broken refined cover: its pad without the hull gaps of its step 3 (the cover term
     alone), as if every cover point's image were in the samples' hull."""
@@ -160,7 +184,7 @@ def _refined_tightly_and_gaps_needed(monkeypatch, body, ball, times, samples, se
     assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
     _without_gap(monkeypatch)
     broken = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
-    assert np.any(support_miss(broken, truth) > broken.pad)
+    assert np.any(_same_samples_miss(broken, tube, miss) > broken.pad)
     return tube
 
 
@@ -207,7 +231,7 @@ def test_a_small_ball_with_many_samples_gets_the_boundary_curvature(monkeypatch)
 
     monkeypatch.setattr(lifted, "_curved_boundary_miss", broken)
     low = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
-    assert np.any(support_miss(low, truth) > low.pad)
+    assert np.any(_same_samples_miss(low, tube, miss) > low.pad)
 
 
 @pytest.mark.slow
@@ -262,4 +286,4 @@ def test_the_paper_s_few_sample_rows_hold_dense_truths_on_the_refined_cover(monk
     assert tube.pad[-1] <= 3.0 * miss[-1], (tube.pad[-1], miss[-1])
     _without_gap(monkeypatch)
     broken, _ = scenario.build(config)
-    assert np.any(support_miss(broken, truth) > broken.pad)
+    assert np.any(_same_samples_miss(broken, tube, miss) > broken.pad)

@@ -69,12 +69,11 @@ def test_refined_rate_pad_holds_dense_rate_realisations(omega_radius, cover):
 @pytest.mark.parametrize(
     "omega_radius, horizon, step, cover, drop_gap",
     [
-        (0.02, 30.0, 3.0, (2, 120), False),
         (0.02, 30.0, 3.0, (2, 120), True),
         (0.03, 60.0, 12.0, None, False),
         (0.05, 30.0, 6.0, None, False),
     ],
-    ids=["0.02 (2, 120)", "0.02 (2, 120), excess dropped", "0.03 over 60 s", "0.05"],
+    ids=["0.02 (2, 120), and with the excess dropped", "0.03 over 60 s", "0.05"],
 )
 def test_tube_with_refined_rate_pad_holds_the_true_sets_extremes(
     omega_radius, horizon, step, cover, drop_gap, monkeypatch
@@ -86,8 +85,6 @@ def test_tube_with_refined_rate_pad_holds_the_true_sets_extremes(
     # ball over 60 s and the 0.05 one over 30 s were refused before this bound (a rate pad of
     # metres). Measured: 0.02,
     # (2, 120): pad 27.4 mm, miss 15.0 at 30 s; 0.03 over 60 s (3 s steps): 151.8 and 38.2.
-    if drop_gap:
-        monkeypatch.setattr(refined_rates, "largest_hull_gap", lambda *_: 0.0)
     body = RigidBody(np.diag(INERTIA), PAPER_RATE, omega_frame="body", omega_radius=omega_radius)
     ball = GeodesicBall(Rotation.from_rotvec([0.1, -0.2, 0.05]).as_matrix(), 0.17)
     times = np.arange(0.0, horizon + 1.0, step)
@@ -100,8 +97,13 @@ def test_tube_with_refined_rate_pad_holds_the_true_sets_extremes(
     ]
     extremes = body_frame_extremes(body, ball, GRASP, 10_000, 9, times, directions)
     miss = support_miss(tube, extremes)
+    assert np.all(miss <= tube.pad), (miss, tube.pad)
+    print(f"pad {tube.pad[-1]:.4f} m, miss {miss[-1]:.4f} m")
     if drop_gap:
-        assert np.any(miss > tube.pad), (miss, tube.pad)
-    else:
-        assert np.all(miss <= tube.pad), (miss, tube.pad)
-        print(f"pad {tube.pad[-1]:.4f} m, miss {miss[-1]:.4f} m")
+        # The same tube with the excess dropped: its samples are the honest tube's (only the
+        # pad changes), so the same extremes and the same miss measure it (two thirds of the
+        # case's cost, once instead of twice).
+        monkeypatch.setattr(refined_rates, "largest_hull_gap", lambda *_: 0.0)
+        broken = lifted_tube(body, ball, times, GRASP, samples=60, omega_cover=cover)
+        assert np.array_equal(broken.points, tube.points) and np.any(broken.pad < tube.pad)
+        assert np.any(miss > broken.pad), (miss, broken.pad)

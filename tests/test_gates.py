@@ -231,7 +231,8 @@ def test_a_small_ball_with_many_samples_gets_the_boundary_curvature(monkeypatch)
 
     monkeypatch.setattr(lifted, "_curved_boundary_miss", broken)
     low = lifted_tube(body, ball, times, GRASP, samples=samples, sensitivities="boundary")
-    assert np.any(_same_samples_miss(low, tube, miss) > low.pad)
+    # Not the same samples: the broken tube takes the dense re-cover (4852 against 1440).
+    assert np.any(support_miss(low, truth) > low.pad)
 
 
 @pytest.mark.slow

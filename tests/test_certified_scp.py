@@ -429,3 +429,19 @@ def test_the_brouwer_certificate_needs_a_full_rank_jacobian(problem, certified):
     assert check.worst > 0.0  # a refusal never reports a slack
     # It names the lost singular value (the other two are those of two healthy thrusters).
     assert float(check.where.split("sigma_min ")[1].rstrip(")")) < 1e-9
+
+
+def test_a_sampled_answer_without_coefficients_is_a_result_not_an_exception(problem, certified):
+    """An SCP run whose last subproblem was not solved hands the gate controls without convex
+    coefficients (``Lambda`` None); the sampled certifier has no witnesses of its own. The gate
+    made witnesses from the missing coefficients and raised a ValueError (rtflow37: 3 of 1100
+    random drag solves); it is a result, not certified, without witnesses."""
+    from rgocp.ocp.assemble import RawAnswer, assemble
+    from rgocp.ocp.brouwer import SampledCertifier
+    from rgocp.status import Status
+
+    sampled = dataclasses.replace(problem, containment="sampled")
+    raw = RawAnswer(Status.OPTIMAL_INACCURATE, "subproblem inaccurate", certified.u_nominal, 0.01)
+    result = assemble(raw, SampledCertifier(sampled))
+    assert result.status == "inaccurate" and not result.certified
+    assert result.witnesses is None

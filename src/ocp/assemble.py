@@ -206,8 +206,10 @@ def assemble(
         cost=float(p.cost(u, R)),
         certified=status is Status.OPTIMAL and certifier.guarantees and check.holds,
         # Without witnesses of its own (the sampled formulation), the offsets the coefficients
-        # claim.
-        witnesses=check.witnesses if check.witnesses is not None else lam @ p.directions,
+        # claim; none where the solver returned no coefficients (an unsolved subproblem).
+        witnesses=check.witnesses
+        if check.witnesses is not None or lam is None
+        else np.asarray(lam) @ p.directions,
         containment=certifier.containment,
         offsets=certifier.offsets,
         recheck_slack=check.worst,

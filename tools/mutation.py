@@ -104,6 +104,12 @@ TESTS = (
     "tests/test_boundary_curvature.py",
     "tests/test_boundary_curvature_constants.py",
     "tests/test_axisymmetric_taylor.py",
+    # lifted_tube's pad checked against independent motions (the interior samples' route, the
+    # grid's interior term, the rate pads): the twelfth and thirteenth runs' 16 fail-open
+    # lifted_tube mutants were killed only by tests in these files (docs/mutation.md).
+    "tests/test_boundary_jacobians.py",
+    "tests/test_world_orientation.py",
+    "tests/test_world_rates.py",
 )
 
 

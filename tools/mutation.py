@@ -110,6 +110,13 @@ TESTS = (
     "tests/test_boundary_jacobians.py",
     "tests/test_world_orientation.py",
     "tests/test_world_rates.py",
+    # the other callers of lifted_tube (mutC37): a mutant of the tube met only there survived
+    "tests/test_gates.py",
+    "tests/test_sensitivity_error.py",
+    "tests/test_refined_rates.py",
+    "tests/test_local_bounds.py",
+    "tests/test_online_cycle.py",
+    "tests/test_public_api.py",
 )
 
 

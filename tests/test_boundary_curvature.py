@@ -130,25 +130,34 @@ def test_exact_term_and_remainder_hold_against_independent_motions():
     assert np.all(out.miss >= out.curvature.max(axis=0) * out.cell_arcs.min() ** 2 / 2)
 
 
+def _curvature_case(rate, rho, times, points, seed):
+    """The setting of the step 4, 7 and 8 tests: the paper's body turning at ``rate`` rad/s
+    about the world's y axis, ``points`` samples on the sphere of radius ``rho`` (a seeded
+    draw), their boundary curvature on ``times``, and the generator (for the test's
+    further draws)."""
+    world_rate = np.array([0.0, rate, 0.0])
+    body = RigidBody(np.diag(INERTIA), world_rate)
+    l_1, k_1 = variation_bounds(INERTIA, rate, times, "world")
+    k_2 = third_variation_bound(INERTIA, rate, rho, times, l_1, k_1)
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(points, 3))
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    chord = float(2 * rho * np.sin(sphere_cover(250)[1] / 2))
+    kw = dict(rho=rho, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
+    out = boundary_curvature_miss(
+        body, np.eye(3), rho * x, times, GRASP, hessian=k_1 + l_1**2, **kw
+    )
+    return world_rate, x, out, rng
+
+
 def test_the_exact_term_bounds_dense_tangents_at_a_fast_rate():
     """Step 4's ``G_2,k`` against ``|g''(0)| = |Q(u)|`` by fifth-order differences of
     solve_ivp motions at 10 points along 36 tangents each (over the half circle: ``Q`` is
     even) at 0.3 rad/s, where ``|Q|`` varies most with the tangent (mutB37: ``|Q|^2`` with one
     term's sign flipped survived the paper's 12 tangents; 2 to 9 % below the true maximum)."""
     rate = 0.3
-    world_rate = np.array([0.0, rate, 0.0])
     times = np.array([0.0, 10.0, 20.0, 30.0])
-    body = RigidBody(np.diag(INERTIA), world_rate)
-    l_1, k_1 = variation_bounds(INERTIA, rate, times, "world")
-    k_2 = third_variation_bound(INERTIA, rate, RHO, times, l_1, k_1)
-    rng = np.random.default_rng(3)
-    x = rng.normal(size=(10, 3))
-    x /= np.linalg.norm(x, axis=1, keepdims=True)
-    chord = float(2 * RHO * np.sin(sphere_cover(250)[1] / 2))
-    kw = dict(rho=RHO, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
-    out = boundary_curvature_miss(
-        body, np.eye(3), RHO * x, times, GRASP, hessian=k_1 + l_1**2, **kw
-    )
+    world_rate, x, out, _ = _curvature_case(rate, RHO, times, 10, 3)
     X, U = _tangents(x, 36)
     h = 1e-3
     s = (np.arange(-2, 3) * h).reshape(-1, 1, 1)
@@ -178,19 +187,8 @@ def test_step_7_bounds_the_change_of_the_second_derivative_along_circles(rate, r
     0.49, 0.19 and 0.027: the cell's ``K_2`` and norm products grow faster than the truth)."""
     from rgocp.reach.boundary_curvature import arc_deviation
 
-    world_rate = np.array([0.0, rate, 0.0])
     times = np.array([0.0, 10.0, 20.0, 30.0])
-    body = RigidBody(np.diag(INERTIA), world_rate)
-    l_1, k_1 = variation_bounds(INERTIA, rate, times, "world")
-    k_2 = third_variation_bound(INERTIA, rate, rho, times, l_1, k_1)
-    rng = np.random.default_rng(11)
-    x = rng.normal(size=(5, 3))
-    x /= np.linalg.norm(x, axis=1, keepdims=True)
-    chord = float(2 * rho * np.sin(sphere_cover(250)[1] / 2))
-    kw = dict(rho=rho, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
-    out = boundary_curvature_miss(
-        body, np.eye(3), rho * x, times, GRASP, hessian=k_1 + l_1**2, **kw
-    )
+    world_rate, x, out, _ = _curvature_case(rate, rho, times, 5, 11)
     ell = out.arc
     assert np.all(out.cell_arcs == ell)  # 5 points: their own cells are wider than ell
     count = 4
@@ -257,18 +255,8 @@ def test_step_8_model_and_its_remainder_hold_against_independent_motions(rate, r
     of ``D^3 f`` on the cell decide there)."""
     from rgocp.reach.boundary_curvature import _arc_parts
 
-    world_rate = np.array([0.0, rate, 0.0])
     times = np.array([0.0, 10.0, 20.0, 30.0])
-    body = RigidBody(np.diag(INERTIA), world_rate)
-    l_1, k_1 = variation_bounds(INERTIA, rate, times, "world")
-    k_2 = third_variation_bound(INERTIA, rate, rho, times, l_1, k_1)
-    rng = np.random.default_rng(12)
-    x = rng.normal(size=(5, 3))
-    x /= np.linalg.norm(x, axis=1, keepdims=True)
-    chord = float(2 * rho * np.sin(sphere_cover(250)[1] / 2))
-    kw = dict(rho=rho, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
-    hessian = k_1 + l_1**2
-    out = boundary_curvature_miss(body, np.eye(3), rho * x, times, GRASP, hessian=hessian, **kw)
+    world_rate, x, out, _ = _curvature_case(rate, rho, times, 5, 12)
     ell = out.arc
     X, U = _tangents(x, 4)
     h = 1e-3
@@ -517,19 +505,8 @@ def test_step_7bs_bounds_at_a_distance_hold_along_the_arcs_and_integrate_to_i_3(
     from rgocp.reach.boundary_curvature import _ARC_PARTS, _arc_parts
 
     rate, rho = 0.3, RHO
-    world_rate = np.array([0.0, rate, 0.0])
     times = np.array([0.0, 10.0, 20.0, 30.0])
-    body = RigidBody(np.diag(INERTIA), world_rate)
-    l_1, k_1 = variation_bounds(INERTIA, rate, times, "world")
-    k_2 = third_variation_bound(INERTIA, rate, rho, times, l_1, k_1)
-    rng = np.random.default_rng(12)
-    x = rng.normal(size=(3, 3))
-    x /= np.linalg.norm(x, axis=1, keepdims=True)
-    chord = float(2 * rho * np.sin(sphere_cover(250)[1] / 2))
-    kw = dict(rho=rho, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
-    out = boundary_curvature_miss(
-        body, np.eye(3), rho * x, times, GRASP, hessian=k_1 + l_1**2, **kw
-    )
+    world_rate, x, out, rng = _curvature_case(rate, rho, times, 3, 12)
     c, ell, n = out.arc_terms, out.arc, _ARC_PARTS
     tau, step, i_3, j_3, a, x_tau, p_tau = _arc_parts(c, np.full(len(x), ell))
     ends = ell * np.arange(1, n + 1) / n  # the documented right ends
@@ -733,19 +710,8 @@ def test_the_remainder_holds_on_a_fast_world_rate():
     the measured Taylor remainder along great circles (4 tangents) from 6 sphere points
     within ``G_3 s^3 / 6`` at every time and arc (measured: at most 0.65 of it at 0 s, 0.31
     at 10 s, 0.11 at 30 s, where the bound without step 2b was 5.1 times this one)."""
-    rate = np.array([0.0, 0.3, 0.0])
     times = np.arange(0.0, 31.0, 1.0)
-    body = RigidBody(np.diag(INERTIA), rate)
-    l_1, k_1 = variation_bounds(INERTIA, 0.3, times, "world")
-    k_2 = third_variation_bound(INERTIA, 0.3, RHO, times, l_1, k_1)
-    rng = np.random.default_rng(4)
-    x = rng.normal(size=(6, 3))
-    x /= np.linalg.norm(x, axis=1, keepdims=True)
-    chord = float(2 * RHO * np.sin(sphere_cover(250)[1] / 2))
-    kw = dict(rho=RHO, chord=chord, jacobian=l_1, second_variation=k_1, third_variation=k_2)
-    out = boundary_curvature_miss(
-        body, np.eye(3), RHO * x, times, GRASP, hessian=k_1 + l_1**2, **kw
-    )
+    rate, x, out, _ = _curvature_case(0.3, RHO, times, 6, 4)
     ell = out.arc
     X, U = _tangents(x, 4)
 

@@ -614,3 +614,16 @@ def test_held_field_is_the_field_to_the_bit_and_refuses_a_non_finite_one(model):
         x[3, 0] = np.inf
         with pytest.raises(InvalidInputError, match="finite"):
             fun(0.0, x.reshape(-1))
+
+
+def test_a_diverging_rk4_rollout_says_where_and_what_to_change():
+    """RK4 with one 5 s step on strong drag (c = 1, m = 1) is unstable: the rollout overflows.
+    The error names the interval, the step length and the keys to change (rtflow37: the SCP
+    raised only "Expected `f(x, u)` to be finite", naming no argument of the user's)."""
+    from rgocp.dynamics import QuadraticDrag
+
+    drag = QuadraticDrag(1.0, 1.0, substeps=1)
+    with pytest.raises(InvalidInputError, match=r"dt / substeps = 5 s .* raise `substeps`"):
+        drag.rollout(np.array([0.0, 0, 0, 3.0, 0, 0]), np.zeros((8, 3)), 5.0)
+    # a stable step keeps the same rollout without a word
+    assert np.isfinite(QuadraticDrag(1.0, 1.0).rollout(np.zeros(6), np.ones((8, 3)), 0.5)).all()

@@ -460,12 +460,20 @@ class Dynamics:
         x = x0.copy()
         for i in range(N):
             ui = u[:, i]
-            for _ in range(self._substeps):
-                k1 = self._eval(x, ui)
-                k2 = self._eval(x + 0.5 * h * k1, ui)
-                k3 = self._eval(x + 0.5 * h * k2, ui)
-                k4 = self._eval(x + h * k3, ui)
-                x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            try:
+                for _ in range(self._substeps):
+                    k1 = self._eval(x, ui)
+                    k2 = self._eval(x + 0.5 * h * k1, ui)
+                    k3 = self._eval(x + 0.5 * h * k2, ui)
+                    k4 = self._eval(x + h * k3, ui)
+                    x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            except InvalidInputError as exc:  # where, and the likely cause: RK4 unstable
+                raise InvalidInputError(
+                    f"{str(exc).rstrip('.')} in interval {i} of the RK4 rollout (the state's "
+                    f"largest component {float(np.abs(x).max()):.3g}); if it grew without "
+                    f"bound, the step dt / substeps = {h:.3g} s is too long for these dynamics: "
+                    "raise `substeps` or shorten `dt`."
+                ) from exc
             X[:, i + 1] = x
         return X
 

@@ -11,7 +11,10 @@ certificate of the ODE itself, every row needs, for the *nominal* control sequen
 because each row is a second-order Taylor statement about the ODE's own endpoint map: its
 value, Jacobian and remainder at ``u*``. The remainder is covered by the RK4 model's own
 constants ``K_k``: for the ODE the first variation obeys ``|y|' <= g`` (step 1 below: ``a'(v)``
-is negative semidefinite), so ``|z|' <= H |y|^2``, ``K_k^ode = H g^2 t^3 / 3`` (velocity) and
+is negative semidefinite), and two first variations at offsets ``w_1``, ``w_2`` differ at a rate
+``|y_1 - y_2|' <= H |v_1 - v_2| |y_2| <= H g^2 t^2 |w_1 - w_2|`` (``a'`` Lipschitz with
+constant ``H``; no second variation is needed, which exists only almost everywhere where
+``|v| v`` is merely C^{1,1}), so ``K_k^ode = H g^2 t^3 / 3`` (velocity) and
 ``H g^2 t^4 / 12`` (position), which are :func:`~rgocp.reach.nonlinear_bounds.mechanical_bound`
 with ``L = 0`` (RK4 integrates these polynomials exactly) and so at most its constants for any
 ``L >= 0``. This module computes ``e_k`` and ``j_k`` a posteriori along one control sequence.

@@ -148,12 +148,13 @@ class BrouwerCertifier:
         self.problem = problem
         self.bound = bound
         self.rows = limit_rows(problem, bound)
-        self._kinds = np.full(problem.dynamics.n_state, 2)
-        self._kinds[problem.position_indices] = 0
+        #: Each state's row kind in :meth:`flow_gap`'s bounds: 0 position, 1 velocity, 2 other.
+        self.kinds = np.full(problem.dynamics.n_state, 2)
+        self.kinds[problem.position_indices] = 0
         if problem.dynamics.velocity_indices is not None:
-            self._kinds[problem.dynamics.velocity_indices] = 1
+            self.kinds[problem.dynamics.velocity_indices] = 1
 
-    def _flow_gap(
+    def flow_gap(
         self,
         u: np.ndarray,
         X: np.ndarray | None,
@@ -207,7 +208,7 @@ class BrouwerCertifier:
         points, pad = np.asarray(target.vertices, dtype=float), float(target.pad)
         X, G = offset_jacobians(p.dynamics, x0, u[None], p.dt)
         X, G = X[0], G[0]
-        flow, j_flow, ode_note = self._flow_gap(u, X, G, x0)
+        flow, j_flow, ode_note = self.flow_gap(u, X, G, x0)
         GN = G[p.N][pos]
         sigma = np.linalg.svd(GN, compute_uv=False)
         rank_ok = len(sigma) == len(pos) and sigma[-1] > 1e-9 * max(sigma[0], 1e-300)
@@ -218,7 +219,7 @@ class BrouwerCertifier:
         e_end, j_end = flow[0][p.N], j_flow[0][p.N]  # the ODE's distance to the model, m, m/N
         reach = np.linalg.norm(offsets, axis=1) + gain * (kc * R**2 + pad + e_end + R * j_end) - R
         comps, signs, bounds, khalf = self.rows
-        kind = self._kinds[comps]  # 0 position, 1 velocity (the flow gap's rows)
+        kind = self.kinds[comps]  # 0 position, 1 velocity (the flow gap's rows)
         spread = np.linalg.norm(G[:, comps, :], axis=2) + j_flow[kind].T
         limits = (
             X[:, comps] * signs + R * spread + R**2 * khalf + flow[kind].T - bounds

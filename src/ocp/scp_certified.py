@@ -35,7 +35,7 @@ from ..dynamics import offset_response
 from ..errors import InvalidInputError
 from ..reach.nonlinear_bounds import SecondOrderBound
 from ..sequential.direct import Evaluation
-from .brouwer import BrouwerCertifier, limit_rows
+from .brouwer import BrouwerCertifier
 from .clarabel_form import Pattern
 from .containment import _filled
 from .problem import RGOCP
@@ -99,12 +99,13 @@ class CertifiedFormulation(DirectFormulation):
         V = self._capacity = len(self.points)
         self._margin_c = _MARGIN * p.u_max
         self._kc = 0.5 * float(bound.position[N])
-        self._limits = comps, signs, bounds, khalf = limit_rows(p, bound)
+        # The re-check's rows, and the ODE's distance to the RK4 model (brouwer.py, step 4),
+        # reserved in every row: a coarse bound at the reference, doubled, so that the final
+        # re-check's finer one fits.
+        self._recheck = BrouwerCertifier(p, bound)
+        self._limits = comps, signs, bounds, khalf = self._recheck.rows
         self._tight = bounds - _MARGIN * np.maximum(np.abs(bounds), 1e-3)  # (C,)
-        # The ODE's distance to the RK4 model (brouwer.py, step 4), reserved in every row: a
-        # coarse bound at the reference, doubled, so that the final re-check's finer one fits.
-        self._flow = BrouwerCertifier(p, bound)
-        self._kinds = self._flow._kinds[comps]
+        self._kinds = self._recheck.kinds[comps]
         self._reserve = np.zeros((2, 3, N + 1))
         C = len(comps)
 
@@ -188,7 +189,7 @@ class CertifiedFormulation(DirectFormulation):
         p = self.problem
         m = p.dynamics.n_control
         after, A, B, _, P, gain, spread = self._linearised(values)
-        flow, jac, _ = self._flow._flow_gap(values["u"], None, None, p.x0, samples=8)
+        flow, jac, _ = self._recheck.flow_gap(values["u"], None, None, p.x0, samples=8)
         self._reserve = 2.0 * np.stack([flow, jac])
         flow, jac = self._reserve[0], self._reserve[1]
         spread = spread + jac[self._kinds].T
@@ -215,9 +216,7 @@ class CertifiedFormulation(DirectFormulation):
         p = self.problem
         flow = self._reserve[0][self._kinds].T  # (N+1, C)
         parts = [(np.broadcast_to(self._tight, flow.shape) - flow).ravel()]
-        delta = max((1.0 - self.margin) * p.delta_nom - self._reserve[0, 0, p.N], 0.0)
-        delta = np.full(len(p.position_indices), delta)
-        parts += [delta + p.nominal_endpoint, delta - p.nominal_endpoint]
+        parts += self._endpoint_rhs(reserve=self._reserve[0, 0, p.N])
         parts += self._control_rhs()
         parts.append(np.zeros(self.size - self._at["up"] + 2))
         return np.concatenate(parts + self._trust_rhs(reference, radius))

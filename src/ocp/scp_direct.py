@@ -142,10 +142,12 @@ class DirectFormulation:
         centre = np.concatenate([np.ravel(reference[k]) for k in self.trust_variables])
         return [centre + radius, radius - centre]
 
-    def _endpoint_rhs(self) -> list[np.ndarray]:
-        """``b`` of the nominal endpoint's two-sided rows, within ``(1 - margin) delta_nom``."""
+    def _endpoint_rhs(self, reserve: float = 0.0) -> list[np.ndarray]:
+        """``b`` of the nominal endpoint's two-sided rows, within ``(1 - margin) delta_nom``
+        less ``reserve`` (m, the certified formulation's flow distance), not below 0."""
         p = self.problem
-        delta = np.broadcast_to((1.0 - self.margin) * p.delta_nom, len(p.position_indices))
+        delta = max((1.0 - self.margin) * p.delta_nom - reserve, 0.0)
+        delta = np.broadcast_to(delta, len(p.position_indices))
         return [delta + p.nominal_endpoint, delta - p.nominal_endpoint]
 
     def _control_rhs(self) -> list[np.ndarray]:

@@ -94,3 +94,28 @@ def test_certified_drag_answer_holds_on_the_ode(name):
     assert "for the ODE itself" in r.reason
     holds, end = ode_rows_hold(p, r)
     assert holds, end - p.delta_nom
+
+
+def test_no_endpoint_tolerance_certifies_what_the_ode_misses():
+    """The re-check of the delta_nom = 0 answer at tolerances from 0 to twice the ODE's miss
+    (the flow's distance in the endpoint row, brouwer.py step 4): certified only where the
+    ODE's endpoint is within the tolerance, and certified somewhere (the bound is within 2x of
+    the true 4.4e-6 m here). Half the flow's distance certifies a tolerance the ODE misses."""
+    import dataclasses
+
+    from rgocp.ocp.assemble import RawAnswer, assemble
+    from rgocp.ocp.brouwer import BrouwerCertifier
+    from rgocp.ocp.scp import known_bound
+    from rgocp.status import Status
+
+    p = pinned_problem(105, scale=1e-4, delta=0.0)
+    r = solve(p, method="scp")
+    _, miss = ode_rows_hold(p, r)
+    raw = RawAnswer(Status.OPTIMAL, "optimal", r.u_nominal, r.R_delta, method="scp")
+    verdicts = []
+    for delta in np.linspace(0.0, 2.0 * miss, 41):
+        q = dataclasses.replace(p, delta_nom=float(delta))
+        certified = assemble(raw, BrouwerCertifier(q, known_bound(q))).certified
+        assert not certified or miss <= delta + ENDPOINT_ALLOWANCE, (delta, miss)
+        verdicts.append(certified)
+    assert any(verdicts) and not all(verdicts)
